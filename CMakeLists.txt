@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.22)
+project(btfkit VERSION 0.1.0 LANGUAGES C)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(BTF_WERROR "Treat warnings as errors" OFF)
+option(BTF_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(BTF_BUILD_TESTS "Build the cmocka test suite" ON)
+option(BTF_BUILD_VULKAN "Build libbtf_vk, the shaders and btf-demo" ON)
+
+add_compile_options(-Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes)
+if(BTF_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(BTF_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Threads REQUIRED)
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
+find_package(OpenEXR CONFIG REQUIRED)
+
+add_subdirectory(fit)
+if(BTF_BUILD_VULKAN)
+  add_subdirectory(shaders)
+  add_subdirectory(lib)
+  add_subdirectory(demo)
+endif()
+
+if(BTF_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,1 @@
+# demo: filled in by the Vulkan work (issues 5 and 6).

@@ -1,0 +1,107 @@
+/* btfkit: measured BTF datasets on disk, read one view at a time.
+ *
+ * A dataset is n_views x n_lights RGB images of one size with their view and
+ * light directions. btf_dataset_open scans a directory, detects its layout
+ * and takes every angle from the file names (or the manifest), never from an
+ * assumed order. Pixels are read only by btf_dataset_load_view, one view's
+ * surface reflectance field at a time, so memory is bounded by one view. */
+#ifndef BTF_DATASET_H
+#define BTF_DATASET_H
+
+#include "btf_common.h"
+#include "btf_image.h"
+#include "btf_sampling.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum btf_layout {
+    BTF_LAYOUT_UNKNOWN = 0,
+    BTF_LAYOUT_UBO2003, /* tl015_pl000_tv015_pv120.png (spaces or '_', optional per-view
+                           folders, optional 5-digit index prefix "00012 tl...") */
+    BTF_LAYOUT_UTIA,    /* tv000_pv000/tl000_pl000_tv000_pv000.png|exr */
+    BTF_LAYOUT_RTI,     /* one view, a .lp file: count, then "file x y z" per light */
+    BTF_LAYOUT_BTFKIT,  /* written by `btf synth`: btfkit-dataset.txt manifest, see below */
+} btf_layout;
+
+const char *btf_layout_name(btf_layout layout); /* "ubo2003", "utia", "rti", "btfkit" */
+
+/* The btfkit layout. DIR/btfkit-dataset.txt is a text manifest, one record a
+ * line, '#' starts a comment, unknown keys are ignored:
+ *
+ *   btfkit-dataset 1
+ *   size W H
+ *   colorspace srgb|linear
+ *   view V THETA PHI              (V = 0..n_views-1, once each)
+ *   light L THETA PHI             (L = 0..n_lights-1, once each; all views share them)
+ *   material NAME                 (informational)
+ *   seed S                        (informational)
+ *
+ * and the image of view V, light L is DIR/vVVV/lLLL.png or .exr (three digits). */
+#define BTF_DATASET_MANIFEST "btfkit-dataset.txt"
+
+typedef struct btf_dataset btf_dataset;
+
+typedef struct btf_dataset_open_info {
+    const char *path;                /* directory (or, for RTI, the .lp file itself) */
+    btf_colorspace colorspace;       /* AUTO: sRGB for 8/16-bit, linear for EXR */
+    const btf_allocator *allocator;  /* NULL: malloc */
+    size_t memory_budget;            /* bytes one loaded view may take; 0: 8 GiB */
+} btf_dataset_open_info;
+
+btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out,
+                            btf_error *err);
+void btf_dataset_close(btf_dataset *dataset);
+
+typedef struct btf_dataset_desc {
+    btf_layout layout;
+    const char *path;
+    int width, height;           /* of every image (from the first image's header) */
+    int n_views;
+    int n_lights;                /* the most lights any view has */
+    int n_images;                /* images found */
+    int n_missing;               /* (view, light) pairs the layout implies but are absent */
+    btf_image_format format;
+    btf_colorspace colorspace;
+    btf_sampling_kind sampling;  /* UBO2003/UBO2014 when the directions match one, else CUSTOM */
+} btf_dataset_desc;
+
+void btf_dataset_get_desc(const btf_dataset *dataset, btf_dataset_desc *out);
+
+/* Directions. Views are ordered by (theta, phi); the lights of a view are the
+ * lights its images were taken under, ordered by (theta, phi). */
+const btf_direction *btf_dataset_view_dir(const btf_dataset *dataset, int view);
+int btf_dataset_light_count(const btf_dataset *dataset, int view);
+const btf_direction *btf_dataset_light_dir(const btf_dataset *dataset, int view, int light);
+/* Path of the image, or NULL where the file is missing. */
+const char *btf_dataset_image_path(const btf_dataset *dataset, int view, int light);
+/* Human-readable names of missing images (i < n_missing), e.g. the .lp line
+ * that names a file that does not exist. */
+const char *btf_dataset_missing_name(const btf_dataset *dataset, int i);
+
+/* One view's surface reflectance field in texel-major order: for texel t
+ * (row-major, t = y*width + x) and channel c (0=R,1=G,2=B), the n_lights
+ * samples are contiguous:
+ *     samples[((size_t)t * 3 + c) * n_lights + l]
+ * in linear light. */
+typedef struct btf_view_data {
+    int view;
+    int width, height;
+    int n_lights;
+    btf_direction view_dir;
+    btf_direction *light_dirs; /* n_lights */
+    float *samples;
+} btf_view_data;
+
+/* Loads every image of the view. Fails, naming the file, on a missing or
+ * unreadable image, an image of another size, or NaN/Inf/negative values. */
+btf_result btf_dataset_load_view(const btf_dataset *dataset, int view, btf_view_data *out,
+                                 btf_error *err);
+void btf_view_data_free(const btf_dataset *dataset, btf_view_data *data);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BTF_DATASET_H */

@@ -1,0 +1,196 @@
+/* Result strings, error formatting, allocation, size checks, temporary files,
+ * half floats and sRGB: the small pieces every module of libbtf_fit uses. */
+#define _POSIX_C_SOURCE 200809L
+#include "internal.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+const char *btf_strerror(btf_result result) {
+    switch (result) {
+    case BTF_OK: return "success";
+    case BTF_ERROR_INVALID_ARGUMENT: return "invalid argument";
+    case BTF_ERROR_OUT_OF_MEMORY: return "out of memory";
+    case BTF_ERROR_IO: return "input/output error";
+    case BTF_ERROR_FORMAT: return "malformed or unsupported file";
+    case BTF_ERROR_NOT_FOUND: return "file not found";
+    case BTF_ERROR_MISMATCH: return "sizes or counts disagree";
+    case BTF_ERROR_BAD_VALUE: return "NaN, infinite or negative value";
+    case BTF_ERROR_LIMIT: return "size overflows or exceeds the memory budget";
+    case BTF_ERROR_UNSUPPORTED: return "unsupported";
+    case BTF_ERROR_NUMERIC: return "numerical failure";
+    case BTF_ERROR_CHECKSUM: return "checksum mismatch";
+    case BTF_ERROR_VERSION: return "unsupported format version";
+    case BTF_RESULT_COUNT: break;
+    }
+    return "unknown error";
+}
+
+btf_result btf__fail(btf_error *err, btf_result result, const char *fmt, ...) {
+    if (err) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(err->message, sizeof err->message, fmt, ap);
+        va_end(ap);
+        err->result = result;
+    }
+    return result;
+}
+
+void *btf__alloc(const btf_allocator *a, size_t size) {
+    if (size == 0)
+        size = 1;
+    if (a && a->alloc)
+        return a->alloc(a->user, size);
+    return malloc(size);
+}
+
+void *btf__calloc(const btf_allocator *a, size_t count, size_t size) {
+    size_t total;
+    if (!btf__mul_size(count, size, &total))
+        return NULL;
+    void *p = btf__alloc(a, total);
+    if (p)
+        memset(p, 0, total);
+    return p;
+}
+
+void btf__free(const btf_allocator *a, void *ptr) {
+    if (!ptr)
+        return;
+    if (a && a->free)
+        a->free(a->user, ptr);
+    else
+        free(ptr);
+}
+
+char *btf__strdup(const btf_allocator *a, const char *s) {
+    size_t n = strlen(s) + 1;
+    char *d = btf__alloc(a, n);
+    if (d)
+        memcpy(d, s, n);
+    return d;
+}
+
+bool btf__mul_size(size_t a, size_t b, size_t *out) {
+    if (a != 0 && b > SIZE_MAX / a)
+        return false;
+    *out = a * b;
+    return true;
+}
+
+bool btf__mul3_size(size_t a, size_t b, size_t c, size_t *out) {
+    size_t ab;
+    return btf__mul_size(a, b, &ab) && btf__mul_size(ab, c, out);
+}
+
+btf_result btf__temp_create(const char *final_path, char *tmp_path, size_t cap, btf_error *err) {
+    int n = snprintf(tmp_path, cap, "%s.tmp.XXXXXX", final_path);
+    if (n < 0 || (size_t)n >= cap)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: path too long", final_path);
+    int fd = mkstemp(tmp_path);
+    if (fd < 0)
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary file next to it: %s",
+                         final_path, strerror(errno));
+    close(fd);
+    return BTF_OK;
+}
+
+btf_result btf__temp_commit(const char *tmp_path, const char *final_path, btf_error *err) {
+    /* Flush the data before the rename so that a crash cannot leave the new
+     * name pointing at an empty file. */
+    int fd = open(tmp_path, O_RDONLY);
+    if (fd >= 0) {
+        (void)fsync(fd);
+        close(fd);
+    }
+    if (rename(tmp_path, final_path) != 0) {
+        int e = errno;
+        unlink(tmp_path);
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot move the finished file into place: %s",
+                         final_path, strerror(e));
+    }
+    return BTF_OK;
+}
+
+void btf__temp_discard(const char *tmp_path) {
+    unlink(tmp_path);
+}
+
+uint16_t btf__float_to_half(float f) {
+    uint32_t x;
+    memcpy(&x, &f, 4);
+    uint32_t sign = (x >> 16) & 0x8000u;
+    uint32_t exp = (x >> 23) & 0xffu;
+    uint32_t mant = x & 0x7fffffu;
+    if (exp == 0xffu) /* Inf or NaN (keep NaN quiet) */
+        return (uint16_t)(sign | 0x7c00u | (mant ? 0x200u : 0u));
+    int e = (int)exp - 127 + 15;
+    if (e >= 31)
+        return (uint16_t)(sign | 0x7c00u);
+    if (e <= 0) { /* subnormal half or zero */
+        if (e < -10)
+            return (uint16_t)sign;
+        mant |= 0x800000u;
+        uint32_t shift = (uint32_t)(14 - e);
+        uint32_t half = mant >> shift;
+        uint32_t rem = mant & ((1u << shift) - 1u);
+        uint32_t mid = 1u << (shift - 1u);
+        if (rem > mid || (rem == mid && (half & 1u)))
+            half++;
+        return (uint16_t)(sign | half);
+    }
+    uint32_t half = sign | ((uint32_t)e << 10) | (mant >> 13);
+    uint32_t rem = mant & 0x1fffu;
+    if (rem > 0x1000u || (rem == 0x1000u && (half & 1u)))
+        half++; /* may carry into the exponent, which is the correct rounding */
+    return (uint16_t)half;
+}
+
+float btf__half_to_float(uint16_t h) {
+    uint32_t sign = (uint32_t)(h & 0x8000u) << 16;
+    uint32_t exp = (h >> 10) & 0x1fu;
+    uint32_t mant = h & 0x3ffu;
+    uint32_t x;
+    if (exp == 0) {
+        if (mant == 0) {
+            x = sign;
+        } else { /* subnormal: normalise */
+            int e = -1;
+            do {
+                e++;
+                mant <<= 1;
+            } while (!(mant & 0x400u));
+            x = sign | ((uint32_t)(127 - 15 - e) << 23) | ((mant & 0x3ffu) << 13);
+        }
+    } else if (exp == 31) {
+        x = sign | 0x7f800000u | (mant << 13);
+    } else {
+        x = sign | ((exp + 127 - 15) << 23) | (mant << 13);
+    }
+    float f;
+    memcpy(&f, &x, 4);
+    return f;
+}
+
+float btf__srgb_to_linear(float v) {
+    if (!(v > 0.0f))
+        return 0.0f;
+    if (v >= 1.0f)
+        return 1.0f;
+    return v <= 0.04045f ? v / 12.92f : powf((v + 0.055f) / 1.055f, 2.4f);
+}
+
+float btf__linear_to_srgb(float v) {
+    if (!(v > 0.0f))
+        return 0.0f;
+    if (v >= 1.0f)
+        return 1.0f;
+    return v <= 0.0031308f ? v * 12.92f : 1.055f * powf(v, 1.0f / 2.4f) - 0.055f;
+}

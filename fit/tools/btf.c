@@ -1,0 +1,48 @@
+/* The `btf` command: dispatches to one subcommand per file (cmd_*.c). */
+#include "cli.h"
+
+#include <stdio.h>
+#include <string.h>
+
+typedef struct btf_cli_command {
+    const char *name;
+    btf_cli_command_fn run;
+    const char *summary;
+} btf_cli_command;
+
+static const btf_cli_command commands[] = {
+    /* {"name", btf_cmd_name, "one-line summary"}, one row a subcommand */
+};
+
+static void print_help(FILE *out) {
+    fprintf(out, "usage: btf COMMAND [OPTIONS]\n\n"
+                 "btfkit " BTF_VERSION_STRING
+                 ": compress measured BTFs with the Filip-Haindl reflectance model.\n\n"
+                 "commands:\n");
+    for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
+        fprintf(out, "  %-8s %s\n", commands[i].name, commands[i].summary);
+    fprintf(out, "\nRun 'btf COMMAND --help' for a command's options.\n"
+                 "Exit codes: 0 success, 1 runtime error, 2 usage error.\n");
+}
+
+int main(int argc, char **argv) {
+    if (argc < 2) {
+        print_help(stderr);
+        return BTF_EXIT_USAGE;
+    }
+    const char *name = argv[1];
+    if (!strcmp(name, "--help") || !strcmp(name, "-h") || !strcmp(name, "help")) {
+        print_help(stdout);
+        return BTF_EXIT_OK;
+    }
+    if (!strcmp(name, "--version")) {
+        printf("btf (btfkit) %s\n", BTF_VERSION_STRING);
+        return BTF_EXIT_OK;
+    }
+    for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
+        if (!strcmp(name, commands[i].name))
+            return commands[i].run(argc - 1, argv + 1);
+    fprintf(stderr, "btf: unknown command '%s'\n", name);
+    print_help(stderr);
+    return BTF_EXIT_USAGE;
+}

@@ -1,0 +1,128 @@
+/* Shared helpers of the `btf` subcommands. */
+#include "cli.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+int btf_cli_usage_error(const char *command, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "btf %s: ", command);
+    vfprintf(stderr, fmt, ap);
+    fprintf(stderr, "\nTry 'btf %s --help'.\n", command);
+    va_end(ap);
+    return BTF_EXIT_USAGE;
+}
+
+int btf_cli_runtime_error(const char *command, btf_result result, const btf_error *err) {
+    if (err && err->message[0])
+        fprintf(stderr, "btf %s: %s\n", command, err->message);
+    else
+        fprintf(stderr, "btf %s: %s\n", command, btf_strerror(result));
+    return BTF_EXIT_RUNTIME;
+}
+
+bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min,
+                       int max, int *out) {
+    char *end = NULL;
+    errno = 0;
+    long v = strtol(text, &end, 10);
+    if (errno || end == text || *end != '\0' || v < min || v > max) {
+        btf_cli_usage_error(command, "%s: expected an integer in [%d, %d], got '%s'", option, min,
+                            max, text);
+        return false;
+    }
+    *out = (int)v;
+    return true;
+}
+
+bool btf_cli_parse_double(const char *command, const char *option, const char *text, double min,
+                          double max, double *out) {
+    char *end = NULL;
+    errno = 0;
+    double v = strtod(text, &end);
+    if (errno || end == text || *end != '\0' || !isfinite(v) || v < min || v > max) {
+        btf_cli_usage_error(command, "%s: expected a number in [%g, %g], got '%s'", option, min,
+                            max, text);
+        return false;
+    }
+    *out = v;
+    return true;
+}
+
+bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char **value,
+                    bool *missing) {
+    const char *arg = argv[*i];
+    size_t n = strlen(name);
+    if (strncmp(arg, name, n) != 0)
+        return false;
+    if (arg[n] == '=') {
+        *value = arg + n + 1;
+        return true;
+    }
+    if (arg[n] != '\0')
+        return false;
+    if (*i + 1 >= argc) {
+        *missing = true;
+        fprintf(stderr, "btf %s: option %s needs a value\n", argv[0], name);
+        return true;
+    }
+    *i += 1;
+    *value = argv[*i];
+    return true;
+}
+
+double btf_cli_now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+bool btf_cli_use_color(FILE *stream) {
+    const char *nc = getenv("NO_COLOR");
+    if (nc && nc[0])
+        return false;
+    return isatty(fileno(stream));
+}
+
+void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet) {
+    p->enabled = !quiet && isatty(fileno(stderr));
+    p->start_s = btf_cli_now_s();
+    p->last_draw_s = 0.0;
+    p->label = label;
+}
+
+void btf_cli_progress_update(btf_cli_progress *p, double fraction) {
+    if (!p->enabled)
+        return;
+    double now = btf_cli_now_s();
+    if (now - p->last_draw_s < 0.1 && fraction < 1.0)
+        return;
+    p->last_draw_s = now;
+    if (fraction < 0.0)
+        fraction = 0.0;
+    if (fraction > 1.0)
+        fraction = 1.0;
+    double elapsed = now - p->start_s;
+    double eta = fraction > 0.0 ? elapsed * (1.0 - fraction) / fraction : 0.0;
+    int width = 30, filled = (int)(fraction * width + 0.5);
+    char bar[32];
+    for (int k = 0; k < width; k++)
+        bar[k] = k < filled ? '#' : '.';
+    bar[width] = '\0';
+    fprintf(stderr, "\r%s [%s] %5.1f%%  %6.1fs elapsed  ETA %6.1fs", p->label, bar,
+            100.0 * fraction, elapsed, eta);
+    fflush(stderr);
+}
+
+void btf_cli_progress_end(btf_cli_progress *p) {
+    if (!p->enabled)
+        return;
+    btf_cli_progress_update(p, 1.0);
+    fputc('\n', stderr);
+}

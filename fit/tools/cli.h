@@ -1,0 +1,52 @@
+/* Shared conventions of the `btf` subcommands: exit codes, option parsing,
+ * error output and progress bars. */
+#ifndef BTF_CLI_H
+#define BTF_CLI_H
+
+#include "btf/btf_common.h"
+
+#include <stdbool.h>
+#include <stdio.h>
+
+enum { BTF_EXIT_OK = 0, BTF_EXIT_RUNTIME = 1, BTF_EXIT_USAGE = 2 };
+
+/* A subcommand: argv[0] is the subcommand's name. Returns a BTF_EXIT_* code. */
+typedef int (*btf_cli_command_fn)(int argc, char **argv);
+
+/* Prints "btf NAME: message" on stderr and returns BTF_EXIT_USAGE. */
+int btf_cli_usage_error(const char *command, const char *fmt, ...)
+    __attribute__((format(printf, 2, 3)));
+/* Prints "btf NAME: <err->message>" (or the result's string) on stderr and
+ * returns BTF_EXIT_RUNTIME. */
+int btf_cli_runtime_error(const char *command, btf_result result, const btf_error *err);
+
+/* Option value parsing; on failure print a usage error naming the option. */
+bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min,
+                       int max, int *out);
+bool btf_cli_parse_double(const char *command, const char *option, const char *text, double min,
+                          double max, double *out);
+
+/* true when `arg` is "--name" (value in the next argv) or "--name=value";
+ * advances *i and sets *value. Prints a usage error and sets *missing when
+ * the value is absent. */
+bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char **value,
+                    bool *missing);
+
+/* Progress on stderr, only when stderr is a terminal and not quiet. */
+typedef struct btf_cli_progress {
+    bool enabled;
+    double start_s;
+    double last_draw_s;
+    const char *label;
+} btf_cli_progress;
+void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet);
+void btf_cli_progress_update(btf_cli_progress *p, double fraction);
+void btf_cli_progress_end(btf_cli_progress *p);
+
+double btf_cli_now_s(void);
+/* NO_COLOR honoured, and colour only on a terminal. */
+bool btf_cli_use_color(FILE *stream);
+
+/* Subcommands, one file each (cmd_NAME.c). */
+
+#endif /* BTF_CLI_H */

@@ -1,0 +1,1 @@
+# lib: filled in by the Vulkan work (issues 5 and 6).

@@ -1,0 +1,1 @@
+# shaders: filled in by the Vulkan work (issues 5 and 6).

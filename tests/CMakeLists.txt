@@ -1,0 +1,34 @@
+# cmocka unit tests, one file a module: test_NAME.c -> ctest "NAME".
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+
+set(BTF_TEST_TMP ${CMAKE_CURRENT_BINARY_DIR}/tmp)
+file(MAKE_DIRECTORY ${BTF_TEST_TMP})
+# Real captures live beside the checkout; tests that need them skip without it.
+get_filename_component(BTF_SHARED_DATA ${PROJECT_SOURCE_DIR}/../shared/data ABSOLUTE)
+
+add_library(btf_test_util STATIC util/test_util.c)
+target_include_directories(btf_test_util PUBLIC util ${PROJECT_SOURCE_DIR}/fit/src)
+target_link_libraries(btf_test_util PUBLIC btf_fit PkgConfig::CMOCKA)
+target_compile_definitions(btf_test_util PUBLIC _POSIX_C_SOURCE=200809L)
+
+# btf_add_test(NAME [LABELS ...] [TIMEOUT s]): builds test_NAME.c.
+function(btf_add_test name)
+  cmake_parse_arguments(T "" "TIMEOUT" "LABELS" ${ARGN})
+  add_executable(test_${name} test_${name}.c)
+  target_link_libraries(test_${name} PRIVATE btf_test_util)
+  add_test(NAME ${name} COMMAND test_${name})
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 300)
+  endif()
+  set_tests_properties(${name} PROPERTIES
+    TIMEOUT ${T_TIMEOUT}
+    SKIP_RETURN_CODE 77
+    ENVIRONMENT "BTF_TEST_TMP=${BTF_TEST_TMP};BTF_SHARED_DATA=${BTF_SHARED_DATA};BTF_TEST_DATA=${CMAKE_CURRENT_SOURCE_DIR}/data;BTF_CLI=$<TARGET_FILE:btf>")
+  if(T_LABELS)
+    set_tests_properties(${name} PROPERTIES LABELS "${T_LABELS}")
+  endif()
+endfunction()
+
+btf_add_test(common)
+btf_add_test(sampling)

@@ -1,0 +1,80 @@
+#include "test_util.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+char *btf_test_path(const char *dir, const char *file) {
+    size_t n = strlen(dir) + strlen(file) + 2;
+    char *p = malloc(n);
+    snprintf(p, n, "%s/%s", dir, file);
+    return p;
+}
+
+char *btf_test_dir(const char *name) {
+    const char *base = getenv("BTF_TEST_TMP");
+    if (!base || !base[0])
+        base = "/tmp";
+    char *dir = btf_test_path(base, name);
+    btf_test_system("rm -rf '%s' && mkdir -p '%s'", dir, dir);
+    return dir;
+}
+
+char *btf_test_shared(const char *sub) {
+    const char *base = getenv("BTF_SHARED_DATA");
+    if (!base || !base[0])
+        return NULL;
+    char *p = btf_test_path(base, sub);
+    struct stat st;
+    if (stat(p, &st) != 0) {
+        free(p);
+        return NULL;
+    }
+    return p;
+}
+
+int btf_test_write_file(const char *path, const void *data, size_t size) {
+    FILE *f = fopen(path, "wb");
+    if (!f)
+        return -1;
+    size_t w = fwrite(data, 1, size, f);
+    return (fclose(f) == 0 && w == size) ? 0 : -1;
+}
+
+void *btf_test_read_file(const char *path, size_t *size) {
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    void *buf = malloc(n > 0 ? (size_t)n : 1);
+    if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) {
+        free(buf);
+        buf = NULL;
+    }
+    fclose(f);
+    if (buf && size)
+        *size = (size_t)n;
+    return buf;
+}
+
+int btf_test_system(const char *fmt, ...) {
+    char cmd[8192];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(cmd, sizeof cmd, fmt, ap);
+    va_end(ap);
+    int st = system(cmd);
+    if (st == -1 || !WIFEXITED(st))
+        return -1;
+    return WEXITSTATUS(st);
+}
+
+const char *btf_test_cli(void) {
+    const char *p = getenv("BTF_CLI");
+    return p && p[0] ? p : "btf";
+}

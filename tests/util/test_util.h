@@ -1,0 +1,28 @@
+/* Helpers shared by the cmocka tests. */
+#ifndef BTF_TEST_UTIL_H
+#define BTF_TEST_UTIL_H
+
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include <cmocka.h>
+
+/* A fresh empty directory under $BTF_TEST_TMP for this test, e.g.
+ * build/tests/tmp/<name>; returns a static-free, caller-owned string. */
+char *btf_test_dir(const char *name);
+/* Joins directory and file name into a new string. */
+char *btf_test_path(const char *dir, const char *file);
+/* $BTF_SHARED_DATA/<sub> when it exists, else NULL (tests then skip). */
+char *btf_test_shared(const char *sub);
+/* Writes `size` bytes to a file; returns 0 on success. */
+int btf_test_write_file(const char *path, const void *data, size_t size);
+/* Reads a whole file; *size receives its length. NULL on failure. */
+void *btf_test_read_file(const char *path, size_t *size);
+/* Runs a shell command, returns its exit status (or -1). */
+int btf_test_system(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+/* Path of the built `btf` program ($BTF_CLI). */
+const char *btf_test_cli(void);
+
+#endif
