@@ -2,6 +2,26 @@
 add_library(btf_fit
   src/common.c
   src/sampling.c
+  src/interp.c
+  src/reference.c
+  src/dataset.c
+  src/dataset_names.c
+  src/dataset_manifest.c
+  src/lp.c
+  src/image.c
+  src/image_png.c
+  src/image_jpeg.c
+  src/image_exr.c
+  src/material.c
+  src/material_file.c
+  src/lafortune.c
+  src/lm.c
+  src/remap.c
+  src/linear_models.c
+  src/fit_view.c
+  src/synth.c
+  src/synth_materials.c
+  src/synth_render.c
 )
 target_include_directories(btf_fit PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
@@ -9,12 +29,21 @@ target_include_directories(btf_fit PUBLIC
 target_link_libraries(btf_fit
   PUBLIC Threads::Threads m
   PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
+# CRC-32 of the material file's parts.
+find_package(ZLIB REQUIRED)
+target_link_libraries(btf_fit PRIVATE ZLIB::ZLIB)
 target_compile_definitions(btf_fit PRIVATE _POSIX_C_SOURCE=200809L)
 
 # The `btf` command. One file a subcommand; register it in tools/btf.c.
 add_executable(btf
   tools/btf.c
   tools/cli.c
+  tools/cmd_synth.c
+  tools/cmd_info.c
+  tools/info_material.c
+  tools/cmd_fit.c
 )
 target_link_libraries(btf PRIVATE btf_fit)
+# The tools share libbtf_fit's internal helpers (temporary files, errors).
+target_include_directories(btf PRIVATE src)
 target_compile_definitions(btf PRIVATE _POSIX_C_SOURCE=200809L)

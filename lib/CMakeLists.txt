@@ -1,1 +1,23 @@
-# lib: filled in by the Vulkan work (issues 5 and 6).
+# libbtf_vk: the Vulkan plugin. Every Vulkan call goes through function
+# pointers the engine provides (VK_NO_PROTOTYPES), so the library links no
+# Vulkan loader; only the headers are needed.
+find_package(Vulkan REQUIRED)
+
+add_library(btf_vk
+  src/context.c
+  src/material.c
+  src/draw.c
+)
+target_include_directories(btf_vk
+  PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:include>
+  PRIVATE
+    ${PROJECT_SOURCE_DIR}/fit/src)
+target_compile_definitions(btf_vk PRIVATE VK_NO_PROTOTYPES)
+target_link_libraries(btf_vk
+  PUBLIC btf_fit Vulkan::Headers
+  PRIVATE btf_shaders m)
+
+install(TARGETS btf_vk ARCHIVE DESTINATION lib LIBRARY DESTINATION lib)
+install(FILES include/btf_vk.h DESTINATION include)

@@ -1,1 +1,45 @@
-# shaders: filled in by the Vulkan work (issues 5 and 6).
+# shaders: GLSL compiled to SPIR-V at build time. Each stage becomes
+#   <build>/shaders/spv/NAME.spv            (installed for engines that build their own pipelines)
+#   <build>/shaders/include/btf_shaders/NAME.h  (a C array, embedded in libbtf_vk)
+# and every .spv is checked by spirv-val as part of the build.
+find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
+find_program(SPIRV_VAL spirv-val REQUIRED)
+
+set(BTF_SHADER_INCLUDES
+  ${CMAKE_CURRENT_SOURCE_DIR}/btf_interface.glsl
+  ${CMAKE_CURRENT_SOURCE_DIR}/btf_eval.glsl)
+set(BTF_SHADER_SOURCES btf_vertex.vert btf_material.frag)
+
+set(spv_dir ${CMAKE_CURRENT_BINARY_DIR}/spv)
+set(hdr_dir ${CMAKE_CURRENT_BINARY_DIR}/include/btf_shaders)
+file(MAKE_DIRECTORY ${spv_dir} ${hdr_dir})
+
+set(outputs)
+foreach(src ${BTF_SHADER_SOURCES})
+  string(REPLACE "." "_" name ${src})
+  set(in ${CMAKE_CURRENT_SOURCE_DIR}/${src})
+  set(spv ${spv_dir}/${src}.spv)
+  set(hdr ${hdr_dir}/${name}.h)
+  set(stamp ${spv_dir}/${src}.valid)
+  add_custom_command(
+    OUTPUT ${spv} ${hdr}
+    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet -o ${spv} ${in}
+    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet --vn ${name}_spv -o ${hdr} ${in}
+    DEPENDS ${in} ${BTF_SHADER_INCLUDES}
+    COMMENT "glslangValidator ${src}"
+    VERBATIM)
+  add_custom_command(
+    OUTPUT ${stamp}
+    COMMAND ${SPIRV_VAL} --target-env vulkan1.2 ${spv}
+    COMMAND ${CMAKE_COMMAND} -E touch ${stamp}
+    DEPENDS ${spv}
+    COMMENT "spirv-val ${src}.spv"
+    VERBATIM)
+  list(APPEND outputs ${spv} ${hdr} ${stamp})
+  install(FILES ${spv} DESTINATION share/btfkit/shaders)
+endforeach()
+
+add_custom_target(btf_shaders_build DEPENDS ${outputs})
+add_library(btf_shaders INTERFACE)
+target_include_directories(btf_shaders INTERFACE ${CMAKE_CURRENT_BINARY_DIR}/include)
+add_dependencies(btf_shaders btf_shaders_build)

@@ -32,3 +32,16 @@ endfunction()
 
 btf_add_test(common)
 btf_add_test(sampling)
+btf_add_test(interp)
+btf_add_test(lafortune)
+btf_add_test(lm)
+btf_add_test(reference)
+btf_add_test(image)
+btf_add_test(dataset)
+# The image tests write reference files with libpng, libjpeg and OpenEXRCore directly.
+target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
+btf_add_test(material)
+# `btf info` on a material is tested in-process, so its source joins the test.
+target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_material.c
+  ${PROJECT_SOURCE_DIR}/fit/tools/cli.c)
+target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools)

@@ -4,7 +4,6 @@
 #include "internal.h"
 
 #include <errno.h>
-#include <fcntl.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -103,13 +102,10 @@ btf_result btf__temp_create(const char *final_path, char *tmp_path, size_t cap, 
 }
 
 btf_result btf__temp_commit(const char *tmp_path, const char *final_path, btf_error *err) {
-    /* Flush the data before the rename so that a crash cannot leave the new
-     * name pointing at an empty file. */
-    int fd = open(tmp_path, O_RDONLY);
-    if (fd >= 0) {
-        (void)fsync(fd);
-        close(fd);
-    }
+    /* rename() is atomic: a reader, or a process killed at any point, sees
+     * either the old file or the complete new one. No fsync: it cost 4 ms a
+     * file here (30 s for a 6561-image dataset) and only matters for power
+     * loss, which is not a promise this library makes. */
     if (rename(tmp_path, final_path) != 0) {
         int e = errno;
         unlink(tmp_path);

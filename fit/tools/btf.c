@@ -12,6 +12,9 @@ typedef struct btf_cli_command {
 
 static const btf_cli_command commands[] = {
     /* {"name", btf_cmd_name, "one-line summary"}, one row a subcommand */
+    {"info", btf_cmd_info, "what a dataset holds: layout, views, lights, size, missing files"},
+    {"fit", btf_cmd_fit, "fit a dataset into a material file (Lafortune + polynomial remap)"},
+    {"synth", btf_cmd_synth, "render a synthetic BTF (wool, stone, leather, metal, lafortune)"},
 };
 
 static void print_help(FILE *out) {

@@ -47,6 +47,15 @@ double btf_cli_now_s(void);
 /* NO_COLOR honoured, and colour only on a terminal. */
 bool btf_cli_use_color(FILE *stream);
 
+/* Parses a view list such as "0-9,12" into n_views flags (1 = selected). */
+bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags);
+
 /* Subcommands, one file each (cmd_NAME.c). */
+int btf_cmd_fit(int argc, char **argv);
+int btf_cmd_info(int argc, char **argv);
+/* `btf info` on a material file (.exr): fit/tools/info_material.c. */
+int btf_info_material(const char *path, bool json);
+
+int btf_cmd_synth(int argc, char **argv);
 
 #endif /* BTF_CLI_H */

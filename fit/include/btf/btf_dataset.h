@@ -48,6 +48,8 @@ typedef struct btf_dataset_open_info {
     btf_colorspace colorspace;       /* AUTO: sRGB for 8/16-bit, linear for EXR */
     const btf_allocator *allocator;  /* NULL: malloc */
     size_t memory_budget;            /* bytes one loaded view may take; 0: 8 GiB */
+    int threads;                     /* images btf_dataset_load_view decodes at once;
+                                        0: one per processor, at most 8 */
 } btf_dataset_open_info;
 
 btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out,
@@ -79,6 +81,11 @@ const char *btf_dataset_image_path(const btf_dataset *dataset, int view, int lig
 /* Human-readable names of missing images (i < n_missing), e.g. the .lp line
  * that names a file that does not exist. */
 const char *btf_dataset_missing_name(const btf_dataset *dataset, int i);
+/* Things that did not stop the dataset from opening but deserve a look, e.g.
+ * an .lp whose count line disagrees with the lights it lists, or image files
+ * whose names carry no angles (i < btf_dataset_warning_count). */
+int btf_dataset_warning_count(const btf_dataset *dataset);
+const char *btf_dataset_warning(const btf_dataset *dataset, int i);
 
 /* One view's surface reflectance field in texel-major order: for texel t
  * (row-major, t = y*width + x) and channel c (0=R,1=G,2=B), the n_lights

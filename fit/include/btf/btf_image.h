@@ -20,7 +20,9 @@ typedef enum btf_image_format {
 } btf_image_format;
 
 /* The transfer function of stored integer pixel values. AUTO means: sRGB for
- * 8/16-bit files, linear for EXR. The chosen one is recorded in the image. */
+ * 8/16-bit files, linear for EXR. The chosen one is recorded in the image.
+ * (AUTO on a PNG honours an explicit linear tag, gAMA = 1.0, as
+ * btf_image_write_png writes for LINEAR; any other PNG is sRGB.) */
 typedef enum btf_colorspace {
     BTF_COLORSPACE_AUTO = 0,
     BTF_COLORSPACE_LINEAR,
@@ -42,7 +44,7 @@ typedef struct btf_image {
 
 typedef struct btf_image_load_info {
     const char *path;
-    btf_colorspace colorspace;        /* override, AUTO by default */
+    btf_colorspace colorspace;        /* override, AUTO by default; EXR is always linear */
     const btf_allocator *allocator;   /* NULL: malloc */
     size_t max_pixels;                /* refuse larger images before allocating; 0: 1<<28 */
 } btf_image_load_info;
@@ -50,7 +52,10 @@ typedef struct btf_image_load_info {
 /* Reads PNG (gray/RGB/RGBA, palette, 8/16-bit), JPEG (gray/RGB) or EXR
  * (half/float/uint, scanline or tiled, first part, channels R,G,B or Y).
  * Alpha is dropped, gray is replicated to RGB. Refuses truncated or corrupt
- * files, and NaN, Inf or negative values in an EXR, naming the file. */
+ * files, and NaN, Inf or negative values in an EXR, naming the file. The
+ * format is identified by the file's content, not its extension. An EXR's
+ * data window is the image. Errors: NOT_FOUND, IO, FORMAT, UNSUPPORTED,
+ * LIMIT (size over max_pixels, checked before allocating), BAD_VALUE. */
 btf_result btf_image_load(const btf_image_load_info *info, btf_image *out, btf_error *err);
 void btf_image_free(btf_image *image, const btf_allocator *allocator);
 
@@ -63,8 +68,8 @@ typedef struct btf_image_write_info {
     int width, height;
     int channels;                /* 1 (gray) or 3 (RGB) */
     const float *pixels;         /* width*height*channels linear floats */
-    int bits;                    /* PNG: 8 or 16; EXR: 16 (half) or 32 (float) */
-    btf_colorspace colorspace;   /* PNG encoding: SRGB (default for AUTO) or LINEAR */
+    int bits;                    /* PNG: 8 or 16; EXR: 16 (half) or 32 (float); 0: 8 / 16 */
+    btf_colorspace colorspace;   /* PNG encoding: SRGB (default for AUTO), LINEAR or GAMMA22 */
 } btf_image_write_info;
 
 /* Writes atomically (temporary file, then rename). PNG values are clamped to

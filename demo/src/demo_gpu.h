@@ -1,0 +1,123 @@
+/* btf-demo's Vulkan plumbing, shared with the tests: a headless instance and
+ * device (optionally with the Khronos validation layer counting every warning
+ * and error), an offscreen render target with readback, meshes with
+ * consistent tangents, camera matrices, and the demo's procedural material. */
+#ifndef BTF_DEMO_GPU_H
+#define BTF_DEMO_GPU_H
+
+#include "btf_vk.h"
+
+#include <stddef.h>
+#include <stdint.h>
+
+#define DEMO_UNAVAILABLE 77 /* no Vulkan device or no validation layer: tests skip */
+
+typedef struct demo_gpu_info {
+    int validation;                         /* enable VK_LAYER_KHRONOS_validation */
+    const char *device_name;                /* substring of the device to use, NULL: first */
+    const VkAllocationCallbacks *allocator; /* for instance and device (optional) */
+    int verbose;                            /* print validation messages as they come */
+} demo_gpu_info;
+
+typedef struct demo_gpu {
+    VkInstance instance;
+    VkDebugUtilsMessengerEXT messenger;
+    VkPhysicalDevice physical;
+    VkDevice device;
+    uint32_t family;
+    VkQueue queue;
+    VkPhysicalDeviceProperties props;
+    VkPhysicalDeviceMemoryProperties memory;
+    const VkAllocationCallbacks *allocator;
+    int validation;
+    int verbose;
+    int messages; /* validation warnings and errors seen so far */
+    char error[512];
+} demo_gpu;
+
+/* 0 on success; DEMO_UNAVAILABLE when Vulkan, a device or the requested layer
+ * is missing; 1 on another failure (gpu->error says why). The struct must not
+ * move while it lives (the messenger points at it). */
+int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu);
+void demo_gpu_destroy(demo_gpu *gpu);
+/* Init info for btf_vk_context_create on this device (render pass left for the caller). */
+btf_vk_init_info demo_gpu_init_info(const demo_gpu *gpu);
+
+/* A host-visible buffer holding `data`. */
+typedef struct demo_buffer {
+    VkBuffer buffer;
+    VkDeviceMemory memory;
+    VkDeviceSize size;
+} demo_buffer;
+int demo_buffer_create(demo_gpu *gpu, VkBufferUsageFlags usage, const void *data, size_t size,
+                       demo_buffer *out);
+void demo_buffer_destroy(demo_gpu *gpu, demo_buffer *buffer);
+
+/* Offscreen target: an optimal-tiled R32G32B32A32_SFLOAT colour image and a
+ * D32 depth image in one render pass, read back through a host-visible
+ * buffer whose rows are padded to `row_pitch` bytes. */
+typedef struct demo_target {
+    int width, height;
+    VkImage color, depth;
+    VkDeviceMemory color_memory, depth_memory;
+    VkImageView color_view, depth_view;
+    VkRenderPass pass;
+    VkFramebuffer framebuffer;
+    demo_buffer readback;
+    VkDeviceSize row_pitch;
+    VkCommandPool pool;
+    VkCommandBuffer cmd;
+    VkFence fence;
+} demo_target;
+
+int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *out);
+void demo_target_destroy(demo_gpu *gpu, demo_target *target);
+
+/* Records draws inside the target's render pass (viewport and scissor are
+ * set to the whole target before). Returns 0 on success. */
+typedef int (*demo_record_fn)(void *user, VkCommandBuffer cmd);
+/* Clears, records, copies to the readback buffer, waits on the fence and
+ * writes width*height*4 linear floats (top row first) into rgba. */
+int demo_target_render(demo_gpu *gpu, demo_target *target, const float clear[4],
+                       demo_record_fn record, void *user, float *rgba);
+
+/* ---- meshes (btf_vk_vertex, 32-bit indices) ---- */
+
+typedef struct demo_mesh {
+    btf_vk_vertex *vertices;
+    uint32_t *indices;
+    uint32_t n_vertices, n_indices;
+} demo_mesh;
+
+/* Unit UV sphere around the origin, poles on +-y, u around (from +x towards
+ * -z, so the mapping is not mirrored seen from outside), v from the north
+ * pole (v = 0) to the south pole; tangents along +u, w = +1. */
+int demo_mesh_sphere(int slices, int stacks, demo_mesh *out);
+/* The square [-1,1]^2 of the z = 0 plane facing +z: uv (0,0) at (-1, 1),
+ * (1,1) at (1,-1) (image rows go down), tangent +x, w = +1. */
+int demo_mesh_patch(demo_mesh *out);
+void demo_mesh_free(demo_mesh *mesh);
+
+/* ---- camera (column-major, Vulkan clip space) ---- */
+
+void demo_mat4_identity(float m[16]);
+void demo_mat4_mul(const float a[16], const float b[16], float out[16]);
+void demo_mat4_look_at(const float eye[3], const float target[3], const float up[3],
+                       float out[16]);
+void demo_mat4_perspective(float fov_y_deg, float aspect, float znear, float zfar, float out[16]);
+void demo_mat4_ortho(float half_w, float half_h, float znear, float zfar, float out[16]);
+/* Unit vector of spherical angles: theta from +z, phi from +x towards +y. */
+void demo_direction(float theta_deg, float phi_deg, float out[3]);
+
+/* ---- the demo's built-in material ---- */
+
+/* A real, if procedural, multi-view material: the paper's model (Lafortune
+ * lobes + degree-4 remap per image) over the UBO2003 sampling, whose
+ * parameters describe a knitted wool-like weave: two thread directions with
+ * anisotropic, view-dependent lobes, darker gaps between threads, a remap
+ * per image that darkens grazing views and lights (self-shadowing) and
+ * compresses the highlights. Deterministic. `lobes` 1..4. */
+btf_result demo_procedural_material(int width, int height, int lobes, btf_material *out,
+                                    btf_error *err);
+
+#endif

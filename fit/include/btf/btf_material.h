@@ -1,0 +1,129 @@
+/* btfkit: a fitted BTF material in memory, and its file (one multi-part
+ * OpenEXR file, see docs/material-format.md).
+ *
+ * Parameter layout, shared by the fitter, the CPU reference evaluator and
+ * libbtf_vk. For view v, texel t = y*width + x, colour channel c (0=R,1=G,2=B)
+ * and parameter k:
+ *     material->params[v][((size_t)t * 3 + c) * n_params + k]
+ *
+ * Per model, the n_params of one channel are:
+ *   BTF_MODEL_LAFORTUNE, BTF_MODEL_LAFORTUNE_POLY: per lobe j (5 each)
+ *       rho_j, dx_j, dy_j, dz_j, n_j   value = sum_j rho_j * max(d_j . u, 0)^n_j
+ *       with d_j a unit vector in the surface frame (rho >= 0, n >= 0): storing
+ *       the lobe as unit direction + albedo + exponent is what removes the
+ *       rho/|C| degeneracy of rho*(C.u)^n.
+ *   BTF_MODEL_PTM: a0..a5, value = a0 lu^2 + a1 lv^2 + a2 lu lv + a3 lu + a4 lv + a5
+ *   BTF_MODEL_HSH: h0..h8, hemispherical harmonics up to order 2 (docs/model.md)
+ *
+ * Polynomial remap (BTF_MODEL_LAFORTUNE_POLY), per view v, light l, channel c,
+ * with D = poly_degree and i = (v * n_lights + l) * 3 + c:
+ *     lo = poly_range[2*i], hi = poly_range[2*i+1]   (range of the Lafortune
+ *                                                    value the remap was fitted on)
+ *     s  = clamp((Y - lo) / (hi - lo), 0, 1)        (0 where hi <= lo)
+ *     M(Y) = sum_{j=0..D} poly[i*(D+1) + j] * s^j
+ * Evaluating on the clamped, scaled variable is both the scaled basis that keeps
+ * the normal equations conditioned and the rule that stops the polynomial
+ * exploding outside the range it was fitted on. CPU and shader apply it alike. */
+#ifndef BTF_MATERIAL_H
+#define BTF_MATERIAL_H
+
+#include "btf_common.h"
+#include "btf_sampling.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BTF_MATERIAL_FORMAT_VERSION 1
+
+typedef enum btf_model_kind {
+    BTF_MODEL_LAFORTUNE = 0,  /* K lobes, no remap */
+    BTF_MODEL_LAFORTUNE_POLY, /* K lobes + per-image polynomial remap (the paper's model) */
+    BTF_MODEL_PTM,            /* polynomial texture map, 6 coefficients */
+    BTF_MODEL_HSH,            /* hemispherical harmonics, 9 coefficients */
+} btf_model_kind;
+
+typedef enum btf_mapping_kind {
+    BTF_MAPPING_HISTOGRAM = 0, /* CDF-to-CDF histogram matching */
+    BTF_MAPPING_MEAN,          /* conditional mean of the measured value per level */
+} btf_mapping_kind;
+
+typedef enum btf_precision {
+    BTF_PRECISION_FLOAT = 0,
+    BTF_PRECISION_HALF,
+} btf_precision;
+
+const char *btf_model_name(btf_model_kind model);        /* "laf", "laf-poly", "ptm", "hsh" */
+int btf_model_parse(const char *name, btf_model_kind *out);
+const char *btf_mapping_name(btf_mapping_kind mapping);  /* "histogram", "mean" */
+int btf_mapping_parse(const char *name, btf_mapping_kind *out);
+/* Parameters per texel and channel: 5*lobes, 6 or 9. */
+int btf_model_param_count(btf_model_kind model, int lobes);
+
+typedef struct btf_material {
+    btf_model_kind model;
+    int lobes;                 /* Lafortune lobes (0 for PTM and HSH) */
+    int n_params;              /* per texel and channel, btf_model_param_count() */
+    int width, height;
+    int n_views, n_lights;
+    btf_sampling_kind sampling;
+    btf_direction *view_dirs;  /* n_views */
+    btf_direction *light_dirs; /* n_lights, shared by every view */
+    int poly_degree;           /* 0 without remap; the remap then is the identity */
+    btf_mapping_kind mapping;
+    btf_precision precision;   /* precision of the parameters in the file */
+    float **params;            /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
+    float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
+    float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
+    char settings[512];        /* fit settings as "key=value key=value", stored in the file */
+    const btf_allocator *allocator;
+} btf_material;
+
+typedef struct btf_material_create_info {
+    btf_model_kind model;
+    int lobes;
+    int width, height;
+    int poly_degree;
+    btf_mapping_kind mapping;
+    btf_precision precision;
+    const btf_sampling *views;  /* copied */
+    const btf_sampling *lights; /* copied */
+    const btf_allocator *allocator;
+} btf_material_create_info;
+
+/* Allocates the tables; parameter maps are allocated per view by
+ * btf_material_alloc_view (all zero; a view already allocated is kept). */
+btf_result btf_material_create(const btf_material_create_info *info, btf_material *out,
+                               btf_error *err);
+btf_result btf_material_alloc_view(btf_material *material, int view, btf_error *err);
+void btf_material_free(btf_material *material);
+
+/* Writes atomically. Views whose params are NULL are not written (a shard). */
+btf_result btf_material_write(const char *path, const btf_material *material, btf_error *err);
+
+typedef struct btf_material_read_info {
+    const char *path;
+    const int *views;   /* indices of the views to load, NULL: all present in the file */
+    int n_views;
+    const btf_allocator *allocator;
+} btf_material_read_info;
+
+/* Reads the header, tables and the requested views' parameters, verifying the
+ * format version and each part's checksum. A truncated, corrupted or
+ * wrong-version file is refused with an error that says which.
+ * views != NULL with n_views == 0 loads the tables only (every params[v]
+ * NULL); poly and poly_range are filled for every view present either way. */
+btf_result btf_material_read(const btf_material_read_info *info, btf_material *out,
+                             btf_error *err);
+
+/* The views a material file holds, ascending, checked like btf_material_read
+ * checks headers but without decoding parameters. *views is allocated with
+ * `allocator` (NULL: malloc) and holds *count indices. */
+btf_result btf_material_file_views(const char *path, const btf_allocator *allocator, int **views,
+                                   int *count, btf_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BTF_MATERIAL_H */

@@ -1,0 +1,204 @@
+/* btfkit: the reflectance models and their fit (see docs/model.md).
+ *
+ * - Lafortune lobes, evaluated as sum_j rho_j * max(d_j . u, 0)^n_j with the
+ *   per-lobe parameter layout of btf_material.h (rho, dx, dy, dz, n), fitted
+ *   per texel and channel by a Levenberg-Marquardt written for this model.
+ * - The per-image polynomial remap M(Y) on s = clamp((Y - lo) / (hi - lo), 0, 1).
+ * - The linear baselines: polynomial texture maps (6 coefficients) and
+ *   order-2 hemispherical harmonics (9 coefficients).
+ * - btf_fit_view: one view of a dataset into a material, threaded over texels.
+ *
+ * Directions are unit vectors in the surface frame (z = normal). Nothing here
+ * does I/O. */
+#ifndef BTF_MODEL_H
+#define BTF_MODEL_H
+
+#include "btf_common.h"
+#include "btf_dataset.h"
+#include "btf_material.h"
+#include "btf_sampling.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ---- evaluation (the CPU side of what the shader computes) ---- */
+
+/* sum over lobes of rho * max(d . u, 0)^n; params holds 5*lobes floats. */
+float btf_lafortune_eval(const float *params, int lobes, float ux, float uy, float uz);
+/* sum_j coeffs[j] * s^j with s = clamp((y - lo) / (hi - lo), 0, 1), s = 0 where hi <= lo. */
+float btf_remap_eval(const float *coeffs, int degree, float lo, float hi, float y);
+/* a0 lu^2 + a1 lv^2 + a2 lu lv + a3 lu + a4 lv + a5, with (lu, lv) = (ux, uy). */
+float btf_ptm_eval(const float *a, float ux, float uy, float uz);
+/* sum_k h[k] * H_k(u), the 9 order-2 hemispherical harmonics of docs/model.md. */
+float btf_hsh_eval(const float *h, float ux, float uy, float uz);
+
+/* ---- Levenberg-Marquardt settings and outcome ---- */
+
+#define BTF_MAX_LOBES        4
+#define BTF_LAFORTUNE_PARAMS 5 /* per lobe: rho, dx, dy, dz, n */
+
+typedef enum btf_lm_stop {
+    BTF_LM_STOP_NONE = 0,  /* not fitted */
+    BTF_LM_STOP_TRIVIAL,   /* no positive sample: the zero lobe is the least-squares optimum */
+    BTF_LM_STOP_EXACT,     /* residual at the float precision of the data */
+    BTF_LM_STOP_CONVERGED, /* relative chi-square change and step both below tolerance */
+    BTF_LM_STOP_LAMBDA,    /* no step reduced chi-square before lambda reached lambda_max */
+    BTF_LM_STOP_MAX_ITER,  /* iteration cap */
+    BTF_LM_STOP_COUNT
+} btf_lm_stop;
+
+/* "none", "trivial", "exact", "converged", "lambda", "max-iter". */
+const char *btf_lm_stop_name(btf_lm_stop stop);
+
+/* Zero (or negative) members mean the default. */
+typedef struct btf_lm_settings {
+    int max_iterations;  /* LM trials per lobe stage; default 100 */
+    double ftol;         /* relative chi-square change; default 1e-6 */
+    double xtol;         /* step in radians of the lobe direction and in ln n; default 1e-5 */
+    double lambda_start; /* default 1e-3 */
+    double lambda_max;   /* default 1e10 */
+    double n_min;        /* lowest exponent; default 0.5 */
+    double n_max;        /* highest exponent; default 500 */
+} btf_lm_settings;
+
+#define BTF_LM_DEFAULT_MAX_ITERATIONS 100
+#define BTF_LM_DEFAULT_FTOL           1e-6
+#define BTF_LM_DEFAULT_XTOL           1e-5
+#define BTF_LM_DEFAULT_LAMBDA_START   1e-3
+#define BTF_LM_DEFAULT_LAMBDA_MAX     1e10
+#define BTF_LM_DEFAULT_N_MIN          0.5
+#define BTF_LM_DEFAULT_N_MAX          500.0
+
+/* Fills the defaults into the zero members of a copy of `in` (NULL: all defaults). */
+btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in);
+
+typedef struct btf_lafortune_fit {
+    float params[BTF_LAFORTUNE_PARAMS * BTF_MAX_LOBES]; /* rho, dx, dy, dz, n per lobe */
+    int lobes;
+    int iterations;    /* LM trials over all lobe stages */
+    double chi2_start; /* sum of squared residuals at the data-driven start */
+    double chi2_end;   /* ... of the returned parameters (never above chi2_start) */
+    btf_lm_stop stop;  /* why the last stage stopped */
+} btf_lafortune_fit;
+
+/* A per-thread fitting context for one set of light directions (its
+ * workspace is reused from texel to texel; not shareable between threads). */
+typedef struct btf_lafortune_fitter btf_lafortune_fitter;
+
+typedef struct btf_lafortune_fitter_info {
+    const btf_direction *dirs; /* n_dirs light directions (unit vectors) */
+    int n_dirs;
+    int lobes;                       /* 1..BTF_MAX_LOBES; 0 means 1 */
+    const btf_lm_settings *settings; /* NULL: defaults */
+    const btf_allocator *allocator;
+} btf_lafortune_fitter_info;
+
+/* Fails with BTF_ERROR_INVALID_ARGUMENT when there are fewer directions than
+ * free parameters (4 per lobe: rho, two for the direction, n) or a direction
+ * is not finite. */
+btf_result btf_lafortune_fitter_create(const btf_lafortune_fitter_info *info,
+                                       btf_lafortune_fitter **out, btf_error *err);
+void btf_lafortune_fitter_destroy(btf_lafortune_fitter *fitter);
+/* Fits the n_dirs samples y (one per direction). Fails with BTF_ERROR_BAD_VALUE
+ * on a NaN or infinite sample (naming its index); otherwise always succeeds
+ * with finite parameters no worse than the start. */
+btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *fitter, const float *y,
+                                    btf_lafortune_fit *out, btf_error *err);
+
+/* One-shot convenience around the fitter. */
+btf_result btf_lafortune_fit_samples(const float *y, const btf_direction *dirs, int n_dirs,
+                                     int lobes, const btf_lm_settings *settings,
+                                     btf_lafortune_fit *out, btf_error *err);
+
+/* ---- polynomial remap ---- */
+
+#define BTF_REMAP_LEVELS     256
+#define BTF_REMAP_MAX_DEGREE 8
+
+typedef struct btf_remap_report {
+    double sse_identity; /* sum over texels of (X - Y)^2 */
+    double sse_remap;    /* sum over texels of (X - M(Y))^2 with the stored coefficients */
+    int levels_used;     /* occupied levels of Y */
+    int identity;        /* 1 when the fit was worse and the identity line was stored */
+} btf_remap_report;
+
+/* Fits the remap of one image and channel: model[i * model_stride] is the
+ * Lafortune reconstruction Y and measured[i * measured_stride] the measured X
+ * of texel i < count. Writes degree+1 monomial coefficients in s and the range
+ * (range[0] = lo, range[1] = hi = min and max of Y) such that
+ * btf_remap_eval(coeffs, degree, lo, hi, Y) approximates X. Non-finite input
+ * is refused with BTF_ERROR_BAD_VALUE. report may be NULL. */
+btf_result btf_remap_fit(const float *model, size_t model_stride, const float *measured,
+                         size_t measured_stride, size_t count, int degree, btf_mapping_kind mapping,
+                         float *coeffs, float range[2], btf_remap_report *report, btf_error *err);
+
+/* ---- linear baselines (PTM, HSH) ---- */
+
+#define BTF_PTM_COEFFS 6
+#define BTF_HSH_COEFFS 9
+
+/* Writes the basis functions of model (PTM or HSH) at u into out; returns
+ * their count, or 0 for a model that is not linear. */
+int btf_linear_basis(btf_model_kind model, float ux, float uy, float uz, double *out);
+
+typedef struct btf_linear_fitter btf_linear_fitter;
+
+/* Precomputes the least-squares solve for one set of directions. Fails when
+ * there are fewer directions than coefficients. Rank-deficient direction sets
+ * (duplicates, one plane) are solved with a small ridge. */
+btf_result btf_linear_fitter_create(btf_model_kind model, const btf_direction *dirs, int n_dirs,
+                                    const btf_allocator *allocator, btf_linear_fitter **out,
+                                    btf_error *err);
+/* Coefficients of the n_dirs samples y; thread-safe on a shared fitter. */
+void btf_linear_fitter_fit(const btf_linear_fitter *fitter, const float *y, float *coeffs);
+void btf_linear_fitter_destroy(btf_linear_fitter *fitter);
+
+/* ---- one view of a dataset into a material ---- */
+
+/* Called on the calling thread with the fraction done in [0, 1]. */
+typedef void (*btf_progress_fn)(void *user, double fraction);
+
+typedef struct btf_fit_view_info {
+    const btf_view_data *data; /* samples[((t*3)+c)*n_lights + l] */
+    btf_material *material;    /* params[view] is allocated when NULL */
+    int view;                  /* index into the material's views */
+    btf_model_kind model;      /* must equal material->model */
+    int lobes;                 /* Lafortune models: must equal material->lobes (0: material's) */
+    btf_lm_settings lm;        /* zero members: defaults */
+    int poly_degree;           /* LAFORTUNE_POLY: must equal material->poly_degree */
+    btf_mapping_kind mapping;  /* LAFORTUNE_POLY: must equal material->mapping */
+    int threads;               /* 0 or 1: the calling thread only */
+    btf_progress_fn progress;  /* optional */
+    void *progress_user;
+} btf_fit_view_info;
+
+typedef struct btf_fit_view_stats {
+    size_t texels;
+    size_t fits;           /* texels * 3 (Lafortune models; 0 for PTM/HSH) */
+    int iterations_median; /* LM trials per fit */
+    int iterations_p99;
+    double iterations_mean;
+    size_t stop_counts[BTF_LM_STOP_COUNT];
+    size_t remap_identity; /* images whose remap fell back to the identity */
+    double seconds_fit;    /* per-texel fits (LM, or the linear solve) */
+    double seconds_poly;   /* polynomial remap */
+    double seconds_total;
+    double mae, rmse; /* of the stored model against the samples, all channels */
+    double mae_channel[3], rmse_channel[3];
+} btf_fit_view_stats;
+
+/* Fits every texel and channel of info->data into material->params[view] and,
+ * for BTF_MODEL_LAFORTUNE_POLY, the remap of every (light, channel) into
+ * material->poly / poly_range. The result does not depend on the thread count.
+ * Fails with BTF_ERROR_MISMATCH when the material's size, lights or settings
+ * disagree with the data, BTF_ERROR_BAD_VALUE on a non-finite sample (naming
+ * view, texel, channel and light), BTF_ERROR_INVALID_ARGUMENT on fewer lights
+ * than parameters. stats may be NULL. */
+btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats, btf_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BTF_MODEL_H */

@@ -1,0 +1,491 @@
+/* btf_fit_view: one view of a dataset into a material. Texels are fitted in
+ * fixed chunks handed out to pthreads; every per-texel result and every
+ * per-chunk error sum lands in a slot owned by its chunk and is reduced in
+ * chunk order, so the material and the statistics do not depend on the
+ * thread count. The remap of LAFORTUNE_POLY is then fitted per (light,
+ * channel) image on the float reconstruction the renderer will compute. */
+#include "internal.h"
+#include "model_internal.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+
+#define CHUNK_TEXELS 64
+#define MAX_THREADS  256
+/* Share of the progress bar given to the per-texel phase when a remap follows. */
+#define FIT_SHARE 0.9
+
+typedef struct job {
+    const btf_view_data *data;
+    btf_material *mat;
+    int view;
+    btf_model_kind model;
+    int lobes, n_params, n_lights, degree;
+    btf_mapping_kind mapping;
+    btf_lm_settings lm;
+    size_t texels, n_chunks, n_units; /* units: chunks in phases 1 and 3, images in 2 */
+    float *params;
+    float *recon;        /* LAFORTUNE_POLY: float Lafortune values, samples' layout */
+    unsigned short *its; /* per fit */
+    unsigned char *stops;
+    double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
+    const btf_linear_fitter *lin;
+    int phase;
+    atomic_size_t next, done;
+    double progress_lo, progress_hi;
+    btf_progress_fn progress;
+    void *progress_user;
+    /* first failure, by unit index so that it does not depend on timing */
+    pthread_mutex_t lock;
+    size_t fail_unit;
+    btf_result fail;
+    btf_error fail_err;
+    atomic_size_t identity;
+} job;
+
+typedef struct worker {
+    job *j;
+    int index;
+    pthread_t thread;
+} worker;
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void record_failure(job *j, size_t unit, btf_result r, const btf_error *e) {
+    pthread_mutex_lock(&j->lock);
+    if (j->fail == BTF_OK || unit < j->fail_unit) {
+        j->fail = r;
+        j->fail_unit = unit;
+        j->fail_err = *e;
+    }
+    pthread_mutex_unlock(&j->lock);
+}
+
+static void report_progress(job *j, int index) {
+    if (index != 0 || !j->progress)
+        return;
+    double frac = (double)atomic_load(&j->done) / (double)(j->n_units ? j->n_units : 1);
+    j->progress(j->progress_user, j->progress_lo + (j->progress_hi - j->progress_lo) * frac);
+}
+
+static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
+    const int nl = j->n_lights;
+    double *acc = j->err_sums + chunk * 6;
+    memset(acc, 0, 6 * sizeof(double));
+    for (size_t t = t0; t < t1; t++) {
+        for (int c = 0; c < 3; c++) {
+            const float *p = j->params + (t * 3 + (size_t)c) * (size_t)j->n_params;
+            const float *x = j->data->samples + (t * 3 + (size_t)c) * (size_t)nl;
+            for (int l = 0; l < nl; l++) {
+                const btf_direction *u = &j->data->light_dirs[l];
+                float v;
+                switch (j->model) {
+                case BTF_MODEL_PTM:
+                    v = btf_ptm_eval(p, u->x, u->y, u->z);
+                    break;
+                case BTF_MODEL_HSH:
+                    v = btf_hsh_eval(p, u->x, u->y, u->z);
+                    break;
+                default:
+                    v = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
+                    if (j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0) {
+                        size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+                        v = btf_remap_eval(j->mat->poly + i * (size_t)(j->degree + 1), j->degree,
+                                           j->mat->poly_range[2 * i], j->mat->poly_range[2 * i + 1],
+                                           v);
+                    }
+                    break;
+                }
+                double e = (double)v - (double)x[l];
+                acc[c] += fabs(e);
+                acc[3 + c] += e * e;
+            }
+        }
+    }
+}
+
+static void fit_chunk(job *j, btf_lafortune_fitter *f, size_t chunk) {
+    const size_t t0 = chunk * CHUNK_TEXELS;
+    const size_t t1 = t0 + CHUNK_TEXELS < j->texels ? t0 + CHUNK_TEXELS : j->texels;
+    const int nl = j->n_lights;
+    for (size_t t = t0; t < t1; t++) {
+        for (int c = 0; c < 3; c++) {
+            const size_t fit_index = t * 3 + (size_t)c;
+            const float *y = j->data->samples + fit_index * (size_t)nl;
+            float *p = j->params + fit_index * (size_t)j->n_params;
+            if (j->lin) {
+                btf_linear_fitter_fit(j->lin, y, p);
+                continue;
+            }
+            btf_lafortune_fit fit;
+            btf_error e = {0};
+            btf_result r = btf_lafortune_fitter_fit(f, y, &fit, &e);
+            if (r != BTF_OK) {
+                btf_error named = {0};
+                btf__fail(&named, r, "view %d texel %zu channel %d: %s", j->view, t, c, e.message);
+                record_failure(j, chunk, r, &named);
+                return;
+            }
+            memcpy(p, fit.params, sizeof(float) * (size_t)j->n_params);
+            j->its[fit_index] = (unsigned short)(fit.iterations > 65535 ? 65535 : fit.iterations);
+            j->stops[fit_index] = (unsigned char)fit.stop;
+            if (j->recon) {
+                float *yr = j->recon + fit_index * (size_t)nl;
+                for (int l = 0; l < nl; l++) {
+                    const btf_direction *u = &j->data->light_dirs[l];
+                    yr[l] = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
+                }
+            }
+        }
+    }
+    if (j->phase == 1 && !j->recon)
+        chunk_errors(j, chunk, t0, t1);
+}
+
+static void remap_image(job *j, size_t image) {
+    const int nl = j->n_lights;
+    const int l = (int)(image / 3), c = (int)(image % 3);
+    const size_t stride = 3 * (size_t)nl;
+    const size_t off = (size_t)c * (size_t)nl + (size_t)l;
+    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    btf_remap_report rep;
+    btf_error e = {0};
+    btf_result r = btf_remap_fit(j->recon + off, stride, j->data->samples + off, stride, j->texels,
+                                 j->degree, j->mapping, j->mat->poly + i * (size_t)(j->degree + 1),
+                                 j->mat->poly_range + 2 * i, &rep, &e);
+    if (r != BTF_OK) {
+        btf_error named = {0};
+        btf__fail(&named, r, "view %d light %d channel %d: %s", j->view, l, c, e.message);
+        record_failure(j, image, r, &named);
+        return;
+    }
+    if (rep.identity)
+        atomic_fetch_add(&j->identity, 1);
+}
+
+static void *work(void *arg) {
+    worker *w = arg;
+    job *j = w->j;
+    btf_lafortune_fitter *f = NULL;
+    if (j->phase == 1 && !j->lin) {
+        btf_lafortune_fitter_info fi = {.dirs = j->data->light_dirs,
+                                        .n_dirs = j->n_lights,
+                                        .lobes = j->lobes,
+                                        .settings = &j->lm,
+                                        .allocator = j->mat->allocator};
+        btf_error e = {0};
+        btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
+        if (r != BTF_OK) {
+            record_failure(j, 0, r, &e);
+            return NULL;
+        }
+    }
+    for (;;) {
+        size_t u = atomic_fetch_add(&j->next, 1);
+        if (u >= j->n_units)
+            break;
+        if (j->phase == 1) {
+            fit_chunk(j, f, u);
+        } else if (j->phase == 2) {
+            remap_image(j, u);
+        } else {
+            size_t t0 = u * CHUNK_TEXELS;
+            size_t t1 = t0 + CHUNK_TEXELS < j->texels ? t0 + CHUNK_TEXELS : j->texels;
+            chunk_errors(j, u, t0, t1);
+        }
+        atomic_fetch_add(&j->done, 1);
+        report_progress(j, w->index);
+    }
+    btf_lafortune_fitter_destroy(f);
+    return NULL;
+}
+
+static btf_result run_phase(job *j, int phase, size_t units, int threads, double plo, double phi,
+                            btf_error *err) {
+    j->phase = phase;
+    j->n_units = units;
+    atomic_store(&j->next, 0);
+    atomic_store(&j->done, 0);
+    j->progress_lo = plo;
+    j->progress_hi = phi;
+    worker ws[MAX_THREADS];
+    int started = 1;
+    for (int i = 0; i < threads; i++) {
+        ws[i].j = j;
+        ws[i].index = i;
+    }
+    for (int i = 1; i < threads; i++) {
+        if (pthread_create(&ws[i].thread, NULL, work, &ws[i]) != 0)
+            break; /* fewer threads only cost time: the chunks still all get done */
+        started++;
+    }
+    work(&ws[0]);
+    for (int i = 1; i < started; i++)
+        pthread_join(ws[i].thread, NULL);
+    if (j->fail != BTF_OK) {
+        if (err)
+            *err = j->fail_err;
+        return j->fail;
+    }
+    return BTF_OK;
+}
+
+static int lights_match(const btf_material *m, const btf_view_data *d, int *bad) {
+    for (int l = 0; l < d->n_lights; l++) {
+        const btf_direction *a = &m->light_dirs[l], *b = &d->light_dirs[l];
+        if (!(fabsf(a->x - b->x) <= 1e-3f && fabsf(a->y - b->y) <= 1e-3f &&
+              fabsf(a->z - b->z) <= 1e-3f)) {
+            *bad = l;
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *err) {
+    if (!info || !info->data || !info->material)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view: data and material required");
+    const btf_view_data *d = info->data;
+    btf_material *m = info->material;
+    if (!d->samples || !d->light_dirs || d->width < 1 || d->height < 1 || d->n_lights < 1)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view %d: the view data is empty",
+                         info->view);
+    if (!m->params || info->view < 0 || info->view >= m->n_views)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "fit view %d: not a view of the material (%d views)", info->view,
+                         m->n_views);
+    if (info->model != m->model)
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "fit view %d: model %s requested, the material holds %s", info->view,
+                         btf_model_name(info->model), btf_model_name(m->model));
+    if (d->width != m->width || d->height != m->height)
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "fit view %d: data is %d x %d texels, the material %d x %d", info->view,
+                         d->width, d->height, m->width, m->height);
+    if (d->n_lights != m->n_lights)
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "fit view %d: data has %d lights, the material %d", info->view,
+                         d->n_lights, m->n_lights);
+    int bad = -1;
+    if (!lights_match(m, d, &bad))
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "fit view %d: light %d of the data (%.4f %.4f %.4f) is not the "
+                         "material's (%.4f %.4f %.4f)",
+                         info->view, bad, d->light_dirs[bad].x, d->light_dirs[bad].y,
+                         d->light_dirs[bad].z, m->light_dirs[bad].x, m->light_dirs[bad].y,
+                         m->light_dirs[bad].z);
+    j->model = m->model;
+    j->lobes = 0;
+    j->degree = 0;
+    int needed;
+    if (m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY) {
+        if (info->lobes != 0 && info->lobes != m->lobes)
+            return btf__fail(err, BTF_ERROR_MISMATCH,
+                             "fit view %d: %d lobes requested, the material holds %d", info->view,
+                             info->lobes, m->lobes);
+        if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES)
+            return btf__fail(err, BTF_ERROR_UNSUPPORTED,
+                             "fit view %d: %d lobes, the fitter supports 1 to %d", info->view,
+                             m->lobes, BTF_MAX_LOBES);
+        j->lobes = m->lobes;
+        needed = 4 * m->lobes;
+        if (m->model == BTF_MODEL_LAFORTUNE_POLY) {
+            if (info->poly_degree != m->poly_degree || info->mapping != m->mapping)
+                return btf__fail(err, BTF_ERROR_MISMATCH,
+                                 "fit view %d: remap of degree %d (%s) requested, the material "
+                                 "holds degree %d (%s)",
+                                 info->view, info->poly_degree, btf_mapping_name(info->mapping),
+                                 m->poly_degree, btf_mapping_name(m->mapping));
+            if (m->poly_degree > BTF_REMAP_MAX_DEGREE)
+                return btf__fail(err, BTF_ERROR_UNSUPPORTED,
+                                 "fit view %d: polynomial degree %d, the fitter supports 0 to %d",
+                                 info->view, m->poly_degree, BTF_REMAP_MAX_DEGREE);
+            if (m->poly_degree > 0 && (!m->poly || !m->poly_range))
+                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                                 "fit view %d: the material has no polynomial tables", info->view);
+            j->degree = m->poly_degree;
+        }
+    } else if (m->model == BTF_MODEL_PTM || m->model == BTF_MODEL_HSH) {
+        needed = m->model == BTF_MODEL_PTM ? BTF_PTM_COEFFS : BTF_HSH_COEFFS;
+    } else {
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view %d: unknown model %d",
+                         info->view, (int)m->model);
+    }
+    if (m->n_params != btf_model_param_count(m->model, m->lobes))
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "fit view %d: the material has %d parameters per channel, model %s "
+                         "needs %d",
+                         info->view, m->n_params, btf_model_name(m->model),
+                         btf_model_param_count(m->model, m->lobes));
+    if (d->n_lights < needed)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "fit view %d: %d lights for %d free parameters of model %s: too few "
+                         "samples to fit",
+                         info->view, d->n_lights, needed, btf_model_name(m->model));
+    const size_t texels = (size_t)d->width * (size_t)d->height;
+    const size_t nl = (size_t)d->n_lights;
+    for (size_t t = 0; t < texels; t++)
+        for (size_t c = 0; c < 3; c++)
+            for (size_t l = 0; l < nl; l++) {
+                float v = d->samples[(t * 3 + c) * nl + l];
+                if (!isfinite(v))
+                    return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                     "fit view %d: texel %zu (x %zu, y %zu) channel %c light %zu: "
+                                     "sample is %s",
+                                     info->view, t, t % (size_t)d->width, t / (size_t)d->width,
+                                     "RGB"[c], l, isnan(v) ? "NaN" : "infinite");
+            }
+    j->data = d;
+    j->mat = m;
+    j->view = info->view;
+    j->n_params = m->n_params;
+    j->n_lights = d->n_lights;
+    j->mapping = m->mapping;
+    j->texels = texels;
+    j->lm = btf_lm_settings_resolve(&info->lm);
+    return BTF_OK;
+}
+
+static int percentile(const size_t *hist, int max, size_t total, double q) {
+    if (total == 0)
+        return 0;
+    size_t want = (size_t)ceil(q * (double)total);
+    if (want < 1)
+        want = 1;
+    size_t acc = 0;
+    for (int i = 0; i <= max; i++) {
+        acc += hist[i];
+        if (acc >= want)
+            return i;
+    }
+    return max;
+}
+
+btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats, btf_error *err) {
+    const double t_start = now_s();
+    job *j = NULL;
+    btf_result r;
+    if (stats)
+        memset(stats, 0, sizeof *stats);
+    if (!info || !info->data || !info->material)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view: data and material required");
+    const btf_allocator *a = info->material->allocator;
+    j = btf__calloc(a, 1, sizeof *j);
+    if (!j)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory", info->view);
+    r = check_info(info, j, err);
+    if (r != BTF_OK) {
+        btf__free(a, j);
+        return r;
+    }
+    pthread_mutex_init(&j->lock, NULL);
+    atomic_init(&j->next, 0);
+    atomic_init(&j->done, 0);
+    atomic_init(&j->identity, 0);
+    j->progress = info->progress;
+    j->progress_user = info->progress_user;
+    int threads =
+        info->threads < 1 ? 1 : (info->threads > MAX_THREADS ? MAX_THREADS : info->threads);
+    const int laf = j->model == BTF_MODEL_LAFORTUNE || j->model == BTF_MODEL_LAFORTUNE_POLY;
+    const int remap = j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0;
+    const size_t fits = j->texels * 3;
+    btf_linear_fitter *lin = NULL;
+    size_t samples;
+
+    r = btf_material_alloc_view(j->mat, j->view, err);
+    if (r != BTF_OK)
+        goto done;
+    j->params = j->mat->params[j->view];
+    j->n_chunks = (j->texels + CHUNK_TEXELS - 1) / CHUNK_TEXELS;
+    j->err_sums = btf__calloc(a, j->n_chunks * 6, sizeof(double));
+    if (laf) {
+        j->its = btf__calloc(a, fits, sizeof *j->its);
+        j->stops = btf__calloc(a, fits, sizeof *j->stops);
+    }
+    if (remap && btf__mul_size(fits, (size_t)j->n_lights, &samples))
+        j->recon = btf__calloc(a, samples, sizeof(float));
+    if (!j->err_sums || (laf && (!j->its || !j->stops)) || (remap && !j->recon)) {
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
+                      j->view, j->texels);
+        goto done;
+    }
+    if (!laf) {
+        r = btf_linear_fitter_create(j->model, j->data->light_dirs, j->n_lights, a, &lin, err);
+        if (r != BTF_OK)
+            goto done;
+        j->lin = lin;
+    }
+
+    double t0 = now_s();
+    r = run_phase(j, 1, j->n_chunks, threads, 0.0, remap ? FIT_SHARE : 1.0, err);
+    if (r != BTF_OK)
+        goto done;
+    double t1 = now_s();
+    if (remap) {
+        r = run_phase(j, 2, (size_t)j->n_lights * 3, threads, FIT_SHARE, 1.0, err);
+        if (r != BTF_OK)
+            goto done;
+        r = run_phase(j, 3, j->n_chunks, threads, 1.0, 1.0, err);
+        if (r != BTF_OK)
+            goto done;
+    }
+    double t2 = now_s();
+    if (j->progress)
+        j->progress(j->progress_user, 1.0);
+
+    if (stats) {
+        stats->texels = j->texels;
+        stats->seconds_fit = t1 - t0;
+        stats->seconds_poly = t2 - t1;
+        stats->remap_identity = atomic_load(&j->identity);
+        double sum[6] = {0};
+        for (size_t c = 0; c < j->n_chunks; c++)
+            for (int k = 0; k < 6; k++)
+                sum[k] += j->err_sums[c * 6 + k];
+        double per_channel = (double)j->texels * (double)j->n_lights;
+        for (int c = 0; c < 3; c++) {
+            stats->mae_channel[c] = sum[c] / per_channel;
+            stats->rmse_channel[c] = sqrt(sum[3 + c] / per_channel);
+        }
+        stats->mae = (sum[0] + sum[1] + sum[2]) / (3.0 * per_channel);
+        stats->rmse = sqrt((sum[3] + sum[4] + sum[5]) / (3.0 * per_channel));
+        if (laf) {
+            stats->fits = fits;
+            int max_it = 65535;
+            size_t *hist = btf__calloc(a, (size_t)max_it + 1, sizeof *hist);
+            double it_sum = 0.0;
+            for (size_t i = 0; i < fits; i++) {
+                it_sum += j->its[i];
+                if (j->stops[i] < BTF_LM_STOP_COUNT)
+                    stats->stop_counts[j->stops[i]]++;
+                if (hist)
+                    hist[j->its[i]]++;
+            }
+            stats->iterations_mean = it_sum / (double)fits;
+            if (hist) {
+                stats->iterations_median = percentile(hist, max_it, fits, 0.5);
+                stats->iterations_p99 = percentile(hist, max_it, fits, 0.99);
+                btf__free(a, hist);
+            }
+        }
+        stats->seconds_total = now_s() - t_start;
+    }
+
+done:
+    btf_linear_fitter_destroy(lin);
+    btf__free(a, j->recon);
+    btf__free(a, j->its);
+    btf__free(a, j->stops);
+    btf__free(a, j->err_sums);
+    pthread_mutex_destroy(&j->lock);
+    btf__free(a, j);
+    return r;
+}

@@ -1,0 +1,30 @@
+/* Internal pieces of the material module shared by material.c,
+ * material_file.c and the tests. Not installed. */
+#ifndef BTF_MATERIAL_INTERNAL_H
+#define BTF_MATERIAL_INTERNAL_H
+
+#include "btf/btf_material.h"
+
+/* Bounds a file may declare; they keep every size product far from
+ * overflow and refuse absurd headers before anything is allocated. */
+#define BTF__MATERIAL_MAX_LOBES       16
+#define BTF__MATERIAL_MAX_POLY_DEGREE 16
+#define BTF__MATERIAL_MAX_SIDE        65536
+#define BTF__MATERIAL_MAX_DIRS        65536
+
+/* Validates everything but the pixel data; the message names `what`
+ * (a path or "material"). */
+btf_result btf__material_check_shape(const btf_material *m, const char *what, btf_error *err);
+
+/* Deliberately inconsistent files for the tests of the reader's refusals.
+ * A zero member means "write the true value". */
+typedef struct btf__material_write_override {
+    int version;       /* written as btfkit.version */
+    int n_parts_delta; /* added to btfkit.nParts */
+    uint32_t params_crc_xor; /* flips bits of every btfkit.paramsCrc32 */
+} btf__material_write_override;
+
+btf_result btf__material_write_ex(const char *path, const btf_material *material,
+                                  const btf__material_write_override *override, btf_error *err);
+
+#endif /* BTF_MATERIAL_INTERNAL_H */

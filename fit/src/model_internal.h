@@ -1,0 +1,53 @@
+/* Internal pieces shared by lafortune.c, lm.c, remap.c, linear_models.c and
+ * fit_view.c. Not installed. */
+#ifndef BTF_MODEL_INTERNAL_H
+#define BTF_MODEL_INTERNAL_H
+
+#include "btf/btf_model.h"
+
+/* In-place Cholesky solve of the symmetric positive definite n x n system
+ * a x = b (row-major a, b overwritten by x). Returns 0 on success, -1 when a
+ * is not numerically positive definite or the result is not finite. */
+int btf__chol_solve(double *a, double *b, int n);
+
+/* The state of one texel's Lafortune fit: per lobe a unit direction, the log
+ * of the exponent and the albedo eliminated by linear least squares. */
+typedef struct btf__laf_state {
+    int lobes;
+    double d[BTF_MAX_LOBES][3];
+    double m[BTF_MAX_LOBES];   /* ln n */
+    double rho[BTF_MAX_LOBES]; /* non-negative least squares for the current d, m */
+    double chi2;
+} btf__laf_state;
+
+/* Per-lobe sample values g and their derivatives along the lobe's tangent
+ * basis (a, b) and ln n, for one state. */
+typedef struct btf__laf_eval {
+    double *g;  /* [lobe * n + i] */
+    double *dg; /* [(lobe * 3 + q) * n + i], q = 0: a, 1: b, 2: ln n */
+    double e1[BTF_MAX_LOBES][3], e2[BTF_MAX_LOBES][3];
+} btf__laf_eval;
+
+struct btf_lafortune_fitter {
+    int n, lobes;
+    btf_lm_settings s;
+    double m_lo, m_hi; /* ln n_min, ln n_max */
+    const btf_allocator *allocator;
+    double *ux, *uy, *uz; /* n */
+    double *y;            /* n, the current target */
+    double *r;            /* n, scratch */
+    btf__laf_eval ev[2];  /* current and trial, swapped on acceptance */
+    void *block;
+};
+
+/* Evaluates g (and dg) for st, then solves rho and chi2 into st. */
+void btf__laf_evaluate(const btf_lafortune_fitter *f, btf__laf_state *st, btf__laf_eval *ev);
+
+/* Runs the Levenberg-Marquardt on st (evaluated into f->ev[0] on entry);
+ * st only ever moves to lower chi2. */
+void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, btf_lm_stop *stop);
+
+/* chi2 below which the residual is at the float precision of the data. */
+double btf__laf_exact_chi2(const btf_lafortune_fitter *f);
+
+#endif

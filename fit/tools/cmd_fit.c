@@ -1,0 +1,482 @@
+/* `btf fit`: a dataset into a material file, one view at a time, with
+ * per-view checkpoints so that an interrupted fit resumes where it stopped. */
+#include "cli.h"
+#include "internal.h"
+
+#include "btf/btf_dataset.h"
+#include "btf/btf_material.h"
+#include "btf/btf_model.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+static const char *const usage =
+    "usage: btf fit DATASET -o MATERIAL.exr [options]\n"
+    "\n"
+    "Fits the Filip-Haindl model (per-texel Lafortune lobes + per-image polynomial\n"
+    "remap) or a baseline to every view of DATASET and writes one material file.\n"
+    "\n"
+    "options:\n"
+    "  -o, --out FILE         material file to write (written atomically)\n"
+    "  --model M              laf | laf-poly (default) | ptm | hsh\n"
+    "  --lobes K              Lafortune lobes, 1..4 (default 1)\n"
+    "  --poly-degree D        remap degree, 0..8 (default 4)\n"
+    "  --mapping M            histogram (default) | mean\n"
+    "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
+    "  --threads N            worker threads (default: all cores)\n"
+    "  --precision P          half (default) | float, of the stored parameters\n"
+    "  --max-iter N           LM iteration cap (default 200)\n"
+    "  --ftol X               LM relative chi-square tolerance (default 1e-9)\n"
+    "  --no-resume            ignore checkpoints of an earlier interrupted run\n"
+    "  --json                 print the report as JSON on stdout\n"
+    "  -q, --quiet            no progress bar\n"
+    "\n"
+    "Finished views are checkpointed in MATERIAL.exr.ckpt/; rerunning the same\n"
+    "command after an interruption skips them. The checkpoints are removed when\n"
+    "the material is written.\n"
+    "\n"
+    "examples:\n"
+    "  btf synth --material wool --size 64 --out wool64\n"
+    "  btf fit wool64 -o wool64.exr\n"
+    "  btf fit wool64 -o shard0.exr --views 0-40 --precision float\n";
+
+/* Parses "0-9,12,40-80" into flags over n_views views. */
+bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags) {
+    memset(flags, 0, (size_t)n_views);
+    const char *p = text;
+    while (*p) {
+        char *end;
+        long a = strtol(p, &end, 10), b;
+        if (end == p)
+            goto bad;
+        b = a;
+        p = end;
+        if (*p == '-') {
+            b = strtol(p + 1, &end, 10);
+            if (end == p + 1)
+                goto bad;
+            p = end;
+        }
+        if (a < 0 || b < a || b >= n_views) {
+            btf_cli_usage_error(command, "--views: range %ld-%ld is outside the dataset's views 0-%d",
+                                a, b, n_views - 1);
+            return false;
+        }
+        for (long v = a; v <= b; v++)
+            flags[v] = 1;
+        if (*p == ',')
+            p++;
+        else if (*p)
+            goto bad;
+    }
+    return true;
+bad:
+    btf_cli_usage_error(command, "--views: cannot parse '%s' (expected e.g. 0-9,12)", text);
+    return false;
+}
+
+typedef struct fit_options {
+    const char *dataset, *out;
+    btf_model_kind model;
+    int lobes, poly_degree, threads, max_iter;
+    double ftol;
+    btf_mapping_kind mapping;
+    btf_precision precision;
+    const char *views;
+    bool quiet, json, resume;
+} fit_options;
+
+static void progress_cb(void *user, double fraction) {
+    btf_cli_progress_update(user, fraction);
+}
+
+/* The settings string stored in the material; a checkpoint is reused only
+ * when it was written with the same one. */
+static void format_settings(const fit_options *o, char *buf, size_t cap) {
+    snprintf(buf, cap, "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g precision=%s",
+             btf_model_name(o->model), o->lobes, o->poly_degree, btf_mapping_name(o->mapping),
+             o->max_iter, o->ftol, o->precision == BTF_PRECISION_HALF ? "half" : "float");
+}
+
+static int default_threads(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n > 0 ? (int)(n > 64 ? 64 : n) : 1;
+}
+
+static int parse_args(int argc, char **argv, fit_options *o) {
+    *o = (fit_options){.model = BTF_MODEL_LAFORTUNE_POLY,
+                       .lobes = 1,
+                       .poly_degree = 4,
+                       .threads = default_threads(),
+                       .mapping = BTF_MAPPING_HISTOGRAM,
+                       .precision = BTF_PRECISION_HALF,
+                       .resume = true};
+    const char *cmd = argv[0];
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v = NULL;
+        bool missing = false;
+        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+            fputs(usage, stdout);
+            return -1;
+        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+            o->quiet = true;
+        } else if (!strcmp(a, "--json")) {
+            o->json = true;
+        } else if (!strcmp(a, "--no-resume")) {
+            o->resume = false;
+        } else if (!strcmp(a, "-o") && i + 1 < argc) {
+            o->out = argv[++i];
+        } else if (btf_cli_option(argc, argv, &i, "--out", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            o->out = v;
+        } else if (btf_cli_option(argc, argv, &i, "--model", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            if (!btf_model_parse(v, &o->model))
+                return btf_cli_usage_error(cmd, "--model: unknown model '%s' (laf, laf-poly, ptm, hsh)",
+                                           v);
+        } else if (btf_cli_option(argc, argv, &i, "--mapping", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            if (!btf_mapping_parse(v, &o->mapping))
+                return btf_cli_usage_error(cmd, "--mapping: unknown mapping '%s' (histogram, mean)",
+                                           v);
+        } else if (btf_cli_option(argc, argv, &i, "--precision", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            if (!strcmp(v, "half"))
+                o->precision = BTF_PRECISION_HALF;
+            else if (!strcmp(v, "float"))
+                o->precision = BTF_PRECISION_FLOAT;
+            else
+                return btf_cli_usage_error(cmd, "--precision: expected half or float, got '%s'", v);
+        } else if (btf_cli_option(argc, argv, &i, "--lobes", &v, &missing)) {
+            if (missing || !btf_cli_parse_int(cmd, "--lobes", v, 1, BTF_MAX_LOBES, &o->lobes))
+                return BTF_EXIT_USAGE;
+        } else if (btf_cli_option(argc, argv, &i, "--poly-degree", &v, &missing)) {
+            if (missing ||
+                !btf_cli_parse_int(cmd, "--poly-degree", v, 0, BTF_REMAP_MAX_DEGREE, &o->poly_degree))
+                return BTF_EXIT_USAGE;
+        } else if (btf_cli_option(argc, argv, &i, "--threads", &v, &missing)) {
+            if (missing || !btf_cli_parse_int(cmd, "--threads", v, 1, 256, &o->threads))
+                return BTF_EXIT_USAGE;
+        } else if (btf_cli_option(argc, argv, &i, "--max-iter", &v, &missing)) {
+            if (missing || !btf_cli_parse_int(cmd, "--max-iter", v, 1, 100000, &o->max_iter))
+                return BTF_EXIT_USAGE;
+        } else if (btf_cli_option(argc, argv, &i, "--ftol", &v, &missing)) {
+            if (missing || !btf_cli_parse_double(cmd, "--ftol", v, 1e-16, 1.0, &o->ftol))
+                return BTF_EXIT_USAGE;
+        } else if (btf_cli_option(argc, argv, &i, "--views", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            o->views = v;
+        } else if (a[0] == '-') {
+            return btf_cli_usage_error(cmd, "unknown option '%s'", a);
+        } else if (!o->dataset) {
+            o->dataset = a;
+        } else {
+            return btf_cli_usage_error(cmd, "unexpected argument '%s'", a);
+        }
+    }
+    if (!o->dataset)
+        return btf_cli_usage_error(cmd, "missing DATASET");
+    if (!o->out)
+        return btf_cli_usage_error(cmd, "missing -o MATERIAL.exr");
+    if (o->model != BTF_MODEL_LAFORTUNE_POLY)
+        o->poly_degree = 0;
+    if (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH)
+        o->lobes = 0;
+    return BTF_EXIT_OK;
+}
+
+/* Checks at the start that the output can be created at all, so that a
+ * typo or a read-only folder is reported before hours of fitting. */
+static btf_result check_writable(const char *path, btf_error *err) {
+    char tmp[4096];
+    btf_result r = btf__temp_create(path, tmp, sizeof tmp, err);
+    if (r == BTF_OK)
+        btf__temp_discard(tmp);
+    return r;
+}
+
+static void checkpoint_path(const char *dir, int view, char *buf, size_t cap) {
+    snprintf(buf, cap, "%s/view%03d.exr", dir, view);
+}
+
+static void remove_checkpoints(const char *dir) {
+    DIR *d = opendir(dir);
+    if (!d)
+        return;
+    struct dirent *e;
+    char path[4200];
+    while ((e = readdir(d)) != NULL) {
+        if (e->d_name[0] == '.')
+            continue;
+        snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
+        unlink(path);
+    }
+    closedir(d);
+    rmdir(dir);
+}
+
+/* Loads view `v` of an earlier run's checkpoint into `m` when it exists and
+ * was made with the same settings and directions. */
+static bool load_checkpoint(const char *path, int v, btf_material *m) {
+    int views[1] = {v};
+    btf_material ck;
+    btf_material_read_info ri = {.path = path, .views = views, .n_views = 1};
+    if (btf_material_read(&ri, &ck, NULL) != BTF_OK)
+        return false;
+    bool ok = ck.model == m->model && ck.lobes == m->lobes && ck.width == m->width &&
+              ck.height == m->height && ck.n_views == m->n_views && ck.n_lights == m->n_lights &&
+              ck.poly_degree == m->poly_degree && !strcmp(ck.settings, m->settings) &&
+              ck.params[v] != NULL;
+    if (ok) {
+        size_t n = (size_t)m->width * m->height * 3 * m->n_params;
+        memcpy(m->params[v], ck.params[v], n * sizeof(float));
+        if (m->poly_degree > 0) {
+            size_t np = (size_t)m->n_lights * 3 * (m->poly_degree + 1), nr = (size_t)m->n_lights * 6;
+            memcpy(m->poly + v * np, ck.poly + v * np, np * sizeof(float));
+            memcpy(m->poly_range + v * nr, ck.poly_range + v * nr, nr * sizeof(float));
+        }
+    }
+    btf_material_free(&ck);
+    return ok;
+}
+
+/* Writes only view v of m (a one-view shard) to path. */
+static btf_result write_view_shard(const char *path, const btf_material *m, int v, btf_error *err) {
+    float **only = calloc((size_t)m->n_views, sizeof *only);
+    if (!only)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+    only[v] = m->params[v];
+    btf_material shard = *m;
+    shard.params = only;
+    btf_result r = btf_material_write(path, &shard, err);
+    free(only);
+    return r;
+}
+
+typedef struct fit_totals {
+    double s_io, s_fit, s_poly, s_write;
+    double mae_sum, rmse2_sum;
+    int views_fitted, views_resumed;
+    size_t fits, stops[BTF_LM_STOP_COUNT], remap_identity;
+    int iter_median_max, iter_p99_max;
+} fit_totals;
+
+int btf_cmd_fit(int argc, char **argv) {
+    const char *cmd = argv[0];
+    fit_options o;
+    int rc = parse_args(argc, argv, &o);
+    if (rc != BTF_EXIT_OK)
+        return rc < 0 ? BTF_EXIT_OK : rc;
+
+    btf_error err = {0};
+    btf_result r = check_writable(o.out, &err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error(cmd, r, &err);
+
+    double t_start = btf_cli_now_s();
+    btf_dataset *ds = NULL;
+    btf_dataset_open_info oi = {.path = o.dataset};
+    r = btf_dataset_open(&oi, &ds, &err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error(cmd, r, &err);
+    btf_dataset_desc desc;
+    btf_dataset_get_desc(ds, &desc);
+
+    unsigned char *want = calloc((size_t)desc.n_views, 1);
+    btf_direction *vdirs = calloc((size_t)desc.n_views, sizeof *vdirs);
+    btf_material m = {0};
+    fit_totals tot = {0};
+    char ckdir[4200] = "";
+    rc = BTF_EXIT_RUNTIME;
+    if (!want || !vdirs) {
+        fprintf(stderr, "btf fit: out of memory\n");
+        goto done;
+    }
+    if (o.views) {
+        if (!btf_cli_parse_views(cmd, o.views, desc.n_views, want)) {
+            rc = BTF_EXIT_USAGE;
+            goto done;
+        }
+    } else {
+        memset(want, 1, (size_t)desc.n_views);
+    }
+
+    /* The material's lights are those of the first view; every view must
+     * have the same (btf_fit_view checks the directions). */
+    int first = 0;
+    while (!want[first])
+        first++;
+    int n_lights = btf_dataset_light_count(ds, first);
+    btf_direction *ldirs = calloc((size_t)n_lights, sizeof *ldirs);
+    if (!ldirs) {
+        fprintf(stderr, "btf fit: out of memory\n");
+        goto done;
+    }
+    for (int l = 0; l < n_lights; l++)
+        ldirs[l] = *btf_dataset_light_dir(ds, first, l);
+    for (int v = 0; v < desc.n_views; v++)
+        vdirs[v] = *btf_dataset_view_dir(ds, v);
+    btf_sampling views = {.kind = desc.sampling, .count = desc.n_views, .dirs = vdirs};
+    btf_sampling lights = {.kind = BTF_SAMPLING_CUSTOM, .count = n_lights, .dirs = ldirs};
+    if (desc.n_views == n_lights && desc.sampling != BTF_SAMPLING_CUSTOM)
+        lights.kind = desc.sampling;
+    btf_material_create_info mi = {.model = o.model,
+                                   .lobes = o.lobes,
+                                   .width = desc.width,
+                                   .height = desc.height,
+                                   .poly_degree = o.poly_degree,
+                                   .mapping = o.mapping,
+                                   .precision = o.precision,
+                                   .views = &views,
+                                   .lights = &lights};
+    r = btf_material_create(&mi, &m, &err);
+    free(ldirs);
+    if (r != BTF_OK) {
+        rc = btf_cli_runtime_error(cmd, r, &err);
+        goto done;
+    }
+    format_settings(&o, m.settings, sizeof m.settings);
+
+    snprintf(ckdir, sizeof ckdir, "%s.ckpt", o.out);
+    if (!o.resume)
+        remove_checkpoints(ckdir);
+    if (mkdir(ckdir, 0777) != 0 && errno != EEXIST) {
+        fprintf(stderr, "btf fit: %s: cannot create the checkpoint folder: %s\n", ckdir,
+                strerror(errno));
+        goto done;
+    }
+
+    int n_want = 0, done_views = 0;
+    for (int v = 0; v < desc.n_views; v++)
+        n_want += want[v];
+    char label[64];
+    for (int v = 0; v < desc.n_views; v++) {
+        if (!want[v])
+            continue;
+        char ck[4400];
+        checkpoint_path(ckdir, v, ck, sizeof ck);
+        if ((r = btf_material_alloc_view(&m, v, &err)) != BTF_OK) {
+            rc = btf_cli_runtime_error(cmd, r, &err);
+            goto done;
+        }
+        if (o.resume && access(ck, F_OK) == 0 && load_checkpoint(ck, v, &m)) {
+            tot.views_resumed++;
+            done_views++;
+            continue;
+        }
+        double t0 = btf_cli_now_s();
+        btf_view_data data;
+        r = btf_dataset_load_view(ds, v, &data, &err);
+        if (r != BTF_OK) {
+            rc = btf_cli_runtime_error(cmd, r, &err);
+            goto done;
+        }
+        tot.s_io += btf_cli_now_s() - t0;
+
+        btf_cli_progress progress;
+        snprintf(label, sizeof label, "view %d/%d", done_views + 1, n_want);
+        btf_cli_progress_begin(&progress, label, o.quiet || o.json);
+        btf_fit_view_info fi = {.data = &data,
+                                .material = &m,
+                                .view = v,
+                                .model = o.model,
+                                .lobes = o.lobes,
+                                .lm = {.max_iterations = o.max_iter, .ftol = o.ftol},
+                                .poly_degree = o.poly_degree,
+                                .mapping = o.mapping,
+                                .threads = o.threads,
+                                .progress = progress_cb,
+                                .progress_user = &progress};
+        btf_fit_view_stats st;
+        r = btf_fit_view(&fi, &st, &err);
+        btf_cli_progress_end(&progress);
+        btf_view_data_free(ds, &data);
+        if (r != BTF_OK) {
+            rc = btf_cli_runtime_error(cmd, r, &err);
+            goto done;
+        }
+        tot.s_fit += st.seconds_fit;
+        tot.s_poly += st.seconds_poly;
+        tot.mae_sum += st.mae;
+        tot.rmse2_sum += st.rmse * st.rmse;
+        tot.fits += st.fits;
+        tot.remap_identity += st.remap_identity;
+        for (int k = 0; k < BTF_LM_STOP_COUNT; k++)
+            tot.stops[k] += st.stop_counts[k];
+        if (st.iterations_median > tot.iter_median_max)
+            tot.iter_median_max = st.iterations_median;
+        if (st.iterations_p99 > tot.iter_p99_max)
+            tot.iter_p99_max = st.iterations_p99;
+        tot.views_fitted++;
+        done_views++;
+
+        double tw = btf_cli_now_s();
+        r = write_view_shard(ck, &m, v, &err);
+        tot.s_write += btf_cli_now_s() - tw;
+        if (r != BTF_OK) {
+            rc = btf_cli_runtime_error(cmd, r, &err);
+            goto done;
+        }
+        if (!o.quiet && !o.json)
+            fprintf(stderr, "view %3d (theta %4.1f, phi %5.1f): MAE %.5f RMSE %.5f, %zu fits, %.2fs\n",
+                    v, vdirs[v].theta_deg, vdirs[v].phi_deg, st.mae, st.rmse, st.fits,
+                    st.seconds_total);
+    }
+
+    double tw = btf_cli_now_s();
+    r = btf_material_write(o.out, &m, &err);
+    tot.s_write += btf_cli_now_s() - tw;
+    if (r != BTF_OK) {
+        rc = btf_cli_runtime_error(cmd, r, &err);
+        goto done;
+    }
+    remove_checkpoints(ckdir);
+    double wall = btf_cli_now_s() - t_start;
+    int nf = tot.views_fitted > 0 ? tot.views_fitted : 1;
+    struct stat sb;
+    long long bytes = stat(o.out, &sb) == 0 ? (long long)sb.st_size : -1;
+    if (o.json) {
+        printf("{\"material\":\"%s\",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
+               "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"seconds\":{\"wall\":%.3f,\"io\":%.3f,"
+               "\"lm\":%.3f,\"poly\":%.3f,\"write\":%.3f},\"bytes\":%lld,\"threads\":%d}\n",
+               o.out, btf_model_name(o.model), tot.views_fitted, tot.views_resumed, tot.fits,
+               tot.mae_sum / nf, sqrt(tot.rmse2_sum / nf), wall, tot.s_io, tot.s_fit, tot.s_poly,
+               tot.s_write, bytes, o.threads);
+    } else {
+        printf("wrote %s: %s, %d views fitted, %d resumed from checkpoints, %lld bytes\n", o.out,
+               btf_model_name(o.model), tot.views_fitted, tot.views_resumed, bytes);
+        printf("fit error (mean over views): MAE %.5f  RMSE %.5f\n", tot.mae_sum / nf,
+               sqrt(tot.rmse2_sum / nf));
+        printf("time: %.2fs wall = read %.2fs + fit %.2fs + remap %.2fs + write %.2fs (+ other), "
+               "%d threads\n",
+               wall, tot.s_io, tot.s_fit, tot.s_poly, tot.s_write, o.threads);
+        if (tot.fits) {
+            printf("LM: %zu fits, iterations median <= %d, p99 <= %d; stops:", tot.fits,
+                   tot.iter_median_max, tot.iter_p99_max);
+            for (int k = 1; k < BTF_LM_STOP_COUNT; k++)
+                if (tot.stops[k])
+                    printf(" %s %zu", btf_lm_stop_name((btf_lm_stop)k), tot.stops[k]);
+            printf("\n");
+        }
+        if (o.poly_degree > 0)
+            printf("remap: degree %d, %s mapping, %zu images fell back to identity\n",
+                   o.poly_degree, btf_mapping_name(o.mapping), tot.remap_identity);
+    }
+    rc = BTF_EXIT_OK;
+done:
+    btf_material_free(&m);
+    btf_dataset_close(ds);
+    free(want);
+    free(vdirs);
+    return rc;
+}

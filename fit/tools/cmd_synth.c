@@ -1,0 +1,347 @@
+/* `btf synth`: render a synthetic BTF dataset, or a contact sheet of all
+ * materials. */
+#include "cli.h"
+
+#include "btf/btf_synth.h"
+
+#include <errno.h>
+#include <inttypes.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define CMD "synth"
+
+static void print_usage(FILE *out) {
+    fprintf(out,
+            "usage: btf synth --material NAME --out DIR [--size N] [--sampling ubo2003|ubo2014]\n"
+            "                 [--format png|exr] [--seed S] [--threads T] [--noise SIGMA] "
+            "[--quiet]\n"
+            "       btf synth --contact-sheet OUT.png [--size N] [--seed S] [--threads T]\n\n"
+            "Renders a synthetic BTF: every (view, light) image of a procedural height-field\n"
+            "surface, rectified to the head-on view like the Bonn data, by ray casting the\n"
+            "height field per texel and view (masking, parallax), casting the light ray from\n"
+            "the hit (shadows), and shading with a Lambertian plus anisotropic GGX BRDF.\n"
+            "Output: the btfkit layout, DIR/btfkit-dataset.txt and DIR/vVVV/lLLL.png|exr.\n\n"
+            "materials:\n"
+            "  wool       knitted yarn: interleaved loops, anisotropic, deep grooves (hard)\n"
+            "  stone      rough granite grains, near diffuse (easy)\n"
+            "  leather    pebble grain with creases, moderately glossy\n"
+            "  metal      plain weave of brushed brass wire, specular\n"
+            "  lafortune  known per-texel one-lobe Lafortune parameters plus Gaussian noise;\n"
+            "             the truth is written as the material file DIR/truth.exr\n\n"
+            "options:\n"
+            "  --material NAME       one of the above (required unless --contact-sheet)\n"
+            "  --out DIR             output directory, created if needed (required)\n"
+            "  --size N              images are N x N texels (default %d; contact sheet: the\n"
+            "                        tile size, default 96)\n"
+            "  --sampling KIND       view and light directions: ubo2003 (81, default) or\n"
+            "                        ubo2014 (151)\n"
+            "  --format FMT          png (sRGB 8-bit, default) or exr (linear half)\n"
+            "  --seed S              0..2^63-1 (default 1); the output is a function of it\n"
+            "  --threads T           worker threads (default 1); the bytes do not depend on it\n"
+            "  --noise SIGMA         lafortune: Gaussian sigma added to each value (default "
+            "%g;\n"
+            "                        0 for none)\n"
+            "  --contact-sheet PNG   write one PNG with a row of images per material instead\n"
+            "  --quiet               no progress bar and no summary\n"
+            "  -h, --help            this help\n\n"
+            "examples:\n"
+            "  btf synth --material wool --size 64 --out wool64 --threads 2\n"
+            "  btf synth --material lafortune --format exr --noise 0.01 --out laf\n"
+            "  btf synth --contact-sheet docs/images/synth-contact-sheet.png --size 96\n\n"
+            "Exit codes: 0 success, 1 runtime error (names the path), 2 usage error.\n",
+            BTF_SYNTH_DEFAULT_SIZE, (double)BTF_SYNTH_DEFAULT_NOISE);
+}
+
+/* ---- a 5x7 bitmap font for the contact sheet's labels --------------------- */
+
+typedef struct glyph {
+    char c;
+    unsigned char rows[7];
+} glyph;
+
+static const glyph font[] = {
+    {'A', {0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11}},
+    {'B', {0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E}},
+    {'C', {0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E}},
+    {'D', {0x1E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x1E}},
+    {'E', {0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F}},
+    {'F', {0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10}},
+    {'G', {0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F}},
+    {'H', {0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11}},
+    {'I', {0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E}},
+    {'J', {0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C}},
+    {'K', {0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11}},
+    {'L', {0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F}},
+    {'M', {0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11}},
+    {'N', {0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11}},
+    {'O', {0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E}},
+    {'P', {0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10}},
+    {'Q', {0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D}},
+    {'R', {0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11}},
+    {'S', {0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E}},
+    {'T', {0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04}},
+    {'U', {0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E}},
+    {'V', {0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04}},
+    {'W', {0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A}},
+    {'X', {0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11}},
+    {'Y', {0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04}},
+    {'Z', {0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F}},
+    {'0', {0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E}},
+    {'1', {0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E}},
+    {'2', {0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F}},
+    {'3', {0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E}},
+    {'4', {0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02}},
+    {'5', {0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E}},
+    {'6', {0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E}},
+    {'7', {0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08}},
+    {'8', {0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E}},
+    {'9', {0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C}},
+    {'-', {0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00}},
+    {'.', {0x00, 0x00, 0x00, 0x00, 0x00, 0x0C, 0x0C}},
+    {':', {0x00, 0x0C, 0x0C, 0x00, 0x0C, 0x0C, 0x00}},
+    {'/', {0x00, 0x01, 0x02, 0x04, 0x08, 0x10, 0x00}},
+    {'=', {0x00, 0x00, 0x1F, 0x00, 0x1F, 0x00, 0x00}},
+    {'(', {0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02}},
+    {')', {0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08}},
+};
+
+static const unsigned char *glyph_rows(char c) {
+    if (c >= 'a' && c <= 'z')
+        c = (char)(c - 'a' + 'A');
+    for (size_t i = 0; i < sizeof font / sizeof font[0]; i++)
+        if (font[i].c == c)
+            return font[i].rows;
+    return NULL; /* space and anything unknown draw nothing */
+}
+
+typedef struct canvas {
+    int w, h;
+    float *px;
+} canvas;
+
+static void draw_text(canvas *cv, int x, int y, int scale, const char *text, float value) {
+    for (; *text; text++, x += 6 * scale) {
+        const unsigned char *rows = glyph_rows(*text);
+        if (!rows)
+            continue;
+        for (int r = 0; r < 7 * scale; r++)
+            for (int c = 0; c < 5 * scale; c++) {
+                if (!(rows[r / scale] & (0x10 >> (c / scale))))
+                    continue;
+                int px = x + c, py = y + r;
+                if (px < 0 || py < 0 || px >= cv->w || py >= cv->h)
+                    continue;
+                float *p = cv->px + ((size_t)py * (size_t)cv->w + (size_t)px) * 3;
+                p[0] = p[1] = p[2] = value;
+            }
+    }
+}
+
+/* The columns: what each (view, light) pair shows. */
+typedef struct sheet_column {
+    const char *caption;
+    float view_theta, view_phi, light_theta, light_phi;
+} sheet_column;
+
+static const sheet_column columns[] = {
+    {"head-on", 0, 0, 0, 0},          {"light 75", 0, 0, 75, 0},
+    {"light 60 az 90", 0, 0, 60, 90}, {"view 60 mirror", 60, 0, 45, 180},
+    {"view 75", 75, 90, 30, 270},
+};
+
+static int contact_sheet(const char *path, int tile, uint64_t seed, int threads, bool quiet) {
+    const int ncol = (int)(sizeof columns / sizeof columns[0]);
+    const int nrow = BTF_SYNTH_MATERIAL_COUNT;
+    const int gap = 4, label_w = 64, header_h = 14;
+    canvas cv = {label_w + ncol * (tile + gap) + gap, header_h + nrow * (tile + gap) + gap, NULL};
+    cv.px = calloc((size_t)cv.w * (size_t)cv.h * 3, sizeof(float));
+    float *img = malloc((size_t)tile * (size_t)tile * 3 * sizeof(float));
+    btf_error err = {0};
+    btf_result r = BTF_OK;
+    if (!cv.px || !img) {
+        free(cv.px);
+        free(img);
+        fprintf(stderr, "btf " CMD ": %s: out of memory for a %d x %d sheet\n", path, cv.w, cv.h);
+        return BTF_EXIT_RUNTIME;
+    }
+    for (size_t i = 0; i < (size_t)cv.w * (size_t)cv.h * 3; i++)
+        cv.px[i] = 0.012f;
+    for (int c = 0; c < ncol; c++)
+        draw_text(&cv, label_w + gap + c * (tile + gap), 4, 1, columns[c].caption, 0.8f);
+    btf_cli_progress progress;
+    btf_cli_progress_begin(&progress, "contact sheet", quiet);
+    for (int m = 0; m < nrow && r == BTF_OK; m++) {
+        btf_synth *s = NULL;
+        btf_synth_create_info info = {
+            .material = (btf_synth_material)m, .size = tile, .seed = seed, .threads = threads};
+        r = btf_synth_create(&info, &s, &err);
+        int y0 = header_h + gap + m * (tile + gap);
+        draw_text(&cv, 4, y0 + tile / 2 - 4, 1, btf_synth_material_name((btf_synth_material)m),
+                  0.8f);
+        for (int c = 0; c < ncol && r == BTF_OK; c++) {
+            btf_direction v = btf_direction_from_angles(columns[c].view_theta, columns[c].view_phi);
+            btf_direction l =
+                btf_direction_from_angles(columns[c].light_theta, columns[c].light_phi);
+            r = btf_synth_render(s, &v, &l, 0, img, &err);
+            int x0 = label_w + gap + c * (tile + gap);
+            for (int y = 0; y < tile && r == BTF_OK; y++)
+                memcpy(cv.px + ((size_t)(y0 + y) * (size_t)cv.w + (size_t)x0) * 3,
+                       img + (size_t)y * (size_t)tile * 3, (size_t)tile * 3 * sizeof(float));
+            btf_cli_progress_update(&progress, (double)(m * ncol + c + 1) / (nrow * ncol));
+        }
+        btf_synth_destroy(s);
+    }
+    btf_cli_progress_end(&progress);
+    if (r == BTF_OK) {
+        btf_image_write_info wi = {.path = path,
+                                   .width = cv.w,
+                                   .height = cv.h,
+                                   .channels = 3,
+                                   .pixels = cv.px,
+                                   .bits = 8,
+                                   .colorspace = BTF_COLORSPACE_SRGB};
+        r = btf_image_write_png(&wi, &err);
+    }
+    free(cv.px);
+    free(img);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error(CMD, r, &err);
+    if (!quiet)
+        printf("wrote %s (%d x %d: %d materials x %d images of %d x %d)\n", path, cv.w, cv.h, nrow,
+               ncol, tile, tile);
+    return BTF_EXIT_OK;
+}
+
+static void on_progress(void *user, double fraction) {
+    btf_cli_progress_update(user, fraction);
+}
+
+static bool parse_seed(const char *text, uint64_t *out) {
+    char *end = NULL;
+    errno = 0;
+    if (text[0] == '-' || text[0] == '+' || text[0] == '\0')
+        return false;
+    unsigned long long v = strtoull(text, &end, 10);
+    if (errno || *end != '\0' || v > (unsigned long long)INT64_MAX)
+        return false;
+    *out = (uint64_t)v;
+    return true;
+}
+
+int btf_cmd_synth(int argc, char **argv) {
+    const char *material = NULL, *out = NULL, *sampling = NULL, *format = NULL, *sheet = NULL;
+    const char *size_s = NULL, *seed_s = NULL, *threads_s = NULL, *noise_s = NULL;
+    bool quiet = false;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *val = NULL;
+        bool missing = false;
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+            print_usage(stdout);
+            return BTF_EXIT_OK;
+        } else if (!strcmp(a, "--quiet")) {
+            quiet = true;
+        } else if (btf_cli_option(argc, argv, &i, "--material", &val, &missing)) {
+            material = val;
+        } else if (btf_cli_option(argc, argv, &i, "--out", &val, &missing)) {
+            out = val;
+        } else if (btf_cli_option(argc, argv, &i, "--size", &val, &missing)) {
+            size_s = val;
+        } else if (btf_cli_option(argc, argv, &i, "--sampling", &val, &missing)) {
+            sampling = val;
+        } else if (btf_cli_option(argc, argv, &i, "--format", &val, &missing)) {
+            format = val;
+        } else if (btf_cli_option(argc, argv, &i, "--seed", &val, &missing)) {
+            seed_s = val;
+        } else if (btf_cli_option(argc, argv, &i, "--threads", &val, &missing)) {
+            threads_s = val;
+        } else if (btf_cli_option(argc, argv, &i, "--noise", &val, &missing)) {
+            noise_s = val;
+        } else if (btf_cli_option(argc, argv, &i, "--contact-sheet", &val, &missing)) {
+            sheet = val;
+        } else {
+            return btf_cli_usage_error(CMD, "unknown option or argument '%s'", a);
+        }
+        if (missing)
+            return BTF_EXIT_USAGE;
+    }
+
+    btf_synth_create_info info = {.seed = 1, .threads = 1};
+    if (size_s && !btf_cli_parse_int(CMD, "--size", size_s, 1, BTF_SYNTH_MAX_SIZE, &info.size))
+        return BTF_EXIT_USAGE;
+    if (threads_s && !btf_cli_parse_int(CMD, "--threads", threads_s, 1, 256, &info.threads))
+        return BTF_EXIT_USAGE;
+    if (seed_s && !parse_seed(seed_s, &info.seed))
+        return btf_cli_usage_error(CMD, "--seed: expected an integer in [0, 2^63-1], got '%s'",
+                                   seed_s);
+
+    if (sheet) {
+        if (material || out || sampling || format || noise_s)
+            return btf_cli_usage_error(CMD, "--contact-sheet takes only --size, --seed, "
+                                            "--threads and --quiet");
+        return contact_sheet(sheet, info.size ? info.size : 96, info.seed, info.threads, quiet);
+    }
+    if (!material)
+        return btf_cli_usage_error(CMD, "--material is required (wool, stone, leather, metal, "
+                                        "lafortune)");
+    if (!btf_synth_material_parse(material, &info.material))
+        return btf_cli_usage_error(CMD,
+                                   "--material: unknown material '%s' (wool, stone, leather, "
+                                   "metal, lafortune)",
+                                   material);
+    if (!out)
+        return btf_cli_usage_error(CMD, "--out DIR is required");
+    if (sampling) {
+        if (!btf_sampling_kind_parse(sampling, &info.sampling))
+            return btf_cli_usage_error(CMD, "--sampling: expected ubo2003 or ubo2014, got '%s'",
+                                       sampling);
+    }
+    if (format) {
+        if (!strcmp(format, "png"))
+            info.format = BTF_IMAGE_FORMAT_PNG;
+        else if (!strcmp(format, "exr"))
+            info.format = BTF_IMAGE_FORMAT_EXR;
+        else
+            return btf_cli_usage_error(CMD, "--format: expected png or exr, got '%s'", format);
+    }
+    if (noise_s) {
+        double sigma;
+        if (info.material != BTF_SYNTH_LAFORTUNE)
+            return btf_cli_usage_error(CMD, "--noise applies only to --material lafortune");
+        if (!btf_cli_parse_double(CMD, "--noise", noise_s, 0.0, 1.0, &sigma))
+            return BTF_EXIT_USAGE;
+        /* the library reads 0 as "default" and a negative sigma as "none" */
+        info.noise = sigma > 0.0 ? (float)sigma : -1.0f;
+    }
+
+    btf_cli_progress progress;
+    btf_cli_progress_begin(&progress, "synth", quiet);
+    if (progress.enabled) {
+        info.progress = on_progress;
+        info.progress_user = &progress;
+    }
+    double t0 = btf_cli_now_s();
+    btf_error err = {0};
+    btf_synth *s = NULL;
+    btf_result r = btf_synth_create(&info, &s, &err);
+    if (r == BTF_OK)
+        r = btf_synth_write_dataset(s, out, &err);
+    btf_cli_progress_end(&progress);
+    if (r != BTF_OK) {
+        btf_synth_destroy(s);
+        return btf_cli_runtime_error(CMD, r, &err);
+    }
+    if (!quiet) {
+        int n = info.sampling == BTF_SAMPLING_UBO2014 ? 151 : 81;
+        printf("wrote %s: %s, %d views x %d lights of %d x %d %s, seed %" PRIu64, out, material, n,
+               n, btf_synth_size(s), btf_synth_size(s),
+               info.format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info.seed);
+        if (info.material == BTF_SYNTH_LAFORTUNE)
+            printf(", noise %g, truth %s/truth.exr", (double)btf_synth_noise(s), out);
+        printf(", %.1f s\n", btf_cli_now_s() - t0);
+    }
+    btf_synth_destroy(s);
+    return BTF_EXIT_OK;
+}

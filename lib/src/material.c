@@ -1,0 +1,1002 @@
+/* libbtf_vk materials: validation, lookup tables, one sub-allocated
+ * device-local block, one staging block, upload with a fence. */
+#include "vk_internal.h"
+
+#include "btf/btf_interp.h"
+#include "btf/btf_sampling.h"
+#include "internal.h" /* libbtf_fit: half conversion */
+
+#include <math.h>
+#include <string.h>
+
+/* What the GPU side of a material looks like, before anything is created. */
+typedef struct shape {
+    int lobes, degree, n_params, groups;
+    int width, height, mips, layers;
+    int n_lights, table_size;
+    btf_vk_param_format format;
+    btf_vk_filter filter;
+    VkFormat vk_format;
+    VkDeviceSize texel_bytes;
+    VkDeviceSize remap_bytes;
+} shape;
+
+static int mip_count(int w, int h) {
+    int m = 1;
+    while ((w >> m) > 0 || (h >> m) > 0)
+        ++m;
+    return m;
+}
+
+static int level_dim(int d, int m) {
+    int v = d >> m;
+    return v > 0 ? v : 1;
+}
+
+static bool finite_array(const float *v, size_t n, size_t *bad) {
+    for (size_t i = 0; i < n; ++i) {
+        if (!isfinite(v[i])) {
+            *bad = i;
+            return false;
+        }
+    }
+    return true;
+}
+
+/* Every direction of `dirs` within 0.5 degrees of the sampling's. */
+static btf_vk_result check_directions(btf_vk_context *ctx, const char *what,
+                                      const btf_direction *dirs, int count,
+                                      btf_sampling_kind kind) {
+    btf_sampling s;
+    btf_error err;
+    btf_result br = btf_sampling_create(kind, &ctx->fit_allocator, &s, &err);
+    if (br == BTF_ERROR_OUT_OF_MEMORY)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "%s", err.message);
+    if (br != BTF_OK)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %s", err.message);
+    btf_vk_result r = BTF_VK_SUCCESS;
+    if (s.count != count) {
+        r = btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
+                         "material: declares sampling %s (%d directions) but has %d %s",
+                         btf_sampling_kind_name(kind), s.count, count, what);
+    } else {
+        const float tol = cosf(0.5f * 3.14159265f / 180.0f);
+        for (int i = 0; i < count; ++i) {
+            float d = dirs[i].x * s.dirs[i].x + dirs[i].y * s.dirs[i].y + dirs[i].z * s.dirs[i].z;
+            if (!(d >= tol)) {
+                r = btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
+                                 "material: %s %d is (theta %.2f, phi %.2f) but sampling %s has "
+                                 "(theta %.2f, phi %.2f) there",
+                                 what, i, (double)dirs[i].theta_deg, (double)dirs[i].phi_deg,
+                                 btf_sampling_kind_name(kind), (double)s.dirs[i].theta_deg,
+                                 (double)s.dirs[i].phi_deg);
+                break;
+            }
+        }
+    }
+    btf_sampling_free(&s, &ctx->fit_allocator);
+    return r;
+}
+
+static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *info, shape *sh) {
+    const btf_material *m = info->material;
+    if (!m)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: no material");
+    if (m->model != BTF_MODEL_LAFORTUNE && m->model != BTF_MODEL_LAFORTUNE_POLY)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                            "material: model %s is not rendered by libbtf_vk (Lafortune models "
+                            "only)",
+                            btf_model_name(m->model));
+    if (m->lobes < 1 || m->lobes > BTF_VK__MAX_LOBES || m->n_params != 5 * m->lobes)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material: %d lobes with %d parameters (1..%d lobes of 5 supported)",
+                            m->lobes, m->n_params, BTF_VK__MAX_LOBES);
+    if (m->width < 1 || m->height < 1 || m->n_views < 1 || m->n_lights < 1 || !m->view_dirs ||
+        !m->light_dirs || !m->params)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material: empty (%dx%d texels, %d views, %d lights)", m->width,
+                            m->height, m->n_views, m->n_lights);
+    if (m->n_views > BTF_INTERP_MAX_DIRECTIONS || m->n_lights > BTF_INTERP_MAX_DIRECTIONS)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material: %d views and %d lights (at most %d each)", m->n_views,
+                            m->n_lights, BTF_INTERP_MAX_DIRECTIONS);
+    int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
+    if (degree < 0 || degree > 8 || (degree > 0 && (!m->poly || !m->poly_range)))
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material: remap of degree %d without its coefficients", degree);
+    if (info->filter != BTF_VK_FILTER_TRILINEAR && info->filter != BTF_VK_FILTER_NEAREST)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: filter %d",
+                            (int)info->filter);
+    if (info->format != BTF_VK_PARAM_FLOAT32 && info->format != BTF_VK_PARAM_FLOAT16 &&
+        info->format != BTF_VK_PARAM_UNORM8)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: format %d",
+                            (int)info->format);
+
+    /* Expectations of the caller, then the material against its own claim. */
+    if (info->expect_sampling != BTF_SAMPLING_CUSTOM && info->expect_sampling != m->sampling)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
+                            "material: sampling %s where %s was asked for",
+                            btf_sampling_kind_name(m->sampling),
+                            btf_sampling_kind_name(info->expect_sampling));
+    if (info->expect_views > 0 && info->expect_views != m->n_views)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
+                            "material: %d views where %d were asked for", m->n_views,
+                            info->expect_views);
+    if (info->expect_lights > 0 && info->expect_lights != m->n_lights)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
+                            "material: %d lights where %d were asked for", m->n_lights,
+                            info->expect_lights);
+    if (m->sampling != BTF_SAMPLING_CUSTOM) {
+        btf_vk_result r = check_directions(ctx, "view", m->view_dirs, m->n_views, m->sampling);
+        if (r == BTF_VK_SUCCESS)
+            r = check_directions(ctx, "light", m->light_dirs, m->n_lights, m->sampling);
+        if (r != BTF_VK_SUCCESS)
+            return r;
+    }
+
+    int layers = info->views ? info->n_views : m->n_views;
+    if (layers < 1 || layers > m->n_views)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material info: %d views requested of %d", layers, m->n_views);
+    size_t texel_params = (size_t)3 * (size_t)m->n_params;
+    size_t count = 0;
+    if (!btf__mul3_size((size_t)m->width, (size_t)m->height, texel_params, &count))
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
+                            m->width, m->height);
+    for (int i = 0; i < layers; ++i) {
+        int v = info->views ? info->views[i] : i;
+        if (v < 0 || v >= m->n_views)
+            return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                "material info: view index %d out of 0..%d", v, m->n_views - 1);
+        for (int j = 0; j < i; ++j) {
+            if ((info->views ? info->views[j] : j) == v)
+                return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                    "material info: view %d requested twice", v);
+        }
+        if (!m->params[v])
+            return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                "material: parameters of view %d are not loaded", v);
+        size_t bad;
+        if (!finite_array(m->params[v], count, &bad))
+            return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                "material: view %d texel %zu channel %zu parameter %zu is not "
+                                "finite",
+                                v, bad / texel_params, bad % texel_params / (size_t)m->n_params,
+                                bad % (size_t)m->n_params);
+    }
+    if (degree > 0) {
+        size_t n = (size_t)m->n_views * (size_t)m->n_lights * 3, bad;
+        if (!finite_array(m->poly, n * (size_t)(degree + 1), &bad) ||
+            !finite_array(m->poly_range, n * 2, &bad))
+            return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                "material: remap coefficient or range %zu is not finite", bad);
+    }
+
+    int n = info->table_size ? info->table_size : BTF_INTERP_DEFAULT_TABLE;
+    if (n < 2 || n > BTF_INTERP_MAX_TABLE)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material info: table_size %d out of 2..%d", n, BTF_INTERP_MAX_TABLE);
+    const VkPhysicalDeviceLimits *lim = &ctx->properties.limits;
+    if ((uint32_t)m->width > lim->maxImageDimension2D ||
+        (uint32_t)m->height > lim->maxImageDimension2D || (uint32_t)n > lim->maxImageDimension2D)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                            "%s: %dx%d parameter maps or %d table exceed maxImageDimension2D %u",
+                            ctx->properties.deviceName, m->width, m->height, n,
+                            lim->maxImageDimension2D);
+    if ((uint32_t)layers > lim->maxImageArrayLayers)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                            "%s: %d views exceed maxImageArrayLayers %u (upload a subset)",
+                            ctx->properties.deviceName, layers, lim->maxImageArrayLayers);
+
+    memset(sh, 0, sizeof *sh);
+    sh->lobes = m->lobes;
+    sh->degree = degree;
+    sh->n_params = m->n_params;
+    sh->groups = (int)((texel_params + 3) / 4);
+    sh->width = m->width;
+    sh->height = m->height;
+    int full = mip_count(m->width, m->height);
+    if (full > 16) /* beyond any device's maxImageDimension2D */
+        full = 16;
+    sh->mips = info->mip_levels <= 0 || info->mip_levels > full ? full : info->mip_levels;
+    sh->layers = layers;
+    sh->n_lights = m->n_lights;
+    sh->table_size = n;
+    sh->format = info->format;
+    sh->filter = info->filter;
+    if (sh->format == BTF_VK_PARAM_FLOAT32 && !ctx->float32_linear) {
+        btf_vk__message(ctx, BTF_VK_SEVERITY_WARNING,
+                        "%s: R32G32B32A32_SFLOAT is not filterable, parameters go up as float16",
+                        ctx->properties.deviceName);
+        sh->format = BTF_VK_PARAM_FLOAT16;
+    }
+    switch (sh->format) {
+    case BTF_VK_PARAM_FLOAT32:
+        sh->vk_format = VK_FORMAT_R32G32B32A32_SFLOAT;
+        sh->texel_bytes = 16;
+        break;
+    case BTF_VK_PARAM_FLOAT16:
+        sh->vk_format = VK_FORMAT_R16G16B16A16_SFLOAT;
+        sh->texel_bytes = 8;
+        break;
+    case BTF_VK_PARAM_UNORM8:
+        sh->vk_format = VK_FORMAT_R8G8B8A8_UNORM;
+        sh->texel_bytes = 4;
+        break;
+    }
+    size_t floats = (size_t)layers * (size_t)m->n_lights * 3 * (size_t)(degree + 3);
+    sh->remap_bytes = (VkDeviceSize)(BTF_VK__REMAP_HEADER_FLOATS + (degree > 0 ? floats : 1)) * 4;
+    return BTF_VK_SUCCESS;
+}
+
+/* ---- resources and their memory ---- */
+
+static void material_free(btf_vk_context *ctx, btf_vk_material *m) {
+    VkDevice dev = ctx->info.device;
+    const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
+    if (m->pool)
+        ctx->vk.vkDestroyDescriptorPool(dev, m->pool, cb);
+    for (int i = 0; i < BTF_VK__MAX_GROUPS; ++i) {
+        if (m->param_views[i])
+            ctx->vk.vkDestroyImageView(dev, m->param_views[i], cb);
+        if (m->params[i])
+            ctx->vk.vkDestroyImage(dev, m->params[i], cb);
+    }
+    for (int i = 0; i < 4; ++i) {
+        if (m->table_views[i])
+            ctx->vk.vkDestroyImageView(dev, m->table_views[i], cb);
+        if (m->tables[i])
+            ctx->vk.vkDestroyImage(dev, m->tables[i], cb);
+    }
+    if (m->remap)
+        ctx->vk.vkDestroyBuffer(dev, m->remap, cb);
+    for (uint32_t i = 0; i < m->block_count; ++i)
+        btf_vk__release(ctx, m->blocks[i].memory, m->blocks[i].size);
+    btf_vk__free(ctx, m);
+}
+
+static btf_vk_result create_image(btf_vk_context *ctx, VkFormat format, int w, int h, int mips,
+                                  int layers, const char *what, VkImage *out) {
+    VkImageCreateInfo ii = {
+        .sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
+        .imageType = VK_IMAGE_TYPE_2D,
+        .format = format,
+        .extent = {(uint32_t)w, (uint32_t)h, 1},
+        .mipLevels = (uint32_t)mips,
+        .arrayLayers = (uint32_t)layers,
+        .samples = VK_SAMPLE_COUNT_1_BIT,
+        .tiling = VK_IMAGE_TILING_OPTIMAL,
+        .usage = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
+        .sharingMode = VK_SHARING_MODE_EXCLUSIVE,
+        .initialLayout = VK_IMAGE_LAYOUT_UNDEFINED,
+    };
+    VkResult vr = ctx->vk.vkCreateImage(ctx->info.device, &ii, btf_vk__callbacks(ctx), out);
+    if (vr != VK_SUCCESS) {
+        *out = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, what);
+    }
+    return BTF_VK_SUCCESS;
+}
+
+static const VkFormat table_formats[4] = {VK_FORMAT_R16G16B16A16_UINT, VK_FORMAT_R32G32B32A32_SFLOAT,
+                                          VK_FORMAT_R16G16B16A16_UINT,
+                                          VK_FORMAT_R32G32B32A32_SFLOAT};
+
+/* Creates the images and the buffer (no memory yet). */
+static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
+    btf_vk_result r;
+    for (int g = 0; g < sh->groups; ++g) {
+        r = create_image(ctx, sh->vk_format, sh->width, sh->height, sh->mips, sh->layers,
+                         "vkCreateImage (parameter group)", &m->params[g]);
+        if (r != BTF_VK_SUCCESS)
+            return r;
+    }
+    for (int i = 0; i < 4; ++i) {
+        r = create_image(ctx, table_formats[i], sh->table_size, sh->table_size, 1, 1,
+                         "vkCreateImage (lookup table)", &m->tables[i]);
+        if (r != BTF_VK_SUCCESS)
+            return r;
+    }
+    VkBufferCreateInfo bi = {
+        .sType = VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO,
+        .size = sh->remap_bytes,
+        .usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT,
+        .sharingMode = VK_SHARING_MODE_EXCLUSIVE,
+    };
+    VkResult vr = ctx->vk.vkCreateBuffer(ctx->info.device, &bi, btf_vk__callbacks(ctx), &m->remap);
+    if (vr != VK_SUCCESS) {
+        m->remap = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, "vkCreateBuffer (remap)");
+    }
+    m->remap_bytes = sh->remap_bytes;
+    return BTF_VK_SUCCESS;
+}
+
+/* Where each resource goes: block index and offset. */
+typedef struct placement {
+    uint32_t block[BTF_VK__MAX_GROUPS + 5];
+    VkDeviceSize offset[BTF_VK__MAX_GROUPS + 5];
+    int count;
+} placement;
+
+/* Groups the resources by memory type (one block per type; on most devices
+ * a single one) and lays them out with the device's alignments. */
+static btf_vk_result plan_memory(btf_vk_context *ctx, const shape *sh, btf_vk_material *m,
+                                 placement *pl) {
+    VkDevice dev = ctx->info.device;
+    VkDeviceSize gran = ctx->properties.limits.bufferImageGranularity;
+    if (gran == 0)
+        gran = 1;
+    pl->count = 0;
+    m->block_count = 0;
+    int n = sh->groups + 5;
+    for (int i = 0; i < n; ++i) {
+        VkMemoryRequirements req;
+        if (i < sh->groups)
+            ctx->vk.vkGetImageMemoryRequirements(dev, m->params[i], &req);
+        else if (i < sh->groups + 4)
+            ctx->vk.vkGetImageMemoryRequirements(dev, m->tables[i - sh->groups], &req);
+        else
+            ctx->vk.vkGetBufferMemoryRequirements(dev, m->remap, &req);
+        uint32_t type =
+            btf_vk__memory_type(ctx, req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
+        if (type == UINT32_MAX)
+            type = btf_vk__memory_type(ctx, req.memoryTypeBits, 0);
+        if (type == UINT32_MAX)
+            return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                                "%s: no memory type for a material resource",
+                                ctx->properties.deviceName);
+        uint32_t b = 0;
+        while (b < m->block_count && m->blocks[b].type != type)
+            ++b;
+        if (b == m->block_count) {
+            m->blocks[b].type = type;
+            m->blocks[b].size = 0;
+            m->blocks[b].memory = VK_NULL_HANDLE;
+            ++m->block_count;
+        }
+        /* Images and the buffer share blocks: keep them a granularity apart. */
+        VkDeviceSize align = req.alignment > gran ? req.alignment : gran;
+        VkDeviceSize off = (m->blocks[b].size + align - 1) / align * align;
+        pl->block[i] = b;
+        pl->offset[i] = off;
+        m->blocks[b].size = off + req.size;
+        ++pl->count;
+    }
+    return BTF_VK_SUCCESS;
+}
+
+static btf_vk_result bind_memory(btf_vk_context *ctx, const shape *sh, btf_vk_material *m,
+                                 const placement *pl) {
+    VkDevice dev = ctx->info.device;
+    for (uint32_t b = 0; b < m->block_count; ++b) {
+        VkDeviceSize size = m->blocks[b].size;
+        m->blocks[b].size = 0; /* counts as allocated only once it is */
+        btf_vk_result r = btf_vk__allocate(ctx, size, m->blocks[b].type,
+                                           "vkAllocateMemory (material block)",
+                                           &m->blocks[b].memory);
+        if (r != BTF_VK_SUCCESS)
+            return r;
+        m->blocks[b].size = size;
+        m->device_bytes += size;
+    }
+    for (int i = 0; i < pl->count; ++i) {
+        VkDeviceMemory mem = m->blocks[pl->block[i]].memory;
+        VkResult vr;
+        if (i < sh->groups)
+            vr = ctx->vk.vkBindImageMemory(dev, m->params[i], mem, pl->offset[i]);
+        else if (i < sh->groups + 4)
+            vr = ctx->vk.vkBindImageMemory(dev, m->tables[i - sh->groups], mem, pl->offset[i]);
+        else
+            vr = ctx->vk.vkBindBufferMemory(dev, m->remap, mem, pl->offset[i]);
+        if (vr != VK_SUCCESS)
+            return btf_vk__check(ctx, vr, "vkBind*Memory (material)");
+    }
+    return BTF_VK_SUCCESS;
+}
+
+static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
+    VkImageViewCreateInfo vi = {
+        .sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
+        .viewType = VK_IMAGE_VIEW_TYPE_2D_ARRAY,
+        .format = sh->vk_format,
+        .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, (uint32_t)sh->mips, 0,
+                             (uint32_t)sh->layers},
+    };
+    VkDevice dev = ctx->info.device;
+    const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
+    for (int g = 0; g < sh->groups; ++g) {
+        vi.image = m->params[g];
+        VkResult vr = ctx->vk.vkCreateImageView(dev, &vi, cb, &m->param_views[g]);
+        if (vr != VK_SUCCESS) {
+            m->param_views[g] = VK_NULL_HANDLE;
+            return btf_vk__check(ctx, vr, "vkCreateImageView (parameter group)");
+        }
+    }
+    vi.viewType = VK_IMAGE_VIEW_TYPE_2D;
+    vi.subresourceRange.levelCount = 1;
+    vi.subresourceRange.layerCount = 1;
+    for (int i = 0; i < 4; ++i) {
+        vi.image = m->tables[i];
+        vi.format = table_formats[i];
+        VkResult vr = ctx->vk.vkCreateImageView(dev, &vi, cb, &m->table_views[i]);
+        if (vr != VK_SUCCESS) {
+            m->table_views[i] = VK_NULL_HANDLE;
+            return btf_vk__check(ctx, vr, "vkCreateImageView (lookup table)");
+        }
+    }
+    return BTF_VK_SUCCESS;
+}
+
+/* ---- staging contents ---- */
+
+typedef struct staging_layout {
+    VkDeviceSize param_offset[BTF_VK__MAX_GROUPS][16]; /* per group and level: all layers */
+    VkDeviceSize table_offset[4];
+    VkDeviceSize remap_offset;
+    VkDeviceSize total;
+} staging_layout;
+
+static void layout_staging(const shape *sh, staging_layout *sl) {
+    VkDeviceSize off = 0;
+    for (int g = 0; g < sh->groups; ++g) {
+        for (int l = 0; l < sh->mips; ++l) {
+            sl->param_offset[g][l] = off;
+            off += (VkDeviceSize)level_dim(sh->width, l) * (VkDeviceSize)level_dim(sh->height, l) *
+                   (VkDeviceSize)sh->layers * sh->texel_bytes;
+        }
+    }
+    VkDeviceSize table = (VkDeviceSize)sh->table_size * (VkDeviceSize)sh->table_size;
+    for (int i = 0; i < 4; ++i) {
+        sl->table_offset[i] = off;
+        off += table * (i % 2 == 0 ? 8u : 16u);
+    }
+    sl->remap_offset = off;
+    off += sh->remap_bytes;
+    sl->total = off;
+}
+
+/* Per flattened parameter: decoded = stored * scale + offset. */
+typedef struct param_coding {
+    float scale[4 * BTF_VK__MAX_GROUPS];
+    float offset[4 * BTF_VK__MAX_GROUPS];
+} param_coding;
+
+static void choose_coding(const btf_vk_material_info *info, const shape *sh, param_coding *pc) {
+    int nf = 3 * sh->n_params;
+    for (int f = 0; f < 4 * BTF_VK__MAX_GROUPS; ++f) {
+        pc->scale[f] = 1.0f;
+        pc->offset[f] = 0.0f;
+    }
+    if (sh->format != BTF_VK_PARAM_UNORM8)
+        return;
+    const btf_material *m = info->material;
+    size_t texels = (size_t)sh->width * (size_t)sh->height;
+    for (int f = 0; f < nf; ++f) {
+        float lo = INFINITY, hi = -INFINITY;
+        for (int i = 0; i < sh->layers; ++i) {
+            const float *p = m->params[info->views ? info->views[i] : i];
+            for (size_t t = 0; t < texels; ++t) {
+                float v = p[t * (size_t)nf + (size_t)f];
+                lo = v < lo ? v : lo;
+                hi = v > hi ? v : hi;
+            }
+        }
+        pc->offset[f] = lo;
+        pc->scale[f] = hi - lo;
+    }
+}
+
+static void store_texel(const shape *sh, const param_coding *pc, const float *src, int g,
+                        unsigned char *dst) {
+    int nf = 3 * sh->n_params;
+    for (int k = 0; k < 4; ++k) {
+        int f = 4 * g + k;
+        float v = f < nf ? src[f] : 0.0f;
+        switch (sh->format) {
+        case BTF_VK_PARAM_FLOAT32:
+            memcpy(dst + 4 * k, &v, 4);
+            break;
+        case BTF_VK_PARAM_FLOAT16: {
+            uint16_t h = btf__float_to_half(v);
+            memcpy(dst + 2 * k, &h, 2);
+            break;
+        }
+        case BTF_VK_PARAM_UNORM8: {
+            float s = f < nf && pc->scale[f] > 0.0f ? (v - pc->offset[f]) / pc->scale[f] : 0.0f;
+            s = s < 0.0f ? 0.0f : (s > 1.0f ? 1.0f : s);
+            dst[k] = (unsigned char)lrintf(s * 255.0f);
+            break;
+        }
+        }
+    }
+}
+
+/* 2x2 box average of the parameters of one level into the next. */
+static void downsample(const float *src, int sw, int sh_, float *dst, int dw, int dh, int nf) {
+    for (int y = 0; y < dh; ++y) {
+        for (int x = 0; x < dw; ++x) {
+            int x0 = 2 * x < sw ? 2 * x : sw - 1, x1 = 2 * x + 1 < sw ? 2 * x + 1 : x0;
+            int y0 = 2 * y < sh_ ? 2 * y : sh_ - 1, y1 = 2 * y + 1 < sh_ ? 2 * y + 1 : y0;
+            const float *a = src + ((size_t)y0 * (size_t)sw + (size_t)x0) * (size_t)nf;
+            const float *b = src + ((size_t)y0 * (size_t)sw + (size_t)x1) * (size_t)nf;
+            const float *c = src + ((size_t)y1 * (size_t)sw + (size_t)x0) * (size_t)nf;
+            const float *d = src + ((size_t)y1 * (size_t)sw + (size_t)x1) * (size_t)nf;
+            float *o = dst + ((size_t)y * (size_t)dw + (size_t)x) * (size_t)nf;
+            for (int f = 0; f < nf; ++f)
+                o[f] = 0.25f * (a[f] + b[f] + c[f] + d[f]);
+        }
+    }
+}
+
+static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                  const shape *sh, const staging_layout *sl,
+                                  const param_coding *pc, const btf_interp_tables *tables,
+                                  unsigned char *map) {
+    const btf_material *m = info->material;
+    int nf = 3 * sh->n_params;
+    /* Scratch for levels 1.. of one view: two levels at a time. */
+    size_t l1 = (size_t)level_dim(sh->width, 1) * (size_t)level_dim(sh->height, 1) * (size_t)nf;
+    float *scratch = NULL;
+    if (sh->mips > 1) {
+        scratch = btf_vk__calloc(ctx, 2 * l1, sizeof(float));
+        if (!scratch)
+            return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
+                                "material upload: %zu bytes of mipmap scratch", 2 * l1 * 4);
+    }
+    for (int layer = 0; layer < sh->layers; ++layer) {
+        const float *level = m->params[info->views ? info->views[layer] : layer];
+        for (int l = 0; l < sh->mips; ++l) {
+            int w = level_dim(sh->width, l), h = level_dim(sh->height, l);
+            if (l > 0) {
+                float *next = scratch + (l % 2) * l1;
+                downsample(level, level_dim(sh->width, l - 1), level_dim(sh->height, l - 1), next,
+                           w, h, nf);
+                level = next;
+            }
+            size_t texels = (size_t)w * (size_t)h;
+            for (int g = 0; g < sh->groups; ++g) {
+                unsigned char *dst = map + sl->param_offset[g][l] +
+                                     (VkDeviceSize)layer * texels * sh->texel_bytes;
+                for (size_t t = 0; t < texels; ++t)
+                    store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * sh->texel_bytes);
+            }
+        }
+    }
+    btf_vk__free(ctx, scratch);
+
+    size_t entries = (size_t)sh->table_size * (size_t)sh->table_size;
+    memcpy(map + sl->table_offset[0], tables->view.index, entries * 8);
+    memcpy(map + sl->table_offset[1], tables->view.weight, entries * 16);
+    memcpy(map + sl->table_offset[2], tables->light.index, entries * 8);
+    memcpy(map + sl->table_offset[3], tables->light.weight, entries * 16);
+
+    unsigned char *rb = map + sl->remap_offset;
+    uint32_t header[4] = {(uint32_t)sh->layers, (uint32_t)sh->n_lights, 0,
+                          (uint32_t)sh->table_size};
+    size_t images = (size_t)sh->layers * (size_t)sh->n_lights * 3;
+    header[2] = sh->degree > 0 ? (uint32_t)(images * (size_t)(sh->degree + 1)) : 0;
+    memcpy(rb, header, sizeof header);
+    memcpy(rb + 16, pc->scale, sizeof pc->scale);
+    memcpy(rb + 16 + sizeof pc->scale, pc->offset, sizeof pc->offset);
+    float *data = (float *)(void *)(rb + 4 * BTF_VK__REMAP_HEADER_FLOATS);
+    if (sh->degree > 0) {
+        size_t nc = (size_t)(sh->degree + 1);
+        size_t per_view = (size_t)sh->n_lights * 3;
+        for (int layer = 0; layer < sh->layers; ++layer) {
+            size_t v = (size_t)(info->views ? info->views[layer] : layer);
+            memcpy(data + (size_t)layer * per_view * nc, m->poly + v * per_view * nc,
+                   per_view * nc * sizeof(float));
+            memcpy(data + header[2] + (size_t)layer * per_view * 2, m->poly_range + v * per_view * 2,
+                   per_view * 2 * sizeof(float));
+        }
+    } else {
+        data[0] = 0.0f;
+    }
+    return BTF_VK_SUCCESS;
+}
+
+/* ---- the upload ---- */
+
+static void image_barrier(VkImageMemoryBarrier *b, VkImage image, uint32_t mips, uint32_t layers,
+                          VkImageLayout from, VkImageLayout to, VkAccessFlags src,
+                          VkAccessFlags dst) {
+    memset(b, 0, sizeof *b);
+    b->sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER;
+    b->srcAccessMask = src;
+    b->dstAccessMask = dst;
+    b->oldLayout = from;
+    b->newLayout = to;
+    b->srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
+    b->dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
+    b->image = image;
+    b->subresourceRange.aspectMask = VK_IMAGE_ASPECT_COLOR_BIT;
+    b->subresourceRange.levelCount = mips;
+    b->subresourceRange.layerCount = layers;
+}
+
+static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape *sh,
+                          const staging_layout *sl, VkBuffer staging, btf_vk_material *m) {
+    VkImageMemoryBarrier bars[BTF_VK__MAX_GROUPS + 4];
+    int nb = 0;
+    for (int g = 0; g < sh->groups; ++g)
+        image_barrier(&bars[nb++], m->params[g], (uint32_t)sh->mips, (uint32_t)sh->layers,
+                      VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
+                      VK_ACCESS_TRANSFER_WRITE_BIT);
+    for (int i = 0; i < 4; ++i)
+        image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_UNDEFINED,
+                      VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0, VK_ACCESS_TRANSFER_WRITE_BIT);
+    ctx->vk.vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
+                                 VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, NULL, 0, NULL,
+                                 (uint32_t)nb, bars);
+
+    for (int g = 0; g < sh->groups; ++g) {
+        VkBufferImageCopy regions[16];
+        for (int l = 0; l < sh->mips; ++l) {
+            VkBufferImageCopy r = {
+                .bufferOffset = sl->param_offset[g][l],
+                .imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, (uint32_t)l, 0,
+                                     (uint32_t)sh->layers},
+                .imageExtent = {(uint32_t)level_dim(sh->width, l),
+                                (uint32_t)level_dim(sh->height, l), 1},
+            };
+            regions[l] = r;
+        }
+        ctx->vk.vkCmdCopyBufferToImage(cmd, staging, m->params[g],
+                                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, (uint32_t)sh->mips,
+                                       regions);
+    }
+    for (int i = 0; i < 4; ++i) {
+        VkBufferImageCopy r = {
+            .bufferOffset = sl->table_offset[i],
+            .imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1},
+            .imageExtent = {(uint32_t)sh->table_size, (uint32_t)sh->table_size, 1},
+        };
+        ctx->vk.vkCmdCopyBufferToImage(cmd, staging, m->tables[i],
+                                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &r);
+    }
+    VkBufferCopy bc = {sl->remap_offset, 0, sh->remap_bytes};
+    ctx->vk.vkCmdCopyBuffer(cmd, staging, m->remap, 1, &bc);
+
+    nb = 0;
+    for (int g = 0; g < sh->groups; ++g)
+        image_barrier(&bars[nb++], m->params[g], (uint32_t)sh->mips, (uint32_t)sh->layers,
+                      VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                      VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
+                      VK_ACCESS_SHADER_READ_BIT);
+    for (int i = 0; i < 4; ++i)
+        image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                      VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
+                      VK_ACCESS_SHADER_READ_BIT);
+    VkBufferMemoryBarrier bb = {
+        .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
+        .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
+        .dstAccessMask = VK_ACCESS_SHADER_READ_BIT,
+        .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+        .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+        .buffer = m->remap,
+        .size = VK_WHOLE_SIZE,
+    };
+    ctx->vk.vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT,
+                                 VK_PIPELINE_STAGE_FRAGMENT_SHADER_BIT, 0, 0, NULL, 1, &bb,
+                                 (uint32_t)nb, bars);
+}
+
+typedef struct upload_objects {
+    VkBuffer staging;
+    VkDeviceMemory staging_memory;
+    VkDeviceSize staging_bytes;
+    VkCommandPool pool;
+    VkFence fence;
+} upload_objects;
+
+static void upload_release(btf_vk_context *ctx, upload_objects *u) {
+    VkDevice dev = ctx->info.device;
+    const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
+    if (u->fence)
+        ctx->vk.vkDestroyFence(dev, u->fence, cb);
+    if (u->pool)
+        ctx->vk.vkDestroyCommandPool(dev, u->pool, cb);
+    if (u->staging)
+        ctx->vk.vkDestroyBuffer(dev, u->staging, cb);
+    btf_vk__release(ctx, u->staging_memory, u->staging_bytes);
+}
+
+static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *info, const shape *sh,
+                            const btf_interp_tables *tables, btf_vk_material *m,
+                            upload_objects *u) {
+    VkDevice dev = ctx->info.device;
+    const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
+    staging_layout sl;
+    layout_staging(sh, &sl);
+    VkBufferCreateInfo bi = {
+        .sType = VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO,
+        .size = sl.total,
+        .usage = VK_BUFFER_USAGE_TRANSFER_SRC_BIT,
+        .sharingMode = VK_SHARING_MODE_EXCLUSIVE,
+    };
+    VkResult vr = ctx->vk.vkCreateBuffer(dev, &bi, cb, &u->staging);
+    if (vr != VK_SUCCESS) {
+        u->staging = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, "vkCreateBuffer (staging)");
+    }
+    VkMemoryRequirements req;
+    ctx->vk.vkGetBufferMemoryRequirements(dev, u->staging, &req);
+    uint32_t type = btf_vk__memory_type(
+        ctx, req.memoryTypeBits,
+        VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT);
+    if (type == UINT32_MAX)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED, "%s: no host-visible staging memory",
+                            ctx->properties.deviceName);
+    btf_vk_result r =
+        btf_vk__allocate(ctx, req.size, type, "vkAllocateMemory (staging)", &u->staging_memory);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    u->staging_bytes = req.size;
+    vr = ctx->vk.vkBindBufferMemory(dev, u->staging, u->staging_memory, 0);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkBindBufferMemory (staging)");
+    void *map = NULL;
+    vr = ctx->vk.vkMapMemory(dev, u->staging_memory, 0, VK_WHOLE_SIZE, 0, &map);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkMapMemory (staging)");
+    param_coding pc;
+    choose_coding(info, sh, &pc);
+    r = fill_staging(ctx, info, sh, &sl, &pc, tables, map);
+    ctx->vk.vkUnmapMemory(dev, u->staging_memory);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+
+    VkCommandPoolCreateInfo pi = {
+        .sType = VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO,
+        .flags = VK_COMMAND_POOL_CREATE_TRANSIENT_BIT,
+        .queueFamilyIndex = ctx->info.queue_family,
+    };
+    vr = ctx->vk.vkCreateCommandPool(dev, &pi, cb, &u->pool);
+    if (vr != VK_SUCCESS) {
+        u->pool = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, "vkCreateCommandPool (upload)");
+    }
+    VkCommandBufferAllocateInfo ai = {
+        .sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
+        .commandPool = u->pool,
+        .level = VK_COMMAND_BUFFER_LEVEL_PRIMARY,
+        .commandBufferCount = 1,
+    };
+    VkCommandBuffer cmd;
+    vr = ctx->vk.vkAllocateCommandBuffers(dev, &ai, &cmd);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkAllocateCommandBuffers (upload)");
+    VkCommandBufferBeginInfo cbi = {
+        .sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO,
+        .flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT,
+    };
+    vr = ctx->vk.vkBeginCommandBuffer(cmd, &cbi);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkBeginCommandBuffer (upload)");
+    record_upload(ctx, cmd, sh, &sl, u->staging, m);
+    vr = ctx->vk.vkEndCommandBuffer(cmd);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkEndCommandBuffer (upload)");
+    VkFenceCreateInfo fi = {.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+    vr = ctx->vk.vkCreateFence(dev, &fi, cb, &u->fence);
+    if (vr != VK_SUCCESS) {
+        u->fence = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, "vkCreateFence (upload)");
+    }
+    VkSubmitInfo si = {
+        .sType = VK_STRUCTURE_TYPE_SUBMIT_INFO,
+        .commandBufferCount = 1,
+        .pCommandBuffers = &cmd,
+    };
+    vr = ctx->vk.vkQueueSubmit(ctx->info.queue, 1, &si, u->fence);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkQueueSubmit (upload)");
+    vr = ctx->vk.vkWaitForFences(dev, 1, &u->fence, VK_TRUE, UINT64_MAX);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkWaitForFences (upload)");
+    return BTF_VK_SUCCESS;
+}
+
+static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
+    VkDevice dev = ctx->info.device;
+    VkDescriptorPoolSize sizes[2] = {
+        {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, BTF_VK__MAX_GROUPS + 4},
+        {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1},
+    };
+    VkDescriptorPoolCreateInfo pi = {
+        .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO,
+        .maxSets = 1,
+        .poolSizeCount = 2,
+        .pPoolSizes = sizes,
+    };
+    VkResult vr = ctx->vk.vkCreateDescriptorPool(dev, &pi, btf_vk__callbacks(ctx), &m->pool);
+    if (vr != VK_SUCCESS) {
+        m->pool = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, "vkCreateDescriptorPool (material)");
+    }
+    VkDescriptorSetAllocateInfo ai = {
+        .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_ALLOCATE_INFO,
+        .descriptorPool = m->pool,
+        .descriptorSetCount = 1,
+        .pSetLayouts = &ctx->material_layout,
+    };
+    vr = ctx->vk.vkAllocateDescriptorSets(dev, &ai, &m->set);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkAllocateDescriptorSets (material)");
+
+    VkDescriptorImageInfo params[BTF_VK__MAX_GROUPS], tables[4];
+    for (int g = 0; g < BTF_VK__MAX_GROUPS; ++g) {
+        /* Slots past the material's groups are never read (the specialisation
+         * compiles them out) but must hold a valid view. */
+        params[g].sampler =
+            m->filter == BTF_VK_FILTER_NEAREST ? ctx->nearest_sampler : ctx->param_sampler;
+        params[g].imageView = m->param_views[g < sh->groups ? g : 0];
+        params[g].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
+    }
+    for (int i = 0; i < 4; ++i) {
+        tables[i].sampler = ctx->table_sampler;
+        tables[i].imageView = m->table_views[i];
+        tables[i].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
+    }
+    VkDescriptorBufferInfo buf = {m->remap, 0, VK_WHOLE_SIZE};
+    VkWriteDescriptorSet w[6];
+    memset(w, 0, sizeof w);
+    for (int i = 0; i < 6; ++i) {
+        w[i].sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET;
+        w[i].dstSet = m->set;
+        w[i].dstBinding = (uint32_t)i;
+        w[i].descriptorCount = 1;
+        w[i].descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
+    }
+    w[0].descriptorCount = BTF_VK__MAX_GROUPS;
+    w[0].pImageInfo = params;
+    for (int i = 0; i < 4; ++i)
+        w[1 + i].pImageInfo = &tables[i];
+    w[5].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    w[5].pBufferInfo = &buf;
+    ctx->vk.vkUpdateDescriptorSets(dev, 6, w, 0, NULL);
+    return BTF_VK_SUCCESS;
+}
+
+/* Tables over the uploaded views (their layer order) and all lights. */
+static btf_vk_result build_tables(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                  const shape *sh, btf_interp_tables *out) {
+    const btf_material *m = info->material;
+    btf_sampling views = {BTF_SAMPLING_CUSTOM, sh->layers, NULL};
+    btf_sampling lights = {BTF_SAMPLING_CUSTOM, m->n_lights, m->light_dirs};
+    views.dirs = btf_vk__calloc(ctx, (size_t)sh->layers, sizeof *views.dirs);
+    if (!views.dirs)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "material: view directions");
+    for (int i = 0; i < sh->layers; ++i)
+        views.dirs[i] = m->view_dirs[info->views ? info->views[i] : i];
+    btf_interp_tables_create_info ti = {
+        .views = &views,
+        .lights = &lights,
+        .size = sh->table_size,
+        .allocator = &ctx->fit_allocator,
+    };
+    btf_error err;
+    btf_result br = btf_interp_tables_create(&ti, out, &err);
+    btf_vk__free(ctx, views.dirs);
+    if (br == BTF_ERROR_OUT_OF_MEMORY)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "lookup tables: %s",
+                            err.message);
+    if (br != BTF_OK)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "lookup tables: %s", err.message);
+    return BTF_VK_SUCCESS;
+}
+
+static btf_vk_material *material_alloc(btf_vk_context *ctx, const shape *sh) {
+    btf_vk_material *m = btf_vk__calloc(ctx, 1, sizeof *m);
+    if (!m)
+        return NULL;
+    m->lobes = sh->lobes;
+    m->poly_degree = sh->degree;
+    m->n_params = sh->n_params;
+    m->groups = sh->groups;
+    m->width = sh->width;
+    m->height = sh->height;
+    m->mip_levels = sh->mips;
+    m->n_views = sh->layers;
+    m->n_lights = sh->n_lights;
+    m->table_size = sh->table_size;
+    m->format = sh->format;
+    m->filter = sh->filter;
+    return m;
+}
+
+btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                     btf_vk_material **out) {
+    if (!out)
+        return BTF_VK_ERROR_INVALID_ARGUMENT;
+    *out = NULL;
+    if (!ctx || !info)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "btf_vk_material_create: no context or info");
+    shape sh;
+    btf_vk_result r = validate(ctx, info, &sh);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    btf_vk_material *m = material_alloc(ctx, &sh);
+    if (!m)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "btf_vk_material_create");
+    btf_interp_tables tables;
+    memset(&tables, 0, sizeof tables);
+    bool have_tables = false;
+    upload_objects u;
+    memset(&u, 0, sizeof u);
+    placement pl;
+
+    r = build_tables(ctx, info, &sh, &tables);
+    have_tables = r == BTF_VK_SUCCESS;
+    if (r == BTF_VK_SUCCESS)
+        r = create_resources(ctx, &sh, m);
+    if (r == BTF_VK_SUCCESS)
+        r = plan_memory(ctx, &sh, m, &pl);
+    if (r == BTF_VK_SUCCESS)
+        r = bind_memory(ctx, &sh, m, &pl);
+    if (r == BTF_VK_SUCCESS)
+        r = create_views(ctx, &sh, m);
+    if (r == BTF_VK_SUCCESS)
+        r = upload(ctx, info, &sh, &tables, m, &u);
+    upload_release(ctx, &u);
+    if (have_tables)
+        btf_interp_tables_free(&tables);
+    if (r == BTF_VK_SUCCESS)
+        r = write_descriptors(ctx, &sh, m);
+    if (r != BTF_VK_SUCCESS) {
+        material_free(ctx, m);
+        return r;
+    }
+    ++ctx->live_materials;
+    btf_vk__message(ctx, BTF_VK_SEVERITY_INFO,
+                    "material %dx%d, %d views x %d lights, %d lobes, remap degree %d, %s: "
+                    "%llu device bytes in %u block(s)",
+                    sh.width, sh.height, sh.layers, sh.n_lights, sh.lobes, sh.degree,
+                    btf_vk_param_format_name(sh.format), (unsigned long long)m->device_bytes,
+                    m->block_count);
+    *out = m;
+    return BTF_VK_SUCCESS;
+}
+
+void btf_vk_material_destroy(btf_vk_context *ctx, btf_vk_material *material) {
+    if (!ctx || !material)
+        return;
+    material_free(ctx, material);
+    if (ctx->live_materials > 0)
+        --ctx->live_materials;
+}
+
+VkDeviceSize btf_vk_material_device_bytes(const btf_vk_material *material) {
+    return material ? material->device_bytes : 0;
+}
+
+btf_vk_result btf_vk_material_query_device_bytes(btf_vk_context *ctx,
+                                                 const btf_vk_material_info *info,
+                                                 VkDeviceSize *out_bytes) {
+    if (!out_bytes)
+        return BTF_VK_ERROR_INVALID_ARGUMENT;
+    *out_bytes = 0;
+    if (!ctx || !info)
+        return BTF_VK_ERROR_INVALID_ARGUMENT;
+    shape sh;
+    btf_vk_result r = validate(ctx, info, &sh);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    btf_vk_material *m = material_alloc(ctx, &sh);
+    if (!m)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
+                            "btf_vk_material_query_device_bytes");
+    placement pl;
+    r = create_resources(ctx, &sh, m);
+    if (r == BTF_VK_SUCCESS)
+        r = plan_memory(ctx, &sh, m, &pl);
+    if (r == BTF_VK_SUCCESS) {
+        for (uint32_t b = 0; b < m->block_count; ++b)
+            *out_bytes += m->blocks[b].size;
+    }
+    m->block_count = 0; /* planned only: nothing was allocated */
+    material_free(ctx, m);
+    return r;
+}

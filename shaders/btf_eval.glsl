@@ -1,0 +1,157 @@
+// The BTF evaluation shared by every btfkit shader. It mirrors the CPU
+// reference evaluator (fit/include/btf/btf_reference.h, fit/src/reference.c)
+// step for step, so that tests/test_vk_reference.c can hold the two together:
+//   1. view and light directions in the surface frame (z = normal);
+//   2. below the horizon: nothing;
+//   3. the view table gives 3 measured views + weights, the light table
+//      3 measured lights + weights (corners on the 90-degree ring carry
+//      weight 0 and cost no fetch, which fades values to the horizon);
+//   4. per view: the Lafortune lobes of that view's parameter maps at the
+//      exact light direction;
+//   5. per view and light: the clamped polynomial remap of that image;
+//   6. the weighted blend.
+#ifndef BTF_EVAL_GLSL
+#define BTF_EVAL_GLSL
+
+#include "btf_interface.glsl"
+
+layout(constant_id = 0) const int BTF_LOBES = 1;           // 1..BTF_MAX_LOBES
+layout(constant_id = 1) const int BTF_POLY_DEGREE = 0;     // 0: no remap (identity)
+layout(constant_id = 2) const bool BTF_LIGHT_INTERP = true; // false: nearest light image only
+layout(constant_id = 3) const bool BTF_VIEW_INTERP = true;  // false: nearest view only
+
+const int BTF_PARAMS = 5 * BTF_LOBES;              // per channel
+const int BTF_GROUPS = (3 * BTF_PARAMS + 3) / 4;   // RGBA layers per view
+
+// Layer v of btf_params[g] holds, for view v, the flattened per-texel
+// parameters f = 4g..4g+3 with f = c * BTF_PARAMS + k (material layout).
+layout(set = 0, binding = 0) uniform sampler2DArray btf_params[BTF_MAX_GROUPS];
+// Lookup tables (btf_interp.h): rgb = the 3 corners, sorted by decreasing
+// weight; zero-weight corners (horizon ring, outside the disc) last.
+layout(set = 0, binding = 1) uniform usampler2D btf_view_index;
+layout(set = 0, binding = 2) uniform sampler2D btf_view_weight;
+layout(set = 0, binding = 3) uniform usampler2D btf_light_index;
+layout(set = 0, binding = 4) uniform sampler2D btf_light_weight;
+layout(std430, set = 0, binding = 5) readonly buffer btf_remap_block {
+    uint n_views;
+    uint n_lights;
+    uint range_base; // first float of the ranges in data[]
+    uint table_size; // N of the N x N lookup tables
+    vec4 param_scale[BTF_MAX_GROUPS];  // decoded = stored * scale + offset (8-bit maps)
+    vec4 param_offset[BTF_MAX_GROUPS];
+    float data[];    // poly[i*(D+1)+j], then ranges lo,hi at range_base + 2i
+} btf_remap;
+
+// Table texel of a direction, as btf_interp_table_lookup() reads it
+// (fit/include/btf/btf_interp.h): the parabolic projection (x, y) / (1 + z)
+// of the upper hemisphere, nearest texel of the N x N table over [-1, 1]^2.
+ivec2 btf_table_texel(vec3 u, int n) {
+    vec2 p = u.xy / (1.0 + u.z);
+    return clamp(ivec2(floor((p + 1.0) * (0.5 * float(n)))), ivec2(0), ivec2(n - 1));
+}
+
+// Corners come sorted by decreasing weight, so corner 0 is the nearest
+// measured direction; the nearest-only variants keep it at weight 1 (no
+// fade), or nothing where the entry has no weight at all
+// (keep_nearest in fit/src/reference.c).
+void btf_keep_nearest(inout uvec4 idx, inout vec4 wt) {
+    wt = vec4(wt.x > 0.0 ? 1.0 : 0.0, 0.0, 0.0, 0.0);
+}
+
+// btf_lafortune_eval (fit/src/lafortune.c). The one addition: the lobe
+// direction is renormalised, because bilinear and mipmap filtering of the
+// stored unit vectors shortens them and (d.l)^n with n ~ 40 would darken
+// every minified lobe; at a texel centre of level 0 it is the identity.
+float btf_lafortune(float p[4 * BTF_MAX_GROUPS], int base, vec3 u) {
+    float y = 0.0;
+    for (int j = 0; j < BTF_LOBES; ++j) {
+        int o = base + 5 * j;
+        float rho = p[o];
+        vec3 d = vec3(p[o + 1], p[o + 2], p[o + 3]);
+        float n = p[o + 4];
+        // Filtering (mipmaps, bilinear) shortens the unit lobe direction.
+        float len = length(d);
+        if (len > 0.0)
+            d /= len;
+        float c = dot(d, u);
+        if (c > 0.0)
+            y += rho * pow(c, n);
+    }
+    return y;
+}
+
+// btf_remap_eval (fit/src/remap.c) of image (view, light, channel).
+float btf_remap_apply(uint view, uint light, int channel, float y) {
+    if (BTF_POLY_DEGREE <= 0)
+        return y;
+    uint i = (view * btf_remap.n_lights + light) * 3u + uint(channel);
+    float lo = btf_remap.data[btf_remap.range_base + 2u * i];
+    float hi = btf_remap.data[btf_remap.range_base + 2u * i + 1u];
+    float s = 0.0;
+    if (hi > lo) {
+        s = (y - lo) / (hi - lo);
+        if (!(s > 0.0)) // also maps NaN to 0
+            s = 0.0;
+        if (s > 1.0)
+            s = 1.0;
+    }
+    uint base = i * uint(BTF_POLY_DEGREE + 1);
+    float m = btf_remap.data[base + uint(BTF_POLY_DEGREE)];
+    for (int j = BTF_POLY_DEGREE - 1; j >= 0; --j)
+        m = m * s + btf_remap.data[base + uint(j)];
+    return m;
+}
+
+// Reflected value for one light: wo, wi unit vectors in the surface frame.
+// uv_dx, uv_dy: texture-coordinate derivatives (taken in uniform control flow).
+// btf_reference_eval (fit/src/reference.c), RGB.
+vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
+    if (!(wo.z > 0.0) || !(wi.z > 0.0))
+        return vec3(0.0); // at or below the horizon: nothing
+    int n = int(btf_remap.table_size);
+    ivec2 tv = btf_table_texel(wo, n);
+    uvec4 vidx = texelFetch(btf_view_index, tv, 0);
+    vec4 vwt = texelFetch(btf_view_weight, tv, 0);
+    ivec2 tl = btf_table_texel(wi, n);
+    uvec4 lidx = texelFetch(btf_light_index, tl, 0);
+    vec4 lwt = texelFetch(btf_light_weight, tl, 0);
+    if (!BTF_VIEW_INTERP)
+        btf_keep_nearest(vidx, vwt);
+    if (!BTF_LIGHT_INTERP)
+        btf_keep_nearest(lidx, lwt);
+
+    vec3 result = vec3(0.0);
+    for (int a = 0; a < 3; ++a) {
+        if (vwt[a] <= 0.0)
+            continue;
+        float p[4 * BTF_MAX_GROUPS];
+        float layer = float(vidx[a]);
+        // Constant indices into the sampler array: no dynamic-indexing feature needed.
+#define BTF_FETCH(G)                                                                    \
+        if (G < BTF_GROUPS) {                                                           \
+            vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);         \
+            t = t * btf_remap.param_scale[G] + btf_remap.param_offset[G];               \
+            p[4 * G] = t.x;                                                             \
+            p[4 * G + 1] = t.y;                                                         \
+            p[4 * G + 2] = t.z;                                                         \
+            p[4 * G + 3] = t.w;                                                         \
+        }
+        BTF_FETCH(0) BTF_FETCH(1) BTF_FETCH(2) BTF_FETCH(3) BTF_FETCH(4)
+        BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
+        BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
+#undef BTF_FETCH
+        for (int c = 0; c < 3; ++c) {
+            float y = btf_lafortune(p, c * BTF_PARAMS, wi);
+            float m = 0.0;
+            for (int b = 0; b < 3; ++b) {
+                if (lwt[b] <= 0.0)
+                    continue;
+                m += lwt[b] * btf_remap_apply(vidx[a], lidx[b], c, y);
+            }
+            result[c] += vwt[a] * m;
+        }
+    }
+    return result;
+}
+
+#endif
