@@ -2,7 +2,7 @@
 # tests with, installed when missing (as root), or the exact command printed.
 BTF_DEBIAN_PACKAGES="build-essential cmake pkg-config libpng-dev libjpeg62-turbo-dev libopenexr-dev
  libcmocka-dev libcminpack-dev libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers
- glslang-tools spirv-tools gnuplot-nox"
+ glslang-tools spirv-tools gnuplot-nox zlib1g-dev"
 
 btf_install_deps() {
     local missing=() p

@@ -42,6 +42,7 @@ add_executable(btf
   tools/cmd_info.c
   tools/info_material.c
   tools/cmd_fit.c
+  tools/cmd_eval.c
 )
 target_link_libraries(btf PRIVATE btf_fit)
 # The tools share libbtf_fit's internal helpers (temporary files, errors).

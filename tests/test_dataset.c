@@ -163,10 +163,11 @@ static void write_ubo(const char *dir, const char *pattern, bool view_folders, c
     for (int v = 0; v < 3; v++)
         for (int l = 0; l < 4; l++) {
             char name[256], rel[512];
-            snprintf(name, sizeof name, pattern, lights4[l].theta, lights4[l].phi, views3[v].theta,
-                     views3[v].phi);
             if (strstr(pattern, "%05d")) /* index prefix, deliberately in reverse order */
                 snprintf(name, sizeof name, pattern, index--, lights4[l].theta, lights4[l].phi,
+                         views3[v].theta, views3[v].phi);
+            else
+                snprintf(name, sizeof name, pattern, lights4[l].theta, lights4[l].phi,
                          views3[v].theta, views3[v].phi);
             if (view_folders) {
                 char folder[64];
@@ -516,6 +517,43 @@ static void test_ubo2003_sampling_and_moved_light(void **state) {
     free(dir);
 }
 
+/* 151 views of the UBO2014 set in a btfkit manifest, one 1x1 image each. */
+static void test_ubo2014_sampling(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("ds_ubo2014");
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2014, NULL, &s, NULL), BTF_OK);
+    size_t cap = 64 * (size_t)s.count + 256, n = 0;
+    char *text = malloc(cap);
+    n += (size_t)snprintf(text + n, cap - n, "btfkit-dataset 1\nsize 1 1\nlight 0 0 0\n");
+    for (int v = 0; v < s.count; v++) {
+        n += (size_t)snprintf(text + n, cap - n, "view %d %.6g %.6g\n", v,
+                              (double)s.dirs[v].theta_deg, (double)s.dirs[v].phi_deg);
+        char *vd = pathf(dir, "v%03d", v);
+        mkdir_p(vd);
+        free(vd);
+        char *p = pathf(dir, "v%03d/l000.png", v);
+        float px[3] = {0.2f, 0.4f, 0.6f};
+        btf_image_write_info wi = {
+            .path = p, .width = 1, .height = 1, .channels = 3, .pixels = px, .bits = 8};
+        assert_int_equal(btf_image_write(&wi, NULL), BTF_OK);
+        free(p);
+    }
+    char *m = btf_test_path(dir, BTF_DATASET_MANIFEST);
+    assert_int_equal(btf_test_write_file(m, text, n), 0);
+    btf_dataset *ds = open_ok(dir);
+    btf_dataset_desc d;
+    btf_dataset_get_desc(ds, &d);
+    assert_int_equal(d.n_views, 151);
+    assert_int_equal(d.sampling, BTF_SAMPLING_UBO2014);
+    assert_int_equal(d.colorspace, BTF_COLORSPACE_SRGB);
+    btf_dataset_close(ds);
+    btf_sampling_free(&s, NULL);
+    free(m);
+    free(text);
+    free(dir);
+}
+
 static void write_lp(const char *path, const char *text) {
     assert_int_equal(btf_test_write_file(path, text, strlen(text)), 0);
 }
@@ -749,6 +787,33 @@ static void test_truncated_and_corrupt(void **state) {
         free(victim);
         free(dir);
     }
+}
+
+/* A truncated JPEG in a copy of the bundled capture (images under jpg/). */
+static void test_truncated_jpeg(void **state) {
+    (void)state;
+    const char *base = getenv("BTF_TEST_DATA");
+    if (!base || !base[0])
+        skip();
+    char *src = btf_test_path(base, "rti/loewenkopf");
+    char *dir = btf_test_dir("ds_trunc_jpg");
+    assert_int_equal(btf_test_system("cp -R '%s'/. '%s' && chmod -R u+w '%s'", src, dir, dir), 0);
+    char *victim = btf_test_path(dir, "jpg/Loewenkopf_klein_0100.jpg");
+    size_t size = 0;
+    unsigned char *bytes = btf_test_read_file(victim, &size);
+    assert_non_null(bytes);
+    assert_int_equal(btf_test_write_file(victim, bytes, size / 3), 0);
+    btf_dataset *ds = open_ok(dir);
+    btf_view_data vd;
+    btf_error err = {0};
+    assert_int_not_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_OK);
+    assert_contains(err.message, "Loewenkopf_klein_0100.jpg");
+    assert_null(vd.samples);
+    btf_dataset_close(ds);
+    free(bytes);
+    free(victim);
+    free(dir);
+    free(src);
 }
 
 static void test_bad_values(void **state) {
@@ -1044,8 +1109,18 @@ static void test_cli_info(void **state) {
     assert_contains(out, "layout:      rti");
     assert_contains(out, "images:      1 found, 1 missing");
     assert_contains(out, "b.png (dirs.lp line 3)");
-    assert_contains(out, "says 1 lights but 2 are listed");
+    assert_contains(out, "says 1 light but 2 are listed");
     free(out);
+
+    /* an .exr is taken for a material file: an image is not one */
+    char *exr = btf_test_path(rti, "image.exr");
+    write_coded(exr, 0, 0);
+    snprintf(args, sizeof args, "info '%s'", exr);
+    out = cli_output(args, "ds_cli_out8", &rc);
+    assert_int_equal(rc, 1);
+    assert_contains(out, "image.exr");
+    free(out);
+    free(exr);
 
     out = cli_output("info /nonexistent/btfkit/path", "ds_cli_out4", &rc);
     assert_int_equal(rc, 1);
@@ -1084,12 +1159,14 @@ int main(void) {
         cmocka_unit_test(test_utia_png),
         cmocka_unit_test(test_utia_exr),
         cmocka_unit_test(test_ubo2003_sampling_and_moved_light),
+        cmocka_unit_test(test_ubo2014_sampling),
         cmocka_unit_test(test_rti),
         cmocka_unit_test(test_rti_count_and_missing),
         cmocka_unit_test(test_btfkit),
         cmocka_unit_test(test_missing_image),
         cmocka_unit_test(test_size_mismatch),
         cmocka_unit_test(test_truncated_and_corrupt),
+        cmocka_unit_test(test_truncated_jpeg),
         cmocka_unit_test(test_bad_values),
         cmocka_unit_test(test_bad_angles_in_name),
         cmocka_unit_test(test_duplicate_image),

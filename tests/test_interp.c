@@ -44,11 +44,11 @@ static double l1(int n, const double *a, const double *b) {
 
 /* Every triangle counter-clockwise and not flat, no vertex strictly inside
  * any circumcircle, the triangles tile the hull (areas add up to the hull's),
- * and Euler's count holds. Returns the hull vertex count. */
+ * and Euler's count holds. */
 static void check_delaunay(const btf_triangulation *t) {
     const double *x = t->px, *y = t->py;
     assert_true(t->n_triangles > 0);
-    double area = 0.0, min_alt = INFINITY;
+    double area = 0.0;
     for (int k = 0; k < t->n_triangles; k++) {
         const int *v = &t->triangles[3 * k];
         for (int e = 0; e < 3; e++)
@@ -57,10 +57,7 @@ static void check_delaunay(const btf_triangulation *t) {
         double det = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax);
         double longest =
             fmax(hypot(bx - ax, by - ay), fmax(hypot(cx - bx, cy - by), hypot(ax - cx, ay - cy)));
-        double alt = det / longest;
-        if (alt < min_alt)
-            min_alt = alt;
-        assert_true(alt > 1e-6);
+        assert_true(det / longest > 1e-6); /* the smallest altitude */
         area += 0.5 * det;
         /* circumcentre */
         double d = 2.0 * det;
@@ -535,6 +532,97 @@ static void test_tables(void **state) {
     }
 }
 
+/* The triangle walk reproduces the exact query to float rounding, from any
+ * start-grid size, within the advertised number of steps. */
+static void test_walk(void **state) {
+    (void)state;
+    btf_sampling_kind kinds[2] = {BTF_SAMPLING_UBO2003, BTF_SAMPLING_UBO2014};
+    int sizes[3] = {8, 32, 64};
+    for (int k = 0; k < 3; k++) {
+        btf_sampling s;
+        if (k < 2) {
+            assert_int_equal(btf_sampling_create(kinds[k], NULL, &s, NULL), BTF_OK);
+        } else {
+            uint32_t seed = 4242u;
+            float xyz[3 * 120];
+            for (int i = 0; i < 120; i++) {
+                double z = 0.15 + 0.85 * rnd(&seed), phi = 2.0 * PI * rnd(&seed);
+                double r = sqrt(1.0 - z * z);
+                xyz[3 * i] = (float)(r * cos(phi));
+                xyz[3 * i + 1] = (float)(r * sin(phi));
+                xyz[3 * i + 2] = (float)z;
+            }
+            assert_int_equal(btf_sampling_from_vectors(xyz, 120, NULL, &s, NULL), BTF_OK);
+        }
+        btf_triangulation t = make_tri(&s, 0);
+        for (int z = 0; z < 3; z++) {
+            btf_interp_walk w;
+            btf_error err = {0};
+            assert_int_equal(btf_interp_walk_create(&t, sizes[z], &w, &err), BTF_OK);
+            assert_int_equal(w.n_triangles, t.n_triangles);
+            assert_true(w.max_steps <= BTF_INTERP_WALK_MAX);
+            /* neighbours are mutual and share the edge */
+            int hull = 0;
+            for (int q = 0; q < w.n_triangles; q++)
+                for (int c = 0; c < 3; c++) {
+                    int n = w.links[8 * q + 4 + c];
+                    if (n < 0) {
+                        hull++;
+                        continue;
+                    }
+                    int back = 0;
+                    for (int d = 0; d < 3; d++)
+                        back += w.links[8 * n + 4 + d] == q;
+                    assert_int_equal(back, 1);
+                }
+            assert_int_equal(hull, BTF_INTERP_DEFAULT_HORIZON);
+            double *a = malloc((size_t)s.count * sizeof(double));
+            double *b = malloc((size_t)s.count * sizeof(double));
+            double worst = 0.0;
+            int g = 300;
+            for (int j = 0; j < g; j++)
+                for (int i = 0; i < g; i++) {
+                    double px = -1.0 + (2.0 * i + 1.0) / g, py = -1.0 + (2.0 * j + 1.0) / g;
+                    if (px * px + py * py >= 1.0)
+                        continue;
+                    float u[3];
+                    unproject(px, py, u);
+                    int ia[3], ib[3];
+                    float wa[3], wb[3];
+                    btf_triangulation_query(&t, u[0], u[1], u[2], ia, wa);
+                    btf_interp_walk_lookup(&w, u[0], u[1], u[2], ib, wb);
+                    for (int q = 1; q < 3; q++)
+                        assert_true(wb[q] <= wb[q - 1]);
+                    dense(s.count, ia, wa, a);
+                    dense(s.count, ib, wb, b);
+                    worst = fmax(worst, l1(s.count, a, b));
+                }
+            printf("# walk, %s, start grid %d: %d triangles, max %d steps, max L1 vs exact %.2g\n",
+                   k < 2 ? btf_sampling_kind_name(kinds[k]) : "random 120", sizes[z], w.n_triangles,
+                   w.max_steps, worst);
+            /* thin random triangles have larger affine coefficients */
+            assert_true(worst < (k < 2 ? 1e-5 : 1e-4));
+            for (int i = 0; i < s.count; i++) {
+                const btf_direction *d = &s.dirs[i];
+                int idx[3];
+                float wt[3];
+                btf_interp_walk_lookup(&w, d->x, d->y, d->z, idx, wt);
+                assert_int_equal(idx[0], i);
+                assert_float_equal(wt[0], 1.0f, 1e-5f);
+            }
+            int idx[3];
+            float wt[3];
+            assert_int_equal(btf_interp_walk_lookup(&w, 1.0f, 0.0f, 0.0f, idx, wt), 0);
+            assert_int_equal(btf_interp_walk_lookup(&w, 0.0f, NAN, 1.0f, idx, wt), 0);
+            free(a);
+            free(b);
+            btf_interp_walk_free(&w, NULL);
+        }
+        btf_triangulation_free(&t);
+        btf_sampling_free(&s, NULL);
+    }
+}
+
 typedef struct counting {
     int live, calls, fail_at;
 } counting;
@@ -617,6 +705,7 @@ int main(void) {
         cmocka_unit_test(test_continuity),
         cmocka_unit_test(test_horizon_fade),
         cmocka_unit_test(test_tables),
+        cmocka_unit_test(test_walk),
         cmocka_unit_test(test_errors_and_allocator),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

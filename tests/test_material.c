@@ -66,11 +66,21 @@ static void fill_view(btf_material *m, int v, uint32_t seed) {
                     float val;
                     if (m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY) {
                         switch (k % 5) {
-                        case 0: val = tex * (0.8f + 0.4f * rng_unit(&s)); break;
-                        case 1: val = 0.2f * (tex - 0.5f) + 0.01f * rng_unit(&s); break;
-                        case 2: val = -0.1f * (tex - 0.5f) + 0.01f * rng_unit(&s); break;
-                        case 3: val = 0.97f + 0.01f * rng_unit(&s); break;
-                        default: val = 1.0f + 39.0f * tex * rng_unit(&s); break;
+                        case 0:
+                            val = tex * (0.8f + 0.4f * rng_unit(&s));
+                            break;
+                        case 1:
+                            val = 0.2f * (tex - 0.5f) + 0.01f * rng_unit(&s);
+                            break;
+                        case 2:
+                            val = -0.1f * (tex - 0.5f) + 0.01f * rng_unit(&s);
+                            break;
+                        case 3:
+                            val = 0.97f + 0.01f * rng_unit(&s);
+                            break;
+                        default:
+                            val = 1.0f + 39.0f * tex * rng_unit(&s);
+                            break;
                         }
                     } else {
                         val = (tex - 0.5f) * 2.0f + 0.05f * (rng_unit(&s) - 0.5f);
@@ -139,8 +149,7 @@ static void assert_tables_equal(const btf_material *a, const btf_material *b) {
     assert_int_equal(a->precision, b->precision);
     assert_string_equal(a->settings, b->settings);
     assert_memory_equal(a->view_dirs, b->view_dirs, (size_t)a->n_views * sizeof *a->view_dirs);
-    assert_memory_equal(a->light_dirs, b->light_dirs,
-                        (size_t)a->n_lights * sizeof *a->light_dirs);
+    assert_memory_equal(a->light_dirs, b->light_dirs, (size_t)a->n_lights * sizeof *a->light_dirs);
 }
 
 static size_t view_floats(const btf_material *m) {
@@ -295,7 +304,7 @@ static void test_roundtrip_half(void **state) {
     sp.lobes = 2;
     btf_material m, r;
     make_material(&sp, true, &m);
-    m.params[1][0] = 1e-6f;  /* subnormal in half */
+    m.params[1][0] = 1e-6f;    /* subnormal in half */
     m.params[1][1] = 65504.0f; /* the largest half */
     m.params[1][2] = -0.0f;
     btf_error err = {0};
@@ -461,6 +470,46 @@ static void test_determinism(void **state) {
     free(dir);
 }
 
+/* OpenEXRCore 3.1 corrupts a chunk whose zlib output is exactly as long as
+ * the raw data; ZIPS on this noisy material hits that case in view 3 (found
+ * by a round trip that failed before the writer's workaround). */
+static void test_exact_size_chunks(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("material_exact_size");
+    char *path = btf_test_path(dir, "m.exr");
+    spec sp = {BTF_MODEL_LAFORTUNE, 1, 64, 32, 0, 8, 3, BTF_PRECISION_FLOAT};
+    btf_material m, r;
+    make_material(&sp, false, &m);
+    uint32_t s = 1;
+    for (int v = 0; v < sp.n_views; v++) {
+        assert_int_equal(btf_material_alloc_view(&m, v, NULL), BTF_OK);
+        for (int y = 0; y < sp.height; y++)
+            for (int x = 0; x < sp.width; x++)
+                for (int c = 0; c < 3; c++) {
+                    float tex = 0.5f + 0.3f * sinf(0.3f * (float)x + (float)c) *
+                                           cosf(0.2f * (float)y + 0.1f * (float)v);
+                    float *q = m.params[v] + ((size_t)(y * sp.width + x) * 3 + (size_t)c) * 5;
+                    float dx = 0.2f * (tex - 0.5f) + 0.02f * rng_unit(&s);
+                    float dy = -0.1f * (tex - 0.5f) + 0.02f * rng_unit(&s);
+                    q[0] = tex * (0.9f + 0.2f * rng_unit(&s));
+                    q[1] = dx;
+                    q[2] = dy;
+                    q[3] = sqrtf(1.0f - dx * dx - dy * dy);
+                    q[4] = 1.0f + 39.0f * tex * (0.8f + 0.4f * rng_unit(&s));
+                }
+    }
+    btf__material_write_override ov = {.single_line_zip = true};
+    btf_error err = {0};
+    assert_int_equal(btf__material_write_ex(path, &m, &ov, &err), BTF_OK);
+    assert_int_equal(read_views(path, NULL, 0, &r, &err), BTF_OK);
+    for (int v = 0; v < sp.n_views; v++)
+        assert_view_equal(&m, &r, v);
+    btf_material_free(&m);
+    btf_material_free(&r);
+    free(path);
+    free(dir);
+}
+
 /* ---- refusals ----------------------------------------------------------------- */
 
 static char *write_default(const char *dirname, btf_precision precision, size_t *size) {
@@ -489,7 +538,7 @@ static void test_truncated(void **state) {
     assert_int_equal(n, size);
     char *cut = btf_test_path(getenv("BTF_TEST_TMP") ? getenv("BTF_TEST_TMP") : "/tmp",
                               "material_truncated/cut.exr");
-    const size_t offsets[] = {0,        2,        8,        100,      1000,      size / 10,
+    const size_t offsets[] = {0,        2,        8,           100,      1000,    size / 10,
                               size / 4, size / 2, size - 1000, size - 8, size - 1};
     for (size_t i = 0; i < sizeof offsets / sizeof offsets[0]; i++) {
         assert_int_equal(btf_test_write_file(cut, data, offsets[i]), 0);
@@ -644,8 +693,7 @@ static void test_view_count_mismatch(void **state) {
     assert_int_equal(read_views(path, NULL, 0, &r, &err), BTF_ERROR_MISMATCH);
     assert_non_null(strstr(err.message, "1 parts but its header says 2"));
     int *views = NULL, count = 0;
-    assert_int_equal(btf_material_file_views(path, NULL, &views, &count, &err),
-                     BTF_ERROR_MISMATCH);
+    assert_int_equal(btf_material_file_views(path, NULL, &views, &count, &err), BTF_ERROR_MISMATCH);
     assert_null(views);
     btf_material_free(&m);
     free(path);
@@ -811,7 +859,8 @@ static void test_info(void **state) {
     assert_int_equal(rc, 0);
     assert_int_equal(text[0], '{');
     assert_non_null(strstr(text, "\"views_present\": [0, 1, 3, 4]"));
-    assert_non_null(strstr(text, "\"settings\": \"model=laf-poly lobes=1 tol=1e-6 \\\"quoted\\\"\""));
+    assert_non_null(
+        strstr(text, "\"settings\": \"model=laf-poly lobes=1 tol=1e-6 \\\"quoted\\\"\""));
     snprintf(bytes, sizeof bytes, "\"bytes\": %lld,", (long long)st.st_size);
     assert_non_null(strstr(text, bytes));
     /* raw: 4 views x 7 lights x 24 x 20 x 3 bytes */
@@ -839,6 +888,7 @@ int main(void) {
         cmocka_unit_test(test_roundtrip_half),
         cmocka_unit_test(test_shards_and_subsets),
         cmocka_unit_test(test_determinism),
+        cmocka_unit_test(test_exact_size_chunks),
         cmocka_unit_test(test_truncated),
         cmocka_unit_test(test_flipped_bytes),
         cmocka_unit_test(test_params_checksum),

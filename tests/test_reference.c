@@ -143,9 +143,9 @@ static void test_at_measured_directions(void **state) {
     (void)state;
     fixture f;
     build(&f, BTF_MODEL_LAFORTUNE_POLY);
-    unsigned modes[2] = {BTF_REFERENCE_EXACT,
+    unsigned modes[3] = {BTF_REFERENCE_EXACT, BTF_REFERENCE_WALK,
                          BTF_REFERENCE_NEAREST_VIEW | BTF_REFERENCE_NEAREST_LIGHT};
-    for (int mode = 0; mode < 2; mode++)
+    for (int mode = 0; mode < 3; mode++)
         for (int v = 0; v < f.m.n_views; v += 3)
             for (int l = 0; l < f.m.n_lights; l += 2) {
                 const btf_direction *dv = &f.m.view_dirs[v], *dl = &f.m.light_dirs[l];
@@ -175,6 +175,9 @@ static void expected(const fixture *f, const double vd[3], const double ld[3], i
     if (flags & BTF_REFERENCE_EXACT) {
         btf_triangulation_query(&f->tabs.view_tri, fv[0], fv[1], fv[2], vi, vw);
         btf_triangulation_query(&f->tabs.light_tri, fl[0], fl[1], fl[2], li, lw);
+    } else if (flags & BTF_REFERENCE_WALK) {
+        btf_interp_walk_lookup(&f->tabs.view_walk, fv[0], fv[1], fv[2], vi, vw);
+        btf_interp_walk_lookup(&f->tabs.light_walk, fl[0], fl[1], fl[2], li, lw);
     } else {
         btf_interp_table_lookup(&f->tabs.view, fv[0], fv[1], fv[2], vi, vw);
         btf_interp_table_lookup(&f->tabs.light, fl[0], fl[1], fl[2], li, lw);
@@ -225,10 +228,11 @@ static void test_continuous_and_flags(void **state) {
                       BTF_REFERENCE_NEAREST_VIEW | BTF_REFERENCE_NEAREST_LIGHT |
                           BTF_REFERENCE_NO_REMAP,
                       BTF_REFERENCE_EXACT,
-                      BTF_REFERENCE_EXACT | BTF_REFERENCE_NEAREST_LIGHT};
+                      BTF_REFERENCE_EXACT | BTF_REFERENCE_NEAREST_LIGHT,
+                      BTF_REFERENCE_WALK};
     int n_flags = (int)(sizeof all / sizeof all[0]);
     uint32_t seed = 5u;
-    double differs[8] = {0};
+    double differs[8] = {0}, walk_vs_exact = 0.0;
     for (int q = 0; q < 400; q++) {
         double vd[3], ld[3];
         random_dir(&seed, 88.0, vd);
@@ -236,7 +240,7 @@ static void test_continuous_and_flags(void **state) {
         float fv[3] = {(float)vd[0], (float)vd[1], (float)vd[2]};
         float fl[3] = {(float)ld[0], (float)ld[1], (float)ld[2]};
         int t = q % 4;
-        float base[3];
+        float base[3], exact[3];
         for (int k = 0; k < n_flags; k++) {
             float rgb[3];
             double want[3];
@@ -248,6 +252,10 @@ static void test_continuous_and_flags(void **state) {
             for (int c = 0; c < 3; c++) {
                 assert_false(isnan(rgb[c]));
                 assert_float_equal(rgb[c], want[c], 2e-5 * (1.0 + fabs(want[c])));
+                if (k == 5)
+                    exact[c] = rgb[c];
+                if (k == 7)
+                    walk_vs_exact = fmax(walk_vs_exact, fabs(rgb[c] - exact[c]));
                 if (k == 0)
                     base[c] = rgb[c];
                 else
@@ -259,6 +267,8 @@ static void test_continuous_and_flags(void **state) {
     for (int k = 1; k < n_flags; k++)
         assert_true(differs[k] > 1e-3);
     printf("# table vs exact barycentrics on this material: max |diff| %.4f\n", differs[5]);
+    printf("# walk vs exact: max |diff| %.2g\n", walk_vs_exact);
+    assert_true(walk_vs_exact < 1e-4);
 
     /* the remap is blended by outputs: one view, two lights with weights
      * .25/.75 give .25 R_a(Y) + .75 R_b(Y) */
@@ -288,8 +298,8 @@ static void test_horizon_and_wrap(void **state) {
     float rgb[3], ref[3];
     float v[3] = {0.2f, 0.1f, 0.9f}, l[3] = {-0.3f, 0.2f, 0.8f};
     float flat[3] = {0.6f, 0.8f, 0.0f}, under[3] = {0.6f, 0.0f, -0.8f};
-    unsigned modes[2] = {0, BTF_REFERENCE_EXACT};
-    for (int k = 0; k < 2; k++) {
+    unsigned modes[3] = {0, BTF_REFERENCE_EXACT, BTF_REFERENCE_WALK};
+    for (int k = 0; k < 3; k++) {
         assert_int_equal(btf_reference_eval(&f.m, &f.tabs, 0, 0, flat, l, modes[k], rgb, &err),
                          BTF_OK);
         assert_true(rgb[0] == 0.0f && rgb[1] == 0.0f && rgb[2] == 0.0f);

@@ -21,12 +21,20 @@ static VKAPI_ATTR VkBool32 VKAPI_CALL on_message(VkDebugUtilsMessageSeverityFlag
                                                  void *user) {
     (void)types;
     demo_gpu *gpu = user;
+    const char *text = data && data->pMessage ? data->pMessage : "(no text)";
     if (severity & (VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
                     VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT)) {
+        /* The layer reports every out-of-memory return as an error; while a
+         * test makes allocations fail on purpose, those are expected. */
+        if (gpu->expect_oom && (!strcmp(text, "VK_ERROR_OUT_OF_HOST_MEMORY") ||
+                                !strcmp(text, "VK_ERROR_OUT_OF_DEVICE_MEMORY"))) {
+            ++gpu->oom_reports;
+            return VK_FALSE;
+        }
         ++gpu->messages;
-        fprintf(stderr, "validation %s: %s\n",
+        fprintf(stderr, "validation %s: [%s] %s\n",
                 (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT) ? "error" : "warning",
-                data && data->pMessage ? data->pMessage : "(no text)");
+                data && data->pMessageIdName ? data->pMessageIdName : "-", text);
     } else if (gpu->verbose) {
         fprintf(stderr, "validation: %s\n", data && data->pMessage ? data->pMessage : "");
     }
@@ -77,10 +85,16 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
         return fail(gpu, DEMO_UNAVAILABLE, "%s is not available",
                     VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
 
+    uint32_t loader_version = VK_API_VERSION_1_0;
+    PFN_vkEnumerateInstanceVersion eiv =
+        (PFN_vkEnumerateInstanceVersion)vkGetInstanceProcAddr(NULL, "vkEnumerateInstanceVersion");
+    if (eiv && eiv(&loader_version) != VK_SUCCESS)
+        loader_version = VK_API_VERSION_1_0;
+    int want13 = info->dynamic_rendering && loader_version >= VK_API_VERSION_1_3;
     VkApplicationInfo app = {
         .sType = VK_STRUCTURE_TYPE_APPLICATION_INFO,
         .pApplicationName = "btfkit",
-        .apiVersion = VK_API_VERSION_1_2,
+        .apiVersion = want13 ? VK_API_VERSION_1_3 : VK_API_VERSION_1_2,
     };
     VkDebugUtilsMessengerCreateInfoEXT mi = {
         .sType = VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT,
@@ -95,9 +109,9 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
         .pUserData = gpu,
     };
     if (!gpu->verbose)
-        mi.messageSeverity &= ~(VkDebugUtilsMessageSeverityFlagsEXT)(
-            VK_DEBUG_UTILS_MESSAGE_SEVERITY_VERBOSE_BIT_EXT |
-            VK_DEBUG_UTILS_MESSAGE_SEVERITY_INFO_BIT_EXT);
+        mi.messageSeverity &=
+            ~(VkDebugUtilsMessageSeverityFlagsEXT)(VK_DEBUG_UTILS_MESSAGE_SEVERITY_VERBOSE_BIT_EXT |
+                                                   VK_DEBUG_UTILS_MESSAGE_SEVERITY_INFO_BIT_EXT);
     const char *ext = VK_EXT_DEBUG_UTILS_EXTENSION_NAME;
     VkInstanceCreateInfo ii = {
         .sType = VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO,
@@ -158,8 +172,8 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
     }
     if (!gpu->physical)
         return fail(gpu, info->device_name ? 1 : DEMO_UNAVAILABLE,
-                    "no Vulkan 1.2 device with a graphics queue%s%s", info->device_name ? " named " : "",
-                    info->device_name ? info->device_name : "");
+                    "no Vulkan 1.2 device with a graphics queue%s%s",
+                    info->device_name ? " named " : "", info->device_name ? info->device_name : "");
     vkGetPhysicalDeviceMemoryProperties(gpu->physical, &gpu->memory);
 
     float priority = 1.0f;
@@ -169,8 +183,24 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
         .queueCount = 1,
         .pQueuePriorities = &priority,
     };
+    VkPhysicalDeviceVulkan13Features f13 = {
+        .sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_3_FEATURES,
+    };
+    if (want13 && gpu->props.apiVersion >= VK_API_VERSION_1_3) {
+        VkPhysicalDeviceFeatures2 f2 = {
+            .sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2,
+            .pNext = &f13,
+        };
+        vkGetPhysicalDeviceFeatures2(gpu->physical, &f2);
+        gpu->dynamic_rendering = f13.dynamicRendering == VK_TRUE;
+    }
+    /* Only the one feature asked for. */
+    memset(&f13, 0, sizeof f13);
+    f13.sType = VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_3_FEATURES;
+    f13.dynamicRendering = VK_TRUE;
     VkDeviceCreateInfo di = {
         .sType = VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO,
+        .pNext = gpu->dynamic_rendering ? &f13 : NULL,
         .queueCreateInfoCount = 1,
         .pQueueCreateInfos = &qi,
     };
@@ -258,7 +288,8 @@ int demo_buffer_create(demo_gpu *gpu, VkBufferUsageFlags usage, const void *data
     }
     VkMemoryRequirements req;
     vkGetBufferMemoryRequirements(gpu->device, out->buffer, &req);
-    if (allocate(gpu, req, VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT,
+    if (allocate(gpu, req,
+                 VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT,
                  &out->memory) != 0) {
         demo_buffer_destroy(gpu, out);
         return 1;
@@ -289,9 +320,9 @@ void demo_buffer_destroy(demo_gpu *gpu, demo_buffer *buffer) {
 
 /* ---- offscreen target ---- */
 
-static int create_attachment(demo_gpu *gpu, int w, int h, VkFormat format,
-                             VkImageUsageFlags usage, VkImageAspectFlags aspect, VkImage *image,
-                             VkDeviceMemory *memory, VkImageView *view) {
+static int create_attachment(demo_gpu *gpu, int w, int h, VkFormat format, VkImageUsageFlags usage,
+                             VkImageAspectFlags aspect, VkImage *image, VkDeviceMemory *memory,
+                             VkImageView *view) {
     VkImageCreateInfo ii = {
         .sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
         .imageType = VK_IMAGE_TYPE_2D,
@@ -338,16 +369,14 @@ int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *t) {
         return fail(gpu, 1, "target size %dx%d out of 1..8192", width, height);
     t->width = width;
     t->height = height;
-    int rc = create_attachment(gpu, width, height, VK_FORMAT_R32G32B32A32_SFLOAT,
-                               VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT |
-                                   VK_IMAGE_USAGE_TRANSFER_SRC_BIT,
-                               VK_IMAGE_ASPECT_COLOR_BIT, &t->color, &t->color_memory,
-                               &t->color_view);
+    int rc =
+        create_attachment(gpu, width, height, VK_FORMAT_R32G32B32A32_SFLOAT,
+                          VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT,
+                          VK_IMAGE_ASPECT_COLOR_BIT, &t->color, &t->color_memory, &t->color_view);
     if (rc == 0)
-        rc = create_attachment(gpu, width, height, VK_FORMAT_D32_SFLOAT,
-                               VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT,
-                               VK_IMAGE_ASPECT_DEPTH_BIT, &t->depth, &t->depth_memory,
-                               &t->depth_view);
+        rc = create_attachment(
+            gpu, width, height, VK_FORMAT_D32_SFLOAT, VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT,
+            VK_IMAGE_ASPECT_DEPTH_BIT, &t->depth, &t->depth_memory, &t->depth_view);
     if (rc != 0) {
         demo_target_destroy(gpu, t);
         return rc;
@@ -508,13 +537,86 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
         .clearValueCount = 2,
         .pClearValues = cv,
     };
-    vkCmdBeginRenderPass(t->cmd, &rbi, VK_SUBPASS_CONTENTS_INLINE);
+    if (t->dynamic) {
+        VkImageMemoryBarrier to_att[2] = {
+            {
+                .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+                .dstAccessMask = VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT,
+                .oldLayout = VK_IMAGE_LAYOUT_UNDEFINED,
+                .newLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
+                .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+                .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+                .image = t->color,
+                .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1},
+            },
+            {
+                .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+                .dstAccessMask = VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT |
+                                 VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_READ_BIT,
+                .oldLayout = VK_IMAGE_LAYOUT_UNDEFINED,
+                .newLayout = VK_IMAGE_LAYOUT_DEPTH_ATTACHMENT_OPTIMAL,
+                .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+                .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+                .image = t->depth,
+                .subresourceRange = {VK_IMAGE_ASPECT_DEPTH_BIT, 0, 1, 0, 1},
+            },
+        };
+        vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
+                             VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT |
+                                 VK_PIPELINE_STAGE_EARLY_FRAGMENT_TESTS_BIT |
+                                 VK_PIPELINE_STAGE_LATE_FRAGMENT_TESTS_BIT,
+                             0, 0, NULL, 0, NULL, 2, to_att);
+        VkRenderingAttachmentInfo ca = {
+            .sType = VK_STRUCTURE_TYPE_RENDERING_ATTACHMENT_INFO,
+            .imageView = t->color_view,
+            .imageLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
+            .loadOp = VK_ATTACHMENT_LOAD_OP_CLEAR,
+            .storeOp = VK_ATTACHMENT_STORE_OP_STORE,
+            .clearValue = cv[0],
+        };
+        VkRenderingAttachmentInfo da = {
+            .sType = VK_STRUCTURE_TYPE_RENDERING_ATTACHMENT_INFO,
+            .imageView = t->depth_view,
+            .imageLayout = VK_IMAGE_LAYOUT_DEPTH_ATTACHMENT_OPTIMAL,
+            .loadOp = VK_ATTACHMENT_LOAD_OP_CLEAR,
+            .storeOp = VK_ATTACHMENT_STORE_OP_DONT_CARE,
+            .clearValue = cv[1],
+        };
+        VkRenderingInfo ri = {
+            .sType = VK_STRUCTURE_TYPE_RENDERING_INFO,
+            .renderArea = rbi.renderArea,
+            .layerCount = 1,
+            .colorAttachmentCount = 1,
+            .pColorAttachments = &ca,
+            .pDepthAttachment = &da,
+        };
+        vkCmdBeginRendering(t->cmd, &ri);
+    } else {
+        vkCmdBeginRenderPass(t->cmd, &rbi, VK_SUBPASS_CONTENTS_INLINE);
+    }
     VkViewport vp = {0.0f, 0.0f, (float)t->width, (float)t->height, 0.0f, 1.0f};
     VkRect2D sc = {{0, 0}, {(uint32_t)t->width, (uint32_t)t->height}};
     vkCmdSetViewport(t->cmd, 0, 1, &vp);
     vkCmdSetScissor(t->cmd, 0, 1, &sc);
     int rc = record ? record(user, t->cmd) : 0;
-    vkCmdEndRenderPass(t->cmd);
+    if (t->dynamic) {
+        vkCmdEndRendering(t->cmd);
+        VkImageMemoryBarrier to_copy = {
+            .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+            .srcAccessMask = VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT,
+            .dstAccessMask = VK_ACCESS_TRANSFER_READ_BIT,
+            .oldLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
+            .newLayout = VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
+            .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .image = t->color,
+            .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1},
+        };
+        vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT,
+                             VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, NULL, 0, NULL, 1, &to_copy);
+    } else {
+        vkCmdEndRenderPass(t->cmd);
+    }
     VkBufferImageCopy region = {
         .bufferOffset = 0,
         .bufferRowLength = (uint32_t)(t->row_pitch / 16),
@@ -557,8 +659,7 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
         return fail(gpu, 1, "vkMapMemory (readback) failed (%d)", (int)vr);
     for (int y = 0; y < t->height; ++y)
         memcpy(rgba + (size_t)y * (size_t)t->width * 4,
-               (const unsigned char *)map + (VkDeviceSize)y * t->row_pitch,
-               (size_t)t->width * 16);
+               (const unsigned char *)map + (VkDeviceSize)y * t->row_pitch, (size_t)t->width * 16);
     vkUnmapMemory(gpu->device, t->readback.memory);
     return 0;
 }

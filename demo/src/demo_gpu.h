@@ -17,6 +17,9 @@ typedef struct demo_gpu_info {
     const char *device_name;                /* substring of the device to use, NULL: first */
     const VkAllocationCallbacks *allocator; /* for instance and device (optional) */
     int verbose;                            /* print validation messages as they come */
+    /* Enable Vulkan 1.3 dynamic rendering when the device has it
+     * (gpu->dynamic_rendering says whether it was). */
+    int dynamic_rendering;
 } demo_gpu_info;
 
 typedef struct demo_gpu {
@@ -31,7 +34,13 @@ typedef struct demo_gpu {
     const VkAllocationCallbacks *allocator;
     int validation;
     int verbose;
+    int dynamic_rendering;
     int messages; /* validation warnings and errors seen so far */
+    /* Set by tests that make allocations fail on purpose: the layer's reports
+     * of exactly "VK_ERROR_OUT_OF_HOST/DEVICE_MEMORY" are then counted in
+     * oom_reports instead of messages. */
+    int expect_oom;
+    int oom_reports;
     char error[512];
 } demo_gpu;
 
@@ -65,6 +74,9 @@ typedef struct demo_target {
     VkFramebuffer framebuffer;
     demo_buffer readback;
     VkDeviceSize row_pitch;
+    /* Render with vkCmdBeginRendering instead of the render pass (the
+     * device must have been created with dynamic_rendering). */
+    int dynamic;
     VkCommandPool pool;
     VkCommandBuffer cmd;
     VkFence fence;
@@ -102,8 +114,7 @@ void demo_mesh_free(demo_mesh *mesh);
 
 void demo_mat4_identity(float m[16]);
 void demo_mat4_mul(const float a[16], const float b[16], float out[16]);
-void demo_mat4_look_at(const float eye[3], const float target[3], const float up[3],
-                       float out[16]);
+void demo_mat4_look_at(const float eye[3], const float target[3], const float up[3], float out[16]);
 void demo_mat4_perspective(float fov_y_deg, float aspect, float znear, float zfar, float out[16]);
 void demo_mat4_ortho(float half_w, float half_h, float znear, float zfar, float out[16]);
 /* Unit vector of spherical angles: theta from +z, phi from +x towards +y. */

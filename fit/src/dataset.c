@@ -1,5 +1,7 @@
 /* Datasets on disk: layout detection, directions from names, and loading one
  * view's surface reflectance field at a time in texel-major order. */
+/* madvise and MADV_HUGEPAGE are not in POSIX. */
+#define _DEFAULT_SOURCE
 #include "dataset_internal.h"
 
 #include <dirent.h>
@@ -12,6 +14,8 @@
 #include <string.h>
 #include <strings.h>
 #include <pthread.h>
+#include <stdatomic.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -211,7 +215,12 @@ static btf_result read_text(const btf_allocator *a, const char *path, char **out
     return BTF_OK;
 }
 
-/* Sorted entry names of a directory, dot files left out. */
+static int cmp_str(const void *x, const void *y) {
+    return strcmp(*(char *const *)x, *(char *const *)y);
+}
+
+/* Sorted entry names of a directory, dot files left out (which also skips
+ * the "._tl000..." resource forks macOS leaves in archives). */
 static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *out, btf_error *err) {
     memset(out, 0, sizeof *out);
     DIR *d = opendir(dir);
@@ -233,12 +242,7 @@ static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *ou
         list_free(a, out);
         return res;
     }
-    for (int i = 1; i < out->count; i++) /* insertion sort: a few thousand names at most */
-        for (int j = i; j > 0 && strcmp(out->items[j - 1], out->items[j]) > 0; j--) {
-            char *t = out->items[j];
-            out->items[j] = out->items[j - 1];
-            out->items[j - 1] = t;
-        }
+    qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
     return BTF_OK;
 }
 
@@ -322,7 +326,7 @@ static btf_result scan_folder(btf_dataset *ds, const char *dir, const char *rel,
                 snprintf(sub, sizeof sub, "%s/", name);
                 res = scan_folder(ds, full, sub, true, tv, pv, s, err);
             } else if (!is_view && st == BTF__NAME_BAD) {
-                res = btf__fail(err, BTF_ERROR_FORMAT, "%s: %s", full, why);
+                res = btf__fail(err, BTF_ERROR_FORMAT, "%s/%s", dir, why);
             }
             btf__free(ds->a, full);
             continue;
@@ -330,7 +334,7 @@ static btf_result scan_folder(btf_dataset *ds, const char *dir, const char *rel,
         btf__ubo_name n;
         btf__name_status st = btf__parse_ubo_name(name, &n, why, sizeof why);
         if (st == BTF__NAME_BAD) {
-            res = btf__fail(err, BTF_ERROR_FORMAT, "%s: %s", full, why);
+            res = btf__fail(err, BTF_ERROR_FORMAT, "%s/%s", dir, why);
             btf__free(ds->a, full);
             break;
         }
@@ -527,8 +531,8 @@ static btf_result open_rti(btf_dataset *ds, const char *lp_path, btf_error *err)
     if (lp.declared < 0)
         warn(ds, "%s: no count line; using the %d lights listed", lp_name, lp.count);
     else if (lp.declared != lp.count)
-        warn(ds, "%s: the first line says %d lights but %d are listed; using the %d listed",
-             lp_name, lp.declared, lp.count, lp.count);
+        warn(ds, "%s: the first line says %d light%s but %d are listed; using the %d listed",
+             lp_name, lp.declared, lp.declared == 1 ? "" : "s", lp.count, lp.count);
 
     char *dir = btf__strdup(ds->a, lp_path);
     ds->views = btf__calloc(ds->a, 1, sizeof *ds->views);
@@ -1023,7 +1027,8 @@ typedef struct decode_batch {
     const btf_dataset *ds;
     const btf_allocator *pool_alloc;
     decode_job *jobs;
-    int count, stride;
+    int count;
+    atomic_int next; /* the next job to take */
 } decode_batch;
 
 static void decode_one(const decode_batch *b, decode_job *j) {
@@ -1056,49 +1061,45 @@ static void decode_one(const decode_batch *b, decode_job *j) {
         j->res = check_values(j->path, &j->img, &j->err);
 }
 
-typedef struct decode_worker {
-    const decode_batch *batch;
-    int first;
-} decode_worker;
-
 static void *decode_thread(void *arg) {
-    const decode_worker *wk = arg;
-    for (int i = wk->first; i < wk->batch->count; i += wk->batch->stride)
-        decode_one(wk->batch, &wk->batch->jobs[i]);
+    decode_batch *b = arg;
+    for (int i; (i = atomic_fetch_add(&b->next, 1)) < b->count;)
+        decode_one(b, &b->jobs[i]);
     return NULL;
 }
 
-/* Decodes the jobs on up to `threads` threads (the caller's included). */
+/* Decodes the jobs on up to `threads` threads, the caller's included; a
+ * thread that cannot be started just leaves more work to the others. */
 static void decode_all(decode_batch *b, int threads) {
     if (threads > b->count)
         threads = b->count;
     if (threads > TRANSPOSE_BLOCK)
         threads = TRANSPOSE_BLOCK;
     pthread_t tid[TRANSPOSE_BLOCK];
-    decode_worker wk[TRANSPOSE_BLOCK];
     int started = 0;
-    b->stride = threads > 1 ? threads : 1;
-    for (int t = 1; t < threads; t++) {
-        wk[t] = (decode_worker){b, t};
-        if (pthread_create(&tid[t], NULL, decode_thread, &wk[t]) != 0)
-            break;
-        started++;
-    }
-    /* Threads that could not start leave their share to this one. */
-    b->stride = started + 1;
-    if (started + 1 < threads) {
-        for (int t = 0; t < started; t++)
-            pthread_join(tid[t + 1], NULL);
-        for (int i = 0; i < b->count; i++)
-            if (!b->jobs[i].loaded && b->jobs[i].res == BTF_OK && !b->jobs[i].err.message[0] &&
-                i % b->stride != 0)
-                decode_one(b, &b->jobs[i]);
-        started = 0;
-    }
-    wk[0] = (decode_worker){b, 0};
-    decode_thread(&wk[0]);
+    atomic_init(&b->next, 0);
+    for (int t = 1; t < threads; t++)
+        if (pthread_create(&tid[started], NULL, decode_thread, b) == 0)
+            started++;
+    decode_thread(b);
     for (int t = 0; t < started; t++)
-        pthread_join(tid[t + 1], NULL);
+        pthread_join(tid[t], NULL);
+}
+
+/* A view is tens of MiB written in strided passes; on 4 KiB pages its first
+ * touch alone took longer than decoding its images (165 ms against 17 ms for
+ * 64 MiB on 2 MiB pages, measured on the project's VM). Only a hint. */
+static void advise_huge(void *p, size_t size) {
+#if defined(MADV_HUGEPAGE)
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1);
+    uintptr_t hi = ((uintptr_t)p + size) & ~(huge - 1);
+    if (hi > lo)
+        (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+#else
+    (void)p;
+    (void)size;
+#endif
 }
 
 static int decoder_threads(const btf_dataset *ds) {
@@ -1138,6 +1139,7 @@ btf_result btf_dataset_load_view(const btf_dataset *ds, int view, btf_view_data 
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
                          ds->path, view, (double)bytes / 1048576.0);
     }
+    advise_huge(out->samples, bytes - (size_t)n * sizeof(btf_direction));
     buf_pool pool = {.a = a};
     if (pthread_mutex_init(&pool.lock, NULL) != 0) {
         btf_view_data_free(ds, out);

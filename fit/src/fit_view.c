@@ -437,7 +437,7 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         if (r != BTF_OK)
             goto done;
     }
-    double t2 = now_s();
+    double t2 = remap ? now_s() : t1;
     if (j->progress)
         j->progress(j->progress_user, 1.0);
 

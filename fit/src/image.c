@@ -223,18 +223,12 @@ btf_result btf_image_load(const btf_image_load_info *info, btf_image *out, btf_e
     btf_result r = open_and_sniff(path, &f, &format, err);
     if (r != BTF_OK)
         return r;
-    switch (format) {
-    case BTF_IMAGE_FORMAT_PNG:
+    if (format == BTF_IMAGE_FORMAT_PNG)
         r = btf__png_load(f, path, cs, max_pixels, info->allocator, out, err);
-        break;
-    case BTF_IMAGE_FORMAT_JPEG:
+    else if (format == BTF_IMAGE_FORMAT_JPEG)
         r = btf__jpeg_load(f, path, cs, max_pixels, info->allocator, out, err);
-        break;
-    case BTF_IMAGE_FORMAT_EXR:
-    case BTF_IMAGE_FORMAT_UNKNOWN:
+    else
         r = btf__exr_load(f, path, max_pixels, info->allocator, out, err);
-        break;
-    }
     fclose(f);
     if (r != BTF_OK) {
         btf__free(info->allocator, out->pixels);
@@ -262,18 +256,12 @@ btf_result btf_image_probe(const char *path, int *width, int *height, btf_image_
     if (r != BTF_OK)
         return r;
     int w = 0, h = 0;
-    switch (fmt) {
-    case BTF_IMAGE_FORMAT_PNG:
+    if (fmt == BTF_IMAGE_FORMAT_PNG)
         r = btf__png_probe(f, path, &w, &h, err);
-        break;
-    case BTF_IMAGE_FORMAT_JPEG:
+    else if (fmt == BTF_IMAGE_FORMAT_JPEG)
         r = btf__jpeg_probe(f, path, &w, &h, err);
-        break;
-    case BTF_IMAGE_FORMAT_EXR:
-    case BTF_IMAGE_FORMAT_UNKNOWN:
+    else
         r = btf__exr_probe(f, path, &w, &h, err);
-        break;
-    }
     fclose(f);
     if (r != BTF_OK)
         return r;

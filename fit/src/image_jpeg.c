@@ -54,7 +54,7 @@ static void jpeg_on_message(j_common_ptr c, int level) {
     if (level >= 0)
         return;
     c->err->num_warnings++;
-    if (0 && jpeg_warning_is_damage(c->err->msg_code))
+    if (jpeg_warning_is_damage(c->err->msg_code))
         jpeg_on_error(c);
 }
 

@@ -5,6 +5,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define INTERP_PI 3.14159265358979323846
@@ -493,12 +494,219 @@ int btf_interp_table_lookup(const btf_interp_table *table, float ux, float uy, f
     return count;
 }
 
+/* Triangle with the largest smallest barycentric coordinate at p: the one
+ * containing p, or the nearest-looking one outside the hull. */
+static int locate(const btf_triangulation *tri, double px, double py) {
+    const double *x = tri->px, *y = tri->py;
+    int best_t = 0;
+    double best_m = -INFINITY;
+    for (int t = 0; t < tri->n_triangles; t++) {
+        const int *v = &tri->triangles[3 * t];
+        double ax = x[v[0]], ay = y[v[0]];
+        double det = orient(ax, ay, x[v[1]], y[v[1]], x[v[2]], y[v[2]]);
+        if (!(det > 0.0))
+            continue;
+        double l1 = ((px - ax) * (y[v[2]] - ay) - (py - ay) * (x[v[2]] - ax)) / det;
+        double l2 = ((x[v[1]] - ax) * (py - ay) - (y[v[1]] - ay) * (px - ax)) / det;
+        double m = fmin(1.0 - l1 - l2, fmin(l1, l2));
+        if (m > best_m) {
+            best_m = m;
+            best_t = t;
+        }
+        if (m >= 0.0)
+            break;
+    }
+    return best_t;
+}
+
+typedef struct half_edge {
+    int lo, hi;      /* vertex pair, sorted */
+    int tri, corner; /* triangle and the corner opposite the edge */
+} half_edge;
+
+static int half_edge_cmp(const void *pa, const void *pb) {
+    const half_edge *a = pa, *b = pb;
+    if (a->lo != b->lo)
+        return a->lo < b->lo ? -1 : 1;
+    if (a->hi != b->hi)
+        return a->hi < b->hi ? -1 : 1;
+    return (a->tri > b->tri) - (a->tri < b->tri);
+}
+
+/* The walk in float, exactly the GLSL of btf_interp.h. Returns the final
+ * triangle, its coordinates in l, and the crossings made in *steps. */
+static int walk_run(const btf_interp_walk *w, float px, float py, float l[3], int *steps) {
+    int n = w->size;
+    float half_n = 0.5f * (float)n;
+    float fi = floorf((px + 1.0f) * half_n), fj = floorf((py + 1.0f) * half_n);
+    int i = fi < 0.0f ? 0 : (fi > (float)(n - 1) ? n - 1 : (int)fi);
+    int j = fj < 0.0f ? 0 : (fj > (float)(n - 1) ? n - 1 : (int)fj);
+    int t = w->start[(size_t)j * n + i];
+    int s = 0;
+    for (;; s++) {
+        const float *a = &w->affine[12 * (size_t)t];
+        for (int k = 0; k < 3; k++)
+            l[k] = a[4 * k] * px + a[4 * k + 1] * py + a[4 * k + 2];
+        int k = l[0] <= l[1] ? (l[0] <= l[2] ? 0 : 2) : (l[1] <= l[2] ? 1 : 2);
+        if (s == BTF_INTERP_WALK_MAX || l[k] >= 0.0f)
+            break;
+        int next = w->links[8 * (size_t)t + 4 + k];
+        if (next < 0)
+            break;
+        t = next;
+    }
+    if (steps)
+        *steps = s;
+    return t;
+}
+
+int btf_interp_walk_lookup(const btf_interp_walk *walk, float ux, float uy, float uz, int index[3],
+                           float weight[3]) {
+    if (!walk || !walk->start || !walk->affine || !walk->links || !(uz > 0.0f) || !isfinite(ux) ||
+        !isfinite(uy) || !isfinite(uz))
+        return zero_result(index, weight);
+    float px = ux / (1.0f + uz), py = uy / (1.0f + uz);
+    float l[3];
+    int t = walk_run(walk, px, py, l, NULL);
+    float sum = 0.0f;
+    for (int k = 0; k < 3; k++) {
+        l[k] = l[k] > 0.0f ? l[k] : 0.0f;
+        sum += l[k];
+    }
+    if (!(sum > 0.0f))
+        return zero_result(index, weight);
+    int n = 0;
+    for (int k = 0; k < 3; k++) {
+        int src = walk->links[8 * (size_t)t + k];
+        float wk = l[k] / sum;
+        if (src >= 0 && wk > 0.0f) {
+            index[n] = src;
+            weight[n] = wk;
+            n++;
+        }
+    }
+    for (int k = n; k < 3; k++) {
+        index[k] = -1;
+        weight[k] = 0.0f;
+    }
+    for (int i = 1; i < n; i++)
+        for (int j = i; j > 0 && weight[j] > weight[j - 1]; j--) {
+            float tw = weight[j];
+            weight[j] = weight[j - 1];
+            weight[j - 1] = tw;
+            int ti = index[j];
+            index[j] = index[j - 1];
+            index[j - 1] = ti;
+        }
+    return n;
+}
+
+void btf_interp_walk_free(btf_interp_walk *walk, const btf_allocator *allocator) {
+    if (!walk)
+        return;
+    btf__free(allocator, walk->start);
+    btf__free(allocator, walk->affine);
+    btf__free(allocator, walk->links);
+    memset(walk, 0, sizeof(*walk));
+}
+
+btf_result btf_interp_walk_create(const btf_triangulation *tri, int size, btf_interp_walk *walk,
+                                  btf_error *err) {
+    if (walk)
+        memset(walk, 0, sizeof(*walk));
+    if (!tri || !walk || !tri->triangles || tri->n_triangles <= 0)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "btf_interp_walk_create: triangulation and walk must not be NULL");
+    if (size < 2 || size > BTF_INTERP_MAX_TABLE)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "btf_interp_walk_create: size %d is outside 2..%d", size,
+                         BTF_INTERP_MAX_TABLE);
+    int nt = tri->n_triangles;
+    if (nt > 65535)
+        return btf__fail(err, BTF_ERROR_LIMIT,
+                         "btf_interp_walk_create: %d triangles do not fit 16-bit ids", nt);
+    const btf_allocator *al = tri->allocator;
+    walk->start = btf__calloc(al, (size_t)size * (size_t)size, sizeof(uint16_t));
+    walk->affine = btf__calloc(al, (size_t)nt * 12, sizeof(float));
+    walk->links = btf__calloc(al, (size_t)nt * 8, sizeof(int32_t));
+    half_edge *edges = btf__calloc(al, (size_t)nt * 3, sizeof(half_edge));
+    if (!walk->start || !walk->affine || !walk->links || !edges) {
+        btf__free(al, edges);
+        btf_interp_walk_free(walk, al);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
+                         "btf_interp_walk_create: out of memory for %d triangles", nt);
+    }
+    walk->size = size;
+    walk->n_measured = tri->n_measured;
+    walk->n_triangles = nt;
+    const double *x = tri->px, *y = tri->py;
+    for (int t = 0; t < nt; t++) {
+        const int *v = &tri->triangles[3 * t];
+        double ax = x[v[0]], ay = y[v[0]], bx = x[v[1]], by = y[v[1]], cx = x[v[2]], cy = y[v[2]];
+        double det = orient(ax, ay, bx, by, cx, cy);
+        /* lambda_1 and lambda_2 of query_point, expanded into a p.x + b p.y + c */
+        double a1 = (cy - ay) / det, b1 = -(cx - ax) / det;
+        double c1 = (-ax * (cy - ay) + ay * (cx - ax)) / det;
+        double a2 = -(by - ay) / det, b2 = (bx - ax) / det;
+        double c2 = (-ay * (bx - ax) + ax * (by - ay)) / det;
+        double co[3][3] = {{-a1 - a2, -b1 - b2, 1.0 - c1 - c2}, {a1, b1, c1}, {a2, b2, c2}};
+        for (int k = 0; k < 3; k++) {
+            for (int q = 0; q < 3; q++)
+                walk->affine[12 * (size_t)t + 4 * k + q] = (float)co[k][q];
+            walk->links[8 * (size_t)t + k] = tri->source[v[k]];
+            walk->links[8 * (size_t)t + 4 + k] = -1;
+            int p0 = v[(k + 1) % 3], p1 = v[(k + 2) % 3];
+            edges[3 * t + k] = (half_edge){p0 < p1 ? p0 : p1, p0 < p1 ? p1 : p0, t, k};
+        }
+    }
+    qsort(edges, (size_t)nt * 3, sizeof(half_edge), half_edge_cmp);
+    for (int e = 0; e + 1 < nt * 3; e++) {
+        const half_edge *a = &edges[e], *b = &edges[e + 1];
+        if (a->lo == b->lo && a->hi == b->hi) {
+            walk->links[8 * (size_t)a->tri + 4 + a->corner] = b->tri;
+            walk->links[8 * (size_t)b->tri + 4 + b->corner] = a->tri;
+        }
+    }
+    btf__free(al, edges);
+    for (int j = 0; j < size; j++)
+        for (int i = 0; i < size; i++) {
+            /* centres beyond the horizon start from their point on it, where
+             * the queries of that texel are */
+            double px = -1.0 + (2.0 * i + 1.0) / size, py = -1.0 + (2.0 * j + 1.0) / size;
+            double r = hypot(px, py);
+            if (r > 1.0) {
+                px /= r;
+                py /= r;
+            }
+            walk->start[(size_t)j * size + i] = (uint16_t)locate(tri, px, py);
+        }
+    /* How far queries actually walk: 5 x 5 points over every texel of the disc. */
+    int max_steps = 0;
+    for (int j = 0; j < size; j++)
+        for (int i = 0; i < size; i++)
+            for (int q = 0; q < 25; q++) {
+                float px = (float)(-1.0 + (2.0 * i + 0.05 + 0.475 * (q % 5)) / size);
+                float py = (float)(-1.0 + (2.0 * j + 0.05 + 0.475 * (q / 5)) / size);
+                if (px * px + py * py > 1.0f)
+                    continue;
+                float l[3];
+                int steps;
+                walk_run(walk, px, py, l, &steps);
+                if (steps > max_steps)
+                    max_steps = steps;
+            }
+    walk->max_steps = max_steps;
+    return BTF_OK;
+}
+
 void btf_interp_tables_free(btf_interp_tables *tables) {
     if (!tables)
         return;
     const btf_allocator *a = tables->allocator;
     btf_interp_table_free(&tables->view, a);
     btf_interp_table_free(&tables->light, a);
+    btf_interp_walk_free(&tables->view_walk, a);
+    btf_interp_walk_free(&tables->light_walk, a);
     btf_triangulation_free(&tables->view_tri);
     btf_triangulation_free(&tables->light_tri);
     memset(tables, 0, sizeof(*tables));
@@ -529,6 +737,11 @@ btf_result btf_interp_tables_create(const btf_interp_tables_create_info *info,
         res = btf_interp_table_create(&out->view_tri, size, &out->view, err);
     if (res == BTF_OK)
         res = btf_interp_table_create(&out->light_tri, size, &out->light, err);
+    int walk_size = info->walk_size ? info->walk_size : BTF_INTERP_DEFAULT_WALK;
+    if (res == BTF_OK)
+        res = btf_interp_walk_create(&out->view_tri, walk_size, &out->view_walk, err);
+    if (res == BTF_OK)
+        res = btf_interp_walk_create(&out->light_tri, walk_size, &out->light_walk, err);
     if (res != BTF_OK)
         btf_interp_tables_free(out);
     return res;

@@ -478,7 +478,14 @@ btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *f, const float *y, btf
             st.d[k][2] = 1.0;
             st.m[k] = log(START_N_DEFAULT);
             btf__laf_evaluate(f, &st, &f->ev[0]);
-            st.rho[k] = 0.0;
+            if (!(st.chi2 <= prev.chi2)) {
+                /* the previous albedos with the new one at zero are the same
+                 * model as before, consistent with the values in ev[0] */
+                for (int j = 0; j < k; j++)
+                    st.rho[j] = prev.rho[j];
+                st.rho[k] = 0.0;
+                st.chi2 = prev.chi2;
+            }
             continue;
         }
         btf__laf_lm(f, &st, &iters, &stop);

@@ -24,6 +24,8 @@
 /* The largest tangent offset a step may take: past ~1 rad the tangent
  * parameterisation no longer follows the sphere. */
 #define MAX_TURN 0.5
+/* Accepted steps in a row, each gaining less than ftol, that end the fit. */
+#define SMALL_GAINS 3
 
 int btf__chol_solve(double *a, double *b, int n) {
     for (int j = 0; j < n; j++) {
@@ -205,13 +207,27 @@ static double apply_step(const btf_lafortune_fitter *f, const btf__laf_state *st
     return size;
 }
 
+/* Solves (alpha + lambda diag(alpha)) delta = beta with the frozen
+ * parameters held at zero step. */
+static int damped_solve(const double *alpha, const double *beta, int np, double lambda,
+                        const int *frozen, double *delta) {
+    double A[MAX_NP * MAX_NP];
+    for (int k = 0; k < np; k++) {
+        delta[k] = frozen[k] ? 0.0 : beta[k];
+        for (int l = 0; l < np; l++)
+            A[k * np + l] = (frozen[k] || frozen[l]) ? 0.0 : alpha[k * np + l];
+        A[k * np + k] = frozen[k] ? 1.0 : alpha[k * np + k] * (1.0 + lambda);
+    }
+    return btf__chol_solve(A, delta, np) == 0;
+}
+
 void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, btf_lm_stop *stop) {
     const btf_lm_settings *s = &f->s;
     const int np = 3 * st->lobes;
     const double exact = btf__laf_exact_chi2(f);
     double alpha[MAX_NP * MAX_NP], beta[MAX_NP];
     double lambda = s->lambda_start;
-    int it = 0;
+    int it = 0, small = 0;
     *stop = BTF_LM_STOP_MAX_ITER;
     if (st->chi2 <= exact) {
         *stop = BTF_LM_STOP_EXACT;
@@ -230,23 +246,32 @@ void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, b
             *stop = BTF_LM_STOP_CONVERGED;
             break;
         }
-        double A[MAX_NP * MAX_NP], delta[MAX_NP];
-        for (int k = 0; k < np; k++) {
-            delta[k] = beta[k];
-            for (int l = 0; l < np; l++)
-                A[k * np + l] = alpha[k * np + l];
-            double dk = alpha[k * np + k];
-            if (dk <= 1e-13 * maxdiag) {
-                /* a parameter without influence (an unused lobe): frozen */
-                for (int l = 0; l < np; l++)
-                    A[k * np + l] = A[l * np + k] = 0.0;
-                A[k * np + k] = 1.0;
-                delta[k] = 0.0;
-            } else {
-                A[k * np + k] = dk * (1.0 + lambda);
+        int frozen[MAX_NP];
+        for (int k = 0; k < np; k++)
+            /* a parameter without influence (an unused lobe) */
+            frozen[k] = alpha[k * np + k] <= 1e-13 * maxdiag;
+        double delta[MAX_NP];
+        int solved = damped_solve(alpha, beta, np, lambda, frozen, delta);
+        /* An exponent at its bound that the step pushes further out is held
+         * there and the rest re-solved: clamping it after the solve would
+         * leave the other parameters with a step computed for a move of n
+         * that cannot happen, and the fit crawls. */
+        for (int pass = 0; solved && pass < st->lobes; pass++) {
+            int changed = 0;
+            for (int j = 0; j < st->lobes; j++) {
+                int k = 3 * j + 2;
+                if (frozen[k])
+                    continue;
+                if ((st->m[j] <= f->m_lo && delta[k] < 0.0) ||
+                    (st->m[j] >= f->m_hi && delta[k] > 0.0)) {
+                    frozen[k] = 1;
+                    changed = 1;
+                }
             }
+            if (!changed)
+                break;
+            solved = damped_solve(alpha, beta, np, lambda, frozen, delta);
         }
-        int solved = btf__chol_solve(A, delta, np) == 0;
         double chi2_trial = HUGE_VAL, step = HUGE_VAL;
         btf__laf_state trial = *st;
         if (solved) {
@@ -267,7 +292,11 @@ void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, b
                 *stop = BTF_LM_STOP_EXACT;
                 break;
             }
-            if (rel < s->ftol && step < s->xtol) {
+            small = rel < s->ftol ? small + 1 : 0;
+            /* Both small: converged. Negligible gains in a row with larger steps:
+             * a flat valley (a lobe fitting noise, the active set of the
+             * albedos switching) where further steps only wander. */
+            if ((rel < s->ftol && step < s->xtol) || small >= SMALL_GAINS) {
                 *stop = BTF_LM_STOP_CONVERGED;
                 break;
             }

@@ -56,8 +56,10 @@ int btf_model_param_count(btf_model_kind model, int lobes) {
         if (lobes < 1 || lobes > BTF__MATERIAL_MAX_LOBES)
             return 0;
         return 5 * lobes;
-    case BTF_MODEL_PTM: return 6;
-    case BTF_MODEL_HSH: return 9;
+    case BTF_MODEL_PTM:
+        return 6;
+    case BTF_MODEL_HSH:
+        return 9;
     }
     return 0;
 }
@@ -195,8 +197,8 @@ btf_result btf_material_alloc_view(btf_material *material, int view, btf_error *
                          material->n_views - 1);
     if (material->params[view])
         return BTF_OK;
-    size_t count = (size_t)material->width * (size_t)material->height * 3 *
-                   (size_t)material->n_params;
+    size_t count =
+        (size_t)material->width * (size_t)material->height * 3 * (size_t)material->n_params;
     material->params[view] = btf__calloc(material->allocator, count, sizeof(float));
     if (!material->params[view])
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,

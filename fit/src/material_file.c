@@ -30,10 +30,15 @@ static const char colour_letters[3] = {'R', 'G', 'B'};
 
 static void channel_name(char *buf, size_t cap, btf_model_kind model, int k, int c) {
     switch (model) {
-    case BTF_MODEL_PTM: snprintf(buf, cap, "ptm.a%d.%c", k, colour_letters[c]); return;
-    case BTF_MODEL_HSH: snprintf(buf, cap, "hsh.h%d.%c", k, colour_letters[c]); return;
+    case BTF_MODEL_PTM:
+        snprintf(buf, cap, "ptm.a%d.%c", k, colour_letters[c]);
+        return;
+    case BTF_MODEL_HSH:
+        snprintf(buf, cap, "hsh.h%d.%c", k, colour_letters[c]);
+        return;
     case BTF_MODEL_LAFORTUNE:
-    case BTF_MODEL_LAFORTUNE_POLY: break;
+    case BTF_MODEL_LAFORTUNE_POLY:
+        break;
     }
     snprintf(buf, cap, "lobe%d.%s.%c", k / 5, laf_fields[k % 5], colour_letters[c]);
 }
@@ -250,15 +255,15 @@ static btf_result check_for_write(const char *path, const btf_material *m, int *
         const btf_direction *d = &m->view_dirs[i];
         if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
             !isfinite(d->y) || !isfinite(d->z))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view direction %d is not finite",
-                             path, i);
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view direction %d is not finite", path,
+                             i);
     }
     for (int i = 0; i < m->n_lights; i++) {
         const btf_direction *d = &m->light_dirs[i];
         if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
             !isfinite(d->y) || !isfinite(d->z))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite",
-                             path, i);
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite", path,
+                             i);
     }
     size_t n = view_values(m);
     size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
@@ -359,8 +364,7 @@ static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs
     SET(exr_attr_set_int(ctx, part, "btfkit.view", a->view));
     SET(exr_attr_set_v2f(ctx, part, "btfkit.viewDir", &vd));
     SET(exr_attr_set_float_vector(ctx, part, "btfkit.viewDirs", a->n_view_dirs, a->view_dirs));
-    SET(exr_attr_set_float_vector(ctx, part, "btfkit.lightDirs", a->n_light_dirs,
-                                  a->light_dirs));
+    SET(exr_attr_set_float_vector(ctx, part, "btfkit.lightDirs", a->n_light_dirs, a->light_dirs));
     SET(exr_attr_set_string(ctx, part, "btfkit.precision", a->precision));
     SET(exr_attr_set_int(ctx, part, "btfkit.polyDegree", a->poly_degree));
     SET(exr_attr_set_string(ctx, part, "btfkit.mapping", a->mapping));
@@ -380,8 +384,8 @@ static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs
  * parameter layout; `map` gives the layout offset (c*n_params + k) of each
  * channel in the part's (alphabetical) channel order. */
 static void point_channels(exr_coding_channel_info_t *ch, int count, const int *map,
-                           unsigned char *base, int start_y, int width, int n_params,
-                           int bytes, uint16_t type) {
+                           unsigned char *base, int start_y, int width, int n_params, int bytes,
+                           uint16_t type) {
     size_t pixel = (size_t)3 * (size_t)n_params * (size_t)bytes;
     for (int i = 0; i < count; i++) {
         ch[i].user_pixel_stride = (int32_t)pixel;
@@ -496,8 +500,9 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         stage = "define parts";
         rv = exr_add_part(ctx, name, EXR_STORAGE_SCANLINE, &part);
         if (rv == EXR_ERR_SUCCESS)
-            rv = exr_initialize_required_attr_simple(ctx, part, m->width, m->height,
-                                                     MATERIAL_COMPRESSION);
+            rv = exr_initialize_required_attr_simple(
+                ctx, part, m->width, m->height,
+                ov && ov->single_line_zip ? EXR_COMPRESSION_ZIPS : MATERIAL_COMPRESSION);
         for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
             for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
                 char ch[64];
@@ -689,8 +694,8 @@ static btf_result get_floats(material_file *f, int part, const char *attr, int32
         return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
     }
     if (sz != want) {
-        snprintf(msg, sizeof msg, "attribute %s holds %d floats, the header's counts need %d",
-                 attr, (int)sz, (int)want);
+        snprintf(msg, sizeof msg, "attribute %s holds %d floats, the header's counts need %d", attr,
+                 (int)sz, (int)want);
         return part_fail(f, part, BTF_ERROR_MISMATCH, msg, err);
     }
     for (int32_t i = 0; i < sz; i++)
@@ -799,8 +804,8 @@ static const char *shared_mismatch(const part_attrs *p, const part_attrs *q) {
         return "its size differs from the first part's";
     if (p->n_views != q->n_views || p->n_lights != q->n_lights || p->n_parts != q->n_parts)
         return "its view, light or part count differs from the first part's";
-    if (strcmp(p->sampling, q->sampling) || !floats_equal(p->view_dirs, q->view_dirs,
-                                                          p->n_view_dirs) ||
+    if (strcmp(p->sampling, q->sampling) ||
+        !floats_equal(p->view_dirs, q->view_dirs, p->n_view_dirs) ||
         !floats_equal(p->light_dirs, q->light_dirs, p->n_light_dirs))
         return "its sampling differs from the first part's";
     if (strcmp(p->precision, q->precision) || p->poly_degree != q->poly_degree ||
@@ -934,11 +939,10 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
     init.flags = EXR_CONTEXT_FLAG_DISABLE_CHUNK_RECONSTRUCTION;
     exr_result_t rv = exr_start_read(&f->ctx, path, &init);
     if (rv != EXR_ERR_SUCCESS) {
-        btf_result r = btf__fail(err, BTF_ERROR_FORMAT,
-                                 "%s: unreadable OpenEXR header (%s, %lld bytes): %s", path,
-                                 f->io.hit_eof ? "the file is truncated inside the header"
-                                               : "corrupted header",
-                                 (long long)f->io.size, exr_message(&f->io, rv));
+        btf_result r = btf__fail(
+            err, BTF_ERROR_FORMAT, "%s: unreadable OpenEXR header (%s, %lld bytes): %s", path,
+            f->io.hit_eof ? "the file is truncated inside the header" : "corrupted header",
+            (long long)f->io.size, exr_message(&f->io, rv));
         f->ctx = NULL;
         close_file(f);
         return r;
@@ -969,8 +973,8 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
         return r;
     }
     if (f->n_parts > p0->n_views) {
-        r = btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views",
-                      path, f->n_parts, (int)p0->n_views);
+        r = btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views", path,
+                      f->n_parts, (int)p0->n_views);
         close_file(f);
         return r;
     }
@@ -988,17 +992,18 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
         const char *name = NULL;
         if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
             name = NULL;
+        part_name(want, sizeof want, q->view);
         if (why) {
             r = part_fail(f, p, BTF_ERROR_MISMATCH, why, err);
         } else if (q->view < 0 || q->view >= p0->n_views) {
-            snprintf(msg, sizeof msg, "view index %d outside the material's %d views",
-                     (int)q->view, (int)p0->n_views);
+            snprintf(msg, sizeof msg, "view index %d outside the material's %d views", (int)q->view,
+                     (int)p0->n_views);
             r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
         } else if (f->part_of_view[q->view] >= 0) {
             snprintf(msg, sizeof msg, "view %d also stored in part %d", (int)q->view,
                      f->part_of_view[q->view]);
             r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
-        } else if (part_name(want, sizeof want, q->view), !name || strcmp(name, want)) {
+        } else if (!name || strcmp(name, want)) {
             snprintf(msg, sizeof msg, "a part holding view %d must be named %s", (int)q->view,
                      want);
             r = part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
@@ -1025,8 +1030,7 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown sampling \"%s\"", f->path,
                          p0->sampling);
     if (!btf_mapping_parse(p0->mapping, &shape.mapping))
-        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown mapping \"%s\"", f->path,
-                         p0->mapping);
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown mapping \"%s\"", f->path, p0->mapping);
     if (!strcmp(p0->precision, "half"))
         shape.precision = BTF_PRECISION_HALF;
     else if (!strcmp(p0->precision, "float"))
@@ -1035,8 +1039,8 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown precision \"%s\"", f->path,
                          p0->precision);
     if (strlen(p0->settings) >= sizeof shape.settings)
-        return btf__fail(err, BTF_ERROR_FORMAT, "%s: fit settings longer than %zu bytes",
-                         f->path, sizeof shape.settings - 1);
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: fit settings longer than %zu bytes", f->path,
+                         sizeof shape.settings - 1);
     shape.sampling = sk;
     shape.lobes = p0->lobes;
     shape.n_params = p0->n_params;
@@ -1101,8 +1105,8 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
     return BTF_OK;
 }
 
-static btf_result read_view(material_file *f, btf_material *m, int view, void *scratch,
-                            int *map, btf_error *err) {
+static btf_result read_view(material_file *f, btf_material *m, int view, void *scratch, int *map,
+                            btf_error *err) {
     int part = f->part_of_view[view];
     btf_result r = btf_material_alloc_view(m, view, err);
     if (r != BTF_OK)
@@ -1115,7 +1119,7 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     int32_t lines = 1;
     exr_result_t rv = exr_get_scanlines_per_chunk(f->ctx, part, &lines);
     exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
-    bool have_dec = false;
+    bool have_dec = false, unknown_channel = false;
     f->io.message[0] = '\0';
     for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
         exr_chunk_info_t ci;
@@ -1126,12 +1130,14 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
                       : exr_decoding_initialize(f->ctx, part, &ci, &dec);
         if (rv != EXR_ERR_SUCCESS)
             break;
-        if (!have_dec)
+        if (!have_dec) {
             map_channels(dec.channels, dec.channel_count, m->model, m->n_params, map);
+            for (int i = 0; i < dec.channel_count; i++)
+                unknown_channel |= map[i] < 0;
+        }
         have_dec = true;
-        for (int i = 0; i < dec.channel_count; i++)
-            if (map[i] < 0)
-                return part_fail(f, part, BTF_ERROR_FORMAT, "unexpected channel", err);
+        if (unknown_channel)
+            break;
         point_channels(dec.channels, dec.channel_count, map, base, ci.start_y, m->width,
                        m->n_params, bytes, type);
         rv = exr_decoding_choose_default_routines(f->ctx, part, &dec);
@@ -1140,6 +1146,8 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     }
     if (have_dec)
         exr_decoding_destroy(f->ctx, &dec);
+    if (unknown_channel) /* check_channels has vetted the list; this guards the decoder */
+        return part_fail(f, part, BTF_ERROR_FORMAT, "unexpected channel name", err);
     char msg[800];
     if (rv != EXR_ERR_SUCCESS) {
         /* zlib's own Adler-32 usually sees a flipped byte before our CRC does. */
@@ -1147,8 +1155,7 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
                  "parameter data of view %d cannot be decoded, the file is corrupted (%s)", view,
                  exr_message(&f->io, rv));
         return part_fail(f, part,
-                         rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY
-                                                     : BTF_ERROR_CHECKSUM,
+                         rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
                          msg, err);
     }
     crc_stream s;
@@ -1206,8 +1213,8 @@ btf_result btf_material_read(const btf_material_read_info *info, btf_material *o
         int v = info->views[i];
         if (v < 0 || v >= n_views)
             r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                          "%s: view %d requested, the material has views 0 to %d", info->path,
-                          v, n_views - 1);
+                          "%s: view %d requested, the material has views 0 to %d", info->path, v,
+                          n_views - 1);
         else if (f.part_of_view[v] < 0)
             r = btf__fail(err, BTF_ERROR_NOT_FOUND,
                           "%s: view %d requested but not present (the file is a shard of %d of "

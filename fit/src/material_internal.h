@@ -5,6 +5,8 @@
 
 #include "btf/btf_material.h"
 
+#include <stdbool.h>
+
 /* Bounds a file may declare; they keep every size product far from
  * overflow and refuse absurd headers before anything is allocated. */
 #define BTF__MATERIAL_MAX_LOBES       16
@@ -19,9 +21,11 @@ btf_result btf__material_check_shape(const btf_material *m, const char *what, bt
 /* Deliberately inconsistent files for the tests of the reader's refusals.
  * A zero member means "write the true value". */
 typedef struct btf__material_write_override {
-    int version;       /* written as btfkit.version */
-    int n_parts_delta; /* added to btfkit.nParts */
+    int version;             /* written as btfkit.version */
+    int n_parts_delta;       /* added to btfkit.nParts */
     uint32_t params_crc_xor; /* flips bits of every btfkit.paramsCrc32 */
+    bool single_line_zip;    /* ZIPS instead of ZIP: many small chunks, where
+                                OpenEXRCore's exact-size case shows up */
 } btf__material_write_override;
 
 btf_result btf__material_write_ex(const char *path, const btf_material *material,

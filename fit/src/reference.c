@@ -142,6 +142,9 @@ static int corners(const btf_interp_tables *t, int light, const float u[3], unsi
     if (flags & BTF_REFERENCE_EXACT)
         return btf_triangulation_query(light ? &t->light_tri : &t->view_tri, u[0], u[1], u[2],
                                        index, weight);
+    if (flags & BTF_REFERENCE_WALK)
+        return btf_interp_walk_lookup(light ? &t->light_walk : &t->view_walk, u[0], u[1], u[2],
+                                      index, weight);
     return btf_interp_table_lookup(light ? &t->light : &t->view, u[0], u[1], u[2], index, weight);
 }
 
@@ -155,10 +158,11 @@ btf_result btf_reference_eval(const btf_material *material, const btf_interp_tab
     if (!material_usable(m) || !tables)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_reference_eval: material or tables missing");
-    int exact = (flags & BTF_REFERENCE_EXACT) != 0;
-    if (tables->view.n_measured != m->n_views || tables->light.n_measured != m->n_lights ||
-        (!exact && (!tables->view.index || !tables->light.index)) ||
-        (exact && (!tables->view_tri.triangles || !tables->light_tri.triangles)))
+    int ready = (flags & BTF_REFERENCE_EXACT)
+                    ? tables->view_tri.triangles && tables->light_tri.triangles
+                : (flags & BTF_REFERENCE_WALK) ? tables->view_walk.start && tables->light_walk.start
+                                               : tables->view.index && tables->light.index;
+    if (tables->view.n_measured != m->n_views || tables->light.n_measured != m->n_lights || !ready)
         return btf__fail(err, BTF_ERROR_MISMATCH,
                          "btf_reference_eval: tables for %d views and %d lights, material has "
                          "%d and %d",

@@ -34,6 +34,20 @@ int btf_synth_material_parse(const char *name, btf_synth_material *out) {
     return 0;
 }
 
+/* Every direction goes through this one normalisation, in the dataset
+ * writer as in btf_synth_render, so that the same btf_direction gives the
+ * same bits, hence the same noise, on both paths. */
+static float unit_dir(const btf_direction *d, float out[3]) {
+    float x = d->x, y = d->y, z = d->z;
+    float len = sqrtf(x * x + y * y + z * z);
+    if (isfinite(len) && len >= 1e-6f) {
+        out[0] = x / len;
+        out[1] = y / len;
+        out[2] = z / len;
+    }
+    return len;
+}
+
 void btf_synth_destroy(btf_synth *s) {
     if (!s)
         return;
@@ -113,78 +127,133 @@ float btf_synth_noise(const btf_synth *s) {
     return s ? s->noise : 0.0f;
 }
 
+/* A parallel loop over [0, count) split into one contiguous range a
+ * thread. Every item is computed the same way whichever thread runs it, so
+ * the result does not depend on the thread count. fn returns nonzero on
+ * failure; so does parallel_for if any range failed. */
+typedef int (*range_fn)(void *ctx, int begin, int end);
+
+typedef struct range_job {
+    range_fn fn;
+    void *ctx;
+    int begin, end, failed;
+} range_job;
+
+static void *range_run(void *arg) {
+    range_job *j = arg;
+    j->failed = j->fn(j->ctx, j->begin, j->end);
+    return NULL;
+}
+
+static int parallel_for(int threads, int count, range_fn fn, void *ctx) {
+    int nt = threads < count ? threads : count;
+    if (nt < 1)
+        return 0;
+    range_job jobs[MAX_THREADS];
+    pthread_t tids[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
+    for (int i = 0; i < nt; i++)
+        jobs[i] =
+            (range_job){fn, ctx, (int)((long)count * i / nt), (int)((long)count * (i + 1) / nt), 0};
+    /* range 0 runs on the caller's thread, and so does any range whose
+     * thread could not be started */
+    for (int i = 1; i < nt; i++)
+        started[i] = pthread_create(&tids[i], NULL, range_run, &jobs[i]) == 0;
+    range_run(&jobs[0]);
+    int failed = jobs[0].failed;
+    for (int i = 1; i < nt; i++) {
+        if (started[i])
+            pthread_join(tids[i], NULL);
+        else
+            range_run(&jobs[i]);
+        failed |= jobs[i].failed;
+    }
+    return failed;
+}
+
+static size_t grid_cells(const btf_synth *s) {
+    return (size_t)s->grid.m * (size_t)s->grid.m;
+}
+
+typedef struct shadow_ctx {
+    const btf_synth *s;
+    const btf_sampling *lights; /* NULL: one light, `light` */
+    const float *light;
+    unsigned flags;
+    uint16_t *maps;
+} shadow_ctx;
+
+/* Over map rows (one light) or over lights (a whole sampling). */
+static int shadow_rows(void *arg, int b, int e) {
+    shadow_ctx *c = arg;
+    btf__synth_shadow_map(c->s, c->light, c->flags, b, e, c->maps);
+    return 0;
+}
+
+static int shadow_lights(void *arg, int b, int e) {
+    shadow_ctx *c = arg;
+    for (int li = b; li < e; li++) {
+        float l[3];
+        unit_dir(&c->lights->dirs[li], l);
+        btf__synth_shadow_map(c->s, l, c->flags, 0, c->s->grid.m,
+                              c->maps + (size_t)li * grid_cells(c->s));
+    }
+    return 0;
+}
+
 /* Rows are rendered in bands so that the hit cache stays small whatever
  * the image size. */
 #define BAND_ROWS 8
 
-static size_t band_floats(const btf_synth *s) {
-    return s->material == BTF_SYNTH_LAFORTUNE ? (size_t)BAND_ROWS * (size_t)s->size * 15 : 0;
-}
-
-static size_t band_hits(const btf_synth *s) {
-    return s->material == BTF_SYNTH_LAFORTUNE ? 0
-                                              : (size_t)BAND_ROWS * (size_t)s->size *
-                                                    BTF__SYNTH_SUBSAMPLES * BTF__SYNTH_SUBSAMPLES;
-}
-
-/* Rows [y0, y1) of one image, with caller-provided band buffers. */
-static void render_rows(const btf_synth *s, const float v[3], const float l[3], unsigned flags,
-                        int y0, int y1, btf__synth_hit *hits, float *params, float *rgb) {
-    for (int b = y0; b < y1; b += BAND_ROWS) {
-        int e = b + BAND_ROWS < y1 ? b + BAND_ROWS : y1;
-        float *dst = rgb + (size_t)b * (size_t)s->size * 3;
-        if (s->material == BTF_SYNTH_LAFORTUNE) {
-            btf__synth_laf_view(s, v, b, e, params);
-            btf__synth_shade_lafortune(s, v, l, flags, b, e, params, dst);
-        } else {
-            btf__synth_trace_view(s, v, flags, b, e, hits);
-            btf__synth_shade(s, v, l, flags, b, e, hits, dst);
-        }
-    }
-}
-
-typedef struct render_job {
+typedef struct render_ctx {
     const btf_synth *s;
     const float *v, *l;
     unsigned flags;
-    int y0, y1;
+    const uint16_t *vis;
     float *rgb;
-    int failed;
-} render_job;
+} render_ctx;
 
-static void *render_job_run(void *arg) {
-    render_job *j = arg;
-    const btf_synth *s = j->s;
+static int render_rows(void *arg, int y0, int y1) {
+    render_ctx *c = arg;
+    const btf_synth *s = c->s;
+    const int n = s->size, spp = BTF__SYNTH_SUBSAMPLES * BTF__SYNTH_SUBSAMPLES;
     btf__synth_hit *hits = NULL;
     float *params = NULL;
-    if (band_hits(s) && !(hits = btf__alloc(s->allocator, band_hits(s) * sizeof *hits)))
-        j->failed = 1;
-    if (band_floats(s) && !(params = btf__alloc(s->allocator, band_floats(s) * sizeof(float))))
-        j->failed = 1;
-    if (!j->failed)
-        render_rows(s, j->v, j->l, j->flags, j->y0, j->y1, hits, params, j->rgb);
+    if (s->material == BTF_SYNTH_LAFORTUNE)
+        params = btf__alloc(s->allocator, (size_t)BAND_ROWS * (size_t)n * 15 * sizeof(float));
+    else
+        hits = btf__alloc(s->allocator, (size_t)BAND_ROWS * (size_t)n * spp * sizeof *hits);
+    if (!params && !hits)
+        return 1;
+    for (int b = y0; b < y1; b += BAND_ROWS) {
+        int e = b + BAND_ROWS < y1 ? b + BAND_ROWS : y1;
+        float *dst = c->rgb + (size_t)b * (size_t)n * 3;
+        if (params) {
+            btf__synth_laf_view(s, c->v, b, e, params);
+            btf__synth_shade_lafortune(s, c->v, c->l, c->flags, b, e, params, dst);
+        } else {
+            btf__synth_trace_view(s, c->v, c->flags, b, e, hits);
+            btf__synth_shade(s, c->v, c->l, b, e, hits, c->vis, dst);
+        }
+    }
     btf__free(s->allocator, hits);
     btf__free(s->allocator, params);
-    return NULL;
+    return 0;
 }
 
 static btf_result check_dir(const btf_direction *d, const char *what, float min_z, float out[3],
                             btf_error *err) {
     if (!d)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "synth: %s direction is NULL", what);
-    float x = d->x, y = d->y, z = d->z;
-    float len = sqrtf(x * x + y * y + z * z);
+    float len = unit_dir(d, out);
     if (!isfinite(len) || len < 1e-6f)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "synth: %s direction (%g, %g, %g) is not a finite non-zero vector", what,
-                         (double)x, (double)y, (double)z);
-    out[0] = x / len;
-    out[1] = y / len;
-    out[2] = z / len;
+                         (double)d->x, (double)d->y, (double)d->z);
     if (out[2] < min_z)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "synth: %s direction (%g, %g, %g) is too close to the horizon", what,
-                         (double)x, (double)y, (double)z);
+                         (double)d->x, (double)d->y, (double)d->z);
     return BTF_OK;
 }
 
@@ -199,28 +268,21 @@ btf_result btf_synth_render(const btf_synth *s, const btf_direction *view,
         r = check_dir(light, "light", -2.0f, l, err);
     if (r != BTF_OK)
         return r;
-    int nt = s->threads < s->size ? s->threads : s->size;
-    render_job jobs[MAX_THREADS];
-    pthread_t tids[MAX_THREADS];
-    int started[MAX_THREADS] = {0};
-    for (int i = 0; i < nt; i++)
-        jobs[i] = (render_job){s, v, l, flags, s->size * i / nt, s->size * (i + 1) / nt, rgb, 0};
-    /* band 0 runs on the caller's thread, and so does any band whose thread
-     * could not be started: fewer threads give the same bytes */
-    for (int i = 1; i < nt; i++)
-        started[i] = pthread_create(&tids[i], NULL, render_job_run, &jobs[i]) == 0;
-    render_job_run(&jobs[0]);
-    for (int i = 1; i < nt; i++) {
-        if (started[i])
-            pthread_join(tids[i], NULL);
-        else
-            render_job_run(&jobs[i]);
-    }
-    for (int i = 0; i < nt; i++)
-        if (jobs[i].failed)
+    uint16_t *vis = NULL;
+    if (s->material != BTF_SYNTH_LAFORTUNE) {
+        vis = btf__alloc(s->allocator, grid_cells(s) * sizeof *vis);
+        if (!vis)
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
-                             "synth: cannot allocate the render buffers for %d x %d", s->size,
-                             s->size);
+                             "synth: cannot allocate a %d x %d shadow map", s->grid.m, s->grid.m);
+        shadow_ctx sc = {s, NULL, l, flags, vis};
+        parallel_for(s->threads, s->grid.m, shadow_rows, &sc);
+    }
+    render_ctx rc = {s, v, l, flags, vis, rgb};
+    int failed = parallel_for(s->threads, s->size, render_rows, &rc);
+    btf__free(s->allocator, vis);
+    if (failed)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
+                         "synth: cannot allocate the render buffers for %d x %d", s->size, s->size);
     return BTF_OK;
 }
 
@@ -267,103 +329,237 @@ static btf_result make_dir(const char *path, btf_error *err) {
     return BTF_OK;
 }
 
+/* The writer: `threads` workers render views (tracing each view's rays
+ * once for all its lights), and a few I/O threads encode and commit the
+ * files. Committing a file waits for the disk (fsync), and concurrent
+ * commits share the wait, so overlapping them with rendering is what keeps
+ * thousands of small images fast. Finished images pass through a fixed set
+ * of slots, which bounds the memory. */
+#define IO_THREADS 16
+
+typedef struct image_slot {
+    float *rgb;
+    char path[4200];
+} image_slot;
+
 typedef struct write_ctx {
     const btf_synth *s;
     const char *dir;
     const btf_sampling *views, *lights;
+    const uint16_t *maps; /* per light, grid_cells() each */
     pthread_mutex_t lock;
+    pthread_cond_t slot_free, slot_ready;
+    image_slot *slots;
+    int n_slots;
+    int *free_list, n_free;
+    int *ready, ready_head, n_ready;
+    int producers_left;
+    int direct; /* no I/O threads: workers write themselves */
     int next_view;
     long done, total;
     btf_result result;
     btf_error err;
 } write_ctx;
 
-static btf_result write_view(write_ctx *c, int vi, btf__synth_hit *hits, float *params, float *rgb,
-                             btf_error *err) {
-    const btf_synth *s = c->s;
-    const btf_direction *vd = &c->views->dirs[vi];
-    float v[3] = {vd->x, vd->y, vd->z};
-    const int n = s->size;
-    const char *ext = s->format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png";
-    char path[4200];
-    /* the view rays' hits are shared by all lights: trace them once */
-    for (int li = 0; li < c->lights->count; li++) {
-        const btf_direction *ld = &c->lights->dirs[li];
-        float l[3] = {ld->x, ld->y, ld->z};
-        if (s->material == BTF_SYNTH_LAFORTUNE) {
-            if (li == 0)
-                btf__synth_laf_view(s, v, 0, n, params);
-            btf__synth_shade_lafortune(s, v, l, 0, 0, n, params, rgb);
-        } else {
-            if (li == 0)
-                btf__synth_trace_view(s, v, 0, 0, n, hits);
-            btf__synth_shade(s, v, l, 0, 0, n, hits, rgb);
-        }
-        snprintf(path, sizeof path, "%s/v%03d/l%03d.%s", c->dir, vi, li, ext);
-        btf_image_write_info wi = {
-            .path = path,
-            .width = n,
-            .height = n,
-            .channels = 3,
-            .pixels = rgb,
-            .bits = s->format == BTF_IMAGE_FORMAT_EXR ? 16 : 8,
-            .colorspace =
-                s->format == BTF_IMAGE_FORMAT_EXR ? BTF_COLORSPACE_LINEAR : BTF_COLORSPACE_SRGB,
-        };
-        btf_result r = btf_image_write(&wi, err);
-        if (r != BTF_OK)
-            return r;
-        pthread_mutex_lock(&c->lock);
-        c->done++;
-        int stop = c->result != BTF_OK;
-        if (s->progress && !stop)
-            s->progress(s->progress_user, (double)c->done / (double)c->total);
-        pthread_mutex_unlock(&c->lock);
-        if (stop)
-            return BTF_OK;
+static void record_failure(write_ctx *c, btf_result r, const btf_error *err) {
+    if (c->result == BTF_OK) {
+        c->result = r;
+        c->err = *err;
     }
-    return BTF_OK;
 }
 
-static void *write_worker(void *arg) {
+static btf_result write_slot(write_ctx *c, image_slot *slot, btf_error *err) {
+    const btf_synth *s = c->s;
+    btf_image_write_info wi = {
+        .path = slot->path,
+        .width = s->size,
+        .height = s->size,
+        .channels = 3,
+        .pixels = slot->rgb,
+        .bits = s->format == BTF_IMAGE_FORMAT_EXR ? 16 : 8,
+        .colorspace =
+            s->format == BTF_IMAGE_FORMAT_EXR ? BTF_COLORSPACE_LINEAR : BTF_COLORSPACE_SRGB,
+    };
+    return btf_image_write(&wi, err);
+}
+
+static void image_done(write_ctx *c) {
+    c->done++;
+    if (c->s->progress && c->result == BTF_OK)
+        c->s->progress(c->s->progress_user, (double)c->done / (double)c->total);
+}
+
+static void *io_worker(void *arg) {
+    write_ctx *c = arg;
+    btf_error err = {0};
+    pthread_mutex_lock(&c->lock);
+    for (;;) {
+        while (c->n_ready == 0 && c->producers_left > 0)
+            pthread_cond_wait(&c->slot_ready, &c->lock);
+        if (c->n_ready == 0)
+            break;
+        int k = c->ready[c->ready_head];
+        c->ready_head = (c->ready_head + 1) % c->n_slots;
+        c->n_ready--;
+        int skip = c->result != BTF_OK;
+        pthread_mutex_unlock(&c->lock);
+        btf_result r = skip ? BTF_OK : write_slot(c, &c->slots[k], &err);
+        pthread_mutex_lock(&c->lock);
+        if (r != BTF_OK)
+            record_failure(c, r, &err);
+        else if (!skip)
+            image_done(c);
+        c->free_list[c->n_free++] = k;
+        pthread_cond_broadcast(&c->slot_free); /* wakes everyone after a failure too */
+    }
+    pthread_mutex_unlock(&c->lock);
+    return NULL;
+}
+
+/* A free slot, or -1 once the write has failed. */
+static int take_slot(write_ctx *c) {
+    pthread_mutex_lock(&c->lock);
+    while (c->n_free == 0 && c->result == BTF_OK)
+        pthread_cond_wait(&c->slot_free, &c->lock);
+    int k = c->result == BTF_OK ? c->free_list[--c->n_free] : -1;
+    pthread_mutex_unlock(&c->lock);
+    return k;
+}
+
+static void submit_slot(write_ctx *c, int k) {
+    pthread_mutex_lock(&c->lock);
+    c->ready[(c->ready_head + c->n_ready) % c->n_slots] = k;
+    c->n_ready++;
+    pthread_cond_signal(&c->slot_ready);
+    pthread_mutex_unlock(&c->lock);
+}
+
+static int render_worker(void *arg, int b, int e) {
+    (void)b;
+    (void)e;
     write_ctx *c = arg;
     const btf_synth *s = c->s;
-    size_t px = (size_t)s->size * (size_t)s->size;
+    const int n = s->size, spp = BTF__SYNTH_SUBSAMPLES * BTF__SYNTH_SUBSAMPLES;
+    size_t px = (size_t)n * (size_t)n;
+    const char *ext = s->format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png";
     btf__synth_hit *hits = NULL;
     float *params = NULL;
-    float *rgb = btf__alloc(s->allocator, px * 3 * sizeof(float));
-    int ok = rgb != NULL;
     if (s->material == BTF_SYNTH_LAFORTUNE)
-        ok = ok && (params = btf__alloc(s->allocator, px * 15 * sizeof(float))) != NULL;
+        params = btf__alloc(s->allocator, px * 15 * sizeof(float));
     else
-        ok = ok &&
-             (hits = btf__alloc(s->allocator, px * BTF__SYNTH_SUBSAMPLES * BTF__SYNTH_SUBSAMPLES *
-                                                  sizeof *hits)) != NULL;
+        hits = btf__alloc(s->allocator, px * (size_t)spp * sizeof *hits);
     btf_error err = {0};
-    btf_result r = ok ? BTF_OK
-                      : btf__fail(&err, BTF_ERROR_OUT_OF_MEMORY,
-                                  "%s: cannot allocate the buffers for %d x %d images", c->dir,
-                                  s->size, s->size);
-    while (r == BTF_OK) {
+    if (!params && !hits) {
+        btf__fail(&err, BTF_ERROR_OUT_OF_MEMORY,
+                  "%s: cannot allocate the hit buffers for %d x %d images", c->dir, n, n);
+        pthread_mutex_lock(&c->lock);
+        record_failure(c, BTF_ERROR_OUT_OF_MEMORY, &err);
+        pthread_cond_broadcast(&c->slot_free);
+        pthread_mutex_unlock(&c->lock);
+    }
+    for (;;) {
         pthread_mutex_lock(&c->lock);
         int vi = c->result == BTF_OK && c->next_view < c->views->count ? c->next_view++ : -1;
         pthread_mutex_unlock(&c->lock);
         if (vi < 0)
             break;
-        r = write_view(c, vi, hits, params, rgb, &err);
-    }
-    if (r != BTF_OK) {
-        pthread_mutex_lock(&c->lock);
-        if (c->result == BTF_OK) {
-            c->result = r;
-            c->err = err;
+        float v[3];
+        unit_dir(&c->views->dirs[vi], v);
+        /* the view rays are shared by all lights of the view */
+        if (params)
+            btf__synth_laf_view(s, v, 0, n, params);
+        else
+            btf__synth_trace_view(s, v, 0, 0, n, hits);
+        for (int li = 0; li < c->lights->count; li++) {
+            int k = take_slot(c);
+            if (k < 0)
+                break;
+            image_slot *slot = &c->slots[k];
+            float l[3];
+            unit_dir(&c->lights->dirs[li], l);
+            if (params)
+                btf__synth_shade_lafortune(s, v, l, 0, 0, n, params, slot->rgb);
+            else
+                btf__synth_shade(s, v, l, 0, n, hits, c->maps + (size_t)li * grid_cells(s),
+                                 slot->rgb);
+            snprintf(slot->path, sizeof slot->path, "%s/v%03d/l%03d.%s", c->dir, vi, li, ext);
+            if (!c->direct) {
+                submit_slot(c, k);
+                continue;
+            }
+            btf_result r = write_slot(c, slot, &err);
+            pthread_mutex_lock(&c->lock);
+            if (r != BTF_OK)
+                record_failure(c, r, &err);
+            else
+                image_done(c);
+            c->free_list[c->n_free++] = k;
+            pthread_mutex_unlock(&c->lock);
         }
-        pthread_mutex_unlock(&c->lock);
     }
     btf__free(s->allocator, hits);
     btf__free(s->allocator, params);
-    btf__free(s->allocator, rgb);
-    return NULL;
+    return 0;
+}
+
+static btf_result render_and_write(write_ctx *c, btf_error *err) {
+    const btf_synth *s = c->s;
+    const int threads = s->threads < c->views->count ? s->threads : c->views->count;
+    size_t px = (size_t)s->size * (size_t)s->size;
+    c->n_slots = threads + 2 * IO_THREADS;
+    c->slots = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof *c->slots);
+    c->free_list = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof(int));
+    c->ready = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof(int));
+    btf_result r = c->slots && c->free_list && c->ready ? BTF_OK : BTF_ERROR_OUT_OF_MEMORY;
+    for (int k = 0; k < c->n_slots && r == BTF_OK; k++) {
+        c->slots[k].rgb = btf__alloc(s->allocator, px * 3 * sizeof(float));
+        if (!c->slots[k].rgb)
+            r = BTF_ERROR_OUT_OF_MEMORY;
+        c->free_list[c->n_free++] = k;
+    }
+    if (r != BTF_OK) {
+        r = btf__fail(err, r, "%s: cannot allocate the image buffers", c->dir);
+    } else {
+        pthread_mutex_init(&c->lock, NULL);
+        pthread_cond_init(&c->slot_free, NULL);
+        pthread_cond_init(&c->slot_ready, NULL);
+        c->producers_left = 1;
+        pthread_t io[IO_THREADS];
+        int n_io = 0;
+        while (n_io < IO_THREADS && pthread_create(&io[n_io], NULL, io_worker, c) == 0)
+            n_io++;
+        c->direct = n_io == 0;
+        /* every worker runs the same loop over views: the ranges are unused */
+        range_job jobs[MAX_THREADS];
+        pthread_t tids[MAX_THREADS];
+        int started[MAX_THREADS] = {0};
+        for (int i = 0; i < threads; i++)
+            jobs[i] = (range_job){render_worker, c, 0, 0, 0};
+        for (int i = 1; i < threads; i++)
+            started[i] = pthread_create(&tids[i], NULL, range_run, &jobs[i]) == 0;
+        range_run(&jobs[0]);
+        for (int i = 1; i < threads; i++)
+            if (started[i])
+                pthread_join(tids[i], NULL);
+        pthread_mutex_lock(&c->lock);
+        c->producers_left = 0;
+        pthread_cond_broadcast(&c->slot_ready);
+        pthread_mutex_unlock(&c->lock);
+        for (int i = 0; i < n_io; i++)
+            pthread_join(io[i], NULL);
+        pthread_cond_destroy(&c->slot_free);
+        pthread_cond_destroy(&c->slot_ready);
+        pthread_mutex_destroy(&c->lock);
+        r = c->result;
+        if (r != BTF_OK && err)
+            *err = c->err;
+    }
+    for (int k = 0; c->slots && k < c->n_slots; k++)
+        btf__free(s->allocator, c->slots[k].rgb);
+    btf__free(s->allocator, c->slots);
+    btf__free(s->allocator, c->free_list);
+    btf__free(s->allocator, c->ready);
+    return r;
 }
 
 static btf_result write_truth(const btf_synth *s, const char *dir, const btf_sampling *views,
@@ -389,8 +585,8 @@ static btf_result write_truth(const btf_synth *s, const char *dir, const btf_sam
     for (int vi = 0; vi < views->count && r == BTF_OK; vi++) {
         r = btf_material_alloc_view(&m, vi, err);
         if (r == BTF_OK) {
-            const btf_direction *d = &views->dirs[vi];
-            float v[3] = {d->x, d->y, d->z};
+            float v[3];
+            unit_dir(&views->dirs[vi], v);
             btf__synth_laf_view(s, v, 0, s->size, m.params[vi]);
         }
     }
@@ -423,7 +619,7 @@ static btf_result write_manifest(const btf_synth *s, const char *dir, const btf_
     fprintf(f, "seed %llu\n", (unsigned long long)s->seed);
     fprintf(f, "sampling %s\n", btf_sampling_kind_name(s->sampling));
     if (s->material == BTF_SYNTH_LAFORTUNE) {
-        fprintf(f, "noise %.9g\n", (double)s->noise);
+        fprintf(f, "noise %.6g\n", (double)s->noise);
         fprintf(f, "truth truth.exr\n");
     }
     for (int i = 0; i < views->count; i++)
@@ -460,30 +656,32 @@ btf_result btf_synth_write_dataset(const btf_synth *s, const char *out_dir, btf_
         btf_sampling_free(&dirs, s->allocator);
         return r;
     }
-    write_ctx c = {
-        .s = s,
-        .dir = out_dir,
-        .views = &dirs,
-        .lights = &dirs,
-        .total = (long)dirs.count * dirs.count,
-        .result = BTF_OK,
-    };
-    pthread_mutex_init(&c.lock, NULL);
-    int nt = s->threads < dirs.count ? s->threads : dirs.count;
-    pthread_t tids[MAX_THREADS];
-    int started = 0;
-    for (int i = 1; i < nt; i++) {
-        if (pthread_create(&tids[started], NULL, write_worker, &c) != 0)
-            break; /* fewer workers is still correct, only slower */
-        started++;
+    uint16_t *maps = NULL;
+    if (s->material != BTF_SYNTH_LAFORTUNE) {
+        size_t bytes;
+        if (!btf__mul3_size(grid_cells(s), (size_t)dirs.count, sizeof *maps, &bytes) ||
+            !(maps = btf__alloc(s->allocator, bytes)))
+            r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
+                          "%s: cannot allocate %d shadow maps of %d x %d", out_dir, dirs.count,
+                          s->grid.m, s->grid.m);
+        else {
+            shadow_ctx sc = {s, &dirs, NULL, 0, maps};
+            parallel_for(s->threads, dirs.count, shadow_lights, &sc);
+        }
     }
-    write_worker(&c);
-    for (int i = 0; i < started; i++)
-        pthread_join(tids[i], NULL);
-    pthread_mutex_destroy(&c.lock);
-    r = c.result;
-    if (r != BTF_OK && err)
-        *err = c.err;
+    if (r == BTF_OK) {
+        write_ctx c = {
+            .s = s,
+            .dir = out_dir,
+            .views = &dirs,
+            .lights = &dirs,
+            .maps = maps,
+            .total = (long)dirs.count * dirs.count,
+            .result = BTF_OK,
+        };
+        r = render_and_write(&c, err);
+    }
+    btf__free(s->allocator, maps);
     if (r == BTF_OK && s->material == BTF_SYNTH_LAFORTUNE)
         r = write_truth(s, out_dir, &dirs, &dirs, err);
     if (r == BTF_OK)

@@ -86,9 +86,15 @@ typedef struct btf__synth_hit {
 /* hits must hold (y1 - y0) * size * SUBSAMPLES^2 entries. */
 void btf__synth_trace_view(const btf_synth *synth, const float view[3], unsigned flags, int y0,
                            int y1, btf__synth_hit *hits);
+/* Visibility of the lamp in direction light from each grid cell, rows
+ * [j0, j1) of the m x m map (65535 = fully lit). Shadows depend on the
+ * surface point and the light only, so a dataset computes each light's map
+ * once and shares it between all views. */
+void btf__synth_shadow_map(const btf_synth *synth, const float light[3], unsigned flags, int j0,
+                           int j1, uint16_t *map);
 /* Shades rows [y0, y1) into rgb (full image rows, indexed from y0). */
-void btf__synth_shade(const btf_synth *synth, const float view[3], const float light[3],
-                      unsigned flags, int y0, int y1, const btf__synth_hit *hits, float *rgb);
+void btf__synth_shade(const btf_synth *synth, const float view[3], const float light[3], int y0,
+                      int y1, const btf__synth_hit *hits, const uint16_t *vis_map, float *rgb);
 /* lafortune: the parameters of rows [y0, y1) seen from view, 15 floats a
  * texel (3 channels x rho, dx, dy, dz, n), then the image rows from them. */
 void btf__synth_laf_view(const btf_synth *synth, const float view[3], int y0, int y1,

@@ -30,10 +30,11 @@ float btf__synth_u01(uint64_t h) {
 }
 
 float btf__synth_gauss(uint64_t h) {
-    /* Box-Muller on the two 32-bit halves; u1 never 0, so the log is finite. */
-    double u1 = ((double)(h >> 32) + 0.5) / 4294967296.0;
-    double u2 = (double)(h & 0xffffffffull) / 4294967296.0;
-    return (float)(sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2));
+    /* Box-Muller on two 24-bit uniforms; u1 is never 0, so the log is finite
+     * (the tail is cut at 5.9 sigma) */
+    float u1 = ((float)(h >> 40) + 1.0f) * (1.0f / 16777216.0f);
+    float u2 = (float)((h >> 8) & 0xffffffull) * (1.0f / 16777216.0f);
+    return sqrtf(-2.0f * logf(u1)) * cosf(6.2831853f * u2);
 }
 
 static int wrap(int i, int p) {
@@ -144,7 +145,7 @@ static void wool_point(uint64_t seed, float u, float v, btf__synth_point *o) {
     const int cols = 4, rows = 6;
     const float cw = 1.0f / (float)cols, rh = 1.0f / (float)rows;
     const float r = 0.25f * cw;   /* yarn half-width */
-    const float rz = 0.95f * r;   /* yarn height */
+    const float rz = 1.5f * r;    /* yarn height: legs lie on the loops below */
     const float twist = 0.60f;    /* ply twist angle, radians */
     const float pitch = 0.9f * r; /* ply repeat along the yarn */
     int ci = (int)floorf(u * (float)cols), rj = (int)floorf(v * (float)rows);

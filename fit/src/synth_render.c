@@ -207,18 +207,45 @@ void btf__synth_trace_view(const btf_synth *s, const float view[3], unsigned fla
                 }
 }
 
-/* Lambertian plus anisotropic GGX (Smith height-correlated masking,
- * Schlick Fresnel), under a lamp whose irradiance at normal incidence is pi,
- * so that a white Lambertian surface lit head-on has radiance 1. */
+void btf__synth_shadow_map(const btf_synth *s, const float light[3], unsigned flags, int j0, int j1,
+                           uint16_t *map) {
+    const btf__synth_grid *g = &s->grid;
+    const int m = g->m;
+    for (int j = j0; j < j1; j++)
+        for (int i = 0; i < m; i++) {
+            size_t c = (size_t)j * (size_t)m + (size_t)i;
+            float vis;
+            if (light[2] <= 0.0f)
+                vis = 0.0f;
+            else if (flags & BTF_SYNTH_NO_SHADOWS)
+                vis = 1.0f;
+            else {
+                float p[3] = {(float)i + 0.5f, (float)j + 0.5f, g->height[c]};
+                vis = march_shadow(g, p, light);
+            }
+            map[c] = (uint16_t)lrintf(vis * 65535.0f);
+        }
+}
+
+static float vis_at(const btf__synth_grid *g, const uint16_t *map, float x, float y) {
+    tap4 t = taps(g->m, x, y);
+    float a = (float)map[t.c00] + ((float)map[t.c10] - (float)map[t.c00]) * t.wx;
+    float b = (float)map[t.c01] + ((float)map[t.c11] - (float)map[t.c01]) * t.wx;
+    return (a + (b - a) * t.wy) * (1.0f / 65535.0f);
+}
+
+/* Lambertian plus anisotropic GGX (Smith masking, Schlick Fresnel), under a
+ * lamp whose irradiance at normal incidence is pi, so that a white
+ * Lambertian surface lit head-on has radiance 1. */
 static void shade_hit(const btf_synth *s, const btf__synth_hit *h, const float v[3],
-                      const float l[3], unsigned flags, float out[3]) {
+                      const float l[3], const uint16_t *vis_map, float out[3]) {
     float amb = AMBIENT * l[2] * h->ambient;
     for (int c = 0; c < 3; c++)
         out[c] = amb * h->albedo[c];
     float nl = dot3(h->n, l);
     if (nl <= 0.0f)
         return;
-    float vis = (flags & BTF_SYNTH_NO_SHADOWS) ? 1.0f : march_shadow(&s->grid, h->p, l);
+    float vis = vis_at(&s->grid, vis_map, h->p[0], h->p[1]);
     if (vis <= 0.0f)
         return;
     float hv[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
@@ -243,8 +270,8 @@ static void shade_hit(const btf_synth *s, const btf__synth_hit *h, const float v
     }
 }
 
-void btf__synth_shade(const btf_synth *s, const float view[3], const float light[3], unsigned flags,
-                      int y0, int y1, const btf__synth_hit *hits, float *rgb) {
+void btf__synth_shade(const btf_synth *s, const float view[3], const float light[3], int y0, int y1,
+                      const btf__synth_hit *hits, const uint16_t *vis_map, float *rgb) {
     const int n = s->size, spp = BTF__SYNTH_SUBSAMPLES * BTF__SYNTH_SUBSAMPLES;
     const float inv = 1.0f / (float)spp;
     size_t k = 0;
@@ -254,7 +281,7 @@ void btf__synth_shade(const btf_synth *s, const float view[3], const float light
             if (light[2] > 0.0f)
                 for (int j = 0; j < spp; j++) {
                     float c3[3];
-                    shade_hit(s, &hits[k + (size_t)j], view, light, flags, c3);
+                    shade_hit(s, &hits[k + (size_t)j], view, light, vis_map, c3);
                     acc[0] += c3[0];
                     acc[1] += c3[1];
                     acc[2] += c3[2];

@@ -14,6 +14,7 @@ static const btf_cli_command commands[] = {
     /* {"name", btf_cmd_name, "one-line summary"}, one row a subcommand */
     {"info", btf_cmd_info, "what a dataset holds: layout, views, lights, size, missing files"},
     {"fit", btf_cmd_fit, "fit a dataset into a material file (Lafortune + polynomial remap)"},
+    {"eval", btf_cmd_eval, "score a material against its dataset (MAE, RMSE, PSNR)"},
     {"synth", btf_cmd_synth, "render a synthetic BTF (wool, stone, leather, metal, lafortune)"},
 };
 

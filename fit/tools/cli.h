@@ -52,6 +52,7 @@ bool btf_cli_parse_views(const char *command, const char *text, int n_views, uns
 
 /* Subcommands, one file each (cmd_NAME.c). */
 int btf_cmd_fit(int argc, char **argv);
+int btf_cmd_eval(int argc, char **argv);
 int btf_cmd_info(int argc, char **argv);
 /* `btf info` on a material file (.exr): fit/tools/info_material.c. */
 int btf_info_material(const char *path, bool json);

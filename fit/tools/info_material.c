@@ -100,8 +100,8 @@ int btf_info_material(const char *path, bool json) {
         printf(", \"poly_degree\": %d, \"mapping\": \"%s\", \"settings\": ", m.poly_degree,
                btf_mapping_name(m.mapping));
         print_json_string(stdout, m.settings);
-        printf(", \"bytes\": %.0f, \"raw_bytes\": %.0f, \"compression_ratio\": %.3f}\n",
-               file_bytes, raw_bytes, ratio);
+        printf(", \"bytes\": %.0f, \"raw_bytes\": %.0f, \"compression_ratio\": %.3f}\n", file_bytes,
+               raw_bytes, ratio);
     } else {
         printf("material     %s (format version %d)\n", path, BTF_MATERIAL_FORMAT_VERSION);
         printf("model        %s", btf_model_name(m.model));
@@ -118,8 +118,7 @@ int btf_info_material(const char *path, bool json) {
             printf("remap        polynomial of degree %d, %s mapping\n", m.poly_degree,
                    btf_mapping_name(m.mapping));
         else
-            printf("remap        none (poly degree 0, mapping %s)\n",
-                   btf_mapping_name(m.mapping));
+            printf("remap        none (poly degree 0, mapping %s)\n", btf_mapping_name(m.mapping));
         printf("settings     %s\n", m.settings[0] ? m.settings : "(none)");
         printf("on disk      ");
         print_bytes(stdout, file_bytes);

@@ -41,7 +41,7 @@ typedef enum btf_vk_result {
     BTF_VK_ERROR_MISMATCH,             /* the material disagrees with the request or itself */
     BTF_VK_ERROR_LIMIT,                /* more draws in one frame than the context was sized for */
     BTF_VK_ERROR_DEVICE_LOST,
-    BTF_VK_ERROR_VULKAN,               /* another Vulkan error; the message names call and code */
+    BTF_VK_ERROR_VULKAN, /* another Vulkan error; the message names call and code */
     BTF_VK_RESULT_COUNT
 } btf_vk_result;
 
@@ -70,8 +70,11 @@ typedef struct btf_vk_init_info {
     /* Optional: device-level functions are then loaded through it (faster
      * dispatch); otherwise through vkGetDeviceProcAddr from the above. */
     PFN_vkGetDeviceProcAddr get_device_proc_addr;
-    VkPipelineCache pipeline_cache;             /* optional */
-    const VkAllocationCallbacks *allocator;     /* optional: every host allocation goes here */
+    VkPipelineCache pipeline_cache; /* optional */
+    /* Optional: every host allocation of the library and of the objects it
+     * creates goes here, except the transient command pool of an upload (see
+     * btf_vk_material_create). */
+    const VkAllocationCallbacks *allocator;
 
     /* Where the draws are recorded. Either a render pass and subpass (the
      * pipelines work with any render pass compatible with it) ... */
@@ -121,7 +124,8 @@ typedef enum btf_vk_param_format {
     BTF_VK_PARAM_UNORM8,      /* VK_FORMAT_R8G8B8A8_UNORM + per-parameter scale and offset */
 } btf_vk_param_format;
 
-const char *btf_vk_param_format_name(btf_vk_param_format format); /* "float32", "float16", "unorm8" */
+const char *
+btf_vk_param_format_name(btf_vk_param_format format); /* "float32", "float16", "unorm8" */
 
 /* How the parameter maps lie on the GPU (for engines building their own
  * pipelines from the installed .spv; the shaders read exactly this):
@@ -152,9 +156,10 @@ typedef struct btf_vk_material_info {
     btf_vk_filter filter; /* of the parameter maps (tables are always read unfiltered) */
 
     /* Optional subset of the material's views to upload (indices into the
-     * material), NULL: all views. The lookup tables are built over just these
-     * directions, so a scene that never sees the others loses nothing and the
-     * bytes of the others are saved. */
+     * material), NULL: all views. The lookup tables stay those of all views
+     * (corners on views not uploaded lose their weight), so where the subset
+     * covers the directions (btf_vk_views_for_cone) the picture is exactly the
+     * full upload's, for the bytes of the subset only. */
     const int *views;
     int n_views;
 
@@ -166,17 +171,33 @@ typedef struct btf_vk_material_info {
     int expect_views;
     int expect_lights;
 
-    int table_size;   /* N of the N x N lookup tables; 0: BTF_INTERP_DEFAULT_TABLE */
-    int mip_levels;   /* 0: full chain; 1: none */
+    int table_size; /* N of the N x N lookup tables; 0: BTF_INTERP_DEFAULT_TABLE */
+    int mip_levels; /* 0: full chain; 1: none */
 } btf_vk_material_info;
 
 typedef struct btf_vk_material btf_vk_material;
+
+/* Which of a material's views any fragment can use when every view direction,
+ * in the surface frame of every fragment, lies within half_angle_deg of
+ * `axis` (a conservative bound the engine derives from its cameras and
+ * meshes: a flat wall seen from a region of the room, a terrain seen from
+ * above; a sphere needs the whole hemisphere, axis (0,0,1) and 90).
+ * Exact for the lookup table the upload will use (pass the same table_size):
+ * every table texel that the cone touches contributes its corners. Writes the
+ * view indices in ascending order into out_views (capacity n_views) and their
+ * count into *out_count; pass them as btf_vk_material_info.views. */
+btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *material,
+                                    const float axis[3], float half_angle_deg, int table_size,
+                                    int *out_views, int *out_count);
 
 /* Validates the material (model, lobes 1..4, finite values, sampling),
  * builds the lookup tables, sub-allocates one device-local block for all its
  * images and buffers (more only where the device needs different memory
  * types) and one staging block, uploads on the engine's queue and waits on a
- * fence. On failure nothing is left allocated and *out is NULL. */
+ * fence. On failure nothing is left allocated and *out is NULL. The upload's
+ * command pool, which lives only during this call, uses the driver's own
+ * allocator rather than the engine's: Mesa's command recording crashes after
+ * a failed host allocation instead of reporting it at vkEndCommandBuffer. */
 btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_info *info,
                                      btf_vk_material **out);
 void btf_vk_material_destroy(btf_vk_context *ctx, btf_vk_material *material);
@@ -212,7 +233,11 @@ typedef enum btf_vk_variant_flags {
     BTF_VK_VARIANT_NO_REMAP = 1u << 0,      /* Lafortune only (also what degree-0 materials get) */
     BTF_VK_VARIANT_NEAREST_LIGHT = 1u << 1, /* one light image per view: the nearest */
     BTF_VK_VARIANT_NEAREST_VIEW = 1u << 2,  /* the nearest measured view only */
-    BTF_VK_VARIANT_ALL = 7u,
+    /* Exact barycentrics by the triangle walk of btf_interp.h instead of the
+     * nearest lookup-table texel (whose weights are off by 0.055 L1 on average
+     * at N = 128 on UBO2003): a few more buffer reads per lookup. */
+    BTF_VK_VARIANT_EXACT = 1u << 3,
+    BTF_VK_VARIANT_ALL = 15u,
 } btf_vk_variant_flags;
 
 /* The vertex layout the pipelines read from binding 0 (48 bytes, interleaved). */
@@ -223,7 +248,7 @@ typedef struct btf_vk_vertex {
      * points towards decreasing v (the image's up: row 0 is the top row), -1
      * where the UV layout is mirrored (MikkTSpace's sign convention). */
     float tangent[4];
-    float uv[2];       /* location 3 */
+    float uv[2]; /* location 3 */
 } btf_vk_vertex;
 
 /* All matrices are column-major (as GLSL reads them), right-handed, and map
@@ -231,12 +256,12 @@ typedef struct btf_vk_vertex {
 typedef struct btf_vk_draw_info {
     VkBuffer vertex_buffer; /* btf_vk_vertex records */
     VkDeviceSize vertex_offset;
-    VkBuffer index_buffer;  /* optional: VK_NULL_HANDLE draws non-indexed */
+    VkBuffer index_buffer; /* optional: VK_NULL_HANDLE draws non-indexed */
     VkDeviceSize index_offset;
     VkIndexType index_type;
-    uint32_t count;         /* indices (or vertices) */
-    uint32_t first_index;   /* or first vertex */
-    int32_t vertex_base;    /* added to each index */
+    uint32_t count;       /* indices (or vertices) */
+    uint32_t first_index; /* or first vertex */
+    int32_t vertex_base;  /* added to each index */
 
     float clip_from_object[16];
     float world_from_object[16]; /* must be invertible */

@@ -75,8 +75,7 @@ const char *btf_vk__vkresult_name(VkResult vr) {
     return "VkResult (other)";
 }
 
-static void emit(const btf_vk_context *ctx, btf_vk_severity severity, const char *fmt,
-                 va_list ap) {
+static void emit(const btf_vk_context *ctx, btf_vk_severity severity, const char *fmt, va_list ap) {
     if (!ctx || !ctx->info.message)
         return;
     char text[1024];
@@ -245,11 +244,10 @@ static btf_vk_result check_device(btf_vk_context *ctx) {
     ctx->vk.vkGetPhysicalDeviceMemoryProperties(in->physical_device, &ctx->memory);
     if (VK_API_VERSION_MAJOR(ctx->properties.apiVersion) == 1 &&
         VK_API_VERSION_MINOR(ctx->properties.apiVersion) < 2)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
-                            "%s: Vulkan 1.2 is required, the device offers %u.%u",
-                            ctx->properties.deviceName,
-                            VK_API_VERSION_MAJOR(ctx->properties.apiVersion),
-                            VK_API_VERSION_MINOR(ctx->properties.apiVersion));
+        return btf_vk__fail(
+            ctx, BTF_VK_ERROR_UNSUPPORTED, "%s: Vulkan 1.2 is required, the device offers %u.%u",
+            ctx->properties.deviceName, VK_API_VERSION_MAJOR(ctx->properties.apiVersion),
+            VK_API_VERSION_MINOR(ctx->properties.apiVersion));
 
     uint32_t families = 0;
     ctx->vk.vkGetPhysicalDeviceQueueFamilyProperties(in->physical_device, &families, NULL);
@@ -257,7 +255,8 @@ static btf_vk_result check_device(btf_vk_context *ctx) {
     if (families > 32)
         families = 32;
     ctx->vk.vkGetPhysicalDeviceQueueFamilyProperties(in->physical_device, &families, props);
-    if (in->queue_family >= families || !(props[in->queue_family].queueFlags & VK_QUEUE_GRAPHICS_BIT))
+    if (in->queue_family >= families ||
+        !(props[in->queue_family].queueFlags & VK_QUEUE_GRAPHICS_BIT))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
                             "init info: queue family %u is not a graphics family of %s",
                             in->queue_family, ctx->properties.deviceName);
@@ -330,9 +329,9 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkCreateSampler (tables)");
 
-    VkDescriptorSetLayoutBinding mb[6];
+    VkDescriptorSetLayoutBinding mb[BTF_VK__BINDINGS];
     memset(mb, 0, sizeof mb);
-    for (uint32_t i = 0; i < 6; ++i) {
+    for (uint32_t i = 0; i < BTF_VK__BINDINGS; ++i) {
         mb[i].binding = i;
         mb[i].descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
         mb[i].descriptorCount = 1;
@@ -340,9 +339,10 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     }
     mb[BTF_VK__BINDING_PARAMS].descriptorCount = BTF_VK__MAX_GROUPS;
     mb[BTF_VK__BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    mb[BTF_VK__BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     VkDescriptorSetLayoutCreateInfo li = {
         .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO,
-        .bindingCount = 6,
+        .bindingCount = BTF_VK__BINDINGS,
         .pBindings = mb,
     };
     vr = ctx->vk.vkCreateDescriptorSetLayout(dev, &li, cb, &ctx->material_layout);
@@ -393,7 +393,9 @@ static btf_vk_result create_ring(btf_vk_context *ctx) {
     VkDeviceSize align = ctx->properties.limits.minUniformBufferOffsetAlignment;
     if (align == 0)
         align = 1;
-    VkDeviceSize slot = sizeof(btf_vk__draw_ubo);
+    _Static_assert(sizeof(btf_vk__draw_ubo) <= BTF_VK_DRAW_UNIFORM_BYTES,
+                   "the draw uniforms outgrew their documented slot");
+    VkDeviceSize slot = BTF_VK_DRAW_UNIFORM_BYTES;
     slot = (slot + align - 1) / align * align;
     ctx->ring_slot_bytes = slot;
     VkDeviceSize slots = (VkDeviceSize)ctx->info.frames_in_flight * ctx->info.max_draws_per_frame;
@@ -420,8 +422,8 @@ static btf_vk_result create_ring(btf_vk_context *ctx) {
         return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
                             "%s: no host-visible coherent memory for uniform buffers",
                             ctx->properties.deviceName);
-    btf_vk_result r =
-        btf_vk__allocate(ctx, req.size, type, "vkAllocateMemory (draw uniforms)", &ctx->ring_memory);
+    btf_vk_result r = btf_vk__allocate(ctx, req.size, type, "vkAllocateMemory (draw uniforms)",
+                                       &ctx->ring_memory);
     if (r != BTF_VK_SUCCESS)
         return r;
     ctx->ring_bytes = req.size;
@@ -605,20 +607,19 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
                                      VkPipeline *out) {
     struct {
         int32_t lobes, degree;
-        VkBool32 light_interp, view_interp;
+        VkBool32 light_interp, view_interp, exact;
     } spec = {
         lobes,
         degree,
         (variant & BTF_VK_VARIANT_NEAREST_LIGHT) ? VK_FALSE : VK_TRUE,
         (variant & BTF_VK_VARIANT_NEAREST_VIEW) ? VK_FALSE : VK_TRUE,
+        (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
     };
-    VkSpecializationMapEntry entries[4] = {
-        {0, 0, sizeof(int32_t)},
-        {1, 4, sizeof(int32_t)},
-        {2, 8, sizeof(VkBool32)},
-        {3, 12, sizeof(VkBool32)},
+    VkSpecializationMapEntry entries[5] = {
+        {0, 0, sizeof(int32_t)},    {1, 4, sizeof(int32_t)},     {2, 8, sizeof(VkBool32)},
+        {3, 12, sizeof(VkBool32)},  {4, 16, sizeof(VkBool32)},
     };
-    VkSpecializationInfo spi = {4, entries, sizeof spec, &spec};
+    VkSpecializationInfo spi = {5, entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
         {
             .sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,

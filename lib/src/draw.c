@@ -64,8 +64,8 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
                             "btf_vk_cmd_draw: unknown variant flags 0x%x", info->variant);
     if (info->index_buffer && info->index_type != VK_INDEX_TYPE_UINT16 &&
         info->index_type != VK_INDEX_TYPE_UINT32)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "btf_vk_cmd_draw: index type %d", (int)info->index_type);
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "btf_vk_cmd_draw: index type %d",
+                            (int)info->index_type);
     if (!finite_n(info->clip_from_object, 16) || !finite_n(info->world_from_object, 16) ||
         !finite_n(info->camera_position, 3) || !finite_n(info->uv_scale, 2) ||
         !finite_n(info->uv_offset, 2))
@@ -122,8 +122,7 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
                                     2, sets, 1, &dynamic_offset);
     ctx->vk.vkCmdBindVertexBuffers(cmd, 0, 1, &info->vertex_buffer, &info->vertex_offset);
     if (info->index_buffer) {
-        ctx->vk.vkCmdBindIndexBuffer(cmd, info->index_buffer, info->index_offset,
-                                     info->index_type);
+        ctx->vk.vkCmdBindIndexBuffer(cmd, info->index_buffer, info->index_offset, info->index_type);
         ctx->vk.vkCmdDrawIndexed(cmd, info->count, 1, info->first_index, info->vertex_base, 0);
     } else {
         ctx->vk.vkCmdDraw(cmd, info->count, 1, info->first_index, 0);

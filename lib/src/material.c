@@ -19,7 +19,19 @@ typedef struct shape {
     VkFormat vk_format;
     VkDeviceSize texel_bytes;
     VkDeviceSize remap_bytes;
+    VkDeviceSize walk_bytes; /* set once the tables exist (set_walk_bytes) */
 } shape;
+
+/* The uints of one walk in the walk buffer: start grid, then triangles. */
+static size_t walk_uints(const btf_interp_walk *w) {
+    return (size_t)w->size * (size_t)w->size + (size_t)w->n_triangles * BTF_VK__WALK_TRI;
+}
+
+static void set_walk_bytes(shape *sh, const btf_interp_tables *t) {
+    sh->walk_bytes =
+        (VkDeviceSize)(BTF_VK__WALK_HEADER + walk_uints(&t->view_walk) + walk_uints(&t->light_walk)) *
+        4;
+}
 
 static int mip_count(int w, int h) {
     int m = 1;
@@ -114,10 +126,9 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
 
     /* Expectations of the caller, then the material against its own claim. */
     if (info->expect_sampling != BTF_SAMPLING_CUSTOM && info->expect_sampling != m->sampling)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
-                            "material: sampling %s where %s was asked for",
-                            btf_sampling_kind_name(m->sampling),
-                            btf_sampling_kind_name(info->expect_sampling));
+        return btf_vk__fail(
+            ctx, BTF_VK_ERROR_MISMATCH, "material: sampling %s where %s was asked for",
+            btf_sampling_kind_name(m->sampling), btf_sampling_kind_name(info->expect_sampling));
     if (info->expect_views > 0 && info->expect_views != m->n_views)
         return btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
                             "material: %d views where %d were asked for", m->n_views,
@@ -250,6 +261,8 @@ static void material_free(btf_vk_context *ctx, btf_vk_material *m) {
     }
     if (m->remap)
         ctx->vk.vkDestroyBuffer(dev, m->remap, cb);
+    if (m->walk)
+        ctx->vk.vkDestroyBuffer(dev, m->walk, cb);
     for (uint32_t i = 0; i < m->block_count; ++i)
         btf_vk__release(ctx, m->blocks[i].memory, m->blocks[i].size);
     btf_vk__free(ctx, m);
@@ -278,9 +291,9 @@ static btf_vk_result create_image(btf_vk_context *ctx, VkFormat format, int w, i
     return BTF_VK_SUCCESS;
 }
 
-static const VkFormat table_formats[4] = {VK_FORMAT_R16G16B16A16_UINT, VK_FORMAT_R32G32B32A32_SFLOAT,
-                                          VK_FORMAT_R16G16B16A16_UINT,
-                                          VK_FORMAT_R32G32B32A32_SFLOAT};
+static const VkFormat table_formats[4] = {
+    VK_FORMAT_R16G16B16A16_UINT, VK_FORMAT_R32G32B32A32_SFLOAT, VK_FORMAT_R16G16B16A16_UINT,
+    VK_FORMAT_R32G32B32A32_SFLOAT};
 
 /* Creates the images and the buffer (no memory yet). */
 static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
@@ -309,13 +322,20 @@ static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_
         return btf_vk__check(ctx, vr, "vkCreateBuffer (remap)");
     }
     m->remap_bytes = sh->remap_bytes;
+    bi.size = sh->walk_bytes;
+    vr = ctx->vk.vkCreateBuffer(ctx->info.device, &bi, btf_vk__callbacks(ctx), &m->walk);
+    if (vr != VK_SUCCESS) {
+        m->walk = VK_NULL_HANDLE;
+        return btf_vk__check(ctx, vr, "vkCreateBuffer (walk)");
+    }
+    m->walk_bytes = sh->walk_bytes;
     return BTF_VK_SUCCESS;
 }
 
 /* Where each resource goes: block index and offset. */
 typedef struct placement {
-    uint32_t block[BTF_VK__MAX_GROUPS + 5];
-    VkDeviceSize offset[BTF_VK__MAX_GROUPS + 5];
+    uint32_t block[BTF_VK__MAX_GROUPS + 6];
+    VkDeviceSize offset[BTF_VK__MAX_GROUPS + 6];
     int count;
 } placement;
 
@@ -329,7 +349,7 @@ static btf_vk_result plan_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
         gran = 1;
     pl->count = 0;
     m->block_count = 0;
-    int n = sh->groups + 5;
+    int n = sh->groups + 6;
     for (int i = 0; i < n; ++i) {
         VkMemoryRequirements req;
         if (i < sh->groups)
@@ -337,7 +357,8 @@ static btf_vk_result plan_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
         else if (i < sh->groups + 4)
             ctx->vk.vkGetImageMemoryRequirements(dev, m->tables[i - sh->groups], &req);
         else
-            ctx->vk.vkGetBufferMemoryRequirements(dev, m->remap, &req);
+            ctx->vk.vkGetBufferMemoryRequirements(dev, i == sh->groups + 4 ? m->remap : m->walk,
+                                                  &req);
         uint32_t type =
             btf_vk__memory_type(ctx, req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
         if (type == UINT32_MAX)
@@ -372,9 +393,9 @@ static btf_vk_result bind_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
     for (uint32_t b = 0; b < m->block_count; ++b) {
         VkDeviceSize size = m->blocks[b].size;
         m->blocks[b].size = 0; /* counts as allocated only once it is */
-        btf_vk_result r = btf_vk__allocate(ctx, size, m->blocks[b].type,
-                                           "vkAllocateMemory (material block)",
-                                           &m->blocks[b].memory);
+        btf_vk_result r =
+            btf_vk__allocate(ctx, size, m->blocks[b].type, "vkAllocateMemory (material block)",
+                             &m->blocks[b].memory);
         if (r != BTF_VK_SUCCESS)
             return r;
         m->blocks[b].size = size;
@@ -388,7 +409,8 @@ static btf_vk_result bind_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
         else if (i < sh->groups + 4)
             vr = ctx->vk.vkBindImageMemory(dev, m->tables[i - sh->groups], mem, pl->offset[i]);
         else
-            vr = ctx->vk.vkBindBufferMemory(dev, m->remap, mem, pl->offset[i]);
+            vr = ctx->vk.vkBindBufferMemory(dev, i == sh->groups + 4 ? m->remap : m->walk, mem,
+                                            pl->offset[i]);
         if (vr != VK_SUCCESS)
             return btf_vk__check(ctx, vr, "vkBind*Memory (material)");
     }
@@ -434,6 +456,7 @@ typedef struct staging_layout {
     VkDeviceSize param_offset[BTF_VK__MAX_GROUPS][16]; /* per group and level: all layers */
     VkDeviceSize table_offset[4];
     VkDeviceSize remap_offset;
+    VkDeviceSize walk_offset;
     VkDeviceSize total;
 } staging_layout;
 
@@ -453,6 +476,9 @@ static void layout_staging(const shape *sh, staging_layout *sl) {
     }
     sl->remap_offset = off;
     off += sh->remap_bytes;
+    off = (off + 3) / 4 * 4;
+    sl->walk_offset = off;
+    off += sh->walk_bytes;
     sl->total = off;
 }
 
@@ -529,10 +555,62 @@ static void downsample(const float *src, int sw, int sh_, float *dst, int dw, in
     }
 }
 
+/* One walk: start grid, then per triangle the affine rows and the links;
+ * corners are turned into layers (views) through layer_of (NULL: identity),
+ * -1 where the direction carries no data here. Returns the uints written. */
+static size_t put_walk(const btf_interp_walk *w, const int *layer_of, int n_dirs, uint32_t *out) {
+    size_t o = 0;
+    for (size_t e = 0; e < (size_t)w->size * (size_t)w->size; ++e)
+        out[o++] = w->start[e];
+    for (int t = 0; t < w->n_triangles; ++t) {
+        memcpy(out + o, w->affine + 12 * (size_t)t, 12 * sizeof(float));
+        const int32_t *links = w->links + 8 * (size_t)t;
+        for (int k = 0; k < 8; ++k) {
+            int32_t v = links[k];
+            if (k < 3 && v >= 0)
+                v = v < n_dirs ? (layer_of ? layer_of[v] : v) : -1;
+            out[o + 12 + (size_t)k] = (uint32_t)v;
+        }
+        o += BTF_VK__WALK_TRI;
+    }
+    return o;
+}
+
+static btf_vk_result fill_walk(btf_vk_context *ctx, const btf_vk_material_info *info,
+                               const btf_interp_tables *tables, uint32_t *out) {
+    const btf_material *m = info->material;
+    int *layer_of = NULL;
+    if (info->views) {
+        layer_of = btf_vk__calloc(ctx, (size_t)m->n_views, sizeof *layer_of);
+        if (!layer_of)
+            return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "walk layer map");
+        for (int v = 0; v < m->n_views; ++v)
+            layer_of[v] = -1;
+        for (int layer = 0; layer < info->n_views; ++layer)
+            layer_of[info->views[layer]] = layer;
+    }
+    uint32_t *body = out + BTF_VK__WALK_HEADER;
+    size_t nv = put_walk(&tables->view_walk, layer_of, m->n_views, body);
+    size_t nl = put_walk(&tables->light_walk, NULL, m->n_lights, body + nv);
+    btf_vk__free(ctx, layer_of);
+    const btf_interp_walk *vw = &tables->view_walk, *lw = &tables->light_walk;
+    uint32_t header[BTF_VK__WALK_HEADER] = {
+        (uint32_t)vw->size,
+        BTF_VK__WALK_HEADER,
+        (uint32_t)(BTF_VK__WALK_HEADER + (size_t)vw->size * (size_t)vw->size),
+        (uint32_t)lw->size,
+        (uint32_t)(BTF_VK__WALK_HEADER + nv),
+        (uint32_t)(BTF_VK__WALK_HEADER + nv + (size_t)lw->size * (size_t)lw->size),
+        (uint32_t)(nv + nl),
+        0,
+    };
+    memcpy(out, header, sizeof header);
+    return BTF_VK_SUCCESS;
+}
+
 static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_info *info,
-                                  const shape *sh, const staging_layout *sl,
-                                  const param_coding *pc, const btf_interp_tables *tables,
-                                  unsigned char *map) {
+                                  const shape *sh, const staging_layout *sl, const param_coding *pc,
+                                  const btf_interp_tables *tables, unsigned char *map) {
     const btf_material *m = info->material;
     int nf = 3 * sh->n_params;
     /* Scratch for levels 1.. of one view: two levels at a time. */
@@ -556,8 +634,8 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
             }
             size_t texels = (size_t)w * (size_t)h;
             for (int g = 0; g < sh->groups; ++g) {
-                unsigned char *dst = map + sl->param_offset[g][l] +
-                                     (VkDeviceSize)layer * texels * sh->texel_bytes;
+                unsigned char *dst =
+                    map + sl->param_offset[g][l] + (VkDeviceSize)layer * texels * sh->texel_bytes;
                 for (size_t t = 0; t < texels; ++t)
                     store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * sh->texel_bytes);
             }
@@ -566,8 +644,42 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     btf_vk__free(ctx, scratch);
 
     size_t entries = (size_t)sh->table_size * (size_t)sh->table_size;
-    memcpy(map + sl->table_offset[0], tables->view.index, entries * 8);
-    memcpy(map + sl->table_offset[1], tables->view.weight, entries * 16);
+    if (!info->views) {
+        memcpy(map + sl->table_offset[0], tables->view.index, entries * 8);
+        memcpy(map + sl->table_offset[1], tables->view.weight, entries * 16);
+    } else {
+        /* View indices become layers; a corner on a view that was not
+         * uploaded loses its weight (outside the region the subset covers). */
+        int *layer_of = btf_vk__calloc(ctx, (size_t)m->n_views, sizeof *layer_of);
+        if (!layer_of)
+            return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "view layer map");
+        for (int v = 0; v < m->n_views; ++v)
+            layer_of[v] = -1;
+        for (int layer = 0; layer < sh->layers; ++layer)
+            layer_of[info->views[layer]] = layer;
+        uint16_t *index = (uint16_t *)(void *)(map + sl->table_offset[0]);
+        float *weight = (float *)(void *)(map + sl->table_offset[1]);
+        for (size_t e = 0; e < entries; ++e) {
+            uint16_t ci[4] = {0, 0, 0, 0};
+            float cw[4] = {0, 0, 0, 0};
+            int n = 0;
+            /* Keep the surviving corners in their order (by decreasing weight,
+             * as the nearest variants expect), dropped ones last. */
+            for (int k = 0; k < 3; ++k) {
+                int v = tables->view.index[4 * e + (size_t)k];
+                float w = tables->view.weight[4 * e + (size_t)k];
+                int layer = v < m->n_views ? layer_of[v] : -1;
+                if (layer >= 0 && w > 0.0f) {
+                    ci[n] = (uint16_t)layer;
+                    cw[n] = w;
+                    ++n;
+                }
+            }
+            memcpy(index + 4 * e, ci, sizeof ci);
+            memcpy(weight + 4 * e, cw, sizeof cw);
+        }
+        btf_vk__free(ctx, layer_of);
+    }
     memcpy(map + sl->table_offset[2], tables->light.index, entries * 8);
     memcpy(map + sl->table_offset[3], tables->light.weight, entries * 16);
 
@@ -587,13 +699,13 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
             size_t v = (size_t)(info->views ? info->views[layer] : layer);
             memcpy(data + (size_t)layer * per_view * nc, m->poly + v * per_view * nc,
                    per_view * nc * sizeof(float));
-            memcpy(data + header[2] + (size_t)layer * per_view * 2, m->poly_range + v * per_view * 2,
-                   per_view * 2 * sizeof(float));
+            memcpy(data + header[2] + (size_t)layer * per_view * 2,
+                   m->poly_range + v * per_view * 2, per_view * 2 * sizeof(float));
         }
     } else {
         data[0] = 0.0f;
     }
-    return BTF_VK_SUCCESS;
+    return fill_walk(ctx, info, tables, (uint32_t *)(void *)(map + sl->walk_offset));
 }
 
 /* ---- the upload ---- */
@@ -627,8 +739,8 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
         image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_UNDEFINED,
                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0, VK_ACCESS_TRANSFER_WRITE_BIT);
     ctx->vk.vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
-                                 VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, NULL, 0, NULL,
-                                 (uint32_t)nb, bars);
+                                 VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, NULL, 0, NULL, (uint32_t)nb,
+                                 bars);
 
     for (int g = 0; g < sh->groups; ++g) {
         VkBufferImageCopy regions[16];
@@ -657,6 +769,8 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
     }
     VkBufferCopy bc = {sl->remap_offset, 0, sh->remap_bytes};
     ctx->vk.vkCmdCopyBuffer(cmd, staging, m->remap, 1, &bc);
+    VkBufferCopy wc = {sl->walk_offset, 0, sh->walk_bytes};
+    ctx->vk.vkCmdCopyBuffer(cmd, staging, m->walk, 1, &wc);
 
     nb = 0;
     for (int g = 0; g < sh->groups; ++g)
@@ -668,17 +782,28 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
         image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                       VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
                       VK_ACCESS_SHADER_READ_BIT);
-    VkBufferMemoryBarrier bb = {
-        .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
-        .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
-        .dstAccessMask = VK_ACCESS_SHADER_READ_BIT,
-        .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-        .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-        .buffer = m->remap,
-        .size = VK_WHOLE_SIZE,
+    VkBufferMemoryBarrier bb[2] = {
+        {
+            .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
+            .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
+            .dstAccessMask = VK_ACCESS_SHADER_READ_BIT,
+            .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .buffer = m->remap,
+            .size = VK_WHOLE_SIZE,
+        },
+        {
+            .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
+            .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
+            .dstAccessMask = VK_ACCESS_SHADER_READ_BIT,
+            .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .buffer = m->walk,
+            .size = VK_WHOLE_SIZE,
+        },
     };
     ctx->vk.vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT,
-                                 VK_PIPELINE_STAGE_FRAGMENT_SHADER_BIT, 0, 0, NULL, 1, &bb,
+                                 VK_PIPELINE_STAGE_FRAGMENT_SHADER_BIT, 0, 0, NULL, 2, bb,
                                  (uint32_t)nb, bars);
 }
 
@@ -696,7 +821,7 @@ static void upload_release(btf_vk_context *ctx, upload_objects *u) {
     if (u->fence)
         ctx->vk.vkDestroyFence(dev, u->fence, cb);
     if (u->pool)
-        ctx->vk.vkDestroyCommandPool(dev, u->pool, cb);
+        ctx->vk.vkDestroyCommandPool(dev, u->pool, NULL);
     if (u->staging)
         ctx->vk.vkDestroyBuffer(dev, u->staging, cb);
     btf_vk__release(ctx, u->staging_memory, u->staging_bytes);
@@ -722,9 +847,9 @@ static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *inf
     }
     VkMemoryRequirements req;
     ctx->vk.vkGetBufferMemoryRequirements(dev, u->staging, &req);
-    uint32_t type = btf_vk__memory_type(
-        ctx, req.memoryTypeBits,
-        VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT);
+    uint32_t type = btf_vk__memory_type(ctx, req.memoryTypeBits,
+                                        VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT |
+                                            VK_MEMORY_PROPERTY_HOST_COHERENT_BIT);
     if (type == UINT32_MAX)
         return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED, "%s: no host-visible staging memory",
                             ctx->properties.deviceName);
@@ -752,7 +877,12 @@ static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *inf
         .flags = VK_COMMAND_POOL_CREATE_TRANSIENT_BIT,
         .queueFamilyIndex = ctx->info.queue_family,
     };
-    vr = ctx->vk.vkCreateCommandPool(dev, &pi, cb, &u->pool);
+    /* The one object not on the engine's callbacks: Mesa's command recording
+     * (lavapipe 22.3) crashes in the vkCmd* that follows a failed allocation,
+     * so a host-memory failure while recording the upload would take the
+     * process down instead of returning an error. The pool lives only for
+     * this call. */
+    vr = ctx->vk.vkCreateCommandPool(dev, &pi, NULL, &u->pool);
     if (vr != VK_SUCCESS) {
         u->pool = VK_NULL_HANDLE;
         return btf_vk__check(ctx, vr, "vkCreateCommandPool (upload)");
@@ -802,7 +932,7 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     VkDevice dev = ctx->info.device;
     VkDescriptorPoolSize sizes[2] = {
         {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, BTF_VK__MAX_GROUPS + 4},
-        {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 1},
+        {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2},
     };
     VkDescriptorPoolCreateInfo pi = {
         .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO,
@@ -840,9 +970,10 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
         tables[i].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
     }
     VkDescriptorBufferInfo buf = {m->remap, 0, VK_WHOLE_SIZE};
-    VkWriteDescriptorSet w[6];
+    VkDescriptorBufferInfo walk = {m->walk, 0, VK_WHOLE_SIZE};
+    VkWriteDescriptorSet w[BTF_VK__BINDINGS];
     memset(w, 0, sizeof w);
-    for (int i = 0; i < 6; ++i) {
+    for (int i = 0; i < BTF_VK__BINDINGS; ++i) {
         w[i].sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET;
         w[i].dstSet = m->set;
         w[i].dstBinding = (uint32_t)i;
@@ -853,35 +984,32 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     w[0].pImageInfo = params;
     for (int i = 0; i < 4; ++i)
         w[1 + i].pImageInfo = &tables[i];
-    w[5].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    w[5].pBufferInfo = &buf;
-    ctx->vk.vkUpdateDescriptorSets(dev, 6, w, 0, NULL);
+    w[BTF_VK__BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    w[BTF_VK__BINDING_REMAP].pBufferInfo = &buf;
+    w[BTF_VK__BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    w[BTF_VK__BINDING_WALK].pBufferInfo = &walk;
+    ctx->vk.vkUpdateDescriptorSets(dev, BTF_VK__BINDINGS, w, 0, NULL);
     return BTF_VK_SUCCESS;
 }
 
-/* Tables over the uploaded views (their layer order) and all lights. */
-static btf_vk_result build_tables(btf_vk_context *ctx, const btf_vk_material_info *info,
-                                  const shape *sh, btf_interp_tables *out) {
-    const btf_material *m = info->material;
-    btf_sampling views = {BTF_SAMPLING_CUSTOM, sh->layers, NULL};
+/* Tables over all of the material's views and lights: a subset upload keeps
+ * the full triangulation (a Delaunay triangulation of the subset would blend
+ * other views inside the region the subset covers); fill_staging maps view
+ * indices to layers. */
+static btf_vk_result build_tables(btf_vk_context *ctx, const btf_material *m, int size,
+                                  btf_interp_tables *out) {
+    btf_sampling views = {BTF_SAMPLING_CUSTOM, m->n_views, m->view_dirs};
     btf_sampling lights = {BTF_SAMPLING_CUSTOM, m->n_lights, m->light_dirs};
-    views.dirs = btf_vk__calloc(ctx, (size_t)sh->layers, sizeof *views.dirs);
-    if (!views.dirs)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "material: view directions");
-    for (int i = 0; i < sh->layers; ++i)
-        views.dirs[i] = m->view_dirs[info->views ? info->views[i] : i];
     btf_interp_tables_create_info ti = {
         .views = &views,
         .lights = &lights,
-        .size = sh->table_size,
+        .size = size,
         .allocator = &ctx->fit_allocator,
     };
     btf_error err;
     btf_result br = btf_interp_tables_create(&ti, out, &err);
-    btf_vk__free(ctx, views.dirs);
     if (br == BTF_ERROR_OUT_OF_MEMORY)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "lookup tables: %s",
-                            err.message);
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "lookup tables: %s", err.message);
     if (br != BTF_OK)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "lookup tables: %s", err.message);
     return BTF_VK_SUCCESS;
@@ -928,8 +1056,10 @@ btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_
     memset(&u, 0, sizeof u);
     placement pl;
 
-    r = build_tables(ctx, info, &sh, &tables);
+    r = build_tables(ctx, info->material, sh.table_size, &tables);
     have_tables = r == BTF_VK_SUCCESS;
+    if (have_tables)
+        set_walk_bytes(&sh, &tables);
     if (r == BTF_VK_SUCCESS)
         r = create_resources(ctx, &sh, m);
     if (r == BTF_VK_SUCCESS)
@@ -989,7 +1119,14 @@ btf_vk_result btf_vk_material_query_device_bytes(btf_vk_context *ctx,
         return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
                             "btf_vk_material_query_device_bytes");
     placement pl;
-    r = create_resources(ctx, &sh, m);
+    btf_interp_tables tables;
+    memset(&tables, 0, sizeof tables);
+    r = build_tables(ctx, info->material, sh.table_size, &tables);
+    if (r == BTF_VK_SUCCESS) {
+        set_walk_bytes(&sh, &tables);
+        btf_interp_tables_free(&tables);
+        r = create_resources(ctx, &sh, m);
+    }
     if (r == BTF_VK_SUCCESS)
         r = plan_memory(ctx, &sh, m, &pl);
     if (r == BTF_VK_SUCCESS) {
@@ -999,4 +1136,90 @@ btf_vk_result btf_vk_material_query_device_bytes(btf_vk_context *ctx,
     m->block_count = 0; /* planned only: nothing was allocated */
     material_free(ctx, m);
     return r;
+}
+
+/* Direction of a point of the parabolic plane (the inverse of (x, y) / (1 + z)). */
+static void disc_direction(double px, double py, double out[3]) {
+    double r2 = px * px + py * py;
+    out[0] = 2.0 * px / (1.0 + r2);
+    out[1] = 2.0 * py / (1.0 + r2);
+    out[2] = (1.0 - r2) / (1.0 + r2);
+}
+
+static double angle_between(const double a[3], const double b[3]) {
+    double d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    d = d > 1.0 ? 1.0 : (d < -1.0 ? -1.0 : d);
+    return acos(d);
+}
+
+btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *material,
+                                    const float axis[3], float half_angle_deg, int table_size,
+                                    int *out_views, int *out_count) {
+    if (!ctx)
+        return BTF_VK_ERROR_INVALID_ARGUMENT;
+    if (out_count)
+        *out_count = 0;
+    if (!material || !material->view_dirs || material->n_views < 1 || !axis || !out_views ||
+        !out_count || !isfinite(half_angle_deg) || half_angle_deg < 0.0f)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "btf_vk_views_for_cone: material, axis, a non-negative angle and "
+                            "outputs are required");
+    double a[3] = {axis[0], axis[1], axis[2]};
+    double len = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (!isfinite(len) || !(len > 0.0))
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "btf_vk_views_for_cone: axis is zero or not finite");
+    for (int k = 0; k < 3; ++k)
+        a[k] /= len;
+    int n = table_size ? table_size : BTF_INTERP_DEFAULT_TABLE;
+    if (n < 2 || n > BTF_INTERP_MAX_TABLE)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "btf_vk_views_for_cone: table_size %d out of 2..%d", n,
+                            BTF_INTERP_MAX_TABLE);
+    btf_interp_tables tables;
+    memset(&tables, 0, sizeof tables);
+    btf_vk_result r = build_tables(ctx, material, n, &tables);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    unsigned char *used = btf_vk__calloc(ctx, (size_t)material->n_views, 1);
+    if (!used) {
+        btf_interp_tables_free(&tables);
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "btf_vk_views_for_cone");
+    }
+    double limit = (double)half_angle_deg * 3.14159265358979 / 180.0;
+    double h = 1.0 / n;
+    for (int j = 0; j < n; ++j) {
+        for (int i = 0; i < n; ++i) {
+            double cx = -1.0 + (2.0 * i + 1.0) / n, cy = -1.0 + (2.0 * j + 1.0) / n;
+            double c[3], q[3];
+            disc_direction(cx, cy, c);
+            /* Angular radius of the texel around its centre: corners and edge
+             * midpoints, with a margin for the curvature between them. */
+            double radius = 0.0;
+            for (int k = 0; k < 8; ++k) {
+                static const int dx[8] = {-1, 1, -1, 1, 0, 0, -1, 1};
+                static const int dy[8] = {-1, -1, 1, 1, -1, 1, 0, 0};
+                disc_direction(cx + dx[k] * h, cy + dy[k] * h, q);
+                double t = angle_between(c, q);
+                radius = t > radius ? t : radius;
+            }
+            if (angle_between(c, a) - 1.25 * radius > limit)
+                continue;
+            size_t e = ((size_t)j * (size_t)n + (size_t)i) * 4;
+            for (int k = 0; k < 3; ++k) {
+                if (tables.view.weight[e + (size_t)k] > 0.0f &&
+                    tables.view.index[e + (size_t)k] < material->n_views)
+                    used[tables.view.index[e + (size_t)k]] = 1;
+            }
+        }
+    }
+    int count = 0;
+    for (int v = 0; v < material->n_views; ++v) {
+        if (used[v])
+            out_views[count++] = v;
+    }
+    *out_count = count;
+    btf_vk__free(ctx, used);
+    btf_interp_tables_free(&tables);
+    return BTF_VK_SUCCESS;
 }

@@ -94,6 +94,13 @@ typedef struct btf_vk__functions {
 #define BTF_VK__BINDING_LIGHT_INDEX  3
 #define BTF_VK__BINDING_LIGHT_WEIGHT 4
 #define BTF_VK__BINDING_REMAP        5
+#define BTF_VK__BINDING_WALK         6
+#define BTF_VK__BINDINGS             7
+/* The walk buffer: 8 uints of header, then per table (views, lights) the
+ * start grid (N*N uints) and 20 uints per triangle (btf_interp_walk's
+ * affine[12] as float bits, then links[8]). */
+#define BTF_VK__WALK_HEADER 8
+#define BTF_VK__WALK_TRI    20
 /* Floats of the remap buffer before data[]: 4 uints, then scale and offset. */
 #define BTF_VK__REMAP_HEADER_FLOATS (4 + 2 * 4 * BTF_VK__MAX_GROUPS)
 
@@ -140,8 +147,8 @@ struct btf_vk_context {
     VkDeviceSize ring_bytes;
     VkDeviceSize ring_slot_bytes;
     unsigned char *ring_mapped;
-    uint32_t ring_frame;   /* current frame slot */
-    uint32_t ring_draws;   /* draws recorded in the current frame slot */
+    uint32_t ring_frame; /* current frame slot */
+    uint32_t ring_draws; /* draws recorded in the current frame slot */
     VkDescriptorPool draw_pool;
     VkDescriptorSet draw_set;
 
@@ -168,8 +175,8 @@ struct btf_vk_material {
     VkImageView param_views[BTF_VK__MAX_GROUPS];
     VkImage tables[4]; /* view index, view weight, light index, light weight */
     VkImageView table_views[4];
-    VkBuffer remap;
-    VkDeviceSize remap_bytes;
+    VkBuffer remap, walk;
+    VkDeviceSize remap_bytes, walk_bytes;
     btf_vk__block blocks[BTF_VK__MAX_BLOCKS];
     uint32_t block_count;
     VkDeviceSize device_bytes;

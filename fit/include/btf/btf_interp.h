@@ -120,12 +120,71 @@ typedef struct btf_interp_table {
 int btf_interp_table_lookup(const btf_interp_table *table, float ux, float uy, float uz,
                             int index[3], float weight[3]);
 
+/* ---- Exact alternative: triangle walk ------------------------------------
+ * The nearest table above is piecewise constant (errors in the figures
+ * above). A walk gives the exact barycentrics for about the same cost: a
+ * small N x N grid (same addressing as the table) holds the triangle at each
+ * texel centre, and per triangle a record holds its barycentric coordinates
+ * as affine functions of p and its neighbours. From the texel's triangle the
+ * walk crosses the edge opposite the most negative coordinate until none is
+ * negative (at most BTF_INTERP_WALK_MAX steps; max_steps says how many a
+ * dense test at creation needed: 3 on UBO2003 and 4 on UBO2014 at N = 32,
+ * where a texel holds a vertex and the walk goes round it; most queries make
+ * none). The start grid can be small: 32 x 32 is exact.
+ * In GLSL, with float arithmetic exactly as btf_interp_walk_lookup():
+ *
+ *     if (!(u.z > 0.0)) -> no contribution
+ *     vec2 p = u.xy / (1.0 + u.z);
+ *     ivec2 ij = clamp(ivec2(floor((p + 1.0) * (0.5 * float(N)))), 0, N - 1);
+ *     int t = int(texelFetch(start_tex, ij, 0).r);                   // R16_UINT
+ *     vec3 l;
+ *     for (int s = 0; s <= WALK_MAX; s++) {
+ *         l = vec3(dot(affine[3*t+0].xyz, vec3(p, 1.0)),             // std430 vec4s
+ *                  dot(affine[3*t+1].xyz, vec3(p, 1.0)),
+ *                  dot(affine[3*t+2].xyz, vec3(p, 1.0)));
+ *         int k = l.x <= l.y ? (l.x <= l.z ? 0 : 2) : (l.y <= l.z ? 1 : 2);
+ *         if (s == WALK_MAX || l[k] >= 0.0) break;
+ *         int n = links[2*t+1][k];                                   // ivec4s
+ *         if (n < 0) break;                                          // outside the hull
+ *         t = n;
+ *     }
+ *     l = max(l, 0.0); l /= (l.x + l.y + l.z);       // sum > 0 always holds
+ *     corners links[2*t][k] (-1: horizon vertex, weight dropped), weights l[k]
+ *
+ * dot() is written out as a*p.x + b*p.y + c in that order on the CPU. The
+ * result equals btf_triangulation_query to float rounding (max L1 1.6e-6 on
+ * UBO2003, 2.8e-6 on UBO2014), so a shader using the walk is compared with
+ * the reference evaluator's BTF_REFERENCE_WALK. */
+#define BTF_INTERP_WALK_MAX     8
+#define BTF_INTERP_DEFAULT_WALK 32 /* N of the start grid */
+
+typedef struct btf_interp_walk {
+    int size;       /* N of the start grid */
+    int n_measured; /* directions indexed */
+    int n_triangles;
+    int max_steps;   /* most crossings a dense test grid needed at creation */
+    uint16_t *start; /* N*N triangle ids, entry j*N + i */
+    float *affine;   /* 12 per triangle: (a_k, b_k, c_k, 0) k = 0..2,
+                      * lambda_k = a_k * p.x + b_k * p.y + c_k */
+    int32_t *links;  /* 8 per triangle: corners (sampling index, -1 horizon), 0,
+                      * then neighbour across the edge opposite corner k (-1: hull), 0 */
+} btf_interp_walk;
+
+btf_result btf_interp_walk_create(const btf_triangulation *tri, int size, btf_interp_walk *walk,
+                                  btf_error *err);
+void btf_interp_walk_free(btf_interp_walk *walk, const btf_allocator *allocator);
+/* The walk as the shader does it; outputs as btf_triangulation_query
+ * (sorted by decreasing weight, -1 / 0 for no corner). */
+int btf_interp_walk_lookup(const btf_interp_walk *walk, float ux, float uy, float uz, int index[3],
+                           float weight[3]);
+
 /* The view and light tables of a material, with the triangulations they were
  * computed from. */
 typedef struct btf_interp_tables {
     int size;
     btf_triangulation view_tri, light_tri;
     btf_interp_table view, light;
+    btf_interp_walk view_walk, light_walk;
     const btf_allocator *allocator;
 } btf_interp_tables;
 
@@ -134,6 +193,7 @@ typedef struct btf_interp_tables_create_info {
     const btf_sampling *lights;
     int size;          /* N, 0: BTF_INTERP_DEFAULT_TABLE; 2..BTF_INTERP_MAX_TABLE */
     int horizon_count; /* 0: BTF_INTERP_DEFAULT_HORIZON */
+    int walk_size;     /* N of the walk's start grids, 0: BTF_INTERP_DEFAULT_WALK */
     const btf_allocator *allocator;
 } btf_interp_tables_create_info;
 

@@ -40,6 +40,10 @@
  *                                cost, and for reproducing the measured images at
  *                                measured directions (the tables are only exact at
  *                                texel centres).
+ *   BTF_REFERENCE_WALK           corners from the triangle walk of the tables
+ *                                (btf_interp_walk_lookup, float, as a shader that
+ *                                uses the walk does it): exact barycentrics to
+ *                                float rounding.
  *
  * Texel addressing: x, y are texel coordinates (x = u * width for texture
  * coordinate u); the texel used is (floor(x) mod width, floor(y) mod height):
@@ -60,6 +64,7 @@ typedef enum btf_reference_flags {
     BTF_REFERENCE_NEAREST_VIEW = 1u << 1,
     BTF_REFERENCE_NEAREST_LIGHT = 1u << 2,
     BTF_REFERENCE_EXACT = 1u << 3,
+    BTF_REFERENCE_WALK = 1u << 4,
 } btf_reference_flags;
 
 /* Builds the view and light tables of a material (its directions and
