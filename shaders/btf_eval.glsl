@@ -19,6 +19,7 @@ layout(constant_id = 0) const int BTF_LOBES = 1;           // 1..BTF_MAX_LOBES
 layout(constant_id = 1) const int BTF_POLY_DEGREE = 0;     // 0: no remap (identity)
 layout(constant_id = 2) const bool BTF_LIGHT_INTERP = true; // false: nearest light image only
 layout(constant_id = 3) const bool BTF_VIEW_INTERP = true;  // false: nearest view only
+layout(constant_id = 4) const bool BTF_EXACT = false;       // true: triangle walk, not the table
 
 const int BTF_PARAMS = 5 * BTF_LOBES;              // per channel
 const int BTF_GROUPS = (3 * BTF_PARAMS + 3) / 4;   // RGBA layers per view
@@ -41,6 +42,15 @@ layout(std430, set = 0, binding = 5) readonly buffer btf_remap_block {
     vec4 param_offset[BTF_MAX_GROUPS];
     float data[];    // poly[i*(D+1)+j], then ranges lo,hi at range_base + 2i
 } btf_remap;
+// The triangle walks of btf_interp.h (btf_interp_walk), views then lights:
+// header [view N, view start, view triangles, light N, light start, light
+// triangles, ...] (offsets in uints), start grids of N*N triangle ids, and
+// 20 uints per triangle: affine[12] (float bits), links[8] (corners, -1 for
+// a horizon vertex, then the neighbour across the edge opposite each corner).
+layout(std430, set = 0, binding = 6) readonly buffer btf_walk_block {
+    uint data[];
+} btf_walk;
+const int BTF_WALK_MAX = 8; // BTF_INTERP_WALK_MAX
 
 // Table texel of a direction, as btf_interp_table_lookup() reads it
 // (fit/include/btf/btf_interp.h): the parabolic projection (x, y) / (1 + z)
@@ -48,6 +58,66 @@ layout(std430, set = 0, binding = 5) readonly buffer btf_remap_block {
 ivec2 btf_table_texel(vec3 u, int n) {
     vec2 p = u.xy / (1.0 + u.z);
     return clamp(ivec2(floor((p + 1.0) * (0.5 * float(n)))), ivec2(0), ivec2(n - 1));
+}
+
+// btf_interp_walk_lookup (fit/src/interp.c): from the triangle stored at the
+// direction's start-grid texel, cross the edge opposite the most negative
+// barycentric coordinate until none is negative; corners sorted by
+// decreasing weight, zero-weight and horizon corners last with weight 0.
+void btf_walk_lookup(uint header, vec3 u, out uvec4 idx, out vec4 wt) {
+    idx = uvec4(0u);
+    wt = vec4(0.0);
+    int n = int(btf_walk.data[header]);
+    uint start = btf_walk.data[header + 1u];
+    uint tris = btf_walk.data[header + 2u];
+    vec2 p = u.xy / (1.0 + u.z);
+    ivec2 ij = clamp(ivec2(floor((p + 1.0) * (0.5 * float(n)))), ivec2(0), ivec2(n - 1));
+    uint t = btf_walk.data[start + uint(ij.y * n + ij.x)];
+    vec3 l = vec3(0.0);
+    for (int s = 0;; ++s) {
+        uint b = tris + 20u * t;
+        for (int k = 0; k < 3; ++k) {
+            uint r = b + 4u * uint(k);
+            l[k] = uintBitsToFloat(btf_walk.data[r]) * p.x +
+                   uintBitsToFloat(btf_walk.data[r + 1u]) * p.y +
+                   uintBitsToFloat(btf_walk.data[r + 2u]);
+        }
+        int k = l.x <= l.y ? (l.x <= l.z ? 0 : 2) : (l.y <= l.z ? 1 : 2);
+        if (s == BTF_WALK_MAX || l[k] >= 0.0)
+            break;
+        int next = int(btf_walk.data[b + 16u + uint(k)]);
+        if (next < 0)
+            break;
+        t = uint(next);
+    }
+    float sum = 0.0;
+    for (int k = 0; k < 3; ++k) {
+        l[k] = l[k] > 0.0 ? l[k] : 0.0;
+        sum += l[k];
+    }
+    if (!(sum > 0.0))
+        return;
+    uint b = tris + 20u * t;
+    int m = 0;
+    for (int k = 0; k < 3; ++k) {
+        int src = int(btf_walk.data[b + 12u + uint(k)]);
+        float w = l[k] / sum;
+        if (src >= 0 && w > 0.0) {
+            idx[m] = uint(src);
+            wt[m] = w;
+            ++m;
+        }
+    }
+    for (int i = 1; i < m; ++i) {
+        for (int j = i; j > 0 && wt[j] > wt[j - 1]; --j) {
+            float tw = wt[j];
+            wt[j] = wt[j - 1];
+            wt[j - 1] = tw;
+            uint ti = idx[j];
+            idx[j] = idx[j - 1];
+            idx[j - 1] = ti;
+        }
+    }
 }
 
 // Corners come sorted by decreasing weight, so corner 0 is the nearest
@@ -108,13 +178,20 @@ float btf_remap_apply(uint view, uint light, int channel, float y) {
 vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
     if (!(wo.z > 0.0) || !(wi.z > 0.0))
         return vec3(0.0); // at or below the horizon: nothing
-    int n = int(btf_remap.table_size);
-    ivec2 tv = btf_table_texel(wo, n);
-    uvec4 vidx = texelFetch(btf_view_index, tv, 0);
-    vec4 vwt = texelFetch(btf_view_weight, tv, 0);
-    ivec2 tl = btf_table_texel(wi, n);
-    uvec4 lidx = texelFetch(btf_light_index, tl, 0);
-    vec4 lwt = texelFetch(btf_light_weight, tl, 0);
+    uvec4 vidx, lidx;
+    vec4 vwt, lwt;
+    if (BTF_EXACT) {
+        btf_walk_lookup(0u, wo, vidx, vwt);
+        btf_walk_lookup(3u, wi, lidx, lwt);
+    } else {
+        int n = int(btf_remap.table_size);
+        ivec2 tv = btf_table_texel(wo, n);
+        vidx = texelFetch(btf_view_index, tv, 0);
+        vwt = texelFetch(btf_view_weight, tv, 0);
+        ivec2 tl = btf_table_texel(wi, n);
+        lidx = texelFetch(btf_light_index, tl, 0);
+        lwt = texelFetch(btf_light_weight, tl, 0);
+    }
     if (!BTF_VIEW_INTERP)
         btf_keep_nearest(vidx, vwt);
     if (!BTF_LIGHT_INTERP)

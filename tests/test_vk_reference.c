@@ -99,6 +99,8 @@ static unsigned reference_flags(uint32_t variant) {
         f |= BTF_REFERENCE_NEAREST_VIEW;
     if (variant & BTF_VK_VARIANT_NEAREST_LIGHT)
         f |= BTF_REFERENCE_NEAREST_LIGHT;
+    if (variant & BTF_VK_VARIANT_EXACT)
+        f |= BTF_REFERENCE_WALK;
     return f;
 }
 
@@ -235,6 +237,9 @@ static void test_directional_all_variants(void **state) {
         {BTF_VK_VARIANT_NEAREST_VIEW, "nearest view"},
         {BTF_VK_VARIANT_NEAREST_LIGHT, "nearest light"},
         {BTF_VK_VARIANT_NEAREST_VIEW | BTF_VK_VARIANT_NEAREST_LIGHT, "nearest view + light"},
+        {BTF_VK_VARIANT_EXACT, "exact (triangle walk)"},
+        {BTF_VK_VARIANT_EXACT | BTF_VK_VARIANT_NO_REMAP, "exact, no remap"},
+        {BTF_VK_VARIANT_EXACT | BTF_VK_VARIANT_NEAREST_VIEW, "exact, nearest view"},
     };
     for (size_t i = 0; i < sizeof variants / sizeof variants[0]; ++i) {
         scene s;
@@ -252,6 +257,8 @@ static void test_point_and_two_lights(void **state) {
     compare("point light", &s);
     add_light(&s, BTF_VK_LIGHT_DIRECTIONAL, 0.2f, -0.9f, 0.5f, 0.7f);
     compare("point + grazing directional", &s);
+    s.variant = s.draw.variant = BTF_VK_VARIANT_EXACT;
+    compare("exact, point + grazing", &s);
 }
 
 static void test_light_below_horizon_is_black(void **state) {

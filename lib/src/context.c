@@ -616,8 +616,8 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
     };
     VkSpecializationMapEntry entries[5] = {
-        {0, 0, sizeof(int32_t)},    {1, 4, sizeof(int32_t)},     {2, 8, sizeof(VkBool32)},
-        {3, 12, sizeof(VkBool32)},  {4, 16, sizeof(VkBool32)},
+        {0, 0, sizeof(int32_t)},   {1, 4, sizeof(int32_t)},   {2, 8, sizeof(VkBool32)},
+        {3, 12, sizeof(VkBool32)}, {4, 16, sizeof(VkBool32)},
     };
     VkSpecializationInfo spi = {5, entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {

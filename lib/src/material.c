@@ -28,9 +28,9 @@ static size_t walk_uints(const btf_interp_walk *w) {
 }
 
 static void set_walk_bytes(shape *sh, const btf_interp_tables *t) {
-    sh->walk_bytes =
-        (VkDeviceSize)(BTF_VK__WALK_HEADER + walk_uints(&t->view_walk) + walk_uints(&t->light_walk)) *
-        4;
+    sh->walk_bytes = (VkDeviceSize)(BTF_VK__WALK_HEADER + walk_uints(&t->view_walk) +
+                                    walk_uints(&t->light_walk)) *
+                     4;
 }
 
 static int mip_count(int w, int h) {
