@@ -405,6 +405,7 @@ static void test_dataset(void **state) {
     btf_view_data_free(ds, &vd);
     btf_dataset_close(ds);
     btf_synth_destroy(s);
+    btf_test_system("rm -rf '%s'", dir); /* 6561 files: do not leave them behind */
     free(truth);
     free(manifest);
     free(out);

@@ -9,6 +9,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <fcntl.h>
+#include <time.h>
 #include <unistd.h>
 
 const char *btf_strerror(btf_result result) {
@@ -90,15 +92,27 @@ bool btf__mul3_size(size_t a, size_t b, size_t c, size_t *out) {
 }
 
 btf_result btf__temp_create(const char *final_path, char *tmp_path, size_t cap, btf_error *err) {
-    int n = snprintf(tmp_path, cap, "%s.tmp.XXXXXX", final_path);
-    if (n < 0 || (size_t)n >= cap)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: path too long", final_path);
-    int fd = mkstemp(tmp_path);
-    if (fd < 0)
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary file next to it: %s",
-                         final_path, strerror(errno));
-    close(fd);
-    return BTF_OK;
+    /* O_EXCL on a name made unique by pid, clock and stack address, rather
+     * than mkstemp: mkstemp creates files 0600, and the finished file should
+     * get the permissions any new file of this user gets (0666 less umask). */
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    uintptr_t salt = (uintptr_t)&ts ^ (uintptr_t)ts.tv_nsec;
+    for (int attempt = 0; attempt < 64; attempt++) {
+        int n = snprintf(tmp_path, cap, "%s.tmp.%ld.%lx", final_path, (long)getpid(),
+                         (unsigned long)(salt + (uintptr_t)attempt * 0x9e3779b9u));
+        if (n < 0 || (size_t)n >= cap)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: path too long", final_path);
+        int fd = open(tmp_path, O_WRONLY | O_CREAT | O_EXCL, 0666);
+        if (fd >= 0) {
+            close(fd);
+            return BTF_OK;
+        }
+        if (errno != EEXIST)
+            break;
+    }
+    return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary file next to it: %s",
+                     final_path, strerror(errno));
 }
 
 btf_result btf__temp_commit(const char *tmp_path, const char *final_path, btf_error *err) {

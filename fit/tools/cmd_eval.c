@@ -167,13 +167,14 @@ static btf_result subset_lights(const btf_view_data *data, const unsigned char *
 }
 
 /* The model's value at an arbitrary light of view v: lobe at the exact
- * direction, remap blended over the light corners of the material's table. */
+ * direction, remap blended over the corners of the enclosing triangle of the
+ * fitted lights (exact barycentrics, which the renderer's walk reproduces). */
 static float eval_at(const btf_material *m, const btf_interp_tables *tables, int v, int t, int c,
                      const btf_direction *l) {
     float dir[3] = {l->x, l->y, l->z};
     int idx[3];
     float w[3];
-    btf_interp_table_lookup(&tables->light, l->x, l->y, l->z, idx, w);
+    btf_triangulation_query(&tables->light_tri, l->x, l->y, l->z, idx, w);
     return btf_reference_eval_view(m, v, t, c, dir, idx, w, 0);
 }
 
