@@ -16,6 +16,8 @@ add_library(btf_fit
   src/material_file.c
   src/lafortune.c
   src/lm.c
+  src/lm_batch.c
+  src/lm_batch_avx2.c
   src/remap.c
   src/linear_models.c
   src/fit_view.c
@@ -33,6 +35,14 @@ target_link_libraries(btf_fit
 find_package(ZLIB REQUIRED)
 target_link_libraries(btf_fit PRIVATE ZLIB::ZLIB)
 target_compile_definitions(btf_fit PRIVATE _POSIX_C_SOURCE=200809L)
+# The batched fitter's kernels: a portable copy (8-float vectors passed between
+# inlined helpers: no ABI is crossed, so the psABI note is noise) and an
+# AVX2+FMA copy chosen at run time (lm_batch.c).
+set_source_files_properties(src/lm_batch.c PROPERTIES COMPILE_OPTIONS "-Wno-psabi")
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64|i.86")
+  set_source_files_properties(src/lm_batch_avx2.c PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mfma;-ffp-contract=fast")
+endif()
 
 # The `btf` command. One file a subcommand; register it in tools/btf.c.
 add_executable(btf

@@ -64,6 +64,16 @@ ivec2 btf_table_texel(vec3 u, int n) {
 // direction's start-grid texel, cross the edge opposite the most negative
 // barycentric coordinate until none is negative; corners sorted by
 // decreasing weight, zero-weight and horizon corners last with weight 0.
+float btf_walk_float(uint i) {
+    return uintBitsToFloat(btf_walk.data[i]);
+}
+
+// Barycentric coordinate k of triangle record b at p: a*p.x + b*p.y + c.
+float btf_walk_coord(uint b, uint k, vec2 p) {
+    uint r = b + 4u * k;
+    return btf_walk_float(r) * p.x + btf_walk_float(r + 1u) * p.y + btf_walk_float(r + 2u);
+}
+
 void btf_walk_lookup(uint header, vec3 u, out uvec4 idx, out vec4 wt) {
     idx = uvec4(0u);
     wt = vec4(0.0);
@@ -73,35 +83,33 @@ void btf_walk_lookup(uint header, vec3 u, out uvec4 idx, out vec4 wt) {
     vec2 p = u.xy / (1.0 + u.z);
     ivec2 ij = clamp(ivec2(floor((p + 1.0) * (0.5 * float(n)))), ivec2(0), ivec2(n - 1));
     uint t = btf_walk.data[start + uint(ij.y * n + ij.x)];
-    vec3 l = vec3(0.0);
-    for (int s = 0;; ++s) {
+    float l0 = 0.0, l1 = 0.0, l2 = 0.0;
+    for (int s = 0; s <= BTF_WALK_MAX; ++s) {
         uint b = tris + 20u * t;
-        for (int k = 0; k < 3; ++k) {
-            uint r = b + 4u * uint(k);
-            l[k] = uintBitsToFloat(btf_walk.data[r]) * p.x +
-                   uintBitsToFloat(btf_walk.data[r + 1u]) * p.y +
-                   uintBitsToFloat(btf_walk.data[r + 2u]);
-        }
-        int k = l.x <= l.y ? (l.x <= l.z ? 0 : 2) : (l.y <= l.z ? 1 : 2);
-        if (s == BTF_WALK_MAX || l[k] >= 0.0)
+        l0 = btf_walk_coord(b, 0u, p);
+        l1 = btf_walk_coord(b, 1u, p);
+        l2 = btf_walk_coord(b, 2u, p);
+        uint k = l0 <= l1 ? (l0 <= l2 ? 0u : 2u) : (l1 <= l2 ? 1u : 2u);
+        float lk = k == 0u ? l0 : (k == 1u ? l1 : l2);
+        if (s == BTF_WALK_MAX || lk >= 0.0)
             break;
-        int next = int(btf_walk.data[b + 16u + uint(k)]);
+        int next = int(btf_walk.data[b + 16u + k]);
         if (next < 0)
             break;
         t = uint(next);
     }
-    float sum = 0.0;
-    for (int k = 0; k < 3; ++k) {
-        l[k] = l[k] > 0.0 ? l[k] : 0.0;
-        sum += l[k];
-    }
+    l0 = l0 > 0.0 ? l0 : 0.0;
+    l1 = l1 > 0.0 ? l1 : 0.0;
+    l2 = l2 > 0.0 ? l2 : 0.0;
+    float sum = l0 + l1 + l2;
     if (!(sum > 0.0))
         return;
     uint b = tris + 20u * t;
+    vec3 lw = vec3(l0, l1, l2) / sum;
     int m = 0;
     for (int k = 0; k < 3; ++k) {
         int src = int(btf_walk.data[b + 12u + uint(k)]);
-        float w = l[k] / sum;
+        float w = lw[k];
         if (src >= 0 && w > 0.0) {
             idx[m] = uint(src);
             wt[m] = w;

@@ -33,7 +33,6 @@ void main() {
     mat3 to_local = transpose(mat3(t, b, n));
 
     vec3 wo = normalize(to_local * (draw.camera_position.xyz - in_world_pos));
-    if (BTF_EXACT) { uvec4 di; vec4 dw; btf_walk_lookup(0u, wo, di, dw); out_color = vec4(dw.x, float(di.x), dw.y, float(di.y)); return; }
     vec3 sum = vec3(0.0);
     int count = min(draw.counts.x, BTF_MAX_LIGHTS);
     for (int i = 0; i < count; ++i) {

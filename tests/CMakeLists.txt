@@ -53,6 +53,11 @@ target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools
 
 btf_add_test(synth)
 
+# Fuzz harnesses (tests/fuzz); the suite replays their corpora and crash inputs.
+add_subdirectory(fuzz)
+btf_add_test(fuzz_replay)
+target_link_libraries(test_fuzz_replay PRIVATE btf_fuzz_harness)
+
 # libbtf_vk: every test runs under the Khronos validation layer (skips without a device).
 if(BTF_BUILD_VULKAN)
   btf_add_test(vk_reference)

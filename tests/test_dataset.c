@@ -957,10 +957,13 @@ static void test_budget_and_allocator(void **state) {
     assert_contains(err.message, "budget");
     assert_int_equal(btf_dataset_load_view(ds, 3, &vd, &err), BTF_ERROR_INVALID_ARGUMENT);
     btf_dataset_close(ds);
-    /* exactly enough for one view */
+    /* exactly enough for one view; decoded on the calling thread alone */
     info.memory_budget = (size_t)W * H * 3 * 4 * sizeof(float) + 4 * sizeof(btf_direction);
+    info.threads = 1;
     assert_int_equal(btf_dataset_open(&info, &ds, &err), BTF_OK);
     assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_OK);
+    /* index 5 = (texel 0 * 3 + channel 1) * 4 lights + light 1 */
+    assert_float_equal(vd.samples[5], expected(0, 1, 0, 0, 1, false), 1e-4);
     btf_view_data_free(ds, &vd);
     btf_dataset_close(ds);
     assert_int_equal(counting_allocs, 0); /* everything went back through the allocator */

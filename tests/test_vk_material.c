@@ -145,7 +145,8 @@ static void render_patch_on(demo_target *t, btf_vk_context *ctx, btf_vk_material
     assert_int_equal(demo_target_render(&gpu, t, clear, record, &j, rgba), 0);
 }
 
-static void render_near_normal(btf_vk_context *ctx, btf_vk_material *m, float *rgba) {
+static void render_near_normal(btf_vk_context *ctx, btf_vk_material *m, uint32_t variant,
+                               float *rgba) {
     draw_job j;
     memset(&j, 0, sizeof j);
     j.ctx = ctx;
@@ -154,6 +155,7 @@ static void render_near_normal(btf_vk_context *ctx, btf_vk_material *m, float *r
     memcpy(j.draw.clip_from_object, clip, sizeof clip);
     demo_mat4_identity(j.draw.world_from_object);
     j.draw.camera_position[2] = 6.0f;
+    j.draw.variant = variant;
     j.draw.vertex_buffer = vb.buffer;
     j.draw.index_buffer = ib.buffer;
     j.draw.index_type = VK_INDEX_TYPE_UINT32;
@@ -250,8 +252,11 @@ static void test_device_bytes_and_precisions(void **state) {
     assert_int_equal(btf_vk_material_create(ctx, &part, &mp), BTF_VK_SUCCESS);
     VkDeviceSize sub = btf_vk_material_device_bytes(mp);
     static float a[W * H * 4], b[W * H * 4];
-    render_near_normal(ctx, mf, a);
-    render_near_normal(ctx, mp, b);
+    render_near_normal(ctx, mf, BTF_VK_VARIANT_FULL, a);
+    render_near_normal(ctx, mp, BTF_VK_VARIANT_FULL, b);
+    assert_memory_equal(a, b, sizeof a);
+    render_near_normal(ctx, mf, BTF_VK_VARIANT_EXACT, a);
+    render_near_normal(ctx, mp, BTF_VK_VARIANT_EXACT, b);
     assert_memory_equal(a, b, sizeof a);
     printf("  views within 15 deg of the normal: %d of 81, %llu device bytes (all: %llu), "
            "%.1f%% saved, identical image\n",

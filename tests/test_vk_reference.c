@@ -193,31 +193,6 @@ static void compare(const char *name, scene *s) {
     static float rgba[W * H * 4];
     const float clear[4] = {0, 0, 0, 0};
     assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record, s, rgba), 0);
-    if (s->variant & BTF_VK_VARIANT_EXACT) {
-        int shown = 0;
-        for (int j = 0; j < H; ++j) for (int i = 0; i < W; ++i) {
-            float x = -1.0f + (2.0f * (float)i + 1.0f) / W, y = 1.0f - (2.0f * (float)j + 1.0f) / H;
-            float p_obj[3] = {x, y, 0.0f}, p[3];
-            transform_point(s->world_from_object, p_obj, p);
-            float n_obj[3] = {0, 0, 1}, t_obj[3] = {1, 0, 0}, n[3], t[3], b[3];
-            normal_dir(s->world_from_object, n_obj, n);
-            transform_dir(s->world_from_object, t_obj, t);
-            float tn = dot3(n, t);
-            for (int k = 0; k < 3; ++k) t[k] -= n[k] * tn;
-            normalize3(t);
-            cross3(n, t, b);
-            float wo_w[3] = {s->camera[0] - p[0], s->camera[1] - p[1], s->camera[2] - p[2]};
-            normalize3(wo_w);
-            float wo[3] = {dot3(wo_w, t), dot3(wo_w, b), dot3(wo_w, n)};
-            int ci[3]; float cw[3];
-            btf_interp_walk_lookup(&fx.tables.view_walk, wo[0], wo[1], wo[2], ci, cw);
-            const float *g = rgba + ((size_t)j * W + i) * 4;
-            if ((fabsf(g[0] - cw[0]) > 1e-4f || (int)g[1] != ci[0]) && shown++ < 8)
-                printf("px %d,%d wo %.4f %.4f %.4f cpu %d %.4f %d %.4f gpu %d %.4f %d %.4f\n", i, j, wo[0], wo[1], wo[2], ci[0], cw[0], ci[1], cw[1], (int)g[1], g[0], (int)g[3], g[2]);
-        }
-        printf("shown %d\n", shown);
-        return;
-    }
     int loose = 0, tight_fail = 0, covered = 0, nonzero = 0;
     double worst = 0.0, sum_abs = 0.0;
     for (int j = 0; j < H; ++j) {

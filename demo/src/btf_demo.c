@@ -46,7 +46,7 @@ static void usage(FILE *f) {
             "                [--light THETA,PHI] [--camera THETA,PHI] [--mode proposed|lafortune]\n"
             "                [--device NAME] [--tiles K] [--format float32|float16|unorm8]\n"
             "                [--lobes K (procedural)] [--nearest-view] [--nearest-light]\n"
-            "                [--validate]\n\n"
+            "                [--exact] [--validate]\n\n"
             "Renders a BTF-textured sphere offscreen with libbtf_vk and writes it as PNG\n"
             "(sRGB, tone-mapped) and optionally EXR (linear radiance). Angles in degrees:\n"
             "theta from the axis towards the default camera, phi from +x towards +y (up).\n"
@@ -55,6 +55,10 @@ static void usage(FILE *f) {
             "folder (" BTF_DEMO_CACHE_DIR ", or $BTF_DEMO_CACHE). --material procedural\n"
             "uses demo_procedural_material instead: the paper's model written down\n"
             "directly for a woven pattern, no fitting.\n"
+            "--mode lafortune drops the polynomial remap; --nearest-view, --nearest-light and\n"
+            "--exact pick the shader's specialisation variants (--exact: triangle-walk\n"
+            "interpolation instead of the lookup table); --validate enables the Khronos\n"
+            "validation layer and fails on any message.\n"
             "Exit codes: 0 success, 1 runtime error, 2 usage error.\n");
 }
 
@@ -167,6 +171,8 @@ static int parse_args(int argc, char **argv, options *o) {
             o->variant |= BTF_VK_VARIANT_NEAREST_VIEW;
         } else if (!strcmp(a, "--nearest-light")) {
             o->variant |= BTF_VK_VARIANT_NEAREST_LIGHT;
+        } else if (!strcmp(a, "--exact")) {
+            o->variant |= BTF_VK_VARIANT_EXACT;
         } else if (!strcmp(a, "--validate")) {
             o->validate = 1;
         } else {

@@ -641,7 +641,7 @@ static btf_result open_btfkit(btf_dataset *ds, const char *dir, btf_error *err) 
             }
             if (res != BTF_OK || li->path)
                 continue;
-            snprintf(rel, sizeof rel, "v%03d/l%03d.png", v, l);
+            snprintf(rel, sizeof rel, "v%03d/l%03d.png|exr", v, l);
             li->missing = btf__strdup(ds->a, rel);
             if (!li->missing || !list_push(ds->a, &ds->missing, rel))
                 res = oom(err, dir);

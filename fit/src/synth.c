@@ -506,7 +506,12 @@ static btf_result render_and_write(write_ctx *c, btf_error *err) {
     const btf_synth *s = c->s;
     const int threads = s->threads < c->views->count ? s->threads : c->views->count;
     size_t px = (size_t)s->size * (size_t)s->size;
-    c->n_slots = threads + 2 * IO_THREADS;
+    /* two slots an I/O thread keep the disk busy; fewer I/O threads for
+     * large images keep the buffers within about 256 MiB */
+    size_t image_bytes = px * 3 * sizeof(float);
+    size_t io_fit = ((size_t)256 << 20) / (2 * image_bytes);
+    int io_threads = io_fit >= IO_THREADS ? IO_THREADS : io_fit < 1 ? 1 : (int)io_fit;
+    c->n_slots = threads + 2 * io_threads;
     c->slots = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof *c->slots);
     c->free_list = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof(int));
     c->ready = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof(int));
@@ -526,7 +531,7 @@ static btf_result render_and_write(write_ctx *c, btf_error *err) {
         c->producers_left = 1;
         pthread_t io[IO_THREADS];
         int n_io = 0;
-        while (n_io < IO_THREADS && pthread_create(&io[n_io], NULL, io_worker, c) == 0)
+        while (n_io < io_threads && pthread_create(&io[n_io], NULL, io_worker, c) == 0)
             n_io++;
         c->direct = n_io == 0;
         /* every worker runs the same loop over views: the ranges are unused */

@@ -215,7 +215,8 @@ void btf__synth_shadow_map(const btf_synth *s, const float light[3], unsigned fl
         for (int i = 0; i < m; i++) {
             size_t c = (size_t)j * (size_t)m + (size_t)i;
             float vis;
-            if (light[2] <= 0.0f)
+            if (light[2] < 0.01f) /* within 0.6 deg of the horizon (or below): the
+                                     relief hides the lamp, and marching would not end */
                 vis = 0.0f;
             else if (flags & BTF_SYNTH_NO_SHADOWS)
                 vis = 1.0f;

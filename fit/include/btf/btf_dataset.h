@@ -72,7 +72,10 @@ typedef struct btf_dataset_desc {
 void btf_dataset_get_desc(const btf_dataset *dataset, btf_dataset_desc *out);
 
 /* Directions. Views are ordered by (theta, phi); the lights of a view are the
- * lights its images were taken under, ordered by (theta, phi). */
+ * lights its images were taken under, ordered by (theta, phi). A light whose
+ * image the layout implies but is absent (an .lp line naming a missing file,
+ * a view lacking a light the other views have) stays in the list with a NULL
+ * image path, so that btf_dataset_load_view can name it. */
 const btf_direction *btf_dataset_view_dir(const btf_dataset *dataset, int view);
 int btf_dataset_light_count(const btf_dataset *dataset, int view);
 const btf_direction *btf_dataset_light_dir(const btf_dataset *dataset, int view, int light);
@@ -102,7 +105,10 @@ typedef struct btf_view_data {
 } btf_view_data;
 
 /* Loads every image of the view. Fails, naming the file, on a missing or
- * unreadable image, an image of another size, or NaN/Inf/negative values. */
+ * unreadable image, an image of another size, or NaN/Inf/negative values;
+ * fails with BTF_ERROR_LIMIT before allocating when the view exceeds the
+ * memory budget. Images are decoded `threads` at a time, 16 lights per block
+ * transposed into place. */
 btf_result btf_dataset_load_view(const btf_dataset *dataset, int view, btf_view_data *out,
                                  btf_error *err);
 void btf_view_data_free(const btf_dataset *dataset, btf_view_data *data);

@@ -1,0 +1,691 @@
+/* The batched one-lobe Lafortune fitter: the start and Levenberg-Marquardt of
+ * lafortune.c / lm.c (docs/model.md), with the per-sample work of 8 texels
+ * done at once in float SIMD lanes (lm_batch_kernel.h) and the small per-fit
+ * decisions (3x3 solves, acceptance, stopping) in double per lane.
+ *
+ * What makes it fast, besides the lanes:
+ *  - one pass over the samples per LM trial: it evaluates the trial point and,
+ *    in the same loop, every sum the next normal matrix needs, so an accepted
+ *    trial needs no second pass (a rejected one simply drops them);
+ *  - rho is eliminated as in lm.c, and with one lobe the variable-projection
+ *    algebra reduces to sums: with r0 = y - rho0 g taken against the previous
+ *    albedo rho0, rho = rho0 + B/G and chi2 = A - B^2/G, which is free of
+ *    the cancellation of yy - H^2/G when the fit is good;
+ *  - lanes refill: a lane whose fit stops takes the next texel at once, so
+ *    fits that need 3 trials do not wait for those that need 30;
+ *  - the light directions are shared by all lanes (broadcast).
+ * Texels with odd sums (non-finite start) go to the scalar fitter. */
+#include "lm_batch.h"
+
+#include "internal.h"
+#include "model_internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#define BTF__LMB_KERNELS btf__lmb_kernels_generic
+#include "lm_batch_kernel.h"
+
+#define W          BTF__LMB_W
+#define BLOCK      1024 /* fits whose starts are computed before their LMs run */
+#define LAMBDA_MIN 1e-12
+#define MAX_TURN   0.5
+#define SMALL_GAINS 3
+#define PRED_LAMBDA 1.0
+#define START_REL_FLOOR 1e-3
+#define BASE_EPS   1e-6
+
+typedef struct fit_state {
+    double d[3], e1[3], e2[3];
+    double m, rho, chi2;
+    double alpha[9], beta[3];
+    double lambda, yy, exact, chi2_start;
+    double td[3], tm, t_turn, t_dm; /* the pending trial */
+    int it, small;
+    int fallback; /* 1: the scalar fitter takes this texel */
+    size_t index; /* fit index within the call */
+} fit_state;
+
+struct btf__lm_batch {
+    int n, n_pad;
+    btf_lm_settings s;
+    double m_lo, m_hi, tan_xtol;
+    btf__lmb_isa isa;
+    const btf__lmb_kernels *k;
+    const btf_allocator *allocator;
+    float *ux, *uy, *uz;     /* n_pad, zero past n */
+    double *dux, *duy, *duz; /* n */
+    float *ys;               /* n rows of W lanes: the start pass */
+    float *yl;               /* n rows of W lanes: the LM lanes */
+    float *scratch;          /* n_pad */
+    fit_state *st;           /* BLOCK */
+    btf_lafortune_fitter *scalar;
+    void *block;
+};
+
+const char *btf__lmb_isa_name(btf__lmb_isa isa) {
+    return isa == BTF__LMB_ISA_AVX2 ? "avx2" : "generic";
+}
+
+btf__lmb_isa btf__lmb_isa_best(void) {
+#if defined(BTF__LMB_HAVE_AVX2)
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+        return BTF__LMB_ISA_AVX2;
+#endif
+    return BTF__LMB_ISA_GENERIC;
+}
+
+btf__lmb_isa btf__lm_batch_isa(const btf__lm_batch *b) {
+    return b->isa;
+}
+
+btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
+                                const btf_lm_settings *settings, btf__lmb_isa isa,
+                                const btf_allocator *allocator, btf__lm_batch **out,
+                                btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch fitter: NULL argument");
+    *out = NULL;
+    if (!dirs || n_dirs < 4)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "batch fitter: %d light directions for one lobe: at least 4 needed",
+                         dirs ? n_dirs : 0);
+    if (isa == BTF__LMB_ISA_AUTO)
+        isa = btf__lmb_isa_best();
+    if (isa == BTF__LMB_ISA_AVX2 && btf__lmb_isa_best() != BTF__LMB_ISA_AVX2)
+        return btf__fail(err, BTF_ERROR_UNSUPPORTED, "batch fitter: this CPU lacks AVX2 and FMA");
+    btf__lm_batch *b = btf__calloc(allocator, 1, sizeof *b);
+    if (!b)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
+    b->allocator = allocator;
+    b->isa = isa;
+#if defined(BTF__LMB_HAVE_AVX2)
+    b->k = isa == BTF__LMB_ISA_AVX2 ? &btf__lmb_kernels_avx2 : &btf__lmb_kernels_generic;
+#else
+    b->k = &btf__lmb_kernels_generic;
+#endif
+    b->n = n_dirs;
+    b->n_pad = (n_dirs + W - 1) / W * W;
+    b->s = btf_lm_settings_resolve(settings);
+    b->m_lo = log(b->s.n_min);
+    b->m_hi = log(b->s.n_max);
+    b->tan_xtol = b->s.xtol < atan(MAX_TURN) ? tan(b->s.xtol) : HUGE_VAL;
+    size_t n = (size_t)n_dirs, np = (size_t)b->n_pad;
+    size_t bytes = 3 * np * sizeof(float) + 3 * n * sizeof(double) + 2 * n * W * sizeof(float) +
+                   np * sizeof(float) + BLOCK * sizeof(fit_state);
+    unsigned char *p = btf__calloc(allocator, 1, bytes);
+    btf_lafortune_fitter_info fi = {
+        .dirs = dirs, .n_dirs = n_dirs, .lobes = 1, .settings = settings, .allocator = allocator};
+    btf_result r = p ? btf_lafortune_fitter_create(&fi, &b->scalar, err)
+                     : btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
+    if (r != BTF_OK) {
+        btf__free(allocator, p);
+        btf__free(allocator, b);
+        return r;
+    }
+    b->block = p;
+    /* the fit states first: they hold doubles */
+    b->st = (fit_state *)(void *)p;
+    p += BLOCK * sizeof(fit_state);
+    b->dux = (double *)(void *)p;
+    b->duy = b->dux + n;
+    b->duz = b->duy + n;
+    p += 3 * n * sizeof(double);
+    b->ux = (float *)(void *)p;
+    b->uy = b->ux + np;
+    b->uz = b->uy + np;
+    b->ys = b->uz + np;
+    b->yl = b->ys + n * W;
+    b->scratch = b->yl + n * W;
+    for (int i = 0; i < n_dirs; i++) {
+        b->dux[i] = dirs[i].x;
+        b->duy[i] = dirs[i].y;
+        b->duz[i] = dirs[i].z;
+        b->ux[i] = dirs[i].x;
+        b->uy[i] = dirs[i].y;
+        b->uz[i] = dirs[i].z;
+    }
+    *out = b;
+    return BTF_OK;
+}
+
+void btf__lm_batch_destroy(btf__lm_batch *b) {
+    if (!b)
+        return;
+    btf_lafortune_fitter_destroy(b->scalar);
+    btf__free(b->allocator, b->block);
+    btf__free(b->allocator, b);
+}
+
+/* The same basis as lafortune.c: e1 = normalize(t x d) with t the axis d is
+ * least aligned with, e2 = d x e1. */
+static void tangent_basis(const double d[3], double e1[3], double e2[3]) {
+    double ax = fabs(d[0]), ay = fabs(d[1]), az = fabs(d[2]);
+    double t[3] = {0, 0, 0};
+    if (ax <= ay && ax <= az)
+        t[0] = 1;
+    else if (ay <= az)
+        t[1] = 1;
+    else
+        t[2] = 1;
+    e1[0] = t[1] * d[2] - t[2] * d[1];
+    e1[1] = t[2] * d[0] - t[0] * d[2];
+    e1[2] = t[0] * d[1] - t[1] * d[0];
+    double len = sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
+    for (int k = 0; k < 3; k++)
+        e1[k] /= len;
+    e2[0] = d[1] * e1[2] - d[2] * e1[1];
+    e2[1] = d[2] * e1[0] - d[0] * e1[2];
+    e2[2] = d[0] * e1[1] - d[1] * e1[0];
+}
+
+static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
+    double e1[3], e2[3];
+    tangent_basis(d, e1, e2);
+    in->dx[l] = (float)d[0];
+    in->dy[l] = (float)d[1];
+    in->dz[l] = (float)d[2];
+    in->e1x[l] = (float)e1[0];
+    in->e1y[l] = (float)e1[1];
+    in->e1z[l] = (float)e1[2];
+    in->e2x[l] = (float)e2[0];
+    in->e2y[l] = (float)e2[1];
+    in->e2z[l] = (float)e2[2];
+    in->n[l] = (float)exp(m);
+    in->rho0[l] = (float)rho0;
+}
+
+static void clear_lane(btf__lmb_lanes *in, int l) {
+    static const double z[3] = {0, 0, 1};
+    set_lane(in, l, z, 0.0, 0.0);
+}
+
+/* rho and chi2 of lane l of a pass taken against rho0, and (when alpha is not
+ * NULL) the variable-projection normal matrix and gradient of lm.c's mrqcof:
+ * alpha = rho^2 (S - P P^T / G) + T T^T / G, beta = rho T. */
+static void lane_outcome(const float sums[BTF__LMB_NSUMS][W], int l, double rho0, double yy,
+                         double *rho_out, double *chi2_out, double *alpha, double *beta) {
+    double A = sums[BTF__LMB_A][l], B = sums[BTF__LMB_B][l], G = sums[BTF__LMB_G][l];
+    double rho = G > DBL_MIN ? rho0 + B / G : 0.0;
+    double chi2;
+    if (!(rho > 0.0) || !isfinite(rho)) {
+        rho = 0.0;
+        chi2 = yy;
+    } else {
+        chi2 = A - B * B / G;
+        if (chi2 < 0.0)
+            chi2 = 0.0;
+    }
+    if (!isfinite(chi2))
+        chi2 = HUGE_VAL;
+    *rho_out = rho;
+    *chi2_out = chi2;
+    if (!alpha)
+        return;
+    if (rho == 0.0) {
+        memset(alpha, 0, 9 * sizeof(double));
+        memset(beta, 0, 3 * sizeof(double));
+        return;
+    }
+    static const int sidx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+    double P[3], T[3];
+    const double delta = rho - rho0;
+    for (int k = 0; k < 3; k++) {
+        P[k] = sums[BTF__LMB_P + k][l];
+        T[k] = sums[BTF__LMB_T + k][l] - delta * P[k];
+        beta[k] = rho * T[k];
+    }
+    for (int k = 0; k < 3; k++)
+        for (int q = 0; q < 3; q++)
+            alpha[k * 3 + q] = rho * rho * (sums[BTF__LMB_S + sidx[k][q]][l] - P[k] * P[q] / G) +
+                               T[k] * T[q] / G;
+}
+
+static int damped_solve(const double *alpha, const double *beta, double lambda,
+                        const int *frozen, double *delta) {
+    double A[9];
+    for (int k = 0; k < 3; k++) {
+        delta[k] = frozen[k] ? 0.0 : beta[k];
+        for (int q = 0; q < 3; q++)
+            A[k * 3 + q] = (frozen[k] || frozen[q]) ? 0.0 : alpha[k * 3 + q];
+        A[k * 3 + k] = frozen[k] ? 1.0 : alpha[k * 3 + k] * (1.0 + lambda);
+    }
+    return btf__chol_solve(A, delta, 3) == 0;
+}
+
+/* Prepares the next trial of a fit (lm.c's loop up to the evaluation).
+ * Returns 1 with a trial pending, 0 when the fit stopped (*stop set). */
+static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop) {
+    for (;;) {
+        if (f->it >= b->s.max_iterations) {
+            *stop = BTF_LM_STOP_MAX_ITER;
+            return 0;
+        }
+        f->it++;
+        double maxdiag = 0.0;
+        for (int k = 0; k < 3; k++)
+            if (f->alpha[k * 3 + k] > maxdiag)
+                maxdiag = f->alpha[k * 3 + k];
+        if (!(maxdiag > 0.0) || !isfinite(maxdiag)) {
+            *stop = BTF_LM_STOP_CONVERGED;
+            return 0;
+        }
+        int frozen[3];
+        for (int k = 0; k < 3; k++)
+            frozen[k] = f->alpha[k * 3 + k] <= 1e-13 * maxdiag;
+        double delta[3];
+        int solved = damped_solve(f->alpha, f->beta, f->lambda, frozen, delta);
+        if (solved && !frozen[2] &&
+            ((f->m <= b->m_lo && delta[2] < 0.0) || (f->m >= b->m_hi && delta[2] > 0.0))) {
+            frozen[2] = 1;
+            solved = damped_solve(f->alpha, f->beta, f->lambda, frozen, delta);
+        }
+        if (!solved) {
+            /* an impossible trial counts as a rejected one */
+            f->lambda *= 10.0;
+            if (f->lambda > b->s.lambda_max) {
+                *stop = BTF_LM_STOP_LAMBDA;
+                return 0;
+            }
+            continue;
+        }
+        /* The float chi-square cannot resolve gains much below 1e-6 of
+         * itself, so near the minimum the ftol/xtol rules of lm.c would wait
+         * for the damping to shrink the steps. The quadratic model can: when
+         * a nearly undamped step predicts a gain below ftol, stop. */
+        if (f->lambda <= PRED_LAMBDA) {
+            double pred = 0.0;
+            for (int k = 0; k < 3; k++) {
+                double ad = 0.0;
+                for (int q = 0; q < 3; q++)
+                    ad += f->alpha[k * 3 + q] * delta[q];
+                pred += delta[k] * (2.0 * f->beta[k] - ad);
+            }
+            if (pred <= b->s.ftol * f->chi2) {
+                *stop = BTF_LM_STOP_CONVERGED;
+                return 0;
+            }
+        }
+        double a = delta[0], bb = delta[1];
+        double t = sqrt(a * a + bb * bb);
+        if (t > MAX_TURN) {
+            a *= MAX_TURN / t;
+            bb *= MAX_TURN / t;
+            t = MAX_TURN;
+        }
+        double d[3], len2 = 0.0;
+        for (int k = 0; k < 3; k++) {
+            d[k] = f->d[k] + a * f->e1[k] + bb * f->e2[k];
+            len2 += d[k] * d[k];
+        }
+        double len = sqrt(len2);
+        for (int k = 0; k < 3; k++)
+            f->td[k] = d[k] / len;
+        double m = f->m + delta[2];
+        if (m < b->m_lo)
+            m = b->m_lo;
+        if (m > b->m_hi)
+            m = b->m_hi;
+        if (!isfinite(m))
+            m = f->m;
+        f->tm = m;
+        f->t_turn = t;
+        f->t_dm = fabs(m - f->m);
+        return 1;
+    }
+}
+
+static int step_small(const btf__lm_batch *b, const fit_state *f) {
+    /* atan(turn) < xtol, without the atan */
+    return f->t_turn < b->tan_xtol && f->t_dm < b->s.xtol;
+}
+
+/* lm.c's acceptance and stopping on the evaluated trial. Returns 1 while the
+ * fit goes on, 0 when it stopped. */
+static int judge_trial(const btf__lm_batch *b, fit_state *f, const float sums[BTF__LMB_NSUMS][W],
+                       int l, btf_lm_stop *stop) {
+    double rho, chi2, alpha[9], beta[3];
+    lane_outcome(sums, l, f->rho, f->yy, &rho, &chi2, alpha, beta);
+    if (getenv("LMB_DEBUG") && f->index == 4) fprintf(stderr, "it %d chi2 %.9g -> %.9g turn %.3g dm %.3g lambda %.3g\n", f->it, f->chi2, chi2, f->t_turn, f->t_dm, f->lambda);
+    if (chi2 < f->chi2) {
+        double rel = (f->chi2 - chi2) / f->chi2;
+        memcpy(f->d, f->td, sizeof f->d);
+        tangent_basis(f->d, f->e1, f->e2);
+        f->m = f->tm;
+        f->rho = rho;
+        f->chi2 = chi2;
+        memcpy(f->alpha, alpha, sizeof alpha);
+        memcpy(f->beta, beta, sizeof beta);
+        f->lambda *= 0.1;
+        if (f->lambda < LAMBDA_MIN)
+            f->lambda = LAMBDA_MIN;
+        if (f->chi2 <= f->exact) {
+            *stop = BTF_LM_STOP_EXACT;
+            return 0;
+        }
+        f->small = rel < b->s.ftol ? f->small + 1 : 0;
+        if ((rel < b->s.ftol && step_small(b, f)) || f->small >= SMALL_GAINS) {
+            *stop = BTF_LM_STOP_CONVERGED;
+            return 0;
+        }
+    } else {
+        if (isfinite(chi2) && (chi2 - f->chi2) <= b->s.ftol * f->chi2 && step_small(b, f)) {
+            *stop = BTF_LM_STOP_CONVERGED;
+            return 0;
+        }
+        f->lambda *= 10.0;
+        if (f->lambda > b->s.lambda_max) {
+            *stop = BTF_LM_STOP_LAMBDA;
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void finish(const fit_state *f, btf_lm_stop stop, btf_lafortune_fit *o) {
+    memset(o, 0, sizeof *o);
+    o->lobes = 1;
+    float *p = o->params;
+    if (f->rho > 0.0) {
+        p[0] = (float)f->rho;
+        p[1] = (float)f->d[0];
+        p[2] = (float)f->d[1];
+        p[3] = (float)f->d[2];
+    } else {
+        p[0] = p[1] = p[2] = 0.0f;
+        p[3] = 1.0f;
+    }
+    p[4] = (float)exp(f->m);
+    if (!isfinite(p[0]) || p[0] > FLT_MAX)
+        p[0] = 0.0f;
+    o->iterations = f->it;
+    o->chi2_start = f->chi2_start;
+    o->chi2_end = f->chi2 <= f->chi2_start ? f->chi2 : f->chi2_start;
+    o->stop = stop;
+}
+
+/* Weighted least squares of ln y = ln rho + n ln c from the start sums:
+ * lafortune.c's start_exponent, plus the intercept as the albedo estimate
+ * against which the first pass takes its residuals. */
+static void start_solve(const btf__lm_batch *b, const float sums[BTF__LMR_NSUMS][W], int l,
+                        double ymax, double *m, double *rho0) {
+    double sw = sums[BTF__LMR_SW][l], sx = sums[BTF__LMR_SX][l], sxx = sums[BTF__LMR_SXX][l];
+    double sy = sums[BTF__LMR_SY][l], sxy = sums[BTF__LMR_SXY][l], cnt = sums[BTF__LMR_CNT][l];
+    double nexp = 1.0;
+    double det = sw * sxx - sx * sx;
+    /* the sums are float: a determinant within their rounding is zero */
+    int ok = cnt >= 2.0 && det > 1e-5 * sw * sxx && det > 0.0;
+    if (ok) {
+        double slope = (sw * sxy - sx * sy) / det;
+        if (isfinite(slope))
+            nexp = slope;
+        else
+            ok = 0;
+    }
+    if (!(nexp >= b->s.n_min))
+        nexp = b->s.n_min;
+    if (nexp > b->s.n_max)
+        nexp = b->s.n_max;
+    *m = log(nexp);
+    double r = ymax;
+    if (ok) {
+        double lr = (sy - nexp * sx) / sw;
+        if (isfinite(lr) && lr < 80.0)
+            r = exp(lr);
+    }
+    *rho0 = r;
+}
+
+/* The data-driven start of the fits [i0, i1) of a block into b->st. Returns
+ * BTF_OK or BTF_ERROR_BAD_VALUE for a non-finite sample. */
+static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, size_t i0,
+                              size_t i1, btf_lafortune_fit *out, size_t *n_live,
+                              btf_error *err) {
+    const int n = b->n;
+    size_t live = 0;
+    size_t i = i0;
+    while (i < i1) {
+        /* gather up to W texels that need an LM into the start lanes */
+        int lanes = 0;
+        size_t idx[W];
+        double ymax[W];
+        float d[2][3][W], floor[W];
+        int has1[W];
+        while (lanes < W && i < i1) {
+            const float *yi = y + i * stride;
+            double yy = 0.0, ym = 0.0;
+            int top[3] = {-1, -1, -1};
+            for (int s = 0; s < n; s++) {
+                float v = yi[s];
+                if (!isfinite(v))
+                    return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s",
+                                     s, isnan(v) ? "NaN" : "infinite");
+                yy += (double)v * v;
+                b->ys[(size_t)s * W + lanes] = v;
+                if (!(v > 0.0f))
+                    continue;
+                if (top[2] >= 0 && !(v > yi[top[2]]))
+                    continue;
+                for (int k = 0; k < 3; k++) {
+                    if (top[k] < 0 || v > yi[top[k]]) {
+                        for (int q = 2; q > k; q--)
+                            top[q] = top[q - 1];
+                        top[k] = s;
+                        break;
+                    }
+                }
+            }
+            fit_state *f = &b->st[live];
+            memset(f, 0, sizeof *f);
+            f->index = i;
+            f->yy = yy;
+            f->exact = 1e-14 * yy;
+            if (top[0] < 0) {
+                /* no positive sample: the zero lobe is the least-squares optimum */
+                btf_lafortune_fit *o = &out[i];
+                memset(o, 0, sizeof *o);
+                o->lobes = 1;
+                o->params[3] = 1.0f;
+                o->params[4] = 1.0f;
+                o->chi2_start = o->chi2_end = yy;
+                o->stop = BTF_LM_STOP_TRIVIAL;
+                i++;
+                continue;
+            }
+            ym = yi[top[0]];
+            double c0[3] = {b->dux[top[0]], b->duy[top[0]], b->duz[top[0]]};
+            double c1[3] = {0, 0, 0};
+            has1[lanes] = 0;
+            if (top[1] >= 0) {
+                for (int k = 0; k < 3 && top[k] >= 0; k++) {
+                    double w = yi[top[k]];
+                    c1[0] += w * b->dux[top[k]];
+                    c1[1] += w * b->duy[top[k]];
+                    c1[2] += w * b->duz[top[k]];
+                }
+                double len = sqrt(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2]);
+                if (len > 1e-12 && isfinite(len)) {
+                    for (int k = 0; k < 3; k++)
+                        c1[k] /= len;
+                    has1[lanes] = 1;
+                }
+            }
+            double len0 = sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2]);
+            if (!(len0 > 1e-12) || !isfinite(len0)) {
+                f->fallback = 1;
+                live++;
+                i++;
+                continue;
+            }
+            for (int k = 0; k < 3; k++) {
+                c0[k] /= len0;
+                d[0][k][lanes] = (float)c0[k];
+                d[1][k][lanes] = (float)(has1[lanes] ? c1[k] : c0[k]);
+            }
+            memcpy(f->d, c0, sizeof c0);
+            memcpy(f->td, has1[lanes] ? c1 : c0, sizeof c1);
+            floor[lanes] = (float)(START_REL_FLOOR * ym);
+            ymax[lanes] = ym;
+            idx[lanes] = live;
+            lanes++;
+            live++;
+            i++;
+        }
+        if (lanes == 0)
+            continue;
+        for (int l = lanes; l < W; l++) {
+            for (int s = 0; s < n; s++)
+                b->ys[(size_t)s * W + l] = 0.0f;
+            for (int q = 0; q < 2; q++) {
+                d[q][0][l] = d[q][1][l] = 0.0f;
+                d[q][2][l] = 1.0f;
+            }
+            floor[l] = 0.0f;
+        }
+        float rsums[2][BTF__LMR_NSUMS][W];
+        b->k->start(n, b->ux, b->uy, b->uz, b->ys, (const float(*)[3][W])d, floor, rsums);
+        double m[2][W], rho0[2][W];
+        btf__lmb_lanes in;
+        int any1 = 0;
+        for (int q = 0; q < 2; q++) {
+            for (int l = 0; l < W; l++) {
+                if (l >= lanes) {
+                    clear_lane(&in, l);
+                    continue;
+                }
+                fit_state *f = &b->st[idx[l]];
+                start_solve(b, (const float(*)[W])rsums[q], l, ymax[l], &m[q][l], &rho0[q][l]);
+                set_lane(&in, l, q == 0 ? f->d : f->td, m[q][l], rho0[q][l]);
+                any1 |= has1[l];
+            }
+            if (q == 1 && !any1)
+                break;
+            float sums[BTF__LMB_NSUMS][W];
+            b->k->eval(n, b->ux, b->uy, b->uz, b->ys, &in, sums);
+            for (int l = 0; l < lanes; l++) {
+                fit_state *f = &b->st[idx[l]];
+                if (q == 1 && !has1[l])
+                    continue;
+                double rho, chi2, alpha[9], beta[3];
+                lane_outcome((const float(*)[W])sums, l, rho0[q][l], f->yy, &rho, &chi2, alpha,
+                             beta);
+                if (q == 0 || chi2 < f->chi2) {
+                    if (q == 1)
+                        memcpy(f->d, f->td, sizeof f->d);
+                    f->m = m[q][l];
+                    f->rho = rho;
+                    f->chi2 = chi2;
+                    memcpy(f->alpha, alpha, sizeof alpha);
+                    memcpy(f->beta, beta, sizeof beta);
+                }
+            }
+        }
+        for (int l = 0; l < lanes; l++) {
+            fit_state *f = &b->st[idx[l]];
+            if (!(f->chi2 < HUGE_VAL)) {
+                f->fallback = 1;
+                continue;
+            }
+            tangent_basis(f->d, f->e1, f->e2);
+            f->chi2_start = f->chi2;
+            f->lambda = b->s.lambda_start;
+        }
+    }
+    *n_live = live;
+    return BTF_OK;
+}
+
+static void load_lane(btf__lm_batch *b, int l, const float *yi) {
+    for (int s = 0; s < b->n; s++)
+        b->yl[(size_t)s * W + l] = yi[s];
+}
+
+static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size_t live,
+                           btf_lafortune_fit *out, btf_error *err) {
+    int lane_fit[W];
+    size_t next = 0;
+    btf__lmb_lanes in;
+    for (int l = 0; l < W; l++) {
+        lane_fit[l] = -1;
+        clear_lane(&in, l);
+    }
+    for (;;) {
+        int active = 0;
+        for (int l = 0; l < W; l++) {
+            while (lane_fit[l] < 0 && next < live) {
+                fit_state *f = &b->st[next++];
+                if (f->fallback) {
+                    btf_lafortune_fit *o = &out[f->index];
+                    btf_result r = btf_lafortune_fitter_fit(b->scalar, y + f->index * stride, o,
+                                                            err);
+                    if (r != BTF_OK)
+                        return r;
+                    continue;
+                }
+                btf_lm_stop stop = BTF_LM_STOP_MAX_ITER;
+                if (f->chi2 <= f->exact) {
+                    finish(f, BTF_LM_STOP_EXACT, &out[f->index]);
+                    continue;
+                }
+                if (!prepare_trial(b, f, &stop)) {
+                    finish(f, stop, &out[f->index]);
+                    continue;
+                }
+                lane_fit[l] = (int)(f - b->st);
+                load_lane(b, l, y + f->index * stride);
+            }
+            if (lane_fit[l] >= 0) {
+                fit_state *f = &b->st[lane_fit[l]];
+                set_lane(&in, l, f->td, f->tm, f->rho);
+                active++;
+            } else {
+                clear_lane(&in, l);
+                for (int s = 0; s < b->n; s++)
+                    b->yl[(size_t)s * W + l] = 0.0f;
+            }
+        }
+        if (!active)
+            break;
+        float sums[BTF__LMB_NSUMS][W];
+        b->k->eval(b->n, b->ux, b->uy, b->uz, b->yl, &in, sums);
+        for (int l = 0; l < W; l++) {
+            if (lane_fit[l] < 0)
+                continue;
+            fit_state *f = &b->st[lane_fit[l]];
+            btf_lm_stop stop = BTF_LM_STOP_MAX_ITER;
+            if (judge_trial(b, f, (const float(*)[W])sums, l, &stop) && prepare_trial(b, f, &stop))
+                continue;
+            finish(f, stop, &out[f->index]);
+            lane_fit[l] = -1;
+        }
+    }
+    return BTF_OK;
+}
+
+btf_result btf__lm_batch_fit(btf__lm_batch *b, const float *y, size_t stride, size_t count,
+                             btf_lafortune_fit *out, btf_error *err) {
+    if (!b || (!y && count) || (!out && count))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch fit: NULL argument");
+    for (size_t i0 = 0; i0 < count; i0 += BLOCK) {
+        size_t i1 = i0 + BLOCK < count ? i0 + BLOCK : count, live = 0;
+        btf_result r = start_block(b, y, stride, i0, i1, out, &live, err);
+        if (r == BTF_OK)
+            r = lm_block(b, y, stride, live, out, err);
+        if (r != BTF_OK)
+            return r;
+    }
+    return BTF_OK;
+}
+
+void btf__lm_batch_eval(btf__lm_batch *b, const float *params, size_t param_stride, size_t count,
+                        float *out, size_t out_stride) {
+    const size_t n = (size_t)b->n;
+    for (size_t i = 0; i < count; i++) {
+        b->k->model(b->n_pad, b->ux, b->uy, b->uz, params + i * param_stride, b->scratch);
+        memcpy(out + i * out_stride, b->scratch, sizeof(float) * n);
+    }
+}

@@ -1,0 +1,102 @@
+/* The batched one-lobe Lafortune fitter (lm_batch.c): the same model, start
+ * and Levenberg-Marquardt as lafortune.c / lm.c, run on 8 texels at once
+ * across SIMD lanes in float. Every lane computes only from its own texel's
+ * samples, so a fit's result does not depend on which lane, batch or thread
+ * it ran in. Not installed. */
+#ifndef BTF_LM_BATCH_H
+#define BTF_LM_BATCH_H
+
+#include "btf/btf_model.h"
+
+#define BTF__LMB_W 8 /* lanes: one AVX2 register of floats */
+
+typedef enum btf__lmb_isa {
+    BTF__LMB_ISA_AUTO = 0, /* AVX2+FMA when the CPU has them, else generic */
+    BTF__LMB_ISA_GENERIC,  /* portable vector code (SSE2 on x86-64) */
+    BTF__LMB_ISA_AVX2,     /* refused by create when the CPU lacks AVX2 or FMA */
+} btf__lmb_isa;
+
+/* "generic" or "avx2". */
+const char *btf__lmb_isa_name(btf__lmb_isa isa);
+/* The ISA that AUTO resolves to on this CPU. */
+btf__lmb_isa btf__lmb_isa_best(void);
+
+typedef struct btf__lm_batch btf__lm_batch;
+
+/* One fitter per thread for one set of light directions, one lobe. */
+btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
+                                const btf_lm_settings *settings, btf__lmb_isa isa,
+                                const btf_allocator *allocator, btf__lm_batch **out,
+                                btf_error *err);
+void btf__lm_batch_destroy(btf__lm_batch *b);
+btf__lmb_isa btf__lm_batch_isa(const btf__lm_batch *b);
+
+/* Fits count texels, texel i's n_dirs samples at y + i * stride, into out[i]
+ * (one lobe). chi2_start / chi2_end are the float chi-squares the LM saw.
+ * Fails with BTF_ERROR_BAD_VALUE on a non-finite sample, naming it. */
+btf_result btf__lm_batch_fit(btf__lm_batch *b, const float *y, size_t stride, size_t count,
+                             btf_lafortune_fit *out, btf_error *err);
+
+/* The one-lobe model values of count parameter sets (5 floats each, at
+ * params + i * param_stride) at every direction, into out + i * out_stride
+ * (n_dirs floats): the vectorised btf_lafortune_eval, within a few float
+ * ulps of it. */
+void btf__lm_batch_eval(btf__lm_batch *b, const float *params, size_t param_stride, size_t count,
+                        float *out, size_t out_stride);
+
+/* ---- the SIMD kernels, one copy per ISA (lm_batch_kernel.h) ---- */
+
+/* Per-lane inputs of an evaluation pass. */
+typedef struct btf__lmb_lanes {
+    float dx[BTF__LMB_W], dy[BTF__LMB_W], dz[BTF__LMB_W];
+    float e1x[BTF__LMB_W], e1y[BTF__LMB_W], e1z[BTF__LMB_W];
+    float e2x[BTF__LMB_W], e2y[BTF__LMB_W], e2z[BTF__LMB_W];
+    float n[BTF__LMB_W];    /* exponent */
+    float rho0[BTF__LMB_W]; /* albedo the residual is taken against */
+} btf__lmb_lanes;
+
+/* Sums of an evaluation pass, per lane, with r0 = y - rho0 g and
+ * D = (dg/da, dg/db, dg/dln n). */
+enum {
+    BTF__LMB_A = 0,  /* sum r0^2 */
+    BTF__LMB_B = 1,  /* sum r0 g */
+    BTF__LMB_G = 2,  /* sum g^2 */
+    BTF__LMB_S = 3,  /* 6: D_k D_l, (00 01 02 11 12 22) */
+    BTF__LMB_P = 9,  /* 3: g D_k */
+    BTF__LMB_T = 12, /* 3: r0 D_k */
+    BTF__LMB_NSUMS = 15
+};
+
+/* Sums of the start pass per lane for two candidate directions (6 each):
+ * weighted least squares of ln y = ln rho + n ln c with weights y^2. */
+enum {
+    BTF__LMR_SW = 0,
+    BTF__LMR_SX,
+    BTF__LMR_SXX,
+    BTF__LMR_SY,
+    BTF__LMR_SXY,
+    BTF__LMR_CNT,
+    BTF__LMR_NSUMS
+};
+
+typedef struct btf__lmb_kernels {
+    /* y: n rows of W lanes. */
+    void (*eval)(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                 const btf__lmb_lanes *in, float sums[BTF__LMB_NSUMS][BTF__LMB_W]);
+    /* d: [candidate][xyz][lane]; floor: per lane, samples at or below it are left out. */
+    void (*start)(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                  const float d[2][3][BTF__LMB_W], const float *floor,
+                  float sums[2][BTF__LMR_NSUMS][BTF__LMB_W]);
+    /* values of one lobe p (rho, dx, dy, dz, n) at n_pad directions (a multiple of W,
+     * padded with zero directions) into out[n_pad]. */
+    void (*model)(int n_pad, const float *ux, const float *uy, const float *uz, const float *p,
+                  float *out);
+} btf__lmb_kernels;
+
+extern const btf__lmb_kernels btf__lmb_kernels_generic;
+#if defined(__x86_64__) || defined(__i386__)
+#define BTF__LMB_HAVE_AVX2 1
+extern const btf__lmb_kernels btf__lmb_kernels_avx2;
+#endif
+
+#endif

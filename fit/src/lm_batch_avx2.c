@@ -1,0 +1,12 @@
+/* The batched fitter's kernels for AVX2 + FMA (this file is compiled with
+ * -mavx2 -mfma -ffp-contract=fast; lm_batch.c picks it at run time only on a
+ * CPU that has both). */
+#include "lm_batch.h"
+
+#if defined(BTF__LMB_HAVE_AVX2)
+#if !defined(__AVX2__) || !defined(__FMA__)
+#error "lm_batch_avx2.c must be compiled with -mavx2 -mfma"
+#endif
+#define BTF__LMB_KERNELS btf__lmb_kernels_avx2
+#include "lm_batch_kernel.h"
+#endif

@@ -1,0 +1,189 @@
+/* The SIMD kernels of the batched fitter, written once with GCC/Clang vector
+ * extensions and compiled once per ISA: lm_batch.c includes it for the
+ * portable build, lm_batch_avx2.c with -mavx2 -mfma. The includer defines
+ * BTF__LMB_KERNELS, the name of the table to define.
+ *
+ * exp and log are Cephes-style single-precision approximations (range
+ * reduction plus a minimax polynomial, about 1-2 ulp): a fit spends nearly
+ * all of its time in them, and libm's scalar versions cannot be vectorised. */
+#include "lm_batch.h"
+
+#include <string.h>
+
+typedef float vf __attribute__((vector_size(32)));
+typedef int vi __attribute__((vector_size(32)));
+
+static inline vf splat(float s) {
+    return (vf){s, s, s, s, s, s, s, s};
+}
+static inline vf vload(const float *p) {
+    vf v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+static inline void vstore(float *p, vf v) {
+    memcpy(p, &v, sizeof v);
+}
+static inline vf vsel(vi m, vf a, vf b) {
+    return (vf)((m & (vi)a) | (~m & (vi)b));
+}
+static inline vf vand(vi m, vf a) {
+    return (vf)(m & (vi)a);
+}
+static inline vf vmax(vf a, vf b) {
+    return vsel(a > b, a, b);
+}
+
+/* ln x for positive normal x. */
+static inline vf vlog(vf x) {
+    vi bits = (vi)x;
+    vi e = ((bits >> 23) & 0xff) - 126;
+    vf m = (vf)((bits & 0x007fffff) | 0x3f000000); /* [0.5, 1) */
+    vi small = m < splat(0.707106781186547524f);
+    e = e + small; /* -1 where the mantissa is doubled */
+    vf xm = m - splat(1.0f) + vand(small, m);
+    vf z = xm * xm;
+    vf p = splat(7.0376836292e-2f);
+    p = p * xm + splat(-1.1514610310e-1f);
+    p = p * xm + splat(1.1676998740e-1f);
+    p = p * xm + splat(-1.2420140846e-1f);
+    p = p * xm + splat(1.4249322787e-1f);
+    p = p * xm + splat(-1.6668057665e-1f);
+    p = p * xm + splat(2.0000714765e-1f);
+    p = p * xm + splat(-2.4999993993e-1f);
+    p = p * xm + splat(3.3333331174e-1f);
+    vf fe = __builtin_convertvector(e, vf);
+    vf y = p * xm * z;
+    y = y + fe * splat(-2.12194440e-4f);
+    y = y - splat(0.5f) * z;
+    return xm + y + fe * splat(0.693359375f);
+}
+
+/* e^x for x <= 88; 0 below -87 (no denormals). */
+static inline vf vexp(vf x0) {
+    vf x = vmax(x0, splat(-87.0f));
+    vf fx = x * splat(1.44269504088896341f) + splat(0.5f);
+    vi ti = __builtin_convertvector(fx, vi); /* truncates towards zero */
+    vf tf = __builtin_convertvector(ti, vf);
+    ti = ti + (tf > fx); /* floor */
+    tf = __builtin_convertvector(ti, vf);
+    x = x - tf * splat(0.693359375f);
+    x = x - tf * splat(-2.12194440e-4f);
+    vf z = x * x;
+    vf p = splat(1.9875691500e-4f);
+    p = p * x + splat(1.3981999507e-3f);
+    p = p * x + splat(8.3334519073e-3f);
+    p = p * x + splat(4.1665795894e-2f);
+    p = p * x + splat(1.6666665459e-1f);
+    p = p * x + splat(5.0000001201e-1f);
+    vf r = p * z + x + splat(1.0f);
+    vf scale = (vf)((ti + 127) << 23);
+    return vand(x0 >= splat(-87.0f), r * scale);
+}
+
+static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                        const btf__lmb_lanes *in, float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
+    const vf dx = vload(in->dx), dy = vload(in->dy), dz = vload(in->dz);
+    const vf e1x = vload(in->e1x), e1y = vload(in->e1y), e1z = vload(in->e1z);
+    const vf e2x = vload(in->e2x), e2y = vload(in->e2y), e2z = vload(in->e2z);
+    const vf ne = vload(in->n), rho0 = vload(in->rho0);
+    const vf tiny = splat(1e-30f), base_eps = splat(1e-6f), zero = splat(0.0f);
+    vf A = zero, B = zero, G = zero;
+    vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;
+    vf P0 = zero, P1 = zero, P2 = zero, T0 = zero, T1 = zero, T2 = zero;
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
+        vf c = dx * U + dy * V + dz * Z;
+        vi pos = c > zero;
+        vf lc = vlog(vmax(c, tiny));
+        vf g = vand(pos, vexp(ne * lc));
+        vf yv = vload(y + (size_t)i * BTF__LMB_W);
+        vf r0 = yv - rho0 * g;
+        A = A + r0 * r0;
+        B = B + r0 * g;
+        G = G + g * g;
+        /* c^(n-1) is unbounded at the terminator for n < 1: clamp the base */
+        vf vn = g * ne / vmax(c, base_eps);
+        vf da = vn * (e1x * U + e1y * V + e1z * Z);
+        vf db = vn * (e2x * U + e2y * V + e2z * Z);
+        vf dm = g * lc * ne;
+        S00 = S00 + da * da;
+        S01 = S01 + da * db;
+        S02 = S02 + da * dm;
+        S11 = S11 + db * db;
+        S12 = S12 + db * dm;
+        S22 = S22 + dm * dm;
+        P0 = P0 + g * da;
+        P1 = P1 + g * db;
+        P2 = P2 + g * dm;
+        T0 = T0 + r0 * da;
+        T1 = T1 + r0 * db;
+        T2 = T2 + r0 * dm;
+    }
+    vstore(sums[BTF__LMB_A], A);
+    vstore(sums[BTF__LMB_B], B);
+    vstore(sums[BTF__LMB_G], G);
+    vstore(sums[BTF__LMB_S + 0], S00);
+    vstore(sums[BTF__LMB_S + 1], S01);
+    vstore(sums[BTF__LMB_S + 2], S02);
+    vstore(sums[BTF__LMB_S + 3], S11);
+    vstore(sums[BTF__LMB_S + 4], S12);
+    vstore(sums[BTF__LMB_S + 5], S22);
+    vstore(sums[BTF__LMB_P + 0], P0);
+    vstore(sums[BTF__LMB_P + 1], P1);
+    vstore(sums[BTF__LMB_P + 2], P2);
+    vstore(sums[BTF__LMB_T + 0], T0);
+    vstore(sums[BTF__LMB_T + 1], T1);
+    vstore(sums[BTF__LMB_T + 2], T2);
+}
+
+static void kernel_start(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                         const float d[2][3][BTF__LMB_W], const float *floor,
+                         float sums[2][BTF__LMR_NSUMS][BTF__LMB_W]) {
+    const vf zero = splat(0.0f), one = splat(1.0f), tiny = splat(1e-30f), eps = splat(1e-6f);
+    const vf fl = vload(floor);
+    vf dx[2], dy[2], dz[2], acc[2][BTF__LMR_NSUMS];
+    for (int k = 0; k < 2; k++) {
+        dx[k] = vload(d[k][0]);
+        dy[k] = vload(d[k][1]);
+        dz[k] = vload(d[k][2]);
+        for (int q = 0; q < BTF__LMR_NSUMS; q++)
+            acc[k][q] = zero;
+    }
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
+        vf yv = vload(y + (size_t)i * BTF__LMB_W);
+        vi bright = yv > fl;
+        vf ly = vlog(vmax(yv, tiny));
+        vf w = yv * yv;
+        for (int k = 0; k < 2; k++) {
+            vf c = dx[k] * U + dy[k] * V + dz[k] * Z;
+            vi use = bright & (c > eps);
+            vf lc = vlog(vmax(c, tiny));
+            vf wk = vand(use, w);
+            vf wx = wk * lc;
+            acc[k][BTF__LMR_SW] = acc[k][BTF__LMR_SW] + wk;
+            acc[k][BTF__LMR_SX] = acc[k][BTF__LMR_SX] + wx;
+            acc[k][BTF__LMR_SXX] = acc[k][BTF__LMR_SXX] + wx * lc;
+            acc[k][BTF__LMR_SY] = acc[k][BTF__LMR_SY] + wk * ly;
+            acc[k][BTF__LMR_SXY] = acc[k][BTF__LMR_SXY] + wx * ly;
+            acc[k][BTF__LMR_CNT] = acc[k][BTF__LMR_CNT] + vand(use, one);
+        }
+    }
+    for (int k = 0; k < 2; k++)
+        for (int q = 0; q < BTF__LMR_NSUMS; q++)
+            vstore(sums[k][q], acc[k][q]);
+}
+
+static void kernel_model(int n_pad, const float *ux, const float *uy, const float *uz,
+                         const float *p, float *out) {
+    const vf rho = splat(p[0]), dx = splat(p[1]), dy = splat(p[2]), dz = splat(p[3]);
+    const vf ne = splat(p[4]), zero = splat(0.0f), tiny = splat(1e-30f);
+    for (int i = 0; i < n_pad; i += BTF__LMB_W) {
+        vf c = dx * vload(ux + i) + dy * vload(uy + i) + dz * vload(uz + i);
+        vf g = vand(c > zero, vexp(ne * vlog(vmax(c, tiny))));
+        vstore(out + i, rho * g);
+    }
+}
+
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model};
