@@ -53,8 +53,16 @@ add_executable(btf
   tools/info_material.c
   tools/cmd_fit.c
   tools/cmd_eval.c
+  tools/cmd_bench.c
+  tools/cmd_merge.c
 )
 target_link_libraries(btf PRIVATE btf_fit)
+# cminpack is the baseline of `btf bench` only: linked into the tool, never
+# into libbtf_fit (Debian libcminpack-dev).
+find_path(CMINPACK_INCLUDE_DIR cminpack.h PATH_SUFFIXES cminpack-1 REQUIRED)
+find_library(CMINPACK_LIBRARY NAMES cminpack REQUIRED)
+target_include_directories(btf PRIVATE ${CMINPACK_INCLUDE_DIR})
+target_link_libraries(btf PRIVATE ${CMINPACK_LIBRARY})
 # The tools share libbtf_fit's internal helpers (temporary files, errors).
 target_include_directories(btf PRIVATE src)
 target_compile_definitions(btf PRIVATE _POSIX_C_SOURCE=200809L)

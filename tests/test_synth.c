@@ -12,6 +12,20 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The whole file as a NUL-terminated string (btf_test_read_file's buffer
+ * is not terminated). */
+static char *read_text(const char *path) {
+    size_t size = 0;
+    char *data = btf_test_read_file(path, &size);
+    if (!data)
+        return NULL;
+    char *text = malloc(size + 1);
+    memcpy(text, data, size);
+    text[size] = '\0';
+    free(data);
+    return text;
+}
+
 static btf_synth *make(btf_synth_material m, int size, uint64_t seed, int threads) {
     btf_synth_create_info info = {.material = m, .size = size, .seed = seed, .threads = threads};
     btf_synth *s = NULL;
@@ -331,7 +345,7 @@ static void test_dataset(void **state) {
         fail_msg("write: %s", err.message);
 
     char *manifest = btf_test_path(out, BTF_DATASET_MANIFEST);
-    char *text = btf_test_read_file(manifest, NULL);
+    char *text = read_text(manifest);
     assert_non_null(text);
     assert_non_null(strstr(text, "btfkit-dataset 1\n"));
     assert_non_null(strstr(text, "\nmaterial lafortune\n"));
@@ -417,7 +431,7 @@ static int cli(const char *args, const char *log) {
 }
 
 static void assert_log_has(const char *log, const char *needle) {
-    char *text = btf_test_read_file(log, NULL);
+    char *text = read_text(log);
     assert_non_null(text);
     if (!strstr(text, needle))
         fail_msg("expected '%s' in: %s", needle, text);

@@ -261,6 +261,35 @@ static void test_point_and_two_lights(void **state) {
     compare("exact, point + grazing", &s);
 }
 
+/* Every lobe count the shader compiles (the group count follows it). */
+static void test_lobe_counts(void **state) {
+    (void)state;
+    btf_material keep_mat = fx.mat;
+    btf_vk_material *keep_gm = fx.gm;
+    btf_interp_tables keep_tables = fx.tables;
+    for (int lobes = 1; lobes <= 4; lobes += (lobes == 1 ? 2 : 1)) {
+        btf_error err;
+        assert_int_equal(demo_procedural_material(TEX, TEX, lobes, &fx.mat, &err), BTF_OK);
+        assert_int_equal(btf_reference_tables_create(&fx.mat, 0, &fx.tables, &err), BTF_OK);
+        btf_vk_material_info mi = {
+            .material = &fx.mat, .filter = BTF_VK_FILTER_NEAREST, .mip_levels = 1};
+        fx.gm = NULL;
+        assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &fx.gm), BTF_VK_SUCCESS);
+        char name[32];
+        snprintf(name, sizeof name, "%d lobes", lobes);
+        scene s;
+        scene_init(&s, BTF_VK_VARIANT_FULL);
+        add_light(&s, BTF_VK_LIGHT_DIRECTIONAL, 0.3f, 0.6f, 0.7f, 1.0f);
+        compare(name, &s);
+        btf_vk_material_destroy(fx.ctx, fx.gm);
+        btf_interp_tables_free(&fx.tables);
+        btf_material_free(&fx.mat);
+    }
+    fx.mat = keep_mat;
+    fx.gm = keep_gm;
+    fx.tables = keep_tables;
+}
+
 static void test_light_below_horizon_is_black(void **state) {
     (void)state;
     scene s;
@@ -339,6 +368,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_directional_all_variants),
         cmocka_unit_test(test_point_and_two_lights),
+        cmocka_unit_test(test_lobe_counts),
         cmocka_unit_test(test_light_below_horizon_is_black),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

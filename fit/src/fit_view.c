@@ -3,8 +3,16 @@
  * per-chunk error sum lands in a slot owned by its chunk and is reduced in
  * chunk order, so the material and the statistics do not depend on the
  * thread count. The remap of LAFORTUNE_POLY is then fitted per (light,
- * channel) image on the float reconstruction the renderer will compute. */
+ * channel) image on the float reconstruction the renderer will compute.
+ *
+ * One-lobe models go through the batched SIMD fitter (lm_batch.c), whose
+ * result per texel does not depend on the lanes or chunks it ran in. The
+ * reconstruction and a copy of the samples are written image-major (one
+ * contiguous run of texels per light and channel) while the chunk is still
+ * in cache, so the remap and its error pass read memory in order instead of
+ * striding 3 * n_lights floats per texel. */
 #include "internal.h"
+#include "lm_batch.h"
 #include "model_internal.h"
 
 #include <math.h>
@@ -29,7 +37,10 @@ typedef struct job {
     btf_lm_settings lm;
     size_t texels, n_chunks, n_units; /* units: chunks in phases 1 and 3, images in 2 */
     float *params;
-    float *recon;        /* LAFORTUNE_POLY: float Lafortune values, samples' layout */
+    float *recon;        /* LAFORTUNE_POLY: float Lafortune values, [image][texel] */
+    float *meas;         /* LAFORTUNE_POLY: the samples, [image][texel] */
+    double *img_err;     /* LAFORTUNE_POLY: per image |e| and e^2 of the remapped model */
+    int batch;           /* one lobe: the batched fitter */
     unsigned short *its; /* per fit */
     unsigned char *stops;
     double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
@@ -112,55 +123,119 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
     }
 }
 
-static void fit_chunk(job *j, btf_lafortune_fitter *f, size_t chunk) {
+/* Where a fit's model values go: image-major for the remap, or straight
+ * into the chunk's error sums. */
+static void store_model(job *j, size_t t, int c, const float *v, double *acc) {
+    const int nl = j->n_lights;
+    const float *x = j->data->samples + (t * 3 + (size_t)c) * (size_t)nl;
+    if (j->recon) {
+        for (int l = 0; l < nl; l++) {
+            size_t at = ((size_t)l * 3 + (size_t)c) * j->texels + t;
+            j->recon[at] = v[l];
+            j->meas[at] = x[l];
+        }
+        return;
+    }
+    double ae = 0.0, se = 0.0;
+    for (int l = 0; l < nl; l++) {
+        double e = (double)v[l] - (double)x[l];
+        ae += fabs(e);
+        se += e * e;
+    }
+    acc[c] += ae;
+    acc[3 + c] += se;
+}
+
+/* v: n_lights floats of scratch. */
+static void fit_chunk(job *j, btf_lafortune_fitter *f, btf__lm_batch *bf, float *v, size_t chunk) {
     const size_t t0 = chunk * CHUNK_TEXELS;
     const size_t t1 = t0 + CHUNK_TEXELS < j->texels ? t0 + CHUNK_TEXELS : j->texels;
     const int nl = j->n_lights;
-    for (size_t t = t0; t < t1; t++) {
-        for (int c = 0; c < 3; c++) {
-            const size_t fit_index = t * 3 + (size_t)c;
-            const float *y = j->data->samples + fit_index * (size_t)nl;
-            float *p = j->params + fit_index * (size_t)j->n_params;
-            if (j->lin) {
-                btf_linear_fitter_fit(j->lin, y, p);
-                continue;
+    if (j->lin) {
+        for (size_t t = t0; t < t1; t++)
+            for (int c = 0; c < 3; c++) {
+                const size_t fit_index = t * 3 + (size_t)c;
+                btf_linear_fitter_fit(j->lin, j->data->samples + fit_index * (size_t)nl,
+                                      j->params + fit_index * (size_t)j->n_params);
             }
-            btf_lafortune_fit fit;
+        chunk_errors(j, chunk, t0, t1);
+        return;
+    }
+    double *acc = j->err_sums + chunk * 6;
+    memset(acc, 0, 6 * sizeof(double));
+    btf_lafortune_fit fits[CHUNK_TEXELS * 3];
+    const size_t nf = (t1 - t0) * 3;
+    if (bf) {
+        btf_error e = {0};
+        btf_result r =
+            btf__lm_batch_fit(bf, j->data->samples + t0 * 3 * (size_t)nl, (size_t)nl, nf, fits, &e);
+        if (r != BTF_OK) {
+            btf_error named = {0};
+            btf__fail(&named, r, "view %d texels %zu-%zu: %s", j->view, t0, t1 - 1, e.message);
+            record_failure(j, chunk, r, &named);
+            return;
+        }
+    }
+    for (size_t k = 0; k < nf; k++) {
+        const size_t t = t0 + k / 3;
+        const int c = (int)(k % 3);
+        const size_t fit_index = t * 3 + (size_t)c;
+        float *p = j->params + fit_index * (size_t)j->n_params;
+        btf_lafortune_fit *fit = &fits[k];
+        if (!bf) {
             btf_error e = {0};
-            btf_result r = btf_lafortune_fitter_fit(f, y, &fit, &e);
+            btf_result r =
+                btf_lafortune_fitter_fit(f, j->data->samples + fit_index * (size_t)nl, fit, &e);
             if (r != BTF_OK) {
                 btf_error named = {0};
                 btf__fail(&named, r, "view %d texel %zu channel %d: %s", j->view, t, c, e.message);
                 record_failure(j, chunk, r, &named);
                 return;
             }
-            memcpy(p, fit.params, sizeof(float) * (size_t)j->n_params);
-            j->its[fit_index] = (unsigned short)(fit.iterations > 65535 ? 65535 : fit.iterations);
-            j->stops[fit_index] = (unsigned char)fit.stop;
-            if (j->recon) {
-                float *yr = j->recon + fit_index * (size_t)nl;
-                for (int l = 0; l < nl; l++) {
-                    const btf_direction *u = &j->data->light_dirs[l];
-                    yr[l] = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
-                }
+        }
+        memcpy(p, fit->params, sizeof(float) * (size_t)j->n_params);
+        j->its[fit_index] = (unsigned short)(fit->iterations > 65535 ? 65535 : fit->iterations);
+        j->stops[fit_index] = (unsigned char)fit->stop;
+        if (bf) {
+            btf__lm_batch_eval(bf, p, 0, 1, v, 0);
+        } else {
+            for (int l = 0; l < nl; l++) {
+                const btf_direction *u = &j->data->light_dirs[l];
+                v[l] = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
             }
         }
+        store_model(j, t, c, v, acc);
     }
-    if (j->phase == 1 && !j->recon)
-        chunk_errors(j, chunk, t0, t1);
+}
+
+/* Error of the remapped model on one image, from the image-major copies. */
+static void image_errors(job *j, size_t image) {
+    const int nl = j->n_lights;
+    const int l = (int)(image / 3), c = (int)(image % 3);
+    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const float *coeffs = j->mat->poly + i * (size_t)(j->degree + 1);
+    const float lo = j->mat->poly_range[2 * i], hi = j->mat->poly_range[2 * i + 1];
+    const float *y = j->recon + image * j->texels, *x = j->meas + image * j->texels;
+    double ae = 0.0, se = 0.0;
+    for (size_t t = 0; t < j->texels; t++) {
+        double e = (double)btf_remap_eval(coeffs, j->degree, lo, hi, y[t]) - (double)x[t];
+        ae += fabs(e);
+        se += e * e;
+    }
+    j->img_err[2 * image] = ae;
+    j->img_err[2 * image + 1] = se;
 }
 
 static void remap_image(job *j, size_t image) {
     const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t stride = 3 * (size_t)nl;
-    const size_t off = (size_t)c * (size_t)nl + (size_t)l;
     const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
     btf_remap_report rep;
     btf_error e = {0};
-    btf_result r = btf_remap_fit(j->recon + off, stride, j->data->samples + off, stride, j->texels,
-                                 j->degree, j->mapping, j->mat->poly + i * (size_t)(j->degree + 1),
-                                 j->mat->poly_range + 2 * i, &rep, &e);
+    btf_result r =
+        btf_remap_fit(j->recon + image * j->texels, 1, j->meas + image * j->texels, 1, j->texels,
+                      j->degree, j->mapping, j->mat->poly + i * (size_t)(j->degree + 1),
+                      j->mat->poly_range + 2 * i, &rep, &e);
     if (r != BTF_OK) {
         btf_error named = {0};
         btf__fail(&named, r, "view %d light %d channel %d: %s", j->view, l, c, e.message);
@@ -175,7 +250,27 @@ static void *work(void *arg) {
     worker *w = arg;
     job *j = w->j;
     btf_lafortune_fitter *f = NULL;
+    btf__lm_batch *bf = NULL;
+    float *v = NULL;
     if (j->phase == 1 && !j->lin) {
+        v = btf__alloc(j->mat->allocator, sizeof(float) * (size_t)j->n_lights);
+        if (!v) {
+            btf_error e = {0};
+            btf__fail(&e, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory", j->view);
+            record_failure(j, 0, BTF_ERROR_OUT_OF_MEMORY, &e);
+            return NULL;
+        }
+    }
+    if (j->phase == 1 && j->batch) {
+        btf_error e = {0};
+        btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
+                                            BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
+        if (r != BTF_OK) {
+            record_failure(j, 0, r, &e);
+            btf__free(j->mat->allocator, v);
+            return NULL;
+        }
+    } else if (j->phase == 1 && !j->lin) {
         btf_lafortune_fitter_info fi = {.dirs = j->data->light_dirs,
                                         .n_dirs = j->n_lights,
                                         .lobes = j->lobes,
@@ -185,6 +280,7 @@ static void *work(void *arg) {
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
+            btf__free(j->mat->allocator, v);
             return NULL;
         }
     }
@@ -192,19 +288,18 @@ static void *work(void *arg) {
         size_t u = atomic_fetch_add(&j->next, 1);
         if (u >= j->n_units)
             break;
-        if (j->phase == 1) {
-            fit_chunk(j, f, u);
-        } else if (j->phase == 2) {
+        if (j->phase == 1)
+            fit_chunk(j, f, bf, v, u);
+        else if (j->phase == 2)
             remap_image(j, u);
-        } else {
-            size_t t0 = u * CHUNK_TEXELS;
-            size_t t1 = t0 + CHUNK_TEXELS < j->texels ? t0 + CHUNK_TEXELS : j->texels;
-            chunk_errors(j, u, t0, t1);
-        }
+        else
+            image_errors(j, u);
         atomic_fetch_add(&j->done, 1);
         report_progress(j, w->index);
     }
     btf_lafortune_fitter_destroy(f);
+    btf__lm_batch_destroy(bf);
+    btf__free(j->mat->allocator, v);
     return NULL;
 }
 
@@ -410,9 +505,14 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         j->its = btf__calloc(a, fits, sizeof *j->its);
         j->stops = btf__calloc(a, fits, sizeof *j->stops);
     }
-    if (remap && btf__mul_size(fits, (size_t)j->n_lights, &samples))
-        j->recon = btf__calloc(a, samples, sizeof(float));
-    if (!j->err_sums || (laf && (!j->its || !j->stops)) || (remap && !j->recon)) {
+    if (remap && btf__mul_size(fits, (size_t)j->n_lights, &samples)) {
+        j->recon = btf__alloc(a, samples * sizeof(float));
+        j->meas = btf__alloc(a, samples * sizeof(float));
+        j->img_err = btf__calloc(a, (size_t)j->n_lights * 3 * 2, sizeof(double));
+    }
+    j->batch = laf && j->lobes == 1;
+    if (!j->err_sums || (laf && (!j->its || !j->stops)) ||
+        (remap && (!j->recon || !j->meas || !j->img_err))) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);
         goto done;
@@ -433,7 +533,7 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         r = run_phase(j, 2, (size_t)j->n_lights * 3, threads, FIT_SHARE, 1.0, err);
         if (r != BTF_OK)
             goto done;
-        r = run_phase(j, 3, j->n_chunks, threads, 1.0, 1.0, err);
+        r = run_phase(j, 3, (size_t)j->n_lights * 3, threads, 1.0, 1.0, err);
         if (r != BTF_OK)
             goto done;
     }
@@ -447,9 +547,16 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         stats->seconds_poly = t2 - t1;
         stats->remap_identity = atomic_load(&j->identity);
         double sum[6] = {0};
-        for (size_t c = 0; c < j->n_chunks; c++)
-            for (int k = 0; k < 6; k++)
-                sum[k] += j->err_sums[c * 6 + k];
+        if (remap) {
+            for (size_t im = 0; im < (size_t)j->n_lights * 3; im++) {
+                sum[im % 3] += j->img_err[2 * im];
+                sum[3 + im % 3] += j->img_err[2 * im + 1];
+            }
+        } else {
+            for (size_t c = 0; c < j->n_chunks; c++)
+                for (int k = 0; k < 6; k++)
+                    sum[k] += j->err_sums[c * 6 + k];
+        }
         double per_channel = (double)j->texels * (double)j->n_lights;
         for (int c = 0; c < 3; c++) {
             stats->mae_channel[c] = sum[c] / per_channel;
@@ -482,6 +589,8 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
 done:
     btf_linear_fitter_destroy(lin);
     btf__free(a, j->recon);
+    btf__free(a, j->meas);
+    btf__free(a, j->img_err);
     btf__free(a, j->its);
     btf__free(a, j->stops);
     btf__free(a, j->err_sums);

@@ -23,27 +23,25 @@
 #include <float.h>
 #include <math.h>
 #include <string.h>
-#include <stdio.h>
-#include <stdlib.h>
 
 #define BTF__LMB_KERNELS btf__lmb_kernels_generic
 #include "lm_batch_kernel.h"
 
-#define W          BTF__LMB_W
-#define BLOCK      1024 /* fits whose starts are computed before their LMs run */
-#define LAMBDA_MIN 1e-12
-#define MAX_TURN   0.5
-#define SMALL_GAINS 3
-#define PRED_LAMBDA 1.0
+#define W               BTF__LMB_W
+#define BLOCK           1024 /* fits whose starts are computed before their LMs run */
+#define LAMBDA_MIN      1e-12
+#define MAX_TURN        0.5
+#define SMALL_GAINS     3
+#define PRED_LAMBDA     1.0
 #define START_REL_FLOOR 1e-3
-#define BASE_EPS   1e-6
+#define BASE_EPS        1e-6
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];
     double m, rho, chi2;
     double alpha[9], beta[3];
     double lambda, yy, exact, chi2_start;
-    double td[3], tm, t_turn, t_dm; /* the pending trial */
+    double td[3], te1[3], te2[3], tm, tn, t_turn, t_dm; /* the pending trial */
     int it, small;
     int fallback; /* 1: the scalar fitter takes this texel */
     size_t index; /* fit index within the call */
@@ -183,9 +181,8 @@ static void tangent_basis(const double d[3], double e1[3], double e2[3]) {
     e2[2] = d[0] * e1[1] - d[1] * e1[0];
 }
 
-static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
-    double e1[3], e2[3];
-    tangent_basis(d, e1, e2);
+static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double e1[3],
+                     const double e2[3], double n, double rho0) {
     in->dx[l] = (float)d[0];
     in->dy[l] = (float)d[1];
     in->dz[l] = (float)d[2];
@@ -195,8 +192,14 @@ static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, dou
     in->e2x[l] = (float)e2[0];
     in->e2y[l] = (float)e2[1];
     in->e2z[l] = (float)e2[2];
-    in->n[l] = (float)exp(m);
+    in->n[l] = (float)n;
     in->rho0[l] = (float)rho0;
+}
+
+static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
+    double e1[3], e2[3];
+    tangent_basis(d, e1, e2);
+    put_lane(in, l, d, e1, e2, exp(m), rho0);
 }
 
 static void clear_lane(btf__lmb_lanes *in, int l) {
@@ -241,20 +244,41 @@ static void lane_outcome(const float sums[BTF__LMB_NSUMS][W], int l, double rho0
     }
     for (int k = 0; k < 3; k++)
         for (int q = 0; q < 3; q++)
-            alpha[k * 3 + q] = rho * rho * (sums[BTF__LMB_S + sidx[k][q]][l] - P[k] * P[q] / G) +
-                               T[k] * T[q] / G;
+            alpha[k * 3 + q] =
+                rho * rho * (sums[BTF__LMB_S + sidx[k][q]][l] - P[k] * P[q] / G) + T[k] * T[q] / G;
 }
 
-static int damped_solve(const double *alpha, const double *beta, double lambda,
-                        const int *frozen, double *delta) {
-    double A[9];
+/* (alpha + lambda diag(alpha)) delta = beta by a 3x3 Cholesky, the frozen
+ * parameters held at zero step (lm.c's damped_solve, unrolled). */
+static int damped_solve(const double *alpha, const double *beta, double lambda, const int *frozen,
+                        double *delta) {
+    double A[9], x[3];
     for (int k = 0; k < 3; k++) {
-        delta[k] = frozen[k] ? 0.0 : beta[k];
+        x[k] = frozen[k] ? 0.0 : beta[k];
         for (int q = 0; q < 3; q++)
             A[k * 3 + q] = (frozen[k] || frozen[q]) ? 0.0 : alpha[k * 3 + q];
         A[k * 3 + k] = frozen[k] ? 1.0 : alpha[k * 3 + k] * (1.0 + lambda);
     }
-    return btf__chol_solve(A, delta, 3) == 0;
+    if (!(A[0] > 0.0))
+        return 0;
+    double i00 = 1.0 / sqrt(A[0]);
+    double l10 = A[3] * i00, l20 = A[6] * i00;
+    double s11 = A[4] - l10 * l10;
+    if (!(s11 > 0.0))
+        return 0;
+    double i11 = 1.0 / sqrt(s11);
+    double l21 = (A[7] - l20 * l10) * i11;
+    double s22 = A[8] - l20 * l20 - l21 * l21;
+    if (!(s22 > 0.0))
+        return 0;
+    double i22 = 1.0 / sqrt(s22);
+    double z0 = x[0] * i00;
+    double z1 = (x[1] - l10 * z0) * i11;
+    double z2 = (x[2] - l20 * z0 - l21 * z1) * i22;
+    delta[2] = z2 * i22;
+    delta[1] = (z1 - l21 * delta[2]) * i11;
+    delta[0] = (z0 - l10 * delta[1] - l20 * delta[2]) * i00;
+    return isfinite(delta[0]) && isfinite(delta[1]) && isfinite(delta[2]);
 }
 
 /* Prepares the next trial of a fit (lm.c's loop up to the evaluation).
@@ -333,6 +357,8 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
         if (!isfinite(m))
             m = f->m;
         f->tm = m;
+        f->tn = exp(m);
+        tangent_basis(f->td, f->te1, f->te2);
         f->t_turn = t;
         f->t_dm = fabs(m - f->m);
         return 1;
@@ -350,11 +376,11 @@ static int judge_trial(const btf__lm_batch *b, fit_state *f, const float sums[BT
                        int l, btf_lm_stop *stop) {
     double rho, chi2, alpha[9], beta[3];
     lane_outcome(sums, l, f->rho, f->yy, &rho, &chi2, alpha, beta);
-    if (getenv("LMB_DEBUG") && f->index == 4) fprintf(stderr, "it %d chi2 %.9g -> %.9g turn %.3g dm %.3g lambda %.3g\n", f->it, f->chi2, chi2, f->t_turn, f->t_dm, f->lambda);
     if (chi2 < f->chi2) {
         double rel = (f->chi2 - chi2) / f->chi2;
         memcpy(f->d, f->td, sizeof f->d);
-        tangent_basis(f->d, f->e1, f->e2);
+        memcpy(f->e1, f->te1, sizeof f->e1);
+        memcpy(f->e2, f->te2, sizeof f->e2);
         f->m = f->tm;
         f->rho = rho;
         f->chi2 = chi2;
@@ -440,153 +466,160 @@ static void start_solve(const btf__lm_batch *b, const float sums[BTF__LMR_NSUMS]
     *rho0 = r;
 }
 
-/* The data-driven start of the fits [i0, i1) of a block into b->st. Returns
- * BTF_OK or BTF_ERROR_BAD_VALUE for a non-finite sample. */
-static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, size_t i0,
-                              size_t i1, btf_lafortune_fit *out, size_t *n_live,
+/* The data-driven start of the fits [i0, i1) of a block into b->st (lafortune.c's
+ * start_lobe), W texels at a time: the brightest sample's direction and the
+ * value-weighted mean of the three brightest, an exponent for each by the
+ * log-linear fit, the one with the lower chi-square wins; then the pass that
+ * gives the LM its first normal matrix. Returns BTF_OK or BTF_ERROR_BAD_VALUE
+ * for a non-finite sample. */
+static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, size_t i0, size_t i1,
+                              btf_lafortune_fit *out, size_t out_off, size_t *n_live,
                               btf_error *err) {
     const int n = b->n;
     size_t live = 0;
-    size_t i = i0;
-    while (i < i1) {
-        /* gather up to W texels that need an LM into the start lanes */
-        int lanes = 0;
-        size_t idx[W];
-        double ymax[W];
+    for (size_t g0 = i0; g0 < i1; g0 += W) {
+        const int lanes = (int)(i1 - g0 < W ? i1 - g0 : W);
+        for (int l = 0; l < W; l++) {
+            float *col = b->ys + l;
+            if (l < lanes) {
+                const float *yi = y + (g0 + (size_t)l) * stride;
+                for (int s = 0; s < n; s++)
+                    col[(size_t)s * W] = yi[s];
+            } else {
+                for (int s = 0; s < n; s++)
+                    col[(size_t)s * W] = 0.0f;
+            }
+        }
+        float yy[W], top_v[3][W];
+        int top_i[3][W], finite[W];
+        b->k->scan(n, b->ys, yy, top_i, top_v, finite);
         float d[2][3][W], floor[W];
-        int has1[W];
-        while (lanes < W && i < i1) {
-            const float *yi = y + i * stride;
-            double yy = 0.0, ym = 0.0;
-            int top[3] = {-1, -1, -1};
-            for (int s = 0; s < n; s++) {
-                float v = yi[s];
-                if (!isfinite(v))
-                    return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s",
-                                     s, isnan(v) ? "NaN" : "infinite");
-                yy += (double)v * v;
-                b->ys[(size_t)s * W + lanes] = v;
-                if (!(v > 0.0f))
-                    continue;
-                if (top[2] >= 0 && !(v > yi[top[2]]))
-                    continue;
-                for (int k = 0; k < 3; k++) {
-                    if (top[k] < 0 || v > yi[top[k]]) {
-                        for (int q = 2; q > k; q--)
-                            top[q] = top[q - 1];
-                        top[k] = s;
-                        break;
-                    }
-                }
+        int idx[W], has1[W];
+        double ymax[W];
+        for (int l = 0; l < W; l++) {
+            idx[l] = -1;
+            has1[l] = 0;
+            floor[l] = 0.0f;
+            ymax[l] = 0.0;
+            for (int q = 0; q < 2; q++) {
+                d[q][0][l] = d[q][1][l] = 0.0f;
+                d[q][2][l] = 1.0f;
+            }
+            if (l >= lanes)
+                continue;
+            const size_t i = g0 + (size_t)l;
+            if (!finite[l]) {
+                const float *yi = y + i * stride;
+                for (int s = 0; s < n; s++)
+                    if (!isfinite(yi[s]))
+                        return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s",
+                                         s, isnan(yi[s]) ? "NaN" : "infinite");
             }
             fit_state *f = &b->st[live];
             memset(f, 0, sizeof *f);
             f->index = i;
-            f->yy = yy;
-            f->exact = 1e-14 * yy;
-            if (top[0] < 0) {
+            f->yy = yy[l];
+            f->exact = 1e-14 * f->yy;
+            if (top_i[0][l] < 0) {
                 /* no positive sample: the zero lobe is the least-squares optimum */
-                btf_lafortune_fit *o = &out[i];
+                btf_lafortune_fit *o = &out[i - out_off];
                 memset(o, 0, sizeof *o);
                 o->lobes = 1;
                 o->params[3] = 1.0f;
                 o->params[4] = 1.0f;
-                o->chi2_start = o->chi2_end = yy;
+                o->chi2_start = o->chi2_end = f->yy;
                 o->stop = BTF_LM_STOP_TRIVIAL;
-                i++;
+                for (int s = 0; s < n; s++)
+                    b->ys[(size_t)s * W + l] = 0.0f;
                 continue;
             }
-            ym = yi[top[0]];
-            double c0[3] = {b->dux[top[0]], b->duy[top[0]], b->duz[top[0]]};
+            const int t0 = top_i[0][l];
+            double c0[3] = {b->dux[t0], b->duy[t0], b->duz[t0]};
             double c1[3] = {0, 0, 0};
-            has1[lanes] = 0;
-            if (top[1] >= 0) {
-                for (int k = 0; k < 3 && top[k] >= 0; k++) {
-                    double w = yi[top[k]];
-                    c1[0] += w * b->dux[top[k]];
-                    c1[1] += w * b->duy[top[k]];
-                    c1[2] += w * b->duz[top[k]];
+            if (top_i[1][l] >= 0) {
+                for (int k = 0; k < 3 && top_i[k][l] >= 0; k++) {
+                    double w = top_v[k][l];
+                    int t = top_i[k][l];
+                    c1[0] += w * b->dux[t];
+                    c1[1] += w * b->duy[t];
+                    c1[2] += w * b->duz[t];
                 }
                 double len = sqrt(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2]);
                 if (len > 1e-12 && isfinite(len)) {
                     for (int k = 0; k < 3; k++)
                         c1[k] /= len;
-                    has1[lanes] = 1;
+                    has1[l] = 1;
                 }
             }
             double len0 = sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2]);
+            live++;
             if (!(len0 > 1e-12) || !isfinite(len0)) {
                 f->fallback = 1;
-                live++;
-                i++;
+                for (int s = 0; s < n; s++)
+                    b->ys[(size_t)s * W + l] = 0.0f;
                 continue;
             }
             for (int k = 0; k < 3; k++) {
                 c0[k] /= len0;
-                d[0][k][lanes] = (float)c0[k];
-                d[1][k][lanes] = (float)(has1[lanes] ? c1[k] : c0[k]);
+                d[0][k][l] = (float)c0[k];
+                d[1][k][l] = (float)(has1[l] ? c1[k] : c0[k]);
             }
             memcpy(f->d, c0, sizeof c0);
-            memcpy(f->td, has1[lanes] ? c1 : c0, sizeof c1);
-            floor[lanes] = (float)(START_REL_FLOOR * ym);
-            ymax[lanes] = ym;
-            idx[lanes] = live;
-            lanes++;
-            live++;
-            i++;
-        }
-        if (lanes == 0)
-            continue;
-        for (int l = lanes; l < W; l++) {
-            for (int s = 0; s < n; s++)
-                b->ys[(size_t)s * W + l] = 0.0f;
-            for (int q = 0; q < 2; q++) {
-                d[q][0][l] = d[q][1][l] = 0.0f;
-                d[q][2][l] = 1.0f;
-            }
-            floor[l] = 0.0f;
+            memcpy(f->td, has1[l] ? c1 : c0, sizeof c1);
+            ymax[l] = top_v[0][l];
+            floor[l] = (float)(START_REL_FLOOR * ymax[l]);
+            idx[l] = (int)(f - b->st);
         }
         float rsums[2][BTF__LMR_NSUMS][W];
         b->k->start(n, b->ux, b->uy, b->uz, b->ys, (const float(*)[3][W])d, floor, rsums);
         double m[2][W], rho0[2][W];
-        btf__lmb_lanes in;
-        int any1 = 0;
-        for (int q = 0; q < 2; q++) {
+        float ne[2][W], r0f[2][W];
+        for (int q = 0; q < 2; q++)
             for (int l = 0; l < W; l++) {
-                if (l >= lanes) {
-                    clear_lane(&in, l);
-                    continue;
-                }
-                fit_state *f = &b->st[idx[l]];
-                start_solve(b, (const float(*)[W])rsums[q], l, ymax[l], &m[q][l], &rho0[q][l]);
-                set_lane(&in, l, q == 0 ? f->d : f->td, m[q][l], rho0[q][l]);
-                any1 |= has1[l];
+                m[q][l] = 0.0;
+                rho0[q][l] = 0.0;
+                if (idx[l] >= 0)
+                    start_solve(b, (const float(*)[W])rsums[q], l, ymax[l], &m[q][l], &rho0[q][l]);
+                ne[q][l] = (float)exp(m[q][l]);
+                r0f[q][l] = (float)rho0[q][l];
             }
-            if (q == 1 && !any1)
-                break;
-            float sums[BTF__LMB_NSUMS][W];
-            b->k->eval(n, b->ux, b->uy, b->uz, b->ys, &in, sums);
-            for (int l = 0; l < lanes; l++) {
-                fit_state *f = &b->st[idx[l]];
-                if (q == 1 && !has1[l])
-                    continue;
-                double rho, chi2, alpha[9], beta[3];
-                lane_outcome((const float(*)[W])sums, l, rho0[q][l], f->yy, &rho, &chi2, alpha,
-                             beta);
-                if (q == 0 || chi2 < f->chi2) {
-                    if (q == 1)
-                        memcpy(f->d, f->td, sizeof f->d);
-                    f->m = m[q][l];
-                    f->rho = rho;
-                    f->chi2 = chi2;
-                    memcpy(f->alpha, alpha, sizeof alpha);
-                    memcpy(f->beta, beta, sizeof beta);
-                }
+        float csums[2][3][W];
+        b->k->chi2x2(n, b->ux, b->uy, b->uz, b->ys, (const float(*)[3][W])d, (const float(*)[W])ne,
+                     (const float(*)[W])r0f, csums);
+        btf__lmb_lanes in;
+        for (int l = 0; l < W; l++) {
+            if (idx[l] < 0) {
+                clear_lane(&in, l);
+                continue;
             }
-        }
-        for (int l = 0; l < lanes; l++) {
             fit_state *f = &b->st[idx[l]];
-            if (!(f->chi2 < HUGE_VAL)) {
+            double rho[2], chi2[2];
+            for (int q = 0; q < 2; q++) {
+                float abg[BTF__LMB_NSUMS][W];
+                abg[BTF__LMB_A][l] = csums[q][0][l];
+                abg[BTF__LMB_B][l] = csums[q][1][l];
+                abg[BTF__LMB_G][l] = csums[q][2][l];
+                lane_outcome((const float(*)[W])abg, l, rho0[q][l], f->yy, &rho[q], &chi2[q], NULL,
+                             NULL);
+            }
+            int q = has1[l] && chi2[1] < chi2[0];
+            if (q)
+                memcpy(f->d, f->td, sizeof f->d);
+            f->m = m[q][l];
+            f->rho = rho[q];
+            set_lane(&in, l, f->d, f->m, f->rho);
+        }
+        float sums[BTF__LMB_NSUMS][W];
+        b->k->eval(n, b->ux, b->uy, b->uz, b->ys, &in, sums);
+        for (int l = 0; l < W; l++) {
+            if (idx[l] < 0)
+                continue;
+            fit_state *f = &b->st[idx[l]];
+            double rho, chi2;
+            lane_outcome((const float(*)[W])sums, l, f->rho, f->yy, &rho, &chi2, f->alpha, f->beta);
+            f->rho = rho;
+            f->chi2 = chi2;
+            if (!(chi2 < HUGE_VAL)) {
                 f->fallback = 1;
                 continue;
             }
@@ -620,8 +653,8 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                 fit_state *f = &b->st[next++];
                 if (f->fallback) {
                     btf_lafortune_fit *o = &out[f->index];
-                    btf_result r = btf_lafortune_fitter_fit(b->scalar, y + f->index * stride, o,
-                                                            err);
+                    btf_result r =
+                        btf_lafortune_fitter_fit(b->scalar, y + f->index * stride, o, err);
                     if (r != BTF_OK)
                         return r;
                     continue;
@@ -640,7 +673,7 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
             }
             if (lane_fit[l] >= 0) {
                 fit_state *f = &b->st[lane_fit[l]];
-                set_lane(&in, l, f->td, f->tm, f->rho);
+                put_lane(&in, l, f->td, f->te1, f->te2, f->tn, f->rho);
                 active++;
             } else {
                 clear_lane(&in, l);
@@ -672,7 +705,7 @@ btf_result btf__lm_batch_fit(btf__lm_batch *b, const float *y, size_t stride, si
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch fit: NULL argument");
     for (size_t i0 = 0; i0 < count; i0 += BLOCK) {
         size_t i1 = i0 + BLOCK < count ? i0 + BLOCK : count, live = 0;
-        btf_result r = start_block(b, y, stride, i0, i1, out, &live, err);
+        btf_result r = start_block(b, y, stride, i0, i1, out, 0, &live, err);
         if (r == BTF_OK)
             r = lm_block(b, y, stride, live, out, err);
         if (r != BTF_OK)
@@ -688,4 +721,32 @@ void btf__lm_batch_eval(btf__lm_batch *b, const float *params, size_t param_stri
         b->k->model(b->n_pad, b->ux, b->uy, b->uz, params + i * param_stride, b->scratch);
         memcpy(out + i * out_stride, b->scratch, sizeof(float) * n);
     }
+}
+
+btf_result btf__lm_batch_start(btf__lm_batch *b, const float *y, size_t stride, size_t count,
+                               float *params, btf_error *err) {
+    if (!b || (!y && count) || (!params && count))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch start: NULL argument");
+    btf_lafortune_fit trivial[BLOCK];
+    for (size_t i0 = 0; i0 < count; i0 += BLOCK) {
+        size_t i1 = i0 + BLOCK < count ? i0 + BLOCK : count, live = 0;
+        for (size_t i = i0; i < i1; i++) {
+            float *p = params + i * BTF_LAFORTUNE_PARAMS;
+            p[0] = p[1] = p[2] = 0.0f;
+            p[3] = p[4] = 1.0f;
+        }
+        btf_result r = start_block(b, y, stride, i0, i1, trivial, i0, &live, err);
+        if (r != BTF_OK)
+            return r;
+        for (size_t k = 0; k < live; k++) {
+            const fit_state *f = &b->st[k];
+            if (f->fallback)
+                continue;
+            btf_lafortune_fit o;
+            finish(f, BTF_LM_STOP_NONE, &o);
+            memcpy(params + f->index * BTF_LAFORTUNE_PARAMS, o.params,
+                   sizeof(float) * BTF_LAFORTUNE_PARAMS);
+        }
+    }
+    return BTF_OK;
 }

@@ -37,6 +37,11 @@ btf__lmb_isa btf__lm_batch_isa(const btf__lm_batch *b);
 btf_result btf__lm_batch_fit(btf__lm_batch *b, const float *y, size_t stride, size_t count,
                              btf_lafortune_fit *out, btf_error *err);
 
+/* Only the data-driven start of each fit (rho, dx, dy, dz, n into
+ * params + 5 * i): what a baseline fitter is started from in `btf bench`. */
+btf_result btf__lm_batch_start(btf__lm_batch *b, const float *y, size_t stride, size_t count,
+                               float *params, btf_error *err);
+
 /* The one-lobe model values of count parameter sets (5 floats each, at
  * params + i * param_stride) at every direction, into out + i * out_stride
  * (n_dirs floats): the vectorised btf_lafortune_eval, within a few float
@@ -91,6 +96,14 @@ typedef struct btf__lmb_kernels {
      * padded with zero directions) into out[n_pad]. */
     void (*model)(int n_pad, const float *ux, const float *uy, const float *uz, const float *p,
                   float *out);
+    /* per lane: sum y^2, the three brightest positive samples (index -1: none;
+     * the first of equal values wins), and whether every sample is finite (-1) */
+    void (*scan)(int n, const float *y, float *yy, int top_i[3][BTF__LMB_W],
+                 float top_v[3][BTF__LMB_W], int *finite);
+    /* sums A, B, G of two candidate lobes (direction, exponent, rho0) per lane */
+    void (*chi2x2)(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                   const float d[2][3][BTF__LMB_W], const float ne[2][BTF__LMB_W],
+                   const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]);
 } btf__lmb_kernels;
 
 extern const btf__lmb_kernels btf__lmb_kernels_generic;

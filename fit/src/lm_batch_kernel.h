@@ -34,51 +34,82 @@ static inline vf vmax(vf a, vf b) {
     return vsel(a > b, a, b);
 }
 
+/* Constants live in memory, where an FMA takes them as an operand: built
+ * from immediates they cost an instruction each and crowd the registers. */
+#define K8(v)                                                                                      \
+    { v, v, v, v, v, v, v, v }
+static const vf k_sqrth = K8(0.707106781186547524f);
+static const vf k_one = K8(1.0f);
+static const vf k_log0 = K8(7.0376836292e-2f);
+static const vf k_log1 = K8(-1.1514610310e-1f);
+static const vf k_log2 = K8(1.1676998740e-1f);
+static const vf k_log3 = K8(-1.2420140846e-1f);
+static const vf k_log4 = K8(1.4249322787e-1f);
+static const vf k_log5 = K8(-1.6668057665e-1f);
+static const vf k_log6 = K8(2.0000714765e-1f);
+static const vf k_log7 = K8(-2.4999993993e-1f);
+static const vf k_log8 = K8(3.3333331174e-1f);
+static const vf k_ln2_lo = K8(-2.12194440e-4f);
+static const vf k_half = K8(0.5f);
+static const vf k_ln2_hi = K8(0.693359375f);
+static const vf k_exp_min = K8(-87.0f);
+static const vf k_log2e = K8(1.44269504088896341f);
+static const vf k_exp0 = K8(1.9875691500e-4f);
+static const vf k_exp1 = K8(1.3981999507e-3f);
+static const vf k_exp2 = K8(8.3334519073e-3f);
+static const vf k_exp3 = K8(4.1665795894e-2f);
+static const vf k_exp4 = K8(1.6666665459e-1f);
+static const vf k_exp5 = K8(5.0000001201e-1f);
+static const vf k_tiny = K8(1e-30f);
+static const vf k_base_eps = K8(1e-6f);
+static const vf k_zero = K8(0.0f);
+static const vf k_round = K8(12582912.0f);
+
 /* ln x for positive normal x. */
 static inline vf vlog(vf x) {
     vi bits = (vi)x;
     vi e = ((bits >> 23) & 0xff) - 126;
     vf m = (vf)((bits & 0x007fffff) | 0x3f000000); /* [0.5, 1) */
-    vi small = m < splat(0.707106781186547524f);
+    vi small = m < k_sqrth;
     e = e + small; /* -1 where the mantissa is doubled */
-    vf xm = m - splat(1.0f) + vand(small, m);
+    vf xm = m - k_one + vand(small, m);
     vf z = xm * xm;
-    vf p = splat(7.0376836292e-2f);
-    p = p * xm + splat(-1.1514610310e-1f);
-    p = p * xm + splat(1.1676998740e-1f);
-    p = p * xm + splat(-1.2420140846e-1f);
-    p = p * xm + splat(1.4249322787e-1f);
-    p = p * xm + splat(-1.6668057665e-1f);
-    p = p * xm + splat(2.0000714765e-1f);
-    p = p * xm + splat(-2.4999993993e-1f);
-    p = p * xm + splat(3.3333331174e-1f);
+    vf p = k_log0;
+    p = p * xm + k_log1;
+    p = p * xm + k_log2;
+    p = p * xm + k_log3;
+    p = p * xm + k_log4;
+    p = p * xm + k_log5;
+    p = p * xm + k_log6;
+    p = p * xm + k_log7;
+    p = p * xm + k_log8;
     vf fe = __builtin_convertvector(e, vf);
     vf y = p * xm * z;
-    y = y + fe * splat(-2.12194440e-4f);
-    y = y - splat(0.5f) * z;
-    return xm + y + fe * splat(0.693359375f);
+    y = y + fe * k_ln2_lo;
+    y = y - k_half * z;
+    return xm + y + fe * k_ln2_hi;
 }
 
-/* e^x for x <= 88; 0 below -87 (no denormals). */
+/* e^x for x <= 88; 0 below -87 (no denormals). The integer part is rounded
+ * by the 1.5 * 2^23 trick: adding it leaves round(x log2 e) in the low
+ * mantissa bits, in two instructions instead of a floor. */
 static inline vf vexp(vf x0) {
-    vf x = vmax(x0, splat(-87.0f));
-    vf fx = x * splat(1.44269504088896341f) + splat(0.5f);
-    vi ti = __builtin_convertvector(fx, vi); /* truncates towards zero */
-    vf tf = __builtin_convertvector(ti, vf);
-    ti = ti + (tf > fx); /* floor */
-    tf = __builtin_convertvector(ti, vf);
-    x = x - tf * splat(0.693359375f);
-    x = x - tf * splat(-2.12194440e-4f);
+    vf x = vmax(x0, k_exp_min);
+    vf t = x * k_log2e + k_round;
+    vf tf = t - k_round;
+    vi ti = (vi)t - 0x4b400000;
+    x = x - tf * k_ln2_hi;
+    x = x - tf * k_ln2_lo;
     vf z = x * x;
-    vf p = splat(1.9875691500e-4f);
-    p = p * x + splat(1.3981999507e-3f);
-    p = p * x + splat(8.3334519073e-3f);
-    p = p * x + splat(4.1665795894e-2f);
-    p = p * x + splat(1.6666665459e-1f);
-    p = p * x + splat(5.0000001201e-1f);
-    vf r = p * z + x + splat(1.0f);
+    vf p = k_exp0;
+    p = p * x + k_exp1;
+    p = p * x + k_exp2;
+    p = p * x + k_exp3;
+    p = p * x + k_exp4;
+    p = p * x + k_exp5;
+    vf r = p * z + x + k_one;
     vf scale = (vf)((ti + 127) << 23);
-    return vand(x0 >= splat(-87.0f), r * scale);
+    return vand(x0 >= k_exp_min, r * scale);
 }
 
 static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
@@ -87,7 +118,7 @@ static void kernel_eval(int n, const float *ux, const float *uy, const float *uz
     const vf e1x = vload(in->e1x), e1y = vload(in->e1y), e1z = vload(in->e1z);
     const vf e2x = vload(in->e2x), e2y = vload(in->e2y), e2z = vload(in->e2z);
     const vf ne = vload(in->n), rho0 = vload(in->rho0);
-    const vf tiny = splat(1e-30f), base_eps = splat(1e-6f), zero = splat(0.0f);
+    const vf tiny = k_tiny, base_eps = k_base_eps, zero = k_zero;
     vf A = zero, B = zero, G = zero;
     vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;
     vf P0 = zero, P1 = zero, P2 = zero, T0 = zero, T1 = zero, T2 = zero;
@@ -140,7 +171,7 @@ static void kernel_eval(int n, const float *ux, const float *uy, const float *uz
 static void kernel_start(int n, const float *ux, const float *uy, const float *uz, const float *y,
                          const float d[2][3][BTF__LMB_W], const float *floor,
                          float sums[2][BTF__LMR_NSUMS][BTF__LMB_W]) {
-    const vf zero = splat(0.0f), one = splat(1.0f), tiny = splat(1e-30f), eps = splat(1e-6f);
+    const vf zero = k_zero, one = k_one, tiny = k_tiny, eps = k_base_eps;
     const vf fl = vload(floor);
     vf dx[2], dy[2], dz[2], acc[2][BTF__LMR_NSUMS];
     for (int k = 0; k < 2; k++) {
@@ -178,7 +209,7 @@ static void kernel_start(int n, const float *ux, const float *uy, const float *u
 static void kernel_model(int n_pad, const float *ux, const float *uy, const float *uz,
                          const float *p, float *out) {
     const vf rho = splat(p[0]), dx = splat(p[1]), dy = splat(p[2]), dz = splat(p[3]);
-    const vf ne = splat(p[4]), zero = splat(0.0f), tiny = splat(1e-30f);
+    const vf ne = splat(p[4]), zero = k_zero, tiny = k_tiny;
     for (int i = 0; i < n_pad; i += BTF__LMB_W) {
         vf c = dx * vload(ux + i) + dy * vload(uy + i) + dz * vload(uz + i);
         vf g = vand(c > zero, vexp(ne * vlog(vmax(c, tiny))));
@@ -186,4 +217,66 @@ static void kernel_model(int n_pad, const float *ux, const float *uy, const floa
     }
 }
 
-const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model};
+static void kernel_scan(int n, const float *y, float *yy, int top_i[3][BTF__LMB_W],
+                        float top_v[3][BTF__LMB_W], int *finite) {
+    vf t0 = k_zero, t1 = k_zero, t2 = k_zero, acc = k_zero;
+    vi i0 = (vi){0} - 1, i1 = i0, i2 = i0, ok = (vi){0} - 1;
+    const vf big = K8(3.40282347e38f);
+    for (int i = 0; i < n; i++) {
+        vf v = vload(y + (size_t)i * BTF__LMB_W);
+        vi idx = (vi){0} + i;
+        acc = acc + v * v;
+        /* false for NaN and for both infinities */
+        ok = ok & (v <= big) & (v >= -big);
+        /* strict comparisons: among equal values the first sample stays on top */
+        vi g0 = v > t0, g1 = v > t1, g2 = v > t2;
+        t2 = vsel(g1, t1, vsel(g2, v, t2));
+        i2 = (g1 & i1) | (~g1 & ((g2 & idx) | (~g2 & i2)));
+        t1 = vsel(g0, t0, vsel(g1, v, t1));
+        i1 = (g0 & i0) | (~g0 & ((g1 & idx) | (~g1 & i1)));
+        t0 = vsel(g0, v, t0);
+        i0 = (g0 & idx) | (~g0 & i0);
+    }
+    vstore(yy, acc);
+    vstore(top_v[0], t0);
+    vstore(top_v[1], t1);
+    vstore(top_v[2], t2);
+    memcpy(top_i[0], &i0, sizeof i0);
+    memcpy(top_i[1], &i1, sizeof i1);
+    memcpy(top_i[2], &i2, sizeof i2);
+    memcpy(finite, &ok, sizeof ok);
+}
+
+static void kernel_chi2x2(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                          const float d[2][3][BTF__LMB_W], const float ne[2][BTF__LMB_W],
+                          const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]) {
+    vf dx[2], dy[2], dz[2], nv[2], rv[2], A[2], B[2], G[2];
+    for (int k = 0; k < 2; k++) {
+        dx[k] = vload(d[k][0]);
+        dy[k] = vload(d[k][1]);
+        dz[k] = vload(d[k][2]);
+        nv[k] = vload(ne[k]);
+        rv[k] = vload(rho0[k]);
+        A[k] = B[k] = G[k] = k_zero;
+    }
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
+        vf yv = vload(y + (size_t)i * BTF__LMB_W);
+        for (int k = 0; k < 2; k++) {
+            vf c = dx[k] * U + dy[k] * V + dz[k] * Z;
+            vf g = vand(c > k_zero, vexp(nv[k] * vlog(vmax(c, k_tiny))));
+            vf r0 = yv - rv[k] * g;
+            A[k] = A[k] + r0 * r0;
+            B[k] = B[k] + r0 * g;
+            G[k] = G[k] + g * g;
+        }
+    }
+    for (int k = 0; k < 2; k++) {
+        vstore(sums[k][0], A[k]);
+        vstore(sums[k][1], B[k]);
+        vstore(sums[k][2], G[k]);
+    }
+}
+
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model, kernel_scan,
+                                           kernel_chi2x2};

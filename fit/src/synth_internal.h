@@ -22,6 +22,8 @@ typedef struct btf__synth_point {
     float alpha_t;    /* GGX roughness along the fibre tangent */
     float alpha_b;    /* GGX roughness across it */
     float tangent[2]; /* unit fibre direction in the surface plane */
+    float sheen;      /* asperity scattering of loose fibres (fuzz), times albedo */
+    float fuzz;       /* optical depth of the loose-fibre layer above the surface */
 } btf__synth_point;
 
 /* The sampled surface: m x m cells covering one tile, cell (i, j) centred at
@@ -30,11 +32,12 @@ typedef struct btf__synth_grid {
     int m;
     float *height; /* m*m, in cell units (so slopes are resolution independent) */
     float *normal; /* m*m*3 */
-    float *shade;  /* m*m*BTF__SYNTH_SHADE_FLOATS: albedo, f0, alpha_t, alpha_b, tx, ty */
+    float *shade;  /* m*m*BTF__SYNTH_SHADE_FLOATS: albedo, f0, alpha_t, alpha_b, tx, ty,
+                    sheen, fuzz */
     float hmin, hmax, href;
 } btf__synth_grid;
 
-#define BTF__SYNTH_SHADE_FLOATS 10
+#define BTF__SYNTH_SHADE_FLOATS 12
 
 /* Per texel of the lafortune material: rho[3], lobe theta, lobe phi (radians),
  * exponent n, grazing flag. */
@@ -78,6 +81,9 @@ typedef struct btf__synth_hit {
     float albedo[3];
     float f0[3];
     float alpha_t, alpha_b;
+    float sheen;
+    float fuzz_v; /* transmittance of the fuzz layer towards the view */
+    float fuzz;
     float lambda_v; /* Smith Lambda of the view direction */
     float nv;
     float ambient; /* occlusion factor of the bounce light */

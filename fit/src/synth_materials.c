@@ -206,6 +206,9 @@ static void wool_point(uint64_t seed, float u, float v, btf__synth_point *o) {
     set3(o->f0, 0.045f, 0.045f, 0.045f);
     o->alpha_t = 0.20f;
     o->alpha_b = 0.60f;
+    /* wool is fuzzy: loose fibre ends scatter light towards grazing angles */
+    o->sheen = on_leg ? 0.9f : 0.5f;
+    o->fuzz = 0.15f;
     o->tangent[0] = tx;
     o->tangent[1] = ty;
 }
@@ -360,6 +363,8 @@ static btf_result build_grid(btf_synth *s, btf_error *err) {
             sh[7] = pt.alpha_b;
             sh[8] = pt.tangent[0];
             sh[9] = pt.tangent[1];
+            sh[10] = pt.sheen;
+            sh[11] = pt.fuzz;
         }
     g->href = (float)(sum / (double)cells);
     for (int j = 0; j < m; j++)

@@ -18,6 +18,8 @@
 #define AMBIENT 0.06f
 /* Half-angle of the lamp (radians): soft shadow edges, as from a real lamp. */
 #define LAMP_SLOPE 0.035f
+/* Roughness of the fuzz's sheen lobe: low values push it towards grazing. */
+#define SHEEN_ALPHA 0.35f
 /* March steps are at most half a cell horizontally and vertically. */
 #define MARCH_STEP 0.5f
 
@@ -180,6 +182,11 @@ void btf__synth_trace_view(const btf_synth *s, const float view[3], unsigned fla
                     memcpy(h->f0, a + 3, sizeof h->f0);
                     h->alpha_t = a[6] > 0.02f ? a[6] : 0.02f;
                     h->alpha_b = a[7] > 0.02f ? a[7] : 0.02f;
+                    h->sheen = a[10];
+                    h->fuzz = a[11];
+                    /* the fuzz lies over the mean plane: its path length
+                     * follows the macroscopic angle */
+                    h->fuzz_v = expf(-h->fuzz / (view[2] > 0.05f ? view[2] : 0.05f));
                     /* fibre tangent projected into the shading plane */
                     float tg[3] = {a[8], a[9], 0.0f};
                     float d = dot3(tg, h->n);
@@ -261,13 +268,25 @@ static void shade_hit(const btf_synth *s, const btf__synth_hit *h, const float v
         /* pi * nl * D G F / (4 nl nv): the nl cancels */
         spec = PI_F * dist * g2 / (4.0f * h->nv);
     }
+    /* asperity scattering of fuzz (Estevez & Kulla's "Charlie" sheen with
+     * Neubelt & Pettineo's visibility), times pi * nl as above */
+    float sheen = 0.0f;
+    if (h->sheen > 0.0f) {
+        float sin2 = 1.0f - hn * hn;
+        float sin_h = sin2 > 0.0f ? sqrtf(sin2) : 0.0f;
+        const float inv_a = 1.0f / SHEEN_ALPHA;
+        float dist = (2.0f + inv_a) * powf(sin_h, inv_a) / (2.0f * PI_F);
+        float nv = h->nv;
+        sheen = h->sheen * PI_F * nl * dist / (4.0f * (nl + nv - nl * nv));
+    }
+    float fuzz = h->fuzz > 0.0f ? h->fuzz_v * expf(-h->fuzz / (l[2] > 0.05f ? l[2] : 0.05f)) : 1.0f;
     float vh = dot3(v, hv);
     if (vh < 0.0f)
         vh = 0.0f;
     float m1 = 1.0f - vh, m5 = m1 * m1 * m1 * m1 * m1;
     for (int c = 0; c < 3; c++) {
         float f = h->f0[c] + (1.0f - h->f0[c]) * m5;
-        out[c] += vis * (h->albedo[c] * nl + f * spec);
+        out[c] += vis * fuzz * (h->albedo[c] * (nl + sheen) + f * spec);
     }
 }
 

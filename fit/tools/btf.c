@@ -16,6 +16,8 @@ static const btf_cli_command commands[] = {
     {"fit", btf_cmd_fit, "fit a dataset into a material file (Lafortune + polynomial remap)"},
     {"eval", btf_cmd_eval, "score a material against its dataset (MAE, RMSE, PSNR)"},
     {"synth", btf_cmd_synth, "render a synthetic BTF (wool, stone, leather, metal, lafortune)"},
+    {"bench", btf_cmd_bench, "fit speed against error, side by side with cminpack"},
+    {"merge", btf_cmd_merge, "join material shards (btf fit --views) into one material file"},
 };
 
 static void print_help(FILE *out) {

@@ -58,5 +58,7 @@ int btf_cmd_info(int argc, char **argv);
 int btf_info_material(const char *path, bool json);
 
 int btf_cmd_synth(int argc, char **argv);
+int btf_cmd_bench(int argc, char **argv);
+int btf_cmd_merge(int argc, char **argv);
 
 #endif /* BTF_CLI_H */

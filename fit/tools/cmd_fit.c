@@ -10,9 +10,12 @@
 #include <dirent.h>
 #include <errno.h>
 #include <math.h>
+#include <signal.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 static const char *const usage =
@@ -37,8 +40,9 @@ static const char *const usage =
     "  -q, --quiet            no progress bar\n"
     "\n"
     "Finished views are checkpointed in MATERIAL.exr.ckpt/; rerunning the same\n"
-    "command after an interruption skips them. The checkpoints are removed when\n"
-    "the material is written.\n"
+    "command after an interruption (Ctrl-C, SIGTERM, even SIGKILL or a full disk)\n"
+    "skips them. The checkpoints are removed when the material is written. The\n"
+    "output folder's free space is checked against the output's size at start.\n"
     "\n"
     "examples:\n"
     "  btf synth --material wool --size 64 --out wool64\n"
@@ -63,8 +67,9 @@ bool btf_cli_parse_views(const char *command, const char *text, int n_views, uns
             p = end;
         }
         if (a < 0 || b < a || b >= n_views) {
-            btf_cli_usage_error(command, "--views: range %ld-%ld is outside the dataset's views 0-%d",
-                                a, b, n_views - 1);
+            btf_cli_usage_error(command,
+                                "--views: range %ld-%ld is outside the dataset's views 0-%d", a, b,
+                                n_views - 1);
             return false;
         }
         for (long v = a; v <= b; v++)
@@ -98,7 +103,8 @@ static void progress_cb(void *user, double fraction) {
 /* The settings string stored in the material; a checkpoint is reused only
  * when it was written with the same one. */
 static void format_settings(const fit_options *o, char *buf, size_t cap) {
-    snprintf(buf, cap, "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g precision=%s",
+    snprintf(buf, cap,
+             "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g precision=%s",
              btf_model_name(o->model), o->lobes, o->poly_degree, btf_mapping_name(o->mapping),
              o->max_iter, o->ftol, o->precision == BTF_PRECISION_HALF ? "half" : "float");
 }
@@ -139,8 +145,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             if (missing)
                 return BTF_EXIT_USAGE;
             if (!btf_model_parse(v, &o->model))
-                return btf_cli_usage_error(cmd, "--model: unknown model '%s' (laf, laf-poly, ptm, hsh)",
-                                           v);
+                return btf_cli_usage_error(
+                    cmd, "--model: unknown model '%s' (laf, laf-poly, ptm, hsh)", v);
         } else if (btf_cli_option(argc, argv, &i, "--mapping", &v, &missing)) {
             if (missing)
                 return BTF_EXIT_USAGE;
@@ -160,8 +166,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             if (missing || !btf_cli_parse_int(cmd, "--lobes", v, 1, BTF_MAX_LOBES, &o->lobes))
                 return BTF_EXIT_USAGE;
         } else if (btf_cli_option(argc, argv, &i, "--poly-degree", &v, &missing)) {
-            if (missing ||
-                !btf_cli_parse_int(cmd, "--poly-degree", v, 0, BTF_REMAP_MAX_DEGREE, &o->poly_degree))
+            if (missing || !btf_cli_parse_int(cmd, "--poly-degree", v, 0, BTF_REMAP_MAX_DEGREE,
+                                              &o->poly_degree))
                 return BTF_EXIT_USAGE;
         } else if (btf_cli_option(argc, argv, &i, "--threads", &v, &missing)) {
             if (missing || !btf_cli_parse_int(cmd, "--threads", v, 1, 256, &o->threads))
@@ -193,6 +199,126 @@ static int parse_args(int argc, char **argv, fit_options *o) {
     if (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH)
         o->lobes = 0;
     return BTF_EXIT_OK;
+}
+
+/* Interruption. Temporary files exist only while a file is being written
+ * (btf__temp_create .. btf__temp_commit), so a signal outside a write stops
+ * the fit at once, and one during a write is held until the write has been
+ * committed or discarded: either way no temporary file is left behind and
+ * the finished views stay in their checkpoints. A second signal during a
+ * write exits at once; its stray *.tmp.* file is removed by the next run.
+ * This is the tool's only process-wide state: a signal handler can reach
+ * nothing else. Lock-free atomics are async-signal-safe (C11 7.14.1.1). */
+static atomic_int fit_signal;
+static atomic_int fit_writing;
+
+static void fit_on_signal(int sig) {
+    int first = atomic_exchange(&fit_signal, sig) == 0;
+    if (atomic_load(&fit_writing) && first)
+        return;
+    static const char msg[] = "\nbtf fit: interrupted; finished views are kept in the checkpoint "
+                              "folder, rerun the same command to resume\n";
+    ssize_t ignored = write(STDERR_FILENO, msg, sizeof msg - 1);
+    (void)ignored;
+    _exit(128 + sig);
+}
+
+static void fit_signals_install(bool install) {
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = install ? fit_on_signal : SIG_DFL;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGHUP, &sa, NULL);
+}
+
+static void fit_write_begin(void) {
+    atomic_store(&fit_writing, 1);
+}
+
+/* Ends a write; a signal that arrived during it takes effect now. */
+static void fit_write_end(void) {
+    atomic_store(&fit_writing, 0);
+    int sig = atomic_load(&fit_signal);
+    if (sig)
+        fit_on_signal(sig);
+}
+
+/* Removes temporary files "<base>.tmp.<pid>.<salt>" in `dir` left by a run
+ * that was killed (SIGKILL, power loss): those whose process is gone. With
+ * `any_base` every such file in the folder goes (the checkpoint folder holds
+ * nothing else); otherwise only temporaries of `base`. */
+static void remove_stale_temps(const char *dir, const char *base, bool any_base) {
+    DIR *d = opendir(dir);
+    if (!d)
+        return;
+    size_t blen = strlen(base);
+    struct dirent *e;
+    char path[4400];
+    while ((e = readdir(d)) != NULL) {
+        const char *tmp = strstr(e->d_name, ".tmp.");
+        if (!tmp || e->d_name[0] == '.')
+            continue;
+        if (!any_base && ((size_t)(tmp - e->d_name) != blen || strncmp(e->d_name, base, blen) != 0))
+            continue;
+        char *end;
+        long pid = strtol(tmp + 5, &end, 10);
+        if (end == tmp + 5 || *end != '.' || pid <= 0)
+            continue;
+        if (pid != (long)getpid() && kill((pid_t)pid, 0) == 0)
+            continue; /* a live fit writing the same output */
+        if (pid != (long)getpid() && errno != ESRCH)
+            continue;
+        snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
+        if (unlink(path) == 0)
+            fprintf(stderr, "btf fit: removed %s, left by an interrupted run\n", path);
+    }
+    closedir(d);
+}
+
+static void split_path(const char *path, char *dir, size_t cap, const char **base) {
+    const char *slash = strrchr(path, '/');
+    if (!slash) {
+        snprintf(dir, cap, ".");
+        *base = path;
+    } else {
+        int n = (int)(slash - path);
+        snprintf(dir, cap, "%.*s", n > 0 ? n : 1, path);
+        *base = slash + 1;
+    }
+}
+
+/* Bytes the output needs at most, uncompressed: the material (parameters at
+ * the stored precision plus the remap tables) and, until it is written, the
+ * per-view checkpoints beside it, each of which carries the remap tables. */
+static double estimate_output_bytes(const btf_material *m, int n_views_fitted) {
+    double per_value = m->precision == BTF_PRECISION_HALF ? 2.0 : 4.0;
+    double params = (double)m->width * m->height * 3.0 * m->n_params * per_value * n_views_fitted;
+    double tables = m->poly_degree > 0
+                        ? (double)m->n_views * m->n_lights * 3.0 * (m->poly_degree + 3) * 4.0
+                        : 0.0;
+    double headers = 65536.0 * (n_views_fitted + 1);
+    return 2.0 * params + tables * (n_views_fitted + 1) + headers;
+}
+
+/* Refuses to start a fit whose output cannot fit in the folder's free space,
+ * rather than failing at the end; file systems that report no sizes pass. */
+static bool check_free_space(const char *cmd, const char *out, double need) {
+    char dir[4096];
+    const char *base;
+    split_path(out, dir, sizeof dir, &base);
+    struct statvfs vfs;
+    if (statvfs(dir, &vfs) != 0 || vfs.f_blocks == 0)
+        return true;
+    double avail = (double)vfs.f_bavail * (double)vfs.f_frsize;
+    if (avail >= need)
+        return true;
+    fprintf(stderr,
+            "btf %s: %s: the output folder has %.1f MiB free but the material and its "
+            "checkpoints need up to %.1f MiB; free some space or choose another -o\n",
+            cmd, out, avail / 1048576.0, need / 1048576.0);
+    return false;
 }
 
 /* Checks at the start that the output can be created at all, so that a
@@ -241,7 +367,8 @@ static bool load_checkpoint(const char *path, int v, btf_material *m) {
         size_t n = (size_t)m->width * m->height * 3 * m->n_params;
         memcpy(m->params[v], ck.params[v], n * sizeof(float));
         if (m->poly_degree > 0) {
-            size_t np = (size_t)m->n_lights * 3 * (m->poly_degree + 1), nr = (size_t)m->n_lights * 6;
+            size_t np = (size_t)m->n_lights * 3 * (m->poly_degree + 1),
+                   nr = (size_t)m->n_lights * 6;
             memcpy(m->poly + v * np, ck.poly + v * np, np * sizeof(float));
             memcpy(m->poly_range + v * nr, ck.poly_range + v * nr, nr * sizeof(float));
         }
@@ -271,15 +398,13 @@ typedef struct fit_totals {
     int iter_median_max, iter_p99_max;
 } fit_totals;
 
-int btf_cmd_fit(int argc, char **argv) {
-    const char *cmd = argv[0];
-    fit_options o;
-    int rc = parse_args(argc, argv, &o);
-    if (rc != BTF_EXIT_OK)
-        return rc < 0 ? BTF_EXIT_OK : rc;
-
+static int fit_run(const char *cmd, const fit_options *opts) {
+    const fit_options o = *opts;
+    int rc;
     btf_error err = {0};
+    fit_write_begin();
     btf_result r = check_writable(o.out, &err);
+    fit_write_end();
     if (r != BTF_OK)
         return btf_cli_runtime_error(cmd, r, &err);
 
@@ -355,10 +480,19 @@ int btf_cmd_fit(int argc, char **argv) {
                 strerror(errno));
         goto done;
     }
+    {
+        char outdir[4096];
+        const char *outbase;
+        split_path(o.out, outdir, sizeof outdir, &outbase);
+        remove_stale_temps(outdir, outbase, false);
+        remove_stale_temps(ckdir, "", true);
+    }
 
     int n_want = 0, done_views = 0;
     for (int v = 0; v < desc.n_views; v++)
         n_want += want[v];
+    if (!check_free_space(cmd, o.out, estimate_output_bytes(&m, n_want)))
+        goto done;
     char label[64];
     for (int v = 0; v < desc.n_views; v++) {
         if (!want[v])
@@ -421,23 +555,38 @@ int btf_cmd_fit(int argc, char **argv) {
         done_views++;
 
         double tw = btf_cli_now_s();
+        fit_write_begin();
         r = write_view_shard(ck, &m, v, &err);
+        fit_write_end();
         tot.s_write += btf_cli_now_s() - tw;
         if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
+            fprintf(stderr,
+                    "btf fit: view %d was fitted but its checkpoint could not be written (disk "
+                    "full?); the %d views before it are kept in %s/: fix the cause and rerun the "
+                    "same command to resume\n",
+                    v, tot.views_fitted - 1 + tot.views_resumed, ckdir);
             goto done;
         }
         if (!o.quiet && !o.json)
-            fprintf(stderr, "view %3d (theta %4.1f, phi %5.1f): MAE %.5f RMSE %.5f, %zu fits, %.2fs\n",
-                    v, vdirs[v].theta_deg, vdirs[v].phi_deg, st.mae, st.rmse, st.fits,
+            fprintf(stderr,
+                    "view %3d (theta %4.1f, phi %5.1f): MAE %.5f RMSE %.5f, %zu fits, %.2fs\n", v,
+                    vdirs[v].theta_deg, vdirs[v].phi_deg, st.mae, st.rmse, st.fits,
                     st.seconds_total);
     }
 
     double tw = btf_cli_now_s();
+    fit_write_begin();
     r = btf_material_write(o.out, &m, &err);
+    fit_write_end();
     tot.s_write += btf_cli_now_s() - tw;
     if (r != BTF_OK) {
         rc = btf_cli_runtime_error(cmd, r, &err);
+        fprintf(stderr,
+                "btf fit: %s was not written (an earlier file of that name, if any, is "
+                "untouched); all %d fitted views are kept in %s/: free some space or fix the "
+                "folder and rerun the same command, which writes the material without refitting\n",
+                o.out, tot.views_fitted + tot.views_resumed, ckdir);
         goto done;
     }
     remove_checkpoints(ckdir);
@@ -478,5 +627,18 @@ done:
     btf_dataset_close(ds);
     free(want);
     free(vdirs);
+    return rc;
+}
+
+int btf_cmd_fit(int argc, char **argv) {
+    fit_options o;
+    int rc = parse_args(argc, argv, &o);
+    if (rc != BTF_EXIT_OK)
+        return rc < 0 ? BTF_EXIT_OK : rc;
+    atomic_store(&fit_signal, 0);
+    atomic_store(&fit_writing, 0);
+    fit_signals_install(true);
+    rc = fit_run(argv[0], &o);
+    fit_signals_install(false);
     return rc;
 }

@@ -140,6 +140,11 @@ btf_vk_param_format_name(btf_vk_param_format format); /* "float32", "float16", "
  *   for the float formats; the 8-bit format maps each parameter's range over
  *   the whole material onto 0..255).
  *
+ * The lookup tables of btf_interp.h (for all of the material's views, even
+ * when a subset is uploaded) are four N x N images, and the triangle walks
+ * (BTF_VK_VARIANT_EXACT) one storage buffer; the remap coefficients and
+ * ranges another (docs/integration.md has their layouts).
+ *
  * Minification: every level of the chain is the 2x2 box average of the
  * level above, of the parameters themselves (lobe directions are
  * renormalised by the shader). That is not the average of the reflectance

@@ -56,3 +56,7 @@ if(BTF_FUZZ)
       ENVIRONMENT "BTF_FUZZ_TMP=${CMAKE_CURRENT_BINARY_DIR}")
   endforeach()
 endif()
+
+# Remakes the binary seeds: btf_fuzz_make_seeds corpus/material corpus/image
+add_executable(btf_fuzz_make_seeds make_seeds.c)
+target_link_libraries(btf_fuzz_make_seeds PRIVATE btf_fit)

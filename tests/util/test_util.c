@@ -51,11 +51,14 @@ void *btf_test_read_file(const char *path, size_t *size) {
     fseek(f, 0, SEEK_END);
     long n = ftell(f);
     fseek(f, 0, SEEK_SET);
-    void *buf = malloc(n > 0 ? (size_t)n : 1);
+    /* one extra byte, always NUL, so text files can be used as strings */
+    char *buf = malloc((n > 0 ? (size_t)n : 0) + 1);
     if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) {
         free(buf);
         buf = NULL;
     }
+    if (buf)
+        buf[n > 0 ? n : 0] = '\0';
     fclose(f);
     if (buf && size)
         *size = (size_t)n;

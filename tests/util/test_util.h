@@ -18,7 +18,8 @@ char *btf_test_path(const char *dir, const char *file);
 char *btf_test_shared(const char *sub);
 /* Writes `size` bytes to a file; returns 0 on success. */
 int btf_test_write_file(const char *path, const void *data, size_t size);
-/* Reads a whole file; *size receives its length. NULL on failure. */
+/* Reads a whole file (NUL-terminated past its end); *size receives its
+ * length. NULL on failure. */
 void *btf_test_read_file(const char *path, size_t *size);
 /* Runs a shell command, returns its exit status (or -1). */
 int btf_test_system(const char *fmt, ...) __attribute__((format(printf, 1, 2)));

@@ -1,0 +1,105 @@
+/* btf_fuzz_make_seeds DIR: writes the binary seed files of the material and
+ * image corpora with libbtf_fit's own writers, so that the seeds are valid
+ * files of every variant the readers take and can be remade after a format
+ * change. Tiny on purpose: the fuzzer mutates faster the smaller a seed is. */
+#include "btf/btf_image.h"
+#include "btf/btf_material.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int fail(const char *what, const btf_error *err) {
+    fprintf(stderr, "btf_fuzz_make_seeds: %s: %s\n", what, err->message);
+    return 1;
+}
+
+static int write_material(const char *dir, const char *file, btf_model_kind model, int lobes,
+                          int degree, btf_precision precision, int n_views_written) {
+    btf_direction views[2] = {btf_direction_from_angles(0, 0), btf_direction_from_angles(30, 90)};
+    btf_direction lights[4] = {btf_direction_from_angles(0, 0), btf_direction_from_angles(30, 0),
+                               btf_direction_from_angles(45, 120),
+                               btf_direction_from_angles(60, 240)};
+    btf_sampling vs = {.kind = BTF_SAMPLING_CUSTOM, .count = 2, .dirs = views};
+    btf_sampling ls = {.kind = BTF_SAMPLING_CUSTOM, .count = 4, .dirs = lights};
+    btf_material_create_info ci = {.model = model,
+                                   .lobes = lobes,
+                                   .width = 2,
+                                   .height = 2,
+                                   .poly_degree = degree,
+                                   .precision = precision,
+                                   .views = &vs,
+                                   .lights = &ls};
+    btf_material m;
+    btf_error err;
+    if (btf_material_create(&ci, &m, &err) != BTF_OK)
+        return fail(file, &err);
+    snprintf(m.settings, sizeof m.settings, "model=%s seed=fuzz", btf_model_name(model));
+    for (int v = 0; v < n_views_written; v++) {
+        if (btf_material_alloc_view(&m, v, &err) != BTF_OK)
+            return fail(file, &err);
+        size_t n = (size_t)m.width * m.height * 3 * m.n_params;
+        for (size_t i = 0; i < n; i++) {
+            int k = (int)(i % (size_t)m.n_params);
+            float val = 0.1f + 0.05f * (float)((i * 7 + (size_t)v) % 11);
+            /* A valid lobe: unit direction straight up, positive exponent. */
+            if (model == BTF_MODEL_LAFORTUNE || model == BTF_MODEL_LAFORTUNE_POLY)
+                val = k % 5 == 1 || k % 5 == 2 ? 0.0f : k % 5 == 3 ? 1.0f : k % 5 == 4 ? 8.0f : val;
+            m.params[v][i] = val;
+        }
+    }
+    if (degree > 0) {
+        size_t imgs = (size_t)m.n_views * m.n_lights * 3;
+        for (size_t i = 0; i < imgs; i++) {
+            for (int j = 0; j <= degree; j++)
+                m.poly[i * (size_t)(degree + 1) + (size_t)j] = j == 1 ? 1.0f : 0.0f;
+            m.poly_range[2 * i] = 0.0f;
+            m.poly_range[2 * i + 1] = 1.0f;
+        }
+    }
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", dir, file);
+    btf_result r = btf_material_write(path, &m, &err);
+    btf_material_free(&m);
+    return r == BTF_OK ? 0 : fail(path, &err);
+}
+
+static int write_image(const char *dir, const char *file, int w, int h, int channels, int bits,
+                       btf_colorspace cs) {
+    float px[8 * 8 * 3];
+    for (int i = 0; i < w * h * channels; i++)
+        px[i] = (float)((i * 37) % 64) / 63.0f;
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", dir, file);
+    btf_image_write_info wi = {.path = path,
+                               .width = w,
+                               .height = h,
+                               .channels = channels,
+                               .pixels = px,
+                               .bits = bits,
+                               .colorspace = cs};
+    btf_error err;
+    if (btf_image_write(&wi, &err) != BTF_OK)
+        return fail(path, &err);
+    return 0;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 3) {
+        fprintf(stderr, "usage: btf_fuzz_make_seeds MATERIAL_DIR IMAGE_DIR\n");
+        return 2;
+    }
+    const char *md = argv[1], *id = argv[2];
+    int bad = 0;
+    bad |= write_material(md, "laf-poly-half.exr", BTF_MODEL_LAFORTUNE_POLY, 1, 2,
+                          BTF_PRECISION_HALF, 2);
+    bad |= write_material(md, "laf2-float.exr", BTF_MODEL_LAFORTUNE, 2, 0, BTF_PRECISION_FLOAT, 2);
+    bad |= write_material(md, "ptm-shard.exr", BTF_MODEL_PTM, 0, 0, BTF_PRECISION_HALF, 1);
+    bad |= write_material(md, "hsh-float.exr", BTF_MODEL_HSH, 0, 0, BTF_PRECISION_FLOAT, 2);
+    bad |= write_image(id, "rgb8.png", 4, 3, 3, 8, BTF_COLORSPACE_SRGB);
+    bad |= write_image(id, "gray16-linear.png", 3, 2, 1, 16, BTF_COLORSPACE_LINEAR);
+    bad |= write_image(id, "rgb16-gamma.png", 2, 2, 3, 16, BTF_COLORSPACE_GAMMA22);
+    bad |= write_image(id, "rgb-half.exr", 4, 2, 3, 16, BTF_COLORSPACE_AUTO);
+    bad |= write_image(id, "gray-float.exr", 2, 3, 1, 32, BTF_COLORSPACE_AUTO);
+    return bad;
+}

@@ -1,0 +1,347 @@
+/* End-to-end tests of `btf fit` against interruption and full disks: a real
+ * fit is interrupted part way (SIGINT, SIGTERM, SIGKILL) after its first
+ * per-view checkpoint, then rerun; the rerun must resume from the
+ * checkpoints and write a file byte-identical to an uninterrupted run's, and
+ * no interruption may leave a partial material or a temporary file. */
+#include "test_util.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+/* 16 of the 81 views keep each run near a second while still leaving many
+ * views to do when the first checkpoint appears. */
+#define VIEWS   "0-15"
+#define N_VIEWS 16
+
+static char *root;    /* this test's folder */
+static char *dataset; /* btf synth --material stone --size 16 */
+static char *ref;     /* uninterrupted fit of VIEWS */
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* Starts `btf fit DATASET -o out --views VIEWS --threads 1 -q [extra]` with
+ * stdout and stderr in files beside `out`. fsize_limit > 0 caps the size of
+ * any file it writes (RLIMIT_FSIZE), which makes writes fail as on a full
+ * disk. */
+static pid_t start_fit(const char *out, const char *extra, long fsize_limit) {
+    char log_out[4200], log_err[4200];
+    snprintf(log_out, sizeof log_out, "%s.stdout", out);
+    snprintf(log_err, sizeof log_err, "%s.stderr", out);
+    fflush(NULL);
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        int fo = open(log_out, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        int fe = open(log_err, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        if (fo < 0 || fe < 0)
+            _exit(126);
+        dup2(fo, STDOUT_FILENO);
+        dup2(fe, STDERR_FILENO);
+        if (fsize_limit > 0) {
+            struct rlimit rl = {.rlim_cur = (rlim_t)fsize_limit, .rlim_max = (rlim_t)fsize_limit};
+            signal(SIGXFSZ, SIG_IGN); /* a failed write, not a killed process */
+            setrlimit(RLIMIT_FSIZE, &rl);
+        }
+        const char *argv[16] = {btf_test_cli(), "fit", dataset,     "-o", out,
+                                "--views",      VIEWS, "--threads", "1",  "-q"};
+        int argc = 10;
+        if (extra)
+            argv[argc++] = extra;
+        argv[argc] = NULL;
+        execv(argv[0], (char *const *)argv);
+        _exit(127);
+    }
+    return pid;
+}
+
+static int wait_status(pid_t pid) {
+    int st;
+    while (waitpid(pid, &st, 0) < 0)
+        assert_int_equal(errno, EINTR);
+    return st;
+}
+
+/* Runs a fit to the end; returns its exit code. */
+static int run_fit(const char *out, const char *extra, long fsize_limit) {
+    int st = wait_status(start_fit(out, extra, fsize_limit));
+    assert_true(WIFEXITED(st));
+    return WEXITSTATUS(st);
+}
+
+/* Finished checkpoints (view*.exr, not temporaries) in out.ckpt/. */
+static int count_checkpoints(const char *out) {
+    char dir[4200];
+    snprintf(dir, sizeof dir, "%s.ckpt", out);
+    DIR *d = opendir(dir);
+    if (!d)
+        return 0;
+    int n = 0;
+    struct dirent *e;
+    while ((e = readdir(d)) != NULL)
+        if (!strncmp(e->d_name, "view", 4) && !strstr(e->d_name, ".tmp.") &&
+            strstr(e->d_name, ".exr"))
+            n++;
+    closedir(d);
+    return n;
+}
+
+/* Temporary files ("*.tmp.*") in a folder. */
+static int count_temps(const char *dir) {
+    DIR *d = opendir(dir);
+    if (!d)
+        return 0;
+    int n = 0;
+    struct dirent *e;
+    while ((e = readdir(d)) != NULL)
+        if (strstr(e->d_name, ".tmp."))
+            n++;
+    closedir(d);
+    return n;
+}
+
+static bool exists(const char *path) {
+    struct stat st;
+    return stat(path, &st) == 0;
+}
+
+static char *read_text(const char *out, const char *which) {
+    char path[4200];
+    snprintf(path, sizeof path, "%s.%s", out, which);
+    size_t n;
+    char *t = btf_test_read_file(path, &n);
+    assert_non_null(t);
+    char *s = malloc(n + 1);
+    assert_non_null(s);
+    memcpy(s, t, n);
+    s[n] = '\0';
+    free(t);
+    return s;
+}
+
+static bool same_file(const char *a, const char *b) {
+    size_t na, nb;
+    unsigned char *da = btf_test_read_file(a, &na), *db = btf_test_read_file(b, &nb);
+    bool same = da && db && na == nb && memcmp(da, db, na) == 0;
+    free(da);
+    free(db);
+    return same;
+}
+
+/* Starts a fit, waits for its first finished checkpoint, sends `sig`. */
+static int interrupt_after_first_checkpoint(const char *out, int sig) {
+    pid_t pid = start_fit(out, NULL, 0);
+    double t0 = now_s();
+    while (count_checkpoints(out) == 0) {
+        int st;
+        /* A fit that ends before it could be interrupted proves nothing. */
+        assert_int_equal(waitpid(pid, &st, WNOHANG), 0);
+        assert_true(now_s() - t0 < 60.0);
+        nanosleep(&(struct timespec){.tv_nsec = 1000000}, NULL);
+    }
+    assert_int_equal(kill(pid, sig), 0);
+    return wait_status(pid);
+}
+
+/* Reads "wrote OUT: laf-poly, N views fitted, M resumed from checkpoints". */
+static void read_report(const char *out, int *fitted, int *resumed) {
+    char *report = read_text(out, "stdout");
+    const char *p = strstr(report, "laf-poly, ");
+    assert_non_null(p);
+    assert_int_equal(sscanf(p, "laf-poly, %d views fitted, %d resumed", fitted, resumed), 2);
+    free(report);
+    print_message("%s: %d views fitted, %d resumed\n", out, *fitted, *resumed);
+}
+
+/* The rerun resumes and ends where an uninterrupted run does. */
+static void rerun_and_check(const char *out, int min_resumed) {
+    assert_int_equal(run_fit(out, NULL, 0), 0);
+    int fitted, resumed;
+    read_report(out, &fitted, &resumed);
+    assert_true(resumed >= min_resumed);
+    assert_int_equal(fitted + resumed, N_VIEWS);
+    assert_true(same_file(out, ref));
+    char ck[4200];
+    snprintf(ck, sizeof ck, "%s.ckpt", out);
+    assert_false(exists(ck)); /* checkpoints go once the material is written */
+    assert_int_equal(count_temps(root), 0);
+}
+
+static void check_interrupted(const char *out) {
+    /* Never a partial material: the file does not exist yet. */
+    assert_false(exists(out));
+    assert_true(count_checkpoints(out) >= 1);
+    assert_true(count_checkpoints(out) < N_VIEWS);
+}
+
+static void interrupt_and_resume(const char *name, int sig) {
+    char *out = btf_test_path(root, name);
+    int st = interrupt_after_first_checkpoint(out, sig);
+    /* The handler exits with 128 + signal, having left no temporary file. */
+    assert_true(WIFEXITED(st));
+    assert_int_equal(WEXITSTATUS(st), 128 + sig);
+    char *err = read_text(out, "stderr");
+    assert_non_null(strstr(err, "interrupted"));
+    free(err);
+    check_interrupted(out);
+    char ck[4200];
+    snprintf(ck, sizeof ck, "%s.ckpt", out);
+    assert_int_equal(count_temps(root), 0);
+    assert_int_equal(count_temps(ck), 0);
+    rerun_and_check(out, 1);
+    free(out);
+}
+
+static void test_sigint_resumes_identical(void **state) {
+    (void)state;
+    interrupt_and_resume("sigint.exr", SIGINT);
+}
+
+static void test_sigterm_resumes_identical(void **state) {
+    (void)state;
+    interrupt_and_resume("sigterm.exr", SIGTERM);
+}
+
+/* A pid that is certainly not running: a child that has exited and been reaped. */
+static long dead_pid(void) {
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0)
+        _exit(0);
+    wait_status(pid);
+    return (long)pid;
+}
+
+static void test_sigkill_leaves_no_partial_file(void **state) {
+    (void)state;
+    char *out = btf_test_path(root, "sigkill.exr");
+    int st = interrupt_after_first_checkpoint(out, SIGKILL);
+    assert_true(WIFSIGNALED(st));
+    check_interrupted(out);
+
+    /* What a SIGKILL in the middle of writes would leave: temporaries of a
+     * dead process beside the material and in the checkpoint folder, and a
+     * truncated checkpoint (as from a file system that lost its tail). The
+     * rerun removes the temporaries, refits the damaged view, and keeps a
+     * temporary that belongs to a live process (this one). */
+    char ck[4200], p[4400];
+    snprintf(ck, sizeof ck, "%s.ckpt", out);
+    long dead = dead_pid();
+    snprintf(p, sizeof p, "%s.tmp.%ld.1f", out, dead);
+    assert_int_equal(btf_test_write_file(p, "partial", 7), 0);
+    snprintf(p, sizeof p, "%s/view015.exr.tmp.%ld.2e", ck, dead);
+    assert_int_equal(btf_test_write_file(p, "partial", 7), 0);
+    char live[4400];
+    snprintf(live, sizeof live, "%s.tmp.%ld.3d", out, (long)getpid());
+    assert_int_equal(btf_test_write_file(live, "in use", 6), 0);
+    snprintf(p, sizeof p, "%s/view000.exr", ck);
+    size_t n;
+    unsigned char *bytes = btf_test_read_file(p, &n);
+    assert_non_null(bytes);
+    assert_true(n > 100);
+    assert_int_equal(btf_test_write_file(p, bytes, n / 2), 0);
+    free(bytes);
+    int before = count_checkpoints(out);
+
+    assert_int_equal(run_fit(out, NULL, 0), 0);
+    assert_true(exists(live));
+    assert_int_equal(unlink(live), 0);
+    int fitted, resumed;
+    read_report(out, &fitted, &resumed);
+    /* Every intact checkpoint was used, the truncated one was not. */
+    assert_int_equal(resumed, before - 1);
+    assert_int_equal(fitted + resumed, N_VIEWS);
+    char *err = read_text(out, "stderr");
+    assert_non_null(strstr(err, "left by an interrupted run"));
+    free(err);
+    assert_true(same_file(out, ref));
+    assert_int_equal(count_temps(root), 0);
+    free(out);
+}
+
+static void test_unwritable_output_fails_before_fitting(void **state) {
+    (void)state;
+    char *out = btf_test_path(root, "no-such-folder/material.exr");
+    char logbase[4200];
+    snprintf(logbase, sizeof logbase, "%s/unwritable", root);
+    double t0 = now_s();
+    /* The logs cannot go beside an output in a missing folder: run through a shell. */
+    int rc = btf_test_system("'%s' fit '%s' -o '%s' --threads 1 -q > '%s.stdout' 2> '%s.stderr'",
+                             btf_test_cli(), dataset, out, logbase, logbase);
+    double dt = now_s() - t0;
+    assert_int_equal(rc, 1);
+    char *err = read_text(logbase, "stderr");
+    print_message("%s (after %.2fs)", err, dt);
+    assert_non_null(strstr(err, out)); /* names the path */
+    assert_null(strstr(err, "view"));  /* before any view was loaded */
+    free(err);
+    free(out);
+}
+
+static void test_disk_full_at_the_end(void **state) {
+    (void)state;
+    char *out = btf_test_path(root, "full.exr");
+    /* Below the 16-view material, above one view's checkpoint. */
+    size_t ref_size;
+    void *ref_bytes = btf_test_read_file(ref, &ref_size);
+    assert_non_null(ref_bytes);
+    free(ref_bytes);
+    long limit = (long)(ref_size / 3);
+    assert_int_equal(run_fit(out, NULL, limit), 1);
+    char *err = read_text(out, "stderr");
+    print_message("%s", err);
+    assert_non_null(strstr(err, out));
+    assert_non_null(strstr(err, "was not written"));
+    assert_non_null(strstr(err, "rerun the same command"));
+    free(err);
+    assert_false(exists(out));
+    assert_int_equal(count_checkpoints(out), N_VIEWS);
+    assert_int_equal(count_temps(root), 0);
+    /* With space again, the rerun only writes. */
+    rerun_and_check(out, N_VIEWS);
+    free(out);
+}
+
+static int setup(void **state) {
+    (void)state;
+    root = btf_test_dir("cli_fit");
+    dataset = btf_test_path(root, "stone16");
+    if (btf_test_system("'%s' synth --material stone --size 16 --out '%s' --quiet", btf_test_cli(),
+                        dataset) != 0)
+        return -1;
+    ref = btf_test_path(root, "reference.exr");
+    return run_fit(ref, NULL, 0) == 0 ? 0 : -1;
+}
+
+static int teardown(void **state) {
+    (void)state;
+    free(root);
+    free(dataset);
+    free(ref);
+    return 0;
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_sigint_resumes_identical),
+        cmocka_unit_test(test_sigterm_resumes_identical),
+        cmocka_unit_test(test_sigkill_leaves_no_partial_file),
+        cmocka_unit_test(test_unwritable_output_fails_before_fitting),
+        cmocka_unit_test(test_disk_full_at_the_end),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}

@@ -1,0 +1,315 @@
+/* The batched one-lobe fitter (lm_batch.c) against the scalar reference
+ * (lafortune.c / lm.c): the same fits within 1% of chi-square on ordinary and
+ * grazing lobes, for every kernel this CPU can run; results independent of
+ * the batch a texel lands in; the trivial and invalid inputs; the vectorised
+ * model evaluation against btf_lafortune_eval. */
+#include "test_util.h"
+
+#include "btf/btf_model.h"
+#include "btf/btf_sampling.h"
+#include "lm_batch.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define PI 3.14159265358979323846
+
+static double urand(uint64_t *s) {
+    *s = *s * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(*s >> 11) * (1.0 / 9007199254740992.0);
+}
+
+static double gauss(uint64_t *s) {
+    double a = urand(s) + 1e-300, b = urand(s);
+    return sqrt(-2.0 * log(a)) * cos(2.0 * PI * b);
+}
+
+/* n fits over the UBO2003 lights: ordinary lobes (peak within 60 deg, n 0.7 to
+ * 100) or grazing ones (peak 65-75 deg, n 30-50), noise relative to rho. */
+static float *make_fits(const btf_sampling *s, size_t n, int grazing, double noise, uint64_t seed) {
+    float *y = malloc(n * (size_t)s->count * sizeof(float));
+    assert_non_null(y);
+    for (size_t t = 0; t < n; t++) {
+        double th, ne;
+        if (grazing) {
+            th = (65.0 + 10.0 * urand(&seed)) * PI / 180.0;
+            ne = 30.0 + 20.0 * urand(&seed);
+        } else {
+            th = 60.0 * urand(&seed) * PI / 180.0;
+            ne = 0.7 + pow(10.0, 2.0 * urand(&seed));
+        }
+        double ph = 2.0 * PI * urand(&seed), rho = 0.2 + urand(&seed);
+        double d[3] = {sin(th) * cos(ph), sin(th) * sin(ph), cos(th)};
+        for (int i = 0; i < s->count; i++) {
+            const btf_direction *u = &s->dirs[i];
+            double c = d[0] * u->x + d[1] * u->y + d[2] * u->z;
+            double v = c > 0.0 ? rho * pow(c, ne) : 0.0;
+            y[t * (size_t)s->count + (size_t)i] = (float)(v + noise * rho * gauss(&seed));
+        }
+    }
+    return y;
+}
+
+static double chi2_of(const float *p, const float *y, const btf_sampling *s) {
+    double chi2 = 0.0;
+    for (int i = 0; i < s->count; i++) {
+        const btf_direction *u = &s->dirs[i];
+        double c = (double)p[1] * u->x + (double)p[2] * u->y + (double)p[3] * u->z;
+        double m = c > 0.0 && p[0] != 0.0f ? p[0] * exp(p[4] * log(c)) : 0.0;
+        chi2 += (y[i] - m) * (y[i] - m);
+    }
+    return chi2;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static void compare_with_scalar(btf__lmb_isa isa, int grazing, double noise) {
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 3000;
+    float *y = make_fits(&s, n, grazing, noise, 77 + (uint64_t)grazing);
+    btf_lafortune_fit *a = calloc(n, sizeof *a), *b = calloc(n, sizeof *b);
+    double *ca = calloc(n, sizeof *ca), *cb = calloc(n, sizeof *cb);
+    assert_true(a && b && ca && cb);
+    btf_lafortune_fitter *f;
+    btf_lafortune_fitter_info fi = {.dirs = s.dirs, .n_dirs = s.count, .lobes = 1};
+    assert_int_equal(btf_lafortune_fitter_create(&fi, &f, NULL), BTF_OK);
+    for (size_t t = 0; t < n; t++)
+        assert_int_equal(btf_lafortune_fitter_fit(f, y + t * (size_t)s.count, &a[t], NULL), BTF_OK);
+    btf_lafortune_fitter_destroy(f);
+    btf__lm_batch *bf;
+    btf_error err = {0};
+    assert_int_equal(btf__lm_batch_create(s.dirs, s.count, NULL, isa, NULL, &bf, &err), BTF_OK);
+    assert_int_equal(btf__lm_batch_isa(bf), isa);
+    assert_int_equal(btf__lm_batch_fit(bf, y, (size_t)s.count, n, b, &err), BTF_OK);
+    btf__lm_batch_destroy(bf);
+    size_t worse = 0;
+    double it_a = 0.0, it_b = 0.0;
+    for (size_t t = 0; t < n; t++) {
+        const float *p = b[t].params;
+        assert_true(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]) && isfinite(p[3]) &&
+                    isfinite(p[4]));
+        assert_true(p[0] >= 0.0f && p[4] >= 0.5f && p[4] <= 500.0f);
+        assert_float_equal(p[1] * p[1] + p[2] * p[2] + p[3] * p[3], 1.0, 1e-5);
+        assert_int_equal(b[t].lobes, 1);
+        assert_true(b[t].chi2_end <= b[t].chi2_start);
+        assert_true(b[t].stop == BTF_LM_STOP_CONVERGED || b[t].stop == BTF_LM_STOP_EXACT ||
+                    b[t].stop == BTF_LM_STOP_MAX_ITER || b[t].stop == BTF_LM_STOP_LAMBDA);
+        ca[t] = chi2_of(a[t].params, y + t * (size_t)s.count, &s);
+        cb[t] = chi2_of(p, y + t * (size_t)s.count, &s);
+        if (cb[t] > 1.01 * ca[t] + 1e-12)
+            worse++;
+        it_a += a[t].iterations;
+        it_b += b[t].iterations;
+    }
+    /* the bar: at most 0.1% of fits more than 1% above the reference */
+    assert_true(worse <= n / 1000);
+    qsort(ca, n, sizeof *ca, cmp_double);
+    qsort(cb, n, sizeof *cb, cmp_double);
+    assert_true(cb[n / 2] <= ca[n / 2] * 1.0001);
+    /* the float fitter must not buy its accuracy with many more trials */
+    assert_true(it_b <= 1.2 * it_a);
+    free(a);
+    free(b);
+    free(ca);
+    free(cb);
+    free(y);
+    btf_sampling_free(&s, NULL);
+}
+
+static void test_generic_ordinary(void **state) {
+    (void)state;
+    compare_with_scalar(BTF__LMB_ISA_GENERIC, 0, 0.01);
+}
+
+static void test_generic_grazing(void **state) {
+    (void)state;
+    compare_with_scalar(BTF__LMB_ISA_GENERIC, 1, 0.01);
+    compare_with_scalar(BTF__LMB_ISA_GENERIC, 1, 0.03);
+}
+
+static void test_best_ordinary_and_grazing(void **state) {
+    (void)state;
+    btf__lmb_isa best = btf__lmb_isa_best();
+    if (best == BTF__LMB_ISA_GENERIC) {
+        /* no AVX2 here: asking for it must be refused, not crash */
+        btf_sampling s;
+        btf__lm_batch *bf = NULL;
+        btf_error err = {0};
+        assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+        assert_int_equal(
+            btf__lm_batch_create(s.dirs, s.count, NULL, BTF__LMB_ISA_AVX2, NULL, &bf, &err),
+            BTF_ERROR_UNSUPPORTED);
+        assert_null(bf);
+        btf_sampling_free(&s, NULL);
+        skip();
+    }
+    compare_with_scalar(best, 0, 0.01);
+    compare_with_scalar(best, 1, 0.01);
+    compare_with_scalar(best, 1, 0.03);
+    compare_with_scalar(best, 0, 0.002);
+}
+
+/* A texel's result depends on its samples only: not on the batch, the lane,
+ * its neighbours or how a caller splits the work. */
+static void test_independent_of_batching(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 2500; /* more than one internal block of 1024 */
+    float *y = make_fits(&s, n, 0, 0.02, 5);
+    /* a few black and negative texels among them */
+    for (int i = 0; i < s.count; i++) {
+        y[17 * (size_t)s.count + (size_t)i] = 0.0f;
+        y[1500 * (size_t)s.count + (size_t)i] = -0.01f;
+    }
+    btf_lafortune_fit *a = calloc(n, sizeof *a), *b = calloc(n, sizeof *b);
+    assert_true(a && b);
+    btf__lm_batch *bf;
+    assert_int_equal(
+        btf__lm_batch_create(s.dirs, s.count, NULL, BTF__LMB_ISA_AUTO, NULL, &bf, NULL), BTF_OK);
+    assert_int_equal(btf__lm_batch_fit(bf, y, (size_t)s.count, n, a, NULL), BTF_OK);
+    size_t at = 0, step = 1;
+    while (at < n) {
+        size_t k = step < n - at ? step : n - at;
+        assert_int_equal(
+            btf__lm_batch_fit(bf, y + at * (size_t)s.count, (size_t)s.count, k, b + at, NULL),
+            BTF_OK);
+        at += k;
+        step = step * 3 + 1;
+    }
+    /* and the same texels in reverse order */
+    float *yr = malloc(n * (size_t)s.count * sizeof(float));
+    btf_lafortune_fit *c = calloc(n, sizeof *c);
+    assert_true(yr && c);
+    for (size_t t = 0; t < n; t++)
+        memcpy(yr + t * (size_t)s.count, y + (n - 1 - t) * (size_t)s.count,
+               sizeof(float) * (size_t)s.count);
+    assert_int_equal(btf__lm_batch_fit(bf, yr, (size_t)s.count, n, c, NULL), BTF_OK);
+    for (size_t t = 0; t < n; t++) {
+        assert_memory_equal(a[t].params, b[t].params, sizeof a[t].params);
+        assert_memory_equal(a[t].params, c[n - 1 - t].params, sizeof a[t].params);
+        assert_int_equal(a[t].iterations, b[t].iterations);
+        assert_int_equal(a[t].stop, c[n - 1 - t].stop);
+    }
+    assert_int_equal(a[17].stop, BTF_LM_STOP_TRIVIAL);
+    assert_int_equal(a[1500].stop, BTF_LM_STOP_TRIVIAL);
+    assert_true(a[17].params[0] == 0.0f && a[17].params[3] == 1.0f);
+    btf__lm_batch_destroy(bf);
+    free(a);
+    free(b);
+    free(c);
+    free(y);
+    free(yr);
+    btf_sampling_free(&s, NULL);
+}
+
+static void test_exact_data(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 400;
+    float *y = make_fits(&s, n, 0, 0.0, 9);
+    btf_lafortune_fit *a = calloc(n, sizeof *a);
+    assert_non_null(a);
+    btf__lm_batch *bf;
+    assert_int_equal(
+        btf__lm_batch_create(s.dirs, s.count, NULL, BTF__LMB_ISA_AUTO, NULL, &bf, NULL), BTF_OK);
+    assert_int_equal(btf__lm_batch_fit(bf, y, (size_t)s.count, n, a, NULL), BTF_OK);
+    size_t good = 0;
+    for (size_t t = 0; t < n; t++) {
+        const float *yt = y + t * (size_t)s.count;
+        double yy = 0.0;
+        for (int i = 0; i < s.count; i++)
+            yy += (double)yt[i] * yt[i];
+        /* noiseless: the residual is at float precision of the data */
+        good += chi2_of(a[t].params, yt, &s) <= 1e-8 * yy;
+    }
+    assert_true(good >= n * 99 / 100);
+    btf__lm_batch_destroy(bf);
+    free(a);
+    free(y);
+    btf_sampling_free(&s, NULL);
+}
+
+static void test_bad_input(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    float *y = make_fits(&s, 20, 0, 0.01, 3);
+    y[13 * (size_t)s.count + 5] = NAN;
+    btf_lafortune_fit out[20];
+    btf__lm_batch *bf;
+    btf_error err = {0};
+    assert_int_equal(
+        btf__lm_batch_create(s.dirs, s.count, NULL, BTF__LMB_ISA_AUTO, NULL, &bf, &err), BTF_OK);
+    assert_int_equal(btf__lm_batch_fit(bf, y, (size_t)s.count, 20, out, &err), BTF_ERROR_BAD_VALUE);
+    assert_non_null(strstr(err.message, "sample 5 is NaN"));
+    y[13 * (size_t)s.count + 5] = -INFINITY;
+    assert_int_equal(btf__lm_batch_fit(bf, y, (size_t)s.count, 20, out, &err), BTF_ERROR_BAD_VALUE);
+    assert_non_null(strstr(err.message, "infinite"));
+    assert_int_equal(btf__lm_batch_fit(bf, y, (size_t)s.count, 0, out, &err), BTF_OK);
+    btf__lm_batch_destroy(bf);
+    /* fewer directions than the 4 free parameters of a lobe */
+    bf = NULL;
+    assert_int_equal(btf__lm_batch_create(s.dirs, 3, NULL, BTF__LMB_ISA_AUTO, NULL, &bf, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_null(bf);
+    free(y);
+    btf_sampling_free(&s, NULL);
+}
+
+static void test_eval_matches_reference(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2014, NULL, &s, NULL), BTF_OK);
+    uint64_t seed = 11;
+    const int isas[2] = {BTF__LMB_ISA_GENERIC, (int)btf__lmb_isa_best()};
+    for (int k = 0; k < 2; k++) {
+        btf__lm_batch *bf;
+        assert_int_equal(
+            btf__lm_batch_create(s.dirs, s.count, NULL, (btf__lmb_isa)isas[k], NULL, &bf, NULL),
+            BTF_OK);
+        float p[5 * 50], out[151 * 50];
+        for (int t = 0; t < 50; t++) {
+            double th = 80.0 * urand(&seed) * PI / 180.0, ph = 2.0 * PI * urand(&seed);
+            float *q = p + 5 * t;
+            q[0] = (float)(0.1 + urand(&seed));
+            q[1] = (float)(sin(th) * cos(ph));
+            q[2] = (float)(sin(th) * sin(ph));
+            q[3] = (float)cos(th);
+            q[4] = (float)(0.5 + 300.0 * urand(&seed) * urand(&seed));
+        }
+        btf__lm_batch_eval(bf, p, 5, 50, out, (size_t)s.count);
+        for (int t = 0; t < 50; t++)
+            for (int i = 0; i < s.count; i++) {
+                const btf_direction *u = &s.dirs[i];
+                float want = btf_lafortune_eval(p + 5 * t, 1, u->x, u->y, u->z);
+                float got = out[t * s.count + i];
+                /* an error e in ln c is one of n ln c e in the value */
+                double c = (double)p[5 * t + 1] * u->x + (double)p[5 * t + 2] * u->y +
+                           (double)p[5 * t + 3] * u->z;
+                double arg = c > 0.0 ? fabs(p[5 * t + 4] * log(c)) : 0.0;
+                assert_true(fabs((double)got - want) <= (1e-6 + 2e-7 * arg) * fabs(want) + 1e-37);
+            }
+        btf__lm_batch_destroy(bf);
+    }
+    btf_sampling_free(&s, NULL);
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_generic_ordinary),
+        cmocka_unit_test(test_generic_grazing),
+        cmocka_unit_test(test_best_ordinary_and_grazing),
+        cmocka_unit_test(test_independent_of_batching),
+        cmocka_unit_test(test_exact_data),
+        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_eval_matches_reference),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
