@@ -28,6 +28,16 @@ find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(OpenEXR CONFIG REQUIRED)
+# tests/headers also compiles the public headers as C++ where a C++ compiler
+# exists (nothing else is C++). The language has to be enabled before the
+# first target: OpenEXR's imported targets carry C++ compile features.
+if(BTF_BUILD_TESTS)
+  include(CheckLanguage)
+  check_language(CXX)
+  if(CMAKE_CXX_COMPILER)
+    enable_language(CXX)
+  endif()
+endif()
 
 add_subdirectory(fit)
 if(BTF_BUILD_VULKAN)
@@ -35,6 +45,8 @@ if(BTF_BUILD_VULKAN)
   add_subdirectory(lib)
   add_subdirectory(demo)
 endif()
+# Install rules, shared libraries, CMake package and pkg-config files.
+include(cmake/BtfkitPackage.cmake)
 
 if(BTF_BUILD_TESTS)
   enable_testing()

@@ -1,16 +1,46 @@
 # btf-demo: headless sphere render. demo_support (instance/device, offscreen
-# target, meshes, procedural material) is shared with the Vulkan tests.
+# target, meshes, procedural material, the demo's own Lambert and raw-data
+# pipelines) is shared with the Vulkan tests.
 find_package(Vulkan REQUIRED)
+find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
+find_program(SPIRV_VAL spirv-val REQUIRED)
+
+# The demo's shaders (not libbtf_vk's): embedded as C arrays, validated.
+set(demo_shader_dir ${CMAKE_CURRENT_BINARY_DIR}/include/demo_shaders)
+file(MAKE_DIRECTORY ${demo_shader_dir})
+set(demo_shader_outputs)
+foreach(src demo_plain.vert demo_lambert.frag demo_raw.frag)
+  string(REPLACE "." "_" name ${src})
+  set(in ${CMAKE_CURRENT_SOURCE_DIR}/shaders/${src})
+  set(hdr ${demo_shader_dir}/${name}.h)
+  set(spv ${CMAKE_CURRENT_BINARY_DIR}/${src}.spv)
+  add_custom_command(
+    OUTPUT ${hdr} ${spv}
+    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet -o ${spv} ${in}
+    COMMAND ${SPIRV_VAL} --target-env vulkan1.2 ${spv}
+    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet --vn ${name}_spv -o ${hdr} ${in}
+    DEPENDS ${in} ${CMAKE_CURRENT_SOURCE_DIR}/shaders/demo_interface.glsl
+    COMMENT "glslangValidator demo/${src}"
+    VERBATIM)
+  list(APPEND demo_shader_outputs ${hdr})
+endforeach()
+add_custom_target(btf_demo_shaders DEPENDS ${demo_shader_outputs})
 
 add_library(btf_demo_support STATIC
   src/demo_gpu.c
   src/demo_mesh.c
   src/demo_material.c
+  src/demo_pipe.c
 )
-target_include_directories(btf_demo_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+add_dependencies(btf_demo_support btf_demo_shaders)
+target_include_directories(btf_demo_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src
+  PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include
+  # btf__linear_to_srgb and the 5x7 label font (fit/src/font5x7.h).
+  ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf_demo_support PUBLIC btf_vk btf_fit Vulkan::Vulkan m)
 
-add_executable(btf-demo src/btf_demo.c)
+add_executable(btf-demo src/btf_demo.c src/demo_app.c src/demo_figure.c src/demo_bench.c)
+target_include_directories(btf-demo PRIVATE ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf-demo PRIVATE btf_demo_support)
 target_compile_definitions(btf-demo PRIVATE _POSIX_C_SOURCE=200809L
   BTF_DEMO_CACHE_DIR="${CMAKE_BINARY_DIR}/demo-cache"

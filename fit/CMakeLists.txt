@@ -24,6 +24,7 @@ add_library(btf_fit
   src/synth.c
   src/synth_materials.c
   src/synth_render.c
+  src/font5x7.c
 )
 target_include_directories(btf_fit PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -17,7 +17,6 @@ target_include_directories(btf_vk
 target_compile_definitions(btf_vk PRIVATE VK_NO_PROTOTYPES)
 target_link_libraries(btf_vk
   PUBLIC btf_fit Vulkan::Headers
-  PRIVATE btf_shaders m)
-
-install(TARGETS btf_vk ARCHIVE DESTINATION lib LIBRARY DESTINATION lib)
-install(FILES include/btf_vk.h DESTINATION include)
+  PRIVATE $<BUILD_INTERFACE:btf_shaders> m)
+# Installed (static and shared) by cmake/BtfkitPackage.cmake; the embedded
+# SPIR-V is build-tree only, hence BUILD_INTERFACE above.

@@ -62,6 +62,9 @@ btf_add_test(fuzz_replay)
 target_link_libraries(test_fuzz_replay PRIVATE btf_fuzz_harness)
 # `btf fit` end to end: interrupted by signals and full disks, then resumed.
 btf_add_test(cli_fit TIMEOUT 600)
+# Headers that claim huge sizes, overflowing sizes, degenerate remap images.
+btf_add_test(robustness)
+target_link_libraries(test_robustness PRIVATE ZLIB::ZLIB)
 
 # libbtf_vk: every test runs under the Khronos validation layer (skips without a device).
 if(BTF_BUILD_VULKAN)
@@ -75,4 +78,24 @@ if(BTF_BUILD_VULKAN)
   target_link_libraries(test_vk_demo PRIVATE btf_vk btf_demo_support)
   target_compile_definitions(test_vk_demo PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
   add_dependencies(test_vk_demo btf-demo)
+  # Golden images (tests/golden, policy in TOLERANCE.md; tests/golden/regenerate).
+  btf_add_test(vk_golden TIMEOUT 120)
+  target_link_libraries(test_vk_golden PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_golden PRIVATE
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+  add_dependencies(test_vk_golden btf)
+  btf_add_test(vk_bench)
+  target_link_libraries(test_vk_bench PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_bench PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_vk_bench btf-demo)
+endif()
+
+# Public headers as C11 and C++ (tests/headers); the installed package used
+# from a separate project with CMake and pkg-config (tests/consumer).
+add_subdirectory(headers)
+if(BTF_BUILD_VULKAN)
+  add_test(NAME consumer COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_consumer.sh
+    ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/consumer
+    ${CMAKE_COMMAND} ${CMAKE_C_COMPILER} ${PKG_CONFIG_EXECUTABLE})
+  set_tests_properties(consumer PROPERTIES LABELS consumer TIMEOUT 300 SKIP_RETURN_CODE 77)
 endif()

@@ -142,11 +142,11 @@ static bool same_file(const char *a, const char *b) {
     return same;
 }
 
-/* Starts a fit, waits for its first finished checkpoint, sends `sig`. */
-static int interrupt_after_first_checkpoint(const char *out, int sig) {
+/* Starts a fit, waits for `checkpoints` finished checkpoints, sends `sig`. */
+static int interrupt_after_checkpoints(const char *out, int checkpoints, int sig) {
     pid_t pid = start_fit(out, NULL, 0);
     double t0 = now_s();
-    while (count_checkpoints(out) == 0) {
+    while (count_checkpoints(out) < checkpoints) {
         int st;
         /* A fit that ends before it could be interrupted proves nothing. */
         assert_int_equal(waitpid(pid, &st, WNOHANG), 0);
@@ -190,7 +190,7 @@ static void check_interrupted(const char *out) {
 
 static void interrupt_and_resume(const char *name, int sig) {
     char *out = btf_test_path(root, name);
-    int st = interrupt_after_first_checkpoint(out, sig);
+    int st = interrupt_after_checkpoints(out, 1, sig);
     /* The handler exits with 128 + signal, having left no temporary file. */
     assert_true(WIFEXITED(st));
     assert_int_equal(WEXITSTATUS(st), 128 + sig);
@@ -229,7 +229,7 @@ static long dead_pid(void) {
 static void test_sigkill_leaves_no_partial_file(void **state) {
     (void)state;
     char *out = btf_test_path(root, "sigkill.exr");
-    int st = interrupt_after_first_checkpoint(out, SIGKILL);
+    int st = interrupt_after_checkpoints(out, 3, SIGKILL);
     assert_true(WIFSIGNALED(st));
     check_interrupted(out);
 

@@ -290,11 +290,16 @@ static void test_eval_matches_reference(void **state) {
                 const btf_direction *u = &s.dirs[i];
                 float want = btf_lafortune_eval(p + 5 * t, 1, u->x, u->y, u->z);
                 float got = out[t * s.count + i];
-                /* an error e in ln c is one of n ln c e in the value */
+                /* an error e in ln c is one of n ln c e in the value, and a
+                 * rounding of the dot product c (FMA or not, about 2^-24 of
+                 * its unit-sized terms) one of n 2^-24 / c */
                 double c = (double)p[5 * t + 1] * u->x + (double)p[5 * t + 2] * u->y +
                            (double)p[5 * t + 3] * u->z;
+                if (fabs(c) < 1e-6)
+                    continue; /* the terminator: the sign of c is within rounding */
                 double arg = c > 0.0 ? fabs(p[5 * t + 4] * log(c)) : 0.0;
-                assert_true(fabs((double)got - want) <= (1e-6 + 2e-7 * arg) * fabs(want) + 1e-37);
+                double tol = 1e-6 + 2e-7 * arg + 1.2e-7 * p[5 * t + 4] / fabs(c);
+                assert_true(fabs((double)got - want) <= tol * fabs(want) + 1e-37);
             }
         btf__lm_batch_destroy(bf);
     }

@@ -617,6 +617,9 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
     } else {
         vkCmdEndRenderPass(t->cmd);
     }
+    /* rgba == NULL: a timed frame, no readback. */
+    if (!rgba)
+        goto submit;
     VkBufferImageCopy region = {
         .bufferOffset = 0,
         .bufferRowLength = (uint32_t)(t->row_pitch / 16),
@@ -636,6 +639,7 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
     };
     vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 0,
                          NULL, 1, &hb, 0, NULL);
+submit:
     vr = vkEndCommandBuffer(t->cmd);
     if (vr != VK_SUCCESS)
         return fail(gpu, 1, "vkEndCommandBuffer failed (%d)", (int)vr);
@@ -653,6 +657,8 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
         vr = vkWaitForFences(gpu->device, 1, &t->fence, VK_TRUE, UINT64_MAX);
     if (vr != VK_SUCCESS)
         return fail(gpu, 1, "submitting the frame failed (%d)", (int)vr);
+    if (!rgba)
+        return 0;
     void *map = NULL;
     vr = vkMapMemory(gpu->device, t->readback.memory, 0, VK_WHOLE_SIZE, 0, &map);
     if (vr != VK_SUCCESS)

@@ -89,7 +89,8 @@ void demo_target_destroy(demo_gpu *gpu, demo_target *target);
  * set to the whole target before). Returns 0 on success. */
 typedef int (*demo_record_fn)(void *user, VkCommandBuffer cmd);
 /* Clears, records, copies to the readback buffer, waits on the fence and
- * writes width*height*4 linear floats (top row first) into rgba. */
+ * writes width*height*4 linear floats (top row first) into rgba; with rgba
+ * NULL it only renders and waits (what the benchmark times). */
 int demo_target_render(demo_gpu *gpu, demo_target *target, const float clear[4],
                        demo_record_fn record, void *user, float *rgba);
 

@@ -11,6 +11,8 @@
  * contiguous run of texels per light and channel) while the chunk is still
  * in cache, so the remap and its error pass read memory in order instead of
  * striding 3 * n_lights floats per texel. */
+/* madvise(MADV_HUGEPAGE) is a Linux extension */
+#define _DEFAULT_SOURCE
 #include "internal.h"
 #include "lm_batch.h"
 #include "model_internal.h"
@@ -21,6 +23,9 @@
 #include <stdio.h>
 #include <string.h>
 #include <time.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #define CHUNK_TEXELS 64
 #define MAX_THREADS  256
@@ -63,6 +68,21 @@ typedef struct worker {
     int index;
     pthread_t thread;
 } worker;
+
+/* The image-major copies are written once per view into fresh memory: with
+ * 4 KiB pages a 256 x 256 x 81-light view takes 32k page faults, which cost
+ * more than the fits in a virtual machine. Ask for huge pages (advice only). */
+static void advise_huge(void *p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    uintptr_t a = ((uintptr_t)p + huge - 1) & ~(huge - 1), b = ((uintptr_t)p + bytes) & ~(huge - 1);
+    if (p && b > a)
+        (void)madvise((void *)a, b - a, MADV_HUGEPAGE);
+#else
+    (void)p;
+    (void)bytes;
+#endif
+}
 
 static double now_s(void) {
     struct timespec ts;
@@ -123,30 +143,40 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
     }
 }
 
-/* Where a fit's model values go: image-major for the remap, or straight
- * into the chunk's error sums. */
-static void store_model(job *j, size_t t, int c, const float *v, double *acc) {
-    const int nl = j->n_lights;
-    const float *x = j->data->samples + (t * 3 + (size_t)c) * (size_t)nl;
-    if (j->recon) {
-        for (int l = 0; l < nl; l++) {
-            size_t at = ((size_t)l * 3 + (size_t)c) * j->texels + t;
-            j->recon[at] = v[l];
-            j->meas[at] = x[l];
-        }
+/* The chunk's model values v[(k * 3 + c) * n_lights + l] (k: texel within the
+ * chunk) into the error sums, or, with a remap, transposed with the samples
+ * into the image-major copies: one run of up to CHUNK_TEXELS floats per image
+ * instead of a write per sample 4 * texels bytes from the last. */
+static void store_chunk(job *j, size_t t0, size_t t1, const float *v, double *acc) {
+    const size_t nl = (size_t)j->n_lights, nt = t1 - t0;
+    const float *x = j->data->samples + t0 * 3 * nl;
+    if (!j->recon) {
+        for (size_t k = 0; k < nt; k++)
+            for (int c = 0; c < 3; c++) {
+                const size_t f = k * 3 + (size_t)c;
+                double ae = 0.0, se = 0.0;
+                for (size_t l = 0; l < nl; l++) {
+                    double e = (double)v[f * nl + l] - (double)x[f * nl + l];
+                    ae += fabs(e);
+                    se += e * e;
+                }
+                acc[c] += ae;
+                acc[3 + c] += se;
+            }
         return;
     }
-    double ae = 0.0, se = 0.0;
-    for (int l = 0; l < nl; l++) {
-        double e = (double)v[l] - (double)x[l];
-        ae += fabs(e);
-        se += e * e;
-    }
-    acc[c] += ae;
-    acc[3 + c] += se;
+    for (size_t l = 0; l < nl; l++)
+        for (size_t c = 0; c < 3; c++) {
+            float *yr = j->recon + (l * 3 + c) * j->texels + t0;
+            float *xr = j->meas + (l * 3 + c) * j->texels + t0;
+            for (size_t k = 0; k < nt; k++) {
+                yr[k] = v[(k * 3 + c) * nl + l];
+                xr[k] = x[(k * 3 + c) * nl + l];
+            }
+        }
 }
 
-/* v: n_lights floats of scratch. */
+/* v: CHUNK_TEXELS * 3 * n_lights floats of scratch. */
 static void fit_chunk(job *j, btf_lafortune_fitter *f, btf__lm_batch *bf, float *v, size_t chunk) {
     const size_t t0 = chunk * CHUNK_TEXELS;
     const size_t t1 = t0 + CHUNK_TEXELS < j->texels ? t0 + CHUNK_TEXELS : j->texels;
@@ -196,16 +226,17 @@ static void fit_chunk(job *j, btf_lafortune_fitter *f, btf__lm_batch *bf, float 
         memcpy(p, fit->params, sizeof(float) * (size_t)j->n_params);
         j->its[fit_index] = (unsigned short)(fit->iterations > 65535 ? 65535 : fit->iterations);
         j->stops[fit_index] = (unsigned char)fit->stop;
+        float *vk = v + k * (size_t)nl;
         if (bf) {
-            btf__lm_batch_eval(bf, p, 0, 1, v, 0);
+            btf__lm_batch_eval(bf, p, 0, 1, vk, 0);
         } else {
             for (int l = 0; l < nl; l++) {
                 const btf_direction *u = &j->data->light_dirs[l];
-                v[l] = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
+                vk[l] = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
             }
         }
-        store_model(j, t, c, v, acc);
     }
+    store_chunk(j, t0, t1, v, acc);
 }
 
 /* Error of the remapped model on one image, from the image-major copies. */
@@ -253,7 +284,7 @@ static void *work(void *arg) {
     btf__lm_batch *bf = NULL;
     float *v = NULL;
     if (j->phase == 1 && !j->lin) {
-        v = btf__alloc(j->mat->allocator, sizeof(float) * (size_t)j->n_lights);
+        v = btf__alloc(j->mat->allocator, sizeof(float) * CHUNK_TEXELS * 3 * (size_t)j->n_lights);
         if (!v) {
             btf_error e = {0};
             btf__fail(&e, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory", j->view);
@@ -509,6 +540,8 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         j->recon = btf__alloc(a, samples * sizeof(float));
         j->meas = btf__alloc(a, samples * sizeof(float));
         j->img_err = btf__calloc(a, (size_t)j->n_lights * 3 * 2, sizeof(double));
+        advise_huge(j->recon, samples * sizeof(float));
+        advise_huge(j->meas, samples * sizeof(float));
     }
     j->batch = laf && j->lobes == 1;
     if (!j->err_sums || (laf && (!j->its || !j->stops)) ||

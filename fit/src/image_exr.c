@@ -33,6 +33,16 @@ static void exr_on_error(exr_const_context_t ctxt, exr_result_t code, const char
     io->have_msg = true;
 }
 
+/* The error handler of write contexts: OpenEXRCore calls handlers with a
+ * write context's lock held and exr_get_user_data takes it again, so
+ * exr_on_error would deadlock on a failed write (a full disk). exr_write_cb
+ * records its own message instead. */
+static void exr_on_write_error(exr_const_context_t ctxt, exr_result_t code, const char *msg) {
+    (void)ctxt;
+    (void)code;
+    (void)msg;
+}
+
 static int64_t exr_read_cb(exr_const_context_t ctxt, void *ud, void *buffer, uint64_t sz,
                            uint64_t offset, exr_stream_error_func_ptr_t error_cb) {
     exr_io *io = ud;
@@ -81,9 +91,13 @@ static int64_t exr_write_cb(exr_const_context_t ctxt, void *ud, const void *buff
         if (n <= 0) {
             if (n < 0 && errno == EINTR)
                 continue;
-            if (error_cb)
-                error_cb(ctxt, EXR_ERR_WRITE_IO, "write error: %s",
+            if (!io->have_msg) {
+                snprintf(io->msg, sizeof io->msg, "write error: %s",
                          n < 0 ? strerror(errno) : "no progress");
+                io->have_msg = true;
+            }
+            if (error_cb)
+                error_cb(ctxt, EXR_ERR_WRITE_IO, "%s", io->msg);
             return -1;
         }
         done += (uint64_t)n;
@@ -408,7 +422,7 @@ static btf_result exr_write_body(exr_writer *w, exr_pixel_type_t type) {
     const btf_image_write_info *wi = w->wi;
     const char *path = wi->path;
     exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.error_handler_fn = exr_on_error;
+    init.error_handler_fn = exr_on_write_error;
     init.user_data = &w->io;
     init.write_fn = exr_write_cb;
     exr_result_t rv = exr_start_write(&w->ctxt, path, EXR_WRITE_FILE_DIRECTLY, &init);

@@ -173,6 +173,16 @@ static void on_exr_error(exr_const_context_t ctxt, exr_result_t code, const char
              msg && msg[0] ? msg : exr_get_default_error_message(code));
 }
 
+/* The error handler of write contexts. OpenEXRCore calls handlers with a
+ * write context's lock held, and exr_get_user_data takes that lock again, so
+ * on_exr_error would deadlock on the first failed write (found with a full
+ * disk). io_write records its own message instead. */
+static void on_exr_write_error(exr_const_context_t ctxt, exr_result_t code, const char *msg) {
+    (void)ctxt;
+    (void)code;
+    (void)msg;
+}
+
 static const char *exr_message(const exr_io *io, exr_result_t rv) {
     return io->message[0] ? io->message : exr_get_default_error_message(rv);
 }
@@ -215,9 +225,10 @@ static int64_t io_write(exr_const_context_t ctxt, void *ud, const void *buffer, 
         if (n < 0 && errno == EINTR)
             continue;
         if (n <= 0) {
-            error_cb(ctxt, EXR_ERR_WRITE_IO, "write of %llu bytes at offset %llu failed: %s",
-                     (unsigned long long)sz, (unsigned long long)offset,
-                     n < 0 ? strerror(errno) : "no space written");
+            snprintf(io->message, sizeof io->message,
+                     "write of %llu bytes at offset %llu failed: %s", (unsigned long long)sz,
+                     (unsigned long long)offset, n < 0 ? strerror(errno) : "no space written");
+            error_cb(ctxt, EXR_ERR_WRITE_IO, "%s", io->message);
             return -1;
         }
         done += (uint64_t)n;
@@ -478,7 +489,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     }
 
     exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.error_handler_fn = on_exr_error;
+    init.error_handler_fn = on_exr_write_error;
     init.user_data = &io;
     init.write_fn = io_write;
     /* Explicit, so that a process-wide default set by someone else cannot

@@ -140,7 +140,11 @@ static float seg_dist(float px, float py, float ax, float ay, float bx, float by
  * tilted yarn legs each, the legs' ends dipping under the neighbouring
  * stitches so that they interlock, two twisted plies per yarn (the fibres
  * run along the twist, which is what the anisotropic highlight follows),
- * and deep gaps between legs where only the back loops show. */
+ * and deep gaps between legs where only the back loops show. Over it all
+ * lies a thin layer of loose fibre ends (fuzz): it scatters light towards
+ * grazing angles (sheen) and dims the direct light more the more grazing
+ * the light or view, the same for every texel of an image, which a
+ * per-texel lobe cannot express and a per-image remap can. */
 static void wool_point(uint64_t seed, float u, float v, btf__synth_point *o) {
     const int cols = 4, rows = 6;
     const float cw = 1.0f / (float)cols, rh = 1.0f / (float)rows;
@@ -300,9 +304,9 @@ static void metal_point(uint64_t seed, float u, float v, btf__synth_point *o) {
     o->height = h + 0.0015f * brush;
     float b = tint * (0.92f + 0.08f * brush);
     set3(o->albedo, 0.035f * b, 0.028f * b, 0.015f * b);
-    set3(o->f0, 0.91f * b, 0.74f * b, 0.40f * b);
-    o->alpha_t = 0.10f + 0.03f * brush;
-    o->alpha_b = 0.32f;
+    set3(o->f0, 0.62f * b, 0.48f * b, 0.25f * b); /* aged brass */
+    o->alpha_t = 0.20f + 0.04f * brush;
+    o->alpha_b = 0.45f;
     o->tangent[0] = warp ? 0.0f : 1.0f;
     o->tangent[1] = warp ? 1.0f : 0.0f;
 }

@@ -27,8 +27,18 @@ static void print_help(FILE *out) {
                  "commands:\n");
     for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
         fprintf(out, "  %-8s %s\n", commands[i].name, commands[i].summary);
-    fprintf(out, "\nRun 'btf COMMAND --help' for a command's options.\n"
+    fprintf(out, "\nRun 'btf COMMAND --help' for a command's options; 'btf [COMMAND] --version'\n"
+                 "prints the version.\n\n"
+                 "examples:\n"
+                 "  btf synth --material wool --size 64 --out wool64\n"
+                 "  btf fit wool64 -o wool64.exr\n"
+                 "  btf eval wool64.exr wool64 --json\n\n"
                  "Exit codes: 0 success, 1 runtime error, 2 usage error.\n");
+}
+
+static int print_version(void) {
+    printf("btf (btfkit) %s\n", BTF_VERSION_STRING);
+    return BTF_EXIT_OK;
 }
 
 int main(int argc, char **argv) {
@@ -41,13 +51,16 @@ int main(int argc, char **argv) {
         print_help(stdout);
         return BTF_EXIT_OK;
     }
-    if (!strcmp(name, "--version")) {
-        printf("btf (btfkit) %s\n", BTF_VERSION_STRING);
-        return BTF_EXIT_OK;
-    }
+    if (!strcmp(name, "--version"))
+        return print_version();
     for (size_t i = 0; i < sizeof commands / sizeof commands[0]; i++)
-        if (!strcmp(name, commands[i].name))
+        if (!strcmp(name, commands[i].name)) {
+            /* Only as the first argument: later, "--version" could be the
+             * value of another option. */
+            if (argc > 2 && !strcmp(argv[2], "--version"))
+                return print_version();
             return commands[i].run(argc - 1, argv + 1);
+        }
     fprintf(stderr, "btf: unknown command '%s'\n", name);
     print_help(stderr);
     return BTF_EXIT_USAGE;

@@ -289,6 +289,9 @@ int btf_cmd_eval(int argc, char **argv) {
     }
     int strips = 0;
     size_t texels = (size_t)m.width * m.height;
+    /* Per-view lines are progress: only on a terminal, like the bars. */
+    btf_cli_progress progress;
+    btf_cli_progress_begin(&progress, "eval", o.quiet || o.json);
     for (int v = 0; v < m.n_views; v++) {
         if (!m.params[v])
             continue;
@@ -406,7 +409,7 @@ int btf_cmd_eval(int argc, char **argv) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
         }
-        if (!o.quiet && !o.json) {
+        if (progress.enabled) {
             metrics a = metrics_of(&res->model), b = metrics_of(&res->base);
             fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f)\n", v, a.mae[3], b.mae[3]);
         }

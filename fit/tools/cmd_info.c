@@ -13,7 +13,7 @@
 
 static void print_usage(FILE *out) {
     fprintf(out,
-            "usage: btf info PATH [--json] [--colorspace auto|srgb|linear|gamma2.2]\n\n"
+            "usage: btf info PATH [--json] [--quiet] [--colorspace auto|srgb|linear|gamma2.2]\n\n"
             "Prints what a dataset holds: the layout detected (ubo2003, utia, rti, btfkit),\n"
             "views, lights, image size, format, colour space, sampling, images found, the\n"
             "missing files (first %d) and warnings such as an .lp whose count line disagrees\n"
@@ -22,6 +22,7 @@ static void print_usage(FILE *out) {
             "a material file (.exr) written by `btf fit` is described instead.\n\n"
             "options:\n"
             "  --json            one JSON object on stdout instead of text\n"
+            "  -q, --quiet       no summary of missing images and warnings on stderr\n"
             "  --colorspace CS   how 8/16-bit images are decoded (default auto: sRGB, EXR linear)\n"
             "  -h, --help        this help\n\n"
             "example:\n"
@@ -154,7 +155,7 @@ static bool parse_colorspace(const char *text, btf_colorspace *out) {
 
 int btf_cmd_info(int argc, char **argv) {
     const char *path = NULL;
-    bool json = false;
+    bool json = false, quiet = false;
     btf_colorspace cs = BTF_COLORSPACE_AUTO;
     for (int i = 1; i < argc; i++) {
         const char *arg = argv[i];
@@ -165,6 +166,8 @@ int btf_cmd_info(int argc, char **argv) {
             return BTF_EXIT_OK;
         } else if (!strcmp(arg, "--json")) {
             json = true;
+        } else if (!strcmp(arg, "--quiet") || !strcmp(arg, "-q")) {
+            quiet = true;
         } else if (btf_cli_option(argc, argv, &i, "--colorspace", &value, &missing)) {
             if (missing)
                 return BTF_EXIT_USAGE;
@@ -205,8 +208,9 @@ int btf_cmd_info(int argc, char **argv) {
     int nw = btf_dataset_warning_count(ds);
     int rc = BTF_EXIT_OK;
     if (d.n_missing > 0 || nw > 0) {
-        fprintf(stderr, "btf %s: %s: %d image%s missing, %d warning%s\n", argv[0], path,
-                d.n_missing, d.n_missing == 1 ? "" : "s", nw, nw == 1 ? "" : "s");
+        if (!quiet)
+            fprintf(stderr, "btf %s: %s: %d image%s missing, %d warning%s\n", argv[0], path,
+                    d.n_missing, d.n_missing == 1 ? "" : "s", nw, nw == 1 ? "" : "s");
         rc = BTF_EXIT_RUNTIME;
     }
     btf_dataset_close(ds);

@@ -6,7 +6,8 @@
  * like the Bonn data: for every output texel and view the view ray is cast
  * into the height field (masking, parallax), the light ray is cast from the
  * hit point (cast shadows), and the hit is shaded with a Lambertian plus
- * anisotropic GGX BRDF. The `lafortune` material instead evaluates known
+ * anisotropic GGX BRDF (wool adds the sheen and the grazing-angle
+ * attenuation of its layer of loose fibres). The `lafortune` material instead evaluates known
  * per-texel one-lobe Lafortune parameters plus Gaussian noise, so that a fit
  * can be checked against the truth.
  *
@@ -41,7 +42,10 @@ int btf_synth_material_parse(const char *name, btf_synth_material *out);
 
 #define BTF_SYNTH_DEFAULT_SIZE  64
 #define BTF_SYNTH_DEFAULT_NOISE 0.005f
-#define BTF_SYNTH_MAX_SIZE      1024 /* the dataset writer caches a view's hits */
+/* The dataset writer keeps every light's shadow map (n_lights x (2N)^2 x 2
+ * bytes) and, per thread, a view's hits (about 420 N^2 bytes): at N = 256
+ * about 42 MB + 27 MB a thread, at 512 four times that. */
+#define BTF_SYNTH_MAX_SIZE 512
 
 /* Zero-initialised means defaults throughout. */
 typedef struct btf_synth_create_info {

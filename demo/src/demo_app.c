@@ -1,0 +1,423 @@
+/* btf-demo's scene (demo_app.h). */
+#include "demo_app.h"
+
+#include "btf/btf_image.h"
+#include "btf/btf_reference.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#ifndef BTF_DEMO_CACHE_DIR
+#define BTF_DEMO_CACHE_DIR "demo-cache"
+#endif
+#ifndef BTF_DEMO_CLI
+#define BTF_DEMO_CLI "btf"
+#endif
+#define DEFAULT_MATERIAL_SIZE 64
+
+const char *demo_mode_name(demo_mode mode) {
+    switch (mode) {
+    case DEMO_MODE_PROPOSED:
+        return "proposed";
+    case DEMO_MODE_LAFORTUNE:
+        return "lafortune";
+    case DEMO_MODE_RAW:
+        return "raw";
+    case DEMO_MODE_LAMBERT:
+        return "lambert";
+    }
+    return "?";
+}
+
+float demo_tone_map(float x) {
+    if (!(x > 0.0f))
+        return 0.0f;
+    return 1.0f - expf(-1.6f * x);
+}
+
+int demo_write_png(const char *path, const float *rgb, int w, int h) {
+    size_t n = (size_t)w * (size_t)h * 3;
+    float *t = malloc(n * sizeof *t);
+    if (!t) {
+        fprintf(stderr, "btf-demo: out of memory for %s\n", path);
+        return 1;
+    }
+    for (size_t i = 0; i < n; ++i)
+        t[i] = demo_tone_map(rgb[i]);
+    btf_error err;
+    memset(&err, 0, sizeof err);
+    btf_image_write_info pi = {.path = path,
+                               .width = w,
+                               .height = h,
+                               .channels = 3,
+                               .pixels = t,
+                               .bits = 8,
+                               .colorspace = BTF_COLORSPACE_SRGB};
+    int rc = btf_image_write_png(&pi, &err) == BTF_OK ? 0 : 1;
+    if (rc)
+        fprintf(stderr, "btf-demo: %s\n", err.message);
+    free(t);
+    return rc;
+}
+
+/* Runs argv[0] with its arguments and waits; 0 when it exited with 0. */
+static int run_command(char *const argv[]) {
+    fflush(stdout);
+    pid_t pid = fork();
+    if (pid < 0) {
+        fprintf(stderr, "btf-demo: fork: %s\n", strerror(errno));
+        return 1;
+    }
+    if (pid == 0) {
+        execv(argv[0], argv);
+        fprintf(stderr, "btf-demo: cannot run %s: %s\n", argv[0], strerror(errno));
+        _exit(127);
+    }
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0) {
+        if (errno != EINTR) {
+            fprintf(stderr, "btf-demo: waitpid: %s\n", strerror(errno));
+            return 1;
+        }
+    }
+    return WIFEXITED(status) && WEXITSTATUS(status) == 0 ? 0 : 1;
+}
+
+/* The default material: synthetic wool, synthesised and fitted once, then
+ * read from the cache. Writes the material's and the dataset's paths. */
+static int default_material(char *path, size_t cap, char *data, size_t data_cap) {
+    const char *dir = getenv("BTF_DEMO_CACHE");
+    if (!dir || !*dir)
+        dir = BTF_DEMO_CACHE_DIR;
+    char size[24], threads[24];
+    snprintf(size, sizeof size, "%d", DEFAULT_MATERIAL_SIZE);
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    snprintf(threads, sizeof threads, "%ld", cores > 0 ? cores : 1);
+    if ((size_t)snprintf(path, cap, "%s/wool%s.exr", dir, size) >= cap ||
+        (size_t)snprintf(data, data_cap, "%s/wool%s", dir, size) >= data_cap) {
+        fprintf(stderr, "btf-demo: cache path %s too long\n", dir);
+        return 1;
+    }
+    struct stat st;
+    if (stat(path, &st) == 0)
+        return 0;
+    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+        fprintf(stderr, "btf-demo: cannot create %s: %s\n", dir, strerror(errno));
+        return 1;
+    }
+    printf("default material: synthesising and fitting the wool BTF once into %s\n", path);
+    char *synth[] = {BTF_DEMO_CLI, "synth", "--material", "wool",  "--size",  size,
+                     "--out",      data,    "--threads",  threads, "--quiet", NULL};
+    if (run_command(synth) != 0) {
+        fprintf(stderr, "btf-demo: '%s synth' failed (try --material procedural)\n", BTF_DEMO_CLI);
+        return 1;
+    }
+    /* btf fit writes the material atomically, so an interrupted run leaves no
+     * half material behind and the next run starts again. */
+    char *fit[] = {BTF_DEMO_CLI, "fit", data, "-o", path, "--threads", threads, "-q", NULL};
+    if (run_command(fit) != 0) {
+        fprintf(stderr, "btf-demo: '%s fit' failed (try --material procedural)\n", BTF_DEMO_CLI);
+        return 1;
+    }
+    return 0;
+}
+
+static void print_message(void *user, btf_vk_severity severity, const char *message) {
+    (void)user;
+    if (severity != BTF_VK_SEVERITY_INFO)
+        fprintf(stderr, "btf_vk %s: %s\n", severity == BTF_VK_SEVERITY_ERROR ? "error" : "warning",
+                message);
+}
+
+static int mesh_buffers(demo_gpu *gpu, const demo_mesh *m, demo_buffer *vb, demo_buffer *ib) {
+    return demo_buffer_create(gpu, VK_BUFFER_USAGE_VERTEX_BUFFER_BIT, m->vertices,
+                              m->n_vertices * sizeof *m->vertices, vb) ||
+           demo_buffer_create(gpu, VK_BUFFER_USAGE_INDEX_BUFFER_BIT, m->indices,
+                              m->n_indices * sizeof *m->indices, ib);
+}
+
+int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
+    memset(app, 0, sizeof *app);
+    app->info = *info;
+    btf_error err;
+    memset(&err, 0, sizeof err);
+    const char *source = info->material;
+    if (source && !strcmp(source, "procedural")) {
+        if (demo_procedural_material(64, 64, info->lobes ? info->lobes : 2, &app->mat, &err) !=
+            BTF_OK) {
+            fprintf(stderr, "btf-demo: procedural material: %s\n", err.message);
+            return 1;
+        }
+        app->source = "procedural (demo_procedural_material)";
+    } else {
+        if (!source) {
+            if (default_material(app->material_path, sizeof app->material_path, app->dataset_path,
+                                 sizeof app->dataset_path) != 0)
+                return 1;
+            source = app->material_path;
+        } else {
+            snprintf(app->material_path, sizeof app->material_path, "%s", source);
+        }
+        app->source = app->material_path;
+        btf_material_read_info ri = {.path = source};
+        if (btf_material_read(&ri, &app->mat, &err) != BTF_OK) {
+            fprintf(stderr, "btf-demo: %s\n", err.message);
+            return 1;
+        }
+    }
+    if (info->dataset)
+        snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
+    printf("material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
+           "%d\n",
+           app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
+           btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
+
+    demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
+    int g = demo_gpu_create(&gi, &app->gpu);
+    app->gpu_ok = 1;
+    if (g != 0) {
+        fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
+        return g;
+    }
+    printf("device: %s\n", app->gpu.props.deviceName);
+    if (demo_target_create(&app->gpu, size, size, &app->target) != 0) {
+        fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
+        return 1;
+    }
+    btf_vk_init_info ii = demo_gpu_init_info(&app->gpu);
+    ii.render_pass = app->target.pass;
+    ii.message = print_message;
+    btf_vk_result r = btf_vk_context_create(&ii, &app->ctx);
+    if (r != BTF_VK_SUCCESS) {
+        fprintf(stderr, "btf-demo: btf_vk_context_create: %s\n", btf_vk_strerror(r));
+        return 1;
+    }
+    btf_vk_material_info mi = {.material = &app->mat,
+                               .format = info->format,
+                               .filter = info->filter,
+                               .mip_levels = info->mip_levels};
+    struct timespec t1, t2;
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    r = btf_vk_material_create(app->ctx, &mi, &app->gm);
+    if (r != BTF_VK_SUCCESS) {
+        fprintf(stderr, "btf-demo: btf_vk_material_create: %s\n", btf_vk_strerror(r));
+        return 1;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t2);
+    printf("upload: %.1f MiB on the device (%s parameters), %.0f ms\n",
+           (double)btf_vk_material_device_bytes(app->gm) / (1024.0 * 1024.0),
+           btf_vk_param_format_name(info->format),
+           1e3 * (double)(t2.tv_sec - t1.tv_sec) + 1e-6 * (double)(t2.tv_nsec - t1.tv_nsec));
+    if (demo_mesh_sphere(128, 64, &app->sphere) != 0 || demo_mesh_patch(&app->patch) != 0 ||
+        mesh_buffers(&app->gpu, &app->sphere, &app->sphere_vb, &app->sphere_ib) != 0 ||
+        mesh_buffers(&app->gpu, &app->patch, &app->patch_vb, &app->patch_ib) != 0) {
+        fprintf(stderr, "btf-demo: meshes: %s\n", app->gpu.error);
+        return 1;
+    }
+    return 0;
+}
+
+void demo_app_destroy(demo_app *app) {
+    if (app->gpu_ok) {
+        if (app->gpu.device)
+            vkDeviceWaitIdle(app->gpu.device);
+        demo_pipe_destroy(&app->gpu, &app->raw);
+        demo_pipe_destroy(&app->gpu, &app->lambert);
+        demo_buffer_destroy(&app->gpu, &app->sphere_vb);
+        demo_buffer_destroy(&app->gpu, &app->sphere_ib);
+        demo_buffer_destroy(&app->gpu, &app->patch_vb);
+        demo_buffer_destroy(&app->gpu, &app->patch_ib);
+        btf_vk_material_destroy(app->ctx, app->gm);
+        btf_vk_context_destroy(app->ctx);
+        demo_target_destroy(&app->gpu, &app->target);
+        demo_gpu_destroy(&app->gpu);
+    }
+    demo_mesh_free(&app->sphere);
+    demo_mesh_free(&app->patch);
+    btf_material_free(&app->mat);
+}
+
+int demo_app_resize(demo_app *app, int size) {
+    if (app->target.width == size)
+        return 0;
+    /* The new target's pass is compatible with the first (same formats),
+     * so every pipeline made for that one draws into it. */
+    demo_target t;
+    if (demo_target_create(&app->gpu, size, size, &t) != 0) {
+        fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
+        return 1;
+    }
+    VkRenderPass keep = app->target.pass;
+    app->target.pass = VK_NULL_HANDLE;
+    demo_target_destroy(&app->gpu, &app->target);
+    /* Keep the original pass alive: the context was created with it. */
+    vkDestroyRenderPass(app->gpu.device, t.pass, app->gpu.allocator);
+    t.pass = keep;
+    app->target = t;
+    return 0;
+}
+
+/* The Lambert floor's albedo: the model at the head-on view and light, per texel. */
+static int lambert_albedo(const btf_material *m, float **out) {
+    size_t n = (size_t)m->width * (size_t)m->height;
+    float *a = malloc(n * 3 * sizeof *a);
+    if (!a)
+        return 1;
+    int view = 0, light = 0;
+    float best_v = -2.0f, best_l = -2.0f;
+    for (int v = 0; v < m->n_views; ++v)
+        if (m->view_dirs[v].z > best_v) {
+            best_v = m->view_dirs[v].z;
+            view = v;
+        }
+    for (int l = 0; l < m->n_lights; ++l)
+        if (m->light_dirs[l].z > best_l) {
+            best_l = m->light_dirs[l].z;
+            light = l;
+        }
+    for (size_t t = 0; t < n; ++t)
+        for (int c = 0; c < 3; ++c)
+            a[3 * t + (size_t)c] = btf_reference_eval_measured(m, view, light, (int)t, c);
+    *out = a;
+    return 0;
+}
+
+int demo_app_prepare(demo_app *app, demo_mode mode, uint32_t variant) {
+    if (mode == DEMO_MODE_RAW && !app->have_raw) {
+        if (!app->dataset_path[0]) {
+            fprintf(stderr, "btf-demo: --mode raw needs --dataset DIR (the measured images of "
+                            "the material)\n");
+            return 1;
+        }
+        struct timespec t1, t2;
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        long cores = sysconf(_SC_NPROCESSORS_ONLN);
+        demo_raw_info ri = {.dataset = app->dataset_path,
+                            .view_interp = !app->info.raw_nearest_view,
+                            .light_interp = !app->info.raw_nearest_light,
+                            .threads = cores > 0 ? (int)cores : 1};
+        if (demo_raw_create(&app->gpu, app->target.pass, &ri, &app->raw) != 0) {
+            fprintf(stderr, "btf-demo: raw data: %s\n", app->gpu.error);
+            return 1;
+        }
+        clock_gettime(CLOCK_MONOTONIC, &t2);
+        app->raw_seconds =
+            (double)(t2.tv_sec - t1.tv_sec) + 1e-9 * (double)(t2.tv_nsec - t1.tv_nsec);
+        app->have_raw = 1;
+        printf("raw data: %s, %d views as a texture array, %.1f MiB on the device, %.1f s\n",
+               app->dataset_path, app->raw.layers, (double)app->raw.device_bytes / 1048576.0,
+               app->raw_seconds);
+    }
+    if (mode == DEMO_MODE_LAMBERT && !app->have_lambert) {
+        float *albedo = NULL;
+        if (lambert_albedo(&app->mat, &albedo) != 0) {
+            fprintf(stderr, "btf-demo: out of memory\n");
+            return 1;
+        }
+        int rc = demo_lambert_create(&app->gpu, app->target.pass, app->mat.width, app->mat.height,
+                                     albedo, &app->lambert);
+        free(albedo);
+        if (rc != 0) {
+            fprintf(stderr, "btf-demo: lambert: %s\n", app->gpu.error);
+            return 1;
+        }
+        app->have_lambert = 1;
+    }
+    if (mode == DEMO_MODE_PROPOSED || mode == DEMO_MODE_LAFORTUNE) {
+        uint32_t v = variant | (mode == DEMO_MODE_LAFORTUNE ? BTF_VK_VARIANT_NO_REMAP : 0u);
+        btf_vk_result r = btf_vk_prepare(app->ctx, app->gm, v);
+        if (r != BTF_VK_SUCCESS) {
+            fprintf(stderr, "btf-demo: btf_vk_prepare: %s\n", btf_vk_strerror(r));
+            return 1;
+        }
+    }
+    return 0;
+}
+
+typedef struct record_ctx {
+    demo_app *app;
+    const btf_vk_draw_info *draw;
+    demo_mode mode;
+} record_ctx;
+
+static int record(void *user, VkCommandBuffer cmd) {
+    record_ctx *r = user;
+    if (r->mode == DEMO_MODE_RAW) {
+        demo_pipe_record(&r->app->raw, cmd, r->draw);
+        return 0;
+    }
+    if (r->mode == DEMO_MODE_LAMBERT) {
+        demo_pipe_record(&r->app->lambert, cmd, r->draw);
+        return 0;
+    }
+    btf_vk_result res = btf_vk_cmd_draw(r->app->ctx, cmd, r->app->gm, r->draw);
+    if (res != BTF_VK_SUCCESS) {
+        fprintf(stderr, "btf-demo: btf_vk_cmd_draw: %s\n", btf_vk_strerror(res));
+        return 1;
+    }
+    return 0;
+}
+
+int demo_app_render(demo_app *app, const demo_shot *shot, float *rgba) {
+    if (demo_app_prepare(app, shot->mode, shot->variant) != 0)
+        return 1;
+    btf_vk_draw_info d;
+    memset(&d, 0, sizeof d);
+    float dir[3], eye[3], target_pt[3] = {0.0f, 0.0f, 0.0f};
+    demo_direction(shot->camera[0], shot->camera[1], dir);
+    /* The patch is 2 x 2 in the z = 0 plane: a little closer keeps it large. */
+    float dist = shot->patch ? 3.0f : 3.4f;
+    for (int i = 0; i < 3; ++i)
+        eye[i] = dist * dir[i];
+    float up[3] = {0.0f, 1.0f, 0.0f};
+    if (fabsf(dir[1]) > 0.999f) {
+        up[1] = 0.0f;
+        up[2] = -1.0f;
+    }
+    float view[16], proj[16];
+    demo_mat4_look_at(eye, target_pt, up, view);
+    demo_mat4_perspective(38.0f, 1.0f, 0.5f, 10.0f, proj);
+    demo_mat4_identity(d.world_from_object);
+    demo_mat4_mul(proj, view, d.clip_from_object);
+    memcpy(d.camera_position, eye, sizeof eye);
+    const demo_mesh *m = shot->patch ? &app->patch : &app->sphere;
+    d.vertex_buffer = shot->patch ? app->patch_vb.buffer : app->sphere_vb.buffer;
+    d.index_buffer = shot->patch ? app->patch_ib.buffer : app->sphere_ib.buffer;
+    d.index_type = VK_INDEX_TYPE_UINT32;
+    d.count = m->n_indices;
+    float tiles = shot->tiles > 0.0f ? shot->tiles : 4.0f;
+    /* The sphere's u runs around 2 pi, v over pi: twice the tiles along u keeps texels square. */
+    d.uv_scale[0] = shot->patch ? tiles : 2.0f * tiles;
+    d.uv_scale[1] = tiles;
+    btf_vk_light lights[BTF_VK_MAX_LIGHTS];
+    memset(lights, 0, sizeof lights);
+    lights[0].type = BTF_VK_LIGHT_DIRECTIONAL;
+    lights[0].intensity[0] = lights[0].intensity[1] = lights[0].intensity[2] = 1.0f;
+    demo_direction(shot->light[0], shot->light[1], lights[0].position);
+    uint32_t n = 1;
+    for (uint32_t i = 0; i < shot->extra_count && n < BTF_VK_MAX_LIGHTS; ++i)
+        lights[n++] = shot->extra_lights[i];
+    d.lights = lights;
+    d.light_count = n;
+    d.variant = shot->variant | (shot->mode == DEMO_MODE_LAFORTUNE ? BTF_VK_VARIANT_NO_REMAP : 0u);
+    if (shot->mode == DEMO_MODE_RAW && demo_pipe_update(&app->gpu, &app->raw, &d) != 0)
+        return 1;
+    if (shot->mode == DEMO_MODE_LAMBERT && demo_pipe_update(&app->gpu, &app->lambert, &d) != 0)
+        return 1;
+    btf_vk_frame_begin(app->ctx);
+    record_ctx rc = {app, &d, shot->mode};
+    const float clear[4] = {0.02f, 0.02f, 0.025f, 1.0f};
+    if (demo_target_render(&app->gpu, &app->target, clear, record, &rc, rgba) != 0) {
+        fprintf(stderr, "btf-demo: render: %s\n",
+                app->gpu.error[0] ? app->gpu.error : "draw failed");
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,89 @@
+/* btf-demo's scene: one device, one libbtf_vk context and material, the
+ * sphere and the flat patch, and (on demand) the raw-data and Lambert
+ * pipelines; renders a shot of either mesh in any mode. Shared by the
+ * single render, --figure and --bench (internal to demo/). */
+#ifndef BTF_DEMO_APP_H
+#define BTF_DEMO_APP_H
+
+#include "demo_pipe.h"
+
+#include "btf/btf_material.h"
+
+typedef enum demo_mode {
+    DEMO_MODE_PROPOSED = 0, /* libbtf_vk, the variant's flags */
+    DEMO_MODE_LAFORTUNE,    /* libbtf_vk with BTF_VK_VARIANT_NO_REMAP added */
+    DEMO_MODE_RAW,          /* the measured images (demo_raw_create) */
+    DEMO_MODE_LAMBERT,      /* one albedo texture (the benchmark's floor) */
+} demo_mode;
+
+const char *demo_mode_name(demo_mode mode);
+
+typedef struct demo_app_info {
+    const char *material; /* file, "procedural", or NULL: the cached wool */
+    const char *dataset;  /* raw mode's images; NULL: the cached wool's when default */
+    const char *device;
+    int validate;
+    int lobes; /* procedural */
+    btf_vk_param_format format;
+    btf_vk_filter filter;
+    int mip_levels;
+    int raw_nearest_view, raw_nearest_light;
+} demo_app_info;
+
+typedef struct demo_app {
+    demo_app_info info;
+    demo_gpu gpu;
+    int gpu_ok;
+    demo_target target; /* the current size; its pass is what pipelines are made for */
+    btf_vk_context *ctx;
+    btf_material mat;
+    btf_vk_material *gm;
+    demo_mesh sphere, patch;
+    demo_buffer sphere_vb, sphere_ib, patch_vb, patch_ib;
+    demo_pipe raw, lambert;
+    int have_raw, have_lambert;
+    char material_path[4200];
+    char dataset_path[4200];
+    const char *source; /* what the material is, for printing */
+    double raw_seconds; /* time to load and upload the raw images */
+} demo_app;
+
+/* What one picture shows. Angles in degrees: theta from +z (towards the
+ * default camera / the patch's normal), phi from +x towards +y (up). */
+typedef struct demo_shot {
+    int patch; /* 0: the sphere, 1: the flat patch */
+    float camera[2];
+    float light[2];
+    float tiles; /* sphere: tiles along v (twice along u); patch: along each axis */
+    demo_mode mode;
+    uint32_t variant;
+    /* Optional extra lights (two-light scenes); light[] is the first. */
+    const btf_vk_light *extra_lights;
+    uint32_t extra_count;
+} demo_shot;
+
+/* 0 on success, DEMO_UNAVAILABLE without a device, 1 otherwise (printed). */
+int demo_app_create(const demo_app_info *info, int size, demo_app *app);
+void demo_app_destroy(demo_app *app);
+/* Makes the render target size x size (recreated when it differs). */
+int demo_app_resize(demo_app *app, int size);
+/* Loads the raw images or builds the Lambert floor the first time a shot needs them. */
+int demo_app_prepare(demo_app *app, demo_mode mode, uint32_t variant);
+/* Renders a shot into rgba (size*size*4 linear floats), or only renders and
+ * waits when rgba is NULL. */
+int demo_app_render(demo_app *app, const demo_shot *shot, float *rgba);
+/* The tone map of the PNGs: 1 - exp(-1.6 x), linear near black, never clips hard. */
+float demo_tone_map(float x);
+/* Writes rgba (size x size) as sRGB PNG after the tone map. */
+int demo_write_png(const char *path, const float *rgb, int w, int h);
+
+int demo_figure(demo_app *app, const char *path, int panel);
+
+typedef struct demo_bench_info {
+    int size;   /* 0: 512 and 1024 */
+    int frames; /* per variant and size */
+    int json;
+} demo_bench_info;
+int demo_bench(demo_app *app, const demo_bench_info *info);
+
+#endif

@@ -1,0 +1,261 @@
+/* btf-demo --bench: frame times of every specialisation variant of the
+ * proposed shader, the raw data and a plain one-texture Lambert shader on
+ * the same sphere; the image error of each against the full model and the
+ * raw data; device bytes of the material against the raw BTF. */
+#include "demo_app.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+typedef struct bench_variant {
+    const char *name;
+    demo_mode mode;
+    uint32_t variant;
+} bench_variant;
+
+static const bench_variant variants[] = {
+    {"plain_lambert", DEMO_MODE_LAMBERT, 0},
+    {"full", DEMO_MODE_PROPOSED, BTF_VK_VARIANT_FULL},
+    {"no_remap", DEMO_MODE_PROPOSED, BTF_VK_VARIANT_NO_REMAP},
+    {"nearest_light", DEMO_MODE_PROPOSED, BTF_VK_VARIANT_NEAREST_LIGHT},
+    {"nearest_view", DEMO_MODE_PROPOSED, BTF_VK_VARIANT_NEAREST_VIEW},
+    {"nearest_view_light", DEMO_MODE_PROPOSED,
+     BTF_VK_VARIANT_NEAREST_VIEW | BTF_VK_VARIANT_NEAREST_LIGHT},
+    {"exact", DEMO_MODE_PROPOSED, BTF_VK_VARIANT_EXACT},
+    {"raw", DEMO_MODE_RAW, 0},
+};
+#define N_VARIANTS ((int)(sizeof variants / sizeof variants[0]))
+
+typedef struct bench_result {
+    double median_ms, p95_ms, ratio;
+    double mae_full, mae_raw; /* < 0: not measured */
+    int ran;
+} bench_result;
+
+static double now_ms(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static void cpu_model(char *out, size_t cap) {
+    snprintf(out, cap, "unknown");
+    FILE *f = fopen("/proc/cpuinfo", "r");
+    if (!f)
+        return;
+    char line[512];
+    while (fgets(line, sizeof line, f)) {
+        if (!strncmp(line, "model name", 10)) {
+            const char *c = strchr(line, ':');
+            if (c) {
+                c += 1 + (c[1] == ' ');
+                snprintf(out, cap, "%s", c);
+                out[strcspn(out, "\n")] = '\0';
+            }
+            break;
+        }
+    }
+    fclose(f);
+}
+
+/* Mean absolute difference over the pixels `ref` covers (not the clear colour). */
+static double image_mae(const float *a, const float *ref, size_t n) {
+    double sum = 0.0;
+    size_t covered = 0;
+    for (size_t i = 0; i < n; ++i) {
+        const float *r = ref + 4 * i;
+        if (r[0] == 0.02f && r[1] == 0.02f && r[2] == 0.025f)
+            continue;
+        ++covered;
+        for (int c = 0; c < 3; ++c)
+            sum += fabs((double)a[4 * i + (size_t)c] - (double)r[c]);
+    }
+    return covered ? sum / (3.0 * (double)covered) : 0.0;
+}
+
+static void json_string(const char *s) {
+    putchar('"');
+    for (; *s; ++s) {
+        if (*s == '"' || *s == '\\')
+            printf("\\%c", *s);
+        else if ((unsigned char)*s >= 0x20)
+            putchar(*s);
+    }
+    putchar('"');
+}
+
+static void json_number(double v) {
+    if (v < 0.0 || !isfinite(v))
+        printf("null");
+    else
+        printf("%.6g", v);
+}
+
+int demo_bench(demo_app *app, const demo_bench_info *info) {
+    int sizes[2] = {512, 1024}, n_sizes = 2;
+    if (info->size > 0) {
+        sizes[0] = info->size;
+        n_sizes = 1;
+    }
+    int raw_ok = app->dataset_path[0] != '\0';
+    bench_result res[2][N_VARIANTS];
+    memset(res, 0, sizeof res);
+    int frames = info->frames > 0 ? info->frames : 15;
+    double *times = malloc((size_t)frames * sizeof *times);
+    float *full = NULL, *raw = NULL, *img = NULL;
+    int rc = 1;
+    if (!times)
+        goto done;
+    for (int si = 0; si < n_sizes; ++si) {
+        int size = sizes[si];
+        size_t n = (size_t)size * (size_t)size;
+        free(full);
+        free(raw);
+        free(img);
+        full = malloc(n * 4 * sizeof(float));
+        raw = malloc(n * 4 * sizeof(float));
+        img = malloc(n * 4 * sizeof(float));
+        if (!full || !raw || !img || demo_app_resize(app, size) != 0)
+            goto done;
+        /* The demo's sphere, camera and light (btf-demo's defaults). */
+        demo_shot shot = {.camera = {25.0f, 90.0f}, .light = {50.0f, 120.0f}, .tiles = 4.0f};
+        shot.mode = DEMO_MODE_PROPOSED;
+        if (demo_app_render(app, &shot, full) != 0)
+            goto done;
+        if (raw_ok) {
+            shot.mode = DEMO_MODE_RAW;
+            if (demo_app_render(app, &shot, raw) != 0)
+                goto done;
+        }
+        for (int v = 0; v < N_VARIANTS; ++v) {
+            if (variants[v].mode == DEMO_MODE_RAW && !raw_ok)
+                continue;
+            shot.mode = variants[v].mode;
+            shot.variant = variants[v].variant;
+            /* First frame: pipeline creation and caches; not timed. */
+            if (demo_app_render(app, &shot, img) != 0)
+                goto done;
+            bench_result *r = &res[si][v];
+            r->mae_full =
+                variants[v].mode == DEMO_MODE_LAMBERT || v == 1 ? -1.0 : image_mae(img, full, n);
+            if (v == 1)
+                r->mae_full = 0.0;
+            r->mae_raw =
+                raw_ok && variants[v].mode != DEMO_MODE_RAW ? image_mae(img, raw, n) : -1.0;
+            for (int f = 0; f < frames; ++f) {
+                double t0 = now_ms();
+                if (demo_app_render(app, &shot, NULL) != 0)
+                    goto done;
+                times[f] = now_ms() - t0;
+            }
+            qsort(times, (size_t)frames, sizeof *times, cmp_double);
+            r->median_ms =
+                frames % 2 ? times[frames / 2] : 0.5 * (times[frames / 2 - 1] + times[frames / 2]);
+            int p = (int)ceil(0.95 * (double)frames) - 1;
+            r->p95_ms = times[p < 0 ? 0 : p];
+            r->ran = 1;
+            if (!info->json)
+                fprintf(stderr, "  %4d %-20s %8.2f ms (p95 %.2f)\n", size, variants[v].name,
+                        r->median_ms, r->p95_ms);
+        }
+        for (int v = 0; v < N_VARIANTS; ++v)
+            if (res[si][v].ran)
+                res[si][v].ratio = res[si][v].median_ms / res[si][0].median_ms;
+    }
+
+    /* Memory: the material in each parameter format against the raw BTF. */
+    VkDeviceSize mat_bytes[3] = {0, 0, 0};
+    for (int f = 0; f < 3; ++f) {
+        btf_vk_material_info mi = {.material = &app->mat, .format = (btf_vk_param_format)f};
+        if (btf_vk_material_query_device_bytes(app->ctx, &mi, &mat_bytes[f]) != BTF_VK_SUCCESS)
+            mat_bytes[f] = 0;
+    }
+    double raw8 =
+        (double)app->mat.width * app->mat.height * 4.0 * app->mat.n_views * app->mat.n_lights;
+    char cpu[256];
+    cpu_model(cpu, sizeof cpu);
+    if (info->json) {
+        printf("{\n  \"device\": ");
+        json_string(app->gpu.props.deviceName);
+        printf(",\n  \"cpu\": ");
+        json_string(cpu);
+        printf(",\n  \"material\": ");
+        json_string(app->source);
+        printf(",\n  \"texels\": [%d, %d], \"views\": %d, \"lights\": %d, \"lobes\": %d,\n",
+               app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
+               app->mat.lobes);
+        printf("  \"frames\": %d,\n  \"filter\": \"nearest texel, no mipmaps\",\n", frames);
+        printf("  \"sizes\": [\n");
+        for (int si = 0; si < n_sizes; ++si) {
+            printf("    {\"size\": %d, \"variants\": {\n", sizes[si]);
+            int first = 1;
+            for (int v = 0; v < N_VARIANTS; ++v) {
+                const bench_result *r = &res[si][v];
+                if (!r->ran)
+                    continue;
+                printf("%s      \"%s\": {\"ms_per_frame\": ", first ? "" : ",\n", variants[v].name);
+                json_number(r->median_ms);
+                printf(", \"p95_ms\": ");
+                json_number(r->p95_ms);
+                printf(", \"ratio_to_plain\": ");
+                json_number(r->ratio);
+                printf(", \"mae_vs_full\": ");
+                json_number(r->mae_full);
+                printf(", \"mae_vs_raw\": ");
+                json_number(r->mae_raw);
+                printf("}");
+                first = 0;
+            }
+            printf("\n    }}%s\n", si + 1 < n_sizes ? "," : "");
+        }
+        printf("  ],\n  \"memory\": {\"material_float32\": %llu, \"material_float16\": %llu, "
+               "\"material_unorm8\": %llu, \"raw_rgba8_array\": %.0f, \"raw_rgba16f_array\": "
+               "%.0f, \"raw_uploaded\": %llu},\n",
+               (unsigned long long)mat_bytes[0], (unsigned long long)mat_bytes[1],
+               (unsigned long long)mat_bytes[2], raw8, 2.0 * raw8,
+               (unsigned long long)(app->have_raw ? app->raw.device_bytes : 0));
+        printf("  \"targets\": {\"full_over_plain_512_max\": 4, \"nearest_view_light_over_plain_"
+               "512_max\": 2}\n}\n");
+    } else {
+        printf("device: %s, cpu: %s, %d frames a variant (median, p95), nearest texels\n",
+               app->gpu.props.deviceName, cpu, frames);
+        for (int si = 0; si < n_sizes; ++si) {
+            printf("%dx%d:\n  %-20s %9s %9s %7s %11s %11s\n", sizes[si], sizes[si], "variant", "ms",
+                   "p95 ms", "x plain", "MAE vs full", "MAE vs raw");
+            for (int v = 0; v < N_VARIANTS; ++v) {
+                const bench_result *r = &res[si][v];
+                if (!r->ran)
+                    continue;
+                printf("  %-20s %9.2f %9.2f %7.2f", variants[v].name, r->median_ms, r->p95_ms,
+                       r->ratio);
+                if (r->mae_full >= 0.0)
+                    printf(" %11.4f", r->mae_full);
+                else
+                    printf(" %11s", "-");
+                if (r->mae_raw >= 0.0)
+                    printf(" %11.4f\n", r->mae_raw);
+                else
+                    printf(" %11s\n", "-");
+            }
+        }
+        printf("device bytes: material float32 %.1f MiB, float16 %.1f MiB, unorm8 %.1f MiB; raw "
+               "BTF as an RGBA8 texture array %.1f MiB (RGBA16F %.1f MiB)\n",
+               (double)mat_bytes[0] / 1048576.0, (double)mat_bytes[1] / 1048576.0,
+               (double)mat_bytes[2] / 1048576.0, raw8 / 1048576.0, 2.0 * raw8 / 1048576.0);
+    }
+    rc = 0;
+done:
+    free(times);
+    free(full);
+    free(raw);
+    free(img);
+    return rc;
+}

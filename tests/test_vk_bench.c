@@ -1,0 +1,119 @@
+/* btf-demo --bench end to end on a tiny size: the JSON report carries the
+ * keys the documentation promises (ms_per_frame and ratio_to_plain per
+ * variant, image errors, device memory), with finite, positive values; the
+ * Lambert floor's ratio is 1. It never checks a time. */
+#include "test_vk_common.h"
+
+#include <math.h>
+#include <string.h>
+
+#ifndef BTF_DEMO_EXE
+#error "BTF_DEMO_EXE must name the btf-demo program"
+#endif
+
+static char *dir;
+
+static char *read_text(const char *path) {
+    size_t n = 0;
+    char *raw = btf_test_read_file(path, &n);
+    if (!raw)
+        return NULL;
+    char *text = malloc(n + 1);
+    if (text) {
+        memcpy(text, raw, n);
+        text[n] = '\0';
+    }
+    free(raw);
+    return text;
+}
+
+/* The number after "key": inside the object that starts at `from`. */
+static double number_after(const char *from, const char *key) {
+    char pat[128];
+    snprintf(pat, sizeof pat, "\"%s\": ", key);
+    const char *p = strstr(from, pat);
+    if (!p)
+        return NAN;
+    p += strlen(pat);
+    if (!strncmp(p, "null", 4))
+        return -1.0;
+    char *end;
+    double v = strtod(p, &end);
+    return end == p ? NAN : v;
+}
+
+static void test_bench_json(void **state) {
+    (void)state;
+    char *json = btf_test_path(dir, "bench.json");
+    char *log = btf_test_path(dir, "bench.log");
+    int rc = btf_test_system("'%s' --material procedural --lobes 1 --validate --bench --size 64 "
+                             "--frames 3 --json > '%s' 2> '%s'",
+                             BTF_DEMO_EXE, json, log);
+    char *text = read_text(json);
+    char *errs = read_text(log);
+    assert_non_null(text);
+    printf("%s%s", text, errs ? errs : "");
+    assert_int_equal(rc, 0);
+    assert_non_null(strstr(text, "\"device\": "));
+    assert_non_null(strstr(text, "\"cpu\": "));
+    const char *size = strstr(text, "\"size\": 64");
+    assert_non_null(size);
+    static const char *names[] = {"plain_lambert", "full",         "no_remap",
+                                  "nearest_light", "nearest_view", "nearest_view_light",
+                                  "exact"};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; ++i) {
+        char key[64];
+        snprintf(key, sizeof key, "\"%s\": {", names[i]);
+        const char *obj = strstr(size, key);
+        assert_non_null(obj);
+        double ms = number_after(obj, "ms_per_frame");
+        double p95 = number_after(obj, "p95_ms");
+        double ratio = number_after(obj, "ratio_to_plain");
+        assert_true(isfinite(ms) && ms > 0.0);
+        assert_true(isfinite(p95) && p95 >= ms);
+        assert_true(isfinite(ratio) && ratio > 0.0);
+        if (i == 0)
+            assert_true(fabs(ratio - 1.0) < 1e-9);
+        double mae = number_after(obj, "mae_vs_full");
+        assert_false(isnan(mae)); /* present: a number, or null for the Lambert floor */
+        if (i == 1)
+            assert_true(mae == 0.0);
+        /* Without a dataset there is no raw data to compare with. */
+        assert_true(number_after(obj, "mae_vs_raw") == -1.0);
+    }
+    /* No dataset given: no raw variant. */
+    assert_null(strstr(text, "\"raw\": {"));
+    const char *mem = strstr(text, "\"memory\": ");
+    assert_non_null(mem);
+    double f32 = number_after(mem, "material_float32"), f16 = number_after(mem, "material_float16");
+    double u8 = number_after(mem, "material_unorm8"), raw8 = number_after(mem, "raw_rgba8_array");
+    assert_true(f32 > f16 && f16 > u8 && u8 > 0.0);
+    /* 64 x 64 texels x 81 x 81 images x 4 bytes. */
+    assert_true(raw8 == 64.0 * 64.0 * 4.0 * 81.0 * 81.0);
+    free(text);
+    free(errs);
+    free(json);
+    free(log);
+}
+
+static void test_bench_options(void **state) {
+    (void)state;
+    assert_int_equal(btf_test_system("'%s' --json > /dev/null 2>&1", BTF_DEMO_EXE), 2);
+    assert_int_equal(btf_test_system("'%s' --bench --frames 0 > /dev/null 2>&1", BTF_DEMO_EXE), 2);
+    assert_int_equal(btf_test_system("'%s' --bench --figure x.png > /dev/null 2>&1", BTF_DEMO_EXE),
+                     2);
+}
+
+int main(void) {
+    demo_gpu gpu;
+    vk_test_gpu(&gpu, "vk_bench");
+    demo_gpu_destroy(&gpu);
+    dir = btf_test_dir("vk_bench");
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_bench_json),
+        cmocka_unit_test(test_bench_options),
+    };
+    int rc = cmocka_run_group_tests(tests, NULL, NULL);
+    free(dir);
+    return rc;
+}
