@@ -47,6 +47,8 @@ if(BTF_BUILD_VULKAN)
 endif()
 # Install rules, shared libraries, CMake package and pkg-config files.
 include(cmake/BtfkitPackage.cmake)
+# The API reference (target `docs`, optional: needs doxygen).
+include(cmake/BtfkitDocs.cmake)
 
 if(BTF_BUILD_TESTS)
   enable_testing()

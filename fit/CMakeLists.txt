@@ -12,6 +12,7 @@ add_library(btf_fit
   src/image_png.c
   src/image_jpeg.c
   src/image_exr.c
+  src/exr_util.c
   src/material.c
   src/material_file.c
   src/lafortune.c

@@ -22,6 +22,12 @@ layout(constant_id = 3) const bool BTF_VIEW_INTERP = true;  // false: nearest vi
 layout(constant_id = 4) const bool BTF_EXACT = false;       // true: triangle walk, not the table
 
 const int BTF_PARAMS = 5 * BTF_LOBES;              // per channel
+// Corners each lookup can give weight to. As loop bounds they let the
+// nearest-only variants compile the other corners out entirely: a weight
+// test alone does not, because drivers that run fragments as SIMD lanes
+// (llvmpipe, and GPUs within a warp) execute a branch when any lane takes it.
+const int BTF_VIEW_CORNERS = BTF_VIEW_INTERP ? 3 : 1;
+const int BTF_LIGHT_CORNERS = BTF_LIGHT_INTERP ? 3 : 1;
 const int BTF_GROUPS = (3 * BTF_PARAMS + 3) / 4;   // RGBA layers per view
 
 // Layer v of btf_params[g] holds, for view v, the flattened per-texel
@@ -206,7 +212,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         btf_keep_nearest(lidx, lwt);
 
     vec3 result = vec3(0.0);
-    for (int a = 0; a < 3; ++a) {
+    for (int a = 0; a < BTF_VIEW_CORNERS; ++a) {
         if (vwt[a] <= 0.0)
             continue;
         float p[4 * BTF_MAX_GROUPS];
@@ -228,7 +234,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         for (int c = 0; c < 3; ++c) {
             float y = btf_lafortune(p, c * BTF_PARAMS, wi);
             float m = 0.0;
-            for (int b = 0; b < 3; ++b) {
+            for (int b = 0; b < BTF_LIGHT_CORNERS; ++b) {
                 if (lwt[b] <= 0.0)
                     continue;
                 m += lwt[b] * btf_remap_apply(vidx[a], lidx[b], c, y);

@@ -99,3 +99,14 @@ if(BTF_BUILD_VULKAN)
     ${CMAKE_COMMAND} ${CMAKE_C_COMPILER} ${PKG_CONFIG_EXECUTABLE})
   set_tests_properties(consumer PROPERTIES LABELS consumer TIMEOUT 300 SKIP_RETURN_CODE 77)
 endif()
+# --help, --version, exit codes, --quiet/--json of `btf`, every subcommand and btf-demo.
+add_test(NAME cli_conventions COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_conventions.sh
+  $<TARGET_FILE:btf> ${PROJECT_VERSION} ${BTF_TEST_TMP}/cli_conventions
+  $<$<TARGET_EXISTS:btf-demo>:$<TARGET_FILE:btf-demo>>)
+set_tests_properties(cli_conventions PROPERTIES LABELS cli TIMEOUT 120)
+# The API reference (cmake/BtfkitDocs.cmake) builds and covers every public header.
+if(DOXYGEN_FOUND)
+  add_test(NAME docs COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_docs.sh ${DOXYGEN_EXECUTABLE}
+    ${PROJECT_BINARY_DIR}/docs/Doxyfile ${BTF_TEST_TMP}/docs ${BTF_DOC_HEADERS})
+  set_tests_properties(docs PROPERTIES LABELS docs TIMEOUT 120)
+endif()

@@ -61,7 +61,9 @@ if [ -e "$libdir/libbtf_fit.so" ]; then
         die "libbtf_vk.so does not export btf_vk_context_create"
 fi
 # The installed programs are statically linked against btfkit and run anywhere.
-if readelf -d "$prefix/bin/btf" | grep -q 'NEEDED.*libbtf'; then die "bin/btf needs a libbtf shared library"; fi
+for p in btf btf-demo; do
+    if readelf -d "$prefix/bin/$p" | grep -q 'NEEDED.*libbtf'; then die "bin/$p needs a libbtf shared library"; fi
+done
 "$prefix/bin/btf" --version | grep -q "btfkit" || die "installed btf --version"
 "$prefix/bin/btf-demo" --help > /dev/null || die "installed btf-demo --help"
 step "installed tree checked (shared libraries: $shared)"

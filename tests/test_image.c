@@ -616,6 +616,42 @@ static void test_exr_round_trips(void **state) {
     free(dir);
 }
 
+/* OpenEXRCore 3.1 garbles a ZIP chunk whose compressed size equals its raw
+ * size (fit/src/exr_internal.h); small half images of noise hit it often
+ * (btf synth --material lafortune --size 8 --format exr did, in 50 of 81
+ * views). Every one of these must read back exactly. */
+static void test_exr_small_half_round_trip(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("image_exr_small");
+    char *path = btf_test_path(dir, "small.exr");
+    float px[8 * 8 * 3];
+    uint32_t h = 12345u;
+    for (int k = 0; k < 800; k++) {
+        /* sweep the compressibility across the raw size: the first values
+         * are constant, the rest noise (representable in half) */
+        int constant = (k * 7) % (8 * 8 * 3);
+        for (int i = 0; i < 8 * 8 * 3; i++) {
+            h = h * 1664525u + 1013904223u;
+            px[i] = i < constant ? 0.5f : (float)(h >> 21) / 2048.0f;
+        }
+        btf_image_write_info wi = {
+            .path = path, .width = 8, .height = 8, .channels = 3, .pixels = px, .bits = 16};
+        assert_int_equal(btf_image_write_exr(&wi, NULL), BTF_OK);
+        btf_image img;
+        btf_image_load_info li = {.path = path};
+        btf_error err = {0};
+        btf_result r = btf_image_load(&li, &img, &err);
+        if (r != BTF_OK)
+            fail_msg("image %d: %s", k, err.message);
+        for (int i = 0; i < 8 * 8 * 3; i++)
+            if (img.pixels[i] != px[i])
+                fail_msg("image %d value %d: wrote %g, read %g", k, i, px[i], img.pixels[i]);
+        btf_image_free(&img, NULL);
+    }
+    free(path);
+    free(dir);
+}
+
 static void test_exr_tiled_and_uint(void **state) {
     (void)state;
     char *dir = btf_test_dir("image_exr_core");
@@ -1155,6 +1191,7 @@ static void test_mutations_never_crash(void **state) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_names),
+        cmocka_unit_test(test_exr_small_half_round_trip),
         cmocka_unit_test(test_transfer_tables),
         cmocka_unit_test(test_png8_srgb_round_trip),
         cmocka_unit_test(test_png16_round_trip),

@@ -10,8 +10,13 @@
 #include "btf/btf_model.h"
 
 #include <math.h>
+#include <signal.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <zlib.h>
 
 /* An allocator that records the largest single request. */
@@ -239,6 +244,83 @@ static void test_material_sizes_overflow(void **state) {
     btf_material_free(&m);
 }
 
+/* ---- full disks ------------------------------------------------------------ */
+
+/* Runs a writer in a child whose files may not grow past `limit` bytes, as
+ * on a full disk; the writer must return BTF_ERROR_IO with a message naming
+ * the file within seconds (OpenEXRCore's error path once deadlocked here),
+ * and leave neither the file nor a temporary. Exit codes: 0 as expected,
+ * 1 a wrong result, SIGALRM a hang. */
+static void expect_write_fails(const char *path, int which, long limit) {
+    fflush(NULL);
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        struct rlimit rl = {.rlim_cur = (rlim_t)limit, .rlim_max = (rlim_t)limit};
+        signal(SIGXFSZ, SIG_IGN);
+        setrlimit(RLIMIT_FSIZE, &rl);
+        alarm(30);
+        btf_error err = {0};
+        btf_result r;
+        if (which == 0) {
+            enum { W = 128 };
+            float *px = malloc(W * W * 3 * sizeof *px);
+            for (int i = 0; px && i < W * W * 3; i++)
+                px[i] = (float)((i * 7919) % 1000) / 999.0f;
+            btf_image_write_info wi = {
+                .path = path, .width = W, .height = W, .channels = 3, .pixels = px, .bits = 16};
+            r = btf_image_write(&wi, &err);
+            free(px);
+        } else {
+            btf_direction d[2] = {btf_direction_from_angles(0, 0),
+                                  btf_direction_from_angles(30, 0)};
+            btf_sampling two = {.kind = BTF_SAMPLING_CUSTOM, .count = 2, .dirs = d};
+            btf_material_create_info ci = {.model = BTF_MODEL_LAFORTUNE,
+                                           .lobes = 1,
+                                           .width = 64,
+                                           .height = 64,
+                                           .precision = BTF_PRECISION_FLOAT,
+                                           .views = &two,
+                                           .lights = &two};
+            btf_material m;
+            if (btf_material_create(&ci, &m, &err) != BTF_OK ||
+                btf_material_alloc_view(&m, 0, &err) != BTF_OK)
+                _exit(2);
+            for (size_t i = 0; i < (size_t)64 * 64 * 3 * 5; i++)
+                m.params[0][i] = (float)((i * 7919) % 1000) / 999.0f;
+            r = btf_material_write(path, &m, &err);
+            btf_material_free(&m);
+        }
+        fprintf(stderr, "%s\n", err.message);
+        _exit(r == BTF_ERROR_IO && strstr(err.message, path) ? 0 : 1);
+    }
+    int st;
+    assert_int_equal(waitpid(pid, &st, 0), pid);
+    if (WIFSIGNALED(st))
+        fail_msg("%s: the writer was killed by signal %d (a hang if 14)", path, WTERMSIG(st));
+    assert_true(WIFEXITED(st));
+    assert_int_equal(WEXITSTATUS(st), 0);
+    assert_int_equal(access(path, F_OK), -1);
+    assert_int_equal(btf_test_system("ls '%s' | grep -q '\\.tmp\\.'", dir), 1);
+}
+
+static void test_writers_report_full_disk(void **state) {
+    (void)state;
+    char *exr = btf_test_path(dir, "full.exr");
+    char *png = btf_test_path(dir, "full.png");
+    char *mat = btf_test_path(dir, "full-material.exr");
+    /* Small limits fail inside the header (where OpenEXRCore holds its lock
+     * and the old error handler hung), larger ones in the pixel data. */
+    expect_write_fails(exr, 0, 100);
+    expect_write_fails(exr, 0, 4096);
+    expect_write_fails(png, 0, 256);
+    expect_write_fails(mat, 1, 200);
+    expect_write_fails(mat, 1, 8192);
+    free(exr);
+    free(png);
+    free(mat);
+}
+
 /* ---- the remap on degenerate images ---------------------------------------- */
 
 /* Fits every degree and both mappings; the stored remap must be finite and
@@ -343,6 +425,7 @@ int main(void) {
         cmocka_unit_test(test_exr_header_claims_huge_size),
         cmocka_unit_test(test_material_header_claims_huge_size),
         cmocka_unit_test(test_material_sizes_overflow),
+        cmocka_unit_test(test_writers_report_full_disk),
         cmocka_unit_test(test_remap_degenerate_images),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

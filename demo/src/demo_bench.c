@@ -31,6 +31,7 @@ static const bench_variant variants[] = {
 
 typedef struct bench_result {
     double median_ms, p95_ms, ratio;
+    double cpu_ms, cpu_ratio; /* median CPU time of the process (all driver threads) */
     double mae_full, mae_raw; /* < 0: not measured */
     int ran;
 } bench_result;
@@ -38,6 +39,15 @@ typedef struct bench_result {
 static double now_ms(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
+}
+
+/* CPU time of the whole process: on a software rasteriser sharing a loaded
+ * machine it measures the work of a frame, which wall time mixes with the
+ * other processes' share of the cores. */
+static double cpu_ms(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
 }
 
@@ -110,9 +120,10 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
     memset(res, 0, sizeof res);
     int frames = info->frames > 0 ? info->frames : 15;
     double *times = malloc((size_t)frames * sizeof *times);
+    double *cpu = malloc((size_t)frames * sizeof *cpu);
     float *full = NULL, *raw = NULL, *img = NULL;
     int rc = 1;
-    if (!times)
+    if (!times || !cpu)
         goto done;
     for (int si = 0; si < n_sizes; ++si) {
         int size = sizes[si];
@@ -151,11 +162,15 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
             r->mae_raw =
                 raw_ok && variants[v].mode != DEMO_MODE_RAW ? image_mae(img, raw, n) : -1.0;
             for (int f = 0; f < frames; ++f) {
-                double t0 = now_ms();
+                double t0 = now_ms(), c0 = cpu_ms();
                 if (demo_app_render(app, &shot, NULL) != 0)
                     goto done;
                 times[f] = now_ms() - t0;
+                cpu[f] = cpu_ms() - c0;
             }
+            qsort(cpu, (size_t)frames, sizeof *cpu, cmp_double);
+            r->cpu_ms =
+                frames % 2 ? cpu[frames / 2] : 0.5 * (cpu[frames / 2 - 1] + cpu[frames / 2]);
             qsort(times, (size_t)frames, sizeof *times, cmp_double);
             r->median_ms =
                 frames % 2 ? times[frames / 2] : 0.5 * (times[frames / 2 - 1] + times[frames / 2]);
@@ -167,8 +182,10 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
                         r->median_ms, r->p95_ms);
         }
         for (int v = 0; v < N_VARIANTS; ++v)
-            if (res[si][v].ran)
+            if (res[si][v].ran) {
                 res[si][v].ratio = res[si][v].median_ms / res[si][0].median_ms;
+                res[si][v].cpu_ratio = res[si][v].cpu_ms / res[si][0].cpu_ms;
+            }
     }
 
     /* Memory: the material in each parameter format against the raw BTF. */
@@ -180,13 +197,13 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
     }
     double raw8 =
         (double)app->mat.width * app->mat.height * 4.0 * app->mat.n_views * app->mat.n_lights;
-    char cpu[256];
-    cpu_model(cpu, sizeof cpu);
+    char cpu_name[256];
+    cpu_model(cpu_name, sizeof cpu_name);
     if (info->json) {
         printf("{\n  \"device\": ");
         json_string(app->gpu.props.deviceName);
         printf(",\n  \"cpu\": ");
-        json_string(cpu);
+        json_string(cpu_name);
         printf(",\n  \"material\": ");
         json_string(app->source);
         printf(",\n  \"texels\": [%d, %d], \"views\": %d, \"lights\": %d, \"lobes\": %d,\n",
@@ -207,6 +224,10 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
                 json_number(r->p95_ms);
                 printf(", \"ratio_to_plain\": ");
                 json_number(r->ratio);
+                printf(", \"cpu_ms_per_frame\": ");
+                json_number(r->cpu_ms);
+                printf(", \"cpu_ratio_to_plain\": ");
+                json_number(r->cpu_ratio);
                 printf(", \"mae_vs_full\": ");
                 json_number(r->mae_full);
                 printf(", \"mae_vs_raw\": ");
@@ -226,7 +247,7 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
                "512_max\": 2}\n}\n");
     } else {
         printf("device: %s, cpu: %s, %d frames a variant (median, p95), nearest texels\n",
-               app->gpu.props.deviceName, cpu, frames);
+               app->gpu.props.deviceName, cpu_name, frames);
         for (int si = 0; si < n_sizes; ++si) {
             printf("%dx%d:\n  %-20s %9s %9s %7s %11s %11s\n", sizes[si], sizes[si], "variant", "ms",
                    "p95 ms", "x plain", "MAE vs full", "MAE vs raw");
@@ -234,8 +255,8 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
                 const bench_result *r = &res[si][v];
                 if (!r->ran)
                     continue;
-                printf("  %-20s %9.2f %9.2f %7.2f", variants[v].name, r->median_ms, r->p95_ms,
-                       r->ratio);
+                printf("  %-20s %9.2f %9.2f %7.2f %9.2f %7.2f", variants[v].name, r->median_ms,
+                       r->p95_ms, r->ratio, r->cpu_ms, r->cpu_ratio);
                 if (r->mae_full >= 0.0)
                     printf(" %11.4f", r->mae_full);
                 else
@@ -254,6 +275,7 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
     rc = 0;
 done:
     free(times);
+    free(cpu);
     free(full);
     free(raw);
     free(img);

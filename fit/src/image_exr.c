@@ -4,6 +4,7 @@
  * error handler could not find where to put the message. The handler keeps
  * the library's first message (the cause; later ones are consequences) so
  * that it ends up in the btf_error instead of on stderr. */
+#include "exr_internal.h"
 #include "image_internal.h"
 
 #include <errno.h>
@@ -413,6 +414,7 @@ typedef struct exr_writer {
     exr_context_t ctxt;
     exr_io io;
     exr_encode_pipeline_t enc;
+    btf__exr_compress_guard guard;
     bool initialised;
     const btf_image_write_info *wi;
     btf_error *err;
@@ -470,8 +472,11 @@ static btf_result exr_write_body(exr_writer *w, exr_pixel_type_t type) {
             ch->user_data_type = EXR_PIXEL_FLOAT;
             ch->user_bytes_per_element = (int16_t)sizeof(float);
         }
-        if (first)
+        if (first) {
             rv = exr_encoding_choose_default_routines(w->ctxt, part, &w->enc);
+            if (rv == EXR_ERR_SUCCESS)
+                btf__exr_guard_compression(&w->enc, &w->guard);
+        }
         if (rv == EXR_ERR_SUCCESS)
             rv = exr_encoding_run(w->ctxt, part, &w->enc);
         if (rv != EXR_ERR_SUCCESS)

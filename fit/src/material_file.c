@@ -2,6 +2,7 @@
  * present, written and read through OpenEXRCore. docs/material-format.md is
  * the specification; keep the two in step. */
 #include "btf/btf_material.h"
+#include "exr_internal.h"
 #include "internal.h"
 #include "material_internal.h"
 
@@ -426,24 +427,6 @@ static void map_channels(const exr_coding_channel_info_t *ch, int count, btf_mod
     }
 }
 
-/* OpenEXRCore 3.1 keeps zlib's output when it is exactly as long as the raw
- * chunk, but every reader takes a chunk of the raw length to be stored raw:
- * such a chunk would read back as garbage (upstream issue #2306, fixed in
- * 3.4). Found here on ZIPS and possible with ZIP; storing the raw bytes in
- * that case is what the format means. */
-typedef struct compress_hook {
-    exr_result_t (*inner)(exr_encode_pipeline_t *pipeline);
-} compress_hook;
-
-static exr_result_t compress_exact_size_safe(exr_encode_pipeline_t *enc) {
-    const compress_hook *hook = enc->encoding_user_data;
-    exr_result_t rv = hook->inner(enc);
-    if (rv == EXR_ERR_SUCCESS && enc->compressed_bytes == enc->packed_bytes &&
-        enc->compressed_buffer != enc->packed_buffer && enc->packed_bytes > 0)
-        memcpy(enc->compressed_buffer, enc->packed_buffer, enc->packed_bytes);
-    return rv;
-}
-
 btf_result btf__material_write_ex(const char *path, const btf_material *m,
                                   const btf__material_write_override *ov, btf_error *err) {
     if (!path || !m)
@@ -573,7 +556,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         int32_t lines = 1;
         rv = exr_get_scanlines_per_chunk(ctx, part, &lines);
         exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
-        compress_hook hook = {NULL};
+        btf__exr_compress_guard hook = {NULL};
         bool have_enc = false;
         for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
             exr_chunk_info_t ci;
@@ -590,11 +573,8 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
             point_channels(enc.channels, enc.channel_count, map, base, ci.start_y, m->width,
                            m->n_params, bytes, type);
             rv = exr_encoding_choose_default_routines(ctx, part, &enc);
-            if (rv == EXR_ERR_SUCCESS && enc.compress_fn) {
-                hook.inner = enc.compress_fn;
-                enc.encoding_user_data = &hook;
-                enc.compress_fn = compress_exact_size_safe;
-            }
+            if (rv == EXR_ERR_SUCCESS)
+                btf__exr_guard_compression(&enc, &hook);
             if (rv == EXR_ERR_SUCCESS)
                 rv = exr_encoding_run(ctx, part, &enc);
         }

@@ -27,8 +27,8 @@ int btf_cli_runtime_error(const char *command, btf_result result, const btf_erro
     return BTF_EXIT_RUNTIME;
 }
 
-bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min,
-                       int max, int *out) {
+bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min, int max,
+                       int *out) {
     char *end = NULL;
     errno = 0;
     long v = strtol(text, &end, 10);
@@ -88,6 +88,23 @@ bool btf_cli_use_color(FILE *stream) {
     if (nc && nc[0])
         return false;
     return isatty(fileno(stream));
+}
+
+void btf_cli_json_string(FILE *out, const char *s) {
+    fputc('"', out);
+    for (const unsigned char *p = (const unsigned char *)s; *p; p++) {
+        if (*p == '"' || *p == '\\')
+            fprintf(out, "\\%c", *p);
+        else if (*p == '\n')
+            fputs("\\n", out);
+        else if (*p == '\t')
+            fputs("\\t", out);
+        else if (*p < 0x20)
+            fprintf(out, "\\u%04x", *p);
+        else
+            fputc(*p, out);
+    }
+    fputc('"', out);
 }
 
 void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet) {

@@ -21,8 +21,8 @@ int btf_cli_usage_error(const char *command, const char *fmt, ...)
 int btf_cli_runtime_error(const char *command, btf_result result, const btf_error *err);
 
 /* Option value parsing; on failure print a usage error naming the option. */
-bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min,
-                       int max, int *out);
+bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min, int max,
+                       int *out);
 bool btf_cli_parse_double(const char *command, const char *option, const char *text, double min,
                           double max, double *out);
 
@@ -46,6 +46,8 @@ void btf_cli_progress_end(btf_cli_progress *p);
 double btf_cli_now_s(void);
 /* NO_COLOR honoured, and colour only on a terminal. */
 bool btf_cli_use_color(FILE *stream);
+/* Writes `s` as a JSON string literal (quoted, escaped). */
+void btf_cli_json_string(FILE *out, const char *s);
 
 /* Parses a view list such as "0-9,12" into n_views flags (1 = selected). */
 bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags);

@@ -819,8 +819,10 @@ static int pareto(const double *t, const double *e, int n, int *out) {
     }
     int m = 0;
     double best = HUGE_VAL;
+    /* a point joins only if it is measurably better: 1e-4 of the MAE is the
+     * last digits of the convergence, not a better model */
     for (int i = 0; i < n; i++)
-        if (e[idx[i]] < best) {
+        if (e[idx[i]] < best * (1.0 - 1e-4)) {
             best = e[idx[i]];
             out[m++] = idx[i];
         }
@@ -878,7 +880,8 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     for (int i = 0; i < n; i++)
         if (!strcmp(rows[i].method, "cminpack") && rows[i].threads == 1 &&
             rows[i].ftol == BTF_LM_DEFAULT_FTOL && rows[i].fits_per_s_core > 0.0)
-            fprintf(d, "%g %g %s\n", 1e6 / rows[i].fits_per_s_core, rows[i].mae, rows[i].case_name);
+            fprintf(d, "%g %g %d\n", 1e6 / rows[i].fits_per_s_core, rows[i].mae,
+                    strcmp(rows[i].case_name, "grazing") == 0);
     fprintf(d, "\n\n");
     free(t);
     free(e);
@@ -902,24 +905,26 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     }
     fprintf(
         g,
-        "set terminal pngcairo size 1000,640 font ',10'\n"
+        "set terminal pngcairo size 1200,560 font ',10'\n"
         "set output '%s'\n"
-        "set title \"btf bench: fit error against CPU time per one-lobe fit (81 lights)\\n%s\"\n"
+        "set multiplot layout 1,2 title \"btf bench: fit error against CPU time per "
+        "one-lobe fit, 81 lights (%s)\"\n"
         "set xlabel 'CPU time per fit [us] (log)'\n"
         "set ylabel 'MAE against the data'\n"
         "set logscale x\n"
-        "set logscale y\n"
         "set grid\n"
-        "set key outside right top\n"
-        "plot '%s' index 0 with points pt 7 ps 0.8 lc rgb '#4477aa' title 'wool: settings', \\\n"
-        "     '%s' index 1 with linespoints lw 2 pt 7 lc rgb '#4477aa' title 'wool: Pareto front', "
-        "\\\n"
-        "     '%s' index 2 with points pt 5 ps 0.8 lc rgb '#ee6677' title 'grazing: settings', \\\n"
-        "     '%s' index 3 with linespoints lw 2 pt 5 lc rgb '#ee6677' title 'grazing: Pareto "
-        "front', \\\n"
-        "     '%s' index 4 using 1:2 with points pt 3 ps 3 lw 2 lc rgb 'black' title 'cminpack "
-        "lmder', \\\n"
-        "     '%s' index 4 using 1:2:3 with labels offset 0,1.5 notitle\n",
+        "set key top right\n"
+        "set title 'wool, one view (fit_view rows add the remap)' noenhanced\n"
+        "plot '%s' index 0 with points pt 7 ps 0.8 lc rgb '#4477aa' title 'settings', \\\n"
+        "     '%s' index 1 with linespoints lw 2 pt 7 lc rgb '#4477aa' title 'Pareto front', \\\n"
+        "     '%s' index 4 using 1:($3==0?$2:1/0) with points pt 3 ps 3 lw 2 lc rgb 'black' "
+        "title 'cminpack lmder'\n"
+        "set title 'grazing lobes (peak 65-75 deg, n 30-50)'\n"
+        "plot '%s' index 2 with points pt 5 ps 0.8 lc rgb '#ee6677' title 'settings', \\\n"
+        "     '%s' index 3 with linespoints lw 2 pt 5 lc rgb '#ee6677' title 'Pareto front', \\\n"
+        "     '%s' index 4 using 1:($3==1?$2:1/0) with points pt 3 ps 3 lw 2 lc rgb 'black' "
+        "title 'cminpack lmder'\n"
+        "unset multiplot\n",
         tmp, cpu, data, data, data, data, data, data);
     int status = pclose(g);
     unlink(data);
@@ -957,6 +962,27 @@ static bench_row *row_add(row_list *l) {
     return r;
 }
 
+/* The shortest of reps runs (CPU and wall separately): on a shared machine
+ * the extra time of a run is other people's work, never the fitter's. */
+static btf_result run_lm_best(bench_case *bc, int method, btf__lmb_isa isa,
+                              const btf_lm_settings *s, int threads, int reps, bench_row *row,
+                              btf_error *err) {
+    btf_result r = run_lm(bc, method, isa, s, threads, row, err);
+    for (int k = 1; r == BTF_OK && k < reps; k++) {
+        bench_row again;
+        r = run_lm(bc, method, isa, s, threads, &again, err);
+        if (r == BTF_OK && again.cpu_s < row->cpu_s) {
+            row->cpu_s = again.cpu_s;
+            row->fits_per_s_core = again.fits_per_s_core;
+        }
+        if (r == BTF_OK && again.wall_s < row->wall_s)
+            row->wall_s = again.wall_s;
+    }
+    if (r == BTF_OK && method == METHOD_CMINPACK && bc->cm_fits_per_s > 0.0)
+        bc->cm_fits_per_s = row->fits_per_s_core;
+    return r;
+}
+
 static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows, bool pipeline,
                              double *thread_scaling, btf_error *err) {
     btf_result r = case_start(bc, err);
@@ -968,13 +994,14 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     /* the baseline first: every later row is scored against it */
     if (!(row = row_add(rows)))
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
-    r = run_lm(bc, METHOD_CMINPACK, best, &def, 1, row, err);
+    const int reps = o->quick ? 1 : 3;
+    r = run_lm_best(bc, METHOD_CMINPACK, best, &def, 1, reps, row, err);
     if (r != BTF_OK)
         return r;
     /* the default batched fit */
     if (!(row = row_add(rows)))
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
-    r = run_lm(bc, METHOD_BATCH, best, &def, 1, row, err);
+    r = run_lm_best(bc, METHOD_BATCH, best, &def, 1, reps, row, err);
     if (r != BTF_OK)
         return r;
     bc->def_fits = (double)bc->fits;
@@ -984,7 +1011,7 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     double wall1 = row->wall_s;
     if (!(row = row_add(rows)))
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
-    r = run_lm(bc, METHOD_BATCH, best, &def, 2, row, err);
+    r = run_lm_best(bc, METHOD_BATCH, best, &def, 2, reps, row, err);
     if (r != BTF_OK)
         return r;
     *thread_scaling = row->wall_s > 0.0 ? wall1 / row->wall_s : 0.0;

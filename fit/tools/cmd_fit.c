@@ -289,17 +289,18 @@ static void split_path(const char *path, char *dir, size_t cap, const char **bas
     }
 }
 
-/* Bytes the output needs at most, uncompressed: the material (parameters at
- * the stored precision plus the remap tables) and, until it is written, the
- * per-view checkpoints beside it, each of which carries the remap tables. */
+/* Bytes the output needs at most, uncompressed: per fitted view its
+ * parameters at the stored precision, its remap tables and a part header,
+ * once in the material and once in its checkpoint, which coexist until the
+ * material is written. (A checkpoint's tables of other views are zeros and
+ * compress to almost nothing.) */
 static double estimate_output_bytes(const btf_material *m, int n_views_fitted) {
     double per_value = m->precision == BTF_PRECISION_HALF ? 2.0 : 4.0;
-    double params = (double)m->width * m->height * 3.0 * m->n_params * per_value * n_views_fitted;
-    double tables = m->poly_degree > 0
-                        ? (double)m->n_views * m->n_lights * 3.0 * (m->poly_degree + 3) * 4.0
-                        : 0.0;
-    double headers = 65536.0 * (n_views_fitted + 1);
-    return 2.0 * params + tables * (n_views_fitted + 1) + headers;
+    double params = (double)m->width * m->height * 3.0 * m->n_params * per_value;
+    double tables =
+        m->poly_degree > 0 ? (double)m->n_lights * 3.0 * (m->poly_degree + 3) * 4.0 : 0.0;
+    double per_view = params + tables + 4096.0;
+    return 2.0 * per_view * n_views_fitted + 65536.0;
 }
 
 /* Refuses to start a fit whose output cannot fit in the folder's free space,

@@ -15,45 +15,48 @@
 #define CMD "synth"
 
 static void print_usage(FILE *out) {
-    fprintf(out,
-            "usage: btf synth --material NAME --out DIR [--size N] [--sampling ubo2003|ubo2014]\n"
-            "                 [--format png|exr] [--seed S] [--threads T] [--noise SIGMA] "
-            "[--quiet]\n"
-            "       btf synth --contact-sheet OUT.png [--size N] [--seed S] [--threads T]\n\n"
-            "Renders a synthetic BTF: every (view, light) image of a procedural height-field\n"
-            "surface, rectified to the head-on view like the Bonn data, by ray casting the\n"
-            "height field per texel and view (masking, parallax), casting the light ray from\n"
-            "the hit (shadows), and shading with a Lambertian plus anisotropic GGX BRDF.\n"
-            "Output: the btfkit layout, DIR/btfkit-dataset.txt and DIR/vVVV/lLLL.png|exr.\n\n"
-            "materials:\n"
-            "  wool       knitted yarn: interleaved loops, anisotropic, deep grooves, fuzz (hard)\n"
-            "  stone      rough granite grains, near diffuse (easy)\n"
-            "  leather    pebble grain with creases, moderately glossy\n"
-            "  metal      plain weave of brushed brass wire, specular\n"
-            "  lafortune  known per-texel one-lobe Lafortune parameters plus Gaussian noise;\n"
-            "             the truth is written as the material file DIR/truth.exr\n\n"
-            "options:\n"
-            "  --material NAME       one of the above (required unless --contact-sheet)\n"
-            "  --out DIR             output directory, created if needed (required)\n"
-            "  --size N              images are N x N texels (default %d; contact sheet: the\n"
-            "                        tile size, default 96)\n"
-            "  --sampling KIND       view and light directions: ubo2003 (81, default) or\n"
-            "                        ubo2014 (151)\n"
-            "  --format FMT          png (sRGB 8-bit, default) or exr (linear half)\n"
-            "  --seed S              0..2^63-1 (default 1); the output is a function of it\n"
-            "  --threads T           worker threads (default 1); the bytes do not depend on it\n"
-            "  --noise SIGMA         lafortune: Gaussian sigma added to each value (default "
-            "%g;\n"
-            "                        0 for none)\n"
-            "  --contact-sheet PNG   write one PNG with a row of images per material instead\n"
-            "  --quiet               no progress bar and no summary\n"
-            "  -h, --help            this help\n\n"
-            "examples:\n"
-            "  btf synth --material wool --size 64 --out wool64 --threads 2\n"
-            "  btf synth --material lafortune --format exr --noise 0.01 --out laf\n"
-            "  btf synth --contact-sheet docs/images/synth-contact-sheet.png --size 96\n\n"
-            "Exit codes: 0 success, 1 runtime error (names the path), 2 usage error.\n",
-            BTF_SYNTH_DEFAULT_SIZE, (double)BTF_SYNTH_DEFAULT_NOISE);
+    fprintf(
+        out,
+        "usage: btf synth --material NAME --out DIR [--size N] [--sampling ubo2003|ubo2014]\n"
+        "                 [--format png|exr] [--seed S] [--threads T] [--noise SIGMA] "
+        "[--quiet]\n"
+        "                 [--json]\n"
+        "       btf synth --contact-sheet OUT.png [--size N] [--seed S] [--threads T] [--json]\n\n"
+        "Renders a synthetic BTF: every (view, light) image of a procedural height-field\n"
+        "surface, rectified to the head-on view like the Bonn data, by ray casting the\n"
+        "height field per texel and view (masking, parallax), casting the light ray from\n"
+        "the hit (shadows), and shading with a Lambertian plus anisotropic GGX BRDF.\n"
+        "Output: the btfkit layout, DIR/btfkit-dataset.txt and DIR/vVVV/lLLL.png|exr.\n\n"
+        "materials:\n"
+        "  wool       knitted yarn: interleaved loops, anisotropic, deep grooves, fuzz (hard)\n"
+        "  stone      rough granite grains, near diffuse (easy)\n"
+        "  leather    pebble grain with creases, moderately glossy\n"
+        "  metal      plain weave of brushed brass wire, specular\n"
+        "  lafortune  known per-texel one-lobe Lafortune parameters plus Gaussian noise;\n"
+        "             the truth is written as the material file DIR/truth.exr\n\n"
+        "options:\n"
+        "  --material NAME       one of the above (required unless --contact-sheet)\n"
+        "  --out DIR             output directory, created if needed (required)\n"
+        "  --size N              images are N x N texels (default %d; contact sheet: the\n"
+        "                        tile size, default 96)\n"
+        "  --sampling KIND       view and light directions: ubo2003 (81, default) or\n"
+        "                        ubo2014 (151)\n"
+        "  --format FMT          png (sRGB 8-bit, default) or exr (linear half)\n"
+        "  --seed S              0..2^63-1 (default 1); the output is a function of it\n"
+        "  --threads T           worker threads (default 1); the bytes do not depend on it\n"
+        "  --noise SIGMA         lafortune: Gaussian sigma added to each value (default "
+        "%g;\n"
+        "                        0 for none)\n"
+        "  --contact-sheet PNG   write one PNG with a row of images per material instead\n"
+        "  --quiet               no progress bar and no summary\n"
+        "  --json                the summary as one JSON object on stdout (no progress)\n"
+        "  -h, --help            this help\n\n"
+        "examples:\n"
+        "  btf synth --material wool --size 64 --out wool64 --threads 2\n"
+        "  btf synth --material lafortune --format exr --noise 0.01 --out laf\n"
+        "  btf synth --contact-sheet docs/images/synth-contact-sheet.png --size 96\n\n"
+        "Exit codes: 0 success, 1 runtime error (names the path), 2 usage error.\n",
+        BTF_SYNTH_DEFAULT_SIZE, (double)BTF_SYNTH_DEFAULT_NOISE);
 }
 
 /* Labels use the shared 5x7 bitmap font (fit/src/font5x7.h). */
@@ -80,7 +83,8 @@ static const sheet_column columns[] = {
     {"view 75", 75, 90, 30, 270},
 };
 
-static int contact_sheet(const char *path, int tile, uint64_t seed, int threads, bool quiet) {
+static int contact_sheet(const char *path, int tile, uint64_t seed, int threads, bool quiet,
+                         bool json) {
     const int ncol = (int)(sizeof columns / sizeof columns[0]);
     const int nrow = BTF_SYNTH_MATERIAL_COUNT;
     const int gap = 4, label_w = 64, header_h = 14;
@@ -100,7 +104,7 @@ static int contact_sheet(const char *path, int tile, uint64_t seed, int threads,
     for (int c = 0; c < ncol; c++)
         draw_text(&cv, label_w + gap + c * (tile + gap), 4, 1, columns[c].caption, 0.8f);
     btf_cli_progress progress;
-    btf_cli_progress_begin(&progress, "contact sheet", quiet);
+    btf_cli_progress_begin(&progress, "contact sheet", quiet || json);
     for (int m = 0; m < nrow && r == BTF_OK; m++) {
         btf_synth *s = NULL;
         btf_synth_create_info info = {
@@ -137,9 +141,16 @@ static int contact_sheet(const char *path, int tile, uint64_t seed, int threads,
     free(img);
     if (r != BTF_OK)
         return btf_cli_runtime_error(CMD, r, &err);
-    if (!quiet)
+    if (json) {
+        printf("{\"contact_sheet\": ");
+        btf_cli_json_string(stdout, path);
+        printf(", \"width\": %d, \"height\": %d, \"materials\": %d, \"images_per_material\": %d, "
+               "\"tile\": %d}\n",
+               cv.w, cv.h, nrow, ncol, tile);
+    } else if (!quiet) {
         printf("wrote %s (%d x %d: %d materials x %d images of %d x %d)\n", path, cv.w, cv.h, nrow,
                ncol, tile, tile);
+    }
     return BTF_EXIT_OK;
 }
 
@@ -162,15 +173,17 @@ static bool parse_seed(const char *text, uint64_t *out) {
 int btf_cmd_synth(int argc, char **argv) {
     const char *material = NULL, *out = NULL, *sampling = NULL, *format = NULL, *sheet = NULL;
     const char *size_s = NULL, *seed_s = NULL, *threads_s = NULL, *noise_s = NULL;
-    bool quiet = false;
+    bool quiet = false, json = false;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *val = NULL;
         bool missing = false;
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
             print_usage(stdout);
             return BTF_EXIT_OK;
-        } else if (!strcmp(a, "--quiet")) {
+        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
             quiet = true;
+        } else if (!strcmp(a, "--json")) {
+            json = true;
         } else if (btf_cli_option(argc, argv, &i, "--material", &val, &missing)) {
             material = val;
         } else if (btf_cli_option(argc, argv, &i, "--out", &val, &missing)) {
@@ -208,8 +221,9 @@ int btf_cmd_synth(int argc, char **argv) {
     if (sheet) {
         if (material || out || sampling || format || noise_s)
             return btf_cli_usage_error(CMD, "--contact-sheet takes only --size, --seed, "
-                                            "--threads and --quiet");
-        return contact_sheet(sheet, info.size ? info.size : 96, info.seed, info.threads, quiet);
+                                            "--threads, --quiet and --json");
+        return contact_sheet(sheet, info.size ? info.size : 96, info.seed, info.threads, quiet,
+                             json);
     }
     if (!material)
         return btf_cli_usage_error(CMD, "--material is required (wool, stone, leather, metal, "
@@ -245,7 +259,7 @@ int btf_cmd_synth(int argc, char **argv) {
     }
 
     btf_cli_progress progress;
-    btf_cli_progress_begin(&progress, "synth", quiet);
+    btf_cli_progress_begin(&progress, "synth", quiet || json);
     if (progress.enabled) {
         info.progress = on_progress;
         info.progress_user = &progress;
@@ -261,8 +275,18 @@ int btf_cmd_synth(int argc, char **argv) {
         btf_synth_destroy(s);
         return btf_cli_runtime_error(CMD, r, &err);
     }
-    if (!quiet) {
-        int n = info.sampling == BTF_SAMPLING_UBO2014 ? 151 : 81;
+    int n = info.sampling == BTF_SAMPLING_UBO2014 ? 151 : 81;
+    if (json) {
+        printf("{\"out\": ");
+        btf_cli_json_string(stdout, out);
+        printf(", \"material\": \"%s\", \"views\": %d, \"lights\": %d, \"size\": %d, "
+               "\"format\": \"%s\", \"seed\": %" PRIu64,
+               btf_synth_material_name(info.material), n, n, btf_synth_size(s),
+               info.format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info.seed);
+        if (info.material == BTF_SYNTH_LAFORTUNE)
+            printf(", \"noise\": %g", (double)btf_synth_noise(s));
+        printf(", \"seconds\": %.3f}\n", btf_cli_now_s() - t0);
+    } else if (!quiet) {
         printf("wrote %s: %s, %d views x %d lights of %d x %d %s, seed %" PRIu64, out, material, n,
                n, btf_synth_size(s), btf_synth_size(s),
                info.format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info.seed);

@@ -16,8 +16,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SIZE     64 /* framebuffer width and height */
-#define TEXELS   4  /* material width and height */
+#define SIZE      64 /* framebuffer width and height */
+#define TEXELS    4  /* material width and height */
 #define EXIT_SKIP 77
 
 typedef struct app {
@@ -55,9 +55,9 @@ static int fail(const char *fmt, ...) {
     return 1;
 }
 
-static VKAPI_ATTR VkBool32 VKAPI_CALL on_validation(
-    VkDebugUtilsMessageSeverityFlagBitsEXT severity, VkDebugUtilsMessageTypeFlagsEXT type,
-    const VkDebugUtilsMessengerCallbackDataEXT *data, void *user) {
+static VKAPI_ATTR VkBool32 VKAPI_CALL
+on_validation(VkDebugUtilsMessageSeverityFlagBitsEXT severity, VkDebugUtilsMessageTypeFlagsEXT type,
+              const VkDebugUtilsMessengerCallbackDataEXT *data, void *user) {
     (void)type;
     if (severity & (VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
                     VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT)) {
@@ -100,7 +100,7 @@ static int make_material(const char *dir, btf_material *out) {
                 p[0] = 0.2f + 0.05f * (float)c + 0.02f * (float)t; /* rho */
                 p[1] = 0.0f;
                 p[2] = 0.0f;
-                p[3] = 1.0f;                             /* lobe along the normal */
+                p[3] = 1.0f;                               /* lobe along the normal */
                 p[4] = 2.0f + (float)v / (float)m.n_views; /* exponent */
             }
     }
@@ -117,10 +117,9 @@ static int make_material(const char *dir, btf_material *out) {
     if (btf_material_read(&ri, out, &err) != BTF_OK)
         return fail("btf_material_read: %s", err.message);
     if (out->n_views != 81 || out->width != TEXELS || !out->params[80])
-        return fail("%s: read back %d views of %dx%d", path, out->n_views, out->width,
-                    out->height);
-    printf("material: %s, %d views x %d lights, %dx%d texels\n", path, out->n_views,
-           out->n_lights, out->width, out->height);
+        return fail("%s: read back %d views of %dx%d", path, out->n_views, out->width, out->height);
+    printf("material: %s, %d views x %d lights, %dx%d texels\n", path, out->n_views, out->n_lights,
+           out->width, out->height);
     return 0;
 }
 
@@ -199,8 +198,7 @@ static int create_device(app *a) {
             if (q[f].queueFlags & VK_QUEUE_GRAPHICS_BIT) {
                 a->physical = devices[d];
                 a->family = f;
-                printf("device: %s (validation %s)\n", props.deviceName,
-                       validate ? "on" : "off");
+                printf("device: %s (validation %s)\n", props.deviceName, validate ? "on" : "off");
                 break;
             }
     }
@@ -240,9 +238,9 @@ static int create_buffer(app *a, VkDeviceSize size, VkBufferUsageFlags usage, Vk
         return fail("vkCreateBuffer failed");
     VkMemoryRequirements req;
     vkGetBufferMemoryRequirements(a->device, *buffer, &req);
-    int type = memory_type(a, req.memoryTypeBits,
-                           VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT |
-                               VK_MEMORY_PROPERTY_HOST_COHERENT_BIT);
+    int type =
+        memory_type(a, req.memoryTypeBits,
+                    VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT);
     if (type < 0)
         return fail("no host-visible coherent memory for a buffer");
     VkMemoryAllocateInfo mi = {.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO,
@@ -441,16 +439,14 @@ static int render_and_check(app *a) {
         return fail("vkEndCommandBuffer failed");
     if (r != BTF_VK_SUCCESS)
         return fail("btf_vk_cmd_draw: %s", btf_vk_strerror(r));
-    VkSubmitInfo si = {.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO,
-                       .commandBufferCount = 1,
-                       .pCommandBuffers = &cmd};
+    VkSubmitInfo si = {
+        .sType = VK_STRUCTURE_TYPE_SUBMIT_INFO, .commandBufferCount = 1, .pCommandBuffers = &cmd};
     if (vkQueueSubmit(a->queue, 1, &si, a->fence) != VK_SUCCESS ||
         vkWaitForFences(a->device, 1, &a->fence, VK_TRUE, UINT64_MAX) != VK_SUCCESS)
         return fail("submit or fence wait failed");
 
     const float *px = NULL;
-    if (vkMapMemory(a->device, a->readback_memory, 0, VK_WHOLE_SIZE, 0, (void **)&px) !=
-        VK_SUCCESS)
+    if (vkMapMemory(a->device, a->readback_memory, 0, VK_WHOLE_SIZE, 0, (void **)&px) != VK_SUCCESS)
         return fail("vkMapMemory of the readback failed");
     int lit = 0, bad = 0;
     double sum = 0.0;
@@ -467,8 +463,8 @@ static int render_and_check(app *a) {
             for (int c = 0; c < 4; c++)
                 ok &= isfinite(p[c]);
             if (ok && inside && !edge)
-                ok = p[0] > 0.0f && p[1] > 0.0f && p[2] > 0.0f && p[0] < 100.0f &&
-                     p[1] < 100.0f && p[2] < 100.0f && p[3] == 1.0f;
+                ok = p[0] > 0.0f && p[1] > 0.0f && p[2] > 0.0f && p[0] < 100.0f && p[1] < 100.0f &&
+                     p[2] < 100.0f && p[3] == 1.0f;
             else if (ok && !inside && !edge)
                 ok = p[0] == 0.0f && p[1] == 0.0f && p[2] == 0.0f && p[3] == 0.0f;
             if (!ok && bad++ < 5)

@@ -2,8 +2,8 @@
 # and, where a C++ compiler exists, as C++11 and C++20, with -Wall -Wextra
 # -pedantic -Werror. A C++ program then links against the C libraries, which
 # only works where the headers declare extern "C". Only this directory's
-# targets are C++: a machine without g++ builds
-# and tests everything else (the top CMakeLists.txt enables CXX when found).
+# targets are C++, and only where the top CMakeLists.txt found a C++
+# compiler: a machine without g++ builds and tests everything else.
 
 # The project's warning set includes C-only flags; these targets use their own.
 set_property(DIRECTORY PROPERTY COMPILE_OPTIONS "")

@@ -1,0 +1,127 @@
+#!/usr/bin/env bash
+# The command-line conventions every btfkit program follows, checked for
+# `btf`, each of its subcommands (taken from `btf --help`, so a new one is
+# checked without editing this file) and `btf-demo`:
+#   --help         exit 0, usage on stdout, nothing on stderr, an example
+#   --version      exit 0, the version on stdout
+#   unknown option exit 2, nothing on stdout, stderr names the option
+#   --quiet and (where a report is printed) --json documented in --help
+# plus: `btf` alone and an unknown command are usage errors, and a run with
+# stderr not a terminal draws no progress bar.
+#
+# usage: test_cli_conventions.sh BTF VERSION WORK_DIR [BTF_DEMO]
+# Exit: 0 pass, 1 fail.
+set -uo pipefail
+
+btf=$1 version=$2 work=$3 demo=${4:-}
+# Gaps in files other engineers own, reported rather than fixed here: each
+# is printed as a known gap while it lasts and as fixed once it is.
+KNOWN_GAPS=" bench:--quiet merge:--json btf-demo:--version btf-demo:example btf-demo:--quiet "
+
+failures=0 gaps=0
+rm -rf "$work"
+mkdir -p "$work"
+out=$work/stdout err=$work/stderr
+
+result() { # KEY OK MESSAGE
+    local key=$1 ok=$2 msg=$3
+    if [[ $KNOWN_GAPS == *" $key "* ]]; then
+        if [ "$ok" -eq 1 ]; then
+            echo "fixed (remove '$key' from KNOWN_GAPS): $msg"
+        else
+            echo "known gap: $msg"
+            gaps=$((gaps + 1))
+        fi
+    elif [ "$ok" -ne 1 ]; then
+        echo "FAIL: $msg"
+        failures=$((failures + 1))
+    fi
+}
+
+run() { # PROGRAM ARGS...: sets rc
+    NO_COLOR=1 "$@" > "$out" 2> "$err" < /dev/null
+    rc=$?
+}
+
+check_program() { # KEY DISPLAY-NAME COMMAND... (the program, or btf + subcommand)
+    local key=$1 name=$2
+    shift 2
+    run "$@" --help
+    result "$key:help" $([ $rc -eq 0 ] && echo 1 || echo 0) "$name --help exits $rc (want 0)"
+    result "$key:help" $([ -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
+        "$name --help: usage on stdout, nothing on stderr"
+    result "$key:example" $(grep -qi 'example' "$out" && echo 1 || echo 0) \
+        "$name --help shows no example"
+    local help
+    help=$(cat "$out")
+    result "$key:--quiet" $(grep -q -- '--quiet' <<< "$help" && echo 1 || echo 0) \
+        "$name --help documents no --quiet"
+    if [ "${report[$key]:-0}" -eq 1 ]; then
+        result "$key:--json" $(grep -q -- '--json' <<< "$help" && echo 1 || echo 0) \
+            "$name prints a report but --help documents no --json"
+    fi
+
+    run "$@" --version
+    result "$key:--version" $([ $rc -eq 0 ] && grep -q "$version" "$out" && echo 1 || echo 0) \
+        "$name --version exits $rc, prints '$(head -c 80 "$out")' (want 0 and $version)"
+
+    run "$@" --no-such-option
+    result "$key:unknown" $([ $rc -eq 2 ] && echo 1 || echo 0) \
+        "$name --no-such-option exits $rc (want 2)"
+    result "$key:unknown" $(grep -q -- '--no-such-option' "$err" && [ ! -s "$out" ] && echo 1 || echo 0) \
+        "$name --no-such-option: stderr must name the option, stdout stay empty"
+}
+
+# Which programs print a report (and so owe a --json).
+declare -A report=([btf]=0 [info]=1 [fit]=1 [eval]=1 [synth]=1 [bench]=1 [merge]=1
+                   [btf-demo]=1)
+
+# ---- btf itself ----
+run "$btf"
+result btf:noargs $([ $rc -eq 2 ] && [ -s "$err" ] && [ ! -s "$out" ] && echo 1 || echo 0) \
+    "btf without a command exits $rc (want 2, usage on stderr)"
+run "$btf" no-such-command
+result btf:unknown-command $([ $rc -eq 2 ] && grep -q 'no-such-command' "$err" && echo 1 || echo 0) \
+    "btf no-such-command exits $rc (want 2, stderr naming it)"
+run "$btf" --help
+result btf:help $([ $rc -eq 0 ] && grep -qi example "$out" && echo 1 || echo 0) "btf --help (exit 0, an example)"
+run "$btf" --version
+result btf:--version $([ $rc -eq 0 ] && grep -q "$version" "$out" && echo 1 || echo 0) "btf --version"
+run "$btf" --no-such-option
+result btf:unknown $([ $rc -eq 2 ] && grep -q -- '--no-such-option' "$err" && echo 1 || echo 0) \
+    "btf --no-such-option exits $rc (want 2, stderr naming it)"
+
+run "$btf" --help
+commands=$(awk '/^commands:/ {on = 1; next} on && /^  [a-z]/ {print $1} on && /^$/ {exit}' "$out")
+[ -n "$commands" ] || result btf:commands 0 "btf --help lists no commands"
+for c in $commands; do
+    check_program "$c" "btf $c" "$btf" "$c"
+done
+
+# ---- btf-demo ----
+if [ -n "$demo" ]; then
+    check_program btf-demo btf-demo "$demo"
+fi
+
+# ---- progress only on a terminal; --json is JSON ----
+# (the contact sheet: one small file, where a dataset is thousands)
+run "$btf" synth --contact-sheet "$work/sheet.png" --size 8
+result synth:progress $([ $rc -eq 0 ] && [ ! -s "$err" ] && grep -q 'wrote' "$out" && echo 1 || echo 0) \
+    "btf synth with stderr not a terminal: exit $rc, stderr '$(head -c 120 "$err")' (want 0, empty)"
+run "$btf" synth --contact-sheet "$work/sheet.png" --size 8 --json
+ok=0
+if [ $rc -eq 0 ] && [ ! -s "$err" ]; then
+    if command -v python3 > /dev/null; then
+        python3 -c 'import json,sys; d = json.load(sys.stdin); assert d["materials"] > 0' < "$out" && ok=1
+    else
+        grep -q '^{.*"materials": [1-9].*}$' "$out" && ok=1
+    fi
+fi
+result synth:--json $ok "btf synth --json: one JSON object on stdout (got '$(head -c 120 "$out")')"
+run "$btf" synth --contact-sheet "$work/sheet.png" --size 8 --quiet
+result synth:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
+    "btf synth --quiet prints nothing"
+
+echo "checked btf, $(echo $commands | wc -w) subcommands${demo:+ and btf-demo}: $failures failures, $gaps known gaps"
+[ $failures -eq 0 ] && rm -rf "$work"
+[ $failures -eq 0 ]
