@@ -292,6 +292,41 @@ static void test_unwritable_output_fails_before_fitting(void **state) {
     free(out);
 }
 
+/* A folder too small for the output is refused before fitting. Needs a
+ * small file system: a 256 KiB tmpfs where mounting is allowed (root in a
+ * container or CI), skipped elsewhere. */
+static void test_free_space_checked_at_start(void **state) {
+    (void)state;
+    char *small = btf_test_path(root, "small-fs");
+    assert_int_equal(btf_test_system("mkdir -p '%s'", small), 0);
+    if (btf_test_system("mount -t tmpfs -o size=256k tmpfs '%s' 2>/dev/null", small) != 0) {
+        print_message("cannot mount a small tmpfs here: free-space check not tested\n");
+        free(small);
+        skip();
+    }
+    char *out = btf_test_path(small, "material.exr");
+    char logbase[4200];
+    snprintf(logbase, sizeof logbase, "%s/small-fs", root);
+    int rc = btf_test_system("'%s' fit '%s' -o '%s' --views %s --threads 1 -q > '%s.stdout' "
+                             "2> '%s.stderr'",
+                             btf_test_cli(), dataset, out, VIEWS, logbase, logbase);
+    char ck[4200];
+    snprintf(ck, sizeof ck, "%s.ckpt", out);
+    bool ckdir = exists(ck);
+    bool material = exists(out);
+    btf_test_system("umount '%s'", small);
+    char *err = read_text(logbase, "stderr");
+    print_message("%s", err);
+    assert_int_equal(rc, 1);
+    assert_non_null(strstr(err, out));
+    assert_non_null(strstr(err, "MiB free"));
+    free(err);
+    assert_false(ckdir); /* nothing was created */
+    assert_false(material);
+    free(out);
+    free(small);
+}
+
 static void test_disk_full_at_the_end(void **state) {
     (void)state;
     char *out = btf_test_path(root, "full.exr");
@@ -341,6 +376,7 @@ int main(void) {
         cmocka_unit_test(test_sigterm_resumes_identical),
         cmocka_unit_test(test_sigkill_leaves_no_partial_file),
         cmocka_unit_test(test_unwritable_output_fails_before_fitting),
+        cmocka_unit_test(test_free_space_checked_at_start),
         cmocka_unit_test(test_disk_full_at_the_end),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

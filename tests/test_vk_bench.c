@@ -54,6 +54,10 @@ static void test_bench_json(void **state) {
     assert_non_null(text);
     printf("%s%s", text, errs ? errs : "");
     assert_int_equal(rc, 0);
+    /* stdout is the JSON document alone; progress went to stderr. */
+    assert_true(text[0] == '{');
+    size_t len = strlen(text);
+    assert_true(len > 2 && text[len - 2] == '}' && text[len - 1] == '\n');
     assert_non_null(strstr(text, "\"device\": "));
     assert_non_null(strstr(text, "\"cpu\": "));
     const char *size = strstr(text, "\"size\": 64");
@@ -72,6 +76,9 @@ static void test_bench_json(void **state) {
         assert_true(isfinite(ms) && ms > 0.0);
         assert_true(isfinite(p95) && p95 >= ms);
         assert_true(isfinite(ratio) && ratio > 0.0);
+        double cpu = number_after(obj, "cpu_ms_per_frame");
+        assert_true(isfinite(cpu) && cpu > 0.0);
+        assert_true(isfinite(number_after(obj, "cpu_ratio_to_plain")));
         if (i == 0)
             assert_true(fabs(ratio - 1.0) < 1e-9);
         double mae = number_after(obj, "mae_vs_full");

@@ -11,6 +11,7 @@
 #include "btf/btf_dataset.h"
 #include "btf/btf_image.h"
 #include "btf/btf_reference.h"
+#include "demo_pipe.h"
 #include "internal.h"
 #include "test_vk_common.h"
 
@@ -491,10 +492,15 @@ static int nearest_dir(const btf_direction *d, int n, float theta, float phi) {
 typedef struct patch_ctx {
     btf_vk_material *gm;
     btf_vk_draw_info d;
+    const demo_pipe *raw; /* set: btf-demo's raw-data pipeline draws instead */
 } patch_ctx;
 
 static int record_patch(void *user, VkCommandBuffer cmd) {
     patch_ctx *c = user;
+    if (c->raw) {
+        demo_pipe_record(c->raw, cmd, &c->d);
+        return 0;
+    }
     return btf_vk_cmd_draw(fx.ctx, cmd, c->gm, &c->d) == BTF_VK_SUCCESS ? 0 : 1;
 }
 
@@ -541,6 +547,10 @@ static void test_patch_matches_dataset(void **state) {
     assert_true(view >= 0 && dview >= 0);
     btf_view_data vd;
     assert_int_equal(btf_dataset_load_view(ds, dview, &vd, &err), BTF_OK);
+    demo_pipe raw;
+    demo_raw_info rinfo = {.dataset = data, .threads = 2};
+    if (demo_raw_create(&fx.gpu, fx.target.pass, &rinfo, &raw) != 0)
+        fail_msg("raw pipeline: %s", fx.gpu.error);
 
     static const float light_angles[][2] = {{45.0f, 60.0f}, {75.0f, 195.0f}, {15.0f, 300.0f}};
     float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
@@ -616,7 +626,34 @@ static void test_patch_matches_dataset(void **state) {
         assert_int_equal(worse, 0);
         /* At measured lights the remap must help (the paper's claim, true of this fit). */
         assert_true(e_model[0] < e_model[1]);
+
+        /* btf-demo --mode raw with the nearest view and light: the measured
+         * image itself, to the sampler's sRGB decode of the same 8-bit codes. */
+        pc.raw = &raw;
+        assert_int_equal(demo_pipe_update(&fx.gpu, &raw, &pc.d), 0);
+        static float rgba[SIZE * SIZE * 4];
+        const float clear[4] = {0, 0, 0, 0};
+        assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record_patch, &pc, rgba),
+                         0);
+        pc.raw = NULL;
+        double raw_worst = 0.0;
+        for (int j = 0; j < SIZE; ++j) {
+            for (int i = 0; i < SIZE; ++i) {
+                int t = (j * m.height / SIZE) * m.width + i * m.width / SIZE;
+                for (int c = 0; c < 3; ++c) {
+                    double d = fabs((double)rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c] -
+                                    vd.samples[((size_t)t * 3 + (size_t)c) * (size_t)vd.n_lights +
+                                               (size_t)dlight]);
+                    raw_worst = d > raw_worst ? d : raw_worst;
+                }
+            }
+        }
+        printf("  patch, light %2.0f/%3.0f: raw mode against the measured image: max %.2e\n",
+               (double)light_angles[li][0], (double)light_angles[li][1], raw_worst);
+        assert_true(raw_worst < 2e-3);
+        assert_int_equal(fx.gpu.messages, 0);
     }
+    demo_pipe_destroy(&fx.gpu, &raw);
     btf_view_data_free(ds, &vd);
     btf_dataset_close(ds);
     btf_vk_material_destroy(fx.ctx, pc.gm);

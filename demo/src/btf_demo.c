@@ -291,6 +291,7 @@ int main(int argc, char **argv) {
     if (p > 0)
         return p;
     double t0 = now_seconds();
+    o.app.log_to_stderr = o.json;
     if (o.bench || o.figure) {
         /* Model and raw data at the same addressing, so their difference is the model's. */
         o.app.filter = BTF_VK_FILTER_NEAREST;

@@ -92,7 +92,7 @@ static int run_command(char *const argv[]) {
 
 /* The default material: synthetic wool, synthesised and fitted once, then
  * read from the cache. Writes the material's and the dataset's paths. */
-static int default_material(char *path, size_t cap, char *data, size_t data_cap) {
+static int default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
     const char *dir = getenv("BTF_DEMO_CACHE");
     if (!dir || !*dir)
         dir = BTF_DEMO_CACHE_DIR;
@@ -112,7 +112,7 @@ static int default_material(char *path, size_t cap, char *data, size_t data_cap)
         fprintf(stderr, "btf-demo: cannot create %s: %s\n", dir, strerror(errno));
         return 1;
     }
-    printf("default material: synthesising and fitting the wool BTF once into %s\n", path);
+    fprintf(out, "default material: synthesising and fitting the wool BTF once into %s\n", path);
     char *synth[] = {BTF_DEMO_CLI, "synth", "--material", "wool",  "--size",  size,
                      "--out",      data,    "--threads",  threads, "--quiet", NULL};
     if (run_command(synth) != 0) {
@@ -146,6 +146,7 @@ static int mesh_buffers(demo_gpu *gpu, const demo_mesh *m, demo_buffer *vb, demo
 int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     memset(app, 0, sizeof *app);
     app->info = *info;
+    app->out = info->log_to_stderr ? stderr : stdout;
     btf_error err;
     memset(&err, 0, sizeof err);
     const char *source = info->material;
@@ -158,8 +159,8 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         app->source = "procedural (demo_procedural_material)";
     } else {
         if (!source) {
-            if (default_material(app->material_path, sizeof app->material_path, app->dataset_path,
-                                 sizeof app->dataset_path) != 0)
+            if (default_material(app->out, app->material_path, sizeof app->material_path,
+                                 app->dataset_path, sizeof app->dataset_path) != 0)
                 return 1;
             source = app->material_path;
         } else {
@@ -174,10 +175,11 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     }
     if (info->dataset)
         snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
-    printf("material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
-           "%d\n",
-           app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
-           btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
+    fprintf(app->out,
+            "material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
+            "%d\n",
+            app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
+            btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
 
     demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
     int g = demo_gpu_create(&gi, &app->gpu);
@@ -186,7 +188,7 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
         return g;
     }
-    printf("device: %s\n", app->gpu.props.deviceName);
+    fprintf(app->out, "device: %s\n", app->gpu.props.deviceName);
     if (demo_target_create(&app->gpu, size, size, &app->target) != 0) {
         fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
         return 1;
@@ -211,10 +213,10 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         return 1;
     }
     clock_gettime(CLOCK_MONOTONIC, &t2);
-    printf("upload: %.1f MiB on the device (%s parameters), %.0f ms\n",
-           (double)btf_vk_material_device_bytes(app->gm) / (1024.0 * 1024.0),
-           btf_vk_param_format_name(info->format),
-           1e3 * (double)(t2.tv_sec - t1.tv_sec) + 1e-6 * (double)(t2.tv_nsec - t1.tv_nsec));
+    fprintf(app->out, "upload: %.1f MiB on the device (%s parameters), %.0f ms\n",
+            (double)btf_vk_material_device_bytes(app->gm) / (1024.0 * 1024.0),
+            btf_vk_param_format_name(info->format),
+            1e3 * (double)(t2.tv_sec - t1.tv_sec) + 1e-6 * (double)(t2.tv_nsec - t1.tv_nsec));
     if (demo_mesh_sphere(128, 64, &app->sphere) != 0 || demo_mesh_patch(&app->patch) != 0 ||
         mesh_buffers(&app->gpu, &app->sphere, &app->sphere_vb, &app->sphere_ib) != 0 ||
         mesh_buffers(&app->gpu, &app->patch, &app->patch_vb, &app->patch_ib) != 0) {
@@ -311,9 +313,10 @@ int demo_app_prepare(demo_app *app, demo_mode mode, uint32_t variant) {
         app->raw_seconds =
             (double)(t2.tv_sec - t1.tv_sec) + 1e-9 * (double)(t2.tv_nsec - t1.tv_nsec);
         app->have_raw = 1;
-        printf("raw data: %s, %d views as a texture array, %.1f MiB on the device, %.1f s\n",
-               app->dataset_path, app->raw.layers, (double)app->raw.device_bytes / 1048576.0,
-               app->raw_seconds);
+        fprintf(app->out,
+                "raw data: %s, %d views as a texture array, %.1f MiB on the device, %.1f s\n",
+                app->dataset_path, app->raw.layers, (double)app->raw.device_bytes / 1048576.0,
+                app->raw_seconds);
     }
     if (mode == DEMO_MODE_LAMBERT && !app->have_lambert) {
         float *albedo = NULL;

@@ -9,6 +9,8 @@
 
 #include "btf/btf_material.h"
 
+#include <stdio.h>
+
 typedef enum demo_mode {
     DEMO_MODE_PROPOSED = 0, /* libbtf_vk, the variant's flags */
     DEMO_MODE_LAFORTUNE,    /* libbtf_vk with BTF_VK_VARIANT_NO_REMAP added */
@@ -28,6 +30,7 @@ typedef struct demo_app_info {
     btf_vk_filter filter;
     int mip_levels;
     int raw_nearest_view, raw_nearest_light;
+    int log_to_stderr; /* progress lines on stderr (stdout carries JSON) */
 } demo_app_info;
 
 typedef struct demo_app {
@@ -45,6 +48,7 @@ typedef struct demo_app {
     char material_path[4200];
     char dataset_path[4200];
     const char *source; /* what the material is, for printing */
+    FILE *out;          /* progress lines */
     double raw_seconds; /* time to load and upload the raw images */
 } demo_app;
 

@@ -16,10 +16,11 @@ typedef struct figure_row {
     float camera[2], light[2];
 } figure_row;
 
-/* Head-on view under an oblique light, head-on view under a grazing light,
+/* Head-on view under an oblique light at a measured direction (45, 60), head-on
+ * view under a grazing light,
  * an oblique view with the light from the side. */
 static const figure_row rows[] = {
-    {{0.0f, 0.0f}, {35.0f, 0.0f}},
+    {{0.0f, 0.0f}, {45.0f, 60.0f}},
     {{0.0f, 0.0f}, {75.0f, 30.0f}},
     {{55.0f, 90.0f}, {45.0f, 210.0f}},
 };

@@ -10,3 +10,7 @@
 #define BTF__LMB_KERNELS btf__lmb_kernels_avx2
 #include "lm_batch_kernel.h"
 #endif
+#if !defined(BTF__LMB_HAVE_AVX2)
+/* ISO C wants a declaration in every translation unit. */
+typedef int btf__lmb_no_avx2;
+#endif

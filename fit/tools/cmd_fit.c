@@ -33,8 +33,8 @@ static const char *const usage =
     "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
     "  --threads N            worker threads (default: all cores)\n"
     "  --precision P          half (default) | float, of the stored parameters\n"
-    "  --max-iter N           LM iteration cap (default 200)\n"
-    "  --ftol X               LM relative chi-square tolerance (default 1e-9)\n"
+    "  --max-iter N           LM iteration cap (default 100)\n"
+    "  --ftol X               LM relative chi-square tolerance (default 1e-6)\n"
     "  --no-resume            ignore checkpoints of an earlier interrupted run\n"
     "  --json                 print the report as JSON on stdout\n"
     "  -q, --quiet            no progress bar\n"
@@ -492,8 +492,10 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     int n_want = 0, done_views = 0;
     for (int v = 0; v < desc.n_views; v++)
         n_want += want[v];
-    if (!check_free_space(cmd, o.out, estimate_output_bytes(&m, n_want)))
+    if (!check_free_space(cmd, o.out, estimate_output_bytes(&m, n_want))) {
+        rmdir(ckdir); /* only when empty: an earlier run's checkpoints stay */
         goto done;
+    }
     char label[64];
     for (int v = 0; v < desc.n_views; v++) {
         if (!want[v])
