@@ -76,6 +76,10 @@ static void test_image(void **state) {
     (void)state;
     replay("image", 6);
 }
+static void test_material_rt(void **state) {
+    (void)state;
+    replay("material_rt", 7);
+}
 
 /* The harness's own checks must fire: an .lp that parses is checked entry by
  * entry, and nothing here may abort. An empty input is the smallest case of
@@ -100,9 +104,13 @@ int main(void) {
     }
     snprintf(fuzz_dir, sizeof fuzz_dir, "%s/../fuzz", data);
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_material), cmocka_unit_test(test_lp),
-        cmocka_unit_test(test_names),    cmocka_unit_test(test_manifest),
-        cmocka_unit_test(test_image),    cmocka_unit_test(test_empty_and_tiny_inputs),
+        cmocka_unit_test(test_material),
+        cmocka_unit_test(test_lp),
+        cmocka_unit_test(test_names),
+        cmocka_unit_test(test_manifest),
+        cmocka_unit_test(test_image),
+        cmocka_unit_test(test_material_rt),
+        cmocka_unit_test(test_empty_and_tiny_inputs),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -103,10 +103,15 @@ static void progress_cb(void *user, double fraction) {
 /* The settings string stored in the material; a checkpoint is reused only
  * when it was written with the same one. */
 static void format_settings(const fit_options *o, char *buf, size_t cap) {
+    /* the resolved values, so that the file says what the defaults were */
+    btf_lm_settings given = {.max_iterations = o->max_iter, .ftol = o->ftol};
+    btf_lm_settings lm = btf_lm_settings_resolve(&given);
     snprintf(buf, cap,
-             "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g precision=%s",
+             "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g xtol=%g "
+             "precision=%s",
              btf_model_name(o->model), o->lobes, o->poly_degree, btf_mapping_name(o->mapping),
-             o->max_iter, o->ftol, o->precision == BTF_PRECISION_HALF ? "half" : "float");
+             lm.max_iterations, lm.ftol, lm.xtol,
+             o->precision == BTF_PRECISION_HALF ? "half" : "float");
 }
 
 static int default_threads(void) {
