@@ -5,6 +5,7 @@
  * in double in the Legendre basis and stored as plain monomials in s. */
 #include "internal.h"
 #include "model_internal.h"
+#include "remap_internal.h"
 
 #include <math.h>
 #include <string.h>
@@ -138,62 +139,125 @@ static int fit_poly(const double *s, const double *t, const double *w, int npts,
     return -1;
 }
 
-/* Four partial sums: one running sum is a chain of dependent additions that
- * the division in the evaluation cannot hide. The order is fixed, so the
- * result is still a function of the data alone. */
-static double remap_sse(const float *model, size_t ms, const float *measured, size_t xs,
-                        size_t count, const float *coeffs, int degree, float lo, float hi) {
-    double part[4] = {0.0, 0.0, 0.0, 0.0};
-    for (size_t i = 0; i < count; i++) {
-        double r = (double)measured[i * xs] -
-                   (double)btf_remap_eval(coeffs, degree, lo, hi, model[i * ms]);
-        part[i & 3] += r * r;
+/* The error of the fitted and of the identity remap in one pass, in blocks
+ * of EB texels with one double accumulator per lane, which the compiler
+ * turns into vector code (a single running sum is a chain of dependent
+ * additions). The per-texel values are btf_remap_eval's float operations, so
+ * the sums are those of the renderer's remap; the order is fixed, so they are
+ * a function of the data alone. out: fit |e|, fit e^2, identity |e|,
+ * identity e^2. */
+#define EB 8
+static void remap_errors(const float *model, size_t ms, const float *measured, size_t xs,
+                         size_t count, const float *cf, const float *ci, int degree, float lo,
+                         float hi, double out[4]) {
+    double fae[EB] = {0}, fse[EB] = {0}, iae[EB] = {0}, ise[EB] = {0};
+    const int ranged = hi > lo;
+    const float span = hi - lo;
+    size_t i = 0;
+    for (; i + EB <= count; i += EB) {
+        float s[EB], vf[EB], vi[EB];
+        double x[EB];
+        for (int k = 0; k < EB; k++) {
+            float sk = ranged ? (model[(i + (size_t)k) * ms] - lo) / span : 0.0f;
+            sk = sk > 0.0f ? sk : 0.0f;
+            s[k] = sk > 1.0f ? 1.0f : sk;
+            x[k] = (double)measured[(i + (size_t)k) * xs];
+            vf[k] = cf[degree];
+            vi[k] = ci[degree];
+        }
+        for (int j = degree - 1; j >= 0; j--)
+            for (int k = 0; k < EB; k++) {
+                vf[k] = vf[k] * s[k] + cf[j];
+                vi[k] = vi[k] * s[k] + ci[j];
+            }
+        for (int k = 0; k < EB; k++) {
+            double ef = (double)vf[k] - x[k], ei = (double)vi[k] - x[k];
+            fae[k] += fabs(ef);
+            fse[k] += ef * ef;
+            iae[k] += fabs(ei);
+            ise[k] += ei * ei;
+        }
     }
-    return (part[0] + part[1]) + (part[2] + part[3]);
+    for (int k = 0; i < count; i++, k++) {
+        float sk = ranged ? (model[i * ms] - lo) / span : 0.0f;
+        sk = sk > 0.0f ? sk : 0.0f;
+        sk = sk > 1.0f ? 1.0f : sk;
+        float f = cf[degree], d = ci[degree];
+        for (int j = degree - 1; j >= 0; j--) {
+            f = f * sk + cf[j];
+            d = d * sk + ci[j];
+        }
+        double x = (double)measured[i * xs];
+        double ef = (double)f - x, ei = (double)d - x;
+        fae[k] += fabs(ef);
+        fse[k] += ef * ef;
+        iae[k] += fabs(ei);
+        ise[k] += ei * ei;
+    }
+    for (int q = 0; q < 4; q++)
+        out[q] = 0.0;
+    for (int k = 0; k < EB; k++) {
+        out[0] += fae[k];
+        out[1] += fse[k];
+        out[2] += iae[k];
+        out[3] += ise[k];
+    }
 }
 
-btf_result btf_remap_fit(const float *model, size_t model_stride, const float *measured,
-                         size_t measured_stride, size_t count, int degree, btf_mapping_kind mapping,
-                         float *coeffs, float range[2], btf_remap_report *report, btf_error *err) {
-    if (!model || !measured || !coeffs || !range || count == 0)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "remap: no data");
-    if (degree < 0 || degree > BTF_REMAP_MAX_DEGREE)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "remap: degree %d, must be 0..%d", degree,
-                         BTF_REMAP_MAX_DEGREE);
-    if (mapping != BTF_MAPPING_HISTOGRAM && mapping != BTF_MAPPING_MEAN)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "remap: unknown mapping %d",
-                         (int)mapping);
-    const size_t ms = model_stride ? model_stride : 1;
-    const size_t xs = measured_stride ? measured_stride : 1;
-    float lo = model[0], hi = model[0], xlo = measured[0], xhi = measured[0];
-    for (size_t i = 0; i < count; i++) {
-        float y = model[i * ms], x = measured[i * xs];
-        if (!isfinite(y))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "remap: model value of texel %zu is %s", i,
-                             isnan(y) ? "NaN" : "infinite");
-        if (!isfinite(x))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "remap: measured value of texel %zu is %s",
-                             i, isnan(x) ? "NaN" : "infinite");
-        /* plain comparisons: both are finite here, and fminf / fmaxf are
-         * library calls under strict C that cost more than the rest of the
-         * loop (measured: 40% of a 256 x 256 image's remap) */
-        lo = y < lo ? y : lo;
-        hi = y > hi ? y : hi;
-        xlo = x < xlo ? x : xlo;
-        xhi = x > xhi ? x : xhi;
-    }
+/* Levels of Y (count, sum of s, sum of X) and, for the histogram mapping,
+ * the histogram of X, in one pass. Neighbouring texels usually share a
+ * level, so two copies of the tables (even and odd texels) keep consecutive
+ * updates of one slot from waiting on each other; they are added in a fixed
+ * order afterwards. */
+typedef struct ylevel {
+    double cnt, ssum, xsum, pad;
+} ylevel;
 
-    /* levels of Y: count, sum of s, sum of X */
-    double cnt[L] = {0}, ssum[L] = {0}, xsum[L] = {0};
-    const double span = (double)hi - (double)lo;
+static void level_pass(const float *model, size_t ms, const float *measured, size_t xs,
+                       size_t count, float lo, float hi, float xlo, float xhi, int with_x,
+                       double *cnt, double *ssum, double *xsum, double *xc, double *xm) {
+    ylevel yl[2][L];
+    double hc[2][L], hm[2][L];
+    memset(yl, 0, sizeof yl);
+    memset(hc, 0, sizeof hc);
+    memset(hm, 0, sizeof hm);
+    const double span = (double)hi - (double)lo, xspan = (double)xhi - (double)xlo;
+    const double inv = span > 0.0 ? 1.0 / span : 0.0, xinv = xspan > 0.0 ? 1.0 / xspan : 0.0;
+    const double dlo = lo, dxlo = xlo;
     for (size_t i = 0; i < count; i++) {
-        double s = span > 0.0 ? ((double)model[i * ms] - lo) / span : 0.0;
+        const int h = (int)(i & 1);
+        const double x = measured[i * xs];
+        const double s = ((double)model[i * ms] - dlo) * inv;
         int q = (int)(s * (L - 1) + 0.5);
         q = q < 0 ? 0 : (q > L - 1 ? L - 1 : q);
-        cnt[q] += 1.0;
-        ssum[q] += s;
-        xsum[q] += measured[i * xs];
+        yl[h][q].cnt += 1.0;
+        yl[h][q].ssum += s;
+        yl[h][q].xsum += x;
+        if (with_x) {
+            int b = (int)((x - dxlo) * xinv * (L - 1) + 0.5);
+            b = b < 0 ? 0 : (b > L - 1 ? L - 1 : b);
+            hc[h][b] += 1.0;
+            hm[h][b] += x;
+        }
     }
+    for (int q = 0; q < L; q++) {
+        cnt[q] = yl[0][q].cnt + yl[1][q].cnt;
+        ssum[q] = yl[0][q].ssum + yl[1][q].ssum;
+        xsum[q] = yl[0][q].xsum + yl[1][q].xsum;
+        xc[q] = hc[0][q] + hc[1][q];
+        xm[q] = hm[0][q] + hm[1][q];
+    }
+}
+
+/* Everything after the ranges: levels, mapping, polynomial, and the choice
+ * between it and the identity. */
+static void remap_core(const float *model, size_t ms, const float *measured, size_t xs,
+                       size_t count, int degree, btf_mapping_kind mapping, float lo, float hi,
+                       float xlo, float xhi, float *coeffs, float range[2],
+                       btf_remap_report *report, double abs_sq[2]) {
+    double cnt[L], ssum[L], xsum[L], xc[L], xm[L];
+    level_pass(model, ms, measured, xs, count, lo, hi, xlo, xhi, mapping != BTF_MAPPING_MEAN,
+               cnt, ssum, xsum, xc, xm);
     double ps[L], pt[L], pw[L];
     int npts = 0;
     if (mapping == BTF_MAPPING_MEAN) {
@@ -208,16 +272,6 @@ btf_result btf_remap_fit(const float *model, size_t model_stride, const float *m
         /* histogram of X on 256 levels of its own range; each Y level takes
          * the mean of the X values of the same ranks (the overlap of the two
          * cumulative histograms), the CDF-to-CDF matching of the paper */
-        double xc[L] = {0}, xm[L] = {0};
-        const double xspan = (double)xhi - (double)xlo;
-        for (size_t i = 0; i < count; i++) {
-            double x = measured[i * xs];
-            double u = xspan > 0.0 ? (x - xlo) / xspan : 0.0;
-            int q = (int)(u * (L - 1) + 0.5);
-            q = q < 0 ? 0 : (q > L - 1 ? L - 1 : q);
-            xc[q] += 1.0;
-            xm[q] += x;
-        }
         for (int q = 0; q < L; q++)
             if (xc[q] > 0.0)
                 xm[q] /= xc[q];
@@ -259,18 +313,65 @@ btf_result btf_remap_fit(const float *model, size_t model_stride, const float *m
         if (!isfinite(fc[j]))
             fit_ok = 0;
     }
-    double sse_id = remap_sse(model, ms, measured, xs, count, ident, degree, lo, hi);
-    double sse_fit =
-        fit_ok ? remap_sse(model, ms, measured, xs, count, fc, degree, lo, hi) : HUGE_VAL;
+    double e[4];
+    remap_errors(model, ms, measured, xs, count, fit_ok ? fc : ident, ident, degree, lo, hi, e);
+    const double sse_id = e[3], sse_fit = fit_ok ? e[1] : HUGE_VAL;
     int identity = !(sse_fit <= sse_id);
     memcpy(coeffs, identity ? ident : fc, sizeof(float) * (size_t)(degree + 1));
     range[0] = lo;
     range[1] = hi;
+    if (abs_sq) {
+        abs_sq[0] = identity ? e[2] : e[0];
+        abs_sq[1] = identity ? e[3] : e[1];
+    }
     if (report) {
         report->sse_identity = sse_id;
         report->sse_remap = identity ? sse_id : sse_fit;
         report->levels_used = npts;
         report->identity = identity;
     }
+}
+
+void btf__remap_fit_ranged(const float *model, const float *measured, size_t count, int degree,
+                           btf_mapping_kind mapping, float lo, float hi, float xlo, float xhi,
+                           float *coeffs, float range[2], btf_remap_report *report,
+                           double abs_sq[2]) {
+    remap_core(model, 1, measured, 1, count, degree, mapping, lo, hi, xlo, xhi, coeffs, range,
+               report, abs_sq);
+}
+
+btf_result btf_remap_fit(const float *model, size_t model_stride, const float *measured,
+                         size_t measured_stride, size_t count, int degree, btf_mapping_kind mapping,
+                         float *coeffs, float range[2], btf_remap_report *report, btf_error *err) {
+    if (!model || !measured || !coeffs || !range || count == 0)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "remap: no data");
+    if (degree < 0 || degree > BTF_REMAP_MAX_DEGREE)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "remap: degree %d, must be 0..%d", degree,
+                         BTF_REMAP_MAX_DEGREE);
+    if (mapping != BTF_MAPPING_HISTOGRAM && mapping != BTF_MAPPING_MEAN)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "remap: unknown mapping %d",
+                         (int)mapping);
+    const size_t ms = model_stride ? model_stride : 1;
+    const size_t xs = measured_stride ? measured_stride : 1;
+    float lo = model[0], hi = model[0], xlo = measured[0], xhi = measured[0];
+    for (size_t i = 0; i < count; i++) {
+        float y = model[i * ms], x = measured[i * xs];
+        if (!isfinite(y))
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "remap: model value of texel %zu is %s", i,
+                             isnan(y) ? "NaN" : "infinite");
+        if (!isfinite(x))
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "remap: measured value of texel %zu is %s",
+                             i, isnan(x) ? "NaN" : "infinite");
+        /* plain comparisons: both are finite here, and fminf / fmaxf are
+         * library calls under strict C that cost more than the rest of the
+         * loop (measured: 40% of a 256 x 256 image's remap) */
+        lo = y < lo ? y : lo;
+        hi = y > hi ? y : hi;
+        xlo = x < xlo ? x : xlo;
+        xhi = x > xhi ? x : xhi;
+    }
+
+    remap_core(model, ms, measured, xs, count, degree, mapping, lo, hi, xlo, xhi, coeffs, range,
+               report, NULL);
     return BTF_OK;
 }
