@@ -39,21 +39,30 @@ layout(set = 0, binding = 1) uniform usampler2D btf_view_index;
 layout(set = 0, binding = 2) uniform sampler2D btf_view_weight;
 layout(set = 0, binding = 3) uniform usampler2D btf_light_index;
 layout(set = 0, binding = 4) uniform sampler2D btf_light_weight;
-layout(std430, set = 0, binding = 5) readonly buffer btf_remap_block {
+// The remap of image (view, light) for its 3 channels is one record of
+// BTF_REMAP_VEC4S vec4s at data[(view * n_lights + light) * BTF_REMAP_VEC4S],
+// floats packed without padding: lo[3], inv[3] (1 / (hi - lo), 0 where
+// hi <= lo), then a_j[3] for j = 0..D. One record is a few vector loads
+// shared by the 3 channels instead of 3 x (D + 3) scalar gathers, and the
+// channels run through the clamp and Horner's rule together as vec3.
+layout(std430, set = 0, binding = 5) readonly restrict buffer btf_remap_block {
     uint n_views;
     uint n_lights;
-    uint range_base; // first float of the ranges in data[]
-    uint table_size; // N of the N x N lookup tables
+    uint remap_stride; // vec4s per (view, light) record (BTF_REMAP_VEC4S)
+    uint table_size;   // N of the N x N lookup tables
     vec4 param_scale[BTF_MAX_GROUPS];  // decoded = stored * scale + offset (8-bit maps)
     vec4 param_offset[BTF_MAX_GROUPS];
-    float data[];    // poly[i*(D+1)+j], then ranges lo,hi at range_base + 2i
+    vec4 data[];       // the remap records
 } btf_remap;
+const int BTF_REMAP_FLOATS = 3 * (BTF_POLY_DEGREE + 3);
+const int BTF_REMAP_VEC4S = (BTF_REMAP_FLOATS + 3) / 4;
+#define BTF_REMAP_MAX_VEC4S 9 // degree 8: 33 floats
 // The triangle walks of btf_interp.h (btf_interp_walk), views then lights:
 // header [view N, view start, view triangles, light N, light start, light
 // triangles, ...] (offsets in uints), start grids of N*N triangle ids, and
 // 20 uints per triangle: affine[12] (float bits), links[8] (corners, -1 for
 // a horizon vertex, then the neighbour across the edge opposite each corner).
-layout(std430, set = 0, binding = 6) readonly buffer btf_walk_block {
+layout(std430, set = 0, binding = 6) readonly restrict buffer btf_walk_block {
     uint data[];
 } btf_walk;
 const int BTF_WALK_MAX = 8; // BTF_INTERP_WALK_MAX
@@ -164,25 +173,28 @@ float btf_lafortune(float p[4 * BTF_MAX_GROUPS], int base, vec3 u) {
     return y;
 }
 
-// btf_remap_eval (fit/src/remap.c) of image (view, light, channel).
-float btf_remap_apply(uint view, uint light, int channel, float y) {
+// btf_remap_eval (fit/src/remap.c) of image (view, light), the 3 channels
+// at once. s = (y - lo) * inv rather than / (hi - lo): a multiply where the
+// CPU divides (within an ulp of s); inv = 0 for an empty range gives the
+// CPU's s = 0, and the select maps NaN to 0 as its !(s > 0) does.
+vec3 btf_remap_apply(uint view, uint light, vec3 y) {
     if (BTF_POLY_DEGREE <= 0)
         return y;
-    uint i = (view * btf_remap.n_lights + light) * 3u + uint(channel);
-    float lo = btf_remap.data[btf_remap.range_base + 2u * i];
-    float hi = btf_remap.data[btf_remap.range_base + 2u * i + 1u];
-    float s = 0.0;
-    if (hi > lo) {
-        s = (y - lo) / (hi - lo);
-        if (!(s > 0.0)) // also maps NaN to 0
-            s = 0.0;
-        if (s > 1.0)
-            s = 1.0;
+    uint base = (view * btf_remap.n_lights + light) * uint(BTF_REMAP_VEC4S);
+    float r[4 * BTF_REMAP_MAX_VEC4S];
+    for (int i = 0; i < BTF_REMAP_VEC4S; ++i) {
+        vec4 t = btf_remap.data[base + uint(i)];
+        r[4 * i] = t.x;
+        r[4 * i + 1] = t.y;
+        r[4 * i + 2] = t.z;
+        r[4 * i + 3] = t.w;
     }
-    uint base = i * uint(BTF_POLY_DEGREE + 1);
-    float m = btf_remap.data[base + uint(BTF_POLY_DEGREE)];
-    for (int j = BTF_POLY_DEGREE - 1; j >= 0; --j)
-        m = m * s + btf_remap.data[base + uint(j)];
+    vec3 s = (y - vec3(r[0], r[1], r[2])) * vec3(r[3], r[4], r[5]);
+    s = mix(vec3(0.0), min(s, vec3(1.0)), greaterThan(s, vec3(0.0)));
+    int top = 6 + 3 * BTF_POLY_DEGREE;
+    vec3 m = vec3(r[top], r[top + 1], r[top + 2]);
+    for (int k = BTF_POLY_DEGREE - 1; k >= 0; --k)
+        m = m * s + vec3(r[6 + 3 * k], r[7 + 3 * k], r[8 + 3 * k]);
     return m;
 }
 
@@ -231,16 +243,15 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
         BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
 #undef BTF_FETCH
-        for (int c = 0; c < 3; ++c) {
-            float y = btf_lafortune(p, c * BTF_PARAMS, wi);
-            float m = 0.0;
-            for (int b = 0; b < BTF_LIGHT_CORNERS; ++b) {
-                if (lwt[b] <= 0.0)
-                    continue;
-                m += lwt[b] * btf_remap_apply(vidx[a], lidx[b], c, y);
-            }
-            result[c] += vwt[a] * m;
+        vec3 y = vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
+                      btf_lafortune(p, 2 * BTF_PARAMS, wi));
+        vec3 m = vec3(0.0);
+        for (int b = 0; b < BTF_LIGHT_CORNERS; ++b) {
+            if (lwt[b] <= 0.0)
+                continue;
+            m += lwt[b] * btf_remap_apply(vidx[a], lidx[b], y);
         }
+        result += vwt[a] * m;
     }
     return result;
 }

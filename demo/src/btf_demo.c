@@ -21,6 +21,7 @@ typedef struct options {
     int bench;
     int frames;
     int json;
+    int quiet;
     int size;
     int size_given;
     int tiles;
@@ -38,7 +39,7 @@ static void usage(FILE *f) {
         "                [--mode proposed|lafortune|raw|lambert] [--patch] [--device NAME]\n"
         "                [--tiles K] [--format float32|float16|unorm8] [--lobes K (procedural)]\n"
         "                [--nearest-view] [--nearest-light] [--exact] [--nearest-texel]\n"
-        "                [--validate]\n"
+        "                [--validate] [--quiet] [--version]\n"
         "       btf-demo --figure FILE.png [--size PANEL] [material options]\n"
         "       btf-demo --bench [--size N] [--frames K] [--json] [material options]\n\n"
         "Renders a BTF-textured sphere (or with --patch a flat square) offscreen with\n"
@@ -47,7 +48,9 @@ static void usage(FILE *f) {
         "phi from +x towards +y (up).\n"
         "Without --material the default is the synthetic wool BTF (btf synth), fitted\n"
         "with the paper's model (btf fit) on first use and cached under the build\n"
-        "folder (" BTF_DEMO_CACHE_DIR ", or $BTF_DEMO_CACHE); its images are the\n"
+        "folder (" BTF_DEMO_CACHE_DIR "; an installed btf-demo uses\n"
+        "$XDG_CACHE_HOME/btfkit or ~/.cache/btfkit; $BTF_DEMO_CACHE overrides both); its images "
+        "are the\n"
         "default --dataset. --material procedural uses demo_procedural_material\n"
         "instead: the paper's model written down directly for a woven pattern.\n"
         "--mode lafortune drops the polynomial remap (the 1-lobe Lafortune fit);\n"
@@ -64,6 +67,13 @@ static void usage(FILE *f) {
         "size, default 160). --bench times every variant, the raw data and the Lambert\n"
         "floor at 512x512 and 1024x1024 (or --size N), --frames K each (default 15),\n"
         "with image errors and device memory; --json prints that as JSON.\n"
+        "--quiet prints nothing but errors (and --json output).\n\n"
+        "examples:\n"
+        "  btf-demo --out sphere.png                     the default wool sphere\n"
+        "  btf-demo --material wool64.exr --light 75,0  a fitted material, grazing light\n"
+        "  btf-demo --mode raw --out measured.png        the measured images themselves\n"
+        "  btf-demo --figure figure.png                  measured / 1-lobe / proposed\n"
+        "  btf-demo --bench --size 512 --frames 10 --json\n\n"
         "Exit codes: 0 success, 1 runtime error, 2 usage error.\n");
 }
 
@@ -115,6 +125,11 @@ static int parse_args(int argc, char **argv, options *o) {
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             usage(stdout);
             return -1;
+        } else if (!strcmp(a, "--version")) {
+            printf("btf-demo (btfkit) %s\n", BTF_VERSION_STRING);
+            return -1;
+        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+            o->quiet = 1;
         } else if (!strcmp(a, "--material")) {
             NEED_VALUE o->app.material = v;
         } else if (!strcmp(a, "--dataset")) {
@@ -253,8 +268,9 @@ static int render_one(demo_app *app, const options *o, double t0) {
     if (demo_app_render(app, &shot, rgba) != 0)
         goto done;
     double t4 = now_seconds();
-    printf("render: %dx%d, mode %s, in %.1f ms (incl. readback)\n", o->size, o->size,
-           demo_mode_name(o->mode), 1000.0 * (t4 - t3));
+    if (!o->quiet)
+        printf("render: %dx%d, mode %s, in %.1f ms (incl. readback)\n", o->size, o->size,
+               demo_mode_name(o->mode), 1000.0 * (t4 - t3));
     for (size_t i = 0; i < n; ++i)
         for (int c = 0; c < 3; ++c)
             rgb[3 * i + (size_t)c] = rgba[4 * i + (size_t)c];
@@ -271,11 +287,13 @@ static int render_one(demo_app *app, const options *o, double t0) {
             fprintf(stderr, "btf-demo: %s\n", err.message);
             goto done;
         }
-        printf("wrote %s\n", o->exr);
+        if (!o->quiet)
+            printf("wrote %s\n", o->exr);
     }
     if (demo_write_png(o->out, rgb, o->size, o->size) != 0)
         goto done;
-    printf("wrote %s (total %.1f s)\n", o->out, now_seconds() - t0);
+    if (!o->quiet)
+        printf("wrote %s (total %.1f s)\n", o->out, now_seconds() - t0);
     rc = 0;
 done:
     free(rgba);
@@ -292,6 +310,7 @@ int main(int argc, char **argv) {
         return p;
     double t0 = now_seconds();
     o.app.log_to_stderr = o.json;
+    o.app.quiet = o.quiet;
     if (o.bench || o.figure) {
         /* Model and raw data at the same addressing, so their difference is the model's. */
         o.app.filter = BTF_VK_FILTER_NEAREST;

@@ -5,6 +5,7 @@
 #include "btf/btf_reference.h"
 
 #include <errno.h>
+#include <stdarg.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -67,6 +68,77 @@ int demo_write_png(const char *path, const float *rgb, int w, int h) {
     return rc;
 }
 
+void demo_log(FILE *out, const char *fmt, ...) {
+    if (!out)
+        return;
+    va_list ap;
+    va_start(ap, fmt);
+    vfprintf(out, fmt, ap);
+    va_end(ap);
+}
+
+/* The `btf` program that makes the default material: the one installed next
+ * to this executable (bin/btf beside bin/btf-demo), else the one of the build
+ * tree this program was built in, else `btf` on PATH. */
+static void find_btf_cli(char *buf, size_t cap) {
+    char self[4096];
+    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+    if (n > 0) {
+        self[n] = '\0';
+        char *slash = strrchr(self, '/');
+        if (slash) {
+            *slash = '\0';
+            if ((size_t)snprintf(buf, cap, "%s/btf", self) < cap && access(buf, X_OK) == 0)
+                return;
+        }
+    }
+    if (access(BTF_DEMO_CLI, X_OK) == 0 && (size_t)snprintf(buf, cap, "%s", BTF_DEMO_CLI) < cap)
+        return;
+    snprintf(buf, cap, "btf");
+}
+
+/* Where the default material is cached: $BTF_DEMO_CACHE, else the build
+ * tree's cache folder when it can be written (the in-tree demo/run), else
+ * $XDG_CACHE_HOME/btfkit or ~/.cache/btfkit (an installed btf-demo). */
+static void find_cache_dir(char *buf, size_t cap) {
+    const char *env = getenv("BTF_DEMO_CACHE");
+    if (env && *env) {
+        snprintf(buf, cap, "%s", env);
+        return;
+    }
+    char parent[4096];
+    snprintf(parent, sizeof parent, "%s", BTF_DEMO_CACHE_DIR);
+    char *slash = strrchr(parent, '/');
+    if (slash)
+        *slash = '\0';
+    if (slash && access(parent, W_OK) == 0) {
+        snprintf(buf, cap, "%s", BTF_DEMO_CACHE_DIR);
+        return;
+    }
+    const char *xdg = getenv("XDG_CACHE_HOME"), *home = getenv("HOME");
+    if (xdg && *xdg)
+        snprintf(buf, cap, "%s/btfkit", xdg);
+    else if (home && *home)
+        snprintf(buf, cap, "%s/.cache/btfkit", home);
+    else
+        snprintf(buf, cap, "%s", BTF_DEMO_CACHE_DIR);
+}
+
+/* Creates dir and its missing parents. */
+static int make_dirs(const char *dir) {
+    char tmp[4096];
+    if ((size_t)snprintf(tmp, sizeof tmp, "%s", dir) >= sizeof tmp)
+        return -1;
+    for (char *p = tmp + 1; *p; p++)
+        if (*p == '/') {
+            *p = '\0';
+            if (mkdir(tmp, 0777) != 0 && errno != EEXIST)
+                return -1;
+            *p = '/';
+        }
+    return mkdir(tmp, 0777) != 0 && errno != EEXIST ? -1 : 0;
+}
+
 /* Runs argv[0] with its arguments and waits; 0 when it exited with 0. */
 static int run_command(char *const argv[]) {
     fflush(stdout);
@@ -76,7 +148,7 @@ static int run_command(char *const argv[]) {
         return 1;
     }
     if (pid == 0) {
-        execv(argv[0], argv);
+        execvp(argv[0], argv);
         fprintf(stderr, "btf-demo: cannot run %s: %s\n", argv[0], strerror(errno));
         _exit(127);
     }
@@ -93,9 +165,9 @@ static int run_command(char *const argv[]) {
 /* The default material: synthetic wool, synthesised and fitted once, then
  * read from the cache. Writes the material's and the dataset's paths. */
 static int default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
-    const char *dir = getenv("BTF_DEMO_CACHE");
-    if (!dir || !*dir)
-        dir = BTF_DEMO_CACHE_DIR;
+    char dir[4096], cli[4096];
+    find_cache_dir(dir, sizeof dir);
+    find_btf_cli(cli, sizeof cli);
     char size[24], threads[24];
     snprintf(size, sizeof size, "%d", DEFAULT_MATERIAL_SIZE);
     long cores = sysconf(_SC_NPROCESSORS_ONLN);
@@ -108,22 +180,22 @@ static int default_material(FILE *out, char *path, size_t cap, char *data, size_
     struct stat st;
     if (stat(path, &st) == 0)
         return 0;
-    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+    if (make_dirs(dir) != 0) {
         fprintf(stderr, "btf-demo: cannot create %s: %s\n", dir, strerror(errno));
         return 1;
     }
-    fprintf(out, "default material: synthesising and fitting the wool BTF once into %s\n", path);
-    char *synth[] = {BTF_DEMO_CLI, "synth", "--material", "wool",  "--size",  size,
-                     "--out",      data,    "--threads",  threads, "--quiet", NULL};
+    demo_log(out, "default material: synthesising and fitting the wool BTF once into %s\n", path);
+    char *synth[] = {cli,     "synth", "--material", "wool",  "--size",  size,
+                     "--out", data,    "--threads",  threads, "--quiet", NULL};
     if (run_command(synth) != 0) {
-        fprintf(stderr, "btf-demo: '%s synth' failed (try --material procedural)\n", BTF_DEMO_CLI);
+        fprintf(stderr, "btf-demo: '%s synth' failed (try --material procedural)\n", cli);
         return 1;
     }
     /* btf fit writes the material atomically, so an interrupted run leaves no
      * half material behind and the next run starts again. */
-    char *fit[] = {BTF_DEMO_CLI, "fit", data, "-o", path, "--threads", threads, "-q", NULL};
+    char *fit[] = {cli, "fit", data, "-o", path, "--threads", threads, "-q", NULL};
     if (run_command(fit) != 0) {
-        fprintf(stderr, "btf-demo: '%s fit' failed (try --material procedural)\n", BTF_DEMO_CLI);
+        fprintf(stderr, "btf-demo: '%s fit' failed (try --material procedural)\n", cli);
         return 1;
     }
     return 0;
@@ -146,7 +218,7 @@ static int mesh_buffers(demo_gpu *gpu, const demo_mesh *m, demo_buffer *vb, demo
 int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     memset(app, 0, sizeof *app);
     app->info = *info;
-    app->out = info->log_to_stderr ? stderr : stdout;
+    app->out = info->quiet ? NULL : info->log_to_stderr ? stderr : stdout;
     btf_error err;
     memset(&err, 0, sizeof err);
     const char *source = info->material;
@@ -175,11 +247,11 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     }
     if (info->dataset)
         snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
-    fprintf(app->out,
-            "material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
-            "%d\n",
-            app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
-            btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
+    demo_log(app->out,
+             "material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
+             "%d\n",
+             app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
+             btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
 
     demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
     int g = demo_gpu_create(&gi, &app->gpu);
@@ -188,7 +260,7 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
         return g;
     }
-    fprintf(app->out, "device: %s\n", app->gpu.props.deviceName);
+    demo_log(app->out, "device: %s\n", app->gpu.props.deviceName);
     if (demo_target_create(&app->gpu, size, size, &app->target) != 0) {
         fprintf(stderr, "btf-demo: %s\n", app->gpu.error);
         return 1;
@@ -213,10 +285,10 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         return 1;
     }
     clock_gettime(CLOCK_MONOTONIC, &t2);
-    fprintf(app->out, "upload: %.1f MiB on the device (%s parameters), %.0f ms\n",
-            (double)btf_vk_material_device_bytes(app->gm) / (1024.0 * 1024.0),
-            btf_vk_param_format_name(info->format),
-            1e3 * (double)(t2.tv_sec - t1.tv_sec) + 1e-6 * (double)(t2.tv_nsec - t1.tv_nsec));
+    demo_log(app->out, "upload: %.1f MiB on the device (%s parameters), %.0f ms\n",
+             (double)btf_vk_material_device_bytes(app->gm) / (1024.0 * 1024.0),
+             btf_vk_param_format_name(info->format),
+             1e3 * (double)(t2.tv_sec - t1.tv_sec) + 1e-6 * (double)(t2.tv_nsec - t1.tv_nsec));
     if (demo_mesh_sphere(128, 64, &app->sphere) != 0 || demo_mesh_patch(&app->patch) != 0 ||
         mesh_buffers(&app->gpu, &app->sphere, &app->sphere_vb, &app->sphere_ib) != 0 ||
         mesh_buffers(&app->gpu, &app->patch, &app->patch_vb, &app->patch_ib) != 0) {
@@ -313,10 +385,10 @@ int demo_app_prepare(demo_app *app, demo_mode mode, uint32_t variant) {
         app->raw_seconds =
             (double)(t2.tv_sec - t1.tv_sec) + 1e-9 * (double)(t2.tv_nsec - t1.tv_nsec);
         app->have_raw = 1;
-        fprintf(app->out,
-                "raw data: %s, %d views as a texture array, %.1f MiB on the device, %.1f s\n",
-                app->dataset_path, app->raw.layers, (double)app->raw.device_bytes / 1048576.0,
-                app->raw_seconds);
+        demo_log(app->out,
+                 "raw data: %s, %d views as a texture array, %.1f MiB on the device, %.1f s\n",
+                 app->dataset_path, app->raw.layers, (double)app->raw.device_bytes / 1048576.0,
+                 app->raw_seconds);
     }
     if (mode == DEMO_MODE_LAMBERT && !app->have_lambert) {
         float *albedo = NULL;

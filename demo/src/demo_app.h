@@ -20,6 +20,9 @@ typedef enum demo_mode {
 
 const char *demo_mode_name(demo_mode mode);
 
+/* Progress output: printf to `out`, or nothing when out is NULL (--quiet). */
+void demo_log(FILE *out, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
 typedef struct demo_app_info {
     const char *material; /* file, "procedural", or NULL: the cached wool */
     const char *dataset;  /* raw mode's images; NULL: the cached wool's when default */
@@ -31,6 +34,7 @@ typedef struct demo_app_info {
     int mip_levels;
     int raw_nearest_view, raw_nearest_light;
     int log_to_stderr; /* progress lines on stderr (stdout carries JSON) */
+    int quiet;         /* no progress lines at all (errors still go to stderr) */
 } demo_app_info;
 
 typedef struct demo_app {

@@ -16,6 +16,7 @@
 #include "internal.h"
 #include "lm_batch.h"
 #include "model_internal.h"
+#include "remap_internal.h"
 
 #include <math.h>
 #include <pthread.h>
@@ -40,11 +41,17 @@ typedef struct job {
     int lobes, n_params, n_lights, degree;
     btf_mapping_kind mapping;
     btf_lm_settings lm;
-    size_t texels, n_chunks, n_units; /* units: chunks in phases 1 and 3, images in 2 */
+    size_t texels, n_chunks, n_units; /* units: chunks in phase 1, images in 2 */
     float *params;
     float *recon;        /* LAFORTUNE_POLY: float Lafortune values, [image][texel] */
     float *meas;         /* LAFORTUNE_POLY: the samples, [image][texel] */
     double *img_err;     /* LAFORTUNE_POLY: per image |e| and e^2 of the remapped model */
+    /* LAFORTUNE_POLY: per worker and image, min / max of recon and of meas
+     * (min and max do not depend on the order, so any split reduces to the
+     * same ranges), and whether a copied value was NaN */
+    float *wrange;
+    unsigned char *wnan;
+    int threads;
     int batch;           /* one lobe: the batched fitter */
     unsigned short *its; /* per fit */
     unsigned char *stops;
@@ -147,7 +154,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
  * chunk) into the error sums, or, with a remap, transposed with the samples
  * into the image-major copies: one run of up to CHUNK_TEXELS floats per image
  * instead of a write per sample 4 * texels bytes from the last. */
-static void store_chunk(job *j, size_t t0, size_t t1, const float *v, double *acc) {
+static void store_chunk(job *j, int wi, size_t t0, size_t t1, const float *v, double *acc) {
     const size_t nl = (size_t)j->n_lights, nt = t1 - t0;
     const float *x = j->data->samples + t0 * 3 * nl;
     if (!j->recon) {
@@ -165,19 +172,37 @@ static void store_chunk(job *j, size_t t0, size_t t1, const float *v, double *ac
             }
         return;
     }
+    float *wr = j->wrange + (size_t)wi * nl * 3 * 4;
+    int nan = 0;
     for (size_t l = 0; l < nl; l++)
         for (size_t c = 0; c < 3; c++) {
             float *yr = j->recon + (l * 3 + c) * j->texels + t0;
             float *xr = j->meas + (l * 3 + c) * j->texels + t0;
+            float *r = wr + (l * 3 + c) * 4;
+            float ylo = r[0], yhi = r[1], xlo = r[2], xhi = r[3];
             for (size_t k = 0; k < nt; k++) {
-                yr[k] = v[(k * 3 + c) * nl + l];
-                xr[k] = x[(k * 3 + c) * nl + l];
+                const float yv = v[(k * 3 + c) * nl + l], xv = x[(k * 3 + c) * nl + l];
+                yr[k] = yv;
+                xr[k] = xv;
+                /* NaN fails every comparison and is flagged instead */
+                ylo = yv < ylo ? yv : ylo;
+                yhi = yv > yhi ? yv : yhi;
+                xlo = xv < xlo ? xv : xlo;
+                xhi = xv > xhi ? xv : xhi;
+                nan |= yv != yv;
             }
+            r[0] = ylo;
+            r[1] = yhi;
+            r[2] = xlo;
+            r[3] = xhi;
         }
+    if (nan)
+        j->wnan[wi] = 1;
 }
 
 /* v: CHUNK_TEXELS * 3 * n_lights floats of scratch. */
-static void fit_chunk(job *j, btf_lafortune_fitter *f, btf__lm_batch *bf, float *v, size_t chunk) {
+static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf, float *v,
+                      size_t chunk) {
     const size_t t0 = chunk * CHUNK_TEXELS;
     const size_t t1 = t0 + CHUNK_TEXELS < j->texels ? t0 + CHUNK_TEXELS : j->texels;
     const int nl = j->n_lights;
@@ -236,7 +261,7 @@ static void fit_chunk(job *j, btf_lafortune_fitter *f, btf__lm_batch *bf, float 
             }
         }
     }
-    store_chunk(j, t0, t1, v, acc);
+    store_chunk(j, wi, t0, t1, v, acc);
 }
 
 /* Error of the remapped model on one image, from the image-major copies. */
@@ -257,11 +282,34 @@ static void image_errors(job *j, size_t image) {
     j->img_err[2 * image + 1] = se;
 }
 
+/* The remap of one image and the error of the remapped model on it. The
+ * ranges come from phase 1; only when they are not finite (a NaN or an
+ * infinite reconstruction) does the checking btf_remap_fit run, to refuse
+ * the image with its message. */
 static void remap_image(job *j, size_t image) {
     const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
     const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
     btf_remap_report rep;
+    float rg[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
+    int nan = 0;
+    for (int w = 0; w < j->threads; w++) {
+        const float *r = j->wrange + ((size_t)w * (size_t)nl * 3 + image) * 4;
+        rg[0] = r[0] < rg[0] ? r[0] : rg[0];
+        rg[1] = r[1] > rg[1] ? r[1] : rg[1];
+        rg[2] = r[2] < rg[2] ? r[2] : rg[2];
+        rg[3] = r[3] > rg[3] ? r[3] : rg[3];
+        nan |= j->wnan[w];
+    }
+    if (!nan && isfinite(rg[0]) && isfinite(rg[1]) && isfinite(rg[2]) && isfinite(rg[3])) {
+        btf__remap_fit_ranged(j->recon + image * j->texels, j->meas + image * j->texels,
+                              j->texels, j->degree, j->mapping, rg[0], rg[1], rg[2], rg[3],
+                              j->mat->poly + i * (size_t)(j->degree + 1),
+                              j->mat->poly_range + 2 * i, &rep, j->img_err + 2 * image);
+        if (rep.identity)
+            atomic_fetch_add(&j->identity, 1);
+        return;
+    }
     btf_error e = {0};
     btf_result r =
         btf_remap_fit(j->recon + image * j->texels, 1, j->meas + image * j->texels, 1, j->texels,
@@ -275,6 +323,7 @@ static void remap_image(job *j, size_t image) {
     }
     if (rep.identity)
         atomic_fetch_add(&j->identity, 1);
+    image_errors(j, image);
 }
 
 static void *work(void *arg) {
@@ -320,11 +369,9 @@ static void *work(void *arg) {
         if (u >= j->n_units)
             break;
         if (j->phase == 1)
-            fit_chunk(j, f, bf, v, u);
-        else if (j->phase == 2)
-            remap_image(j, u);
+            fit_chunk(j, w->index, f, bf, v, u);
         else
-            image_errors(j, u);
+            remap_image(j, u);
         atomic_fetch_add(&j->done, 1);
         report_progress(j, w->index);
     }
@@ -523,6 +570,7 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     const int laf = j->model == BTF_MODEL_LAFORTUNE || j->model == BTF_MODEL_LAFORTUNE_POLY;
     const int remap = j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0;
     const size_t fits = j->texels * 3;
+    j->threads = threads;
     btf_linear_fitter *lin = NULL;
     size_t samples;
 
@@ -540,12 +588,18 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         j->recon = btf__alloc(a, samples * sizeof(float));
         j->meas = btf__alloc(a, samples * sizeof(float));
         j->img_err = btf__calloc(a, (size_t)j->n_lights * 3 * 2, sizeof(double));
+        j->wrange = btf__alloc(a, (size_t)threads * (size_t)j->n_lights * 3 * 4 * sizeof(float));
+        j->wnan = btf__calloc(a, (size_t)threads, 1);
+        for (size_t k = 0; j->wrange && k < (size_t)threads * (size_t)j->n_lights * 3; k++) {
+            j->wrange[4 * k] = j->wrange[4 * k + 2] = INFINITY;
+            j->wrange[4 * k + 1] = j->wrange[4 * k + 3] = -INFINITY;
+        }
         advise_huge(j->recon, samples * sizeof(float));
         advise_huge(j->meas, samples * sizeof(float));
     }
     j->batch = laf && j->lobes == 1;
     if (!j->err_sums || (laf && (!j->its || !j->stops)) ||
-        (remap && (!j->recon || !j->meas || !j->img_err))) {
+        (remap && (!j->recon || !j->meas || !j->img_err || !j->wrange || !j->wnan))) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);
         goto done;
@@ -564,9 +618,6 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     double t1 = now_s();
     if (remap) {
         r = run_phase(j, 2, (size_t)j->n_lights * 3, threads, FIT_SHARE, 1.0, err);
-        if (r != BTF_OK)
-            goto done;
-        r = run_phase(j, 3, (size_t)j->n_lights * 3, threads, 1.0, 1.0, err);
         if (r != BTF_OK)
             goto done;
     }
@@ -624,6 +675,8 @@ done:
     btf__free(a, j->recon);
     btf__free(a, j->meas);
     btf__free(a, j->img_err);
+    btf__free(a, j->wrange);
+    btf__free(a, j->wnan);
     btf__free(a, j->its);
     btf__free(a, j->stops);
     btf__free(a, j->err_sums);

@@ -22,6 +22,7 @@ static const char *const usage =
     "\n"
     "options:\n"
     "  -o, --out FILE   material file to write (atomically)\n"
+    "  --json           print the summary as one JSON object\n"
     "  -q, --quiet      no summary\n"
     "\n"
     "example:\n"
@@ -74,7 +75,7 @@ static const char *shard_mismatch(const btf_material *a, const btf_material *b, 
 int btf_cmd_merge(int argc, char **argv) {
     const char *cmd = argv[0];
     const char *out = NULL;
-    bool quiet = false;
+    bool quiet = false, json = false;
     const char **shards = calloc((size_t)argc, sizeof *shards);
     int n_shards = 0;
     if (!shards) {
@@ -90,6 +91,8 @@ int btf_cmd_merge(int argc, char **argv) {
             return BTF_EXIT_OK;
         } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
             quiet = true;
+        } else if (!strcmp(a, "--json")) {
+            json = true;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
             out = argv[++i];
         } else if (btf_cli_option(argc, argv, &i, "--out", &v, &missing)) {
@@ -191,7 +194,21 @@ int btf_cmd_merge(int argc, char **argv) {
         rc = btf_cli_runtime_error(cmd, r, &err);
         goto done;
     }
-    if (!quiet) {
+    if (json) {
+        int present = 0;
+        for (int v = 0; v < m0->n_views; v++)
+            present += owner[v] >= 0;
+        printf("{\"material\":");
+        btf_cli_json_string(stdout, out);
+        printf(",\"views_present\":%d,\"views\":%d,\"shards\":%d,\"missing_views\":[", present,
+               m0->n_views, n_shards);
+        for (int v = 0, first = 1; v < m0->n_views; v++)
+            if (owner[v] < 0) {
+                printf("%s%d", first ? "" : ",", v);
+                first = 0;
+            }
+        printf("]}\n");
+    } else if (!quiet) {
         int present = 0;
         for (int v = 0; v < m0->n_views; v++)
             present += owner[v] >= 0;

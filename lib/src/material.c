@@ -6,6 +6,7 @@
 #include "btf/btf_sampling.h"
 #include "internal.h" /* libbtf_fit: half conversion */
 
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -88,6 +89,25 @@ static btf_vk_result check_directions(btf_vk_context *ctx, const char *what,
     }
     btf_sampling_free(&s, &ctx->fit_allocator);
     return r;
+}
+
+/* Remap record of one (view, light) image in the remap buffer: lo[3],
+ * inv[3], then the coefficients a_j[3], packed in whole vec4s
+ * (shaders/btf_eval.glsl, BTF_REMAP_VEC4S). */
+static size_t remap_vec4s(int degree) {
+    return ((size_t)3 * (size_t)(degree + 3) + 3) / 4;
+}
+
+/* 1 / (hi - lo) for the shader's s = (y - lo) * inv. An empty range gives 0,
+ * hence the CPU's s = 0; a span so small that the inverse overflows gets
+ * FLT_MAX, which still sends every y off lo to 0 or 1 as the CPU's division
+ * does, and keeps infinities out of the buffer. */
+static float remap_inverse_span(float lo, float hi) {
+    if (!(hi > lo))
+        return 0.0f;
+    float span = hi - lo; /* the CPU's float span */
+    double inv = span > 0.0f ? 1.0 / (double)span : (double)FLT_MAX;
+    return inv < (double)FLT_MAX ? (float)inv : FLT_MAX;
 }
 
 static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *info, shape *sh) {
@@ -235,8 +255,8 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         sh->texel_bytes = 4;
         break;
     }
-    size_t floats = (size_t)layers * (size_t)m->n_lights * 3 * (size_t)(degree + 3);
-    sh->remap_bytes = (VkDeviceSize)(BTF_VK__REMAP_HEADER_FLOATS + (degree > 0 ? floats : 1)) * 4;
+    size_t floats = (size_t)layers * (size_t)m->n_lights * 4 * remap_vec4s(degree);
+    sh->remap_bytes = (VkDeviceSize)(BTF_VK__REMAP_HEADER_FLOATS + (degree > 0 ? floats : 4)) * 4;
     return BTF_VK_SUCCESS;
 }
 
@@ -686,24 +706,31 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     unsigned char *rb = map + sl->remap_offset;
     uint32_t header[4] = {(uint32_t)sh->layers, (uint32_t)sh->n_lights, 0,
                           (uint32_t)sh->table_size};
-    size_t images = (size_t)sh->layers * (size_t)sh->n_lights * 3;
-    header[2] = sh->degree > 0 ? (uint32_t)(images * (size_t)(sh->degree + 1)) : 0;
+    header[2] = sh->degree > 0 ? (uint32_t)remap_vec4s(sh->degree) : 0;
     memcpy(rb, header, sizeof header);
     memcpy(rb + 16, pc->scale, sizeof pc->scale);
     memcpy(rb + 16 + sizeof pc->scale, pc->offset, sizeof pc->offset);
     float *data = (float *)(void *)(rb + 4 * BTF_VK__REMAP_HEADER_FLOATS);
     if (sh->degree > 0) {
         size_t nc = (size_t)(sh->degree + 1);
-        size_t per_view = (size_t)sh->n_lights * 3;
+        size_t stride = 4 * remap_vec4s(sh->degree);
         for (int layer = 0; layer < sh->layers; ++layer) {
             size_t v = (size_t)(info->views ? info->views[layer] : layer);
-            memcpy(data + (size_t)layer * per_view * nc, m->poly + v * per_view * nc,
-                   per_view * nc * sizeof(float));
-            memcpy(data + header[2] + (size_t)layer * per_view * 2,
-                   m->poly_range + v * per_view * 2, per_view * 2 * sizeof(float));
+            for (int l = 0; l < sh->n_lights; ++l) {
+                float *rec = data + ((size_t)layer * (size_t)sh->n_lights + (size_t)l) * stride;
+                memset(rec, 0, stride * sizeof *rec);
+                for (int c = 0; c < 3; ++c) {
+                    size_t img = (v * (size_t)sh->n_lights + (size_t)l) * 3 + (size_t)c;
+                    const float *range = m->poly_range + 2 * img;
+                    rec[c] = range[0];
+                    rec[3 + c] = remap_inverse_span(range[0], range[1]);
+                    for (size_t j = 0; j < nc; ++j)
+                        rec[6 + 3 * j + (size_t)c] = m->poly[img * nc + j];
+                }
+            }
         }
     } else {
-        data[0] = 0.0f;
+        memset(data, 0, 4 * sizeof *data);
     }
     return fill_walk(ctx, info, tables, (uint32_t *)(void *)(map + sl->walk_offset));
 }
