@@ -20,6 +20,9 @@ layout(constant_id = 1) const int BTF_POLY_DEGREE = 0;     // 0: no remap (ident
 layout(constant_id = 2) const bool BTF_LIGHT_INTERP = true; // false: nearest light image only
 layout(constant_id = 3) const bool BTF_VIEW_INTERP = true;  // false: nearest view only
 layout(constant_id = 4) const bool BTF_EXACT = false;       // true: triangle walk, not the table
+// true: 8-bit maps, decoded with param_scale/param_offset; float maps skip
+// those reads (storage-buffer loads cost a lane-by-lane loop on llvmpipe).
+layout(constant_id = 5) const bool BTF_PARAM_CODED = true;
 
 const int BTF_PARAMS = 5 * BTF_LOBES;              // per channel
 // Corners each lookup can give weight to. As loop bounds they let the
@@ -39,8 +42,10 @@ layout(set = 0, binding = 1) uniform usampler2D btf_view_index;
 layout(set = 0, binding = 2) uniform sampler2D btf_view_weight;
 layout(set = 0, binding = 3) uniform usampler2D btf_light_index;
 layout(set = 0, binding = 4) uniform sampler2D btf_light_weight;
-// The remap of image (view, light) for its 3 channels is one record of
-// BTF_REMAP_VEC4S vec4s at data[(view * n_lights + light) * BTF_REMAP_VEC4S],
+// The remap of image (view layer, light) for its 3 channels is one record
+// of BTF_REMAP_VEC4S vec4s at data[(light * n_views + view) * BTF_REMAP_VEC4S]
+// (n_views = the layers of the parameter maps, read with textureSize: a
+// size query costs no memory fetch, a storage-buffer load does),
 // floats packed without padding: lo[3], inv[3] (1 / (hi - lo), 0 where
 // hi <= lo), then a_j[3] for j = 0..D. One record is a few vector loads
 // shared by the 3 channels instead of 3 x (D + 3) scalar gathers, and the
@@ -163,10 +168,11 @@ float btf_lafortune(float p[4 * BTF_MAX_GROUPS], int base, vec3 u) {
         vec3 d = vec3(p[o + 1], p[o + 2], p[o + 3]);
         float n = p[o + 4];
         // Filtering (mipmaps, bilinear) shortens the unit lobe direction.
+        // One division of the cosine rather than three of d.
         float len = length(d);
-        if (len > 0.0)
-            d /= len;
         float c = dot(d, u);
+        if (len > 0.0)
+            c /= len;
         if (c > 0.0)
             y += rho * pow(c, n);
     }
@@ -177,10 +183,10 @@ float btf_lafortune(float p[4 * BTF_MAX_GROUPS], int base, vec3 u) {
 // at once. s = (y - lo) * inv rather than / (hi - lo): a multiply where the
 // CPU divides (within an ulp of s); inv = 0 for an empty range gives the
 // CPU's s = 0, and the select maps NaN to 0 as its !(s > 0) does.
-vec3 btf_remap_apply(uint view, uint light, vec3 y) {
+vec3 btf_remap_apply(uint n_views, uint view, uint light, vec3 y) {
     if (BTF_POLY_DEGREE <= 0)
         return y;
-    uint base = (view * btf_remap.n_lights + light) * uint(BTF_REMAP_VEC4S);
+    uint base = (light * n_views + view) * uint(BTF_REMAP_VEC4S);
     float r[4 * BTF_REMAP_MAX_VEC4S];
     for (int i = 0; i < BTF_REMAP_VEC4S; ++i) {
         vec4 t = btf_remap.data[base + uint(i)];
@@ -198,6 +204,40 @@ vec3 btf_remap_apply(uint view, uint light, vec3 y) {
     return m;
 }
 
+// One view corner: the lobes of view layer `view` at the exact light
+// direction, then the light corners' remaps blended with their weights.
+vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
+                    int n_light_corners, uint n_views, vec4 scale[BTF_MAX_GROUPS], vec4 offset[BTF_MAX_GROUPS]) {
+    float p[4 * BTF_MAX_GROUPS];
+    float layer = float(view);
+    // Constant indices into the sampler array: no dynamic-indexing feature needed.
+#define BTF_FETCH(G)                                                                    \
+    if (G < BTF_GROUPS) {                                                               \
+        vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);             \
+        if (BTF_PARAM_CODED)                                                            \
+            t = t * scale[G] + offset[G];                                               \
+        p[4 * G] = t.x;                                                                 \
+        p[4 * G + 1] = t.y;                                                             \
+        p[4 * G + 2] = t.z;                                                             \
+        p[4 * G + 3] = t.w;                                                             \
+    }
+    BTF_FETCH(0) BTF_FETCH(1) BTF_FETCH(2) BTF_FETCH(3) BTF_FETCH(4)
+    BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
+    BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
+#undef BTF_FETCH
+    vec3 y = vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
+                  btf_lafortune(p, 2 * BTF_PARAMS, wi));
+    vec3 m = vec3(0.0);
+    if (BTF_LIGHT_CORNERS == 1) {
+        if (lwt.x > 0.0)
+            m = lwt.x * btf_remap_apply(n_views, view, lidx.x, y);
+    } else {
+        for (int b = 0; b < n_light_corners; ++b)
+            m += lwt[b] * btf_remap_apply(n_views, view, lidx[b], y);
+    }
+    return m;
+}
+
 // Reflected value for one light: wo, wi unit vectors in the surface frame.
 // uv_dx, uv_dy: texture-coordinate derivatives (taken in uniform control flow).
 // btf_reference_eval (fit/src/reference.c), RGB.
@@ -210,7 +250,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         btf_walk_lookup(0u, wo, vidx, vwt);
         btf_walk_lookup(3u, wi, lidx, lwt);
     } else {
-        int n = int(btf_remap.table_size);
+        int n = textureSize(btf_view_index, 0).x; // the header's table_size
         ivec2 tv = btf_table_texel(wo, n);
         vidx = texelFetch(btf_view_index, tv, 0);
         vwt = texelFetch(btf_view_weight, tv, 0);
@@ -223,35 +263,36 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
     if (!BTF_LIGHT_INTERP)
         btf_keep_nearest(lidx, lwt);
 
+    // Material-wide values read once, not per corner.
+    uint n_views = uint(textureSize(btf_params[0], 0).z);
+    vec4 scale[BTF_MAX_GROUPS], offset[BTF_MAX_GROUPS];
+    for (int g = 0; g < BTF_GROUPS; ++g) {
+        scale[g] = BTF_PARAM_CODED ? btf_remap.param_scale[g] : vec4(1.0);
+        offset[g] = BTF_PARAM_CODED ? btf_remap.param_offset[g] : vec4(0.0);
+    }
+    // Corners with weight come first (sorted by decreasing weight), so the
+    // loops run over the corners that count and skip the rest. Their trip
+    // counts are not constants, which keeps one copy of the corner's code
+    // rather than 3 x 3 unrolled ones: on llvmpipe, where every storage
+    // buffer load is a lane-by-lane loop, the unrolled full model grew
+    // past the instruction cache.
+    int nv = int(vwt.x > 0.0);
+    if (BTF_VIEW_CORNERS > 1)
+        nv += int(vwt.y > 0.0) + int(vwt.z > 0.0);
+    int nl = int(lwt.x > 0.0);
+    if (BTF_LIGHT_CORNERS > 1)
+        nl += int(lwt.y > 0.0) + int(lwt.z > 0.0);
+    // A single corner (the nearest-only variants) is straight code: a loop
+    // of at most one trip only adds its mask bookkeeping.
     vec3 result = vec3(0.0);
-    for (int a = 0; a < BTF_VIEW_CORNERS; ++a) {
-        if (vwt[a] <= 0.0)
-            continue;
-        float p[4 * BTF_MAX_GROUPS];
-        float layer = float(vidx[a]);
-        // Constant indices into the sampler array: no dynamic-indexing feature needed.
-#define BTF_FETCH(G)                                                                    \
-        if (G < BTF_GROUPS) {                                                           \
-            vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);         \
-            t = t * btf_remap.param_scale[G] + btf_remap.param_offset[G];               \
-            p[4 * G] = t.x;                                                             \
-            p[4 * G + 1] = t.y;                                                         \
-            p[4 * G + 2] = t.z;                                                         \
-            p[4 * G + 3] = t.w;                                                         \
-        }
-        BTF_FETCH(0) BTF_FETCH(1) BTF_FETCH(2) BTF_FETCH(3) BTF_FETCH(4)
-        BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
-        BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
-#undef BTF_FETCH
-        vec3 y = vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
-                      btf_lafortune(p, 2 * BTF_PARAMS, wi));
-        vec3 m = vec3(0.0);
-        for (int b = 0; b < BTF_LIGHT_CORNERS; ++b) {
-            if (lwt[b] <= 0.0)
-                continue;
-            m += lwt[b] * btf_remap_apply(vidx[a], lidx[b], y);
-        }
-        result += vwt[a] * m;
+    if (BTF_VIEW_CORNERS == 1) {
+        if (vwt.x > 0.0)
+            result = vwt.x * btf_view_value(uv, uv_dx, uv_dy, wi, vidx.x, lidx, lwt, nl, n_views,
+                                            scale, offset);
+    } else {
+        for (int a = 0; a < nv; ++a)
+            result += vwt[a] * btf_view_value(uv, uv_dx, uv_dy, wi, vidx[a], lidx, lwt, nl,
+                                              n_views, scale, offset);
     }
     return result;
 }

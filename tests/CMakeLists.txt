@@ -47,6 +47,7 @@ btf_add_test(stress_long LABELS long TIMEOUT 3600)
 btf_add_test(reference)
 btf_add_test(image)
 btf_add_test(dataset)
+btf_add_test(dataset_reload)
 # The image tests write reference files with libpng, libjpeg and OpenEXRCore directly.
 target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
 btf_add_test(material)

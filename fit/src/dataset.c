@@ -1109,37 +1109,68 @@ static int decoder_threads(const btf_dataset *ds) {
     return n < 1 ? 1 : n > 8 ? 8 : (int)n;
 }
 
-btf_result btf_dataset_load_view(const btf_dataset *ds, int view, btf_view_data *out,
-                                 btf_error *err) {
-    if (!out)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_load_view: out is NULL");
+/* reuse: out->samples / out->light_dirs of an earlier load, kept when they
+ * have the size this view needs (its pages are already mapped and faulted
+ * in, which for a 256 x 256 x 81 view costs more than decoding a light). */
+static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
+                            btf_error *err) {
+    float *old_samples = NULL;
+    btf_direction *old_dirs = NULL;
+    size_t old_values = 0;
+    int old_lights = 0;
+    if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
+        out->n_lights > 0) {
+        old_samples = out->samples;
+        old_dirs = out->light_dirs;
+        old_values = (size_t)out->width * (size_t)out->height * 3 * (size_t)out->n_lights;
+        old_lights = out->n_lights;
+    } else if (reuse) {
+        btf_view_data_free(ds, out);
+    }
     memset(out, 0, sizeof *out);
-    if (!ds || view < 0 || view >= ds->n_views)
+    if (!ds || view < 0 || view >= ds->n_views) {
+        btf__free(ds ? ds->a : NULL, old_samples);
+        btf__free(ds ? ds->a : NULL, old_dirs);
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
                          ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
+    }
     const ds_view *v = &ds->views[view];
     const btf_allocator *a = ds->a;
     for (int l = 0; l < v->n_lights; l++)
-        if (!v->lights[l].path)
+        if (!v->lights[l].path) {
+            btf__free(a, old_samples);
+            btf__free(a, old_dirs);
             return btf__fail(err, BTF_ERROR_NOT_FOUND,
                              "%s: view %d (theta %g, phi %g): image %s is missing", ds->path, view,
                              (double)v->dir.theta_deg, (double)v->dir.phi_deg,
                              v->lights[l].missing ? v->lights[l].missing : "?");
+        }
     const int w = ds->desc.width, h = ds->desc.height, n = v->n_lights;
     size_t bytes;
     btf_error why = {0};
     btf_result res = btf__dataset_view_bytes(w, h, n, ds->budget, &bytes, &why);
-    if (res != BTF_OK) /* say which dataset the limit applies to */
+    if (res != BTF_OK) { /* say which dataset the limit applies to */
+        btf__free(a, old_samples);
+        btf__free(a, old_dirs);
         return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
-    const size_t n_texels = (size_t)w * (size_t)h;
-    out->samples = btf__alloc(a, bytes - (size_t)n * sizeof(btf_direction));
-    out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
-    if (!out->samples || !out->light_dirs) {
-        btf_view_data_free(ds, out);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
-                         ds->path, view, (double)bytes / 1048576.0);
     }
-    advise_huge(out->samples, bytes - (size_t)n * sizeof(btf_direction));
+    const size_t n_texels = (size_t)w * (size_t)h;
+    const size_t sample_bytes = bytes - (size_t)n * sizeof(btf_direction);
+    if (old_samples && old_values * sizeof(float) == sample_bytes && old_lights == n) {
+        out->samples = old_samples;
+        out->light_dirs = old_dirs;
+    } else {
+        btf__free(a, old_samples);
+        btf__free(a, old_dirs);
+        out->samples = btf__alloc(a, sample_bytes);
+        out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
+        if (!out->samples || !out->light_dirs) {
+            btf_view_data_free(ds, out);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
+                             ds->path, view, (double)bytes / 1048576.0);
+        }
+        advise_huge(out->samples, sample_bytes);
+    }
     buf_pool pool = {.a = a};
     if (pthread_mutex_init(&pool.lock, NULL) != 0) {
         btf_view_data_free(ds, out);
@@ -1188,6 +1219,20 @@ btf_result btf_dataset_load_view(const btf_dataset *ds, int view, btf_view_data 
     out->n_lights = n;
     out->view_dir = v->dir;
     return BTF_OK;
+}
+
+btf_result btf_dataset_load_view(const btf_dataset *ds, int view, btf_view_data *out,
+                                 btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_load_view: out is NULL");
+    return load_view(ds, view, out, 0, err);
+}
+
+btf_result btf_dataset_reload_view(const btf_dataset *ds, int view, btf_view_data *data,
+                                   btf_error *err) {
+    if (!data)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_reload_view: data is NULL");
+    return load_view(ds, view, data, 1, err);
 }
 
 void btf_view_data_free(const btf_dataset *ds, btf_view_data *data) {

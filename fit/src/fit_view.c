@@ -43,9 +43,9 @@ typedef struct job {
     btf_lm_settings lm;
     size_t texels, n_chunks, n_units; /* units: chunks in phase 1, images in 2 */
     float *params;
-    float *recon;        /* LAFORTUNE_POLY: float Lafortune values, [image][texel] */
-    float *meas;         /* LAFORTUNE_POLY: the samples, [image][texel] */
-    double *img_err;     /* LAFORTUNE_POLY: per image |e| and e^2 of the remapped model */
+    float *recon;    /* LAFORTUNE_POLY: float Lafortune values, [image][texel] */
+    float *meas;     /* LAFORTUNE_POLY: the samples, [image][texel] */
+    double *img_err; /* LAFORTUNE_POLY: per image |e| and e^2 of the remapped model */
     /* LAFORTUNE_POLY: per worker and image, min / max of recon and of meas
      * (min and max do not depend on the order, so any split reduces to the
      * same ranges), and whether a copied value was NaN */
@@ -302,8 +302,8 @@ static void remap_image(job *j, size_t image) {
         nan |= j->wnan[w];
     }
     if (!nan && isfinite(rg[0]) && isfinite(rg[1]) && isfinite(rg[2]) && isfinite(rg[3])) {
-        btf__remap_fit_ranged(j->recon + image * j->texels, j->meas + image * j->texels,
-                              j->texels, j->degree, j->mapping, rg[0], rg[1], rg[2], rg[3],
+        btf__remap_fit_ranged(j->recon + image * j->texels, j->meas + image * j->texels, j->texels,
+                              j->degree, j->mapping, rg[0], rg[1], rg[2], rg[3],
                               j->mat->poly + i * (size_t)(j->degree + 1),
                               j->mat->poly_range + 2 * i, &rep, j->img_err + 2 * image);
         if (rep.identity)

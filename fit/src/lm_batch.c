@@ -639,11 +639,12 @@ static void load_lane(btf__lm_batch *b, int l, const float *yi) {
 
 static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size_t live,
                            btf_lafortune_fit *out, btf_error *err) {
-    int lane_fit[W];
+    int lane_fit[W], idle[W];
     size_t next = 0;
     btf__lmb_lanes in;
     for (int l = 0; l < W; l++) {
         lane_fit[l] = -1;
+        idle[l] = 0;
         clear_lane(&in, l);
     }
     for (;;) {
@@ -669,13 +670,16 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                     continue;
                 }
                 lane_fit[l] = (int)(f - b->st);
+                idle[l] = 0;
                 load_lane(b, l, y + f->index * stride);
             }
             if (lane_fit[l] >= 0) {
                 fit_state *f = &b->st[lane_fit[l]];
                 put_lane(&in, l, f->td, f->te1, f->te2, f->tn, f->rho);
                 active++;
-            } else {
+            } else if (!idle[l]) {
+                /* once: an idle lane's inputs stay as they are */
+                idle[l] = 1;
                 clear_lane(&in, l);
                 for (int s = 0; s < b->n; s++)
                     b->yl[(size_t)s * W + l] = 0.0f;

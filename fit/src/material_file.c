@@ -12,6 +12,9 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -427,6 +430,199 @@ static void map_channels(const exr_coding_channel_info_t *ch, int count, btf_mod
     }
 }
 
+/* ---- parallel chunk encoding ----------------------------------------------
+ * The chunks of a part are converted to half and compressed by several
+ * threads into memory, then written in order by the calling thread: each
+ * chunk's bytes depend only on its own pixels and the fixed zlib level, so
+ * the file is the same for any thread count. */
+
+typedef struct chunk_slot {
+    void *data;
+    uint64_t bytes;
+    exr_result_t rv;
+} chunk_slot;
+
+typedef struct encode_job {
+    exr_context_t ctx;
+    int part;
+    const btf_material *m;
+    const float *params;
+    uint16_t *halves; /* NULL: float, encoded from params */
+    int bytes;
+    uint16_t type;
+    int n_chunks;
+    const exr_chunk_info_t *ci;
+    chunk_slot *slots;
+    atomic_int next;
+} encode_job;
+
+typedef struct encode_worker {
+    btf__exr_compress_guard guard; /* first: the guard's user data is this struct */
+    encode_job *job;
+    chunk_slot *cur;
+    pthread_t thread;
+} encode_worker;
+
+#define MAX_ENCODE_THREADS 8
+#define MAX_CODED_PARAMS   64 /* per channel; the models have at most 20 */
+
+static int encode_threads(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
+}
+
+/* write_fn of the pipelines: keep the chunk's bytes for the in-order write. */
+static exr_result_t capture_chunk(exr_encode_pipeline_t *enc) {
+    encode_worker *w = enc->encoding_user_data;
+    const void *src = enc->compressed_buffer ? enc->compressed_buffer : enc->packed_buffer;
+    uint64_t n = enc->compressed_buffer ? enc->compressed_bytes : enc->packed_bytes;
+    if (!src || n == 0)
+        return EXR_ERR_INVALID_ARGUMENT;
+    w->cur->data = btf__alloc(w->job->m->allocator, (size_t)n);
+    if (!w->cur->data)
+        return EXR_ERR_OUT_OF_MEMORY;
+    memcpy(w->cur->data, src, (size_t)n);
+    w->cur->bytes = n;
+    return EXR_ERR_SUCCESS;
+}
+
+/* yield_until_ready_fn: the default checks that the chunk is the next one the
+ * file takes, which holds only for the in-order write after the workers. */
+static exr_result_t no_wait(exr_encode_pipeline_t *enc) {
+    (void)enc;
+    return EXR_ERR_SUCCESS;
+}
+
+static void *encode_chunks(void *arg) {
+    encode_worker *w = arg;
+    encode_job *j = w->job;
+    const btf_material *m = j->m;
+    const size_t row = (size_t)m->width * 3 * (size_t)m->n_params;
+    int map[3 * MAX_CODED_PARAMS];
+    exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
+    bool have_enc = false;
+    for (;;) {
+        const int k = atomic_fetch_add(&j->next, 1);
+        if (k >= j->n_chunks)
+            break;
+        const exr_chunk_info_t *ci = &j->ci[k];
+        chunk_slot *slot = &j->slots[k];
+        unsigned char *base = (unsigned char *)j->params;
+        if (j->halves) {
+            const size_t i0 = (size_t)ci->start_y * row, i1 = i0 + (size_t)ci->height * row;
+            for (size_t i = i0; i < i1; i++)
+                j->halves[i] = btf__float_to_half(j->params[i]);
+            base = (unsigned char *)j->halves;
+        }
+        exr_result_t rv = have_enc ? exr_encoding_update(j->ctx, j->part, ci, &enc)
+                                   : exr_encoding_initialize(j->ctx, j->part, ci, &enc);
+        if (rv != EXR_ERR_SUCCESS) {
+            slot->rv = rv;
+            continue;
+        }
+        if (!have_enc)
+            map_channels(enc.channels, enc.channel_count, m->model, m->n_params, map);
+        have_enc = true;
+        point_channels(enc.channels, enc.channel_count, map, base, ci->start_y, m->width,
+                       m->n_params, j->bytes, j->type);
+        rv = exr_encoding_choose_default_routines(j->ctx, j->part, &enc);
+        if (rv == EXR_ERR_SUCCESS) {
+            enc.encoding_user_data = w;
+            btf__exr_guard_compression(&enc, &w->guard);
+            enc.write_fn = capture_chunk;
+            enc.yield_until_ready_fn = no_wait;
+            w->cur = slot;
+            rv = exr_encoding_run(j->ctx, j->part, &enc);
+        }
+        slot->rv = rv;
+    }
+    if (have_enc)
+        exr_encoding_destroy(j->ctx, &enc);
+    return NULL;
+}
+
+static exr_result_t encode_part(exr_context_t ctx, int part, const btf_material *m,
+                                const float *params, uint16_t *halves, int bytes, uint16_t type,
+                                int threads) {
+    int32_t lines = 1;
+    exr_result_t rv = exr_get_scanlines_per_chunk(ctx, part, &lines);
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    if (m->n_params < 1 || m->n_params > MAX_CODED_PARAMS)
+        return EXR_ERR_INVALID_ARGUMENT;
+    if (lines < 1)
+        lines = 1;
+    const int n_chunks = (m->height + lines - 1) / lines;
+    const btf_allocator *a = m->allocator;
+    exr_chunk_info_t *ci = btf__calloc(a, (size_t)n_chunks, sizeof *ci);
+    chunk_slot *slots = btf__calloc(a, (size_t)n_chunks, sizeof *slots);
+    if (!ci || !slots) {
+        btf__free(a, ci);
+        btf__free(a, slots);
+        return EXR_ERR_OUT_OF_MEMORY;
+    }
+    /* OpenEXRCore hands out the chunk info of the next chunk to write only,
+     * so the workers get copies of the first one moved to their lines (a
+     * scanline chunk's unpacked size is a whole number of equal lines); the
+     * in-order write below checks each copy against the library's own. */
+    rv = exr_write_scanline_chunk_info(ctx, part, 0, &ci[0]);
+    for (int k = 1; k < n_chunks && rv == EXR_ERR_SUCCESS; k++) {
+        ci[k] = ci[0];
+        ci[k].idx = ci[0].idx + k;
+        ci[k].start_y = ci[0].start_y + k * lines;
+        int h = m->height - k * lines;
+        ci[k].height = h < lines ? h : lines;
+        ci[k].unpacked_size = ci[0].unpacked_size / (uint64_t)ci[0].height * (uint64_t)ci[k].height;
+    }
+    if (rv == EXR_ERR_SUCCESS) {
+        encode_job j = {.ctx = ctx,
+                        .part = part,
+                        .m = m,
+                        .params = params,
+                        .halves = halves,
+                        .bytes = bytes,
+                        .type = type,
+                        .n_chunks = n_chunks,
+                        .ci = ci,
+                        .slots = slots};
+        atomic_init(&j.next, 0);
+        encode_worker ws[MAX_ENCODE_THREADS];
+        if (threads > n_chunks)
+            threads = n_chunks;
+        int started = 1;
+        for (int i = 0; i < threads; i++) {
+            memset(&ws[i], 0, sizeof ws[i]);
+            ws[i].job = &j;
+        }
+        for (int i = 1; i < threads; i++) {
+            if (pthread_create(&ws[i].thread, NULL, encode_chunks, &ws[i]) != 0)
+                break; /* fewer threads only cost time */
+            started++;
+        }
+        encode_chunks(&ws[0]);
+        for (int i = 1; i < started; i++)
+            pthread_join(ws[i].thread, NULL);
+        for (int k = 0; k < n_chunks && rv == EXR_ERR_SUCCESS; k++) {
+            rv = slots[k].rv;
+            exr_chunk_info_t check;
+            if (rv == EXR_ERR_SUCCESS)
+                rv = exr_write_scanline_chunk_info(ctx, part, ci[k].start_y, &check);
+            if (rv == EXR_ERR_SUCCESS &&
+                (check.idx != ci[k].idx || check.start_y != ci[k].start_y ||
+                 check.height != ci[k].height || check.unpacked_size != ci[k].unpacked_size))
+                rv = EXR_ERR_INCORRECT_CHUNK;
+            if (rv == EXR_ERR_SUCCESS)
+                rv = exr_write_scanline_chunk(ctx, part, ci[k].start_y, slots[k].data,
+                                              slots[k].bytes);
+        }
+    }
+    for (int k = 0; k < n_chunks; k++)
+        btf__free(a, slots[k].data);
+    btf__free(a, ci);
+    btf__free(a, slots);
+    return rv;
+}
+
 btf_result btf__material_write_ex(const char *path, const btf_material *m,
                                   const btf__material_write_override *ov, btf_error *err) {
     if (!path || !m)
@@ -444,12 +640,10 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     float *view_tab = dir_table(a, m->view_dirs, m->n_views);
     float *light_tab = dir_table(a, m->light_dirs, m->n_lights);
     uint16_t *halves = m->precision == BTF_PRECISION_HALF ? btf__alloc(a, n * 2) : NULL;
-    int *map = btf__alloc(a, (size_t)m->n_params * 3 * sizeof(int));
-    if (!view_tab || !light_tab || !map || (m->precision == BTF_PRECISION_HALF && !halves)) {
+    if (!view_tab || !light_tab || (m->precision == BTF_PRECISION_HALF && !halves)) {
         btf__free(a, view_tab);
         btf__free(a, light_tab);
         btf__free(a, halves);
-        btf__free(a, map);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
 
@@ -459,7 +653,6 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         btf__free(a, view_tab);
         btf__free(a, light_tab);
         btf__free(a, halves);
-        btf__free(a, map);
         return r;
     }
     exr_io io = {.fd = open(tmp, O_WRONLY | O_TRUNC), .size = -1};
@@ -542,44 +735,13 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         rv = exr_write_header(ctx);
     }
 
+    const int enc_threads = encode_threads();
     int part = 0;
     for (int v = 0; v < m->n_views && rv == EXR_ERR_SUCCESS; v++) {
         if (!m->params[v])
             continue;
         stage = "write parameter data";
-        unsigned char *base = (unsigned char *)m->params[v];
-        if (halves) {
-            for (size_t i = 0; i < n; i++)
-                halves[i] = btf__float_to_half(m->params[v][i]);
-            base = (unsigned char *)halves;
-        }
-        int32_t lines = 1;
-        rv = exr_get_scanlines_per_chunk(ctx, part, &lines);
-        exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
-        btf__exr_compress_guard hook = {NULL};
-        bool have_enc = false;
-        for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
-            exr_chunk_info_t ci;
-            rv = exr_write_scanline_chunk_info(ctx, part, y, &ci);
-            if (rv != EXR_ERR_SUCCESS)
-                break;
-            rv = have_enc ? exr_encoding_update(ctx, part, &ci, &enc)
-                          : exr_encoding_initialize(ctx, part, &ci, &enc);
-            if (rv != EXR_ERR_SUCCESS)
-                break;
-            if (!have_enc)
-                map_channels(enc.channels, enc.channel_count, m->model, m->n_params, map);
-            have_enc = true;
-            point_channels(enc.channels, enc.channel_count, map, base, ci.start_y, m->width,
-                           m->n_params, bytes, type);
-            rv = exr_encoding_choose_default_routines(ctx, part, &enc);
-            if (rv == EXR_ERR_SUCCESS)
-                btf__exr_guard_compression(&enc, &hook);
-            if (rv == EXR_ERR_SUCCESS)
-                rv = exr_encoding_run(ctx, part, &enc);
-        }
-        if (have_enc)
-            exr_encoding_destroy(ctx, &enc);
+        rv = encode_part(ctx, part, m, m->params[v], halves, bytes, type, enc_threads);
         part++;
     }
     if (rv == EXR_ERR_SUCCESS)
@@ -611,7 +773,6 @@ done:
     btf__free(a, view_tab);
     btf__free(a, light_tab);
     btf__free(a, halves);
-    btf__free(a, map);
     return r;
 }
 

@@ -205,13 +205,17 @@ static void remap_errors(const float *model, size_t ms, const float *measured, s
 }
 
 /* Levels of Y (count, sum of s, sum of X) and, for the histogram mapping,
- * the histogram of X, in one pass. Neighbouring texels usually share a
- * level, so two copies of the tables (even and odd texels) keep consecutive
- * updates of one slot from waiting on each other; they are added in a fixed
- * order afterwards. */
+ * the histogram of X, in one pass. The level indices of a block are found
+ * first in float, a loop the compiler vectorises; the table updates follow.
+ * Neighbouring texels usually share a level, so two copies of the tables
+ * (even and odd texels) keep consecutive updates of one slot from waiting on
+ * each other; they are added in a fixed order afterwards. The sum of s is
+ * kept as the sum of Y and converted per level. */
 typedef struct ylevel {
-    double cnt, ssum, xsum, pad;
+    double cnt, ysum, xsum, pad;
 } ylevel;
+
+#define QB 256
 
 static void level_pass(const float *model, size_t ms, const float *measured, size_t xs,
                        size_t count, float lo, float hi, float xlo, float xhi, int with_x,
@@ -221,28 +225,47 @@ static void level_pass(const float *model, size_t ms, const float *measured, siz
     memset(yl, 0, sizeof yl);
     memset(hc, 0, sizeof hc);
     memset(hm, 0, sizeof hm);
-    const double span = (double)hi - (double)lo, xspan = (double)xhi - (double)xlo;
-    const double inv = span > 0.0 ? 1.0 / span : 0.0, xinv = xspan > 0.0 ? 1.0 / xspan : 0.0;
-    const double dlo = lo, dxlo = xlo;
-    for (size_t i = 0; i < count; i++) {
-        const int h = (int)(i & 1);
-        const double x = measured[i * xs];
-        const double s = ((double)model[i * ms] - dlo) * inv;
-        int q = (int)(s * (L - 1) + 0.5);
-        q = q < 0 ? 0 : (q > L - 1 ? L - 1 : q);
-        yl[h][q].cnt += 1.0;
-        yl[h][q].ssum += s;
-        yl[h][q].xsum += x;
-        if (with_x) {
-            int b = (int)((x - dxlo) * xinv * (L - 1) + 0.5);
-            b = b < 0 ? 0 : (b > L - 1 ? L - 1 : b);
-            hc[h][b] += 1.0;
-            hm[h][b] += x;
+    const float span = hi - lo, xspan = xhi - xlo;
+    const float qs = span > 0.0f ? (float)(L - 1) / span : 0.0f;
+    const float xqs = xspan > 0.0f ? (float)(L - 1) / xspan : 0.0f;
+    for (size_t i0 = 0; i0 < count; i0 += QB) {
+        const size_t n = count - i0 < QB ? count - i0 : QB;
+        float yb[QB], xb[QB];
+        int qy[QB], qx[QB];
+        const float *yv = model + i0, *xv = measured + i0;
+        if (ms != 1 || xs != 1) {
+            for (size_t k = 0; k < n; k++) {
+                yb[k] = model[(i0 + k) * ms];
+                xb[k] = measured[(i0 + k) * xs];
+            }
+            yv = yb;
+            xv = xb;
         }
+        for (size_t k = 0; k < n; k++) {
+            float q = (yv[k] - lo) * qs + 0.5f, b = (xv[k] - xlo) * xqs + 0.5f;
+            q = q > 0.0f ? q : 0.0f;
+            b = b > 0.0f ? b : 0.0f;
+            q = q < (float)(L - 1) ? q : (float)(L - 1);
+            b = b < (float)(L - 1) ? b : (float)(L - 1);
+            qy[k] = (int)q;
+            qx[k] = (int)b;
+        }
+        for (size_t k = 0; k < n; k++) {
+            ylevel *e = &yl[k & 1][qy[k]];
+            e->cnt += 1.0;
+            e->ysum += (double)yv[k];
+            e->xsum += (double)xv[k];
+        }
+        if (with_x)
+            for (size_t k = 0; k < n; k++) {
+                hc[k & 1][qx[k]] += 1.0;
+                hm[k & 1][qx[k]] += (double)xv[k];
+            }
     }
+    const double inv = span > 0.0f ? 1.0 / ((double)hi - (double)lo) : 0.0;
     for (int q = 0; q < L; q++) {
         cnt[q] = yl[0][q].cnt + yl[1][q].cnt;
-        ssum[q] = yl[0][q].ssum + yl[1][q].ssum;
+        ssum[q] = (yl[0][q].ysum + yl[1][q].ysum - cnt[q] * (double)lo) * inv;
         xsum[q] = yl[0][q].xsum + yl[1][q].xsum;
         xc[q] = hc[0][q] + hc[1][q];
         xm[q] = hm[0][q] + hm[1][q];
@@ -256,8 +279,8 @@ static void remap_core(const float *model, size_t ms, const float *measured, siz
                        float xlo, float xhi, float *coeffs, float range[2],
                        btf_remap_report *report, double abs_sq[2]) {
     double cnt[L], ssum[L], xsum[L], xc[L], xm[L];
-    level_pass(model, ms, measured, xs, count, lo, hi, xlo, xhi, mapping != BTF_MAPPING_MEAN,
-               cnt, ssum, xsum, xc, xm);
+    level_pass(model, ms, measured, xs, count, lo, hi, xlo, xhi, mapping != BTF_MAPPING_MEAN, cnt,
+               ssum, xsum, xc, xm);
     double ps[L], pt[L], pw[L];
     int npts = 0;
     if (mapping == BTF_MAPPING_MEAN) {

@@ -604,22 +604,23 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
 /* ---- pipelines ---- */
 
 static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree, uint32_t variant,
-                                     VkPipeline *out) {
+                                     bool coded, VkPipeline *out) {
     struct {
         int32_t lobes, degree;
-        VkBool32 light_interp, view_interp, exact;
+        VkBool32 light_interp, view_interp, exact, coded;
     } spec = {
         lobes,
         degree,
         (variant & BTF_VK_VARIANT_NEAREST_LIGHT) ? VK_FALSE : VK_TRUE,
         (variant & BTF_VK_VARIANT_NEAREST_VIEW) ? VK_FALSE : VK_TRUE,
         (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
+        coded ? VK_TRUE : VK_FALSE,
     };
-    VkSpecializationMapEntry entries[5] = {
+    VkSpecializationMapEntry entries[6] = {
         {0, 0, sizeof(int32_t)},   {1, 4, sizeof(int32_t)},   {2, 8, sizeof(VkBool32)},
-        {3, 12, sizeof(VkBool32)}, {4, 16, sizeof(VkBool32)},
+        {3, 12, sizeof(VkBool32)}, {4, 16, sizeof(VkBool32)}, {5, 20, sizeof(VkBool32)},
     };
-    VkSpecializationInfo spi = {5, entries, sizeof spec, &spec};
+    VkSpecializationInfo spi = {6, entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
         {
             .sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,
@@ -732,7 +733,9 @@ static uint32_t effective_degree(const btf_vk_material *m, uint32_t variant) {
 btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *material,
                                    uint32_t variant, VkPipeline *out) {
     uint32_t degree = effective_degree(material, variant);
-    uint32_t key = (uint32_t)material->lobes | degree << 8 | variant << 16;
+    /* Only 8-bit maps carry a scale and offset; float maps skip those reads. */
+    bool coded = material->format == BTF_VK_PARAM_UNORM8;
+    uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 | variant << 16;
     for (uint32_t i = 0; i < ctx->pipeline_count; ++i) {
         if (ctx->pipelines[i].key == key) {
             *out = ctx->pipelines[i].pipeline;
@@ -751,7 +754,7 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
         ctx->pipeline_capacity = cap;
     }
     VkPipeline p;
-    btf_vk_result r = create_pipeline(ctx, material->lobes, (int)degree, variant, &p);
+    btf_vk_result r = create_pipeline(ctx, material->lobes, (int)degree, variant, coded, &p);
     if (r != BTF_VK_SUCCESS)
         return r;
     ctx->pipelines[ctx->pipeline_count].key = key;

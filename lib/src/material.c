@@ -717,7 +717,7 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
         for (int layer = 0; layer < sh->layers; ++layer) {
             size_t v = (size_t)(info->views ? info->views[layer] : layer);
             for (int l = 0; l < sh->n_lights; ++l) {
-                float *rec = data + ((size_t)layer * (size_t)sh->n_lights + (size_t)l) * stride;
+                float *rec = data + ((size_t)l * (size_t)sh->layers + (size_t)layer) * stride;
                 memset(rec, 0, stride * sizeof *rec);
                 for (int c = 0; c < 3; ++c) {
                     size_t img = (v * (size_t)sh->n_lights + (size_t)l) * 3 + (size_t)c;

@@ -164,8 +164,10 @@ int btf_fuzz_material_rt(const uint8_t *data, size_t size) {
          * message, and the earlier (empty) file left as it was. */
         if (!err.message[0])
             btf_fuzz_fail("material_rt", "write error without a message");
-        if (wr != BTF_ERROR_BAD_VALUE && wr != BTF_ERROR_INVALID_ARGUMENT)
+        if (wr != BTF_ERROR_BAD_VALUE && wr != BTF_ERROR_INVALID_ARGUMENT) {
+            fprintf(stderr, "material_rt: %s\n", err.message);
             btf_fuzz_fail("material_rt", "unexpected write error");
+        }
         btf_material_free(&m);
         remove(path);
         return 0;

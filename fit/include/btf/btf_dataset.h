@@ -113,6 +113,15 @@ btf_result btf_dataset_load_view(const btf_dataset *dataset, int view, btf_view_
                                  btf_error *err);
 void btf_view_data_free(const btf_dataset *dataset, btf_view_data *data);
 
+/* btf_dataset_load_view into `data`, which is either zeroed or holds an
+ * earlier load from the same dataset: its buffers are reused when they have
+ * the size this view needs (else freed and allocated anew), so a loop over
+ * views maps and faults in the 3 * width * height * n_lights floats once.
+ * On failure data is freed and zeroed, as after btf_view_data_free. Free it
+ * with btf_view_data_free after the last view. */
+btf_result btf_dataset_reload_view(const btf_dataset *dataset, int view, btf_view_data *data,
+                                   btf_error *err);
+
 #ifdef __cplusplus
 }
 #endif
