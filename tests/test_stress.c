@@ -160,6 +160,21 @@ static void run_stress(size_t count) {
         fi.lobes = 2;
         assert_int_equal(btf_lafortune_fitter_create(&fi, &fit2[k], NULL), BTF_OK);
     }
+    /* the linear baselines see the same texels */
+    btf_linear_fitter *ptm[N_SETS], *hsh[N_SETS];
+    for (int k = 0; k < N_SETS; k++) {
+        assert_int_equal(
+            btf_linear_fitter_create(BTF_MODEL_PTM, sets[k].dirs, sets[k].n, NULL, &ptm[k], NULL),
+            BTF_OK);
+        assert_int_equal(
+            btf_linear_fitter_create(BTF_MODEL_HSH, sets[k].dirs, sets[k].n, NULL, &hsh[k], NULL),
+            BTF_OK);
+    }
+    /* and the remap: "images" of REMAP_TEXELS texels, each texel's fitted
+     * lobe at one light against its sample there */
+    enum { REMAP_TEXELS = 512 };
+    float remap_model[REMAP_TEXELS], remap_meas[REMAP_TEXELS];
+    size_t remap_fill = 0, remap_images = 0;
     size_t stops[BTF_LM_STOP_COUNT] = {0}, capped[N_KINDS][N_SETS] = {{0}};
     uint64_t rng = 0x5eed;
     float y[MAX_DIRS];
@@ -200,6 +215,50 @@ static void run_stress(size_t count) {
             fail_msg("texel %zu: stop reason %d", t, (int)fit.stop);
         stops[fit.stop]++;
         capped[kind][set] += fit.stop == BTF_LM_STOP_MAX_ITER;
+
+        float coeffs[BTF_HSH_COEFFS];
+        btf_linear_fitter_fit(ptm[set], y, coeffs);
+        for (int k = 0; k < BTF_PTM_COEFFS; k++)
+            if (!isfinite(coeffs[k]))
+                fail_msg("texel %zu (kind %d, %s): PTM coefficient %d not finite", t, kind,
+                         ls->name, k);
+        btf_linear_fitter_fit(hsh[set], y, coeffs);
+        for (int k = 0; k < BTF_HSH_COEFFS; k++)
+            if (!isfinite(coeffs[k]))
+                fail_msg("texel %zu (kind %d, %s): HSH coefficient %d not finite", t, kind,
+                         ls->name, k);
+
+        int l = (int)(rng_next(&rng) % (uint64_t)ls->n);
+        remap_model[remap_fill] =
+            btf_lafortune_eval(fit.params, lobes, ls->dirs[l].x, ls->dirs[l].y, ls->dirs[l].z);
+        remap_meas[remap_fill] = y[l];
+        if (++remap_fill == REMAP_TEXELS) {
+            int degree = (int)(rng_next(&rng) % (BTF_REMAP_MAX_DEGREE + 1));
+            btf_mapping_kind mapping =
+                (rng_next(&rng) & 1) ? BTF_MAPPING_MEAN : BTF_MAPPING_HISTOGRAM;
+            float poly[BTF_REMAP_MAX_DEGREE + 1], range[2];
+            btf_remap_report rep;
+            r = btf_remap_fit(remap_model, 1, remap_meas, 1, REMAP_TEXELS, degree, mapping, poly,
+                              range, &rep, &err);
+            if (r != BTF_OK)
+                fail_msg("remap image %zu (degree %d, %s): %s", remap_images, degree,
+                         btf_mapping_name(mapping), err.message);
+            for (int k = 0; k <= degree; k++)
+                if (!isfinite(poly[k]))
+                    fail_msg("remap image %zu: coefficient %d not finite", remap_images, k);
+            if (!(rep.sse_remap <= rep.sse_identity * (1.0 + 1e-6) + 1e-12))
+                fail_msg("remap image %zu (degree %d, %s): %g worse than identity %g", remap_images,
+                         degree, btf_mapping_name(mapping), rep.sse_remap, rep.sse_identity);
+            remap_fill = 0;
+            remap_images++;
+        }
+    }
+    printf("PTM and HSH on every texel, %zu remap images: all finite, no remap worse than the "
+           "identity\n",
+           remap_images);
+    for (int k = 0; k < N_SETS; k++) {
+        btf_linear_fitter_destroy(ptm[k]);
+        btf_linear_fitter_destroy(hsh[k]);
     }
     printf("%zu adversarial texels:", count);
     for (int k = 1; k < BTF_LM_STOP_COUNT; k++)
