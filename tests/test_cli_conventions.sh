@@ -16,7 +16,7 @@ set -uo pipefail
 btf=$1 version=$2 work=$3 demo=${4:-}
 # Gaps in files other engineers own, reported rather than fixed here: each
 # is printed as a known gap while it lasts and as fixed once it is.
-KNOWN_GAPS=" bench:--quiet "
+KNOWN_GAPS=" "
 
 failures=0 gaps=0
 rm -rf "$work"

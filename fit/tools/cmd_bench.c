@@ -34,6 +34,7 @@ static const char *const usage =
     "  --texels N      texels per case (default 10000, --quick 500); 3 fits each\n"
     "  --view V        DATASET: the view to take texels from (default: the middle one)\n"
     "  --quick         a small sweep (the test suite's smoke run)\n"
+    "  -q, --quiet     only the summary, not the per-setting table\n"
     "  --json          print the report as JSON on stdout\n"
     "  --csv FILE      write one row per setting as CSV\n"
     "  --plot FILE.png error against run time (Pareto front), drawn by gnuplot\n"
@@ -74,7 +75,7 @@ typedef struct bench_row {
 typedef struct bench_opts {
     const char *dataset, *csv, *plot;
     int texels, view;
-    bool quick, json;
+    bool quick, json, quiet;
 } bench_opts;
 
 static double thread_cpu_s(void) {
@@ -1090,6 +1091,8 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
             return -1;
         } else if (!strcmp(a, "--quick")) {
             o->quick = true;
+        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+            o->quiet = true;
         } else if (!strcmp(a, "--json")) {
             o->json = true;
         } else if (btf_cli_option(argc, argv, &i, "--texels", &v, &missing)) {
@@ -1222,21 +1225,24 @@ int btf_cmd_bench(int argc, char **argv) {
         }
         fprintf(out, "]}\n");
     } else {
-        printf("\n%-8s %-8s %-7s %-6s %5s %7s %7s %3s %3s %-9s %-5s %10s %7s %6s %5s %4s %9s "
-               "%6s %8s %7s\n",
-               "case", "method", "isa", "prec", "iters", "ftol", "xtol", "thr", "deg", "mapping",
-               "param", "fits/s/cpu", "us/fit", "wall", "itmed", "p99", "MAE", "PSNR", ">1%cm",
-               "med/cm");
-        for (int i = 0; i < rows.n; i++) {
-            const bench_row *w = &rows.rows[i];
-            char deg[8];
-            snprintf(deg, sizeof deg, "%d", w->degree);
-            printf("%-8s %-8s %-7s %-6s %5d %7.0e %7.0e %3d %3s %-9s %-5s %10.0f %7.2f %6.3f "
-                   "%5d %4d %9.6f %6.2f %8.5f %7.4f\n",
-                   w->case_name, w->method, w->isa, w->precision, w->max_iter, w->ftol, w->xtol,
-                   w->threads, w->degree < 0 ? "-" : deg, w->mapping, w->params, w->fits_per_s_core,
-                   w->fits_per_s_core > 0 ? 1e6 / w->fits_per_s_core : 0.0, w->wall_s, w->it_median,
-                   w->it_p99, w->mae, w->psnr, w->worse_share, w->median_ratio);
+        if (!o.quiet) { /* the per-setting table; --quiet keeps the summary */
+            printf("\n%-8s %-8s %-7s %-6s %5s %7s %7s %3s %3s %-9s %-5s %10s %7s %6s %5s %4s %9s "
+                   "%6s %8s %7s\n",
+                   "case", "method", "isa", "prec", "iters", "ftol", "xtol", "thr", "deg",
+                   "mapping", "param", "fits/s/cpu", "us/fit", "wall", "itmed", "p99", "MAE",
+                   "PSNR", ">1%cm", "med/cm");
+            for (int i = 0; i < rows.n; i++) {
+                const bench_row *w = &rows.rows[i];
+                char deg[8];
+                snprintf(deg, sizeof deg, "%d", w->degree);
+                printf("%-8s %-8s %-7s %-6s %5d %7.0e %7.0e %3d %3s %-9s %-5s %10.0f %7.2f %6.3f "
+                       "%5d %4d %9.6f %6.2f %8.5f %7.4f\n",
+                       w->case_name, w->method, w->isa, w->precision, w->max_iter, w->ftol, w->xtol,
+                       w->threads, w->degree < 0 ? "-" : deg, w->mapping, w->params,
+                       w->fits_per_s_core, w->fits_per_s_core > 0 ? 1e6 / w->fits_per_s_core : 0.0,
+                       w->wall_s, w->it_median, w->it_p99, w->mae, w->psnr, w->worse_share,
+                       w->median_ratio);
+            }
         }
         printf("\nsummary (default settings, 1 thread, %d texels per case):\n", o.texels);
         for (int c = 0; c < n_cases; c++) {
