@@ -25,7 +25,7 @@ layout(constant_id = 4) const bool BTF_EXACT = false;       // true: triangle wa
 layout(constant_id = 5) const bool BTF_PARAM_CODED = true;
 
 const int BTF_PARAMS = 5 * BTF_LOBES;              // per channel
-// Corners each lookup can give weight to. As loop bounds they let the
+// Corners each lookup can give weight to. As constants they let the
 // nearest-only variants compile the other corners out entirely: a weight
 // test alone does not, because drivers that run fragments as SIMD lanes
 // (llvmpipe, and GPUs within a warp) execute a branch when any lane takes it.
@@ -167,8 +167,8 @@ float btf_lafortune(float p[4 * BTF_MAX_GROUPS], int base, vec3 u) {
         float rho = p[o];
         vec3 d = vec3(p[o + 1], p[o + 2], p[o + 3]);
         float n = p[o + 4];
-        // Filtering (mipmaps, bilinear) shortens the unit lobe direction.
-        // One division of the cosine rather than three of d.
+        // Filtering (mipmaps, bilinear) shortens the unit lobe direction;
+        // dividing the cosine is one division where d / len is three.
         float len = length(d);
         float c = dot(d, u);
         if (len > 0.0)
@@ -207,7 +207,8 @@ vec3 btf_remap_apply(uint n_views, uint view, uint light, vec3 y) {
 // One view corner: the lobes of view layer `view` at the exact light
 // direction, then the light corners' remaps blended with their weights.
 vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
-                    int n_light_corners, uint n_views, vec4 scale[BTF_MAX_GROUPS], vec4 offset[BTF_MAX_GROUPS]) {
+                    int n_light_corners, uint n_views, vec4 scale[BTF_MAX_GROUPS],
+                    vec4 offset[BTF_MAX_GROUPS]) {
     float p[4 * BTF_MAX_GROUPS];
     float layer = float(view);
     // Constant indices into the sampler array: no dynamic-indexing feature needed.

@@ -427,6 +427,7 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     btf_direction *vdirs = calloc((size_t)desc.n_views, sizeof *vdirs);
     btf_material m = {0};
     fit_totals tot = {0};
+    btf_view_data data = {0};
     char ckdir[4200] = "";
     rc = BTF_EXIT_RUNTIME;
     if (!want || !vdirs) {
@@ -517,8 +518,9 @@ static int fit_run(const char *cmd, const fit_options *opts) {
             continue;
         }
         double t0 = btf_cli_now_s();
-        btf_view_data data;
-        r = btf_dataset_load_view(ds, v, &data, &err);
+        /* one sample buffer for every view: reloading into it saves mapping
+         * and zeroing 3*W*H*lights floats per view */
+        r = btf_dataset_reload_view(ds, v, &data, &err);
         if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
@@ -542,7 +544,6 @@ static int fit_run(const char *cmd, const fit_options *opts) {
         btf_fit_view_stats st;
         r = btf_fit_view(&fi, &st, &err);
         btf_cli_progress_end(&progress);
-        btf_view_data_free(ds, &data);
         if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
@@ -631,6 +632,7 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     }
     rc = BTF_EXIT_OK;
 done:
+    btf_view_data_free(ds, &data);
     btf_material_free(&m);
     btf_dataset_close(ds);
     free(want);
