@@ -47,8 +47,8 @@ static void test_half_round_trip(void **state) {
     }
     assert_int_equal(btf__float_to_half(1.0f), 0x3c00);
     assert_int_equal(btf__float_to_half(65504.0f), 0x7bff);
-    assert_int_equal(btf__float_to_half(1e6f), 0x7c00);   /* overflow to Inf */
-    assert_int_equal(btf__float_to_half(1e-9f), 0x0000);  /* underflow to zero */
+    assert_int_equal(btf__float_to_half(1e6f), 0x7c00);  /* overflow to Inf */
+    assert_int_equal(btf__float_to_half(1e-9f), 0x0000); /* underflow to zero */
     assert_true(isnan(btf__half_to_float(btf__float_to_half(NAN))));
     /* round to nearest even: 1 + 2^-11 lies halfway between 1 and 1+2^-10 */
     assert_int_equal(btf__float_to_half(1.0f + 0x1p-11f), 0x3c00);

@@ -15,20 +15,34 @@
 
 const char *btf_strerror(btf_result result) {
     switch (result) {
-    case BTF_OK: return "success";
-    case BTF_ERROR_INVALID_ARGUMENT: return "invalid argument";
-    case BTF_ERROR_OUT_OF_MEMORY: return "out of memory";
-    case BTF_ERROR_IO: return "input/output error";
-    case BTF_ERROR_FORMAT: return "malformed or unsupported file";
-    case BTF_ERROR_NOT_FOUND: return "file not found";
-    case BTF_ERROR_MISMATCH: return "sizes or counts disagree";
-    case BTF_ERROR_BAD_VALUE: return "NaN, infinite or negative value";
-    case BTF_ERROR_LIMIT: return "size overflows or exceeds the memory budget";
-    case BTF_ERROR_UNSUPPORTED: return "unsupported";
-    case BTF_ERROR_NUMERIC: return "numerical failure";
-    case BTF_ERROR_CHECKSUM: return "checksum mismatch";
-    case BTF_ERROR_VERSION: return "unsupported format version";
-    case BTF_RESULT_COUNT: break;
+    case BTF_OK:
+        return "success";
+    case BTF_ERROR_INVALID_ARGUMENT:
+        return "invalid argument";
+    case BTF_ERROR_OUT_OF_MEMORY:
+        return "out of memory";
+    case BTF_ERROR_IO:
+        return "input/output error";
+    case BTF_ERROR_FORMAT:
+        return "malformed or unsupported file";
+    case BTF_ERROR_NOT_FOUND:
+        return "file not found";
+    case BTF_ERROR_MISMATCH:
+        return "sizes or counts disagree";
+    case BTF_ERROR_BAD_VALUE:
+        return "NaN, infinite or negative value";
+    case BTF_ERROR_LIMIT:
+        return "size overflows or exceeds the memory budget";
+    case BTF_ERROR_UNSUPPORTED:
+        return "unsupported";
+    case BTF_ERROR_NUMERIC:
+        return "numerical failure";
+    case BTF_ERROR_CHECKSUM:
+        return "checksum mismatch";
+    case BTF_ERROR_VERSION:
+        return "unsupported format version";
+    case BTF_RESULT_COUNT:
+        break;
     }
     return "unknown error";
 }

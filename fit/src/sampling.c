@@ -16,9 +16,12 @@ static const int ubo2014_phis[] = {1, 6, 12, 12, 12, 18, 18, 24, 24, 24};
 
 const char *btf_sampling_kind_name(btf_sampling_kind kind) {
     switch (kind) {
-    case BTF_SAMPLING_UBO2003: return "ubo2003";
-    case BTF_SAMPLING_UBO2014: return "ubo2014";
-    case BTF_SAMPLING_CUSTOM: break;
+    case BTF_SAMPLING_UBO2003:
+        return "ubo2003";
+    case BTF_SAMPLING_UBO2014:
+        return "ubo2014";
+    case BTF_SAMPLING_CUSTOM:
+        break;
     }
     return "custom";
 }
@@ -50,8 +53,8 @@ btf_result btf_direction_from_vector(float x, float y, float z, btf_direction *o
                                      btf_error *err) {
     double len = sqrt((double)x * x + (double)y * y + (double)z * z);
     if (!isfinite(len) || len < 1e-12)
-        return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                         "direction (%g, %g, %g) is zero or not finite", x, y, z);
+        return btf__fail(err, BTF_ERROR_BAD_VALUE, "direction (%g, %g, %g) is zero or not finite",
+                         x, y, z);
     double nx = x / len, ny = y / len, nz = z / len;
     if (nz > 1.0)
         nz = 1.0;
@@ -73,7 +76,8 @@ btf_result btf_direction_from_vector(float x, float y, float z, btf_direction *o
 static btf_result alloc_dirs(int count, const btf_allocator *allocator, btf_sampling *out,
                              btf_error *err) {
     if (count <= 0)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "a sampling needs at least one direction");
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "a sampling needs at least one direction");
     out->dirs = btf__calloc(allocator, (size_t)count, sizeof *out->dirs);
     if (!out->dirs)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "cannot allocate %d directions", count);
@@ -93,7 +97,8 @@ static btf_result rings(const float *theta, const int *phis, int n_rings, btf_sa
     int k = 0;
     for (int r = 0; r < n_rings; r++)
         for (int p = 0; p < phis[r]; p++)
-            out->dirs[k++] = btf_direction_from_angles(theta[r], 360.0f * (float)p / (float)phis[r]);
+            out->dirs[k++] =
+                btf_direction_from_angles(theta[r], 360.0f * (float)p / (float)phis[r]);
     return BTF_OK;
 }
 
@@ -105,7 +110,8 @@ btf_result btf_sampling_create(btf_sampling_kind kind, const btf_allocator *allo
         return rings(ubo2003_theta, ubo2003_phis, 6, kind, allocator, out, err);
     case BTF_SAMPLING_UBO2014:
         return rings(ubo2014_theta, ubo2014_phis, 10, kind, allocator, out, err);
-    case BTF_SAMPLING_CUSTOM: break;
+    case BTF_SAMPLING_CUSTOM:
+        break;
     }
     return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                      "a custom sampling is built from angles or vectors, not by kind");
@@ -153,8 +159,7 @@ void btf_sampling_free(btf_sampling *sampling, const btf_allocator *allocator) {
     memset(sampling, 0, sizeof *sampling);
 }
 
-int btf_sampling_find(const btf_sampling *sampling, float theta_deg, float phi_deg,
-                      float tol_deg) {
+int btf_sampling_find(const btf_sampling *sampling, float theta_deg, float phi_deg, float tol_deg) {
     btf_direction q = btf_direction_from_angles(theta_deg, phi_deg);
     int best = -1;
     double best_cos = cos((double)tol_deg * BTF_PI / 180.0) - 1e-9;

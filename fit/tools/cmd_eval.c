@@ -107,8 +107,8 @@ static btf_result fit_one_view(const btf_material *like, btf_model_kind model, i
                                int poly_degree, const btf_view_data *data, int view, int threads,
                                btf_material *out, btf_error *err) {
     btf_sampling views = {.kind = like->sampling, .count = like->n_views, .dirs = like->view_dirs};
-    btf_sampling lights = {.kind = BTF_SAMPLING_CUSTOM, .count = data->n_lights,
-                           .dirs = data->light_dirs};
+    btf_sampling lights = {
+        .kind = BTF_SAMPLING_CUSTOM, .count = data->n_lights, .dirs = data->light_dirs};
     if (model != BTF_MODEL_LAFORTUNE_POLY)
         poly_degree = 0;
     btf_material_create_info mi = {.model = model,
@@ -178,8 +178,8 @@ static float eval_at(const btf_material *m, const btf_interp_tables *tables, int
     return btf_reference_eval_view(m, v, t, c, dir, idx, w, 0);
 }
 
-static void write_strip(const char *dir, int v, int l, const btf_view_data *data,
-                        const float *base, const float *model, btf_error *err) {
+static void write_strip(const char *dir, int v, int l, const btf_view_data *data, const float *base,
+                        const float *model, btf_error *err) {
     int w = data->width, h = data->height;
     float *px = calloc((size_t)w * 3 * h * 3, sizeof(float));
     if (!px)
@@ -335,8 +335,8 @@ int btf_cmd_eval(int argc, char **argv) {
             r = subset_lights(&data, keep, &kept, &err);
             ok = r == BTF_OK;
             if (ok) {
-                r = fit_one_view(&m, m.model, m.lobes, m.poly_degree, &kept, v, o.threads,
-                                 &fitted, &err);
+                r = fit_one_view(&m, m.model, m.lobes, m.poly_degree, &kept, v, o.threads, &fitted,
+                                 &err);
                 ok = r == BTF_OK;
                 have_fitted = ok;
                 score = &fitted;
@@ -441,8 +441,8 @@ int btf_cmd_eval(int argc, char **argv) {
                 metrics a = metrics_of(&vr[i].model), b = metrics_of(&vr[i].base);
                 for (int c = 0; c < 4; c++)
                     fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f\n", vr[i].view,
-                            vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c],
-                            b.mae[c], b.rmse[c], b.psnr[c]);
+                            vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
+                            b.rmse[c], b.psnr[c]);
             }
             wrote = fclose(f) == 0;
         }

@@ -44,29 +44,28 @@ const char *btf_layout_name(btf_layout layout); /* "ubo2003", "utia", "rti", "bt
 typedef struct btf_dataset btf_dataset;
 
 typedef struct btf_dataset_open_info {
-    const char *path;                /* directory (or, for RTI, the .lp file itself) */
-    btf_colorspace colorspace;       /* AUTO: sRGB for 8/16-bit, linear for EXR */
-    const btf_allocator *allocator;  /* NULL: malloc */
-    size_t memory_budget;            /* bytes one loaded view may take; 0: 8 GiB */
-    int threads;                     /* images btf_dataset_load_view decodes at once;
-                                        0: one per processor, at most 8 */
+    const char *path;               /* directory (or, for RTI, the .lp file itself) */
+    btf_colorspace colorspace;      /* AUTO: sRGB for 8/16-bit, linear for EXR */
+    const btf_allocator *allocator; /* NULL: malloc */
+    size_t memory_budget;           /* bytes one loaded view may take; 0: 8 GiB */
+    int threads;                    /* images btf_dataset_load_view decodes at once;
+                                       0: one per processor, at most 8 */
 } btf_dataset_open_info;
 
-btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out,
-                            btf_error *err);
+btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out, btf_error *err);
 void btf_dataset_close(btf_dataset *dataset);
 
 typedef struct btf_dataset_desc {
     btf_layout layout;
     const char *path;
-    int width, height;           /* of every image (from the first image's header) */
+    int width, height; /* of every image (from the first image's header) */
     int n_views;
-    int n_lights;                /* the most lights any view has */
-    int n_images;                /* images found */
-    int n_missing;               /* (view, light) pairs the layout implies but are absent */
+    int n_lights;  /* the most lights any view has */
+    int n_images;  /* images found */
+    int n_missing; /* (view, light) pairs the layout implies but are absent */
     btf_image_format format;
     btf_colorspace colorspace;
-    btf_sampling_kind sampling;  /* UBO2003/UBO2014 when the directions match one, else CUSTOM */
+    btf_sampling_kind sampling; /* UBO2003/UBO2014 when the directions match one, else CUSTOM */
 } btf_dataset_desc;
 
 void btf_dataset_get_desc(const btf_dataset *dataset, btf_dataset_desc *out);

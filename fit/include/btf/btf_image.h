@@ -30,23 +30,24 @@ typedef enum btf_colorspace {
     BTF_COLORSPACE_GAMMA22, /* pure power 2.2, as some RTI rigs write */
 } btf_colorspace;
 
-const char *btf_image_format_name(btf_image_format format);     /* "png", "jpeg", "exr" */
-const char *btf_colorspace_name(btf_colorspace colorspace);      /* "auto", "linear", "srgb", "gamma2.2" */
-btf_image_format btf_image_format_from_path(const char *path);  /* by extension, case-insensitive */
+const char *btf_image_format_name(btf_image_format format); /* "png", "jpeg", "exr" */
+const char *
+btf_colorspace_name(btf_colorspace colorspace); /* "auto", "linear", "srgb", "gamma2.2" */
+btf_image_format btf_image_format_from_path(const char *path); /* by extension, case-insensitive */
 
 typedef struct btf_image {
     int width, height;
-    float *pixels;               /* width*height*3 linear floats */
-    btf_image_format format;     /* what the file was */
-    btf_colorspace colorspace;   /* transfer function that was decoded */
-    int bits;                    /* 8, 16 (PNG/JPEG) or 16/32 (EXR half/float) */
+    float *pixels;             /* width*height*3 linear floats */
+    btf_image_format format;   /* what the file was */
+    btf_colorspace colorspace; /* transfer function that was decoded */
+    int bits;                  /* 8, 16 (PNG/JPEG) or 16/32 (EXR half/float) */
 } btf_image;
 
 typedef struct btf_image_load_info {
     const char *path;
-    btf_colorspace colorspace;        /* override, AUTO by default; EXR is always linear */
-    const btf_allocator *allocator;   /* NULL: malloc */
-    size_t max_pixels;                /* refuse larger images before allocating; 0: 1<<28 */
+    btf_colorspace colorspace;      /* override, AUTO by default; EXR is always linear */
+    const btf_allocator *allocator; /* NULL: malloc */
+    size_t max_pixels;              /* refuse larger images before allocating; 0: 1<<28 */
 } btf_image_load_info;
 
 /* Reads PNG (gray/RGB/RGBA, palette, 8/16-bit), JPEG (gray/RGB) or EXR
@@ -66,10 +67,10 @@ btf_result btf_image_probe(const char *path, int *width, int *height, btf_image_
 typedef struct btf_image_write_info {
     const char *path;
     int width, height;
-    int channels;                /* 1 (gray) or 3 (RGB) */
-    const float *pixels;         /* width*height*channels linear floats */
-    int bits;                    /* PNG: 8 or 16; EXR: 16 (half) or 32 (float); 0: 8 / 16 */
-    btf_colorspace colorspace;   /* PNG encoding: SRGB (default for AUTO), LINEAR or GAMMA22 */
+    int channels;              /* 1 (gray) or 3 (RGB) */
+    const float *pixels;       /* width*height*channels linear floats */
+    int bits;                  /* PNG: 8 or 16; EXR: 16 (half) or 32 (float); 0: 8 / 16 */
+    btf_colorspace colorspace; /* PNG encoding: SRGB (default for AUTO), LINEAR or GAMMA22 */
 } btf_image_write_info;
 
 /* Writes atomically (temporary file, then rename). PNG values are clamped to

@@ -53,17 +53,17 @@ typedef enum btf_precision {
     BTF_PRECISION_HALF,
 } btf_precision;
 
-const char *btf_model_name(btf_model_kind model);        /* "laf", "laf-poly", "ptm", "hsh" */
+const char *btf_model_name(btf_model_kind model); /* "laf", "laf-poly", "ptm", "hsh" */
 int btf_model_parse(const char *name, btf_model_kind *out);
-const char *btf_mapping_name(btf_mapping_kind mapping);  /* "histogram", "mean" */
+const char *btf_mapping_name(btf_mapping_kind mapping); /* "histogram", "mean" */
 int btf_mapping_parse(const char *name, btf_mapping_kind *out);
 /* Parameters per texel and channel: 5*lobes, 6 or 9. */
 int btf_model_param_count(btf_model_kind model, int lobes);
 
 typedef struct btf_material {
     btf_model_kind model;
-    int lobes;                 /* Lafortune lobes (0 for PTM and HSH) */
-    int n_params;              /* per texel and channel, btf_model_param_count() */
+    int lobes;    /* Lafortune lobes (0 for PTM and HSH) */
+    int n_params; /* per texel and channel, btf_model_param_count() */
     int width, height;
     int n_views, n_lights;
     btf_sampling_kind sampling;
@@ -71,11 +71,11 @@ typedef struct btf_material {
     btf_direction *light_dirs; /* n_lights, shared by every view */
     int poly_degree;           /* 0 without remap; the remap then is the identity */
     btf_mapping_kind mapping;
-    btf_precision precision;   /* precision of the parameters in the file */
-    float **params;            /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
-    float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
-    float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
-    char settings[512];        /* fit settings as "key=value key=value", stored in the file */
+    btf_precision precision; /* precision of the parameters in the file */
+    float **params;          /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
+    float *poly;             /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
+    float *poly_range;       /* n_views*n_lights*3*2, NULL without remap */
+    char settings[512];      /* fit settings as "key=value key=value", stored in the file */
     const btf_allocator *allocator;
 } btf_material;
 
@@ -103,7 +103,7 @@ btf_result btf_material_write(const char *path, const btf_material *material, bt
 
 typedef struct btf_material_read_info {
     const char *path;
-    const int *views;   /* indices of the views to load, NULL: all present in the file */
+    const int *views; /* indices of the views to load, NULL: all present in the file */
     int n_views;
     const btf_allocator *allocator;
 } btf_material_read_info;
@@ -113,8 +113,7 @@ typedef struct btf_material_read_info {
  * wrong-version file is refused with an error that says which.
  * views != NULL with n_views == 0 loads the tables only (every params[v]
  * NULL); poly and poly_range are filled for every view present either way. */
-btf_result btf_material_read(const btf_material_read_info *info, btf_material *out,
-                             btf_error *err);
+btf_result btf_material_read(const btf_material_read_info *info, btf_material *out, btf_error *err);
 
 /* The views a material file holds, ascending, checked like btf_material_read
  * checks headers but without decoding parameters. *views is allocated with

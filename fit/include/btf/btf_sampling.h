@@ -34,8 +34,7 @@ int btf_sampling_kind_parse(const char *name, btf_sampling_kind *out);
 
 btf_direction btf_direction_from_angles(float theta_deg, float phi_deg);
 /* Normalises (x,y,z); fails on a zero or non-finite vector. */
-btf_result btf_direction_from_vector(float x, float y, float z, btf_direction *out,
-                                     btf_error *err);
+btf_result btf_direction_from_vector(float x, float y, float z, btf_direction *out, btf_error *err);
 
 btf_result btf_sampling_create(btf_sampling_kind kind, const btf_allocator *allocator,
                                btf_sampling *out, btf_error *err);
@@ -48,8 +47,7 @@ void btf_sampling_free(btf_sampling *sampling, const btf_allocator *allocator);
 
 /* Index of the direction with the smallest angle to (theta, phi), or -1 if
  * none lies within tol_deg. */
-int btf_sampling_find(const btf_sampling *sampling, float theta_deg, float phi_deg,
-                      float tol_deg);
+int btf_sampling_find(const btf_sampling *sampling, float theta_deg, float phi_deg, float tol_deg);
 
 #ifdef __cplusplus
 }
