@@ -9,17 +9,6 @@
 
 enum { W = 16, H = 16, T = W * H };
 
-static uint64_t rng_next(uint64_t *s) {
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-
-static double rng_uniform(uint64_t *s) {
-    return (double)(rng_next(s) >> 11) * (1.0 / 9007199254740992.0);
-}
-
 typedef struct fixture {
     btf_sampling views, lights;
     btf_view_data data;

@@ -32,15 +32,6 @@ static double ref_encode_srgb(double v) {
     return v <= 0.0031308 ? v * 12.92 : 1.055 * pow(v, 1 / 2.4) - 0.055;
 }
 
-static uint64_t rng_next(uint64_t *s) {
-    uint64_t x = *s;
-    x ^= x << 13;
-    x ^= x >> 7;
-    x ^= x << 17;
-    *s = x;
-    return x;
-}
-
 static float rng_unit(uint64_t *s) {
     return (float)((rng_next(s) >> 40) * (1.0 / (double)(1u << 24)));
 }

@@ -6,17 +6,6 @@
 #include <math.h>
 #include <string.h>
 
-static uint64_t rng_next(uint64_t *s) {
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-
-static double rng_uniform(uint64_t *s) {
-    return (double)(rng_next(s) >> 11) * (1.0 / 9007199254740992.0);
-}
-
 static float eval(btf_model_kind model, const float *c, const btf_direction *d) {
     return model == BTF_MODEL_PTM ? btf_ptm_eval(c, d->x, d->y, d->z)
                                   : btf_hsh_eval(c, d->x, d->y, d->z);

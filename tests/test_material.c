@@ -21,13 +21,13 @@ int btf_info_material(const char *path, bool json); /* fit/tools/info_material.c
 
 /* ---- a deterministic synthetic material ------------------------------------ */
 
-static uint32_t rng_next(uint32_t *s) {
+static uint32_t rng32_next(uint32_t *s) {
     *s = *s * 1664525u + 1013904223u;
     return *s >> 8;
 }
 
 static float rng_unit(uint32_t *s) {
-    return (float)rng_next(s) / (float)(1u << 24);
+    return (float)rng32_next(s) / (float)(1u << 24);
 }
 
 typedef struct spec {

@@ -23,6 +23,11 @@ int btf_test_write_file(const char *path, const void *data, size_t size);
 void *btf_test_read_file(const char *path, size_t *size);
 /* Runs a shell command, returns its exit status (or -1). */
 int btf_test_system(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+/* Deterministic test randomness (splitmix64): the next 64 bits, a uniform
+ * double in [0, 1), and a standard normal (Box-Muller). */
+uint64_t rng_next(uint64_t *state);
+double rng_uniform(uint64_t *state);
+double rng_gauss(uint64_t *state);
 /* Path of the built `btf` program ($BTF_CLI). */
 const char *btf_test_cli(void);
 
