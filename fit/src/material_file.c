@@ -687,9 +687,11 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         stage = "define parts";
         rv = exr_add_part(ctx, name, EXR_STORAGE_SCANLINE, &part);
         if (rv == EXR_ERR_SUCCESS)
-            rv = exr_initialize_required_attr_simple(
-                ctx, part, m->width, m->height,
-                ov && ov->single_line_zip ? EXR_COMPRESSION_ZIPS : MATERIAL_COMPRESSION);
+            rv = exr_initialize_required_attr_simple(ctx, part, m->width, m->height,
+                                                     ov && ov->uncompressed ? EXR_COMPRESSION_NONE
+                                                     : ov && ov->single_line_zip
+                                                         ? EXR_COMPRESSION_ZIPS
+                                                         : MATERIAL_COMPRESSION);
         for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
             for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
                 char ch[64];

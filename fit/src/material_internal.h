@@ -26,6 +26,9 @@ typedef struct btf__material_write_override {
     uint32_t params_crc_xor; /* flips bits of every btfkit.paramsCrc32 */
     bool single_line_zip;    /* ZIPS instead of ZIP: many small chunks, where
                                 OpenEXRCore's exact-size case shows up */
+    bool uncompressed;       /* NONE instead of ZIP: `btf fit` checkpoints, which
+                                are read back once or never, so zlib's time
+                                on them is wasted; the reader takes either */
 } btf__material_write_override;
 
 btf_result btf__material_write_ex(const char *path, const btf_material *material,

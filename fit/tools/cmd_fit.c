@@ -2,6 +2,7 @@
  * per-view checkpoints so that an interrupted fit resumes where it stopped. */
 #include "cli.h"
 #include "internal.h"
+#include "material_internal.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_material.h"
@@ -10,6 +11,7 @@
 #include <dirent.h>
 #include <errno.h>
 #include <math.h>
+#include <pthread.h>
 #include <signal.h>
 #include <stdatomic.h>
 #include <stdlib.h>
@@ -383,7 +385,10 @@ static bool load_checkpoint(const char *path, int v, btf_material *m) {
     return ok;
 }
 
-/* Writes only view v of m (a one-view shard) to path. */
+/* Writes only view v of m (a one-view shard) to path, uncompressed: the
+ * fitted views stay in memory and the material compresses them once at the
+ * end, so zlib on a checkpoint would be paid twice per view (a checkpoint is
+ * read back only on resume, and holds the same values either way). */
 static btf_result write_view_shard(const char *path, const btf_material *m, int v, btf_error *err) {
     float **only = calloc((size_t)m->n_views, sizeof *only);
     if (!only)
@@ -391,9 +396,51 @@ static btf_result write_view_shard(const char *path, const btf_material *m, int 
     only[v] = m->params[v];
     btf_material shard = *m;
     shard.params = only;
-    btf_result r = btf_material_write(path, &shard, err);
+    const btf__material_write_override raw = {.uncompressed = true};
+    btf_result r = btf__material_write_ex(path, &shard, &raw, err);
     free(only);
     return r;
+}
+
+/* The next view is read on a helper thread while the current one is fitted:
+ * decoding the images leaves cores idle that the fit's threads cannot use
+ * (between its passes), and the read no longer adds to the wall time. */
+typedef struct view_reader {
+    const btf_dataset *ds;
+    int view;
+    btf_view_data *data;
+    btf_result r;
+    btf_error err;
+    pthread_t thread;
+    bool running;
+} view_reader;
+
+static void *read_view_thread(void *arg) {
+    view_reader *rd = arg;
+    rd->r = btf_dataset_reload_view(rd->ds, rd->view, rd->data, &rd->err);
+    return NULL;
+}
+
+/* Without a thread the read happens here: slower, same result. */
+static void reader_start(view_reader *rd, const btf_dataset *ds, int view, btf_view_data *data) {
+    rd->ds = ds;
+    rd->view = view;
+    rd->data = data;
+    rd->r = BTF_OK;
+    rd->err.message[0] = '\0';
+    rd->running = pthread_create(&rd->thread, NULL, read_view_thread, rd) == 0;
+    if (!rd->running)
+        read_view_thread(rd);
+}
+
+static btf_result reader_finish(view_reader *rd, btf_error *err) {
+    if (rd->running) {
+        pthread_join(rd->thread, NULL);
+        rd->running = false;
+    }
+    if (rd->r != BTF_OK && err)
+        *err = rd->err;
+    return rd->r;
 }
 
 typedef struct fit_totals {
@@ -427,7 +474,11 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     btf_direction *vdirs = calloc((size_t)desc.n_views, sizeof *vdirs);
     btf_material m = {0};
     fit_totals tot = {0};
-    btf_view_data data = {0};
+    /* two sample buffers, reused across views: one being fitted, one being
+     * read; reloading saves mapping and zeroing 3*W*H*lights floats per view */
+    btf_view_data bufs[2] = {{0}, {0}};
+    view_reader rd = {0};
+    int *todo = NULL;
     char ckdir[4200] = "";
     rc = BTF_EXIT_RUNTIME;
     if (!want || !vdirs) {
@@ -503,6 +554,14 @@ static int fit_run(const char *cmd, const fit_options *opts) {
         goto done;
     }
     char label[64];
+    /* Checkpoints first, so that the views left to fit are known and each
+     * one's read can start while the one before it is fitted. */
+    int n_todo = 0;
+    todo = calloc((size_t)desc.n_views, sizeof *todo);
+    if (!todo) {
+        fprintf(stderr, "btf fit: out of memory\n");
+        goto done;
+    }
     for (int v = 0; v < desc.n_views; v++) {
         if (!want[v])
             continue;
@@ -517,20 +576,30 @@ static int fit_run(const char *cmd, const fit_options *opts) {
             done_views++;
             continue;
         }
+        todo[n_todo++] = v;
+    }
+    if (n_todo > 0)
+        reader_start(&rd, ds, todo[0], &bufs[0]);
+    for (int i = 0; i < n_todo; i++) {
+        const int v = todo[i];
+        char ck[4400];
+        checkpoint_path(ckdir, v, ck, sizeof ck);
+        /* only the wait counts as reading: the rest overlapped the fit */
         double t0 = btf_cli_now_s();
-        /* one sample buffer for every view: reloading into it saves mapping
-         * and zeroing 3*W*H*lights floats per view */
-        r = btf_dataset_reload_view(ds, v, &data, &err);
+        r = reader_finish(&rd, &err);
+        tot.s_io += btf_cli_now_s() - t0;
         if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
         }
-        tot.s_io += btf_cli_now_s() - t0;
+        btf_view_data *data = &bufs[i & 1];
+        if (i + 1 < n_todo)
+            reader_start(&rd, ds, todo[i + 1], &bufs[(i + 1) & 1]);
 
         btf_cli_progress progress;
         snprintf(label, sizeof label, "view %d/%d", done_views + 1, n_want);
         btf_cli_progress_begin(&progress, label, o.quiet || o.json);
-        btf_fit_view_info fi = {.data = &data,
+        btf_fit_view_info fi = {.data = data,
                                 .material = &m,
                                 .view = v,
                                 .model = o.model,
@@ -632,7 +701,10 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     }
     rc = BTF_EXIT_OK;
 done:
-    btf_view_data_free(ds, &data);
+    reader_finish(&rd, NULL); /* before its buffer goes */
+    btf_view_data_free(ds, &bufs[0]);
+    btf_view_data_free(ds, &bufs[1]);
+    free(todo);
     btf_material_free(&m);
     btf_dataset_close(ds);
     free(want);
