@@ -72,7 +72,7 @@ btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in) {
 
 /* An orthonormal tangent basis (e1, e2) of the unit vector d: the lobe moves
  * as normalize(d + a e1 + b e2), which has no pole, unlike (theta, phi). */
-static void tangent_basis(const double d[3], double e1[3], double e2[3]) {
+void btf__tangent_basis(const double d[3], double e1[3], double e2[3]) {
     double ax = fabs(d[0]), ay = fabs(d[1]), az = fabs(d[2]);
     double t[3] = {0, 0, 0};
     if (ax <= ay && ax <= az)
@@ -162,7 +162,7 @@ void btf__laf_evaluate(const btf_lafortune_fitter *f, btf__laf_state *st, btf__l
     for (int j = 0; j < st->lobes; j++) {
         const double *d = st->d[j];
         double *e1 = ev->e1[j], *e2 = ev->e2[j];
-        tangent_basis(d, e1, e2);
+        btf__tangent_basis(d, e1, e2);
         const double nexp = exp(st->m[j]);
         double *g = ev->g + (size_t)j * n;
         double *da = ev->dg + (size_t)(j * 3 + 0) * n;

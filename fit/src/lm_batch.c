@@ -159,28 +159,6 @@ void btf__lm_batch_destroy(btf__lm_batch *b) {
     btf__free(b->allocator, b);
 }
 
-/* The same basis as lafortune.c: e1 = normalize(t x d) with t the axis d is
- * least aligned with, e2 = d x e1. */
-static void tangent_basis(const double d[3], double e1[3], double e2[3]) {
-    double ax = fabs(d[0]), ay = fabs(d[1]), az = fabs(d[2]);
-    double t[3] = {0, 0, 0};
-    if (ax <= ay && ax <= az)
-        t[0] = 1;
-    else if (ay <= az)
-        t[1] = 1;
-    else
-        t[2] = 1;
-    e1[0] = t[1] * d[2] - t[2] * d[1];
-    e1[1] = t[2] * d[0] - t[0] * d[2];
-    e1[2] = t[0] * d[1] - t[1] * d[0];
-    double len = sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
-    for (int k = 0; k < 3; k++)
-        e1[k] /= len;
-    e2[0] = d[1] * e1[2] - d[2] * e1[1];
-    e2[1] = d[2] * e1[0] - d[0] * e1[2];
-    e2[2] = d[0] * e1[1] - d[1] * e1[0];
-}
-
 static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double e1[3],
                      const double e2[3], double n, double rho0) {
     in->dx[l] = (float)d[0];
@@ -198,7 +176,7 @@ static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double 
 
 static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
     double e1[3], e2[3];
-    tangent_basis(d, e1, e2);
+    btf__tangent_basis(d, e1, e2);
     put_lane(in, l, d, e1, e2, exp(m), rho0);
 }
 
@@ -358,7 +336,7 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
             m = f->m;
         f->tm = m;
         f->tn = exp(m);
-        tangent_basis(f->td, f->te1, f->te2);
+        btf__tangent_basis(f->td, f->te1, f->te2);
         f->t_turn = t;
         f->t_dm = fabs(m - f->m);
         return 1;
@@ -623,7 +601,7 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 f->fallback = 1;
                 continue;
             }
-            tangent_basis(f->d, f->e1, f->e2);
+            btf__tangent_basis(f->d, f->e1, f->e2);
             f->chi2_start = f->chi2;
             f->lambda = b->s.lambda_start;
         }

@@ -50,4 +50,8 @@ void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, b
 /* chi2 below which the residual is at the float precision of the data. */
 double btf__laf_exact_chi2(const btf_lafortune_fitter *f);
 
+/* An orthonormal tangent basis (e1, e2) of the unit vector d (lafortune.c),
+ * shared by the scalar and the batched fitter so both step the lobe alike. */
+void btf__tangent_basis(const double d[3], double e1[3], double e2[3]);
+
 #endif

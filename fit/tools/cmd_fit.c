@@ -478,7 +478,7 @@ static int fit_run(const char *cmd, const fit_options *opts) {
      * read; reloading saves mapping and zeroing 3*W*H*lights floats per view */
     btf_view_data bufs[2] = {{0}, {0}};
     view_reader rd = {0};
-    int *todo = NULL;
+    int *pending = NULL;
     char ckdir[4200] = "";
     rc = BTF_EXIT_RUNTIME;
     if (!want || !vdirs) {
@@ -556,9 +556,9 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     char label[64];
     /* Checkpoints first, so that the views left to fit are known and each
      * one's read can start while the one before it is fitted. */
-    int n_todo = 0;
-    todo = calloc((size_t)desc.n_views, sizeof *todo);
-    if (!todo) {
+    int n_pending = 0;
+    pending = calloc((size_t)desc.n_views, sizeof *pending);
+    if (!pending) {
         fprintf(stderr, "btf fit: out of memory\n");
         goto done;
     }
@@ -576,12 +576,12 @@ static int fit_run(const char *cmd, const fit_options *opts) {
             done_views++;
             continue;
         }
-        todo[n_todo++] = v;
+        pending[n_pending++] = v;
     }
-    if (n_todo > 0)
-        reader_start(&rd, ds, todo[0], &bufs[0]);
-    for (int i = 0; i < n_todo; i++) {
-        const int v = todo[i];
+    if (n_pending > 0)
+        reader_start(&rd, ds, pending[0], &bufs[0]);
+    for (int i = 0; i < n_pending; i++) {
+        const int v = pending[i];
         char ck[4400];
         checkpoint_path(ckdir, v, ck, sizeof ck);
         /* only the wait counts as reading: the rest overlapped the fit */
@@ -593,8 +593,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
             goto done;
         }
         btf_view_data *data = &bufs[i & 1];
-        if (i + 1 < n_todo)
-            reader_start(&rd, ds, todo[i + 1], &bufs[(i + 1) & 1]);
+        if (i + 1 < n_pending)
+            reader_start(&rd, ds, pending[i + 1], &bufs[(i + 1) & 1]);
 
         btf_cli_progress progress;
         snprintf(label, sizeof label, "view %d/%d", done_views + 1, n_want);
@@ -704,7 +704,7 @@ done:
     reader_finish(&rd, NULL); /* before its buffer goes */
     btf_view_data_free(ds, &bufs[0]);
     btf_view_data_free(ds, &bufs[1]);
-    free(todo);
+    free(pending);
     btf_material_free(&m);
     btf_dataset_close(ds);
     free(want);
