@@ -296,6 +296,34 @@ static btf_vk_result check_device(btf_vk_context *ctx) {
                                                 &fp);
     ctx->float32_linear =
         (fp.optimalTilingFeatures & VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT) != 0;
+
+    /* The pipeline's sample count and dynamic-rendering formats go straight
+     * into vkCreateGraphicsPipelines: refuse what the device cannot render
+     * here, with a message, rather than let the driver fail (lavapipe
+     * crashes on 64 samples). */
+    uint32_t samples = (uint32_t)in->samples;
+    VkSampleCountFlags counts = ctx->properties.limits.framebufferColorSampleCounts;
+    if (in->render_pass == VK_NULL_HANDLE && in->depth_format != VK_FORMAT_UNDEFINED)
+        counts &= ctx->properties.limits.framebufferDepthSampleCounts;
+    if ((samples & (samples - 1)) != 0 || !(counts & samples))
+        return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                            "init info: samples 0x%x is not one sample count %s can render "
+                            "(supported: 0x%x)",
+                            samples, ctx->properties.deviceName, (unsigned)counts);
+    if (in->render_pass == VK_NULL_HANDLE) {
+        ctx->vk.vkGetPhysicalDeviceFormatProperties(in->physical_device, in->color_format, &fp);
+        if (!(fp.optimalTilingFeatures & VK_FORMAT_FEATURE_COLOR_ATTACHMENT_BIT))
+            return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                                "init info: color_format %d cannot be a colour attachment on %s",
+                                (int)in->color_format, ctx->properties.deviceName);
+        if (in->depth_format != VK_FORMAT_UNDEFINED) {
+            ctx->vk.vkGetPhysicalDeviceFormatProperties(in->physical_device, in->depth_format, &fp);
+            if (!(fp.optimalTilingFeatures & VK_FORMAT_FEATURE_DEPTH_STENCIL_ATTACHMENT_BIT))
+                return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
+                                    "init info: depth_format %d cannot be a depth attachment on %s",
+                                    (int)in->depth_format, ctx->properties.deviceName);
+        }
+    }
     return BTF_VK_SUCCESS;
 }
 
