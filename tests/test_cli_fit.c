@@ -121,16 +121,11 @@ static bool exists(const char *path) {
 
 static char *read_text(const char *out, const char *which) {
     char path[4200];
-    snprintf(path, sizeof path, "%s.%s", out, which);
-    size_t n;
-    char *t = btf_test_read_file(path, &n);
+    int len = snprintf(path, sizeof path, "%s.%s", out, which);
+    assert_true(len > 0 && (size_t)len < sizeof path);
+    char *t = btf_test_read_file(path, NULL);
     assert_non_null(t);
-    char *s = malloc(n + 1);
-    assert_non_null(s);
-    memcpy(s, t, n);
-    s[n] = '\0';
-    free(t);
-    return s;
+    return t;
 }
 
 static bool same_file(const char *a, const char *b) {

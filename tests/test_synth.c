@@ -14,18 +14,6 @@
 
 /* The whole file as a NUL-terminated string (btf_test_read_file's buffer
  * is not terminated). */
-static char *read_text(const char *path) {
-    size_t size = 0;
-    char *data = btf_test_read_file(path, &size);
-    if (!data)
-        return NULL;
-    char *text = malloc(size + 1);
-    memcpy(text, data, size);
-    text[size] = '\0';
-    free(data);
-    return text;
-}
-
 static btf_synth *make(btf_synth_material m, int size, uint64_t seed, int threads) {
     btf_synth_create_info info = {.material = m, .size = size, .seed = seed, .threads = threads};
     btf_synth *s = NULL;
@@ -345,7 +333,7 @@ static void test_dataset(void **state) {
         fail_msg("write: %s", err.message);
 
     char *manifest = btf_test_path(out, BTF_DATASET_MANIFEST);
-    char *text = read_text(manifest);
+    char *text = btf_test_read_file(manifest, NULL);
     assert_non_null(text);
     assert_non_null(strstr(text, "btfkit-dataset 1\n"));
     assert_non_null(strstr(text, "\nmaterial lafortune\n"));
@@ -431,7 +419,7 @@ static int cli(const char *args, const char *log) {
 }
 
 static void assert_log_has(const char *log, const char *needle) {
-    char *text = read_text(log);
+    char *text = btf_test_read_file(log, NULL);
     assert_non_null(text);
     if (!strstr(text, needle))
         fail_msg("expected '%s' in: %s", needle, text);

@@ -13,20 +13,6 @@
 
 static char *dir;
 
-static char *read_text(const char *path) {
-    size_t n = 0;
-    char *raw = btf_test_read_file(path, &n);
-    if (!raw)
-        return NULL;
-    char *text = malloc(n + 1);
-    if (text) {
-        memcpy(text, raw, n);
-        text[n] = '\0';
-    }
-    free(raw);
-    return text;
-}
-
 /* The number after "key": inside the object that starts at `from`. */
 static double number_after(const char *from, const char *key) {
     char pat[128];
@@ -49,8 +35,8 @@ static void test_bench_json(void **state) {
     int rc = btf_test_system("'%s' --material procedural --lobes 1 --validate --bench --size 64 "
                              "--frames 3 --json > '%s' 2> '%s'",
                              BTF_DEMO_EXE, json, log);
-    char *text = read_text(json);
-    char *errs = read_text(log);
+    char *text = btf_test_read_file(json, NULL);
+    char *errs = btf_test_read_file(log, NULL);
     assert_non_null(text);
     printf("%s%s", text, errs ? errs : "");
     assert_int_equal(rc, 0);

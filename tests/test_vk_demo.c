@@ -14,21 +14,6 @@
 
 static char *dir;
 
-/* A file's text, NUL-terminated (btf_test_read_file returns raw bytes). */
-static char *read_text(const char *path) {
-    size_t n = 0;
-    char *raw = btf_test_read_file(path, &n);
-    if (!raw)
-        return NULL;
-    char *text = malloc(n + 1);
-    if (text) {
-        memcpy(text, raw, n);
-        text[n] = '\0';
-    }
-    free(raw);
-    return text;
-}
-
 static void test_renders_sphere(void **state) {
     (void)state;
     char *png = btf_test_path(dir, "sphere.png");
@@ -38,7 +23,7 @@ static void test_renders_sphere(void **state) {
     int rc = btf_test_system("'%s' --material procedural --validate --size 96 --tiles 2 "
                              "--light 60,0 --camera 0,0 --out '%s' --exr '%s' > '%s' 2>&1",
                              BTF_DEMO_EXE, png, exr, log);
-    char *text = read_text(log);
+    char *text = btf_test_read_file(log, NULL);
     assert_non_null(text);
     printf("%s", text);
     assert_int_equal(rc, 0);
@@ -100,7 +85,7 @@ static void test_bad_options(void **state) {
     assert_int_equal(btf_test_system("'%s' --material '%s/none.exr' --out '%s/x.png' > '%s' 2>&1",
                                      BTF_DEMO_EXE, dir, dir, log),
                      1);
-    char *text = read_text(log);
+    char *text = btf_test_read_file(log, NULL);
     assert_non_null(text);
     assert_non_null(strstr(text, "none.exr"));
     free(text);
