@@ -19,6 +19,7 @@ add_library(btf_fit
   src/lm.c
   src/lm_batch.c
   src/lm_batch_avx2.c
+  src/lm_batch_avx512.c
   src/remap.c
   src/linear_models.c
   src/fit_view.c
@@ -38,12 +39,14 @@ find_package(ZLIB REQUIRED)
 target_link_libraries(btf_fit PRIVATE ZLIB::ZLIB)
 target_compile_definitions(btf_fit PRIVATE _POSIX_C_SOURCE=200809L)
 # The batched fitter's kernels: a portable copy (8-float vectors passed between
-# inlined helpers: no ABI is crossed, so the psABI note is noise) and an
-# AVX2+FMA copy chosen at run time (lm_batch.c).
+# inlined helpers: no ABI is crossed, so the psABI note is noise) and
+# AVX2+FMA and AVX-512F+FMA copies chosen at run time (lm_batch.c).
 set_source_files_properties(src/lm_batch.c PROPERTIES COMPILE_OPTIONS "-Wno-psabi")
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64|i.86")
   set_source_files_properties(src/lm_batch_avx2.c PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-ffp-contract=fast")
+  set_source_files_properties(src/lm_batch_avx512.c PROPERTIES
+    COMPILE_OPTIONS "-mavx512f;-mfma;-ffp-contract=fast")
 endif()
 
 # The `btf` command. One file a subcommand; register it in tools/btf.c.

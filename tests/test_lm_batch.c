@@ -132,26 +132,35 @@ static void test_generic_grazing(void **state) {
     compare_with_scalar(BTF__LMB_ISA_GENERIC, 1, 0.03);
 }
 
-static void test_best_ordinary_and_grazing(void **state) {
+/* Every SIMD kernel this CPU runs against the scalar fitter; the ones it
+ * cannot run must be refused, not crash. */
+static void test_simd_ordinary_and_grazing(void **state) {
     (void)state;
-    btf__lmb_isa best = btf__lmb_isa_best();
-    if (best == BTF__LMB_ISA_GENERIC) {
-        /* no AVX2 here: asking for it must be refused, not crash */
+    static const btf__lmb_isa isas[] = {BTF__LMB_ISA_AVX2, BTF__LMB_ISA_AVX512};
+    int ran = 0;
+    for (size_t k = 0; k < sizeof isas / sizeof isas[0]; k++) {
         btf_sampling s;
         btf__lm_batch *bf = NULL;
         btf_error err = {0};
         assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
-        assert_int_equal(
-            btf__lm_batch_create(s.dirs, s.count, NULL, BTF__LMB_ISA_AVX2, NULL, &bf, &err),
-            BTF_ERROR_UNSUPPORTED);
-        assert_null(bf);
+        btf_result r = btf__lm_batch_create(s.dirs, s.count, NULL, isas[k], NULL, &bf, &err);
+        btf__lm_batch_destroy(bf);
         btf_sampling_free(&s, NULL);
-        skip();
+        if (r != BTF_OK) {
+            assert_int_equal(r, BTF_ERROR_UNSUPPORTED);
+            assert_non_null(strstr(err.message, "lacks"));
+            /* the best ISA is one this CPU runs */
+            assert_true(btf__lmb_isa_best() != isas[k]);
+            continue;
+        }
+        compare_with_scalar(isas[k], 0, 0.01);
+        compare_with_scalar(isas[k], 1, 0.01);
+        compare_with_scalar(isas[k], 1, 0.03);
+        compare_with_scalar(isas[k], 0, 0.002);
+        ran++;
     }
-    compare_with_scalar(best, 0, 0.01);
-    compare_with_scalar(best, 1, 0.01);
-    compare_with_scalar(best, 1, 0.03);
-    compare_with_scalar(best, 0, 0.002);
+    if (!ran)
+        skip();
 }
 
 /* A texel's result depends on its samples only: not on the batch, the lane,
@@ -310,7 +319,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_generic_ordinary),
         cmocka_unit_test(test_generic_grazing),
-        cmocka_unit_test(test_best_ordinary_and_grazing),
+        cmocka_unit_test(test_simd_ordinary_and_grazing),
         cmocka_unit_test(test_independent_of_batching),
         cmocka_unit_test(test_exact_data),
         cmocka_unit_test(test_bad_input),

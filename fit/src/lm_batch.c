@@ -25,6 +25,7 @@
 #include <string.h>
 
 #define BTF__LMB_KERNELS btf__lmb_kernels_generic
+#define BTF__LMB_VW      8
 #include "lm_batch_kernel.h"
 
 #define W               BTF__LMB_W
@@ -65,15 +66,34 @@ struct btf__lm_batch {
 };
 
 const char *btf__lmb_isa_name(btf__lmb_isa isa) {
-    return isa == BTF__LMB_ISA_AVX2 ? "avx2" : "generic";
+    switch (isa) {
+    case BTF__LMB_ISA_AVX512:
+        return "avx512";
+    case BTF__LMB_ISA_AVX2:
+        return "avx2";
+    default:
+        return "generic";
+    }
+}
+
+/* Whether this CPU runs the kernels of isa (AUTO: always). */
+static int isa_supported(btf__lmb_isa isa) {
+#if defined(BTF__LMB_HAVE_AVX2)
+    __builtin_cpu_init();
+    const int fma = __builtin_cpu_supports("fma");
+    if (isa == BTF__LMB_ISA_AVX512)
+        return fma && __builtin_cpu_supports("avx512f");
+    if (isa == BTF__LMB_ISA_AVX2)
+        return fma && __builtin_cpu_supports("avx2");
+#endif
+    return isa == BTF__LMB_ISA_GENERIC || isa == BTF__LMB_ISA_AUTO;
 }
 
 btf__lmb_isa btf__lmb_isa_best(void) {
-#if defined(BTF__LMB_HAVE_AVX2)
-    __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+    if (isa_supported(BTF__LMB_ISA_AVX512))
+        return BTF__LMB_ISA_AVX512;
+    if (isa_supported(BTF__LMB_ISA_AVX2))
         return BTF__LMB_ISA_AVX2;
-#endif
     return BTF__LMB_ISA_GENERIC;
 }
 
@@ -94,15 +114,18 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
                          dirs ? n_dirs : 0);
     if (isa == BTF__LMB_ISA_AUTO)
         isa = btf__lmb_isa_best();
-    if (isa == BTF__LMB_ISA_AVX2 && btf__lmb_isa_best() != BTF__LMB_ISA_AVX2)
-        return btf__fail(err, BTF_ERROR_UNSUPPORTED, "batch fitter: this CPU lacks AVX2 and FMA");
+    if (!isa_supported(isa))
+        return btf__fail(err, BTF_ERROR_UNSUPPORTED, "batch fitter: this CPU lacks %s",
+                         isa == BTF__LMB_ISA_AVX512 ? "AVX-512F and FMA" : "AVX2 and FMA");
     btf__lm_batch *b = btf__calloc(allocator, 1, sizeof *b);
     if (!b)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
     b->allocator = allocator;
     b->isa = isa;
 #if defined(BTF__LMB_HAVE_AVX2)
-    b->k = isa == BTF__LMB_ISA_AVX2 ? &btf__lmb_kernels_avx2 : &btf__lmb_kernels_generic;
+    b->k = isa == BTF__LMB_ISA_AVX512 ? &btf__lmb_kernels_avx512
+           : isa == BTF__LMB_ISA_AVX2 ? &btf__lmb_kernels_avx2
+                                      : &btf__lmb_kernels_generic;
 #else
     b->k = &btf__lmb_kernels_generic;
 #endif

@@ -8,15 +8,20 @@
 
 #include "btf/btf_model.h"
 
-#define BTF__LMB_W 8 /* lanes: one AVX2 register of floats */
+/* Lanes of one pass: one AVX-512 register of floats, two AVX2 ones. Sixteen
+ * fits in flight also hide the latency of the per-fit double-precision steps
+ * between passes. */
+#define BTF__LMB_W 16
 
+/* In order of width: `btf bench` relies on it. */
 typedef enum btf__lmb_isa {
-    BTF__LMB_ISA_AUTO = 0, /* AVX2+FMA when the CPU has them, else generic */
+    BTF__LMB_ISA_AUTO = 0, /* the best of the ones below that the CPU has */
     BTF__LMB_ISA_GENERIC,  /* portable vector code (SSE2 on x86-64) */
     BTF__LMB_ISA_AVX2,     /* refused by create when the CPU lacks AVX2 or FMA */
+    BTF__LMB_ISA_AVX512,   /* refused by create when the CPU lacks AVX-512F or FMA */
 } btf__lmb_isa;
 
-/* "generic" or "avx2". */
+/* "generic", "avx2" or "avx512". */
 const char *btf__lmb_isa_name(btf__lmb_isa isa);
 /* The ISA that AUTO resolves to on this CPU. */
 btf__lmb_isa btf__lmb_isa_best(void);
@@ -110,6 +115,7 @@ extern const btf__lmb_kernels btf__lmb_kernels_generic;
 #if defined(__x86_64__) || defined(__i386__)
 #define BTF__LMB_HAVE_AVX2 1
 extern const btf__lmb_kernels btf__lmb_kernels_avx2;
+extern const btf__lmb_kernels btf__lmb_kernels_avx512;
 #endif
 
 #endif

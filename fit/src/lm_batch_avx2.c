@@ -8,6 +8,7 @@
 #error "lm_batch_avx2.c must be compiled with -mavx2 -mfma"
 #endif
 #define BTF__LMB_KERNELS btf__lmb_kernels_avx2
+#define BTF__LMB_VW      8
 #include "lm_batch_kernel.h"
 #endif
 #if !defined(BTF__LMB_HAVE_AVX2)

@@ -1037,10 +1037,14 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
             if (r != BTF_OK)
                 return r;
         }
-    if (best != BTF__LMB_ISA_GENERIC) {
+    /* the narrower kernels this CPU also runs, for the machines that have only those */
+    static const btf__lmb_isa narrower[] = {BTF__LMB_ISA_AVX2, BTF__LMB_ISA_GENERIC};
+    for (size_t k = 0; k < sizeof narrower / sizeof narrower[0]; k++) {
+        if (narrower[k] >= best) /* the enum runs from narrow to wide */
+            continue;
         if (!(row = row_add(rows)))
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
-        r = run_lm(bc, METHOD_BATCH, BTF__LMB_ISA_GENERIC, &def, 1, row, err);
+        r = run_lm(bc, METHOD_BATCH, narrower[k], &def, 1, row, err);
         if (r != BTF_OK)
             return r;
     }
