@@ -85,9 +85,10 @@ void btf__tangent_basis(const double d[3], double e1[3], double e2[3]) {
     e1[0] = t[1] * d[2] - t[2] * d[1];
     e1[1] = t[2] * d[0] - t[0] * d[2];
     e1[2] = t[0] * d[1] - t[1] * d[0];
-    double len = sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
+    /* one division, not three: both fitters call this once per trial */
+    double inv_len = 1.0 / sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
     for (int k = 0; k < 3; k++)
-        e1[k] /= len;
+        e1[k] *= inv_len;
     e2[0] = d[1] * e1[2] - d[2] * e1[1];
     e2[1] = d[2] * e1[0] - d[0] * e1[2];
     e2[2] = d[0] * e1[1] - d[1] * e1[0];

@@ -200,7 +200,7 @@ static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double 
 static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
     double e1[3], e2[3];
     btf__tangent_basis(d, e1, e2);
-    put_lane(in, l, d, e1, e2, exp(m), rho0);
+    put_lane(in, l, d, e1, e2, expf((float)m), rho0);
 }
 
 static void clear_lane(btf__lmb_lanes *in, int l) {
@@ -237,20 +237,27 @@ static void lane_outcome(const float sums[BTF__LMB_NSUMS][W], int l, double rho0
     }
     static const int sidx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
     double P[3], T[3];
-    const double delta = rho - rho0;
+    const double delta = rho - rho0, inv_g = 1.0 / G, rr = rho * rho;
     for (int k = 0; k < 3; k++) {
         P[k] = sums[BTF__LMB_P + k][l];
         T[k] = sums[BTF__LMB_T + k][l] - delta * P[k];
         beta[k] = rho * T[k];
     }
+    /* symmetric: the upper triangle, mirrored */
     for (int k = 0; k < 3; k++)
-        for (int q = 0; q < 3; q++)
-            alpha[k * 3 + q] =
-                rho * rho * (sums[BTF__LMB_S + sidx[k][q]][l] - P[k] * P[q] / G) + T[k] * T[q] / G;
+        for (int q = k; q < 3; q++) {
+            double v =
+                rr * (sums[BTF__LMB_S + sidx[k][q]][l] - P[k] * P[q] * inv_g) + T[k] * T[q] * inv_g;
+            alpha[k * 3 + q] = v;
+            alpha[q * 3 + k] = v;
+        }
 }
 
-/* (alpha + lambda diag(alpha)) delta = beta by a 3x3 Cholesky, the frozen
- * parameters held at zero step (lm.c's damped_solve, unrolled). */
+/* (alpha + lambda diag(alpha)) delta = beta by a 3x3 LDL^T factorisation, the
+ * frozen parameters held at zero step (lm.c's damped_solve, unrolled). LDL^T
+ * fails exactly where Cholesky does (a pivot that is not positive) and needs
+ * three divisions and no square root: this runs once or twice per trial of
+ * every lane. */
 static int damped_solve(const double *alpha, const double *beta, double lambda, const int *frozen,
                         double *delta) {
     double A[9], x[3];
@@ -260,25 +267,25 @@ static int damped_solve(const double *alpha, const double *beta, double lambda, 
             A[k * 3 + q] = (frozen[k] || frozen[q]) ? 0.0 : alpha[k * 3 + q];
         A[k * 3 + k] = frozen[k] ? 1.0 : alpha[k * 3 + k] * (1.0 + lambda);
     }
-    if (!(A[0] > 0.0))
+    const double d0 = A[0];
+    if (!(d0 > 0.0))
         return 0;
-    double i00 = 1.0 / sqrt(A[0]);
-    double l10 = A[3] * i00, l20 = A[6] * i00;
-    double s11 = A[4] - l10 * l10;
-    if (!(s11 > 0.0))
+    const double i0 = 1.0 / d0;
+    const double l10 = A[3] * i0, l20 = A[6] * i0;
+    const double d1 = A[4] - l10 * A[3];
+    if (!(d1 > 0.0))
         return 0;
-    double i11 = 1.0 / sqrt(s11);
-    double l21 = (A[7] - l20 * l10) * i11;
-    double s22 = A[8] - l20 * l20 - l21 * l21;
-    if (!(s22 > 0.0))
+    const double i1 = 1.0 / d1;
+    const double l21 = (A[7] - l20 * A[3]) * i1;
+    const double d2 = A[8] - l20 * A[6] - l21 * l21 * d1;
+    if (!(d2 > 0.0))
         return 0;
-    double i22 = 1.0 / sqrt(s22);
-    double z0 = x[0] * i00;
-    double z1 = (x[1] - l10 * z0) * i11;
-    double z2 = (x[2] - l20 * z0 - l21 * z1) * i22;
-    delta[2] = z2 * i22;
-    delta[1] = (z1 - l21 * delta[2]) * i11;
-    delta[0] = (z0 - l10 * delta[1] - l20 * delta[2]) * i00;
+    const double i2 = 1.0 / d2;
+    const double z1 = x[1] - l10 * x[0];
+    const double z2 = x[2] - l20 * x[0] - l21 * z1;
+    delta[2] = z2 * i2;
+    delta[1] = z1 * i1 - l21 * delta[2];
+    delta[0] = x[0] * i0 - l10 * delta[1] - l20 * delta[2];
     return isfinite(delta[0]) && isfinite(delta[1]) && isfinite(delta[2]);
 }
 
@@ -347,9 +354,9 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
             d[k] = f->d[k] + a * f->e1[k] + bb * f->e2[k];
             len2 += d[k] * d[k];
         }
-        double len = sqrt(len2);
+        double inv_len = 1.0 / sqrt(len2);
         for (int k = 0; k < 3; k++)
-            f->td[k] = d[k] / len;
+            f->td[k] = d[k] * inv_len;
         double m = f->m + delta[2];
         if (m < b->m_lo)
             m = b->m_lo;
@@ -358,7 +365,9 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
         if (!isfinite(m))
             m = f->m;
         f->tm = m;
-        f->tn = exp(m);
+        /* the lanes are float: so is the exponent they see (libm's expf is
+         * several times cheaper than exp, and this runs once per trial) */
+        f->tn = expf((float)m);
         btf__tangent_basis(f->td, f->te1, f->te2);
         f->t_turn = t;
         f->t_dm = fabs(m - f->m);
@@ -457,12 +466,14 @@ static void start_solve(const btf__lm_batch *b, const float sums[BTF__LMR_NSUMS]
         nexp = b->s.n_min;
     if (nexp > b->s.n_max)
         nexp = b->s.n_max;
-    *m = log(nexp);
+    /* a start only: float precision is plenty, clamped again after rounding */
+    double lm = logf((float)nexp);
+    *m = lm < b->m_lo ? b->m_lo : lm > b->m_hi ? b->m_hi : lm;
     double r = ymax;
     if (ok) {
         double lr = (sy - nexp * sx) / sw;
         if (isfinite(lr) && lr < 80.0)
-            r = exp(lr);
+            r = expf((float)lr);
     }
     *rho0 = r;
 }
@@ -581,7 +592,7 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 rho0[q][l] = 0.0;
                 if (idx[l] >= 0)
                     start_solve(b, (const float(*)[W])rsums[q], l, ymax[l], &m[q][l], &rho0[q][l]);
-                ne[q][l] = (float)exp(m[q][l]);
+                ne[q][l] = expf((float)m[q][l]);
                 r0f[q][l] = (float)rho0[q][l];
             }
         float csums[2][3][W];
