@@ -70,30 +70,6 @@ btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in) {
     return s;
 }
 
-/* An orthonormal tangent basis (e1, e2) of the unit vector d: the lobe moves
- * as normalize(d + a e1 + b e2), which has no pole, unlike (theta, phi). */
-void btf__tangent_basis(const double d[3], double e1[3], double e2[3]) {
-    double ax = fabs(d[0]), ay = fabs(d[1]), az = fabs(d[2]);
-    double t[3] = {0, 0, 0};
-    if (ax <= ay && ax <= az)
-        t[0] = 1;
-    else if (ay <= az)
-        t[1] = 1;
-    else
-        t[2] = 1;
-    /* e1 = normalize(t x d) */
-    e1[0] = t[1] * d[2] - t[2] * d[1];
-    e1[1] = t[2] * d[0] - t[0] * d[2];
-    e1[2] = t[0] * d[1] - t[1] * d[0];
-    /* one division, not three: both fitters call this once per trial */
-    double inv_len = 1.0 / sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
-    for (int k = 0; k < 3; k++)
-        e1[k] *= inv_len;
-    e2[0] = d[1] * e1[2] - d[2] * e1[1];
-    e2[1] = d[2] * e1[0] - d[0] * e1[2];
-    e2[2] = d[0] * e1[1] - d[1] * e1[0];
-}
-
 /* Non-negative least squares for rho over the lobes' columns g: the
  * unconstrained solution when it is non-negative, else the best non-negative
  * solution over every subset of lobes (at most 2^4 small solves). */

@@ -42,7 +42,7 @@ typedef struct fit_state {
     double m, rho, chi2;
     double alpha[9], beta[3];
     double lambda, yy, exact, chi2_start;
-    double td[3], te1[3], te2[3], tm, tn, t_turn, t_dm; /* the pending trial */
+    double td[3], te1[3], te2[3], tm, t_turn, t_dm; /* the pending trial */
     int it, small;
     int fallback; /* 1: the scalar fitter takes this texel */
     size_t index; /* fit index within the call */
@@ -183,7 +183,7 @@ void btf__lm_batch_destroy(btf__lm_batch *b) {
 }
 
 static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double e1[3],
-                     const double e2[3], double n, double rho0) {
+                     const double e2[3], double m, double rho0) {
     in->dx[l] = (float)d[0];
     in->dy[l] = (float)d[1];
     in->dz[l] = (float)d[2];
@@ -193,14 +193,14 @@ static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double 
     in->e2x[l] = (float)e2[0];
     in->e2y[l] = (float)e2[1];
     in->e2z[l] = (float)e2[2];
-    in->n[l] = (float)n;
+    in->m[l] = (float)m;
     in->rho0[l] = (float)rho0;
 }
 
 static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
     double e1[3], e2[3];
     btf__tangent_basis(d, e1, e2);
-    put_lane(in, l, d, e1, e2, expf((float)m), rho0);
+    put_lane(in, l, d, e1, e2, m, rho0);
 }
 
 static void clear_lane(btf__lmb_lanes *in, int l) {
@@ -289,9 +289,13 @@ static int damped_solve(const double *alpha, const double *beta, double lambda, 
     return isfinite(delta[0]) && isfinite(delta[1]) && isfinite(delta[2]);
 }
 
-/* Prepares the next trial of a fit (lm.c's loop up to the evaluation).
- * Returns 1 with a trial pending, 0 when the fit stopped (*stop set). */
-static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop) {
+/* The first half of preparing a fit's next trial (lm.c's loop up to the
+ * evaluation): the damped step. Returns 1 with the step in delta, 0 when the
+ * fit stopped (*stop set). lm_block runs this for every lane that needs a
+ * trial before it runs make_trial for them: short independent pieces of
+ * work per lane, which the CPU overlaps across lanes, instead of one long
+ * chain of divisions and square roots per lane. */
+static int solve_trial(const btf__lm_batch *b, fit_state *f, double delta[3], btf_lm_stop *stop) {
     for (;;) {
         if (f->it >= b->s.max_iterations) {
             *stop = BTF_LM_STOP_MAX_ITER;
@@ -309,7 +313,6 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
         int frozen[3];
         for (int k = 0; k < 3; k++)
             frozen[k] = f->alpha[k * 3 + k] <= 1e-13 * maxdiag;
-        double delta[3];
         int solved = damped_solve(f->alpha, f->beta, f->lambda, frozen, delta);
         if (solved && !frozen[2] &&
             ((f->m <= b->m_lo && delta[2] < 0.0) || (f->m >= b->m_hi && delta[2] > 0.0))) {
@@ -342,6 +345,13 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
                 return 0;
             }
         }
+        return 1;
+    }
+}
+
+/* The second half: the trial point of the step delta and its tangent basis. */
+static void make_trial(const btf__lm_batch *b, fit_state *f, const double delta[3]) {
+    {
         double a = delta[0], bb = delta[1];
         double t = sqrt(a * a + bb * bb);
         if (t > MAX_TURN) {
@@ -365,13 +375,9 @@ static int prepare_trial(const btf__lm_batch *b, fit_state *f, btf_lm_stop *stop
         if (!isfinite(m))
             m = f->m;
         f->tm = m;
-        /* the lanes are float: so is the exponent they see (libm's expf is
-         * several times cheaper than exp, and this runs once per trial) */
-        f->tn = expf((float)m);
         btf__tangent_basis(f->td, f->te1, f->te2);
         f->t_turn = t;
         f->t_dm = fabs(m - f->m);
-        return 1;
     }
 }
 
@@ -651,43 +657,67 @@ static void load_lane(btf__lm_batch *b, int l, const float *yi) {
 
 static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size_t live,
                            btf_lafortune_fit *out, btf_error *err) {
-    int lane_fit[W], idle[W];
+    int lane_fit[W], idle[W], need[W], ok[W];
+    double delta[W][3];
+    btf_lm_stop stop[W];
     size_t next = 0;
     btf__lmb_lanes in;
     for (int l = 0; l < W; l++) {
         lane_fit[l] = -1;
         idle[l] = 0;
+        need[l] = 0;
         clear_lane(&in, l);
     }
     for (;;) {
+        /* give every lane a trial: refill the free ones, then the two halves
+         * of the preparation for all that need one; a fit that stops while
+         * being prepared frees its lane for the next */
+        for (;;) {
+            for (int l = 0; l < W; l++)
+                while (lane_fit[l] < 0 && next < live) {
+                    fit_state *f = &b->st[next++];
+                    if (f->fallback) {
+                        btf_lafortune_fit *o = &out[f->index];
+                        btf_result r =
+                            btf_lafortune_fitter_fit(b->scalar, y + f->index * stride, o, err);
+                        if (r != BTF_OK)
+                            return r;
+                        continue;
+                    }
+                    if (f->chi2 <= f->exact) {
+                        finish(f, BTF_LM_STOP_EXACT, &out[f->index]);
+                        continue;
+                    }
+                    lane_fit[l] = (int)(f - b->st);
+                    need[l] = 1;
+                    idle[l] = 0;
+                    load_lane(b, l, y + f->index * stride);
+                }
+            for (int l = 0; l < W; l++)
+                if (need[l])
+                    ok[l] = solve_trial(b, &b->st[lane_fit[l]], delta[l], &stop[l]);
+            int freed = 0;
+            for (int l = 0; l < W; l++) {
+                if (!need[l])
+                    continue;
+                need[l] = 0;
+                fit_state *f = &b->st[lane_fit[l]];
+                if (ok[l]) {
+                    make_trial(b, f, delta[l]);
+                } else {
+                    finish(f, stop[l], &out[f->index]);
+                    lane_fit[l] = -1;
+                    freed = 1;
+                }
+            }
+            if (!freed || next >= live)
+                break;
+        }
         int active = 0;
         for (int l = 0; l < W; l++) {
-            while (lane_fit[l] < 0 && next < live) {
-                fit_state *f = &b->st[next++];
-                if (f->fallback) {
-                    btf_lafortune_fit *o = &out[f->index];
-                    btf_result r =
-                        btf_lafortune_fitter_fit(b->scalar, y + f->index * stride, o, err);
-                    if (r != BTF_OK)
-                        return r;
-                    continue;
-                }
-                btf_lm_stop stop = BTF_LM_STOP_MAX_ITER;
-                if (f->chi2 <= f->exact) {
-                    finish(f, BTF_LM_STOP_EXACT, &out[f->index]);
-                    continue;
-                }
-                if (!prepare_trial(b, f, &stop)) {
-                    finish(f, stop, &out[f->index]);
-                    continue;
-                }
-                lane_fit[l] = (int)(f - b->st);
-                idle[l] = 0;
-                load_lane(b, l, y + f->index * stride);
-            }
             if (lane_fit[l] >= 0) {
                 fit_state *f = &b->st[lane_fit[l]];
-                put_lane(&in, l, f->td, f->te1, f->te2, f->tn, f->rho);
+                put_lane(&in, l, f->td, f->te1, f->te2, f->tm, f->rho);
                 active++;
             } else if (!idle[l]) {
                 /* once: an idle lane's inputs stay as they are */
@@ -705,10 +735,12 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
             if (lane_fit[l] < 0)
                 continue;
             fit_state *f = &b->st[lane_fit[l]];
-            btf_lm_stop stop = BTF_LM_STOP_MAX_ITER;
-            if (judge_trial(b, f, (const float(*)[W])sums, l, &stop) && prepare_trial(b, f, &stop))
+            btf_lm_stop st = BTF_LM_STOP_MAX_ITER;
+            if (judge_trial(b, f, (const float(*)[W])sums, l, &st)) {
+                need[l] = 1;
                 continue;
-            finish(f, stop, &out[f->index]);
+            }
+            finish(f, st, &out[f->index]);
             lane_fit[l] = -1;
         }
     }

@@ -61,7 +61,7 @@ typedef struct btf__lmb_lanes {
     float dx[BTF__LMB_W], dy[BTF__LMB_W], dz[BTF__LMB_W];
     float e1x[BTF__LMB_W], e1y[BTF__LMB_W], e1z[BTF__LMB_W];
     float e2x[BTF__LMB_W], e2y[BTF__LMB_W], e2z[BTF__LMB_W];
-    float n[BTF__LMB_W];    /* exponent */
+    float m[BTF__LMB_W];    /* ln of the exponent: the kernel takes its exp, vectorised */
     float rho0[BTF__LMB_W]; /* albedo the residual is taken against */
 } btf__lmb_lanes;
 

@@ -134,7 +134,7 @@ static inline void eval_part(int n, const float *ux, const float *uy, const floa
     const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
     const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
     const vf e2x = vload(in->e2x + h), e2y = vload(in->e2y + h), e2z = vload(in->e2z + h);
-    const vf ne = vload(in->n + h), rho0 = vload(in->rho0 + h);
+    const vf ne = vexp(vload(in->m + h)), rho0 = vload(in->rho0 + h);
     const vf tiny = k_tiny, base_eps = k_base_eps, zero = k_zero;
     vf A = zero, B = zero, G = zero;
     vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;

@@ -5,6 +5,8 @@
 
 #include "btf/btf_model.h"
 
+#include <math.h>
+
 /* In-place Cholesky solve of the symmetric positive definite n x n system
  * a x = b (row-major a, b overwritten by x). Returns 0 on success, -1 when a
  * is not numerically positive definite or the result is not finite. */
@@ -50,8 +52,30 @@ void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, b
 /* chi2 below which the residual is at the float precision of the data. */
 double btf__laf_exact_chi2(const btf_lafortune_fitter *f);
 
-/* An orthonormal tangent basis (e1, e2) of the unit vector d (lafortune.c),
- * shared by the scalar and the batched fitter so both step the lobe alike. */
-void btf__tangent_basis(const double d[3], double e1[3], double e2[3]);
+/* An orthonormal tangent basis (e1, e2) of the unit vector d, shared by the
+ * scalar and the batched fitter so both step the lobe alike: the lobe moves
+ * as normalize(d + a e1 + b e2), which has no pole, unlike (theta, phi).
+ * Inline: the batched fitter runs it once per trial of every lane, and a call
+ * kept the lanes' square roots and divisions from overlapping. */
+static inline void btf__tangent_basis(const double d[3], double e1[3], double e2[3]) {
+    double ax = fabs(d[0]), ay = fabs(d[1]), az = fabs(d[2]);
+    double t[3] = {0, 0, 0};
+    if (ax <= ay && ax <= az)
+        t[0] = 1;
+    else if (ay <= az)
+        t[1] = 1;
+    else
+        t[2] = 1;
+    /* e1 = normalize(t x d) */
+    e1[0] = t[1] * d[2] - t[2] * d[1];
+    e1[1] = t[2] * d[0] - t[0] * d[2];
+    e1[2] = t[0] * d[1] - t[1] * d[0];
+    double inv_len = 1.0 / sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]);
+    for (int k = 0; k < 3; k++)
+        e1[k] *= inv_len;
+    e2[0] = d[1] * e1[2] - d[2] * e1[1];
+    e2[1] = d[2] * e1[0] - d[0] * e1[2];
+    e2[2] = d[0] * e1[1] - d[1] * e1[0];
+}
 
 #endif
