@@ -89,14 +89,23 @@ enum {
     BTF__LMR_NSUMS
 };
 
+/* The start passes share ln c: the start kernel stores it per candidate,
+ * sample and lane (n rows of W lanes a candidate), as ln max(c, 1e-30) where
+ * c > 0 and BTF__LMB_LC_OFF where it is not, so that exp(n lc) is exactly the
+ * kernels' c^n for every c; chi2x2 and the first eval read it back instead of
+ * taking three more logarithms a sample. */
+#define BTF__LMB_LC_OFF (-1e30f)
+
 typedef struct btf__lmb_kernels {
-    /* y: n rows of W lanes. */
+    /* y: n rows of W lanes. lc: NULL, or ln c of the lanes' directions as the
+     * start kernel stored it (n rows of W lanes). */
     void (*eval)(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                 const btf__lmb_lanes *in, float sums[BTF__LMB_NSUMS][BTF__LMB_W]);
-    /* d: [candidate][xyz][lane]; floor: per lane, samples at or below it are left out. */
+                 const btf__lmb_lanes *in, const float *lc, float sums[BTF__LMB_NSUMS][BTF__LMB_W]);
+    /* d: [candidate][xyz][lane]; floor: per lane, samples at or below it are
+     * left out; lc_out: 2 x n rows of W lanes, ln c of each candidate. */
     void (*start)(int n, const float *ux, const float *uy, const float *uz, const float *y,
                   const float d[2][3][BTF__LMB_W], const float *floor,
-                  float sums[2][BTF__LMR_NSUMS][BTF__LMB_W]);
+                  float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], float *lc_out);
     /* values of one lobe p (rho, dx, dy, dz, n) at n_pad directions (a multiple of W,
      * padded with zero directions) into out[n_pad]. */
     void (*model)(int n_pad, const float *ux, const float *uy, const float *uz, const float *p,
@@ -105,9 +114,9 @@ typedef struct btf__lmb_kernels {
      * the first of equal values wins), and whether every sample is finite (-1) */
     void (*scan)(int n, const float *y, float *yy, int top_i[3][BTF__LMB_W],
                  float top_v[3][BTF__LMB_W], int *finite);
-    /* sums A, B, G of two candidate lobes (direction, exponent, rho0) per lane */
-    void (*chi2x2)(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                   const float d[2][3][BTF__LMB_W], const float ne[2][BTF__LMB_W],
+    /* sums A, B, G of two candidate lobes (ln c from the start kernel,
+     * exponent, rho0) per lane */
+    void (*chi2x2)(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
                    const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]);
 } btf__lmb_kernels;
 

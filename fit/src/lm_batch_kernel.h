@@ -129,7 +129,7 @@ static inline vf vexp(vf x0) {
 
 /* One vector of lanes, from lane h on, of kernel_eval. */
 static inline void eval_part(int n, const float *ux, const float *uy, const float *uz,
-                             const float *y, const btf__lmb_lanes *in,
+                             const float *y, const btf__lmb_lanes *in, const float *lcp,
                              float sums[BTF__LMB_NSUMS][BTF__LMB_W], int h) {
     const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
     const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
@@ -143,7 +143,8 @@ static inline void eval_part(int n, const float *ux, const float *uy, const floa
         const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
         vf c = dx * U + dy * V + dz * Z;
         vi pos = c > zero;
-        vf lc = vlog(vmax(c, tiny));
+        /* lcp: BTF__LMB_LC_OFF where c <= 0, where g and dm are 0 either way */
+        vf lc = lcp ? vload(lcp + (size_t)i * BTF__LMB_W + h) : vlog(vmax(c, tiny));
         vf g = vand(pos, vexp(ne * lc));
         vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
         vf r0 = yv - rho0 * g;
@@ -186,14 +187,21 @@ static inline void eval_part(int n, const float *ux, const float *uy, const floa
 }
 
 static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                        const btf__lmb_lanes *in, float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
-    for (int h = 0; h < BTF__LMB_W; h += VW)
-        eval_part(n, ux, uy, uz, y, in, sums, h);
+                        const btf__lmb_lanes *in, const float *lc,
+                        float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
+    /* two copies: the LM's passes compute ln c, the start's first reads it */
+    if (lc)
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval_part(n, ux, uy, uz, y, in, lc, sums, h);
+    else
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval_part(n, ux, uy, uz, y, in, NULL, sums, h);
 }
 
 static inline void start_part(int n, const float *ux, const float *uy, const float *uz,
                               const float *y, const float d[2][3][BTF__LMB_W], const float *floor,
-                              float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], int h) {
+                              float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], float *lc_out, int h) {
+    const vf off = KV(BTF__LMB_LC_OFF);
     const vf zero = k_zero, one = k_one, tiny = k_tiny, eps = k_base_eps;
     const vf fl = vload(floor + h);
     vf dx[2], dy[2], dz[2], acc[2][BTF__LMR_NSUMS];
@@ -214,6 +222,8 @@ static inline void start_part(int n, const float *ux, const float *uy, const flo
             vf c = dx[k] * U + dy[k] * V + dz[k] * Z;
             vi use = bright & (c > eps);
             vf lc = vlog(vmax(c, tiny));
+            vstore(lc_out + ((size_t)k * (size_t)n + (size_t)i) * BTF__LMB_W + h,
+                   vsel(c > zero, lc, off));
             vf wk = vand(use, w);
             vf wx = wk * lc;
             acc[k][BTF__LMR_SW] = acc[k][BTF__LMR_SW] + wk;
@@ -231,9 +241,9 @@ static inline void start_part(int n, const float *ux, const float *uy, const flo
 
 static void kernel_start(int n, const float *ux, const float *uy, const float *uz, const float *y,
                          const float d[2][3][BTF__LMB_W], const float *floor,
-                         float sums[2][BTF__LMR_NSUMS][BTF__LMB_W]) {
+                         float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], float *lc_out) {
     for (int h = 0; h < BTF__LMB_W; h += VW)
-        start_part(n, ux, uy, uz, y, d, floor, sums, h);
+        start_part(n, ux, uy, uz, y, d, floor, sums, lc_out, h);
 }
 
 static void kernel_model(int n_pad, const float *ux, const float *uy, const float *uz,
@@ -283,25 +293,20 @@ static void kernel_scan(int n, const float *y, float *yy, int top_i[3][BTF__LMB_
         scan_part(n, y, yy, top_i, top_v, finite, h);
 }
 
-static inline void chi2x2_part(int n, const float *ux, const float *uy, const float *uz,
-                               const float *y, const float d[2][3][BTF__LMB_W],
+static inline void chi2x2_part(int n, const float *y, const float *lc,
                                const float ne[2][BTF__LMB_W], const float rho0[2][BTF__LMB_W],
                                float sums[2][3][BTF__LMB_W], int h) {
-    vf dx[2], dy[2], dz[2], nv[2], rv[2], A[2], B[2], G[2];
+    vf nv[2], rv[2], A[2], B[2], G[2];
     for (int k = 0; k < 2; k++) {
-        dx[k] = vload(d[k][0] + h);
-        dy[k] = vload(d[k][1] + h);
-        dz[k] = vload(d[k][2] + h);
         nv[k] = vload(ne[k] + h);
         rv[k] = vload(rho0[k] + h);
         A[k] = B[k] = G[k] = k_zero;
     }
     for (int i = 0; i < n; i++) {
-        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
         vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
         for (int k = 0; k < 2; k++) {
-            vf c = dx[k] * U + dy[k] * V + dz[k] * Z;
-            vf g = vand(c > k_zero, vexp(nv[k] * vlog(vmax(c, k_tiny))));
+            /* BTF__LMB_LC_OFF where c <= 0: exp gives 0 there */
+            vf g = vexp(nv[k] * vload(lc + ((size_t)k * (size_t)n + (size_t)i) * BTF__LMB_W + h));
             vf r0 = yv - rv[k] * g;
             A[k] = A[k] + r0 * r0;
             B[k] = B[k] + r0 * g;
@@ -315,11 +320,10 @@ static inline void chi2x2_part(int n, const float *ux, const float *uy, const fl
     }
 }
 
-static void kernel_chi2x2(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                          const float d[2][3][BTF__LMB_W], const float ne[2][BTF__LMB_W],
+static void kernel_chi2x2(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
                           const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]) {
     for (int h = 0; h < BTF__LMB_W; h += VW)
-        chi2x2_part(n, ux, uy, uz, y, d, ne, rho0, sums, h);
+        chi2x2_part(n, y, lc, ne, rho0, sums, h);
 }
 
 const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model, kernel_scan,
