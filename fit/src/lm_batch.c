@@ -59,7 +59,7 @@ struct btf__lm_batch {
     double *dux, *duy, *duz; /* n */
     float *ys;               /* n rows of W lanes: the start pass */
     float *yl;               /* n rows of W lanes: the LM lanes */
-    float *lc;               /* 3 x n rows of W lanes: ln c of the start's candidates, the chosen */
+    float *lc;               /* 2 x n rows of W lanes: ln c of the start's candidates */
     float *scratch;          /* n_pad */
     fit_state *st;           /* BLOCK */
     btf_lafortune_fitter *scalar;
@@ -137,7 +137,7 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
     b->m_hi = log(b->s.n_max);
     b->tan_xtol = b->s.xtol < atan(MAX_TURN) ? tan(b->s.xtol) : HUGE_VAL;
     size_t n = (size_t)n_dirs, np = (size_t)b->n_pad;
-    size_t bytes = 3 * np * sizeof(float) + 3 * n * sizeof(double) + 5 * n * W * sizeof(float) +
+    size_t bytes = 3 * np * sizeof(float) + 3 * n * sizeof(double) + 4 * n * W * sizeof(float) +
                    np * sizeof(float) + BLOCK * sizeof(fit_state);
     unsigned char *p = btf__calloc(allocator, 1, bytes);
     btf_lafortune_fitter_info fi = {
@@ -163,7 +163,7 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
     b->ys = b->uz + np;
     b->yl = b->ys + n * W;
     b->lc = b->yl + n * W;
-    b->scratch = b->lc + 3 * n * W;
+    b->scratch = b->lc + 2 * n * W;
     for (int i = 0; i < n_dirs; i++) {
         b->dux[i] = dirs[i].x;
         b->duy[i] = dirs[i].y;
@@ -606,9 +606,9 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
         float csums[2][3][W];
         b->k->chi2x2(n, b->ys, b->lc, (const float(*)[W])ne, (const float(*)[W])r0f, csums);
         btf__lmb_lanes in;
-        int chosen[W];
+        int pick[W];
         for (int l = 0; l < W; l++) {
-            chosen[l] = 0; /* an empty lane's direction is candidate 0's, (0, 0, 1) */
+            pick[l] = 0; /* an empty lane's direction is candidate 0's, (0, 0, 1) */
             if (idx[l] < 0) {
                 clear_lane(&in, l);
                 continue;
@@ -624,7 +624,7 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                              NULL);
             }
             int q = has1[l] && chi2[1] < chi2[0];
-            chosen[l] = q;
+            pick[l] = q ? -1 : 0;
             if (q)
                 memcpy(f->d, f->td, sizeof f->d);
             f->m = m[q][l];
@@ -632,14 +632,7 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
             set_lane(&in, l, f->d, f->m, f->rho);
         }
         float sums[BTF__LMB_NSUMS][W];
-        /* ln c of each lane's chosen direction for the first pass */
-        float *lc_sel = b->lc + 2 * (size_t)n * W;
-        for (int l = 0; l < W; l++) {
-            const float *src = b->lc + (size_t)chosen[l] * (size_t)n * W + l;
-            for (int s = 0; s < n; s++)
-                lc_sel[(size_t)s * W + l] = src[(size_t)s * W];
-        }
-        b->k->eval(n, b->ux, b->uy, b->uz, b->ys, &in, lc_sel, sums);
+        b->k->eval(n, b->ux, b->uy, b->uz, b->ys, &in, b->lc, pick, sums);
         for (int l = 0; l < W; l++) {
             if (idx[l] < 0)
                 continue;
@@ -741,7 +734,7 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
         if (!active)
             break;
         float sums[BTF__LMB_NSUMS][W];
-        b->k->eval(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, sums);
+        b->k->eval(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, NULL, sums);
         for (int l = 0; l < W; l++) {
             if (lane_fit[l] < 0)
                 continue;

@@ -97,10 +97,12 @@ enum {
 #define BTF__LMB_LC_OFF (-1e30f)
 
 typedef struct btf__lmb_kernels {
-    /* y: n rows of W lanes. lc: NULL, or ln c of the lanes' directions as the
-     * start kernel stored it (n rows of W lanes). */
+    /* y: n rows of W lanes. lc: NULL, or the start kernel's ln c of both
+     * candidates, of which lane l's direction is candidate 1 where pick[l] is
+     * -1 and candidate 0 where it is 0. */
     void (*eval)(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                 const btf__lmb_lanes *in, const float *lc, float sums[BTF__LMB_NSUMS][BTF__LMB_W]);
+                 const btf__lmb_lanes *in, const float *lc, const int *pick,
+                 float sums[BTF__LMB_NSUMS][BTF__LMB_W]);
     /* d: [candidate][xyz][lane]; floor: per lane, samples at or below it are
      * left out; lc_out: 2 x n rows of W lanes, ln c of each candidate. */
     void (*start)(int n, const float *ux, const float *uy, const float *uz, const float *y,

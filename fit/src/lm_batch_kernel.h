@@ -130,7 +130,11 @@ static inline vf vexp(vf x0) {
 /* One vector of lanes, from lane h on, of kernel_eval. */
 static inline void eval_part(int n, const float *ux, const float *uy, const float *uz,
                              const float *y, const btf__lmb_lanes *in, const float *lcp,
-                             float sums[BTF__LMB_NSUMS][BTF__LMB_W], int h) {
+                             const int *pick, float sums[BTF__LMB_NSUMS][BTF__LMB_W], int h) {
+    vi pick1 = {0};
+    if (lcp)
+        memcpy(&pick1, pick + h, sizeof pick1);
+    const float *lcp1 = lcp ? lcp + (size_t)n * BTF__LMB_W : NULL;
     const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
     const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
     const vf e2x = vload(in->e2x + h), e2y = vload(in->e2y + h), e2z = vload(in->e2z + h);
@@ -144,7 +148,9 @@ static inline void eval_part(int n, const float *ux, const float *uy, const floa
         vf c = dx * U + dy * V + dz * Z;
         vi pos = c > zero;
         /* lcp: BTF__LMB_LC_OFF where c <= 0, where g and dm are 0 either way */
-        vf lc = lcp ? vload(lcp + (size_t)i * BTF__LMB_W + h) : vlog(vmax(c, tiny));
+        vf lc = lcp ? vsel(pick1, vload(lcp1 + (size_t)i * BTF__LMB_W + h),
+                           vload(lcp + (size_t)i * BTF__LMB_W + h))
+                    : vlog(vmax(c, tiny));
         vf g = vand(pos, vexp(ne * lc));
         vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
         vf r0 = yv - rho0 * g;
@@ -187,15 +193,15 @@ static inline void eval_part(int n, const float *ux, const float *uy, const floa
 }
 
 static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                        const btf__lmb_lanes *in, const float *lc,
+                        const btf__lmb_lanes *in, const float *lc, const int *pick,
                         float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
     /* two copies: the LM's passes compute ln c, the start's first reads it */
     if (lc)
         for (int h = 0; h < BTF__LMB_W; h += VW)
-            eval_part(n, ux, uy, uz, y, in, lc, sums, h);
+            eval_part(n, ux, uy, uz, y, in, lc, pick, sums, h);
     else
         for (int h = 0; h < BTF__LMB_W; h += VW)
-            eval_part(n, ux, uy, uz, y, in, NULL, sums, h);
+            eval_part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
 }
 
 static inline void start_part(int n, const float *ux, const float *uy, const float *uz,
