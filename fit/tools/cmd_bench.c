@@ -13,6 +13,7 @@
 #include "btf/btf_synth.h"
 
 #include <cminpack.h>
+#include <errno.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdlib.h>
@@ -833,10 +834,14 @@ static int pareto(const double *t, const double *e, int n, int *out) {
 
 static btf_result write_plot(const char *path, const bench_row *rows, int n, const char *cpu,
                              btf_error *err) {
-    char data[] = "/tmp/btf-bench-XXXXXX";
+    /* gnuplot reads the points from a file: a private one in $TMPDIR */
+    const char *tmpdir = getenv("TMPDIR");
+    char data[4096];
+    snprintf(data, sizeof data, "%s/btf-bench-XXXXXX", tmpdir && *tmpdir ? tmpdir : "/tmp");
     int fd = mkstemp(data);
     if (fd < 0)
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file", path);
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file in %s: %s",
+                         path, tmpdir && *tmpdir ? tmpdir : "/tmp", strerror(errno));
     FILE *d = fdopen(fd, "w");
     if (!d) {
         close(fd);
