@@ -31,6 +31,7 @@ function(btf_add_test name)
 endfunction()
 
 btf_add_test(common)
+btf_add_test(half)
 btf_add_test(sampling)
 btf_add_test(interp)
 btf_add_test(lafortune)

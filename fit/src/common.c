@@ -177,6 +177,84 @@ uint16_t btf__float_to_half(float f) {
     return (uint16_t)half;
 }
 
+static void floats_to_halves_portable(const float *src, uint16_t *dst, size_t n) {
+    for (size_t i = 0; i < n; i++)
+        dst[i] = btf__float_to_half(src[i]);
+}
+
+#if (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
+#include <immintrin.h>
+#define BTF_HAVE_F16C 1
+
+/* vcvtps2ph with an immediate round-to-nearest-even ignores MXCSR, so the
+ * bits are those of btf__float_to_half whatever the caller's FP mode (tested
+ * over all floats but NaNs in tests/test_half.c). The material writer runs it
+ * over every stored value: 0.04 ns a value here against 2.2 ns for the
+ * portable loop (in cache). */
+__attribute__((target("f16c"))) static void floats_to_halves_f16c(const float *src, uint16_t *dst,
+                                                                  size_t n) {
+    size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(src + i), _MM_FROUND_TO_NEAREST_INT);
+        _mm_storeu_si128((__m128i *)(void *)(dst + i), h);
+    }
+    if (i < n) {
+        /* The tail goes through a padded block rather than the portable
+         * loop, so that every value takes the same instruction. */
+        float in[8] = {0};
+        uint16_t out[8];
+        memcpy(in, src + i, (n - i) * sizeof *in);
+        __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(in), _MM_FROUND_TO_NEAREST_INT);
+        _mm_storeu_si128((__m128i *)(void *)out, h);
+        memcpy(dst + i, out, (n - i) * sizeof *out);
+    }
+}
+
+/* Every half is a float, so vcvtph2ps is exact (tested over all halves but
+ * NaNs in tests/test_half.c). */
+__attribute__((target("f16c"))) static void halves_to_floats_f16c(const uint16_t *src, float *dst,
+                                                                  size_t n) {
+    size_t i = 0;
+    for (; i + 8 <= n; i += 8)
+        _mm256_storeu_ps(
+            dst + i, _mm256_cvtph_ps(_mm_loadu_si128((const __m128i *)(const void *)(src + i))));
+    if (i < n) {
+        uint16_t in[8] = {0};
+        float out[8];
+        memcpy(in, src + i, (n - i) * sizeof *in);
+        _mm256_storeu_ps(out, _mm256_cvtph_ps(_mm_loadu_si128((const __m128i *)(void *)in)));
+        memcpy(dst + i, out, (n - i) * sizeof *out);
+    }
+}
+#endif
+
+/* "avx" as well: it is reported only where the OS saves the YMM state,
+ * without which VEX-encoded instructions fault. */
+#ifdef BTF_HAVE_F16C
+#define HAVE_F16C_NOW() (__builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx"))
+#endif
+
+void btf__floats_to_halves(const float *src, uint16_t *dst, size_t n) {
+#ifdef BTF_HAVE_F16C
+    if (HAVE_F16C_NOW()) {
+        floats_to_halves_f16c(src, dst, n);
+        return;
+    }
+#endif
+    floats_to_halves_portable(src, dst, n);
+}
+
+void btf__halves_to_floats(const uint16_t *src, float *dst, size_t n) {
+#ifdef BTF_HAVE_F16C
+    if (HAVE_F16C_NOW()) {
+        halves_to_floats_f16c(src, dst, n);
+        return;
+    }
+#endif
+    for (size_t i = 0; i < n; i++)
+        dst[i] = btf__half_to_float(src[i]);
+}
+
 float btf__half_to_float(uint16_t h) {
     uint32_t sign = (uint32_t)(h & 0x8000u) << 16;
     uint32_t exp = (h >> 10) & 0x1fu;

@@ -37,6 +37,13 @@ void btf__temp_discard(const char *tmp_path);
 /* IEEE half <-> float, round to nearest even. */
 uint16_t btf__float_to_half(float f);
 float btf__half_to_float(uint16_t h);
+/* dst[i] = btf__float_to_half(src[i]) for i < n, bit for bit for every value
+ * but NaN (which stays a NaN, its payload may differ); F16C where the CPU has
+ * it, chosen at run time. */
+void btf__floats_to_halves(const float *src, uint16_t *dst, size_t n);
+/* dst[i] = btf__half_to_float(src[i]) for i < n, bit for bit but for NaNs
+ * (which stay NaNs); F16C where the CPU has it. */
+void btf__halves_to_floats(const uint16_t *src, float *dst, size_t n);
 
 /* sRGB transfer functions on [0,1] (values outside are clamped). */
 float btf__srgb_to_linear(float v);

@@ -25,7 +25,8 @@
  * docs/material-format.md for the figures), and it is lossless for both. */
 #define MATERIAL_COMPRESSION EXR_COMPRESSION_ZIP
 #define MATERIAL_ZIP_LEVEL   6
-#define DIR_FLOATS           5 /* theta, phi, x, y, z per direction */
+#define DIR_FLOATS           5              /* theta, phi, x, y, z per direction */
+#define WRITE_BUFFER         (256u * 1024u) /* bytes gathered a pwrite (see exr_io) */
 
 static const char *const laf_fields[5] = {"rho", "dx", "dy", "dz", "n"};
 static const char colour_letters[3] = {'R', 'G', 'B'};
@@ -81,11 +82,6 @@ static void crc_byte(crc_stream *s, unsigned char b) {
     if (s->n == sizeof s->buf)
         crc_flush(s);
     s->buf[s->n++] = b;
-}
-
-static void crc_u16(crc_stream *s, uint16_t v) {
-    crc_byte(s, (unsigned char)(v & 0xffu));
-    crc_byte(s, (unsigned char)(v >> 8));
 }
 
 static void crc_u32(crc_stream *s, uint32_t v) {
@@ -166,6 +162,13 @@ typedef struct exr_io {
     int64_t size;
     bool hit_eof;      /* a read asked for bytes past the end of the file */
     char message[512]; /* the last message OpenEXRCore reported */
+    /* Writing: contiguous writes are gathered into one pwrite. OpenEXRCore
+     * writes each attribute and each chunk leader on its own, about 700
+     * writes for one uncompressed 256x256 view, and a system call here
+     * costs more than the copy. NULL: every write goes straight out. */
+    unsigned char *wbuf;
+    size_t wcap, wlen;
+    uint64_t woff; /* the file offset of wbuf[0] */
 } exr_io;
 
 static void on_exr_error(exr_const_context_t ctxt, exr_result_t code, const char *msg) {
@@ -219,10 +222,8 @@ static int64_t io_size(exr_const_context_t ctxt, void *ud) {
     return ((exr_io *)ud)->size;
 }
 
-static int64_t io_write(exr_const_context_t ctxt, void *ud, const void *buffer, uint64_t sz,
-                        uint64_t offset, exr_stream_error_func_ptr_t error_cb) {
-    exr_io *io = ud;
-    const unsigned char *p = buffer;
+/* Writes all of p[0..sz) at offset; false with io->message set on failure. */
+static bool io_pwrite_all(exr_io *io, const unsigned char *p, uint64_t sz, uint64_t offset) {
     uint64_t done = 0;
     while (done < sz) {
         ssize_t n = pwrite(io->fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
@@ -232,12 +233,44 @@ static int64_t io_write(exr_const_context_t ctxt, void *ud, const void *buffer, 
             snprintf(io->message, sizeof io->message,
                      "write of %llu bytes at offset %llu failed: %s", (unsigned long long)sz,
                      (unsigned long long)offset, n < 0 ? strerror(errno) : "no space written");
-            error_cb(ctxt, EXR_ERR_WRITE_IO, "%s", io->message);
-            return -1;
+            return false;
         }
         done += (uint64_t)n;
     }
-    return (int64_t)done;
+    return true;
+}
+
+static bool io_flush(exr_io *io) {
+    size_t n = io->wlen;
+    io->wlen = 0;
+    return n == 0 || io_pwrite_all(io, io->wbuf, n, io->woff);
+}
+
+static int64_t io_write(exr_const_context_t ctxt, void *ud, const void *buffer, uint64_t sz,
+                        uint64_t offset, exr_stream_error_func_ptr_t error_cb) {
+    exr_io *io = ud;
+    bool ok = true;
+    if (io->wbuf) {
+        /* A write elsewhere (a part's chunk offset table) or one that does
+         * not fit sends out what is gathered first, so the file sees the
+         * same bytes in the same places. */
+        if (io->wlen && (offset != io->woff + io->wlen || sz > io->wcap - io->wlen))
+            ok = io_flush(io);
+        if (ok && sz <= io->wcap) {
+            if (io->wlen == 0)
+                io->woff = offset;
+            memcpy(io->wbuf + io->wlen, buffer, (size_t)sz);
+            io->wlen += (size_t)sz;
+            return (int64_t)sz;
+        }
+    }
+    if (ok)
+        ok = io_pwrite_all(io, buffer, sz, offset);
+    if (!ok) {
+        error_cb(ctxt, EXR_ERR_WRITE_IO, "%s", io->message);
+        return -1;
+    }
+    return (int64_t)sz;
 }
 
 /* ---- writing ---------------------------------------------------------------- */
@@ -255,10 +288,132 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
     snprintf(buf, cap, "texel (%zu, %zu), %s", t % (size_t)m->width, t / (size_t)m->width, name);
 }
 
+/* ---- the check and checksum pass -------------------------------------------
+ * One pass over each present view, the views spread over threads, both
+ * refuses what cannot be stored (NaN, infinity, a value that overflows half)
+ * and computes the view's parameter checksum: the checksum goes in the
+ * header, which is written before any pixel data, so it cannot ride along
+ * with the compression. The values are converted to half in blocks that stay
+ * in cache, then converted again by the chunk encoders: two cheap F16C passes
+ * instead of holding every view's halves (as many bytes as the file). */
+
+#define SCAN_BLOCK         4096 /* values a block: 8 KiB of halves on the stack */
+#define MAX_ENCODE_THREADS 8
+
+static int encode_threads(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
+}
+
+/* CRC-32 of values fed little-endian (see crc_stream); on a little-endian
+ * host that is their memory, which zlib takes a block at a time. */
+static uint32_t crc_le16(uint32_t crc, const uint16_t *v, size_t n) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    return (uint32_t)crc32(crc, (const Bytef *)v, (uInt)(n * 2));
+#else
+    for (size_t i = 0; i < n; i++) {
+        unsigned char b[2] = {(unsigned char)(v[i] & 0xffu), (unsigned char)(v[i] >> 8)};
+        crc = (uint32_t)crc32(crc, b, 2);
+    }
+    return crc;
+#endif
+}
+
+static uint32_t crc_le32(uint32_t crc, const float *v, size_t n) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    return (uint32_t)crc32(crc, (const Bytef *)v, (uInt)(n * 4));
+#else
+    for (size_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, &v[i], 4);
+        unsigned char b[4] = {(unsigned char)(u & 0xffu), (unsigned char)((u >> 8) & 0xffu),
+                              (unsigned char)((u >> 16) & 0xffu), (unsigned char)(u >> 24)};
+        crc = (uint32_t)crc32(crc, b, 4);
+    }
+    return crc;
+#endif
+}
+
+typedef struct view_scan {
+    uint32_t crc; /* of the values as stored; valid where bad == SIZE_MAX */
+    size_t bad;   /* index of the first value that cannot be stored, or SIZE_MAX */
+} view_scan;
+
+static void scan_view(const btf_material *m, const float *p, view_scan *out) {
+    const size_t n = view_values(m);
+    const bool half = m->precision == BTF_PRECISION_HALF;
+    uint32_t crc = (uint32_t)crc32(0L, Z_NULL, 0);
+    uint16_t h[SCAN_BLOCK];
+    out->bad = SIZE_MAX;
+    for (size_t i0 = 0; i0 < n; i0 += SCAN_BLOCK) {
+        const size_t len = n - i0 < SCAN_BLOCK ? n - i0 : SCAN_BLOCK;
+        /* Branch-free tests the compiler vectorises; the block is searched
+         * again only when it holds a bad value. A half with an all-ones
+         * exponent comes from an infinity, a NaN or an overflow. */
+        unsigned any = 0;
+        if (half) {
+            btf__floats_to_halves(p + i0, h, len);
+            for (size_t i = 0; i < len; i++)
+                any |= (h[i] & 0x7c00u) == 0x7c00u;
+        } else {
+            for (size_t i = 0; i < len; i++) {
+                uint32_t u;
+                memcpy(&u, &p[i0 + i], 4);
+                any |= (u & 0x7f800000u) == 0x7f800000u;
+            }
+        }
+        if (any) {
+            for (size_t i = 0; i < len; i++)
+                if (half ? (h[i] & 0x7c00u) == 0x7c00u : !isfinite(p[i0 + i])) {
+                    out->bad = i0 + i;
+                    return;
+                }
+        }
+        crc = half ? crc_le16(crc, h, len) : crc_le32(crc, p + i0, len);
+    }
+    out->crc = crc;
+}
+
+typedef struct scan_job {
+    const btf_material *m;
+    view_scan *scans;
+    atomic_int next; /* the next view to take */
+} scan_job;
+
+static void *scan_views(void *arg) {
+    scan_job *j = arg;
+    for (;;) {
+        const int v = atomic_fetch_add(&j->next, 1);
+        if (v >= j->m->n_views)
+            return NULL;
+        if (j->m->params[v])
+            scan_view(j->m, j->m->params[v], &j->scans[v]);
+    }
+}
+
+/* Fills scans[v] for every present view, on up to `threads` threads (the
+ * calling thread among them). */
+static void scan_all_views(const btf_material *m, view_scan *scans, int threads) {
+    scan_job j = {.m = m, .scans = scans};
+    atomic_init(&j.next, 0);
+    pthread_t t[MAX_ENCODE_THREADS];
+    int started = 0;
+    for (int i = 1; i < threads; i++) {
+        if (pthread_create(&t[started], NULL, scan_views, &j) != 0)
+            break; /* fewer threads only cost time */
+        started++;
+    }
+    scan_views(&j);
+    for (int i = 0; i < started; i++)
+        pthread_join(t[i], NULL);
+}
+
 /* Everything is checked before the temporary file exists, so that a refused
- * material leaves nothing behind. */
+ * material leaves nothing behind. On success *crcs (n_views entries, from the
+ * material's allocator) holds each present view's parameter checksum. */
 static btf_result check_for_write(const char *path, const btf_material *m, int *n_present,
-                                  btf_error *err) {
+                                  uint32_t **crcs, btf_error *err) {
+    *crcs = NULL;
     btf_result r = btf__material_check_shape(m, path, err);
     if (r != BTF_OK)
         return r;
@@ -280,67 +435,71 @@ static btf_result check_for_write(const char *path, const btf_material *m, int *
             return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite", path,
                              i);
     }
-    size_t n = view_values(m);
+    int present = 0;
+    for (int v = 0; v < m->n_views; v++)
+        present += m->params[v] != NULL;
+    view_scan *scans = btf__calloc(m->allocator, (size_t)m->n_views, sizeof *scans);
+    uint32_t *out = btf__calloc(m->allocator, (size_t)m->n_views, sizeof *out);
+    if (!scans || !out) {
+        btf__free(m->allocator, scans);
+        btf__free(m->allocator, out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
+    }
+    const int threads = encode_threads();
+    scan_all_views(m, scans, present < threads ? present : threads);
+
+    /* The first refusal in view order, as a serial check would find it. */
     size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
     size_t per_view_range = (size_t)m->n_lights * 3 * 2;
-    int present = 0;
-    for (int v = 0; v < m->n_views; v++) {
+    for (int v = 0; v < m->n_views && r == BTF_OK; v++) {
         const float *p = m->params[v];
         if (!p)
             continue;
-        present++;
-        for (size_t i = 0; i < n; i++) {
-            bool bad = !isfinite(p[i]);
-            bool overflow = !bad && m->precision == BTF_PRECISION_HALF &&
-                            (btf__float_to_half(p[i]) & 0x7c00u) == 0x7c00u;
-            if (bad || overflow) {
-                char where[128];
-                describe_value(where, sizeof where, m, i);
-                if (bad)
-                    return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view %d, %s is %s", path, v,
-                                     where, isnan(p[i]) ? "NaN" : "infinite");
-                return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                                 "%s: view %d, %s = %g exceeds the half-float range (65504); "
-                                 "write with float precision",
-                                 path, v, where, (double)p[i]);
-            }
+        const size_t i = scans[v].bad;
+        if (i != SIZE_MAX) {
+            char where[128];
+            describe_value(where, sizeof where, m, i);
+            if (!isfinite(p[i]))
+                r = btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view %d, %s is %s", path, v, where,
+                              isnan(p[i]) ? "NaN" : "infinite");
+            else
+                r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                              "%s: view %d, %s = %g exceeds the half-float range (65504); "
+                              "write with float precision",
+                              path, v, where, (double)p[i]);
+            break;
         }
+        out[v] = scans[v].crc;
         if (m->poly_degree > 0) {
             const float *poly = m->poly + (size_t)v * per_view_poly;
-            for (size_t i = 0; i < per_view_poly; i++)
-                if (!isfinite(poly[i]))
-                    return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                                     "%s: view %d, light %zu, channel %c: polynomial coefficient "
-                                     "%zu is not finite",
-                                     path, v, i / (3 * (size_t)(m->poly_degree + 1)),
-                                     colour_letters[(i / (size_t)(m->poly_degree + 1)) % 3],
-                                     i % (size_t)(m->poly_degree + 1));
+            for (size_t k = 0; k < per_view_poly && r == BTF_OK; k++)
+                if (!isfinite(poly[k]))
+                    r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                  "%s: view %d, light %zu, channel %c: polynomial coefficient "
+                                  "%zu is not finite",
+                                  path, v, k / (3 * (size_t)(m->poly_degree + 1)),
+                                  colour_letters[(k / (size_t)(m->poly_degree + 1)) % 3],
+                                  k % (size_t)(m->poly_degree + 1));
             const float *range = m->poly_range + (size_t)v * per_view_range;
-            for (size_t i = 0; i < per_view_range; i++)
-                if (!isfinite(range[i]))
-                    return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                                     "%s: view %d, light %zu, channel %c: polynomial range is "
-                                     "not finite",
-                                     path, v, i / 6, colour_letters[(i / 2) % 3]);
+            for (size_t k = 0; k < per_view_range && r == BTF_OK; k++)
+                if (!isfinite(range[k]))
+                    r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                  "%s: view %d, light %zu, channel %c: polynomial range is "
+                                  "not finite",
+                                  path, v, k / 6, colour_letters[(k / 2) % 3]);
         }
     }
-    if (present == 0)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                         "%s: no view has parameters, nothing to write", path);
+    btf__free(m->allocator, scans);
+    if (r == BTF_OK && present == 0)
+        r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                      "%s: no view has parameters, nothing to write", path);
+    if (r != BTF_OK) {
+        btf__free(m->allocator, out);
+        return r;
+    }
     *n_present = present;
+    *crcs = out;
     return BTF_OK;
-}
-
-static uint32_t params_crc_as_stored(const float *p, size_t n, btf_precision precision) {
-    crc_stream s;
-    crc_begin(&s);
-    if (precision == BTF_PRECISION_HALF)
-        for (size_t i = 0; i < n; i++)
-            crc_u16(&s, btf__float_to_half(p[i]));
-    else
-        for (size_t i = 0; i < n; i++)
-            crc_f32(&s, p[i]);
-    return crc_end(&s);
 }
 
 static float *dir_table(const btf_allocator *a, const btf_direction *d, int count) {
@@ -430,196 +589,314 @@ static void map_channels(const exr_coding_channel_info_t *ch, int count, btf_mod
     }
 }
 
-/* ---- parallel chunk encoding ----------------------------------------------
- * The chunks of a part are converted to half and compressed by several
- * threads into memory, then written in order by the calling thread: each
- * chunk's bytes depend only on its own pixels and the fixed zlib level, so
- * the file is the same for any thread count. */
+/* ---- the chunk pipeline ----------------------------------------------------
+ * Worker threads convert and compress the chunks of all parts, in file order,
+ * into a ring of slots; the calling thread writes each finished chunk as soon
+ * as it is the next one the file takes, so compression and the writes
+ * overlap and the threads start once a file. Each chunk's bytes depend only
+ * on its own pixels and the fixed zlib level, so the file is the same for
+ * any thread count. The ring bounds the memory to a few chunks a thread.
+ *
+ * A slot carries a group of consecutive chunks of one part, at least
+ * GROUP_LINES scanlines: uncompressed chunks are one scanline each, and
+ * handing those over one at a time cost more in locking and wake-ups than
+ * packing them (an uncompressed 256x256 view took longer on two threads
+ * than on one). */
 
-typedef struct chunk_slot {
-    void *data;
+#define MAX_CODED_PARAMS 64 /* per channel; the models have at most 20 */
+#define SLOTS_PER_THREAD 4
+#define GROUP_LINES      16
+#define MAX_GROUP        16 /* chunks a slot; GROUP_LINES / one line a chunk */
+
+typedef struct chunk_buf {
+    unsigned char *data; /* kept from use to use, grown as needed */
+    size_t cap;
     uint64_t bytes;
-    exr_result_t rv;
-} chunk_slot;
+} chunk_buf;
 
-typedef struct encode_job {
+typedef struct group_slot {
+    chunk_buf chunk[MAX_GROUP];
+    exr_result_t rv; /* the first failure among the group's chunks */
+    bool ready;      /* under the pipe's lock */
+} group_slot;
+
+typedef struct write_pipe {
     exr_context_t ctx;
-    int part;
     const btf_material *m;
-    const float *params;
-    uint16_t *halves; /* NULL: float, encoded from params */
+    const int *views; /* the view each part holds */
+    int chunks_per_part, group, groups_per_part;
+    int64_t n_groups; /* of all parts */
+    /* The library's chunk info of part 0: every part has the same data
+     * window, channels and compression, so it serves them all (the writer
+     * checks each against the library's own). */
+    const exr_chunk_info_t *ci;
     int bytes;
     uint16_t type;
-    int n_chunks;
-    const exr_chunk_info_t *ci;
-    chunk_slot *slots;
-    atomic_int next;
-} encode_job;
+    group_slot *slots;
+    int n_slots;
+    pthread_mutex_t lock;
+    pthread_cond_t ready; /* a slot was filled: the writer waits on it */
+    pthread_cond_t room;  /* a slot was freed or the write ends: workers wait */
+    int64_t next;         /* the next group a worker takes */
+    int64_t written;      /* the groups before this one are written, their slots free */
+    bool stop;
+} write_pipe;
 
-typedef struct encode_worker {
+typedef struct pipe_worker {
     btf__exr_compress_guard guard; /* first: the guard's user data is this struct */
-    encode_job *job;
-    chunk_slot *cur;
+    write_pipe *pipe;
+    chunk_buf *cur;
+    uint16_t *halves; /* one chunk of halves; NULL for float */
+    exr_encode_pipeline_t enc;
+    int enc_part; /* the part `enc` is initialised for, -1: none */
+    int map[3 * MAX_CODED_PARAMS];
     pthread_t thread;
-} encode_worker;
-
-#define MAX_ENCODE_THREADS 8
-#define MAX_CODED_PARAMS   64 /* per channel; the models have at most 20 */
-
-static int encode_threads(void) {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
-}
+} pipe_worker;
 
 /* write_fn of the pipelines: keep the chunk's bytes for the in-order write. */
 static exr_result_t capture_chunk(exr_encode_pipeline_t *enc) {
-    encode_worker *w = enc->encoding_user_data;
+    pipe_worker *w = enc->encoding_user_data;
+    chunk_buf *b = w->cur;
     const void *src = enc->compressed_buffer ? enc->compressed_buffer : enc->packed_buffer;
     uint64_t n = enc->compressed_buffer ? enc->compressed_bytes : enc->packed_bytes;
-    if (!src || n == 0)
+    if (!src || n == 0 || n > SIZE_MAX)
         return EXR_ERR_INVALID_ARGUMENT;
-    w->cur->data = btf__alloc(w->job->m->allocator, (size_t)n);
-    if (!w->cur->data)
-        return EXR_ERR_OUT_OF_MEMORY;
-    memcpy(w->cur->data, src, (size_t)n);
-    w->cur->bytes = n;
+    if (n > b->cap) {
+        const btf_allocator *a = w->pipe->m->allocator;
+        btf__free(a, b->data);
+        b->cap = 0;
+        b->data = btf__alloc(a, (size_t)n);
+        if (!b->data)
+            return EXR_ERR_OUT_OF_MEMORY;
+        b->cap = (size_t)n;
+    }
+    memcpy(b->data, src, (size_t)n);
+    b->bytes = n;
     return EXR_ERR_SUCCESS;
 }
 
 /* yield_until_ready_fn: the default checks that the chunk is the next one the
- * file takes, which holds only for the in-order write after the workers. */
+ * file takes, which is the writer's business here, not the encoder's. */
 static exr_result_t no_wait(exr_encode_pipeline_t *enc) {
     (void)enc;
     return EXR_ERR_SUCCESS;
 }
 
-static void *encode_chunks(void *arg) {
-    encode_worker *w = arg;
-    encode_job *j = w->job;
-    const btf_material *m = j->m;
+/* Converts and compresses chunk c of `part` into b. */
+static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) {
+    write_pipe *p = w->pipe;
+    const btf_material *m = p->m;
+    const exr_chunk_info_t *ci = &p->ci[c];
     const size_t row = (size_t)m->width * 3 * (size_t)m->n_params;
-    int map[3 * MAX_CODED_PARAMS];
-    exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
-    bool have_enc = false;
-    for (;;) {
-        const int k = atomic_fetch_add(&j->next, 1);
-        if (k >= j->n_chunks)
-            break;
-        const exr_chunk_info_t *ci = &j->ci[k];
-        chunk_slot *slot = &j->slots[k];
-        unsigned char *base = (unsigned char *)j->params;
-        if (j->halves) {
-            const size_t i0 = (size_t)ci->start_y * row, i1 = i0 + (size_t)ci->height * row;
-            for (size_t i = i0; i < i1; i++)
-                j->halves[i] = btf__float_to_half(j->params[i]);
-            base = (unsigned char *)j->halves;
-        }
-        exr_result_t rv = have_enc ? exr_encoding_update(j->ctx, j->part, ci, &enc)
-                                   : exr_encoding_initialize(j->ctx, j->part, ci, &enc);
-        if (rv != EXR_ERR_SUCCESS) {
-            slot->rv = rv;
-            continue;
-        }
-        if (!have_enc)
-            map_channels(enc.channels, enc.channel_count, m->model, m->n_params, map);
-        have_enc = true;
-        point_channels(enc.channels, enc.channel_count, map, base, ci->start_y, m->width,
-                       m->n_params, j->bytes, j->type);
-        rv = exr_encoding_choose_default_routines(j->ctx, j->part, &enc);
-        if (rv == EXR_ERR_SUCCESS) {
-            enc.encoding_user_data = w;
-            btf__exr_guard_compression(&enc, &w->guard);
-            enc.write_fn = capture_chunk;
-            enc.yield_until_ready_fn = no_wait;
-            w->cur = slot;
-            rv = exr_encoding_run(j->ctx, j->part, &enc);
-        }
-        slot->rv = rv;
+    const float *params = m->params[p->views[part]] + (size_t)ci->start_y * row;
+    unsigned char *base = (unsigned char *)params;
+    if (w->halves) {
+        btf__floats_to_halves(params, w->halves, (size_t)ci->height * row);
+        base = (unsigned char *)w->halves;
     }
-    if (have_enc)
-        exr_encoding_destroy(j->ctx, &enc);
-    return NULL;
+    exr_result_t rv;
+    if (w->enc_part == part) {
+        rv = exr_encoding_update(p->ctx, part, ci, &w->enc);
+    } else {
+        /* A pipeline belongs to one part: start a new one for the next. */
+        if (w->enc_part >= 0)
+            exr_encoding_destroy(p->ctx, &w->enc);
+        w->enc_part = -1;
+        w->enc = (exr_encode_pipeline_t)EXR_ENCODE_PIPELINE_INITIALIZER;
+        rv = exr_encoding_initialize(p->ctx, part, ci, &w->enc);
+        if (rv != EXR_ERR_SUCCESS)
+            return rv;
+        w->enc_part = part;
+        map_channels(w->enc.channels, w->enc.channel_count, m->model, m->n_params, w->map);
+    }
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    /* start_y 0: base already points at the chunk's first line. */
+    point_channels(w->enc.channels, w->enc.channel_count, w->map, base, 0, m->width, m->n_params,
+                   p->bytes, p->type);
+    rv = exr_encoding_choose_default_routines(p->ctx, part, &w->enc);
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    w->enc.encoding_user_data = w;
+    btf__exr_guard_compression(&w->enc, &w->guard);
+    w->enc.write_fn = capture_chunk;
+    w->enc.yield_until_ready_fn = no_wait;
+    w->cur = b;
+    return exr_encoding_run(p->ctx, part, &w->enc);
 }
 
-static exr_result_t encode_part(exr_context_t ctx, int part, const btf_material *m,
-                                const float *params, uint16_t *halves, int bytes, uint16_t type,
-                                int threads) {
+static int group_chunks(const write_pipe *p, int64_t g, int *part, int *c0) {
+    *part = (int)(g / p->groups_per_part);
+    *c0 = (int)(g % p->groups_per_part) * p->group;
+    const int left = p->chunks_per_part - *c0;
+    return left < p->group ? left : p->group;
+}
+
+static exr_result_t encode_group(pipe_worker *w, int64_t g, group_slot *slot) {
+    int part, c0;
+    const int n = group_chunks(w->pipe, g, &part, &c0);
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    for (int i = 0; i < n && rv == EXR_ERR_SUCCESS; i++)
+        rv = encode_chunk(w, part, c0 + i, &slot->chunk[i]);
+    return rv;
+}
+
+static void *pipe_work(void *arg) {
+    pipe_worker *w = arg;
+    write_pipe *p = w->pipe;
+    for (;;) {
+        pthread_mutex_lock(&p->lock);
+        while (!p->stop && p->next < p->n_groups && p->next >= p->written + p->n_slots)
+            pthread_cond_wait(&p->room, &p->lock);
+        if (p->stop || p->next >= p->n_groups) {
+            pthread_mutex_unlock(&p->lock);
+            return NULL;
+        }
+        const int64_t g = p->next++;
+        pthread_mutex_unlock(&p->lock);
+        /* The slot is this worker's alone until it is marked ready: the
+         * writer freed it before `written` let the claim through. */
+        group_slot *slot = &p->slots[g % p->n_slots];
+        exr_result_t rv = encode_group(w, g, slot);
+        pthread_mutex_lock(&p->lock);
+        slot->rv = rv;
+        slot->ready = true;
+        pthread_cond_signal(&p->ready);
+        pthread_mutex_unlock(&p->lock);
+    }
+}
+
+/* Writes the chunks of one group, checking each against the library's own
+ * idea of the chunk that comes next. */
+static exr_result_t write_group(const write_pipe *p, int64_t g, const group_slot *slot) {
+    int part, c0;
+    const int n = group_chunks(p, g, &part, &c0);
+    exr_result_t rv = slot->rv;
+    for (int i = 0; i < n && rv == EXR_ERR_SUCCESS; i++) {
+        const exr_chunk_info_t *want = &p->ci[c0 + i];
+        exr_chunk_info_t check;
+        rv = exr_write_scanline_chunk_info(p->ctx, part, want->start_y, &check);
+        if (rv == EXR_ERR_SUCCESS &&
+            (check.idx != want->idx || check.start_y != want->start_y ||
+             check.height != want->height || check.unpacked_size != want->unpacked_size))
+            rv = EXR_ERR_INCORRECT_CHUNK;
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_write_scanline_chunk(p->ctx, part, want->start_y, slot->chunk[i].data,
+                                          slot->chunk[i].bytes);
+    }
+    return rv;
+}
+
+/* Writes the pixel data of every part (views[i] in part i). */
+static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, const int *views,
+                                     int n_parts, int bytes, uint16_t type) {
     int32_t lines = 1;
-    exr_result_t rv = exr_get_scanlines_per_chunk(ctx, part, &lines);
+    exr_result_t rv = exr_get_scanlines_per_chunk(ctx, 0, &lines);
     if (rv != EXR_ERR_SUCCESS)
         return rv;
     if (m->n_params < 1 || m->n_params > MAX_CODED_PARAMS)
         return EXR_ERR_INVALID_ARGUMENT;
     if (lines < 1)
         lines = 1;
-    const int n_chunks = (m->height + lines - 1) / lines;
+    const int per_part = (m->height + lines - 1) / lines;
+    int group = (GROUP_LINES + lines - 1) / lines;
+    group = group > MAX_GROUP ? MAX_GROUP : group > per_part ? per_part : group;
+    const int groups_per_part = (per_part + group - 1) / group;
+    const int64_t n_groups = (int64_t)groups_per_part * n_parts;
+    int threads = encode_threads();
+    if (threads > n_groups)
+        threads = (int)n_groups;
+    const int n_slots = SLOTS_PER_THREAD * threads;
     const btf_allocator *a = m->allocator;
-    exr_chunk_info_t *ci = btf__calloc(a, (size_t)n_chunks, sizeof *ci);
-    chunk_slot *slots = btf__calloc(a, (size_t)n_chunks, sizeof *slots);
-    if (!ci || !slots) {
-        btf__free(a, ci);
-        btf__free(a, slots);
-        return EXR_ERR_OUT_OF_MEMORY;
-    }
-    /* OpenEXRCore hands out the chunk info of the next chunk to write only,
-     * so the workers get copies of the first one moved to their lines (a
-     * scanline chunk's unpacked size is a whole number of equal lines); the
-     * in-order write below checks each copy against the library's own. */
-    rv = exr_write_scanline_chunk_info(ctx, part, 0, &ci[0]);
-    for (int k = 1; k < n_chunks && rv == EXR_ERR_SUCCESS; k++) {
-        ci[k] = ci[0];
-        ci[k].idx = ci[0].idx + k;
-        ci[k].start_y = ci[0].start_y + k * lines;
-        int h = m->height - k * lines;
-        ci[k].height = h < lines ? h : lines;
-        ci[k].unpacked_size = ci[0].unpacked_size / (uint64_t)ci[0].height * (uint64_t)ci[k].height;
-    }
-    if (rv == EXR_ERR_SUCCESS) {
-        encode_job j = {.ctx = ctx,
-                        .part = part,
-                        .m = m,
-                        .params = params,
-                        .halves = halves,
-                        .bytes = bytes,
-                        .type = type,
-                        .n_chunks = n_chunks,
-                        .ci = ci,
-                        .slots = slots};
-        atomic_init(&j.next, 0);
-        encode_worker ws[MAX_ENCODE_THREADS];
-        if (threads > n_chunks)
-            threads = n_chunks;
-        int started = 1;
-        for (int i = 0; i < threads; i++) {
-            memset(&ws[i], 0, sizeof ws[i]);
-            ws[i].job = &j;
+    const size_t chunk_values = (size_t)lines * (size_t)m->width * 3 * (size_t)m->n_params;
+    exr_chunk_info_t *ci = btf__calloc(a, (size_t)per_part, sizeof *ci);
+    group_slot *slots = btf__calloc(a, (size_t)n_slots, sizeof *slots);
+    pipe_worker *ws = btf__calloc(a, (size_t)threads, sizeof *ws);
+    bool ok = ci && slots && ws;
+    for (int i = 0; i < threads && ok; i++) {
+        ws[i].enc_part = -1;
+        if (type == EXR_PIXEL_HALF) {
+            ws[i].halves = btf__alloc(a, chunk_values * sizeof(uint16_t));
+            ok = ws[i].halves != NULL;
         }
-        for (int i = 1; i < threads; i++) {
-            if (pthread_create(&ws[i].thread, NULL, encode_chunks, &ws[i]) != 0)
+    }
+    /* The chunk infos depend only on the part's definition, so the library
+     * hands them out before any chunk is written. */
+    for (int c = 0; c < per_part && ok && rv == EXR_ERR_SUCCESS; c++)
+        rv = exr_write_scanline_chunk_info(ctx, 0, c * lines, &ci[c]);
+    if (!ok)
+        rv = EXR_ERR_OUT_OF_MEMORY;
+
+    write_pipe p = {.ctx = ctx,
+                    .m = m,
+                    .views = views,
+                    .chunks_per_part = per_part,
+                    .group = group,
+                    .groups_per_part = groups_per_part,
+                    .n_groups = n_groups,
+                    .ci = ci,
+                    .bytes = bytes,
+                    .type = type,
+                    .slots = slots,
+                    .n_slots = n_slots};
+    int started = 0;
+    const bool sync = rv == EXR_ERR_SUCCESS;
+    if (sync) {
+        pthread_mutex_init(&p.lock, NULL);
+        pthread_cond_init(&p.ready, NULL);
+        pthread_cond_init(&p.room, NULL);
+        for (int i = 0; i < threads; i++) {
+            ws[i].pipe = &p;
+            if (pthread_create(&ws[i].thread, NULL, pipe_work, &ws[i]) != 0)
                 break; /* fewer threads only cost time */
             started++;
         }
-        encode_chunks(&ws[0]);
-        for (int i = 1; i < started; i++)
-            pthread_join(ws[i].thread, NULL);
-        for (int k = 0; k < n_chunks && rv == EXR_ERR_SUCCESS; k++) {
-            rv = slots[k].rv;
-            exr_chunk_info_t check;
-            if (rv == EXR_ERR_SUCCESS)
-                rv = exr_write_scanline_chunk_info(ctx, part, ci[k].start_y, &check);
-            if (rv == EXR_ERR_SUCCESS &&
-                (check.idx != ci[k].idx || check.start_y != ci[k].start_y ||
-                 check.height != ci[k].height || check.unpacked_size != ci[k].unpacked_size))
-                rv = EXR_ERR_INCORRECT_CHUNK;
-            if (rv == EXR_ERR_SUCCESS)
-                rv = exr_write_scanline_chunk(ctx, part, ci[k].start_y, slots[k].data,
-                                              slots[k].bytes);
+    }
+    for (int64_t g = 0; g < n_groups && rv == EXR_ERR_SUCCESS; g++) {
+        group_slot *slot = &slots[g % n_slots];
+        if (started == 0) { /* no thread at all: encode here, one group at a time */
+            slot->rv = encode_group(&ws[0], g, slot);
+        } else {
+            pthread_mutex_lock(&p.lock);
+            while (!slot->ready)
+                pthread_cond_wait(&p.ready, &p.lock);
+            pthread_mutex_unlock(&p.lock);
+        }
+        rv = write_group(&p, g, slot);
+        if (started > 0) {
+            pthread_mutex_lock(&p.lock);
+            slot->ready = false;
+            p.written = g + 1;
+            pthread_cond_broadcast(&p.room);
+            pthread_mutex_unlock(&p.lock);
         }
     }
-    for (int k = 0; k < n_chunks; k++)
-        btf__free(a, slots[k].data);
-    btf__free(a, ci);
+    if (started > 0) {
+        /* After the last group or a failure: workers still waiting for room
+         * quit, a group in progress is finished and dropped. */
+        pthread_mutex_lock(&p.lock);
+        p.stop = true;
+        pthread_cond_broadcast(&p.room);
+        pthread_mutex_unlock(&p.lock);
+        for (int i = 0; i < started; i++)
+            pthread_join(ws[i].thread, NULL);
+    }
+    if (sync) {
+        pthread_mutex_destroy(&p.lock);
+        pthread_cond_destroy(&p.ready);
+        pthread_cond_destroy(&p.room);
+    }
+    for (int i = 0; ws && i < threads; i++) {
+        if (ws[i].enc_part >= 0)
+            exr_encoding_destroy(ctx, &ws[i].enc);
+        btf__free(a, ws[i].halves);
+    }
+    for (int i = 0; slots && i < n_slots; i++)
+        for (int k = 0; k < MAX_GROUP; k++)
+            btf__free(a, slots[i].chunk[k].data);
+    btf__free(a, ws);
     btf__free(a, slots);
+    btf__free(a, ci);
     return rv;
 }
 
@@ -629,21 +906,24 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_material_write: path and material are required");
     int n_parts = 0;
-    btf_result r = check_for_write(path, m, &n_parts, err);
+    uint32_t *crcs = NULL;
+    btf_result r = check_for_write(path, m, &n_parts, &crcs, err);
     if (r != BTF_OK)
         return r;
 
     const btf_allocator *a = m->allocator;
-    size_t n = view_values(m);
     int bytes = m->precision == BTF_PRECISION_HALF ? 2 : 4;
     uint16_t type = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
     float *view_tab = dir_table(a, m->view_dirs, m->n_views);
     float *light_tab = dir_table(a, m->light_dirs, m->n_lights);
-    uint16_t *halves = m->precision == BTF_PRECISION_HALF ? btf__alloc(a, n * 2) : NULL;
-    if (!view_tab || !light_tab || (m->precision == BTF_PRECISION_HALF && !halves)) {
+    int *part_views = btf__alloc(a, (size_t)n_parts * sizeof(int));
+    unsigned char *wbuf = btf__alloc(a, WRITE_BUFFER);
+    if (!view_tab || !light_tab || !part_views || !wbuf) {
         btf__free(a, view_tab);
         btf__free(a, light_tab);
-        btf__free(a, halves);
+        btf__free(a, part_views);
+        btf__free(a, wbuf);
+        btf__free(a, crcs);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
 
@@ -652,10 +932,13 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     if (r != BTF_OK) {
         btf__free(a, view_tab);
         btf__free(a, light_tab);
-        btf__free(a, halves);
+        btf__free(a, part_views);
+        btf__free(a, wbuf);
+        btf__free(a, crcs);
         return r;
     }
-    exr_io io = {.fd = open(tmp, O_WRONLY | O_TRUNC), .size = -1};
+    exr_io io = {
+        .fd = open(tmp, O_WRONLY | O_TRUNC), .size = -1, .wbuf = wbuf, .wcap = WRITE_BUFFER};
     exr_context_t ctx = NULL;
     exr_result_t rv = EXR_ERR_SUCCESS;
     const char *stage = "open";
@@ -726,25 +1009,23 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
             .n_poly = m->poly_degree > 0 ? (int32_t)per_view_poly : 0,
             .poly_range = m->poly_degree > 0 ? m->poly_range + (size_t)v * per_view_range : NULL,
             .n_poly_range = m->poly_degree > 0 ? (int32_t)per_view_range : 0,
-            .params_crc = params_crc_as_stored(m->params[v], n, m->precision) ^
-                          (ov ? ov->params_crc_xor : 0u),
+            .params_crc = crcs[v] ^ (ov ? ov->params_crc_xor : 0u),
         };
         pa.header_crc = header_crc(&pa);
         rv = set_part_attrs(ctx, part, &pa);
+        part_views[part] = v;
     }
     if (rv == EXR_ERR_SUCCESS) {
         stage = "write the header";
         rv = exr_write_header(ctx);
+        /* Sent out now, so that a full disk is blamed on the right stage. */
+        if (rv == EXR_ERR_SUCCESS && !io_flush(&io))
+            rv = EXR_ERR_WRITE_IO;
     }
 
-    const int enc_threads = encode_threads();
-    int part = 0;
-    for (int v = 0; v < m->n_views && rv == EXR_ERR_SUCCESS; v++) {
-        if (!m->params[v])
-            continue;
+    if (rv == EXR_ERR_SUCCESS) {
         stage = "write parameter data";
-        rv = encode_part(ctx, part, m, m->params[v], halves, bytes, type, enc_threads);
-        part++;
+        rv = write_all_chunks(ctx, m, part_views, n_parts, bytes, type);
     }
     if (rv == EXR_ERR_SUCCESS)
         stage = "finish";
@@ -753,6 +1034,8 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         exr_result_t frv = ctx ? exr_finish(&ctx) : EXR_ERR_SUCCESS;
         if (rv == EXR_ERR_SUCCESS)
             rv = frv;
+        if (rv == EXR_ERR_SUCCESS && !io_flush(&io))
+            rv = EXR_ERR_WRITE_IO;
     }
     if (rv != EXR_ERR_SUCCESS) {
         r = btf__fail(err, rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_IO,
@@ -774,7 +1057,9 @@ done:
         btf__temp_discard(tmp);
     btf__free(a, view_tab);
     btf__free(a, light_tab);
-    btf__free(a, halves);
+    btf__free(a, part_views);
+    btf__free(a, wbuf);
+    btf__free(a, crcs);
     return r;
 }
 
@@ -1312,18 +1597,13 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
                          rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
                          msg, err);
     }
-    crc_stream s;
-    crc_begin(&s);
-    if (half) {
-        const uint16_t *h = scratch;
-        for (size_t i = 0; i < n; i++)
-            crc_u16(&s, h[i]);
-    } else {
-        const float *p = m->params[view];
-        for (size_t i = 0; i < n; i++)
-            crc_f32(&s, p[i]);
+    uint32_t computed = (uint32_t)crc32(0L, Z_NULL, 0);
+    /* In blocks: zlib's crc32 takes a length that may be narrower than size_t. */
+    for (size_t i0 = 0; i0 < n; i0 += SCAN_BLOCK) {
+        const size_t len = n - i0 < SCAN_BLOCK ? n - i0 : SCAN_BLOCK;
+        computed = half ? crc_le16(computed, (const uint16_t *)scratch + i0, len)
+                        : crc_le32(computed, m->params[view] + i0, len);
     }
-    uint32_t computed = crc_end(&s);
     if (computed != f->parts[part].params_crc) {
         snprintf(msg, sizeof msg,
                  "parameter data checksum mismatch for view %d (stored 0x%08x, computed 0x%08x): "
@@ -1332,11 +1612,8 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
         return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
     }
     float *p = m->params[view];
-    if (half) {
-        const uint16_t *h = scratch;
-        for (size_t i = 0; i < n; i++)
-            p[i] = btf__half_to_float(h[i]);
-    }
+    if (half)
+        btf__halves_to_floats(scratch, p, n);
     for (size_t i = 0; i < n; i++)
         if (!isfinite(p[i])) {
             char where[128];
