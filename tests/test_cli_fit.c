@@ -346,6 +346,33 @@ static void test_disk_full_at_the_end(void **state) {
     free(out);
 }
 
+/* A checkpoint that cannot be written (every file capped below one view's
+ * checkpoint) stops the run with the view named, both when it is written in
+ * turn (--threads 1) and on its own thread beside the next view's fit
+ * (--threads 2); nothing half-written stays. */
+static void test_disk_full_at_a_checkpoint(void **state) {
+    (void)state;
+    static const char *const modes[2] = {NULL, "--threads=2"};
+    for (int k = 0; k < 2; k++) {
+        char *out = btf_test_path(root, k ? "ckfull2.exr" : "ckfull1.exr");
+        assert_int_equal(run_fit(out, modes[k], 1024), 1);
+        char *err = read_text(out, "stderr");
+        print_message("%s", err);
+        assert_non_null(strstr(err, "view 0 was fitted but its checkpoint could not be written"));
+        assert_non_null(strstr(err, "the 0 views before it are kept"));
+        free(err);
+        assert_false(exists(out));
+        assert_int_equal(count_checkpoints(out), 0);
+        assert_int_equal(count_temps(root), 0);
+        char ck[4200];
+        snprintf(ck, sizeof ck, "%s.ckpt", out);
+        assert_int_equal(count_temps(ck), 0);
+        /* With space again, the rerun fits everything. */
+        rerun_and_check(out, 0);
+        free(out);
+    }
+}
+
 static int setup(void **state) {
     (void)state;
     root = btf_test_dir("cli_fit");
@@ -373,6 +400,7 @@ int main(void) {
         cmocka_unit_test(test_unwritable_output_fails_before_fitting),
         cmocka_unit_test(test_free_space_checked_at_start),
         cmocka_unit_test(test_disk_full_at_the_end),
+        cmocka_unit_test(test_disk_full_at_a_checkpoint),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

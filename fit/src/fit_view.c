@@ -27,9 +27,14 @@
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #define CHUNK_TEXELS 64
 #define MAX_THREADS  256
+/* iteration counts are stored saturated to this */
+#define MAX_ITER_COUNT 65535
 /* Share of the progress bar given to the per-texel phase when a remap follows. */
 #define FIT_SHARE 0.9
 
@@ -57,6 +62,7 @@ typedef struct job {
     unsigned char *stops;
     double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
     const btf_linear_fitter *lin;
+    float *scratch; /* per worker CHUNK_TEXELS * 3 * n_lights floats */
     int phase;
     atomic_size_t next, done;
     double progress_lo, progress_hi;
@@ -76,9 +82,33 @@ typedef struct worker {
     pthread_t thread;
 } worker;
 
-/* The image-major copies are written once per view into fresh memory: with
+/* Every buffer of a call, in slots that keep their memory between calls.
+ * Only their sizes vary with the view; nothing in them is read before the
+ * call writes it, so reuse cannot change a result. */
+enum {
+    WS_RECON,
+    WS_MEAS,
+    WS_IMG_ERR,
+    WS_WRANGE,
+    WS_WNAN,
+    WS_ITS,
+    WS_STOPS,
+    WS_ERR_SUMS,
+    WS_SCRATCH, /* per worker: one chunk's model values */
+    WS_HIST,
+    WS_SLOTS
+};
+
+struct btf_fit_workspace {
+    const btf_allocator *allocator;
+    void *buf[WS_SLOTS];
+    size_t cap[WS_SLOTS]; /* bytes */
+};
+
+/* The image-major copies are written once per view: in fresh memory with
  * 4 KiB pages a 256 x 256 x 81-light view takes 32k page faults, which cost
- * more than the fits in a virtual machine. Ask for huge pages (advice only). */
+ * more than the fits in a virtual machine. Ask for huge pages (advice only);
+ * a workspace then keeps the memory so that the next view faults nothing. */
 static void advise_huge(void *p, size_t bytes) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
     const uintptr_t huge = (uintptr_t)2 << 20;
@@ -89,6 +119,53 @@ static void advise_huge(void *p, size_t bytes) {
     (void)p;
     (void)bytes;
 #endif
+}
+
+/* A buffer of at least `bytes` in slot `slot`, NULL when the allocator fails.
+ * A smaller one is freed rather than reallocated: its contents are not
+ * needed, and realloc would copy them. */
+static void *ws_take(btf_fit_workspace *ws, int slot, size_t bytes, int huge) {
+    if (bytes == 0)
+        bytes = 1;
+    if (ws->cap[slot] >= bytes)
+        return ws->buf[slot];
+    btf__free(ws->allocator, ws->buf[slot]);
+    ws->cap[slot] = 0;
+    ws->buf[slot] = btf__alloc(ws->allocator, bytes);
+    if (!ws->buf[slot])
+        return NULL;
+    ws->cap[slot] = bytes;
+    if (huge)
+        advise_huge(ws->buf[slot], bytes);
+    return ws->buf[slot];
+}
+
+static void ws_release(btf_fit_workspace *ws) {
+    for (int k = 0; k < WS_SLOTS; k++) {
+        btf__free(ws->allocator, ws->buf[k]);
+        ws->buf[k] = NULL;
+        ws->cap[k] = 0;
+    }
+}
+
+btf_result btf_fit_workspace_create(const btf_allocator *allocator, btf_fit_workspace **out,
+                                    btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit workspace: out is NULL");
+    *out = NULL;
+    btf_fit_workspace *ws = btf__calloc(allocator, 1, sizeof *ws);
+    if (!ws)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit workspace: out of memory");
+    ws->allocator = allocator;
+    *out = ws;
+    return BTF_OK;
+}
+
+void btf_fit_workspace_destroy(btf_fit_workspace *workspace) {
+    if (!workspace)
+        return;
+    ws_release(workspace);
+    btf__free(workspace->allocator, workspace);
 }
 
 static double now_s(void) {
@@ -150,6 +227,136 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
     }
 }
 
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+
+static inline v4f ld4(const float *p) {
+    v4f v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+
+static inline void st4(float *p, v4f v) {
+    memcpy(p, &v, sizeof v);
+}
+
+static inline v4f splat4(float a) {
+    return (v4f){a, a, a, a};
+}
+
+/* a < m ? a : m and a > m ? a : m, lane by lane: what minps / maxps compute
+ * (m where either is NaN), so NaN stays out of a running minimum. */
+static inline v4f min4(v4f a, v4f m) {
+#if defined(__SSE2__)
+    return (v4f)_mm_min_ps((__m128)a, (__m128)m);
+#else
+    const v4i lt = a < m;
+    return (v4f)((lt & (v4i)a) | (~lt & (v4i)m));
+#endif
+}
+
+static inline v4f max4(v4f a, v4f m) {
+#if defined(__SSE2__)
+    return (v4f)_mm_max_ps((__m128)a, (__m128)m);
+#else
+    const v4i gt = a > m;
+    return (v4f)((gt & (v4i)a) | (~gt & (v4i)m));
+#endif
+}
+
+#if defined(__has_builtin)
+#if __has_builtin(__builtin_shufflevector)
+#define BTF_HAVE_SHUFFLEVECTOR 1
+#endif
+#endif
+
+/* o[q] = {r0[q], r1[q], r2[q], r3[q]} */
+static inline void transpose_4x4(v4f r0, v4f r1, v4f r2, v4f r3, v4f o[4]) {
+#if defined(BTF_HAVE_SHUFFLEVECTOR)
+    const v4f t0 = __builtin_shufflevector(r0, r1, 0, 4, 1, 5);
+    const v4f t1 = __builtin_shufflevector(r2, r3, 0, 4, 1, 5);
+    const v4f t2 = __builtin_shufflevector(r0, r1, 2, 6, 3, 7);
+    const v4f t3 = __builtin_shufflevector(r2, r3, 2, 6, 3, 7);
+    o[0] = __builtin_shufflevector(t0, t1, 0, 1, 4, 5);
+    o[1] = __builtin_shufflevector(t0, t1, 2, 3, 6, 7);
+    o[2] = __builtin_shufflevector(t2, t3, 0, 1, 4, 5);
+    o[3] = __builtin_shufflevector(t2, t3, 2, 3, 6, 7);
+#else
+    for (int q = 0; q < 4; q++)
+        o[q] = (v4f){r0[q], r1[q], r2[q], r3[q]};
+#endif
+}
+
+/* The image-major copies are read back only after the whole view is
+ * fitted, long after they would have left the cache: where the run is
+ * aligned, stores that bypass the cache save reading each line in before it
+ * is overwritten. */
+static inline void store_run(float *p, v4f v, int stream) {
+#if defined(__SSE2__)
+    if (stream) {
+        _mm_stream_ps(p, (__m128)v);
+        return;
+    }
+#else
+    (void)stream;
+#endif
+    st4(p, v);
+}
+
+/* Channel c of lights l0 .. l0 + 3 of a chunk's texel-major rows
+ * src[(k * 3 + c) * nl + l], k < nt, into the image-major runs
+ * dst + ((l0 + q) * 3 + c) * texels, q < 4, in 4 x 4 blocks transposed in
+ * registers (GCC / Clang vector extensions: SSE2 on x86-64), and the runs'
+ * minimum and maximum into lo[q] / hi[q]. The comparisons are those of the
+ * scalar v < lo ? v : lo, so a NaN is left out of the ranges (and reported by
+ * the return value instead); min and max do not depend on the order. This
+ * replaces a loop of single strided loads whose four min / max chains ran
+ * one dependent step per texel. */
+static int transpose4(const float *src, size_t nl, size_t c, size_t l0, size_t nt, float *dst,
+                      size_t texels, float lo[4], float hi[4]) {
+    v4f vlo[4], vhi[4];
+    v4i nan = {0, 0, 0, 0};
+    for (int q = 0; q < 4; q++) {
+        vlo[q] = splat4(INFINITY);
+        vhi[q] = splat4(-INFINITY);
+    }
+    const float *row = src + c * nl + l0;
+    float *out = dst + (l0 * 3 + c) * texels;
+    const size_t rs = 3 * nl, os = 3 * texels;
+    const int stream = (((uintptr_t)out | (os * sizeof(float))) & 15) == 0;
+    size_t k = 0;
+    for (; k + 4 <= nt; k += 4) {
+        const v4f r0 = ld4(row + k * rs), r1 = ld4(row + (k + 1) * rs);
+        const v4f r2 = ld4(row + (k + 2) * rs), r3 = ld4(row + (k + 3) * rs);
+        v4f o[4];
+        transpose_4x4(r0, r1, r2, r3, o);
+        for (int q = 0; q < 4; q++) {
+            store_run(out + (size_t)q * os + k, o[q], stream);
+            vlo[q] = min4(o[q], vlo[q]);
+            vhi[q] = max4(o[q], vhi[q]);
+            nan |= o[q] != o[q];
+        }
+    }
+    int any_nan = (nan[0] | nan[1] | nan[2] | nan[3]) != 0;
+    for (int q = 0; q < 4; q++) {
+        float a = lo[q], b = hi[q];
+        for (int e = 0; e < 4; e++) {
+            a = vlo[q][e] < a ? vlo[q][e] : a;
+            b = vhi[q][e] > b ? vhi[q][e] : b;
+        }
+        for (size_t kk = k; kk < nt; kk++) {
+            const float v = row[kk * rs + (size_t)q];
+            out[(size_t)q * os + kk] = v;
+            a = v < a ? v : a;
+            b = v > b ? v : b;
+            any_nan |= v != v;
+        }
+        lo[q] = a;
+        hi[q] = b;
+    }
+    return any_nan;
+}
+
 /* The chunk's model values v[(k * 3 + c) * n_lights + l] (k: texel within the
  * chunk) into the error sums, or, with a remap, transposed with the samples
  * into the image-major copies: one run of up to CHUNK_TEXELS floats per image
@@ -172,12 +379,35 @@ static void store_chunk(job *j, int wi, size_t t0, size_t t1, const float *v, do
             }
         return;
     }
+    /* wr: per image ylo, yhi, xlo, xhi of this worker's chunks so far */
     float *wr = j->wrange + (size_t)wi * nl * 3 * 4;
+    const size_t texels = j->texels;
     int nan = 0;
-    for (size_t l = 0; l < nl; l++)
-        for (size_t c = 0; c < 3; c++) {
-            float *yr = j->recon + (l * 3 + c) * j->texels + t0;
-            float *xr = j->meas + (l * 3 + c) * j->texels + t0;
+    for (size_t c = 0; c < 3; c++) {
+        size_t l0 = 0;
+        for (; l0 + 4 <= nl; l0 += 4) {
+            float ylo[4], yhi[4], xlo[4], xhi[4];
+            for (int q = 0; q < 4; q++) {
+                const float *r = wr + ((l0 + (size_t)q) * 3 + c) * 4;
+                ylo[q] = r[0];
+                yhi[q] = r[1];
+                xlo[q] = r[2];
+                xhi[q] = r[3];
+            }
+            nan |= transpose4(v, nl, c, l0, nt, j->recon + t0, texels, ylo, yhi);
+            (void)transpose4(x, nl, c, l0, nt, j->meas + t0, texels, xlo, xhi);
+            for (int q = 0; q < 4; q++) {
+                float *r = wr + ((l0 + (size_t)q) * 3 + c) * 4;
+                r[0] = ylo[q];
+                r[1] = yhi[q];
+                r[2] = xlo[q];
+                r[3] = xhi[q];
+            }
+        }
+        /* the lights left over from the blocks of four */
+        for (size_t l = l0; l < nl; l++) {
+            float *yr = j->recon + (l * 3 + c) * texels + t0;
+            float *xr = j->meas + (l * 3 + c) * texels + t0;
             float *r = wr + (l * 3 + c) * 4;
             float ylo = r[0], yhi = r[1], xlo = r[2], xhi = r[3];
             for (size_t k = 0; k < nt; k++) {
@@ -196,6 +426,10 @@ static void store_chunk(job *j, int wi, size_t t0, size_t t1, const float *v, do
             r[2] = xlo;
             r[3] = xhi;
         }
+    }
+#if defined(__SSE2__)
+    _mm_sfence(); /* the streamed stores, before the copies are read */
+#endif
     if (nan)
         j->wnan[wi] = 1;
 }
@@ -249,18 +483,21 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
             }
         }
         memcpy(p, fit->params, sizeof(float) * (size_t)j->n_params);
-        j->its[fit_index] = (unsigned short)(fit->iterations > 65535 ? 65535 : fit->iterations);
+        j->its[fit_index] =
+            (unsigned short)(fit->iterations > MAX_ITER_COUNT ? MAX_ITER_COUNT : fit->iterations);
         j->stops[fit_index] = (unsigned char)fit->stop;
-        float *vk = v + k * (size_t)nl;
-        if (bf) {
-            btf__lm_batch_eval(bf, p, 0, 1, vk, 0);
-        } else {
+        if (!bf) {
+            float *vk = v + k * (size_t)nl;
             for (int l = 0; l < nl; l++) {
                 const btf_direction *u = &j->data->light_dirs[l];
                 vk[l] = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
             }
         }
     }
+    /* the chunk's parameters are contiguous (fit t * 3 + c): one call */
+    if (bf)
+        btf__lm_batch_eval(bf, j->params + t0 * 3 * (size_t)j->n_params, (size_t)j->n_params, nf, v,
+                           (size_t)nl);
     store_chunk(j, wi, t0, t1, v, acc);
 }
 
@@ -331,23 +568,14 @@ static void *work(void *arg) {
     job *j = w->j;
     btf_lafortune_fitter *f = NULL;
     btf__lm_batch *bf = NULL;
-    float *v = NULL;
-    if (j->phase == 1 && !j->lin) {
-        v = btf__alloc(j->mat->allocator, sizeof(float) * CHUNK_TEXELS * 3 * (size_t)j->n_lights);
-        if (!v) {
-            btf_error e = {0};
-            btf__fail(&e, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory", j->view);
-            record_failure(j, 0, BTF_ERROR_OUT_OF_MEMORY, &e);
-            return NULL;
-        }
-    }
+    float *v =
+        j->scratch ? j->scratch + (size_t)w->index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
         btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
                                             BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
-            btf__free(j->mat->allocator, v);
             return NULL;
         }
     } else if (j->phase == 1 && !j->lin) {
@@ -360,7 +588,6 @@ static void *work(void *arg) {
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
-            btf__free(j->mat->allocator, v);
             return NULL;
         }
     }
@@ -377,7 +604,6 @@ static void *work(void *arg) {
     }
     btf_lafortune_fitter_destroy(f);
     btf__lm_batch_destroy(bf);
-    btf__free(j->mat->allocator, v);
     return NULL;
 }
 
@@ -409,6 +635,22 @@ static btf_result run_phase(job *j, int phase, size_t units, int threads, double
         return j->fail;
     }
     return BTF_OK;
+}
+
+/* Whether all n floats are finite, four at a time on their exponent bits
+ * (all ones: infinite or NaN): the per-sample isfinite test with an exit
+ * cannot be vectorised, and ran serially before the threads start, a pass
+ * over 64 MB per 256 x 256 x 81 view. */
+static int all_finite(const float *p, size_t n) {
+    const v4i expo = {0x7f800000, 0x7f800000, 0x7f800000, 0x7f800000};
+    v4i bad = {0, 0, 0, 0};
+    size_t i = 0;
+    for (; i + 4 <= n; i += 4)
+        bad |= ((v4i)ld4(p + i) & expo) == expo;
+    int any = (bad[0] | bad[1] | bad[2] | bad[3]) != 0;
+    for (; i < n; i++)
+        any |= !isfinite(p[i]);
+    return !any;
 }
 
 static int lights_match(const btf_material *m, const btf_view_data *d, int *bad) {
@@ -505,7 +747,9 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
                          info->view, d->n_lights, needed, btf_model_name(m->model));
     const size_t texels = (size_t)d->width * (size_t)d->height;
     const size_t nl = (size_t)d->n_lights;
-    for (size_t t = 0; t < texels; t++)
+    /* the slow scan below only runs to name the first bad sample */
+    const size_t scan = all_finite(d->samples, texels * 3 * nl) ? 0 : texels;
+    for (size_t t = 0; t < scan; t++)
         for (size_t c = 0; c < 3; c++)
             for (size_t l = 0; l < nl; l++) {
                 float v = d->samples[(t * 3 + c) * nl + l];
@@ -551,6 +795,9 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     if (!info || !info->data || !info->material)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view: data and material required");
     const btf_allocator *a = info->material->allocator;
+    /* without a workspace, one that lives for this call only */
+    btf_fit_workspace own = {.allocator = a};
+    btf_fit_workspace *ws = info->workspace ? info->workspace : &own;
     j = btf__calloc(a, 1, sizeof *j);
     if (!j)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory", info->view);
@@ -572,34 +819,46 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     const size_t fits = j->texels * 3;
     j->threads = threads;
     btf_linear_fitter *lin = NULL;
-    size_t samples;
+    size_t samples, *hist = NULL;
 
     r = btf_material_alloc_view(j->mat, j->view, err);
     if (r != BTF_OK)
         goto done;
     j->params = j->mat->params[j->view];
     j->n_chunks = (j->texels + CHUNK_TEXELS - 1) / CHUNK_TEXELS;
-    j->err_sums = btf__calloc(a, j->n_chunks * 6, sizeof(double));
-    if (laf) {
-        j->its = btf__calloc(a, fits, sizeof *j->its);
-        j->stops = btf__calloc(a, fits, sizeof *j->stops);
+    const size_t nl = (size_t)j->n_lights, n_ranges = (size_t)threads * nl * 3;
+    /* the products are checked once: every other size below is smaller */
+    int ok = btf__mul_size(fits, nl, &samples) && btf__mul_size(samples, sizeof(float), &samples);
+    if (ok) {
+        j->err_sums = ws_take(ws, WS_ERR_SUMS, j->n_chunks * 6 * sizeof(double), 0);
+        ok = j->err_sums != NULL;
     }
-    if (remap && btf__mul_size(fits, (size_t)j->n_lights, &samples)) {
-        j->recon = btf__alloc(a, samples * sizeof(float));
-        j->meas = btf__alloc(a, samples * sizeof(float));
-        j->img_err = btf__calloc(a, (size_t)j->n_lights * 3 * 2, sizeof(double));
-        j->wrange = btf__alloc(a, (size_t)threads * (size_t)j->n_lights * 3 * 4 * sizeof(float));
-        j->wnan = btf__calloc(a, (size_t)threads, 1);
-        for (size_t k = 0; j->wrange && k < (size_t)threads * (size_t)j->n_lights * 3; k++) {
+    if (ok && laf) {
+        j->its = ws_take(ws, WS_ITS, fits * sizeof *j->its, 0);
+        j->stops = ws_take(ws, WS_STOPS, fits * sizeof *j->stops, 0);
+        j->scratch =
+            ws_take(ws, WS_SCRATCH, (size_t)threads * CHUNK_TEXELS * 3 * nl * sizeof(float), 0);
+        /* room for every iteration count; only the part up to the largest
+         * count seen is cleared and touched */
+        hist = stats ? ws_take(ws, WS_HIST, (MAX_ITER_COUNT + 1) * sizeof *hist, 0) : NULL;
+        ok = j->its && j->stops && j->scratch && (hist || !stats);
+    }
+    if (ok && remap) {
+        j->recon = ws_take(ws, WS_RECON, samples, 1);
+        j->meas = ws_take(ws, WS_MEAS, samples, 1);
+        j->img_err = ws_take(ws, WS_IMG_ERR, nl * 3 * 2 * sizeof(double), 0);
+        j->wrange = ws_take(ws, WS_WRANGE, n_ranges * 4 * sizeof(float), 0);
+        j->wnan = ws_take(ws, WS_WNAN, (size_t)threads, 0);
+        ok = j->recon && j->meas && j->img_err && j->wrange && j->wnan;
+        for (size_t k = 0; ok && k < n_ranges; k++) {
             j->wrange[4 * k] = j->wrange[4 * k + 2] = INFINITY;
             j->wrange[4 * k + 1] = j->wrange[4 * k + 3] = -INFINITY;
         }
-        advise_huge(j->recon, samples * sizeof(float));
-        advise_huge(j->meas, samples * sizeof(float));
+        if (ok)
+            memset(j->wnan, 0, (size_t)threads);
     }
     j->batch = laf && j->lobes == 1;
-    if (!j->err_sums || (laf && (!j->its || !j->stops)) ||
-        (remap && (!j->recon || !j->meas || !j->img_err || !j->wrange || !j->wnan))) {
+    if (!ok) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);
         goto done;
@@ -650,36 +909,28 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         stats->rmse = sqrt((sum[3] + sum[4] + sum[5]) / (3.0 * per_channel));
         if (laf) {
             stats->fits = fits;
-            int max_it = 65535;
-            size_t *hist = btf__calloc(a, (size_t)max_it + 1, sizeof *hist);
+            int max_it = 0;
+            for (size_t i = 0; i < fits; i++)
+                max_it = j->its[i] > max_it ? j->its[i] : max_it;
+            memset(hist, 0, ((size_t)max_it + 1) * sizeof *hist);
             double it_sum = 0.0;
             for (size_t i = 0; i < fits; i++) {
                 it_sum += j->its[i];
                 if (j->stops[i] < BTF_LM_STOP_COUNT)
                     stats->stop_counts[j->stops[i]]++;
-                if (hist)
-                    hist[j->its[i]]++;
+                hist[j->its[i]]++;
             }
             stats->iterations_mean = it_sum / (double)fits;
-            if (hist) {
-                stats->iterations_median = percentile(hist, max_it, fits, 0.5);
-                stats->iterations_p99 = percentile(hist, max_it, fits, 0.99);
-                btf__free(a, hist);
-            }
+            stats->iterations_median = percentile(hist, max_it, fits, 0.5);
+            stats->iterations_p99 = percentile(hist, max_it, fits, 0.99);
         }
         stats->seconds_total = now_s() - t_start;
     }
 
 done:
     btf_linear_fitter_destroy(lin);
-    btf__free(a, j->recon);
-    btf__free(a, j->meas);
-    btf__free(a, j->img_err);
-    btf__free(a, j->wrange);
-    btf__free(a, j->wnan);
-    btf__free(a, j->its);
-    btf__free(a, j->stops);
-    btf__free(a, j->err_sums);
+    if (ws == &own)
+        ws_release(&own);
     pthread_mutex_destroy(&j->lock);
     btf__free(a, j);
     return r;

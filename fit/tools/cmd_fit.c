@@ -33,7 +33,9 @@ static const char *const usage =
     "  --poly-degree D        remap degree, 0..8 (default 4)\n"
     "  --mapping M            histogram (default) | mean\n"
     "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
-    "  --threads N            worker threads (default: all cores)\n"
+    "  --threads N            threads that fit and decode (default: all cores); with\n"
+    "                         more than 1 the next view is read and the last one\n"
+    "                         checkpointed while a view is fitted\n"
     "  --precision P          half (default) | float, of the stored parameters\n"
     "  --max-iter N           LM iteration cap (default 100)\n"
     "  --ftol X               LM relative chi-square tolerance (default 1e-6)\n"
@@ -215,13 +217,16 @@ static int parse_args(int argc, char **argv, fit_options *o) {
  * the finished views stay in their checkpoints. A second signal during a
  * write exits at once; its stray *.tmp.* file is removed by the next run.
  * This is the tool's only process-wide state: a signal handler can reach
- * nothing else. Lock-free atomics are async-signal-safe (C11 7.14.1.1). */
+ * nothing else. Lock-free atomics are async-signal-safe (C11 7.14.1.1).
+ * fit_writing counts the writes in progress: a checkpoint is written on its
+ * own thread while the next view is fitted, and the write that ends last
+ * carries out a held signal. */
 static atomic_int fit_signal;
 static atomic_int fit_writing;
 
 static void fit_on_signal(int sig) {
     int first = atomic_exchange(&fit_signal, sig) == 0;
-    if (atomic_load(&fit_writing) && first)
+    if (atomic_load(&fit_writing) > 0 && first)
         return;
     static const char msg[] = "\nbtf fit: interrupted; finished views are kept in the checkpoint "
                               "folder, rerun the same command to resume\n";
@@ -241,14 +246,15 @@ static void fit_signals_install(bool install) {
 }
 
 static void fit_write_begin(void) {
-    atomic_store(&fit_writing, 1);
+    atomic_fetch_add(&fit_writing, 1);
 }
 
-/* Ends a write; a signal that arrived during it takes effect now. */
+/* Ends a write; a signal that arrived during it takes effect now, unless
+ * another write is still going (that one's end carries it out). */
 static void fit_write_end(void) {
-    atomic_store(&fit_writing, 0);
+    int left = atomic_fetch_sub(&fit_writing, 1) - 1;
     int sig = atomic_load(&fit_signal);
-    if (sig)
+    if (sig && left == 0)
         fit_on_signal(sig);
 }
 
@@ -385,26 +391,73 @@ static bool load_checkpoint(const char *path, int v, btf_material *m) {
     return ok;
 }
 
-/* Writes only view v of m (a one-view shard) to path, uncompressed: the
- * fitted views stay in memory and the material compresses them once at the
- * end, so zlib on a checkpoint would be paid twice per view (a checkpoint is
- * read back only on resume, and holds the same values either way). */
-static btf_result write_view_shard(const char *path, const btf_material *m, int v, btf_error *err) {
-    float **only = calloc((size_t)m->n_views, sizeof *only);
-    if (!only)
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
-    only[v] = m->params[v];
-    btf_material shard = *m;
-    shard.params = only;
+/* A view's checkpoint is written on a helper thread while the next view is
+ * fitted: the write (conversion to half, the file, its CRC) was a serial
+ * step between two fits. The thread reads only view `view` of the material,
+ * which no fit touches again, through a copy of the material's header whose
+ * parameter table lists that view alone. */
+typedef struct checkpoint_writer {
+    btf_material shard;
+    float **only; /* n_views entries, one of them set */
+    int view;
+    char path[4400];
+    btf_result r;
+    btf_error err;
+    pthread_t thread;
+    bool running; /* on its thread */
+    bool pending; /* started, its result not yet taken */
+} checkpoint_writer;
+
+static void *checkpoint_thread(void *arg) {
+    checkpoint_writer *cw = arg;
+    /* Uncompressed: the fitted views stay in memory and the material
+     * compresses them once at the end, so zlib on a checkpoint would be paid
+     * twice per view (a checkpoint is read back only on resume, and holds the
+     * same values either way). */
     const btf__material_write_override raw = {.uncompressed = true};
-    btf_result r = btf__material_write_ex(path, &shard, &raw, err);
-    free(only);
-    return r;
+    fit_write_begin();
+    cw->r = btf__material_write_ex(cw->path, &cw->shard, &raw, &cw->err);
+    fit_write_end();
+    return NULL;
+}
+
+/* Waits for the checkpoint being written, if any; its result. */
+static btf_result checkpoint_finish(checkpoint_writer *cw, btf_error *err) {
+    if (!cw->pending)
+        return BTF_OK;
+    if (cw->running)
+        pthread_join(cw->thread, NULL);
+    cw->running = false;
+    cw->pending = false;
+    cw->only[cw->view] = NULL;
+    if (cw->r != BTF_OK && err)
+        *err = cw->err;
+    return cw->r;
+}
+
+/* Starts writing view v's checkpoint (the previous one must be finished), on
+ * a thread when background is set. Without one the write happens here and
+ * checkpoint_finish only reports it: slower, same file. */
+static void checkpoint_start(checkpoint_writer *cw, const char *path, const btf_material *m, int v,
+                             bool background) {
+    cw->shard = *m;
+    cw->shard.params = cw->only;
+    cw->only[v] = m->params[v];
+    cw->view = v;
+    snprintf(cw->path, sizeof cw->path, "%s", path);
+    cw->r = BTF_OK;
+    cw->err.message[0] = '\0';
+    cw->pending = true;
+    cw->running = background && pthread_create(&cw->thread, NULL, checkpoint_thread, cw) == 0;
+    if (!cw->running)
+        checkpoint_thread(cw);
 }
 
 /* The next view is read on a helper thread while the current one is fitted:
  * decoding the images leaves cores idle that the fit's threads cannot use
- * (between its passes), and the read no longer adds to the wall time. */
+ * (between its passes), and the read no longer adds to the wall time. With
+ * --threads 1 nothing runs beside the fit: the read happens in turn, so that
+ * one thread means one core (shards run side by side, one per core). */
 typedef struct view_reader {
     const btf_dataset *ds;
     int view;
@@ -421,14 +474,15 @@ static void *read_view_thread(void *arg) {
     return NULL;
 }
 
-/* Without a thread the read happens here: slower, same result. */
-static void reader_start(view_reader *rd, const btf_dataset *ds, int view, btf_view_data *data) {
+/* ahead: on a thread. Without one the read happens here: slower, same result. */
+static void reader_start(view_reader *rd, const btf_dataset *ds, int view, btf_view_data *data,
+                         bool ahead) {
     rd->ds = ds;
     rd->view = view;
     rd->data = data;
     rd->r = BTF_OK;
     rd->err.message[0] = '\0';
-    rd->running = pthread_create(&rd->thread, NULL, read_view_thread, rd) == 0;
+    rd->running = ahead && pthread_create(&rd->thread, NULL, read_view_thread, rd) == 0;
     if (!rd->running)
         read_view_thread(rd);
 }
@@ -441,6 +495,18 @@ static btf_result reader_finish(view_reader *rd, btf_error *err) {
     if (rd->r != BTF_OK && err)
         *err = rd->err;
     return rd->r;
+}
+
+/* A checkpoint write failed: the views before it are safe, the run stops. */
+static int checkpoint_failed(const char *cmd, btf_result r, const btf_error *err, int view,
+                             int kept, const char *ckdir) {
+    int rc = btf_cli_runtime_error(cmd, r, err);
+    fprintf(stderr,
+            "btf fit: view %d was fitted but its checkpoint could not be written (disk full?); "
+            "the %d views before it are kept in %s/: fix the cause and rerun the same command to "
+            "resume\n",
+            view, kept, ckdir);
+    return rc;
 }
 
 typedef struct fit_totals {
@@ -463,7 +529,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
 
     double t_start = btf_cli_now_s();
     btf_dataset *ds = NULL;
-    btf_dataset_open_info oi = {.path = o.dataset};
+    /* the decoder takes as many threads as the fit: --threads bounds both */
+    btf_dataset_open_info oi = {.path = o.dataset, .threads = o.threads};
     r = btf_dataset_open(&oi, &ds, &err);
     if (r != BTF_OK)
         return btf_cli_runtime_error(cmd, r, &err);
@@ -479,6 +546,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     btf_view_data bufs[2] = {{0}, {0}};
     view_reader rd = {0};
     int *pending = NULL;
+    btf_fit_workspace *fws = NULL; /* the fits' buffers, kept from view to view */
+    checkpoint_writer cw = {0};
     char ckdir[4200] = "";
     rc = BTF_EXIT_RUNTIME;
     if (!want || !vdirs) {
@@ -578,8 +647,20 @@ static int fit_run(const char *cmd, const fit_options *opts) {
         }
         pending[n_pending++] = v;
     }
+    cw.only = calloc((size_t)desc.n_views, sizeof *cw.only);
+    if (!cw.only) {
+        fprintf(stderr, "btf fit: out of memory\n");
+        goto done;
+    }
+    if ((r = btf_fit_workspace_create(NULL, &fws, &err)) != BTF_OK) {
+        rc = btf_cli_runtime_error(cmd, r, &err);
+        goto done;
+    }
+    const bool background = o.threads > 1; /* read-ahead and checkpoint thread */
+    double t_read = btf_cli_now_s();
     if (n_pending > 0)
-        reader_start(&rd, ds, pending[0], &bufs[0]);
+        reader_start(&rd, ds, pending[0], &bufs[0], background);
+    tot.s_io += btf_cli_now_s() - t_read;
     for (int i = 0; i < n_pending; i++) {
         const int v = pending[i];
         char ck[4400];
@@ -593,8 +674,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
             goto done;
         }
         btf_view_data *data = &bufs[i & 1];
-        if (i + 1 < n_pending)
-            reader_start(&rd, ds, pending[i + 1], &bufs[(i + 1) & 1]);
+        if (i + 1 < n_pending && background)
+            reader_start(&rd, ds, pending[i + 1], &bufs[(i + 1) & 1], true);
 
         btf_cli_progress progress;
         snprintf(label, sizeof label, "view %d/%d", done_views + 1, n_want);
@@ -609,7 +690,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
                                 .mapping = o.mapping,
                                 .threads = o.threads,
                                 .progress = progress_cb,
-                                .progress_user = &progress};
+                                .progress_user = &progress,
+                                .workspace = fws};
         btf_fit_view_stats st;
         r = btf_fit_view(&fi, &st, &err);
         btf_cli_progress_end(&progress);
@@ -632,19 +714,30 @@ static int fit_run(const char *cmd, const fit_options *opts) {
         tot.views_fitted++;
         done_views++;
 
+        /* the previous view's checkpoint; only the wait counts as writing */
         double tw = btf_cli_now_s();
-        fit_write_begin();
-        r = write_view_shard(ck, &m, v, &err);
-        fit_write_end();
+        r = checkpoint_finish(&cw, &err);
         tot.s_write += btf_cli_now_s() - tw;
         if (r != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            fprintf(stderr,
-                    "btf fit: view %d was fitted but its checkpoint could not be written (disk "
-                    "full?); the %d views before it are kept in %s/: fix the cause and rerun the "
-                    "same command to resume\n",
-                    v, tot.views_fitted - 1 + tot.views_resumed, ckdir);
+            rc = checkpoint_failed(cmd, r, &err, cw.view, tot.views_fitted - 2 + tot.views_resumed,
+                                   ckdir);
             goto done;
+        }
+        tw = btf_cli_now_s();
+        checkpoint_start(&cw, ck, &m, v, background);
+        if (!background) {
+            r = checkpoint_finish(&cw, &err);
+            tot.s_write += btf_cli_now_s() - tw;
+            if (r != BTF_OK) {
+                rc = checkpoint_failed(cmd, r, &err, v, tot.views_fitted - 1 + tot.views_resumed,
+                                       ckdir);
+                goto done;
+            }
+            if (i + 1 < n_pending) {
+                t_read = btf_cli_now_s();
+                reader_start(&rd, ds, pending[i + 1], &bufs[(i + 1) & 1], false);
+                tot.s_io += btf_cli_now_s() - t_read;
+            }
         }
         if (!o.quiet && !o.json)
             fprintf(stderr,
@@ -654,6 +747,12 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     }
 
     double tw = btf_cli_now_s();
+    r = checkpoint_finish(&cw, &err);
+    if (r != BTF_OK) {
+        rc = checkpoint_failed(cmd, r, &err, cw.view, tot.views_fitted - 1 + tot.views_resumed,
+                               ckdir);
+        goto done;
+    }
     fit_write_begin();
     r = btf_material_write(o.out, &m, &err);
     fit_write_end();
@@ -701,10 +800,13 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     }
     rc = BTF_EXIT_OK;
 done:
+    checkpoint_finish(&cw, NULL);
+    free(cw.only);
     reader_finish(&rd, NULL); /* before its buffer goes */
     btf_view_data_free(ds, &bufs[0]);
     btf_view_data_free(ds, &bufs[1]);
     free(pending);
+    btf_fit_workspace_destroy(fws);
     btf_material_free(&m);
     btf_dataset_close(ds);
     free(want);

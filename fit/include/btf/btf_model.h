@@ -159,6 +159,27 @@ void btf_linear_fitter_destroy(btf_linear_fitter *fitter);
 /* Called on the calling thread with the fraction done in [0, 1]. */
 typedef void (*btf_progress_fn)(void *user, double fraction);
 
+/* Buffers btf_fit_view keeps from one call to the next. A view of a
+ * LAFORTUNE_POLY material needs two image-major copies of its samples
+ * (2 * 3 * width * height * n_lights floats: 128 MiB at 256 x 256 x 81);
+ * allocated per call, memory of that size comes fresh from the system and
+ * every page of it is faulted in and zeroed again for each view. Passed in
+ * btf_fit_view_info, a workspace keeps them: a buffer grows when a view needs
+ * more and is otherwise reused, so a loop over views pays for the memory
+ * once. The fitted values do not depend on whether, or which, workspace is
+ * used. One workspace serves one btf_fit_view call at a time (calls that run
+ * at once need one each); it does not tie itself to a material, a size or a
+ * model, so consecutive views may differ in all of them. */
+typedef struct btf_fit_workspace btf_fit_workspace;
+
+/* Creates an empty workspace (no buffers yet) whose buffers come from
+ * allocator (NULL: malloc). Fails with BTF_ERROR_INVALID_ARGUMENT when out is
+ * NULL and BTF_ERROR_OUT_OF_MEMORY when the allocator fails. */
+btf_result btf_fit_workspace_create(const btf_allocator *allocator, btf_fit_workspace **out,
+                                    btf_error *err);
+/* Frees the workspace and its buffers; NULL is ignored. */
+void btf_fit_workspace_destroy(btf_fit_workspace *workspace);
+
 typedef struct btf_fit_view_info {
     const btf_view_data *data; /* samples[((t*3)+c)*n_lights + l] */
     btf_material *material;    /* params[view] is allocated when NULL */
@@ -171,6 +192,9 @@ typedef struct btf_fit_view_info {
     int threads;               /* 0 or 1: the calling thread only */
     btf_progress_fn progress;  /* optional */
     void *progress_user;
+    /* optional; NULL: the buffers are allocated (from the material's
+     * allocator) and freed within the call */
+    btf_fit_workspace *workspace;
 } btf_fit_view_info;
 
 typedef struct btf_fit_view_stats {
@@ -194,7 +218,8 @@ typedef struct btf_fit_view_stats {
  * Fails with BTF_ERROR_MISMATCH when the material's size, lights or settings
  * disagree with the data, BTF_ERROR_BAD_VALUE on a non-finite sample (naming
  * view, texel, channel and light), BTF_ERROR_INVALID_ARGUMENT on fewer lights
- * than parameters. stats may be NULL. */
+ * than parameters, BTF_ERROR_OUT_OF_MEMORY when a buffer (of the workspace or
+ * the call) cannot be allocated. stats may be NULL. */
 btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats, btf_error *err);
 
 #ifdef __cplusplus
