@@ -958,10 +958,12 @@ static btf_result check_values(const char *path, const btf_image *img, btf_error
     return BTF_OK;
 }
 
-/* Image buffers recycled across the blocks of one load: every image of a
- * view has the same size, and handing a freed buffer back to the next
- * decode avoids the page faults of a fresh mapping per image, which cost
- * more than the transpose. Thread-safe, since decoders run in parallel. */
+/* Image buffers recycled across the blocks of one load, and by
+ * btf_dataset_reload_view across the loads into one btf_view_data (its
+ * cache): every image of a view has the same size, and handing a freed
+ * buffer back to the next decode avoids the page faults of a fresh mapping
+ * per image, which cost more than the transpose. Thread-safe, since decoders
+ * run in parallel. */
 #define POOL_SLOTS (2 * TRANSPOSE_BLOCK + 8)
 #define POOL_ALIGN (sizeof(max_align_t) > 16 ? sizeof(max_align_t) : 16)
 
@@ -1008,11 +1010,26 @@ static void pool_free(void *user, void *ptr) {
         btf__free(p->a, hdr);
 }
 
-static void pool_release(buf_pool *p) {
+static void pool_drain(buf_pool *p) {
     for (int i = 0; i < p->n; i++)
         btf__free(p->a, p->slot[i]);
     p->n = 0;
+}
+
+static void pool_release(buf_pool *p) {
+    pool_drain(p);
     pthread_mutex_destroy(&p->lock);
+}
+
+struct btf_view_cache {
+    buf_pool pool;
+};
+
+static void cache_free(const btf_allocator *a, struct btf_view_cache *c) {
+    if (!c)
+        return;
+    pool_release(&c->pool);
+    btf__free(a, c);
 }
 
 typedef struct decode_job {
@@ -1118,6 +1135,11 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     btf_direction *old_dirs = NULL;
     size_t old_values = 0;
     int old_lights = 0;
+    /* the cache goes with the struct's buffers: kept by a reload, released
+     * with them on every failure */
+    struct btf_view_cache *cache = reuse ? out->cache : NULL;
+    if (reuse)
+        out->cache = NULL;
     if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
         out->n_lights > 0) {
         old_samples = out->samples;
@@ -1131,6 +1153,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     if (!ds || view < 0 || view >= ds->n_views) {
         btf__free(ds ? ds->a : NULL, old_samples);
         btf__free(ds ? ds->a : NULL, old_dirs);
+        cache_free(ds ? ds->a : NULL, cache);
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
                          ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
     }
@@ -1140,6 +1163,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         if (!v->lights[l].path) {
             btf__free(a, old_samples);
             btf__free(a, old_dirs);
+            cache_free(a, cache);
             return btf__fail(err, BTF_ERROR_NOT_FOUND,
                              "%s: view %d (theta %g, phi %g): image %s is missing", ds->path, view,
                              (double)v->dir.theta_deg, (double)v->dir.phi_deg,
@@ -1152,6 +1176,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     if (res != BTF_OK) { /* say which dataset the limit applies to */
         btf__free(a, old_samples);
         btf__free(a, old_dirs);
+        cache_free(a, cache);
         return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
     }
     const size_t n_texels = (size_t)w * (size_t)h;
@@ -1162,6 +1187,8 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     } else {
         btf__free(a, old_samples);
         btf__free(a, old_dirs);
+        if (cache) /* images of another size: its buffers would only sit there */
+            pool_drain(&cache->pool);
         out->samples = btf__alloc(a, sample_bytes);
         out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
         if (!out->samples || !out->light_dirs) {
@@ -1171,13 +1198,28 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         }
         advise_huge(out->samples, sample_bytes);
     }
-    buf_pool pool = {.a = a};
-    if (pthread_mutex_init(&pool.lock, NULL) != 0) {
+    out->cache = cache; /* from here on btf_view_data_free releases it */
+    buf_pool local = {.a = a};
+    buf_pool *pool = &local;
+    if (reuse && !out->cache) {
+        out->cache = btf__calloc(a, 1, sizeof *out->cache);
+        if (!out->cache || pthread_mutex_init(&out->cache->pool.lock, NULL) != 0) {
+            btf__free(a, out->cache);
+            out->cache = NULL;
+            btf_view_data_free(ds, out);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a cache",
+                             ds->path, view);
+        }
+        out->cache->pool.a = a;
+    }
+    if (reuse) {
+        pool = &out->cache->pool;
+    } else if (pthread_mutex_init(&local.lock, NULL) != 0) {
         btf_view_data_free(ds, out);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a mutex",
                          ds->path, view);
     }
-    const btf_allocator pool_allocator = {pool_alloc, pool_free, &pool};
+    const btf_allocator pool_allocator = {pool_alloc, pool_free, pool};
     const int threads = decoder_threads(ds);
     decode_job jobs[TRANSPOSE_BLOCK];
     const float *planes[TRANSPOSE_BLOCK];
@@ -1206,7 +1248,8 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
             if (jobs[i].loaded)
                 btf_image_free(&jobs[i].img, &pool_allocator);
     }
-    pool_release(&pool);
+    if (!reuse)
+        pool_release(&local);
     if (res != BTF_OK) {
         btf_view_data_free(ds, out);
         return res;
@@ -1241,5 +1284,6 @@ void btf_view_data_free(const btf_dataset *ds, btf_view_data *data) {
     const btf_allocator *a = ds ? ds->a : NULL;
     btf__free(a, data->samples);
     btf__free(a, data->light_dirs);
+    cache_free(a, data->cache);
     memset(data, 0, sizeof *data);
 }

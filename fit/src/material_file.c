@@ -20,11 +20,13 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-/* ZIP (16 scanlines a chunk, zlib level 6): on a synthetic 64x64 laf-poly
- * material it beat PIZ for float and matched it for half (see
- * docs/material-format.md for the figures), and it is lossless for both. */
+/* ZIP (16 scanlines a chunk): on a synthetic 64x64 laf-poly material it beat
+ * PIZ for float and matched it for half, and it is lossless for both. zlib
+ * level 4: on the 256 x 256 wool material (101.5 MB at level 6) it writes
+ * 1.4% more bytes with 36% less CPU time, and deflate is nearly all of the
+ * write (docs/material-format.md has the figures). */
 #define MATERIAL_COMPRESSION EXR_COMPRESSION_ZIP
-#define MATERIAL_ZIP_LEVEL   6
+#define MATERIAL_ZIP_LEVEL   4
 #define DIR_FLOATS           5              /* theta, phi, x, y, z per direction */
 #define WRITE_BUFFER         (256u * 1024u) /* bytes gathered a pwrite (see exr_io) */
 

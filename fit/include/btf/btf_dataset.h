@@ -101,6 +101,11 @@ typedef struct btf_view_data {
     btf_direction view_dir;
     btf_direction *light_dirs; /* n_lights */
     float *samples;
+    /* Internal: the image buffers btf_dataset_reload_view keeps for the next
+     * reload into this struct (a fresh 256 x 256 buffer per image cost a
+     * quarter of a million page faults per BTF). NULL to start; released by
+     * btf_view_data_free. */
+    struct btf_view_cache *cache;
 } btf_view_data;
 
 /* Loads every image of the view. Fails, naming the file, on a missing or
