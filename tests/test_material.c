@@ -431,6 +431,16 @@ static void test_determinism(void **state) {
     assert_int_equal(na, nb);
     assert_memory_equal(da, db, na);
     free(db);
+    /* the same bytes for any number of writer threads, including more
+     * threads than chunks */
+    for (int t = 1; t <= 9; t += 4) {
+        const btf__material_write_override ov = {.threads = t};
+        assert_int_equal(btf__material_write_ex(b, &m, &ov, &err), BTF_OK);
+        db = btf_test_read_file(b, &nb);
+        assert_int_equal(na, nb);
+        assert_memory_equal(da, db, na);
+        free(db);
+    }
 
     make_material(&sp, false, &x);
     make_material(&sp, false, &y);

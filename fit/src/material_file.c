@@ -302,8 +302,9 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
 #define SCAN_BLOCK         4096 /* values a block: 8 KiB of halves on the stack */
 #define MAX_ENCODE_THREADS 8
 
-static int encode_threads(void) {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
+/* requested: 0 for one per online CPU; either way at most MAX_ENCODE_THREADS */
+static int encode_threads(int requested) {
+    long n = requested > 0 ? requested : sysconf(_SC_NPROCESSORS_ONLN);
     return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
 }
 
@@ -413,8 +414,8 @@ static void scan_all_views(const btf_material *m, view_scan *scans, int threads)
 /* Everything is checked before the temporary file exists, so that a refused
  * material leaves nothing behind. On success *crcs (n_views entries, from the
  * material's allocator) holds each present view's parameter checksum. */
-static btf_result check_for_write(const char *path, const btf_material *m, int *n_present,
-                                  uint32_t **crcs, btf_error *err) {
+static btf_result check_for_write(const char *path, const btf_material *m, int max_threads,
+                                  int *n_present, uint32_t **crcs, btf_error *err) {
     *crcs = NULL;
     btf_result r = btf__material_check_shape(m, path, err);
     if (r != BTF_OK)
@@ -447,7 +448,7 @@ static btf_result check_for_write(const char *path, const btf_material *m, int *
         btf__free(m->allocator, out);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
-    const int threads = encode_threads();
+    const int threads = encode_threads(max_threads);
     scan_all_views(m, scans, present < threads ? present : threads);
 
     /* The first refusal in view order, as a serial check would find it. */
@@ -791,7 +792,7 @@ static exr_result_t write_group(const write_pipe *p, int64_t g, const group_slot
 
 /* Writes the pixel data of every part (views[i] in part i). */
 static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, const int *views,
-                                     int n_parts, int bytes, uint16_t type) {
+                                     int n_parts, int bytes, uint16_t type, int max_threads) {
     int32_t lines = 1;
     exr_result_t rv = exr_get_scanlines_per_chunk(ctx, 0, &lines);
     if (rv != EXR_ERR_SUCCESS)
@@ -805,7 +806,7 @@ static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, c
     group = group > MAX_GROUP ? MAX_GROUP : group > per_part ? per_part : group;
     const int groups_per_part = (per_part + group - 1) / group;
     const int64_t n_groups = (int64_t)groups_per_part * n_parts;
-    int threads = encode_threads();
+    int threads = encode_threads(max_threads);
     if (threads > n_groups)
         threads = (int)n_groups;
     const int n_slots = SLOTS_PER_THREAD * threads;
@@ -909,7 +910,8 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
                          "btf_material_write: path and material are required");
     int n_parts = 0;
     uint32_t *crcs = NULL;
-    btf_result r = check_for_write(path, m, &n_parts, &crcs, err);
+    const int max_threads = ov ? ov->threads : 0;
+    btf_result r = check_for_write(path, m, max_threads, &n_parts, &crcs, err);
     if (r != BTF_OK)
         return r;
 
@@ -1027,7 +1029,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
 
     if (rv == EXR_ERR_SUCCESS) {
         stage = "write parameter data";
-        rv = write_all_chunks(ctx, m, part_views, n_parts, bytes, type);
+        rv = write_all_chunks(ctx, m, part_views, n_parts, bytes, type, max_threads);
     }
     if (rv == EXR_ERR_SUCCESS)
         stage = "finish";

@@ -29,6 +29,8 @@ typedef struct btf__material_write_override {
     bool uncompressed;       /* NONE instead of ZIP: `btf fit` checkpoints, which
                                 are read back once or never, so zlib's time
                                 on them is wasted; the reader takes either */
+    int threads;             /* threads that check and compress (0: one per
+                                online CPU, at most 8): `btf fit --threads` */
 } btf__material_write_override;
 
 btf_result btf__material_write_ex(const char *path, const btf_material *material,

@@ -920,7 +920,7 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
         "set logscale x\n"
         "set grid\n"
         "set format y '%%.5g'\n"
-        "set key top right\n"
+        "set key below horizontal\n"
         "set title 'wool, one view (fit_view rows add the remap)' noenhanced\n"
         "plot '%s' index 0 with points pt 7 ps 0.8 lc rgb '#4477aa' title 'settings', \\\n"
         "     '%s' index 1 with linespoints lw 2 pt 7 lc rgb '#4477aa' title 'Pareto front', \\\n"

@@ -414,7 +414,7 @@ static void *checkpoint_thread(void *arg) {
      * compresses them once at the end, so zlib on a checkpoint would be paid
      * twice per view (a checkpoint is read back only on resume, and holds the
      * same values either way). */
-    const btf__material_write_override raw = {.uncompressed = true};
+    const btf__material_write_override raw = {.uncompressed = true, .threads = 1};
     fit_write_begin();
     cw->r = btf__material_write_ex(cw->path, &cw->shard, &raw, &cw->err);
     fit_write_end();
@@ -754,7 +754,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
         goto done;
     }
     fit_write_begin();
-    r = btf_material_write(o.out, &m, &err);
+    const btf__material_write_override final_write = {.threads = o.threads};
+    r = btf__material_write_ex(o.out, &m, &final_write, &err);
     fit_write_end();
     tot.s_write += btf_cli_now_s() - tw;
     if (r != BTF_OK) {
