@@ -277,12 +277,17 @@ static void test_eval_matches_reference(void **state) {
     btf_sampling s;
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2014, NULL, &s, NULL), BTF_OK);
     uint64_t seed = 11;
-    const int isas[2] = {BTF__LMB_ISA_GENERIC, (int)btf__lmb_isa_best()};
-    for (int k = 0; k < 2; k++) {
+    /* every kernel this CPU runs */
+    const int isas[3] = {BTF__LMB_ISA_GENERIC, BTF__LMB_ISA_AVX2, BTF__LMB_ISA_AVX512};
+    for (int k = 0; k < 3; k++) {
         btf__lm_batch *bf;
-        assert_int_equal(
-            btf__lm_batch_create(s.dirs, s.count, NULL, (btf__lmb_isa)isas[k], NULL, &bf, NULL),
-            BTF_OK);
+        btf_result r =
+            btf__lm_batch_create(s.dirs, s.count, NULL, (btf__lmb_isa)isas[k], NULL, &bf, NULL);
+        if (r != BTF_OK) { /* a kernel this CPU lacks; the portable one always runs */
+            assert_int_equal(r, BTF_ERROR_UNSUPPORTED);
+            assert_int_not_equal(isas[k], BTF__LMB_ISA_GENERIC);
+            continue;
+        }
         float p[5 * 50], out[151 * 50];
         for (int t = 0; t < 50; t++) {
             double th = 80.0 * urand(&seed) * PI / 180.0, ph = 2.0 * PI * urand(&seed);
