@@ -138,8 +138,9 @@ static bool same_file(const char *a, const char *b) {
 }
 
 /* Starts a fit, waits for `checkpoints` finished checkpoints, sends `sig`. */
-static int interrupt_after_checkpoints(const char *out, int checkpoints, int sig) {
-    pid_t pid = start_fit(out, NULL, 0);
+static int interrupt_after_checkpoints(const char *out, const char *extra, int checkpoints,
+                                       int sig) {
+    pid_t pid = start_fit(out, extra, 0);
     double t0 = now_s();
     while (count_checkpoints(out) < checkpoints) {
         int st;
@@ -183,9 +184,9 @@ static void check_interrupted(const char *out) {
     assert_true(count_checkpoints(out) < N_VIEWS);
 }
 
-static void interrupt_and_resume(const char *name, int sig) {
+static void interrupt_and_resume(const char *name, const char *extra, int sig) {
     char *out = btf_test_path(root, name);
-    int st = interrupt_after_checkpoints(out, 1, sig);
+    int st = interrupt_after_checkpoints(out, extra, 1, sig);
     /* The handler exits with 128 + signal, having left no temporary file. */
     assert_true(WIFEXITED(st));
     assert_int_equal(WEXITSTATUS(st), 128 + sig);
@@ -203,12 +204,19 @@ static void interrupt_and_resume(const char *name, int sig) {
 
 static void test_sigint_resumes_identical(void **state) {
     (void)state;
-    interrupt_and_resume("sigint.exr", SIGINT);
+    interrupt_and_resume("sigint.exr", NULL, SIGINT);
+}
+
+/* With 2 threads a checkpoint is being written on its own thread while the
+ * next view is fitted: the signal waits for that write, never cuts it. */
+static void test_sigint_with_background_writes(void **state) {
+    (void)state;
+    interrupt_and_resume("sigint2.exr", "--threads=2", SIGINT);
 }
 
 static void test_sigterm_resumes_identical(void **state) {
     (void)state;
-    interrupt_and_resume("sigterm.exr", SIGTERM);
+    interrupt_and_resume("sigterm.exr", NULL, SIGTERM);
 }
 
 /* A pid that is certainly not running: a child that has exited and been reaped. */
@@ -224,7 +232,7 @@ static long dead_pid(void) {
 static void test_sigkill_leaves_no_partial_file(void **state) {
     (void)state;
     char *out = btf_test_path(root, "sigkill.exr");
-    int st = interrupt_after_checkpoints(out, 3, SIGKILL);
+    int st = interrupt_after_checkpoints(out, NULL, 3, SIGKILL);
     assert_true(WIFSIGNALED(st));
     check_interrupted(out);
 
@@ -395,6 +403,7 @@ static int teardown(void **state) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sigint_resumes_identical),
+        cmocka_unit_test(test_sigint_with_background_writes),
         cmocka_unit_test(test_sigterm_resumes_identical),
         cmocka_unit_test(test_sigkill_leaves_no_partial_file),
         cmocka_unit_test(test_unwritable_output_fails_before_fitting),
