@@ -14,38 +14,13 @@ typedef struct fixture {
     btf_view_data data;
 } fixture;
 
-/* One lobe per texel and channel plus noise; `distort` bends every image by
- * the same monotone curve, which the remap can undo and a lobe cannot. */
+/* The synthetic view of btf_test_lobe_view as view 5; `distort` bends every
+ * image by the same monotone curve, which the remap can undo and a lobe cannot. */
 static void make_view(fixture *fx, int distort) {
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &fx->views, NULL), BTF_OK);
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &fx->lights, NULL), BTF_OK);
-    const int nl = fx->lights.count;
-    btf_view_data *d = &fx->data;
-    memset(d, 0, sizeof *d);
-    d->view = 5;
-    d->width = W;
-    d->height = H;
-    d->n_lights = nl;
-    d->view_dir = fx->views.dirs[5];
-    d->light_dirs = malloc(sizeof(btf_direction) * (size_t)nl);
-    memcpy(d->light_dirs, fx->lights.dirs, sizeof(btf_direction) * (size_t)nl);
-    d->samples = malloc(sizeof(float) * T * 3 * (size_t)nl);
-    uint64_t rng = 1234;
-    for (int t = 0; t < T; t++)
-        for (int c = 0; c < 3; c++) {
-            btf_direction ld = btf_direction_from_angles((float)(70.0 * rng_uniform(&rng)),
-                                                         (float)(360.0 * rng_uniform(&rng)));
-            float p[5] = {(float)(0.2 + 0.6 * rng_uniform(&rng)), ld.x, ld.y, ld.z,
-                          (float)(1.0 + 40.0 * rng_uniform(&rng))};
-            for (int l = 0; l < nl; l++) {
-                const btf_direction *u = &d->light_dirs[l];
-                double v = btf_lafortune_eval(p, 1, u->x, u->y, u->z);
-                if (distort)
-                    v = 0.05 + 0.7 * sqrt(v);
-                v += 0.005 * (rng_uniform(&rng) - 0.5);
-                d->samples[((size_t)t * 3 + (size_t)c) * (size_t)nl + (size_t)l] = (float)v;
-            }
-        }
+    btf_test_lobe_view(&fx->data, &fx->lights, 5, W, H, 1234, distort);
+    fx->data.view_dir = fx->views.dirs[5];
 }
 
 static void free_fixture(fixture *fx) {

@@ -40,35 +40,12 @@ typedef struct view {
     btf_view_data data;
 } view;
 
-/* One lobe per texel and channel, bent by a monotone curve the remap undoes,
- * plus noise: a view the remap does not fall back to the identity on. */
+/* The synthetic view of btf_test_lobe_view, bent by the curve the remap
+ * undoes: a view the remap does not fall back to the identity on. */
 static void make_view(view *v, const btf_sampling *lights, int w, int h, uint64_t seed) {
-    const int nl = lights->count;
-    btf_view_data *d = &v->data;
-    memset(d, 0, sizeof *d);
     v->w = w;
     v->h = h;
-    d->view = 3;
-    d->width = w;
-    d->height = h;
-    d->n_lights = nl;
-    d->light_dirs = malloc(sizeof(btf_direction) * (size_t)nl);
-    memcpy(d->light_dirs, lights->dirs, sizeof(btf_direction) * (size_t)nl);
-    d->samples = malloc(sizeof(float) * (size_t)(w * h) * 3 * (size_t)nl);
-    uint64_t rng = seed;
-    for (int t = 0; t < w * h; t++)
-        for (int c = 0; c < 3; c++) {
-            btf_direction ld = btf_direction_from_angles((float)(70.0 * rng_uniform(&rng)),
-                                                         (float)(360.0 * rng_uniform(&rng)));
-            float p[5] = {(float)(0.2 + 0.6 * rng_uniform(&rng)), ld.x, ld.y, ld.z,
-                          (float)(1.0 + 40.0 * rng_uniform(&rng))};
-            for (int l = 0; l < nl; l++) {
-                const btf_direction *u = &d->light_dirs[l];
-                double y = btf_lafortune_eval(p, 1, u->x, u->y, u->z);
-                y = 0.05 + 0.7 * sqrt(y) + 0.005 * (rng_uniform(&rng) - 0.5);
-                d->samples[((size_t)t * 3 + (size_t)c) * (size_t)nl + (size_t)l] = (float)y;
-            }
-        }
+    btf_test_lobe_view(&v->data, lights, 3, w, h, seed, 1);
 }
 
 static void free_view(view *v) {

@@ -1,5 +1,9 @@
 #include "test_util.h"
 
+#include "btf/btf_dataset.h"
+#include "btf/btf_model.h"
+#include "btf/btf_sampling.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -92,6 +96,37 @@ uint64_t rng_next(uint64_t *s) {
 
 double rng_uniform(uint64_t *s) {
     return (double)(rng_next(s) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+void btf_test_lobe_view(btf_view_data *d, const btf_sampling *lights, int view, int w, int h,
+                        uint64_t seed, int distort) {
+    const int nl = lights->count;
+    memset(d, 0, sizeof *d);
+    d->view = view;
+    d->width = w;
+    d->height = h;
+    d->n_lights = nl;
+    d->light_dirs = malloc(sizeof(btf_direction) * (size_t)nl);
+    d->samples = malloc(sizeof(float) * (size_t)w * (size_t)h * 3 * (size_t)nl);
+    assert_non_null(d->light_dirs);
+    assert_non_null(d->samples);
+    memcpy(d->light_dirs, lights->dirs, sizeof(btf_direction) * (size_t)nl);
+    uint64_t rng = seed;
+    for (int t = 0; t < w * h; t++)
+        for (int c = 0; c < 3; c++) {
+            btf_direction ld = btf_direction_from_angles((float)(70.0 * rng_uniform(&rng)),
+                                                         (float)(360.0 * rng_uniform(&rng)));
+            float p[5] = {(float)(0.2 + 0.6 * rng_uniform(&rng)), ld.x, ld.y, ld.z,
+                          (float)(1.0 + 40.0 * rng_uniform(&rng))};
+            for (int l = 0; l < nl; l++) {
+                const btf_direction *u = &d->light_dirs[l];
+                double v = btf_lafortune_eval(p, 1, u->x, u->y, u->z);
+                if (distort)
+                    v = 0.05 + 0.7 * sqrt(v);
+                v += 0.005 * (rng_uniform(&rng) - 0.5);
+                d->samples[((size_t)t * 3 + (size_t)c) * (size_t)nl + (size_t)l] = (float)v;
+            }
+        }
 }
 
 double rng_gauss(uint64_t *s) {

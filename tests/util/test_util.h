@@ -31,4 +31,14 @@ double rng_gauss(uint64_t *state);
 /* Path of the built `btf` program ($BTF_CLI). */
 const char *btf_test_cli(void);
 
+struct btf_view_data;
+struct btf_sampling;
+/* A synthetic view for the fitter's tests: w x h texels under `lights`, one
+ * random Lafortune lobe per texel and channel (within 70 deg of the normal,
+ * n 1..41), with `distort` every value bent by 0.05 + 0.7 sqrt(v) (a
+ * monotone curve the remap undoes and a lobe cannot), plus 0.5% uniform
+ * noise. Deterministic in seed; light_dirs and samples are malloc'd. */
+void btf_test_lobe_view(struct btf_view_data *d, const struct btf_sampling *lights, int view, int w,
+                        int h, uint64_t seed, int distort);
+
 #endif
