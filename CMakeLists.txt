@@ -1,5 +1,14 @@
 cmake_minimum_required(VERSION 3.22)
-project(btfkit VERSION 0.1.0 LANGUAGES C)
+project(btfkit VERSION 0.2.0 LANGUAGES C)
+
+# The version lives twice, here and in btf_common.h (for code that includes
+# the headers without CMake): refuse to configure when they disagree.
+file(STRINGS ${PROJECT_SOURCE_DIR}/fit/include/btf/btf_common.h btf_header_version
+     REGEX "^#define BTF_VERSION_STRING ")
+if(NOT btf_header_version MATCHES "\"${PROJECT_VERSION}\"")
+  message(FATAL_ERROR "fit/include/btf/btf_common.h says ${btf_header_version}, "
+                      "CMakeLists.txt says ${PROJECT_VERSION}: make them agree")
+endif()
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
