@@ -6,6 +6,7 @@
 #include "btf/btf_dataset.h"
 #include "test_util.h"
 
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -71,18 +72,19 @@ static void test_reload_matches_fresh_loads(void **state) {
     free(dir);
 }
 
+/* Atomic: the dataset's decoders allocate from several threads at once. */
 typedef struct counting {
-    long allocs, frees;
+    atomic_long allocs, frees;
 } counting;
 
 static void *count_alloc(void *user, size_t size) {
-    ((counting *)user)->allocs++;
+    atomic_fetch_add(&((counting *)user)->allocs, 1);
     return malloc(size);
 }
 
 static void count_free(void *user, void *p) {
     if (p)
-        ((counting *)user)->frees++;
+        atomic_fetch_add(&((counting *)user)->frees, 1);
     free(p);
 }
 
@@ -97,7 +99,9 @@ static void test_reload_reuses_image_buffers(void **state) {
         btf_test_system("'%s' synth --material stone --size 8 --out '%s' --quiet --threads 2",
                         btf_test_cli(), data),
         0);
-    counting c = {0};
+    counting c;
+    atomic_init(&c.allocs, 0);
+    atomic_init(&c.frees, 0);
     const btf_allocator a = {count_alloc, count_free, &c};
     btf_dataset_open_info oi = {.path = data, .threads = 2, .allocator = &a};
     btf_dataset *ds = NULL;
