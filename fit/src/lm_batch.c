@@ -353,34 +353,32 @@ static int solve_trial(const btf__lm_batch *b, fit_state *f, double delta[3], bt
 
 /* The second half: the trial point of the step delta and its tangent basis. */
 static void make_trial(const btf__lm_batch *b, fit_state *f, const double delta[3]) {
-    {
-        double a = delta[0], bb = delta[1];
-        double t = sqrt(a * a + bb * bb);
-        if (t > MAX_TURN) {
-            a *= MAX_TURN / t;
-            bb *= MAX_TURN / t;
-            t = MAX_TURN;
-        }
-        double d[3], len2 = 0.0;
-        for (int k = 0; k < 3; k++) {
-            d[k] = f->d[k] + a * f->e1[k] + bb * f->e2[k];
-            len2 += d[k] * d[k];
-        }
-        double inv_len = 1.0 / sqrt(len2);
-        for (int k = 0; k < 3; k++)
-            f->td[k] = d[k] * inv_len;
-        double m = f->m + delta[2];
-        if (m < b->m_lo)
-            m = b->m_lo;
-        if (m > b->m_hi)
-            m = b->m_hi;
-        if (!isfinite(m))
-            m = f->m;
-        f->tm = m;
-        btf__tangent_basis(f->td, f->te1, f->te2);
-        f->t_turn = t;
-        f->t_dm = fabs(m - f->m);
+    double a = delta[0], bb = delta[1];
+    double t = sqrt(a * a + bb * bb);
+    if (t > MAX_TURN) {
+        a *= MAX_TURN / t;
+        bb *= MAX_TURN / t;
+        t = MAX_TURN;
     }
+    double d[3], len2 = 0.0;
+    for (int k = 0; k < 3; k++) {
+        d[k] = f->d[k] + a * f->e1[k] + bb * f->e2[k];
+        len2 += d[k] * d[k];
+    }
+    double inv_len = 1.0 / sqrt(len2);
+    for (int k = 0; k < 3; k++)
+        f->td[k] = d[k] * inv_len;
+    double m = f->m + delta[2];
+    if (m < b->m_lo)
+        m = b->m_lo;
+    if (m > b->m_hi)
+        m = b->m_hi;
+    if (!isfinite(m))
+        m = f->m;
+    f->tm = m;
+    btf__tangent_basis(f->td, f->te1, f->te2);
+    f->t_turn = t;
+    f->t_dm = fabs(m - f->m);
 }
 
 static int step_small(const btf__lm_batch *b, const fit_state *f) {

@@ -406,6 +406,7 @@ typedef struct checkpoint_writer {
     pthread_t thread;
     bool running; /* on its thread */
     bool pending; /* started, its result not yet taken */
+    int written;  /* checkpoints finished and on disk */
 } checkpoint_writer;
 
 static void *checkpoint_thread(void *arg) {
@@ -430,7 +431,9 @@ static btf_result checkpoint_finish(checkpoint_writer *cw, btf_error *err) {
     cw->running = false;
     cw->pending = false;
     cw->only[cw->view] = NULL;
-    if (cw->r != BTF_OK && err)
+    if (cw->r == BTF_OK)
+        cw->written++;
+    else if (err)
         *err = cw->err;
     return cw->r;
 }
@@ -497,7 +500,8 @@ static btf_result reader_finish(view_reader *rd, btf_error *err) {
     return rd->r;
 }
 
-/* A checkpoint write failed: the views before it are safe, the run stops. */
+/* A checkpoint write failed: the `kept` views checkpointed before it are
+ * safe, the run stops. */
 static int checkpoint_failed(const char *cmd, btf_result r, const btf_error *err, int view,
                              int kept, const char *ckdir) {
     int rc = btf_cli_runtime_error(cmd, r, err);
@@ -719,8 +723,7 @@ static int fit_run(const char *cmd, const fit_options *opts) {
         r = checkpoint_finish(&cw, &err);
         tot.s_write += btf_cli_now_s() - tw;
         if (r != BTF_OK) {
-            rc = checkpoint_failed(cmd, r, &err, cw.view, tot.views_fitted - 2 + tot.views_resumed,
-                                   ckdir);
+            rc = checkpoint_failed(cmd, r, &err, cw.view, tot.views_resumed + cw.written, ckdir);
             goto done;
         }
         tw = btf_cli_now_s();
@@ -729,8 +732,8 @@ static int fit_run(const char *cmd, const fit_options *opts) {
             r = checkpoint_finish(&cw, &err);
             tot.s_write += btf_cli_now_s() - tw;
             if (r != BTF_OK) {
-                rc = checkpoint_failed(cmd, r, &err, v, tot.views_fitted - 1 + tot.views_resumed,
-                                       ckdir);
+                rc =
+                    checkpoint_failed(cmd, r, &err, cw.view, tot.views_resumed + cw.written, ckdir);
                 goto done;
             }
             if (i + 1 < n_pending) {
@@ -749,8 +752,7 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     double tw = btf_cli_now_s();
     r = checkpoint_finish(&cw, &err);
     if (r != BTF_OK) {
-        rc = checkpoint_failed(cmd, r, &err, cw.view, tot.views_fitted - 1 + tot.views_resumed,
-                               ckdir);
+        rc = checkpoint_failed(cmd, r, &err, cw.view, tot.views_resumed + cw.written, ckdir);
         goto done;
     }
     fit_write_begin();
