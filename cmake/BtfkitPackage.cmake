@@ -67,9 +67,9 @@ if(BTF_BUILD_SHARED)
   if(TARGET btf_vk)
     # libbtf_vk uses two of libbtf_fit's btf__ helpers (half floats, checked
     # sizes), which libbtf_fit.so does not export: it carries its own hidden
-    # copy of fit/src/common.c instead.
+    # copy of fit/src/core/common.c instead.
     find_package(Vulkan REQUIRED) # its imported targets are local to lib/
-    add_library(btf_vk_shared SHARED $<TARGET_OBJECTS:btf_vk> ${PROJECT_SOURCE_DIR}/fit/src/common.c)
+    add_library(btf_vk_shared SHARED $<TARGET_OBJECTS:btf_vk> ${PROJECT_SOURCE_DIR}/fit/src/core/common.c)
     target_compile_definitions(btf_vk_shared PRIVATE _POSIX_C_SOURCE=200809L)
     target_compile_options(btf_vk_shared PRIVATE -fno-semantic-interposition)
     target_include_directories(btf_vk_shared

@@ -35,9 +35,9 @@ add_library(btf_demo_support STATIC
 add_dependencies(btf_demo_support btf_demo_shaders)
 target_include_directories(btf_demo_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src
   PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include
-  # btf__linear_to_srgb and the 5x7 label font (fit/src/font5x7.h).
+  # btf__linear_to_srgb (fit/src/core/internal.h).
   ${PROJECT_SOURCE_DIR}/fit/src)
-target_link_libraries(btf_demo_support PUBLIC btf_vk btf_fit Vulkan::Vulkan m)
+target_link_libraries(btf_demo_support PUBLIC btf_vk btf_fit btf_text Vulkan::Vulkan m)
 
 add_executable(btf-demo src/btf_demo.c src/demo_app.c src/demo_figure.c src/demo_bench.c)
 target_include_directories(btf-demo PRIVATE ${PROJECT_SOURCE_DIR}/fit/src)

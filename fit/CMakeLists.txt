@@ -1,36 +1,42 @@
-# libbtf_fit: plain C, no Vulkan. One source file a module; list new ones here.
+# libbtf_fit: plain C, no Vulkan. src/ holds one folder per concept, named
+# after its public header in include/btf/ (docs/architecture.md); list new
+# sources here.
 add_library(btf_fit
-  src/common.c
-  src/sampling.c
-  src/interp.c
-  src/reference.c
-  src/dataset.c
-  src/dataset_names.c
-  src/dataset_manifest.c
-  src/lp.c
-  src/image.c
-  src/image_png.c
-  src/image_jpeg.c
-  src/image_exr.c
-  src/exr_util.c
-  src/material.c
-  src/material_file.c
-  src/lafortune.c
-  src/lm.c
-  src/lm_batch.c
-  src/lm_batch_avx2.c
-  src/lm_batch_avx512.c
-  src/remap.c
-  src/linear_models.c
-  src/fit_view.c
-  src/synth.c
-  src/synth_materials.c
-  src/synth_render.c
-  src/font5x7.c
+  src/core/common.c
+  src/core/linalg.c
+  src/core/exr_util.c
+  src/image/image.c
+  src/image/image_codec.c
+  src/image/image_png.c
+  src/image/image_jpeg.c
+  src/image/image_exr.c
+  src/sampling/sampling.c
+  src/sampling/interp.c
+  src/dataset/dataset.c
+  src/dataset/dataset_names.c
+  src/dataset/dataset_manifest.c
+  src/dataset/dataset_lp.c
+  src/model/lafortune.c
+  src/model/lafortune_lm.c
+  src/model/lafortune_fit.c
+  src/model/linear_models.c
+  src/fit/lm_batch.c
+  src/fit/lm_batch_avx2.c
+  src/fit/lm_batch_avx512.c
+  src/fit/remap.c
+  src/fit/fit_view.c
+  src/material/material.c
+  src/material/material_file.c
+  src/reference/reference.c
+  src/synth/synth.c
+  src/synth/synth_materials.c
+  src/synth/synth_render.c
 )
-target_include_directories(btf_fit PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<INSTALL_INTERFACE:include>)
+target_include_directories(btf_fit
+  PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:include>
+  PRIVATE src)
 target_link_libraries(btf_fit
   PUBLIC Threads::Threads m
   PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
@@ -40,14 +46,19 @@ target_link_libraries(btf_fit PRIVATE ZLIB::ZLIB)
 target_compile_definitions(btf_fit PRIVATE _POSIX_C_SOURCE=200809L)
 # The batched fitter's kernels: a portable copy (8-float vectors passed between
 # inlined helpers: no ABI is crossed, so the psABI note is noise) and
-# AVX2+FMA and AVX-512F+FMA copies chosen at run time (lm_batch.c).
-set_source_files_properties(src/lm_batch.c PROPERTIES COMPILE_OPTIONS "-Wno-psabi")
+# AVX2+FMA and AVX-512F+FMA copies chosen at run time (fit/lm_batch.c).
+set_source_files_properties(src/fit/lm_batch.c PROPERTIES COMPILE_OPTIONS "-Wno-psabi")
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64|i.86")
-  set_source_files_properties(src/lm_batch_avx2.c PROPERTIES
+  set_source_files_properties(src/fit/lm_batch_avx2.c PROPERTIES
     COMPILE_OPTIONS "-mavx2;-mfma;-ffp-contract=fast")
-  set_source_files_properties(src/lm_batch_avx512.c PROPERTIES
+  set_source_files_properties(src/fit/lm_batch_avx512.c PROPERTIES
     COMPILE_OPTIONS "-mavx512f;-mfma;-ffp-contract=fast")
 endif()
+
+# The 5x7 bitmap font the tools and btf-demo label their figures with: not
+# part of the library.
+add_library(btf_text STATIC tools/text/font5x7.c)
+target_include_directories(btf_text PUBLIC tools)
 
 # The `btf` command. One file a subcommand; register it in tools/btf.c.
 add_executable(btf
@@ -61,7 +72,7 @@ add_executable(btf
   tools/cmd_bench.c
   tools/cmd_merge.c
 )
-target_link_libraries(btf PRIVATE btf_fit)
+target_link_libraries(btf PRIVATE btf_fit btf_text)
 # cminpack is the baseline of `btf bench` only: linked into the tool, never
 # into libbtf_fit (Debian libcminpack-dev).
 find_path(CMINPACK_INCLUDE_DIR cminpack.h PATH_SUFFIXES cminpack-1 REQUIRED)

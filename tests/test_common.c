@@ -1,5 +1,5 @@
 /* Result strings, size checks, half floats, sRGB and the temporary-file commit. */
-#include "internal.h"
+#include "core/internal.h"
 #include "test_util.h"
 
 #include <math.h>

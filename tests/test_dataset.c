@@ -2,7 +2,7 @@
  * disk with pixels that encode (view, light, x, y, channel), the bad inputs,
  * the two real RTI captures, and `btf info`. */
 #include "btf/btf_dataset.h"
-#include "dataset_internal.h"
+#include "dataset/dataset_internal.h"
 #include "test_util.h"
 
 #include <math.h>

@@ -5,7 +5,7 @@
  * test takes every float whose exponent lies where half rounding has edges
  * (half subnormals, the normal boundary, overflow), and elsewhere every
  * pattern of the bits that rounding looks at. */
-#include "internal.h"
+#include "core/internal.h"
 #include "test_util.h"
 
 #include <fenv.h>

@@ -2,7 +2,7 @@
  * transfer functions, refusal of damaged files and bad values, limits,
  * atomic writes, and a byte-flip robustness loop. */
 #include "btf/btf_image.h"
-#include "image_internal.h"
+#include "image/image_internal.h"
 #include "test_util.h"
 
 #include <dirent.h>

@@ -2,7 +2,7 @@
  * differences, the data-driven start, and recovery of known lobes (normal,
  * grazing, two lobes) from clean and noisy samples on the UBO2003 lights. */
 #include "btf/btf_model.h"
-#include "model_internal.h"
+#include "model/model_internal.h"
 #include "test_util.h"
 
 #include <math.h>

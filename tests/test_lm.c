@@ -2,7 +2,7 @@
  * chi2_end <= chi2_start and no worse than the zero model; plus the measured
  * claim that the default tolerances reach the true residual on grazing lobes. */
 #include "btf/btf_model.h"
-#include "model_internal.h"
+#include "model/model_internal.h"
 #include "test_util.h"
 
 #include <math.h>

@@ -7,7 +7,7 @@
 
 #include "btf/btf_model.h"
 #include "btf/btf_sampling.h"
-#include "lm_batch.h"
+#include "fit/lm_batch.h"
 
 #include <math.h>
 #include <stdlib.h>

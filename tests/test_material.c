@@ -3,8 +3,8 @@
  * truncated, corrupted, wrong-version, foreign and inconsistent files. */
 #include "btf/btf_image.h"
 #include "btf/btf_material.h"
-#include "internal.h"
-#include "material_internal.h"
+#include "core/internal.h"
+#include "material/material_internal.h"
 #include "test_util.h"
 
 #include <dirent.h>

@@ -4,7 +4,7 @@
 #include "btf/btf_dataset.h"
 #include "btf/btf_material.h"
 #include "btf/btf_synth.h"
-#include "internal.h"
+#include "core/internal.h"
 #include "test_util.h"
 
 #include <math.h>

@@ -12,7 +12,7 @@
 #include "btf/btf_image.h"
 #include "btf/btf_reference.h"
 #include "demo_pipe.h"
-#include "internal.h"
+#include "core/internal.h"
 #include "test_vk_common.h"
 
 #include <math.h>

@@ -5,7 +5,7 @@
  * error against the measured panel beside it. */
 #include "demo_app.h"
 
-#include "font5x7.h"
+#include "text/font5x7.h"
 
 #include <math.h>
 #include <stdio.h>

@@ -2,7 +2,7 @@
 #include "demo_pipe.h"
 
 #include "btf/btf_dataset.h"
-#include "internal.h" /* btf__linear_to_srgb */
+#include "core/internal.h" /* btf__linear_to_srgb */
 
 #include "demo_shaders/demo_lambert_frag.h"
 #include "demo_shaders/demo_plain_vert.h"

@@ -4,8 +4,8 @@
  * measures and reports, it never decides. cminpack is linked into the `btf`
  * tool only, never into libbtf_fit. */
 #include "cli.h"
-#include "internal.h"
-#include "lm_batch.h"
+#include "core/internal.h"
+#include "fit/lm_batch.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_material.h"

@@ -2,7 +2,7 @@
  * and Fig. 6), next to the one-lobe Lafortune baseline, on the fitted lights
  * or on held-out ones. */
 #include "cli.h"
-#include "internal.h"
+#include "core/internal.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_image.h"

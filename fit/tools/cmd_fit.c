@@ -1,8 +1,8 @@
 /* `btf fit`: a dataset into a material file, one view at a time, with
  * per-view checkpoints so that an interrupted fit resumes where it stopped. */
 #include "cli.h"
-#include "internal.h"
-#include "material_internal.h"
+#include "core/internal.h"
+#include "material/material_internal.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_material.h"

@@ -3,7 +3,7 @@
 #include "cli.h"
 
 #include "btf/btf_synth.h"
-#include "font5x7.h"
+#include "text/font5x7.h"
 
 #include <errno.h>
 #include <inttypes.h>

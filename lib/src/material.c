@@ -4,7 +4,7 @@
 
 #include "btf/btf_interp.h"
 #include "btf/btf_sampling.h"
-#include "internal.h" /* libbtf_fit: half conversion */
+#include "core/internal.h" /* libbtf_fit: half conversion */
 
 #include <float.h>
 #include <math.h>

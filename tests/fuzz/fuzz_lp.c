@@ -1,6 +1,6 @@
 /* The RTI .lp light-position parser on raw bytes. */
 #include "btf_fuzz.h"
-#include "dataset_internal.h"
+#include "dataset/dataset_internal.h"
 
 #include <math.h>
 #include <string.h>

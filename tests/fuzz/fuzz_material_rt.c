@@ -11,8 +11,8 @@
 
 #include "btf/btf_material.h"
 #include "btf/btf_model.h"
-#include "internal.h"
-#include "material_internal.h"
+#include "core/internal.h"
+#include "material/material_internal.h"
 
 #include <math.h>
 #include <stdio.h>

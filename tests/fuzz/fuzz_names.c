@@ -1,6 +1,6 @@
 /* The UBO2003/UTIA file and folder name parser on arbitrary strings. */
 #include "btf_fuzz.h"
-#include "dataset_internal.h"
+#include "dataset/dataset_internal.h"
 
 #include <math.h>
 #include <string.h>

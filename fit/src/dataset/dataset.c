@@ -1,0 +1,1289 @@
+/* Datasets on disk: layout detection, directions from names, and loading one
+ * view's surface reflectance field at a time in texel-major order. */
+/* madvise and MADV_HUGEPAGE are not in POSIX. */
+#define _DEFAULT_SOURCE
+#include "dataset/dataset_internal.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#define DEFAULT_BUDGET  ((size_t)8 << 30)
+#define MAX_WARNINGS    32
+#define MAX_TEXT_BYTES  ((size_t)64 << 20)
+#define TRANSPOSE_BLOCK 16
+#define ANGLE_TOL_DEG   0.5f
+
+typedef struct ds_light {
+    btf_direction dir;
+    char *path;    /* NULL where the image is missing */
+    char *missing; /* what is missing, where path is NULL */
+} ds_light;
+
+typedef struct ds_view {
+    btf_direction dir;
+    int n_lights;
+    ds_light *lights;
+} ds_view;
+
+typedef struct str_list {
+    char **items;
+    int count, cap;
+} str_list;
+
+struct btf_dataset {
+    btf_allocator allocator_copy;
+    const btf_allocator *a; /* &allocator_copy, or NULL for malloc */
+    btf_dataset_desc desc;
+    char *path;
+    int n_views;
+    ds_view *views;
+    str_list missing;
+    str_list warnings;
+    int warnings_dropped;
+    const char *first_image;        /* the image whose header gave the size */
+    btf_colorspace load_colorspace; /* what btf_image_load is asked for */
+    size_t budget;
+    int threads;
+};
+
+/* ---- small helpers ------------------------------------------------------- */
+
+const char *btf_layout_name(btf_layout layout) {
+    switch (layout) {
+    case BTF_LAYOUT_UBO2003:
+        return "ubo2003";
+    case BTF_LAYOUT_UTIA:
+        return "utia";
+    case BTF_LAYOUT_RTI:
+        return "rti";
+    case BTF_LAYOUT_BTFKIT:
+        return "btfkit";
+    case BTF_LAYOUT_UNKNOWN:
+        break;
+    }
+    return "unknown";
+}
+
+/* The allocator interface has no realloc: grow by copying. */
+static bool grow(const btf_allocator *a, void **arr, int *cap, int need, size_t elem) {
+    if (need <= *cap)
+        return true;
+    if (need > INT32_MAX / 2)
+        return false;
+    int ncap = *cap ? *cap : 16;
+    while (ncap < need)
+        ncap *= 2;
+    void *n = btf__calloc(a, (size_t)ncap, elem);
+    if (!n)
+        return false;
+    if (*arr) {
+        memcpy(n, *arr, (size_t)*cap * elem);
+        btf__free(a, *arr);
+    }
+    *arr = n;
+    *cap = ncap;
+    return true;
+}
+
+static bool list_push(const btf_allocator *a, str_list *l, const char *s) {
+    if (!grow(a, (void **)&l->items, &l->cap, l->count + 1, sizeof *l->items))
+        return false;
+    char *d = btf__strdup(a, s);
+    if (!d)
+        return false;
+    l->items[l->count++] = d;
+    return true;
+}
+
+static void list_free(const btf_allocator *a, str_list *l) {
+    for (int i = 0; i < l->count; i++)
+        btf__free(a, l->items[i]);
+    btf__free(a, l->items);
+    memset(l, 0, sizeof *l);
+}
+
+static char *join(const btf_allocator *a, const char *dir, const char *name) {
+    if (name[0] == '/' || !dir[0])
+        return btf__strdup(a, name);
+    size_t nd = strlen(dir), nn = strlen(name);
+    bool slash = dir[nd - 1] == '/';
+    char *p = btf__alloc(a, nd + nn + 2);
+    if (!p)
+        return NULL;
+    memcpy(p, dir, nd);
+    if (!slash)
+        p[nd++] = '/';
+    memcpy(p + nd, name, nn + 1);
+    return p;
+}
+
+static const char *base_name(const char *path) {
+    const char *s = strrchr(path, '/');
+    return s ? s + 1 : path;
+}
+
+static bool ends_with_ci(const char *s, const char *suffix) {
+    size_t n = strlen(s), m = strlen(suffix);
+    return n >= m && !strcasecmp(s + n - m, suffix);
+}
+
+static bool is_regular(const char *path) {
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+static bool is_dir(const char *path) {
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+static btf_result oom(btf_error *err, const char *path) {
+    return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
+}
+
+static void warn(btf_dataset *ds, const char *fmt, ...) BTF_PRINTF(2, 3);
+static void warn(btf_dataset *ds, const char *fmt, ...) {
+    if (ds->warnings.count >= MAX_WARNINGS) {
+        ds->warnings_dropped++;
+        return;
+    }
+    char msg[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    /* A warning that cannot be stored is lost; nothing else depends on it. */
+    (void)list_push(ds->a, &ds->warnings, msg);
+}
+
+static btf_result read_text(const btf_allocator *a, const char *path, char **out, size_t *len,
+                            btf_error *err) {
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return btf__fail(err, errno == ENOENT ? BTF_ERROR_NOT_FOUND : BTF_ERROR_IO,
+                         "%s: cannot open: %s", path, strerror(errno));
+    size_t cap = 4096, n = 0;
+    char *buf = btf__alloc(a, cap);
+    btf_result res = BTF_OK;
+    while (buf) {
+        if (n == cap) {
+            if (cap >= MAX_TEXT_BYTES) {
+                res = btf__fail(err, BTF_ERROR_LIMIT, "%s: larger than %zu MiB", path,
+                                MAX_TEXT_BYTES >> 20);
+                break;
+            }
+            char *nb = btf__alloc(a, cap * 2);
+            if (!nb) {
+                btf__free(a, buf);
+                buf = NULL;
+                break;
+            }
+            memcpy(nb, buf, n);
+            btf__free(a, buf);
+            buf = nb;
+            cap *= 2;
+        }
+        size_t got = fread(buf + n, 1, cap - n, f);
+        n += got;
+        if (got == 0) {
+            if (ferror(f))
+                res = btf__fail(err, BTF_ERROR_IO, "%s: read error", path);
+            break;
+        }
+    }
+    fclose(f);
+    if (!buf)
+        return oom(err, path);
+    if (res != BTF_OK) {
+        btf__free(a, buf);
+        return res;
+    }
+    *out = buf;
+    *len = n;
+    return BTF_OK;
+}
+
+static int cmp_str(const void *x, const void *y) {
+    return strcmp(*(char *const *)x, *(char *const *)y);
+}
+
+/* Sorted entry names of a directory, dot files left out (which also skips
+ * the "._tl000..." resource forks macOS leaves in archives). */
+static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *out, btf_error *err) {
+    memset(out, 0, sizeof *out);
+    DIR *d = opendir(dir);
+    if (!d)
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot read the directory: %s", dir,
+                         strerror(errno));
+    struct dirent *e;
+    btf_result res = BTF_OK;
+    while ((e = readdir(d)) != NULL) {
+        if (e->d_name[0] == '.')
+            continue;
+        if (!list_push(a, out, e->d_name)) {
+            res = oom(err, dir);
+            break;
+        }
+    }
+    closedir(d);
+    if (res != BTF_OK) {
+        list_free(a, out);
+        return res;
+    }
+    qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
+    return BTF_OK;
+}
+
+static int cmp_angles(float t1, float p1, float t2, float p2) {
+    if (t1 != t2)
+        return t1 < t2 ? -1 : 1;
+    if (p1 != p2)
+        return p1 < p2 ? -1 : 1;
+    return 0;
+}
+
+static int cmp_light(const void *x, const void *y) {
+    const ds_light *a = x, *b = y;
+    return cmp_angles(a->dir.theta_deg, a->dir.phi_deg, b->dir.theta_deg, b->dir.phi_deg);
+}
+
+static int cmp_view(const void *x, const void *y) {
+    const ds_view *a = x, *b = y;
+    return cmp_angles(a->dir.theta_deg, a->dir.phi_deg, b->dir.theta_deg, b->dir.phi_deg);
+}
+
+static void format_angle(char *buf, size_t cap, float v) {
+    if (v == floorf(v))
+        snprintf(buf, cap, "%03d", (int)v);
+    else
+        snprintf(buf, cap, "%05.1f", (double)v);
+}
+
+static void ubo_name(char *buf, size_t cap, float tl, float pl, float tv, float pv, char sep) {
+    char a[16], b[16], c[16], d[16];
+    format_angle(a, sizeof a, tl);
+    format_angle(b, sizeof b, pl);
+    format_angle(c, sizeof c, tv);
+    format_angle(d, sizeof d, pv);
+    snprintf(buf, cap, "tl%s%cpl%s%ctv%s%cpv%s", a, sep, b, sep, c, sep, d);
+}
+
+/* ---- UBO2003 / UTIA ------------------------------------------------------ */
+
+typedef struct ubo_rec {
+    btf__ubo_name n;
+    char *path;
+    bool in_folder;
+} ubo_rec;
+
+typedef struct ubo_scan {
+    ubo_rec *recs;
+    int count, cap;
+    int ignored;
+    char first_ignored[256];
+    int bad_folders;
+} ubo_scan;
+
+static int cmp_rec(const void *x, const void *y) {
+    const ubo_rec *a = x, *b = y;
+    int c = cmp_angles(a->n.tv, a->n.pv, b->n.tv, b->n.pv);
+    return c ? c : cmp_angles(a->n.tl, a->n.pl, b->n.tl, b->n.pl);
+}
+
+/* Adds the images of one folder (the dataset's, or a per-view folder). */
+static btf_result scan_folder(btf_dataset *ds, const char *dir, const char *rel, bool is_view,
+                              float ftv, float fpv, ubo_scan *s, btf_error *err) {
+    str_list names;
+    btf_result res = list_dir(ds->a, dir, &names, err);
+    if (res != BTF_OK)
+        return res;
+    for (int i = 0; i < names.count && res == BTF_OK; i++) {
+        const char *name = names.items[i];
+        char *full = join(ds->a, dir, name);
+        if (!full) {
+            res = oom(err, dir);
+            break;
+        }
+        char why[512];
+        why[0] = '\0';
+        if (is_dir(full)) {
+            float tv, pv;
+            btf__name_status st = btf__parse_view_folder(name, &tv, &pv, why, sizeof why);
+            if (!is_view && st == BTF__NAME_OK) {
+                char sub[512];
+                snprintf(sub, sizeof sub, "%s/", name);
+                res = scan_folder(ds, full, sub, true, tv, pv, s, err);
+            } else if (!is_view && st == BTF__NAME_BAD) {
+                res = btf__fail(err, BTF_ERROR_FORMAT, "%s/%s", dir, why);
+            }
+            btf__free(ds->a, full);
+            continue;
+        }
+        btf__ubo_name n;
+        btf__name_status st = btf__parse_ubo_name(name, &n, why, sizeof why);
+        if (st == BTF__NAME_BAD) {
+            res = btf__fail(err, BTF_ERROR_FORMAT, "%s/%s", dir, why);
+            btf__free(ds->a, full);
+            break;
+        }
+        if (st == BTF__NAME_NO_MATCH) {
+            if (btf_image_format_from_path(name) != BTF_IMAGE_FORMAT_UNKNOWN) {
+                if (s->ignored++ == 0)
+                    snprintf(s->first_ignored, sizeof s->first_ignored, "%s%s", rel, name);
+            }
+            btf__free(ds->a, full);
+            continue;
+        }
+        if (is_view && (n.tv != ftv || n.pv != fpv))
+            warn(ds,
+                 "%s: lies in the folder of view tv%g pv%g but its name says tv%g pv%g; "
+                 "using the name",
+                 full, (double)ftv, (double)fpv, (double)n.tv, (double)n.pv);
+        if (!grow(ds->a, (void **)&s->recs, &s->cap, s->count + 1, sizeof *s->recs)) {
+            btf__free(ds->a, full);
+            res = oom(err, dir);
+            break;
+        }
+        s->recs[s->count++] = (ubo_rec){.n = n, .path = full, .in_folder = is_view};
+    }
+    list_free(ds->a, &names);
+    return res;
+}
+
+static btf_result build_ubo(btf_dataset *ds, ubo_scan *s, btf_error *err) {
+    qsort(s->recs, (size_t)s->count, sizeof *s->recs, cmp_rec);
+    bool utia = true, spaces = false;
+    for (int i = 0; i < s->count; i++) {
+        const ubo_rec *r = &s->recs[i];
+        if (!r->in_folder || r->n.spaces || r->n.index >= 0 || r->n.format == BTF_IMAGE_FORMAT_JPEG)
+            utia = false;
+        spaces |= r->n.spaces;
+        if (i > 0 && cmp_rec(&s->recs[i - 1], r) == 0)
+            return btf__fail(err, BTF_ERROR_MISMATCH,
+                             "%s and %s: two images for the same light and view "
+                             "(tl%g pl%g tv%g pv%g)",
+                             s->recs[i - 1].path, r->path, (double)r->n.tl, (double)r->n.pl,
+                             (double)r->n.tv, (double)r->n.pv);
+    }
+    ds->desc.layout = utia ? BTF_LAYOUT_UTIA : BTF_LAYOUT_UBO2003;
+    char sep = spaces ? ' ' : '_';
+
+    int nv = 0;
+    for (int i = 0; i < s->count; i++)
+        if (i == 0 || cmp_angles(s->recs[i - 1].n.tv, s->recs[i - 1].n.pv, s->recs[i].n.tv,
+                                 s->recs[i].n.pv) != 0)
+            nv++;
+
+    /* Lights taken in at least half of the views are the dataset's light
+     * set; a view lacking some of them, and having fewer images than the
+     * fullest view, misses those images. A view whose light was moved (light
+     * and camera coincide) has its full count and misses nothing. */
+    typedef struct light_key {
+        float tl, pl;
+        int views;
+    } light_key;
+    light_key *keys = btf__calloc(ds->a, (size_t)s->count, sizeof *keys);
+    unsigned char *absent_flag = btf__calloc(ds->a, (size_t)s->count, 1);
+    ds->views = btf__calloc(ds->a, (size_t)nv, sizeof *ds->views);
+    if (!keys || !absent_flag || !ds->views) {
+        btf__free(ds->a, keys);
+        btf__free(ds->a, absent_flag);
+        return oom(err, ds->path);
+    }
+    ds->n_views = nv;
+    int n_keys = 0, max_lights = 0;
+    {
+        int v = -1, start = 0;
+        for (int i = 0; i <= s->count; i++) {
+            bool new_view = i == s->count || i == 0 ||
+                            cmp_angles(s->recs[i - 1].n.tv, s->recs[i - 1].n.pv, s->recs[i].n.tv,
+                                       s->recs[i].n.pv) != 0;
+            if (!new_view)
+                continue;
+            if (v >= 0) {
+                int count = i - start;
+                if (count > max_lights)
+                    max_lights = count;
+                ds->views[v].n_lights = count;
+            }
+            if (i == s->count)
+                break;
+            v++;
+            start = i;
+            ds->views[v].dir = btf_direction_from_angles(s->recs[i].n.tv, s->recs[i].n.pv);
+        }
+    }
+    for (int i = 0; i < s->count; i++) {
+        int k = 0;
+        while (k < n_keys && (keys[k].tl != s->recs[i].n.tl || keys[k].pl != s->recs[i].n.pl))
+            k++;
+        if (k == n_keys)
+            keys[n_keys++] = (light_key){s->recs[i].n.tl, s->recs[i].n.pl, 0};
+        keys[k].views++;
+    }
+
+    btf_result res = BTF_OK;
+    int rec = 0;
+    for (int v = 0; v < nv && res == BTF_OK; v++) {
+        ds_view *view = &ds->views[v];
+        int present = view->n_lights;
+        int allowed = max_lights - present;
+        int absent = 0;
+        const ubo_rec *first = &s->recs[rec];
+        memset(absent_flag, 0, (size_t)n_keys);
+        for (int k = 0; k < n_keys && absent < allowed; k++) {
+            if (2 * keys[k].views < nv)
+                continue;
+            bool found = false;
+            for (int j = 0; j < present && !found; j++)
+                found = first[j].n.tl == keys[k].tl && first[j].n.pl == keys[k].pl;
+            if (!found) {
+                absent_flag[k] = 1;
+                absent++;
+            }
+        }
+        view->lights = btf__calloc(ds->a, (size_t)(present + absent), sizeof *view->lights);
+        if (!view->lights) {
+            res = oom(err, ds->path);
+            break;
+        }
+        for (int j = 0; j < present; j++) {
+            view->lights[j].dir = btf_direction_from_angles(first[j].n.tl, first[j].n.pl);
+            view->lights[j].path = first[j].path;
+            s->recs[rec + j].path = NULL; /* moved into the dataset */
+        }
+        int m = present;
+        for (int k = 0; k < n_keys; k++) {
+            if (!absent_flag[k])
+                continue;
+            char name[160], full[256];
+            ubo_name(name, sizeof name, keys[k].tl, keys[k].pl, view->dir.theta_deg,
+                     view->dir.phi_deg, sep);
+            snprintf(full, sizeof full, "%s (view %d: tv%g pv%g)", name, v,
+                     (double)view->dir.theta_deg, (double)view->dir.phi_deg);
+            view->lights[m].dir = btf_direction_from_angles(keys[k].tl, keys[k].pl);
+            view->lights[m].missing = btf__strdup(ds->a, name);
+            if (!view->lights[m].missing || !list_push(ds->a, &ds->missing, full)) {
+                res = oom(err, ds->path);
+                break;
+            }
+            m++;
+        }
+        view->n_lights = m;
+        rec += present;
+    }
+    btf__free(ds->a, keys);
+    btf__free(ds->a, absent_flag);
+    return res;
+}
+
+static btf_result open_ubo(btf_dataset *ds, const char *dir, btf_error *err) {
+    ubo_scan s;
+    memset(&s, 0, sizeof s);
+    btf_result res = scan_folder(ds, dir, "", false, 0.0f, 0.0f, &s, err);
+    if (res == BTF_OK && s.count == 0)
+        res = btf__fail(err, BTF_ERROR_FORMAT,
+                        "%s: matches no dataset layout: looked for %s (btfkit), one .lp light "
+                        "file (RTI), and images named like tl015_pl000_tv015_pv120.png|jpg|exr "
+                        "with '_' or ' ' between the parts (UBO2003, UTIA), also in per-view "
+                        "folders like tv015_pv120/; found %d other image file%s%s%s",
+                        dir, BTF_DATASET_MANIFEST, s.ignored, s.ignored == 1 ? "" : "s",
+                        s.ignored ? ", e.g. " : "", s.first_ignored);
+    if (res == BTF_OK)
+        res = build_ubo(ds, &s, err);
+    if (res == BTF_OK && s.ignored)
+        warn(ds,
+             "%d image file%s with names that carry no tl/pl/tv/pv angles were ignored (e.g. %s)",
+             s.ignored, s.ignored == 1 ? "" : "s", s.first_ignored);
+    for (int i = 0; i < s.count; i++)
+        btf__free(ds->a, s.recs[i].path);
+    btf__free(ds->a, s.recs);
+    return res;
+}
+
+/* ---- RTI ----------------------------------------------------------------- */
+
+static btf_result open_rti(btf_dataset *ds, const char *lp_path, btf_error *err) {
+    char *text = NULL;
+    size_t len = 0;
+    btf_result res = read_text(ds->a, lp_path, &text, &len, err);
+    if (res != BTF_OK)
+        return res;
+    btf__lp lp;
+    res = btf__lp_parse(text, len, lp_path, ds->a, &lp, err);
+    btf__free(ds->a, text);
+    if (res != BTF_OK)
+        return res;
+    ds->desc.layout = BTF_LAYOUT_RTI;
+    const char *lp_name = base_name(lp_path);
+    if (lp.declared < 0)
+        warn(ds, "%s: no count line; using the %d lights listed", lp_name, lp.count);
+    else if (lp.declared != lp.count)
+        warn(ds, "%s: the first line says %d light%s but %d are listed; using the %d listed",
+             lp_name, lp.declared, lp.declared == 1 ? "" : "s", lp.count, lp.count);
+
+    char *dir = btf__strdup(ds->a, lp_path);
+    ds->views = btf__calloc(ds->a, 1, sizeof *ds->views);
+    if (!dir || !ds->views) {
+        btf__free(ds->a, dir);
+        btf__lp_free(&lp, ds->a);
+        return oom(err, lp_path);
+    }
+    char *slash = strrchr(dir, '/');
+    if (slash)
+        slash[1] = '\0';
+    else
+        dir[0] = '\0';
+    ds->n_views = 1;
+    ds_view *view = &ds->views[0];
+    view->dir = btf_direction_from_angles(0.0f, 0.0f);
+    view->lights = btf__calloc(ds->a, (size_t)lp.count, sizeof *view->lights);
+    if (!view->lights)
+        res = oom(err, lp_path);
+    for (int i = 0; i < lp.count && res == BTF_OK; i++) {
+        btf__lp_entry *e = &lp.entries[i];
+        for (char *p = e->file; *p; p++) /* files written on Windows */
+            if (*p == '\\')
+                *p = '/';
+        ds_light *l = &view->lights[view->n_lights++];
+        res = btf_direction_from_vector(e->x, e->y, e->z, &l->dir, err);
+        if (res != BTF_OK) {
+            btf__fail(err, res, "%s:%d: %s: light vector (%g, %g, %g) has no direction", lp_path,
+                      e->line, e->file, (double)e->x, (double)e->y, (double)e->z);
+            break;
+        }
+        char *full = join(ds->a, dir, e->file);
+        if (!full) {
+            res = oom(err, lp_path);
+            break;
+        }
+        if (is_regular(full)) {
+            l->path = full;
+            continue;
+        }
+        btf__free(ds->a, full);
+        char what[1024];
+        snprintf(what, sizeof what, "%s (%s line %d)", e->file, lp_name, e->line);
+        l->missing = btf__strdup(ds->a, e->file);
+        if (!l->missing || !list_push(ds->a, &ds->missing, what))
+            res = oom(err, lp_path);
+    }
+    btf__free(ds->a, dir);
+    btf__lp_free(&lp, ds->a);
+    return res;
+}
+
+/* ---- btfkit -------------------------------------------------------------- */
+
+static btf_result open_btfkit(btf_dataset *ds, const char *dir, btf_error *err) {
+    char *mpath = join(ds->a, dir, BTF_DATASET_MANIFEST);
+    if (!mpath)
+        return oom(err, dir);
+    char *text = NULL;
+    size_t len = 0;
+    btf__manifest m;
+    btf_result res = read_text(ds->a, mpath, &text, &len, err);
+    if (res == BTF_OK) {
+        res = btf__manifest_parse(text, len, mpath, ds->a, &m, err);
+        btf__free(ds->a, text);
+    }
+    btf__free(ds->a, mpath);
+    if (res != BTF_OK)
+        return res;
+    ds->desc.layout = BTF_LAYOUT_BTFKIT;
+    ds->desc.width = m.width;
+    ds->desc.height = m.height;
+    if (ds->load_colorspace == BTF_COLORSPACE_AUTO)
+        ds->load_colorspace = m.colorspace;
+    ds->views = btf__calloc(ds->a, (size_t)m.n_views, sizeof *ds->views);
+    if (!ds->views) {
+        btf__manifest_free(&m, ds->a);
+        return oom(err, dir);
+    }
+    ds->n_views = m.n_views;
+    for (int v = 0; v < m.n_views && res == BTF_OK; v++) {
+        ds_view *view = &ds->views[v];
+        view->dir = btf_direction_from_angles(m.view_angles[2 * v], m.view_angles[2 * v + 1]);
+        view->lights = btf__calloc(ds->a, (size_t)m.n_lights, sizeof *view->lights);
+        if (!view->lights) {
+            res = oom(err, dir);
+            break;
+        }
+        view->n_lights = m.n_lights;
+        for (int l = 0; l < m.n_lights && res == BTF_OK; l++) {
+            ds_light *li = &view->lights[l];
+            li->dir = btf_direction_from_angles(m.light_angles[2 * l], m.light_angles[2 * l + 1]);
+            char rel[64];
+            static const char *const exts[] = {"png", "exr"};
+            for (int e = 0; e < 2 && !li->path; e++) {
+                snprintf(rel, sizeof rel, "v%03d/l%03d.%s", v, l, exts[e]);
+                char *full = join(ds->a, dir, rel);
+                if (!full) {
+                    res = oom(err, dir);
+                    break;
+                }
+                if (is_regular(full))
+                    li->path = full;
+                else
+                    btf__free(ds->a, full);
+            }
+            if (res != BTF_OK || li->path)
+                continue;
+            snprintf(rel, sizeof rel, "v%03d/l%03d.png|exr", v, l);
+            li->missing = btf__strdup(ds->a, rel);
+            if (!li->missing || !list_push(ds->a, &ds->missing, rel))
+                res = oom(err, dir);
+        }
+    }
+    btf__manifest_free(&m, ds->a);
+    return res;
+}
+
+/* ---- open / close -------------------------------------------------------- */
+
+static void detect_sampling(btf_dataset *ds) {
+    static const btf_sampling_kind kinds[] = {BTF_SAMPLING_UBO2003, BTF_SAMPLING_UBO2014};
+    ds->desc.sampling = BTF_SAMPLING_CUSTOM;
+    for (int k = 0; k < 2; k++) {
+        btf_sampling s;
+        if (btf_sampling_create(kinds[k], ds->a, &s, NULL) != BTF_OK)
+            continue;
+        bool match = s.count == ds->n_views;
+        unsigned char *used = match ? btf__calloc(ds->a, (size_t)s.count, 1) : NULL;
+        match = match && used;
+        for (int v = 0; v < ds->n_views && match; v++) {
+            int i = btf_sampling_find(&s, ds->views[v].dir.theta_deg, ds->views[v].dir.phi_deg,
+                                      ANGLE_TOL_DEG);
+            match = i >= 0 && !used[i];
+            if (match)
+                used[i] = 1;
+        }
+        btf__free(ds->a, used);
+        btf_sampling_free(&s, ds->a);
+        if (match) {
+            ds->desc.sampling = kinds[k];
+            return;
+        }
+    }
+}
+
+static btf_result finish(btf_dataset *ds, btf_error *err) {
+    qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
+    const char *first = NULL;
+    int max_lights = 0, images = 0;
+    for (int v = 0; v < ds->n_views; v++) {
+        ds_view *view = &ds->views[v];
+        qsort(view->lights, (size_t)view->n_lights, sizeof *view->lights, cmp_light);
+        if (view->n_lights > max_lights)
+            max_lights = view->n_lights;
+        for (int l = 0; l < view->n_lights; l++)
+            if (view->lights[l].path) {
+                images++;
+                if (!first)
+                    first = view->lights[l].path;
+            }
+    }
+    if (!first)
+        return btf__fail(err, BTF_ERROR_NOT_FOUND,
+                         "%s: none of the %d images the dataset lists exists (first: %s)", ds->path,
+                         ds->missing.count, ds->missing.count ? ds->missing.items[0] : "?");
+    int w, h;
+    btf_image_format fmt;
+    btf_result res = btf_image_probe(first, &w, &h, &fmt, err);
+    if (res != BTF_OK)
+        return res;
+    if (ds->desc.layout == BTF_LAYOUT_BTFKIT && (w != ds->desc.width || h != ds->desc.height))
+        return btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d x %d, but %s says %d x %d", first, w, h,
+                         BTF_DATASET_MANIFEST, ds->desc.width, ds->desc.height);
+    ds->first_image = first;
+    ds->desc.width = w;
+    ds->desc.height = h;
+    ds->desc.format = fmt;
+    ds->desc.n_views = ds->n_views;
+    ds->desc.n_lights = max_lights;
+    ds->desc.n_images = images;
+    ds->desc.n_missing = ds->missing.count;
+    ds->desc.path = ds->path;
+    if (ds->load_colorspace != BTF_COLORSPACE_AUTO)
+        ds->desc.colorspace = ds->load_colorspace;
+    else
+        ds->desc.colorspace =
+            fmt == BTF_IMAGE_FORMAT_EXR ? BTF_COLORSPACE_LINEAR : BTF_COLORSPACE_SRGB;
+    detect_sampling(ds);
+    return BTF_OK;
+}
+
+btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out, btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_open: out is NULL");
+    *out = NULL;
+    if (!info || !info->path || !info->path[0])
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_open: no path given");
+    const char *path = info->path;
+    struct stat st;
+    if (stat(path, &st) != 0)
+        return btf__fail(err, errno == ENOENT ? BTF_ERROR_NOT_FOUND : BTF_ERROR_IO, "%s: %s", path,
+                         strerror(errno));
+
+    btf_dataset *ds = btf__calloc(info->allocator, 1, sizeof *ds);
+    if (!ds)
+        return oom(err, path);
+    if (info->allocator) {
+        ds->allocator_copy = *info->allocator;
+        ds->a = &ds->allocator_copy;
+    }
+    ds->budget = info->memory_budget ? info->memory_budget : DEFAULT_BUDGET;
+    ds->threads = info->threads;
+    ds->load_colorspace = info->colorspace;
+    ds->path = btf__strdup(ds->a, path);
+    if (!ds->path) {
+        btf__free(info->allocator, ds);
+        return oom(err, path);
+    }
+
+    btf_result res;
+    if (S_ISREG(st.st_mode)) {
+        if (ends_with_ci(path, ".lp")) {
+            res = open_rti(ds, path, err);
+        } else if (!strcmp(base_name(path), BTF_DATASET_MANIFEST)) {
+            char *dir = btf__strdup(ds->a, path);
+            res = dir ? BTF_OK : oom(err, path);
+            if (dir) {
+                char *slash = strrchr(dir, '/');
+                if (slash)
+                    *slash = '\0';
+                else
+                    strcpy(dir, ".");
+                res = open_btfkit(ds, dir, err);
+                btf__free(ds->a, dir);
+            }
+        } else {
+            res = btf__fail(err, BTF_ERROR_FORMAT,
+                            "%s: is a file; a dataset is a directory, an RTI .lp file or a %s",
+                            path, BTF_DATASET_MANIFEST);
+        }
+    } else if (S_ISDIR(st.st_mode)) {
+        char *manifest = join(ds->a, path, BTF_DATASET_MANIFEST);
+        str_list names;
+        memset(&names, 0, sizeof names);
+        res = manifest ? list_dir(ds->a, path, &names, err) : oom(err, path);
+        if (res == BTF_OK && is_regular(manifest)) {
+            res = open_btfkit(ds, path, err);
+        } else if (res == BTF_OK) {
+            int n_lp = 0;
+            const char *lp = NULL;
+            char others[512] = "";
+            for (int i = 0; i < names.count; i++) {
+                if (!ends_with_ci(names.items[i], ".lp"))
+                    continue;
+                if (n_lp++ == 0)
+                    lp = names.items[i];
+                else if (strlen(others) + strlen(names.items[i]) + 3 < sizeof others) {
+                    strcat(others, ", ");
+                    strcat(others, names.items[i]);
+                }
+            }
+            if (n_lp > 1) {
+                res = btf__fail(err, BTF_ERROR_FORMAT,
+                                "%s: holds %d .lp light files (%s%s): pass the one to use", path,
+                                n_lp, lp, others);
+            } else if (n_lp == 1) {
+                char *lp_path = join(ds->a, path, lp);
+                res = lp_path ? open_rti(ds, lp_path, err) : oom(err, path);
+                btf__free(ds->a, lp_path);
+            } else {
+                res = open_ubo(ds, path, err);
+            }
+        }
+        list_free(ds->a, &names);
+        btf__free(ds->a, manifest);
+    } else {
+        res = btf__fail(err, BTF_ERROR_FORMAT, "%s: neither a directory nor a regular file", path);
+    }
+    if (res == BTF_OK)
+        res = finish(ds, err);
+    if (res == BTF_OK && ds->warnings_dropped)
+        warn(ds, "(%d more warnings)", ds->warnings_dropped);
+    if (res != BTF_OK) {
+        btf_dataset_close(ds);
+        return res;
+    }
+    *out = ds;
+    return BTF_OK;
+}
+
+void btf_dataset_close(btf_dataset *ds) {
+    if (!ds)
+        return;
+    const btf_allocator *a = ds->a;
+    for (int v = 0; v < ds->n_views; v++) {
+        ds_view *view = &ds->views[v];
+        if (!view->lights)
+            continue;
+        for (int l = 0; l < view->n_lights; l++) {
+            btf__free(a, view->lights[l].path);
+            btf__free(a, view->lights[l].missing);
+        }
+        btf__free(a, view->lights);
+    }
+    btf__free(a, ds->views);
+    list_free(a, &ds->missing);
+    list_free(a, &ds->warnings);
+    btf__free(a, ds->path);
+    /* The struct holds the allocator copy: take it out before freeing. */
+    btf_allocator copy = ds->allocator_copy;
+    btf__free(a ? &copy : NULL, ds);
+}
+
+/* ---- queries ------------------------------------------------------------- */
+
+void btf_dataset_get_desc(const btf_dataset *ds, btf_dataset_desc *out) {
+    *out = ds->desc;
+}
+
+const btf_direction *btf_dataset_view_dir(const btf_dataset *ds, int view) {
+    if (!ds || view < 0 || view >= ds->n_views)
+        return NULL;
+    return &ds->views[view].dir;
+}
+
+int btf_dataset_light_count(const btf_dataset *ds, int view) {
+    if (!ds || view < 0 || view >= ds->n_views)
+        return 0;
+    return ds->views[view].n_lights;
+}
+
+static const ds_light *light_at(const btf_dataset *ds, int view, int light) {
+    if (!ds || view < 0 || view >= ds->n_views || light < 0 || light >= ds->views[view].n_lights)
+        return NULL;
+    return &ds->views[view].lights[light];
+}
+
+const btf_direction *btf_dataset_light_dir(const btf_dataset *ds, int view, int light) {
+    const ds_light *l = light_at(ds, view, light);
+    return l ? &l->dir : NULL;
+}
+
+const char *btf_dataset_image_path(const btf_dataset *ds, int view, int light) {
+    const ds_light *l = light_at(ds, view, light);
+    return l ? l->path : NULL;
+}
+
+const char *btf_dataset_missing_name(const btf_dataset *ds, int i) {
+    if (!ds || i < 0 || i >= ds->missing.count)
+        return NULL;
+    return ds->missing.items[i];
+}
+
+int btf_dataset_warning_count(const btf_dataset *ds) {
+    return ds ? ds->warnings.count : 0;
+}
+
+const char *btf_dataset_warning(const btf_dataset *ds, int i) {
+    if (!ds || i < 0 || i >= ds->warnings.count)
+        return NULL;
+    return ds->warnings.items[i];
+}
+
+/* ---- loading ------------------------------------------------------------- */
+
+btf_result btf__dataset_view_bytes(long long width, long long height, long long n_lights,
+                                   size_t budget, size_t *bytes, btf_error *err) {
+    if (width <= 0 || height <= 0 || n_lights <= 0)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "view of %lld x %lld texels and %lld lights: sizes must be positive",
+                         width, height, n_lights);
+    if (budget == 0)
+        budget = DEFAULT_BUDGET;
+    size_t samples, total, dirs;
+    if ((unsigned long long)width > SIZE_MAX || (unsigned long long)height > SIZE_MAX ||
+        (unsigned long long)n_lights > SIZE_MAX ||
+        !btf__mul3_size((size_t)width, (size_t)height, 3, &samples) ||
+        !btf__mul3_size(samples, (size_t)n_lights, sizeof(float), &total) ||
+        !btf__mul_size((size_t)n_lights, sizeof(btf_direction), &dirs) || total > SIZE_MAX - dirs)
+        return btf__fail(err, BTF_ERROR_LIMIT,
+                         "view of %lld x %lld texels x 3 channels x %lld lights: the size "
+                         "overflows",
+                         width, height, n_lights);
+    total += dirs;
+    if (total > budget)
+        return btf__fail(err, BTF_ERROR_LIMIT,
+                         "view of %lld x %lld texels and %lld lights needs %.1f MiB, more than "
+                         "the memory budget of %.1f MiB",
+                         width, height, n_lights, (double)total / 1048576.0,
+                         (double)budget / 1048576.0);
+    *bytes = total;
+    return BTF_OK;
+}
+
+void btf__transpose_block(const float *const *images, int count, size_t n_texels, int n_lights,
+                          int first, float *dst) {
+    /* One block of lights at a time: each (texel, channel) row receives
+     * `count` contiguous floats (a cache line for 16), while the `count`
+     * source images are read as sequential streams. Measured on 256x256 x
+     * 81: as fast as texel tiling, and simpler. */
+    const size_t n = n_texels * 3;
+    for (size_t k = 0; k < n; k++) {
+        float *d = dst + k * (size_t)n_lights + (size_t)first;
+        for (int i = 0; i < count; i++)
+            d[i] = images[i][k];
+    }
+}
+
+static btf_result check_values(const char *path, const btf_image *img, btf_error *err) {
+    size_t n = (size_t)img->width * (size_t)img->height * 3;
+    for (size_t i = 0; i < n; i++) {
+        float v = img->pixels[i];
+        if (!(v >= 0.0f && v <= FLT_MAX)) {
+            size_t px = i / 3;
+            return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                             "%s: pixel (%zu, %zu) channel %zu is %g: values must be finite and "
+                             "not negative",
+                             path, px % (size_t)img->width, px / (size_t)img->width, i % 3,
+                             (double)v);
+        }
+    }
+    return BTF_OK;
+}
+
+/* Image buffers recycled across the blocks of one load, and by
+ * btf_dataset_reload_view across the loads into one btf_view_data (its
+ * cache): every image of a view has the same size, and handing a freed
+ * buffer back to the next decode avoids the page faults of a fresh mapping
+ * per image, which cost more than the transpose. Thread-safe, since decoders
+ * run in parallel. */
+#define POOL_SLOTS (2 * TRANSPOSE_BLOCK + 8)
+#define POOL_ALIGN (sizeof(max_align_t) > 16 ? sizeof(max_align_t) : 16)
+
+typedef struct buf_pool {
+    const btf_allocator *a;
+    pthread_mutex_t lock;
+    void *slot[POOL_SLOTS]; /* free blocks, size stored in their header */
+    int n;
+} buf_pool;
+
+static void *pool_alloc(void *user, size_t size) {
+    buf_pool *p = user;
+    pthread_mutex_lock(&p->lock);
+    for (int i = 0; i < p->n; i++) {
+        size_t *hdr = p->slot[i];
+        if (*hdr == size) {
+            p->slot[i] = p->slot[--p->n];
+            pthread_mutex_unlock(&p->lock);
+            return (char *)hdr + POOL_ALIGN;
+        }
+    }
+    pthread_mutex_unlock(&p->lock);
+    if (size > SIZE_MAX - POOL_ALIGN)
+        return NULL;
+    size_t *hdr = btf__alloc(p->a, size + POOL_ALIGN);
+    if (!hdr)
+        return NULL;
+    *hdr = size;
+    return (char *)hdr + POOL_ALIGN;
+}
+
+static void pool_free(void *user, void *ptr) {
+    buf_pool *p = user;
+    if (!ptr)
+        return;
+    void *hdr = (char *)ptr - POOL_ALIGN;
+    pthread_mutex_lock(&p->lock);
+    if (p->n < POOL_SLOTS) {
+        p->slot[p->n++] = hdr;
+        hdr = NULL;
+    }
+    pthread_mutex_unlock(&p->lock);
+    if (hdr)
+        btf__free(p->a, hdr);
+}
+
+static void pool_drain(buf_pool *p) {
+    for (int i = 0; i < p->n; i++)
+        btf__free(p->a, p->slot[i]);
+    p->n = 0;
+}
+
+static void pool_release(buf_pool *p) {
+    pool_drain(p);
+    pthread_mutex_destroy(&p->lock);
+}
+
+struct btf_view_cache {
+    buf_pool pool;
+};
+
+static void cache_free(const btf_allocator *a, struct btf_view_cache *c) {
+    if (!c)
+        return;
+    pool_release(&c->pool);
+    btf__free(a, c);
+}
+
+typedef struct decode_job {
+    const char *path;
+    btf_image img;
+    btf_result res;
+    bool loaded;
+    btf_error err;
+} decode_job;
+
+typedef struct decode_batch {
+    const btf_dataset *ds;
+    const btf_allocator *pool_alloc;
+    decode_job *jobs;
+    int count;
+    atomic_int next; /* the next job to take */
+} decode_batch;
+
+static void decode_one(const decode_batch *b, decode_job *j) {
+    const int w = b->ds->desc.width, h = b->ds->desc.height;
+    int iw, ih;
+    btf_image_format fmt;
+    /* The header first, so that a wrong-sized image is reported as such and
+     * a huge one is never decoded. */
+    j->res = btf_image_probe(j->path, &iw, &ih, &fmt, &j->err);
+    if (j->res == BTF_OK && (iw != w || ih != h))
+        j->res = btf__fail(&j->err, BTF_ERROR_MISMATCH,
+                           "%s: image is %d x %d, but the dataset's images are %d x %d "
+                           "(first image: %s)",
+                           j->path, iw, ih, w, h, b->ds->first_image);
+    if (j->res != BTF_OK)
+        return;
+    btf_image_load_info li = {.path = j->path,
+                              .colorspace = b->ds->load_colorspace,
+                              .allocator = b->pool_alloc,
+                              .max_pixels = (size_t)w * (size_t)h};
+    j->res = btf_image_load(&li, &j->img, &j->err);
+    if (j->res != BTF_OK)
+        return;
+    j->loaded = true;
+    if (j->img.width != w || j->img.height != h)
+        j->res = btf__fail(&j->err, BTF_ERROR_MISMATCH,
+                           "%s: image is %d x %d, but the dataset's images are %d x %d", j->path,
+                           j->img.width, j->img.height, w, h);
+    else
+        j->res = check_values(j->path, &j->img, &j->err);
+}
+
+static void *decode_thread(void *arg) {
+    decode_batch *b = arg;
+    for (int i; (i = atomic_fetch_add(&b->next, 1)) < b->count;)
+        decode_one(b, &b->jobs[i]);
+    return NULL;
+}
+
+/* Decodes the jobs on up to `threads` threads, the caller's included; a
+ * thread that cannot be started just leaves more work to the others. */
+static void decode_all(decode_batch *b, int threads) {
+    if (threads > b->count)
+        threads = b->count;
+    if (threads > TRANSPOSE_BLOCK)
+        threads = TRANSPOSE_BLOCK;
+    pthread_t tid[TRANSPOSE_BLOCK];
+    int started = 0;
+    atomic_init(&b->next, 0);
+    for (int t = 1; t < threads; t++)
+        if (pthread_create(&tid[started], NULL, decode_thread, b) == 0)
+            started++;
+    decode_thread(b);
+    for (int t = 0; t < started; t++)
+        pthread_join(tid[t], NULL);
+}
+
+/* A view is tens of MiB written in strided passes; on 4 KiB pages its first
+ * touch alone took longer than decoding its images (165 ms against 17 ms for
+ * 64 MiB on 2 MiB pages, measured on the project's VM). Only a hint. */
+static void advise_huge(void *p, size_t size) {
+#if defined(MADV_HUGEPAGE)
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1);
+    uintptr_t hi = ((uintptr_t)p + size) & ~(huge - 1);
+    if (hi > lo)
+        (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+#else
+    (void)p;
+    (void)size;
+#endif
+}
+
+static int decoder_threads(const btf_dataset *ds) {
+    if (ds->threads > 0)
+        return ds->threads;
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > 8 ? 8 : (int)n;
+}
+
+/* reuse: out->samples / out->light_dirs of an earlier load, kept when they
+ * have the size this view needs (its pages are already mapped and faulted
+ * in, which for a 256 x 256 x 81 view costs more than decoding a light). */
+static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
+                            btf_error *err) {
+    float *old_samples = NULL;
+    btf_direction *old_dirs = NULL;
+    size_t old_values = 0;
+    int old_lights = 0;
+    /* the cache goes with the struct's buffers: kept by a reload, released
+     * with them on every failure */
+    struct btf_view_cache *cache = reuse ? out->cache : NULL;
+    if (reuse)
+        out->cache = NULL;
+    if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
+        out->n_lights > 0) {
+        old_samples = out->samples;
+        old_dirs = out->light_dirs;
+        old_values = (size_t)out->width * (size_t)out->height * 3 * (size_t)out->n_lights;
+        old_lights = out->n_lights;
+    } else if (reuse) {
+        btf_view_data_free(ds, out);
+    }
+    memset(out, 0, sizeof *out);
+    if (!ds || view < 0 || view >= ds->n_views) {
+        btf__free(ds ? ds->a : NULL, old_samples);
+        btf__free(ds ? ds->a : NULL, old_dirs);
+        cache_free(ds ? ds->a : NULL, cache);
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
+                         ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
+    }
+    const ds_view *v = &ds->views[view];
+    const btf_allocator *a = ds->a;
+    for (int l = 0; l < v->n_lights; l++)
+        if (!v->lights[l].path) {
+            btf__free(a, old_samples);
+            btf__free(a, old_dirs);
+            cache_free(a, cache);
+            return btf__fail(err, BTF_ERROR_NOT_FOUND,
+                             "%s: view %d (theta %g, phi %g): image %s is missing", ds->path, view,
+                             (double)v->dir.theta_deg, (double)v->dir.phi_deg,
+                             v->lights[l].missing ? v->lights[l].missing : "?");
+        }
+    const int w = ds->desc.width, h = ds->desc.height, n = v->n_lights;
+    size_t bytes;
+    btf_error why = {0};
+    btf_result res = btf__dataset_view_bytes(w, h, n, ds->budget, &bytes, &why);
+    if (res != BTF_OK) { /* say which dataset the limit applies to */
+        btf__free(a, old_samples);
+        btf__free(a, old_dirs);
+        cache_free(a, cache);
+        return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
+    }
+    const size_t n_texels = (size_t)w * (size_t)h;
+    const size_t sample_bytes = bytes - (size_t)n * sizeof(btf_direction);
+    if (old_samples && old_values * sizeof(float) == sample_bytes && old_lights == n) {
+        out->samples = old_samples;
+        out->light_dirs = old_dirs;
+    } else {
+        btf__free(a, old_samples);
+        btf__free(a, old_dirs);
+        if (cache) /* images of another size: its buffers would only sit there */
+            pool_drain(&cache->pool);
+        out->samples = btf__alloc(a, sample_bytes);
+        out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
+        if (!out->samples || !out->light_dirs) {
+            btf_view_data_free(ds, out);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
+                             ds->path, view, (double)bytes / 1048576.0);
+        }
+        advise_huge(out->samples, sample_bytes);
+    }
+    out->cache = cache; /* from here on btf_view_data_free releases it */
+    buf_pool local = {.a = a};
+    buf_pool *pool = &local;
+    if (reuse && !out->cache) {
+        out->cache = btf__calloc(a, 1, sizeof *out->cache);
+        if (!out->cache || pthread_mutex_init(&out->cache->pool.lock, NULL) != 0) {
+            btf__free(a, out->cache);
+            out->cache = NULL;
+            btf_view_data_free(ds, out);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a cache",
+                             ds->path, view);
+        }
+        out->cache->pool.a = a;
+    }
+    if (reuse) {
+        pool = &out->cache->pool;
+    } else if (pthread_mutex_init(&local.lock, NULL) != 0) {
+        btf_view_data_free(ds, out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a mutex",
+                         ds->path, view);
+    }
+    const btf_allocator pool_allocator = {pool_alloc, pool_free, pool};
+    const int threads = decoder_threads(ds);
+    decode_job jobs[TRANSPOSE_BLOCK];
+    const float *planes[TRANSPOSE_BLOCK];
+    for (int l0 = 0; l0 < n && res == BTF_OK; l0 += TRANSPOSE_BLOCK) {
+        int count = n - l0 < TRANSPOSE_BLOCK ? n - l0 : TRANSPOSE_BLOCK;
+        memset(jobs, 0, sizeof jobs);
+        for (int i = 0; i < count; i++)
+            jobs[i].path = v->lights[l0 + i].path;
+        decode_batch batch = {
+            .ds = ds, .pool_alloc = &pool_allocator, .jobs = jobs, .count = count};
+        decode_all(&batch, threads);
+        /* the first failure in light order, so the message does not depend
+         * on thread timing */
+        for (int i = 0; i < count && res == BTF_OK; i++)
+            if (jobs[i].res != BTF_OK) {
+                res = jobs[i].res;
+                if (err)
+                    *err = jobs[i].err;
+            }
+        if (res == BTF_OK) {
+            for (int i = 0; i < count; i++)
+                planes[i] = jobs[i].img.pixels;
+            btf__transpose_block(planes, count, n_texels, n, l0, out->samples);
+        }
+        for (int i = 0; i < count; i++)
+            if (jobs[i].loaded)
+                btf_image_free(&jobs[i].img, &pool_allocator);
+    }
+    if (!reuse)
+        pool_release(&local);
+    if (res != BTF_OK) {
+        btf_view_data_free(ds, out);
+        return res;
+    }
+    for (int l = 0; l < n; l++)
+        out->light_dirs[l] = v->lights[l].dir;
+    out->view = view;
+    out->width = w;
+    out->height = h;
+    out->n_lights = n;
+    out->view_dir = v->dir;
+    return BTF_OK;
+}
+
+btf_result btf_dataset_load_view(const btf_dataset *ds, int view, btf_view_data *out,
+                                 btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_load_view: out is NULL");
+    return load_view(ds, view, out, 0, err);
+}
+
+btf_result btf_dataset_reload_view(const btf_dataset *ds, int view, btf_view_data *data,
+                                   btf_error *err) {
+    if (!data)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_dataset_reload_view: data is NULL");
+    return load_view(ds, view, data, 1, err);
+}
+
+void btf_view_data_free(const btf_dataset *ds, btf_view_data *data) {
+    if (!data)
+        return;
+    const btf_allocator *a = ds ? ds->a : NULL;
+    btf__free(a, data->samples);
+    btf__free(a, data->light_dirs);
+    cache_free(a, data->cache);
+    memset(data, 0, sizeof *data);
+}

@@ -1,0 +1,336 @@
+/* The SIMD kernels of the batched fitter, written once with GCC/Clang vector
+ * extensions and compiled once per ISA: lm_batch.c includes it for the
+ * portable build, lm_batch_avx2.c with -mavx2 -mfma, lm_batch_avx512.c with
+ * -mavx512f. The includer defines BTF__LMB_KERNELS, the name of the table to
+ * define, and BTF__LMB_VW, the floats in one vector (8 or 16): a kernel walks
+ * the BTF__LMB_W lanes of a pass in vectors of that width, so the narrower
+ * ISAs keep their accumulators in registers.
+ *
+ * exp and log are Cephes-style single-precision approximations (range
+ * reduction plus a minimax polynomial, about 1-2 ulp): a fit spends nearly
+ * all of its time in them, and libm's scalar versions cannot be vectorised. */
+#include "fit/lm_batch.h"
+
+#include <string.h>
+
+#if BTF__LMB_VW == 16
+#define KV(v)                                                                                      \
+    { v, v, v, v, v, v, v, v, v, v, v, v, v, v, v, v }
+#elif BTF__LMB_VW == 8
+#define KV(v)                                                                                      \
+    { v, v, v, v, v, v, v, v }
+#else
+#error "BTF__LMB_VW must be 8 or 16"
+#endif
+#if BTF__LMB_W % BTF__LMB_VW != 0
+#error "the lanes must be a whole number of vectors"
+#endif
+#define VW BTF__LMB_VW
+
+typedef float vf __attribute__((vector_size(VW * 4)));
+typedef int vi __attribute__((vector_size(VW * 4)));
+
+static inline vf splat(float s) {
+    return (vf)KV(s);
+}
+static inline vf vload(const float *p) {
+    vf v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+static inline void vstore(float *p, vf v) {
+    memcpy(p, &v, sizeof v);
+}
+static inline vf vsel(vi m, vf a, vf b) {
+    return (vf)((m & (vi)a) | (~m & (vi)b));
+}
+static inline vf vand(vi m, vf a) {
+    return (vf)(m & (vi)a);
+}
+static inline vf vmax(vf a, vf b) {
+    return vsel(a > b, a, b);
+}
+
+/* Constants live in memory, where an FMA takes them as an operand: built
+ * from immediates they cost an instruction each and crowd the registers. */
+static const vf k_sqrth = KV(0.707106781186547524f);
+static const vf k_one = KV(1.0f);
+static const vf k_log0 = KV(7.0376836292e-2f);
+static const vf k_log1 = KV(-1.1514610310e-1f);
+static const vf k_log2 = KV(1.1676998740e-1f);
+static const vf k_log3 = KV(-1.2420140846e-1f);
+static const vf k_log4 = KV(1.4249322787e-1f);
+static const vf k_log5 = KV(-1.6668057665e-1f);
+static const vf k_log6 = KV(2.0000714765e-1f);
+static const vf k_log7 = KV(-2.4999993993e-1f);
+static const vf k_log8 = KV(3.3333331174e-1f);
+static const vf k_ln2_lo = KV(-2.12194440e-4f);
+static const vf k_half = KV(0.5f);
+static const vf k_ln2_hi = KV(0.693359375f);
+static const vf k_exp_min = KV(-87.0f);
+static const vf k_log2e = KV(1.44269504088896341f);
+static const vf k_exp0 = KV(1.9875691500e-4f);
+static const vf k_exp1 = KV(1.3981999507e-3f);
+static const vf k_exp2 = KV(8.3334519073e-3f);
+static const vf k_exp3 = KV(4.1665795894e-2f);
+static const vf k_exp4 = KV(1.6666665459e-1f);
+static const vf k_exp5 = KV(5.0000001201e-1f);
+static const vf k_tiny = KV(1e-30f);
+static const vf k_base_eps = KV(1e-6f);
+static const vf k_zero = KV(0.0f);
+static const vf k_round = KV(12582912.0f);
+
+/* ln x for positive normal x. */
+static inline vf vlog(vf x) {
+    vi bits = (vi)x;
+    vi e = ((bits >> 23) & 0xff) - 126;
+    vf m = (vf)((bits & 0x007fffff) | 0x3f000000); /* [0.5, 1) */
+    vi small = m < k_sqrth;
+    e = e + small; /* -1 where the mantissa is doubled */
+    vf xm = m - k_one + vand(small, m);
+    vf z = xm * xm;
+    vf p = k_log0;
+    p = p * xm + k_log1;
+    p = p * xm + k_log2;
+    p = p * xm + k_log3;
+    p = p * xm + k_log4;
+    p = p * xm + k_log5;
+    p = p * xm + k_log6;
+    p = p * xm + k_log7;
+    p = p * xm + k_log8;
+    vf fe = __builtin_convertvector(e, vf);
+    vf y = p * xm * z;
+    y = y + fe * k_ln2_lo;
+    y = y - k_half * z;
+    return xm + y + fe * k_ln2_hi;
+}
+
+/* e^x for x <= 88; 0 below -87 (no denormals). The integer part is rounded
+ * by the 1.5 * 2^23 trick: adding it leaves round(x log2 e) in the low
+ * mantissa bits, in two instructions instead of a floor. */
+static inline vf vexp(vf x0) {
+    vf x = vmax(x0, k_exp_min);
+    vf t = x * k_log2e + k_round;
+    vf tf = t - k_round;
+    vi ti = (vi)t - 0x4b400000;
+    x = x - tf * k_ln2_hi;
+    x = x - tf * k_ln2_lo;
+    vf z = x * x;
+    vf p = k_exp0;
+    p = p * x + k_exp1;
+    p = p * x + k_exp2;
+    p = p * x + k_exp3;
+    p = p * x + k_exp4;
+    p = p * x + k_exp5;
+    vf r = p * z + x + k_one;
+    vf scale = (vf)((ti + 127) << 23);
+    return vand(x0 >= k_exp_min, r * scale);
+}
+
+/* One vector of lanes, from lane h on, of kernel_eval. */
+static inline void eval_part(int n, const float *ux, const float *uy, const float *uz,
+                             const float *y, const btf__lmb_lanes *in, const float *lcp,
+                             const int *pick, float sums[BTF__LMB_NSUMS][BTF__LMB_W], int h) {
+    vi pick1 = {0};
+    if (lcp)
+        memcpy(&pick1, pick + h, sizeof pick1);
+    const float *lcp1 = lcp ? lcp + (size_t)n * BTF__LMB_W : NULL;
+    const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
+    const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
+    const vf e2x = vload(in->e2x + h), e2y = vload(in->e2y + h), e2z = vload(in->e2z + h);
+    const vf ne = vexp(vload(in->m + h)), rho0 = vload(in->rho0 + h);
+    const vf tiny = k_tiny, base_eps = k_base_eps, zero = k_zero;
+    vf A = zero, B = zero, G = zero;
+    vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;
+    vf P0 = zero, P1 = zero, P2 = zero, T0 = zero, T1 = zero, T2 = zero;
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
+        vf c = dx * U + dy * V + dz * Z;
+        vi pos = c > zero;
+        /* lcp: BTF__LMB_LC_OFF where c <= 0, where g and dm are 0 either way */
+        vf lc = lcp ? vsel(pick1, vload(lcp1 + (size_t)i * BTF__LMB_W + h),
+                           vload(lcp + (size_t)i * BTF__LMB_W + h))
+                    : vlog(vmax(c, tiny));
+        vf g = vand(pos, vexp(ne * lc));
+        vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
+        vf r0 = yv - rho0 * g;
+        A = A + r0 * r0;
+        B = B + r0 * g;
+        G = G + g * g;
+        /* c^(n-1) is unbounded at the terminator for n < 1: clamp the base */
+        vf vn = g * ne / vmax(c, base_eps);
+        vf da = vn * (e1x * U + e1y * V + e1z * Z);
+        vf db = vn * (e2x * U + e2y * V + e2z * Z);
+        vf dm = g * lc * ne;
+        S00 = S00 + da * da;
+        S01 = S01 + da * db;
+        S02 = S02 + da * dm;
+        S11 = S11 + db * db;
+        S12 = S12 + db * dm;
+        S22 = S22 + dm * dm;
+        P0 = P0 + g * da;
+        P1 = P1 + g * db;
+        P2 = P2 + g * dm;
+        T0 = T0 + r0 * da;
+        T1 = T1 + r0 * db;
+        T2 = T2 + r0 * dm;
+    }
+    vstore(sums[BTF__LMB_A] + h, A);
+    vstore(sums[BTF__LMB_B] + h, B);
+    vstore(sums[BTF__LMB_G] + h, G);
+    vstore(sums[BTF__LMB_S + 0] + h, S00);
+    vstore(sums[BTF__LMB_S + 1] + h, S01);
+    vstore(sums[BTF__LMB_S + 2] + h, S02);
+    vstore(sums[BTF__LMB_S + 3] + h, S11);
+    vstore(sums[BTF__LMB_S + 4] + h, S12);
+    vstore(sums[BTF__LMB_S + 5] + h, S22);
+    vstore(sums[BTF__LMB_P + 0] + h, P0);
+    vstore(sums[BTF__LMB_P + 1] + h, P1);
+    vstore(sums[BTF__LMB_P + 2] + h, P2);
+    vstore(sums[BTF__LMB_T + 0] + h, T0);
+    vstore(sums[BTF__LMB_T + 1] + h, T1);
+    vstore(sums[BTF__LMB_T + 2] + h, T2);
+}
+
+static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                        const btf__lmb_lanes *in, const float *lc, const int *pick,
+                        float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
+    /* two copies: the LM's passes compute ln c, the start's first reads it */
+    if (lc)
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval_part(n, ux, uy, uz, y, in, lc, pick, sums, h);
+    else
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval_part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
+}
+
+static inline void start_part(int n, const float *ux, const float *uy, const float *uz,
+                              const float *y, const float d[2][3][BTF__LMB_W], const float *floor,
+                              float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], float *lc_out, int h) {
+    const vf off = KV(BTF__LMB_LC_OFF);
+    const vf zero = k_zero, one = k_one, tiny = k_tiny, eps = k_base_eps;
+    const vf fl = vload(floor + h);
+    vf dx[2], dy[2], dz[2], acc[2][BTF__LMR_NSUMS];
+    for (int k = 0; k < 2; k++) {
+        dx[k] = vload(d[k][0] + h);
+        dy[k] = vload(d[k][1] + h);
+        dz[k] = vload(d[k][2] + h);
+        for (int q = 0; q < BTF__LMR_NSUMS; q++)
+            acc[k][q] = zero;
+    }
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
+        vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
+        vi bright = yv > fl;
+        vf ly = vlog(vmax(yv, tiny));
+        vf w = yv * yv;
+        for (int k = 0; k < 2; k++) {
+            vf c = dx[k] * U + dy[k] * V + dz[k] * Z;
+            vi use = bright & (c > eps);
+            vf lc = vlog(vmax(c, tiny));
+            vstore(lc_out + ((size_t)k * (size_t)n + (size_t)i) * BTF__LMB_W + h,
+                   vsel(c > zero, lc, off));
+            vf wk = vand(use, w);
+            vf wx = wk * lc;
+            acc[k][BTF__LMR_SW] = acc[k][BTF__LMR_SW] + wk;
+            acc[k][BTF__LMR_SX] = acc[k][BTF__LMR_SX] + wx;
+            acc[k][BTF__LMR_SXX] = acc[k][BTF__LMR_SXX] + wx * lc;
+            acc[k][BTF__LMR_SY] = acc[k][BTF__LMR_SY] + wk * ly;
+            acc[k][BTF__LMR_SXY] = acc[k][BTF__LMR_SXY] + wx * ly;
+            acc[k][BTF__LMR_CNT] = acc[k][BTF__LMR_CNT] + vand(use, one);
+        }
+    }
+    for (int k = 0; k < 2; k++)
+        for (int q = 0; q < BTF__LMR_NSUMS; q++)
+            vstore(sums[k][q] + h, acc[k][q]);
+}
+
+static void kernel_start(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                         const float d[2][3][BTF__LMB_W], const float *floor,
+                         float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], float *lc_out) {
+    for (int h = 0; h < BTF__LMB_W; h += VW)
+        start_part(n, ux, uy, uz, y, d, floor, sums, lc_out, h);
+}
+
+static void kernel_model(int n_pad, const float *ux, const float *uy, const float *uz,
+                         const float *p, float *out) {
+    const vf rho = splat(p[0]), dx = splat(p[1]), dy = splat(p[2]), dz = splat(p[3]);
+    const vf ne = splat(p[4]), zero = k_zero, tiny = k_tiny;
+    for (int i = 0; i < n_pad; i += VW) {
+        vf c = dx * vload(ux + i) + dy * vload(uy + i) + dz * vload(uz + i);
+        vf g = vand(c > zero, vexp(ne * vlog(vmax(c, tiny))));
+        vstore(out + i, rho * g);
+    }
+}
+
+static inline void scan_part(int n, const float *y, float *yy, int top_i[3][BTF__LMB_W],
+                             float top_v[3][BTF__LMB_W], int *finite, int h) {
+    vf t0 = k_zero, t1 = k_zero, t2 = k_zero, acc = k_zero;
+    vi i0 = (vi){0} - 1, i1 = i0, i2 = i0, ok = (vi){0} - 1;
+    const vf big = KV(3.40282347e38f);
+    for (int i = 0; i < n; i++) {
+        vf v = vload(y + (size_t)i * BTF__LMB_W + h);
+        vi idx = (vi){0} + i;
+        acc = acc + v * v;
+        /* false for NaN and for both infinities */
+        ok = ok & (v <= big) & (v >= -big);
+        /* strict comparisons: among equal values the first sample stays on top */
+        vi g0 = v > t0, g1 = v > t1, g2 = v > t2;
+        t2 = vsel(g1, t1, vsel(g2, v, t2));
+        i2 = (g1 & i1) | (~g1 & ((g2 & idx) | (~g2 & i2)));
+        t1 = vsel(g0, t0, vsel(g1, v, t1));
+        i1 = (g0 & i0) | (~g0 & ((g1 & idx) | (~g1 & i1)));
+        t0 = vsel(g0, v, t0);
+        i0 = (g0 & idx) | (~g0 & i0);
+    }
+    vstore(yy + h, acc);
+    vstore(top_v[0] + h, t0);
+    vstore(top_v[1] + h, t1);
+    vstore(top_v[2] + h, t2);
+    memcpy(top_i[0] + h, &i0, sizeof i0);
+    memcpy(top_i[1] + h, &i1, sizeof i1);
+    memcpy(top_i[2] + h, &i2, sizeof i2);
+    memcpy(finite + h, &ok, sizeof ok);
+}
+
+static void kernel_scan(int n, const float *y, float *yy, int top_i[3][BTF__LMB_W],
+                        float top_v[3][BTF__LMB_W], int *finite) {
+    for (int h = 0; h < BTF__LMB_W; h += VW)
+        scan_part(n, y, yy, top_i, top_v, finite, h);
+}
+
+static inline void chi2x2_part(int n, const float *y, const float *lc,
+                               const float ne[2][BTF__LMB_W], const float rho0[2][BTF__LMB_W],
+                               float sums[2][3][BTF__LMB_W], int h) {
+    vf nv[2], rv[2], A[2], B[2], G[2];
+    for (int k = 0; k < 2; k++) {
+        nv[k] = vload(ne[k] + h);
+        rv[k] = vload(rho0[k] + h);
+        A[k] = B[k] = G[k] = k_zero;
+    }
+    for (int i = 0; i < n; i++) {
+        vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
+        for (int k = 0; k < 2; k++) {
+            /* BTF__LMB_LC_OFF where c <= 0: exp gives 0 there */
+            vf g = vexp(nv[k] * vload(lc + ((size_t)k * (size_t)n + (size_t)i) * BTF__LMB_W + h));
+            vf r0 = yv - rv[k] * g;
+            A[k] = A[k] + r0 * r0;
+            B[k] = B[k] + r0 * g;
+            G[k] = G[k] + g * g;
+        }
+    }
+    for (int k = 0; k < 2; k++) {
+        vstore(sums[k][0] + h, A[k]);
+        vstore(sums[k][1] + h, B[k]);
+        vstore(sums[k][2] + h, G[k]);
+    }
+}
+
+static void kernel_chi2x2(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
+                          const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]) {
+    for (int h = 0; h < BTF__LMB_W; h += VW)
+        chi2x2_part(n, y, lc, ne, rho0, sums, h);
+}
+
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model, kernel_scan,
+                                           kernel_chi2x2};

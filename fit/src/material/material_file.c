@@ -1,0 +1,1718 @@
+/* The material file: one multi-part OpenEXR file, one scanline part per view
+ * present, written and read through OpenEXRCore. docs/material-format.md is
+ * the specification; keep the two in step. */
+#include "btf/btf_material.h"
+#include "core/exr_util.h"
+#include "core/internal.h"
+#include "material/material_internal.h"
+
+#include <openexr.h>
+#include <zlib.h>
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+/* ZIP (16 scanlines a chunk): on a synthetic 64x64 laf-poly material it beat
+ * PIZ for float and matched it for half, and it is lossless for both. zlib
+ * level 4: on the 256 x 256 wool material (101.5 MB at level 6) it writes
+ * 1.4% more bytes with 36% less CPU time, and deflate is nearly all of the
+ * write (docs/material-format.md has the figures). */
+#define MATERIAL_COMPRESSION EXR_COMPRESSION_ZIP
+#define MATERIAL_ZIP_LEVEL   4
+#define DIR_FLOATS           5              /* theta, phi, x, y, z per direction */
+#define WRITE_BUFFER         (256u * 1024u) /* bytes gathered a pwrite (see exr_io) */
+
+static const char *const laf_fields[5] = {"rho", "dx", "dy", "dz", "n"};
+static const char colour_letters[3] = {'R', 'G', 'B'};
+
+/* ---- names ---------------------------------------------------------------- */
+
+static void channel_name(char *buf, size_t cap, btf_model_kind model, int k, int c) {
+    switch (model) {
+    case BTF_MODEL_PTM:
+        snprintf(buf, cap, "ptm.a%d.%c", k, colour_letters[c]);
+        return;
+    case BTF_MODEL_HSH:
+        snprintf(buf, cap, "hsh.h%d.%c", k, colour_letters[c]);
+        return;
+    case BTF_MODEL_LAFORTUNE:
+    case BTF_MODEL_LAFORTUNE_POLY:
+        break;
+    }
+    snprintf(buf, cap, "lobe%d.%s.%c", k / 5, laf_fields[k % 5], colour_letters[c]);
+}
+
+static void part_name(char *buf, size_t cap, int view) {
+    snprintf(buf, cap, "view%03d", view);
+}
+
+static const char *precision_name(btf_precision p) {
+    return p == BTF_PRECISION_HALF ? "half" : "float";
+}
+
+/* ---- checksums ------------------------------------------------------------ */
+
+/* Every checksummed value is fed little-endian, whatever the host, so that
+ * the checksum is a property of the file and not of the machine. */
+typedef struct crc_stream {
+    uint32_t crc;
+    unsigned char buf[4096];
+    size_t n;
+} crc_stream;
+
+static void crc_begin(crc_stream *s) {
+    s->crc = (uint32_t)crc32(0L, Z_NULL, 0);
+    s->n = 0;
+}
+
+static void crc_flush(crc_stream *s) {
+    if (s->n) {
+        s->crc = (uint32_t)crc32(s->crc, s->buf, (uInt)s->n);
+        s->n = 0;
+    }
+}
+
+static void crc_byte(crc_stream *s, unsigned char b) {
+    if (s->n == sizeof s->buf)
+        crc_flush(s);
+    s->buf[s->n++] = b;
+}
+
+static void crc_u32(crc_stream *s, uint32_t v) {
+    for (int i = 0; i < 4; i++)
+        crc_byte(s, (unsigned char)((v >> (8 * i)) & 0xffu));
+}
+
+static void crc_i32(crc_stream *s, int32_t v) {
+    crc_u32(s, (uint32_t)v);
+}
+
+static void crc_f32(crc_stream *s, float f) {
+    uint32_t u;
+    memcpy(&u, &f, 4);
+    crc_u32(s, u);
+}
+
+static void crc_floats(crc_stream *s, const float *f, int32_t n) {
+    for (int32_t i = 0; i < n; i++)
+        crc_f32(s, f[i]);
+}
+
+static void crc_string(crc_stream *s, const char *str) {
+    for (; *str; str++)
+        crc_byte(s, (unsigned char)*str);
+    crc_byte(s, 0);
+}
+
+static uint32_t crc_end(crc_stream *s) {
+    crc_flush(s);
+    return s->crc;
+}
+
+/* ---- the attributes of one part ------------------------------------------- */
+
+typedef struct part_attrs {
+    int32_t version, lobes, n_params, width, height, n_views, n_lights, n_parts, view;
+    int32_t poly_degree;
+    const char *model, *sampling, *precision, *mapping, *settings;
+    float view_dir[2];
+    const float *view_dirs, *light_dirs, *poly, *poly_range;
+    int32_t n_view_dirs, n_light_dirs, n_poly, n_poly_range; /* float counts */
+    uint32_t params_crc, header_crc;
+} part_attrs;
+
+/* The order here is the order docs/material-format.md specifies. */
+static uint32_t header_crc(const part_attrs *a) {
+    crc_stream s;
+    crc_begin(&s);
+    crc_i32(&s, a->version);
+    crc_string(&s, a->model);
+    crc_i32(&s, a->lobes);
+    crc_i32(&s, a->n_params);
+    crc_i32(&s, a->width);
+    crc_i32(&s, a->height);
+    crc_i32(&s, a->n_views);
+    crc_i32(&s, a->n_lights);
+    crc_i32(&s, a->n_parts);
+    crc_string(&s, a->sampling);
+    crc_i32(&s, a->view);
+    crc_floats(&s, a->view_dir, 2);
+    crc_floats(&s, a->view_dirs, a->n_view_dirs);
+    crc_floats(&s, a->light_dirs, a->n_light_dirs);
+    crc_string(&s, a->precision);
+    crc_i32(&s, a->poly_degree);
+    crc_string(&s, a->mapping);
+    crc_floats(&s, a->poly, a->n_poly);
+    crc_floats(&s, a->poly_range, a->n_poly_range);
+    crc_string(&s, a->settings);
+    crc_u32(&s, a->params_crc);
+    return crc_end(&s);
+}
+
+/* ---- OpenEXRCore glue ----------------------------------------------------- */
+
+typedef struct exr_io {
+    int fd;
+    int64_t size;
+    bool hit_eof;      /* a read asked for bytes past the end of the file */
+    char message[512]; /* the last message OpenEXRCore reported */
+    /* Writing: contiguous writes are gathered into one pwrite. OpenEXRCore
+     * writes each attribute and each chunk leader on its own, about 700
+     * writes for one uncompressed 256x256 view, and a system call here
+     * costs more than the copy. NULL: every write goes straight out. */
+    unsigned char *wbuf;
+    size_t wcap, wlen;
+    uint64_t woff; /* the file offset of wbuf[0] */
+} exr_io;
+
+static void on_exr_error(exr_const_context_t ctxt, exr_result_t code, const char *msg) {
+    void *ud = NULL;
+    if (exr_get_user_data(ctxt, &ud) != EXR_ERR_SUCCESS || !ud)
+        return;
+    exr_io *io = ud;
+    snprintf(io->message, sizeof io->message, "%s",
+             msg && msg[0] ? msg : exr_get_default_error_message(code));
+}
+
+/* The error handler of write contexts. OpenEXRCore calls handlers with a
+ * write context's lock held, and exr_get_user_data takes that lock again, so
+ * on_exr_error would deadlock on the first failed write (found with a full
+ * disk). io_write records its own message instead. */
+static void on_exr_write_error(exr_const_context_t ctxt, exr_result_t code, const char *msg) {
+    (void)ctxt;
+    (void)code;
+    (void)msg;
+}
+
+static const char *exr_message(const exr_io *io, exr_result_t rv) {
+    return io->message[0] ? io->message : exr_get_default_error_message(rv);
+}
+
+static int64_t io_read(exr_const_context_t ctxt, void *ud, void *buffer, uint64_t sz,
+                       uint64_t offset, exr_stream_error_func_ptr_t error_cb) {
+    exr_io *io = ud;
+    unsigned char *p = buffer;
+    uint64_t done = 0;
+    while (done < sz) {
+        ssize_t n = pread(io->fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
+        if (n < 0 && errno == EINTR)
+            continue;
+        if (n < 0) {
+            error_cb(ctxt, EXR_ERR_READ_IO, "read of %llu bytes at offset %llu failed: %s",
+                     (unsigned long long)sz, (unsigned long long)offset, strerror(errno));
+            return -1;
+        }
+        if (n == 0) {
+            io->hit_eof = true;
+            break;
+        }
+        done += (uint64_t)n;
+    }
+    return (int64_t)done;
+}
+
+static int64_t io_size(exr_const_context_t ctxt, void *ud) {
+    (void)ctxt;
+    return ((exr_io *)ud)->size;
+}
+
+/* Writes all of p[0..sz) at offset; false with io->message set on failure. */
+static bool io_pwrite_all(exr_io *io, const unsigned char *p, uint64_t sz, uint64_t offset) {
+    uint64_t done = 0;
+    while (done < sz) {
+        ssize_t n = pwrite(io->fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
+        if (n < 0 && errno == EINTR)
+            continue;
+        if (n <= 0) {
+            snprintf(io->message, sizeof io->message,
+                     "write of %llu bytes at offset %llu failed: %s", (unsigned long long)sz,
+                     (unsigned long long)offset, n < 0 ? strerror(errno) : "no space written");
+            return false;
+        }
+        done += (uint64_t)n;
+    }
+    return true;
+}
+
+static bool io_flush(exr_io *io) {
+    size_t n = io->wlen;
+    io->wlen = 0;
+    return n == 0 || io_pwrite_all(io, io->wbuf, n, io->woff);
+}
+
+static int64_t io_write(exr_const_context_t ctxt, void *ud, const void *buffer, uint64_t sz,
+                        uint64_t offset, exr_stream_error_func_ptr_t error_cb) {
+    exr_io *io = ud;
+    bool ok = true;
+    if (io->wbuf) {
+        /* A write elsewhere (a part's chunk offset table) or one that does
+         * not fit sends out what is gathered first, so the file sees the
+         * same bytes in the same places. */
+        if (io->wlen && (offset != io->woff + io->wlen || sz > io->wcap - io->wlen))
+            ok = io_flush(io);
+        if (ok && sz <= io->wcap) {
+            if (io->wlen == 0)
+                io->woff = offset;
+            memcpy(io->wbuf + io->wlen, buffer, (size_t)sz);
+            io->wlen += (size_t)sz;
+            return (int64_t)sz;
+        }
+    }
+    if (ok)
+        ok = io_pwrite_all(io, buffer, sz, offset);
+    if (!ok) {
+        error_cb(ctxt, EXR_ERR_WRITE_IO, "%s", io->message);
+        return -1;
+    }
+    return (int64_t)sz;
+}
+
+/* ---- writing ---------------------------------------------------------------- */
+
+static size_t view_values(const btf_material *m) {
+    return (size_t)m->width * (size_t)m->height * 3 * (size_t)m->n_params;
+}
+
+static void describe_value(char *buf, size_t cap, const btf_material *m, size_t i) {
+    int k = (int)(i % (size_t)m->n_params);
+    int c = (int)((i / (size_t)m->n_params) % 3);
+    size_t t = i / ((size_t)m->n_params * 3);
+    char name[64];
+    channel_name(name, sizeof name, m->model, k, c);
+    snprintf(buf, cap, "texel (%zu, %zu), %s", t % (size_t)m->width, t / (size_t)m->width, name);
+}
+
+/* ---- the check and checksum pass -------------------------------------------
+ * One pass over each present view, the views spread over threads, both
+ * refuses what cannot be stored (NaN, infinity, a value that overflows half)
+ * and computes the view's parameter checksum: the checksum goes in the
+ * header, which is written before any pixel data, so it cannot ride along
+ * with the compression. The values are converted to half in blocks that stay
+ * in cache, then converted again by the chunk encoders: two cheap F16C passes
+ * instead of holding every view's halves (as many bytes as the file). */
+
+#define SCAN_BLOCK         4096 /* values a block: 8 KiB of halves on the stack */
+#define MAX_ENCODE_THREADS 8
+
+/* requested: 0 for one per online CPU; either way at most MAX_ENCODE_THREADS */
+static int encode_threads(int requested) {
+    long n = requested > 0 ? requested : sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
+}
+
+/* CRC-32 of values fed little-endian (see crc_stream); on a little-endian
+ * host that is their memory, which zlib takes a block at a time. */
+static uint32_t crc_le16(uint32_t crc, const uint16_t *v, size_t n) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    return (uint32_t)crc32(crc, (const Bytef *)v, (uInt)(n * 2));
+#else
+    for (size_t i = 0; i < n; i++) {
+        unsigned char b[2] = {(unsigned char)(v[i] & 0xffu), (unsigned char)(v[i] >> 8)};
+        crc = (uint32_t)crc32(crc, b, 2);
+    }
+    return crc;
+#endif
+}
+
+static uint32_t crc_le32(uint32_t crc, const float *v, size_t n) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    return (uint32_t)crc32(crc, (const Bytef *)v, (uInt)(n * 4));
+#else
+    for (size_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, &v[i], 4);
+        unsigned char b[4] = {(unsigned char)(u & 0xffu), (unsigned char)((u >> 8) & 0xffu),
+                              (unsigned char)((u >> 16) & 0xffu), (unsigned char)(u >> 24)};
+        crc = (uint32_t)crc32(crc, b, 4);
+    }
+    return crc;
+#endif
+}
+
+typedef struct view_scan {
+    uint32_t crc; /* of the values as stored; valid where bad == SIZE_MAX */
+    size_t bad;   /* index of the first value that cannot be stored, or SIZE_MAX */
+} view_scan;
+
+static void scan_view(const btf_material *m, const float *p, view_scan *out) {
+    const size_t n = view_values(m);
+    const bool half = m->precision == BTF_PRECISION_HALF;
+    uint32_t crc = (uint32_t)crc32(0L, Z_NULL, 0);
+    uint16_t h[SCAN_BLOCK];
+    out->bad = SIZE_MAX;
+    for (size_t i0 = 0; i0 < n; i0 += SCAN_BLOCK) {
+        const size_t len = n - i0 < SCAN_BLOCK ? n - i0 : SCAN_BLOCK;
+        /* Branch-free tests the compiler vectorises; the block is searched
+         * again only when it holds a bad value. A half with an all-ones
+         * exponent comes from an infinity, a NaN or an overflow. */
+        unsigned any = 0;
+        if (half) {
+            btf__floats_to_halves(p + i0, h, len);
+            for (size_t i = 0; i < len; i++)
+                any |= (h[i] & 0x7c00u) == 0x7c00u;
+        } else {
+            for (size_t i = 0; i < len; i++) {
+                uint32_t u;
+                memcpy(&u, &p[i0 + i], 4);
+                any |= (u & 0x7f800000u) == 0x7f800000u;
+            }
+        }
+        if (any) {
+            for (size_t i = 0; i < len; i++)
+                if (half ? (h[i] & 0x7c00u) == 0x7c00u : !isfinite(p[i0 + i])) {
+                    out->bad = i0 + i;
+                    return;
+                }
+        }
+        crc = half ? crc_le16(crc, h, len) : crc_le32(crc, p + i0, len);
+    }
+    out->crc = crc;
+}
+
+typedef struct scan_job {
+    const btf_material *m;
+    view_scan *scans;
+    atomic_int next; /* the next view to take */
+} scan_job;
+
+static void *scan_views(void *arg) {
+    scan_job *j = arg;
+    for (;;) {
+        const int v = atomic_fetch_add(&j->next, 1);
+        if (v >= j->m->n_views)
+            return NULL;
+        if (j->m->params[v])
+            scan_view(j->m, j->m->params[v], &j->scans[v]);
+    }
+}
+
+/* Fills scans[v] for every present view, on up to `threads` threads (the
+ * calling thread among them). */
+static void scan_all_views(const btf_material *m, view_scan *scans, int threads) {
+    scan_job j = {.m = m, .scans = scans};
+    atomic_init(&j.next, 0);
+    pthread_t t[MAX_ENCODE_THREADS];
+    int started = 0;
+    for (int i = 1; i < threads; i++) {
+        if (pthread_create(&t[started], NULL, scan_views, &j) != 0)
+            break; /* fewer threads only cost time */
+        started++;
+    }
+    scan_views(&j);
+    for (int i = 0; i < started; i++)
+        pthread_join(t[i], NULL);
+}
+
+/* Everything is checked before the temporary file exists, so that a refused
+ * material leaves nothing behind. On success *crcs (n_views entries, from the
+ * material's allocator) holds each present view's parameter checksum. */
+static btf_result check_for_write(const char *path, const btf_material *m, int max_threads,
+                                  int *n_present, uint32_t **crcs, btf_error *err) {
+    *crcs = NULL;
+    btf_result r = btf__material_check_shape(m, path, err);
+    if (r != BTF_OK)
+        return r;
+    if (!m->view_dirs || !m->light_dirs || !m->params ||
+        (m->poly_degree > 0 && (!m->poly || !m->poly_range)))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: material tables are missing (not created?)", path);
+    for (int i = 0; i < m->n_views; i++) {
+        const btf_direction *d = &m->view_dirs[i];
+        if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
+            !isfinite(d->y) || !isfinite(d->z))
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view direction %d is not finite", path,
+                             i);
+    }
+    for (int i = 0; i < m->n_lights; i++) {
+        const btf_direction *d = &m->light_dirs[i];
+        if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
+            !isfinite(d->y) || !isfinite(d->z))
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite", path,
+                             i);
+    }
+    int present = 0;
+    for (int v = 0; v < m->n_views; v++)
+        present += m->params[v] != NULL;
+    view_scan *scans = btf__calloc(m->allocator, (size_t)m->n_views, sizeof *scans);
+    uint32_t *out = btf__calloc(m->allocator, (size_t)m->n_views, sizeof *out);
+    if (!scans || !out) {
+        btf__free(m->allocator, scans);
+        btf__free(m->allocator, out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
+    }
+    const int threads = encode_threads(max_threads);
+    scan_all_views(m, scans, present < threads ? present : threads);
+
+    /* The first refusal in view order, as a serial check would find it. */
+    size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
+    size_t per_view_range = (size_t)m->n_lights * 3 * 2;
+    for (int v = 0; v < m->n_views && r == BTF_OK; v++) {
+        const float *p = m->params[v];
+        if (!p)
+            continue;
+        const size_t i = scans[v].bad;
+        if (i != SIZE_MAX) {
+            char where[128];
+            describe_value(where, sizeof where, m, i);
+            if (!isfinite(p[i]))
+                r = btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view %d, %s is %s", path, v, where,
+                              isnan(p[i]) ? "NaN" : "infinite");
+            else
+                r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                              "%s: view %d, %s = %g exceeds the half-float range (65504); "
+                              "write with float precision",
+                              path, v, where, (double)p[i]);
+            break;
+        }
+        out[v] = scans[v].crc;
+        if (m->poly_degree > 0) {
+            const float *poly = m->poly + (size_t)v * per_view_poly;
+            for (size_t k = 0; k < per_view_poly && r == BTF_OK; k++)
+                if (!isfinite(poly[k]))
+                    r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                  "%s: view %d, light %zu, channel %c: polynomial coefficient "
+                                  "%zu is not finite",
+                                  path, v, k / (3 * (size_t)(m->poly_degree + 1)),
+                                  colour_letters[(k / (size_t)(m->poly_degree + 1)) % 3],
+                                  k % (size_t)(m->poly_degree + 1));
+            const float *range = m->poly_range + (size_t)v * per_view_range;
+            for (size_t k = 0; k < per_view_range && r == BTF_OK; k++)
+                if (!isfinite(range[k]))
+                    r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                  "%s: view %d, light %zu, channel %c: polynomial range is "
+                                  "not finite",
+                                  path, v, k / 6, colour_letters[(k / 2) % 3]);
+        }
+    }
+    btf__free(m->allocator, scans);
+    if (r == BTF_OK && present == 0)
+        r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                      "%s: no view has parameters, nothing to write", path);
+    if (r != BTF_OK) {
+        btf__free(m->allocator, out);
+        return r;
+    }
+    *n_present = present;
+    *crcs = out;
+    return BTF_OK;
+}
+
+static float *dir_table(const btf_allocator *a, const btf_direction *d, int count) {
+    float *t = btf__calloc(a, (size_t)count * DIR_FLOATS, sizeof(float));
+    if (!t)
+        return NULL;
+    for (int i = 0; i < count; i++) {
+        float *o = t + (size_t)i * DIR_FLOATS;
+        o[0] = d[i].theta_deg;
+        o[1] = d[i].phi_deg;
+        o[2] = d[i].x;
+        o[3] = d[i].y;
+        o[4] = d[i].z;
+    }
+    return t;
+}
+
+static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs *a) {
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    exr_attr_v2f_t vd;
+    vd.x = a->view_dir[0];
+    vd.y = a->view_dir[1];
+#define SET(call)                                                                                  \
+    do {                                                                                           \
+        if (rv == EXR_ERR_SUCCESS)                                                                 \
+            rv = (call);                                                                           \
+    } while (0)
+    SET(exr_attr_set_int(ctx, part, "btfkit.version", a->version));
+    SET(exr_attr_set_string(ctx, part, "btfkit.model", a->model));
+    SET(exr_attr_set_int(ctx, part, "btfkit.lobes", a->lobes));
+    SET(exr_attr_set_int(ctx, part, "btfkit.nParams", a->n_params));
+    SET(exr_attr_set_int(ctx, part, "btfkit.nViews", a->n_views));
+    SET(exr_attr_set_int(ctx, part, "btfkit.nLights", a->n_lights));
+    SET(exr_attr_set_int(ctx, part, "btfkit.nParts", a->n_parts));
+    SET(exr_attr_set_string(ctx, part, "btfkit.sampling", a->sampling));
+    SET(exr_attr_set_int(ctx, part, "btfkit.view", a->view));
+    SET(exr_attr_set_v2f(ctx, part, "btfkit.viewDir", &vd));
+    SET(exr_attr_set_float_vector(ctx, part, "btfkit.viewDirs", a->n_view_dirs, a->view_dirs));
+    SET(exr_attr_set_float_vector(ctx, part, "btfkit.lightDirs", a->n_light_dirs, a->light_dirs));
+    SET(exr_attr_set_string(ctx, part, "btfkit.precision", a->precision));
+    SET(exr_attr_set_int(ctx, part, "btfkit.polyDegree", a->poly_degree));
+    SET(exr_attr_set_string(ctx, part, "btfkit.mapping", a->mapping));
+    if (a->poly_degree > 0) {
+        SET(exr_attr_set_float_vector(ctx, part, "btfkit.poly", a->n_poly, a->poly));
+        SET(exr_attr_set_float_vector(ctx, part, "btfkit.polyRange", a->n_poly_range,
+                                      a->poly_range));
+    }
+    SET(exr_attr_set_string(ctx, part, "btfkit.settings", a->settings));
+    SET(exr_attr_set_int(ctx, part, "btfkit.paramsCrc32", (int32_t)a->params_crc));
+    SET(exr_attr_set_int(ctx, part, "btfkit.headerCrc32", (int32_t)a->header_crc));
+#undef SET
+    return rv;
+}
+
+/* Points each encoder (or decoder) channel at its place in the interleaved
+ * parameter layout; `map` gives the layout offset (c*n_params + k) of each
+ * channel in the part's (alphabetical) channel order. */
+static void point_channels(exr_coding_channel_info_t *ch, int count, const int *map,
+                           unsigned char *base, int start_y, int width, int n_params, int bytes,
+                           uint16_t type) {
+    size_t pixel = (size_t)3 * (size_t)n_params * (size_t)bytes;
+    for (int i = 0; i < count; i++) {
+        ch[i].user_pixel_stride = (int32_t)pixel;
+        ch[i].user_line_stride = (int32_t)(pixel * (size_t)width);
+        ch[i].user_bytes_per_element = (int16_t)bytes;
+        ch[i].user_data_type = type;
+        ch[i].decode_to_ptr =
+            base + (size_t)start_y * (size_t)width * pixel + (size_t)map[i] * (size_t)bytes;
+    }
+}
+
+/* Fills map[i] from the channel names of a coding pipeline; -1 for an
+ * unknown name. */
+static void map_channels(const exr_coding_channel_info_t *ch, int count, btf_model_kind model,
+                         int n_params, int *map) {
+    for (int i = 0; i < count; i++) {
+        map[i] = -1;
+        for (int c = 0; c < 3 && map[i] < 0; c++)
+            for (int k = 0; k < n_params; k++) {
+                char name[64];
+                channel_name(name, sizeof name, model, k, c);
+                if (ch[i].channel_name && !strcmp(ch[i].channel_name, name)) {
+                    map[i] = c * n_params + k;
+                    break;
+                }
+            }
+    }
+}
+
+/* ---- the chunk pipeline ----------------------------------------------------
+ * Worker threads convert and compress the chunks of all parts, in file order,
+ * into a ring of slots; the calling thread writes each finished chunk as soon
+ * as it is the next one the file takes, so compression and the writes
+ * overlap and the threads start once a file. Each chunk's bytes depend only
+ * on its own pixels and the fixed zlib level, so the file is the same for
+ * any thread count. The ring bounds the memory to a few chunks a thread.
+ *
+ * A slot carries a group of consecutive chunks of one part, at least
+ * GROUP_LINES scanlines: uncompressed chunks are one scanline each, and
+ * handing those over one at a time cost more in locking and wake-ups than
+ * packing them (an uncompressed 256x256 view took longer on two threads
+ * than on one). */
+
+#define MAX_CODED_PARAMS 64 /* per channel; the models have at most 20 */
+#define SLOTS_PER_THREAD 4
+#define GROUP_LINES      16
+#define MAX_GROUP        16 /* chunks a slot; GROUP_LINES / one line a chunk */
+
+typedef struct chunk_buf {
+    unsigned char *data; /* kept from use to use, grown as needed */
+    size_t cap;
+    uint64_t bytes;
+} chunk_buf;
+
+typedef struct group_slot {
+    chunk_buf chunk[MAX_GROUP];
+    exr_result_t rv; /* the first failure among the group's chunks */
+    bool ready;      /* under the pipe's lock */
+} group_slot;
+
+typedef struct write_pipe {
+    exr_context_t ctx;
+    const btf_material *m;
+    const int *views; /* the view each part holds */
+    int chunks_per_part, group, groups_per_part;
+    int64_t n_groups; /* of all parts */
+    /* The library's chunk info of part 0: every part has the same data
+     * window, channels and compression, so it serves them all (the writer
+     * checks each against the library's own). */
+    const exr_chunk_info_t *ci;
+    int bytes;
+    uint16_t type;
+    group_slot *slots;
+    int n_slots;
+    pthread_mutex_t lock;
+    pthread_cond_t ready; /* a slot was filled: the writer waits on it */
+    pthread_cond_t room;  /* a slot was freed or the write ends: workers wait */
+    int64_t next;         /* the next group a worker takes */
+    int64_t written;      /* the groups before this one are written, their slots free */
+    bool stop;
+} write_pipe;
+
+typedef struct pipe_worker {
+    btf__exr_compress_guard guard; /* first: the guard's user data is this struct */
+    write_pipe *pipe;
+    chunk_buf *cur;
+    uint16_t *halves; /* one chunk of halves; NULL for float */
+    exr_encode_pipeline_t enc;
+    int enc_part; /* the part `enc` is initialised for, -1: none */
+    int map[3 * MAX_CODED_PARAMS];
+    pthread_t thread;
+} pipe_worker;
+
+/* write_fn of the pipelines: keep the chunk's bytes for the in-order write. */
+static exr_result_t capture_chunk(exr_encode_pipeline_t *enc) {
+    pipe_worker *w = enc->encoding_user_data;
+    chunk_buf *b = w->cur;
+    const void *src = enc->compressed_buffer ? enc->compressed_buffer : enc->packed_buffer;
+    uint64_t n = enc->compressed_buffer ? enc->compressed_bytes : enc->packed_bytes;
+    if (!src || n == 0 || n > SIZE_MAX)
+        return EXR_ERR_INVALID_ARGUMENT;
+    if (n > b->cap) {
+        const btf_allocator *a = w->pipe->m->allocator;
+        btf__free(a, b->data);
+        b->cap = 0;
+        b->data = btf__alloc(a, (size_t)n);
+        if (!b->data)
+            return EXR_ERR_OUT_OF_MEMORY;
+        b->cap = (size_t)n;
+    }
+    memcpy(b->data, src, (size_t)n);
+    b->bytes = n;
+    return EXR_ERR_SUCCESS;
+}
+
+/* yield_until_ready_fn: the default checks that the chunk is the next one the
+ * file takes, which is the writer's business here, not the encoder's. */
+static exr_result_t no_wait(exr_encode_pipeline_t *enc) {
+    (void)enc;
+    return EXR_ERR_SUCCESS;
+}
+
+/* Converts and compresses chunk c of `part` into b. */
+static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) {
+    write_pipe *p = w->pipe;
+    const btf_material *m = p->m;
+    const exr_chunk_info_t *ci = &p->ci[c];
+    const size_t row = (size_t)m->width * 3 * (size_t)m->n_params;
+    const float *params = m->params[p->views[part]] + (size_t)ci->start_y * row;
+    unsigned char *base = (unsigned char *)params;
+    if (w->halves) {
+        btf__floats_to_halves(params, w->halves, (size_t)ci->height * row);
+        base = (unsigned char *)w->halves;
+    }
+    exr_result_t rv;
+    if (w->enc_part == part) {
+        rv = exr_encoding_update(p->ctx, part, ci, &w->enc);
+    } else {
+        /* A pipeline belongs to one part: start a new one for the next. */
+        if (w->enc_part >= 0)
+            exr_encoding_destroy(p->ctx, &w->enc);
+        w->enc_part = -1;
+        w->enc = (exr_encode_pipeline_t)EXR_ENCODE_PIPELINE_INITIALIZER;
+        rv = exr_encoding_initialize(p->ctx, part, ci, &w->enc);
+        if (rv != EXR_ERR_SUCCESS)
+            return rv;
+        w->enc_part = part;
+        map_channels(w->enc.channels, w->enc.channel_count, m->model, m->n_params, w->map);
+    }
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    /* start_y 0: base already points at the chunk's first line. */
+    point_channels(w->enc.channels, w->enc.channel_count, w->map, base, 0, m->width, m->n_params,
+                   p->bytes, p->type);
+    rv = exr_encoding_choose_default_routines(p->ctx, part, &w->enc);
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    w->enc.encoding_user_data = w;
+    btf__exr_guard_compression(&w->enc, &w->guard);
+    w->enc.write_fn = capture_chunk;
+    w->enc.yield_until_ready_fn = no_wait;
+    w->cur = b;
+    return exr_encoding_run(p->ctx, part, &w->enc);
+}
+
+static int group_chunks(const write_pipe *p, int64_t g, int *part, int *c0) {
+    *part = (int)(g / p->groups_per_part);
+    *c0 = (int)(g % p->groups_per_part) * p->group;
+    const int left = p->chunks_per_part - *c0;
+    return left < p->group ? left : p->group;
+}
+
+static exr_result_t encode_group(pipe_worker *w, int64_t g, group_slot *slot) {
+    int part, c0;
+    const int n = group_chunks(w->pipe, g, &part, &c0);
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    for (int i = 0; i < n && rv == EXR_ERR_SUCCESS; i++)
+        rv = encode_chunk(w, part, c0 + i, &slot->chunk[i]);
+    return rv;
+}
+
+static void *pipe_work(void *arg) {
+    pipe_worker *w = arg;
+    write_pipe *p = w->pipe;
+    for (;;) {
+        pthread_mutex_lock(&p->lock);
+        while (!p->stop && p->next < p->n_groups && p->next >= p->written + p->n_slots)
+            pthread_cond_wait(&p->room, &p->lock);
+        if (p->stop || p->next >= p->n_groups) {
+            pthread_mutex_unlock(&p->lock);
+            return NULL;
+        }
+        const int64_t g = p->next++;
+        pthread_mutex_unlock(&p->lock);
+        /* The slot is this worker's alone until it is marked ready: the
+         * writer freed it before `written` let the claim through. */
+        group_slot *slot = &p->slots[g % p->n_slots];
+        exr_result_t rv = encode_group(w, g, slot);
+        pthread_mutex_lock(&p->lock);
+        slot->rv = rv;
+        slot->ready = true;
+        pthread_cond_signal(&p->ready);
+        pthread_mutex_unlock(&p->lock);
+    }
+}
+
+/* Writes the chunks of one group, checking each against the library's own
+ * idea of the chunk that comes next. */
+static exr_result_t write_group(const write_pipe *p, int64_t g, const group_slot *slot) {
+    int part, c0;
+    const int n = group_chunks(p, g, &part, &c0);
+    exr_result_t rv = slot->rv;
+    for (int i = 0; i < n && rv == EXR_ERR_SUCCESS; i++) {
+        const exr_chunk_info_t *want = &p->ci[c0 + i];
+        exr_chunk_info_t check;
+        rv = exr_write_scanline_chunk_info(p->ctx, part, want->start_y, &check);
+        if (rv == EXR_ERR_SUCCESS &&
+            (check.idx != want->idx || check.start_y != want->start_y ||
+             check.height != want->height || check.unpacked_size != want->unpacked_size))
+            rv = EXR_ERR_INCORRECT_CHUNK;
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_write_scanline_chunk(p->ctx, part, want->start_y, slot->chunk[i].data,
+                                          slot->chunk[i].bytes);
+    }
+    return rv;
+}
+
+/* Writes the pixel data of every part (views[i] in part i). */
+static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, const int *views,
+                                     int n_parts, int bytes, uint16_t type, int max_threads) {
+    int32_t lines = 1;
+    exr_result_t rv = exr_get_scanlines_per_chunk(ctx, 0, &lines);
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    if (m->n_params < 1 || m->n_params > MAX_CODED_PARAMS)
+        return EXR_ERR_INVALID_ARGUMENT;
+    if (lines < 1)
+        lines = 1;
+    const int per_part = (m->height + lines - 1) / lines;
+    int group = (GROUP_LINES + lines - 1) / lines;
+    group = group > MAX_GROUP ? MAX_GROUP : group > per_part ? per_part : group;
+    const int groups_per_part = (per_part + group - 1) / group;
+    const int64_t n_groups = (int64_t)groups_per_part * n_parts;
+    int threads = encode_threads(max_threads);
+    if (threads > n_groups)
+        threads = (int)n_groups;
+    const int n_slots = SLOTS_PER_THREAD * threads;
+    const btf_allocator *a = m->allocator;
+    const size_t chunk_values = (size_t)lines * (size_t)m->width * 3 * (size_t)m->n_params;
+    exr_chunk_info_t *ci = btf__calloc(a, (size_t)per_part, sizeof *ci);
+    group_slot *slots = btf__calloc(a, (size_t)n_slots, sizeof *slots);
+    pipe_worker *ws = btf__calloc(a, (size_t)threads, sizeof *ws);
+    bool ok = ci && slots && ws;
+    for (int i = 0; i < threads && ok; i++) {
+        ws[i].enc_part = -1;
+        if (type == EXR_PIXEL_HALF) {
+            ws[i].halves = btf__alloc(a, chunk_values * sizeof(uint16_t));
+            ok = ws[i].halves != NULL;
+        }
+    }
+    /* The chunk infos depend only on the part's definition, so the library
+     * hands them out before any chunk is written. */
+    for (int c = 0; c < per_part && ok && rv == EXR_ERR_SUCCESS; c++)
+        rv = exr_write_scanline_chunk_info(ctx, 0, c * lines, &ci[c]);
+    if (!ok)
+        rv = EXR_ERR_OUT_OF_MEMORY;
+
+    write_pipe p = {.ctx = ctx,
+                    .m = m,
+                    .views = views,
+                    .chunks_per_part = per_part,
+                    .group = group,
+                    .groups_per_part = groups_per_part,
+                    .n_groups = n_groups,
+                    .ci = ci,
+                    .bytes = bytes,
+                    .type = type,
+                    .slots = slots,
+                    .n_slots = n_slots};
+    int started = 0;
+    const bool sync = rv == EXR_ERR_SUCCESS;
+    if (sync) {
+        pthread_mutex_init(&p.lock, NULL);
+        pthread_cond_init(&p.ready, NULL);
+        pthread_cond_init(&p.room, NULL);
+        for (int i = 0; i < threads; i++) {
+            ws[i].pipe = &p;
+            if (pthread_create(&ws[i].thread, NULL, pipe_work, &ws[i]) != 0)
+                break; /* fewer threads only cost time */
+            started++;
+        }
+    }
+    for (int64_t g = 0; g < n_groups && rv == EXR_ERR_SUCCESS; g++) {
+        group_slot *slot = &slots[g % n_slots];
+        if (started == 0) { /* no thread at all: encode here, one group at a time */
+            slot->rv = encode_group(&ws[0], g, slot);
+        } else {
+            pthread_mutex_lock(&p.lock);
+            while (!slot->ready)
+                pthread_cond_wait(&p.ready, &p.lock);
+            pthread_mutex_unlock(&p.lock);
+        }
+        rv = write_group(&p, g, slot);
+        if (started > 0) {
+            pthread_mutex_lock(&p.lock);
+            slot->ready = false;
+            p.written = g + 1;
+            pthread_cond_broadcast(&p.room);
+            pthread_mutex_unlock(&p.lock);
+        }
+    }
+    if (started > 0) {
+        /* After the last group or a failure: workers still waiting for room
+         * quit, a group in progress is finished and dropped. */
+        pthread_mutex_lock(&p.lock);
+        p.stop = true;
+        pthread_cond_broadcast(&p.room);
+        pthread_mutex_unlock(&p.lock);
+        for (int i = 0; i < started; i++)
+            pthread_join(ws[i].thread, NULL);
+    }
+    if (sync) {
+        pthread_mutex_destroy(&p.lock);
+        pthread_cond_destroy(&p.ready);
+        pthread_cond_destroy(&p.room);
+    }
+    for (int i = 0; ws && i < threads; i++) {
+        if (ws[i].enc_part >= 0)
+            exr_encoding_destroy(ctx, &ws[i].enc);
+        btf__free(a, ws[i].halves);
+    }
+    for (int i = 0; slots && i < n_slots; i++)
+        for (int k = 0; k < MAX_GROUP; k++)
+            btf__free(a, slots[i].chunk[k].data);
+    btf__free(a, ws);
+    btf__free(a, slots);
+    btf__free(a, ci);
+    return rv;
+}
+
+btf_result btf__material_write_ex(const char *path, const btf_material *m,
+                                  const btf__material_write_override *ov, btf_error *err) {
+    if (!path || !m)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "btf_material_write: path and material are required");
+    int n_parts = 0;
+    uint32_t *crcs = NULL;
+    const int max_threads = ov ? ov->threads : 0;
+    btf_result r = check_for_write(path, m, max_threads, &n_parts, &crcs, err);
+    if (r != BTF_OK)
+        return r;
+
+    const btf_allocator *a = m->allocator;
+    int bytes = m->precision == BTF_PRECISION_HALF ? 2 : 4;
+    uint16_t type = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
+    float *view_tab = dir_table(a, m->view_dirs, m->n_views);
+    float *light_tab = dir_table(a, m->light_dirs, m->n_lights);
+    int *part_views = btf__alloc(a, (size_t)n_parts * sizeof(int));
+    unsigned char *wbuf = btf__alloc(a, WRITE_BUFFER);
+    if (!view_tab || !light_tab || !part_views || !wbuf) {
+        btf__free(a, view_tab);
+        btf__free(a, light_tab);
+        btf__free(a, part_views);
+        btf__free(a, wbuf);
+        btf__free(a, crcs);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
+    }
+
+    char tmp[4096];
+    r = btf__temp_create(path, tmp, sizeof tmp, err);
+    if (r != BTF_OK) {
+        btf__free(a, view_tab);
+        btf__free(a, light_tab);
+        btf__free(a, part_views);
+        btf__free(a, wbuf);
+        btf__free(a, crcs);
+        return r;
+    }
+    exr_io io = {
+        .fd = open(tmp, O_WRONLY | O_TRUNC), .size = -1, .wbuf = wbuf, .wcap = WRITE_BUFFER};
+    exr_context_t ctx = NULL;
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    const char *stage = "open";
+    if (io.fd < 0) {
+        r = btf__fail(err, BTF_ERROR_IO, "%s: cannot open %s: %s", path, tmp, strerror(errno));
+        goto done;
+    }
+
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_write_error;
+    init.user_data = &io;
+    init.write_fn = io_write;
+    /* Explicit, so that a process-wide default set by someone else cannot
+     * change the bytes of the file. */
+    init.zip_level = MATERIAL_ZIP_LEVEL;
+    stage = "start";
+    rv = exr_start_write(&ctx, tmp, EXR_WRITE_FILE_DIRECTLY, &init);
+
+    size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
+    size_t per_view_range = (size_t)m->n_lights * 3 * 2;
+    /* Parts in ascending view order: the order is part of the format, so a
+     * merge of shards reproduces a single run byte for byte. */
+    for (int v = 0; v < m->n_views && rv == EXR_ERR_SUCCESS; v++) {
+        if (!m->params[v])
+            continue;
+        char name[32];
+        part_name(name, sizeof name, v);
+        int part = -1;
+        stage = "define parts";
+        rv = exr_add_part(ctx, name, EXR_STORAGE_SCANLINE, &part);
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_initialize_required_attr_simple(ctx, part, m->width, m->height,
+                                                     ov && ov->uncompressed ? EXR_COMPRESSION_NONE
+                                                     : ov && ov->single_line_zip
+                                                         ? EXR_COMPRESSION_ZIPS
+                                                         : MATERIAL_COMPRESSION);
+        for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
+            for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
+                char ch[64];
+                channel_name(ch, sizeof ch, m->model, k, c);
+                rv = exr_add_channel(ctx, part, ch, (exr_pixel_type_t)type,
+                                     EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+            }
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        part_attrs pa = {
+            .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
+            .lobes = m->lobes,
+            .n_params = m->n_params,
+            .width = m->width,
+            .height = m->height,
+            .n_views = m->n_views,
+            .n_lights = m->n_lights,
+            .n_parts = n_parts + (ov ? ov->n_parts_delta : 0),
+            .view = v,
+            .poly_degree = m->poly_degree,
+            .model = btf_model_name(m->model),
+            .sampling = btf_sampling_kind_name(m->sampling),
+            .precision = precision_name(m->precision),
+            .mapping = btf_mapping_name(m->mapping),
+            .settings = m->settings,
+            .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},
+            .view_dirs = view_tab,
+            .n_view_dirs = m->n_views * DIR_FLOATS,
+            .light_dirs = light_tab,
+            .n_light_dirs = m->n_lights * DIR_FLOATS,
+            .poly = m->poly_degree > 0 ? m->poly + (size_t)v * per_view_poly : NULL,
+            .n_poly = m->poly_degree > 0 ? (int32_t)per_view_poly : 0,
+            .poly_range = m->poly_degree > 0 ? m->poly_range + (size_t)v * per_view_range : NULL,
+            .n_poly_range = m->poly_degree > 0 ? (int32_t)per_view_range : 0,
+            .params_crc = crcs[v] ^ (ov ? ov->params_crc_xor : 0u),
+        };
+        pa.header_crc = header_crc(&pa);
+        rv = set_part_attrs(ctx, part, &pa);
+        part_views[part] = v;
+    }
+    if (rv == EXR_ERR_SUCCESS) {
+        stage = "write the header";
+        rv = exr_write_header(ctx);
+        /* Sent out now, so that a full disk is blamed on the right stage. */
+        if (rv == EXR_ERR_SUCCESS && !io_flush(&io))
+            rv = EXR_ERR_WRITE_IO;
+    }
+
+    if (rv == EXR_ERR_SUCCESS) {
+        stage = "write parameter data";
+        rv = write_all_chunks(ctx, m, part_views, n_parts, bytes, type, max_threads);
+    }
+    if (rv == EXR_ERR_SUCCESS)
+        stage = "finish";
+    {
+        /* exr_finish writes the chunk offset tables, so it is part of the write. */
+        exr_result_t frv = ctx ? exr_finish(&ctx) : EXR_ERR_SUCCESS;
+        if (rv == EXR_ERR_SUCCESS)
+            rv = frv;
+        if (rv == EXR_ERR_SUCCESS && !io_flush(&io))
+            rv = EXR_ERR_WRITE_IO;
+    }
+    if (rv != EXR_ERR_SUCCESS) {
+        r = btf__fail(err, rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_IO,
+                      "%s: OpenEXR failed to %s: %s", path, stage, exr_message(&io, rv));
+        goto done;
+    }
+    if (close(io.fd) != 0) {
+        io.fd = -1;
+        r = btf__fail(err, BTF_ERROR_IO, "%s: cannot finish writing: %s", path, strerror(errno));
+        goto done;
+    }
+    io.fd = -1;
+    r = btf__temp_commit(tmp, path, err);
+
+done:
+    if (io.fd >= 0)
+        close(io.fd);
+    if (r != BTF_OK)
+        btf__temp_discard(tmp);
+    btf__free(a, view_tab);
+    btf__free(a, light_tab);
+    btf__free(a, part_views);
+    btf__free(a, wbuf);
+    btf__free(a, crcs);
+    return r;
+}
+
+btf_result btf_material_write(const char *path, const btf_material *material, btf_error *err) {
+    return btf__material_write_ex(path, material, NULL, err);
+}
+
+/* ---- reading ---------------------------------------------------------------- */
+
+typedef struct material_file {
+    const char *path;
+    exr_io io;
+    exr_context_t ctx;
+    int n_parts;
+    part_attrs *parts;
+    int *part_of_view; /* n_views entries, -1 where the file has no part */
+    const btf_allocator *allocator;
+} material_file;
+
+static void close_file(material_file *f) {
+    if (f->ctx)
+        exr_finish(&f->ctx);
+    if (f->io.fd >= 0)
+        close(f->io.fd);
+    btf__free(f->allocator, f->parts);
+    btf__free(f->allocator, f->part_of_view);
+    f->parts = NULL;
+    f->part_of_view = NULL;
+    f->io.fd = -1;
+}
+
+static btf_result part_fail(material_file *f, int part, btf_result r, const char *what,
+                            btf_error *err) {
+    const char *name = NULL;
+    if (exr_get_name(f->ctx, part, &name) != EXR_ERR_SUCCESS || !name)
+        name = "(unnamed)";
+    return btf__fail(err, r, "%s: part %d \"%s\": %s", f->path, part, name, what);
+}
+
+static btf_result get_int(material_file *f, int part, const char *attr, int32_t *out,
+                          btf_error *err) {
+    exr_result_t rv = exr_attr_get_int(f->ctx, part, attr, out);
+    if (rv == EXR_ERR_SUCCESS)
+        return BTF_OK;
+    char msg[160];
+    snprintf(msg, sizeof msg, "attribute %s is %s", attr,
+             rv == EXR_ERR_NO_ATTR_BY_NAME ? "missing" : "not an int");
+    return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+}
+
+static btf_result get_string(material_file *f, int part, const char *attr, const char **out,
+                             btf_error *err) {
+    int32_t len = 0;
+    exr_result_t rv = exr_attr_get_string(f->ctx, part, attr, &len, out);
+    if (rv == EXR_ERR_SUCCESS && *out && (int32_t)strlen(*out) == len)
+        return BTF_OK;
+    char msg[160];
+    snprintf(msg, sizeof msg, "attribute %s is %s", attr,
+             rv == EXR_ERR_NO_ATTR_BY_NAME ? "missing" : "not a plain string");
+    return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+}
+
+static btf_result get_floats(material_file *f, int part, const char *attr, int32_t want,
+                             const float **out, int32_t *count, btf_error *err) {
+    int32_t sz = 0;
+    exr_result_t rv = exr_attr_get_float_vector(f->ctx, part, attr, &sz, out);
+    char msg[200];
+    if (rv != EXR_ERR_SUCCESS) {
+        snprintf(msg, sizeof msg, "attribute %s is %s", attr,
+                 rv == EXR_ERR_NO_ATTR_BY_NAME ? "missing" : "not a floatvector");
+        return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+    }
+    if (sz != want) {
+        snprintf(msg, sizeof msg, "attribute %s holds %d floats, the header's counts need %d", attr,
+                 (int)sz, (int)want);
+        return part_fail(f, part, BTF_ERROR_MISMATCH, msg, err);
+    }
+    for (int32_t i = 0; i < sz; i++)
+        if (!isfinite((*out)[i])) {
+            snprintf(msg, sizeof msg, "attribute %s: value %d is not finite", attr, (int)i);
+            return part_fail(f, part, BTF_ERROR_BAD_VALUE, msg, err);
+        }
+    *count = sz;
+    return BTF_OK;
+}
+
+static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf_error *err) {
+    btf_result r;
+    memset(a, 0, sizeof *a);
+    int32_t ver;
+    exr_result_t rv = exr_attr_get_int(f->ctx, part, "btfkit.version", &ver);
+    if (rv == EXR_ERR_NO_ATTR_BY_NAME)
+        return part_fail(f, part, BTF_ERROR_FORMAT,
+                         "not a btfkit material (no btfkit.version attribute: an ordinary EXR "
+                         "image?)",
+                         err);
+    if ((r = get_int(f, part, "btfkit.version", &ver, err)) != BTF_OK)
+        return r;
+    if (ver != BTF_MATERIAL_FORMAT_VERSION) {
+        char msg[160];
+        snprintf(msg, sizeof msg,
+                 "material format version %d, this build reads version %d only (%s)", (int)ver,
+                 BTF_MATERIAL_FORMAT_VERSION,
+                 ver > BTF_MATERIAL_FORMAT_VERSION ? "written by a newer btfkit" : "too old");
+        return part_fail(f, part, BTF_ERROR_VERSION, msg, err);
+    }
+    a->version = ver;
+    int32_t crc;
+    if ((r = get_string(f, part, "btfkit.model", &a->model, err)) ||
+        (r = get_int(f, part, "btfkit.lobes", &a->lobes, err)) ||
+        (r = get_int(f, part, "btfkit.nParams", &a->n_params, err)) ||
+        (r = get_int(f, part, "btfkit.nViews", &a->n_views, err)) ||
+        (r = get_int(f, part, "btfkit.nLights", &a->n_lights, err)) ||
+        (r = get_int(f, part, "btfkit.nParts", &a->n_parts, err)) ||
+        (r = get_string(f, part, "btfkit.sampling", &a->sampling, err)) ||
+        (r = get_int(f, part, "btfkit.view", &a->view, err)) ||
+        (r = get_string(f, part, "btfkit.precision", &a->precision, err)) ||
+        (r = get_int(f, part, "btfkit.polyDegree", &a->poly_degree, err)) ||
+        (r = get_string(f, part, "btfkit.mapping", &a->mapping, err)) ||
+        (r = get_string(f, part, "btfkit.settings", &a->settings, err)) ||
+        (r = get_int(f, part, "btfkit.paramsCrc32", &crc, err)))
+        return r;
+    a->params_crc = (uint32_t)crc;
+    if ((r = get_int(f, part, "btfkit.headerCrc32", &crc, err)))
+        return r;
+    a->header_crc = (uint32_t)crc;
+    exr_attr_v2f_t vd;
+    if (exr_attr_get_v2f(f->ctx, part, "btfkit.viewDir", &vd) != EXR_ERR_SUCCESS)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "attribute btfkit.viewDir is missing", err);
+    a->view_dir[0] = vd.x;
+    a->view_dir[1] = vd.y;
+    exr_attr_box2i_t dw;
+    if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
+    if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
+        dw.max.x >= BTF__MATERIAL_MAX_SIDE || dw.max.y >= BTF__MATERIAL_MAX_SIDE)
+        return part_fail(f, part, BTF_ERROR_FORMAT,
+                         "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
+    a->width = dw.max.x + 1;
+    a->height = dw.max.y + 1;
+    /* The counts bound the float vectors; refuse absurd ones before reading those. */
+    if (a->n_views < 1 || a->n_views > BTF__MATERIAL_MAX_DIRS || a->n_lights < 1 ||
+        a->n_lights > BTF__MATERIAL_MAX_DIRS || a->poly_degree < 0 ||
+        a->poly_degree > BTF__MATERIAL_MAX_POLY_DEGREE)
+        return part_fail(f, part, BTF_ERROR_FORMAT,
+                         "btfkit.nViews, btfkit.nLights or btfkit.polyDegree out of range", err);
+    if ((r = get_floats(f, part, "btfkit.viewDirs", a->n_views * DIR_FLOATS, &a->view_dirs,
+                        &a->n_view_dirs, err)) ||
+        (r = get_floats(f, part, "btfkit.lightDirs", a->n_lights * DIR_FLOATS, &a->light_dirs,
+                        &a->n_light_dirs, err)))
+        return r;
+    if (a->poly_degree > 0) {
+        int32_t images = a->n_lights * 3;
+        if ((r = get_floats(f, part, "btfkit.poly", images * (a->poly_degree + 1), &a->poly,
+                            &a->n_poly, err)) ||
+            (r = get_floats(f, part, "btfkit.polyRange", images * 2, &a->poly_range,
+                            &a->n_poly_range, err)))
+            return r;
+    }
+    uint32_t computed = header_crc(a);
+    if (computed != a->header_crc) {
+        char msg[200];
+        snprintf(msg, sizeof msg,
+                 "header checksum mismatch (stored 0x%08x, computed 0x%08x): the file is "
+                 "corrupted",
+                 (unsigned)a->header_crc, (unsigned)computed);
+        return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
+    }
+    return BTF_OK;
+}
+
+static bool floats_equal(const float *x, const float *y, int32_t n) {
+    return n == 0 || memcmp(x, y, (size_t)n * sizeof(float)) == 0;
+}
+
+/* Fields every part must share with the first. */
+static const char *shared_mismatch(const part_attrs *p, const part_attrs *q) {
+    if (strcmp(p->model, q->model) || p->lobes != q->lobes || p->n_params != q->n_params)
+        return "its model differs from the first part's";
+    if (p->width != q->width || p->height != q->height)
+        return "its size differs from the first part's";
+    if (p->n_views != q->n_views || p->n_lights != q->n_lights || p->n_parts != q->n_parts)
+        return "its view, light or part count differs from the first part's";
+    if (strcmp(p->sampling, q->sampling) ||
+        !floats_equal(p->view_dirs, q->view_dirs, p->n_view_dirs) ||
+        !floats_equal(p->light_dirs, q->light_dirs, p->n_light_dirs))
+        return "its sampling differs from the first part's";
+    if (strcmp(p->precision, q->precision) || p->poly_degree != q->poly_degree ||
+        strcmp(p->mapping, q->mapping) || strcmp(p->settings, q->settings))
+        return "its precision, polynomial or fit settings differ from the first part's";
+    return NULL;
+}
+
+static btf_result check_channels(material_file *f, int part, const btf_material *m,
+                                 btf_error *err) {
+    const exr_attr_chlist_t *cl = NULL;
+    exr_storage_t storage;
+    if (exr_get_storage(f->ctx, part, &storage) != EXR_ERR_SUCCESS ||
+        storage != EXR_STORAGE_SCANLINE)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "not a flat scanline part", err);
+    if (exr_get_channels(f->ctx, part, &cl) != EXR_ERR_SUCCESS || !cl)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "no channel list", err);
+    char msg[200];
+    if (cl->num_channels != 3 * m->n_params) {
+        snprintf(msg, sizeof msg, "%d channels, model %s needs %d", cl->num_channels,
+                 btf_model_name(m->model), 3 * m->n_params);
+        return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+    }
+    exr_pixel_type_t want = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
+    /* Each expected name exactly once: with the count equal this is a bijection. */
+    for (int c = 0; c < 3; c++)
+        for (int k = 0; k < m->n_params; k++) {
+            char name[64];
+            channel_name(name, sizeof name, m->model, k, c);
+            int found = -1;
+            for (int i = 0; i < cl->num_channels; i++)
+                if (cl->entries[i].name.str && !strcmp(cl->entries[i].name.str, name))
+                    found = i;
+            if (found < 0) {
+                snprintf(msg, sizeof msg, "channel %s is missing", name);
+                return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+            }
+            const exr_attr_chlist_entry_t *e = &cl->entries[found];
+            if (e->pixel_type != want || e->x_sampling != 1 || e->y_sampling != 1) {
+                snprintf(msg, sizeof msg, "channel %s is not %s at full resolution", name,
+                         precision_name(m->precision));
+                return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+            }
+        }
+    return BTF_OK;
+}
+
+/* Every chunk of every part must lie inside the file: this is where a cut
+ * tail shows, whichever views the caller asked for. A cut leaves every chunk
+ * from some point on unreadable; a damaged table entry or chunk leader leaves
+ * readable chunks after it, which is how the two are told apart. */
+static btf_result check_chunks(material_file *f, int height, btf_error *err) {
+    int bad_part = -1, bad_y = 0, good_after = 0;
+    char first[640] = "";
+    for (int part = 0; part < f->n_parts; part++) {
+        int32_t lines = 0, chunks = 0;
+        if (exr_get_scanlines_per_chunk(f->ctx, part, &lines) != EXR_ERR_SUCCESS || lines < 1 ||
+            exr_get_chunk_count(f->ctx, part, &chunks) != EXR_ERR_SUCCESS ||
+            chunks != (height + lines - 1) / lines)
+            return part_fail(f, part, BTF_ERROR_FORMAT, "inconsistent chunk layout", err);
+        for (int y = 0; y < height; y += lines) {
+            exr_chunk_info_t ci;
+            f->io.message[0] = '\0';
+            exr_result_t rv = exr_read_scanline_chunk_info(f->ctx, part, y, &ci);
+            bool ok = rv == EXR_ERR_SUCCESS && ci.data_offset <= (uint64_t)f->io.size &&
+                      ci.packed_size <= (uint64_t)f->io.size - ci.data_offset;
+            if (ok) {
+                good_after += bad_part >= 0;
+                continue;
+            }
+            if (bad_part >= 0)
+                continue;
+            bad_part = part;
+            bad_y = y;
+            if (rv != EXR_ERR_SUCCESS)
+                snprintf(first, sizeof first, "%s", exr_message(&f->io, rv));
+            else
+                snprintf(first, sizeof first, "it ends at byte %llu",
+                         (unsigned long long)(ci.data_offset + ci.packed_size));
+        }
+    }
+    if (bad_part < 0)
+        return BTF_OK;
+    char msg[900];
+    if (good_after == 0) {
+        snprintf(msg, sizeof msg,
+                 "the file is truncated (%lld bytes): the chunk of scanline %d and every one "
+                 "after it lie past the end (%s)",
+                 (long long)f->io.size, bad_y, first);
+        return part_fail(f, bad_part, BTF_ERROR_FORMAT, msg, err);
+    }
+    snprintf(msg, sizeof msg,
+             "the chunk of scanline %d is corrupt, its offset table entry or leader is damaged "
+             "(%s)",
+             bad_y, first);
+    return part_fail(f, bad_part, BTF_ERROR_CHECKSUM, msg, err);
+}
+
+static btf_result open_file(const char *path, const btf_allocator *a, material_file *f,
+                            btf_error *err) {
+    memset(f, 0, sizeof *f);
+    f->path = path;
+    f->allocator = a;
+    f->io.fd = open(path, O_RDONLY);
+    if (f->io.fd < 0) {
+        int e = errno;
+        return btf__fail(err, e == ENOENT ? BTF_ERROR_NOT_FOUND : BTF_ERROR_IO, "%s: %s", path,
+                         strerror(e));
+    }
+    struct stat st;
+    if (fstat(f->io.fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        close_file(f);
+        return btf__fail(err, BTF_ERROR_IO, "%s: not a regular file", path);
+    }
+    f->io.size = (int64_t)st.st_size;
+    unsigned char magic[4] = {0};
+    ssize_t got = pread(f->io.fd, magic, 4, 0);
+    static const unsigned char exr_magic[4] = {0x76, 0x2f, 0x31, 0x01};
+    if (got != 4 || memcmp(magic, exr_magic, 4) != 0) {
+        close_file(f);
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: not an OpenEXR file (%s)", path,
+                         got == 4 ? "wrong magic number" : "shorter than the magic number");
+    }
+
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_error;
+    init.user_data = &f->io;
+    init.read_fn = io_read;
+    init.size_fn = io_size;
+    /* A damaged file is refused, not patched up by guessing chunk positions. */
+    init.flags = EXR_CONTEXT_FLAG_DISABLE_CHUNK_RECONSTRUCTION;
+    exr_result_t rv = exr_start_read(&f->ctx, path, &init);
+    if (rv != EXR_ERR_SUCCESS) {
+        btf_result r = btf__fail(
+            err, BTF_ERROR_FORMAT, "%s: unreadable OpenEXR header (%s, %lld bytes): %s", path,
+            f->io.hit_eof ? "the file is truncated inside the header" : "corrupted header",
+            (long long)f->io.size, exr_message(&f->io, rv));
+        f->ctx = NULL;
+        close_file(f);
+        return r;
+    }
+    btf_result r = BTF_OK;
+    if (exr_get_count(f->ctx, &f->n_parts) != EXR_ERR_SUCCESS || f->n_parts < 1) {
+        close_file(f);
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: no parts", path);
+    }
+    f->parts = btf__calloc(a, (size_t)f->n_parts, sizeof *f->parts);
+    if (!f->parts) {
+        close_file(f);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
+    }
+    for (int p = 0; p < f->n_parts && r == BTF_OK; p++)
+        r = read_part_attrs(f, p, &f->parts[p], err);
+    if (r != BTF_OK) {
+        close_file(f);
+        return r;
+    }
+    const part_attrs *p0 = &f->parts[0];
+    if (p0->n_parts != f->n_parts) {
+        r = btf__fail(err, BTF_ERROR_MISMATCH,
+                      "%s: the file has %d parts but its header says %d (a view part is "
+                      "missing or extra)",
+                      path, f->n_parts, (int)p0->n_parts);
+        close_file(f);
+        return r;
+    }
+    if (f->n_parts > p0->n_views) {
+        r = btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views", path,
+                      f->n_parts, (int)p0->n_views);
+        close_file(f);
+        return r;
+    }
+    f->part_of_view = btf__alloc(a, (size_t)p0->n_views * sizeof(int));
+    if (!f->part_of_view) {
+        close_file(f);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
+    }
+    for (int v = 0; v < p0->n_views; v++)
+        f->part_of_view[v] = -1;
+    for (int p = 0; p < f->n_parts && r == BTF_OK; p++) {
+        const part_attrs *q = &f->parts[p];
+        const char *why = p > 0 ? shared_mismatch(q, p0) : NULL;
+        char msg[200], want[32];
+        const char *name = NULL;
+        if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
+            name = NULL;
+        part_name(want, sizeof want, q->view);
+        if (why) {
+            r = part_fail(f, p, BTF_ERROR_MISMATCH, why, err);
+        } else if (q->view < 0 || q->view >= p0->n_views) {
+            snprintf(msg, sizeof msg, "view index %d outside the material's %d views", (int)q->view,
+                     (int)p0->n_views);
+            r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+        } else if (f->part_of_view[q->view] >= 0) {
+            snprintf(msg, sizeof msg, "view %d also stored in part %d", (int)q->view,
+                     f->part_of_view[q->view]);
+            r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+        } else if (!name || strcmp(name, want)) {
+            snprintf(msg, sizeof msg, "a part holding view %d must be named %s", (int)q->view,
+                     want);
+            r = part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
+        } else {
+            f->part_of_view[q->view] = p;
+        }
+    }
+    if (r != BTF_OK)
+        close_file(f);
+    return r;
+}
+
+/* Builds the in-memory material from the first part's tables. */
+static btf_result material_from_file(material_file *f, btf_material *out, btf_error *err) {
+    const part_attrs *p0 = &f->parts[0];
+    btf_material shape = {0};
+    if (!btf_model_parse(p0->model, &shape.model))
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown model \"%s\"", f->path, p0->model);
+    btf_sampling_kind sk;
+    if (!strcmp(p0->sampling, "custom"))
+        sk = BTF_SAMPLING_CUSTOM;
+    else if (!btf_sampling_kind_parse(p0->sampling, &sk) ||
+             strcmp(btf_sampling_kind_name(sk), p0->sampling))
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown sampling \"%s\"", f->path,
+                         p0->sampling);
+    if (!btf_mapping_parse(p0->mapping, &shape.mapping))
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown mapping \"%s\"", f->path, p0->mapping);
+    if (!strcmp(p0->precision, "half"))
+        shape.precision = BTF_PRECISION_HALF;
+    else if (!strcmp(p0->precision, "float"))
+        shape.precision = BTF_PRECISION_FLOAT;
+    else
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown precision \"%s\"", f->path,
+                         p0->precision);
+    if (strlen(p0->settings) >= sizeof shape.settings)
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: fit settings longer than %zu bytes", f->path,
+                         sizeof shape.settings - 1);
+    shape.sampling = sk;
+    shape.lobes = p0->lobes;
+    shape.n_params = p0->n_params;
+    shape.width = p0->width;
+    shape.height = p0->height;
+    shape.n_views = p0->n_views;
+    shape.n_lights = p0->n_lights;
+    shape.poly_degree = p0->poly_degree;
+    btf_error shape_err = {0};
+    if (btf__material_check_shape(&shape, f->path, &shape_err) != BTF_OK)
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s", shape_err.message);
+    btf_result r;
+
+    const btf_allocator *a = f->allocator;
+    btf_direction *vd = btf__calloc(a, (size_t)shape.n_views, sizeof *vd);
+    btf_direction *ld = btf__calloc(a, (size_t)shape.n_lights, sizeof *ld);
+    if (!vd || !ld) {
+        btf__free(a, vd);
+        btf__free(a, ld);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
+    }
+    for (int i = 0; i < shape.n_views; i++) {
+        const float *t = p0->view_dirs + (size_t)i * DIR_FLOATS;
+        vd[i] = (btf_direction){t[0], t[1], t[2], t[3], t[4]};
+    }
+    for (int i = 0; i < shape.n_lights; i++) {
+        const float *t = p0->light_dirs + (size_t)i * DIR_FLOATS;
+        ld[i] = (btf_direction){t[0], t[1], t[2], t[3], t[4]};
+    }
+    btf_sampling views = {sk, shape.n_views, vd}, lights = {sk, shape.n_lights, ld};
+    btf_material_create_info ci = {
+        .model = shape.model,
+        .lobes = shape.lobes,
+        .width = shape.width,
+        .height = shape.height,
+        .poly_degree = shape.poly_degree,
+        .mapping = shape.mapping,
+        .precision = shape.precision,
+        .views = &views,
+        .lights = &lights,
+        .allocator = a,
+    };
+    r = btf_material_create(&ci, out, err);
+    btf__free(a, vd);
+    btf__free(a, ld);
+    if (r != BTF_OK)
+        return r;
+    out->sampling = sk;
+    snprintf(out->settings, sizeof out->settings, "%s", p0->settings);
+
+    /* The remap tables of every present view come with the headers. */
+    if (shape.poly_degree > 0) {
+        size_t per_poly = (size_t)shape.n_lights * 3 * (size_t)(shape.poly_degree + 1);
+        size_t per_range = (size_t)shape.n_lights * 3 * 2;
+        for (int p = 0; p < f->n_parts; p++) {
+            const part_attrs *q = &f->parts[p];
+            memcpy(out->poly + (size_t)q->view * per_poly, q->poly, per_poly * sizeof(float));
+            memcpy(out->poly_range + (size_t)q->view * per_range, q->poly_range,
+                   per_range * sizeof(float));
+        }
+    }
+    return BTF_OK;
+}
+
+static btf_result read_view(material_file *f, btf_material *m, int view, void *scratch, int *map,
+                            btf_error *err) {
+    int part = f->part_of_view[view];
+    btf_result r = btf_material_alloc_view(m, view, err);
+    if (r != BTF_OK)
+        return r;
+    size_t n = view_values(m);
+    bool half = m->precision == BTF_PRECISION_HALF;
+    int bytes = half ? 2 : 4;
+    uint16_t type = half ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
+    unsigned char *base = half ? scratch : (unsigned char *)m->params[view];
+    int32_t lines = 1;
+    exr_result_t rv = exr_get_scanlines_per_chunk(f->ctx, part, &lines);
+    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
+    bool have_dec = false, unknown_channel = false;
+    f->io.message[0] = '\0';
+    for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
+        exr_chunk_info_t ci;
+        rv = exr_read_scanline_chunk_info(f->ctx, part, y, &ci);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        rv = have_dec ? exr_decoding_update(f->ctx, part, &ci, &dec)
+                      : exr_decoding_initialize(f->ctx, part, &ci, &dec);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        if (!have_dec) {
+            map_channels(dec.channels, dec.channel_count, m->model, m->n_params, map);
+            for (int i = 0; i < dec.channel_count; i++)
+                unknown_channel |= map[i] < 0;
+        }
+        have_dec = true;
+        if (unknown_channel)
+            break;
+        point_channels(dec.channels, dec.channel_count, map, base, ci.start_y, m->width,
+                       m->n_params, bytes, type);
+        rv = exr_decoding_choose_default_routines(f->ctx, part, &dec);
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_decoding_run(f->ctx, part, &dec);
+    }
+    if (have_dec)
+        exr_decoding_destroy(f->ctx, &dec);
+    if (unknown_channel) /* check_channels has vetted the list; this guards the decoder */
+        return part_fail(f, part, BTF_ERROR_FORMAT, "unexpected channel name", err);
+    char msg[800];
+    if (rv != EXR_ERR_SUCCESS) {
+        /* zlib's own Adler-32 usually sees a flipped byte before our CRC does. */
+        snprintf(msg, sizeof msg,
+                 "parameter data of view %d cannot be decoded, the file is corrupted (%s)", view,
+                 exr_message(&f->io, rv));
+        return part_fail(f, part,
+                         rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
+                         msg, err);
+    }
+    uint32_t computed = (uint32_t)crc32(0L, Z_NULL, 0);
+    /* In blocks: zlib's crc32 takes a length that may be narrower than size_t. */
+    for (size_t i0 = 0; i0 < n; i0 += SCAN_BLOCK) {
+        const size_t len = n - i0 < SCAN_BLOCK ? n - i0 : SCAN_BLOCK;
+        computed = half ? crc_le16(computed, (const uint16_t *)scratch + i0, len)
+                        : crc_le32(computed, m->params[view] + i0, len);
+    }
+    if (computed != f->parts[part].params_crc) {
+        snprintf(msg, sizeof msg,
+                 "parameter data checksum mismatch for view %d (stored 0x%08x, computed 0x%08x): "
+                 "the file is corrupted",
+                 view, (unsigned)f->parts[part].params_crc, (unsigned)computed);
+        return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
+    }
+    float *p = m->params[view];
+    if (half)
+        btf__halves_to_floats(scratch, p, n);
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(p[i])) {
+            char where[128];
+            describe_value(where, sizeof where, m, i);
+            snprintf(msg, sizeof msg, "view %d, %s is not finite", view, where);
+            return part_fail(f, part, BTF_ERROR_BAD_VALUE, msg, err);
+        }
+    return BTF_OK;
+}
+
+btf_result btf_material_read(const btf_material_read_info *info, btf_material *out,
+                             btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_material_read: out is NULL");
+    memset(out, 0, sizeof *out);
+    if (!info || !info->path)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_material_read: no path");
+    if (info->n_views < 0 || (!info->views && info->n_views != 0))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: %d views requested without a list of them", info->path,
+                         info->n_views);
+    material_file f;
+    btf_result r = open_file(info->path, info->allocator, &f, err);
+    if (r != BTF_OK)
+        return r;
+    int n_views = f.parts[0].n_views;
+    for (int i = 0; i < info->n_views && r == BTF_OK; i++) {
+        int v = info->views[i];
+        if (v < 0 || v >= n_views)
+            r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                          "%s: view %d requested, the material has views 0 to %d", info->path, v,
+                          n_views - 1);
+        else if (f.part_of_view[v] < 0)
+            r = btf__fail(err, BTF_ERROR_NOT_FOUND,
+                          "%s: view %d requested but not present (the file is a shard of %d of "
+                          "%d views)",
+                          info->path, v, f.n_parts, n_views);
+    }
+    if (r == BTF_OK)
+        r = material_from_file(&f, out, err);
+    if (r == BTF_OK)
+        r = check_chunks(&f, out->height, err);
+    for (int p = 0; p < f.n_parts && r == BTF_OK; p++)
+        r = check_channels(&f, p, out, err);
+    void *scratch = NULL;
+    int *map = NULL;
+    if (r == BTF_OK) {
+        scratch = out->precision == BTF_PRECISION_HALF
+                      ? btf__alloc(info->allocator, view_values(out) * 2)
+                      : NULL;
+        map = btf__alloc(info->allocator, (size_t)out->n_params * 3 * sizeof(int));
+        if (!map || (out->precision == BTF_PRECISION_HALF && !scratch))
+            r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", info->path);
+    }
+    if (r == BTF_OK) {
+        if (info->views) {
+            for (int i = 0; i < info->n_views && r == BTF_OK; i++)
+                if (!out->params[info->views[i]])
+                    r = read_view(&f, out, info->views[i], scratch, map, err);
+        } else {
+            for (int v = 0; v < out->n_views && r == BTF_OK; v++)
+                if (f.part_of_view[v] >= 0)
+                    r = read_view(&f, out, v, scratch, map, err);
+        }
+    }
+    btf__free(info->allocator, scratch);
+    btf__free(info->allocator, map);
+    close_file(&f);
+    if (r != BTF_OK)
+        btf_material_free(out);
+    return r;
+}
+
+btf_result btf_material_file_views(const char *path, const btf_allocator *allocator, int **views,
+                                   int *count, btf_error *err) {
+    if (!path || !views || !count)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "btf_material_file_views: path, views and count are required");
+    *views = NULL;
+    *count = 0;
+    material_file f;
+    btf_result r = open_file(path, allocator, &f, err);
+    if (r != BTF_OK)
+        return r;
+    int *list = btf__alloc(allocator, (size_t)f.n_parts * sizeof(int));
+    if (!list) {
+        close_file(&f);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
+    }
+    int n = 0;
+    for (int v = 0; v < f.parts[0].n_views; v++)
+        if (f.part_of_view[v] >= 0)
+            list[n++] = v;
+    close_file(&f);
+    *views = list;
+    *count = n;
+    return BTF_OK;
+}

@@ -1,0 +1,280 @@
+/* Levenberg-Marquardt for the Lafortune lobes, in the style of Numerical
+ * Recipes' mrqmin / mrqcof, written for this model:
+ *  - the albedos are linear and eliminated (variable projection): the LM runs
+ *    over 3 parameters per lobe, the tangent-plane offsets (a, b) of the lobe
+ *    direction and ln n, with Kaufman's Jacobian -(I - P_A) D;
+ *  - the direction is re-centred after every accepted step, so (a, b) are
+ *    always 0 at the current point and the parameterisation has no pole;
+ *  - alpha = J^T J and beta = J^T r are accumulated in double, the damped
+ *    system alpha_kk (1 + lambda) is solved by a small dense Cholesky;
+ *  - lambda x 0.1 on success, x 10 on failure; the state only ever moves to a
+ *    strictly lower chi-square, so the result is never worse than the start.
+ * The dense Cholesky solve is core/linalg.c, shared with the polynomial and
+ * linear least squares. */
+#include "core/internal.h"
+#include "core/linalg.h"
+#include "model/lm_tuning.h"
+#include "model/model_internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+#define MAX_NP (3 * BTF_MAX_LOBES)
+
+/* mrqcof: alpha = D^T D - (A^T D)^T (A^T A)^-1 (A^T D) over the active lobes
+ * (rho > 0), beta = D^T r, where D_k = rho_j * dg_{j,q} and A the active g.
+ * The residual is orthogonal to A at the solved rho, so beta is the exact
+ * negative half-gradient of chi-square. */
+static void mrqcof(const btf_lafortune_fitter *f, const btf__laf_state *st, const btf__laf_eval *ev,
+                   double *alpha, double *beta) {
+    const int n = f->n, K = st->lobes, np = 3 * K;
+    double *r = f->r;
+    for (int i = 0; i < n; i++) {
+        double model = 0.0;
+        for (int j = 0; j < K; j++)
+            model += st->rho[j] * ev->g[(size_t)j * n + i];
+        r[i] = f->y[i] - model;
+    }
+    const double *dcol[MAX_NP];
+    double scale[MAX_NP];
+    for (int k = 0; k < np; k++) {
+        dcol[k] = ev->dg + (size_t)k * n;
+        scale[k] = st->rho[k / 3];
+    }
+    double tr[MAX_NP];
+    for (int k = 0; k < np; k++) {
+        double b = 0.0;
+        for (int i = 0; i < n; i++)
+            b += dcol[k][i] * r[i];
+        tr[k] = b;
+        beta[k] = scale[k] * b;
+        for (int l = 0; l <= k; l++) {
+            double s = 0.0;
+            for (int i = 0; i < n; i++)
+                s += dcol[k][i] * dcol[l][i];
+            alpha[k * np + l] = alpha[l * np + k] = scale[k] * scale[l] * s;
+        }
+    }
+    int act[BTF_MAX_LOBES], na = 0;
+    for (int j = 0; j < K; j++)
+        if (st->rho[j] > 0.0)
+            act[na++] = j;
+    if (na == 0)
+        return;
+    double G[BTF_MAX_LOBES * BTF_MAX_LOBES];
+    double AD[BTF_MAX_LOBES][MAX_NP]; /* (A^T D)[a][k] */
+    for (int a = 0; a < na; a++) {
+        const double *ga = ev->g + (size_t)act[a] * n;
+        for (int b = 0; b <= a; b++) {
+            const double *gb = ev->g + (size_t)act[b] * n;
+            double s = 0.0;
+            for (int i = 0; i < n; i++)
+                s += ga[i] * gb[i];
+            G[a * na + b] = G[b * na + a] = s;
+        }
+        for (int k = 0; k < np; k++) {
+            double s = 0.0;
+            for (int i = 0; i < n; i++)
+                s += ga[i] * dcol[k][i];
+            AD[a][k] = scale[k] * s;
+        }
+    }
+    /* Z = G^-1 (A^T D), column by column */
+    for (int k = 0; k < np; k++) {
+        double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], z[BTF_MAX_LOBES];
+        memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
+        for (int a = 0; a < na; a++)
+            z[a] = AD[a][k];
+        if (btf__chol_solve(Gc, z, na) != 0)
+            continue;
+        for (int l = 0; l <= k; l++) {
+            double s = 0.0;
+            for (int a = 0; a < na; a++)
+                s += AD[a][l] * z[a];
+            alpha[k * np + l] -= s;
+            if (l != k)
+                alpha[l * np + k] = alpha[k * np + l];
+        }
+    }
+    /* Golub-Pereyra's second term, A (A^T A)^-1 (dA_k^T r), which Kaufman drops:
+     * it is orthogonal to the first, so it adds (dg_k . r)(dg_l . r) (G^-1)_jl
+     * to alpha. It carries the curvature that the residual sees through rho,
+     * and without it the steps zig-zag along the curved valley of grazing,
+     * narrow lobes, where d and n trade against each other. */
+    int pos[BTF_MAX_LOBES];
+    for (int j = 0; j < K; j++)
+        pos[j] = -1;
+    for (int a = 0; a < na; a++)
+        pos[act[a]] = a;
+    double Ginv[BTF_MAX_LOBES * BTF_MAX_LOBES];
+    for (int a = 0; a < na; a++) {
+        double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], e[BTF_MAX_LOBES] = {0};
+        memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
+        e[a] = 1.0;
+        if (btf__chol_solve(Gc, e, na) != 0)
+            return;
+        for (int b = 0; b < na; b++)
+            Ginv[b * na + a] = e[b];
+    }
+    for (int k = 0; k < np; k++) {
+        int pk = pos[k / 3];
+        if (pk < 0)
+            continue;
+        for (int l = 0; l < np; l++) {
+            int pl = pos[l / 3];
+            if (pl >= 0)
+                alpha[k * np + l] += tr[k] * tr[l] * Ginv[pk * na + pl];
+        }
+    }
+}
+
+/* Applies the step (a, b, dln n per lobe) to st into trial and returns the
+ * largest effective change (radians of turn, change of ln n). */
+static double apply_step(const btf_lafortune_fitter *f, const btf__laf_state *st,
+                         const btf__laf_eval *ev, const double *delta, btf__laf_state *trial) {
+    *trial = *st;
+    double size = 0.0;
+    for (int j = 0; j < st->lobes; j++) {
+        double a = delta[3 * j], b = delta[3 * j + 1];
+        double t = sqrt(a * a + b * b);
+        if (t > MAX_TURN) {
+            a *= MAX_TURN / t;
+            b *= MAX_TURN / t;
+        }
+        double d[3], len2 = 0.0;
+        for (int k = 0; k < 3; k++) {
+            d[k] = st->d[j][k] + a * ev->e1[j][k] + b * ev->e2[j][k];
+            len2 += d[k] * d[k];
+        }
+        double len = sqrt(len2);
+        for (int k = 0; k < 3; k++)
+            trial->d[j][k] = d[k] / len;
+        double turn = atan(t > MAX_TURN ? MAX_TURN : t);
+        double m = st->m[j] + delta[3 * j + 2];
+        if (m < f->m_lo)
+            m = f->m_lo;
+        if (m > f->m_hi)
+            m = f->m_hi;
+        if (!isfinite(m))
+            m = st->m[j];
+        trial->m[j] = m;
+        double dm = fabs(m - st->m[j]);
+        if (turn > size)
+            size = turn;
+        if (dm > size)
+            size = dm;
+    }
+    return size;
+}
+
+/* Solves (alpha + lambda diag(alpha)) delta = beta with the frozen
+ * parameters held at zero step. */
+static int damped_solve(const double *alpha, const double *beta, int np, double lambda,
+                        const int *frozen, double *delta) {
+    double A[MAX_NP * MAX_NP];
+    for (int k = 0; k < np; k++) {
+        delta[k] = frozen[k] ? 0.0 : beta[k];
+        for (int l = 0; l < np; l++)
+            A[k * np + l] = (frozen[k] || frozen[l]) ? 0.0 : alpha[k * np + l];
+        A[k * np + k] = frozen[k] ? 1.0 : alpha[k * np + k] * (1.0 + lambda);
+    }
+    return btf__chol_solve(A, delta, np) == 0;
+}
+
+void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, btf_lm_stop *stop) {
+    const btf_lm_settings *s = &f->s;
+    const int np = 3 * st->lobes;
+    const double exact = btf__laf_exact_chi2(f);
+    double alpha[MAX_NP * MAX_NP], beta[MAX_NP];
+    double lambda = s->lambda_start;
+    int it = 0, small = 0;
+    *stop = BTF_LM_STOP_MAX_ITER;
+    if (st->chi2 <= exact) {
+        *stop = BTF_LM_STOP_EXACT;
+        *iterations = 0;
+        return;
+    }
+    mrqcof(f, st, &f->ev[0], alpha, beta);
+    while (it < s->max_iterations) {
+        it++;
+        double maxdiag = 0.0;
+        for (int k = 0; k < np; k++)
+            if (alpha[k * np + k] > maxdiag)
+                maxdiag = alpha[k * np + k];
+        if (!(maxdiag > 0.0) || !isfinite(maxdiag)) {
+            /* no parameter moves chi-square: a stationary point */
+            *stop = BTF_LM_STOP_CONVERGED;
+            break;
+        }
+        int frozen[MAX_NP];
+        for (int k = 0; k < np; k++)
+            /* a parameter without influence (an unused lobe) */
+            frozen[k] = alpha[k * np + k] <= 1e-13 * maxdiag;
+        double delta[MAX_NP];
+        int solved = damped_solve(alpha, beta, np, lambda, frozen, delta);
+        /* An exponent at its bound that the step pushes further out is held
+         * there and the rest re-solved: clamping it after the solve would
+         * leave the other parameters with a step computed for a move of n
+         * that cannot happen, and the fit crawls. */
+        for (int pass = 0; solved && pass < st->lobes; pass++) {
+            int changed = 0;
+            for (int j = 0; j < st->lobes; j++) {
+                int k = 3 * j + 2;
+                if (frozen[k])
+                    continue;
+                if ((st->m[j] <= f->m_lo && delta[k] < 0.0) ||
+                    (st->m[j] >= f->m_hi && delta[k] > 0.0)) {
+                    frozen[k] = 1;
+                    changed = 1;
+                }
+            }
+            if (!changed)
+                break;
+            solved = damped_solve(alpha, beta, np, lambda, frozen, delta);
+        }
+        double chi2_trial = HUGE_VAL, step = HUGE_VAL;
+        btf__laf_state trial = *st;
+        if (solved) {
+            step = apply_step(f, st, &f->ev[0], delta, &trial);
+            btf__laf_evaluate(f, &trial, &f->ev[1]);
+            chi2_trial = trial.chi2;
+        }
+        if (chi2_trial < st->chi2) {
+            double rel = (st->chi2 - chi2_trial) / st->chi2;
+            *st = trial;
+            btf__laf_eval tmp = f->ev[0];
+            f->ev[0] = f->ev[1];
+            f->ev[1] = tmp;
+            lambda *= 0.1;
+            if (lambda < LAMBDA_MIN)
+                lambda = LAMBDA_MIN;
+            if (st->chi2 <= exact) {
+                *stop = BTF_LM_STOP_EXACT;
+                break;
+            }
+            small = rel < s->ftol ? small + 1 : 0;
+            /* Both small: converged. Negligible gains in a row with larger steps:
+             * a flat valley (a lobe fitting noise, the active set of the
+             * albedos switching) where further steps only wander. */
+            if ((rel < s->ftol && step < s->xtol) || small >= SMALL_GAINS) {
+                *stop = BTF_LM_STOP_CONVERGED;
+                break;
+            }
+            mrqcof(f, st, &f->ev[0], alpha, beta);
+        } else {
+            /* a step that changes nothing measurable means we are there */
+            if (solved && isfinite(chi2_trial) && (chi2_trial - st->chi2) <= s->ftol * st->chi2 &&
+                step < s->xtol) {
+                *stop = BTF_LM_STOP_CONVERGED;
+                break;
+            }
+            lambda *= 10.0;
+            if (lambda > s->lambda_max) {
+                *stop = BTF_LM_STOP_LAMBDA;
+                break;
+            }
+        }
+    }
+    *iterations = it;
+}
