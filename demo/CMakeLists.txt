@@ -43,8 +43,7 @@ add_executable(btf-demo src/btf_demo.c src/demo_app.c src/demo_figure.c src/demo
 target_include_directories(btf-demo PRIVATE ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf-demo PRIVATE btf_demo_support)
 target_compile_definitions(btf-demo PRIVATE _POSIX_C_SOURCE=200809L
-  BTF_DEMO_CACHE_DIR="${CMAKE_BINARY_DIR}/demo-cache"
-  BTF_DEMO_CLI="$<TARGET_FILE:btf>")
-# The default material is made by `btf synth` + `btf fit` on first use.
-add_dependencies(btf-demo btf)
+  BTF_DEMO_CACHE_DIR="${CMAKE_BINARY_DIR}/demo-cache")
+# The default material is made by btf_synth_generate + btf_fit_dataset on
+# first use (demo_material.c).
 install(TARGETS btf-demo RUNTIME DESTINATION bin)

@@ -25,6 +25,7 @@ add_library(btf_fit
   src/fit/lm_batch_avx512.c
   src/fit/remap.c
   src/fit/fit_view.c
+  src/fit/fit_dataset.c
   src/material/material.c
   src/material/material_file.c
   src/reference/reference.c

@@ -40,6 +40,8 @@ btf_add_test(remap)
 btf_add_test(linear_models)
 btf_add_test(fit_view)
 btf_add_test(fit_workspace)
+# btf_fit_dataset: the API gives the bytes of `btf fit`, resumes, reports events.
+btf_add_test(fit_dataset)
 btf_add_test(lm_batch)
 btf_add_test(bench)
 btf_add_test(merge)

@@ -11,15 +11,11 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
 #ifndef BTF_DEMO_CACHE_DIR
 #define BTF_DEMO_CACHE_DIR "demo-cache"
-#endif
-#ifndef BTF_DEMO_CLI
-#define BTF_DEMO_CLI "btf"
 #endif
 #define DEFAULT_MATERIAL_SIZE 64
 
@@ -77,26 +73,6 @@ void demo_log(FILE *out, const char *fmt, ...) {
     va_end(ap);
 }
 
-/* The `btf` program that makes the default material: the one installed next
- * to this executable (bin/btf beside bin/btf-demo), else the one of the build
- * tree this program was built in, else `btf` on PATH. */
-static void find_btf_cli(char *buf, size_t cap) {
-    char self[4096];
-    ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
-    if (n > 0) {
-        self[n] = '\0';
-        char *slash = strrchr(self, '/');
-        if (slash) {
-            *slash = '\0';
-            if ((size_t)snprintf(buf, cap, "%s/btf", self) < cap && access(buf, X_OK) == 0)
-                return;
-        }
-    }
-    if (access(BTF_DEMO_CLI, X_OK) == 0 && (size_t)snprintf(buf, cap, "%s", BTF_DEMO_CLI) < cap)
-        return;
-    snprintf(buf, cap, "btf");
-}
-
 /* Where the default material is cached: $BTF_DEMO_CACHE, else the build
  * tree's cache folder when it can be written (the in-tree demo/run), else
  * $XDG_CACHE_HOME/btfkit or ~/.cache/btfkit (an installed btf-demo). */
@@ -139,41 +115,13 @@ static int make_dirs(const char *dir) {
     return mkdir(tmp, 0777) != 0 && errno != EEXIST ? -1 : 0;
 }
 
-/* Runs argv[0] with its arguments and waits; 0 when it exited with 0. */
-static int run_command(char *const argv[]) {
-    fflush(stdout);
-    pid_t pid = fork();
-    if (pid < 0) {
-        fprintf(stderr, "btf-demo: fork: %s\n", strerror(errno));
-        return 1;
-    }
-    if (pid == 0) {
-        execvp(argv[0], argv);
-        fprintf(stderr, "btf-demo: cannot run %s: %s\n", argv[0], strerror(errno));
-        _exit(127);
-    }
-    int status = 0;
-    while (waitpid(pid, &status, 0) < 0) {
-        if (errno != EINTR) {
-            fprintf(stderr, "btf-demo: waitpid: %s\n", strerror(errno));
-            return 1;
-        }
-    }
-    return WIFEXITED(status) && WEXITSTATUS(status) == 0 ? 0 : 1;
-}
-
 /* The default material: synthetic wool, synthesised and fitted once, then
  * read from the cache. Writes the material's and the dataset's paths. */
 static int default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
-    char dir[4096], cli[4096];
+    char dir[4096];
     find_cache_dir(dir, sizeof dir);
-    find_btf_cli(cli, sizeof cli);
-    char size[24], threads[24];
-    snprintf(size, sizeof size, "%d", DEFAULT_MATERIAL_SIZE);
-    long cores = sysconf(_SC_NPROCESSORS_ONLN);
-    snprintf(threads, sizeof threads, "%ld", cores > 0 ? cores : 1);
-    if ((size_t)snprintf(path, cap, "%s/wool%s.exr", dir, size) >= cap ||
-        (size_t)snprintf(data, data_cap, "%s/wool%s", dir, size) >= data_cap) {
+    if ((size_t)snprintf(path, cap, "%s/wool%d.exr", dir, DEFAULT_MATERIAL_SIZE) >= cap ||
+        (size_t)snprintf(data, data_cap, "%s/wool%d", dir, DEFAULT_MATERIAL_SIZE) >= data_cap) {
         fprintf(stderr, "btf-demo: cache path %s too long\n", dir);
         return 1;
     }
@@ -185,17 +133,13 @@ static int default_material(FILE *out, char *path, size_t cap, char *data, size_
         return 1;
     }
     demo_log(out, "default material: synthesising and fitting the wool BTF once into %s\n", path);
-    char *synth[] = {cli,     "synth", "--material", "wool",  "--size",  size,
-                     "--out", data,    "--threads",  threads, "--quiet", NULL};
-    if (run_command(synth) != 0) {
-        fprintf(stderr, "btf-demo: '%s synth' failed (try --material procedural)\n", cli);
-        return 1;
-    }
-    /* btf fit writes the material atomically, so an interrupted run leaves no
-     * half material behind and the next run starts again. */
-    char *fit[] = {cli, "fit", data, "-o", path, "--threads", threads, "-q", NULL};
-    if (run_command(fit) != 0) {
-        fprintf(stderr, "btf-demo: '%s fit' failed (try --material procedural)\n", cli);
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    int threads = cores > 0 ? (cores > 64 ? 64 : (int)cores) : 1;
+    btf_error err;
+    memset(&err, 0, sizeof err);
+    if (demo_default_material(data, path, DEFAULT_MATERIAL_SIZE, threads, &err) != BTF_OK) {
+        fprintf(stderr, "btf-demo: default material: %s (try --material procedural)\n",
+                err.message);
         return 1;
     }
     return 0;

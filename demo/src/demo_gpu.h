@@ -132,4 +132,12 @@ void demo_direction(float theta_deg, float phi_deg, float out[3]);
 btf_result demo_procedural_material(int width, int height, int lobes, btf_material *out,
                                     btf_error *err);
 
+/* The default material: the synthetic wool BTF of `size` texels written to
+ * dataset_dir (btf_synth_generate) and fitted with the paper's model into
+ * material_path (btf_fit_dataset), as `btf synth --material wool --size N`
+ * and `btf fit` with their defaults would; the same bytes. The material is
+ * written atomically, so an interrupted run leaves none behind. */
+btf_result demo_default_material(const char *dataset_dir, const char *material_path, int size,
+                                 int threads, btf_error *err);
+
 #endif

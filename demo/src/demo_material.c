@@ -5,7 +5,10 @@
  * masking at grazing views, compressed highlights). */
 #include "demo_gpu.h"
 
+#include "btf/btf_dataset.h"
+#include "btf/btf_fit.h"
 #include "btf/btf_sampling.h"
+#include "btf/btf_synth.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -174,4 +177,35 @@ btf_result demo_procedural_material(int width, int height, int lobes, btf_materi
         }
     }
     return BTF_OK;
+}
+
+btf_result demo_default_material(const char *dataset_dir, const char *material_path, int size,
+                                 int threads, btf_error *err) {
+    /* the defaults of `btf synth` (seed 1, PNG) */
+    btf_synth_create_info si = {
+        .material = BTF_SYNTH_WOOL, .size = size, .seed = 1, .threads = threads};
+    btf_result r = btf_synth_generate(&si, dataset_dir, err);
+    if (r != BTF_OK)
+        return r;
+    btf_dataset *ds = NULL;
+    btf_dataset_open_info oi = {.path = dataset_dir, .threads = threads};
+    r = btf_dataset_open(&oi, &ds, err);
+    if (r != BTF_OK)
+        return r;
+    char ckdir[4200];
+    snprintf(ckdir, sizeof ckdir, "%s.ckpt", material_path);
+    /* the defaults of `btf fit` */
+    btf_fit_dataset_info fi = {.dataset = ds,
+                               .output = material_path,
+                               .model = BTF_MODEL_LAFORTUNE_POLY,
+                               .lobes = 1,
+                               .poly_degree = 4,
+                               .mapping = BTF_MAPPING_HISTOGRAM,
+                               .precision = BTF_PRECISION_HALF,
+                               .threads = threads,
+                               .checkpoint_dir = ckdir,
+                               .resume = 1};
+    r = btf_fit_dataset(&fi, NULL, err);
+    btf_dataset_close(ds);
+    return r;
 }
