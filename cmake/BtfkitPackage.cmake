@@ -11,10 +11,9 @@
 # was under the compiler's default -fPIE).
 #
 # The shared libraries export their public API only (cmake/btf_fit.map,
-# cmake/btf_vk.map). The `btf` and `btf-demo` programs use libbtf_fit's
-# internal btf__ helpers (fit/tools include fit/src), so they are installed
-# statically linked: they depend on no installed library, and the btf__
-# helpers stay out of the ABI instead of becoming a promise to every engine.
+# cmake/btf_vk.map); libbtf_vk.so links libbtf_fit.so. The `btf` and
+# `btf-demo` programs use only the public headers, as any user does, and are
+# installed statically linked: they depend on no installed library.
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
@@ -65,18 +64,15 @@ if(BTF_BUILD_SHARED)
   list(APPEND btf_shared_targets btf_fit_shared)
 
   if(TARGET btf_vk)
-    # libbtf_vk uses two of libbtf_fit's btf__ helpers (half floats, checked
-    # sizes), which libbtf_fit.so does not export: it carries its own hidden
-    # copy of fit/src/core/common.c instead.
+    # libbtf_vk calls libbtf_fit through its public API only (btf_util.h
+    # for half floats), so libbtf_vk.so links libbtf_fit.so and compiles
+    # nothing of libbtf_fit again.
     find_package(Vulkan REQUIRED) # its imported targets are local to lib/
-    add_library(btf_vk_shared SHARED $<TARGET_OBJECTS:btf_vk> ${PROJECT_SOURCE_DIR}/fit/src/core/common.c)
-    target_compile_definitions(btf_vk_shared PRIVATE _POSIX_C_SOURCE=200809L)
-    target_compile_options(btf_vk_shared PRIVATE -fno-semantic-interposition)
+    add_library(btf_vk_shared SHARED $<TARGET_OBJECTS:btf_vk>)
     target_include_directories(btf_vk_shared
       PUBLIC
         $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/lib/include>
-        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
-      PRIVATE ${PROJECT_SOURCE_DIR}/fit/src)
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
     target_link_libraries(btf_vk_shared PUBLIC btf_fit_shared Vulkan::Headers PRIVATE m)
     set(btf_vk_map ${PROJECT_SOURCE_DIR}/cmake/btf_vk.map)
     target_link_options(btf_vk_shared PRIVATE

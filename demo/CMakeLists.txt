@@ -33,14 +33,12 @@ add_library(btf_demo_support STATIC
   src/demo_pipe.c
 )
 add_dependencies(btf_demo_support btf_demo_shaders)
+# Like any user of btfkit, the demo sees only the public headers.
 target_include_directories(btf_demo_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src
-  PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include
-  # btf__linear_to_srgb (fit/src/core/internal.h).
-  ${PROJECT_SOURCE_DIR}/fit/src)
+  PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/include)
 target_link_libraries(btf_demo_support PUBLIC btf_vk btf_fit btf_text Vulkan::Vulkan m)
 
 add_executable(btf-demo src/btf_demo.c src/demo_app.c src/demo_figure.c src/demo_bench.c)
-target_include_directories(btf-demo PRIVATE ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf-demo PRIVATE btf_demo_support)
 target_compile_definitions(btf-demo PRIVATE _POSIX_C_SOURCE=200809L
   BTF_DEMO_CACHE_DIR="${CMAKE_BINARY_DIR}/demo-cache")

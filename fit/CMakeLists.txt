@@ -23,6 +23,7 @@ add_library(btf_fit
   src/fit/lm_batch.c
   src/fit/lm_batch_avx2.c
   src/fit/lm_batch_avx512.c
+  src/fit/lafortune_batch.c
   src/fit/remap.c
   src/fit/fit_view.c
   src/fit/fit_dataset.c
@@ -80,6 +81,5 @@ find_path(CMINPACK_INCLUDE_DIR cminpack.h PATH_SUFFIXES cminpack-1 REQUIRED)
 find_library(CMINPACK_LIBRARY NAMES cminpack REQUIRED)
 target_include_directories(btf PRIVATE ${CMINPACK_INCLUDE_DIR})
 target_link_libraries(btf PRIVATE ${CMINPACK_LIBRARY})
-# The tools share libbtf_fit's internal helpers (temporary files, errors).
-target_include_directories(btf PRIVATE src)
+# The tools see only the public headers, as any user of the library does.
 target_compile_definitions(btf PRIVATE _POSIX_C_SOURCE=200809L)

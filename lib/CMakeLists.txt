@@ -11,9 +11,8 @@ add_library(btf_vk
 target_include_directories(btf_vk
   PUBLIC
     $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-    $<INSTALL_INTERFACE:include>
-  PRIVATE
-    ${PROJECT_SOURCE_DIR}/fit/src)
+    $<INSTALL_INTERFACE:include>)
+# libbtf_fit's public headers only (btf/btf_util.h for half floats), through btf_fit.
 target_compile_definitions(btf_vk PRIVATE VK_NO_PROTOTYPES)
 target_link_libraries(btf_vk
   PUBLIC btf_fit Vulkan::Headers

@@ -43,27 +43,27 @@ static void test_half_round_trip(void **state) {
         uint16_t hh = (uint16_t)h;
         if ((hh & 0x7c00u) == 0x7c00u)
             continue;
-        assert_int_equal(btf__float_to_half(btf__half_to_float(hh)), hh);
+        assert_int_equal(btf_float_to_half(btf_half_to_float(hh)), hh);
     }
-    assert_int_equal(btf__float_to_half(1.0f), 0x3c00);
-    assert_int_equal(btf__float_to_half(65504.0f), 0x7bff);
-    assert_int_equal(btf__float_to_half(1e6f), 0x7c00);  /* overflow to Inf */
-    assert_int_equal(btf__float_to_half(1e-9f), 0x0000); /* underflow to zero */
-    assert_true(isnan(btf__half_to_float(btf__float_to_half(NAN))));
+    assert_int_equal(btf_float_to_half(1.0f), 0x3c00);
+    assert_int_equal(btf_float_to_half(65504.0f), 0x7bff);
+    assert_int_equal(btf_float_to_half(1e6f), 0x7c00);  /* overflow to Inf */
+    assert_int_equal(btf_float_to_half(1e-9f), 0x0000); /* underflow to zero */
+    assert_true(isnan(btf_half_to_float(btf_float_to_half(NAN))));
     /* round to nearest even: 1 + 2^-11 lies halfway between 1 and 1+2^-10 */
-    assert_int_equal(btf__float_to_half(1.0f + 0x1p-11f), 0x3c00);
-    assert_int_equal(btf__float_to_half(1.0f + 3 * 0x1p-11f), 0x3c02);
+    assert_int_equal(btf_float_to_half(1.0f + 0x1p-11f), 0x3c00);
+    assert_int_equal(btf_float_to_half(1.0f + 3 * 0x1p-11f), 0x3c02);
 }
 
 static void test_srgb(void **state) {
     (void)state;
-    assert_float_equal(btf__srgb_to_linear(0.0f), 0.0f, 0.0f);
-    assert_float_equal(btf__srgb_to_linear(1.0f), 1.0f, 0.0f);
-    assert_float_equal(btf__srgb_to_linear(0.5f), 0.214041f, 1e-5f);
-    assert_float_equal(btf__srgb_to_linear(NAN), 0.0f, 0.0f);
+    assert_float_equal(btf_srgb_to_linear(0.0f), 0.0f, 0.0f);
+    assert_float_equal(btf_srgb_to_linear(1.0f), 1.0f, 0.0f);
+    assert_float_equal(btf_srgb_to_linear(0.5f), 0.214041f, 1e-5f);
+    assert_float_equal(btf_srgb_to_linear(NAN), 0.0f, 0.0f);
     for (int i = 0; i <= 255; i++) {
         float v = (float)i / 255.0f;
-        assert_float_equal(btf__linear_to_srgb(btf__srgb_to_linear(v)), v, 1e-5f);
+        assert_float_equal(btf_linear_to_srgb(btf_srgb_to_linear(v)), v, 1e-5f);
     }
 }
 
@@ -73,21 +73,21 @@ static void test_temp_commit_and_discard(void **state) {
     char *final = btf_test_path(dir, "out.bin");
     char tmp[4096];
     btf_error err = {0};
-    assert_int_equal(btf__temp_create(final, tmp, sizeof tmp, &err), BTF_OK);
+    assert_int_equal(btf_temp_file_create(final, tmp, sizeof tmp, &err), BTF_OK);
     assert_int_equal(btf_test_write_file(tmp, "abc", 3), 0);
     struct stat st;
     assert_int_not_equal(stat(final, &st), 0); /* nothing at the final name yet */
-    assert_int_equal(btf__temp_commit(tmp, final, &err), BTF_OK);
+    assert_int_equal(btf_temp_file_commit(tmp, final, &err), BTF_OK);
     assert_int_equal(stat(final, &st), 0);
     assert_int_equal(st.st_size, 3);
     assert_int_not_equal(stat(tmp, &st), 0);
 
-    assert_int_equal(btf__temp_create(final, tmp, sizeof tmp, &err), BTF_OK);
-    btf__temp_discard(tmp);
+    assert_int_equal(btf_temp_file_create(final, tmp, sizeof tmp, &err), BTF_OK);
+    btf_temp_file_discard(tmp);
     assert_int_not_equal(stat(tmp, &st), 0);
 
     /* an unwritable directory is reported with the path */
-    assert_int_equal(btf__temp_create("/nonexistent-dir/x.bin", tmp, sizeof tmp, &err),
+    assert_int_equal(btf_temp_file_create("/nonexistent-dir/x.bin", tmp, sizeof tmp, &err),
                      BTF_ERROR_IO);
     assert_non_null(strstr(err.message, "/nonexistent-dir/x.bin"));
     free(final);

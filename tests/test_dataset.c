@@ -32,7 +32,7 @@ static int code_of(int v, int l, int x, int y, int c) {
 /* The value the loader must return for a pixel written by write_coded. */
 static float expected(int v, int l, int x, int y, int c, bool exr) {
     int code = code_of(v, l, x, y, c);
-    return exr ? (float)code / 256.0f : btf__srgb_to_linear((float)code / 255.0f);
+    return exr ? (float)code / 256.0f : btf_srgb_to_linear((float)code / 255.0f);
 }
 
 static void write_coded_size(const char *path, int v, int l, int w, int h) {

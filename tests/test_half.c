@@ -1,5 +1,5 @@
-/* btf__floats_to_halves and btf__halves_to_floats (F16C where the CPU has
- * it) against the portable btf__float_to_half and btf__half_to_float: the
+/* btf_floats_to_halves and btf_halves_to_floats (F16C where the CPU has
+ * it) against the portable btf_float_to_half and btf_half_to_float: the
  * material file's bytes and checksums depend on the two agreeing bit for
  * bit. All 2^32 floats take about 9 s here, too long for the suite, so the
  * test takes every float whose exponent lies where half rounding has edges
@@ -28,13 +28,13 @@ static bool is_nan_bits(uint32_t u) {
 }
 
 static void check_flush(half_check *c) {
-    btf__floats_to_halves(c->src, c->got, c->n);
+    btf_floats_to_halves(c->src, c->got, c->n);
     for (size_t i = 0; i < c->n; i++) {
-        uint16_t want = btf__float_to_half(c->src[i]);
+        uint16_t want = btf_float_to_half(c->src[i]);
         if (c->got[i] != want) {
             uint32_t u;
             memcpy(&u, &c->src[i], 4);
-            fail_msg("float 0x%08x (%g): bulk 0x%04x, btf__float_to_half 0x%04x", (unsigned)u,
+            fail_msg("float 0x%08x (%g): bulk 0x%04x, btf_float_to_half 0x%04x", (unsigned)u,
                      (double)c->src[i], (unsigned)c->got[i], (unsigned)want);
         }
     }
@@ -133,10 +133,10 @@ static void test_bulk_tails_and_alignment(void **state) {
         for (size_t n = 0; n + off <= 40; n++) {
             for (size_t i = 0; i < 64 + 2; i++)
                 dst[i] = 0xdead;
-            btf__floats_to_halves(src + off, dst + 1, n);
+            btf_floats_to_halves(src + off, dst + 1, n);
             assert_int_equal(dst[0], 0xdead);
             for (size_t i = 0; i < n; i++)
-                assert_int_equal(dst[1 + i], btf__float_to_half(src[off + i]));
+                assert_int_equal(dst[1 + i], btf_float_to_half(src[off + i]));
             assert_int_equal(dst[1 + n], 0xdead); /* nothing written past n */
         }
 }
@@ -149,7 +149,7 @@ static void test_bulk_nan_stays_nan(void **state) {
     float src[5];
     uint16_t dst[5];
     memcpy(src, nans, sizeof src);
-    btf__floats_to_halves(src, dst, 5);
+    btf_floats_to_halves(src, dst, 5);
     for (int i = 0; i < 5; i++) {
         assert_int_equal(dst[i] & 0x7c00u, 0x7c00u);
         assert_int_not_equal(dst[i] & 0x3ffu, 0);
@@ -166,16 +166,16 @@ static void test_halves_to_floats_all(void **state) {
         h[i] = (uint16_t)i;
     for (size_t off = 0; off < 3; off++) { /* and odd lengths and alignments */
         size_t n = 65536 - off * 5;
-        btf__halves_to_floats(h + off, f, n);
+        btf_halves_to_floats(h + off, f, n);
         for (size_t i = 0; i < n; i++) {
             uint16_t x = h[off + i];
-            float want = btf__half_to_float(x);
+            float want = btf_half_to_float(x);
             if ((x & 0x7c00u) == 0x7c00u && (x & 0x3ffu)) {
                 assert_true(isnan(f[i]));
                 continue;
             }
             if (memcmp(&f[i], &want, 4) != 0)
-                fail_msg("half 0x%04x: bulk %a, btf__half_to_float %a", (unsigned)x, (double)f[i],
+                fail_msg("half 0x%04x: bulk %a, btf_half_to_float %a", (unsigned)x, (double)f[i],
                          (double)want);
         }
     }

@@ -576,7 +576,7 @@ static void test_exr_round_trips(void **state) {
         for (int ch = 1; ch <= 3; ch += 2) {
             for (int i = 0; i < w * h * ch; i++) {
                 if (bits == 16) /* any finite non-negative half */
-                    px[i] = btf__half_to_float((uint16_t)(rng_next(&s) % 0x7c00u));
+                    px[i] = btf_half_to_float((uint16_t)(rng_next(&s) % 0x7c00u));
                 else {
                     uint32_t u = (uint32_t)(rng_next(&s) % 0x7f800000u);
                     memcpy(&px[i], &u, 4);

@@ -316,7 +316,7 @@ static void test_roundtrip_half(void **state) {
         for (size_t i = 0; i < view_floats(&m); i++) {
             float a = m.params[v][i], b = r.params[v][i];
             /* exactly the library's round-to-nearest-even half */
-            assert_true(b == btf__half_to_float(btf__float_to_half(a)));
+            assert_true(b == btf_half_to_float(btf_float_to_half(a)));
             double bound = fabs((double)a) * ldexp(1.0, -11) + ldexp(1.0, -25);
             assert_true(fabs((double)a - (double)b) <= bound);
             if (fabs(a) > 1e-3)

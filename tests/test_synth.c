@@ -378,8 +378,8 @@ static void test_dataset(void **state) {
             for (int c = 0; c < 3; c++) {
                 float want = img[t * 3 + c];
                 float got = vd.samples[((size_t)t * 3 + c) * vd.n_lights + l];
-                float enc = btf__linear_to_srgb(want); /* PNG clamps to [0, 1] */
-                assert_float_equal(btf__linear_to_srgb(got), enc, 0.51f / 255.0f);
+                float enc = btf_linear_to_srgb(want); /* PNG clamps to [0, 1] */
+                assert_float_equal(btf_linear_to_srgb(got), enc, 0.51f / 255.0f);
             }
     }
     free(img);

@@ -140,7 +140,7 @@ static void render_scene(const scene *s, float *rgba) {
 
 static unsigned char code_of(float linear) {
     float t = linear > 0.0f ? 1.0f - expf(-1.6f * linear) : 0.0f; /* btf-demo's tone map */
-    return (unsigned char)(btf__linear_to_srgb(t) * 255.0f + 0.5f);
+    return (unsigned char)(btf_linear_to_srgb(t) * 255.0f + 0.5f);
 }
 
 static int write_png(const char *path, const float *rgb, btf_colorspace cs) {

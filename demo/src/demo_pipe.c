@@ -2,7 +2,7 @@
 #include "demo_pipe.h"
 
 #include "btf/btf_dataset.h"
-#include "core/internal.h" /* btf__linear_to_srgb */
+#include "btf/btf_util.h"
 
 #include "demo_shaders/demo_lambert_frag.h"
 #include "demo_shaders/demo_plain_vert.h"
@@ -402,7 +402,7 @@ int demo_lambert_create(demo_gpu *gpu, VkRenderPass pass, int width, int height,
         for (int c = 0; c < 3; ++c) {
             float v = albedo_rgb[3 * i + (size_t)c];
             v = v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
-            map[4 * i + (size_t)c] = (uint8_t)lrintf(255.0f * btf__linear_to_srgb(v));
+            map[4 * i + (size_t)c] = (uint8_t)lrintf(255.0f * btf_linear_to_srgb(v));
         }
         map[4 * i + 3] = 255;
     }
@@ -562,7 +562,7 @@ int demo_raw_create(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info,
                     for (int c = 0; c < 3; ++c) {
                         float s = vd.samples[(t * 3 + (size_t)c) * (size_t)nl + (size_t)l];
                         s = s > 0.0f ? (s < 1.0f ? s : 1.0f) : 0.0f;
-                        px[c] = (uint8_t)lrintf(255.0f * btf__linear_to_srgb(s));
+                        px[c] = (uint8_t)lrintf(255.0f * btf_linear_to_srgb(s));
                     }
                     px[3] = 255;
                 }

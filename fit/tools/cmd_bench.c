@@ -4,8 +4,7 @@
  * measures and reports, it never decides. cminpack is linked into the `btf`
  * tool only, never into libbtf_fit. */
 #include "cli.h"
-#include "core/internal.h"
-#include "fit/lm_batch.h"
+#include "btf/btf_util.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_material.h"
@@ -277,7 +276,7 @@ static int cm_fit(const cm_ctx *proto, const float *y, const float *start,
 typedef struct lm_task {
     const bench_case *bc;
     int method;
-    btf__lmb_isa isa;
+    btf_lafortune_isa isa;
     btf_lm_settings s;
     size_t f0, f1;
     float *params;
@@ -297,19 +296,22 @@ static void *lm_thread(void *arg) {
     if (t->method != METHOD_CMINPACK) {
         fits = malloc((count ? count : 1) * sizeof *fits);
         if (!fits) {
-            t->r = btf__fail(&t->err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+            t->r = btf_cli_fail(&t->err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
             return NULL;
         }
     }
     if (t->method == METHOD_BATCH) {
-        btf__lm_batch *b = NULL;
-        t->r = btf__lm_batch_create(bc->dirs, n, &t->s, t->isa, NULL, &b, &t->err);
+        btf_lafortune_batch *b = NULL;
+        btf_lafortune_batch_info bi = {
+            .dirs = bc->dirs, .n_dirs = n, .settings = &t->s, .isa = t->isa};
+        t->r = btf_lafortune_batch_create(&bi, &b, &t->err);
         if (t->r == BTF_OK) {
             double c0 = thread_cpu_s();
-            t->r = btf__lm_batch_fit(b, bc->y + t->f0 * (size_t)n, (size_t)n, count, fits, &t->err);
+            t->r = btf_lafortune_batch_fit(b, bc->y + t->f0 * (size_t)n, (size_t)n, count, fits,
+                                           &t->err);
             t->cpu = thread_cpu_s() - c0;
         }
-        btf__lm_batch_destroy(b);
+        btf_lafortune_batch_destroy(b);
     } else if (t->method == METHOD_SCALAR) {
         btf_lafortune_fitter *f = NULL;
         btf_lafortune_fitter_info fi = {
@@ -326,7 +328,7 @@ static void *lm_thread(void *arg) {
         btf_lm_settings rs = btf_lm_settings_resolve(&t->s);
         cm_ctx proto = {.m_lo = log(rs.n_min), .m_hi = log(rs.n_max)};
         if (!w.fvec || !w.fjac || !w.wa4) {
-            t->r = btf__fail(&t->err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+            t->r = btf_cli_fail(&t->err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
         } else {
             double c0 = thread_cpu_s();
             for (size_t i = 0; i < count; i++) {
@@ -349,15 +351,15 @@ static void *lm_thread(void *arg) {
     return NULL;
 }
 
-static btf_result run_lm(bench_case *bc, int method, btf__lmb_isa isa, const btf_lm_settings *s,
-                         int threads, bench_row *row, btf_error *err) {
+static btf_result run_lm(bench_case *bc, int method, btf_lafortune_isa isa,
+                         const btf_lm_settings *s, int threads, bench_row *row, btf_error *err) {
     float *params = malloc(bc->fits * 5 * sizeof(float));
     int *its = calloc(bc->fits, sizeof(int));
     lm_task tasks[2];
     if (!params || !its || threads > 2) {
         free(params);
         free(its);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     }
     pthread_t th[2];
     int started[2] = {0, 0};
@@ -397,7 +399,7 @@ static btf_result run_lm(bench_case *bc, int method, btf__lmb_isa isa, const btf
         memcpy(row->case_name, bc->name, sizeof row->case_name);
         snprintf(row->method, sizeof row->method, "%s", method_names[method]);
         snprintf(row->isa, sizeof row->isa, "%s",
-                 method == METHOD_BATCH ? btf__lmb_isa_name(isa) : "scalar");
+                 method == METHOD_BATCH ? btf_lafortune_isa_name(isa) : "scalar");
         snprintf(row->precision, sizeof row->precision, "%s",
                  method == METHOD_BATCH ? "float" : "double");
         snprintf(row->mapping, sizeof row->mapping, "-");
@@ -480,19 +482,19 @@ static btf_result run_pipeline(const bench_case *bc, int degree, btf_mapping_kin
     double cpu = thread_cpu_s() - c0, wall = btf_cli_now_s() - w0;
     float *half = r == BTF_OK ? malloc(bc->fits * 5 * sizeof(float)) : NULL;
     if (r == BTF_OK && !half)
-        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+        r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     for (int pr = 0; r == BTF_OK && pr < 2; pr++) {
         const float *p = m.params[0];
         if (pr == 1) {
             for (size_t k = 0; k < bc->fits * 5; k++)
-                half[k] = btf__half_to_float(btf__float_to_half(p[k]));
+                half[k] = btf_half_to_float(btf_float_to_half(p[k]));
             p = half;
         }
         bench_row *row = &rows[pr];
         memset(row, 0, sizeof *row);
         memcpy(row->case_name, bc->name, sizeof row->case_name);
         snprintf(row->method, sizeof row->method, "%s", method_names[METHOD_PIPELINE]);
-        snprintf(row->isa, sizeof row->isa, "%s", btf__lmb_isa_name(btf__lmb_isa_best()));
+        snprintf(row->isa, sizeof row->isa, "%s", btf_lafortune_isa_name(btf_lafortune_isa_best()));
         snprintf(row->precision, sizeof row->precision, "float");
         snprintf(row->mapping, sizeof row->mapping, "%s",
                  degree > 0 ? btf_mapping_name(mapping) : "-");
@@ -572,8 +574,8 @@ static btf_result case_alloc(bench_case *bc, const char *name, int n_dirs, size_
     bc->y = malloc(bc->fits * (size_t)n_dirs * sizeof(float));
     bc->start = malloc(bc->fits * 5 * sizeof(float));
     if (!bc->dirs || !bc->y || !bc->start)
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory for %zu texels",
-                         texels);
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory for %zu texels",
+                            texels);
     return BTF_OK;
 }
 
@@ -633,7 +635,7 @@ static btf_result make_wool(bench_case *bc, int texels, btf_error *err) {
     btf_synth *syn = NULL;
     float *rgb = malloc((size_t)side * (size_t)side * 3 * sizeof(float));
     r = rgb ? btf_synth_create(&si, &syn, err)
-            : btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+            : btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     if (r == BTF_OK)
         r = case_alloc(bc, "wool", s.count, (size_t)side * (size_t)side, err);
     if (r == BTF_OK) {
@@ -672,8 +674,8 @@ static btf_result make_dataset(bench_case *bc, const char *path, int view, int t
         view = desc.n_views / 2;
     if (view >= desc.n_views) {
         btf_dataset_close(ds);
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d, the dataset has %d", path,
-                         view, desc.n_views);
+        return btf_cli_fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d, the dataset has %d",
+                            path, view, desc.n_views);
     }
     btf_view_data data;
     r = btf_dataset_load_view(ds, view, &data, err);
@@ -706,12 +708,12 @@ static btf_result make_dataset(bench_case *bc, const char *path, int view, int t
 }
 
 static btf_result case_start(bench_case *bc, btf_error *err) {
-    btf__lm_batch *b = NULL;
-    btf_result r =
-        btf__lm_batch_create(bc->dirs, bc->n_dirs, NULL, BTF__LMB_ISA_AUTO, NULL, &b, err);
+    btf_lafortune_batch *b = NULL;
+    btf_lafortune_batch_info bi = {.dirs = bc->dirs, .n_dirs = bc->n_dirs};
+    btf_result r = btf_lafortune_batch_create(&bi, &b, err);
     if (r == BTF_OK)
-        r = btf__lm_batch_start(b, bc->y, (size_t)bc->n_dirs, bc->fits, bc->start, err);
-    btf__lm_batch_destroy(b);
+        r = btf_lafortune_batch_start(b, bc->y, (size_t)bc->n_dirs, bc->fits, bc->start, err);
+    btf_lafortune_batch_destroy(b);
     return r;
 }
 
@@ -785,22 +787,22 @@ static void csv_row(FILE *o, const bench_row *r) {
 
 static btf_result write_csv(const char *path, const bench_row *rows, int n, btf_error *err) {
     char tmp[4200];
-    btf_result r = btf__temp_create(path, tmp, sizeof tmp, err);
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r != BTF_OK)
         return r;
     FILE *o = fopen(tmp, "w");
     if (!o) {
-        btf__temp_discard(tmp);
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot write", path);
+        btf_temp_file_discard(tmp);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot write", path);
     }
     fputs(csv_header, o);
     for (int i = 0; i < n; i++)
         csv_row(o, &rows[i]);
     if (fclose(o) != 0) {
-        btf__temp_discard(tmp);
-        return btf__fail(err, BTF_ERROR_IO, "%s: write failed", path);
+        btf_temp_file_discard(tmp);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: write failed", path);
     }
-    return btf__temp_commit(tmp, path, err);
+    return btf_temp_file_commit(tmp, path, err);
 }
 
 /* The Pareto front of (time, error) points: indices sorted by time whose
@@ -840,13 +842,13 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     snprintf(data, sizeof data, "%s/btf-bench-XXXXXX", tmpdir && *tmpdir ? tmpdir : "/tmp");
     int fd = mkstemp(data);
     if (fd < 0)
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file in %s: %s",
-                         path, tmpdir && *tmpdir ? tmpdir : "/tmp", strerror(errno));
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file in %s: %s",
+                            path, tmpdir && *tmpdir ? tmpdir : "/tmp", strerror(errno));
     FILE *d = fdopen(fd, "w");
     if (!d) {
         close(fd);
         unlink(data);
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file", path);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file", path);
     }
     /* blocks: 0 wool points, 1 wool front, 2 grazing points, 3 grazing front, 4 cminpack */
     const char *cases[2] = {"wool", "grazing"};
@@ -859,7 +861,7 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
         free(e);
         free(map);
         free(front);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     }
     for (int c = 0; c < 2; c++) {
         int m = 0;
@@ -895,10 +897,10 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     free(front);
     if (fclose(d) != 0) {
         unlink(data);
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot write the plot data", path);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot write the plot data", path);
     }
     char tmp[4200];
-    btf_result r = btf__temp_create(path, tmp, sizeof tmp, err);
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r != BTF_OK) {
         unlink(data);
         return r;
@@ -906,8 +908,8 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     FILE *g = popen("gnuplot 2>&1", "w");
     if (!g) {
         unlink(data);
-        btf__temp_discard(tmp);
-        return btf__fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
+        btf_temp_file_discard(tmp);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
     }
     fprintf(
         g,
@@ -936,16 +938,16 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     int status = pclose(g);
     unlink(data);
     if (status != 0) {
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         if (WEXITSTATUS(status) == 127)
-            return btf__fail(err, BTF_ERROR_IO,
-                             "%s: gnuplot was not found: install it (Debian: apt-get install "
-                             "gnuplot-nox) or leave out --plot",
-                             path);
-        return btf__fail(err, BTF_ERROR_IO, "%s: gnuplot failed (exit status %d)", path,
-                         WEXITSTATUS(status));
+            return btf_cli_fail(err, BTF_ERROR_IO,
+                                "%s: gnuplot was not found: install it (Debian: apt-get install "
+                                "gnuplot-nox) or leave out --plot",
+                                path);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: gnuplot failed (exit status %d)", path,
+                            WEXITSTATUS(status));
     }
-    return btf__temp_commit(tmp, path, err);
+    return btf_temp_file_commit(tmp, path, err);
 }
 
 /* ---- the sweep ---- */
@@ -971,7 +973,7 @@ static bench_row *row_add(row_list *l) {
 
 /* The shortest of reps runs (CPU and wall separately): on a shared machine
  * the extra time of a run is other people's work, never the fitter's. */
-static btf_result run_lm_best(bench_case *bc, int method, btf__lmb_isa isa,
+static btf_result run_lm_best(bench_case *bc, int method, btf_lafortune_isa isa,
                               const btf_lm_settings *s, int threads, int reps, bench_row *row,
                               btf_error *err) {
     btf_result r = run_lm(bc, method, isa, s, threads, row, err);
@@ -995,19 +997,19 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     btf_result r = case_start(bc, err);
     if (r != BTF_OK)
         return r;
-    const btf__lmb_isa best = btf__lmb_isa_best();
+    const btf_lafortune_isa best = btf_lafortune_isa_best();
     bench_row *row;
     btf_lm_settings def = {0};
     /* the baseline first: every later row is scored against it */
     if (!(row = row_add(rows)))
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     const int reps = o->quick ? 1 : 3;
     r = run_lm_best(bc, METHOD_CMINPACK, best, &def, 1, reps, row, err);
     if (r != BTF_OK)
         return r;
     /* the default batched fit */
     if (!(row = row_add(rows)))
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     r = run_lm_best(bc, METHOD_BATCH, best, &def, 1, reps, row, err);
     if (r != BTF_OK)
         return r;
@@ -1017,7 +1019,7 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     bc->def_worse = row->worse_share;
     double wall1 = row->wall_s;
     if (!(row = row_add(rows)))
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
     r = run_lm_best(bc, METHOD_BATCH, best, &def, 2, reps, row, err);
     if (r != BTF_OK)
         return r;
@@ -1037,18 +1039,18 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
             btf_lm_settings s = {
                 .max_iterations = iters[a], .ftol = tols[b][0], .xtol = tols[b][1]};
             if (!(row = row_add(rows)))
-                return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+                return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
             r = run_lm(bc, METHOD_BATCH, best, &s, 1, row, err);
             if (r != BTF_OK)
                 return r;
         }
     /* the narrower kernels this CPU also runs, for the machines that have only those */
-    static const btf__lmb_isa narrower[] = {BTF__LMB_ISA_AVX2, BTF__LMB_ISA_GENERIC};
+    static const btf_lafortune_isa narrower[] = {BTF_LAFORTUNE_ISA_AVX2, BTF_LAFORTUNE_ISA_GENERIC};
     for (size_t k = 0; k < sizeof narrower / sizeof narrower[0]; k++) {
         if (narrower[k] >= best) /* the enum runs from narrow to wide */
             continue;
         if (!(row = row_add(rows)))
-            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+            return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
         r = run_lm(bc, METHOD_BATCH, narrower[k], &def, 1, row, err);
         if (r != BTF_OK)
             return r;
@@ -1056,14 +1058,14 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     for (int b = 0; b < n_tols; b += n_tols - 1) {
         btf_lm_settings s = {.ftol = tols[b][0], .xtol = tols[b][1]};
         if (!(row = row_add(rows)))
-            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+            return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
         r = run_lm(bc, METHOD_SCALAR, best, &s, 1, row, err);
         if (r != BTF_OK)
             return r;
         if (b == 0)
             continue;
         if (!(row = row_add(rows)))
-            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+            return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
         r = run_lm(bc, METHOD_CMINPACK, best, &s, 1, row, err);
         if (r != BTF_OK)
             return r;
@@ -1081,7 +1083,7 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
                 return r;
             for (int q = 0; q < 2; q++) {
                 if (!(row = row_add(rows)))
-                    return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+                    return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
                 *row = pr[q];
             }
         }
@@ -1139,14 +1141,14 @@ int btf_cmd_bench(int argc, char **argv) {
         return rc < 0 ? BTF_EXIT_OK : rc;
     char model[256], flags[8192];
     cpu_info(model, sizeof model, flags, sizeof flags);
-    const btf__lmb_isa best = btf__lmb_isa_best();
+    const btf_lafortune_isa best = btf_lafortune_isa_best();
     if (!o.json) {
         printf("CPU: %s\nSIMD flags:", model);
         static const char *const simd[] = {"sse2", "sse4_2", "avx", "avx2", "fma", "avx512f"};
         for (size_t k = 0; k < sizeof simd / sizeof simd[0]; k++)
             if (has_flag(flags, simd[k]))
                 printf(" %s", simd[k]);
-        printf("\nbatched fitter kernels: %s; %ld online CPUs\n", btf__lmb_isa_name(best),
+        printf("\nbatched fitter kernels: %s; %ld online CPUs\n", btf_lafortune_isa_name(best),
                sysconf(_SC_NPROCESSORS_ONLN));
         fflush(stdout);
     }
@@ -1200,7 +1202,7 @@ int btf_cmd_bench(int argc, char **argv) {
                 "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
                 "\"median_residual_ratio_vs_cminpack\":%.6f,\"worse_than_cminpack_share\":%.6g,"
                 "\"thread_scaling_2_vs_1\":%.3f,\"cases\":{",
-                btf__lmb_isa_name(best), o.texels, finite_or(fps, 0), finite_or(cm_fps, 0),
+                btf_lafortune_isa_name(best), o.texels, finite_or(fps, 0), finite_or(cm_fps, 0),
                 finite_or(speedup, 0), finite_or(ratio, 0), finite_or(worse, 0),
                 finite_or(scale, 0));
         for (int c = 0; c < n_cases; c++) {

@@ -2,7 +2,7 @@
  * and Fig. 6), next to the one-lobe Lafortune baseline, on the fitted lights
  * or on held-out ones. */
 #include "cli.h"
-#include "core/internal.h"
+#include "btf/btf_util.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_image.h"
@@ -151,7 +151,7 @@ static btf_result subset_lights(const btf_view_data *data, const unsigned char *
     if (!out->light_dirs || !out->samples) {
         free(out->light_dirs);
         free(out->samples);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the held-out refit");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the held-out refit");
     }
     for (int l = 0, k = 0; l < data->n_lights; l++)
         if (keep[l])
@@ -390,7 +390,7 @@ int btf_cmd_eval(int argc, char **argv) {
             }
         }
         if (!ok && r == BTF_OK)
-            r = btf__fail(&err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+            r = btf_cli_fail(&err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
         if (have_tables)
             btf_interp_tables_free(&tables);
         if (have_fitted)
@@ -427,7 +427,7 @@ int btf_cmd_eval(int argc, char **argv) {
     metrics mm = metrics_of(&all_m), mb = metrics_of(&all_b);
     if (o.csv) {
         char tmp[4200];
-        if ((r = btf__temp_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
+        if ((r = btf_temp_file_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
         }
@@ -446,8 +446,8 @@ int btf_cmd_eval(int argc, char **argv) {
             }
             wrote = fclose(f) == 0;
         }
-        if (!wrote || btf__temp_commit(tmp, o.csv, &err) != BTF_OK) {
-            btf__temp_discard(tmp);
+        if (!wrote || btf_temp_file_commit(tmp, o.csv, &err) != BTF_OK) {
+            btf_temp_file_discard(tmp);
             fprintf(stderr, "btf eval: %s: cannot write the CSV file\n", o.csv);
             goto done;
         }

@@ -1,12 +1,12 @@
 /* `btf fit`: a dataset into a material file, one view at a time, with
  * per-view checkpoints so that an interrupted fit resumes where it stopped. */
 #include "cli.h"
-#include "core/internal.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_fit.h"
 #include "btf/btf_material.h"
 #include "btf/btf_model.h"
+#include "btf/btf_util.h"
 
 #include <signal.h>
 #include <stdatomic.h>
@@ -188,7 +188,7 @@ static int parse_args(int argc, char **argv, fit_options *o) {
 }
 
 /* Interruption. Temporary files exist only while a file is being written
- * (btf__temp_create .. btf__temp_commit), so a signal outside a write stops
+ * (btf_temp_file_create .. btf_temp_file_commit), so a signal outside a write stops
  * the fit at once, and one during a write is held until the write has been
  * committed or discarded: either way no temporary file is left behind and
  * the finished views stay in their checkpoints. A second signal during a
@@ -240,9 +240,9 @@ static void fit_write_end(void) {
 static btf_result check_writable(const char *path, btf_error *err) {
     char tmp[4096];
     fit_write_begin();
-    btf_result r = btf__temp_create(path, tmp, sizeof tmp, err);
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r == BTF_OK)
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
     fit_write_end();
     return r;
 }

@@ -4,7 +4,6 @@
  * result is byte for byte the single run's file. Shards that disagree on
  * anything but their views, or that hold the same view, are refused. */
 #include "cli.h"
-#include "core/internal.h"
 
 #include "btf/btf_material.h"
 

@@ -4,7 +4,7 @@
 
 #include "btf/btf_interp.h"
 #include "btf/btf_sampling.h"
-#include "core/internal.h" /* libbtf_fit: half conversion */
+#include "btf/btf_util.h"
 
 #include <float.h>
 #include <math.h>
@@ -171,7 +171,8 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                             "material info: %d views requested of %d", layers, m->n_views);
     size_t texel_params = (size_t)3 * (size_t)m->n_params;
     size_t count = 0;
-    if (!btf__mul3_size((size_t)m->width, (size_t)m->height, texel_params, &count))
+    if (__builtin_mul_overflow((size_t)m->width, (size_t)m->height, &count) ||
+        __builtin_mul_overflow(count, texel_params, &count))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
                             m->width, m->height);
     for (int i = 0; i < layers; ++i) {
@@ -544,7 +545,7 @@ static void store_texel(const shape *sh, const param_coding *pc, const float *sr
             memcpy(dst + 4 * k, &v, 4);
             break;
         case BTF_VK_PARAM_FLOAT16: {
-            uint16_t h = btf__float_to_half(v);
+            uint16_t h = btf_float_to_half(v);
             memcpy(dst + 2 * k, &h, 2);
             break;
         }

@@ -66,7 +66,7 @@ static void compare(const btf_material *w, const btf_material *r) {
         for (size_t i = 0; i < n; i++) {
             float x = w->params[v][i];
             if (w->precision == BTF_PRECISION_HALF)
-                x = btf__half_to_float(btf__float_to_half(x));
+                x = btf_half_to_float(btf_float_to_half(x));
             if (r->params[v][i] != x)
                 btf_fuzz_fail("material_rt", "a parameter read back differently");
         }

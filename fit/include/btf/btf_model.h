@@ -111,6 +111,52 @@ btf_result btf_lafortune_fit_samples(const float *y, const btf_direction *dirs, 
                                      int lobes, const btf_lm_settings *settings,
                                      btf_lafortune_fit *out, btf_error *err);
 
+/* ---- the batched one-lobe fitter ----
+ * The fitter btf_fit_view runs for one-lobe Lafortune models: the same
+ * model, start and Levenberg-Marquardt as btf_lafortune_fitter, run on 16
+ * texels at once across SIMD lanes in float. Every lane computes only from
+ * its own texel's samples, so a fit's result does not depend on which lane,
+ * batch or thread it ran in. Exposed for benchmarks (`btf bench`) and for
+ * callers that fit many texels under one set of lights. */
+
+/* The kernels, in order of width. */
+typedef enum btf_lafortune_isa {
+    BTF_LAFORTUNE_ISA_AUTO = 0, /* the widest of the ones below that the CPU has */
+    BTF_LAFORTUNE_ISA_GENERIC,  /* portable vector code (SSE2 on x86-64) */
+    BTF_LAFORTUNE_ISA_AVX2,     /* refused by create when the CPU lacks AVX2 or FMA */
+    BTF_LAFORTUNE_ISA_AVX512,   /* refused by create when the CPU lacks AVX-512F or FMA */
+} btf_lafortune_isa;
+
+/* "generic", "avx2" or "avx512". */
+const char *btf_lafortune_isa_name(btf_lafortune_isa isa);
+/* What AUTO resolves to on this CPU. */
+btf_lafortune_isa btf_lafortune_isa_best(void);
+
+/* One per thread, for one set of light directions. */
+typedef struct btf_lafortune_batch btf_lafortune_batch;
+
+typedef struct btf_lafortune_batch_info {
+    const btf_direction *dirs; /* n_dirs light directions (unit vectors) */
+    int n_dirs;
+    const btf_lm_settings *settings; /* NULL: defaults */
+    btf_lafortune_isa isa;
+    const btf_allocator *allocator;
+} btf_lafortune_batch_info;
+
+/* Fails with BTF_ERROR_INVALID_ARGUMENT on fewer than 4 directions or a
+ * non-finite one, BTF_ERROR_UNSUPPORTED when the CPU lacks the ISA asked for. */
+btf_result btf_lafortune_batch_create(const btf_lafortune_batch_info *info,
+                                      btf_lafortune_batch **out, btf_error *err);
+void btf_lafortune_batch_destroy(btf_lafortune_batch *batch);
+/* Fits count texels, texel i's n_dirs samples at y + i * stride, into out[i]
+ * (one lobe). Fails with BTF_ERROR_BAD_VALUE on a non-finite sample, naming it. */
+btf_result btf_lafortune_batch_fit(btf_lafortune_batch *batch, const float *y, size_t stride,
+                                   size_t count, btf_lafortune_fit *out, btf_error *err);
+/* Only the data-driven start of each fit (rho, dx, dy, dz, n into
+ * params + 5 * i): what a baseline fitter is started from. */
+btf_result btf_lafortune_batch_start(btf_lafortune_batch *batch, const float *y, size_t stride,
+                                     size_t count, float *params, btf_error *err);
+
 /* ---- polynomial remap ---- */
 
 #define BTF_REMAP_LEVELS     256

@@ -105,7 +105,7 @@ bool btf__mul3_size(size_t a, size_t b, size_t c, size_t *out) {
     return btf__mul_size(a, b, &ab) && btf__mul_size(ab, c, out);
 }
 
-btf_result btf__temp_create(const char *final_path, char *tmp_path, size_t cap, btf_error *err) {
+btf_result btf_temp_file_create(const char *final_path, char *tmp_path, size_t cap, btf_error *err) {
     /* O_EXCL on a name made unique by pid, clock and stack address, rather
      * than mkstemp: mkstemp creates files 0600, and the finished file should
      * get the permissions any new file of this user gets (0666 less umask). */
@@ -129,7 +129,7 @@ btf_result btf__temp_create(const char *final_path, char *tmp_path, size_t cap, 
                      final_path, strerror(errno));
 }
 
-btf_result btf__temp_commit(const char *tmp_path, const char *final_path, btf_error *err) {
+btf_result btf_temp_file_commit(const char *tmp_path, const char *final_path, btf_error *err) {
     /* rename() is atomic: a reader, or a process killed at any point, sees
      * either the old file or the complete new one. No fsync: it cost 4 ms a
      * file here (30 s for a 6561-image dataset) and only matters for power
@@ -143,11 +143,11 @@ btf_result btf__temp_commit(const char *tmp_path, const char *final_path, btf_er
     return BTF_OK;
 }
 
-void btf__temp_discard(const char *tmp_path) {
+void btf_temp_file_discard(const char *tmp_path) {
     unlink(tmp_path);
 }
 
-uint16_t btf__float_to_half(float f) {
+uint16_t btf_float_to_half(float f) {
     uint32_t x;
     memcpy(&x, &f, 4);
     uint32_t sign = (x >> 16) & 0x8000u;
@@ -179,7 +179,7 @@ uint16_t btf__float_to_half(float f) {
 
 static void floats_to_halves_portable(const float *src, uint16_t *dst, size_t n) {
     for (size_t i = 0; i < n; i++)
-        dst[i] = btf__float_to_half(src[i]);
+        dst[i] = btf_float_to_half(src[i]);
 }
 
 #if (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
@@ -187,7 +187,7 @@ static void floats_to_halves_portable(const float *src, uint16_t *dst, size_t n)
 #define BTF_HAVE_F16C 1
 
 /* vcvtps2ph with an immediate round-to-nearest-even ignores MXCSR, so the
- * bits are those of btf__float_to_half whatever the caller's FP mode (tested
+ * bits are those of btf_float_to_half whatever the caller's FP mode (tested
  * over all floats but NaNs in tests/test_half.c). The material writer runs it
  * over every stored value: 0.04 ns a value here against 2.2 ns for the
  * portable loop (in cache). */
@@ -234,7 +234,7 @@ __attribute__((target("f16c"))) static void halves_to_floats_f16c(const uint16_t
 #define HAVE_F16C_NOW() (__builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx"))
 #endif
 
-void btf__floats_to_halves(const float *src, uint16_t *dst, size_t n) {
+void btf_floats_to_halves(const float *src, uint16_t *dst, size_t n) {
 #ifdef BTF_HAVE_F16C
     if (HAVE_F16C_NOW()) {
         floats_to_halves_f16c(src, dst, n);
@@ -244,7 +244,7 @@ void btf__floats_to_halves(const float *src, uint16_t *dst, size_t n) {
     floats_to_halves_portable(src, dst, n);
 }
 
-void btf__halves_to_floats(const uint16_t *src, float *dst, size_t n) {
+void btf_halves_to_floats(const uint16_t *src, float *dst, size_t n) {
 #ifdef BTF_HAVE_F16C
     if (HAVE_F16C_NOW()) {
         halves_to_floats_f16c(src, dst, n);
@@ -252,10 +252,10 @@ void btf__halves_to_floats(const uint16_t *src, float *dst, size_t n) {
     }
 #endif
     for (size_t i = 0; i < n; i++)
-        dst[i] = btf__half_to_float(src[i]);
+        dst[i] = btf_half_to_float(src[i]);
 }
 
-float btf__half_to_float(uint16_t h) {
+float btf_half_to_float(uint16_t h) {
     uint32_t sign = (uint32_t)(h & 0x8000u) << 16;
     uint32_t exp = (h >> 10) & 0x1fu;
     uint32_t mant = h & 0x3ffu;
@@ -281,7 +281,7 @@ float btf__half_to_float(uint16_t h) {
     return f;
 }
 
-float btf__srgb_to_linear(float v) {
+float btf_srgb_to_linear(float v) {
     if (!(v > 0.0f))
         return 0.0f;
     if (v >= 1.0f)
@@ -289,7 +289,7 @@ float btf__srgb_to_linear(float v) {
     return v <= 0.04045f ? v / 12.92f : powf((v + 0.055f) / 1.055f, 2.4f);
 }
 
-float btf__linear_to_srgb(float v) {
+float btf_linear_to_srgb(float v) {
     if (!(v > 0.0f))
         return 0.0f;
     if (v >= 1.0f)

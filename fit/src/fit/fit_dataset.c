@@ -146,9 +146,9 @@ static double free_bytes(const char *out) {
 static btf_result check_writable(const char *path, const write_hooks *hooks, btf_error *err) {
     char tmp[4096];
     hooks_begin(hooks);
-    btf_result r = btf__temp_create(path, tmp, sizeof tmp, err);
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r == BTF_OK)
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
     hooks_end(hooks);
     return r;
 }

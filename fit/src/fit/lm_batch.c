@@ -44,7 +44,7 @@ typedef struct fit_state {
     size_t index; /* fit index within the call */
 } fit_state;
 
-struct btf__lm_batch {
+struct btf_lafortune_batch {
     int n, n_pad;
     btf_lm_settings s;
     double m_lo, m_hi, tan_xtol;

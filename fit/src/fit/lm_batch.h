@@ -26,7 +26,8 @@ const char *btf__lmb_isa_name(btf__lmb_isa isa);
 /* The ISA that AUTO resolves to on this CPU. */
 btf__lmb_isa btf__lmb_isa_best(void);
 
-typedef struct btf__lm_batch btf__lm_batch;
+/* The public btf_lafortune_batch (btf_model.h, lafortune_batch.c). */
+typedef struct btf_lafortune_batch btf__lm_batch;
 
 /* One fitter per thread for one set of light directions, one lobe. */
 btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,

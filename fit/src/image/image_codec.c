@@ -46,7 +46,7 @@ float btf__transfer_encode(btf_colorspace cs, float v) {
     case BTF_COLORSPACE_AUTO:
         break;
     }
-    return btf__linear_to_srgb(v);
+    return btf_linear_to_srgb(v);
 }
 
 /* ---- shared checks ------------------------------------------------------ */

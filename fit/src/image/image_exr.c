@@ -499,7 +499,7 @@ btf_result btf_image_write_exr(const btf_image_write_info *info, btf_error *err)
         return btf__fail(err, BTF_ERROR_LIMIT, "%s: rows of %d pixels are too long", info->path,
                          info->width);
     char tmp[4096];
-    r = btf__temp_create(info->path, tmp, sizeof tmp, err);
+    r = btf_temp_file_create(info->path, tmp, sizeof tmp, err);
     if (r != BTF_OK)
         return r;
     exr_writer w;
@@ -509,7 +509,7 @@ btf_result btf_image_write_exr(const btf_image_write_info *info, btf_error *err)
     w.io.fd = open(tmp, O_WRONLY | O_TRUNC | O_CLOEXEC);
     if (w.io.fd < 0) {
         int e = errno;
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         return btf__fail(err, BTF_ERROR_IO, "%s: cannot open a temporary file: %s", info->path,
                          strerror(e));
     }
@@ -526,8 +526,8 @@ btf_result btf_image_write_exr(const btf_image_write_info *info, btf_error *err)
         r = btf__fail(err, BTF_ERROR_IO, "%s: cannot write OpenEXR file: %s", info->path,
                       strerror(errno));
     if (r != BTF_OK) {
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         return r;
     }
-    return btf__temp_commit(tmp, info->path, err);
+    return btf_temp_file_commit(tmp, info->path, err);
 }

@@ -330,7 +330,7 @@ btf_result btf_image_write_png(const btf_image_write_info *info, btf_error *err)
                          (int)info->colorspace);
 
     char tmp[4096];
-    r = btf__temp_create(info->path, tmp, sizeof tmp, err);
+    r = btf_temp_file_create(info->path, tmp, sizeof tmp, err);
     if (r != BTF_OK)
         return r;
     png_writer w;
@@ -342,7 +342,7 @@ btf_result btf_image_write_png(const btf_image_write_info *info, btf_error *err)
     w.f = fopen(tmp, "wb");
     if (!w.f) {
         int e = errno;
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         return btf__fail(err, BTF_ERROR_IO, "%s: cannot open a temporary file: %s", info->path,
                          strerror(e));
     }
@@ -353,8 +353,8 @@ btf_result btf_image_write_png(const btf_image_write_info *info, btf_error *err)
     if (fclose(w.f) != 0 && r == BTF_OK)
         r = btf__fail(err, BTF_ERROR_IO, "%s: cannot write PNG: %s", info->path, strerror(errno));
     if (r != BTF_OK) {
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         return r;
     }
-    return btf__temp_commit(tmp, info->path, err);
+    return btf_temp_file_commit(tmp, info->path, err);
 }

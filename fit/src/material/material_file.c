@@ -355,7 +355,7 @@ static void scan_view(const btf_material *m, const float *p, view_scan *out) {
          * exponent comes from an infinity, a NaN or an overflow. */
         unsigned any = 0;
         if (half) {
-            btf__floats_to_halves(p + i0, h, len);
+            btf_floats_to_halves(p + i0, h, len);
             for (size_t i = 0; i < len; i++)
                 any |= (h[i] & 0x7c00u) == 0x7c00u;
         } else {
@@ -694,7 +694,7 @@ static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) 
     const float *params = m->params[p->views[part]] + (size_t)ci->start_y * row;
     unsigned char *base = (unsigned char *)params;
     if (w->halves) {
-        btf__floats_to_halves(params, w->halves, (size_t)ci->height * row);
+        btf_floats_to_halves(params, w->halves, (size_t)ci->height * row);
         base = (unsigned char *)w->halves;
     }
     exr_result_t rv;
@@ -932,7 +932,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     }
 
     char tmp[4096];
-    r = btf__temp_create(path, tmp, sizeof tmp, err);
+    r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r != BTF_OK) {
         btf__free(a, view_tab);
         btf__free(a, light_tab);
@@ -1052,13 +1052,13 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         goto done;
     }
     io.fd = -1;
-    r = btf__temp_commit(tmp, path, err);
+    r = btf_temp_file_commit(tmp, path, err);
 
 done:
     if (io.fd >= 0)
         close(io.fd);
     if (r != BTF_OK)
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
     btf__free(a, view_tab);
     btf__free(a, light_tab);
     btf__free(a, part_views);
@@ -1617,7 +1617,7 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     }
     float *p = m->params[view];
     if (half)
-        btf__halves_to_floats(scratch, p, n);
+        btf_halves_to_floats(scratch, p, n);
     for (size_t i = 0; i < n; i++)
         if (!isfinite(p[i])) {
             char where[128];

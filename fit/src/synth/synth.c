@@ -607,12 +607,12 @@ static btf_result write_manifest(const btf_synth *s, const char *dir, const btf_
                                  const btf_sampling *lights, btf_error *err) {
     char path[4200], tmp[4300];
     snprintf(path, sizeof path, "%s/%s", dir, BTF_DATASET_MANIFEST);
-    btf_result r = btf__temp_create(path, tmp, sizeof tmp, err);
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r != BTF_OK)
         return r;
     FILE *f = fopen(tmp, "w");
     if (!f) {
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         return btf__fail(err, BTF_ERROR_IO, "%s: cannot write: %s", path, strerror(errno));
     }
     fprintf(f, "btfkit-dataset 1\n");
@@ -635,10 +635,10 @@ static btf_result write_manifest(const btf_synth *s, const char *dir, const btf_
                 (double)lights->dirs[i].phi_deg);
     int bad = ferror(f);
     if (fclose(f) != 0 || bad) {
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
         return btf__fail(err, BTF_ERROR_IO, "%s: write failed", path);
     }
-    return btf__temp_commit(tmp, path, err);
+    return btf_temp_file_commit(tmp, path, err);
 }
 
 btf_result btf_synth_write_dataset(const btf_synth *s, const char *out_dir, btf_error *err) {
