@@ -4,6 +4,7 @@
 add_library(btf_fit
   src/core/common.c
   src/core/linalg.c
+  src/core/parallel.c
   src/core/exr_util.c
   src/image/image.c
   src/image/image_codec.c

@@ -31,6 +31,8 @@ function(btf_add_test name)
 endfunction()
 
 btf_add_test(common)
+# core/parallel.h: the one thread pool and thread-count clamp.
+btf_add_test(parallel)
 btf_add_test(half)
 btf_add_test(sampling)
 btf_add_test(interp)

@@ -4,6 +4,8 @@
 #define _DEFAULT_SOURCE
 #include "dataset/dataset_internal.h"
 
+#include "core/parallel.h"
+
 #include <dirent.h>
 #include <errno.h>
 #include <float.h>
@@ -1078,29 +1080,20 @@ static void decode_one(const decode_batch *b, decode_job *j) {
         j->res = check_values(j->path, &j->img, &j->err);
 }
 
-static void *decode_thread(void *arg) {
+static int decode_worker(void *arg, int worker, int workers) {
+    (void)worker;
+    (void)workers;
     decode_batch *b = arg;
     for (int i; (i = atomic_fetch_add(&b->next, 1)) < b->count;)
         decode_one(b, &b->jobs[i]);
-    return NULL;
+    return 0;
 }
 
-/* Decodes the jobs on up to `threads` threads, the caller's included; a
- * thread that cannot be started just leaves more work to the others. */
+/* Decodes the jobs on up to `threads` workers, the caller's thread among
+ * them, each taking the next job left. */
 static void decode_all(decode_batch *b, int threads) {
-    if (threads > b->count)
-        threads = b->count;
-    if (threads > TRANSPOSE_BLOCK)
-        threads = TRANSPOSE_BLOCK;
-    pthread_t tid[TRANSPOSE_BLOCK];
-    int started = 0;
     atomic_init(&b->next, 0);
-    for (int t = 1; t < threads; t++)
-        if (pthread_create(&tid[started], NULL, decode_thread, b) == 0)
-            started++;
-    decode_thread(b);
-    for (int t = 0; t < started; t++)
-        pthread_join(tid[t], NULL);
+    btf__parallel_for(threads < b->count ? threads : b->count, decode_worker, b);
 }
 
 /* A view is tens of MiB written in strided passes; on 4 KiB pages its first
@@ -1119,11 +1112,10 @@ static void advise_huge(void *p, size_t size) {
 #endif
 }
 
+/* The dataset's thread count, at most a block's images; by default one per
+ * online CPU, at most 8. */
 static int decoder_threads(const btf_dataset *ds) {
-    if (ds->threads > 0)
-        return ds->threads;
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > 8 ? 8 : (int)n;
+    return btf__thread_count(ds->threads, ds->threads > 0 ? TRANSPOSE_BLOCK : 8);
 }
 
 /* reuse: out->samples / out->light_dirs of an earlier load, kept when they

@@ -14,6 +14,7 @@
 /* madvise(MADV_HUGEPAGE) is a Linux extension */
 #define _DEFAULT_SOURCE
 #include "core/internal.h"
+#include "core/parallel.h"
 #include "fit/lm_batch.h"
 #include "model/model_internal.h"
 #include "fit/remap_internal.h"
@@ -32,7 +33,6 @@
 #endif
 
 #define CHUNK_TEXELS 64
-#define MAX_THREADS  256
 /* iteration counts are stored saturated to this */
 #define MAX_ITER_COUNT 65535
 /* Share of the progress bar given to the per-texel phase when a remap follows. */
@@ -76,11 +76,6 @@ typedef struct job {
     atomic_size_t identity;
 } job;
 
-typedef struct worker {
-    job *j;
-    int index;
-    pthread_t thread;
-} worker;
 
 /* Every buffer of a call, in slots that keep their memory between calls.
  * Only their sizes vary with the view; nothing in them is read before the
@@ -563,20 +558,21 @@ static void remap_image(job *j, size_t image) {
     image_errors(j, image);
 }
 
-static void *work(void *arg) {
-    worker *w = arg;
-    job *j = w->j;
+/* Worker `index` of a phase: takes the next unit left until none is. */
+static int work(void *arg, int index, int workers) {
+    (void)workers;
+    job *j = arg;
     btf_lafortune_fitter *f = NULL;
     btf__lm_batch *bf = NULL;
     float *v =
-        j->scratch ? j->scratch + (size_t)w->index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
+        j->scratch ? j->scratch + (size_t)index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
         btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
                                             BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
-            return NULL;
+            return 1;
         }
     } else if (j->phase == 1 && !j->lin) {
         btf_lafortune_fitter_info fi = {.dirs = j->data->light_dirs,
@@ -588,7 +584,7 @@ static void *work(void *arg) {
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
-            return NULL;
+            return 1;
         }
     }
     for (;;) {
@@ -596,15 +592,15 @@ static void *work(void *arg) {
         if (u >= j->n_units)
             break;
         if (j->phase == 1)
-            fit_chunk(j, w->index, f, bf, v, u);
+            fit_chunk(j, index, f, bf, v, u);
         else
             remap_image(j, u);
         atomic_fetch_add(&j->done, 1);
-        report_progress(j, w->index);
+        report_progress(j, index);
     }
     btf_lafortune_fitter_destroy(f);
     btf__lm_batch_destroy(bf);
-    return NULL;
+    return 0;
 }
 
 static btf_result run_phase(job *j, int phase, size_t units, int threads, double plo, double phi,
@@ -615,20 +611,7 @@ static btf_result run_phase(job *j, int phase, size_t units, int threads, double
     atomic_store(&j->done, 0);
     j->progress_lo = plo;
     j->progress_hi = phi;
-    worker ws[MAX_THREADS];
-    int started = 1;
-    for (int i = 0; i < threads; i++) {
-        ws[i].j = j;
-        ws[i].index = i;
-    }
-    for (int i = 1; i < threads; i++) {
-        if (pthread_create(&ws[i].thread, NULL, work, &ws[i]) != 0)
-            break; /* fewer threads only cost time: the chunks still all get done */
-        started++;
-    }
-    work(&ws[0]);
-    for (int i = 1; i < started; i++)
-        pthread_join(ws[i].thread, NULL);
+    btf__parallel_for(threads, work, j);
     if (j->fail != BTF_OK) {
         if (err)
             *err = j->fail_err;
@@ -812,8 +795,8 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     atomic_init(&j->identity, 0);
     j->progress = info->progress;
     j->progress_user = info->progress_user;
-    int threads =
-        info->threads < 1 ? 1 : (info->threads > MAX_THREADS ? MAX_THREADS : info->threads);
+    /* 0: the calling thread alone, as 1 */
+    int threads = btf__thread_count(info->threads < 1 ? 1 : info->threads, BTF__MAX_THREADS);
     const int laf = j->model == BTF_MODEL_LAFORTUNE || j->model == BTF_MODEL_LAFORTUNE_POLY;
     const int remap = j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0;
     const size_t fits = j->texels * 3;

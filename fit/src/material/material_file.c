@@ -4,6 +4,7 @@
 #include "btf/btf_material.h"
 #include "core/exr_util.h"
 #include "core/internal.h"
+#include "core/parallel.h"
 #include "material/material_internal.h"
 
 #include <openexr.h>
@@ -304,8 +305,7 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
 
 /* requested: 0 for one per online CPU; either way at most MAX_ENCODE_THREADS */
 static int encode_threads(int requested) {
-    long n = requested > 0 ? requested : sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
+    return btf__thread_count(requested, MAX_ENCODE_THREADS);
 }
 
 /* CRC-32 of values fed little-endian (see crc_stream); on a little-endian
@@ -383,32 +383,25 @@ typedef struct scan_job {
     atomic_int next; /* the next view to take */
 } scan_job;
 
-static void *scan_views(void *arg) {
+static int scan_views(void *arg, int worker, int workers) {
+    (void)worker;
+    (void)workers;
     scan_job *j = arg;
     for (;;) {
         const int v = atomic_fetch_add(&j->next, 1);
         if (v >= j->m->n_views)
-            return NULL;
+            return 0;
         if (j->m->params[v])
             scan_view(j->m, j->m->params[v], &j->scans[v]);
     }
 }
 
-/* Fills scans[v] for every present view, on up to `threads` threads (the
- * calling thread among them). */
+/* Fills scans[v] for every present view, on up to `threads` workers (the
+ * calling thread among them), each taking the next view left. */
 static void scan_all_views(const btf_material *m, view_scan *scans, int threads) {
     scan_job j = {.m = m, .scans = scans};
     atomic_init(&j.next, 0);
-    pthread_t t[MAX_ENCODE_THREADS];
-    int started = 0;
-    for (int i = 1; i < threads; i++) {
-        if (pthread_create(&t[started], NULL, scan_views, &j) != 0)
-            break; /* fewer threads only cost time */
-        started++;
-    }
-    scan_views(&j);
-    for (int i = 0; i < started; i++)
-        pthread_join(t[i], NULL);
+    btf__parallel_for(threads, scan_views, &j);
 }
 
 /* Everything is checked before the temporary file exists, so that a refused

@@ -4,6 +4,7 @@
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_material.h"
+#include "core/parallel.h"
 
 #include <errno.h>
 #include <math.h>
@@ -12,7 +13,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#define MAX_THREADS 256
+#define MAX_THREADS BTF__MAX_THREADS
 
 static const char *const material_names[BTF_SYNTH_MATERIAL_COUNT] = {"wool", "stone", "leather",
                                                                      "metal", "lafortune"};
@@ -128,47 +129,30 @@ float btf_synth_noise(const btf_synth *s) {
 }
 
 /* A parallel loop over [0, count) split into one contiguous range a
- * thread. Every item is computed the same way whichever thread runs it, so
- * the result does not depend on the thread count. fn returns nonzero on
- * failure; so does parallel_for if any range failed. */
+ * worker (btf__parallel_for). Every item is computed the same way whichever
+ * thread runs it, so the result does not depend on the thread count. fn
+ * returns nonzero on failure; so does parallel_for if any range failed. */
 typedef int (*range_fn)(void *ctx, int begin, int end);
 
-typedef struct range_job {
+typedef struct range_loop {
     range_fn fn;
     void *ctx;
-    int begin, end, failed;
-} range_job;
+    int count;
+} range_loop;
 
-static void *range_run(void *arg) {
-    range_job *j = arg;
-    j->failed = j->fn(j->ctx, j->begin, j->end);
-    return NULL;
+static int range_worker(void *arg, int worker, int workers) {
+    const range_loop *l = arg;
+    size_t begin, end;
+    btf__parallel_range((size_t)l->count, worker, workers, &begin, &end);
+    return l->fn(l->ctx, (int)begin, (int)end);
 }
 
 static int parallel_for(int threads, int count, range_fn fn, void *ctx) {
     int nt = threads < count ? threads : count;
     if (nt < 1)
         return 0;
-    range_job jobs[MAX_THREADS];
-    pthread_t tids[MAX_THREADS];
-    int started[MAX_THREADS] = {0};
-    for (int i = 0; i < nt; i++)
-        jobs[i] =
-            (range_job){fn, ctx, (int)((long)count * i / nt), (int)((long)count * (i + 1) / nt), 0};
-    /* range 0 runs on the caller's thread, and so does any range whose
-     * thread could not be started */
-    for (int i = 1; i < nt; i++)
-        started[i] = pthread_create(&tids[i], NULL, range_run, &jobs[i]) == 0;
-    range_run(&jobs[0]);
-    int failed = jobs[0].failed;
-    for (int i = 1; i < nt; i++) {
-        if (started[i])
-            pthread_join(tids[i], NULL);
-        else
-            range_run(&jobs[i]);
-        failed |= jobs[i].failed;
-    }
-    return failed;
+    range_loop l = {fn, ctx, count};
+    return btf__parallel_for(nt, range_worker, &l);
 }
 
 static size_t grid_cells(const btf_synth *s) {
@@ -434,9 +418,10 @@ static void submit_slot(write_ctx *c, int k) {
     pthread_mutex_unlock(&c->lock);
 }
 
-static int render_worker(void *arg, int b, int e) {
-    (void)b;
-    (void)e;
+/* One of the workers that render views: each takes the next view left. */
+static int render_worker(void *arg, int worker, int workers) {
+    (void)worker;
+    (void)workers;
     write_ctx *c = arg;
     const btf_synth *s = c->s;
     const int n = s->size, spp = BTF__SYNTH_SUBSAMPLES * BTF__SYNTH_SUBSAMPLES;
@@ -534,18 +519,8 @@ static btf_result render_and_write(write_ctx *c, btf_error *err) {
         while (n_io < io_threads && pthread_create(&io[n_io], NULL, io_worker, c) == 0)
             n_io++;
         c->direct = n_io == 0;
-        /* every worker runs the same loop over views: the ranges are unused */
-        range_job jobs[MAX_THREADS];
-        pthread_t tids[MAX_THREADS];
-        int started[MAX_THREADS] = {0};
-        for (int i = 0; i < threads; i++)
-            jobs[i] = (range_job){render_worker, c, 0, 0, 0};
-        for (int i = 1; i < threads; i++)
-            started[i] = pthread_create(&tids[i], NULL, range_run, &jobs[i]) == 0;
-        range_run(&jobs[0]);
-        for (int i = 1; i < threads; i++)
-            if (started[i])
-                pthread_join(tids[i], NULL);
+        /* every worker runs the same loop over views */
+        btf__parallel_for(threads, render_worker, c);
         pthread_mutex_lock(&c->lock);
         c->producers_left = 0;
         pthread_cond_broadcast(&c->slot_ready);
