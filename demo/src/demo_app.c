@@ -100,6 +100,12 @@ static void find_cache_dir(char *buf, size_t cap) {
         snprintf(buf, cap, "%s", BTF_DEMO_CACHE_DIR);
 }
 
+/* Threads for the demo's own work: one per online CPU, at most 64. */
+static int online_cores(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n > 0 ? (int)(n > 64 ? 64 : n) : 1;
+}
+
 /* Creates dir and its missing parents. */
 static int make_dirs(const char *dir) {
     char tmp[4096];
@@ -133,8 +139,7 @@ static int default_material(FILE *out, char *path, size_t cap, char *data, size_
         return 1;
     }
     demo_log(out, "default material: synthesising and fitting the wool BTF once into %s\n", path);
-    long cores = sysconf(_SC_NPROCESSORS_ONLN);
-    int threads = cores > 0 ? (cores > 64 ? 64 : (int)cores) : 1;
+    int threads = online_cores();
     btf_error err;
     memset(&err, 0, sizeof err);
     if (demo_default_material(data, path, DEFAULT_MATERIAL_SIZE, threads, &err) != BTF_OK) {
@@ -316,11 +321,10 @@ int demo_app_prepare(demo_app *app, demo_mode mode, uint32_t variant) {
         }
         struct timespec t1, t2;
         clock_gettime(CLOCK_MONOTONIC, &t1);
-        long cores = sysconf(_SC_NPROCESSORS_ONLN);
         demo_raw_info ri = {.dataset = app->dataset_path,
                             .view_interp = !app->info.raw_nearest_view,
                             .light_interp = !app->info.raw_nearest_light,
-                            .threads = cores > 0 ? (int)cores : 1};
+                            .threads = online_cores()};
         if (demo_raw_create(&app->gpu, app->target.pass, &ri, &app->raw) != 0) {
             fprintf(stderr, "btf-demo: raw data: %s\n", app->gpu.error);
             return 1;

@@ -118,6 +118,11 @@ void btf_cli_json_string(FILE *out, const char *s) {
     fputc('"', out);
 }
 
+int btf_cli_default_threads(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n > 0 ? (int)(n > 64 ? 64 : n) : 1;
+}
+
 void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet) {
     p->enabled = !quiet && isatty(fileno(stderr));
     p->start_s = btf_cli_now_s();

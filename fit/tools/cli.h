@@ -49,6 +49,8 @@ void btf_cli_progress_update(btf_cli_progress *p, double fraction);
 void btf_cli_progress_end(btf_cli_progress *p);
 
 double btf_cli_now_s(void);
+/* The default of --threads: one per online CPU, at most 64. */
+int btf_cli_default_threads(void);
 /* NO_COLOR honoured, and colour only on a terminal. */
 bool btf_cli_use_color(FILE *stream);
 /* Writes `s` as a JSON string literal (quoted, escaped). */

@@ -205,8 +205,7 @@ static void write_strip(const char *dir, int v, int l, const btf_view_data *data
 }
 
 static int parse_args(int argc, char **argv, eval_options *o) {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    *o = (eval_options){.threads = n > 0 ? (int)n : 1};
+    *o = (eval_options){.threads = btf_cli_default_threads()};
     const char *cmd = argv[0];
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = NULL;

@@ -95,16 +95,11 @@ typedef struct fit_options {
     bool quiet, json, resume;
 } fit_options;
 
-static int default_threads(void) {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    return n > 0 ? (int)(n > 64 ? 64 : n) : 1;
-}
-
 static int parse_args(int argc, char **argv, fit_options *o) {
     *o = (fit_options){.model = BTF_MODEL_LAFORTUNE_POLY,
                        .lobes = 1,
                        .poly_degree = 4,
-                       .threads = default_threads(),
+                       .threads = btf_cli_default_threads(),
                        .mapping = BTF_MAPPING_HISTOGRAM,
                        .precision = BTF_PRECISION_HALF,
                        .resume = true};
