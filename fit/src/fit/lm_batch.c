@@ -29,9 +29,9 @@
 #define BTF__LMB_VW      8
 #include "fit/lm_batch_kernel.h"
 
-#define W               BTF__LMB_W
-#define BLOCK           1024 /* fits whose starts are computed before their LMs run */
-#define PRED_LAMBDA     1.0
+#define W           BTF__LMB_W
+#define BLOCK       1024 /* fits whose starts are computed before their LMs run */
+#define PRED_LAMBDA 1.0
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];

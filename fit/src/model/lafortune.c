@@ -10,7 +10,6 @@
 #include <math.h>
 #include <string.h>
 
-
 float btf_lafortune_eval(const float *params, int lobes, float ux, float uy, float uz) {
     float sum = 0.0f;
     for (int j = 0; j < lobes; j++) {
