@@ -1,13 +1,18 @@
 # shaders: GLSL compiled to SPIR-V at build time. Each stage becomes
 #   <build>/shaders/spv/NAME.spv            (installed for engines that build their own pipelines)
 #   <build>/shaders/include/btf_shaders/NAME.h  (a C array, embedded in libbtf_vk)
-# and every .spv is checked by spirv-val as part of the build.
+# and every .spv is checked by spirv-val as part of the build. The GLSL
+# includes fit/include/btf/btf_gpu_layout.h (and btf_limits.h), the layout
+# lib/src reads too, as "btf/btf_gpu_layout.h".
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 find_program(SPIRV_VAL spirv-val REQUIRED)
 
+set(BTF_SHADER_INCLUDE_DIR ${PROJECT_SOURCE_DIR}/fit/include)
 set(BTF_SHADER_INCLUDES
   ${CMAKE_CURRENT_SOURCE_DIR}/btf_interface.glsl
-  ${CMAKE_CURRENT_SOURCE_DIR}/btf_eval.glsl)
+  ${CMAKE_CURRENT_SOURCE_DIR}/btf_eval.glsl
+  ${BTF_SHADER_INCLUDE_DIR}/btf/btf_gpu_layout.h
+  ${BTF_SHADER_INCLUDE_DIR}/btf/btf_limits.h)
 set(BTF_SHADER_SOURCES btf_vertex.vert btf_material.frag)
 
 set(spv_dir ${CMAKE_CURRENT_BINARY_DIR}/spv)
@@ -23,8 +28,10 @@ foreach(src ${BTF_SHADER_SOURCES})
   set(stamp ${spv_dir}/${src}.valid)
   add_custom_command(
     OUTPUT ${spv} ${hdr}
-    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet -o ${spv} ${in}
-    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet --vn ${name}_spv -o ${hdr} ${in}
+    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet
+            -I${BTF_SHADER_INCLUDE_DIR} -o ${spv} ${in}
+    COMMAND ${GLSLANG_VALIDATOR} -V --target-env vulkan1.2 --quiet
+            -I${BTF_SHADER_INCLUDE_DIR} --vn ${name}_spv -o ${hdr} ${in}
     DEPENDS ${in} ${BTF_SHADER_INCLUDES}
     COMMENT "glslangValidator ${src}"
     VERBATIM)

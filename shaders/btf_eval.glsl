@@ -15,62 +15,73 @@
 
 #include "btf_interface.glsl"
 
-layout(constant_id = 0) const int BTF_LOBES = 1;           // 1..BTF_MAX_LOBES
-layout(constant_id = 1) const int BTF_POLY_DEGREE = 0;     // 0: no remap (identity)
-layout(constant_id = 2) const bool BTF_LIGHT_INTERP = true; // false: nearest light image only
-layout(constant_id = 3) const bool BTF_VIEW_INTERP = true;  // false: nearest view only
-layout(constant_id = 4) const bool BTF_EXACT = false;       // true: triangle walk, not the table
+// The specialisation constants (BTF_GPU_SPEC_* of btf_gpu_layout.h).
+// 1..BTF_MAX_LOBES
+layout(constant_id = BTF_GPU_SPEC_LOBES) const int BTF_LOBES = 1;
+// 0: no remap (identity)..BTF_REMAP_MAX_DEGREE
+layout(constant_id = BTF_GPU_SPEC_POLY_DEGREE) const int BTF_POLY_DEGREE = 0;
+// false: nearest light image only
+layout(constant_id = BTF_GPU_SPEC_LIGHT_INTERP) const bool BTF_LIGHT_INTERP = true;
+// false: nearest view only
+layout(constant_id = BTF_GPU_SPEC_VIEW_INTERP) const bool BTF_VIEW_INTERP = true;
+// true: triangle walk, not the table
+layout(constant_id = BTF_GPU_SPEC_EXACT) const bool BTF_EXACT = false;
 // true: 8-bit maps, decoded with param_scale/param_offset; float maps skip
 // those reads (storage-buffer loads cost a lane-by-lane loop on llvmpipe).
-layout(constant_id = 5) const bool BTF_PARAM_CODED = true;
+layout(constant_id = BTF_GPU_SPEC_PARAM_CODED) const bool BTF_PARAM_CODED = true;
 
-const int BTF_PARAMS = 5 * BTF_LOBES;              // per channel
+const int BTF_PARAMS = BTF_LAFORTUNE_PARAMS * BTF_LOBES; // per channel
 // Corners each lookup can give weight to. As constants they let the
 // nearest-only variants compile the other corners out entirely: a weight
 // test alone does not, because drivers that run fragments as SIMD lanes
 // (llvmpipe, and GPUs within a warp) execute a branch when any lane takes it.
 const int BTF_VIEW_CORNERS = BTF_VIEW_INTERP ? 3 : 1;
 const int BTF_LIGHT_CORNERS = BTF_LIGHT_INTERP ? 3 : 1;
-const int BTF_GROUPS = (3 * BTF_PARAMS + 3) / 4;   // RGBA layers per view
+const int BTF_GROUPS = BTF_GPU_GROUPS(BTF_LOBES); // RGBA layers per view
 
 // Layer v of btf_params[g] holds, for view v, the flattened per-texel
 // parameters f = 4g..4g+3 with f = c * BTF_PARAMS + k (material layout).
-layout(set = 0, binding = 0) uniform sampler2DArray btf_params[BTF_MAX_GROUPS];
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_PARAMS)
+uniform sampler2DArray btf_params[BTF_GPU_MAX_GROUPS];
 // Lookup tables (btf_interp.h): rgb = the 3 corners, sorted by decreasing
 // weight; zero-weight corners (horizon ring, outside the disc) last.
-layout(set = 0, binding = 1) uniform usampler2D btf_view_index;
-layout(set = 0, binding = 2) uniform sampler2D btf_view_weight;
-layout(set = 0, binding = 3) uniform usampler2D btf_light_index;
-layout(set = 0, binding = 4) uniform sampler2D btf_light_weight;
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_VIEW_INDEX)
+uniform usampler2D btf_view_index;
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_VIEW_WEIGHT)
+uniform sampler2D btf_view_weight;
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_LIGHT_INDEX)
+uniform usampler2D btf_light_index;
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_LIGHT_WEIGHT)
+uniform sampler2D btf_light_weight;
 // The remap of image (view layer, light) for its 3 channels is one record
 // of BTF_REMAP_VEC4S vec4s at data[(light * n_views + view) * BTF_REMAP_VEC4S]
-// (n_views = the layers of the parameter maps, read with textureSize: a
+// (the remap buffer of btf_gpu_layout.h; n_views = the layers of the parameter maps, read with textureSize: a
 // size query costs no memory fetch, a storage-buffer load does),
 // floats packed without padding: lo[3], inv[3] (1 / (hi - lo), 0 where
 // hi <= lo), then a_j[3] for j = 0..D. One record is a few vector loads
 // shared by the 3 channels instead of 3 x (D + 3) scalar gathers, and the
 // channels run through the clamp and Horner's rule together as vec3.
-layout(std430, set = 0, binding = 5) readonly restrict buffer btf_remap_block {
-    uint n_views;
+layout(std430, set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_REMAP)
+readonly restrict buffer btf_remap_block {
+    uint n_views;      // the BTF_GPU_REMAP_HEADER_UINTS uints
     uint n_lights;
     uint remap_stride; // vec4s per (view, light) record (BTF_REMAP_VEC4S)
     uint table_size;   // N of the N x N lookup tables
-    vec4 param_scale[BTF_MAX_GROUPS];  // decoded = stored * scale + offset (8-bit maps)
-    vec4 param_offset[BTF_MAX_GROUPS];
+    vec4 param_scale[BTF_GPU_MAX_GROUPS]; // decoded = stored * scale + offset (8-bit maps)
+    vec4 param_offset[BTF_GPU_MAX_GROUPS];
     vec4 data[];       // the remap records
 } btf_remap;
-const int BTF_REMAP_FLOATS = 3 * (BTF_POLY_DEGREE + 3);
-const int BTF_REMAP_VEC4S = (BTF_REMAP_FLOATS + 3) / 4;
-#define BTF_REMAP_MAX_VEC4S 9 // degree 8: 33 floats
+const int BTF_REMAP_VEC4S = BTF_GPU_REMAP_VEC4S(BTF_POLY_DEGREE);
 // The triangle walks of btf_interp.h (btf_interp_walk), views then lights:
 // header [view N, view start, view triangles, light N, light start, light
 // triangles, ...] (offsets in uints), start grids of N*N triangle ids, and
-// 20 uints per triangle: affine[12] (float bits), links[8] (corners, -1 for
-// a horizon vertex, then the neighbour across the edge opposite each corner).
-layout(std430, set = 0, binding = 6) readonly restrict buffer btf_walk_block {
+// BTF_GPU_WALK_TRI uints per triangle: affine[12] (float bits), links[8]
+// (corners, -1 for a horizon vertex, then the neighbour across the edge
+// opposite each corner); the walk buffer of btf_gpu_layout.h.
+layout(std430, set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_WALK)
+readonly restrict buffer btf_walk_block {
     uint data[];
 } btf_walk;
-const int BTF_WALK_MAX = 8; // BTF_INTERP_WALK_MAX
 
 // Table texel of a direction, as btf_interp_table_lookup() reads it
 // (fit/include/btf/btf_interp.h): the parabolic projection (x, y) / (1 + z)
@@ -90,30 +101,30 @@ float btf_walk_float(uint i) {
 
 // Barycentric coordinate k of triangle record b at p: a*p.x + b*p.y + c.
 float btf_walk_coord(uint b, uint k, vec2 p) {
-    uint r = b + 4u * k;
+    uint r = b + BTF_GPU_WALK_TRI_AFFINE + 4u * k;
     return btf_walk_float(r) * p.x + btf_walk_float(r + 1u) * p.y + btf_walk_float(r + 2u);
 }
 
 void btf_walk_lookup(uint header, vec3 u, out uvec4 idx, out vec4 wt) {
     idx = uvec4(0u);
     wt = vec4(0.0);
-    int n = int(btf_walk.data[header]);
-    uint start = btf_walk.data[header + 1u];
-    uint tris = btf_walk.data[header + 2u];
+    int n = int(btf_walk.data[header + BTF_GPU_WALK_N]);
+    uint start = btf_walk.data[header + BTF_GPU_WALK_START];
+    uint tris = btf_walk.data[header + BTF_GPU_WALK_TRIANGLES];
     vec2 p = u.xy / (1.0 + u.z);
     ivec2 ij = clamp(ivec2(floor((p + 1.0) * (0.5 * float(n)))), ivec2(0), ivec2(n - 1));
     uint t = btf_walk.data[start + uint(ij.y * n + ij.x)];
     float l0 = 0.0, l1 = 0.0, l2 = 0.0;
-    for (int s = 0; s <= BTF_WALK_MAX; ++s) {
-        uint b = tris + 20u * t;
+    for (int s = 0; s <= BTF_INTERP_WALK_MAX; ++s) {
+        uint b = tris + BTF_GPU_WALK_TRI * t;
         l0 = btf_walk_coord(b, 0u, p);
         l1 = btf_walk_coord(b, 1u, p);
         l2 = btf_walk_coord(b, 2u, p);
         uint k = l0 <= l1 ? (l0 <= l2 ? 0u : 2u) : (l1 <= l2 ? 1u : 2u);
         float lk = k == 0u ? l0 : (k == 1u ? l1 : l2);
-        if (s == BTF_WALK_MAX || lk >= 0.0)
+        if (s == BTF_INTERP_WALK_MAX || lk >= 0.0)
             break;
-        int next = int(btf_walk.data[b + 16u + k]);
+        int next = int(btf_walk.data[b + BTF_GPU_WALK_TRI_NEIGHBOURS + k]);
         if (next < 0)
             break;
         t = uint(next);
@@ -124,11 +135,11 @@ void btf_walk_lookup(uint header, vec3 u, out uvec4 idx, out vec4 wt) {
     float sum = l0 + l1 + l2;
     if (!(sum > 0.0))
         return;
-    uint b = tris + 20u * t;
+    uint b = tris + BTF_GPU_WALK_TRI * t;
     vec3 lw = vec3(l0, l1, l2) / sum;
     int m = 0;
     for (int k = 0; k < 3; ++k) {
-        int src = int(btf_walk.data[b + 12u + uint(k)]);
+        int src = int(btf_walk.data[b + BTF_GPU_WALK_TRI_CORNERS + uint(k)]);
         float w = lw[k];
         if (src >= 0 && w > 0.0) {
             idx[m] = uint(src);
@@ -160,10 +171,10 @@ void btf_keep_nearest(inout uvec4 idx, inout vec4 wt) {
 // direction is renormalised, because bilinear and mipmap filtering of the
 // stored unit vectors shortens them and (d.l)^n with n ~ 40 would darken
 // every minified lobe; at a texel centre of level 0 it is the identity.
-float btf_lafortune(float p[4 * BTF_MAX_GROUPS], int base, vec3 u) {
+float btf_lafortune(float p[4 * BTF_GPU_MAX_GROUPS], int base, vec3 u) {
     float y = 0.0;
     for (int j = 0; j < BTF_LOBES; ++j) {
-        int o = base + 5 * j;
+        int o = base + BTF_LAFORTUNE_PARAMS * j;
         float rho = p[o];
         vec3 d = vec3(p[o + 1], p[o + 2], p[o + 3]);
         float n = p[o + 4];
@@ -187,7 +198,7 @@ vec3 btf_remap_apply(uint n_views, uint view, uint light, vec3 y) {
     if (BTF_POLY_DEGREE <= 0)
         return y;
     uint base = (light * n_views + view) * uint(BTF_REMAP_VEC4S);
-    float r[4 * BTF_REMAP_MAX_VEC4S];
+    float r[4 * BTF_GPU_REMAP_MAX_VEC4S];
     for (int i = 0; i < BTF_REMAP_VEC4S; ++i) {
         vec4 t = btf_remap.data[base + uint(i)];
         r[4 * i] = t.x;
@@ -195,23 +206,28 @@ vec3 btf_remap_apply(uint n_views, uint view, uint light, vec3 y) {
         r[4 * i + 2] = t.z;
         r[4 * i + 3] = t.w;
     }
-    vec3 s = (y - vec3(r[0], r[1], r[2])) * vec3(r[3], r[4], r[5]);
+    const int lo = BTF_GPU_REMAP_LO, inv = BTF_GPU_REMAP_INV, a = BTF_GPU_REMAP_COEFFS;
+    vec3 s = (y - vec3(r[lo], r[lo + 1], r[lo + 2])) * vec3(r[inv], r[inv + 1], r[inv + 2]);
     s = mix(vec3(0.0), min(s, vec3(1.0)), greaterThan(s, vec3(0.0)));
-    int top = 6 + 3 * BTF_POLY_DEGREE;
+    int top = a + 3 * BTF_POLY_DEGREE;
     vec3 m = vec3(r[top], r[top + 1], r[top + 2]);
     for (int k = BTF_POLY_DEGREE - 1; k >= 0; --k)
-        m = m * s + vec3(r[6 + 3 * k], r[7 + 3 * k], r[8 + 3 * k]);
+        m = m * s + vec3(r[a + 3 * k], r[a + 1 + 3 * k], r[a + 2 + 3 * k]);
     return m;
 }
 
 // One view corner: the lobes of view layer `view` at the exact light
 // direction, then the light corners' remaps blended with their weights.
 vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
-                    int n_light_corners, uint n_views, vec4 scale[BTF_MAX_GROUPS],
-                    vec4 offset[BTF_MAX_GROUPS]) {
-    float p[4 * BTF_MAX_GROUPS];
+                    int n_light_corners, uint n_views, vec4 scale[BTF_GPU_MAX_GROUPS],
+                    vec4 offset[BTF_GPU_MAX_GROUPS]) {
+    float p[4 * BTF_GPU_MAX_GROUPS];
     float layer = float(view);
-    // Constant indices into the sampler array: no dynamic-indexing feature needed.
+    // Constant indices into the sampler array: no dynamic-indexing feature
+    // needed; one BTF_FETCH per group up to BTF_GPU_MAX_GROUPS.
+#if BTF_GPU_MAX_GROUPS != 15
+#error "btf_view_value fetches groups 0..14: one BTF_FETCH per group of BTF_GPU_MAX_GROUPS"
+#endif
 #define BTF_FETCH(G)                                                                    \
     if (G < BTF_GROUPS) {                                                               \
         vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);             \
@@ -248,8 +264,8 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
     uvec4 vidx, lidx;
     vec4 vwt, lwt;
     if (BTF_EXACT) {
-        btf_walk_lookup(0u, wo, vidx, vwt);
-        btf_walk_lookup(3u, wi, lidx, lwt);
+        btf_walk_lookup(BTF_GPU_WALK_VIEW, wo, vidx, vwt);
+        btf_walk_lookup(BTF_GPU_WALK_LIGHT, wi, lidx, lwt);
     } else {
         int n = textureSize(btf_view_index, 0).x; // the header's table_size
         ivec2 tv = btf_table_texel(wo, n);
@@ -266,7 +282,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
 
     // Material-wide values read once, not per corner.
     uint n_views = uint(textureSize(btf_params[0], 0).z);
-    vec4 scale[BTF_MAX_GROUPS], offset[BTF_MAX_GROUPS];
+    vec4 scale[BTF_GPU_MAX_GROUPS], offset[BTF_GPU_MAX_GROUPS];
     for (int g = 0; g < BTF_GROUPS; ++g) {
         scale[g] = BTF_PARAM_CODED ? btf_remap.param_scale[g] : vec4(1.0);
         offset[g] = BTF_PARAM_CODED ? btf_remap.param_offset[g] : vec4(0.0);

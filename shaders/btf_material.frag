@@ -34,7 +34,7 @@ void main() {
 
     vec3 wo = normalize(to_local * (draw.camera_position.xyz - in_world_pos));
     vec3 sum = vec3(0.0);
-    int count = min(draw.counts.x, BTF_MAX_LIGHTS);
+    int count = min(draw.counts.x, BTF_GPU_MAX_LIGHTS);
     for (int i = 0; i < count; ++i) {
         btf_light light = draw.lights[i];
         vec3 l;

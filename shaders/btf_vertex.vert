@@ -5,10 +5,11 @@
 #extension GL_GOOGLE_include_directive : require
 #include "btf_interface.glsl"
 
-layout(location = 0) in vec3 in_position;
-layout(location = 1) in vec3 in_normal;
-layout(location = 2) in vec4 in_tangent; // xyz along +u, w = handedness (+1 or -1)
-layout(location = 3) in vec2 in_uv;
+layout(location = BTF_GPU_LOCATION_POSITION) in vec3 in_position;
+layout(location = BTF_GPU_LOCATION_NORMAL) in vec3 in_normal;
+// xyz along +u, w = handedness (+1 or -1)
+layout(location = BTF_GPU_LOCATION_TANGENT) in vec4 in_tangent;
+layout(location = BTF_GPU_LOCATION_UV) in vec2 in_uv;
 
 layout(location = 0) out vec3 out_world_pos;
 layout(location = 1) out vec3 out_normal;

@@ -26,6 +26,7 @@
 
 #include <vulkan/vulkan.h>
 
+#include "btf/btf_gpu_layout.h"
 #include "btf/btf_material.h"
 
 #ifdef __cplusplus
@@ -218,7 +219,7 @@ btf_vk_result btf_vk_material_query_device_bytes(btf_vk_context *ctx,
 
 /* ---- drawing ---- */
 
-#define BTF_VK_MAX_LIGHTS         8
+#define BTF_VK_MAX_LIGHTS         BTF_GPU_MAX_LIGHTS /* 8 */
 #define BTF_VK_DRAW_UNIFORM_BYTES 512
 
 typedef enum btf_vk_light_type {

@@ -357,20 +357,20 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkCreateSampler (tables)");
 
-    VkDescriptorSetLayoutBinding mb[BTF_VK__BINDINGS];
+    VkDescriptorSetLayoutBinding mb[BTF_GPU_MATERIAL_BINDINGS];
     memset(mb, 0, sizeof mb);
-    for (uint32_t i = 0; i < BTF_VK__BINDINGS; ++i) {
+    for (uint32_t i = 0; i < BTF_GPU_MATERIAL_BINDINGS; ++i) {
         mb[i].binding = i;
         mb[i].descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
         mb[i].descriptorCount = 1;
         mb[i].stageFlags = VK_SHADER_STAGE_FRAGMENT_BIT;
     }
-    mb[BTF_VK__BINDING_PARAMS].descriptorCount = BTF_VK__MAX_GROUPS;
-    mb[BTF_VK__BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    mb[BTF_VK__BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    mb[BTF_GPU_BINDING_PARAMS].descriptorCount = BTF_GPU_MAX_GROUPS;
+    mb[BTF_GPU_BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    mb[BTF_GPU_BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     VkDescriptorSetLayoutCreateInfo li = {
         .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO,
-        .bindingCount = BTF_VK__BINDINGS,
+        .bindingCount = BTF_GPU_MATERIAL_BINDINGS,
         .pBindings = mb,
     };
     vr = ctx->vk.vkCreateDescriptorSetLayout(dev, &li, cb, &ctx->material_layout);
@@ -378,7 +378,7 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
         return btf_vk__check(ctx, vr, "vkCreateDescriptorSetLayout (material)");
 
     VkDescriptorSetLayoutBinding db = {
-        .binding = 0,
+        .binding = BTF_GPU_BINDING_DRAW,
         .descriptorType = VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER_DYNAMIC,
         .descriptorCount = 1,
         .stageFlags = VK_SHADER_STAGE_VERTEX_BIT | VK_SHADER_STAGE_FRAGMENT_BIT,
@@ -389,7 +389,9 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkCreateDescriptorSetLayout (draw)");
 
-    VkDescriptorSetLayout sets[2] = {ctx->material_layout, ctx->draw_layout};
+    VkDescriptorSetLayout sets[2];
+    sets[BTF_GPU_SET_MATERIAL] = ctx->material_layout;
+    sets[BTF_GPU_SET_DRAW] = ctx->draw_layout;
     VkPipelineLayoutCreateInfo pli = {
         .sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO,
         .setLayoutCount = 2,
@@ -644,11 +646,15 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
         coded ? VK_TRUE : VK_FALSE,
     };
-    VkSpecializationMapEntry entries[6] = {
-        {0, 0, sizeof(int32_t)},   {1, 4, sizeof(int32_t)},   {2, 8, sizeof(VkBool32)},
-        {3, 12, sizeof(VkBool32)}, {4, 16, sizeof(VkBool32)}, {5, 20, sizeof(VkBool32)},
+    VkSpecializationMapEntry entries[BTF_GPU_SPEC_COUNT] = {
+        {BTF_GPU_SPEC_LOBES, 0, sizeof(int32_t)},
+        {BTF_GPU_SPEC_POLY_DEGREE, 4, sizeof(int32_t)},
+        {BTF_GPU_SPEC_LIGHT_INTERP, 8, sizeof(VkBool32)},
+        {BTF_GPU_SPEC_VIEW_INTERP, 12, sizeof(VkBool32)},
+        {BTF_GPU_SPEC_EXACT, 16, sizeof(VkBool32)},
+        {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
     };
-    VkSpecializationInfo spi = {6, entries, sizeof spec, &spec};
+    VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
         {
             .sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,
@@ -666,10 +672,12 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
     };
     VkVertexInputBindingDescription vb = {0, sizeof(btf_vk_vertex), VK_VERTEX_INPUT_RATE_VERTEX};
     VkVertexInputAttributeDescription va[4] = {
-        {0, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(btf_vk_vertex, position)},
-        {1, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(btf_vk_vertex, normal)},
-        {2, 0, VK_FORMAT_R32G32B32A32_SFLOAT, offsetof(btf_vk_vertex, tangent)},
-        {3, 0, VK_FORMAT_R32G32_SFLOAT, offsetof(btf_vk_vertex, uv)},
+        {BTF_GPU_LOCATION_POSITION, 0, VK_FORMAT_R32G32B32_SFLOAT,
+         offsetof(btf_vk_vertex, position)},
+        {BTF_GPU_LOCATION_NORMAL, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(btf_vk_vertex, normal)},
+        {BTF_GPU_LOCATION_TANGENT, 0, VK_FORMAT_R32G32B32A32_SFLOAT,
+         offsetof(btf_vk_vertex, tangent)},
+        {BTF_GPU_LOCATION_UV, 0, VK_FORMAT_R32G32_SFLOAT, offsetof(btf_vk_vertex, uv)},
     };
     VkPipelineVertexInputStateCreateInfo vi = {
         .sType = VK_STRUCTURE_TYPE_PIPELINE_VERTEX_INPUT_STATE_CREATE_INFO,

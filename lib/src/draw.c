@@ -116,7 +116,9 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
     ++ctx->ring_draws;
 
     ctx->vk.vkCmdBindPipeline(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, pipeline);
-    VkDescriptorSet sets[2] = {material->set, ctx->draw_set};
+    VkDescriptorSet sets[2];
+    sets[BTF_GPU_SET_MATERIAL] = material->set;
+    sets[BTF_GPU_SET_DRAW] = ctx->draw_set;
     uint32_t dynamic_offset = (uint32_t)offset;
     ctx->vk.vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, ctx->pipeline_layout, 0,
                                     2, sets, 1, &dynamic_offset);

@@ -25,11 +25,11 @@ typedef struct shape {
 
 /* The uints of one walk in the walk buffer: start grid, then triangles. */
 static size_t walk_uints(const btf_interp_walk *w) {
-    return (size_t)w->size * (size_t)w->size + (size_t)w->n_triangles * BTF_VK__WALK_TRI;
+    return (size_t)w->size * (size_t)w->size + (size_t)w->n_triangles * BTF_GPU_WALK_TRI;
 }
 
 static void set_walk_bytes(shape *sh, const btf_interp_tables *t) {
-    sh->walk_bytes = (VkDeviceSize)(BTF_VK__WALK_HEADER + walk_uints(&t->view_walk) +
+    sh->walk_bytes = (VkDeviceSize)(BTF_GPU_WALK_HEADER + walk_uints(&t->view_walk) +
                                     walk_uints(&t->light_walk)) *
                      4;
 }
@@ -93,9 +93,9 @@ static btf_vk_result check_directions(btf_vk_context *ctx, const char *what,
 
 /* Remap record of one (view, light) image in the remap buffer: lo[3],
  * inv[3], then the coefficients a_j[3], packed in whole vec4s
- * (shaders/btf_eval.glsl, BTF_REMAP_VEC4S). */
+ * (btf_gpu_layout.h, BTF_GPU_REMAP_VEC4S). */
 static size_t remap_vec4s(int degree) {
-    return ((size_t)3 * (size_t)(degree + 3) + 3) / 4;
+    return (size_t)BTF_GPU_REMAP_VEC4S(degree);
 }
 
 /* 1 / (hi - lo) for the shader's s = (y - lo) * inv. An empty range gives 0,
@@ -119,10 +119,10 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                             "material: model %s is not rendered by libbtf_vk (Lafortune models "
                             "only)",
                             btf_model_name(m->model));
-    if (m->lobes < 1 || m->lobes > BTF_VK__MAX_LOBES || m->n_params != 5 * m->lobes)
+    if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES || m->n_params != BTF_LAFORTUNE_PARAMS * m->lobes)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: %d lobes with %d parameters (1..%d lobes of 5 supported)",
-                            m->lobes, m->n_params, BTF_VK__MAX_LOBES);
+                            "material: %d lobes with %d parameters (1..%d lobes of %d supported)",
+                            m->lobes, m->n_params, BTF_MAX_LOBES, BTF_LAFORTUNE_PARAMS);
     if (m->width < 1 || m->height < 1 || m->n_views < 1 || m->n_lights < 1 || !m->view_dirs ||
         !m->light_dirs || !m->params)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
@@ -133,7 +133,7 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                             "material: %d views and %d lights (at most %d each)", m->n_views,
                             m->n_lights, BTF_INTERP_MAX_DIRECTIONS);
     int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
-    if (degree < 0 || degree > 8 || (degree > 0 && (!m->poly || !m->poly_range)))
+    if (degree < 0 || degree > BTF_REMAP_MAX_DEGREE || (degree > 0 && (!m->poly || !m->poly_range)))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
                             "material: remap of degree %d without its coefficients", degree);
     if (info->filter != BTF_VK_FILTER_TRILINEAR && info->filter != BTF_VK_FILTER_NEAREST)
@@ -256,7 +256,7 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         break;
     }
     size_t floats = (size_t)layers * (size_t)m->n_lights * 4 * remap_vec4s(degree);
-    sh->remap_bytes = (VkDeviceSize)(BTF_VK__REMAP_HEADER_FLOATS + (degree > 0 ? floats : 4)) * 4;
+    sh->remap_bytes = (VkDeviceSize)(BTF_GPU_REMAP_HEADER_FLOATS + (degree > 0 ? floats : 4)) * 4;
     return BTF_VK_SUCCESS;
 }
 
@@ -267,7 +267,7 @@ static void material_free(btf_vk_context *ctx, btf_vk_material *m) {
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     if (m->pool)
         ctx->vk.vkDestroyDescriptorPool(dev, m->pool, cb);
-    for (int i = 0; i < BTF_VK__MAX_GROUPS; ++i) {
+    for (int i = 0; i < BTF_GPU_MAX_GROUPS; ++i) {
         if (m->param_views[i])
             ctx->vk.vkDestroyImageView(dev, m->param_views[i], cb);
         if (m->params[i])
@@ -354,8 +354,8 @@ static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_
 
 /* Where each resource goes: block index and offset. */
 typedef struct placement {
-    uint32_t block[BTF_VK__MAX_GROUPS + 6];
-    VkDeviceSize offset[BTF_VK__MAX_GROUPS + 6];
+    uint32_t block[BTF_GPU_MAX_GROUPS + 6];
+    VkDeviceSize offset[BTF_GPU_MAX_GROUPS + 6];
     int count;
 } placement;
 
@@ -473,7 +473,7 @@ static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_m
 /* ---- staging contents ---- */
 
 typedef struct staging_layout {
-    VkDeviceSize param_offset[BTF_VK__MAX_GROUPS][16]; /* per group and level: all layers */
+    VkDeviceSize param_offset[BTF_GPU_MAX_GROUPS][16]; /* per group and level: all layers */
     VkDeviceSize table_offset[4];
     VkDeviceSize remap_offset;
     VkDeviceSize walk_offset;
@@ -504,13 +504,13 @@ static void layout_staging(const shape *sh, staging_layout *sl) {
 
 /* Per flattened parameter: decoded = stored * scale + offset. */
 typedef struct param_coding {
-    float scale[4 * BTF_VK__MAX_GROUPS];
-    float offset[4 * BTF_VK__MAX_GROUPS];
+    float scale[4 * BTF_GPU_MAX_GROUPS];
+    float offset[4 * BTF_GPU_MAX_GROUPS];
 } param_coding;
 
 static void choose_coding(const btf_vk_material_info *info, const shape *sh, param_coding *pc) {
     int nf = 3 * sh->n_params;
-    for (int f = 0; f < 4 * BTF_VK__MAX_GROUPS; ++f) {
+    for (int f = 0; f < 4 * BTF_GPU_MAX_GROUPS; ++f) {
         pc->scale[f] = 1.0f;
         pc->offset[f] = 0.0f;
     }
@@ -583,15 +583,17 @@ static size_t put_walk(const btf_interp_walk *w, const int *layer_of, int n_dirs
     for (size_t e = 0; e < (size_t)w->size * (size_t)w->size; ++e)
         out[o++] = w->start[e];
     for (int t = 0; t < w->n_triangles; ++t) {
-        memcpy(out + o, w->affine + 12 * (size_t)t, 12 * sizeof(float));
-        const int32_t *links = w->links + 8 * (size_t)t;
-        for (int k = 0; k < 8; ++k) {
+        memcpy(out + o + BTF_GPU_WALK_TRI_AFFINE,
+               w->affine + BTF_GPU_WALK_AFFINE_FLOATS * (size_t)t,
+               BTF_GPU_WALK_AFFINE_FLOATS * sizeof(float));
+        const int32_t *links = w->links + BTF_GPU_WALK_LINKS * (size_t)t;
+        for (int k = 0; k < BTF_GPU_WALK_LINKS; ++k) {
             int32_t v = links[k];
-            if (k < 3 && v >= 0)
+            if (k < 3 && v >= 0) /* a corner (BTF_GPU_WALK_TRI_CORNERS) */
                 v = v < n_dirs ? (layer_of ? layer_of[v] : v) : -1;
-            out[o + 12 + (size_t)k] = (uint32_t)v;
+            out[o + BTF_GPU_WALK_TRI_LINKS + (size_t)k] = (uint32_t)v;
         }
-        o += BTF_VK__WALK_TRI;
+        o += BTF_GPU_WALK_TRI;
     }
     return o;
 }
@@ -609,21 +611,22 @@ static btf_vk_result fill_walk(btf_vk_context *ctx, const btf_vk_material_info *
         for (int layer = 0; layer < info->n_views; ++layer)
             layer_of[info->views[layer]] = layer;
     }
-    uint32_t *body = out + BTF_VK__WALK_HEADER;
+    uint32_t *body = out + BTF_GPU_WALK_HEADER;
     size_t nv = put_walk(&tables->view_walk, layer_of, m->n_views, body);
     size_t nl = put_walk(&tables->light_walk, NULL, m->n_lights, body + nv);
     btf_vk__free(ctx, layer_of);
     const btf_interp_walk *vw = &tables->view_walk, *lw = &tables->light_walk;
-    uint32_t header[BTF_VK__WALK_HEADER] = {
-        (uint32_t)vw->size,
-        BTF_VK__WALK_HEADER,
-        (uint32_t)(BTF_VK__WALK_HEADER + (size_t)vw->size * (size_t)vw->size),
-        (uint32_t)lw->size,
-        (uint32_t)(BTF_VK__WALK_HEADER + nv),
-        (uint32_t)(BTF_VK__WALK_HEADER + nv + (size_t)lw->size * (size_t)lw->size),
-        (uint32_t)(nv + nl),
-        0,
-    };
+    uint32_t header[BTF_GPU_WALK_HEADER] = {0};
+    uint32_t *hv = header + BTF_GPU_WALK_VIEW, *hl = header + BTF_GPU_WALK_LIGHT;
+    hv[BTF_GPU_WALK_N] = (uint32_t)vw->size;
+    hv[BTF_GPU_WALK_START] = BTF_GPU_WALK_HEADER;
+    hv[BTF_GPU_WALK_TRIANGLES] =
+        (uint32_t)(BTF_GPU_WALK_HEADER + (size_t)vw->size * (size_t)vw->size);
+    hl[BTF_GPU_WALK_N] = (uint32_t)lw->size;
+    hl[BTF_GPU_WALK_START] = (uint32_t)(BTF_GPU_WALK_HEADER + nv);
+    hl[BTF_GPU_WALK_TRIANGLES] =
+        (uint32_t)(BTF_GPU_WALK_HEADER + nv + (size_t)lw->size * (size_t)lw->size);
+    header[BTF_GPU_WALK_TOTAL] = (uint32_t)(nv + nl);
     memcpy(out, header, sizeof header);
     return BTF_VK_SUCCESS;
 }
@@ -704,13 +707,13 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     memcpy(map + sl->table_offset[3], tables->light.weight, entries * 16);
 
     unsigned char *rb = map + sl->remap_offset;
-    uint32_t header[4] = {(uint32_t)sh->layers, (uint32_t)sh->n_lights, 0,
-                          (uint32_t)sh->table_size};
+    uint32_t header[BTF_GPU_REMAP_HEADER_UINTS] = {(uint32_t)sh->layers, (uint32_t)sh->n_lights, 0,
+                                                   (uint32_t)sh->table_size};
     header[2] = sh->degree > 0 ? (uint32_t)remap_vec4s(sh->degree) : 0;
     memcpy(rb, header, sizeof header);
     memcpy(rb + 16, pc->scale, sizeof pc->scale);
     memcpy(rb + 16 + sizeof pc->scale, pc->offset, sizeof pc->offset);
-    float *data = (float *)(void *)(rb + 4 * BTF_VK__REMAP_HEADER_FLOATS);
+    float *data = (float *)(void *)(rb + 4 * BTF_GPU_REMAP_HEADER_FLOATS);
     if (sh->degree > 0) {
         size_t nc = (size_t)(sh->degree + 1);
         size_t stride = 4 * remap_vec4s(sh->degree);
@@ -722,10 +725,10 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
                 for (int c = 0; c < 3; ++c) {
                     size_t img = (v * (size_t)sh->n_lights + (size_t)l) * 3 + (size_t)c;
                     const float *range = m->poly_range + 2 * img;
-                    rec[c] = range[0];
-                    rec[3 + c] = remap_inverse_span(range[0], range[1]);
+                    rec[BTF_GPU_REMAP_LO + c] = range[0];
+                    rec[BTF_GPU_REMAP_INV + c] = remap_inverse_span(range[0], range[1]);
                     for (size_t j = 0; j < nc; ++j)
-                        rec[6 + 3 * j + (size_t)c] = m->poly[img * nc + j];
+                        rec[BTF_GPU_REMAP_COEFFS + 3 * j + (size_t)c] = m->poly[img * nc + j];
                 }
             }
         }
@@ -756,7 +759,7 @@ static void image_barrier(VkImageMemoryBarrier *b, VkImage image, uint32_t mips,
 
 static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape *sh,
                           const staging_layout *sl, VkBuffer staging, btf_vk_material *m) {
-    VkImageMemoryBarrier bars[BTF_VK__MAX_GROUPS + 4];
+    VkImageMemoryBarrier bars[BTF_GPU_MAX_GROUPS + 4];
     int nb = 0;
     for (int g = 0; g < sh->groups; ++g)
         image_barrier(&bars[nb++], m->params[g], (uint32_t)sh->mips, (uint32_t)sh->layers,
@@ -958,7 +961,7 @@ static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *inf
 static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
     VkDevice dev = ctx->info.device;
     VkDescriptorPoolSize sizes[2] = {
-        {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, BTF_VK__MAX_GROUPS + 4},
+        {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, BTF_GPU_MAX_GROUPS + 4},
         {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2},
     };
     VkDescriptorPoolCreateInfo pi = {
@@ -982,8 +985,8 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkAllocateDescriptorSets (material)");
 
-    VkDescriptorImageInfo params[BTF_VK__MAX_GROUPS], tables[4];
-    for (int g = 0; g < BTF_VK__MAX_GROUPS; ++g) {
+    VkDescriptorImageInfo params[BTF_GPU_MAX_GROUPS], tables[4];
+    for (int g = 0; g < BTF_GPU_MAX_GROUPS; ++g) {
         /* Slots past the material's groups are never read (the specialisation
          * compiles them out) but must hold a valid view. */
         params[g].sampler =
@@ -998,24 +1001,27 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     }
     VkDescriptorBufferInfo buf = {m->remap, 0, VK_WHOLE_SIZE};
     VkDescriptorBufferInfo walk = {m->walk, 0, VK_WHOLE_SIZE};
-    VkWriteDescriptorSet w[BTF_VK__BINDINGS];
+    VkWriteDescriptorSet w[BTF_GPU_MATERIAL_BINDINGS];
     memset(w, 0, sizeof w);
-    for (int i = 0; i < BTF_VK__BINDINGS; ++i) {
+    for (int i = 0; i < BTF_GPU_MATERIAL_BINDINGS; ++i) {
         w[i].sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET;
         w[i].dstSet = m->set;
         w[i].dstBinding = (uint32_t)i;
         w[i].descriptorCount = 1;
         w[i].descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
     }
-    w[0].descriptorCount = BTF_VK__MAX_GROUPS;
-    w[0].pImageInfo = params;
+    w[BTF_GPU_BINDING_PARAMS].descriptorCount = BTF_GPU_MAX_GROUPS;
+    w[BTF_GPU_BINDING_PARAMS].pImageInfo = params;
+    /* tables[] (view index, view weight, light index, light weight) bind in that order */
+    _Static_assert(BTF_GPU_BINDING_LIGHT_WEIGHT == BTF_GPU_BINDING_VIEW_INDEX + 3,
+                   "the four table bindings are consecutive");
     for (int i = 0; i < 4; ++i)
-        w[1 + i].pImageInfo = &tables[i];
-    w[BTF_VK__BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    w[BTF_VK__BINDING_REMAP].pBufferInfo = &buf;
-    w[BTF_VK__BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    w[BTF_VK__BINDING_WALK].pBufferInfo = &walk;
-    ctx->vk.vkUpdateDescriptorSets(dev, BTF_VK__BINDINGS, w, 0, NULL);
+        w[BTF_GPU_BINDING_VIEW_INDEX + i].pImageInfo = &tables[i];
+    w[BTF_GPU_BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    w[BTF_GPU_BINDING_REMAP].pBufferInfo = &buf;
+    w[BTF_GPU_BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    w[BTF_GPU_BINDING_WALK].pBufferInfo = &walk;
+    ctx->vk.vkUpdateDescriptorSets(dev, BTF_GPU_MATERIAL_BINDINGS, w, 0, NULL);
     return BTF_VK_SUCCESS;
 }
 

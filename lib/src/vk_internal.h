@@ -84,25 +84,8 @@ typedef struct btf_vk__functions {
 #undef BTF_VK_DECLARE
 } btf_vk__functions;
 
-/* Groups of 4 parameters per texel: 3 channels x 5 x lobes, rounded up. */
-#define BTF_VK__MAX_LOBES  4
-#define BTF_VK__MAX_GROUPS 15
-/* Bindings of set 0 (must match shaders/btf_eval.glsl). */
-#define BTF_VK__BINDING_PARAMS       0
-#define BTF_VK__BINDING_VIEW_INDEX   1
-#define BTF_VK__BINDING_VIEW_WEIGHT  2
-#define BTF_VK__BINDING_LIGHT_INDEX  3
-#define BTF_VK__BINDING_LIGHT_WEIGHT 4
-#define BTF_VK__BINDING_REMAP        5
-#define BTF_VK__BINDING_WALK         6
-#define BTF_VK__BINDINGS             7
-/* The walk buffer: 8 uints of header, then per table (views, lights) the
- * start grid (N*N uints) and 20 uints per triangle (btf_interp_walk's
- * affine[12] as float bits, then links[8]). */
-#define BTF_VK__WALK_HEADER 8
-#define BTF_VK__WALK_TRI    20
-/* Floats of the remap buffer before data[]: 4 uints, then scale and offset. */
-#define BTF_VK__REMAP_HEADER_FLOATS (4 + 2 * 4 * BTF_VK__MAX_GROUPS)
+/* Bindings, parameter groups, the walk and remap buffers: BTF_GPU_* of
+ * btf/btf_gpu_layout.h (through btf_vk.h), which the shaders include too. */
 
 /* The draw uniform block, std140 as in shaders/btf_interface.glsl. */
 typedef struct btf_vk__draw_ubo {
@@ -171,8 +154,8 @@ struct btf_vk_material {
     int n_views, n_lights, table_size;
     btf_vk_param_format format;
     btf_vk_filter filter;
-    VkImage params[BTF_VK__MAX_GROUPS];
-    VkImageView param_views[BTF_VK__MAX_GROUPS];
+    VkImage params[BTF_GPU_MAX_GROUPS];
+    VkImageView param_views[BTF_GPU_MAX_GROUPS];
     VkImage tables[4]; /* view index, view weight, light index, light weight */
     VkImageView table_views[4];
     VkBuffer remap, walk;

@@ -27,7 +27,9 @@ set(c_sources)
 set(cxx_sources)
 foreach(inc ${btf_header_includes})
   string(REGEX REPLACE "[/.]" "_" stem ${inc})
-  set(body "/* generated: ${inc} stands alone */\n#include <${inc}>\n#include <${inc}>\n")
+  # The typedef keeps the unit non-empty for headers of #defines only
+  # (btf_limits.h, btf_gpu_layout.h), which ISO C would otherwise refuse.
+  set(body "/* generated: ${inc} stands alone */\n#include <${inc}>\n#include <${inc}>\ntypedef int btf_header_unit;\n")
   file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/src/${stem}.c CONTENT "${body}")
   file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/src/${stem}.cpp CONTENT "${body}")
   list(APPEND c_sources ${CMAKE_CURRENT_BINARY_DIR}/src/${stem}.c)

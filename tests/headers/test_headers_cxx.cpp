@@ -4,8 +4,10 @@
 // inline function) would fail the compile.
 #include <btf/btf_common.h>
 #include <btf/btf_dataset.h>
+#include <btf/btf_gpu_layout.h>
 #include <btf/btf_image.h>
 #include <btf/btf_interp.h>
+#include <btf/btf_limits.h>
 #include <btf/btf_material.h>
 #include <btf/btf_model.h>
 #include <btf/btf_reference.h>

@@ -67,6 +67,7 @@
 
 #include "btf_common.h"
 #include "btf_sampling.h"
+#include "btf_limits.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -155,7 +156,7 @@ int btf_interp_table_lookup(const btf_interp_table *table, float ux, float uy, f
  * result equals btf_triangulation_query to float rounding (max L1 1.6e-6 on
  * UBO2003, 2.8e-6 on UBO2014), so a shader using the walk is compared with
  * the reference evaluator's BTF_REFERENCE_WALK. */
-#define BTF_INTERP_WALK_MAX     8
+/* BTF_INTERP_WALK_MAX: btf_limits.h */
 #define BTF_INTERP_DEFAULT_WALK 32 /* N of the start grid */
 
 typedef struct btf_interp_walk {

@@ -15,6 +15,7 @@
 
 #include "btf_common.h"
 #include "btf_dataset.h"
+#include "btf_limits.h"
 #include "btf_material.h"
 #include "btf_sampling.h"
 
@@ -35,8 +36,7 @@ float btf_hsh_eval(const float *h, float ux, float uy, float uz);
 
 /* ---- Levenberg-Marquardt settings and outcome ---- */
 
-#define BTF_MAX_LOBES        4
-#define BTF_LAFORTUNE_PARAMS 5 /* per lobe: rho, dx, dy, dz, n */
+/* BTF_MAX_LOBES and BTF_LAFORTUNE_PARAMS: btf_limits.h */
 
 typedef enum btf_lm_stop {
     BTF_LM_STOP_NONE = 0,  /* not fitted */
@@ -113,8 +113,7 @@ btf_result btf_lafortune_fit_samples(const float *y, const btf_direction *dirs, 
 
 /* ---- polynomial remap ---- */
 
-#define BTF_REMAP_LEVELS     256
-#define BTF_REMAP_MAX_DEGREE 8
+#define BTF_REMAP_LEVELS 256 /* BTF_REMAP_MAX_DEGREE: btf_limits.h */
 
 typedef struct btf_remap_report {
     double sse_identity; /* sum over texels of (X - Y)^2 */
