@@ -59,6 +59,15 @@ target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_materi
 target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools)
 
 btf_add_test(synth)
+# One set of limits and one GPU layout for fitter, file, libbtf_vk and shaders.
+btf_add_test(limits)
+target_compile_definitions(test_limits PRIVATE
+  BTF_TEST_MATERIAL_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/material"
+  BTF_TEST_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")
+if(BTF_BUILD_VULKAN)
+  target_link_libraries(test_limits PRIVATE btf_vk btf_shaders)
+  target_compile_definitions(test_limits PRIVATE BTF_TEST_SHADERS=1)
+endif()
 
 # Fuzz harnesses (tests/fuzz); the suite replays their corpora and crash inputs.
 add_subdirectory(fuzz)

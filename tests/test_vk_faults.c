@@ -230,10 +230,19 @@ static void test_unsupported_requests(void **state) {
     /* More lobes than the shaders have room for. The shallow copy's parameter
      * arrays are those of one lobe: the refusal must come before any read. */
     btf_material five = mat;
-    five.lobes = 5;
-    five.n_params = 25;
+    five.lobes = BTF_MAX_LOBES + 1;
+    five.n_params = BTF_LAFORTUNE_PARAMS * five.lobes;
     btf_vk_material_info mi = {.material = &five};
-    expect_material_refused(ctx, &mi, BTF_VK_ERROR_INVALID_ARGUMENT, "5 lobes", &msgs, &c);
+    char lobes_msg[32];
+    snprintf(lobes_msg, sizeof lobes_msg, "%d lobes, expected 1 to %d", five.lobes, BTF_MAX_LOBES);
+    expect_material_refused(ctx, &mi, BTF_VK_ERROR_INVALID_ARGUMENT, lobes_msg, &msgs, &c);
+    /* A remap degree past the shared limit. */
+    btf_material steep = mat;
+    steep.model = BTF_MODEL_LAFORTUNE_POLY;
+    steep.poly_degree = BTF_REMAP_MAX_DEGREE + 1;
+    mi.material = &steep;
+    expect_material_refused(ctx, &mi, BTF_VK_ERROR_INVALID_ARGUMENT, "polynomial degree", &msgs,
+                            &c);
     btf_material none = mat;
     none.lobes = 0;
     none.n_params = 0;

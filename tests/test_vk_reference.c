@@ -267,7 +267,7 @@ static void test_lobe_counts(void **state) {
     btf_material keep_mat = fx.mat;
     btf_vk_material *keep_gm = fx.gm;
     btf_interp_tables keep_tables = fx.tables;
-    for (int lobes = 1; lobes <= 4; lobes += (lobes == 1 ? 2 : 1)) {
+    for (int lobes = 1; lobes <= BTF_MAX_LOBES; lobes += (lobes == 1 ? 2 : 1)) {
         btf_error err;
         assert_int_equal(demo_procedural_material(TEX, TEX, lobes, &fx.mat, &err), BTF_OK);
         assert_int_equal(btf_reference_tables_create(&fx.mat, 0, &fx.tables, &err), BTF_OK);

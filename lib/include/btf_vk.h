@@ -196,7 +196,8 @@ btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *mat
                                     const float axis[3], float half_angle_deg, int table_size,
                                     int *out_views, int *out_count);
 
-/* Validates the material (model, lobes 1..4, finite values, sampling),
+/* Validates the material (Lafortune models; btf_material_validate: lobes
+ * 1..BTF_MAX_LOBES, remap degree 0..BTF_REMAP_MAX_DEGREE; finite values, sampling),
  * builds the lookup tables, sub-allocates one device-local block for all its
  * images and buffers (more only where the device needs different memory
  * types) and one staging block, uploads on the engine's queue and waits on a

@@ -119,23 +119,12 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                             "material: model %s is not rendered by libbtf_vk (Lafortune models "
                             "only)",
                             btf_model_name(m->model));
-    if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES || m->n_params != BTF_LAFORTUNE_PARAMS * m->lobes)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: %d lobes with %d parameters (1..%d lobes of %d supported)",
-                            m->lobes, m->n_params, BTF_MAX_LOBES, BTF_LAFORTUNE_PARAMS);
-    if (m->width < 1 || m->height < 1 || m->n_views < 1 || m->n_lights < 1 || !m->view_dirs ||
-        !m->light_dirs || !m->params)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: empty (%dx%d texels, %d views, %d lights)", m->width,
-                            m->height, m->n_views, m->n_lights);
-    if (m->n_views > BTF_INTERP_MAX_DIRECTIONS || m->n_lights > BTF_INTERP_MAX_DIRECTIONS)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: %d views and %d lights (at most %d each)", m->n_views,
-                            m->n_lights, BTF_INTERP_MAX_DIRECTIONS);
+    /* The limits every part of btfkit shares (btf_limits.h): lobes, remap
+     * degree, sizes, direction counts, the tables present. */
+    btf_error verr = {0};
+    if (btf_material_validate(m, BTF_MATERIAL_TABLES, "material", &verr) != BTF_OK)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "%s", verr.message);
     int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
-    if (degree < 0 || degree > BTF_REMAP_MAX_DEGREE || (degree > 0 && (!m->poly || !m->poly_range)))
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: remap of degree %d without its coefficients", degree);
     if (info->filter != BTF_VK_FILTER_TRILINEAR && info->filter != BTF_VK_FILTER_NEAREST)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: filter %d",
                             (int)info->filter);

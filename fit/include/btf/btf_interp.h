@@ -76,7 +76,7 @@ extern "C" {
 #define BTF_INTERP_DEFAULT_HORIZON 36  /* horizon vertices, 10 deg apart */
 #define BTF_INTERP_DEFAULT_TABLE   128 /* N of the lookup tables */
 #define BTF_INTERP_MAX_TABLE       4096
-#define BTF_INTERP_MAX_DIRECTIONS  65535 /* indices are stored as uint16 */
+#define BTF_INTERP_MAX_DIRECTIONS  BTF_MAX_DIRECTIONS /* 65535: indices are stored as uint16 */
 
 /* Delaunay triangulation of a sampling (plus horizon ring) on the parabolic
  * disc. Plain data, read-only after creation. */

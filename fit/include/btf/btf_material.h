@@ -28,6 +28,7 @@
 #define BTF_MATERIAL_H
 
 #include "btf_common.h"
+#include "btf_limits.h"
 #include "btf_sampling.h"
 
 #ifdef __cplusplus
@@ -90,6 +91,28 @@ typedef struct btf_material_create_info {
     const btf_sampling *lights; /* copied */
     const btf_allocator *allocator;
 } btf_material_create_info;
+
+/* What btf_material_validate looks at. */
+typedef enum btf_material_scope {
+    /* The header fields alone (a material being created or read): model;
+     * lobes 1..BTF_MAX_LOBES for the Lafortune models, 0 otherwise; n_params
+     * = btf_model_param_count; width and height 1..BTF_MAX_SIDE; views and
+     * lights 1..BTF_MAX_DIRECTIONS; a known sampling, mapping and precision;
+     * poly_degree 0..BTF_REMAP_MAX_DEGREE, above 0 only for
+     * BTF_MODEL_LAFORTUNE_POLY; a NUL-terminated settings string. */
+    BTF_MATERIAL_SHAPE = 0,
+    /* The shape, and the tables of a created material: view_dirs and
+     * light_dirs (finite), the params array (views in it may be NULL), poly
+     * and poly_range where poly_degree > 0. Parameter values are not read. */
+    BTF_MATERIAL_TABLES,
+} btf_material_scope;
+
+/* The one check of a material's shape against btf_limits.h, called by
+ * btf_material_create, the writer, the reader, the fitter (btf_fit_view) and
+ * libbtf_vk: a material one of them accepts, the others can use. `what` names
+ * the material in the message (a path; NULL: "material"). */
+btf_result btf_material_validate(const btf_material *material, btf_material_scope scope,
+                                 const char *what, btf_error *err);
 
 /* Allocates the tables; parameter maps are allocated per view by
  * btf_material_alloc_view (all zero; a view already allocated is kept). */

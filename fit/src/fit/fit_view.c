@@ -677,6 +677,13 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "fit view %d: not a view of the material (%d views)", info->view,
                          m->n_views);
+    /* The material's shape and tables against the limits every part shares
+     * (lobes, remap degree, parameter count, remap tables). */
+    char what[48];
+    snprintf(what, sizeof what, "fit view %d: material", info->view);
+    btf_result r = btf_material_validate(m, BTF_MATERIAL_TABLES, what, err);
+    if (r != BTF_OK)
+        return r;
     if (info->model != m->model)
         return btf__fail(err, BTF_ERROR_MISMATCH,
                          "fit view %d: model %s requested, the material holds %s", info->view,
@@ -706,10 +713,6 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
             return btf__fail(err, BTF_ERROR_MISMATCH,
                              "fit view %d: %d lobes requested, the material holds %d", info->view,
                              info->lobes, m->lobes);
-        if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES)
-            return btf__fail(err, BTF_ERROR_UNSUPPORTED,
-                             "fit view %d: %d lobes, the fitter supports 1 to %d", info->view,
-                             m->lobes, BTF_MAX_LOBES);
         j->lobes = m->lobes;
         needed = 4 * m->lobes;
         if (m->model == BTF_MODEL_LAFORTUNE_POLY) {
@@ -719,27 +722,11 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
                                  "holds degree %d (%s)",
                                  info->view, info->poly_degree, btf_mapping_name(info->mapping),
                                  m->poly_degree, btf_mapping_name(m->mapping));
-            if (m->poly_degree > BTF_REMAP_MAX_DEGREE)
-                return btf__fail(err, BTF_ERROR_UNSUPPORTED,
-                                 "fit view %d: polynomial degree %d, the fitter supports 0 to %d",
-                                 info->view, m->poly_degree, BTF_REMAP_MAX_DEGREE);
-            if (m->poly_degree > 0 && (!m->poly || !m->poly_range))
-                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                                 "fit view %d: the material has no polynomial tables", info->view);
             j->degree = m->poly_degree;
         }
-    } else if (m->model == BTF_MODEL_PTM || m->model == BTF_MODEL_HSH) {
+    } else { /* PTM or HSH: btf_material_validate knows no other model */
         needed = m->model == BTF_MODEL_PTM ? BTF_PTM_COEFFS : BTF_HSH_COEFFS;
-    } else {
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view %d: unknown model %d",
-                         info->view, (int)m->model);
     }
-    if (m->n_params != btf_model_param_count(m->model, m->lobes))
-        return btf__fail(err, BTF_ERROR_MISMATCH,
-                         "fit view %d: the material has %d parameters per channel, model %s "
-                         "needs %d",
-                         info->view, m->n_params, btf_model_name(m->model),
-                         btf_model_param_count(m->model, m->lobes));
     if (d->n_lights < needed)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "fit view %d: %d lights for %d free parameters of model %s: too few "

@@ -53,9 +53,9 @@ int btf_model_param_count(btf_model_kind model, int lobes) {
     switch (model) {
     case BTF_MODEL_LAFORTUNE:
     case BTF_MODEL_LAFORTUNE_POLY:
-        if (lobes < 1 || lobes > BTF__MATERIAL_MAX_LOBES)
+        if (lobes < 1 || lobes > BTF_MAX_LOBES)
             return 0;
-        return 5 * lobes;
+        return BTF_LAFORTUNE_PARAMS * lobes;
     case BTF_MODEL_PTM:
         return 6;
     case BTF_MODEL_HSH:
@@ -69,38 +69,45 @@ static bool direction_finite(const btf_direction *d) {
            isfinite(d->z);
 }
 
-btf_result btf__material_check_shape(const btf_material *m, const char *what, btf_error *err) {
+btf_result btf_material_validate(const btf_material *m, btf_material_scope scope, const char *what,
+                                 btf_error *err) {
+    if (!what)
+        what = "material";
+    if (!m)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: no material", what);
+    if ((int)scope < 0 || scope > BTF_MATERIAL_TABLES)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown validation scope %d", what,
+                         (int)scope);
     if ((int)m->model < 0 || m->model > BTF_MODEL_HSH)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown model %d", what,
                          (int)m->model);
     bool laf = m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY;
-    if (laf && (m->lobes < 1 || m->lobes > BTF__MATERIAL_MAX_LOBES))
+    if (laf && (m->lobes < 1 || m->lobes > BTF_MAX_LOBES))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: %d lobes, expected 1 to %d", what,
-                         m->lobes, BTF__MATERIAL_MAX_LOBES);
+                         m->lobes, BTF_MAX_LOBES);
     if (!laf && m->lobes != 0)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: model %s has no lobes, found %d",
                          what, btf_model_name(m->model), m->lobes);
     if (m->n_params != btf_model_param_count(m->model, m->lobes))
         return btf__fail(err, BTF_ERROR_MISMATCH,
-                         "%s: %d parameters per texel and channel, model %s with %d lobes has %d",
-                         what, m->n_params, btf_model_name(m->model), m->lobes,
+                         "%s: %d lobes with %d parameters per texel and channel, model %s has %d",
+                         what, m->lobes, m->n_params, btf_model_name(m->model),
                          btf_model_param_count(m->model, m->lobes));
-    if (m->width < 1 || m->height < 1 || m->width > BTF__MATERIAL_MAX_SIDE ||
-        m->height > BTF__MATERIAL_MAX_SIDE)
+    if (m->width < 1 || m->height < 1 || m->width > BTF_MAX_SIDE || m->height > BTF_MAX_SIDE)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: size %d x %d, expected 1 to %d",
-                         what, m->width, m->height, BTF__MATERIAL_MAX_SIDE);
-    if (m->n_views < 1 || m->n_views > BTF__MATERIAL_MAX_DIRS || m->n_lights < 1 ||
-        m->n_lights > BTF__MATERIAL_MAX_DIRS)
+                         what, m->width, m->height, BTF_MAX_SIDE);
+    if (m->n_views < 1 || m->n_views > BTF_MAX_DIRECTIONS || m->n_lights < 1 ||
+        m->n_lights > BTF_MAX_DIRECTIONS)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "%s: %d views and %d lights, expected 1 to %d of each", what, m->n_views,
-                         m->n_lights, BTF__MATERIAL_MAX_DIRS);
+                         m->n_lights, BTF_MAX_DIRECTIONS);
     if ((int)m->sampling < 0 || m->sampling > BTF_SAMPLING_UBO2014)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown sampling %d", what,
                          (int)m->sampling);
-    if (m->poly_degree < 0 || m->poly_degree > BTF__MATERIAL_MAX_POLY_DEGREE)
+    if (m->poly_degree < 0 || m->poly_degree > BTF_REMAP_MAX_DEGREE)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "%s: polynomial degree %d, expected 0 to %d", what, m->poly_degree,
-                         BTF__MATERIAL_MAX_POLY_DEGREE);
+                         BTF_REMAP_MAX_DEGREE);
     /* The remap belongs to the paper's model only; a degree on another model
      * would be stored but ignored by every evaluator, which hides a mistake. */
     if (m->poly_degree > 0 && m->model != BTF_MODEL_LAFORTUNE_POLY)
@@ -117,6 +124,21 @@ btf_result btf__material_check_shape(const btf_material *m, const char *what, bt
     if (!memchr(m->settings, '\0', sizeof m->settings))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "%s: fit settings string is not NUL-terminated", what);
+    if (scope == BTF_MATERIAL_SHAPE)
+        return BTF_OK;
+
+    if (!m->view_dirs || !m->light_dirs || !m->params ||
+        (m->poly_degree > 0 && (!m->poly || !m->poly_range)))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: material tables are missing (not created?)", what);
+    for (int i = 0; i < m->n_views; i++)
+        if (!direction_finite(&m->view_dirs[i]))
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view direction %d is not finite", what,
+                             i);
+    for (int i = 0; i < m->n_lights; i++)
+        if (!direction_finite(&m->light_dirs[i]))
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite", what,
+                             i);
     return BTF_OK;
 }
 
@@ -146,7 +168,7 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
     m.mapping = info->mapping;
     m.precision = info->precision;
     m.allocator = info->allocator;
-    btf_result r = btf__material_check_shape(&m, "btf_material_create", err);
+    btf_result r = btf_material_validate(&m, BTF_MATERIAL_SHAPE, "btf_material_create", err);
     if (r != BTF_OK)
         return r;
     for (int i = 0; i < views->count; i++)

@@ -417,27 +417,9 @@ static void scan_all_views(const btf_material *m, view_scan *scans, int threads)
 static btf_result check_for_write(const char *path, const btf_material *m, int max_threads,
                                   int *n_present, uint32_t **crcs, btf_error *err) {
     *crcs = NULL;
-    btf_result r = btf__material_check_shape(m, path, err);
+    btf_result r = btf_material_validate(m, BTF_MATERIAL_TABLES, path, err);
     if (r != BTF_OK)
         return r;
-    if (!m->view_dirs || !m->light_dirs || !m->params ||
-        (m->poly_degree > 0 && (!m->poly || !m->poly_range)))
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                         "%s: material tables are missing (not created?)", path);
-    for (int i = 0; i < m->n_views; i++) {
-        const btf_direction *d = &m->view_dirs[i];
-        if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
-            !isfinite(d->y) || !isfinite(d->z))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view direction %d is not finite", path,
-                             i);
-    }
-    for (int i = 0; i < m->n_lights; i++) {
-        const btf_direction *d = &m->light_dirs[i];
-        if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
-            !isfinite(d->y) || !isfinite(d->z))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite", path,
-                             i);
-    }
     int present = 0;
     for (int v = 0; v < m->n_views; v++)
         present += m->params[v] != NULL;
@@ -1199,17 +1181,23 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
     if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
         return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
     if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
-        dw.max.x >= BTF__MATERIAL_MAX_SIDE || dw.max.y >= BTF__MATERIAL_MAX_SIDE)
+        dw.max.x >= BTF_MAX_SIDE || dw.max.y >= BTF_MAX_SIDE)
         return part_fail(f, part, BTF_ERROR_FORMAT,
                          "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
     a->width = dw.max.x + 1;
     a->height = dw.max.y + 1;
     /* The counts bound the float vectors; refuse absurd ones before reading those. */
-    if (a->n_views < 1 || a->n_views > BTF__MATERIAL_MAX_DIRS || a->n_lights < 1 ||
-        a->n_lights > BTF__MATERIAL_MAX_DIRS || a->poly_degree < 0 ||
-        a->poly_degree > BTF__MATERIAL_MAX_POLY_DEGREE)
-        return part_fail(f, part, BTF_ERROR_FORMAT,
-                         "btfkit.nViews, btfkit.nLights or btfkit.polyDegree out of range", err);
+    if (a->n_views < 1 || a->n_views > BTF_MAX_DIRECTIONS || a->n_lights < 1 ||
+        a->n_lights > BTF_MAX_DIRECTIONS || a->poly_degree < 0 ||
+        a->poly_degree > BTF_REMAP_MAX_DEGREE) {
+        char msg[160];
+        snprintf(msg, sizeof msg,
+                 "btfkit.nViews %d, btfkit.nLights %d or btfkit.polyDegree %d out of range "
+                 "(1 to %d, 1 to %d, 0 to %d)",
+                 (int)a->n_views, (int)a->n_lights, (int)a->poly_degree, BTF_MAX_DIRECTIONS,
+                 BTF_MAX_DIRECTIONS, BTF_REMAP_MAX_DEGREE);
+        return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+    }
     if ((r = get_floats(f, part, "btfkit.viewDirs", a->n_views * DIR_FLOATS, &a->view_dirs,
                         &a->n_view_dirs, err)) ||
         (r = get_floats(f, part, "btfkit.lightDirs", a->n_lights * DIR_FLOATS, &a->light_dirs,
@@ -1493,7 +1481,7 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
     shape.n_lights = p0->n_lights;
     shape.poly_degree = p0->poly_degree;
     btf_error shape_err = {0};
-    if (btf__material_check_shape(&shape, f->path, &shape_err) != BTF_OK)
+    if (btf_material_validate(&shape, BTF_MATERIAL_SHAPE, f->path, &shape_err) != BTF_OK)
         return btf__fail(err, BTF_ERROR_FORMAT, "%s", shape_err.message);
     btf_result r;
 

@@ -7,16 +7,10 @@
 
 #include <stdbool.h>
 
-/* Bounds a file may declare; they keep every size product far from
- * overflow and refuse absurd headers before anything is allocated. */
-#define BTF__MATERIAL_MAX_LOBES       16
-#define BTF__MATERIAL_MAX_POLY_DEGREE 16
-#define BTF__MATERIAL_MAX_SIDE        65536
-#define BTF__MATERIAL_MAX_DIRS        65536
-
-/* Validates everything but the pixel data; the message names `what`
- * (a path or "material"). */
-btf_result btf__material_check_shape(const btf_material *m, const char *what, btf_error *err);
+/* The bounds a file may declare are those of every material
+ * (btf_limits.h, enforced by btf_material_validate); they also keep every
+ * size product far from overflow and refuse absurd headers before anything
+ * is allocated. */
 
 /* Deliberately inconsistent files for the tests of the reader's refusals.
  * A zero member means "write the true value". */
