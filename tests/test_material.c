@@ -212,6 +212,23 @@ static void test_names_and_counts(void **state) {
     assert_int_equal(btf_model_param_count(BTF_MODEL_HSH, 0), 9);
 }
 
+/* The index helpers are the layout documented in btf_material.h. */
+static void test_index_helpers(void **state) {
+    (void)state;
+    btf_material m = {.n_params = 15, .n_lights = 81};
+    assert_int_equal(btf_material_param_index(&m, 0, 0), 0);
+    assert_int_equal(btf_material_param_index(&m, 0, 2), 30);
+    assert_int_equal(btf_material_param_index(&m, 7, 1), (7 * 3 + 1) * 15);
+    size_t big = (size_t)1 << 32; /* no int overflow on large maps */
+    assert_true(btf_material_param_index(&m, big, 2) == (big * 3 + 2) * 15);
+    assert_int_equal(btf_material_image_index(&m, 0, 0, 1), 1);
+    assert_int_equal(btf_material_image_index(&m, 0, 1, 0), 3);
+    assert_int_equal(btf_material_image_index(&m, 2, 5, 2), (2 * 81 + 5) * 3 + 2);
+    m.n_lights = 65535;
+    assert_true(btf_material_image_index(&m, 65534, 65534, 2) ==
+                ((size_t)65534 * 65535 + 65534) * 3 + 2);
+}
+
 static void test_create_validates(void **state) {
     (void)state;
     btf_sampling views, lights;
@@ -893,6 +910,7 @@ static void test_info(void **state) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_names_and_counts),
+        cmocka_unit_test(test_index_helpers),
         cmocka_unit_test(test_create_validates),
         cmocka_unit_test(test_roundtrip_float_all_models),
         cmocka_unit_test(test_roundtrip_half),

@@ -372,7 +372,8 @@ int btf_cmd_eval(int argc, char **argv) {
                         float ym = o.holdout ? eval_at(score, &tables, v, (int)t, c, ld)
                                              : btf_reference_eval_measured(score, v, l, (int)t, c);
                         /* the baseline is the plain lobe at the exact direction */
-                        const float *p = lobe_only.params[v] + (t * 3 + c) * lobe_only.n_params;
+                        const float *p =
+                            lobe_only.params[v] + btf_material_param_index(&lobe_only, t, c);
                         float yb = btf_lafortune_eval(p, 1, ld->x, ld->y, ld->z);
                         acc_add(&res->model, c, (double)ym - meas);
                         acc_add(&res->base, c, (double)yb - meas);

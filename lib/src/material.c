@@ -712,7 +712,7 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
                 float *rec = data + ((size_t)l * (size_t)sh->layers + (size_t)layer) * stride;
                 memset(rec, 0, stride * sizeof *rec);
                 for (int c = 0; c < 3; ++c) {
-                    size_t img = (v * (size_t)sh->n_lights + (size_t)l) * 3 + (size_t)c;
+                    size_t img = btf_material_image_index(m, (int)v, l, c);
                     const float *range = m->poly_range + 2 * img;
                     rec[BTF_GPU_REMAP_LO + c] = range[0];
                     rec[BTF_GPU_REMAP_INV + c] = remap_inverse_span(range[0], range[1]);

@@ -3,7 +3,7 @@
  *
  * Parameter layout, shared by the fitter, the CPU reference evaluator and
  * libbtf_vk. For view v, texel t = y*width + x, colour channel c (0=R,1=G,2=B)
- * and parameter k:
+ * and parameter k (btf_material_param_index below):
  *     material->params[v][((size_t)t * 3 + c) * n_params + k]
  *
  * Per model, the n_params of one channel are:
@@ -16,7 +16,7 @@
  *   BTF_MODEL_HSH: h0..h8, hemispherical harmonics up to order 2 (docs/model.md)
  *
  * Polynomial remap (BTF_MODEL_LAFORTUNE_POLY), per view v, light l, channel c,
- * with D = poly_degree and i = (v * n_lights + l) * 3 + c:
+ * with D = poly_degree and i = (v * n_lights + l) * 3 + c (btf_material_image_index):
  *     lo = poly_range[2*i], hi = poly_range[2*i+1]   (range of the Lafortune
  *                                                    value the remap was fitted on)
  *     s  = clamp((Y - lo) / (hi - lo), 0, 1)        (0 where hi <= lo)
@@ -30,6 +30,8 @@
 #include "btf_common.h"
 #include "btf_limits.h"
 #include "btf_sampling.h"
+
+#include <stddef.h>
 
 #ifdef __cplusplus
 extern "C" {
@@ -143,6 +145,23 @@ btf_result btf_material_read(const btf_material_read_info *info, btf_material *o
  * `allocator` (NULL: malloc) and holds *count indices. */
 btf_result btf_material_file_views(const char *path, const btf_allocator *allocator, int **views,
                                    int *count, btf_error *err);
+
+/* ---- indices of the flattened layouts (top of this file) ---- */
+
+/* Offset in params[view] of the n_params parameters of texel t (y*width + x)
+ * and channel c: ((t * 3 + c) * n_params). */
+static inline size_t btf_material_param_index(const btf_material *material, size_t texel,
+                                              int channel) {
+    return (texel * 3 + (size_t)channel) * (size_t)material->n_params;
+}
+
+/* Image i = (view * n_lights + light) * 3 + channel of the remap tables: its
+ * coefficients are poly[i * (poly_degree + 1) + j], its range poly_range[2 i]
+ * (lo) and poly_range[2 i + 1] (hi). */
+static inline size_t btf_material_image_index(const btf_material *material, int view, int light,
+                                              int channel) {
+    return ((size_t)view * (size_t)material->n_lights + (size_t)light) * 3 + (size_t)channel;
+}
 
 #ifdef __cplusplus
 }

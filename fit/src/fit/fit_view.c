@@ -197,7 +197,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
     memset(acc, 0, 6 * sizeof(double));
     for (size_t t = t0; t < t1; t++) {
         for (int c = 0; c < 3; c++) {
-            const float *p = j->params + (t * 3 + (size_t)c) * (size_t)j->n_params;
+            const float *p = j->params + btf_material_param_index(j->mat, t, c);
             const float *x = j->data->samples + (t * 3 + (size_t)c) * (size_t)nl;
             for (int l = 0; l < nl; l++) {
                 const btf_direction *u = &j->data->light_dirs[l];
@@ -212,7 +212,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
                 default:
                     v = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
                     if (j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0) {
-                        size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+                        size_t i = btf_material_image_index(j->mat, j->view, l, c);
                         v = btf_remap_eval(j->mat->poly + i * (size_t)(j->degree + 1), j->degree,
                                            j->mat->poly_range[2 * i], j->mat->poly_range[2 * i + 1],
                                            v);
@@ -503,9 +503,8 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
 
 /* Error of the remapped model on one image, from the image-major copies. */
 static void image_errors(job *j, size_t image) {
-    const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
     const float *coeffs = j->mat->poly + i * (size_t)(j->degree + 1);
     const float lo = j->mat->poly_range[2 * i], hi = j->mat->poly_range[2 * i + 1];
     const float *y = j->recon + image * j->texels, *x = j->meas + image * j->texels;
@@ -526,7 +525,7 @@ static void image_errors(job *j, size_t image) {
 static void remap_image(job *j, size_t image) {
     const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
     btf_remap_report rep;
     float rg[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
     int nan = 0;

@@ -31,13 +31,13 @@ static float base_eval(const btf_material *m, const float *p, const float u[3]) 
 }
 
 static float remap(const btf_material *m, int view, int light, int channel, float y) {
-    size_t i = ((size_t)view * (size_t)m->n_lights + (size_t)light) * 3 + (size_t)channel;
+    size_t i = btf_material_image_index(m, view, light, channel);
     return btf_remap_eval(m->poly + i * (size_t)(m->poly_degree + 1), m->poly_degree,
                           m->poly_range[2 * i], m->poly_range[2 * i + 1], y);
 }
 
 static const float *texel_params(const btf_material *m, int view, int texel, int channel) {
-    return m->params[view] + ((size_t)texel * 3 + (size_t)channel) * (size_t)m->n_params;
+    return m->params[view] + btf_material_param_index(m, (size_t)texel, channel);
 }
 
 /* Unit vector in float from any finite non-zero vector; 0 otherwise. */
