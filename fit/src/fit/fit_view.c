@@ -192,7 +192,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
     memset(acc, 0, 6 * sizeof(double));
     for (size_t t = t0; t < t1; t++) {
         for (int c = 0; c < 3; c++) {
-            const float *p = j->params + (t * 3 + (size_t)c) * (size_t)j->n_params;
+            const float *p = j->params + btf_material_param_index(j->mat, t, c);
             const float *x = j->data->samples + (t * 3 + (size_t)c) * (size_t)nl;
             for (int l = 0; l < nl; l++) {
                 const btf_direction *u = &j->data->light_dirs[l];
@@ -207,7 +207,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
                 default:
                     v = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
                     if (j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0) {
-                        size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+                        size_t i = btf_material_image_index(j->mat, j->view, l, c);
                         v = btf_remap_eval(j->mat->poly + i * (size_t)(j->degree + 1), j->degree,
                                            j->mat->poly_range[2 * i], j->mat->poly_range[2 * i + 1],
                                            v);
@@ -498,9 +498,8 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
 
 /* Error of the remapped model on one image, from the image-major copies. */
 static void image_errors(job *j, size_t image) {
-    const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
     const float *coeffs = j->mat->poly + i * (size_t)(j->degree + 1);
     const float lo = j->mat->poly_range[2 * i], hi = j->mat->poly_range[2 * i + 1];
     const float *y = j->recon + image * j->texels, *x = j->meas + image * j->texels;
@@ -521,7 +520,7 @@ static void image_errors(job *j, size_t image) {
 static void remap_image(job *j, size_t image) {
     const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
     btf_remap_report rep;
     float rg[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
     int nan = 0;
@@ -660,6 +659,13 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "fit view %d: not a view of the material (%d views)", info->view,
                          m->n_views);
+    /* The material's shape and tables against the limits every part shares
+     * (lobes, remap degree, parameter count, remap tables). */
+    char what[48];
+    snprintf(what, sizeof what, "fit view %d: material", info->view);
+    btf_result r = btf_material_validate(m, BTF_MATERIAL_TABLES, what, err);
+    if (r != BTF_OK)
+        return r;
     if (info->model != m->model)
         return btf__fail(err, BTF_ERROR_MISMATCH,
                          "fit view %d: model %s requested, the material holds %s", info->view,
@@ -689,10 +695,6 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
             return btf__fail(err, BTF_ERROR_MISMATCH,
                              "fit view %d: %d lobes requested, the material holds %d", info->view,
                              info->lobes, m->lobes);
-        if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES)
-            return btf__fail(err, BTF_ERROR_UNSUPPORTED,
-                             "fit view %d: %d lobes, the fitter supports 1 to %d", info->view,
-                             m->lobes, BTF_MAX_LOBES);
         j->lobes = m->lobes;
         needed = 4 * m->lobes;
         if (m->model == BTF_MODEL_LAFORTUNE_POLY) {
@@ -702,27 +704,11 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
                                  "holds degree %d (%s)",
                                  info->view, info->poly_degree, btf_mapping_name(info->mapping),
                                  m->poly_degree, btf_mapping_name(m->mapping));
-            if (m->poly_degree > BTF_REMAP_MAX_DEGREE)
-                return btf__fail(err, BTF_ERROR_UNSUPPORTED,
-                                 "fit view %d: polynomial degree %d, the fitter supports 0 to %d",
-                                 info->view, m->poly_degree, BTF_REMAP_MAX_DEGREE);
-            if (m->poly_degree > 0 && (!m->poly || !m->poly_range))
-                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                                 "fit view %d: the material has no polynomial tables", info->view);
             j->degree = m->poly_degree;
         }
-    } else if (m->model == BTF_MODEL_PTM || m->model == BTF_MODEL_HSH) {
+    } else { /* PTM or HSH: btf_material_validate knows no other model */
         needed = m->model == BTF_MODEL_PTM ? BTF_PTM_COEFFS : BTF_HSH_COEFFS;
-    } else {
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view %d: unknown model %d",
-                         info->view, (int)m->model);
     }
-    if (m->n_params != btf_model_param_count(m->model, m->lobes))
-        return btf__fail(err, BTF_ERROR_MISMATCH,
-                         "fit view %d: the material has %d parameters per channel, model %s "
-                         "needs %d",
-                         info->view, m->n_params, btf_model_name(m->model),
-                         btf_model_param_count(m->model, m->lobes));
     if (d->n_lights < needed)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "fit view %d: %d lights for %d free parameters of model %s: too few "
