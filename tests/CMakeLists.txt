@@ -129,3 +129,8 @@ if(DOXYGEN_FOUND)
     ${PROJECT_BINARY_DIR}/docs/Doxyfile ${BTF_TEST_TMP}/docs ${BTF_DOC_HEADERS})
   set_tests_properties(docs PROPERTIES LABELS docs TIMEOUT 120)
 endif()
+# docs/architecture.md's rules: concept folders, no include or call cycle, the
+# tools, the demo and tests/consumer on public headers only.
+add_test(NAME layering COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR}
+  $<TARGET_FILE:btf_fit>)
+set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)
