@@ -105,7 +105,8 @@ bool btf__mul3_size(size_t a, size_t b, size_t c, size_t *out) {
     return btf__mul_size(a, b, &ab) && btf__mul_size(ab, c, out);
 }
 
-btf_result btf_temp_file_create(const char *final_path, char *tmp_path, size_t cap, btf_error *err) {
+btf_result btf_temp_file_create(const char *final_path, char *tmp_path, size_t cap,
+                                btf_error *err) {
     /* O_EXCL on a name made unique by pid, clock and stack address, rather
      * than mkstemp: mkstemp creates files 0600, and the finished file should
      * get the permissions any new file of this user gets (0666 less umask). */

@@ -311,7 +311,7 @@ typedef struct fit_run {
     checkpoint_writer cw;
     btf_fit_workspace *fws; /* the fits' buffers, kept from view to view */
     bool background;        /* read-ahead and checkpoint thread */
-    char ckdir[DIR_CAP];   /* "" without checkpoints */
+    char ckdir[DIR_CAP];    /* "" without checkpoints */
     double rmse2_sum, mae_sum;
 } fit_run;
 

@@ -76,7 +76,6 @@ typedef struct job {
     atomic_size_t identity;
 } job;
 
-
 /* Every buffer of a call, in slots that keep their memory between calls.
  * Only their sizes vary with the view; nothing in them is read before the
  * call writes it, so reuse cannot change a result. */
