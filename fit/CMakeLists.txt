@@ -28,6 +28,7 @@ add_library(btf_fit
   src/material/material.c
   src/material/material_file.c
   src/reference/reference.c
+  src/reference/metrics.c
   src/synth/synth.c
   src/synth/synth_materials.c
   src/synth/synth_render.c

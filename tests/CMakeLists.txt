@@ -47,6 +47,7 @@ btf_add_test(stress)
 btf_add_test(recovery)
 btf_add_test(stress_long LABELS long TIMEOUT 3600)
 btf_add_test(reference)
+btf_add_test(metrics)
 btf_add_test(image)
 btf_add_test(dataset)
 btf_add_test(dataset_reload)
@@ -66,6 +67,8 @@ btf_add_test(fuzz_replay)
 target_link_libraries(test_fuzz_replay PRIVATE btf_fuzz_harness)
 # `btf fit` end to end: interrupted by signals and full disks, then resumed.
 btf_add_test(cli_fit TIMEOUT 600)
+# `btf eval` end to end: colour score, holdout, error map (tests/data/rti/loewenkopf).
+btf_add_test(cli_eval TIMEOUT 300)
 # Headers that claim huge sizes, overflowing sizes, degenerate remap images.
 btf_add_test(robustness)
 target_link_libraries(test_robustness PRIVATE ZLIB::ZLIB)

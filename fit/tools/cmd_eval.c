@@ -1,8 +1,10 @@
 /* `btf eval`: how well a material reproduces its dataset (the paper's Table 1
- * and Fig. 6), next to the one-lobe Lafortune baseline, on the fitted lights
- * or on held-out ones. */
+ * and Fig. 6), next to the one-lobe Lafortune, PTM and HSH baselines, on the
+ * fitted lights or on held-out ones, by MAE / RMSE / PSNR and by the colour
+ * score (btf_reference.h). */
 #include "cli.h"
 #include "core/internal.h"
+#include "text/font5x7.h"
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_image.h"
@@ -19,24 +21,41 @@ static const char *const usage =
     "usage: btf eval MATERIAL DATASET [options]\n"
     "\n"
     "Scores MATERIAL against the images of DATASET: MAE, RMSE and PSNR (linear values,\n"
-    "peak 1) per colour channel, per view and overall, for the material's model and for\n"
-    "the one-lobe Lafortune baseline side by side.\n"
+    "peak 1) per colour channel, per view and overall, and the colour score, for the\n"
+    "material's model and for the one-lobe Lafortune, PTM and HSH baselines (fitted here\n"
+    "on the same lights) side by side.\n"
+    "\n"
+    "The colour score: of the lit samples (measured luminance > 0.05, linear), the share\n"
+    "whose modelled RGB is more than 20 degrees from the measured RGB (the angle between\n"
+    "the two vectors); of all channel values, the share with an absolute error above\n"
+    "0.1; and the largest modelled value against the largest measured one.\n"
     "\n"
     "options:\n"
-    "  --holdout K     refit the material's model without every K-th light (lights\n"
-    "                  K-1, 2K-1, ...) and score only the held-out images, blending the\n"
-    "                  remap of the neighbouring lights as the renderer does\n"
+    "  --holdout K     refit every model without every K-th light (lights K-1, 2K-1,\n"
+    "                  ...) and score only the held-out images: the lobe (or PTM, HSH)\n"
+    "                  at the exact light, the remap of the enclosing fitted lights\n"
+    "                  blended with weights that sum to 1\n"
     "  --json          one JSON object on stdout (mae, rmse, psnr with r, g, b, mean;\n"
-    "                  baseline with the same fields; views)\n"
+    "                  colour; baseline (laf 1-lobe) and baselines with the same\n"
+    "                  fields; views)\n"
     "  --csv FILE      per view and channel rows\n"
     "  --images DIR    original | 1-lobe | model strips (PNG) for a few lights of the\n"
     "                  first views\n"
+    "  --error-map FILE.png\n"
+    "                  per-texel error over the scored lights and views, a row per\n"
+    "                  model: the largest |error| of a channel (scale 0 to 0.5), the\n"
+    "                  mean |error| (0 to 0.05) and the largest colour angle of a lit\n"
+    "                  sample (0 to 40 degrees; grey: never lit); legend below\n"
     "  --threads N     worker threads for the refits (default: all cores)\n"
     "  -q, --quiet     no progress output\n"
     "\n"
     "examples:\n"
     "  btf eval wool64.exr wool64\n"
-    "  btf eval icon.exr ../shared/data/rti/icon-san-michele --holdout 6 --json\n";
+    "  btf eval icon.exr ../shared/data/rti/icon-san-michele --holdout 6 --json\n"
+    "  btf eval loewenkopf.exr tests/data/rti/loewenkopf --error-map errors.png\n";
+
+/* The models scored: the material's own, then the baselines. */
+enum { SLOT_MODEL, SLOT_LAF, SLOT_PTM, SLOT_HSH, N_SLOTS };
 
 /* Error sums for one model on one view (or all), per channel. */
 typedef struct err_acc {
@@ -82,27 +101,59 @@ static metrics metrics_of(const err_acc *a) {
     return m;
 }
 
-static void json_metric(FILE *f, const char *name, const double v[4]) {
-    fprintf(f, "\"%s\":{\"r\":%.6g,\"g\":%.6g,\"b\":%.6g,\"mean\":%.6g}", name, v[0], v[1], v[2],
-            v[3]);
+/* JSON has no infinities: a non-finite figure (an overflowing refit) is null. */
+static void json_number(FILE *f, double v) {
+    if (isfinite(v))
+        fprintf(f, "%.6g", v);
+    else
+        fputs("null", f);
 }
 
-static void json_metrics(FILE *f, const metrics *m) {
+static void json_metric(FILE *f, const char *name, const double v[4]) {
+    static const char *const ch[] = {"r", "g", "b", "mean"};
+    fprintf(f, "\"%s\":{", name);
+    for (int c = 0; c < 4; c++) {
+        fprintf(f, "%s\"%s\":", c ? "," : "", ch[c]);
+        json_number(f, v[c]);
+    }
+    fputc('}', f);
+}
+
+static void json_colour(FILE *f, const btf_colour_score *s) {
+    fprintf(f,
+            "\"colour\":{\"lit_luminance\":%g,\"angle_deg\":%g,\"abs_error\":%g,"
+            "\"lit_samples\":%llu,\"off_colour\":%llu,\"off_colour_share\":%.6g,"
+            "\"values\":%llu,\"large_error\":%llu,\"large_error_share\":%.6g,"
+            "\"non_finite\":%llu,\"max_modelled\":",
+            (double)s->lit_luminance, (double)s->angle_deg, (double)s->abs_error,
+            (unsigned long long)s->lit, (unsigned long long)s->off_colour,
+            btf_colour_score_off_share(s), (unsigned long long)s->values,
+            (unsigned long long)s->large_error, btf_colour_score_large_share(s),
+            (unsigned long long)s->non_finite);
+    json_number(f, s->max_modelled);
+    fputs(",\"max_measured\":", f);
+    json_number(f, s->max_measured);
+    fputc('}', f);
+}
+
+static void json_metrics(FILE *f, const metrics *m, const btf_colour_score *s) {
     json_metric(f, "mae", m->mae);
     fputc(',', f);
     json_metric(f, "rmse", m->rmse);
     fputc(',', f);
     json_metric(f, "psnr", m->psnr);
+    fputc(',', f);
+    json_colour(f, s);
 }
 
 typedef struct eval_options {
-    const char *material, *dataset, *csv, *images;
+    const char *material, *dataset, *csv, *images, *error_map;
     int holdout, threads;
     bool json, quiet;
 } eval_options;
 
 /* A one-view material of `model` fitted to `data` (its own lights), used for
- * the baseline and for the held-out refit. */
+ * the baselines and for the held-out refit. */
 static btf_result fit_one_view(const btf_material *like, btf_model_kind model, int lobes,
                                int poly_degree, const btf_view_data *data, int view, int threads,
                                btf_material *out, btf_error *err) {
@@ -166,16 +217,59 @@ static btf_result subset_lights(const btf_view_data *data, const unsigned char *
     return BTF_OK;
 }
 
-/* The model's value at an arbitrary light of view v: lobe at the exact
- * direction, remap blended over the corners of the enclosing triangle of the
- * fitted lights (exact barycentrics, which the renderer's walk reproduces). */
-static float eval_at(const btf_material *m, const btf_interp_tables *tables, int v, int t, int c,
-                     const btf_direction *l) {
-    float dir[3] = {l->x, l->y, l->z};
-    int idx[3];
-    float w[3];
-    btf_triangulation_query(&tables->light_tri, l->x, l->y, l->z, idx, w);
-    return btf_reference_eval_view(m, v, t, c, dir, idx, w, 0);
+/* The light corners a held-out light is scored with: the enclosing triangle
+ * of the fitted lights (exact barycentrics, which the renderer's walk
+ * reproduces), the weights scaled to sum to 1. The renderer fades its values
+ * towards the horizon beyond the outermost measured lights; a held-out light
+ * on the capture's outer ring lies beyond the outermost FITTED lights but not
+ * beyond the capture's, so the fade would score a darkening the full material
+ * does not have, and would score a Lafortune model differently from the
+ * same lobe evaluated on its own. Where no fitted light has weight (a light
+ * between horizon vertices), the nearest fitted light stands in. */
+typedef struct light_corners {
+    int index[3];
+    float weight[3];
+} light_corners;
+
+static light_corners corners_of(const btf_interp_tables *tables, const btf_material *m,
+                                const btf_direction *l) {
+    light_corners k;
+    btf_triangulation_query(&tables->light_tri, l->x, l->y, l->z, k.index, k.weight);
+    float sum = 0.0f;
+    for (int i = 0; i < 3; i++)
+        if (k.index[i] >= 0 && k.weight[i] > 0.0f)
+            sum += k.weight[i];
+    if (sum > 0.0f) {
+        for (int i = 0; i < 3; i++)
+            k.weight[i] = k.index[i] >= 0 && k.weight[i] > 0.0f ? k.weight[i] / sum : 0.0f;
+        return k;
+    }
+    int best = 0;
+    double best_dot = -2.0;
+    for (int i = 0; i < m->n_lights; i++) {
+        const btf_direction *d = &m->light_dirs[i];
+        double dot = (double)d->x * l->x + (double)d->y * l->y + (double)d->z * l->z;
+        if (dot > best_dot) {
+            best_dot = dot;
+            best = i;
+        }
+    }
+    k.index[0] = best;
+    k.weight[0] = 1.0f;
+    k.index[1] = k.index[2] = -1;
+    k.weight[1] = k.weight[2] = 0.0f;
+    return k;
+}
+
+/* A model's value for texel t, channel c under light l of the view: at a
+ * fitted light its own image's remap (corners NULL), at a held-out one the
+ * blend of the corners. */
+static float model_value(const btf_material *m, int v, int l, int t, int c, const btf_direction *ld,
+                         const light_corners *k) {
+    if (!k)
+        return btf_reference_eval_measured(m, v, l, t, c);
+    float dir[3] = {ld->x, ld->y, ld->z};
+    return btf_reference_eval_view(m, v, t, c, dir, k->index, k->weight, 0);
 }
 
 static void write_strip(const char *dir, int v, int l, const btf_view_data *data, const float *base,
@@ -202,6 +296,125 @@ static void write_strip(const char *dir, int v, int l, const btf_view_data *data
     if (btf_image_write_png(&wi, err) != BTF_OK)
         fprintf(stderr, "btf eval: %s\n", err->message);
     free(px);
+}
+
+/* ---- the error map ------------------------------------------------------ */
+
+/* The three panels of a row and the value at the top of each scale. */
+enum { PANEL_MAX, PANEL_MEAN, PANEL_ANGLE, N_PANELS };
+static const float map_scale[N_PANELS] = {0.5f, 0.05f, 40.0f};
+
+static float srgb_to_linear(float v) {
+    return v <= 0.04045f ? v / 12.92f : powf((v + 0.055f) / 1.055f, 2.4f);
+}
+
+/* Black - purple - red - orange - pale yellow (display values), as linear
+ * values for the PNG writer, which encodes sRGB. */
+static void heat(float f, float out[3]) {
+    static const float stops[5][3] = {{0.0f, 0.0f, 0.0f},
+                                      {0.30f, 0.05f, 0.55f},
+                                      {0.80f, 0.15f, 0.30f},
+                                      {0.98f, 0.55f, 0.05f},
+                                      {1.0f, 1.0f, 0.75f}};
+    f = isfinite(f) ? (f < 0.0f ? 0.0f : f > 1.0f ? 1.0f : f) : 1.0f;
+    float x = f * 4.0f;
+    int i = x >= 4.0f ? 3 : (int)x;
+    float u = x - (float)i;
+    for (int c = 0; c < 3; c++)
+        out[c] = srgb_to_linear(stops[i][c] + u * (stops[i + 1][c] - stops[i][c]));
+}
+
+/* Per texel and slot, over the scored lights and views: the worst |error| of
+ * a channel, the sum of |error| over channels and samples (with the count of
+ * samples), and the worst colour angle (< 0: never lit). */
+typedef struct error_map {
+    float *err[N_SLOTS], *angle[N_SLOTS];
+    double *sum[N_SLOTS];
+    double count;
+} error_map;
+
+static void fill_rect(float *px, int pw, int ph, int x0, int y0, int w, int h, const float c[3]) {
+    for (int y = y0; y < y0 + h; y++)
+        for (int x = x0; x < x0 + w; x++)
+            if (x >= 0 && y >= 0 && x < pw && y < ph)
+                memcpy(px + ((size_t)y * pw + x) * 3, c, 3 * sizeof(float));
+}
+
+static bool write_error_map(const char *path, const error_map *em, const char *const *names,
+                            int width, int height, btf_error *err) {
+    /* small captures are scaled up so that the map is readable */
+    int longest = width > height ? width : height;
+    int s = longest >= 200 ? 1 : (200 + longest - 1) / longest;
+    int pw = width * s, ph = height * s;
+    int label_w = 0;
+    for (int k = 0; k < N_SLOTS; k++) {
+        int lw = btf__font_width(names[k], 2);
+        label_w = lw > label_w ? lw : label_w;
+    }
+    int gap = 8, left = label_w + 2 * gap, top = 28, legend = 60, bw = 180;
+    int iw = left + N_PANELS * (pw + gap), ih = top + N_SLOTS * (ph + gap) + legend;
+    if (iw < gap + N_PANELS * (bw + 3 * gap))
+        iw = gap + N_PANELS * (bw + 3 * gap);
+    float *px = calloc((size_t)iw * ih * 3, sizeof(float));
+    if (!px) {
+        btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the error map");
+        return false;
+    }
+    const float white[3] = {1, 1, 1};
+    float grey[3];
+    for (int c = 0; c < 3; c++)
+        grey[c] = srgb_to_linear(0.35f);
+    static const char *const titles[N_PANELS] = {"MAX ERROR", "MEAN ERROR", "COLOUR ANGLE"};
+    for (int p = 0; p < N_PANELS; p++)
+        btf__font_draw(px, iw, ih, left + p * (pw + gap), 8, 2, titles[p], white);
+    double n = em->count > 0 ? em->count * 3 : 1;
+    for (int k = 0; k < N_SLOTS; k++) {
+        int y0 = top + k * (ph + gap);
+        btf__font_draw(px, iw, ih, gap, y0 + ph / 2 - 8, 2, names[k], white);
+        for (int y = 0; y < ph; y++)
+            for (int x = 0; x < pw; x++) {
+                size_t t = (size_t)(y / s) * width + (size_t)(x / s);
+                float *p = px + ((size_t)(y0 + y) * iw + left + x) * 3;
+                heat(em->err[k][t] / map_scale[PANEL_MAX], p);
+                p += (size_t)(pw + gap) * 3;
+                heat((float)(em->sum[k][t] / n) / map_scale[PANEL_MEAN], p);
+                p += (size_t)(pw + gap) * 3;
+                float a = em->angle[k][t];
+                if (a < 0.0f)
+                    memcpy(p, grey, sizeof grey);
+                else
+                    heat(a / map_scale[PANEL_ANGLE], p);
+            }
+    }
+    /* legend: the three scales, with their values at 0, half and full */
+    int ly = top + N_SLOTS * (ph + gap) + 4;
+    static const char *const ticks[N_PANELS][3] = {
+        {"0", "0.25", "0.5+"}, {"0", "0.025", "0.05+"}, {"0", "20", "40+ DEG"}};
+    for (int b = 0; b < N_PANELS; b++) {
+        int x0 = gap + b * (bw + 3 * gap);
+        for (int x = 0; x < bw; x++) {
+            float c[3];
+            heat((float)x / (float)(bw - 1), c);
+            fill_rect(px, iw, ih, x0 + x, ly, 1, 14, c);
+        }
+        for (int i = 0; i < 3; i++) {
+            int tx = x0 + i * (bw - 1) / 2;
+            fill_rect(px, iw, ih, tx, ly + 14, 1, 4, white);
+            int tw = btf__font_width(ticks[b][i], 1);
+            int lx = i == 0 ? tx : i == 1 ? tx - tw / 2 : tx - tw + 1;
+            btf__font_draw(px, iw, ih, lx, ly + 20, 1, ticks[b][i], white);
+        }
+    }
+    fill_rect(px, iw, ih, gap, ly + 36, 10, 10, grey);
+    btf__font_draw(px, iw, ih, gap + 14, ly + 38, 1,
+                   "COLOUR ANGLE: NEVER LIT (LUMINANCE UNDER 0.05)", white);
+
+    /* written atomically: no half-written map is left behind */
+    btf_image_write_info wi = {
+        .path = path, .width = iw, .height = ih, .channels = 3, .pixels = px, .bits = 8};
+    btf_result r = btf_image_write_png(&wi, err);
+    free(px);
+    return r == BTF_OK;
 }
 
 static int parse_args(int argc, char **argv, eval_options *o) {
@@ -232,6 +445,10 @@ static int parse_args(int argc, char **argv, eval_options *o) {
             if (missing)
                 return BTF_EXIT_USAGE;
             o->images = v;
+        } else if (btf_cli_option(argc, argv, &i, "--error-map", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            o->error_map = v;
         } else if (a[0] == '-') {
             return btf_cli_usage_error(cmd, "unknown option '%s'", a);
         } else if (!o->material) {
@@ -250,8 +467,175 @@ static int parse_args(int argc, char **argv, eval_options *o) {
 typedef struct view_result {
     int view;
     float theta, phi;
-    err_acc model, base;
+    err_acc acc[N_SLOTS];
 } view_result;
+
+/* One view scored: every slot's errors into res, colour into colour, worst
+ * errors into em (when its arrays are set). */
+typedef struct view_job {
+    const eval_options *o;
+    const btf_material *m;
+    int v;
+    const btf_view_data *data;
+    view_result *res;
+    btf_colour_score *colour; /* N_SLOTS */
+    error_map *em;
+    int *strips;
+    bool first_views; /* strips are written for this view */
+} view_job;
+
+static btf_result score_view(const view_job *j, btf_error *err) {
+    const eval_options *o = j->o;
+    const btf_material *m = j->m;
+    const btf_view_data *data = j->data;
+    const int v = j->v;
+    size_t texels = (size_t)m->width * m->height;
+    btf_result r = BTF_OK;
+    unsigned char *keep = malloc((size_t)data->n_lights);
+    float *img_base = calloc(texels * 3, sizeof(float));
+    float *img_model = calloc(texels * 3, sizeof(float));
+    light_corners *corners = NULL;
+    btf_material fitted = {0}, fit_laf = {0}, fit_ptm = {0}, fit_hsh = {0};
+    btf_interp_tables tables = {0};
+    bool have_fitted = false, have_laf = false, have_ptm = false, have_hsh = false;
+    bool have_tables = false;
+    if (!keep || !img_base || !img_model) {
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+        goto out;
+    }
+    /* held-out lights: l % K == K-1; without --holdout every light is scored */
+    for (int l = 0; l < data->n_lights; l++)
+        keep[l] = !(o->holdout && l % o->holdout == o->holdout - 1);
+    const btf_material *score[N_SLOTS] = {m};
+    btf_view_data kept = *data;
+    if (o->holdout) {
+        if ((r = subset_lights(data, keep, &kept, err)) != BTF_OK)
+            goto out;
+        r = fit_one_view(m, m->model, m->lobes, m->poly_degree, &kept, v, o->threads, &fitted, err);
+        if (r != BTF_OK)
+            goto out;
+        have_fitted = true;
+        score[SLOT_MODEL] = &fitted;
+        if ((r = btf_reference_tables_create(&fitted, 0, &tables, err)) != BTF_OK)
+            goto out;
+        have_tables = true;
+        corners = calloc((size_t)data->n_lights, sizeof *corners);
+        if (!corners) {
+            r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+            goto out;
+        }
+        for (int l = 0; l < data->n_lights; l++)
+            if (!keep[l])
+                corners[l] = corners_of(&tables, &fitted, &data->light_dirs[l]);
+    }
+    const btf_material *own = score[SLOT_MODEL];
+    /* the baselines, fitted on the same lights; the model itself where it is
+     * one (a one-lobe laf or laf-poly material already holds the lobe: it is
+     * scored without its remap) */
+    btf_material lobe_only;
+    if (own->lobes == 1 &&
+        (own->model == BTF_MODEL_LAFORTUNE_POLY || own->model == BTF_MODEL_LAFORTUNE)) {
+        lobe_only = *own;
+        lobe_only.model = BTF_MODEL_LAFORTUNE;
+        lobe_only.poly_degree = 0;
+        lobe_only.poly = lobe_only.poly_range = NULL;
+    } else {
+        r = fit_one_view(m, BTF_MODEL_LAFORTUNE, 1, 0, &kept, v, o->threads, &fit_laf, err);
+        if (r != BTF_OK)
+            goto out;
+        have_laf = true;
+        lobe_only = fit_laf;
+    }
+    score[SLOT_LAF] = &lobe_only;
+    if (own->model == BTF_MODEL_PTM) {
+        score[SLOT_PTM] = own;
+    } else {
+        if ((r = fit_one_view(m, BTF_MODEL_PTM, 0, 0, &kept, v, o->threads, &fit_ptm, err)) !=
+            BTF_OK)
+            goto out;
+        have_ptm = true;
+        score[SLOT_PTM] = &fit_ptm;
+    }
+    if (own->model == BTF_MODEL_HSH) {
+        score[SLOT_HSH] = own;
+    } else {
+        if ((r = fit_one_view(m, BTF_MODEL_HSH, 0, 0, &kept, v, o->threads, &fit_hsh, err)) !=
+            BTF_OK)
+            goto out;
+        have_hsh = true;
+        score[SLOT_HSH] = &fit_hsh;
+    }
+
+    view_result *res = j->res;
+    for (int l = 0; l < data->n_lights; l++) {
+        if (o->holdout && keep[l])
+            continue;
+        const btf_direction *ld = &data->light_dirs[l];
+        /* held out: the model through its light corners; the baselines have
+         * no remap and are their base model at the exact light (one corner
+         * of weight 1), so that a laf model and the laf baseline reach the
+         * same value by two paths */
+        const light_corners *k = o->holdout ? &corners[l] : NULL;
+        const light_corners exact = {{0, -1, -1}, {1.0f, 0.0f, 0.0f}};
+        for (size_t t = 0; t < texels; t++) {
+            float meas[3];
+            for (int c = 0; c < 3; c++)
+                meas[c] = data->samples[(t * 3 + c) * data->n_lights + l];
+            for (int s = 0; s < N_SLOTS; s++) {
+                float y[3];
+                float worst = 0.0f, sum = 0.0f;
+                for (int c = 0; c < 3; c++) {
+                    y[c] = model_value(score[s], v, l, (int)t, c, ld,
+                                       k && s != SLOT_MODEL ? &exact : k);
+                    double d = (double)y[c] - meas[c];
+                    acc_add(&res->acc[s], c, d);
+                    float ad = isfinite(d) ? (float)fabs(d) : INFINITY;
+                    worst = ad > worst ? ad : worst;
+                    sum += ad;
+                }
+                float angle = btf_colour_score_add(&j->colour[s], meas, y);
+                if (j->em->err[s]) {
+                    if (worst > j->em->err[s][t])
+                        j->em->err[s][t] = worst;
+                    if (angle > j->em->angle[s][t])
+                        j->em->angle[s][t] = angle;
+                    j->em->sum[s][t] += sum;
+                }
+                if (s == SLOT_MODEL || s == SLOT_LAF)
+                    memcpy((s == SLOT_MODEL ? img_model : img_base) + t * 3, y, sizeof y);
+            }
+        }
+        for (int s = 0; s < N_SLOTS; s++)
+            res->acc[s].n += (double)texels;
+        j->em->count += 1.0;
+        /* a few strips of the first views: the lights at quarter steps */
+        if (o->images && j->first_views && *j->strips < 12 &&
+            (l % (data->n_lights / 4 > 0 ? data->n_lights / 4 : 1)) == 0) {
+            write_strip(o->images, v, l, data, img_base, img_model, err);
+            (*j->strips)++;
+        }
+    }
+out:
+    if (have_tables)
+        btf_interp_tables_free(&tables);
+    if (have_fitted)
+        btf_material_free(&fitted);
+    if (have_laf)
+        btf_material_free(&fit_laf);
+    if (have_ptm)
+        btf_material_free(&fit_ptm);
+    if (have_hsh)
+        btf_material_free(&fit_hsh);
+    if (kept.samples != data->samples) {
+        free(kept.samples);
+        free(kept.light_dirs);
+    }
+    free(corners);
+    free(keep);
+    free(img_base);
+    free(img_model);
+    return r;
+}
 
 int btf_cmd_eval(int argc, char **argv) {
     const char *cmd = argv[0];
@@ -276,6 +660,11 @@ int btf_cmd_eval(int argc, char **argv) {
     btf_dataset_desc desc;
     btf_dataset_get_desc(ds, &desc);
     view_result *vr = calloc((size_t)m.n_views, sizeof *vr);
+    btf_colour_score colour[N_SLOTS];
+    for (int s = 0; s < N_SLOTS; s++)
+        btf_colour_score_init(&colour[s], 0, 0, 0);
+    error_map em = {0};
+    size_t texels = (size_t)m.width * m.height;
     int n_vr = 0;
     rc = BTF_EXIT_RUNTIME;
     if (!vr)
@@ -287,8 +676,28 @@ int btf_cmd_eval(int argc, char **argv) {
                 m.height);
         goto done;
     }
+    if (o.holdout && o.holdout > m.n_lights) {
+        fprintf(stderr,
+                "btf eval: --holdout %d holds out no light: the material has %d lights (the "
+                "lights held out are %d, %d, ...; use at most --holdout %d)\n",
+                o.holdout, m.n_lights, o.holdout - 1, 2 * o.holdout - 1, m.n_lights);
+        rc = BTF_EXIT_USAGE;
+        goto done;
+    }
+    if (o.error_map) {
+        for (int s = 0; s < N_SLOTS; s++) {
+            em.err[s] = calloc(texels, sizeof(float));
+            em.angle[s] = malloc(texels * sizeof(float));
+            em.sum[s] = calloc(texels, sizeof(double));
+            if (!em.err[s] || !em.angle[s] || !em.sum[s]) {
+                fprintf(stderr, "btf eval: out of memory for the error map\n");
+                goto done;
+            }
+            for (size_t t = 0; t < texels; t++)
+                em.angle[s][t] = -1.0f;
+        }
+    }
     int strips = 0;
-    size_t texels = (size_t)m.width * m.height;
     /* Per-view lines are progress: only on a terminal, like the bars. */
     btf_cli_progress progress;
     btf_cli_progress_begin(&progress, "eval", o.quiet || o.json);
@@ -318,100 +727,31 @@ int btf_cmd_eval(int argc, char **argv) {
         res->view = v;
         res->theta = dv->theta_deg;
         res->phi = dv->phi_deg;
-
-        /* held-out lights: l % K == K-1; without --holdout every light is scored */
-        unsigned char *keep = malloc((size_t)data.n_lights);
-        float *img_base = calloc(texels * 3, sizeof(float));
-        float *img_model = calloc(texels * 3, sizeof(float));
-        btf_material fitted = {0}, base = {0};
-        btf_interp_tables tables = {0};
-        bool have_fitted = false, have_base = false, have_tables = false;
-        bool ok = keep && img_base && img_model;
-        for (int l = 0; ok && l < data.n_lights; l++)
-            keep[l] = !(o.holdout && l % o.holdout == o.holdout - 1);
-        const btf_material *score = &m; /* the model scored */
-        btf_view_data kept = data;
-        if (ok && o.holdout) {
-            r = subset_lights(&data, keep, &kept, &err);
-            ok = r == BTF_OK;
-            if (ok) {
-                r = fit_one_view(&m, m.model, m.lobes, m.poly_degree, &kept, v, o.threads, &fitted,
-                                 &err);
-                ok = r == BTF_OK;
-                have_fitted = ok;
-                score = &fitted;
-            }
-            if (ok) {
-                r = btf_reference_tables_create(&fitted, 0, &tables, &err);
-                ok = have_tables = r == BTF_OK;
-            }
-        }
-        /* the baseline: one Lafortune lobe without remap, fitted on the same
-         * lights; a one-lobe laf-poly material already holds it */
-        bool reuse_lobe = score->lobes == 1 && (score->model == BTF_MODEL_LAFORTUNE_POLY ||
-                                                score->model == BTF_MODEL_LAFORTUNE);
-        btf_material lobe_only;
-        if (ok && reuse_lobe) {
-            lobe_only = *score;
-            lobe_only.model = BTF_MODEL_LAFORTUNE;
-            lobe_only.poly_degree = 0;
-            lobe_only.poly = lobe_only.poly_range = NULL;
-        } else if (ok) {
-            r = fit_one_view(&m, BTF_MODEL_LAFORTUNE, 1, 0, &kept, v, o.threads, &base, &err);
-            ok = have_base = r == BTF_OK;
-            lobe_only = base;
-        }
-        if (ok) {
-            for (int l = 0; l < data.n_lights; l++) {
-                if (o.holdout && keep[l])
-                    continue;
-                const btf_direction *ld = &data.light_dirs[l];
-                for (size_t t = 0; t < texels; t++)
-                    for (int c = 0; c < 3; c++) {
-                        float meas = data.samples[(t * 3 + c) * data.n_lights + l];
-                        float ym = o.holdout ? eval_at(score, &tables, v, (int)t, c, ld)
-                                             : btf_reference_eval_measured(score, v, l, (int)t, c);
-                        /* the baseline is the plain lobe at the exact direction */
-                        const float *p = lobe_only.params[v] + (t * 3 + c) * lobe_only.n_params;
-                        float yb = btf_lafortune_eval(p, 1, ld->x, ld->y, ld->z);
-                        acc_add(&res->model, c, (double)ym - meas);
-                        acc_add(&res->base, c, (double)yb - meas);
-                        img_model[t * 3 + c] = ym;
-                        img_base[t * 3 + c] = yb;
-                    }
-                res->model.n += (double)texels;
-                res->base.n += (double)texels;
-                /* a few strips of the first views: the lights at quarter steps */
-                if (o.images && n_vr <= 3 && strips < 12 &&
-                    (l % (data.n_lights / 4 > 0 ? data.n_lights / 4 : 1)) == 0) {
-                    write_strip(o.images, v, l, &data, img_base, img_model, &err);
-                    strips++;
-                }
-            }
-        }
-        if (!ok && r == BTF_OK)
-            r = btf__fail(&err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
-        if (have_tables)
-            btf_interp_tables_free(&tables);
-        if (have_fitted)
-            btf_material_free(&fitted);
-        if (have_base)
-            btf_material_free(&base);
-        if (kept.samples != data.samples) {
-            free(kept.samples);
-            free(kept.light_dirs);
-        }
-        free(keep);
-        free(img_base);
-        free(img_model);
+        btf_colour_score view_colour[N_SLOTS];
+        for (int s = 0; s < N_SLOTS; s++)
+            btf_colour_score_init(&view_colour[s], 0, 0, 0);
+        view_job job = {.o = &o,
+                        .m = &m,
+                        .v = v,
+                        .data = &data,
+                        .res = res,
+                        .colour = view_colour,
+                        .em = &em,
+                        .strips = &strips,
+                        .first_views = n_vr <= 3};
+        r = score_view(&job, &err);
         btf_view_data_free(ds, &data);
-        if (!ok) {
+        if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
         }
+        for (int s = 0; s < N_SLOTS; s++)
+            btf_colour_score_merge(&colour[s], &view_colour[s]);
         if (progress.enabled) {
-            metrics a = metrics_of(&res->model), b = metrics_of(&res->base);
-            fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f)\n", v, a.mae[3], b.mae[3]);
+            metrics a = metrics_of(&res->acc[SLOT_MODEL]), b = metrics_of(&res->acc[SLOT_LAF]);
+            fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f), colour %.3f%% (1-lobe %.3f%%)\n", v,
+                    a.mae[3], b.mae[3], 100.0 * btf_colour_score_off_share(&view_colour[0]),
+                    100.0 * btf_colour_score_off_share(&view_colour[SLOT_LAF]));
         }
     }
     if (n_vr == 0) {
@@ -419,12 +759,14 @@ int btf_cmd_eval(int argc, char **argv) {
         goto done;
     }
 
-    err_acc all_m = {0}, all_b = {0};
-    for (int i = 0; i < n_vr; i++) {
-        acc_merge(&all_m, &vr[i].model);
-        acc_merge(&all_b, &vr[i].base);
+    err_acc all[N_SLOTS] = {0};
+    metrics ms[N_SLOTS];
+    for (int s = 0; s < N_SLOTS; s++) {
+        for (int i = 0; i < n_vr; i++)
+            acc_merge(&all[s], &vr[i].acc[s]);
+        ms[s] = metrics_of(&all[s]);
     }
-    metrics mm = metrics_of(&all_m), mb = metrics_of(&all_b);
+    const char *names[N_SLOTS] = {btf_model_name(m.model), "laf 1-lobe", "ptm", "hsh"};
     if (o.csv) {
         char tmp[4200];
         if ((r = btf__temp_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
@@ -435,14 +777,16 @@ int btf_cmd_eval(int argc, char **argv) {
         bool wrote = f != NULL;
         if (f) {
             fprintf(f, "view,theta,phi,channel,mae,rmse,psnr,baseline_mae,baseline_rmse,"
-                       "baseline_psnr\n");
+                       "baseline_psnr,ptm_mae,hsh_mae\n");
             static const char *const ch[] = {"r", "g", "b", "mean"};
             for (int i = 0; i < n_vr; i++) {
-                metrics a = metrics_of(&vr[i].model), b = metrics_of(&vr[i].base);
+                metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]),
+                        b = metrics_of(&vr[i].acc[SLOT_LAF]), p = metrics_of(&vr[i].acc[SLOT_PTM]),
+                        h = metrics_of(&vr[i].acc[SLOT_HSH]);
                 for (int c = 0; c < 4; c++)
-                    fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f\n", vr[i].view,
-                            vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
-                            b.rmse[c], b.psnr[c]);
+                    fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%.6g,%.6g\n",
+                            vr[i].view, vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c],
+                            a.psnr[c], b.mae[c], b.rmse[c], b.psnr[c], p.mae[c], h.mae[c]);
             }
             wrote = fclose(f) == 0;
         }
@@ -452,36 +796,69 @@ int btf_cmd_eval(int argc, char **argv) {
             goto done;
         }
     }
+    if (o.error_map && !write_error_map(o.error_map, &em, names, m.width, m.height, &err)) {
+        fprintf(stderr, "btf eval: %s: cannot write the error map: %s\n", o.error_map, err.message);
+        goto done;
+    }
     if (o.json) {
-        printf("{\"material\":\"%s\",\"dataset\":\"%s\",\"model\":\"%s\",\"holdout\":%d,",
-               o.material, o.dataset, btf_model_name(m.model), o.holdout);
-        json_metrics(stdout, &mm);
+        fputs("{\"material\":", stdout);
+        btf_cli_json_string(stdout, o.material);
+        fputs(",\"dataset\":", stdout);
+        btf_cli_json_string(stdout, o.dataset);
+        printf(",\"model\":\"%s\",\"holdout\":%d,", btf_model_name(m.model), o.holdout);
+        json_metrics(stdout, &ms[SLOT_MODEL], &colour[SLOT_MODEL]);
         printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,");
-        json_metrics(stdout, &mb);
-        printf("},\"views\":[");
+        json_metrics(stdout, &ms[SLOT_LAF], &colour[SLOT_LAF]);
+        printf("},\"baselines\":[");
+        static const char *const base_json[N_SLOTS] = {
+            "", "{\"model\":\"laf\",\"lobes\":1,", "{\"model\":\"ptm\",", "{\"model\":\"hsh\","};
+        for (int s = SLOT_LAF; s < N_SLOTS; s++) {
+            printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
+            json_metrics(stdout, &ms[s], &colour[s]);
+            putchar('}');
+        }
+        printf("],\"views\":[");
         for (int i = 0; i < n_vr; i++) {
-            metrics a = metrics_of(&vr[i].model), b = metrics_of(&vr[i].base);
-            printf("%s{\"view\":%d,\"theta\":%.2f,\"phi\":%.2f,\"mae\":%.6g,\"baseline_mae\":%.6g}",
-                   i ? "," : "", vr[i].view, vr[i].theta, vr[i].phi, a.mae[3], b.mae[3]);
+            metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]);
+            printf("%s{\"view\":%d,\"theta\":%.2f,\"phi\":%.2f,\"mae\":", i ? "," : "", vr[i].view,
+                   vr[i].theta, vr[i].phi);
+            json_number(stdout, a.mae[3]);
+            fputs(",\"baseline_mae\":", stdout);
+            json_number(stdout, b.mae[3]);
+            putchar('}');
         }
         printf("]}\n");
     } else {
         printf("%s on %s, %d views%s\n", o.material, o.dataset, n_vr,
                o.holdout ? " (held-out lights only)" : "");
         printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
-        const char *names[2] = {btf_model_name(m.model), "laf 1-lobe"};
-        const metrics *ms[2] = {&mm, &mb};
-        for (int k = 0; k < 2; k++) {
-            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k]->mae[0],
-                   ms[k]->mae[1], ms[k]->mae[2], ms[k]->mae[3]);
-            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k]->rmse[0],
-                   ms[k]->rmse[1], ms[k]->rmse[2], ms[k]->rmse[3]);
-            printf("%-10s %-6s %9.2f %9.2f %9.2f %9.2f\n", "", "PSNR", ms[k]->psnr[0],
-                   ms[k]->psnr[1], ms[k]->psnr[2], ms[k]->psnr[3]);
+        for (int k = 0; k < N_SLOTS; k++) {
+            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k].mae[0],
+                   ms[k].mae[1], ms[k].mae[2], ms[k].mae[3]);
+            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k].rmse[0], ms[k].rmse[1],
+                   ms[k].rmse[2], ms[k].rmse[3]);
+            printf("%-10s %-6s %9.2f %9.2f %9.2f %9.2f\n", "", "PSNR", ms[k].psnr[0], ms[k].psnr[1],
+                   ms[k].psnr[2], ms[k].psnr[3]);
         }
+        printf("\ncolour score (lit: luminance > %g; off colour: > %g degrees from the measured "
+               "RGB; large error: |error| > %g)\n",
+               (double)colour[0].lit_luminance, (double)colour[0].angle_deg,
+               (double)colour[0].abs_error);
+        printf("%-10s %11s %12s %13s %13s\n", "model", "off colour", "large error", "max modelled",
+               "max measured");
+        for (int k = 0; k < N_SLOTS; k++)
+            printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
+                   100.0 * btf_colour_score_off_share(&colour[k]),
+                   100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
+                   colour[k].max_measured);
     }
     rc = BTF_EXIT_OK;
 done:
+    for (int s = 0; s < N_SLOTS; s++) {
+        free(em.err[s]);
+        free(em.angle[s]);
+        free(em.sum[s]);
+    }
     free(vr);
     btf_dataset_close(ds);
     btf_material_free(&m);

@@ -96,6 +96,57 @@ btf_result btf_reference_eval(const btf_material *material, const btf_interp_tab
                               float x, float y, const float view_dir[3], const float light_dir[3],
                               unsigned flags, float rgb[3], btf_error *err);
 
+/* The colour score: what MAE does not see. Per RGB sample (one texel under
+ * one light), measured against modelled:
+ *   - lit: the measured luminance (Rec. 709, linear: 0.2126 R + 0.7152 G +
+ *     0.0722 B) is above lit_luminance;
+ *   - off colour: a lit sample whose modelled RGB vector is more than
+ *     angle_deg from the measured RGB vector (the angle between the two
+ *     vectors: hue and saturation, not brightness; a zero modelled vector is
+ *     90 degrees away, a non-finite one 180);
+ *   - large error: a channel value whose absolute error exceeds abs_error
+ *     (counted per channel value, like MAE);
+ *   - the largest modelled and the largest measured channel value (a lobe
+ *     with a hidden peak shows as a modelled maximum far above the measured).
+ * The shares are off_colour / lit and large_error / values. */
+#define BTF_COLOUR_LIT_LUMINANCE 0.05f
+#define BTF_COLOUR_ANGLE_DEG     20.0f
+#define BTF_COLOUR_ABS_ERROR     0.1f
+
+typedef struct btf_colour_score {
+    float lit_luminance, angle_deg, abs_error; /* the thresholds */
+    uint64_t samples;                          /* RGB samples added */
+    uint64_t lit;                              /* of them, lit */
+    uint64_t off_colour;                       /* of the lit, off colour */
+    uint64_t values;                           /* channel values added (3 a sample) */
+    uint64_t large_error; /* of them, a large error (a non-finite model value counts) */
+    uint64_t non_finite;  /* samples with a non-finite modelled value */
+    double max_modelled;  /* largest finite modelled channel value (0 before any) */
+    double max_measured;  /* largest measured channel value */
+} btf_colour_score;
+
+/* Empties a score and sets its thresholds; 0 (or any value that is not
+ * finite and positive) takes the default (BTF_COLOUR_*). */
+void btf_colour_score_init(btf_colour_score *score, float lit_luminance, float angle_deg,
+                           float abs_error);
+
+/* Adds one sample. Returns the colour angle in degrees for a lit sample, -1
+ * for one that is not lit. */
+float btf_colour_score_add(btf_colour_score *score, const float measured[3],
+                           const float modelled[3]);
+
+/* Adds `from` into `into` (same thresholds assumed). */
+void btf_colour_score_merge(btf_colour_score *into, const btf_colour_score *from);
+
+/* off_colour / lit and large_error / values; 0 when there is nothing to divide. */
+double btf_colour_score_off_share(const btf_colour_score *score);
+double btf_colour_score_large_share(const btf_colour_score *score);
+
+/* The angle in degrees between two RGB vectors (0..180; 90 when either is
+ * zero, 180 when either is not finite), and the Rec. 709 luminance. */
+float btf_colour_angle_deg(const float a[3], const float b[3]);
+float btf_colour_luminance(const float rgb[3]);
+
 #ifdef __cplusplus
 }
 #endif
