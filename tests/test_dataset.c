@@ -157,8 +157,11 @@ static void check_samples(const btf_dataset *ds, int nv, int nl, bool exr) {
     }
 }
 
-/* Writes views3 x lights4 with a file name pattern taking (tl, pl, tv, pv). */
-static void write_ubo(const char *dir, const char *pattern, bool view_folders, const char *ext) {
+/* Writes views3 x lights4 with a file name pattern taking (tl, pl, tv, pv),
+ * in per-view folders named by folder_pattern (tv, pv) when it is set. */
+static void write_ubo_in(const char *dir, const char *pattern, const char *folder_pattern,
+                         const char *ext) {
+    bool view_folders = folder_pattern != NULL;
     int index = 100;
     for (int v = 0; v < 3; v++)
         for (int l = 0; l < 4; l++) {
@@ -171,7 +174,7 @@ static void write_ubo(const char *dir, const char *pattern, bool view_folders, c
                          views3[v].theta, views3[v].phi);
             if (view_folders) {
                 char folder[64];
-                snprintf(folder, sizeof folder, "tv%03d_pv%03d", views3[v].theta, views3[v].phi);
+                snprintf(folder, sizeof folder, folder_pattern, views3[v].theta, views3[v].phi);
                 char *fd = btf_test_path(dir, folder);
                 mkdir_p(fd);
                 free(fd);
@@ -185,10 +188,14 @@ static void write_ubo(const char *dir, const char *pattern, bool view_folders, c
         }
 }
 
-static void check_ubo_variant(const char *test, const char *pattern, bool folders, const char *ext,
-                              btf_layout layout) {
+static void write_ubo(const char *dir, const char *pattern, bool view_folders, const char *ext) {
+    write_ubo_in(dir, pattern, view_folders ? "tv%03d_pv%03d" : NULL, ext);
+}
+
+static void check_ubo_variant_in(const char *test, const char *pattern, const char *folders,
+                                 const char *ext, btf_layout layout) {
     char *dir = btf_test_dir(test);
-    write_ubo(dir, pattern, folders, ext);
+    write_ubo_in(dir, pattern, folders, ext);
     btf_dataset *ds = open_ok(dir);
     btf_dataset_desc d;
     btf_dataset_get_desc(ds, &d);
@@ -207,6 +214,11 @@ static void check_ubo_variant(const char *test, const char *pattern, bool folder
     check_samples(ds, 3, 4, exr);
     btf_dataset_close(ds);
     free(dir);
+}
+
+static void check_ubo_variant(const char *test, const char *pattern, bool folders, const char *ext,
+                              btf_layout layout) {
+    check_ubo_variant_in(test, pattern, folders ? "tv%03d_pv%03d" : NULL, ext, layout);
 }
 
 /* ---- parsers ------------------------------------------------------------- */
@@ -242,6 +254,52 @@ static void test_parse_names(void **state) {
     assert_float_equal(n.pl, 7.5, 1e-6);
     assert_int_equal(n.format, BTF_IMAGE_FORMAT_EXR);
 
+    /* anything before the angle tokens: a material's name, then an index */
+    assert_int_equal(
+        btf__parse_ubo_name("WoolPKNT008_00000_tl000_pl000_tv000_pv000.jpg", &n, why, sizeof why),
+        BTF__NAME_OK);
+    assert_int_equal(n.index, 0);
+    assert_float_equal(n.tl, 0, 0);
+    assert_int_equal(n.format, BTF_IMAGE_FORMAT_JPEG);
+    assert_int_equal(
+        btf__parse_ubo_name("Wool PKNT 008 00042 tl015 pl060 tv030 pv090.png", &n, why, sizeof why),
+        BTF__NAME_OK);
+    assert_int_equal(n.index, 42);
+    assert_true(n.spaces);
+    assert_float_equal(n.tl, 15, 0);
+    assert_float_equal(n.pl, 60, 0);
+    assert_float_equal(n.tv, 30, 0);
+    assert_float_equal(n.pv, 90, 0);
+    /* a prefix without an index, one that looks like a key (plaster), one
+     * longer than a token may be, and more tokens than are kept */
+    assert_int_equal(
+        btf__parse_ubo_name("plaster_tl010_pl020_tv030_pv040.png", &n, why, sizeof why),
+        BTF__NAME_OK);
+    assert_int_equal(n.index, -1);
+    assert_float_equal(n.tl, 10, 0);
+    assert_float_equal(n.pv, 40, 0);
+    char longname[512];
+    snprintf(longname, sizeof longname,
+             "%0100d_a_b_c_d_e_f_g_h_i_j_k_l_m_n_o_p_q_7_tl001_pl002_"
+             "tv003_pv004.exr",
+             5);
+    assert_int_equal(btf__parse_ubo_name(longname, &n, why, sizeof why), BTF__NAME_OK);
+    assert_int_equal(n.index, 7);
+    assert_float_equal(n.tl, 1, 0);
+    assert_float_equal(n.pv, 4, 0);
+    /* the angles must come last, and together */
+    assert_int_equal(
+        btf__parse_ubo_name("tl015_pl000_tv015_pv000_WoolPKNT008.png", &n, why, sizeof why),
+        BTF__NAME_BAD);
+    assert_contains(why, "WoolPKNT008");
+    assert_int_equal(
+        btf__parse_ubo_name("Wool_tl015_pl000_foo_tv015_pv000.png", &n, why, sizeof why),
+        BTF__NAME_BAD);
+    assert_contains(why, "foo");
+    assert_int_equal(btf__parse_ubo_name("WoolPKNT008_tl015_pl000_tv015.png", &n, why, sizeof why),
+                     BTF__NAME_BAD);
+    assert_contains(why, "pv");
+
     /* not a claim to be a UBO name */
     assert_int_equal(btf__parse_ubo_name("plot.png", &n, why, sizeof why), BTF__NAME_NO_MATCH);
     assert_int_equal(btf__parse_ubo_name("README.txt", &n, why, sizeof why), BTF__NAME_NO_MATCH);
@@ -276,6 +334,13 @@ static void test_parse_names(void **state) {
     assert_int_equal(btf__parse_view_folder("tv075 pv345", &tv, &pv, why, sizeof why),
                      BTF__NAME_OK);
     assert_float_equal(pv, 345, 0);
+    assert_int_equal(btf__parse_view_folder("Wool PKNT 008 tv060 pv018", &tv, &pv, why, sizeof why),
+                     BTF__NAME_OK);
+    assert_float_equal(tv, 60, 0);
+    assert_float_equal(pv, 18, 0);
+    assert_int_equal(btf__parse_view_folder("WoolPKNT008_tv060_pv018", &tv, &pv, why, sizeof why),
+                     BTF__NAME_OK);
+    assert_float_equal(tv, 60, 0);
     assert_int_equal(btf__parse_view_folder("thumbs", &tv, &pv, why, sizeof why),
                      BTF__NAME_NO_MATCH);
     assert_int_equal(btf__parse_view_folder("tvx_pv030", &tv, &pv, why, sizeof why), BTF__NAME_BAD);
@@ -450,6 +515,21 @@ static void test_ubo_index_prefix(void **state) {
     (void)state;
     check_ubo_variant("ds_ubo_idx", "%05d tl%03d pl%03d tv%03d pv%03d", false, "png",
                       BTF_LAYOUT_UBO2003);
+}
+
+/* Bonn names with the material's name before the index, as the Bonn tools
+ * read them: the angles from the end of the name, whatever comes before. */
+static void test_ubo_material_prefix(void **state) {
+    (void)state;
+    check_ubo_variant("ds_ubo_material", "WoolPKNT008_%05d_tl%03d_pl%03d_tv%03d_pv%03d", false,
+                      "png", BTF_LAYOUT_UBO2003);
+}
+
+/* Per-view folders and files with spaces and a material prefix in both. */
+static void test_ubo_view_folders_spaces_prefix(void **state) {
+    (void)state;
+    check_ubo_variant_in("ds_ubo_folders_spaces", "Wool PKNT 008 %05d tl%03d pl%03d tv%03d pv%03d",
+                         "Wool PKNT 008 tv%03d pv%03d", "png", BTF_LAYOUT_UBO2003);
 }
 
 static void test_utia_png(void **state) {
@@ -1159,6 +1239,8 @@ int main(void) {
         cmocka_unit_test(test_ubo_spaces),
         cmocka_unit_test(test_ubo_view_folders),
         cmocka_unit_test(test_ubo_index_prefix),
+        cmocka_unit_test(test_ubo_material_prefix),
+        cmocka_unit_test(test_ubo_view_folders_spaces_prefix),
         cmocka_unit_test(test_utia_png),
         cmocka_unit_test(test_utia_exr),
         cmocka_unit_test(test_ubo2003_sampling_and_moved_light),

@@ -73,10 +73,13 @@ static float norm_phi(float phi) {
     return p < 0.0f ? p + 360.0f : p;
 }
 
-/* Splits `stem` at '_' and ' ' (runs count as one separator). Returns the
- * token count, or -1 when there are too many or one is too long. */
+/* Splits `stem` at '_' and ' ' (runs count as one separator) and keeps the
+ * last MAX_TOKENS tokens: the angle tokens are read from the end of the name,
+ * and what comes before them (a material's name, an index) can be of any
+ * length. A token too long for MAX_TOKEN is kept shortened with `long_tok`
+ * set: it can only be part of that prefix. Returns the tokens kept. */
 static int tokenize(const char *stem, size_t len, char tokens[MAX_TOKENS][MAX_TOKEN],
-                    bool *spaces) {
+                    bool long_tok[MAX_TOKENS], bool *spaces) {
     int n = 0;
     size_t i = 0;
     *spaces = false;
@@ -91,48 +94,78 @@ static int tokenize(const char *stem, size_t len, char tokens[MAX_TOKENS][MAX_TO
         size_t start = i;
         while (i < len && stem[i] != '_' && stem[i] != ' ')
             i++;
-        if (n >= MAX_TOKENS || i - start >= MAX_TOKEN)
-            return -1;
-        memcpy(tokens[n], stem + start, i - start);
-        tokens[n][i - start] = '\0';
+        if (n == MAX_TOKENS) { /* drop the oldest: it is prefix */
+            memmove(tokens[0], tokens[1], sizeof tokens[0] * (MAX_TOKENS - 1));
+            memmove(long_tok, long_tok + 1, sizeof long_tok[0] * (MAX_TOKENS - 1));
+            n--;
+        }
+        size_t l = i - start;
+        long_tok[n] = l >= MAX_TOKEN;
+        if (l >= MAX_TOKEN)
+            l = MAX_TOKEN - 1;
+        memcpy(tokens[n], stem + start, l);
+        tokens[n][l] = '\0';
         n++;
     }
     return n;
 }
 
-/* Reads "tl.. pl.. tv.. pv.." style tokens; `need` is a mask of the keys that
- * must be present (each at most once), `index_ok` allows a leading index. */
+/* Reads "tl.. pl.. tv.. pv.." style tokens at the END of the name, in any
+ * order; `need` is a mask of the keys that must be present (each once).
+ * Whatever comes before them is accepted (the Bonn tools read the angles from
+ * the end too: "WoolPKNT008_00000_tl000_pl000_tv000_pv000.jpg"); with
+ * `index_ok` a 1-6 digit token just before them is the image's index. */
 static btf__name_status parse_keys(const char *what, const char *stem, size_t len, unsigned need,
                                    bool index_ok, float vals[KEY_COUNT], int *index, bool *spaces,
                                    char *why, size_t cap) {
     char tokens[MAX_TOKENS][MAX_TOKEN];
-    int n = tokenize(stem, len, tokens, spaces);
-    if (n < 0)
-        return BTF__NAME_NO_MATCH;
-    int keyed = 0;
+    bool long_tok[MAX_TOKENS];
+    int n = tokenize(stem, len, tokens, long_tok, spaces);
+    int keyed = 0, need_count = 0;
     for (int i = 0; i < n; i++)
-        if (key_of(tokens[i]) >= 0)
+        if (!long_tok[i] && key_of(tokens[i]) >= 0)
             keyed++;
+    for (int k = 0; k < KEY_COUNT; k++)
+        need_count += (need >> k) & 1u;
     /* One token like "plot" is not a claim to be a UBO name; two or more are. */
     if (keyed < 2)
         return BTF__NAME_NO_MATCH;
+    /* the angle tokens: the trailing run of keyed tokens, at most need_count */
+    int first = n;
+    while (first > 0 && n - first < need_count && !long_tok[first - 1] &&
+           key_of(tokens[first - 1]) >= 0)
+        first--;
+    if (first == n) {
+        say(why, cap,
+            "%s: unexpected part '%s' at the end (expected the angles last: tl, pl, tv, pv and "
+            "a number each)",
+            what, tokens[n - 1]);
+        return BTF__NAME_BAD;
+    }
+    if (n - first < need_count) {
+        /* keyed tokens before a part that is not one: the angles are not
+         * all at the end */
+        for (int i = first - 1; i >= 0; i--)
+            if (!long_tok[i] && key_of(tokens[i]) >= 0 && i + 1 < first) {
+                say(why, cap,
+                    "%s: unexpected part '%s' among the angles (expected tl, pl, tv, pv and a "
+                    "number each, at the end of the name)",
+                    what, tokens[i + 1]);
+                return BTF__NAME_BAD;
+            }
+    }
     unsigned seen = 0;
     *index = -1;
-    for (int i = 0; i < n; i++) {
+    if (index_ok && first > 0 && !long_tok[first - 1] && all_digits(tokens[first - 1]) &&
+        strlen(tokens[first - 1]) <= 6) {
+        int v = 0;
+        for (const char *p = tokens[first - 1]; *p; p++)
+            v = v * 10 + (*p - '0');
+        *index = v;
+    }
+    for (int i = first; i < n; i++) {
         const char *tok = tokens[i];
         int k = key_of(tok);
-        if (k < 0) {
-            if (i == 0 && index_ok && all_digits(tok) && strlen(tok) <= 6) {
-                int v = 0;
-                for (const char *p = tok; *p; p++)
-                    v = v * 10 + (*p - '0');
-                *index = v;
-                continue;
-            }
-            say(why, cap, "%s: unexpected part '%s' (expected tl, pl, tv, pv and a number each)",
-                what, tok);
-            return BTF__NAME_BAD;
-        }
         if (!(need & (1u << k))) {
             say(why, cap, "%s: unexpected part '%s'", what, tok);
             return BTF__NAME_BAD;
