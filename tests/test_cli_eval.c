@@ -306,6 +306,71 @@ static void test_error_map(void **state) {
     free(e);
 }
 
+/* The real quirk on a copy of the capture: dirs.lp says 240, lists 241 and
+ * the 241st image is absent. btf fit refuses naming the image and the
+ * option; with --skip-missing-lights fit, eval and info go on with the 240
+ * images, naming the skipped light, and the material holds the 240 lights
+ * used (the same file as a fit of the intact capture). */
+static void test_skip_missing_lights(void **state) {
+    (void)state;
+    char *copy = btf_test_path(root, "lk241");
+    assert_int_equal(btf_test_system("cp -r '%s' '%s' && printf '\\njpg/Loewenkopf_klein_0241.jpg "
+                                     "0.5 0.5 0.70710678\\n' >> '%s/dirs.lp'",
+                                     capture, copy, copy),
+                     0);
+    char *out = btf_test_path(root, "lk241.exr");
+    char args[8192];
+    snprintf(args, sizeof args, "fit '%s' -o '%s' --threads 2 -q", copy, out);
+    assert_int_not_equal(run(args, "skip_refused.txt"), 0);
+    char *e = read_out("skip_refused.txt.err");
+    assert_non_null(strstr(e, "Loewenkopf_klein_0241.jpg"));
+    assert_non_null(strstr(e, "--skip-missing-lights"));
+    free(e);
+    struct stat st;
+    assert_int_not_equal(stat(out, &st), 0); /* nothing written */
+
+    snprintf(args, sizeof args, "fit '%s' -o '%s' --threads 2 -q --skip-missing-lights", copy, out);
+    assert_int_equal(run(args, "skip_fit.txt"), 0);
+    e = read_out("skip_fit.txt.err");
+    assert_non_null(strstr(e, "warning: skipping jpg/Loewenkopf_klein_0241.jpg"));
+    free(e);
+    btf_error err = {0};
+    btf_material m = {0};
+    btf_material_read_info ri = {.path = out};
+    assert_int_equal(btf_material_read(&ri, &m, &err), BTF_OK);
+    assert_int_equal(m.n_lights, 240);
+    btf_material ref = {0};
+    ri.path = lafpoly;
+    assert_int_equal(btf_material_read(&ri, &ref, &err), BTF_OK);
+    for (int l = 0; l < 240; l++) {
+        assert_float_equal(m.light_dirs[l].x, ref.light_dirs[l].x, 0);
+        assert_float_equal(m.light_dirs[l].z, ref.light_dirs[l].z, 0);
+    }
+    btf_material_free(&m);
+    btf_material_free(&ref);
+
+    snprintf(args, sizeof args, "eval '%s' '%s' --threads 2 --json", out, copy);
+    assert_int_not_equal(run(args, "skip_eval_refused.json"), 0);
+    snprintf(args, sizeof args, "eval '%s' '%s' --threads 2 --json --skip-missing-lights", out,
+             copy);
+    assert_int_equal(run(args, "skip_eval.json"), 0);
+    char *j = read_out("skip_eval.json");
+    assert_true(json_num(j, "mean", NULL) < 0.02);
+    free(j);
+    e = read_out("skip_eval.json.err");
+    assert_non_null(strstr(e, "Loewenkopf_klein_0241.jpg"));
+    free(e);
+
+    snprintf(args, sizeof args, "info '%s' --json --skip-missing-lights", copy);
+    run(args, "skip_info.json"); /* exit 1: the count line and the skip are warnings */
+    j = read_out("skip_info.json");
+    assert_float_equal(json_num(j, "n_skipped", NULL), 1, 0);
+    assert_non_null(strstr(j, "\"lights_per_view\": [240]"));
+    free(j);
+    free(out);
+    free(copy);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_colour_score_fields),
@@ -314,6 +379,7 @@ int main(void) {
         cmocka_unit_test(test_holdout_one_model_one_figure),
         cmocka_unit_test(test_holdout_of_nothing_refused),
         cmocka_unit_test(test_error_map),
+        cmocka_unit_test(test_skip_missing_lights),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

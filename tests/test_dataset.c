@@ -720,6 +720,128 @@ static void test_rti_count_and_missing(void **state) {
     free(dir);
 }
 
+/* An .lp of n_listed lights (count line `declared`) whose images i0..i(n_present-1)
+ * exist; the vectors spread over the upper hemisphere. */
+static char *write_lp_set(const char *test, int declared, int n_listed, int n_present) {
+    char *dir = btf_test_dir(test);
+    char text[8192];
+    int n = snprintf(text, sizeof text, "%d\n", declared);
+    for (int i = 0; i < n_listed; i++) {
+        double a = 2.0 * 3.14159265358979 * i / n_listed, r = 0.2 + 0.6 * (i % 3) / 2.0;
+        n += snprintf(text + n, sizeof text - (size_t)n, "i%02d.png %.6f %.6f %.6f\n", i,
+                      r * cos(a), r * sin(a), sqrt(1.0 - r * r));
+        if (i < n_present) {
+            char *p = pathf(dir, "i%02d.png", i);
+            write_coded(p, 0, i);
+            free(p);
+        }
+    }
+    char *lp = btf_test_path(dir, "dirs.lp");
+    write_lp(lp, text);
+    free(lp);
+    return dir;
+}
+
+/* The real quirk: the count says N, N+1 are listed, the last image is absent.
+ * Without the option the load names the image and the option; with it the
+ * light is left out, named in a warning and by btf_dataset_skipped_light. */
+static void test_rti_skip_missing_lights(void **state) {
+    (void)state;
+    char *dir = write_lp_set("ds_rti_skip", 12, 13, 12);
+    btf_dataset *ds = open_ok(dir);
+    btf_view_data vd;
+    btf_error err = {0};
+    assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_ERROR_NOT_FOUND);
+    assert_contains(err.message, "i12.png");
+    assert_contains(err.message, "--skip-missing-lights");
+    btf_dataset_desc d;
+    btf_dataset_get_desc(ds, &d);
+    assert_int_equal(d.n_skipped, 0);
+    assert_null(btf_dataset_skipped_light(ds, 0));
+    btf_dataset_close(ds);
+
+    btf_dataset_open_info info = {.path = dir, .skip_missing_lights = 1};
+    ds = NULL;
+    assert_int_equal(btf_dataset_open(&info, &ds, &err), BTF_OK);
+    btf_dataset_get_desc(ds, &d);
+    assert_int_equal(d.n_lights, 12);
+    assert_int_equal(d.n_images, 12);
+    assert_int_equal(d.n_skipped, 1);
+    assert_int_equal(d.n_missing, 1); /* still reported as missing */
+    assert_contains(btf_dataset_skipped_light(ds, 0), "i12.png");
+    assert_null(btf_dataset_skipped_light(ds, 1));
+    bool warned = false;
+    for (int i = 0; i < btf_dataset_warning_count(ds); i++)
+        if (strstr(btf_dataset_warning(ds, i), "skipping") &&
+            strstr(btf_dataset_warning(ds, i), "i12.png"))
+            warned = true;
+    assert_true(warned);
+    for (int l = 0; l < 12; l++)
+        assert_non_null(btf_dataset_image_path(ds, 0, l));
+    assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_OK);
+    assert_int_equal(vd.n_lights, 12);
+    btf_view_data_free(ds, &vd);
+    btf_dataset_close(ds);
+    free(dir);
+
+    /* too few remain: 12 listed, 5 present (fewer than 9, fewer than half) */
+    dir = write_lp_set("ds_rti_skip_few", 12, 12, 5);
+    ds = NULL;
+    info.path = dir;
+    assert_int_equal(btf_dataset_open(&info, &ds, &err), BTF_ERROR_NOT_FOUND);
+    assert_null(ds);
+    assert_contains(err.message, "too few");
+    assert_contains(err.message, "keeps 5 of its 12");
+    free(dir);
+    /* 24 listed, 11 present: at least 9, but fewer than half */
+    dir = write_lp_set("ds_rti_skip_half", 24, 24, 11);
+    info.path = dir;
+    assert_int_equal(btf_dataset_open(&info, &ds, &err), BTF_ERROR_NOT_FOUND);
+    assert_contains(err.message, "keeps 11 of its 24");
+    free(dir);
+}
+
+/* Two views of 10 lights, one image of view 1 absent: the light is left out
+ * of both views, so that they keep one light set. */
+static void test_ubo_skip_missing_lights(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("ds_ubo_skip");
+    for (int v = 0; v < 2; v++)
+        for (int l = 0; l < 10; l++) {
+            if (v == 1 && l == 4)
+                continue;
+            char *p = pathf(dir, "tl%03d_pl%03d_tv%03d_pv000.png", 10 + 5 * (l % 5),
+                            (l / 5) * 90 + l * 7, v * 30);
+            write_coded(p, v, l);
+            free(p);
+        }
+    btf_dataset_open_info info = {.path = dir, .skip_missing_lights = 1};
+    btf_dataset *ds = NULL;
+    btf_error err = {0};
+    assert_int_equal(btf_dataset_open(&info, &ds, &err), BTF_OK);
+    btf_dataset_desc d;
+    btf_dataset_get_desc(ds, &d);
+    assert_int_equal(d.n_views, 2);
+    assert_int_equal(d.n_skipped, 1);
+    assert_int_equal(btf_dataset_light_count(ds, 0), 9);
+    assert_int_equal(btf_dataset_light_count(ds, 1), 9);
+    for (int l = 0; l < 9; l++) {
+        const btf_direction *a = btf_dataset_light_dir(ds, 0, l),
+                            *b = btf_dataset_light_dir(ds, 1, l);
+        assert_float_equal(a->theta_deg, b->theta_deg, 1e-4);
+        assert_float_equal(a->phi_deg, b->phi_deg, 1e-4);
+        assert_false(fabsf(a->theta_deg - 30.0f) < 1e-3f && fabsf(a->phi_deg - 28.0f) < 1e-3f);
+    }
+    assert_contains(btf_dataset_skipped_light(ds, 0), "view 1");
+    bool warned = false;
+    for (int i = 0; i < btf_dataset_warning_count(ds); i++)
+        if (strstr(btf_dataset_warning(ds, i), "1 other views"))
+            warned = true;
+    assert_true(warned);
+    btf_dataset_close(ds);
+    free(dir);
+}
+
 static void test_btfkit(void **state) {
     (void)state;
     char *dir = btf_test_dir("ds_btfkit");
@@ -1247,6 +1369,8 @@ int main(void) {
         cmocka_unit_test(test_ubo2014_sampling),
         cmocka_unit_test(test_rti),
         cmocka_unit_test(test_rti_count_and_missing),
+        cmocka_unit_test(test_rti_skip_missing_lights),
+        cmocka_unit_test(test_ubo_skip_missing_lights),
         cmocka_unit_test(test_btfkit),
         cmocka_unit_test(test_missing_image),
         cmocka_unit_test(test_size_mismatch),

@@ -46,6 +46,9 @@ static const char *const usage =
     "                  model: the largest |error| of a channel (scale 0 to 0.5), the\n"
     "                  mean |error| (0 to 0.05) and the largest colour angle of a lit\n"
     "                  sample (0 to 40 degrees; grey: never lit); legend below\n"
+    "  --skip-missing-lights\n"
+    "                  leave out the lights whose image is missing, as `btf fit\n"
+    "                  --skip-missing-lights` did for the material (with a warning)\n"
     "  --threads N     worker threads for the refits (default: all cores)\n"
     "  -q, --quiet     no progress output\n"
     "\n"
@@ -149,7 +152,7 @@ static void json_metrics(FILE *f, const metrics *m, const btf_colour_score *s) {
 typedef struct eval_options {
     const char *material, *dataset, *csv, *images, *error_map;
     int holdout, threads;
-    bool json, quiet;
+    bool json, quiet, skip_missing;
 } eval_options;
 
 /* A one-view material of `model` fitted to `data` (its own lights), used for
@@ -431,6 +434,8 @@ static int parse_args(int argc, char **argv, eval_options *o) {
             o->json = true;
         } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
             o->quiet = true;
+        } else if (!strcmp(a, "--skip-missing-lights")) {
+            o->skip_missing = true;
         } else if (btf_cli_option(argc, argv, &i, "--holdout", &v, &missing)) {
             if (missing || !btf_cli_parse_int(cmd, "--holdout", v, 2, 1000, &o->holdout))
                 return BTF_EXIT_USAGE;
@@ -651,7 +656,7 @@ int btf_cmd_eval(int argc, char **argv) {
     if (r != BTF_OK)
         return btf_cli_runtime_error(cmd, r, &err);
     btf_dataset *ds = NULL;
-    btf_dataset_open_info oi = {.path = o.dataset};
+    btf_dataset_open_info oi = {.path = o.dataset, .skip_missing_lights = o.skip_missing};
     r = btf_dataset_open(&oi, &ds, &err);
     if (r != BTF_OK) {
         btf_material_free(&m);
@@ -659,6 +664,9 @@ int btf_cmd_eval(int argc, char **argv) {
     }
     btf_dataset_desc desc;
     btf_dataset_get_desc(ds, &desc);
+    for (int i = 0; i < desc.n_skipped; i++)
+        fprintf(stderr, "btf eval: warning: skipping %s: the image is missing\n",
+                btf_dataset_skipped_light(ds, i));
     view_result *vr = calloc((size_t)m.n_views, sizeof *vr);
     btf_colour_score colour[N_SLOTS];
     for (int s = 0; s < N_SLOTS; s++)

@@ -40,6 +40,9 @@ static const char *const usage =
     "  --max-iter N           LM iteration cap (default 100)\n"
     "  --ftol X               LM relative chi-square tolerance (default 1e-6)\n"
     "  --no-resume            ignore checkpoints of an earlier interrupted run\n"
+    "  --skip-missing-lights  fit the images that exist: a light whose image is\n"
+    "                         missing is left out (of every view), with a warning;\n"
+    "                         refused when fewer than half or than 9 lights remain\n"
     "  --json                 print the report as JSON on stdout\n"
     "  -q, --quiet            no progress bar\n"
     "\n"
@@ -97,7 +100,7 @@ typedef struct fit_options {
     btf_mapping_kind mapping;
     btf_precision precision;
     const char *views;
-    bool quiet, json, resume;
+    bool quiet, json, resume, skip_missing;
 } fit_options;
 
 static void progress_cb(void *user, double fraction) {
@@ -144,6 +147,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             o->json = true;
         } else if (!strcmp(a, "--no-resume")) {
             o->resume = false;
+        } else if (!strcmp(a, "--skip-missing-lights")) {
+            o->skip_missing = true;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
             o->out = argv[++i];
         } else if (btf_cli_option(argc, argv, &i, "--out", &v, &missing)) {
@@ -534,12 +539,16 @@ static int fit_run(const char *cmd, const fit_options *opts) {
     double t_start = btf_cli_now_s();
     btf_dataset *ds = NULL;
     /* the decoder takes as many threads as the fit: --threads bounds both */
-    btf_dataset_open_info oi = {.path = o.dataset, .threads = o.threads};
+    btf_dataset_open_info oi = {
+        .path = o.dataset, .threads = o.threads, .skip_missing_lights = o.skip_missing};
     r = btf_dataset_open(&oi, &ds, &err);
     if (r != BTF_OK)
         return btf_cli_runtime_error(cmd, r, &err);
     btf_dataset_desc desc;
     btf_dataset_get_desc(ds, &desc);
+    for (int i = 0; i < desc.n_skipped; i++)
+        fprintf(stderr, "btf fit: warning: skipping %s: the image is missing\n",
+                btf_dataset_skipped_light(ds, i));
 
     unsigned char *want = calloc((size_t)desc.n_views, 1);
     btf_direction *vdirs = calloc((size_t)desc.n_views, sizeof *vdirs);

@@ -13,7 +13,8 @@
 
 static void print_usage(FILE *out) {
     fprintf(out,
-            "usage: btf info PATH [--json] [--quiet] [--colorspace auto|srgb|linear|gamma2.2]\n\n"
+            "usage: btf info PATH [--json] [--quiet] [--colorspace auto|srgb|linear|gamma2.2]\n"
+            "                [--skip-missing-lights]\n\n"
             "Prints what a dataset holds: the layout detected (ubo2003, utia, rti, btfkit),\n"
             "views, lights, image size, format, colour space, sampling, images found, the\n"
             "missing files (first %d) and warnings such as an .lp whose count line disagrees\n"
@@ -24,6 +25,9 @@ static void print_usage(FILE *out) {
             "  --json            one JSON object on stdout instead of text\n"
             "  -q, --quiet       no summary of missing images and warnings on stderr\n"
             "  --colorspace CS   how 8/16-bit images are decoded (default auto: sRGB, EXR linear)\n"
+            "  --skip-missing-lights\n"
+            "                    the dataset as `btf fit --skip-missing-lights` sees it: the\n"
+            "                    lights whose image is missing left out (listed as skipped)\n"
             "  -h, --help        this help\n\n"
             "example:\n"
             "  btf info ../shared/data/rti/loewenkopf\n\n"
@@ -105,6 +109,12 @@ static void print_text(const btf_dataset *ds, const btf_dataset_desc *d) {
         if (d->n_missing > MAX_LISTED)
             printf("  ... and %d more\n", d->n_missing - MAX_LISTED);
     }
+    if (d->n_skipped > 0) {
+        printf("skipped:     %d light%s (--skip-missing-lights)\n", d->n_skipped,
+               d->n_skipped == 1 ? "" : "s");
+        for (int i = 0; i < d->n_skipped && i < MAX_LISTED; i++)
+            printf("  %s\n", btf_dataset_skipped_light(ds, i));
+    }
     int nw = btf_dataset_warning_count(ds);
     if (nw > 0) {
         printf("warnings:\n");
@@ -129,6 +139,12 @@ static void print_json(const btf_dataset *ds, const btf_dataset_desc *d) {
         if (i)
             printf(", ");
         json_string(stdout, btf_dataset_missing_name(ds, i));
+    }
+    printf("], \"n_skipped\": %d, \"skipped\": [", d->n_skipped);
+    for (int i = 0; i < d->n_skipped; i++) {
+        if (i)
+            printf(", ");
+        json_string(stdout, btf_dataset_skipped_light(ds, i));
     }
     printf("], \"lights_per_view\": [");
     for (int v = 0; v < d->n_views; v++)
@@ -155,7 +171,7 @@ static bool parse_colorspace(const char *text, btf_colorspace *out) {
 
 int btf_cmd_info(int argc, char **argv) {
     const char *path = NULL;
-    bool json = false, quiet = false;
+    bool json = false, quiet = false, skip = false;
     btf_colorspace cs = BTF_COLORSPACE_AUTO;
     for (int i = 1; i < argc; i++) {
         const char *arg = argv[i];
@@ -168,6 +184,8 @@ int btf_cmd_info(int argc, char **argv) {
             json = true;
         } else if (!strcmp(arg, "--quiet") || !strcmp(arg, "-q")) {
             quiet = true;
+        } else if (!strcmp(arg, "--skip-missing-lights")) {
+            skip = true;
         } else if (btf_cli_option(argc, argv, &i, "--colorspace", &value, &missing)) {
             if (missing)
                 return BTF_EXIT_USAGE;
@@ -193,7 +211,7 @@ int btf_cmd_info(int argc, char **argv) {
         !strcasecmp(path + len - 4, ".exr"))
         return btf_info_material(path, json);
 
-    btf_dataset_open_info info = {.path = path, .colorspace = cs};
+    btf_dataset_open_info info = {.path = path, .colorspace = cs, .skip_missing_lights = skip};
     btf_dataset *ds = NULL;
     btf_error err = {0};
     btf_result res = btf_dataset_open(&info, &ds, &err);

@@ -50,7 +50,18 @@ typedef struct btf_dataset_open_info {
     size_t memory_budget;           /* bytes one loaded view may take; 0: 8 GiB */
     int threads;                    /* images btf_dataset_load_view decodes at once;
                                        0: one per processor, at most 8 */
+    /* Non-zero: a light whose image is missing (an .lp line naming a file that
+     * does not exist, a view lacking a light the others have) is left out of
+     * every view, so that all views keep one light set, and named in a warning
+     * and by btf_dataset_skipped_light. Refused (BTF_ERROR_NOT_FOUND) when a
+     * view would keep fewer than BTF_DATASET_MIN_LIGHTS lights or fewer than
+     * half of those it lists. Zero: btf_dataset_load_view fails on the
+     * missing image, naming it (`btf fit --skip-missing-lights`). */
+    int skip_missing_lights;
 } btf_dataset_open_info;
+
+/* The fewest lights a view may keep when missing lights are skipped. */
+#define BTF_DATASET_MIN_LIGHTS 9
 
 btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out, btf_error *err);
 void btf_dataset_close(btf_dataset *dataset);
@@ -63,6 +74,7 @@ typedef struct btf_dataset_desc {
     int n_lights;  /* the most lights any view has */
     int n_images;  /* images found */
     int n_missing; /* (view, light) pairs the layout implies but are absent */
+    int n_skipped; /* lights left out by skip_missing_lights (btf_dataset_skipped_light) */
     btf_image_format format;
     btf_colorspace colorspace;
     btf_sampling_kind sampling; /* UBO2003/UBO2014 when the directions match one, else CUSTOM */
@@ -83,6 +95,10 @@ const char *btf_dataset_image_path(const btf_dataset *dataset, int view, int lig
 /* Human-readable names of missing images (i < n_missing), e.g. the .lp line
  * that names a file that does not exist. */
 const char *btf_dataset_missing_name(const btf_dataset *dataset, int i);
+/* The lights skip_missing_lights left out (i < n_skipped): the missing
+ * image and the light's direction, e.g. "jpg/image48.jpg (light theta 81.2,
+ * phi 30.0)". NULL out of range. */
+const char *btf_dataset_skipped_light(const btf_dataset *dataset, int i);
 /* Things that did not stop the dataset from opening but deserve a look, e.g.
  * an .lp whose count line disagrees with the lights it lists, or image files
  * whose names carry no angles (i < btf_dataset_warning_count). */

@@ -50,6 +50,7 @@ struct btf_dataset {
     int n_views;
     ds_view *views;
     str_list missing;
+    str_list skipped; /* skip_missing_lights: the lights left out, described */
     str_list warnings;
     int warnings_dropped;
     const char *first_image;        /* the image whose header gave the size */
@@ -679,6 +680,74 @@ static void detect_sampling(btf_dataset *ds) {
     }
 }
 
+/* skip_missing_lights: a light whose image is missing in a view is left out
+ * of EVERY view (the views of a material share one light set), each named
+ * in a warning; refused when a view would keep fewer than
+ * BTF_DATASET_MIN_LIGHTS lights or fewer than half of those it lists. */
+static btf_result skip_missing_lights(btf_dataset *ds, btf_error *err) {
+    const float cos_tol = cosf(ANGLE_TOL_DEG * 3.14159265f / 180.0f);
+    int *listed = btf__calloc(ds->a, (size_t)ds->n_views + 1, sizeof *listed);
+    if (!listed)
+        return oom(err, ds->path);
+    for (int v = 0; v < ds->n_views; v++)
+        listed[v] = ds->views[v].n_lights;
+    btf_result res = BTF_OK;
+    for (int v = 0; v < ds->n_views && res == BTF_OK; v++)
+        for (int l = 0; l < ds->views[v].n_lights && res == BTF_OK;) {
+            const ds_light *gone = &ds->views[v].lights[l];
+            if (gone->path) {
+                l++;
+                continue;
+            }
+            btf_direction d = gone->dir; /* copied: the lights move below */
+            char what[1200], where[32] = "";
+            if (ds->n_views > 1)
+                snprintf(where, sizeof where, ", view %d", v);
+            snprintf(what, sizeof what, "%s (light theta %.1f, phi %.1f%s)",
+                     gone->missing ? gone->missing : "?", (double)d.theta_deg, (double)d.phi_deg,
+                     where);
+            int copies = 0; /* images of that light in other views, left out too */
+            for (int u = 0; u < ds->n_views; u++) {
+                ds_view *view = &ds->views[u];
+                int kept = 0;
+                for (int k = 0; k < view->n_lights; k++) {
+                    ds_light *x = &view->lights[k];
+                    if (x->dir.x * d.x + x->dir.y * d.y + x->dir.z * d.z >= cos_tol) {
+                        copies += x->path != NULL;
+                        btf__free(ds->a, x->path);
+                        btf__free(ds->a, x->missing);
+                        continue;
+                    }
+                    view->lights[kept++] = *x;
+                }
+                view->n_lights = kept;
+            }
+            if (!list_push(ds->a, &ds->skipped, what))
+                res = oom(err, ds->path);
+            else if (copies > 0)
+                warn(ds,
+                     "skipping %s: the image is missing; left out of the %d other views that "
+                     "have it, so that all keep one light set",
+                     what, copies);
+            else
+                warn(ds, "skipping %s: the image is missing", what);
+            l = 0; /* this view was compacted: look again from its start */
+        }
+    for (int v = 0; v < ds->n_views && res == BTF_OK && ds->skipped.count > 0; v++) {
+        int kept = ds->views[v].n_lights;
+        if (kept < BTF_DATASET_MIN_LIGHTS || 2 * kept < listed[v])
+            res = btf__fail(err, BTF_ERROR_NOT_FOUND,
+                            "%s: with the missing images skipped, view %d keeps %d of its %d "
+                            "lights (first skipped: %s): too few to fit; at least %d and at "
+                            "least half must remain",
+                            ds->path, v, kept, listed[v], ds->skipped.items[0],
+                            BTF_DATASET_MIN_LIGHTS);
+    }
+    btf__free(ds->a, listed);
+    ds->desc.n_skipped = ds->skipped.count;
+    return res;
+}
+
 static btf_result finish(btf_dataset *ds, btf_error *err) {
     qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
     const char *first = NULL;
@@ -812,6 +881,8 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
     } else {
         res = btf__fail(err, BTF_ERROR_FORMAT, "%s: neither a directory nor a regular file", path);
     }
+    if (res == BTF_OK && info->skip_missing_lights)
+        res = skip_missing_lights(ds, err);
     if (res == BTF_OK)
         res = finish(ds, err);
     if (res == BTF_OK && ds->warnings_dropped)
@@ -840,6 +911,7 @@ void btf_dataset_close(btf_dataset *ds) {
     }
     btf__free(a, ds->views);
     list_free(a, &ds->missing);
+    list_free(a, &ds->skipped);
     list_free(a, &ds->warnings);
     btf__free(a, ds->path);
     /* The struct holds the allocator copy: take it out before freeing. */
@@ -885,6 +957,12 @@ const char *btf_dataset_missing_name(const btf_dataset *ds, int i) {
     if (!ds || i < 0 || i >= ds->missing.count)
         return NULL;
     return ds->missing.items[i];
+}
+
+const char *btf_dataset_skipped_light(const btf_dataset *ds, int i) {
+    if (!ds || i < 0 || i >= ds->skipped.count)
+        return NULL;
+    return ds->skipped.items[i];
 }
 
 int btf_dataset_warning_count(const btf_dataset *ds) {
@@ -1165,8 +1243,9 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
             btf__free(a, old_dirs);
             cache_free(a, cache);
             return btf__fail(err, BTF_ERROR_NOT_FOUND,
-                             "%s: view %d (theta %g, phi %g): image %s is missing", ds->path, view,
-                             (double)v->dir.theta_deg, (double)v->dir.phi_deg,
+                             "%s: view %d (theta %g, phi %g): image %s is missing (to fit the "
+                             "images that exist, pass --skip-missing-lights)",
+                             ds->path, view, (double)v->dir.theta_deg, (double)v->dir.phi_deg,
                              v->lights[l].missing ? v->lights[l].missing : "?");
         }
     const int w = ds->desc.width, h = ds->desc.height, n = v->n_lights;
