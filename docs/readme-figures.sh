@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces the accuracy tables of the README from a build: fits every model on
-# the two real RTI captures and on synthetic wool and stone, scores each on all
+# the seven real RTI captures (../shared/data/rti; loewenkopf also in tests/data) and on synthetic wool and stone, scores each on all
 # lights and on held-out lights, and prints Markdown tables.
 # Usage: docs/readme-figures.sh [BUILD_DIR] [WORK_DIR]   (default build/, /tmp/btf-figures)
 set -euo pipefail
@@ -22,19 +22,32 @@ bpt() {
     case $1 in laf | laf-poly) echo 30 ;; ptm) echo 36 ;; hsh) echo 54 ;; esac
 }
 
+colour() { # colour FILE -> the model's colour score in percent
+    python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print("%.3f%%" % (100 * d["colour"]["off_colour_share"]))' "$@"
+}
+
 rti_table() { # rti_table NAME DATASET HOLDOUT
     local name=$1 data=$2 k=$3
     echo
     echo "**$name** ($($btf info "$data" --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print("%dx%d, %d lights" % (d["width"], d["height"], d["lights"]))'))"
     echo
-    echo "| model | MAE all lights | PSNR all lights | MAE held out (every ${k}th light) | PSNR held out | bytes/texel |"
-    echo "|---|---|---|---|---|---|"
+    echo "| model | MAE all lights | PSNR all lights | colour all lights | MAE held out (every ${k}th light) | PSNR held out | colour held out | bytes/texel |"
+    echo "|---|---|---|---|---|---|---|---|"
+    local notes=""
     for m in laf laf-poly ptm hsh; do
-        "$btf" fit "$data" -o "$work/$name-$m.exr" --model "$m" --precision half --quiet >/dev/null
+        local prec=half
+        if ! "$btf" fit "$data" -o "$work/$name-$m.exr" --model "$m" --precision half --quiet >/dev/null 2>"$work/$name-$m.err"; then
+            # a material beyond the half-float range: stored at float (bytes/texel doubles)
+            prec=float
+            "$btf" fit "$data" -o "$work/$name-$m.exr" --model "$m" --precision float --quiet --no-resume >/dev/null
+            notes="$notes $m"
+        fi
         "$btf" eval "$work/$name-$m.exr" "$data" --json --quiet >"$work/$name-$m.json"
         "$btf" eval "$work/$name-$m.exr" "$data" --json --quiet --holdout "$k" >"$work/$name-$m-ho.json"
-        echo "| $m | $(json_field "$work/$name-$m.json" mae mean) | $(json_field "$work/$name-$m.json" psnr mean) | $(json_field "$work/$name-$m-ho.json" mae mean) | $(json_field "$work/$name-$m-ho.json" psnr mean) | $(bpt $m) |"
+        local b; b=$(bpt $m); [ $prec = float ] && b="$((b * 2)) (float)"
+        echo "| $m | $(json_field "$work/$name-$m.json" mae mean) | $(json_field "$work/$name-$m.json" psnr mean) | $(colour "$work/$name-$m.json") | $(json_field "$work/$name-$m-ho.json" mae mean) | $(json_field "$work/$name-$m-ho.json" psnr mean) | $(colour "$work/$name-$m-ho.json") | $b |"
     done
+    [ -z "$notes" ] || { echo; echo "(fitted at float precision, the half-precision fit failing:$notes)"; }
 }
 
 synth_table() { # synth_table MATERIAL SIZE
@@ -53,7 +66,7 @@ EOF
 }
 
 echo "### Real RTI captures (half-precision materials)"
-for cap in icon-san-michele:6 loewenkopf:6; do
+for cap in icon-san-michele:6 loewenkopf:6 painted-door:6 fresco-fragment:6 icon-demetrios:6 canvas-fattori:6 canvas-marina:6; do
     name=${cap%%:*}
     k=${cap##*:}
     data=$root/tests/data/rti/$name

@@ -371,6 +371,34 @@ static void test_skip_missing_lights(void **state) {
     free(copy);
 }
 
+/* Eight lights: too few for HSH's nine coefficients. The material is scored
+ * with the baselines that can be fitted; HSH is named as not fitted. */
+static void test_baseline_with_too_few_lights(void **state) {
+    (void)state;
+    char *dir = btf_test_path(root, "lk8");
+    assert_int_equal(btf_test_system("mkdir -p '%s' && cp -r '%s/jpg' '%s/' && (echo 8; sed -n "
+                                     "2,9p '%s/dirs.lp') > '%s/dirs.lp'",
+                                     dir, capture, dir, capture, dir),
+                     0);
+    char *mat = btf_test_path(root, "lk8.exr");
+    char args[8192];
+    snprintf(args, sizeof args, "fit '%s' -o '%s' --threads 2 -q", dir, mat);
+    assert_int_equal(run(args, "lk8_fit.txt"), 0);
+    snprintf(args, sizeof args, "eval '%s' '%s' --threads 2 --json", mat, dir);
+    assert_int_equal(run(args, "lk8.json"), 0);
+    char *j = read_out("lk8.json");
+    assert_non_null(strstr(j, "{\"model\":\"ptm\""));
+    assert_null(strstr(j, "{\"model\":\"hsh\""));
+    free(j);
+    snprintf(args, sizeof args, "eval '%s' '%s' --threads 2", mat, dir);
+    assert_int_equal(run(args, "lk8.txt"), 0);
+    char *t = read_out("lk8.txt");
+    assert_non_null(strstr(t, "hsh        (not fitted: too few lights)"));
+    free(t);
+    free(mat);
+    free(dir);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_colour_score_fields),
@@ -380,6 +408,7 @@ int main(void) {
         cmocka_unit_test(test_holdout_of_nothing_refused),
         cmocka_unit_test(test_error_map),
         cmocka_unit_test(test_skip_missing_lights),
+        cmocka_unit_test(test_baseline_with_too_few_lights),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -344,7 +344,7 @@ static void fill_rect(float *px, int pw, int ph, int x0, int y0, int w, int h, c
 }
 
 static bool write_error_map(const char *path, const error_map *em, const char *const *names,
-                            int width, int height, btf_error *err) {
+                            const bool *absent, int width, int height, btf_error *err) {
     /* small captures are scaled up so that the map is readable */
     int longest = width > height ? width : height;
     int s = longest >= 200 ? 1 : (200 + longest - 1) / longest;
@@ -374,6 +374,11 @@ static bool write_error_map(const char *path, const error_map *em, const char *c
     for (int k = 0; k < N_SLOTS; k++) {
         int y0 = top + k * (ph + gap);
         btf__font_draw(px, iw, ih, gap, y0 + ph / 2 - 8, 2, names[k], white);
+        if (absent[k]) {
+            btf__font_draw(px, iw, ih, left, y0 + ph / 2 - 8, 2, "NOT FITTED: TOO FEW LIGHTS",
+                           white);
+            continue;
+        }
         for (int y = 0; y < ph; y++)
             for (int x = 0; x < pw; x++) {
                 size_t t = (size_t)(y / s) * width + (size_t)(x / s);
@@ -487,6 +492,7 @@ typedef struct view_job {
     error_map *em;
     int *strips;
     bool first_views; /* strips are written for this view */
+    bool *absent;     /* N_SLOTS: set for a baseline with too few lights to fit */
 } view_job;
 
 static btf_result score_view(const view_job *j, btf_error *err) {
@@ -552,7 +558,11 @@ static btf_result score_view(const view_job *j, btf_error *err) {
         lobe_only = fit_laf;
     }
     score[SLOT_LAF] = &lobe_only;
-    if (own->model == BTF_MODEL_PTM) {
+    /* the linear baselines need as many lights as coefficients: without
+     * them they are left out (a model's own fit refuses the same) */
+    if (own->model != BTF_MODEL_PTM && kept.n_lights < btf_model_param_count(BTF_MODEL_PTM, 0)) {
+        j->absent[SLOT_PTM] = true;
+    } else if (own->model == BTF_MODEL_PTM) {
         score[SLOT_PTM] = own;
     } else {
         if ((r = fit_one_view(m, BTF_MODEL_PTM, 0, 0, &kept, v, o->threads, &fit_ptm, err)) !=
@@ -561,7 +571,9 @@ static btf_result score_view(const view_job *j, btf_error *err) {
         have_ptm = true;
         score[SLOT_PTM] = &fit_ptm;
     }
-    if (own->model == BTF_MODEL_HSH) {
+    if (own->model != BTF_MODEL_HSH && kept.n_lights < btf_model_param_count(BTF_MODEL_HSH, 0)) {
+        j->absent[SLOT_HSH] = true;
+    } else if (own->model == BTF_MODEL_HSH) {
         score[SLOT_HSH] = own;
     } else {
         if ((r = fit_one_view(m, BTF_MODEL_HSH, 0, 0, &kept, v, o->threads, &fit_hsh, err)) !=
@@ -587,6 +599,8 @@ static btf_result score_view(const view_job *j, btf_error *err) {
             for (int c = 0; c < 3; c++)
                 meas[c] = data->samples[(t * 3 + c) * data->n_lights + l];
             for (int s = 0; s < N_SLOTS; s++) {
+                if (!score[s])
+                    continue;
                 float y[3];
                 float worst = 0.0f, sum = 0.0f;
                 for (int c = 0; c < 3; c++) {
@@ -672,6 +686,7 @@ int btf_cmd_eval(int argc, char **argv) {
     for (int s = 0; s < N_SLOTS; s++)
         btf_colour_score_init(&colour[s], 0, 0, 0);
     error_map em = {0};
+    bool absent[N_SLOTS] = {false};
     size_t texels = (size_t)m.width * m.height;
     int n_vr = 0;
     rc = BTF_EXIT_RUNTIME;
@@ -746,7 +761,8 @@ int btf_cmd_eval(int argc, char **argv) {
                         .colour = view_colour,
                         .em = &em,
                         .strips = &strips,
-                        .first_views = n_vr <= 3};
+                        .first_views = n_vr <= 3,
+                        .absent = absent};
         r = score_view(&job, &err);
         btf_view_data_free(ds, &data);
         if (r != BTF_OK) {
@@ -791,10 +807,17 @@ int btf_cmd_eval(int argc, char **argv) {
                 metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]),
                         b = metrics_of(&vr[i].acc[SLOT_LAF]), p = metrics_of(&vr[i].acc[SLOT_PTM]),
                         h = metrics_of(&vr[i].acc[SLOT_HSH]);
-                for (int c = 0; c < 4; c++)
-                    fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%.6g,%.6g\n",
-                            vr[i].view, vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c],
-                            a.psnr[c], b.mae[c], b.rmse[c], b.psnr[c], p.mae[c], h.mae[c]);
+                for (int c = 0; c < 4; c++) {
+                    /* an empty field for a baseline not fitted (too few lights) */
+                    char pm[32] = "", hm[32] = "";
+                    if (!absent[SLOT_PTM])
+                        snprintf(pm, sizeof pm, "%.6g", p.mae[c]);
+                    if (!absent[SLOT_HSH])
+                        snprintf(hm, sizeof hm, "%.6g", h.mae[c]);
+                    fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%s,%s\n", vr[i].view,
+                            vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
+                            b.rmse[c], b.psnr[c], pm, hm);
+                }
             }
             wrote = fclose(f) == 0;
         }
@@ -804,7 +827,7 @@ int btf_cmd_eval(int argc, char **argv) {
             goto done;
         }
     }
-    if (o.error_map && !write_error_map(o.error_map, &em, names, m.width, m.height, &err)) {
+    if (o.error_map && !write_error_map(o.error_map, &em, names, absent, m.width, m.height, &err)) {
         fprintf(stderr, "btf eval: %s: cannot write the error map: %s\n", o.error_map, err.message);
         goto done;
     }
@@ -821,6 +844,8 @@ int btf_cmd_eval(int argc, char **argv) {
         static const char *const base_json[N_SLOTS] = {
             "", "{\"model\":\"laf\",\"lobes\":1,", "{\"model\":\"ptm\",", "{\"model\":\"hsh\","};
         for (int s = SLOT_LAF; s < N_SLOTS; s++) {
+            if (absent[s])
+                continue; /* too few lights to fit it */
             printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
             json_metrics(stdout, &ms[s], &colour[s]);
             putchar('}');
@@ -841,6 +866,10 @@ int btf_cmd_eval(int argc, char **argv) {
                o.holdout ? " (held-out lights only)" : "");
         printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
         for (int k = 0; k < N_SLOTS; k++) {
+            if (absent[k]) {
+                printf("%-10s (not fitted: too few lights)\n", names[k]);
+                continue;
+            }
             printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k].mae[0],
                    ms[k].mae[1], ms[k].mae[2], ms[k].mae[3]);
             printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k].rmse[0], ms[k].rmse[1],
@@ -855,10 +884,11 @@ int btf_cmd_eval(int argc, char **argv) {
         printf("%-10s %11s %12s %13s %13s\n", "model", "off colour", "large error", "max modelled",
                "max measured");
         for (int k = 0; k < N_SLOTS; k++)
-            printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
-                   100.0 * btf_colour_score_off_share(&colour[k]),
-                   100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
-                   colour[k].max_measured);
+            if (!absent[k])
+                printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
+                       100.0 * btf_colour_score_off_share(&colour[k]),
+                       100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
+                       colour[k].max_measured);
     }
     rc = BTF_EXIT_OK;
 done:
