@@ -18,7 +18,8 @@ static void print_usage(FILE *out) {
             "views, lights, image size, format, colour space, sampling, images found, the\n"
             "missing files (first %d) and warnings such as an .lp whose count line disagrees\n"
             "with the lights it lists.\n\n"
-            "PATH is a dataset directory, an RTI .lp file or a btfkit-dataset.txt manifest;\n"
+            "PATH is a dataset directory, an RTI .lp file, a Bonn BTF database .btf file\n"
+            "(UBO2014) or a btfkit-dataset.txt manifest;\n"
             "a material file (.exr) written by `btf fit` is described instead.\n\n"
             "options:\n"
             "  --json            one JSON object on stdout instead of text\n"
@@ -94,7 +95,10 @@ static void print_text(const btf_dataset *ds, const btf_dataset_desc *d) {
         printf("lights:      %d to %d per view\n", min_lights, d->n_lights);
     printf("light theta: %.1f to %.1f deg\n", lo, hi);
     printf("size:        %d x %d\n", d->width, d->height);
-    printf("format:      %s\n", btf_image_format_name(d->format));
+    if (btf_dataset_container(ds))
+        printf("container:   %s\n", btf_dataset_container(ds));
+    else
+        printf("format:      %s\n", btf_image_format_name(d->format));
     printf("colorspace:  %s\n", btf_colorspace_name(d->colorspace));
     printf("sampling:    %s\n", btf_sampling_kind_name(d->sampling));
     printf("images:      %d found, %d missing\n", d->n_images, d->n_missing);
@@ -130,7 +134,12 @@ static void print_json(const btf_dataset *ds, const btf_dataset_desc *d) {
             printf(", ");
         json_string(stdout, btf_dataset_missing_name(ds, i));
     }
-    printf("], \"lights_per_view\": [");
+    printf("], \"container\": ");
+    if (btf_dataset_container(ds))
+        json_string(stdout, btf_dataset_container(ds));
+    else
+        printf("null");
+    printf(", \"lights_per_view\": [");
     for (int v = 0; v < d->n_views; v++)
         printf("%s%d", v ? ", " : "", btf_dataset_light_count(ds, v));
     printf("], \"warnings\": [");

@@ -23,9 +23,12 @@ typedef enum btf_layout {
     BTF_LAYOUT_UTIA,    /* tv000_pv000/tl000_pl000_tv000_pv000.png|exr */
     BTF_LAYOUT_RTI,     /* one view, a .lp file: count, then "file x y z" per light */
     BTF_LAYOUT_BTFKIT,  /* written by `btf synth`: btfkit-dataset.txt manifest, see below */
+    BTF_LAYOUT_UBO2014, /* one Bonn BTF database file, *.btf: a matrix factorisation
+                           (!DFMF08FC, !FMF12FCE, !FMF06FC), see docs/ubo2014.md */
 } btf_layout;
 
-const char *btf_layout_name(btf_layout layout); /* "ubo2003", "utia", "rti", "btfkit" */
+/* "ubo2003", "utia", "rti", "btfkit", "ubo2014" */
+const char *btf_layout_name(btf_layout layout);
 
 /* The btfkit layout. DIR/btfkit-dataset.txt is a text manifest, one record a
  * line, '#' starts a comment, unknown keys are ignored:
@@ -44,7 +47,7 @@ const char *btf_layout_name(btf_layout layout); /* "ubo2003", "utia", "rti", "bt
 typedef struct btf_dataset btf_dataset;
 
 typedef struct btf_dataset_open_info {
-    const char *path;               /* directory (or, for RTI, the .lp file itself) */
+    const char *path;               /* directory, or the RTI .lp file, or a .btf file */
     btf_colorspace colorspace;      /* AUTO: sRGB for 8/16-bit, linear for EXR */
     const btf_allocator *allocator; /* NULL: malloc */
     size_t memory_budget;           /* bytes one loaded view may take; 0: 8 GiB */
@@ -78,7 +81,8 @@ void btf_dataset_get_desc(const btf_dataset *dataset, btf_dataset_desc *out);
 const btf_direction *btf_dataset_view_dir(const btf_dataset *dataset, int view);
 int btf_dataset_light_count(const btf_dataset *dataset, int view);
 const btf_direction *btf_dataset_light_dir(const btf_dataset *dataset, int view, int light);
-/* Path of the image, or NULL where the file is missing. */
+/* Path of the image, or NULL where the file is missing (always NULL for a
+ * .btf file, which holds no images: n_images counts its views x lights). */
 const char *btf_dataset_image_path(const btf_dataset *dataset, int view, int light);
 /* Human-readable names of missing images (i < n_missing), e.g. the .lp line
  * that names a file that does not exist. */
@@ -87,6 +91,10 @@ const char *btf_dataset_missing_name(const btf_dataset *dataset, int i);
  * an .lp whose count line disagrees with the lights it lists, or image files
  * whose names carry no angles (i < btf_dataset_warning_count). */
 int btf_dataset_warning_count(const btf_dataset *dataset);
+/* For a dataset that is one container file (a Bonn .btf), one line on what it
+ * holds (signature, version, scalar type, components, colour model); NULL for
+ * image datasets. */
+const char *btf_dataset_container(const btf_dataset *dataset);
 const char *btf_dataset_warning(const btf_dataset *dataset, int i);
 
 /* One view's surface reflectance field in texel-major order: for texel t

@@ -3,6 +3,7 @@
 /* madvise and MADV_HUGEPAGE are not in POSIX. */
 #define _DEFAULT_SOURCE
 #include "dataset/dataset_internal.h"
+#include "dataset/dataset_ubo2014.h"
 
 #include <dirent.h>
 #include <errno.h>
@@ -56,6 +57,7 @@ struct btf_dataset {
     btf_colorspace load_colorspace; /* what btf_image_load is asked for */
     size_t budget;
     int threads;
+    btf__btf14 *btf14; /* a Bonn .btf file (dataset_ubo2014.c), else NULL */
 };
 
 /* ---- small helpers ------------------------------------------------------- */
@@ -70,6 +72,8 @@ const char *btf_layout_name(btf_layout layout) {
         return "rti";
     case BTF_LAYOUT_BTFKIT:
         return "btfkit";
+    case BTF_LAYOUT_UBO2014:
+        return "ubo2014";
     case BTF_LAYOUT_UNKNOWN:
         break;
     }
@@ -679,6 +683,54 @@ static void detect_sampling(btf_dataset *ds) {
     }
 }
 
+/* ---- Bonn .btf file ------------------------------------------------------ */
+
+/* Takes the directions and sizes from the file; there are no images, so
+ * finish() does not run. */
+static btf_result open_btf14(btf_dataset *ds, const char *path, btf_error *err) {
+    btf_result res = btf__btf14_open(path, ds->a, &ds->btf14, err);
+    if (res != BTF_OK)
+        return res;
+    const btf__btf14_info *fi = btf__btf14_get_info(ds->btf14);
+    ds->views = btf__calloc(ds->a, (size_t)fi->n_views, sizeof *ds->views);
+    if (!ds->views)
+        return oom(err, path);
+    ds->n_views = fi->n_views;
+    for (int v = 0; v < fi->n_views; v++) {
+        ds_view *view = &ds->views[v];
+        view->dir = btf__btf14_view_dir(ds->btf14, v);
+        view->lights = btf__calloc(ds->a, (size_t)fi->n_lights, sizeof *view->lights);
+        if (!view->lights)
+            return oom(err, path);
+        view->n_lights = fi->n_lights;
+        for (int l = 0; l < fi->n_lights; l++)
+            view->lights[l].dir = btf__btf14_light_dir(ds->btf14, l);
+    }
+    btf_dataset_desc *d = &ds->desc;
+    d->layout = BTF_LAYOUT_UBO2014;
+    d->path = ds->path;
+    d->width = fi->width;
+    d->height = fi->height;
+    d->n_views = fi->n_views;
+    d->n_lights = fi->n_lights;
+    d->n_images = fi->n_views * fi->n_lights;
+    d->format = BTF_IMAGE_FORMAT_UNKNOWN;
+    d->colorspace = BTF_COLORSPACE_LINEAR;
+    detect_sampling(ds);
+    int mv, ml;
+    float off = btf__btf14_light_mismatch(ds->btf14, &mv, &ml);
+    if (off > ANGLE_TOL_DEG)
+        warn(ds,
+             "the lights of file view %d differ from those of view 0 (light %d by %.2f deg); "
+             "view 0's are used for every view, as by the reference reader",
+             mv, ml, (double)off);
+    char why[256];
+    if (d->sampling == BTF_SAMPLING_CUSTOM &&
+        !btf__btf14_check_ubo2014(ds->btf14, ANGLE_TOL_DEG, why, sizeof why))
+        warn(ds, "the directions are not btfkit's UBO2014 sampling: %s", why);
+    return BTF_OK;
+}
+
 static btf_result finish(btf_dataset *ds, btf_error *err) {
     qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
     const char *first = NULL;
@@ -757,6 +809,8 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
     if (S_ISREG(st.st_mode)) {
         if (ends_with_ci(path, ".lp")) {
             res = open_rti(ds, path, err);
+        } else if (ends_with_ci(path, ".btf")) {
+            res = open_btf14(ds, path, err);
         } else if (!strcmp(base_name(path), BTF_DATASET_MANIFEST)) {
             char *dir = btf__strdup(ds->a, path);
             res = dir ? BTF_OK : oom(err, path);
@@ -771,7 +825,8 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
             }
         } else {
             res = btf__fail(err, BTF_ERROR_FORMAT,
-                            "%s: is a file; a dataset is a directory, an RTI .lp file or a %s",
+                            "%s: is a file; a dataset is a directory, an RTI .lp file, a Bonn "
+                            ".btf file or a %s",
                             path, BTF_DATASET_MANIFEST);
         }
     } else if (S_ISDIR(st.st_mode)) {
@@ -812,7 +867,7 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
     } else {
         res = btf__fail(err, BTF_ERROR_FORMAT, "%s: neither a directory nor a regular file", path);
     }
-    if (res == BTF_OK)
+    if (res == BTF_OK && !ds->btf14)
         res = finish(ds, err);
     if (res == BTF_OK && ds->warnings_dropped)
         warn(ds, "(%d more warnings)", ds->warnings_dropped);
@@ -839,6 +894,7 @@ void btf_dataset_close(btf_dataset *ds) {
         btf__free(a, view->lights);
     }
     btf__free(a, ds->views);
+    btf__btf14_close(ds->btf14);
     list_free(a, &ds->missing);
     list_free(a, &ds->warnings);
     btf__free(a, ds->path);
@@ -889,6 +945,10 @@ const char *btf_dataset_missing_name(const btf_dataset *ds, int i) {
 
 int btf_dataset_warning_count(const btf_dataset *ds) {
     return ds ? ds->warnings.count : 0;
+}
+
+const char *btf_dataset_container(const btf_dataset *ds) {
+    return ds && ds->btf14 ? btf__btf14_description(ds->btf14) : NULL;
 }
 
 const char *btf_dataset_warning(const btf_dataset *ds, int i) {
@@ -1126,11 +1186,59 @@ static int decoder_threads(const btf_dataset *ds) {
     return n < 1 ? 1 : n > 8 ? 8 : (int)n;
 }
 
+/* A view of a .btf file: the buffers of load_view, filled by the factor
+ * product (no images, no decoder threads, no cache). */
+static btf_result load_view_btf14(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
+                                  btf_error *err) {
+    const int w = ds->desc.width, h = ds->desc.height, n = ds->desc.n_lights;
+    size_t bytes;
+    btf_error why = {0};
+    btf_result res = view >= 0 && view < ds->n_views
+                         ? btf__dataset_view_bytes(w, h, n, ds->budget, &bytes, &why)
+                         : btf__fail(&why, BTF_ERROR_INVALID_ARGUMENT,
+                                     "view %d does not exist (%d views)", view, ds->n_views);
+    bool keep = res == BTF_OK && reuse && out->samples && out->light_dirs && out->width == w &&
+                out->height == h && out->n_lights == n;
+    float *samples = keep ? out->samples : NULL;
+    btf_direction *dirs = keep ? out->light_dirs : NULL;
+    if (keep) { /* out's copies go, the buffers stay */
+        out->samples = NULL;
+        out->light_dirs = NULL;
+    }
+    if (reuse)
+        btf_view_data_free(ds, out);
+    memset(out, 0, sizeof *out);
+    if (res != BTF_OK)
+        return btf__fail(err, res, "%s: %s", ds->path, why.message);
+    out->samples = samples ? samples : btf__alloc(ds->a, bytes - (size_t)n * sizeof *dirs);
+    out->light_dirs = dirs ? dirs : btf__calloc(ds->a, (size_t)n, sizeof *dirs);
+    if (!out->samples || !out->light_dirs) {
+        btf_view_data_free(ds, out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
+                         ds->path, view, (double)bytes / 1048576.0);
+    }
+    res = btf__btf14_read_view(ds->btf14, view, out->samples, ds->budget, err);
+    if (res != BTF_OK) {
+        btf_view_data_free(ds, out);
+        return res;
+    }
+    for (int l = 0; l < n; l++)
+        out->light_dirs[l] = ds->views[view].lights[l].dir;
+    out->view = view;
+    out->width = w;
+    out->height = h;
+    out->n_lights = n;
+    out->view_dir = ds->views[view].dir;
+    return BTF_OK;
+}
+
 /* reuse: out->samples / out->light_dirs of an earlier load, kept when they
  * have the size this view needs (its pages are already mapped and faulted
  * in, which for a 256 x 256 x 81 view costs more than decoding a light). */
 static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
                             btf_error *err) {
+    if (ds && ds->btf14)
+        return load_view_btf14(ds, view, out, reuse, err);
     float *old_samples = NULL;
     btf_direction *old_dirs = NULL;
     size_t old_values = 0;
