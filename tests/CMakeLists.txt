@@ -7,7 +7,7 @@ file(MAKE_DIRECTORY ${BTF_TEST_TMP})
 # Real captures live beside the checkout; tests that need them skip without it.
 get_filename_component(BTF_SHARED_DATA ${PROJECT_SOURCE_DIR}/../shared/data ABSOLUTE)
 
-add_library(btf_test_util STATIC util/test_util.c)
+add_library(btf_test_util STATIC util/test_util.c util/btf14_write.c)
 target_include_directories(btf_test_util PUBLIC util ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf_test_util PUBLIC btf_fit PkgConfig::CMOCKA)
 target_compile_definitions(btf_test_util PUBLIC _POSIX_C_SOURCE=200809L)
@@ -50,6 +50,7 @@ btf_add_test(reference)
 btf_add_test(image)
 btf_add_test(dataset)
 btf_add_test(dataset_reload)
+btf_add_test(ubo2014)
 # The image tests write reference files with libpng, libjpeg and OpenEXRCore directly.
 target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
 btf_add_test(material)

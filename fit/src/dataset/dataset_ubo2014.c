@@ -301,7 +301,7 @@ static btf_result read_angles(cursor *c, const uint8_t *p, const char *what, int
     pd = fmod(pd, 360.0);
     if (pd < 0.0)
         pd += 360.0;
-    if (pd >= 360.0)
+    if (pd >= 360.0 || td < 1e-4) /* at the pole the azimuth means nothing */
         pd = 0.0;
     *out = btf_direction_from_angles(td > 90.0 ? 90.0f : (float)td, (float)pd);
     return BTF_OK;
@@ -490,8 +490,8 @@ static btf_result skip_matrices(cursor *c, const char *what, uint64_t rows, uint
 static btf_result check_components(cursor *c, const char *what, uint32_t k) {
     if (k >= 1 && k <= INT_MAX)
         return BTF_OK;
-    return btf__fail(c->err, BTF_ERROR_FORMAT, "%s: %s component count %u: expected 1 or more",
-                     c->path, what, k);
+    return btf__fail(c->err, BTF_ERROR_FORMAT, "%s: %s component count %u: expected 1 to %d",
+                     c->path, what, k, INT_MAX);
 }
 
 static btf_result read_dfmf(btf__btf14 *b, cursor *c) {
