@@ -70,6 +70,21 @@ btf_add_test(cli_fit TIMEOUT 600)
 # Headers that claim huge sizes, overflowing sizes, degenerate remap images.
 btf_add_test(robustness)
 target_link_libraries(test_robustness PRIVATE ZLIB::ZLIB)
+# A 151 x 151 .btf (16 x 16 texels; 64 x 64 in the long variant) through `btf info`,
+# `btf fit`, `btf eval` and, with Vulkan, `btf-demo --material`.
+btf_add_test(ubo2014_fit TIMEOUT 600)
+add_executable(test_ubo2014_fit64 test_ubo2014_fit.c)
+target_link_libraries(test_ubo2014_fit64 PRIVATE btf_test_util)
+target_compile_definitions(test_ubo2014_fit64 PRIVATE BTF_UBO2014_FIT_SIZE=64)
+add_test(NAME ubo2014_fit64 COMMAND test_ubo2014_fit64)
+set_tests_properties(ubo2014_fit64 PROPERTIES TIMEOUT 3600 LABELS long SKIP_RETURN_CODE 77
+  ENVIRONMENT "BTF_TEST_TMP=${BTF_TEST_TMP};BTF_CLI=$<TARGET_FILE:btf>")
+if(BTF_BUILD_VULKAN)
+  foreach(t test_ubo2014_fit test_ubo2014_fit64)
+    target_compile_definitions(${t} PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+    add_dependencies(${t} btf-demo btf)
+  endforeach()
+endif()
 
 # libbtf_vk: every test runs under the Khronos validation layer (skips without a device).
 if(BTF_BUILD_VULKAN)
