@@ -80,6 +80,10 @@ static void test_material_rt(void **state) {
     (void)state;
     replay("material_rt", 7);
 }
+static void test_btf14(void **state) {
+    (void)state;
+    replay("btf14", 8);
+}
 
 /* The harness's own checks must fire: an .lp that parses is checked entry by
  * entry, and nothing here may abort. An empty input is the smallest case of
@@ -110,6 +114,7 @@ int main(void) {
         cmocka_unit_test(test_manifest),
         cmocka_unit_test(test_image),
         cmocka_unit_test(test_material_rt),
+        cmocka_unit_test(test_btf14),
         cmocka_unit_test(test_empty_and_tiny_inputs),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -8,10 +8,10 @@
 option(BTF_FUZZ "Build libFuzzer executables of the fuzz harnesses (clang)" OFF)
 set(BTF_FUZZ_SMOKE_SECONDS 20 CACHE STRING "Seconds each harness runs under ctest -L fuzz")
 
-set(BTF_FUZZ_HARNESSES material lp names manifest image material_rt)
+set(BTF_FUZZ_HARNESSES material lp names manifest image material_rt btf14)
 
 add_library(btf_fuzz_harness STATIC fuzz_util.c fuzz_material.c fuzz_lp.c fuzz_names.c
-  fuzz_manifest.c fuzz_image.c fuzz_material_rt.c)
+  fuzz_manifest.c fuzz_image.c fuzz_material_rt.c fuzz_btf14.c)
 target_include_directories(btf_fuzz_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
   ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf_fuzz_harness PUBLIC btf_fit)
@@ -60,3 +60,8 @@ endif()
 # Remakes the binary seeds: btf_fuzz_make_seeds corpus/material corpus/image
 add_executable(btf_fuzz_make_seeds make_seeds.c)
 target_link_libraries(btf_fuzz_make_seeds PRIVATE btf_fit)
+# ... and those of btf14 with the tests' .btf writer: btf_fuzz_make_btf14_seeds corpus/btf14
+if(TARGET btf_test_util)
+  add_executable(btf_fuzz_make_btf14_seeds make_btf14_seeds.c)
+  target_link_libraries(btf_fuzz_make_btf14_seeds PRIVATE btf_test_util)
+endif()
