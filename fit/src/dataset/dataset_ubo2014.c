@@ -749,27 +749,13 @@ static void to_floats(const uint8_t *src, int scalar, size_t n, float *dst) {
     }
 }
 
-static float dot(const float *a, const float *b, int k) {
-    float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f;
-    int i = 0;
-    for (; i + 4 <= k; i += 4) {
-        s0 += a[i] * b[i];
-        s1 += a[i + 1] * b[i + 1];
-        s2 += a[i + 2] * b[i + 2];
-        s3 += a[i + 3] * b[i + 3];
-    }
-    for (; i < k; i++)
-        s0 += a[i] * b[i];
-    return (s0 + s1) + (s2 + s3);
-}
-
 typedef struct view_work {
     const btf__btf14 *b;
-    float *u[3];  /* per channel: n_lights x k, file light order */
+    float *ut[3]; /* per channel: k x n_lights, U transposed, file light order */
     float *s;     /* chunk x k SxV floats */
+    float *acc;   /* n_lights sums */
     uint8_t *raw; /* the bytes of the largest read */
     size_t chunk; /* texels per SxV read */
-    size_t raw_cap;
 } view_work;
 
 /* Reads `count` x k scalars at `off` into dst as floats. */
@@ -782,19 +768,29 @@ static btf_result read_floats(const view_work *w, uint64_t off, size_t count, in
     return r;
 }
 
-/* out[((t * 3 + ch) * L + slot[l])] = U_l . SxV_t for the texels of chunk j0. */
-static void multiply(const view_work *w, int ch, const float *u, size_t u_stride, size_t j0,
-                     size_t n, float *samples) {
+/* out[((t * 3 + ch) * L + slot[l])] = U_l . SxV_t for the texels of chunk
+ * j0, as n_lights multiply-adds per component on U transposed: the loop
+ * over lights vectorises without reassociating a sum. */
+static void multiply(const view_work *w, int ch, size_t j0, size_t n, float *samples) {
     const btf__btf14 *b = w->b;
-    const int L = b->info.n_lights, k = b->ch[ch].k;
+    const size_t L = (size_t)b->info.n_lights, k = (size_t)b->ch[ch].k;
     const size_t W = (size_t)b->info.width, H = (size_t)b->info.height;
+    const float *ut = w->ut[ch];
+    float *acc = w->acc;
     for (size_t j = 0; j < n; j++) {
         size_t col = j0 + j, yf = col / W, x = col % W;
         size_t t = (H - 1 - yf) * W + x; /* the file's origin is at the bottom */
-        float *out = samples + (t * 3 + (size_t)ch) * (size_t)L;
-        const float *s = w->s + j * (size_t)k;
-        for (int l = 0; l < L; l++)
-            out[b->slot[l]] = dot(u + (size_t)l * u_stride, s, k);
+        float *out = samples + (t * 3 + (size_t)ch) * L;
+        const float *s = w->s + j * k;
+        for (size_t l = 0; l < L; l++)
+            acc[l] = s[0] * ut[l];
+        for (size_t i = 1; i < k; i++) {
+            const float si = s[i], *row = ut + i * L;
+            for (size_t l = 0; l < L; l++)
+                acc[l] += si * row[l];
+        }
+        for (size_t l = 0; l < L; l++)
+            out[b->slot[l]] = acc[l];
     }
 }
 
@@ -845,16 +841,17 @@ btf_result btf__btf14_read_view(const btf__btf14 *b, int view, float *samples, s
         kmax = b->ch[ch].k > kmax ? b->ch[ch].k : kmax;
         smax = b->ch[ch].scalar > smax ? b->ch[ch].scalar : smax;
     }
-    /* Working memory: the view's U rows (three channels) and one SxV chunk,
-     * in floats, and the raw bytes of the larger read. All counts passed the
-     * file-size checks, so the products fit 64 bits; size_t may not. */
+    /* Working memory: the view's U rows (three channels, as read and
+     * transposed), one SxV chunk in floats, and the raw bytes of the larger
+     * read. All counts passed the file-size checks, so the products fit 64
+     * bits; size_t may not. */
     view_work w = {.b = b};
     size_t chunk = CHUNK_BYTES / ((size_t)kmax * sizeof(float));
     w.chunk = chunk < 1 ? 1 : chunk > T ? T : chunk;
     uint64_t u_floats = (uint64_t)L * 3 * (uint64_t)kmax;
     uint64_t s_floats = (uint64_t)w.chunk * (uint64_t)kmax;
     uint64_t raw = (u_floats > s_floats ? u_floats : s_floats) * (uint64_t)smax;
-    uint64_t total = (u_floats + s_floats) * sizeof(float) + raw;
+    uint64_t total = (2 * u_floats + s_floats + L) * sizeof(float) + raw;
     if (budget && total > budget)
         return btf__fail(err, BTF_ERROR_LIMIT,
                          "%s: decoding a view needs %.1f MiB of factor rows, more than the memory "
@@ -864,12 +861,15 @@ btf_result btf__btf14_read_view(const btf__btf14 *b, int view, float *samples, s
         return btf__fail(err, BTF_ERROR_LIMIT, "%s: decoding a view needs %.1f MiB", b->path,
                          (double)total / 1048576.0);
     float *u_all = btf__alloc(b->a, (size_t)u_floats * sizeof(float));
+    float *ut_all = btf__alloc(b->a, (size_t)u_floats * sizeof(float));
     w.s = btf__alloc(b->a, (size_t)s_floats * sizeof(float));
+    w.acc = btf__alloc(b->a, L * sizeof(float));
     w.raw = btf__alloc(b->a, (size_t)raw);
     btf_result r = BTF_OK;
-    if (!u_all || !w.s || !w.raw)
+    if (!u_all || !ut_all || !w.s || !w.acc || !w.raw)
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
                       b->path, view, (double)total / 1048576.0);
+    const float *u[3];
     size_t u_stride[3];
     if (r == BTF_OK && shared) {
         /* FMF rows are (view, light, channel): the view's rows are contiguous */
@@ -877,17 +877,25 @@ btf_result btf__btf14_read_view(const btf__btf14 *b, int view, float *samples, s
         uint64_t off = c->u_off + (uint64_t)fv * L * 3 * (uint64_t)c->k * (uint64_t)c->scalar;
         r = read_floats(&w, off, L * 3, c->k, c->scalar, u_all, err);
         for (int ch = 0; ch < 3; ch++) {
-            w.u[ch] = u_all + (size_t)ch * (size_t)c->k;
+            u[ch] = u_all + (size_t)ch * (size_t)c->k;
             u_stride[ch] = 3 * (size_t)c->k;
         }
     } else if (r == BTF_OK) {
         for (int ch = 0; ch < 3 && r == BTF_OK; ch++) {
             const chan_layout *c = &b->ch[ch];
             uint64_t off = c->u_off + (uint64_t)fv * L * (uint64_t)c->k * (uint64_t)c->scalar;
-            w.u[ch] = u_all + (size_t)ch * L * (size_t)kmax;
+            u[ch] = u_all + (size_t)ch * L * (size_t)kmax;
             u_stride[ch] = (size_t)c->k;
-            r = read_floats(&w, off, L, c->k, c->scalar, w.u[ch], err);
+            r = read_floats(&w, off, L, c->k, c->scalar, u_all + (size_t)ch * L * (size_t)kmax,
+                            err);
         }
+    }
+    for (int ch = 0; ch < 3 && r == BTF_OK; ch++) {
+        const size_t k = (size_t)b->ch[ch].k;
+        w.ut[ch] = ut_all + (size_t)ch * L * (size_t)kmax;
+        for (size_t l = 0; l < L; l++)
+            for (size_t i = 0; i < k; i++)
+                w.ut[ch][i * L + l] = u[ch][l * u_stride[ch] + i];
     }
     for (size_t j0 = 0; j0 < T && r == BTF_OK; j0 += w.chunk) {
         size_t n = T - j0 < w.chunk ? T - j0 : w.chunk;
@@ -897,10 +905,12 @@ btf_result btf__btf14_read_view(const btf__btf14 *b, int view, float *samples, s
                 r = read_floats(&w, c->sxv_off + j0 * (uint64_t)c->k * (uint64_t)c->scalar, n, c->k,
                                 c->scalar, w.s, err);
             if (r == BTF_OK)
-                multiply(&w, ch, w.u[ch], u_stride[ch], j0, n, samples);
+                multiply(&w, ch, j0, n, samples);
         }
     }
     btf__free(b->a, u_all);
+    btf__free(b->a, ut_all);
+    btf__free(b->a, w.acc);
     btf__free(b->a, w.s);
     btf__free(b->a, w.raw);
     if (r != BTF_OK)
