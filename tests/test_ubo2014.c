@@ -489,7 +489,7 @@ static void test_ubo2014_sampling(void **state) {
         rad[2 * i] = (float)(ubo.dirs[i].theta_deg * PI / 180.0);
         rad[2 * i + 1] = (float)(ubo.dirs[i].phi_deg * PI / 180.0);
     }
-    for (int variant = 0; variant < 3; variant++) {
+    for (int variant = 0; variant < 4; variant++) {
         btf_test_btf14 s;
         memset(&s, 0, sizeof s);
         s.kind = BTF_TEST_DFMF;
@@ -501,10 +501,14 @@ static void test_ubo2014_sampling(void **state) {
         s.components[0] = s.components[1] = s.components[2] = 1;
         float *va = malloc(2 * 151 * sizeof *va);
         memcpy(va, rad, 2 * 151 * sizeof *va);
+        float *la = malloc(2 * 151 * sizeof *la);
+        memcpy(la, rad, 2 * 151 * sizeof *la);
         if (variant == 1)
             va[2 * 40] += (float)(2.0 * PI / 180.0);
+        if (variant == 3) /* every view lists the same lights, one of them moved */
+            la[2 * 100] -= (float)(1.0 * PI / 180.0);
         s.view_angles = va;
-        s.light_angles = rad;
+        s.light_angles = la;
         btf_test_btf14_random(&s, 11, 0.1, 0.9);
         btf_test_bytes bytes;
         assert_int_equal(btf_test_btf14_build(&s, &bytes), 0);
@@ -536,6 +540,11 @@ static void test_ubo2014_sampling(void **state) {
             assert_non_null(strstr(btf_dataset_warning(ds, 0), "not btfkit's UBO2014"));
             assert_non_null(strstr(btf_dataset_warning(ds, 0), "view 40"));
             assert_non_null(strstr(btf_dataset_warning(ds, 0), "2.00 deg"));
+        } else if (variant == 3) {
+            assert_int_equal(d.sampling, BTF_SAMPLING_CUSTOM);
+            assert_int_equal(nw, 1);
+            assert_non_null(strstr(btf_dataset_warning(ds, 0), "light 100"));
+            assert_non_null(strstr(btf_dataset_warning(ds, 0), "1.00 deg"));
         } else {
             assert_int_equal(d.sampling, BTF_SAMPLING_UBO2014);
             assert_int_equal(nw, 1);
@@ -546,6 +555,7 @@ static void test_ubo2014_sampling(void **state) {
         btf_test_bytes_free(&bytes);
         free(path);
         free(va);
+        free(la);
         btf_test_btf14_free(&s);
     }
     free(rad);

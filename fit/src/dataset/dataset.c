@@ -724,10 +724,13 @@ static btf_result open_btf14(btf_dataset *ds, const char *path, btf_error *err) 
              "the lights of file view %d differ from those of view 0 (light %d by %.2f deg); "
              "view 0's are used for every view, as by the reference reader",
              mv, ml, (double)off);
+    /* UBO2014 only when the lights are too (detect_sampling looks at views) */
     char why[256];
-    if (d->sampling == BTF_SAMPLING_CUSTOM &&
-        !btf__btf14_check_ubo2014(ds->btf14, ANGLE_TOL_DEG, why, sizeof why))
+    if (d->sampling != BTF_SAMPLING_UBO2003 &&
+        !btf__btf14_check_ubo2014(ds->btf14, ANGLE_TOL_DEG, why, sizeof why)) {
+        d->sampling = BTF_SAMPLING_CUSTOM;
         warn(ds, "the directions are not btfkit's UBO2014 sampling: %s", why);
+    }
     return BTF_OK;
 }
 
