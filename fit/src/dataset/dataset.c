@@ -246,7 +246,8 @@ static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *ou
         list_free(a, out);
         return res;
     }
-    qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
+    if (out->count > 1) /* an empty folder has no array: qsort(NULL) is undefined */
+        qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
     return BTF_OK;
 }
 
