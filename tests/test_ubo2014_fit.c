@@ -1,7 +1,9 @@
 /* A UBO2014-sized `.btf` (151 views x 151 lights, btfkit's UBO2014
  * directions) end to end through the CLI: `btf info` recognises it, `btf fit`
  * fits it, `btf eval` scores the material against it, and (with Vulkan)
- * `btf-demo --material` renders the material under the validation layer.
+ * `btf-demo --material` renders the material under the validation layer and
+ * `btf-demo --dataset FILE.btf --mode raw` the file's own data, which must
+ * look the same.
  * The file is a rank-3 factorisation per channel, as the real ones are: three
  * Lafortune-like basis BRDFs (U) mixed per texel (SxV), in half. The texel
  * count is BTF_UBO2014_FIT_SIZE squared (16 by default; the `long` variant
@@ -164,7 +166,34 @@ static void test_fit_end_to_end(void **state) {
     printf("  btf-demo: centre %.3f, corner %.3f\n", (double)img.pixels[mid],
            (double)img.pixels[corner]);
     assert_true(img.pixels[mid] > img.pixels[corner] + 0.05f);
+
+    /* the measured data itself: btf-demo --dataset FILE.btf --mode raw
+     * uploads every view of the file; the sphere must look like the fit */
+    char *raw = btf_test_path(dir, "raw.png");
+    rc = btf_test_system("'%s' --material '%s' --dataset '%s' --mode raw --validate --size 96 "
+                         "--light 45,0 --camera 0,0 --out '%s' > '%s' 2>&1",
+                         BTF_DEMO_EXE, mat, btf, raw, log);
+    text = btf_test_read_file(log, NULL);
+    printf("%s", text);
+    assert_non_null(strstr(text, "151 views as a texture array"));
+    free(text);
+    assert_int_equal(rc, 0);
+    btf_image measured;
+    li.path = raw;
+    assert_int_equal(btf_image_load(&li, &measured, &err), BTF_OK);
+    double diff = 0.0, sum = 0.0;
+    size_t n = (size_t)96 * 96 * 3;
+    for (size_t i = 0; i < n; i++) {
+        diff += fabs((double)img.pixels[i] - (double)measured.pixels[i]);
+        sum += measured.pixels[i];
+    }
+    printf("  raw against model: mean |difference| %.4f, mean raw %.4f\n", diff / (double)n,
+           sum / (double)n);
+    assert_true(sum / (double)n > 0.05);
+    assert_true(diff / (double)n < 0.02);
+    btf_image_free(&measured, NULL);
     btf_image_free(&img, NULL);
+    free(raw);
     free(png);
 #endif
     free(btf);
