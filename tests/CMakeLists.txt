@@ -31,6 +31,8 @@ function(btf_add_test name)
 endfunction()
 
 btf_add_test(common)
+# core/parallel.h: the one thread pool and thread-count clamp.
+btf_add_test(parallel)
 btf_add_test(half)
 btf_add_test(sampling)
 btf_add_test(interp)
@@ -40,6 +42,8 @@ btf_add_test(remap)
 btf_add_test(linear_models)
 btf_add_test(fit_view)
 btf_add_test(fit_workspace)
+# btf_fit_dataset: the API gives the bytes of `btf fit`, resumes, reports events.
+btf_add_test(fit_dataset)
 btf_add_test(lm_batch)
 btf_add_test(bench)
 btf_add_test(merge)
@@ -60,6 +64,15 @@ target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_materi
 target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools)
 
 btf_add_test(synth)
+# One set of limits and one GPU layout for fitter, file, libbtf_vk and shaders.
+btf_add_test(limits)
+target_compile_definitions(test_limits PRIVATE
+  BTF_TEST_MATERIAL_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/material"
+  BTF_TEST_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")
+if(BTF_BUILD_VULKAN)
+  target_link_libraries(test_limits PRIVATE btf_vk btf_shaders)
+  target_compile_definitions(test_limits PRIVATE BTF_TEST_SHADERS=1)
+endif()
 
 # Fuzz harnesses (tests/fuzz); the suite replays their corpora and crash inputs.
 add_subdirectory(fuzz)
@@ -132,3 +145,8 @@ if(DOXYGEN_FOUND)
     ${PROJECT_BINARY_DIR}/docs/Doxyfile ${BTF_TEST_TMP}/docs ${BTF_DOC_HEADERS})
   set_tests_properties(docs PROPERTIES LABELS docs TIMEOUT 120)
 endif()
+# docs/architecture.md's rules: concept folders, no include or call cycle, the
+# tools, the demo and tests/consumer on public headers only.
+add_test(NAME layering COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR}
+  $<TARGET_FILE:btf_fit>)
+set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)

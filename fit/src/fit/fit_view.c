@@ -14,6 +14,7 @@
 /* madvise(MADV_HUGEPAGE) is a Linux extension */
 #define _DEFAULT_SOURCE
 #include "core/internal.h"
+#include "core/parallel.h"
 #include "fit/lm_batch.h"
 #include "model/model_internal.h"
 #include "fit/remap_internal.h"
@@ -32,7 +33,6 @@
 #endif
 
 #define CHUNK_TEXELS 64
-#define MAX_THREADS  256
 /* iteration counts are stored saturated to this */
 #define MAX_ITER_COUNT 65535
 /* Share of the progress bar given to the per-texel phase when a remap follows. */
@@ -75,12 +75,6 @@ typedef struct job {
     btf_error fail_err;
     atomic_size_t identity;
 } job;
-
-typedef struct worker {
-    job *j;
-    int index;
-    pthread_t thread;
-} worker;
 
 /* Every buffer of a call, in slots that keep their memory between calls.
  * Only their sizes vary with the view; nothing in them is read before the
@@ -197,7 +191,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
     memset(acc, 0, 6 * sizeof(double));
     for (size_t t = t0; t < t1; t++) {
         for (int c = 0; c < 3; c++) {
-            const float *p = j->params + (t * 3 + (size_t)c) * (size_t)j->n_params;
+            const float *p = j->params + btf_material_param_index(j->mat, t, c);
             const float *x = j->data->samples + (t * 3 + (size_t)c) * (size_t)nl;
             for (int l = 0; l < nl; l++) {
                 const btf_direction *u = &j->data->light_dirs[l];
@@ -212,7 +206,7 @@ static void chunk_errors(job *j, size_t chunk, size_t t0, size_t t1) {
                 default:
                     v = btf_lafortune_eval(p, j->lobes, u->x, u->y, u->z);
                     if (j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0) {
-                        size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+                        size_t i = btf_material_image_index(j->mat, j->view, l, c);
                         v = btf_remap_eval(j->mat->poly + i * (size_t)(j->degree + 1), j->degree,
                                            j->mat->poly_range[2 * i], j->mat->poly_range[2 * i + 1],
                                            v);
@@ -503,9 +497,8 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
 
 /* Error of the remapped model on one image, from the image-major copies. */
 static void image_errors(job *j, size_t image) {
-    const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
     const float *coeffs = j->mat->poly + i * (size_t)(j->degree + 1);
     const float lo = j->mat->poly_range[2 * i], hi = j->mat->poly_range[2 * i + 1];
     const float *y = j->recon + image * j->texels, *x = j->meas + image * j->texels;
@@ -526,7 +519,7 @@ static void image_errors(job *j, size_t image) {
 static void remap_image(job *j, size_t image) {
     const int nl = j->n_lights;
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t i = ((size_t)j->view * (size_t)nl + (size_t)l) * 3 + (size_t)c;
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
     btf_remap_report rep;
     float rg[4] = {INFINITY, -INFINITY, INFINITY, -INFINITY};
     int nan = 0;
@@ -563,20 +556,21 @@ static void remap_image(job *j, size_t image) {
     image_errors(j, image);
 }
 
-static void *work(void *arg) {
-    worker *w = arg;
-    job *j = w->j;
+/* Worker `index` of a phase: takes the next unit left until none is. */
+static int work(void *arg, int index, int workers) {
+    (void)workers;
+    job *j = arg;
     btf_lafortune_fitter *f = NULL;
     btf__lm_batch *bf = NULL;
     float *v =
-        j->scratch ? j->scratch + (size_t)w->index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
+        j->scratch ? j->scratch + (size_t)index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
         btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
                                             BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
-            return NULL;
+            return 1;
         }
     } else if (j->phase == 1 && !j->lin) {
         btf_lafortune_fitter_info fi = {.dirs = j->data->light_dirs,
@@ -588,7 +582,7 @@ static void *work(void *arg) {
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
-            return NULL;
+            return 1;
         }
     }
     for (;;) {
@@ -596,15 +590,15 @@ static void *work(void *arg) {
         if (u >= j->n_units)
             break;
         if (j->phase == 1)
-            fit_chunk(j, w->index, f, bf, v, u);
+            fit_chunk(j, index, f, bf, v, u);
         else
             remap_image(j, u);
         atomic_fetch_add(&j->done, 1);
-        report_progress(j, w->index);
+        report_progress(j, index);
     }
     btf_lafortune_fitter_destroy(f);
     btf__lm_batch_destroy(bf);
-    return NULL;
+    return 0;
 }
 
 static btf_result run_phase(job *j, int phase, size_t units, int threads, double plo, double phi,
@@ -615,20 +609,7 @@ static btf_result run_phase(job *j, int phase, size_t units, int threads, double
     atomic_store(&j->done, 0);
     j->progress_lo = plo;
     j->progress_hi = phi;
-    worker ws[MAX_THREADS];
-    int started = 1;
-    for (int i = 0; i < threads; i++) {
-        ws[i].j = j;
-        ws[i].index = i;
-    }
-    for (int i = 1; i < threads; i++) {
-        if (pthread_create(&ws[i].thread, NULL, work, &ws[i]) != 0)
-            break; /* fewer threads only cost time: the chunks still all get done */
-        started++;
-    }
-    work(&ws[0]);
-    for (int i = 1; i < started; i++)
-        pthread_join(ws[i].thread, NULL);
+    btf__parallel_for(threads, work, j);
     if (j->fail != BTF_OK) {
         if (err)
             *err = j->fail_err;
@@ -677,6 +658,13 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "fit view %d: not a view of the material (%d views)", info->view,
                          m->n_views);
+    /* The material's shape and tables against the limits every part shares
+     * (lobes, remap degree, parameter count, remap tables). */
+    char what[48];
+    snprintf(what, sizeof what, "fit view %d: material", info->view);
+    btf_result r = btf_material_validate(m, BTF_MATERIAL_TABLES, what, err);
+    if (r != BTF_OK)
+        return r;
     if (info->model != m->model)
         return btf__fail(err, BTF_ERROR_MISMATCH,
                          "fit view %d: model %s requested, the material holds %s", info->view,
@@ -706,10 +694,6 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
             return btf__fail(err, BTF_ERROR_MISMATCH,
                              "fit view %d: %d lobes requested, the material holds %d", info->view,
                              info->lobes, m->lobes);
-        if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES)
-            return btf__fail(err, BTF_ERROR_UNSUPPORTED,
-                             "fit view %d: %d lobes, the fitter supports 1 to %d", info->view,
-                             m->lobes, BTF_MAX_LOBES);
         j->lobes = m->lobes;
         needed = 4 * m->lobes;
         if (m->model == BTF_MODEL_LAFORTUNE_POLY) {
@@ -719,27 +703,11 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
                                  "holds degree %d (%s)",
                                  info->view, info->poly_degree, btf_mapping_name(info->mapping),
                                  m->poly_degree, btf_mapping_name(m->mapping));
-            if (m->poly_degree > BTF_REMAP_MAX_DEGREE)
-                return btf__fail(err, BTF_ERROR_UNSUPPORTED,
-                                 "fit view %d: polynomial degree %d, the fitter supports 0 to %d",
-                                 info->view, m->poly_degree, BTF_REMAP_MAX_DEGREE);
-            if (m->poly_degree > 0 && (!m->poly || !m->poly_range))
-                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                                 "fit view %d: the material has no polynomial tables", info->view);
             j->degree = m->poly_degree;
         }
-    } else if (m->model == BTF_MODEL_PTM || m->model == BTF_MODEL_HSH) {
+    } else { /* PTM or HSH: btf_material_validate knows no other model */
         needed = m->model == BTF_MODEL_PTM ? BTF_PTM_COEFFS : BTF_HSH_COEFFS;
-    } else {
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view %d: unknown model %d",
-                         info->view, (int)m->model);
     }
-    if (m->n_params != btf_model_param_count(m->model, m->lobes))
-        return btf__fail(err, BTF_ERROR_MISMATCH,
-                         "fit view %d: the material has %d parameters per channel, model %s "
-                         "needs %d",
-                         info->view, m->n_params, btf_model_name(m->model),
-                         btf_model_param_count(m->model, m->lobes));
     if (d->n_lights < needed)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "fit view %d: %d lights for %d free parameters of model %s: too few "
@@ -812,8 +780,8 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     atomic_init(&j->identity, 0);
     j->progress = info->progress;
     j->progress_user = info->progress_user;
-    int threads =
-        info->threads < 1 ? 1 : (info->threads > MAX_THREADS ? MAX_THREADS : info->threads);
+    /* 0: the calling thread alone, as 1 */
+    int threads = btf__thread_count(info->threads < 1 ? 1 : info->threads, BTF__MAX_THREADS);
     const int laf = j->model == BTF_MODEL_LAFORTUNE || j->model == BTF_MODEL_LAFORTUNE_POLY;
     const int remap = j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0;
     const size_t fits = j->texels * 3;
