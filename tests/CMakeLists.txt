@@ -90,6 +90,9 @@ add_executable(test_ubo2014_fit64 test_ubo2014_fit.c)
 target_link_libraries(test_ubo2014_fit64 PRIVATE btf_test_util)
 target_compile_definitions(test_ubo2014_fit64 PRIVATE BTF_UBO2014_FIT_SIZE=64)
 add_test(NAME ubo2014_fit64 COMMAND test_ubo2014_fit64)
+# Not a test: times the reader on a file of the real size (docs/ubo2014.md).
+add_executable(bench_ubo2014 bench_ubo2014.c)
+target_link_libraries(bench_ubo2014 PRIVATE btf_test_util)
 set_tests_properties(ubo2014_fit64 PROPERTIES TIMEOUT 3600 LABELS long SKIP_RETURN_CODE 77
   ENVIRONMENT "BTF_TEST_TMP=${BTF_TEST_TMP};BTF_CLI=$<TARGET_FILE:btf>")
 if(BTF_BUILD_VULKAN)

@@ -72,10 +72,10 @@ void btf_test_bytes_free(btf_test_bytes *b) {
 static void put_scalars(btf_test_bytes *b, int size, double *v, size_t n) {
     for (size_t i = 0; i < n; i++) {
         if (size == 2) {
-            uint16_t h = btf__float_to_half((float)v[i]);
+            uint16_t h = btf_float_to_half((float)v[i]);
             uint8_t c[2] = {(uint8_t)h, (uint8_t)(h >> 8)};
             put(b, c, 2);
-            v[i] = btf__half_to_float(h);
+            v[i] = btf_half_to_float(h);
         } else if (size == 4) {
             put_f32(b, (float)v[i]);
             v[i] = (float)v[i];

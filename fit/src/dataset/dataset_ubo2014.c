@@ -732,10 +732,14 @@ float btf__btf14_light_mismatch(const btf__btf14 *b, int *view, int *light) {
 
 /* ---- decoding ------------------------------------------------------------ */
 
-static void to_floats(const uint8_t *src, int scalar, size_t n, float *dst) {
+/* src is the allocator's (aligned) read buffer: halves are put in host order
+ * in place, then converted in bulk (F16C where the CPU has it). */
+static void to_floats(uint8_t *src, int scalar, size_t n, float *dst) {
     if (scalar == 2) {
+        uint16_t *h = (uint16_t *)(void *)src;
         for (size_t i = 0; i < n; i++)
-            dst[i] = btf__half_to_float((uint16_t)(src[2 * i] | src[2 * i + 1] << 8));
+            h[i] = (uint16_t)(src[2 * i] | src[2 * i + 1] << 8);
+        btf_halves_to_floats(h, dst, n);
     } else if (scalar == 4) {
         for (size_t i = 0; i < n; i++)
             dst[i] = lef32(src + 4 * i);
