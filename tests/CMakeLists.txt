@@ -59,6 +59,8 @@ target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_materi
 target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools)
 
 btf_add_test(synth)
+# One allocator rule: copied at create, used at free.
+btf_add_test(allocator)
 # One set of limits and one GPU layout for fitter, file, libbtf_vk and shaders.
 btf_add_test(limits)
 target_compile_definitions(test_limits PRIVATE

@@ -152,7 +152,7 @@ static void check_samples(const btf_dataset *ds, int nv, int nl, bool exr) {
                             fail_msg("view %d light %d texel (%d,%d) channel %d: %g, want %g", v, l,
                                      x, y, c, (double)got, (double)want);
                     }
-        btf_view_data_free(ds, &vd);
+        btf_view_data_free(&vd);
         assert_null(vd.samples);
     }
 }
@@ -511,7 +511,7 @@ static void test_ubo2003_sampling_and_moved_light(void **state) {
     assert_int_equal(d.n_views, 80);
     assert_int_equal(d.sampling, BTF_SAMPLING_CUSTOM);
     btf_dataset_close(ds);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     free(gone);
     free(gone2);
     free(dir);
@@ -548,7 +548,7 @@ static void test_ubo2014_sampling(void **state) {
     assert_int_equal(d.sampling, BTF_SAMPLING_UBO2014);
     assert_int_equal(d.colorspace, BTF_COLORSPACE_SRGB);
     btf_dataset_close(ds);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     free(m);
     free(text);
     free(dir);
@@ -698,7 +698,7 @@ static void test_btfkit(void **state) {
     assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_ERROR_NOT_FOUND);
     assert_contains(err.message, "v001/l002");
     assert_int_equal(btf_dataset_load_view(ds, 1, &vd, &err), BTF_OK);
-    btf_view_data_free(ds, &vd);
+    btf_view_data_free(&vd);
     btf_dataset_close(ds);
 
     /* the manifest's size must be the images' size */
@@ -734,7 +734,7 @@ static void test_missing_image(void **state) {
     assert_int_equal(btf_dataset_load_view(ds, 1, &vd, &err), BTF_ERROR_NOT_FOUND);
     assert_contains(err.message, "tl030_pl090_tv015_pv000");
     assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_OK);
-    btf_view_data_free(ds, &vd);
+    btf_view_data_free(&vd);
     btf_dataset_close(ds);
     free(gone);
     free(dir);
@@ -781,7 +781,7 @@ static void test_truncated_and_corrupt(void **state) {
         assert_int_not_equal(btf_dataset_load_view(ds, 1, &vd, &err), BTF_OK);
         assert_contains(err.message, "tl015_pl060_tv015_pv000");
         assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_OK);
-        btf_view_data_free(ds, &vd);
+        btf_view_data_free(&vd);
         btf_dataset_close(ds);
         free(bytes);
         free(victim);
@@ -964,7 +964,7 @@ static void test_budget_and_allocator(void **state) {
     assert_int_equal(btf_dataset_load_view(ds, 0, &vd, &err), BTF_OK);
     /* index 5 = (texel 0 * 3 + channel 1) * 4 lights + light 1 */
     assert_float_equal(vd.samples[5], expected(0, 1, 0, 0, 1, false), 1e-4);
-    btf_view_data_free(ds, &vd);
+    btf_view_data_free(&vd);
     btf_dataset_close(ds);
     assert_int_equal(counting_allocs, 0); /* everything went back through the allocator */
     free(dir);
@@ -1007,7 +1007,7 @@ static void check_real(const char *path, int lights, int width, int height) {
         sum += vd.samples[i];
     }
     assert_true(sum / (double)n > 0.005); /* real photographs, not black */
-    btf_view_data_free(ds, &vd);
+    btf_view_data_free(&vd);
     btf_dataset_close(ds);
 }
 
@@ -1045,8 +1045,8 @@ static void test_bundled_loewenkopf(void **state) {
         assert_int_equal(btf_dataset_load_view(a, 0, &va, NULL), BTF_OK);
         assert_int_equal(btf_dataset_load_view(b, 0, &vb, NULL), BTF_OK);
         assert_memory_equal(va.samples, vb.samples, (size_t)64 * 43 * 3 * 240 * sizeof(float));
-        btf_view_data_free(a, &va);
-        btf_view_data_free(b, &vb);
+        btf_view_data_free(&va);
+        btf_view_data_free(&vb);
         btf_dataset_close(a);
         btf_dataset_close(b);
         free(orig);

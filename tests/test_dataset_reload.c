@@ -53,7 +53,7 @@ static void test_reload_matches_fresh_loads(void **state) {
         assert_memory_equal(reused.samples, fresh.samples,
                             sizeof(float) * 3 * (size_t)fresh.width * (size_t)fresh.height *
                                 (size_t)fresh.n_lights);
-        btf_view_data_free(ds, &fresh);
+        btf_view_data_free(&fresh);
     }
 
     /* a failed reload frees what the data held */
@@ -66,7 +66,7 @@ static void test_reload_matches_fresh_loads(void **state) {
     /* and the zeroed data loads again */
     assert_int_equal(btf_dataset_reload_view(ds, 1, &reused, &err), BTF_OK);
     assert_non_null(reused.samples);
-    btf_view_data_free(ds, &reused);
+    btf_view_data_free(&reused);
     btf_dataset_close(ds);
     free(data);
     free(dir);
@@ -118,7 +118,7 @@ static void test_reload_reuses_image_buffers(void **state) {
     const int n_lights = fresh.n_lights;
     assert_true(per_fresh_load > 4);
     print_message("allocations of a fresh load: %ld (%d images)\n", per_fresh_load, n_lights);
-    btf_view_data_free(ds, &fresh);
+    btf_view_data_free(&fresh);
     assert_int_equal(c.allocs - c.frees, held_by_dataset);
 
     assert_int_equal(btf_dataset_reload_view(ds, 0, &reused, &err), BTF_OK);
@@ -133,14 +133,14 @@ static void test_reload_reuses_image_buffers(void **state) {
     assert_memory_equal(reused.samples, fresh.samples,
                         sizeof(float) * 3 * (size_t)fresh.width * (size_t)fresh.height *
                             (size_t)fresh.n_lights);
-    btf_view_data_free(ds, &fresh);
+    btf_view_data_free(&fresh);
 
     /* a failed reload releases the cache with the rest */
     assert_int_equal(btf_dataset_reload_view(ds, d.n_views, &reused, &err),
                      BTF_ERROR_INVALID_ARGUMENT);
     assert_null(reused.cache);
     assert_int_equal(btf_dataset_reload_view(ds, 2, &reused, &err), BTF_OK);
-    btf_view_data_free(ds, &reused);
+    btf_view_data_free(&reused);
     assert_null(reused.cache);
     assert_int_equal(c.allocs - c.frees, held_by_dataset);
     btf_dataset_close(ds);

@@ -26,8 +26,8 @@ static void make_view(fixture *fx, int distort) {
 static void free_fixture(fixture *fx) {
     free(fx->data.light_dirs);
     free(fx->data.samples);
-    btf_sampling_free(&fx->views, NULL);
-    btf_sampling_free(&fx->lights, NULL);
+    btf_sampling_free(&fx->views);
+    btf_sampling_free(&fx->lights);
 }
 
 static void make_material(const fixture *fx, btf_model_kind model, int lobes, int degree,
@@ -213,7 +213,7 @@ static void test_errors(void **state) {
     btf_sampling few;
     const float few_angles[] = {0, 0, 30, 0, 30, 120, 30, 240, 60, 60, 60, 180, 60, 300, 75, 0};
     assert_int_equal(btf_sampling_from_angles(few_angles, 8, NULL, &few, NULL), BTF_OK);
-    btf_sampling_free(&fx.lights, NULL);
+    btf_sampling_free(&fx.lights);
     fx.lights = few;
     fx.data.n_lights = 8;
     memcpy(fx.data.light_dirs, few.dirs, 8 * sizeof(btf_direction));

@@ -159,8 +159,8 @@ static void test_reuse_across_sizes(void **state) {
     btf_fit_workspace_destroy(ws);
     assert_int_equal(cnt.allocs, cnt.frees);
     btf_fit_workspace_destroy(NULL);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
 }
 
 /* Every allocation the workspace makes fails in turn: each is reported as
@@ -226,8 +226,8 @@ static void test_allocation_failure(void **state) {
     assert_true(failures >= 5);
     btf_material_free(&ref);
     free_view(&v);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
 }
 
 /* The finiteness check runs four samples at a time with a scalar tail: a bad
@@ -255,8 +255,8 @@ static void test_nonfinite_named(void **state) {
         strstr(err.message, "texel 12 (x 5, y 1) channel R light 5: sample is infinite"));
     btf_material_free(&m);
     free_view(&v);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
 }
 
 int main(void) {

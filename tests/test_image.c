@@ -372,8 +372,8 @@ static void test_png8_srgb_round_trip(void **state) {
     btf_image img2;
     assert_int_equal(load(b, BTF_COLORSPACE_AUTO, &img2, &err), BTF_OK);
     assert_memory_equal(img.pixels, img2.pixels, (size_t)n * sizeof(float));
-    btf_image_free(&img, NULL);
-    btf_image_free(&img2, NULL);
+    btf_image_free(&img);
+    btf_image_free(&img2);
     assert_null(img.pixels);
     free(px);
     free(a);
@@ -403,7 +403,7 @@ static void test_png16_round_trip(void **state) {
             worst = fmax(worst, fabs(img.pixels[i] - px[i]));
         /* half a 16-bit step times the steepest slope of the decode curve */
         assert_true(worst < 2.5e-5);
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     free(px);
     free(a);
@@ -424,7 +424,7 @@ static void test_png_linear_and_override(void **state) {
     assert_int_equal(img.colorspace, BTF_COLORSPACE_LINEAR);
     for (int i = 0; i < n; i++)
         assert_true(img.pixels[i] == (float)(round(px[i] * 255.0) / 255.0));
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     /* overriding decodes the same codes through another curve */
     const btf_colorspace css[2] = {BTF_COLORSPACE_SRGB, BTF_COLORSPACE_GAMMA22};
     for (int k = 0; k < 2; k++) {
@@ -433,7 +433,7 @@ static void test_png_linear_and_override(void **state) {
         for (int i = 0; i < n; i++)
             assert_true(fabs(img.pixels[i] - ref_decode(css[k], round(px[i] * 255.0) / 255.0)) <
                         1e-7);
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     /* an out-of-range colorspace is an argument error */
     assert_int_equal(load(a, (btf_colorspace)42, &img, &err), BTF_ERROR_INVALID_ARGUMENT);
@@ -459,7 +459,7 @@ static void test_png_gray_replicated(void **state) {
             assert_true(img.pixels[3 * i] == img.pixels[3 * i + 2]);
             assert_true(fabs(img.pixels[3 * i] - px[i]) < (bits == 8 ? 5e-3 : 2.5e-5));
         }
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     free(px);
     free(a);
@@ -557,7 +557,7 @@ static void test_png_color_types(void **state) {
                 }
             }
         }
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     free(a);
     free(dir);
@@ -594,12 +594,12 @@ static void test_exr_round_trips(void **state) {
             for (int i = 0; i < w * h; i++)
                 for (int c = 0; c < 3; c++)
                     assert_true(img.pixels[3 * i + c] == px[ch == 3 ? 3 * i + c : i]);
-            btf_image_free(&img, NULL);
+            btf_image_free(&img);
             /* EXR holds linear values: a transfer override does not apply */
             assert_int_equal(load(a, BTF_COLORSPACE_SRGB, &img, &err), BTF_OK);
             assert_int_equal(img.colorspace, BTF_COLORSPACE_LINEAR);
             assert_true(img.pixels[0] == px[0]);
-            btf_image_free(&img, NULL);
+            btf_image_free(&img);
         }
     }
     free(px);
@@ -637,7 +637,7 @@ static void test_exr_small_half_round_trip(void **state) {
         for (int i = 0; i < 8 * 8 * 3; i++)
             if (img.pixels[i] != px[i])
                 fail_msg("image %d value %d: wrote %g, read %g", k, i, px[i], img.pixels[i]);
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     free(path);
     free(dir);
@@ -659,7 +659,7 @@ static void test_exr_tiled_and_uint(void **state) {
     for (int i = 0; i < w * h; i++)
         for (int k = 0; k < 3; k++)
             assert_true(img.pixels[3 * i + k] == fx[4 * i + k]);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
 
     uint32_t *ux = malloc((size_t)w * h * sizeof *ux);
     for (int i = 0; i < w * h; i++)
@@ -671,7 +671,7 @@ static void test_exr_tiled_and_uint(void **state) {
     for (int i = 0; i < w * h; i++)
         for (int k = 0; k < 3; k++)
             assert_true(img.pixels[3 * i + k] == (float)ux[i]);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
 
     static const char *const alpha[1] = {"A"};
     write_exr_core(c, w, h, 0, 0, false, EXR_PIXEL_FLOAT, 1, alpha, fx);
@@ -766,7 +766,7 @@ static void check_jpeg_against_libjpeg(const char *path) {
                 int code = ref[(size_t)i * comps + (comps == 3 ? c : 0)];
                 assert_true(img.pixels[3 * i + c] == (float)ref_decode(cs, code / 255.0));
             }
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     int pw, ph;
     btf_image_format fmt;
@@ -802,7 +802,7 @@ static void test_jpeg_gray_and_rgb(void **state) {
     for (int i = 0; i < 19 * 13; i++)
         assert_true(img.pixels[3 * i] == img.pixels[3 * i + 1] &&
                     img.pixels[3 * i] == img.pixels[3 * i + 2]);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     free(g);
     free(c);
     free(dir);
@@ -834,7 +834,7 @@ static void check_truncations(const char *dir, const char *src, const char *name
     btf_image img;
     btf_error err = {0};
     assert_int_equal(load(t, BTF_COLORSPACE_AUTO, &img, &err), BTF_OK);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     free(t);
     free(bytes);
 }
@@ -892,10 +892,10 @@ static void test_garbage_and_wrong_names(void **state) {
     btf_error err = {0};
     assert_int_equal(load(jp, BTF_COLORSPACE_AUTO, &img, &err), BTF_OK);
     assert_int_equal(img.format, BTF_IMAGE_FORMAT_JPEG);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     assert_int_equal(load(pe, BTF_COLORSPACE_AUTO, &img, &err), BTF_OK);
     assert_int_equal(img.format, BTF_IMAGE_FORMAT_PNG);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     /* a directory and a missing file */
     assert_fails_naming(dir, BTF_ERROR_IO);
     char *missing = btf_test_path(dir, "missing.png");
@@ -932,7 +932,7 @@ static void test_max_pixels_and_probe(void **state) {
         assert_non_null(strstr(err.message, files[k]));
         li.max_pixels = 12 * 9;
         assert_int_equal(btf_image_load(&li, &img, &err), BTF_OK);
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
 
         int w = 0, h = 0;
         btf_image_format f = BTF_IMAGE_FORMAT_UNKNOWN;
@@ -1033,7 +1033,7 @@ static void test_write_errors_leave_nothing(void **state) {
     assert_int_equal(count_entries(dir), 2);
     btf_image img;
     assert_int_equal(load(ok, BTF_COLORSPACE_AUTO, &img, &err), BTF_OK);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     free(jpg);
     free(tif);
     free(ok);
@@ -1073,7 +1073,7 @@ static void test_allocator_is_used(void **state) {
         btf_error err = {0};
         assert_int_equal(btf_image_load(&li, &img, &err), BTF_OK);
         assert_int_equal(c.live, 1); /* the pixels; scratch buffers are back */
-        btf_image_free(&img, &a);
+        btf_image_free(&img);
         assert_int_equal(c.live, 0);
     }
     assert_true(c.total >= 3);
@@ -1144,7 +1144,7 @@ static void mutate_loop(const char *dir, const char *src, const char *name, int 
             ok++;
             assert_true(img.width > 0 && img.height > 0);
             assert_true(all_finite(&img));
-            btf_image_free(&img, NULL);
+            btf_image_free(&img);
         } else {
             assert_null(img.pixels);
             assert_true(err.message[0] != '\0');

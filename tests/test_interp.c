@@ -142,7 +142,7 @@ static void test_bonn_delaunay(void **state) {
             assert_float_equal(area, 0.5 * nh * sin(2.0 * PI / nh), 1e-9);
             btf_triangulation_free(&t);
         }
-        btf_sampling_free(&s, NULL);
+        btf_sampling_free(&s);
     }
 }
 
@@ -166,7 +166,7 @@ static void test_random_delaunay(void **state) {
         check_delaunay(&t);
         check_measured_used(&t, &s);
         btf_triangulation_free(&t);
-        btf_sampling_free(&s, NULL);
+        btf_sampling_free(&s);
         free(xyz);
     }
 
@@ -200,7 +200,7 @@ static void test_random_delaunay(void **state) {
     assert_int_equal(btf_triangulation_query(&t, s.dirs[7].x, s.dirs[7].y, s.dirs[7].z, idx, w), 1);
     assert_int_equal(idx[0], 3);
     btf_triangulation_free(&t);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void check_weights(const btf_sampling *s, const btf_triangulation *t, double cap_r);
@@ -231,7 +231,7 @@ static void test_cocircular_delaunay(void **state) {
         check_weights(&s, &t, 0.0);
         btf_triangulation_free(&t);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 
     for (int zenith = 0; zenith < 2; zenith++) {
         float ang[2 * 80];
@@ -251,7 +251,7 @@ static void test_cocircular_delaunay(void **state) {
         check_measured_used(&t, &s);
         check_weights(&s, &t, zenith ? 0.3 : 0.0);
         btf_triangulation_free(&t);
-        btf_sampling_free(&s, NULL);
+        btf_sampling_free(&s);
     }
 
     /* measured directions on the horizon itself: all co-circular with the
@@ -267,7 +267,7 @@ static void test_cocircular_delaunay(void **state) {
     check_measured_used(&t, &s);
     check_weights(&s, &t, 0.0);
     btf_triangulation_free(&t);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void check_weights(const btf_sampling *s, const btf_triangulation *t, double cap_r) {
@@ -312,13 +312,13 @@ static void test_weights(void **state) {
     /* inside the 24-gon of the 75 deg ring the measured weights sum to 1 */
     check_weights(&s, &t, tan(75.0 * PI / 360.0) * cos(PI / 24.0) - 1e-9);
     btf_triangulation_free(&t);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2014, NULL, &s, NULL), BTF_OK);
     t = make_tri(&s, 24);
     check_weights(&s, &t, tan(75.0 * PI / 360.0) * cos(PI / 24.0) - 1e-9);
     btf_triangulation_free(&t);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 /* Across every interior edge the two triangles agree, and along random
@@ -381,7 +381,7 @@ static void test_continuity(void **state) {
     free(a);
     free(b);
     btf_triangulation_free(&t);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static double weight_sum(const btf_triangulation *t, double theta, double phi) {
@@ -425,7 +425,7 @@ static void test_horizon_fade(void **state) {
     assert_int_equal(btf_triangulation_query(&t, 0.0f, 0.0f, 5.0f, idx, w), 1); /* not unit */
     assert_int_equal(idx[0], 0);
     btf_triangulation_free(&t);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 /* Max and mean L1 error of the table against the exact weights over a fine
@@ -528,7 +528,7 @@ static void test_tables(void **state) {
             assert_true(w[0] == tab->weight[e] && idx[0] == tab->index[e]);
             btf_interp_tables_free(&tabs);
         }
-        btf_sampling_free(&s, NULL);
+        btf_sampling_free(&s);
     }
 }
 
@@ -616,10 +616,10 @@ static void test_walk(void **state) {
             assert_int_equal(btf_interp_walk_lookup(&w, 0.0f, NAN, 1.0f, idx, wt), 0);
             free(a);
             free(b);
-            btf_interp_walk_free(&w, NULL);
+            btf_interp_walk_free(&w);
         }
         btf_triangulation_free(&t);
-        btf_sampling_free(&s, NULL);
+        btf_sampling_free(&s);
     }
 }
 
@@ -693,7 +693,7 @@ static void test_errors_and_allocator(void **state) {
         assert_int_equal(c.live, 0);
         assert_null(tabs.view.index);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 int main(void) {

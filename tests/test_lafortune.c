@@ -142,7 +142,7 @@ static void test_derivatives(void **state) {
         assert_true(isfinite(st.chi2));
     }
     btf_lafortune_fitter_destroy(f);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void recover(const btf_sampling *s, float rho, float theta, float phi, float n, double noise,
@@ -192,7 +192,7 @@ static void test_recovery(void **state) {
         recover(&s, 0.8f, 30.0f, 40.0f + 7.0f * k, 12.0f, 0.01, 100 + k);
         recover(&s, 1.0f, 70.0f, 3.0f + 17.0f * k, 40.0f, 0.01, 200 + k);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_two_lobes(void **state) {
@@ -215,7 +215,7 @@ static void test_two_lobes(void **state) {
     assert_true(two.chi2_end < 1e-8 * yy);
     for (int k = 0; k < 10; k++)
         assert_true(isfinite(two.params[k]));
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_rejections(void **state) {
@@ -241,7 +241,7 @@ static void test_rejections(void **state) {
     assert_int_equal(btf_lafortune_fit_samples(y, s.dirs, 81, 1, NULL, &fit, &err),
                      BTF_ERROR_BAD_VALUE);
     assert_non_null(strstr(err.message, "infinite"));
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 int main(void) {

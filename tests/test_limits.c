@@ -96,8 +96,8 @@ static void test_fitter_limits(void **state) {
     assert_int_not_equal(btf_remap_fit(y, 1, x, 1, 64, BTF_REMAP_MAX_DEGREE + 1, BTF_MAPPING_MEAN,
                                        coeffs, range, NULL, &err),
                          BTF_OK);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
 }
 
 static void fill(btf_material *m) {
@@ -215,8 +215,8 @@ static void test_material_limits(void **state) {
     free(path);
     free(dir);
     btf_material_free(&m);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
 }
 
 /* Files written before the limits were one set (the fuzz seeds, committed

@@ -30,7 +30,7 @@ static void exact_on_own_basis(btf_model_kind model, int p) {
             assert_float_equal(eval(model, got, &s.dirs[i]), y[i], 1e-5);
     }
     btf_linear_fitter_destroy(f);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_ptm_exact(void **state) {
@@ -122,7 +122,7 @@ static void test_degenerate_lights(void **state) {
             assert_float_equal(c[k], truth[k], 1e-3f);
         btf_linear_fitter_destroy(f);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 int main(void) {

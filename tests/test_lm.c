@@ -88,7 +88,7 @@ static void test_zero_constant_spike(void **state) {
         /* the narrowest lobe on the spike explains nearly all of it */
         assert_true(fit.chi2_end < 0.05);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_saturated_and_range(void **state) {
@@ -119,7 +119,7 @@ static void test_saturated_and_range(void **state) {
         assert_float_equal(fit.params[0], p[0], 1e-3 * p[0]);
         assert_float_equal(fit.params[4], 20.0f, 0.02f);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_half_plane_and_duplicates(void **state) {
@@ -167,7 +167,7 @@ static void test_half_plane_and_duplicates(void **state) {
         y[i] = (float)rng_uniform(&rng);
     }
     check_sane(low, 24, y, "horizon lights");
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_settings_and_stops(void **state) {
@@ -206,7 +206,7 @@ static void test_settings_and_stops(void **state) {
     assert_int_equal(fit.stop, BTF_LM_STOP_EXACT);
     for (int k = BTF_LM_STOP_NONE; k < BTF_LM_STOP_COUNT; k++)
         assert_string_not_equal(btf_lm_stop_name((btf_lm_stop)k), "unknown");
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 /* How many of `count` noisy grazing fits with `settings` end more than 1%
@@ -257,7 +257,7 @@ static void test_grazing_tolerances(void **state) {
     /* at most 0.1%, the target of the speed work */
     assert_true(def <= count / 1000);
     assert_true(it_def < 20.0);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 int main(void) {

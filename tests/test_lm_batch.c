@@ -118,7 +118,7 @@ static void compare_with_scalar(btf__lmb_isa isa, int grazing, double noise) {
     free(ca);
     free(cb);
     free(y);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_generic_ordinary(void **state) {
@@ -145,7 +145,7 @@ static void test_simd_ordinary_and_grazing(void **state) {
         assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
         btf_result r = btf__lm_batch_create(s.dirs, s.count, NULL, isas[k], NULL, &bf, &err);
         btf__lm_batch_destroy(bf);
-        btf_sampling_free(&s, NULL);
+        btf_sampling_free(&s);
         if (r != BTF_OK) {
             assert_int_equal(r, BTF_ERROR_UNSUPPORTED);
             assert_non_null(strstr(err.message, "lacks"));
@@ -214,7 +214,7 @@ static void test_independent_of_batching(void **state) {
     free(c);
     free(y);
     free(yr);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_exact_data(void **state) {
@@ -242,7 +242,7 @@ static void test_exact_data(void **state) {
     btf__lm_batch_destroy(bf);
     free(a);
     free(y);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_bad_input(void **state) {
@@ -269,7 +269,7 @@ static void test_bad_input(void **state) {
                      BTF_ERROR_INVALID_ARGUMENT);
     assert_null(bf);
     free(y);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_eval_matches_reference(void **state) {
@@ -317,7 +317,7 @@ static void test_eval_matches_reference(void **state) {
             }
         btf__lm_batch_destroy(bf);
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 int main(void) {

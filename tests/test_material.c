@@ -117,8 +117,8 @@ static void make_material(const spec *sp, bool all, btf_material *m) {
     };
     btf_error err = {0};
     assert_int_equal(btf_material_create(&ci, m, &err), BTF_OK);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
     snprintf(m->settings, sizeof m->settings, "model=%s lobes=%d tol=1e-6 \"quoted\"",
              btf_model_name(sp->model), sp->lobes);
     if (all)
@@ -276,8 +276,8 @@ static void test_create_validates(void **state) {
     assert_int_equal(m.lobes, 0);
     assert_int_equal(m.n_params, 9);
     btf_material_free(&m);
-    btf_sampling_free(&views, NULL);
-    btf_sampling_free(&lights, NULL);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
 }
 
 /* ---- round trips -------------------------------------------------------------- */

@@ -104,7 +104,7 @@ static void test_lafortune_recovery(void **state) {
     free(clean);
     free(img);
     btf_synth_destroy(synth);
-    btf_sampling_free(&ubo, NULL);
+    btf_sampling_free(&ubo);
 }
 
 /* The paper's claim on synthetic data (issue 3): on wool the polynomial
@@ -180,7 +180,7 @@ static void remap_gain(btf_synth_material material, double *ratio) {
     free(samples);
     free(img);
     btf_synth_destroy(synth);
-    btf_sampling_free(&ubo, NULL);
+    btf_sampling_free(&ubo);
 }
 
 static void test_wool_remap_gain(void **state) {

@@ -102,7 +102,7 @@ static void build(fixture *f, btf_model_kind model) {
 static void destroy(fixture *f) {
     btf_interp_tables_free(&f->tabs);
     btf_material_free(&f->m);
-    btf_sampling_free(&f->dirs, NULL);
+    btf_sampling_free(&f->dirs);
 }
 
 static void dir_of(const btf_direction *d, double u[3]) {
@@ -365,7 +365,7 @@ static void test_other_models_and_errors(void **state) {
                      BTF_ERROR_MISMATCH);
     assert_non_null(strstr(err.message, "151"));
     btf_interp_tables_free(&other);
-    btf_sampling_free(&s14, NULL);
+    btf_sampling_free(&s14);
 
     assert_int_equal(btf_reference_eval(&f.m, &f.tabs, NAN, 0, v, l, 0, rgb, &err),
                      BTF_ERROR_INVALID_ARGUMENT);

@@ -80,7 +80,7 @@ static void expect_refused(const char *path, btf_result expect, const char *what
     btf_result r = btf_image_load(&li, &img, &err);
     print_message("%s: %s (largest allocation %zu bytes)\n", what, err.message, c.largest);
     if (r == BTF_OK)
-        btf_image_free(&img, &a);
+        btf_image_free(&img);
     assert_int_equal(r, expect);
     assert_non_null(strstr(err.message, path));
     assert_true(c.largest < SMALL_ALLOCATION);

@@ -26,7 +26,7 @@ static void test_ubo2003(void **state) {
     assert_int_equal(btf_sampling_find(&s, 15.0f, 120.0f, 1.0f), 3);
     assert_int_equal(btf_sampling_find(&s, 75.0f, 345.0f, 0.5f), 80);
     assert_int_equal(btf_sampling_find(&s, 90.0f, 0.0f, 5.0f), -1);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void test_ubo2014(void **state) {
@@ -35,7 +35,7 @@ static void test_ubo2014(void **state) {
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2014, NULL, &s, NULL), BTF_OK);
     assert_int_equal(s.count, 151);
     check_unit(&s);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     btf_sampling_kind k;
     assert_true(btf_sampling_kind_parse("UTIA", &k));
     assert_int_equal(k, BTF_SAMPLING_UBO2003);
@@ -52,7 +52,7 @@ static void test_vectors_are_normalised(void **state) {
     assert_float_equal(s.dirs[1].phi_deg, 0.0f, 1e-4f);
     assert_float_equal(s.dirs[2].theta_deg, 90.0f, 1e-4f);
     assert_float_equal(s.dirs[2].phi_deg, 270.0f, 1e-4f);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 
     const float bad[] = {0, 0, 1, 0, 0, 0};
     btf_error err = {0};
@@ -69,7 +69,7 @@ static void test_angles(void **state) {
     assert_int_equal(btf_sampling_from_angles(tp, 2, NULL, &s, NULL), BTF_OK);
     assert_float_equal(s.dirs[1].y, sinf(60.0f * 3.14159265f / 180.0f), 1e-6f);
     assert_float_equal(s.dirs[1].x, 0.0f, 1e-6f);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     const float bad[] = {200, 0};
     assert_int_equal(btf_sampling_from_angles(bad, 1, NULL, &s, NULL), BTF_ERROR_BAD_VALUE);
     assert_int_equal(btf_sampling_from_angles(tp, 0, NULL, &s, NULL), BTF_ERROR_INVALID_ARGUMENT);

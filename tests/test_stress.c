@@ -44,7 +44,7 @@ static void make_sets(light_set *sets) {
     for (int i = 0; i < 9; i++)
         sets[3].dirs[i] = s.dirs[i * 9];
     sets[3].name = "sparse";
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
 }
 
 static void random_lobe(uint64_t *rng, float *p, int grazing) {

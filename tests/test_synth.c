@@ -401,10 +401,10 @@ static void test_dataset(void **state) {
     assert_int_equal(btf_synth_lafortune_truth(s, &dirs.dirs[sv], params, &err), BTF_OK);
     for (int i = 0; i < n * n * 15; i++)
         assert_float_equal(mat.params[sv][i], params[i], 1e-6f);
-    btf_sampling_free(&dirs, NULL);
+    btf_sampling_free(&dirs);
     free(params);
     btf_material_free(&mat);
-    btf_view_data_free(ds, &vd);
+    btf_view_data_free(&vd);
     btf_dataset_close(ds);
     btf_synth_destroy(s);
     btf_test_system("rm -rf '%s'", dir); /* 6561 files: do not leave them behind */
@@ -475,7 +475,7 @@ static void test_cli(void **state) {
     btf_error err = {0};
     assert_int_equal(btf_image_load(&li, &img, &err), BTF_OK);
     assert_true(img.width > 5 * 8 && img.height > BTF_SYNTH_MATERIAL_COUNT * 8);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     free(sheet);
     free(file);
     free(log);

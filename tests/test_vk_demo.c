@@ -66,8 +66,8 @@ static void test_renders_sphere(void **state) {
     assert_true(right > 2.0 * left);
     /* Corners show the clear colour, not the sphere. */
     assert_true(fabsf(b.pixels[0] - 0.02f) < 1e-3f);
-    btf_image_free(&a, NULL);
-    btf_image_free(&b, NULL);
+    btf_image_free(&a);
+    btf_image_free(&b);
     free(png);
     free(exr);
     free(log);

@@ -200,13 +200,13 @@ static void check_golden(const scene *s, const float *rgba) {
     btf_image_load_info li = {.path = file, .colorspace = BTF_COLORSPACE_LINEAR};
     int have = btf_image_load(&li, &img, &err) == BTF_OK;
     if (have && (img.width != SIZE || img.height != SIZE)) {
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
         have = 0;
     }
     if (have) {
         for (size_t i = 0; i < (size_t)SIZE * SIZE * 3; ++i)
             want[i] = (unsigned char)lrintf(img.pixels[i] * 255.0f);
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     }
     int over = 0, worst = 0;
     if (have) {
@@ -654,7 +654,7 @@ static void test_patch_matches_dataset(void **state) {
         assert_int_equal(fx.gpu.messages, 0);
     }
     demo_pipe_destroy(&fx.gpu, &raw);
-    btf_view_data_free(ds, &vd);
+    btf_view_data_free(&vd);
     btf_dataset_close(ds);
     btf_vk_material_destroy(fx.ctx, pc.gm);
     btf_material_free(&m);

@@ -119,7 +119,7 @@ btf_result demo_procedural_material(int width, int height, int lobes, btf_materi
         .lights = &s,
     };
     r = btf_material_create(&ci, out, err);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     if (r != BTF_OK)
         return r;
     snprintf(out->settings, sizeof out->settings, "source=demo_procedural_material lobes=%d",

@@ -568,7 +568,7 @@ int demo_raw_create(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info,
                 }
             }
         }
-        btf_view_data_free(ds, &vd);
+        btf_view_data_free(&vd);
     }
     vkUnmapMemory(gpu->device, staging.memory);
     out->layers = layers;
@@ -604,8 +604,8 @@ int demo_raw_create(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info,
 done:
     demo_buffer_destroy(gpu, &staging);
     btf_interp_tables_free(&tables);
-    btf_sampling_free(&vs, NULL);
-    btf_sampling_free(&ls, NULL);
+    btf_sampling_free(&vs);
+    btf_sampling_free(&ls);
     free(vxyz);
     free(lxyz);
     free(slot);

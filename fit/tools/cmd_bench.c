@@ -616,7 +616,7 @@ static btf_result make_grazing(bench_case *bc, int texels, btf_error *err) {
             }
         }
     }
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     return r;
 }
 
@@ -654,7 +654,7 @@ static btf_result make_wool(bench_case *bc, int texels, btf_error *err) {
     }
     btf_synth_destroy(syn);
     free(rgb);
-    btf_sampling_free(&s, NULL);
+    btf_sampling_free(&s);
     return r;
 }
 
@@ -699,7 +699,7 @@ static btf_result make_dataset(bench_case *bc, const char *path, int view, int t
                            3 * nl * sizeof(float));
                 }
         }
-        btf_view_data_free(ds, &data);
+        btf_view_data_free(&data);
     }
     btf_dataset_close(ds);
     return r;

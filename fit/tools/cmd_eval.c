@@ -311,7 +311,7 @@ int btf_cmd_eval(int argc, char **argv) {
         if (data.n_lights != m.n_lights) {
             fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
                     o.dataset, data.n_lights, m.n_lights);
-            btf_view_data_free(ds, &data);
+            btf_view_data_free(&data);
             goto done;
         }
         view_result *res = &vr[n_vr++];
@@ -405,7 +405,7 @@ int btf_cmd_eval(int argc, char **argv) {
         free(keep);
         free(img_base);
         free(img_model);
-        btf_view_data_free(ds, &data);
+        btf_view_data_free(&data);
         if (!ok) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;

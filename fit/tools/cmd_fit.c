@@ -806,8 +806,8 @@ done:
     checkpoint_finish(&cw, NULL);
     free(cw.only);
     reader_finish(&rd, NULL); /* before its buffer goes */
-    btf_view_data_free(ds, &bufs[0]);
-    btf_view_data_free(ds, &bufs[1]);
+    btf_view_data_free(&bufs[0]);
+    btf_view_data_free(&bufs[1]);
     free(pending);
     btf_fit_workspace_destroy(fws);
     btf_material_free(&m);

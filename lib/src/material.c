@@ -87,7 +87,7 @@ static btf_vk_result check_directions(btf_vk_context *ctx, const char *what,
             }
         }
     }
-    btf_sampling_free(&s, &ctx->fit_allocator);
+    btf_sampling_free(&s);
     return r;
 }
 
@@ -1020,8 +1020,9 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
  * indices to layers. */
 static btf_vk_result build_tables(btf_vk_context *ctx, const btf_material *m, int size,
                                   btf_interp_tables *out) {
-    btf_sampling views = {BTF_SAMPLING_CUSTOM, m->n_views, m->view_dirs};
-    btf_sampling lights = {BTF_SAMPLING_CUSTOM, m->n_lights, m->light_dirs};
+    btf_sampling views = {.kind = BTF_SAMPLING_CUSTOM, .count = m->n_views, .dirs = m->view_dirs};
+    btf_sampling lights = {
+        .kind = BTF_SAMPLING_CUSTOM, .count = m->n_lights, .dirs = m->light_dirs};
     btf_interp_tables_create_info ti = {
         .views = &views,
         .lights = &lights,

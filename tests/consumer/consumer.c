@@ -89,7 +89,7 @@ static int make_material(const char *dir, btf_material *out) {
     ci.views = &dirs;
     ci.lights = &dirs;
     btf_result r = btf_material_create(&ci, &m, &err);
-    btf_sampling_free(&dirs, NULL);
+    btf_sampling_free(&dirs);
     if (r != BTF_OK)
         return fail("btf_material_create: %s", err.message);
     for (int v = 0; v < m.n_views && r == BTF_OK; v++) {

@@ -35,7 +35,7 @@ int btf_fuzz_image(const uint8_t *data, size_t size) {
         for (size_t i = 0; i < n; i++)
             if (!isfinite(img.pixels[i]) || img.pixels[i] < 0.0f)
                 btf_fuzz_fail("image", "NaN, Inf or negative pixel accepted");
-        btf_image_free(&img, NULL);
+        btf_image_free(&img);
     } else if (!err.message[0]) {
         btf_fuzz_fail("image", "error without a message");
     }

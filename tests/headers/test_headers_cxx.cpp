@@ -40,7 +40,7 @@ int main() {
     check(btf_sampling_create(BTF_SAMPLING_UBO2003, nullptr, &s, &err) == BTF_OK && s.count == 81,
           "UBO2003 has 81 directions");
     if (s.dirs)
-        btf_sampling_free(&s, nullptr);
+        btf_sampling_free(&s);
     const float lobe[5] = {0.5f, 0.0f, 0.0f, 1.0f, 2.0f}; // rho, d, n
     check(std::fabs(btf_lafortune_eval(lobe, 1, 0.0f, 0.6f, 0.8f) - 0.32f) < 1e-6f,
           "btf_lafortune_eval: 0.5 * 0.8^2");

@@ -48,7 +48,13 @@ typedef struct btf_error {
 
 /* Engine-supplied memory callbacks. A NULL btf_allocator pointer, or NULL
  * members, mean malloc/free. `alloc` must return memory aligned for any
- * scalar type (like malloc). */
+ * scalar type (like malloc).
+ *
+ * One rule for every object of libbtf_fit: the allocator given at create (or
+ * load, open, read) is copied into the object, which allocates and frees
+ * through that copy; the caller's struct need not outlive the call, and every
+ * free or destroy function takes only the object. `user` must stay valid as
+ * long as the objects made with it. */
 typedef struct btf_allocator {
     void *(*alloc)(void *user, size_t size);
     void (*free)(void *user, void *ptr);

@@ -106,6 +106,9 @@ typedef struct btf_view_data {
      * quarter of a million page faults per BTF). NULL to start; released by
      * btf_view_data_free. */
     struct btf_view_cache *cache;
+    /* Copy of the dataset's allocator the buffers came from (zero: malloc):
+     * btf_view_data_free needs no dataset, which may be closed first. */
+    btf_allocator allocator;
 } btf_view_data;
 
 /* Loads every image of the view. Fails, naming the file, on a missing or
@@ -115,7 +118,7 @@ typedef struct btf_view_data {
  * transposed into place. */
 btf_result btf_dataset_load_view(const btf_dataset *dataset, int view, btf_view_data *out,
                                  btf_error *err);
-void btf_view_data_free(const btf_dataset *dataset, btf_view_data *data);
+void btf_view_data_free(btf_view_data *data);
 
 /* btf_dataset_load_view into `data`, which is either zeroed or holds an
  * earlier load from the same dataset: its buffers are reused when they have

@@ -41,6 +41,7 @@ typedef struct btf_image {
     btf_image_format format;   /* what the file was */
     btf_colorspace colorspace; /* transfer function that was decoded */
     int bits;                  /* 8, 16 (PNG/JPEG) or 16/32 (EXR half/float) */
+    btf_allocator allocator;   /* copy of the load info's (zero: malloc), for btf_image_free */
 } btf_image;
 
 typedef struct btf_image_load_info {
@@ -58,7 +59,7 @@ typedef struct btf_image_load_info {
  * data window is the image. Errors: NOT_FOUND, IO, FORMAT, UNSUPPORTED,
  * LIMIT (size over max_pixels, checked before allocating), BAD_VALUE. */
 btf_result btf_image_load(const btf_image_load_info *info, btf_image *out, btf_error *err);
-void btf_image_free(btf_image *image, const btf_allocator *allocator);
+void btf_image_free(btf_image *image);
 
 /* Reads only the header: size and format. */
 btf_result btf_image_probe(const char *path, int *width, int *height, btf_image_format *format,

@@ -86,8 +86,8 @@ typedef struct btf_triangulation {
     double *px, *py; /* n_vertices parabolic coordinates */
     int *source;     /* n_vertices: index into the sampling, -1 for a horizon vertex */
     int n_triangles;
-    int *triangles; /* 3 vertex indices per triangle, counter-clockwise */
-    const btf_allocator *allocator;
+    int *triangles;          /* 3 vertex indices per triangle, counter-clockwise */
+    btf_allocator allocator; /* copy of the create info's (zero: malloc) */
 } btf_triangulation;
 
 typedef struct btf_triangulation_create_info {
@@ -109,10 +109,11 @@ int btf_triangulation_query(const btf_triangulation *tri, float ux, float uy, fl
 
 /* One N x N table, layout as described above. */
 typedef struct btf_interp_table {
-    int size;        /* N */
-    int n_measured;  /* directions indexed */
-    uint16_t *index; /* 4*N*N */
-    float *weight;   /* 4*N*N */
+    int size;                /* N */
+    int n_measured;          /* directions indexed */
+    uint16_t *index;         /* 4*N*N */
+    float *weight;           /* 4*N*N */
+    btf_allocator allocator; /* copy of the triangulation's, for btf_interp_table_free */
 } btf_interp_table;
 
 /* The table lookup exactly as the shader does it: same outputs as
@@ -163,17 +164,18 @@ typedef struct btf_interp_walk {
     int size;       /* N of the start grid */
     int n_measured; /* directions indexed */
     int n_triangles;
-    int max_steps;   /* most crossings a dense test grid needed at creation */
-    uint16_t *start; /* N*N triangle ids, entry j*N + i */
-    float *affine;   /* 12 per triangle: (a_k, b_k, c_k, 0) k = 0..2,
-                      * lambda_k = a_k * p.x + b_k * p.y + c_k */
-    int32_t *links;  /* 8 per triangle: corners (sampling index, -1 horizon), 0,
-                      * then neighbour across the edge opposite corner k (-1: hull), 0 */
+    int max_steps;           /* most crossings a dense test grid needed at creation */
+    uint16_t *start;         /* N*N triangle ids, entry j*N + i */
+    float *affine;           /* 12 per triangle: (a_k, b_k, c_k, 0) k = 0..2,
+                              * lambda_k = a_k * p.x + b_k * p.y + c_k */
+    int32_t *links;          /* 8 per triangle: corners (sampling index, -1 horizon), 0,
+                              * then neighbour across the edge opposite corner k (-1: hull), 0 */
+    btf_allocator allocator; /* copy of the triangulation's, for btf_interp_walk_free */
 } btf_interp_walk;
 
 btf_result btf_interp_walk_create(const btf_triangulation *tri, int size, btf_interp_walk *walk,
                                   btf_error *err);
-void btf_interp_walk_free(btf_interp_walk *walk, const btf_allocator *allocator);
+void btf_interp_walk_free(btf_interp_walk *walk);
 /* The walk as the shader does it; outputs as btf_triangulation_query
  * (sorted by decreasing weight, -1 / 0 for no corner). */
 int btf_interp_walk_lookup(const btf_interp_walk *walk, float ux, float uy, float uz, int index[3],
@@ -186,7 +188,7 @@ typedef struct btf_interp_tables {
     btf_triangulation view_tri, light_tri;
     btf_interp_table view, light;
     btf_interp_walk view_walk, light_walk;
-    const btf_allocator *allocator;
+    btf_allocator allocator; /* copy of the create info's (zero: malloc) */
 } btf_interp_tables;
 
 typedef struct btf_interp_tables_create_info {
@@ -207,7 +209,7 @@ void btf_interp_tables_free(btf_interp_tables *tables);
  * triangulation's allocator and released by btf_interp_table_free. */
 btf_result btf_interp_table_create(const btf_triangulation *tri, int size, btf_interp_table *table,
                                    btf_error *err);
-void btf_interp_table_free(btf_interp_table *table, const btf_allocator *allocator);
+void btf_interp_table_free(btf_interp_table *table);
 
 #ifdef __cplusplus
 }

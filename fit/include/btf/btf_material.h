@@ -79,7 +79,8 @@ typedef struct btf_material {
     float *poly;             /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
     float *poly_range;       /* n_views*n_lights*3*2, NULL without remap */
     char settings[512];      /* fit settings as "key=value key=value", stored in the file */
-    const btf_allocator *allocator;
+    btf_allocator allocator; /* copy of the create or read info's (zero: malloc), used by
+                                btf_material_alloc_view and btf_material_free */
 } btf_material;
 
 typedef struct btf_material_create_info {

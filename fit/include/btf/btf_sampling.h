@@ -26,6 +26,10 @@ typedef struct btf_sampling {
     btf_sampling_kind kind;
     int count;
     btf_direction *dirs;
+    /* Copy of the allocator dirs came from (zero: malloc), used by
+     * btf_sampling_free. A sampling built by hand over someone else's dirs
+     * (never freed) leaves it zero. */
+    btf_allocator allocator;
 } btf_sampling;
 
 const char *btf_sampling_kind_name(btf_sampling_kind kind); /* "custom", "ubo2003", "ubo2014" */
@@ -43,7 +47,8 @@ btf_result btf_sampling_from_angles(const float *theta_phi_deg, int count,
                                     btf_error *err);
 btf_result btf_sampling_from_vectors(const float *xyz, int count, const btf_allocator *allocator,
                                      btf_sampling *out, btf_error *err);
-void btf_sampling_free(btf_sampling *sampling, const btf_allocator *allocator);
+/* Frees dirs with the sampling's own allocator copy. */
+void btf_sampling_free(btf_sampling *sampling);
 
 /* Index of the direction with the smallest angle to (theta, phi), or -1 if
  * none lies within tol_deg. */

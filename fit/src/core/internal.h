@@ -22,6 +22,13 @@ void *btf__alloc(const btf_allocator *a, size_t size);
 void *btf__calloc(const btf_allocator *a, size_t count, size_t size); /* zeroed, overflow-checked */
 void btf__free(const btf_allocator *a, void *ptr);
 char *btf__strdup(const btf_allocator *a, const char *s);
+/* The copy an object keeps of its create info's allocator (NULL: all zero,
+ * which is malloc/free): every object allocates and frees through its own
+ * copy, so the caller's struct need not outlive it. */
+static inline btf_allocator btf__allocator_copy(const btf_allocator *a) {
+    btf_allocator none = {0};
+    return a ? *a : none;
+}
 
 /* Overflow-checked size arithmetic: false when the result does not fit. */
 bool btf__mul_size(size_t a, size_t b, size_t *out);

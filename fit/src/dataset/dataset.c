@@ -671,7 +671,7 @@ static void detect_sampling(btf_dataset *ds) {
                 used[i] = 1;
         }
         btf__free(ds->a, used);
-        btf_sampling_free(&s, ds->a);
+        btf_sampling_free(&s);
         if (match) {
             ds->desc.sampling = kinds[k];
             return;
@@ -1022,14 +1022,20 @@ static void pool_release(buf_pool *p) {
 }
 
 struct btf_view_cache {
-    buf_pool pool;
+    buf_pool pool;           /* pool.a = &allocator */
+    btf_allocator allocator; /* copy of the dataset's: the cache outlives no dataset */
 };
 
-static void cache_free(const btf_allocator *a, struct btf_view_cache *c) {
+static void cache_free(struct btf_view_cache *c) {
     if (!c)
         return;
     pool_release(&c->pool);
-    btf__free(a, c);
+    btf_allocator a = c->allocator; /* outlives c */
+    btf__free(&a, c);
+}
+
+static bool same_allocator(const btf_allocator *x, const btf_allocator *y) {
+    return x->alloc == y->alloc && x->free == y->free && x->user == y->user;
 }
 
 typedef struct decode_job {
@@ -1138,22 +1144,32 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     /* the cache goes with the struct's buffers: kept by a reload, released
      * with them on every failure */
     struct btf_view_cache *cache = reuse ? out->cache : NULL;
+    btf_allocator none = {0};
+    /* what the struct's buffers came from, and what the new ones come from */
+    const btf_allocator old_alloc = reuse ? out->allocator : none;
+    const btf_allocator new_alloc = btf__allocator_copy(ds ? ds->a : NULL);
     if (reuse)
         out->cache = NULL;
-    if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
-        out->n_lights > 0) {
+    if (reuse && !same_allocator(&old_alloc, &new_alloc)) {
+        /* loaded through another dataset's allocator: nothing to reuse */
+        cache_free(cache);
+        cache = NULL;
+        btf_view_data_free(out);
+    } else if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
+               out->n_lights > 0) {
         old_samples = out->samples;
         old_dirs = out->light_dirs;
         old_values = (size_t)out->width * (size_t)out->height * 3 * (size_t)out->n_lights;
         old_lights = out->n_lights;
     } else if (reuse) {
-        btf_view_data_free(ds, out);
+        btf_view_data_free(out);
     }
     memset(out, 0, sizeof *out);
+    out->allocator = new_alloc;
     if (!ds || view < 0 || view >= ds->n_views) {
-        btf__free(ds ? ds->a : NULL, old_samples);
-        btf__free(ds ? ds->a : NULL, old_dirs);
-        cache_free(ds ? ds->a : NULL, cache);
+        btf__free(&old_alloc, old_samples);
+        btf__free(&old_alloc, old_dirs);
+        cache_free(cache);
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
                          ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
     }
@@ -1163,7 +1179,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         if (!v->lights[l].path) {
             btf__free(a, old_samples);
             btf__free(a, old_dirs);
-            cache_free(a, cache);
+            cache_free(cache);
             return btf__fail(err, BTF_ERROR_NOT_FOUND,
                              "%s: view %d (theta %g, phi %g): image %s is missing", ds->path, view,
                              (double)v->dir.theta_deg, (double)v->dir.phi_deg,
@@ -1176,7 +1192,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     if (res != BTF_OK) { /* say which dataset the limit applies to */
         btf__free(a, old_samples);
         btf__free(a, old_dirs);
-        cache_free(a, cache);
+        cache_free(cache);
         return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
     }
     const size_t n_texels = (size_t)w * (size_t)h;
@@ -1192,7 +1208,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         out->samples = btf__alloc(a, sample_bytes);
         out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
         if (!out->samples || !out->light_dirs) {
-            btf_view_data_free(ds, out);
+            btf_view_data_free(out);
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
                              ds->path, view, (double)bytes / 1048576.0);
         }
@@ -1206,16 +1222,17 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         if (!out->cache || pthread_mutex_init(&out->cache->pool.lock, NULL) != 0) {
             btf__free(a, out->cache);
             out->cache = NULL;
-            btf_view_data_free(ds, out);
+            btf_view_data_free(out);
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a cache",
                              ds->path, view);
         }
-        out->cache->pool.a = a;
+        out->cache->allocator = new_alloc;
+        out->cache->pool.a = &out->cache->allocator;
     }
     if (reuse) {
         pool = &out->cache->pool;
     } else if (pthread_mutex_init(&local.lock, NULL) != 0) {
-        btf_view_data_free(ds, out);
+        btf_view_data_free(out);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a mutex",
                          ds->path, view);
     }
@@ -1246,12 +1263,12 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         }
         for (int i = 0; i < count; i++)
             if (jobs[i].loaded)
-                btf_image_free(&jobs[i].img, &pool_allocator);
+                btf_image_free(&jobs[i].img);
     }
     if (!reuse)
         pool_release(&local);
     if (res != BTF_OK) {
-        btf_view_data_free(ds, out);
+        btf_view_data_free(out);
         return res;
     }
     for (int l = 0; l < n; l++)
@@ -1278,12 +1295,12 @@ btf_result btf_dataset_reload_view(const btf_dataset *ds, int view, btf_view_dat
     return load_view(ds, view, data, 1, err);
 }
 
-void btf_view_data_free(const btf_dataset *ds, btf_view_data *data) {
+void btf_view_data_free(btf_view_data *data) {
     if (!data)
         return;
-    const btf_allocator *a = ds ? ds->a : NULL;
-    btf__free(a, data->samples);
-    btf__free(a, data->light_dirs);
-    cache_free(a, data->cache);
+    btf_allocator a = data->allocator;
+    btf__free(&a, data->samples);
+    btf__free(&a, data->light_dirs);
+    cache_free(data->cache);
     memset(data, 0, sizeof *data);
 }

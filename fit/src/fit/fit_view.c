@@ -100,7 +100,7 @@ enum {
 };
 
 struct btf_fit_workspace {
-    const btf_allocator *allocator;
+    btf_allocator allocator; /* copy of the caller's (zero: malloc) */
     void *buf[WS_SLOTS];
     size_t cap[WS_SLOTS]; /* bytes */
 };
@@ -129,9 +129,9 @@ static void *ws_take(btf_fit_workspace *ws, int slot, size_t bytes, int huge) {
         bytes = 1;
     if (ws->cap[slot] >= bytes)
         return ws->buf[slot];
-    btf__free(ws->allocator, ws->buf[slot]);
+    btf__free(&ws->allocator, ws->buf[slot]);
     ws->cap[slot] = 0;
-    ws->buf[slot] = btf__alloc(ws->allocator, bytes);
+    ws->buf[slot] = btf__alloc(&ws->allocator, bytes);
     if (!ws->buf[slot])
         return NULL;
     ws->cap[slot] = bytes;
@@ -142,7 +142,7 @@ static void *ws_take(btf_fit_workspace *ws, int slot, size_t bytes, int huge) {
 
 static void ws_release(btf_fit_workspace *ws) {
     for (int k = 0; k < WS_SLOTS; k++) {
-        btf__free(ws->allocator, ws->buf[k]);
+        btf__free(&ws->allocator, ws->buf[k]);
         ws->buf[k] = NULL;
         ws->cap[k] = 0;
     }
@@ -156,7 +156,7 @@ btf_result btf_fit_workspace_create(const btf_allocator *allocator, btf_fit_work
     btf_fit_workspace *ws = btf__calloc(allocator, 1, sizeof *ws);
     if (!ws)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit workspace: out of memory");
-    ws->allocator = allocator;
+    ws->allocator = btf__allocator_copy(allocator);
     *out = ws;
     return BTF_OK;
 }
@@ -165,7 +165,8 @@ void btf_fit_workspace_destroy(btf_fit_workspace *workspace) {
     if (!workspace)
         return;
     ws_release(workspace);
-    btf__free(workspace->allocator, workspace);
+    btf_allocator a = workspace->allocator; /* outlives workspace */
+    btf__free(&a, workspace);
 }
 
 static double now_s(void) {
@@ -572,7 +573,7 @@ static void *work(void *arg) {
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
         btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
-                                            BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
+                                            BTF__LMB_ISA_AUTO, &j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
             return NULL;
@@ -582,7 +583,7 @@ static void *work(void *arg) {
                                         .n_dirs = j->n_lights,
                                         .lobes = j->lobes,
                                         .settings = &j->lm,
-                                        .allocator = j->mat->allocator};
+                                        .allocator = &j->mat->allocator};
         btf_error e = {0};
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
@@ -780,9 +781,9 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         memset(stats, 0, sizeof *stats);
     if (!info || !info->data || !info->material)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view: data and material required");
-    const btf_allocator *a = info->material->allocator;
+    const btf_allocator *a = &info->material->allocator;
     /* without a workspace, one that lives for this call only */
-    btf_fit_workspace own = {.allocator = a};
+    btf_fit_workspace own = {.allocator = *a};
     btf_fit_workspace *ws = info->workspace ? info->workspace : &own;
     j = btf__calloc(a, 1, sizeof *j);
     if (!j)

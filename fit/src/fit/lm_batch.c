@@ -29,9 +29,9 @@
 #define BTF__LMB_VW      8
 #include "fit/lm_batch_kernel.h"
 
-#define W               BTF__LMB_W
-#define BLOCK           1024 /* fits whose starts are computed before their LMs run */
-#define PRED_LAMBDA     1.0
+#define W           BTF__LMB_W
+#define BLOCK       1024 /* fits whose starts are computed before their LMs run */
+#define PRED_LAMBDA 1.0
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];
@@ -50,7 +50,7 @@ struct btf__lm_batch {
     double m_lo, m_hi, tan_xtol;
     btf__lmb_isa isa;
     const btf__lmb_kernels *k;
-    const btf_allocator *allocator;
+    btf_allocator allocator; /* copy of the caller's (zero: malloc) */
     float *ux, *uy, *uz;     /* n_pad, zero past n */
     double *dux, *duy, *duz; /* n */
     float *ys;               /* n rows of W lanes: the start pass */
@@ -117,7 +117,7 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
     btf__lm_batch *b = btf__calloc(allocator, 1, sizeof *b);
     if (!b)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
-    b->allocator = allocator;
+    b->allocator = btf__allocator_copy(allocator);
     b->isa = isa;
 #if defined(BTF__LMB_HAVE_AVX2)
     b->k = isa == BTF__LMB_ISA_AVX512 ? &btf__lmb_kernels_avx512
@@ -176,8 +176,9 @@ void btf__lm_batch_destroy(btf__lm_batch *b) {
     if (!b)
         return;
     btf_lafortune_fitter_destroy(b->scalar);
-    btf__free(b->allocator, b->block);
-    btf__free(b->allocator, b);
+    btf_allocator a = b->allocator; /* outlives b */
+    btf__free(&a, b->block);
+    btf__free(&a, b);
 }
 
 static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double e1[3],

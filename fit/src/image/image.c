@@ -121,6 +121,7 @@ btf_result btf_image_load(const btf_image_load_info *info, btf_image *out, btf_e
     const char *path = info->path;
     if (!path || !path[0])
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_image_load: no path given");
+    out->allocator = btf__allocator_copy(info->allocator);
     btf_colorspace cs = info->colorspace;
     if (cs != BTF_COLORSPACE_AUTO && cs != BTF_COLORSPACE_LINEAR && cs != BTF_COLORSPACE_SRGB &&
         cs != BTF_COLORSPACE_GAMMA22)
@@ -149,10 +150,10 @@ btf_result btf_image_load(const btf_image_load_info *info, btf_image *out, btf_e
     return BTF_OK;
 }
 
-void btf_image_free(btf_image *image, const btf_allocator *allocator) {
+void btf_image_free(btf_image *image) {
     if (!image)
         return;
-    btf__free(allocator, image->pixels);
+    btf__free(&image->allocator, image->pixels);
     memset(image, 0, sizeof *image);
 }
 

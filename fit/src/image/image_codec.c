@@ -64,6 +64,7 @@ btf_result btf__image_alloc(const char *path, int width, int height, size_t max_
     if (!btf__mul3_size(pixels, 3, sizeof(float), &count))
         return btf__fail(err, BTF_ERROR_LIMIT, "%s: image of %dx%d pixels is too large", path,
                          width, height);
+    out->allocator = btf__allocator_copy(a);
     float *p = zeroed ? btf__calloc(a, pixels * 3, sizeof(float)) : btf__alloc(a, count);
     if (!p)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,

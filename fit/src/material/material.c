@@ -167,7 +167,7 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
     m.poly_degree = info->poly_degree;
     m.mapping = info->mapping;
     m.precision = info->precision;
-    m.allocator = info->allocator;
+    m.allocator = btf__allocator_copy(info->allocator);
     btf_result r = btf_material_validate(&m, BTF_MATERIAL_SHAPE, "btf_material_create", err);
     if (r != BTF_OK)
         return r;
@@ -187,14 +187,14 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
         return btf__fail(err, BTF_ERROR_LIMIT, "btf_material_create: %d x %d texels overflow",
                          m.width, m.height);
 
-    m.view_dirs = btf__calloc(m.allocator, (size_t)m.n_views, sizeof *m.view_dirs);
-    m.light_dirs = btf__calloc(m.allocator, (size_t)m.n_lights, sizeof *m.light_dirs);
-    m.params = btf__calloc(m.allocator, (size_t)m.n_views, sizeof *m.params);
+    m.view_dirs = btf__calloc(&m.allocator, (size_t)m.n_views, sizeof *m.view_dirs);
+    m.light_dirs = btf__calloc(&m.allocator, (size_t)m.n_lights, sizeof *m.light_dirs);
+    m.params = btf__calloc(&m.allocator, (size_t)m.n_views, sizeof *m.params);
     bool ok = m.view_dirs && m.light_dirs && m.params;
     if (ok && m.poly_degree > 0) {
         size_t images = (size_t)m.n_views * (size_t)m.n_lights * 3;
-        m.poly = btf__calloc(m.allocator, images * (size_t)(m.poly_degree + 1), sizeof(float));
-        m.poly_range = btf__calloc(m.allocator, images * 2, sizeof(float));
+        m.poly = btf__calloc(&m.allocator, images * (size_t)(m.poly_degree + 1), sizeof(float));
+        m.poly_range = btf__calloc(&m.allocator, images * 2, sizeof(float));
         ok = m.poly && m.poly_range;
     }
     if (!ok) {
@@ -221,7 +221,7 @@ btf_result btf_material_alloc_view(btf_material *material, int view, btf_error *
         return BTF_OK;
     size_t count =
         (size_t)material->width * (size_t)material->height * 3 * (size_t)material->n_params;
-    material->params[view] = btf__calloc(material->allocator, count, sizeof(float));
+    material->params[view] = btf__calloc(&material->allocator, count, sizeof(float));
     if (!material->params[view])
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                          "btf_material_alloc_view: out of memory for view %d (%zu floats)", view,
@@ -232,7 +232,7 @@ btf_result btf_material_alloc_view(btf_material *material, int view, btf_error *
 void btf_material_free(btf_material *material) {
     if (!material)
         return;
-    const btf_allocator *a = material->allocator;
+    const btf_allocator *a = &material->allocator;
     if (material->params) {
         for (int v = 0; v < material->n_views; v++)
             btf__free(a, material->params[v]);

@@ -423,11 +423,11 @@ static btf_result check_for_write(const char *path, const btf_material *m, int m
     int present = 0;
     for (int v = 0; v < m->n_views; v++)
         present += m->params[v] != NULL;
-    view_scan *scans = btf__calloc(m->allocator, (size_t)m->n_views, sizeof *scans);
-    uint32_t *out = btf__calloc(m->allocator, (size_t)m->n_views, sizeof *out);
+    view_scan *scans = btf__calloc(&m->allocator, (size_t)m->n_views, sizeof *scans);
+    uint32_t *out = btf__calloc(&m->allocator, (size_t)m->n_views, sizeof *out);
     if (!scans || !out) {
-        btf__free(m->allocator, scans);
-        btf__free(m->allocator, out);
+        btf__free(&m->allocator, scans);
+        btf__free(&m->allocator, out);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
     const int threads = encode_threads(max_threads);
@@ -474,12 +474,12 @@ static btf_result check_for_write(const char *path, const btf_material *m, int m
                                   path, v, k / 6, colour_letters[(k / 2) % 3]);
         }
     }
-    btf__free(m->allocator, scans);
+    btf__free(&m->allocator, scans);
     if (r == BTF_OK && present == 0)
         r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                       "%s: no view has parameters, nothing to write", path);
     if (r != BTF_OK) {
-        btf__free(m->allocator, out);
+        btf__free(&m->allocator, out);
         return r;
     }
     *n_present = present;
@@ -647,7 +647,7 @@ static exr_result_t capture_chunk(exr_encode_pipeline_t *enc) {
     if (!src || n == 0 || n > SIZE_MAX)
         return EXR_ERR_INVALID_ARGUMENT;
     if (n > b->cap) {
-        const btf_allocator *a = w->pipe->m->allocator;
+        const btf_allocator *a = &w->pipe->m->allocator;
         btf__free(a, b->data);
         b->cap = 0;
         b->data = btf__alloc(a, (size_t)n);
@@ -792,7 +792,7 @@ static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, c
     if (threads > n_groups)
         threads = (int)n_groups;
     const int n_slots = SLOTS_PER_THREAD * threads;
-    const btf_allocator *a = m->allocator;
+    const btf_allocator *a = &m->allocator;
     const size_t chunk_values = (size_t)lines * (size_t)m->width * 3 * (size_t)m->n_params;
     exr_chunk_info_t *ci = btf__calloc(a, (size_t)per_part, sizeof *ci);
     group_slot *slots = btf__calloc(a, (size_t)n_slots, sizeof *slots);
@@ -897,7 +897,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     if (r != BTF_OK)
         return r;
 
-    const btf_allocator *a = m->allocator;
+    const btf_allocator *a = &m->allocator;
     int bytes = m->precision == BTF_PRECISION_HALF ? 2 : 4;
     uint16_t type = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
     float *view_tab = dir_table(a, m->view_dirs, m->n_views);
@@ -1501,7 +1501,8 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         const float *t = p0->light_dirs + (size_t)i * DIR_FLOATS;
         ld[i] = (btf_direction){t[0], t[1], t[2], t[3], t[4]};
     }
-    btf_sampling views = {sk, shape.n_views, vd}, lights = {sk, shape.n_lights, ld};
+    btf_sampling views = {.kind = sk, .count = shape.n_views, .dirs = vd};
+    btf_sampling lights = {.kind = sk, .count = shape.n_lights, .dirs = ld};
     btf_material_create_info ci = {
         .model = shape.model,
         .lobes = shape.lobes,

@@ -40,7 +40,7 @@ btf_result btf_lafortune_fitter_create(const btf_lafortune_fitter_info *info,
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "lafortune fitter: out of memory");
     }
     f->block = block;
-    f->allocator = info->allocator;
+    f->allocator = btf__allocator_copy(info->allocator);
     f->n = info->n_dirs;
     f->lobes = lobes;
     f->s = btf_lm_settings_resolve(info->settings);
@@ -70,9 +70,9 @@ btf_result btf_lafortune_fitter_create(const btf_lafortune_fitter_info *info,
 void btf_lafortune_fitter_destroy(btf_lafortune_fitter *f) {
     if (!f)
         return;
-    const btf_allocator *a = f->allocator;
-    btf__free(a, f->block);
-    btf__free(a, f);
+    btf_allocator a = f->allocator; /* outlives f */
+    btf__free(&a, f->block);
+    btf__free(&a, f);
 }
 
 /* Weighted least squares of ln t = ln rho + n ln(d.u) over the samples that

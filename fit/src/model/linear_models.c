@@ -88,8 +88,8 @@ float btf_hsh_eval(const float *h, float ux, float uy, float uz) {
 struct btf_linear_fitter {
     btf_model_kind model;
     int n, p;
-    double *pinv; /* p x n: (B^T B)^-1 B^T */
-    const btf_allocator *allocator;
+    double *pinv;            /* p x n: (B^T B)^-1 B^T */
+    btf_allocator allocator; /* copy of the caller's (zero: malloc) */
 };
 
 btf_result btf_linear_fitter_create(btf_model_kind model, const btf_direction *dirs, int n_dirs,
@@ -158,7 +158,7 @@ btf_result btf_linear_fitter_create(btf_model_kind model, const btf_direction *d
     f->n = n_dirs;
     f->p = p;
     f->pinv = pinv;
-    f->allocator = allocator;
+    f->allocator = btf__allocator_copy(allocator);
     *out = f;
     return BTF_OK;
 }
@@ -177,7 +177,7 @@ void btf_linear_fitter_fit(const btf_linear_fitter *f, const float *y, float *co
 void btf_linear_fitter_destroy(btf_linear_fitter *f) {
     if (!f)
         return;
-    const btf_allocator *a = f->allocator;
-    btf__free(a, f->pinv);
-    btf__free(a, f);
+    btf_allocator a = f->allocator; /* outlives f */
+    btf__free(&a, f->pinv);
+    btf__free(&a, f);
 }

@@ -29,12 +29,12 @@ typedef struct btf__laf_eval {
 struct btf_lafortune_fitter {
     int n, lobes;
     btf_lm_settings s;
-    double m_lo, m_hi; /* ln n_min, ln n_max */
-    const btf_allocator *allocator;
-    double *ux, *uy, *uz; /* n */
-    double *y;            /* n, the current target */
-    double *r;            /* n, scratch */
-    btf__laf_eval ev[2];  /* current and trial, swapped on acceptance */
+    double m_lo, m_hi;       /* ln n_min, ln n_max */
+    btf_allocator allocator; /* copy of the create info's (zero: malloc) */
+    double *ux, *uy, *uz;    /* n */
+    double *y;               /* n, the current target */
+    double *r;               /* n, scratch */
+    btf__laf_eval ev[2];     /* current and trial, swapped on acceptance */
     void *block;
 };
 

@@ -123,10 +123,12 @@ btf_result btf_reference_tables_create(const btf_material *material, int size,
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_reference_tables_create: material without directions");
     /* The samplings only borrow the material's direction arrays. */
-    btf_sampling views = {material->sampling, material->n_views, material->view_dirs};
-    btf_sampling lights = {material->sampling, material->n_lights, material->light_dirs};
+    btf_sampling views = {
+        .kind = material->sampling, .count = material->n_views, .dirs = material->view_dirs};
+    btf_sampling lights = {
+        .kind = material->sampling, .count = material->n_lights, .dirs = material->light_dirs};
     btf_interp_tables_create_info info = {
-        .views = &views, .lights = &lights, .size = size, .allocator = material->allocator};
+        .views = &views, .lights = &lights, .size = size, .allocator = &material->allocator};
     return btf_interp_tables_create(&info, out, err);
 }
 

@@ -157,7 +157,7 @@ static void dt_insert(dt_work *w, int p) {
 void btf_triangulation_free(btf_triangulation *tri) {
     if (!tri)
         return;
-    const btf_allocator *a = tri->allocator;
+    const btf_allocator *a = &tri->allocator;
     btf__free(a, tri->px);
     btf__free(a, tri->py);
     btf__free(a, tri->source);
@@ -185,8 +185,8 @@ btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_triangulation_create: horizon_count %d is outside 8..%d", n_h,
                          MAX_HORIZON);
-    const btf_allocator *al = info->allocator;
-    out->allocator = al;
+    out->allocator = btf__allocator_copy(info->allocator);
+    const btf_allocator *al = &out->allocator;
     out->n_measured = s->count;
 
     int max_v = s->count + n_h + 3;
@@ -414,11 +414,11 @@ int btf_triangulation_query(const btf_triangulation *tri, float ux, float uy, fl
     return query_point(tri, px, py, index, weight);
 }
 
-void btf_interp_table_free(btf_interp_table *table, const btf_allocator *allocator) {
+void btf_interp_table_free(btf_interp_table *table) {
     if (!table)
         return;
-    btf__free(allocator, table->index);
-    btf__free(allocator, table->weight);
+    btf__free(&table->allocator, table->index);
+    btf__free(&table->allocator, table->weight);
     memset(table, 0, sizeof(*table));
 }
 
@@ -438,10 +438,11 @@ btf_result btf_interp_table_create(const btf_triangulation *tri, int size, btf_i
                          "btf_interp_table_create: %d directions do not fit 16-bit indices",
                          tri->n_measured);
     size_t n = (size_t)size * (size_t)size * 4;
-    table->index = btf__calloc(tri->allocator, n, sizeof(uint16_t));
-    table->weight = btf__calloc(tri->allocator, n, sizeof(float));
+    table->allocator = tri->allocator;
+    table->index = btf__calloc(&table->allocator, n, sizeof(uint16_t));
+    table->weight = btf__calloc(&table->allocator, n, sizeof(float));
     if (!table->index || !table->weight) {
-        btf_interp_table_free(table, tri->allocator);
+        btf_interp_table_free(table);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                          "btf_interp_table_create: out of memory for a %dx%d table", size, size);
     }
@@ -601,12 +602,12 @@ int btf_interp_walk_lookup(const btf_interp_walk *walk, float ux, float uy, floa
     return n;
 }
 
-void btf_interp_walk_free(btf_interp_walk *walk, const btf_allocator *allocator) {
+void btf_interp_walk_free(btf_interp_walk *walk) {
     if (!walk)
         return;
-    btf__free(allocator, walk->start);
-    btf__free(allocator, walk->affine);
-    btf__free(allocator, walk->links);
+    btf__free(&walk->allocator, walk->start);
+    btf__free(&walk->allocator, walk->affine);
+    btf__free(&walk->allocator, walk->links);
     memset(walk, 0, sizeof(*walk));
 }
 
@@ -625,14 +626,15 @@ btf_result btf_interp_walk_create(const btf_triangulation *tri, int size, btf_in
     if (nt > 65535)
         return btf__fail(err, BTF_ERROR_LIMIT,
                          "btf_interp_walk_create: %d triangles do not fit 16-bit ids", nt);
-    const btf_allocator *al = tri->allocator;
+    walk->allocator = tri->allocator;
+    const btf_allocator *al = &walk->allocator;
     walk->start = btf__calloc(al, (size_t)size * (size_t)size, sizeof(uint16_t));
     walk->affine = btf__calloc(al, (size_t)nt * 12, sizeof(float));
     walk->links = btf__calloc(al, (size_t)nt * 8, sizeof(int32_t));
     half_edge *edges = btf__calloc(al, (size_t)nt * 3, sizeof(half_edge));
     if (!walk->start || !walk->affine || !walk->links || !edges) {
         btf__free(al, edges);
-        btf_interp_walk_free(walk, al);
+        btf_interp_walk_free(walk);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                          "btf_interp_walk_create: out of memory for %d triangles", nt);
     }
@@ -702,11 +704,10 @@ btf_result btf_interp_walk_create(const btf_triangulation *tri, int size, btf_in
 void btf_interp_tables_free(btf_interp_tables *tables) {
     if (!tables)
         return;
-    const btf_allocator *a = tables->allocator;
-    btf_interp_table_free(&tables->view, a);
-    btf_interp_table_free(&tables->light, a);
-    btf_interp_walk_free(&tables->view_walk, a);
-    btf_interp_walk_free(&tables->light_walk, a);
+    btf_interp_table_free(&tables->view);
+    btf_interp_table_free(&tables->light);
+    btf_interp_walk_free(&tables->view_walk);
+    btf_interp_walk_free(&tables->light_walk);
     btf_triangulation_free(&tables->view_tri);
     btf_triangulation_free(&tables->light_tri);
     memset(tables, 0, sizeof(*tables));
@@ -723,7 +724,7 @@ btf_result btf_interp_tables_create(const btf_interp_tables_create_info *info,
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_interp_tables_create: both view and light samplings are needed");
     int size = info->size ? info->size : BTF_INTERP_DEFAULT_TABLE;
-    out->allocator = info->allocator;
+    out->allocator = btf__allocator_copy(info->allocator);
     out->size = size;
     btf_triangulation_create_info ti = {.sampling = info->views,
                                         .horizon_count = info->horizon_count,

@@ -78,7 +78,8 @@ static btf_result alloc_dirs(int count, const btf_allocator *allocator, btf_samp
     if (count <= 0)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "a sampling needs at least one direction");
-    out->dirs = btf__calloc(allocator, (size_t)count, sizeof *out->dirs);
+    out->allocator = btf__allocator_copy(allocator);
+    out->dirs = btf__calloc(&out->allocator, (size_t)count, sizeof *out->dirs);
     if (!out->dirs)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "cannot allocate %d directions", count);
     out->count = count;
@@ -145,17 +146,17 @@ btf_result btf_sampling_from_vectors(const float *xyz, int count, const btf_allo
         res = btf_direction_from_vector(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2], &out->dirs[i],
                                         err);
         if (res != BTF_OK) {
-            btf_sampling_free(out, allocator);
+            btf_sampling_free(out);
             return res;
         }
     }
     return BTF_OK;
 }
 
-void btf_sampling_free(btf_sampling *sampling, const btf_allocator *allocator) {
+void btf_sampling_free(btf_sampling *sampling) {
     if (!sampling)
         return;
-    btf__free(allocator, sampling->dirs);
+    btf__free(&sampling->allocator, sampling->dirs);
     memset(sampling, 0, sizeof *sampling);
 }
 

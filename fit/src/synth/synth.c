@@ -51,12 +51,12 @@ static float unit_dir(const btf_direction *d, float out[3]) {
 void btf_synth_destroy(btf_synth *s) {
     if (!s)
         return;
-    const btf_allocator *a = s->allocator;
-    btf__free(a, s->grid.height);
-    btf__free(a, s->grid.normal);
-    btf__free(a, s->grid.shade);
-    btf__free(a, s->laf);
-    btf__free(a, s);
+    btf_allocator a = s->allocator; /* outlives s */
+    btf__free(&a, s->grid.height);
+    btf__free(&a, s->grid.normal);
+    btf__free(&a, s->grid.shade);
+    btf__free(&a, s->laf);
+    btf__free(&a, s);
 }
 
 btf_result btf_synth_create(const btf_synth_create_info *info, btf_synth **out, btf_error *err) {
@@ -103,7 +103,7 @@ btf_result btf_synth_create(const btf_synth_create_info *info, btf_synth **out, 
     s->format = format;
     s->threads = threads;
     s->noise = noise;
-    s->allocator = info->allocator;
+    s->allocator = btf__allocator_copy(info->allocator);
     s->progress = info->progress;
     s->progress_user = info->progress_user;
     btf_result r = btf__synth_build(s, err);
@@ -220,9 +220,9 @@ static int render_rows(void *arg, int y0, int y1) {
     btf__synth_hit *hits = NULL;
     float *params = NULL;
     if (s->material == BTF_SYNTH_LAFORTUNE)
-        params = btf__alloc(s->allocator, (size_t)BAND_ROWS * (size_t)n * 15 * sizeof(float));
+        params = btf__alloc(&s->allocator, (size_t)BAND_ROWS * (size_t)n * 15 * sizeof(float));
     else
-        hits = btf__alloc(s->allocator, (size_t)BAND_ROWS * (size_t)n * spp * sizeof *hits);
+        hits = btf__alloc(&s->allocator, (size_t)BAND_ROWS * (size_t)n * spp * sizeof *hits);
     if (!params && !hits)
         return 1;
     for (int b = y0; b < y1; b += BAND_ROWS) {
@@ -236,8 +236,8 @@ static int render_rows(void *arg, int y0, int y1) {
             btf__synth_shade(s, c->v, c->l, b, e, hits, c->vis, dst);
         }
     }
-    btf__free(s->allocator, hits);
-    btf__free(s->allocator, params);
+    btf__free(&s->allocator, hits);
+    btf__free(&s->allocator, params);
     return 0;
 }
 
@@ -270,7 +270,7 @@ btf_result btf_synth_render(const btf_synth *s, const btf_direction *view,
         return r;
     uint16_t *vis = NULL;
     if (s->material != BTF_SYNTH_LAFORTUNE) {
-        vis = btf__alloc(s->allocator, grid_cells(s) * sizeof *vis);
+        vis = btf__alloc(&s->allocator, grid_cells(s) * sizeof *vis);
         if (!vis)
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                              "synth: cannot allocate a %d x %d shadow map", s->grid.m, s->grid.m);
@@ -279,7 +279,7 @@ btf_result btf_synth_render(const btf_synth *s, const btf_direction *view,
     }
     render_ctx rc = {s, v, l, flags, vis, rgb};
     int failed = parallel_for(s->threads, s->size, render_rows, &rc);
-    btf__free(s->allocator, vis);
+    btf__free(&s->allocator, vis);
     if (failed)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                          "synth: cannot allocate the render buffers for %d x %d", s->size, s->size);
@@ -445,9 +445,9 @@ static int render_worker(void *arg, int b, int e) {
     btf__synth_hit *hits = NULL;
     float *params = NULL;
     if (s->material == BTF_SYNTH_LAFORTUNE)
-        params = btf__alloc(s->allocator, px * 15 * sizeof(float));
+        params = btf__alloc(&s->allocator, px * 15 * sizeof(float));
     else
-        hits = btf__alloc(s->allocator, px * (size_t)spp * sizeof *hits);
+        hits = btf__alloc(&s->allocator, px * (size_t)spp * sizeof *hits);
     btf_error err = {0};
     if (!params && !hits) {
         btf__fail(&err, BTF_ERROR_OUT_OF_MEMORY,
@@ -497,8 +497,8 @@ static int render_worker(void *arg, int b, int e) {
             pthread_mutex_unlock(&c->lock);
         }
     }
-    btf__free(s->allocator, hits);
-    btf__free(s->allocator, params);
+    btf__free(&s->allocator, hits);
+    btf__free(&s->allocator, params);
     return 0;
 }
 
@@ -512,12 +512,12 @@ static btf_result render_and_write(write_ctx *c, btf_error *err) {
     size_t io_fit = ((size_t)256 << 20) / (2 * image_bytes);
     int io_threads = io_fit >= IO_THREADS ? IO_THREADS : io_fit < 1 ? 1 : (int)io_fit;
     c->n_slots = threads + 2 * io_threads;
-    c->slots = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof *c->slots);
-    c->free_list = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof(int));
-    c->ready = btf__calloc(s->allocator, (size_t)c->n_slots, sizeof(int));
+    c->slots = btf__calloc(&s->allocator, (size_t)c->n_slots, sizeof *c->slots);
+    c->free_list = btf__calloc(&s->allocator, (size_t)c->n_slots, sizeof(int));
+    c->ready = btf__calloc(&s->allocator, (size_t)c->n_slots, sizeof(int));
     btf_result r = c->slots && c->free_list && c->ready ? BTF_OK : BTF_ERROR_OUT_OF_MEMORY;
     for (int k = 0; k < c->n_slots && r == BTF_OK; k++) {
-        c->slots[k].rgb = btf__alloc(s->allocator, px * 3 * sizeof(float));
+        c->slots[k].rgb = btf__alloc(&s->allocator, px * 3 * sizeof(float));
         if (!c->slots[k].rgb)
             r = BTF_ERROR_OUT_OF_MEMORY;
         c->free_list[c->n_free++] = k;
@@ -560,10 +560,10 @@ static btf_result render_and_write(write_ctx *c, btf_error *err) {
             *err = c->err;
     }
     for (int k = 0; c->slots && k < c->n_slots; k++)
-        btf__free(s->allocator, c->slots[k].rgb);
-    btf__free(s->allocator, c->slots);
-    btf__free(s->allocator, c->free_list);
-    btf__free(s->allocator, c->ready);
+        btf__free(&s->allocator, c->slots[k].rgb);
+    btf__free(&s->allocator, c->slots);
+    btf__free(&s->allocator, c->free_list);
+    btf__free(&s->allocator, c->ready);
     return r;
 }
 
@@ -579,7 +579,7 @@ static btf_result write_truth(const btf_synth *s, const char *dir, const btf_sam
         .precision = BTF_PRECISION_FLOAT,
         .views = views,
         .lights = lights,
-        .allocator = s->allocator,
+        .allocator = &s->allocator,
     };
     btf_result r = btf_material_create(&mi, &m, err);
     if (r != BTF_OK)
@@ -649,7 +649,7 @@ btf_result btf_synth_write_dataset(const btf_synth *s, const char *out_dir, btf_
     if (r != BTF_OK)
         return r;
     btf_sampling dirs;
-    r = btf_sampling_create(s->sampling, s->allocator, &dirs, err);
+    r = btf_sampling_create(s->sampling, &s->allocator, &dirs, err);
     if (r != BTF_OK)
         return r;
     char sub[4200];
@@ -658,14 +658,14 @@ btf_result btf_synth_write_dataset(const btf_synth *s, const char *out_dir, btf_
         r = make_dir(sub, err);
     }
     if (r != BTF_OK) {
-        btf_sampling_free(&dirs, s->allocator);
+        btf_sampling_free(&dirs);
         return r;
     }
     uint16_t *maps = NULL;
     if (s->material != BTF_SYNTH_LAFORTUNE) {
         size_t bytes;
         if (!btf__mul3_size(grid_cells(s), (size_t)dirs.count, sizeof *maps, &bytes) ||
-            !(maps = btf__alloc(s->allocator, bytes)))
+            !(maps = btf__alloc(&s->allocator, bytes)))
             r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                           "%s: cannot allocate %d shadow maps of %d x %d", out_dir, dirs.count,
                           s->grid.m, s->grid.m);
@@ -686,12 +686,12 @@ btf_result btf_synth_write_dataset(const btf_synth *s, const char *out_dir, btf_
         };
         r = render_and_write(&c, err);
     }
-    btf__free(s->allocator, maps);
+    btf__free(&s->allocator, maps);
     if (r == BTF_OK && s->material == BTF_SYNTH_LAFORTUNE)
         r = write_truth(s, out_dir, &dirs, &dirs, err);
     if (r == BTF_OK)
         r = write_manifest(s, out_dir, &dirs, &dirs, err);
-    btf_sampling_free(&dirs, s->allocator);
+    btf_sampling_free(&dirs);
     return r;
 }
 

@@ -51,7 +51,7 @@ struct btf_synth {
     btf_image_format format;
     int threads;
     float noise;
-    const btf_allocator *allocator;
+    btf_allocator allocator; /* copy of the create info's (zero: malloc) */
     void (*progress)(void *user, double fraction);
     void *progress_user;
     btf__synth_grid grid; /* height-field materials */

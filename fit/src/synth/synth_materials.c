@@ -338,9 +338,9 @@ static btf_result build_grid(btf_synth *s, btf_error *err) {
     int m = s->size * BTF__SYNTH_CELLS_PER_TEXEL;
     size_t cells = (size_t)m * (size_t)m;
     g->m = m;
-    g->height = btf__calloc(s->allocator, cells, sizeof(float));
-    g->normal = btf__calloc(s->allocator, cells, 3 * sizeof(float));
-    g->shade = btf__calloc(s->allocator, cells, BTF__SYNTH_SHADE_FLOATS * sizeof(float));
+    g->height = btf__calloc(&s->allocator, cells, sizeof(float));
+    g->normal = btf__calloc(&s->allocator, cells, 3 * sizeof(float));
+    g->shade = btf__calloc(&s->allocator, cells, BTF__SYNTH_SHADE_FLOATS * sizeof(float));
     if (!g->height || !g->normal || !g->shade)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "synth: cannot allocate a %d x %d surface",
                          m, m);
@@ -393,7 +393,7 @@ static btf_result build_grid(btf_synth *s, btf_error *err) {
 static btf_result build_lafortune(btf_synth *s, btf_error *err) {
     int n = s->size;
     s->laf =
-        btf__calloc(s->allocator, (size_t)n * (size_t)n, BTF__SYNTH_LAF_FLOATS * sizeof(float));
+        btf__calloc(&s->allocator, (size_t)n * (size_t)n, BTF__SYNTH_LAF_FLOATS * sizeof(float));
     if (!s->laf)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                          "synth: cannot allocate %d x %d Lafortune parameters", n, n);
