@@ -31,6 +31,8 @@ function(btf_add_test name)
 endfunction()
 
 btf_add_test(common)
+# core/parallel.h: the one thread pool and thread-count clamp.
+btf_add_test(parallel)
 btf_add_test(half)
 btf_add_test(sampling)
 btf_add_test(interp)
@@ -40,6 +42,8 @@ btf_add_test(remap)
 btf_add_test(linear_models)
 btf_add_test(fit_view)
 btf_add_test(fit_workspace)
+# btf_fit_dataset: the API gives the bytes of `btf fit`, resumes, reports events.
+btf_add_test(fit_dataset)
 btf_add_test(lm_batch)
 btf_add_test(bench)
 btf_add_test(merge)
@@ -127,3 +131,8 @@ if(DOXYGEN_FOUND)
     ${PROJECT_BINARY_DIR}/docs/Doxyfile ${BTF_TEST_TMP}/docs ${BTF_DOC_HEADERS})
   set_tests_properties(docs PROPERTIES LABELS docs TIMEOUT 120)
 endif()
+# docs/architecture.md's rules: concept folders, no include or call cycle, the
+# tools, the demo and tests/consumer on public headers only.
+add_test(NAME layering COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR}
+  $<TARGET_FILE:btf_fit>)
+set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)

@@ -4,6 +4,7 @@
 #include "btf/btf_material.h"
 #include "core/exr_util.h"
 #include "core/internal.h"
+#include "core/parallel.h"
 #include "material/material_internal.h"
 
 #include <openexr.h>
@@ -304,8 +305,7 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
 
 /* requested: 0 for one per online CPU; either way at most MAX_ENCODE_THREADS */
 static int encode_threads(int requested) {
-    long n = requested > 0 ? requested : sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
+    return btf__thread_count(requested, MAX_ENCODE_THREADS);
 }
 
 /* CRC-32 of values fed little-endian (see crc_stream); on a little-endian
@@ -355,7 +355,7 @@ static void scan_view(const btf_material *m, const float *p, view_scan *out) {
          * exponent comes from an infinity, a NaN or an overflow. */
         unsigned any = 0;
         if (half) {
-            btf__floats_to_halves(p + i0, h, len);
+            btf_floats_to_halves(p + i0, h, len);
             for (size_t i = 0; i < len; i++)
                 any |= (h[i] & 0x7c00u) == 0x7c00u;
         } else {
@@ -383,32 +383,25 @@ typedef struct scan_job {
     atomic_int next; /* the next view to take */
 } scan_job;
 
-static void *scan_views(void *arg) {
+static int scan_views(void *arg, int worker, int workers) {
+    (void)worker;
+    (void)workers;
     scan_job *j = arg;
     for (;;) {
         const int v = atomic_fetch_add(&j->next, 1);
         if (v >= j->m->n_views)
-            return NULL;
+            return 0;
         if (j->m->params[v])
             scan_view(j->m, j->m->params[v], &j->scans[v]);
     }
 }
 
-/* Fills scans[v] for every present view, on up to `threads` threads (the
- * calling thread among them). */
+/* Fills scans[v] for every present view, on up to `threads` workers (the
+ * calling thread among them), each taking the next view left. */
 static void scan_all_views(const btf_material *m, view_scan *scans, int threads) {
     scan_job j = {.m = m, .scans = scans};
     atomic_init(&j.next, 0);
-    pthread_t t[MAX_ENCODE_THREADS];
-    int started = 0;
-    for (int i = 1; i < threads; i++) {
-        if (pthread_create(&t[started], NULL, scan_views, &j) != 0)
-            break; /* fewer threads only cost time */
-        started++;
-    }
-    scan_views(&j);
-    for (int i = 0; i < started; i++)
-        pthread_join(t[i], NULL);
+    btf__parallel_for(threads, scan_views, &j);
 }
 
 /* Everything is checked before the temporary file exists, so that a refused
@@ -676,7 +669,7 @@ static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) 
     const float *params = m->params[p->views[part]] + (size_t)ci->start_y * row;
     unsigned char *base = (unsigned char *)params;
     if (w->halves) {
-        btf__floats_to_halves(params, w->halves, (size_t)ci->height * row);
+        btf_floats_to_halves(params, w->halves, (size_t)ci->height * row);
         base = (unsigned char *)w->halves;
     }
     exr_result_t rv;
@@ -914,7 +907,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     }
 
     char tmp[4096];
-    r = btf__temp_create(path, tmp, sizeof tmp, err);
+    r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r != BTF_OK) {
         btf__free(a, view_tab);
         btf__free(a, light_tab);
@@ -1034,13 +1027,13 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         goto done;
     }
     io.fd = -1;
-    r = btf__temp_commit(tmp, path, err);
+    r = btf_temp_file_commit(tmp, path, err);
 
 done:
     if (io.fd >= 0)
         close(io.fd);
     if (r != BTF_OK)
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
     btf__free(a, view_tab);
     btf__free(a, light_tab);
     btf__free(a, part_views);
@@ -1606,7 +1599,7 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     }
     float *p = m->params[view];
     if (half)
-        btf__halves_to_floats(scratch, p, n);
+        btf_halves_to_floats(scratch, p, n);
     for (size_t i = 0; i < n; i++)
         if (!isfinite(p[i])) {
             char where[128];
