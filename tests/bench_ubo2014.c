@@ -51,7 +51,7 @@ static int write_file(const char *path, int k) {
     btf_test_bytes_free(&b);
     btf_test_btf14_free(&s);
     free(rad);
-    btf_sampling_free(&ubo, NULL);
+    btf_sampling_free(&ubo);
     return rc;
 }
 
@@ -80,7 +80,7 @@ static int read_file(const char *path) {
            (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec,
            (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec,
            (double)ru.ru_maxrss / 1024.0);
-    btf_view_data_free(ds, &v);
+    btf_view_data_free(&v);
     btf_dataset_close(ds);
     return 0;
 }

@@ -130,9 +130,9 @@ static void check_reads_back(btf_test_btf14 *s, const char *path, double *worst_
                     }
                 }
         }
-        btf_view_data_free(ds, &vw);
+        btf_view_data_free(&vw);
     }
-    btf_view_data_free(ds, &reused);
+    btf_view_data_free(&reused);
     btf_dataset_close(ds);
     if (worst_out)
         *worst_out = worst;
@@ -209,7 +209,7 @@ static void test_flip_and_order(void **state) {
     size_t t = 2 * 5 + 4;
     assert_true(vw.samples[(t * 3 + 0) * (size_t)L] == 4.0f);
     assert_true(vw.samples[(t * 3 + 2) * (size_t)L + 3] == 12.0f);
-    btf_view_data_free(ds, &vw);
+    btf_view_data_free(&vw);
     /* out of range views are refused, not read */
     assert_int_equal(btf_dataset_load_view(ds, 3, &vw, &err), BTF_ERROR_INVALID_ARGUMENT);
     assert_non_null(strstr(err.message, path));
@@ -442,7 +442,7 @@ static void test_values_checked(void **state) {
             assert_non_null(strstr(err.message, "inf"));
             bad = v;
         } else {
-            btf_view_data_free(ds, &vw);
+            btf_view_data_free(&vw);
         }
     assert_true(bad >= 0);
     btf_dataset_close(ds);
@@ -469,7 +469,7 @@ static void test_values_checked(void **state) {
     assert_int_equal(btf_dataset_load_view(ds, 1, &vw, &err), BTF_OK);
     for (size_t i = 0; i < (size_t)s.width * s.height * 3 * s.n_lights; i++)
         assert_true(vw.samples[i] == 0.0f);
-    btf_view_data_free(ds, &vw);
+    btf_view_data_free(&vw);
     btf_dataset_close(ds);
     btf_test_bytes_free(&bytes);
     free(path);
@@ -559,7 +559,7 @@ static void test_ubo2014_sampling(void **state) {
         btf_test_btf14_free(&s);
     }
     free(rad);
-    btf_sampling_free(&ubo, NULL);
+    btf_sampling_free(&ubo);
 }
 
 int main(void) {

@@ -90,7 +90,7 @@ static char *write_file(int size) {
     btf_test_bytes_free(&bytes);
     btf_test_btf14_free(&s);
     free(rad);
-    btf_sampling_free(&ubo, NULL);
+    btf_sampling_free(&ubo);
     return path;
 }
 
@@ -191,8 +191,8 @@ static void test_fit_end_to_end(void **state) {
            sum / (double)n);
     assert_true(sum / (double)n > 0.05);
     assert_true(diff / (double)n < 0.02);
-    btf_image_free(&measured, NULL);
-    btf_image_free(&img, NULL);
+    btf_image_free(&measured);
+    btf_image_free(&img);
     free(raw);
     free(png);
 #endif

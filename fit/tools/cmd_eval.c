@@ -742,7 +742,7 @@ int btf_cmd_eval(int argc, char **argv) {
         if (data.n_lights != m.n_lights) {
             fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
                     o.dataset, data.n_lights, m.n_lights);
-            btf_view_data_free(ds, &data);
+            btf_view_data_free(&data);
             goto done;
         }
         view_result *res = &vr[n_vr++];
@@ -763,7 +763,7 @@ int btf_cmd_eval(int argc, char **argv) {
                         .first_views = n_vr <= 3,
                         .absent = absent};
         r = score_view(&job, &err);
-        btf_view_data_free(ds, &data);
+        btf_view_data_free(&data);
         if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;

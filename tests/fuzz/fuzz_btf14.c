@@ -70,7 +70,7 @@ int btf_fuzz_btf14(const uint8_t *data, size_t size) {
         for (size_t i = 0; i < n; i++)
             if (!isfinite(vw.samples[i]) || vw.samples[i] < 0.0f)
                 btf_fuzz_fail("btf14", "NaN, Inf or negative sample accepted");
-        btf_view_data_free(ds, &vw);
+        btf_view_data_free(&vw);
     }
     btf_dataset_close(ds);
     remove(path);

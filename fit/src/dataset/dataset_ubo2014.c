@@ -974,6 +974,6 @@ bool btf__btf14_check_ubo2014(const btf__btf14 *b, float tol_deg, char *why, siz
     if (!used)
         snprintf(why, cap, "out of memory");
     btf__free(b->a, used);
-    btf_sampling_free(&s, b->a);
+    btf_sampling_free(&s);
     return ok;
 }

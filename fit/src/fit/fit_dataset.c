@@ -673,8 +673,8 @@ static void finish_run(fit_run *run) {
     checkpoint_finish(&run->cw, NULL);
     btf__free(run->o.allocator, run->cw.only);
     reader_finish(&run->rd, NULL); /* before its buffer goes */
-    btf_view_data_free(run->ds, &run->bufs[0]);
-    btf_view_data_free(run->ds, &run->bufs[1]);
+    btf_view_data_free(&run->bufs[0]);
+    btf_view_data_free(&run->bufs[1]);
     btf__free(run->o.allocator, run->pending);
     btf__free(run->o.allocator, run->want);
     btf_fit_workspace_destroy(run->fws);
