@@ -14,7 +14,7 @@
 set -uo pipefail
 shopt -s nullglob
 
-src=$1 archive=$2
+src=$(realpath "$1") archive=$2
 fail=0
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -38,7 +38,10 @@ while IFS= read -r file; do
     grep -o '^#include "[^"]*"' "$file" | sed 's/^#include "//; s/"$//' | while IFS= read -r inc; do
         for d in "$dir" "${search_dirs[@]}"; do
             if [ -f "$d/$inc" ]; then
-                echo "$(realpath --relative-to="$src" "$file") $(realpath --relative-to="$src" "$d/$inc")"
+                # string operations, not realpath: one process per edge made this slow
+                target="$d/$inc"
+                [[ "$inc" == *..* ]] && target=$(realpath "$target")
+                echo "${file#"$src"/} ${target#"$src"/}"
                 break
             fi
         done
