@@ -320,6 +320,208 @@ static void test_eval_matches_reference(void **state) {
     btf_sampling_free(&s, NULL);
 }
 
+/* n texels of three channels, one lobe shape and a colour each (rho per
+ * channel 0.05 to 1.05, one channel of every eighth texel black), noise
+ * relative to the channel's rho: y[(t * 3 + c) * count + i]. */
+static float *make_rgb_fits(const btf_sampling *s, size_t n, int grazing, double noise,
+                            uint64_t seed) {
+    float *y = malloc(n * 3 * (size_t)s->count * sizeof(float));
+    assert_non_null(y);
+    for (size_t t = 0; t < n; t++) {
+        double th, ne;
+        if (grazing) {
+            th = (65.0 + 10.0 * urand(&seed)) * PI / 180.0;
+            ne = 30.0 + 20.0 * urand(&seed);
+        } else {
+            th = 60.0 * urand(&seed) * PI / 180.0;
+            ne = 0.7 + pow(10.0, 2.0 * urand(&seed));
+        }
+        double ph = 2.0 * PI * urand(&seed);
+        double d[3] = {sin(th) * cos(ph), sin(th) * sin(ph), cos(th)};
+        for (int c = 0; c < 3; c++) {
+            double rho = (t % 8 == 3 && c == 2) ? 0.0 : 0.05 + urand(&seed);
+            for (int i = 0; i < s->count; i++) {
+                const btf_direction *u = &s->dirs[i];
+                double cs = d[0] * u->x + d[1] * u->y + d[2] * u->z;
+                double v = cs > 0.0 ? rho * pow(cs, ne) : 0.0;
+                y[(t * 3 + (size_t)c) * (size_t)s->count + (size_t)i] =
+                    (float)(v + noise * (rho + 0.05) * gauss(&seed));
+            }
+        }
+    }
+    return y;
+}
+
+/* Every channel of fit o (one lobe) on a dense grid of the upper hemisphere
+ * (and at the lobe's own direction, its peak): at most rho_bound times the
+ * channel's brightest sample. */
+static void assert_bounded(const btf_lafortune_fit *o, const float *y, int count,
+                           double rho_bound) {
+    double ymax = 0.0;
+    for (int i = 0; i < count; i++)
+        ymax = y[i] > ymax ? y[i] : ymax;
+    const float *p = o->params;
+    assert_true(p[3] >= 0.0f);
+    double peak = btf_lafortune_eval(p, 1, p[1], p[2], p[3]);
+    for (int a = 0; a <= 45; a++)
+        for (int b = 0; b < 90; b++) {
+            double th = 0.5 * PI * a / 45.0, ph = 2.0 * PI * b / 90.0;
+            double v = btf_lafortune_eval(p, 1, (float)(sin(th) * cos(ph)),
+                                          (float)(sin(th) * sin(ph)), (float)cos(th));
+            peak = v > peak ? v : peak;
+        }
+    /* to float rounding: a unit direction in float is 1 within a few 2^-24,
+     * which the exponent raises to n times that at the peak */
+    if (!(peak <= rho_bound * ymax * (1.0 + 1e-6 + 5e-7 * p[4]) + 1e-30))
+        fail_msg("peak %g, bound %g x brightest %g; lobe %g (%g %g %g) n %g", peak, rho_bound,
+                 ymax, p[0], p[1], p[2], p[3], p[4]);
+}
+
+/* The shared lobe shape: the batched fitter against the scalar one on the
+ * same coloured texels (joint chi-square within 1% for all but 0.1%), one
+ * direction and exponent in all three channels, every lobe bounded. */
+static void compare_shared_with_scalar(btf__lmb_isa isa, int grazing, double noise) {
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 1000, nl = (size_t)s.count;
+    float *y = make_rgb_fits(&s, n, grazing, noise, 91 + (uint64_t)grazing);
+    btf_lafortune_fit *a = calloc(3 * n, sizeof *a), *b = calloc(3 * n, sizeof *b);
+    assert_true(a && b);
+    btf_lafortune_fitter *f;
+    btf_lafortune_fitter_info fi = {
+        .dirs = s.dirs, .n_dirs = s.count, .lobes = 1, .shape = BTF_LOBE_SHAPE_SHARED};
+    assert_int_equal(btf_lafortune_fitter_create(&fi, &f, NULL), BTF_OK);
+    /* the per-channel entry point refuses a shared fitter */
+    btf_error err = {0};
+    assert_int_equal(btf_lafortune_fitter_fit(f, y, a, &err), BTF_ERROR_INVALID_ARGUMENT);
+    for (size_t t = 0; t < n; t++)
+        assert_int_equal(btf_lafortune_fitter_fit_rgb(f, y + t * 3 * nl, &a[3 * t], NULL), BTF_OK);
+    btf_lafortune_fitter_destroy(f);
+    btf__lm_batch *bf;
+    assert_int_equal(btf__lm_batch_create_shape(s.dirs, s.count, NULL, BTF_LOBE_SHAPE_SHARED, isa,
+                                                NULL, &bf, &err),
+                     BTF_OK);
+    assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, b, &err), BTF_OK);
+    btf__lm_batch_destroy(bf);
+    size_t worse = 0;
+    for (size_t t = 0; t < n; t++) {
+        double ca = 0.0, cb = 0.0;
+        for (int c = 0; c < 3; c++) {
+            const btf_lafortune_fit *o = &b[3 * t + (size_t)c];
+            const float *p = o->params, *p0 = b[3 * t].params;
+            const float *yc = y + (t * 3 + (size_t)c) * nl;
+            assert_true(isfinite(p[0]) && p[0] >= 0.0f);
+            assert_float_equal(p[1] * p[1] + p[2] * p[2] + p[3] * p[3], 1.0, 1e-5);
+            /* one shape: the same direction and exponent bits in every channel */
+            assert_true(p[1] == p0[1] && p[2] == p0[2] && p[3] == p0[3] && p[4] == p0[4]);
+            assert_true(a[3 * t + (size_t)c].params[1] == a[3 * t].params[1] &&
+                        a[3 * t + (size_t)c].params[4] == a[3 * t].params[4]);
+            assert_int_equal(o->iterations, b[3 * t].iterations);
+            assert_bounded(o, yc, s.count, BTF_LM_DEFAULT_RHO_BOUND);
+            assert_bounded(&a[3 * t + (size_t)c], yc, s.count, BTF_LM_DEFAULT_RHO_BOUND);
+            ca += chi2_of(a[3 * t + (size_t)c].params, yc, &s);
+            cb += chi2_of(p, yc, &s);
+        }
+        if (cb > 1.01 * ca + 1e-12)
+            worse++;
+    }
+    assert_true(worse <= n / 1000);
+    free(a);
+    free(b);
+    free(y);
+    btf_sampling_free(&s, NULL);
+}
+
+static void test_shared_shape(void **state) {
+    (void)state;
+    static const btf__lmb_isa isas[] = {BTF__LMB_ISA_GENERIC, BTF__LMB_ISA_AVX2,
+                                        BTF__LMB_ISA_AVX512};
+    for (size_t k = 0; k < sizeof isas / sizeof isas[0]; k++) {
+        btf__lm_batch *bf = NULL;
+        btf_sampling s;
+        assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+        btf_result r = btf__lm_batch_create_shape(s.dirs, s.count, NULL, BTF_LOBE_SHAPE_SHARED,
+                                                  isas[k], NULL, &bf, NULL);
+        btf__lm_batch_destroy(bf);
+        btf_sampling_free(&s, NULL);
+        if (r != BTF_OK)
+            continue; /* refused on this CPU: test_simd_ordinary_and_grazing checks how */
+        compare_shared_with_scalar(isas[k], 0, 0.01);
+        if (isas[k] == BTF__LMB_ISA_GENERIC || isas[k] == btf__lmb_isa_best())
+            compare_shared_with_scalar(isas[k], 1, 0.03);
+    }
+}
+
+/* Lobes whose peak lies between the lights: narrow lobes pointing half-way
+ * between measured directions, seen only on their flanks. Unbounded, the
+ * least squares can put any height on the unseen peak; bounded, no fitted
+ * lobe of either shape or fitter exceeds rho_bound times the brightest
+ * sample anywhere on the hemisphere, on a dense grid of directions. */
+static void test_hidden_peaks_bounded(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 400, nl = (size_t)s.count;
+    float *y = malloc(n * 3 * nl * sizeof(float));
+    assert_non_null(y);
+    uint64_t seed = 1234;
+    for (size_t t = 0; t < n; t++) {
+        /* between two neighbouring lights, or below the horizon */
+        int i = (int)(urand(&seed) * (double)(s.count - 1));
+        const btf_direction *u = &s.dirs[i], *w = &s.dirs[(i + 1) % s.count];
+        double d[3] = {u->x + w->x, u->y + w->y, u->z + w->z - (t % 4 == 0 ? 0.8 : 0.0)};
+        double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        double ne = 200.0 + 300.0 * urand(&seed);
+        for (int c = 0; c < 3; c++)
+            for (int k = 0; k < s.count; k++) {
+                const btf_direction *v = &s.dirs[k];
+                double cs = (d[0] * v->x + d[1] * v->y + d[2] * v->z) / len;
+                double val = cs > 0.0 ? 1e4 * (1 + c) * pow(cs, ne) : 0.0;
+                y[(t * 3 + (size_t)c) * nl + (size_t)k] = (float)(val + 1e-3 * gauss(&seed));
+            }
+    }
+    btf_lafortune_fit *o = calloc(3 * n, sizeof *o);
+    assert_non_null(o);
+    for (int shape = 0; shape < 2; shape++) {
+        btf__lm_batch *bf;
+        assert_int_equal(btf__lm_batch_create_shape(s.dirs, s.count, NULL, (btf_lobe_shape)shape,
+                                                    BTF__LMB_ISA_AUTO, NULL, &bf, NULL),
+                         BTF_OK);
+        if (shape == BTF_LOBE_SHAPE_SHARED)
+            assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, o, NULL), BTF_OK);
+        else
+            assert_int_equal(btf__lm_batch_fit(bf, y, nl, 3 * n, o, NULL), BTF_OK);
+        btf__lm_batch_destroy(bf);
+        for (size_t k = 0; k < 3 * n; k++)
+            assert_bounded(&o[k], y + k * nl, s.count, BTF_LM_DEFAULT_RHO_BOUND);
+        /* the scalar fitters, with a bound of 1 */
+        btf_lm_settings lm = {.rho_bound = 1.0};
+        btf_lafortune_fitter_info fi = {.dirs = s.dirs,
+                                        .n_dirs = s.count,
+                                        .lobes = 1,
+                                        .settings = &lm,
+                                        .shape = (btf_lobe_shape)shape};
+        btf_lafortune_fitter *f;
+        assert_int_equal(btf_lafortune_fitter_create(&fi, &f, NULL), BTF_OK);
+        for (size_t t = 0; t < n; t++) {
+            if (shape == BTF_LOBE_SHAPE_SHARED)
+                assert_int_equal(btf_lafortune_fitter_fit_rgb(f, y + t * 3 * nl, &o[3 * t], NULL),
+                                 BTF_OK);
+            else
+                for (int c = 0; c < 3; c++)
+                    assert_int_equal(btf_lafortune_fitter_fit(f, y + (t * 3 + (size_t)c) * nl,
+                                                              &o[3 * t + (size_t)c], NULL),
+                                     BTF_OK);
+        }
+        btf_lafortune_fitter_destroy(f);
+        for (size_t k = 0; k < 3 * n; k++)
+            assert_bounded(&o[k], y + k * nl, s.count, 1.0);
+    }
+    free(o);
+    free(y);
+    btf_sampling_free(&s, NULL);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_generic_ordinary),
@@ -329,6 +531,8 @@ int main(void) {
         cmocka_unit_test(test_exact_data),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_eval_matches_reference),
+        cmocka_unit_test(test_shared_shape),
+        cmocka_unit_test(test_hidden_peaks_bounded),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -48,6 +48,13 @@ typedef enum btf_mapping_kind {
     BTF_MAPPING_MEAN,          /* conditional mean of the measured value per level */
 } btf_mapping_kind;
 
+/* How the lobes of the three colour channels of a texel relate. */
+typedef enum btf_lobe_shape {
+    BTF_LOBE_SHAPE_PER_CHANNEL = 0, /* each channel its own lobes (the paper's reading) */
+    BTF_LOBE_SHAPE_SHARED,          /* one direction and exponent per lobe for all three
+                                       channels, a reflectance rho per channel */
+} btf_lobe_shape;
+
 typedef enum btf_precision {
     BTF_PRECISION_FLOAT = 0,
     BTF_PRECISION_HALF,
@@ -57,6 +64,8 @@ const char *btf_model_name(btf_model_kind model); /* "laf", "laf-poly", "ptm", "
 int btf_model_parse(const char *name, btf_model_kind *out);
 const char *btf_mapping_name(btf_mapping_kind mapping); /* "histogram", "mean" */
 int btf_mapping_parse(const char *name, btf_mapping_kind *out);
+const char *btf_lobe_shape_name(btf_lobe_shape shape); /* "per-channel", "shared" */
+int btf_lobe_shape_parse(const char *name, btf_lobe_shape *out);
 /* Parameters per texel and channel: 5*lobes, 6 or 9. */
 int btf_model_param_count(btf_model_kind model, int lobes);
 
@@ -71,7 +80,8 @@ typedef struct btf_material {
     btf_direction *light_dirs; /* n_lights, shared by every view */
     int poly_degree;           /* 0 without remap; the remap then is the identity */
     btf_mapping_kind mapping;
-    btf_precision precision; /* precision of the parameters in the file */
+    btf_lobe_shape lobe_shape; /* Lafortune models; PER_CHANNEL for PTM and HSH */
+    btf_precision precision;   /* precision of the parameters in the file */
     float **params;          /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
     float *poly;             /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
     float *poly_range;       /* n_views*n_lights*3*2, NULL without remap */
@@ -85,6 +95,7 @@ typedef struct btf_material_create_info {
     int width, height;
     int poly_degree;
     btf_mapping_kind mapping;
+    btf_lobe_shape lobe_shape;
     btf_precision precision;
     const btf_sampling *views;  /* copied */
     const btf_sampling *lights; /* copied */

@@ -60,6 +60,10 @@ typedef struct btf_lm_settings {
     double lambda_max;   /* default 1e10 */
     double n_min;        /* lowest exponent; default 0.5 */
     double n_max;        /* highest exponent; default 500 */
+    /* The bound of every lobe: its value anywhere on the upper hemisphere is
+     * at most rho_bound times the brightest sample of its texel and channel
+     * (docs/model.md, "Bounded lobes"); default 2 */
+    double rho_bound;
 } btf_lm_settings;
 
 #define BTF_LM_DEFAULT_MAX_ITERATIONS 100
@@ -69,6 +73,7 @@ typedef struct btf_lm_settings {
 #define BTF_LM_DEFAULT_LAMBDA_MAX     1e10
 #define BTF_LM_DEFAULT_N_MIN          0.5
 #define BTF_LM_DEFAULT_N_MAX          500.0
+#define BTF_LM_DEFAULT_RHO_BOUND      2.0
 
 /* Fills the defaults into the zero members of a copy of `in` (NULL: all defaults). */
 btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in);
@@ -92,6 +97,10 @@ typedef struct btf_lafortune_fitter_info {
     int lobes;                       /* 1..BTF_MAX_LOBES; 0 means 1 */
     const btf_lm_settings *settings; /* NULL: defaults */
     const btf_allocator *allocator;
+    /* BTF_LOBE_SHAPE_SHARED: the fitter fits the three colour channels of a
+     * texel jointly with btf_lafortune_fitter_fit_rgb (one direction and
+     * exponent per lobe, a reflectance per channel) */
+    btf_lobe_shape shape;
 } btf_lafortune_fitter_info;
 
 /* Fails with BTF_ERROR_INVALID_ARGUMENT when there are fewer directions than
@@ -105,6 +114,16 @@ void btf_lafortune_fitter_destroy(btf_lafortune_fitter *fitter);
  * with finite parameters no worse than the start. */
 btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *fitter, const float *y,
                                     btf_lafortune_fit *out, btf_error *err);
+
+/* The shared-shape fit (a fitter created with BTF_LOBE_SHAPE_SHARED): the
+ * 3 * n_dirs samples y (channel c at y + c * n_dirs) fitted jointly, the
+ * chi-square summed over the channels. out[c] holds channel c's parameters
+ * (the same directions and exponents in all three, rho per channel) and its
+ * own chi2_start / chi2_end; iterations and stop are the joint fit's. Fails
+ * like btf_lafortune_fitter_fit, and with BTF_ERROR_INVALID_ARGUMENT on a
+ * fitter of the other shape (either way). */
+btf_result btf_lafortune_fitter_fit_rgb(btf_lafortune_fitter *fitter, const float *y,
+                                        btf_lafortune_fit out[3], btf_error *err);
 
 /* One-shot convenience around the fitter. */
 btf_result btf_lafortune_fit_samples(const float *y, const btf_direction *dirs, int n_dirs,
@@ -199,7 +218,8 @@ typedef struct btf_fit_view_info {
 
 typedef struct btf_fit_view_stats {
     size_t texels;
-    size_t fits;           /* texels * 3 (Lafortune models; 0 for PTM/HSH) */
+    size_t fits;           /* Lafortune models: texels * 3 per-channel, texels shared;
+                              0 for PTM/HSH */
     int iterations_median; /* LM trials per fit */
     int iterations_p99;
     double iterations_mean;

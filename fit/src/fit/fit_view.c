@@ -58,6 +58,7 @@ typedef struct job {
     unsigned char *wnan;
     int threads;
     int batch;           /* one lobe: the batched fitter */
+    int shared;          /* the shared lobe shape: one joint fit per texel */
     unsigned short *its; /* per fit */
     unsigned char *stops;
     double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
@@ -456,8 +457,10 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
     const size_t nf = (t1 - t0) * 3;
     if (bf) {
         btf_error e = {0};
-        btf_result r =
-            btf__lm_batch_fit(bf, j->data->samples + t0 * 3 * (size_t)nl, (size_t)nl, nf, fits, &e);
+        /* shared: t1 - t0 joint fits, texel k's three channels into fits[3k + c] */
+        btf_result r = btf__lm_batch_fit(bf, j->data->samples + t0 * 3 * (size_t)nl,
+                                         j->shared ? 3 * (size_t)nl : (size_t)nl,
+                                         j->shared ? t1 - t0 : nf, fits, &e);
         if (r != BTF_OK) {
             btf_error named = {0};
             btf__fail(&named, r, "view %d texels %zu-%zu: %s", j->view, t0, t1 - 1, e.message);
@@ -471,7 +474,17 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
         const size_t fit_index = t * 3 + (size_t)c;
         float *p = j->params + fit_index * (size_t)j->n_params;
         btf_lafortune_fit *fit = &fits[k];
-        if (!bf) {
+        if (!bf && j->shared && c == 0) {
+            btf_error e = {0};
+            btf_result r = btf_lafortune_fitter_fit_rgb(f, j->data->samples + fit_index * (size_t)nl,
+                                                        fit, &e);
+            if (r != BTF_OK) {
+                btf_error named = {0};
+                btf__fail(&named, r, "view %d texel %zu: %s", j->view, t, e.message);
+                record_failure(j, chunk, r, &named);
+                return;
+            }
+        } else if (!bf && !j->shared) {
             btf_error e = {0};
             btf_result r =
                 btf_lafortune_fitter_fit(f, j->data->samples + fit_index * (size_t)nl, fit, &e);
@@ -572,8 +585,10 @@ static void *work(void *arg) {
         j->scratch ? j->scratch + (size_t)w->index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
-        btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
-                                            BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
+        btf_result r = btf__lm_batch_create_shape(
+            j->data->light_dirs, j->n_lights, &j->lm,
+            j->shared ? BTF_LOBE_SHAPE_SHARED : BTF_LOBE_SHAPE_PER_CHANNEL, BTF__LMB_ISA_AUTO,
+            j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
             return NULL;
@@ -583,7 +598,9 @@ static void *work(void *arg) {
                                         .n_dirs = j->n_lights,
                                         .lobes = j->lobes,
                                         .settings = &j->lm,
-                                        .allocator = j->mat->allocator};
+                                        .allocator = j->mat->allocator,
+                                        .shape = j->shared ? BTF_LOBE_SHAPE_SHARED
+                                                           : BTF_LOBE_SHAPE_PER_CHANNEL};
         btf_error e = {0};
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
@@ -858,6 +875,7 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
             memset(j->wnan, 0, (size_t)threads);
     }
     j->batch = laf && j->lobes == 1;
+    j->shared = laf && j->mat->lobe_shape == BTF_LOBE_SHAPE_SHARED;
     if (!ok) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);
@@ -908,21 +926,23 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         stats->mae = (sum[0] + sum[1] + sum[2]) / (3.0 * per_channel);
         stats->rmse = sqrt((sum[3] + sum[4] + sum[5]) / (3.0 * per_channel));
         if (laf) {
-            stats->fits = fits;
+            /* a shared fit is one per texel: its count is channel 0's */
+            const size_t step = j->shared ? 3 : 1, n_fits = fits / step;
+            stats->fits = n_fits;
             int max_it = 0;
-            for (size_t i = 0; i < fits; i++)
+            for (size_t i = 0; i < fits; i += step)
                 max_it = j->its[i] > max_it ? j->its[i] : max_it;
             memset(hist, 0, ((size_t)max_it + 1) * sizeof *hist);
             double it_sum = 0.0;
-            for (size_t i = 0; i < fits; i++) {
+            for (size_t i = 0; i < fits; i += step) {
                 it_sum += j->its[i];
                 if (j->stops[i] < BTF_LM_STOP_COUNT)
                     stats->stop_counts[j->stops[i]]++;
                 hist[j->its[i]]++;
             }
-            stats->iterations_mean = it_sum / (double)fits;
-            stats->iterations_median = percentile(hist, max_it, fits, 0.5);
-            stats->iterations_p99 = percentile(hist, max_it, fits, 0.99);
+            stats->iterations_mean = it_sum / (double)n_fits;
+            stats->iterations_median = percentile(hist, max_it, n_fits, 0.5);
+            stats->iterations_p99 = percentile(hist, max_it, n_fits, 0.99);
         }
         stats->seconds_total = now_s() - t_start;
     }

@@ -35,7 +35,10 @@
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];
-    double m, rho, chi2;
+    double m, chi2; /* chi2 summed over the channels */
+    /* per channel (one, or three for the shared shape): the albedo, its
+     * bound, sum y^2, the chi-square and that of the start */
+    double rho[3], rmax[3], yyc[3], chi2c[3], chi2c_start[3];
     double alpha[9], beta[3];
     double lambda, yy, exact, chi2_start;
     double td[3], te1[3], te2[3], tm, t_turn, t_dm; /* the pending trial */
@@ -46,6 +49,7 @@ typedef struct fit_state {
 
 struct btf__lm_batch {
     int n, n_pad;
+    int nc; /* channels per fit: 1, or 3 for the shared shape */
     btf_lm_settings s;
     double m_lo, m_hi, tan_xtol;
     btf__lmb_isa isa;
@@ -53,8 +57,9 @@ struct btf__lm_batch {
     const btf_allocator *allocator;
     float *ux, *uy, *uz;     /* n_pad, zero past n */
     double *dux, *duy, *duz; /* n */
-    float *ys;               /* n rows of W lanes: the start pass */
-    float *yl;               /* n rows of W lanes: the LM lanes */
+    float *ys;               /* n rows of W lanes: the start pass (shared: the channels' sum) */
+    float *ys3;              /* shared: 3 x n rows of W lanes, the start's channels */
+    float *yl;               /* nc x n rows of W lanes: the LM lanes */
     float *lc;               /* 2 x n rows of W lanes: ln c of the start's candidates */
     float *scratch;          /* n_pad */
     fit_state *st;           /* BLOCK */
@@ -102,9 +107,20 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
                                 const btf_lm_settings *settings, btf__lmb_isa isa,
                                 const btf_allocator *allocator, btf__lm_batch **out,
                                 btf_error *err) {
+    return btf__lm_batch_create_shape(dirs, n_dirs, settings, BTF_LOBE_SHAPE_PER_CHANNEL, isa,
+                                      allocator, out, err);
+}
+
+btf_result btf__lm_batch_create_shape(const btf_direction *dirs, int n_dirs,
+                                      const btf_lm_settings *settings, btf_lobe_shape shape,
+                                      btf__lmb_isa isa, const btf_allocator *allocator,
+                                      btf__lm_batch **out, btf_error *err) {
     if (!out)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch fitter: NULL argument");
     *out = NULL;
+    if ((int)shape < 0 || shape > BTF_LOBE_SHAPE_SHARED)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch fitter: unknown lobe shape %d",
+                         (int)shape);
     if (!dirs || n_dirs < 4)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "batch fitter: %d light directions for one lobe: at least 4 needed",
@@ -127,17 +143,23 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
     b->k = &btf__lmb_kernels_generic;
 #endif
     b->n = n_dirs;
+    b->nc = shape == BTF_LOBE_SHAPE_SHARED ? 3 : 1;
     b->n_pad = (n_dirs + W - 1) / W * W;
     b->s = btf_lm_settings_resolve(settings);
     b->m_lo = log(b->s.n_min);
     b->m_hi = log(b->s.n_max);
     b->tan_xtol = b->s.xtol < atan(MAX_TURN) ? tan(b->s.xtol) : HUGE_VAL;
     size_t n = (size_t)n_dirs, np = (size_t)b->n_pad;
-    size_t bytes = 3 * np * sizeof(float) + 3 * n * sizeof(double) + 4 * n * W * sizeof(float) +
+    /* ys, ys3 (3), yl (3) and lc (2): 9 blocks of n rows of W lanes */
+    size_t bytes = 3 * np * sizeof(float) + 3 * n * sizeof(double) + 9 * n * W * sizeof(float) +
                    np * sizeof(float) + BLOCK * sizeof(fit_state);
     unsigned char *p = btf__calloc(allocator, 1, bytes);
-    btf_lafortune_fitter_info fi = {
-        .dirs = dirs, .n_dirs = n_dirs, .lobes = 1, .settings = settings, .allocator = allocator};
+    btf_lafortune_fitter_info fi = {.dirs = dirs,
+                                    .n_dirs = n_dirs,
+                                    .lobes = 1,
+                                    .settings = settings,
+                                    .allocator = allocator,
+                                    .shape = shape};
     btf_result r = p ? btf_lafortune_fitter_create(&fi, &b->scalar, err)
                      : btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
     if (r != BTF_OK) {
@@ -157,8 +179,9 @@ btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
     b->uy = b->ux + np;
     b->uz = b->uy + np;
     b->ys = b->uz + np;
-    b->yl = b->ys + n * W;
-    b->lc = b->yl + n * W;
+    b->ys3 = b->ys + n * W;
+    b->yl = b->ys3 + 3 * n * W;
+    b->lc = b->yl + 3 * n * W;
     b->scratch = b->lc + 2 * n * W;
     for (int i = 0; i < n_dirs; i++) {
         b->dux[i] = dirs[i].x;
@@ -181,7 +204,7 @@ void btf__lm_batch_destroy(btf__lm_batch *b) {
 }
 
 static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double e1[3],
-                     const double e2[3], double m, double rho0) {
+                     const double e2[3], double m, const double rho0[3]) {
     in->dx[l] = (float)d[0];
     in->dy[l] = (float)d[1];
     in->dz[l] = (float)d[2];
@@ -192,63 +215,102 @@ static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double 
     in->e2y[l] = (float)e2[1];
     in->e2z[l] = (float)e2[2];
     in->m[l] = (float)m;
-    in->rho0[l] = (float)rho0;
+    in->rho0[l] = (float)rho0[0];
+    in->rho0x[0][l] = (float)rho0[1];
+    in->rho0x[1][l] = (float)rho0[2];
 }
 
-static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, double rho0) {
+static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m,
+                     const double rho0[3]) {
     double e1[3], e2[3];
     btf__tangent_basis(d, e1, e2);
     put_lane(in, l, d, e1, e2, m, rho0);
 }
 
 static void clear_lane(btf__lmb_lanes *in, int l) {
-    static const double z[3] = {0, 0, 1};
-    set_lane(in, l, z, 0.0, 0.0);
+    static const double z[3] = {0, 0, 1}, zero[3] = {0, 0, 0};
+    set_lane(in, l, z, 0.0, zero);
 }
 
-/* rho and chi2 of lane l of a pass taken against rho0, and (when alpha is not
- * NULL) the variable-projection normal matrix and gradient of lm.c's mrqcof:
- * alpha = rho^2 (S - P P^T / G) + T T^T / G, beta = rho T. */
-static void lane_outcome(const float sums[BTF__LMB_NSUMS][W], int l, double rho0, double yy,
-                         double *rho_out, double *chi2_out, double *alpha, double *beta) {
-    double A = sums[BTF__LMB_A][l], B = sums[BTF__LMB_B][l], G = sums[BTF__LMB_G][l];
+/* One channel's albedo within [0, rmax] and chi-square from the sums A, B, G
+ * of a pass taken against rho0 (r0 = y - rho0 g): rho = rho0 + B/G and
+ * chi2 = A - B^2/G where that rho is inside the bound; at the bound rho is
+ * fixed there and chi2 = A - 2 (rho - rho0) B + (rho - rho0)^2 G. *at_bound
+ * says which. */
+static double abg_outcome(double A, double B, double G, double rho0, double rmax, double yyc,
+                          double *rho_out, int *at_bound) {
     double rho = G > DBL_MIN ? rho0 + B / G : 0.0;
     double chi2;
-    if (!(rho > 0.0) || !isfinite(rho)) {
+    *at_bound = 0;
+    if (!(rho > 0.0) || !isfinite(rho) || !(rmax > 0.0)) {
         rho = 0.0;
-        chi2 = yy;
+        chi2 = yyc;
+    } else if (rho >= rmax) {
+        rho = rmax;
+        *at_bound = 1;
+        const double dl = rho - rho0;
+        chi2 = A - 2.0 * dl * B + dl * dl * G;
     } else {
         chi2 = A - B * B / G;
-        if (chi2 < 0.0)
-            chi2 = 0.0;
     }
+    if (chi2 < 0.0)
+        chi2 = 0.0;
     if (!isfinite(chi2))
         chi2 = HUGE_VAL;
     *rho_out = rho;
-    *chi2_out = chi2;
-    if (!alpha)
-        return;
-    if (rho == 0.0) {
+    return chi2;
+}
+
+/* rho (per channel) and chi2 (summed, and per channel into chi2c) of lane l
+ * of a pass taken against rho0, and (when alpha is not NULL) the
+ * variable-projection normal matrix and gradient of lafortune_lm.c's mrqcof,
+ * summed over the channels: a free rho adds
+ * rho^2 (S - P P^T / G) + T T^T / G, one at its bound rho^2 S; beta = rho T. */
+static double lane_outcome(const btf__lm_batch *b, const float (*sums)[W], int l,
+                           const double *rho0, const double *rmax, const double *yyc,
+                           double *rho_out, double *chi2c, double *alpha, double *beta) {
+    const int shared = b->nc == 3;
+    const int iG = shared ? BTF__LMB3_G : BTF__LMB_G, iS = shared ? BTF__LMB3_S : BTF__LMB_S,
+              iP = shared ? BTF__LMB3_P : BTF__LMB_P;
+    const double G = sums[iG][l];
+    double total = 0.0;
+    if (alpha) {
         memset(alpha, 0, 9 * sizeof(double));
         memset(beta, 0, 3 * sizeof(double));
-        return;
     }
     static const int sidx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
-    double P[3], T[3];
-    const double delta = rho - rho0, inv_g = 1.0 / G, rr = rho * rho;
-    for (int k = 0; k < 3; k++) {
-        P[k] = sums[BTF__LMB_P + k][l];
-        T[k] = sums[BTF__LMB_T + k][l] - delta * P[k];
-        beta[k] = rho * T[k];
-    }
-    /* symmetric: the upper triangle, mirrored */
-    for (int k = 0; k < 3; k++)
-        for (int q = k; q < 3; q++) {
-            double v =
-                rr * (sums[BTF__LMB_S + sidx[k][q]][l] - P[k] * P[q] * inv_g) + T[k] * T[q] * inv_g;
-            alpha[k * 3 + q] = v;
-            alpha[q * 3 + k] = v;
+    for (int c = 0; c < b->nc; c++) {
+        const int iA = shared ? BTF__LMB3_CH(c) : BTF__LMB_A;
+        const int iB = shared ? BTF__LMB3_CH(c) + 1 : BTF__LMB_B;
+        const int iT = shared ? BTF__LMB3_CH(c) + 2 : BTF__LMB_T;
+        int at_bound;
+        double rho;
+        double chi2 =
+            abg_outcome(sums[iA][l], sums[iB][l], G, rho0[c], rmax[c], yyc[c], &rho, &at_bound);
+        rho_out[c] = rho;
+        if (chi2c)
+            chi2c[c] = chi2;
+        total += chi2;
+        if (!alpha || rho == 0.0)
+            continue;
+        double P[3], T[3];
+        const double delta = rho - rho0[c], inv_g = 1.0 / G, rr = rho * rho;
+        for (int k = 0; k < 3; k++) {
+            P[k] = sums[iP + k][l];
+            T[k] = sums[iT + k][l] - delta * P[k];
+            beta[k] += rho * T[k];
         }
+        for (int k = 0; k < 3; k++)
+            for (int q = k; q < 3; q++) {
+                double v = rr * sums[iS + sidx[k][q]][l];
+                if (!at_bound)
+                    v += -rr * P[k] * P[q] * inv_g + T[k] * T[q] * inv_g;
+                alpha[k * 3 + q] += v;
+                if (q != k)
+                    alpha[q * 3 + k] += v;
+            }
+    }
+    return isfinite(total) ? total : HUGE_VAL;
 }
 
 /* (alpha + lambda diag(alpha)) delta = beta by a 3x3 LDL^T factorisation, the
@@ -312,9 +374,25 @@ static int solve_trial(const btf__lm_batch *b, fit_state *f, double delta[3], bt
         for (int k = 0; k < 3; k++)
             frozen[k] = f->alpha[k * 3 + k] <= 1e-13 * maxdiag;
         int solved = damped_solve(f->alpha, f->beta, f->lambda, frozen, delta);
-        if (solved && !frozen[2] &&
-            ((f->m <= b->m_lo && delta[2] < 0.0) || (f->m >= b->m_hi && delta[2] > 0.0))) {
-            frozen[2] = 1;
+        /* an exponent at its bound, or a lobe on the horizon, that the step
+         * pushes further out is held there (lafortune_lm.c) */
+        for (int pass = 0; solved && pass < 2; pass++) {
+            int changed = 0;
+            if (!frozen[2] &&
+                ((f->m <= b->m_lo && delta[2] < 0.0) || (f->m >= b->m_hi && delta[2] > 0.0))) {
+                frozen[2] = 1;
+                changed = 1;
+            }
+            if (f->d[2] <= 0.0) {
+                int q = fabs(f->e1[2]) >= fabs(f->e2[2]) ? 0 : 1;
+                double ez = q == 0 ? f->e1[2] : f->e2[2];
+                if (!frozen[q] && delta[q] * ez < 0.0) {
+                    frozen[q] = 1;
+                    changed = 1;
+                }
+            }
+            if (!changed)
+                break;
             solved = damped_solve(f->alpha, f->beta, f->lambda, frozen, delta);
         }
         if (!solved) {
@@ -363,7 +441,12 @@ static void make_trial(const btf__lm_batch *b, fit_state *f, const double delta[
     }
     double inv_len = 1.0 / sqrt(len2);
     for (int k = 0; k < 3; k++)
-        f->td[k] = d[k] * inv_len;
+        d[k] *= inv_len;
+    /* the lobe stays in the upper hemisphere */
+    if (btf__laf_upper(d))
+        memcpy(f->td, d, sizeof d);
+    else
+        memcpy(f->td, f->d, sizeof d);
     double m = f->m + delta[2];
     if (m < b->m_lo)
         m = b->m_lo;
@@ -384,17 +467,18 @@ static int step_small(const btf__lm_batch *b, const fit_state *f) {
 
 /* lm.c's acceptance and stopping on the evaluated trial. Returns 1 while the
  * fit goes on, 0 when it stopped. */
-static int judge_trial(const btf__lm_batch *b, fit_state *f, const float sums[BTF__LMB_NSUMS][W],
-                       int l, btf_lm_stop *stop) {
-    double rho, chi2, alpha[9], beta[3];
-    lane_outcome(sums, l, f->rho, f->yy, &rho, &chi2, alpha, beta);
+static int judge_trial(const btf__lm_batch *b, fit_state *f, const float (*sums)[W], int l,
+                       btf_lm_stop *stop) {
+    double rho[3], chi2c[3], alpha[9], beta[3];
+    double chi2 = lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha, beta);
     if (chi2 < f->chi2) {
         double rel = (f->chi2 - chi2) / f->chi2;
         memcpy(f->d, f->td, sizeof f->d);
         memcpy(f->e1, f->te1, sizeof f->e1);
         memcpy(f->e2, f->te2, sizeof f->e2);
         f->m = f->tm;
-        f->rho = rho;
+        memcpy(f->rho, rho, sizeof rho);
+        memcpy(f->chi2c, chi2c, sizeof chi2c);
         f->chi2 = chi2;
         memcpy(f->alpha, alpha, sizeof alpha);
         memcpy(f->beta, beta, sizeof beta);
@@ -424,26 +508,55 @@ static int judge_trial(const btf__lm_batch *b, fit_state *f, const float sums[BT
     return 1;
 }
 
-static void finish(const fit_state *f, btf_lm_stop stop, btf_lafortune_fit *o) {
-    memset(o, 0, sizeof *o);
-    o->lobes = 1;
-    float *p = o->params;
-    if (f->rho > 0.0) {
-        p[0] = (float)f->rho;
-        p[1] = (float)f->d[0];
-        p[2] = (float)f->d[1];
-        p[3] = (float)f->d[2];
-    } else {
-        p[0] = p[1] = p[2] = 0.0f;
-        p[3] = 1.0f;
+/* The fit's parameters into out (the batch's out array): out[index], or the
+ * three channels out[3 * index + c] of a shared fit, which all carry the
+ * shared direction and exponent while any channel's rho is positive. */
+static void finish(const btf__lm_batch *b, const fit_state *f, btf_lm_stop stop,
+                   btf_lafortune_fit *out) {
+    int any = 0;
+    for (int c = 0; c < b->nc; c++)
+        any |= f->rho[c] > 0.0;
+    for (int c = 0; c < b->nc; c++) {
+        btf_lafortune_fit *o = b->nc == 1 ? &out[f->index] : &out[3 * f->index + (size_t)c];
+        memset(o, 0, sizeof *o);
+        o->lobes = 1;
+        float *p = o->params;
+        p[0] = (float)f->rho[c];
+        if (any) {
+            p[1] = (float)f->d[0];
+            p[2] = (float)f->d[1];
+            p[3] = (float)f->d[2];
+        } else {
+            p[1] = p[2] = 0.0f;
+            p[3] = 1.0f;
+        }
+        p[4] = (float)exp(f->m);
+        if (!isfinite(p[0]) || p[0] > FLT_MAX)
+            p[0] = 0.0f;
+        o->iterations = f->it;
+        if (b->nc == 1) {
+            o->chi2_start = f->chi2_start;
+            o->chi2_end = f->chi2 <= f->chi2_start ? f->chi2 : f->chi2_start;
+        } else {
+            o->chi2_start = f->chi2c_start[c];
+            o->chi2_end = f->chi2c[c];
+        }
+        o->stop = stop;
     }
-    p[4] = (float)exp(f->m);
-    if (!isfinite(p[0]) || p[0] > FLT_MAX)
-        p[0] = 0.0f;
-    o->iterations = f->it;
-    o->chi2_start = f->chi2_start;
-    o->chi2_end = f->chi2 <= f->chi2_start ? f->chi2 : f->chi2_start;
-    o->stop = stop;
+}
+
+/* A fit without a positive sample: the zero lobe is the least-squares optimum. */
+static void finish_trivial(const btf__lm_batch *b, size_t index, const double *yyc,
+                           btf_lafortune_fit *out) {
+    for (int c = 0; c < b->nc; c++) {
+        btf_lafortune_fit *o = b->nc == 1 ? &out[index] : &out[3 * index + (size_t)c];
+        memset(o, 0, sizeof *o);
+        o->lobes = 1;
+        o->params[3] = 1.0f;
+        o->params[4] = 1.0f;
+        o->chi2_start = o->chi2_end = yyc[c];
+        o->stop = BTF_LM_STOP_TRIVIAL;
+    }
 }
 
 /* Weighted least squares of ln y = ln rho + n ln c from the start sums:
@@ -480,33 +593,55 @@ static void start_solve(const btf__lm_batch *b, const float sums[BTF__LMR_NSUMS]
     *rho0 = r;
 }
 
-/* The data-driven start of the fits [i0, i1) of a block into b->st (lafortune.c's
+/* The data-driven start of the fits [i0, i1) of a block into b->st (lafortune_fit.c's
  * start_lobe), W texels at a time: the brightest sample's direction and the
  * value-weighted mean of the three brightest, an exponent for each by the
  * log-linear fit, the one with the lower chi-square wins; then the pass that
- * gives the LM its first normal matrix. Returns BTF_OK or BTF_ERROR_BAD_VALUE
- * for a non-finite sample. */
+ * gives the LM its first normal matrix. A shared fit starts from the sum of
+ * its channels and compares the candidates by the chi-square summed over
+ * them. Returns BTF_OK or BTF_ERROR_BAD_VALUE for a non-finite sample. */
 static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, size_t i0, size_t i1,
                               btf_lafortune_fit *out, size_t out_off, size_t *n_live,
                               btf_error *err) {
-    const int n = b->n;
+    const int n = b->n, nc = b->nc;
+    const size_t cs = (size_t)n * W; /* one channel's block of lanes */
+    /* per channel, the lanes the LM and the candidates read: the start
+     * signal itself for one channel */
+    float *ych = nc == 1 ? b->ys : b->ys3;
     size_t live = 0;
     for (size_t g0 = i0; g0 < i1; g0 += W) {
         const int lanes = (int)(i1 - g0 < W ? i1 - g0 : W);
         for (int l = 0; l < W; l++) {
-            float *col = b->ys + l;
-            if (l < lanes) {
-                const float *yi = y + (g0 + (size_t)l) * stride;
+            const float *yi = l < lanes ? y + (g0 + (size_t)l) * stride : NULL;
+            for (int c = 0; c < nc; c++) {
+                float *col = ych + (size_t)c * cs + l;
                 for (int s = 0; s < n; s++)
-                    col[(size_t)s * W] = yi[s];
-            } else {
-                for (int s = 0; s < n; s++)
-                    col[(size_t)s * W] = 0.0f;
+                    col[(size_t)s * W] = yi ? yi[(size_t)c * n + s] : 0.0f;
             }
+            if (nc == 3)
+                for (int s = 0; s < n; s++) {
+                    const size_t o = (size_t)s * W + l;
+                    b->ys[o] = ych[o] + ych[cs + o] + ych[2 * cs + o];
+                }
         }
         float yy[W], top_v[3][W];
         int top_i[3][W], finite[W];
+        /* per channel: sum y^2, the brightest sample, finiteness */
+        float cyy[3][W], cmax[3][W];
+        int cfin[3][W];
         b->k->scan(n, b->ys, yy, top_i, top_v, finite);
+        if (nc == 1) {
+            memcpy(cyy[0], yy, sizeof yy);
+            memcpy(cmax[0], top_v[0], sizeof cmax[0]);
+            memcpy(cfin[0], finite, sizeof finite);
+        } else {
+            for (int c = 0; c < nc; c++) {
+                float tv[3][W];
+                int ti[3][W];
+                b->k->scan(n, ych + (size_t)c * cs, cyy[c], ti, tv, cfin[c]);
+                memcpy(cmax[c], tv[0], sizeof cmax[c]);
+            }
+        }
         float d[2][3][W], floor[W];
         int idx[W], has1[W];
         double ymax[W];
@@ -522,32 +657,54 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
             if (l >= lanes)
                 continue;
             const size_t i = g0 + (size_t)l;
-            if (!finite[l]) {
+            int ok = 1;
+            for (int c = 0; c < nc; c++)
+                ok &= cfin[c][l] != 0;
+            if (!ok) {
                 const float *yi = y + i * stride;
-                for (int s = 0; s < n; s++)
-                    if (!isfinite(yi[s]))
-                        return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s",
-                                         s, isnan(yi[s]) ? "NaN" : "infinite");
+                for (int c = 0; c < nc; c++)
+                    for (int s = 0; s < n; s++) {
+                        const float v = yi[(size_t)c * n + s];
+                        if (isfinite(v))
+                            continue;
+                        if (nc == 1)
+                            return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                             "lafortune fit: sample %d is %s", s,
+                                             isnan(v) ? "NaN" : "infinite");
+                        return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                         "lafortune fit: channel %c sample %d is %s", "RGB"[c], s,
+                                         isnan(v) ? "NaN" : "infinite");
+                    }
             }
             fit_state *f = &b->st[live];
             memset(f, 0, sizeof *f);
             f->index = i;
-            f->yy = yy[l];
+            f->yy = 0.0;
+            int positive = 0;
+            for (int c = 0; c < nc; c++) {
+                f->yyc[c] = cyy[c][l];
+                f->yy += f->yyc[c];
+                f->rmax[c] = b->s.rho_bound * (double)cmax[c][l];
+                positive |= cmax[c][l] > 0.0f;
+            }
             f->exact = 1e-14 * f->yy;
-            if (top_i[0][l] < 0) {
-                /* no positive sample: the zero lobe is the least-squares optimum */
-                btf_lafortune_fit *o = &out[i - out_off];
-                memset(o, 0, sizeof *o);
-                o->lobes = 1;
-                o->params[3] = 1.0f;
-                o->params[4] = 1.0f;
-                o->chi2_start = o->chi2_end = f->yy;
-                o->stop = BTF_LM_STOP_TRIVIAL;
-                for (int s = 0; s < n; s++)
-                    b->ys[(size_t)s * W + l] = 0.0f;
+            if (!positive) {
+                finish_trivial(b, i - out_off, f->yyc, out);
+                for (int c = 0; c < nc; c++)
+                    for (int s = 0; s < n; s++)
+                        ych[(size_t)c * cs + (size_t)s * W + l] = 0.0f;
+                if (nc == 3)
+                    for (int s = 0; s < n; s++)
+                        b->ys[(size_t)s * W + l] = 0.0f;
                 continue;
             }
+            live++;
             const int t0 = top_i[0][l];
+            if (t0 < 0) {
+                /* channels with positive samples whose sum never is: rare, scalar */
+                f->fallback = 1;
+                continue;
+            }
             double c0[3] = {b->dux[t0], b->duy[t0], b->duz[t0]};
             double c1[3] = {0, 0, 0};
             if (top_i[1][l] >= 0) {
@@ -562,19 +719,21 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 if (len > 1e-12 && isfinite(len)) {
                     for (int k = 0; k < 3; k++)
                         c1[k] /= len;
-                    has1[l] = 1;
+                    has1[l] = btf__laf_upper(c1);
                 }
             }
             double len0 = sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2]);
-            live++;
             if (!(len0 > 1e-12) || !isfinite(len0)) {
                 f->fallback = 1;
-                for (int s = 0; s < n; s++)
-                    b->ys[(size_t)s * W + l] = 0.0f;
+                continue;
+            }
+            for (int k = 0; k < 3; k++)
+                c0[k] /= len0;
+            if (!btf__laf_upper(c0)) {
+                f->fallback = 1;
                 continue;
             }
             for (int k = 0; k < 3; k++) {
-                c0[k] /= len0;
                 d[0][k][l] = (float)c0[k];
                 d[1][k][l] = (float)(has1[l] ? c1[k] : c0[k]);
             }
@@ -584,10 +743,22 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
             floor[l] = (float)(START_REL_FLOOR * ymax[l]);
             idx[l] = (int)(f - b->st);
         }
+        /* lanes that are not fitted here read zeros (their columns may hold
+         * a texel's samples) */
+        for (int l = 0; l < W; l++) {
+            if (idx[l] >= 0)
+                continue;
+            for (int c = 0; c < nc; c++)
+                for (int s = 0; s < n; s++)
+                    ych[(size_t)c * cs + (size_t)s * W + l] = 0.0f;
+            if (nc == 3)
+                for (int s = 0; s < n; s++)
+                    b->ys[(size_t)s * W + l] = 0.0f;
+        }
         float rsums[2][BTF__LMR_NSUMS][W];
         b->k->start(n, b->ux, b->uy, b->uz, b->ys, (const float(*)[3][W])d, floor, rsums, b->lc);
         double m[2][W], rho0[2][W];
-        float ne[2][W], r0f[2][W];
+        float ne[2][W];
         for (int q = 0; q < 2; q++)
             for (int l = 0; l < W; l++) {
                 m[q][l] = 0.0;
@@ -595,10 +766,35 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 if (idx[l] >= 0)
                     start_solve(b, (const float(*)[W])rsums[q], l, ymax[l], &m[q][l], &rho0[q][l]);
                 ne[q][l] = expf((float)m[q][l]);
-                r0f[q][l] = (float)rho0[q][l];
             }
-        float csums[2][3][W];
-        b->k->chi2x2(n, b->ys, b->lc, (const float(*)[W])ne, (const float(*)[W])r0f, csums);
+        /* each channel's share of the sum's albedo, to take its residuals against */
+        double share[3][W];
+        for (int l = 0; l < W; l++)
+            for (int c = 0; c < nc; c++)
+                share[c][l] = nc == 1 ? 1.0 : (yy[l] > 0.0f ? sqrt((double)cyy[c][l] / yy[l]) : 0.0);
+        double cand_chi2[2][W], cand_rho[2][3][W];
+        memset(cand_chi2, 0, sizeof cand_chi2);
+        for (int c = 0; c < nc; c++) {
+            float r0f[2][W], csums[2][3][W];
+            for (int q = 0; q < 2; q++)
+                for (int l = 0; l < W; l++)
+                    r0f[q][l] = (float)(rho0[q][l] * share[c][l]);
+            b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])ne,
+                         (const float(*)[W])r0f, csums);
+            for (int l = 0; l < W; l++) {
+                if (idx[l] < 0)
+                    continue;
+                const fit_state *f = &b->st[idx[l]];
+                for (int q = 0; q < 2; q++) {
+                    int at_bound;
+                    double rho;
+                    cand_chi2[q][l] += abg_outcome(csums[q][0][l], csums[q][1][l], csums[q][2][l],
+                                                   (double)r0f[q][l], f->rmax[c], f->yyc[c], &rho,
+                                                   &at_bound);
+                    cand_rho[q][c][l] = rho;
+                }
+            }
+        }
         btf__lmb_lanes in;
         int pick[W];
         for (int l = 0; l < W; l++) {
@@ -608,32 +804,28 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 continue;
             }
             fit_state *f = &b->st[idx[l]];
-            double rho[2], chi2[2];
-            for (int q = 0; q < 2; q++) {
-                float abg[BTF__LMB_NSUMS][W];
-                abg[BTF__LMB_A][l] = csums[q][0][l];
-                abg[BTF__LMB_B][l] = csums[q][1][l];
-                abg[BTF__LMB_G][l] = csums[q][2][l];
-                lane_outcome((const float(*)[W])abg, l, rho0[q][l], f->yy, &rho[q], &chi2[q], NULL,
-                             NULL);
-            }
-            int q = has1[l] && chi2[1] < chi2[0];
+            int q = has1[l] && cand_chi2[1][l] < cand_chi2[0][l];
             pick[l] = q ? -1 : 0;
             if (q)
                 memcpy(f->d, f->td, sizeof f->d);
             f->m = m[q][l];
-            f->rho = rho[q];
+            for (int c = 0; c < nc; c++)
+                f->rho[c] = cand_rho[q][c][l];
             set_lane(&in, l, f->d, f->m, f->rho);
         }
-        float sums[BTF__LMB_NSUMS][W];
-        b->k->eval(n, b->ux, b->uy, b->uz, b->ys, &in, b->lc, pick, sums);
+        float sums[BTF__LMB3_NSUMS][W];
+        if (nc == 1)
+            b->k->eval(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
+        else
+            b->k->eval3(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
         for (int l = 0; l < W; l++) {
             if (idx[l] < 0)
                 continue;
             fit_state *f = &b->st[idx[l]];
-            double rho, chi2;
-            lane_outcome((const float(*)[W])sums, l, f->rho, f->yy, &rho, &chi2, f->alpha, f->beta);
-            f->rho = rho;
+            double rho[3];
+            double chi2 = lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
+                                       f->chi2c, f->alpha, f->beta);
+            memcpy(f->rho, rho, sizeof rho);
             f->chi2 = chi2;
             if (!(chi2 < HUGE_VAL)) {
                 f->fallback = 1;
@@ -641,6 +833,7 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
             }
             btf__tangent_basis(f->d, f->e1, f->e2);
             f->chi2_start = f->chi2;
+            memcpy(f->chi2c_start, f->chi2c, sizeof f->chi2c);
             f->lambda = b->s.lambda_start;
         }
     }
@@ -649,8 +842,10 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
 }
 
 static void load_lane(btf__lm_batch *b, int l, const float *yi) {
-    for (int s = 0; s < b->n; s++)
-        b->yl[(size_t)s * W + l] = yi[s];
+    const size_t cs = (size_t)b->n * W;
+    for (int c = 0; c < b->nc; c++)
+        for (int s = 0; s < b->n; s++)
+            b->yl[(size_t)c * cs + (size_t)s * W + l] = yi[(size_t)c * b->n + s];
 }
 
 static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size_t live,
@@ -675,15 +870,18 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                 while (lane_fit[l] < 0 && next < live) {
                     fit_state *f = &b->st[next++];
                     if (f->fallback) {
-                        btf_lafortune_fit *o = &out[f->index];
+                        const float *yi = y + f->index * stride;
                         btf_result r =
-                            btf_lafortune_fitter_fit(b->scalar, y + f->index * stride, o, err);
+                            b->nc == 1
+                                ? btf_lafortune_fitter_fit(b->scalar, yi, &out[f->index], err)
+                                : btf_lafortune_fitter_fit_rgb(b->scalar, yi, &out[3 * f->index],
+                                                               err);
                         if (r != BTF_OK)
                             return r;
                         continue;
                     }
                     if (f->chi2 <= f->exact) {
-                        finish(f, BTF_LM_STOP_EXACT, &out[f->index]);
+                        finish(b, f, BTF_LM_STOP_EXACT, out);
                         continue;
                     }
                     lane_fit[l] = (int)(f - b->st);
@@ -703,7 +901,7 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                 if (ok[l]) {
                     make_trial(b, f, delta[l]);
                 } else {
-                    finish(f, stop[l], &out[f->index]);
+                    finish(b, f, stop[l], out);
                     lane_fit[l] = -1;
                     freed = 1;
                 }
@@ -721,14 +919,18 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                 /* once: an idle lane's inputs stay as they are */
                 idle[l] = 1;
                 clear_lane(&in, l);
-                for (int s = 0; s < b->n; s++)
-                    b->yl[(size_t)s * W + l] = 0.0f;
+                for (int c = 0; c < b->nc; c++)
+                    for (int s = 0; s < b->n; s++)
+                        b->yl[((size_t)c * (size_t)b->n + (size_t)s) * W + l] = 0.0f;
             }
         }
         if (!active)
             break;
-        float sums[BTF__LMB_NSUMS][W];
-        b->k->eval(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, NULL, sums);
+        float sums[BTF__LMB3_NSUMS][W];
+        if (b->nc == 1)
+            b->k->eval(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, NULL, sums);
+        else
+            b->k->eval3(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, NULL, sums);
         for (int l = 0; l < W; l++) {
             if (lane_fit[l] < 0)
                 continue;
@@ -738,7 +940,7 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                 need[l] = 1;
                 continue;
             }
-            finish(f, st, &out[f->index]);
+            finish(b, f, st, out);
             lane_fit[l] = -1;
         }
     }
@@ -773,6 +975,9 @@ btf_result btf__lm_batch_start(btf__lm_batch *b, const float *y, size_t stride, 
                                float *params, btf_error *err) {
     if (!b || (!y && count) || (!params && count))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch start: NULL argument");
+    if (b && b->nc != 1)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "batch start: a per-channel batch only");
     btf_lafortune_fit trivial[BLOCK];
     for (size_t i0 = 0; i0 < count; i0 += BLOCK) {
         size_t i1 = i0 + BLOCK < count ? i0 + BLOCK : count, live = 0;
@@ -789,7 +994,9 @@ btf_result btf__lm_batch_start(btf__lm_batch *b, const float *y, size_t stride, 
             if (f->fallback)
                 continue;
             btf_lafortune_fit o;
-            finish(f, BTF_LM_STOP_NONE, &o);
+            fit_state one = *f;
+            one.index = 0;
+            finish(b, &one, BTF_LM_STOP_NONE, &o);
             memcpy(params + f->index * BTF_LAFORTUNE_PARAMS, o.params,
                    sizeof(float) * BTF_LAFORTUNE_PARAMS);
         }

@@ -28,22 +28,30 @@ btf__lmb_isa btf__lmb_isa_best(void);
 
 typedef struct btf__lm_batch btf__lm_batch;
 
-/* One fitter per thread for one set of light directions, one lobe. */
+/* One fitter per thread for one set of light directions, one lobe, per
+ * channel (btf__lm_batch_create) or of the shared shape. */
 btf_result btf__lm_batch_create(const btf_direction *dirs, int n_dirs,
                                 const btf_lm_settings *settings, btf__lmb_isa isa,
                                 const btf_allocator *allocator, btf__lm_batch **out,
                                 btf_error *err);
+btf_result btf__lm_batch_create_shape(const btf_direction *dirs, int n_dirs,
+                                      const btf_lm_settings *settings, btf_lobe_shape shape,
+                                      btf__lmb_isa isa, const btf_allocator *allocator,
+                                      btf__lm_batch **out, btf_error *err);
 void btf__lm_batch_destroy(btf__lm_batch *b);
 btf__lmb_isa btf__lm_batch_isa(const btf__lm_batch *b);
 
-/* Fits count texels, texel i's n_dirs samples at y + i * stride, into out[i]
- * (one lobe). chi2_start / chi2_end are the float chi-squares the LM saw.
+/* Per channel: fits count texels, texel i's n_dirs samples at y + i * stride,
+ * into out[i] (one lobe). Shared shape: count texels, texel i's three
+ * channels at y + i * stride + c * n_dirs, jointly into out[3 * i + c].
+ * chi2_start / chi2_end are the float chi-squares the LM saw (per channel).
  * Fails with BTF_ERROR_BAD_VALUE on a non-finite sample, naming it. */
 btf_result btf__lm_batch_fit(btf__lm_batch *b, const float *y, size_t stride, size_t count,
                              btf_lafortune_fit *out, btf_error *err);
 
 /* Only the data-driven start of each fit (rho, dx, dy, dz, n into
- * params + 5 * i): what a baseline fitter is started from in `btf bench`. */
+ * params + 5 * i): what a baseline fitter is started from in `btf bench`.
+ * Per-channel batches only. */
 btf_result btf__lm_batch_start(btf__lm_batch *b, const float *y, size_t stride, size_t count,
                                float *params, btf_error *err);
 
@@ -63,6 +71,7 @@ typedef struct btf__lmb_lanes {
     float e2x[BTF__LMB_W], e2y[BTF__LMB_W], e2z[BTF__LMB_W];
     float m[BTF__LMB_W];    /* ln of the exponent: the kernel takes its exp, vectorised */
     float rho0[BTF__LMB_W]; /* albedo the residual is taken against */
+    float rho0x[2][BTF__LMB_W]; /* eval3: those of channels 1 and 2 (rho0: channel 0) */
 } btf__lmb_lanes;
 
 /* Sums of an evaluation pass, per lane, with r0 = y - rho0 g and
@@ -76,6 +85,18 @@ enum {
     BTF__LMB_T = 12, /* 3: r0 D_k */
     BTF__LMB_NSUMS = 15
 };
+
+/* Sums of a shared-shape evaluation pass (eval3), per lane: the lobe's G, S
+ * and P as above, and per channel c at BTF__LMB3_CH(c): A, B and T (3) of
+ * that channel's residual r0 = y_c - rho0_c g. */
+enum {
+    BTF__LMB3_G = 0,
+    BTF__LMB3_S = 1,  /* 6 */
+    BTF__LMB3_P = 7,  /* 3 */
+    BTF__LMB3_C0 = 10, /* 5 per channel: A, B, T0, T1, T2 */
+    BTF__LMB3_NSUMS = 25
+};
+#define BTF__LMB3_CH(c) (BTF__LMB3_C0 + 5 * (c))
 
 /* Sums of the start pass per lane for two candidate directions (6 each):
  * weighted least squares of ln y = ln rho + n ln c with weights y^2. */
@@ -120,6 +141,11 @@ typedef struct btf__lmb_kernels {
      * exponent, rho0) per lane */
     void (*chi2x2)(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
                    const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]);
+    /* the shared-shape pass: y holds 3 blocks (R, G, B) of n rows of W lanes;
+     * lc and pick as for eval */
+    void (*eval3)(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                  const btf__lmb_lanes *in, const float *lc, const int *pick,
+                  float sums[BTF__LMB3_NSUMS][BTF__LMB_W]);
 } btf__lmb_kernels;
 
 extern const btf__lmb_kernels btf__lmb_kernels_generic;

@@ -204,6 +204,110 @@ static void kernel_eval(int n, const float *ux, const float *uy, const float *uz
             eval_part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
 }
 
+/* One vector of lanes, from lane h on, of kernel_eval3: the shared-shape
+ * pass. One lobe value and derivative per sample and lane, the residual
+ * sums per channel (y: 3 blocks of n rows of W lanes). */
+static inline void eval3_part(int n, const float *ux, const float *uy, const float *uz,
+                              const float *y, const btf__lmb_lanes *in, const float *lcp,
+                              const int *pick, float sums[BTF__LMB3_NSUMS][BTF__LMB_W], int h) {
+    vi pick1 = {0};
+    if (lcp)
+        memcpy(&pick1, pick + h, sizeof pick1);
+    const float *lcp1 = lcp ? lcp + (size_t)n * BTF__LMB_W : NULL;
+    const size_t cs = (size_t)n * BTF__LMB_W;
+    const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
+    const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
+    const vf e2x = vload(in->e2x + h), e2y = vload(in->e2y + h), e2z = vload(in->e2z + h);
+    const vf ne = vexp(vload(in->m + h));
+    const vf rr0 = vload(in->rho0 + h), rr1 = vload(in->rho0x[0] + h),
+             rr2 = vload(in->rho0x[1] + h);
+    const vf tiny = k_tiny, base_eps = k_base_eps, zero = k_zero;
+    vf G = zero;
+    vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;
+    vf P0 = zero, P1 = zero, P2 = zero;
+    vf A0 = zero, B0 = zero, T00 = zero, T01 = zero, T02 = zero;
+    vf A1 = zero, B1 = zero, T10 = zero, T11 = zero, T12 = zero;
+    vf A2 = zero, B2 = zero, T20 = zero, T21 = zero, T22 = zero;
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
+        vf c = dx * U + dy * V + dz * Z;
+        vi pos = c > zero;
+        vf lc = lcp ? vsel(pick1, vload(lcp1 + (size_t)i * BTF__LMB_W + h),
+                           vload(lcp + (size_t)i * BTF__LMB_W + h))
+                    : vlog(vmax(c, tiny));
+        vf g = vand(pos, vexp(ne * lc));
+        G = G + g * g;
+        vf vn = g * ne / vmax(c, base_eps);
+        vf da = vn * (e1x * U + e1y * V + e1z * Z);
+        vf db = vn * (e2x * U + e2y * V + e2z * Z);
+        vf dm = g * lc * ne;
+        S00 = S00 + da * da;
+        S01 = S01 + da * db;
+        S02 = S02 + da * dm;
+        S11 = S11 + db * db;
+        S12 = S12 + db * dm;
+        S22 = S22 + dm * dm;
+        P0 = P0 + g * da;
+        P1 = P1 + g * db;
+        P2 = P2 + g * dm;
+        const float *yi = y + (size_t)i * BTF__LMB_W + h;
+        vf r0 = vload(yi) - rr0 * g;
+        A0 = A0 + r0 * r0;
+        B0 = B0 + r0 * g;
+        T00 = T00 + r0 * da;
+        T01 = T01 + r0 * db;
+        T02 = T02 + r0 * dm;
+        vf r1 = vload(yi + cs) - rr1 * g;
+        A1 = A1 + r1 * r1;
+        B1 = B1 + r1 * g;
+        T10 = T10 + r1 * da;
+        T11 = T11 + r1 * db;
+        T12 = T12 + r1 * dm;
+        vf r2 = vload(yi + 2 * cs) - rr2 * g;
+        A2 = A2 + r2 * r2;
+        B2 = B2 + r2 * g;
+        T20 = T20 + r2 * da;
+        T21 = T21 + r2 * db;
+        T22 = T22 + r2 * dm;
+    }
+    vstore(sums[BTF__LMB3_G] + h, G);
+    vstore(sums[BTF__LMB3_S + 0] + h, S00);
+    vstore(sums[BTF__LMB3_S + 1] + h, S01);
+    vstore(sums[BTF__LMB3_S + 2] + h, S02);
+    vstore(sums[BTF__LMB3_S + 3] + h, S11);
+    vstore(sums[BTF__LMB3_S + 4] + h, S12);
+    vstore(sums[BTF__LMB3_S + 5] + h, S22);
+    vstore(sums[BTF__LMB3_P + 0] + h, P0);
+    vstore(sums[BTF__LMB3_P + 1] + h, P1);
+    vstore(sums[BTF__LMB3_P + 2] + h, P2);
+    vstore(sums[BTF__LMB3_CH(0) + 0] + h, A0);
+    vstore(sums[BTF__LMB3_CH(0) + 1] + h, B0);
+    vstore(sums[BTF__LMB3_CH(0) + 2] + h, T00);
+    vstore(sums[BTF__LMB3_CH(0) + 3] + h, T01);
+    vstore(sums[BTF__LMB3_CH(0) + 4] + h, T02);
+    vstore(sums[BTF__LMB3_CH(1) + 0] + h, A1);
+    vstore(sums[BTF__LMB3_CH(1) + 1] + h, B1);
+    vstore(sums[BTF__LMB3_CH(1) + 2] + h, T10);
+    vstore(sums[BTF__LMB3_CH(1) + 3] + h, T11);
+    vstore(sums[BTF__LMB3_CH(1) + 4] + h, T12);
+    vstore(sums[BTF__LMB3_CH(2) + 0] + h, A2);
+    vstore(sums[BTF__LMB3_CH(2) + 1] + h, B2);
+    vstore(sums[BTF__LMB3_CH(2) + 2] + h, T20);
+    vstore(sums[BTF__LMB3_CH(2) + 3] + h, T21);
+    vstore(sums[BTF__LMB3_CH(2) + 4] + h, T22);
+}
+
+static void kernel_eval3(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                         const btf__lmb_lanes *in, const float *lc, const int *pick,
+                         float sums[BTF__LMB3_NSUMS][BTF__LMB_W]) {
+    if (lc)
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval3_part(n, ux, uy, uz, y, in, lc, pick, sums, h);
+    else
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval3_part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
+}
+
 static inline void start_part(int n, const float *ux, const float *uy, const float *uz,
                               const float *y, const float d[2][3][BTF__LMB_W], const float *floor,
                               float sums[2][BTF__LMR_NSUMS][BTF__LMB_W], float *lc_out, int h) {
@@ -332,5 +436,5 @@ static void kernel_chi2x2(int n, const float *y, const float *lc, const float ne
         chi2x2_part(n, y, lc, ne, rho0, sums, h);
 }
 
-const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model, kernel_scan,
-                                           kernel_chi2x2};
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model,
+                                           kernel_scan, kernel_chi2x2, kernel_eval3};

@@ -49,6 +49,28 @@ int btf_mapping_parse(const char *name, btf_mapping_kind *out) {
     return 0;
 }
 
+static const char *const lobe_shape_names[] = {"per-channel", "shared"};
+
+const char *btf_lobe_shape_name(btf_lobe_shape shape) {
+    if ((int)shape < 0 ||
+        (size_t)shape >= sizeof lobe_shape_names / sizeof lobe_shape_names[0])
+        return "unknown";
+    return lobe_shape_names[shape];
+}
+
+int btf_lobe_shape_parse(const char *name, btf_lobe_shape *out) {
+    if (!name)
+        return 0;
+    for (size_t i = 0; i < sizeof lobe_shape_names / sizeof lobe_shape_names[0]; i++) {
+        if (!strcmp(name, lobe_shape_names[i])) {
+            if (out)
+                *out = (btf_lobe_shape)i;
+            return 1;
+        }
+    }
+    return 0;
+}
+
 int btf_model_param_count(btf_model_kind model, int lobes) {
     switch (model) {
     case BTF_MODEL_LAFORTUNE:
@@ -111,6 +133,13 @@ btf_result btf__material_check_shape(const btf_material *m, const char *what, bt
     if ((int)m->mapping < 0 || m->mapping > BTF_MAPPING_MEAN)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown mapping %d", what,
                          (int)m->mapping);
+    if ((int)m->lobe_shape < 0 || m->lobe_shape > BTF_LOBE_SHAPE_SHARED)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown lobe shape %d", what,
+                         (int)m->lobe_shape);
+    if (!laf && m->lobe_shape != BTF_LOBE_SHAPE_PER_CHANNEL)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: model %s has no lobes, its lobe shape must be per-channel", what,
+                         btf_model_name(m->model));
     if ((int)m->precision < 0 || m->precision > BTF_PRECISION_HALF)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown precision %d", what,
                          (int)m->precision);
@@ -144,6 +173,10 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
     m.sampling = views->kind == lights->kind ? views->kind : BTF_SAMPLING_CUSTOM;
     m.poly_degree = info->poly_degree;
     m.mapping = info->mapping;
+    /* PTM and HSH have no lobes: a caller's default shape means nothing there */
+    m.lobe_shape = (info->model == BTF_MODEL_PTM || info->model == BTF_MODEL_HSH)
+                       ? BTF_LOBE_SHAPE_PER_CHANNEL
+                       : info->lobe_shape;
     m.precision = info->precision;
     m.allocator = info->allocator;
     btf_result r = btf__material_check_shape(&m, "btf_material_create", err);

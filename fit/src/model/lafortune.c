@@ -62,22 +62,82 @@ btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in) {
         s.n_max = BTF_LM_DEFAULT_N_MAX;
     if (s.n_max < s.n_min)
         s.n_max = s.n_min;
+    if (!(s.rho_bound > 0.0))
+        s.rho_bound = BTF_LM_DEFAULT_RHO_BOUND;
     return s;
 }
 
-/* Non-negative least squares for rho over the lobes' columns g: the
- * unconstrained solution when it is non-negative, else the best non-negative
- * solution over every subset of lobes (at most 2^4 small solves). */
+/* Bounded least squares for the albedos of one channel over the lobes'
+ * columns g: min |y - sum_j rho_j g_j|^2 with 0 <= rho_j <= ub. G is the Gram
+ * matrix of the columns, h their products with the channel's samples. The
+ * problem is a convex box QP, so its minimum is the best of the KKT points:
+ * every lobe at zero, free or at the bound (3^K small solves, K <= 4). */
+static void solve_box(const double *G, const double *h, int K, double ub, double *rho) {
+    if (K == 1) {
+        double r = G[0] > DBL_MIN ? h[0] / G[0] : 0.0;
+        if (!(r > 0.0) || !isfinite(r))
+            r = 0.0;
+        rho[0] = r > ub ? ub : r;
+        return;
+    }
+    double best_obj = 0.0; /* objective -2 rho.h + rho.G.rho of rho = 0 */
+    double best[BTF_MAX_LOBES] = {0};
+    int combos = 1;
+    for (int j = 0; j < K; j++)
+        combos *= 3;
+    for (int code = 1; code < combos; code++) {
+        int st[BTF_MAX_LOBES], idx[BTF_MAX_LOBES], k = 0;
+        double x[BTF_MAX_LOBES] = {0};
+        for (int j = 0, c = code; j < K; j++, c /= 3) {
+            st[j] = c % 3; /* 0: zero, 1: free, 2: at the bound */
+            if (st[j] == 1)
+                idx[k++] = j;
+            else if (st[j] == 2)
+                x[j] = ub;
+        }
+        if (k > 0) {
+            double A[BTF_MAX_LOBES * BTF_MAX_LOBES], b[BTF_MAX_LOBES];
+            for (int a = 0; a < k; a++) {
+                b[a] = h[idx[a]];
+                for (int j = 0; j < K; j++)
+                    if (st[j] == 2)
+                        b[a] -= G[idx[a] * K + j] * ub;
+                for (int c = 0; c < k; c++)
+                    A[a * k + c] = G[idx[a] * K + idx[c]];
+            }
+            if (btf__chol_solve(A, b, k) != 0)
+                continue;
+            int ok = 1;
+            for (int a = 0; a < k; a++) {
+                if (!(b[a] >= 0.0 && b[a] <= ub))
+                    ok = 0;
+                x[idx[a]] = b[a];
+            }
+            if (!ok)
+                continue;
+        }
+        double obj = 0.0;
+        for (int a = 0; a < K; a++) {
+            obj -= 2.0 * x[a] * h[a];
+            for (int c = 0; c < K; c++)
+                obj += x[a] * G[a * K + c] * x[c];
+        }
+        if (obj < best_obj) {
+            best_obj = obj;
+            memcpy(best, x, sizeof best);
+        }
+    }
+    for (int j = 0; j < K; j++)
+        rho[j] = best[j];
+}
+
+/* The albedos of every channel for the lobes' columns g: one Gram matrix,
+ * one bounded solve per channel. */
 static void solve_rho(const btf_lafortune_fitter *f, btf__laf_state *st, const double *g) {
     const int n = f->n, K = st->lobes;
-    const double *y = f->y;
-    double G[BTF_MAX_LOBES * BTF_MAX_LOBES], h[BTF_MAX_LOBES];
+    double G[BTF_MAX_LOBES * BTF_MAX_LOBES];
     for (int j = 0; j < K; j++) {
         const double *gj = g + (size_t)j * n;
-        double hy = 0.0;
-        for (int i = 0; i < n; i++)
-            hy += gj[i] * y[i];
-        h[j] = hy;
         for (int k = 0; k <= j; k++) {
             const double *gk = g + (size_t)k * n;
             double s = 0.0;
@@ -86,47 +146,20 @@ static void solve_rho(const btf_lafortune_fitter *f, btf__laf_state *st, const d
             G[j * K + k] = G[k * K + j] = s;
         }
     }
-    if (K == 1) {
-        double r = G[0] > DBL_MIN ? h[0] / G[0] : 0.0;
-        st->rho[0] = (r > 0.0 && isfinite(r)) ? r : 0.0;
-        return;
-    }
-    double best_obj = 0.0; /* objective -2 rho.h + rho.G.rho of rho = 0 */
-    double best[BTF_MAX_LOBES] = {0};
-    for (unsigned mask = 1; mask < (1u << K); mask++) {
-        int idx[BTF_MAX_LOBES], k = 0;
+    for (int c = 0; c < f->nc; c++) {
+        const double *y = f->y + (size_t)c * n;
+        double h[BTF_MAX_LOBES], rho[BTF_MAX_LOBES];
+        for (int j = 0; j < K; j++) {
+            const double *gj = g + (size_t)j * n;
+            double hy = 0.0;
+            for (int i = 0; i < n; i++)
+                hy += gj[i] * y[i];
+            h[j] = hy;
+        }
+        solve_box(G, h, K, f->rmax[c], rho);
         for (int j = 0; j < K; j++)
-            if (mask & (1u << j))
-                idx[k++] = j;
-        double A[BTF_MAX_LOBES * BTF_MAX_LOBES], x[BTF_MAX_LOBES];
-        for (int a = 0; a < k; a++) {
-            x[a] = h[idx[a]];
-            for (int b = 0; b < k; b++)
-                A[a * k + b] = G[idx[a] * K + idx[b]];
-        }
-        if (btf__chol_solve(A, x, k) != 0)
-            continue;
-        int ok = 1;
-        for (int a = 0; a < k; a++)
-            if (!(x[a] >= 0.0))
-                ok = 0;
-        if (!ok)
-            continue;
-        double obj = 0.0;
-        for (int a = 0; a < k; a++) {
-            obj -= 2.0 * x[a] * h[idx[a]];
-            for (int b = 0; b < k; b++)
-                obj += x[a] * G[idx[a] * K + idx[b]] * x[b];
-        }
-        if (obj < best_obj) {
-            best_obj = obj;
-            memset(best, 0, sizeof best);
-            for (int a = 0; a < k; a++)
-                best[idx[a]] = x[a];
-        }
+            st->rho[j][c] = rho[j];
     }
-    for (int j = 0; j < K; j++)
-        st->rho[j] = best[j];
 }
 
 void btf__laf_evaluate(const btf_lafortune_fitter *f, btf__laf_state *st, btf__laf_eval *ev) {
@@ -160,19 +193,22 @@ void btf__laf_evaluate(const btf_lafortune_fitter *f, btf__laf_state *st, btf__l
     }
     solve_rho(f, st, ev->g);
     double chi2 = 0.0;
-    for (int i = 0; i < n; i++) {
-        double model = 0.0;
-        for (int j = 0; j < st->lobes; j++)
-            model += st->rho[j] * ev->g[(size_t)j * n + i];
-        double r = f->y[i] - model;
-        chi2 += r * r;
+    for (int c = 0; c < f->nc; c++) {
+        const double *y = f->y + (size_t)c * n;
+        for (int i = 0; i < n; i++) {
+            double model = 0.0;
+            for (int j = 0; j < st->lobes; j++)
+                model += st->rho[j][c] * ev->g[(size_t)j * n + i];
+            double r = y[i] - model;
+            chi2 += r * r;
+        }
     }
     st->chi2 = isfinite(chi2) ? chi2 : HUGE_VAL;
 }
 
 double btf__laf_exact_chi2(const btf_lafortune_fitter *f) {
     double yy = 0.0;
-    for (int i = 0; i < f->n; i++)
+    for (int i = 0; i < f->nc * f->n; i++)
         yy += f->y[i] * f->y[i];
     /* float has a 2^-24 relative rounding: residuals below ~1e-7 of the data
      * are the data's own precision. */

@@ -28,9 +28,13 @@ btf_result btf_lafortune_fitter_create(const btf_lafortune_fitter_info *info,
             return btf__fail(err, BTF_ERROR_BAD_VALUE,
                              "lafortune fitter: light direction %d is not finite", i);
     }
+    if ((int)info->shape < 0 || info->shape > BTF_LOBE_SHAPE_SHARED)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "lafortune fitter: unknown lobe shape %d",
+                         (int)info->shape);
     const size_t n = (size_t)info->n_dirs;
-    /* ux, uy, uz, y, r, and per evaluation g (lobes) + dg (3 lobes) */
-    size_t per = 5 + 2 * (size_t)lobes * 4, total;
+    const int nc = info->shape == BTF_LOBE_SHAPE_SHARED ? 3 : 1;
+    /* ux, uy, uz, tsum, y and r (nc each), and per evaluation g (lobes) + dg (3 lobes) */
+    size_t per = 4 + 2 * (size_t)nc + 2 * (size_t)lobes * 4, total;
     if (!btf__mul3_size(per, n, sizeof(double), &total))
         return btf__fail(err, BTF_ERROR_LIMIT, "lafortune fitter: %zu directions overflow", n);
     btf_lafortune_fitter *f = btf__calloc(info->allocator, 1, sizeof *f);
@@ -43,15 +47,17 @@ btf_result btf_lafortune_fitter_create(const btf_lafortune_fitter_info *info,
     f->allocator = info->allocator;
     f->n = info->n_dirs;
     f->lobes = lobes;
+    f->nc = nc;
     f->s = btf_lm_settings_resolve(info->settings);
     f->m_lo = log(f->s.n_min);
     f->m_hi = log(f->s.n_max);
     f->ux = block;
     f->uy = block + n;
     f->uz = block + 2 * n;
-    f->y = block + 3 * n;
-    f->r = block + 4 * n;
-    double *p = block + 5 * n;
+    f->tsum = block + 3 * n;
+    f->y = block + 4 * n;
+    f->r = f->y + (size_t)nc * n;
+    double *p = f->r + (size_t)nc * n;
     for (int e = 0; e < 2; e++) {
         f->ev[e].g = p;
         p += (size_t)lobes * n;
@@ -110,10 +116,18 @@ static double start_exponent(const btf_lafortune_fitter *f, const double *t, dou
     return nexp;
 }
 
-/* Starts lobe j of st from the target t (the data, or the residual of the
- * lobes before it): the brightest direction or the weighted mean of the three
- * brightest, whichever gives the lower chi2 once n and rho are solved. */
-static void start_lobe(btf_lafortune_fitter *f, btf__laf_state *st, int j, const double *t) {
+/* Starts lobe j of st from the target t (nc * n values: the data, or the
+ * residual of the lobes before it), by the sum of its channels: the
+ * brightest direction or the weighted mean of the three brightest, whichever
+ * gives the lower chi2 once n and rho are solved. */
+static void start_lobe(btf_lafortune_fitter *f, btf__laf_state *st, int j, const double *tc) {
+    double *t = f->tsum;
+    for (int i = 0; i < f->n; i++) {
+        double v = 0.0;
+        for (int c = 0; c < f->nc; c++)
+            v += tc[(size_t)c * f->n + i];
+        t[i] = v;
+    }
     int top[3] = {-1, -1, -1};
     for (int i = 0; i < f->n; i++) {
         if (!(t[i] > 0.0))
@@ -161,6 +175,8 @@ static void start_lobe(btf_lafortune_fitter *f, btf__laf_state *st, int j, const
         btf__laf_state trial = *st;
         for (int k = 0; k < 3; k++)
             trial.d[j][k] = d[k] / len;
+        if (!btf__laf_upper(trial.d[j]))
+            continue;
         trial.m[j] = log(start_exponent(f, t, tmax, trial.d[j]));
         btf__laf_evaluate(f, &trial, &f->ev[1]);
         if (trial.chi2 < best.chi2)
@@ -177,11 +193,17 @@ static void start_lobe(btf_lafortune_fitter *f, btf__laf_state *st, int j, const
     *st = best;
 }
 
-static void state_to_params(const btf__laf_state *st, int lobes, float *params) {
+/* Channel c of st (nc channels) as stored parameters. A lobe of a shared
+ * fit keeps its direction and exponent in every channel while any channel
+ * uses it, so that the three channels hold one shape. */
+static void state_to_params(const btf__laf_state *st, int lobes, int nc, int c, float *params) {
     for (int j = 0; j < lobes; j++) {
         float *p = params + BTF_LAFORTUNE_PARAMS * j;
-        if (j < st->lobes && st->rho[j] > 0.0) {
-            p[0] = (float)st->rho[j];
+        int used = 0;
+        for (int k = 0; k < nc && j < st->lobes; k++)
+            used |= st->rho[j][k] > 0.0;
+        if (used) {
+            p[0] = (float)st->rho[j][c];
             p[1] = (float)st->d[j][0];
             p[2] = (float)st->d[j][1];
             p[3] = (float)st->d[j][2];
@@ -199,39 +221,52 @@ static void state_to_params(const btf__laf_state *st, int lobes, float *params) 
     }
 }
 
-/* chi2 of stored float parameters, evaluated the way btf_lafortune_eval does
- * but accumulated in double. */
-static double params_chi2(const btf_lafortune_fitter *f, const float *params, int lobes) {
+/* chi2 of stored float parameters against channel c, evaluated the way
+ * btf_lafortune_eval does but accumulated in double. */
+static double params_chi2(const btf_lafortune_fitter *f, const float *params, int lobes, int c) {
+    const double *y = f->y + (size_t)c * f->n;
     double chi2 = 0.0;
     for (int i = 0; i < f->n; i++) {
         double model = 0.0;
         for (int j = 0; j < lobes; j++) {
             const float *p = params + BTF_LAFORTUNE_PARAMS * j;
-            double c = (double)p[1] * f->ux[i] + (double)p[2] * f->uy[i] + (double)p[3] * f->uz[i];
-            if (c > 0.0 && p[0] != 0.0f)
-                model += p[0] * exp(p[4] * log(c));
+            double cs = (double)p[1] * f->ux[i] + (double)p[2] * f->uy[i] + (double)p[3] * f->uz[i];
+            if (cs > 0.0 && p[0] != 0.0f)
+                model += p[0] * exp(p[4] * log(cs));
         }
-        double r = f->y[i] - model;
+        double r = y[i] - model;
         chi2 += r * r;
     }
     return isfinite(chi2) ? chi2 : HUGE_VAL;
 }
 
-btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *f, const float *y, btf_lafortune_fit *out,
-                                    btf_error *err) {
-    if (!f || !y || !out)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "lafortune fit: NULL argument");
-    memset(out, 0, sizeof *out);
-    out->lobes = f->lobes;
+/* The fit of the nc channels of y (nc * n samples) into out[0 .. nc). */
+static btf_result fit_channels(btf_lafortune_fitter *f, const float *y, btf_lafortune_fit *out,
+                               btf_error *err) {
+    const int nc = f->nc, n = f->n;
     double yy = 0.0;
     int positive = 0;
-    for (int i = 0; i < f->n; i++) {
-        if (!isfinite(y[i]))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s", i,
-                             isnan(y[i]) ? "NaN" : "infinite");
-        f->y[i] = y[i];
-        yy += f->y[i] * f->y[i];
-        positive += y[i] > 0.0f;
+    for (int c = 0; c < nc; c++) {
+        memset(&out[c], 0, sizeof out[c]);
+        out[c].lobes = f->lobes;
+        double ymax = 0.0;
+        for (int i = 0; i < n; i++) {
+            const float v = y[(size_t)c * n + i];
+            if (!isfinite(v)) {
+                if (nc == 1)
+                    return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s", i,
+                                     isnan(v) ? "NaN" : "infinite");
+                return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                 "lafortune fit: channel %c sample %d is %s", "RGB"[c], i,
+                                 isnan(v) ? "NaN" : "infinite");
+            }
+            f->y[(size_t)c * n + i] = v;
+            yy += (double)v * v;
+            positive += v > 0.0f;
+            if (v > ymax)
+                ymax = v;
+        }
+        f->rmax[c] = f->s.rho_bound * ymax;
     }
     btf__laf_state st;
     memset(&st, 0, sizeof st);
@@ -242,34 +277,42 @@ btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *f, const float *y, btf
     if (positive == 0) {
         /* every model value is >= 0, so rho = 0 is the least-squares optimum */
         st.lobes = f->lobes;
-        state_to_params(&st, f->lobes, out->params);
-        out->chi2_start = out->chi2_end = yy;
-        out->stop = BTF_LM_STOP_TRIVIAL;
+        for (int c = 0; c < nc; c++) {
+            state_to_params(&st, f->lobes, nc, c, out[c].params);
+            out[c].chi2_start = out[c].chi2_end = params_chi2(f, out[c].params, f->lobes, c);
+            out[c].stop = BTF_LM_STOP_TRIVIAL;
+        }
         return BTF_OK;
     }
 
     st.lobes = 1;
     start_lobe(f, &st, 0, f->y);
-    float start_params[BTF_LAFORTUNE_PARAMS * BTF_MAX_LOBES];
-    state_to_params(&st, f->lobes, start_params);
-    out->chi2_start = params_chi2(f, start_params, f->lobes);
+    float start_params[BTF__LAF_MAX_CH][BTF_LAFORTUNE_PARAMS * BTF_MAX_LOBES];
+    double start_total = 0.0;
+    for (int c = 0; c < nc; c++) {
+        state_to_params(&st, f->lobes, nc, c, start_params[c]);
+        out[c].chi2_start = params_chi2(f, start_params[c], f->lobes, c);
+        start_total += out[c].chi2_start;
+    }
 
-    int iters = 0;
+    int iters = 0, total_iters = 0;
     btf_lm_stop stop = BTF_LM_STOP_NONE;
     btf__laf_lm(f, &st, &iters, &stop);
-    out->iterations = iters;
+    total_iters = iters;
 
     for (int k = 1; k < f->lobes; k++) {
         /* the next lobe starts where the lobes so far leave light unexplained */
-        for (int i = 0; i < f->n; i++) {
-            double model = 0.0;
-            for (int j = 0; j < st.lobes; j++)
-                model += st.rho[j] * f->ev[0].g[(size_t)j * f->n + i];
-            f->r[i] = f->y[i] - model;
-        }
+        for (int c = 0; c < nc; c++)
+            for (int i = 0; i < n; i++) {
+                double model = 0.0;
+                for (int j = 0; j < st.lobes; j++)
+                    model += st.rho[j][c] * f->ev[0].g[(size_t)j * n + i];
+                f->r[(size_t)c * n + i] = f->y[(size_t)c * n + i] - model;
+            }
         btf__laf_state prev = st;
         st.lobes = k + 1;
-        st.rho[k] = 0.0;
+        for (int c = 0; c < nc; c++)
+            st.rho[k][c] = 0.0;
         start_lobe(f, &st, k, f->r);
         if (!(st.chi2 <= prev.chi2)) {
             /* keep the k-lobe fit, the extra lobe unused */
@@ -282,26 +325,59 @@ btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *f, const float *y, btf
             if (!(st.chi2 <= prev.chi2)) {
                 /* the previous albedos with the new one at zero are the same
                  * model as before, consistent with the values in ev[0] */
-                for (int j = 0; j < k; j++)
-                    st.rho[j] = prev.rho[j];
-                st.rho[k] = 0.0;
+                for (int c = 0; c < nc; c++) {
+                    for (int j = 0; j < k; j++)
+                        st.rho[j][c] = prev.rho[j][c];
+                    st.rho[k][c] = 0.0;
+                }
                 st.chi2 = prev.chi2;
             }
             continue;
         }
         btf__laf_lm(f, &st, &iters, &stop);
-        out->iterations += iters;
+        total_iters += iters;
     }
     st.lobes = f->lobes;
-    state_to_params(&st, f->lobes, out->params);
-    out->chi2_end = params_chi2(f, out->params, f->lobes);
-    if (!(out->chi2_end <= out->chi2_start)) {
-        /* rounding to float can only lose against an already optimal start */
-        memcpy(out->params, start_params, sizeof start_params);
-        out->chi2_end = out->chi2_start;
+    double end_total = 0.0;
+    for (int c = 0; c < nc; c++) {
+        state_to_params(&st, f->lobes, nc, c, out[c].params);
+        out[c].chi2_end = params_chi2(f, out[c].params, f->lobes, c);
+        end_total += out[c].chi2_end;
     }
-    out->stop = stop;
+    if (!(end_total <= start_total)) {
+        /* rounding to float can only lose against an already optimal start */
+        for (int c = 0; c < nc; c++) {
+            memcpy(out[c].params, start_params[c], sizeof start_params[c]);
+            out[c].chi2_end = out[c].chi2_start;
+        }
+    }
+    for (int c = 0; c < nc; c++) {
+        out[c].iterations = total_iters;
+        out[c].stop = stop;
+    }
     return BTF_OK;
+}
+
+btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *f, const float *y, btf_lafortune_fit *out,
+                                    btf_error *err) {
+    if (!f || !y || !out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "lafortune fit: NULL argument");
+    if (f->nc != 1)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "lafortune fit: a fitter of the shared lobe shape fits three channels "
+                         "(btf_lafortune_fitter_fit_rgb)");
+    return fit_channels(f, y, out, err);
+}
+
+btf_result btf_lafortune_fitter_fit_rgb(btf_lafortune_fitter *f, const float *y,
+                                        btf_lafortune_fit out[3], btf_error *err) {
+    if (!f || !y || !out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "lafortune fit: NULL argument");
+    if (f->nc != 3)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "lafortune fit: a per-channel fitter fits one channel "
+                         "(btf_lafortune_fitter_fit)");
+    return fit_channels(f, y, out, err);
 }
 
 btf_result btf_lafortune_fit_samples(const float *y, const btf_direction *dirs, int n_dirs,

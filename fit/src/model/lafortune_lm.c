@@ -22,109 +22,135 @@
 
 #define MAX_NP (3 * BTF_MAX_LOBES)
 
-/* mrqcof: alpha = D^T D - (A^T D)^T (A^T A)^-1 (A^T D) over the active lobes
- * (rho > 0), beta = D^T r, where D_k = rho_j * dg_{j,q} and A the active g.
+/* mrqcof, summed over the fitter's channels: per channel c, with D_k =
+ * rho_jc dg_{j,q} over the lobes with rho_jc > 0 and A the columns g of the
+ * lobes whose rho_jc is free (strictly between 0 and the bound; a rho at its
+ * bound is a constant of the channel's model),
+ *     alpha_c = D^T D - (A^T D)^T (A^T A)^-1 (A^T D) + the Golub-Pereyra term,
+ *     beta_c = D^T r_c.
  * The residual is orthogonal to A at the solved rho, so beta is the exact
  * negative half-gradient of chi-square. */
 static void mrqcof(const btf_lafortune_fitter *f, const btf__laf_state *st, const btf__laf_eval *ev,
                    double *alpha, double *beta) {
     const int n = f->n, K = st->lobes, np = 3 * K;
-    double *r = f->r;
-    for (int i = 0; i < n; i++) {
-        double model = 0.0;
-        for (int j = 0; j < K; j++)
-            model += st->rho[j] * ev->g[(size_t)j * n + i];
-        r[i] = f->y[i] - model;
-    }
     const double *dcol[MAX_NP];
-    double scale[MAX_NP];
-    for (int k = 0; k < np; k++) {
+    for (int k = 0; k < np; k++)
         dcol[k] = ev->dg + (size_t)k * n;
-        scale[k] = st->rho[k / 3];
-    }
-    double tr[MAX_NP];
-    for (int k = 0; k < np; k++) {
-        double b = 0.0;
-        for (int i = 0; i < n; i++)
-            b += dcol[k][i] * r[i];
-        tr[k] = b;
-        beta[k] = scale[k] * b;
+    /* the products of the columns, shared by the channels */
+    double DD[MAX_NP * MAX_NP], GD[BTF_MAX_LOBES][MAX_NP], GG[BTF_MAX_LOBES * BTF_MAX_LOBES];
+    for (int k = 0; k < np; k++)
         for (int l = 0; l <= k; l++) {
             double s = 0.0;
             for (int i = 0; i < n; i++)
                 s += dcol[k][i] * dcol[l][i];
-            alpha[k * np + l] = alpha[l * np + k] = scale[k] * scale[l] * s;
+            DD[k * np + l] = DD[l * np + k] = s;
         }
-    }
-    int act[BTF_MAX_LOBES], na = 0;
-    for (int j = 0; j < K; j++)
-        if (st->rho[j] > 0.0)
-            act[na++] = j;
-    if (na == 0)
-        return;
-    double G[BTF_MAX_LOBES * BTF_MAX_LOBES];
-    double AD[BTF_MAX_LOBES][MAX_NP]; /* (A^T D)[a][k] */
-    for (int a = 0; a < na; a++) {
-        const double *ga = ev->g + (size_t)act[a] * n;
+    for (int a = 0; a < K; a++) {
+        const double *ga = ev->g + (size_t)a * n;
         for (int b = 0; b <= a; b++) {
-            const double *gb = ev->g + (size_t)act[b] * n;
+            const double *gb = ev->g + (size_t)b * n;
             double s = 0.0;
             for (int i = 0; i < n; i++)
                 s += ga[i] * gb[i];
-            G[a * na + b] = G[b * na + a] = s;
+            GG[a * K + b] = GG[b * K + a] = s;
         }
         for (int k = 0; k < np; k++) {
             double s = 0.0;
             for (int i = 0; i < n; i++)
                 s += ga[i] * dcol[k][i];
-            AD[a][k] = scale[k] * s;
+            GD[a][k] = s;
         }
     }
-    /* Z = G^-1 (A^T D), column by column */
-    for (int k = 0; k < np; k++) {
-        double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], z[BTF_MAX_LOBES];
-        memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
-        for (int a = 0; a < na; a++)
-            z[a] = AD[a][k];
-        if (btf__chol_solve(Gc, z, na) != 0)
+    memset(alpha, 0, sizeof(double) * (size_t)(np * np));
+    memset(beta, 0, sizeof(double) * (size_t)np);
+    double *r = f->r;
+    for (int c = 0; c < f->nc; c++) {
+        const double *y = f->y + (size_t)c * n;
+        for (int i = 0; i < n; i++) {
+            double model = 0.0;
+            for (int j = 0; j < K; j++)
+                model += st->rho[j][c] * ev->g[(size_t)j * n + i];
+            r[i] = y[i] - model;
+        }
+        double scale[MAX_NP], tr[MAX_NP];
+        for (int k = 0; k < np; k++) {
+            scale[k] = st->rho[k / 3][c];
+            double b = 0.0;
+            for (int i = 0; i < n; i++)
+                b += dcol[k][i] * r[i];
+            tr[k] = b;
+            beta[k] += scale[k] * b;
+            for (int l = 0; l <= k; l++) {
+                double v = scale[k] * scale[l] * DD[k * np + l];
+                alpha[k * np + l] += v;
+                if (l != k)
+                    alpha[l * np + k] += v;
+            }
+        }
+        int act[BTF_MAX_LOBES], na = 0;
+        for (int j = 0; j < K; j++)
+            if (st->rho[j][c] > 0.0 && st->rho[j][c] < f->rmax[c])
+                act[na++] = j;
+        if (na == 0)
             continue;
-        for (int l = 0; l <= k; l++) {
-            double s = 0.0;
+        double G[BTF_MAX_LOBES * BTF_MAX_LOBES];
+        double AD[BTF_MAX_LOBES][MAX_NP]; /* (A^T D)[a][k] */
+        for (int a = 0; a < na; a++) {
+            for (int b = 0; b < na; b++)
+                G[a * na + b] = GG[act[a] * K + act[b]];
+            for (int k = 0; k < np; k++)
+                AD[a][k] = scale[k] * GD[act[a]][k];
+        }
+        /* Z = G^-1 (A^T D), column by column */
+        for (int k = 0; k < np; k++) {
+            double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], z[BTF_MAX_LOBES];
+            memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
             for (int a = 0; a < na; a++)
-                s += AD[a][l] * z[a];
-            alpha[k * np + l] -= s;
-            if (l != k)
-                alpha[l * np + k] = alpha[k * np + l];
+                z[a] = AD[a][k];
+            if (btf__chol_solve(Gc, z, na) != 0)
+                continue;
+            for (int l = 0; l <= k; l++) {
+                double s = 0.0;
+                for (int a = 0; a < na; a++)
+                    s += AD[a][l] * z[a];
+                alpha[k * np + l] -= s;
+                if (l != k)
+                    alpha[l * np + k] -= s;
+            }
         }
-    }
-    /* Golub-Pereyra's second term, A (A^T A)^-1 (dA_k^T r), which Kaufman drops:
-     * it is orthogonal to the first, so it adds (dg_k . r)(dg_l . r) (G^-1)_jl
-     * to alpha. It carries the curvature that the residual sees through rho,
-     * and without it the steps zig-zag along the curved valley of grazing,
-     * narrow lobes, where d and n trade against each other. */
-    int pos[BTF_MAX_LOBES];
-    for (int j = 0; j < K; j++)
-        pos[j] = -1;
-    for (int a = 0; a < na; a++)
-        pos[act[a]] = a;
-    double Ginv[BTF_MAX_LOBES * BTF_MAX_LOBES];
-    for (int a = 0; a < na; a++) {
-        double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], e[BTF_MAX_LOBES] = {0};
-        memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
-        e[a] = 1.0;
-        if (btf__chol_solve(Gc, e, na) != 0)
-            return;
-        for (int b = 0; b < na; b++)
-            Ginv[b * na + a] = e[b];
-    }
-    for (int k = 0; k < np; k++) {
-        int pk = pos[k / 3];
-        if (pk < 0)
+        /* Golub-Pereyra's second term, A (A^T A)^-1 (dA_k^T r), which Kaufman
+         * drops: it is orthogonal to the first, so it adds (dg_k . r)(dg_l . r)
+         * (G^-1)_jl to alpha. It carries the curvature that the residual sees
+         * through rho, and without it the steps zig-zag along the curved
+         * valley of grazing, narrow lobes, where d and n trade against each
+         * other. */
+        int pos[BTF_MAX_LOBES];
+        for (int j = 0; j < K; j++)
+            pos[j] = -1;
+        for (int a = 0; a < na; a++)
+            pos[act[a]] = a;
+        double Ginv[BTF_MAX_LOBES * BTF_MAX_LOBES];
+        int inv_ok = 1;
+        for (int a = 0; a < na && inv_ok; a++) {
+            double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], e[BTF_MAX_LOBES] = {0};
+            memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
+            e[a] = 1.0;
+            if (btf__chol_solve(Gc, e, na) != 0)
+                inv_ok = 0;
+            for (int b = 0; inv_ok && b < na; b++)
+                Ginv[b * na + a] = e[b];
+        }
+        if (!inv_ok)
             continue;
-        for (int l = 0; l < np; l++) {
-            int pl = pos[l / 3];
-            if (pl >= 0)
-                alpha[k * np + l] += tr[k] * tr[l] * Ginv[pk * na + pl];
+        for (int k = 0; k < np; k++) {
+            int pk = pos[k / 3];
+            if (pk < 0)
+                continue;
+            for (int l = 0; l < np; l++) {
+                int pl = pos[l / 3];
+                if (pl >= 0)
+                    alpha[k * np + l] += tr[k] * tr[l] * Ginv[pk * na + pl];
+            }
         }
     }
 }
@@ -149,7 +175,10 @@ static double apply_step(const btf_lafortune_fitter *f, const btf__laf_state *st
         }
         double len = sqrt(len2);
         for (int k = 0; k < 3; k++)
-            trial->d[j][k] = d[k] / len;
+            d[k] /= len;
+        /* the lobe stays in the upper hemisphere (docs/model.md, "Bounded lobes") */
+        if (btf__laf_upper(d))
+            memcpy(trial->d[j], d, sizeof d);
         double turn = atan(t > MAX_TURN ? MAX_TURN : t);
         double m = st->m[j] + delta[3 * j + 2];
         if (m < f->m_lo)
@@ -216,17 +245,27 @@ void btf__laf_lm(btf_lafortune_fitter *f, btf__laf_state *st, int *iterations, b
         /* An exponent at its bound that the step pushes further out is held
          * there and the rest re-solved: clamping it after the solve would
          * leave the other parameters with a step computed for a move of n
-         * that cannot happen, and the fit crawls. */
-        for (int pass = 0; solved && pass < st->lobes; pass++) {
+         * that cannot happen, and the fit crawls. Likewise a lobe on the
+         * horizon that the step pushes below it: at z = 0 the tangent basis
+         * has one horizontal and one vertical axis, and the vertical one is
+         * held. */
+        for (int pass = 0; solved && pass < 2 * st->lobes; pass++) {
             int changed = 0;
             for (int j = 0; j < st->lobes; j++) {
                 int k = 3 * j + 2;
-                if (frozen[k])
-                    continue;
-                if ((st->m[j] <= f->m_lo && delta[k] < 0.0) ||
-                    (st->m[j] >= f->m_hi && delta[k] > 0.0)) {
+                if (!frozen[k] && ((st->m[j] <= f->m_lo && delta[k] < 0.0) ||
+                                   (st->m[j] >= f->m_hi && delta[k] > 0.0))) {
                     frozen[k] = 1;
                     changed = 1;
+                }
+                if (st->d[j][2] <= 0.0) {
+                    const double *e1 = f->ev[0].e1[j], *e2 = f->ev[0].e2[j];
+                    int q = fabs(e1[2]) >= fabs(e2[2]) ? 0 : 1;
+                    double ez = q == 0 ? e1[2] : e2[2];
+                    if (!frozen[3 * j + q] && delta[3 * j + q] * ez < 0.0) {
+                        frozen[3 * j + q] = 1;
+                        changed = 1;
+                    }
                 }
             }
             if (!changed)

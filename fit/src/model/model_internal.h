@@ -8,14 +8,20 @@
 
 #include <math.h>
 
-/* The state of one texel's Lafortune fit: per lobe a unit direction, the log
- * of the exponent and the albedo eliminated by linear least squares. */
+/* Colour channels a fitter fits at once: 1 (per-channel lobes) or 3 (a
+ * shared lobe shape). */
+#define BTF__LAF_MAX_CH 3
+
+/* The state of one texel's Lafortune fit: per lobe a unit direction in the
+ * closed upper hemisphere (d[2] >= 0), the log of the exponent and, per
+ * channel, the albedo eliminated by bounded linear least squares. */
 typedef struct btf__laf_state {
     int lobes;
     double d[BTF_MAX_LOBES][3];
-    double m[BTF_MAX_LOBES];   /* ln n */
-    double rho[BTF_MAX_LOBES]; /* non-negative least squares for the current d, m */
-    double chi2;
+    double m[BTF_MAX_LOBES]; /* ln n */
+    /* least squares for the current d, m within 0 <= rho <= the fitter's rmax */
+    double rho[BTF_MAX_LOBES][BTF__LAF_MAX_CH];
+    double chi2; /* summed over the channels */
 } btf__laf_state;
 
 /* Per-lobe sample values g and their derivatives along the lobe's tangent
@@ -28,18 +34,37 @@ typedef struct btf__laf_eval {
 
 struct btf_lafortune_fitter {
     int n, lobes;
+    int nc; /* channels fitted at once: 1, or 3 for the shared shape */
     btf_lm_settings s;
     double m_lo, m_hi; /* ln n_min, ln n_max */
     const btf_allocator *allocator;
     double *ux, *uy, *uz; /* n */
-    double *y;            /* n, the current target */
-    double *r;            /* n, scratch */
+    double *tsum;         /* n, the start's sum over channels */
+    double *y;            /* nc * n, the current target (channel c at y + c * n) */
+    double *r;            /* nc * n, scratch */
+    /* per channel, the bound of rho: rho_bound times the brightest sample */
+    double rmax[BTF__LAF_MAX_CH];
     btf__laf_eval ev[2];  /* current and trial, swapped on acceptance */
     void *block;
 };
 
 /* Evaluates g (and dg) for st, then solves rho and chi2 into st. */
 void btf__laf_evaluate(const btf_lafortune_fitter *f, btf__laf_state *st, btf__laf_eval *ev);
+
+/* Moves a unit direction that left the upper hemisphere onto the horizon
+ * (z = 0, renormalised); returns 0 when there is no horizontal direction to
+ * move it to (d was the nadir). */
+static inline int btf__laf_upper(double d[3]) {
+    if (d[2] >= 0.0)
+        return 1;
+    double h = sqrt(d[0] * d[0] + d[1] * d[1]);
+    if (!(h > 1e-12))
+        return 0;
+    d[0] /= h;
+    d[1] /= h;
+    d[2] = 0.0;
+    return 1;
+}
 
 /* Runs the Levenberg-Marquardt on st (evaluated into f->ev[0] on entry);
  * st only ever moves to lower chi2. */
