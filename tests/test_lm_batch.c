@@ -373,8 +373,8 @@ static void assert_bounded(const btf_lafortune_fit *o, const float *y, int count
     /* to float rounding: a unit direction in float is 1 within a few 2^-24,
      * which the exponent raises to n times that at the peak */
     if (!(peak <= rho_bound * ymax * (1.0 + 1e-6 + 5e-7 * p[4]) + 1e-30))
-        fail_msg("peak %g, bound %g x brightest %g; lobe %g (%g %g %g) n %g", peak, rho_bound,
-                 ymax, p[0], p[1], p[2], p[3], p[4]);
+        fail_msg("peak %g, bound %g x brightest %g; lobe %g (%g %g %g) n %g", peak, rho_bound, ymax,
+                 p[0], p[1], p[2], p[3], p[4]);
 }
 
 /* The shared lobe shape: the batched fitter against the scalar one on the

@@ -658,23 +658,23 @@ static void test_wrong_version(void **state) {
     char *path = write_default("material_version", BTF_PRECISION_FLOAT, &size);
     size_t n;
     unsigned char *data = btf_test_read_file(path, &n);
-    /* name, type name, size 4, value 1 (little-endian) */
-    static const char attr[] = "btfkit.version\0int\0\4\0\0\0\1\0\0\0";
+    /* name, type name, size 4, value 2 (little-endian) */
+    static const char attr[] = "btfkit.version\0int\0\4\0\0\0\2\0\0\0";
     size_t len = sizeof attr - 1, hits = 0;
     for (size_t i = 0; i + len <= n; i++)
         if (!memcmp(data + i, attr, len)) {
-            data[i + len - 4] = 2;
+            data[i + len - 4] = 3;
             hits++;
         }
     assert_int_equal(hits, (size_t)default_spec.n_views);
     char *bad = btf_test_path(getenv("BTF_TEST_TMP") ? getenv("BTF_TEST_TMP") : "/tmp",
-                              "material_version/v2.exr");
+                              "material_version/v3.exr");
     assert_int_equal(btf_test_write_file(bad, data, n), 0);
     btf_material r;
     btf_error err = {0};
     assert_int_equal(read_views(bad, NULL, 0, &r, &err), BTF_ERROR_VERSION);
-    assert_non_null(strstr(err.message, "version 2"));
-    assert_non_null(strstr(err.message, "version 1"));
+    assert_non_null(strstr(err.message, "version 3"));
+    assert_non_null(strstr(err.message, "versions 1 to 2"));
 
     /* a consistent file of another version, as a newer writer would make */
     btf_material m;
@@ -688,6 +688,73 @@ static void test_wrong_version(void **state) {
     free(data);
     free(bad);
     free(path);
+}
+
+/* Format version 1 (no lobe shape: per-channel lobes) still reads; version 2
+ * stores a shared shape's direction and exponent once per lobe (7 channels a
+ * lobe instead of 15), reads back the same values in every channel, and
+ * refuses to write a "shared" material whose channels disagree. */
+static void test_lobe_shape_and_version_1(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("material_shape");
+    char *v1 = btf_test_path(dir, "v1.exr"), *v2 = btf_test_path(dir, "v2.exr");
+    char *sh = btf_test_path(dir, "shared.exr");
+    btf_material m, r;
+    btf_error err = {0};
+    make_material(&default_spec, true, &m);
+    btf__material_write_override ov = {.version = 1};
+    assert_int_equal(btf__material_write_ex(v1, &m, &ov, &err), BTF_OK);
+    assert_int_equal(btf_material_write(v2, &m, &err), BTF_OK);
+    for (int k = 0; k < 2; k++) {
+        assert_int_equal(read_views(k ? v2 : v1, NULL, 0, &r, &err), BTF_OK);
+        assert_int_equal(r.lobe_shape, BTF_LOBE_SHAPE_PER_CHANNEL);
+        assert_tables_equal(&m, &r);
+        for (int v = 0; v < m.n_views; v++)
+            assert_view_equal(&m, &r, v);
+        btf_material_free(&r);
+    }
+    /* the shared shape: channel R's direction and exponent in G and B */
+    spec sp = default_spec;
+    sp.lobes = 2;
+    btf_material s2;
+    make_material(&sp, true, &s2);
+    s2.lobe_shape = BTF_LOBE_SHAPE_SHARED;
+    const size_t np = (size_t)s2.n_params, texels = (size_t)s2.width * (size_t)s2.height;
+    for (int v = 0; v < s2.n_views; v++)
+        for (size_t t = 0; t < texels; t++)
+            for (size_t k = 0; k < np; k++)
+                for (size_t c = 1; c < 3 && k % 5; c++)
+                    s2.params[v][(t * 3 + c) * np + k] = s2.params[v][t * 3 * np + k];
+    assert_int_equal(btf_material_write(sh, &s2, &err), BTF_OK);
+    assert_int_equal(read_views(sh, NULL, 0, &r, &err), BTF_OK);
+    assert_int_equal(r.lobe_shape, BTF_LOBE_SHAPE_SHARED);
+    assert_tables_equal(&s2, &r);
+    for (int v = 0; v < s2.n_views; v++)
+        assert_view_equal(&s2, &r, v);
+    btf_material_free(&r);
+    /* 2 lobes x (3 rho + 4 shared) channels, against 2 x 15 per channel */
+    s2.lobe_shape = BTF_LOBE_SHAPE_PER_CHANNEL;
+    char *pc = btf_test_path(dir, "per_channel.exr");
+    assert_int_equal(btf_material_write(pc, &s2, &err), BTF_OK);
+    size_t n_sh, n_pc;
+    unsigned char *d_sh = btf_test_read_file(sh, &n_sh), *d_pc = btf_test_read_file(pc, &n_pc);
+    assert_true(n_sh < n_pc);
+    free(d_sh);
+    free(d_pc);
+    /* a "shared" material whose channels disagree is refused, and named */
+    s2.lobe_shape = BTF_LOBE_SHAPE_SHARED;
+    s2.params[1][(5 * 3 + 2) * np + 4] += 1.0f;
+    assert_int_equal(btf_material_write(sh, &s2, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "view 1"));
+    assert_non_null(strstr(err.message, "lobe0.n.B"));
+    assert_non_null(strstr(err.message, "shared lobe shape"));
+    btf_material_free(&s2);
+    btf_material_free(&m);
+    free(v1);
+    free(v2);
+    free(sh);
+    free(pc);
+    free(dir);
 }
 
 static void test_view_count_mismatch(void **state) {
@@ -903,6 +970,7 @@ int main(void) {
         cmocka_unit_test(test_flipped_bytes),
         cmocka_unit_test(test_params_checksum),
         cmocka_unit_test(test_wrong_version),
+        cmocka_unit_test(test_lobe_shape_and_version_1),
         cmocka_unit_test(test_view_count_mismatch),
         cmocka_unit_test(test_foreign_files),
         cmocka_unit_test(test_unwritable),

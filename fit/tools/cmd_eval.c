@@ -117,6 +117,7 @@ static btf_result fit_one_view(const btf_material *like, btf_model_kind model, i
                                    .height = like->height,
                                    .poly_degree = poly_degree,
                                    .mapping = like->mapping,
+                                   .lobe_shape = like->lobe_shape,
                                    .precision = BTF_PRECISION_FLOAT,
                                    .views = &views,
                                    .lights = &lights};

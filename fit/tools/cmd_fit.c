@@ -31,7 +31,9 @@ static const char *const usage =
     "  --model M              laf | laf-poly (default) | ptm | hsh\n"
     "  --lobes K              Lafortune lobes, 1..4 (default 1)\n"
     "  --poly-degree D        remap degree, 0..8 (default 4)\n"
-    "  --mapping M            histogram (default) | mean\n"
+    "  --mapping M            mean (default) | histogram\n"
+    "  --lobe-shape S         shared (default: one lobe direction and exponent for\n"
+    "                         the three colour channels) | per-channel\n"
     "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
     "  --threads N            threads that fit and decode (default: all cores); with\n"
     "                         more than 1 the next view is read and the last one\n"
@@ -95,6 +97,7 @@ typedef struct fit_options {
     int lobes, poly_degree, threads, max_iter;
     double ftol;
     btf_mapping_kind mapping;
+    btf_lobe_shape lobe_shape;
     btf_precision precision;
     const char *views;
     bool quiet, json, resume;
@@ -111,10 +114,13 @@ static void format_settings(const fit_options *o, char *buf, size_t cap) {
     btf_lm_settings given = {.max_iterations = o->max_iter, .ftol = o->ftol};
     btf_lm_settings lm = btf_lm_settings_resolve(&given);
     snprintf(buf, cap,
-             "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g xtol=%g "
-             "precision=%s",
+             "model=%s lobes=%d poly_degree=%d mapping=%s lobe_shape=%s rho_bound=%g "
+             "max_iter=%d ftol=%g xtol=%g precision=%s",
              btf_model_name(o->model), o->lobes, o->poly_degree, btf_mapping_name(o->mapping),
-             lm.max_iterations, lm.ftol, lm.xtol,
+             btf_lobe_shape_name(o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH
+                                     ? BTF_LOBE_SHAPE_PER_CHANNEL
+                                     : o->lobe_shape),
+             lm.rho_bound, lm.max_iterations, lm.ftol, lm.xtol,
              o->precision == BTF_PRECISION_HALF ? "half" : "float");
 }
 
@@ -128,7 +134,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
                        .lobes = 1,
                        .poly_degree = 4,
                        .threads = default_threads(),
-                       .mapping = BTF_MAPPING_HISTOGRAM,
+                       .mapping = BTF_MAPPING_MEAN,
+                       .lobe_shape = BTF_LOBE_SHAPE_SHARED,
                        .precision = BTF_PRECISION_HALF,
                        .resume = true};
     const char *cmd = argv[0];
@@ -162,6 +169,12 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             if (!btf_mapping_parse(v, &o->mapping))
                 return btf_cli_usage_error(cmd, "--mapping: unknown mapping '%s' (histogram, mean)",
                                            v);
+        } else if (btf_cli_option(argc, argv, &i, "--lobe-shape", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            if (!btf_lobe_shape_parse(v, &o->lobe_shape))
+                return btf_cli_usage_error(
+                    cmd, "--lobe-shape: unknown lobe shape '%s' (shared, per-channel)", v);
         } else if (btf_cli_option(argc, argv, &i, "--precision", &v, &missing)) {
             if (missing)
                 return BTF_EXIT_USAGE;
@@ -505,11 +518,12 @@ static btf_result reader_finish(view_reader *rd, btf_error *err) {
 static int checkpoint_failed(const char *cmd, btf_result r, const btf_error *err, int view,
                              int kept, const char *ckdir) {
     int rc = btf_cli_runtime_error(cmd, r, err);
+    /* only a failed write is the disk's: a value the file cannot hold is not */
     fprintf(stderr,
-            "btf fit: view %d was fitted but its checkpoint could not be written (disk full?); "
+            "btf fit: view %d was fitted but its checkpoint could not be written%s; "
             "the %d views before it are kept in %s/: fix the cause and rerun the same command to "
             "resume\n",
-            view, kept, ckdir);
+            view, r == BTF_ERROR_IO ? " (disk full?)" : "", kept, ckdir);
     return rc;
 }
 
@@ -592,6 +606,7 @@ static int fit_run(const char *cmd, const fit_options *opts) {
                                    .height = desc.height,
                                    .poly_degree = o.poly_degree,
                                    .mapping = o.mapping,
+                                   .lobe_shape = o.lobe_shape,
                                    .precision = o.precision,
                                    .views = &views,
                                    .lights = &lights};

@@ -34,7 +34,9 @@
 extern "C" {
 #endif
 
-#define BTF_MATERIAL_FORMAT_VERSION 1
+/* 2: the lobe shape (btfkit.lobeShape); a shared shape stores its direction
+ * and exponent once per lobe. Version 1 files still read (per-channel). */
+#define BTF_MATERIAL_FORMAT_VERSION 2
 
 typedef enum btf_model_kind {
     BTF_MODEL_LAFORTUNE = 0,  /* K lobes, no remap */
@@ -82,10 +84,10 @@ typedef struct btf_material {
     btf_mapping_kind mapping;
     btf_lobe_shape lobe_shape; /* Lafortune models; PER_CHANNEL for PTM and HSH */
     btf_precision precision;   /* precision of the parameters in the file */
-    float **params;          /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
-    float *poly;             /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
-    float *poly_range;       /* n_views*n_lights*3*2, NULL without remap */
-    char settings[512];      /* fit settings as "key=value key=value", stored in the file */
+    float **params;            /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
+    float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
+    float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
+    char settings[512];        /* fit settings as "key=value key=value", stored in the file */
     const btf_allocator *allocator;
 } btf_material;
 

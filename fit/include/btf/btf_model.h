@@ -64,6 +64,10 @@ typedef struct btf_lm_settings {
      * at most rho_bound times the brightest sample of its texel and channel
      * (docs/model.md, "Bounded lobes"); default 2 */
     double rho_bound;
+    /* An absolute cap of rho on top of that (0: none). btf_fit_view sets it
+     * to the largest half float (65504) for a material stored at half
+     * precision, so that no fitted lobe can overflow it. */
+    double rho_max;
 } btf_lm_settings;
 
 #define BTF_LM_DEFAULT_MAX_ITERATIONS 100

@@ -476,8 +476,8 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
         btf_lafortune_fit *fit = &fits[k];
         if (!bf && j->shared && c == 0) {
             btf_error e = {0};
-            btf_result r = btf_lafortune_fitter_fit_rgb(f, j->data->samples + fit_index * (size_t)nl,
-                                                        fit, &e);
+            btf_result r =
+                btf_lafortune_fitter_fit_rgb(f, j->data->samples + fit_index * (size_t)nl, fit, &e);
             if (r != BTF_OK) {
                 btf_error named = {0};
                 btf__fail(&named, r, "view %d texel %zu: %s", j->view, t, e.message);
@@ -585,10 +585,10 @@ static void *work(void *arg) {
         j->scratch ? j->scratch + (size_t)w->index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
-        btf_result r = btf__lm_batch_create_shape(
-            j->data->light_dirs, j->n_lights, &j->lm,
-            j->shared ? BTF_LOBE_SHAPE_SHARED : BTF_LOBE_SHAPE_PER_CHANNEL, BTF__LMB_ISA_AUTO,
-            j->mat->allocator, &bf, &e);
+        btf_result r = btf__lm_batch_create_shape(j->data->light_dirs, j->n_lights, &j->lm,
+                                                  j->shared ? BTF_LOBE_SHAPE_SHARED
+                                                            : BTF_LOBE_SHAPE_PER_CHANNEL,
+                                                  BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
             return NULL;
@@ -785,6 +785,11 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
     j->mapping = m->mapping;
     j->texels = texels;
     j->lm = btf_lm_settings_resolve(&info->lm);
+    /* a material stored at half precision: no lobe's rho may exceed the
+     * largest half (docs/model.md, "Bounded lobes"), decided here at fit
+     * time rather than refused by the writer after the work is done */
+    if (m->precision == BTF_PRECISION_HALF && j->lm.rho_max > 65504.0)
+        j->lm.rho_max = 65504.0;
     return BTF_OK;
 }
 

@@ -29,9 +29,9 @@
 #define BTF__LMB_VW      8
 #include "fit/lm_batch_kernel.h"
 
-#define W               BTF__LMB_W
-#define BLOCK           1024 /* fits whose starts are computed before their LMs run */
-#define PRED_LAMBDA     1.0
+#define W           BTF__LMB_W
+#define BLOCK       1024 /* fits whose starts are computed before their LMs run */
+#define PRED_LAMBDA 1.0
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];
@@ -220,8 +220,7 @@ static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double 
     in->rho0x[1][l] = (float)rho0[2];
 }
 
-static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m,
-                     const double rho0[3]) {
+static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, const double rho0[3]) {
     double e1[3], e2[3];
     btf__tangent_basis(d, e1, e2);
     put_lane(in, l, d, e1, e2, m, rho0);
@@ -685,6 +684,8 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 f->yyc[c] = cyy[c][l];
                 f->yy += f->yyc[c];
                 f->rmax[c] = b->s.rho_bound * (double)cmax[c][l];
+                if (f->rmax[c] > b->s.rho_max)
+                    f->rmax[c] = b->s.rho_max;
                 positive |= cmax[c][l] > 0.0f;
             }
             f->exact = 1e-14 * f->yy;
@@ -771,7 +772,8 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
         double share[3][W];
         for (int l = 0; l < W; l++)
             for (int c = 0; c < nc; c++)
-                share[c][l] = nc == 1 ? 1.0 : (yy[l] > 0.0f ? sqrt((double)cyy[c][l] / yy[l]) : 0.0);
+                share[c][l] =
+                    nc == 1 ? 1.0 : (yy[l] > 0.0f ? sqrt((double)cyy[c][l] / yy[l]) : 0.0);
         double cand_chi2[2][W], cand_rho[2][3][W];
         memset(cand_chi2, 0, sizeof cand_chi2);
         for (int c = 0; c < nc; c++) {
@@ -788,9 +790,9 @@ static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, s
                 for (int q = 0; q < 2; q++) {
                     int at_bound;
                     double rho;
-                    cand_chi2[q][l] += abg_outcome(csums[q][0][l], csums[q][1][l], csums[q][2][l],
-                                                   (double)r0f[q][l], f->rmax[c], f->yyc[c], &rho,
-                                                   &at_bound);
+                    cand_chi2[q][l] +=
+                        abg_outcome(csums[q][0][l], csums[q][1][l], csums[q][2][l],
+                                    (double)r0f[q][l], f->rmax[c], f->yyc[c], &rho, &at_bound);
                     cand_rho[q][c][l] = rho;
                 }
             }
@@ -976,8 +978,7 @@ btf_result btf__lm_batch_start(btf__lm_batch *b, const float *y, size_t stride, 
     if (!b || (!y && count) || (!params && count))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch start: NULL argument");
     if (b && b->nc != 1)
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                         "batch start: a per-channel batch only");
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch start: a per-channel batch only");
     btf_lafortune_fit trivial[BLOCK];
     for (size_t i0 = 0; i0 < count; i0 += BLOCK) {
         size_t i1 = i0 + BLOCK < count ? i0 + BLOCK : count, live = 0;

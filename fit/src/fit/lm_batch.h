@@ -69,8 +69,8 @@ typedef struct btf__lmb_lanes {
     float dx[BTF__LMB_W], dy[BTF__LMB_W], dz[BTF__LMB_W];
     float e1x[BTF__LMB_W], e1y[BTF__LMB_W], e1z[BTF__LMB_W];
     float e2x[BTF__LMB_W], e2y[BTF__LMB_W], e2z[BTF__LMB_W];
-    float m[BTF__LMB_W];    /* ln of the exponent: the kernel takes its exp, vectorised */
-    float rho0[BTF__LMB_W]; /* albedo the residual is taken against */
+    float m[BTF__LMB_W];        /* ln of the exponent: the kernel takes its exp, vectorised */
+    float rho0[BTF__LMB_W];     /* albedo the residual is taken against */
     float rho0x[2][BTF__LMB_W]; /* eval3: those of channels 1 and 2 (rho0: channel 0) */
 } btf__lmb_lanes;
 
@@ -91,8 +91,8 @@ enum {
  * that channel's residual r0 = y_c - rho0_c g. */
 enum {
     BTF__LMB3_G = 0,
-    BTF__LMB3_S = 1,  /* 6 */
-    BTF__LMB3_P = 7,  /* 3 */
+    BTF__LMB3_S = 1,   /* 6 */
+    BTF__LMB3_P = 7,   /* 3 */
     BTF__LMB3_C0 = 10, /* 5 per channel: A, B, T0, T1, T2 */
     BTF__LMB3_NSUMS = 25
 };

@@ -436,5 +436,5 @@ static void kernel_chi2x2(int n, const float *y, const float *lc, const float ne
         chi2x2_part(n, y, lc, ne, rho0, sums, h);
 }
 
-const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start, kernel_model,
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start,  kernel_model,
                                            kernel_scan, kernel_chi2x2, kernel_eval3};

@@ -52,8 +52,7 @@ int btf_mapping_parse(const char *name, btf_mapping_kind *out) {
 static const char *const lobe_shape_names[] = {"per-channel", "shared"};
 
 const char *btf_lobe_shape_name(btf_lobe_shape shape) {
-    if ((int)shape < 0 ||
-        (size_t)shape >= sizeof lobe_shape_names / sizeof lobe_shape_names[0])
+    if ((int)shape < 0 || (size_t)shape >= sizeof lobe_shape_names / sizeof lobe_shape_names[0])
         return "unknown";
     return lobe_shape_names[shape];
 }

@@ -35,7 +35,29 @@ static const char colour_letters[3] = {'R', 'G', 'B'};
 
 /* ---- names ---------------------------------------------------------------- */
 
-static void channel_name(char *buf, size_t cap, btf_model_kind model, int k, int c) {
+/* Whether parameter k of colour channel c is a channel of the file: a
+ * shared lobe shape stores its direction and exponent once (as channel 0's
+ * values, which the other two channels repeat in memory), rho per channel. */
+static bool stored_param(btf_model_kind model, btf_lobe_shape shape, int k, int c) {
+    if (shape != BTF_LOBE_SHAPE_SHARED ||
+        (model != BTF_MODEL_LAFORTUNE && model != BTF_MODEL_LAFORTUNE_POLY))
+        return true;
+    return c == 0 || k % 5 == 0;
+}
+
+/* The file channels of a material of this model and shape. */
+static int stored_channels(btf_model_kind model, btf_lobe_shape shape, int n_params) {
+    int count = 0;
+    for (int c = 0; c < 3; c++)
+        for (int k = 0; k < n_params; k++)
+            count += stored_param(model, shape, k, c);
+    return count;
+}
+
+/* The channel name of parameter k of colour channel c; a shared shape's
+ * direction and exponent carry no colour letter ("lobe0.dx"). */
+static void channel_name(char *buf, size_t cap, btf_model_kind model, btf_lobe_shape shape, int k,
+                         int c) {
     switch (model) {
     case BTF_MODEL_PTM:
         snprintf(buf, cap, "ptm.a%d.%c", k, colour_letters[c]);
@@ -47,7 +69,10 @@ static void channel_name(char *buf, size_t cap, btf_model_kind model, int k, int
     case BTF_MODEL_LAFORTUNE_POLY:
         break;
     }
-    snprintf(buf, cap, "lobe%d.%s.%c", k / 5, laf_fields[k % 5], colour_letters[c]);
+    if (shape == BTF_LOBE_SHAPE_SHARED && k % 5 != 0)
+        snprintf(buf, cap, "lobe%d.%s", k / 5, laf_fields[k % 5]);
+    else
+        snprintf(buf, cap, "lobe%d.%s.%c", k / 5, laf_fields[k % 5], colour_letters[c]);
 }
 
 static void part_name(char *buf, size_t cap, int view) {
@@ -123,6 +148,7 @@ typedef struct part_attrs {
     int32_t version, lobes, n_params, width, height, n_views, n_lights, n_parts, view;
     int32_t poly_degree;
     const char *model, *sampling, *precision, *mapping, *settings;
+    const char *lobe_shape; /* version 2 on; "per-channel" for version 1 */
     float view_dir[2];
     const float *view_dirs, *light_dirs, *poly, *poly_range;
     int32_t n_view_dirs, n_light_dirs, n_poly, n_poly_range; /* float counts */
@@ -150,6 +176,8 @@ static uint32_t header_crc(const part_attrs *a) {
     crc_string(&s, a->precision);
     crc_i32(&s, a->poly_degree);
     crc_string(&s, a->mapping);
+    if (a->version >= 2)
+        crc_string(&s, a->lobe_shape);
     crc_floats(&s, a->poly, a->n_poly);
     crc_floats(&s, a->poly_range, a->n_poly_range);
     crc_string(&s, a->settings);
@@ -286,7 +314,7 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
     int c = (int)((i / (size_t)m->n_params) % 3);
     size_t t = i / ((size_t)m->n_params * 3);
     char name[64];
-    channel_name(name, sizeof name, m->model, k, c);
+    channel_name(name, sizeof name, m->model, BTF_LOBE_SHAPE_PER_CHANNEL, k, c);
     snprintf(buf, cap, "texel (%zu, %zu), %s", t % (size_t)m->width, t / (size_t)m->width, name);
 }
 
@@ -449,6 +477,26 @@ static btf_result check_for_write(const char *path, const btf_material *m, int m
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
     const int threads = encode_threads(max_threads);
+    /* a shared shape stores channel 0's direction and exponent for all three */
+    const bool laf = m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY;
+    for (int v = 0; laf && m->lobe_shape == BTF_LOBE_SHAPE_SHARED && v < m->n_views; v++) {
+        const float *p = m->params[v];
+        const size_t np = (size_t)m->n_params, texels = (size_t)m->width * (size_t)m->height;
+        for (size_t t = 0; p && t < texels; t++)
+            for (size_t k = 0; k < np; k++)
+                for (size_t c = 1; c < 3 && k % 5 != 0; c++)
+                    if (memcmp(&p[(t * 3 + c) * np + k], &p[t * 3 * np + k], sizeof(float))) {
+                        btf__free(m->allocator, scans);
+                        btf__free(m->allocator, out);
+                        char where[128];
+                        describe_value(where, sizeof where, m, (t * 3 + c) * np + k);
+                        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                                         "%s: view %d, %s differs from channel R's: a material "
+                                         "of the shared lobe shape has one lobe direction and "
+                                         "exponent for the three channels",
+                                         path, v, where);
+                    }
+    }
     scan_all_views(m, scans, present < threads ? present : threads);
 
     /* The first refusal in view order, as a serial check would find it. */
@@ -545,6 +593,8 @@ static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs
     SET(exr_attr_set_string(ctx, part, "btfkit.precision", a->precision));
     SET(exr_attr_set_int(ctx, part, "btfkit.polyDegree", a->poly_degree));
     SET(exr_attr_set_string(ctx, part, "btfkit.mapping", a->mapping));
+    if (a->version >= 2)
+        SET(exr_attr_set_string(ctx, part, "btfkit.lobeShape", a->lobe_shape));
     if (a->poly_degree > 0) {
         SET(exr_attr_set_float_vector(ctx, part, "btfkit.poly", a->n_poly, a->poly));
         SET(exr_attr_set_float_vector(ctx, part, "btfkit.polyRange", a->n_poly_range,
@@ -577,13 +627,15 @@ static void point_channels(exr_coding_channel_info_t *ch, int count, const int *
 /* Fills map[i] from the channel names of a coding pipeline; -1 for an
  * unknown name. */
 static void map_channels(const exr_coding_channel_info_t *ch, int count, btf_model_kind model,
-                         int n_params, int *map) {
+                         btf_lobe_shape shape, int n_params, int *map) {
     for (int i = 0; i < count; i++) {
         map[i] = -1;
         for (int c = 0; c < 3 && map[i] < 0; c++)
             for (int k = 0; k < n_params; k++) {
                 char name[64];
-                channel_name(name, sizeof name, model, k, c);
+                if (!stored_param(model, shape, k, c))
+                    continue;
+                channel_name(name, sizeof name, model, shape, k, c);
                 if (ch[i].channel_name && !strcmp(ch[i].channel_name, name)) {
                     map[i] = c * n_params + k;
                     break;
@@ -710,7 +762,8 @@ static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) 
         if (rv != EXR_ERR_SUCCESS)
             return rv;
         w->enc_part = part;
-        map_channels(w->enc.channels, w->enc.channel_count, m->model, m->n_params, w->map);
+        map_channels(w->enc.channels, w->enc.channel_count, m->model, m->lobe_shape, m->n_params,
+                     w->map);
     }
     if (rv != EXR_ERR_SUCCESS)
         return rv;
@@ -982,7 +1035,9 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
             for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
                 char ch[64];
-                channel_name(ch, sizeof ch, m->model, k, c);
+                if (!stored_param(m->model, m->lobe_shape, k, c))
+                    continue;
+                channel_name(ch, sizeof ch, m->model, m->lobe_shape, k, c);
                 rv = exr_add_channel(ctx, part, ch, (exr_pixel_type_t)type,
                                      EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
             }
@@ -1003,6 +1058,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
             .sampling = btf_sampling_kind_name(m->sampling),
             .precision = precision_name(m->precision),
             .mapping = btf_mapping_name(m->mapping),
+            .lobe_shape = btf_lobe_shape_name(m->lobe_shape),
             .settings = m->settings,
             .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},
             .view_dirs = view_tab,
@@ -1162,12 +1218,12 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
                          err);
     if ((r = get_int(f, part, "btfkit.version", &ver, err)) != BTF_OK)
         return r;
-    if (ver != BTF_MATERIAL_FORMAT_VERSION) {
+    if (ver < 1 || ver > BTF_MATERIAL_FORMAT_VERSION) {
         char msg[160];
         snprintf(msg, sizeof msg,
-                 "material format version %d, this build reads version %d only (%s)", (int)ver,
+                 "material format version %d, this build reads versions 1 to %d (%s)", (int)ver,
                  BTF_MATERIAL_FORMAT_VERSION,
-                 ver > BTF_MATERIAL_FORMAT_VERSION ? "written by a newer btfkit" : "too old");
+                 ver > BTF_MATERIAL_FORMAT_VERSION ? "written by a newer btfkit" : "not a version");
         return part_fail(f, part, BTF_ERROR_VERSION, msg, err);
     }
     a->version = ver;
@@ -1183,10 +1239,13 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
         (r = get_string(f, part, "btfkit.precision", &a->precision, err)) ||
         (r = get_int(f, part, "btfkit.polyDegree", &a->poly_degree, err)) ||
         (r = get_string(f, part, "btfkit.mapping", &a->mapping, err)) ||
+        (ver >= 2 && (r = get_string(f, part, "btfkit.lobeShape", &a->lobe_shape, err))) ||
         (r = get_string(f, part, "btfkit.settings", &a->settings, err)) ||
         (r = get_int(f, part, "btfkit.paramsCrc32", &crc, err)))
         return r;
     a->params_crc = (uint32_t)crc;
+    if (ver < 2)
+        a->lobe_shape = "per-channel";
     if ((r = get_int(f, part, "btfkit.headerCrc32", &crc, err)))
         return r;
     a->header_crc = (uint32_t)crc;
@@ -1252,7 +1311,8 @@ static const char *shared_mismatch(const part_attrs *p, const part_attrs *q) {
         !floats_equal(p->light_dirs, q->light_dirs, p->n_light_dirs))
         return "its sampling differs from the first part's";
     if (strcmp(p->precision, q->precision) || p->poly_degree != q->poly_degree ||
-        strcmp(p->mapping, q->mapping) || strcmp(p->settings, q->settings))
+        strcmp(p->mapping, q->mapping) || strcmp(p->settings, q->settings) ||
+        strcmp(p->lobe_shape, q->lobe_shape))
         return "its precision, polynomial or fit settings differ from the first part's";
     return NULL;
 }
@@ -1267,9 +1327,10 @@ static btf_result check_channels(material_file *f, int part, const btf_material 
     if (exr_get_channels(f->ctx, part, &cl) != EXR_ERR_SUCCESS || !cl)
         return part_fail(f, part, BTF_ERROR_FORMAT, "no channel list", err);
     char msg[200];
-    if (cl->num_channels != 3 * m->n_params) {
-        snprintf(msg, sizeof msg, "%d channels, model %s needs %d", cl->num_channels,
-                 btf_model_name(m->model), 3 * m->n_params);
+    const int want_channels = stored_channels(m->model, m->lobe_shape, m->n_params);
+    if (cl->num_channels != want_channels) {
+        snprintf(msg, sizeof msg, "%d channels, model %s (%s lobes) needs %d", cl->num_channels,
+                 btf_model_name(m->model), btf_lobe_shape_name(m->lobe_shape), want_channels);
         return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
     }
     exr_pixel_type_t want = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
@@ -1277,7 +1338,9 @@ static btf_result check_channels(material_file *f, int part, const btf_material 
     for (int c = 0; c < 3; c++)
         for (int k = 0; k < m->n_params; k++) {
             char name[64];
-            channel_name(name, sizeof name, m->model, k, c);
+            if (!stored_param(m->model, m->lobe_shape, k, c))
+                continue;
+            channel_name(name, sizeof name, m->model, m->lobe_shape, k, c);
             int found = -1;
             for (int i = 0; i < cl->num_channels; i++)
                 if (cl->entries[i].name.str && !strcmp(cl->entries[i].name.str, name))
@@ -1474,6 +1537,9 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
                          p0->sampling);
     if (!btf_mapping_parse(p0->mapping, &shape.mapping))
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown mapping \"%s\"", f->path, p0->mapping);
+    if (!btf_lobe_shape_parse(p0->lobe_shape, &shape.lobe_shape))
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown lobe shape \"%s\"", f->path,
+                         p0->lobe_shape);
     if (!strcmp(p0->precision, "half"))
         shape.precision = BTF_PRECISION_HALF;
     else if (!strcmp(p0->precision, "float"))
@@ -1521,6 +1587,7 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         .height = shape.height,
         .poly_degree = shape.poly_degree,
         .mapping = shape.mapping,
+        .lobe_shape = shape.lobe_shape,
         .precision = shape.precision,
         .views = &views,
         .lights = &lights,
@@ -1574,7 +1641,8 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
         if (rv != EXR_ERR_SUCCESS)
             break;
         if (!have_dec) {
-            map_channels(dec.channels, dec.channel_count, m->model, m->n_params, map);
+            map_channels(dec.channels, dec.channel_count, m->model, m->lobe_shape, m->n_params,
+                         map);
             for (int i = 0; i < dec.channel_count; i++)
                 unknown_channel |= map[i] < 0;
         }
@@ -1600,6 +1668,18 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
         return part_fail(f, part,
                          rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
                          msg, err);
+    }
+    if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
+        /* the shared direction and exponent into channels 1 and 2 */
+        const size_t np = (size_t)m->n_params, texels = (size_t)m->width * (size_t)m->height;
+        for (size_t t = 0; t < texels; t++)
+            for (size_t k = 0; k < np; k++) {
+                if (k % 5 == 0)
+                    continue;
+                const unsigned char *src = base + (t * 3 * np + k) * (size_t)bytes;
+                for (size_t c = 1; c < 3; c++)
+                    memcpy(base + ((t * 3 + c) * np + k) * (size_t)bytes, src, (size_t)bytes);
+            }
     }
     uint32_t computed = (uint32_t)crc32(0L, Z_NULL, 0);
     /* In blocks: zlib's crc32 takes a length that may be narrower than size_t. */

@@ -10,7 +10,6 @@
 #include <math.h>
 #include <string.h>
 
-
 float btf_lafortune_eval(const float *params, int lobes, float ux, float uy, float uz) {
     float sum = 0.0f;
     for (int j = 0; j < lobes; j++) {
@@ -64,6 +63,8 @@ btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in) {
         s.n_max = s.n_min;
     if (!(s.rho_bound > 0.0))
         s.rho_bound = BTF_LM_DEFAULT_RHO_BOUND;
+    if (!(s.rho_max > 0.0))
+        s.rho_max = HUGE_VAL;
     return s;
 }
 

@@ -267,6 +267,8 @@ static btf_result fit_channels(btf_lafortune_fitter *f, const float *y, btf_lafo
                 ymax = v;
         }
         f->rmax[c] = f->s.rho_bound * ymax;
+        if (f->rmax[c] > f->s.rho_max)
+            f->rmax[c] = f->s.rho_max;
     }
     btf__laf_state st;
     memset(&st, 0, sizeof st);

@@ -44,7 +44,7 @@ struct btf_lafortune_fitter {
     double *r;            /* nc * n, scratch */
     /* per channel, the bound of rho: rho_bound times the brightest sample */
     double rmax[BTF__LAF_MAX_CH];
-    btf__laf_eval ev[2];  /* current and trial, swapped on acceptance */
+    btf__laf_eval ev[2]; /* current and trial, swapped on acceptance */
     void *block;
 };
 
