@@ -47,8 +47,10 @@ static const char *const usage =
     "  btf bench --plot bench.png\n"
     "  btf bench wool64 --view 40 --json > bench.json\n";
 
-enum { METHOD_BATCH, METHOD_SCALAR, METHOD_CMINPACK, METHOD_PIPELINE };
-static const char *const method_names[] = {"batch", "scalar", "cminpack", "fit_view"};
+/* METHOD_SHARED: the batched fitter of the shared lobe shape, one joint fit
+ * per texel over its three channels (fits t * 3 + c, c < 3) */
+enum { METHOD_BATCH, METHOD_SCALAR, METHOD_CMINPACK, METHOD_PIPELINE, METHOD_SHARED };
+static const char *const method_names[] = {"batch", "scalar", "cminpack", "fit_view", "shared"};
 
 typedef struct bench_case {
     char name[32];
@@ -62,6 +64,7 @@ typedef struct bench_case {
     double *chi2_cm; /* per fit: cminpack's residual at the default settings */
     double cm_fits_per_s, cm_median_rms;
     double def_fits, def_cpu, def_median_ratio, def_worse;
+    double shared_texels_per_s; /* the shared-shape batched fitter, 1 thread */
 } bench_case;
 
 typedef struct bench_row {
@@ -301,7 +304,18 @@ static void *lm_thread(void *arg) {
             return NULL;
         }
     }
-    if (t->method == METHOD_BATCH) {
+    if (t->method == METHOD_SHARED) {
+        btf__lm_batch *b = NULL;
+        t->r = btf__lm_batch_create_shape(bc->dirs, n, &t->s, BTF_LOBE_SHAPE_SHARED, t->isa, NULL,
+                                          &b, &t->err);
+        if (t->r == BTF_OK) {
+            double c0 = thread_cpu_s();
+            t->r = btf__lm_batch_fit(b, bc->y + t->f0 * (size_t)n, 3 * (size_t)n, count / 3, fits,
+                                     &t->err);
+            t->cpu = thread_cpu_s() - c0;
+        }
+        btf__lm_batch_destroy(b);
+    } else if (t->method == METHOD_BATCH) {
         btf__lm_batch *b = NULL;
         t->r = btf__lm_batch_create(bc->dirs, n, &t->s, t->isa, NULL, &b, &t->err);
         if (t->r == BTF_OK) {
@@ -349,6 +363,13 @@ static void *lm_thread(void *arg) {
     return NULL;
 }
 
+/* Where thread k of `threads` starts; a shared fit takes whole texels. */
+static size_t split_at(size_t fits, int k, int threads, int method) {
+    if (method != METHOD_SHARED)
+        return fits * (size_t)k / (size_t)threads;
+    return fits / 3 * (size_t)k / (size_t)threads * 3;
+}
+
 static btf_result run_lm(bench_case *bc, int method, btf__lmb_isa isa, const btf_lm_settings *s,
                          int threads, bench_row *row, btf_error *err) {
     float *params = malloc(bc->fits * 5 * sizeof(float));
@@ -367,8 +388,8 @@ static btf_result run_lm(bench_case *bc, int method, btf__lmb_isa isa, const btf
                              .method = method,
                              .isa = isa,
                              .s = *s,
-                             .f0 = bc->fits * (size_t)k / (size_t)threads,
-                             .f1 = bc->fits * (size_t)(k + 1) / (size_t)threads,
+                             .f0 = split_at(bc->fits, k, threads, method),
+                             .f1 = split_at(bc->fits, k + 1, threads, method),
                              .params = params,
                              .its = its};
         if (k > 0)
@@ -397,9 +418,10 @@ static btf_result run_lm(bench_case *bc, int method, btf__lmb_isa isa, const btf
         memcpy(row->case_name, bc->name, sizeof row->case_name);
         snprintf(row->method, sizeof row->method, "%s", method_names[method]);
         snprintf(row->isa, sizeof row->isa, "%s",
-                 method == METHOD_BATCH ? btf__lmb_isa_name(isa) : "scalar");
+                 method == METHOD_BATCH || method == METHOD_SHARED ? btf__lmb_isa_name(isa)
+                                                                   : "scalar");
         snprintf(row->precision, sizeof row->precision, "%s",
-                 method == METHOD_BATCH ? "float" : "double");
+                 method == METHOD_BATCH || method == METHOD_SHARED ? "float" : "double");
         snprintf(row->mapping, sizeof row->mapping, "-");
         snprintf(row->params, sizeof row->params, "float");
         row->max_iter = rs.max_iterations;
@@ -1022,6 +1044,14 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     if (r != BTF_OK)
         return r;
     *thread_scaling = row->wall_s > 0.0 ? wall1 / row->wall_s : 0.0;
+    /* the shared lobe shape: its row's fits/s are channel fits (3 a texel),
+     * and its residuals are those of one shape for three channels */
+    if (!(row = row_add(rows)))
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+    r = run_lm_best(bc, METHOD_SHARED, best, &def, 1, reps, row, err);
+    if (r != BTF_OK)
+        return r;
+    bc->shared_texels_per_s = row->fits_per_s_core / 3.0;
 
     static const int iters_full[] = {100, 20, 10, 5}, iters_quick[] = {100, 5};
     static const double tols_full[][2] = {{1e-6, 1e-5}, {1e-4, 1e-3}, {1e-2, 1e-1}};
@@ -1210,10 +1240,11 @@ int btf_cmd_bench(int argc, char **argv) {
                     "%s\"%s\":{\"fits\":%zu,\"fits_per_s_per_core\":%.1f,"
                     "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
                     "\"median_residual_ratio_vs_cminpack\":%.6f,"
-                    "\"worse_than_cminpack_share\":%.6g,\"thread_scaling_2_vs_1\":%.3f}",
+                    "\"worse_than_cminpack_share\":%.6g,\"thread_scaling_2_vs_1\":%.3f,"
+                    "\"shared_texels_per_s_per_core\":%.1f}",
                     c ? "," : "", bc->name, bc->fits, f, bc->cm_fits_per_s,
                     bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0, bc->def_median_ratio,
-                    bc->def_worse, scaling[c]);
+                    bc->def_worse, scaling[c], finite_or(bc->shared_texels_per_s, 0));
         }
         fprintf(out, "},\"settings\":[");
         for (int i = 0; i < rows.n; i++) {
@@ -1263,6 +1294,10 @@ int btf_cmd_bench(int argc, char **argv) {
                    bc->name, f, bc->cm_fits_per_s,
                    bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0, bc->def_median_ratio,
                    100.0 * bc->def_worse, scaling[c]);
+            printf("  %-8s shared lobe shape %.0f texels/s/core (one joint fit of 3 channels): "
+                   "%.2fx the per-channel fits/s / 3\n",
+                   bc->name, bc->shared_texels_per_s,
+                   f > 0 ? bc->shared_texels_per_s / (f / 3) : 0);
         }
         printf("  overall  %.0f fits/s/core, %.1fx cminpack\n", fps, speedup);
         if (o.csv)
