@@ -169,6 +169,76 @@ static void test_accuracy(void **state) {
     free_fixture(&fx);
 }
 
+/* The shared lobe shape through btf_fit_view: the batched fitter (1 lobe)
+ * and the scalar one (2 lobes), thread-invariant, one direction and
+ * exponent in the three channels, one fit per texel in the statistics, and
+ * at half precision no rho above the largest half even where the data would
+ * want it (samples of 1e5). */
+static void test_shared_shape(void **state) {
+    (void)state;
+    for (int lobes = 1; lobes <= 2; lobes++) {
+        fixture fx;
+        make_view(&fx, 0);
+        btf_material a, b;
+        for (int k = 0; k < 2; k++) {
+            btf_material *m = k ? &b : &a;
+            btf_material_create_info ci = {.model = BTF_MODEL_LAFORTUNE_POLY,
+                                           .lobes = lobes,
+                                           .width = W,
+                                           .height = H,
+                                           .poly_degree = 4,
+                                           .mapping = BTF_MAPPING_MEAN,
+                                           .lobe_shape = BTF_LOBE_SHAPE_SHARED,
+                                           .precision = BTF_PRECISION_HALF,
+                                           .views = &fx.views,
+                                           .lights = &fx.lights};
+            assert_int_equal(btf_material_create(&ci, m, NULL), BTF_OK);
+        }
+        /* a few texels far beyond half's range */
+        const size_t nl = (size_t)fx.data.n_lights;
+        for (size_t t = 0; t < 4; t++)
+            for (size_t i = 0; i < 3 * nl; i++)
+                fx.data.samples[t * 3 * nl + i] *= 1e5f;
+        btf_fit_view_stats sa, sb;
+        fit(&fx, &a, 1, &sa);
+        fit(&fx, &b, 3, &sb);
+        assert_memory_equal(a.params[5], b.params[5], param_floats(&a) * sizeof(float));
+        assert_int_equal(sa.fits, T);
+        size_t total = 0;
+        for (int k = 0; k < BTF_LM_STOP_COUNT; k++)
+            total += sa.stop_counts[k];
+        assert_int_equal(total, T);
+        const size_t np = (size_t)a.n_params;
+        size_t capped = 0;
+        for (size_t t = 0; t < T; t++)
+            for (size_t k = 0; k < np; k++) {
+                const float *p = a.params[5] + t * 3 * np;
+                if (k % 5 == 0) {
+                    for (int c = 0; c < 3; c++)
+                        assert_true(p[(size_t)c * np + k] >= 0.0f &&
+                                    p[(size_t)c * np + k] <= 65504.0f);
+                    for (int c = 0; c < 3; c++)
+                        capped += p[(size_t)c * np + k] == 65504.0f;
+                } else {
+                    assert_true(p[np + k] == p[k] && p[2 * np + k] == p[k]);
+                }
+            }
+        assert_true(capped > 0); /* the cap was reached, not merely not needed */
+        assert_true(isfinite(sa.mae));
+        /* and the half-precision material writes (the writer refuses > 65504) */
+        char *dir = btf_test_dir("fit_view_shared");
+        char *path = btf_test_path(dir, "shared.exr");
+        btf_error err = {0};
+        if (btf_material_write(path, &a, &err) != BTF_OK)
+            fail_msg("write: %s", err.message);
+        free(path);
+        free(dir);
+        btf_material_free(&a);
+        btf_material_free(&b);
+        free_fixture(&fx);
+    }
+}
+
 static void test_errors(void **state) {
     (void)state;
     fixture fx;
@@ -234,6 +304,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_thread_invariance),
         cmocka_unit_test(test_accuracy),
+        cmocka_unit_test(test_shared_shape),
         cmocka_unit_test(test_errors),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
