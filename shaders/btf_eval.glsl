@@ -29,6 +29,10 @@ layout(constant_id = BTF_GPU_SPEC_EXACT) const bool BTF_EXACT = false;
 // true: 8-bit maps, decoded with param_scale/param_offset; float maps skip
 // those reads (storage-buffer loads cost a lane-by-lane loop on llvmpipe).
 layout(constant_id = BTF_GPU_SPEC_PARAM_CODED) const bool BTF_PARAM_CODED = true;
+// true: the shared lobe shape, BTF_GPU_SHARED_PARAMS floats a lobe (one
+// direction and exponent, rho per channel): fewer groups to fetch, one pow
+// per lobe instead of three
+layout(constant_id = BTF_GPU_SPEC_SHARED) const bool BTF_SHARED = false;
 
 const int BTF_PARAMS = BTF_LAFORTUNE_PARAMS * BTF_LOBES; // per channel
 // Corners each lookup can give weight to. As constants they let the
@@ -37,10 +41,12 @@ const int BTF_PARAMS = BTF_LAFORTUNE_PARAMS * BTF_LOBES; // per channel
 // (llvmpipe, and GPUs within a warp) execute a branch when any lane takes it.
 const int BTF_VIEW_CORNERS = BTF_VIEW_INTERP ? 3 : 1;
 const int BTF_LIGHT_CORNERS = BTF_LIGHT_INTERP ? 3 : 1;
-const int BTF_GROUPS = BTF_GPU_GROUPS(BTF_LOBES); // RGBA layers per view
+// RGBA layers per view
+const int BTF_GROUPS = BTF_SHARED ? BTF_GPU_GROUPS_SHARED(BTF_LOBES) : BTF_GPU_GROUPS(BTF_LOBES);
 
 // Layer v of btf_params[g] holds, for view v, the flattened per-texel
-// parameters f = 4g..4g+3 with f = c * BTF_PARAMS + k (material layout).
+// parameters f = 4g..4g+3 with f = c * BTF_PARAMS + k (material layout), or
+// for the shared shape f = 7 j + q (BTF_GPU_SHARED_PARAMS).
 layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_PARAMS)
 uniform sampler2DArray btf_params[BTF_GPU_MAX_GROUPS];
 // Lookup tables (btf_interp.h): rgb = the 3 corners, sorted by decreasing
@@ -190,6 +196,26 @@ float btf_lafortune(float p[4 * BTF_GPU_MAX_GROUPS], int base, vec3 u) {
     return y;
 }
 
+// The shared shape: lobe j's rho R, G, B at 7j..7j+2, its direction at
+// 7j+3..7j+5 and exponent at 7j+6; the same values as btf_lafortune for the
+// three channels of the material layout, which repeats the shape.
+vec3 btf_lafortune_shared(float p[4 * BTF_GPU_MAX_GROUPS], vec3 u) {
+    vec3 y = vec3(0.0);
+    for (int j = 0; j < BTF_LOBES; ++j) {
+        int o = BTF_GPU_SHARED_PARAMS * j;
+        vec3 rho = vec3(p[o], p[o + 1], p[o + 2]);
+        vec3 d = vec3(p[o + 3], p[o + 4], p[o + 5]);
+        float n = p[o + 6];
+        float len = length(d);
+        float c = dot(d, u);
+        if (len > 0.0)
+            c /= len;
+        if (c > 0.0)
+            y += rho * pow(c, n);
+    }
+    return y;
+}
+
 // btf_remap_eval (fit/src/remap.c) of image (view, light), the 3 channels
 // at once. s = (y - lo) * inv rather than / (hi - lo): a multiply where the
 // CPU divides (within an ulp of s); inv = 0 for an empty range gives the
@@ -242,8 +268,9 @@ vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 l
     BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
     BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
 #undef BTF_FETCH
-    vec3 y = vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
-                  btf_lafortune(p, 2 * BTF_PARAMS, wi));
+    vec3 y = BTF_SHARED ? btf_lafortune_shared(p, wi)
+                        : vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
+                               btf_lafortune(p, 2 * BTF_PARAMS, wi));
     vec3 m = vec3(0.0);
     if (BTF_LIGHT_CORNERS == 1) {
         if (lwt.x > 0.0)

@@ -290,6 +290,55 @@ static void test_lobe_counts(void **state) {
     fx.tables = keep_tables;
 }
 
+/* The shared lobe shape: the procedural material with channel R's lobe
+ * directions and exponents in G and B goes up in its compact groups (2 for
+ * 1 lobe, 4 for 2, not 4 and 8) and renders as the CPU reference evaluates
+ * the material layout. A "shared" material whose channels differ is refused. */
+static void test_shared_lobe_shape(void **state) {
+    (void)state;
+    btf_material keep_mat = fx.mat;
+    btf_vk_material *keep_gm = fx.gm;
+    btf_interp_tables keep_tables = fx.tables;
+    for (int lobes = 1; lobes <= 2; ++lobes) {
+        btf_error err;
+        assert_int_equal(demo_procedural_material(TEX, TEX, lobes, &fx.mat, &err), BTF_OK);
+        const size_t np = (size_t)fx.mat.n_params, texels = (size_t)TEX * TEX;
+        for (int v = 0; v < fx.mat.n_views; ++v)
+            for (size_t t = 0; t < texels; ++t)
+                for (size_t k = 0; k < np; ++k)
+                    for (size_t c = 1; c < 3 && k % 5 != 0; ++c)
+                        fx.mat.params[v][(t * 3 + c) * np + k] = fx.mat.params[v][t * 3 * np + k];
+        fx.mat.lobe_shape = BTF_LOBE_SHAPE_SHARED;
+        assert_int_equal(btf_reference_tables_create(&fx.mat, 0, &fx.tables, &err), BTF_OK);
+        btf_vk_material_info mi = {
+            .material = &fx.mat, .filter = BTF_VK_FILTER_NEAREST, .mip_levels = 1};
+        fx.gm = NULL;
+        assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &fx.gm), BTF_VK_SUCCESS);
+        char name[32];
+        snprintf(name, sizeof name, "shared shape, %d lobes", lobes);
+        scene s;
+        scene_init(&s, BTF_VK_VARIANT_FULL);
+        add_light(&s, BTF_VK_LIGHT_DIRECTIONAL, 0.3f, 0.6f, 0.7f, 1.0f);
+        add_light(&s, BTF_VK_LIGHT_POINT, 1.2f, 0.9f, 1.5f, 3.0f);
+        compare(name, &s);
+        btf_vk_material_destroy(fx.ctx, fx.gm);
+        /* channel B's exponent no longer repeats channel R's */
+        fx.mat.params[0][(7 * 3 + 2) * np + 4] += 1.0f;
+        btf_vk_material *bad = NULL;
+        int errors = fx.msgs.errors;
+        assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &bad), BTF_VK_ERROR_INVALID_ARGUMENT);
+        assert_null(bad);
+        assert_int_equal(fx.msgs.errors, errors + 1);
+        assert_non_null(strstr(fx.msgs.last, "shared lobe shape"));
+        assert_int_equal(fx.gpu.messages, 0);
+        btf_interp_tables_free(&fx.tables);
+        btf_material_free(&fx.mat);
+    }
+    fx.mat = keep_mat;
+    fx.gm = keep_gm;
+    fx.tables = keep_tables;
+}
+
 static void test_light_below_horizon_is_black(void **state) {
     (void)state;
     scene s;
@@ -369,6 +418,7 @@ int main(void) {
         cmocka_unit_test(test_directional_all_variants),
         cmocka_unit_test(test_point_and_two_lights),
         cmocka_unit_test(test_lobe_counts),
+        cmocka_unit_test(test_shared_lobe_shape),
         cmocka_unit_test(test_light_below_horizon_is_black),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

@@ -634,10 +634,10 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
 /* ---- pipelines ---- */
 
 static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree, uint32_t variant,
-                                     bool coded, VkPipeline *out) {
+                                     bool coded, bool shared, VkPipeline *out) {
     struct {
         int32_t lobes, degree;
-        VkBool32 light_interp, view_interp, exact, coded;
+        VkBool32 light_interp, view_interp, exact, coded, shared;
     } spec = {
         lobes,
         degree,
@@ -645,6 +645,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         (variant & BTF_VK_VARIANT_NEAREST_VIEW) ? VK_FALSE : VK_TRUE,
         (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
         coded ? VK_TRUE : VK_FALSE,
+        shared ? VK_TRUE : VK_FALSE,
     };
     VkSpecializationMapEntry entries[BTF_GPU_SPEC_COUNT] = {
         {BTF_GPU_SPEC_LOBES, 0, sizeof(int32_t)},
@@ -653,6 +654,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         {BTF_GPU_SPEC_VIEW_INTERP, 12, sizeof(VkBool32)},
         {BTF_GPU_SPEC_EXACT, 16, sizeof(VkBool32)},
         {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
+        {BTF_GPU_SPEC_SHARED, 24, sizeof(VkBool32)},
     };
     VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
@@ -771,7 +773,9 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
     uint32_t degree = effective_degree(material, variant);
     /* Only 8-bit maps carry a scale and offset; float maps skip those reads. */
     bool coded = material->format == BTF_VK_PARAM_UNORM8;
-    uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 | variant << 16;
+    bool shared = material->shared != 0;
+    uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 |
+                   (uint32_t)shared << 13 | variant << 16;
     for (uint32_t i = 0; i < ctx->pipeline_count; ++i) {
         if (ctx->pipelines[i].key == key) {
             *out = ctx->pipelines[i].pipeline;
@@ -790,7 +794,8 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
         ctx->pipeline_capacity = cap;
     }
     VkPipeline p;
-    btf_vk_result r = create_pipeline(ctx, material->lobes, (int)degree, variant, coded, &p);
+    btf_vk_result r =
+        create_pipeline(ctx, material->lobes, (int)degree, variant, coded, shared, &p);
     if (r != BTF_VK_SUCCESS)
         return r;
     ctx->pipelines[ctx->pipeline_count].key = key;

@@ -13,6 +13,7 @@
 /* What the GPU side of a material looks like, before anything is created. */
 typedef struct shape {
     int lobes, degree, n_params, groups;
+    int shared; /* the shared lobe shape: the compact GPU layout */
     int width, height, mips, layers;
     int n_lights, table_size;
     btf_vk_param_format format;
@@ -194,6 +195,20 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                                 "finite",
                                 v, bad / texel_params, bad % texel_params / (size_t)m->n_params,
                                 bad % (size_t)m->n_params);
+        /* the shared shape goes up once, from channel R: G and B must repeat it */
+        if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
+            const float *p = m->params[v];
+            const size_t np = (size_t)m->n_params;
+            for (size_t t = 0; t < count / texel_params; ++t)
+                for (size_t k = 0; k < np; ++k)
+                    if (k % BTF_LAFORTUNE_PARAMS != 0 &&
+                        (p[t * texel_params + np + k] != p[t * texel_params + k] ||
+                         p[t * texel_params + 2 * np + k] != p[t * texel_params + k]))
+                        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                            "material: view %d texel %zu parameter %zu differs "
+                                            "between the colour channels of a shared lobe shape",
+                                            v, t, k);
+        }
     }
     if (degree > 0) {
         size_t n = (size_t)m->n_views * (size_t)m->n_lights * 3, bad;
@@ -223,7 +238,8 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
     sh->lobes = m->lobes;
     sh->degree = degree;
     sh->n_params = m->n_params;
-    sh->groups = (int)((texel_params + 3) / 4);
+    sh->shared = m->lobe_shape == BTF_LOBE_SHAPE_SHARED;
+    sh->groups = sh->shared ? BTF_GPU_GROUPS_SHARED(m->lobes) : (int)((texel_params + 3) / 4);
     sh->width = m->width;
     sh->height = m->height;
     int full = mip_count(m->width, m->height);
@@ -502,6 +518,23 @@ static void layout_staging(const shape *sh, staging_layout *sl) {
     sl->total = off;
 }
 
+/* Floats a texel takes on the GPU: the material layout's 3 * n_params, or
+ * BTF_GPU_SHARED_PARAMS per lobe for the shared shape. */
+static int gpu_floats(const shape *sh) {
+    return sh->shared ? BTF_GPU_SHARED_PARAMS * sh->lobes : 3 * sh->n_params;
+}
+
+/* The material-layout index (c * n_params + k) of GPU float f: the shared
+ * shape's rho of channel q, or its direction and exponent from channel R
+ * (which G and B repeat). */
+static int gpu_source(const shape *sh, int f) {
+    if (!sh->shared)
+        return f;
+    int j = f / BTF_GPU_SHARED_PARAMS, q = f % BTF_GPU_SHARED_PARAMS;
+    int base = BTF_LAFORTUNE_PARAMS * j;
+    return q < 3 ? q * sh->n_params + base : base + (q - 2);
+}
+
 /* Per flattened parameter: decoded = stored * scale + offset. */
 typedef struct param_coding {
     float scale[4 * BTF_GPU_MAX_GROUPS];
@@ -509,7 +542,7 @@ typedef struct param_coding {
 } param_coding;
 
 static void choose_coding(const btf_vk_material_info *info, const shape *sh, param_coding *pc) {
-    int nf = 3 * sh->n_params;
+    int nf = gpu_floats(sh), stride = 3 * sh->n_params;
     for (int f = 0; f < 4 * BTF_GPU_MAX_GROUPS; ++f) {
         pc->scale[f] = 1.0f;
         pc->offset[f] = 0.0f;
@@ -523,7 +556,7 @@ static void choose_coding(const btf_vk_material_info *info, const shape *sh, par
         for (int i = 0; i < sh->layers; ++i) {
             const float *p = m->params[info->views ? info->views[i] : i];
             for (size_t t = 0; t < texels; ++t) {
-                float v = p[t * (size_t)nf + (size_t)f];
+                float v = p[t * (size_t)stride + (size_t)gpu_source(sh, f)];
                 lo = v < lo ? v : lo;
                 hi = v > hi ? v : hi;
             }
@@ -535,10 +568,10 @@ static void choose_coding(const btf_vk_material_info *info, const shape *sh, par
 
 static void store_texel(const shape *sh, const param_coding *pc, const float *src, int g,
                         unsigned char *dst) {
-    int nf = 3 * sh->n_params;
+    int nf = gpu_floats(sh);
     for (int k = 0; k < 4; ++k) {
         int f = 4 * g + k;
-        float v = f < nf ? src[f] : 0.0f;
+        float v = f < nf ? src[gpu_source(sh, f)] : 0.0f;
         switch (sh->format) {
         case BTF_VK_PARAM_FLOAT32:
             memcpy(dst + 4 * k, &v, 4);
@@ -1056,6 +1089,7 @@ static btf_vk_material *material_alloc(btf_vk_context *ctx, const shape *sh) {
     m->poly_degree = sh->degree;
     m->n_params = sh->n_params;
     m->groups = sh->groups;
+    m->shared = sh->shared;
     m->width = sh->width;
     m->height = sh->height;
     m->mip_levels = sh->mips;

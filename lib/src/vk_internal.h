@@ -150,6 +150,7 @@ typedef struct btf_vk__block {
 
 struct btf_vk_material {
     int lobes, poly_degree, n_params, groups;
+    int shared; /* the shared lobe shape: BTF_GPU_SHARED_PARAMS floats a lobe */
     int width, height, mip_levels;
     int n_views, n_lights, table_size;
     btf_vk_param_format format;

@@ -43,7 +43,8 @@
 #define BTF_GPU_SPEC_VIEW_INTERP  3 /* bool, false: nearest view only */
 #define BTF_GPU_SPEC_EXACT        4 /* bool, true: triangle walk, not the table */
 #define BTF_GPU_SPEC_PARAM_CODED  5 /* bool, true: 8-bit maps decoded with scale/offset */
-#define BTF_GPU_SPEC_COUNT        6
+#define BTF_GPU_SPEC_SHARED       6 /* bool, true: the shared lobe shape's compact groups */
+#define BTF_GPU_SPEC_COUNT        7
 
 /* ---- limits of a draw and of a material ---- */
 
@@ -55,6 +56,11 @@
  * 15 groups). */
 #define BTF_GPU_GROUPS(lobes) ((3 * BTF_LAFORTUNE_PARAMS * (lobes) + 3) / 4)
 #define BTF_GPU_MAX_GROUPS    BTF_GPU_GROUPS(BTF_MAX_LOBES)
+/* A material of the shared lobe shape (btf_material.lobe_shape) goes up with
+ * BTF_GPU_SHARED_PARAMS floats per lobe, f = 7 j + q: q = 0..2 rho of R, G,
+ * B, q = 3..5 the direction, q = 6 the exponent (1 lobe: 2 groups, not 4). */
+#define BTF_GPU_SHARED_PARAMS        7
+#define BTF_GPU_GROUPS_SHARED(lobes) ((BTF_GPU_SHARED_PARAMS * (lobes) + 3) / 4)
 
 /* ---- the remap buffer (binding BTF_GPU_BINDING_REMAP) ----
  * Header: BTF_GPU_REMAP_HEADER_UINTS uints (n_views, n_lights, stride in
