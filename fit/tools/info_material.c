@@ -90,7 +90,8 @@ int btf_info_material(const char *path, bool json) {
         printf("{\"path\": ");
         print_json_string(stdout, path);
         printf(", \"format_version\": %d, \"model\": \"%s\", \"lobes\": %d, \"n_params\": %d",
-               BTF_MATERIAL_FORMAT_VERSION, btf_model_name(m.model), m.lobes, m.n_params);
+               m.format_version, btf_model_name(m.model), m.lobes, m.n_params);
+        printf(", \"lobe_shape\": \"%s\"", btf_lobe_shape_name(m.lobe_shape));
         printf(", \"sampling\": \"%s\", \"n_views\": %d, \"views_present\": [",
                btf_sampling_kind_name(m.sampling), m.n_views);
         for (int i = 0; i < n_present; i++)
@@ -103,11 +104,14 @@ int btf_info_material(const char *path, bool json) {
         printf(", \"bytes\": %.0f, \"raw_bytes\": %.0f, \"compression_ratio\": %.3f}\n", file_bytes,
                raw_bytes, ratio);
     } else {
-        printf("material     %s (format version %d)\n", path, BTF_MATERIAL_FORMAT_VERSION);
+        printf("material     %s (format version %d)\n", path, m.format_version);
         printf("model        %s", btf_model_name(m.model));
         if (m.lobes > 0)
             printf(", %d lobe%s", m.lobes, m.lobes == 1 ? "" : "s");
-        printf(", %d parameters per texel and channel\n", m.n_params);
+        printf(", %d parameters per texel and channel", m.n_params);
+        if (m.lobe_shape == BTF_LOBE_SHAPE_SHARED)
+            printf(" (shared lobe shape: %d stored per texel)", 7 * m.lobes);
+        printf("\n");
         printf("sampling     %s\n", btf_sampling_kind_name(m.sampling));
         printf("views        %d of %d present: ", n_present, m.n_views);
         print_view_list(stdout, views, n_present);

@@ -88,6 +88,7 @@ typedef struct btf_material {
     float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
     float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
     char settings[512];        /* fit settings as "key=value key=value", stored in the file */
+    int format_version;        /* of the file btf_material_read read it from; 0 otherwise */
     const btf_allocator *allocator;
 } btf_material;
 

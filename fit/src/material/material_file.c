@@ -1599,6 +1599,7 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
     if (r != BTF_OK)
         return r;
     out->sampling = sk;
+    out->format_version = p0->version;
     snprintf(out->settings, sizeof out->settings, "%s", p0->settings);
 
     /* The remap tables of every present view come with the headers. */
