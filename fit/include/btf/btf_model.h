@@ -235,8 +235,11 @@ typedef struct btf_fit_view_stats {
     double mae_channel[3], rmse_channel[3];
 } btf_fit_view_stats;
 
-/* Fits every texel and channel of info->data into material->params[view] and,
- * for BTF_MODEL_LAFORTUNE_POLY, the remap of every (light, channel) into
+/* Fits every texel and channel of info->data into material->params[view]
+ * (in the material's lobe shape: a shared shape is one joint fit per texel,
+ * its direction and exponent written to all three channels; at half
+ * precision rho is capped at 65504, btf_lm_settings.rho_max) and, for
+ * BTF_MODEL_LAFORTUNE_POLY, the remap of every (light, channel) into
  * material->poly / poly_range. The result does not depend on the thread count.
  * Fails with BTF_ERROR_MISMATCH when the material's size, lights or settings
  * disagree with the data, BTF_ERROR_BAD_VALUE on a non-finite sample (naming
