@@ -3,6 +3,7 @@
  * per-view checkpoint, then rerun; the rerun must resume from the
  * checkpoints and write a file byte-identical to an uninterrupted run's, and
  * no interruption may leave a partial material or a temporary file. */
+#include "btf/btf_material.h"
 #include "test_util.h"
 
 #include <dirent.h>
@@ -367,6 +368,8 @@ static void test_disk_full_at_a_checkpoint(void **state) {
         char *err = read_text(out, "stderr");
         print_message("%s", err);
         assert_non_null(strstr(err, "view 0 was fitted but its checkpoint could not be written"));
+        /* a failed write: the one case that may blame the disk */
+        assert_non_null(strstr(err, "(disk full?)"));
         assert_non_null(strstr(err, "the 0 views before it are kept"));
         free(err);
         assert_false(exists(out));
@@ -379,6 +382,37 @@ static void test_disk_full_at_a_checkpoint(void **state) {
         rerun_and_check(out, 0);
         free(out);
     }
+}
+
+/* --lobe-shape: the default is shared, per-channel is recorded as asked, a
+ * bad value is a usage error naming the option and the choices. */
+static void test_lobe_shape_option(void **state) {
+    (void)state;
+    btf_material m;
+    btf_material_read_info ri = {.path = ref, .views = (const int[]){0}, .n_views = 0};
+    assert_int_equal(btf_material_read(&ri, &m, NULL), BTF_OK);
+    assert_int_equal(m.lobe_shape, BTF_LOBE_SHAPE_SHARED);
+    assert_int_equal(m.mapping, BTF_MAPPING_MEAN);
+    assert_int_equal(m.format_version, BTF_MATERIAL_FORMAT_VERSION);
+    assert_non_null(strstr(m.settings, "lobe_shape=shared"));
+    btf_material_free(&m);
+    char *out = btf_test_path(root, "per_channel.exr");
+    assert_int_equal(run_fit(out, "--lobe-shape=per-channel", 0), 0);
+    ri.path = out;
+    assert_int_equal(btf_material_read(&ri, &m, NULL), BTF_OK);
+    assert_int_equal(m.lobe_shape, BTF_LOBE_SHAPE_PER_CHANNEL);
+    assert_non_null(strstr(m.settings, "lobe_shape=per-channel"));
+    btf_material_free(&m);
+    char *bad = btf_test_path(root, "bad_shape.exr");
+    assert_int_equal(run_fit(bad, "--lobe-shape=round", 0), 2);
+    char *err = read_text(bad, "stderr");
+    assert_non_null(strstr(err, "--lobe-shape"));
+    assert_non_null(strstr(err, "'round'"));
+    assert_non_null(strstr(err, "shared, per-channel"));
+    assert_false(exists(bad));
+    free(err);
+    free(bad);
+    free(out);
 }
 
 static int setup(void **state) {
@@ -410,6 +444,7 @@ int main(void) {
         cmocka_unit_test(test_free_space_checked_at_start),
         cmocka_unit_test(test_disk_full_at_the_end),
         cmocka_unit_test(test_disk_full_at_a_checkpoint),
+        cmocka_unit_test(test_lobe_shape_option),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
