@@ -7,7 +7,7 @@ file(MAKE_DIRECTORY ${BTF_TEST_TMP})
 # Real captures live beside the checkout; tests that need them skip without it.
 get_filename_component(BTF_SHARED_DATA ${PROJECT_SOURCE_DIR}/../shared/data ABSOLUTE)
 
-add_library(btf_test_util STATIC util/test_util.c)
+add_library(btf_test_util STATIC util/test_util.c util/btf14_write.c)
 target_include_directories(btf_test_util PUBLIC util ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf_test_util PUBLIC btf_fit PkgConfig::CMOCKA)
 target_compile_definitions(btf_test_util PUBLIC _POSIX_C_SOURCE=200809L)
@@ -31,6 +31,8 @@ function(btf_add_test name)
 endfunction()
 
 btf_add_test(common)
+# core/parallel.h: the one thread pool and thread-count clamp.
+btf_add_test(parallel)
 btf_add_test(half)
 btf_add_test(sampling)
 btf_add_test(interp)
@@ -40,6 +42,8 @@ btf_add_test(remap)
 btf_add_test(linear_models)
 btf_add_test(fit_view)
 btf_add_test(fit_workspace)
+# btf_fit_dataset: the API gives the bytes of `btf fit`, resumes, reports events.
+btf_add_test(fit_dataset)
 btf_add_test(lm_batch)
 btf_add_test(bench)
 btf_add_test(merge)
@@ -51,6 +55,7 @@ btf_add_test(metrics)
 btf_add_test(image)
 btf_add_test(dataset)
 btf_add_test(dataset_reload)
+btf_add_test(ubo2014)
 # The image tests write reference files with libpng, libjpeg and OpenEXRCore directly.
 target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
 btf_add_test(material)
@@ -60,6 +65,15 @@ target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_materi
 target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools)
 
 btf_add_test(synth)
+# One set of limits and one GPU layout for fitter, file, libbtf_vk and shaders.
+btf_add_test(limits)
+target_compile_definitions(test_limits PRIVATE
+  BTF_TEST_MATERIAL_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/material"
+  BTF_TEST_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")
+if(BTF_BUILD_VULKAN)
+  target_link_libraries(test_limits PRIVATE btf_vk btf_shaders)
+  target_compile_definitions(test_limits PRIVATE BTF_TEST_SHADERS=1)
+endif()
 
 # Fuzz harnesses (tests/fuzz); the suite replays their corpora and crash inputs.
 add_subdirectory(fuzz)
@@ -72,6 +86,24 @@ btf_add_test(cli_eval TIMEOUT 300)
 # Headers that claim huge sizes, overflowing sizes, degenerate remap images.
 btf_add_test(robustness)
 target_link_libraries(test_robustness PRIVATE ZLIB::ZLIB)
+# A 151 x 151 .btf (16 x 16 texels; 64 x 64 in the long variant) through `btf info`,
+# `btf fit`, `btf eval` and, with Vulkan, `btf-demo --material`.
+btf_add_test(ubo2014_fit TIMEOUT 600)
+add_executable(test_ubo2014_fit64 test_ubo2014_fit.c)
+target_link_libraries(test_ubo2014_fit64 PRIVATE btf_test_util)
+target_compile_definitions(test_ubo2014_fit64 PRIVATE BTF_UBO2014_FIT_SIZE=64)
+add_test(NAME ubo2014_fit64 COMMAND test_ubo2014_fit64)
+# Not a test: times the reader on a file of the real size (docs/ubo2014.md).
+add_executable(bench_ubo2014 bench_ubo2014.c)
+target_link_libraries(bench_ubo2014 PRIVATE btf_test_util)
+set_tests_properties(ubo2014_fit64 PROPERTIES TIMEOUT 3600 LABELS long SKIP_RETURN_CODE 77
+  ENVIRONMENT "BTF_TEST_TMP=${BTF_TEST_TMP};BTF_CLI=$<TARGET_FILE:btf>")
+if(BTF_BUILD_VULKAN)
+  foreach(t test_ubo2014_fit test_ubo2014_fit64)
+    target_compile_definitions(${t} PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+    add_dependencies(${t} btf-demo btf)
+  endforeach()
+endif()
 
 # libbtf_vk: every test runs under the Khronos validation layer (skips without a device).
 if(BTF_BUILD_VULKAN)
@@ -119,3 +151,8 @@ if(DOXYGEN_FOUND)
     ${PROJECT_BINARY_DIR}/docs/Doxyfile ${BTF_TEST_TMP}/docs ${BTF_DOC_HEADERS})
   set_tests_properties(docs PROPERTIES LABELS docs TIMEOUT 120)
 endif()
+# docs/architecture.md's rules: concept folders, no include or call cycle, the
+# tools, the demo and tests/consumer on public headers only.
+add_test(NAME layering COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR}
+  $<TARGET_FILE:btf_fit>)
+set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)

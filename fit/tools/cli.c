@@ -19,6 +19,17 @@ int btf_cli_usage_error(const char *command, const char *fmt, ...) {
     return BTF_EXIT_USAGE;
 }
 
+btf_result btf_cli_fail(btf_error *err, btf_result result, const char *fmt, ...) {
+    if (err) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(err->message, sizeof err->message, fmt, ap);
+        va_end(ap);
+        err->result = result;
+    }
+    return result;
+}
+
 int btf_cli_runtime_error(const char *command, btf_result result, const btf_error *err) {
     if (err && err->message[0])
         fprintf(stderr, "btf %s: %s\n", command, err->message);
@@ -105,6 +116,11 @@ void btf_cli_json_string(FILE *out, const char *s) {
             fputc(*p, out);
     }
     fputc('"', out);
+}
+
+int btf_cli_default_threads(void) {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n > 0 ? (int)(n > 64 ? 64 : n) : 1;
 }
 
 void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet) {

@@ -3,7 +3,7 @@
  * fitted lights or on held-out ones, by MAE / RMSE / PSNR and by the colour
  * score (btf_reference.h). */
 #include "cli.h"
-#include "core/internal.h"
+#include "btf/btf_util.h"
 #include "text/font5x7.h"
 
 #include "btf/btf_dataset.h"
@@ -206,7 +206,7 @@ static btf_result subset_lights(const btf_view_data *data, const unsigned char *
     if (!out->light_dirs || !out->samples) {
         free(out->light_dirs);
         free(out->samples);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the held-out refit");
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the held-out refit");
     }
     for (int l = 0, k = 0; l < data->n_lights; l++)
         if (keep[l])
@@ -361,7 +361,7 @@ static bool write_error_map(const char *path, const error_map *em, const char *c
         iw = gap + N_PANELS * (bw + 3 * gap);
     float *px = calloc((size_t)iw * ih * 3, sizeof(float));
     if (!px) {
-        btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the error map");
+        btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for the error map");
         return false;
     }
     const float white[3] = {1, 1, 1};
@@ -427,8 +427,7 @@ static bool write_error_map(const char *path, const error_map *em, const char *c
 }
 
 static int parse_args(int argc, char **argv, eval_options *o) {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    *o = (eval_options){.threads = n > 0 ? (int)n : 1};
+    *o = (eval_options){.threads = btf_cli_default_threads()};
     const char *cmd = argv[0];
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = NULL;
@@ -512,7 +511,7 @@ static btf_result score_view(const view_job *j, btf_error *err) {
     bool have_fitted = false, have_laf = false, have_ptm = false, have_hsh = false;
     bool have_tables = false;
     if (!keep || !img_base || !img_model) {
-        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+        r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
         goto out;
     }
     /* held-out lights: l % K == K-1; without --holdout every light is scored */
@@ -533,7 +532,7 @@ static btf_result score_view(const view_job *j, btf_error *err) {
         have_tables = true;
         corners = calloc((size_t)data->n_lights, sizeof *corners);
         if (!corners) {
-            r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+            r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
             goto out;
         }
         for (int l = 0; l < data->n_lights; l++)
@@ -794,7 +793,7 @@ int btf_cmd_eval(int argc, char **argv) {
     const char *names[N_SLOTS] = {btf_model_name(m.model), "laf 1-lobe", "ptm", "hsh"};
     if (o.csv) {
         char tmp[4200];
-        if ((r = btf__temp_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
+        if ((r = btf_temp_file_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;
         }
@@ -822,8 +821,8 @@ int btf_cmd_eval(int argc, char **argv) {
             }
             wrote = fclose(f) == 0;
         }
-        if (!wrote || btf__temp_commit(tmp, o.csv, &err) != BTF_OK) {
-            btf__temp_discard(tmp);
+        if (!wrote || btf_temp_file_commit(tmp, o.csv, &err) != BTF_OK) {
+            btf_temp_file_discard(tmp);
             fprintf(stderr, "btf eval: %s: cannot write the CSV file\n", o.csv);
             goto done;
         }

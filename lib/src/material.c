@@ -4,7 +4,7 @@
 
 #include "btf/btf_interp.h"
 #include "btf/btf_sampling.h"
-#include "core/internal.h" /* libbtf_fit: half conversion */
+#include "btf/btf_util.h"
 
 #include <float.h>
 #include <math.h>
@@ -120,23 +120,12 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                             "material: model %s is not rendered by libbtf_vk (Lafortune models "
                             "only)",
                             btf_model_name(m->model));
-    if (m->lobes < 1 || m->lobes > BTF_MAX_LOBES || m->n_params != BTF_LAFORTUNE_PARAMS * m->lobes)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: %d lobes with %d parameters (1..%d lobes of %d supported)",
-                            m->lobes, m->n_params, BTF_MAX_LOBES, BTF_LAFORTUNE_PARAMS);
-    if (m->width < 1 || m->height < 1 || m->n_views < 1 || m->n_lights < 1 || !m->view_dirs ||
-        !m->light_dirs || !m->params)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: empty (%dx%d texels, %d views, %d lights)", m->width,
-                            m->height, m->n_views, m->n_lights);
-    if (m->n_views > BTF_INTERP_MAX_DIRECTIONS || m->n_lights > BTF_INTERP_MAX_DIRECTIONS)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: %d views and %d lights (at most %d each)", m->n_views,
-                            m->n_lights, BTF_INTERP_MAX_DIRECTIONS);
+    /* The limits every part of btfkit shares (btf_limits.h): lobes, remap
+     * degree, sizes, direction counts, the tables present. */
+    btf_error verr = {0};
+    if (btf_material_validate(m, BTF_MATERIAL_TABLES, "material", &verr) != BTF_OK)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "%s", verr.message);
     int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
-    if (degree < 0 || degree > BTF_REMAP_MAX_DEGREE || (degree > 0 && (!m->poly || !m->poly_range)))
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material: remap of degree %d without its coefficients", degree);
     if (info->filter != BTF_VK_FILTER_TRILINEAR && info->filter != BTF_VK_FILTER_NEAREST)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: filter %d",
                             (int)info->filter);
@@ -172,7 +161,8 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                             "material info: %d views requested of %d", layers, m->n_views);
     size_t texel_params = (size_t)3 * (size_t)m->n_params;
     size_t count = 0;
-    if (!btf__mul3_size((size_t)m->width, (size_t)m->height, texel_params, &count))
+    if (__builtin_mul_overflow((size_t)m->width, (size_t)m->height, &count) ||
+        __builtin_mul_overflow(count, texel_params, &count))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
                             m->width, m->height);
     for (int i = 0; i < layers; ++i) {
@@ -577,7 +567,7 @@ static void store_texel(const shape *sh, const param_coding *pc, const float *sr
             memcpy(dst + 4 * k, &v, 4);
             break;
         case BTF_VK_PARAM_FLOAT16: {
-            uint16_t h = btf__float_to_half(v);
+            uint16_t h = btf_float_to_half(v);
             memcpy(dst + 2 * k, &h, 2);
             break;
         }
@@ -756,7 +746,7 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
                 float *rec = data + ((size_t)l * (size_t)sh->layers + (size_t)layer) * stride;
                 memset(rec, 0, stride * sizeof *rec);
                 for (int c = 0; c < 3; ++c) {
-                    size_t img = (v * (size_t)sh->n_lights + (size_t)l) * 3 + (size_t)c;
+                    size_t img = btf_material_image_index(m, (int)v, l, c);
                     const float *range = m->poly_range + 2 * img;
                     rec[BTF_GPU_REMAP_LO + c] = range[0];
                     rec[BTF_GPU_REMAP_INV + c] = remap_inverse_span(range[0], range[1]);

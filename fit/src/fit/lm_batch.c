@@ -47,7 +47,7 @@ typedef struct fit_state {
     size_t index; /* fit index within the call */
 } fit_state;
 
-struct btf__lm_batch {
+struct btf_lafortune_batch {
     int n, n_pad;
     int nc; /* channels per fit: 1, or 3 for the shared shape */
     btf_lm_settings s;

@@ -4,6 +4,7 @@
 #include "btf/btf_material.h"
 #include "core/exr_util.h"
 #include "core/internal.h"
+#include "core/parallel.h"
 #include "material/material_internal.h"
 
 #include <openexr.h>
@@ -332,8 +333,7 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
 
 /* requested: 0 for one per online CPU; either way at most MAX_ENCODE_THREADS */
 static int encode_threads(int requested) {
-    long n = requested > 0 ? requested : sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > MAX_ENCODE_THREADS ? MAX_ENCODE_THREADS : (int)n;
+    return btf__thread_count(requested, MAX_ENCODE_THREADS);
 }
 
 /* CRC-32 of values fed little-endian (see crc_stream); on a little-endian
@@ -383,7 +383,7 @@ static void scan_view(const btf_material *m, const float *p, view_scan *out) {
          * exponent comes from an infinity, a NaN or an overflow. */
         unsigned any = 0;
         if (half) {
-            btf__floats_to_halves(p + i0, h, len);
+            btf_floats_to_halves(p + i0, h, len);
             for (size_t i = 0; i < len; i++)
                 any |= (h[i] & 0x7c00u) == 0x7c00u;
         } else {
@@ -411,32 +411,25 @@ typedef struct scan_job {
     atomic_int next; /* the next view to take */
 } scan_job;
 
-static void *scan_views(void *arg) {
+static int scan_views(void *arg, int worker, int workers) {
+    (void)worker;
+    (void)workers;
     scan_job *j = arg;
     for (;;) {
         const int v = atomic_fetch_add(&j->next, 1);
         if (v >= j->m->n_views)
-            return NULL;
+            return 0;
         if (j->m->params[v])
             scan_view(j->m, j->m->params[v], &j->scans[v]);
     }
 }
 
-/* Fills scans[v] for every present view, on up to `threads` threads (the
- * calling thread among them). */
+/* Fills scans[v] for every present view, on up to `threads` workers (the
+ * calling thread among them), each taking the next view left. */
 static void scan_all_views(const btf_material *m, view_scan *scans, int threads) {
     scan_job j = {.m = m, .scans = scans};
     atomic_init(&j.next, 0);
-    pthread_t t[MAX_ENCODE_THREADS];
-    int started = 0;
-    for (int i = 1; i < threads; i++) {
-        if (pthread_create(&t[started], NULL, scan_views, &j) != 0)
-            break; /* fewer threads only cost time */
-        started++;
-    }
-    scan_views(&j);
-    for (int i = 0; i < started; i++)
-        pthread_join(t[i], NULL);
+    btf__parallel_for(threads, scan_views, &j);
 }
 
 /* Everything is checked before the temporary file exists, so that a refused
@@ -445,27 +438,9 @@ static void scan_all_views(const btf_material *m, view_scan *scans, int threads)
 static btf_result check_for_write(const char *path, const btf_material *m, int max_threads,
                                   int *n_present, uint32_t **crcs, btf_error *err) {
     *crcs = NULL;
-    btf_result r = btf__material_check_shape(m, path, err);
+    btf_result r = btf_material_validate(m, BTF_MATERIAL_TABLES, path, err);
     if (r != BTF_OK)
         return r;
-    if (!m->view_dirs || !m->light_dirs || !m->params ||
-        (m->poly_degree > 0 && (!m->poly || !m->poly_range)))
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                         "%s: material tables are missing (not created?)", path);
-    for (int i = 0; i < m->n_views; i++) {
-        const btf_direction *d = &m->view_dirs[i];
-        if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
-            !isfinite(d->y) || !isfinite(d->z))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: view direction %d is not finite", path,
-                             i);
-    }
-    for (int i = 0; i < m->n_lights; i++) {
-        const btf_direction *d = &m->light_dirs[i];
-        if (!isfinite(d->theta_deg) || !isfinite(d->phi_deg) || !isfinite(d->x) ||
-            !isfinite(d->y) || !isfinite(d->z))
-            return btf__fail(err, BTF_ERROR_BAD_VALUE, "%s: light direction %d is not finite", path,
-                             i);
-    }
     int present = 0;
     for (int v = 0; v < m->n_views; v++)
         present += m->params[v] != NULL;
@@ -746,7 +721,7 @@ static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) 
     const float *params = m->params[p->views[part]] + (size_t)ci->start_y * row;
     unsigned char *base = (unsigned char *)params;
     if (w->halves) {
-        btf__floats_to_halves(params, w->halves, (size_t)ci->height * row);
+        btf_floats_to_halves(params, w->halves, (size_t)ci->height * row);
         base = (unsigned char *)w->halves;
     }
     exr_result_t rv;
@@ -985,7 +960,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     }
 
     char tmp[4096];
-    r = btf__temp_create(path, tmp, sizeof tmp, err);
+    r = btf_temp_file_create(path, tmp, sizeof tmp, err);
     if (r != BTF_OK) {
         btf__free(a, view_tab);
         btf__free(a, light_tab);
@@ -1108,13 +1083,13 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         goto done;
     }
     io.fd = -1;
-    r = btf__temp_commit(tmp, path, err);
+    r = btf_temp_file_commit(tmp, path, err);
 
 done:
     if (io.fd >= 0)
         close(io.fd);
     if (r != BTF_OK)
-        btf__temp_discard(tmp);
+        btf_temp_file_discard(tmp);
     btf__free(a, view_tab);
     btf__free(a, light_tab);
     btf__free(a, part_views);
@@ -1258,17 +1233,23 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
     if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
         return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
     if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
-        dw.max.x >= BTF__MATERIAL_MAX_SIDE || dw.max.y >= BTF__MATERIAL_MAX_SIDE)
+        dw.max.x >= BTF_MAX_SIDE || dw.max.y >= BTF_MAX_SIDE)
         return part_fail(f, part, BTF_ERROR_FORMAT,
                          "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
     a->width = dw.max.x + 1;
     a->height = dw.max.y + 1;
     /* The counts bound the float vectors; refuse absurd ones before reading those. */
-    if (a->n_views < 1 || a->n_views > BTF__MATERIAL_MAX_DIRS || a->n_lights < 1 ||
-        a->n_lights > BTF__MATERIAL_MAX_DIRS || a->poly_degree < 0 ||
-        a->poly_degree > BTF__MATERIAL_MAX_POLY_DEGREE)
-        return part_fail(f, part, BTF_ERROR_FORMAT,
-                         "btfkit.nViews, btfkit.nLights or btfkit.polyDegree out of range", err);
+    if (a->n_views < 1 || a->n_views > BTF_MAX_DIRECTIONS || a->n_lights < 1 ||
+        a->n_lights > BTF_MAX_DIRECTIONS || a->poly_degree < 0 ||
+        a->poly_degree > BTF_REMAP_MAX_DEGREE) {
+        char msg[160];
+        snprintf(msg, sizeof msg,
+                 "btfkit.nViews %d, btfkit.nLights %d or btfkit.polyDegree %d out of range "
+                 "(1 to %d, 1 to %d, 0 to %d)",
+                 (int)a->n_views, (int)a->n_lights, (int)a->poly_degree, BTF_MAX_DIRECTIONS,
+                 BTF_MAX_DIRECTIONS, BTF_REMAP_MAX_DEGREE);
+        return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+    }
     if ((r = get_floats(f, part, "btfkit.viewDirs", a->n_views * DIR_FLOATS, &a->view_dirs,
                         &a->n_view_dirs, err)) ||
         (r = get_floats(f, part, "btfkit.lightDirs", a->n_lights * DIR_FLOATS, &a->light_dirs,
@@ -1559,7 +1540,7 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
     shape.n_lights = p0->n_lights;
     shape.poly_degree = p0->poly_degree;
     btf_error shape_err = {0};
-    if (btf__material_check_shape(&shape, f->path, &shape_err) != BTF_OK)
+    if (btf_material_validate(&shape, BTF_MATERIAL_SHAPE, f->path, &shape_err) != BTF_OK)
         return btf__fail(err, BTF_ERROR_FORMAT, "%s", shape_err.message);
     btf_result r;
 
@@ -1698,7 +1679,7 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     }
     float *p = m->params[view];
     if (half)
-        btf__halves_to_floats(scratch, p, n);
+        btf_halves_to_floats(scratch, p, n);
     for (size_t i = 0; i < n; i++)
         if (!isfinite(p[i])) {
             char where[128];
