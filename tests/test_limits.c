@@ -398,6 +398,7 @@ static void test_spirv_layout(void **state) {
         {"BTF_VIEW_INTERP", BTF_GPU_SPEC_VIEW_INTERP},
         {"BTF_EXACT", BTF_GPU_SPEC_EXACT},
         {"BTF_PARAM_CODED", BTF_GPU_SPEC_PARAM_CODED},
+        {"BTF_SHARED", BTF_GPU_SPEC_SHARED},
     };
     assert_int_equal(sizeof spec / sizeof spec[0], BTF_GPU_SPEC_COUNT);
     for (size_t i = 0; i < sizeof spec / sizeof spec[0]; i++)

@@ -26,7 +26,9 @@ static const char *const usage =
     "  --model M              laf | laf-poly (default) | ptm | hsh\n"
     "  --lobes K              Lafortune lobes, 1..4 (default 1)\n"
     "  --poly-degree D        remap degree, 0..8 (default 4)\n"
-    "  --mapping M            histogram (default) | mean\n"
+    "  --mapping M            mean (default) | histogram\n"
+    "  --lobe-shape S         shared (default: one lobe direction and exponent for\n"
+    "                         the three colour channels) | per-channel\n"
     "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
     "  --threads N            threads that fit and decode (default: all cores); with\n"
     "                         more than 1 the next view is read and the last one\n"
@@ -93,6 +95,7 @@ typedef struct fit_options {
     int lobes, poly_degree, threads, max_iter;
     double ftol;
     btf_mapping_kind mapping;
+    btf_lobe_shape lobe_shape;
     btf_precision precision;
     const char *views;
     bool quiet, json, resume, skip_missing;
@@ -103,7 +106,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
                        .lobes = 1,
                        .poly_degree = 4,
                        .threads = btf_cli_default_threads(),
-                       .mapping = BTF_MAPPING_HISTOGRAM,
+                       .mapping = BTF_MAPPING_MEAN,
+                       .lobe_shape = BTF_LOBE_SHAPE_SHARED,
                        .precision = BTF_PRECISION_HALF,
                        .resume = true};
     const char *cmd = argv[0];
@@ -139,6 +143,12 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             if (!btf_mapping_parse(v, &o->mapping))
                 return btf_cli_usage_error(cmd, "--mapping: unknown mapping '%s' (histogram, mean)",
                                            v);
+        } else if (btf_cli_option(argc, argv, &i, "--lobe-shape", &v, &missing)) {
+            if (missing)
+                return BTF_EXIT_USAGE;
+            if (!btf_lobe_shape_parse(v, &o->lobe_shape))
+                return btf_cli_usage_error(
+                    cmd, "--lobe-shape: unknown lobe shape '%s' (shared, per-channel)", v);
         } else if (btf_cli_option(argc, argv, &i, "--precision", &v, &missing)) {
             if (missing)
                 return BTF_EXIT_USAGE;
@@ -310,12 +320,14 @@ static int report_failure(const char *cmd, const fit_options *o, btf_result r, c
         return BTF_EXIT_RUNTIME;
     }
     int rc = btf_cli_runtime_error(cmd, r, err);
+    /* only a failed write is the disk's: a value the file cannot hold is not */
     if (s->failed_stage == BTF_FIT_STAGE_CHECKPOINT)
         fprintf(stderr,
-                "btf fit: view %d was fitted but its checkpoint could not be written (disk "
-                "full?); the %d views before it are kept in %s.ckpt/: fix the cause and rerun the "
-                "same command to resume\n",
-                s->failed_view, s->checkpoints_kept, o->out);
+                "btf fit: view %d was fitted but its checkpoint could not be written%s; the %d "
+                "views before it are kept in %s.ckpt/: fix the cause and rerun the same command "
+                "to resume\n",
+                s->failed_view, r == BTF_ERROR_IO ? " (disk full?)" : "", s->checkpoints_kept,
+                o->out);
     else if (s->failed_stage == BTF_FIT_STAGE_WRITE)
         fprintf(stderr,
                 "btf fit: %s was not written (an earlier file of that name, if any, is "
@@ -419,6 +431,7 @@ static int fit_run(const char *cmd, const fit_options *o) {
                                .lobes = o->lobes,
                                .poly_degree = o->poly_degree,
                                .mapping = o->mapping,
+                               .lobe_shape = o->lobe_shape,
                                .lm = {.max_iterations = o->max_iter, .ftol = o->ftol},
                                .precision = o->precision,
                                .threads = o->threads,

@@ -55,13 +55,14 @@ typedef struct btf_fit_dataset_info {
     const char *output;         /* the material file, written atomically */
     const int *views;           /* n_views indices to fit (a shard); NULL: every view */
     int n_views;
-    btf_model_kind model;     /* BTF_MODEL_LAFORTUNE (0) ... */
-    int lobes;                /* Lafortune models: 1..BTF_MAX_LOBES (0: 1); else ignored */
-    int poly_degree;          /* LAFORTUNE_POLY: 0..BTF_REMAP_MAX_DEGREE; else ignored */
-    btf_mapping_kind mapping; /* LAFORTUNE_POLY */
-    btf_lm_settings lm;       /* max_iterations, ftol and xtol are recorded in the file */
-    btf_precision precision;  /* of the stored parameters */
-    int threads;              /* fit, checkpoint and compress; 0 or 1: the calling thread */
+    btf_model_kind model;      /* BTF_MODEL_LAFORTUNE (0) ... */
+    int lobes;                 /* Lafortune models: 1..BTF_MAX_LOBES (0: 1); else ignored */
+    int poly_degree;           /* LAFORTUNE_POLY: 0..BTF_REMAP_MAX_DEGREE; else ignored */
+    btf_mapping_kind mapping;  /* LAFORTUNE_POLY */
+    btf_lobe_shape lobe_shape; /* Lafortune models (PER_CHANNEL = 0; btf fit: SHARED) */
+    btf_lm_settings lm;        /* max_iterations, ftol and xtol are recorded in the file */
+    btf_precision precision;   /* of the stored parameters */
+    int threads;               /* fit, checkpoint and compress; 0 or 1: the calling thread */
     /* NULL: no checkpoints. Created if missing (not its parents). */
     const char *checkpoint_dir;
     int resume; /* nonzero: views found in checkpoint_dir with the same settings are kept */
