@@ -1,5 +1,5 @@
 /* The batched one-lobe Lafortune fitter: the start and Levenberg-Marquardt of
- * lafortune.c / lm.c (docs/model.md), with the per-sample work of 8 texels
+ * model/lafortune_fit.c / lafortune_lm.c (docs/model.md), with the per-sample work of 8 texels
  * done at once in float SIMD lanes (lm_batch_kernel.h) and the small per-fit
  * decisions (3x3 solves, acceptance, stopping) in double per lane.
  *
@@ -7,7 +7,7 @@
  *  - one pass over the samples per LM trial: it evaluates the trial point and,
  *    in the same loop, every sum the next normal matrix needs, so an accepted
  *    trial needs no second pass (a rejected one simply drops them);
- *  - rho is eliminated as in lm.c, and with one lobe the variable-projection
+ *  - rho is eliminated as in lafortune_lm.c, and with one lobe the variable-projection
  *    algebra reduces to sums: with r0 = y - rho0 g taken against the previous
  *    albedo rho0, rho = rho0 + B/G and chi2 = A - B^2/G, which is free of
  *    the cancellation of yy - H^2/G when the fit is good;
@@ -314,7 +314,7 @@ static double lane_outcome(const btf__lm_batch *b, const float (*sums)[W], int l
 }
 
 /* (alpha + lambda diag(alpha)) delta = beta by a 3x3 LDL^T factorisation, the
- * frozen parameters held at zero step (lm.c's damped_solve, unrolled). LDL^T
+ * frozen parameters held at zero step (lafortune_lm.c's damped_solve, unrolled). LDL^T
  * fails exactly where Cholesky does (a pivot that is not positive) and needs
  * three divisions and no square root: this runs once or twice per trial of
  * every lane. */
@@ -349,7 +349,7 @@ static int damped_solve(const double *alpha, const double *beta, double lambda, 
     return isfinite(delta[0]) && isfinite(delta[1]) && isfinite(delta[2]);
 }
 
-/* The first half of preparing a fit's next trial (lm.c's loop up to the
+/* The first half of preparing a fit's next trial (lafortune_lm.c's loop up to the
  * evaluation): the damped step. Returns 1 with the step in delta, 0 when the
  * fit stopped (*stop set). lm_block runs this for every lane that needs a
  * trial before it runs make_trial for them: short independent pieces of
@@ -405,7 +405,7 @@ static int solve_trial(const btf__lm_batch *b, fit_state *f, double delta[3], bt
             continue;
         }
         /* The float chi-square cannot resolve gains much below 1e-6 of
-         * itself, so near the minimum the ftol/xtol rules of lm.c would wait
+         * itself, so near the minimum the ftol/xtol rules of lafortune_lm.c would wait
          * for the damping to shrink the steps. The quadratic model can: when
          * a nearly undamped step predicts a gain below ftol, stop. */
         if (f->lambda <= PRED_LAMBDA) {
@@ -465,7 +465,7 @@ static int step_small(const btf__lm_batch *b, const fit_state *f) {
     return f->t_turn < b->tan_xtol && f->t_dm < b->s.xtol;
 }
 
-/* lm.c's acceptance and stopping on the evaluated trial. Returns 1 while the
+/* lafortune_lm.c's acceptance and stopping on the evaluated trial. Returns 1 while the
  * fit goes on, 0 when it stopped. */
 static int judge_trial(const btf__lm_batch *b, fit_state *f, const float (*sums)[W], int l,
                        btf_lm_stop *stop) {

@@ -1,5 +1,5 @@
 /* The batched one-lobe Lafortune fitter (lm_batch.c): the same model, start
- * and Levenberg-Marquardt as lafortune.c / lm.c, run on 8 texels at once
+ * and Levenberg-Marquardt as model/lafortune_fit.c / lafortune_lm.c, run on 8 texels at once
  * across SIMD lanes in float. Every lane computes only from its own texel's
  * samples, so a fit's result does not depend on which lane, batch or thread
  * it ran in. Not installed. */
