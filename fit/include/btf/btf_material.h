@@ -92,8 +92,8 @@ typedef struct btf_material {
     float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
     char settings[512];        /* fit settings as "key=value key=value", stored in the file */
     int format_version;        /* of the file btf_material_read read it from; 0 otherwise */
-    btf_allocator allocator; /* copy of the create or read info's (zero: malloc), used by
-                                btf_material_alloc_view and btf_material_free */
+    btf_allocator allocator;   /* copy of the create or read info's (zero: malloc), used by
+                                  btf_material_alloc_view and btf_material_free */
 } btf_material;
 
 typedef struct btf_material_create_info {

@@ -36,12 +36,12 @@ struct btf_lafortune_fitter {
     int n, lobes;
     int nc; /* channels fitted at once: 1, or 3 for the shared shape */
     btf_lm_settings s;
-    double m_lo, m_hi; /* ln n_min, ln n_max */
+    double m_lo, m_hi;       /* ln n_min, ln n_max */
     btf_allocator allocator; /* copy of the create info's (zero: malloc) */
-    double *ux, *uy, *uz; /* n */
-    double *tsum;         /* n, the start's sum over channels */
-    double *y;            /* nc * n, the current target (channel c at y + c * n) */
-    double *r;            /* nc * n, scratch */
+    double *ux, *uy, *uz;    /* n */
+    double *tsum;            /* n, the start's sum over channels */
+    double *y;               /* nc * n, the current target (channel c at y + c * n) */
+    double *r;               /* nc * n, scratch */
     /* per channel, the bound of rho: rho_bound times the brightest sample */
     double rmax[BTF__LAF_MAX_CH];
     btf__laf_eval ev[2]; /* current and trial, swapped on acceptance */
