@@ -158,3 +158,6 @@ endif()
 add_test(NAME layering COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR}
   $<TARGET_FILE:btf_fit>)
 set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)
+# The sources follow .clang-format (skipped where clang-format is missing).
+add_test(NAME format COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_format.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(format PROPERTIES LABELS format TIMEOUT 120 SKIP_RETURN_CODE 77)
