@@ -51,7 +51,7 @@ static void test_bench_json(void **state) {
     static const char *names[] = {"plain_lambert", "full",         "no_remap",
                                   "nearest_light", "nearest_view", "nearest_view_light",
                                   "exact"};
-    for (size_t i = 0; i < sizeof names / sizeof names[0]; ++i) {
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
         char key[64];
         snprintf(key, sizeof key, "\"%s\": {", names[i]);
         const char *obj = strstr(size, key);

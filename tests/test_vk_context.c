@@ -28,7 +28,7 @@ typedef struct device_scene {
 
 static int record(void *user, VkCommandBuffer cmd) {
     device_scene *s = user;
-    for (int i = 0; i < s->draws; ++i) {
+    for (int i = 0; i < s->draws; i++) {
         s->last = btf_vk_cmd_draw(s->ctx, cmd, s->m, &s->draw);
         if (s->last != BTF_VK_SUCCESS)
             return 1;
@@ -129,7 +129,7 @@ static void test_create_destroy(void **state) {
     assert_int_equal(btf_vk_context_create(&ii, NULL), BTF_VK_ERROR_INVALID_ARGUMENT);
     demo_target_destroy(&gpu, &t);
 
-    for (int r = 0; r < BTF_VK_RESULT_COUNT; ++r)
+    for (int r = 0; r < BTF_VK_RESULT_COUNT; r++)
         assert_true(strlen(btf_vk_strerror((btf_vk_result)r)) > 0);
     size_t bytes = 0;
     const uint32_t *code = btf_vk_shader_code(BTF_VK_SHADER_FRAGMENT, &bytes);
@@ -145,8 +145,8 @@ static void test_create_destroy(void **state) {
 static void halves(const float *rgba, double *left, double *right) {
     double l = 0, r = 0;
     int nl = 0, nr = 0;
-    for (int y = 0; y < H; ++y) {
-        for (int x = 0; x < W; ++x) {
+    for (int y = 0; y < H; y++) {
+        for (int x = 0; x < W; x++) {
             const float *p = rgba + ((size_t)y * W + (size_t)x) * 4;
             double v = (p[0] + p[1] + p[2]) / 3.0;
             assert_true(isfinite(v));
@@ -178,7 +178,7 @@ static void test_two_devices_side_by_side(void **state) {
     static float ia[W * H * 4], ib2[W * H * 4];
     const float clear[4] = {0, 0, 0, 0};
     /* Interleaved frames on both. */
-    for (int frame = 0; frame < 2; ++frame) {
+    for (int frame = 0; frame < 2; frame++) {
         btf_vk_frame_begin(a.ctx);
         btf_vk_frame_begin(b.ctx);
         assert_int_equal(demo_target_render(&gpu, &a.target, clear, record, &a, ia), 0);
@@ -234,7 +234,7 @@ static void test_draw_limit_and_arguments(void **state) {
     d.variant = 0x80;
     assert_int_equal(btf_vk_cmd_draw(s.ctx, s.target.cmd, s.m, &d), BTF_VK_ERROR_INVALID_ARGUMENT);
     /* Every variant's pipeline can be made ahead. */
-    for (uint32_t v = 0; v <= BTF_VK_VARIANT_ALL; ++v)
+    for (uint32_t v = 0; v <= BTF_VK_VARIANT_ALL; v++)
         assert_int_equal(btf_vk_prepare(s.ctx, s.m, v), BTF_VK_SUCCESS);
     scene_destroy(&s);
     assert_int_equal(gpu.messages, 0);

@@ -40,9 +40,9 @@ static void test_renders_sphere(void **state) {
     /* PNG = sRGB(1 - exp(-1.6 x)) of the linear EXR, to 8-bit rounding. */
     double worst = 0.0;
     double left = 0.0, right = 0.0;
-    for (int y = 0; y < 96; ++y) {
-        for (int x = 0; x < 96; ++x) {
-            for (int c = 0; c < 3; ++c) {
+    for (int y = 0; y < 96; y++) {
+        for (int x = 0; x < 96; x++) {
+            for (int c = 0; c < 3; c++) {
                 size_t i = ((size_t)y * 96 + (size_t)x) * 3 + (size_t)c;
                 float lin = b.pixels[i];
                 assert_true(isfinite(lin) && lin >= 0.0f);

@@ -78,7 +78,7 @@ static void render_one_frame(const VkAllocationCallbacks *cb) {
     assert_int_equal(demo_target_render(&gpu, &target, clear, record, &j, rgba), 0);
     int covered = 0;
     double sum = 0;
-    for (int i = 0; i < W * H; ++i) {
+    for (int i = 0; i < W * H; i++) {
         const float *p = rgba + (size_t)i * 4;
         assert_true(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]));
         if (p[3] == 1.0f) {
@@ -133,7 +133,7 @@ static void test_no_suitable_queue(void **state) {
     expect_queue_refused(UINT32_MAX);
     /* Families that exist but cannot draw (compute- or transfer-only). */
     int without_graphics = 0;
-    for (uint32_t f = 0; f < n; ++f) {
+    for (uint32_t f = 0; f < n; f++) {
         if (!(props[f].queueFlags & VK_QUEUE_GRAPHICS_BIT)) {
             expect_queue_refused(f);
             ++without_graphics;
@@ -321,14 +321,14 @@ static void test_prepare_allocation_failure(void **state) {
 
     /* The first pipeline of a context allocates the pipeline list (8). */
     expect_prepare_oom(ctx, m, BTF_VK_VARIANT_FULL, 1, "pipeline list of 8", &msgs, &c);
-    for (uint32_t v = 0; v < 8; ++v)
+    for (uint32_t v = 0; v < 8; v++)
         assert_int_equal(btf_vk_prepare(ctx, m, v), BTF_VK_SUCCESS);
     /* The ninth grows it to 16; failing that keeps the eight made so far:
      * asking for them again allocates nothing and succeeds. */
     expect_prepare_oom(ctx, m, 8, 1, "pipeline list of 16", &msgs, &c);
     long calls = c.calls;
     c.fail_at = c.calls + 1;
-    for (uint32_t v = 0; v < 8; ++v)
+    for (uint32_t v = 0; v < 8; v++)
         assert_int_equal(btf_vk_prepare(ctx, m, v), BTF_VK_SUCCESS);
     c.fail_at = 0;
     assert_int_equal(c.calls, calls);
@@ -341,7 +341,7 @@ static void test_prepare_allocation_failure(void **state) {
     assert_int_equal(btf_vk_prepare(ctx, m, 9), BTF_VK_SUCCESS);
     long pipeline_calls = c.calls - before;
     long pipeline_live = c.live - live;
-    for (long n = 1; n <= pipeline_calls; ++n)
+    for (long n = 1; n <= pipeline_calls; n++)
         expect_prepare_oom(ctx, m, 10, n, "vkCreateGraphicsPipelines", &msgs, &c);
     gpu.expect_oom = 0;
     printf("  %s: a pipeline takes %ld host allocations (%ld kept) beyond the list, each "

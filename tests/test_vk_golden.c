@@ -101,7 +101,7 @@ static int record(void *user, VkCommandBuffer cmd) {
 static void camera_for(const scene *s, btf_vk_draw_info *d) {
     float dir[3];
     demo_direction(s->camera[0], s->camera[1], dir);
-    for (int i = 0; i < 3; ++i)
+    for (int i = 0; i < 3; i++)
         eye[i] = EYE * dir[i];
     float up[3] = {0.0f, 1.0f, 0.0f}, origin[3] = {0, 0, 0};
     float view[16], proj[16];
@@ -111,7 +111,7 @@ static void camera_for(const scene *s, btf_vk_draw_info *d) {
     demo_mat4_identity(d->world_from_object);
     memcpy(d->camera_position, eye, sizeof eye);
     /* The same basis demo_mat4_look_at builds, for the CPU rays. */
-    for (int i = 0; i < 3; ++i)
+    for (int i = 0; i < 3; i++)
         fwd[i] = -eye[i];
     normalize3(fwd);
     cross3(fwd, up, side);
@@ -161,17 +161,17 @@ static int write_png(const char *path, const float *rgb, btf_colorspace cs) {
 
 /* The render as the golden stores it: tone-mapped, sRGB 8-bit codes. */
 static void encode(const float *rgba, unsigned char *codes) {
-    for (size_t i = 0; i < (size_t)SIZE * SIZE; ++i)
-        for (int c = 0; c < 3; ++c)
+    for (size_t i = 0; i < (size_t)SIZE * SIZE; i++)
+        for (int c = 0; c < 3; c++)
             codes[3 * i + (size_t)c] = code_of(rgba[4 * i + (size_t)c]);
 }
 
 /* Difference image: |a - b| x 16 in grey, pixels over the tolerance in red. */
 static void save_difference(const char *name, const unsigned char *a, const unsigned char *b) {
     static float diff[SIZE * SIZE * 3];
-    for (size_t i = 0; i < (size_t)SIZE * SIZE; ++i) {
+    for (size_t i = 0; i < (size_t)SIZE * SIZE; i++) {
         int worst = 0;
-        for (int c = 0; c < 3; ++c) {
+        for (int c = 0; c < 3; c++) {
             int d = abs((int)a[3 * i + (size_t)c] - (int)b[3 * i + (size_t)c]);
             worst = d > worst ? d : worst;
         }
@@ -204,15 +204,15 @@ static void check_golden(const scene *s, const float *rgba) {
         have = 0;
     }
     if (have) {
-        for (size_t i = 0; i < (size_t)SIZE * SIZE * 3; ++i)
+        for (size_t i = 0; i < (size_t)SIZE * SIZE * 3; i++)
             want[i] = (unsigned char)lrintf(img.pixels[i] * 255.0f);
         btf_image_free(&img);
     }
     int over = 0, worst = 0;
     if (have) {
-        for (size_t i = 0; i < (size_t)SIZE * SIZE; ++i) {
+        for (size_t i = 0; i < (size_t)SIZE * SIZE; i++) {
             int w = 0;
-            for (int c = 0; c < 3; ++c) {
+            for (int c = 0; c < 3; c++) {
                 int d = abs((int)got[3 * i + (size_t)c] - (int)want[3 * i + (size_t)c]);
                 w = d > w ? d : w;
             }
@@ -228,7 +228,7 @@ static void check_golden(const scene *s, const float *rgba) {
         char actual[256];
         snprintf(actual, sizeof actual, "%s-actual.png", s->name);
         char *path = btf_test_path(fx.dir, actual);
-        for (size_t i = 0; i < (size_t)SIZE * SIZE * 3; ++i) {
+        for (size_t i = 0; i < (size_t)SIZE * SIZE * 3; i++) {
             float l = rgba[(i / 3) * 4 + i % 3];
             rgb[i] = l > 0.0f ? 1.0f - expf(-1.6f * l) : 0.0f;
         }
@@ -269,7 +269,7 @@ static int hit_triangle(const float o[3], const float d[3], const btf_vk_vertex 
                         const btf_vk_vertex *b, const btf_vk_vertex *c, float *t, float *bu,
                         float *bv) {
     float e1[3], e2[3], p[3], q[3], s[3];
-    for (int i = 0; i < 3; ++i) {
+    for (int i = 0; i < 3; i++) {
         e1[i] = b->position[i] - a->position[i];
         e2[i] = c->position[i] - a->position[i];
         s[i] = o[i] - a->position[i];
@@ -302,7 +302,7 @@ static int surface_at(int i, int j, float p[3], float n[3], float tan4[4], float
     float th = tanf(0.5f * FOV_DEG * 3.14159265f / 180.0f);
     float nx = (2.0f * (float)i + 1.0f) / SIZE - 1.0f, ny = (2.0f * (float)j + 1.0f) / SIZE - 1.0f;
     float d[3];
-    for (int k = 0; k < 3; ++k)
+    for (int k = 0; k < 3; k++)
         d[k] = nx * th * side[k] - ny * th * upv[k] + fwd[k];
     normalize3(d);
     /* The unit sphere first, to find which quads to try. */
@@ -319,16 +319,16 @@ static int surface_at(int i, int j, float p[3], float n[3], float tan4[4], float
     float best = INFINITY;
     const btf_vk_vertex *va = NULL, *vb = NULL, *vc = NULL;
     float bu = 0, bv = 0;
-    for (int dj = -1; dj <= 1; ++dj) {
+    for (int dj = -1; dj <= 1; dj++) {
         int jj = qj + dj;
         if (jj < 0 || jj >= STACKS)
             continue;
-        for (int di = -1; di <= 1; ++di) {
+        for (int di = -1; di <= 1; di++) {
             int ii = ((qi + di) % SLICES + SLICES) % SLICES;
             uint32_t a0 = (uint32_t)(jj * (SLICES + 1) + ii), b0 = a0 + 1;
             uint32_t c0 = a0 + (uint32_t)(SLICES + 1), d0 = c0 + 1;
             uint32_t tri[2][3] = {{a0, c0, b0}, {b0, c0, d0}};
-            for (int k = 0; k < 2; ++k) {
+            for (int k = 0; k < 2; k++) {
                 const btf_vk_vertex *x = &fx.sphere.vertices[tri[k][0]];
                 const btf_vk_vertex *y = &fx.sphere.vertices[tri[k][1]];
                 const btf_vk_vertex *z = &fx.sphere.vertices[tri[k][2]];
@@ -347,13 +347,13 @@ static int surface_at(int i, int j, float p[3], float n[3], float tan4[4], float
     if (!va)
         return 0;
     float w0 = 1.0f - bu - bv;
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < 3; k++) {
         p[k] = eye[k] + best * d[k];
         n[k] = w0 * va->normal[k] + bu * vb->normal[k] + bv * vc->normal[k];
         tan4[k] = w0 * va->tangent[k] + bu * vb->tangent[k] + bv * vc->tangent[k];
     }
     tan4[3] = va->tangent[3];
-    for (int k = 0; k < 2; ++k)
+    for (int k = 0; k < 2; k++)
         uv[k] = w0 * va->uv[k] + bu * vb->uv[k] + bv * vc->uv[k];
     normalize3(n);
     float v[3] = {-d[0], -d[1], -d[2]};
@@ -363,14 +363,14 @@ static int surface_at(int i, int j, float p[3], float n[3], float tan4[4], float
 static void check_reference(const scene *s, const float *rgba) {
     int covered = 0, tight_fail = 0, nonzero = 0;
     double worst = 0.0, sum = 0.0;
-    for (int j = 0; j < SIZE; ++j) {
-        for (int i = 0; i < SIZE; ++i) {
+    for (int j = 0; j < SIZE; j++) {
+        for (int i = 0; i < SIZE; i++) {
             float p[3], n[3], t[4], uv[2];
             const float *got = rgba + ((size_t)j * SIZE + (size_t)i) * 4;
             if (!surface_at(i, j, p, n, t, uv) || got[3] != 1.0f)
                 continue;
             float tn = dot3(n, t);
-            for (int k = 0; k < 3; ++k)
+            for (int k = 0; k < 3; k++)
                 t[k] -= n[k] * tn;
             normalize3(t);
             float bt[3];
@@ -379,7 +379,7 @@ static void check_reference(const scene *s, const float *rgba) {
             normalize3(wo_w);
             float wo[3] = {dot3(wo_w, t), dot3(wo_w, bt), dot3(wo_w, n)};
             float want[3] = {0, 0, 0};
-            for (int l = 0; l < s->n_lights; ++l) {
+            for (int l = 0; l < s->n_lights; l++) {
                 float lw[3];
                 memcpy(lw, s->lights[l].position, sizeof lw);
                 normalize3(lw);
@@ -390,12 +390,12 @@ static void check_reference(const scene *s, const float *rgba) {
                                                     uv[1] * 2.0f * TEX, wo, wi,
                                                     reference_flags(s->variant), c, &err),
                                  BTF_OK);
-                for (int k = 0; k < 3; ++k)
+                for (int k = 0; k < 3; k++)
                     want[k] += s->lights[l].intensity[k] * c[k];
             }
             ++covered;
             int ok = 1;
-            for (int k = 0; k < 3; ++k) {
+            for (int k = 0; k < 3; k++) {
                 double dd = fabs((double)got[k] - (double)want[k]);
                 sum += dd;
                 worst = dd > worst ? dd : worst;
@@ -466,7 +466,7 @@ static void test_sphere_variants(void **state) {
         {"variant_nearest_both", BTF_VK_VARIANT_NEAREST_VIEW | BTF_VK_VARIANT_NEAREST_LIGHT},
         {"variant_exact", BTF_VK_VARIANT_EXACT},
     };
-    for (size_t i = 0; i < sizeof v / sizeof v[0]; ++i) {
+    for (size_t i = 0; i < sizeof v / sizeof v[0]; i++) {
         scene s = sphere_scene(v[i].name, 45.0f, 60.0f, v[i].variant);
         run_scene(&s);
     }
@@ -479,7 +479,7 @@ static int nearest_dir(const btf_direction *d, int n, float theta, float phi) {
     float bd = 1e9f;
     float u[3];
     demo_direction(theta, phi, u);
-    for (int i = 0; i < n; ++i) {
+    for (int i = 0; i < n; i++) {
         float c = 1.0f - (d[i].x * u[0] + d[i].y * u[1] + d[i].z * u[2]);
         if (c < bd) {
             bd = c;
@@ -539,7 +539,7 @@ static void test_patch_matches_dataset(void **state) {
 
     int view = nearest_dir(m.view_dirs, m.n_views, 0.0f, 0.0f);
     int dview = -1;
-    for (int v = 0; v < m.n_views; ++v) {
+    for (int v = 0; v < m.n_views; v++) {
         const btf_direction *d = btf_dataset_view_dir(ds, v);
         if (d->z > 0.9999f)
             dview = v;
@@ -554,10 +554,10 @@ static void test_patch_matches_dataset(void **state) {
 
     static const float light_angles[][2] = {{45.0f, 60.0f}, {75.0f, 195.0f}, {15.0f, 300.0f}};
     float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
-    for (size_t li = 0; li < sizeof light_angles / sizeof light_angles[0]; ++li) {
+    for (size_t li = 0; li < sizeof light_angles / sizeof light_angles[0]; li++) {
         int light = nearest_dir(m.light_dirs, m.n_lights, light_angles[li][0], light_angles[li][1]);
         int dlight = -1;
-        for (int l = 0; l < vd.n_lights; ++l) {
+        for (int l = 0; l < vd.n_lights; l++) {
             const btf_direction *a = &vd.light_dirs[l], *b = &m.light_dirs[light];
             if (a->x * b->x + a->y * b->y + a->z * b->z > 0.99999f)
                 dlight = l;
@@ -579,18 +579,18 @@ static void test_patch_matches_dataset(void **state) {
         pc.d.light_count = 1;
         double e_gpu[2] = {0, 0}, e_model[2] = {0, 0}, mean_data = 0.0;
         int worse = 0;
-        for (int variant = 0; variant < 2; ++variant) {
+        for (int variant = 0; variant < 2; variant++) {
             pc.d.variant = BTF_VK_VARIANT_EXACT | (variant ? BTF_VK_VARIANT_NO_REMAP : 0u);
             static float rgba[SIZE * SIZE * 4];
             btf_vk_frame_begin(fx.ctx);
             const float clear[4] = {0, 0, 0, 0};
             assert_int_equal(
                 demo_target_render(&fx.gpu, &fx.target, clear, record_patch, &pc, rgba), 0);
-            for (int j = 0; j < SIZE; ++j) {
-                for (int i = 0; i < SIZE; ++i) {
+            for (int j = 0; j < SIZE; j++) {
+                for (int i = 0; i < SIZE; i++) {
                     int tx = i * m.width / SIZE, ty = j * m.height / SIZE;
                     int t = ty * m.width + tx;
-                    for (int c = 0; c < 3; ++c) {
+                    for (int c = 0; c < 3; c++) {
                         float got = rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c];
                         float meas = vd.samples[((size_t)t * 3 + (size_t)c) * (size_t)vd.n_lights +
                                                 (size_t)dlight];
@@ -637,10 +637,10 @@ static void test_patch_matches_dataset(void **state) {
                          0);
         pc.raw = NULL;
         double raw_worst = 0.0;
-        for (int j = 0; j < SIZE; ++j) {
-            for (int i = 0; i < SIZE; ++i) {
+        for (int j = 0; j < SIZE; j++) {
+            for (int i = 0; i < SIZE; i++) {
                 int t = (j * m.height / SIZE) * m.width + i * m.width / SIZE;
-                for (int c = 0; c < 3; ++c) {
+                for (int c = 0; c < 3; c++) {
                     double d = fabs((double)rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c] -
                                     vd.samples[((size_t)t * 3 + (size_t)c) * (size_t)vd.n_lights +
                                                (size_t)dlight]);

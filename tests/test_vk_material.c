@@ -118,7 +118,7 @@ static void test_device_bytes_and_precisions(void **state) {
     static const btf_vk_param_format formats[] = {BTF_VK_PARAM_FLOAT32, BTF_VK_PARAM_FLOAT16,
                                                   BTF_VK_PARAM_UNORM8};
     VkDeviceSize bytes[3];
-    for (int f = 0; f < 3; ++f) {
+    for (int f = 0; f < 3; f++) {
         btf_vk_material_info mi = {.material = &mat, .format = formats[f]};
         VkDeviceSize queried = 0;
         assert_int_equal(btf_vk_material_query_device_bytes(ctx, &mi, &queried), BTF_VK_SUCCESS);
@@ -135,8 +135,8 @@ static void test_device_bytes_and_precisions(void **state) {
         render_patch(ctx, m, f == 0 ? ref : img);
         if (f > 0) {
             double worst = 0.0, sum = 0.0, mean_ref = 0.0;
-            for (size_t i = 0; i < (size_t)W * H; ++i) {
-                for (int k = 0; k < 3; ++k) {
+            for (size_t i = 0; i < (size_t)W * H; i++) {
+                for (int k = 0; k < 3; k++) {
                     double d = fabs((double)img[4 * i + (size_t)k] - ref[4 * i + (size_t)k]);
                     worst = d > worst ? d : worst;
                     sum += d;
@@ -167,7 +167,7 @@ static void test_device_bytes_and_precisions(void **state) {
     assert_int_equal(btf_vk_views_for_cone(ctx, &mat, axis, 15.0f, 0, subset, &n_sub),
                      BTF_VK_SUCCESS);
     assert_true(n_sub > 1 && n_sub < 81);
-    for (int i = 0; i < n_sub; ++i)
+    for (int i = 0; i < n_sub; i++)
         assert_true(mat.view_dirs[subset[i]].theta_deg <= 45.0f);
     int n_all = 0;
     assert_int_equal(btf_vk_views_for_cone(ctx, &mat, axis, 90.0f, 0, subset + 0, &n_all),
@@ -227,12 +227,12 @@ static void test_minification_cost(void **state) {
     static float truth[W * H * 4], mip[W * H * 4], alias[W * H * 4];
     assert_non_null(hi);
     render_patch_on(&big, ctx, mn, 16.0f, hi);
-    for (int y = 0; y < H; ++y) {
-        for (int x = 0; x < W; ++x) {
-            for (int k = 0; k < 4; ++k) {
+    for (int y = 0; y < H; y++) {
+        for (int x = 0; x < W; x++) {
+            for (int k = 0; k < 4; k++) {
                 double sum = 0.0;
-                for (int sy = 0; sy < SS; ++sy) {
-                    for (int sx = 0; sx < SS; ++sx)
+                for (int sy = 0; sy < SS; sy++) {
+                    for (int sx = 0; sx < SS; sx++)
                         sum += hi[(((size_t)(y * SS + sy) * W * SS) + (size_t)(x * SS + sx)) * 4 +
                                   (size_t)k];
                 }
@@ -244,8 +244,8 @@ static void test_minification_cost(void **state) {
     render_patch_on(&target, ctx, mt, 16.0f, mip);
     render_patch_on(&target, ctx, mn, 16.0f, alias);
     double e_mip = 0.0, e_alias = 0.0, mean = 0.0;
-    for (size_t i = 0; i < (size_t)W * H; ++i) {
-        for (int k = 0; k < 3; ++k) {
+    for (size_t i = 0; i < (size_t)W * H; i++) {
+        for (int k = 0; k < 3; k++) {
             size_t o = 4 * i + (size_t)k;
             e_mip += fabs((double)mip[o] - truth[o]);
             e_alias += fabs((double)alias[o] - truth[o]);
@@ -331,7 +331,7 @@ static void test_every_host_allocation_failure(void **state) {
     long ctx_calls = c.calls - before;
     assert_int_equal(c.live, 0);
     gpu.expect_oom = 1;
-    for (long n = 1; n <= ctx_calls; ++n) {
+    for (long n = 1; n <= ctx_calls; n++) {
         c.fail_at = c.calls + n;
         ctx = NULL;
         btf_vk_result r = btf_vk_context_create(&ii, &ctx);
@@ -352,7 +352,7 @@ static void test_every_host_allocation_failure(void **state) {
     long upload_calls = c.calls - before;
     assert_int_equal(c.live, live);
     assert_true(upload_calls > 10);
-    for (long n = 1; n <= upload_calls; ++n) {
+    for (long n = 1; n <= upload_calls; n++) {
         c.fail_at = c.calls + n;
         m = NULL;
         btf_vk_result r = btf_vk_material_create(ctx, &mi, &m);

@@ -52,12 +52,12 @@ static int record(void *user, VkCommandBuffer cmd) {
 }
 
 static void transform_point(const float m[16], const float p[3], float out[3]) {
-    for (int r = 0; r < 3; ++r)
+    for (int r = 0; r < 3; r++)
         out[r] = m[r] * p[0] + m[4 + r] * p[1] + m[8 + r] * p[2] + m[12 + r];
 }
 
 static void transform_dir(const float m[16], const float d[3], float out[3]) {
-    for (int r = 0; r < 3; ++r)
+    for (int r = 0; r < 3; r++)
         out[r] = m[r] * d[0] + m[4 + r] * d[1] + m[8 + r] * d[2];
 }
 
@@ -86,7 +86,7 @@ static void normal_dir(const float m[16], const float n[3], float out[3]) {
     cross3(c1, c2, r0);
     cross3(c2, c0, r1);
     cross3(c0, c1, r2);
-    for (int i = 0; i < 3; ++i)
+    for (int i = 0; i < 3; i++)
         out[i] = r0[i] * n[0] + r1[i] * n[1] + r2[i] * n[2];
     normalize3(out);
 }
@@ -115,7 +115,7 @@ static void expected_pixel(const scene *s, int i, int j, float rgb[3]) {
     normal_dir(s->world_from_object, n_obj, n);
     transform_dir(s->world_from_object, t_obj, t);
     float tn = dot3(n, t);
-    for (int k = 0; k < 3; ++k)
+    for (int k = 0; k < 3; k++)
         t[k] -= n[k] * tn;
     normalize3(t);
     cross3(n, t, b);
@@ -123,16 +123,16 @@ static void expected_pixel(const scene *s, int i, int j, float rgb[3]) {
     normalize3(wo_w);
     float wo[3] = {dot3(wo_w, t), dot3(wo_w, b), dot3(wo_w, n)};
     rgb[0] = rgb[1] = rgb[2] = 0.0f;
-    for (uint32_t l = 0; l < s->light_count; ++l) {
+    for (uint32_t l = 0; l < s->light_count; l++) {
         const btf_vk_light *L = &s->lights[l];
         float e[3] = {L->intensity[0], L->intensity[1], L->intensity[2]}, lw[3];
         if (L->type == BTF_VK_LIGHT_DIRECTIONAL) {
             memcpy(lw, L->position, sizeof lw);
         } else {
-            for (int k = 0; k < 3; ++k)
+            for (int k = 0; k < 3; k++)
                 lw[k] = L->position[k] - p[k];
             float d2 = dot3(lw, lw);
-            for (int k = 0; k < 3; ++k)
+            for (int k = 0; k < 3; k++)
                 e[k] /= d2;
         }
         normalize3(lw);
@@ -142,7 +142,7 @@ static void expected_pixel(const scene *s, int i, int j, float rgb[3]) {
         assert_int_equal(btf_reference_eval(&fx.mat, &fx.tables, u * TEX, v * TEX, wo, wi,
                                             reference_flags(s->variant), c, &err),
                          BTF_OK);
-        for (int k = 0; k < 3; ++k)
+        for (int k = 0; k < 3; k++)
             rgb[k] += e[k] * c[k];
     }
 }
@@ -195,15 +195,15 @@ static void compare(const char *name, scene *s) {
     assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record, s, rgba), 0);
     int loose = 0, tight_fail = 0, covered = 0, nonzero = 0;
     double worst = 0.0, sum_abs = 0.0;
-    for (int j = 0; j < H; ++j) {
-        for (int i = 0; i < W; ++i) {
+    for (int j = 0; j < H; j++) {
+        for (int i = 0; i < W; i++) {
             float want[3];
             expected_pixel(s, i, j, want);
             const float *got = rgba + ((size_t)j * W + (size_t)i) * 4;
             assert_true(got[3] == 1.0f); /* the patch covers every pixel */
             ++covered;
             int tight_ok = 1;
-            for (int k = 0; k < 3; ++k) {
+            for (int k = 0; k < 3; k++) {
                 assert_true(isfinite(got[k]));
                 double d = fabs((double)got[k] - (double)want[k]);
                 sum_abs += d;
@@ -241,7 +241,7 @@ static void test_directional_all_variants(void **state) {
         {BTF_VK_VARIANT_EXACT | BTF_VK_VARIANT_NO_REMAP, "exact, no remap"},
         {BTF_VK_VARIANT_EXACT | BTF_VK_VARIANT_NEAREST_VIEW, "exact, nearest view"},
     };
-    for (size_t i = 0; i < sizeof variants / sizeof variants[0]; ++i) {
+    for (size_t i = 0; i < sizeof variants / sizeof variants[0]; i++) {
         scene s;
         scene_init(&s, variants[i].variant);
         add_light(&s, BTF_VK_LIGHT_DIRECTIONAL, -0.4f, 0.5f, 0.8f, 1.0f);
@@ -299,14 +299,14 @@ static void test_shared_lobe_shape(void **state) {
     btf_material keep_mat = fx.mat;
     btf_vk_material *keep_gm = fx.gm;
     btf_interp_tables keep_tables = fx.tables;
-    for (int lobes = 1; lobes <= 2; ++lobes) {
+    for (int lobes = 1; lobes <= 2; lobes++) {
         btf_error err;
         assert_int_equal(demo_procedural_material(TEX, TEX, lobes, &fx.mat, &err), BTF_OK);
         const size_t np = (size_t)fx.mat.n_params, texels = (size_t)TEX * TEX;
-        for (int v = 0; v < fx.mat.n_views; ++v)
-            for (size_t t = 0; t < texels; ++t)
-                for (size_t k = 0; k < np; ++k)
-                    for (size_t c = 1; c < 3 && k % 5 != 0; ++c)
+        for (int v = 0; v < fx.mat.n_views; v++)
+            for (size_t t = 0; t < texels; t++)
+                for (size_t k = 0; k < np; k++)
+                    for (size_t c = 1; c < 3 && k % 5 != 0; c++)
                         fx.mat.params[v][(t * 3 + c) * np + k] = fx.mat.params[v][t * 3 * np + k];
         fx.mat.lobe_shape = BTF_LOBE_SHAPE_SHARED;
         assert_int_equal(btf_reference_tables_create(&fx.mat, 0, &fx.tables, &err), BTF_OK);
@@ -350,8 +350,8 @@ static void test_light_below_horizon_is_black(void **state) {
     static float rgba[W * H * 4];
     const float clear[4] = {0, 0, 0, 0};
     assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record, &s, rgba), 0);
-    for (size_t i = 0; i < (size_t)W * H; ++i) {
-        for (int k = 0; k < 3; ++k)
+    for (size_t i = 0; i < (size_t)W * H; i++) {
+        for (int k = 0; k < 3; k++)
             assert_true(rgba[4 * i + (size_t)k] == 0.0f);
     }
     assert_int_equal(fx.gpu.messages, 0);

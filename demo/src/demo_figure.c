@@ -51,10 +51,10 @@ int demo_figure(demo_app *app, const char *path, int panel) {
     int gx = LABEL_W + GAP;
     btf__font_draw(canvas, w, h, gx, 4, 1, "SPHERE", white);
     btf__font_draw(canvas, w, h, gx + 3 * (panel + GAP), 4, 1, "FLAT PATCH", white);
-    for (int c = 0; c < nc; ++c)
+    for (int c = 0; c < nc; c++)
         btf__font_draw(canvas, w, h, gx + c * (panel + GAP), 17, 1, col_names[c % 3], grey);
     const float clear[3] = {0.02f, 0.02f, 0.025f};
-    for (int r = 0; r < nr; ++r) {
+    for (int r = 0; r < nr; r++) {
         int y0 = HEADER + r * (panel + CAPTION + GAP);
         char label[64];
         snprintf(label, sizeof label, "VIEW TH %.0f PH %.0f", (double)rows[r].camera[0],
@@ -63,8 +63,8 @@ int demo_figure(demo_app *app, const char *path, int panel) {
         snprintf(label, sizeof label, "LIGHT TH %.0f PH %.0f", (double)rows[r].light[0],
                  (double)rows[r].light[1]);
         btf__font_draw(canvas, w, h, 4, y0 + panel / 2 + 4, 1, label, white);
-        for (int patch = 0; patch < 2; ++patch) {
-            for (int c = 0; c < 3; ++c) {
+        for (int patch = 0; patch < 2; patch++) {
+            for (int c = 0; c < 3; c++) {
                 demo_shot s = {.patch = patch,
                                .camera = {rows[r].camera[0], rows[r].camera[1]},
                                .light = {rows[r].light[0], rows[r].light[1]},
@@ -73,12 +73,12 @@ int demo_figure(demo_app *app, const char *path, int panel) {
                 if (demo_app_render(app, &s, shots[c]) != 0)
                     goto done;
             }
-            for (int c = 0; c < 3; ++c) {
+            for (int c = 0; c < 3; c++) {
                 int x0 = gx + (3 * patch + c) * (panel + GAP);
                 double sum = 0.0;
                 size_t covered = 0;
-                for (int y = 0; y < panel; ++y) {
-                    for (int x = 0; x < panel; ++x) {
+                for (int y = 0; y < panel; y++) {
+                    for (int x = 0; x < panel; x++) {
                         size_t i = (size_t)y * (size_t)panel + (size_t)x;
                         const float *px = shots[c] + 4 * i, *raw = shots[0] + 4 * i;
                         float *o = canvas + (((size_t)(y0 + y) * (size_t)w) + (size_t)(x0 + x)) * 3;
@@ -87,7 +87,7 @@ int demo_figure(demo_app *app, const char *path, int panel) {
                         if (raw[0] == clear[0] && raw[1] == clear[1] && raw[2] == clear[2])
                             continue;
                         ++covered;
-                        for (int k = 0; k < 3; ++k)
+                        for (int k = 0; k < 3; k++)
                             sum += fabs((double)px[k] - (double)raw[k]);
                     }
                 }
@@ -106,7 +106,7 @@ int demo_figure(demo_app *app, const char *path, int panel) {
         printf("wrote %s (%dx%d)\n", path, w, h);
 done:
     free(canvas);
-    for (int i = 0; i < 3; ++i)
+    for (int i = 0; i < 3; i++)
         free(shots[i]);
     return rc;
 }

@@ -71,7 +71,7 @@ static void texel_params(float x, float y, const btf_direction *view, int lobes,
     float r[3] = {2.0f * nv * w.normal[0] - v[0], 2.0f * nv * w.normal[1] - v[1],
                   2.0f * nv * w.normal[2] - v[2]};
     normalize3(r);
-    for (int c = 0; c < 3; ++c) {
+    for (int c = 0; c < 3; c++) {
         float *p = out + c * 5 * lobes;
         /* Lobe 0: the broad, slightly forward-tilted body reflection. */
         float d0[3] = {w.normal[0] + 0.3f * r[0], w.normal[1] + 0.3f * r[1],
@@ -82,7 +82,7 @@ static void texel_params(float x, float y, const btf_direction *view, int lobes,
         p[2] = d0[1];
         p[3] = d0[2];
         p[4] = lobes == 1 ? 2.0f : 1.3f;
-        for (int j = 1; j < lobes; ++j) {
+        for (int j = 1; j < lobes; j++) {
             /* Further lobes: the fibres' sheen around the mirror direction,
              * narrower with each lobe and whiter than the body. */
             float *q = p + 5 * j;
@@ -129,35 +129,35 @@ btf_result demo_procedural_material(int width, int height, int lobes, btf_materi
              lobes);
     int np = out->n_params;
     float peak[3] = {0.0f, 0.0f, 0.0f}; /* largest rho sum per channel, for the ranges */
-    for (int v = 0; v < out->n_views; ++v) {
+    for (int v = 0; v < out->n_views; v++) {
         r = btf_material_alloc_view(out, v, err);
         if (r != BTF_OK) {
             btf_material_free(out);
             return r;
         }
-        for (int y = 0; y < height; ++y) {
-            for (int x = 0; x < width; ++x) {
+        for (int y = 0; y < height; y++) {
+            for (int x = 0; x < width; x++) {
                 float *p =
                     out->params[v] + ((size_t)y * (size_t)width + (size_t)x) * 3 * (size_t)np;
                 texel_params((float)x, (float)y, &out->view_dirs[v], lobes, p);
-                for (int c = 0; c < 3; ++c) {
+                for (int c = 0; c < 3; c++) {
                     float sum = 0.0f;
-                    for (int j = 0; j < lobes; ++j)
+                    for (int j = 0; j < lobes; j++)
                         sum += p[c * np + 5 * j];
                     peak[c] = sum > peak[c] ? sum : peak[c];
                 }
             }
         }
     }
-    for (int v = 0; v < out->n_views; ++v) {
+    for (int v = 0; v < out->n_views; v++) {
         const btf_direction *vd = &out->view_dirs[v];
-        for (int l = 0; l < out->n_lights; ++l) {
+        for (int l = 0; l < out->n_lights; l++) {
             const btf_direction *ld = &out->light_dirs[l];
             /* Self-shadowing darkens grazing lights, more so seen from grazing views. */
             float shadow = 0.45f + 0.55f * powf(ld->z, 0.6f + 0.8f * (1.0f - vd->z));
             float curve = 0.3f * (1.0f - vd->z); /* highlight compression */
             float bump = 0.15f * (1.0f - ld->z) * (1.0f - vd->z);
-            for (int c = 0; c < 3; ++c) {
+            for (int c = 0; c < 3; c++) {
                 size_t i = ((size_t)v * (size_t)out->n_lights + (size_t)l) * 3 + (size_t)c;
                 float lo = 0.0f;
                 /* Half of the images were "fitted" on a narrower range than

@@ -19,9 +19,9 @@ int demo_mesh_sphere(int slices, int stacks, demo_mesh *out) {
         demo_mesh_free(out);
         return 1;
     }
-    for (int j = 0; j <= stacks; ++j) {
+    for (int j = 0; j <= stacks; j++) {
         float v = (float)j / (float)stacks, theta = v * demo_pi;
-        for (int i = 0; i <= slices; ++i) {
+        for (int i = 0; i <= slices; i++) {
             float u = (float)i / (float)slices, phi = u * 2.0f * demo_pi;
             btf_vk_vertex *p = &out->vertices[j * (slices + 1) + i];
             /* u runs from +x towards -z: seen from outside, +u is to the
@@ -39,8 +39,8 @@ int demo_mesh_sphere(int slices, int stacks, demo_mesh *out) {
         }
     }
     uint32_t k = 0;
-    for (int j = 0; j < stacks; ++j) {
-        for (int i = 0; i < slices; ++i) {
+    for (int j = 0; j < stacks; j++) {
+        for (int i = 0; i < slices; i++) {
             uint32_t a = (uint32_t)(j * (slices + 1) + i), b = a + 1;
             uint32_t c = a + (uint32_t)(slices + 1), d = c + 1;
             uint32_t tri[6] = {a, c, b, b, c, d};
@@ -61,7 +61,7 @@ int demo_mesh_patch(demo_mesh *out) {
         demo_mesh_free(out);
         return 1;
     }
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         btf_vk_vertex *p = &out->vertices[i];
         float u = (float)(i % 2), v = (float)(i / 2);
         p->position[0] = 2.0f * u - 1.0f;
@@ -92,10 +92,10 @@ void demo_mat4_identity(float m[16]) {
 
 void demo_mat4_mul(const float a[16], const float b[16], float out[16]) {
     float r[16];
-    for (int c = 0; c < 4; ++c) {
-        for (int row = 0; row < 4; ++row) {
+    for (int c = 0; c < 4; c++) {
+        for (int row = 0; row < 4; row++) {
             float s = 0.0f;
-            for (int k = 0; k < 4; ++k)
+            for (int k = 0; k < 4; k++)
                 s += a[4 * k + row] * b[4 * c + k];
             r[4 * c + row] = s;
         }
@@ -127,7 +127,7 @@ void demo_mat4_look_at(const float eye[3], const float target[3], const float up
     normalize3(s);
     cross3(s, f, u);
     demo_mat4_identity(out);
-    for (int i = 0; i < 3; ++i) {
+    for (int i = 0; i < 3; i++) {
         out[4 * i + 0] = s[i];
         out[4 * i + 1] = u[i];
         out[4 * i + 2] = -f[i];

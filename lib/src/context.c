@@ -179,7 +179,7 @@ static void fit_free(void *user, void *ptr) {
 
 uint32_t btf_vk__memory_type(const btf_vk_context *ctx, uint32_t type_bits,
                              VkMemoryPropertyFlags flags) {
-    for (uint32_t i = 0; i < ctx->memory.memoryTypeCount; ++i) {
+    for (uint32_t i = 0; i < ctx->memory.memoryTypeCount; i++) {
         if ((type_bits & (1u << i)) && (ctx->memory.memoryTypes[i].propertyFlags & flags) == flags)
             return i;
     }
@@ -283,7 +283,7 @@ static btf_vk_result check_device(btf_vk_context *ctx) {
          VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT | VK_FORMAT_FEATURE_TRANSFER_DST_BIT,
          "R32G32B32A32_SFLOAT"},
     };
-    for (size_t i = 0; i < sizeof formats / sizeof formats[0]; ++i) {
+    for (size_t i = 0; i < sizeof formats / sizeof formats[0]; i++) {
         VkFormatProperties fp;
         ctx->vk.vkGetPhysicalDeviceFormatProperties(in->physical_device, formats[i].format, &fp);
         if ((fp.optimalTilingFeatures & formats[i].need) != formats[i].need)
@@ -359,7 +359,7 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
 
     VkDescriptorSetLayoutBinding mb[BTF_GPU_MATERIAL_BINDINGS];
     memset(mb, 0, sizeof mb);
-    for (uint32_t i = 0; i < BTF_GPU_MATERIAL_BINDINGS; ++i) {
+    for (uint32_t i = 0; i < BTF_GPU_MATERIAL_BINDINGS; i++) {
         mb[i].binding = i;
         mb[i].descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
         mb[i].descriptorCount = 1;
@@ -575,7 +575,7 @@ void btf_vk_context_destroy(btf_vk_context *ctx) {
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     /* vkDestroy* are only called when loading got that far. */
     if (ctx->vk.vkDestroyPipeline) {
-        for (uint32_t i = 0; i < ctx->pipeline_count; ++i)
+        for (uint32_t i = 0; i < ctx->pipeline_count; i++)
             ctx->vk.vkDestroyPipeline(dev, ctx->pipelines[i].pipeline, cb);
     }
     btf_vk__free(ctx, ctx->pipelines);
@@ -776,7 +776,7 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
     bool shared = material->shared != 0;
     uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 |
                    (uint32_t)shared << 13 | variant << 16;
-    for (uint32_t i = 0; i < ctx->pipeline_count; ++i) {
+    for (uint32_t i = 0; i < ctx->pipeline_count; i++) {
         if (ctx->pipelines[i].key == key) {
             *out = ctx->pipelines[i].pipeline;
             return BTF_VK_SUCCESS;

@@ -14,13 +14,13 @@ void btf_vk_frame_begin(btf_vk_context *ctx) {
 /* Inverse transpose of the upper 3x3 of a column-major 4x4, as a 4x4. */
 static bool normal_matrix(const float *m, float *out) {
     double a[3][3];
-    for (int c = 0; c < 3; ++c) {
-        for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; c++) {
+        for (int r = 0; r < 3; r++)
             a[r][c] = m[4 * c + r];
     }
     double cof[3][3];
-    for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) {
+    for (int r = 0; r < 3; r++) {
+        for (int c = 0; c < 3; c++) {
             int r1 = (r + 1) % 3, r2 = (r + 2) % 3, c1 = (c + 1) % 3, c2 = (c + 2) % 3;
             cof[r][c] = a[r1][c1] * a[r2][c2] - a[r1][c2] * a[r2][c1];
         }
@@ -31,8 +31,8 @@ static bool normal_matrix(const float *m, float *out) {
         return false;
     /* (A^-1)^T = cof / det. */
     memset(out, 0, 16 * sizeof *out);
-    for (int c = 0; c < 3; ++c) {
-        for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; c++) {
+        for (int r = 0; r < 3; r++)
             out[4 * c + r] = (float)(cof[r][c] / det);
     }
     out[15] = 1.0f;
@@ -40,7 +40,7 @@ static bool normal_matrix(const float *m, float *out) {
 }
 
 static bool finite_n(const float *v, int n) {
-    for (int i = 0; i < n; ++i) {
+    for (int i = 0; i < n; i++) {
         if (!isfinite(v[i]))
             return false;
     }
@@ -91,7 +91,7 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
     ubo.uv_transform[2] = info->uv_offset[0];
     ubo.uv_transform[3] = info->uv_offset[1];
     ubo.counts[0] = (int32_t)info->light_count;
-    for (uint32_t i = 0; i < info->light_count; ++i) {
+    for (uint32_t i = 0; i < info->light_count; i++) {
         const btf_vk_light *l = &info->lights[i];
         if ((l->type != BTF_VK_LIGHT_DIRECTIONAL && l->type != BTF_VK_LIGHT_POINT) ||
             !finite_n(l->position, 3) || !finite_n(l->intensity, 3))

@@ -48,7 +48,7 @@ static int level_dim(int d, int m) {
 }
 
 static bool finite_array(const float *v, size_t n, size_t *bad) {
-    for (size_t i = 0; i < n; ++i) {
+    for (size_t i = 0; i < n; i++) {
         if (!isfinite(v[i])) {
             *bad = i;
             return false;
@@ -75,7 +75,7 @@ static btf_vk_result check_directions(btf_vk_context *ctx, const char *what,
                          btf_sampling_kind_name(kind), s.count, count, what);
     } else {
         const float tol = cosf(0.5f * 3.14159265f / 180.0f);
-        for (int i = 0; i < count; ++i) {
+        for (int i = 0; i < count; i++) {
             float d = dirs[i].x * s.dirs[i].x + dirs[i].y * s.dirs[i].y + dirs[i].z * s.dirs[i].z;
             if (!(d >= tol)) {
                 r = btf_vk__fail(ctx, BTF_VK_ERROR_MISMATCH,
@@ -165,12 +165,12 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         __builtin_mul_overflow(count, texel_params, &count))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
                             m->width, m->height);
-    for (int i = 0; i < layers; ++i) {
+    for (int i = 0; i < layers; i++) {
         int v = info->views ? info->views[i] : i;
         if (v < 0 || v >= m->n_views)
             return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
                                 "material info: view index %d out of 0..%d", v, m->n_views - 1);
-        for (int j = 0; j < i; ++j) {
+        for (int j = 0; j < i; j++) {
             if ((info->views ? info->views[j] : j) == v)
                 return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
                                     "material info: view %d requested twice", v);
@@ -189,8 +189,8 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
             const float *p = m->params[v];
             const size_t np = (size_t)m->n_params;
-            for (size_t t = 0; t < count / texel_params; ++t)
-                for (size_t k = 0; k < np; ++k)
+            for (size_t t = 0; t < count / texel_params; t++)
+                for (size_t k = 0; k < np; k++)
                     if (k % BTF_LAFORTUNE_PARAMS != 0 &&
                         (p[t * texel_params + np + k] != p[t * texel_params + k] ||
                          p[t * texel_params + 2 * np + k] != p[t * texel_params + k]))
@@ -273,13 +273,13 @@ static void material_free(btf_vk_context *ctx, btf_vk_material *m) {
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     if (m->pool)
         ctx->vk.vkDestroyDescriptorPool(dev, m->pool, cb);
-    for (int i = 0; i < BTF_GPU_MAX_GROUPS; ++i) {
+    for (int i = 0; i < BTF_GPU_MAX_GROUPS; i++) {
         if (m->param_views[i])
             ctx->vk.vkDestroyImageView(dev, m->param_views[i], cb);
         if (m->params[i])
             ctx->vk.vkDestroyImage(dev, m->params[i], cb);
     }
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         if (m->table_views[i])
             ctx->vk.vkDestroyImageView(dev, m->table_views[i], cb);
         if (m->tables[i])
@@ -289,7 +289,7 @@ static void material_free(btf_vk_context *ctx, btf_vk_material *m) {
         ctx->vk.vkDestroyBuffer(dev, m->remap, cb);
     if (m->walk)
         ctx->vk.vkDestroyBuffer(dev, m->walk, cb);
-    for (uint32_t i = 0; i < m->block_count; ++i)
+    for (uint32_t i = 0; i < m->block_count; i++)
         btf_vk__release(ctx, m->blocks[i].memory, m->blocks[i].size);
     btf_vk__free(ctx, m);
 }
@@ -324,13 +324,13 @@ static const VkFormat table_formats[4] = {
 /* Creates the images and the buffer (no memory yet). */
 static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
     btf_vk_result r;
-    for (int g = 0; g < sh->groups; ++g) {
+    for (int g = 0; g < sh->groups; g++) {
         r = create_image(ctx, sh->vk_format, sh->width, sh->height, sh->mips, sh->layers,
                          "vkCreateImage (parameter group)", &m->params[g]);
         if (r != BTF_VK_SUCCESS)
             return r;
     }
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         r = create_image(ctx, table_formats[i], sh->table_size, sh->table_size, 1, 1,
                          "vkCreateImage (lookup table)", &m->tables[i]);
         if (r != BTF_VK_SUCCESS)
@@ -376,7 +376,7 @@ static btf_vk_result plan_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
     pl->count = 0;
     m->block_count = 0;
     int n = sh->groups + 6;
-    for (int i = 0; i < n; ++i) {
+    for (int i = 0; i < n; i++) {
         VkMemoryRequirements req;
         if (i < sh->groups)
             ctx->vk.vkGetImageMemoryRequirements(dev, m->params[i], &req);
@@ -416,7 +416,7 @@ static btf_vk_result plan_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
 static btf_vk_result bind_memory(btf_vk_context *ctx, const shape *sh, btf_vk_material *m,
                                  const placement *pl) {
     VkDevice dev = ctx->info.device;
-    for (uint32_t b = 0; b < m->block_count; ++b) {
+    for (uint32_t b = 0; b < m->block_count; b++) {
         VkDeviceSize size = m->blocks[b].size;
         m->blocks[b].size = 0; /* counts as allocated only once it is */
         btf_vk_result r =
@@ -427,7 +427,7 @@ static btf_vk_result bind_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
         m->blocks[b].size = size;
         m->device_bytes += size;
     }
-    for (int i = 0; i < pl->count; ++i) {
+    for (int i = 0; i < pl->count; i++) {
         VkDeviceMemory mem = m->blocks[pl->block[i]].memory;
         VkResult vr;
         if (i < sh->groups)
@@ -453,7 +453,7 @@ static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_m
     };
     VkDevice dev = ctx->info.device;
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
-    for (int g = 0; g < sh->groups; ++g) {
+    for (int g = 0; g < sh->groups; g++) {
         vi.image = m->params[g];
         VkResult vr = ctx->vk.vkCreateImageView(dev, &vi, cb, &m->param_views[g]);
         if (vr != VK_SUCCESS) {
@@ -464,7 +464,7 @@ static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_m
     vi.viewType = VK_IMAGE_VIEW_TYPE_2D;
     vi.subresourceRange.levelCount = 1;
     vi.subresourceRange.layerCount = 1;
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         vi.image = m->tables[i];
         vi.format = table_formats[i];
         VkResult vr = ctx->vk.vkCreateImageView(dev, &vi, cb, &m->table_views[i]);
@@ -488,15 +488,15 @@ typedef struct staging_layout {
 
 static void layout_staging(const shape *sh, staging_layout *sl) {
     VkDeviceSize off = 0;
-    for (int g = 0; g < sh->groups; ++g) {
-        for (int l = 0; l < sh->mips; ++l) {
+    for (int g = 0; g < sh->groups; g++) {
+        for (int l = 0; l < sh->mips; l++) {
             sl->param_offset[g][l] = off;
             off += (VkDeviceSize)level_dim(sh->width, l) * (VkDeviceSize)level_dim(sh->height, l) *
                    (VkDeviceSize)sh->layers * sh->texel_bytes;
         }
     }
     VkDeviceSize table = (VkDeviceSize)sh->table_size * (VkDeviceSize)sh->table_size;
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         sl->table_offset[i] = off;
         off += table * (i % 2 == 0 ? 8u : 16u);
     }
@@ -533,7 +533,7 @@ typedef struct param_coding {
 
 static void choose_coding(const btf_vk_material_info *info, const shape *sh, param_coding *pc) {
     int nf = gpu_floats(sh), stride = 3 * sh->n_params;
-    for (int f = 0; f < 4 * BTF_GPU_MAX_GROUPS; ++f) {
+    for (int f = 0; f < 4 * BTF_GPU_MAX_GROUPS; f++) {
         pc->scale[f] = 1.0f;
         pc->offset[f] = 0.0f;
     }
@@ -541,11 +541,11 @@ static void choose_coding(const btf_vk_material_info *info, const shape *sh, par
         return;
     const btf_material *m = info->material;
     size_t texels = (size_t)sh->width * (size_t)sh->height;
-    for (int f = 0; f < nf; ++f) {
+    for (int f = 0; f < nf; f++) {
         float lo = INFINITY, hi = -INFINITY;
-        for (int i = 0; i < sh->layers; ++i) {
+        for (int i = 0; i < sh->layers; i++) {
             const float *p = m->params[info->views ? info->views[i] : i];
-            for (size_t t = 0; t < texels; ++t) {
+            for (size_t t = 0; t < texels; t++) {
                 float v = p[t * (size_t)stride + (size_t)gpu_source(sh, f)];
                 lo = v < lo ? v : lo;
                 hi = v > hi ? v : hi;
@@ -559,7 +559,7 @@ static void choose_coding(const btf_vk_material_info *info, const shape *sh, par
 static void store_texel(const shape *sh, const param_coding *pc, const float *src, int g,
                         unsigned char *dst) {
     int nf = gpu_floats(sh);
-    for (int k = 0; k < 4; ++k) {
+    for (int k = 0; k < 4; k++) {
         int f = 4 * g + k;
         float v = f < nf ? src[gpu_source(sh, f)] : 0.0f;
         switch (sh->format) {
@@ -583,8 +583,8 @@ static void store_texel(const shape *sh, const param_coding *pc, const float *sr
 
 /* 2x2 box average of the parameters of one level into the next. */
 static void downsample(const float *src, int sw, int sh_, float *dst, int dw, int dh, int nf) {
-    for (int y = 0; y < dh; ++y) {
-        for (int x = 0; x < dw; ++x) {
+    for (int y = 0; y < dh; y++) {
+        for (int x = 0; x < dw; x++) {
             int x0 = 2 * x < sw ? 2 * x : sw - 1, x1 = 2 * x + 1 < sw ? 2 * x + 1 : x0;
             int y0 = 2 * y < sh_ ? 2 * y : sh_ - 1, y1 = 2 * y + 1 < sh_ ? 2 * y + 1 : y0;
             const float *a = src + ((size_t)y0 * (size_t)sw + (size_t)x0) * (size_t)nf;
@@ -592,7 +592,7 @@ static void downsample(const float *src, int sw, int sh_, float *dst, int dw, in
             const float *c = src + ((size_t)y1 * (size_t)sw + (size_t)x0) * (size_t)nf;
             const float *d = src + ((size_t)y1 * (size_t)sw + (size_t)x1) * (size_t)nf;
             float *o = dst + ((size_t)y * (size_t)dw + (size_t)x) * (size_t)nf;
-            for (int f = 0; f < nf; ++f)
+            for (int f = 0; f < nf; f++)
                 o[f] = 0.25f * (a[f] + b[f] + c[f] + d[f]);
         }
     }
@@ -603,14 +603,14 @@ static void downsample(const float *src, int sw, int sh_, float *dst, int dw, in
  * -1 where the direction carries no data here. Returns the uints written. */
 static size_t put_walk(const btf_interp_walk *w, const int *layer_of, int n_dirs, uint32_t *out) {
     size_t o = 0;
-    for (size_t e = 0; e < (size_t)w->size * (size_t)w->size; ++e)
+    for (size_t e = 0; e < (size_t)w->size * (size_t)w->size; e++)
         out[o++] = w->start[e];
-    for (int t = 0; t < w->n_triangles; ++t) {
+    for (int t = 0; t < w->n_triangles; t++) {
         memcpy(out + o + BTF_GPU_WALK_TRI_AFFINE,
                w->affine + BTF_GPU_WALK_AFFINE_FLOATS * (size_t)t,
                BTF_GPU_WALK_AFFINE_FLOATS * sizeof(float));
         const int32_t *links = w->links + BTF_GPU_WALK_LINKS * (size_t)t;
-        for (int k = 0; k < BTF_GPU_WALK_LINKS; ++k) {
+        for (int k = 0; k < BTF_GPU_WALK_LINKS; k++) {
             int32_t v = links[k];
             if (k < 3 && v >= 0) /* a corner (BTF_GPU_WALK_TRI_CORNERS) */
                 v = v < n_dirs ? (layer_of ? layer_of[v] : v) : -1;
@@ -629,9 +629,9 @@ static btf_vk_result fill_walk(btf_vk_context *ctx, const btf_vk_material_info *
         layer_of = btf_vk__calloc(ctx, (size_t)m->n_views, sizeof *layer_of);
         if (!layer_of)
             return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "walk layer map");
-        for (int v = 0; v < m->n_views; ++v)
+        for (int v = 0; v < m->n_views; v++)
             layer_of[v] = -1;
-        for (int layer = 0; layer < info->n_views; ++layer)
+        for (int layer = 0; layer < info->n_views; layer++)
             layer_of[info->views[layer]] = layer;
     }
     uint32_t *body = out + BTF_GPU_WALK_HEADER;
@@ -668,9 +668,9 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
             return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
                                 "material upload: %zu bytes of mipmap scratch", 2 * l1 * 4);
     }
-    for (int layer = 0; layer < sh->layers; ++layer) {
+    for (int layer = 0; layer < sh->layers; layer++) {
         const float *level = m->params[info->views ? info->views[layer] : layer];
-        for (int l = 0; l < sh->mips; ++l) {
+        for (int l = 0; l < sh->mips; l++) {
             int w = level_dim(sh->width, l), h = level_dim(sh->height, l);
             if (l > 0) {
                 float *next = scratch + (l % 2) * l1;
@@ -679,10 +679,10 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
                 level = next;
             }
             size_t texels = (size_t)w * (size_t)h;
-            for (int g = 0; g < sh->groups; ++g) {
+            for (int g = 0; g < sh->groups; g++) {
                 unsigned char *dst =
                     map + sl->param_offset[g][l] + (VkDeviceSize)layer * texels * sh->texel_bytes;
-                for (size_t t = 0; t < texels; ++t)
+                for (size_t t = 0; t < texels; t++)
                     store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * sh->texel_bytes);
             }
         }
@@ -699,19 +699,19 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
         int *layer_of = btf_vk__calloc(ctx, (size_t)m->n_views, sizeof *layer_of);
         if (!layer_of)
             return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "view layer map");
-        for (int v = 0; v < m->n_views; ++v)
+        for (int v = 0; v < m->n_views; v++)
             layer_of[v] = -1;
-        for (int layer = 0; layer < sh->layers; ++layer)
+        for (int layer = 0; layer < sh->layers; layer++)
             layer_of[info->views[layer]] = layer;
         uint16_t *index = (uint16_t *)(void *)(map + sl->table_offset[0]);
         float *weight = (float *)(void *)(map + sl->table_offset[1]);
-        for (size_t e = 0; e < entries; ++e) {
+        for (size_t e = 0; e < entries; e++) {
             uint16_t ci[4] = {0, 0, 0, 0};
             float cw[4] = {0, 0, 0, 0};
             int n = 0;
             /* Keep the surviving corners in their order (by decreasing weight,
              * as the nearest variants expect), dropped ones last. */
-            for (int k = 0; k < 3; ++k) {
+            for (int k = 0; k < 3; k++) {
                 int v = tables->view.index[4 * e + (size_t)k];
                 float w = tables->view.weight[4 * e + (size_t)k];
                 int layer = v < m->n_views ? layer_of[v] : -1;
@@ -740,17 +740,17 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     if (sh->degree > 0) {
         size_t nc = (size_t)(sh->degree + 1);
         size_t stride = 4 * remap_vec4s(sh->degree);
-        for (int layer = 0; layer < sh->layers; ++layer) {
+        for (int layer = 0; layer < sh->layers; layer++) {
             size_t v = (size_t)(info->views ? info->views[layer] : layer);
-            for (int l = 0; l < sh->n_lights; ++l) {
+            for (int l = 0; l < sh->n_lights; l++) {
                 float *rec = data + ((size_t)l * (size_t)sh->layers + (size_t)layer) * stride;
                 memset(rec, 0, stride * sizeof *rec);
-                for (int c = 0; c < 3; ++c) {
+                for (int c = 0; c < 3; c++) {
                     size_t img = btf_material_image_index(m, (int)v, l, c);
                     const float *range = m->poly_range + 2 * img;
                     rec[BTF_GPU_REMAP_LO + c] = range[0];
                     rec[BTF_GPU_REMAP_INV + c] = remap_inverse_span(range[0], range[1]);
-                    for (size_t j = 0; j < nc; ++j)
+                    for (size_t j = 0; j < nc; j++)
                         rec[BTF_GPU_REMAP_COEFFS + 3 * j + (size_t)c] = m->poly[img * nc + j];
                 }
             }
@@ -784,20 +784,20 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
                           const staging_layout *sl, VkBuffer staging, btf_vk_material *m) {
     VkImageMemoryBarrier bars[BTF_GPU_MAX_GROUPS + 4];
     int nb = 0;
-    for (int g = 0; g < sh->groups; ++g)
+    for (int g = 0; g < sh->groups; g++)
         image_barrier(&bars[nb++], m->params[g], (uint32_t)sh->mips, (uint32_t)sh->layers,
                       VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
                       VK_ACCESS_TRANSFER_WRITE_BIT);
-    for (int i = 0; i < 4; ++i)
+    for (int i = 0; i < 4; i++)
         image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_UNDEFINED,
                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0, VK_ACCESS_TRANSFER_WRITE_BIT);
     ctx->vk.vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
                                  VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, NULL, 0, NULL, (uint32_t)nb,
                                  bars);
 
-    for (int g = 0; g < sh->groups; ++g) {
+    for (int g = 0; g < sh->groups; g++) {
         VkBufferImageCopy regions[16];
-        for (int l = 0; l < sh->mips; ++l) {
+        for (int l = 0; l < sh->mips; l++) {
             VkBufferImageCopy r = {
                 .bufferOffset = sl->param_offset[g][l],
                 .imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, (uint32_t)l, 0,
@@ -811,7 +811,7 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
                                        VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, (uint32_t)sh->mips,
                                        regions);
     }
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         VkBufferImageCopy r = {
             .bufferOffset = sl->table_offset[i],
             .imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1},
@@ -826,12 +826,12 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
     ctx->vk.vkCmdCopyBuffer(cmd, staging, m->walk, 1, &wc);
 
     nb = 0;
-    for (int g = 0; g < sh->groups; ++g)
+    for (int g = 0; g < sh->groups; g++)
         image_barrier(&bars[nb++], m->params[g], (uint32_t)sh->mips, (uint32_t)sh->layers,
                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                       VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
                       VK_ACCESS_SHADER_READ_BIT);
-    for (int i = 0; i < 4; ++i)
+    for (int i = 0; i < 4; i++)
         image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                       VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
                       VK_ACCESS_SHADER_READ_BIT);
@@ -1009,7 +1009,7 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
         return btf_vk__check(ctx, vr, "vkAllocateDescriptorSets (material)");
 
     VkDescriptorImageInfo params[BTF_GPU_MAX_GROUPS], tables[4];
-    for (int g = 0; g < BTF_GPU_MAX_GROUPS; ++g) {
+    for (int g = 0; g < BTF_GPU_MAX_GROUPS; g++) {
         /* Slots past the material's groups are never read (the specialisation
          * compiles them out) but must hold a valid view. */
         params[g].sampler =
@@ -1017,7 +1017,7 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
         params[g].imageView = m->param_views[g < sh->groups ? g : 0];
         params[g].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
     }
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < 4; i++) {
         tables[i].sampler = ctx->table_sampler;
         tables[i].imageView = m->table_views[i];
         tables[i].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
@@ -1026,7 +1026,7 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     VkDescriptorBufferInfo walk = {m->walk, 0, VK_WHOLE_SIZE};
     VkWriteDescriptorSet w[BTF_GPU_MATERIAL_BINDINGS];
     memset(w, 0, sizeof w);
-    for (int i = 0; i < BTF_GPU_MATERIAL_BINDINGS; ++i) {
+    for (int i = 0; i < BTF_GPU_MATERIAL_BINDINGS; i++) {
         w[i].sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET;
         w[i].dstSet = m->set;
         w[i].dstBinding = (uint32_t)i;
@@ -1038,7 +1038,7 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     /* tables[] (view index, view weight, light index, light weight) bind in that order */
     _Static_assert(BTF_GPU_BINDING_LIGHT_WEIGHT == BTF_GPU_BINDING_VIEW_INDEX + 3,
                    "the four table bindings are consecutive");
-    for (int i = 0; i < 4; ++i)
+    for (int i = 0; i < 4; i++)
         w[BTF_GPU_BINDING_VIEW_INDEX + i].pImageInfo = &tables[i];
     w[BTF_GPU_BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     w[BTF_GPU_BINDING_REMAP].pBufferInfo = &buf;
@@ -1188,7 +1188,7 @@ btf_vk_result btf_vk_material_query_device_bytes(btf_vk_context *ctx,
     if (r == BTF_VK_SUCCESS)
         r = plan_memory(ctx, &sh, m, &pl);
     if (r == BTF_VK_SUCCESS) {
-        for (uint32_t b = 0; b < m->block_count; ++b)
+        for (uint32_t b = 0; b < m->block_count; b++)
             *out_bytes += m->blocks[b].size;
     }
     m->block_count = 0; /* planned only: nothing was allocated */
@@ -1227,7 +1227,7 @@ btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *mat
     if (!isfinite(len) || !(len > 0.0))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
                             "btf_vk_views_for_cone: axis is zero or not finite");
-    for (int k = 0; k < 3; ++k)
+    for (int k = 0; k < 3; k++)
         a[k] /= len;
     int n = table_size ? table_size : BTF_INTERP_DEFAULT_TABLE;
     if (n < 2 || n > BTF_INTERP_MAX_TABLE)
@@ -1246,15 +1246,15 @@ btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *mat
     }
     double limit = (double)half_angle_deg * 3.14159265358979 / 180.0;
     double h = 1.0 / n;
-    for (int j = 0; j < n; ++j) {
-        for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; j++) {
+        for (int i = 0; i < n; i++) {
             double cx = -1.0 + (2.0 * i + 1.0) / n, cy = -1.0 + (2.0 * j + 1.0) / n;
             double c[3], q[3];
             disc_direction(cx, cy, c);
             /* Angular radius of the texel around its centre: corners and edge
              * midpoints, with a margin for the curvature between them. */
             double radius = 0.0;
-            for (int k = 0; k < 8; ++k) {
+            for (int k = 0; k < 8; k++) {
                 static const int dx[8] = {-1, 1, -1, 1, 0, 0, -1, 1};
                 static const int dy[8] = {-1, -1, 1, 1, -1, 1, 0, 0};
                 disc_direction(cx + dx[k] * h, cy + dy[k] * h, q);
@@ -1264,7 +1264,7 @@ btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *mat
             if (angle_between(c, a) - 1.25 * radius > limit)
                 continue;
             size_t e = ((size_t)j * (size_t)n + (size_t)i) * 4;
-            for (int k = 0; k < 3; ++k) {
+            for (int k = 0; k < 3; k++) {
                 if (tables.view.weight[e + (size_t)k] > 0.0f &&
                     tables.view.index[e + (size_t)k] < material->n_views)
                     used[tables.view.index[e + (size_t)k]] = 1;
@@ -1272,7 +1272,7 @@ btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *mat
         }
     }
     int count = 0;
-    for (int v = 0; v < material->n_views; ++v) {
+    for (int v = 0; v < material->n_views; v++) {
         if (used[v])
             out_views[count++] = v;
     }
