@@ -88,6 +88,42 @@ bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char 
     return true;
 }
 
+bool btf_cli_string_option(int argc, char **argv, int *i, const char *name, const char **out,
+                           int *rc) {
+    const char *v = NULL;
+    bool missing = false;
+    if (!btf_cli_option(argc, argv, i, name, &v, &missing))
+        return false;
+    if (missing)
+        *rc = BTF_EXIT_USAGE;
+    else
+        *out = v;
+    return true;
+}
+
+bool btf_cli_int_option(int argc, char **argv, int *i, const char *name, int min, int max, int *out,
+                        int *rc) {
+    const char *v = NULL;
+    bool missing = false;
+    if (!btf_cli_option(argc, argv, i, name, &v, &missing))
+        return false;
+    if (missing || !btf_cli_parse_int(argv[0], name, v, min, max, out))
+        *rc = BTF_EXIT_USAGE;
+    return true;
+}
+
+int btf_cli_positional(const char *command, const char *arg, const char **slots[], int n) {
+    if (arg[0] == '-')
+        return btf_cli_usage_error(command, "unknown option '%s'", arg);
+    for (int k = 0; k < n; k++) {
+        if (!*slots[k]) {
+            *slots[k] = arg;
+            return BTF_EXIT_OK;
+        }
+    }
+    return btf_cli_usage_error(command, "unexpected argument '%s'", arg);
+}
+
 double btf_cli_now_s(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);

@@ -37,6 +37,18 @@ bool btf_cli_parse_double(const char *command, const char *option, const char *t
 bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char **value,
                     bool *missing);
 
+/* btf_cli_option for an option with a string value: on a match stores it in
+ * *out, or sets *rc to BTF_EXIT_USAGE when the value is missing. */
+bool btf_cli_string_option(int argc, char **argv, int *i, const char *name, const char **out,
+                           int *rc);
+/* The same for an integer in [min, max] (btf_cli_parse_int's error when not). */
+bool btf_cli_int_option(int argc, char **argv, int *i, const char *name, int min, int max, int *out,
+                        int *rc);
+/* `arg` is neither a flag nor a known option: an unknown option ('-...') is a
+ * usage error; otherwise it fills the first of slots[0..n-1] still NULL, and
+ * is a usage error when all are taken. Returns BTF_EXIT_OK or BTF_EXIT_USAGE. */
+int btf_cli_positional(const char *command, const char *arg, const char **slots[], int n);
+
 /* Progress on stderr, only when stderr is a terminal and not quiet. */
 typedef struct btf_cli_progress {
     bool enabled;

@@ -136,26 +136,42 @@ static int percentile_int(const int *v, size_t n, double q) {
 
 /* MAE, PSNR (peak 1), share of fits more than 1% above cminpack's residual,
  * ratio of the median RMS residuals. */
+typedef struct score_acc {
+    double ae, se;
+    size_t worse;
+    double *rms; /* per-fit RMS residual; NULL when out of memory (no median then) */
+} score_acc;
+
+static void score_begin(score_acc *a, const bench_case *bc) {
+    *a = (score_acc){.rms = malloc(bc->fits * sizeof *a->rms)};
+}
+
+/* Adds fit f's squared residual sum (its absolute errors are already in a->ae). */
+static void score_add(score_acc *a, const bench_case *bc, size_t f, double chi2) {
+    a->se += chi2;
+    if (bc->chi2_cm && chi2 > 1.01 * bc->chi2_cm[f] + 1e-12)
+        a->worse++;
+    if (a->rms)
+        a->rms[f] = sqrt(chi2 / bc->n_dirs);
+}
+
+static void score_end(score_acc *a, const bench_case *bc, bench_row *row) {
+    double count = (double)bc->fits * bc->n_dirs;
+    row->mae = a->ae / count;
+    row->psnr = a->se > 0.0 ? 10.0 * log10(count / a->se) : 999.0;
+    row->worse_share = bc->chi2_cm ? (double)a->worse / (double)bc->fits : 0.0;
+    double med = a->rms ? median_of(a->rms, bc->fits) : 0.0;
+    row->median_ratio = bc->cm_median_rms > 0.0 ? med / bc->cm_median_rms : 1.0;
+    free(a->rms);
+}
+
 static void score(const bench_case *bc, const float *params, bench_row *row) {
     const int n = bc->n_dirs;
-    double ae = 0.0, se = 0.0;
-    size_t worse = 0;
-    double *rms = malloc(bc->fits * sizeof *rms);
-    for (size_t f = 0; f < bc->fits; f++) {
-        double chi2 = fit_chi2(params + f * 5, bc->y + f * (size_t)n, bc->dirs, n, &ae);
-        se += chi2;
-        if (bc->chi2_cm && chi2 > 1.01 * bc->chi2_cm[f] + 1e-12)
-            worse++;
-        if (rms)
-            rms[f] = sqrt(chi2 / n);
-    }
-    double count = (double)bc->fits * n;
-    row->mae = ae / count;
-    row->psnr = se > 0.0 ? 10.0 * log10(count / se) : 999.0;
-    row->worse_share = bc->chi2_cm ? (double)worse / (double)bc->fits : 0.0;
-    double med = rms ? median_of(rms, bc->fits) : 0.0;
-    row->median_ratio = bc->cm_median_rms > 0.0 ? med / bc->cm_median_rms : 1.0;
-    free(rms);
+    score_acc a;
+    score_begin(&a, bc);
+    for (size_t f = 0; f < bc->fits; f++)
+        score_add(&a, bc, f, fit_chi2(params + f * 5, bc->y + f * (size_t)n, bc->dirs, n, &a.ae));
+    score_end(&a, bc, row);
 }
 
 /* ---- cminpack lmder on the same model: x = (rho, a, b, ln n) with the lobe
@@ -512,9 +528,8 @@ static btf_result run_pipeline(const bench_case *bc, int degree, btf_mapping_kin
         row->it_p99 = st.iterations_p99;
         /* the stored model, remap included, against the data */
         const int n = bc->n_dirs;
-        double ae = 0.0, se = 0.0;
-        size_t worse = 0;
-        double *rms = malloc(bc->fits * sizeof *rms);
+        score_acc a;
+        score_begin(&a, bc);
         for (size_t f = 0; f < bc->fits; f++) {
             int c = (int)(f % 3);
             double chi2 = 0.0;
@@ -527,22 +542,12 @@ static btf_result run_pipeline(const bench_case *bc, int degree, btf_mapping_kin
                                        m.poly_range[2 * i], m.poly_range[2 * i + 1], v);
                 }
                 double e = (double)v - bc->y[f * (size_t)n + (size_t)l];
-                ae += fabs(e);
+                a.ae += fabs(e);
                 chi2 += e * e;
             }
-            se += chi2;
-            if (bc->chi2_cm && chi2 > 1.01 * bc->chi2_cm[f] + 1e-12)
-                worse++;
-            if (rms)
-                rms[f] = sqrt(chi2 / n);
+            score_add(&a, bc, f, chi2);
         }
-        double count = (double)bc->fits * n;
-        row->mae = ae / count;
-        row->psnr = se > 0.0 ? 10.0 * log10(count / se) : 999.0;
-        row->worse_share = bc->chi2_cm ? (double)worse / (double)bc->fits : 0.0;
-        double med = rms ? median_of(rms, bc->fits) : 0.0;
-        row->median_ratio = bc->cm_median_rms > 0.0 ? med / bc->cm_median_rms : 1.0;
-        free(rms);
+        score_end(&a, bc, row);
     }
     free(half);
     btf_material_free(&m);
@@ -1094,9 +1099,9 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
 static int parse_args(int argc, char **argv, bench_opts *o) {
     *o = (bench_opts){.texels = 0, .view = -1};
     const char *cmd = argv[0];
+    int rc = BTF_EXIT_OK;
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = NULL;
-        bool missing = false;
+        const char *a = argv[i];
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             fputs(usage, stdout);
             return -1;
@@ -1106,31 +1111,143 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
             o->quiet = true;
         } else if (!strcmp(a, "--json")) {
             o->json = true;
-        } else if (btf_cli_option(argc, argv, &i, "--texels", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--texels", v, 16, 4000000, &o->texels))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--view", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--view", v, 0, 1000000, &o->view))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--csv", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->csv = v;
-        } else if (btf_cli_option(argc, argv, &i, "--plot", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->plot = v;
-        } else if (a[0] == '-') {
-            return btf_cli_usage_error(cmd, "unknown option '%s'", a);
-        } else if (!o->dataset) {
-            o->dataset = a;
+        } else if (btf_cli_int_option(argc, argv, &i, "--texels", 16, 4000000, &o->texels, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--view", 0, 1000000, &o->view, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--plot", &o->plot, &rc)) {
+            if (rc != BTF_EXIT_OK)
+                return rc;
         } else {
-            return btf_cli_usage_error(cmd, "unexpected argument '%s'", a);
+            const char **slots[] = {&o->dataset};
+            rc = btf_cli_positional(cmd, a, slots, 1);
+            if (rc != BTF_EXIT_OK)
+                return rc;
         }
     }
     if (o->texels == 0)
         o->texels = o->quick ? 500 : 10000;
     return BTF_EXIT_OK;
+}
+
+static void print_cpu(const char *model, const char *flags, btf_lafortune_isa best) {
+    printf("CPU: %s\nSIMD flags:", model);
+    static const char *const simd[] = {"sse2", "sse4_2", "avx", "avx2", "fma", "avx512f"};
+    for (size_t k = 0; k < sizeof simd / sizeof simd[0]; k++)
+        if (has_flag(flags, simd[k]))
+            printf(" %s", simd[k]);
+    printf("\nbatched fitter kernels: %s; %ld online CPUs\n", btf_lafortune_isa_name(best),
+           sysconf(_SC_NPROCESSORS_ONLN));
+    fflush(stdout);
+}
+
+/* The default settings' totals over the cases. */
+typedef struct bench_summary {
+    double fps, cm_fps, speedup, ratio, worse, scale;
+} bench_summary;
+
+static bench_summary summarize(const bench_case *cases, int n_cases, const double *scaling) {
+    double fits = 0, cpu = 0, cm_time = 0, ratio = 0, worse = 0;
+    for (int c = 0; c < n_cases; c++) {
+        fits += cases[c].def_fits;
+        cpu += cases[c].def_cpu;
+        cm_time += cases[c].cm_fits_per_s > 0 ? cases[c].def_fits / cases[c].cm_fits_per_s : 0;
+        if (cases[c].def_median_ratio > ratio)
+            ratio = cases[c].def_median_ratio;
+        if (cases[c].def_worse > worse)
+            worse = cases[c].def_worse;
+    }
+    bench_summary sm = {.ratio = ratio, .worse = worse};
+    sm.fps = cpu > 0 ? fits / cpu : 0;
+    sm.cm_fps = cm_time > 0 ? fits / cm_time : 0;
+    sm.speedup = sm.cm_fps > 0 ? sm.fps / sm.cm_fps : 0;
+    sm.scale = n_cases > 1 ? 0.5 * (scaling[0] + scaling[1]) : scaling[0];
+    return sm;
+}
+
+static void print_json(const bench_opts *o, const char *model, const char *flags,
+                       const bench_case *cases, int n_cases, const double *scaling,
+                       const row_list *rows, const bench_summary *sm) {
+    const btf_lafortune_isa best = btf_lafortune_isa_best();
+    FILE *out = stdout;
+    fprintf(out, "{\"cpu_model\":");
+    json_string(out, model);
+    fprintf(out, ",\"cpu_flags\":");
+    json_string(out, flags);
+    fprintf(out,
+            ",\"isa\":\"%s\",\"texels\":%d,\"fits_per_s_per_core\":%.1f,"
+            "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
+            "\"median_residual_ratio_vs_cminpack\":%.6f,\"worse_than_cminpack_share\":%.6g,"
+            "\"thread_scaling_2_vs_1\":%.3f,\"cases\":{",
+            btf_lafortune_isa_name(best), o->texels, finite_or(sm->fps, 0),
+            finite_or(sm->cm_fps, 0), finite_or(sm->speedup, 0), finite_or(sm->ratio, 0),
+            finite_or(sm->worse, 0), finite_or(sm->scale, 0));
+    for (int c = 0; c < n_cases; c++) {
+        const bench_case *bc = &cases[c];
+        double f = bc->def_cpu > 0 ? bc->def_fits / bc->def_cpu : 0;
+        fprintf(out,
+                "%s\"%s\":{\"fits\":%zu,\"fits_per_s_per_core\":%.1f,"
+                "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
+                "\"median_residual_ratio_vs_cminpack\":%.6f,"
+                "\"worse_than_cminpack_share\":%.6g,\"thread_scaling_2_vs_1\":%.3f}",
+                c ? "," : "", bc->name, bc->fits, f, bc->cm_fits_per_s,
+                bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0, bc->def_median_ratio,
+                bc->def_worse, scaling[c]);
+    }
+    fprintf(out, "},\"settings\":[");
+    for (int i = 0; i < rows->n; i++) {
+        const bench_row *w = &rows->rows[i];
+        fprintf(out,
+                "%s{\"case\":\"%s\",\"method\":\"%s\",\"isa\":\"%s\",\"precision\":\"%s\","
+                "\"max_iter\":%d,\"ftol\":%g,\"xtol\":%g,\"threads\":%d,\"degree\":%d,"
+                "\"mapping\":\"%s\",\"params\":\"%s\",\"fits_per_s_per_core\":%.1f,"
+                "\"wall_s\":%.5f,\"cpu_s\":%.5f,\"iterations_mean\":%.3f,"
+                "\"iterations_median\":%d,\"iterations_p99\":%d,\"mae\":%.6g,\"psnr\":%.4f,"
+                "\"worse_than_cminpack_share\":%.6g,"
+                "\"median_residual_ratio_vs_cminpack\":%.6g}",
+                i ? "," : "", w->case_name, w->method, w->isa, w->precision, w->max_iter, w->ftol,
+                w->xtol, w->threads, w->degree, w->mapping, w->params,
+                finite_or(w->fits_per_s_core, 0), w->wall_s, w->cpu_s, w->it_mean, w->it_median,
+                w->it_p99, finite_or(w->mae, 0), finite_or(w->psnr, 0),
+                finite_or(w->worse_share, 0), finite_or(w->median_ratio, 0));
+    }
+    fprintf(out, "]}\n");
+}
+
+static void print_table(const bench_opts *o, const bench_case *cases, int n_cases,
+                        const double *scaling, const row_list *rows, const bench_summary *sm) {
+    if (!o->quiet) { /* the per-setting table; --quiet keeps the summary */
+        printf("\n%-8s %-8s %-7s %-6s %5s %7s %7s %3s %3s %-9s %-5s %10s %7s %6s %5s %4s %9s "
+               "%6s %8s %7s\n",
+               "case", "method", "isa", "prec", "iters", "ftol", "xtol", "thr", "deg", "mapping",
+               "param", "fits/s/cpu", "us/fit", "wall", "itmed", "p99", "MAE", "PSNR", ">1%cm",
+               "med/cm");
+        for (int i = 0; i < rows->n; i++) {
+            const bench_row *w = &rows->rows[i];
+            char deg[8];
+            snprintf(deg, sizeof deg, "%d", w->degree);
+            printf("%-8s %-8s %-7s %-6s %5d %7.0e %7.0e %3d %3s %-9s %-5s %10.0f %7.2f %6.3f "
+                   "%5d %4d %9.6f %6.2f %8.5f %7.4f\n",
+                   w->case_name, w->method, w->isa, w->precision, w->max_iter, w->ftol, w->xtol,
+                   w->threads, w->degree < 0 ? "-" : deg, w->mapping, w->params, w->fits_per_s_core,
+                   w->fits_per_s_core > 0 ? 1e6 / w->fits_per_s_core : 0.0, w->wall_s, w->it_median,
+                   w->it_p99, w->mae, w->psnr, w->worse_share, w->median_ratio);
+        }
+    }
+    printf("\nsummary (default settings, 1 thread, %d texels per case):\n", o->texels);
+    for (int c = 0; c < n_cases; c++) {
+        const bench_case *bc = &cases[c];
+        double f = bc->def_cpu > 0 ? bc->def_fits / bc->def_cpu : 0;
+        printf("  %-8s batched %.0f fits/s/core, cminpack %.0f: %.1fx; median residual "
+               "%.5fx cminpack's; %.3f%% of fits >1%% above it; 2 threads %.2fx 1 thread "
+               "(wall)\n",
+               bc->name, f, bc->cm_fits_per_s, bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0,
+               bc->def_median_ratio, 100.0 * bc->def_worse, scaling[c]);
+    }
+    printf("  overall  %.0f fits/s/core, %.1fx cminpack\n", sm->fps, sm->speedup);
+    if (o->csv)
+        printf("wrote %s\n", o->csv);
+    if (o->plot)
+        printf("wrote %s\n", o->plot);
 }
 
 int btf_cmd_bench(int argc, char **argv) {
@@ -1141,17 +1258,8 @@ int btf_cmd_bench(int argc, char **argv) {
         return rc < 0 ? BTF_EXIT_OK : rc;
     char model[256], flags[8192];
     cpu_info(model, sizeof model, flags, sizeof flags);
-    const btf_lafortune_isa best = btf_lafortune_isa_best();
-    if (!o.json) {
-        printf("CPU: %s\nSIMD flags:", model);
-        static const char *const simd[] = {"sse2", "sse4_2", "avx", "avx2", "fma", "avx512f"};
-        for (size_t k = 0; k < sizeof simd / sizeof simd[0]; k++)
-            if (has_flag(flags, simd[k]))
-                printf(" %s", simd[k]);
-        printf("\nbatched fitter kernels: %s; %ld online CPUs\n", btf_lafortune_isa_name(best),
-               sysconf(_SC_NPROCESSORS_ONLN));
-        fflush(stdout);
-    }
+    if (!o.json)
+        print_cpu(model, flags, btf_lafortune_isa_best());
     btf_error err = {0};
     btf_result r = BTF_OK;
     bench_case cases[2];
@@ -1178,100 +1286,11 @@ int btf_cmd_bench(int argc, char **argv) {
         rc = btf_cli_runtime_error(cmd, r, &err);
         goto done;
     }
-    double fits = 0, cpu = 0, cm_time = 0, ratio = 0, worse = 0;
-    for (int c = 0; c < n_cases; c++) {
-        fits += cases[c].def_fits;
-        cpu += cases[c].def_cpu;
-        cm_time += cases[c].cm_fits_per_s > 0 ? cases[c].def_fits / cases[c].cm_fits_per_s : 0;
-        if (cases[c].def_median_ratio > ratio)
-            ratio = cases[c].def_median_ratio;
-        if (cases[c].def_worse > worse)
-            worse = cases[c].def_worse;
-    }
-    double fps = cpu > 0 ? fits / cpu : 0, cm_fps = cm_time > 0 ? fits / cm_time : 0;
-    double speedup = cm_fps > 0 ? fps / cm_fps : 0;
-    double scale = n_cases > 1 ? 0.5 * (scaling[0] + scaling[1]) : scaling[0];
-    if (o.json) {
-        FILE *out = stdout;
-        fprintf(out, "{\"cpu_model\":");
-        json_string(out, model);
-        fprintf(out, ",\"cpu_flags\":");
-        json_string(out, flags);
-        fprintf(out,
-                ",\"isa\":\"%s\",\"texels\":%d,\"fits_per_s_per_core\":%.1f,"
-                "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
-                "\"median_residual_ratio_vs_cminpack\":%.6f,\"worse_than_cminpack_share\":%.6g,"
-                "\"thread_scaling_2_vs_1\":%.3f,\"cases\":{",
-                btf_lafortune_isa_name(best), o.texels, finite_or(fps, 0), finite_or(cm_fps, 0),
-                finite_or(speedup, 0), finite_or(ratio, 0), finite_or(worse, 0),
-                finite_or(scale, 0));
-        for (int c = 0; c < n_cases; c++) {
-            const bench_case *bc = &cases[c];
-            double f = bc->def_cpu > 0 ? bc->def_fits / bc->def_cpu : 0;
-            fprintf(out,
-                    "%s\"%s\":{\"fits\":%zu,\"fits_per_s_per_core\":%.1f,"
-                    "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
-                    "\"median_residual_ratio_vs_cminpack\":%.6f,"
-                    "\"worse_than_cminpack_share\":%.6g,\"thread_scaling_2_vs_1\":%.3f}",
-                    c ? "," : "", bc->name, bc->fits, f, bc->cm_fits_per_s,
-                    bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0, bc->def_median_ratio,
-                    bc->def_worse, scaling[c]);
-        }
-        fprintf(out, "},\"settings\":[");
-        for (int i = 0; i < rows.n; i++) {
-            const bench_row *w = &rows.rows[i];
-            fprintf(out,
-                    "%s{\"case\":\"%s\",\"method\":\"%s\",\"isa\":\"%s\",\"precision\":\"%s\","
-                    "\"max_iter\":%d,\"ftol\":%g,\"xtol\":%g,\"threads\":%d,\"degree\":%d,"
-                    "\"mapping\":\"%s\",\"params\":\"%s\",\"fits_per_s_per_core\":%.1f,"
-                    "\"wall_s\":%.5f,\"cpu_s\":%.5f,\"iterations_mean\":%.3f,"
-                    "\"iterations_median\":%d,\"iterations_p99\":%d,\"mae\":%.6g,\"psnr\":%.4f,"
-                    "\"worse_than_cminpack_share\":%.6g,"
-                    "\"median_residual_ratio_vs_cminpack\":%.6g}",
-                    i ? "," : "", w->case_name, w->method, w->isa, w->precision, w->max_iter,
-                    w->ftol, w->xtol, w->threads, w->degree, w->mapping, w->params,
-                    finite_or(w->fits_per_s_core, 0), w->wall_s, w->cpu_s, w->it_mean, w->it_median,
-                    w->it_p99, finite_or(w->mae, 0), finite_or(w->psnr, 0),
-                    finite_or(w->worse_share, 0), finite_or(w->median_ratio, 0));
-        }
-        fprintf(out, "]}\n");
-    } else {
-        if (!o.quiet) { /* the per-setting table; --quiet keeps the summary */
-            printf("\n%-8s %-8s %-7s %-6s %5s %7s %7s %3s %3s %-9s %-5s %10s %7s %6s %5s %4s %9s "
-                   "%6s %8s %7s\n",
-                   "case", "method", "isa", "prec", "iters", "ftol", "xtol", "thr", "deg",
-                   "mapping", "param", "fits/s/cpu", "us/fit", "wall", "itmed", "p99", "MAE",
-                   "PSNR", ">1%cm", "med/cm");
-            for (int i = 0; i < rows.n; i++) {
-                const bench_row *w = &rows.rows[i];
-                char deg[8];
-                snprintf(deg, sizeof deg, "%d", w->degree);
-                printf("%-8s %-8s %-7s %-6s %5d %7.0e %7.0e %3d %3s %-9s %-5s %10.0f %7.2f %6.3f "
-                       "%5d %4d %9.6f %6.2f %8.5f %7.4f\n",
-                       w->case_name, w->method, w->isa, w->precision, w->max_iter, w->ftol, w->xtol,
-                       w->threads, w->degree < 0 ? "-" : deg, w->mapping, w->params,
-                       w->fits_per_s_core, w->fits_per_s_core > 0 ? 1e6 / w->fits_per_s_core : 0.0,
-                       w->wall_s, w->it_median, w->it_p99, w->mae, w->psnr, w->worse_share,
-                       w->median_ratio);
-            }
-        }
-        printf("\nsummary (default settings, 1 thread, %d texels per case):\n", o.texels);
-        for (int c = 0; c < n_cases; c++) {
-            const bench_case *bc = &cases[c];
-            double f = bc->def_cpu > 0 ? bc->def_fits / bc->def_cpu : 0;
-            printf("  %-8s batched %.0f fits/s/core, cminpack %.0f: %.1fx; median residual "
-                   "%.5fx cminpack's; %.3f%% of fits >1%% above it; 2 threads %.2fx 1 thread "
-                   "(wall)\n",
-                   bc->name, f, bc->cm_fits_per_s,
-                   bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0, bc->def_median_ratio,
-                   100.0 * bc->def_worse, scaling[c]);
-        }
-        printf("  overall  %.0f fits/s/core, %.1fx cminpack\n", fps, speedup);
-        if (o.csv)
-            printf("wrote %s\n", o.csv);
-        if (o.plot)
-            printf("wrote %s\n", o.plot);
-    }
+    bench_summary sm = summarize(cases, n_cases, scaling);
+    if (o.json)
+        print_json(&o, model, flags, cases, n_cases, scaling, &rows, &sm);
+    else
+        print_table(&o, cases, n_cases, scaling, &rows, &sm);
     rc = BTF_EXIT_OK;
 done:
     for (int c = 0; c < 2; c++)
