@@ -71,52 +71,155 @@ static const char *shard_mismatch(const btf_material *a, const btf_material *b, 
     return NULL;
 }
 
-int btf_cmd_merge(int argc, char **argv) {
+typedef struct merge_opts {
+    const char *out;
+    bool quiet, json;
+    const char **shards; /* argc slots, n_shards used */
+    int n_shards;
+} merge_opts;
+
+/* Returns BTF_EXIT_OK to go on, -1 after --help, or an exit code. */
+static int parse_args(int argc, char **argv, merge_opts *o) {
     const char *cmd = argv[0];
-    const char *out = NULL;
-    bool quiet = false, json = false;
-    const char **shards = calloc((size_t)argc, sizeof *shards);
-    int n_shards = 0;
-    if (!shards) {
-        fprintf(stderr, "btf merge: out of memory\n");
-        return BTF_EXIT_RUNTIME;
-    }
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = NULL;
         bool missing = false;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             fputs(usage, stdout);
-            free(shards);
-            return BTF_EXIT_OK;
+            return -1;
         } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            quiet = true;
+            o->quiet = true;
         } else if (!strcmp(a, "--json")) {
-            json = true;
+            o->json = true;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
-            out = argv[++i];
+            o->out = argv[++i];
         } else if (btf_cli_option(argc, argv, &i, "--out", &v, &missing)) {
-            if (missing) {
-                free(shards);
+            if (missing)
                 return BTF_EXIT_USAGE;
-            }
-            out = v;
+            o->out = v;
         } else if (a[0] == '-' && a[1] != '\0') {
-            free(shards);
             return btf_cli_usage_error(cmd, "unknown option '%s'", a);
         } else {
-            shards[n_shards++] = a;
+            o->shards[o->n_shards++] = a;
         }
     }
-    if (n_shards == 0 || !out) {
-        free(shards);
+    if (o->n_shards == 0 || !o->out)
         return btf_cli_usage_error(cmd,
-                                   n_shards == 0 ? "no SHARD given" : "missing -o MATERIAL.exr");
+                                   o->n_shards == 0 ? "no SHARD given" : "missing -o MATERIAL.exr");
+    return BTF_EXIT_OK;
+}
+
+/* Reads every shard into mats (*loaded of them read) and checks that each
+ * belongs with the first. */
+static int load_shards(const char *cmd, const merge_opts *o, btf_material *mats, int *loaded) {
+    btf_error err = {0};
+    for (int s = 0; s < o->n_shards; s++) {
+        btf_material_read_info ri = {.path = o->shards[s]};
+        btf_result r = btf_material_read(&ri, &mats[s], &err);
+        if (r != BTF_OK)
+            return btf_cli_runtime_error(cmd, r, &err);
+        (*loaded)++;
+        char why[1400];
+        const char *bad = s > 0 ? shard_mismatch(&mats[0], &mats[s], why, sizeof why) : NULL;
+        if (bad) {
+            fprintf(stderr, "btf merge: %s does not belong with %s: %s\n", o->shards[s],
+                    o->shards[0], bad);
+            return BTF_EXIT_RUNTIME;
+        }
+    }
+    return BTF_EXIT_OK;
+}
+
+/* owner[v]: the shard holding view v, or -1; params[v] its parameters.
+ * false (reported) when two shards hold the same view. */
+static bool assign_views(const merge_opts *o, const btf_material *mats, int *owner,
+                         float **params) {
+    const int n_views = mats[0].n_views;
+    for (int v = 0; v < n_views; v++)
+        owner[v] = -1;
+    for (int s = 0; s < o->n_shards; s++)
+        for (int v = 0; v < n_views; v++) {
+            if (!mats[s].params[v])
+                continue;
+            if (owner[v] >= 0) {
+                fprintf(stderr,
+                        "btf merge: view %d is in both %s and %s: shards must not overlap\n", v,
+                        o->shards[owner[v]], o->shards[s]);
+                return false;
+            }
+            owner[v] = s;
+            params[v] = mats[s].params[v];
+        }
+    return true;
+}
+
+/* The remap tables of every present view, gathered from its shard into
+ * *poly and *range (left NULL without a remap). false when out of memory. */
+static bool gather_remap(const btf_material *mats, const int *owner, float **poly, float **range) {
+    const btf_material *m0 = &mats[0];
+    if (m0->poly_degree <= 0)
+        return true;
+    size_t per_poly = (size_t)m0->n_lights * 3 * (size_t)(m0->poly_degree + 1);
+    size_t per_range = (size_t)m0->n_lights * 3 * 2;
+    *poly = calloc(per_poly * (size_t)m0->n_views, sizeof(float));
+    *range = calloc(per_range * (size_t)m0->n_views, sizeof(float));
+    if (!*poly || !*range)
+        return false;
+    for (int v = 0; v < m0->n_views; v++) {
+        if (owner[v] < 0)
+            continue;
+        const btf_material *ms = &mats[owner[v]];
+        memcpy(*poly + (size_t)v * per_poly, ms->poly + (size_t)v * per_poly,
+               per_poly * sizeof(float));
+        memcpy(*range + (size_t)v * per_range, ms->poly_range + (size_t)v * per_range,
+               per_range * sizeof(float));
+    }
+    return true;
+}
+
+static void print_summary(const merge_opts *o, const int *owner, int n_views) {
+    int present = 0;
+    for (int v = 0; v < n_views; v++)
+        present += owner[v] >= 0;
+    if (o->json) {
+        printf("{\"material\":");
+        btf_cli_json_string(stdout, o->out);
+        printf(",\"views_present\":%d,\"views\":%d,\"shards\":%d,\"missing_views\":[", present,
+               n_views, o->n_shards);
+        for (int v = 0, first = 1; v < n_views; v++)
+            if (owner[v] < 0) {
+                printf("%s%d", first ? "" : ",", v);
+                first = 0;
+            }
+        printf("]}\n");
+    } else if (!o->quiet) {
+        printf("wrote %s: %d of %d views from %d shards\n", o->out, present, n_views, o->n_shards);
+        if (present < n_views) {
+            printf("missing views:");
+            for (int v = 0; v < n_views; v++)
+                if (owner[v] < 0)
+                    printf(" %d", v);
+            printf("\n");
+        }
+    }
+}
+
+int btf_cmd_merge(int argc, char **argv) {
+    const char *cmd = argv[0];
+    merge_opts o = {.shards = calloc((size_t)argc, sizeof *o.shards)};
+    if (!o.shards) {
+        fprintf(stderr, "btf merge: out of memory\n");
+        return BTF_EXIT_RUNTIME;
+    }
+    int rc = parse_args(argc, argv, &o);
+    if (rc != BTF_EXIT_OK) {
+        free(o.shards);
+        return rc < 0 ? BTF_EXIT_OK : rc;
     }
 
-    int rc = BTF_EXIT_RUNTIME;
+    rc = BTF_EXIT_RUNTIME;
     btf_error err = {0};
-    btf_result r = BTF_OK;
-    btf_material *mats = calloc((size_t)n_shards, sizeof *mats);
+    btf_material *mats = calloc((size_t)o.n_shards, sizeof *mats);
     int *owner = NULL;
     float **params = NULL, *poly = NULL, *range = NULL;
     int loaded = 0;
@@ -124,22 +227,10 @@ int btf_cmd_merge(int argc, char **argv) {
         fprintf(stderr, "btf merge: out of memory\n");
         goto done;
     }
-    for (int s = 0; s < n_shards; s++) {
-        btf_material_read_info ri = {.path = shards[s]};
-        r = btf_material_read(&ri, &mats[s], &err);
-        if (r != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        loaded++;
-        char why[1400];
-        const char *bad = s > 0 ? shard_mismatch(&mats[0], &mats[s], why, sizeof why) : NULL;
-        if (bad) {
-            fprintf(stderr, "btf merge: %s does not belong with %s: %s\n", shards[s], shards[0],
-                    bad);
-            goto done;
-        }
-    }
+    rc = load_shards(cmd, &o, mats, &loaded);
+    if (rc != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
     const btf_material *m0 = &mats[0];
     owner = malloc(sizeof(int) * (size_t)m0->n_views);
     params = calloc((size_t)m0->n_views, sizeof *params);
@@ -147,40 +238,11 @@ int btf_cmd_merge(int argc, char **argv) {
         fprintf(stderr, "btf merge: out of memory\n");
         goto done;
     }
-    for (int v = 0; v < m0->n_views; v++)
-        owner[v] = -1;
-    for (int s = 0; s < n_shards; s++)
-        for (int v = 0; v < m0->n_views; v++) {
-            if (!mats[s].params[v])
-                continue;
-            if (owner[v] >= 0) {
-                fprintf(stderr,
-                        "btf merge: view %d is in both %s and %s: shards must not overlap\n", v,
-                        shards[owner[v]], shards[s]);
-                goto done;
-            }
-            owner[v] = s;
-            params[v] = mats[s].params[v];
-        }
-    size_t per_poly = 0, per_range = 0;
-    if (m0->poly_degree > 0) {
-        per_poly = (size_t)m0->n_lights * 3 * (size_t)(m0->poly_degree + 1);
-        per_range = (size_t)m0->n_lights * 3 * 2;
-        poly = calloc(per_poly * (size_t)m0->n_views, sizeof(float));
-        range = calloc(per_range * (size_t)m0->n_views, sizeof(float));
-        if (!poly || !range) {
-            fprintf(stderr, "btf merge: out of memory\n");
-            goto done;
-        }
-        for (int v = 0; v < m0->n_views; v++) {
-            if (owner[v] < 0)
-                continue;
-            const btf_material *ms = &mats[owner[v]];
-            memcpy(poly + (size_t)v * per_poly, ms->poly + (size_t)v * per_poly,
-                   per_poly * sizeof(float));
-            memcpy(range + (size_t)v * per_range, ms->poly_range + (size_t)v * per_range,
-                   per_range * sizeof(float));
-        }
+    if (!assign_views(&o, mats, owner, params))
+        goto done;
+    if (!gather_remap(mats, owner, &poly, &range)) {
+        fprintf(stderr, "btf merge: out of memory\n");
+        goto done;
     }
     btf_material merged = *m0;
     merged.params = params;
@@ -188,38 +250,12 @@ int btf_cmd_merge(int argc, char **argv) {
         merged.poly = poly;
         merged.poly_range = range;
     }
-    r = btf_material_write(out, &merged, &err);
+    btf_result r = btf_material_write(o.out, &merged, &err);
     if (r != BTF_OK) {
         rc = btf_cli_runtime_error(cmd, r, &err);
         goto done;
     }
-    if (json) {
-        int present = 0;
-        for (int v = 0; v < m0->n_views; v++)
-            present += owner[v] >= 0;
-        printf("{\"material\":");
-        btf_cli_json_string(stdout, out);
-        printf(",\"views_present\":%d,\"views\":%d,\"shards\":%d,\"missing_views\":[", present,
-               m0->n_views, n_shards);
-        for (int v = 0, first = 1; v < m0->n_views; v++)
-            if (owner[v] < 0) {
-                printf("%s%d", first ? "" : ",", v);
-                first = 0;
-            }
-        printf("]}\n");
-    } else if (!quiet) {
-        int present = 0;
-        for (int v = 0; v < m0->n_views; v++)
-            present += owner[v] >= 0;
-        printf("wrote %s: %d of %d views from %d shards\n", out, present, m0->n_views, n_shards);
-        if (present < m0->n_views) {
-            printf("missing views:");
-            for (int v = 0; v < m0->n_views; v++)
-                if (owner[v] < 0)
-                    printf(" %d", v);
-            printf("\n");
-        }
-    }
+    print_summary(&o, owner, m0->n_views);
     rc = BTF_EXIT_OK;
 done:
     for (int s = 0; s < loaded; s++)
@@ -229,6 +265,6 @@ done:
     free(params);
     free(poly);
     free(range);
-    free(shards);
+    free(o.shards);
     return rc;
 }
