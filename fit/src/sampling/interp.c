@@ -165,10 +165,9 @@ void btf_triangulation_free(btf_triangulation *tri) {
     memset(tri, 0, sizeof(*tri));
 }
 
-btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
-                                    btf_triangulation *out, btf_error *err) {
-    if (out)
-        memset(out, 0, sizeof(*out));
+/* Checks the create info; *n_h: the horizon ring size. */
+static btf_result check_create_info(const btf_triangulation_create_info *info,
+                                    const btf_triangulation *out, int *n_h, btf_error *err) {
     if (!info || !out)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_triangulation_create: info and out must not be NULL");
@@ -180,38 +179,45 @@ btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
         return btf__fail(err, BTF_ERROR_LIMIT,
                          "btf_triangulation_create: %d directions, at most %d are indexable",
                          s->count, BTF_INTERP_MAX_DIRECTIONS);
-    int n_h = info->horizon_count ? info->horizon_count : BTF_INTERP_DEFAULT_HORIZON;
-    if (n_h < 8 || n_h > MAX_HORIZON)
+    *n_h = info->horizon_count ? info->horizon_count : BTF_INTERP_DEFAULT_HORIZON;
+    if (*n_h < 8 || *n_h > MAX_HORIZON)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                         "btf_triangulation_create: horizon_count %d is outside 8..%d", n_h,
+                         "btf_triangulation_create: horizon_count %d is outside 8..%d", *n_h,
                          MAX_HORIZON);
-    out->allocator = btf__allocator_copy(info->allocator);
-    const btf_allocator *al = &out->allocator;
-    out->n_measured = s->count;
+    return BTF_OK;
+}
 
-    int max_v = s->count + n_h + 3;
-    int cap_tri = 4 * max_v + 8;
-    dt_work w = {0};
-    w.cap_tri = cap_tri;
-    w.x = btf__calloc(al, (size_t)max_v, sizeof(double));
-    w.y = btf__calloc(al, (size_t)max_v, sizeof(double));
-    int *source = btf__calloc(al, (size_t)max_v, sizeof(int));
-    w.tri = btf__calloc(al, (size_t)cap_tri * 3, sizeof(int));
-    w.cavity = btf__calloc(al, (size_t)cap_tri, sizeof(int));
-    w.in_cav = btf__calloc(al, (size_t)cap_tri, 1);
-    w.edges = btf__calloc(al, (size_t)cap_tri * 6, sizeof(int));
-    btf_result res = BTF_OK;
-    if (!w.x || !w.y || !source || !w.tri || !w.cavity || !w.in_cav || !w.edges) {
-        res = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
-                        "btf_triangulation_create: out of memory for %d directions", s->count);
-        goto done;
-    }
+/* The work arrays for max_v vertices, and *source (each vertex's direction). */
+static bool dt_work_alloc(dt_work *w, const btf_allocator *al, int max_v, int **source) {
+    w->cap_tri = 4 * max_v + 8;
+    w->x = btf__calloc(al, (size_t)max_v, sizeof(double));
+    w->y = btf__calloc(al, (size_t)max_v, sizeof(double));
+    *source = btf__calloc(al, (size_t)max_v, sizeof(int));
+    w->tri = btf__calloc(al, (size_t)w->cap_tri * 3, sizeof(int));
+    w->cavity = btf__calloc(al, (size_t)w->cap_tri, sizeof(int));
+    w->in_cav = btf__calloc(al, (size_t)w->cap_tri, 1);
+    w->edges = btf__calloc(al, (size_t)w->cap_tri * 6, sizeof(int));
+    return w->x && w->y && *source && w->tri && w->cavity && w->in_cav && w->edges;
+}
 
-    /* Vertices 0..2: the super-triangle; then the measured directions. */
+static void dt_work_free(dt_work *w, const btf_allocator *al) {
+    btf__free(al, w->x);
+    btf__free(al, w->y);
+    btf__free(al, w->tri);
+    btf__free(al, w->cavity);
+    btf__free(al, w->in_cav);
+    btf__free(al, w->edges);
+}
+
+/* Vertices 0..2: the super-triangle; then the measured directions (the
+ * duplicates and those below the horizon dropped), then the horizon ring
+ * (where no measured direction is near). Returns the vertex count; 3 when
+ * no direction was usable. */
+static int place_vertices(dt_work *w, int *source, const btf_sampling *s, int n_h) {
     for (int k = 0; k < 3; k++) {
         double ang = INTERP_PI / 2.0 + 2.0 * INTERP_PI * k / 3.0;
-        w.x[k] = SUPER_RADIUS * cos(ang);
-        w.y[k] = SUPER_RADIUS * sin(ang);
+        w->x[k] = SUPER_RADIUS * cos(ang);
+        w->y[k] = SUPER_RADIUS * sin(ang);
         source[k] = -2;
     }
     int nv = 3;
@@ -221,36 +227,77 @@ btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
             continue;
         int dup = 0;
         for (int v = 3; v < nv && !dup; v++)
-            dup = hypot(w.x[v] - px, w.y[v] - py) < DUPLICATE_EPS;
+            dup = hypot(w->x[v] - px, w->y[v] - py) < DUPLICATE_EPS;
         if (dup)
             continue;
-        w.x[nv] = px;
-        w.y[nv] = py;
+        w->x[nv] = px;
+        w->y[nv] = py;
         source[nv] = i;
         nv++;
     }
     int n_meas = nv - 3;
-    if (n_meas == 0) {
-        res = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                        "btf_triangulation_create: no direction of the sampling lies on or "
-                        "above the horizon");
-        goto done;
-    }
+    if (n_meas == 0)
+        return nv;
     double clearance = HORIZON_CLEARANCE * 2.0 * INTERP_PI / n_h;
     for (int k = 0; k < n_h; k++) {
         double ang = 2.0 * INTERP_PI * k / n_h;
         double hx = cos(ang), hy = sin(ang);
         int near = 0;
         for (int v = 3; v < 3 + n_meas && !near; v++)
-            near = hypot(w.x[v] - hx, w.y[v] - hy) < clearance;
+            near = hypot(w->x[v] - hx, w->y[v] - hy) < clearance;
         if (near)
             continue;
-        w.x[nv] = hx;
-        w.y[nv] = hy;
+        w->x[nv] = hx;
+        w->y[nv] = hy;
         source[nv] = -1;
         nv++;
     }
+    return nv;
+}
 
+/* Drops the super-triangle's fans and renumbers vertices without it, in
+ * place in w->tri. Returns the triangles kept. */
+static int drop_super_triangle(dt_work *w) {
+    int n_keep = 0;
+    for (int t = 0; t < w->n_tri; t++) {
+        const int *v = &w->tri[3 * t];
+        if (v[0] < 3 || v[1] < 3 || v[2] < 3)
+            continue;
+        for (int e = 0; e < 3; e++)
+            w->tri[3 * n_keep + e] = v[e] - 3;
+        n_keep++;
+    }
+    return n_keep;
+}
+
+btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
+                                    btf_triangulation *out, btf_error *err) {
+    if (out)
+        memset(out, 0, sizeof(*out));
+    int n_h = 0;
+    btf_result res = check_create_info(info, out, &n_h, err);
+    if (res != BTF_OK)
+        return res;
+    const btf_sampling *s = info->sampling;
+    out->allocator = btf__allocator_copy(info->allocator);
+    const btf_allocator *al = &out->allocator;
+    out->n_measured = s->count;
+
+    int max_v = s->count + n_h + 3;
+    dt_work w = {0};
+    int *source = NULL;
+    if (!dt_work_alloc(&w, al, max_v, &source)) {
+        res = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
+                        "btf_triangulation_create: out of memory for %d directions", s->count);
+        goto done;
+    }
+    int nv = place_vertices(&w, source, s, n_h);
+    if (nv == 3) {
+        res = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                        "btf_triangulation_create: no direction of the sampling lies on or "
+                        "above the horizon");
+        goto done;
+    }
     w.tri[0] = 0;
     w.tri[1] = 1;
     w.tri[2] = 2;
@@ -258,16 +305,7 @@ btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
     for (int v = 3; v < nv; v++)
         dt_insert(&w, v);
 
-    /* Drop the super-triangle's fans and renumber vertices without it. */
-    int n_keep = 0;
-    for (int t = 0; t < w.n_tri; t++) {
-        const int *v = &w.tri[3 * t];
-        if (v[0] < 3 || v[1] < 3 || v[2] < 3)
-            continue;
-        for (int e = 0; e < 3; e++)
-            w.tri[3 * n_keep + e] = v[e] - 3;
-        n_keep++;
-    }
+    int n_keep = drop_super_triangle(&w);
     out->n_vertices = nv - 3;
     out->n_triangles = n_keep;
     out->px = btf__calloc(al, (size_t)out->n_vertices, sizeof(double));
@@ -288,13 +326,8 @@ btf_result btf_triangulation_create(const btf_triangulation_create_info *info,
                         "btf_triangulation_create: the directions produced no triangle");
 
 done:
-    btf__free(al, w.x);
-    btf__free(al, w.y);
     btf__free(al, source);
-    btf__free(al, w.tri);
-    btf__free(al, w.cavity);
-    btf__free(al, w.in_cav);
-    btf__free(al, w.edges);
+    dt_work_free(&w, al);
     if (res != BTF_OK)
         btf_triangulation_free(out);
     return res;
@@ -302,12 +335,11 @@ done:
 
 /* Drops horizon corners, sorts by decreasing weight, and marks zero-weight
  * corners with index -1. */
-static int finish(const btf_triangulation *tri, const int vert[3], const double lam[3],
-                  int index[3], float weight[3]) {
+static int keep_corners(const int src3[3], const float w3[3], int index[3], float weight[3]) {
     int n = 0;
     for (int k = 0; k < 3; k++) {
-        int src = tri->source[vert[k]];
-        float wk = (float)lam[k];
+        int src = src3[k];
+        float wk = w3[k];
         if (src >= 0 && wk > 0.0f) {
             index[n] = src;
             weight[n] = wk;
@@ -330,6 +362,17 @@ static int finish(const btf_triangulation *tri, const int vert[3], const double 
     return n;
 }
 
+static int finish(const btf_triangulation *tri, const int vert[3], const double lam[3],
+                  int index[3], float weight[3]) {
+    int src[3];
+    float w[3];
+    for (int k = 0; k < 3; k++) {
+        src[k] = tri->source[vert[k]];
+        w[k] = (float)lam[k];
+    }
+    return keep_corners(src, w, index, weight);
+}
+
 static int zero_result(int index[3], float weight[3]) {
     for (int k = 0; k < 3; k++) {
         index[k] = -1;
@@ -338,11 +381,15 @@ static int zero_result(int index[3], float weight[3]) {
     return 0;
 }
 
-static int query_point(const btf_triangulation *tri, double px, double py, int index[3],
-                       float weight[3]) {
+/* The triangle with the largest smallest barycentric coordinate at p (the
+ * first one containing p, else the nearest-looking one outside the hull), its
+ * coordinates in lam and that smallest one in *best_m; -1 when no triangle
+ * has a positive area. */
+static int best_triangle(const btf_triangulation *tri, double px, double py, double lam[3],
+                         double *best_m) {
     const double *x = tri->px, *y = tri->py;
     int best_t = -1;
-    double best_m = -INFINITY, best_lam[3] = {0, 0, 0};
+    *best_m = -INFINITY;
     for (int t = 0; t < tri->n_triangles; t++) {
         const int *v = &tri->triangles[3 * t];
         double ax = x[v[0]], ay = y[v[0]];
@@ -354,16 +401,24 @@ static int query_point(const btf_triangulation *tri, double px, double py, int i
         double l2 = ((x[v[1]] - ax) * (py - ay) - (y[v[1]] - ay) * (px - ax)) / det;
         double l0 = 1.0 - l1 - l2;
         double m = fmin(l0, fmin(l1, l2));
-        if (m > best_m) {
-            best_m = m;
+        if (m > *best_m) {
+            *best_m = m;
             best_t = t;
-            best_lam[0] = l0;
-            best_lam[1] = l1;
-            best_lam[2] = l2;
+            lam[0] = l0;
+            lam[1] = l1;
+            lam[2] = l2;
         }
         if (m >= 0.0)
             break;
     }
+    return best_t;
+}
+
+static int query_point(const btf_triangulation *tri, double px, double py, int index[3],
+                       float weight[3]) {
+    const double *x = tri->px, *y = tri->py;
+    double best_m, best_lam[3] = {0, 0, 0};
+    int best_t = best_triangle(tri, px, py, best_lam, &best_m);
     if (best_t >= 0 && best_m >= -1e-12) {
         double sum = 0.0;
         for (int k = 0; k < 3; k++) {
@@ -495,29 +550,12 @@ int btf_interp_table_lookup(const btf_interp_table *table, float ux, float uy, f
     return count;
 }
 
-/* Triangle with the largest smallest barycentric coordinate at p: the one
- * containing p, or the nearest-looking one outside the hull. */
+/* The triangle containing p, or the nearest-looking one outside the hull
+ * (triangle 0 when none has a positive area). */
 static int locate(const btf_triangulation *tri, double px, double py) {
-    const double *x = tri->px, *y = tri->py;
-    int best_t = 0;
-    double best_m = -INFINITY;
-    for (int t = 0; t < tri->n_triangles; t++) {
-        const int *v = &tri->triangles[3 * t];
-        double ax = x[v[0]], ay = y[v[0]];
-        double det = orient(ax, ay, x[v[1]], y[v[1]], x[v[2]], y[v[2]]);
-        if (!(det > 0.0))
-            continue;
-        double l1 = ((px - ax) * (y[v[2]] - ay) - (py - ay) * (x[v[2]] - ax)) / det;
-        double l2 = ((x[v[1]] - ax) * (py - ay) - (y[v[1]] - ay) * (px - ax)) / det;
-        double m = fmin(1.0 - l1 - l2, fmin(l1, l2));
-        if (m > best_m) {
-            best_m = m;
-            best_t = t;
-        }
-        if (m >= 0.0)
-            break;
-    }
-    return best_t;
+    double lam[3], m;
+    int t = best_triangle(tri, px, py, lam, &m);
+    return t >= 0 ? t : 0;
 }
 
 typedef struct half_edge {
@@ -576,30 +614,13 @@ int btf_interp_walk_lookup(const btf_interp_walk *walk, float ux, float uy, floa
     }
     if (!(sum > 0.0f))
         return zero_result(index, weight);
-    int n = 0;
+    int src[3];
+    float w[3];
     for (int k = 0; k < 3; k++) {
-        int src = walk->links[8 * (size_t)t + k];
-        float wk = l[k] / sum;
-        if (src >= 0 && wk > 0.0f) {
-            index[n] = src;
-            weight[n] = wk;
-            n++;
-        }
+        src[k] = walk->links[8 * (size_t)t + k];
+        w[k] = l[k] / sum;
     }
-    for (int k = n; k < 3; k++) {
-        index[k] = -1;
-        weight[k] = 0.0f;
-    }
-    for (int i = 1; i < n; i++)
-        for (int j = i; j > 0 && weight[j] > weight[j - 1]; j--) {
-            float tw = weight[j];
-            weight[j] = weight[j - 1];
-            weight[j - 1] = tw;
-            int ti = index[j];
-            index[j] = index[j - 1];
-            index[j - 1] = ti;
-        }
-    return n;
+    return keep_corners(src, w, index, weight);
 }
 
 void btf_interp_walk_free(btf_interp_walk *walk) {
