@@ -56,10 +56,10 @@ static VkShaderModule shader(demo_gpu *gpu, const uint32_t *code, size_t bytes) 
     return m;
 }
 
-/* Layout, pool, set and pipeline for binding 0 (uniforms), 1 (a combined
- * image sampler) and, when `storage`, 2 (a storage buffer). */
-static int build_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint32_t *frag, size_t frag_bytes,
-                          int storage, const VkSpecializationInfo *spec, demo_pipe *p) {
+/* Set layout, pipeline layout, pool and the written set for binding 0
+ * (uniforms), 1 (a combined image sampler) and, when `storage`, 2 (a storage
+ * buffer). */
+static int create_descriptors(demo_gpu *gpu, int storage, demo_pipe *p) {
     VkDescriptorSetLayoutBinding b[3] = {
         {0, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1,
          VK_SHADER_STAGE_VERTEX_BIT | VK_SHADER_STAGE_FRAGMENT_BIT, NULL},
@@ -126,7 +126,13 @@ static int build_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint32_t *frag
          .pBufferInfo = &sbi},
     };
     vkUpdateDescriptorSets(gpu->device, nb, w, 0, NULL);
+    return 0;
+}
 
+/* The graphics pipeline: demo_plain.vert and `frag`, in p->layout. */
+static int create_graphics_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint32_t *frag,
+                                    size_t frag_bytes, const VkSpecializationInfo *spec,
+                                    demo_pipe *p) {
     VkShaderModule vs = shader(gpu, demo_plain_vert_spv, sizeof demo_plain_vert_spv);
     VkShaderModule fs = shader(gpu, frag, frag_bytes);
     int rc = 0;
@@ -227,6 +233,14 @@ out:
     if (fs)
         vkDestroyShaderModule(gpu->device, fs, gpu->allocator);
     return rc;
+}
+
+/* Descriptors and pipeline (create_descriptors, create_graphics_pipeline). */
+static int build_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint32_t *frag, size_t frag_bytes,
+                          int storage, const VkSpecializationInfo *spec, demo_pipe *p) {
+    if (create_descriptors(gpu, storage, p) != 0)
+        return 1;
+    return create_graphics_pipeline(gpu, pass, frag, frag_bytes, spec, p);
 }
 
 /* A sampled 2D array image filled from `staging` (tight rows, layer after
@@ -377,6 +391,12 @@ static int create_ubo(demo_gpu *gpu, demo_pipe *p) {
     return 0;
 }
 
+/* A linear value as its 8-bit sRGB code (clamped to 0..1 first). */
+static uint8_t srgb8(float v) {
+    v = v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
+    return (uint8_t)lrintf(255.0f * btf_linear_to_srgb(v));
+}
+
 static void *map_buffer(demo_gpu *gpu, demo_buffer *b) {
     void *map = NULL;
     if (vkMapMemory(gpu->device, b->memory, 0, VK_WHOLE_SIZE, 0, &map) != VK_SUCCESS)
@@ -399,11 +419,8 @@ int demo_lambert_create(demo_gpu *gpu, VkRenderPass pass, int width, int height,
         return fail(gpu, "vkMapMemory (staging) failed");
     }
     for (size_t i = 0; i < n; ++i) {
-        for (int c = 0; c < 3; ++c) {
-            float v = albedo_rgb[3 * i + (size_t)c];
-            v = v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
-            map[4 * i + (size_t)c] = (uint8_t)lrintf(255.0f * btf_linear_to_srgb(v));
-        }
+        for (int c = 0; c < 3; ++c)
+            map[4 * i + (size_t)c] = srgb8(albedo_rgb[3 * i + (size_t)c]);
         map[4 * i + 3] = 255;
     }
     vkUnmapMemory(gpu->device, staging.memory);
@@ -456,6 +473,126 @@ static int raw_tables(demo_gpu *gpu, const btf_interp_tables *t, const int *slot
     return rc;
 }
 
+/* The raw atlas: one layer a view, its nl lights as cols x rows cells of w x h. */
+typedef struct raw_atlas {
+    int nv, nl, w, h, cols, aw, ah, layers;
+} raw_atlas;
+
+/* The view and light directions (vxyz, lxyz: 3 floats each) and each view's
+ * layer (slot: -1 when not uploaded); 1 (in gpu->error) when the dataset
+ * or the view list does not suit raw mode. */
+static int raw_directions(demo_gpu *gpu, btf_dataset *ds, const demo_raw_info *info,
+                          const raw_atlas *at, float *vxyz, float *lxyz, int *slot) {
+    for (int v = 0; v < at->nv; ++v) {
+        const btf_direction *d = btf_dataset_view_dir(ds, v);
+        vxyz[3 * v] = d->x;
+        vxyz[3 * v + 1] = d->y;
+        vxyz[3 * v + 2] = d->z;
+        slot[v] = info->views ? -1 : v;
+        if (btf_dataset_light_count(ds, v) != at->nl)
+            return fail(gpu, "%s: view %d has %d lights, view 0 %d: raw mode needs one light set",
+                        info->dataset, v, btf_dataset_light_count(ds, v), at->nl);
+    }
+    for (int l = 0; l < at->nl; ++l) {
+        const btf_direction *d = btf_dataset_light_dir(ds, 0, l);
+        lxyz[3 * l] = d->x;
+        lxyz[3 * l + 1] = d->y;
+        lxyz[3 * l + 2] = d->z;
+    }
+    for (int i = 0; info->views && i < at->layers; ++i) {
+        if (info->views[i] < 0 || info->views[i] >= at->nv)
+            return fail(gpu, "raw mode: view %d out of 0..%d", info->views[i], at->nv - 1);
+        slot[info->views[i]] = i;
+    }
+    return 0;
+}
+
+/* Decodes the uploaded views one at a time into the mapped staging memory
+ * (the host never holds more than one decoded view). */
+static int raw_fill(demo_gpu *gpu, btf_dataset *ds, const demo_raw_info *info, const raw_atlas *at,
+                    uint8_t *map) {
+    size_t layer_bytes = (size_t)at->aw * (size_t)at->ah * 4;
+    memset(map, 0, layer_bytes * (size_t)at->layers);
+    const int nl = at->nl, w = at->w, h = at->h;
+    for (int i = 0; i < at->layers; ++i) {
+        int v = info->views ? info->views[i] : i;
+        btf_view_data vd;
+        btf_error err;
+        memset(&err, 0, sizeof err);
+        if (btf_dataset_load_view(ds, v, &vd, &err) != BTF_OK)
+            return fail(gpu, "%s", err.message);
+        uint8_t *layer = map + layer_bytes * (size_t)i;
+        for (int l = 0; l < nl; ++l) {
+            int cx = (l % at->cols) * w, cy = (l / at->cols) * h;
+            for (int y = 0; y < h; ++y) {
+                for (int x = 0; x < w; ++x) {
+                    size_t t = (size_t)y * (size_t)w + (size_t)x;
+                    uint8_t *px =
+                        layer + (((size_t)(cy + y) * (size_t)at->aw) + (size_t)(cx + x)) * 4;
+                    for (int c = 0; c < 3; ++c)
+                        px[c] = srgb8(vd.samples[(t * 3 + (size_t)c) * (size_t)nl + (size_t)l]);
+                    px[3] = 255;
+                }
+            }
+        }
+        btf_view_data_free(&vd);
+    }
+    return 0;
+}
+
+/* 2D_ARRAY view even for one layer: the shader declares sampler2DArray. */
+static int raw_array_view(demo_gpu *gpu, demo_pipe *out) {
+    vkDestroyImageView(gpu->device, out->view, gpu->allocator);
+    VkImageViewCreateInfo vi = {
+        .sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
+        .image = out->image,
+        .viewType = VK_IMAGE_VIEW_TYPE_2D_ARRAY,
+        .format = VK_FORMAT_R8G8B8A8_SRGB,
+        .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1},
+    };
+    if (vkCreateImageView(gpu->device, &vi, gpu->allocator, &out->view) != VK_SUCCESS) {
+        out->view = VK_NULL_HANDLE;
+        return fail(gpu, "vkCreateImageView failed");
+    }
+    return 0;
+}
+
+/* The atlas geometry, checked against raw mode's needs and the device's limits. */
+static int raw_geometry(demo_gpu *gpu, const demo_raw_info *info, const btf_dataset_desc *desc,
+                        raw_atlas *at) {
+    at->nv = desc->n_views;
+    at->nl = desc->n_lights;
+    at->w = desc->width;
+    at->h = desc->height;
+    at->cols = (int)ceil(sqrt((double)at->nl));
+    int rows = (at->nl + at->cols - 1) / at->cols;
+    at->aw = at->cols * at->w;
+    at->ah = rows * at->h;
+    at->layers = info->views ? info->n_views : at->nv;
+    if (at->nv < 1 || at->nl < 3 || at->layers < 1 || at->layers > at->nv)
+        return fail(gpu, "%s: %d views, %d lights: raw mode needs views and at least 3 lights",
+                    info->dataset, at->nv, at->nl);
+    if ((uint32_t)at->aw > gpu->props.limits.maxImageDimension2D ||
+        (uint32_t)at->ah > gpu->props.limits.maxImageDimension2D ||
+        (uint32_t)at->layers > gpu->props.limits.maxImageArrayLayers)
+        return fail(gpu,
+                    "%s: an atlas of %dx%d x %d layers exceeds the device's image limits (%u, %u)",
+                    info->dataset, at->aw, at->ah, at->layers,
+                    gpu->props.limits.maxImageDimension2D, gpu->props.limits.maxImageArrayLayers);
+    return 0;
+}
+
+/* The raw pipeline, its view and light interpolation chosen by specialisation. */
+static int raw_pipeline(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info,
+                        demo_pipe *out) {
+    VkBool32 spec_data[2] = {info->view_interp ? VK_TRUE : VK_FALSE,
+                             info->light_interp ? VK_TRUE : VK_FALSE};
+    VkSpecializationMapEntry entries[2] = {{0, 0, sizeof(VkBool32)},
+                                           {1, sizeof(VkBool32), sizeof(VkBool32)}};
+    VkSpecializationInfo spec = {2, entries, sizeof spec_data, spec_data};
+    return build_pipeline(gpu, pass, demo_raw_frag_spv, sizeof demo_raw_frag_spv, 1, &spec, out);
+}
+
 int demo_raw_create(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info, demo_pipe *out) {
     memset(out, 0, sizeof *out);
     btf_error err;
@@ -476,129 +613,47 @@ int demo_raw_create(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info,
     memset(&tables, 0, sizeof tables);
     demo_buffer staging;
     memset(&staging, 0, sizeof staging);
-    int nv = desc.n_views, nl = desc.n_lights, w = desc.width, h = desc.height;
-    int cols = (int)ceil(sqrt((double)nl));
-    int rows = (nl + cols - 1) / cols;
-    int aw = cols * w, ah = rows * h;
-    int layers = info->views ? info->n_views : nv;
-    if (nv < 1 || nl < 3 || layers < 1 || layers > nv) {
-        fail(gpu, "%s: %d views, %d lights: raw mode needs views and at least 3 lights",
-             info->dataset, nv, nl);
+    raw_atlas at;
+    if (raw_geometry(gpu, info, &desc, &at) != 0)
         goto done;
-    }
-    if ((uint32_t)aw > gpu->props.limits.maxImageDimension2D ||
-        (uint32_t)ah > gpu->props.limits.maxImageDimension2D ||
-        (uint32_t)layers > gpu->props.limits.maxImageArrayLayers) {
-        fail(gpu, "%s: an atlas of %dx%d x %d layers exceeds the device's image limits (%u, %u)",
-             info->dataset, aw, ah, layers, gpu->props.limits.maxImageDimension2D,
-             gpu->props.limits.maxImageArrayLayers);
-        goto done;
-    }
-    vxyz = malloc((size_t)nv * 3 * sizeof *vxyz);
-    lxyz = malloc((size_t)nl * 3 * sizeof *lxyz);
-    slot = malloc((size_t)nv * sizeof *slot);
+    vxyz = malloc((size_t)at.nv * 3 * sizeof *vxyz);
+    lxyz = malloc((size_t)at.nl * 3 * sizeof *lxyz);
+    slot = malloc((size_t)at.nv * sizeof *slot);
     if (!vxyz || !lxyz || !slot) {
         fail(gpu, "out of memory");
         goto done;
     }
-    for (int v = 0; v < nv; ++v) {
-        const btf_direction *d = btf_dataset_view_dir(ds, v);
-        vxyz[3 * v] = d->x;
-        vxyz[3 * v + 1] = d->y;
-        vxyz[3 * v + 2] = d->z;
-        slot[v] = info->views ? -1 : v;
-        if (btf_dataset_light_count(ds, v) != nl) {
-            fail(gpu, "%s: view %d has %d lights, view 0 %d: raw mode needs one light set",
-                 info->dataset, v, btf_dataset_light_count(ds, v), nl);
-            goto done;
-        }
-    }
-    for (int l = 0; l < nl; ++l) {
-        const btf_direction *d = btf_dataset_light_dir(ds, 0, l);
-        lxyz[3 * l] = d->x;
-        lxyz[3 * l + 1] = d->y;
-        lxyz[3 * l + 2] = d->z;
-    }
-    for (int i = 0; info->views && i < layers; ++i) {
-        if (info->views[i] < 0 || info->views[i] >= nv) {
-            fail(gpu, "raw mode: view %d out of 0..%d", info->views[i], nv - 1);
-            goto done;
-        }
-        slot[info->views[i]] = i;
-    }
+    if (raw_directions(gpu, ds, info, &at, vxyz, lxyz, slot) != 0)
+        goto done;
     btf_interp_tables_create_info ti = {.views = &vs, .lights = &ls, .size = info->table_size};
-    if (btf_sampling_from_vectors(vxyz, nv, NULL, &vs, &err) != BTF_OK ||
-        btf_sampling_from_vectors(lxyz, nl, NULL, &ls, &err) != BTF_OK ||
+    if (btf_sampling_from_vectors(vxyz, at.nv, NULL, &vs, &err) != BTF_OK ||
+        btf_sampling_from_vectors(lxyz, at.nl, NULL, &ls, &err) != BTF_OK ||
         btf_interp_tables_create(&ti, &tables, &err) != BTF_OK) {
         fail(gpu, "%s: %s", info->dataset, err.message);
         goto done;
     }
-    size_t layer_bytes = (size_t)aw * (size_t)ah * 4;
+    size_t layer_bytes = (size_t)at.aw * (size_t)at.ah * 4;
     if (demo_buffer_create(gpu, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, NULL,
-                           layer_bytes * (size_t)layers, &staging) != 0)
+                           layer_bytes * (size_t)at.layers, &staging) != 0)
         goto done;
     uint8_t *map = map_buffer(gpu, &staging);
     if (!map) {
         fail(gpu, "vkMapMemory (staging) failed");
         goto done;
     }
-    memset(map, 0, layer_bytes * (size_t)layers);
-    /* One view at a time: the host never holds more than one decoded view. */
-    for (int i = 0; i < layers; ++i) {
-        int v = info->views ? info->views[i] : i;
-        btf_view_data vd;
-        if (btf_dataset_load_view(ds, v, &vd, &err) != BTF_OK) {
-            vkUnmapMemory(gpu->device, staging.memory);
-            fail(gpu, "%s", err.message);
-            goto done;
-        }
-        uint8_t *layer = map + layer_bytes * (size_t)i;
-        for (int l = 0; l < nl; ++l) {
-            int cx = (l % cols) * w, cy = (l / cols) * h;
-            for (int y = 0; y < h; ++y) {
-                for (int x = 0; x < w; ++x) {
-                    size_t t = (size_t)y * (size_t)w + (size_t)x;
-                    uint8_t *px = layer + (((size_t)(cy + y) * (size_t)aw) + (size_t)(cx + x)) * 4;
-                    for (int c = 0; c < 3; ++c) {
-                        float s = vd.samples[(t * 3 + (size_t)c) * (size_t)nl + (size_t)l];
-                        s = s > 0.0f ? (s < 1.0f ? s : 1.0f) : 0.0f;
-                        px[c] = (uint8_t)lrintf(255.0f * btf_linear_to_srgb(s));
-                    }
-                    px[3] = 255;
-                }
-            }
-        }
-        btf_view_data_free(&vd);
-    }
+    int filled = raw_fill(gpu, ds, info, &at, map);
     vkUnmapMemory(gpu->device, staging.memory);
-    out->layers = layers;
-    if (create_ubo(gpu, out) != 0 ||
-        upload_image(gpu, VK_FORMAT_R8G8B8A8_SRGB, aw, ah, layers, &staging, out) != 0 ||
-        create_sampler(gpu, VK_FILTER_NEAREST, out) != 0 ||
-        raw_tables(gpu, &tables, slot, nv, nl, cols, w, h, out) != 0)
+    if (filled != 0)
         goto done;
-    /* 2D_ARRAY view even for one layer: the shader declares sampler2DArray. */
-    if (layers == 1) {
-        vkDestroyImageView(gpu->device, out->view, gpu->allocator);
-        VkImageViewCreateInfo vi = {
-            .sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
-            .image = out->image,
-            .viewType = VK_IMAGE_VIEW_TYPE_2D_ARRAY,
-            .format = VK_FORMAT_R8G8B8A8_SRGB,
-            .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1},
-        };
-        if (vkCreateImageView(gpu->device, &vi, gpu->allocator, &out->view) != VK_SUCCESS) {
-            out->view = VK_NULL_HANDLE;
-            fail(gpu, "vkCreateImageView failed");
-            goto done;
-        }
-    }
-    VkBool32 spec_data[2] = {info->view_interp ? VK_TRUE : VK_FALSE,
-                             info->light_interp ? VK_TRUE : VK_FALSE};
-    VkSpecializationMapEntry entries[2] = {{0, 0, sizeof(VkBool32)},
-                                           {1, sizeof(VkBool32), sizeof(VkBool32)}};
-    VkSpecializationInfo spec = {2, entries, sizeof spec_data, spec_data};
-    if (build_pipeline(gpu, pass, demo_raw_frag_spv, sizeof demo_raw_frag_spv, 1, &spec, out) != 0)
+    out->layers = at.layers;
+    if (create_ubo(gpu, out) != 0 ||
+        upload_image(gpu, VK_FORMAT_R8G8B8A8_SRGB, at.aw, at.ah, at.layers, &staging, out) != 0 ||
+        create_sampler(gpu, VK_FILTER_NEAREST, out) != 0 ||
+        raw_tables(gpu, &tables, slot, at.nv, at.nl, at.cols, at.w, at.h, out) != 0)
+        goto done;
+    if (at.layers == 1 && raw_array_view(gpu, out) != 0)
+        goto done;
+    if (raw_pipeline(gpu, pass, info, out) != 0)
         goto done;
     rc = 0;
 done:
