@@ -253,7 +253,12 @@ static void test_parse_names(void **state) {
     assert_float_equal(n.tl, 37.5, 1e-6);
     assert_float_equal(n.pl, 7.5, 1e-6);
     assert_int_equal(n.format, BTF_IMAGE_FORMAT_EXR);
+}
 
+static void test_parse_names_prefixed(void **state) {
+    (void)state;
+    btf__ubo_name n;
+    char why[256];
     /* anything before the angle tokens: a material's name, then an index */
     assert_int_equal(
         btf__parse_ubo_name("WoolPKNT008_00000_tl000_pl000_tv000_pv000.jpg", &n, why, sizeof why),
@@ -287,6 +292,12 @@ static void test_parse_names(void **state) {
     assert_int_equal(n.index, 7);
     assert_float_equal(n.tl, 1, 0);
     assert_float_equal(n.pv, 4, 0);
+}
+
+static void test_parse_names_bad(void **state) {
+    (void)state;
+    btf__ubo_name n;
+    char why[256];
     /* the angles must come last, and together */
     assert_int_equal(
         btf__parse_ubo_name("tl015_pl000_tv015_pv000_WoolPKNT008.png", &n, why, sizeof why),
@@ -325,7 +336,11 @@ static void test_parse_names(void **state) {
                      BTF__NAME_BAD);
     assert_int_equal(btf__parse_ubo_name("tl15._pl000_tv015_pv000.png", &n, why, sizeof why),
                      BTF__NAME_BAD);
+}
 
+static void test_parse_view_folder(void **state) {
+    (void)state;
+    char why[256];
     float tv, pv;
     assert_int_equal(btf__parse_view_folder("tv030_pv030", &tv, &pv, why, sizeof why),
                      BTF__NAME_OK);
@@ -1353,6 +1368,9 @@ static void test_cli_info(void **state) {
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_parse_names),
+        cmocka_unit_test(test_parse_names_prefixed),
+        cmocka_unit_test(test_parse_names_bad),
+        cmocka_unit_test(test_parse_view_folder),
         cmocka_unit_test(test_parse_lp),
         cmocka_unit_test(test_parse_manifest),
         cmocka_unit_test(test_view_bytes),
