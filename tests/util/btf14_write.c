@@ -102,15 +102,8 @@ static void put_fixed_string(btf_test_bytes *b, const char *s) {
     put(b, f, 80);
 }
 
-int btf_test_btf14_build(btf_test_btf14 *s, btf_test_bytes *out) {
-    memset(out, 0, sizeof *out);
-    const size_t V = (size_t)s->n_views, L = (size_t)s->n_lights;
-    const size_t T = (size_t)s->width * (size_t)s->height;
-    mark(out, "signature");
-    static const char *const sig[] = {"!DFMF08FC", "!FMF12FCE", "!FMF06FC"};
-    put(out, sig[s->kind], strlen(sig[s->kind]));
-    if (s->rotations >= 0)
-        put(out, "R", 1);
+/* The header: its size, version, strings and the version-dependent fields. */
+static void put_header(btf_test_bytes *out, const btf_test_btf14 *s) {
     mark(out, "header");
     static const char xml[] = "<btf sample=\"test\"/>";
     const char *names = s->color_model == 11 ? "YUV" : "RGB";
@@ -147,6 +140,11 @@ int btf_test_btf14_build(btf_test_btf14 *s, btf_test_bytes *out) {
             put(out, names + c, 1);
         }
     }
+}
+
+/* Per view: its angles, then the light count and the lights' angles. */
+static void put_directions(btf_test_bytes *out, const btf_test_btf14 *s) {
+    const size_t V = (size_t)s->n_views, L = (size_t)s->n_lights;
     mark(out, "view count");
     put_u32(out, (uint32_t)V);
     for (size_t v = 0; v < V; v++) {
@@ -166,6 +164,91 @@ int btf_test_btf14_build(btf_test_btf14 *s, btf_test_bytes *out) {
             put_f32(out, s->light_angles[2 * l + 1]);
         }
     }
+}
+
+/* DFMF: the colour transform, then per channel one factorisation. */
+static void put_dfmf(btf_test_bytes *out, const btf_test_btf14 *s) {
+    const size_t V = (size_t)s->n_views, L = (size_t)s->n_lights;
+    const size_t T = (size_t)s->width * (size_t)s->height;
+    mark(out, "dfmf components");
+    put_u32(out, (uint32_t)s->components[0]);
+    mark(out, "colour model");
+    put_u32(out, (uint32_t)s->color_model);
+    for (int i = 0; i < 12; i++) /* mean, transform */
+        put_f32(out, i >= 3 && (i - 3) % 4 == 0 ? 1.0f : 0.0f);
+    for (int c = 0; c < 3; c++) {
+        char name[40];
+        const size_t k = (size_t)s->components[c];
+        snprintf(name, sizeof name, "channel %d scalar size", c);
+        mark(out, name);
+        put_u8(out, (uint32_t)s->scalar_size);
+        snprintf(name, sizeof name, "channel %d components", c);
+        mark(out, name);
+        put_u32(out, (uint32_t)k);
+        snprintf(name, sizeof name, "channel %d rows", c);
+        mark(out, name);
+        put_u32(out, (uint32_t)(V * L));
+        snprintf(name, sizeof name, "channel %d columns", c);
+        mark(out, name);
+        put_u32(out, (uint32_t)T);
+        snprintf(name, sizeof name, "channel %d singular", c);
+        mark(out, name);
+        put_singular(out, s->scalar_size, (int)k);
+        snprintf(name, sizeof name, "channel %d U", c);
+        mark(out, name);
+        put_scalars(out, s->scalar_size, s->u[c], V * L * k);
+        snprintf(name, sizeof name, "channel %d SxV", c);
+        mark(out, name);
+        put_scalars(out, s->scalar_size, s->sxv[c], T * k);
+    }
+}
+
+/* FMF: (FMF1: its extension) one factorisation of all three channels. */
+static void put_fmf(btf_test_bytes *out, const btf_test_btf14 *s) {
+    const size_t V = (size_t)s->n_views, L = (size_t)s->n_lights;
+    const size_t T = (size_t)s->width * (size_t)s->height;
+    if (s->kind == BTF_TEST_FMF1) {
+        mark(out, "ext version");
+        put_u8(out, (uint32_t)s->ext_version);
+        if (s->ext_version >= 1) {
+            mark(out, "drr");
+            put_u32(out, (uint32_t)s->drr);
+        }
+        if (s->ext_version >= 2) {
+            mark(out, "height map");
+            put_u32(out, 2);
+            put_u32(out, 1);
+            put_u32(out, 0x3c003c00u); /* two uint16 heights */
+        }
+    }
+    const size_t k = (size_t)s->components[0];
+    mark(out, "components");
+    put_u32(out, (uint32_t)k);
+    mark(out, "scalar size");
+    put_u8(out, (uint32_t)s->scalar_size);
+    mark(out, "components 2");
+    put_u32(out, (uint32_t)k);
+    mark(out, "rows");
+    put_u32(out, (uint32_t)(V * L * 3));
+    mark(out, "columns");
+    put_u32(out, (uint32_t)T);
+    mark(out, "singular");
+    put_singular(out, s->scalar_size, (int)k);
+    mark(out, "U");
+    put_scalars(out, s->scalar_size, s->u[0], V * L * 3 * k);
+    mark(out, "SxV");
+    put_scalars(out, s->scalar_size, s->sxv[0], T * k);
+}
+
+int btf_test_btf14_build(btf_test_btf14 *s, btf_test_bytes *out) {
+    memset(out, 0, sizeof *out);
+    mark(out, "signature");
+    static const char *const sig[] = {"!DFMF08FC", "!FMF12FCE", "!FMF06FC"};
+    put(out, sig[s->kind], strlen(sig[s->kind]));
+    if (s->rotations >= 0)
+        put(out, "R", 1);
+    put_header(out, s);
+    put_directions(out, s);
     mark(out, "width");
     put_u32(out, (uint32_t)s->width);
     mark(out, "height");
@@ -177,71 +260,10 @@ int btf_test_btf14_build(btf_test_btf14 *s, btf_test_bytes *out) {
             for (int i = 0; i < 9; i++)
                 put_f32(out, i % 4 == 0 ? 1.0f : 0.0f);
     }
-    if (s->kind == BTF_TEST_DFMF) {
-        mark(out, "dfmf components");
-        put_u32(out, (uint32_t)s->components[0]);
-        mark(out, "colour model");
-        put_u32(out, (uint32_t)s->color_model);
-        for (int i = 0; i < 12; i++) /* mean, transform */
-            put_f32(out, i >= 3 && (i - 3) % 4 == 0 ? 1.0f : 0.0f);
-        for (int c = 0; c < 3; c++) {
-            char name[40];
-            const size_t k = (size_t)s->components[c];
-            snprintf(name, sizeof name, "channel %d scalar size", c);
-            mark(out, name);
-            put_u8(out, (uint32_t)s->scalar_size);
-            snprintf(name, sizeof name, "channel %d components", c);
-            mark(out, name);
-            put_u32(out, (uint32_t)k);
-            snprintf(name, sizeof name, "channel %d rows", c);
-            mark(out, name);
-            put_u32(out, (uint32_t)(V * L));
-            snprintf(name, sizeof name, "channel %d columns", c);
-            mark(out, name);
-            put_u32(out, (uint32_t)T);
-            snprintf(name, sizeof name, "channel %d singular", c);
-            mark(out, name);
-            put_singular(out, s->scalar_size, (int)k);
-            snprintf(name, sizeof name, "channel %d U", c);
-            mark(out, name);
-            put_scalars(out, s->scalar_size, s->u[c], V * L * k);
-            snprintf(name, sizeof name, "channel %d SxV", c);
-            mark(out, name);
-            put_scalars(out, s->scalar_size, s->sxv[c], T * k);
-        }
-    } else {
-        if (s->kind == BTF_TEST_FMF1) {
-            mark(out, "ext version");
-            put_u8(out, (uint32_t)s->ext_version);
-            if (s->ext_version >= 1) {
-                mark(out, "drr");
-                put_u32(out, (uint32_t)s->drr);
-            }
-            if (s->ext_version >= 2) {
-                mark(out, "height map");
-                put_u32(out, 2);
-                put_u32(out, 1);
-                put_u32(out, 0x3c003c00u); /* two uint16 heights */
-            }
-        }
-        const size_t k = (size_t)s->components[0];
-        mark(out, "components");
-        put_u32(out, (uint32_t)k);
-        mark(out, "scalar size");
-        put_u8(out, (uint32_t)s->scalar_size);
-        mark(out, "components 2");
-        put_u32(out, (uint32_t)k);
-        mark(out, "rows");
-        put_u32(out, (uint32_t)(V * L * 3));
-        mark(out, "columns");
-        put_u32(out, (uint32_t)T);
-        mark(out, "singular");
-        put_singular(out, s->scalar_size, (int)k);
-        mark(out, "U");
-        put_scalars(out, s->scalar_size, s->u[0], V * L * 3 * k);
-        mark(out, "SxV");
-        put_scalars(out, s->scalar_size, s->sxv[0], T * k);
-    }
+    if (s->kind == BTF_TEST_DFMF)
+        put_dfmf(out, s);
+    else
+        put_fmf(out, s);
     mark(out, "end");
     return 0;
 }
