@@ -132,6 +132,70 @@ static void make_texel(uint64_t *rng, int kind, const light_set *ls, float *y) {
     }
 }
 
+/* One texel's Lafortune fit: finite, each lobe in its domain, no worse than
+ * its start nor than the zero model (yy: the samples' squares). */
+static void check_lafortune(size_t t, int kind, const light_set *ls, int lobes,
+                            const btf_lafortune_fit *fit, double yy) {
+    for (int k = 0; k < 5 * lobes; k++)
+        if (!isfinite(fit->params[k]))
+            fail_msg("texel %zu (kind %d, %s, %d lobes): parameter %d not finite", t, kind,
+                     ls->name, lobes, k);
+    for (int j = 0; j < lobes; j++) {
+        const float *p = fit->params + 5 * j;
+        double len = sqrt((double)p[1] * p[1] + (double)p[2] * p[2] + (double)p[3] * p[3]);
+        if (!(p[0] >= 0.0f) || !(fabs(len - 1.0) < 1e-5) ||
+            !(p[4] >= BTF_LM_DEFAULT_N_MIN * 0.999f && p[4] <= BTF_LM_DEFAULT_N_MAX * 1.001f))
+            fail_msg("texel %zu (kind %d, %s): lobe %d out of its domain: rho %g |d| %g n %g", t,
+                     kind, ls->name, j, p[0], len, p[4]);
+    }
+    if (!(isfinite(fit->chi2_end) && fit->chi2_end <= fit->chi2_start))
+        fail_msg("texel %zu (kind %d, %s, %d lobes): chi2 %g, start %g", t, kind, ls->name, lobes,
+                 fit->chi2_end, fit->chi2_start);
+    if (!(fit->chi2_end <= yy * (1.0 + 1e-6) + 1e-300))
+        fail_msg("texel %zu (kind %d, %s): chi2 %g worse than the zero model %g", t, kind, ls->name,
+                 fit->chi2_end, yy);
+    if (fit->stop <= BTF_LM_STOP_NONE || fit->stop >= BTF_LM_STOP_COUNT)
+        fail_msg("texel %zu: stop reason %d", t, (int)fit->stop);
+}
+
+/* The PTM and HSH baselines on the same texel: finite coefficients. */
+static void check_linear(size_t t, int kind, const light_set *ls, btf_linear_fitter *ptm,
+                         btf_linear_fitter *hsh, const float *y) {
+    float coeffs[BTF_HSH_COEFFS];
+    btf_linear_fitter_fit(ptm, y, coeffs);
+    for (int k = 0; k < BTF_PTM_COEFFS; k++)
+        if (!isfinite(coeffs[k]))
+            fail_msg("texel %zu (kind %d, %s): PTM coefficient %d not finite", t, kind, ls->name,
+                     k);
+    btf_linear_fitter_fit(hsh, y, coeffs);
+    for (int k = 0; k < BTF_HSH_COEFFS; k++)
+        if (!isfinite(coeffs[k]))
+            fail_msg("texel %zu (kind %d, %s): HSH coefficient %d not finite", t, kind, ls->name,
+                     k);
+}
+
+/* One remap "image" of n texels at a random degree and mapping: finite
+ * coefficients, never worse than the identity. */
+static void check_remap_image(uint64_t *rng, const float *remap_model, const float *remap_meas,
+                              int n, size_t remap_images) {
+    btf_error err = {0};
+    int degree = (int)(rng_next(rng) % (BTF_REMAP_MAX_DEGREE + 1));
+    btf_mapping_kind mapping = (rng_next(rng) & 1) ? BTF_MAPPING_MEAN : BTF_MAPPING_HISTOGRAM;
+    float poly[BTF_REMAP_MAX_DEGREE + 1], range[2];
+    btf_remap_report rep;
+    btf_result r =
+        btf_remap_fit(remap_model, 1, remap_meas, 1, n, degree, mapping, poly, range, &rep, &err);
+    if (r != BTF_OK)
+        fail_msg("remap image %zu (degree %d, %s): %s", remap_images, degree,
+                 btf_mapping_name(mapping), err.message);
+    for (int k = 0; k <= degree; k++)
+        if (!isfinite(poly[k]))
+            fail_msg("remap image %zu: coefficient %d not finite", remap_images, k);
+    if (!(rep.sse_remap <= rep.sse_identity * (1.0 + 1e-6) + 1e-12))
+        fail_msg("remap image %zu (degree %d, %s): %g worse than identity %g", remap_images, degree,
+                 btf_mapping_name(mapping), rep.sse_remap, rep.sse_identity);
+}
+
 static void run_stress(size_t count) {
     light_set *sets = malloc(sizeof(light_set) * N_SETS);
     make_sets(sets);
@@ -175,62 +239,18 @@ static void run_stress(size_t count) {
         btf_result r = btf_lafortune_fitter_fit(lobes == 1 ? fit1[set] : fit2[set], y, &fit, &err);
         if (r != BTF_OK)
             fail_msg("texel %zu (kind %d, %s): %s", t, kind, ls->name, err.message);
-        for (int k = 0; k < 5 * lobes; k++)
-            if (!isfinite(fit.params[k]))
-                fail_msg("texel %zu (kind %d, %s, %d lobes): parameter %d not finite", t, kind,
-                         ls->name, lobes, k);
-        for (int j = 0; j < lobes; j++) {
-            const float *p = fit.params + 5 * j;
-            double len = sqrt((double)p[1] * p[1] + (double)p[2] * p[2] + (double)p[3] * p[3]);
-            if (!(p[0] >= 0.0f) || !(fabs(len - 1.0) < 1e-5) ||
-                !(p[4] >= BTF_LM_DEFAULT_N_MIN * 0.999f && p[4] <= BTF_LM_DEFAULT_N_MAX * 1.001f))
-                fail_msg("texel %zu (kind %d, %s): lobe %d out of its domain: rho %g |d| %g n %g",
-                         t, kind, ls->name, j, p[0], len, p[4]);
-        }
-        if (!(isfinite(fit.chi2_end) && fit.chi2_end <= fit.chi2_start))
-            fail_msg("texel %zu (kind %d, %s, %d lobes): chi2 %g, start %g", t, kind, ls->name,
-                     lobes, fit.chi2_end, fit.chi2_start);
-        if (!(fit.chi2_end <= yy * (1.0 + 1e-6) + 1e-300))
-            fail_msg("texel %zu (kind %d, %s): chi2 %g worse than the zero model %g", t, kind,
-                     ls->name, fit.chi2_end, yy);
-        if (fit.stop <= BTF_LM_STOP_NONE || fit.stop >= BTF_LM_STOP_COUNT)
-            fail_msg("texel %zu: stop reason %d", t, (int)fit.stop);
+        check_lafortune(t, kind, ls, lobes, &fit, yy);
         stops[fit.stop]++;
         capped[kind][set] += fit.stop == BTF_LM_STOP_MAX_ITER;
 
-        float coeffs[BTF_HSH_COEFFS];
-        btf_linear_fitter_fit(ptm[set], y, coeffs);
-        for (int k = 0; k < BTF_PTM_COEFFS; k++)
-            if (!isfinite(coeffs[k]))
-                fail_msg("texel %zu (kind %d, %s): PTM coefficient %d not finite", t, kind,
-                         ls->name, k);
-        btf_linear_fitter_fit(hsh[set], y, coeffs);
-        for (int k = 0; k < BTF_HSH_COEFFS; k++)
-            if (!isfinite(coeffs[k]))
-                fail_msg("texel %zu (kind %d, %s): HSH coefficient %d not finite", t, kind,
-                         ls->name, k);
+        check_linear(t, kind, ls, ptm[set], hsh[set], y);
 
         int l = (int)(rng_next(&rng) % (uint64_t)ls->n);
         remap_model[remap_fill] =
             btf_lafortune_eval(fit.params, lobes, ls->dirs[l].x, ls->dirs[l].y, ls->dirs[l].z);
         remap_meas[remap_fill] = y[l];
         if (++remap_fill == REMAP_TEXELS) {
-            int degree = (int)(rng_next(&rng) % (BTF_REMAP_MAX_DEGREE + 1));
-            btf_mapping_kind mapping =
-                (rng_next(&rng) & 1) ? BTF_MAPPING_MEAN : BTF_MAPPING_HISTOGRAM;
-            float poly[BTF_REMAP_MAX_DEGREE + 1], range[2];
-            btf_remap_report rep;
-            r = btf_remap_fit(remap_model, 1, remap_meas, 1, REMAP_TEXELS, degree, mapping, poly,
-                              range, &rep, &err);
-            if (r != BTF_OK)
-                fail_msg("remap image %zu (degree %d, %s): %s", remap_images, degree,
-                         btf_mapping_name(mapping), err.message);
-            for (int k = 0; k <= degree; k++)
-                if (!isfinite(poly[k]))
-                    fail_msg("remap image %zu: coefficient %d not finite", remap_images, k);
-            if (!(rep.sse_remap <= rep.sse_identity * (1.0 + 1e-6) + 1e-12))
-                fail_msg("remap image %zu (degree %d, %s): %g worse than identity %g", remap_images,
-                         degree, btf_mapping_name(mapping), rep.sse_remap, rep.sse_identity);
+            check_remap_image(&rng, remap_model, remap_meas, REMAP_TEXELS, remap_images);
             remap_fill = 0;
             remap_images++;
         }
