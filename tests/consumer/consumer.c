@@ -357,7 +357,8 @@ static int create_patch(app *a) {
     return 0;
 }
 
-static int render_and_check(app *a) {
+/* libbtf_vk's context on the app's device, and the material uploaded. */
+static int create_context_and_material(app *a) {
     btf_vk_init_info ii = {0};
     ii.instance = a->instance;
     ii.physical_device = a->physical;
@@ -385,13 +386,12 @@ static int render_and_check(app *a) {
            (unsigned long long)btf_vk_material_device_bytes(a->gpu_material),
            btf_vk_context_device_name(a->ctx));
 
-    VkCommandBufferAllocateInfo ai = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
-                                      .commandPool = a->pool,
-                                      .level = VK_COMMAND_BUFFER_LEVEL_PRIMARY,
-                                      .commandBufferCount = 1};
-    VkCommandBuffer cmd;
-    if (vkAllocateCommandBuffers(a->device, &ai, &cmd) != VK_SUCCESS)
-        return fail("vkAllocateCommandBuffers failed");
+    return 0;
+}
+
+/* Records the patch's draw, the copy to the readback buffer and the barrier
+ * that makes it visible to the host; returns btf_vk_cmd_draw's result. */
+static btf_vk_result record_frame(app *a, VkCommandBuffer cmd) {
     VkCommandBufferBeginInfo bi = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO,
                                    .flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT};
     vkBeginCommandBuffer(cmd, &bi);
@@ -420,7 +420,7 @@ static int render_and_check(app *a) {
     d.lights = &sun;
     d.light_count = 1;
     d.variant = BTF_VK_VARIANT_FULL;
-    r = btf_vk_cmd_draw(a->ctx, cmd, a->gpu_material, &d);
+    btf_vk_result r = btf_vk_cmd_draw(a->ctx, cmd, a->gpu_material, &d);
     vkCmdEndRenderPass(cmd);
     VkBufferImageCopy copy = {.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1},
                               .imageExtent = {SIZE, SIZE, 1}};
@@ -435,16 +435,11 @@ static int render_and_check(app *a) {
                                   .size = VK_WHOLE_SIZE};
     vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 0,
                          NULL, 1, &host, 0, NULL);
-    if (vkEndCommandBuffer(cmd) != VK_SUCCESS)
-        return fail("vkEndCommandBuffer failed");
-    if (r != BTF_VK_SUCCESS)
-        return fail("btf_vk_cmd_draw: %s", btf_vk_strerror(r));
-    VkSubmitInfo si = {
-        .sType = VK_STRUCTURE_TYPE_SUBMIT_INFO, .commandBufferCount = 1, .pCommandBuffers = &cmd};
-    if (vkQueueSubmit(a->queue, 1, &si, a->fence) != VK_SUCCESS ||
-        vkWaitForFences(a->device, 1, &a->fence, VK_TRUE, UINT64_MAX) != VK_SUCCESS)
-        return fail("submit or fence wait failed");
+    return r;
+}
 
+/* Every pixel of the readback: lit and finite inside the patch, zero outside. */
+static int check_pixels(app *a) {
     const float *px = NULL;
     if (vkMapMemory(a->device, a->readback_memory, 0, VK_WHOLE_SIZE, 0, (void **)&px) != VK_SUCCESS)
         return fail("vkMapMemory of the readback failed");
@@ -482,6 +477,29 @@ static int render_and_check(app *a) {
     printf("frame: %d lit pixels inside the patch, mean RGB sum %.4f, background zero\n", lit,
            sum / (lit ? lit : 1));
     return 0;
+}
+
+static int render_and_check(app *a) {
+    if (create_context_and_material(a) != 0)
+        return 1;
+    VkCommandBufferAllocateInfo ai = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
+                                      .commandPool = a->pool,
+                                      .level = VK_COMMAND_BUFFER_LEVEL_PRIMARY,
+                                      .commandBufferCount = 1};
+    VkCommandBuffer cmd;
+    if (vkAllocateCommandBuffers(a->device, &ai, &cmd) != VK_SUCCESS)
+        return fail("vkAllocateCommandBuffers failed");
+    btf_vk_result r = record_frame(a, cmd);
+    if (vkEndCommandBuffer(cmd) != VK_SUCCESS)
+        return fail("vkEndCommandBuffer failed");
+    if (r != BTF_VK_SUCCESS)
+        return fail("btf_vk_cmd_draw: %s", btf_vk_strerror(r));
+    VkSubmitInfo si = {
+        .sType = VK_STRUCTURE_TYPE_SUBMIT_INFO, .commandBufferCount = 1, .pCommandBuffers = &cmd};
+    if (vkQueueSubmit(a->queue, 1, &si, a->fence) != VK_SUCCESS ||
+        vkWaitForFences(a->device, 1, &a->fence, VK_TRUE, UINT64_MAX) != VK_SUCCESS)
+        return fail("submit or fence wait failed");
+    return check_pixels(a);
 }
 
 static void destroy(app *a) {
