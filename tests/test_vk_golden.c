@@ -504,6 +504,92 @@ static int record_patch(void *user, VkCommandBuffer cmd) {
     return btf_vk_cmd_draw(fx.ctx, cmd, c->gm, &c->d) == BTF_VK_SUCCESS ? 0 : 1;
 }
 
+/* The patch's draw, head-on from far away (the light is set by the caller). */
+static void patch_draw(patch_ctx *pc) {
+    static const float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
+    memset(&pc->d, 0, sizeof pc->d);
+    pc->d.vertex_buffer = fx.pvb.buffer;
+    pc->d.index_buffer = fx.pib.buffer;
+    pc->d.index_type = VK_INDEX_TYPE_UINT32;
+    pc->d.count = fx.patch.n_indices;
+    memcpy(pc->d.clip_from_object, clip, sizeof clip);
+    demo_mat4_identity(pc->d.world_from_object);
+    /* Far along +z: every pixel sees the patch within 1e-4 rad of head-on. */
+    pc->d.camera_position[2] = 1.0e4f;
+}
+
+/* MAE sums of the GPU and of the model against the measured image, with the
+ * remap ([0]) and without it ([1]). */
+typedef struct patch_errors {
+    double e_gpu[2], e_model[2], mean_data;
+    int worse; /* values where the GPU is off the model by more than 2e-3 */
+} patch_errors;
+
+static patch_errors score_variants(patch_ctx *pc, const btf_material *m, const btf_view_data *vd,
+                                   int view, int light, int dlight, const btf_vk_light *L) {
+    patch_errors pe = {{0, 0}, {0, 0}, 0.0, 0};
+    double *e_gpu = pe.e_gpu, *e_model = pe.e_model;
+    for (int variant = 0; variant < 2; ++variant) {
+        pc->d.variant = BTF_VK_VARIANT_EXACT | (variant ? BTF_VK_VARIANT_NO_REMAP : 0u);
+        static float rgba[SIZE * SIZE * 4];
+        btf_vk_frame_begin(fx.ctx);
+        const float clear[4] = {0, 0, 0, 0};
+        assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record_patch, pc, rgba), 0);
+        for (int j = 0; j < SIZE; ++j) {
+            for (int i = 0; i < SIZE; ++i) {
+                int tx = i * m->width / SIZE, ty = j * m->height / SIZE;
+                int t = ty * m->width + tx;
+                for (int c = 0; c < 3; ++c) {
+                    float got = rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c];
+                    float meas = vd->samples[((size_t)t * 3 + (size_t)c) * (size_t)vd->n_lights +
+                                             (size_t)dlight];
+                    float model =
+                        variant
+                            ? btf_reference_eval_view(
+                                  m, view, t, c,
+                                  (const float[3]){L->position[0], L->position[1], L->position[2]},
+                                  (const int[3]){light, -1, -1}, (const float[3]){1.0f, 0.0f, 0.0f},
+                                  BTF_REFERENCE_NO_REMAP)
+                            : btf_reference_eval_measured(m, view, light, t, c);
+                    double eg = fabs((double)got - meas), em = fabs((double)model - meas);
+                    e_gpu[variant] += eg;
+                    e_model[variant] += em;
+                    if (!variant)
+                        pe.mean_data += meas;
+                    pe.worse += eg > em + 2e-3;
+                }
+            }
+        }
+        assert_int_equal(fx.gpu.messages, 0);
+    }
+    return pe;
+}
+
+/* btf-demo --mode raw with the nearest view and light, drawn with the
+ * patch's draw: the largest difference to the measured image. */
+static double raw_worst_error(patch_ctx *pc, demo_pipe *raw, const btf_material *m,
+                              const btf_view_data *vd, int dlight) {
+    pc->raw = raw;
+    assert_int_equal(demo_pipe_update(&fx.gpu, raw, &pc->d), 0);
+    static float rgba[SIZE * SIZE * 4];
+    const float clear[4] = {0, 0, 0, 0};
+    assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record_patch, pc, rgba), 0);
+    pc->raw = NULL;
+    double raw_worst = 0.0;
+    for (int j = 0; j < SIZE; ++j) {
+        for (int i = 0; i < SIZE; ++i) {
+            int t = (j * m->height / SIZE) * m->width + i * m->width / SIZE;
+            for (int c = 0; c < 3; ++c) {
+                double d = fabs((double)rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c] -
+                                vd->samples[((size_t)t * 3 + (size_t)c) * (size_t)vd->n_lights +
+                                            (size_t)dlight]);
+                raw_worst = d > raw_worst ? d : raw_worst;
+            }
+        }
+    }
+    return raw_worst;
+}
+
 /* A 16 x 16 synthetic wool BTF fitted by `btf fit`, drawn as a patch that
  * fills the target, seen head-on from far away (the measured view at
  * theta 0) under a directional light at a measured light direction, with
@@ -553,7 +639,6 @@ static void test_patch_matches_dataset(void **state) {
         fail_msg("raw pipeline: %s", fx.gpu.error);
 
     static const float light_angles[][2] = {{45.0f, 60.0f}, {75.0f, 195.0f}, {15.0f, 300.0f}};
-    float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
     for (size_t li = 0; li < sizeof light_angles / sizeof light_angles[0]; ++li) {
         int light = nearest_dir(m.light_dirs, m.n_lights, light_angles[li][0], light_angles[li][1]);
         int dlight = -1;
@@ -563,56 +648,15 @@ static void test_patch_matches_dataset(void **state) {
                 dlight = l;
         }
         assert_true(light >= 0 && dlight >= 0);
-        memset(&pc.d, 0, sizeof pc.d);
-        pc.d.vertex_buffer = fx.pvb.buffer;
-        pc.d.index_buffer = fx.pib.buffer;
-        pc.d.index_type = VK_INDEX_TYPE_UINT32;
-        pc.d.count = fx.patch.n_indices;
-        memcpy(pc.d.clip_from_object, clip, sizeof clip);
-        demo_mat4_identity(pc.d.world_from_object);
-        /* Far along +z: every pixel sees the patch within 1e-4 rad of head-on. */
-        pc.d.camera_position[2] = 1.0e4f;
+        patch_draw(&pc);
         btf_vk_light L = {BTF_VK_LIGHT_DIRECTIONAL,
                           {m.light_dirs[light].x, m.light_dirs[light].y, m.light_dirs[light].z},
                           {1.0f, 1.0f, 1.0f}};
         pc.d.lights = &L;
         pc.d.light_count = 1;
-        double e_gpu[2] = {0, 0}, e_model[2] = {0, 0}, mean_data = 0.0;
-        int worse = 0;
-        for (int variant = 0; variant < 2; ++variant) {
-            pc.d.variant = BTF_VK_VARIANT_EXACT | (variant ? BTF_VK_VARIANT_NO_REMAP : 0u);
-            static float rgba[SIZE * SIZE * 4];
-            btf_vk_frame_begin(fx.ctx);
-            const float clear[4] = {0, 0, 0, 0};
-            assert_int_equal(
-                demo_target_render(&fx.gpu, &fx.target, clear, record_patch, &pc, rgba), 0);
-            for (int j = 0; j < SIZE; ++j) {
-                for (int i = 0; i < SIZE; ++i) {
-                    int tx = i * m.width / SIZE, ty = j * m.height / SIZE;
-                    int t = ty * m.width + tx;
-                    for (int c = 0; c < 3; ++c) {
-                        float got = rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c];
-                        float meas = vd.samples[((size_t)t * 3 + (size_t)c) * (size_t)vd.n_lights +
-                                                (size_t)dlight];
-                        float model =
-                            variant
-                                ? btf_reference_eval_view(
-                                      &m, view, t, c,
-                                      (const float[3]){L.position[0], L.position[1], L.position[2]},
-                                      (const int[3]){light, -1, -1},
-                                      (const float[3]){1.0f, 0.0f, 0.0f}, BTF_REFERENCE_NO_REMAP)
-                                : btf_reference_eval_measured(&m, view, light, t, c);
-                        double eg = fabs((double)got - meas), em = fabs((double)model - meas);
-                        e_gpu[variant] += eg;
-                        e_model[variant] += em;
-                        if (!variant)
-                            mean_data += meas;
-                        worse += eg > em + 2e-3;
-                    }
-                }
-            }
-            assert_int_equal(fx.gpu.messages, 0);
-        }
+        patch_errors pe = score_variants(&pc, &m, &vd, view, light, dlight, &L);
+        const double *e_gpu = pe.e_gpu, *e_model = pe.e_model, mean_data = pe.mean_data;
+        const int worse = pe.worse;
         double n = 3.0 * SIZE * SIZE;
         printf("  patch, light %2.0f/%3.0f: MAE against the measured image: gpu %.4f (model's own "
                "%.4f), lafortune only: gpu %.4f (model's own %.4f); mean measured %.3f; %d values "
@@ -629,25 +673,7 @@ static void test_patch_matches_dataset(void **state) {
 
         /* btf-demo --mode raw with the nearest view and light: the measured
          * image itself, to the sampler's sRGB decode of the same 8-bit codes. */
-        pc.raw = &raw;
-        assert_int_equal(demo_pipe_update(&fx.gpu, &raw, &pc.d), 0);
-        static float rgba[SIZE * SIZE * 4];
-        const float clear[4] = {0, 0, 0, 0};
-        assert_int_equal(demo_target_render(&fx.gpu, &fx.target, clear, record_patch, &pc, rgba),
-                         0);
-        pc.raw = NULL;
-        double raw_worst = 0.0;
-        for (int j = 0; j < SIZE; ++j) {
-            for (int i = 0; i < SIZE; ++i) {
-                int t = (j * m.height / SIZE) * m.width + i * m.width / SIZE;
-                for (int c = 0; c < 3; ++c) {
-                    double d = fabs((double)rgba[((size_t)j * SIZE + (size_t)i) * 4 + (size_t)c] -
-                                    vd.samples[((size_t)t * 3 + (size_t)c) * (size_t)vd.n_lights +
-                                               (size_t)dlight]);
-                    raw_worst = d > raw_worst ? d : raw_worst;
-                }
-            }
-        }
+        double raw_worst = raw_worst_error(&pc, &raw, &m, &vd, dlight);
         printf("  patch, light %2.0f/%3.0f: raw mode against the measured image: max %.2e\n",
                (double)light_angles[li][0], (double)light_angles[li][1], raw_worst);
         assert_true(raw_worst < 2e-3);
