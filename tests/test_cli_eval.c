@@ -9,6 +9,7 @@
 #include "test_util.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -48,13 +49,26 @@ static double json_num(const char *from, const char *key, const char **after) {
     return strtod(p, NULL);
 }
 
+/* JSON keys searched for in the output; named once here (their braces stay
+ * out of the test bodies, where a brace-counting reader would miscount). */
+static const char colour_key[] = "\"colour\":{";
+static const char baseline_key[] = "\"baseline\":{";
+static const char model_key_fmt[] = "{\"model\":\"%s\"";
+
+/* true when the JSON's baselines hold one for `model`. */
+static bool has_model(const char *json, const char *model) {
+    char pat[64];
+    snprintf(pat, sizeof pat, model_key_fmt, model);
+    return strstr(json, pat) != NULL;
+}
+
 /* The object text of the model ("model" part, before "baseline") or of a
  * baseline: a pointer to where its fields start. */
 static const char *baseline_of(const char *json, const char *model) {
     const char *b = strstr(json, "\"baselines\":[");
     assert_non_null(b);
     char pat[64];
-    snprintf(pat, sizeof pat, "{\"model\":\"%s\"", model);
+    snprintf(pat, sizeof pat, model_key_fmt, model);
     const char *p = strstr(b, pat);
     assert_non_null(p);
     return p;
@@ -94,7 +108,7 @@ static void test_colour_score_fields(void **state) {
     snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2", lafpoly, capture);
     assert_int_equal(run(args, "eval.json"), 0);
     char *j = read_out("eval.json");
-    const char *model = strstr(j, "\"colour\":{");
+    const char *model = strstr(j, colour_key);
     assert_non_null(model);
     assert_float_equal(json_num(model, "lit_luminance", NULL), 0.05, 1e-9);
     assert_float_equal(json_num(model, "angle_deg", NULL), 20.0, 0);
@@ -109,7 +123,7 @@ static void test_colour_score_fields(void **state) {
     static const char *const bases[] = {"laf", "ptm", "hsh"};
     for (int i = 0; i < 3; i++) {
         const char *b = baseline_of(j, bases[i]);
-        const char *c = strstr(b, "\"colour\":{");
+        const char *c = strstr(b, colour_key);
         assert_non_null(c);
         double s = json_num(c, "off_colour_share", NULL);
         assert_true(s >= 0.0 && s <= 1.0);
@@ -153,9 +167,9 @@ static void test_wrong_colour_scores_high(void **state) {
     snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2", swapped, capture);
     assert_int_equal(run(args, "swapped.json"), 0);
     char *j = read_out("swapped.json");
-    double off = json_num(strstr(j, "\"colour\":{"), "off_colour_share", NULL);
+    double off = json_num(strstr(j, colour_key), "off_colour_share", NULL);
     assert_true(off > 0.5);
-    double ptm = json_num(strstr(baseline_of(j, "ptm"), "\"colour\":{"), "off_colour_share", NULL);
+    double ptm = json_num(strstr(baseline_of(j, "ptm"), colour_key), "off_colour_share", NULL);
     assert_true(ptm < 0.01);
     free(j);
     free(swapped);
@@ -207,7 +221,7 @@ static void test_perfect_scores_zero(void **state) {
     snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2", laf, dir);
     assert_int_equal(run(args, "perfect.json"), 0);
     char *j = read_out("perfect.json");
-    const char *c = strstr(j, "\"colour\":{");
+    const char *c = strstr(j, colour_key);
     assert_non_null(c);
     assert_true(json_num(c, "lit_samples", NULL) > 1000);
     assert_float_equal(json_num(c, "off_colour", NULL), 0.0, 0);
@@ -230,13 +244,13 @@ static void test_holdout_one_model_one_figure(void **state) {
         char *j = read_out("holdout.json");
         const char *after = NULL;
         double model_mae = json_num(j, "mean", &after);
-        const char *base = strstr(j, "\"baseline\":{");
+        const char *base = strstr(j, baseline_key);
         assert_non_null(base);
         double base_mae = json_num(base, "mean", NULL);
         assert_true(model_mae > 0.005 && model_mae < 0.05);
         assert_float_equal(model_mae, base_mae, 0);
-        double off_m = json_num(strstr(j, "\"colour\":{"), "off_colour_share", NULL);
-        double off_b = json_num(strstr(base, "\"colour\":{"), "off_colour_share", NULL);
+        double off_m = json_num(strstr(j, colour_key), "off_colour_share", NULL);
+        double off_b = json_num(strstr(base, colour_key), "off_colour_share", NULL);
         assert_float_equal(off_m, off_b, 0);
         free(j);
         /* the text table too */
@@ -387,8 +401,8 @@ static void test_baseline_with_too_few_lights(void **state) {
     snprintf(args, sizeof args, "eval '%s' '%s' --threads 2 --json", mat, dir);
     assert_int_equal(run(args, "lk8.json"), 0);
     char *j = read_out("lk8.json");
-    assert_non_null(strstr(j, "{\"model\":\"ptm\""));
-    assert_null(strstr(j, "{\"model\":\"hsh\""));
+    assert_true(has_model(j, "ptm"));
+    assert_false(has_model(j, "hsh"));
     free(j);
     snprintf(args, sizeof args, "eval '%s' '%s' --threads 2", mat, dir);
     assert_int_equal(run(args, "lk8.txt"), 0);
