@@ -88,6 +88,22 @@ bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char 
     return true;
 }
 
+int btf_cli_common_flag(const char *arg, const char *usage, bool *quiet, bool *json) {
+    if (!strcmp(arg, "--help") || !strcmp(arg, "-h")) {
+        fputs(usage, stdout);
+        return -1;
+    }
+    if (quiet && (!strcmp(arg, "--quiet") || !strcmp(arg, "-q"))) {
+        *quiet = true;
+        return 1;
+    }
+    if (json && !strcmp(arg, "--json")) {
+        *json = true;
+        return 1;
+    }
+    return 0;
+}
+
 bool btf_cli_string_option(int argc, char **argv, int *i, const char *name, const char **out,
                            int *rc) {
     const char *v = NULL;

@@ -37,6 +37,10 @@ bool btf_cli_parse_double(const char *command, const char *option, const char *t
 bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char **value,
                     bool *missing);
 
+/* The flags most subcommands share: --help/-h prints `usage` on stdout and
+ * returns -1; --quiet/-q and --json set *quiet / *json and return 1 (not
+ * matched where that pointer is NULL); anything else returns 0. */
+int btf_cli_common_flag(const char *arg, const char *usage, bool *quiet, bool *json);
 /* btf_cli_option for an option with a string value: on a match stores it in
  * *out, or sets *rc to BTF_EXIT_USAGE when the value is missing. */
 bool btf_cli_string_option(int argc, char **argv, int *i, const char *name, const char **out,

@@ -1102,15 +1102,12 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
     int rc = BTF_EXIT_OK;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            fputs(usage, stdout);
-            return -1;
+        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json);
+        if (flag != 0) {
+            if (flag < 0)
+                return -1;
         } else if (!strcmp(a, "--quick")) {
             o->quick = true;
-        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            o->quiet = true;
-        } else if (!strcmp(a, "--json")) {
-            o->json = true;
         } else if (btf_cli_int_option(argc, argv, &i, "--texels", 16, 4000000, &o->texels, &rc) ||
                    btf_cli_int_option(argc, argv, &i, "--view", 0, 1000000, &o->view, &rc) ||
                    btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||

@@ -82,21 +82,16 @@ typedef struct merge_opts {
 static int parse_args(int argc, char **argv, merge_opts *o) {
     const char *cmd = argv[0];
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = NULL;
-        bool missing = false;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            fputs(usage, stdout);
-            return -1;
-        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            o->quiet = true;
-        } else if (!strcmp(a, "--json")) {
-            o->json = true;
+        const char *a = argv[i];
+        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json), rc = BTF_EXIT_OK;
+        if (flag != 0) {
+            if (flag < 0)
+                return -1;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
             o->out = argv[++i];
-        } else if (btf_cli_option(argc, argv, &i, "--out", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->out = v;
+        } else if (btf_cli_string_option(argc, argv, &i, "--out", &o->out, &rc)) {
+            if (rc != BTF_EXIT_OK)
+                return rc;
         } else if (a[0] == '-' && a[1] != '\0') {
             return btf_cli_usage_error(cmd, "unknown option '%s'", a);
         } else {
