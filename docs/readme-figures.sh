@@ -10,44 +10,56 @@ work=${2:-/tmp/btf-figures}
 btf=$build/fit/btf
 mkdir -p "$work"
 
-json_field() { # json_field FILE KEY SUBKEY -> number (top-level "KEY":{..."SUBKEY":N})
-    python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print("%.4f" % d[sys.argv[2]][sys.argv[3]])' "$@"
-}
-json_base() {
-    python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print("%.4f" % d["baseline"][sys.argv[2]][sys.argv[3]])' "$@"
+# Scores of one model out of a `btf eval --json` report: the material's own
+# model ("model") or one of its baselines ("laf", "ptm", "hsh").
+# score FILE WHICH -> "MAE | PSNR | colour%"
+score() {
+    python3 - "$@" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+which = sys.argv[2]
+if which == "model":
+    s = d
+else:
+    s = next((b for b in d["baselines"] if b["model"] == which), None)
+if s is None or "mae" not in s:
+    print("not fitted | | ")
+else:
+    print("%.4f | %.2f | %.3f%%" % (s["mae"]["mean"], s["psnr"]["mean"],
+                                    100 * s["colour"]["off_colour_share"]))
+PY
 }
 
-# bytes per texel of a model's parameters at half precision, per view
-bpt() {
-    case $1 in laf | laf-poly) echo 30 ;; ptm) echo 36 ;; hsh) echo 54 ;; esac
-}
-
-colour() { # colour FILE -> the model's colour score in percent
-    python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print("%.3f%%" % (100 * d["colour"]["off_colour_share"]))' "$@"
-}
-
-rti_table() { # rti_table NAME DATASET HOLDOUT
+# rti_table NAME DATASET HOLDOUT: the default fit (shared lobe shape, mean
+# remap) and the paper's reading (per-channel lobes, histogram remap), each
+# scored on all lights and on held-out ones; the 1-lobe rows are each
+# material's own lobe without its remap, PTM and HSH the baselines btf eval
+# fits beside the default material. Bytes per texel: the stored parameters at
+# half precision (the remap adds 15 floats per image, shared by all texels).
+rti_table() {
     local name=$1 data=$2 k=$3
     echo
     echo "**$name** ($($btf info "$data" --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print("%dx%d, %d lights" % (d["width"], d["height"], d["lights"]))'))"
     echo
     echo "| model | MAE all lights | PSNR all lights | colour all lights | MAE held out (every ${k}th light) | PSNR held out | colour held out | bytes/texel |"
     echo "|---|---|---|---|---|---|---|---|"
-    local notes=""
-    for m in laf laf-poly ptm hsh; do
-        local prec=half
-        if ! "$btf" fit "$data" -o "$work/$name-$m.exr" --model "$m" --precision half --quiet >/dev/null 2>"$work/$name-$m.err"; then
-            # a material beyond the half-float range: stored at float (bytes/texel doubles)
-            prec=float
-            "$btf" fit "$data" -o "$work/$name-$m.exr" --model "$m" --precision float --quiet --no-resume >/dev/null
-            notes="$notes $m"
-        fi
-        "$btf" eval "$work/$name-$m.exr" "$data" --json --quiet >"$work/$name-$m.json"
-        "$btf" eval "$work/$name-$m.exr" "$data" --json --quiet --holdout "$k" >"$work/$name-$m-ho.json"
-        local b; b=$(bpt $m); [ $prec = float ] && b="$((b * 2)) (float)"
-        echo "| $m | $(json_field "$work/$name-$m.json" mae mean) | $(json_field "$work/$name-$m.json" psnr mean) | $(colour "$work/$name-$m.json") | $(json_field "$work/$name-$m-ho.json" mae mean) | $(json_field "$work/$name-$m-ho.json" psnr mean) | $(colour "$work/$name-$m-ho.json") | $b |"
+    local shape mapping
+    for shape in shared per-channel; do
+        mapping=mean
+        [ $shape = per-channel ] && mapping=histogram
+        local out=$work/$name-$shape
+        "$btf" fit "$data" -o "$out.exr" --lobe-shape $shape --mapping $mapping --no-resume \
+            --quiet >/dev/null
+        "$btf" eval "$out.exr" "$data" --json --quiet >"$out.json"
+        "$btf" eval "$out.exr" "$data" --json --quiet --holdout "$k" >"$out-ho.json"
     done
-    [ -z "$notes" ] || { echo; echo "(fitted at float precision, the half-precision fit failing:$notes)"; }
+    local s=$work/$name-shared p=$work/$name-per-channel
+    echo "| laf-poly, shared shape (default) | $(score "$s.json" model) | $(score "$s-ho.json" model) | 14 |"
+    echo "| laf 1-lobe, shared shape | $(score "$s.json" laf) | $(score "$s-ho.json" laf) | 14 |"
+    echo "| laf-poly, per-channel, histogram | $(score "$p.json" model) | $(score "$p-ho.json" model) | 30 |"
+    echo "| laf 1-lobe, per-channel | $(score "$p.json" laf) | $(score "$p-ho.json" laf) | 30 |"
+    echo "| ptm | $(score "$s.json" ptm) | $(score "$s-ho.json" ptm) | 36 |"
+    echo "| hsh | $(score "$s.json" hsh) | $(score "$s-ho.json" hsh) | 54 |"
 }
 
 synth_table() { # synth_table MATERIAL SIZE
