@@ -103,6 +103,18 @@ if [ -n "$demo" ]; then
     check_program btf-demo btf-demo "$demo"
 fi
 
+# ---- btf-demo writes what the file name says (PNG, OpenEXR) or refuses ----
+# (checked before any device is opened, so this runs without a GPU)
+if [ -n "$demo" ]; then
+    for args in "--out $work/out.jpg" "--figure $work/fig.tif" "--exr $work/x.png"; do
+        file=${args#* }
+        run "$demo" $args
+        result demo:extension $([ $rc -eq 2 ] && grep -qF -- "$file" "$err" && [ ! -e "$file" ] &&
+            echo 1 || echo 0) \
+            "btf-demo $args exits $rc, stderr '$(head -c 120 "$err")' (want 2 naming the file, nothing written)"
+    done
+fi
+
 # ---- progress only on a terminal; --json is JSON ----
 # (the contact sheet: one small file, where a dataset is thousands)
 run "$btf" synth --contact-sheet "$work/sheet.png" --size 8

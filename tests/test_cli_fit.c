@@ -153,14 +153,26 @@ static int interrupt_after_checkpoints(const char *out, const char *extra, int c
     return wait_status(pid);
 }
 
-/* Reads "wrote OUT: laf-poly, N views fitted, M resumed from checkpoints". */
+/* Reads "wrote OUT: laf-poly, N view(s) fitted, M resumed from checkpoints". */
 static void read_report(const char *out, int *fitted, int *resumed) {
     char *report = read_text(out, "stdout");
     const char *p = strstr(report, "laf-poly, ");
     assert_non_null(p);
-    assert_int_equal(sscanf(p, "laf-poly, %d views fitted, %d resumed", fitted, resumed), 2);
+    char word[8];
+    assert_int_equal(sscanf(p, "laf-poly, %d %7s fitted, %d resumed", fitted, word, resumed), 3);
+    assert_string_equal(word, *fitted == 1 ? "view" : "views");
     free(report);
     print_message("%s: %d views fitted, %d resumed\n", out, *fitted, *resumed);
+}
+
+/* The report's "fit error ..." line. */
+static char *error_line(const char *out) {
+    char *report = read_text(out, "stdout");
+    char *p = strstr(report, "fit error");
+    assert_non_null(p);
+    char *line = strndup(p, strcspn(p, "\n"));
+    free(report);
+    return line;
 }
 
 /* The rerun resumes and ends where an uninterrupted run does. */
@@ -171,6 +183,12 @@ static void rerun_and_check(const char *out, int min_resumed) {
     assert_true(resumed >= min_resumed);
     assert_int_equal(fitted + resumed, N_VIEWS);
     assert_true(same_file(out, ref));
+    /* the error of the whole material, as the uninterrupted run reported it */
+    char *line = error_line(out), *ref_line = error_line(ref);
+    print_message("%s\n", line);
+    assert_string_equal(line, ref_line);
+    free(line);
+    free(ref_line);
     char ck[4200];
     snprintf(ck, sizeof ck, "%s.ckpt", out);
     assert_false(exists(ck)); /* checkpoints go once the material is written */

@@ -9,6 +9,7 @@
 #include "btf/btf_fit.h"
 #include "btf/btf_synth.h"
 
+#include <math.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -165,7 +166,9 @@ static void test_resume_after_a_failed_write(void **state) {
     char *ckdir = btf_test_path(root, "resumed.ckpt");
     btf_fit_dataset_info info = cli_info(ref, NULL, 2);
     btf_error err = {0};
-    assert_int_equal(btf_fit_dataset(&info, NULL, &err), BTF_OK);
+    btf_fit_dataset_summary full;
+    assert_int_equal(btf_fit_dataset(&info, &full, &err), BTF_OK);
+    assert_int_equal(full.views_in_error, N_VIEWS);
 
     event_log g = {.open_view = -1, .in_order = true, .make_dir_at_last = out};
     info = cli_info(out, ckdir, 2);
@@ -190,6 +193,10 @@ static void test_resume_after_a_failed_write(void **state) {
     assert_int_equal(s.views_resumed, N_VIEWS);
     assert_int_equal(s.views_fitted, 0);
     assert_int_equal(g.begins, 0);
+    /* the error is the whole material's, the resumed views' included */
+    assert_int_equal(s.views_in_error, N_VIEWS);
+    assert_true(fabs(s.mae - full.mae) < 1e-12);
+    assert_true(fabs(s.rmse - full.rmse) < 1e-12);
     assert_same_file(ref, out);
     assert_false(exists(ckdir));
 

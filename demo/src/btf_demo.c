@@ -102,6 +102,31 @@ static int parse_pair(const char *s, float out[2]) {
     return 1;
 }
 
+/* 1 if PATH ends in EXT (".png"), ignoring case. */
+static int has_extension(const char *path, const char *ext) {
+    size_t n = strlen(path), k = strlen(ext);
+    if (n <= k)
+        return 0;
+    for (size_t i = 0; i < k; ++i) {
+        char c = path[n - k + i];
+        if (c >= 'A' && c <= 'Z')
+            c = (char)(c - 'A' + 'a');
+        if (c != ext[i])
+            return 0;
+    }
+    return 1;
+}
+
+/* The file formats are fixed (PNG for --out and --figure, OpenEXR for --exr):
+ * a name that says otherwise is refused rather than written in another format. */
+static int check_extension(const char *option, const char *path, const char *ext,
+                           const char *format) {
+    if (has_extension(path, ext))
+        return 1;
+    fprintf(stderr, "btf-demo: %s %s: writes %s; name the file *%s\n", option, path, format, ext);
+    return 0;
+}
+
 static int parse_args(int argc, char **argv, options *o) {
     memset(o, 0, sizeof *o);
     o->out = "sphere.png";
@@ -238,6 +263,10 @@ static int parse_args(int argc, char **argv, options *o) {
         fprintf(stderr, "btf-demo: --json goes with --bench\n");
         return 2;
     }
+    if (!check_extension("--out", o->out, ".png", "PNG") ||
+        (o->figure && !check_extension("--figure", o->figure, ".png", "PNG")) ||
+        (o->exr && !check_extension("--exr", o->exr, ".exr", "OpenEXR")))
+        return 2;
     return 0;
 }
 

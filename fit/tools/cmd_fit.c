@@ -330,16 +330,28 @@ static void print_report(const fit_options *o, const btf_fit_dataset_summary *s,
     long long bytes = stat(o->out, &sb) == 0 ? (long long)sb.st_size : -1;
     if (o->json) {
         printf("{\"material\":\"%s\",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
-               "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"seconds\":{\"wall\":%.3f,\"io\":%.3f,"
+               "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"views_in_error\":%d,\"seconds\":{"
+               "\"wall\":%.3f,\"io\":%.3f,"
                "\"lm\":%.3f,\"poly\":%.3f,\"write\":%.3f},\"bytes\":%lld,\"threads\":%d}\n",
                o->out, btf_model_name(o->model), s->views_fitted, s->views_resumed, s->fits, s->mae,
-               s->rmse, wall, s->seconds_read, s->seconds_fit, s->seconds_poly, s->seconds_write,
-               bytes, o->threads);
+               s->rmse, s->views_in_error, wall, s->seconds_read, s->seconds_fit, s->seconds_poly,
+               s->seconds_write, bytes, o->threads);
         return;
     }
-    printf("wrote %s: %s, %d views fitted, %d resumed from checkpoints, %lld bytes\n", o->out,
-           btf_model_name(o->model), s->views_fitted, s->views_resumed, bytes);
-    printf("fit error (mean over views): MAE %.5f  RMSE %.5f\n", s->mae, s->rmse);
+    printf("wrote %s: %s, %d %s fitted, %d resumed from checkpoints, %lld bytes\n", o->out,
+           btf_model_name(o->model), s->views_fitted, s->views_fitted == 1 ? "view" : "views",
+           s->views_resumed, bytes);
+    /* The material's error: the resumed views' come from their checkpoints. */
+    int views = s->views_fitted + s->views_resumed;
+    if (s->views_in_error == views)
+        printf("fit error (mean over the %d %s): MAE %.5f  RMSE %.5f\n", views,
+               views == 1 ? "view" : "views", s->mae, s->rmse);
+    else if (s->views_in_error == 0)
+        printf("fit error: unknown (the %d resumed checkpoints kept no error)\n", s->views_resumed);
+    else
+        printf("fit error (mean over %d of the %d views; %d checkpoints kept no error): MAE %.5f  "
+               "RMSE %.5f\n",
+               s->views_in_error, views, views - s->views_in_error, s->mae, s->rmse);
     printf("time: %.2fs wall = read %.2fs + fit %.2fs + remap %.2fs + write %.2fs (+ other), "
            "%d threads\n",
            wall, s->seconds_read, s->seconds_fit, s->seconds_poly, s->seconds_write, o->threads);

@@ -89,7 +89,13 @@ typedef struct btf_fit_dataset_summary {
     size_t remap_identity;     /* images whose remap fell back to the identity */
     int iterations_median_max; /* the largest per-view median of LM trials */
     int iterations_p99_max;
-    double mae, rmse; /* over the fitted views: mean MAE, root of the mean RMSE^2 */
+    /* The fit error of the material: over the views fitted now and those
+     * resumed from checkpoints (each checkpoint keeps its view's error),
+     * mean MAE and root of the mean RMSE^2 over views_in_error views;
+     * views_in_error < views_fitted + views_resumed only where a checkpoint
+     * of an older version carried no error. */
+    double mae, rmse;
+    int views_in_error;
     /* seconds_read and seconds_write count only the waits on the helper
      * threads, the rest overlapped the fits */
     double seconds_read, seconds_fit, seconds_poly, seconds_write, seconds_total;

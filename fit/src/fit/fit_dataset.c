@@ -99,6 +99,40 @@ static void checkpoint_path(const char *dir, int view, char *buf, size_t cap) {
     snprintf(buf, cap, "%s/view%03d.exr", dir, view);
 }
 
+/* A view's fit error beside its checkpoint ("view007.err": MAE and RMSE),
+ * so that a resumed run reports the error of the whole material and not
+ * only of the views it fitted itself. Written before the checkpoint: a
+ * checkpoint that exists has its error file complete. */
+static void error_path(const char *checkpoint, char *buf, size_t cap) {
+    size_t n = strlen(checkpoint);
+    snprintf(buf, cap, "%.*s.err", (int)(n > 4 ? n - 4 : n), checkpoint);
+}
+
+static void write_view_error(const char *checkpoint, double mae, double rmse) {
+    char path[PATH_CAP + 8];
+    error_path(checkpoint, path, sizeof path);
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return; /* the checkpoint still works; its view's error is then unknown */
+    fprintf(f, "mae %.17g rmse %.17g\n", mae, rmse);
+    if (fclose(f) != 0)
+        unlink(path);
+}
+
+/* false when the file is missing or unreadable (a checkpoint of an older
+ * version, a failed write). */
+static bool read_view_error(const char *checkpoint, double *mae, double *rmse) {
+    char path[PATH_CAP + 8];
+    error_path(checkpoint, path, sizeof path);
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return false;
+    bool ok = fscanf(f, "mae %lf rmse %lf", mae, rmse) == 2 && isfinite(*mae) && isfinite(*rmse) &&
+              *mae >= 0.0 && *rmse >= 0.0;
+    fclose(f);
+    return ok;
+}
+
 static void remove_checkpoints(const char *dir) {
     DIR *d = opendir(dir);
     if (!d)
@@ -190,6 +224,7 @@ typedef struct checkpoint_writer {
     btf_material shard;
     float **only; /* n_views entries, one of them set */
     int view;
+    double mae, rmse; /* the view's fit error, written beside its checkpoint */
     char path[PATH_CAP];
     const write_hooks *hooks;
     btf_result r;
@@ -208,6 +243,7 @@ static void *checkpoint_thread(void *arg) {
      * same values either way). */
     const btf__material_write_override raw = {.uncompressed = true, .threads = 1};
     hooks_begin(cw->hooks);
+    write_view_error(cw->path, cw->mae, cw->rmse);
     cw->r = btf__material_write_ex(cw->path, &cw->shard, &raw, &cw->err);
     hooks_end(cw->hooks);
     return NULL;
@@ -233,7 +269,9 @@ static btf_result checkpoint_finish(checkpoint_writer *cw, btf_error *err) {
  * a thread when background is set. Without one the write happens here and
  * checkpoint_finish only reports it: slower, same file. */
 static void checkpoint_start(checkpoint_writer *cw, const char *path, const btf_material *m, int v,
-                             bool background) {
+                             const btf_fit_view_stats *st, bool background) {
+    cw->mae = st->mae;
+    cw->rmse = st->rmse;
     cw->shard = *m;
     cw->shard.params = cw->only;
     cw->only[v] = m->params[v];
@@ -479,6 +517,12 @@ static btf_result load_checkpoints(fit_run *run) {
             checkpoint_path(run->ckdir, v, ck, sizeof ck);
             if (run->o.resume && access(ck, F_OK) == 0 && load_checkpoint(ck, v, &run->m)) {
                 run->sum->views_resumed++;
+                double mae, rmse;
+                if (read_view_error(ck, &mae, &rmse)) {
+                    run->mae_sum += mae;
+                    run->rmse2_sum += rmse * rmse;
+                    run->sum->views_in_error++;
+                }
                 continue;
             }
         }
@@ -512,6 +556,7 @@ static void add_stats(btf_fit_dataset_summary *s, fit_run *run, const btf_fit_vi
     s->seconds_poly += st->seconds_poly;
     run->mae_sum += st->mae;
     run->rmse2_sum += st->rmse * st->rmse;
+    s->views_in_error++;
     s->fits += st->fits;
     s->remap_identity += st->remap_identity;
     for (int k = 0; k < BTF_LM_STOP_COUNT; k++)
@@ -576,7 +621,7 @@ static btf_result checkpoint_wait(fit_run *run) {
 
 /* After view pending[i] was fitted: the previous checkpoint finished, this
  * one's started (in turn without helper threads, then the next read). */
-static btf_result save_one(fit_run *run, int i) {
+static btf_result save_one(fit_run *run, int i, const btf_fit_view_stats *st) {
     btf_result r = checkpoint_wait(run);
     if (r != BTF_OK || !run->ckdir[0])
         goto next_read;
@@ -585,7 +630,7 @@ static btf_result save_one(fit_run *run, int i) {
     /* with a helper thread only checkpoint_wait counts; without one the
      * write happens in checkpoint_start */
     double tw = now_s();
-    checkpoint_start(&run->cw, ck, &run->m, run->pending[i], run->background);
+    checkpoint_start(&run->cw, ck, &run->m, run->pending[i], st, run->background);
     if (!run->background) {
         run->sum->seconds_write += now_s() - tw;
         if ((r = checkpoint_wait(run)) != BTF_OK)
@@ -609,7 +654,7 @@ static btf_result fit_views(fit_run *run) {
         btf_fit_view_stats st;
         btf_result r = fit_one(run, i, &st);
         if (r == BTF_OK)
-            r = save_one(run, i);
+            r = save_one(run, i, &st);
         if (r != BTF_OK)
             return r;
         btf_fit_event ev = {.kind = BTF_FIT_EVENT_VIEW_DONE,
@@ -666,7 +711,7 @@ static btf_result setup(fit_run *run) {
 
 static void finish_run(fit_run *run) {
     btf_fit_dataset_summary *s = run->sum;
-    int nf = s->views_fitted > 0 ? s->views_fitted : 1;
+    int nf = s->views_in_error > 0 ? s->views_in_error : 1;
     s->mae = run->mae_sum / nf;
     s->rmse = sqrt(run->rmse2_sum / nf);
     snprintf(s->settings, sizeof s->settings, "%s", run->m.settings);
