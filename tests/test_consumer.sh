@@ -89,6 +89,16 @@ skipped=0
 "$cmake" --build "$work/cmake" -j2 > "$work/cmake-build.log" 2>&1 || {
     cat "$work/cmake-build.log" >&2; die "building tests/consumer with CMake"; }
 step "CMake consumer built"
+# The package's own paths are right wherever it is installed (the config
+# files of its dependencies must not move them), and finding those
+# dependencies prints nothing of theirs.
+shader_dir=$(sed -n 's/^-- btfkit [0-9.]*: shaders in //p' "$work/cmake-configure.log")
+[ "$shader_dir" = "$prefix/share/btfkit/shaders" ] ||
+    die "btfkit_SHADER_DIR is '$shader_dir', want $prefix/share/btfkit/shaders"
+[ -e "$shader_dir/btf_material.frag.spv" ] || die "btfkit_SHADER_DIR $shader_dir holds no shaders"
+if grep -E 'does not exist|PyImath|Imath' "$work/cmake-configure.log"; then
+    die "configuring against the package printed the lines above"
+fi
 [ -x "$work/cmake/consumer_static" ] || die "btfkit::vk_static was not provided by the package"
 if [ $shared -eq 1 ]; then
     readelf -d "$work/cmake/consumer" | grep -q 'NEEDED.*libbtf_vk\.so' ||
