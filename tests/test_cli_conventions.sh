@@ -134,6 +134,22 @@ run "$btf" synth --contact-sheet "$work/sheet.png" --size 8 --quiet
 result synth:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
     "btf synth --quiet prints nothing"
 
+# ---- --quiet: nothing but errors (and requested output) for every command ----
+run "$btf" synth --material stone --size 8 --out "$work/stone8" --quiet
+result synth:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
+    "btf synth --material stone --size 8 --quiet: exit $rc, prints '$(head -c 120 "$out$err")'"
+for shard in 0 1; do
+    run "$btf" fit "$work/stone8" -o "$work/s$shard.exr" --views $shard --threads 1 --quiet
+    result fit:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
+        "btf fit --quiet: exit $rc, prints '$(head -c 200 "$out" "$err")' (want nothing)"
+done
+run "$btf" fit "$work/stone8" -o "$work/s2.exr" --views 2 --threads 1 --quiet --json
+result fit:--json $([ $rc -eq 0 ] && grep -q '^{"material":' "$out" && [ ! -s "$err" ] && echo 1 || echo 0) \
+    "btf fit --quiet --json: exit $rc, stdout '$(head -c 120 "$out")' (want the JSON report)"
+run "$btf" merge "$work/s0.exr" "$work/s1.exr" -o "$work/merged.exr" --quiet
+result merge:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
+    "btf merge --quiet: exit $rc, prints '$(head -c 200 "$out" "$err")' (want nothing)"
+
 echo "checked btf, $(echo $commands | wc -w) subcommands${demo:+ and btf-demo}: $failures failures, $gaps known gaps"
 [ $failures -eq 0 ] && rm -rf "$work"
 [ $failures -eq 0 ]

@@ -34,7 +34,7 @@ static double now_s(void) {
     return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-/* Starts `btf fit DATASET -o out --views VIEWS --threads 1 -q [extra]` with
+/* Starts `btf fit DATASET -o out --views VIEWS --threads 1 [extra]` with
  * stdout and stderr in files beside `out`. fsize_limit > 0 caps the size of
  * any file it writes (RLIMIT_FSIZE), which makes writes fail as on a full
  * disk. */
@@ -58,8 +58,8 @@ static pid_t start_fit(const char *out, const char *extra, long fsize_limit) {
             setrlimit(RLIMIT_FSIZE, &rl);
         }
         const char *argv[16] = {btf_test_cli(), "fit", dataset,     "-o", out,
-                                "--views",      VIEWS, "--threads", "1",  "-q"};
-        int argc = 10;
+                                "--views",      VIEWS, "--threads", "1"};
+        int argc = 9;
         if (extra)
             argv[argc++] = extra;
         argv[argc] = NULL;

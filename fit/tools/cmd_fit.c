@@ -39,7 +39,8 @@ static const char *const usage =
     "                         missing is left out (of every view), with a warning;\n"
     "                         refused when fewer than half or than 9 lights remain\n"
     "  --json                 print the report as JSON on stdout\n"
-    "  -q, --quiet            no progress bar\n"
+    "  -q, --quiet            print nothing but errors and warnings (no progress, no\n"
+    "                         per-view lines, no report; --json still prints it)\n"
     "\n"
     "Finished views are checkpointed in MATERIAL.exr.ckpt/; rerunning the same\n"
     "command after an interruption (Ctrl-C, SIGTERM, even SIGKILL or a full disk)\n"
@@ -278,7 +279,8 @@ static void on_fit_event(void *user, const btf_fit_event *ev) {
     const bool quiet = ui->o->quiet || ui->o->json;
     switch (ev->kind) {
     case BTF_FIT_EVENT_TEMP_REMOVED:
-        fprintf(stderr, "btf fit: removed %s, left by an interrupted run\n", ev->path);
+        if (!quiet)
+            fprintf(stderr, "btf fit: removed %s, left by an interrupted run\n", ev->path);
         break;
     case BTF_FIT_EVENT_VIEW_BEGIN:
         snprintf(ui->label, sizeof ui->label, "view %d/%d", ev->index, ev->count);
@@ -446,7 +448,7 @@ static int fit_run(const char *cmd, const fit_options *o) {
     int rc = BTF_EXIT_OK;
     if (r != BTF_OK)
         rc = report_failure(cmd, o, r, &err, &sum);
-    else
+    else if (!o->quiet || o->json)
         print_report(o, &sum, btf_cli_now_s() - t_start);
     free(views);
     btf_dataset_close(ds);

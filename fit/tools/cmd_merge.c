@@ -22,7 +22,7 @@ static const char *const usage =
     "options:\n"
     "  -o, --out FILE   material file to write (atomically)\n"
     "  --json           print the summary as one JSON object\n"
-    "  -q, --quiet      no summary\n"
+    "  -q, --quiet      print nothing but errors (no summary; --json still prints)\n"
     "\n"
     "example:\n"
     "  btf fit wool -o part0.exr --views 0-40\n"

@@ -48,7 +48,7 @@ static void print_usage(FILE *out) {
         "%g;\n"
         "                        0 for none)\n"
         "  --contact-sheet PNG   write one PNG with a row of images per material instead\n"
-        "  --quiet               no progress bar and no summary\n"
+        "  -q, --quiet           print nothing but errors (no progress, no summary)\n"
         "  --json                the summary as one JSON object on stdout (no progress)\n"
         "  -h, --help            this help\n\n"
         "examples:\n"
