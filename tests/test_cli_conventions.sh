@@ -150,6 +150,28 @@ run "$btf" merge "$work/s0.exr" "$work/s1.exr" -o "$work/merged.exr" --quiet
 result merge:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
     "btf merge --quiet: exit $rc, prints '$(head -c 200 "$out" "$err")' (want nothing)"
 
+# ---- messages: singulars, a reversed range, the devices there are ----
+run "$btf" merge "$work/s0.exr" -o "$work/one.exr"
+result merge:plural $([ $rc -eq 0 ] && grep -q 'from 1 shard$' "$out" && echo 1 || echo 0) \
+    "btf merge of one shard says '$(head -c 120 "$out")' (want 'from 1 shard')"
+run "$btf" eval "$work/s0.exr" "$work/stone8"
+result eval:plural $([ $rc -eq 0 ] && head -1 "$out" | grep -q ', 1 view$' && echo 1 || echo 0) \
+    "btf eval of a 1-view material says '$(head -1 "$out")' (want ', 1 view')"
+run "$btf" fit "$work/stone8" -o "$work/r.exr" --views 5-2
+result fit:reversed $([ $rc -eq 2 ] && grep -q '5-2 is reversed' "$err" && ! grep -q outside "$err" &&
+    echo 1 || echo 0) "btf fit --views 5-2 says '$(head -c 160 "$err")' (want exit 2, 'reversed')"
+if [ -n "$demo" ]; then
+    # the material line comes before any device is opened; the device is not there
+    run "$demo" --material procedural --lobes 1 --device no-such-gpu --out "$work/x.png"
+    result demo:plural $(grep -q ' 1 lobe,' "$out" && echo 1 || echo 0) \
+        "btf-demo with a 1-lobe material says '$(head -c 200 "$out")' (want '1 lobe,')"
+    if ! grep -q 'no Vulkan device' "$err"; then
+        result demo:device $([ $rc -eq 1 ] && grep -q "no-such-gpu.*; found [1-9][0-9]*: '" "$err" &&
+            echo 1 || echo 0) \
+            "btf-demo --device no-such-gpu says '$(head -c 200 "$err")' (want exit 1 and the devices found)"
+    fi
+fi
+
 echo "checked btf, $(echo $commands | wc -w) subcommands${demo:+ and btf-demo}: $failures failures, $gaps known gaps"
 [ $failures -eq 0 ] && rm -rf "$work"
 [ $failures -eq 0 ]

@@ -197,10 +197,12 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     if (info->dataset)
         snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
     demo_log(app->out,
-             "material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
-             "%d\n",
-             app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
-             btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
+             "material: %s, %dx%d texels, %d view%s x %d light%s, model %s, %d lobe%s, remap "
+             "degree %d\n",
+             app->source, app->mat.width, app->mat.height, app->mat.n_views,
+             app->mat.n_views == 1 ? "" : "s", app->mat.n_lights, app->mat.n_lights == 1 ? "" : "s",
+             btf_model_name(app->mat.model), app->mat.lobes, app->mat.lobes == 1 ? "" : "s",
+             app->mat.poly_degree);
 
     demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
     int g = demo_gpu_create(&gi, &app->gpu);

@@ -170,10 +170,26 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
             }
         }
     }
-    if (!gpu->physical)
+    if (!gpu->physical) {
+        /* name what there is, so that --device can be given one of them */
+        char found[1024] = "";
+        size_t len = 0;
+        for (uint32_t i = 0; i < n && len < sizeof found; ++i) {
+            VkPhysicalDeviceProperties p;
+            vkGetPhysicalDeviceProperties(devs[i], &p);
+            int w = snprintf(found + len, sizeof found - len, "%s'%s' (Vulkan %u.%u)",
+                             i ? ", " : "", p.deviceName, VK_API_VERSION_MAJOR(p.apiVersion),
+                             VK_API_VERSION_MINOR(p.apiVersion));
+            if (w < 0)
+                break;
+            len += (size_t)w;
+        }
         return fail(gpu, info->device_name ? 1 : DEMO_UNAVAILABLE,
-                    "no Vulkan 1.2 device with a graphics queue%s%s",
-                    info->device_name ? " named " : "", info->device_name ? info->device_name : "");
+                    "no Vulkan 1.2 device with a graphics queue%s%s%s; found %u: %s",
+                    info->device_name ? " whose name contains '" : "",
+                    info->device_name ? info->device_name : "", info->device_name ? "'" : "", n,
+                    found);
+    }
     vkGetPhysicalDeviceMemoryProperties(gpu->physical, &gpu->memory);
 
     float priority = 1.0f;

@@ -861,7 +861,7 @@ int btf_cmd_eval(int argc, char **argv) {
         }
         printf("]}\n");
     } else {
-        printf("%s on %s, %d views%s\n", o.material, o.dataset, n_vr,
+        printf("%s on %s, %d %s%s\n", o.material, o.dataset, n_vr, n_vr == 1 ? "view" : "views",
                o.holdout ? " (held-out lights only)" : "");
         printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
         for (int k = 0; k < N_SLOTS; k++) {

@@ -69,7 +69,12 @@ bool btf_cli_parse_views(const char *command, const char *text, int n_views, uns
                 goto bad;
             p = end;
         }
-        if (a < 0 || b < a || b >= n_views) {
+        if (b < a) {
+            btf_cli_usage_error(command, "--views: range %ld-%ld is reversed (write %ld-%ld)", a, b,
+                                b, a);
+            return false;
+        }
+        if (a < 0 || b >= n_views) {
             btf_cli_usage_error(command,
                                 "--views: range %ld-%ld is outside the dataset's views 0-%d", a, b,
                                 n_views - 1);

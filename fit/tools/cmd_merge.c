@@ -211,7 +211,8 @@ int btf_cmd_merge(int argc, char **argv) {
         int present = 0;
         for (int v = 0; v < m0->n_views; v++)
             present += owner[v] >= 0;
-        printf("wrote %s: %d of %d views from %d shards\n", out, present, m0->n_views, n_shards);
+        printf("wrote %s: %d of %d views from %d %s\n", out, present, m0->n_views, n_shards,
+               n_shards == 1 ? "shard" : "shards");
         if (present < m0->n_views) {
             printf("missing views:");
             for (int v = 0; v < m0->n_views; v++)
