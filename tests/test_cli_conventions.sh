@@ -137,7 +137,7 @@ result synth:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && ec
 # ---- --quiet: nothing but errors (and requested output) for every command ----
 run "$btf" synth --material stone --size 8 --out "$work/stone8" --quiet
 result synth:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
-    "btf synth --material stone --size 8 --quiet: exit $rc, prints '$(head -c 120 "$out$err")'"
+    "btf synth --material stone --size 8 --quiet: exit $rc, prints '$(head -c 120 "$out" "$err")'"
 for shard in 0 1; do
     run "$btf" fit "$work/stone8" -o "$work/s$shard.exr" --views $shard --threads 1 --quiet
     result fit:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
@@ -149,6 +149,33 @@ result fit:--json $([ $rc -eq 0 ] && grep -q '^{"material":' "$out" && [ ! -s "$
 run "$btf" merge "$work/s0.exr" "$work/s1.exr" -o "$work/merged.exr" --quiet
 result merge:--quiet $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && echo 1 || echo 0) \
     "btf merge --quiet: exit $rc, prints '$(head -c 200 "$out" "$err")' (want nothing)"
+
+# ---- progress on a terminal: one line for the whole run ----
+# (tests/pty_run.py runs a command on a pseudo-terminal; the bar is the last
+# carriage-return segment of a line: one line ends with the finished bar)
+here=$(cd "$(dirname "$0")" && pwd)
+if command -v python3 > /dev/null; then
+    tty_run() { python3 "$here/pty_run.py" "$@" > "$out" 2>&1; rc=$?; }
+    bar_lines() { # LABEL: lines whose last segment is a LABEL bar
+        tr -d '\033' < "$out" | awk -v l="$1 [" -F '\r' '{ s = $NF; if (s == "" && NF > 1) s = $(NF - 1);
+            sub(/^\[K/, "", s); if (index(s, l) == 1) n++ } END { print n + 0 }'
+    }
+    tty_run "$btf" fit "$work/stone8" -o "$work/tty.exr" --threads 1
+    ok=0
+    [ $rc -eq 0 ] && [ "$(bar_lines fit)" -eq 1 ] && grep -q '81/81 views done' "$out" &&
+        grep -q 'view 0, 0/81 views done' "$out" && grep -q 'k texels/s' "$out" &&
+        ! grep -qE 'view [0-9]+/[0-9]+ \[' "$out" && grep -q 'view  80 (theta' "$out" && ok=1
+    result fit:progress $ok "btf fit on a terminal: exit $rc, $(bar_lines fit) finished bars (want one line for the run, views from 0, texels/s)"
+    tty_run "$btf" eval "$work/tty.exr" "$work/stone8" --threads 1
+    result eval:progress $([ $rc -eq 0 ] && [ "$(bar_lines eval)" -eq 1 ] &&
+        grep -q '81/81 views done' "$out" && echo 1 || echo 0) \
+        "btf eval on a terminal: exit $rc, $(bar_lines eval) finished bars (want a progress line)"
+    tty_run "$btf" synth --material stone --size 8 --out "$work/tty8"
+    first=$(tr '\r' '\n' < "$out" | grep -m1 'synth \[')
+    result synth:eta $([ $rc -eq 0 ] && [[ $first == *"ETA --"* ]] && echo 1 || echo 0) \
+        "btf synth's first progress line '$first' (want the ETA withheld at the start)"
+    rm -rf "$work/tty8" "$work/tty.exr"
+fi
 
 # ---- messages: singulars, a reversed range, the devices there are ----
 run "$btf" merge "$work/s0.exr" -o "$work/one.exr"

@@ -127,7 +127,23 @@ void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet) 
     p->enabled = !quiet && isatty(fileno(stderr));
     p->start_s = btf_cli_now_s();
     p->last_draw_s = 0.0;
+    p->fraction = 0.0;
     p->label = label;
+    p->note[0] = '\0';
+}
+
+void btf_cli_progress_note(btf_cli_progress *p, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(p->note, sizeof p->note, fmt, ap);
+    va_end(ap);
+}
+
+void btf_cli_progress_clear(btf_cli_progress *p) {
+    if (!p->enabled || p->last_draw_s == 0.0)
+        return;
+    fputs("\r\033[K", stderr);
+    p->last_draw_s = 0.0;
 }
 
 void btf_cli_progress_update(btf_cli_progress *p, double fraction) {
@@ -137,19 +153,26 @@ void btf_cli_progress_update(btf_cli_progress *p, double fraction) {
     if (now - p->last_draw_s < 0.1 && fraction < 1.0)
         return;
     p->last_draw_s = now;
-    if (fraction < 0.0)
+    if (!(fraction >= 0.0))
         fraction = 0.0;
     if (fraction > 1.0)
         fraction = 1.0;
+    p->fraction = fraction;
     double elapsed = now - p->start_s;
-    double eta = fraction > 0.0 ? elapsed * (1.0 - fraction) / fraction : 0.0;
+    char eta[32];
+    if (fraction >= 1.0)
+        snprintf(eta, sizeof eta, "done");
+    else if (fraction < 0.05 || elapsed < 1.0)
+        snprintf(eta, sizeof eta, "ETA --");
+    else
+        snprintf(eta, sizeof eta, "ETA %.1fs", elapsed * (1.0 - fraction) / fraction);
     int width = 30, filled = (int)(fraction * width + 0.5);
     char bar[32];
     for (int k = 0; k < width; k++)
         bar[k] = k < filled ? '#' : '.';
     bar[width] = '\0';
-    fprintf(stderr, "\r%s [%s] %5.1f%%  %6.1fs elapsed  ETA %6.1fs", p->label, bar,
-            100.0 * fraction, elapsed, eta);
+    fprintf(stderr, "\r\033[K%s [%s] %5.1f%%%s%s  %.1fs elapsed  %s", p->label, bar,
+            100.0 * fraction, p->note[0] ? "  " : "", p->note, elapsed, eta);
     fflush(stderr);
 }
 

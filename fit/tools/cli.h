@@ -37,15 +37,25 @@ bool btf_cli_parse_double(const char *command, const char *option, const char *t
 bool btf_cli_option(int argc, char **argv, int *i, const char *name, const char **value,
                     bool *missing);
 
-/* Progress on stderr, only when stderr is a terminal and not quiet. */
+/* Progress on stderr, only when stderr is a terminal and not quiet: one
+ * line for the whole run, redrawn in place ("LABEL [####....]  42.0%  NOTE
+ * 3.1s elapsed  ETA 4.2s"). The ETA is withheld ("ETA --") until 5% of the
+ * run and one second have passed: before that the rate is mostly start-up. */
 typedef struct btf_cli_progress {
     bool enabled;
     double start_s;
     double last_draw_s;
+    double fraction;
     const char *label;
+    char note[96]; /* shown after the percentage, e.g. "view 12, 5/81 done" */
 } btf_cli_progress;
 void btf_cli_progress_begin(btf_cli_progress *p, const char *label, bool quiet);
 void btf_cli_progress_update(btf_cli_progress *p, double fraction);
+/* Sets the note; drawn with the next update. */
+void btf_cli_progress_note(btf_cli_progress *p, const char *fmt, ...)
+    __attribute__((format(printf, 2, 3)));
+/* Clears the line so that a log line can be printed; the next update redraws it. */
+void btf_cli_progress_clear(btf_cli_progress *p);
 void btf_cli_progress_end(btf_cli_progress *p);
 
 double btf_cli_now_s(void);

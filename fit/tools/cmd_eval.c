@@ -720,12 +720,17 @@ int btf_cmd_eval(int argc, char **argv) {
         }
     }
     int strips = 0;
-    /* Per-view lines are progress: only on a terminal, like the bars. */
+    /* Per-view lines are progress: only on a terminal, like the bar. */
     btf_cli_progress progress;
     btf_cli_progress_begin(&progress, "eval", o.quiet || o.json);
+    int n_present = 0;
+    for (int v = 0; v < m.n_views; v++)
+        n_present += m.params[v] != NULL;
     for (int v = 0; v < m.n_views; v++) {
         if (!m.params[v])
             continue;
+        btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, n_vr, n_present);
+        btf_cli_progress_update(&progress, (double)n_vr / n_present);
         const btf_direction *dv = btf_dataset_view_dir(ds, v);
         double cosang = (double)dv->x * m.view_dirs[v].x + (double)dv->y * m.view_dirs[v].y +
                         (double)dv->z * m.view_dirs[v].z;
@@ -771,12 +776,15 @@ int btf_cmd_eval(int argc, char **argv) {
         for (int s = 0; s < N_SLOTS; s++)
             btf_colour_score_merge(&colour[s], &view_colour[s]);
         if (progress.enabled) {
+            btf_cli_progress_clear(&progress);
             metrics a = metrics_of(&res->acc[SLOT_MODEL]), b = metrics_of(&res->acc[SLOT_LAF]);
             fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f), colour %.3f%% (1-lobe %.3f%%)\n", v,
                     a.mae[3], b.mae[3], 100.0 * btf_colour_score_off_share(&view_colour[0]),
                     100.0 * btf_colour_score_off_share(&view_colour[SLOT_LAF]));
         }
     }
+    btf_cli_progress_note(&progress, "%d/%d views done", n_vr, n_present);
+    btf_cli_progress_end(&progress);
     if (n_vr == 0) {
         fprintf(stderr, "btf eval: %s holds no views\n", o.material);
         goto done;

@@ -263,15 +263,36 @@ static void on_write_end(void *user) {
     fit_write_end();
 }
 
-/* What the fit shows while it runs: a progress bar per view, a line per
- * fitted view, the temporary files it cleaned up. */
+/* What the fit shows while it runs: one progress line for the whole run
+ * (the view being fitted, numbered as the dataset and the log lines number
+ * it, the views done, texels per second, the run's ETA), a line per fitted
+ * view, the temporary files it cleaned up. */
 typedef struct fit_ui {
     const fit_options *o;
     const btf_dataset *ds;
     btf_cli_progress progress;
     bool progress_on;
-    char label[64];
+    int resumed;   /* views taken from checkpoints: not part of the ETA */
+    int done;      /* views fitted in this run */
+    double texels; /* per view */
 } fit_ui;
+
+/* The run's fraction: views fitted now over the views left to fit. `view`:
+ * the one being fitted, -1 between two. */
+static void fit_ui_draw(fit_ui *ui, const btf_fit_event *ev, int view, double in_view) {
+    int todo = ev->count - ui->resumed;
+    double fraction = todo > 0 ? (ui->done + in_view) / todo : 1.0;
+    double elapsed = btf_cli_now_s() - ui->progress.start_s;
+    double rate = elapsed > 0.0 ? (ui->done + in_view) * ui->texels / elapsed : 0.0;
+    char current[24] = "", resumed[32] = "";
+    if (view >= 0)
+        snprintf(current, sizeof current, "view %d, ", view);
+    if (ui->resumed)
+        snprintf(resumed, sizeof resumed, " (%d resumed)", ui->resumed);
+    btf_cli_progress_note(&ui->progress, "%s%d/%d views done%s, %.1fk texels/s", current,
+                          ui->resumed + ui->done, ev->count, resumed, rate / 1000.0);
+    btf_cli_progress_update(&ui->progress, fraction);
+}
 
 static void fit_ui_end_progress(fit_ui *ui) {
     if (ui->progress_on)
@@ -288,21 +309,26 @@ static void on_fit_event(void *user, const btf_fit_event *ev) {
             fprintf(stderr, "btf fit: removed %s, left by an interrupted run\n", ev->path);
         break;
     case BTF_FIT_EVENT_VIEW_BEGIN:
-        snprintf(ui->label, sizeof ui->label, "view %d/%d", ev->index, ev->count);
-        btf_cli_progress_begin(&ui->progress, ui->label, quiet);
-        ui->progress_on = true;
+        if (!ui->progress_on) { /* the first view this run fits */
+            ui->resumed = ev->index - 1;
+            btf_cli_progress_begin(&ui->progress, "fit", quiet);
+            ui->progress_on = true;
+        }
+        fit_ui_draw(ui, ev, ev->view, 0.0);
         break;
     case BTF_FIT_EVENT_VIEW_PROGRESS:
-        btf_cli_progress_update(&ui->progress, ev->fraction);
+        fit_ui_draw(ui, ev, ev->view, ev->fraction);
         break;
     case BTF_FIT_EVENT_VIEW_DONE: {
-        fit_ui_end_progress(ui);
+        ui->done++;
         const btf_direction *d = btf_dataset_view_dir(ui->ds, ev->view);
         const btf_fit_view_stats *st = ev->stats;
+        btf_cli_progress_clear(&ui->progress);
         if (!quiet)
             fprintf(
                 stderr, "view %3d (theta %4.1f, phi %5.1f): MAE %.5f RMSE %.5f, %zu fits, %.2fs\n",
                 ev->view, d->theta_deg, d->phi_deg, st->mae, st->rmse, st->fits, st->seconds_total);
+        fit_ui_draw(ui, ev, -1, 0.0);
         break;
     }
     }
@@ -429,7 +455,7 @@ static int fit_run(const char *cmd, const fit_options *o) {
     }
     char ckdir[4200];
     snprintf(ckdir, sizeof ckdir, "%s.ckpt", o->out);
-    fit_ui ui = {.o = o, .ds = ds};
+    fit_ui ui = {.o = o, .ds = ds, .texels = (double)desc.width * desc.height};
     btf_fit_dataset_info fi = {.dataset = ds,
                                .output = o->out,
                                .views = views,
