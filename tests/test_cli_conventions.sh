@@ -199,6 +199,35 @@ if [ -n "$demo" ]; then
     fi
 fi
 
+# ---- btf-demo --help gives the defaults of the view ----
+if [ -n "$demo" ]; then
+    run "$demo" --help
+    result demo:help-defaults $(grep -q -- '--light 50,120' "$out" && grep -q -- '--camera 25,90' "$out" &&
+        grep -q 'theta is the angle from +z' "$out" && echo 1 || echo 0) \
+        "btf-demo --help names no default light (50,120), camera (25,90) or angle frame"
+fi
+
+# ---- btf-demo --bench: a label over every column of its table ----
+if [ -n "$demo" ]; then
+    run "$demo" --material procedural --lobes 1 --bench --size 32 --frames 1
+    if [ $rc -eq 0 ]; then
+        # every value but the variant's name ends where a header label ends
+        bad=$(awk '/^  variant / { h = $0; next }
+            h != "" && /^  [a-z_]+ +[0-9]/ {
+                n = split(h, c, ""); delete ends
+                for (i = 1; i <= n; i++) if (c[i] != " " && (i == n || c[i + 1] == " ")) ends[i] = 1
+                m = split($0, d, ""); first = 1
+                for (i = 1; i <= m; i++) if (d[i] != " " && (i == m || d[i + 1] == " ")) {
+                    if (!first && !(i in ends)) { print; break }
+                    first = 0
+                } }' "$out")
+        result demo:bench-labels $([ -z "$bad" ] && grep -q '^  variant ' "$out" && echo 1 || echo 0) \
+            "btf-demo --bench: columns without a label in '$(head -c 160 <<< "$bad")'"
+    elif ! grep -q 'no Vulkan device' "$err"; then
+        result demo:bench-labels 0 "btf-demo --bench exits $rc: $(head -c 160 "$err")"
+    fi
+fi
+
 echo "checked btf, $(echo $commands | wc -w) subcommands${demo:+ and btf-demo}: $failures failures, $gaps known gaps"
 [ $failures -eq 0 ] && rm -rf "$work"
 [ $failures -eq 0 ]

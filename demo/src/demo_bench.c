@@ -249,8 +249,11 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
         printf("device: %s, cpu: %s, %d frames a variant (median, p95), nearest texels\n",
                app->gpu.props.deviceName, cpu_name, frames);
         for (int si = 0; si < n_sizes; ++si) {
-            printf("%dx%d:\n  %-20s %9s %9s %7s %11s %11s\n", sizes[si], sizes[si], "variant", "ms",
-                   "p95 ms", "x plain", "MAE vs full", "MAE vs raw");
+            /* a label over every column: GPU time per frame (median, p95) and
+             * against the Lambert floor, the same for the CPU time, errors */
+            printf("%dx%d:\n  %-20s %9s %9s %7s %9s %7s %11s %11s\n", sizes[si], sizes[si],
+                   "variant", "ms", "p95 ms", "x plain", "CPU ms", "CPU x", "MAE vs full",
+                   "MAE vs raw");
             for (int v = 0; v < N_VARIANTS; ++v) {
                 const bench_result *r = &res[si][v];
                 if (!r->ran)
