@@ -177,6 +177,15 @@ if command -v python3 > /dev/null; then
     rm -rf "$work/tty8" "$work/tty.exr"
 fi
 
+# ---- the contact sheet's captions stay over their own column ----
+if command -v python3 > /dev/null; then
+    run "$btf" synth --contact-sheet "$work/sheet32.png" --size 32 --quiet
+    # captions in rows 0-13, the first material's tiles through row 14 + 4 + 16
+    ok=0
+    [ $rc -eq 0 ] && python3 "$here/png_header_check.py" "$work/sheet32.png" 14 34 > "$out" 2>&1 && ok=1
+    result synth:sheet-labels $ok "btf synth --contact-sheet --size 32: $(head -c 200 "$out")"
+fi
+
 # ---- messages: singulars, a reversed range, the devices there are ----
 run "$btf" merge "$work/s0.exr" -o "$work/one.exr"
 result merge:plural $([ $rc -eq 0 ] && grep -q 'from 1 shard$' "$out" && echo 1 || echo 0) \

@@ -88,7 +88,15 @@ static int contact_sheet(const char *path, int tile, uint64_t seed, int threads,
     const int ncol = (int)(sizeof columns / sizeof columns[0]);
     const int nrow = BTF_SYNTH_MATERIAL_COUNT;
     const int gap = 4, label_w = 64, header_h = 14;
-    canvas cv = {label_w + ncol * (tile + gap) + gap, header_h + nrow * (tile + gap) + gap, NULL};
+    /* A column is as wide as its tile or the widest caption, whichever is
+     * more: small tiles (--size 32) would have the captions overprint. The
+     * tile and its caption are centred in it. */
+    int col_w = tile;
+    for (int c = 0; c < ncol; c++) {
+        int w = btf__font_width(columns[c].caption, 1);
+        col_w = w > col_w ? w : col_w;
+    }
+    canvas cv = {label_w + ncol * (col_w + gap) + gap, header_h + nrow * (tile + gap) + gap, NULL};
     cv.px = calloc((size_t)cv.w * (size_t)cv.h * 3, sizeof(float));
     float *img = malloc((size_t)tile * (size_t)tile * 3 * sizeof(float));
     btf_error err = {0};
@@ -102,7 +110,10 @@ static int contact_sheet(const char *path, int tile, uint64_t seed, int threads,
     for (size_t i = 0; i < (size_t)cv.w * (size_t)cv.h * 3; i++)
         cv.px[i] = 0.012f;
     for (int c = 0; c < ncol; c++)
-        draw_text(&cv, label_w + gap + c * (tile + gap), 4, 1, columns[c].caption, 0.8f);
+        draw_text(&cv,
+                  label_w + gap + c * (col_w + gap) +
+                      (col_w - btf__font_width(columns[c].caption, 1)) / 2,
+                  4, 1, columns[c].caption, 0.8f);
     btf_cli_progress progress;
     btf_cli_progress_begin(&progress, "contact sheet", quiet || json);
     for (int m = 0; m < nrow && r == BTF_OK; m++) {
@@ -118,7 +129,7 @@ static int contact_sheet(const char *path, int tile, uint64_t seed, int threads,
             btf_direction l =
                 btf_direction_from_angles(columns[c].light_theta, columns[c].light_phi);
             r = btf_synth_render(s, &v, &l, 0, img, &err);
-            int x0 = label_w + gap + c * (tile + gap);
+            int x0 = label_w + gap + c * (col_w + gap) + (col_w - tile) / 2;
             for (int y = 0; y < tile && r == BTF_OK; y++)
                 memcpy(cv.px + ((size_t)(y0 + y) * (size_t)cv.w + (size_t)x0) * 3,
                        img + (size_t)y * (size_t)tile * 3, (size_t)tile * 3 * sizeof(float));

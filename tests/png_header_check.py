@@ -1,0 +1,56 @@
+#!/usr/bin/env python3
+"""Checks a `btf synth --contact-sheet` PNG: no column caption reaches into
+the next column. The tiles' spans are read from a row through the first
+material's tiles; halfway between two tiles, the caption band above them
+must hold no text pixel.
+
+usage: png_header_check.py SHEET.png HEADER_ROWS TILE_ROW
+Exit: 0 pass, 1 fail."""
+import struct, sys, zlib
+
+def read_png(path):
+    data = open(path, 'rb').read()
+    assert data[:8] == b'\x89PNG\r\n\x1a\n', 'not a PNG'
+    pos, idat = 8, b''
+    while pos < len(data):
+        n, kind = struct.unpack('>I4s', data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b'IHDR':
+            w, h, depth, ctype = struct.unpack('>IIBB', body[:10])
+            assert depth == 8 and ctype == 2, 'expects 8-bit RGB'
+        elif kind == b'IDAT':
+            idat += body
+        pos += 12 + n
+    raw, stride, rows, prev = zlib.decompress(idat), 3 * w, [], bytearray(3 * w)
+    for y in range(h):
+        f, line = raw[y * (stride + 1)], bytearray(raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)])
+        for i in range(stride):
+            a = line[i - 3] if i >= 3 else 0
+            b, c = prev[i], prev[i - 3] if i >= 3 else 0
+            if f == 1: line[i] = (line[i] + a) & 255
+            elif f == 2: line[i] = (line[i] + b) & 255
+            elif f == 3: line[i] = (line[i] + (a + b) // 2) & 255
+            elif f == 4:
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                line[i] = (line[i] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+        rows.append(line)
+        prev = line
+    return w, h, rows
+
+path, header, tile_row = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+w, h, rows = read_png(path)
+bg = rows[0][0]
+lit = lambda y, x: max(rows[y][3 * x:3 * x + 3]) > bg + 40
+spans, x = [], 64  # the tiles right of the row labels
+while x < w:
+    if max(rows[tile_row][3 * x:3 * x + 3]) != bg:
+        x0 = x
+        while x < w and max(rows[tile_row][3 * x:3 * x + 3]) != bg:
+            x += 1
+        spans.append((x0, x))
+    x += 1
+bad = [((a[1] + b[0]) // 2) for a, b in zip(spans, spans[1:])
+       if any(lit(y, (a[1] + b[0]) // 2) for y in range(header))]
+print(f'{path}: {len(spans)} tiles, captions crossing into the next column at x = {bad}')
+sys.exit(1 if bad or len(spans) < 2 else 0)
