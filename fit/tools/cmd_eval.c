@@ -54,7 +54,8 @@ static const char *const usage =
     "\n"
     "examples:\n"
     "  btf eval wool64.exr wool64\n"
-    "  btf eval icon.exr ../shared/data/rti/icon-san-michele --holdout 6 --json\n"
+    "  btf fit tests/data/rti/loewenkopf -o loewenkopf.exr   (the capture in the tree)\n"
+    "  btf eval loewenkopf.exr tests/data/rti/loewenkopf --holdout 6 --json\n"
     "  btf eval loewenkopf.exr tests/data/rti/loewenkopf --error-map errors.png\n";
 
 /* The models scored: the material's own, then the baselines. */

@@ -29,8 +29,9 @@ static void print_usage(FILE *out) {
             "                    the dataset as `btf fit --skip-missing-lights` sees it: the\n"
             "                    lights whose image is missing left out (listed as skipped)\n"
             "  -h, --help        this help\n\n"
-            "example:\n"
-            "  btf info ../shared/data/rti/loewenkopf\n\n"
+            "examples:\n"
+            "  btf info tests/data/rti/loewenkopf      (a real capture in btfkit's source tree)\n"
+            "  btf synth --material wool --size 64 --out wool64 && btf info wool64\n\n"
             "Exit codes: 0 the dataset is complete, 1 it cannot be opened or has missing\n"
             "images or warnings (the report is still printed), 2 usage error.\n",
             MAX_LISTED);
