@@ -182,7 +182,7 @@ if command -v python3 > /dev/null; then
     run "$btf" synth --contact-sheet "$work/sheet32.png" --size 32 --quiet
     # captions in rows 0-13, the first material's tiles through row 14 + 4 + 16
     ok=0
-    [ $rc -eq 0 ] && python3 "$here/png_header_check.py" "$work/sheet32.png" 14 34 > "$out" 2>&1 && ok=1
+    [ $rc -eq 0 ] && python3 "$here/png_check.py" captions "$work/sheet32.png" 14 34 > "$out" 2>&1 && ok=1
     result synth:sheet-labels $ok "btf synth --contact-sheet --size 32: $(head -c 200 "$out")"
 fi
 
@@ -214,6 +214,20 @@ if [ -n "$demo" ]; then
     result demo:help-defaults $(grep -q -- '--light 50,120' "$out" && grep -q -- '--camera 25,90' "$out" &&
         grep -q 'theta is the angle from +z' "$out" && echo 1 || echo 0) \
         "btf-demo --help names no default light (50,120), camera (25,90) or angle frame"
+fi
+
+# ---- btf-demo --patch keeps a non-square capture's aspect (64x43) ----
+if [ -n "$demo" ] && command -v python3 > /dev/null && [ -d "$here/data/rti/loewenkopf" ]; then
+    run "$btf" fit "$here/data/rti/loewenkopf" -o "$work/lk.exr" --threads 2 --quiet
+    result fit:loewenkopf $([ $rc -eq 0 ] && echo 1 || echo 0) "btf fit loewenkopf: exit $rc $(head -c 160 "$err")"
+    run "$demo" --material "$work/lk.exr" --patch --camera 0,0 --size 128 --out "$work/lk.png" --quiet
+    if [ $rc -eq 0 ]; then
+        # head-on, the drawn patch is a rectangle of the capture's aspect
+        python3 "$here/png_check.py" aspect "$work/lk.png" "$(awk 'BEGIN { print 64 / 43 }')" > "$out" 2>&1
+        result demo:aspect $([ $? -eq 0 ] && echo 1 || echo 0) "btf-demo --patch on a 64x43 material: $(cat "$out")"
+    elif ! grep -q 'no Vulkan device' "$err"; then
+        result demo:aspect 0 "btf-demo --patch --material lk.exr exits $rc: $(head -c 160 "$err")"
+    fi
 fi
 
 # ---- btf-demo --bench: a label over every column of its table ----

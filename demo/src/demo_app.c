@@ -410,7 +410,15 @@ int demo_app_render(demo_app *app, const demo_shot *shot, float *rgba) {
     demo_mat4_look_at(eye, target_pt, up, view);
     demo_mat4_perspective(38.0f, 1.0f, 0.5f, 10.0f, proj);
     demo_mat4_identity(d.world_from_object);
-    demo_mat4_mul(proj, view, d.clip_from_object);
+    if (shot->patch && app->mat.width != app->mat.height) {
+        /* The patch takes the material's aspect (a 64x43 capture is 2 x 1.34,
+         * not stretched onto the square): the longer side stays 2. */
+        float aspect = (float)app->mat.width / (float)app->mat.height;
+        d.world_from_object[aspect > 1.0f ? 5 : 0] = aspect > 1.0f ? 1.0f / aspect : aspect;
+    }
+    float clip_from_world[16];
+    demo_mat4_mul(proj, view, clip_from_world);
+    demo_mat4_mul(clip_from_world, d.world_from_object, d.clip_from_object);
     memcpy(d.camera_position, eye, sizeof eye);
     const demo_mesh *m = shot->patch ? &app->patch : &app->sphere;
     d.vertex_buffer = shot->patch ? app->patch_vb.buffer : app->sphere_vb.buffer;

@@ -1,10 +1,14 @@
 #!/usr/bin/env python3
-"""Checks a `btf synth --contact-sheet` PNG: no column caption reaches into
-the next column. The tiles' spans are read from a row through the first
-material's tiles; halfway between two tiles, the caption band above them
-must hold no text pixel.
+"""Checks on PNGs the programs write (8-bit RGB), for test_cli_conventions.sh.
 
-usage: png_header_check.py SHEET.png HEADER_ROWS TILE_ROW
+png_check.py captions SHEET.png HEADER_ROWS TILE_ROW
+    a `btf synth --contact-sheet`: no column caption reaches into the next
+    column. The tiles' spans are read from a row through the first
+    material's tiles; halfway between two tiles, the caption band above
+    them must hold no text pixel.
+png_check.py aspect IMAGE.png WANT
+    the box of the pixels that differ from the corner pixel has the aspect
+    (width / height) WANT within 5%.
 Exit: 0 pass, 1 fail."""
 import struct, sys, zlib
 
@@ -38,8 +42,22 @@ def read_png(path):
         prev = line
     return w, h, rows
 
-path, header, tile_row = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+mode, path = sys.argv[1], sys.argv[2]
 w, h, rows = read_png(path)
+if mode == 'aspect':
+    want, bg = float(sys.argv[3]), rows[0][0:3]
+    xs, ys = [], []
+    for y in range(h):
+        for x in range(w):
+            if rows[y][3 * x:3 * x + 3] != bg:
+                xs.append(x)
+                ys.append(y)
+    if not xs:
+        print(f'{path}: blank'); sys.exit(1)
+    bw, bh = max(xs) - min(xs) + 1, max(ys) - min(ys) + 1
+    print(f'{path}: drawn box {bw} x {bh}, aspect {bw / bh:.3f} (want {want:.3f})')
+    sys.exit(0 if abs(bw / bh / want - 1) < 0.05 else 1)
+header, tile_row = int(sys.argv[3]), int(sys.argv[4])
 bg = rows[0][0]
 lit = lambda y, x: max(rows[y][3 * x:3 * x + 3]) > bg + 40
 spans, x = [], 64  # the tiles right of the row labels
