@@ -296,7 +296,7 @@ static void test_error_map(void **state) {
     for (size_t i = 0; i < (size_t)img.width * img.height * 3; i++)
         sum += img.pixels[i];
     assert_true(sum > 0.01 * img.width * img.height);
-    btf_image_free(&img, NULL);
+    btf_image_free(&img);
     free(map);
     snprintf(args, sizeof args, "eval '%s' '%s' --error-map '%s/no/such/dir/map.png' -q", lafpoly,
              capture, root);

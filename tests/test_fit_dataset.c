@@ -59,7 +59,8 @@ static btf_fit_dataset_info cli_info(const char *out, const char *ckdir, int thr
                                   .model = BTF_MODEL_LAFORTUNE_POLY,
                                   .lobes = 1,
                                   .poly_degree = 4,
-                                  .mapping = BTF_MAPPING_HISTOGRAM,
+                                  .mapping = BTF_MAPPING_MEAN,
+                                  .lobe_shape = BTF_LOBE_SHAPE_SHARED,
                                   .precision = BTF_PRECISION_HALF,
                                   .threads = threads,
                                   .checkpoint_dir = ckdir,
@@ -112,7 +113,8 @@ static void on_event(void *user, const btf_fit_event *ev) {
         g->progress++;
         break;
     case BTF_FIT_EVENT_VIEW_DONE:
-        g->in_order &= ev->view == g->open_view && ev->stats && ev->stats->fits == 8 * 8 * 3 &&
+        g->in_order &= ev->view == g->open_view && ev->stats &&
+                       ev->stats->fits == 8 * 8 && /* shared lobe shape: one joint fit a texel */
                        ev->stats->rmse >= ev->stats->mae;
         g->open_view = -1;
         g->last_index = ev->index;
@@ -146,7 +148,7 @@ static void test_same_bytes_as_the_cli(void **state) {
         assert_int_equal(s.views_selected, N_VIEWS);
         assert_int_equal(s.views_fitted, N_VIEWS);
         assert_int_equal(s.views_resumed, 0);
-        assert_int_equal(s.fits, (size_t)N_VIEWS * 8 * 8 * 3);
+        assert_int_equal(s.fits, (size_t)N_VIEWS * 8 * 8);
         assert_int_equal(s.failed_stage, BTF_FIT_STAGE_NONE);
         assert_true(s.mae > 0.0 && s.rmse >= s.mae);
         assert_non_null(strstr(s.settings, "model=laf-poly lobes=1 poly_degree=4"));

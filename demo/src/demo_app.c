@@ -121,12 +121,15 @@ static int make_dirs(const char *dir) {
     return mkdir(tmp, 0777) != 0 && errno != EEXIST ? -1 : 0;
 }
 
-/* The default material: synthetic wool, synthesised and fitted once, then
- * read from the cache. Writes the material's and the dataset's paths. */
+/* The default material: synthetic wool, synthesised and fitted once with the
+ * defaults of `btf fit` (shared lobe shape, conditional-mean remap), then read
+ * from the cache. Writes the material's and the dataset's paths. The name
+ * says the shape, so a cache made before shared lobes were the default is
+ * not taken for it. */
 static int default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
     char dir[4096];
     find_cache_dir(dir, sizeof dir);
-    if ((size_t)snprintf(path, cap, "%s/wool%d.exr", dir, DEFAULT_MATERIAL_SIZE) >= cap ||
+    if ((size_t)snprintf(path, cap, "%s/wool%d-shared.exr", dir, DEFAULT_MATERIAL_SIZE) >= cap ||
         (size_t)snprintf(data, data_cap, "%s/wool%d", dir, DEFAULT_MATERIAL_SIZE) >= data_cap) {
         fprintf(stderr, "btf-demo: cache path %s too long\n", dir);
         return 1;

@@ -172,6 +172,7 @@ static btf_result fit_one_view(const btf_material *like, btf_model_kind model, i
                                    .height = like->height,
                                    .poly_degree = poly_degree,
                                    .mapping = like->mapping,
+                                   .lobe_shape = like->lobe_shape,
                                    .precision = BTF_PRECISION_FLOAT,
                                    .views = &views,
                                    .lights = &lights};
@@ -748,7 +749,7 @@ int btf_cmd_eval(int argc, char **argv) {
         if (data.n_lights != m.n_lights) {
             fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
                     o.dataset, data.n_lights, m.n_lights);
-            btf_view_data_free(ds, &data);
+            btf_view_data_free(&data);
             goto done;
         }
         view_result *res = &vr[n_vr++];
@@ -769,7 +770,7 @@ int btf_cmd_eval(int argc, char **argv) {
                         .first_views = n_vr <= 3,
                         .absent = absent};
         r = score_view(&job, &err);
-        btf_view_data_free(ds, &data);
+        btf_view_data_free(&data);
         if (r != BTF_OK) {
             rc = btf_cli_runtime_error(cmd, r, &err);
             goto done;

@@ -179,7 +179,7 @@ static void fit_free(void *user, void *ptr) {
 
 uint32_t btf_vk__memory_type(const btf_vk_context *ctx, uint32_t type_bits,
                              VkMemoryPropertyFlags flags) {
-    for (uint32_t i = 0; i < ctx->memory.memoryTypeCount; ++i) {
+    for (uint32_t i = 0; i < ctx->memory.memoryTypeCount; i++) {
         if ((type_bits & (1u << i)) && (ctx->memory.memoryTypes[i].propertyFlags & flags) == flags)
             return i;
     }
@@ -283,7 +283,7 @@ static btf_vk_result check_device(btf_vk_context *ctx) {
          VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT | VK_FORMAT_FEATURE_TRANSFER_DST_BIT,
          "R32G32B32A32_SFLOAT"},
     };
-    for (size_t i = 0; i < sizeof formats / sizeof formats[0]; ++i) {
+    for (size_t i = 0; i < sizeof formats / sizeof formats[0]; i++) {
         VkFormatProperties fp;
         ctx->vk.vkGetPhysicalDeviceFormatProperties(in->physical_device, formats[i].format, &fp);
         if ((fp.optimalTilingFeatures & formats[i].need) != formats[i].need)
@@ -359,7 +359,7 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
 
     VkDescriptorSetLayoutBinding mb[BTF_GPU_MATERIAL_BINDINGS];
     memset(mb, 0, sizeof mb);
-    for (uint32_t i = 0; i < BTF_GPU_MATERIAL_BINDINGS; ++i) {
+    for (uint32_t i = 0; i < BTF_GPU_MATERIAL_BINDINGS; i++) {
         mb[i].binding = i;
         mb[i].descriptorType = VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER;
         mb[i].descriptorCount = 1;
@@ -575,7 +575,7 @@ void btf_vk_context_destroy(btf_vk_context *ctx) {
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     /* vkDestroy* are only called when loading got that far. */
     if (ctx->vk.vkDestroyPipeline) {
-        for (uint32_t i = 0; i < ctx->pipeline_count; ++i)
+        for (uint32_t i = 0; i < ctx->pipeline_count; i++)
             ctx->vk.vkDestroyPipeline(dev, ctx->pipelines[i].pipeline, cb);
     }
     btf_vk__free(ctx, ctx->pipelines);
@@ -634,10 +634,10 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
 /* ---- pipelines ---- */
 
 static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree, uint32_t variant,
-                                     bool coded, VkPipeline *out) {
+                                     bool coded, bool shared, VkPipeline *out) {
     struct {
         int32_t lobes, degree;
-        VkBool32 light_interp, view_interp, exact, coded;
+        VkBool32 light_interp, view_interp, exact, coded, shared;
     } spec = {
         lobes,
         degree,
@@ -645,6 +645,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         (variant & BTF_VK_VARIANT_NEAREST_VIEW) ? VK_FALSE : VK_TRUE,
         (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
         coded ? VK_TRUE : VK_FALSE,
+        shared ? VK_TRUE : VK_FALSE,
     };
     VkSpecializationMapEntry entries[BTF_GPU_SPEC_COUNT] = {
         {BTF_GPU_SPEC_LOBES, 0, sizeof(int32_t)},
@@ -653,6 +654,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         {BTF_GPU_SPEC_VIEW_INTERP, 12, sizeof(VkBool32)},
         {BTF_GPU_SPEC_EXACT, 16, sizeof(VkBool32)},
         {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
+        {BTF_GPU_SPEC_SHARED, 24, sizeof(VkBool32)},
     };
     VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
@@ -771,8 +773,10 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
     uint32_t degree = effective_degree(material, variant);
     /* Only 8-bit maps carry a scale and offset; float maps skip those reads. */
     bool coded = material->format == BTF_VK_PARAM_UNORM8;
-    uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 | variant << 16;
-    for (uint32_t i = 0; i < ctx->pipeline_count; ++i) {
+    bool shared = material->shared != 0;
+    uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 |
+                   (uint32_t)shared << 13 | variant << 16;
+    for (uint32_t i = 0; i < ctx->pipeline_count; i++) {
         if (ctx->pipelines[i].key == key) {
             *out = ctx->pipelines[i].pipeline;
             return BTF_VK_SUCCESS;
@@ -790,7 +794,8 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
         ctx->pipeline_capacity = cap;
     }
     VkPipeline p;
-    btf_vk_result r = create_pipeline(ctx, material->lobes, (int)degree, variant, coded, &p);
+    btf_vk_result r =
+        create_pipeline(ctx, material->lobes, (int)degree, variant, coded, shared, &p);
     if (r != BTF_VK_SUCCESS)
         return r;
     ctx->pipelines[ctx->pipeline_count].key = key;

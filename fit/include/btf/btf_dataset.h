@@ -23,9 +23,12 @@ typedef enum btf_layout {
     BTF_LAYOUT_UTIA,    /* tv000_pv000/tl000_pl000_tv000_pv000.png|exr */
     BTF_LAYOUT_RTI,     /* one view, a .lp file: count, then "file x y z" per light */
     BTF_LAYOUT_BTFKIT,  /* written by `btf synth`: btfkit-dataset.txt manifest, see below */
+    BTF_LAYOUT_UBO2014, /* one Bonn BTF database file, *.btf: a matrix factorisation
+                           (!DFMF08FC, !FMF12FCE, !FMF06FC), see docs/ubo2014.md */
 } btf_layout;
 
-const char *btf_layout_name(btf_layout layout); /* "ubo2003", "utia", "rti", "btfkit" */
+/* "ubo2003", "utia", "rti", "btfkit", "ubo2014" */
+const char *btf_layout_name(btf_layout layout);
 
 /* The btfkit layout. DIR/btfkit-dataset.txt is a text manifest, one record a
  * line, '#' starts a comment, unknown keys are ignored:
@@ -44,7 +47,7 @@ const char *btf_layout_name(btf_layout layout); /* "ubo2003", "utia", "rti", "bt
 typedef struct btf_dataset btf_dataset;
 
 typedef struct btf_dataset_open_info {
-    const char *path;               /* directory (or, for RTI, the .lp file itself) */
+    const char *path;               /* directory, or the RTI .lp file, or a .btf file */
     btf_colorspace colorspace;      /* AUTO: sRGB for 8/16-bit, linear for EXR */
     const btf_allocator *allocator; /* NULL: malloc */
     size_t memory_budget;           /* bytes one loaded view may take; 0: 8 GiB */
@@ -90,7 +93,8 @@ void btf_dataset_get_desc(const btf_dataset *dataset, btf_dataset_desc *out);
 const btf_direction *btf_dataset_view_dir(const btf_dataset *dataset, int view);
 int btf_dataset_light_count(const btf_dataset *dataset, int view);
 const btf_direction *btf_dataset_light_dir(const btf_dataset *dataset, int view, int light);
-/* Path of the image, or NULL where the file is missing. */
+/* Path of the image, or NULL where the file is missing (always NULL for a
+ * .btf file, which holds no images: n_images counts its views x lights). */
 const char *btf_dataset_image_path(const btf_dataset *dataset, int view, int light);
 /* Human-readable names of missing images (i < n_missing), e.g. the .lp line
  * that names a file that does not exist. */
@@ -103,6 +107,10 @@ const char *btf_dataset_skipped_light(const btf_dataset *dataset, int i);
  * an .lp whose count line disagrees with the lights it lists, or image files
  * whose names carry no angles (i < btf_dataset_warning_count). */
 int btf_dataset_warning_count(const btf_dataset *dataset);
+/* For a dataset that is one container file (a Bonn .btf), one line on what it
+ * holds (signature, version, scalar type, components, colour model); NULL for
+ * image datasets. */
+const char *btf_dataset_container(const btf_dataset *dataset);
 const char *btf_dataset_warning(const btf_dataset *dataset, int i);
 
 /* One view's surface reflectance field in texel-major order: for texel t
@@ -122,6 +130,9 @@ typedef struct btf_view_data {
      * quarter of a million page faults per BTF). NULL to start; released by
      * btf_view_data_free. */
     struct btf_view_cache *cache;
+    /* Copy of the dataset's allocator the buffers came from (zero: malloc):
+     * btf_view_data_free needs no dataset, which may be closed first. */
+    btf_allocator allocator;
 } btf_view_data;
 
 /* Loads every image of the view. Fails, naming the file, on a missing or
@@ -131,7 +142,7 @@ typedef struct btf_view_data {
  * transposed into place. */
 btf_result btf_dataset_load_view(const btf_dataset *dataset, int view, btf_view_data *out,
                                  btf_error *err);
-void btf_view_data_free(const btf_dataset *dataset, btf_view_data *data);
+void btf_view_data_free(btf_view_data *data);
 
 /* btf_dataset_load_view into `data`, which is either zeroed or holds an
  * earlier load from the same dataset: its buffers are reused when they have

@@ -60,6 +60,14 @@ typedef struct btf_lm_settings {
     double lambda_max;   /* default 1e10 */
     double n_min;        /* lowest exponent; default 0.5 */
     double n_max;        /* highest exponent; default 500 */
+    /* The bound of every lobe: its value anywhere on the upper hemisphere is
+     * at most rho_bound times the brightest sample of its texel and channel
+     * (docs/model.md, "Bounded lobes"); default 2 */
+    double rho_bound;
+    /* An absolute cap of rho on top of that (0: none). btf_fit_view sets it
+     * to the largest half float (65504) for a material stored at half
+     * precision, so that no fitted lobe can overflow it. */
+    double rho_max;
 } btf_lm_settings;
 
 #define BTF_LM_DEFAULT_MAX_ITERATIONS 100
@@ -69,6 +77,7 @@ typedef struct btf_lm_settings {
 #define BTF_LM_DEFAULT_LAMBDA_MAX     1e10
 #define BTF_LM_DEFAULT_N_MIN          0.5
 #define BTF_LM_DEFAULT_N_MAX          500.0
+#define BTF_LM_DEFAULT_RHO_BOUND      2.0
 
 /* Fills the defaults into the zero members of a copy of `in` (NULL: all defaults). */
 btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in);
@@ -92,6 +101,10 @@ typedef struct btf_lafortune_fitter_info {
     int lobes;                       /* 1..BTF_MAX_LOBES; 0 means 1 */
     const btf_lm_settings *settings; /* NULL: defaults */
     const btf_allocator *allocator;
+    /* BTF_LOBE_SHAPE_SHARED: the fitter fits the three colour channels of a
+     * texel jointly with btf_lafortune_fitter_fit_rgb (one direction and
+     * exponent per lobe, a reflectance per channel) */
+    btf_lobe_shape shape;
 } btf_lafortune_fitter_info;
 
 /* Fails with BTF_ERROR_INVALID_ARGUMENT when there are fewer directions than
@@ -105,6 +118,16 @@ void btf_lafortune_fitter_destroy(btf_lafortune_fitter *fitter);
  * with finite parameters no worse than the start. */
 btf_result btf_lafortune_fitter_fit(btf_lafortune_fitter *fitter, const float *y,
                                     btf_lafortune_fit *out, btf_error *err);
+
+/* The shared-shape fit (a fitter created with BTF_LOBE_SHAPE_SHARED): the
+ * 3 * n_dirs samples y (channel c at y + c * n_dirs) fitted jointly, the
+ * chi-square summed over the channels. out[c] holds channel c's parameters
+ * (the same directions and exponents in all three, rho per channel) and its
+ * own chi2_start / chi2_end; iterations and stop are the joint fit's. Fails
+ * like btf_lafortune_fitter_fit, and with BTF_ERROR_INVALID_ARGUMENT on a
+ * fitter of the other shape (either way). */
+btf_result btf_lafortune_fitter_fit_rgb(btf_lafortune_fitter *fitter, const float *y,
+                                        btf_lafortune_fit out[3], btf_error *err);
 
 /* One-shot convenience around the fitter. */
 btf_result btf_lafortune_fit_samples(const float *y, const btf_direction *dirs, int n_dirs,
@@ -141,6 +164,8 @@ typedef struct btf_lafortune_batch_info {
     const btf_lm_settings *settings; /* NULL: defaults */
     btf_lafortune_isa isa;
     const btf_allocator *allocator;
+    /* BTF_LOBE_SHAPE_SHARED: one joint fit of a texel's three channels */
+    btf_lobe_shape shape;
 } btf_lafortune_batch_info;
 
 /* Fails with BTF_ERROR_INVALID_ARGUMENT on fewer than 4 directions or a
@@ -148,12 +173,15 @@ typedef struct btf_lafortune_batch_info {
 btf_result btf_lafortune_batch_create(const btf_lafortune_batch_info *info,
                                       btf_lafortune_batch **out, btf_error *err);
 void btf_lafortune_batch_destroy(btf_lafortune_batch *batch);
-/* Fits count texels, texel i's n_dirs samples at y + i * stride, into out[i]
- * (one lobe). Fails with BTF_ERROR_BAD_VALUE on a non-finite sample, naming it. */
+/* Per-channel: fits count texels, texel i's n_dirs samples at y + i * stride,
+ * into out[i] (one lobe). Shared shape: count texels, texel i's three
+ * channels at y + i * stride + c * n_dirs, jointly into out[3 * i + c].
+ * Fails with BTF_ERROR_BAD_VALUE on a non-finite sample, naming it. */
 btf_result btf_lafortune_batch_fit(btf_lafortune_batch *batch, const float *y, size_t stride,
                                    size_t count, btf_lafortune_fit *out, btf_error *err);
 /* Only the data-driven start of each fit (rho, dx, dy, dz, n into
- * params + 5 * i): what a baseline fitter is started from. */
+ * params + 5 * i): what a baseline fitter is started from. Per-channel
+ * batches only. */
 btf_result btf_lafortune_batch_start(btf_lafortune_batch *batch, const float *y, size_t stride,
                                      size_t count, float *params, btf_error *err);
 
@@ -244,7 +272,8 @@ typedef struct btf_fit_view_info {
 
 typedef struct btf_fit_view_stats {
     size_t texels;
-    size_t fits;           /* texels * 3 (Lafortune models; 0 for PTM/HSH) */
+    size_t fits;           /* Lafortune models: texels * 3 per-channel, texels shared;
+                              0 for PTM/HSH */
     int iterations_median; /* LM trials per fit */
     int iterations_p99;
     double iterations_mean;
@@ -257,8 +286,11 @@ typedef struct btf_fit_view_stats {
     double mae_channel[3], rmse_channel[3];
 } btf_fit_view_stats;
 
-/* Fits every texel and channel of info->data into material->params[view] and,
- * for BTF_MODEL_LAFORTUNE_POLY, the remap of every (light, channel) into
+/* Fits every texel and channel of info->data into material->params[view]
+ * (in the material's lobe shape: a shared shape is one joint fit per texel,
+ * its direction and exponent written to all three channels; at half
+ * precision rho is capped at 65504, btf_lm_settings.rho_max) and, for
+ * BTF_MODEL_LAFORTUNE_POLY, the remap of every (light, channel) into
  * material->poly / poly_range. The result does not depend on the thread count.
  * Fails with BTF_ERROR_MISMATCH when the material's size, lights or settings
  * disagree with the data, BTF_ERROR_BAD_VALUE on a non-finite sample (naming

@@ -3,6 +3,7 @@
 /* madvise and MADV_HUGEPAGE are not in POSIX. */
 #define _DEFAULT_SOURCE
 #include "dataset/dataset_internal.h"
+#include "dataset/dataset_ubo2014.h"
 
 #include "core/parallel.h"
 
@@ -59,6 +60,7 @@ struct btf_dataset {
     btf_colorspace load_colorspace; /* what btf_image_load is asked for */
     size_t budget;
     int threads;
+    btf__btf14 *btf14; /* a Bonn .btf file (dataset_ubo2014.c), else NULL */
 };
 
 /* ---- small helpers ------------------------------------------------------- */
@@ -73,6 +75,8 @@ const char *btf_layout_name(btf_layout layout) {
         return "rti";
     case BTF_LAYOUT_BTFKIT:
         return "btfkit";
+    case BTF_LAYOUT_UBO2014:
+        return "ubo2014";
     case BTF_LAYOUT_UNKNOWN:
         break;
     }
@@ -245,7 +249,8 @@ static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *ou
         list_free(a, out);
         return res;
     }
-    qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
+    if (out->count > 1) /* an empty folder has no array: qsort(NULL) is undefined */
+        qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
     return BTF_OK;
 }
 
@@ -674,7 +679,7 @@ static void detect_sampling(btf_dataset *ds) {
                 used[i] = 1;
         }
         btf__free(ds->a, used);
-        btf_sampling_free(&s, ds->a);
+        btf_sampling_free(&s);
         if (match) {
             ds->desc.sampling = kinds[k];
             return;
@@ -748,6 +753,57 @@ static btf_result skip_missing_lights(btf_dataset *ds, btf_error *err) {
     btf__free(ds->a, listed);
     ds->desc.n_skipped = ds->skipped.count;
     return res;
+}
+
+/* ---- Bonn .btf file ------------------------------------------------------ */
+
+/* Takes the directions and sizes from the file; there are no images, so
+ * finish() does not run. */
+static btf_result open_btf14(btf_dataset *ds, const char *path, btf_error *err) {
+    btf_result res = btf__btf14_open(path, ds->a, &ds->btf14, err);
+    if (res != BTF_OK)
+        return res;
+    const btf__btf14_info *fi = btf__btf14_get_info(ds->btf14);
+    ds->views = btf__calloc(ds->a, (size_t)fi->n_views, sizeof *ds->views);
+    if (!ds->views)
+        return oom(err, path);
+    ds->n_views = fi->n_views;
+    for (int v = 0; v < fi->n_views; v++) {
+        ds_view *view = &ds->views[v];
+        view->dir = btf__btf14_view_dir(ds->btf14, v);
+        view->lights = btf__calloc(ds->a, (size_t)fi->n_lights, sizeof *view->lights);
+        if (!view->lights)
+            return oom(err, path);
+        view->n_lights = fi->n_lights;
+        for (int l = 0; l < fi->n_lights; l++)
+            view->lights[l].dir = btf__btf14_light_dir(ds->btf14, l);
+    }
+    btf_dataset_desc *d = &ds->desc;
+    d->layout = BTF_LAYOUT_UBO2014;
+    d->path = ds->path;
+    d->width = fi->width;
+    d->height = fi->height;
+    d->n_views = fi->n_views;
+    d->n_lights = fi->n_lights;
+    d->n_images = fi->n_views * fi->n_lights;
+    d->format = BTF_IMAGE_FORMAT_UNKNOWN;
+    d->colorspace = BTF_COLORSPACE_LINEAR;
+    detect_sampling(ds);
+    int mv, ml;
+    float off = btf__btf14_light_mismatch(ds->btf14, &mv, &ml);
+    if (off > ANGLE_TOL_DEG)
+        warn(ds,
+             "the lights of file view %d differ from those of view 0 (light %d by %.2f deg); "
+             "view 0's are used for every view, as by the reference reader",
+             mv, ml, (double)off);
+    /* UBO2014 only when the lights are too (detect_sampling looks at views) */
+    char why[256];
+    if (d->sampling != BTF_SAMPLING_UBO2003 &&
+        !btf__btf14_check_ubo2014(ds->btf14, ANGLE_TOL_DEG, why, sizeof why)) {
+        d->sampling = BTF_SAMPLING_CUSTOM;
+        warn(ds, "the directions are not btfkit's UBO2014 sampling: %s", why);
+    }
+    return BTF_OK;
 }
 
 static btf_result finish(btf_dataset *ds, btf_error *err) {
@@ -828,6 +884,8 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
     if (S_ISREG(st.st_mode)) {
         if (ends_with_ci(path, ".lp")) {
             res = open_rti(ds, path, err);
+        } else if (ends_with_ci(path, ".btf")) {
+            res = open_btf14(ds, path, err);
         } else if (!strcmp(base_name(path), BTF_DATASET_MANIFEST)) {
             char *dir = btf__strdup(ds->a, path);
             res = dir ? BTF_OK : oom(err, path);
@@ -842,7 +900,8 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
             }
         } else {
             res = btf__fail(err, BTF_ERROR_FORMAT,
-                            "%s: is a file; a dataset is a directory, an RTI .lp file or a %s",
+                            "%s: is a file; a dataset is a directory, an RTI .lp file, a Bonn "
+                            ".btf file or a %s",
                             path, BTF_DATASET_MANIFEST);
         }
     } else if (S_ISDIR(st.st_mode)) {
@@ -883,9 +942,9 @@ btf_result btf_dataset_open(const btf_dataset_open_info *info, btf_dataset **out
     } else {
         res = btf__fail(err, BTF_ERROR_FORMAT, "%s: neither a directory nor a regular file", path);
     }
-    if (res == BTF_OK && info->skip_missing_lights)
+    if (res == BTF_OK && info->skip_missing_lights && !ds->btf14)
         res = skip_missing_lights(ds, err);
-    if (res == BTF_OK)
+    if (res == BTF_OK && !ds->btf14)
         res = finish(ds, err);
     if (res == BTF_OK && ds->warnings_dropped)
         warn(ds, "(%d more warnings)", ds->warnings_dropped);
@@ -912,6 +971,7 @@ void btf_dataset_close(btf_dataset *ds) {
         btf__free(a, view->lights);
     }
     btf__free(a, ds->views);
+    btf__btf14_close(ds->btf14);
     list_free(a, &ds->missing);
     list_free(a, &ds->skipped);
     list_free(a, &ds->warnings);
@@ -969,6 +1029,10 @@ const char *btf_dataset_skipped_light(const btf_dataset *ds, int i) {
 
 int btf_dataset_warning_count(const btf_dataset *ds) {
     return ds ? ds->warnings.count : 0;
+}
+
+const char *btf_dataset_container(const btf_dataset *ds) {
+    return ds && ds->btf14 ? btf__btf14_description(ds->btf14) : NULL;
 }
 
 const char *btf_dataset_warning(const btf_dataset *ds, int i) {
@@ -1102,14 +1166,20 @@ static void pool_release(buf_pool *p) {
 }
 
 struct btf_view_cache {
-    buf_pool pool;
+    buf_pool pool;           /* pool.a = &allocator */
+    btf_allocator allocator; /* copy of the dataset's: the cache outlives no dataset */
 };
 
-static void cache_free(const btf_allocator *a, struct btf_view_cache *c) {
+static void cache_free(struct btf_view_cache *c) {
     if (!c)
         return;
     pool_release(&c->pool);
-    btf__free(a, c);
+    btf_allocator a = c->allocator; /* outlives c */
+    btf__free(&a, c);
+}
+
+static bool same_allocator(const btf_allocator *x, const btf_allocator *y) {
+    return x->alloc == y->alloc && x->free == y->free && x->user == y->user;
 }
 
 typedef struct decode_job {
@@ -1196,11 +1266,61 @@ static int decoder_threads(const btf_dataset *ds) {
     return btf__thread_count(ds->threads, ds->threads > 0 ? TRANSPOSE_BLOCK : 8);
 }
 
+/* A view of a .btf file: the buffers of load_view, filled by the factor
+ * product (no images, no decoder threads, no cache). */
+static btf_result load_view_btf14(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
+                                  btf_error *err) {
+    const int w = ds->desc.width, h = ds->desc.height, n = ds->desc.n_lights;
+    size_t bytes;
+    btf_error why = {0};
+    btf_result res = view >= 0 && view < ds->n_views
+                         ? btf__dataset_view_bytes(w, h, n, ds->budget, &bytes, &why)
+                         : btf__fail(&why, BTF_ERROR_INVALID_ARGUMENT,
+                                     "view %d does not exist (%d views)", view, ds->n_views);
+    const btf_allocator alloc = btf__allocator_copy(ds->a);
+    bool keep = res == BTF_OK && reuse && out->samples && out->light_dirs && out->width == w &&
+                out->height == h && out->n_lights == n && same_allocator(&out->allocator, &alloc);
+    float *samples = keep ? out->samples : NULL;
+    btf_direction *dirs = keep ? out->light_dirs : NULL;
+    if (keep) { /* out's copies go, the buffers stay */
+        out->samples = NULL;
+        out->light_dirs = NULL;
+    }
+    if (reuse)
+        btf_view_data_free(out);
+    memset(out, 0, sizeof *out);
+    out->allocator = alloc;
+    if (res != BTF_OK)
+        return btf__fail(err, res, "%s: %s", ds->path, why.message);
+    out->samples = samples ? samples : btf__alloc(ds->a, bytes - (size_t)n * sizeof *dirs);
+    out->light_dirs = dirs ? dirs : btf__calloc(ds->a, (size_t)n, sizeof *dirs);
+    if (!out->samples || !out->light_dirs) {
+        btf_view_data_free(out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
+                         ds->path, view, (double)bytes / 1048576.0);
+    }
+    res = btf__btf14_read_view(ds->btf14, view, out->samples, ds->budget, err);
+    if (res != BTF_OK) {
+        btf_view_data_free(out);
+        return res;
+    }
+    for (int l = 0; l < n; l++)
+        out->light_dirs[l] = ds->views[view].lights[l].dir;
+    out->view = view;
+    out->width = w;
+    out->height = h;
+    out->n_lights = n;
+    out->view_dir = ds->views[view].dir;
+    return BTF_OK;
+}
+
 /* reuse: out->samples / out->light_dirs of an earlier load, kept when they
  * have the size this view needs (its pages are already mapped and faulted
  * in, which for a 256 x 256 x 81 view costs more than decoding a light). */
 static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
                             btf_error *err) {
+    if (ds && ds->btf14)
+        return load_view_btf14(ds, view, out, reuse, err);
     float *old_samples = NULL;
     btf_direction *old_dirs = NULL;
     size_t old_values = 0;
@@ -1208,22 +1328,32 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     /* the cache goes with the struct's buffers: kept by a reload, released
      * with them on every failure */
     struct btf_view_cache *cache = reuse ? out->cache : NULL;
+    btf_allocator none = {0};
+    /* what the struct's buffers came from, and what the new ones come from */
+    const btf_allocator old_alloc = reuse ? out->allocator : none;
+    const btf_allocator new_alloc = btf__allocator_copy(ds ? ds->a : NULL);
     if (reuse)
         out->cache = NULL;
-    if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
-        out->n_lights > 0) {
+    if (reuse && !same_allocator(&old_alloc, &new_alloc)) {
+        /* loaded through another dataset's allocator: nothing to reuse */
+        cache_free(cache);
+        cache = NULL;
+        btf_view_data_free(out);
+    } else if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
+               out->n_lights > 0) {
         old_samples = out->samples;
         old_dirs = out->light_dirs;
         old_values = (size_t)out->width * (size_t)out->height * 3 * (size_t)out->n_lights;
         old_lights = out->n_lights;
     } else if (reuse) {
-        btf_view_data_free(ds, out);
+        btf_view_data_free(out);
     }
     memset(out, 0, sizeof *out);
+    out->allocator = new_alloc;
     if (!ds || view < 0 || view >= ds->n_views) {
-        btf__free(ds ? ds->a : NULL, old_samples);
-        btf__free(ds ? ds->a : NULL, old_dirs);
-        cache_free(ds ? ds->a : NULL, cache);
+        btf__free(&old_alloc, old_samples);
+        btf__free(&old_alloc, old_dirs);
+        cache_free(cache);
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
                          ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
     }
@@ -1233,7 +1363,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         if (!v->lights[l].path) {
             btf__free(a, old_samples);
             btf__free(a, old_dirs);
-            cache_free(a, cache);
+            cache_free(cache);
             return btf__fail(err, BTF_ERROR_NOT_FOUND,
                              "%s: view %d (theta %g, phi %g): image %s is missing (to fit the "
                              "images that exist, pass --skip-missing-lights)",
@@ -1247,7 +1377,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
     if (res != BTF_OK) { /* say which dataset the limit applies to */
         btf__free(a, old_samples);
         btf__free(a, old_dirs);
-        cache_free(a, cache);
+        cache_free(cache);
         return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
     }
     const size_t n_texels = (size_t)w * (size_t)h;
@@ -1263,7 +1393,7 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         out->samples = btf__alloc(a, sample_bytes);
         out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
         if (!out->samples || !out->light_dirs) {
-            btf_view_data_free(ds, out);
+            btf_view_data_free(out);
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
                              ds->path, view, (double)bytes / 1048576.0);
         }
@@ -1277,16 +1407,17 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         if (!out->cache || pthread_mutex_init(&out->cache->pool.lock, NULL) != 0) {
             btf__free(a, out->cache);
             out->cache = NULL;
-            btf_view_data_free(ds, out);
+            btf_view_data_free(out);
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a cache",
                              ds->path, view);
         }
-        out->cache->pool.a = a;
+        out->cache->allocator = new_alloc;
+        out->cache->pool.a = &out->cache->allocator;
     }
     if (reuse) {
         pool = &out->cache->pool;
     } else if (pthread_mutex_init(&local.lock, NULL) != 0) {
-        btf_view_data_free(ds, out);
+        btf_view_data_free(out);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a mutex",
                          ds->path, view);
     }
@@ -1317,12 +1448,12 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         }
         for (int i = 0; i < count; i++)
             if (jobs[i].loaded)
-                btf_image_free(&jobs[i].img, &pool_allocator);
+                btf_image_free(&jobs[i].img);
     }
     if (!reuse)
         pool_release(&local);
     if (res != BTF_OK) {
-        btf_view_data_free(ds, out);
+        btf_view_data_free(out);
         return res;
     }
     for (int l = 0; l < n; l++)
@@ -1349,12 +1480,12 @@ btf_result btf_dataset_reload_view(const btf_dataset *ds, int view, btf_view_dat
     return load_view(ds, view, data, 1, err);
 }
 
-void btf_view_data_free(const btf_dataset *ds, btf_view_data *data) {
+void btf_view_data_free(btf_view_data *data) {
     if (!data)
         return;
-    const btf_allocator *a = ds ? ds->a : NULL;
-    btf__free(a, data->samples);
-    btf__free(a, data->light_dirs);
-    cache_free(a, data->cache);
+    btf_allocator a = data->allocator;
+    btf__free(&a, data->samples);
+    btf__free(&a, data->light_dirs);
+    cache_free(data->cache);
     memset(data, 0, sizeof *data);
 }

@@ -414,10 +414,12 @@ static btf_result select_views(fit_run *run) {
 static void format_settings(const btf_fit_dataset_info *o, char *buf, size_t cap) {
     /* the resolved values, so that the file says what the defaults were */
     btf_lm_settings lm = btf_lm_settings_resolve(&o->lm);
+    const bool laf = o->model == BTF_MODEL_LAFORTUNE || o->model == BTF_MODEL_LAFORTUNE_POLY;
     snprintf(buf, cap,
-             "model=%s lobes=%d poly_degree=%d mapping=%s max_iter=%d ftol=%g xtol=%g "
-             "precision=%s",
+             "model=%s lobes=%d poly_degree=%d mapping=%s lobe_shape=%s rho_bound=%g "
+             "max_iter=%d ftol=%g xtol=%g precision=%s",
              btf_model_name(o->model), o->lobes, o->poly_degree, btf_mapping_name(o->mapping),
+             btf_lobe_shape_name(laf ? o->lobe_shape : BTF_LOBE_SHAPE_PER_CHANNEL), lm.rho_bound,
              lm.max_iterations, lm.ftol, lm.xtol,
              o->precision == BTF_PRECISION_HALF ? "half" : "float");
 }
@@ -453,6 +455,7 @@ static btf_result create_material(fit_run *run) {
                                    .height = desc.height,
                                    .poly_degree = run->o.poly_degree,
                                    .mapping = run->o.mapping,
+                                   .lobe_shape = run->o.lobe_shape,
                                    .precision = run->o.precision,
                                    .views = &views,
                                    .lights = &lights,
@@ -718,8 +721,8 @@ static void finish_run(fit_run *run) {
     checkpoint_finish(&run->cw, NULL);
     btf__free(run->o.allocator, run->cw.only);
     reader_finish(&run->rd, NULL); /* before its buffer goes */
-    btf_view_data_free(run->ds, &run->bufs[0]);
-    btf_view_data_free(run->ds, &run->bufs[1]);
+    btf_view_data_free(&run->bufs[0]);
+    btf_view_data_free(&run->bufs[1]);
     btf__free(run->o.allocator, run->pending);
     btf__free(run->o.allocator, run->want);
     btf_fit_workspace_destroy(run->fws);

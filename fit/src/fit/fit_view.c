@@ -58,6 +58,7 @@ typedef struct job {
     unsigned char *wnan;
     int threads;
     int batch;           /* one lobe: the batched fitter */
+    int shared;          /* the shared lobe shape: one joint fit per texel */
     unsigned short *its; /* per fit */
     unsigned char *stops;
     double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
@@ -94,7 +95,7 @@ enum {
 };
 
 struct btf_fit_workspace {
-    const btf_allocator *allocator;
+    btf_allocator allocator; /* copy of the caller's (zero: malloc) */
     void *buf[WS_SLOTS];
     size_t cap[WS_SLOTS]; /* bytes */
 };
@@ -123,9 +124,9 @@ static void *ws_take(btf_fit_workspace *ws, int slot, size_t bytes, int huge) {
         bytes = 1;
     if (ws->cap[slot] >= bytes)
         return ws->buf[slot];
-    btf__free(ws->allocator, ws->buf[slot]);
+    btf__free(&ws->allocator, ws->buf[slot]);
     ws->cap[slot] = 0;
-    ws->buf[slot] = btf__alloc(ws->allocator, bytes);
+    ws->buf[slot] = btf__alloc(&ws->allocator, bytes);
     if (!ws->buf[slot])
         return NULL;
     ws->cap[slot] = bytes;
@@ -136,7 +137,7 @@ static void *ws_take(btf_fit_workspace *ws, int slot, size_t bytes, int huge) {
 
 static void ws_release(btf_fit_workspace *ws) {
     for (int k = 0; k < WS_SLOTS; k++) {
-        btf__free(ws->allocator, ws->buf[k]);
+        btf__free(&ws->allocator, ws->buf[k]);
         ws->buf[k] = NULL;
         ws->cap[k] = 0;
     }
@@ -150,7 +151,7 @@ btf_result btf_fit_workspace_create(const btf_allocator *allocator, btf_fit_work
     btf_fit_workspace *ws = btf__calloc(allocator, 1, sizeof *ws);
     if (!ws)
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit workspace: out of memory");
-    ws->allocator = allocator;
+    ws->allocator = btf__allocator_copy(allocator);
     *out = ws;
     return BTF_OK;
 }
@@ -159,7 +160,8 @@ void btf_fit_workspace_destroy(btf_fit_workspace *workspace) {
     if (!workspace)
         return;
     ws_release(workspace);
-    btf__free(workspace->allocator, workspace);
+    btf_allocator a = workspace->allocator; /* outlives workspace */
+    btf__free(&a, workspace);
 }
 
 static double now_s(void) {
@@ -450,8 +452,10 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
     const size_t nf = (t1 - t0) * 3;
     if (bf) {
         btf_error e = {0};
-        btf_result r =
-            btf__lm_batch_fit(bf, j->data->samples + t0 * 3 * (size_t)nl, (size_t)nl, nf, fits, &e);
+        /* shared: t1 - t0 joint fits, texel k's three channels into fits[3k + c] */
+        btf_result r = btf__lm_batch_fit(bf, j->data->samples + t0 * 3 * (size_t)nl,
+                                         j->shared ? 3 * (size_t)nl : (size_t)nl,
+                                         j->shared ? t1 - t0 : nf, fits, &e);
         if (r != BTF_OK) {
             btf_error named = {0};
             btf__fail(&named, r, "view %d texels %zu-%zu: %s", j->view, t0, t1 - 1, e.message);
@@ -465,7 +469,17 @@ static void fit_chunk(job *j, int wi, btf_lafortune_fitter *f, btf__lm_batch *bf
         const size_t fit_index = t * 3 + (size_t)c;
         float *p = j->params + fit_index * (size_t)j->n_params;
         btf_lafortune_fit *fit = &fits[k];
-        if (!bf) {
+        if (!bf && j->shared && c == 0) {
+            btf_error e = {0};
+            btf_result r =
+                btf_lafortune_fitter_fit_rgb(f, j->data->samples + fit_index * (size_t)nl, fit, &e);
+            if (r != BTF_OK) {
+                btf_error named = {0};
+                btf__fail(&named, r, "view %d texel %zu: %s", j->view, t, e.message);
+                record_failure(j, chunk, r, &named);
+                return;
+            }
+        } else if (!bf && !j->shared) {
             btf_error e = {0};
             btf_result r =
                 btf_lafortune_fitter_fit(f, j->data->samples + fit_index * (size_t)nl, fit, &e);
@@ -566,8 +580,10 @@ static int work(void *arg, int index, int workers) {
         j->scratch ? j->scratch + (size_t)index * CHUNK_TEXELS * 3 * (size_t)j->n_lights : NULL;
     if (j->phase == 1 && j->batch) {
         btf_error e = {0};
-        btf_result r = btf__lm_batch_create(j->data->light_dirs, j->n_lights, &j->lm,
-                                            BTF__LMB_ISA_AUTO, j->mat->allocator, &bf, &e);
+        btf_result r = btf__lm_batch_create_shape(j->data->light_dirs, j->n_lights, &j->lm,
+                                                  j->shared ? BTF_LOBE_SHAPE_SHARED
+                                                            : BTF_LOBE_SHAPE_PER_CHANNEL,
+                                                  BTF__LMB_ISA_AUTO, &j->mat->allocator, &bf, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
             return 1;
@@ -577,7 +593,9 @@ static int work(void *arg, int index, int workers) {
                                         .n_dirs = j->n_lights,
                                         .lobes = j->lobes,
                                         .settings = &j->lm,
-                                        .allocator = j->mat->allocator};
+                                        .allocator = &j->mat->allocator,
+                                        .shape = j->shared ? BTF_LOBE_SHAPE_SHARED
+                                                           : BTF_LOBE_SHAPE_PER_CHANNEL};
         btf_error e = {0};
         btf_result r = btf_lafortune_fitter_create(&fi, &f, &e);
         if (r != BTF_OK) {
@@ -736,6 +754,11 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
     j->mapping = m->mapping;
     j->texels = texels;
     j->lm = btf_lm_settings_resolve(&info->lm);
+    /* a material stored at half precision: no lobe's rho may exceed the
+     * largest half (docs/model.md, "Bounded lobes"), decided here at fit
+     * time rather than refused by the writer after the work is done */
+    if (m->precision == BTF_PRECISION_HALF && j->lm.rho_max > 65504.0)
+        j->lm.rho_max = 65504.0;
     return BTF_OK;
 }
 
@@ -762,9 +785,9 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         memset(stats, 0, sizeof *stats);
     if (!info || !info->data || !info->material)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "fit view: data and material required");
-    const btf_allocator *a = info->material->allocator;
+    const btf_allocator *a = &info->material->allocator;
     /* without a workspace, one that lives for this call only */
-    btf_fit_workspace own = {.allocator = a};
+    btf_fit_workspace own = {.allocator = *a};
     btf_fit_workspace *ws = info->workspace ? info->workspace : &own;
     j = btf__calloc(a, 1, sizeof *j);
     if (!j)
@@ -826,6 +849,7 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
             memset(j->wnan, 0, (size_t)threads);
     }
     j->batch = laf && j->lobes == 1;
+    j->shared = laf && j->mat->lobe_shape == BTF_LOBE_SHAPE_SHARED;
     if (!ok) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);
@@ -876,21 +900,23 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         stats->mae = (sum[0] + sum[1] + sum[2]) / (3.0 * per_channel);
         stats->rmse = sqrt((sum[3] + sum[4] + sum[5]) / (3.0 * per_channel));
         if (laf) {
-            stats->fits = fits;
+            /* a shared fit is one per texel: its count is channel 0's */
+            const size_t step = j->shared ? 3 : 1, n_fits = fits / step;
+            stats->fits = n_fits;
             int max_it = 0;
-            for (size_t i = 0; i < fits; i++)
+            for (size_t i = 0; i < fits; i += step)
                 max_it = j->its[i] > max_it ? j->its[i] : max_it;
             memset(hist, 0, ((size_t)max_it + 1) * sizeof *hist);
             double it_sum = 0.0;
-            for (size_t i = 0; i < fits; i++) {
+            for (size_t i = 0; i < fits; i += step) {
                 it_sum += j->its[i];
                 if (j->stops[i] < BTF_LM_STOP_COUNT)
                     stats->stop_counts[j->stops[i]]++;
                 hist[j->its[i]]++;
             }
-            stats->iterations_mean = it_sum / (double)fits;
-            stats->iterations_median = percentile(hist, max_it, fits, 0.5);
-            stats->iterations_p99 = percentile(hist, max_it, fits, 0.99);
+            stats->iterations_mean = it_sum / (double)n_fits;
+            stats->iterations_median = percentile(hist, max_it, n_fits, 0.5);
+            stats->iterations_p99 = percentile(hist, max_it, n_fits, 0.99);
         }
         stats->seconds_total = now_s() - t_start;
     }

@@ -20,8 +20,8 @@ btf_result btf_lafortune_batch_create(const btf_lafortune_batch_info *info,
                                       btf_lafortune_batch **out, btf_error *err) {
     if (!info)
         return btf__lm_batch_create(NULL, 0, NULL, BTF__LMB_ISA_AUTO, NULL, out, err);
-    return btf__lm_batch_create(info->dirs, info->n_dirs, info->settings, (btf__lmb_isa)info->isa,
-                                info->allocator, out, err);
+    return btf__lm_batch_create_shape(info->dirs, info->n_dirs, info->settings, info->shape,
+                                      (btf__lmb_isa)info->isa, info->allocator, out, err);
 }
 
 void btf_lafortune_batch_destroy(btf_lafortune_batch *batch) {

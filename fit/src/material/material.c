@@ -49,6 +49,27 @@ int btf_mapping_parse(const char *name, btf_mapping_kind *out) {
     return 0;
 }
 
+static const char *const lobe_shape_names[] = {"per-channel", "shared"};
+
+const char *btf_lobe_shape_name(btf_lobe_shape shape) {
+    if ((int)shape < 0 || (size_t)shape >= sizeof lobe_shape_names / sizeof lobe_shape_names[0])
+        return "unknown";
+    return lobe_shape_names[shape];
+}
+
+int btf_lobe_shape_parse(const char *name, btf_lobe_shape *out) {
+    if (!name)
+        return 0;
+    for (size_t i = 0; i < sizeof lobe_shape_names / sizeof lobe_shape_names[0]; i++) {
+        if (!strcmp(name, lobe_shape_names[i])) {
+            if (out)
+                *out = (btf_lobe_shape)i;
+            return 1;
+        }
+    }
+    return 0;
+}
+
 int btf_model_param_count(btf_model_kind model, int lobes) {
     switch (model) {
     case BTF_MODEL_LAFORTUNE:
@@ -118,6 +139,13 @@ btf_result btf_material_validate(const btf_material *m, btf_material_scope scope
     if ((int)m->mapping < 0 || m->mapping > BTF_MAPPING_MEAN)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown mapping %d", what,
                          (int)m->mapping);
+    if ((int)m->lobe_shape < 0 || m->lobe_shape > BTF_LOBE_SHAPE_SHARED)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown lobe shape %d", what,
+                         (int)m->lobe_shape);
+    if (!laf && m->lobe_shape != BTF_LOBE_SHAPE_PER_CHANNEL)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: model %s has no lobes, its lobe shape must be per-channel", what,
+                         btf_model_name(m->model));
     if ((int)m->precision < 0 || m->precision > BTF_PRECISION_HALF)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown precision %d", what,
                          (int)m->precision);
@@ -166,8 +194,12 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
     m.sampling = views->kind == lights->kind ? views->kind : BTF_SAMPLING_CUSTOM;
     m.poly_degree = info->poly_degree;
     m.mapping = info->mapping;
+    /* PTM and HSH have no lobes: a caller's default shape means nothing there */
+    m.lobe_shape = (info->model == BTF_MODEL_PTM || info->model == BTF_MODEL_HSH)
+                       ? BTF_LOBE_SHAPE_PER_CHANNEL
+                       : info->lobe_shape;
     m.precision = info->precision;
-    m.allocator = info->allocator;
+    m.allocator = btf__allocator_copy(info->allocator);
     btf_result r = btf_material_validate(&m, BTF_MATERIAL_SHAPE, "btf_material_create", err);
     if (r != BTF_OK)
         return r;
@@ -187,14 +219,14 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
         return btf__fail(err, BTF_ERROR_LIMIT, "btf_material_create: %d x %d texels overflow",
                          m.width, m.height);
 
-    m.view_dirs = btf__calloc(m.allocator, (size_t)m.n_views, sizeof *m.view_dirs);
-    m.light_dirs = btf__calloc(m.allocator, (size_t)m.n_lights, sizeof *m.light_dirs);
-    m.params = btf__calloc(m.allocator, (size_t)m.n_views, sizeof *m.params);
+    m.view_dirs = btf__calloc(&m.allocator, (size_t)m.n_views, sizeof *m.view_dirs);
+    m.light_dirs = btf__calloc(&m.allocator, (size_t)m.n_lights, sizeof *m.light_dirs);
+    m.params = btf__calloc(&m.allocator, (size_t)m.n_views, sizeof *m.params);
     bool ok = m.view_dirs && m.light_dirs && m.params;
     if (ok && m.poly_degree > 0) {
         size_t images = (size_t)m.n_views * (size_t)m.n_lights * 3;
-        m.poly = btf__calloc(m.allocator, images * (size_t)(m.poly_degree + 1), sizeof(float));
-        m.poly_range = btf__calloc(m.allocator, images * 2, sizeof(float));
+        m.poly = btf__calloc(&m.allocator, images * (size_t)(m.poly_degree + 1), sizeof(float));
+        m.poly_range = btf__calloc(&m.allocator, images * 2, sizeof(float));
         ok = m.poly && m.poly_range;
     }
     if (!ok) {
@@ -221,7 +253,7 @@ btf_result btf_material_alloc_view(btf_material *material, int view, btf_error *
         return BTF_OK;
     size_t count =
         (size_t)material->width * (size_t)material->height * 3 * (size_t)material->n_params;
-    material->params[view] = btf__calloc(material->allocator, count, sizeof(float));
+    material->params[view] = btf__calloc(&material->allocator, count, sizeof(float));
     if (!material->params[view])
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                          "btf_material_alloc_view: out of memory for view %d (%zu floats)", view,
@@ -232,7 +264,7 @@ btf_result btf_material_alloc_view(btf_material *material, int view, btf_error *
 void btf_material_free(btf_material *material) {
     if (!material)
         return;
-    const btf_allocator *a = material->allocator;
+    const btf_allocator *a = &material->allocator;
     if (material->params) {
         for (int v = 0; v < material->n_views; v++)
             btf__free(a, material->params[v]);
