@@ -44,8 +44,13 @@ static void usage(FILE *f) {
         "       btf-demo --bench [--size N] [--frames K] [--json] [material options]\n\n"
         "Renders a BTF-textured sphere (or with --patch a flat square) offscreen with\n"
         "libbtf_vk and writes it as PNG (sRGB, tone-mapped) and optionally EXR (linear\n"
-        "radiance). Angles in degrees: theta from the axis towards the default camera,\n"
-        "phi from +x towards +y (up).\n"
+        "radiance).\n"
+        "Angles are THETA,PHI in degrees, in a frame fixed to the object: +z is the\n"
+        "patch's normal and points at a camera at 0,0, +x points right and +y up in\n"
+        "the picture; theta is the angle from +z (0 head-on, 90 grazing), phi\n"
+        "the angle around z from +x towards +y (90: from above). Lights are directional.\n"
+        "Defaults: --light 50,120 (from the upper left), --camera 25,90 (a little from\n"
+        "above), --size 512, --tiles 4, --mode proposed, --format float32.\n"
         "Without --material the default is the synthetic wool BTF (btf synth), fitted\n"
         "with the paper's model (btf fit) on first use and cached under the build\n"
         "folder (" BTF_DEMO_CACHE_DIR "; an installed btf-demo uses\n"
@@ -100,6 +105,31 @@ static int parse_pair(const char *s, float out[2]) {
     out[0] = (float)a;
     out[1] = (float)b;
     return 1;
+}
+
+/* 1 if PATH ends in EXT (".png"), ignoring case. */
+static int has_extension(const char *path, const char *ext) {
+    size_t n = strlen(path), k = strlen(ext);
+    if (n <= k)
+        return 0;
+    for (size_t i = 0; i < k; ++i) {
+        char c = path[n - k + i];
+        if (c >= 'A' && c <= 'Z')
+            c = (char)(c - 'A' + 'a');
+        if (c != ext[i])
+            return 0;
+    }
+    return 1;
+}
+
+/* The file formats are fixed (PNG for --out and --figure, OpenEXR for --exr):
+ * a name that says otherwise is refused rather than written in another format. */
+static int check_extension(const char *option, const char *path, const char *ext,
+                           const char *format) {
+    if (has_extension(path, ext))
+        return 1;
+    fprintf(stderr, "btf-demo: %s %s: writes %s; name the file *%s\n", option, path, format, ext);
+    return 0;
 }
 
 static int parse_args(int argc, char **argv, options *o) {
@@ -238,6 +268,10 @@ static int parse_args(int argc, char **argv, options *o) {
         fprintf(stderr, "btf-demo: --json goes with --bench\n");
         return 2;
     }
+    if (!check_extension("--out", o->out, ".png", "PNG") ||
+        (o->figure && !check_extension("--figure", o->figure, ".png", "PNG")) ||
+        (o->exr && !check_extension("--exr", o->exr, ".exr", "OpenEXR")))
+        return 2;
     return 0;
 }
 

@@ -200,10 +200,12 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     if (info->dataset)
         snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
     demo_log(app->out,
-             "material: %s, %dx%d texels, %d views x %d lights, model %s, %d lobes, remap degree "
-             "%d\n",
-             app->source, app->mat.width, app->mat.height, app->mat.n_views, app->mat.n_lights,
-             btf_model_name(app->mat.model), app->mat.lobes, app->mat.poly_degree);
+             "material: %s, %dx%d texels, %d view%s x %d light%s, model %s, %d lobe%s, remap "
+             "degree %d\n",
+             app->source, app->mat.width, app->mat.height, app->mat.n_views,
+             app->mat.n_views == 1 ? "" : "s", app->mat.n_lights, app->mat.n_lights == 1 ? "" : "s",
+             btf_model_name(app->mat.model), app->mat.lobes, app->mat.lobes == 1 ? "" : "s",
+             app->mat.poly_degree);
 
     demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
     int g = demo_gpu_create(&gi, &app->gpu);
@@ -411,7 +413,15 @@ int demo_app_render(demo_app *app, const demo_shot *shot, float *rgba) {
     demo_mat4_look_at(eye, target_pt, up, view);
     demo_mat4_perspective(38.0f, 1.0f, 0.5f, 10.0f, proj);
     demo_mat4_identity(d.world_from_object);
-    demo_mat4_mul(proj, view, d.clip_from_object);
+    if (shot->patch && app->mat.width != app->mat.height) {
+        /* The patch takes the material's aspect (a 64x43 capture is 2 x 1.34,
+         * not stretched onto the square): the longer side stays 2. */
+        float aspect = (float)app->mat.width / (float)app->mat.height;
+        d.world_from_object[aspect > 1.0f ? 5 : 0] = aspect > 1.0f ? 1.0f / aspect : aspect;
+    }
+    float clip_from_world[16];
+    demo_mat4_mul(proj, view, clip_from_world);
+    demo_mat4_mul(clip_from_world, d.world_from_object, d.clip_from_object);
     memcpy(d.camera_position, eye, sizeof eye);
     const demo_mesh *m = shot->patch ? &app->patch : &app->sphere;
     d.vertex_buffer = shot->patch ? app->patch_vb.buffer : app->sphere_vb.buffer;

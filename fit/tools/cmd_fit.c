@@ -41,7 +41,8 @@ static const char *const usage =
     "                         missing is left out (of every view), with a warning;\n"
     "                         refused when fewer than half or than 9 lights remain\n"
     "  --json                 print the report as JSON on stdout\n"
-    "  -q, --quiet            no progress bar\n"
+    "  -q, --quiet            print nothing but errors and warnings (no progress, no\n"
+    "                         per-view lines, no report; --json still prints it)\n"
     "\n"
     "Finished views are checkpointed in MATERIAL.exr.ckpt/; rerunning the same\n"
     "command after an interruption (Ctrl-C, SIGTERM, even SIGKILL or a full disk)\n"
@@ -70,7 +71,12 @@ bool btf_cli_parse_views(const char *command, const char *text, int n_views, uns
                 goto bad;
             p = end;
         }
-        if (a < 0 || b < a || b >= n_views) {
+        if (b < a) {
+            btf_cli_usage_error(command, "--views: range %ld-%ld is reversed (write %ld-%ld)", a, b,
+                                b, a);
+            return false;
+        }
+        if (a < 0 || b >= n_views) {
             btf_cli_usage_error(command,
                                 "--views: range %ld-%ld is outside the dataset's views 0-%d", a, b,
                                 n_views - 1);
@@ -267,15 +273,36 @@ static void on_write_end(void *user) {
     fit_write_end();
 }
 
-/* What the fit shows while it runs: a progress bar per view, a line per
- * fitted view, the temporary files it cleaned up. */
+/* What the fit shows while it runs: one progress line for the whole run
+ * (the view being fitted, numbered as the dataset and the log lines number
+ * it, the views done, texels per second, the run's ETA), a line per fitted
+ * view, the temporary files it cleaned up. */
 typedef struct fit_ui {
     const fit_options *o;
     const btf_dataset *ds;
     btf_cli_progress progress;
     bool progress_on;
-    char label[64];
+    int resumed;   /* views taken from checkpoints: not part of the ETA */
+    int done;      /* views fitted in this run */
+    double texels; /* per view */
 } fit_ui;
+
+/* The run's fraction: views fitted now over the views left to fit. `view`:
+ * the one being fitted, -1 between two. */
+static void fit_ui_draw(fit_ui *ui, const btf_fit_event *ev, int view, double in_view) {
+    int todo = ev->count - ui->resumed;
+    double fraction = todo > 0 ? (ui->done + in_view) / todo : 1.0;
+    double elapsed = btf_cli_now_s() - ui->progress.start_s;
+    double rate = elapsed > 0.0 ? (ui->done + in_view) * ui->texels / elapsed : 0.0;
+    char current[24] = "", resumed[32] = "";
+    if (view >= 0)
+        snprintf(current, sizeof current, "view %d, ", view);
+    if (ui->resumed)
+        snprintf(resumed, sizeof resumed, " (%d resumed)", ui->resumed);
+    btf_cli_progress_note(&ui->progress, "%s%d/%d views done%s, %.1fk texels/s", current,
+                          ui->resumed + ui->done, ev->count, resumed, rate / 1000.0);
+    btf_cli_progress_update(&ui->progress, fraction);
+}
 
 static void fit_ui_end_progress(fit_ui *ui) {
     if (ui->progress_on)
@@ -288,24 +315,30 @@ static void on_fit_event(void *user, const btf_fit_event *ev) {
     const bool quiet = ui->o->quiet || ui->o->json;
     switch (ev->kind) {
     case BTF_FIT_EVENT_TEMP_REMOVED:
-        fprintf(stderr, "btf fit: removed %s, left by an interrupted run\n", ev->path);
+        if (!quiet)
+            fprintf(stderr, "btf fit: removed %s, left by an interrupted run\n", ev->path);
         break;
     case BTF_FIT_EVENT_VIEW_BEGIN:
-        snprintf(ui->label, sizeof ui->label, "view %d/%d", ev->index, ev->count);
-        btf_cli_progress_begin(&ui->progress, ui->label, quiet);
-        ui->progress_on = true;
+        if (!ui->progress_on) { /* the first view this run fits */
+            ui->resumed = ev->index - 1;
+            btf_cli_progress_begin(&ui->progress, "fit", quiet);
+            ui->progress_on = true;
+        }
+        fit_ui_draw(ui, ev, ev->view, 0.0);
         break;
     case BTF_FIT_EVENT_VIEW_PROGRESS:
-        btf_cli_progress_update(&ui->progress, ev->fraction);
+        fit_ui_draw(ui, ev, ev->view, ev->fraction);
         break;
     case BTF_FIT_EVENT_VIEW_DONE: {
-        fit_ui_end_progress(ui);
+        ui->done++;
         const btf_direction *d = btf_dataset_view_dir(ui->ds, ev->view);
         const btf_fit_view_stats *st = ev->stats;
+        btf_cli_progress_clear(&ui->progress);
         if (!quiet)
             fprintf(
                 stderr, "view %3d (theta %4.1f, phi %5.1f): MAE %.5f RMSE %.5f, %zu fits, %.2fs\n",
                 ev->view, d->theta_deg, d->phi_deg, st->mae, st->rmse, st->fits, st->seconds_total);
+        fit_ui_draw(ui, ev, -1, 0.0);
         break;
     }
     }
@@ -342,16 +375,28 @@ static void print_report(const fit_options *o, const btf_fit_dataset_summary *s,
     long long bytes = stat(o->out, &sb) == 0 ? (long long)sb.st_size : -1;
     if (o->json) {
         printf("{\"material\":\"%s\",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
-               "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"seconds\":{\"wall\":%.3f,\"io\":%.3f,"
+               "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"views_in_error\":%d,\"seconds\":{"
+               "\"wall\":%.3f,\"io\":%.3f,"
                "\"lm\":%.3f,\"poly\":%.3f,\"write\":%.3f},\"bytes\":%lld,\"threads\":%d}\n",
                o->out, btf_model_name(o->model), s->views_fitted, s->views_resumed, s->fits, s->mae,
-               s->rmse, wall, s->seconds_read, s->seconds_fit, s->seconds_poly, s->seconds_write,
-               bytes, o->threads);
+               s->rmse, s->views_in_error, wall, s->seconds_read, s->seconds_fit, s->seconds_poly,
+               s->seconds_write, bytes, o->threads);
         return;
     }
-    printf("wrote %s: %s, %d views fitted, %d resumed from checkpoints, %lld bytes\n", o->out,
-           btf_model_name(o->model), s->views_fitted, s->views_resumed, bytes);
-    printf("fit error (mean over views): MAE %.5f  RMSE %.5f\n", s->mae, s->rmse);
+    printf("wrote %s: %s, %d %s fitted, %d resumed from checkpoints, %lld bytes\n", o->out,
+           btf_model_name(o->model), s->views_fitted, s->views_fitted == 1 ? "view" : "views",
+           s->views_resumed, bytes);
+    /* The material's error: the resumed views' come from their checkpoints. */
+    int views = s->views_fitted + s->views_resumed;
+    if (s->views_in_error == views)
+        printf("fit error (mean over the %d %s): MAE %.5f  RMSE %.5f\n", views,
+               views == 1 ? "view" : "views", s->mae, s->rmse);
+    else if (s->views_in_error == 0)
+        printf("fit error: unknown (the %d resumed checkpoints kept no error)\n", s->views_resumed);
+    else
+        printf("fit error (mean over %d of the %d views; %d checkpoints kept no error): MAE %.5f  "
+               "RMSE %.5f\n",
+               s->views_in_error, views, views - s->views_in_error, s->mae, s->rmse);
     printf("time: %.2fs wall = read %.2fs + fit %.2fs + remap %.2fs + write %.2fs (+ other), "
            "%d threads\n",
            wall, s->seconds_read, s->seconds_fit, s->seconds_poly, s->seconds_write, o->threads);
@@ -422,7 +467,7 @@ static int fit_run(const char *cmd, const fit_options *o) {
     }
     char ckdir[4200];
     snprintf(ckdir, sizeof ckdir, "%s.ckpt", o->out);
-    fit_ui ui = {.o = o, .ds = ds};
+    fit_ui ui = {.o = o, .ds = ds, .texels = (double)desc.width * desc.height};
     btf_fit_dataset_info fi = {.dataset = ds,
                                .output = o->out,
                                .views = views,
@@ -447,7 +492,7 @@ static int fit_run(const char *cmd, const fit_options *o) {
     int rc = BTF_EXIT_OK;
     if (r != BTF_OK)
         rc = report_failure(cmd, o, r, &err, &sum);
-    else
+    else if (!o->quiet || o->json)
         print_report(o, &sum, btf_cli_now_s() - t_start);
     free(views);
     btf_dataset_close(ds);

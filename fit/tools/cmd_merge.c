@@ -22,7 +22,7 @@ static const char *const usage =
     "options:\n"
     "  -o, --out FILE   material file to write (atomically)\n"
     "  --json           print the summary as one JSON object\n"
-    "  -q, --quiet      no summary\n"
+    "  -q, --quiet      print nothing but errors (no summary; --json still prints)\n"
     "\n"
     "example:\n"
     "  btf fit wool -o part0.exr --views 0-40\n"
@@ -188,7 +188,8 @@ static void print_summary(const merge_opts *o, const int *owner, int n_views) {
             }
         printf("]}\n");
     } else if (!o->quiet) {
-        printf("wrote %s: %d of %d views from %d shards\n", o->out, present, n_views, o->n_shards);
+        printf("wrote %s: %d of %d views from %d %s\n", o->out, present, n_views, o->n_shards,
+               o->n_shards == 1 ? "shard" : "shards");
         if (present < n_views) {
             printf("missing views:");
             for (int v = 0; v < n_views; v++)
