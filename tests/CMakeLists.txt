@@ -57,6 +57,8 @@ btf_add_test(dataset)
 btf_add_test(dataset_reload)
 # The image tests write reference files with libpng, libjpeg and OpenEXRCore directly.
 target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
+target_compile_definitions(test_image PRIVATE
+  BTF_TEST_IMAGE_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/image")
 btf_add_test(material)
 # `btf info` on a material is tested in-process, so its source joins the test.
 target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_material.c

@@ -1179,6 +1179,51 @@ static void test_mutations_never_crash(void **state) {
     free(dir);
 }
 
+/* Issue 14 item 1: OpenEXR flavours beyond plain RGB/Y, from the EXR seeds
+ * of the fuzz corpus (btf_fuzz_make_seeds). A Y file with two channels not
+ * read and a luminance/chroma file (Y, RY, BY subsampled 2x2) crashed in
+ * OpenEXRCore's unpacker; YC and subsampled R, G, B are refused, naming the
+ * file, by the load and by the probe alike. */
+static void test_exr_flavours(void **state) {
+    (void)state;
+    char path[4096];
+    btf_image img;
+    btf_error err;
+    int w = 0, h = 0;
+    btf_image_format fmt;
+
+    snprintf(path, sizeof path, "%s/y-two-unread.exr", BTF_TEST_IMAGE_CORPUS);
+    assert_int_equal(load(path, BTF_COLORSPACE_AUTO, &img, &err), BTF_OK);
+    assert_int_equal(img.width, 4);
+    assert_int_equal(img.height, 4);
+    for (int y = 0; y < 4; y++)
+        for (int x = 0; x < 4; x++)
+            for (int c = 0; c < 3; c++)
+                assert_float_equal(img.pixels[(y * 4 + x) * 3 + c], 0.1f + 0.01f * (float)x, 1e-3);
+    btf_image_free(&img, NULL);
+
+    snprintf(path, sizeof path, "%s/rgb-subsampled-extra.exr", BTF_TEST_IMAGE_CORPUS);
+    assert_int_equal(load(path, BTF_COLORSPACE_AUTO, &img, &err), BTF_OK);
+    assert_float_equal(img.pixels[3 * 3 + 1], 0.13f, 1e-3);
+    btf_image_free(&img, NULL);
+
+    static const char *const refused[][2] = {
+        {"yc-luma-chroma.exr", "luminance/chroma"},
+        {"yca-luma-chroma-alpha.exr", "luminance/chroma"},
+        {"rgb-subsampled.exr", "subsampled"},
+    };
+    for (size_t i = 0; i < sizeof refused / sizeof refused[0]; i++) {
+        snprintf(path, sizeof path, "%s/%s", BTF_TEST_IMAGE_CORPUS, refused[i][0]);
+        memset(&img, 0, sizeof img);
+        assert_int_equal(load(path, BTF_COLORSPACE_AUTO, &img, &err), BTF_ERROR_UNSUPPORTED);
+        assert_null(img.pixels);
+        assert_non_null(strstr(err.message, path));
+        assert_non_null(strstr(err.message, refused[i][1]));
+        assert_int_equal(btf_image_probe(path, &w, &h, &fmt, &err), BTF_ERROR_UNSUPPORTED);
+        assert_non_null(strstr(err.message, refused[i][1]));
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_names),
@@ -1200,6 +1245,7 @@ int main(void) {
         cmocka_unit_test(test_write_errors_leave_nothing),
         cmocka_unit_test(test_allocator_is_used),
         cmocka_unit_test(test_mutations_never_crash),
+        cmocka_unit_test(test_exr_flavours),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -59,4 +59,4 @@ endif()
 
 # Remakes the binary seeds: btf_fuzz_make_seeds corpus/material corpus/image
 add_executable(btf_fuzz_make_seeds make_seeds.c)
-target_link_libraries(btf_fuzz_make_seeds PRIVATE btf_fit)
+target_link_libraries(btf_fuzz_make_seeds PRIVATE btf_fit OpenEXR::OpenEXRCore)

@@ -5,6 +5,8 @@
 #include "btf/btf_image.h"
 #include "btf/btf_material.h"
 
+#include <openexr.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -84,6 +86,71 @@ static int write_image(const char *dir, const char *file, int w, int h, int chan
     return 0;
 }
 
+/* An OpenEXR file with the given channels (name, x and y sampling) written
+ * straight through OpenEXRCore, for the flavours btf_image_write_exr does not
+ * write: luminance/chroma (Y plus 2x2-subsampled RY, BY, as OpenEXR's
+ * RgbaOutputFile writes with WRITE_YC) and other subsampled channels. */
+typedef struct seed_channel {
+    const char *name;
+    int xs, ys;
+} seed_channel;
+
+static int write_exr_channels(const char *dir, const char *file, int w, int h,
+                              const seed_channel *chs, int n) {
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", dir, file);
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    exr_context_t ctxt = NULL;
+    exr_result_t rv = exr_start_write(&ctxt, path, EXR_WRITE_FILE_DIRECTLY, &init);
+    int part = 0;
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_add_part(ctxt, "", EXR_STORAGE_SCANLINE, &part);
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_initialize_required_attr_simple(ctxt, part, w, h, EXR_COMPRESSION_NONE);
+    for (int c = 0; c < n && rv == EXR_ERR_SUCCESS; c++)
+        rv = exr_add_channel(ctxt, part, chs[c].name, EXR_PIXEL_HALF, EXR_PERCEPTUALLY_LOGARITHMIC,
+                             chs[c].xs, chs[c].ys);
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_write_header(ctxt);
+    float px[64];
+    for (int i = 0; i < 64; i++)
+        px[i] = 0.1f + 0.01f * (float)(i % 17);
+    exr_encode_pipeline_t enc;
+    bool enc_init = false;
+    for (int y = 0; y < h && rv == EXR_ERR_SUCCESS; y++) {
+        exr_chunk_info_t ci;
+        rv = exr_write_scanline_chunk_info(ctxt, part, y, &ci);
+        if (rv == EXR_ERR_SUCCESS)
+            rv = enc_init ? exr_encoding_update(ctxt, part, &ci, &enc)
+                          : exr_encoding_initialize(ctxt, part, &ci, &enc);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        bool first = !enc_init;
+        enc_init = true;
+        for (int i = 0; i < enc.channel_count; i++) {
+            exr_coding_channel_info_t *ch = &enc.channels[i];
+            ch->encode_from_ptr = (const uint8_t *)px;
+            ch->user_pixel_stride = (int32_t)sizeof(float);
+            ch->user_line_stride = (int32_t)(ch->width * (int32_t)sizeof(float));
+            ch->user_data_type = EXR_PIXEL_FLOAT;
+            ch->user_bytes_per_element = (int16_t)sizeof(float);
+        }
+        if (first)
+            rv = exr_encoding_choose_default_routines(ctxt, part, &enc);
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_encoding_run(ctxt, part, &enc);
+    }
+    if (enc_init)
+        exr_encoding_destroy(ctxt, &enc);
+    exr_result_t fin = ctxt ? exr_finish(&ctxt) : EXR_ERR_SUCCESS;
+    if (rv != EXR_ERR_SUCCESS || fin != EXR_ERR_SUCCESS) {
+        fprintf(stderr, "btf_fuzz_make_seeds: %s: %s\n", path,
+                exr_get_default_error_message(rv != EXR_ERR_SUCCESS ? rv : fin));
+        return 1;
+    }
+    return 0;
+}
+
 int main(int argc, char **argv) {
     if (argc != 3) {
         fprintf(stderr, "usage: btf_fuzz_make_seeds MATERIAL_DIR IMAGE_DIR\n");
@@ -101,5 +168,15 @@ int main(int argc, char **argv) {
     bad |= write_image(id, "rgb16-gamma.png", 2, 2, 3, 16, BTF_COLORSPACE_GAMMA22);
     bad |= write_image(id, "rgb-half.exr", 4, 2, 3, 16, BTF_COLORSPACE_AUTO);
     bad |= write_image(id, "gray-float.exr", 2, 3, 1, 32, BTF_COLORSPACE_AUTO);
+    static const seed_channel yc[] = {{"BY", 2, 2}, {"RY", 2, 2}, {"Y", 1, 1}};
+    static const seed_channel yca[] = {{"A", 1, 1}, {"BY", 2, 2}, {"RY", 2, 2}, {"Y", 1, 1}};
+    static const seed_channel rgb_sub[] = {{"B", 2, 2}, {"G", 1, 1}, {"R", 2, 1}};
+    static const seed_channel rgb_extra[] = {{"B", 1, 1}, {"G", 1, 1}, {"R", 1, 1}, {"Z", 2, 2}};
+    static const seed_channel y_extra[] = {{"A", 1, 1}, {"Y", 1, 1}, {"Z", 1, 1}};
+    bad |= write_exr_channels(id, "y-two-unread.exr", 4, 4, y_extra, 3);
+    bad |= write_exr_channels(id, "yc-luma-chroma.exr", 4, 4, yc, 3);
+    bad |= write_exr_channels(id, "yca-luma-chroma-alpha.exr", 4, 4, yca, 4);
+    bad |= write_exr_channels(id, "rgb-subsampled.exr", 4, 4, rgb_sub, 3);
+    bad |= write_exr_channels(id, "rgb-subsampled-extra.exr", 4, 4, rgb_extra, 4);
     return bad;
 }

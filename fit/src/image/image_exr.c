@@ -123,7 +123,55 @@ typedef struct exr_layout {
     int width, height;
     int min_x, min_y;
     bool tiled;
+    bool rgb;    /* R, G and B are read; else Y alone */
+    int bits;    /* 16 when every channel read is half, else 32 */
+    int n_total; /* channels in the file */
 } exr_layout;
+
+static int exr_channel_slot(const char *name);
+static const char *const exr_slot_names[4];
+
+/* Which channels are read: R, G, B, or Y alone. Checked when the file is
+ * probed too, so that `btf info` refuses what the decoder would. */
+static btf_result exr_choose_channels(exr_context_t ctxt, exr_io *io, const char *path,
+                                      exr_layout *lay, btf_error *err) {
+    const exr_attr_chlist_t *chl = NULL;
+    exr_result_t rv = exr_get_channels(ctxt, 0, &chl);
+    if (rv != EXR_ERR_SUCCESS || !chl)
+        return exr_fail(err, io, rv, path, "OpenEXR file without channels");
+    const exr_attr_chlist_entry_t *found[4] = {NULL, NULL, NULL, NULL};
+    bool chroma = false;
+    for (int i = 0; i < chl->num_channels; i++) {
+        const char *name = chl->entries[i].name.str;
+        int slot = exr_channel_slot(name);
+        if (slot >= 0)
+            found[slot] = &chl->entries[i];
+        if (name && (!strcmp(name, "RY") || !strcmp(name, "BY")))
+            chroma = true;
+    }
+    bool rgb = found[0] && found[1] && found[2];
+    if (!rgb && found[3] && chroma)
+        return btf__fail(err, BTF_ERROR_UNSUPPORTED,
+                         "%s: luminance/chroma OpenEXR (Y, RY, BY channels, as written with "
+                         "WRITE_YC) is not supported; save the image as RGB",
+                         path);
+    if (!rgb && !found[3])
+        return btf__fail(err, BTF_ERROR_UNSUPPORTED,
+                         "%s: OpenEXR file has neither R, G, B nor Y channels", path);
+    int first = rgb ? 0 : 3, last = rgb ? 2 : 3;
+    lay->bits = 16;
+    for (int s = first; s <= last; s++) {
+        if (found[s]->x_sampling != 1 || found[s]->y_sampling != 1)
+            return btf__fail(err, BTF_ERROR_UNSUPPORTED,
+                             "%s: OpenEXR channel %s is subsampled (%dx%d), which is not supported",
+                             path, exr_slot_names[s], found[s]->x_sampling, found[s]->y_sampling);
+        if (found[s]->pixel_type != EXR_PIXEL_HALF)
+            lay->bits = 32;
+    }
+    lay->rgb = rgb;
+    lay->n_total = chl->num_channels;
+    return BTF_OK;
+}
 
 static btf_result exr_open_read(exr_io *io, const char *path, exr_context_t *ctxt, exr_layout *lay,
                                 btf_error *err) {
@@ -164,7 +212,7 @@ static btf_result exr_open_read(exr_io *io, const char *path, exr_context_t *ctx
     lay->min_x = dw.min.x;
     lay->min_y = dw.min.y;
     lay->tiled = storage == EXR_STORAGE_TILED;
-    return BTF_OK;
+    return exr_choose_channels(*ctxt, io, path, lay, err);
 }
 
 typedef struct exr_decoder {
@@ -176,6 +224,13 @@ typedef struct exr_decoder {
     float *pixels;
     int width;
     int target[4]; /* output channel of R, G, B, Y; -1 when not read */
+    /* Where the channels not read are decoded to: OpenEXRCore's unpackers
+     * for common channel counts write every channel and do not skip one
+     * without a destination (a null write on a Y file with two other
+     * channels, or on Y, RY, BY). */
+    float *scratch;
+    size_t scratch_cap; /* floats */
+    const btf_allocator *alloc;
     btf_error *err;
 } exr_decoder;
 
@@ -205,12 +260,26 @@ static btf_result exr_decode_chunk(exr_decoder *d, const exr_chunk_info_t *ci, i
         return exr_fail(d->err, d->io, rv, d->path, "cannot decode OpenEXR chunk");
     d->initialised = true;
     float *base = d->pixels + ((size_t)y * (size_t)d->width + (size_t)x) * 3;
+    size_t need = (size_t)ci->width * (size_t)ci->height;
+    if (need > d->scratch_cap) {
+        btf__free(d->alloc, d->scratch);
+        d->scratch_cap = 0;
+        d->scratch = btf__calloc(d->alloc, need, sizeof(float));
+        if (!d->scratch)
+            return btf__fail(d->err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", d->path);
+        d->scratch_cap = need;
+    }
     for (int i = 0; i < d->dec.channel_count; i++) {
         exr_coding_channel_info_t *ch = &d->dec.channels[i];
         int slot = exr_channel_slot(ch->channel_name);
         int t = slot >= 0 ? d->target[slot] : -1;
         if (t < 0) {
-            ch->decode_to_ptr = NULL;
+            /* a subsampled channel has ch->width x ch->height <= the chunk */
+            ch->decode_to_ptr = (uint8_t *)d->scratch;
+            ch->user_pixel_stride = (int32_t)sizeof(float);
+            ch->user_line_stride = ch->width * (int32_t)sizeof(float);
+            ch->user_data_type = EXR_PIXEL_FLOAT;
+            ch->user_bytes_per_element = (int16_t)sizeof(float);
             continue;
         }
         ch->decode_to_ptr = (uint8_t *)(base + t);
@@ -311,33 +380,13 @@ static btf_result exr_check_values(const float *p, int w, int h, int nch, bool g
 
 static btf_result exr_read_pixels(exr_decoder *d, const exr_layout *lay, size_t max_pixels,
                                   const btf_allocator *a, btf_image *out) {
-    const exr_attr_chlist_t *chl = NULL;
-    exr_result_t rv = exr_get_channels(d->ctxt, 0, &chl);
-    if (rv != EXR_ERR_SUCCESS || !chl)
-        return exr_fail(d->err, d->io, rv, d->path, "OpenEXR file without channels");
-    const exr_attr_chlist_entry_t *found[4] = {NULL, NULL, NULL, NULL};
-    for (int i = 0; i < chl->num_channels; i++) {
-        int slot = exr_channel_slot(chl->entries[i].name.str);
-        if (slot >= 0)
-            found[slot] = &chl->entries[i];
-    }
-    bool rgb = found[0] && found[1] && found[2];
-    if (!rgb && !found[3])
-        return btf__fail(d->err, BTF_ERROR_UNSUPPORTED,
-                         "%s: OpenEXR file has neither R, G, B nor Y channels", d->path);
-    int first = rgb ? 0 : 3, last = rgb ? 2 : 3;
-    int bits = 16;
+    bool rgb = lay->rgb;
+    int bits = lay->bits;
     for (int s = 0; s < 4; s++)
         d->target[s] = -1;
-    for (int s = first; s <= last; s++) {
-        if (found[s]->x_sampling != 1 || found[s]->y_sampling != 1)
-            return btf__fail(d->err, BTF_ERROR_UNSUPPORTED,
-                             "%s: OpenEXR channel %s is subsampled, which is not supported",
-                             d->path, exr_slot_names[s]);
-        if (found[s]->pixel_type != EXR_PIXEL_HALF)
-            bits = 32;
+    for (int s = rgb ? 0 : 3; s <= (rgb ? 2 : 3); s++)
         d->target[s] = rgb ? s : 0;
-    }
+    d->alloc = a;
     if ((int64_t)lay->width * 3 * (int64_t)sizeof(float) > INT32_MAX)
         return btf__fail(d->err, BTF_ERROR_LIMIT, "%s: OpenEXR rows of %d pixels are too long",
                          d->path, lay->width);
@@ -383,6 +432,7 @@ btf_result btf__exr_load(FILE *f, const char *path, size_t max_pixels, const btf
         r = exr_read_pixels(&d, &lay, max_pixels, a, out);
     if (d.initialised)
         exr_decoding_destroy(d.ctxt, &d.dec);
+    btf__free(a, d.scratch);
     if (d.ctxt)
         exr_finish(&d.ctxt);
     if (r != BTF_OK) {
