@@ -17,6 +17,7 @@ add_library(btf_fit
   src/dataset/dataset_names.c
   src/dataset/dataset_manifest.c
   src/dataset/dataset_lp.c
+  src/dataset/dataset_identity.c
   src/model/lafortune.c
   src/model/lafortune_lm.c
   src/model/lafortune_fit.c

@@ -7,13 +7,16 @@
 
 #include "btf/btf_dataset.h"
 #include "btf/btf_fit.h"
+#include "btf/btf_material.h"
 #include "btf/btf_synth.h"
 
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 #define N_VIEWS 6
@@ -262,12 +265,87 @@ static void test_bad_arguments(void **state) {
     free(out);
 }
 
+/* Issue 14 item 2: checkpoints of one dataset are not resumed into a fit of
+ * another of the same shape (a synthetic wool after a stone of the same
+ * size), nor after the dataset's images changed; the run is refused with a
+ * message naming the checkpoint, and nothing is fitted. */
+static void test_checkpoints_of_another_dataset(void **state) {
+    (void)state;
+    char *out = btf_test_path(root, "ident.exr"), *ckdir = btf_test_path(root, "ident.ckpt");
+    char *other = btf_test_path(root, "wool8");
+    btf_synth_create_info si = {.material = BTF_SYNTH_WOOL, .size = 8, .seed = 3, .threads = 2};
+    btf_error err = {0};
+    assert_int_equal(btf_synth_generate(&si, other, &err), BTF_OK);
+    btf_dataset *ds2 = NULL;
+    btf_dataset_open_info oi = {.path = other, .threads = 2};
+    assert_int_equal(btf_dataset_open(&oi, &ds2, &err), BTF_OK);
+
+    /* stone's checkpoints, kept by a failed final write */
+    event_log g = {.open_view = -1, .in_order = true, .make_dir_at_last = out};
+    btf_fit_dataset_info info = cli_info(out, ckdir, 2);
+    info.on_event = on_event;
+    info.user = &g;
+    btf_fit_dataset_summary s;
+    assert_int_not_equal(btf_fit_dataset(&info, &s, &err), BTF_OK);
+    assert_int_equal(s.checkpoints_kept, N_VIEWS);
+    assert_int_equal(rmdir(out), 0);
+
+    /* the same command on wool: refused, the checkpoints untouched */
+    info = cli_info(out, ckdir, 2);
+    info.dataset = ds2;
+    assert_int_equal(btf_fit_dataset(&info, &s, &err), BTF_ERROR_MISMATCH);
+    assert_int_equal(s.failed_stage, BTF_FIT_STAGE_SETUP);
+    assert_int_equal(s.views_fitted, 0);
+    assert_non_null(strstr(err.message, "view000.exr"));
+    assert_non_null(strstr(err.message, "another dataset"));
+    assert_non_null(strstr(err.message, "image files"));
+    assert_false(exists(out));
+    char *ck0 = btf_test_path(ckdir, "view000.exr");
+    assert_true(exists(ck0));
+
+    /* stone with one image touched: refused too */
+    char ident[BTF_DATASET_IDENTITY_MAX];
+    btf_dataset_identity(ds, ident, sizeof ident);
+    const char *img = btf_dataset_image_path(ds, 0, 0);
+    assert_non_null(img);
+    struct timespec later[2] = {{.tv_sec = 1000000000}, {.tv_sec = 1000000000}};
+    assert_int_equal(utimensat(AT_FDCWD, img, later, 0), 0);
+    char touched[BTF_DATASET_IDENTITY_MAX];
+    btf_dataset_identity(ds, touched, sizeof touched);
+    assert_string_not_equal(ident, touched);
+    assert_true(btf_dataset_identity_matches(ident, touched, 0, NULL, 0));
+    info.dataset = ds;
+    assert_int_equal(btf_fit_dataset(&info, &s, &err), BTF_ERROR_MISMATCH);
+    assert_non_null(strstr(err.message, "modification times"));
+
+    /* without resume the run fits afresh and records its dataset */
+    info.resume = 0;
+    assert_int_equal(btf_fit_dataset(&info, &s, &err), BTF_OK);
+    assert_int_equal(s.views_fitted, N_VIEWS);
+    btf_material m;
+    btf_material_read_info ri = {.path = out};
+    assert_int_equal(btf_material_read(&ri, &m, &err), BTF_OK);
+    assert_string_equal(m.dataset, touched);
+    char why[200];
+    char ident2[BTF_DATASET_IDENTITY_MAX];
+    btf_dataset_identity(ds2, ident2, sizeof ident2);
+    assert_false(btf_dataset_identity_matches(m.dataset, ident2, 0, why, sizeof why));
+    assert_non_null(strstr(why, "image files"));
+    btf_material_free(&m);
+    btf_dataset_close(ds2);
+    free(ck0);
+    free(out);
+    free(ckdir);
+    free(other);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_same_bytes_as_the_cli),
         cmocka_unit_test(test_resume_after_a_failed_write),
         cmocka_unit_test(test_write_hooks),
         cmocka_unit_test(test_bad_arguments),
+        cmocka_unit_test(test_checkpoints_of_another_dataset),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

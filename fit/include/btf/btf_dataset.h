@@ -99,6 +99,21 @@ const char *btf_dataset_missing_name(const btf_dataset *dataset, int i);
  * image and the light's direction, e.g. "jpg/image48.jpg (light theta 81.2,
  * phi 30.0)". NULL out of range. */
 const char *btf_dataset_skipped_light(const btf_dataset *dataset, int i);
+/* The dataset's identity as a short "key=value ..." string (at most
+ * BTF_DATASET_IDENTITY_MAX bytes with its NUL): image size, view and light
+ * counts, sampling, a digest of every view and light direction, one of the
+ * image files' names (relative to the dataset) and sizes, and one of their
+ * modification times. Materials record it (btf_material.dataset), so that a
+ * checkpoint is not resumed and a material not evaluated against another
+ * dataset than the one it was fitted from. */
+#define BTF_DATASET_IDENTITY_MAX 256
+void btf_dataset_identity(const btf_dataset *dataset, char *buf, size_t cap);
+/* Whether `current` (btf_dataset_identity) is the dataset `recorded` names:
+ * every key but the modification times, those too with with_mtimes. An
+ * empty `recorded` (a file from before identities) matches. On a mismatch
+ * `why` says what differs, e.g. "its view or light directions differ". */
+int btf_dataset_identity_matches(const char *recorded, const char *current, int with_mtimes,
+                                 char *why, size_t cap);
 /* Things that did not stop the dataset from opening but deserve a look, e.g.
  * an .lp whose count line disagrees with the lights it lists, or image files
  * whose names carry no angles (i < btf_dataset_warning_count). */

@@ -79,6 +79,9 @@ typedef struct btf_material {
     float *poly;             /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
     float *poly_range;       /* n_views*n_lights*3*2, NULL without remap */
     char settings[512];      /* fit settings as "key=value key=value", stored in the file */
+    /* btf_dataset_identity of what it was fitted from ("" when unknown),
+     * stored as the optional btfkit.dataset attribute */
+    char dataset[256];
     const btf_allocator *allocator;
 } btf_material;
 

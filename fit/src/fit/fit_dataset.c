@@ -154,13 +154,25 @@ static btf_result check_writable(const char *path, const write_hooks *hooks, btf
 }
 
 /* Loads view `v` of an earlier run's checkpoint into `m` when it exists and
- * was made with the same settings and directions. */
-static bool load_checkpoint(const char *path, int v, btf_material *m) {
+ * was made with the same settings and directions: 1. 0 when it is of other
+ * settings (refitted). A checkpoint fitted from another dataset, or from this
+ * one before its images or light angles changed, is refused (-1, err set):
+ * resuming it would mix two datasets in one material. */
+static int load_checkpoint(const char *path, int v, btf_material *m, btf_error *err) {
     int views[1] = {v};
     btf_material ck;
     btf_material_read_info ri = {.path = path, .views = views, .n_views = 1};
     if (btf_material_read(&ri, &ck, NULL) != BTF_OK)
-        return false;
+        return 0;
+    char why[200];
+    if (!btf_dataset_identity_matches(ck.dataset, m->dataset, 1, why, sizeof why)) {
+        btf_material_free(&ck);
+        btf__fail(err, BTF_ERROR_MISMATCH,
+                  "%s: this checkpoint was fitted from another dataset than this run's: %s; "
+                  "remove the checkpoint folder or rerun with --no-resume",
+                  path, why);
+        return -1;
+    }
     bool ok = ck.model == m->model && ck.lobes == m->lobes && ck.width == m->width &&
               ck.height == m->height && ck.n_views == m->n_views && ck.n_lights == m->n_lights &&
               ck.poly_degree == m->poly_degree && !strcmp(ck.settings, m->settings) &&
@@ -176,7 +188,7 @@ static bool load_checkpoint(const char *path, int v, btf_material *m) {
         }
     }
     btf_material_free(&ck);
-    return ok;
+    return ok ? 1 : 0;
 }
 
 /* ---- the checkpoint writer ---- */
@@ -420,8 +432,10 @@ static btf_result create_material(fit_run *run) {
                                    .lights = &lights,
                                    .allocator = a};
     r = btf_material_create(&mi, &run->m, run->err);
-    if (r == BTF_OK)
+    if (r == BTF_OK) {
         format_settings(&run->o, run->m.settings, sizeof run->m.settings);
+        btf_dataset_identity(run->ds, run->m.dataset, sizeof run->m.dataset);
+    }
 out:
     btf__free(a, ldirs);
     btf__free(a, vdirs);
@@ -477,7 +491,12 @@ static btf_result load_checkpoints(fit_run *run) {
         char ck[PATH_CAP];
         if (run->ckdir[0]) {
             checkpoint_path(run->ckdir, v, ck, sizeof ck);
-            if (run->o.resume && access(ck, F_OK) == 0 && load_checkpoint(ck, v, &run->m)) {
+            int got = run->o.resume && access(ck, F_OK) == 0
+                          ? load_checkpoint(ck, v, &run->m, run->err)
+                          : 0;
+            if (got < 0)
+                return BTF_ERROR_MISMATCH;
+            if (got > 0) {
                 run->sum->views_resumed++;
                 continue;
             }

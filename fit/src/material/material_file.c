@@ -124,6 +124,7 @@ typedef struct part_attrs {
     int32_t version, lobes, n_params, width, height, n_views, n_lights, n_parts, view;
     int32_t poly_degree;
     const char *model, *sampling, *precision, *mapping, *settings;
+    const char *dataset; /* btfkit.dataset, optional: "" when absent */
     float view_dir[2];
     const float *view_dirs, *light_dirs, *poly, *poly_range;
     int32_t n_view_dirs, n_light_dirs, n_poly, n_poly_range; /* float counts */
@@ -154,6 +155,8 @@ static uint32_t header_crc(const part_attrs *a) {
     crc_floats(&s, a->poly, a->n_poly);
     crc_floats(&s, a->poly_range, a->n_poly_range);
     crc_string(&s, a->settings);
+    if (a->dataset && a->dataset[0]) /* files without it keep their CRC */
+        crc_string(&s, a->dataset);
     crc_u32(&s, a->params_crc);
     return crc_end(&s);
 }
@@ -526,6 +529,8 @@ static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs
                                       a->poly_range));
     }
     SET(exr_attr_set_string(ctx, part, "btfkit.settings", a->settings));
+    if (a->dataset && a->dataset[0])
+        SET(exr_attr_set_string(ctx, part, "btfkit.dataset", a->dataset));
     SET(exr_attr_set_int(ctx, part, "btfkit.paramsCrc32", (int32_t)a->params_crc));
     SET(exr_attr_set_int(ctx, part, "btfkit.headerCrc32", (int32_t)a->header_crc));
 #undef SET
@@ -979,6 +984,7 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
             .precision = precision_name(m->precision),
             .mapping = btf_mapping_name(m->mapping),
             .settings = m->settings,
+            .dataset = m->dataset,
             .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},
             .view_dirs = view_tab,
             .n_view_dirs = m->n_views * DIR_FLOATS,
@@ -1101,6 +1107,18 @@ static btf_result get_string(material_file *f, int part, const char *attr, const
     return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
 }
 
+/* An attribute newer files carry: "" when absent. */
+static btf_result get_optional_string(material_file *f, int part, const char *attr,
+                                      const char **out, btf_error *err) {
+    int32_t len = 0;
+    exr_result_t rv = exr_attr_get_string(f->ctx, part, attr, &len, out);
+    if (rv == EXR_ERR_NO_ATTR_BY_NAME) {
+        *out = "";
+        return BTF_OK;
+    }
+    return get_string(f, part, attr, out, err);
+}
+
 static btf_result get_floats(material_file *f, int part, const char *attr, int32_t want,
                              const float **out, int32_t *count, btf_error *err) {
     int32_t sz = 0;
@@ -1159,6 +1177,7 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
         (r = get_int(f, part, "btfkit.polyDegree", &a->poly_degree, err)) ||
         (r = get_string(f, part, "btfkit.mapping", &a->mapping, err)) ||
         (r = get_string(f, part, "btfkit.settings", &a->settings, err)) ||
+        (r = get_optional_string(f, part, "btfkit.dataset", &a->dataset, err)) ||
         (r = get_int(f, part, "btfkit.paramsCrc32", &crc, err)))
         return r;
     a->params_crc = (uint32_t)crc;
@@ -1514,6 +1533,7 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         return r;
     out->sampling = sk;
     snprintf(out->settings, sizeof out->settings, "%s", p0->settings);
+    snprintf(out->dataset, sizeof out->dataset, "%s", p0->dataset ? p0->dataset : "");
 
     /* The remap tables of every present view come with the headers. */
     if (shape.poly_degree > 0) {
