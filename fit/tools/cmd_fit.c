@@ -54,6 +54,10 @@ static const char *const usage =
 /* Parses "0-9,12,40-80" into flags over n_views views. */
 bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags) {
     memset(flags, 0, (size_t)n_views);
+    if (!*text) {
+        btf_cli_usage_error(command, "--views: the list is empty (expected e.g. 0-9,12)");
+        return false;
+    }
     const char *p = text;
     while (*p) {
         char *end;

@@ -153,6 +153,77 @@ static btf_result check_writable(const char *path, const write_hooks *hooks, btf
     return r;
 }
 
+/* Whether the file `st` is `path` (same device and inode). */
+static bool same_inode(const struct stat *st, const char *path) {
+    struct stat o;
+    return path && stat(path, &o) == 0 && o.st_dev == st->st_dev && o.st_ino == st->st_ino;
+}
+
+/* The output is checked before anything is fitted: an empty path, a folder
+ * or a device would only fail at the final rename, after the whole fit, and
+ * an output that is one of the dataset's files (its .lp, an image, compared
+ * by device and inode so that links and other spellings are caught) would
+ * overwrite the capture with the material. */
+static btf_result check_output(const char *out, const btf_dataset *ds, btf_error *err) {
+    size_t len = strlen(out);
+    if (len == 0)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "the output path is empty; give the material's file name");
+    struct stat st;
+    if (out[len - 1] == '/' || (stat(out, &st) == 0 && S_ISDIR(st.st_mode)))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: the output is a folder; give the material's file name, e.g. "
+                         "%s%smaterial.exr",
+                         out, out, out[len - 1] == '/' ? "" : "/");
+    if (stat(out, &st) != 0)
+        return BTF_OK; /* a new file cannot be an input */
+    if (!S_ISREG(st.st_mode))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: the output exists and is not a regular file", out);
+    btf_dataset_desc desc;
+    btf_dataset_get_desc(ds, &desc);
+    for (int v = 0; v < desc.n_views; v++) {
+        int nl = btf_dataset_light_count(ds, v);
+        for (int l = 0; l < nl; l++) {
+            const char *img = btf_dataset_image_path(ds, v, l);
+            if (same_inode(&st, img))
+                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                                 "%s: the output is an image of the dataset (%s); writing the "
+                                 "material there would destroy it: choose another output",
+                                 out, img);
+        }
+    }
+    /* the light positions (.lp), the manifest and whatever else the
+     * dataset's folder holds at its top */
+    if (!desc.path)
+        return BTF_OK;
+    if (same_inode(&st, desc.path))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: the output is the dataset itself (%s): choose another output", out,
+                         desc.path);
+    DIR *d = opendir(desc.path);
+    if (!d)
+        return BTF_OK;
+    struct dirent *e;
+    char path[PATH_CAP];
+    btf_result r = BTF_OK;
+    while (r == BTF_OK && (e = readdir(d)) != NULL) {
+        if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, ".."))
+            continue;
+        snprintf(path, sizeof path, "%s/%s", desc.path, e->d_name);
+        struct stat o;
+        if (lstat(path, &o) == 0 && S_ISDIR(o.st_mode))
+            continue;
+        if (same_inode(&st, path))
+            r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                          "%s: the output is a file of the dataset (%s); writing the material "
+                          "there would destroy it: choose another output",
+                          out, path);
+    }
+    closedir(d);
+    return r;
+}
+
 /* Loads view `v` of an earlier run's checkpoint into `m` when it exists and
  * was made with the same settings and directions: 1. 0 when it is of other
  * settings (refitted). A checkpoint fitted from another dataset, or from this
@@ -324,6 +395,7 @@ typedef struct fit_run {
     btf_fit_workspace *fws; /* the fits' buffers, kept from view to view */
     bool background;        /* read-ahead and checkpoint thread */
     char ckdir[DIR_CAP];    /* "" without checkpoints */
+    bool ckdir_created;     /* by this run: removed again if it fails with it empty */
     double rmse2_sum, mae_sum;
 } fit_run;
 
@@ -449,7 +521,9 @@ static btf_result prepare_folders(fit_run *run) {
         snprintf(run->ckdir, sizeof run->ckdir, "%s", run->o.checkpoint_dir);
         if (!run->o.resume)
             remove_checkpoints(run->ckdir);
-        if (mkdir(run->ckdir, 0777) != 0 && errno != EEXIST)
+        if (mkdir(run->ckdir, 0777) == 0)
+            run->ckdir_created = true;
+        else if (errno != EEXIST)
             return btf__fail(run->err, BTF_ERROR_IO, "%s: cannot create the checkpoint folder: %s",
                              run->ckdir, strerror(errno));
     }
@@ -667,7 +741,9 @@ static btf_result write_material(fit_run *run) {
 }
 
 static btf_result setup(fit_run *run) {
-    btf_result r = check_writable(run->o.output, &run->hooks, run->err);
+    btf_result r = check_output(run->o.output, run->ds, run->err);
+    if (r == BTF_OK)
+        r = check_writable(run->o.output, &run->hooks, run->err);
     if (r == BTF_OK)
         r = select_views(run);
     if (r == BTF_OK)
@@ -725,6 +801,8 @@ btf_result btf_fit_dataset(const btf_fit_dataset_info *info, btf_fit_dataset_sum
     if (r == BTF_OK)
         r = write_material(&run);
     finish_run(&run);
+    if (r != BTF_OK && run.ckdir_created)
+        rmdir(run.ckdir); /* only when empty: no view got as far as its checkpoint */
     s->seconds_total = now_s() - t_start;
     return r;
 }

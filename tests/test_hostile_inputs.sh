@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# Quirky but real-world inputs of issue 14 that once crashed, hung, wrote
+# over an input or were silently accepted: each must now get the exit code
+# and the message docs/robustness.md lists.
+#
+# usage: test_hostile_inputs.sh BTF SOURCE_DIR WORK_DIR
+# Exit: 0 pass, 1 fail.
+set -uo pipefail
+
+btf=$1 src=$2 work=$3
+failures=0
+rm -rf "$work"
+mkdir -p "$work"
+out=$work/stdout err=$work/stderr
+
+run() { # ARGS...: sets rc
+    NO_COLOR=1 timeout 60 "$btf" "$@" > "$out" 2> "$err" < /dev/null
+    rc=$?
+}
+
+fail() {
+    echo "FAIL: $*"
+    echo "  stderr: $(head -c 600 "$err")"
+    failures=$((failures + 1))
+}
+
+# expect NAME RC STDERR-SUBSTRING ARGS...
+expect() {
+    local name=$1 want=$2 msg=$3
+    shift 3
+    run "$@"
+    if [ "$rc" -ne "$want" ]; then
+        fail "$name: exit $rc, want $want"
+    elif [ -n "$msg" ] && ! grep -qF -- "$msg" "$err"; then
+        fail "$name: stderr lacks '$msg'"
+    fi
+}
+
+# A small RTI capture: 12 of Loewenkopf's lights.
+lw=$src/tests/data/rti/loewenkopf
+ds=$work/rti12
+mkdir -p "$ds/jpg"
+echo 12 > "$ds/dirs.lp"
+grep -v '^[0-9]*$' "$lw/dirs.lp" | head -12 | while read -r f x y z; do
+    cp "$lw/$f" "$ds/$f"
+    echo "$f $x $y $z" >> "$ds/dirs.lp"
+done
+
+# item 3: an empty --views list is a usage error
+expect views-empty 2 "--views" fit "$ds" -o "$work/m.exr" --views ''
+expect views-empty-eq 2 "--views" fit "$ds" -o "$work/m.exr" --views=
+
+# item 4: an output that is an input (by inode, also through a link)
+cp "$ds/dirs.lp" "$work/dirs.lp.orig"
+expect out-is-lp 1 "is a file of the dataset" fit "$ds" -o "$ds/dirs.lp"
+cmp -s "$ds/dirs.lp" "$work/dirs.lp.orig" || fail "out-is-lp: dirs.lp was changed"
+first=$(sed -n 2p "$ds/dirs.lp" | cut -d' ' -f1)
+cp "$ds/$first" "$work/img.orig"
+expect out-is-image 1 "is an image of the dataset" fit "$ds" -o "$ds/$first"
+cmp -s "$ds/$first" "$work/img.orig" || fail "out-is-image: the image was changed"
+ln -s "$ds/dirs.lp" "$work/link.exr"
+expect out-is-lp-link 1 "is a file of the dataset" fit "$ds" -o "$work/link.exr"
+cmp -s "$ds/dirs.lp" "$work/dirs.lp.orig" || fail "out-is-lp-link: dirs.lp was changed"
+
+# item 5: '' and a folder are refused before fitting, leaving no .ckpt
+(cd "$work" && NO_COLOR=1 timeout 60 "$btf" fit "$ds" -o '' > "$out" 2> "$err")
+rc=$?
+[ "$rc" -eq 1 ] && grep -qF "output path is empty" "$err" || fail "out-empty: exit $rc"
+[ -e "$work/.ckpt" ] && fail "out-empty: left $work/.ckpt"
+grep -qF "view " "$err" && fail "out-empty: fitted views before failing"
+mkdir -p "$work/adir"
+expect out-dir 1 "the output is a folder" fit "$ds" -o "$work/adir"
+[ -e "$work/adir.ckpt" ] && fail "out-dir: left adir.ckpt"
+
+# item 13: a fit failing before any view was fitted leaves no empty .ckpt
+bad=$work/badimg
+cp -r "$ds" "$bad"
+head -c 100 "$lw/$first" > "$bad/$first"
+expect fail-early 1 "" fit "$bad" -o "$work/early.exr"
+[ -e "$work/early.exr.ckpt" ] && fail "fail-early: left early.exr.ckpt/"
+
+if [ "$failures" -ne 0 ]; then
+    echo "$failures failure(s)"
+    exit 1
+fi
+echo "all hostile inputs handled"
