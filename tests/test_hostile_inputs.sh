@@ -79,6 +79,25 @@ head -c 100 "$lw/$first" > "$bad/$first"
 expect fail-early 1 "" fit "$bad" -o "$work/early.exr"
 [ -e "$work/early.exr.ckpt" ] && fail "fail-early: left early.exr.ckpt/"
 
+# item 14: a FIFO named like an image is refused, not waited on
+# (in an .lp capture it counts as a missing image; in a folder of UBO2003
+# names, found by listing the folder, the fit refuses it by name)
+fifo=$work/fifo
+cp -r "$ds" "$fifo"
+rm "$fifo/$first"
+mkfifo "$fifo/$first"
+expect fifo-rti 1 "is missing" fit "$fifo" -o "$work/fifo.exr"
+ubo=$work/ubo-fifo
+mkdir -p "$ubo"
+cp "$ds/$first" "$ubo/tl015_pl000_tv000_pv000.jpg"
+cp "$ds/$first" "$ubo/tl030_pl000_tv000_pv000.jpg"
+mkfifo "$ubo/tl045_pl000_tv000_pv000.jpg"
+expect fifo-ubo 1 "tl045_pl000_tv000_pv000.jpg: not a regular file (a FIFO)" fit "$ubo" -o "$work/fifo.exr"
+
+# item 15: an empty folder is an error, not undefined behaviour (qsort of NULL)
+mkdir -p "$work/empty"
+expect empty-dir 1 "$work/empty" info "$work/empty"
+
 if [ "$failures" -ne 0 ]; then
     echo "$failures failure(s)"
     exit 1

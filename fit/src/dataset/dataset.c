@@ -245,7 +245,8 @@ static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *ou
         list_free(a, out);
         return res;
     }
-    qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
+    if (out->count > 1) /* an empty folder has no items array: qsort(NULL) is undefined */
+        qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
     return BTF_OK;
 }
 
@@ -366,7 +367,8 @@ static btf_result scan_folder(btf_dataset *ds, const char *dir, const char *rel,
 }
 
 static btf_result build_ubo(btf_dataset *ds, ubo_scan *s, btf_error *err) {
-    qsort(s->recs, (size_t)s->count, sizeof *s->recs, cmp_rec);
+    if (s->count > 1)
+        qsort(s->recs, (size_t)s->count, sizeof *s->recs, cmp_rec);
     bool utia = true, spaces = false;
     for (int i = 0; i < s->count; i++) {
         const ubo_rec *r = &s->recs[i];
@@ -751,12 +753,14 @@ static btf_result skip_missing_lights(btf_dataset *ds, btf_error *err) {
 }
 
 static btf_result finish(btf_dataset *ds, btf_error *err) {
-    qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
+    if (ds->n_views > 1)
+        qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
     const char *first = NULL;
     int max_lights = 0, images = 0;
     for (int v = 0; v < ds->n_views; v++) {
         ds_view *view = &ds->views[v];
-        qsort(view->lights, (size_t)view->n_lights, sizeof *view->lights, cmp_light);
+        if (view->n_lights > 1)
+            qsort(view->lights, (size_t)view->n_lights, sizeof *view->lights, cmp_light);
         if (view->n_lights > max_lights)
             max_lights = view->n_lights;
         for (int l = 0; l < view->n_lights; l++)

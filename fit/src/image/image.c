@@ -5,8 +5,12 @@
 #include "image/image_internal.h"
 
 #include <errno.h>
+#include <fcntl.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 const char *btf_image_format_name(btf_image_format format) {
     switch (format) {
@@ -78,11 +82,32 @@ static const unsigned char exr_magic[4] = {0x76, 0x2f, 0x31, 0x01};
 static btf_result open_and_sniff(const char *path, FILE **fp, btf_image_format *format,
                                  btf_error *err) {
     *fp = NULL;
-    FILE *f = fopen(path, "rb");
-    if (!f) {
+    /* Non-blocking, so that a FIFO (or a device) named like an image does not
+     * hang the open; anything but a regular file is refused. */
+    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) {
         int e = errno;
         return btf__fail(err, e == ENOENT ? BTF_ERROR_NOT_FOUND : BTF_ERROR_IO,
                          "%s: cannot open: %s", path, strerror(e));
+    }
+    struct stat st;
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        bool dir = S_ISDIR(st.st_mode);
+        close(fd);
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: not a regular file (%s), not an image", path,
+                         dir                    ? "a folder"
+                         : S_ISFIFO(st.st_mode) ? "a FIFO"
+                         : S_ISSOCK(st.st_mode) ? "a socket"
+                                                : "a device");
+    }
+    int fl = fcntl(fd, F_GETFL);
+    if (fl >= 0)
+        fcntl(fd, F_SETFL, fl & ~O_NONBLOCK);
+    FILE *f = fdopen(fd, "rb");
+    if (!f) {
+        int e = errno;
+        close(fd);
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot open: %s", path, strerror(e));
     }
     unsigned char head[8];
     size_t n = fread(head, 1, sizeof head, f);
