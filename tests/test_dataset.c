@@ -403,6 +403,30 @@ static void test_parse_lp(void **state) {
     const char nul[] = {'1', '\n', 'a', 0, ' ', '0', ' ', '0', ' ', '1'};
     assert_int_equal(btf__lp_parse(nul, sizeof nul, "nul.lp", NULL, &lp, &err), BTF_ERROR_FORMAT);
     assert_int_equal(btf__lp_parse("", 0, "e.lp", NULL, &lp, &err), BTF_ERROR_FORMAT);
+
+    /* issue 14 item 11: a UTF-8 byte-order mark before the count (a dirs.lp
+     * saved by a Windows editor, CRLF), and CR-only line ends */
+    const char bom[] = "\xef\xbb\xbf"
+                       "2\r\nimg00.jpg 0 0 1\r\nimg01.jpg 0.5 0 0.8\r\n";
+    assert_int_equal(btf__lp_parse(bom, strlen(bom), "bom.lp", NULL, &lp, &err), BTF_OK);
+    assert_int_equal(lp.declared, 2);
+    assert_int_equal(lp.count, 2);
+    assert_string_equal(lp.entries[0].file, "img00.jpg");
+    assert_int_equal(lp.entries[1].line, 3);
+    btf__lp_free(&lp, NULL);
+    const char bom_nocount[] = "\xef\xbb\xbfimg00.jpg 0 0 1\n";
+    assert_int_equal(btf__lp_parse(bom_nocount, strlen(bom_nocount), "b.lp", NULL, &lp, &err),
+                     BTF_OK);
+    assert_string_equal(lp.entries[0].file, "img00.jpg");
+    btf__lp_free(&lp, NULL);
+    const char cr[] = "3\rimg00.jpg 0 0 1\rimg01.jpg 0.5 0 0.8\r\rimg02.jpg 0 0.5 0.8";
+    assert_int_equal(btf__lp_parse(cr, strlen(cr), "cr.lp", NULL, &lp, &err), BTF_OK);
+    assert_int_equal(lp.declared, 3);
+    assert_int_equal(lp.count, 3);
+    assert_string_equal(lp.entries[1].file, "img01.jpg");
+    assert_float_equal(lp.entries[1].z, 0.8, 1e-6);
+    assert_int_equal(lp.entries[2].line, 5);
+    btf__lp_free(&lp, NULL);
 }
 
 static void test_parse_manifest(void **state) {

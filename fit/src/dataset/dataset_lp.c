@@ -1,7 +1,8 @@
 /* RTI light position files: a count line, then "file x y z" per light.
  * Real files carry trailing spaces, CRLF, blank lines, no final newline, file
- * names with spaces and counts that disagree with the lines; this parser
- * accepts all of that and leaves the judgement to the dataset layer. */
+ * names with spaces and counts that disagree with the lines, a UTF-8
+ * byte-order mark, CR-only line ends; this parser accepts all of that and leaves the judgement to
+ * the dataset layer. */
 #include "dataset/dataset_internal.h"
 
 #include <ctype.h>
@@ -79,12 +80,18 @@ btf_result btf__lp_parse(const char *text, size_t len, const char *name,
                          const btf_allocator *allocator, btf__lp *out, btf_error *err) {
     memset(out, 0, sizeof *out);
     out->declared = -1;
+    /* A UTF-8 byte-order mark, as Windows editors save it, is not content. */
+    if (len >= 3 && (unsigned char)text[0] == 0xef && (unsigned char)text[1] == 0xbb &&
+        (unsigned char)text[2] == 0xbf) {
+        text += 3;
+        len -= 3;
+    }
     size_t max_entries = 1;
     for (size_t i = 0; i < len; i++) {
         if (text[i] == '\0')
             return btf__fail(err, BTF_ERROR_FORMAT, "%s: contains a NUL byte: not a text file",
                              name);
-        if (text[i] == '\n')
+        if (text[i] == '\n' || text[i] == '\r')
             max_entries++;
     }
     out->entries = btf__calloc(allocator, max_entries, sizeof *out->entries);
@@ -98,8 +105,9 @@ btf_result btf__lp_parse(const char *text, size_t len, const char *name,
     int line_no = 0;
     size_t pos = 0;
     while (pos < len && res == BTF_OK) {
+        /* Lines end at LF, CRLF or a lone CR (old Mac editors) alike. */
         size_t end = pos;
-        while (end < len && text[end] != '\n')
+        while (end < len && text[end] != '\n' && text[end] != '\r')
             end++;
         size_t line_len = end - pos;
         line_no++;
@@ -117,6 +125,8 @@ btf_result btf__lp_parse(const char *text, size_t len, const char *name,
         buf[line_len] = '\0';
         const char *line_start = text + pos;
         pos = end + 1;
+        if (end < len && text[end] == '\r' && pos < len && text[pos] == '\n')
+            pos++; /* CRLF is one line end */
 
         char *fields[MAX_FIELDS];
         int nf = split(buf, fields, MAX_FIELDS);
