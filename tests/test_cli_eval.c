@@ -204,7 +204,8 @@ static void test_perfect_scores_zero(void **state) {
     free(px);
     btf_material_free(&m);
     char args[8192];
-    snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2", laf, dir);
+    /* rendered, not the images laf.exr was fitted from: --any-dataset */
+    snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2 --any-dataset", laf, dir);
     assert_int_equal(run(args, "perfect.json"), 0);
     char *j = read_out("perfect.json");
     const char *c = strstr(j, "\"colour\":{");

@@ -313,7 +313,8 @@ static void test_checkpoints_of_another_dataset(void **state) {
     char touched[BTF_DATASET_IDENTITY_MAX];
     btf_dataset_identity(ds, touched, sizeof touched);
     assert_string_not_equal(ident, touched);
-    assert_true(btf_dataset_identity_matches(ident, touched, 0, NULL, 0));
+    assert_true(btf_dataset_identity_matches(
+        ident, touched, BTF_DATASET_IDENTITY_DIRS | BTF_DATASET_IDENTITY_FILES, NULL, 0));
     info.dataset = ds;
     assert_int_equal(btf_fit_dataset(&info, &s, &err), BTF_ERROR_MISMATCH);
     assert_non_null(strstr(err.message, "modification times"));
@@ -329,7 +330,8 @@ static void test_checkpoints_of_another_dataset(void **state) {
     char why[200];
     char ident2[BTF_DATASET_IDENTITY_MAX];
     btf_dataset_identity(ds2, ident2, sizeof ident2);
-    assert_false(btf_dataset_identity_matches(m.dataset, ident2, 0, why, sizeof why));
+    assert_false(btf_dataset_identity_matches(m.dataset, ident2, BTF_DATASET_IDENTITY_FILES, why,
+                                              sizeof why));
     assert_non_null(strstr(why, "image files"));
     btf_material_free(&m);
     btf_dataset_close(ds2);

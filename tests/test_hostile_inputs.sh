@@ -98,6 +98,24 @@ expect fifo-ubo 1 "tl045_pl000_tv000_pv000.jpg: not a regular file (a FIFO)" fit
 mkdir -p "$work/empty"
 expect empty-dir 1 "$work/empty" info "$work/empty"
 
+# item 7: a material is scored only against the dataset it was fitted from
+expect fit-rti12 0 "" fit "$ds" -o "$work/rti12.exr" --threads 1 -q
+expect eval-same 0 "" eval "$work/rti12.exr" "$ds" --threads 1 -q
+rot=$work/rti12-rot # the same images, the lights rotated by 90 degrees
+mkdir -p "$rot"
+cp -r "$ds/jpg" "$rot/"
+awk 'NF == 4 { print $1, -$3, $2, $4; next } { print }' "$ds/dirs.lp" > "$rot/dirs.lp"
+expect eval-rotated 1 "is not light 0 of" eval "$work/rti12.exr" "$rot" -q
+other=$work/rti12-other # the same names and lights, other images
+cp -r "$ds" "$other"
+i=0
+for f in $(grep -v '^[0-9]*$' "$ds/dirs.lp" | cut -d' ' -f1); do
+    i=$((i + 1))
+    cp "$lw/$(grep -v '^[0-9]*$' "$lw/dirs.lp" | sed -n "$((i + 100))p" | cut -d' ' -f1)" "$other/$f"
+done
+expect eval-other 1 "image files (names, sizes) differ" eval "$work/rti12.exr" "$other" -q
+expect eval-other-forced 0 "" eval "$work/rti12.exr" "$other" -q --any-dataset --threads 1
+
 if [ "$failures" -ne 0 ]; then
     echo "$failures failure(s)"
     exit 1

@@ -50,6 +50,8 @@ static const char *const usage =
     "                  leave out the lights whose image is missing, as `btf fit\n"
     "                  --skip-missing-lights` did for the material (with a warning)\n"
     "  --threads N     worker threads for the refits (default: all cores)\n"
+    "  --any-dataset   score the material even though it records another dataset\n"
+    "                  (other images, light or view directions) than DATASET\n"
     "  -q, --quiet     no progress output\n"
     "\n"
     "examples:\n"
@@ -152,7 +154,7 @@ static void json_metrics(FILE *f, const metrics *m, const btf_colour_score *s) {
 typedef struct eval_options {
     const char *material, *dataset, *csv, *images, *error_map;
     int holdout, threads;
-    bool json, quiet, skip_missing;
+    bool json, quiet, skip_missing, any_dataset;
 } eval_options;
 
 /* A one-view material of `model` fitted to `data` (its own lights), used for
@@ -440,6 +442,8 @@ static int parse_args(int argc, char **argv, eval_options *o) {
             o->quiet = true;
         } else if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
+        } else if (!strcmp(a, "--any-dataset")) {
+            o->any_dataset = true;
         } else if (btf_cli_option(argc, argv, &i, "--holdout", &v, &missing)) {
             if (missing || !btf_cli_parse_int(cmd, "--holdout", v, 2, 1000, &o->holdout))
                 return BTF_EXIT_USAGE;
@@ -698,6 +702,20 @@ int btf_cmd_eval(int argc, char **argv) {
                 m.height);
         goto done;
     }
+    /* A material scored against a dataset it was not fitted from (another
+     * capture of the same shape) gives numbers that mean nothing: refused
+     * unless asked for. The directions are compared below, to half a degree
+     * (the digest is exact, and a rewritten .lp may round differently). */
+    char ident[BTF_DATASET_IDENTITY_MAX], why[200];
+    btf_dataset_identity(ds, ident, sizeof ident);
+    if (!o.any_dataset && !btf_dataset_identity_matches(
+                              m.dataset, ident, BTF_DATASET_IDENTITY_FILES, why, sizeof why)) {
+        fprintf(stderr,
+                "btf eval: %s was fitted from another dataset than %s: %s; pass --any-dataset "
+                "to score it anyway\n",
+                o.material, o.dataset, why);
+        goto done;
+    }
     if (o.holdout && o.holdout > m.n_lights) {
         fprintf(stderr,
                 "btf eval: --holdout %d holds out no light: the material has %d lights (the "
@@ -742,6 +760,24 @@ int btf_cmd_eval(int argc, char **argv) {
         if (data.n_lights != m.n_lights) {
             fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
                     o.dataset, data.n_lights, m.n_lights);
+            btf_view_data_free(ds, &data);
+            goto done;
+        }
+        /* the light directions too (materials from before the dataset
+         * identity record none) */
+        int off = -1;
+        for (int l = 0; l < m.n_lights && off < 0 && !o.any_dataset; l++) {
+            const btf_direction *dl = &data.light_dirs[l], *ml = &m.light_dirs[l];
+            double c = (double)dl->x * ml->x + (double)dl->y * ml->y + (double)dl->z * ml->z;
+            if (c < cos(0.5 * 3.14159265358979 / 180.0))
+                off = l;
+        }
+        if (off >= 0) {
+            fprintf(stderr,
+                    "btf eval: light %d of view %d of %s (theta %.1f, phi %.1f) is not light %d of "
+                    "%s (theta %.1f, phi %.1f); pass --any-dataset to score it anyway\n",
+                    off, v, o.dataset, data.light_dirs[off].theta_deg, data.light_dirs[off].phi_deg,
+                    off, o.material, m.light_dirs[off].theta_deg, m.light_dirs[off].phi_deg);
             btf_view_data_free(ds, &data);
             goto done;
         }

@@ -108,12 +108,17 @@ const char *btf_dataset_skipped_light(const btf_dataset *dataset, int i);
  * dataset than the one it was fitted from. */
 #define BTF_DATASET_IDENTITY_MAX 256
 void btf_dataset_identity(const btf_dataset *dataset, char *buf, size_t cap);
-/* Whether `current` (btf_dataset_identity) is the dataset `recorded` names:
- * every key but the modification times, those too with with_mtimes. An
- * empty `recorded` (a file from before identities) matches. On a mismatch
- * `why` says what differs, e.g. "its view or light directions differ". */
-int btf_dataset_identity_matches(const char *recorded, const char *current, int with_mtimes,
-                                 char *why, size_t cap);
+/* What btf_dataset_identity_matches compares beyond the size, the counts and
+ * the sampling, which it always does. */
+#define BTF_DATASET_IDENTITY_DIRS   1 /* the direction digest (exact) */
+#define BTF_DATASET_IDENTITY_FILES  2 /* the image files' names and sizes */
+#define BTF_DATASET_IDENTITY_MTIMES 4 /* their modification times */
+/* Whether `current` (btf_dataset_identity) is the dataset `recorded` names,
+ * for the parts `keys` selects. An empty `recorded` (a file from before
+ * identities) matches. On a mismatch `why` says what differs, e.g. "its view
+ * or light directions differ (...)". */
+int btf_dataset_identity_matches(const char *recorded, const char *current, int keys, char *why,
+                                 size_t cap);
 /* Things that did not stop the dataset from opening but deserve a look, e.g.
  * an .lp whose count line disagrees with the lights it lists, or image files
  * whose names carry no angles (i < btf_dataset_warning_count). */

@@ -92,10 +92,10 @@ static bool identity_value(const char *id, const char *key, char *out, size_t ca
     return false;
 }
 
-int btf_dataset_identity_matches(const char *recorded, const char *current, int with_mtimes,
-                                 char *why, size_t cap) {
-    static const char *const keys[] = {"size", "views", "lights", "sampling",
-                                       "dirs", "files", "mtimes"};
+int btf_dataset_identity_matches(const char *recorded, const char *current, int keys, char *why,
+                                 size_t cap) {
+    static const char *const names[] = {"size", "views", "lights", "sampling",
+                                        "dirs", "files", "mtimes"};
     static const char *const what[] = {"image size",
                                        "view count",
                                        "light count",
@@ -103,18 +103,26 @@ int btf_dataset_identity_matches(const char *recorded, const char *current, int 
                                        "view or light directions",
                                        "image files (names, sizes)",
                                        "image modification times"};
+    static const int needs[] = {0,
+                                0,
+                                0,
+                                0,
+                                BTF_DATASET_IDENTITY_DIRS,
+                                BTF_DATASET_IDENTITY_FILES,
+                                BTF_DATASET_IDENTITY_MTIMES};
     if (why && cap)
         why[0] = '\0';
     if (!recorded || !recorded[0] || !current)
         return true; /* an older file: nothing to compare */
-    int n = with_mtimes ? 7 : 6;
-    for (int k = 0; k < n; k++) {
+    for (int k = 0; k < 7; k++) {
+        if (needs[k] && !(keys & needs[k]))
+            continue;
         char a[64], b[64];
-        bool ha = identity_value(recorded, keys[k], a, sizeof a);
-        bool hb = identity_value(current, keys[k], b, sizeof b);
+        bool ha = identity_value(recorded, names[k], a, sizeof a);
+        bool hb = identity_value(current, names[k], b, sizeof b);
         if (ha != hb || (ha && strcmp(a, b))) {
             if (why && cap)
-                snprintf(why, cap, "its %s differ (%s=%s, the dataset has %s)", what[k], keys[k],
+                snprintf(why, cap, "its %s differ (%s=%s, the dataset has %s)", what[k], names[k],
                          ha ? a : "?", hb ? b : "?");
             return false;
         }

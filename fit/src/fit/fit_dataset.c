@@ -236,7 +236,10 @@ static int load_checkpoint(const char *path, int v, btf_material *m, btf_error *
     if (btf_material_read(&ri, &ck, NULL) != BTF_OK)
         return 0;
     char why[200];
-    if (!btf_dataset_identity_matches(ck.dataset, m->dataset, 1, why, sizeof why)) {
+    if (!btf_dataset_identity_matches(ck.dataset, m->dataset,
+                                      BTF_DATASET_IDENTITY_DIRS | BTF_DATASET_IDENTITY_FILES |
+                                          BTF_DATASET_IDENTITY_MTIMES,
+                                      why, sizeof why)) {
         btf_material_free(&ck);
         btf__fail(err, BTF_ERROR_MISMATCH,
                   "%s: this checkpoint was fitted from another dataset than this run's: %s; "
