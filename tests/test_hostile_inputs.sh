@@ -116,6 +116,25 @@ done
 expect eval-other 1 "image files (names, sizes) differ" eval "$work/rti12.exr" "$other" -q
 expect eval-other-forced 0 "" eval "$work/rti12.exr" "$other" -q --any-dataset --threads 1
 
+# item 6: a header claiming more pixels than its file can hold is refused by
+# btf info and btf fit at once (a 69-byte PNG claiming 16384x16384 took 65 s
+# and 15.7 GB); a fit needing more memory than the process may have is
+# refused before allocating (checked under a 2 GB address-space limit where
+# the build runs under one, i.e. not under ASan)
+hostile=$src/tests/data/hostile
+expect huge-header-info 1 "claims 16384x16384 pixels, more than the file's 69 bytes" info "$hostile/huge-header"
+expect huge-header-fit 1 "claims 16384x16384 pixels" fit "$hostile/huge-header" -o "$work/huge.exr"
+expect big-images-info 0 "" info "$hostile/big-images"
+if (ulimit -v 2000000 && "$btf" --version > /dev/null 2>&1); then
+    (ulimit -v 2000000 && NO_COLOR=1 timeout 60 "$btf" fit "$hostile/big-images" -o "$work/big.exr" \
+        > "$out" 2> "$err")
+    rc=$?
+    [ "$rc" -eq 1 ] && grep -qF "GiB of memory" "$err" || fail "big-images-fit: exit $rc"
+    [ -e "$work/big.exr.ckpt" ] && fail "big-images-fit: left big.exr.ckpt/"
+else
+    echo "skipped big-images-fit: the build does not run under ulimit -v"
+fi
+
 if [ "$failures" -ne 0 ]; then
     echo "$failures failure(s)"
     exit 1

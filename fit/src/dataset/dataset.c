@@ -779,6 +779,12 @@ static btf_result finish(btf_dataset *ds, btf_error *err) {
     btf_result res = btf_image_probe(first, &w, &h, &fmt, err);
     if (res != BTF_OK)
         return res;
+    /* the image loader's limit, applied to the dataset before anything
+     * (a material, the images of a view) is sized by it */
+    if ((size_t)w * (size_t)h > ((size_t)1 << 28))
+        return btf__fail(err, BTF_ERROR_LIMIT,
+                         "%s: images of %d x %d pixels exceed the limit of %zu pixels an image",
+                         first, w, h, (size_t)1 << 28);
     if (ds->desc.layout == BTF_LAYOUT_BTFKIT && (w != ds->desc.width || h != ds->desc.height))
         return btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d x %d, but %s says %d x %d", first, w, h,
                          BTF_DATASET_MANIFEST, ds->desc.width, ds->desc.height);

@@ -15,6 +15,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <time.h>
@@ -556,6 +557,36 @@ static btf_result check_free_space(fit_run *run) {
                      run->o.output, avail / 1048576.0, s->bytes_needed / 1048576.0);
 }
 
+/* The memory the fit needs at most, against what the process may have (the
+ * machine's memory, an address-space limit), checked before the material's
+ * views are allocated: a dataset of huge images is refused at once instead
+ * of failing deep in an allocation (or thrashing). */
+static btf_result check_memory(fit_run *run) {
+    const btf_material *m = &run->m;
+    double texels = (double)m->width * m->height;
+    double params = (double)run->sum->views_selected * texels * 3.0 * m->n_params * sizeof(float);
+    double images =
+        (run->background ? 2.0 : 1.0) * (double)m->n_lights * texels * 3.0 * sizeof(float);
+    double need = params + images;
+    double avail = -1.0;
+    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    if (pages > 0 && page > 0)
+        avail = (double)pages * (double)page;
+    struct rlimit rl;
+    if (getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
+        (avail < 0.0 || (double)rl.rlim_cur < avail))
+        avail = (double)rl.rlim_cur;
+    if (avail < 0.0 || need <= avail)
+        return BTF_OK;
+    const double gib = 1024.0 * 1024.0 * 1024.0;
+    return btf__fail(run->err, BTF_ERROR_LIMIT,
+                     "%s: fitting %d views of %d x %d texels needs %.1f GiB of memory (%.1f GiB "
+                     "of parameters, %.1f GiB for the images of a view), more than the %.1f GiB "
+                     "available; fit fewer views at a time (--views) or smaller images",
+                     run->o.output, run->sum->views_selected, m->width, m->height, need / gib,
+                     params / gib, images / gib, avail / gib);
+}
+
 /* Checkpoints first, so that the views left to fit are known and each one's
  * read can start while the one before it is fitted. */
 static btf_result load_checkpoints(fit_run *run) {
@@ -754,6 +785,8 @@ static btf_result setup(fit_run *run) {
     if (r == BTF_OK)
         r = prepare_folders(run);
     if (r != BTF_OK)
+        return stop_at(run, BTF_FIT_STAGE_SETUP, -1, r);
+    if ((r = check_memory(run)) != BTF_OK)
         return stop_at(run, BTF_FIT_STAGE_SETUP, -1, r);
     if ((r = check_free_space(run)) != BTF_OK)
         return stop_at(run, BTF_FIT_STAGE_FREE_SPACE, -1, r);

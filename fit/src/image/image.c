@@ -94,7 +94,7 @@ static btf_result open_and_sniff(const char *path, FILE **fp, btf_image_format *
     if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
         bool dir = S_ISDIR(st.st_mode);
         close(fd);
-        return btf__fail(err, BTF_ERROR_FORMAT, "%s: not a regular file (%s), not an image", path,
+        return btf__fail(err, BTF_ERROR_IO, "%s: not a regular file (%s), not an image", path,
                          dir                    ? "a folder"
                          : S_ISFIFO(st.st_mode) ? "a FIFO"
                          : S_ISSOCK(st.st_mode) ? "a socket"

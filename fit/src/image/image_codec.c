@@ -4,6 +4,8 @@
 #include "image/image_internal.h"
 
 #include <math.h>
+#include <stdio.h>
+#include <sys/stat.h>
 #include <stdint.h>
 
 /* ---- transfer functions ---------------------------------------------- */
@@ -50,6 +52,21 @@ float btf__transfer_encode(btf_colorspace cs, float v) {
 }
 
 /* ---- shared checks ------------------------------------------------------ */
+
+btf_result btf__image_check_plausible(const char *path, FILE *f, const char *format, int width,
+                                      int height, double raw_bytes, double max_ratio,
+                                      btf_error *err) {
+    struct stat st;
+    if (fstat(fileno(f), &st) != 0 || !S_ISREG(st.st_mode))
+        return BTF_OK;
+    double can = (double)st.st_size * max_ratio + 65536.0;
+    if (raw_bytes <= can)
+        return BTF_OK;
+    return btf__fail(err, BTF_ERROR_FORMAT,
+                     "%s: the %s header claims %dx%d pixels, more than the file's %lld bytes can "
+                     "hold (truncated or damaged)",
+                     path, format, width, height, (long long)st.st_size);
+}
 
 btf_result btf__image_alloc(const char *path, int width, int height, size_t max_pixels,
                             const btf_allocator *a, bool zeroed, btf_image *out, btf_error *err) {

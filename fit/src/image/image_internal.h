@@ -58,6 +58,14 @@ float btf__transfer_encode(btf_colorspace cs, float v);
 btf_result btf__image_alloc(const char *path, int width, int height, size_t max_pixels,
                             const btf_allocator *a, bool zeroed, btf_image *out, btf_error *err);
 
+/* A header whose size the file could not hold: `raw_bytes` of decoded data
+ * from a file of fstat(f) bytes at a compression ratio of at most
+ * `max_ratio` (deflate's is 1032). Refused before anything is allocated or
+ * decoded (a 69-byte PNG claiming 16384x16384 took 65 s and 15.7 GB to fail). */
+btf_result btf__image_check_plausible(const char *path, FILE *f, const char *format, int width,
+                                      int height, double raw_bytes, double max_ratio,
+                                      btf_error *err);
+
 /* Common argument checks of the writers; *count receives width*height*channels. */
 btf_result btf__image_check_write(const btf_image_write_info *info, const char *writer,
                                   size_t *count, btf_error *err);

@@ -71,6 +71,17 @@ static btf_result jpeg_read_body(jpeg_reader *r) {
         return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: JPEG without an image", r->path);
     r->width = (int)ci->image_width;
     r->height = (int)ci->image_height;
+    /* Baseline Huffman JPEG spends at least 2 bits (a DC code, an end of
+     * block) on every 8x8 block of luma: at most 256 pixels a byte, taken
+     * twice for slack. Progressive (end-of-band runs) and arithmetic coding
+     * can go far lower and are left to the pixel limit. */
+    if (!ci->progressive_mode && !ci->arith_code &&
+        (double)r->width * r->height <= (double)(r->max_pixels ? r->max_pixels : (size_t)1 << 28)) {
+        btf_result pr = btf__image_check_plausible(r->path, r->f, "JPEG", r->width, r->height,
+                                                   (double)r->width * r->height, 512.0, r->err);
+        if (pr != BTF_OK)
+            return pr;
+    }
     if (r->header_only)
         return BTF_OK;
 

@@ -9,6 +9,7 @@
 #include <png.h>
 #include <setjmp.h>
 #include <stdlib.h>
+#include <math.h>
 #include <string.h>
 
 typedef struct png_reader {
@@ -104,6 +105,19 @@ static btf_result png_read_body(png_reader *r) {
                          (unsigned long)w, (unsigned long)h);
     r->width = (int)w;
     r->height = (int)h;
+    /* deflate packs at most 1032:1; each row has a filter byte */
+    int chans = ctype == PNG_COLOR_TYPE_GRAY || ctype == PNG_COLOR_TYPE_PALETTE ? 1
+                : ctype == PNG_COLOR_TYPE_GRAY_ALPHA                            ? 2
+                : ctype == PNG_COLOR_TYPE_RGB                                   ? 3
+                                                                                : 4;
+    double raw = (double)h * (1.0 + ceil((double)w * chans * depth / 8.0));
+    /* (past the pixel limit the size is refused as such, BTF_ERROR_LIMIT) */
+    if ((double)w * h <= (double)(r->max_pixels ? r->max_pixels : (size_t)1 << 28)) {
+        btf_result pr = btf__image_check_plausible(r->path, r->f, "PNG", r->width, r->height, raw,
+                                                   1032.0, r->err);
+        if (pr != BTF_OK)
+            return pr;
+    }
     if (r->header_only)
         return BTF_OK;
 
