@@ -116,6 +116,13 @@ done
 expect eval-other 1 "image files (names, sizes) differ" eval "$work/rti12.exr" "$other" -q
 expect eval-other-forced 0 "" eval "$work/rti12.exr" "$other" -q --any-dataset --threads 1
 
+# item 9: --images DIR is created when missing, refused when it cannot be
+expect images-created 0 "" eval "$work/rti12.exr" "$ds" -q --threads 1 --images "$work/strips"
+ls "$work/strips"/view000_light*.png > /dev/null 2>&1 || fail "images-created: no strips"
+expect images-no-parent 1 "cannot create the folder" eval "$work/rti12.exr" "$ds" -q \
+    --images "$work/nowhere/strips"
+expect images-a-file 1 "not a folder" eval "$work/rti12.exr" "$ds" -q --images "$ds/dirs.lp"
+
 # item 6: a header claiming more pixels than its file can hold is refused by
 # btf info and btf fit at once (a 69-byte PNG claiming 16384x16384 took 65 s
 # and 15.7 GB); a fit needing more memory than the process may have is

@@ -12,9 +12,11 @@
 #include "btf/btf_model.h"
 #include "btf/btf_reference.h"
 
+#include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 static const char *const usage =
@@ -277,12 +279,12 @@ static float model_value(const btf_material *m, int v, int l, int t, int c, cons
     return btf_reference_eval_view(m, v, t, c, dir, k->index, k->weight, 0);
 }
 
-static void write_strip(const char *dir, int v, int l, const btf_view_data *data, const float *base,
-                        const float *model, btf_error *err) {
+static btf_result write_strip(const char *dir, int v, int l, const btf_view_data *data,
+                              const float *base, const float *model, btf_error *err) {
     int w = data->width, h = data->height;
     float *px = calloc((size_t)w * 3 * h * 3, sizeof(float));
     if (!px)
-        return;
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for an image strip");
     for (int y = 0; y < h; y++)
         for (int x = 0; x < w; x++) {
             size_t t = (size_t)y * w + x;
@@ -298,9 +300,9 @@ static void write_strip(const char *dir, int v, int l, const btf_view_data *data
     snprintf(path, sizeof path, "%s/view%03d_light%03d.png", dir, v, l);
     btf_image_write_info wi = {
         .path = path, .width = 3 * w, .height = h, .channels = 3, .pixels = px, .bits = 8};
-    if (btf_image_write_png(&wi, err) != BTF_OK)
-        fprintf(stderr, "btf eval: %s\n", err->message);
+    btf_result r = btf_image_write_png(&wi, err);
     free(px);
+    return r;
 }
 
 /* ---- the error map ------------------------------------------------------ */
@@ -633,7 +635,8 @@ static btf_result score_view(const view_job *j, btf_error *err) {
         /* a few strips of the first views: the lights at quarter steps */
         if (o->images && j->first_views && *j->strips < 12 &&
             (l % (data->n_lights / 4 > 0 ? data->n_lights / 4 : 1)) == 0) {
-            write_strip(o->images, v, l, data, img_base, img_model, err);
+            if ((r = write_strip(o->images, v, l, data, img_base, img_model, err)) != BTF_OK)
+                goto out; /* --images was asked for: a strip not written fails the run */
             (*j->strips)++;
         }
     }
@@ -715,6 +718,25 @@ int btf_cmd_eval(int argc, char **argv) {
                 "to score it anyway\n",
                 o.material, o.dataset, why);
         goto done;
+    }
+    /* --images DIR: created if missing (not its parents), and refused at once
+     * when it cannot be written, rather than after the scoring */
+    if (o.images) {
+        struct stat st;
+        if (mkdir(o.images, 0777) != 0 && errno != EEXIST) {
+            fprintf(stderr, "btf eval: --images %s: cannot create the folder: %s\n", o.images,
+                    strerror(errno));
+            goto done;
+        }
+        if (stat(o.images, &st) != 0 || !S_ISDIR(st.st_mode)) {
+            fprintf(stderr, "btf eval: --images %s: not a folder\n", o.images);
+            goto done;
+        }
+        if (access(o.images, W_OK | X_OK) != 0) {
+            fprintf(stderr, "btf eval: --images %s: cannot write into the folder: %s\n", o.images,
+                    strerror(errno));
+            goto done;
+        }
     }
     if (o.holdout && o.holdout > m.n_lights) {
         fprintf(stderr,
