@@ -123,6 +123,31 @@ expect images-no-parent 1 "cannot create the folder" eval "$work/rti12.exr" "$ds
     --images "$work/nowhere/strips"
 expect images-a-file 1 "not a folder" eval "$work/rti12.exr" "$ds" -q --images "$ds/dirs.lp"
 
+# item 10: --json is valid JSON for paths with quotes, backslashes and tabs
+# (btf fit printed them raw; one writer, btf_cli_json_string, for all)
+if command -v python3 > /dev/null; then
+    odd=$work/'q"uo\te	d'
+    mkdir -p "$odd"
+    json_ok() { # NAME
+        if [ "$rc" -ne 0 ]; then
+            fail "json $1: exit $rc"
+        elif ! python3 -c 'import json, sys; json.load(open(sys.argv[1]))' "$out" 2> /dev/null; then
+            fail "json $1: not valid JSON: $(head -c 300 "$out")"
+        fi
+    }
+    run fit "$ds" -o "$odd/m.exr" --threads 1 --json
+    json_ok fit
+    run info "$odd/m.exr" --json
+    json_ok info-material
+    run eval "$odd/m.exr" "$ds" --threads 1 --json
+    json_ok eval
+    cp -r "$ds" "$odd/ds"
+    run info "$odd/ds" --json
+    json_ok info-dataset
+else
+    echo "skipped json: no python3 to validate it"
+fi
+
 # item 6: a header claiming more pixels than its file can hold is refused by
 # btf info and btf fit at once (a 69-byte PNG claiming 16384x16384 took 65 s
 # and 15.7 GB); a fit needing more memory than the process may have is

@@ -333,10 +333,12 @@ static void print_report(const fit_options *o, const btf_fit_dataset_summary *s,
     struct stat sb;
     long long bytes = stat(o->out, &sb) == 0 ? (long long)sb.st_size : -1;
     if (o->json) {
-        printf("{\"material\":\"%s\",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
+        fputs("{\"material\":", stdout);
+        btf_cli_json_string(stdout, o->out);
+        printf(",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
                "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"seconds\":{\"wall\":%.3f,\"io\":%.3f,"
                "\"lm\":%.3f,\"poly\":%.3f,\"write\":%.3f},\"bytes\":%lld,\"threads\":%d}\n",
-               o->out, btf_model_name(o->model), s->views_fitted, s->views_resumed, s->fits, s->mae,
+               btf_model_name(o->model), s->views_fitted, s->views_resumed, s->fits, s->mae,
                s->rmse, wall, s->seconds_read, s->seconds_fit, s->seconds_poly, s->seconds_write,
                bytes, o->threads);
         return;

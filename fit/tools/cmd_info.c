@@ -36,35 +36,6 @@ static void print_usage(FILE *out) {
             MAX_LISTED);
 }
 
-static void json_string(FILE *out, const char *s) {
-    fputc('"', out);
-    for (const unsigned char *p = (const unsigned char *)s; *p; p++) {
-        switch (*p) {
-        case '"':
-            fputs("\\\"", out);
-            break;
-        case '\\':
-            fputs("\\\\", out);
-            break;
-        case '\n':
-            fputs("\\n", out);
-            break;
-        case '\r':
-            fputs("\\r", out);
-            break;
-        case '\t':
-            fputs("\\t", out);
-            break;
-        default:
-            if (*p < 0x20)
-                fprintf(out, "\\u%04x", *p);
-            else
-                fputc(*p, out);
-        }
-    }
-    fputc('"', out);
-}
-
 /* Range of the light polar angles over all views, to see at a glance
  * whether an RTI dome reached grazing angles. */
 static void light_theta_range(const btf_dataset *ds, int n_views, double *lo, double *hi) {
@@ -127,7 +98,7 @@ static void print_json(const btf_dataset *ds, const btf_dataset_desc *d) {
     double lo, hi;
     light_theta_range(ds, d->n_views, &lo, &hi);
     printf("{\"path\": ");
-    json_string(stdout, d->path);
+    btf_cli_json_string(stdout, d->path);
     printf(", \"layout\": \"%s\", \"views\": %d, \"lights\": %d, \"width\": %d, \"height\": %d, "
            "\"format\": \"%s\", \"colorspace\": \"%s\", \"sampling\": \"%s\", "
            "\"light_theta_min\": %.3f, \"light_theta_max\": %.3f, \"images\": %d, "
@@ -138,13 +109,13 @@ static void print_json(const btf_dataset *ds, const btf_dataset_desc *d) {
     for (int i = 0; i < d->n_missing; i++) {
         if (i)
             printf(", ");
-        json_string(stdout, btf_dataset_missing_name(ds, i));
+        btf_cli_json_string(stdout, btf_dataset_missing_name(ds, i));
     }
     printf("], \"n_skipped\": %d, \"skipped\": [", d->n_skipped);
     for (int i = 0; i < d->n_skipped; i++) {
         if (i)
             printf(", ");
-        json_string(stdout, btf_dataset_skipped_light(ds, i));
+        btf_cli_json_string(stdout, btf_dataset_skipped_light(ds, i));
     }
     printf("], \"lights_per_view\": [");
     for (int v = 0; v < d->n_views; v++)
@@ -153,7 +124,7 @@ static void print_json(const btf_dataset *ds, const btf_dataset_desc *d) {
     for (int i = 0; i < btf_dataset_warning_count(ds); i++) {
         if (i)
             printf(", ");
-        json_string(stdout, btf_dataset_warning(ds, i));
+        btf_cli_json_string(stdout, btf_dataset_warning(ds, i));
     }
     printf("]}\n");
 }

@@ -29,23 +29,6 @@ static void print_view_list(FILE *out, const int *views, int count) {
     }
 }
 
-static void print_json_string(FILE *out, const char *s) {
-    fputc('"', out);
-    for (const unsigned char *p = (const unsigned char *)s; *p; p++) {
-        if (*p == '"' || *p == '\\')
-            fprintf(out, "\\%c", *p);
-        else if (*p == '\n')
-            fputs("\\n", out);
-        else if (*p == '\t')
-            fputs("\\t", out);
-        else if (*p < 0x20)
-            fprintf(out, "\\u%04x", *p);
-        else
-            fputc(*p, out);
-    }
-    fputc('"', out);
-}
-
 static void print_bytes(FILE *out, double bytes) {
     if (bytes >= 1e9)
         fprintf(out, "%.2f GB", bytes / 1e9);
@@ -88,7 +71,7 @@ int btf_info_material(const char *path, bool json) {
 
     if (json) {
         printf("{\"path\": ");
-        print_json_string(stdout, path);
+        btf_cli_json_string(stdout, path);
         printf(", \"format_version\": %d, \"model\": \"%s\", \"lobes\": %d, \"n_params\": %d",
                BTF_MATERIAL_FORMAT_VERSION, btf_model_name(m.model), m.lobes, m.n_params);
         printf(", \"sampling\": \"%s\", \"n_views\": %d, \"views_present\": [",
@@ -99,7 +82,7 @@ int btf_info_material(const char *path, bool json) {
                m.n_lights, m.width, m.height, precision);
         printf(", \"poly_degree\": %d, \"mapping\": \"%s\", \"settings\": ", m.poly_degree,
                btf_mapping_name(m.mapping));
-        print_json_string(stdout, m.settings);
+        btf_cli_json_string(stdout, m.settings);
         printf(", \"bytes\": %.0f, \"raw_bytes\": %.0f, \"compression_ratio\": %.3f}\n", file_bytes,
                raw_bytes, ratio);
     } else {
