@@ -148,6 +148,21 @@ else
     echo "skipped json: no python3 to validate it"
 fi
 
+# item 12: .lp lights below the horizon, an image listed twice with other
+# vectors, an image no line names: warnings (btf info exits 1 on warnings);
+# btf fit refuses lights below the horizon unless asked
+lpw=$work/lp-warn
+cp -r "$ds" "$lpw"
+cp "$lw/jpg/Loewenkopf_klein_0100.jpg" "$lpw/jpg/"
+awk 'NR == 3 { print $1, $2, $3, -$4; next } { print }' "$ds/dirs.lp" > "$lpw/dirs.lp"
+sed -n 4p "$ds/dirs.lp" | awk '{ print $1, $2 + 0.1, $3, $4 }' >> "$lpw/dirs.lp"
+run info "$lpw"
+grep -qF "1 of the 13 lights is below the horizon" "$out" || fail "lp-below: no warning"
+grep -qF "is listed twice with different light vectors" "$out" || fail "lp-twice: no warning"
+grep -qF "1 image beside the listed ones is not listed (first: Loewenkopf_klein_0100.jpg)" "$out" \
+    || fail "lp-unlisted: no warning"
+expect lp-below-fit 1 "below the horizon; fix the light directions" fit "$lpw" -o "$work/lpw.exr"
+
 # item 6: a header claiming more pixels than its file can hold is refused by
 # btf info and btf fit at once (a 69-byte PNG claiming 16384x16384 took 65 s
 # and 15.7 GB); a fit needing more memory than the process may have is

@@ -35,6 +35,7 @@ static const char *const usage =
     "  --max-iter N           LM iteration cap (default 100)\n"
     "  --ftol X               LM relative chi-square tolerance (default 1e-6)\n"
     "  --no-resume            ignore checkpoints of an earlier interrupted run\n"
+    "  --allow-below-horizon  fit even though lights lie below the horizon (z < 0)\n"
     "  --skip-missing-lights  fit the images that exist: a light whose image is\n"
     "                         missing is left out (of every view), with a warning;\n"
     "                         refused when fewer than half or than 9 lights remain\n"
@@ -99,7 +100,7 @@ typedef struct fit_options {
     btf_mapping_kind mapping;
     btf_precision precision;
     const char *views;
-    bool quiet, json, resume, skip_missing;
+    bool quiet, json, resume, skip_missing, below_horizon;
 } fit_options;
 
 static int parse_args(int argc, char **argv, fit_options *o) {
@@ -123,6 +124,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             o->json = true;
         } else if (!strcmp(a, "--no-resume")) {
             o->resume = false;
+        } else if (!strcmp(a, "--allow-below-horizon")) {
+            o->below_horizon = true;
         } else if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
@@ -405,6 +408,20 @@ static int fit_run(const char *cmd, const fit_options *o) {
     for (int i = 0; i < desc.n_skipped; i++)
         fprintf(stderr, "btf fit: warning: skipping %s: the image is missing\n",
                 btf_dataset_skipped_light(ds, i));
+    /* A light below the horizon (an .lp with flipped axes) lights nothing
+     * a camera above sees; fitting it gives absurd lobes. */
+    for (int v = 0; v < desc.n_views && !o->below_horizon; v++)
+        for (int l = 0; l < btf_dataset_light_count(ds, v); l++) {
+            const btf_direction *d = btf_dataset_light_dir(ds, v, l);
+            if (d->theta_deg > 90.0f) {
+                fprintf(stderr,
+                        "btf fit: %s: light %d of view %d (theta %.1f) is below the horizon; fix "
+                        "the light directions, or pass --allow-below-horizon to fit anyway\n",
+                        o->dataset, l, v, d->theta_deg);
+                btf_dataset_close(ds);
+                return BTF_EXIT_RUNTIME;
+            }
+        }
     int *views = NULL;
     int n_views = selected_views(cmd, o, desc.n_views, &views);
     if (n_views < 0) {

@@ -520,6 +520,83 @@ static btf_result open_ubo(btf_dataset *ds, const char *dir, btf_error *err) {
 
 /* ---- RTI ----------------------------------------------------------------- */
 
+static int cmp_entry_file(const void *x, const void *y) {
+    const btf__lp_entry *a = *(const btf__lp_entry *const *)x,
+                        *b = *(const btf__lp_entry *const *)y;
+    int c = strcmp(a->file, b->file);
+    return c ? c : (a->line > b->line) - (a->line < b->line);
+}
+
+static bool is_image_name(const char *name) {
+    return ends_with_ci(name, ".png") || ends_with_ci(name, ".jpg") ||
+           ends_with_ci(name, ".jpeg") || ends_with_ci(name, ".exr");
+}
+
+/* What an .lp can get wrong without being unreadable: lights below the
+ * horizon (a surface is not lit from below: flipped axes), the same image
+ * listed twice with different vectors, images beside the listed ones that
+ * no line names. Warnings: the dataset still opens. */
+static void check_rti_lights(btf_dataset *ds, const btf__lp *lp, const char *lp_name,
+                             const char *dir) {
+    int below = 0, first_below = -1;
+    for (int i = 0; i < lp->count; i++)
+        if (lp->entries[i].z < 0.0f && below++ == 0)
+            first_below = i;
+    if (below)
+        warn(ds,
+             "%s: %d of the %d lights %s below the horizon (z < 0; first: %s, line %d): a "
+             "surface is not lit from below, check the file's axes",
+             lp_name, below, lp->count, below == 1 ? "is" : "are", lp->entries[first_below].file,
+             lp->entries[first_below].line);
+    const btf__lp_entry **by = btf__calloc(ds->a, (size_t)lp->count, sizeof *by);
+    if (!by)
+        return;
+    for (int i = 0; i < lp->count; i++)
+        by[i] = &lp->entries[i];
+    if (lp->count > 1)
+        qsort(by, (size_t)lp->count, sizeof *by, cmp_entry_file);
+    for (int i = 1; i < lp->count; i++)
+        if (!strcmp(by[i]->file, by[i - 1]->file) &&
+            (by[i]->x != by[i - 1]->x || by[i]->y != by[i - 1]->y || by[i]->z != by[i - 1]->z))
+            warn(ds, "%s: %s is listed twice with different light vectors (lines %d and %d)",
+                 lp_name, by[i]->file, by[i - 1]->line, by[i]->line);
+    /* images in the folder of the first listed image that no line names */
+    const char *f0 = lp->entries[0].file, *sl = strrchr(f0, '/');
+    char sub[4096];
+    snprintf(sub, sizeof sub, "%s%.*s", dir, sl ? (int)(sl - f0) : 0, f0);
+    str_list names;
+    btf_error ignored;
+    if (list_dir(ds->a, sub[0] ? sub : ".", &names, &ignored) == BTF_OK) {
+        int unlisted = 0;
+        const char *first = NULL;
+        size_t plen = sl ? (size_t)(sl - f0) + 1 : 0;
+        for (int i = 0; i < names.count; i++) {
+            if (!is_image_name(names.items[i]))
+                continue;
+            /* binary search of "sub/name" among the sorted listed files */
+            char want[4096];
+            snprintf(want, sizeof want, "%.*s%s", (int)plen, f0, names.items[i]);
+            int lo = 0, hi = lp->count;
+            while (lo < hi) {
+                int mid = (lo + hi) / 2;
+                if (strcmp(by[mid]->file, want) < 0)
+                    lo = mid + 1;
+                else
+                    hi = mid;
+            }
+            if (lo < lp->count && !strcmp(by[lo]->file, want))
+                continue;
+            if (unlisted++ == 0)
+                first = names.items[i];
+        }
+        if (unlisted)
+            warn(ds, "%s: %d image%s beside the listed ones %s not listed (first: %s)", lp_name,
+                 unlisted, unlisted == 1 ? "" : "s", unlisted == 1 ? "is" : "are", first);
+        list_free(ds->a, &names);
+    }
+    btf__free(ds->a, by);
+}
+
 static btf_result open_rti(btf_dataset *ds, const char *lp_path, btf_error *err) {
     char *text = NULL;
     size_t len = 0;
@@ -585,6 +662,8 @@ static btf_result open_rti(btf_dataset *ds, const char *lp_path, btf_error *err)
         if (!l->missing || !list_push(ds->a, &ds->missing, what))
             res = oom(err, lp_path);
     }
+    if (res == BTF_OK)
+        check_rti_lights(ds, &lp, lp_name, dir);
     btf__free(ds->a, dir);
     btf__lp_free(&lp, ds->a);
     return res;
