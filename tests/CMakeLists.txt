@@ -130,7 +130,8 @@ add_test(NAME cli_conventions COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_conve
 set_tests_properties(cli_conventions PROPERTIES LABELS cli TIMEOUT 120)
 # Issue 14's hostile inputs through the CLI (docs/robustness.md).
 add_test(NAME hostile_inputs COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_inputs.sh
-  $<TARGET_FILE:btf> ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/hostile_inputs)
+  $<TARGET_FILE:btf> ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/hostile_inputs
+  $<$<TARGET_EXISTS:btf-demo>:$<TARGET_FILE:btf-demo>>)
 set_tests_properties(hostile_inputs PROPERTIES LABELS cli TIMEOUT 300)
 # The API reference (cmake/BtfkitDocs.cmake) builds and covers every public header.
 if(DOXYGEN_FOUND)

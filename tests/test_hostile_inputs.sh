@@ -3,11 +3,11 @@
 # over an input or were silently accepted: each must now get the exit code
 # and the message docs/robustness.md lists.
 #
-# usage: test_hostile_inputs.sh BTF SOURCE_DIR WORK_DIR
+# usage: test_hostile_inputs.sh BTF SOURCE_DIR WORK_DIR [BTF_DEMO]
 # Exit: 0 pass, 1 fail.
 set -uo pipefail
 
-btf=$1 src=$2 work=$3
+btf=$1 src=$2 work=$3 demo=${4:-}
 failures=0
 rm -rf "$work"
 mkdir -p "$work"
@@ -180,6 +180,16 @@ if (ulimit -v 2000000 && "$btf" --version > /dev/null 2>&1); then
     [ -e "$work/big.exr.ckpt" ] && fail "big-images-fit: left big.exr.ckpt/"
 else
     echo "skipped big-images-fit: the build does not run under ulimit -v"
+fi
+
+# item 16: btf-demo names a shard as such (checked before any GPU is needed)
+if [ -n "$demo" ]; then
+    expect synth8 0 "" synth --material stone --size 8 --out "$work/s8" -q
+    expect shard 0 "" fit "$work/s8" --views 0-1 -o "$work/s01.exr" --threads 1 -q
+    NO_COLOR=1 timeout 60 "$demo" --material "$work/s01.exr" --out "$work/s01.png" > "$out" 2> "$err"
+    rc=$?
+    [ "$rc" -eq 1 ] && grep -qF "s01.exr is a shard: it holds 2 of the material's 81 views" "$err" \
+        || fail "demo-shard: exit $rc"
 fi
 
 if [ "$failures" -ne 0 ]; then

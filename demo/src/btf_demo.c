@@ -39,7 +39,7 @@ static void usage(FILE *f) {
         "                [--mode proposed|lafortune|raw|lambert] [--patch] [--device NAME]\n"
         "                [--tiles K] [--format float32|float16|unorm8] [--lobes K (procedural)]\n"
         "                [--nearest-view] [--nearest-light] [--exact] [--nearest-texel]\n"
-        "                [--validate] [--quiet] [--version]\n"
+        "                [--validate] [--quiet] [--version] [--any-dataset]\n"
         "       btf-demo --figure FILE.png [--size PANEL] [material options]\n"
         "       btf-demo --bench [--size N] [--frames K] [--json] [material options]\n\n"
         "Renders a BTF-textured sphere (or with --patch a flat square) offscreen with\n"
@@ -56,7 +56,8 @@ static void usage(FILE *f) {
         "--mode lafortune drops the polynomial remap (the 1-lobe Lafortune fit);\n"
         "--mode raw renders the measured images of --dataset, uploaded as a texture\n"
         "array, blended over the same 3 views x 3 lights as the model (--nearest-view,\n"
-        "--nearest-light: nearest only); --mode lambert the benchmark's one-texture\n"
+        "--nearest-light: nearest only; a dataset the material was not fitted from is\n"
+        "refused unless --any-dataset); --mode lambert the benchmark's one-texture\n"
         "floor. --nearest-view, --nearest-light and --exact pick the shader's\n"
         "specialisation variants (--exact: triangle-walk interpolation instead of the\n"
         "lookup table); --nearest-texel uploads without mipmaps and samples nearest\n"
@@ -211,6 +212,8 @@ static int parse_args(int argc, char **argv, options *o) {
         } else if (!strcmp(a, "--nearest-light")) {
             o->variant |= BTF_VK_VARIANT_NEAREST_LIGHT;
             o->app.raw_nearest_light = 1;
+        } else if (!strcmp(a, "--any-dataset")) {
+            o->app.any_dataset = 1;
         } else if (!strcmp(a, "--exact")) {
             o->variant |= BTF_VK_VARIANT_EXACT;
         } else if (!strcmp(a, "--nearest-texel")) {

@@ -193,6 +193,24 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
             fprintf(stderr, "btf-demo: %s\n", err.message);
             return 1;
         }
+        /* A shard (btf fit --views) holds only some views; the renderer
+         * needs them all, so say so here, naming the file. */
+        int present = 0, first_absent = -1;
+        for (int v = 0; v < app->mat.n_views; v++) {
+            if (app->mat.params[v])
+                present++;
+            else if (first_absent < 0)
+                first_absent = v;
+        }
+        if (present < app->mat.n_views) {
+            fprintf(stderr,
+                    "btf-demo: %s is a shard: it holds %d of the material's %d views (view %d "
+                    "is not in it); join the shards first: btf merge SHARD.exr... -o "
+                    "MATERIAL.exr\n",
+                    source, present, app->mat.n_views, first_absent);
+            return 1;
+        }
+        app->have_material_file = 1;
     }
     if (info->dataset)
         snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
@@ -324,7 +342,10 @@ int demo_app_prepare(demo_app *app, demo_mode mode, uint32_t variant) {
         demo_raw_info ri = {.dataset = app->dataset_path,
                             .view_interp = !app->info.raw_nearest_view,
                             .light_interp = !app->info.raw_nearest_light,
-                            .threads = online_cores()};
+                            .threads = online_cores(),
+                            .material = app->have_material_file ? &app->mat : NULL,
+                            .material_path = app->material_path,
+                            .any_dataset = app->info.any_dataset};
         if (demo_raw_create(&app->gpu, app->target.pass, &ri, &app->raw) != 0) {
             fprintf(stderr, "btf-demo: raw data: %s\n", app->gpu.error);
             return 1;

@@ -33,6 +33,7 @@ typedef struct demo_app_info {
     btf_vk_filter filter;
     int mip_levels;
     int raw_nearest_view, raw_nearest_light;
+    int any_dataset;   /* --mode raw: draw a dataset the material was not fitted from */
     int log_to_stderr; /* progress lines on stderr (stdout carries JSON) */
     int quiet;         /* no progress lines at all (errors still go to stderr) */
 } demo_app_info;
@@ -49,6 +50,7 @@ typedef struct demo_app {
     demo_buffer sphere_vb, sphere_ib, patch_vb, patch_ib;
     demo_pipe raw, lambert;
     int have_raw, have_lambert;
+    int have_material_file; /* mat was read from material_path (not procedural) */
     char material_path[4200];
     char dataset_path[4200];
     const char *source; /* what the material is, for printing */

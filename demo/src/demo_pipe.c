@@ -466,6 +466,28 @@ int demo_raw_create(demo_gpu *gpu, VkRenderPass pass, const demo_raw_info *info,
         return fail(gpu, "%s", err.message);
     btf_dataset_desc desc;
     btf_dataset_get_desc(ds, &desc);
+    const btf_material *m = info->material;
+    if (m && !info->any_dataset) {
+        char ident[BTF_DATASET_IDENTITY_MAX], why[200] = "";
+        btf_dataset_identity(ds, ident, sizeof ident);
+        if (m->n_views != desc.n_views || m->n_lights != desc.n_lights || m->width != desc.width ||
+            m->height != desc.height)
+            snprintf(why, sizeof why,
+                     "it has %d views x %d lights of %dx%d, the material %d x %d of %dx%d",
+                     desc.n_views, desc.n_lights, desc.width, desc.height, m->n_views, m->n_lights,
+                     m->width, m->height);
+        else
+            btf_dataset_identity_matches(m->dataset, ident, BTF_DATASET_IDENTITY_FILES, why,
+                                         sizeof why);
+        if (why[0]) {
+            btf_dataset_close(ds);
+            return fail(gpu,
+                        "%s is not the dataset %s was fitted from: %s; pass --any-dataset to "
+                        "draw it anyway",
+                        info->dataset, info->material_path ? info->material_path : "the material",
+                        why);
+        }
+    }
     int rc = 1;
     float *vxyz = NULL, *lxyz = NULL;
     int *slot = NULL;

@@ -39,6 +39,12 @@ typedef struct demo_raw_info {
     int view_interp;  /* 0: nearest view only */
     int light_interp; /* 0: nearest light only */
     int threads;      /* image decoding */
+    /* the material drawn beside it: the dataset must be the one it was
+     * fitted from (size, counts, the image files it records) unless
+     * any_dataset is set */
+    const btf_material *material;
+    const char *material_path;
+    int any_dataset;
 } demo_raw_info;
 
 /* Loads the dataset's images of the chosen views into one 2D array image
