@@ -171,6 +171,7 @@ expect lp-below-fit 1 "below the horizon; fix the light directions" fit "$lpw" -
 hostile=$src/tests/data/hostile
 expect huge-header-info 1 "claims 16384x16384 pixels, more than the file's 69 bytes" info "$hostile/huge-header"
 expect huge-header-fit 1 "claims 16384x16384 pixels" fit "$hostile/huge-header" -o "$work/huge.exr"
+expect huge-60000-info 1 "images of 60000 x 60000 pixels exceed the limit" info "$hostile/huge-60000"
 expect big-images-info 0 "" info "$hostile/big-images"
 if (ulimit -v 2000000 && "$btf" --version > /dev/null 2>&1); then
     (ulimit -v 2000000 && NO_COLOR=1 timeout 60 "$btf" fit "$hostile/big-images" -o "$work/big.exr" \
