@@ -58,6 +58,8 @@ btf_add_test(dataset_reload)
 btf_add_test(ubo2014)
 # The image tests write reference files with libpng, libjpeg and OpenEXRCore directly.
 target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCore)
+target_compile_definitions(test_image PRIVATE
+  BTF_TEST_IMAGE_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/image")
 btf_add_test(material)
 # `btf info` on a material is tested in-process, so its source joins the test.
 target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_material.c
@@ -147,6 +149,11 @@ add_test(NAME cli_conventions COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_conve
   $<TARGET_FILE:btf> ${PROJECT_VERSION} ${BTF_TEST_TMP}/cli_conventions
   $<$<TARGET_EXISTS:btf-demo>:$<TARGET_FILE:btf-demo>>)
 set_tests_properties(cli_conventions PROPERTIES LABELS cli TIMEOUT 120)
+# Issue 14's hostile inputs through the CLI (docs/robustness.md).
+add_test(NAME hostile_inputs COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_inputs.sh
+  $<TARGET_FILE:btf> ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/hostile_inputs
+  $<$<TARGET_EXISTS:btf-demo>:$<TARGET_FILE:btf-demo>>)
+set_tests_properties(hostile_inputs PROPERTIES LABELS cli TIMEOUT 300)
 # The API reference (cmake/BtfkitDocs.cmake) builds and covers every public header.
 if(DOXYGEN_FOUND)
   add_test(NAME docs COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_docs.sh ${DOXYGEN_EXECUTABLE}

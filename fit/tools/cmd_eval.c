@@ -12,9 +12,11 @@
 #include "btf/btf_model.h"
 #include "btf/btf_reference.h"
 
+#include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 static const char *const usage =
@@ -50,6 +52,8 @@ static const char *const usage =
     "                  leave out the lights whose image is missing, as `btf fit\n"
     "                  --skip-missing-lights` did for the material (with a warning)\n"
     "  --threads N     worker threads for the refits (default: all cores)\n"
+    "  --any-dataset   score the material even though it records another dataset\n"
+    "                  (other images, light or view directions) than DATASET\n"
     "  -q, --quiet     no progress output\n"
     "\n"
     "examples:\n"
@@ -153,7 +157,7 @@ static void json_metrics(FILE *f, const metrics *m, const btf_colour_score *s) {
 typedef struct eval_options {
     const char *material, *dataset, *csv, *images, *error_map;
     int holdout, threads;
-    bool json, quiet, skip_missing;
+    bool json, quiet, skip_missing, any_dataset;
 } eval_options;
 
 /* A one-view material of `model` fitted to `data` (its own lights), used for
@@ -277,12 +281,12 @@ static float model_value(const btf_material *m, int v, int l, int t, int c, cons
     return btf_reference_eval_view(m, v, t, c, dir, k->index, k->weight, 0);
 }
 
-static void write_strip(const char *dir, int v, int l, const btf_view_data *data, const float *base,
-                        const float *model, btf_error *err) {
+static btf_result write_strip(const char *dir, int v, int l, const btf_view_data *data,
+                              const float *base, const float *model, btf_error *err) {
     int w = data->width, h = data->height;
     float *px = calloc((size_t)w * 3 * h * 3, sizeof(float));
     if (!px)
-        return;
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory for an image strip");
     for (int y = 0; y < h; y++)
         for (int x = 0; x < w; x++) {
             size_t t = (size_t)y * w + x;
@@ -298,9 +302,9 @@ static void write_strip(const char *dir, int v, int l, const btf_view_data *data
     snprintf(path, sizeof path, "%s/view%03d_light%03d.png", dir, v, l);
     btf_image_write_info wi = {
         .path = path, .width = 3 * w, .height = h, .channels = 3, .pixels = px, .bits = 8};
-    if (btf_image_write_png(&wi, err) != BTF_OK)
-        fprintf(stderr, "btf eval: %s\n", err->message);
+    btf_result r = btf_image_write_png(&wi, err);
     free(px);
+    return r;
 }
 
 /* ---- the error map ------------------------------------------------------ */
@@ -442,6 +446,8 @@ static int parse_args(int argc, char **argv, eval_options *o) {
             o->quiet = true;
         } else if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
+        } else if (!strcmp(a, "--any-dataset")) {
+            o->any_dataset = true;
         } else if (btf_cli_option(argc, argv, &i, "--holdout", &v, &missing)) {
             if (missing || !btf_cli_parse_int(cmd, "--holdout", v, 2, 1000, &o->holdout))
                 return BTF_EXIT_USAGE;
@@ -631,7 +637,8 @@ static btf_result score_view(const view_job *j, btf_error *err) {
         /* a few strips of the first views: the lights at quarter steps */
         if (o->images && j->first_views && *j->strips < 12 &&
             (l % (data->n_lights / 4 > 0 ? data->n_lights / 4 : 1)) == 0) {
-            write_strip(o->images, v, l, data, img_base, img_model, err);
+            if ((r = write_strip(o->images, v, l, data, img_base, img_model, err)) != BTF_OK)
+                goto out; /* --images was asked for: a strip not written fails the run */
             (*j->strips)++;
         }
     }
@@ -700,6 +707,39 @@ int btf_cmd_eval(int argc, char **argv) {
                 m.height);
         goto done;
     }
+    /* A material scored against a dataset it was not fitted from (another
+     * capture of the same shape) gives numbers that mean nothing: refused
+     * unless asked for. The directions are compared below, to half a degree
+     * (the digest is exact, and a rewritten .lp may round differently). */
+    char ident[BTF_DATASET_IDENTITY_MAX], why[200];
+    btf_dataset_identity(ds, ident, sizeof ident);
+    if (!o.any_dataset && !btf_dataset_identity_matches(
+                              m.dataset, ident, BTF_DATASET_IDENTITY_FILES, why, sizeof why)) {
+        fprintf(stderr,
+                "btf eval: %s was fitted from another dataset than %s: %s; pass --any-dataset "
+                "to score it anyway\n",
+                o.material, o.dataset, why);
+        goto done;
+    }
+    /* --images DIR: created if missing (not its parents), and refused at once
+     * when it cannot be written, rather than after the scoring */
+    if (o.images) {
+        struct stat st;
+        if (mkdir(o.images, 0777) != 0 && errno != EEXIST) {
+            fprintf(stderr, "btf eval: --images %s: cannot create the folder: %s\n", o.images,
+                    strerror(errno));
+            goto done;
+        }
+        if (stat(o.images, &st) != 0 || !S_ISDIR(st.st_mode)) {
+            fprintf(stderr, "btf eval: --images %s: not a folder\n", o.images);
+            goto done;
+        }
+        if (access(o.images, W_OK | X_OK) != 0) {
+            fprintf(stderr, "btf eval: --images %s: cannot write into the folder: %s\n", o.images,
+                    strerror(errno));
+            goto done;
+        }
+    }
     if (o.holdout && o.holdout > m.n_lights) {
         fprintf(stderr,
                 "btf eval: --holdout %d holds out no light: the material has %d lights (the "
@@ -749,6 +789,24 @@ int btf_cmd_eval(int argc, char **argv) {
         if (data.n_lights != m.n_lights) {
             fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
                     o.dataset, data.n_lights, m.n_lights);
+            btf_view_data_free(&data);
+            goto done;
+        }
+        /* the light directions too (materials from before the dataset
+         * identity record none) */
+        int off = -1;
+        for (int l = 0; l < m.n_lights && off < 0 && !o.any_dataset; l++) {
+            const btf_direction *dl = &data.light_dirs[l], *ml = &m.light_dirs[l];
+            double c = (double)dl->x * ml->x + (double)dl->y * ml->y + (double)dl->z * ml->z;
+            if (c < cos(0.5 * 3.14159265358979 / 180.0))
+                off = l;
+        }
+        if (off >= 0) {
+            fprintf(stderr,
+                    "btf eval: light %d of view %d of %s (theta %.1f, phi %.1f) is not light %d of "
+                    "%s (theta %.1f, phi %.1f); pass --any-dataset to score it anyway\n",
+                    off, v, o.dataset, data.light_dirs[off].theta_deg, data.light_dirs[off].phi_deg,
+                    off, o.material, m.light_dirs[off].theta_deg, m.light_dirs[off].phi_deg);
             btf_view_data_free(&data);
             goto done;
         }

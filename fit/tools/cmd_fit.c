@@ -37,6 +37,7 @@ static const char *const usage =
     "  --max-iter N           LM iteration cap (default 100)\n"
     "  --ftol X               LM relative chi-square tolerance (default 1e-6)\n"
     "  --no-resume            ignore checkpoints of an earlier interrupted run\n"
+    "  --allow-below-horizon  fit even though lights lie below the horizon (z < 0)\n"
     "  --skip-missing-lights  fit the images that exist: a light whose image is\n"
     "                         missing is left out (of every view), with a warning;\n"
     "                         refused when fewer than half or than 9 lights remain\n"
@@ -57,6 +58,10 @@ static const char *const usage =
 /* Parses "0-9,12,40-80" into flags over n_views views. */
 bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags) {
     memset(flags, 0, (size_t)n_views);
+    if (!*text) {
+        btf_cli_usage_error(command, "--views: the list is empty (expected e.g. 0-9,12)");
+        return false;
+    }
     const char *p = text;
     while (*p) {
         char *end;
@@ -104,7 +109,7 @@ typedef struct fit_options {
     btf_lobe_shape lobe_shape;
     btf_precision precision;
     const char *views;
-    bool quiet, json, resume, skip_missing;
+    bool quiet, json, resume, skip_missing, below_horizon;
 } fit_options;
 
 static int parse_args(int argc, char **argv, fit_options *o) {
@@ -129,6 +134,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             o->json = true;
         } else if (!strcmp(a, "--no-resume")) {
             o->resume = false;
+        } else if (!strcmp(a, "--allow-below-horizon")) {
+            o->below_horizon = true;
         } else if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
@@ -374,11 +381,13 @@ static void print_report(const fit_options *o, const btf_fit_dataset_summary *s,
     struct stat sb;
     long long bytes = stat(o->out, &sb) == 0 ? (long long)sb.st_size : -1;
     if (o->json) {
-        printf("{\"material\":\"%s\",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
+        fputs("{\"material\":", stdout);
+        btf_cli_json_string(stdout, o->out);
+        printf(",\"model\":\"%s\",\"views_fitted\":%d,\"views_resumed\":%d,"
                "\"fits\":%zu,\"mae\":%.6g,\"rmse\":%.6g,\"views_in_error\":%d,\"seconds\":{"
                "\"wall\":%.3f,\"io\":%.3f,"
                "\"lm\":%.3f,\"poly\":%.3f,\"write\":%.3f},\"bytes\":%lld,\"threads\":%d}\n",
-               o->out, btf_model_name(o->model), s->views_fitted, s->views_resumed, s->fits, s->mae,
+               btf_model_name(o->model), s->views_fitted, s->views_resumed, s->fits, s->mae,
                s->rmse, s->views_in_error, wall, s->seconds_read, s->seconds_fit, s->seconds_poly,
                s->seconds_write, bytes, o->threads);
         return;
@@ -456,6 +465,20 @@ static int fit_run(const char *cmd, const fit_options *o) {
     for (int i = 0; i < desc.n_skipped; i++)
         fprintf(stderr, "btf fit: warning: skipping %s: the image is missing\n",
                 btf_dataset_skipped_light(ds, i));
+    /* A light below the horizon (an .lp with flipped axes) lights nothing
+     * a camera above sees; fitting it gives absurd lobes. */
+    for (int v = 0; v < desc.n_views && !o->below_horizon; v++)
+        for (int l = 0; l < btf_dataset_light_count(ds, v); l++) {
+            const btf_direction *d = btf_dataset_light_dir(ds, v, l);
+            if (d->theta_deg > 90.0f) {
+                fprintf(stderr,
+                        "btf fit: %s: light %d of view %d (theta %.1f) is below the horizon; fix "
+                        "the light directions, or pass --allow-below-horizon to fit anyway\n",
+                        o->dataset, l, v, d->theta_deg);
+                btf_dataset_close(ds);
+                return BTF_EXIT_RUNTIME;
+            }
+        }
     int *views = NULL;
     int n_views = selected_views(cmd, o, desc.n_views, &views);
     if (n_views < 0) {

@@ -59,7 +59,7 @@ endif()
 
 # Remakes the binary seeds: btf_fuzz_make_seeds corpus/material corpus/image
 add_executable(btf_fuzz_make_seeds make_seeds.c)
-target_link_libraries(btf_fuzz_make_seeds PRIVATE btf_fit)
+target_link_libraries(btf_fuzz_make_seeds PRIVATE btf_fit OpenEXR::OpenEXRCore)
 # ... and those of btf14 with the tests' .btf writer: btf_fuzz_make_btf14_seeds corpus/btf14
 if(TARGET btf_test_util)
   add_executable(btf_fuzz_make_btf14_seeds make_btf14_seeds.c)

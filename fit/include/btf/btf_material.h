@@ -91,9 +91,12 @@ typedef struct btf_material {
     float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
     float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
     char settings[512];        /* fit settings as "key=value key=value", stored in the file */
-    int format_version;        /* of the file btf_material_read read it from; 0 otherwise */
-    btf_allocator allocator;   /* copy of the create or read info's (zero: malloc), used by
-                                  btf_material_alloc_view and btf_material_free */
+    /* btf_dataset_identity of what it was fitted from ("" when unknown),
+     * stored as the optional btfkit.dataset attribute */
+    char dataset[256];
+    int format_version;      /* of the file btf_material_read read it from; 0 otherwise */
+    btf_allocator allocator; /* copy of the create or read info's (zero: malloc), used by
+                                btf_material_alloc_view and btf_material_free */
 } btf_material;
 
 typedef struct btf_material_create_info {

@@ -249,7 +249,7 @@ static btf_result list_dir(const btf_allocator *a, const char *dir, str_list *ou
         list_free(a, out);
         return res;
     }
-    if (out->count > 1) /* an empty folder has no array: qsort(NULL) is undefined */
+    if (out->count > 1) /* an empty folder has no items array: qsort(NULL) is undefined */
         qsort(out->items, (size_t)out->count, sizeof *out->items, cmp_str);
     return BTF_OK;
 }
@@ -371,7 +371,8 @@ static btf_result scan_folder(btf_dataset *ds, const char *dir, const char *rel,
 }
 
 static btf_result build_ubo(btf_dataset *ds, ubo_scan *s, btf_error *err) {
-    qsort(s->recs, (size_t)s->count, sizeof *s->recs, cmp_rec);
+    if (s->count > 1)
+        qsort(s->recs, (size_t)s->count, sizeof *s->recs, cmp_rec);
     bool utia = true, spaces = false;
     for (int i = 0; i < s->count; i++) {
         const ubo_rec *r = &s->recs[i];
@@ -523,6 +524,83 @@ static btf_result open_ubo(btf_dataset *ds, const char *dir, btf_error *err) {
 
 /* ---- RTI ----------------------------------------------------------------- */
 
+static int cmp_entry_file(const void *x, const void *y) {
+    const btf__lp_entry *a = *(const btf__lp_entry *const *)x,
+                        *b = *(const btf__lp_entry *const *)y;
+    int c = strcmp(a->file, b->file);
+    return c ? c : (a->line > b->line) - (a->line < b->line);
+}
+
+static bool is_image_name(const char *name) {
+    return ends_with_ci(name, ".png") || ends_with_ci(name, ".jpg") ||
+           ends_with_ci(name, ".jpeg") || ends_with_ci(name, ".exr");
+}
+
+/* What an .lp can get wrong without being unreadable: lights below the
+ * horizon (a surface is not lit from below: flipped axes), the same image
+ * listed twice with different vectors, images beside the listed ones that
+ * no line names. Warnings: the dataset still opens. */
+static void check_rti_lights(btf_dataset *ds, const btf__lp *lp, const char *lp_name,
+                             const char *dir) {
+    int below = 0, first_below = -1;
+    for (int i = 0; i < lp->count; i++)
+        if (lp->entries[i].z < 0.0f && below++ == 0)
+            first_below = i;
+    if (below)
+        warn(ds,
+             "%s: %d of the %d lights %s below the horizon (z < 0; first: %s, line %d): a "
+             "surface is not lit from below, check the file's axes",
+             lp_name, below, lp->count, below == 1 ? "is" : "are", lp->entries[first_below].file,
+             lp->entries[first_below].line);
+    const btf__lp_entry **by = btf__calloc(ds->a, (size_t)lp->count, sizeof *by);
+    if (!by)
+        return;
+    for (int i = 0; i < lp->count; i++)
+        by[i] = &lp->entries[i];
+    if (lp->count > 1)
+        qsort(by, (size_t)lp->count, sizeof *by, cmp_entry_file);
+    for (int i = 1; i < lp->count; i++)
+        if (!strcmp(by[i]->file, by[i - 1]->file) &&
+            (by[i]->x != by[i - 1]->x || by[i]->y != by[i - 1]->y || by[i]->z != by[i - 1]->z))
+            warn(ds, "%s: %s is listed twice with different light vectors (lines %d and %d)",
+                 lp_name, by[i]->file, by[i - 1]->line, by[i]->line);
+    /* images in the folder of the first listed image that no line names */
+    const char *f0 = lp->entries[0].file, *sl = strrchr(f0, '/');
+    char sub[4096];
+    snprintf(sub, sizeof sub, "%s%.*s", dir, sl ? (int)(sl - f0) : 0, f0);
+    str_list names;
+    btf_error ignored;
+    if (list_dir(ds->a, sub[0] ? sub : ".", &names, &ignored) == BTF_OK) {
+        int unlisted = 0;
+        const char *first = NULL;
+        size_t plen = sl ? (size_t)(sl - f0) + 1 : 0;
+        for (int i = 0; i < names.count; i++) {
+            if (!is_image_name(names.items[i]))
+                continue;
+            /* binary search of "sub/name" among the sorted listed files */
+            char want[4096];
+            snprintf(want, sizeof want, "%.*s%s", (int)plen, f0, names.items[i]);
+            int lo = 0, hi = lp->count;
+            while (lo < hi) {
+                int mid = (lo + hi) / 2;
+                if (strcmp(by[mid]->file, want) < 0)
+                    lo = mid + 1;
+                else
+                    hi = mid;
+            }
+            if (lo < lp->count && !strcmp(by[lo]->file, want))
+                continue;
+            if (unlisted++ == 0)
+                first = names.items[i];
+        }
+        if (unlisted)
+            warn(ds, "%s: %d image%s beside the listed ones %s not listed (first: %s)", lp_name,
+                 unlisted, unlisted == 1 ? "" : "s", unlisted == 1 ? "is" : "are", first);
+        list_free(ds->a, &names);
+    }
+    btf__free(ds->a, by);
+}
+
 static btf_result open_rti(btf_dataset *ds, const char *lp_path, btf_error *err) {
     char *text = NULL;
     size_t len = 0;
@@ -588,6 +666,8 @@ static btf_result open_rti(btf_dataset *ds, const char *lp_path, btf_error *err)
         if (!l->missing || !list_push(ds->a, &ds->missing, what))
             res = oom(err, lp_path);
     }
+    if (res == BTF_OK)
+        check_rti_lights(ds, &lp, lp_name, dir);
     btf__free(ds->a, dir);
     btf__lp_free(&lp, ds->a);
     return res;
@@ -807,12 +887,14 @@ static btf_result open_btf14(btf_dataset *ds, const char *path, btf_error *err) 
 }
 
 static btf_result finish(btf_dataset *ds, btf_error *err) {
-    qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
+    if (ds->n_views > 1)
+        qsort(ds->views, (size_t)ds->n_views, sizeof *ds->views, cmp_view);
     const char *first = NULL;
     int max_lights = 0, images = 0;
     for (int v = 0; v < ds->n_views; v++) {
         ds_view *view = &ds->views[v];
-        qsort(view->lights, (size_t)view->n_lights, sizeof *view->lights, cmp_light);
+        if (view->n_lights > 1)
+            qsort(view->lights, (size_t)view->n_lights, sizeof *view->lights, cmp_light);
         if (view->n_lights > max_lights)
             max_lights = view->n_lights;
         for (int l = 0; l < view->n_lights; l++)
@@ -831,6 +913,12 @@ static btf_result finish(btf_dataset *ds, btf_error *err) {
     btf_result res = btf_image_probe(first, &w, &h, &fmt, err);
     if (res != BTF_OK)
         return res;
+    /* the image loader's limit, applied to the dataset before anything
+     * (a material, the images of a view) is sized by it */
+    if ((size_t)w * (size_t)h > ((size_t)1 << 28))
+        return btf__fail(err, BTF_ERROR_LIMIT,
+                         "%s: images of %d x %d pixels exceed the limit of %zu pixels an image",
+                         first, w, h, (size_t)1 << 28);
     if (ds->desc.layout == BTF_LAYOUT_BTFKIT && (w != ds->desc.width || h != ds->desc.height))
         return btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d x %d, but %s says %d x %d", first, w, h,
                          BTF_DATASET_MANIFEST, ds->desc.width, ds->desc.height);

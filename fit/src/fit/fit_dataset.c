@@ -15,6 +15,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <time.h>
@@ -187,14 +188,100 @@ static btf_result check_writable(const char *path, const write_hooks *hooks, btf
     return r;
 }
 
+/* Whether the file `st` is `path` (same device and inode). */
+static bool same_inode(const struct stat *st, const char *path) {
+    struct stat o;
+    return path && stat(path, &o) == 0 && o.st_dev == st->st_dev && o.st_ino == st->st_ino;
+}
+
+/* The output is checked before anything is fitted: an empty path, a folder
+ * or a device would only fail at the final rename, after the whole fit, and
+ * an output that is one of the dataset's files (its .lp, an image, compared
+ * by device and inode so that links and other spellings are caught) would
+ * overwrite the capture with the material. */
+static btf_result check_output(const char *out, const btf_dataset *ds, btf_error *err) {
+    size_t len = strlen(out);
+    if (len == 0)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "the output path is empty; give the material's file name");
+    struct stat st;
+    if (out[len - 1] == '/' || (stat(out, &st) == 0 && S_ISDIR(st.st_mode)))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: the output is a folder; give the material's file name, e.g. "
+                         "%s%smaterial.exr",
+                         out, out, out[len - 1] == '/' ? "" : "/");
+    if (stat(out, &st) != 0)
+        return BTF_OK; /* a new file cannot be an input */
+    if (!S_ISREG(st.st_mode))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: the output exists and is not a regular file", out);
+    btf_dataset_desc desc;
+    btf_dataset_get_desc(ds, &desc);
+    for (int v = 0; v < desc.n_views; v++) {
+        int nl = btf_dataset_light_count(ds, v);
+        for (int l = 0; l < nl; l++) {
+            const char *img = btf_dataset_image_path(ds, v, l);
+            if (same_inode(&st, img))
+                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                                 "%s: the output is an image of the dataset (%s); writing the "
+                                 "material there would destroy it: choose another output",
+                                 out, img);
+        }
+    }
+    /* the light positions (.lp), the manifest and whatever else the
+     * dataset's folder holds at its top */
+    if (!desc.path)
+        return BTF_OK;
+    if (same_inode(&st, desc.path))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: the output is the dataset itself (%s): choose another output", out,
+                         desc.path);
+    DIR *d = opendir(desc.path);
+    if (!d)
+        return BTF_OK;
+    struct dirent *e;
+    char path[PATH_CAP];
+    btf_result r = BTF_OK;
+    while (r == BTF_OK && (e = readdir(d)) != NULL) {
+        if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, ".."))
+            continue;
+        snprintf(path, sizeof path, "%s/%s", desc.path, e->d_name);
+        struct stat o;
+        if (lstat(path, &o) == 0 && S_ISDIR(o.st_mode))
+            continue;
+        if (same_inode(&st, path))
+            r = btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                          "%s: the output is a file of the dataset (%s); writing the material "
+                          "there would destroy it: choose another output",
+                          out, path);
+    }
+    closedir(d);
+    return r;
+}
+
 /* Loads view `v` of an earlier run's checkpoint into `m` when it exists and
- * was made with the same settings and directions. */
-static bool load_checkpoint(const char *path, int v, btf_material *m) {
+ * was made with the same settings and directions: 1. 0 when it is of other
+ * settings (refitted). A checkpoint fitted from another dataset, or from this
+ * one before its images or light angles changed, is refused (-1, err set):
+ * resuming it would mix two datasets in one material. */
+static int load_checkpoint(const char *path, int v, btf_material *m, btf_error *err) {
     int views[1] = {v};
     btf_material ck;
     btf_material_read_info ri = {.path = path, .views = views, .n_views = 1};
     if (btf_material_read(&ri, &ck, NULL) != BTF_OK)
-        return false;
+        return 0;
+    char why[200];
+    if (!btf_dataset_identity_matches(ck.dataset, m->dataset,
+                                      BTF_DATASET_IDENTITY_DIRS | BTF_DATASET_IDENTITY_FILES |
+                                          BTF_DATASET_IDENTITY_MTIMES,
+                                      why, sizeof why)) {
+        btf_material_free(&ck);
+        btf__fail(err, BTF_ERROR_MISMATCH,
+                  "%s: this checkpoint was fitted from another dataset than this run's: %s; "
+                  "remove the checkpoint folder or rerun with --no-resume",
+                  path, why);
+        return -1;
+    }
     bool ok = ck.model == m->model && ck.lobes == m->lobes && ck.width == m->width &&
               ck.height == m->height && ck.n_views == m->n_views && ck.n_lights == m->n_lights &&
               ck.poly_degree == m->poly_degree && !strcmp(ck.settings, m->settings) &&
@@ -210,7 +297,7 @@ static bool load_checkpoint(const char *path, int v, btf_material *m) {
         }
     }
     btf_material_free(&ck);
-    return ok;
+    return ok ? 1 : 0;
 }
 
 /* ---- the checkpoint writer ---- */
@@ -350,6 +437,7 @@ typedef struct fit_run {
     btf_fit_workspace *fws; /* the fits' buffers, kept from view to view */
     bool background;        /* read-ahead and checkpoint thread */
     char ckdir[DIR_CAP];    /* "" without checkpoints */
+    bool ckdir_created;     /* by this run: removed again if it fails with it empty */
     double rmse2_sum, mae_sum;
 } fit_run;
 
@@ -461,8 +549,10 @@ static btf_result create_material(fit_run *run) {
                                    .lights = &lights,
                                    .allocator = a};
     r = btf_material_create(&mi, &run->m, run->err);
-    if (r == BTF_OK)
+    if (r == BTF_OK) {
         format_settings(&run->o, run->m.settings, sizeof run->m.settings);
+        btf_dataset_identity(run->ds, run->m.dataset, sizeof run->m.dataset);
+    }
 out:
     btf__free(a, ldirs);
     btf__free(a, vdirs);
@@ -476,7 +566,9 @@ static btf_result prepare_folders(fit_run *run) {
         snprintf(run->ckdir, sizeof run->ckdir, "%s", run->o.checkpoint_dir);
         if (!run->o.resume)
             remove_checkpoints(run->ckdir);
-        if (mkdir(run->ckdir, 0777) != 0 && errno != EEXIST)
+        if (mkdir(run->ckdir, 0777) == 0)
+            run->ckdir_created = true;
+        else if (errno != EEXIST)
             return btf__fail(run->err, BTF_ERROR_IO, "%s: cannot create the checkpoint folder: %s",
                              run->ckdir, strerror(errno));
     }
@@ -506,6 +598,36 @@ static btf_result check_free_space(fit_run *run) {
                      run->o.output, avail / 1048576.0, s->bytes_needed / 1048576.0);
 }
 
+/* The memory the fit needs at most, against what the process may have (the
+ * machine's memory, an address-space limit), checked before the material's
+ * views are allocated: a dataset of huge images is refused at once instead
+ * of failing deep in an allocation (or thrashing). */
+static btf_result check_memory(fit_run *run) {
+    const btf_material *m = &run->m;
+    double texels = (double)m->width * m->height;
+    double params = (double)run->sum->views_selected * texels * 3.0 * m->n_params * sizeof(float);
+    double images =
+        (run->background ? 2.0 : 1.0) * (double)m->n_lights * texels * 3.0 * sizeof(float);
+    double need = params + images;
+    double avail = -1.0;
+    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    if (pages > 0 && page > 0)
+        avail = (double)pages * (double)page;
+    struct rlimit rl;
+    if (getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
+        (avail < 0.0 || (double)rl.rlim_cur < avail))
+        avail = (double)rl.rlim_cur;
+    if (avail < 0.0 || need <= avail)
+        return BTF_OK;
+    const double gib = 1024.0 * 1024.0 * 1024.0;
+    return btf__fail(run->err, BTF_ERROR_LIMIT,
+                     "%s: fitting %d views of %d x %d texels needs %.1f GiB of memory (%.1f GiB "
+                     "of parameters, %.1f GiB for the images of a view), more than the %.1f GiB "
+                     "available; fit fewer views at a time (--views) or smaller images",
+                     run->o.output, run->sum->views_selected, m->width, m->height, need / gib,
+                     params / gib, images / gib, avail / gib);
+}
+
 /* Checkpoints first, so that the views left to fit are known and each one's
  * read can start while the one before it is fitted. */
 static btf_result load_checkpoints(fit_run *run) {
@@ -518,7 +640,12 @@ static btf_result load_checkpoints(fit_run *run) {
         char ck[PATH_CAP];
         if (run->ckdir[0]) {
             checkpoint_path(run->ckdir, v, ck, sizeof ck);
-            if (run->o.resume && access(ck, F_OK) == 0 && load_checkpoint(ck, v, &run->m)) {
+            int got = run->o.resume && access(ck, F_OK) == 0
+                          ? load_checkpoint(ck, v, &run->m, run->err)
+                          : 0;
+            if (got < 0)
+                return BTF_ERROR_MISMATCH;
+            if (got > 0) {
                 run->sum->views_resumed++;
                 double mae, rmse;
                 if (read_view_error(ck, &mae, &rmse)) {
@@ -696,7 +823,9 @@ static btf_result write_material(fit_run *run) {
 }
 
 static btf_result setup(fit_run *run) {
-    btf_result r = check_writable(run->o.output, &run->hooks, run->err);
+    btf_result r = check_output(run->o.output, run->ds, run->err);
+    if (r == BTF_OK)
+        r = check_writable(run->o.output, &run->hooks, run->err);
     if (r == BTF_OK)
         r = select_views(run);
     if (r == BTF_OK)
@@ -704,6 +833,8 @@ static btf_result setup(fit_run *run) {
     if (r == BTF_OK)
         r = prepare_folders(run);
     if (r != BTF_OK)
+        return stop_at(run, BTF_FIT_STAGE_SETUP, -1, r);
+    if ((r = check_memory(run)) != BTF_OK)
         return stop_at(run, BTF_FIT_STAGE_SETUP, -1, r);
     if ((r = check_free_space(run)) != BTF_OK)
         return stop_at(run, BTF_FIT_STAGE_FREE_SPACE, -1, r);
@@ -754,6 +885,8 @@ btf_result btf_fit_dataset(const btf_fit_dataset_info *info, btf_fit_dataset_sum
     if (r == BTF_OK)
         r = write_material(&run);
     finish_run(&run);
+    if (r != BTF_OK && run.ckdir_created)
+        rmdir(run.ckdir); /* only when empty: no view got as far as its checkpoint */
     s->seconds_total = now_s() - t_start;
     return r;
 }
