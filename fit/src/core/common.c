@@ -229,10 +229,24 @@ __attribute__((target("f16c"))) static void halves_to_floats_f16c(const uint16_t
 }
 #endif
 
-/* "avx" as well: it is reported only where the OS saves the YMM state,
- * without which VEX-encoded instructions fault. */
+/* F16C and AVX from cpuid, and the OS saving the YMM state (xgetbv), without
+ * which VEX-encoded instructions fault. Read with cpuid rather than
+ * __builtin_cpu_supports("f16c"), which clang 14 (the fuzzing build) lacks. */
 #ifdef BTF_HAVE_F16C
-#define HAVE_F16C_NOW() (__builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx"))
+#include <cpuid.h>
+static bool have_f16c_now(void) {
+    unsigned eax, ebx, ecx, edx;
+    if (!__get_cpuid(1, &eax, &ebx, &ecx, &edx))
+        return false;
+    const unsigned f16c = 1u << 29, avx = 1u << 28, osxsave = 1u << 27;
+    if ((ecx & (f16c | avx | osxsave)) != (f16c | avx | osxsave))
+        return false;
+    unsigned xcr0_lo, xcr0_hi;
+    __asm__("xgetbv" : "=a"(xcr0_lo), "=d"(xcr0_hi) : "c"(0));
+    (void)xcr0_hi;
+    return (xcr0_lo & 6u) == 6u; /* XMM and YMM state */
+}
+#define HAVE_F16C_NOW() have_f16c_now()
 #endif
 
 void btf_floats_to_halves(const float *src, uint16_t *dst, size_t n) {
