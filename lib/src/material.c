@@ -111,7 +111,10 @@ static float remap_inverse_span(float lo, float hi) {
     return inv < (double)FLT_MAX ? (float)inv : FLT_MAX;
 }
 
-static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *info, shape *sh) {
+/* The material and the request before anything is sized: the model, the
+ * shared limits, filter and format, the caller's expectations and the
+ * directions of the material's own sampling. */
+static btf_vk_result validate_request(btf_vk_context *ctx, const btf_vk_material_info *info) {
     const btf_material *m = info->material;
     if (!m)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: no material");
@@ -125,7 +128,6 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
     btf_error verr = {0};
     if (btf_material_validate(m, BTF_MATERIAL_TABLES, "material", &verr) != BTF_OK)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "%s", verr.message);
-    int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
     if (info->filter != BTF_VK_FILTER_TRILINEAR && info->filter != BTF_VK_FILTER_NEAREST)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material info: filter %d",
                             (int)info->filter);
@@ -154,17 +156,32 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         if (r != BTF_VK_SUCCESS)
             return r;
     }
+    return BTF_VK_SUCCESS;
+}
 
-    int layers = info->views ? info->n_views : m->n_views;
-    if (layers < 1 || layers > m->n_views)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                            "material info: %d views requested of %d", layers, m->n_views);
-    size_t texel_params = (size_t)3 * (size_t)m->n_params;
-    size_t count = 0;
-    if (__builtin_mul_overflow((size_t)m->width, (size_t)m->height, &count) ||
-        __builtin_mul_overflow(count, texel_params, &count))
-        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
-                            m->width, m->height);
+/* The shared shape goes up once, from channel R: G and B must repeat it.
+ * count is the floats of one view, texel_params those of one texel. */
+static btf_vk_result check_shared_channels(btf_vk_context *ctx, const btf_material *m, int v,
+                                           size_t count, size_t texel_params) {
+    const float *p = m->params[v];
+    const size_t np = (size_t)m->n_params;
+    for (size_t t = 0; t < count / texel_params; t++)
+        for (size_t k = 0; k < np; k++)
+            if (k % BTF_LAFORTUNE_PARAMS != 0 &&
+                (p[t * texel_params + np + k] != p[t * texel_params + k] ||
+                 p[t * texel_params + 2 * np + k] != p[t * texel_params + k]))
+                return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                    "material: view %d texel %zu parameter %zu differs "
+                                    "between the colour channels of a shared lobe shape",
+                                    v, t, k);
+    return BTF_VK_SUCCESS;
+}
+
+/* Each requested view: in range, asked for once, loaded, finite, and (for a
+ * shared lobe shape) equal across the colour channels. */
+static btf_vk_result validate_views(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                    int layers, size_t count, size_t texel_params) {
+    const btf_material *m = info->material;
     for (int i = 0; i < layers; i++) {
         int v = info->views ? info->views[i] : i;
         if (v < 0 || v >= m->n_views)
@@ -185,29 +202,19 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
                                 "finite",
                                 v, bad / texel_params, bad % texel_params / (size_t)m->n_params,
                                 bad % (size_t)m->n_params);
-        /* the shared shape goes up once, from channel R: G and B must repeat it */
         if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
-            const float *p = m->params[v];
-            const size_t np = (size_t)m->n_params;
-            for (size_t t = 0; t < count / texel_params; t++)
-                for (size_t k = 0; k < np; k++)
-                    if (k % BTF_LAFORTUNE_PARAMS != 0 &&
-                        (p[t * texel_params + np + k] != p[t * texel_params + k] ||
-                         p[t * texel_params + 2 * np + k] != p[t * texel_params + k]))
-                        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                                            "material: view %d texel %zu parameter %zu differs "
-                                            "between the colour channels of a shared lobe shape",
-                                            v, t, k);
+            btf_vk_result r = check_shared_channels(ctx, m, v, count, texel_params);
+            if (r != BTF_VK_SUCCESS)
+                return r;
         }
     }
-    if (degree > 0) {
-        size_t n = (size_t)m->n_views * (size_t)m->n_lights * 3, bad;
-        if (!finite_array(m->poly, n * (size_t)(degree + 1), &bad) ||
-            !finite_array(m->poly_range, n * 2, &bad))
-            return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
-                                "material: remap coefficient or range %zu is not finite", bad);
-    }
+    return BTF_VK_SUCCESS;
+}
 
+/* The table size asked for, and the image sizes against the device. */
+static btf_vk_result validate_sizes(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                    int layers, int *table_size) {
+    const btf_material *m = info->material;
     int n = info->table_size ? info->table_size : BTF_INTERP_DEFAULT_TABLE;
     if (n < 2 || n > BTF_INTERP_MAX_TABLE)
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
@@ -223,24 +230,14 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         return btf_vk__fail(ctx, BTF_VK_ERROR_UNSUPPORTED,
                             "%s: %d views exceed maxImageArrayLayers %u (upload a subset)",
                             ctx->properties.deviceName, layers, lim->maxImageArrayLayers);
+    *table_size = n;
+    return BTF_VK_SUCCESS;
+}
 
-    memset(sh, 0, sizeof *sh);
-    sh->lobes = m->lobes;
-    sh->degree = degree;
-    sh->n_params = m->n_params;
-    sh->shared = m->lobe_shape == BTF_LOBE_SHAPE_SHARED;
-    sh->groups = sh->shared ? BTF_GPU_GROUPS_SHARED(m->lobes) : (int)((texel_params + 3) / 4);
-    sh->width = m->width;
-    sh->height = m->height;
-    int full = mip_count(m->width, m->height);
-    if (full > 16) /* beyond any device's maxImageDimension2D */
-        full = 16;
-    sh->mips = info->mip_levels <= 0 || info->mip_levels > full ? full : info->mip_levels;
-    sh->layers = layers;
-    sh->n_lights = m->n_lights;
-    sh->table_size = n;
-    sh->format = info->format;
-    sh->filter = info->filter;
+/* The parameter format that goes up: float32 falls back to float16 where the
+ * device cannot filter it. */
+static void choose_format(btf_vk_context *ctx, btf_vk_param_format asked, shape *sh) {
+    sh->format = asked;
     if (sh->format == BTF_VK_PARAM_FLOAT32 && !ctx->float32_linear) {
         btf_vk__message(ctx, BTF_VK_SEVERITY_WARNING,
                         "%s: R32G32B32A32_SFLOAT is not filterable, parameters go up as float16",
@@ -261,8 +258,68 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         sh->texel_bytes = 4;
         break;
     }
+}
+
+/* The GPU shape of a validated material and request. */
+static void fill_shape(btf_vk_context *ctx, const btf_vk_material_info *info, int layers,
+                       int table_size, shape *sh) {
+    const btf_material *m = info->material;
+    int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
+    size_t texel_params = (size_t)3 * (size_t)m->n_params;
+    memset(sh, 0, sizeof *sh);
+    sh->lobes = m->lobes;
+    sh->degree = degree;
+    sh->n_params = m->n_params;
+    sh->shared = m->lobe_shape == BTF_LOBE_SHAPE_SHARED;
+    sh->groups = sh->shared ? BTF_GPU_GROUPS_SHARED(m->lobes) : (int)((texel_params + 3) / 4);
+    sh->width = m->width;
+    sh->height = m->height;
+    int full = mip_count(m->width, m->height);
+    if (full > 16) /* beyond any device's maxImageDimension2D */
+        full = 16;
+    sh->mips = info->mip_levels <= 0 || info->mip_levels > full ? full : info->mip_levels;
+    sh->layers = layers;
+    sh->n_lights = m->n_lights;
+    sh->table_size = table_size;
+    sh->filter = info->filter;
+    choose_format(ctx, info->format, sh);
     size_t floats = (size_t)layers * (size_t)m->n_lights * 4 * remap_vec4s(degree);
     sh->remap_bytes = (VkDeviceSize)(BTF_GPU_REMAP_HEADER_FLOATS + (degree > 0 ? floats : 4)) * 4;
+}
+
+static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *info, shape *sh) {
+    btf_vk_result r = validate_request(ctx, info);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    const btf_material *m = info->material;
+    int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
+
+    int layers = info->views ? info->n_views : m->n_views;
+    if (layers < 1 || layers > m->n_views)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "material info: %d views requested of %d", layers, m->n_views);
+    size_t texel_params = (size_t)3 * (size_t)m->n_params;
+    size_t count = 0;
+    if (__builtin_mul_overflow((size_t)m->width, (size_t)m->height, &count) ||
+        __builtin_mul_overflow(count, texel_params, &count))
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
+                            m->width, m->height);
+    r = validate_views(ctx, info, layers, count, texel_params);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    if (degree > 0) {
+        size_t n = (size_t)m->n_views * (size_t)m->n_lights * 3, bad;
+        if (!finite_array(m->poly, n * (size_t)(degree + 1), &bad) ||
+            !finite_array(m->poly_range, n * 2, &bad))
+            return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                                "material: remap coefficient or range %zu is not finite", bad);
+    }
+
+    int table_size = 0;
+    r = validate_sizes(ctx, info, layers, &table_size);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    fill_shape(ctx, info, layers, table_size, sh);
     return BTF_VK_SUCCESS;
 }
 
