@@ -633,12 +633,107 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
 
 /* ---- pipelines ---- */
 
+/* The fragment shader's specialisation constants, in BTF_GPU_SPEC_* order. */
+typedef struct spec_constants {
+    int32_t lobes, degree;
+    VkBool32 light_interp, view_interp, exact, coded, shared;
+} spec_constants;
+
+static const VkSpecializationMapEntry spec_entries[BTF_GPU_SPEC_COUNT] = {
+    {BTF_GPU_SPEC_LOBES, 0, sizeof(int32_t)},
+    {BTF_GPU_SPEC_POLY_DEGREE, 4, sizeof(int32_t)},
+    {BTF_GPU_SPEC_LIGHT_INTERP, 8, sizeof(VkBool32)},
+    {BTF_GPU_SPEC_VIEW_INTERP, 12, sizeof(VkBool32)},
+    {BTF_GPU_SPEC_EXACT, 16, sizeof(VkBool32)},
+    {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
+    {BTF_GPU_SPEC_SHARED, 24, sizeof(VkBool32)},
+};
+
+static const VkVertexInputBindingDescription vertex_binding = {0, sizeof(btf_vk_vertex),
+                                                               VK_VERTEX_INPUT_RATE_VERTEX};
+static const VkVertexInputAttributeDescription vertex_attributes[4] = {
+    {BTF_GPU_LOCATION_POSITION, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(btf_vk_vertex, position)},
+    {BTF_GPU_LOCATION_NORMAL, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(btf_vk_vertex, normal)},
+    {BTF_GPU_LOCATION_TANGENT, 0, VK_FORMAT_R32G32B32A32_SFLOAT, offsetof(btf_vk_vertex, tangent)},
+    {BTF_GPU_LOCATION_UV, 0, VK_FORMAT_R32G32_SFLOAT, offsetof(btf_vk_vertex, uv)},
+};
+static const VkPipelineColorBlendAttachmentState color_blend_attachment = {
+    .colorWriteMask = VK_COLOR_COMPONENT_R_BIT | VK_COLOR_COMPONENT_G_BIT |
+                      VK_COLOR_COMPONENT_B_BIT | VK_COLOR_COMPONENT_A_BIT,
+};
+static const VkDynamicState dynamic_states[2] = {VK_DYNAMIC_STATE_VIEWPORT,
+                                                 VK_DYNAMIC_STATE_SCISSOR};
+
+/* The fixed-function state every material pipeline shares; filled in place
+ * (it points into itself) and kept alive until the pipeline is created. */
+typedef struct fixed_state {
+    VkPipelineVertexInputStateCreateInfo vi;
+    VkPipelineInputAssemblyStateCreateInfo ia;
+    VkPipelineViewportStateCreateInfo vps;
+    VkPipelineRasterizationStateCreateInfo rs;
+    VkPipelineMultisampleStateCreateInfo ms;
+    VkPipelineDepthStencilStateCreateInfo ds;
+    VkPipelineColorBlendStateCreateInfo cb;
+    VkPipelineDynamicStateCreateInfo dy;
+    VkPipelineRenderingCreateInfo ri;
+} fixed_state;
+
+static void fixed_state_init(const btf_vk_context *ctx, fixed_state *f) {
+    f->vi = (VkPipelineVertexInputStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_VERTEX_INPUT_STATE_CREATE_INFO,
+        .vertexBindingDescriptionCount = 1,
+        .pVertexBindingDescriptions = &vertex_binding,
+        .vertexAttributeDescriptionCount = 4,
+        .pVertexAttributeDescriptions = vertex_attributes,
+    };
+    f->ia = (VkPipelineInputAssemblyStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_INPUT_ASSEMBLY_STATE_CREATE_INFO,
+        .topology = VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST,
+    };
+    f->vps = (VkPipelineViewportStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_VIEWPORT_STATE_CREATE_INFO,
+        .viewportCount = 1,
+        .scissorCount = 1,
+    };
+    f->rs = (VkPipelineRasterizationStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_RASTERIZATION_STATE_CREATE_INFO,
+        .polygonMode = VK_POLYGON_MODE_FILL,
+        .cullMode = VK_CULL_MODE_NONE,
+        .frontFace = VK_FRONT_FACE_COUNTER_CLOCKWISE,
+        .lineWidth = 1.0f,
+    };
+    f->ms = (VkPipelineMultisampleStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_MULTISAMPLE_STATE_CREATE_INFO,
+        .rasterizationSamples = ctx->info.samples,
+    };
+    f->ds = (VkPipelineDepthStencilStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_DEPTH_STENCIL_STATE_CREATE_INFO,
+        .depthTestEnable = VK_TRUE,
+        .depthWriteEnable = VK_TRUE,
+        .depthCompareOp = VK_COMPARE_OP_LESS_OR_EQUAL,
+        .maxDepthBounds = 1.0f,
+    };
+    f->cb = (VkPipelineColorBlendStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_COLOR_BLEND_STATE_CREATE_INFO,
+        .attachmentCount = 1,
+        .pAttachments = &color_blend_attachment,
+    };
+    f->dy = (VkPipelineDynamicStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_DYNAMIC_STATE_CREATE_INFO,
+        .dynamicStateCount = 2,
+        .pDynamicStates = dynamic_states,
+    };
+    f->ri = (VkPipelineRenderingCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_RENDERING_CREATE_INFO,
+        .colorAttachmentCount = 1,
+        .pColorAttachmentFormats = &ctx->info.color_format,
+        .depthAttachmentFormat = ctx->info.depth_format,
+    };
+}
+
 static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree, uint32_t variant,
                                      bool coded, bool shared, VkPipeline *out) {
-    struct {
-        int32_t lobes, degree;
-        VkBool32 light_interp, view_interp, exact, coded, shared;
-    } spec = {
+    spec_constants spec = {
         lobes,
         degree,
         (variant & BTF_VK_VARIANT_NEAREST_LIGHT) ? VK_FALSE : VK_TRUE,
@@ -647,16 +742,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         coded ? VK_TRUE : VK_FALSE,
         shared ? VK_TRUE : VK_FALSE,
     };
-    VkSpecializationMapEntry entries[BTF_GPU_SPEC_COUNT] = {
-        {BTF_GPU_SPEC_LOBES, 0, sizeof(int32_t)},
-        {BTF_GPU_SPEC_POLY_DEGREE, 4, sizeof(int32_t)},
-        {BTF_GPU_SPEC_LIGHT_INTERP, 8, sizeof(VkBool32)},
-        {BTF_GPU_SPEC_VIEW_INTERP, 12, sizeof(VkBool32)},
-        {BTF_GPU_SPEC_EXACT, 16, sizeof(VkBool32)},
-        {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
-        {BTF_GPU_SPEC_SHARED, 24, sizeof(VkBool32)},
-    };
-    VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, entries, sizeof spec, &spec};
+    VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, spec_entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
         {
             .sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,
@@ -672,85 +758,23 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
             .pSpecializationInfo = &spi,
         },
     };
-    VkVertexInputBindingDescription vb = {0, sizeof(btf_vk_vertex), VK_VERTEX_INPUT_RATE_VERTEX};
-    VkVertexInputAttributeDescription va[4] = {
-        {BTF_GPU_LOCATION_POSITION, 0, VK_FORMAT_R32G32B32_SFLOAT,
-         offsetof(btf_vk_vertex, position)},
-        {BTF_GPU_LOCATION_NORMAL, 0, VK_FORMAT_R32G32B32_SFLOAT, offsetof(btf_vk_vertex, normal)},
-        {BTF_GPU_LOCATION_TANGENT, 0, VK_FORMAT_R32G32B32A32_SFLOAT,
-         offsetof(btf_vk_vertex, tangent)},
-        {BTF_GPU_LOCATION_UV, 0, VK_FORMAT_R32G32_SFLOAT, offsetof(btf_vk_vertex, uv)},
-    };
-    VkPipelineVertexInputStateCreateInfo vi = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_VERTEX_INPUT_STATE_CREATE_INFO,
-        .vertexBindingDescriptionCount = 1,
-        .pVertexBindingDescriptions = &vb,
-        .vertexAttributeDescriptionCount = 4,
-        .pVertexAttributeDescriptions = va,
-    };
-    VkPipelineInputAssemblyStateCreateInfo ia = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_INPUT_ASSEMBLY_STATE_CREATE_INFO,
-        .topology = VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST,
-    };
-    VkPipelineViewportStateCreateInfo vps = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_VIEWPORT_STATE_CREATE_INFO,
-        .viewportCount = 1,
-        .scissorCount = 1,
-    };
-    VkPipelineRasterizationStateCreateInfo rs = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_RASTERIZATION_STATE_CREATE_INFO,
-        .polygonMode = VK_POLYGON_MODE_FILL,
-        .cullMode = VK_CULL_MODE_NONE,
-        .frontFace = VK_FRONT_FACE_COUNTER_CLOCKWISE,
-        .lineWidth = 1.0f,
-    };
-    VkPipelineMultisampleStateCreateInfo ms = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_MULTISAMPLE_STATE_CREATE_INFO,
-        .rasterizationSamples = ctx->info.samples,
-    };
-    VkPipelineDepthStencilStateCreateInfo ds = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_DEPTH_STENCIL_STATE_CREATE_INFO,
-        .depthTestEnable = VK_TRUE,
-        .depthWriteEnable = VK_TRUE,
-        .depthCompareOp = VK_COMPARE_OP_LESS_OR_EQUAL,
-        .maxDepthBounds = 1.0f,
-    };
-    VkPipelineColorBlendAttachmentState cba = {
-        .colorWriteMask = VK_COLOR_COMPONENT_R_BIT | VK_COLOR_COMPONENT_G_BIT |
-                          VK_COLOR_COMPONENT_B_BIT | VK_COLOR_COMPONENT_A_BIT,
-    };
-    VkPipelineColorBlendStateCreateInfo cb = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_COLOR_BLEND_STATE_CREATE_INFO,
-        .attachmentCount = 1,
-        .pAttachments = &cba,
-    };
-    VkDynamicState dyn[2] = {VK_DYNAMIC_STATE_VIEWPORT, VK_DYNAMIC_STATE_SCISSOR};
-    VkPipelineDynamicStateCreateInfo dy = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_DYNAMIC_STATE_CREATE_INFO,
-        .dynamicStateCount = 2,
-        .pDynamicStates = dyn,
-    };
-    VkPipelineRenderingCreateInfo ri = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_RENDERING_CREATE_INFO,
-        .colorAttachmentCount = 1,
-        .pColorAttachmentFormats = &ctx->info.color_format,
-        .depthAttachmentFormat = ctx->info.depth_format,
-    };
+    fixed_state f;
+    fixed_state_init(ctx, &f);
     bool dynamic = ctx->info.render_pass == VK_NULL_HANDLE;
     bool depth = !dynamic || ctx->info.depth_format != VK_FORMAT_UNDEFINED;
     VkGraphicsPipelineCreateInfo gi = {
         .sType = VK_STRUCTURE_TYPE_GRAPHICS_PIPELINE_CREATE_INFO,
-        .pNext = dynamic ? &ri : NULL,
+        .pNext = dynamic ? &f.ri : NULL,
         .stageCount = 2,
         .pStages = stages,
-        .pVertexInputState = &vi,
-        .pInputAssemblyState = &ia,
-        .pViewportState = &vps,
-        .pRasterizationState = &rs,
-        .pMultisampleState = &ms,
-        .pDepthStencilState = depth ? &ds : NULL,
-        .pColorBlendState = &cb,
-        .pDynamicState = &dy,
+        .pVertexInputState = &f.vi,
+        .pInputAssemblyState = &f.ia,
+        .pViewportState = &f.vps,
+        .pRasterizationState = &f.rs,
+        .pMultisampleState = &f.ms,
+        .pDepthStencilState = depth ? &f.ds : NULL,
+        .pColorBlendState = &f.cb,
+        .pDynamicState = &f.dy,
         .layout = ctx->pipeline_layout,
         .renderPass = ctx->info.render_pass,
         .subpass = ctx->info.subpass,
