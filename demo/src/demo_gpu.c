@@ -73,29 +73,8 @@ static int has_instance_extension(const char *name) {
     return found;
 }
 
-int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
-    memset(gpu, 0, sizeof *gpu);
-    gpu->allocator = info->allocator;
-    gpu->verbose = info->verbose;
-    const char *layer = "VK_LAYER_KHRONOS_validation";
-    if (info->validation && !has_layer(layer))
-        return fail(gpu, DEMO_UNAVAILABLE, "%s is not installed", layer);
-    int debug_utils = has_instance_extension(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
-    if (info->validation && !debug_utils)
-        return fail(gpu, DEMO_UNAVAILABLE, "%s is not available",
-                    VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
-
-    uint32_t loader_version = VK_API_VERSION_1_0;
-    PFN_vkEnumerateInstanceVersion eiv =
-        (PFN_vkEnumerateInstanceVersion)vkGetInstanceProcAddr(NULL, "vkEnumerateInstanceVersion");
-    if (eiv && eiv(&loader_version) != VK_SUCCESS)
-        loader_version = VK_API_VERSION_1_0;
-    int want13 = info->dynamic_rendering && loader_version >= VK_API_VERSION_1_3;
-    VkApplicationInfo app = {
-        .sType = VK_STRUCTURE_TYPE_APPLICATION_INFO,
-        .pApplicationName = "btfkit",
-        .apiVersion = want13 ? VK_API_VERSION_1_3 : VK_API_VERSION_1_2,
-    };
+/* The validation messenger: warnings and errors, and with --verbose the rest. */
+static VkDebugUtilsMessengerCreateInfoEXT messenger_info(demo_gpu *gpu) {
     VkDebugUtilsMessengerCreateInfoEXT mi = {
         .sType = VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT,
         .messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_VERBOSE_BIT_EXT |
@@ -112,6 +91,28 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
         mi.messageSeverity &=
             ~(VkDebugUtilsMessageSeverityFlagsEXT)(VK_DEBUG_UTILS_MESSAGE_SEVERITY_VERBOSE_BIT_EXT |
                                                    VK_DEBUG_UTILS_MESSAGE_SEVERITY_INFO_BIT_EXT);
+    return mi;
+}
+
+/* Whether the loader can give Vulkan 1.3 (for dynamic rendering). */
+static int loader_has_13(void) {
+    uint32_t loader_version = VK_API_VERSION_1_0;
+    PFN_vkEnumerateInstanceVersion eiv =
+        (PFN_vkEnumerateInstanceVersion)vkGetInstanceProcAddr(NULL, "vkEnumerateInstanceVersion");
+    if (eiv && eiv(&loader_version) != VK_SUCCESS)
+        loader_version = VK_API_VERSION_1_0;
+    return loader_version >= VK_API_VERSION_1_3;
+}
+
+/* The instance, with the validation layer and its messenger when asked for. */
+static int create_instance(const demo_gpu_info *info, int want13, demo_gpu *gpu) {
+    const char *layer = "VK_LAYER_KHRONOS_validation";
+    VkApplicationInfo app = {
+        .sType = VK_STRUCTURE_TYPE_APPLICATION_INFO,
+        .pApplicationName = "btfkit",
+        .apiVersion = want13 ? VK_API_VERSION_1_3 : VK_API_VERSION_1_2,
+    };
+    VkDebugUtilsMessengerCreateInfoEXT mi = messenger_info(gpu);
     const char *ext = VK_EXT_DEBUG_UTILS_EXTENSION_NAME;
     VkInstanceCreateInfo ii = {
         .sType = VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO,
@@ -136,9 +137,49 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
         if (!create || create(gpu->instance, &mi, gpu->allocator, &gpu->messenger) != VK_SUCCESS)
             return fail(gpu, 1, "vkCreateDebugUtilsMessengerEXT failed");
     }
+    return 0;
+}
 
+/* The first graphics queue family of dev, or -1. */
+static int graphics_family(VkPhysicalDevice dev) {
+    uint32_t nf = 0;
+    vkGetPhysicalDeviceQueueFamilyProperties(dev, &nf, NULL);
+    VkQueueFamilyProperties fams[16];
+    if (nf > 16)
+        nf = 16;
+    vkGetPhysicalDeviceQueueFamilyProperties(dev, &nf, fams);
+    for (uint32_t f = 0; f < nf; ++f) {
+        if (fams[f].queueFlags & VK_QUEUE_GRAPHICS_BIT)
+            return (int)f;
+    }
+    return -1;
+}
+
+/* No device fits: name what there is, so that --device can be given one. */
+static int no_device(const demo_gpu_info *info, demo_gpu *gpu, const VkPhysicalDevice *devs,
+                     uint32_t n) {
+    char found[1024] = "";
+    size_t len = 0;
+    for (uint32_t i = 0; i < n && len < sizeof found; ++i) {
+        VkPhysicalDeviceProperties p;
+        vkGetPhysicalDeviceProperties(devs[i], &p);
+        int w = snprintf(found + len, sizeof found - len, "%s'%s' (Vulkan %u.%u)", i ? ", " : "",
+                         p.deviceName, VK_API_VERSION_MAJOR(p.apiVersion),
+                         VK_API_VERSION_MINOR(p.apiVersion));
+        if (w < 0)
+            break;
+        len += (size_t)w;
+    }
+    return fail(gpu, info->device_name ? 1 : DEMO_UNAVAILABLE,
+                "no Vulkan 1.2 device with a graphics queue%s%s%s; found %u: %s",
+                info->device_name ? " whose name contains '" : "",
+                info->device_name ? info->device_name : "", info->device_name ? "'" : "", n, found);
+}
+
+/* The first Vulkan 1.2 device with a graphics queue (and the name asked for). */
+static int pick_device(const demo_gpu_info *info, demo_gpu *gpu) {
     uint32_t n = 0;
-    vr = vkEnumeratePhysicalDevices(gpu->instance, &n, NULL);
+    VkResult vr = vkEnumeratePhysicalDevices(gpu->instance, &n, NULL);
     if (vr != VK_SUCCESS || n == 0)
         return fail(gpu, DEMO_UNAVAILABLE, "no Vulkan device (vkEnumeratePhysicalDevices: %d)",
                     (int)vr);
@@ -155,43 +196,21 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
             continue;
         if (info->device_name && !strstr(p.deviceName, info->device_name))
             continue;
-        uint32_t nf = 0;
-        vkGetPhysicalDeviceQueueFamilyProperties(devs[i], &nf, NULL);
-        VkQueueFamilyProperties fams[16];
-        if (nf > 16)
-            nf = 16;
-        vkGetPhysicalDeviceQueueFamilyProperties(devs[i], &nf, fams);
-        for (uint32_t f = 0; f < nf; ++f) {
-            if (fams[f].queueFlags & VK_QUEUE_GRAPHICS_BIT) {
-                gpu->physical = devs[i];
-                gpu->family = f;
-                gpu->props = p;
-                break;
-            }
+        int f = graphics_family(devs[i]);
+        if (f >= 0) {
+            gpu->physical = devs[i];
+            gpu->family = (uint32_t)f;
+            gpu->props = p;
         }
     }
-    if (!gpu->physical) {
-        /* name what there is, so that --device can be given one of them */
-        char found[1024] = "";
-        size_t len = 0;
-        for (uint32_t i = 0; i < n && len < sizeof found; ++i) {
-            VkPhysicalDeviceProperties p;
-            vkGetPhysicalDeviceProperties(devs[i], &p);
-            int w = snprintf(found + len, sizeof found - len, "%s'%s' (Vulkan %u.%u)",
-                             i ? ", " : "", p.deviceName, VK_API_VERSION_MAJOR(p.apiVersion),
-                             VK_API_VERSION_MINOR(p.apiVersion));
-            if (w < 0)
-                break;
-            len += (size_t)w;
-        }
-        return fail(gpu, info->device_name ? 1 : DEMO_UNAVAILABLE,
-                    "no Vulkan 1.2 device with a graphics queue%s%s%s; found %u: %s",
-                    info->device_name ? " whose name contains '" : "",
-                    info->device_name ? info->device_name : "", info->device_name ? "'" : "", n,
-                    found);
-    }
+    if (!gpu->physical)
+        return no_device(info, gpu, devs, n);
     vkGetPhysicalDeviceMemoryProperties(gpu->physical, &gpu->memory);
+    return 0;
+}
 
+/* The device with one graphics queue, and dynamic rendering where there is. */
+static int create_device(int want13, demo_gpu *gpu) {
     float priority = 1.0f;
     VkDeviceQueueCreateInfo qi = {
         .sType = VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO,
@@ -220,13 +239,35 @@ int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
         .queueCreateInfoCount = 1,
         .pQueueCreateInfos = &qi,
     };
-    vr = vkCreateDevice(gpu->physical, &di, gpu->allocator, &gpu->device);
+    VkResult vr = vkCreateDevice(gpu->physical, &di, gpu->allocator, &gpu->device);
     if (vr != VK_SUCCESS) {
         gpu->device = VK_NULL_HANDLE;
         return fail(gpu, 1, "vkCreateDevice failed (%d)", (int)vr);
     }
     vkGetDeviceQueue(gpu->device, gpu->family, 0, &gpu->queue);
     return 0;
+}
+
+int demo_gpu_create(const demo_gpu_info *info, demo_gpu *gpu) {
+    memset(gpu, 0, sizeof *gpu);
+    gpu->allocator = info->allocator;
+    gpu->verbose = info->verbose;
+    const char *layer = "VK_LAYER_KHRONOS_validation";
+    if (info->validation && !has_layer(layer))
+        return fail(gpu, DEMO_UNAVAILABLE, "%s is not installed", layer);
+    int debug_utils = has_instance_extension(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
+    if (info->validation && !debug_utils)
+        return fail(gpu, DEMO_UNAVAILABLE, "%s is not available",
+                    VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
+
+    int loader13 = loader_has_13();
+    int want13 = info->dynamic_rendering && loader13;
+    int rc = create_instance(info, want13, gpu);
+    if (rc == 0)
+        rc = pick_device(info, gpu);
+    if (rc == 0)
+        rc = create_device(want13, gpu);
+    return rc;
 }
 
 void demo_gpu_destroy(demo_gpu *gpu) {
@@ -379,24 +420,9 @@ static int create_attachment(demo_gpu *gpu, int w, int h, VkFormat format, VkIma
     return 0;
 }
 
-int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *t) {
-    memset(t, 0, sizeof *t);
-    if (width < 1 || height < 1 || width > 8192 || height > 8192)
-        return fail(gpu, 1, "target size %dx%d out of 1..8192", width, height);
-    t->width = width;
-    t->height = height;
-    int rc =
-        create_attachment(gpu, width, height, VK_FORMAT_R32G32B32A32_SFLOAT,
-                          VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT,
-                          VK_IMAGE_ASPECT_COLOR_BIT, &t->color, &t->color_memory, &t->color_view);
-    if (rc == 0)
-        rc = create_attachment(
-            gpu, width, height, VK_FORMAT_D32_SFLOAT, VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT,
-            VK_IMAGE_ASPECT_DEPTH_BIT, &t->depth, &t->depth_memory, &t->depth_view);
-    if (rc != 0) {
-        demo_target_destroy(gpu, t);
-        return rc;
-    }
+/* The render pass for the fallback path: clear both, keep colour for the
+ * copy. */
+static int create_render_pass(demo_gpu *gpu, demo_target *t) {
     VkAttachmentDescription att[2] = {
         {
             .format = VK_FORMAT_R32G32B32A32_SFLOAT,
@@ -448,42 +474,40 @@ int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *t) {
     VkResult vr = vkCreateRenderPass(gpu->device, &rpi, gpu->allocator, &t->pass);
     if (vr != VK_SUCCESS) {
         t->pass = VK_NULL_HANDLE;
-        demo_target_destroy(gpu, t);
         return fail(gpu, 1, "vkCreateRenderPass failed (%d)", (int)vr);
     }
+    return 0;
+}
+
+static int create_framebuffer(demo_gpu *gpu, demo_target *t) {
     VkImageView views[2] = {t->color_view, t->depth_view};
     VkFramebufferCreateInfo fi = {
         .sType = VK_STRUCTURE_TYPE_FRAMEBUFFER_CREATE_INFO,
         .renderPass = t->pass,
         .attachmentCount = 2,
         .pAttachments = views,
-        .width = (uint32_t)width,
-        .height = (uint32_t)height,
+        .width = (uint32_t)t->width,
+        .height = (uint32_t)t->height,
         .layers = 1,
     };
-    vr = vkCreateFramebuffer(gpu->device, &fi, gpu->allocator, &t->framebuffer);
+    VkResult vr = vkCreateFramebuffer(gpu->device, &fi, gpu->allocator, &t->framebuffer);
     if (vr != VK_SUCCESS) {
         t->framebuffer = VK_NULL_HANDLE;
-        demo_target_destroy(gpu, t);
         return fail(gpu, 1, "vkCreateFramebuffer failed (%d)", (int)vr);
     }
-    /* Rows padded to 256 bytes, as engines do for copy alignment: the reader
-     * must honour the pitch rather than assume tight rows. */
-    t->row_pitch = ((VkDeviceSize)width * 16 + 255) / 256 * 256;
-    if (demo_buffer_create(gpu, VK_BUFFER_USAGE_TRANSFER_DST_BIT, NULL,
-                           (size_t)(t->row_pitch * (VkDeviceSize)height), &t->readback) != 0) {
-        demo_target_destroy(gpu, t);
-        return 1;
-    }
+    return 0;
+}
+
+/* The command pool, its one command buffer and the frame fence. */
+static int create_commands(demo_gpu *gpu, demo_target *t) {
     VkCommandPoolCreateInfo pi = {
         .sType = VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO,
         .flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT,
         .queueFamilyIndex = gpu->family,
     };
-    vr = vkCreateCommandPool(gpu->device, &pi, gpu->allocator, &t->pool);
+    VkResult vr = vkCreateCommandPool(gpu->device, &pi, gpu->allocator, &t->pool);
     if (vr != VK_SUCCESS) {
         t->pool = VK_NULL_HANDLE;
-        demo_target_destroy(gpu, t);
         return fail(gpu, 1, "vkCreateCommandPool failed (%d)", (int)vr);
     }
     VkCommandBufferAllocateInfo ai = {
@@ -496,9 +520,41 @@ int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *t) {
     vr = vkAllocateCommandBuffers(gpu->device, &ai, &t->cmd);
     if (vr == VK_SUCCESS)
         vr = vkCreateFence(gpu->device, &fci, gpu->allocator, &t->fence);
-    if (vr != VK_SUCCESS) {
-        demo_target_destroy(gpu, t);
+    if (vr != VK_SUCCESS)
         return fail(gpu, 1, "command buffer or fence creation failed (%d)", (int)vr);
+    return 0;
+}
+
+int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *t) {
+    memset(t, 0, sizeof *t);
+    if (width < 1 || height < 1 || width > 8192 || height > 8192)
+        return fail(gpu, 1, "target size %dx%d out of 1..8192", width, height);
+    t->width = width;
+    t->height = height;
+    int rc =
+        create_attachment(gpu, width, height, VK_FORMAT_R32G32B32A32_SFLOAT,
+                          VK_IMAGE_USAGE_COLOR_ATTACHMENT_BIT | VK_IMAGE_USAGE_TRANSFER_SRC_BIT,
+                          VK_IMAGE_ASPECT_COLOR_BIT, &t->color, &t->color_memory, &t->color_view);
+    if (rc == 0)
+        rc = create_attachment(
+            gpu, width, height, VK_FORMAT_D32_SFLOAT, VK_IMAGE_USAGE_DEPTH_STENCIL_ATTACHMENT_BIT,
+            VK_IMAGE_ASPECT_DEPTH_BIT, &t->depth, &t->depth_memory, &t->depth_view);
+    if (rc == 0)
+        rc = create_render_pass(gpu, t);
+    if (rc == 0)
+        rc = create_framebuffer(gpu, t);
+    /* Rows padded to 256 bytes, as engines do for copy alignment: the reader
+     * must honour the pitch rather than assume tight rows. */
+    if (rc == 0) {
+        t->row_pitch = ((VkDeviceSize)width * 16 + 255) / 256 * 256;
+        rc = demo_buffer_create(gpu, VK_BUFFER_USAGE_TRANSFER_DST_BIT, NULL,
+                                (size_t)(t->row_pitch * (VkDeviceSize)height), &t->readback) != 0;
+    }
+    if (rc == 0)
+        rc = create_commands(gpu, t);
+    if (rc != 0) {
+        demo_target_destroy(gpu, t);
+        return rc;
     }
     return 0;
 }
@@ -530,8 +586,7 @@ void demo_target_destroy(demo_gpu *gpu, demo_target *t) {
     memset(t, 0, sizeof *t);
 }
 
-int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo_record_fn record,
-                       void *user, float *rgba) {
+static int begin_commands(demo_gpu *gpu, demo_target *t) {
     VkResult vr = vkResetCommandBuffer(t->cmd, 0);
     VkCommandBufferBeginInfo bi = {
         .sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO,
@@ -541,6 +596,71 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
         vr = vkBeginCommandBuffer(t->cmd, &bi);
     if (vr != VK_SUCCESS)
         return fail(gpu, 1, "vkBeginCommandBuffer failed (%d)", (int)vr);
+    return 0;
+}
+
+/* Dynamic rendering: move both attachments into their layouts, then begin
+ * rendering that clears them. */
+static void begin_dynamic_rendering(demo_target *t, const VkClearValue cv[2],
+                                    VkRect2D render_area) {
+    VkImageMemoryBarrier to_att[2] = {
+        {
+            .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+            .dstAccessMask = VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT,
+            .oldLayout = VK_IMAGE_LAYOUT_UNDEFINED,
+            .newLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
+            .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .image = t->color,
+            .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1},
+        },
+        {
+            .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+            .dstAccessMask = VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT |
+                             VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_READ_BIT,
+            .oldLayout = VK_IMAGE_LAYOUT_UNDEFINED,
+            .newLayout = VK_IMAGE_LAYOUT_DEPTH_ATTACHMENT_OPTIMAL,
+            .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+            .image = t->depth,
+            .subresourceRange = {VK_IMAGE_ASPECT_DEPTH_BIT, 0, 1, 0, 1},
+        },
+    };
+    vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
+                         VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT |
+                             VK_PIPELINE_STAGE_EARLY_FRAGMENT_TESTS_BIT |
+                             VK_PIPELINE_STAGE_LATE_FRAGMENT_TESTS_BIT,
+                         0, 0, NULL, 0, NULL, 2, to_att);
+    VkRenderingAttachmentInfo ca = {
+        .sType = VK_STRUCTURE_TYPE_RENDERING_ATTACHMENT_INFO,
+        .imageView = t->color_view,
+        .imageLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
+        .loadOp = VK_ATTACHMENT_LOAD_OP_CLEAR,
+        .storeOp = VK_ATTACHMENT_STORE_OP_STORE,
+        .clearValue = cv[0],
+    };
+    VkRenderingAttachmentInfo da = {
+        .sType = VK_STRUCTURE_TYPE_RENDERING_ATTACHMENT_INFO,
+        .imageView = t->depth_view,
+        .imageLayout = VK_IMAGE_LAYOUT_DEPTH_ATTACHMENT_OPTIMAL,
+        .loadOp = VK_ATTACHMENT_LOAD_OP_CLEAR,
+        .storeOp = VK_ATTACHMENT_STORE_OP_DONT_CARE,
+        .clearValue = cv[1],
+    };
+    VkRenderingInfo ri = {
+        .sType = VK_STRUCTURE_TYPE_RENDERING_INFO,
+        .renderArea = render_area,
+        .layerCount = 1,
+        .colorAttachmentCount = 1,
+        .pColorAttachments = &ca,
+        .pDepthAttachment = &da,
+    };
+    vkCmdBeginRendering(t->cmd, &ri);
+}
+
+/* Begin the pass (or dynamic rendering) that clears the target to clear and
+ * depth 1. */
+static void begin_rendering(demo_target *t, const float clear[4]) {
     VkClearValue cv[2];
     memset(cv, 0, sizeof cv);
     memcpy(cv[0].color.float32, clear, 4 * sizeof(float));
@@ -553,68 +673,14 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
         .clearValueCount = 2,
         .pClearValues = cv,
     };
-    if (t->dynamic) {
-        VkImageMemoryBarrier to_att[2] = {
-            {
-                .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
-                .dstAccessMask = VK_ACCESS_COLOR_ATTACHMENT_WRITE_BIT,
-                .oldLayout = VK_IMAGE_LAYOUT_UNDEFINED,
-                .newLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
-                .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-                .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-                .image = t->color,
-                .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1},
-            },
-            {
-                .sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
-                .dstAccessMask = VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_WRITE_BIT |
-                                 VK_ACCESS_DEPTH_STENCIL_ATTACHMENT_READ_BIT,
-                .oldLayout = VK_IMAGE_LAYOUT_UNDEFINED,
-                .newLayout = VK_IMAGE_LAYOUT_DEPTH_ATTACHMENT_OPTIMAL,
-                .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-                .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-                .image = t->depth,
-                .subresourceRange = {VK_IMAGE_ASPECT_DEPTH_BIT, 0, 1, 0, 1},
-            },
-        };
-        vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
-                             VK_PIPELINE_STAGE_COLOR_ATTACHMENT_OUTPUT_BIT |
-                                 VK_PIPELINE_STAGE_EARLY_FRAGMENT_TESTS_BIT |
-                                 VK_PIPELINE_STAGE_LATE_FRAGMENT_TESTS_BIT,
-                             0, 0, NULL, 0, NULL, 2, to_att);
-        VkRenderingAttachmentInfo ca = {
-            .sType = VK_STRUCTURE_TYPE_RENDERING_ATTACHMENT_INFO,
-            .imageView = t->color_view,
-            .imageLayout = VK_IMAGE_LAYOUT_COLOR_ATTACHMENT_OPTIMAL,
-            .loadOp = VK_ATTACHMENT_LOAD_OP_CLEAR,
-            .storeOp = VK_ATTACHMENT_STORE_OP_STORE,
-            .clearValue = cv[0],
-        };
-        VkRenderingAttachmentInfo da = {
-            .sType = VK_STRUCTURE_TYPE_RENDERING_ATTACHMENT_INFO,
-            .imageView = t->depth_view,
-            .imageLayout = VK_IMAGE_LAYOUT_DEPTH_ATTACHMENT_OPTIMAL,
-            .loadOp = VK_ATTACHMENT_LOAD_OP_CLEAR,
-            .storeOp = VK_ATTACHMENT_STORE_OP_DONT_CARE,
-            .clearValue = cv[1],
-        };
-        VkRenderingInfo ri = {
-            .sType = VK_STRUCTURE_TYPE_RENDERING_INFO,
-            .renderArea = rbi.renderArea,
-            .layerCount = 1,
-            .colorAttachmentCount = 1,
-            .pColorAttachments = &ca,
-            .pDepthAttachment = &da,
-        };
-        vkCmdBeginRendering(t->cmd, &ri);
-    } else {
+    if (t->dynamic)
+        begin_dynamic_rendering(t, cv, rbi.renderArea);
+    else
         vkCmdBeginRenderPass(t->cmd, &rbi, VK_SUBPASS_CONTENTS_INLINE);
-    }
-    VkViewport vp = {0.0f, 0.0f, (float)t->width, (float)t->height, 0.0f, 1.0f};
-    VkRect2D sc = {{0, 0}, {(uint32_t)t->width, (uint32_t)t->height}};
-    vkCmdSetViewport(t->cmd, 0, 1, &vp);
-    vkCmdSetScissor(t->cmd, 0, 1, &sc);
-    int rc = record ? record(user, t->cmd) : 0;
+}
+
+/* End rendering; the colour image is left in TRANSFER_SRC for the copy. */
+static void end_rendering(demo_target *t) {
     if (t->dynamic) {
         vkCmdEndRendering(t->cmd);
         VkImageMemoryBarrier to_copy = {
@@ -633,9 +699,10 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
     } else {
         vkCmdEndRenderPass(t->cmd);
     }
-    /* rgba == NULL: a timed frame, no readback. */
-    if (!rgba)
-        goto submit;
+}
+
+/* Copy the colour image into the readback buffer, visible to the host. */
+static void record_readback(demo_target *t) {
     VkBufferImageCopy region = {
         .bufferOffset = 0,
         .bufferRowLength = (uint32_t)(t->row_pitch / 16),
@@ -655,28 +722,28 @@ int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo
     };
     vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 0,
                          NULL, 1, &hb, 0, NULL);
-submit:
-    vr = vkEndCommandBuffer(t->cmd);
-    if (vr != VK_SUCCESS)
-        return fail(gpu, 1, "vkEndCommandBuffer failed (%d)", (int)vr);
-    if (rc != 0)
-        return rc; /* recorded, but not worth submitting */
+}
+
+static int submit_and_wait(demo_gpu *gpu, demo_target *t) {
     VkSubmitInfo si = {
         .sType = VK_STRUCTURE_TYPE_SUBMIT_INFO,
         .commandBufferCount = 1,
         .pCommandBuffers = &t->cmd,
     };
-    vr = vkResetFences(gpu->device, 1, &t->fence);
+    VkResult vr = vkResetFences(gpu->device, 1, &t->fence);
     if (vr == VK_SUCCESS)
         vr = vkQueueSubmit(gpu->queue, 1, &si, t->fence);
     if (vr == VK_SUCCESS)
         vr = vkWaitForFences(gpu->device, 1, &t->fence, VK_TRUE, UINT64_MAX);
     if (vr != VK_SUCCESS)
         return fail(gpu, 1, "submitting the frame failed (%d)", (int)vr);
-    if (!rgba)
-        return 0;
+    return 0;
+}
+
+/* The readback buffer into rgba, honouring the row pitch. */
+static int read_pixels(demo_gpu *gpu, const demo_target *t, float *rgba) {
     void *map = NULL;
-    vr = vkMapMemory(gpu->device, t->readback.memory, 0, VK_WHOLE_SIZE, 0, &map);
+    VkResult vr = vkMapMemory(gpu->device, t->readback.memory, 0, VK_WHOLE_SIZE, 0, &map);
     if (vr != VK_SUCCESS)
         return fail(gpu, 1, "vkMapMemory (readback) failed (%d)", (int)vr);
     for (int y = 0; y < t->height; ++y)
@@ -684,4 +751,30 @@ submit:
                (const unsigned char *)map + (VkDeviceSize)y * t->row_pitch, (size_t)t->width * 16);
     vkUnmapMemory(gpu->device, t->readback.memory);
     return 0;
+}
+
+int demo_target_render(demo_gpu *gpu, demo_target *t, const float clear[4], demo_record_fn record,
+                       void *user, float *rgba) {
+    if (begin_commands(gpu, t) != 0)
+        return 1;
+    begin_rendering(t, clear);
+    VkViewport vp = {0.0f, 0.0f, (float)t->width, (float)t->height, 0.0f, 1.0f};
+    VkRect2D sc = {{0, 0}, {(uint32_t)t->width, (uint32_t)t->height}};
+    vkCmdSetViewport(t->cmd, 0, 1, &vp);
+    vkCmdSetScissor(t->cmd, 0, 1, &sc);
+    int rc = record ? record(user, t->cmd) : 0;
+    end_rendering(t);
+    /* rgba == NULL: a timed frame, no readback. */
+    if (rgba)
+        record_readback(t);
+    VkResult vr = vkEndCommandBuffer(t->cmd);
+    if (vr != VK_SUCCESS)
+        return fail(gpu, 1, "vkEndCommandBuffer failed (%d)", (int)vr);
+    if (rc != 0)
+        return rc; /* recorded, but not worth submitting */
+    if (submit_and_wait(gpu, t) != 0)
+        return 1;
+    if (!rgba)
+        return 0;
+    return read_pixels(gpu, t, rgba);
 }
