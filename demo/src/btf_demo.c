@@ -133,6 +133,156 @@ static int check_extension(const char *option, const char *path, const char *ext
     return 0;
 }
 
+/* The options that take a value (the next argument). */
+static int takes_value(const char *a) {
+    static const char *const names[] = {
+        "--material", "--dataset", "--out",   "--exr",   "--figure", "--device", "--size",
+        "--frames",   "--tiles",   "--lobes", "--light", "--camera", "--mode",   "--format",
+    };
+    for (size_t k = 0; k < sizeof names / sizeof names[0]; ++k)
+        if (!strcmp(a, names[k]))
+            return 1;
+    return 0;
+}
+
+/* A flag without a value: 0 when set, -1 after --help or --version (nothing
+ * more to do), 1 when a is no such flag. */
+static int parse_flag(const char *a, options *o) {
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+        usage(stdout);
+        return -1;
+    } else if (!strcmp(a, "--version")) {
+        printf("btf-demo (btfkit) %s\n", BTF_VERSION_STRING);
+        return -1;
+    } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+        o->quiet = 1;
+    } else if (!strcmp(a, "--nearest-view")) {
+        o->variant |= BTF_VK_VARIANT_NEAREST_VIEW;
+        o->app.raw_nearest_view = 1;
+    } else if (!strcmp(a, "--nearest-light")) {
+        o->variant |= BTF_VK_VARIANT_NEAREST_LIGHT;
+        o->app.raw_nearest_light = 1;
+    } else if (!strcmp(a, "--any-dataset")) {
+        o->app.any_dataset = 1;
+    } else if (!strcmp(a, "--exact")) {
+        o->variant |= BTF_VK_VARIANT_EXACT;
+    } else if (!strcmp(a, "--nearest-texel")) {
+        o->app.filter = BTF_VK_FILTER_NEAREST;
+        o->app.mip_levels = 1;
+    } else if (!strcmp(a, "--patch")) {
+        o->patch = 1;
+    } else if (!strcmp(a, "--bench")) {
+        o->bench = 1;
+    } else if (!strcmp(a, "--json")) {
+        o->json = 1;
+    } else if (!strcmp(a, "--validate")) {
+        o->app.validate = 1;
+    } else {
+        return 1;
+    }
+    return 0;
+}
+
+/* An integer value of option a in lo..hi: 0, or 2 after saying what is expected. */
+static int int_value(const char *a, const char *v, int lo, int hi, int *out) {
+    if (parse_int(v, lo, hi, out))
+        return 0;
+    fprintf(stderr, "btf-demo: %s %s: expected %d..%d\n", a, v, lo, hi);
+    return 2;
+}
+
+/* A THETA,PHI value of option a: 0, or 2 after saying what is expected. */
+static int pair_value(const char *a, const char *v, float out[2]) {
+    if (parse_pair(v, out))
+        return 0;
+    fprintf(stderr, "btf-demo: %s %s: expected THETA,PHI in degrees\n", a, v);
+    return 2;
+}
+
+static int mode_value(const char *v, demo_mode *out) {
+    if (!strcmp(v, "proposed")) {
+        *out = DEMO_MODE_PROPOSED;
+    } else if (!strcmp(v, "lafortune")) {
+        *out = DEMO_MODE_LAFORTUNE;
+    } else if (!strcmp(v, "raw")) {
+        *out = DEMO_MODE_RAW;
+    } else if (!strcmp(v, "lambert")) {
+        *out = DEMO_MODE_LAMBERT;
+    } else {
+        fprintf(stderr, "btf-demo: --mode %s: expected proposed, lafortune, raw or lambert\n", v);
+        return 2;
+    }
+    return 0;
+}
+
+static int format_value(const char *v, btf_vk_param_format *out) {
+    if (!strcmp(v, "float32")) {
+        *out = BTF_VK_PARAM_FLOAT32;
+    } else if (!strcmp(v, "float16")) {
+        *out = BTF_VK_PARAM_FLOAT16;
+    } else if (!strcmp(v, "unorm8")) {
+        *out = BTF_VK_PARAM_UNORM8;
+    } else {
+        fprintf(stderr, "btf-demo: --format %s: expected float32, float16 or unorm8\n", v);
+        return 2;
+    }
+    return 0;
+}
+
+/* Option a (one that takes_value) with its value v: 0, or 2 for a bad value. */
+static int parse_value(const char *a, const char *v, options *o) {
+    if (!strcmp(a, "--material")) {
+        o->app.material = v;
+    } else if (!strcmp(a, "--dataset")) {
+        o->app.dataset = v;
+    } else if (!strcmp(a, "--out")) {
+        o->out = v;
+    } else if (!strcmp(a, "--exr")) {
+        o->exr = v;
+    } else if (!strcmp(a, "--figure")) {
+        o->figure = v;
+    } else if (!strcmp(a, "--device")) {
+        o->app.device = v;
+    } else if (!strcmp(a, "--size")) {
+        if (int_value(a, v, 16, 4096, &o->size) != 0)
+            return 2;
+        o->size_given = 1;
+    } else if (!strcmp(a, "--frames")) {
+        return int_value(a, v, 1, 10000, &o->frames);
+    } else if (!strcmp(a, "--tiles")) {
+        return int_value(a, v, 1, 256, &o->tiles);
+    } else if (!strcmp(a, "--lobes")) {
+        return int_value(a, v, 1, 4, &o->app.lobes);
+    } else if (!strcmp(a, "--light")) {
+        return pair_value(a, v, o->light);
+    } else if (!strcmp(a, "--camera")) {
+        return pair_value(a, v, o->camera);
+    } else if (!strcmp(a, "--mode")) {
+        return mode_value(v, &o->mode);
+    } else if (!strcmp(a, "--format")) {
+        return format_value(v, &o->app.format);
+    }
+    return 0;
+}
+
+/* Options that do not go together, and output names that do not say PNG or
+ * OpenEXR. */
+static int check_options(const options *o) {
+    if (o->bench && o->figure) {
+        fprintf(stderr, "btf-demo: --bench and --figure are separate runs\n");
+        return 2;
+    }
+    if (o->json && !o->bench) {
+        fprintf(stderr, "btf-demo: --json goes with --bench\n");
+        return 2;
+    }
+    if (!check_extension("--out", o->out, ".png", "PNG") ||
+        (o->figure && !check_extension("--figure", o->figure, ".png", "PNG")) ||
+        (o->exr && !check_extension("--exr", o->exr, ".exr", "OpenEXR")))
+        return 2;
+    return 0;
+}
+
 static int parse_args(int argc, char **argv, options *o) {
     memset(o, 0, sizeof *o);
     o->out = "sphere.png";
@@ -147,135 +297,26 @@ static int parse_args(int argc, char **argv, options *o) {
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-#define NEED_VALUE                                                                                 \
-    if (!v) {                                                                                      \
-        fprintf(stderr, "btf-demo: %s needs a value\n", a);                                        \
-        return 2;                                                                                  \
-    }                                                                                              \
-    ++i;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            usage(stdout);
-            return -1;
-        } else if (!strcmp(a, "--version")) {
-            printf("btf-demo (btfkit) %s\n", BTF_VERSION_STRING);
-            return -1;
-        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            o->quiet = 1;
-        } else if (!strcmp(a, "--material")) {
-            NEED_VALUE o->app.material = v;
-        } else if (!strcmp(a, "--dataset")) {
-            NEED_VALUE o->app.dataset = v;
-        } else if (!strcmp(a, "--out")) {
-            NEED_VALUE o->out = v;
-        } else if (!strcmp(a, "--exr")) {
-            NEED_VALUE o->exr = v;
-        } else if (!strcmp(a, "--figure")) {
-            NEED_VALUE o->figure = v;
-        } else if (!strcmp(a, "--device")) {
-            NEED_VALUE o->app.device = v;
-        } else if (!strcmp(a, "--size")) {
-            NEED_VALUE if (!parse_int(v, 16, 4096, &o->size)) {
-                fprintf(stderr, "btf-demo: --size %s: expected 16..4096\n", v);
-                return 2;
-            }
-            o->size_given = 1;
-        } else if (!strcmp(a, "--frames")) {
-            NEED_VALUE if (!parse_int(v, 1, 10000, &o->frames)) {
-                fprintf(stderr, "btf-demo: --frames %s: expected 1..10000\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--tiles")) {
-            NEED_VALUE if (!parse_int(v, 1, 256, &o->tiles)) {
-                fprintf(stderr, "btf-demo: --tiles %s: expected 1..256\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--lobes")) {
-            NEED_VALUE if (!parse_int(v, 1, 4, &o->app.lobes)) {
-                fprintf(stderr, "btf-demo: --lobes %s: expected 1..4\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--light")) {
-            NEED_VALUE if (!parse_pair(v, o->light)) {
-                fprintf(stderr, "btf-demo: --light %s: expected THETA,PHI in degrees\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--camera")) {
-            NEED_VALUE if (!parse_pair(v, o->camera)) {
-                fprintf(stderr, "btf-demo: --camera %s: expected THETA,PHI in degrees\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--mode")) {
-            NEED_VALUE if (!strcmp(v, "proposed")) {
-                o->mode = DEMO_MODE_PROPOSED;
-            }
-            else if (!strcmp(v, "lafortune")) {
-                o->mode = DEMO_MODE_LAFORTUNE;
-            }
-            else if (!strcmp(v, "raw")) {
-                o->mode = DEMO_MODE_RAW;
-            }
-            else if (!strcmp(v, "lambert")) {
-                o->mode = DEMO_MODE_LAMBERT;
-            }
-            else {
-                fprintf(stderr,
-                        "btf-demo: --mode %s: expected proposed, lafortune, raw or lambert\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--format")) {
-            NEED_VALUE if (!strcmp(v, "float32")) {
-                o->app.format = BTF_VK_PARAM_FLOAT32;
-            }
-            else if (!strcmp(v, "float16")) {
-                o->app.format = BTF_VK_PARAM_FLOAT16;
-            }
-            else if (!strcmp(v, "unorm8")) {
-                o->app.format = BTF_VK_PARAM_UNORM8;
-            }
-            else {
-                fprintf(stderr, "btf-demo: --format %s: expected float32, float16 or unorm8\n", v);
-                return 2;
-            }
-        } else if (!strcmp(a, "--nearest-view")) {
-            o->variant |= BTF_VK_VARIANT_NEAREST_VIEW;
-            o->app.raw_nearest_view = 1;
-        } else if (!strcmp(a, "--nearest-light")) {
-            o->variant |= BTF_VK_VARIANT_NEAREST_LIGHT;
-            o->app.raw_nearest_light = 1;
-        } else if (!strcmp(a, "--any-dataset")) {
-            o->app.any_dataset = 1;
-        } else if (!strcmp(a, "--exact")) {
-            o->variant |= BTF_VK_VARIANT_EXACT;
-        } else if (!strcmp(a, "--nearest-texel")) {
-            o->app.filter = BTF_VK_FILTER_NEAREST;
-            o->app.mip_levels = 1;
-        } else if (!strcmp(a, "--patch")) {
-            o->patch = 1;
-        } else if (!strcmp(a, "--bench")) {
-            o->bench = 1;
-        } else if (!strcmp(a, "--json")) {
-            o->json = 1;
-        } else if (!strcmp(a, "--validate")) {
-            o->app.validate = 1;
-        } else {
+        int rc = parse_flag(a, o);
+        if (rc != 1) {
+            if (rc != 0)
+                return rc;
+            continue;
+        }
+        if (!takes_value(a)) {
             fprintf(stderr, "btf-demo: unknown option '%s' (see --help)\n", a);
             return 2;
         }
-#undef NEED_VALUE
+        if (!v) {
+            fprintf(stderr, "btf-demo: %s needs a value\n", a);
+            return 2;
+        }
+        ++i;
+        rc = parse_value(a, v, o);
+        if (rc != 0)
+            return rc;
     }
-    if (o->bench && o->figure) {
-        fprintf(stderr, "btf-demo: --bench and --figure are separate runs\n");
-        return 2;
-    }
-    if (o->json && !o->bench) {
-        fprintf(stderr, "btf-demo: --json goes with --bench\n");
-        return 2;
-    }
-    if (!check_extension("--out", o->out, ".png", "PNG") ||
-        (o->figure && !check_extension("--figure", o->figure, ".png", "PNG")) ||
-        (o->exr && !check_extension("--exr", o->exr, ".exr", "OpenEXR")))
-        return 2;
-    return 0;
+    return check_options(o);
 }
 
 static double now_seconds(void) {
