@@ -936,171 +936,212 @@ static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, c
     return rv;
 }
 
+/* The buffers btf__material_write_ex owns; all freed in one place. */
+typedef struct write_bufs {
+    float *view_tab;
+    float *light_tab;
+    int *part_views;
+    unsigned char *wbuf;
+    uint32_t *crcs;
+} write_bufs;
+
+static void free_write_bufs(const btf_allocator *a, write_bufs *b) {
+    btf__free(a, b->view_tab);
+    btf__free(a, b->light_tab);
+    btf__free(a, b->part_views);
+    btf__free(a, b->wbuf);
+    btf__free(a, b->crcs);
+}
+
+/* What every part of one material write shares. */
+typedef struct part_writer {
+    const btf_material *m;
+    const btf__material_write_override *ov;
+    const write_bufs *b;
+    int n_parts;
+    uint16_t type;
+} part_writer;
+
+static exr_compression_t part_compression(const btf__material_write_override *ov) {
+    return ov && ov->uncompressed      ? EXR_COMPRESSION_NONE
+           : ov && ov->single_line_zip ? EXR_COMPRESSION_ZIPS
+                                       : MATERIAL_COMPRESSION;
+}
+
+/* Adds the part of view v with its required attributes and its channels. */
+static exr_result_t add_view_part(exr_context_t ctx, const part_writer *w, int v, int *part) {
+    const btf_material *m = w->m;
+    char name[32];
+    part_name(name, sizeof name, v);
+    exr_result_t rv = exr_add_part(ctx, name, EXR_STORAGE_SCANLINE, part);
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_initialize_required_attr_simple(ctx, *part, m->width, m->height,
+                                                 part_compression(w->ov));
+    for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
+        for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
+            char ch[64];
+            if (!stored_param(m->model, m->lobe_shape, k, c))
+                continue;
+            channel_name(ch, sizeof ch, m->model, m->lobe_shape, k, c);
+            rv = exr_add_channel(ctx, *part, ch, (exr_pixel_type_t)w->type,
+                                 EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+        }
+    return rv;
+}
+
+static part_attrs view_part_attrs(const part_writer *w, int v) {
+    const btf_material *m = w->m;
+    const btf__material_write_override *ov = w->ov;
+    size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
+    size_t per_view_range = (size_t)m->n_lights * 3 * 2;
+    part_attrs pa = {
+        .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
+        .lobes = m->lobes,
+        .n_params = m->n_params,
+        .width = m->width,
+        .height = m->height,
+        .n_views = m->n_views,
+        .n_lights = m->n_lights,
+        .n_parts = w->n_parts + (ov ? ov->n_parts_delta : 0),
+        .view = v,
+        .poly_degree = m->poly_degree,
+        .model = btf_model_name(m->model),
+        .sampling = btf_sampling_kind_name(m->sampling),
+        .precision = precision_name(m->precision),
+        .mapping = btf_mapping_name(m->mapping),
+        .lobe_shape = btf_lobe_shape_name(m->lobe_shape),
+        .settings = m->settings,
+        .dataset = m->dataset,
+        .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},
+        .view_dirs = w->b->view_tab,
+        .n_view_dirs = m->n_views * DIR_FLOATS,
+        .light_dirs = w->b->light_tab,
+        .n_light_dirs = m->n_lights * DIR_FLOATS,
+        .poly = m->poly_degree > 0 ? m->poly + (size_t)v * per_view_poly : NULL,
+        .n_poly = m->poly_degree > 0 ? (int32_t)per_view_poly : 0,
+        .poly_range = m->poly_degree > 0 ? m->poly_range + (size_t)v * per_view_range : NULL,
+        .n_poly_range = m->poly_degree > 0 ? (int32_t)per_view_range : 0,
+        .params_crc = w->b->crcs[v] ^ (ov ? ov->params_crc_xor : 0u),
+    };
+    pa.header_crc = header_crc(&pa);
+    return pa;
+}
+
+/* Parts in ascending view order: the order is part of the format, so a
+ * merge of shards reproduces a single run byte for byte. */
+static exr_result_t define_parts(exr_context_t ctx, const part_writer *w, const char **stage) {
+    exr_result_t rv = EXR_ERR_SUCCESS;
+    for (int v = 0; v < w->m->n_views && rv == EXR_ERR_SUCCESS; v++) {
+        if (!w->m->params[v])
+            continue;
+        int part = -1;
+        *stage = "define parts";
+        rv = add_view_part(ctx, w, v, &part);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        part_attrs pa = view_part_attrs(w, v);
+        rv = set_part_attrs(ctx, part, &pa);
+        w->b->part_views[part] = v;
+    }
+    return rv;
+}
+
+/* Writes the whole OpenEXR file through io; *stage names the step a failure
+ * happened in. */
+static exr_result_t write_material_exr(exr_io *io, const char *tmp, const part_writer *w,
+                                       int max_threads, const char **stage) {
+    exr_context_t ctx = NULL;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_write_error;
+    init.user_data = io;
+    init.write_fn = io_write;
+    /* Explicit, so that a process-wide default set by someone else cannot
+     * change the bytes of the file. */
+    init.zip_level = MATERIAL_ZIP_LEVEL;
+    *stage = "start";
+    exr_result_t rv = exr_start_write(&ctx, tmp, EXR_WRITE_FILE_DIRECTLY, &init);
+    if (rv == EXR_ERR_SUCCESS)
+        rv = define_parts(ctx, w, stage);
+    if (rv == EXR_ERR_SUCCESS) {
+        *stage = "write the header";
+        rv = exr_write_header(ctx);
+        /* Sent out now, so that a full disk is blamed on the right stage. */
+        if (rv == EXR_ERR_SUCCESS && !io_flush(io))
+            rv = EXR_ERR_WRITE_IO;
+    }
+    if (rv == EXR_ERR_SUCCESS) {
+        *stage = "write parameter data";
+        int bytes = w->m->precision == BTF_PRECISION_HALF ? 2 : 4;
+        rv = write_all_chunks(ctx, w->m, w->b->part_views, w->n_parts, bytes, w->type, max_threads);
+    }
+    if (rv == EXR_ERR_SUCCESS)
+        *stage = "finish";
+    /* exr_finish writes the chunk offset tables, so it is part of the write. */
+    exr_result_t frv = ctx ? exr_finish(&ctx) : EXR_ERR_SUCCESS;
+    if (rv == EXR_ERR_SUCCESS)
+        rv = frv;
+    if (rv == EXR_ERR_SUCCESS && !io_flush(io))
+        rv = EXR_ERR_WRITE_IO;
+    return rv;
+}
+
+/* Writes the file into the temporary file tmp, then puts it in place. */
+static btf_result write_via_temp(const char *path, const char *tmp, const part_writer *w,
+                                 int max_threads, btf_error *err) {
+    exr_io io = {
+        .fd = open(tmp, O_WRONLY | O_TRUNC), .size = -1, .wbuf = w->b->wbuf, .wcap = WRITE_BUFFER};
+    if (io.fd < 0)
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot open %s: %s", path, tmp, strerror(errno));
+    const char *stage = "open";
+    exr_result_t rv = write_material_exr(&io, tmp, w, max_threads, &stage);
+    if (rv != EXR_ERR_SUCCESS) {
+        btf_result r =
+            btf__fail(err, rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_IO,
+                      "%s: OpenEXR failed to %s: %s", path, stage, exr_message(&io, rv));
+        close(io.fd);
+        return r;
+    }
+    if (close(io.fd) != 0)
+        return btf__fail(err, BTF_ERROR_IO, "%s: cannot finish writing: %s", path, strerror(errno));
+    return btf_temp_file_commit(tmp, path, err);
+}
+
 btf_result btf__material_write_ex(const char *path, const btf_material *m,
                                   const btf__material_write_override *ov, btf_error *err) {
     if (!path || !m)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "btf_material_write: path and material are required");
     int n_parts = 0;
-    uint32_t *crcs = NULL;
+    write_bufs b = {0};
     const int max_threads = ov ? ov->threads : 0;
-    btf_result r = check_for_write(path, m, max_threads, &n_parts, &crcs, err);
+    btf_result r = check_for_write(path, m, max_threads, &n_parts, &b.crcs, err);
     if (r != BTF_OK)
         return r;
 
     const btf_allocator *a = &m->allocator;
-    int bytes = m->precision == BTF_PRECISION_HALF ? 2 : 4;
-    uint16_t type = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
-    float *view_tab = dir_table(a, m->view_dirs, m->n_views);
-    float *light_tab = dir_table(a, m->light_dirs, m->n_lights);
-    int *part_views = btf__alloc(a, (size_t)n_parts * sizeof(int));
-    unsigned char *wbuf = btf__alloc(a, WRITE_BUFFER);
-    if (!view_tab || !light_tab || !part_views || !wbuf) {
-        btf__free(a, view_tab);
-        btf__free(a, light_tab);
-        btf__free(a, part_views);
-        btf__free(a, wbuf);
-        btf__free(a, crcs);
+    b.view_tab = dir_table(a, m->view_dirs, m->n_views);
+    b.light_tab = dir_table(a, m->light_dirs, m->n_lights);
+    b.part_views = btf__alloc(a, (size_t)n_parts * sizeof(int));
+    b.wbuf = btf__alloc(a, WRITE_BUFFER);
+    if (!b.view_tab || !b.light_tab || !b.part_views || !b.wbuf) {
+        free_write_bufs(a, &b);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
-
     char tmp[4096];
     r = btf_temp_file_create(path, tmp, sizeof tmp, err);
-    if (r != BTF_OK) {
-        btf__free(a, view_tab);
-        btf__free(a, light_tab);
-        btf__free(a, part_views);
-        btf__free(a, wbuf);
-        btf__free(a, crcs);
-        return r;
-    }
-    exr_io io = {
-        .fd = open(tmp, O_WRONLY | O_TRUNC), .size = -1, .wbuf = wbuf, .wcap = WRITE_BUFFER};
-    exr_context_t ctx = NULL;
-    exr_result_t rv = EXR_ERR_SUCCESS;
-    const char *stage = "open";
-    if (io.fd < 0) {
-        r = btf__fail(err, BTF_ERROR_IO, "%s: cannot open %s: %s", path, tmp, strerror(errno));
-        goto done;
-    }
-
-    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
-    init.error_handler_fn = on_exr_write_error;
-    init.user_data = &io;
-    init.write_fn = io_write;
-    /* Explicit, so that a process-wide default set by someone else cannot
-     * change the bytes of the file. */
-    init.zip_level = MATERIAL_ZIP_LEVEL;
-    stage = "start";
-    rv = exr_start_write(&ctx, tmp, EXR_WRITE_FILE_DIRECTLY, &init);
-
-    size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
-    size_t per_view_range = (size_t)m->n_lights * 3 * 2;
-    /* Parts in ascending view order: the order is part of the format, so a
-     * merge of shards reproduces a single run byte for byte. */
-    for (int v = 0; v < m->n_views && rv == EXR_ERR_SUCCESS; v++) {
-        if (!m->params[v])
-            continue;
-        char name[32];
-        part_name(name, sizeof name, v);
-        int part = -1;
-        stage = "define parts";
-        rv = exr_add_part(ctx, name, EXR_STORAGE_SCANLINE, &part);
-        if (rv == EXR_ERR_SUCCESS)
-            rv = exr_initialize_required_attr_simple(ctx, part, m->width, m->height,
-                                                     ov && ov->uncompressed ? EXR_COMPRESSION_NONE
-                                                     : ov && ov->single_line_zip
-                                                         ? EXR_COMPRESSION_ZIPS
-                                                         : MATERIAL_COMPRESSION);
-        for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
-            for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
-                char ch[64];
-                if (!stored_param(m->model, m->lobe_shape, k, c))
-                    continue;
-                channel_name(ch, sizeof ch, m->model, m->lobe_shape, k, c);
-                rv = exr_add_channel(ctx, part, ch, (exr_pixel_type_t)type,
-                                     EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
-            }
-        if (rv != EXR_ERR_SUCCESS)
-            break;
-        part_attrs pa = {
-            .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
-            .lobes = m->lobes,
-            .n_params = m->n_params,
-            .width = m->width,
-            .height = m->height,
-            .n_views = m->n_views,
-            .n_lights = m->n_lights,
-            .n_parts = n_parts + (ov ? ov->n_parts_delta : 0),
-            .view = v,
-            .poly_degree = m->poly_degree,
-            .model = btf_model_name(m->model),
-            .sampling = btf_sampling_kind_name(m->sampling),
-            .precision = precision_name(m->precision),
-            .mapping = btf_mapping_name(m->mapping),
-            .lobe_shape = btf_lobe_shape_name(m->lobe_shape),
-            .settings = m->settings,
-            .dataset = m->dataset,
-            .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},
-            .view_dirs = view_tab,
-            .n_view_dirs = m->n_views * DIR_FLOATS,
-            .light_dirs = light_tab,
-            .n_light_dirs = m->n_lights * DIR_FLOATS,
-            .poly = m->poly_degree > 0 ? m->poly + (size_t)v * per_view_poly : NULL,
-            .n_poly = m->poly_degree > 0 ? (int32_t)per_view_poly : 0,
-            .poly_range = m->poly_degree > 0 ? m->poly_range + (size_t)v * per_view_range : NULL,
-            .n_poly_range = m->poly_degree > 0 ? (int32_t)per_view_range : 0,
-            .params_crc = crcs[v] ^ (ov ? ov->params_crc_xor : 0u),
+    if (r == BTF_OK) {
+        part_writer w = {
+            .m = m,
+            .ov = ov,
+            .b = &b,
+            .n_parts = n_parts,
+            .type = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT,
         };
-        pa.header_crc = header_crc(&pa);
-        rv = set_part_attrs(ctx, part, &pa);
-        part_views[part] = v;
+        r = write_via_temp(path, tmp, &w, max_threads, err);
+        if (r != BTF_OK)
+            btf_temp_file_discard(tmp);
     }
-    if (rv == EXR_ERR_SUCCESS) {
-        stage = "write the header";
-        rv = exr_write_header(ctx);
-        /* Sent out now, so that a full disk is blamed on the right stage. */
-        if (rv == EXR_ERR_SUCCESS && !io_flush(&io))
-            rv = EXR_ERR_WRITE_IO;
-    }
-
-    if (rv == EXR_ERR_SUCCESS) {
-        stage = "write parameter data";
-        rv = write_all_chunks(ctx, m, part_views, n_parts, bytes, type, max_threads);
-    }
-    if (rv == EXR_ERR_SUCCESS)
-        stage = "finish";
-    {
-        /* exr_finish writes the chunk offset tables, so it is part of the write. */
-        exr_result_t frv = ctx ? exr_finish(&ctx) : EXR_ERR_SUCCESS;
-        if (rv == EXR_ERR_SUCCESS)
-            rv = frv;
-        if (rv == EXR_ERR_SUCCESS && !io_flush(&io))
-            rv = EXR_ERR_WRITE_IO;
-    }
-    if (rv != EXR_ERR_SUCCESS) {
-        r = btf__fail(err, rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_IO,
-                      "%s: OpenEXR failed to %s: %s", path, stage, exr_message(&io, rv));
-        goto done;
-    }
-    if (close(io.fd) != 0) {
-        io.fd = -1;
-        r = btf__fail(err, BTF_ERROR_IO, "%s: cannot finish writing: %s", path, strerror(errno));
-        goto done;
-    }
-    io.fd = -1;
-    r = btf_temp_file_commit(tmp, path, err);
-
-done:
-    if (io.fd >= 0)
-        close(io.fd);
-    if (r != BTF_OK)
-        btf_temp_file_discard(tmp);
-    btf__free(a, view_tab);
-    btf__free(a, light_tab);
-    btf__free(a, part_views);
-    btf__free(a, wbuf);
-    btf__free(a, crcs);
+    free_write_bufs(a, &b);
     return r;
 }
 
