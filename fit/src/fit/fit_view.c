@@ -777,6 +777,91 @@ static int percentile(const size_t *hist, int max, size_t total, double q) {
     return max;
 }
 
+/* Takes the view's working buffers from ws; false when one is missing.
+ * *hist: room for the iteration histogram, wanted only with stats. */
+static bool take_buffers(job *j, btf_fit_workspace *ws, int laf, int remap, bool want_hist,
+                         size_t **hist) {
+    const int threads = j->threads;
+    const size_t fits = j->texels * 3;
+    const size_t nl = (size_t)j->n_lights, n_ranges = (size_t)threads * nl * 3;
+    size_t samples;
+    /* the products are checked once: every other size below is smaller */
+    int ok = btf__mul_size(fits, nl, &samples) && btf__mul_size(samples, sizeof(float), &samples);
+    if (ok) {
+        j->err_sums = ws_take(ws, WS_ERR_SUMS, j->n_chunks * 6 * sizeof(double), 0);
+        ok = j->err_sums != NULL;
+    }
+    if (ok && laf) {
+        j->its = ws_take(ws, WS_ITS, fits * sizeof *j->its, 0);
+        j->stops = ws_take(ws, WS_STOPS, fits * sizeof *j->stops, 0);
+        j->scratch =
+            ws_take(ws, WS_SCRATCH, (size_t)threads * CHUNK_TEXELS * 3 * nl * sizeof(float), 0);
+        /* room for every iteration count; only the part up to the largest
+         * count seen is cleared and touched */
+        *hist = want_hist ? ws_take(ws, WS_HIST, (MAX_ITER_COUNT + 1) * sizeof **hist, 0) : NULL;
+        ok = j->its && j->stops && j->scratch && (*hist || !want_hist);
+    }
+    if (ok && remap) {
+        j->recon = ws_take(ws, WS_RECON, samples, 1);
+        j->meas = ws_take(ws, WS_MEAS, samples, 1);
+        j->img_err = ws_take(ws, WS_IMG_ERR, nl * 3 * 2 * sizeof(double), 0);
+        j->wrange = ws_take(ws, WS_WRANGE, n_ranges * 4 * sizeof(float), 0);
+        j->wnan = ws_take(ws, WS_WNAN, (size_t)threads, 0);
+        ok = j->recon && j->meas && j->img_err && j->wrange && j->wnan;
+        for (size_t k = 0; ok && k < n_ranges; k++) {
+            j->wrange[4 * k] = j->wrange[4 * k + 2] = INFINITY;
+            j->wrange[4 * k + 1] = j->wrange[4 * k + 3] = -INFINITY;
+        }
+        if (ok)
+            memset(j->wnan, 0, (size_t)threads);
+    }
+    return ok;
+}
+
+/* Mean absolute and root mean square errors, overall and per channel. */
+static void fill_error_stats(const job *j, int remap, btf_fit_view_stats *stats) {
+    double sum[6] = {0};
+    if (remap) {
+        for (size_t im = 0; im < (size_t)j->n_lights * 3; im++) {
+            sum[im % 3] += j->img_err[2 * im];
+            sum[3 + im % 3] += j->img_err[2 * im + 1];
+        }
+    } else {
+        for (size_t c = 0; c < j->n_chunks; c++)
+            for (int k = 0; k < 6; k++)
+                sum[k] += j->err_sums[c * 6 + k];
+    }
+    double per_channel = (double)j->texels * (double)j->n_lights;
+    for (int c = 0; c < 3; c++) {
+        stats->mae_channel[c] = sum[c] / per_channel;
+        stats->rmse_channel[c] = sqrt(sum[3 + c] / per_channel);
+    }
+    stats->mae = (sum[0] + sum[1] + sum[2]) / (3.0 * per_channel);
+    stats->rmse = sqrt((sum[3] + sum[4] + sum[5]) / (3.0 * per_channel));
+}
+
+/* Fit count, stop reasons and iteration count statistics of a Lafortune fit. */
+static void fill_iteration_stats(const job *j, size_t *hist, btf_fit_view_stats *stats) {
+    const size_t fits = j->texels * 3;
+    /* a shared fit is one per texel: its count is channel 0's */
+    const size_t step = j->shared ? 3 : 1, n_fits = fits / step;
+    stats->fits = n_fits;
+    int max_it = 0;
+    for (size_t i = 0; i < fits; i += step)
+        max_it = j->its[i] > max_it ? j->its[i] : max_it;
+    memset(hist, 0, ((size_t)max_it + 1) * sizeof *hist);
+    double it_sum = 0.0;
+    for (size_t i = 0; i < fits; i += step) {
+        it_sum += j->its[i];
+        if (j->stops[i] < BTF_LM_STOP_COUNT)
+            stats->stop_counts[j->stops[i]]++;
+        hist[j->its[i]]++;
+    }
+    stats->iterations_mean = it_sum / (double)n_fits;
+    stats->iterations_median = percentile(hist, max_it, n_fits, 0.5);
+    stats->iterations_p99 = percentile(hist, max_it, n_fits, 0.99);
+}
+
 btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats, btf_error *err) {
     const double t_start = now_s();
     job *j = NULL;
@@ -807,47 +892,16 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     int threads = btf__thread_count(info->threads < 1 ? 1 : info->threads, BTF__MAX_THREADS);
     const int laf = j->model == BTF_MODEL_LAFORTUNE || j->model == BTF_MODEL_LAFORTUNE_POLY;
     const int remap = j->model == BTF_MODEL_LAFORTUNE_POLY && j->degree > 0;
-    const size_t fits = j->texels * 3;
     j->threads = threads;
     btf_linear_fitter *lin = NULL;
-    size_t samples, *hist = NULL;
+    size_t *hist = NULL;
 
     r = btf_material_alloc_view(j->mat, j->view, err);
     if (r != BTF_OK)
         goto done;
     j->params = j->mat->params[j->view];
     j->n_chunks = (j->texels + CHUNK_TEXELS - 1) / CHUNK_TEXELS;
-    const size_t nl = (size_t)j->n_lights, n_ranges = (size_t)threads * nl * 3;
-    /* the products are checked once: every other size below is smaller */
-    int ok = btf__mul_size(fits, nl, &samples) && btf__mul_size(samples, sizeof(float), &samples);
-    if (ok) {
-        j->err_sums = ws_take(ws, WS_ERR_SUMS, j->n_chunks * 6 * sizeof(double), 0);
-        ok = j->err_sums != NULL;
-    }
-    if (ok && laf) {
-        j->its = ws_take(ws, WS_ITS, fits * sizeof *j->its, 0);
-        j->stops = ws_take(ws, WS_STOPS, fits * sizeof *j->stops, 0);
-        j->scratch =
-            ws_take(ws, WS_SCRATCH, (size_t)threads * CHUNK_TEXELS * 3 * nl * sizeof(float), 0);
-        /* room for every iteration count; only the part up to the largest
-         * count seen is cleared and touched */
-        hist = stats ? ws_take(ws, WS_HIST, (MAX_ITER_COUNT + 1) * sizeof *hist, 0) : NULL;
-        ok = j->its && j->stops && j->scratch && (hist || !stats);
-    }
-    if (ok && remap) {
-        j->recon = ws_take(ws, WS_RECON, samples, 1);
-        j->meas = ws_take(ws, WS_MEAS, samples, 1);
-        j->img_err = ws_take(ws, WS_IMG_ERR, nl * 3 * 2 * sizeof(double), 0);
-        j->wrange = ws_take(ws, WS_WRANGE, n_ranges * 4 * sizeof(float), 0);
-        j->wnan = ws_take(ws, WS_WNAN, (size_t)threads, 0);
-        ok = j->recon && j->meas && j->img_err && j->wrange && j->wnan;
-        for (size_t k = 0; ok && k < n_ranges; k++) {
-            j->wrange[4 * k] = j->wrange[4 * k + 2] = INFINITY;
-            j->wrange[4 * k + 1] = j->wrange[4 * k + 3] = -INFINITY;
-        }
-        if (ok)
-            memset(j->wnan, 0, (size_t)threads);
-    }
+    bool ok = take_buffers(j, ws, laf, remap, stats != NULL, &hist);
     j->batch = laf && j->lobes == 1;
     j->shared = laf && j->mat->lobe_shape == BTF_LOBE_SHAPE_SHARED;
     if (!ok) {
@@ -881,43 +935,9 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         stats->seconds_fit = t1 - t0;
         stats->seconds_poly = t2 - t1;
         stats->remap_identity = atomic_load(&j->identity);
-        double sum[6] = {0};
-        if (remap) {
-            for (size_t im = 0; im < (size_t)j->n_lights * 3; im++) {
-                sum[im % 3] += j->img_err[2 * im];
-                sum[3 + im % 3] += j->img_err[2 * im + 1];
-            }
-        } else {
-            for (size_t c = 0; c < j->n_chunks; c++)
-                for (int k = 0; k < 6; k++)
-                    sum[k] += j->err_sums[c * 6 + k];
-        }
-        double per_channel = (double)j->texels * (double)j->n_lights;
-        for (int c = 0; c < 3; c++) {
-            stats->mae_channel[c] = sum[c] / per_channel;
-            stats->rmse_channel[c] = sqrt(sum[3 + c] / per_channel);
-        }
-        stats->mae = (sum[0] + sum[1] + sum[2]) / (3.0 * per_channel);
-        stats->rmse = sqrt((sum[3] + sum[4] + sum[5]) / (3.0 * per_channel));
-        if (laf) {
-            /* a shared fit is one per texel: its count is channel 0's */
-            const size_t step = j->shared ? 3 : 1, n_fits = fits / step;
-            stats->fits = n_fits;
-            int max_it = 0;
-            for (size_t i = 0; i < fits; i += step)
-                max_it = j->its[i] > max_it ? j->its[i] : max_it;
-            memset(hist, 0, ((size_t)max_it + 1) * sizeof *hist);
-            double it_sum = 0.0;
-            for (size_t i = 0; i < fits; i += step) {
-                it_sum += j->its[i];
-                if (j->stops[i] < BTF_LM_STOP_COUNT)
-                    stats->stop_counts[j->stops[i]]++;
-                hist[j->its[i]]++;
-            }
-            stats->iterations_mean = it_sum / (double)n_fits;
-            stats->iterations_median = percentile(hist, max_it, n_fits, 0.5);
-            stats->iterations_p99 = percentile(hist, max_it, n_fits, 0.99);
-        }
+        fill_error_stats(j, remap, stats);
+        if (laf)
+            fill_iteration_stats(j, hist, stats);
         stats->seconds_total = now_s() - t_start;
     }
 
