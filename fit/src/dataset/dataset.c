@@ -370,7 +370,9 @@ static btf_result scan_folder(btf_dataset *ds, const char *dir, const char *rel,
     return res;
 }
 
-static btf_result build_ubo(btf_dataset *ds, ubo_scan *s, btf_error *err) {
+/* Sorts the records by view and light, refuses two images of one light and
+ * view, and sets the layout; *sep: the separator of the file names. */
+static btf_result check_ubo_records(btf_dataset *ds, ubo_scan *s, char *sep, btf_error *err) {
     if (s->count > 1)
         qsort(s->recs, (size_t)s->count, sizeof *s->recs, cmp_rec);
     bool utia = true, spaces = false;
@@ -387,114 +389,158 @@ static btf_result build_ubo(btf_dataset *ds, ubo_scan *s, btf_error *err) {
                              (double)r->n.tv, (double)r->n.pv);
     }
     ds->desc.layout = utia ? BTF_LAYOUT_UTIA : BTF_LAYOUT_UBO2003;
-    char sep = spaces ? ' ' : '_';
+    *sep = spaces ? ' ' : '_';
+    return BTF_OK;
+}
 
+/* Whether record i (of the sorted records) starts a view. */
+static bool starts_view(const ubo_scan *s, int i) {
+    return i == 0 || cmp_angles(s->recs[i - 1].n.tv, s->recs[i - 1].n.pv, s->recs[i].n.tv,
+                                s->recs[i].n.pv) != 0;
+}
+
+/* Sets each view's direction and image count; returns the largest count. */
+static int split_views(btf_dataset *ds, const ubo_scan *s) {
+    int max_lights = 0;
+    int v = -1, start = 0;
+    for (int i = 0; i <= s->count; i++) {
+        bool new_view = i == s->count || starts_view(s, i);
+        if (!new_view)
+            continue;
+        if (v >= 0) {
+            int count = i - start;
+            if (count > max_lights)
+                max_lights = count;
+            ds->views[v].n_lights = count;
+        }
+        if (i == s->count)
+            break;
+        v++;
+        start = i;
+        ds->views[v].dir = btf_direction_from_angles(s->recs[i].n.tv, s->recs[i].n.pv);
+    }
+    return max_lights;
+}
+
+typedef struct light_key {
+    float tl, pl;
+    int views;
+} light_key;
+
+/* The distinct lights of the records, each with the number of its views. */
+typedef struct light_set {
+    light_key *keys;
+    int n_keys;
+    unsigned char *absent_flag; /* per key, for the view at hand */
+    int nv, max_lights;
+    char sep;
+} light_set;
+
+static void count_lights(const ubo_scan *s, light_set *ls) {
+    for (int i = 0; i < s->count; i++) {
+        int k = 0;
+        while (k < ls->n_keys &&
+               (ls->keys[k].tl != s->recs[i].n.tl || ls->keys[k].pl != s->recs[i].n.pl))
+            k++;
+        if (k == ls->n_keys)
+            ls->keys[ls->n_keys++] = (light_key){s->recs[i].n.tl, s->recs[i].n.pl, 0};
+        ls->keys[k].views++;
+    }
+}
+
+/* Flags the lights of the dataset's light set that view v (whose images
+ * start at first) lacks; returns how many. */
+static int flag_absent_lights(const light_set *ls, const ubo_rec *first, int present) {
+    int allowed = ls->max_lights - present;
+    int absent = 0;
+    memset(ls->absent_flag, 0, (size_t)ls->n_keys);
+    for (int k = 0; k < ls->n_keys && absent < allowed; k++) {
+        if (2 * ls->keys[k].views < ls->nv)
+            continue;
+        bool found = false;
+        for (int j = 0; j < present && !found; j++)
+            found = first[j].n.tl == ls->keys[k].tl && first[j].n.pl == ls->keys[k].pl;
+        if (!found) {
+            ls->absent_flag[k] = 1;
+            absent++;
+        }
+    }
+    return absent;
+}
+
+/* Fills view v's lights: its images (moved out of the records from rec on),
+ * then the images it misses. */
+static btf_result fill_view_lights(btf_dataset *ds, ubo_scan *s, int v, int rec,
+                                   const light_set *ls, btf_error *err) {
+    ds_view *view = &ds->views[v];
+    int present = view->n_lights;
+    const ubo_rec *first = &s->recs[rec];
+    int absent = flag_absent_lights(ls, first, present);
+    view->lights = btf__calloc(ds->a, (size_t)(present + absent), sizeof *view->lights);
+    if (!view->lights)
+        return oom(err, ds->path);
+    for (int j = 0; j < present; j++) {
+        view->lights[j].dir = btf_direction_from_angles(first[j].n.tl, first[j].n.pl);
+        view->lights[j].path = first[j].path;
+        s->recs[rec + j].path = NULL; /* moved into the dataset */
+    }
+    btf_result res = BTF_OK;
+    int m = present;
+    for (int k = 0; k < ls->n_keys; k++) {
+        if (!ls->absent_flag[k])
+            continue;
+        char name[160], full[256];
+        ubo_name(name, sizeof name, ls->keys[k].tl, ls->keys[k].pl, view->dir.theta_deg,
+                 view->dir.phi_deg, ls->sep);
+        snprintf(full, sizeof full, "%s (view %d: tv%g pv%g)", name, v, (double)view->dir.theta_deg,
+                 (double)view->dir.phi_deg);
+        view->lights[m].dir = btf_direction_from_angles(ls->keys[k].tl, ls->keys[k].pl);
+        view->lights[m].missing = btf__strdup(ds->a, name);
+        if (!view->lights[m].missing || !list_push(ds->a, &ds->missing, full)) {
+            res = oom(err, ds->path);
+            break;
+        }
+        m++;
+    }
+    view->n_lights = m;
+    return res;
+}
+
+static btf_result build_ubo(btf_dataset *ds, ubo_scan *s, btf_error *err) {
+    light_set ls = {0};
+    btf_result res = check_ubo_records(ds, s, &ls.sep, err);
+    if (res != BTF_OK)
+        return res;
     int nv = 0;
     for (int i = 0; i < s->count; i++)
-        if (i == 0 || cmp_angles(s->recs[i - 1].n.tv, s->recs[i - 1].n.pv, s->recs[i].n.tv,
-                                 s->recs[i].n.pv) != 0)
+        if (starts_view(s, i))
             nv++;
 
     /* Lights taken in at least half of the views are the dataset's light
      * set; a view lacking some of them, and having fewer images than the
      * fullest view, misses those images. A view whose light was moved (light
      * and camera coincide) has its full count and misses nothing. */
-    typedef struct light_key {
-        float tl, pl;
-        int views;
-    } light_key;
-    light_key *keys = btf__calloc(ds->a, (size_t)s->count, sizeof *keys);
-    unsigned char *absent_flag = btf__calloc(ds->a, (size_t)s->count, 1);
+    ls.keys = btf__calloc(ds->a, (size_t)s->count, sizeof *ls.keys);
+    ls.absent_flag = btf__calloc(ds->a, (size_t)s->count, 1);
     ds->views = btf__calloc(ds->a, (size_t)nv, sizeof *ds->views);
-    if (!keys || !absent_flag || !ds->views) {
-        btf__free(ds->a, keys);
-        btf__free(ds->a, absent_flag);
+    if (!ls.keys || !ls.absent_flag || !ds->views) {
+        btf__free(ds->a, ls.keys);
+        btf__free(ds->a, ls.absent_flag);
         return oom(err, ds->path);
     }
     ds->n_views = nv;
-    int n_keys = 0, max_lights = 0;
-    {
-        int v = -1, start = 0;
-        for (int i = 0; i <= s->count; i++) {
-            bool new_view = i == s->count || i == 0 ||
-                            cmp_angles(s->recs[i - 1].n.tv, s->recs[i - 1].n.pv, s->recs[i].n.tv,
-                                       s->recs[i].n.pv) != 0;
-            if (!new_view)
-                continue;
-            if (v >= 0) {
-                int count = i - start;
-                if (count > max_lights)
-                    max_lights = count;
-                ds->views[v].n_lights = count;
-            }
-            if (i == s->count)
-                break;
-            v++;
-            start = i;
-            ds->views[v].dir = btf_direction_from_angles(s->recs[i].n.tv, s->recs[i].n.pv);
-        }
-    }
-    for (int i = 0; i < s->count; i++) {
-        int k = 0;
-        while (k < n_keys && (keys[k].tl != s->recs[i].n.tl || keys[k].pl != s->recs[i].n.pl))
-            k++;
-        if (k == n_keys)
-            keys[n_keys++] = (light_key){s->recs[i].n.tl, s->recs[i].n.pl, 0};
-        keys[k].views++;
-    }
+    ls.nv = nv;
+    ls.max_lights = split_views(ds, s);
+    count_lights(s, &ls);
 
-    btf_result res = BTF_OK;
     int rec = 0;
     for (int v = 0; v < nv && res == BTF_OK; v++) {
-        ds_view *view = &ds->views[v];
-        int present = view->n_lights;
-        int allowed = max_lights - present;
-        int absent = 0;
-        const ubo_rec *first = &s->recs[rec];
-        memset(absent_flag, 0, (size_t)n_keys);
-        for (int k = 0; k < n_keys && absent < allowed; k++) {
-            if (2 * keys[k].views < nv)
-                continue;
-            bool found = false;
-            for (int j = 0; j < present && !found; j++)
-                found = first[j].n.tl == keys[k].tl && first[j].n.pl == keys[k].pl;
-            if (!found) {
-                absent_flag[k] = 1;
-                absent++;
-            }
-        }
-        view->lights = btf__calloc(ds->a, (size_t)(present + absent), sizeof *view->lights);
-        if (!view->lights) {
-            res = oom(err, ds->path);
-            break;
-        }
-        for (int j = 0; j < present; j++) {
-            view->lights[j].dir = btf_direction_from_angles(first[j].n.tl, first[j].n.pl);
-            view->lights[j].path = first[j].path;
-            s->recs[rec + j].path = NULL; /* moved into the dataset */
-        }
-        int m = present;
-        for (int k = 0; k < n_keys; k++) {
-            if (!absent_flag[k])
-                continue;
-            char name[160], full[256];
-            ubo_name(name, sizeof name, keys[k].tl, keys[k].pl, view->dir.theta_deg,
-                     view->dir.phi_deg, sep);
-            snprintf(full, sizeof full, "%s (view %d: tv%g pv%g)", name, v,
-                     (double)view->dir.theta_deg, (double)view->dir.phi_deg);
-            view->lights[m].dir = btf_direction_from_angles(keys[k].tl, keys[k].pl);
-            view->lights[m].missing = btf__strdup(ds->a, name);
-            if (!view->lights[m].missing || !list_push(ds->a, &ds->missing, full)) {
-                res = oom(err, ds->path);
-                break;
-            }
-            m++;
-        }
-        view->n_lights = m;
+        int present = ds->views[v].n_lights;
+        res = fill_view_lights(ds, s, v, rec, &ls, err);
         rec += present;
     }
-    btf__free(ds->a, keys);
-    btf__free(ds->a, absent_flag);
+    btf__free(ds->a, ls.keys);
+    btf__free(ds->a, ls.absent_flag);
     return res;
 }
 
@@ -1402,94 +1448,78 @@ static btf_result load_view_btf14(const btf_dataset *ds, int view, btf_view_data
     return BTF_OK;
 }
 
-/* reuse: out->samples / out->light_dirs of an earlier load, kept when they
- * have the size this view needs (its pages are already mapped and faulted
- * in, which for a 256 x 256 x 81 view costs more than decoding a light). */
-static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
-                            btf_error *err) {
-    if (ds && ds->btf14)
-        return load_view_btf14(ds, view, out, reuse, err);
-    float *old_samples = NULL;
-    btf_direction *old_dirs = NULL;
-    size_t old_values = 0;
-    int old_lights = 0;
+/* What load_view takes over from an earlier load of the same struct. */
+typedef struct old_view_bufs {
+    float *samples;
+    btf_direction *dirs;
+    size_t values;
+    int lights;
     /* the cache goes with the struct's buffers: kept by a reload, released
      * with them on every failure */
-    struct btf_view_cache *cache = reuse ? out->cache : NULL;
-    btf_allocator none = {0};
-    /* what the struct's buffers came from, and what the new ones come from */
-    const btf_allocator old_alloc = reuse ? out->allocator : none;
-    const btf_allocator new_alloc = btf__allocator_copy(ds ? ds->a : NULL);
+    struct btf_view_cache *cache;
+} old_view_bufs;
+
+static void drop_old_bufs(const btf_allocator *a, old_view_bufs *old) {
+    btf__free(a, old->samples);
+    btf__free(a, old->dirs);
+    cache_free(old->cache);
+}
+
+/* Empties out, keeping in *old what a reload can reuse. */
+static void take_old_bufs(btf_view_data *out, int reuse, const btf_allocator *old_alloc,
+                          const btf_allocator *new_alloc, old_view_bufs *old) {
+    old->cache = reuse ? out->cache : NULL;
     if (reuse)
         out->cache = NULL;
-    if (reuse && !same_allocator(&old_alloc, &new_alloc)) {
+    if (reuse && !same_allocator(old_alloc, new_alloc)) {
         /* loaded through another dataset's allocator: nothing to reuse */
-        cache_free(cache);
-        cache = NULL;
+        cache_free(old->cache);
+        old->cache = NULL;
         btf_view_data_free(out);
     } else if (reuse && out->samples && out->light_dirs && out->width > 0 && out->height > 0 &&
                out->n_lights > 0) {
-        old_samples = out->samples;
-        old_dirs = out->light_dirs;
-        old_values = (size_t)out->width * (size_t)out->height * 3 * (size_t)out->n_lights;
-        old_lights = out->n_lights;
+        old->samples = out->samples;
+        old->dirs = out->light_dirs;
+        old->values = (size_t)out->width * (size_t)out->height * 3 * (size_t)out->n_lights;
+        old->lights = out->n_lights;
     } else if (reuse) {
         btf_view_data_free(out);
     }
     memset(out, 0, sizeof *out);
-    out->allocator = new_alloc;
-    if (!ds || view < 0 || view >= ds->n_views) {
-        btf__free(&old_alloc, old_samples);
-        btf__free(&old_alloc, old_dirs);
-        cache_free(cache);
-        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
-                         ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
-    }
-    const ds_view *v = &ds->views[view];
+    out->allocator = *new_alloc;
+}
+
+/* The view's sample and light buffers: the old ones when they have the
+ * right size, otherwise new ones. */
+static btf_result view_buffers(const btf_dataset *ds, int view, btf_view_data *out,
+                               old_view_bufs *old, int n, size_t bytes, btf_error *err) {
     const btf_allocator *a = ds->a;
-    for (int l = 0; l < v->n_lights; l++)
-        if (!v->lights[l].path) {
-            btf__free(a, old_samples);
-            btf__free(a, old_dirs);
-            cache_free(cache);
-            return btf__fail(err, BTF_ERROR_NOT_FOUND,
-                             "%s: view %d (theta %g, phi %g): image %s is missing (to fit the "
-                             "images that exist, pass --skip-missing-lights)",
-                             ds->path, view, (double)v->dir.theta_deg, (double)v->dir.phi_deg,
-                             v->lights[l].missing ? v->lights[l].missing : "?");
-        }
-    const int w = ds->desc.width, h = ds->desc.height, n = v->n_lights;
-    size_t bytes;
-    btf_error why = {0};
-    btf_result res = btf__dataset_view_bytes(w, h, n, ds->budget, &bytes, &why);
-    if (res != BTF_OK) { /* say which dataset the limit applies to */
-        btf__free(a, old_samples);
-        btf__free(a, old_dirs);
-        cache_free(cache);
-        return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
-    }
-    const size_t n_texels = (size_t)w * (size_t)h;
     const size_t sample_bytes = bytes - (size_t)n * sizeof(btf_direction);
-    if (old_samples && old_values * sizeof(float) == sample_bytes && old_lights == n) {
-        out->samples = old_samples;
-        out->light_dirs = old_dirs;
-    } else {
-        btf__free(a, old_samples);
-        btf__free(a, old_dirs);
-        if (cache) /* images of another size: its buffers would only sit there */
-            pool_drain(&cache->pool);
-        out->samples = btf__alloc(a, sample_bytes);
-        out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
-        if (!out->samples || !out->light_dirs) {
-            btf_view_data_free(out);
-            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
-                             ds->path, view, (double)bytes / 1048576.0);
-        }
-        advise_huge(out->samples, sample_bytes);
+    if (old->samples && old->values * sizeof(float) == sample_bytes && old->lights == n) {
+        out->samples = old->samples;
+        out->light_dirs = old->dirs;
+        return BTF_OK;
     }
-    out->cache = cache; /* from here on btf_view_data_free releases it */
-    buf_pool local = {.a = a};
-    buf_pool *pool = &local;
+    btf__free(a, old->samples);
+    btf__free(a, old->dirs);
+    if (old->cache) /* images of another size: its buffers would only sit there */
+        pool_drain(&old->cache->pool);
+    out->samples = btf__alloc(a, sample_bytes);
+    out->light_dirs = btf__calloc(a, (size_t)n, sizeof *out->light_dirs);
+    if (!out->samples || !out->light_dirs) {
+        btf_view_data_free(out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot allocate %.1f MiB",
+                         ds->path, view, (double)bytes / 1048576.0);
+    }
+    advise_huge(out->samples, sample_bytes);
+    return BTF_OK;
+}
+
+/* The pool the decoded images come from: out's cache with reuse (created
+ * here on a first load), otherwise *local, which the caller releases. */
+static btf_result decode_pool(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
+                              buf_pool *local, buf_pool **pool, btf_error *err) {
+    const btf_allocator *a = ds->a;
     if (reuse && !out->cache) {
         out->cache = btf__calloc(a, 1, sizeof *out->cache);
         if (!out->cache || pthread_mutex_init(&out->cache->pool.lock, NULL) != 0) {
@@ -1499,27 +1529,36 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a cache",
                              ds->path, view);
         }
-        out->cache->allocator = new_alloc;
+        out->cache->allocator = out->allocator;
         out->cache->pool.a = &out->cache->allocator;
     }
     if (reuse) {
-        pool = &out->cache->pool;
-    } else if (pthread_mutex_init(&local.lock, NULL) != 0) {
+        *pool = &out->cache->pool;
+    } else if (pthread_mutex_init(&local->lock, NULL) != 0) {
         btf_view_data_free(out);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: view %d: cannot create a mutex",
                          ds->path, view);
     }
-    const btf_allocator pool_allocator = {pool_alloc, pool_free, pool};
+    return BTF_OK;
+}
+
+/* Decodes the view's images block by block and transposes them into
+ * samples. */
+static btf_result decode_view_images(const btf_dataset *ds, const ds_view *v,
+                                     const btf_allocator *pool_allocator, float *samples,
+                                     btf_error *err) {
+    const int n = v->n_lights;
+    const size_t n_texels = (size_t)ds->desc.width * (size_t)ds->desc.height;
     const int threads = decoder_threads(ds);
     decode_job jobs[TRANSPOSE_BLOCK];
     const float *planes[TRANSPOSE_BLOCK];
+    btf_result res = BTF_OK;
     for (int l0 = 0; l0 < n && res == BTF_OK; l0 += TRANSPOSE_BLOCK) {
         int count = n - l0 < TRANSPOSE_BLOCK ? n - l0 : TRANSPOSE_BLOCK;
         memset(jobs, 0, sizeof jobs);
         for (int i = 0; i < count; i++)
             jobs[i].path = v->lights[l0 + i].path;
-        decode_batch batch = {
-            .ds = ds, .pool_alloc = &pool_allocator, .jobs = jobs, .count = count};
+        decode_batch batch = {.ds = ds, .pool_alloc = pool_allocator, .jobs = jobs, .count = count};
         decode_all(&batch, threads);
         /* the first failure in light order, so the message does not depend
          * on thread timing */
@@ -1532,12 +1571,63 @@ static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out,
         if (res == BTF_OK) {
             for (int i = 0; i < count; i++)
                 planes[i] = jobs[i].img.pixels;
-            btf__transpose_block(planes, count, n_texels, n, l0, out->samples);
+            btf__transpose_block(planes, count, n_texels, n, l0, samples);
         }
         for (int i = 0; i < count; i++)
             if (jobs[i].loaded)
                 btf_image_free(&jobs[i].img);
     }
+    return res;
+}
+
+/* reuse: out->samples / out->light_dirs of an earlier load, kept when they
+ * have the size this view needs (its pages are already mapped and faulted
+ * in, which for a 256 x 256 x 81 view costs more than decoding a light). */
+static btf_result load_view(const btf_dataset *ds, int view, btf_view_data *out, int reuse,
+                            btf_error *err) {
+    if (ds && ds->btf14)
+        return load_view_btf14(ds, view, out, reuse, err);
+    old_view_bufs old = {0};
+    btf_allocator none = {0};
+    /* what the struct's buffers came from, and what the new ones come from */
+    const btf_allocator old_alloc = reuse ? out->allocator : none;
+    const btf_allocator new_alloc = btf__allocator_copy(ds ? ds->a : NULL);
+    take_old_bufs(out, reuse, &old_alloc, &new_alloc, &old);
+    if (!ds || view < 0 || view >= ds->n_views) {
+        drop_old_bufs(&old_alloc, &old);
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: view %d does not exist (%d views)",
+                         ds ? ds->path : "dataset", view, ds ? ds->n_views : 0);
+    }
+    const ds_view *v = &ds->views[view];
+    const btf_allocator *a = ds->a;
+    for (int l = 0; l < v->n_lights; l++)
+        if (!v->lights[l].path) {
+            drop_old_bufs(a, &old);
+            return btf__fail(err, BTF_ERROR_NOT_FOUND,
+                             "%s: view %d (theta %g, phi %g): image %s is missing (to fit the "
+                             "images that exist, pass --skip-missing-lights)",
+                             ds->path, view, (double)v->dir.theta_deg, (double)v->dir.phi_deg,
+                             v->lights[l].missing ? v->lights[l].missing : "?");
+        }
+    const int w = ds->desc.width, h = ds->desc.height, n = v->n_lights;
+    size_t bytes;
+    btf_error why = {0};
+    btf_result res = btf__dataset_view_bytes(w, h, n, ds->budget, &bytes, &why);
+    if (res != BTF_OK) { /* say which dataset the limit applies to */
+        drop_old_bufs(a, &old);
+        return btf__fail(err, res, "%s: view %d: %s", ds->path, view, why.message);
+    }
+    res = view_buffers(ds, view, out, &old, n, bytes, err);
+    if (res != BTF_OK)
+        return res;
+    out->cache = old.cache; /* from here on btf_view_data_free releases it */
+    buf_pool local = {.a = a};
+    buf_pool *pool = &local;
+    res = decode_pool(ds, view, out, reuse, &local, &pool, err);
+    if (res != BTF_OK)
+        return res;
+    const btf_allocator pool_allocator = {pool_alloc, pool_free, pool};
+    res = decode_view_images(ds, v, &pool_allocator, out->samples, err);
     if (!reuse)
         pool_release(&local);
     if (res != BTF_OK) {
