@@ -22,6 +22,138 @@
 
 #define MAX_NP (3 * BTF_MAX_LOBES)
 
+/* The products of the columns g and dg, shared by the channels. */
+typedef struct column_products {
+    const double *dcol[MAX_NP];
+    double DD[MAX_NP * MAX_NP], GD[BTF_MAX_LOBES][MAX_NP], GG[BTF_MAX_LOBES * BTF_MAX_LOBES];
+} column_products;
+
+static void column_products_compute(int n, int K, const btf__laf_eval *ev, column_products *p) {
+    const int np = 3 * K;
+    for (int k = 0; k < np; k++)
+        p->dcol[k] = ev->dg + (size_t)k * n;
+    for (int k = 0; k < np; k++)
+        for (int l = 0; l <= k; l++) {
+            double s = 0.0;
+            for (int i = 0; i < n; i++)
+                s += p->dcol[k][i] * p->dcol[l][i];
+            p->DD[k * np + l] = p->DD[l * np + k] = s;
+        }
+    for (int a = 0; a < K; a++) {
+        const double *ga = ev->g + (size_t)a * n;
+        for (int b = 0; b <= a; b++) {
+            const double *gb = ev->g + (size_t)b * n;
+            double s = 0.0;
+            for (int i = 0; i < n; i++)
+                s += ga[i] * gb[i];
+            p->GG[a * K + b] = p->GG[b * K + a] = s;
+        }
+        for (int k = 0; k < np; k++) {
+            double s = 0.0;
+            for (int i = 0; i < n; i++)
+                s += ga[i] * p->dcol[k][i];
+            p->GD[a][k] = s;
+        }
+    }
+}
+
+/* One channel's free lobes A (act, na), their Gram matrix G and the
+ * scaled products A^T D. */
+typedef struct channel_active {
+    int act[BTF_MAX_LOBES], na;
+    double G[BTF_MAX_LOBES * BTF_MAX_LOBES];
+    double AD[BTF_MAX_LOBES][MAX_NP]; /* (A^T D)[a][k] */
+} channel_active;
+
+/* Subtracts (A^T D)^T G^-1 (A^T D) from alpha, column by column. */
+static void subtract_projection(const channel_active *ca, int np, double *alpha) {
+    const int na = ca->na;
+    for (int k = 0; k < np; k++) {
+        double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], z[BTF_MAX_LOBES];
+        memcpy(Gc, ca->G, sizeof(double) * (size_t)(na * na));
+        for (int a = 0; a < na; a++)
+            z[a] = ca->AD[a][k];
+        if (btf__chol_solve(Gc, z, na) != 0)
+            continue;
+        for (int l = 0; l <= k; l++) {
+            double s = 0.0;
+            for (int a = 0; a < na; a++)
+                s += ca->AD[a][l] * z[a];
+            alpha[k * np + l] -= s;
+            if (l != k)
+                alpha[l * np + k] -= s;
+        }
+    }
+}
+
+/* Golub-Pereyra's second term, A (A^T A)^-1 (dA_k^T r), which Kaufman
+ * drops: it is orthogonal to the first, so it adds (dg_k . r)(dg_l . r)
+ * (G^-1)_jl to alpha. It carries the curvature that the residual sees
+ * through rho, and without it the steps zig-zag along the curved
+ * valley of grazing, narrow lobes, where d and n trade against each
+ * other. */
+static void add_golub_pereyra(const channel_active *ca, int K, const double *tr, double *alpha) {
+    const int np = 3 * K, na = ca->na;
+    int pos[BTF_MAX_LOBES];
+    for (int j = 0; j < K; j++)
+        pos[j] = -1;
+    for (int a = 0; a < na; a++)
+        pos[ca->act[a]] = a;
+    double Ginv[BTF_MAX_LOBES * BTF_MAX_LOBES];
+    int inv_ok = 1;
+    for (int a = 0; a < na && inv_ok; a++) {
+        double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], e[BTF_MAX_LOBES] = {0};
+        memcpy(Gc, ca->G, sizeof(double) * (size_t)(na * na));
+        e[a] = 1.0;
+        if (btf__chol_solve(Gc, e, na) != 0)
+            inv_ok = 0;
+        for (int b = 0; inv_ok && b < na; b++)
+            Ginv[b * na + a] = e[b];
+    }
+    if (!inv_ok)
+        return;
+    for (int k = 0; k < np; k++) {
+        int pk = pos[k / 3];
+        if (pk < 0)
+            continue;
+        for (int l = 0; l < np; l++) {
+            int pl = pos[l / 3];
+            if (pl >= 0)
+                alpha[k * np + l] += tr[k] * tr[l] * Ginv[pk * na + pl];
+        }
+    }
+}
+
+/* Adds channel c's D^T D and D^T r to alpha and beta; tr: the unscaled
+ * dg . r, scale: the rho of each column's lobe. */
+static void add_channel_gradient(const btf_lafortune_fitter *f, const btf__laf_state *st,
+                                 const btf__laf_eval *ev, const column_products *p, int c,
+                                 double *scale, double *tr, double *alpha, double *beta) {
+    const int n = f->n, K = st->lobes, np = 3 * K;
+    const double *y = f->y + (size_t)c * n;
+    double *r = f->r;
+    for (int i = 0; i < n; i++) {
+        double model = 0.0;
+        for (int j = 0; j < K; j++)
+            model += st->rho[j][c] * ev->g[(size_t)j * n + i];
+        r[i] = y[i] - model;
+    }
+    for (int k = 0; k < np; k++) {
+        scale[k] = st->rho[k / 3][c];
+        double b = 0.0;
+        for (int i = 0; i < n; i++)
+            b += p->dcol[k][i] * r[i];
+        tr[k] = b;
+        beta[k] += scale[k] * b;
+        for (int l = 0; l <= k; l++) {
+            double v = scale[k] * scale[l] * p->DD[k * np + l];
+            alpha[k * np + l] += v;
+            if (l != k)
+                alpha[l * np + k] += v;
+        }
+    }
+}
+
 /* mrqcof, summed over the fitter's channels: per channel c, with D_k =
  * rho_jc dg_{j,q} over the lobes with rho_jc > 0 and A the columns g of the
  * lobes whose rho_jc is free (strictly between 0 and the bound; a rho at its
@@ -32,126 +164,29 @@
  * negative half-gradient of chi-square. */
 static void mrqcof(const btf_lafortune_fitter *f, const btf__laf_state *st, const btf__laf_eval *ev,
                    double *alpha, double *beta) {
-    const int n = f->n, K = st->lobes, np = 3 * K;
-    const double *dcol[MAX_NP];
-    for (int k = 0; k < np; k++)
-        dcol[k] = ev->dg + (size_t)k * n;
-    /* the products of the columns, shared by the channels */
-    double DD[MAX_NP * MAX_NP], GD[BTF_MAX_LOBES][MAX_NP], GG[BTF_MAX_LOBES * BTF_MAX_LOBES];
-    for (int k = 0; k < np; k++)
-        for (int l = 0; l <= k; l++) {
-            double s = 0.0;
-            for (int i = 0; i < n; i++)
-                s += dcol[k][i] * dcol[l][i];
-            DD[k * np + l] = DD[l * np + k] = s;
-        }
-    for (int a = 0; a < K; a++) {
-        const double *ga = ev->g + (size_t)a * n;
-        for (int b = 0; b <= a; b++) {
-            const double *gb = ev->g + (size_t)b * n;
-            double s = 0.0;
-            for (int i = 0; i < n; i++)
-                s += ga[i] * gb[i];
-            GG[a * K + b] = GG[b * K + a] = s;
-        }
-        for (int k = 0; k < np; k++) {
-            double s = 0.0;
-            for (int i = 0; i < n; i++)
-                s += ga[i] * dcol[k][i];
-            GD[a][k] = s;
-        }
-    }
+    const int K = st->lobes, np = 3 * K;
+    column_products p;
+    column_products_compute(f->n, K, ev, &p);
     memset(alpha, 0, sizeof(double) * (size_t)(np * np));
     memset(beta, 0, sizeof(double) * (size_t)np);
-    double *r = f->r;
     for (int c = 0; c < f->nc; c++) {
-        const double *y = f->y + (size_t)c * n;
-        for (int i = 0; i < n; i++) {
-            double model = 0.0;
-            for (int j = 0; j < K; j++)
-                model += st->rho[j][c] * ev->g[(size_t)j * n + i];
-            r[i] = y[i] - model;
-        }
         double scale[MAX_NP], tr[MAX_NP];
-        for (int k = 0; k < np; k++) {
-            scale[k] = st->rho[k / 3][c];
-            double b = 0.0;
-            for (int i = 0; i < n; i++)
-                b += dcol[k][i] * r[i];
-            tr[k] = b;
-            beta[k] += scale[k] * b;
-            for (int l = 0; l <= k; l++) {
-                double v = scale[k] * scale[l] * DD[k * np + l];
-                alpha[k * np + l] += v;
-                if (l != k)
-                    alpha[l * np + k] += v;
-            }
-        }
-        int act[BTF_MAX_LOBES], na = 0;
+        add_channel_gradient(f, st, ev, &p, c, scale, tr, alpha, beta);
+        channel_active ca;
+        ca.na = 0;
         for (int j = 0; j < K; j++)
             if (st->rho[j][c] > 0.0 && st->rho[j][c] < f->rmax[c])
-                act[na++] = j;
-        if (na == 0)
+                ca.act[ca.na++] = j;
+        if (ca.na == 0)
             continue;
-        double G[BTF_MAX_LOBES * BTF_MAX_LOBES];
-        double AD[BTF_MAX_LOBES][MAX_NP]; /* (A^T D)[a][k] */
-        for (int a = 0; a < na; a++) {
-            for (int b = 0; b < na; b++)
-                G[a * na + b] = GG[act[a] * K + act[b]];
+        for (int a = 0; a < ca.na; a++) {
+            for (int b = 0; b < ca.na; b++)
+                ca.G[a * ca.na + b] = p.GG[ca.act[a] * K + ca.act[b]];
             for (int k = 0; k < np; k++)
-                AD[a][k] = scale[k] * GD[act[a]][k];
+                ca.AD[a][k] = scale[k] * p.GD[ca.act[a]][k];
         }
-        /* Z = G^-1 (A^T D), column by column */
-        for (int k = 0; k < np; k++) {
-            double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], z[BTF_MAX_LOBES];
-            memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
-            for (int a = 0; a < na; a++)
-                z[a] = AD[a][k];
-            if (btf__chol_solve(Gc, z, na) != 0)
-                continue;
-            for (int l = 0; l <= k; l++) {
-                double s = 0.0;
-                for (int a = 0; a < na; a++)
-                    s += AD[a][l] * z[a];
-                alpha[k * np + l] -= s;
-                if (l != k)
-                    alpha[l * np + k] -= s;
-            }
-        }
-        /* Golub-Pereyra's second term, A (A^T A)^-1 (dA_k^T r), which Kaufman
-         * drops: it is orthogonal to the first, so it adds (dg_k . r)(dg_l . r)
-         * (G^-1)_jl to alpha. It carries the curvature that the residual sees
-         * through rho, and without it the steps zig-zag along the curved
-         * valley of grazing, narrow lobes, where d and n trade against each
-         * other. */
-        int pos[BTF_MAX_LOBES];
-        for (int j = 0; j < K; j++)
-            pos[j] = -1;
-        for (int a = 0; a < na; a++)
-            pos[act[a]] = a;
-        double Ginv[BTF_MAX_LOBES * BTF_MAX_LOBES];
-        int inv_ok = 1;
-        for (int a = 0; a < na && inv_ok; a++) {
-            double Gc[BTF_MAX_LOBES * BTF_MAX_LOBES], e[BTF_MAX_LOBES] = {0};
-            memcpy(Gc, G, sizeof(double) * (size_t)(na * na));
-            e[a] = 1.0;
-            if (btf__chol_solve(Gc, e, na) != 0)
-                inv_ok = 0;
-            for (int b = 0; inv_ok && b < na; b++)
-                Ginv[b * na + a] = e[b];
-        }
-        if (!inv_ok)
-            continue;
-        for (int k = 0; k < np; k++) {
-            int pk = pos[k / 3];
-            if (pk < 0)
-                continue;
-            for (int l = 0; l < np; l++) {
-                int pl = pos[l / 3];
-                if (pl >= 0)
-                    alpha[k * np + l] += tr[k] * tr[l] * Ginv[pk * na + pl];
-            }
-        }
+        subtract_projection(&ca, np, alpha);
+        add_golub_pereyra(&ca, K, tr, alpha);
     }
 }
 
