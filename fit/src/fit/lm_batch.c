@@ -593,6 +593,287 @@ static void start_solve(const btf__lm_batch *b, const float sums[BTF__LMR_NSUMS]
     *rho0 = r;
 }
 
+/* One group of W lanes being started by start_block. */
+typedef struct start_group {
+    size_t g0;
+    int lanes;
+    float yy[W], top_v[3][W];
+    int top_i[3][W], finite[W];
+    /* per channel: sum y^2, the brightest sample, finiteness */
+    float cyy[3][W], cmax[3][W];
+    int cfin[3][W];
+    /* the two candidate directions, the log-linear fit's floor */
+    float d[2][3][W], floor[W];
+    int idx[W], has1[W]; /* idx: the lane's fit in b->st, -1 when not fitted here */
+    double ymax[W];
+    double m[2][W], rho0[2][W];
+    float ne[2][W];
+    double cand_chi2[2][W], cand_rho[2][3][W];
+} start_group;
+
+/* Copies the samples of the group's texels into the lanes' columns, and for a
+ * shared fit their sum into b->ys. */
+static inline void gather_lanes(btf__lm_batch *b, float *ych, const float *y, size_t stride,
+                                const start_group *g) {
+    const int n = b->n, nc = b->nc;
+    const size_t cs = (size_t)n * W;
+    for (int l = 0; l < W; l++) {
+        const float *yi = l < g->lanes ? y + (g->g0 + (size_t)l) * stride : NULL;
+        for (int c = 0; c < nc; c++) {
+            float *col = ych + (size_t)c * cs + l;
+            for (int s = 0; s < n; s++)
+                col[(size_t)s * W] = yi ? yi[(size_t)c * n + s] : 0.0f;
+        }
+        if (nc == 3)
+            for (int s = 0; s < n; s++) {
+                const size_t o = (size_t)s * W + l;
+                b->ys[o] = ych[o] + ych[cs + o] + ych[2 * cs + o];
+            }
+    }
+}
+
+static inline void scan_lanes(btf__lm_batch *b, const float *ych, start_group *g) {
+    const int n = b->n, nc = b->nc;
+    const size_t cs = (size_t)n * W;
+    b->k->scan(n, b->ys, g->yy, g->top_i, g->top_v, g->finite);
+    if (nc == 1) {
+        memcpy(g->cyy[0], g->yy, sizeof g->yy);
+        memcpy(g->cmax[0], g->top_v[0], sizeof g->cmax[0]);
+        memcpy(g->cfin[0], g->finite, sizeof g->finite);
+    } else {
+        for (int c = 0; c < nc; c++) {
+            float tv[3][W];
+            int ti[3][W];
+            b->k->scan(n, ych + (size_t)c * cs, g->cyy[c], ti, tv, g->cfin[c]);
+            memcpy(g->cmax[c], tv[0], sizeof g->cmax[c]);
+        }
+    }
+}
+
+/* Lane l reads zeros (its columns may hold a texel's samples). */
+static inline void zero_lane(btf__lm_batch *b, float *ych, int l) {
+    const int n = b->n, nc = b->nc;
+    const size_t cs = (size_t)n * W;
+    for (int c = 0; c < nc; c++)
+        for (int s = 0; s < n; s++)
+            ych[(size_t)c * cs + (size_t)s * W + l] = 0.0f;
+    if (nc == 3)
+        for (int s = 0; s < n; s++)
+            b->ys[(size_t)s * W + l] = 0.0f;
+}
+
+/* The error for texel yi's first non-finite sample. */
+static btf_result non_finite_sample(const btf__lm_batch *b, const float *yi, btf_error *err) {
+    const int n = b->n, nc = b->nc;
+    for (int c = 0; c < nc; c++)
+        for (int s = 0; s < n; s++) {
+            const float v = yi[(size_t)c * n + s];
+            if (isfinite(v))
+                continue;
+            if (nc == 1)
+                return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: sample %d is %s", s,
+                                 isnan(v) ? "NaN" : "infinite");
+            return btf__fail(err, BTF_ERROR_BAD_VALUE, "lafortune fit: channel %c sample %d is %s",
+                             "RGB"[c], s, isnan(v) ? "NaN" : "infinite");
+        }
+    return BTF_OK;
+}
+
+/* The two candidate directions of lane l's fit f: the brightest sample's and
+ * the value-weighted mean of the three brightest; f->fallback when there is
+ * no usable one. */
+static inline void candidate_directions(btf__lm_batch *b, start_group *g, int l, fit_state *f) {
+    const int t0 = g->top_i[0][l];
+    if (t0 < 0) {
+        /* channels with positive samples whose sum never is: rare, scalar */
+        f->fallback = 1;
+        return;
+    }
+    double c0[3] = {b->dux[t0], b->duy[t0], b->duz[t0]};
+    double c1[3] = {0, 0, 0};
+    if (g->top_i[1][l] >= 0) {
+        for (int k = 0; k < 3 && g->top_i[k][l] >= 0; k++) {
+            double w = g->top_v[k][l];
+            int t = g->top_i[k][l];
+            c1[0] += w * b->dux[t];
+            c1[1] += w * b->duy[t];
+            c1[2] += w * b->duz[t];
+        }
+        double len = sqrt(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2]);
+        if (len > 1e-12 && isfinite(len)) {
+            for (int k = 0; k < 3; k++)
+                c1[k] /= len;
+            g->has1[l] = btf__laf_upper(c1);
+        }
+    }
+    double len0 = sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2]);
+    if (!(len0 > 1e-12) || !isfinite(len0)) {
+        f->fallback = 1;
+        return;
+    }
+    for (int k = 0; k < 3; k++)
+        c0[k] /= len0;
+    if (!btf__laf_upper(c0)) {
+        f->fallback = 1;
+        return;
+    }
+    for (int k = 0; k < 3; k++) {
+        g->d[0][k][l] = (float)c0[k];
+        g->d[1][k][l] = (float)(g->has1[l] ? c1[k] : c0[k]);
+    }
+    memcpy(f->d, c0, sizeof c0);
+    memcpy(f->td, g->has1[l] ? c1 : c0, sizeof c1);
+    g->ymax[l] = g->top_v[0][l];
+    g->floor[l] = (float)(START_REL_FLOOR * g->ymax[l]);
+    g->idx[l] = (int)(f - b->st);
+}
+
+/* Sets up lane l: a fit state in b->st[*live] (counted when it has a positive
+ * sample; one without is finished here), its candidate directions. */
+static inline btf_result start_lane(btf__lm_batch *b, const float *y, size_t stride, float *ych,
+                                    start_group *g, int l, btf_lafortune_fit *out, size_t out_off,
+                                    size_t *live, btf_error *err) {
+    const int nc = b->nc;
+    g->idx[l] = -1;
+    g->has1[l] = 0;
+    g->floor[l] = 0.0f;
+    g->ymax[l] = 0.0;
+    for (int q = 0; q < 2; q++) {
+        g->d[q][0][l] = g->d[q][1][l] = 0.0f;
+        g->d[q][2][l] = 1.0f;
+    }
+    if (l >= g->lanes)
+        return BTF_OK;
+    const size_t i = g->g0 + (size_t)l;
+    int ok = 1;
+    for (int c = 0; c < nc; c++)
+        ok &= g->cfin[c][l] != 0;
+    if (!ok) {
+        btf_result r = non_finite_sample(b, y + i * stride, err);
+        if (r != BTF_OK)
+            return r;
+    }
+    fit_state *f = &b->st[*live];
+    memset(f, 0, sizeof *f);
+    f->index = i;
+    f->yy = 0.0;
+    int positive = 0;
+    for (int c = 0; c < nc; c++) {
+        f->yyc[c] = g->cyy[c][l];
+        f->yy += f->yyc[c];
+        f->rmax[c] = b->s.rho_bound * (double)g->cmax[c][l];
+        if (f->rmax[c] > b->s.rho_max)
+            f->rmax[c] = b->s.rho_max;
+        positive |= g->cmax[c][l] > 0.0f;
+    }
+    f->exact = 1e-14 * f->yy;
+    if (!positive) {
+        finish_trivial(b, i - out_off, f->yyc, out);
+        zero_lane(b, ych, l);
+        return BTF_OK;
+    }
+    (*live)++;
+    candidate_directions(b, g, l, f);
+    return BTF_OK;
+}
+
+/* Each candidate's exponent and albedo by the log-linear fit. */
+static inline void solve_candidates(btf__lm_batch *b, start_group *g) {
+    float rsums[2][BTF__LMR_NSUMS][W];
+    b->k->start(b->n, b->ux, b->uy, b->uz, b->ys, (const float(*)[3][W])g->d, g->floor, rsums,
+                b->lc);
+    for (int q = 0; q < 2; q++)
+        for (int l = 0; l < W; l++) {
+            g->m[q][l] = 0.0;
+            g->rho0[q][l] = 0.0;
+            if (g->idx[l] >= 0)
+                start_solve(b, (const float(*)[W])rsums[q], l, g->ymax[l], &g->m[q][l],
+                            &g->rho0[q][l]);
+            g->ne[q][l] = expf((float)g->m[q][l]);
+        }
+}
+
+/* Each candidate's chi-square, summed over the channels, and its albedos. */
+static inline void score_candidates(btf__lm_batch *b, const float *ych, start_group *g) {
+    const int n = b->n, nc = b->nc;
+    const size_t cs = (size_t)n * W;
+    /* each channel's share of the sum's albedo, to take its residuals against */
+    double share[3][W];
+    for (int l = 0; l < W; l++)
+        for (int c = 0; c < nc; c++)
+            share[c][l] =
+                nc == 1 ? 1.0 : (g->yy[l] > 0.0f ? sqrt((double)g->cyy[c][l] / g->yy[l]) : 0.0);
+    memset(g->cand_chi2, 0, sizeof g->cand_chi2);
+    for (int c = 0; c < nc; c++) {
+        float r0f[2][W], csums[2][3][W];
+        for (int q = 0; q < 2; q++)
+            for (int l = 0; l < W; l++)
+                r0f[q][l] = (float)(g->rho0[q][l] * share[c][l]);
+        b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])g->ne,
+                     (const float(*)[W])r0f, csums);
+        for (int l = 0; l < W; l++) {
+            if (g->idx[l] < 0)
+                continue;
+            const fit_state *f = &b->st[g->idx[l]];
+            for (int q = 0; q < 2; q++) {
+                int at_bound;
+                double rho;
+                g->cand_chi2[q][l] +=
+                    abg_outcome(csums[q][0][l], csums[q][1][l], csums[q][2][l], (double)r0f[q][l],
+                                f->rmax[c], f->yyc[c], &rho, &at_bound);
+                g->cand_rho[q][c][l] = rho;
+            }
+        }
+    }
+}
+
+/* Takes the better candidate of each lane and runs the pass that gives the
+ * LM its first normal matrix. */
+static inline void first_normal_matrix(btf__lm_batch *b, float *ych, start_group *g) {
+    const int n = b->n, nc = b->nc;
+    btf__lmb_lanes in;
+    int pick[W];
+    for (int l = 0; l < W; l++) {
+        pick[l] = 0; /* an empty lane's direction is candidate 0's, (0, 0, 1) */
+        if (g->idx[l] < 0) {
+            clear_lane(&in, l);
+            continue;
+        }
+        fit_state *f = &b->st[g->idx[l]];
+        int q = g->has1[l] && g->cand_chi2[1][l] < g->cand_chi2[0][l];
+        pick[l] = q ? -1 : 0;
+        if (q)
+            memcpy(f->d, f->td, sizeof f->d);
+        f->m = g->m[q][l];
+        for (int c = 0; c < nc; c++)
+            f->rho[c] = g->cand_rho[q][c][l];
+        set_lane(&in, l, f->d, f->m, f->rho);
+    }
+    float sums[BTF__LMB3_NSUMS][W];
+    if (nc == 1)
+        b->k->eval(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
+    else
+        b->k->eval3(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
+    for (int l = 0; l < W; l++) {
+        if (g->idx[l] < 0)
+            continue;
+        fit_state *f = &b->st[g->idx[l]];
+        double rho[3];
+        double chi2 = lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
+                                   f->chi2c, f->alpha, f->beta);
+        memcpy(f->rho, rho, sizeof rho);
+        f->chi2 = chi2;
+        if (!(chi2 < HUGE_VAL)) {
+            f->fallback = 1;
+            continue;
+        }
+        btf__tangent_basis(f->d, f->e1, f->e2);
+        f->chi2_start = f->chi2;
+        memcpy(f->chi2c_start, f->chi2c, sizeof f->chi2c);
+        f->lambda = b->s.lambda_start;
+    }
+}
+
 /* The data-driven start of the fits [i0, i1) of a block into b->st (lafortune_fit.c's
  * start_lobe), W texels at a time: the brightest sample's direction and the
  * value-weighted mean of the three brightest, an exponent for each by the
@@ -603,242 +884,29 @@ static void start_solve(const btf__lm_batch *b, const float sums[BTF__LMR_NSUMS]
 static btf_result start_block(btf__lm_batch *b, const float *y, size_t stride, size_t i0, size_t i1,
                               btf_lafortune_fit *out, size_t out_off, size_t *n_live,
                               btf_error *err) {
-    const int n = b->n, nc = b->nc;
-    const size_t cs = (size_t)n * W; /* one channel's block of lanes */
     /* per channel, the lanes the LM and the candidates read: the start
      * signal itself for one channel */
-    float *ych = nc == 1 ? b->ys : b->ys3;
+    float *ych = b->nc == 1 ? b->ys : b->ys3;
     size_t live = 0;
     for (size_t g0 = i0; g0 < i1; g0 += W) {
-        const int lanes = (int)(i1 - g0 < W ? i1 - g0 : W);
+        start_group g;
+        g.g0 = g0;
+        g.lanes = (int)(i1 - g0 < W ? i1 - g0 : W);
+        gather_lanes(b, ych, y, stride, &g);
+        scan_lanes(b, ych, &g);
         for (int l = 0; l < W; l++) {
-            const float *yi = l < lanes ? y + (g0 + (size_t)l) * stride : NULL;
-            for (int c = 0; c < nc; c++) {
-                float *col = ych + (size_t)c * cs + l;
-                for (int s = 0; s < n; s++)
-                    col[(size_t)s * W] = yi ? yi[(size_t)c * n + s] : 0.0f;
-            }
-            if (nc == 3)
-                for (int s = 0; s < n; s++) {
-                    const size_t o = (size_t)s * W + l;
-                    b->ys[o] = ych[o] + ych[cs + o] + ych[2 * cs + o];
-                }
-        }
-        float yy[W], top_v[3][W];
-        int top_i[3][W], finite[W];
-        /* per channel: sum y^2, the brightest sample, finiteness */
-        float cyy[3][W], cmax[3][W];
-        int cfin[3][W];
-        b->k->scan(n, b->ys, yy, top_i, top_v, finite);
-        if (nc == 1) {
-            memcpy(cyy[0], yy, sizeof yy);
-            memcpy(cmax[0], top_v[0], sizeof cmax[0]);
-            memcpy(cfin[0], finite, sizeof finite);
-        } else {
-            for (int c = 0; c < nc; c++) {
-                float tv[3][W];
-                int ti[3][W];
-                b->k->scan(n, ych + (size_t)c * cs, cyy[c], ti, tv, cfin[c]);
-                memcpy(cmax[c], tv[0], sizeof cmax[c]);
-            }
-        }
-        float d[2][3][W], floor[W];
-        int idx[W], has1[W];
-        double ymax[W];
-        for (int l = 0; l < W; l++) {
-            idx[l] = -1;
-            has1[l] = 0;
-            floor[l] = 0.0f;
-            ymax[l] = 0.0;
-            for (int q = 0; q < 2; q++) {
-                d[q][0][l] = d[q][1][l] = 0.0f;
-                d[q][2][l] = 1.0f;
-            }
-            if (l >= lanes)
-                continue;
-            const size_t i = g0 + (size_t)l;
-            int ok = 1;
-            for (int c = 0; c < nc; c++)
-                ok &= cfin[c][l] != 0;
-            if (!ok) {
-                const float *yi = y + i * stride;
-                for (int c = 0; c < nc; c++)
-                    for (int s = 0; s < n; s++) {
-                        const float v = yi[(size_t)c * n + s];
-                        if (isfinite(v))
-                            continue;
-                        if (nc == 1)
-                            return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                                             "lafortune fit: sample %d is %s", s,
-                                             isnan(v) ? "NaN" : "infinite");
-                        return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                                         "lafortune fit: channel %c sample %d is %s", "RGB"[c], s,
-                                         isnan(v) ? "NaN" : "infinite");
-                    }
-            }
-            fit_state *f = &b->st[live];
-            memset(f, 0, sizeof *f);
-            f->index = i;
-            f->yy = 0.0;
-            int positive = 0;
-            for (int c = 0; c < nc; c++) {
-                f->yyc[c] = cyy[c][l];
-                f->yy += f->yyc[c];
-                f->rmax[c] = b->s.rho_bound * (double)cmax[c][l];
-                if (f->rmax[c] > b->s.rho_max)
-                    f->rmax[c] = b->s.rho_max;
-                positive |= cmax[c][l] > 0.0f;
-            }
-            f->exact = 1e-14 * f->yy;
-            if (!positive) {
-                finish_trivial(b, i - out_off, f->yyc, out);
-                for (int c = 0; c < nc; c++)
-                    for (int s = 0; s < n; s++)
-                        ych[(size_t)c * cs + (size_t)s * W + l] = 0.0f;
-                if (nc == 3)
-                    for (int s = 0; s < n; s++)
-                        b->ys[(size_t)s * W + l] = 0.0f;
-                continue;
-            }
-            live++;
-            const int t0 = top_i[0][l];
-            if (t0 < 0) {
-                /* channels with positive samples whose sum never is: rare, scalar */
-                f->fallback = 1;
-                continue;
-            }
-            double c0[3] = {b->dux[t0], b->duy[t0], b->duz[t0]};
-            double c1[3] = {0, 0, 0};
-            if (top_i[1][l] >= 0) {
-                for (int k = 0; k < 3 && top_i[k][l] >= 0; k++) {
-                    double w = top_v[k][l];
-                    int t = top_i[k][l];
-                    c1[0] += w * b->dux[t];
-                    c1[1] += w * b->duy[t];
-                    c1[2] += w * b->duz[t];
-                }
-                double len = sqrt(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2]);
-                if (len > 1e-12 && isfinite(len)) {
-                    for (int k = 0; k < 3; k++)
-                        c1[k] /= len;
-                    has1[l] = btf__laf_upper(c1);
-                }
-            }
-            double len0 = sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2]);
-            if (!(len0 > 1e-12) || !isfinite(len0)) {
-                f->fallback = 1;
-                continue;
-            }
-            for (int k = 0; k < 3; k++)
-                c0[k] /= len0;
-            if (!btf__laf_upper(c0)) {
-                f->fallback = 1;
-                continue;
-            }
-            for (int k = 0; k < 3; k++) {
-                d[0][k][l] = (float)c0[k];
-                d[1][k][l] = (float)(has1[l] ? c1[k] : c0[k]);
-            }
-            memcpy(f->d, c0, sizeof c0);
-            memcpy(f->td, has1[l] ? c1 : c0, sizeof c1);
-            ymax[l] = top_v[0][l];
-            floor[l] = (float)(START_REL_FLOOR * ymax[l]);
-            idx[l] = (int)(f - b->st);
+            btf_result r = start_lane(b, y, stride, ych, &g, l, out, out_off, &live, err);
+            if (r != BTF_OK)
+                return r;
         }
         /* lanes that are not fitted here read zeros (their columns may hold
          * a texel's samples) */
-        for (int l = 0; l < W; l++) {
-            if (idx[l] >= 0)
-                continue;
-            for (int c = 0; c < nc; c++)
-                for (int s = 0; s < n; s++)
-                    ych[(size_t)c * cs + (size_t)s * W + l] = 0.0f;
-            if (nc == 3)
-                for (int s = 0; s < n; s++)
-                    b->ys[(size_t)s * W + l] = 0.0f;
-        }
-        float rsums[2][BTF__LMR_NSUMS][W];
-        b->k->start(n, b->ux, b->uy, b->uz, b->ys, (const float(*)[3][W])d, floor, rsums, b->lc);
-        double m[2][W], rho0[2][W];
-        float ne[2][W];
-        for (int q = 0; q < 2; q++)
-            for (int l = 0; l < W; l++) {
-                m[q][l] = 0.0;
-                rho0[q][l] = 0.0;
-                if (idx[l] >= 0)
-                    start_solve(b, (const float(*)[W])rsums[q], l, ymax[l], &m[q][l], &rho0[q][l]);
-                ne[q][l] = expf((float)m[q][l]);
-            }
-        /* each channel's share of the sum's albedo, to take its residuals against */
-        double share[3][W];
         for (int l = 0; l < W; l++)
-            for (int c = 0; c < nc; c++)
-                share[c][l] =
-                    nc == 1 ? 1.0 : (yy[l] > 0.0f ? sqrt((double)cyy[c][l] / yy[l]) : 0.0);
-        double cand_chi2[2][W], cand_rho[2][3][W];
-        memset(cand_chi2, 0, sizeof cand_chi2);
-        for (int c = 0; c < nc; c++) {
-            float r0f[2][W], csums[2][3][W];
-            for (int q = 0; q < 2; q++)
-                for (int l = 0; l < W; l++)
-                    r0f[q][l] = (float)(rho0[q][l] * share[c][l]);
-            b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])ne,
-                         (const float(*)[W])r0f, csums);
-            for (int l = 0; l < W; l++) {
-                if (idx[l] < 0)
-                    continue;
-                const fit_state *f = &b->st[idx[l]];
-                for (int q = 0; q < 2; q++) {
-                    int at_bound;
-                    double rho;
-                    cand_chi2[q][l] +=
-                        abg_outcome(csums[q][0][l], csums[q][1][l], csums[q][2][l],
-                                    (double)r0f[q][l], f->rmax[c], f->yyc[c], &rho, &at_bound);
-                    cand_rho[q][c][l] = rho;
-                }
-            }
-        }
-        btf__lmb_lanes in;
-        int pick[W];
-        for (int l = 0; l < W; l++) {
-            pick[l] = 0; /* an empty lane's direction is candidate 0's, (0, 0, 1) */
-            if (idx[l] < 0) {
-                clear_lane(&in, l);
-                continue;
-            }
-            fit_state *f = &b->st[idx[l]];
-            int q = has1[l] && cand_chi2[1][l] < cand_chi2[0][l];
-            pick[l] = q ? -1 : 0;
-            if (q)
-                memcpy(f->d, f->td, sizeof f->d);
-            f->m = m[q][l];
-            for (int c = 0; c < nc; c++)
-                f->rho[c] = cand_rho[q][c][l];
-            set_lane(&in, l, f->d, f->m, f->rho);
-        }
-        float sums[BTF__LMB3_NSUMS][W];
-        if (nc == 1)
-            b->k->eval(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
-        else
-            b->k->eval3(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
-        for (int l = 0; l < W; l++) {
-            if (idx[l] < 0)
-                continue;
-            fit_state *f = &b->st[idx[l]];
-            double rho[3];
-            double chi2 = lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
-                                       f->chi2c, f->alpha, f->beta);
-            memcpy(f->rho, rho, sizeof rho);
-            f->chi2 = chi2;
-            if (!(chi2 < HUGE_VAL)) {
-                f->fallback = 1;
-                continue;
-            }
-            btf__tangent_basis(f->d, f->e1, f->e2);
-            f->chi2_start = f->chi2;
-            memcpy(f->chi2c_start, f->chi2c, sizeof f->chi2c);
-            f->lambda = b->s.lambda_start;
-        }
+            if (g.idx[l] < 0)
+                zero_lane(b, ych, l);
+        solve_candidates(b, &g);
+        score_candidates(b, ych, &g);
+        first_normal_matrix(b, ych, &g);
     }
     *n_live = live;
     return BTF_OK;
