@@ -502,21 +502,170 @@ typedef struct view_job {
     bool *absent;     /* N_SLOTS: set for a baseline with too few lights to fit */
 } view_job;
 
+/* The models a view is scored with, and what they own: the refit material
+ * (--holdout), the baselines fitted here and the held-out light corners. */
+typedef struct view_models {
+    const btf_material *score[N_SLOTS];
+    btf_view_data kept;     /* the fitted lights (all without --holdout) */
+    btf_material lobe_only; /* SLOT_LAF */
+    btf_material fitted, fit_laf, fit_ptm, fit_hsh;
+    btf_interp_tables tables;
+    light_corners *corners; /* per light, held out only */
+    bool have_fitted, have_laf, have_ptm, have_hsh, have_tables;
+} view_models;
+
+static void view_models_free(view_models *vm, const btf_view_data *data) {
+    if (vm->have_tables)
+        btf_interp_tables_free(&vm->tables);
+    if (vm->have_fitted)
+        btf_material_free(&vm->fitted);
+    if (vm->have_laf)
+        btf_material_free(&vm->fit_laf);
+    if (vm->have_ptm)
+        btf_material_free(&vm->fit_ptm);
+    if (vm->have_hsh)
+        btf_material_free(&vm->fit_hsh);
+    if (vm->kept.samples != data->samples) {
+        free(vm->kept.samples);
+        free(vm->kept.light_dirs);
+    }
+    free(vm->corners);
+}
+
+/* --holdout: the model refitted without the held-out lights, and the
+ * corners of the fitted lights that enclose each held-out one. */
+static btf_result refit_held_out(const view_job *j, const unsigned char *keep, view_models *vm,
+                                 btf_error *err) {
+    const eval_options *o = j->o;
+    const btf_material *m = j->m;
+    const btf_view_data *data = j->data;
+    btf_result r;
+    if ((r = subset_lights(data, keep, &vm->kept, err)) != BTF_OK)
+        return r;
+    r = fit_one_view(m, m->model, m->lobes, m->poly_degree, &vm->kept, j->v, o->threads,
+                     &vm->fitted, err);
+    if (r != BTF_OK)
+        return r;
+    vm->have_fitted = true;
+    vm->score[SLOT_MODEL] = &vm->fitted;
+    if ((r = btf_reference_tables_create(&vm->fitted, 0, &vm->tables, err)) != BTF_OK)
+        return r;
+    vm->have_tables = true;
+    vm->corners = calloc((size_t)data->n_lights, sizeof *vm->corners);
+    if (!vm->corners)
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+    for (int l = 0; l < data->n_lights; l++)
+        if (!keep[l])
+            vm->corners[l] = corners_of(&vm->tables, &vm->fitted, &data->light_dirs[l]);
+    return BTF_OK;
+}
+
+/* A linear baseline (PTM or HSH) into its slot: the model itself where it is
+ * one, left out (absent) with fewer lights than coefficients (a model's own
+ * fit refuses the same), else fitted on the kept lights. */
+static btf_result linear_baseline(const view_job *j, view_models *vm, int slot, btf_model_kind kind,
+                                  btf_material *fit, bool *have, btf_error *err) {
+    const btf_material *own = vm->score[SLOT_MODEL];
+    if (own->model != kind && vm->kept.n_lights < btf_model_param_count(kind, 0)) {
+        j->absent[slot] = true;
+    } else if (own->model == kind) {
+        vm->score[slot] = own;
+    } else {
+        btf_result r = fit_one_view(j->m, kind, 0, 0, &vm->kept, j->v, j->o->threads, fit, err);
+        if (r != BTF_OK)
+            return r;
+        *have = true;
+        vm->score[slot] = fit;
+    }
+    return BTF_OK;
+}
+
+/* The baselines, fitted on the same lights; the model itself where it is
+ * one (a one-lobe laf or laf-poly material already holds the lobe: it is
+ * scored without its remap). */
+static btf_result fit_baselines(const view_job *j, view_models *vm, btf_error *err) {
+    const btf_material *own = vm->score[SLOT_MODEL];
+    if (own->lobes == 1 &&
+        (own->model == BTF_MODEL_LAFORTUNE_POLY || own->model == BTF_MODEL_LAFORTUNE)) {
+        vm->lobe_only = *own;
+        vm->lobe_only.model = BTF_MODEL_LAFORTUNE;
+        vm->lobe_only.poly_degree = 0;
+        vm->lobe_only.poly = vm->lobe_only.poly_range = NULL;
+    } else {
+        btf_result r = fit_one_view(j->m, BTF_MODEL_LAFORTUNE, 1, 0, &vm->kept, j->v, j->o->threads,
+                                    &vm->fit_laf, err);
+        if (r != BTF_OK)
+            return r;
+        vm->have_laf = true;
+        vm->lobe_only = vm->fit_laf;
+    }
+    vm->score[SLOT_LAF] = &vm->lobe_only;
+    btf_result r =
+        linear_baseline(j, vm, SLOT_PTM, BTF_MODEL_PTM, &vm->fit_ptm, &vm->have_ptm, err);
+    if (r != BTF_OK)
+        return r;
+    return linear_baseline(j, vm, SLOT_HSH, BTF_MODEL_HSH, &vm->fit_hsh, &vm->have_hsh, err);
+}
+
+/* Light l scored on every texel by every slot: errors into res, colour and
+ * em; the model's and the 1-lobe baseline's values into img_model, img_base. */
+static void score_light(const view_job *j, const view_models *vm, int l, float *img_base,
+                        float *img_model) {
+    const btf_view_data *data = j->data;
+    size_t texels = (size_t)j->m->width * j->m->height;
+    view_result *res = j->res;
+    const btf_direction *ld = &data->light_dirs[l];
+    /* held out: the model through its light corners; the baselines have
+     * no remap and are their base model at the exact light (one corner
+     * of weight 1), so that a laf model and the laf baseline reach the
+     * same value by two paths */
+    const light_corners *k = j->o->holdout ? &vm->corners[l] : NULL;
+    const light_corners exact = {{0, -1, -1}, {1.0f, 0.0f, 0.0f}};
+    for (size_t t = 0; t < texels; t++) {
+        float meas[3];
+        for (int c = 0; c < 3; c++)
+            meas[c] = data->samples[(t * 3 + c) * data->n_lights + l];
+        for (int s = 0; s < N_SLOTS; s++) {
+            if (!vm->score[s])
+                continue;
+            float y[3];
+            float worst = 0.0f, sum = 0.0f;
+            for (int c = 0; c < 3; c++) {
+                y[c] = model_value(vm->score[s], j->v, l, (int)t, c, ld,
+                                   k && s != SLOT_MODEL ? &exact : k);
+                double d = (double)y[c] - meas[c];
+                acc_add(&res->acc[s], c, d);
+                float ad = isfinite(d) ? (float)fabs(d) : INFINITY;
+                worst = ad > worst ? ad : worst;
+                sum += ad;
+            }
+            float angle = btf_colour_score_add(&j->colour[s], meas, y);
+            if (j->em->err[s]) {
+                if (worst > j->em->err[s][t])
+                    j->em->err[s][t] = worst;
+                if (angle > j->em->angle[s][t])
+                    j->em->angle[s][t] = angle;
+                j->em->sum[s][t] += sum;
+            }
+            if (s == SLOT_MODEL || s == SLOT_LAF)
+                memcpy((s == SLOT_MODEL ? img_model : img_base) + t * 3, y, sizeof y);
+        }
+    }
+    for (int s = 0; s < N_SLOTS; s++)
+        res->acc[s].n += (double)texels;
+    j->em->count += 1.0;
+}
+
 static btf_result score_view(const view_job *j, btf_error *err) {
     const eval_options *o = j->o;
     const btf_material *m = j->m;
     const btf_view_data *data = j->data;
-    const int v = j->v;
     size_t texels = (size_t)m->width * m->height;
     btf_result r = BTF_OK;
     unsigned char *keep = malloc((size_t)data->n_lights);
     float *img_base = calloc(texels * 3, sizeof(float));
     float *img_model = calloc(texels * 3, sizeof(float));
-    light_corners *corners = NULL;
-    btf_material fitted = {0}, fit_laf = {0}, fit_ptm = {0}, fit_hsh = {0};
-    btf_interp_tables tables = {0};
-    bool have_fitted = false, have_laf = false, have_ptm = false, have_hsh = false;
-    bool have_tables = false;
+    view_models vm = {.score = {m}, .kept = *data};
     if (!keep || !img_base || !img_model) {
         r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
         goto out;
@@ -524,140 +673,24 @@ static btf_result score_view(const view_job *j, btf_error *err) {
     /* held-out lights: l % K == K-1; without --holdout every light is scored */
     for (int l = 0; l < data->n_lights; l++)
         keep[l] = !(o->holdout && l % o->holdout == o->holdout - 1);
-    const btf_material *score[N_SLOTS] = {m};
-    btf_view_data kept = *data;
-    if (o->holdout) {
-        if ((r = subset_lights(data, keep, &kept, err)) != BTF_OK)
-            goto out;
-        r = fit_one_view(m, m->model, m->lobes, m->poly_degree, &kept, v, o->threads, &fitted, err);
-        if (r != BTF_OK)
-            goto out;
-        have_fitted = true;
-        score[SLOT_MODEL] = &fitted;
-        if ((r = btf_reference_tables_create(&fitted, 0, &tables, err)) != BTF_OK)
-            goto out;
-        have_tables = true;
-        corners = calloc((size_t)data->n_lights, sizeof *corners);
-        if (!corners) {
-            r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
-            goto out;
-        }
-        for (int l = 0; l < data->n_lights; l++)
-            if (!keep[l])
-                corners[l] = corners_of(&tables, &fitted, &data->light_dirs[l]);
-    }
-    const btf_material *own = score[SLOT_MODEL];
-    /* the baselines, fitted on the same lights; the model itself where it is
-     * one (a one-lobe laf or laf-poly material already holds the lobe: it is
-     * scored without its remap) */
-    btf_material lobe_only;
-    if (own->lobes == 1 &&
-        (own->model == BTF_MODEL_LAFORTUNE_POLY || own->model == BTF_MODEL_LAFORTUNE)) {
-        lobe_only = *own;
-        lobe_only.model = BTF_MODEL_LAFORTUNE;
-        lobe_only.poly_degree = 0;
-        lobe_only.poly = lobe_only.poly_range = NULL;
-    } else {
-        r = fit_one_view(m, BTF_MODEL_LAFORTUNE, 1, 0, &kept, v, o->threads, &fit_laf, err);
-        if (r != BTF_OK)
-            goto out;
-        have_laf = true;
-        lobe_only = fit_laf;
-    }
-    score[SLOT_LAF] = &lobe_only;
-    /* the linear baselines need as many lights as coefficients: without
-     * them they are left out (a model's own fit refuses the same) */
-    if (own->model != BTF_MODEL_PTM && kept.n_lights < btf_model_param_count(BTF_MODEL_PTM, 0)) {
-        j->absent[SLOT_PTM] = true;
-    } else if (own->model == BTF_MODEL_PTM) {
-        score[SLOT_PTM] = own;
-    } else {
-        if ((r = fit_one_view(m, BTF_MODEL_PTM, 0, 0, &kept, v, o->threads, &fit_ptm, err)) !=
-            BTF_OK)
-            goto out;
-        have_ptm = true;
-        score[SLOT_PTM] = &fit_ptm;
-    }
-    if (own->model != BTF_MODEL_HSH && kept.n_lights < btf_model_param_count(BTF_MODEL_HSH, 0)) {
-        j->absent[SLOT_HSH] = true;
-    } else if (own->model == BTF_MODEL_HSH) {
-        score[SLOT_HSH] = own;
-    } else {
-        if ((r = fit_one_view(m, BTF_MODEL_HSH, 0, 0, &kept, v, o->threads, &fit_hsh, err)) !=
-            BTF_OK)
-            goto out;
-        have_hsh = true;
-        score[SLOT_HSH] = &fit_hsh;
-    }
-
-    view_result *res = j->res;
+    if (o->holdout && (r = refit_held_out(j, keep, &vm, err)) != BTF_OK)
+        goto out;
+    if ((r = fit_baselines(j, &vm, err)) != BTF_OK)
+        goto out;
     for (int l = 0; l < data->n_lights; l++) {
         if (o->holdout && keep[l])
             continue;
-        const btf_direction *ld = &data->light_dirs[l];
-        /* held out: the model through its light corners; the baselines have
-         * no remap and are their base model at the exact light (one corner
-         * of weight 1), so that a laf model and the laf baseline reach the
-         * same value by two paths */
-        const light_corners *k = o->holdout ? &corners[l] : NULL;
-        const light_corners exact = {{0, -1, -1}, {1.0f, 0.0f, 0.0f}};
-        for (size_t t = 0; t < texels; t++) {
-            float meas[3];
-            for (int c = 0; c < 3; c++)
-                meas[c] = data->samples[(t * 3 + c) * data->n_lights + l];
-            for (int s = 0; s < N_SLOTS; s++) {
-                if (!score[s])
-                    continue;
-                float y[3];
-                float worst = 0.0f, sum = 0.0f;
-                for (int c = 0; c < 3; c++) {
-                    y[c] = model_value(score[s], v, l, (int)t, c, ld,
-                                       k && s != SLOT_MODEL ? &exact : k);
-                    double d = (double)y[c] - meas[c];
-                    acc_add(&res->acc[s], c, d);
-                    float ad = isfinite(d) ? (float)fabs(d) : INFINITY;
-                    worst = ad > worst ? ad : worst;
-                    sum += ad;
-                }
-                float angle = btf_colour_score_add(&j->colour[s], meas, y);
-                if (j->em->err[s]) {
-                    if (worst > j->em->err[s][t])
-                        j->em->err[s][t] = worst;
-                    if (angle > j->em->angle[s][t])
-                        j->em->angle[s][t] = angle;
-                    j->em->sum[s][t] += sum;
-                }
-                if (s == SLOT_MODEL || s == SLOT_LAF)
-                    memcpy((s == SLOT_MODEL ? img_model : img_base) + t * 3, y, sizeof y);
-            }
-        }
-        for (int s = 0; s < N_SLOTS; s++)
-            res->acc[s].n += (double)texels;
-        j->em->count += 1.0;
+        score_light(j, &vm, l, img_base, img_model);
         /* a few strips of the first views: the lights at quarter steps */
         if (o->images && j->first_views && *j->strips < 12 &&
             (l % (data->n_lights / 4 > 0 ? data->n_lights / 4 : 1)) == 0) {
-            if ((r = write_strip(o->images, v, l, data, img_base, img_model, err)) != BTF_OK)
+            if ((r = write_strip(o->images, j->v, l, data, img_base, img_model, err)) != BTF_OK)
                 goto out; /* --images was asked for: a strip not written fails the run */
             (*j->strips)++;
         }
     }
 out:
-    if (have_tables)
-        btf_interp_tables_free(&tables);
-    if (have_fitted)
-        btf_material_free(&fitted);
-    if (have_laf)
-        btf_material_free(&fit_laf);
-    if (have_ptm)
-        btf_material_free(&fit_ptm);
-    if (have_hsh)
-        btf_material_free(&fit_hsh);
-    if (kept.samples != data->samples) {
-        free(kept.samples);
-        free(kept.light_dirs);
-    }
-    free(corners);
+    view_models_free(&vm, data);
     free(keep);
     free(img_base);
     free(img_model);
