@@ -697,6 +697,309 @@ out:
     return r;
 }
 
+/* The material's shape and recorded dataset against DATASET's. */
+static bool dataset_matches(const eval_options *o, const btf_material *m, btf_dataset *ds,
+                            const btf_dataset_desc *desc) {
+    if (desc->n_views != m->n_views || desc->width != m->width || desc->height != m->height) {
+        fprintf(stderr,
+                "btf eval: %s has %d views of %dx%d but the material %s has %d views of %dx%d\n",
+                o->dataset, desc->n_views, desc->width, desc->height, o->material, m->n_views,
+                m->width, m->height);
+        return false;
+    }
+    /* A material scored against a dataset it was not fitted from (another
+     * capture of the same shape) gives numbers that mean nothing: refused
+     * unless asked for. The directions are compared per view, to half a degree
+     * (the digest is exact, and a rewritten .lp may round differently). */
+    char ident[BTF_DATASET_IDENTITY_MAX], why[200];
+    btf_dataset_identity(ds, ident, sizeof ident);
+    if (!o->any_dataset && !btf_dataset_identity_matches(
+                               m->dataset, ident, BTF_DATASET_IDENTITY_FILES, why, sizeof why)) {
+        fprintf(stderr,
+                "btf eval: %s was fitted from another dataset than %s: %s; pass --any-dataset "
+                "to score it anyway\n",
+                o->material, o->dataset, why);
+        return false;
+    }
+    return true;
+}
+
+/* --images DIR: created if missing (not its parents), and refused at once
+ * when it cannot be written, rather than after the scoring */
+static bool images_dir_ready(const char *dir) {
+    struct stat st;
+    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+        fprintf(stderr, "btf eval: --images %s: cannot create the folder: %s\n", dir,
+                strerror(errno));
+        return false;
+    }
+    if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        fprintf(stderr, "btf eval: --images %s: not a folder\n", dir);
+        return false;
+    }
+    if (access(dir, W_OK | X_OK) != 0) {
+        fprintf(stderr, "btf eval: --images %s: cannot write into the folder: %s\n", dir,
+                strerror(errno));
+        return false;
+    }
+    return true;
+}
+
+static bool error_map_alloc(error_map *em, size_t texels) {
+    for (int s = 0; s < N_SLOTS; s++) {
+        em->err[s] = calloc(texels, sizeof(float));
+        em->angle[s] = malloc(texels * sizeof(float));
+        em->sum[s] = calloc(texels, sizeof(double));
+        if (!em->err[s] || !em->angle[s] || !em->sum[s]) {
+            fprintf(stderr, "btf eval: out of memory for the error map\n");
+            return false;
+        }
+        for (size_t t = 0; t < texels; t++)
+            em->angle[s][t] = -1.0f;
+    }
+    return true;
+}
+
+/* View v of the dataset loaded into data, once its view and light directions
+ * are the material's: BTF_EXIT_OK, or the exit code (data then freed). */
+static int load_matching_view(const eval_options *o, const btf_material *m, btf_dataset *ds, int v,
+                              btf_view_data *data, btf_error *err) {
+    const btf_direction *dv = btf_dataset_view_dir(ds, v);
+    double cosang = (double)dv->x * m->view_dirs[v].x + (double)dv->y * m->view_dirs[v].y +
+                    (double)dv->z * m->view_dirs[v].z;
+    if (cosang < cos(0.5 * 3.14159265358979 / 180.0)) {
+        fprintf(stderr, "btf eval: view %d of %s (theta %.1f, phi %.1f) is not view %d of %s\n", v,
+                o->dataset, dv->theta_deg, dv->phi_deg, v, o->material);
+        return BTF_EXIT_RUNTIME;
+    }
+    btf_result r = btf_dataset_load_view(ds, v, data, err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error("eval", r, err);
+    if (data->n_lights != m->n_lights) {
+        fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v, o->dataset,
+                data->n_lights, m->n_lights);
+        btf_view_data_free(data);
+        return BTF_EXIT_RUNTIME;
+    }
+    /* the light directions too (materials from before the dataset
+     * identity record none) */
+    int off = -1;
+    for (int l = 0; l < m->n_lights && off < 0 && !o->any_dataset; l++) {
+        const btf_direction *dl = &data->light_dirs[l], *ml = &m->light_dirs[l];
+        double c = (double)dl->x * ml->x + (double)dl->y * ml->y + (double)dl->z * ml->z;
+        if (c < cos(0.5 * 3.14159265358979 / 180.0))
+            off = l;
+    }
+    if (off >= 0) {
+        fprintf(stderr,
+                "btf eval: light %d of view %d of %s (theta %.1f, phi %.1f) is not light %d of "
+                "%s (theta %.1f, phi %.1f); pass --any-dataset to score it anyway\n",
+                off, v, o->dataset, data->light_dirs[off].theta_deg, data->light_dirs[off].phi_deg,
+                off, o->material, m->light_dirs[off].theta_deg, m->light_dirs[off].phi_deg);
+        btf_view_data_free(data);
+        return BTF_EXIT_RUNTIME;
+    }
+    return BTF_EXIT_OK;
+}
+
+/* What is reported once every view is scored. */
+typedef struct eval_report {
+    const eval_options *o;
+    const btf_material *m;
+    const view_result *vr;
+    int n_vr;
+    const metrics *ms;              /* N_SLOTS, over all views */
+    const btf_colour_score *colour; /* N_SLOTS */
+    const bool *absent;             /* N_SLOTS */
+    const char *const *names;       /* N_SLOTS */
+} eval_report;
+
+static void write_csv_rows(FILE *f, const eval_report *rp) {
+    const view_result *vr = rp->vr;
+    fprintf(f, "view,theta,phi,channel,mae,rmse,psnr,baseline_mae,baseline_rmse,"
+               "baseline_psnr,ptm_mae,hsh_mae\n");
+    static const char *const ch[] = {"r", "g", "b", "mean"};
+    for (int i = 0; i < rp->n_vr; i++) {
+        metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]),
+                p = metrics_of(&vr[i].acc[SLOT_PTM]), h = metrics_of(&vr[i].acc[SLOT_HSH]);
+        for (int c = 0; c < 4; c++) {
+            /* an empty field for a baseline not fitted (too few lights) */
+            char pm[32] = "", hm[32] = "";
+            if (!rp->absent[SLOT_PTM])
+                snprintf(pm, sizeof pm, "%.6g", p.mae[c]);
+            if (!rp->absent[SLOT_HSH])
+                snprintf(hm, sizeof hm, "%.6g", h.mae[c]);
+            fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%s,%s\n", vr[i].view,
+                    vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
+                    b.rmse[c], b.psnr[c], pm, hm);
+        }
+    }
+}
+
+/* --csv FILE, written atomically: BTF_EXIT_OK or the exit code. */
+static int write_csv(const eval_report *rp, btf_error *err) {
+    const char *path = rp->o->csv;
+    char tmp[4200];
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error("eval", r, err);
+    FILE *f = fopen(tmp, "w");
+    bool wrote = f != NULL;
+    if (f) {
+        write_csv_rows(f, rp);
+        wrote = fclose(f) == 0;
+    }
+    if (!wrote || btf_temp_file_commit(tmp, path, err) != BTF_OK) {
+        btf_temp_file_discard(tmp);
+        fprintf(stderr, "btf eval: %s: cannot write the CSV file\n", path);
+        return BTF_EXIT_RUNTIME;
+    }
+    return BTF_EXIT_OK;
+}
+
+static void print_json(const eval_report *rp) {
+    const eval_options *o = rp->o;
+    const metrics *ms = rp->ms;
+    const btf_colour_score *colour = rp->colour;
+    const view_result *vr = rp->vr;
+    fputs("{\"material\":", stdout);
+    btf_cli_json_string(stdout, o->material);
+    fputs(",\"dataset\":", stdout);
+    btf_cli_json_string(stdout, o->dataset);
+    printf(",\"model\":\"%s\",\"holdout\":%d,", btf_model_name(rp->m->model), o->holdout);
+    json_metrics(stdout, &ms[SLOT_MODEL], &colour[SLOT_MODEL]);
+    printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,");
+    json_metrics(stdout, &ms[SLOT_LAF], &colour[SLOT_LAF]);
+    printf("},\"baselines\":[");
+    static const char *const base_json[N_SLOTS] = {"", "{\"model\":\"laf\",\"lobes\":1,",
+                                                   "{\"model\":\"ptm\",", "{\"model\":\"hsh\","};
+    for (int s = SLOT_LAF; s < N_SLOTS; s++) {
+        if (rp->absent[s])
+            continue; /* too few lights to fit it */
+        printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
+        json_metrics(stdout, &ms[s], &colour[s]);
+        putchar('}');
+    }
+    printf("],\"views\":[");
+    for (int i = 0; i < rp->n_vr; i++) {
+        metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]);
+        printf("%s{\"view\":%d,\"theta\":%.2f,\"phi\":%.2f,\"mae\":", i ? "," : "", vr[i].view,
+               vr[i].theta, vr[i].phi);
+        json_number(stdout, a.mae[3]);
+        fputs(",\"baseline_mae\":", stdout);
+        json_number(stdout, b.mae[3]);
+        putchar('}');
+    }
+    printf("]}\n");
+}
+
+static void print_table(const eval_report *rp) {
+    const eval_options *o = rp->o;
+    const metrics *ms = rp->ms;
+    const btf_colour_score *colour = rp->colour;
+    const bool *absent = rp->absent;
+    const char *const *names = rp->names;
+    int n_vr = rp->n_vr;
+    printf("%s on %s, %d %s%s\n", o->material, o->dataset, n_vr, n_vr == 1 ? "view" : "views",
+           o->holdout ? " (held-out lights only)" : "");
+    printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
+    for (int k = 0; k < N_SLOTS; k++) {
+        if (absent[k]) {
+            printf("%-10s (not fitted: too few lights)\n", names[k]);
+            continue;
+        }
+        printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k].mae[0], ms[k].mae[1],
+               ms[k].mae[2], ms[k].mae[3]);
+        printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k].rmse[0], ms[k].rmse[1],
+               ms[k].rmse[2], ms[k].rmse[3]);
+        printf("%-10s %-6s %9.2f %9.2f %9.2f %9.2f\n", "", "PSNR", ms[k].psnr[0], ms[k].psnr[1],
+               ms[k].psnr[2], ms[k].psnr[3]);
+    }
+    printf("\ncolour score (lit: luminance > %g; off colour: > %g degrees from the measured "
+           "RGB; large error: |error| > %g)\n",
+           (double)colour[0].lit_luminance, (double)colour[0].angle_deg,
+           (double)colour[0].abs_error);
+    printf("%-10s %11s %12s %13s %13s\n", "model", "off colour", "large error", "max modelled",
+           "max measured");
+    for (int k = 0; k < N_SLOTS; k++)
+        if (!absent[k])
+            printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
+                   100.0 * btf_colour_score_off_share(&colour[k]),
+                   100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
+                   colour[k].max_measured);
+}
+
+/* The views of a scoring run, and what they fill in. */
+typedef struct eval_run {
+    const eval_options *o;
+    const btf_material *m;
+    btf_dataset *ds;
+    view_result *vr; /* n_vr of them scored */
+    int n_vr;
+    btf_colour_score *colour; /* N_SLOTS, over all views */
+    error_map *em;
+    bool *absent; /* N_SLOTS */
+    btf_error *err;
+} eval_run;
+
+/* Every view of the material scored, with progress: BTF_EXIT_OK or the exit
+ * code. */
+static int score_views(eval_run *run) {
+    const eval_options *o = run->o;
+    const btf_material *m = run->m;
+    int strips = 0;
+    /* Per-view lines are progress: only on a terminal, like the bar. */
+    btf_cli_progress progress;
+    btf_cli_progress_begin(&progress, "eval", o->quiet || o->json);
+    int n_present = 0;
+    for (int v = 0; v < m->n_views; v++)
+        n_present += m->params[v] != NULL;
+    for (int v = 0; v < m->n_views; v++) {
+        if (!m->params[v])
+            continue;
+        btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, run->n_vr, n_present);
+        btf_cli_progress_update(&progress, (double)run->n_vr / n_present);
+        btf_view_data data;
+        int rc = load_matching_view(o, m, run->ds, v, &data, run->err);
+        if (rc != BTF_EXIT_OK)
+            return rc;
+        const btf_direction *dv = btf_dataset_view_dir(run->ds, v);
+        view_result *res = &run->vr[run->n_vr++];
+        res->view = v;
+        res->theta = dv->theta_deg;
+        res->phi = dv->phi_deg;
+        btf_colour_score view_colour[N_SLOTS];
+        for (int s = 0; s < N_SLOTS; s++)
+            btf_colour_score_init(&view_colour[s], 0, 0, 0);
+        view_job job = {.o = o,
+                        .m = m,
+                        .v = v,
+                        .data = &data,
+                        .res = res,
+                        .colour = view_colour,
+                        .em = run->em,
+                        .strips = &strips,
+                        .first_views = run->n_vr <= 3,
+                        .absent = run->absent};
+        btf_result r = score_view(&job, run->err);
+        btf_view_data_free(&data);
+        if (r != BTF_OK)
+            return btf_cli_runtime_error("eval", r, run->err);
+        for (int s = 0; s < N_SLOTS; s++)
+            btf_colour_score_merge(&run->colour[s], &view_colour[s]);
+        if (progress.enabled) {
+            btf_cli_progress_clear(&progress);
+            metrics a = metrics_of(&res->acc[SLOT_MODEL]), b = metrics_of(&res->acc[SLOT_LAF]);
+            fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f), colour %.3f%% (1-lobe %.3f%%)\n", v,
+                    a.mae[3], b.mae[3], 100.0 * btf_colour_score_off_share(&view_colour[0]),
+                    100.0 * btf_colour_score_off_share(&view_colour[SLOT_LAF]));
+        }
+    }
+    btf_cli_progress_note(&progress, "%d/%d views done", run->n_vr, n_present);
+    btf_cli_progress_end(&progress);
+    return BTF_EXIT_OK;
+}
+
 int btf_cmd_eval(int argc, char **argv) {
     const char *cmd = argv[0];
     eval_options o;
@@ -729,50 +1032,13 @@ int btf_cmd_eval(int argc, char **argv) {
     error_map em = {0};
     bool absent[N_SLOTS] = {false};
     size_t texels = (size_t)m.width * m.height;
-    int n_vr = 0;
     rc = BTF_EXIT_RUNTIME;
     if (!vr)
         goto done;
-    if (desc.n_views != m.n_views || desc.width != m.width || desc.height != m.height) {
-        fprintf(stderr,
-                "btf eval: %s has %d views of %dx%d but the material %s has %d views of %dx%d\n",
-                o.dataset, desc.n_views, desc.width, desc.height, o.material, m.n_views, m.width,
-                m.height);
+    if (!dataset_matches(&o, &m, ds, &desc))
         goto done;
-    }
-    /* A material scored against a dataset it was not fitted from (another
-     * capture of the same shape) gives numbers that mean nothing: refused
-     * unless asked for. The directions are compared below, to half a degree
-     * (the digest is exact, and a rewritten .lp may round differently). */
-    char ident[BTF_DATASET_IDENTITY_MAX], why[200];
-    btf_dataset_identity(ds, ident, sizeof ident);
-    if (!o.any_dataset && !btf_dataset_identity_matches(
-                              m.dataset, ident, BTF_DATASET_IDENTITY_FILES, why, sizeof why)) {
-        fprintf(stderr,
-                "btf eval: %s was fitted from another dataset than %s: %s; pass --any-dataset "
-                "to score it anyway\n",
-                o.material, o.dataset, why);
+    if (o.images && !images_dir_ready(o.images))
         goto done;
-    }
-    /* --images DIR: created if missing (not its parents), and refused at once
-     * when it cannot be written, rather than after the scoring */
-    if (o.images) {
-        struct stat st;
-        if (mkdir(o.images, 0777) != 0 && errno != EEXIST) {
-            fprintf(stderr, "btf eval: --images %s: cannot create the folder: %s\n", o.images,
-                    strerror(errno));
-            goto done;
-        }
-        if (stat(o.images, &st) != 0 || !S_ISDIR(st.st_mode)) {
-            fprintf(stderr, "btf eval: --images %s: not a folder\n", o.images);
-            goto done;
-        }
-        if (access(o.images, W_OK | X_OK) != 0) {
-            fprintf(stderr, "btf eval: --images %s: cannot write into the folder: %s\n", o.images,
-                    strerror(errno));
-            goto done;
-        }
-    }
     if (o.holdout && o.holdout > m.n_lights) {
         fprintf(stderr,
                 "btf eval: --holdout %d holds out no light: the material has %d lights (the "
@@ -781,103 +1047,20 @@ int btf_cmd_eval(int argc, char **argv) {
         rc = BTF_EXIT_USAGE;
         goto done;
     }
-    if (o.error_map) {
-        for (int s = 0; s < N_SLOTS; s++) {
-            em.err[s] = calloc(texels, sizeof(float));
-            em.angle[s] = malloc(texels * sizeof(float));
-            em.sum[s] = calloc(texels, sizeof(double));
-            if (!em.err[s] || !em.angle[s] || !em.sum[s]) {
-                fprintf(stderr, "btf eval: out of memory for the error map\n");
-                goto done;
-            }
-            for (size_t t = 0; t < texels; t++)
-                em.angle[s][t] = -1.0f;
-        }
-    }
-    int strips = 0;
-    /* Per-view lines are progress: only on a terminal, like the bar. */
-    btf_cli_progress progress;
-    btf_cli_progress_begin(&progress, "eval", o.quiet || o.json);
-    int n_present = 0;
-    for (int v = 0; v < m.n_views; v++)
-        n_present += m.params[v] != NULL;
-    for (int v = 0; v < m.n_views; v++) {
-        if (!m.params[v])
-            continue;
-        btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, n_vr, n_present);
-        btf_cli_progress_update(&progress, (double)n_vr / n_present);
-        const btf_direction *dv = btf_dataset_view_dir(ds, v);
-        double cosang = (double)dv->x * m.view_dirs[v].x + (double)dv->y * m.view_dirs[v].y +
-                        (double)dv->z * m.view_dirs[v].z;
-        if (cosang < cos(0.5 * 3.14159265358979 / 180.0)) {
-            fprintf(stderr, "btf eval: view %d of %s (theta %.1f, phi %.1f) is not view %d of %s\n",
-                    v, o.dataset, dv->theta_deg, dv->phi_deg, v, o.material);
-            goto done;
-        }
-        btf_view_data data;
-        if ((r = btf_dataset_load_view(ds, v, &data, &err)) != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        if (data.n_lights != m.n_lights) {
-            fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
-                    o.dataset, data.n_lights, m.n_lights);
-            btf_view_data_free(&data);
-            goto done;
-        }
-        /* the light directions too (materials from before the dataset
-         * identity record none) */
-        int off = -1;
-        for (int l = 0; l < m.n_lights && off < 0 && !o.any_dataset; l++) {
-            const btf_direction *dl = &data.light_dirs[l], *ml = &m.light_dirs[l];
-            double c = (double)dl->x * ml->x + (double)dl->y * ml->y + (double)dl->z * ml->z;
-            if (c < cos(0.5 * 3.14159265358979 / 180.0))
-                off = l;
-        }
-        if (off >= 0) {
-            fprintf(stderr,
-                    "btf eval: light %d of view %d of %s (theta %.1f, phi %.1f) is not light %d of "
-                    "%s (theta %.1f, phi %.1f); pass --any-dataset to score it anyway\n",
-                    off, v, o.dataset, data.light_dirs[off].theta_deg, data.light_dirs[off].phi_deg,
-                    off, o.material, m.light_dirs[off].theta_deg, m.light_dirs[off].phi_deg);
-            btf_view_data_free(&data);
-            goto done;
-        }
-        view_result *res = &vr[n_vr++];
-        res->view = v;
-        res->theta = dv->theta_deg;
-        res->phi = dv->phi_deg;
-        btf_colour_score view_colour[N_SLOTS];
-        for (int s = 0; s < N_SLOTS; s++)
-            btf_colour_score_init(&view_colour[s], 0, 0, 0);
-        view_job job = {.o = &o,
-                        .m = &m,
-                        .v = v,
-                        .data = &data,
-                        .res = res,
-                        .colour = view_colour,
-                        .em = &em,
-                        .strips = &strips,
-                        .first_views = n_vr <= 3,
-                        .absent = absent};
-        r = score_view(&job, &err);
-        btf_view_data_free(&data);
-        if (r != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        for (int s = 0; s < N_SLOTS; s++)
-            btf_colour_score_merge(&colour[s], &view_colour[s]);
-        if (progress.enabled) {
-            btf_cli_progress_clear(&progress);
-            metrics a = metrics_of(&res->acc[SLOT_MODEL]), b = metrics_of(&res->acc[SLOT_LAF]);
-            fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f), colour %.3f%% (1-lobe %.3f%%)\n", v,
-                    a.mae[3], b.mae[3], 100.0 * btf_colour_score_off_share(&view_colour[0]),
-                    100.0 * btf_colour_score_off_share(&view_colour[SLOT_LAF]));
-        }
-    }
-    btf_cli_progress_note(&progress, "%d/%d views done", n_vr, n_present);
-    btf_cli_progress_end(&progress);
+    if (o.error_map && !error_map_alloc(&em, texels))
+        goto done;
+    eval_run run = {.o = &o,
+                    .m = &m,
+                    .ds = ds,
+                    .vr = vr,
+                    .colour = colour,
+                    .em = &em,
+                    .absent = absent,
+                    .err = &err};
+    if ((rc = score_views(&run)) != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
+    int n_vr = run.n_vr;
     if (n_vr == 0) {
         fprintf(stderr, "btf eval: %s holds no views\n", o.material);
         goto done;
@@ -891,105 +1074,25 @@ int btf_cmd_eval(int argc, char **argv) {
         ms[s] = metrics_of(&all[s]);
     }
     const char *names[N_SLOTS] = {btf_model_name(m.model), "laf 1-lobe", "ptm", "hsh"};
-    if (o.csv) {
-        char tmp[4200];
-        if ((r = btf_temp_file_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        FILE *f = fopen(tmp, "w");
-        bool wrote = f != NULL;
-        if (f) {
-            fprintf(f, "view,theta,phi,channel,mae,rmse,psnr,baseline_mae,baseline_rmse,"
-                       "baseline_psnr,ptm_mae,hsh_mae\n");
-            static const char *const ch[] = {"r", "g", "b", "mean"};
-            for (int i = 0; i < n_vr; i++) {
-                metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]),
-                        b = metrics_of(&vr[i].acc[SLOT_LAF]), p = metrics_of(&vr[i].acc[SLOT_PTM]),
-                        h = metrics_of(&vr[i].acc[SLOT_HSH]);
-                for (int c = 0; c < 4; c++) {
-                    /* an empty field for a baseline not fitted (too few lights) */
-                    char pm[32] = "", hm[32] = "";
-                    if (!absent[SLOT_PTM])
-                        snprintf(pm, sizeof pm, "%.6g", p.mae[c]);
-                    if (!absent[SLOT_HSH])
-                        snprintf(hm, sizeof hm, "%.6g", h.mae[c]);
-                    fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%s,%s\n", vr[i].view,
-                            vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
-                            b.rmse[c], b.psnr[c], pm, hm);
-                }
-            }
-            wrote = fclose(f) == 0;
-        }
-        if (!wrote || btf_temp_file_commit(tmp, o.csv, &err) != BTF_OK) {
-            btf_temp_file_discard(tmp);
-            fprintf(stderr, "btf eval: %s: cannot write the CSV file\n", o.csv);
-            goto done;
-        }
-    }
+    eval_report report = {.o = &o,
+                          .m = &m,
+                          .vr = vr,
+                          .n_vr = n_vr,
+                          .ms = ms,
+                          .colour = colour,
+                          .absent = absent,
+                          .names = names};
+    if (o.csv && (rc = write_csv(&report, &err)) != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
     if (o.error_map && !write_error_map(o.error_map, &em, names, absent, m.width, m.height, &err)) {
         fprintf(stderr, "btf eval: %s: cannot write the error map: %s\n", o.error_map, err.message);
         goto done;
     }
-    if (o.json) {
-        fputs("{\"material\":", stdout);
-        btf_cli_json_string(stdout, o.material);
-        fputs(",\"dataset\":", stdout);
-        btf_cli_json_string(stdout, o.dataset);
-        printf(",\"model\":\"%s\",\"holdout\":%d,", btf_model_name(m.model), o.holdout);
-        json_metrics(stdout, &ms[SLOT_MODEL], &colour[SLOT_MODEL]);
-        printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,");
-        json_metrics(stdout, &ms[SLOT_LAF], &colour[SLOT_LAF]);
-        printf("},\"baselines\":[");
-        static const char *const base_json[N_SLOTS] = {
-            "", "{\"model\":\"laf\",\"lobes\":1,", "{\"model\":\"ptm\",", "{\"model\":\"hsh\","};
-        for (int s = SLOT_LAF; s < N_SLOTS; s++) {
-            if (absent[s])
-                continue; /* too few lights to fit it */
-            printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
-            json_metrics(stdout, &ms[s], &colour[s]);
-            putchar('}');
-        }
-        printf("],\"views\":[");
-        for (int i = 0; i < n_vr; i++) {
-            metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]);
-            printf("%s{\"view\":%d,\"theta\":%.2f,\"phi\":%.2f,\"mae\":", i ? "," : "", vr[i].view,
-                   vr[i].theta, vr[i].phi);
-            json_number(stdout, a.mae[3]);
-            fputs(",\"baseline_mae\":", stdout);
-            json_number(stdout, b.mae[3]);
-            putchar('}');
-        }
-        printf("]}\n");
-    } else {
-        printf("%s on %s, %d %s%s\n", o.material, o.dataset, n_vr, n_vr == 1 ? "view" : "views",
-               o.holdout ? " (held-out lights only)" : "");
-        printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
-        for (int k = 0; k < N_SLOTS; k++) {
-            if (absent[k]) {
-                printf("%-10s (not fitted: too few lights)\n", names[k]);
-                continue;
-            }
-            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k].mae[0],
-                   ms[k].mae[1], ms[k].mae[2], ms[k].mae[3]);
-            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k].rmse[0], ms[k].rmse[1],
-                   ms[k].rmse[2], ms[k].rmse[3]);
-            printf("%-10s %-6s %9.2f %9.2f %9.2f %9.2f\n", "", "PSNR", ms[k].psnr[0], ms[k].psnr[1],
-                   ms[k].psnr[2], ms[k].psnr[3]);
-        }
-        printf("\ncolour score (lit: luminance > %g; off colour: > %g degrees from the measured "
-               "RGB; large error: |error| > %g)\n",
-               (double)colour[0].lit_luminance, (double)colour[0].angle_deg,
-               (double)colour[0].abs_error);
-        printf("%-10s %11s %12s %13s %13s\n", "model", "off colour", "large error", "max modelled",
-               "max measured");
-        for (int k = 0; k < N_SLOTS; k++)
-            if (!absent[k])
-                printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
-                       100.0 * btf_colour_score_off_share(&colour[k]),
-                       100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
-                       colour[k].max_measured);
-    }
+    if (o.json)
+        print_json(&report);
+    else
+        print_table(&report);
     rc = BTF_EXIT_OK;
 done:
     for (int s = 0; s < N_SLOTS; s++) {
