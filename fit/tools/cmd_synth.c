@@ -181,96 +181,142 @@ static bool parse_seed(const char *text, uint64_t *out) {
     return true;
 }
 
-int btf_cmd_synth(int argc, char **argv) {
-    const char *material = NULL, *out = NULL, *sampling = NULL, *format = NULL, *sheet = NULL;
-    const char *size_s = NULL, *seed_s = NULL, *threads_s = NULL, *noise_s = NULL;
-    bool quiet = false, json = false;
+/* The command line, as given. */
+typedef struct synth_args {
+    const char *material, *out, *sampling, *format, *sheet;
+    const char *size_s, *seed_s, *threads_s, *noise_s;
+    bool quiet, json;
+} synth_args;
+
+/* -1 after --help, else BTF_EXIT_OK or the exit code. */
+static int parse_synth_args(int argc, char **argv, synth_args *o) {
+    *o = (synth_args){0};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *val = NULL;
         bool missing = false;
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
             print_usage(stdout);
-            return BTF_EXIT_OK;
+            return -1;
         } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            quiet = true;
+            o->quiet = true;
         } else if (!strcmp(a, "--json")) {
-            json = true;
+            o->json = true;
         } else if (btf_cli_option(argc, argv, &i, "--material", &val, &missing)) {
-            material = val;
+            o->material = val;
         } else if (btf_cli_option(argc, argv, &i, "--out", &val, &missing)) {
-            out = val;
+            o->out = val;
         } else if (btf_cli_option(argc, argv, &i, "--size", &val, &missing)) {
-            size_s = val;
+            o->size_s = val;
         } else if (btf_cli_option(argc, argv, &i, "--sampling", &val, &missing)) {
-            sampling = val;
+            o->sampling = val;
         } else if (btf_cli_option(argc, argv, &i, "--format", &val, &missing)) {
-            format = val;
+            o->format = val;
         } else if (btf_cli_option(argc, argv, &i, "--seed", &val, &missing)) {
-            seed_s = val;
+            o->seed_s = val;
         } else if (btf_cli_option(argc, argv, &i, "--threads", &val, &missing)) {
-            threads_s = val;
+            o->threads_s = val;
         } else if (btf_cli_option(argc, argv, &i, "--noise", &val, &missing)) {
-            noise_s = val;
+            o->noise_s = val;
         } else if (btf_cli_option(argc, argv, &i, "--contact-sheet", &val, &missing)) {
-            sheet = val;
+            o->sheet = val;
         } else {
             return btf_cli_usage_error(CMD, "unknown option or argument '%s'", a);
         }
         if (missing)
             return BTF_EXIT_USAGE;
     }
+    return BTF_EXIT_OK;
+}
 
-    btf_synth_create_info info = {.seed = 1, .threads = 1};
-    if (size_s && !btf_cli_parse_int(CMD, "--size", size_s, 1, BTF_SYNTH_MAX_SIZE, &info.size))
-        return BTF_EXIT_USAGE;
-    if (threads_s && !btf_cli_parse_int(CMD, "--threads", threads_s, 1, 256, &info.threads))
-        return BTF_EXIT_USAGE;
-    if (seed_s && !parse_seed(seed_s, &info.seed))
-        return btf_cli_usage_error(CMD, "--seed: expected an integer in [0, 2^63-1], got '%s'",
-                                   seed_s);
-
-    if (sheet) {
-        if (material || out || sampling || format || noise_s)
-            return btf_cli_usage_error(CMD, "--contact-sheet takes only --size, --seed, "
-                                            "--threads, --quiet and --json");
-        return contact_sheet(sheet, info.size ? info.size : 96, info.seed, info.threads, quiet,
-                             json);
-    }
-    if (!material)
+/* The dataset options (--material, --out, --sampling, --format, --noise)
+ * into info: BTF_EXIT_OK or the exit code. */
+static int synth_dataset_options(const synth_args *o, btf_synth_create_info *info) {
+    if (!o->material)
         return btf_cli_usage_error(CMD, "--material is required (wool, stone, leather, metal, "
                                         "lafortune)");
-    if (!btf_synth_material_parse(material, &info.material))
+    if (!btf_synth_material_parse(o->material, &info->material))
         return btf_cli_usage_error(CMD,
                                    "--material: unknown material '%s' (wool, stone, leather, "
                                    "metal, lafortune)",
-                                   material);
-    if (!out)
+                                   o->material);
+    if (!o->out)
         return btf_cli_usage_error(CMD, "--out DIR is required");
-    if (sampling) {
-        if (!btf_sampling_kind_parse(sampling, &info.sampling))
+    if (o->sampling) {
+        if (!btf_sampling_kind_parse(o->sampling, &info->sampling))
             return btf_cli_usage_error(CMD, "--sampling: expected ubo2003 or ubo2014, got '%s'",
-                                       sampling);
+                                       o->sampling);
     }
-    if (format) {
-        if (!strcmp(format, "png"))
-            info.format = BTF_IMAGE_FORMAT_PNG;
-        else if (!strcmp(format, "exr"))
-            info.format = BTF_IMAGE_FORMAT_EXR;
+    if (o->format) {
+        if (!strcmp(o->format, "png"))
+            info->format = BTF_IMAGE_FORMAT_PNG;
+        else if (!strcmp(o->format, "exr"))
+            info->format = BTF_IMAGE_FORMAT_EXR;
         else
-            return btf_cli_usage_error(CMD, "--format: expected png or exr, got '%s'", format);
+            return btf_cli_usage_error(CMD, "--format: expected png or exr, got '%s'", o->format);
     }
-    if (noise_s) {
+    if (o->noise_s) {
         double sigma;
-        if (info.material != BTF_SYNTH_LAFORTUNE)
+        if (info->material != BTF_SYNTH_LAFORTUNE)
             return btf_cli_usage_error(CMD, "--noise applies only to --material lafortune");
-        if (!btf_cli_parse_double(CMD, "--noise", noise_s, 0.0, 1.0, &sigma))
+        if (!btf_cli_parse_double(CMD, "--noise", o->noise_s, 0.0, 1.0, &sigma))
             return BTF_EXIT_USAGE;
         /* the library reads 0 as "default" and a negative sigma as "none" */
-        info.noise = sigma > 0.0 ? (float)sigma : -1.0f;
+        info->noise = sigma > 0.0 ? (float)sigma : -1.0f;
     }
+    return BTF_EXIT_OK;
+}
+
+/* The one-line summary (or JSON object) of a dataset written. */
+static void print_summary(const synth_args *o, const btf_synth_create_info *info,
+                          const btf_synth *s, double t0) {
+    int n = info->sampling == BTF_SAMPLING_UBO2014 ? 151 : 81;
+    if (o->json) {
+        printf("{\"out\": ");
+        btf_cli_json_string(stdout, o->out);
+        printf(", \"material\": \"%s\", \"views\": %d, \"lights\": %d, \"size\": %d, "
+               "\"format\": \"%s\", \"seed\": %" PRIu64,
+               btf_synth_material_name(info->material), n, n, btf_synth_size(s),
+               info->format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info->seed);
+        if (info->material == BTF_SYNTH_LAFORTUNE)
+            printf(", \"noise\": %g", (double)btf_synth_noise(s));
+        printf(", \"seconds\": %.3f}\n", btf_cli_now_s() - t0);
+    } else if (!o->quiet) {
+        printf("wrote %s: %s, %d views x %d lights of %d x %d %s, seed %" PRIu64, o->out,
+               o->material, n, n, btf_synth_size(s), btf_synth_size(s),
+               info->format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info->seed);
+        if (info->material == BTF_SYNTH_LAFORTUNE)
+            printf(", noise %g, truth %s/truth.exr", (double)btf_synth_noise(s), o->out);
+        printf(", %.1f s\n", btf_cli_now_s() - t0);
+    }
+}
+
+int btf_cmd_synth(int argc, char **argv) {
+    synth_args o;
+    int rc = parse_synth_args(argc, argv, &o);
+    if (rc != BTF_EXIT_OK)
+        return rc < 0 ? BTF_EXIT_OK : rc;
+
+    btf_synth_create_info info = {.seed = 1, .threads = 1};
+    if (o.size_s && !btf_cli_parse_int(CMD, "--size", o.size_s, 1, BTF_SYNTH_MAX_SIZE, &info.size))
+        return BTF_EXIT_USAGE;
+    if (o.threads_s && !btf_cli_parse_int(CMD, "--threads", o.threads_s, 1, 256, &info.threads))
+        return BTF_EXIT_USAGE;
+    if (o.seed_s && !parse_seed(o.seed_s, &info.seed))
+        return btf_cli_usage_error(CMD, "--seed: expected an integer in [0, 2^63-1], got '%s'",
+                                   o.seed_s);
+
+    if (o.sheet) {
+        if (o.material || o.out || o.sampling || o.format || o.noise_s)
+            return btf_cli_usage_error(CMD, "--contact-sheet takes only --size, --seed, "
+                                            "--threads, --quiet and --json");
+        return contact_sheet(o.sheet, info.size ? info.size : 96, info.seed, info.threads, o.quiet,
+                             o.json);
+    }
+    if ((rc = synth_dataset_options(&o, &info)) != BTF_EXIT_OK)
+        return rc;
 
     btf_cli_progress progress;
-    btf_cli_progress_begin(&progress, "synth", quiet || json);
+    btf_cli_progress_begin(&progress, "synth", o.quiet || o.json);
     if (progress.enabled) {
         info.progress = on_progress;
         info.progress_user = &progress;
@@ -280,31 +326,13 @@ int btf_cmd_synth(int argc, char **argv) {
     btf_synth *s = NULL;
     btf_result r = btf_synth_create(&info, &s, &err);
     if (r == BTF_OK)
-        r = btf_synth_write_dataset(s, out, &err);
+        r = btf_synth_write_dataset(s, o.out, &err);
     btf_cli_progress_end(&progress);
     if (r != BTF_OK) {
         btf_synth_destroy(s);
         return btf_cli_runtime_error(CMD, r, &err);
     }
-    int n = info.sampling == BTF_SAMPLING_UBO2014 ? 151 : 81;
-    if (json) {
-        printf("{\"out\": ");
-        btf_cli_json_string(stdout, out);
-        printf(", \"material\": \"%s\", \"views\": %d, \"lights\": %d, \"size\": %d, "
-               "\"format\": \"%s\", \"seed\": %" PRIu64,
-               btf_synth_material_name(info.material), n, n, btf_synth_size(s),
-               info.format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info.seed);
-        if (info.material == BTF_SYNTH_LAFORTUNE)
-            printf(", \"noise\": %g", (double)btf_synth_noise(s));
-        printf(", \"seconds\": %.3f}\n", btf_cli_now_s() - t0);
-    } else if (!quiet) {
-        printf("wrote %s: %s, %d views x %d lights of %d x %d %s, seed %" PRIu64, out, material, n,
-               n, btf_synth_size(s), btf_synth_size(s),
-               info.format == BTF_IMAGE_FORMAT_EXR ? "exr" : "png", info.seed);
-        if (info.material == BTF_SYNTH_LAFORTUNE)
-            printf(", noise %g, truth %s/truth.exr", (double)btf_synth_noise(s), out);
-        printf(", %.1f s\n", btf_cli_now_s() - t0);
-    }
+    print_summary(&o, &info, s, t0);
     btf_synth_destroy(s);
     return BTF_EXIT_OK;
 }
