@@ -434,46 +434,26 @@ static bool write_error_map(const char *path, const error_map *em, const char *c
 static int parse_args(int argc, char **argv, eval_options *o) {
     *o = (eval_options){.threads = btf_cli_default_threads()};
     const char *cmd = argv[0];
+    const char **positional[] = {&o->material, &o->dataset};
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = NULL;
-        bool missing = false;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            fputs(usage, stdout);
-            return -1;
-        } else if (!strcmp(a, "--json")) {
-            o->json = true;
-        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            o->quiet = true;
+        const char *a = argv[i];
+        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json), rc = BTF_EXIT_OK;
+        if (flag != 0) {
+            if (flag < 0)
+                return -1;
         } else if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
         } else if (!strcmp(a, "--any-dataset")) {
             o->any_dataset = true;
-        } else if (btf_cli_option(argc, argv, &i, "--holdout", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--holdout", v, 2, 1000, &o->holdout))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--threads", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--threads", v, 1, 256, &o->threads))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--csv", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->csv = v;
-        } else if (btf_cli_option(argc, argv, &i, "--images", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->images = v;
-        } else if (btf_cli_option(argc, argv, &i, "--error-map", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->error_map = v;
-        } else if (a[0] == '-') {
-            return btf_cli_usage_error(cmd, "unknown option '%s'", a);
-        } else if (!o->material) {
-            o->material = a;
-        } else if (!o->dataset) {
-            o->dataset = a;
-        } else {
-            return btf_cli_usage_error(cmd, "unexpected argument '%s'", a);
+        } else if (btf_cli_int_option(argc, argv, &i, "--holdout", 2, 1000, &o->holdout, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->threads, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--images", &o->images, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--error-map", &o->error_map, &rc)) {
+            if (rc != BTF_EXIT_OK)
+                return rc;
+        } else if ((rc = btf_cli_positional(cmd, a, positional, 2)) != BTF_EXIT_OK) {
+            return rc;
         }
     }
     if (!o->material || !o->dataset)
