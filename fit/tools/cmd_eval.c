@@ -434,46 +434,26 @@ static bool write_error_map(const char *path, const error_map *em, const char *c
 static int parse_args(int argc, char **argv, eval_options *o) {
     *o = (eval_options){.threads = btf_cli_default_threads()};
     const char *cmd = argv[0];
+    const char **positional[] = {&o->material, &o->dataset};
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = NULL;
-        bool missing = false;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            fputs(usage, stdout);
-            return -1;
-        } else if (!strcmp(a, "--json")) {
-            o->json = true;
-        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            o->quiet = true;
+        const char *a = argv[i];
+        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json), rc = BTF_EXIT_OK;
+        if (flag != 0) {
+            if (flag < 0)
+                return -1;
         } else if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
         } else if (!strcmp(a, "--any-dataset")) {
             o->any_dataset = true;
-        } else if (btf_cli_option(argc, argv, &i, "--holdout", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--holdout", v, 2, 1000, &o->holdout))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--threads", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--threads", v, 1, 256, &o->threads))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--csv", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->csv = v;
-        } else if (btf_cli_option(argc, argv, &i, "--images", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->images = v;
-        } else if (btf_cli_option(argc, argv, &i, "--error-map", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->error_map = v;
-        } else if (a[0] == '-') {
-            return btf_cli_usage_error(cmd, "unknown option '%s'", a);
-        } else if (!o->material) {
-            o->material = a;
-        } else if (!o->dataset) {
-            o->dataset = a;
-        } else {
-            return btf_cli_usage_error(cmd, "unexpected argument '%s'", a);
+        } else if (btf_cli_int_option(argc, argv, &i, "--holdout", 2, 1000, &o->holdout, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->threads, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--images", &o->images, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--error-map", &o->error_map, &rc)) {
+            if (rc != BTF_EXIT_OK)
+                return rc;
+        } else if ((rc = btf_cli_positional(cmd, a, positional, 2)) != BTF_EXIT_OK) {
+            return rc;
         }
     }
     if (!o->material || !o->dataset)
@@ -502,21 +482,170 @@ typedef struct view_job {
     bool *absent;     /* N_SLOTS: set for a baseline with too few lights to fit */
 } view_job;
 
+/* The models a view is scored with, and what they own: the refit material
+ * (--holdout), the baselines fitted here and the held-out light corners. */
+typedef struct view_models {
+    const btf_material *score[N_SLOTS];
+    btf_view_data kept;     /* the fitted lights (all without --holdout) */
+    btf_material lobe_only; /* SLOT_LAF */
+    btf_material fitted, fit_laf, fit_ptm, fit_hsh;
+    btf_interp_tables tables;
+    light_corners *corners; /* per light, held out only */
+    bool have_fitted, have_laf, have_ptm, have_hsh, have_tables;
+} view_models;
+
+static void view_models_free(view_models *vm, const btf_view_data *data) {
+    if (vm->have_tables)
+        btf_interp_tables_free(&vm->tables);
+    if (vm->have_fitted)
+        btf_material_free(&vm->fitted);
+    if (vm->have_laf)
+        btf_material_free(&vm->fit_laf);
+    if (vm->have_ptm)
+        btf_material_free(&vm->fit_ptm);
+    if (vm->have_hsh)
+        btf_material_free(&vm->fit_hsh);
+    if (vm->kept.samples != data->samples) {
+        free(vm->kept.samples);
+        free(vm->kept.light_dirs);
+    }
+    free(vm->corners);
+}
+
+/* --holdout: the model refitted without the held-out lights, and the
+ * corners of the fitted lights that enclose each held-out one. */
+static btf_result refit_held_out(const view_job *j, const unsigned char *keep, view_models *vm,
+                                 btf_error *err) {
+    const eval_options *o = j->o;
+    const btf_material *m = j->m;
+    const btf_view_data *data = j->data;
+    btf_result r;
+    if ((r = subset_lights(data, keep, &vm->kept, err)) != BTF_OK)
+        return r;
+    r = fit_one_view(m, m->model, m->lobes, m->poly_degree, &vm->kept, j->v, o->threads,
+                     &vm->fitted, err);
+    if (r != BTF_OK)
+        return r;
+    vm->have_fitted = true;
+    vm->score[SLOT_MODEL] = &vm->fitted;
+    if ((r = btf_reference_tables_create(&vm->fitted, 0, &vm->tables, err)) != BTF_OK)
+        return r;
+    vm->have_tables = true;
+    vm->corners = calloc((size_t)data->n_lights, sizeof *vm->corners);
+    if (!vm->corners)
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
+    for (int l = 0; l < data->n_lights; l++)
+        if (!keep[l])
+            vm->corners[l] = corners_of(&vm->tables, &vm->fitted, &data->light_dirs[l]);
+    return BTF_OK;
+}
+
+/* A linear baseline (PTM or HSH) into its slot: the model itself where it is
+ * one, left out (absent) with fewer lights than coefficients (a model's own
+ * fit refuses the same), else fitted on the kept lights. */
+static btf_result linear_baseline(const view_job *j, view_models *vm, int slot, btf_model_kind kind,
+                                  btf_material *fit, bool *have, btf_error *err) {
+    const btf_material *own = vm->score[SLOT_MODEL];
+    if (own->model != kind && vm->kept.n_lights < btf_model_param_count(kind, 0)) {
+        j->absent[slot] = true;
+    } else if (own->model == kind) {
+        vm->score[slot] = own;
+    } else {
+        btf_result r = fit_one_view(j->m, kind, 0, 0, &vm->kept, j->v, j->o->threads, fit, err);
+        if (r != BTF_OK)
+            return r;
+        *have = true;
+        vm->score[slot] = fit;
+    }
+    return BTF_OK;
+}
+
+/* The baselines, fitted on the same lights; the model itself where it is
+ * one (a one-lobe laf or laf-poly material already holds the lobe: it is
+ * scored without its remap). */
+static btf_result fit_baselines(const view_job *j, view_models *vm, btf_error *err) {
+    const btf_material *own = vm->score[SLOT_MODEL];
+    if (own->lobes == 1 &&
+        (own->model == BTF_MODEL_LAFORTUNE_POLY || own->model == BTF_MODEL_LAFORTUNE)) {
+        vm->lobe_only = *own;
+        vm->lobe_only.model = BTF_MODEL_LAFORTUNE;
+        vm->lobe_only.poly_degree = 0;
+        vm->lobe_only.poly = vm->lobe_only.poly_range = NULL;
+    } else {
+        btf_result r = fit_one_view(j->m, BTF_MODEL_LAFORTUNE, 1, 0, &vm->kept, j->v, j->o->threads,
+                                    &vm->fit_laf, err);
+        if (r != BTF_OK)
+            return r;
+        vm->have_laf = true;
+        vm->lobe_only = vm->fit_laf;
+    }
+    vm->score[SLOT_LAF] = &vm->lobe_only;
+    btf_result r =
+        linear_baseline(j, vm, SLOT_PTM, BTF_MODEL_PTM, &vm->fit_ptm, &vm->have_ptm, err);
+    if (r != BTF_OK)
+        return r;
+    return linear_baseline(j, vm, SLOT_HSH, BTF_MODEL_HSH, &vm->fit_hsh, &vm->have_hsh, err);
+}
+
+/* Light l scored on every texel by every slot: errors into res, colour and
+ * em; the model's and the 1-lobe baseline's values into img_model, img_base. */
+static void score_light(const view_job *j, const view_models *vm, int l, float *img_base,
+                        float *img_model) {
+    const btf_view_data *data = j->data;
+    size_t texels = (size_t)j->m->width * j->m->height;
+    view_result *res = j->res;
+    const btf_direction *ld = &data->light_dirs[l];
+    /* held out: the model through its light corners; the baselines have
+     * no remap and are their base model at the exact light (one corner
+     * of weight 1), so that a laf model and the laf baseline reach the
+     * same value by two paths */
+    const light_corners *k = j->o->holdout ? &vm->corners[l] : NULL;
+    const light_corners exact = {{0, -1, -1}, {1.0f, 0.0f, 0.0f}};
+    for (size_t t = 0; t < texels; t++) {
+        float meas[3];
+        for (int c = 0; c < 3; c++)
+            meas[c] = data->samples[(t * 3 + c) * data->n_lights + l];
+        for (int s = 0; s < N_SLOTS; s++) {
+            if (!vm->score[s])
+                continue;
+            float y[3];
+            float worst = 0.0f, sum = 0.0f;
+            for (int c = 0; c < 3; c++) {
+                y[c] = model_value(vm->score[s], j->v, l, (int)t, c, ld,
+                                   k && s != SLOT_MODEL ? &exact : k);
+                double d = (double)y[c] - meas[c];
+                acc_add(&res->acc[s], c, d);
+                float ad = isfinite(d) ? (float)fabs(d) : INFINITY;
+                worst = ad > worst ? ad : worst;
+                sum += ad;
+            }
+            float angle = btf_colour_score_add(&j->colour[s], meas, y);
+            if (j->em->err[s]) {
+                if (worst > j->em->err[s][t])
+                    j->em->err[s][t] = worst;
+                if (angle > j->em->angle[s][t])
+                    j->em->angle[s][t] = angle;
+                j->em->sum[s][t] += sum;
+            }
+            if (s == SLOT_MODEL || s == SLOT_LAF)
+                memcpy((s == SLOT_MODEL ? img_model : img_base) + t * 3, y, sizeof y);
+        }
+    }
+    for (int s = 0; s < N_SLOTS; s++)
+        res->acc[s].n += (double)texels;
+    j->em->count += 1.0;
+}
+
 static btf_result score_view(const view_job *j, btf_error *err) {
     const eval_options *o = j->o;
     const btf_material *m = j->m;
     const btf_view_data *data = j->data;
-    const int v = j->v;
     size_t texels = (size_t)m->width * m->height;
     btf_result r = BTF_OK;
     unsigned char *keep = malloc((size_t)data->n_lights);
     float *img_base = calloc(texels * 3, sizeof(float));
     float *img_model = calloc(texels * 3, sizeof(float));
-    light_corners *corners = NULL;
-    btf_material fitted = {0}, fit_laf = {0}, fit_ptm = {0}, fit_hsh = {0};
-    btf_interp_tables tables = {0};
-    bool have_fitted = false, have_laf = false, have_ptm = false, have_hsh = false;
-    bool have_tables = false;
+    view_models vm = {.score = {m}, .kept = *data};
     if (!keep || !img_base || !img_model) {
         r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
         goto out;
@@ -524,144 +653,331 @@ static btf_result score_view(const view_job *j, btf_error *err) {
     /* held-out lights: l % K == K-1; without --holdout every light is scored */
     for (int l = 0; l < data->n_lights; l++)
         keep[l] = !(o->holdout && l % o->holdout == o->holdout - 1);
-    const btf_material *score[N_SLOTS] = {m};
-    btf_view_data kept = *data;
-    if (o->holdout) {
-        if ((r = subset_lights(data, keep, &kept, err)) != BTF_OK)
-            goto out;
-        r = fit_one_view(m, m->model, m->lobes, m->poly_degree, &kept, v, o->threads, &fitted, err);
-        if (r != BTF_OK)
-            goto out;
-        have_fitted = true;
-        score[SLOT_MODEL] = &fitted;
-        if ((r = btf_reference_tables_create(&fitted, 0, &tables, err)) != BTF_OK)
-            goto out;
-        have_tables = true;
-        corners = calloc((size_t)data->n_lights, sizeof *corners);
-        if (!corners) {
-            r = btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "out of memory");
-            goto out;
-        }
-        for (int l = 0; l < data->n_lights; l++)
-            if (!keep[l])
-                corners[l] = corners_of(&tables, &fitted, &data->light_dirs[l]);
-    }
-    const btf_material *own = score[SLOT_MODEL];
-    /* the baselines, fitted on the same lights; the model itself where it is
-     * one (a one-lobe laf or laf-poly material already holds the lobe: it is
-     * scored without its remap) */
-    btf_material lobe_only;
-    if (own->lobes == 1 &&
-        (own->model == BTF_MODEL_LAFORTUNE_POLY || own->model == BTF_MODEL_LAFORTUNE)) {
-        lobe_only = *own;
-        lobe_only.model = BTF_MODEL_LAFORTUNE;
-        lobe_only.poly_degree = 0;
-        lobe_only.poly = lobe_only.poly_range = NULL;
-    } else {
-        r = fit_one_view(m, BTF_MODEL_LAFORTUNE, 1, 0, &kept, v, o->threads, &fit_laf, err);
-        if (r != BTF_OK)
-            goto out;
-        have_laf = true;
-        lobe_only = fit_laf;
-    }
-    score[SLOT_LAF] = &lobe_only;
-    /* the linear baselines need as many lights as coefficients: without
-     * them they are left out (a model's own fit refuses the same) */
-    if (own->model != BTF_MODEL_PTM && kept.n_lights < btf_model_param_count(BTF_MODEL_PTM, 0)) {
-        j->absent[SLOT_PTM] = true;
-    } else if (own->model == BTF_MODEL_PTM) {
-        score[SLOT_PTM] = own;
-    } else {
-        if ((r = fit_one_view(m, BTF_MODEL_PTM, 0, 0, &kept, v, o->threads, &fit_ptm, err)) !=
-            BTF_OK)
-            goto out;
-        have_ptm = true;
-        score[SLOT_PTM] = &fit_ptm;
-    }
-    if (own->model != BTF_MODEL_HSH && kept.n_lights < btf_model_param_count(BTF_MODEL_HSH, 0)) {
-        j->absent[SLOT_HSH] = true;
-    } else if (own->model == BTF_MODEL_HSH) {
-        score[SLOT_HSH] = own;
-    } else {
-        if ((r = fit_one_view(m, BTF_MODEL_HSH, 0, 0, &kept, v, o->threads, &fit_hsh, err)) !=
-            BTF_OK)
-            goto out;
-        have_hsh = true;
-        score[SLOT_HSH] = &fit_hsh;
-    }
-
-    view_result *res = j->res;
+    if (o->holdout && (r = refit_held_out(j, keep, &vm, err)) != BTF_OK)
+        goto out;
+    if ((r = fit_baselines(j, &vm, err)) != BTF_OK)
+        goto out;
     for (int l = 0; l < data->n_lights; l++) {
         if (o->holdout && keep[l])
             continue;
-        const btf_direction *ld = &data->light_dirs[l];
-        /* held out: the model through its light corners; the baselines have
-         * no remap and are their base model at the exact light (one corner
-         * of weight 1), so that a laf model and the laf baseline reach the
-         * same value by two paths */
-        const light_corners *k = o->holdout ? &corners[l] : NULL;
-        const light_corners exact = {{0, -1, -1}, {1.0f, 0.0f, 0.0f}};
-        for (size_t t = 0; t < texels; t++) {
-            float meas[3];
-            for (int c = 0; c < 3; c++)
-                meas[c] = data->samples[(t * 3 + c) * data->n_lights + l];
-            for (int s = 0; s < N_SLOTS; s++) {
-                if (!score[s])
-                    continue;
-                float y[3];
-                float worst = 0.0f, sum = 0.0f;
-                for (int c = 0; c < 3; c++) {
-                    y[c] = model_value(score[s], v, l, (int)t, c, ld,
-                                       k && s != SLOT_MODEL ? &exact : k);
-                    double d = (double)y[c] - meas[c];
-                    acc_add(&res->acc[s], c, d);
-                    float ad = isfinite(d) ? (float)fabs(d) : INFINITY;
-                    worst = ad > worst ? ad : worst;
-                    sum += ad;
-                }
-                float angle = btf_colour_score_add(&j->colour[s], meas, y);
-                if (j->em->err[s]) {
-                    if (worst > j->em->err[s][t])
-                        j->em->err[s][t] = worst;
-                    if (angle > j->em->angle[s][t])
-                        j->em->angle[s][t] = angle;
-                    j->em->sum[s][t] += sum;
-                }
-                if (s == SLOT_MODEL || s == SLOT_LAF)
-                    memcpy((s == SLOT_MODEL ? img_model : img_base) + t * 3, y, sizeof y);
-            }
-        }
-        for (int s = 0; s < N_SLOTS; s++)
-            res->acc[s].n += (double)texels;
-        j->em->count += 1.0;
+        score_light(j, &vm, l, img_base, img_model);
         /* a few strips of the first views: the lights at quarter steps */
         if (o->images && j->first_views && *j->strips < 12 &&
             (l % (data->n_lights / 4 > 0 ? data->n_lights / 4 : 1)) == 0) {
-            if ((r = write_strip(o->images, v, l, data, img_base, img_model, err)) != BTF_OK)
+            if ((r = write_strip(o->images, j->v, l, data, img_base, img_model, err)) != BTF_OK)
                 goto out; /* --images was asked for: a strip not written fails the run */
             (*j->strips)++;
         }
     }
 out:
-    if (have_tables)
-        btf_interp_tables_free(&tables);
-    if (have_fitted)
-        btf_material_free(&fitted);
-    if (have_laf)
-        btf_material_free(&fit_laf);
-    if (have_ptm)
-        btf_material_free(&fit_ptm);
-    if (have_hsh)
-        btf_material_free(&fit_hsh);
-    if (kept.samples != data->samples) {
-        free(kept.samples);
-        free(kept.light_dirs);
-    }
-    free(corners);
+    view_models_free(&vm, data);
     free(keep);
     free(img_base);
     free(img_model);
     return r;
+}
+
+/* The material's shape and recorded dataset against DATASET's. */
+static bool dataset_matches(const eval_options *o, const btf_material *m, btf_dataset *ds,
+                            const btf_dataset_desc *desc) {
+    if (desc->n_views != m->n_views || desc->width != m->width || desc->height != m->height) {
+        fprintf(stderr,
+                "btf eval: %s has %d views of %dx%d but the material %s has %d views of %dx%d\n",
+                o->dataset, desc->n_views, desc->width, desc->height, o->material, m->n_views,
+                m->width, m->height);
+        return false;
+    }
+    /* A material scored against a dataset it was not fitted from (another
+     * capture of the same shape) gives numbers that mean nothing: refused
+     * unless asked for. The directions are compared per view, to half a degree
+     * (the digest is exact, and a rewritten .lp may round differently). */
+    char ident[BTF_DATASET_IDENTITY_MAX], why[200];
+    btf_dataset_identity(ds, ident, sizeof ident);
+    if (!o->any_dataset && !btf_dataset_identity_matches(
+                               m->dataset, ident, BTF_DATASET_IDENTITY_FILES, why, sizeof why)) {
+        fprintf(stderr,
+                "btf eval: %s was fitted from another dataset than %s: %s; pass --any-dataset "
+                "to score it anyway\n",
+                o->material, o->dataset, why);
+        return false;
+    }
+    return true;
+}
+
+/* --images DIR: created if missing (not its parents), and refused at once
+ * when it cannot be written, rather than after the scoring */
+static bool images_dir_ready(const char *dir) {
+    struct stat st;
+    if (mkdir(dir, 0777) != 0 && errno != EEXIST) {
+        fprintf(stderr, "btf eval: --images %s: cannot create the folder: %s\n", dir,
+                strerror(errno));
+        return false;
+    }
+    if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        fprintf(stderr, "btf eval: --images %s: not a folder\n", dir);
+        return false;
+    }
+    if (access(dir, W_OK | X_OK) != 0) {
+        fprintf(stderr, "btf eval: --images %s: cannot write into the folder: %s\n", dir,
+                strerror(errno));
+        return false;
+    }
+    return true;
+}
+
+static bool error_map_alloc(error_map *em, size_t texels) {
+    for (int s = 0; s < N_SLOTS; s++) {
+        em->err[s] = calloc(texels, sizeof(float));
+        em->angle[s] = malloc(texels * sizeof(float));
+        em->sum[s] = calloc(texels, sizeof(double));
+        if (!em->err[s] || !em->angle[s] || !em->sum[s]) {
+            fprintf(stderr, "btf eval: out of memory for the error map\n");
+            return false;
+        }
+        for (size_t t = 0; t < texels; t++)
+            em->angle[s][t] = -1.0f;
+    }
+    return true;
+}
+
+/* View v of the dataset loaded into data, once its view and light directions
+ * are the material's: BTF_EXIT_OK, or the exit code (data then freed). */
+static int load_matching_view(const eval_options *o, const btf_material *m, btf_dataset *ds, int v,
+                              btf_view_data *data, btf_error *err) {
+    const btf_direction *dv = btf_dataset_view_dir(ds, v);
+    double cosang = (double)dv->x * m->view_dirs[v].x + (double)dv->y * m->view_dirs[v].y +
+                    (double)dv->z * m->view_dirs[v].z;
+    if (cosang < cos(0.5 * 3.14159265358979 / 180.0)) {
+        fprintf(stderr, "btf eval: view %d of %s (theta %.1f, phi %.1f) is not view %d of %s\n", v,
+                o->dataset, dv->theta_deg, dv->phi_deg, v, o->material);
+        return BTF_EXIT_RUNTIME;
+    }
+    btf_result r = btf_dataset_load_view(ds, v, data, err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error("eval", r, err);
+    if (data->n_lights != m->n_lights) {
+        fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v, o->dataset,
+                data->n_lights, m->n_lights);
+        btf_view_data_free(data);
+        return BTF_EXIT_RUNTIME;
+    }
+    /* the light directions too (materials from before the dataset
+     * identity record none) */
+    int off = -1;
+    for (int l = 0; l < m->n_lights && off < 0 && !o->any_dataset; l++) {
+        const btf_direction *dl = &data->light_dirs[l], *ml = &m->light_dirs[l];
+        double c = (double)dl->x * ml->x + (double)dl->y * ml->y + (double)dl->z * ml->z;
+        if (c < cos(0.5 * 3.14159265358979 / 180.0))
+            off = l;
+    }
+    if (off >= 0) {
+        fprintf(stderr,
+                "btf eval: light %d of view %d of %s (theta %.1f, phi %.1f) is not light %d of "
+                "%s (theta %.1f, phi %.1f); pass --any-dataset to score it anyway\n",
+                off, v, o->dataset, data->light_dirs[off].theta_deg, data->light_dirs[off].phi_deg,
+                off, o->material, m->light_dirs[off].theta_deg, m->light_dirs[off].phi_deg);
+        btf_view_data_free(data);
+        return BTF_EXIT_RUNTIME;
+    }
+    return BTF_EXIT_OK;
+}
+
+/* What is reported once every view is scored. */
+typedef struct eval_report {
+    const eval_options *o;
+    const btf_material *m;
+    const view_result *vr;
+    int n_vr;
+    const metrics *ms;              /* N_SLOTS, over all views */
+    const btf_colour_score *colour; /* N_SLOTS */
+    const bool *absent;             /* N_SLOTS */
+    const char *const *names;       /* N_SLOTS */
+} eval_report;
+
+static void write_csv_rows(FILE *f, const eval_report *rp) {
+    const view_result *vr = rp->vr;
+    fprintf(f, "view,theta,phi,channel,mae,rmse,psnr,baseline_mae,baseline_rmse,"
+               "baseline_psnr,ptm_mae,hsh_mae\n");
+    static const char *const ch[] = {"r", "g", "b", "mean"};
+    for (int i = 0; i < rp->n_vr; i++) {
+        metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]),
+                p = metrics_of(&vr[i].acc[SLOT_PTM]), h = metrics_of(&vr[i].acc[SLOT_HSH]);
+        for (int c = 0; c < 4; c++) {
+            /* an empty field for a baseline not fitted (too few lights) */
+            char pm[32] = "", hm[32] = "";
+            if (!rp->absent[SLOT_PTM])
+                snprintf(pm, sizeof pm, "%.6g", p.mae[c]);
+            if (!rp->absent[SLOT_HSH])
+                snprintf(hm, sizeof hm, "%.6g", h.mae[c]);
+            fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%s,%s\n", vr[i].view,
+                    vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
+                    b.rmse[c], b.psnr[c], pm, hm);
+        }
+    }
+}
+
+/* --csv FILE, written atomically: BTF_EXIT_OK or the exit code. */
+static int write_csv(const eval_report *rp, btf_error *err) {
+    const char *path = rp->o->csv;
+    char tmp[4200];
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error("eval", r, err);
+    FILE *f = fopen(tmp, "w");
+    bool wrote = f != NULL;
+    if (f) {
+        write_csv_rows(f, rp);
+        wrote = fclose(f) == 0;
+    }
+    if (!wrote || btf_temp_file_commit(tmp, path, err) != BTF_OK) {
+        btf_temp_file_discard(tmp);
+        fprintf(stderr, "btf eval: %s: cannot write the CSV file\n", path);
+        return BTF_EXIT_RUNTIME;
+    }
+    return BTF_EXIT_OK;
+}
+
+static void print_json(const eval_report *rp) {
+    const eval_options *o = rp->o;
+    const metrics *ms = rp->ms;
+    const btf_colour_score *colour = rp->colour;
+    const view_result *vr = rp->vr;
+    fputs("{\"material\":", stdout);
+    btf_cli_json_string(stdout, o->material);
+    fputs(",\"dataset\":", stdout);
+    btf_cli_json_string(stdout, o->dataset);
+    printf(",\"model\":\"%s\",\"holdout\":%d,", btf_model_name(rp->m->model), o->holdout);
+    json_metrics(stdout, &ms[SLOT_MODEL], &colour[SLOT_MODEL]);
+    printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,");
+    json_metrics(stdout, &ms[SLOT_LAF], &colour[SLOT_LAF]);
+    printf("},\"baselines\":[");
+    static const char *const base_json[N_SLOTS] = {"", "{\"model\":\"laf\",\"lobes\":1,",
+                                                   "{\"model\":\"ptm\",", "{\"model\":\"hsh\","};
+    for (int s = SLOT_LAF; s < N_SLOTS; s++) {
+        if (rp->absent[s])
+            continue; /* too few lights to fit it */
+        printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
+        json_metrics(stdout, &ms[s], &colour[s]);
+        putchar('}');
+    }
+    printf("],\"views\":[");
+    for (int i = 0; i < rp->n_vr; i++) {
+        metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]);
+        printf("%s{\"view\":%d,\"theta\":%.2f,\"phi\":%.2f,\"mae\":", i ? "," : "", vr[i].view,
+               vr[i].theta, vr[i].phi);
+        json_number(stdout, a.mae[3]);
+        fputs(",\"baseline_mae\":", stdout);
+        json_number(stdout, b.mae[3]);
+        putchar('}');
+    }
+    printf("]}\n");
+}
+
+static void print_table(const eval_report *rp) {
+    const eval_options *o = rp->o;
+    const metrics *ms = rp->ms;
+    const btf_colour_score *colour = rp->colour;
+    const bool *absent = rp->absent;
+    const char *const *names = rp->names;
+    int n_vr = rp->n_vr;
+    printf("%s on %s, %d %s%s\n", o->material, o->dataset, n_vr, n_vr == 1 ? "view" : "views",
+           o->holdout ? " (held-out lights only)" : "");
+    printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
+    for (int k = 0; k < N_SLOTS; k++) {
+        if (absent[k]) {
+            printf("%-10s (not fitted: too few lights)\n", names[k]);
+            continue;
+        }
+        printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k].mae[0], ms[k].mae[1],
+               ms[k].mae[2], ms[k].mae[3]);
+        printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k].rmse[0], ms[k].rmse[1],
+               ms[k].rmse[2], ms[k].rmse[3]);
+        printf("%-10s %-6s %9.2f %9.2f %9.2f %9.2f\n", "", "PSNR", ms[k].psnr[0], ms[k].psnr[1],
+               ms[k].psnr[2], ms[k].psnr[3]);
+    }
+    printf("\ncolour score (lit: luminance > %g; off colour: > %g degrees from the measured "
+           "RGB; large error: |error| > %g)\n",
+           (double)colour[0].lit_luminance, (double)colour[0].angle_deg,
+           (double)colour[0].abs_error);
+    printf("%-10s %11s %12s %13s %13s\n", "model", "off colour", "large error", "max modelled",
+           "max measured");
+    for (int k = 0; k < N_SLOTS; k++)
+        if (!absent[k])
+            printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
+                   100.0 * btf_colour_score_off_share(&colour[k]),
+                   100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
+                   colour[k].max_measured);
+}
+
+/* The views of a scoring run, and what they fill in. */
+typedef struct eval_run {
+    const eval_options *o;
+    const btf_material *m;
+    btf_dataset *ds;
+    view_result *vr; /* n_vr of them scored */
+    int n_vr;
+    btf_colour_score *colour; /* N_SLOTS, over all views */
+    error_map *em;
+    bool *absent; /* N_SLOTS */
+    btf_error *err;
+} eval_run;
+
+/* Every view of the material scored, with progress: BTF_EXIT_OK or the exit
+ * code. */
+static int score_views(eval_run *run) {
+    const eval_options *o = run->o;
+    const btf_material *m = run->m;
+    int strips = 0;
+    /* Per-view lines are progress: only on a terminal, like the bar. */
+    btf_cli_progress progress;
+    btf_cli_progress_begin(&progress, "eval", o->quiet || o->json);
+    int n_present = 0;
+    for (int v = 0; v < m->n_views; v++)
+        n_present += m->params[v] != NULL;
+    for (int v = 0; v < m->n_views; v++) {
+        if (!m->params[v])
+            continue;
+        btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, run->n_vr, n_present);
+        btf_cli_progress_update(&progress, (double)run->n_vr / n_present);
+        btf_view_data data;
+        int rc = load_matching_view(o, m, run->ds, v, &data, run->err);
+        if (rc != BTF_EXIT_OK)
+            return rc;
+        const btf_direction *dv = btf_dataset_view_dir(run->ds, v);
+        view_result *res = &run->vr[run->n_vr++];
+        res->view = v;
+        res->theta = dv->theta_deg;
+        res->phi = dv->phi_deg;
+        btf_colour_score view_colour[N_SLOTS];
+        for (int s = 0; s < N_SLOTS; s++)
+            btf_colour_score_init(&view_colour[s], 0, 0, 0);
+        view_job job = {.o = o,
+                        .m = m,
+                        .v = v,
+                        .data = &data,
+                        .res = res,
+                        .colour = view_colour,
+                        .em = run->em,
+                        .strips = &strips,
+                        .first_views = run->n_vr <= 3,
+                        .absent = run->absent};
+        btf_result r = score_view(&job, run->err);
+        btf_view_data_free(&data);
+        if (r != BTF_OK)
+            return btf_cli_runtime_error("eval", r, run->err);
+        for (int s = 0; s < N_SLOTS; s++)
+            btf_colour_score_merge(&run->colour[s], &view_colour[s]);
+        if (progress.enabled) {
+            btf_cli_progress_clear(&progress);
+            metrics a = metrics_of(&res->acc[SLOT_MODEL]), b = metrics_of(&res->acc[SLOT_LAF]);
+            fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f), colour %.3f%% (1-lobe %.3f%%)\n", v,
+                    a.mae[3], b.mae[3], 100.0 * btf_colour_score_off_share(&view_colour[0]),
+                    100.0 * btf_colour_score_off_share(&view_colour[SLOT_LAF]));
+        }
+    }
+    btf_cli_progress_note(&progress, "%d/%d views done", run->n_vr, n_present);
+    btf_cli_progress_end(&progress);
+    return BTF_EXIT_OK;
 }
 
 int btf_cmd_eval(int argc, char **argv) {
@@ -696,50 +1012,13 @@ int btf_cmd_eval(int argc, char **argv) {
     error_map em = {0};
     bool absent[N_SLOTS] = {false};
     size_t texels = (size_t)m.width * m.height;
-    int n_vr = 0;
     rc = BTF_EXIT_RUNTIME;
     if (!vr)
         goto done;
-    if (desc.n_views != m.n_views || desc.width != m.width || desc.height != m.height) {
-        fprintf(stderr,
-                "btf eval: %s has %d views of %dx%d but the material %s has %d views of %dx%d\n",
-                o.dataset, desc.n_views, desc.width, desc.height, o.material, m.n_views, m.width,
-                m.height);
+    if (!dataset_matches(&o, &m, ds, &desc))
         goto done;
-    }
-    /* A material scored against a dataset it was not fitted from (another
-     * capture of the same shape) gives numbers that mean nothing: refused
-     * unless asked for. The directions are compared below, to half a degree
-     * (the digest is exact, and a rewritten .lp may round differently). */
-    char ident[BTF_DATASET_IDENTITY_MAX], why[200];
-    btf_dataset_identity(ds, ident, sizeof ident);
-    if (!o.any_dataset && !btf_dataset_identity_matches(
-                              m.dataset, ident, BTF_DATASET_IDENTITY_FILES, why, sizeof why)) {
-        fprintf(stderr,
-                "btf eval: %s was fitted from another dataset than %s: %s; pass --any-dataset "
-                "to score it anyway\n",
-                o.material, o.dataset, why);
+    if (o.images && !images_dir_ready(o.images))
         goto done;
-    }
-    /* --images DIR: created if missing (not its parents), and refused at once
-     * when it cannot be written, rather than after the scoring */
-    if (o.images) {
-        struct stat st;
-        if (mkdir(o.images, 0777) != 0 && errno != EEXIST) {
-            fprintf(stderr, "btf eval: --images %s: cannot create the folder: %s\n", o.images,
-                    strerror(errno));
-            goto done;
-        }
-        if (stat(o.images, &st) != 0 || !S_ISDIR(st.st_mode)) {
-            fprintf(stderr, "btf eval: --images %s: not a folder\n", o.images);
-            goto done;
-        }
-        if (access(o.images, W_OK | X_OK) != 0) {
-            fprintf(stderr, "btf eval: --images %s: cannot write into the folder: %s\n", o.images,
-                    strerror(errno));
-            goto done;
-        }
-    }
     if (o.holdout && o.holdout > m.n_lights) {
         fprintf(stderr,
                 "btf eval: --holdout %d holds out no light: the material has %d lights (the "
@@ -748,103 +1027,20 @@ int btf_cmd_eval(int argc, char **argv) {
         rc = BTF_EXIT_USAGE;
         goto done;
     }
-    if (o.error_map) {
-        for (int s = 0; s < N_SLOTS; s++) {
-            em.err[s] = calloc(texels, sizeof(float));
-            em.angle[s] = malloc(texels * sizeof(float));
-            em.sum[s] = calloc(texels, sizeof(double));
-            if (!em.err[s] || !em.angle[s] || !em.sum[s]) {
-                fprintf(stderr, "btf eval: out of memory for the error map\n");
-                goto done;
-            }
-            for (size_t t = 0; t < texels; t++)
-                em.angle[s][t] = -1.0f;
-        }
-    }
-    int strips = 0;
-    /* Per-view lines are progress: only on a terminal, like the bar. */
-    btf_cli_progress progress;
-    btf_cli_progress_begin(&progress, "eval", o.quiet || o.json);
-    int n_present = 0;
-    for (int v = 0; v < m.n_views; v++)
-        n_present += m.params[v] != NULL;
-    for (int v = 0; v < m.n_views; v++) {
-        if (!m.params[v])
-            continue;
-        btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, n_vr, n_present);
-        btf_cli_progress_update(&progress, (double)n_vr / n_present);
-        const btf_direction *dv = btf_dataset_view_dir(ds, v);
-        double cosang = (double)dv->x * m.view_dirs[v].x + (double)dv->y * m.view_dirs[v].y +
-                        (double)dv->z * m.view_dirs[v].z;
-        if (cosang < cos(0.5 * 3.14159265358979 / 180.0)) {
-            fprintf(stderr, "btf eval: view %d of %s (theta %.1f, phi %.1f) is not view %d of %s\n",
-                    v, o.dataset, dv->theta_deg, dv->phi_deg, v, o.material);
-            goto done;
-        }
-        btf_view_data data;
-        if ((r = btf_dataset_load_view(ds, v, &data, &err)) != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        if (data.n_lights != m.n_lights) {
-            fprintf(stderr, "btf eval: view %d of %s has %d lights, the material %d\n", v,
-                    o.dataset, data.n_lights, m.n_lights);
-            btf_view_data_free(&data);
-            goto done;
-        }
-        /* the light directions too (materials from before the dataset
-         * identity record none) */
-        int off = -1;
-        for (int l = 0; l < m.n_lights && off < 0 && !o.any_dataset; l++) {
-            const btf_direction *dl = &data.light_dirs[l], *ml = &m.light_dirs[l];
-            double c = (double)dl->x * ml->x + (double)dl->y * ml->y + (double)dl->z * ml->z;
-            if (c < cos(0.5 * 3.14159265358979 / 180.0))
-                off = l;
-        }
-        if (off >= 0) {
-            fprintf(stderr,
-                    "btf eval: light %d of view %d of %s (theta %.1f, phi %.1f) is not light %d of "
-                    "%s (theta %.1f, phi %.1f); pass --any-dataset to score it anyway\n",
-                    off, v, o.dataset, data.light_dirs[off].theta_deg, data.light_dirs[off].phi_deg,
-                    off, o.material, m.light_dirs[off].theta_deg, m.light_dirs[off].phi_deg);
-            btf_view_data_free(&data);
-            goto done;
-        }
-        view_result *res = &vr[n_vr++];
-        res->view = v;
-        res->theta = dv->theta_deg;
-        res->phi = dv->phi_deg;
-        btf_colour_score view_colour[N_SLOTS];
-        for (int s = 0; s < N_SLOTS; s++)
-            btf_colour_score_init(&view_colour[s], 0, 0, 0);
-        view_job job = {.o = &o,
-                        .m = &m,
-                        .v = v,
-                        .data = &data,
-                        .res = res,
-                        .colour = view_colour,
-                        .em = &em,
-                        .strips = &strips,
-                        .first_views = n_vr <= 3,
-                        .absent = absent};
-        r = score_view(&job, &err);
-        btf_view_data_free(&data);
-        if (r != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        for (int s = 0; s < N_SLOTS; s++)
-            btf_colour_score_merge(&colour[s], &view_colour[s]);
-        if (progress.enabled) {
-            btf_cli_progress_clear(&progress);
-            metrics a = metrics_of(&res->acc[SLOT_MODEL]), b = metrics_of(&res->acc[SLOT_LAF]);
-            fprintf(stderr, "view %3d: MAE %.5f (1-lobe %.5f), colour %.3f%% (1-lobe %.3f%%)\n", v,
-                    a.mae[3], b.mae[3], 100.0 * btf_colour_score_off_share(&view_colour[0]),
-                    100.0 * btf_colour_score_off_share(&view_colour[SLOT_LAF]));
-        }
-    }
-    btf_cli_progress_note(&progress, "%d/%d views done", n_vr, n_present);
-    btf_cli_progress_end(&progress);
+    if (o.error_map && !error_map_alloc(&em, texels))
+        goto done;
+    eval_run run = {.o = &o,
+                    .m = &m,
+                    .ds = ds,
+                    .vr = vr,
+                    .colour = colour,
+                    .em = &em,
+                    .absent = absent,
+                    .err = &err};
+    if ((rc = score_views(&run)) != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
+    int n_vr = run.n_vr;
     if (n_vr == 0) {
         fprintf(stderr, "btf eval: %s holds no views\n", o.material);
         goto done;
@@ -858,105 +1054,25 @@ int btf_cmd_eval(int argc, char **argv) {
         ms[s] = metrics_of(&all[s]);
     }
     const char *names[N_SLOTS] = {btf_model_name(m.model), "laf 1-lobe", "ptm", "hsh"};
-    if (o.csv) {
-        char tmp[4200];
-        if ((r = btf_temp_file_create(o.csv, tmp, sizeof tmp, &err)) != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            goto done;
-        }
-        FILE *f = fopen(tmp, "w");
-        bool wrote = f != NULL;
-        if (f) {
-            fprintf(f, "view,theta,phi,channel,mae,rmse,psnr,baseline_mae,baseline_rmse,"
-                       "baseline_psnr,ptm_mae,hsh_mae\n");
-            static const char *const ch[] = {"r", "g", "b", "mean"};
-            for (int i = 0; i < n_vr; i++) {
-                metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]),
-                        b = metrics_of(&vr[i].acc[SLOT_LAF]), p = metrics_of(&vr[i].acc[SLOT_PTM]),
-                        h = metrics_of(&vr[i].acc[SLOT_HSH]);
-                for (int c = 0; c < 4; c++) {
-                    /* an empty field for a baseline not fitted (too few lights) */
-                    char pm[32] = "", hm[32] = "";
-                    if (!absent[SLOT_PTM])
-                        snprintf(pm, sizeof pm, "%.6g", p.mae[c]);
-                    if (!absent[SLOT_HSH])
-                        snprintf(hm, sizeof hm, "%.6g", h.mae[c]);
-                    fprintf(f, "%d,%.2f,%.2f,%s,%.6g,%.6g,%.4f,%.6g,%.6g,%.4f,%s,%s\n", vr[i].view,
-                            vr[i].theta, vr[i].phi, ch[c], a.mae[c], a.rmse[c], a.psnr[c], b.mae[c],
-                            b.rmse[c], b.psnr[c], pm, hm);
-                }
-            }
-            wrote = fclose(f) == 0;
-        }
-        if (!wrote || btf_temp_file_commit(tmp, o.csv, &err) != BTF_OK) {
-            btf_temp_file_discard(tmp);
-            fprintf(stderr, "btf eval: %s: cannot write the CSV file\n", o.csv);
-            goto done;
-        }
-    }
+    eval_report report = {.o = &o,
+                          .m = &m,
+                          .vr = vr,
+                          .n_vr = n_vr,
+                          .ms = ms,
+                          .colour = colour,
+                          .absent = absent,
+                          .names = names};
+    if (o.csv && (rc = write_csv(&report, &err)) != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
     if (o.error_map && !write_error_map(o.error_map, &em, names, absent, m.width, m.height, &err)) {
         fprintf(stderr, "btf eval: %s: cannot write the error map: %s\n", o.error_map, err.message);
         goto done;
     }
-    if (o.json) {
-        fputs("{\"material\":", stdout);
-        btf_cli_json_string(stdout, o.material);
-        fputs(",\"dataset\":", stdout);
-        btf_cli_json_string(stdout, o.dataset);
-        printf(",\"model\":\"%s\",\"holdout\":%d,", btf_model_name(m.model), o.holdout);
-        json_metrics(stdout, &ms[SLOT_MODEL], &colour[SLOT_MODEL]);
-        printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,");
-        json_metrics(stdout, &ms[SLOT_LAF], &colour[SLOT_LAF]);
-        printf("},\"baselines\":[");
-        static const char *const base_json[N_SLOTS] = {
-            "", "{\"model\":\"laf\",\"lobes\":1,", "{\"model\":\"ptm\",", "{\"model\":\"hsh\","};
-        for (int s = SLOT_LAF; s < N_SLOTS; s++) {
-            if (absent[s])
-                continue; /* too few lights to fit it */
-            printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
-            json_metrics(stdout, &ms[s], &colour[s]);
-            putchar('}');
-        }
-        printf("],\"views\":[");
-        for (int i = 0; i < n_vr; i++) {
-            metrics a = metrics_of(&vr[i].acc[SLOT_MODEL]), b = metrics_of(&vr[i].acc[SLOT_LAF]);
-            printf("%s{\"view\":%d,\"theta\":%.2f,\"phi\":%.2f,\"mae\":", i ? "," : "", vr[i].view,
-                   vr[i].theta, vr[i].phi);
-            json_number(stdout, a.mae[3]);
-            fputs(",\"baseline_mae\":", stdout);
-            json_number(stdout, b.mae[3]);
-            putchar('}');
-        }
-        printf("]}\n");
-    } else {
-        printf("%s on %s, %d %s%s\n", o.material, o.dataset, n_vr, n_vr == 1 ? "view" : "views",
-               o.holdout ? " (held-out lights only)" : "");
-        printf("%-10s %-6s %9s %9s %9s %9s\n", "model", "", "R", "G", "B", "mean");
-        for (int k = 0; k < N_SLOTS; k++) {
-            if (absent[k]) {
-                printf("%-10s (not fitted: too few lights)\n", names[k]);
-                continue;
-            }
-            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", names[k], "MAE", ms[k].mae[0],
-                   ms[k].mae[1], ms[k].mae[2], ms[k].mae[3]);
-            printf("%-10s %-6s %9.5f %9.5f %9.5f %9.5f\n", "", "RMSE", ms[k].rmse[0], ms[k].rmse[1],
-                   ms[k].rmse[2], ms[k].rmse[3]);
-            printf("%-10s %-6s %9.2f %9.2f %9.2f %9.2f\n", "", "PSNR", ms[k].psnr[0], ms[k].psnr[1],
-                   ms[k].psnr[2], ms[k].psnr[3]);
-        }
-        printf("\ncolour score (lit: luminance > %g; off colour: > %g degrees from the measured "
-               "RGB; large error: |error| > %g)\n",
-               (double)colour[0].lit_luminance, (double)colour[0].angle_deg,
-               (double)colour[0].abs_error);
-        printf("%-10s %11s %12s %13s %13s\n", "model", "off colour", "large error", "max modelled",
-               "max measured");
-        for (int k = 0; k < N_SLOTS; k++)
-            if (!absent[k])
-                printf("%-10s %10.4f%% %11.4f%% %13.5g %13.5g\n", names[k],
-                       100.0 * btf_colour_score_off_share(&colour[k]),
-                       100.0 * btf_colour_score_large_share(&colour[k]), colour[k].max_modelled,
-                       colour[k].max_measured);
-    }
+    if (o.json)
+        print_json(&report);
+    else
+        print_table(&report);
     rc = BTF_EXIT_OK;
 done:
     for (int s = 0; s < N_SLOTS; s++) {
