@@ -12,11 +12,14 @@
 #include "btf/btf_synth.h"
 #include "test_util.h"
 
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
+/* Atomic: the dataset decodes its images on worker threads, which allocate
+ * through the same allocator at once. */
 typedef struct counter {
-    long live, calls;
+    atomic_long live, calls;
 } counter;
 
 static void *count_alloc(void *user, size_t size) {
@@ -54,7 +57,7 @@ static void check_released(const fixture *f, const char *what) {
     if (f->real.live != 0 || f->decoy.calls != 0)
         fail_msg("%s: %ld blocks left in the create allocator, %ld calls on the caller's "
                  "changed struct",
-                 what, f->real.live, f->decoy.calls);
+                 what, (long)atomic_load(&f->real.live), (long)atomic_load(&f->decoy.calls));
 }
 
 static void test_sampling_and_interp(void **state) {
