@@ -17,7 +17,8 @@
  * Threading: a context and its materials are externally synchronised (one
  * thread at a time). btf_vk_material_create submits to the engine's queue and
  * waits on a fence; the engine must not use that queue from another thread
- * during the call (Vulkan's own queue rule). */
+ * during the call (Vulkan's own queue rule). btf_vk_material_record touches
+ * no queue: it records into a command buffer the engine submits. */
 #ifndef BTF_VK_H
 #define BTF_VK_H
 
@@ -208,6 +209,54 @@ btf_vk_result btf_vk_views_for_cone(btf_vk_context *ctx, const btf_material *mat
 btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_info *info,
                                      btf_vk_material **out);
 void btf_vk_material_destroy(btf_vk_context *ctx, btf_vk_material *material);
+
+/* ---- recorded uploads (the engine submits and synchronises) ---- */
+
+/* Where a recorded upload goes. Zero-initialise, then fill. */
+typedef struct btf_vk_upload_info {
+    /* Required: a primary command buffer in the recording state, outside any
+     * render pass, to be submitted to a queue of init_info.queue_family (the
+     * images are VK_SHARING_MODE_EXCLUSIVE; no queue family ownership
+     * transfer is recorded). */
+    VkCommandBuffer command_buffer;
+} btf_vk_upload_info;
+
+/* The staging memory of a recorded upload, held until the engine says the
+ * GPU has consumed it. */
+typedef struct btf_vk_upload btf_vk_upload;
+
+/* As btf_vk_material_create, except for the upload: validates, builds the
+ * tables, allocates and binds the device block, fills one staging buffer and
+ * writes the descriptor set, then records into upload->command_buffer the
+ * layout transitions, the buffer-to-image and buffer copies (every mip level
+ * is computed on the host: no blits) and a final barrier making them visible
+ * to fragment shaders (TRANSFER -> FRAGMENT_SHADER, SHADER_READ_ONLY_OPTIMAL).
+ * It submits nothing and waits for nothing.
+ *
+ * The engine then submits the command buffer. Draws of the material may be
+ * recorded at once and submitted after it on the same queue (the barrier
+ * orders them); from another queue the engine adds its own semaphore. Once
+ * the submission has completed (its fence signalled, or a wait idle) the
+ * engine calls btf_vk_upload_release to free the staging memory. If the
+ * command buffer is never submitted, release the upload and destroy the
+ * material.
+ *
+ * Nothing is recorded unless the call succeeds: on failure the command
+ * buffer is untouched, nothing is left allocated, *out and *out_upload are
+ * NULL. The staging bytes count towards device_memory_budget until released.
+ * Unlike btf_vk_material_create no command pool is created: every host
+ * allocation of the library goes through the engine's allocator (command
+ * recording allocates from the engine's own pool). */
+btf_vk_result btf_vk_material_record(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                     const btf_vk_upload_info *upload, btf_vk_material **out,
+                                     btf_vk_upload **out_upload);
+/* Frees a recorded upload's staging buffer and memory: call after the
+ * submission of its command buffer has completed (or when it will never be
+ * submitted). NULL is ignored. Every upload must be released before
+ * btf_vk_context_destroy. */
+void btf_vk_upload_release(btf_vk_context *ctx, btf_vk_upload *upload);
+/* Bytes of host-visible staging memory the upload holds. */
+VkDeviceSize btf_vk_upload_staging_bytes(const btf_vk_upload *upload);
 
 /* Bytes of device memory the material holds (all its blocks). */
 VkDeviceSize btf_vk_material_device_bytes(const btf_vk_material *material);

@@ -571,6 +571,11 @@ void btf_vk_context_destroy(btf_vk_context *ctx) {
         btf_vk__message(ctx, BTF_VK_SEVERITY_ERROR,
                         "btf_vk_context_destroy: %u materials still alive (destroy them first)",
                         ctx->live_materials);
+    if (ctx->live_uploads != 0)
+        btf_vk__message(ctx, BTF_VK_SEVERITY_ERROR,
+                        "btf_vk_context_destroy: %u recorded uploads not released (call "
+                        "btf_vk_upload_release first)",
+                        ctx->live_uploads);
     VkDevice dev = ctx->info.device;
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     /* vkDestroy* are only called when loading got that far. */

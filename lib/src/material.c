@@ -1,5 +1,7 @@
 /* libbtf_vk materials: validation, lookup tables, one sub-allocated
- * device-local block, one staging block, upload with a fence. */
+ * device-local block, one staging block, and the upload: submitted and
+ * waited for here (btf_vk_material_create), or recorded into the engine's
+ * command buffer (btf_vk_material_record). */
 #include "vk_internal.h"
 
 #include "btf/btf_interp.h"
@@ -8,6 +10,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 /* What the GPU side of a material looks like, before anything is created. */
@@ -937,16 +940,15 @@ static void upload_release(btf_vk_context *ctx, upload_objects *u) {
     btf_vk__release(ctx, u->staging_memory, u->staging_bytes);
 }
 
-static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *info, const shape *sh,
-                            const btf_interp_tables *tables, btf_vk_material *m,
-                            upload_objects *u) {
+/* The staging buffer of an upload, filled: every byte the copies read. */
+static btf_vk_result stage(btf_vk_context *ctx, const btf_vk_material_info *info, const shape *sh,
+                           const btf_interp_tables *tables, const staging_layout *sl,
+                           upload_objects *u) {
     VkDevice dev = ctx->info.device;
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
-    staging_layout sl;
-    layout_staging(sh, &sl);
     VkBufferCreateInfo bi = {
         .sType = VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO,
-        .size = sl.total,
+        .size = sl->total,
         .usage = VK_BUFFER_USAGE_TRANSFER_SRC_BIT,
         .sharingMode = VK_SHARING_MODE_EXCLUSIVE,
     };
@@ -977,11 +979,17 @@ static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *inf
         return btf_vk__check(ctx, vr, "vkMapMemory (staging)");
     param_coding pc;
     choose_coding(info, sh, &pc);
-    r = fill_staging(ctx, info, sh, &sl, &pc, tables, map);
+    r = fill_staging(ctx, info, sh, sl, &pc, tables, map);
     ctx->vk.vkUnmapMemory(dev, u->staging_memory);
-    if (r != BTF_VK_SUCCESS)
-        return r;
+    return r;
+}
 
+/* The simple path: records the copies into a transient command buffer,
+ * submits it to the engine's queue and waits on a fence. */
+static btf_vk_result submit_and_wait(btf_vk_context *ctx, const shape *sh, const staging_layout *sl,
+                                     btf_vk_material *m, upload_objects *u) {
+    VkDevice dev = ctx->info.device;
+    const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     VkCommandPoolCreateInfo pi = {
         .sType = VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO,
         .flags = VK_COMMAND_POOL_CREATE_TRANSIENT_BIT,
@@ -992,7 +1000,7 @@ static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *inf
      * so a host-memory failure while recording the upload would take the
      * process down instead of returning an error. The pool lives only for
      * this call. */
-    vr = ctx->vk.vkCreateCommandPool(dev, &pi, NULL, &u->pool);
+    VkResult vr = ctx->vk.vkCreateCommandPool(dev, &pi, NULL, &u->pool);
     if (vr != VK_SUCCESS) {
         u->pool = VK_NULL_HANDLE;
         return btf_vk__check(ctx, vr, "vkCreateCommandPool (upload)");
@@ -1014,7 +1022,7 @@ static btf_vk_result upload(btf_vk_context *ctx, const btf_vk_material_info *inf
     vr = ctx->vk.vkBeginCommandBuffer(cmd, &cbi);
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkBeginCommandBuffer (upload)");
-    record_upload(ctx, cmd, sh, &sl, u->staging, m);
+    record_upload(ctx, cmd, sh, sl, u->staging, m);
     vr = ctx->vk.vkEndCommandBuffer(cmd);
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkEndCommandBuffer (upload)");
@@ -1149,6 +1157,63 @@ static btf_vk_material *material_alloc(btf_vk_context *ctx, const shape *sh) {
     return m;
 }
 
+/* Everything of an upload but the copies: the material with its resources,
+ * memory, views and descriptors, and the filled staging buffer in *u (with
+ * its layout in *sl). On failure nothing is left and *out is NULL. */
+static btf_vk_result build_material(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                    shape *sh, staging_layout *sl, upload_objects *u,
+                                    btf_vk_material **out) {
+    *out = NULL;
+    btf_vk_result r = validate(ctx, info, sh);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    btf_vk_material *m = material_alloc(ctx, sh);
+    if (!m)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "btf_vk_material_create");
+    btf_interp_tables tables;
+    memset(&tables, 0, sizeof tables);
+    placement pl;
+
+    r = build_tables(ctx, info->material, sh->table_size, &tables);
+    bool have_tables = r == BTF_VK_SUCCESS;
+    if (have_tables)
+        set_walk_bytes(sh, &tables);
+    if (r == BTF_VK_SUCCESS)
+        r = create_resources(ctx, sh, m);
+    if (r == BTF_VK_SUCCESS)
+        r = plan_memory(ctx, sh, m, &pl);
+    if (r == BTF_VK_SUCCESS)
+        r = bind_memory(ctx, sh, m, &pl);
+    if (r == BTF_VK_SUCCESS)
+        r = create_views(ctx, sh, m);
+    if (r == BTF_VK_SUCCESS) {
+        layout_staging(sh, sl);
+        r = stage(ctx, info, sh, &tables, sl, u);
+    }
+    if (have_tables)
+        btf_interp_tables_free(&tables);
+    if (r == BTF_VK_SUCCESS)
+        r = write_descriptors(ctx, sh, m);
+    if (r != BTF_VK_SUCCESS) {
+        upload_release(ctx, u);
+        memset(u, 0, sizeof *u);
+        material_free(ctx, m);
+        return r;
+    }
+    *out = m;
+    return BTF_VK_SUCCESS;
+}
+
+static void report_created(btf_vk_context *ctx, const shape *sh, const btf_vk_material *m,
+                           const char *how) {
+    btf_vk__message(ctx, BTF_VK_SEVERITY_INFO,
+                    "material %dx%d, %d views x %d lights, %d lobes, remap degree %d, %s: "
+                    "%llu device bytes in %u block(s)%s",
+                    sh->width, sh->height, sh->layers, sh->n_lights, sh->lobes, sh->degree,
+                    btf_vk_param_format_name(sh->format), (unsigned long long)m->device_bytes,
+                    m->block_count, how);
+}
+
 btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_info *info,
                                      btf_vk_material **out) {
     if (!out)
@@ -1158,51 +1223,83 @@ btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
                             "btf_vk_material_create: no context or info");
     shape sh;
-    btf_vk_result r = validate(ctx, info, &sh);
-    if (r != BTF_VK_SUCCESS)
-        return r;
-    btf_vk_material *m = material_alloc(ctx, &sh);
-    if (!m)
-        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "btf_vk_material_create");
-    btf_interp_tables tables;
-    memset(&tables, 0, sizeof tables);
-    bool have_tables = false;
+    staging_layout sl;
     upload_objects u;
     memset(&u, 0, sizeof u);
-    placement pl;
-
-    r = build_tables(ctx, info->material, sh.table_size, &tables);
-    have_tables = r == BTF_VK_SUCCESS;
-    if (have_tables)
-        set_walk_bytes(&sh, &tables);
-    if (r == BTF_VK_SUCCESS)
-        r = create_resources(ctx, &sh, m);
-    if (r == BTF_VK_SUCCESS)
-        r = plan_memory(ctx, &sh, m, &pl);
-    if (r == BTF_VK_SUCCESS)
-        r = bind_memory(ctx, &sh, m, &pl);
-    if (r == BTF_VK_SUCCESS)
-        r = create_views(ctx, &sh, m);
-    if (r == BTF_VK_SUCCESS)
-        r = upload(ctx, info, &sh, &tables, m, &u);
+    btf_vk_material *m = NULL;
+    btf_vk_result r = build_material(ctx, info, &sh, &sl, &u, &m);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    r = submit_and_wait(ctx, &sh, &sl, m, &u);
     upload_release(ctx, &u);
-    if (have_tables)
-        btf_interp_tables_free(&tables);
-    if (r == BTF_VK_SUCCESS)
-        r = write_descriptors(ctx, &sh, m);
     if (r != BTF_VK_SUCCESS) {
         material_free(ctx, m);
         return r;
     }
     ++ctx->live_materials;
-    btf_vk__message(ctx, BTF_VK_SEVERITY_INFO,
-                    "material %dx%d, %d views x %d lights, %d lobes, remap degree %d, %s: "
-                    "%llu device bytes in %u block(s)",
-                    sh.width, sh.height, sh.layers, sh.n_lights, sh.lobes, sh.degree,
-                    btf_vk_param_format_name(sh.format), (unsigned long long)m->device_bytes,
-                    m->block_count);
+    report_created(ctx, &sh, m, "");
     *out = m;
     return BTF_VK_SUCCESS;
+}
+
+/* A recorded upload's staging buffer, kept until the engine's submission of
+ * the command buffer has completed. */
+struct btf_vk_upload {
+    upload_objects objects;
+};
+
+btf_vk_result btf_vk_material_record(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                     const btf_vk_upload_info *upload, btf_vk_material **out,
+                                     btf_vk_upload **out_upload) {
+    if (out)
+        *out = NULL;
+    if (out_upload)
+        *out_upload = NULL;
+    if (!ctx)
+        return BTF_VK_ERROR_INVALID_ARGUMENT;
+    if (!info || !upload || !out || !out_upload)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "btf_vk_material_record: info, upload info and both outputs are "
+                            "required");
+    if (upload->command_buffer == VK_NULL_HANDLE)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "btf_vk_material_record: upload info has no command_buffer");
+    btf_vk_upload *up = btf_vk__calloc(ctx, 1, sizeof *up);
+    if (!up)
+        return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY, "btf_vk_material_record");
+    shape sh;
+    staging_layout sl;
+    btf_vk_material *m = NULL;
+    btf_vk_result r = build_material(ctx, info, &sh, &sl, &up->objects, &m);
+    if (r != BTF_VK_SUCCESS) {
+        btf_vk__free(ctx, up);
+        return r;
+    }
+    /* Nothing can fail from here: the command buffer receives the copies and
+     * barriers only once everything they refer to exists. */
+    record_upload(ctx, upload->command_buffer, &sh, &sl, up->objects.staging, m);
+    ++ctx->live_materials;
+    ++ctx->live_uploads;
+    char how[96];
+    snprintf(how, sizeof how, "; recorded, %llu staging bytes until btf_vk_upload_release",
+             (unsigned long long)up->objects.staging_bytes);
+    report_created(ctx, &sh, m, how);
+    *out = m;
+    *out_upload = up;
+    return BTF_VK_SUCCESS;
+}
+
+VkDeviceSize btf_vk_upload_staging_bytes(const btf_vk_upload *upload) {
+    return upload ? upload->objects.staging_bytes : 0;
+}
+
+void btf_vk_upload_release(btf_vk_context *ctx, btf_vk_upload *upload) {
+    if (!ctx || !upload)
+        return;
+    upload_release(ctx, &upload->objects);
+    btf_vk__free(ctx, upload);
+    if (ctx->live_uploads > 0)
+        --ctx->live_uploads;
 }
 
 void btf_vk_material_destroy(btf_vk_context *ctx, btf_vk_material *material) {

@@ -137,6 +137,7 @@ struct btf_vk_context {
 
     VkDeviceSize device_bytes; /* everything allocated by the context and its materials */
     uint32_t live_materials;
+    uint32_t live_uploads; /* recorded uploads not yet released */
 };
 
 /* A sub-allocated device-local block. */
