@@ -321,6 +321,89 @@ static void test_error_map(void **state) {
     free(e);
 }
 
+/* --plot: a PNG of Fig. 6 above Fig. 3 with something drawn, the data file
+ * gnuplot read removed; a view not in the material refused before any
+ * scoring; without gnuplot on PATH a clear error before the run and no file
+ * (and `btf bench --plot`, on the same code, the same error). */
+static void test_plot(void **state) {
+    (void)state;
+    if (btf_test_system("command -v gnuplot > /dev/null 2>&1") != 0 && !getenv("CI")) {
+        printf("  gnuplot is not installed (cmake/deps.sh installs gnuplot-nox): skipped\n");
+        skip();
+    }
+    char *plot = btf_test_path(root, "plot.png");
+    char *tmpdir = btf_test_path(root, "plot_tmp");
+    assert_int_equal(btf_test_system("rm -rf '%s' && mkdir -p '%s'", tmpdir, tmpdir), 0);
+    char args[8192];
+    snprintf(args, sizeof args, "eval '%s' '%s' --plot '%s' --threads 2 -q", lafpoly, capture,
+             plot);
+    int rc = btf_test_system("TMPDIR='%s' '%s' %s > '%s/plot.txt' 2> '%s/plot.txt.err'", tmpdir,
+                             btf_test_cli(), args, root, root);
+    assert_int_equal(rc, 0);
+    int w = 0, h = 0;
+    btf_image_format fmt;
+    btf_error err = {0};
+    assert_int_equal(btf_image_probe(plot, &w, &h, &fmt, &err), BTF_OK);
+    assert_int_equal(fmt, BTF_IMAGE_FORMAT_PNG);
+    assert_int_equal(w, 1100);
+    assert_int_equal(h, 900);
+    btf_image img = {0};
+    btf_image_load_info li = {.path = plot};
+    assert_int_equal(btf_image_load(&li, &img, &err), BTF_OK);
+    /* the curves are coloured: some pixels far from grey */
+    size_t coloured = 0;
+    for (size_t i = 0; i < (size_t)img.width * img.height; i++) {
+        const float *p = img.pixels + 3 * i;
+        if (fabsf(p[0] - p[2]) > 0.3f || fabsf(p[1] - p[2]) > 0.3f)
+            coloured++;
+    }
+    assert_true(coloured > 500);
+    btf_image_free(&img);
+    /* gnuplot's data file is gone, and gnuplot printed nothing */
+    assert_int_equal(btf_test_system("[ -z \"$(ls -A '%s')\" ]", tmpdir), 0);
+    char *e = read_out("plot.txt.err");
+    assert_string_equal(e, "");
+    free(e);
+    char *t = read_out("plot.txt");
+    assert_non_null(strstr(t, "laf 1-lobe"));
+    free(t);
+
+    /* a view the material does not have: a usage error naming it */
+    snprintf(args, sizeof args, "eval '%s' '%s' --plot '%s.v' --plot-view 1 -q", lafpoly, capture,
+             plot);
+    assert_int_equal(run(args, "plot_view.txt"), 2);
+    e = read_out("plot_view.txt.err");
+    assert_non_null(strstr(e, "--plot-view 1"));
+    assert_non_null(strstr(e, "views 0-0"));
+    free(e);
+
+    /* no gnuplot on PATH: the error names it and the plot, nothing is written */
+    assert_int_equal(btf_test_system("rm -f '%s'", plot), 0);
+    snprintf(args, sizeof args, "eval '%s' '%s' --plot '%s' -q", lafpoly, capture, plot);
+    rc = btf_test_system("PATH=/nonexistent '%s' %s > '%s/plot_none.txt' 2> '%s/plot_none.txt.err'",
+                         btf_test_cli(), args, root, root);
+    assert_int_equal(rc, 1);
+    e = read_out("plot_none.txt.err");
+    assert_non_null(strstr(e, "gnuplot was not found"));
+    assert_non_null(strstr(e, "plot.png"));
+    free(e);
+    t = read_out("plot_none.txt");
+    assert_string_equal(t, ""); /* refused before scoring anything */
+    free(t);
+    struct stat st;
+    assert_int_not_equal(stat(plot, &st), 0);
+    rc = btf_test_system("PATH=/nonexistent '%s' bench --quick --texels 50 -q --plot '%s' > "
+                         "'%s/bench_none.txt' 2> '%s/bench_none.txt.err'",
+                         btf_test_cli(), plot, root, root);
+    assert_int_equal(rc, 1);
+    e = read_out("bench_none.txt.err");
+    assert_non_null(strstr(e, "gnuplot was not found"));
+    free(e);
+    assert_int_not_equal(stat(plot, &st), 0);
+    free(plot);
+    free(tmpdir);
+}
+
 /* The real quirk on a copy of the capture: dirs.lp says 240, lists 241 and
  * the 241st image is absent. btf fit refuses naming the image and the
  * option; with --skip-missing-lights fit, eval and info go on with the 240
@@ -422,6 +505,7 @@ int main(void) {
         cmocka_unit_test(test_holdout_one_model_one_figure),
         cmocka_unit_test(test_holdout_of_nothing_refused),
         cmocka_unit_test(test_error_map),
+        cmocka_unit_test(test_plot),
         cmocka_unit_test(test_skip_missing_lights),
         cmocka_unit_test(test_baseline_with_too_few_lights),
     };

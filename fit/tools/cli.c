@@ -1,11 +1,13 @@
 /* Shared helpers of the `btf` subcommands. */
 #include "cli.h"
+#include "btf/btf_util.h"
 
 #include <errno.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -233,4 +235,85 @@ void btf_cli_progress_end(btf_cli_progress *p) {
         return;
     btf_cli_progress_update(p, 1.0);
     fputc('\n', stderr);
+}
+
+/* ---- PNG plots through gnuplot ---- */
+
+btf_result btf_cli_plot_missing(const char *path, btf_error *err) {
+    return btf_cli_fail(err, BTF_ERROR_IO,
+                        "%s: gnuplot was not found: install it (Debian: apt-get install "
+                        "gnuplot-nox) or leave out --plot",
+                        path);
+}
+
+bool btf_cli_gnuplot_available(void) {
+    return system("command -v gnuplot >/dev/null 2>&1") == 0;
+}
+
+btf_result btf_cli_plot_begin(btf_cli_plot *p, const char *path, const char *command,
+                              btf_error *err) {
+    memset(p, 0, sizeof *p);
+    p->path = path;
+    const char *tmpdir = getenv("TMPDIR");
+    const char *dir = tmpdir && *tmpdir ? tmpdir : "/tmp";
+    snprintf(p->data, sizeof p->data, "%s/btf-%s-XXXXXX", dir, command);
+    int fd = mkstemp(p->data);
+    if (fd < 0)
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file in %s: %s",
+                            path, dir, strerror(errno));
+    p->out = fdopen(fd, "w");
+    if (!p->out) {
+        close(fd);
+        unlink(p->data);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file", path);
+    }
+    return BTF_OK;
+}
+
+void btf_cli_plot_abort(btf_cli_plot *p) {
+    if (p->out)
+        fclose(p->out);
+    p->out = NULL;
+    if (p->data[0])
+        unlink(p->data);
+    p->data[0] = '\0';
+}
+
+btf_result btf_cli_plot_finish(btf_cli_plot *p, const char *terminal, btf_error *err,
+                               const char *script, ...) {
+    const char *path = p->path;
+    int closed = fclose(p->out);
+    p->out = NULL;
+    if (closed != 0) {
+        btf_cli_plot_abort(p);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot write the plot data", path);
+    }
+    char tmp[4200];
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
+    if (r != BTF_OK) {
+        btf_cli_plot_abort(p);
+        return r;
+    }
+    /* gnuplot's messages go to stderr: stdout may carry --json */
+    FILE *g = popen("gnuplot 1>&2", "w");
+    if (!g) {
+        btf_cli_plot_abort(p);
+        btf_temp_file_discard(tmp);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
+    }
+    fprintf(g, "set terminal %s\nset output '%s'\ndata = '%s'\n", terminal, tmp, p->data);
+    va_list ap;
+    va_start(ap, script);
+    vfprintf(g, script, ap);
+    va_end(ap);
+    int status = pclose(g);
+    btf_cli_plot_abort(p);
+    if (status != 0) {
+        btf_temp_file_discard(tmp);
+        if (WIFEXITED(status) && WEXITSTATUS(status) == 127)
+            return btf_cli_plot_missing(path, err);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: gnuplot failed (exit status %d)", path,
+                            WEXITSTATUS(status));
+    }
+    return btf_temp_file_commit(tmp, path, err);
 }

@@ -85,6 +85,29 @@ void btf_cli_json_string(FILE *out, const char *s);
 /* Parses a view list such as "0-9,12" into n_views flags (1 = selected). */
 bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags);
 
+/* PNG plots drawn by gnuplot (`btf bench --plot`, `btf eval --plot`): the
+ * caller writes its data blocks into `out` (a private file in $TMPDIR), then
+ * btf_cli_plot_finish runs gnuplot with the terminal, the output (a
+ * temporary beside `path`, renamed over it once gnuplot succeeded: no
+ * half-written plot) and the string variable `data` (the data file) set
+ * before `script`, a printf format. A missing gnuplot is an error naming
+ * it. The data file is removed in every case; btf_cli_plot_abort removes
+ * it when the caller gives up before finishing. */
+typedef struct btf_cli_plot {
+    const char *path;
+    char data[4096];
+    FILE *out;
+} btf_cli_plot;
+btf_result btf_cli_plot_begin(btf_cli_plot *p, const char *path, const char *command,
+                              btf_error *err);
+btf_result btf_cli_plot_finish(btf_cli_plot *p, const char *terminal, btf_error *err,
+                               const char *script, ...) __attribute__((format(printf, 4, 5)));
+void btf_cli_plot_abort(btf_cli_plot *p);
+/* Whether `gnuplot` is on PATH (checked before a long run that will plot). */
+bool btf_cli_gnuplot_available(void);
+/* The error of a missing gnuplot for the plot `path`: BTF_ERROR_IO. */
+btf_result btf_cli_plot_missing(const char *path, btf_error *err);
+
 /* Subcommands, one file each (cmd_NAME.c). */
 int btf_cmd_fit(int argc, char **argv);
 int btf_cmd_eval(int argc, char **argv);

@@ -12,12 +12,10 @@
 #include "btf/btf_synth.h"
 
 #include <cminpack.h>
-#include <errno.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -867,27 +865,17 @@ static int pareto(const double *t, const double *e, int n, int *out) {
 
 static btf_result write_plot(const char *path, const bench_row *rows, int n, const char *cpu,
                              btf_error *err) {
-    /* gnuplot reads the points from a file: a private one in $TMPDIR */
-    const char *tmpdir = getenv("TMPDIR");
-    char data[4096];
-    snprintf(data, sizeof data, "%s/btf-bench-XXXXXX", tmpdir && *tmpdir ? tmpdir : "/tmp");
-    int fd = mkstemp(data);
-    if (fd < 0)
-        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file in %s: %s",
-                            path, tmpdir && *tmpdir ? tmpdir : "/tmp", strerror(errno));
-    FILE *d = fdopen(fd, "w");
-    if (!d) {
-        close(fd);
-        unlink(data);
-        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot create a temporary data file", path);
-    }
+    btf_cli_plot plot;
+    btf_result r = btf_cli_plot_begin(&plot, path, "bench", err);
+    if (r != BTF_OK)
+        return r;
+    FILE *d = plot.out;
     /* blocks: 0 wool points, 1 wool front, 2 grazing points, 3 grazing front, 4 cminpack */
     const char *cases[2] = {"wool", "grazing"};
     double *t = malloc(sizeof(double) * (size_t)n), *e = malloc(sizeof(double) * (size_t)n);
     int *map = malloc(sizeof(int) * (size_t)n), *front = malloc(sizeof(int) * (size_t)n);
     if (!t || !e || !map || !front) {
-        fclose(d);
-        unlink(data);
+        btf_cli_plot_abort(&plot);
         free(t);
         free(e);
         free(map);
@@ -926,26 +914,8 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
     free(e);
     free(map);
     free(front);
-    if (fclose(d) != 0) {
-        unlink(data);
-        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot write the plot data", path);
-    }
-    char tmp[4200];
-    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
-    if (r != BTF_OK) {
-        unlink(data);
-        return r;
-    }
-    FILE *g = popen("gnuplot 2>&1", "w");
-    if (!g) {
-        unlink(data);
-        btf_temp_file_discard(tmp);
-        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
-    }
-    fprintf(
-        g,
-        "set terminal pngcairo size 1200,560 font ',10'\n"
-        "set output '%s'\n"
+    return btf_cli_plot_finish(
+        &plot, "pngcairo size 1200,560 font ',10'", err,
         "set multiplot layout 1,2 title \"btf bench: fit error against CPU time per "
         "one-lobe fit, 81 lights (%s)\"\n"
         "set xlabel 'CPU time per fit [us] (log)'\n"
@@ -955,30 +925,17 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
         "set format y '%%.5g'\n"
         "set key below horizontal\n"
         "set title 'wool, one view (fit_view rows add the remap)' noenhanced\n"
-        "plot '%s' index 0 with points pt 7 ps 0.8 lc rgb '#4477aa' title 'settings', \\\n"
-        "     '%s' index 1 with linespoints lw 2 pt 7 lc rgb '#4477aa' title 'Pareto front', \\\n"
-        "     '%s' index 4 using 1:($3==0?$2:1/0) with points pt 3 ps 3 lw 2 lc rgb 'black' "
+        "plot data index 0 with points pt 7 ps 0.8 lc rgb '#4477aa' title 'settings', \\\n"
+        "     data index 1 with linespoints lw 2 pt 7 lc rgb '#4477aa' title 'Pareto front', \\\n"
+        "     data index 4 using 1:($3==0?$2:1/0) with points pt 3 ps 3 lw 2 lc rgb 'black' "
         "title 'cminpack lmder'\n"
         "set title 'grazing lobes (peak 65-75 deg, n 30-50)'\n"
-        "plot '%s' index 2 with points pt 5 ps 0.8 lc rgb '#ee6677' title 'settings', \\\n"
-        "     '%s' index 3 with linespoints lw 2 pt 5 lc rgb '#ee6677' title 'Pareto front', \\\n"
-        "     '%s' index 4 using 1:($3==1?$2:1/0) with points pt 3 ps 3 lw 2 lc rgb 'black' "
+        "plot data index 2 with points pt 5 ps 0.8 lc rgb '#ee6677' title 'settings', \\\n"
+        "     data index 3 with linespoints lw 2 pt 5 lc rgb '#ee6677' title 'Pareto front', \\\n"
+        "     data index 4 using 1:($3==1?$2:1/0) with points pt 3 ps 3 lw 2 lc rgb 'black' "
         "title 'cminpack lmder'\n"
         "unset multiplot\n",
-        tmp, cpu, data, data, data, data, data, data);
-    int status = pclose(g);
-    unlink(data);
-    if (status != 0) {
-        btf_temp_file_discard(tmp);
-        if (WEXITSTATUS(status) == 127)
-            return btf_cli_fail(err, BTF_ERROR_IO,
-                                "%s: gnuplot was not found: install it (Debian: apt-get install "
-                                "gnuplot-nox) or leave out --plot",
-                                path);
-        return btf_cli_fail(err, BTF_ERROR_IO, "%s: gnuplot failed (exit status %d)", path,
-                            WEXITSTATUS(status));
-    }
-    return btf_temp_file_commit(tmp, path, err);
+        cpu);
 }
 
 /* ---- the sweep ---- */

@@ -48,6 +48,11 @@ static const char *const usage =
     "                  model: the largest |error| of a channel (scale 0 to 0.5), the\n"
     "                  mean |error| (0 to 0.05) and the largest colour angle of a lit\n"
     "                  sample (0 to 40 degrees; grey: never lit); legend below\n"
+    "  --plot FILE.png the paper's Fig. 6 (MAE per view and channel, the model against\n"
+    "                  the one-lobe Lafortune) above its Fig. 3 (the texel-averaged\n"
+    "                  reflectance against the light for one view: measured, 1-lobe,\n"
+    "                  model), drawn by gnuplot\n"
+    "  --plot-view V   the view of the reflectance plot (default: the first view)\n"
     "  --skip-missing-lights\n"
     "                  leave out the lights whose image is missing, as `btf fit\n"
     "                  --skip-missing-lights` did for the material (with a warning)\n"
@@ -60,7 +65,8 @@ static const char *const usage =
     "  btf eval wool64.exr wool64\n"
     "  btf fit tests/data/rti/loewenkopf -o loewenkopf.exr   (the capture in the tree)\n"
     "  btf eval loewenkopf.exr tests/data/rti/loewenkopf --holdout 6 --json\n"
-    "  btf eval loewenkopf.exr tests/data/rti/loewenkopf --error-map errors.png\n";
+    "  btf eval loewenkopf.exr tests/data/rti/loewenkopf --error-map errors.png\n"
+    "  btf eval wool64.exr wool64 --plot wool64-eval.png --plot-view 40\n";
 
 /* The models scored: the material's own, then the baselines. */
 enum { SLOT_MODEL, SLOT_LAF, SLOT_PTM, SLOT_HSH, N_SLOTS };
@@ -155,8 +161,9 @@ static void json_metrics(FILE *f, const metrics *m, const btf_colour_score *s) {
 }
 
 typedef struct eval_options {
-    const char *material, *dataset, *csv, *images, *error_map;
+    const char *material, *dataset, *csv, *images, *error_map, *plot;
     int holdout, threads;
+    int plot_view; /* -1: the first scored view */
     bool json, quiet, skip_missing, any_dataset;
 } eval_options;
 
@@ -432,7 +439,7 @@ static bool write_error_map(const char *path, const error_map *em, const char *c
 }
 
 static int parse_args(int argc, char **argv, eval_options *o) {
-    *o = (eval_options){.threads = btf_cli_default_threads()};
+    *o = (eval_options){.threads = btf_cli_default_threads(), .plot_view = -1};
     const char *cmd = argv[0];
     const char **positional[] = {&o->material, &o->dataset};
     for (int i = 1; i < argc; i++) {
@@ -449,7 +456,10 @@ static int parse_args(int argc, char **argv, eval_options *o) {
                    btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->threads, &rc) ||
                    btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||
                    btf_cli_string_option(argc, argv, &i, "--images", &o->images, &rc) ||
-                   btf_cli_string_option(argc, argv, &i, "--error-map", &o->error_map, &rc)) {
+                   btf_cli_string_option(argc, argv, &i, "--error-map", &o->error_map, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--plot", &o->plot, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--plot-view", 0, 1000000, &o->plot_view,
+                                      &rc)) {
             if (rc != BTF_EXIT_OK)
                 return rc;
         } else if ((rc = btf_cli_positional(cmd, a, positional, 2)) != BTF_EXIT_OK) {
@@ -480,7 +490,13 @@ typedef struct view_job {
     int *strips;
     bool first_views; /* strips are written for this view */
     bool *absent;     /* N_SLOTS: set for a baseline with too few lights to fit */
+    /* --plot's view only: per light the sums over texels and channels of
+     * the measured, 1-lobe and model values (CURVE_* columns); NULL else */
+    double *curve;
+    unsigned char *curve_scored; /* per light: scored */
 } view_job;
+
+enum { CURVE_MEASURED, CURVE_LAF, CURVE_MODEL, N_CURVE };
 
 /* The models a view is scored with, and what they own: the refit material
  * (--holdout), the baselines fitted here and the held-out light corners. */
@@ -629,8 +645,15 @@ static void score_light(const view_job *j, const view_models *vm, int l, float *
             }
             if (s == SLOT_MODEL || s == SLOT_LAF)
                 memcpy((s == SLOT_MODEL ? img_model : img_base) + t * 3, y, sizeof y);
+            if (j->curve && (s == SLOT_MODEL || s == SLOT_LAF))
+                j->curve[(size_t)l * N_CURVE + (s == SLOT_MODEL ? CURVE_MODEL : CURVE_LAF)] +=
+                    (double)y[0] + y[1] + y[2];
         }
+        if (j->curve)
+            j->curve[(size_t)l * N_CURVE + CURVE_MEASURED] += (double)meas[0] + meas[1] + meas[2];
     }
+    if (j->curve)
+        j->curve_scored[l] = 1;
     for (int s = 0; s < N_SLOTS; s++)
         res->acc[s].n += (double)texels;
     j->em->count += 1.0;
@@ -740,6 +763,34 @@ static bool error_map_alloc(error_map *em, size_t texels) {
     return true;
 }
 
+/* --plot: gnuplot present (before the run, not after it), the view of the
+ * reflectance plot in the material, and its per-light sums. BTF_EXIT_OK or
+ * the exit code. */
+static int plot_prepare(const eval_options *o, const btf_material *m, int *view, double **curve,
+                        unsigned char **scored, btf_error *err) {
+    if (!btf_cli_gnuplot_available())
+        return btf_cli_runtime_error("eval", btf_cli_plot_missing(o->plot, err), err);
+    int v = o->plot_view;
+    if (v < 0) {
+        for (v = 0; v < m->n_views && !m->params[v]; v++)
+            ;
+    } else if (v >= m->n_views) {
+        return btf_cli_usage_error("eval", "--plot-view %d: %s has views 0-%d", v, o->material,
+                                   m->n_views - 1);
+    } else if (!m->params[v]) {
+        return btf_cli_usage_error("eval", "--plot-view %d: %s holds no parameters for view %d", v,
+                                   o->material, v);
+    }
+    *view = v;
+    *curve = calloc((size_t)m->n_lights * N_CURVE, sizeof **curve);
+    *scored = calloc((size_t)m->n_lights, 1);
+    if (!*curve || !*scored) {
+        fprintf(stderr, "btf eval: out of memory for the plot\n");
+        return BTF_EXIT_RUNTIME;
+    }
+    return BTF_EXIT_OK;
+}
+
 /* View v of the dataset loaded into data, once its view and light directions
  * are the material's: BTF_EXIT_OK, or the exit code (data then freed). */
 static int load_matching_view(const eval_options *o, const btf_material *m, btf_dataset *ds, int v,
@@ -837,6 +888,98 @@ static int write_csv(const eval_report *rp, btf_error *err) {
     return BTF_EXIT_OK;
 }
 
+/* A file name for a gnuplot title: the last path component, with the
+ * characters that would end or escape a double-quoted string replaced. */
+static void plot_name(const char *path, char *out, size_t cap) {
+    const char *slash = strrchr(path, '/');
+    const char *base = slash && slash[1] ? slash + 1 : path;
+    snprintf(out, cap, "%s", base);
+    for (char *c = out; *c; c++)
+        if (*c == '"' || *c == '\\' || *c == '\'' || *c == '@' || *c == '\n')
+            *c = '_';
+}
+
+/* --plot: the paper's Fig. 6 (MAE per view and channel, model against the
+ * one-lobe Lafortune) above its Fig. 3 (the texel-averaged reflectance
+ * against the light for one view). BTF_EXIT_OK or the exit code. */
+static int write_plot(const eval_report *rp, int view, const double *curve,
+                      const unsigned char *scored, btf_error *err) {
+    const eval_options *o = rp->o;
+    const btf_material *m = rp->m;
+    btf_cli_plot plot;
+    btf_result r = btf_cli_plot_begin(&plot, o->plot, "eval", err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error("eval", r, err);
+    const view_result *pv = NULL;
+    for (int i = 0; i < rp->n_vr; i++) {
+        metrics a = metrics_of(&rp->vr[i].acc[SLOT_MODEL]);
+        metrics b = metrics_of(&rp->vr[i].acc[SLOT_LAF]);
+        fprintf(plot.out, "%d %.7g %.7g %.7g %.7g %.7g %.7g\n", rp->vr[i].view, a.mae[0], a.mae[1],
+                a.mae[2], b.mae[0], b.mae[1], b.mae[2]);
+        if (rp->vr[i].view == view)
+            pv = &rp->vr[i];
+    }
+    fprintf(plot.out, "\n\n");
+    double n = 3.0 * (double)m->width * (double)m->height;
+    int first_light = -1, last_light = 0;
+    for (int l = 0; l < m->n_lights; l++) {
+        if (!scored[l])
+            continue;
+        first_light = first_light < 0 ? l : first_light;
+        last_light = l;
+        const double *c = curve + (size_t)l * N_CURVE;
+        fprintf(plot.out, "%d %.7g %.7g %.7g\n", l, c[CURVE_MEASURED] / n, c[CURVE_LAF] / n,
+                c[CURVE_MODEL] / n);
+    }
+    char mat[256], ds[256], model[64];
+    plot_name(o->material, mat, sizeof mat);
+    plot_name(o->dataset, ds, sizeof ds);
+    snprintf(model, sizeof model, "%s, %d %s", rp->names[SLOT_MODEL], m->lobes,
+             m->lobes == 1 ? "lobe" : "lobes");
+    int v0 = rp->vr[0].view, v1 = rp->vr[rp->n_vr - 1].view;
+    r = btf_cli_plot_finish(
+        &plot, "pngcairo size 1100,900 font ',10'", err,
+        "set multiplot layout 2,1 title \"btf eval: %s on %s%s\" noenhanced\n"
+        "set grid\n"
+        "set key outside right top noenhanced\n"
+        "set format y '%%.4g'\n"
+        "set xrange [%g:%g]\n"
+        "%s"
+        "set title \"Fig. 6: MAE per view and channel, %s (solid) against the one-lobe "
+        "Lafortune (dashed)\" noenhanced\n"
+        "set xlabel 'view'\n"
+        "set ylabel 'MAE'\n"
+        "plot data index 0 using 1:2 with linespoints lw 2 pt 7 ps 0.6 lc rgb '#cc3311' "
+        "title 'model R', \\\n"
+        "     data index 0 using 1:3 with linespoints lw 2 pt 7 ps 0.6 lc rgb '#009944' "
+        "title 'model G', \\\n"
+        "     data index 0 using 1:4 with linespoints lw 2 pt 7 ps 0.6 lc rgb '#0055cc' "
+        "title 'model B', \\\n"
+        "     data index 0 using 1:5 with linespoints lw 1 dt 2 pt 6 ps 0.6 lc rgb '#cc3311' "
+        "title '1-lobe R', \\\n"
+        "     data index 0 using 1:6 with linespoints lw 1 dt 2 pt 6 ps 0.6 lc rgb '#009944' "
+        "title '1-lobe G', \\\n"
+        "     data index 0 using 1:7 with linespoints lw 1 dt 2 pt 6 ps 0.6 lc rgb '#0055cc' "
+        "title '1-lobe B'\n"
+        "set title \"Fig. 3: reflectance averaged over texels and RGB, view %d (theta %.1f, "
+        "phi %.1f)%s\" noenhanced\n"
+        "set xrange [%g:%g]\n"
+        "set xtics autofreq\n"
+        "set xlabel \"light (in the dataset's order)\"\n"
+        "set ylabel 'mean value'\n"
+        "plot data index 1 using 1:2 with points pt 7 ps 0.7 lc rgb 'black' title 'measured', "
+        "\\\n"
+        "     data index 1 using 1:3 with lines lw 2 dt 2 lc rgb '#ee7733' title '1-lobe', \\\n"
+        "     data index 1 using 1:4 with lines lw 2 lc rgb '#0077bb' title \"%s\"\n"
+        "unset multiplot\n",
+        mat, ds, o->holdout ? " (held-out lights)" : "", v0 - 0.5, v1 + 0.5,
+        v1 - v0 < 20 ? "set xtics 1\n" : "", model, view, pv ? pv->theta : 0.0, pv ? pv->phi : 0.0,
+        o->holdout ? ", held-out lights" : "", first_light - 0.5, last_light + 0.5, model);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error("eval", r, err);
+    return BTF_EXIT_OK;
+}
+
 static void print_json(const eval_report *rp) {
     const eval_options *o = rp->o;
     const metrics *ms = rp->ms;
@@ -918,7 +1061,10 @@ typedef struct eval_run {
     int n_vr;
     btf_colour_score *colour; /* N_SLOTS, over all views */
     error_map *em;
-    bool *absent; /* N_SLOTS */
+    bool *absent;  /* N_SLOTS */
+    int plot_view; /* the view whose lights are curved for --plot; -1: none */
+    double *curve; /* view_job's */
+    unsigned char *curve_scored;
     btf_error *err;
 } eval_run;
 
@@ -960,7 +1106,9 @@ static int score_views(eval_run *run) {
                         .em = run->em,
                         .strips = &strips,
                         .first_views = run->n_vr <= 3,
-                        .absent = run->absent};
+                        .absent = run->absent,
+                        .curve = v == run->plot_view ? run->curve : NULL,
+                        .curve_scored = run->curve_scored};
         btf_result r = score_view(&job, run->err);
         btf_view_data_free(&data);
         if (r != BTF_OK)
@@ -1011,6 +1159,9 @@ int btf_cmd_eval(int argc, char **argv) {
         btf_colour_score_init(&colour[s], 0, 0, 0);
     error_map em = {0};
     bool absent[N_SLOTS] = {false};
+    int plot_view = -1;
+    double *curve = NULL; /* --plot: per light of plot_view */
+    unsigned char *curve_scored = NULL;
     size_t texels = (size_t)m.width * m.height;
     rc = BTF_EXIT_RUNTIME;
     if (!vr)
@@ -1029,6 +1180,10 @@ int btf_cmd_eval(int argc, char **argv) {
     }
     if (o.error_map && !error_map_alloc(&em, texels))
         goto done;
+    if (o.plot &&
+        (rc = plot_prepare(&o, &m, &plot_view, &curve, &curve_scored, &err)) != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
     eval_run run = {.o = &o,
                     .m = &m,
                     .ds = ds,
@@ -1036,6 +1191,9 @@ int btf_cmd_eval(int argc, char **argv) {
                     .colour = colour,
                     .em = &em,
                     .absent = absent,
+                    .plot_view = plot_view,
+                    .curve = curve,
+                    .curve_scored = curve_scored,
                     .err = &err};
     if ((rc = score_views(&run)) != BTF_EXIT_OK)
         goto done;
@@ -1069,12 +1227,17 @@ int btf_cmd_eval(int argc, char **argv) {
         fprintf(stderr, "btf eval: %s: cannot write the error map: %s\n", o.error_map, err.message);
         goto done;
     }
+    if (o.plot && (rc = write_plot(&report, plot_view, curve, curve_scored, &err)) != BTF_EXIT_OK)
+        goto done;
+    rc = BTF_EXIT_RUNTIME;
     if (o.json)
         print_json(&report);
     else
         print_table(&report);
     rc = BTF_EXIT_OK;
 done:
+    free(curve);
+    free(curve_scored);
     for (int s = 0; s < N_SLOTS; s++) {
         free(em.err[s]);
         free(em.angle[s]);
