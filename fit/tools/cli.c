@@ -130,6 +130,17 @@ bool btf_cli_int_option(int argc, char **argv, int *i, const char *name, int min
     return true;
 }
 
+bool btf_cli_double_option(int argc, char **argv, int *i, const char *name, double min, double max,
+                           double *out, int *rc) {
+    const char *v = NULL;
+    bool missing = false;
+    if (!btf_cli_option(argc, argv, i, name, &v, &missing))
+        return false;
+    if (missing || !btf_cli_parse_double(argv[0], name, v, min, max, out))
+        *rc = BTF_EXIT_USAGE;
+    return true;
+}
+
 int btf_cli_positional(const char *command, const char *arg, const char **slots[], int n) {
     if (arg[0] == '-')
         return btf_cli_usage_error(command, "unknown option '%s'", arg);

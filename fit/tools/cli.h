@@ -48,6 +48,9 @@ bool btf_cli_string_option(int argc, char **argv, int *i, const char *name, cons
 /* The same for an integer in [min, max] (btf_cli_parse_int's error when not). */
 bool btf_cli_int_option(int argc, char **argv, int *i, const char *name, int min, int max, int *out,
                         int *rc);
+/* The same for a finite number in [min, max] (btf_cli_parse_double's error). */
+bool btf_cli_double_option(int argc, char **argv, int *i, const char *name, double min, double max,
+                           double *out, int *rc);
 /* `arg` is neither a flag nor a known option: an unknown option ('-...') is a
  * usage error; otherwise it fills the first of slots[0..n-1] still NULL, and
  * is a usage error when all are taken. Returns BTF_EXIT_OK or BTF_EXIT_USAGE. */

@@ -112,6 +112,28 @@ typedef struct fit_options {
     bool quiet, json, resume, skip_missing, below_horizon;
 } fit_options;
 
+/* The values of --model, --mapping, --lobe-shape and --precision (NULL where
+ * not given) into *o: BTF_EXIT_OK or a usage error naming the option. */
+static int parse_choices(const char *cmd, const char *model, const char *mapping, const char *shape,
+                         const char *precision, fit_options *o) {
+    if (model && !btf_model_parse(model, &o->model))
+        return btf_cli_usage_error(cmd, "--model: unknown model '%s' (laf, laf-poly, ptm, hsh)",
+                                   model);
+    if (mapping && !btf_mapping_parse(mapping, &o->mapping))
+        return btf_cli_usage_error(cmd, "--mapping: unknown mapping '%s' (histogram, mean)",
+                                   mapping);
+    if (shape && !btf_lobe_shape_parse(shape, &o->lobe_shape))
+        return btf_cli_usage_error(
+            cmd, "--lobe-shape: unknown lobe shape '%s' (shared, per-channel)", shape);
+    if (precision && !strcmp(precision, "half"))
+        o->precision = BTF_PRECISION_HALF;
+    else if (precision && !strcmp(precision, "float"))
+        o->precision = BTF_PRECISION_FLOAT;
+    else if (precision)
+        return btf_cli_usage_error(cmd, "--precision: expected half or float, got '%s'", precision);
+    return BTF_EXIT_OK;
+}
+
 static int parse_args(int argc, char **argv, fit_options *o) {
     *o = (fit_options){.model = BTF_MODEL_LAFORTUNE_POLY,
                        .lobes = 1,
@@ -122,16 +144,14 @@ static int parse_args(int argc, char **argv, fit_options *o) {
                        .precision = BTF_PRECISION_HALF,
                        .resume = true};
     const char *cmd = argv[0];
+    const char **positional[] = {&o->dataset};
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i], *v = NULL;
-        bool missing = false;
-        if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-            fputs(usage, stdout);
-            return -1;
-        } else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-            o->quiet = true;
-        } else if (!strcmp(a, "--json")) {
-            o->json = true;
+        const char *a = argv[i];
+        const char *model = NULL, *mapping = NULL, *shape = NULL, *precision = NULL;
+        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json), rc = BTF_EXIT_OK;
+        if (flag != 0) {
+            if (flag < 0)
+                return -1;
         } else if (!strcmp(a, "--no-resume")) {
             o->resume = false;
         } else if (!strcmp(a, "--allow-below-horizon")) {
@@ -140,63 +160,25 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             o->skip_missing = true;
         } else if (!strcmp(a, "-o") && i + 1 < argc) {
             o->out = argv[++i];
-        } else if (btf_cli_option(argc, argv, &i, "--out", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->out = v;
-        } else if (btf_cli_option(argc, argv, &i, "--model", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            if (!btf_model_parse(v, &o->model))
-                return btf_cli_usage_error(
-                    cmd, "--model: unknown model '%s' (laf, laf-poly, ptm, hsh)", v);
-        } else if (btf_cli_option(argc, argv, &i, "--mapping", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            if (!btf_mapping_parse(v, &o->mapping))
-                return btf_cli_usage_error(cmd, "--mapping: unknown mapping '%s' (histogram, mean)",
-                                           v);
-        } else if (btf_cli_option(argc, argv, &i, "--lobe-shape", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            if (!btf_lobe_shape_parse(v, &o->lobe_shape))
-                return btf_cli_usage_error(
-                    cmd, "--lobe-shape: unknown lobe shape '%s' (shared, per-channel)", v);
-        } else if (btf_cli_option(argc, argv, &i, "--precision", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            if (!strcmp(v, "half"))
-                o->precision = BTF_PRECISION_HALF;
-            else if (!strcmp(v, "float"))
-                o->precision = BTF_PRECISION_FLOAT;
-            else
-                return btf_cli_usage_error(cmd, "--precision: expected half or float, got '%s'", v);
-        } else if (btf_cli_option(argc, argv, &i, "--lobes", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--lobes", v, 1, BTF_MAX_LOBES, &o->lobes))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--poly-degree", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--poly-degree", v, 0, BTF_REMAP_MAX_DEGREE,
-                                              &o->poly_degree))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--threads", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--threads", v, 1, 256, &o->threads))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--max-iter", &v, &missing)) {
-            if (missing || !btf_cli_parse_int(cmd, "--max-iter", v, 1, 100000, &o->max_iter))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--ftol", &v, &missing)) {
-            if (missing || !btf_cli_parse_double(cmd, "--ftol", v, 1e-16, 1.0, &o->ftol))
-                return BTF_EXIT_USAGE;
-        } else if (btf_cli_option(argc, argv, &i, "--views", &v, &missing)) {
-            if (missing)
-                return BTF_EXIT_USAGE;
-            o->views = v;
-        } else if (a[0] == '-') {
-            return btf_cli_usage_error(cmd, "unknown option '%s'", a);
-        } else if (!o->dataset) {
-            o->dataset = a;
-        } else {
-            return btf_cli_usage_error(cmd, "unexpected argument '%s'", a);
+        } else if (btf_cli_string_option(argc, argv, &i, "--out", &o->out, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--model", &model, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--mapping", &mapping, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--lobe-shape", &shape, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--precision", &precision, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--lobes", 1, BTF_MAX_LOBES, &o->lobes,
+                                      &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--poly-degree", 0, BTF_REMAP_MAX_DEGREE,
+                                      &o->poly_degree, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->threads, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--max-iter", 1, 100000, &o->max_iter, &rc) ||
+                   btf_cli_double_option(argc, argv, &i, "--ftol", 1e-16, 1.0, &o->ftol, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--views", &o->views, &rc)) {
+            if (rc != BTF_EXIT_OK)
+                return rc;
+            if ((rc = parse_choices(cmd, model, mapping, shape, precision, o)) != BTF_EXIT_OK)
+                return rc;
+        } else if ((rc = btf_cli_positional(cmd, a, positional, 1)) != BTF_EXIT_OK) {
+            return rc;
         }
     }
     if (!o->dataset)
