@@ -57,7 +57,7 @@ echo "docs/readme-figures.sh: ${parts[*]} at commit $commit, build $build, work 
 # put_block FILE NAME < CONTENT: replaces the lines between <!-- figures:NAME --> and
 # <!-- /figures:NAME --> of FILE with CONTENT.
 put_block() {
-    python3 - "$1" "$2" <<'PY'
+    python3 -c '
 import sys
 path, name = sys.argv[1], sys.argv[2]
 body = sys.stdin.read()
@@ -69,7 +69,7 @@ if i < 0 or j < i:
 i += len(begin)
 text = text[:i] + "\n" + body.rstrip("\n") + "\n" + text[j:]
 open(path, "w").write(text)
-PY
+' "$1" "$2"
 }
 
 has_part() {
