@@ -377,22 +377,28 @@ void demo_buffer_destroy(demo_gpu *gpu, demo_buffer *buffer) {
 
 /* ---- offscreen target ---- */
 
-static int create_attachment(demo_gpu *gpu, int w, int h, VkFormat format, VkImageUsageFlags usage,
-                             VkImageAspectFlags aspect, VkImage *image, VkDeviceMemory *memory,
-                             VkImageView *view) {
+VkImageCreateInfo demo_image_info(VkFormat format, int w, int h, int layers,
+                                  VkImageUsageFlags usage) {
     VkImageCreateInfo ii = {
         .sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
         .imageType = VK_IMAGE_TYPE_2D,
         .format = format,
         .extent = {(uint32_t)w, (uint32_t)h, 1},
         .mipLevels = 1,
-        .arrayLayers = 1,
+        .arrayLayers = (uint32_t)layers,
         .samples = VK_SAMPLE_COUNT_1_BIT,
         .tiling = VK_IMAGE_TILING_OPTIMAL,
         .usage = usage,
         .sharingMode = VK_SHARING_MODE_EXCLUSIVE,
         .initialLayout = VK_IMAGE_LAYOUT_UNDEFINED,
     };
+    return ii;
+}
+
+static int create_attachment(demo_gpu *gpu, int w, int h, VkFormat format, VkImageUsageFlags usage,
+                             VkImageAspectFlags aspect, VkImage *image, VkDeviceMemory *memory,
+                             VkImageView *view) {
+    VkImageCreateInfo ii = demo_image_info(format, w, h, 1, usage);
     VkResult vr = vkCreateImage(gpu->device, &ii, gpu->allocator, image);
     if (vr != VK_SUCCESS) {
         *image = VK_NULL_HANDLE;

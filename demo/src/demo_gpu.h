@@ -83,6 +83,10 @@ typedef struct demo_target {
 } demo_target;
 
 int demo_target_create(demo_gpu *gpu, int width, int height, demo_target *out);
+/* The create info of the demo's images: 2D, one mip level, `layers` layers,
+ * optimal tiling, exclusive, initially undefined. */
+VkImageCreateInfo demo_image_info(VkFormat format, int w, int h, int layers,
+                                  VkImageUsageFlags usage);
 void demo_target_destroy(demo_gpu *gpu, demo_target *target);
 
 /* Records draws inside the target's render pass (viewport and scissor are
@@ -120,6 +124,8 @@ void demo_mat4_perspective(float fov_y_deg, float aspect, float znear, float zfa
 void demo_mat4_ortho(float half_w, float half_h, float znear, float zfar, float out[16]);
 /* Unit vector of spherical angles: theta from +z, phi from +x towards +y. */
 void demo_direction(float theta_deg, float phi_deg, float out[3]);
+/* Scales v to unit length (a zero vector stays zero). */
+void demo_normalize3(float v[3]);
 
 /* ---- the demo's built-in material ---- */
 

@@ -45,15 +45,6 @@ static weave_point weave_at(float x, float y) {
     return w;
 }
 
-static void normalize3(float v[3]) {
-    float l = sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    if (l > 0.0f) {
-        v[0] /= l;
-        v[1] /= l;
-        v[2] /= l;
-    }
-}
-
 static void texel_params(float x, float y, const btf_direction *view, int lobes, float *out) {
     /* Parallax: threads stand out of the surface, so a tilted view sees the
      * pattern shifted by the thread height. */
@@ -70,13 +61,13 @@ static void texel_params(float x, float y, const btf_direction *view, int lobes,
     float nv = w.normal[0] * v[0] + w.normal[1] * v[1] + w.normal[2] * v[2];
     float r[3] = {2.0f * nv * w.normal[0] - v[0], 2.0f * nv * w.normal[1] - v[1],
                   2.0f * nv * w.normal[2] - v[2]};
-    normalize3(r);
+    demo_normalize3(r);
     for (int c = 0; c < 3; c++) {
         float *p = out + c * 5 * lobes;
         /* Lobe 0: the broad, slightly forward-tilted body reflection. */
         float d0[3] = {w.normal[0] + 0.3f * r[0], w.normal[1] + 0.3f * r[1],
                        w.normal[2] + 0.3f * r[2]};
-        normalize3(d0);
+        demo_normalize3(d0);
         p[0] = albedo[c] * gap * mask;
         p[1] = d0[0];
         p[2] = d0[1];

@@ -103,7 +103,7 @@ void demo_mat4_mul(const float a[16], const float b[16], float out[16]) {
     memcpy(out, r, sizeof r);
 }
 
-static void normalize3(float v[3]) {
+void demo_normalize3(float v[3]) {
     float l = sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
     if (l > 0.0f) {
         v[0] /= l;
@@ -121,10 +121,10 @@ static void cross3(const float a[3], const float b[3], float out[3]) {
 void demo_mat4_look_at(const float eye[3], const float target[3], const float up[3],
                        float out[16]) {
     float f[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
-    normalize3(f);
+    demo_normalize3(f);
     float s[3], u[3];
     cross3(f, up, s);
-    normalize3(s);
+    demo_normalize3(s);
     cross3(s, f, u);
     demo_mat4_identity(out);
     for (int i = 0; i < 3; i++) {

@@ -18,11 +18,8 @@
 
 /* std140 mirror of demo_draw_block (demo/shaders/demo_interface.glsl). */
 typedef struct demo_ubo {
-    float clip_from_object[16];
-    float world_from_object[16];
-    float normal_from_object[16];
-    float camera_position[4];
-    float uv_transform[4];
+    float clip_from_object[16], world_from_object[16], normal_from_object[16];
+    float camera_position[4], uv_transform[4];
     int32_t counts[4];
     float light_position[DEMO_MAX_LIGHTS][4];
     float light_intensity[DEMO_MAX_LIGHTS][4];
@@ -247,19 +244,8 @@ static int build_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint32_t *frag
  * layer) through one submit and fence. */
 static int upload_image(demo_gpu *gpu, VkFormat format, int w, int h, int layers,
                         const demo_buffer *staging, demo_pipe *p) {
-    VkImageCreateInfo ci = {
-        .sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
-        .imageType = VK_IMAGE_TYPE_2D,
-        .format = format,
-        .extent = {(uint32_t)w, (uint32_t)h, 1},
-        .mipLevels = 1,
-        .arrayLayers = (uint32_t)layers,
-        .samples = VK_SAMPLE_COUNT_1_BIT,
-        .tiling = VK_IMAGE_TILING_OPTIMAL,
-        .usage = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
-        .sharingMode = VK_SHARING_MODE_EXCLUSIVE,
-        .initialLayout = VK_IMAGE_LAYOUT_UNDEFINED,
-    };
+    VkImageCreateInfo ci = demo_image_info(
+        format, w, h, layers, VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT);
     if (vkCreateImage(gpu->device, &ci, gpu->allocator, &p->image) != VK_SUCCESS) {
         p->image = VK_NULL_HANDLE;
         return fail(gpu, "vkCreateImage (%dx%d, %d layers) failed", w, h, layers);

@@ -21,17 +21,6 @@ int btf_cli_usage_error(const char *command, const char *fmt, ...) {
     return BTF_EXIT_USAGE;
 }
 
-btf_result btf_cli_fail(btf_error *err, btf_result result, const char *fmt, ...) {
-    if (err) {
-        va_list ap;
-        va_start(ap, fmt);
-        vsnprintf(err->message, sizeof err->message, fmt, ap);
-        va_end(ap);
-        err->result = result;
-    }
-    return result;
-}
-
 int btf_cli_runtime_error(const char *command, btf_result result, const btf_error *err) {
     if (err && err->message[0])
         fprintf(stderr, "btf %s: %s\n", command, err->message);

@@ -21,9 +21,9 @@ int btf_cli_usage_error(const char *command, const char *fmt, ...)
 int btf_cli_runtime_error(const char *command, btf_result result, const btf_error *err);
 
 /* Writes a formatted message into `err` (if not NULL) and returns `result`:
- * how a subcommand's own steps fail, as libbtf_fit's calls do. */
-btf_result btf_cli_fail(btf_error *err, btf_result result, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
+ * how a subcommand's own steps fail, as libbtf_fit's calls do (the
+ * library's public btf_error_set). */
+#define btf_cli_fail btf_error_set
 
 /* Option value parsing; on failure print a usage error naming the option. */
 bool btf_cli_parse_int(const char *command, const char *option, const char *text, int min, int max,

@@ -444,11 +444,12 @@ static int parse_args(int argc, char **argv, eval_options *o) {
     const char **positional[] = {&o->material, &o->dataset};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
-        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json), rc = BTF_EXIT_OK;
-        if (flag != 0) {
-            if (flag < 0)
-                return -1;
-        } else if (!strcmp(a, "--skip-missing-lights")) {
+        int rc = BTF_EXIT_OK, flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json);
+        if (flag < 0)
+            return -1; /* --help */
+        if (flag > 0)
+            continue; /* --quiet, --json */
+        if (!strcmp(a, "--skip-missing-lights")) {
             o->skip_missing = true;
         } else if (!strcmp(a, "--any-dataset")) {
             o->any_dataset = true;

@@ -148,11 +148,12 @@ static int parse_args(int argc, char **argv, fit_options *o) {
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *model = NULL, *mapping = NULL, *shape = NULL, *precision = NULL;
-        int flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json), rc = BTF_EXIT_OK;
-        if (flag != 0) {
-            if (flag < 0)
-                return -1;
-        } else if (!strcmp(a, "--no-resume")) {
+        int rc = BTF_EXIT_OK, flag = btf_cli_common_flag(a, usage, &o->quiet, &o->json);
+        if (flag < 0)
+            return -1; /* --help */
+        if (flag > 0)
+            continue; /* --quiet, --json */
+        if (!strcmp(a, "--no-resume")) {
             o->resume = false;
         } else if (!strcmp(a, "--allow-below-horizon")) {
             o->below_horizon = true;

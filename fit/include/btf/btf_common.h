@@ -46,6 +46,16 @@ typedef struct btf_error {
     char message[1024];
 } btf_error;
 
+/* Fills `err` (when not NULL) with `result` and a printf-style message, and
+ * returns `result`: how code built on libbtf_fit reports its own failures in
+ * the btf_error its calls fill, e.g.
+ * `return btf_error_set(err, BTF_ERROR_IO, "%s: cannot write", path);` */
+btf_result btf_error_set(btf_error *err, btf_result result, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
 /* Engine-supplied memory callbacks. A NULL btf_allocator pointer, or NULL
  * members, mean malloc/free. `alloc` must return memory aligned for any
  * scalar type (like malloc).

@@ -47,7 +47,7 @@ const char *btf_strerror(btf_result result) {
     return "unknown error";
 }
 
-btf_result btf__fail(btf_error *err, btf_result result, const char *fmt, ...) {
+btf_result btf_error_set(btf_error *err, btf_result result, const char *fmt, ...) {
     if (err) {
         va_list ap;
         va_start(ap, fmt);

@@ -14,9 +14,9 @@
 #define BTF_PRINTF(fmt, args)
 #endif
 
-/* Writes a formatted message into `err` (if not NULL) and returns `result`,
- * so that failures read `return btf__fail(err, BTF_ERROR_IO, "%s: ...", path);` */
-btf_result btf__fail(btf_error *err, btf_result result, const char *fmt, ...) BTF_PRINTF(3, 4);
+/* btf_error_set (btf_common.h) under the library's internal name, so that
+ * failures read `return btf__fail(err, BTF_ERROR_IO, "%s: ...", path);` */
+#define btf__fail btf_error_set
 
 /* Allocation through the optional engine allocator. */
 void *btf__alloc(const btf_allocator *a, size_t size);

@@ -113,3 +113,32 @@ btf_result btf__image_check_write(const btf_image_write_info *info, const char *
                          info->width, info->height);
     return BTF_OK;
 }
+
+btf__decode_request btf__decode_load(FILE *f, const char *path, btf_colorspace cs,
+                                     size_t max_pixels, const btf_allocator *a, btf_image *out,
+                                     btf_error *err) {
+    btf__decode_request q = {
+        .f = f, .path = path, .a = a, .cs = cs, .max_pixels = max_pixels, .out = out, .err = err};
+    return q;
+}
+
+btf__decode_request btf__decode_probe(FILE *f, const char *path, btf_error *err) {
+    btf__decode_request q = {.f = f, .path = path, .header_only = true, .err = err};
+    return q;
+}
+
+btf_result btf__decode_finish(const btf__decode_request *q, btf_result res) {
+    if (res != BTF_OK && q->out) {
+        btf__free(q->a, q->out->pixels);
+        q->out->pixels = NULL;
+    }
+    return res;
+}
+
+btf_result btf__decode_size(const btf__decode_request *q, btf_result res, int *width, int *height) {
+    if (res == BTF_OK) {
+        *width = q->width;
+        *height = q->height;
+    }
+    return res;
+}

@@ -44,17 +44,26 @@ static void exr_on_write_error(exr_const_context_t ctxt, exr_result_t code, cons
     (void)msg;
 }
 
+/* A transfer of sz bytes at offset whose end int64_t holds. */
+static bool exr_span_ok(uint64_t sz, uint64_t offset) {
+    return offset <= (uint64_t)INT64_MAX && sz <= (uint64_t)INT64_MAX - offset;
+}
+
+/* The bytes of the next pread / pwrite of such a transfer, `done` of them
+ * done: at most SSIZE_MAX / 2, so that the count fits ssize_t. */
+static size_t exr_chunk(uint64_t sz, uint64_t done) {
+    return sz - done > (uint64_t)(SSIZE_MAX / 2) ? (size_t)(SSIZE_MAX / 2) : (size_t)(sz - done);
+}
+
 static int64_t exr_read_cb(exr_const_context_t ctxt, void *ud, void *buffer, uint64_t sz,
                            uint64_t offset, exr_stream_error_func_ptr_t error_cb) {
     exr_io *io = ud;
     unsigned char *p = buffer;
     uint64_t done = 0;
-    if (offset > (uint64_t)INT64_MAX || sz > (uint64_t)INT64_MAX - offset)
+    if (!exr_span_ok(sz, offset))
         return -1;
     while (done < sz) {
-        size_t want =
-            sz - done > (uint64_t)(SSIZE_MAX / 2) ? (size_t)(SSIZE_MAX / 2) : (size_t)(sz - done);
-        ssize_t n = pread(io->fd, p + done, want, (off_t)(offset + done));
+        ssize_t n = pread(io->fd, p + done, exr_chunk(sz, done), (off_t)(offset + done));
         if (n < 0) {
             if (errno == EINTR)
                 continue;
@@ -83,12 +92,10 @@ static int64_t exr_write_cb(exr_const_context_t ctxt, void *ud, const void *buff
     exr_io *io = ud;
     const unsigned char *p = buffer;
     uint64_t done = 0;
-    if (offset > (uint64_t)INT64_MAX || sz > (uint64_t)INT64_MAX - offset)
+    if (!exr_span_ok(sz, offset))
         return -1;
     while (done < sz) {
-        size_t want =
-            sz - done > (uint64_t)(SSIZE_MAX / 2) ? (size_t)(SSIZE_MAX / 2) : (size_t)(sz - done);
-        ssize_t n = pwrite(io->fd, p + done, want, (off_t)(offset + done));
+        ssize_t n = pwrite(io->fd, p + done, exr_chunk(sz, done), (off_t)(offset + done));
         if (n <= 0) {
             if (n < 0 && errno == EINTR)
                 continue;

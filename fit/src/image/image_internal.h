@@ -79,6 +79,33 @@ btf_result btf__jpeg_load(FILE *f, const char *path, btf_colorspace cs, size_t m
 btf_result btf__exr_load(FILE *f, const char *path, size_t max_pixels, const btf_allocator *a,
                          btf_image *out, btf_error *err);
 
+/* What a PNG or JPEG decode is asked for and where it reports: the file, the
+ * requested colour space (AUTO: resolved from the file), the pixel limit and
+ * allocator, header_only for a probe; the decoder fills width and height
+ * (and out, unless header_only). */
+typedef struct btf__decode_request {
+    FILE *f;
+    const char *path;
+    const btf_allocator *a;
+    btf_colorspace cs;
+    size_t max_pixels;
+    bool header_only;
+    int width, height;
+    btf_image *out;
+    btf_error *err;
+} btf__decode_request;
+
+/* The request of a load and of a probe. */
+btf__decode_request btf__decode_load(FILE *f, const char *path, btf_colorspace cs,
+                                     size_t max_pixels, const btf_allocator *a, btf_image *out,
+                                     btf_error *err);
+btf__decode_request btf__decode_probe(FILE *f, const char *path, btf_error *err);
+/* The end of a decode that returned `res`: on failure the pixels it
+ * allocated are freed (out->pixels NULL). Returns res. */
+btf_result btf__decode_finish(const btf__decode_request *q, btf_result res);
+/* The end of a probe: the size into *width, *height when res is BTF_OK. */
+btf_result btf__decode_size(const btf__decode_request *q, btf_result res, int *width, int *height);
+
 btf_result btf__png_probe(FILE *f, const char *path, int *width, int *height, btf_error *err);
 btf_result btf__jpeg_probe(FILE *f, const char *path, int *width, int *height, btf_error *err);
 btf_result btf__exr_probe(FILE *f, const char *path, int *width, int *height, btf_error *err);

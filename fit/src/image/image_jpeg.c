@@ -18,16 +18,8 @@ typedef struct jpeg_reader {
     char msg[JMSG_LENGTH_MAX];
     struct jpeg_decompress_struct cinfo;
     bool created;
-    FILE *f;
-    const char *path;
-    const btf_allocator *a;
     unsigned char *row;
-    btf_colorspace cs;
-    size_t max_pixels;
-    bool header_only;
-    int width, height;
-    btf_image *out;
-    btf_error *err;
+    btf__decode_request q; /* the call: file, options, outputs */
 } jpeg_reader;
 
 static void jpeg_on_error(j_common_ptr c) {
@@ -66,23 +58,25 @@ static btf_result jpeg_read_body(jpeg_reader *r) {
     struct jpeg_decompress_struct *ci = &r->cinfo;
     jpeg_create_decompress(ci);
     r->created = true;
-    jpeg_stdio_src(ci, r->f);
+    jpeg_stdio_src(ci, r->q.f);
     if (jpeg_read_header(ci, TRUE) != JPEG_HEADER_OK)
-        return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: JPEG without an image", r->path);
-    r->width = (int)ci->image_width;
-    r->height = (int)ci->image_height;
+        return btf__fail(r->q.err, BTF_ERROR_FORMAT, "%s: JPEG without an image", r->q.path);
+    r->q.width = (int)ci->image_width;
+    r->q.height = (int)ci->image_height;
     /* Baseline Huffman JPEG spends at least 2 bits (a DC code, an end of
      * block) on every 8x8 block of luma: at most 256 pixels a byte, taken
      * twice for slack. Progressive (end-of-band runs) and arithmetic coding
      * can go far lower and are left to the pixel limit. */
     if (!ci->progressive_mode && !ci->arith_code &&
-        (double)r->width * r->height <= (double)(r->max_pixels ? r->max_pixels : (size_t)1 << 28)) {
-        btf_result pr = btf__image_check_plausible(r->path, r->f, "JPEG", r->width, r->height,
-                                                   (double)r->width * r->height, 512.0, r->err);
+        (double)r->q.width * r->q.height <=
+            (double)(r->q.max_pixels ? r->q.max_pixels : (size_t)1 << 28)) {
+        btf_result pr =
+            btf__image_check_plausible(r->q.path, r->q.f, "JPEG", r->q.width, r->q.height,
+                                       (double)r->q.width * r->q.height, 512.0, r->q.err);
         if (pr != BTF_OK)
             return pr;
     }
-    if (r->header_only)
+    if (r->q.header_only)
         return BTF_OK;
 
     switch (ci->jpeg_color_space) {
@@ -94,49 +88,50 @@ static btf_result jpeg_read_body(jpeg_reader *r) {
         ci->out_color_space = JCS_RGB;
         break;
     default:
-        return btf__fail(r->err, BTF_ERROR_UNSUPPORTED,
+        return btf__fail(r->q.err, BTF_ERROR_UNSUPPORTED,
                          "%s: JPEG colour space %d (CMYK/YCCK?) is not supported; gray and RGB "
                          "are",
-                         r->path, (int)ci->jpeg_color_space);
+                         r->q.path, (int)ci->jpeg_color_space);
     }
-    btf_result res =
-        btf__image_alloc(r->path, r->width, r->height, r->max_pixels, r->a, false, r->out, r->err);
+    btf_result res = btf__image_alloc(r->q.path, r->q.width, r->q.height, r->q.max_pixels, r->q.a,
+                                      false, r->q.out, r->q.err);
     if (res != BTF_OK)
         return res;
     ci->dct_method = JDCT_ISLOW; /* the accurate one; SIMD makes it cheap */
     jpeg_start_decompress(ci);
     int nch = ci->output_components;
-    if ((int)ci->output_width != r->width || (int)ci->output_height != r->height ||
+    if ((int)ci->output_width != r->q.width || (int)ci->output_height != r->q.height ||
         (nch != 1 && nch != 3))
-        return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: unexpected JPEG output layout", r->path);
-    r->row = btf__alloc(r->a, (size_t)r->width * (size_t)nch);
+        return btf__fail(r->q.err, BTF_ERROR_FORMAT, "%s: unexpected JPEG output layout",
+                         r->q.path);
+    r->row = btf__alloc(r->q.a, (size_t)r->q.width * (size_t)nch);
     if (!r->row)
-        return btf__fail(r->err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot allocate a JPEG row",
-                         r->path);
+        return btf__fail(r->q.err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot allocate a JPEG row",
+                         r->q.path);
 
-    btf_colorspace cs = r->cs == BTF_COLORSPACE_AUTO ? BTF_COLORSPACE_SRGB : r->cs;
+    btf_colorspace cs = r->q.cs == BTF_COLORSPACE_AUTO ? BTF_COLORSPACE_SRGB : r->q.cs;
     float lut[256];
     btf__transfer_table8(cs, lut);
-    float *dst = r->out->pixels;
-    size_t dst_row = (size_t)r->width * 3;
+    float *dst = r->q.out->pixels;
+    size_t dst_row = (size_t)r->q.width * 3;
     while (ci->output_scanline < ci->output_height) {
         JSAMPROW rp = r->row;
         if (jpeg_read_scanlines(ci, &rp, 1) != 1)
-            return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: JPEG decoder stopped at row %u",
-                             r->path, ci->output_scanline);
-        btf__convert_row8(r->row, nch, nch, r->width, lut, dst);
+            return btf__fail(r->q.err, BTF_ERROR_FORMAT, "%s: JPEG decoder stopped at row %u",
+                             r->q.path, ci->output_scanline);
+        btf__convert_row8(r->row, nch, nch, r->q.width, lut, dst);
         dst += dst_row;
     }
     /* Reads on to the end marker: damage after the last row still counts. */
     jpeg_finish_decompress(ci);
-    r->out->colorspace = cs;
-    r->out->bits = 8;
+    r->q.out->colorspace = cs;
+    r->q.out->bits = 8;
     return BTF_OK;
 }
 
 static btf_result jpeg_read_guarded(jpeg_reader *r) {
     if (setjmp(r->jmp))
-        return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: corrupt or truncated JPEG: %s", r->path,
+        return btf__fail(r->q.err, BTF_ERROR_FORMAT, "%s: corrupt or truncated JPEG: %s", r->q.path,
                          r->msg);
     return jpeg_read_body(r);
 }
@@ -149,39 +144,21 @@ static btf_result jpeg_read(jpeg_reader *r) {
     btf_result res = jpeg_read_guarded(r);
     if (r->created)
         jpeg_destroy_decompress(&r->cinfo);
-    btf__free(r->a, r->row);
-    if (res != BTF_OK && r->out) {
-        btf__free(r->a, r->out->pixels);
-        r->out->pixels = NULL;
-    }
-    return res;
+    btf__free(r->q.a, r->row);
+    return btf__decode_finish(&r->q, res);
 }
 
 btf_result btf__jpeg_load(FILE *f, const char *path, btf_colorspace cs, size_t max_pixels,
                           const btf_allocator *a, btf_image *out, btf_error *err) {
     jpeg_reader r;
     memset(&r, 0, sizeof r);
-    r.f = f;
-    r.path = path;
-    r.a = a;
-    r.cs = cs;
-    r.max_pixels = max_pixels;
-    r.out = out;
-    r.err = err;
+    r.q = btf__decode_load(f, path, cs, max_pixels, a, out, err);
     return jpeg_read(&r);
 }
 
 btf_result btf__jpeg_probe(FILE *f, const char *path, int *width, int *height, btf_error *err) {
     jpeg_reader r;
     memset(&r, 0, sizeof r);
-    r.f = f;
-    r.path = path;
-    r.header_only = true;
-    r.err = err;
-    btf_result res = jpeg_read(&r);
-    if (res == BTF_OK) {
-        *width = r.width;
-        *height = r.height;
-    }
-    return res;
+    r.q = btf__decode_probe(f, path, err);
+    return btf__decode_size(&r.q, jpeg_read(&r), width, height);
 }

@@ -17,17 +17,9 @@ typedef struct png_reader {
     char msg[256];
     png_structp png;
     png_infop info;
-    FILE *f;
-    const char *path;
-    const btf_allocator *a;
-    unsigned char *buf;   /* one row, or the whole image when interlaced */
-    unsigned char **rows; /* row pointers into buf when interlaced */
-    btf_colorspace cs;    /* requested; AUTO resolved from the file */
-    size_t max_pixels;
-    bool header_only;
-    int width, height;
-    btf_image *out;
-    btf_error *err;
+    unsigned char *buf;    /* one row, or the whole image when interlaced */
+    unsigned char **rows;  /* row pointers into buf when interlaced */
+    btf__decode_request q; /* the call: file, options, outputs */
 } png_reader;
 
 static void png_on_error(png_structp png, png_const_charp msg) {
@@ -45,8 +37,8 @@ static void png_on_warning(png_structp png, png_const_charp msg) {
 
 static void png_read_cb(png_structp png, png_bytep data, size_t len) {
     png_reader *r = png_get_io_ptr(png);
-    if (fread(data, 1, len, r->f) != len) {
-        if (ferror(r->f))
+    if (fread(data, 1, len, r->q.f) != len) {
+        if (ferror(r->q.f))
             png_error(png, "read error");
         png_error(png, "unexpected end of file (truncated?)");
     }
@@ -75,8 +67,8 @@ static void convert_row16(const unsigned char *src, int nch, int color, int w, c
  * 1.0 that declares linear data (what btf_image_write_png writes for
  * LINEAR); anything else is taken as sRGB. */
 static btf_colorspace png_resolve_colorspace(png_reader *r) {
-    if (r->cs != BTF_COLORSPACE_AUTO)
-        return r->cs;
+    if (r->q.cs != BTF_COLORSPACE_AUTO)
+        return r->q.cs;
     if (png_get_valid(r->png, r->info, PNG_INFO_sRGB))
         return BTF_COLORSPACE_SRGB;
     png_fixed_point gamma;
@@ -88,12 +80,12 @@ static btf_colorspace png_resolve_colorspace(png_reader *r) {
 static btf_result png_read_body(png_reader *r) {
     r->png = png_create_read_struct(PNG_LIBPNG_VER_STRING, r, png_on_error, png_on_warning);
     if (!r->png)
-        return btf__fail(r->err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot create a PNG reader",
-                         r->path);
+        return btf__fail(r->q.err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot create a PNG reader",
+                         r->q.path);
     r->info = png_create_info_struct(r->png);
     if (!r->info)
-        return btf__fail(r->err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot create a PNG reader",
-                         r->path);
+        return btf__fail(r->q.err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot create a PNG reader",
+                         r->q.path);
     png_set_read_fn(r->png, r, png_read_cb);
     png_read_info(r->png, r->info);
 
@@ -101,10 +93,10 @@ static btf_result png_read_body(png_reader *r) {
     int depth, ctype, interlace;
     png_get_IHDR(r->png, r->info, &w, &h, &depth, &ctype, &interlace, NULL, NULL);
     if (w > INT_MAX || h > INT_MAX)
-        return btf__fail(r->err, BTF_ERROR_LIMIT, "%s: PNG of %lux%lu pixels is too large", r->path,
-                         (unsigned long)w, (unsigned long)h);
-    r->width = (int)w;
-    r->height = (int)h;
+        return btf__fail(r->q.err, BTF_ERROR_LIMIT, "%s: PNG of %lux%lu pixels is too large",
+                         r->q.path, (unsigned long)w, (unsigned long)h);
+    r->q.width = (int)w;
+    r->q.height = (int)h;
     /* deflate packs at most 1032:1; each row has a filter byte */
     int chans = ctype == PNG_COLOR_TYPE_GRAY || ctype == PNG_COLOR_TYPE_PALETTE ? 1
                 : ctype == PNG_COLOR_TYPE_GRAY_ALPHA                            ? 2
@@ -112,18 +104,18 @@ static btf_result png_read_body(png_reader *r) {
                                                                                 : 4;
     double raw = (double)h * (1.0 + ceil((double)w * chans * depth / 8.0));
     /* (past the pixel limit the size is refused as such, BTF_ERROR_LIMIT) */
-    if ((double)w * h <= (double)(r->max_pixels ? r->max_pixels : (size_t)1 << 28)) {
-        btf_result pr = btf__image_check_plausible(r->path, r->f, "PNG", r->width, r->height, raw,
-                                                   1032.0, r->err);
+    if ((double)w * h <= (double)(r->q.max_pixels ? r->q.max_pixels : (size_t)1 << 28)) {
+        btf_result pr = btf__image_check_plausible(r->q.path, r->q.f, "PNG", r->q.width,
+                                                   r->q.height, raw, 1032.0, r->q.err);
         if (pr != BTF_OK)
             return pr;
     }
-    if (r->header_only)
+    if (r->q.header_only)
         return BTF_OK;
 
     btf_colorspace cs = png_resolve_colorspace(r);
-    btf_result res =
-        btf__image_alloc(r->path, r->width, r->height, r->max_pixels, r->a, false, r->out, r->err);
+    btf_result res = btf__image_alloc(r->q.path, r->q.width, r->q.height, r->q.max_pixels, r->q.a,
+                                      false, r->q.out, r->q.err);
     if (res != BTF_OK)
         return res;
 
@@ -142,7 +134,7 @@ static btf_result png_read_body(png_reader *r) {
     size_t rowbytes = png_get_rowbytes(r->png, r->info);
     if (nch < 1 || nch > 4 || (out_depth != 8 && out_depth != 16) ||
         rowbytes != (size_t)w * (size_t)nch * (size_t)(out_depth / 8))
-        return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: unsupported PNG layout", r->path);
+        return btf__fail(r->q.err, BTF_ERROR_FORMAT, "%s: unsupported PNG layout", r->q.path);
     int color = nch >= 3 ? 3 : 1;
 
     float lut8[256];
@@ -152,17 +144,17 @@ static btf_result png_read_body(png_reader *r) {
     else
         btf__transfer_nodes16(cs, nodes16);
 
-    float *dst = r->out->pixels;
+    float *dst = r->q.out->pixels;
     size_t dst_row = (size_t)w * 3;
     if (passes > 1) {
         size_t total;
         if (!btf__mul_size(rowbytes, h, &total))
-            return btf__fail(r->err, BTF_ERROR_LIMIT, "%s: PNG too large", r->path);
-        r->buf = btf__alloc(r->a, total);
-        r->rows = btf__calloc(r->a, h, sizeof *r->rows);
+            return btf__fail(r->q.err, BTF_ERROR_LIMIT, "%s: PNG too large", r->q.path);
+        r->buf = btf__alloc(r->q.a, total);
+        r->rows = btf__calloc(r->q.a, h, sizeof *r->rows);
         if (!r->buf || !r->rows)
-            return btf__fail(r->err, BTF_ERROR_OUT_OF_MEMORY,
-                             "%s: cannot allocate the interlaced PNG buffer", r->path);
+            return btf__fail(r->q.err, BTF_ERROR_OUT_OF_MEMORY,
+                             "%s: cannot allocate the interlaced PNG buffer", r->q.path);
         for (png_uint_32 y = 0; y < h; y++)
             r->rows[y] = r->buf + (size_t)y * rowbytes;
         png_read_image(r->png, r->rows);
@@ -173,10 +165,10 @@ static btf_result png_read_body(png_reader *r) {
                 convert_row16(r->rows[y], nch, color, (int)w, nodes16, dst);
         }
     } else {
-        r->buf = btf__alloc(r->a, rowbytes);
+        r->buf = btf__alloc(r->q.a, rowbytes);
         if (!r->buf)
-            return btf__fail(r->err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot allocate a PNG row",
-                             r->path);
+            return btf__fail(r->q.err, BTF_ERROR_OUT_OF_MEMORY, "%s: cannot allocate a PNG row",
+                             r->q.path);
         for (png_uint_32 y = 0; y < h; y++, dst += dst_row) {
             png_read_row(r->png, r->buf, NULL);
             if (out_depth == 8)
@@ -188,14 +180,14 @@ static btf_result png_read_body(png_reader *r) {
     /* Reads up to IEND, so that a file cut after its image data is refused
      * like any other truncated file. */
     png_read_end(r->png, NULL);
-    r->out->colorspace = cs;
-    r->out->bits = out_depth;
+    r->q.out->colorspace = cs;
+    r->q.out->bits = out_depth;
     return BTF_OK;
 }
 
 static btf_result png_read_guarded(png_reader *r) {
     if (setjmp(r->jmp))
-        return btf__fail(r->err, BTF_ERROR_FORMAT, "%s: corrupt or truncated PNG: %s", r->path,
+        return btf__fail(r->q.err, BTF_ERROR_FORMAT, "%s: corrupt or truncated PNG: %s", r->q.path,
                          r->msg);
     return png_read_body(r);
 }
@@ -204,42 +196,24 @@ static btf_result png_read(png_reader *r) {
     btf_result res = png_read_guarded(r);
     if (r->png)
         png_destroy_read_struct(&r->png, r->info ? &r->info : NULL, NULL);
-    btf__free(r->a, r->rows);
-    btf__free(r->a, r->buf);
-    if (res != BTF_OK && r->out) {
-        btf__free(r->a, r->out->pixels);
-        r->out->pixels = NULL;
-    }
-    return res;
+    btf__free(r->q.a, r->rows);
+    btf__free(r->q.a, r->buf);
+    return btf__decode_finish(&r->q, res);
 }
 
 btf_result btf__png_load(FILE *f, const char *path, btf_colorspace cs, size_t max_pixels,
                          const btf_allocator *a, btf_image *out, btf_error *err) {
     png_reader r;
     memset(&r, 0, sizeof r);
-    r.f = f;
-    r.path = path;
-    r.a = a;
-    r.cs = cs;
-    r.max_pixels = max_pixels;
-    r.out = out;
-    r.err = err;
+    r.q = btf__decode_load(f, path, cs, max_pixels, a, out, err);
     return png_read(&r);
 }
 
 btf_result btf__png_probe(FILE *f, const char *path, int *width, int *height, btf_error *err) {
     png_reader r;
     memset(&r, 0, sizeof r);
-    r.f = f;
-    r.path = path;
-    r.header_only = true;
-    r.err = err;
-    btf_result res = png_read(&r);
-    if (res == BTF_OK) {
-        *width = r.width;
-        *height = r.height;
-    }
-    return res;
+    r.q = btf__decode_probe(f, path, err);
+    return btf__decode_size(&r.q, png_read(&r), width, height);
 }
 
 /* ---- writer ---------------------------------------------------------------- */
