@@ -23,7 +23,17 @@
  *     M(Y) = sum_{j=0..D} poly[i*(D+1) + j] * s^j
  * Evaluating on the clamped, scaled variable is both the scaled basis that keeps
  * the normal equations conditioned and the rule that stops the polynomial
- * exploding outside the range it was fitted on. CPU and shader apply it alike. */
+ * exploding outside the range it was fitted on. CPU and shader apply it alike.
+ *
+ * Compressed materials (codebook_size K > 0, docs/material-format.md): per
+ * view v, the parameters are a codebook of K entries, each laid out like one
+ * texel of params (3 * n_params floats, btf_material_param_index with the
+ * entry in place of the texel), and every texel holds the index of its entry
+ * in an index map shared by index_views consecutive views:
+ *     e = material->indices[v / index_views][t]
+ *     material->codebook[v][((size_t)e * 3 + c) * n_params + k]
+ * params[v] is then NULL; btf_material_texel_params below reads either form.
+ * The remap tables are per view and image as for uncompressed materials. */
 #ifndef BTF_MATERIAL_H
 #define BTF_MATERIAL_H
 
@@ -32,6 +42,7 @@
 #include "btf_sampling.h"
 
 #include <stddef.h>
+#include <stdint.h>
 
 #ifdef __cplusplus
 extern "C" {
@@ -87,13 +98,22 @@ typedef struct btf_material {
     btf_mapping_kind mapping;
     btf_lobe_shape lobe_shape; /* Lafortune models; PER_CHANNEL for PTM and HSH */
     btf_precision precision;   /* precision of the parameters in the file */
-    float **params;            /* [n_views]: width*height*3*n_params floats, NULL when not loaded */
+    float **params;            /* [n_views]: width*height*3*n_params floats, NULL when not loaded
+                                  (always NULL per view when compressed) */
     float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
     float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
     char settings[512];        /* fit settings as "key=value key=value", stored in the file */
     /* btf_dataset_identity of what it was fitted from ("" when unknown),
      * stored as the optional btfkit.dataset attribute */
     char dataset[256];
+    /* Compression (top of this file); all zero / NULL for an uncompressed material. */
+    int codebook_size;       /* K entries per view; 0: not compressed */
+    int index_bits;          /* 8 (K <= 256) or 16 (K <= 65536): width of an index in the file and
+                                on the GPU */
+    int index_views;         /* consecutive views sharing one index map: 1 (a map per view) up to
+                                n_views (one map for all); btf_material_index_map_count maps */
+    float **codebook;        /* [n_views]: K*3*n_params floats, NULL when not loaded */
+    uint16_t **indices;      /* [index map count]: width*height entry indices (< K) */
     int format_version;      /* of the file btf_material_read read it from; 0 otherwise */
     btf_allocator allocator; /* copy of the create or read info's (zero: malloc), used by
                                 btf_material_alloc_view and btf_material_free */
@@ -180,6 +200,52 @@ static inline size_t btf_material_image_index(const btf_material *material, int 
                                               int channel) {
     return ((size_t)view * (size_t)material->n_lights + (size_t)light) * 3 + (size_t)channel;
 }
+
+/* ---- compressed materials ---- */
+
+static inline int btf_material_is_compressed(const btf_material *material) {
+    return material->codebook_size > 0;
+}
+
+/* Index maps of a compressed material: ceil(n_views / index_views); 0 when
+ * not compressed. */
+static inline int btf_material_index_map_count(const btf_material *material) {
+    if (material->codebook_size <= 0 || material->index_views <= 0)
+        return 0;
+    return (material->n_views + material->index_views - 1) / material->index_views;
+}
+
+/* Whether view v's parameters are in memory (params[v] or codebook[v] with
+ * its index map). */
+static inline int btf_material_view_loaded(const btf_material *material, int view) {
+    if (btf_material_is_compressed(material))
+        return material->codebook && material->codebook[view] && material->indices &&
+               material->indices[view / material->index_views];
+    return material->params && material->params[view];
+}
+
+/* The n_params parameters of texel t and channel c of view v, compressed or
+ * not; the view must be loaded (btf_material_view_loaded). The one accessor
+ * the fitter's tools and the CPU reference read parameters through. */
+static inline const float *btf_material_texel_params(const btf_material *material, int view,
+                                                     size_t texel, int channel) {
+    if (btf_material_is_compressed(material)) {
+        size_t entry = material->indices[view / material->index_views][texel];
+        return material->codebook[view] + btf_material_param_index(material, entry, channel);
+    }
+    return material->params[view] + btf_material_param_index(material, texel, channel);
+}
+
+/* Index map of mip level `level` (>= 1; the level's size is max(width >> level, 1) x
+ * max(height >> level, 1)) of index map `map` of a compressed material: each
+ * texel of the level holds the codebook entry nearest, in the clustering metric
+ * (what the texel looks like under the views' lights, not its raw parameters),
+ * to the average appearance of the 2^level x 2^level texels it covers, so that
+ * a minified compressed material decodes to what its averaged texels look like
+ * (mip levels of indices cannot be averaged). `out` holds the level's texels.
+ * Used by libbtf_vk to build the index maps' mip chains. */
+btf_result btf_material_index_mip(const btf_material *material, int map, int level, uint16_t *out,
+                                  btf_error *err);
 
 #ifdef __cplusplus
 }

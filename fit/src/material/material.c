@@ -270,6 +270,17 @@ void btf_material_free(btf_material *material) {
             btf__free(a, material->params[v]);
         btf__free(a, material->params);
     }
+    if (material->codebook) {
+        for (int v = 0; v < material->n_views; v++)
+            btf__free(a, material->codebook[v]);
+        btf__free(a, material->codebook);
+    }
+    if (material->indices) {
+        int maps = btf_material_index_map_count(material);
+        for (int i = 0; i < maps; i++)
+            btf__free(a, material->indices[i]);
+        btf__free(a, material->indices);
+    }
     btf__free(a, material->view_dirs);
     btf__free(a, material->light_dirs);
     btf__free(a, material->poly);

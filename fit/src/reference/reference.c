@@ -9,8 +9,8 @@
 #include <string.h>
 
 static int material_usable(const btf_material *m) {
-    return m && m->params && m->width > 0 && m->height > 0 && m->n_params > 0 && m->n_views > 0 &&
-           m->n_lights > 0;
+    return m && (m->params || m->codebook) && m->width > 0 && m->height > 0 && m->n_params > 0 &&
+           m->n_views > 0 && m->n_lights > 0;
 }
 
 static int has_remap(const btf_material *m) {
@@ -37,7 +37,7 @@ static float remap(const btf_material *m, int view, int light, int channel, floa
 }
 
 static const float *texel_params(const btf_material *m, int view, int texel, int channel) {
-    return m->params[view] + btf_material_param_index(m, (size_t)texel, channel);
+    return btf_material_texel_params(m, view, (size_t)texel, channel);
 }
 
 /* Unit vector in float from any finite non-zero vector; 0 otherwise. */
@@ -89,7 +89,8 @@ float btf_reference_eval_measured(const btf_material *material, int view, int li
     const btf_material *m = material;
     if (!material_usable(m) || view < 0 || view >= m->n_views || light < 0 ||
         light >= m->n_lights || channel < 0 || channel > 2 || texel < 0 ||
-        (size_t)texel >= (size_t)m->width * (size_t)m->height || !m->params[view] || !m->light_dirs)
+        (size_t)texel >= (size_t)m->width * (size_t)m->height ||
+        !btf_material_view_loaded(m, view) || !m->light_dirs)
         return 0.0f;
     const btf_direction *d = &m->light_dirs[light];
     float u[3] = {d->x, d->y, d->z};
@@ -103,8 +104,9 @@ float btf_reference_eval_view(const btf_material *material, int view, int texel,
     const btf_material *m = material;
     float l[3];
     if (!material_usable(m) || view < 0 || view >= m->n_views || channel < 0 || channel > 2 ||
-        texel < 0 || (size_t)texel >= (size_t)m->width * (size_t)m->height || !m->params[view] ||
-        !light_dir || !light_index || !light_weight || !normalise(light_dir, l) || !(l[2] > 0.0f))
+        texel < 0 || (size_t)texel >= (size_t)m->width * (size_t)m->height ||
+        !btf_material_view_loaded(m, view) || !light_dir || !light_index || !light_weight ||
+        !normalise(light_dir, l) || !(l[2] > 0.0f))
         return 0.0f;
     int li[3];
     float lw[3];
@@ -193,7 +195,7 @@ btf_result btf_reference_eval(const btf_material *material, const btf_interp_tab
     if (flags & BTF_REFERENCE_NEAREST_LIGHT)
         keep_nearest(li, lw);
     for (int j = 0; j < 3; j++)
-        if (vi[j] >= 0 && vw[j] > 0.0f && !m->params[vi[j]])
+        if (vi[j] >= 0 && vw[j] > 0.0f && !btf_material_view_loaded(m, vi[j]))
             return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                              "btf_reference_eval: view %d is needed but not loaded", vi[j]);
     int texel = wrap(y, m->height) * m->width + wrap(x, m->width);
