@@ -3,6 +3,8 @@
 BTF_DEBIAN_PACKAGES="build-essential cmake pkg-config libpng-dev libjpeg62-turbo-dev libopenexr-dev
  libcmocka-dev libcminpack-dev libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers
  glslang-tools spirv-tools gnuplot-nox zlib1g-dev"
+# Meshes from files (demo_mesh_import.c: btf-demo --mesh, the viewer).
+BTF_DEBIAN_PACKAGES="$BTF_DEBIAN_PACKAGES libassimp-dev"
 
 btf_install_deps() {
     local missing=() p

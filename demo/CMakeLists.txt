@@ -45,3 +45,20 @@ target_compile_definitions(btf-demo PRIVATE _POSIX_C_SOURCE=200809L
 # The default material is made by btf_synth_generate + btf_fit_dataset on
 # first use (demo_material.c).
 install(TARGETS btf-demo RUNTIME DESTINATION bin)
+
+# ---- meshes from files (demo_mesh_import.c, issue 16): assimp's C API ----
+# Debian's libassimp-dev ships assimpConfig.cmake (Debian 12: assimp 5.2).
+# BTF_DEMO_MESH_DIR is where the project's own meshes are (the tree's
+# tests/data/meshes; installed to share/btfkit/meshes): btf-demo and btf-view
+# take their default mesh (cushion.gltf) from there.
+find_package(assimp CONFIG REQUIRED)
+target_sources(btf_demo_support PRIVATE src/demo_mesh_import.c)
+target_link_libraries(btf_demo_support PRIVATE assimp::assimp)
+set(BTF_DEMO_MESH_DIR ${PROJECT_SOURCE_DIR}/tests/data/meshes CACHE PATH
+  "Folder of btfkit's own meshes (the default mesh cushion.gltf)")
+set(BTF_DEMO_MESH_INSTALL_DIR ${CMAKE_INSTALL_DATADIR}/btfkit/meshes)
+target_compile_definitions(btf_demo_support PUBLIC
+  BTF_DEMO_MESH_DIR="${BTF_DEMO_MESH_DIR}"
+  BTF_DEMO_MESH_INSTALL_DIR="${CMAKE_INSTALL_PREFIX}/${BTF_DEMO_MESH_INSTALL_DIR}")
+install(FILES ${BTF_DEMO_MESH_DIR}/cushion.gltf ${BTF_DEMO_MESH_DIR}/cushion.obj
+  DESTINATION ${BTF_DEMO_MESH_INSTALL_DIR})

@@ -168,3 +168,10 @@ set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)
 # The sources follow .clang-format (skipped where clang-format is missing).
 add_test(NAME format COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_format.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(format PROPERTIES LABELS format TIMEOUT 120 SKIP_RETURN_CODE 77)
+
+# ---- meshes from files (issue 16: demo_mesh_import, btf-demo --mesh) ----
+if(BTF_BUILD_VULKAN)
+  # The importer on tests/data/meshes (no GPU).
+  btf_add_test(mesh_import)
+  target_link_libraries(test_mesh_import PRIVATE btf_demo_support)
+endif()
