@@ -26,6 +26,7 @@ typedef struct options {
     int size_given;
     int tiles;
     int patch;
+    int uv_scale_given;
     float light[2], camera[2];
     demo_mode mode;
     uint32_t variant;
@@ -40,6 +41,7 @@ static void usage(FILE *f) {
         "                [--tiles K] [--format float32|float16|unorm8] [--lobes K (procedural)]\n"
         "                [--nearest-view] [--nearest-light] [--exact] [--nearest-texel]\n"
         "                [--validate] [--quiet] [--version] [--any-dataset]\n"
+        "                [--mesh FILE [--uv-scale U[,V]]]\n"
         "       btf-demo --figure FILE.png [--size PANEL] [material options]\n"
         "       btf-demo --bench [--size N] [--frames K] [--json] [material options]\n\n"
         "Renders a BTF-textured sphere (or with --patch a flat square) offscreen with\n"
@@ -73,12 +75,19 @@ static void usage(FILE *f) {
         "size, default 160). --bench times every variant, the raw data and the Lambert\n"
         "floor at 512x512 and 1024x1024 (or --size N), --frames K each (default 15),\n"
         "with image errors and device memory; --json prints that as JSON.\n"
+        "--mesh FILE draws a mesh from a file instead of the sphere: OBJ, glTF 2.0\n"
+        "(.gltf/.glb), PLY and the other formats assimp reads, centred and scaled into\n"
+        "the unit sphere; it needs UVs; its tangents are used when it has them and\n"
+        "generated (MikkTSpace convention) otherwise. --uv-scale U[,V] multiplies its\n"
+        "UVs (default 1: the file's own; --tiles is for the sphere and the patch).\n"
+        "btfkit's own cushion is " BTF_DEMO_MESH_DIR "/cushion.gltf.\n"
         "--quiet prints nothing but errors (and --json output).\n\n"
         "examples:\n"
         "  btf-demo --out sphere.png                     the default wool sphere\n"
         "  btf-demo --material wool64.exr --light 75,0  a fitted material, grazing light\n"
         "  btf-demo --mode raw --out measured.png        the measured images themselves\n"
         "  btf-demo --figure figure.png                  measured / 1-lobe / proposed\n"
+        "  btf-demo --mesh cushion.gltf --uv-scale 3 --out cushion.png   on a mesh\n"
         "  btf-demo --bench --size 512 --frames 10 --json\n\n"
         "Exit codes: 0 success, 1 runtime error, 2 usage error.\n");
 }
@@ -136,8 +145,9 @@ static int check_extension(const char *option, const char *path, const char *ext
 /* The options that take a value (the next argument). */
 static int takes_value(const char *a) {
     static const char *const names[] = {
-        "--material", "--dataset", "--out",   "--exr",   "--figure", "--device", "--size",
-        "--frames",   "--tiles",   "--lobes", "--light", "--camera", "--mode",   "--format",
+        "--material", "--dataset", "--out",   "--exr",      "--figure", "--device",
+        "--size",     "--frames",  "--tiles", "--lobes",    "--light",  "--camera",
+        "--mode",     "--format",  "--mesh",  "--uv-scale",
     };
     for (size_t k = 0; k < sizeof names / sizeof names[0]; ++k)
         if (!strcmp(a, names[k]))
@@ -229,6 +239,28 @@ static int format_value(const char *v, btf_vk_param_format *out) {
     return 0;
 }
 
+/* --uv-scale U or U,V: finite, non-zero factors. */
+static int uv_scale_value(const char *v, float out[2]) {
+    char *end;
+    errno = 0;
+    double a = strtod(v, &end), b = a;
+    int ok = !errno && end != v;
+    if (ok && *end == ',') {
+        const char *t = end + 1;
+        b = strtod(t, &end);
+        ok = !errno && end != t;
+    }
+    ok = ok && !*end && isfinite(a) && isfinite(b) && a != 0.0 && b != 0.0 && fabs(a) <= 1e6 &&
+         fabs(b) <= 1e6;
+    if (!ok) {
+        fprintf(stderr, "btf-demo: --uv-scale %s: expected U or U,V (non-zero factors)\n", v);
+        return 2;
+    }
+    out[0] = (float)a;
+    out[1] = (float)b;
+    return 0;
+}
+
 /* Option a (one that takes_value) with its value v: 0, or 2 for a bad value. */
 static int parse_value(const char *a, const char *v, options *o) {
     if (!strcmp(a, "--material")) {
@@ -261,6 +293,11 @@ static int parse_value(const char *a, const char *v, options *o) {
         return mode_value(v, &o->mode);
     } else if (!strcmp(a, "--format")) {
         return format_value(v, &o->app.format);
+    } else if (!strcmp(a, "--mesh")) {
+        o->app.mesh = v;
+    } else if (!strcmp(a, "--uv-scale")) {
+        o->uv_scale_given = 1;
+        return uv_scale_value(v, o->app.mesh_uv_scale);
     }
     return 0;
 }
@@ -270,6 +307,15 @@ static int parse_value(const char *a, const char *v, options *o) {
 static int check_options(const options *o) {
     if (o->bench && o->figure) {
         fprintf(stderr, "btf-demo: --bench and --figure are separate runs\n");
+        return 2;
+    }
+    if (o->app.mesh && (o->bench || o->figure || o->patch)) {
+        fprintf(stderr, "btf-demo: --mesh goes with a single render (not --bench, --figure or "
+                        "--patch)\n");
+        return 2;
+    }
+    if (o->uv_scale_given && !o->app.mesh) {
+        fprintf(stderr, "btf-demo: --uv-scale goes with --mesh (--tiles tiles the sphere)\n");
         return 2;
     }
     if (o->json && !o->bench) {
@@ -335,6 +381,7 @@ static int render_one(demo_app *app, const options *o, double t0) {
         goto done;
     }
     demo_shot shot = {.patch = o->patch,
+                      .mesh = o->app.mesh != NULL,
                       .camera = {o->camera[0], o->camera[1]},
                       .light = {o->light[0], o->light[1]},
                       .tiles = o->patch ? (float)o->tiles / 4.0f : (float)o->tiles,

@@ -1,5 +1,6 @@
 /* btf-demo's scene (demo_app.h). */
 #include "demo_app.h"
+#include "demo_mesh_import.h"
 
 #include "btf/btf_image.h"
 #include "btf/btf_reference.h"
@@ -171,6 +172,17 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
     memset(app, 0, sizeof *app);
     app->info = *info;
     app->out = info->quiet ? NULL : info->log_to_stderr ? stderr : stdout;
+    if (info->mesh) { /* first: a bad file fails before the slow material work */
+        char why[1024];
+        demo_mesh_import_info import_info = {
+            .uv_scale = {info->mesh_uv_scale[0], info->mesh_uv_scale[1]}, .normalise = 1};
+        if (demo_mesh_import(info->mesh, &import_info, &app->mesh, why, sizeof why) != 0) {
+            fprintf(stderr, "btf-demo: --mesh %s\n", why);
+            return 1;
+        }
+        demo_log(app->out, "mesh: %s, %u vertices, %u triangles\n", info->mesh,
+                 app->mesh.n_vertices, app->mesh.n_indices / 3);
+    }
     btf_error err;
     memset(&err, 0, sizeof err);
     const char *source = info->material;
@@ -267,6 +279,12 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         fprintf(stderr, "btf-demo: meshes: %s\n", app->gpu.error);
         return 1;
     }
+    if (info->mesh) {
+        if (mesh_buffers(&app->gpu, &app->mesh, &app->mesh_vb, &app->mesh_ib) != 0) {
+            fprintf(stderr, "btf-demo: --mesh %s: %s\n", info->mesh, app->gpu.error);
+            return 1;
+        }
+    }
     return 0;
 }
 
@@ -280,6 +298,8 @@ void demo_app_destroy(demo_app *app) {
         demo_buffer_destroy(&app->gpu, &app->sphere_ib);
         demo_buffer_destroy(&app->gpu, &app->patch_vb);
         demo_buffer_destroy(&app->gpu, &app->patch_ib);
+        demo_buffer_destroy(&app->gpu, &app->mesh_vb);
+        demo_buffer_destroy(&app->gpu, &app->mesh_ib);
         btf_vk_material_destroy(app->ctx, app->gm);
         btf_vk_context_destroy(app->ctx);
         demo_target_destroy(&app->gpu, &app->target);
@@ -287,6 +307,7 @@ void demo_app_destroy(demo_app *app) {
     }
     demo_mesh_free(&app->sphere);
     demo_mesh_free(&app->patch);
+    demo_mesh_free(&app->mesh);
     btf_material_free(&app->mat);
 }
 
@@ -453,6 +474,17 @@ int demo_app_render(demo_app *app, const demo_shot *shot, float *rgba) {
     /* The sphere's u runs around 2 pi, v over pi: twice the tiles along u keeps texels square. */
     d.uv_scale[0] = shot->patch ? tiles : 2.0f * tiles;
     d.uv_scale[1] = tiles;
+    if (shot->mesh) {
+        if (!app->mesh.n_indices) {
+            fprintf(stderr, "btf-demo: no --mesh loaded\n");
+            return 1;
+        }
+        /* Its UVs were scaled on import (--uv-scale); the draw adds nothing. */
+        d.vertex_buffer = app->mesh_vb.buffer;
+        d.index_buffer = app->mesh_ib.buffer;
+        d.count = app->mesh.n_indices;
+        d.uv_scale[0] = d.uv_scale[1] = 1.0f;
+    }
     btf_vk_light lights[BTF_VK_MAX_LIGHTS];
     memset(lights, 0, sizeof lights);
     lights[0].type = BTF_VK_LIGHT_DIRECTIONAL;

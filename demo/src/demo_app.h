@@ -35,7 +35,12 @@ typedef struct demo_app_info {
     int raw_nearest_view, raw_nearest_light;
     int any_dataset;   /* --mode raw: draw a dataset the material was not fitted from */
     int log_to_stderr; /* progress lines on stderr (stdout carries JSON) */
-    int quiet;         /* no progress lines at all (errors still go to stderr) */
+    /* --mesh: a mesh file (demo_mesh_import, centred and scaled into the
+     * unit sphere) drawn instead of the sphere; its UVs times mesh_uv_scale
+     * (0,0: 1,1). */
+    const char *mesh;
+    float mesh_uv_scale[2];
+    int quiet; /* no progress lines at all (errors still go to stderr) */
 } demo_app_info;
 
 typedef struct demo_app {
@@ -48,6 +53,8 @@ typedef struct demo_app {
     btf_vk_material *gm;
     demo_mesh sphere, patch;
     demo_buffer sphere_vb, sphere_ib, patch_vb, patch_ib;
+    demo_mesh mesh; /* --mesh (info.mesh), empty otherwise */
+    demo_buffer mesh_vb, mesh_ib;
     demo_pipe raw, lambert;
     int have_raw, have_lambert;
     int have_material_file; /* mat was read from material_path (not procedural) */
@@ -62,6 +69,7 @@ typedef struct demo_app {
  * default camera / the patch's normal), phi from +x towards +y (up). */
 typedef struct demo_shot {
     int patch; /* 0: the sphere, 1: the flat patch */
+    int mesh;  /* 1: the --mesh mesh (app->mesh) instead of either */
     float camera[2];
     float light[2];
     float tiles; /* sphere: tiles along v (twice along u); patch: along each axis */

@@ -637,3 +637,21 @@ int demo_mesh_import(const char *path, const demo_mesh_import_info *info, demo_m
         demo_mesh_free(out);
     return rc;
 }
+
+#ifndef BTF_DEMO_MESH_DIR
+#define BTF_DEMO_MESH_DIR "tests/data/meshes"
+#endif
+#ifndef BTF_DEMO_MESH_INSTALL_DIR
+#define BTF_DEMO_MESH_INSTALL_DIR "/usr/local/share/btfkit/meshes"
+#endif
+
+const char *demo_mesh_default_path(void) {
+    static const char tree[] = BTF_DEMO_MESH_DIR "/cushion.gltf";
+    static const char installed[] = BTF_DEMO_MESH_INSTALL_DIR "/cushion.gltf";
+    FILE *f = fopen(tree, "rb");
+    if (f) {
+        fclose(f);
+        return tree;
+    }
+    return installed;
+}

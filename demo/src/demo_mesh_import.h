@@ -22,6 +22,12 @@ typedef struct demo_mesh_import_info {
 int demo_mesh_import(const char *path, const demo_mesh_import_info *info, demo_mesh *out, char *err,
                      size_t err_size);
 
+/* btfkit's own default mesh, the cushion (tests/data/meshes/cushion.gltf):
+ * the build tree's copy (BTF_DEMO_MESH_DIR) when it exists, else the
+ * installed one (BTF_DEMO_MESH_INSTALL_DIR, share/btfkit/meshes). Both are
+ * compile definitions of btf_demo_support. */
+const char *demo_mesh_default_path(void);
+
 /* Replaces the tangents of mesh (positions, normals and UVs given) by ones
  * generated in the MikkTSpace convention of btf_vk_vertex: per triangle the
  * direction of +u, accumulated per vertex (weighted by the corner angle),
