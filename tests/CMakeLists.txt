@@ -174,4 +174,15 @@ if(BTF_BUILD_VULKAN)
   # The importer on tests/data/meshes (no GPU).
   btf_add_test(mesh_import)
   target_link_libraries(test_mesh_import PRIVATE btf_demo_support)
+  target_compile_definitions(test_mesh_import PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_mesh_import btf-demo)
+endif()
+if(BTF_BUILD_VULKAN)
+  # Goldens on the cushion (glTF with/without tangents, OBJ), the mirrored-UV
+  # twin against the mirror image, btf-demo --mesh; validation layer on.
+  btf_add_test(vk_mesh TIMEOUT 180)
+  target_link_libraries(test_vk_mesh PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_mesh PRIVATE
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden" BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_vk_mesh btf-demo)
 endif()

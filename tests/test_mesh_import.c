@@ -10,6 +10,10 @@
 #include "test_util.h"
 
 #include <math.h>
+
+#ifndef BTF_DEMO_EXE
+#error "BTF_DEMO_EXE must name the btf-demo program"
+#endif
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -342,6 +346,49 @@ static void test_bad_files(void **state) {
     free(tmp);
 }
 
+/* btf-demo --mesh on each bad file: exit 1, one line on stderr that names
+ * the file and says what is wrong, no PNG written (the mesh is read before
+ * the material and the device). */
+static void test_btf_demo_bad_meshes(void **state) {
+    (void)state;
+    static const char *const cases[][2] = {
+        {"no_such_mesh.obj", "cannot open"},          {"bad_truncated.glb", "cannot read"},
+        {"bad_no_uvs.obj", "no texture coordinates"}, {"bad_no_triangles.obj", "no triangles"},
+        {"bad_nan.obj", "non-finite position"},
+    };
+    char *tmp = btf_test_dir("mesh_import_cli");
+    char *png = btf_test_path(tmp, "out.png");
+    char *log = btf_test_path(tmp, "stderr.txt");
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        remove(png);
+        char path[4200];
+        snprintf(path, sizeof path, "%s", mesh_path(cases[k][0]));
+        int rc = btf_test_system("'%s' --material procedural --mesh '%s' --out '%s' 2> '%s'",
+                                 BTF_DEMO_EXE, path, png, log);
+        char *text = btf_test_read_file(log, NULL);
+        assert_non_null(text);
+        printf("exit %d: %s", rc, text);
+        assert_int_equal(rc, 1);
+        assert_non_null(strstr(text, path));
+        assert_non_null(strstr(text, cases[k][1]));
+        int lines = 0;
+        for (const char *c = text; *c; c++)
+            lines += *c == '\n';
+        assert_int_equal(lines, 1);
+        FILE *f = fopen(png, "rb");
+        assert_null(f);
+        free(text);
+    }
+    /* And the usage errors of the new options: exit 2. */
+    assert_int_equal(btf_test_system("'%s' --uv-scale 3 2> /dev/null", BTF_DEMO_EXE), 2);
+    assert_int_equal(btf_test_system("'%s' --mesh x.obj --uv-scale 0,1 2> /dev/null", BTF_DEMO_EXE),
+                     2);
+    assert_int_equal(btf_test_system("'%s' --mesh x.obj --patch 2> /dev/null", BTF_DEMO_EXE), 2);
+    free(png);
+    free(log);
+    free(tmp);
+}
+
 int main(void) {
     const char *data = getenv("BTF_TEST_DATA");
     snprintf(mesh_dir, sizeof mesh_dir, "%s/meshes", data ? data : "tests/data");
@@ -353,6 +400,7 @@ int main(void) {
         cmocka_unit_test(test_generate_matches_analytic),
         cmocka_unit_test(test_mirrored_islands_not_averaged),
         cmocka_unit_test(test_bad_files),
+        cmocka_unit_test(test_btf_demo_bad_meshes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
