@@ -168,3 +168,21 @@ set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)
 # The sources follow .clang-format (skipped where clang-format is missing).
 add_test(NAME format COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_format.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(format PROPERTIES LABELS format TIMEOUT 120 SKIP_RETURN_CODE 77)
+
+# ---- meshes from files (issue 16: demo_mesh_import, btf-demo --mesh) ----
+if(BTF_BUILD_VULKAN)
+  # The importer on tests/data/meshes (no GPU).
+  btf_add_test(mesh_import)
+  target_link_libraries(test_mesh_import PRIVATE btf_demo_support)
+  target_compile_definitions(test_mesh_import PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_mesh_import btf-demo)
+endif()
+if(BTF_BUILD_VULKAN)
+  # Goldens on the cushion (glTF with/without tangents, OBJ), the mirrored-UV
+  # twin against the mirror image, btf-demo --mesh; validation layer on.
+  btf_add_test(vk_mesh TIMEOUT 180)
+  target_link_libraries(test_vk_mesh PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_mesh PRIVATE
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden" BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_vk_mesh btf-demo)
+endif()
