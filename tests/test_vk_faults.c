@@ -4,7 +4,7 @@
  * every allocation of pipeline creation. Each refusal must come with a
  * message naming the problem, leak nothing through the engine's allocator,
  * and leave the device able to render a frame afterwards. */
-#include "test_vk_common.h"
+#include "vk_patch.h"
 
 #include "btf/btf_interp.h"
 
@@ -16,14 +16,12 @@
 #define H 32
 
 static demo_gpu gpu;
-static demo_target target;
+static vk_patch scene;   /* target, patch mesh and its buffers */
 static btf_material mat; /* 8x8, 1 lobe */
-static demo_mesh patch;
-static demo_buffer vb, ib;
 
 static btf_vk_init_info init_info(const VkAllocationCallbacks *cb, vk_test_messages *msgs) {
     btf_vk_init_info ii = demo_gpu_init_info(&gpu);
-    ii.render_pass = target.pass;
+    ii.render_pass = scene.target.pass;
     ii.allocator = cb;
     ii.message = vk_test_on_message;
     ii.message_user = msgs;
@@ -31,18 +29,6 @@ static btf_vk_init_info init_info(const VkAllocationCallbacks *cb, vk_test_messa
 }
 
 /* ---- the proof that the device still works: one lit frame ---- */
-
-typedef struct draw_job {
-    btf_vk_context *ctx;
-    btf_vk_material *m;
-    btf_vk_draw_info draw;
-    btf_vk_light light;
-} draw_job;
-
-static int record(void *user, VkCommandBuffer cmd) {
-    draw_job *j = user;
-    return btf_vk_cmd_draw(j->ctx, cmd, j->m, &j->draw) == BTF_VK_SUCCESS ? 0 : 1;
-}
 
 /* Creates a context the right way, uploads, renders the patch head-on and
  * checks that it covered pixels with finite, non-black radiance. */
@@ -55,27 +41,13 @@ static void render_one_frame(const VkAllocationCallbacks *cb) {
     btf_vk_material *m = NULL;
     assert_int_equal(btf_vk_material_create(ctx, &mi, &m), BTF_VK_SUCCESS);
 
-    draw_job j;
-    memset(&j, 0, sizeof j);
-    j.ctx = ctx;
-    j.m = m;
-    float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
-    memcpy(j.draw.clip_from_object, clip, sizeof clip);
-    demo_mat4_identity(j.draw.world_from_object);
-    j.draw.camera_position[2] = 3.0f;
-    j.draw.vertex_buffer = vb.buffer;
-    j.draw.index_buffer = ib.buffer;
-    j.draw.index_type = VK_INDEX_TYPE_UINT32;
-    j.draw.count = patch.n_indices;
-    j.light.type = BTF_VK_LIGHT_DIRECTIONAL;
-    j.light.position[2] = 1.0f;
-    j.light.intensity[0] = j.light.intensity[1] = j.light.intensity[2] = 1.0f;
-    j.draw.lights = &j.light;
-    j.draw.light_count = 1;
+    const float camera[3] = {0.0f, 0.0f, 3.0f}, light[3] = {0.0f, 0.0f, 1.0f};
+    vk_patch_draw j;
+    vk_patch_draw_init(&j, ctx, m, &scene, camera, light);
     btf_vk_frame_begin(ctx);
     static float rgba[W * H * 4];
     const float clear[4] = {0, 0, 0, 0};
-    assert_int_equal(demo_target_render(&gpu, &target, clear, record, &j, rgba), 0);
+    assert_int_equal(demo_target_render(&gpu, &scene.target, clear, vk_patch_record, &j, rgba), 0);
     int covered = 0;
     double sum = 0;
     for (int i = 0; i < W * H; i++) {
@@ -360,39 +332,6 @@ static void test_prepare_allocation_failure(void **state) {
     assert_int_equal(gpu.messages, 0);
 }
 
-static int setup(void **state) {
-    (void)state;
-    btf_error err;
-    if (demo_procedural_material(8, 8, 1, &mat, &err) != BTF_OK) {
-        fprintf(stderr, "%s\n", err.message);
-        return 1;
-    }
-    if (demo_target_create(&gpu, W, H, &target) != 0 || demo_mesh_patch(&patch) != 0 ||
-        demo_buffer_create(&gpu, VK_BUFFER_USAGE_VERTEX_BUFFER_BIT, patch.vertices,
-                           patch.n_vertices * sizeof *patch.vertices, &vb) != 0 ||
-        demo_buffer_create(&gpu, VK_BUFFER_USAGE_INDEX_BUFFER_BIT, patch.indices,
-                           patch.n_indices * sizeof *patch.indices, &ib) != 0) {
-        fprintf(stderr, "%s\n", gpu.error);
-        return 1;
-    }
-    return 0;
-}
-
-static int teardown(void **state) {
-    (void)state;
-    demo_buffer_destroy(&gpu, &vb);
-    demo_buffer_destroy(&gpu, &ib);
-    demo_mesh_free(&patch);
-    demo_target_destroy(&gpu, &target);
-    demo_gpu_destroy(&gpu);
-    btf_material_free(&mat);
-    if (gpu.messages != 0) {
-        fprintf(stderr, "%d validation messages\n", gpu.messages);
-        return 1;
-    }
-    return 0;
-}
-
 int main(void) {
     vk_test_gpu(&gpu, "vk_faults");
     const struct CMUnitTest tests[] = {
@@ -400,5 +339,6 @@ int main(void) {
         cmocka_unit_test(test_unsupported_requests),
         cmocka_unit_test(test_prepare_allocation_failure),
     };
-    return cmocka_run_group_tests(tests, setup, teardown);
+    vk_patch_group = (vk_patch_fixture){&gpu, &scene, NULL, &mat, W, H};
+    return cmocka_run_group_tests(tests, vk_patch_group_setup, vk_patch_group_teardown);
 }

@@ -2,7 +2,7 @@
  * what they cost, view subsets, refusal of materials whose sampling
  * disagrees, out-of-memory at every host allocation and over a device
  * budget with nothing leaked. */
-#include "test_vk_common.h"
+#include "vk_patch.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -12,16 +12,14 @@
 #define H 64
 
 static demo_gpu gpu;
-static demo_target target;
+static vk_patch scene;     /* target, patch mesh and its buffers */
 static btf_material mat;   /* 16x16, 2 lobes, UBO2003 */
 static btf_material small; /* 8x8, 1 lobe: the allocation-failure runs */
-static demo_mesh patch;
-static demo_buffer vb, ib;
 
 static btf_vk_context *make_context(const VkAllocationCallbacks *cb, VkDeviceSize budget,
                                     vk_test_messages *msgs) {
     btf_vk_init_info ii = demo_gpu_init_info(&gpu);
-    ii.render_pass = target.pass;
+    ii.render_pass = scene.target.pass;
     ii.allocator = cb;
     ii.device_memory_budget = budget;
     ii.message = vk_test_on_message;
@@ -34,76 +32,30 @@ static btf_vk_context *make_context(const VkAllocationCallbacks *cb, VkDeviceSiz
 
 /* ---- rendering the patch head-on, for the precision comparison ---- */
 
-typedef struct draw_job {
-    btf_vk_context *ctx;
-    btf_vk_material *m;
-    btf_vk_draw_info draw;
-    btf_vk_light light;
-} draw_job;
-
-static int record(void *user, VkCommandBuffer cmd) {
-    draw_job *j = user;
-    return btf_vk_cmd_draw(j->ctx, cmd, j->m, &j->draw) == BTF_VK_SUCCESS ? 0 : 1;
-}
-
 static void render_patch_on(demo_target *t, btf_vk_context *ctx, btf_vk_material *m, float tiles,
                             float *rgba) {
-    draw_job j;
-    memset(&j, 0, sizeof j);
-    j.ctx = ctx;
-    j.m = m;
-    float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
-    memcpy(j.draw.clip_from_object, clip, sizeof clip);
-    demo_mat4_identity(j.draw.world_from_object);
-    j.draw.camera_position[0] = 0.5f;
-    j.draw.camera_position[1] = 0.8f;
-    j.draw.camera_position[2] = 2.0f;
-    j.draw.vertex_buffer = vb.buffer;
-    j.draw.index_buffer = ib.buffer;
-    j.draw.index_type = VK_INDEX_TYPE_UINT32;
-    j.draw.count = patch.n_indices;
+    const float camera[3] = {0.5f, 0.8f, 2.0f}, light[3] = {-0.3f, 0.4f, 0.85f};
+    vk_patch_draw j;
+    vk_patch_draw_init(&j, ctx, m, &scene, camera, light);
     j.draw.uv_scale[0] = j.draw.uv_scale[1] = tiles;
-    j.light.type = BTF_VK_LIGHT_DIRECTIONAL;
-    j.light.position[0] = -0.3f;
-    j.light.position[1] = 0.4f;
-    j.light.position[2] = 0.85f;
-    j.light.intensity[0] = j.light.intensity[1] = j.light.intensity[2] = 1.0f;
-    j.draw.lights = &j.light;
-    j.draw.light_count = 1;
     btf_vk_frame_begin(ctx);
     const float clear[4] = {0, 0, 0, 0};
-    assert_int_equal(demo_target_render(&gpu, t, clear, record, &j, rgba), 0);
+    assert_int_equal(demo_target_render(&gpu, t, clear, vk_patch_record, &j, rgba), 0);
 }
 
 static void render_near_normal(btf_vk_context *ctx, btf_vk_material *m, uint32_t variant,
                                float *rgba) {
-    draw_job j;
-    memset(&j, 0, sizeof j);
-    j.ctx = ctx;
-    j.m = m;
-    float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
-    memcpy(j.draw.clip_from_object, clip, sizeof clip);
-    demo_mat4_identity(j.draw.world_from_object);
-    j.draw.camera_position[2] = 6.0f;
+    const float camera[3] = {0.0f, 0.0f, 6.0f}, light[3] = {0.5f, -0.2f, 0.7f};
+    vk_patch_draw j;
+    vk_patch_draw_init(&j, ctx, m, &scene, camera, light);
     j.draw.variant = variant;
-    j.draw.vertex_buffer = vb.buffer;
-    j.draw.index_buffer = ib.buffer;
-    j.draw.index_type = VK_INDEX_TYPE_UINT32;
-    j.draw.count = patch.n_indices;
-    j.light.type = BTF_VK_LIGHT_DIRECTIONAL;
-    j.light.position[0] = 0.5f;
-    j.light.position[1] = -0.2f;
-    j.light.position[2] = 0.7f;
-    j.light.intensity[0] = j.light.intensity[1] = j.light.intensity[2] = 1.0f;
-    j.draw.lights = &j.light;
-    j.draw.light_count = 1;
     btf_vk_frame_begin(ctx);
     const float clear[4] = {0, 0, 0, 0};
-    assert_int_equal(demo_target_render(&gpu, &target, clear, record, &j, rgba), 0);
+    assert_int_equal(demo_target_render(&gpu, &scene.target, clear, vk_patch_record, &j, rgba), 0);
 }
 
 static void render_patch(btf_vk_context *ctx, btf_vk_material *m, float *rgba) {
-    render_patch_on(&target, ctx, m, 2.0f, rgba); /* minified: the mipmaps are used */
+    render_patch_on(&scene.target, ctx, m, 2.0f, rgba); /* minified: the mipmaps are used */
 }
 
 /* ---- tests ---- */
@@ -212,7 +164,7 @@ static void test_minification_cost(void **state) {
     demo_target big;
     assert_int_equal(demo_target_create(&gpu, W * SS, H * SS, &big), 0);
     btf_vk_init_info ii = demo_gpu_init_info(&gpu);
-    ii.render_pass = target.pass; /* compatible with big's pass */
+    ii.render_pass = scene.target.pass; /* compatible with big's pass */
     ii.message = vk_test_on_message;
     ii.message_user = &msgs;
     btf_vk_context *ctx = NULL;
@@ -241,8 +193,8 @@ static void test_minification_cost(void **state) {
         }
     }
     free(hi);
-    render_patch_on(&target, ctx, mt, 16.0f, mip);
-    render_patch_on(&target, ctx, mn, 16.0f, alias);
+    render_patch_on(&scene.target, ctx, mt, 16.0f, mip);
+    render_patch_on(&scene.target, ctx, mn, 16.0f, alias);
     double e_mip = 0.0, e_alias = 0.0, mean = 0.0;
     for (size_t i = 0; i < (size_t)W * H; i++) {
         for (int k = 0; k < 3; k++) {
@@ -322,7 +274,7 @@ static void test_every_host_allocation_failure(void **state) {
     vk_test_messages msgs = {0};
     /* The context first: each of its allocations failing in turn. */
     btf_vk_init_info ii = demo_gpu_init_info(&gpu);
-    ii.render_pass = target.pass;
+    ii.render_pass = scene.target.pass;
     ii.allocator = &cb;
     long before = c.calls;
     btf_vk_context *ctx = NULL;
@@ -400,41 +352,6 @@ static void test_device_budget(void **state) {
     assert_int_equal(gpu.messages, 0);
 }
 
-static int setup(void **state) {
-    (void)state;
-    btf_error err;
-    if (demo_procedural_material(16, 16, 2, &mat, &err) != BTF_OK ||
-        demo_procedural_material(8, 8, 1, &small, &err) != BTF_OK) {
-        fprintf(stderr, "%s\n", err.message);
-        return 1;
-    }
-    if (demo_target_create(&gpu, W, H, &target) != 0 || demo_mesh_patch(&patch) != 0 ||
-        demo_buffer_create(&gpu, VK_BUFFER_USAGE_VERTEX_BUFFER_BIT, patch.vertices,
-                           patch.n_vertices * sizeof *patch.vertices, &vb) != 0 ||
-        demo_buffer_create(&gpu, VK_BUFFER_USAGE_INDEX_BUFFER_BIT, patch.indices,
-                           patch.n_indices * sizeof *patch.indices, &ib) != 0) {
-        fprintf(stderr, "%s\n", gpu.error);
-        return 1;
-    }
-    return 0;
-}
-
-static int teardown(void **state) {
-    (void)state;
-    demo_buffer_destroy(&gpu, &vb);
-    demo_buffer_destroy(&gpu, &ib);
-    demo_mesh_free(&patch);
-    demo_target_destroy(&gpu, &target);
-    demo_gpu_destroy(&gpu);
-    btf_material_free(&mat);
-    btf_material_free(&small);
-    if (gpu.messages != 0) {
-        fprintf(stderr, "%d validation messages\n", gpu.messages);
-        return 1;
-    }
-    return 0;
-}
-
 int main(void) {
     vk_test_gpu(&gpu, "vk_material");
     const struct CMUnitTest tests[] = {
@@ -444,5 +361,6 @@ int main(void) {
         cmocka_unit_test(test_every_host_allocation_failure),
         cmocka_unit_test(test_device_budget),
     };
-    return cmocka_run_group_tests(tests, setup, teardown);
+    vk_patch_group = (vk_patch_fixture){&gpu, &scene, &mat, &small, W, H};
+    return cmocka_run_group_tests(tests, vk_patch_group_setup, vk_patch_group_teardown);
 }

@@ -11,7 +11,7 @@
  *   engine's vkGetInstanceProcAddr, through which the library loads every
  *   function) gets float32 requests as float16, with a warning, rendering
  *   within float16's tolerance of float32. */
-#include "test_vk_common.h"
+#include "vk_patch.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -21,11 +21,9 @@
 #define H 64
 
 static demo_gpu gpu;
-static demo_target target;
+static vk_patch scene;
 static btf_material mat;   /* 16x16, 2 lobes, UBO2003 */
 static btf_material small; /* 8x8, 1 lobe: the allocation-failure runs */
-static demo_mesh patch;
-static demo_buffer vb, ib;
 
 /* The engine's side of a recorded upload: its own pool (on the driver's
  * allocator, as an engine's would be on its own), command buffer and fence. */
@@ -83,7 +81,7 @@ static void engine_cmd_destroy(engine_cmd *e) {
 static btf_vk_context *make_context(const btf_vk_init_info *base, const VkAllocationCallbacks *cb,
                                     vk_test_messages *msgs) {
     btf_vk_init_info ii = base ? *base : demo_gpu_init_info(&gpu);
-    ii.render_pass = target.pass;
+    ii.render_pass = scene.target.pass;
     ii.allocator = cb;
     ii.message = vk_test_on_message;
     ii.message_user = msgs;
@@ -95,44 +93,14 @@ static btf_vk_context *make_context(const btf_vk_init_info *base, const VkAlloca
 
 /* ---- the patch seen obliquely, tiled twice (the mipmaps are used) ---- */
 
-typedef struct draw_job {
-    btf_vk_context *ctx;
-    btf_vk_material *m;
-    btf_vk_draw_info draw;
-    btf_vk_light light;
-} draw_job;
-
-static int record_draw(void *user, VkCommandBuffer cmd) {
-    draw_job *j = user;
-    return btf_vk_cmd_draw(j->ctx, cmd, j->m, &j->draw) == BTF_VK_SUCCESS ? 0 : 1;
-}
-
 static void render_patch(btf_vk_context *ctx, btf_vk_material *m, float *rgba) {
-    draw_job j;
-    memset(&j, 0, sizeof j);
-    j.ctx = ctx;
-    j.m = m;
-    float clip[16] = {1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5f, 1};
-    memcpy(j.draw.clip_from_object, clip, sizeof clip);
-    demo_mat4_identity(j.draw.world_from_object);
-    j.draw.camera_position[0] = 0.5f;
-    j.draw.camera_position[1] = 0.8f;
-    j.draw.camera_position[2] = 2.0f;
-    j.draw.vertex_buffer = vb.buffer;
-    j.draw.index_buffer = ib.buffer;
-    j.draw.index_type = VK_INDEX_TYPE_UINT32;
-    j.draw.count = patch.n_indices;
+    const float camera[3] = {0.5f, 0.8f, 2.0f}, light[3] = {-0.3f, 0.4f, 0.85f};
+    vk_patch_draw j;
+    vk_patch_draw_init(&j, ctx, m, &scene, camera, light);
     j.draw.uv_scale[0] = j.draw.uv_scale[1] = 2.0f;
-    j.light.type = BTF_VK_LIGHT_DIRECTIONAL;
-    j.light.position[0] = -0.3f;
-    j.light.position[1] = 0.4f;
-    j.light.position[2] = 0.85f;
-    j.light.intensity[0] = j.light.intensity[1] = j.light.intensity[2] = 1.0f;
-    j.draw.lights = &j.light;
-    j.draw.light_count = 1;
     btf_vk_frame_begin(ctx);
     const float clear[4] = {0, 0, 0, 0};
-    assert_int_equal(demo_target_render(&gpu, &target, clear, record_draw, &j, rgba), 0);
+    assert_int_equal(demo_target_render(&gpu, &scene.target, clear, vk_patch_record, &j, rgba), 0);
 }
 
 /* Mean absolute difference over RGB, and the mean of `ref`. */
@@ -419,41 +387,6 @@ static void test_float32_falls_back_to_float16(void **state) {
     assert_int_equal(gpu.messages, 0);
 }
 
-static int setup(void **state) {
-    (void)state;
-    btf_error err;
-    if (demo_procedural_material(16, 16, 2, &mat, &err) != BTF_OK ||
-        demo_procedural_material(8, 8, 1, &small, &err) != BTF_OK) {
-        fprintf(stderr, "%s\n", err.message);
-        return 1;
-    }
-    if (demo_target_create(&gpu, W, H, &target) != 0 || demo_mesh_patch(&patch) != 0 ||
-        demo_buffer_create(&gpu, VK_BUFFER_USAGE_VERTEX_BUFFER_BIT, patch.vertices,
-                           patch.n_vertices * sizeof *patch.vertices, &vb) != 0 ||
-        demo_buffer_create(&gpu, VK_BUFFER_USAGE_INDEX_BUFFER_BIT, patch.indices,
-                           patch.n_indices * sizeof *patch.indices, &ib) != 0) {
-        fprintf(stderr, "%s\n", gpu.error);
-        return 1;
-    }
-    return 0;
-}
-
-static int teardown(void **state) {
-    (void)state;
-    demo_buffer_destroy(&gpu, &vb);
-    demo_buffer_destroy(&gpu, &ib);
-    demo_mesh_free(&patch);
-    demo_target_destroy(&gpu, &target);
-    demo_gpu_destroy(&gpu);
-    btf_material_free(&mat);
-    btf_material_free(&small);
-    if (gpu.messages != 0) {
-        fprintf(stderr, "%d validation messages\n", gpu.messages);
-        return 1;
-    }
-    return 0;
-}
-
 int main(void) {
     vk_test_gpu(&gpu, "vk_upload");
     const struct CMUnitTest tests[] = {
@@ -462,5 +395,6 @@ int main(void) {
         cmocka_unit_test(test_recorded_path_allocation_failure),
         cmocka_unit_test(test_float32_falls_back_to_float16),
     };
-    return cmocka_run_group_tests(tests, setup, teardown);
+    vk_patch_group = (vk_patch_fixture){&gpu, &scene, &mat, &small, W, H};
+    return cmocka_run_group_tests(tests, vk_patch_group_setup, vk_patch_group_teardown);
 }
