@@ -4,6 +4,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
@@ -294,20 +295,33 @@ btf_result btf_cli_plot_finish(btf_cli_plot *p, const char *terminal, btf_error 
         btf_cli_plot_abort(p);
         return r;
     }
+    if (!btf_cli_gnuplot_available()) {
+        btf_cli_plot_abort(p);
+        btf_temp_file_discard(tmp);
+        return btf_cli_plot_missing(path, err);
+    }
+    /* A gnuplot that exits early must not kill the tool with SIGPIPE while
+     * the script is written: the failure is its exit status. */
+    struct sigaction ignore = {.sa_handler = SIG_IGN}, saved;
+    sigemptyset(&ignore.sa_mask);
+    sigaction(SIGPIPE, &ignore, &saved);
     /* gnuplot's messages go to stderr: stdout may carry --json */
     FILE *g = popen("gnuplot 1>&2", "w");
+    int status = -1;
+    if (g) {
+        fprintf(g, "set terminal %s\nset output '%s'\ndata = '%s'\n", terminal, tmp, p->data);
+        va_list ap;
+        va_start(ap, script);
+        vfprintf(g, script, ap);
+        va_end(ap);
+        status = pclose(g);
+    }
+    sigaction(SIGPIPE, &saved, NULL);
+    btf_cli_plot_abort(p);
     if (!g) {
-        btf_cli_plot_abort(p);
         btf_temp_file_discard(tmp);
         return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
     }
-    fprintf(g, "set terminal %s\nset output '%s'\ndata = '%s'\n", terminal, tmp, p->data);
-    va_list ap;
-    va_start(ap, script);
-    vfprintf(g, script, ap);
-    va_end(ap);
-    int status = pclose(g);
-    btf_cli_plot_abort(p);
     if (status != 0) {
         btf_temp_file_discard(tmp);
         if (WIFEXITED(status) && WEXITSTATUS(status) == 127)
