@@ -45,3 +45,6 @@ target_compile_definitions(btf-demo PRIVATE _POSIX_C_SOURCE=200809L
 # The default material is made by btf_synth_generate + btf_fit_dataset on
 # first use (demo_material.c).
 install(TARGETS btf-demo RUNTIME DESTINATION bin)
+
+# btf-view, the interactive viewer: demo/src/view/CMakeLists.txt.
+add_subdirectory(src/view)

@@ -126,7 +126,7 @@ static int make_dirs(const char *dir) {
  * from the cache. Writes the material's and the dataset's paths. The name
  * says the shape, so a cache made before shared lobes were the default is
  * not taken for it. */
-static int default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
+int demo_app_default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
     char dir[4096];
     find_cache_dir(dir, sizeof dir);
     if ((size_t)snprintf(path, cap, "%s/wool%d-shared.exr", dir, DEFAULT_MATERIAL_SIZE) >= cap ||
@@ -183,8 +183,8 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         app->source = "procedural (demo_procedural_material)";
     } else {
         if (!source) {
-            if (default_material(app->out, app->material_path, sizeof app->material_path,
-                                 app->dataset_path, sizeof app->dataset_path) != 0)
+            if (demo_app_default_material(app->out, app->material_path, sizeof app->material_path,
+                                          app->dataset_path, sizeof app->dataset_path) != 0)
                 return 1;
             source = app->material_path;
         } else {

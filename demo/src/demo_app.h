@@ -72,6 +72,9 @@ typedef struct demo_shot {
     uint32_t extra_count;
 } demo_shot;
 
+/* The default material's file and its dataset folder in the cache (made
+ * on first use, as btf-demo does): 0, or 1 after printing why. */
+int demo_app_default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap);
 /* 0 on success, DEMO_UNAVAILABLE without a device, 1 otherwise (printed). */
 int demo_app_create(const demo_app_info *info, int size, demo_app *app);
 void demo_app_destroy(demo_app *app);
