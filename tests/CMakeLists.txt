@@ -168,3 +168,12 @@ set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)
 # The sources follow .clang-format (skipped where clang-format is missing).
 add_test(NAME format COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_format.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(format PROPERTIES LABELS format TIMEOUT 120 SKIP_RETURN_CODE 77)
+# btf-view under Xvfb (started by the test) with the validation layer: a
+# scripted run against tests/golden/view, the close step, SIGINT, no display.
+if(TARGET btf-view)
+  btf_add_test(vk_view TIMEOUT 600)
+  target_link_libraries(test_vk_view PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_view PRIVATE BTF_VIEW_EXE="$<TARGET_FILE:btf-view>"
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+  add_dependencies(test_vk_view btf-view btf)
+endif()

@@ -747,7 +747,8 @@ static void apply_step(viewer *v, const view_step *st, const char **shots, int *
 
 /* ---- set-up and the loop ---- */
 
-static int open_window(viewer *v) {
+/* Before anything slow: without a display there is nothing to do. */
+static int init_glfw(void) {
     glfwSetErrorCallback(on_glfw_error);
     if (!glfwInit()) {
         fprintf(stderr,
@@ -761,6 +762,10 @@ static int open_window(viewer *v) {
                         "headless with btf-demo instead\n");
         return 1;
     }
+    return 0;
+}
+
+static int open_window(viewer *v) {
     glfwWindowHint(GLFW_CLIENT_API, GLFW_NO_API);
     char title[512];
     snprintf(title, sizeof title, "btf-view: %s", v->s.material_name);
@@ -778,7 +783,7 @@ static int open_window(viewer *v) {
 }
 
 static int setup(viewer *v) {
-    if (load_material(v) != 0)
+    if (init_glfw() != 0 || load_material(v) != 0)
         return 1;
     if (open_window(v) != 0)
         return 1;

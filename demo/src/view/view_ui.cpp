@@ -106,9 +106,11 @@ extern "C" void view_ui_frame(view_state *s) {
     ImGui_ImplGlfw_NewFrame();
     ImGui::NewFrame();
     if (s->panel) {
+        /* 300 pixels wide whatever the text (the device name wraps); the
+         * height fits the contents (0: auto). */
         ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_FirstUseEver);
-        ImGui::SetNextWindowSize(ImVec2(270, 0), ImGuiCond_FirstUseEver);
-        ImGui::Begin("btf-view", NULL, ImGuiWindowFlags_AlwaysAutoResize);
+        ImGui::SetNextWindowSize(ImVec2(300, 0), ImGuiCond_Always);
+        ImGui::Begin("btf-view", NULL, ImGuiWindowFlags_NoResize);
         int mode = (int)s->mode;
         ImGui::TextUnformatted("mode (1-3)");
         ImGui::RadioButton("proposed", &mode, DEMO_MODE_PROPOSED);
@@ -144,11 +146,17 @@ extern "C" void view_ui_frame(view_state *s) {
         ImGui::Text("device memory %.2f MiB", (double)s->device_bytes / (1024.0 * 1024.0));
         ImGui::Text("variant %s", variant);
         ImGui::Text("%ux%u, %s", s->extent.width, s->extent.height, s->present_mode);
-        ImGui::TextUnformatted(s->device_name);
-        if (s->status[0])
-            ImGui::TextColored(ImVec4(1.0f, 0.5f, 0.4f, 1.0f), "%s", s->status);
-        ImGui::TextDisabled("left drag orbit, middle pan, wheel zoom,\nright drag light, H "
-                            "panel, R reset, Esc quit");
+        ImGui::TextWrapped("%s", s->device_name);
+        ImGui::TextWrapped("%s on %s", s->material_name, s->mesh_name);
+        if (s->status[0]) {
+            ImGui::PushStyleColor(ImGuiCol_Text, ImVec4(1.0f, 0.5f, 0.4f, 1.0f));
+            ImGui::TextWrapped("%s", s->status);
+            ImGui::PopStyleColor();
+        }
+        ImGui::PushStyleColor(ImGuiCol_Text, ImGui::GetStyle().Colors[ImGuiCol_TextDisabled]);
+        ImGui::TextWrapped("left drag orbit, middle pan, wheel zoom, right drag light, H panel, "
+                           "R reset, Esc quit");
+        ImGui::PopStyleColor();
         ImGui::End();
     }
     ImGui::Render();
