@@ -307,9 +307,10 @@ static char *write_script(const char *name, const char *text) {
     return path;
 }
 
-/* Runs btf-view procedural --validate ... --script SCRIPT; returns the status. */
-static int run_view(const char *script_text, const char *tag, const char *display, double timeout_s,
-                    int sigint_after_file) {
+/* Runs btf-view procedural --mesh MESH --validate ... --script SCRIPT
+ * (MESH NULL: the default, the cushion); returns the exit status. */
+static int run_view_mesh(const char *mesh, const char *script_text, const char *tag,
+                         const char *display, double timeout_s, int sigint_after_file) {
     char name[64];
     snprintf(name, sizeof name, "%s.script", tag);
     char *script = write_script(name, script_text);
@@ -317,8 +318,10 @@ static int run_view(const char *script_text, const char *tag, const char *displa
     char *out = btf_test_path(fx.dir, name);
     snprintf(name, sizeof name, "%s.err", tag);
     char *err = btf_test_path(fx.dir, name);
-    char *argv[] = {BTF_VIEW_EXE, "procedural", "--dataset", fx.dataset, "--validate",
-                    "--size",     "320x240",    "--script",  script,     NULL};
+    char *argv[] = {BTF_VIEW_EXE, "procedural", "--dataset", fx.dataset, "--validate", "--size",
+                    "320x240",    "--script",   script,      "--mesh",   (char *)mesh, NULL};
+    if (!mesh)
+        argv[9] = NULL;
     /* Screenshots are named relative to the working folder: the test's. */
     char cwd[4096];
     assert_non_null(getcwd(cwd, sizeof cwd));
@@ -351,6 +354,11 @@ static int run_view(const char *script_text, const char *tag, const char *displa
     free(out);
     free(err);
     return rc;
+}
+
+static int run_view(const char *script_text, const char *tag, const char *display, double timeout_s,
+                    int sigint_after_file) {
+    return run_view_mesh("sphere", script_text, tag, display, timeout_s, sigint_after_file);
 }
 
 static void test_scripted(void **state) {
@@ -416,6 +424,31 @@ static void test_scripted(void **state) {
     free(pb);
 }
 
+/* The default mesh: btfkit's cushion (tests/data/meshes/cushion.gltf), 3 x 3 tiles. */
+static void test_cushion(void **state) {
+    (void)state;
+    const char *script = "0 panel off\n"
+                         "0 camera 50 90\n"
+                         "2 screenshot cushion.png\n"
+                         "3 close\n";
+    assert_int_equal(run_view_mesh(NULL, script, "cushion", fx.display, 120, 0), 0);
+    check_golden("cushion", 320, 240);
+}
+
+/* A mesh without UVs: refused with its name, before any window. */
+static void test_bad_mesh(void **state) {
+    (void)state;
+    char mesh[1024];
+    snprintf(mesh, sizeof mesh, "%s/meshes/bad_no_uvs.obj", getenv("BTF_TEST_DATA"));
+    assert_int_equal(run_view_mesh(mesh, "1 close\n", "badmesh", fx.display, 60, 0), 1);
+    char *err = btf_test_path(fx.dir, "badmesh.err");
+    char *e = slurp(err);
+    assert_non_null(e);
+    assert_non_null(strstr(e, "bad_no_uvs.obj"));
+    free(e);
+    free(err);
+}
+
 static void test_close(void **state) {
     (void)state;
     /* No --frames: only the close step ends it. */
@@ -445,10 +478,9 @@ static void test_no_display(void **state) {
 
 int main(void) {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_no_display),
-        cmocka_unit_test(test_scripted),
-        cmocka_unit_test(test_close),
-        cmocka_unit_test(test_sigint),
+        cmocka_unit_test(test_no_display), cmocka_unit_test(test_scripted),
+        cmocka_unit_test(test_cushion),    cmocka_unit_test(test_bad_mesh),
+        cmocka_unit_test(test_close),      cmocka_unit_test(test_sigint),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

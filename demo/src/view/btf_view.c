@@ -1,6 +1,8 @@
 /* btf-view: look at a fitted BTF material interactively (view.h). */
 #include "view.h"
 
+#include "demo_mesh_import.h"
+
 #define GLFW_INCLUDE_NONE
 #include <GLFW/glfw3.h>
 
@@ -29,7 +31,9 @@ typedef struct options {
     const char *device;
     const char *screenshot;
     const char *script;
-    int frames; /* 0: until closed */
+    const char *mesh;  /* file, "sphere", or NULL: the cushion */
+    float uv_scale[2]; /* 0,0: the mesh's default */
+    int frames;        /* 0: until closed */
     int width, height;
     int vsync;
     int validate;
@@ -69,11 +73,17 @@ static void usage(FILE *f) {
                "                [--format float32|float16|unorm8] [--nearest-texel] [--size WxH]\n"
                "                [--no-vsync] [--device NAME] [--validate]\n"
                "                [--script FILE] [--frames N] [--screenshot FILE.png]\n\n"
-               "Shows a BTF material on a sphere in a window, drawn through libbtf_vk as an\n"
+               "Shows a BTF material on a mesh in a window, drawn through libbtf_vk as an\n"
                "engine draws it (subpass 0 of the viewer's render pass, linear radiance),\n"
                "tone-mapped as btf-demo's PNGs, with a Dear ImGui panel in the same pass.\n"
                "Without MATERIAL: btf-demo's default (the synthetic wool, fitted on first use\n"
-               "and cached; its images are the default --dataset for --mode raw).\n\n"
+               "and cached; its images are the default --dataset for --mode raw).\n"
+               "--mesh FILE: OBJ, glTF 2.0, PLY or another format assimp reads, with UVs\n"
+               "(tangents generated when the file has none), centred and scaled into the unit\n"
+               "sphere; --mesh sphere: btf-demo's UV sphere. Default: btfkit's cushion\n"
+               "(" BTF_DEMO_MESH_DIR "/cushion.gltf).\n"
+               "--uv-scale U[,V] multiplies the mesh's UVs (the material's tiling): default 3\n"
+               "for the cushion, 1 for a file, 8,4 for the sphere (btf-demo's).\n\n"
                "Mouse: left drag orbits the camera, middle drag (or shift + left) pans, the\n"
                "wheel zooms, right drag moves the light. Keys: 1 proposed, 2 lafortune, 3 raw\n"
                "(the measured images of --dataset); V nearest view, L nearest\n"
@@ -145,6 +155,24 @@ static int parse_format(const char *v, btf_vk_param_format *out) {
     return 0;
 }
 
+/* U or U,V: finite, non-zero. */
+static int parse_uv_scale(const char *v, float out[2]) {
+    char *end;
+    errno = 0;
+    double a = strtod(v, &end), b = a;
+    int ok = !errno && end != v;
+    if (ok && *end == ',') {
+        const char *t = end + 1;
+        b = strtod(t, &end);
+        ok = !errno && end != t;
+    }
+    ok = ok && !*end && isfinite(a) && isfinite(b) && a != 0.0 && b != 0.0 && fabs(a) <= 1e6 &&
+         fabs(b) <= 1e6;
+    out[0] = (float)a;
+    out[1] = (float)b;
+    return ok;
+}
+
 static int has_png_extension(const char *path) {
     size_t n = strlen(path);
     return n > 4 && (!strcmp(path + n - 4, ".png") || !strcmp(path + n - 4, ".PNG"));
@@ -188,8 +216,9 @@ static int parse_args(int argc, char **argv, options *o) {
             o->material = a;
             continue;
         }
-        static const char *const valued[] = {"--dataset", "--device", "--screenshot", "--script",
-                                             "--frames",  "--size",   "--mode",       "--format"};
+        static const char *const valued[] = {"--dataset", "--device",  "--screenshot", "--script",
+                                             "--frames",  "--size",    "--mode",       "--format",
+                                             "--mesh",    "--uv-scale"};
         int known = 0;
         for (size_t k = 0; k < sizeof valued / sizeof valued[0]; ++k)
             known |= !strcmp(a, valued[k]);
@@ -204,6 +233,14 @@ static int parse_args(int argc, char **argv, options *o) {
         ++i;
         if (!strcmp(a, "--dataset")) {
             o->dataset = v;
+        } else if (!strcmp(a, "--mesh")) {
+            o->mesh = v;
+        } else if (!strcmp(a, "--uv-scale")) {
+            if (!parse_uv_scale(v, o->uv_scale)) {
+                fprintf(stderr, "btf-view: --uv-scale %s: expected U or U,V (non-zero factors)\n",
+                        v);
+                return 2;
+            }
         } else if (!strcmp(a, "--device")) {
             o->device = v;
         } else if (!strcmp(a, "--screenshot")) {
@@ -416,15 +453,40 @@ static int upload_material(viewer *v) {
     return 0;
 }
 
-static int create_mesh(viewer *v) {
-    if (demo_mesh_sphere(128, 64, &v->mesh) != 0) {
-        fprintf(stderr, "btf-view: out of memory for the sphere\n");
+/* The mesh on the CPU (before the slow material work, so a bad file fails at once). */
+static int load_mesh(viewer *v) {
+    const char *m = v->o.mesh;
+    float *uv = v->o.uv_scale;
+    int given = uv[0] != 0.0f;
+    if (m && !strcmp(m, "sphere")) {
+        if (demo_mesh_sphere(128, 64, &v->mesh) != 0) {
+            fprintf(stderr, "btf-view: out of memory for the sphere\n");
+            return 1;
+        }
+        v->s.mesh_name = "sphere";
+        /* btf-demo's tiling: 4 tiles along v, twice that along u (texels stay square). */
+        v->uv_scale[0] = given ? uv[0] : 8.0f;
+        v->uv_scale[1] = given ? uv[1] : 4.0f;
+        return 0;
+    }
+    const char *path = m ? m : demo_mesh_default_path();
+    char why[1024];
+    demo_mesh_import_info ii = {.uv_scale = {1.0f, 1.0f}, .normalise = 1};
+    if (demo_mesh_import(path, &ii, &v->mesh, why, sizeof why) != 0) {
+        fprintf(stderr, "btf-view: --mesh %s\n", why);
         return 1;
     }
-    v->s.mesh_name = "sphere";
-    /* btf-demo's tiling: 4 tiles along v, twice that along u (texels stay square). */
-    v->uv_scale[0] = 8.0f;
-    v->uv_scale[1] = 4.0f;
+    const char *slash = strrchr(path, '/');
+    v->s.mesh_name = slash ? slash + 1 : path;
+    float def = m ? 1.0f : 3.0f; /* the cushion's UVs cover each face once */
+    v->uv_scale[0] = given ? uv[0] : def;
+    v->uv_scale[1] = given ? uv[1] : def;
+    printf("mesh: %s, %u vertices, %u triangles\n", path, v->mesh.n_vertices,
+           v->mesh.n_indices / 3);
+    return 0;
+}
+
+static int create_mesh_buffers(viewer *v) {
     demo_gpu *g = &v->vk.gpu;
     if (demo_buffer_create(g, VK_BUFFER_USAGE_VERTEX_BUFFER_BIT, v->mesh.vertices,
                            v->mesh.n_vertices * sizeof *v->mesh.vertices, &v->vb) != 0 ||
@@ -783,7 +845,7 @@ static int open_window(viewer *v) {
 }
 
 static int setup(viewer *v) {
-    if (init_glfw() != 0 || load_material(v) != 0)
+    if (init_glfw() != 0 || load_mesh(v) != 0 || load_material(v) != 0)
         return 1;
     if (open_window(v) != 0)
         return 1;
@@ -810,7 +872,7 @@ static int setup(viewer *v) {
         fprintf(stderr, "btf-view: btf_vk_context_create: %s\n", btf_vk_strerror(r));
         return 1;
     }
-    if (upload_material(v) != 0 || create_mesh(v) != 0)
+    if (upload_material(v) != 0 || create_mesh_buffers(v) != 0)
         return 1;
     if (view_ui_create(v->win, &v->vk) != 0) {
         fprintf(stderr, "btf-view: ImGui's Vulkan or GLFW backend failed to start\n");
