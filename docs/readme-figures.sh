@@ -8,7 +8,8 @@
 # Parts (times on the shared 2-core development machine, loaded):
 #   images     docs/images: the demo sphere and its raw-data twin, the Fig. 1 / Fig. 4
 #              analogue (figure.png), the synthetic contact sheet, the `btf eval --plot`
-#              plots of wool and loewenkopf, loewenkopf's error maps            (~2 min)
+#              plots of wool and loewenkopf, loewenkopf's error maps, btf-view's
+#              screenshot (docs/viewer-screenshot.sh: xvfb-run)                  (~2 min)
 #   rendering  docs/rendering.md: the variant error table and the device memory table
 #              (btf-demo --bench, 512 x 512), the figure's panel errors, the golden
 #              patch's errors (test_vk_golden)                                     (~1 min)
@@ -109,6 +110,8 @@ if has_part images; then
         --quiet >/dev/null
     "$btf" eval "$lk-per-channel.exr" "$loewenkopf" \
         --error-map "$images/loewenkopf-errors-per-channel.png" --quiet >/dev/null
+    echo "images: btf-view's screenshot (docs/viewer-screenshot.sh, under xvfb-run)"
+    "$root/docs/viewer-screenshot.sh" "$build" >/dev/null
     put_block "$root/README.md" images-stamp <<EOF
 $stamp
 EOF
