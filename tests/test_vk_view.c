@@ -38,6 +38,7 @@ static struct {
     char display[32];
     pid_t xvfb;
     int regenerate;
+    const char *extra; /* one more option for the next run */
 } fx;
 
 static double now_s(void) {
@@ -318,10 +319,16 @@ static int run_view_mesh(const char *mesh, const char *script_text, const char *
     char *out = btf_test_path(fx.dir, name);
     snprintf(name, sizeof name, "%s.err", tag);
     char *err = btf_test_path(fx.dir, name);
-    char *argv[] = {BTF_VIEW_EXE, "procedural", "--dataset", fx.dataset, "--validate", "--size",
-                    "320x240",    "--script",   script,      "--mesh",   (char *)mesh, NULL};
-    if (!mesh)
-        argv[9] = NULL;
+    char *argv[14] = {BTF_VIEW_EXE, "procedural", "--dataset", fx.dataset, "--validate",
+                      "--size",     "320x240",    "--script",  script};
+    int n = 9;
+    if (mesh) {
+        argv[n++] = "--mesh";
+        argv[n++] = (char *)mesh;
+    }
+    if (fx.extra)
+        argv[n++] = (char *)fx.extra;
+    argv[n] = NULL;
     /* Screenshots are named relative to the working folder: the test's. */
     char cwd[4096];
     assert_non_null(getcwd(cwd, sizeof cwd));
@@ -380,22 +387,32 @@ static void test_scripted(void **state) {
                          "15 screenshot resized.png\n"
                          "16 panel on\n"
                          "18 screenshot panel.png\n"
-                         "19 close\n";
+                         "19 panel off\n"
+                         "19 format float16   # a re-upload\n"
+                         "19 filter nearest\n"
+                         "19 variant exact on\n"
+                         "21 screenshot nearest16.png\n"
+                         "22 close\n";
     assert_int_equal(run_view(script, "scripted", fx.display, 240, 0), 0);
     check_golden("start", 320, 240);
     check_golden("orbit_light", 320, 240);
     check_golden("lafortune", 320, 240);
     check_golden("raw", 320, 240);
     check_golden("resized", 400, 300);
+    check_golden("nearest16", 400, 300);
     /* Each step changed the picture (a golden made from a run that ignored
      * them would fail here). */
     double orbit = share_changed("start", "orbit_light");
     double mode = share_changed("orbit_light", "lafortune");
     double raw = share_changed("orbit_light", "raw");
-    printf("  changed pixels: orbit + light %.3f, lafortune %.3f, raw %.3f\n", orbit, mode, raw);
+    double nearest = share_changed("resized", "nearest16");
+    printf("  changed pixels: orbit + light %.3f, lafortune %.3f, raw %.3f, float16 + nearest "
+           "texels + exact %.3f\n",
+           orbit, mode, raw, nearest);
     assert_true(orbit > 0.05);
     assert_true(mode > 0.02);
     assert_true(raw > 0.02);
+    assert_true(nearest > 0.01);
     /* The panel is drawn over the scene in the same pass: what changes when
      * it is shown is a box in the top left corner (ImGui's window, 300 pixels
      * wide at x = 8), the rest of the frame stays the scene's. */
@@ -452,9 +469,20 @@ static void test_bad_mesh(void **state) {
 static void test_close(void **state) {
     (void)state;
     /* No --frames: only the close step ends it. */
+    /* --no-vsync: MAILBOX or IMMEDIATE where the surface offers them. */
     double t0 = now_s();
-    assert_int_equal(run_view("1 close\n", "close", fx.display, 120, 0), 0);
+    fx.extra = "--no-vsync";
+    int rc = run_view("1 close\n", "close", fx.display, 120, 0);
+    fx.extra = NULL;
+    assert_int_equal(rc, 0);
     printf("  closed after %.1f s\n", now_s() - t0);
+    char *out = btf_test_path(fx.dir, "close.out");
+    char *o = slurp(out);
+    assert_non_null(o);
+    assert_true(strstr(o, "mailbox") || strstr(o, "immediate") ||
+                strstr(o, "neither MAILBOX nor IMMEDIATE"));
+    free(o);
+    free(out);
 }
 
 static void test_sigint(void **state) {

@@ -227,6 +227,9 @@ static void choose_present_mode(const view_vk_info *info, view_vk *vk) {
         vk->present_mode = VK_PRESENT_MODE_MAILBOX_KHR;
     else if (immediate)
         vk->present_mode = VK_PRESENT_MODE_IMMEDIATE_KHR;
+    else
+        printf("--no-vsync: the surface offers neither MAILBOX nor IMMEDIATE (%u mode%s): FIFO\n",
+               n, n == 1 ? "" : "s");
 }
 
 /* Subpass 0: HDR colour + depth (libbtf_vk's pass and subpass); subpass 1:
