@@ -69,7 +69,8 @@ typedef struct viewer {
 } viewer;
 
 static void usage(FILE *f) {
-    fprintf(f, "usage: btf-view [MATERIAL.exr|procedural] [--dataset DIR] [--mode MODE]\n"
+    fprintf(f, "usage: btf-view [MATERIAL.exr|procedural] [--mesh FILE|sphere] [--uv-scale U[,V]]\n"
+               "                [--dataset DIR] [--mode proposed|lafortune|raw]\n"
                "                [--format float32|float16|unorm8] [--nearest-texel] [--size WxH]\n"
                "                [--no-vsync] [--device NAME] [--validate]\n"
                "                [--script FILE] [--frames N] [--screenshot FILE.png]\n\n"
