@@ -196,5 +196,8 @@ if(TARGET btf-view)
   target_link_libraries(test_vk_view PRIVATE btf_vk btf_demo_support)
   target_compile_definitions(test_vk_view PRIVATE BTF_VIEW_EXE="$<TARGET_FILE:btf-view>"
     BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+  # The window manager's close button, sent through Xlib (libx11-dev).
+  find_package(X11 REQUIRED)
+  target_link_libraries(test_vk_view PRIVATE X11::X11)
   add_dependencies(test_vk_view btf-view btf)
 endif()

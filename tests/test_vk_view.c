@@ -3,7 +3,8 @@
  * any message fails the run):
  * - a scripted run (orbit, light drag, mode switches, a resize, the panel)
  *   whose screenshots match tests/golden/view/ under TOLERANCE.md's policy;
- * - a `close` step (the window's close) and SIGINT end it cleanly (0, 130);
+ * - the window manager's close (WM_DELETE_WINDOW, sent here through Xlib),
+ *   a `close` step and SIGINT end it cleanly (0, 0, 130);
  * - without a display it says so, names btf-demo, and exits 1.
  * Skips (77) where Xvfb, a Vulkan device or the validation layer is missing.
  * BTF_GOLDEN_REGENERATE=1 rewrites the goldens from this run. */
@@ -20,6 +21,9 @@
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
+
+#include <X11/Xlib.h>
+#include <X11/Xutil.h>
 
 #ifndef BTF_VIEW_EXE
 #error "BTF_VIEW_EXE must name btf-view"
@@ -310,8 +314,13 @@ static char *write_script(const char *name, const char *text) {
 
 /* Runs btf-view procedural --mesh MESH --validate ... --script SCRIPT
  * (MESH NULL: the default, the cushion); returns the exit status. */
+/* What the test does once the run's file `ready.png` exists. */
+typedef enum after_ready { NOTHING = 0, SEND_SIGINT, SEND_DELETE_WINDOW } after_ready;
+
+static void send_delete_window(void);
+
 static int run_view_mesh(const char *mesh, const char *script_text, const char *tag,
-                         const char *display, double timeout_s, int sigint_after_file) {
+                         const char *display, double timeout_s, after_ready after) {
     char name[64];
     snprintf(name, sizeof name, "%s.script", tag);
     char *script = write_script(name, script_text);
@@ -336,16 +345,20 @@ static int run_view_mesh(const char *mesh, const char *script_text, const char *
     pid_t pid = spawn(argv, display, out, err);
     assert_int_equal(chdir(cwd), 0);
     int rc;
-    if (sigint_after_file) {
+    if (after != NOTHING) {
         /* The run is live once its first screenshot is written. */
-        char *ready = shot_path("sigint_ready");
+        char *ready = shot_path("ready");
+        unlink(ready);
         double end = now_s() + timeout_s;
         struct stat st;
         while (stat(ready, &st) != 0 && now_s() < end && waitpid(pid, NULL, WNOHANG) == 0)
             sleep_ms(20);
         assert_int_equal(stat(ready, &st), 0);
         sleep_ms(200);
-        kill(pid, SIGINT);
+        if (after == SEND_SIGINT)
+            kill(pid, SIGINT);
+        else
+            send_delete_window();
         free(ready);
     }
     rc = wait_for(pid, timeout_s);
@@ -364,8 +377,8 @@ static int run_view_mesh(const char *mesh, const char *script_text, const char *
 }
 
 static int run_view(const char *script_text, const char *tag, const char *display, double timeout_s,
-                    int sigint_after_file) {
-    return run_view_mesh("sphere", script_text, tag, display, timeout_s, sigint_after_file);
+                    after_ready after) {
+    return run_view_mesh("sphere", script_text, tag, display, timeout_s, after);
 }
 
 static void test_scripted(void **state) {
@@ -393,7 +406,7 @@ static void test_scripted(void **state) {
                          "19 variant exact on\n"
                          "21 screenshot nearest16.png\n"
                          "22 close\n";
-    assert_int_equal(run_view(script, "scripted", fx.display, 240, 0), 0);
+    assert_int_equal(run_view(script, "scripted", fx.display, 240, NOTHING), 0);
     check_golden("start", 320, 240);
     check_golden("orbit_light", 320, 240);
     check_golden("lafortune", 320, 240);
@@ -448,7 +461,7 @@ static void test_cushion(void **state) {
                          "0 camera 50 90\n"
                          "2 screenshot cushion.png\n"
                          "3 close\n";
-    assert_int_equal(run_view_mesh(NULL, script, "cushion", fx.display, 120, 0), 0);
+    assert_int_equal(run_view_mesh(NULL, script, "cushion", fx.display, 120, NOTHING), 0);
     check_golden("cushion", 320, 240);
 }
 
@@ -457,7 +470,7 @@ static void test_bad_mesh(void **state) {
     (void)state;
     char mesh[1024];
     snprintf(mesh, sizeof mesh, "%s/meshes/bad_no_uvs.obj", getenv("BTF_TEST_DATA"));
-    assert_int_equal(run_view_mesh(mesh, "1 close\n", "badmesh", fx.display, 60, 0), 1);
+    assert_int_equal(run_view_mesh(mesh, "1 close\n", "badmesh", fx.display, 60, NOTHING), 1);
     char *err = btf_test_path(fx.dir, "badmesh.err");
     char *e = slurp(err);
     assert_non_null(e);
@@ -472,7 +485,7 @@ static void test_close(void **state) {
     /* --no-vsync: MAILBOX or IMMEDIATE where the surface offers them. */
     double t0 = now_s();
     fx.extra = "--no-vsync";
-    int rc = run_view("1 close\n", "close", fx.display, 120, 0);
+    int rc = run_view("1 close\n", "close", fx.display, 120, NOTHING);
     fx.extra = NULL;
     assert_int_equal(rc, 0);
     printf("  closed after %.1f s\n", now_s() - t0);
@@ -485,16 +498,62 @@ static void test_close(void **state) {
     free(out);
 }
 
+/* The window whose WM_NAME starts with "btf-view" below w, or 0. */
+static Window find_viewer(Display *d, Window w) {
+    char *name = NULL;
+    if (XFetchName(d, w, &name) && name) {
+        int match = !strncmp(name, "btf-view", 8);
+        XFree(name);
+        if (match)
+            return w;
+    }
+    Window root, parent, *kids = NULL, found = 0;
+    unsigned n = 0;
+    if (!XQueryTree(d, w, &root, &parent, &kids, &n))
+        return 0;
+    for (unsigned i = 0; i < n && !found; ++i)
+        found = find_viewer(d, kids[i]);
+    if (kids)
+        XFree(kids);
+    return found;
+}
+
+/* What a window manager sends when the close button is pressed. */
+static void send_delete_window(void) {
+    Display *d = XOpenDisplay(fx.display);
+    assert_non_null(d);
+    Window w = find_viewer(d, DefaultRootWindow(d));
+    assert_true(w != 0);
+    XEvent ev;
+    memset(&ev, 0, sizeof ev);
+    ev.xclient.type = ClientMessage;
+    ev.xclient.window = w;
+    ev.xclient.message_type = XInternAtom(d, "WM_PROTOCOLS", False);
+    ev.xclient.format = 32;
+    ev.xclient.data.l[0] = (long)XInternAtom(d, "WM_DELETE_WINDOW", False);
+    ev.xclient.data.l[1] = CurrentTime;
+    XSendEvent(d, w, False, NoEventMask, &ev);
+    XFlush(d);
+    XCloseDisplay(d);
+}
+
+/* The close button: the viewer runs until the window manager's close. */
+static void test_window_close(void **state) {
+    (void)state;
+    int rc = run_view("1 screenshot ready.png\n", "wmclose", fx.display, 120, SEND_DELETE_WINDOW);
+    assert_int_equal(rc, 0);
+}
+
 static void test_sigint(void **state) {
     (void)state;
     /* Runs until interrupted: SIGINT once the first screenshot is out. */
-    int rc = run_view("1 screenshot sigint_ready.png\n", "sigint", fx.display, 120, 1);
+    int rc = run_view("1 screenshot ready.png\n", "sigint", fx.display, 120, SEND_SIGINT);
     assert_int_equal(rc, 130);
 }
 
 static void test_no_display(void **state) {
     (void)state;
-    assert_int_equal(run_view("1 close\n", "nodisplay", NULL, 60, 0), 1);
+    assert_int_equal(run_view("1 close\n", "nodisplay", NULL, 60, NOTHING), 1);
     char *err = btf_test_path(fx.dir, "nodisplay.err");
     char *e = slurp(err);
     assert_non_null(e);
@@ -508,7 +567,8 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_no_display), cmocka_unit_test(test_scripted),
         cmocka_unit_test(test_cushion),    cmocka_unit_test(test_bad_mesh),
-        cmocka_unit_test(test_close),      cmocka_unit_test(test_sigint),
+        cmocka_unit_test(test_close),      cmocka_unit_test(test_window_close),
+        cmocka_unit_test(test_sigint),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
