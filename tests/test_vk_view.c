@@ -315,7 +315,7 @@ static char *write_script(const char *name, const char *text) {
 /* Runs btf-view procedural --mesh MESH --validate ... --script SCRIPT
  * (MESH NULL: the default, the cushion); returns the exit status. */
 /* What the test does once the run's file `ready.png` exists. */
-typedef enum after_ready { NOTHING = 0, SEND_SIGINT, SEND_DELETE_WINDOW } after_ready;
+typedef enum after_ready { NOTHING = 0, SEND_SIGINT, SEND_SIGTERM, SEND_DELETE_WINDOW } after_ready;
 
 static void send_delete_window(void);
 
@@ -355,8 +355,8 @@ static int run_view_mesh(const char *mesh, const char *script_text, const char *
             sleep_ms(20);
         assert_int_equal(stat(ready, &st), 0);
         sleep_ms(200);
-        if (after == SEND_SIGINT)
-            kill(pid, SIGINT);
+        if (after == SEND_SIGINT || after == SEND_SIGTERM)
+            kill(pid, after == SEND_SIGINT ? SIGINT : SIGTERM);
         else
             send_delete_window();
         free(ready);
@@ -407,6 +407,14 @@ static void test_scripted(void **state) {
                          "21 screenshot nearest16.png\n"
                          "22 close\n";
     assert_int_equal(run_view(script, "scripted", fx.display, 240, NOTHING), 0);
+    /* The resize went through a swapchain recreation (and the run ended at `close`). */
+    char *outp = btf_test_path(fx.dir, "scripted.out");
+    char *o = slurp(outp);
+    assert_non_null(o);
+    assert_non_null(strstr(o, "22 frames drawn"));
+    assert_null(strstr(o, "recreated 0 times"));
+    free(o);
+    free(outp);
     check_golden("start", 320, 240);
     check_golden("orbit_light", 320, 240);
     check_golden("lafortune", 320, 240);
@@ -546,9 +554,12 @@ static void test_window_close(void **state) {
 
 static void test_sigint(void **state) {
     (void)state;
-    /* Runs until interrupted: SIGINT once the first screenshot is out. */
+    /* Runs until interrupted: SIGINT (then SIGTERM) once the first screenshot is out. */
     int rc = run_view("1 screenshot ready.png\n", "sigint", fx.display, 120, SEND_SIGINT);
     assert_int_equal(rc, 130);
+    /* SIGTERM: the same shutdown, 128 + 15. */
+    rc = run_view("1 screenshot ready.png\n", "sigterm", fx.display, 120, SEND_SIGTERM);
+    assert_int_equal(rc, 143);
 }
 
 static void test_no_display(void **state) {

@@ -1041,6 +1041,9 @@ static int run(viewer *v, const view_script *script) {
         if (v->o.frames && frame >= v->o.frames)
             break;
     }
+    printf("%d frame%s drawn, swapchain recreated %d time%s%s\n", frame, frame == 1 ? "" : "s",
+           v->vk.recreations, v->vk.recreations == 1 ? "" : "s",
+           interrupted ? (interrupted == SIGINT ? ", interrupted (SIGINT)" : ", terminated") : "");
     return 0;
 }
 
