@@ -52,6 +52,7 @@ install(TARGETS btf-demo RUNTIME DESTINATION bin)
 # tests/data/meshes; installed to share/btfkit/meshes): btf-demo and btf-view
 # take their default mesh (cushion.gltf) from there.
 find_package(assimp CONFIG REQUIRED)
+include(GNUInstallDirs)
 target_sources(btf_demo_support PRIVATE src/demo_mesh_import.c)
 target_link_libraries(btf_demo_support PRIVATE assimp::assimp)
 set(BTF_DEMO_MESH_DIR ${PROJECT_SOURCE_DIR}/tests/data/meshes CACHE PATH

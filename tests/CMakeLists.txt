@@ -186,3 +186,11 @@ if(BTF_BUILD_VULKAN)
     BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden" BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
   add_dependencies(test_vk_mesh btf-demo)
 endif()
+if(BTF_BUILD_VULKAN)
+  # demo/minimal-engine built against an install in a temporary prefix, run
+  # offscreen under the validation layer, its pixels checked.
+  add_test(NAME minimal_engine COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_minimal_engine.sh
+    ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/minimal_engine
+    ${CMAKE_COMMAND} ${CMAKE_C_COMPILER})
+  set_tests_properties(minimal_engine PROPERTIES LABELS consumer TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()
