@@ -19,6 +19,24 @@ die() { echo "test_minimal_engine: FAIL: $*" >&2; exit 1; }
 rm -rf "$work"
 mkdir -p "$work"
 prefix=$work/prefix
+
+# docs/integration.md walks through the program: each of its ```c blocks
+# (```cmake blocks) is an excerpt of minimal_engine.c (CMakeLists.txt), its
+# lines in the file's order, "..." where lines are left out.
+awk -v src="$src/demo/minimal-engine" '
+    function load(file,   n, line) { n = 0; while ((getline line < file) > 0) { sub(/^ +/, "", line); L[file, ++n] = line } N[file] = n; close(file) }
+    BEGIN { c = src "/minimal_engine.c"; k = src "/CMakeLists.txt"; load(c); load(k) }
+    /^```c$/ { f = c; pos = 0; next }
+    /^```cmake$/ { f = k; pos = 0; next }
+    /^```/ { f = ""; next }
+    f != "" {
+        line = $0; sub(/^ +/, "", line)
+        if (line == "..." || line == "") next
+        for (p = pos + 1; p <= N[f] && L[f, p] != line; p++) {}
+        if (p > N[f]) { printf "docs/integration.md:%d: not in %s (in order): %s\n", NR, f, $0; bad = 1 }
+        else pos = p
+    }
+    END { exit bad }' "$src/docs/integration.md" || die "docs/integration.md quotes lines the example does not have"
 "$cmake" --install "$build" --prefix "$prefix" > "$work/install.log" ||
     { cat "$work/install.log" >&2; die "cmake --install"; }
 [ -e "$prefix/share/btfkit/meshes/cushion.gltf" ] || die "the cushion mesh is not installed"
