@@ -1,5 +1,5 @@
 /* demo_mesh_import (demo/src/demo_mesh_import.c) on the project's own meshes
- * (tests/data/meshes, made by make_meshes.py): OBJ and glTF give the same
+ * (tests/data/meshes, made by make_meshes.py): OBJ, PLY and glTF give the same
  * surface and the same UVs in btf_vk's convention; generated tangents follow
  * the file's (MikkTSpace's convention: +u, w sign); a mirrored-UV twin has
  * w = -1; a node transform with non-uniform scale is applied to positions,
@@ -142,6 +142,25 @@ static void test_obj_and_gltf_agree(void **state) {
 /* The twin is the cushion mirrored in x with the same UVs: w = -1 everywhere,
  * from the file's tangents (glTF) and generated (OBJ) alike, and its frame
  * is the mirror image of the original's. */
+/* PLY (s, t with v up, like OBJ) gives the OBJ's mesh. */
+static void test_ply(void **state) {
+    (void)state;
+    demo_mesh obj, ply;
+    load("cushion.obj", NULL, &obj);
+    load("cushion.ply", NULL, &ply);
+    check_frames(&ply);
+    check_cushion_uvs(&ply);
+    assert_int_equal(ply.n_indices, obj.n_indices);
+    for (uint32_t k = 0; k < ply.n_vertices; k++) {
+        const btf_vk_vertex *o = match(&obj, &ply.vertices[k], 1e-5f);
+        assert_non_null(o);
+        assert_true(dot3(o->normal, ply.vertices[k].normal) > 0.9999f);
+        assert_true(dot3(o->tangent, ply.vertices[k].tangent) > 0.9999f);
+    }
+    demo_mesh_free(&obj);
+    demo_mesh_free(&ply);
+}
+
 static void test_mirrored_twin(void **state) {
     (void)state;
     demo_mesh a_obj, a_gltf, obj, gltf;
@@ -394,6 +413,7 @@ int main(void) {
     snprintf(mesh_dir, sizeof mesh_dir, "%s/meshes", data ? data : "tests/data");
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_obj_and_gltf_agree),
+        cmocka_unit_test(test_ply),
         cmocka_unit_test(test_mirrored_twin),
         cmocka_unit_test(test_node_transform),
         cmocka_unit_test(test_uv_scale_and_normalise),

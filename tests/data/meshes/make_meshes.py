@@ -97,6 +97,21 @@ def build(mirror, N=N):
                     tris.append(tri)
     return verts, tris
 
+def write_ply(path, verts, tris):
+    """ASCII PLY with per-vertex s, t (v up, as OBJ has it)."""
+    with open(path, "w", newline="\n") as f:
+        f.write("ply\nformat ascii 1.0\ncomment btfkit test mesh, written by "
+                "tests/data/meshes/make_meshes.py\n")
+        f.write("element vertex %d\n" % len(verts))
+        for name in ("x", "y", "z", "nx", "ny", "nz", "s", "t"):
+            f.write("property float %s\n" % name)
+        f.write("element face %d\nproperty list uchar int vertex_indices\nend_header\n"
+                % len(tris))
+        for p, n, _, uv in verts:
+            f.write(" ".join(fmt(c) for c in p + n + (uv[0], 1.0 - uv[1])) + "\n")
+        for tri in tris:
+            f.write("3 %d %d %d\n" % tri)
+
 def fmt(x):
     return "%.6f" % x
 
@@ -203,6 +218,7 @@ def main():
     verts, tris = build(mirror=False)
     twin, twin_tris = build(mirror=True)
     write_obj(os.path.join(out, "cushion.obj"), verts, tris)
+    write_ply(os.path.join(out, "cushion.ply"), verts, tris)
     write_gltf(os.path.join(out, "cushion.gltf"), verts, tris, tangents=True)
     write_gltf(os.path.join(out, "cushion_notangents.gltf"), verts, tris, tangents=False)
     write_obj(os.path.join(out, "cushion_mirrored.obj"), twin, twin_tris)
