@@ -261,28 +261,20 @@ static const char *mesh_name(const struct aiMesh *m) {
     return m->mName.length ? m->mName.data : "(unnamed)";
 }
 
-/* out = a * b for assimp's row-major 4x4 matrices (as float[16], row-major). */
-static void mat_mul(const float a[16], const float b[16], float out[16]) {
-    float r[16];
-    for (int i = 0; i < 4; i++)
-        for (int j = 0; j < 4; j++) {
-            float s = 0.0f;
-            for (int k = 0; k < 4; k++)
-                s += a[4 * i + k] * b[4 * k + j];
-            r[4 * i + j] = s;
-        }
-    memcpy(out, r, sizeof r);
-}
-
+/* assimp's row-major 4x4 as a column-major float[16] (demo_mat4_* and
+ * btf_vk's layout): element (row r, column c) at [4 c + r]. */
 static void mat_from_ai(const struct aiMatrix4x4 *m, float out[16]) {
-    const float r[16] = {m->a1, m->a2, m->a3, m->a4, m->b1, m->b2, m->b3, m->b4,
-                         m->c1, m->c2, m->c3, m->c4, m->d1, m->d2, m->d3, m->d4};
+    const float r[16] = {m->a1, m->b1, m->c1, m->d1, m->a2, m->b2, m->c2, m->d2,
+                         m->a3, m->b3, m->c3, m->d3, m->a4, m->b4, m->c4, m->d4};
     memcpy(out, r, sizeof r);
 }
 
-/* The inverse transpose of m's upper 3x3 (row-major) into n; 0 if singular. */
+/* The inverse transpose of m's upper 3x3 into n (row-major 3x3); 0 if singular. */
 static int normal_matrix(const float m[16], float n[9]) {
-    float a = m[0], b = m[1], c = m[2], d = m[4], e = m[5], f = m[6], g = m[8], h = m[9], i = m[10];
+#define E(r, c) m[4 * (c) + (r)]
+    float a = E(0, 0), b = E(0, 1), c = E(0, 2), d = E(1, 0), e = E(1, 1), f = E(1, 2), g = E(2, 0),
+          h = E(2, 1), i = E(2, 2);
+#undef E
     float A = e * i - f * h, B = -(d * i - f * g), C = d * h - e * g;
     float det = a * A + b * B + c * C;
     if (!(fabsf(det) > 1e-30f) || !isfinite(det))
@@ -304,13 +296,13 @@ static int normal_matrix(const float m[16], float n[9]) {
 
 static void xform_point(const float m[16], const struct aiVector3D *p, float out[3]) {
     for (int r = 0; r < 3; r++)
-        out[r] = m[4 * r] * p->x + m[4 * r + 1] * p->y + m[4 * r + 2] * p->z + m[4 * r + 3];
+        out[r] = m[r] * p->x + m[4 + r] * p->y + m[8 + r] * p->z + m[12 + r];
 }
 
 static void xform_dir(const float m[16], const float d[3], float out[3]) {
     float r[3];
     for (int k = 0; k < 3; k++)
-        r[k] = m[4 * k] * d[0] + m[4 * k + 1] * d[1] + m[4 * k + 2] * d[2];
+        r[k] = m[k] * d[0] + m[4 + k] * d[1] + m[8 + k] * d[2];
     memcpy(out, r, sizeof r);
 }
 
@@ -515,7 +507,7 @@ static int add_node(import_ctx *c, const struct aiNode *node, const float parent
     }
     float local[16], world[16];
     mat_from_ai(&node->mTransformation, local);
-    mat_mul(parent, local, world);
+    demo_mat4_mul(parent, local, world);
     for (unsigned i = 0; i < node->mNumMeshes; i++) {
         unsigned mi = node->mMeshes[i];
         if (mi >= c->scene->mNumMeshes) {
@@ -621,7 +613,8 @@ int demo_mesh_import(const char *path, const demo_mesh_import_info *info, demo_m
     }
     import_ctx c = {
         .path = path, .info = info, .scene = scene, .out = out, .err = err, .err_size = err_size};
-    float identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+    float identity[16];
+    demo_mat4_identity(identity);
     if (rc == 0)
         rc = add_node(&c, scene->mRootNode, identity, 0);
     if (rc == 0 && out->n_indices == 0) {
