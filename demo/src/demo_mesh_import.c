@@ -219,6 +219,7 @@ int demo_mesh_generate_tangents(demo_mesh *mesh) {
     for (uint32_t k = 0; k < nv; k++) {
         int plus = used[2 * (size_t)k], minus = used[2 * (size_t)k + 1];
         for (int s = 0; s < 2; s++) {
+            /* A vertex of no signed triangle gets s = 0: any tangent, w = +1. */
             if (s == 0 && !plus && minus)
                 continue; /* the vertex itself carries the w = -1 side below */
             if (s == 1 && !minus)
@@ -231,11 +232,6 @@ int demo_mesh_generate_tangents(demo_mesh *mesh) {
                 any_perpendicular(p->normal, t); /* degenerate UVs: any tangent will do */
             memcpy(p->tangent, t, sizeof t);
             p->tangent[3] = s ? -1.0f : 1.0f;
-        }
-        if (!plus && !minus) { /* used by no triangle */
-            btf_vk_vertex *p = &mesh->vertices[k];
-            any_perpendicular(p->normal, p->tangent);
-            p->tangent[3] = 1.0f;
         }
     }
     mesh->n_vertices = nv + (uint32_t)extra;
