@@ -3,6 +3,7 @@
  * measured data itself (--mode raw); the paper's comparison figure
  * (--figure); and the render benchmark (--bench). */
 #include "demo_app.h"
+#include "demo_mesh_import.h"
 
 #include "btf/btf_image.h"
 
@@ -80,7 +81,7 @@ static void usage(FILE *f) {
         "the unit sphere; it needs UVs; its tangents are used when it has them and\n"
         "generated (MikkTSpace convention) otherwise. --uv-scale U[,V] multiplies its\n"
         "UVs (default 1: the file's own; --tiles is for the sphere and the patch).\n"
-        "btfkit's own cushion is " BTF_DEMO_MESH_DIR "/cushion.gltf.\n"
+        "btfkit's own cushion is %s.\n"
         "--quiet prints nothing but errors (and --json output).\n\n"
         "examples:\n"
         "  btf-demo --out sphere.png                     the default wool sphere\n"
@@ -89,7 +90,8 @@ static void usage(FILE *f) {
         "  btf-demo --figure figure.png                  measured / 1-lobe / proposed\n"
         "  btf-demo --mesh cushion.gltf --uv-scale 3 --out cushion.png   on a mesh\n"
         "  btf-demo --bench --size 512 --frames 10 --json\n\n"
-        "Exit codes: 0 success, 1 runtime error, 2 usage error.\n");
+        "Exit codes: 0 success, 1 runtime error, 2 usage error.\n",
+        demo_mesh_default_path());
 }
 
 static int parse_int(const char *s, int lo, int hi, int *out) {
