@@ -20,14 +20,16 @@ rm -rf "$work"
 mkdir -p "$work"
 prefix=$work/prefix
 
-# docs/integration.md walks through the program: each of its ```c blocks
-# (```cmake blocks) is an excerpt of minimal_engine.c (CMakeLists.txt), its
-# lines in the file's order, "..." where lines are left out.
+# docs/integration.md walks through the program: each ```c block of its
+# numbered sections ("## 1. ...") and the ```cmake block of "## Build and run
+# it" is an excerpt of minimal_engine.c (CMakeLists.txt), its lines in the
+# file's order, "..." where lines are left out.
 awk -v src="$src/demo/minimal-engine" '
     function load(file,   n, line) { n = 0; while ((getline line < file) > 0) { sub(/^ +/, "", line); L[file, ++n] = line } N[file] = n; close(file) }
     BEGIN { c = src "/minimal_engine.c"; k = src "/CMakeLists.txt"; load(c); load(k) }
-    /^```c$/ { f = c; pos = 0; next }
-    /^```cmake$/ { f = k; pos = 0; next }
+    /^## / { walk = ($0 ~ /^## [0-9]+\. / || $0 == "## Build and run it") }
+    /^```c$/ { f = walk ? c : ""; pos = 0; next }
+    /^```cmake$/ { f = walk ? k : ""; pos = 0; next }
     /^```/ { f = ""; next }
     f != "" {
         line = $0; sub(/^ +/, "", line)
