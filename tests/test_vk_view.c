@@ -113,6 +113,17 @@ static void print_file(const char *label, const char *path) {
     free(t);
 }
 
+/* The text a run wrote: TAG.out (stdout) or TAG.err (stderr) in the test folder. */
+static char *run_output(const char *tag, const char *ext) {
+    char name[96];
+    snprintf(name, sizeof name, "%s.%s", tag, ext);
+    char *path = btf_test_path(fx.dir, name);
+    char *text = slurp(path);
+    free(path);
+    assert_non_null(text);
+    return text;
+}
+
 static int in_path(const char *exe) {
     const char *p = getenv("PATH");
     char buf[4096];
@@ -408,13 +419,10 @@ static void test_scripted(void **state) {
                          "22 close\n";
     assert_int_equal(run_view(script, "scripted", fx.display, 240, NOTHING), 0);
     /* The resize went through a swapchain recreation (and the run ended at `close`). */
-    char *outp = btf_test_path(fx.dir, "scripted.out");
-    char *o = slurp(outp);
-    assert_non_null(o);
+    char *o = run_output("scripted", "out");
     assert_non_null(strstr(o, "22 frames drawn"));
     assert_null(strstr(o, "recreated 0 times"));
     free(o);
-    free(outp);
     check_golden("start", 320, 240);
     check_golden("orbit_light", 320, 240);
     check_golden("lafortune", 320, 240);
@@ -479,12 +487,9 @@ static void test_bad_mesh(void **state) {
     char mesh[1024];
     snprintf(mesh, sizeof mesh, "%s/meshes/bad_no_uvs.obj", getenv("BTF_TEST_DATA"));
     assert_int_equal(run_view_mesh(mesh, "1 close\n", "badmesh", fx.display, 60, NOTHING), 1);
-    char *err = btf_test_path(fx.dir, "badmesh.err");
-    char *e = slurp(err);
-    assert_non_null(e);
+    char *e = run_output("badmesh", "err");
     assert_non_null(strstr(e, "bad_no_uvs.obj"));
     free(e);
-    free(err);
 }
 
 static void test_close(void **state) {
@@ -497,13 +502,10 @@ static void test_close(void **state) {
     fx.extra = NULL;
     assert_int_equal(rc, 0);
     printf("  closed after %.1f s\n", now_s() - t0);
-    char *out = btf_test_path(fx.dir, "close.out");
-    char *o = slurp(out);
-    assert_non_null(o);
+    char *o = run_output("close", "out");
     assert_true(strstr(o, "mailbox") || strstr(o, "immediate") ||
                 strstr(o, "neither MAILBOX nor IMMEDIATE"));
     free(o);
-    free(out);
 }
 
 /* The window whose WM_NAME starts with "btf-view" below w, or 0. */
@@ -565,13 +567,10 @@ static void test_sigint(void **state) {
 static void test_no_display(void **state) {
     (void)state;
     assert_int_equal(run_view("1 close\n", "nodisplay", NULL, 60, NOTHING), 1);
-    char *err = btf_test_path(fx.dir, "nodisplay.err");
-    char *e = slurp(err);
-    assert_non_null(e);
+    char *e = run_output("nodisplay", "err");
     assert_non_null(strstr(e, "no display"));
     assert_non_null(strstr(e, "btf-demo"));
     free(e);
-    free(err);
 }
 
 int main(void) {
