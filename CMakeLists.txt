@@ -46,9 +46,10 @@ find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(OpenEXR CONFIG REQUIRED)
 # tests/headers also compiles the public headers as C++ where a C++ compiler
-# exists (nothing else is C++). The language has to be enabled before the
-# first target: OpenEXR's imported targets carry C++ compile features.
-if(BTF_BUILD_TESTS)
+# exists, and btf-view's Dear ImGui glue (demo/src/view/view_ui.cpp) is C++;
+# nothing else is. The language has to be enabled before the first target:
+# OpenEXR's imported targets carry C++ compile features.
+if(BTF_BUILD_TESTS OR BTF_BUILD_VULKAN)
   include(CheckLanguage)
   check_language(CXX)
   if(CMAKE_CXX_COMPILER)

@@ -7,14 +7,10 @@ find_package(PkgConfig QUIET)
 if(PkgConfig_FOUND)
   pkg_check_modules(IMGUI QUIET IMPORTED_TARGET imgui)
 endif()
-if(NOT CMAKE_CXX_COMPILER)
-  include(CheckLanguage)
-  check_language(CXX)
-  if(CMAKE_CXX_COMPILER)
-    enable_language(CXX)
-  endif()
-endif()
-if(NOT (glfw3_FOUND AND IMGUI_FOUND AND CMAKE_CXX_COMPILER))
+# C++ is enabled by the top CMakeLists.txt where a compiler exists (it must
+# be before the first target).
+get_property(view_languages GLOBAL PROPERTY ENABLED_LANGUAGES)
+if(NOT (glfw3_FOUND AND IMGUI_FOUND AND "CXX" IN_LIST view_languages))
   message(STATUS "btf-view not built: needs GLFW 3.3 (libglfw3-dev), Dear ImGui "
     "(libimgui-dev) and a C++ compiler")
   return()

@@ -70,8 +70,10 @@ static int check_word(const view_step *st, const char *w) {
     case VIEW_STEP_POINT:
         list = onoff;
         break;
-    default:
-        return 1; /* screenshot: a file name */
+    default: { /* screenshot: a PNG file name */
+        size_t n = strlen(w);
+        return n > 4 && (!strcmp(w + n - 4, ".png") || !strcmp(w + n - 4, ".PNG"));
+    }
     }
     for (int i = 0; list[i]; ++i)
         if (!strcmp(w, list[i]))
@@ -115,7 +117,11 @@ static int parse_line(const char *path, int line, char *text, view_step *st) {
         if (i >= n)
             return bad(path, line, "missing the name after", tok[1]);
         if (!check_word(st, tok[i]))
-            return bad(path, line, "unknown value", tok[i]);
+            return bad(path, line,
+                       st->kind == VIEW_STEP_SCREENSHOT ? "screenshot writes PNG: name the file "
+                                                          "*.png, not"
+                                                        : "unknown value",
+                       tok[i]);
         snprintf(st->name, sizeof st->name, "%s", tok[i]);
         st->on = !strcmp(tok[i], "on");
         ++i;
