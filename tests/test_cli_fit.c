@@ -309,7 +309,11 @@ static void test_unwritable_output_fails_before_fitting(void **state) {
     char *err = read_text(logbase, "stderr");
     print_message("%s (after %.2fs)", err, dt);
     assert_non_null(strstr(err, out)); /* names the path */
-    assert_null(strstr(err, "view"));  /* before any view was loaded */
+    /* Before any view was loaded: no "view N" progress or error. Looked for
+     * after the path, which may itself contain "view" (a checkout named so). */
+    const char *after_path = strstr(err, out) + strlen(out);
+    assert_null(strstr(after_path, "view "));
+    assert_null(strstr(after_path, "views"));
     free(err);
     free(out);
 }
