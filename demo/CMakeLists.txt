@@ -52,6 +52,7 @@ install(TARGETS btf-demo RUNTIME DESTINATION bin)
 # tests/data/meshes; installed to share/btfkit/meshes): btf-demo and btf-view
 # take their default mesh (cushion.gltf) from there.
 find_package(assimp CONFIG REQUIRED)
+include(GNUInstallDirs)
 target_sources(btf_demo_support PRIVATE src/demo_mesh_import.c)
 target_link_libraries(btf_demo_support PRIVATE assimp::assimp)
 set(BTF_DEMO_MESH_DIR ${PROJECT_SOURCE_DIR}/tests/data/meshes CACHE PATH
@@ -62,3 +63,6 @@ target_compile_definitions(btf_demo_support PUBLIC
   BTF_DEMO_MESH_INSTALL_DIR="${CMAKE_INSTALL_PREFIX}/${BTF_DEMO_MESH_INSTALL_DIR}")
 install(FILES ${BTF_DEMO_MESH_DIR}/cushion.gltf ${BTF_DEMO_MESH_DIR}/cushion.obj
   DESTINATION ${BTF_DEMO_MESH_INSTALL_DIR})
+
+# btf-view, the interactive viewer: demo/src/view/CMakeLists.txt.
+add_subdirectory(src/view)

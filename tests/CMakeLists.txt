@@ -189,3 +189,23 @@ if(BTF_BUILD_VULKAN)
     BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden" BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
   add_dependencies(test_vk_mesh btf-demo)
 endif()
+if(BTF_BUILD_VULKAN)
+  # demo/minimal-engine built against an install in a temporary prefix, run
+  # offscreen under the validation layer, its pixels checked.
+  add_test(NAME minimal_engine COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_minimal_engine.sh
+    ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/minimal_engine
+    ${CMAKE_COMMAND} ${CMAKE_C_COMPILER})
+  set_tests_properties(minimal_engine PROPERTIES LABELS consumer TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()
+# btf-view under Xvfb (started by the test) with the validation layer: a
+# scripted run against tests/golden/view, the close step, SIGINT, no display.
+if(TARGET btf-view)
+  btf_add_test(vk_view TIMEOUT 600)
+  target_link_libraries(test_vk_view PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_view PRIVATE BTF_VIEW_EXE="$<TARGET_FILE:btf-view>"
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+  # The window manager's close button, sent through Xlib (libx11-dev).
+  find_package(X11 REQUIRED)
+  target_link_libraries(test_vk_view PRIVATE X11::X11)
+  add_dependencies(test_vk_view btf-view btf)
+endif()
