@@ -34,6 +34,9 @@ add_library(btf_fit
   src/material/material_file.c
   src/reference/reference.c
   src/reference/metrics.c
+  src/compress/compress_features.c
+  src/compress/compress.c
+  src/compress/compress_mip.c
   src/synth/synth.c
   src/synth/synth_materials.c
   src/synth/synth_render.c

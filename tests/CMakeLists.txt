@@ -61,6 +61,7 @@ target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCor
 target_compile_definitions(test_image PRIVATE
   BTF_TEST_IMAGE_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/image")
 btf_add_test(material)
+btf_add_test(compress)
 # `btf info` on a material is tested in-process, so its source joins the test.
 target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_material.c
   ${PROJECT_SOURCE_DIR}/fit/tools/cli.c)

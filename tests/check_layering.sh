@@ -20,7 +20,7 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
 # 1. The top level of fit/src.
-allowed=" core dataset fit image material model reference sampling synth "
+allowed=" compress core dataset fit image material model reference sampling synth "
 for entry in "$src"/fit/src/*; do
     name=$(basename "$entry")
     if [ ! -d "$entry" ] || [[ "$allowed" != *" $name "* ]]; then
@@ -83,7 +83,7 @@ for d in fit/tools demo/src tests/consumer; do
     while IFS= read -r line; do
         echo "FAIL: $line includes a private header of fit/src"
         fail=1
-    done < <(grep -rnE '^#include "(core|image|dataset|sampling|model|fit|material|reference|synth)/' \
+    done < <(grep -rnE '^#include "(core|image|dataset|sampling|model|fit|material|reference|compress|synth)/' \
                  "$src/$d" --include='*.[ch]' --include='*.cpp' | sed "s|^$src/||")
 done
 

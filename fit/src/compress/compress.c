@@ -1,0 +1,1134 @@
+/* btf_material_compress (btf_compress.h has the method): appearance
+ * features, tree-structured splitting and Lloyd passes per index map, then per
+ * view the fit of every codebook entry over its members and the refit of the
+ * polynomial remap. */
+#include "btf/btf_compress.h"
+#include "compress/compress_internal.h"
+#include "core/internal.h"
+#include "core/parallel.h"
+#include "fit/remap_internal.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+#define LLOYD_PASSES     3
+#define LLOYD_CANDIDATES 8
+#define LLOYD_MAX_K      2048
+#define SPLIT_ITERATIONS 8
+#define PCA_SAMPLES      4096
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* ---- the work of one compression ---- */
+
+typedef struct cz {
+    const btf_material *in;
+    btf_material *out;
+    const btf_compress_info *info;
+    btf_allocator a;
+    int threads;
+    int K;  /* asked for */
+    int iv; /* index views */
+    size_t N;
+    int maps;
+    int *map_k;   /* clusters per map */
+    int **medoid; /* [map][entry]: texel nearest the entry's centroid */
+    double progress_lo, progress_span;
+    int steps_done, steps;
+} cz;
+
+static void report(cz *z) {
+    if (z->info->progress)
+        z->info->progress(z->info->progress_user,
+                          z->progress_lo + z->progress_span * (double)z->steps_done /
+                                               (double)(z->steps > 0 ? z->steps : 1));
+}
+
+/* ---- features of every texel of one map, projected ---- */
+
+typedef struct texel_ctx {
+    const btf_material *m;
+    size_t t;
+} texel_ctx;
+
+static const float *texel_params_fn(const void *ctx, int view, int channel) {
+    const texel_ctx *c = ctx;
+    return btf_material_texel_params(c->m, view, c->t, channel);
+}
+
+typedef struct project_job {
+    const btf_material *m;
+    const btf__cz_features *f;
+    const double *mean, *basis;
+    int dims;
+    size_t N;
+    float *z; /* N x dims */
+    int bad;  /* a non-finite feature */
+} project_job;
+
+static int project_worker(void *ctx, int w, int n) {
+    project_job *j = ctx;
+    size_t b, e;
+    btf__parallel_range(j->N, w, n, &b, &e);
+    float feat[BTF__CZ_MAX_FEATURES];
+    for (size_t t = b; t < e; t++) {
+        texel_ctx tc = {j->m, t};
+        btf__cz_features_eval(j->m, j->f, texel_params_fn, &tc, feat);
+        for (int k = 0; k < j->f->count; k++)
+            if (!isfinite(feat[k]))
+                return 1;
+        for (int d = 0; d < j->dims; d++) {
+            const double *q = j->basis + (size_t)d * j->f->count;
+            double s = 0.0;
+            for (int k = 0; k < j->f->count; k++)
+                s += q[k] * (feat[k] - j->mean[k]);
+            j->z[t * (size_t)j->dims + d] = (float)s;
+        }
+    }
+    return 0;
+}
+
+/* ---- tree-structured splitting ---- */
+
+typedef struct cluster {
+    size_t start, count; /* range of perm */
+    double sse;          /* < 0: cannot be split */
+} cluster;
+
+typedef struct heap {
+    int *item;
+    int n;
+    const cluster *cl;
+} heap;
+
+static bool heap_less(const heap *h, int a, int b) { /* a before b */
+    double sa = h->cl[a].sse, sb = h->cl[b].sse;
+    return sa > sb || (sa == sb && a < b);
+}
+
+static void heap_push(heap *h, int c) {
+    int i = h->n++;
+    h->item[i] = c;
+    while (i > 0) {
+        int p = (i - 1) / 2;
+        if (!heap_less(h, h->item[i], h->item[p]))
+            break;
+        int t = h->item[i];
+        h->item[i] = h->item[p];
+        h->item[p] = t;
+        i = p;
+    }
+}
+
+static int heap_pop(heap *h) {
+    int top = h->item[0];
+    h->item[0] = h->item[--h->n];
+    int i = 0;
+    for (;;) {
+        int l = 2 * i + 1, r = l + 1, best = i;
+        if (l < h->n && heap_less(h, h->item[l], h->item[best]))
+            best = l;
+        if (r < h->n && heap_less(h, h->item[r], h->item[best]))
+            best = r;
+        if (best == i)
+            break;
+        int t = h->item[i];
+        h->item[i] = h->item[best];
+        h->item[best] = t;
+        i = best;
+    }
+    return top;
+}
+
+static double dist2(const float *a, const float *b, int d) {
+    double s = 0.0;
+    for (int k = 0; k < d; k++) {
+        double x = (double)a[k] - (double)b[k];
+        s += x * x;
+    }
+    return s;
+}
+
+static double dist2d(const float *a, const double *b, int d) {
+    double s = 0.0;
+    for (int k = 0; k < d; k++) {
+        double x = (double)a[k] - b[k];
+        s += x * x;
+    }
+    return s;
+}
+
+/* mean and squared error of the members perm[start .. start + count) */
+static double range_stats(const float *z, int d, const int *perm, size_t count, double *mean) {
+    for (int k = 0; k < d; k++)
+        mean[k] = 0.0;
+    for (size_t i = 0; i < count; i++)
+        for (int k = 0; k < d; k++)
+            mean[k] += z[(size_t)perm[i] * d + k];
+    for (int k = 0; k < d; k++)
+        mean[k] /= (double)count;
+    double sse = 0.0;
+    for (size_t i = 0; i < count; i++)
+        sse += dist2d(z + (size_t)perm[i] * d, mean, d);
+    return sse;
+}
+
+/* Splits perm[0 .. count) in place into two non-empty halves by 2-means;
+ * returns the size of the first, or 0 when the members cannot be told apart. */
+static size_t split_range(const float *z, int d, int *perm, int *tmp, unsigned char *side,
+                          size_t count, uint64_t seed) {
+    uint64_t s = btf__cz_mix(seed);
+    size_t r = (size_t)(s % count);
+    const float *pr = z + (size_t)perm[r] * d;
+    size_t ia = r;
+    double best = -1.0;
+    for (size_t i = 0; i < count; i++) {
+        double e = dist2(z + (size_t)perm[i] * d, pr, d);
+        if (e > best) {
+            best = e;
+            ia = i;
+        }
+    }
+    size_t ib = ia;
+    best = -1.0;
+    const float *pa = z + (size_t)perm[ia] * d;
+    for (size_t i = 0; i < count; i++) {
+        double e = dist2(z + (size_t)perm[i] * d, pa, d);
+        if (e > best) {
+            best = e;
+            ib = i;
+        }
+    }
+    if (!(best > 0.0))
+        return 0;
+    double ca[BTF__CZ_DIMS], cb[BTF__CZ_DIMS];
+    for (int k = 0; k < d; k++) {
+        ca[k] = z[(size_t)perm[ia] * d + k];
+        cb[k] = z[(size_t)perm[ib] * d + k];
+    }
+    size_t na = 0;
+    for (int it = 0; it < SPLIT_ITERATIONS; it++) {
+        double sa[BTF__CZ_DIMS] = {0}, sb[BTF__CZ_DIMS] = {0};
+        size_t nna = 0, changed = 0;
+        for (size_t i = 0; i < count; i++) {
+            const float *p = z + (size_t)perm[i] * d;
+            unsigned char to = dist2d(p, ca, d) <= dist2d(p, cb, d) ? 0 : 1;
+            if (it == 0 || to != side[i])
+                changed++;
+            side[i] = to;
+            double *acc = to ? sb : sa;
+            for (int k = 0; k < d; k++)
+                acc[k] += p[k];
+            nna += !to;
+        }
+        na = nna;
+        if (na == 0 || na == count)
+            return 0;
+        for (int k = 0; k < d; k++) {
+            ca[k] = sa[k] / (double)na;
+            cb[k] = sb[k] / (double)(count - na);
+        }
+        if (!changed)
+            break;
+    }
+    /* stable partition by side */
+    size_t ja = 0, jb = na;
+    for (size_t i = 0; i < count; i++)
+        tmp[side[i] ? jb++ : ja++] = perm[i];
+    memcpy(perm, tmp, count * sizeof *perm);
+    return na;
+}
+
+typedef struct assign_job {
+    const float *z;
+    int d;
+    size_t N;
+    const float *cent; /* K x d */
+    const int *cand;   /* K x LLOYD_CANDIDATES */
+    int ncand;
+    int *assign;
+} assign_job;
+
+static int assign_worker(void *ctx, int w, int n) {
+    assign_job *j = ctx;
+    size_t b, e;
+    btf__parallel_range(j->N, w, n, &b, &e);
+    for (size_t t = b; t < e; t++) {
+        const float *p = j->z + t * (size_t)j->d;
+        int cur = j->assign[t];
+        int best = cur;
+        double bd = dist2(p, j->cent + (size_t)cur * j->d, j->d);
+        for (int i = 0; i < j->ncand; i++) {
+            int c = j->cand[(size_t)cur * j->ncand + i];
+            if (c == cur)
+                continue;
+            double e2 = dist2(p, j->cent + (size_t)c * j->d, j->d);
+            if (e2 < bd || (e2 == bd && c < best)) {
+                bd = e2;
+                best = c;
+            }
+        }
+        j->assign[t] = best;
+    }
+    return 0;
+}
+
+/* Clusters map g's texels: out->indices[g] and z->medoid[g], z->map_k[g]. */
+static btf_result cluster_map(cz *z, int g, int K, btf_error *err) {
+    const btf_material *m = z->in;
+    size_t N = z->N;
+    int v0 = g * z->iv, nv = m->n_views - v0 < z->iv ? m->n_views - v0 : z->iv;
+    btf__cz_features f;
+    btf__cz_features_choose(m, v0, nv, &f);
+    int dims = f.count < BTF__CZ_DIMS ? f.count : BTF__CZ_DIMS;
+
+    btf_result r = BTF_OK;
+    size_t stride = N > PCA_SAMPLES ? N / PCA_SAMPLES : 1;
+    size_t ns = (N + stride - 1) / stride;
+    float *sample = btf__calloc(&z->a, ns * (size_t)f.count, sizeof(float));
+    float *zz = btf__calloc(&z->a, N * (size_t)dims, sizeof(float));
+    int *perm = btf__calloc(&z->a, N, sizeof(int));
+    int *tmp = btf__calloc(&z->a, N, sizeof(int));
+    int *assign = btf__calloc(&z->a, N, sizeof(int));
+    unsigned char *side = btf__calloc(&z->a, N, 1);
+    cluster *cl = btf__calloc(&z->a, (size_t)K, sizeof *cl);
+    int *hitem = btf__calloc(&z->a, (size_t)K + 1, sizeof(int));
+    float *cent = btf__calloc(&z->a, (size_t)K * (size_t)dims, sizeof(float));
+    double *sums = btf__calloc(&z->a, (size_t)K * (size_t)dims, sizeof(double));
+    size_t *counts = btf__calloc(&z->a, (size_t)K, sizeof(size_t));
+    int *remap_id = btf__calloc(&z->a, (size_t)K, sizeof(int));
+    int *medoid = btf__calloc(&z->a, (size_t)K, sizeof(int));
+    double *mbest = btf__calloc(&z->a, (size_t)K, sizeof(double));
+    int *cand = NULL;
+    double mean[BTF__CZ_MAX_FEATURES], basis[BTF__CZ_DIMS * BTF__CZ_MAX_FEATURES];
+    if (!sample || !zz || !perm || !tmp || !assign || !side || !cl || !hitem || !cent || !sums ||
+        !counts || !remap_id || !medoid || !mbest) {
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory clustering map %d", g);
+        goto done;
+    }
+    for (size_t i = 0; i < ns; i++) {
+        texel_ctx tc = {m, i * stride};
+        btf__cz_features_eval(m, &f, texel_params_fn, &tc, sample + i * (size_t)f.count);
+    }
+    btf__cz_pca(sample, NULL, ns, f.count, dims, z->info->seed + (uint64_t)g, mean, basis);
+    project_job pj = {m, &f, mean, basis, dims, N, zz, 0};
+    if (btf__parallel_for(z->threads, project_worker, &pj) != 0) {
+        r = btf__fail(err, BTF_ERROR_BAD_VALUE,
+                      "compress: a parameter of views %d to %d is not finite", v0, v0 + nv - 1);
+        goto done;
+    }
+
+    /* tree-structured splitting */
+    for (size_t t = 0; t < N; t++)
+        perm[t] = (int)t;
+    double cm[BTF__CZ_DIMS];
+    int nc = 1;
+    cl[0].start = 0;
+    cl[0].count = N;
+    cl[0].sse = range_stats(zz, dims, perm, N, cm);
+    if (!(cl[0].sse > 0.0) || N < 2)
+        cl[0].sse = -1.0;
+    heap h = {hitem, 0, cl};
+    if (cl[0].sse >= 0.0)
+        heap_push(&h, 0);
+    while (nc < K && h.n > 0) {
+        int c = heap_pop(&h);
+        size_t na =
+            split_range(zz, dims, perm + cl[c].start, tmp, side, cl[c].count,
+                        z->info->seed * 0x100000001b3ull + (uint64_t)g * 65537u + (uint64_t)c);
+        if (na == 0) {
+            cl[c].sse = -1.0;
+            continue;
+        }
+        int c2 = nc++;
+        cl[c2].start = cl[c].start + na;
+        cl[c2].count = cl[c].count - na;
+        cl[c].count = na;
+        cl[c].sse = range_stats(zz, dims, perm + cl[c].start, cl[c].count, cm);
+        cl[c2].sse = range_stats(zz, dims, perm + cl[c2].start, cl[c2].count, cm);
+        if (cl[c].count < 2 || !(cl[c].sse > 0.0))
+            cl[c].sse = -1.0;
+        else
+            heap_push(&h, c);
+        if (cl[c2].count < 2 || !(cl[c2].sse > 0.0))
+            cl[c2].sse = -1.0;
+        else
+            heap_push(&h, c2);
+    }
+    for (int c = 0; c < nc; c++)
+        for (size_t i = 0; i < cl[c].count; i++)
+            assign[perm[cl[c].start + i]] = c;
+
+    /* centroids, then Lloyd passes among each centroid's nearest */
+    for (int pass = 0;; pass++) {
+        memset(sums, 0, (size_t)nc * (size_t)dims * sizeof *sums);
+        memset(counts, 0, (size_t)nc * sizeof *counts);
+        for (size_t t = 0; t < N; t++) {
+            int c = assign[t];
+            counts[c]++;
+            for (int k = 0; k < dims; k++)
+                sums[(size_t)c * dims + k] += zz[t * (size_t)dims + k];
+        }
+        for (int c = 0; c < nc; c++)
+            if (counts[c])
+                for (int k = 0; k < dims; k++)
+                    cent[(size_t)c * dims + k] =
+                        (float)(sums[(size_t)c * dims + k] / (double)counts[c]);
+        if (pass == LLOYD_PASSES || nc < 2 || nc > LLOYD_MAX_K)
+            break;
+        int ncand = nc < LLOYD_CANDIDATES ? nc : LLOYD_CANDIDATES;
+        if (!cand) {
+            cand = btf__calloc(&z->a, (size_t)nc * (size_t)ncand, sizeof(int));
+            if (!cand) {
+                r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+                goto done;
+            }
+        }
+        /* each centroid's ncand nearest (itself first), by insertion */
+        for (int c = 0; c < nc; c++) {
+            double bd[LLOYD_CANDIDATES];
+            int bi[LLOYD_CANDIDATES], have = 0;
+            for (int o = 0; o < nc; o++) {
+                double e2 = dist2(cent + (size_t)c * dims, cent + (size_t)o * dims, dims);
+                if (o == c)
+                    e2 = -1.0;
+                if (have == ncand && e2 >= bd[have - 1])
+                    continue;
+                int p = have < ncand ? have++ : ncand - 1;
+                while (p > 0 && bd[p - 1] > e2) {
+                    bd[p] = bd[p - 1];
+                    bi[p] = bi[p - 1];
+                    p--;
+                }
+                bd[p] = e2;
+                bi[p] = o;
+            }
+            memcpy(cand + (size_t)c * ncand, bi, (size_t)ncand * sizeof(int));
+        }
+        assign_job aj = {zz, dims, N, cent, cand, ncand, assign};
+        btf__parallel_for(z->threads, assign_worker, &aj);
+    }
+
+    /* drop empty clusters (numbering kept in order) and find medoids */
+    int kept = 0;
+    for (int c = 0; c < nc; c++)
+        remap_id[c] = counts[c] ? kept++ : -1;
+    for (int c = 0; c < kept; c++)
+        mbest[c] = DBL_MAX;
+    for (size_t t = 0; t < N; t++) {
+        int c = assign[t], e = remap_id[c];
+        double e2 = dist2(zz + t * (size_t)dims, cent + (size_t)c * dims, dims);
+        if (e2 < mbest[e]) {
+            mbest[e] = e2;
+            medoid[e] = (int)t;
+        }
+        z->out->indices[g][t] = (uint16_t)e;
+    }
+    z->map_k[g] = kept;
+    z->medoid[g] = medoid;
+    medoid = NULL;
+
+done:
+    btf__free(&z->a, sample);
+    btf__free(&z->a, zz);
+    btf__free(&z->a, perm);
+    btf__free(&z->a, tmp);
+    btf__free(&z->a, assign);
+    btf__free(&z->a, side);
+    btf__free(&z->a, cl);
+    btf__free(&z->a, hitem);
+    btf__free(&z->a, cent);
+    btf__free(&z->a, sums);
+    btf__free(&z->a, counts);
+    btf__free(&z->a, remap_id);
+    btf__free(&z->a, medoid);
+    btf__free(&z->a, mbest);
+    btf__free(&z->a, cand);
+    return r;
+}
+
+/* ---- per view: fit every entry, refit the remap ---- */
+
+typedef struct view_job {
+    cz *z;
+    int view, map, K;
+    int first; /* entries [first, K) are fitted */
+    const uint16_t *idx;
+    const size_t *mstart; /* K + 1 offsets into members */
+    const int *members;   /* texels by entry, ascending within an entry */
+    const float *samples; /* dataset view, NULL: the material's own values */
+    float *codebook;      /* K x 3 x n_params */
+    float *table;         /* K x 3 x n_lights: base values of the entries */
+    double *img_abs;      /* per image (l * 3 + c): sum |X - M(Y)| kept */
+    double *img_before;   /* ... with the old remap */
+    double *img_orig;     /* ... of the uncompressed material (dataset only) */
+    int *img_refit;       /* 1 where the refitted remap was kept */
+    btf_lafortune_fitter *fitters[BTF__MAX_THREADS];
+    btf_linear_fitter *linear;
+    int failed;
+    btf_error errs[BTF__MAX_THREADS];
+} view_job;
+
+static bool is_laf(const btf_material *m) {
+    return m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY;
+}
+
+/* base target of texel t, channel c, light l */
+static float base_target(const view_job *j, size_t t, int c, int l) {
+    const btf_material *m = j->z->in;
+    if (j->samples)
+        return j->samples[(t * 3 + (size_t)c) * (size_t)m->n_lights + (size_t)l];
+    return btf__cz_base_eval(m, btf_material_texel_params(m, j->view, t, c), &m->light_dirs[l]);
+}
+
+static double entry_sse(const btf_material *m, const float *p, const double *mean) {
+    double s = 0.0;
+    int L = m->n_lights;
+    for (int c = 0; c < 3; c++)
+        for (int l = 0; l < L; l++) {
+            double x = btf__cz_base_eval(m, p + (size_t)c * m->n_params, &m->light_dirs[l]) -
+                       mean[(size_t)c * L + l];
+            s += x * x;
+        }
+    return s;
+}
+
+static int entry_worker(void *ctx, int w, int n) {
+    view_job *j = ctx;
+    const btf_material *m = j->z->in;
+    int L = m->n_lights, P = m->n_params;
+    size_t b, e;
+    btf__parallel_range((size_t)(j->K - j->first), w, n, &b, &e);
+    b += (size_t)j->first;
+    e += (size_t)j->first;
+    double *mean = btf__calloc(&j->z->a, (size_t)3 * L, sizeof(double));
+    float *y = btf__calloc(&j->z->a, (size_t)3 * L, sizeof(float));
+    float cand[3 * BTF_MAX_LOBES * BTF_LAFORTUNE_PARAMS > 3 * BTF_HSH_COEFFS
+                   ? 3 * BTF_MAX_LOBES * BTF_LAFORTUNE_PARAMS
+                   : 3 * BTF_HSH_COEFFS];
+    if (!mean || !y) {
+        btf__free(&j->z->a, mean);
+        btf__free(&j->z->a, y);
+        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        return 1;
+    }
+    int rc = 0;
+    for (size_t en = b; en < e && !rc; en++) {
+        float *out = j->codebook + en * 3 * (size_t)P;
+        size_t m0 = j->mstart[en], m1 = j->mstart[en + 1];
+        if (m1 == m0) { /* an entry of a map with fewer clusters: unused */
+            memcpy(out, j->codebook, 3 * (size_t)P * sizeof(float));
+            continue;
+        }
+        size_t med = (size_t)j->z->medoid[j->map][en];
+        float *medp = cand;
+        for (int c = 0; c < 3; c++)
+            memcpy(medp + (size_t)c * P, btf_material_texel_params(m, j->view, med, c),
+                   (size_t)P * sizeof(float));
+        if (m1 - m0 == 1 && !j->samples) { /* one member: exact */
+            memcpy(out, medp, 3 * (size_t)P * sizeof(float));
+            continue;
+        }
+        memset(mean, 0, (size_t)3 * L * sizeof(double));
+        for (size_t i = m0; i < m1; i++) {
+            size_t t = (size_t)j->members[i];
+            for (int c = 0; c < 3; c++)
+                for (int l = 0; l < L; l++)
+                    mean[(size_t)c * L + l] += base_target(j, t, c, l);
+        }
+        double inv = 1.0 / (double)(m1 - m0);
+        for (size_t k = 0; k < (size_t)3 * L; k++) {
+            mean[k] *= inv;
+            y[k] = (float)mean[k];
+        }
+        if (!is_laf(m)) {
+            for (int c = 0; c < 3; c++)
+                btf_linear_fitter_fit(j->linear, y + (size_t)c * L, out + (size_t)c * P);
+            continue;
+        }
+        btf_lafortune_fit fit[3];
+        btf_result r;
+        if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
+            r = btf_lafortune_fitter_fit_rgb(j->fitters[w], y, fit, &j->errs[w]);
+        } else {
+            r = BTF_OK;
+            for (int c = 0; c < 3 && r == BTF_OK; c++)
+                r = btf_lafortune_fitter_fit(j->fitters[w], y + (size_t)c * L, &fit[c],
+                                             &j->errs[w]);
+        }
+        if (r != BTF_OK) {
+            rc = 1;
+            break;
+        }
+        for (int c = 0; c < 3; c++)
+            memcpy(out + (size_t)c * P, fit[c].params, (size_t)P * sizeof(float));
+        /* keep the medoid where it is the closer of the two */
+        bool finite = true;
+        for (int k = 0; k < 3 * P; k++)
+            finite = finite && isfinite(out[k]);
+        if (!finite || entry_sse(m, medp, mean) < entry_sse(m, out, mean))
+            memcpy(out, medp, 3 * (size_t)P * sizeof(float));
+    }
+    btf__free(&j->z->a, mean);
+    btf__free(&j->z->a, y);
+    return rc;
+}
+
+static int table_worker(void *ctx, int w, int n) {
+    view_job *j = ctx;
+    const btf_material *m = j->z->in;
+    int L = m->n_lights, P = m->n_params;
+    size_t b, e;
+    btf__parallel_range((size_t)j->K, w, n, &b, &e);
+    for (size_t en = b; en < e; en++)
+        for (int c = 0; c < 3; c++) {
+            const float *p = j->codebook + (en * 3 + (size_t)c) * P;
+            float *o = j->table + (en * 3 + (size_t)c) * L;
+            for (int l = 0; l < L; l++)
+                o[l] = btf__cz_base_eval(m, p, &m->light_dirs[l]);
+        }
+    return 0;
+}
+
+/* Per image (l, c): the quantised values Y, the target X, the remap. */
+static int image_worker(void *ctx, int w, int n) {
+    view_job *j = ctx;
+    cz *z = j->z;
+    const btf_material *m = z->in;
+    btf_material *out = z->out;
+    int L = m->n_lights;
+    size_t N = z->N, images = (size_t)L * 3, b, e;
+    btf__parallel_range(images, w, n, &b, &e);
+    float *Y = btf__calloc(&z->a, N, sizeof(float));
+    float *X = btf__calloc(&z->a, N, sizeof(float));
+    if (!Y || !X) {
+        btf__free(&z->a, Y);
+        btf__free(&z->a, X);
+        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        return 1;
+    }
+    bool poly = m->model == BTF_MODEL_LAFORTUNE_POLY && m->poly_degree > 0;
+    int D = m->poly_degree;
+    for (size_t im = b; im < e; im++) {
+        int l = (int)(im / 3), c = (int)(im % 3);
+        double orig = 0.0;
+        float ylo = FLT_MAX, yhi = -FLT_MAX, xlo = FLT_MAX, xhi = -FLT_MAX;
+        for (size_t t = 0; t < N; t++) {
+            float y = j->table[((size_t)j->idx[t] * 3 + (size_t)c) * L + (size_t)l];
+            float x;
+            if (j->samples) {
+                x = j->samples[(t * 3 + (size_t)c) * (size_t)L + (size_t)l];
+                float yo = btf__cz_base_eval(m, btf_material_texel_params(m, j->view, t, c),
+                                             &m->light_dirs[l]);
+                orig += fabs((double)x - (double)btf__cz_remap(m, j->view, l, c, yo));
+            } else {
+                float yo = btf__cz_base_eval(m, btf_material_texel_params(m, j->view, t, c),
+                                             &m->light_dirs[l]);
+                x = btf__cz_remap(m, j->view, l, c, yo);
+            }
+            Y[t] = y;
+            X[t] = x;
+            ylo = y < ylo ? y : ylo;
+            yhi = y > yhi ? y : yhi;
+            xlo = x < xlo ? x : xlo;
+            xhi = x > xhi ? x : xhi;
+        }
+        j->img_orig[im] = orig;
+        /* the old remap (out->poly holds the input's) on the quantised values */
+        double before = 0.0;
+        for (size_t t = 0; t < N; t++)
+            before += fabs((double)X[t] - (double)btf__cz_remap(out, j->view, l, c, Y[t]));
+        j->img_before[im] = before;
+        j->img_abs[im] = before;
+        j->img_refit[im] = 0;
+        if (!poly || !(isfinite(ylo) && isfinite(yhi) && isfinite(xlo) && isfinite(xhi)))
+            continue;
+        float coeffs[BTF_REMAP_MAX_DEGREE + 1], range[2];
+        btf_remap_report rep;
+        double abs_sq[2];
+        btf__remap_fit_ranged(Y, X, N, D, m->mapping, ylo, yhi, xlo, xhi, coeffs, range, &rep,
+                              abs_sq);
+        bool finite = isfinite(range[0]) && isfinite(range[1]);
+        for (int k = 0; k <= D; k++)
+            finite = finite && isfinite(coeffs[k]);
+        if (finite && abs_sq[0] < before) {
+            size_t i = btf_material_image_index(out, j->view, l, c);
+            memcpy(out->poly + i * (size_t)(D + 1), coeffs, (size_t)(D + 1) * sizeof(float));
+            out->poly_range[2 * i] = range[0];
+            out->poly_range[2 * i + 1] = range[1];
+            j->img_abs[im] = abs_sq[0];
+            j->img_refit[im] = 1;
+        }
+    }
+    btf__free(&z->a, Y);
+    btf__free(&z->a, X);
+    return 0;
+}
+
+static int first_error(const view_job *j, btf_error *err) {
+    for (int w = 0; w < j->z->threads; w++)
+        if (j->errs[w].message[0]) {
+            if (err)
+                *err = j->errs[w];
+            return 1;
+        }
+    return 0;
+}
+
+typedef struct totals {
+    double abs, before, orig;
+    int refit;
+} totals;
+
+static btf_result check_view_data(const btf_material *m, const btf_view_data *d, int v,
+                                  btf_error *err) {
+    double vx = d->view_dir.x - m->view_dirs[v].x, vy = d->view_dir.y - m->view_dirs[v].y,
+           vz = d->view_dir.z - m->view_dirs[v].z;
+    if (!(vx * vx + vy * vy + vz * vz < 1e-6))
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "compress: view %d of the dataset is not the material's view %d", v, v);
+    if (d->width != m->width || d->height != m->height || d->n_lights != m->n_lights)
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "compress: dataset view %d is %d x %d with %d lights, the material "
+                         "%d x %d with %d",
+                         v, d->width, d->height, d->n_lights, m->width, m->height, m->n_lights);
+    for (int l = 0; l < m->n_lights; l++) {
+        double dx = d->light_dirs[l].x - m->light_dirs[l].x,
+               dy = d->light_dirs[l].y - m->light_dirs[l].y,
+               dz = d->light_dirs[l].z - m->light_dirs[l].z;
+        if (!(dx * dx + dy * dy + dz * dz < 1e-6))
+            return btf__fail(err, BTF_ERROR_MISMATCH,
+                             "compress: light %d of dataset view %d is not the material's", l, v);
+    }
+    return BTF_OK;
+}
+
+static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *mstart, int *members,
+                              view_job *j, totals *tot, btf_error *err) {
+    const btf_material *m = z->in;
+    int g = v / z->iv, K = z->out->codebook_size;
+    size_t N = z->N;
+    btf_result r;
+    const float *samples = NULL;
+    if (z->info->dataset) {
+        if ((r = btf_dataset_reload_view(z->info->dataset, v, data, err)) != BTF_OK)
+            return r;
+        if ((r = check_view_data(m, data, v, err)) != BTF_OK)
+            return r;
+        samples = data->samples;
+    }
+    const uint16_t *idx = z->out->indices[g];
+    /* members by entry (counting sort, ascending texels) */
+    memset(mstart, 0, ((size_t)K + 1) * sizeof *mstart);
+    for (size_t t = 0; t < N; t++)
+        mstart[idx[t] + 1]++;
+    for (int e = 0; e < K; e++)
+        mstart[e + 1] += mstart[e];
+    size_t *fill = mstart; /* reuse: fill then restore */
+    for (size_t t = 0; t < N; t++)
+        members[fill[idx[t]]++] = (int)t;
+    for (int e = K; e > 0; e--)
+        mstart[e] = mstart[e - 1];
+    mstart[0] = 0;
+
+    j->view = v;
+    j->map = g;
+    j->K = K;
+    j->idx = idx;
+    j->mstart = mstart;
+    j->members = members;
+    j->samples = samples;
+    j->codebook = z->out->codebook[v];
+    j->failed = 0;
+    memset(j->errs, 0, sizeof j->errs);
+    /* entry 0 (never empty) first: the unused entries of a map with fewer
+     * clusters copy it */
+    j->first = 0;
+    j->K = 1;
+    int rc = btf__parallel_for(1, entry_worker, j);
+    j->first = 1;
+    j->K = K;
+    if (rc == 0)
+        rc = btf__parallel_for(z->threads, entry_worker, j);
+    if (rc != 0) {
+        btf_error e = {0};
+        first_error(j, &e);
+        return btf__fail(err, BTF_ERROR_NUMERIC, "compress: view %d: %s", v,
+                         e.message[0] ? e.message : "an entry's fit failed");
+    }
+    btf__parallel_for(z->threads, table_worker, j);
+    if (btf__parallel_for(z->threads, image_worker, j) != 0) {
+        first_error(j, err);
+        return BTF_ERROR_OUT_OF_MEMORY;
+    }
+    for (int im = 0; im < m->n_lights * 3; im++) {
+        tot->abs += j->img_abs[im];
+        tot->before += j->img_before[im];
+        tot->orig += j->img_orig[im];
+        tot->refit += j->img_refit[im];
+    }
+    return BTF_OK;
+}
+
+/* ---- the whole ---- */
+
+static btf_result make_output(const btf_material *in, int K, int iv, const btf_allocator *a,
+                              btf_material *out, btf_error *err) {
+    btf_sampling views = {.kind = in->sampling, .count = in->n_views, .dirs = in->view_dirs};
+    btf_sampling lights = {.kind = in->sampling, .count = in->n_lights, .dirs = in->light_dirs};
+    btf_material_create_info ci = {
+        .model = in->model,
+        .lobes = in->lobes,
+        .width = in->width,
+        .height = in->height,
+        .poly_degree = in->poly_degree,
+        .mapping = in->mapping,
+        .lobe_shape = in->lobe_shape,
+        .precision = in->precision,
+        .views = &views,
+        .lights = &lights,
+        .allocator = a,
+    };
+    btf_result r = btf_material_create(&ci, out, err);
+    if (r != BTF_OK)
+        return r;
+    out->sampling = in->sampling;
+    memcpy(out->settings, in->settings, sizeof out->settings);
+    memcpy(out->dataset, in->dataset, sizeof out->dataset);
+    if (in->poly_degree > 0) {
+        size_t images = (size_t)in->n_views * (size_t)in->n_lights * 3;
+        memcpy(out->poly, in->poly, images * (size_t)(in->poly_degree + 1) * sizeof(float));
+        memcpy(out->poly_range, in->poly_range, images * 2 * sizeof(float));
+    }
+    out->codebook_size = K;
+    out->index_bits = K <= 256 ? 8 : 16;
+    out->index_views = iv;
+    int maps = btf_material_index_map_count(out);
+    size_t N = (size_t)in->width * (size_t)in->height;
+    out->codebook = btf__calloc(&out->allocator, (size_t)in->n_views, sizeof(float *));
+    out->indices = btf__calloc(&out->allocator, (size_t)maps, sizeof(uint16_t *));
+    bool ok = out->codebook && out->indices;
+    for (int g = 0; ok && g < maps; g++)
+        ok = (out->indices[g] = btf__calloc(&out->allocator, N, sizeof(uint16_t))) != NULL;
+    if (!ok) {
+        btf_material_free(out);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+    }
+    return BTF_OK;
+}
+
+static btf_result alloc_codebooks(btf_material *out, btf_error *err) {
+    size_t count = (size_t)out->codebook_size * 3 * (size_t)out->n_params;
+    for (int v = 0; v < out->n_views; v++)
+        if (!(out->codebook[v] = btf__calloc(&out->allocator, count, sizeof(float))))
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+    return BTF_OK;
+}
+
+/* Every texel its own entry, parameters copied. */
+static btf_result compress_lossless(const btf_material *in, int iv, const btf_allocator *a,
+                                    btf_material *out, btf_error *err) {
+    size_t N = (size_t)in->width * (size_t)in->height;
+    btf_result r = make_output(in, (int)N, iv, a, out, err);
+    if (r != BTF_OK)
+        return r;
+    if ((r = alloc_codebooks(out, err)) != BTF_OK) {
+        btf_material_free(out);
+        return r;
+    }
+    for (int g = 0; g < btf_material_index_map_count(out); g++)
+        for (size_t t = 0; t < N; t++)
+            out->indices[g][t] = (uint16_t)t;
+    for (int v = 0; v < in->n_views; v++)
+        memcpy(out->codebook[v], in->params[v], N * 3 * (size_t)in->n_params * sizeof(float));
+    return BTF_OK;
+}
+
+static btf_result compress_once(const btf_material *in, const btf_compress_info *info, int K,
+                                double plo, double pspan, btf_material *out, btf_compress_stats *st,
+                                btf_error *err) {
+    double t0 = now_s();
+    int iv = info->index_views > 0 ? info->index_views : 1;
+    size_t N = (size_t)in->width * (size_t)in->height;
+    btf_allocator a = btf__allocator_copy(info->allocator);
+    memset(st, 0, sizeof *st);
+    if ((size_t)K >= N) {
+        btf_result r = compress_lossless(in, iv, info->allocator, out, err);
+        if (r == BTF_OK) {
+            st->codebook_size = out->codebook_size;
+            st->index_bits = out->index_bits;
+            st->index_views = iv;
+            st->seconds_total = now_s() - t0;
+        }
+        return r;
+    }
+    cz z = {.in = in, .info = info, .a = a, .K = K, .iv = iv, .N = N};
+    z.threads = btf__thread_count(info->threads > 0 ? info->threads : 1, BTF__MAX_THREADS);
+    btf_material tmp;
+    btf_result r = make_output(in, K, iv, info->allocator, &tmp, err);
+    if (r != BTF_OK)
+        return r;
+    z.out = &tmp;
+    z.maps = btf_material_index_map_count(&tmp);
+    z.map_k = btf__calloc(&a, (size_t)z.maps, sizeof(int));
+    z.medoid = btf__calloc(&a, (size_t)z.maps, sizeof(int *));
+    z.progress_lo = plo;
+    z.progress_span = pspan;
+    z.steps = z.maps + in->n_views;
+    view_job *j = btf__calloc(&a, 1, sizeof *j);
+    size_t *mstart = NULL;
+    int *members = NULL;
+    btf_view_data data = {0};
+    if (!z.map_k || !z.medoid || !j) {
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        goto fail;
+    }
+    for (int g = 0; g < z.maps; g++) {
+        if ((r = cluster_map(&z, g, K, err)) != BTF_OK)
+            goto fail;
+        z.steps_done++;
+        report(&z);
+    }
+    int kmax = 1;
+    for (int g = 0; g < z.maps; g++)
+        kmax = z.map_k[g] > kmax ? z.map_k[g] : kmax;
+    tmp.codebook_size = kmax;
+    tmp.index_bits = kmax <= 256 ? 8 : 16;
+    if ((r = alloc_codebooks(&tmp, err)) != BTF_OK)
+        goto fail;
+    double t1 = now_s();
+    st->seconds_cluster = t1 - t0;
+
+    int L = in->n_lights;
+    mstart = btf__calloc(&a, (size_t)kmax + 1, sizeof *mstart);
+    members = btf__calloc(&a, N, sizeof *members);
+    j->z = &z;
+    j->table = btf__calloc(&a, (size_t)kmax * 3 * (size_t)L, sizeof(float));
+    j->img_abs = btf__calloc(&a, (size_t)L * 3, sizeof(double));
+    j->img_before = btf__calloc(&a, (size_t)L * 3, sizeof(double));
+    j->img_orig = btf__calloc(&a, (size_t)L * 3, sizeof(double));
+    j->img_refit = btf__calloc(&a, (size_t)L * 3, sizeof(int));
+    if (!mstart || !members || !j->table || !j->img_abs || !j->img_before || !j->img_orig ||
+        !j->img_refit) {
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        goto fail;
+    }
+    btf_lm_settings lm = {0};
+    if (in->precision == BTF_PRECISION_HALF)
+        lm.rho_max = 65504.0;
+    if (is_laf(in)) {
+        btf_lafortune_fitter_info fi = {.dirs = in->light_dirs,
+                                        .n_dirs = L,
+                                        .lobes = in->lobes,
+                                        .settings = &lm,
+                                        .allocator = info->allocator,
+                                        .shape = in->lobe_shape};
+        for (int w = 0; w < z.threads; w++)
+            if ((r = btf_lafortune_fitter_create(&fi, &j->fitters[w], err)) != BTF_OK)
+                goto fail;
+    } else if ((r = btf_linear_fitter_create(in->model, in->light_dirs, L, info->allocator,
+                                             &j->linear, err)) != BTF_OK) {
+        goto fail;
+    }
+    totals tot = {0};
+    for (int v = 0; v < in->n_views; v++) {
+        if ((r = refine_view(&z, v, &data, mstart, members, j, &tot, err)) != BTF_OK)
+            goto fail;
+        z.steps_done++;
+        report(&z);
+    }
+    double values = (double)N * (double)in->n_views * (double)L * 3.0;
+    st->codebook_size = tmp.codebook_size;
+    st->index_bits = tmp.index_bits;
+    st->index_views = iv;
+    st->mae = tot.abs / values;
+    st->mae_before_remap = tot.before / values;
+    st->mae_uncompressed = info->dataset ? tot.orig / values : 0.0;
+    st->remap_refit = tot.refit;
+    st->seconds_refine = now_s() - t1;
+    st->seconds_total = now_s() - t0;
+    *out = tmp;
+    tmp.codebook = NULL;
+    tmp.indices = NULL;
+    memset(&tmp, 0, sizeof tmp);
+    r = BTF_OK;
+fail:
+    if (r != BTF_OK)
+        btf_material_free(&tmp);
+    if (j) {
+        for (int w = 0; w < BTF__MAX_THREADS; w++)
+            btf_lafortune_fitter_destroy(j->fitters[w]);
+        if (j->linear)
+            btf_linear_fitter_destroy(j->linear);
+        btf__free(&a, j->table);
+        btf__free(&a, j->img_abs);
+        btf__free(&a, j->img_before);
+        btf__free(&a, j->img_orig);
+        btf__free(&a, j->img_refit);
+    }
+    btf__free(&a, j);
+    if (z.medoid)
+        for (int g = 0; g < z.maps; g++)
+            btf__free(&a, z.medoid[g]);
+    btf__free(&a, z.medoid);
+    btf__free(&a, z.map_k);
+    btf__free(&a, mstart);
+    btf__free(&a, members);
+    btf_view_data_free(&data);
+    return r;
+}
+
+static btf_result check_input(const btf_material *in, const btf_compress_info *info,
+                              btf_error *err) {
+    if (!in || !info)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_material_compress: NULL argument");
+    btf_result r = btf_material_validate(in, BTF_MATERIAL_TABLES, "compress", err);
+    if (r != BTF_OK)
+        return r;
+    if (btf_material_is_compressed(in))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "compress: the material is compressed already");
+    size_t per_view = (size_t)in->width * (size_t)in->height * 3 * (size_t)in->n_params;
+    for (int v = 0; v < in->n_views; v++) {
+        if (!in->params[v])
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "compress: view %d of the material is not loaded", v);
+        for (size_t i = 0; i < per_view; i++)
+            if (!isfinite(in->params[v][i]))
+                return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                 "compress: parameter %zu of texel %zu of view %d is not finite",
+                                 i % (size_t)in->n_params, i / (3 * (size_t)in->n_params), v);
+    }
+    if (info->codebook_size < 0 || info->codebook_size > BTF_COMPRESS_MAX_CODEBOOK)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "compress: codebook size %d, expected 1 to %d", info->codebook_size,
+                         BTF_COMPRESS_MAX_CODEBOOK);
+    if (info->codebook_size == 0 && !(info->max_mae > 0.0 && isfinite(info->max_mae)))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "compress: neither a codebook size (1 to %d) nor a positive error "
+                         "budget (max_mae) given",
+                         BTF_COMPRESS_MAX_CODEBOOK);
+    if (info->index_views < 0 || info->index_views > in->n_views)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "compress: %d index views, expected 1 to %d (the material's views)",
+                         info->index_views, in->n_views);
+    if (info->dataset) {
+        btf_dataset_desc d;
+        btf_dataset_get_desc(info->dataset, &d);
+        if (d.width != in->width || d.height != in->height || d.n_views != in->n_views ||
+            d.n_lights != in->n_lights)
+            return btf__fail(err, BTF_ERROR_MISMATCH,
+                             "compress: the dataset is %d x %d with %d views and %d lights, the "
+                             "material %d x %d with %d views and %d lights",
+                             d.width, d.height, d.n_views, d.n_lights, in->width, in->height,
+                             in->n_views, in->n_lights);
+    }
+    return BTF_OK;
+}
+
+btf_result btf_material_compress(const btf_material *in, const btf_compress_info *info,
+                                 btf_material *out, btf_error *err) {
+    if (!out)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_material_compress: out is NULL");
+    memset(out, 0, sizeof *out);
+    btf_result r = check_input(in, info, err);
+    if (r != BTF_OK)
+        return r;
+    double t0 = now_s();
+    btf_compress_stats st;
+    if (info->codebook_size > 0) {
+        r = compress_once(in, info, info->codebook_size, 0.0, 1.0, out, &st, err);
+        st.trials = 1;
+    } else {
+        /* powers of two up to the first that meets the budget, then bisection */
+        size_t N = (size_t)in->width * (size_t)in->height;
+        int kmax = N < BTF_COMPRESS_MAX_CODEBOOK ? (int)N : BTF_COMPRESS_MAX_CODEBOOK;
+        int lo = 0, hi = 0, trials = 0;
+        btf_material best = {0};
+        btf_compress_stats best_st = {0};
+        for (int k = 8;; k = k * 2 > kmax ? kmax : k * 2) {
+            btf_material cand;
+            btf_compress_stats cs;
+            double frac = 1.0 - pow(0.5, trials);
+            r = compress_once(in, info, k, frac, 0.5 * (1.0 - frac), &cand, &cs, err);
+            trials++;
+            if (r != BTF_OK)
+                break;
+            double excess = cs.mae - cs.mae_uncompressed;
+            if (excess <= info->max_mae || k == kmax) {
+                btf_material_free(&best);
+                best = cand;
+                best_st = cs;
+                hi = k;
+                break;
+            }
+            btf_material_free(&cand);
+            lo = k;
+        }
+        for (int step = 0; r == BTF_OK && step < 3 && hi - lo > 1; step++) {
+            int k = (int)lround(sqrt((double)lo * (double)hi));
+            if (k <= lo || k >= hi)
+                k = (lo + hi) / 2;
+            btf_material cand;
+            btf_compress_stats cs;
+            double frac = 1.0 - pow(0.5, trials);
+            r = compress_once(in, info, k, frac, 0.5 * (1.0 - frac), &cand, &cs, err);
+            trials++;
+            if (r != BTF_OK)
+                break;
+            if (cs.mae - cs.mae_uncompressed <= info->max_mae) {
+                btf_material_free(&best);
+                best = cand;
+                best_st = cs;
+                hi = k;
+            } else {
+                btf_material_free(&cand);
+                lo = k;
+            }
+        }
+        if (r == BTF_OK) {
+            *out = best;
+            st = best_st;
+        } else {
+            btf_material_free(&best);
+        }
+        st.trials = trials;
+    }
+    if (r != BTF_OK) {
+        memset(out, 0, sizeof *out);
+        return r;
+    }
+    st.seconds_total = now_s() - t0;
+    if (info->progress)
+        info->progress(info->progress_user, 1.0);
+    if (info->stats)
+        *info->stats = st;
+    return BTF_OK;
+}
+
+double btf_material_raw_bytes(const btf_material *m) {
+    return (double)m->width * (double)m->height * (double)m->n_views * (double)m->n_lights * 3.0;
+}
+
+double btf_material_payload_bytes(const btf_material *m) {
+    double prec = m->precision == BTF_PRECISION_HALF ? 2.0 : 4.0;
+    bool laf = is_laf(m);
+    /* stored floats per texel or entry: a shared shape keeps one direction
+     * and exponent per lobe */
+    double per = laf && m->lobe_shape == BTF_LOBE_SHAPE_SHARED ? (double)m->lobes * 7.0
+                                                               : 3.0 * (double)m->n_params;
+    double texels = (double)m->width * (double)m->height;
+    double remap = m->poly_degree > 0 ? (double)m->n_views * (double)m->n_lights * 3.0 *
+                                            (double)(m->poly_degree + 3) * 4.0
+                                      : 0.0;
+    if (!btf_material_is_compressed(m))
+        return texels * (double)m->n_views * per * prec + remap;
+    return (double)btf_material_index_map_count(m) * texels * (m->index_bits / 8.0) +
+           (double)m->n_views * (double)m->codebook_size * per * prec + remap;
+}

@@ -1,0 +1,341 @@
+/* btf_material_compress and btf_material_index_mip on hand-built laf-poly
+ * materials: a mixture of a few distinct texel kinds, which a codebook of as
+ * many entries must reproduce; the same bytes for any thread count; K = 1,
+ * K >= texels (lossless), a constant material, shared index maps, the error
+ * budget, the refusals, and the mip levels of index maps. */
+#include "btf/btf_compress.h"
+#include "btf/btf_reference.h"
+#include "test_util.h"
+
+#include <math.h>
+#include <stdbool.h>
+#include <string.h>
+
+#define W     16
+#define H     12
+#define VIEWS 6
+#define KINDS 5
+
+typedef struct fixture {
+    btf_sampling views, lights;
+    btf_material m;
+} fixture;
+
+/* texel kind of t: blocks of 4 x 4, so that level-2 mips are uniform */
+static int kind_of(size_t t) {
+    int x = (int)(t % W), y = (int)(t / W);
+    return ((x / 4) + 2 * (y / 4)) % KINDS;
+}
+
+static void build(fixture *f, bool constant, btf_lobe_shape shape) {
+    btf_error err = {0};
+    float va[VIEWS * 2];
+    for (int v = 0; v < VIEWS; v++) {
+        va[2 * v] = (float)(15 * v);
+        va[2 * v + 1] = (float)(60 * v);
+    }
+    assert_int_equal(btf_sampling_from_angles(va, VIEWS, NULL, &f->views, &err), BTF_OK);
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &f->lights, &err), BTF_OK);
+    btf_material_create_info info = {.model = BTF_MODEL_LAFORTUNE_POLY,
+                                     .lobes = 1,
+                                     .width = W,
+                                     .height = H,
+                                     .poly_degree = 2,
+                                     .lobe_shape = shape,
+                                     .views = &f->views,
+                                     .lights = &f->lights};
+    if (btf_material_create(&info, &f->m, &err) != BTF_OK)
+        fail_msg("material: %s", err.message);
+    btf_material *m = &f->m;
+    for (int v = 0; v < VIEWS; v++) {
+        assert_int_equal(btf_material_alloc_view(m, v, &err), BTF_OK);
+        for (size_t t = 0; t < (size_t)W * H; t++) {
+            int k = constant ? 0 : kind_of(t);
+            double dx = 0.3 * (k - 2) + 0.02 * v, dy = 0.1 * k, dz = 1.0;
+            double len = sqrt(dx * dx + dy * dy + dz * dz);
+            for (int c = 0; c < 3; c++) {
+                float *p = m->params[v] + (t * 3 + (size_t)c) * m->n_params;
+                p[0] = (float)(0.2 + 0.15 * k + 0.05 * c);
+                p[1] = (float)(dx / len);
+                p[2] = (float)(dy / len);
+                p[3] = (float)(dz / len);
+                p[4] = (float)(1.0 + 4.0 * k);
+            }
+        }
+        for (int l = 0; l < m->n_lights; l++)
+            for (int c = 0; c < 3; c++) {
+                size_t i = btf_material_image_index(m, v, l, c);
+                m->poly_range[2 * i] = 0.0f;
+                m->poly_range[2 * i + 1] = 1.0f;
+                m->poly[3 * i] = 0.01f;
+                m->poly[3 * i + 1] = 0.9f;
+                m->poly[3 * i + 2] = 0.1f;
+            }
+    }
+}
+
+static void teardown_fixture(fixture *f) {
+    btf_material_free(&f->m);
+    btf_sampling_free(&f->views);
+    btf_sampling_free(&f->lights);
+}
+
+/* every index below K, every codebook value and remap coefficient finite */
+static void check_sane(const btf_material *c) {
+    assert_true(btf_material_is_compressed(c));
+    assert_true(c->codebook_size >= 1 && c->codebook_size <= BTF_COMPRESS_MAX_CODEBOOK);
+    assert_int_equal(c->index_bits, c->codebook_size <= 256 ? 8 : 16);
+    assert_non_null(c->params);
+    size_t N = (size_t)c->width * c->height;
+    for (int g = 0; g < btf_material_index_map_count(c); g++)
+        for (size_t t = 0; t < N; t++)
+            assert_true(c->indices[g][t] < c->codebook_size);
+    for (int v = 0; v < c->n_views; v++) {
+        assert_true(btf_material_view_loaded(c, v));
+        assert_null(c->params[v]);
+        for (size_t i = 0; i < (size_t)c->codebook_size * 3 * c->n_params; i++)
+            assert_true(isfinite(c->codebook[v][i]));
+    }
+    size_t images = (size_t)c->n_views * c->n_lights * 3;
+    for (size_t i = 0; i < images * (size_t)(c->poly_degree + 1); i++)
+        assert_true(isfinite(c->poly[i]));
+    for (size_t i = 0; i < images * 2; i++)
+        assert_true(isfinite(c->poly_range[i]));
+}
+
+/* mean |difference| of the two materials at every measured pair */
+static double mean_diff(const btf_material *a, const btf_material *b) {
+    double s = 0.0, n = 0.0;
+    for (int v = 0; v < a->n_views; v++)
+        for (int l = 0; l < a->n_lights; l++)
+            for (int t = 0; t < a->width * a->height; t++)
+                for (int c = 0; c < 3; c++) {
+                    float x = btf_reference_eval_measured(a, v, l, t, c);
+                    float y = btf_reference_eval_measured(b, v, l, t, c);
+                    assert_true(isfinite(y));
+                    s += fabs((double)x - y);
+                    n += 1.0;
+                }
+    return s / n;
+}
+
+static btf_material compress(const btf_material *in, int K, int iv, int threads,
+                             btf_compress_stats *st) {
+    btf_error err = {0};
+    btf_compress_info info = {
+        .codebook_size = K, .index_views = iv, .seed = 7, .threads = threads, .stats = st};
+    btf_material out;
+    if (btf_material_compress(in, &info, &out, &err) != BTF_OK)
+        fail_msg("compress K=%d: %s", K, err.message);
+    return out;
+}
+
+static void test_kinds_recovered(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    btf_compress_stats st;
+    btf_material c = compress(&f.m, KINDS, 1, 1, &st);
+    check_sane(&c);
+    assert_int_equal(c.codebook_size, KINDS);
+    assert_int_equal(c.index_bits, 8);
+    /* five kinds, five entries: the look is reproduced */
+    double d = mean_diff(&f.m, &c);
+    assert_true(d < 1e-4);
+    assert_true(st.mae < 1e-4);
+    /* texels of one kind share an entry, different kinds do not */
+    for (size_t t = 0; t < (size_t)W * H; t++)
+        for (size_t u = 0; u < (size_t)W * H; u += 7)
+            assert_int_equal(kind_of(t) == kind_of(u), c.indices[0][t] == c.indices[0][u]);
+    /* fewer entries than kinds: worse, still sane */
+    btf_material c2 = compress(&f.m, 2, 1, 1, &st);
+    check_sane(&c2);
+    assert_true(mean_diff(&f.m, &c2) > 10.0 * d);
+    btf_material_free(&c);
+    btf_material_free(&c2);
+    teardown_fixture(&f);
+}
+
+static void same_material(const btf_material *a, const btf_material *b) {
+    assert_int_equal(a->codebook_size, b->codebook_size);
+    assert_int_equal(a->index_views, b->index_views);
+    size_t N = (size_t)a->width * a->height;
+    for (int g = 0; g < btf_material_index_map_count(a); g++)
+        assert_memory_equal(a->indices[g], b->indices[g], N * sizeof(uint16_t));
+    for (int v = 0; v < a->n_views; v++)
+        assert_memory_equal(a->codebook[v], b->codebook[v],
+                            (size_t)a->codebook_size * 3 * a->n_params * sizeof(float));
+    size_t images = (size_t)a->n_views * a->n_lights * 3;
+    assert_memory_equal(a->poly, b->poly, images * (size_t)(a->poly_degree + 1) * sizeof(float));
+    assert_memory_equal(a->poly_range, b->poly_range, images * 2 * sizeof(float));
+}
+
+static void test_threads_same_bytes(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_SHARED);
+    /* a little noise so that the splitting and the Lloyd passes have work */
+    uint64_t s = 3;
+    for (int v = 0; v < VIEWS; v++)
+        for (size_t i = 0; i < (size_t)W * H * 3; i += 3) {
+            float r = (float)(0.05 * rng_uniform(&s));
+            for (int c = 0; c < 3; c++)
+                f.m.params[v][(i + (size_t)c) * 5] += r;
+        }
+    for (int iv = 1; iv <= VIEWS; iv += VIEWS - 1) {
+        btf_material a = compress(&f.m, 12, iv, 1, NULL);
+        btf_material b = compress(&f.m, 12, iv, 3, NULL);
+        btf_material c = compress(&f.m, 12, iv, 8, NULL);
+        check_sane(&a);
+        same_material(&a, &b);
+        same_material(&a, &c);
+        /* the shared shape survives: one direction and exponent per entry */
+        for (int e = 0; e < a.codebook_size; e++)
+            for (int k = 1; k < 5; k++)
+                assert_true(a.codebook[0][(e * 3 + 1) * 5 + k] == a.codebook[0][(e * 3) * 5 + k]);
+        btf_material_free(&a);
+        btf_material_free(&b);
+        btf_material_free(&c);
+    }
+    teardown_fixture(&f);
+}
+
+static void test_k1_and_lossless(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    btf_material one = compress(&f.m, 1, 1, 2, NULL);
+    check_sane(&one);
+    assert_int_equal(one.codebook_size, 1);
+    for (size_t t = 0; t < (size_t)W * H; t++)
+        assert_int_equal(one.indices[0][t], 0);
+    btf_material_free(&one);
+
+    btf_material all = compress(&f.m, W * H + 5, 2, 2, NULL);
+    check_sane(&all);
+    assert_int_equal(all.codebook_size, W * H);
+    assert_int_equal(all.index_bits, 8);
+    assert_int_equal(btf_material_index_map_count(&all), VIEWS / 2);
+    for (int v = 0; v < VIEWS; v++)
+        for (size_t t = 0; t < (size_t)W * H; t++)
+            for (int c = 0; c < 3; c++)
+                assert_memory_equal(btf_material_texel_params(&all, v, t, c),
+                                    btf_material_texel_params(&f.m, v, t, c), 5 * sizeof(float));
+    assert_true(mean_diff(&f.m, &all) == 0.0);
+    btf_material_free(&all);
+    teardown_fixture(&f);
+}
+
+static void test_constant(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, true, BTF_LOBE_SHAPE_SHARED);
+    btf_compress_stats st;
+    btf_material c = compress(&f.m, 64, 3, 2, &st);
+    check_sane(&c);
+    /* one look, one entry, whatever K asked for */
+    assert_int_equal(c.codebook_size, 1);
+    assert_true(mean_diff(&f.m, &c) < 1e-6);
+    btf_material_free(&c);
+    teardown_fixture(&f);
+}
+
+static void test_budget(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    btf_error err = {0};
+    btf_compress_stats st;
+    btf_compress_info info = {.max_mae = 1e-3, .seed = 1, .stats = &st};
+    btf_material c;
+    assert_int_equal(btf_material_compress(&f.m, &info, &c, &err), BTF_OK);
+    check_sane(&c);
+    assert_true(st.mae <= 1e-3);
+    assert_true(st.trials >= 1);
+    assert_true(mean_diff(&f.m, &c) <= 1e-3);
+    /* the smallest K: the five kinds need five entries, and the search
+     * starts at 8 and bisects down */
+    assert_true(c.codebook_size >= KINDS && c.codebook_size <= 8);
+    btf_material_free(&c);
+    teardown_fixture(&f);
+}
+
+static void test_refusals(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    btf_error err = {0};
+    btf_material out;
+    btf_compress_info info = {.codebook_size = -1};
+    assert_int_equal(btf_material_compress(&f.m, &info, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "codebook size"));
+    assert_null(out.codebook);
+    info.codebook_size = BTF_COMPRESS_MAX_CODEBOOK + 1;
+    assert_int_equal(btf_material_compress(&f.m, &info, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    info.codebook_size = 0;
+    assert_int_equal(btf_material_compress(&f.m, &info, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "budget"));
+    info.codebook_size = 4;
+    info.index_views = VIEWS + 1;
+    assert_int_equal(btf_material_compress(&f.m, &info, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "index views"));
+    info.index_views = 1;
+    assert_int_equal(btf_material_compress(&f.m, NULL, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    /* a compressed input */
+    btf_material c = compress(&f.m, 4, 1, 1, NULL);
+    assert_int_equal(btf_material_compress(&c, &info, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "compressed already"));
+    btf_material_free(&c);
+    /* a NaN parameter */
+    f.m.params[3][17] = NAN;
+    assert_int_equal(btf_material_compress(&f.m, &info, &out, &err), BTF_ERROR_BAD_VALUE);
+    assert_non_null(strstr(err.message, "not finite"));
+    assert_null(out.codebook);
+    /* a view not loaded */
+    f.m.params[3][17] = 0.5f;
+    float *keep = f.m.params[2];
+    f.m.params[2] = NULL;
+    assert_int_equal(btf_material_compress(&f.m, &info, &out, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "view 2"));
+    f.m.params[2] = keep;
+    teardown_fixture(&f);
+}
+
+static void test_index_mip(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    btf_error err = {0};
+    btf_material c = compress(&f.m, KINDS, 2, 1, NULL);
+    uint16_t lvl[(W / 2) * (H / 2)];
+    /* level 2: every 4 x 4 block is one kind, so its entry */
+    assert_int_equal(btf_material_index_mip(&c, 1, 2, lvl, &err), BTF_OK);
+    for (int y = 0; y < H / 4; y++)
+        for (int x = 0; x < W / 4; x++)
+            assert_int_equal(lvl[y * (W / 4) + x], c.indices[1][(size_t)(4 * y) * W + 4 * x]);
+    /* level 1 likewise (blocks of 2 inside the kinds' 4 x 4 blocks) */
+    assert_int_equal(btf_material_index_mip(&c, 0, 1, lvl, &err), BTF_OK);
+    for (int y = 0; y < H / 2; y++)
+        for (int x = 0; x < W / 2; x++)
+            assert_int_equal(lvl[y * (W / 2) + x], c.indices[0][(size_t)(2 * y) * W + 2 * x]);
+    /* the top level (1 x 1) holds an entry used by the map */
+    uint16_t top;
+    assert_int_equal(btf_material_index_mip(&c, 2, 5, &top, &err), BTF_OK);
+    assert_true(top < c.codebook_size);
+    assert_int_equal(btf_material_index_mip(&c, 3, 1, lvl, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf_material_index_mip(&c, 0, 0, lvl, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf_material_index_mip(&f.m, 0, 1, lvl, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "not compressed"));
+    btf_material_free(&c);
+    teardown_fixture(&f);
+}
+
+int main(void) {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_kinds_recovered), cmocka_unit_test(test_threads_same_bytes),
+        cmocka_unit_test(test_k1_and_lossless), cmocka_unit_test(test_constant),
+        cmocka_unit_test(test_budget),          cmocka_unit_test(test_refusals),
+        cmocka_unit_test(test_index_mip),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
