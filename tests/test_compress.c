@@ -9,6 +9,7 @@
 
 #include <math.h>
 #include <stdbool.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define W     16
@@ -330,12 +331,70 @@ static void test_index_mip(void **state) {
     teardown_fixture(&f);
 }
 
+static void test_file_roundtrip(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_SHARED);
+    btf_error err = {0};
+    char *dir = btf_test_dir("compress_file");
+    char *path = btf_test_path(dir, "z.exr");
+    for (int iv = 1; iv <= VIEWS; iv *= VIEWS) {
+        for (int K = 3; K <= 300; K += 297) {
+            btf_material c = compress(&f.m, K, iv, 2, NULL);
+            if (K == 300) { /* lossless at 192 texels; stored with 16-bit indices */
+                assert_int_equal(c.codebook_size, W * H);
+                assert_int_equal(c.index_bits, 8);
+                c.index_bits = 16;
+            }
+            assert_int_equal(btf_material_write(path, &c, &err), BTF_OK);
+            btf_material r;
+            btf_material_read_info ri = {.path = path};
+            if (btf_material_read(&ri, &r, &err) != BTF_OK)
+                fail_msg("read: %s", err.message);
+            assert_int_equal(r.format_version, BTF_MATERIAL_FORMAT_VERSION);
+            same_material(&c, &r);
+            assert_int_equal(r.index_bits, c.index_bits);
+            assert_true(mean_diff(&c, &r) == 0.0);
+            btf_material_free(&r);
+            /* one view: its codebook and every index map */
+            int one = VIEWS - 1;
+            ri.views = &one;
+            ri.n_views = 1;
+            assert_int_equal(btf_material_read(&ri, &r, &err), BTF_OK);
+            assert_true(btf_material_view_loaded(&r, one));
+            assert_false(btf_material_view_loaded(&r, 0));
+            btf_material_free(&r);
+            /* an index beyond the codebook is refused by the writer */
+            c.indices[0][5] = (uint16_t)c.codebook_size;
+            assert_int_equal(btf_material_write(path, &c, &err), BTF_ERROR_BAD_VALUE);
+            assert_non_null(strstr(err.message, "index map 0"));
+            c.indices[0][5] = 0;
+            c.index_views = VIEWS + 1;
+            assert_int_equal(btf_material_validate(&c, BTF_MATERIAL_SHAPE, "m", &err),
+                             BTF_ERROR_INVALID_ARGUMENT);
+            c.index_views = iv;
+            int k_kept = c.codebook_size, bits_kept = c.index_bits;
+            c.index_bits = 8;
+            c.codebook_size = 300;
+            assert_int_equal(btf_material_validate(&c, BTF_MATERIAL_SHAPE, "m", &err),
+                             BTF_ERROR_INVALID_ARGUMENT);
+            assert_non_null(strstr(err.message, "8-bit"));
+            c.codebook_size = k_kept;
+            c.index_bits = bits_kept;
+            btf_material_free(&c);
+        }
+    }
+    free(path);
+    free(dir);
+    teardown_fixture(&f);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_kinds_recovered), cmocka_unit_test(test_threads_same_bytes),
         cmocka_unit_test(test_k1_and_lossless), cmocka_unit_test(test_constant),
         cmocka_unit_test(test_budget),          cmocka_unit_test(test_refusals),
-        cmocka_unit_test(test_index_mip),
+        cmocka_unit_test(test_index_mip),       cmocka_unit_test(test_file_roundtrip),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

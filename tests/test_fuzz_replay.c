@@ -80,6 +80,10 @@ static void test_material_rt(void **state) {
     (void)state;
     replay("material_rt", 7);
 }
+static void test_material_z(void **state) {
+    (void)state;
+    replay("material_z", 12);
+}
 static void test_btf14(void **state) {
     (void)state;
     replay("btf14", 8);
@@ -108,10 +112,15 @@ int main(void) {
     }
     snprintf(fuzz_dir, sizeof fuzz_dir, "%s/../fuzz", data);
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_material), cmocka_unit_test(test_lp),
-        cmocka_unit_test(test_names),    cmocka_unit_test(test_manifest),
-        cmocka_unit_test(test_image),    cmocka_unit_test(test_material_rt),
-        cmocka_unit_test(test_btf14),    cmocka_unit_test(test_empty_and_tiny_inputs),
+        cmocka_unit_test(test_material),
+        cmocka_unit_test(test_lp),
+        cmocka_unit_test(test_names),
+        cmocka_unit_test(test_manifest),
+        cmocka_unit_test(test_image),
+        cmocka_unit_test(test_material_rt),
+        cmocka_unit_test(test_material_z),
+        cmocka_unit_test(test_btf14),
+        cmocka_unit_test(test_empty_and_tiny_inputs),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -675,23 +675,23 @@ static void test_wrong_version(void **state) {
     char *path = write_default("material_version", BTF_PRECISION_FLOAT, &size);
     size_t n;
     unsigned char *data = btf_test_read_file(path, &n);
-    /* name, type name, size 4, value 2 (little-endian) */
-    static const char attr[] = "btfkit.version\0int\0\4\0\0\0\2\0\0\0";
+    /* name, type name, size 4, value 3 (little-endian) */
+    static const char attr[] = "btfkit.version\0int\0\4\0\0\0\3\0\0\0";
     size_t len = sizeof attr - 1, hits = 0;
     for (size_t i = 0; i + len <= n; i++)
         if (!memcmp(data + i, attr, len)) {
-            data[i + len - 4] = 3;
+            data[i + len - 4] = 4;
             hits++;
         }
     assert_int_equal(hits, (size_t)default_spec.n_views);
     char *bad = btf_test_path(getenv("BTF_TEST_TMP") ? getenv("BTF_TEST_TMP") : "/tmp",
-                              "material_version/v3.exr");
+                              "material_version/v4.exr");
     assert_int_equal(btf_test_write_file(bad, data, n), 0);
     btf_material r;
     btf_error err = {0};
     assert_int_equal(read_views(bad, NULL, 0, &r, &err), BTF_ERROR_VERSION);
-    assert_non_null(strstr(err.message, "version 3"));
-    assert_non_null(strstr(err.message, "versions 1 to 2"));
+    assert_non_null(strstr(err.message, "version 4"));
+    assert_non_null(strstr(err.message, "versions 1 to 3"));
 
     /* a consistent file of another version, as a newer writer would make */
     btf_material m;

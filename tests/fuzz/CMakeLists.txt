@@ -8,10 +8,10 @@
 option(BTF_FUZZ "Build libFuzzer executables of the fuzz harnesses (clang)" OFF)
 set(BTF_FUZZ_SMOKE_SECONDS 20 CACHE STRING "Seconds each harness runs under ctest -L fuzz")
 
-set(BTF_FUZZ_HARNESSES material lp names manifest image material_rt btf14)
+set(BTF_FUZZ_HARNESSES material lp names manifest image material_rt btf14 material_z)
 
 add_library(btf_fuzz_harness STATIC fuzz_util.c fuzz_material.c fuzz_lp.c fuzz_names.c
-  fuzz_manifest.c fuzz_image.c fuzz_material_rt.c fuzz_btf14.c)
+  fuzz_manifest.c fuzz_image.c fuzz_material_rt.c fuzz_btf14.c fuzz_material_z.c)
 target_include_directories(btf_fuzz_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
   ${PROJECT_SOURCE_DIR}/fit/src)
 target_link_libraries(btf_fuzz_harness PUBLIC btf_fit)

@@ -17,6 +17,7 @@ int btf_fuzz_manifest(const uint8_t *data, size_t size);
 int btf_fuzz_image(const uint8_t *data, size_t size);
 int btf_fuzz_material_rt(const uint8_t *data, size_t size);
 int btf_fuzz_btf14(const uint8_t *data, size_t size);
+int btf_fuzz_material_z(const uint8_t *data, size_t size);
 
 /* Harness name -> function, for the replay driver; NULL when unknown. */
 typedef int (*btf_fuzz_fn)(const uint8_t *data, size_t size);

@@ -18,13 +18,30 @@ static void check_material(const btf_material *m, int expect_views_loaded) {
         if (!isfinite(m->view_dirs[i].x) || !isfinite(m->view_dirs[i].z))
             btf_fuzz_fail("material", "non-finite view direction");
     int loaded = 0;
-    size_t n = (size_t)m->width * m->height * 3 * (size_t)m->n_params;
+    size_t texels = (size_t)m->width * m->height;
+    size_t n = texels * 3 * (size_t)m->n_params;
+    if (btf_material_is_compressed(m)) {
+        /* version 3: a codebook per view, indices below the codebook size */
+        if (m->codebook_size > 65536 || (m->index_bits != 8 && m->index_bits != 16) ||
+            (m->index_bits == 8 && m->codebook_size > 256) || m->index_views < 1 ||
+            m->index_views > m->n_views || !m->codebook || !m->indices)
+            btf_fuzz_fail("material", "accepted a bad codebook header");
+        n = (size_t)m->codebook_size * 3 * (size_t)m->n_params;
+        for (int g = 0; expect_views_loaded != 0 && g < btf_material_index_map_count(m); g++) {
+            if (!m->indices[g])
+                btf_fuzz_fail("material", "an index map is missing");
+            for (size_t t = 0; t < texels; t++)
+                if (m->indices[g][t] >= m->codebook_size)
+                    btf_fuzz_fail("material", "an index beyond the codebook accepted");
+        }
+    }
     for (int v = 0; v < m->n_views; v++) {
-        if (!m->params[v])
+        const float *p = btf_material_is_compressed(m) ? m->codebook[v] : m->params[v];
+        if (!p)
             continue;
         loaded++;
         for (size_t i = 0; i < n; i++)
-            if (!isfinite(m->params[v][i]))
+            if (!isfinite(p[i]))
                 btf_fuzz_fail("material", "non-finite parameter accepted");
     }
     if (expect_views_loaded >= 0 && loaded != expect_views_loaded)

@@ -97,7 +97,7 @@ int btf_fuzz_material_rt(const uint8_t *data, size_t size) {
     btf__material_write_override ov = {.version = BTF_MATERIAL_FORMAT_VERSION};
     switch (b3 % 8) {
     case 0:
-        ov.version = (int)(b3 >> 3) + 2;
+        ov.version = (int)(b3 >> 3) + BTF_MATERIAL_FORMAT_VERSION;
         break;
     case 1:
         ov.n_parts_delta = b3 & 8 ? 1 : -1;

@@ -5,8 +5,8 @@
 #include <string.h>
 #include <unistd.h>
 
-const char *const btf_fuzz_names_list[] = {"material", "lp",          "names", "manifest",
-                                           "image",    "material_rt", "btf14", NULL};
+const char *const btf_fuzz_names_list[] = {
+    "material", "lp", "names", "manifest", "image", "material_rt", "btf14", "material_z", NULL};
 
 btf_fuzz_fn btf_fuzz_lookup(const char *name) {
     static const struct {
@@ -15,7 +15,7 @@ btf_fuzz_fn btf_fuzz_lookup(const char *name) {
     } table[] = {{"material", btf_fuzz_material}, {"lp", btf_fuzz_lp},
                  {"names", btf_fuzz_names},       {"manifest", btf_fuzz_manifest},
                  {"image", btf_fuzz_image},       {"material_rt", btf_fuzz_material_rt},
-                 {"btf14", btf_fuzz_btf14}};
+                 {"btf14", btf_fuzz_btf14},       {"material_z", btf_fuzz_material_z}};
     for (size_t i = 0; i < sizeof table / sizeof table[0]; i++)
         if (!strcmp(table[i].name, name))
             return table[i].fn;

@@ -3,6 +3,7 @@
  * files of every variant the readers take and can be remade after a format
  * change. Tiny on purpose: the fuzzer mutates faster the smaller a seed is. */
 #include "btf/btf_image.h"
+#include "btf/btf_compress.h"
 #include "btf/btf_material.h"
 
 #include <openexr.h>
@@ -16,8 +17,10 @@ static int fail(const char *what, const btf_error *err) {
     return 1;
 }
 
-static int write_material(const char *dir, const char *file, btf_model_kind model, int lobes,
-                          int degree, btf_precision precision, int n_views_written) {
+/* codebook > 0: written compressed (btf_material_compress, index_views views a map) */
+static int write_material_z(const char *dir, const char *file, btf_model_kind model, int lobes,
+                            int degree, btf_precision precision, int n_views_written, int codebook,
+                            int index_views) {
     btf_direction views[2] = {btf_direction_from_angles(0, 0), btf_direction_from_angles(30, 90)};
     btf_direction lights[4] = {btf_direction_from_angles(0, 0), btf_direction_from_angles(30, 0),
                                btf_direction_from_angles(45, 120),
@@ -61,9 +64,24 @@ static int write_material(const char *dir, const char *file, btf_model_kind mode
     }
     char path[4096];
     snprintf(path, sizeof path, "%s/%s", dir, file);
+    if (codebook > 0) {
+        btf_compress_info zi = {.codebook_size = codebook, .index_views = index_views};
+        btf_material z;
+        if (btf_material_compress(&m, &zi, &z, &err) != BTF_OK) {
+            btf_material_free(&m);
+            return fail(file, &err);
+        }
+        btf_material_free(&m);
+        m = z;
+    }
     btf_result r = btf_material_write(path, &m, &err);
     btf_material_free(&m);
     return r == BTF_OK ? 0 : fail(path, &err);
+}
+
+static int write_material(const char *dir, const char *file, btf_model_kind model, int lobes,
+                          int degree, btf_precision precision, int n_views_written) {
+    return write_material_z(dir, file, model, lobes, degree, precision, n_views_written, 0, 0);
 }
 
 static int write_image(const char *dir, const char *file, int w, int h, int channels, int bits,
@@ -163,6 +181,11 @@ int main(int argc, char **argv) {
     bad |= write_material(md, "laf2-float.exr", BTF_MODEL_LAFORTUNE, 2, 0, BTF_PRECISION_FLOAT, 2);
     bad |= write_material(md, "ptm-shard.exr", BTF_MODEL_PTM, 0, 0, BTF_PRECISION_HALF, 1);
     bad |= write_material(md, "hsh-float.exr", BTF_MODEL_HSH, 0, 0, BTF_PRECISION_FLOAT, 2);
+    /* format version 3: codebooks and index maps */
+    bad |= write_material_z(md, "laf-poly-z2.exr", BTF_MODEL_LAFORTUNE_POLY, 1, 2,
+                            BTF_PRECISION_HALF, 2, 2, 1);
+    bad |= write_material_z(md, "laf-z3-shared-map.exr", BTF_MODEL_LAFORTUNE, 1, 0,
+                            BTF_PRECISION_FLOAT, 2, 3, 2);
     bad |= write_image(id, "rgb8.png", 4, 3, 3, 8, BTF_COLORSPACE_SRGB);
     bad |= write_image(id, "gray16-linear.png", 3, 2, 1, 16, BTF_COLORSPACE_LINEAR);
     bad |= write_image(id, "rgb16-gamma.png", 2, 2, 3, 16, BTF_COLORSPACE_GAMMA22);

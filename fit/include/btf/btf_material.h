@@ -49,8 +49,11 @@ extern "C" {
 #endif
 
 /* 2: the lobe shape (btfkit.lobeShape); a shared shape stores its direction
- * and exponent once per lobe. Version 1 files still read (per-channel). */
-#define BTF_MATERIAL_FORMAT_VERSION 2
+ * and exponent once per lobe. Version 1 files still read (per-channel).
+ * 3: compressed materials (codebook parts and index map parts, see
+ * docs/material-format.md); an uncompressed version 3 file is a version 2
+ * file with another number. Versions 1 and 2 still read. */
+#define BTF_MATERIAL_FORMAT_VERSION 3
 
 typedef enum btf_model_kind {
     BTF_MODEL_LAFORTUNE = 0,  /* K lobes, no remap */

@@ -152,8 +152,41 @@ btf_result btf_material_validate(const btf_material *m, btf_material_scope scope
     if (!memchr(m->settings, '\0', sizeof m->settings))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "%s: fit settings string is not NUL-terminated", what);
+    if (m->codebook_size != 0) {
+        if (m->codebook_size < 1 || m->codebook_size > 65536)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: codebook size %d, expected 1 to 65536", what, m->codebook_size);
+        if (m->index_bits != 8 && m->index_bits != 16)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: index width %d bits, expected 8 or 16", what, m->index_bits);
+        if (m->index_bits == 8 && m->codebook_size > 256)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: %d codebook entries do not fit 8-bit indices", what,
+                             m->codebook_size);
+        if (m->index_views < 1 || m->index_views > m->n_views)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: %d views an index map, expected 1 to %d", what, m->index_views,
+                             m->n_views);
+    }
     if (scope == BTF_MATERIAL_SHAPE)
         return BTF_OK;
+    if (m->codebook_size != 0) {
+        if (!m->codebook || !m->indices)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: codebook or index map tables are missing", what);
+        size_t texels = (size_t)m->width * (size_t)m->height;
+        for (int g = 0; g < btf_material_index_map_count(m); g++) {
+            if (!m->indices[g])
+                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: index map %d is missing",
+                                 what, g);
+            for (size_t t = 0; t < texels; t++)
+                if (m->indices[g][t] >= m->codebook_size)
+                    return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                                     "%s: index map %d, texel (%zu, %zu) holds entry %u of %d",
+                                     what, g, t % (size_t)m->width, t / (size_t)m->width,
+                                     (unsigned)m->indices[g][t], m->codebook_size);
+        }
+    }
 
     if (!m->view_dirs || !m->light_dirs || !m->params ||
         (m->poly_degree > 0 && (!m->poly || !m->poly_range)))

@@ -155,6 +155,12 @@ typedef struct part_attrs {
     const float *view_dirs, *light_dirs, *poly, *poly_range;
     int32_t n_view_dirs, n_light_dirs, n_poly, n_poly_range; /* float counts */
     uint32_t params_crc, header_crc;
+    /* version 3, compressed materials: every view part carries these, and the
+     * index parts (is_index) carry them with index_map and index_crc */
+    int32_t codebook_size, index_bits, index_views, mat_width, mat_height;
+    bool is_index;
+    int32_t index_map;
+    uint32_t index_crc;
 } part_attrs;
 
 /* The order here is the order docs/material-format.md specifies. */
@@ -186,7 +192,34 @@ static uint32_t header_crc(const part_attrs *a) {
     if (a->dataset && a->dataset[0]) /* files without it keep their CRC */
         crc_string(&s, a->dataset);
     crc_u32(&s, a->params_crc);
+    if (a->version >= 3 && a->codebook_size > 0) {
+        crc_i32(&s, a->codebook_size);
+        crc_i32(&s, a->index_bits);
+        crc_i32(&s, a->index_views);
+        crc_i32(&s, a->mat_width);
+        crc_i32(&s, a->mat_height);
+    }
     return crc_end(&s);
+}
+
+/* The header checksum of an index part, in the order of docs/material-format.md. */
+static uint32_t index_header_crc(const part_attrs *a) {
+    crc_stream s;
+    crc_begin(&s);
+    crc_i32(&s, a->version);
+    crc_i32(&s, a->index_map);
+    crc_i32(&s, a->n_parts);
+    crc_i32(&s, a->codebook_size);
+    crc_i32(&s, a->index_bits);
+    crc_i32(&s, a->index_views);
+    crc_i32(&s, a->width);
+    crc_i32(&s, a->height);
+    crc_u32(&s, a->index_crc);
+    return crc_end(&s);
+}
+
+static void index_part_name(char *buf, size_t cap, int map) {
+    snprintf(buf, cap, "index%03d", map);
 }
 
 /* ---- OpenEXRCore glue ----------------------------------------------------- */
@@ -582,6 +615,13 @@ static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs
     if (a->dataset && a->dataset[0])
         SET(exr_attr_set_string(ctx, part, "btfkit.dataset", a->dataset));
     SET(exr_attr_set_int(ctx, part, "btfkit.paramsCrc32", (int32_t)a->params_crc));
+    if (a->version >= 3 && a->codebook_size > 0) {
+        SET(exr_attr_set_int(ctx, part, "btfkit.codebookSize", a->codebook_size));
+        SET(exr_attr_set_int(ctx, part, "btfkit.indexBits", a->index_bits));
+        SET(exr_attr_set_int(ctx, part, "btfkit.indexViews", a->index_views));
+        SET(exr_attr_set_int(ctx, part, "btfkit.width", a->mat_width));
+        SET(exr_attr_set_int(ctx, part, "btfkit.height", a->mat_height));
+    }
     SET(exr_attr_set_int(ctx, part, "btfkit.headerCrc32", (int32_t)a->header_crc));
 #undef SET
     return rv;
@@ -943,6 +983,7 @@ typedef struct write_bufs {
     int *part_views;
     unsigned char *wbuf;
     uint32_t *crcs;
+    uint32_t *index_crcs; /* compressed: per index map */
 } write_bufs;
 
 static void free_write_bufs(const btf_allocator *a, write_bufs *b) {
@@ -951,15 +992,18 @@ static void free_write_bufs(const btf_allocator *a, write_bufs *b) {
     btf__free(a, b->part_views);
     btf__free(a, b->wbuf);
     btf__free(a, b->crcs);
+    btf__free(a, b->index_crcs);
 }
 
 /* What every part of one material write shares. */
 typedef struct part_writer {
-    const btf_material *m;
+    const btf_material *m; /* for a compressed material, its codebooks as a K x 1 material */
     const btf__material_write_override *ov;
     const write_bufs *b;
-    int n_parts;
+    int n_parts;      /* all parts: the views present, then the index maps */
+    int n_view_parts; /* views present */
     uint16_t type;
+    const btf_material *compressed; /* the compressed material itself, NULL otherwise */
 } part_writer;
 
 static exr_compression_t part_compression(const btf__material_write_override *ov) {
@@ -994,6 +1038,7 @@ static part_attrs view_part_attrs(const part_writer *w, int v) {
     const btf__material_write_override *ov = w->ov;
     size_t per_view_poly = (size_t)m->n_lights * 3 * (size_t)(m->poly_degree + 1);
     size_t per_view_range = (size_t)m->n_lights * 3 * 2;
+    const btf_material *cm = w->compressed;
     part_attrs pa = {
         .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
         .lobes = m->lobes,
@@ -1022,9 +1067,115 @@ static part_attrs view_part_attrs(const part_writer *w, int v) {
         .poly_range = m->poly_degree > 0 ? m->poly_range + (size_t)v * per_view_range : NULL,
         .n_poly_range = m->poly_degree > 0 ? (int32_t)per_view_range : 0,
         .params_crc = w->b->crcs[v] ^ (ov ? ov->params_crc_xor : 0u),
+        .codebook_size = cm ? cm->codebook_size : 0,
+        .index_bits = cm ? cm->index_bits : 0,
+        .index_views = cm ? cm->index_views : 0,
+        .mat_width = cm ? cm->width : 0,
+        .mat_height = cm ? cm->height : 0,
     };
     pa.header_crc = header_crc(&pa);
     return pa;
+}
+
+static part_attrs index_part_attrs(const part_writer *w, int map) {
+    const btf_material *cm = w->compressed;
+    const btf__material_write_override *ov = w->ov;
+    part_attrs pa = {
+        .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
+        .n_parts = w->n_parts + (ov ? ov->n_parts_delta : 0),
+        .is_index = true,
+        .index_map = map,
+        .codebook_size = cm->codebook_size,
+        .index_bits = cm->index_bits,
+        .index_views = cm->index_views,
+        .width = cm->width,
+        .height = cm->height,
+        .index_crc = w->b->index_crcs[map] ^ (ov ? ov->params_crc_xor : 0u),
+    };
+    pa.header_crc = index_header_crc(&pa);
+    return pa;
+}
+
+/* An index part: one UINT channel "index" of the material's size. */
+static exr_result_t add_index_part(exr_context_t ctx, const part_writer *w, int map) {
+    const btf_material *cm = w->compressed;
+    char name[32];
+    index_part_name(name, sizeof name, map);
+    int part = -1;
+    exr_result_t rv = exr_add_part(ctx, name, EXR_STORAGE_SCANLINE, &part);
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_initialize_required_attr_simple(ctx, part, cm->width, cm->height,
+                                                 part_compression(w->ov));
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_add_channel(ctx, part, "index", EXR_PIXEL_UINT, EXR_PERCEPTUALLY_LINEAR, 1, 1);
+    part_attrs a = index_part_attrs(w, map);
+#define SET(call)                                                                                  \
+    do {                                                                                           \
+        if (rv == EXR_ERR_SUCCESS)                                                                 \
+            rv = (call);                                                                           \
+    } while (0)
+    SET(exr_attr_set_int(ctx, part, "btfkit.version", a.version));
+    SET(exr_attr_set_int(ctx, part, "btfkit.indexMap", a.index_map));
+    SET(exr_attr_set_int(ctx, part, "btfkit.nParts", a.n_parts));
+    SET(exr_attr_set_int(ctx, part, "btfkit.codebookSize", a.codebook_size));
+    SET(exr_attr_set_int(ctx, part, "btfkit.indexBits", a.index_bits));
+    SET(exr_attr_set_int(ctx, part, "btfkit.indexViews", a.index_views));
+    SET(exr_attr_set_int(ctx, part, "btfkit.indexCrc32", (int32_t)a.index_crc));
+    SET(exr_attr_set_int(ctx, part, "btfkit.headerCrc32", (int32_t)a.header_crc));
+#undef SET
+    return rv;
+}
+
+/* The pixel data of the index parts, after every view part's, in map order. */
+static exr_result_t write_index_chunks(exr_context_t ctx, const part_writer *w) {
+    const btf_material *cm = w->compressed;
+    const btf_allocator *a = &cm->allocator;
+    const size_t W = (size_t)cm->width;
+    uint32_t *row = NULL;
+    int32_t lines = 1;
+    exr_result_t rv = exr_get_scanlines_per_chunk(ctx, w->n_view_parts, &lines);
+    if (rv != EXR_ERR_SUCCESS)
+        return rv;
+    if (lines < 1)
+        lines = 1;
+    row = btf__alloc(a, W * (size_t)lines * sizeof(uint32_t));
+    if (!row)
+        return EXR_ERR_OUT_OF_MEMORY;
+    const int maps = btf_material_index_map_count(cm);
+    for (int g = 0; g < maps && rv == EXR_ERR_SUCCESS; g++) {
+        const int part = w->n_view_parts + g;
+        exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
+        btf__exr_compress_guard guard;
+        bool have = false;
+        for (int y = 0; y < cm->height && rv == EXR_ERR_SUCCESS; y += lines) {
+            exr_chunk_info_t ci;
+            rv = exr_write_scanline_chunk_info(ctx, part, y, &ci);
+            if (rv != EXR_ERR_SUCCESS)
+                break;
+            rv = have ? exr_encoding_update(ctx, part, &ci, &enc)
+                      : exr_encoding_initialize(ctx, part, &ci, &enc);
+            if (rv != EXR_ERR_SUCCESS)
+                break;
+            have = true;
+            const uint16_t *src = cm->indices[g] + (size_t)ci.start_y * W;
+            for (size_t i = 0; i < (size_t)ci.height * W; i++)
+                row[i] = src[i];
+            enc.channels[0].user_pixel_stride = 4;
+            enc.channels[0].user_line_stride = (int32_t)(4 * W);
+            enc.channels[0].user_bytes_per_element = 4;
+            enc.channels[0].user_data_type = EXR_PIXEL_UINT;
+            enc.channels[0].encode_from_ptr = (const uint8_t *)row;
+            rv = exr_encoding_choose_default_routines(ctx, part, &enc);
+            if (rv != EXR_ERR_SUCCESS)
+                break;
+            btf__exr_guard_compression(&enc, &guard);
+            rv = exr_encoding_run(ctx, part, &enc);
+        }
+        if (have)
+            exr_encoding_destroy(ctx, &enc);
+    }
+    btf__free(a, row);
+    return rv;
 }
 
 /* Parts in ascending view order: the order is part of the format, so a
@@ -1043,6 +1194,10 @@ static exr_result_t define_parts(exr_context_t ctx, const part_writer *w, const 
         rv = set_part_attrs(ctx, part, &pa);
         w->b->part_views[part] = v;
     }
+    for (int g = 0;
+         w->compressed && g < btf_material_index_map_count(w->compressed) && rv == EXR_ERR_SUCCESS;
+         g++)
+        rv = add_index_part(ctx, w, g);
     return rv;
 }
 
@@ -1072,7 +1227,12 @@ static exr_result_t write_material_exr(exr_io *io, const char *tmp, const part_w
     if (rv == EXR_ERR_SUCCESS) {
         *stage = "write parameter data";
         int bytes = w->m->precision == BTF_PRECISION_HALF ? 2 : 4;
-        rv = write_all_chunks(ctx, w->m, w->b->part_views, w->n_parts, bytes, w->type, max_threads);
+        rv = write_all_chunks(ctx, w->m, w->b->part_views, w->n_view_parts, bytes, w->type,
+                              max_threads);
+    }
+    if (rv == EXR_ERR_SUCCESS && w->compressed) {
+        *stage = "write index maps";
+        rv = write_index_chunks(ctx, w);
     }
     if (rv == EXR_ERR_SUCCESS)
         *stage = "finish";
@@ -1114,9 +1274,45 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
     int n_parts = 0;
     write_bufs b = {0};
     const int max_threads = ov ? ov->threads : 0;
+    /* A compressed material's codebooks go through the views' path as a
+     * material of K x 1 texels; its index maps follow as parts of their own. */
+    const btf_material *compressed = NULL;
+    btf_material proxy;
+    if (btf_material_is_compressed(m)) {
+        btf_result rc = btf_material_validate(m, BTF_MATERIAL_TABLES, path, err);
+        if (rc != BTF_OK)
+            return rc;
+        compressed = m;
+        proxy = *m;
+        proxy.width = m->codebook_size;
+        proxy.height = 1;
+        proxy.params = m->codebook;
+        proxy.codebook_size = 0;
+        proxy.codebook = NULL;
+        proxy.indices = NULL;
+        m = &proxy;
+    }
     btf_result r = check_for_write(path, m, max_threads, &n_parts, &b.crcs, err);
     if (r != BTF_OK)
         return r;
+    const int n_view_parts = n_parts;
+    if (compressed) {
+        const int maps = btf_material_index_map_count(compressed);
+        const size_t texels = (size_t)compressed->width * (size_t)compressed->height;
+        b.index_crcs = btf__calloc(&m->allocator, (size_t)maps, sizeof(uint32_t));
+        if (!b.index_crcs) {
+            free_write_bufs(&m->allocator, &b);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
+        }
+        for (int g = 0; g < maps; g++) {
+            uint32_t crc = (uint32_t)crc32(0L, Z_NULL, 0);
+            for (size_t i0 = 0; i0 < texels; i0 += SCAN_BLOCK)
+                crc = crc_le16(crc, compressed->indices[g] + i0,
+                               texels - i0 < SCAN_BLOCK ? texels - i0 : SCAN_BLOCK);
+            b.index_crcs[g] = crc;
+        }
+        n_parts += maps;
+    }
 
     const btf_allocator *a = &m->allocator;
     b.view_tab = dir_table(a, m->view_dirs, m->n_views);
@@ -1135,7 +1331,9 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
             .ov = ov,
             .b = &b,
             .n_parts = n_parts,
+            .n_view_parts = n_view_parts,
             .type = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT,
+            .compressed = compressed,
         };
         r = write_via_temp(path, tmp, &w, max_threads, err);
         if (r != BTF_OK)
@@ -1158,6 +1356,8 @@ typedef struct material_file {
     int n_parts;
     part_attrs *parts;
     int *part_of_view; /* n_views entries, -1 where the file has no part */
+    int *part_of_map;  /* compressed: index map count entries */
+    int n_maps;
     const btf_allocator *allocator;
 } material_file;
 
@@ -1168,8 +1368,10 @@ static void close_file(material_file *f) {
         close(f->io.fd);
     btf__free(f->allocator, f->parts);
     btf__free(f->allocator, f->part_of_view);
+    btf__free(f->allocator, f->part_of_map);
     f->parts = NULL;
     f->part_of_view = NULL;
+    f->part_of_map = NULL;
     f->io.fd = -1;
 }
 
@@ -1240,6 +1442,42 @@ static btf_result get_floats(material_file *f, int part, const char *attr, int32
     return BTF_OK;
 }
 
+/* The attributes of an index part (version 3); a->version is read. */
+static btf_result read_index_attrs(material_file *f, int part, part_attrs *a, btf_error *err) {
+    btf_result r;
+    int32_t crc, hcrc;
+    a->is_index = true;
+    if ((r = get_int(f, part, "btfkit.indexMap", &a->index_map, err)) ||
+        (r = get_int(f, part, "btfkit.nParts", &a->n_parts, err)) ||
+        (r = get_int(f, part, "btfkit.codebookSize", &a->codebook_size, err)) ||
+        (r = get_int(f, part, "btfkit.indexBits", &a->index_bits, err)) ||
+        (r = get_int(f, part, "btfkit.indexViews", &a->index_views, err)) ||
+        (r = get_int(f, part, "btfkit.indexCrc32", &crc, err)) ||
+        (r = get_int(f, part, "btfkit.headerCrc32", &hcrc, err)))
+        return r;
+    a->index_crc = (uint32_t)crc;
+    a->header_crc = (uint32_t)hcrc;
+    exr_attr_box2i_t dw;
+    if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
+    if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
+        dw.max.x >= BTF_MAX_SIDE || dw.max.y >= BTF_MAX_SIDE)
+        return part_fail(f, part, BTF_ERROR_FORMAT,
+                         "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
+    a->width = dw.max.x + 1;
+    a->height = dw.max.y + 1;
+    uint32_t computed = index_header_crc(a);
+    if (computed != a->header_crc) {
+        char msg[200];
+        snprintf(msg, sizeof msg,
+                 "header checksum mismatch (stored 0x%08x, computed 0x%08x): the file is "
+                 "corrupted",
+                 (unsigned)a->header_crc, (unsigned)computed);
+        return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
+    }
+    return BTF_OK;
+}
+
 static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf_error *err) {
     btf_result r;
     memset(a, 0, sizeof *a);
@@ -1262,6 +1500,10 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
     }
     a->version = ver;
     int32_t crc;
+    int32_t probe;
+    if (ver >= 3 &&
+        exr_attr_get_int(f->ctx, part, "btfkit.indexMap", &probe) != EXR_ERR_NO_ATTR_BY_NAME)
+        return read_index_attrs(f, part, a, err);
     if ((r = get_string(f, part, "btfkit.model", &a->model, err)) ||
         (r = get_int(f, part, "btfkit.lobes", &a->lobes, err)) ||
         (r = get_int(f, part, "btfkit.nParams", &a->n_params, err)) ||
@@ -1284,6 +1526,17 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
     if ((r = get_int(f, part, "btfkit.headerCrc32", &crc, err)))
         return r;
     a->header_crc = (uint32_t)crc;
+    if (ver >= 3 &&
+        exr_attr_get_int(f->ctx, part, "btfkit.codebookSize", &probe) != EXR_ERR_NO_ATTR_BY_NAME) {
+        if ((r = get_int(f, part, "btfkit.codebookSize", &a->codebook_size, err)) ||
+            (r = get_int(f, part, "btfkit.indexBits", &a->index_bits, err)) ||
+            (r = get_int(f, part, "btfkit.indexViews", &a->index_views, err)) ||
+            (r = get_int(f, part, "btfkit.width", &a->mat_width, err)) ||
+            (r = get_int(f, part, "btfkit.height", &a->mat_height, err)))
+            return r;
+        if (a->codebook_size < 1)
+            return part_fail(f, part, BTF_ERROR_FORMAT, "btfkit.codebookSize is below 1", err);
+    }
     exr_attr_v2f_t vd;
     if (exr_attr_get_v2f(f->ctx, part, "btfkit.viewDir", &vd) != EXR_ERR_SUCCESS)
         return part_fail(f, part, BTF_ERROR_FORMAT, "attribute btfkit.viewDir is missing", err);
@@ -1355,6 +1608,11 @@ static const char *shared_mismatch(const part_attrs *p, const part_attrs *q) {
         strcmp(p->mapping, q->mapping) || strcmp(p->settings, q->settings) ||
         strcmp(p->lobe_shape, q->lobe_shape))
         return "its precision, polynomial or fit settings differ from the first part's";
+    if (p->codebook_size != q->codebook_size || p->index_bits != q->index_bits ||
+        p->index_views != q->index_views || p->mat_width != q->mat_width ||
+        p->mat_height != q->mat_height)
+        return "its codebook size, index width, index views or texel size differ from the first "
+               "part's";
     return NULL;
 }
 
@@ -1404,10 +1662,11 @@ static btf_result check_channels(material_file *f, int part, const btf_material 
  * tail shows, whichever views the caller asked for. A cut leaves every chunk
  * from some point on unreadable; a damaged table entry or chunk leader leaves
  * readable chunks after it, which is how the two are told apart. */
-static btf_result check_chunks(material_file *f, int height, btf_error *err) {
+static btf_result check_chunks(material_file *f, btf_error *err) {
     int bad_part = -1, bad_y = 0, good_after = 0;
     char first[640] = "";
     for (int part = 0; part < f->n_parts; part++) {
+        const int height = f->parts[part].height;
         int32_t lines = 0, chunks = 0;
         if (exr_get_scanlines_per_chunk(f->ctx, part, &lines) != EXR_ERR_SUCCESS || lines < 1 ||
             exr_get_chunk_count(f->ctx, part, &chunks) != EXR_ERR_SUCCESS ||
@@ -1519,11 +1778,43 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
         close_file(f);
         return r;
     }
-    if (f->n_parts > p0->n_views) {
-        r = btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views", path,
-                      f->n_parts, (int)p0->n_views);
+    if (p0->is_index) {
+        close_file(f);
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: part 0 is an index map, not a view", path);
+    }
+    if (p0->codebook_size > 0 &&
+        (p0->codebook_size > 65536 || p0->index_views < 1 || p0->index_views > p0->n_views)) {
+        r = btf__fail(err, BTF_ERROR_FORMAT,
+                      "%s: codebook size %d or index views %d out of range (1 to 65536, 1 to %d)",
+                      path, (int)p0->codebook_size, (int)p0->index_views, (int)p0->n_views);
         close_file(f);
         return r;
+    }
+    f->n_maps = p0->codebook_size > 0 ? (p0->n_views + p0->index_views - 1) / p0->index_views : 0;
+    int n_index_parts = 0;
+    for (int p = 0; p < f->n_parts; p++)
+        n_index_parts += f->parts[p].is_index;
+    if (f->n_parts - n_index_parts > p0->n_views) {
+        r = btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views", path,
+                      f->n_parts - n_index_parts, (int)p0->n_views);
+        close_file(f);
+        return r;
+    }
+    if (n_index_parts != f->n_maps) {
+        r = btf__fail(err, BTF_ERROR_MISMATCH,
+                      "%s: %d index map parts, the material's %d views at %d a map need %d", path,
+                      n_index_parts, (int)p0->n_views, (int)p0->index_views, f->n_maps);
+        close_file(f);
+        return r;
+    }
+    if (f->n_maps > 0) {
+        f->part_of_map = btf__alloc(a, (size_t)f->n_maps * sizeof(int));
+        if (!f->part_of_map) {
+            close_file(f);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
+        }
+        for (int g = 0; g < f->n_maps; g++)
+            f->part_of_map[g] = -1;
     }
     f->part_of_view = btf__alloc(a, (size_t)p0->n_views * sizeof(int));
     if (!f->part_of_view) {
@@ -1534,6 +1825,36 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
         f->part_of_view[v] = -1;
     for (int p = 0; p < f->n_parts && r == BTF_OK; p++) {
         const part_attrs *q = &f->parts[p];
+        if (q->is_index) {
+            char msg[200], want[32];
+            const char *name = NULL;
+            if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
+                name = NULL;
+            index_part_name(want, sizeof want, q->index_map);
+            if (q->n_parts != p0->n_parts || q->codebook_size != p0->codebook_size ||
+                q->index_bits != p0->index_bits || q->index_views != p0->index_views ||
+                q->width != p0->mat_width || q->height != p0->mat_height) {
+                r = part_fail(f, p, BTF_ERROR_MISMATCH,
+                              "its part count, codebook size, index width, index views or size "
+                              "differ from the first part's",
+                              err);
+            } else if (q->index_map < 0 || q->index_map >= f->n_maps) {
+                snprintf(msg, sizeof msg, "index map %d outside the material's %d maps",
+                         (int)q->index_map, f->n_maps);
+                r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+            } else if (f->part_of_map[q->index_map] >= 0) {
+                snprintf(msg, sizeof msg, "index map %d also stored in part %d", (int)q->index_map,
+                         f->part_of_map[q->index_map]);
+                r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+            } else if (!name || strcmp(name, want)) {
+                snprintf(msg, sizeof msg, "a part holding index map %d must be named %s",
+                         (int)q->index_map, want);
+                r = part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
+            } else {
+                f->part_of_map[q->index_map] = p;
+            }
+            continue;
+        }
         const char *why = p > 0 ? shared_mismatch(q, p0) : NULL;
         char msg[200], want[32];
         const char *name = NULL;
@@ -1594,8 +1915,17 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
     shape.sampling = sk;
     shape.lobes = p0->lobes;
     shape.n_params = p0->n_params;
-    shape.width = p0->width;
-    shape.height = p0->height;
+    const bool compressed = p0->codebook_size > 0;
+    shape.width = compressed ? p0->mat_width : p0->width;
+    shape.height = compressed ? p0->mat_height : p0->height;
+    shape.codebook_size = p0->codebook_size;
+    shape.index_bits = p0->index_bits;
+    shape.index_views = p0->index_views;
+    if (compressed && (p0->width != p0->codebook_size || p0->height != 1))
+        return btf__fail(err, BTF_ERROR_FORMAT,
+                         "%s: the codebook parts are %d x %d, a codebook of %d entries is %d x 1",
+                         f->path, (int)p0->width, (int)p0->height, (int)p0->codebook_size,
+                         (int)p0->codebook_size);
     shape.n_views = p0->n_views;
     shape.n_lights = p0->n_lights;
     shape.poly_degree = p0->poly_degree;
@@ -1642,6 +1972,17 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         return r;
     out->sampling = sk;
     out->format_version = p0->version;
+    if (compressed) {
+        out->codebook_size = shape.codebook_size;
+        out->index_bits = shape.index_bits;
+        out->index_views = shape.index_views;
+        out->codebook = btf__calloc(a, (size_t)out->n_views, sizeof(float *));
+        out->indices = btf__calloc(a, (size_t)f->n_maps, sizeof(uint16_t *));
+        if (!out->codebook || !out->indices) {
+            btf_material_free(out);
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
+        }
+    }
     snprintf(out->settings, sizeof out->settings, "%s", p0->settings);
     snprintf(out->dataset, sizeof out->dataset, "%s", p0->dataset ? p0->dataset : "");
 
@@ -1651,6 +1992,8 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
         size_t per_range = (size_t)shape.n_lights * 3 * 2;
         for (int p = 0; p < f->n_parts; p++) {
             const part_attrs *q = &f->parts[p];
+            if (q->is_index)
+                continue;
             memcpy(out->poly + (size_t)q->view * per_poly, q->poly, per_poly * sizeof(float));
             memcpy(out->poly_range + (size_t)q->view * per_range, q->poly_range,
                    per_range * sizeof(float));
@@ -1752,6 +2095,98 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     return BTF_OK;
 }
 
+static btf_result check_index_channels(material_file *f, int part, btf_error *err) {
+    const exr_attr_chlist_t *cl = NULL;
+    exr_storage_t storage;
+    if (exr_get_storage(f->ctx, part, &storage) != EXR_ERR_SUCCESS ||
+        storage != EXR_STORAGE_SCANLINE)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "not a flat scanline part", err);
+    if (exr_get_channels(f->ctx, part, &cl) != EXR_ERR_SUCCESS || !cl || cl->num_channels != 1 ||
+        !cl->entries[0].name.str || strcmp(cl->entries[0].name.str, "index") ||
+        cl->entries[0].pixel_type != EXR_PIXEL_UINT || cl->entries[0].x_sampling != 1 ||
+        cl->entries[0].y_sampling != 1)
+        return part_fail(f, part, BTF_ERROR_FORMAT,
+                         "an index part has one channel, \"index\", of type uint at full "
+                         "resolution",
+                         err);
+    return BTF_OK;
+}
+
+/* Index map g into m->indices[g]: decoded as uint32, checked against its
+ * checksum and against the codebook size. */
+static btf_result read_index_map(material_file *f, btf_material *m, int g, btf_error *err) {
+    const int part = f->part_of_map[g];
+    const size_t W = (size_t)m->width, texels = W * (size_t)m->height;
+    const btf_allocator *a = &m->allocator;
+    uint32_t *raw = btf__alloc(a, texels * sizeof(uint32_t));
+    m->indices[g] = btf__alloc(a, texels * sizeof(uint16_t));
+    if (!raw || !m->indices[g]) {
+        btf__free(a, raw);
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
+    }
+    int32_t lines = 1;
+    exr_result_t rv = exr_get_scanlines_per_chunk(f->ctx, part, &lines);
+    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
+    bool have = false;
+    f->io.message[0] = '\0';
+    for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
+        exr_chunk_info_t ci;
+        rv = exr_read_scanline_chunk_info(f->ctx, part, y, &ci);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        rv = have ? exr_decoding_update(f->ctx, part, &ci, &dec)
+                  : exr_decoding_initialize(f->ctx, part, &ci, &dec);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        have = true;
+        dec.channels[0].user_pixel_stride = 4;
+        dec.channels[0].user_line_stride = (int32_t)(4 * W);
+        dec.channels[0].user_bytes_per_element = 4;
+        dec.channels[0].user_data_type = EXR_PIXEL_UINT;
+        dec.channels[0].decode_to_ptr = (uint8_t *)(raw + (size_t)ci.start_y * W);
+        rv = exr_decoding_choose_default_routines(f->ctx, part, &dec);
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_decoding_run(f->ctx, part, &dec);
+    }
+    if (have)
+        exr_decoding_destroy(f->ctx, &dec);
+    char msg[800];
+    if (rv != EXR_ERR_SUCCESS) {
+        btf__free(a, raw);
+        snprintf(msg, sizeof msg, "index map %d cannot be decoded, the file is corrupted (%s)", g,
+                 exr_message(&f->io, rv));
+        return part_fail(f, part,
+                         rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
+                         msg, err);
+    }
+    size_t bad = SIZE_MAX;
+    for (size_t t = 0; t < texels; t++) {
+        if (raw[t] >= (uint32_t)m->codebook_size && bad == SIZE_MAX)
+            bad = t;
+        m->indices[g][t] = (uint16_t)raw[t];
+    }
+    uint32_t bad_value = bad != SIZE_MAX ? raw[bad] : 0;
+    btf__free(a, raw);
+    uint32_t computed = (uint32_t)crc32(0L, Z_NULL, 0);
+    for (size_t i0 = 0; i0 < texels; i0 += SCAN_BLOCK)
+        computed = crc_le16(computed, m->indices[g] + i0,
+                            texels - i0 < SCAN_BLOCK ? texels - i0 : SCAN_BLOCK);
+    if (bad != SIZE_MAX) {
+        snprintf(msg, sizeof msg,
+                 "index map %d, texel (%zu, %zu) holds entry %u of a codebook of %d entries", g,
+                 bad % W, bad / W, (unsigned)bad_value, m->codebook_size);
+        return part_fail(f, part, BTF_ERROR_BAD_VALUE, msg, err);
+    }
+    if (computed != f->parts[part].index_crc) {
+        snprintf(msg, sizeof msg,
+                 "index map %d checksum mismatch (stored 0x%08x, computed 0x%08x): the file is "
+                 "corrupted",
+                 g, (unsigned)f->parts[part].index_crc, (unsigned)computed);
+        return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
+    }
+    return BTF_OK;
+}
+
 btf_result btf_material_read(const btf_material_read_info *info, btf_material *out,
                              btf_error *err) {
     if (!out)
@@ -1783,14 +2218,27 @@ btf_result btf_material_read(const btf_material_read_info *info, btf_material *o
     if (r == BTF_OK)
         r = material_from_file(&f, out, err);
     if (r == BTF_OK)
-        r = check_chunks(&f, out->height, err);
+        r = check_chunks(&f, err);
+    /* a compressed material's codebooks read as a material of K x 1 texels */
+    btf_material proxy;
+    btf_material *pm = out;
+    if (r == BTF_OK && btf_material_is_compressed(out)) {
+        proxy = *out;
+        proxy.width = out->codebook_size;
+        proxy.height = 1;
+        proxy.params = out->codebook;
+        proxy.codebook_size = 0;
+        proxy.codebook = NULL;
+        proxy.indices = NULL;
+        pm = &proxy;
+    }
     for (int p = 0; p < f.n_parts && r == BTF_OK; p++)
-        r = check_channels(&f, p, out, err);
+        r = f.parts[p].is_index ? check_index_channels(&f, p, err) : check_channels(&f, p, pm, err);
     void *scratch = NULL;
     int *map = NULL;
     if (r == BTF_OK) {
         scratch = out->precision == BTF_PRECISION_HALF
-                      ? btf__alloc(info->allocator, view_values(out) * 2)
+                      ? btf__alloc(info->allocator, view_values(pm) * 2)
                       : NULL;
         map = btf__alloc(info->allocator, (size_t)out->n_params * 3 * sizeof(int));
         if (!map || (out->precision == BTF_PRECISION_HALF && !scratch))
@@ -1799,14 +2247,18 @@ btf_result btf_material_read(const btf_material_read_info *info, btf_material *o
     if (r == BTF_OK) {
         if (info->views) {
             for (int i = 0; i < info->n_views && r == BTF_OK; i++)
-                if (!out->params[info->views[i]])
-                    r = read_view(&f, out, info->views[i], scratch, map, err);
+                if (!pm->params[info->views[i]])
+                    r = read_view(&f, pm, info->views[i], scratch, map, err);
         } else {
             for (int v = 0; v < out->n_views && r == BTF_OK; v++)
                 if (f.part_of_view[v] >= 0)
-                    r = read_view(&f, out, v, scratch, map, err);
+                    r = read_view(&f, pm, v, scratch, map, err);
         }
     }
+    /* the index maps come with any view (tables only: none) */
+    bool want_views = !info->views || info->n_views > 0;
+    for (int g = 0; r == BTF_OK && want_views && g < f.n_maps; g++)
+        r = read_index_map(&f, out, g, err);
     btf__free(info->allocator, scratch);
     btf__free(info->allocator, map);
     close_file(&f);

@@ -1,0 +1,218 @@
+/* The compressed material's file parts (format version 3: codebook parts
+ * and index map parts) through the writer and the reader as a pair, like
+ * fuzz_material_rt: the input gives the sizes, model, precision, codebook
+ * size, index width, index views, which views are present, every index
+ * (some beyond the codebook) and the raw bits of every codebook value, and
+ * one of the writer's test overrides. A write either is refused with a
+ * message (a non-finite value, an index beyond the codebook, an index width
+ * too narrow for K) or reads back exactly; an override must be refused. */
+#include "btf_fuzz.h"
+
+#include "btf/btf_material.h"
+#include "btf/btf_model.h"
+#include "core/internal.h"
+#include "material/material_internal.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct input {
+    const uint8_t *p;
+    size_t n, pos;
+} input;
+
+static uint8_t next_byte(input *in) {
+    return in->n ? in->p[in->pos++ % in->n] : 0;
+}
+
+static float next_float(input *in) {
+    uint32_t u = 0;
+    for (int i = 0; i < 4; i++)
+        u = u << 8 | next_byte(in);
+    float f;
+    memcpy(&f, &u, sizeof f);
+    /* mostly tame values, so that most writes succeed and read back; one in
+     * 32 keeps its raw bits (NaN, Inf, beyond half) */
+    if ((u >> 27) == 0)
+        return f;
+    return (float)(u % 20000u) * 1e-3f;
+}
+
+static void compare(const btf_material *w, const btf_material *r) {
+    if (r->codebook_size != w->codebook_size || r->index_bits != w->index_bits ||
+        r->index_views != w->index_views || r->width != w->width || r->height != w->height ||
+        r->n_views != w->n_views || r->model != w->model || r->n_params != w->n_params)
+        btf_fuzz_fail("material_z", "header read back differently");
+    if (r->format_version != BTF_MATERIAL_FORMAT_VERSION)
+        btf_fuzz_fail("material_z", "format version read back differently");
+    size_t texels = (size_t)w->width * w->height;
+    for (int g = 0; g < btf_material_index_map_count(w); g++)
+        if (memcmp(w->indices[g], r->indices[g], texels * sizeof(uint16_t)))
+            btf_fuzz_fail("material_z", "an index read back differently");
+    size_t n = (size_t)w->codebook_size * 3 * (size_t)w->n_params;
+    for (int v = 0; v < w->n_views; v++) {
+        if (!w->codebook[v] != !r->codebook[v])
+            btf_fuzz_fail("material_z", "a view's presence changed");
+        if (!w->codebook[v])
+            continue;
+        if (!btf_material_view_loaded(r, v))
+            btf_fuzz_fail("material_z", "a view read back is not loaded");
+        for (size_t i = 0; i < n; i++) {
+            float x = w->codebook[v][i];
+            if (w->precision == BTF_PRECISION_HALF)
+                x = btf_half_to_float(btf_float_to_half(x));
+            if (r->codebook[v][i] != x)
+                btf_fuzz_fail("material_z", "a codebook value read back differently");
+        }
+        for (size_t t = 0; t < texels; t++)
+            for (int c = 0; c < 3; c++)
+                if (!isfinite(btf_material_texel_params(r, v, t, c)[0]))
+                    btf_fuzz_fail("material_z", "a texel's parameters are not finite");
+    }
+}
+
+int btf_fuzz_material_z(const uint8_t *data, size_t size) {
+    if (size < 8)
+        return 0;
+    input in = {.p = data, .n = size};
+    uint8_t b0 = next_byte(&in), b1 = next_byte(&in), b2 = next_byte(&in), b3 = next_byte(&in),
+            b4 = next_byte(&in);
+    btf_model_kind model = (btf_model_kind)(b0 % 4);
+    int lobes = 1 + (b0 >> 2) % 2;
+    btf_precision precision = b0 & 0x80 ? BTF_PRECISION_FLOAT : BTF_PRECISION_HALF;
+    btf_lobe_shape shape = (b0 & 0x40) && model <= BTF_MODEL_LAFORTUNE_POLY
+                               ? BTF_LOBE_SHAPE_SHARED
+                               : BTF_LOBE_SHAPE_PER_CHANNEL;
+    int width = 1 + b1 % 5, height = 1 + (b1 >> 3) % 5;
+    int n_views = 1 + (b1 >> 6) % 4, n_lights = 2;
+    int K = b4 & 1 ? 1 + b2 % 8 : 250 + b2 % 12; /* both sides of 8-bit indices */
+    int iv = 1 + (b2 >> 4) % n_views;
+    int bits = K <= 256 ? 8 : 16;
+    if ((b4 & 6) == 6)
+        bits = 24 - bits; /* 16 for a small K (allowed), 8 for a large one (refused) */
+    unsigned present = (b4 >> 3) & ((1u << n_views) - 1);
+    bool bad_index = (b4 & 0x80) != 0;
+    btf__material_write_override ov = {.version = BTF_MATERIAL_FORMAT_VERSION};
+    switch (b3 % 8) {
+    case 0:
+        ov.version = (int)(b3 >> 3) + BTF_MATERIAL_FORMAT_VERSION + 1;
+        break;
+    case 1:
+        ov.n_parts_delta = b3 & 8 ? 1 : -1;
+        break;
+    case 2:
+        ov.params_crc_xor = 1u << (b3 >> 3);
+        break;
+    default:
+        break;
+    }
+    bool refused_expected = ov.version != BTF_MATERIAL_FORMAT_VERSION || ov.n_parts_delta != 0 ||
+                            ov.params_crc_xor != 0;
+    ov.single_line_zip = (b3 & 0x40) != 0;
+
+    btf_direction vd[4], ld[2];
+    for (int i = 0; i < n_views; i++)
+        vd[i] = btf_direction_from_angles((float)(15 * i), (float)(40 * i));
+    for (int i = 0; i < n_lights; i++)
+        ld[i] = btf_direction_from_angles((float)(10 + 30 * i), (float)(90 * i));
+    btf_sampling vs = {.kind = BTF_SAMPLING_CUSTOM, .count = n_views, .dirs = vd};
+    btf_sampling ls = {.kind = BTF_SAMPLING_CUSTOM, .count = n_lights, .dirs = ld};
+    btf_material_create_info ci = {.model = model,
+                                   .lobes = model <= BTF_MODEL_LAFORTUNE_POLY ? lobes : 0,
+                                   .width = width,
+                                   .height = height,
+                                   .poly_degree = model == BTF_MODEL_LAFORTUNE_POLY ? 1 : 0,
+                                   .lobe_shape = shape,
+                                   .precision = precision,
+                                   .views = &vs,
+                                   .lights = &ls};
+    btf_material m;
+    btf_error err;
+    if (btf_material_create(&ci, &m, &err) != BTF_OK)
+        btf_fuzz_fail("material_z", "create refused a valid description");
+    m.codebook_size = K;
+    m.index_bits = bits;
+    m.index_views = iv;
+    int maps = btf_material_index_map_count(&m);
+    size_t texels = (size_t)width * height, n = (size_t)K * 3 * (size_t)m.n_params;
+    m.codebook = btf__calloc(&m.allocator, (size_t)n_views, sizeof(float *));
+    m.indices = btf__calloc(&m.allocator, (size_t)maps, sizeof(uint16_t *));
+    if (!m.codebook || !m.indices)
+        btf_fuzz_fail("material_z", "out of memory");
+    for (int g = 0; g < maps; g++) {
+        m.indices[g] = btf__calloc(&m.allocator, texels, sizeof(uint16_t));
+        if (!m.indices[g])
+            btf_fuzz_fail("material_z", "out of memory");
+        for (size_t t = 0; t < texels; t++)
+            m.indices[g][t] = (uint16_t)((next_byte(&in) | next_byte(&in) << 8) % K);
+    }
+    if (bad_index)
+        m.indices[maps - 1][texels - 1] = (uint16_t)K;
+    for (int v = 0; v < n_views; v++) {
+        if (!(present >> v & 1))
+            continue;
+        m.codebook[v] = btf__calloc(&m.allocator, n, sizeof(float));
+        if (!m.codebook[v])
+            btf_fuzz_fail("material_z", "out of memory");
+        for (size_t e = 0; e < (size_t)K; e++)
+            for (int c = 0; c < 3; c++)
+                for (int k = 0; k < m.n_params; k++) {
+                    float *p = m.codebook[v] + (e * 3 + (size_t)c) * m.n_params;
+                    /* a shared shape repeats channel R's direction and exponent */
+                    p[k] = shape == BTF_LOBE_SHAPE_SHARED && c > 0 && k % 5 != 0
+                               ? m.codebook[v][e * 3 * m.n_params + (size_t)k]
+                               : next_float(&in);
+                }
+    }
+    if (m.poly_degree > 0) {
+        size_t np = (size_t)n_views * n_lights * 3 * 2;
+        for (size_t i = 0; i < np; i++) {
+            m.poly[i] = (float)(i % 3) * 0.5f;
+            m.poly_range[i] = (float)(i % 2);
+        }
+    }
+
+    char path[512];
+    if (!btf_fuzz_write_temp("material_z", ".exr", NULL, 0, path, sizeof path)) {
+        btf_material_free(&m);
+        return 0;
+    }
+    err.message[0] = '\0';
+    btf_result wr = btf__material_write_ex(path, &m, &ov, &err);
+    bool refusable = bad_index || (bits == 8 && K > 256);
+    if (wr != BTF_OK) {
+        if (!err.message[0])
+            btf_fuzz_fail("material_z", "write error without a message");
+        if (wr != BTF_ERROR_BAD_VALUE && wr != BTF_ERROR_INVALID_ARGUMENT) {
+            fprintf(stderr, "material_z: %s\n", err.message);
+            btf_fuzz_fail("material_z", "unexpected write error");
+        }
+        btf_material_free(&m);
+        remove(path);
+        return 0;
+    }
+    if (refusable)
+        btf_fuzz_fail("material_z", "an index beyond the codebook or too narrow was written");
+    btf_material back;
+    btf_material_read_info ri = {.path = path};
+    err.message[0] = '\0';
+    btf_result rr = btf_material_read(&ri, &back, &err);
+    if (refused_expected) {
+        if (rr == BTF_OK)
+            btf_fuzz_fail("material_z", "a wrong version, part count or checksum was accepted");
+        if (!err.message[0])
+            btf_fuzz_fail("material_z", "refusal without a message");
+    } else {
+        if (rr != BTF_OK) {
+            fprintf(stderr, "material_z: %s\n", err.message);
+            btf_fuzz_fail("material_z", "a clean write did not read back");
+        }
+        compare(&m, &back);
+        btf_material_free(&back);
+    }
+    btf_material_free(&m);
+    remove(path);
+    return 0;
+}
