@@ -18,6 +18,7 @@ static const btf_cli_command commands[] = {
     {"synth", btf_cmd_synth, "render a synthetic BTF (wool, stone, leather, metal, lafortune)"},
     {"bench", btf_cmd_bench, "fit speed against error, side by side with cminpack"},
     {"merge", btf_cmd_merge, "join material shards (btf fit --views) into one material file"},
+    {"compress", btf_cmd_compress, "compress a material into codebooks and index maps (1:200)"},
 };
 
 static void print_help(FILE *out) {

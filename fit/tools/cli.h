@@ -95,5 +95,11 @@ int btf_info_material(const char *path, bool json);
 int btf_cmd_synth(int argc, char **argv);
 int btf_cmd_bench(int argc, char **argv);
 int btf_cmd_merge(int argc, char **argv);
+int btf_cmd_compress(int argc, char **argv);
+/* `btf fit --codebook K`: the fitted material at path compressed in place
+ * against the dataset it was fitted from (cmd_compress.c). */
+struct btf_dataset;
+int btf_cli_compress_fitted(const char *cmd, const char *path, const struct btf_dataset *ds,
+                            int codebook, int threads, bool quiet);
 
 #endif /* BTF_CLI_H */

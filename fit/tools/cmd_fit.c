@@ -30,6 +30,8 @@ static const char *const usage =
     "  --lobe-shape S         shared (default: one lobe direction and exponent for\n"
     "                         the three colour channels) | per-channel\n"
     "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
+    "  --codebook K           then compress the material to K codebook entries a view\n"
+    "                         (btf compress --codebook K --dataset DATASET)\n"
     "  --threads N            threads that fit and decode (default: all cores); with\n"
     "                         more than 1 the next view is read and the last one\n"
     "                         checkpointed while a view is fitted\n"
@@ -103,7 +105,7 @@ bad:
 typedef struct fit_options {
     const char *dataset, *out;
     btf_model_kind model;
-    int lobes, poly_degree, threads, max_iter;
+    int lobes, poly_degree, threads, max_iter, codebook;
     double ftol;
     btf_mapping_kind mapping;
     btf_lobe_shape lobe_shape;
@@ -191,6 +193,9 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             if (missing)
                 return BTF_EXIT_USAGE;
             o->views = v;
+        } else if (btf_cli_option(argc, argv, &i, "--codebook", &v, &missing)) {
+            if (missing || !btf_cli_parse_int(cmd, "--codebook", v, 1, 65536, &o->codebook))
+                return BTF_EXIT_USAGE;
         } else if (a[0] == '-') {
             return btf_cli_usage_error(cmd, "unknown option '%s'", a);
         } else if (!o->dataset) {
@@ -517,6 +522,8 @@ static int fit_run(const char *cmd, const fit_options *o) {
         rc = report_failure(cmd, o, r, &err, &sum);
     else if (!o->quiet || o->json)
         print_report(o, &sum, btf_cli_now_s() - t_start);
+    if (rc == BTF_EXIT_OK && o->codebook > 0)
+        rc = btf_cli_compress_fitted(cmd, o->out, ds, o->codebook, o->threads, o->quiet || o->json);
     free(views);
     btf_dataset_close(ds);
     return rc;

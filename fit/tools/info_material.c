@@ -1,5 +1,6 @@
 /* `btf info MATERIAL.exr`: what a material file holds and what it costs on
  * disk, as text or as one JSON object. */
+#include "btf/btf_compress.h"
 #include "cli.h"
 
 #include "btf/btf_material.h"
@@ -84,8 +85,14 @@ int btf_info_material(const char *path, bool json) {
         printf(", \"poly_degree\": %d, \"mapping\": \"%s\", \"settings\": ", m.poly_degree,
                btf_mapping_name(m.mapping));
         btf_cli_json_string(stdout, m.settings);
-        printf(", \"bytes\": %.0f, \"raw_bytes\": %.0f, \"compression_ratio\": %.3f}\n", file_bytes,
+        printf(", \"bytes\": %.0f, \"raw_bytes\": %.0f, \"compression_ratio\": %.3f", file_bytes,
                raw_bytes, ratio);
+        if (btf_material_is_compressed(&m))
+            printf(", \"codebook_size\": %d, \"index_bits\": %d, \"index_views\": %d"
+                   ", \"index_maps\": %d, \"payload_bytes\": %.0f",
+                   m.codebook_size, m.index_bits, m.index_views, btf_material_index_map_count(&m),
+                   btf_material_payload_bytes(&m));
+        printf("}\n");
     } else {
         printf("material     %s (format version %d)\n", path, m.format_version);
         printf("model        %s", btf_model_name(m.model));
@@ -107,6 +114,17 @@ int btf_info_material(const char *path, bool json) {
         else
             printf("remap        none (poly degree 0, mapping %s)\n", btf_mapping_name(m.mapping));
         printf("settings     %s\n", m.settings[0] ? m.settings : "(none)");
+        if (btf_material_is_compressed(&m)) {
+            int maps = btf_material_index_map_count(&m);
+            printf("codebook     %d entries a view, %d-bit indices, %d view%s an index map (%d "
+                   "map%s)\n",
+                   m.codebook_size, m.index_bits, m.index_views, m.index_views == 1 ? "" : "s",
+                   maps, maps == 1 ? "" : "s");
+            printf("payload      ");
+            print_bytes(stdout, btf_material_payload_bytes(&m));
+            printf(" (indices at %d bits, codebooks at %s precision, remap in float)\n",
+                   m.index_bits, precision);
+        }
         printf("on disk      ");
         print_bytes(stdout, file_bytes);
         printf(" (%.0f bytes)\n", file_bytes);

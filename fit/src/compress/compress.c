@@ -453,25 +453,28 @@ done:
     return r;
 }
 
-/* ---- per view: fit every entry, refit the remap ---- */
+/* ---- per view: fit every entry, refit the remap ----
+ * Everything per view is image-major (image i = l * 3 + c, N texels each):
+ * the passes over the texels of one image then read memory in order. */
 
 typedef struct view_job {
     cz *z;
     int view, map, K;
     int first; /* entries [first, K) are fitted */
     const uint16_t *idx;
-    const size_t *mstart; /* K + 1 offsets into members */
-    const int *members;   /* texels by entry, ascending within an entry */
-    const float *samples; /* dataset view, NULL: the material's own values */
+    const size_t *count;  /* K: members of each entry */
+    const float *samples; /* dataset view (texel-major), NULL: the material's own values */
+    float *ximg;          /* images x N: the dataset's samples (NULL without) */
+    float *yimg;          /* images x N: the uncompressed material's base values */
+    double *sums;         /* K x images: sums of the targets over each entry's members */
     float *codebook;      /* K x 3 x n_params */
-    float *table;         /* K x 3 x n_lights: base values of the entries */
-    double *img_abs;      /* per image (l * 3 + c): sum |X - M(Y)| kept */
+    float *table;         /* images x K: base values of the entries */
+    double *img_abs;      /* per image: sum |X - M(Y)| kept */
     double *img_before;   /* ... with the old remap */
     double *img_orig;     /* ... of the uncompressed material (dataset only) */
     int *img_refit;       /* 1 where the refitted remap was kept */
     btf_lafortune_fitter *fitters[BTF__MAX_THREADS];
     btf_linear_fitter *linear;
-    int failed;
     btf_error errs[BTF__MAX_THREADS];
 } view_job;
 
@@ -479,21 +482,69 @@ static bool is_laf(const btf_material *m) {
     return m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY;
 }
 
-/* base target of texel t, channel c, light l */
-static float base_target(const view_job *j, size_t t, int c, int l) {
+#define TEXEL_BLOCK 64
+
+/* yimg (and ximg) of the view, blocks of texels at a time */
+static int images_worker(void *ctx, int w, int n) {
+    view_job *j = ctx;
     const btf_material *m = j->z->in;
-    if (j->samples)
-        return j->samples[(t * 3 + (size_t)c) * (size_t)m->n_lights + (size_t)l];
-    return btf__cz_base_eval(m, btf_material_texel_params(m, j->view, t, c), &m->light_dirs[l]);
+    const int L = m->n_lights, I = 3 * L;
+    const size_t N = j->z->N;
+    size_t nb = (N + TEXEL_BLOCK - 1) / TEXEL_BLOCK, b, e;
+    btf__parallel_range(nb, w, n, &b, &e);
+    float *vals = btf__calloc(&j->z->a, (size_t)I * TEXEL_BLOCK, sizeof(float));
+    if (!vals) {
+        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        return 1;
+    }
+    for (size_t blk = b; blk < e; blk++) {
+        size_t t0 = blk * TEXEL_BLOCK, t1 = t0 + TEXEL_BLOCK < N ? t0 + TEXEL_BLOCK : N;
+        for (size_t t = t0; t < t1; t++)
+            btf__cz_texel_values(m, btf_material_texel_params(m, j->view, t, 0), NULL, L,
+                                 vals + (t - t0) * (size_t)I);
+        for (int l = 0; l < L; l++)
+            for (int c = 0; c < 3; c++) {
+                float *o = j->yimg + ((size_t)l * 3 + (size_t)c) * N;
+                for (size_t t = t0; t < t1; t++)
+                    o[t] = vals[(t - t0) * (size_t)I + (size_t)c * L + (size_t)l];
+            }
+        if (j->samples)
+            for (int l = 0; l < L; l++)
+                for (int c = 0; c < 3; c++) {
+                    float *o = j->ximg + ((size_t)l * 3 + (size_t)c) * N;
+                    for (size_t t = t0; t < t1; t++)
+                        o[t] = j->samples[(t * 3 + (size_t)c) * (size_t)L + (size_t)l];
+                }
+    }
+    btf__free(&j->z->a, vals);
+    return 0;
 }
 
-static double entry_sse(const btf_material *m, const float *p, const double *mean) {
-    double s = 0.0;
+/* sums[e][i] over the images each worker owns, texels in order */
+static int sums_worker(void *ctx, int w, int n) {
+    view_job *j = ctx;
+    const int I = 3 * j->z->in->n_lights;
+    const size_t N = j->z->N;
+    size_t b, e;
+    btf__parallel_range((size_t)I, w, n, &b, &e);
+    const float *src = j->samples ? j->ximg : j->yimg;
+    for (size_t i = b; i < e; i++) {
+        const float *x = src + i * N;
+        for (int en = 0; en < j->K; en++)
+            j->sums[(size_t)en * I + i] = 0.0;
+        for (size_t t = 0; t < N; t++)
+            j->sums[(size_t)j->idx[t] * I + i] += x[t];
+    }
+    return 0;
+}
+
+static double entry_sse(const btf_material *m, const float *p, const double *mean, float *vals) {
     int L = m->n_lights;
+    btf__cz_texel_values(m, p, NULL, L, vals);
+    double s = 0.0;
     for (int c = 0; c < 3; c++)
         for (int l = 0; l < L; l++) {
-            double x = btf__cz_base_eval(m, p + (size_t)c * m->n_params, &m->light_dirs[l]) -
-                       mean[(size_t)c * L + l];
+            double x = vals[(size_t)c * L + l] - mean[(size_t)l * 3 + c];
             s += x * x;
         }
     return s;
@@ -502,66 +553,56 @@ static double entry_sse(const btf_material *m, const float *p, const double *mea
 static int entry_worker(void *ctx, int w, int n) {
     view_job *j = ctx;
     const btf_material *m = j->z->in;
-    int L = m->n_lights, P = m->n_params;
+    int L = m->n_lights, P = m->n_params, I = 3 * L;
     size_t b, e;
     btf__parallel_range((size_t)(j->K - j->first), w, n, &b, &e);
     b += (size_t)j->first;
     e += (size_t)j->first;
-    double *mean = btf__calloc(&j->z->a, (size_t)3 * L, sizeof(double));
-    float *y = btf__calloc(&j->z->a, (size_t)3 * L, sizeof(float));
+    double *mean = btf__calloc(&j->z->a, (size_t)I, sizeof(double));
+    float *y = btf__calloc(&j->z->a, (size_t)I, sizeof(float));
+    float *vals = btf__calloc(&j->z->a, (size_t)I, sizeof(float));
     float cand[3 * BTF_MAX_LOBES * BTF_LAFORTUNE_PARAMS > 3 * BTF_HSH_COEFFS
                    ? 3 * BTF_MAX_LOBES * BTF_LAFORTUNE_PARAMS
                    : 3 * BTF_HSH_COEFFS];
-    if (!mean || !y) {
-        btf__free(&j->z->a, mean);
-        btf__free(&j->z->a, y);
-        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
-        return 1;
-    }
     int rc = 0;
+    if (!mean || !y || !vals) {
+        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        rc = 1;
+    }
     for (size_t en = b; en < e && !rc; en++) {
         float *out = j->codebook + en * 3 * (size_t)P;
-        size_t m0 = j->mstart[en], m1 = j->mstart[en + 1];
-        if (m1 == m0) { /* an entry of a map with fewer clusters: unused */
+        size_t members = j->count[en];
+        if (members == 0) { /* an entry of a map with fewer clusters: unused */
             memcpy(out, j->codebook, 3 * (size_t)P * sizeof(float));
             continue;
         }
         size_t med = (size_t)j->z->medoid[j->map][en];
         float *medp = cand;
-        for (int c = 0; c < 3; c++)
-            memcpy(medp + (size_t)c * P, btf_material_texel_params(m, j->view, med, c),
-                   (size_t)P * sizeof(float));
-        if (m1 - m0 == 1 && !j->samples) { /* one member: exact */
+        memcpy(medp, btf_material_texel_params(m, j->view, med, 0), 3 * (size_t)P * sizeof(float));
+        if (members == 1 && !j->samples) { /* one member: exact */
             memcpy(out, medp, 3 * (size_t)P * sizeof(float));
             continue;
         }
-        memset(mean, 0, (size_t)3 * L * sizeof(double));
-        for (size_t i = m0; i < m1; i++) {
-            size_t t = (size_t)j->members[i];
+        double inv = 1.0 / (double)members;
+        for (int i = 0; i < I; i++)
+            mean[i] = j->sums[en * (size_t)I + (size_t)i] * inv;
+        /* the fitters take channel c's samples at y + c * L */
+        for (int l = 0; l < L; l++)
             for (int c = 0; c < 3; c++)
-                for (int l = 0; l < L; l++)
-                    mean[(size_t)c * L + l] += base_target(j, t, c, l);
-        }
-        double inv = 1.0 / (double)(m1 - m0);
-        for (size_t k = 0; k < (size_t)3 * L; k++) {
-            mean[k] *= inv;
-            y[k] = (float)mean[k];
-        }
+                y[(size_t)c * L + l] = (float)mean[(size_t)l * 3 + c];
         if (!is_laf(m)) {
             for (int c = 0; c < 3; c++)
                 btf_linear_fitter_fit(j->linear, y + (size_t)c * L, out + (size_t)c * P);
             continue;
         }
         btf_lafortune_fit fit[3];
-        btf_result r;
-        if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
+        btf_result r = BTF_OK;
+        if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED)
             r = btf_lafortune_fitter_fit_rgb(j->fitters[w], y, fit, &j->errs[w]);
-        } else {
-            r = BTF_OK;
+        else
             for (int c = 0; c < 3 && r == BTF_OK; c++)
                 r = btf_lafortune_fitter_fit(j->fitters[w], y + (size_t)c * L, &fit[c],
                                              &j->errs[w]);
-        }
         if (r != BTF_OK) {
             rc = 1;
             break;
@@ -572,11 +613,12 @@ static int entry_worker(void *ctx, int w, int n) {
         bool finite = true;
         for (int k = 0; k < 3 * P; k++)
             finite = finite && isfinite(out[k]);
-        if (!finite || entry_sse(m, medp, mean) < entry_sse(m, out, mean))
+        if (!finite || entry_sse(m, medp, mean, vals) < entry_sse(m, out, mean, vals))
             memcpy(out, medp, 3 * (size_t)P * sizeof(float));
     }
     btf__free(&j->z->a, mean);
     btf__free(&j->z->a, y);
+    btf__free(&j->z->a, vals);
     return rc;
 }
 
@@ -586,13 +628,18 @@ static int table_worker(void *ctx, int w, int n) {
     int L = m->n_lights, P = m->n_params;
     size_t b, e;
     btf__parallel_range((size_t)j->K, w, n, &b, &e);
-    for (size_t en = b; en < e; en++)
-        for (int c = 0; c < 3; c++) {
-            const float *p = j->codebook + (en * 3 + (size_t)c) * P;
-            float *o = j->table + (en * 3 + (size_t)c) * L;
-            for (int l = 0; l < L; l++)
-                o[l] = btf__cz_base_eval(m, p, &m->light_dirs[l]);
-        }
+    float *vals = btf__calloc(&j->z->a, (size_t)3 * L, sizeof(float));
+    if (!vals) {
+        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        return 1;
+    }
+    for (size_t en = b; en < e; en++) {
+        btf__cz_texel_values(m, j->codebook + en * 3 * (size_t)P, NULL, L, vals);
+        for (int l = 0; l < L; l++)
+            for (int c = 0; c < 3; c++)
+                j->table[((size_t)l * 3 + (size_t)c) * (size_t)j->K + en] = vals[(size_t)c * L + l];
+    }
+    btf__free(&j->z->a, vals);
     return 0;
 }
 
@@ -617,20 +664,17 @@ static int image_worker(void *ctx, int w, int n) {
     int D = m->poly_degree;
     for (size_t im = b; im < e; im++) {
         int l = (int)(im / 3), c = (int)(im % 3);
+        const float *tab = j->table + im * (size_t)j->K;
+        const float *yo = j->yimg + im * N;
         double orig = 0.0;
         float ylo = FLT_MAX, yhi = -FLT_MAX, xlo = FLT_MAX, xhi = -FLT_MAX;
         for (size_t t = 0; t < N; t++) {
-            float y = j->table[((size_t)j->idx[t] * 3 + (size_t)c) * L + (size_t)l];
-            float x;
+            float y = tab[j->idx[t]];
+            float mo = btf__cz_remap(m, j->view, l, c, yo[t]);
+            float x = mo;
             if (j->samples) {
-                x = j->samples[(t * 3 + (size_t)c) * (size_t)L + (size_t)l];
-                float yo = btf__cz_base_eval(m, btf_material_texel_params(m, j->view, t, c),
-                                             &m->light_dirs[l]);
-                orig += fabs((double)x - (double)btf__cz_remap(m, j->view, l, c, yo));
-            } else {
-                float yo = btf__cz_base_eval(m, btf_material_texel_params(m, j->view, t, c),
-                                             &m->light_dirs[l]);
-                x = btf__cz_remap(m, j->view, l, c, yo);
+                x = j->ximg[im * N + t];
+                orig += fabs((double)x - (double)mo);
             }
             Y[t] = y;
             X[t] = x;
@@ -709,8 +753,8 @@ static btf_result check_view_data(const btf_material *m, const btf_view_data *d,
     return BTF_OK;
 }
 
-static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *mstart, int *members,
-                              view_job *j, totals *tot, btf_error *err) {
+static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *count, view_job *j,
+                              totals *tot, btf_error *err) {
     const btf_material *m = z->in;
     int g = v / z->iv, K = z->out->codebook_size;
     size_t N = z->N;
@@ -724,29 +768,22 @@ static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *mstart,
         samples = data->samples;
     }
     const uint16_t *idx = z->out->indices[g];
-    /* members by entry (counting sort, ascending texels) */
-    memset(mstart, 0, ((size_t)K + 1) * sizeof *mstart);
+    memset(count, 0, (size_t)K * sizeof *count);
     for (size_t t = 0; t < N; t++)
-        mstart[idx[t] + 1]++;
-    for (int e = 0; e < K; e++)
-        mstart[e + 1] += mstart[e];
-    size_t *fill = mstart; /* reuse: fill then restore */
-    for (size_t t = 0; t < N; t++)
-        members[fill[idx[t]]++] = (int)t;
-    for (int e = K; e > 0; e--)
-        mstart[e] = mstart[e - 1];
-    mstart[0] = 0;
-
+        count[idx[t]]++;
     j->view = v;
     j->map = g;
     j->K = K;
     j->idx = idx;
-    j->mstart = mstart;
-    j->members = members;
+    j->count = count;
     j->samples = samples;
     j->codebook = z->out->codebook[v];
-    j->failed = 0;
     memset(j->errs, 0, sizeof j->errs);
+    if (btf__parallel_for(z->threads, images_worker, j) != 0) {
+        first_error(j, err);
+        return BTF_ERROR_OUT_OF_MEMORY;
+    }
+    btf__parallel_for(z->threads, sums_worker, j);
     /* entry 0 (never empty) first: the unused entries of a map with fewer
      * clusters copy it */
     j->first = 0;
@@ -762,8 +799,8 @@ static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *mstart,
         return btf__fail(err, BTF_ERROR_NUMERIC, "compress: view %d: %s", v,
                          e.message[0] ? e.message : "an entry's fit failed");
     }
-    btf__parallel_for(z->threads, table_worker, j);
-    if (btf__parallel_for(z->threads, image_worker, j) != 0) {
+    if (btf__parallel_for(z->threads, table_worker, j) != 0 ||
+        btf__parallel_for(z->threads, image_worker, j) != 0) {
         first_error(j, err);
         return BTF_ERROR_OUT_OF_MEMORY;
     }
@@ -882,8 +919,7 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     z.progress_span = pspan;
     z.steps = z.maps + in->n_views;
     view_job *j = btf__calloc(&a, 1, sizeof *j);
-    size_t *mstart = NULL;
-    int *members = NULL;
+    size_t *counts = NULL;
     btf_view_data data = {0};
     if (!z.map_k || !z.medoid || !j) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
@@ -906,16 +942,19 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     st->seconds_cluster = t1 - t0;
 
     int L = in->n_lights;
-    mstart = btf__calloc(&a, (size_t)kmax + 1, sizeof *mstart);
-    members = btf__calloc(&a, N, sizeof *members);
+    size_t images = (size_t)L * 3;
+    counts = btf__calloc(&a, (size_t)kmax, sizeof *counts);
     j->z = &z;
-    j->table = btf__calloc(&a, (size_t)kmax * 3 * (size_t)L, sizeof(float));
+    j->yimg = btf__calloc(&a, images * N, sizeof(float));
+    j->ximg = info->dataset ? btf__calloc(&a, images * N, sizeof(float)) : NULL;
+    j->sums = btf__calloc(&a, images * (size_t)kmax, sizeof(double));
+    j->table = btf__calloc(&a, (size_t)kmax * images, sizeof(float));
     j->img_abs = btf__calloc(&a, (size_t)L * 3, sizeof(double));
     j->img_before = btf__calloc(&a, (size_t)L * 3, sizeof(double));
     j->img_orig = btf__calloc(&a, (size_t)L * 3, sizeof(double));
     j->img_refit = btf__calloc(&a, (size_t)L * 3, sizeof(int));
-    if (!mstart || !members || !j->table || !j->img_abs || !j->img_before || !j->img_orig ||
-        !j->img_refit) {
+    if (!counts || !j->yimg || (info->dataset && !j->ximg) || !j->sums || !j->table ||
+        !j->img_abs || !j->img_before || !j->img_orig || !j->img_refit) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
         goto fail;
     }
@@ -938,7 +977,7 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     }
     totals tot = {0};
     for (int v = 0; v < in->n_views; v++) {
-        if ((r = refine_view(&z, v, &data, mstart, members, j, &tot, err)) != BTF_OK)
+        if ((r = refine_view(&z, v, &data, counts, j, &tot, err)) != BTF_OK)
             goto fail;
         z.steps_done++;
         report(&z);
@@ -967,6 +1006,9 @@ fail:
         if (j->linear)
             btf_linear_fitter_destroy(j->linear);
         btf__free(&a, j->table);
+        btf__free(&a, j->yimg);
+        btf__free(&a, j->ximg);
+        btf__free(&a, j->sums);
         btf__free(&a, j->img_abs);
         btf__free(&a, j->img_before);
         btf__free(&a, j->img_orig);
@@ -978,8 +1020,7 @@ fail:
             btf__free(&a, z.medoid[g]);
     btf__free(&a, z.medoid);
     btf__free(&a, z.map_k);
-    btf__free(&a, mstart);
-    btf__free(&a, members);
+    btf__free(&a, counts);
     btf_view_data_free(&data);
     return r;
 }

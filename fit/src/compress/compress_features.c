@@ -5,6 +5,7 @@
 #include "core/internal.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <string.h>
 
 void btf__cz_features_choose(const btf_material *m, int v0, int nv, btf__cz_features *f) {
@@ -49,19 +50,47 @@ float btf__cz_remap(const btf_material *m, int view, int light, int channel, flo
                           m->poly_range[2 * i], m->poly_range[2 * i + 1], y);
 }
 
+void btf__cz_texel_values(const btf_material *m, const float *p, const int *lights, int nl,
+                          float *out) {
+    const int P = m->n_params;
+    bool laf = m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY;
+    if (laf && m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
+        for (int j = 0; j < nl; j++) {
+            const btf_direction *u = &m->light_dirs[lights ? lights[j] : j];
+            float ux = (float)u->x, uy = (float)u->y, uz = (float)u->z;
+            float v0 = 0.0f, v1 = 0.0f, v2 = 0.0f;
+            for (int k = 0; k < m->lobes; k++) {
+                const float *q = p + BTF_LAFORTUNE_PARAMS * k;
+                float c = q[1] * ux + q[2] * uy + q[3] * uz;
+                if (c > 0.0f) {
+                    float g = powf(c, q[4]);
+                    v0 += q[0] * g;
+                    v1 += q[P] * g;
+                    v2 += q[2 * P] * g;
+                }
+            }
+            out[j] = v0;
+            out[nl + j] = v1;
+            out[2 * nl + j] = v2;
+        }
+        return;
+    }
+    for (int c = 0; c < 3; c++)
+        for (int j = 0; j < nl; j++)
+            out[c * nl + j] =
+                btf__cz_base_eval(m, p + (size_t)c * P, &m->light_dirs[lights ? lights[j] : j]);
+}
+
 void btf__cz_features_eval(const btf_material *m, const btf__cz_features *f,
                            btf__cz_params_fn params, const void *ctx, float *out) {
     int k = 0;
     for (int i = 0; i < f->n_views; i++) {
         int v = f->views[i];
-        for (int c = 0; c < 3; c++) {
-            const float *p = params(ctx, v, c);
-            for (int j = 0; j < f->n_lights; j++) {
-                int l = f->lights[j];
-                float y = btf__cz_base_eval(m, p, &m->light_dirs[l]);
-                out[k++] = btf__cz_remap(m, v, l, c, y);
-            }
-        }
+        /* the three channels' parameters are consecutive in params and codebooks */
+        btf__cz_texel_values(m, params(ctx, v, 0), f->lights, f->n_lights, out + k);
+        for (int c = 0; c < 3; c++)
+            for (int j = 0; j < f->n_lights; j++, k++)
+                out[k] = btf__cz_remap(m, v, f->lights[j], c, out[k]);
     }
 }
 

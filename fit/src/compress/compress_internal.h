@@ -37,6 +37,13 @@ void btf__cz_features_eval(const btf_material *m, const btf__cz_features *f,
 float btf__cz_base_eval(const btf_material *m, const float *p, const btf_direction *u);
 float btf__cz_remap(const btf_material *m, int view, int light, int channel, float y);
 
+/* The base values of one texel or entry (p: its 3 * n_params parameters,
+ * channel c at p + c * n_params) at lights[0 .. nl) (all lights when lights is
+ * NULL), into out[c * nl + j]: a shared lobe shape takes each lobe's power
+ * once for the three channels. */
+void btf__cz_texel_values(const btf_material *m, const float *p, const int *lights, int nl,
+                          float *out);
+
 /* Principal components of `count` feature rows (dim floats each, row i at
  * x + i * dim, weight w[i] or 1 when w is NULL): the mean and the first
  * `dims` components (dims x dim, orthonormal rows) by subspace iteration from
