@@ -38,6 +38,7 @@
 #include "btf_dataset.h"
 #include "btf_material.h"
 #include "btf_model.h"
+#include "btf_reference.h"
 
 #include <stdint.h>
 
@@ -58,9 +59,13 @@ typedef struct btf_compress_stats {
      * one was given, else against the uncompressed material's values; and the
      * same for the uncompressed material (0 without a dataset). */
     double mae, mae_uncompressed;
-    double mae_before_remap; /* of the result before its remap was fitted again */
-    int remap_refit;         /* images whose refitted remap was kept */
-    int trials;              /* compressions run (more than one for max_mae) */
+    double mse, mse_uncompressed; /* the same for the squared error */
+    double mae_before_remap;      /* of the result before its remap was fitted again */
+    /* With a dataset: the colour score (btf_reference.h) of the result and of
+     * the uncompressed material against the images, every texel and light. */
+    btf_colour_score colour, colour_uncompressed;
+    int remap_refit; /* images whose refitted remap was kept */
+    int trials;      /* compressions run (more than one for max_mae) */
     double seconds_cluster, seconds_refine, seconds_total;
 } btf_compress_stats;
 

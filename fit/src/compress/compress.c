@@ -462,17 +462,19 @@ typedef struct view_job {
     int view, map, K;
     int first; /* entries [first, K) are fitted */
     const uint16_t *idx;
-    const size_t *count;  /* K: members of each entry */
-    const float *samples; /* dataset view (texel-major), NULL: the material's own values */
-    float *ximg;          /* images x N: the dataset's samples (NULL without) */
-    float *yimg;          /* images x N: the uncompressed material's base values */
-    double *sums;         /* K x images: sums of the targets over each entry's members */
-    float *codebook;      /* K x 3 x n_params */
-    float *table;         /* images x K: base values of the entries */
-    double *img_abs;      /* per image: sum |X - M(Y)| kept */
-    double *img_before;   /* ... with the old remap */
-    double *img_orig;     /* ... of the uncompressed material (dataset only) */
-    int *img_refit;       /* 1 where the refitted remap was kept */
+    const size_t *count;          /* K: members of each entry */
+    const float *samples;         /* dataset view (texel-major), NULL: the material's own values */
+    float *ximg;                  /* images x N: the dataset's samples (NULL without) */
+    float *yimg;                  /* images x N: the uncompressed material's base values */
+    double *sums;                 /* K x images: sums of the targets over each entry's members */
+    float *codebook;              /* K x 3 x n_params */
+    float *table;                 /* images x K: base values of the entries */
+    double *img_abs;              /* per image: sum |X - M(Y)| kept */
+    double *img_before;           /* ... with the old remap */
+    double *img_orig;             /* ... of the uncompressed material (dataset only) */
+    double *img_sq, *img_orig_sq; /* the squared errors of img_abs and img_orig */
+    int *img_refit;               /* 1 where the refitted remap was kept */
+    btf_colour_score colour[2][BTF__MAX_THREADS]; /* result, uncompressed */
     btf_lafortune_fitter *fitters[BTF__MAX_THREADS];
     btf_linear_fitter *linear;
     btf_error errs[BTF__MAX_THREADS];
@@ -666,7 +668,7 @@ static int image_worker(void *ctx, int w, int n) {
         int l = (int)(im / 3), c = (int)(im % 3);
         const float *tab = j->table + im * (size_t)j->K;
         const float *yo = j->yimg + im * N;
-        double orig = 0.0;
+        double orig = 0.0, orig_sq = 0.0;
         float ylo = FLT_MAX, yhi = -FLT_MAX, xlo = FLT_MAX, xhi = -FLT_MAX;
         for (size_t t = 0; t < N; t++) {
             float y = tab[j->idx[t]];
@@ -674,7 +676,9 @@ static int image_worker(void *ctx, int w, int n) {
             float x = mo;
             if (j->samples) {
                 x = j->ximg[im * N + t];
-                orig += fabs((double)x - (double)mo);
+                double d = (double)x - (double)mo;
+                orig += fabs(d);
+                orig_sq += d * d;
             }
             Y[t] = y;
             X[t] = x;
@@ -684,12 +688,17 @@ static int image_worker(void *ctx, int w, int n) {
             xhi = x > xhi ? x : xhi;
         }
         j->img_orig[im] = orig;
+        j->img_orig_sq[im] = orig_sq;
         /* the old remap (out->poly holds the input's) on the quantised values */
-        double before = 0.0;
-        for (size_t t = 0; t < N; t++)
-            before += fabs((double)X[t] - (double)btf__cz_remap(out, j->view, l, c, Y[t]));
+        double before = 0.0, before_sq = 0.0;
+        for (size_t t = 0; t < N; t++) {
+            double d = (double)X[t] - (double)btf__cz_remap(out, j->view, l, c, Y[t]);
+            before += fabs(d);
+            before_sq += d * d;
+        }
         j->img_before[im] = before;
         j->img_abs[im] = before;
+        j->img_sq[im] = before_sq;
         j->img_refit[im] = 0;
         if (!poly || !(isfinite(ylo) && isfinite(yhi) && isfinite(xlo) && isfinite(xhi)))
             continue;
@@ -707,11 +716,38 @@ static int image_worker(void *ctx, int w, int n) {
             out->poly_range[2 * i] = range[0];
             out->poly_range[2 * i + 1] = range[1];
             j->img_abs[im] = abs_sq[0];
+            j->img_sq[im] = abs_sq[1];
             j->img_refit[im] = 1;
         }
     }
     btf__free(&z->a, Y);
     btf__free(&z->a, X);
+    return 0;
+}
+
+/* The colour scores of the result and of the uncompressed material against
+ * the dataset's images, lights split among the workers (counts and maxima:
+ * the merge does not depend on the split). */
+static int colour_worker(void *ctx, int w, int n) {
+    view_job *j = ctx;
+    const btf_material *m = j->z->in;
+    const btf_material *out = j->z->out;
+    const size_t N = j->z->N;
+    size_t b, e;
+    btf__parallel_range((size_t)m->n_lights, w, n, &b, &e);
+    for (size_t l = b; l < e; l++)
+        for (size_t t = 0; t < N; t++) {
+            float meas[3], zq[3], orig[3];
+            for (int c = 0; c < 3; c++) {
+                size_t im = l * 3 + (size_t)c;
+                meas[c] = j->ximg[im * N + t];
+                zq[c] =
+                    btf__cz_remap(out, j->view, (int)l, c, j->table[im * (size_t)j->K + j->idx[t]]);
+                orig[c] = btf__cz_remap(m, j->view, (int)l, c, j->yimg[im * N + t]);
+            }
+            btf_colour_score_add(&j->colour[0][w], meas, zq);
+            btf_colour_score_add(&j->colour[1][w], meas, orig);
+        }
     return 0;
 }
 
@@ -726,8 +762,9 @@ static int first_error(const view_job *j, btf_error *err) {
 }
 
 typedef struct totals {
-    double abs, before, orig;
+    double abs, before, orig, sq, orig_sq;
     int refit;
+    btf_colour_score colour, colour_orig;
 } totals;
 
 static btf_result check_view_data(const btf_material *m, const btf_view_data *d, int v,
@@ -804,7 +841,20 @@ static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *count, 
         first_error(j, err);
         return BTF_ERROR_OUT_OF_MEMORY;
     }
+    if (samples) {
+        for (int w = 0; w < z->threads; w++) {
+            btf_colour_score_init(&j->colour[0][w], 0, 0, 0);
+            btf_colour_score_init(&j->colour[1][w], 0, 0, 0);
+        }
+        btf__parallel_for(z->threads, colour_worker, j);
+        for (int w = 0; w < z->threads; w++) {
+            btf_colour_score_merge(&tot->colour, &j->colour[0][w]);
+            btf_colour_score_merge(&tot->colour_orig, &j->colour[1][w]);
+        }
+    }
     for (int im = 0; im < m->n_lights * 3; im++) {
+        tot->sq += j->img_sq[im];
+        tot->orig_sq += j->img_orig_sq[im];
         tot->abs += j->img_abs[im];
         tot->before += j->img_before[im];
         tot->orig += j->img_orig[im];
@@ -953,8 +1003,11 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     j->img_before = btf__calloc(&a, (size_t)L * 3, sizeof(double));
     j->img_orig = btf__calloc(&a, (size_t)L * 3, sizeof(double));
     j->img_refit = btf__calloc(&a, (size_t)L * 3, sizeof(int));
+    j->img_sq = btf__calloc(&a, (size_t)L * 3, sizeof(double));
+    j->img_orig_sq = btf__calloc(&a, (size_t)L * 3, sizeof(double));
     if (!counts || !j->yimg || (info->dataset && !j->ximg) || !j->sums || !j->table ||
-        !j->img_abs || !j->img_before || !j->img_orig || !j->img_refit) {
+        !j->img_abs || !j->img_before || !j->img_orig || !j->img_refit || !j->img_sq ||
+        !j->img_orig_sq) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
         goto fail;
     }
@@ -976,6 +1029,8 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
         goto fail;
     }
     totals tot = {0};
+    btf_colour_score_init(&tot.colour, 0, 0, 0);
+    btf_colour_score_init(&tot.colour_orig, 0, 0, 0);
     for (int v = 0; v < in->n_views; v++) {
         if ((r = refine_view(&z, v, &data, counts, j, &tot, err)) != BTF_OK)
             goto fail;
@@ -989,6 +1044,10 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     st->mae = tot.abs / values;
     st->mae_before_remap = tot.before / values;
     st->mae_uncompressed = info->dataset ? tot.orig / values : 0.0;
+    st->mse = tot.sq / values;
+    st->mse_uncompressed = info->dataset ? tot.orig_sq / values : 0.0;
+    st->colour = tot.colour;
+    st->colour_uncompressed = tot.colour_orig;
     st->remap_refit = tot.refit;
     st->seconds_refine = now_s() - t1;
     st->seconds_total = now_s() - t0;
@@ -1013,6 +1072,8 @@ fail:
         btf__free(&a, j->img_before);
         btf__free(&a, j->img_orig);
         btf__free(&a, j->img_refit);
+        btf__free(&a, j->img_sq);
+        btf__free(&a, j->img_orig_sq);
     }
     btf__free(&a, j);
     if (z.medoid)
