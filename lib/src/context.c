@@ -368,9 +368,10 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     mb[BTF_GPU_BINDING_PARAMS].descriptorCount = BTF_GPU_MAX_GROUPS;
     mb[BTF_GPU_BINDING_REMAP].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     mb[BTF_GPU_BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    /* Uncompressed materials: every binding but the index maps (the last). */
     VkDescriptorSetLayoutCreateInfo li = {
         .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO,
-        .bindingCount = BTF_GPU_MATERIAL_BINDINGS,
+        .bindingCount = BTF_GPU_BINDING_INDEX_MAPS,
         .pBindings = mb,
     };
     vr = ctx->vk.vkCreateDescriptorSetLayout(dev, &li, cb, &ctx->material_layout);

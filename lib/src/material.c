@@ -1109,7 +1109,11 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     w[BTF_GPU_BINDING_REMAP].pBufferInfo = &buf;
     w[BTF_GPU_BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     w[BTF_GPU_BINDING_WALK].pBufferInfo = &walk;
-    ctx->vk.vkUpdateDescriptorSets(dev, BTF_GPU_MATERIAL_BINDINGS, w, 0, NULL);
+    /* The index maps (the last binding) exist for compressed materials only;
+     * the uncompressed shader does not declare them. */
+    _Static_assert(BTF_GPU_BINDING_INDEX_MAPS == BTF_GPU_MATERIAL_BINDINGS - 1,
+                   "the index maps are the last material binding");
+    ctx->vk.vkUpdateDescriptorSets(dev, BTF_GPU_BINDING_INDEX_MAPS, w, 0, NULL);
     return BTF_VK_SUCCESS;
 }
 

@@ -25,7 +25,8 @@
 #define BTF_GPU_BINDING_LIGHT_WEIGHT 4 /* sampler2D, N x N */
 #define BTF_GPU_BINDING_REMAP        5 /* storage buffer, the remap block below */
 #define BTF_GPU_BINDING_WALK         6 /* storage buffer, the walk block below */
-#define BTF_GPU_MATERIAL_BINDINGS    7
+#define BTF_GPU_BINDING_INDEX_MAPS   7 /* usampler2DArray, compressed materials only */
+#define BTF_GPU_MATERIAL_BINDINGS    8
 
 /* Set BTF_GPU_SET_DRAW. */
 #define BTF_GPU_BINDING_DRAW 0 /* std140 btf_draw_block (btf_interface.glsl) */
@@ -84,7 +85,9 @@
  * lights. Header of BTF_GPU_WALK_HEADER uints: at BTF_GPU_WALK_VIEW and at
  * BTF_GPU_WALK_LIGHT the walk's [N, start, triangles] (N of its start grid,
  * then the uint offsets of its start grid and of its first triangle), then
- * the total uints after the header and one 0. A start grid is N*N triangle
+ * the uints of the two walks after the header, then (compressed materials,
+ * below) the offset of the index-map table that follows the walks, 0
+ * otherwise. A start grid is N*N triangle
  * ids (entry j*N + i); a triangle is BTF_GPU_WALK_TRI uints: the affine
  * rows (a_k, b_k, c_k, 0) k = 0..2 as float bits, lambda_k = a_k p.x + b_k
  * p.y + c_k, then btf_interp_walk's 8 links: the 3 corners (the index of a
@@ -96,7 +99,8 @@
 #define BTF_GPU_WALK_N         0 /* entry: N of the start grid */
 #define BTF_GPU_WALK_START     1 /* entry: offset of the start grid */
 #define BTF_GPU_WALK_TRIANGLES 2 /* entry: offset of triangle 0 */
-#define BTF_GPU_WALK_TOTAL     6 /* header: uints after the header */
+#define BTF_GPU_WALK_TOTAL     6 /* header: uints of the two walks after the header */
+#define BTF_GPU_WALK_MAPS      7 /* header: offset of the index-map table (compressed), else 0 */
 
 #define BTF_GPU_WALK_TRI            20 /* uints per triangle */
 #define BTF_GPU_WALK_TRI_AFFINE     0  /* row k at BTF_GPU_WALK_TRI_AFFINE + 4 k */
@@ -105,5 +109,141 @@
 #define BTF_GPU_WALK_LINKS          8
 #define BTF_GPU_WALK_TRI_CORNERS    12 /* corner k at BTF_GPU_WALK_TRI_CORNERS + k */
 #define BTF_GPU_WALK_TRI_NEIGHBOURS 16 /* neighbour across the edge opposite corner k */
+
+/* ---- compressed materials (btf_material.codebook_size K > 0) ----
+ * The parameters of a compressed material go up as per-view codebooks and
+ * index maps (btf_material.h, "compressed materials"); lookup tables, the
+ * walk and the remap buffer are as above.
+ *
+ * Codebooks: the parameter group images of binding BTF_GPU_BINDING_PARAMS,
+ * packed exactly as the uncompressed parameter maps (the same groups, the
+ * same flattened floats f = 4g..4g+3 or the shared shape's 7 j + q, the same
+ * formats and, for 8-bit, the remap header's scale and offset per float),
+ * one layer per uploaded view, with codebook entry e of that view in place
+ * of a texel: at texel (e % BTF_GPU_CODEBOOK_ROW, e / BTF_GPU_CODEBOOK_ROW)
+ * of an image min(K, ROW) x ceil(K / ROW), one mip level, read with
+ * texelFetch (65536 entries: 256 x 256, below the 4096 every device allows
+ * as maxImageDimension2D).
+ *
+ * Index maps: one 2D array image at BTF_GPU_BINDING_INDEX_MAPS, format
+ * R8_UINT (index_bits 8) or R16_UINT (16), width x height with the full mip
+ * chain (btf_vk_material_info.mip_levels as for parameter maps), one layer
+ * per index map of the material that an uploaded view uses, ascending by map.
+ * Level 0 is btf_material.indices[map]; level l >= 1 is
+ * btf_material_index_mip(material, map, l): the entries nearest to the
+ * average appearance of the texels each covers, never averaged indices.
+ * Read with texelFetch (unfiltered): the shader decodes the 2 x 2 texels
+ * around the sample point, blends their parameters bilinearly and, between
+ * the two nearest levels, linearly (docs/rendering.md).
+ *
+ * The index map of view layer L is layer maps[L] of the index maps, with
+ * maps = the walk buffer at uint offset walk.header[BTF_GPU_WALK_MAPS] (one
+ * uint per uploaded view layer, after the two walks). */
+#define BTF_GPU_CODEBOOK_ROW       256   /* codebook entries per image row */
+#define BTF_GPU_MAX_CODEBOOK       65536 /* K of 16-bit indices */
+#define BTF_GPU_CODEBOOK_WIDTH(k)  ((k) < BTF_GPU_CODEBOOK_ROW ? (k) : BTF_GPU_CODEBOOK_ROW)
+#define BTF_GPU_CODEBOOK_HEIGHT(k) (((k) + BTF_GPU_CODEBOOK_ROW - 1) / BTF_GPU_CODEBOOK_ROW)
+
+/* Bytes of one RGBA texel of the parameter (or codebook) formats:
+ * R32G32B32A32_SFLOAT, R16G16B16A16_SFLOAT, R8G8B8A8_UNORM. */
+#define BTF_GPU_TEXEL_BYTES_FLOAT32 16
+#define BTF_GPU_TEXEL_BYTES_FLOAT16 8
+#define BTF_GPU_TEXEL_BYTES_UNORM8  4
+
+/* ---- bytes on the device (C only: GLSL stops here) ----
+ * The images and buffers a material takes when all its views are uploaded,
+ * from the layout above: what btf_vk_material_device_bytes reports less the
+ * walk buffer (a few KiB: the sampling's triangulations) and the device's
+ * alignment padding (tests/test_vk_compressed.c holds the two together).
+ * texel_bytes is BTF_GPU_TEXEL_BYTES_* of the format, mip_levels as
+ * btf_vk_material_info.mip_levels (0: the full chain), table_size as its
+ * table_size (0: BTF_INTERP_DEFAULT_TABLE). */
+#if !defined(VULKAN) && !defined(GL_SPIRV) && !defined(GL_core_profile) && !defined(GL_ES)
+#include "btf_interp.h"
+#include "btf_material.h"
+
+#include <stddef.h>
+
+/* Levels of the chain a width x height image gets for mip_levels (0: full). */
+static inline int btf_gpu_mip_levels(int width, int height, int mip_levels) {
+    int full = 1;
+    while ((width >> full) > 0 || (height >> full) > 0)
+        ++full;
+    if (full > 16)
+        full = 16;
+    return mip_levels <= 0 || mip_levels > full ? full : mip_levels;
+}
+
+/* Texels of a width x height image's first `levels` levels. */
+static inline size_t btf_gpu_chain_texels(int width, int height, int levels) {
+    size_t n = 0;
+    for (int l = 0; l < levels; l++) {
+        size_t w = (size_t)(width >> l > 0 ? width >> l : 1);
+        size_t h = (size_t)(height >> l > 0 ? height >> l : 1);
+        n += w * h;
+    }
+    return n;
+}
+
+/* Parameter groups (RGBA layers per view) of a material. */
+static inline int btf_gpu_material_groups(const btf_material *m) {
+    return m->lobe_shape == BTF_LOBE_SHAPE_SHARED ? BTF_GPU_GROUPS_SHARED(m->lobes)
+                                                  : (3 * m->n_params + 3) / 4;
+}
+
+/* The uncompressed parameter maps: groups x views layers, full chain. */
+static inline size_t btf_gpu_param_bytes(const btf_material *m, int texel_bytes, int mip_levels) {
+    int levels = btf_gpu_mip_levels(m->width, m->height, mip_levels);
+    return (size_t)btf_gpu_material_groups(m) * (size_t)m->n_views * (size_t)texel_bytes *
+           btf_gpu_chain_texels(m->width, m->height, levels);
+}
+
+/* A compressed material's codebooks (groups x views layers of one level)
+ * and index maps (one layer per index map, full chain, 1 or 2 bytes). */
+static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_bytes,
+                                              int mip_levels) {
+    int k = m->codebook_size;
+    int levels = btf_gpu_mip_levels(m->width, m->height, mip_levels);
+    size_t codebook = (size_t)btf_gpu_material_groups(m) * (size_t)m->n_views *
+                      (size_t)texel_bytes * (size_t)BTF_GPU_CODEBOOK_WIDTH(k) *
+                      (size_t)BTF_GPU_CODEBOOK_HEIGHT(k);
+    size_t maps = (size_t)btf_material_index_map_count(m) * (size_t)(m->index_bits > 8 ? 2 : 1) *
+                  btf_gpu_chain_texels(m->width, m->height, levels);
+    return codebook + maps;
+}
+
+/* The four lookup tables (view index, view weight, light index, light
+ * weight): N x N texels of 8, 16, 8 and 16 bytes. */
+static inline size_t btf_gpu_table_bytes(int table_size) {
+    size_t n = (size_t)(table_size > 0 ? table_size : BTF_INTERP_DEFAULT_TABLE);
+    return 48 * n * n;
+}
+
+/* The remap buffer: header, then one record per (view, light) image. */
+static inline size_t btf_gpu_remap_bytes(const btf_material *m) {
+    int degree = m->model == BTF_MODEL_LAFORTUNE_POLY ? m->poly_degree : 0;
+    size_t floats = degree > 0 ? (size_t)m->n_views * (size_t)m->n_lights * 4 *
+                                     (size_t)BTF_GPU_REMAP_VEC4S(degree)
+                               : 4;
+    return 4 * ((size_t)BTF_GPU_REMAP_HEADER_FLOATS + floats);
+}
+
+/* All of the above for a material, compressed or not (less walk and padding). */
+static inline size_t btf_gpu_material_bytes(const btf_material *m, int texel_bytes, int mip_levels,
+                                            int table_size) {
+    size_t maps = m->codebook_size > 0 ? btf_gpu_compressed_bytes(m, texel_bytes, mip_levels)
+                                       : btf_gpu_param_bytes(m, texel_bytes, mip_levels);
+    return maps + btf_gpu_table_bytes(table_size) + btf_gpu_remap_bytes(m);
+}
+
+/* The raw BTF the material models, as an RGBA8 texture array of
+ * n_views x n_lights layers with the full mip chain: what the ratios
+ * "against the raw RGBA8 texture array" divide. */
+static inline size_t btf_gpu_raw_rgba8_bytes(const btf_material *m) {
+    int levels = btf_gpu_mip_levels(m->width, m->height, 0);
+    return 4 * (size_t)m->n_views * (size_t)m->n_lights *
+           btf_gpu_chain_texels(m->width, m->height, levels);
+}
+#endif
 
 #endif /* BTF_GPU_LAYOUT_H */
