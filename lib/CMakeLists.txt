@@ -6,6 +6,7 @@ find_package(Vulkan REQUIRED)
 add_library(btf_vk
   src/context.c
   src/material.c
+  src/material_compressed.c
   src/draw.c
 )
 target_include_directories(btf_vk

@@ -34,6 +34,24 @@ layout(constant_id = BTF_GPU_SPEC_PARAM_CODED) const bool BTF_PARAM_CODED = true
 // per lobe instead of three
 layout(constant_id = BTF_GPU_SPEC_SHARED) const bool BTF_SHARED = false;
 
+// Compressed materials (btf_gpu_layout.h, "compressed materials"): the
+// fragment module btf_material_compressed.frag is this file compiled with
+// BTF_COMPRESSED 1, so the uncompressed module has not a single instruction
+// or binding more. Its parameter groups hold the codebooks, the index maps
+// are at BTF_GPU_BINDING_INDEX_MAPS.
+#ifndef BTF_COMPRESSED
+#define BTF_COMPRESSED 0
+#endif
+#if BTF_COMPRESSED
+// true: the material's nearest filter (one index, nearest level); false:
+// decode the 2 x 2 texels of the two nearest levels, then blend
+layout(constant_id = BTF_GPU_SPEC_NEAREST) const bool BTF_NEAREST = false;
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_INDEX_MAPS)
+uniform usampler2DArray btf_index_maps;
+// Texels decoded per view: 2 x 2 on each of the two levels, or 1.
+const int BTF_TAPS = BTF_NEAREST ? 1 : 8;
+#endif
+
 const int BTF_PARAMS = BTF_LAFORTUNE_PARAMS * BTF_LOBES; // per channel
 // Corners each lookup can give weight to. As constants they let the
 // nearest-only variants compile the other corners out entirely: a weight
@@ -242,13 +260,108 @@ vec3 btf_remap_apply(uint n_views, uint view, uint light, vec3 y) {
     return m;
 }
 
+#if BTF_COMPRESSED
+// Wraps texel coordinates as the parameter sampler's REPEAT does (float
+// floor: GLSL leaves % of negative integers undefined).
+ivec2 btf_wrap(vec2 i, vec2 size) {
+    return ivec2(i - size * floor(i / size));
+}
+
+// The index-map texels a sample reads and their weights: what the
+// uncompressed path's sampler does with the parameter maps, done by hand.
+// Level of detail as Vulkan defines it (lambda = log2 of the larger
+// derivative's length in texels), the nearest filter's level as its
+// mipmapMode NEAREST rounds it; bilinear weights at texel centres
+// uv * size - 0.5 on levels floor(lambda) and the next.
+int btf_footprint(vec2 uv, vec2 uv_dx, vec2 uv_dy, out ivec3 tc[BTF_TAPS],
+                  out float tw[BTF_TAPS]) {
+    ivec2 size = textureSize(btf_index_maps, 0).xy;
+    float top = float(textureQueryLevels(btf_index_maps) - 1);
+    vec2 dx = uv_dx * vec2(size), dy = uv_dy * vec2(size);
+    float lambda = 0.5 * log2(max(dot(dx, dx), dot(dy, dy)));
+    if (BTF_NEAREST) {
+        int l = lambda > 0.5 ? int(min(ceil(lambda + 0.5) - 1.0, top)) : 0;
+        vec2 s = vec2(max(size >> l, ivec2(1)));
+        tc[0] = ivec3(btf_wrap(floor(uv * s), s), l);
+        tw[0] = 1.0;
+        return 1;
+    }
+    lambda = clamp(lambda, 0.0, top); // also where the derivatives are 0 (-inf)
+    int l0 = int(lambda);
+    float f = lambda - float(l0);
+    int n = 0;
+    for (int k = 0; k < 2; ++k) {
+        if (k == 1 && !(f > 0.0))
+            break;
+        int l = l0 + k;
+        float wl = k == 0 ? 1.0 - f : f;
+        vec2 s = vec2(max(size >> l, ivec2(1)));
+        vec2 st = uv * s - 0.5;
+        vec2 lo = floor(st), fr = st - lo;
+        ivec2 a = btf_wrap(lo, s), b = btf_wrap(lo + 1.0, s);
+        tc[n] = ivec3(a.x, a.y, l);
+        tw[n] = wl * (1.0 - fr.x) * (1.0 - fr.y);
+        tc[n + 1] = ivec3(b.x, a.y, l);
+        tw[n + 1] = wl * fr.x * (1.0 - fr.y);
+        tc[n + 2] = ivec3(a.x, b.y, l);
+        tw[n + 2] = wl * (1.0 - fr.x) * fr.y;
+        tc[n + 3] = ivec3(b.x, b.y, l);
+        tw[n + 3] = wl * fr.x * fr.y;
+        n += 4;
+    }
+    return n;
+}
+
+// The index map of view layer `view`: one map per layer or one for all need
+// no read; otherwise the table after the walks (btf_gpu_layout.h).
+int btf_index_map(uint view, uint n_views) {
+    uint maps = uint(textureSize(btf_index_maps, 0).z);
+    if (maps == n_views)
+        return int(view);
+    if (maps == 1u)
+        return 0;
+    return int(btf_walk.data[btf_walk.data[BTF_GPU_WALK_MAPS] + view]);
+}
+
+// The codebook entries of the footprint's texels in index map `map`.
+void btf_entries(int map, int n, ivec3 tc[BTF_TAPS], out uint e[BTF_TAPS]) {
+    for (int s = 0; s < BTF_TAPS; ++s) {
+        e[s] = 0u;
+        if (s < n)
+            e[s] = texelFetch(btf_index_maps, ivec3(tc[s].xy, map), tc[s].z).r;
+    }
+}
+#endif
+
 // One view corner: the lobes of view layer `view` at the exact light
 // direction, then the light corners' remaps blended with their weights.
-vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
+#if BTF_COMPRESSED
+// Decode then blend: each footprint texel's entry of this view's codebook,
+// weighted as the sampler weights texels, so that the blended parameters are
+// what filtering the decoded parameter maps would give.
+#define BTF_VIEW_SAMPLE int n_taps, uint ent[BTF_TAPS], float tw[BTF_TAPS]
+#else
+#define BTF_VIEW_SAMPLE vec2 uv, vec2 uv_dx, vec2 uv_dy
+#endif
+vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
                     int n_light_corners, uint n_views, vec4 scale[BTF_GPU_MAX_GROUPS],
                     vec4 offset[BTF_GPU_MAX_GROUPS]) {
     float p[4 * BTF_GPU_MAX_GROUPS];
     float layer = float(view);
+#if BTF_COMPRESSED
+    ivec2 ec[BTF_TAPS];
+    for (int s = 0; s < BTF_TAPS; ++s)
+        ec[s] = ivec2(int(ent[s] % uint(BTF_GPU_CODEBOOK_ROW)),
+                      int(ent[s] / uint(BTF_GPU_CODEBOOK_ROW)));
+#define BTF_SAMPLE(G)                                                                   \
+    vec4 t = vec4(0.0);                                                                 \
+    for (int s = 0; s < BTF_TAPS; ++s) {                                                \
+        if (s < n_taps)                                                                 \
+            t += tw[s] * texelFetch(btf_params[G], ivec3(ec[s], int(view)), 0);         \
+    }
+#else
+#define BTF_SAMPLE(G) vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);
+#endif
     // Constant indices into the sampler array: no dynamic-indexing feature
     // needed; one BTF_FETCH per group up to BTF_GPU_MAX_GROUPS.
 #if BTF_GPU_MAX_GROUPS != 15
@@ -256,7 +369,7 @@ vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 l
 #endif
 #define BTF_FETCH(G)                                                                    \
     if (G < BTF_GROUPS) {                                                               \
-        vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);             \
+        BTF_SAMPLE(G)                                                                   \
         if (BTF_PARAM_CODED)                                                            \
             t = t * scale[G] + offset[G];                                               \
         p[4 * G] = t.x;                                                                 \
@@ -268,6 +381,7 @@ vec3 btf_view_value(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wi, uint view, uvec4 l
     BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
     BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
 #undef BTF_FETCH
+#undef BTF_SAMPLE
     vec3 y = BTF_SHARED ? btf_lafortune_shared(p, wi)
                         : vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
                                btf_lafortune(p, 2 * BTF_PARAMS, wi));
@@ -329,6 +443,32 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
     // A single corner (the nearest-only variants) is straight code: a loop
     // of at most one trip only adds its mask bookkeeping.
     vec3 result = vec3(0.0);
+#if BTF_COMPRESSED
+    // The footprint is the views'; the entries are fetched again only where
+    // a corner's view has another index map than the last one's.
+    ivec3 tc[BTF_TAPS];
+    float tw[BTF_TAPS];
+    uint ent[BTF_TAPS];
+    int n_taps = btf_footprint(uv, uv_dx, uv_dy, tc, tw);
+    int map = -1;
+    if (BTF_VIEW_CORNERS == 1) {
+        if (vwt.x > 0.0) {
+            btf_entries(btf_index_map(vidx.x, n_views), n_taps, tc, ent);
+            result = vwt.x * btf_view_value(n_taps, ent, tw, wi, vidx.x, lidx, lwt, nl, n_views,
+                                            scale, offset);
+        }
+    } else {
+        for (int a = 0; a < nv; ++a) {
+            int m = btf_index_map(vidx[a], n_views);
+            if (m != map) {
+                btf_entries(m, n_taps, tc, ent);
+                map = m;
+            }
+            result += vwt[a] * btf_view_value(n_taps, ent, tw, wi, vidx[a], lidx, lwt, nl,
+                                              n_views, scale, offset);
+        }
+    }
+#else
     if (BTF_VIEW_CORNERS == 1) {
         if (vwt.x > 0.0)
             result = vwt.x * btf_view_value(uv, uv_dx, uv_dy, wi, vidx.x, lidx, lwt, nl, n_views,
@@ -338,6 +478,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
             result += vwt[a] * btf_view_value(uv, uv_dx, uv_dy, wi, vidx[a], lidx, lwt, nl,
                                               n_views, scale, offset);
     }
+#endif
     return result;
 }
 

@@ -118,4 +118,83 @@ static inline VkAllocationCallbacks callbacks(counting *c) {
     return cb;
 }
 
+/* ---- a compressed material from an uncompressed one (issue 15) ----
+ * A legitimate decoding fixture, not the compressor (btf_material_compress):
+ * the codebook of each view is the parameters of K texels spread over the
+ * material, and every texel is indexed to the entry nearest to it in
+ * parameters, summed over (a sample of) the views its index map serves.
+ * Converts m in place: params are freed, codebook and indices allocated
+ * with malloc (m's allocator must be the default one). */
+static inline int vk_test_compress(btf_material *m, int k, int index_views) {
+    const size_t texels = (size_t)m->width * (size_t)m->height;
+    const size_t per = 3 * (size_t)m->n_params;
+    if (k < 1 || (size_t)k > texels || index_views < 1 || index_views > m->n_views ||
+        m->allocator.alloc)
+        return 1;
+    int maps = (m->n_views + index_views - 1) / index_views;
+    m->codebook = calloc((size_t)m->n_views, sizeof *m->codebook);
+    m->indices = calloc((size_t)maps, sizeof *m->indices);
+    if (!m->codebook || !m->indices)
+        return 1;
+    size_t *pick = malloc((size_t)k * sizeof *pick);
+    if (!pick)
+        return 1;
+    for (int e = 0; e < k; e++) /* spread over the rows and columns alike */
+        pick[e] = ((size_t)e * texels / (size_t)k + (size_t)e * 7) % texels;
+    for (int map = 0; map < maps; map++) {
+        uint16_t *idx = malloc(texels * sizeof *idx);
+        if (!idx) {
+            free(pick);
+            return 1;
+        }
+        m->indices[map] = idx;
+        int v0 = map * index_views, v1 = v0 + index_views;
+        v1 = v1 < m->n_views ? v1 : m->n_views;
+        int step = (v1 - v0) > 9 ? (v1 - v0) / 9 : 1;
+        for (size_t t = 0; t < texels; t++) {
+            double best = -1.0;
+            for (int e = 0; e < k; e++) {
+                double d = 0.0;
+                for (int v = v0; v < v1; v += step) {
+                    const float *a = m->params[v] + t * per, *b = m->params[v] + pick[e] * per;
+                    for (size_t f = 0; f < per; f++)
+                        d += ((double)a[f] - b[f]) * ((double)a[f] - b[f]);
+                }
+                if (best < 0.0 || d < best) {
+                    best = d;
+                    idx[t] = (uint16_t)e;
+                }
+            }
+        }
+    }
+    for (int v = 0; v < m->n_views; v++) {
+        m->codebook[v] = malloc((size_t)k * per * sizeof(float));
+        if (!m->codebook[v]) {
+            free(pick);
+            return 1;
+        }
+        for (int e = 0; e < k; e++)
+            memcpy(m->codebook[v] + (size_t)e * per, m->params[v] + pick[e] * per,
+                   per * sizeof(float));
+        free(m->params[v]);
+        m->params[v] = NULL;
+    }
+    free(pick);
+    m->codebook_size = k;
+    m->index_bits = k <= 256 ? 8 : 16;
+    m->index_views = index_views;
+    return 0;
+}
+
+/* Fills the parameter maps of u (an uncompressed material of c's shape)
+ * with c's decoded parameters: the same material, uncompressed. */
+static inline void vk_test_decode_into(const btf_material *c, btf_material *u) {
+    const size_t texels = (size_t)c->width * (size_t)c->height;
+    for (int v = 0; v < c->n_views; v++)
+        for (size_t t = 0; t < texels; t++)
+            for (int ch = 0; ch < 3; ch++)
+                memcpy(u->params[v] + btf_material_param_index(u, t, ch),
+                       btf_material_texel_params(c, v, t, ch), (size_t)c->n_params * sizeof(float));
+}
+
 #endif

@@ -339,6 +339,67 @@ static void test_shared_lobe_shape(void **state) {
     fx.tables = keep_tables;
 }
 
+/* Compressed materials (issue 15): a codebook per view and index maps, one
+ * for all views or one per view, decoded by the compressed fragment module
+ * against the CPU reference, which reads the same material through
+ * btf_material_texel_params; the same tolerance as above. */
+static void test_compressed(void **state) {
+    (void)state;
+    btf_material keep_mat = fx.mat;
+    btf_vk_material *keep_gm = fx.gm;
+    btf_interp_tables keep_tables = fx.tables;
+    static const struct {
+        int k, index_views; /* 0: all views */
+        btf_lobe_shape shape;
+    } cases[] = {
+        {40, 0, BTF_LOBE_SHAPE_PER_CHANNEL},
+        {300, 1, BTF_LOBE_SHAPE_PER_CHANNEL}, /* 16-bit indices, a map per view */
+        {24, 27, BTF_LOBE_SHAPE_SHARED},      /* three maps, the view -> map table */
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        btf_error err;
+        assert_int_equal(demo_procedural_material(TEX, TEX, 2, &fx.mat, &err), BTF_OK);
+        if (cases[i].shape == BTF_LOBE_SHAPE_SHARED) {
+            const size_t np = (size_t)fx.mat.n_params, texels = (size_t)TEX * TEX;
+            for (int v = 0; v < fx.mat.n_views; v++)
+                for (size_t t = 0; t < texels; t++)
+                    for (size_t k = 0; k < np; k++)
+                        for (size_t c = 1; c < 3 && k % 5 != 0; c++)
+                            fx.mat.params[v][(t * 3 + c) * np + k] =
+                                fx.mat.params[v][t * 3 * np + k];
+            fx.mat.lobe_shape = BTF_LOBE_SHAPE_SHARED;
+        }
+        int iv = cases[i].index_views ? cases[i].index_views : fx.mat.n_views;
+        assert_int_equal(vk_test_compress(&fx.mat, cases[i].k, iv), 0);
+        assert_int_equal(btf_reference_tables_create(&fx.mat, 0, &fx.tables, &err), BTF_OK);
+        btf_vk_material_info mi = {.material = &fx.mat,
+                                   .format = BTF_VK_PARAM_FLOAT32,
+                                   .filter = BTF_VK_FILTER_NEAREST,
+                                   .mip_levels = 1};
+        fx.gm = NULL;
+        assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &fx.gm), BTF_VK_SUCCESS);
+        static const uint32_t variants[] = {BTF_VK_VARIANT_FULL, BTF_VK_VARIANT_EXACT,
+                                            BTF_VK_VARIANT_NEAREST_VIEW |
+                                                BTF_VK_VARIANT_NEAREST_LIGHT};
+        for (size_t vi = 0; vi < sizeof variants / sizeof variants[0]; vi++) {
+            char name[64];
+            snprintf(name, sizeof name, "K %d, %d map(s), variant %u", cases[i].k,
+                     btf_material_index_map_count(&fx.mat), variants[vi]);
+            scene s;
+            scene_init(&s, variants[vi]);
+            add_light(&s, BTF_VK_LIGHT_DIRECTIONAL, 0.3f, 0.6f, 0.7f, 1.0f);
+            add_light(&s, BTF_VK_LIGHT_POINT, 1.2f, 0.9f, 1.5f, 3.0f);
+            compare(name, &s);
+        }
+        btf_vk_material_destroy(fx.ctx, fx.gm);
+        btf_interp_tables_free(&fx.tables);
+        btf_material_free(&fx.mat);
+    }
+    fx.mat = keep_mat;
+    fx.gm = keep_gm;
+    fx.tables = keep_tables;
+}
+
 static void test_light_below_horizon_is_black(void **state) {
     (void)state;
     scene s;
@@ -419,6 +480,7 @@ int main(void) {
         cmocka_unit_test(test_point_and_two_lights),
         cmocka_unit_test(test_lobe_counts),
         cmocka_unit_test(test_shared_lobe_shape),
+        cmocka_unit_test(test_compressed),
         cmocka_unit_test(test_light_below_horizon_is_black),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

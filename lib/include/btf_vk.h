@@ -363,6 +363,11 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
 typedef enum btf_vk_shader {
     BTF_VK_SHADER_VERTEX = 0,
     BTF_VK_SHADER_FRAGMENT,
+    /* Compressed materials (btf_gpu_layout.h): the fragment stage decoding
+     * codebooks and index maps, with the index maps at binding
+     * BTF_GPU_BINDING_INDEX_MAPS and specialisation constant
+     * BTF_GPU_SPEC_NEAREST for the material's nearest filter. */
+    BTF_VK_SHADER_FRAGMENT_COMPRESSED,
 } btf_vk_shader;
 
 /* The embedded code and its size in bytes (also installed as .spv). */

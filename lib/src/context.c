@@ -2,6 +2,7 @@
  * the per-draw uniform ring and the per-variant pipelines. */
 #include "vk_internal.h"
 
+#include "btf_shaders/btf_material_compressed_frag.h"
 #include "btf_shaders/btf_material_frag.h"
 #include "btf_shaders/btf_vertex_vert.h"
 
@@ -377,6 +378,11 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     vr = ctx->vk.vkCreateDescriptorSetLayout(dev, &li, cb, &ctx->material_layout);
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkCreateDescriptorSetLayout (material)");
+    /* Compressed materials: all of them, the index maps last. */
+    li.bindingCount = BTF_GPU_MATERIAL_BINDINGS;
+    vr = ctx->vk.vkCreateDescriptorSetLayout(dev, &li, cb, &ctx->compressed_material_layout);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkCreateDescriptorSetLayout (compressed material)");
 
     VkDescriptorSetLayoutBinding db = {
         .binding = BTF_GPU_BINDING_DRAW,
@@ -401,6 +407,10 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     vr = ctx->vk.vkCreatePipelineLayout(dev, &pli, cb, &ctx->pipeline_layout);
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkCreatePipelineLayout");
+    sets[BTF_GPU_SET_MATERIAL] = ctx->compressed_material_layout;
+    vr = ctx->vk.vkCreatePipelineLayout(dev, &pli, cb, &ctx->compressed_pipeline_layout);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkCreatePipelineLayout (compressed)");
 
     VkShaderModuleCreateInfo smi = {
         .sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO,
@@ -415,6 +425,11 @@ static btf_vk_result create_layouts(btf_vk_context *ctx) {
     vr = ctx->vk.vkCreateShaderModule(dev, &smi, cb, &ctx->fragment_module);
     if (vr != VK_SUCCESS)
         return btf_vk__check(ctx, vr, "vkCreateShaderModule (fragment)");
+    smi.codeSize = sizeof btf_material_compressed_frag_spv;
+    smi.pCode = btf_material_compressed_frag_spv;
+    vr = ctx->vk.vkCreateShaderModule(dev, &smi, cb, &ctx->compressed_fragment_module);
+    if (vr != VK_SUCCESS)
+        return btf_vk__check(ctx, vr, "vkCreateShaderModule (compressed fragment)");
     return BTF_VK_SUCCESS;
 }
 
@@ -597,8 +612,14 @@ void btf_vk_context_destroy(btf_vk_context *ctx) {
             ctx->vk.vkDestroyShaderModule(dev, ctx->vertex_module, cb);
         if (ctx->fragment_module)
             ctx->vk.vkDestroyShaderModule(dev, ctx->fragment_module, cb);
+        if (ctx->compressed_fragment_module)
+            ctx->vk.vkDestroyShaderModule(dev, ctx->compressed_fragment_module, cb);
         if (ctx->pipeline_layout)
             ctx->vk.vkDestroyPipelineLayout(dev, ctx->pipeline_layout, cb);
+        if (ctx->compressed_pipeline_layout)
+            ctx->vk.vkDestroyPipelineLayout(dev, ctx->compressed_pipeline_layout, cb);
+        if (ctx->compressed_material_layout)
+            ctx->vk.vkDestroyDescriptorSetLayout(dev, ctx->compressed_material_layout, cb);
         if (ctx->draw_layout)
             ctx->vk.vkDestroyDescriptorSetLayout(dev, ctx->draw_layout, cb);
         if (ctx->material_layout)
@@ -631,6 +652,10 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
         if (size_bytes)
             *size_bytes = sizeof btf_material_frag_spv;
         return btf_material_frag_spv;
+    case BTF_VK_SHADER_FRAGMENT_COMPRESSED:
+        if (size_bytes)
+            *size_bytes = sizeof btf_material_compressed_frag_spv;
+        return btf_material_compressed_frag_spv;
     }
     if (size_bytes)
         *size_bytes = 0;
@@ -642,7 +667,7 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
 /* The fragment shader's specialisation constants, in BTF_GPU_SPEC_* order. */
 typedef struct spec_constants {
     int32_t lobes, degree;
-    VkBool32 light_interp, view_interp, exact, coded, shared;
+    VkBool32 light_interp, view_interp, exact, coded, shared, nearest;
 } spec_constants;
 
 static const VkSpecializationMapEntry spec_entries[BTF_GPU_SPEC_COUNT] = {
@@ -653,6 +678,7 @@ static const VkSpecializationMapEntry spec_entries[BTF_GPU_SPEC_COUNT] = {
     {BTF_GPU_SPEC_EXACT, 16, sizeof(VkBool32)},
     {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
     {BTF_GPU_SPEC_SHARED, 24, sizeof(VkBool32)},
+    {BTF_GPU_SPEC_NEAREST, 28, sizeof(VkBool32)},
 };
 
 static const VkVertexInputBindingDescription vertex_binding = {0, sizeof(btf_vk_vertex),
@@ -737,8 +763,16 @@ static void fixed_state_init(const btf_vk_context *ctx, fixed_state *f) {
     };
 }
 
-static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree, uint32_t variant,
-                                     bool coded, bool shared, VkPipeline *out) {
+/* What selects a pipeline besides the variant: the material's shape. */
+typedef struct pipeline_shape {
+    int lobes, degree;
+    bool coded, shared, compressed, nearest;
+} pipeline_shape;
+
+static btf_vk_result create_pipeline(btf_vk_context *ctx, const pipeline_shape *ps,
+                                     uint32_t variant, VkPipeline *out) {
+    int lobes = ps->lobes, degree = ps->degree;
+    bool coded = ps->coded, shared = ps->shared;
     spec_constants spec = {
         lobes,
         degree,
@@ -747,6 +781,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         (variant & BTF_VK_VARIANT_EXACT) ? VK_TRUE : VK_FALSE,
         coded ? VK_TRUE : VK_FALSE,
         shared ? VK_TRUE : VK_FALSE,
+        ps->nearest ? VK_TRUE : VK_FALSE,
     };
     VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, spec_entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
@@ -759,7 +794,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         {
             .sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,
             .stage = VK_SHADER_STAGE_FRAGMENT_BIT,
-            .module = ctx->fragment_module,
+            .module = ps->compressed ? ctx->compressed_fragment_module : ctx->fragment_module,
             .pName = "main",
             .pSpecializationInfo = &spi,
         },
@@ -781,7 +816,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, int lobes, int degree,
         .pDepthStencilState = depth ? &f.ds : NULL,
         .pColorBlendState = &f.cb,
         .pDynamicState = &f.dy,
-        .layout = ctx->pipeline_layout,
+        .layout = ps->compressed ? ctx->compressed_pipeline_layout : ctx->pipeline_layout,
         .renderPass = ctx->info.render_pass,
         .subpass = ctx->info.subpass,
     };
@@ -804,8 +839,13 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
     /* Only 8-bit maps carry a scale and offset; float maps skip those reads. */
     bool coded = material->format == BTF_VK_PARAM_UNORM8;
     bool shared = material->shared != 0;
+    /* The compressed module reads the filter itself (the uncompressed one
+     * gets it from the sampler). */
+    bool compressed = material->compressed != 0;
+    bool nearest = compressed && material->filter == BTF_VK_FILTER_NEAREST;
     uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 |
-                   (uint32_t)shared << 13 | variant << 16;
+                   (uint32_t)shared << 13 | variant << 16 | (uint32_t)compressed << 24 |
+                   (uint32_t)nearest << 25;
     for (uint32_t i = 0; i < ctx->pipeline_count; i++) {
         if (ctx->pipelines[i].key == key) {
             *out = ctx->pipelines[i].pipeline;
@@ -824,8 +864,8 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
         ctx->pipeline_capacity = cap;
     }
     VkPipeline p;
-    btf_vk_result r =
-        create_pipeline(ctx, material->lobes, (int)degree, variant, coded, shared, &p);
+    pipeline_shape ps = {material->lobes, (int)degree, coded, shared, compressed, nearest};
+    btf_vk_result r = create_pipeline(ctx, &ps, variant, &p);
     if (r != BTF_VK_SUCCESS)
         return r;
     ctx->pipelines[ctx->pipeline_count].key = key;
@@ -833,6 +873,11 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
     ++ctx->pipeline_count;
     *out = p;
     return BTF_VK_SUCCESS;
+}
+
+VkPipelineLayout btf_vk__pipeline_layout(const btf_vk_context *ctx,
+                                         const btf_vk_material *material) {
+    return material->compressed ? ctx->compressed_pipeline_layout : ctx->pipeline_layout;
 }
 
 btf_vk_result btf_vk_prepare(btf_vk_context *ctx, const btf_vk_material *material,

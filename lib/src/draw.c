@@ -120,8 +120,9 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
     sets[BTF_GPU_SET_MATERIAL] = material->set;
     sets[BTF_GPU_SET_DRAW] = ctx->draw_set;
     uint32_t dynamic_offset = (uint32_t)offset;
-    ctx->vk.vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS, ctx->pipeline_layout, 0,
-                                    2, sets, 1, &dynamic_offset);
+    ctx->vk.vkCmdBindDescriptorSets(cmd, VK_PIPELINE_BIND_POINT_GRAPHICS,
+                                    btf_vk__pipeline_layout(ctx, material), 0, 2, sets, 1,
+                                    &dynamic_offset);
     ctx->vk.vkCmdBindVertexBuffers(cmd, 0, 1, &info->vertex_buffer, &info->vertex_offset);
     if (info->index_buffer) {
         ctx->vk.vkCmdBindIndexBuffer(cmd, info->index_buffer, info->index_offset, info->index_type);

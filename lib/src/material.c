@@ -2,6 +2,7 @@
  * device-local block, one staging block, and the upload: submitted and
  * waited for here (btf_vk_material_create), or recorded into the engine's
  * command buffer (btf_vk_material_record). */
+#include "material_shape.h"
 #include "vk_internal.h"
 
 #include "btf/btf_interp.h"
@@ -13,29 +14,22 @@
 #include <stdio.h>
 #include <string.h>
 
-/* What the GPU side of a material looks like, before anything is created. */
-typedef struct shape {
-    int lobes, degree, n_params, groups;
-    int shared; /* the shared lobe shape: the compact GPU layout */
-    int width, height, mips, layers;
-    int n_lights, table_size;
-    btf_vk_param_format format;
-    btf_vk_filter filter;
-    VkFormat vk_format;
-    VkDeviceSize texel_bytes;
-    VkDeviceSize remap_bytes;
-    VkDeviceSize walk_bytes; /* set once the tables exist (set_walk_bytes) */
-} shape;
+/* What the GPU side of a material looks like, before anything is created
+ * (material_shape.h, shared with material_compressed.c). */
+typedef btf_vk__shape shape;
 
 /* The uints of one walk in the walk buffer: start grid, then triangles. */
 static size_t walk_uints(const btf_interp_walk *w) {
     return (size_t)w->size * (size_t)w->size + (size_t)w->n_triangles * BTF_GPU_WALK_TRI;
 }
 
+/* Compressed materials add the view layer -> index map table after the
+ * walks (btf_gpu_layout.h). */
 static void set_walk_bytes(shape *sh, const btf_interp_tables *t) {
-    sh->walk_bytes = (VkDeviceSize)(BTF_GPU_WALK_HEADER + walk_uints(&t->view_walk) +
-                                    walk_uints(&t->light_walk)) *
-                     4;
+    sh->walk_bytes =
+        (VkDeviceSize)(BTF_GPU_WALK_HEADER + walk_uints(&t->view_walk) +
+                       walk_uints(&t->light_walk) + (sh->compressed ? (size_t)sh->layers : 0)) *
+        4;
 }
 
 static int mip_count(int w, int h) {
@@ -288,6 +282,8 @@ static void fill_shape(btf_vk_context *ctx, const btf_vk_material_info *info, in
     choose_format(ctx, info->format, sh);
     size_t floats = (size_t)layers * (size_t)m->n_lights * 4 * remap_vec4s(degree);
     sh->remap_bytes = (VkDeviceSize)(BTF_GPU_REMAP_HEADER_FLOATS + (degree > 0 ? floats : 4)) * 4;
+    if (btf_material_is_compressed(m))
+        btf_vk__compressed_shape(info, sh);
 }
 
 static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *info, shape *sh) {
@@ -307,7 +303,8 @@ static btf_vk_result validate(btf_vk_context *ctx, const btf_vk_material_info *i
         __builtin_mul_overflow(count, texel_params, &count))
         return btf_vk__fail(ctx, BTF_VK_ERROR_INVALID_ARGUMENT, "material: %dx%d too large",
                             m->width, m->height);
-    r = validate_views(ctx, info, layers, count, texel_params);
+    r = btf_material_is_compressed(m) ? btf_vk__compressed_validate(ctx, info, layers)
+                                      : validate_views(ctx, info, layers, count, texel_params);
     if (r != BTF_VK_SUCCESS)
         return r;
     if (degree > 0) {
@@ -345,6 +342,10 @@ static void material_free(btf_vk_context *ctx, btf_vk_material *m) {
         if (m->tables[i])
             ctx->vk.vkDestroyImage(dev, m->tables[i], cb);
     }
+    if (m->index_maps_view)
+        ctx->vk.vkDestroyImageView(dev, m->index_maps_view, cb);
+    if (m->index_maps)
+        ctx->vk.vkDestroyImage(dev, m->index_maps, cb);
     if (m->remap)
         ctx->vk.vkDestroyBuffer(dev, m->remap, cb);
     if (m->walk)
@@ -396,6 +397,12 @@ static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_
         if (r != BTF_VK_SUCCESS)
             return r;
     }
+    if (sh->compressed) {
+        r = create_image(ctx, sh->index_format, sh->map_width, sh->map_height, sh->map_mips,
+                         sh->maps, "vkCreateImage (index maps)", &m->index_maps);
+        if (r != BTF_VK_SUCCESS)
+            return r;
+    }
     VkBufferCreateInfo bi = {
         .sType = VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO,
         .size = sh->remap_bytes,
@@ -420,8 +427,8 @@ static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_
 
 /* Where each resource goes: block index and offset. */
 typedef struct placement {
-    uint32_t block[BTF_GPU_MAX_GROUPS + 6];
-    VkDeviceSize offset[BTF_GPU_MAX_GROUPS + 6];
+    uint32_t block[BTF_GPU_MAX_GROUPS + 7];
+    VkDeviceSize offset[BTF_GPU_MAX_GROUPS + 7];
     int count;
 } placement;
 
@@ -435,10 +442,13 @@ static btf_vk_result plan_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
         gran = 1;
     pl->count = 0;
     m->block_count = 0;
-    int n = sh->groups + 6;
+    /* groups parameter images, 4 tables, remap, walk, then the index maps */
+    int n = sh->groups + 6 + (sh->compressed ? 1 : 0);
     for (int i = 0; i < n; i++) {
         VkMemoryRequirements req;
-        if (i < sh->groups)
+        if (i == sh->groups + 6)
+            ctx->vk.vkGetImageMemoryRequirements(dev, m->index_maps, &req);
+        else if (i < sh->groups)
             ctx->vk.vkGetImageMemoryRequirements(dev, m->params[i], &req);
         else if (i < sh->groups + 4)
             ctx->vk.vkGetImageMemoryRequirements(dev, m->tables[i - sh->groups], &req);
@@ -490,7 +500,9 @@ static btf_vk_result bind_memory(btf_vk_context *ctx, const shape *sh, btf_vk_ma
     for (int i = 0; i < pl->count; i++) {
         VkDeviceMemory mem = m->blocks[pl->block[i]].memory;
         VkResult vr;
-        if (i < sh->groups)
+        if (i == sh->groups + 6)
+            vr = ctx->vk.vkBindImageMemory(dev, m->index_maps, mem, pl->offset[i]);
+        else if (i < sh->groups)
             vr = ctx->vk.vkBindImageMemory(dev, m->params[i], mem, pl->offset[i]);
         else if (i < sh->groups + 4)
             vr = ctx->vk.vkBindImageMemory(dev, m->tables[i - sh->groups], mem, pl->offset[i]);
@@ -533,6 +545,18 @@ static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_m
             return btf_vk__check(ctx, vr, "vkCreateImageView (lookup table)");
         }
     }
+    if (sh->compressed) {
+        vi.image = m->index_maps;
+        vi.viewType = VK_IMAGE_VIEW_TYPE_2D_ARRAY;
+        vi.format = sh->index_format;
+        vi.subresourceRange.levelCount = (uint32_t)sh->map_mips;
+        vi.subresourceRange.layerCount = (uint32_t)sh->maps;
+        VkResult vr = ctx->vk.vkCreateImageView(dev, &vi, cb, &m->index_maps_view);
+        if (vr != VK_SUCCESS) {
+            m->index_maps_view = VK_NULL_HANDLE;
+            return btf_vk__check(ctx, vr, "vkCreateImageView (index maps)");
+        }
+    }
     return BTF_VK_SUCCESS;
 }
 
@@ -541,6 +565,7 @@ static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_m
 typedef struct staging_layout {
     VkDeviceSize param_offset[BTF_GPU_MAX_GROUPS][16]; /* per group and level: all layers */
     VkDeviceSize table_offset[4];
+    VkDeviceSize index_offset[16]; /* compressed: per level, all index-map layers */
     VkDeviceSize remap_offset;
     VkDeviceSize walk_offset;
     VkDeviceSize total;
@@ -555,10 +580,19 @@ static void layout_staging(const shape *sh, staging_layout *sl) {
                    (VkDeviceSize)sh->layers * sh->texel_bytes;
         }
     }
+    /* Each copy's bufferOffset must be a multiple of its texel size (up to 16). */
+    off = (off + 15) / 16 * 16;
     VkDeviceSize table = (VkDeviceSize)sh->table_size * (VkDeviceSize)sh->table_size;
     for (int i = 0; i < 4; i++) {
         sl->table_offset[i] = off;
         off += table * (i % 2 == 0 ? 8u : 16u);
+    }
+    for (int l = 0; sh->compressed && l < sh->map_mips; l++) {
+        sl->index_offset[l] = off;
+        off += (VkDeviceSize)level_dim(sh->map_width, l) *
+               (VkDeviceSize)level_dim(sh->map_height, l) * (VkDeviceSize)sh->maps *
+               sh->index_bytes;
+        off = (off + 3) / 4 * 4; /* bufferOffset: a multiple of the texel size and of 4 */
     }
     sl->remap_offset = off;
     off += sh->remap_bytes;
@@ -591,6 +625,13 @@ typedef struct param_coding {
     float offset[4 * BTF_GPU_MAX_GROUPS];
 } param_coding;
 
+/* Level 0 of layer i's parameter images: the view's parameter map, or its
+ * codebook (entries in place of texels). */
+static const float *layer_source(const btf_vk_material_info *info, const shape *sh, int i) {
+    int v = btf_vk__view_of_layer(info, i);
+    return sh->compressed ? info->material->codebook[v] : info->material->params[v];
+}
+
 static void choose_coding(const btf_vk_material_info *info, const shape *sh, param_coding *pc) {
     int nf = gpu_floats(sh), stride = 3 * sh->n_params;
     for (int f = 0; f < 4 * BTF_GPU_MAX_GROUPS; f++) {
@@ -599,12 +640,12 @@ static void choose_coding(const btf_vk_material_info *info, const shape *sh, par
     }
     if (sh->format != BTF_VK_PARAM_UNORM8)
         return;
-    const btf_material *m = info->material;
-    size_t texels = (size_t)sh->width * (size_t)sh->height;
+    size_t texels =
+        sh->compressed ? (size_t)sh->codebook_size : (size_t)sh->width * (size_t)sh->height;
     for (int f = 0; f < nf; f++) {
         float lo = INFINITY, hi = -INFINITY;
         for (int i = 0; i < sh->layers; i++) {
-            const float *p = m->params[info->views ? info->views[i] : i];
+            const float *p = layer_source(info, sh, i);
             for (size_t t = 0; t < texels; t++) {
                 float v = p[t * (size_t)stride + (size_t)gpu_source(sh, f)];
                 lo = v < lo ? v : lo;
@@ -728,8 +769,10 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
             return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
                                 "material upload: %zu bytes of mipmap scratch", 2 * l1 * 4);
     }
+    /* A codebook fills its image's rows up to K entries; the rest is 0. */
+    size_t filled = sh->compressed ? (size_t)sh->codebook_size : SIZE_MAX;
     for (int layer = 0; layer < sh->layers; layer++) {
-        const float *level = m->params[info->views ? info->views[layer] : layer];
+        const float *level = layer_source(info, sh, layer);
         for (int l = 0; l < sh->mips; l++) {
             int w = level_dim(sh->width, l), h = level_dim(sh->height, l);
             if (l > 0) {
@@ -742,8 +785,12 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
             for (int g = 0; g < sh->groups; g++) {
                 unsigned char *dst =
                     map + sl->param_offset[g][l] + (VkDeviceSize)layer * texels * sh->texel_bytes;
-                for (size_t t = 0; t < texels; t++)
-                    store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * sh->texel_bytes);
+                for (size_t t = 0; t < texels; t++) {
+                    if (t < filled)
+                        store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * sh->texel_bytes);
+                    else
+                        memset(dst + t * sh->texel_bytes, 0, sh->texel_bytes);
+                }
             }
         }
     }
@@ -818,7 +865,14 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     } else {
         memset(data, 0, 4 * sizeof *data);
     }
-    return fill_walk(ctx, info, tables, (uint32_t *)(void *)(map + sl->walk_offset));
+    uint32_t *walk = (uint32_t *)(void *)(map + sl->walk_offset);
+    btf_vk_result r = fill_walk(ctx, info, tables, walk);
+    if (r != BTF_VK_SUCCESS || !sh->compressed)
+        return r;
+    uint32_t at = BTF_GPU_WALK_HEADER + walk[BTF_GPU_WALK_TOTAL];
+    walk[BTF_GPU_WALK_MAPS] = at;
+    btf_vk__compressed_map_table(info, sh, walk + at);
+    return btf_vk__compressed_fill_maps(ctx, info, sh, sl->index_offset, map);
 }
 
 /* ---- the upload ---- */
@@ -842,7 +896,7 @@ static void image_barrier(VkImageMemoryBarrier *b, VkImage image, uint32_t mips,
 
 static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape *sh,
                           const staging_layout *sl, VkBuffer staging, btf_vk_material *m) {
-    VkImageMemoryBarrier bars[BTF_GPU_MAX_GROUPS + 4];
+    VkImageMemoryBarrier bars[BTF_GPU_MAX_GROUPS + 5];
     int nb = 0;
     for (int g = 0; g < sh->groups; g++)
         image_barrier(&bars[nb++], m->params[g], (uint32_t)sh->mips, (uint32_t)sh->layers,
@@ -851,6 +905,10 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
     for (int i = 0; i < 4; i++)
         image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_UNDEFINED,
                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0, VK_ACCESS_TRANSFER_WRITE_BIT);
+    if (sh->compressed)
+        image_barrier(&bars[nb++], m->index_maps, (uint32_t)sh->map_mips, (uint32_t)sh->maps,
+                      VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
+                      VK_ACCESS_TRANSFER_WRITE_BIT);
     ctx->vk.vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
                                  VK_PIPELINE_STAGE_TRANSFER_BIT, 0, 0, NULL, 0, NULL, (uint32_t)nb,
                                  bars);
@@ -880,6 +938,21 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
         ctx->vk.vkCmdCopyBufferToImage(cmd, staging, m->tables[i],
                                        VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &r);
     }
+    if (sh->compressed) {
+        VkBufferImageCopy regions[16];
+        for (int l = 0; l < sh->map_mips; l++) {
+            VkBufferImageCopy r = {
+                .bufferOffset = sl->index_offset[l],
+                .imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, (uint32_t)l, 0, (uint32_t)sh->maps},
+                .imageExtent = {(uint32_t)level_dim(sh->map_width, l),
+                                (uint32_t)level_dim(sh->map_height, l), 1},
+            };
+            regions[l] = r;
+        }
+        ctx->vk.vkCmdCopyBufferToImage(cmd, staging, m->index_maps,
+                                       VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, (uint32_t)sh->map_mips,
+                                       regions);
+    }
     VkBufferCopy bc = {sl->remap_offset, 0, sh->remap_bytes};
     ctx->vk.vkCmdCopyBuffer(cmd, staging, m->remap, 1, &bc);
     VkBufferCopy wc = {sl->walk_offset, 0, sh->walk_bytes};
@@ -893,6 +966,11 @@ static void record_upload(btf_vk_context *ctx, VkCommandBuffer cmd, const shape 
                       VK_ACCESS_SHADER_READ_BIT);
     for (int i = 0; i < 4; i++)
         image_barrier(&bars[nb++], m->tables[i], 1, 1, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                      VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
+                      VK_ACCESS_SHADER_READ_BIT);
+    if (sh->compressed)
+        image_barrier(&bars[nb++], m->index_maps, (uint32_t)sh->map_mips, (uint32_t)sh->maps,
+                      VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
                       VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, VK_ACCESS_TRANSFER_WRITE_BIT,
                       VK_ACCESS_SHADER_READ_BIT);
     VkBufferMemoryBarrier bb[2] = {
@@ -1049,7 +1127,7 @@ static btf_vk_result submit_and_wait(btf_vk_context *ctx, const shape *sh, const
 static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
     VkDevice dev = ctx->info.device;
     VkDescriptorPoolSize sizes[2] = {
-        {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, BTF_GPU_MAX_GROUPS + 4},
+        {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, BTF_GPU_MAX_GROUPS + 5},
         {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2},
     };
     VkDescriptorPoolCreateInfo pi = {
@@ -1067,7 +1145,7 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
         .sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_ALLOCATE_INFO,
         .descriptorPool = m->pool,
         .descriptorSetCount = 1,
-        .pSetLayouts = &ctx->material_layout,
+        .pSetLayouts = sh->compressed ? &ctx->compressed_material_layout : &ctx->material_layout,
     };
     vr = ctx->vk.vkAllocateDescriptorSets(dev, &ai, &m->set);
     if (vr != VK_SUCCESS)
@@ -1087,6 +1165,8 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
         tables[i].imageView = m->table_views[i];
         tables[i].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
     }
+    VkDescriptorImageInfo maps = {ctx->nearest_sampler, m->index_maps_view,
+                                  VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
     VkDescriptorBufferInfo buf = {m->remap, 0, VK_WHOLE_SIZE};
     VkDescriptorBufferInfo walk = {m->walk, 0, VK_WHOLE_SIZE};
     VkWriteDescriptorSet w[BTF_GPU_MATERIAL_BINDINGS];
@@ -1110,10 +1190,12 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     w[BTF_GPU_BINDING_WALK].descriptorType = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
     w[BTF_GPU_BINDING_WALK].pBufferInfo = &walk;
     /* The index maps (the last binding) exist for compressed materials only;
-     * the uncompressed shader does not declare them. */
+     * the uncompressed shader and set layout do not declare them. */
     _Static_assert(BTF_GPU_BINDING_INDEX_MAPS == BTF_GPU_MATERIAL_BINDINGS - 1,
                    "the index maps are the last material binding");
-    ctx->vk.vkUpdateDescriptorSets(dev, BTF_GPU_BINDING_INDEX_MAPS, w, 0, NULL);
+    w[BTF_GPU_BINDING_INDEX_MAPS].pImageInfo = &maps;
+    ctx->vk.vkUpdateDescriptorSets(
+        dev, sh->compressed ? BTF_GPU_MATERIAL_BINDINGS : BTF_GPU_BINDING_INDEX_MAPS, w, 0, NULL);
     return BTF_VK_SUCCESS;
 }
 
@@ -1158,6 +1240,14 @@ static btf_vk_material *material_alloc(btf_vk_context *ctx, const shape *sh) {
     m->table_size = sh->table_size;
     m->format = sh->format;
     m->filter = sh->filter;
+    if (sh->compressed) {
+        m->compressed = 1;
+        m->codebook_size = sh->codebook_size;
+        m->index_maps_count = sh->maps;
+        m->width = sh->map_width;
+        m->height = sh->map_height;
+        m->mip_levels = sh->map_mips;
+    }
     return m;
 }
 
@@ -1210,12 +1300,16 @@ static btf_vk_result build_material(btf_vk_context *ctx, const btf_vk_material_i
 
 static void report_created(btf_vk_context *ctx, const shape *sh, const btf_vk_material *m,
                            const char *how) {
+    char packed[96] = "";
+    if (sh->compressed)
+        snprintf(packed, sizeof packed, ", compressed: %d entries, %d index map(s) of %d bits",
+                 sh->codebook_size, sh->maps, (int)sh->index_bytes * 8);
     btf_vk__message(ctx, BTF_VK_SEVERITY_INFO,
-                    "material %dx%d, %d views x %d lights, %d lobes, remap degree %d, %s: "
+                    "material %dx%d, %d views x %d lights, %d lobes, remap degree %d, %s%s: "
                     "%llu device bytes in %u block(s)%s",
-                    sh->width, sh->height, sh->layers, sh->n_lights, sh->lobes, sh->degree,
-                    btf_vk_param_format_name(sh->format), (unsigned long long)m->device_bytes,
-                    m->block_count, how);
+                    m->width, m->height, sh->layers, sh->n_lights, sh->lobes, sh->degree,
+                    btf_vk_param_format_name(sh->format), packed,
+                    (unsigned long long)m->device_bytes, m->block_count, how);
 }
 
 btf_vk_result btf_vk_material_create(btf_vk_context *ctx, const btf_vk_material_info *info,

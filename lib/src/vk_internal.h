@@ -102,7 +102,8 @@ typedef struct btf_vk__draw_ubo {
 } btf_vk__draw_ubo;
 
 typedef struct btf_vk__pipeline {
-    uint32_t key; /* lobes | degree << 8 | variant << 16 */
+    uint32_t key; /* lobes | degree << 8 | coded << 12 | shared << 13 | variant << 16 |
+                     compressed << 24 | nearest << 25 */
     VkPipeline pipeline;
 } btf_vk__pipeline;
 
@@ -120,6 +121,12 @@ struct btf_vk_context {
     VkSampler param_sampler, nearest_sampler, table_sampler;
     VkDescriptorSetLayout material_layout, draw_layout;
     VkPipelineLayout pipeline_layout;
+    /* Compressed materials: their fragment module (btf_material.frag built
+     * with BTF_COMPRESSED), set layout (one binding more: the index maps)
+     * and pipeline layout. */
+    VkShaderModule compressed_fragment_module;
+    VkDescriptorSetLayout compressed_material_layout;
+    VkPipelineLayout compressed_pipeline_layout;
 
     btf_vk__pipeline *pipelines;
     uint32_t pipeline_count, pipeline_capacity;
@@ -158,6 +165,11 @@ struct btf_vk_material {
     btf_vk_filter filter;
     VkImage params[BTF_GPU_MAX_GROUPS];
     VkImageView param_views[BTF_GPU_MAX_GROUPS];
+    /* Compressed materials: params[] hold the codebooks, index_maps the
+     * index maps (btf_gpu_layout.h); VK_NULL_HANDLE otherwise. */
+    int compressed, codebook_size, index_maps_count;
+    VkImage index_maps;
+    VkImageView index_maps_view;
     VkImage tables[4]; /* view index, view weight, light index, light weight */
     VkImageView table_views[4];
     VkBuffer remap, walk;
@@ -191,6 +203,10 @@ uint32_t btf_vk__memory_type(const btf_vk_context *ctx, uint32_t type_bits,
 btf_vk_result btf_vk__allocate(btf_vk_context *ctx, VkDeviceSize size, uint32_t type,
                                const char *what, VkDeviceMemory *out);
 void btf_vk__release(btf_vk_context *ctx, VkDeviceMemory memory, VkDeviceSize size);
+
+/* The pipeline layout a material's draws bind (compressed or not). */
+VkPipelineLayout btf_vk__pipeline_layout(const btf_vk_context *ctx,
+                                         const btf_vk_material *material);
 
 /* The pipeline of (material shape, variant), created on first use. */
 btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *material,

@@ -45,7 +45,8 @@
 #define BTF_GPU_SPEC_EXACT        4 /* bool, true: triangle walk, not the table */
 #define BTF_GPU_SPEC_PARAM_CODED  5 /* bool, true: 8-bit maps decoded with scale/offset */
 #define BTF_GPU_SPEC_SHARED       6 /* bool, true: the shared lobe shape's compact groups */
-#define BTF_GPU_SPEC_COUNT        7
+#define BTF_GPU_SPEC_NEAREST      7 /* bool, compressed module: nearest index, nearest level */
+#define BTF_GPU_SPEC_COUNT        8
 
 /* ---- limits of a draw and of a material ---- */
 
@@ -128,7 +129,8 @@
  * Index maps: one 2D array image at BTF_GPU_BINDING_INDEX_MAPS, format
  * R8_UINT (index_bits 8) or R16_UINT (16), width x height with the full mip
  * chain (btf_vk_material_info.mip_levels as for parameter maps), one layer
- * per index map of the material that an uploaded view uses, ascending by map.
+ * per index map of the material that an uploaded view uses, in the order of
+ * the first view layer that uses it (so one map per view makes map = layer).
  * Level 0 is btf_material.indices[map]; level l >= 1 is
  * btf_material_index_mip(material, map, l): the entries nearest to the
  * average appearance of the texels each covers, never averaged indices.
@@ -136,9 +138,11 @@
  * around the sample point, blends their parameters bilinearly and, between
  * the two nearest levels, linearly (docs/rendering.md).
  *
- * The index map of view layer L is layer maps[L] of the index maps, with
+ * The index map of view layer L is layer L where there are as many maps as
+ * view layers, layer 0 where there is one, and otherwise layer maps[L], with
  * maps = the walk buffer at uint offset walk.header[BTF_GPU_WALK_MAPS] (one
- * uint per uploaded view layer, after the two walks). */
+ * uint per uploaded view layer, after the two walks; written for every
+ * compressed material). */
 #define BTF_GPU_CODEBOOK_ROW       256   /* codebook entries per image row */
 #define BTF_GPU_MAX_CODEBOOK       65536 /* K of 16-bit indices */
 #define BTF_GPU_CODEBOOK_WIDTH(k)  ((k) < BTF_GPU_CODEBOOK_ROW ? (k) : BTF_GPU_CODEBOOK_ROW)
