@@ -349,10 +349,12 @@ vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
     float p[4 * BTF_GPU_MAX_GROUPS];
     float layer = float(view);
 #if BTF_COMPRESSED
+    // Entry e at (e % cw, e / cw), cw a power of two: a mask and a shift.
+    uint cw = uint(textureSize(btf_params[0], 0).x);
+    int shift = findMSB(cw);
     ivec2 ec[BTF_TAPS];
     for (int s = 0; s < BTF_TAPS; ++s)
-        ec[s] = ivec2(int(ent[s] % uint(BTF_GPU_CODEBOOK_ROW)),
-                      int(ent[s] / uint(BTF_GPU_CODEBOOK_ROW)));
+        ec[s] = ivec2(int(ent[s] & (cw - 1u)), int(ent[s] >> uint(shift)));
 #define BTF_SAMPLE(G)                                                                   \
     vec4 t = vec4(0.0);                                                                 \
     for (int s = 0; s < BTF_TAPS; ++s) {                                                \

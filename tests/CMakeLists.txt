@@ -121,6 +121,9 @@ if(BTF_BUILD_VULKAN)
   # The recorded upload path (the engine submits) and the float16 fallback.
   btf_add_test(vk_upload)
   target_link_libraries(test_vk_upload PRIVATE btf_vk btf_demo_support)
+  # Compressed materials (issue 15): decode then blend, device bytes, both upload paths.
+  btf_add_test(vk_compressed)
+  target_link_libraries(test_vk_compressed PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_faults)
   target_link_libraries(test_vk_faults PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_demo)

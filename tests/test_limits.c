@@ -17,6 +17,7 @@
 #include "test_util.h"
 
 #ifdef BTF_TEST_SHADERS
+#include "btf_shaders/btf_material_compressed_frag.h"
 #include "btf_shaders/btf_material_frag.h"
 #include "btf_shaders/btf_vertex_vert.h"
 #include "btf_vk.h"
@@ -355,11 +356,14 @@ static void expect_binding(const spirv *s, const char *var, long set, long bindi
                  decoration(s, id, DEC_SET), decoration(s, id, DEC_BINDING), set, binding);
 }
 
-static void test_spirv_layout(void **state) {
-    (void)state;
-    spirv frag = {btf_material_frag_spv, sizeof btf_material_frag_spv / 4};
+/* One fragment module: the uncompressed one, or the compressed one with the
+ * index maps and its filter constant. */
+static void check_fragment(const spirv *fs, int compressed) {
+    spirv frag = *fs;
     spirv vert = {btf_vertex_vert_spv, sizeof btf_vertex_vert_spv / 4};
     assert_true(frag.w[0] == 0x07230203u && vert.w[0] == 0x07230203u);
+    if (compressed)
+        expect_binding(&frag, "btf_index_maps", BTF_GPU_SET_MATERIAL, BTF_GPU_BINDING_INDEX_MAPS);
 
     expect_binding(&frag, "btf_params", BTF_GPU_SET_MATERIAL, BTF_GPU_BINDING_PARAMS);
     expect_binding(&frag, "btf_view_index", BTF_GPU_SET_MATERIAL, BTF_GPU_BINDING_VIEW_INDEX);
@@ -399,9 +403,10 @@ static void test_spirv_layout(void **state) {
         {"BTF_EXACT", BTF_GPU_SPEC_EXACT},
         {"BTF_PARAM_CODED", BTF_GPU_SPEC_PARAM_CODED},
         {"BTF_SHARED", BTF_GPU_SPEC_SHARED},
+        {"BTF_NEAREST", BTF_GPU_SPEC_NEAREST}, /* compressed module only */
     };
     assert_int_equal(sizeof spec / sizeof spec[0], BTF_GPU_SPEC_COUNT);
-    for (size_t i = 0; i < sizeof spec / sizeof spec[0]; i++)
+    for (size_t i = 0; i < sizeof spec / sizeof spec[0] - (compressed ? 0 : 1); i++)
         assert_int_equal(decoration(&frag, named(&frag, spec[i].name), DEC_SPEC_ID), spec[i].id);
 
     const struct {
@@ -415,6 +420,14 @@ static void test_spirv_layout(void **state) {
     };
     for (size_t i = 0; i < sizeof in / sizeof in[0]; i++)
         assert_int_equal(decoration(&vert, named(&vert, in[i].name), DEC_LOCATION), in[i].location);
+}
+
+static void test_spirv_layout(void **state) {
+    (void)state;
+    spirv frag = {btf_material_frag_spv, sizeof btf_material_frag_spv / 4};
+    check_fragment(&frag, 0);
+    spirv cfrag = {btf_material_compressed_frag_spv, sizeof btf_material_compressed_frag_spv / 4};
+    check_fragment(&cfrag, 1);
 }
 
 static char *slurp(const char *path) {

@@ -9,12 +9,6 @@
 #include <math.h>
 #include <string.h>
 
-/* 1 once btf_material_index_mip is implemented (it comes with the
- * compressor); until then compressed index maps go up with one level. */
-#ifndef BTF_VK__INDEX_MIPS
-#define BTF_VK__INDEX_MIPS 0
-#endif
-
 int btf_vk__view_of_layer(const btf_vk_material_info *info, int layer) {
     return info->views ? info->views[layer] : layer;
 }
@@ -127,16 +121,16 @@ void btf_vk__compressed_shape(const btf_vk_material_info *info, btf_vk__shape *s
     sh->codebook_size = m->codebook_size;
     sh->map_width = sh->width;
     sh->map_height = sh->height;
-    sh->map_mips = BTF_VK__INDEX_MIPS ? sh->mips : 1;
+    sh->map_mips = sh->mips;
     sh->maps = 0;
     for (int i = 0; i < sh->layers; i++)
         sh->maps += !map_seen_before(info, i);
     sh->index_format = m->index_bits == 8 ? VK_FORMAT_R8_UINT : VK_FORMAT_R16_UINT;
     sh->index_bytes = m->index_bits == 8 ? 1 : 2;
-    /* The parameter groups become the codebooks: entries in rows of
-     * BTF_GPU_CODEBOOK_ROW, one level. */
-    sh->width = BTF_GPU_CODEBOOK_WIDTH(m->codebook_size);
-    sh->height = BTF_GPU_CODEBOOK_HEIGHT(m->codebook_size);
+    /* The parameter groups become the codebooks: entries row by row in a
+     * near-square image, one level. */
+    sh->width = btf_gpu_codebook_width(m->codebook_size);
+    sh->height = btf_gpu_codebook_height(m->codebook_size);
     sh->mips = 1;
 }
 
@@ -179,11 +173,7 @@ btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_mat
                 continue;
             }
             btf_error err = {0};
-#if BTF_VK__INDEX_MIPS
             btf_result br = btf_material_index_mip(m, src, l, scratch, &err);
-#else
-            btf_result br = BTF_ERROR_INVALID_ARGUMENT;
-#endif
             if (br != BTF_OK) {
                 r = btf_vk__fail(ctx,
                                  br == BTF_ERROR_OUT_OF_MEMORY ? BTF_VK_ERROR_OUT_OF_HOST_MEMORY

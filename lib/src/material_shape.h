@@ -9,7 +9,7 @@ typedef struct btf_vk__shape {
     int lobes, degree, n_params, groups;
     int shared; /* the shared lobe shape: the compact GPU layout */
     /* The parameter group images: the material's maps, or for a compressed
-     * material its codebooks (BTF_GPU_CODEBOOK_WIDTH x HEIGHT, one level). */
+     * material its codebooks (btf_gpu_codebook_width x height, one level). */
     int width, height, mips, layers;
     int n_lights, table_size;
     btf_vk_param_format format;

@@ -121,10 +121,12 @@
  * same flattened floats f = 4g..4g+3 or the shared shape's 7 j + q, the same
  * formats and, for 8-bit, the remap header's scale and offset per float),
  * one layer per uploaded view, with codebook entry e of that view in place
- * of a texel: at texel (e % BTF_GPU_CODEBOOK_ROW, e / BTF_GPU_CODEBOOK_ROW)
- * of an image min(K, ROW) x ceil(K / ROW), one mip level, read with
- * texelFetch (65536 entries: 256 x 256, below the 4096 every device allows
- * as maxImageDimension2D).
+ * of a texel: at texel (e % cw, e / cw) of an image cw x ceil(K / cw), one
+ * mip level, read with texelFetch. cw = btf_gpu_codebook_width(K), the
+ * smallest power of two >= sqrt(K): a near-square image (drivers pad thin
+ * images: lavapipe rounds heights up to 4 rows), at most 256 x 256 for
+ * K = 65536, within the 4096 every device allows as maxImageDimension2D.
+ * The shader reads cw as the image's width (textureSize).
  *
  * Index maps: one 2D array image at BTF_GPU_BINDING_INDEX_MAPS, format
  * R8_UINT (index_bits 8) or R16_UINT (16), width x height with the full mip
@@ -143,10 +145,8 @@
  * maps = the walk buffer at uint offset walk.header[BTF_GPU_WALK_MAPS] (one
  * uint per uploaded view layer, after the two walks; written for every
  * compressed material). */
-#define BTF_GPU_CODEBOOK_ROW       256   /* codebook entries per image row */
 #define BTF_GPU_MAX_CODEBOOK       65536 /* K of 16-bit indices */
-#define BTF_GPU_CODEBOOK_WIDTH(k)  ((k) < BTF_GPU_CODEBOOK_ROW ? (k) : BTF_GPU_CODEBOOK_ROW)
-#define BTF_GPU_CODEBOOK_HEIGHT(k) (((k) + BTF_GPU_CODEBOOK_ROW - 1) / BTF_GPU_CODEBOOK_ROW)
+#define BTF_GPU_MAX_CODEBOOK_WIDTH 256   /* btf_gpu_codebook_width(BTF_GPU_MAX_CODEBOOK) */
 
 /* Bytes of one RGBA texel of the parameter (or codebook) formats:
  * R32G32B32A32_SFLOAT, R16G16B16A16_SFLOAT, R8G8B8A8_UNORM. */
@@ -189,6 +189,20 @@ static inline size_t btf_gpu_chain_texels(int width, int height, int levels) {
     return n;
 }
 
+/* Width of a K-entry codebook image: the smallest power of two >= sqrt(K);
+ * its height is ceil(K / width). */
+static inline int btf_gpu_codebook_width(int k) {
+    int w = 1;
+    while (w < BTF_GPU_MAX_CODEBOOK_WIDTH && w * w < k)
+        w *= 2;
+    return w;
+}
+
+static inline int btf_gpu_codebook_height(int k) {
+    int w = btf_gpu_codebook_width(k);
+    return (k + w - 1) / w;
+}
+
 /* Parameter groups (RGBA layers per view) of a material. */
 static inline int btf_gpu_material_groups(const btf_material *m) {
     return m->lobe_shape == BTF_LOBE_SHAPE_SHARED ? BTF_GPU_GROUPS_SHARED(m->lobes)
@@ -209,8 +223,8 @@ static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_b
     int k = m->codebook_size;
     int levels = btf_gpu_mip_levels(m->width, m->height, mip_levels);
     size_t codebook = (size_t)btf_gpu_material_groups(m) * (size_t)m->n_views *
-                      (size_t)texel_bytes * (size_t)BTF_GPU_CODEBOOK_WIDTH(k) *
-                      (size_t)BTF_GPU_CODEBOOK_HEIGHT(k);
+                      (size_t)texel_bytes * (size_t)btf_gpu_codebook_width(k) *
+                      (size_t)btf_gpu_codebook_height(k);
     size_t maps = (size_t)btf_material_index_map_count(m) * (size_t)(m->index_bits > 8 ? 2 : 1) *
                   btf_gpu_chain_texels(m->width, m->height, levels);
     return codebook + maps;
