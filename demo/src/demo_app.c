@@ -200,7 +200,7 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
          * needs them all, so say so here, naming the file. */
         int present = 0, first_absent = -1;
         for (int v = 0; v < app->mat.n_views; v++) {
-            if (app->mat.params[v])
+            if (btf_material_view_loaded(&app->mat, v)) /* compressed or not */
                 present++;
             else if (first_absent < 0)
                 first_absent = v;
@@ -224,6 +224,10 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
              app->mat.n_views == 1 ? "" : "s", app->mat.n_lights, app->mat.n_lights == 1 ? "" : "s",
              btf_model_name(app->mat.model), app->mat.lobes, app->mat.lobes == 1 ? "" : "s",
              app->mat.poly_degree);
+    if (btf_material_is_compressed(&app->mat))
+        demo_log(app->out, "compressed: %d codebook entries a view, %d index map%s of %d bits\n",
+                 app->mat.codebook_size, btf_material_index_map_count(&app->mat),
+                 btf_material_index_map_count(&app->mat) == 1 ? "" : "s", app->mat.index_bits);
 
     demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
     int g = demo_gpu_create(&gi, &app->gpu);

@@ -109,6 +109,16 @@ static void json_number(double v) {
         printf("%.6g", v);
 }
 
+/* A compressed material against its decoded maps: the medians of both over
+ * the rounds (each round times both, so the machine's load hits both). */
+typedef struct compressed_timing {
+    double compressed_ms, uncompressed_ms, ratio;
+    double compressed_cpu_ms, uncompressed_cpu_ms, cpu_ratio;
+    int rounds, ran;
+} compressed_timing;
+
+#define COMPRESSED_ROUNDS 5
+
 /* Everything one --bench run measures, and the buffers it measures with. */
 typedef struct bench_state {
     demo_app *app;
@@ -119,12 +129,19 @@ typedef struct bench_state {
     double *times, *cpu; /* one per timed frame */
     float *full, *raw, *img;
     bench_result res[2][N_VARIANTS];
+    /* A compressed material: the same material decoded into parameter maps,
+     * timed against it in alternating rounds (compressed_compare). */
+    btf_material decoded;
+    btf_vk_material *decoded_gm;
+    compressed_timing ctime[2][2]; /* size, full / nearest_view_light */
 } bench_state;
 
 /* The device bytes of the material against the raw BTF, and the CPU name. */
 typedef struct bench_memory {
-    VkDeviceSize mat_bytes[3]; /* by btf_vk_param_format */
-    double raw8;               /* the raw BTF as an RGBA8 array */
+    VkDeviceSize mat_bytes[3];     /* by btf_vk_param_format */
+    VkDeviceSize decoded_bytes[3]; /* a compressed material's decoded twin */
+    double raw8;                   /* the raw BTF as an RGBA8 array */
+    double raw8_mips;              /* the same with its mip chain (btf_gpu_raw_rgba8_bytes) */
     char cpu_name[256];
 } bench_memory;
 
@@ -176,6 +193,90 @@ static int bench_variant_run(bench_state *b, int si, int v, demo_shot *shot) {
     return 0;
 }
 
+/* The uncompressed twin of a compressed material: the same header and
+ * remap, every texel's decoded parameters in params. */
+static int decode_material(const btf_material *c, btf_material *out) {
+    btf_sampling views = {.kind = c->sampling, .count = c->n_views, .dirs = c->view_dirs};
+    btf_sampling lights = {.kind = c->sampling, .count = c->n_lights, .dirs = c->light_dirs};
+    btf_material_create_info ci = {
+        .model = c->model,
+        .lobes = c->lobes,
+        .width = c->width,
+        .height = c->height,
+        .poly_degree = c->poly_degree,
+        .mapping = c->mapping,
+        .lobe_shape = c->lobe_shape,
+        .precision = c->precision,
+        .views = &views,
+        .lights = &lights,
+    };
+    btf_error err;
+    if (btf_material_create(&ci, out, &err) != BTF_OK) {
+        fprintf(stderr, "btf-demo: --bench: %s\n", err.message);
+        return 1;
+    }
+    size_t images = (size_t)c->n_views * (size_t)c->n_lights * 3;
+    if (c->poly_degree > 0) {
+        memcpy(out->poly, c->poly, images * (size_t)(c->poly_degree + 1) * sizeof(float));
+        memcpy(out->poly_range, c->poly_range, images * 2 * sizeof(float));
+    }
+    size_t texels = (size_t)c->width * (size_t)c->height;
+    for (int v = 0; v < c->n_views; v++) {
+        if (btf_material_alloc_view(out, v, &err) != BTF_OK) {
+            fprintf(stderr, "btf-demo: --bench: %s\n", err.message);
+            return 1;
+        }
+        for (size_t t = 0; t < texels; t++)
+            for (int ch = 0; ch < 3; ch++)
+                memcpy(out->params[v] + btf_material_param_index(out, t, ch),
+                       btf_material_texel_params(c, v, t, ch), (size_t)c->n_params * sizeof(float));
+    }
+    return 0;
+}
+
+/* Alternating rounds of the compressed material and its decoded twin, for
+ * the full model and the nearest view + light variant. */
+static int compressed_compare(bench_state *b, int si, demo_shot *shot) {
+    demo_app *app = b->app;
+    static const uint32_t cvariants[2] = {BTF_VK_VARIANT_FULL, BTF_VK_VARIANT_NEAREST_VIEW |
+                                                                   BTF_VK_VARIANT_NEAREST_LIGHT};
+    btf_vk_material *compressed = app->gm;
+    for (int k = 0; k < 2; k++) {
+        double c[COMPRESSED_ROUNDS], u[COMPRESSED_ROUNDS], cc[COMPRESSED_ROUNDS],
+            uc[COMPRESSED_ROUNDS];
+        shot->mode = DEMO_MODE_PROPOSED;
+        shot->variant = cvariants[k];
+        for (int r = 0; r < COMPRESSED_ROUNDS; r++) {
+            bench_result t;
+            for (int which = 0; which < 2; which++) {
+                app->gm = which == 0 ? compressed : b->decoded_gm;
+                /* the first frame of each creates the pipeline and warms caches */
+                if (demo_app_render(app, shot, NULL) != 0 || time_frames(b, shot, &t) != 0) {
+                    app->gm = compressed;
+                    return 1;
+                }
+                (which == 0 ? c : u)[r] = t.median_ms;
+                (which == 0 ? cc : uc)[r] = t.cpu_ms;
+            }
+        }
+        app->gm = compressed;
+        compressed_timing *ct = &b->ctime[si][k];
+        ct->compressed_ms = sorted_median(c, COMPRESSED_ROUNDS);
+        ct->uncompressed_ms = sorted_median(u, COMPRESSED_ROUNDS);
+        ct->compressed_cpu_ms = sorted_median(cc, COMPRESSED_ROUNDS);
+        ct->uncompressed_cpu_ms = sorted_median(uc, COMPRESSED_ROUNDS);
+        ct->ratio = ct->compressed_ms / ct->uncompressed_ms;
+        ct->cpu_ratio = ct->compressed_cpu_ms / ct->uncompressed_cpu_ms;
+        ct->rounds = COMPRESSED_ROUNDS;
+        ct->ran = 1;
+        if (!b->info->json)
+            fprintf(stderr, "  %4d %-20s compressed %8.2f ms, decoded maps %8.2f ms: %.2fx\n",
+                    b->sizes[si], k == 0 ? "full" : "nearest_view_light", ct->compressed_ms,
+                    ct->uncompressed_ms, ct->ratio);
+    }
+    return 0;
+}
+
 /* Every variant at one target size, with the references it is scored
  * against. */
 static int bench_size(bench_state *b, int si) {
@@ -205,6 +306,8 @@ static int bench_size(bench_state *b, int si) {
         if (bench_variant_run(b, si, v, &shot) != 0)
             return 1;
     }
+    if (b->decoded_gm && compressed_compare(b, si, &shot) != 0)
+        return 1;
     bench_result *res = b->res[si];
     for (int v = 0; v < N_VARIANTS; ++v)
         if (res[v].ran) {
@@ -215,13 +318,18 @@ static int bench_size(bench_state *b, int si) {
 }
 
 /* Memory: the material in each parameter format against the raw BTF. */
-static void measure_memory(demo_app *app, bench_memory *m) {
+static void measure_memory(demo_app *app, const btf_material *decoded, bench_memory *m) {
     for (int f = 0; f < 3; ++f) {
         btf_vk_material_info mi = {.material = &app->mat, .format = (btf_vk_param_format)f};
         if (btf_vk_material_query_device_bytes(app->ctx, &mi, &m->mat_bytes[f]) != BTF_VK_SUCCESS)
             m->mat_bytes[f] = 0;
+        mi.material = decoded;
+        if (!decoded || btf_vk_material_query_device_bytes(app->ctx, &mi, &m->decoded_bytes[f]) !=
+                            BTF_VK_SUCCESS)
+            m->decoded_bytes[f] = 0;
     }
     m->raw8 = (double)app->mat.width * app->mat.height * 4.0 * app->mat.n_views * app->mat.n_lights;
+    m->raw8_mips = (double)btf_gpu_raw_rgba8_bytes(&app->mat);
     cpu_model(m->cpu_name, sizeof m->cpu_name);
 }
 
@@ -241,6 +349,33 @@ static void print_json_variant(const bench_result *r, const char *name, int firs
     printf(", \"mae_vs_raw\": ");
     json_number(r->mae_raw);
     printf("}");
+}
+
+/* A compressed material: its shape, bytes and ratios against the raw RGBA8
+ * array with mips and its decoded twin, and the alternating timings. */
+static void print_json_compressed(const bench_state *b, const bench_memory *m) {
+    const btf_material *mat = &b->app->mat;
+    printf("  \"compressed\": {\"codebook_size\": %d, \"index_bits\": %d, \"index_maps\": %d,\n",
+           mat->codebook_size, mat->index_bits, btf_material_index_map_count(mat));
+    static const char *names[3] = {"float32", "float16", "unorm8"};
+    printf("    \"bytes\": {");
+    for (int f = 0; f < 3; f++)
+        printf("%s\"%s\": %llu, \"%s_decoded\": %llu, \"%s_raw_ratio\": %.1f", f ? ", " : "",
+               names[f], (unsigned long long)m->mat_bytes[f], names[f],
+               (unsigned long long)m->decoded_bytes[f], names[f],
+               m->mat_bytes[f] ? m->raw8_mips / (double)m->mat_bytes[f] : 0.0);
+    printf("},\n    \"timing\": [");
+    for (int si = 0; si < b->n_sizes; si++)
+        for (int k = 0; k < 2; k++) {
+            const compressed_timing *ct = &b->ctime[si][k];
+            printf("%s\n      {\"size\": %d, \"variant\": \"%s\", \"rounds\": %d, "
+                   "\"ms_compressed\": %.6g, \"ms_decoded\": %.6g, \"ratio\": %.4g, "
+                   "\"cpu_ms_compressed\": %.6g, \"cpu_ms_decoded\": %.6g, \"cpu_ratio\": %.4g}",
+                   si || k ? "," : "", b->sizes[si], k == 0 ? "full" : "nearest_view_light",
+                   ct->rounds, ct->compressed_ms, ct->uncompressed_ms, ct->ratio,
+                   ct->compressed_cpu_ms, ct->uncompressed_cpu_ms, ct->cpu_ratio);
+        }
+    printf("\n    ]},\n");
 }
 
 static void print_json(const bench_state *b, const bench_memory *m) {
@@ -273,6 +408,9 @@ static void print_json(const bench_state *b, const bench_memory *m) {
            (unsigned long long)m->mat_bytes[0], (unsigned long long)m->mat_bytes[1],
            (unsigned long long)m->mat_bytes[2], m->raw8, 2.0 * m->raw8,
            (unsigned long long)(app->have_raw ? app->raw.device_bytes : 0));
+    printf("  \"raw_rgba8_array_with_mips\": %.0f,\n", m->raw8_mips);
+    if (b->decoded_gm)
+        print_json_compressed(b, m);
     printf("  \"targets\": {\"full_over_plain_512_max\": 4, \"nearest_view_light_over_plain_"
            "512_max\": 2}\n}\n");
 }
@@ -303,9 +441,27 @@ static void print_text(const bench_state *b, const bench_memory *m) {
         }
     }
     printf("device bytes: material float32 %.1f MiB, float16 %.1f MiB, unorm8 %.1f MiB; raw "
-           "BTF as an RGBA8 texture array %.1f MiB (RGBA16F %.1f MiB)\n",
+           "BTF as an RGBA8 texture array %.1f MiB (RGBA16F %.1f MiB; RGBA8 with mips %.1f "
+           "MiB)\n",
            (double)m->mat_bytes[0] / 1048576.0, (double)m->mat_bytes[1] / 1048576.0,
-           (double)m->mat_bytes[2] / 1048576.0, m->raw8 / 1048576.0, 2.0 * m->raw8 / 1048576.0);
+           (double)m->mat_bytes[2] / 1048576.0, m->raw8 / 1048576.0, 2.0 * m->raw8 / 1048576.0,
+           m->raw8_mips / 1048576.0);
+    if (!b->decoded_gm)
+        return;
+    printf("compressed (K %d, %d index map(s) of %d bits): 1:%.0f (float32), 1:%.0f (float16), "
+           "1:%.0f (unorm8) of the RGBA8 array with mips; decoded maps float16 %.1f MiB\n",
+           b->app->mat.codebook_size, btf_material_index_map_count(&b->app->mat),
+           b->app->mat.index_bits, m->raw8_mips / (double)m->mat_bytes[0],
+           m->raw8_mips / (double)m->mat_bytes[1], m->raw8_mips / (double)m->mat_bytes[2],
+           (double)m->decoded_bytes[1] / 1048576.0);
+    for (int si = 0; si < b->n_sizes; si++)
+        for (int k = 0; k < 2; k++) {
+            const compressed_timing *ct = &b->ctime[si][k];
+            printf("  %d %-20s compressed %.2f ms, decoded maps %.2f ms: %.2fx (CPU %.2fx), "
+                   "median of %d alternating rounds\n",
+                   b->sizes[si], k == 0 ? "full" : "nearest_view_light", ct->compressed_ms,
+                   ct->uncompressed_ms, ct->ratio, ct->cpu_ratio, ct->rounds);
+        }
 }
 
 int demo_bench(demo_app *app, const demo_bench_info *info) {
@@ -327,18 +483,36 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
     int rc = 1;
     if (!b.times || !b.cpu)
         goto done;
+    if (btf_material_is_compressed(&app->mat)) {
+        /* The decoded twin, uploaded as the material is. */
+        if (decode_material(&app->mat, &b.decoded) != 0)
+            goto done;
+        btf_vk_material_info mi = {.material = &b.decoded,
+                                   .format = app->info.format,
+                                   .filter = app->info.filter,
+                                   .mip_levels = app->info.mip_levels};
+        btf_vk_result r = btf_vk_material_create(app->ctx, &mi, &b.decoded_gm);
+        if (r != BTF_VK_SUCCESS) {
+            fprintf(stderr, "btf-demo: --bench: decoded material: %s\n", btf_vk_strerror(r));
+            goto done;
+        }
+    }
     for (int si = 0; si < b.n_sizes; ++si)
         if (bench_size(&b, si) != 0)
             goto done;
 
-    bench_memory m = {{0, 0, 0}, 0.0, ""};
-    measure_memory(app, &m);
+    bench_memory m;
+    memset(&m, 0, sizeof m);
+    measure_memory(app, b.decoded_gm ? &b.decoded : NULL, &m);
     if (info->json)
         print_json(&b, &m);
     else
         print_text(&b, &m);
     rc = 0;
 done:
+    if (b.decoded_gm)
+        btf_vk_material_destroy(app->ctx, b.decoded_gm);
+    btf_material_free(&b.decoded);
     free(b.times);
     free(b.cpu);
     free(b.full);
