@@ -81,6 +81,7 @@ add_executable(btf
   tools/cmd_bench.c
   tools/cmd_merge.c
   tools/cmd_compress.c
+  tools/bench_codebooks.c
 )
 target_link_libraries(btf PRIVATE btf_fit btf_text)
 # cminpack is the baseline of `btf bench` only: linked into the tool, never

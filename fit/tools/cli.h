@@ -85,6 +85,23 @@ void btf_cli_json_string(FILE *out, const char *s);
 /* Parses a view list such as "0-9,12" into n_views flags (1 = selected). */
 bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags);
 
+/* A PNG drawn by gnuplot (cmd_bench.c): `script` writes the gnuplot
+ * commands to g, plotting into the file `out` (a temporary beside path,
+ * renamed into place when gnuplot succeeds) from the data file `data`, which
+ * the call removes. A missing gnuplot is an error that says how to install it. */
+typedef void (*btf_cli_plot_script_fn)(FILE *g, const char *out, const char *data,
+                                       const void *user);
+btf_result btf_cli_plot(const char *path, const char *data, btf_cli_plot_script_fn script,
+                        const void *user, btf_error *err);
+
+/* The codebook sweep of `btf bench --codebooks` (bench_codebooks.c). */
+typedef struct btf_bench_codebook_opts {
+    const char *material, *dataset, *list, *plot, *out_dir;
+    int index_views, threads;
+    bool json, quiet;
+} btf_bench_codebook_opts;
+int btf_bench_codebooks(const btf_bench_codebook_opts *o);
+
 /* Subcommands, one file each (cmd_NAME.c). */
 int btf_cmd_fit(int argc, char **argv);
 int btf_cmd_eval(int argc, char **argv);

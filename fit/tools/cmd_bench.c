@@ -39,6 +39,15 @@ static const char *const usage =
     "  --csv FILE      write one row per setting as CSV\n"
     "  --plot FILE.png error against run time (Pareto front), drawn by gnuplot\n"
     "\n"
+    "codebook sweep (issue 15): btf bench DATASET --material MATERIAL --codebooks K1,K2,...\n"
+    "  compresses MATERIAL (fitted from DATASET) at each K and prints bytes on disk and on\n"
+    "  the GPU, the ratios against the raw 8-bit images and the RGBA8 texture array with\n"
+    "  its mips, MAE / PSNR / colour score against DATASET's images and the time\n"
+    "  --index-views N views sharing an index map (default 1)\n"
+    "  --out-dir DIR   keep the compressed materials there (default: removed)\n"
+    "  --threads N     compression threads (default: one per CPU)\n"
+    "  --plot FILE.png bytes against MAE, the uncompressed material and 1:15 marked\n"
+    "\n"
     "Times are thread CPU seconds (CLOCK_THREAD_CPUTIME_ID) per fit and wall time;\n"
     "on a shared machine the CPU time is the steadier of the two.\n"
     "\n"
@@ -79,6 +88,7 @@ typedef struct bench_opts {
     const char *dataset, *csv, *plot;
     int texels, view;
     bool quick, json, quiet;
+    btf_bench_codebook_opts z; /* --codebooks */
 } bench_opts;
 
 static double thread_cpu_s(void) {
@@ -865,6 +875,11 @@ static int pareto(const double *t, const double *e, int n, int *out) {
     return m;
 }
 
+typedef struct plot_script {
+    const char *cpu;
+} plot_script;
+static void fit_plot_script(FILE *g, const char *tmp, const char *data, const void *user);
+
 static btf_result write_plot(const char *path, const bench_row *rows, int n, const char *cpu,
                              btf_error *err) {
     /* gnuplot reads the points from a file: a private one in $TMPDIR */
@@ -930,18 +945,12 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
         unlink(data);
         return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot write the plot data", path);
     }
-    char tmp[4200];
-    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
-    if (r != BTF_OK) {
-        unlink(data);
-        return r;
-    }
-    FILE *g = popen("gnuplot 2>&1", "w");
-    if (!g) {
-        unlink(data);
-        btf_temp_file_discard(tmp);
-        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
-    }
+    plot_script ps = {cpu};
+    return btf_cli_plot(path, data, fit_plot_script, &ps, err);
+}
+
+static void fit_plot_script(FILE *g, const char *tmp, const char *data, const void *user) {
+    const char *cpu = ((const plot_script *)user)->cpu;
     fprintf(
         g,
         "set terminal pngcairo size 1200,560 font ',10'\n"
@@ -966,6 +975,23 @@ static btf_result write_plot(const char *path, const bench_row *rows, int n, con
         "title 'cminpack lmder'\n"
         "unset multiplot\n",
         tmp, cpu, data, data, data, data, data, data);
+}
+
+btf_result btf_cli_plot(const char *path, const char *data, btf_cli_plot_script_fn script,
+                        const void *user, btf_error *err) {
+    char tmp[4200];
+    btf_result r = btf_temp_file_create(path, tmp, sizeof tmp, err);
+    if (r != BTF_OK) {
+        unlink(data);
+        return r;
+    }
+    FILE *g = popen("gnuplot 2>&1", "w");
+    if (!g) {
+        unlink(data);
+        btf_temp_file_discard(tmp);
+        return btf_cli_fail(err, BTF_ERROR_IO, "%s: cannot run gnuplot", path);
+    }
+    script(g, tmp, data, user);
     int status = pclose(g);
     unlink(data);
     if (status != 0) {
@@ -1131,7 +1157,7 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
 }
 
 static int parse_args(int argc, char **argv, bench_opts *o) {
-    *o = (bench_opts){.texels = 0, .view = -1};
+    *o = (bench_opts){.texels = 0, .view = -1, .z = {.threads = btf_cli_default_threads()}};
     const char *cmd = argv[0];
     int rc = BTF_EXIT_OK;
     for (int i = 1; i < argc; i++) {
@@ -1145,7 +1171,13 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
         } else if (btf_cli_int_option(argc, argv, &i, "--texels", 16, 4000000, &o->texels, &rc) ||
                    btf_cli_int_option(argc, argv, &i, "--view", 0, 1000000, &o->view, &rc) ||
                    btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||
-                   btf_cli_string_option(argc, argv, &i, "--plot", &o->plot, &rc)) {
+                   btf_cli_string_option(argc, argv, &i, "--plot", &o->plot, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--codebooks", &o->z.list, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--material", &o->z.material, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--out-dir", &o->z.out_dir, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--index-views", 1, 100000, &o->z.index_views,
+                                      &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->z.threads, &rc)) {
             if (rc != BTF_EXIT_OK)
                 return rc;
         } else {
@@ -1157,6 +1189,9 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
     }
     if (o->texels == 0)
         o->texels = o->quick ? 500 : 10000;
+    if ((o->z.list || o->z.material) && (!o->z.list || !o->z.material || !o->dataset))
+        return btf_cli_usage_error(cmd, "--codebooks K1,K2,... needs --material MATERIAL and "
+                                        "DATASET");
     return BTF_EXIT_OK;
 }
 
@@ -1291,6 +1326,13 @@ int btf_cmd_bench(int argc, char **argv) {
     int rc = parse_args(argc, argv, &o);
     if (rc != BTF_EXIT_OK)
         return rc < 0 ? BTF_EXIT_OK : rc;
+    if (o.z.list) {
+        o.z.dataset = o.dataset;
+        o.z.plot = o.plot;
+        o.z.json = o.json;
+        o.z.quiet = o.quiet;
+        return btf_bench_codebooks(&o.z);
+    }
     char model[256], flags[8192];
     cpu_info(model, sizeof model, flags, sizeof flags);
     if (!o.json)
