@@ -933,9 +933,9 @@ static int score_views(eval_run *run) {
     btf_cli_progress_begin(&progress, "eval", o->quiet || o->json);
     int n_present = 0;
     for (int v = 0; v < m->n_views; v++)
-        n_present += m->params[v] != NULL;
+        n_present += btf_material_view_loaded(m, v);
     for (int v = 0; v < m->n_views; v++) {
-        if (!m->params[v])
+        if (!btf_material_view_loaded(m, v))
             continue;
         btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, run->n_vr, n_present);
         btf_cli_progress_update(&progress, (double)run->n_vr / n_present);
