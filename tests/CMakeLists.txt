@@ -156,6 +156,10 @@ add_test(NAME cli_conventions COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_conve
   $<TARGET_FILE:btf> ${PROJECT_VERSION} ${BTF_TEST_TMP}/cli_conventions
   $<$<TARGET_EXISTS:btf-demo>:$<TARGET_FILE:btf-demo>>)
 set_tests_properties(cli_conventions PROPERTIES LABELS cli TIMEOUT 120)
+# btf compress, btf fit --codebook, btf bench --codebooks (issue 15).
+add_test(NAME cli_compress COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_compress.sh
+  $<TARGET_FILE:btf> ${BTF_TEST_TMP}/cli_compress)
+set_tests_properties(cli_compress PROPERTIES LABELS cli TIMEOUT 900)
 # Issue 14's hostile inputs through the CLI (docs/robustness.md).
 add_test(NAME hostile_inputs COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_inputs.sh
   $<TARGET_FILE:btf> ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/hostile_inputs

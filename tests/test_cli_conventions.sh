@@ -73,7 +73,7 @@ check_program() { # KEY DISPLAY-NAME COMMAND... (the program, or btf + subcomman
 }
 
 # Which programs print a report (and so owe a --json).
-declare -A report=([btf]=0 [info]=1 [fit]=1 [eval]=1 [synth]=1 [bench]=1 [merge]=1
+declare -A report=([btf]=0 [info]=1 [fit]=1 [eval]=1 [synth]=1 [bench]=1 [merge]=1 [compress]=1
                    [btf-demo]=1)
 
 # ---- btf itself ----

@@ -37,7 +37,11 @@ static const char *const usage =
     "  --threads N          worker threads (default: one per CPU)\n"
     "  -q, --quiet          no progress line\n"
     "  --json               the summary as JSON on stdout\n"
-    "  -h, --help           this text\n";
+    "  -h, --help           this text\n"
+    "\n"
+    "examples:\n"
+    "  btf compress wool64.exr -o wool64-k256.exr --codebook 256 --dataset wool64\n"
+    "  btf compress wool64.exr -o wool64-z.exr --max-mae 0.002 --dataset wool64 --index-views 9\n";
 
 typedef struct compress_options {
     const char *material, *output, *dataset;

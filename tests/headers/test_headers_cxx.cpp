@@ -3,6 +3,7 @@
 // (designated initialisers, _Static_assert, implicit void* conversions in an
 // inline function) would fail the compile.
 #include <btf/btf_common.h>
+#include <btf/btf_compress.h>
 #include <btf/btf_dataset.h>
 #include <btf/btf_gpu_layout.h>
 #include <btf/btf_image.h>

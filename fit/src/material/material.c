@@ -165,8 +165,8 @@ btf_result btf_material_validate(const btf_material *m, btf_material_scope scope
                              m->codebook_size);
         if (m->index_views < 1 || m->index_views > m->n_views)
             return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                             "%s: %d views an index map, expected 1 to %d", what, m->index_views,
-                             m->n_views);
+                             "%s: index_views %d (views an index map), expected 1 to %d", what,
+                             m->index_views, m->n_views);
     }
     if (scope == BTF_MATERIAL_SHAPE)
         return BTF_OK;
@@ -177,14 +177,15 @@ btf_result btf_material_validate(const btf_material *m, btf_material_scope scope
         size_t texels = (size_t)m->width * (size_t)m->height;
         for (int g = 0; g < btf_material_index_map_count(m); g++) {
             if (!m->indices[g])
-                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: index map %d is missing",
+                return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: index map %d is not loaded",
                                  what, g);
             for (size_t t = 0; t < texels; t++)
                 if (m->indices[g][t] >= m->codebook_size)
                     return btf__fail(err, BTF_ERROR_BAD_VALUE,
-                                     "%s: index map %d, texel (%zu, %zu) holds entry %u of %d",
-                                     what, g, t % (size_t)m->width, t / (size_t)m->width,
-                                     (unsigned)m->indices[g][t], m->codebook_size);
+                                     "%s: index map %d: texel %zu holds entry %u (x %zu, y %zu), "
+                                     "the codebook has %d",
+                                     what, g, t, (unsigned)m->indices[g][t], t % (size_t)m->width,
+                                     t / (size_t)m->width, m->codebook_size);
         }
     }
 
