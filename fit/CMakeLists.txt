@@ -34,6 +34,9 @@ add_library(btf_fit
   src/material/material_file.c
   src/reference/reference.c
   src/reference/metrics.c
+  src/compress/compress_features.c
+  src/compress/compress.c
+  src/compress/compress_mip.c
   src/synth/synth.c
   src/synth/synth_materials.c
   src/synth/synth_render.c
@@ -77,6 +80,8 @@ add_executable(btf
   tools/cmd_eval.c
   tools/cmd_bench.c
   tools/cmd_merge.c
+  tools/cmd_compress.c
+  tools/bench_codebooks.c
 )
 target_link_libraries(btf PRIVATE btf_fit btf_text)
 # cminpack is the baseline of `btf bench` only: linked into the tool, never

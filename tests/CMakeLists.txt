@@ -61,6 +61,7 @@ target_link_libraries(test_image PRIVATE PNG::PNG JPEG::JPEG OpenEXR::OpenEXRCor
 target_compile_definitions(test_image PRIVATE
   BTF_TEST_IMAGE_CORPUS="${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/image")
 btf_add_test(material)
+btf_add_test(compress)
 # `btf info` on a material is tested in-process, so its source joins the test.
 target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_material.c
   ${PROJECT_SOURCE_DIR}/fit/tools/cli.c)
@@ -120,6 +121,9 @@ if(BTF_BUILD_VULKAN)
   # The recorded upload path (the engine submits) and the float16 fallback.
   btf_add_test(vk_upload)
   target_link_libraries(test_vk_upload PRIVATE btf_vk btf_demo_support)
+  # Compressed materials (issue 15): decode then blend, device bytes, both upload paths.
+  btf_add_test(vk_compressed)
+  target_link_libraries(test_vk_compressed PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_faults)
   target_link_libraries(test_vk_faults PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_demo)
@@ -152,6 +156,10 @@ add_test(NAME cli_conventions COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_conve
   $<TARGET_FILE:btf> ${PROJECT_VERSION} ${BTF_TEST_TMP}/cli_conventions
   $<$<TARGET_EXISTS:btf-demo>:$<TARGET_FILE:btf-demo>>)
 set_tests_properties(cli_conventions PROPERTIES LABELS cli TIMEOUT 120)
+# btf compress, btf fit --codebook, btf bench --codebooks (issue 15).
+add_test(NAME cli_compress COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_cli_compress.sh
+  $<TARGET_FILE:btf> ${BTF_TEST_TMP}/cli_compress)
+set_tests_properties(cli_compress PROPERTIES LABELS cli TIMEOUT 900)
 # Issue 14's hostile inputs through the CLI (docs/robustness.md).
 add_test(NAME hostile_inputs COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile_inputs.sh
   $<TARGET_FILE:btf> ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/hostile_inputs

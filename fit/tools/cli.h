@@ -111,6 +111,14 @@ bool btf_cli_gnuplot_available(void);
 /* The error of a missing gnuplot for the plot `path`: BTF_ERROR_IO. */
 btf_result btf_cli_plot_missing(const char *path, btf_error *err);
 
+/* The codebook sweep of `btf bench --codebooks` (bench_codebooks.c). */
+typedef struct btf_bench_codebook_opts {
+    const char *material, *dataset, *list, *plot, *out_dir;
+    int index_views, threads;
+    bool json, quiet;
+} btf_bench_codebook_opts;
+int btf_bench_codebooks(const btf_bench_codebook_opts *o);
+
 /* Subcommands, one file each (cmd_NAME.c). */
 int btf_cmd_fit(int argc, char **argv);
 int btf_cmd_eval(int argc, char **argv);
@@ -121,5 +129,11 @@ int btf_info_material(const char *path, bool json);
 int btf_cmd_synth(int argc, char **argv);
 int btf_cmd_bench(int argc, char **argv);
 int btf_cmd_merge(int argc, char **argv);
+int btf_cmd_compress(int argc, char **argv);
+/* `btf fit --codebook K`: the fitted material at path compressed in place
+ * against the dataset it was fitted from (cmd_compress.c). */
+struct btf_dataset;
+int btf_cli_compress_fitted(const char *cmd, const char *path, const struct btf_dataset *ds,
+                            int codebook, int threads, bool quiet);
 
 #endif /* BTF_CLI_H */

@@ -37,6 +37,15 @@ static const char *const usage =
     "  --csv FILE      write one row per setting as CSV\n"
     "  --plot FILE.png error against run time (Pareto front), drawn by gnuplot\n"
     "\n"
+    "codebook sweep (issue 15): btf bench DATASET --material MATERIAL --codebooks K1,K2,...\n"
+    "  compresses MATERIAL (fitted from DATASET) at each K and prints bytes on disk and on\n"
+    "  the GPU, the ratios against the raw 8-bit images and the RGBA8 texture array with\n"
+    "  its mips, MAE / PSNR / colour score against DATASET's images and the time\n"
+    "  --index-views N views sharing an index map (default 1)\n"
+    "  --out-dir DIR   keep the compressed materials there (default: removed)\n"
+    "  --threads N     compression threads (default: one per CPU)\n"
+    "  --plot FILE.png bytes against MAE, the uncompressed material and 1:15 marked\n"
+    "\n"
     "Times are thread CPU seconds (CLOCK_THREAD_CPUTIME_ID) per fit and wall time;\n"
     "on a shared machine the CPU time is the steadier of the two.\n"
     "\n"
@@ -77,6 +86,7 @@ typedef struct bench_opts {
     const char *dataset, *csv, *plot;
     int texels, view;
     bool quick, json, quiet;
+    btf_bench_codebook_opts z; /* --codebooks */
 } bench_opts;
 
 static double thread_cpu_s(void) {
@@ -1088,7 +1098,7 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
 }
 
 static int parse_args(int argc, char **argv, bench_opts *o) {
-    *o = (bench_opts){.texels = 0, .view = -1};
+    *o = (bench_opts){.texels = 0, .view = -1, .z = {.threads = btf_cli_default_threads()}};
     const char *cmd = argv[0];
     int rc = BTF_EXIT_OK;
     for (int i = 1; i < argc; i++) {
@@ -1102,7 +1112,13 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
         } else if (btf_cli_int_option(argc, argv, &i, "--texels", 16, 4000000, &o->texels, &rc) ||
                    btf_cli_int_option(argc, argv, &i, "--view", 0, 1000000, &o->view, &rc) ||
                    btf_cli_string_option(argc, argv, &i, "--csv", &o->csv, &rc) ||
-                   btf_cli_string_option(argc, argv, &i, "--plot", &o->plot, &rc)) {
+                   btf_cli_string_option(argc, argv, &i, "--plot", &o->plot, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--codebooks", &o->z.list, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--material", &o->z.material, &rc) ||
+                   btf_cli_string_option(argc, argv, &i, "--out-dir", &o->z.out_dir, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--index-views", 1, 100000, &o->z.index_views,
+                                      &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->z.threads, &rc)) {
             if (rc != BTF_EXIT_OK)
                 return rc;
         } else {
@@ -1114,6 +1130,9 @@ static int parse_args(int argc, char **argv, bench_opts *o) {
     }
     if (o->texels == 0)
         o->texels = o->quick ? 500 : 10000;
+    if ((o->z.list || o->z.material) && (!o->z.list || !o->z.material || !o->dataset))
+        return btf_cli_usage_error(cmd, "--codebooks K1,K2,... needs --material MATERIAL and "
+                                        "DATASET");
     return BTF_EXIT_OK;
 }
 
@@ -1248,6 +1267,13 @@ int btf_cmd_bench(int argc, char **argv) {
     int rc = parse_args(argc, argv, &o);
     if (rc != BTF_EXIT_OK)
         return rc < 0 ? BTF_EXIT_OK : rc;
+    if (o.z.list) {
+        o.z.dataset = o.dataset;
+        o.z.plot = o.plot;
+        o.z.json = o.json;
+        o.z.quiet = o.quiet;
+        return btf_bench_codebooks(&o.z);
+    }
     char model[256], flags[8192];
     cpu_info(model, sizeof model, flags, sizeof flags);
     if (!o.json)

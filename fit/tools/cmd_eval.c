@@ -773,12 +773,12 @@ static int plot_prepare(const eval_options *o, const btf_material *m, int *view,
         return btf_cli_runtime_error("eval", btf_cli_plot_missing(o->plot, err), err);
     int v = o->plot_view;
     if (v < 0) {
-        for (v = 0; v < m->n_views && !m->params[v]; v++)
+        for (v = 0; v < m->n_views && !btf_material_view_loaded(m, v); v++)
             ;
     } else if (v >= m->n_views) {
         return btf_cli_usage_error("eval", "--plot-view %d: %s has views 0-%d", v, o->material,
                                    m->n_views - 1);
-    } else if (!m->params[v]) {
+    } else if (!btf_material_view_loaded(m, v)) {
         return btf_cli_usage_error("eval", "--plot-view %d: %s holds no parameters for view %d", v,
                                    o->material, v);
     }
@@ -1080,9 +1080,9 @@ static int score_views(eval_run *run) {
     btf_cli_progress_begin(&progress, "eval", o->quiet || o->json);
     int n_present = 0;
     for (int v = 0; v < m->n_views; v++)
-        n_present += m->params[v] != NULL;
+        n_present += btf_material_view_loaded(m, v);
     for (int v = 0; v < m->n_views; v++) {
-        if (!m->params[v])
+        if (!btf_material_view_loaded(m, v))
             continue;
         btf_cli_progress_note(&progress, "view %d, %d/%d views done", v, run->n_vr, n_present);
         btf_cli_progress_update(&progress, (double)run->n_vr / n_present);

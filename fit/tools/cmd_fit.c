@@ -30,6 +30,8 @@ static const char *const usage =
     "  --lobe-shape S         shared (default: one lobe direction and exponent for\n"
     "                         the three colour channels) | per-channel\n"
     "  --views LIST           views to fit, e.g. 0-9,12 (default all): a shard\n"
+    "  --codebook K           then compress the material to K codebook entries a view\n"
+    "                         (btf compress --codebook K --dataset DATASET)\n"
     "  --threads N            threads that fit and decode (default: all cores); with\n"
     "                         more than 1 the next view is read and the last one\n"
     "                         checkpointed while a view is fitted\n"
@@ -103,7 +105,7 @@ bad:
 typedef struct fit_options {
     const char *dataset, *out;
     btf_model_kind model;
-    int lobes, poly_degree, threads, max_iter;
+    int lobes, poly_degree, threads, max_iter, codebook;
     double ftol;
     btf_mapping_kind mapping;
     btf_lobe_shape lobe_shape;
@@ -173,7 +175,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
                    btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->threads, &rc) ||
                    btf_cli_int_option(argc, argv, &i, "--max-iter", 1, 100000, &o->max_iter, &rc) ||
                    btf_cli_double_option(argc, argv, &i, "--ftol", 1e-16, 1.0, &o->ftol, &rc) ||
-                   btf_cli_string_option(argc, argv, &i, "--views", &o->views, &rc)) {
+                   btf_cli_string_option(argc, argv, &i, "--views", &o->views, &rc) ||
+                   btf_cli_int_option(argc, argv, &i, "--codebook", 1, 65536, &o->codebook, &rc)) {
             if (rc != BTF_EXIT_OK)
                 return rc;
             if ((rc = parse_choices(cmd, model, mapping, shape, precision, o)) != BTF_EXIT_OK)
@@ -500,6 +503,8 @@ static int fit_run(const char *cmd, const fit_options *o) {
         rc = report_failure(cmd, o, r, &err, &sum);
     else if (!o->quiet || o->json)
         print_report(o, &sum, btf_cli_now_s() - t_start);
+    if (rc == BTF_EXIT_OK && o->codebook > 0)
+        rc = btf_cli_compress_fitted(cmd, o->out, ds, o->codebook, o->threads, o->quiet || o->json);
     free(views);
     btf_dataset_close(ds);
     return rc;
