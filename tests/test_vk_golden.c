@@ -8,6 +8,7 @@
  * parameters, nearest texels without mipmaps, so the CPU reference sees the
  * same texels): the sphere under a grazing and under a head-on light, with
  * two lights, and with each specialisation variant. */
+#include "btf/btf_compress.h"
 #include "btf/btf_dataset.h"
 #include "btf/btf_image.h"
 #include "btf/btf_reference.h"
@@ -472,6 +473,128 @@ static void test_sphere_variants(void **state) {
     }
 }
 
+/* ---- a compressed material, magnified and minified ----
+ * btf_material_compress's output for the scenes' material (K 64, one index
+ * map for all views), uploaded with trilinear filtering and the index maps'
+ * full mip chain (btf_material_index_mip): decode then blend when magnified
+ * (12 pixels a texel: bilinear between decoded texels, no blocks of one
+ * entry), the clustered mip levels when minified (about 5 texels a pixel:
+ * no aliasing of single entries). The CPU reference addresses nearest
+ * texels without mipmaps, so these scenes have goldens only; the minified
+ * one is also scored against its 4 x 4 supersampled level 0, next to the
+ * decoded material filtered by the sampler (mipmaps of averaged parameters)
+ * and to the compressed material without mipmaps. */
+static void render_with(btf_vk_material *m, demo_target *target, const scene *s, float u_tiles,
+                        float v_tiles, float *rgba) {
+    draw_ctx c;
+    memset(&c, 0, sizeof c);
+    camera_for(s, &c.d);
+    c.d.vertex_buffer = fx.svb.buffer;
+    c.d.index_buffer = fx.sib.buffer;
+    c.d.index_type = VK_INDEX_TYPE_UINT32;
+    c.d.count = fx.sphere.n_indices;
+    c.d.uv_scale[0] = u_tiles;
+    c.d.uv_scale[1] = v_tiles;
+    c.d.lights = s->lights;
+    c.d.light_count = (uint32_t)s->n_lights;
+    c.d.variant = s->variant;
+    btf_vk_material *keep = fx.gm;
+    fx.gm = m;
+    btf_vk_frame_begin(fx.ctx);
+    const float clear[4] = {0, 0, 0, 0};
+    assert_int_equal(demo_target_render(&fx.gpu, target, clear, record, &c, rgba), 0);
+    fx.gm = keep;
+    assert_int_equal(fx.gpu.messages, 0);
+}
+
+static void test_compressed_filtering(void **state) {
+    (void)state;
+    btf_material cm;
+    btf_error err;
+    btf_compress_info ci = {.codebook_size = 64, .index_views = fx.mat.n_views, .seed = 1};
+    assert_int_equal(btf_material_compress(&fx.mat, &ci, &cm, &err), BTF_OK);
+    btf_material dm; /* cm decoded into parameter maps */
+    assert_int_equal(demo_procedural_material(TEX, TEX, 2, &dm, &err), BTF_OK);
+    vk_test_decode_into(&cm, &dm);
+    memcpy(dm.poly, cm.poly,
+           (size_t)cm.n_views * (size_t)cm.n_lights * 3 * (size_t)(cm.poly_degree + 1) *
+               sizeof(float));
+    memcpy(dm.poly_range, cm.poly_range,
+           (size_t)cm.n_views * (size_t)cm.n_lights * 3 * 2 * sizeof(float));
+    btf_vk_material_info mi = {.material = &cm, .format = BTF_VK_PARAM_FLOAT32};
+    btf_vk_material *cgm = NULL, *dgm = NULL;
+    assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &cgm), BTF_VK_SUCCESS);
+    mi.material = &dm;
+    assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &dgm), BTF_VK_SUCCESS);
+
+    static float rgba[SIZE * SIZE * 4], twin[SIZE * SIZE * 4];
+    scene mag = sphere_scene("compressed_magnified", 45.0f, 60.0f, BTF_VK_VARIANT_FULL);
+    render_with(cgm, &fx.target, &mag, 0.5f, 0.25f, rgba);
+    check_golden(&mag, rgba);
+    scene mini = sphere_scene("compressed_minified", 45.0f, 60.0f, BTF_VK_VARIANT_FULL);
+    render_with(cgm, &fx.target, &mini, 32.0f, 16.0f, rgba);
+    check_golden(&mini, rgba);
+    render_with(dgm, &fx.target, &mini, 32.0f, 16.0f, twin);
+    /* What a minified pixel should show: the average of the material's
+     * look over its footprint, here the decoded level 0 (which the
+     * compressed level 0 equals) rendered 4 x 4 times supersampled. */
+    mi.mip_levels = 1;
+    btf_vk_material *lgm = NULL, *c1 = NULL;
+    assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &lgm), BTF_VK_SUCCESS);
+    /* The compressed material without mipmaps: what the index mips save. */
+    static float nomip[SIZE * SIZE * 4];
+    mi.material = &cm;
+    assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &c1), BTF_VK_SUCCESS);
+    render_with(c1, &fx.target, &mini, 32.0f, 16.0f, nomip);
+    btf_vk_material_destroy(fx.ctx, c1);
+    demo_target big;
+    assert_int_equal(demo_target_create(&fx.gpu, 4 * SIZE, 4 * SIZE, &big), 0);
+    float *super = malloc((size_t)16 * SIZE * SIZE * 4 * sizeof *super);
+    assert_non_null(super);
+    render_with(lgm, &big, &mini, 32.0f, 16.0f, super);
+    demo_target_destroy(&fx.gpu, &big);
+    btf_vk_material_destroy(fx.ctx, lgm);
+    double sum = 0.0, sum_twin = 0.0, sum_truth = 0.0, e_c = 0.0, e_twin = 0.0, e_nomip = 0.0;
+    for (int j = 0; j < SIZE; j++)
+        for (int i = 0; i < SIZE; i++)
+            for (int k = 0; k < 3; k++) {
+                double t = 0.0;
+                for (int y = 0; y < 4; y++)
+                    for (int x = 0; x < 4; x++)
+                        t += super[((size_t)(4 * j + y) * 4 * SIZE + (size_t)(4 * i + x)) * 4 +
+                                   (size_t)k];
+                t /= 16.0;
+                size_t o = ((size_t)j * SIZE + (size_t)i) * 4 + (size_t)k;
+                sum += rgba[o];
+                sum_twin += twin[o];
+                sum_truth += t;
+                e_c += fabs(rgba[o] - t);
+                e_twin += fabs(twin[o] - t);
+                e_nomip += fabs(nomip[o] - t);
+            }
+    free(super);
+    double n = 3.0 * SIZE * SIZE;
+    printf("  minified, against the 4x4-supersampled level 0 (mean %.4f): compressed with "
+           "clustered index mips mean %.4f, mean |error| %.4f (without mips %.4f); its decoded "
+           "maps with averaged parameter mips mean %.4f, mean |error| %.4f\n",
+           sum_truth / n, sum / n, e_c / n, e_nomip / n, sum_twin / n, e_twin / n);
+    assert_true(sum_truth > 0.0);
+    /* Measured (lavapipe): truth 0.1388; index mips 0.1463, error 0.0453;
+     * no mips 0.0428; averaged parameters 0.1371, error 0.0311. The index
+     * mips choose among the K entries the one nearest the average look,
+     * which on this high-contrast 32 x 32 pattern with K = 64 is no closer
+     * per pixel than level 0 (docs/rendering.md). Held here: the brightness
+     * within 8% of the truth, the error within 1.6 x that of averaged
+     * parameters, and within 1.2 x of level 0's. */
+    assert_true(fabs(sum - sum_truth) < 0.08 * sum_truth);
+    assert_true(e_c < 1.6 * e_twin);
+    assert_true(e_c < 1.2 * e_nomip);
+    btf_vk_material_destroy(fx.ctx, cgm);
+    btf_vk_material_destroy(fx.ctx, dgm);
+    btf_material_free(&cm);
+    btf_material_free(&dm);
+}
+
 /* ---- a flat patch against the measured images ---- */
 
 static int nearest_dir(const btf_direction *d, int n, float theta, float phi) {
@@ -756,7 +879,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sphere_grazing),        cmocka_unit_test(test_sphere_head_on),
         cmocka_unit_test(test_sphere_two_lights),     cmocka_unit_test(test_sphere_variants),
-        cmocka_unit_test(test_patch_matches_dataset),
+        cmocka_unit_test(test_patch_matches_dataset), cmocka_unit_test(test_compressed_filtering),
     };
     int rc = cmocka_run_group_tests(tests, setup, teardown);
     if (fx.regenerate)
