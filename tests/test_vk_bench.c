@@ -2,6 +2,7 @@
  * keys the documentation promises (ms_per_frame and ratio_to_plain per
  * variant, image errors, device memory), with finite, positive values; the
  * Lambert floor's ratio is 1. It never checks a time. */
+#include "btf/btf_compress.h"
 #include "test_vk_common.h"
 
 #include <math.h>
@@ -89,6 +90,58 @@ static void test_bench_json(void **state) {
     free(log);
 }
 
+/* A compressed material file (a 16 x 16 procedural material compressed by
+ * btf_material_compress, written by btf_material_write): btf-demo reads it,
+ * renders it under the validation layer and --bench reports its bytes and
+ * ratios and times it against its decoded twin. */
+static void test_bench_compressed(void **state) {
+    (void)state;
+    btf_material m, c;
+    btf_error err;
+    assert_int_equal(demo_procedural_material(16, 16, 1, &m, &err), BTF_OK);
+    btf_compress_info ci = {.codebook_size = 16, .index_views = m.n_views, .seed = 3};
+    assert_int_equal(btf_material_compress(&m, &ci, &c, &err), BTF_OK);
+    char *path = btf_test_path(dir, "compressed.exr");
+    assert_int_equal(btf_material_write(path, &c, &err), BTF_OK);
+    btf_material_free(&m);
+    btf_material_free(&c);
+    char *json = btf_test_path(dir, "compressed.json");
+    char *log = btf_test_path(dir, "compressed.log");
+    int rc = btf_test_system("'%s' --material '%s' --validate --bench --size 64 --frames 2 --json "
+                             "> '%s' 2> '%s'",
+                             BTF_DEMO_EXE, path, json, log);
+    char *text = btf_test_read_file(json, NULL);
+    char *errs = btf_test_read_file(log, NULL);
+    assert_non_null(text);
+    printf("%s%s", text, errs ? errs : "");
+    assert_int_equal(rc, 0);
+    assert_non_null(errs);
+    assert_non_null(strstr(errs, "compressed: 16 codebook entries a view, 1 index map of 8 bits"));
+    const char *cz = strstr(text, "\"compressed\": {");
+    assert_non_null(cz);
+    assert_true(number_after(cz, "codebook_size") == 16.0);
+    assert_true(number_after(cz, "index_maps") == 1.0);
+    double f16 = number_after(cz, "float16"), d16 = number_after(cz, "float16_decoded");
+    double ratio = number_after(cz, "float16_raw_ratio");
+    double raw = number_after(text, "raw_rgba8_array_with_mips");
+    assert_true(f16 > 0.0 && d16 > f16);
+    assert_true(fabs(ratio - raw / f16) < 0.06);
+    static const char *timed[] = {"\"variant\": \"full\"", "\"variant\": \"nearest_view_light\""};
+    for (int k = 0; k < 2; k++) {
+        const char *t = strstr(cz, timed[k]);
+        assert_non_null(t);
+        double mc = number_after(t, "ms_compressed"), md = number_after(t, "ms_decoded");
+        assert_true(isfinite(mc) && mc > 0.0 && isfinite(md) && md > 0.0);
+        assert_true(fabs(number_after(t, "ratio") - mc / md) < 1e-3 * (mc / md));
+        assert_true(number_after(t, "rounds") >= 3.0);
+    }
+    free(text);
+    free(errs);
+    free(json);
+    free(log);
+    free(path);
+}
+
 static void test_bench_options(void **state) {
     (void)state;
     assert_int_equal(btf_test_system("'%s' --json > /dev/null 2>&1", BTF_DEMO_EXE), 2);
@@ -104,6 +157,7 @@ int main(void) {
     dir = btf_test_dir("vk_bench");
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_bench_json),
+        cmocka_unit_test(test_bench_compressed),
         cmocka_unit_test(test_bench_options),
     };
     int rc = cmocka_run_group_tests(tests, NULL, NULL);
