@@ -126,8 +126,11 @@ static void test_bench_compressed(void **state) {
     double raw = number_after(text, "raw_rgba8_array_with_mips");
     assert_true(f16 > 0.0 && d16 > f16);
     assert_true(fabs(ratio - raw / f16) < 0.06);
-    static const char *timed[] = {"\"variant\": \"full\"", "\"variant\": \"nearest_view_light\""};
-    for (int k = 0; k < 2; k++) {
+    static const char *timed[] = {"\"filter\": \"nearest\", \"variant\": \"full\"",
+                                  "\"filter\": \"nearest\", \"variant\": \"nearest_view_light\"",
+                                  "\"filter\": \"trilinear\", \"variant\": \"full\"",
+                                  "\"filter\": \"trilinear\", \"variant\": \"nearest_view_light\""};
+    for (int k = 0; k < 4; k++) {
         const char *t = strstr(cz, timed[k]);
         assert_non_null(t);
         double mc = number_after(t, "ms_compressed"), md = number_after(t, "ms_decoded");

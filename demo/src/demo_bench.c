@@ -117,7 +117,7 @@ typedef struct compressed_timing {
     int rounds, ran;
 } compressed_timing;
 
-#define COMPRESSED_ROUNDS 5
+#define COMPRESSED_ROUNDS 7
 
 /* Everything one --bench run measures, and the buffers it measures with. */
 typedef struct bench_state {
@@ -133,7 +133,10 @@ typedef struct bench_state {
      * timed against it in alternating rounds (compressed_compare). */
     btf_material decoded;
     btf_vk_material *decoded_gm;
-    compressed_timing ctime[2][2]; /* size, full / nearest_view_light */
+    /* Both again with trilinear filtering and full mip chains (the bench
+     * itself samples nearest texels without mipmaps). */
+    btf_vk_material *trilinear_gm, *trilinear_decoded_gm;
+    compressed_timing ctime[2][2][2]; /* size, nearest / trilinear, full / nearest_view_light */
 } bench_state;
 
 /* The device bytes of the material against the raw BTF, and the CPU name. */
@@ -235,44 +238,51 @@ static int decode_material(const btf_material *c, btf_material *out) {
 }
 
 /* Alternating rounds of the compressed material and its decoded twin, for
- * the full model and the nearest view + light variant. */
+ * the full model and the nearest view + light variant, with the bench's
+ * nearest texels and with trilinear filtering. */
 static int compressed_compare(bench_state *b, int si, demo_shot *shot) {
     demo_app *app = b->app;
     static const uint32_t cvariants[2] = {BTF_VK_VARIANT_FULL, BTF_VK_VARIANT_NEAREST_VIEW |
                                                                    BTF_VK_VARIANT_NEAREST_LIGHT};
     btf_vk_material *compressed = app->gm;
-    for (int k = 0; k < 2; k++) {
-        double c[COMPRESSED_ROUNDS], u[COMPRESSED_ROUNDS], cc[COMPRESSED_ROUNDS],
-            uc[COMPRESSED_ROUNDS];
-        shot->mode = DEMO_MODE_PROPOSED;
-        shot->variant = cvariants[k];
-        for (int r = 0; r < COMPRESSED_ROUNDS; r++) {
-            bench_result t;
-            for (int which = 0; which < 2; which++) {
-                app->gm = which == 0 ? compressed : b->decoded_gm;
-                /* the first frame of each creates the pipeline and warms caches */
-                if (demo_app_render(app, shot, NULL) != 0 || time_frames(b, shot, &t) != 0) {
-                    app->gm = compressed;
-                    return 1;
+    btf_vk_material *pairs[2][2] = {{compressed, b->decoded_gm},
+                                    {b->trilinear_gm, b->trilinear_decoded_gm}};
+    for (int fi = 0; fi < 2; fi++) {
+        for (int k = 0; k < 2; k++) {
+            double c[COMPRESSED_ROUNDS], u[COMPRESSED_ROUNDS], cc[COMPRESSED_ROUNDS],
+                uc[COMPRESSED_ROUNDS];
+            shot->mode = DEMO_MODE_PROPOSED;
+            shot->variant = cvariants[k];
+            for (int r = 0; r < COMPRESSED_ROUNDS; r++) {
+                bench_result t;
+                for (int which = 0; which < 2; which++) {
+                    app->gm = pairs[fi][which];
+                    /* the first frame of each creates the pipeline and warms caches */
+                    if (demo_app_render(app, shot, NULL) != 0 || time_frames(b, shot, &t) != 0) {
+                        app->gm = compressed;
+                        return 1;
+                    }
+                    (which == 0 ? c : u)[r] = t.median_ms;
+                    (which == 0 ? cc : uc)[r] = t.cpu_ms;
                 }
-                (which == 0 ? c : u)[r] = t.median_ms;
-                (which == 0 ? cc : uc)[r] = t.cpu_ms;
             }
+            app->gm = compressed;
+            compressed_timing *ct = &b->ctime[si][fi][k];
+            ct->compressed_ms = sorted_median(c, COMPRESSED_ROUNDS);
+            ct->uncompressed_ms = sorted_median(u, COMPRESSED_ROUNDS);
+            ct->compressed_cpu_ms = sorted_median(cc, COMPRESSED_ROUNDS);
+            ct->uncompressed_cpu_ms = sorted_median(uc, COMPRESSED_ROUNDS);
+            ct->ratio = ct->compressed_ms / ct->uncompressed_ms;
+            ct->cpu_ratio = ct->compressed_cpu_ms / ct->uncompressed_cpu_ms;
+            ct->rounds = COMPRESSED_ROUNDS;
+            ct->ran = 1;
+            if (!b->info->json)
+                fprintf(stderr,
+                        "  %4d %-9s %-18s compressed %8.2f ms, decoded maps %8.2f ms: %.2fx\n",
+                        b->sizes[si], fi ? "trilinear" : "nearest",
+                        k == 0 ? "full" : "nearest_view_light", ct->compressed_ms,
+                        ct->uncompressed_ms, ct->ratio);
         }
-        app->gm = compressed;
-        compressed_timing *ct = &b->ctime[si][k];
-        ct->compressed_ms = sorted_median(c, COMPRESSED_ROUNDS);
-        ct->uncompressed_ms = sorted_median(u, COMPRESSED_ROUNDS);
-        ct->compressed_cpu_ms = sorted_median(cc, COMPRESSED_ROUNDS);
-        ct->uncompressed_cpu_ms = sorted_median(uc, COMPRESSED_ROUNDS);
-        ct->ratio = ct->compressed_ms / ct->uncompressed_ms;
-        ct->cpu_ratio = ct->compressed_cpu_ms / ct->uncompressed_cpu_ms;
-        ct->rounds = COMPRESSED_ROUNDS;
-        ct->ran = 1;
-        if (!b->info->json)
-            fprintf(stderr, "  %4d %-20s compressed %8.2f ms, decoded maps %8.2f ms: %.2fx\n",
-                    b->sizes[si], k == 0 ? "full" : "nearest_view_light", ct->compressed_ms,
-                    ct->uncompressed_ms, ct->ratio);
     }
     return 0;
 }
@@ -306,7 +316,7 @@ static int bench_size(bench_state *b, int si) {
         if (bench_variant_run(b, si, v, &shot) != 0)
             return 1;
     }
-    if (b->decoded_gm && compressed_compare(b, si, &shot) != 0)
+    if (b->trilinear_gm && compressed_compare(b, si, &shot) != 0)
         return 1;
     bench_result *res = b->res[si];
     for (int v = 0; v < N_VARIANTS; ++v)
@@ -366,15 +376,18 @@ static void print_json_compressed(const bench_state *b, const bench_memory *m) {
                m->mat_bytes[f] ? m->raw8_mips / (double)m->mat_bytes[f] : 0.0);
     printf("},\n    \"timing\": [");
     for (int si = 0; si < b->n_sizes; si++)
-        for (int k = 0; k < 2; k++) {
-            const compressed_timing *ct = &b->ctime[si][k];
-            printf("%s\n      {\"size\": %d, \"variant\": \"%s\", \"rounds\": %d, "
-                   "\"ms_compressed\": %.6g, \"ms_decoded\": %.6g, \"ratio\": %.4g, "
-                   "\"cpu_ms_compressed\": %.6g, \"cpu_ms_decoded\": %.6g, \"cpu_ratio\": %.4g}",
-                   si || k ? "," : "", b->sizes[si], k == 0 ? "full" : "nearest_view_light",
-                   ct->rounds, ct->compressed_ms, ct->uncompressed_ms, ct->ratio,
-                   ct->compressed_cpu_ms, ct->uncompressed_cpu_ms, ct->cpu_ratio);
-        }
+        for (int fi = 0; fi < 2; fi++)
+            for (int k = 0; k < 2; k++) {
+                const compressed_timing *ct = &b->ctime[si][fi][k];
+                printf("%s\n      {\"size\": %d, \"filter\": \"%s\", \"variant\": \"%s\", "
+                       "\"rounds\": %d, \"ms_compressed\": %.6g, \"ms_decoded\": %.6g, "
+                       "\"ratio\": %.4g, \"cpu_ms_compressed\": %.6g, \"cpu_ms_decoded\": %.6g, "
+                       "\"cpu_ratio\": %.4g}",
+                       si || fi || k ? "," : "", b->sizes[si], fi ? "trilinear" : "nearest",
+                       k == 0 ? "full" : "nearest_view_light", ct->rounds, ct->compressed_ms,
+                       ct->uncompressed_ms, ct->ratio, ct->compressed_cpu_ms,
+                       ct->uncompressed_cpu_ms, ct->cpu_ratio);
+            }
     printf("\n    ]},\n");
 }
 
@@ -455,13 +468,16 @@ static void print_text(const bench_state *b, const bench_memory *m) {
            m->raw8_mips / (double)m->mat_bytes[1], m->raw8_mips / (double)m->mat_bytes[2],
            (double)m->decoded_bytes[1] / 1048576.0);
     for (int si = 0; si < b->n_sizes; si++)
-        for (int k = 0; k < 2; k++) {
-            const compressed_timing *ct = &b->ctime[si][k];
-            printf("  %d %-20s compressed %.2f ms, decoded maps %.2f ms: %.2fx (CPU %.2fx), "
-                   "median of %d alternating rounds\n",
-                   b->sizes[si], k == 0 ? "full" : "nearest_view_light", ct->compressed_ms,
-                   ct->uncompressed_ms, ct->ratio, ct->cpu_ratio, ct->rounds);
-        }
+        for (int fi = 0; fi < 2; fi++)
+            for (int k = 0; k < 2; k++) {
+                const compressed_timing *ct = &b->ctime[si][fi][k];
+                printf("  %d %-9s %-18s compressed %.2f ms, decoded maps %.2f ms: %.2fx (CPU "
+                       "%.2f ms against %.2f ms: %.2fx), median of %d alternating rounds\n",
+                       b->sizes[si], fi ? "trilinear" : "nearest",
+                       k == 0 ? "full" : "nearest_view_light", ct->compressed_ms,
+                       ct->uncompressed_ms, ct->ratio, ct->compressed_cpu_ms,
+                       ct->uncompressed_cpu_ms, ct->cpu_ratio, ct->rounds);
+            }
 }
 
 int demo_bench(demo_app *app, const demo_bench_info *info) {
@@ -492,8 +508,16 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
                                    .filter = app->info.filter,
                                    .mip_levels = app->info.mip_levels};
         btf_vk_result r = btf_vk_material_create(app->ctx, &mi, &b.decoded_gm);
+        mi.filter = BTF_VK_FILTER_TRILINEAR;
+        mi.mip_levels = 0;
+        if (r == BTF_VK_SUCCESS)
+            r = btf_vk_material_create(app->ctx, &mi, &b.trilinear_decoded_gm);
+        mi.material = &app->mat;
+        if (r == BTF_VK_SUCCESS)
+            r = btf_vk_material_create(app->ctx, &mi, &b.trilinear_gm);
         if (r != BTF_VK_SUCCESS) {
-            fprintf(stderr, "btf-demo: --bench: decoded material: %s\n", btf_vk_strerror(r));
+            fprintf(stderr, "btf-demo: --bench: decoded or trilinear material: %s\n",
+                    btf_vk_strerror(r));
             goto done;
         }
     }
@@ -512,6 +536,10 @@ int demo_bench(demo_app *app, const demo_bench_info *info) {
 done:
     if (b.decoded_gm)
         btf_vk_material_destroy(app->ctx, b.decoded_gm);
+    if (b.trilinear_gm)
+        btf_vk_material_destroy(app->ctx, b.trilinear_gm);
+    if (b.trilinear_decoded_gm)
+        btf_vk_material_destroy(app->ctx, b.trilinear_decoded_gm);
     btf_material_free(&b.decoded);
     free(b.times);
     free(b.cpu);
