@@ -48,8 +48,6 @@ layout(constant_id = BTF_GPU_SPEC_SHARED) const bool BTF_SHARED = false;
 layout(constant_id = BTF_GPU_SPEC_NEAREST) const bool BTF_NEAREST = false;
 layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_INDEX_MAPS)
 uniform usampler2DArray btf_index_maps;
-// Texels decoded per view: 2 x 2 on each of the two levels, or 1.
-const int BTF_TAPS = BTF_NEAREST ? 1 : 8;
 #endif
 
 const int BTF_PARAMS = BTF_LAFORTUNE_PARAMS * BTF_LOBES; // per channel
@@ -267,79 +265,110 @@ ivec2 btf_wrap(vec2 i, vec2 size) {
     return ivec2(i - size * floor(i / size));
 }
 
-// The index-map texels a sample reads and their weights: what the
-// uncompressed path's sampler does with the parameter maps, done by hand.
-// Level of detail as Vulkan defines it (lambda = log2 of the larger
-// derivative's length in texels), the nearest filter's level as its
-// mipmapMode NEAREST rounds it; bilinear weights at texel centres
-// uv * size - 0.5 on levels floor(lambda) and the next.
-int btf_footprint(vec2 uv, vec2 uv_dx, vec2 uv_dy, out ivec3 tc[BTF_TAPS],
-                  out float tw[BTF_TAPS]) {
-    ivec2 size = textureSize(btf_index_maps, 0).xy;
-    float top = float(textureQueryLevels(btf_index_maps) - 1);
-    vec2 dx = uv_dx * vec2(size), dy = uv_dy * vec2(size);
-    float lambda = 0.5 * log2(max(dot(dx, dx), dot(dy, dy)));
-    if (BTF_NEAREST) {
-        int l = lambda > 0.5 ? int(min(ceil(lambda + 0.5) - 1.0, top)) : 0;
-        vec2 s = vec2(max(size >> l, ivec2(1)));
-        tc[0] = ivec3(btf_wrap(floor(uv * s), s), l);
-        tw[0] = 1.0;
-        return 1;
-    }
-    lambda = clamp(lambda, 0.0, top); // also where the derivatives are 0 (-inf)
-    int l0 = int(lambda);
-    float f = lambda - float(l0);
-    int n = 0;
-    for (int k = 0; k < 2; ++k) {
-        if (k == 1 && !(f > 0.0))
-            break;
-        int l = l0 + k;
-        float wl = k == 0 ? 1.0 - f : f;
-        vec2 s = vec2(max(size >> l, ivec2(1)));
-        vec2 st = uv * s - 0.5;
-        vec2 lo = floor(st), fr = st - lo;
-        ivec2 a = btf_wrap(lo, s), b = btf_wrap(lo + 1.0, s);
-        tc[n] = ivec3(a.x, a.y, l);
-        tw[n] = wl * (1.0 - fr.x) * (1.0 - fr.y);
-        tc[n + 1] = ivec3(b.x, a.y, l);
-        tw[n + 1] = wl * fr.x * (1.0 - fr.y);
-        tc[n + 2] = ivec3(a.x, b.y, l);
-        tw[n + 2] = wl * (1.0 - fr.x) * fr.y;
-        tc[n + 3] = ivec3(b.x, b.y, l);
-        tw[n + 3] = wl * fr.x * fr.y;
-        n += 4;
-    }
-    return n;
-}
-
 // The index map of view layer `view`: one map per layer or one for all need
-// no read; otherwise the table after the walks (btf_gpu_layout.h).
+// no read; otherwise the table after the walks (btf_gpu_layout.h). The read
+// sits in a loop of 0 or 1 trips rather than under an if: drivers that run
+// fragments as SIMD lanes (llvmpipe) execute both sides of an if, even a
+// uniform one, but leave a loop once no lane continues, and a storage-buffer
+// load costs llvmpipe a lane-by-lane loop.
 int btf_index_map(uint view, uint n_views) {
     uint maps = uint(textureSize(btf_index_maps, 0).z);
-    if (maps == n_views)
-        return int(view);
-    if (maps == 1u)
-        return 0;
-    return int(btf_walk.data[btf_walk.data[BTF_GPU_WALK_MAPS] + view]);
+    int map = maps == n_views ? int(view) : 0;
+    for (int i = 0; i < int(maps != n_views && maps != 1u); ++i)
+        map = int(btf_walk.data[btf_walk.data[BTF_GPU_WALK_MAPS] + view]);
+    return map;
 }
 
-// The codebook entries of the footprint's texels in index map `map`.
-void btf_entries(int map, int n, ivec3 tc[BTF_TAPS], out uint e[BTF_TAPS]) {
-    for (int s = 0; s < BTF_TAPS; ++s) {
-        e[s] = 0u;
-        if (s < n)
-            e[s] = texelFetch(btf_index_maps, ivec3(tc[s].xy, map), tc[s].z).r;
+// What the uncompressed path's sampler does with the parameter maps, done
+// by hand on the index maps: the level of detail as Vulkan defines it
+// (lambda = log2 of the larger derivative's length in texels); the levels
+// to blend (1, or 2 between floor(lambda) and the next), the first one and
+// the second's weight. The nearest filter: the level mipmapMode NEAREST
+// rounds to.
+struct btf_lod {
+    int levels, first;
+    float f;
+};
+
+btf_lod btf_level_of_detail(vec2 uv_dx, vec2 uv_dy) {
+    vec2 size = vec2(textureSize(btf_index_maps, 0).xy);
+    float top = float(textureQueryLevels(btf_index_maps) - 1);
+    vec2 dx = uv_dx * size, dy = uv_dy * size;
+    float lambda = 0.5 * log2(max(dot(dx, dx), dot(dy, dy)));
+    btf_lod d;
+    if (BTF_NEAREST) {
+        d.first = lambda > 0.5 ? int(min(ceil(lambda + 0.5) - 1.0, top)) : 0;
+        d.levels = 1;
+        d.f = 0.0;
+        return d;
     }
+    lambda = clamp(lambda, 0.0, top); // also where the derivatives are 0 (-inf)
+    d.first = int(lambda);
+    d.f = lambda - float(d.first);
+    d.levels = d.f > 0.0 ? 2 : 1;
+    return d;
+}
+
+// The texels of level l that a sample at uv reads, as codebook entries of
+// index map `map`, and their weights (times the level's weight wl): the 2 x 2
+// around uv * size - 0.5 (bilinear), or the one under uv (nearest).
+void btf_quad(vec2 uv, int l, float wl, int map, out uvec4 e, out vec4 w) {
+    // The level's size from level 0's: a size query at a level that differs
+    // between lanes reads one lane's level on llvmpipe (seen as a ring of
+    // wrong texels where the level changes).
+    vec2 s = vec2(max(textureSize(btf_index_maps, 0).xy >> l, ivec2(1)));
+    if (BTF_NEAREST) {
+        e = uvec4(texelFetch(btf_index_maps, ivec3(btf_wrap(floor(uv * s), s), map), l).r, 0u,
+                  0u, 0u);
+        w = vec4(1.0, 0.0, 0.0, 0.0);
+        return;
+    }
+    vec2 st = uv * s - 0.5;
+    vec2 lo = floor(st), fr = st - lo;
+    ivec2 a = btf_wrap(lo, s), b = btf_wrap(lo + 1.0, s);
+    e.x = texelFetch(btf_index_maps, ivec3(a.x, a.y, map), l).r;
+    e.y = texelFetch(btf_index_maps, ivec3(b.x, a.y, map), l).r;
+    e.z = texelFetch(btf_index_maps, ivec3(a.x, b.y, map), l).r;
+    e.w = texelFetch(btf_index_maps, ivec3(b.x, b.y, map), l).r;
+    w = wl * vec4((1.0 - fr.x) * (1.0 - fr.y), fr.x * (1.0 - fr.y), (1.0 - fr.x) * fr.y,
+                  fr.x * fr.y);
+}
+
+// A sample's footprint in one index map: the entries and weights of its
+// first and second level. The level loop has a dynamic trip count for the
+// reason above: where no fragment of the group is minified between two
+// levels, the second costs nothing.
+struct btf_sample {
+    uvec4 e0, e1;
+    vec4 w0, w1;
+    int levels;
+};
+
+btf_sample btf_footprint(vec2 uv, btf_lod d, int map) {
+    btf_sample t;
+    t.levels = d.levels;
+    t.e1 = uvec4(0u);
+    t.w1 = vec4(0.0);
+    for (int k = 0; k < d.levels; ++k) {
+        uvec4 e;
+        vec4 w;
+        btf_quad(uv, d.first + k, k == 0 ? 1.0 - d.f : d.f, map, e, w);
+        if (k == 0) {
+            t.e0 = e;
+            t.w0 = w;
+        } else {
+            t.e1 = e;
+            t.w1 = w;
+        }
+    }
+    return t;
 }
 #endif
 
 // One view corner: the lobes of view layer `view` at the exact light
 // direction, then the light corners' remaps blended with their weights.
 #if BTF_COMPRESSED
-// Decode then blend: each footprint texel's entry of this view's codebook,
-// weighted as the sampler weights texels, so that the blended parameters are
-// what filtering the decoded parameter maps would give.
-#define BTF_VIEW_SAMPLE int n_taps, uint ent[BTF_TAPS], float tw[BTF_TAPS]
+#define BTF_VIEW_SAMPLE btf_sample smp
 #else
 #define BTF_VIEW_SAMPLE vec2 uv, vec2 uv_dx, vec2 uv_dy
 #endif
@@ -349,18 +378,32 @@ vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
     float p[4 * BTF_GPU_MAX_GROUPS];
     float layer = float(view);
 #if BTF_COMPRESSED
-    // Entry e at (e % cw, e / cw), cw a power of two: a mask and a shift.
+    // Decode then blend: each footprint texel's entry of this view's
+    // codebook, weighted as the sampler weights texels, so that the blended
+    // parameters are what filtering the decoded parameter maps would give.
+    // Entry e lies at (e % cw, e / cw), cw a power of two: a mask and a shift.
     uint cw = uint(textureSize(btf_params[0], 0).x);
-    int shift = findMSB(cw);
-    ivec2 ec[BTF_TAPS];
-    for (int s = 0; s < BTF_TAPS; ++s)
-        ec[s] = ivec2(int(ent[s] & (cw - 1u)), int(ent[s] >> uint(shift)));
-#define BTF_SAMPLE(G)                                                                   \
-    vec4 t = vec4(0.0);                                                                 \
-    for (int s = 0; s < BTF_TAPS; ++s) {                                                \
-        if (s < n_taps)                                                                 \
-            t += tw[s] * texelFetch(btf_params[G], ivec3(ec[s], int(view)), 0);         \
+    uint shift = uint(findMSB(cw));
+    const int quad = BTF_NEAREST ? 1 : 4;
+    vec4 acc[BTF_GPU_MAX_GROUPS];
+    for (int g = 0; g < BTF_GROUPS; ++g)
+        acc[g] = vec4(0.0);
+    int levels = BTF_NEAREST ? 1 : smp.levels; // a constant for the nearest filter
+    for (int k = 0; k < levels; ++k) {
+        uvec4 e = k == 0 ? smp.e0 : smp.e1;
+        vec4 w = k == 0 ? smp.w0 : smp.w1;
+        for (int q = 0; q < quad; ++q) {
+            ivec3 c = ivec3(int(e[q] & (cw - 1u)), int(e[q] >> shift), int(view));
+#define BTF_ACC(G)                                                                      \
+    if (G < BTF_GROUPS)                                                                 \
+        acc[G] += w[q] * texelFetch(btf_params[G], c, 0);
+            BTF_ACC(0) BTF_ACC(1) BTF_ACC(2) BTF_ACC(3) BTF_ACC(4)
+            BTF_ACC(5) BTF_ACC(6) BTF_ACC(7) BTF_ACC(8) BTF_ACC(9)
+            BTF_ACC(10) BTF_ACC(11) BTF_ACC(12) BTF_ACC(13) BTF_ACC(14)
+#undef BTF_ACC
+        }
     }
+#define BTF_SAMPLE(G) vec4 t = acc[G];
 #else
 #define BTF_SAMPLE(G) vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);
 #endif
@@ -446,28 +489,26 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
     // of at most one trip only adds its mask bookkeeping.
     vec3 result = vec3(0.0);
 #if BTF_COMPRESSED
-    // The footprint is the views'; the entries are fetched again only where
-    // a corner's view has another index map than the last one's.
-    ivec3 tc[BTF_TAPS];
-    float tw[BTF_TAPS];
-    uint ent[BTF_TAPS];
-    int n_taps = btf_footprint(uv, uv_dx, uv_dy, tc, tw);
-    int map = -1;
+    // The level of detail is the views'; the footprint's entries are fetched
+    // again only where a corner's view has another index map than the last.
+    btf_lod lod = btf_level_of_detail(uv_dx, uv_dy);
     if (BTF_VIEW_CORNERS == 1) {
         if (vwt.x > 0.0) {
-            btf_entries(btf_index_map(vidx.x, n_views), n_taps, tc, ent);
-            result = vwt.x * btf_view_value(n_taps, ent, tw, wi, vidx.x, lidx, lwt, nl, n_views,
-                                            scale, offset);
+            btf_sample smp = btf_footprint(uv, lod, btf_index_map(vidx.x, n_views));
+            result = vwt.x * btf_view_value(smp, wi, vidx.x, lidx, lwt, nl, n_views, scale,
+                                            offset);
         }
     } else {
+        int map = btf_index_map(vidx.x, n_views);
+        btf_sample smp = btf_footprint(uv, lod, map);
         for (int a = 0; a < nv; ++a) {
             int m = btf_index_map(vidx[a], n_views);
-            if (m != map) {
-                btf_entries(m, n_taps, tc, ent);
+            for (int i = 0; i < int(m != map); ++i) { // 0 or 1 trips: see btf_index_map
+                smp = btf_footprint(uv, lod, m);
                 map = m;
             }
-            result += vwt[a] * btf_view_value(n_taps, ent, tw, wi, vidx[a], lidx, lwt, nl,
-                                              n_views, scale, offset);
+            result += vwt[a] * btf_view_value(smp, wi, vidx[a], lidx, lwt, nl, n_views, scale,
+                                              offset);
         }
     }
 #else

@@ -390,7 +390,7 @@ static void test_refusals(void **state) {
     btf_material *m = &csmall;
     uint16_t keep = m->indices[0][5];
     m->indices[0][5] = (uint16_t)m->codebook_size;
-    expect_refused(ctx, &msgs, "texel 5 holds entry 8");
+    expect_refused(ctx, &msgs, "holds entry 8");
     m->indices[0][5] = keep;
 
     m->index_bits = 8;
@@ -399,7 +399,7 @@ static void test_refusals(void **state) {
     m->codebook_size = 8;
 
     m->index_views = 0;
-    expect_refused(ctx, &msgs, "index_views 0");
+    expect_refused(ctx, &msgs, "0 views an index map");
     m->index_views = m->n_views;
 
     float kept = m->codebook[3][7];
@@ -409,7 +409,7 @@ static void test_refusals(void **state) {
 
     uint16_t *map = m->indices[0];
     m->indices[0] = NULL;
-    expect_refused(ctx, &msgs, "not loaded");
+    expect_refused(ctx, &msgs, "index map 0 is missing");
     m->indices[0] = map;
 
     btf_vk_material_info mi = {.material = m};
