@@ -4,8 +4,9 @@
  * installed SPIR-V (share/btfkit/shaders) binds its resources by these
  * numbers; docs/integration.md describes the buffers they index.
  *
- * Only #defines and comments: valid C and valid GLSL (glslang's
- * GL_GOOGLE_include_directive). Offsets are counted in the buffer's own
+ * #defines and comments, valid C and valid GLSL (glslang's
+ * GL_GOOGLE_include_directive), then for C only (GLSL stops before it) the
+ * inline byte formulas at the end. Offsets are counted in the buffer's own
  * element (uints for the walk, floats or vec4s for the remap). */
 #ifndef BTF_GPU_LAYOUT_H
 #define BTF_GPU_LAYOUT_H
