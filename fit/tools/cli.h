@@ -85,6 +85,23 @@ void btf_cli_json_string(FILE *out, const char *s);
 /* Parses a view list such as "0-9,12" into n_views flags (1 = selected). */
 bool btf_cli_parse_views(const char *command, const char *text, int n_views, unsigned char *flags);
 
+/* A PNG drawn by gnuplot (cmd_bench.c): `script` writes the gnuplot
+ * commands to g, plotting into the file `out` (a temporary beside path,
+ * renamed into place when gnuplot succeeds) from the data file `data`, which
+ * the call removes. A missing gnuplot is an error that says how to install it. */
+typedef void (*btf_cli_plot_script_fn)(FILE *g, const char *out, const char *data,
+                                       const void *user);
+btf_result btf_cli_plot(const char *path, const char *data, btf_cli_plot_script_fn script,
+                        const void *user, btf_error *err);
+
+/* The codebook sweep of `btf bench --codebooks` (bench_codebooks.c). */
+typedef struct btf_bench_codebook_opts {
+    const char *material, *dataset, *list, *plot, *out_dir;
+    int index_views, threads;
+    bool json, quiet;
+} btf_bench_codebook_opts;
+int btf_bench_codebooks(const btf_bench_codebook_opts *o);
+
 /* Subcommands, one file each (cmd_NAME.c). */
 int btf_cmd_fit(int argc, char **argv);
 int btf_cmd_eval(int argc, char **argv);
@@ -95,5 +112,11 @@ int btf_info_material(const char *path, bool json);
 int btf_cmd_synth(int argc, char **argv);
 int btf_cmd_bench(int argc, char **argv);
 int btf_cmd_merge(int argc, char **argv);
+int btf_cmd_compress(int argc, char **argv);
+/* `btf fit --codebook K`: the fitted material at path compressed in place
+ * against the dataset it was fitted from (cmd_compress.c). */
+struct btf_dataset;
+int btf_cli_compress_fitted(const char *cmd, const char *path, const struct btf_dataset *ds,
+                            int codebook, int threads, bool quiet);
 
 #endif /* BTF_CLI_H */
