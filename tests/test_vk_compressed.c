@@ -371,16 +371,20 @@ static void test_recorded_path_allocation_failure(void **state) {
 
 /* ---- 4. refusals ---- */
 
-static void expect_refused(btf_vk_context *ctx, vk_test_messages *msgs, const char *needle) {
+/* The message names what is wrong: btf_material_validate's words or
+ * libbtf_vk's own (either may see it first), `needle` or `or_needle`. */
+static void expect_refused(btf_vk_context *ctx, vk_test_messages *msgs, const char *needle,
+                           const char *or_needle) {
     btf_vk_material_info mi = {.material = &csmall};
     btf_vk_material *m = (btf_vk_material *)msgs;
     int errors = msgs->errors;
     assert_int_equal(btf_vk_material_create(ctx, &mi, &m), BTF_VK_ERROR_INVALID_ARGUMENT);
     assert_null(m);
     assert_int_equal(msgs->errors, errors + 1);
-    if (!strstr(msgs->last, needle))
-        printf("  expected \"%s\" in: %s\n", needle, msgs->last);
-    assert_non_null(strstr(msgs->last, needle));
+    int found = strstr(msgs->last, needle) || strstr(msgs->last, or_needle);
+    if (!found)
+        printf("  expected \"%s\" or \"%s\" in: %s\n", needle, or_needle, msgs->last);
+    assert_true(found);
 }
 
 static void test_refusals(void **state) {
@@ -390,26 +394,27 @@ static void test_refusals(void **state) {
     btf_material *m = &csmall;
     uint16_t keep = m->indices[0][5];
     m->indices[0][5] = (uint16_t)m->codebook_size;
-    expect_refused(ctx, &msgs, "holds entry 8");
+    expect_refused(ctx, &msgs, "texel (5, 0) holds entry 8", "texel 5 holds entry 8");
     m->indices[0][5] = keep;
 
     m->index_bits = 8;
     m->codebook_size = 300; /* 8-bit indices cannot hold it */
-    expect_refused(ctx, &msgs, "8-bit indices");
+    expect_refused(ctx, &msgs, "8-bit indices", "8 bits");
     m->codebook_size = 8;
 
     m->index_views = 0;
-    expect_refused(ctx, &msgs, "0 views an index map");
+    expect_refused(ctx, &msgs, "0 views an index map", "index_views 0");
     m->index_views = m->n_views;
 
     float kept = m->codebook[3][7];
     m->codebook[3][7] = NAN;
-    expect_refused(ctx, &msgs, "view 3 codebook entry 0 channel 1 parameter 2");
+    expect_refused(ctx, &msgs, "view 3 codebook entry 0 channel 1 parameter 2",
+                   "view 3 codebook entry 0");
     m->codebook[3][7] = kept;
 
     uint16_t *map = m->indices[0];
     m->indices[0] = NULL;
-    expect_refused(ctx, &msgs, "index map 0 is missing");
+    expect_refused(ctx, &msgs, "index map 0 is missing", "not loaded");
     m->indices[0] = map;
 
     btf_vk_material_info mi = {.material = m};
