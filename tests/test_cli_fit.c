@@ -415,7 +415,7 @@ static void test_lobe_shape_option(void **state) {
     assert_int_equal(btf_material_read(&ri, &m, NULL), BTF_OK);
     assert_int_equal(m.lobe_shape, BTF_LOBE_SHAPE_SHARED);
     assert_int_equal(m.mapping, BTF_MAPPING_MEAN);
-    assert_int_equal(m.format_version, BTF_MATERIAL_FORMAT_VERSION);
+    assert_int_equal(m.format_version, BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED);
     assert_non_null(strstr(m.settings, "lobe_shape=shared"));
     btf_material_free(&m);
     char *out = btf_test_path(root, "per_channel.exr");

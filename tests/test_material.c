@@ -675,8 +675,9 @@ static void test_wrong_version(void **state) {
     char *path = write_default("material_version", BTF_PRECISION_FLOAT, &size);
     size_t n;
     unsigned char *data = btf_test_read_file(path, &n);
-    /* name, type name, size 4, value 3 (little-endian) */
-    static const char attr[] = "btfkit.version\0int\0\4\0\0\0\3\0\0\0";
+    /* name, type name, size 4, value 2 (little-endian): an uncompressed
+     * material is written as version 2, the oldest that holds it */
+    static const char attr[] = "btfkit.version\0int\0\4\0\0\0\2\0\0\0";
     size_t len = sizeof attr - 1, hits = 0;
     for (size_t i = 0; i + len <= n; i++)
         if (!memcmp(data + i, attr, len)) {

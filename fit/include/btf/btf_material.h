@@ -51,9 +51,12 @@ extern "C" {
 /* 2: the lobe shape (btfkit.lobeShape); a shared shape stores its direction
  * and exponent once per lobe. Version 1 files still read (per-channel).
  * 3: compressed materials (codebook parts and index map parts, see
- * docs/material-format.md); an uncompressed version 3 file is a version 2
- * file with another number. Versions 1 and 2 still read. */
-#define BTF_MATERIAL_FORMAT_VERSION 3
+ * docs/material-format.md). Versions 1 and 2 still read.
+ * The writer stamps the oldest version that holds the material: 3 for a
+ * compressed one, 2 otherwise, so that builds which read version 2 keep
+ * reading uncompressed materials written by this one. */
+#define BTF_MATERIAL_FORMAT_VERSION              3
+#define BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED 2
 
 typedef enum btf_model_kind {
     BTF_MODEL_LAFORTUNE = 0,  /* K lobes, no remap */

@@ -1040,7 +1040,9 @@ static part_attrs view_part_attrs(const part_writer *w, int v) {
     size_t per_view_range = (size_t)m->n_lights * 3 * 2;
     const btf_material *cm = w->compressed;
     part_attrs pa = {
-        .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
+        .version = ov && ov->version ? ov->version
+                   : cm              ? BTF_MATERIAL_FORMAT_VERSION
+                                     : BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED,
         .lobes = m->lobes,
         .n_params = m->n_params,
         .width = m->width,
