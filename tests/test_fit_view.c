@@ -239,6 +239,56 @@ static void test_shared_shape(void **state) {
     }
 }
 
+/* Remap at light l of view 5, channel c, evaluated at y. */
+static double remap_at(const btf_material *m, int l, int c, float y) {
+    size_t i = btf_material_image_index(m, 5, l, c);
+    return btf_remap_eval(m->poly + i * (size_t)(m->poly_degree + 1), m->poly_degree,
+                          m->poly_range[2 * i], m->poly_range[2 * i + 1], y);
+}
+
+/* The remap's shrinkage towards the identity (leave-one-light-out over the
+ * fitted lights): a gain of its own per light, which the neighbouring lights
+ * do not share, cannot be predicted between lights and is mostly shrunk
+ * away; a curve every light shares is kept whole (the remapped fit stays
+ * far better than the bare lobe, test_accuracy). */
+static void test_remap_shrinkage(void **state) {
+    (void)state;
+    fixture fx;
+    make_view(&fx, 0);
+    const int nl = fx.data.n_lights;
+    double *gain = malloc(sizeof(double) * (size_t)nl);
+    assert_non_null(gain);
+    uint64_t rng = 99;
+    for (int l = 0; l < nl; l++)
+        gain[l] = 1.0 + 0.6 * (rng_uniform(&rng) - 0.5);
+    for (size_t k = 0; k < (size_t)T * 3; k++)
+        for (int l = 0; l < nl; l++)
+            fx.data.samples[k * (size_t)nl + (size_t)l] *= (float)gain[l];
+    double mean_gain = 0.0;
+    for (int l = 0; l < nl; l++)
+        mean_gain += gain[l] / nl;
+    btf_material m;
+    make_material(&fx, BTF_MODEL_LAFORTUNE_POLY, 1, 4, BTF_MAPPING_MEAN, &m);
+    btf_fit_view_stats st;
+    fit(&fx, &m, 2, &st);
+    /* the stored remap's relative change of a mid-level value against the
+     * light's own gain deviation */
+    double kept = 0.0, own = 0.0;
+    for (int l = 0; l < nl; l++)
+        for (int c = 0; c < 3; c++) {
+            size_t i = btf_material_image_index(&m, 5, l, c);
+            float y = 0.5f * (m.poly_range[2 * i] + m.poly_range[2 * i + 1]);
+            kept += fabs(remap_at(&m, l, c, y) / y - 1.0);
+            own += fabs(gain[l] / mean_gain - 1.0);
+        }
+    print_message("per-light gains: the remaps keep %.3f of their deviation\n", kept / own);
+    assert_true(kept < 0.5 * own);
+    assert_true(isfinite(st.mae) && st.mae > 0.0);
+    btf_material_free(&m);
+    free(gain);
+    free_fixture(&fx);
+}
+
 static void test_errors(void **state) {
     (void)state;
     fixture fx;
@@ -305,6 +355,7 @@ int main(void) {
         cmocka_unit_test(test_thread_invariance),
         cmocka_unit_test(test_accuracy),
         cmocka_unit_test(test_shared_shape),
+        cmocka_unit_test(test_remap_shrinkage),
         cmocka_unit_test(test_errors),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

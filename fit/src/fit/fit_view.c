@@ -75,6 +75,10 @@ typedef struct job {
     btf_result fail;
     btf_error fail_err;
     atomic_size_t identity;
+    int *neigh; /* LAFORTUNE_POLY: n_lights x n_neigh light indices */
+    int n_neigh;
+    double *shrink; /* LAFORTUNE_POLY: per image, the sums of shrink_sums */
+    double lambda;  /* LAFORTUNE_POLY: the view's remap shrinkage */
 } job;
 
 /* Every buffer of a call, in slots that keep their memory between calls.
@@ -91,6 +95,8 @@ enum {
     WS_ERR_SUMS,
     WS_SCRATCH, /* per worker: one chunk's model values */
     WS_HIST,
+    WS_NEIGH,  /* LAFORTUNE_POLY: per light, its nearest other lights */
+    WS_SHRINK, /* LAFORTUNE_POLY: per image, the shrinkage sums */
     WS_SLOTS
 };
 
@@ -570,6 +576,122 @@ static void remap_image(job *j, size_t image) {
     image_errors(j, image);
 }
 
+/* The remap shrinkage (phases 3 and 4). A per-image remap corrects what
+ * the lobes miss at its light; the part of that correction which is the
+ * light's own (a flash brighter than the others, shadows of that azimuth)
+ * does not carry over to the directions between lights, where the renderer
+ * blends the remaps of the surrounding lights, and there it adds error
+ * instead of removing it. Every remap of the view is therefore shrunk
+ * towards the identity, I + lambda (M - I), by one factor lambda in [0, 1]
+ * for the whole view (one for the three channels: a factor per channel
+ * would tint the colour): the lambda that minimises the squared error of
+ * the fitted lights each predicted, as if left out, from the blend of its
+ * SHRINK_NEIGHBOURS nearest other lights' remaps (weights inverse to the
+ * angle, as a barycentric blend weighs the nearer corner more), plus
+ * SHRINK_OWN_WEIGHT times the squared error at the lights themselves. Both
+ * errors are quadratic in lambda (btf__remap_blend_sums), so lambda is the
+ * ratio of their summed cross and square terms. */
+#define SHRINK_NEIGHBOURS 3
+#define SHRINK_OWN_WEIGHT 1.0
+/* texels sampled per image for the sums (every step-th) */
+#define SHRINK_SAMPLES 16384
+
+/* For every light its n_neigh nearest other lights by angle (ties: the
+ * lower index), into j->neigh. */
+static void nearest_lights(job *j) {
+    const btf_direction *d = j->data->light_dirs;
+    const int n = j->n_lights, K = j->n_neigh;
+    for (int l = 0; l < n; l++) {
+        int *out = j->neigh + (size_t)l * (size_t)K;
+        double best[SHRINK_NEIGHBOURS];
+        int cnt = 0;
+        for (int m = 0; m < n; m++) {
+            if (m == l)
+                continue;
+            const double dot =
+                (double)d[l].x * d[m].x + (double)d[l].y * d[m].y + (double)d[l].z * d[m].z;
+            if (cnt == K && !(dot > best[K - 1]))
+                continue;
+            int p = cnt < K ? cnt++ : K - 1;
+            while (p > 0 && dot > best[p - 1]) {
+                best[p] = best[p - 1];
+                out[p] = out[p - 1];
+                p--;
+            }
+            best[p] = dot;
+            out[p] = m;
+        }
+    }
+}
+
+/* Phase 3: the sums of one image, into j->shrink[4 image ...]: light l
+ * predicted from its neighbours' remaps (0, 1), and its own remap on it
+ * (2, 3); cross term, then square term. */
+static void shrink_sums(job *j, size_t image) {
+    const int l = (int)(image / 3), c = (int)(image % 3);
+    const size_t step = j->texels > SHRINK_SAMPLES ? j->texels / SHRINK_SAMPLES : 1;
+    const float *y = j->recon + image * j->texels, *x = j->meas + image * j->texels;
+    const float *cf[SHRINK_NEIGHBOURS + 1];
+    float lo[SHRINK_NEIGHBOURS + 1], hi[SHRINK_NEIGHBOURS + 1], w[SHRINK_NEIGHBOURS + 1];
+    const btf_direction *d = j->data->light_dirs;
+    double wsum = 0.0;
+    for (int k = 0; k <= j->n_neigh; k++) {
+        const int m = k < j->n_neigh ? j->neigh[(size_t)l * (size_t)j->n_neigh + (size_t)k] : l;
+        const size_t i = btf_material_image_index(j->mat, j->view, m, c);
+        cf[k] = j->mat->poly + i * (size_t)(j->degree + 1);
+        lo[k] = j->mat->poly_range[2 * i];
+        hi[k] = j->mat->poly_range[2 * i + 1];
+        double dot = (double)d[l].x * d[m].x + (double)d[l].y * d[m].y + (double)d[l].z * d[m].z;
+        dot = dot < -1.0 ? -1.0 : dot > 1.0 ? 1.0 : dot;
+        w[k] = (float)(1.0 / (acos(dot) + 1e-3));
+        if (k < j->n_neigh)
+            wsum += w[k];
+    }
+    for (int k = 0; k < j->n_neigh; k++)
+        w[k] = (float)(w[k] / wsum);
+    w[j->n_neigh] = 1.0f;
+    double nb[3] = {0}, own[3] = {0};
+    btf__remap_blend_sums(j->n_neigh, cf, lo, hi, w, j->degree, y, x, j->texels, step, nb);
+    btf__remap_blend_sums(1, cf + j->n_neigh, lo + j->n_neigh, hi + j->n_neigh, w + j->n_neigh,
+                          j->degree, y, x, j->texels, step, own);
+    double *o = j->shrink + 4 * image;
+    o[0] = nb[1];
+    o[1] = nb[2];
+    o[2] = own[1];
+    o[3] = own[2];
+}
+
+/* The view's factor from the sums, added in image order (the same for any
+ * thread count). */
+static double shrink_factor(const job *j) {
+    double num = 0.0, den = 0.0;
+    for (size_t im = 0; im < (size_t)j->n_lights * 3; im++) {
+        const double *o = j->shrink + 4 * im;
+        num += o[0] + SHRINK_OWN_WEIGHT * o[2];
+        den += o[1] + SHRINK_OWN_WEIGHT * o[3];
+    }
+    if (!(den > 0.0))
+        return 1.0; /* every remap is the identity */
+    const double lambda = num / den;
+    return lambda > 1.0 ? 1.0 : lambda > 0.0 ? lambda : 0.0;
+}
+
+/* Phase 4: the remap of one image shrunk by j->lambda, and its error. */
+static void shrink_image(job *j, size_t image) {
+    const int l = (int)(image / 3), c = (int)(image % 3);
+    const size_t i = btf_material_image_index(j->mat, j->view, l, c);
+    float *coeffs = j->mat->poly + i * (size_t)(j->degree + 1);
+    const float lo = j->mat->poly_range[2 * i], hi = j->mat->poly_range[2 * i + 1];
+    const double lambda = j->lambda;
+    for (int m = 0; m <= j->degree; m++) {
+        const double id = m == 0 ? (double)lo : m == 1 ? (double)hi - (double)lo : 0.0;
+        coeffs[m] = (float)(lambda * coeffs[m] + (1.0 - lambda) * id);
+    }
+    if (lambda == 0.0)
+        atomic_fetch_add(&j->identity, 1);
+    image_errors(j, image);
+}
+
 /* Worker `index` of a phase: takes the next unit left until none is. */
 static int work(void *arg, int index, int workers) {
     (void)workers;
@@ -609,8 +731,12 @@ static int work(void *arg, int index, int workers) {
             break;
         if (j->phase == 1)
             fit_chunk(j, index, f, bf, v, u);
-        else
+        else if (j->phase == 2)
             remap_image(j, u);
+        else if (j->phase == 3)
+            shrink_sums(j, u);
+        else
+            shrink_image(j, u);
         atomic_fetch_add(&j->done, 1);
         report_progress(j, index);
     }
@@ -807,7 +933,10 @@ static bool take_buffers(job *j, btf_fit_workspace *ws, int laf, int remap, bool
         j->img_err = ws_take(ws, WS_IMG_ERR, nl * 3 * 2 * sizeof(double), 0);
         j->wrange = ws_take(ws, WS_WRANGE, n_ranges * 4 * sizeof(float), 0);
         j->wnan = ws_take(ws, WS_WNAN, (size_t)threads, 0);
-        ok = j->recon && j->meas && j->img_err && j->wrange && j->wnan;
+        j->n_neigh = j->n_lights - 1 < SHRINK_NEIGHBOURS ? j->n_lights - 1 : SHRINK_NEIGHBOURS;
+        j->neigh = ws_take(ws, WS_NEIGH, nl * SHRINK_NEIGHBOURS * sizeof(int), 0);
+        j->shrink = ws_take(ws, WS_SHRINK, nl * 3 * 4 * sizeof(double), 0);
+        ok = j->recon && j->meas && j->img_err && j->wrange && j->wnan && j->neigh && j->shrink;
         for (size_t k = 0; ok && k < n_ranges; k++) {
             j->wrange[4 * k] = j->wrange[4 * k + 2] = INFINITY;
             j->wrange[4 * k + 1] = j->wrange[4 * k + 3] = -INFINITY;
@@ -925,6 +1054,18 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
         r = run_phase(j, 2, (size_t)j->n_lights * 3, threads, FIT_SHARE, 1.0, err);
         if (r != BTF_OK)
             goto done;
+        if (j->n_neigh > 0) {
+            nearest_lights(j);
+            r = run_phase(j, 3, (size_t)j->n_lights * 3, threads, 1.0, 1.0, err);
+            if (r != BTF_OK)
+                goto done;
+            j->lambda = shrink_factor(j);
+            if (j->lambda < 1.0) {
+                r = run_phase(j, 4, (size_t)j->n_lights * 3, threads, 1.0, 1.0, err);
+                if (r != BTF_OK)
+                    goto done;
+            }
+        }
     }
     double t2 = remap ? now_s() : t1;
     if (j->progress)

@@ -467,3 +467,30 @@ btf_result btf_remap_fit(const float *model, size_t model_stride, const float *m
                report, NULL);
     return BTF_OK;
 }
+
+void btf__remap_blend_sums(int n, const float *const *coeffs, const float *lo, const float *hi,
+                           const float *weight, int degree, const float *model,
+                           const float *measured, size_t count, size_t step, double sums[3]) {
+    double aa = 0.0, ab = 0.0, bb = 0.0;
+    for (size_t i = 0; i < count; i += step) {
+        const float y = model[i];
+        double ident = 0.0, dev = 0.0;
+        for (int k = 0; k < n; k++) {
+            float yc = lo[k];
+            if (hi[k] > lo[k]) {
+                yc = y > lo[k] ? y : lo[k]; /* also maps NaN to lo */
+                yc = yc < hi[k] ? yc : hi[k];
+            }
+            const float r = btf_remap_eval(coeffs[k], degree, lo[k], hi[k], y);
+            ident += (double)weight[k] * (double)yc;
+            dev += (double)weight[k] * ((double)r - (double)yc);
+        }
+        const double a = (double)measured[i] - ident;
+        aa += a * a;
+        ab += a * dev;
+        bb += dev * dev;
+    }
+    sums[0] += aa;
+    sums[1] += ab;
+    sums[2] += bb;
+}

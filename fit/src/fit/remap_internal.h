@@ -15,4 +15,17 @@ void btf__remap_fit_ranged(const float *model, const float *measured, size_t cou
                            float *coeffs, float range[2], btf_remap_report *report,
                            double abs_sq[2]);
 
+/* The sums over texels i = 0, step, 2 step, ... of a * a, a * b and b * b,
+ * added to sums[0..2], for the blend of n remaps M_k (coeffs[k], degree,
+ * lo[k], hi[k]) with weights w_k, as the renderer blends the remaps of the
+ * lights around a direction: a = X - sum_k w_k I_k(Y) and b = sum_k w_k
+ * (M_k(Y) - I_k(Y)), where I_k is the identity of M_k's range (Y clamped to
+ * [lo_k, hi_k], what btf_remap_eval computes for identity coefficients).
+ * The remaps shrunk towards their identities by lambda, I + lambda (M - I),
+ * then err by a - lambda b: the squared error is sums[0] - 2 lambda sums[1]
+ * + lambda^2 sums[2]. */
+void btf__remap_blend_sums(int n, const float *const *coeffs, const float *lo, const float *hi,
+                           const float *weight, int degree, const float *model,
+                           const float *measured, size_t count, size_t step, double sums[3]);
+
 #endif
