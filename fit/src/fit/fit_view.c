@@ -593,8 +593,10 @@ static void remap_image(job *j, size_t image) {
  * ratio of their summed cross and square terms. */
 #define SHRINK_NEIGHBOURS 3
 #define SHRINK_OWN_WEIGHT 1.0
-/* texels sampled per image for the sums (every step-th) */
-#define SHRINK_SAMPLES 16384
+/* remap evaluations per view for the sums: every step-th texel of each
+ * image, the step chosen to stay near this (the factor is one ratio of sums
+ * over the whole view, which a million samples settle) */
+#define SHRINK_EVALS ((size_t)1 << 20)
 
 /* For every light its n_neigh nearest other lights by angle (ties: the
  * lower index), into j->neigh. */
@@ -629,7 +631,8 @@ static void nearest_lights(job *j) {
  * (2, 3); cross term, then square term. */
 static void shrink_sums(job *j, size_t image) {
     const int l = (int)(image / 3), c = (int)(image % 3);
-    const size_t step = j->texels > SHRINK_SAMPLES ? j->texels / SHRINK_SAMPLES : 1;
+    const size_t evals = j->texels * (size_t)j->n_lights * 3 * (size_t)(j->n_neigh + 1);
+    const size_t step = evals > SHRINK_EVALS ? (evals + SHRINK_EVALS - 1) / SHRINK_EVALS : 1;
     const float *y = j->recon + image * j->texels, *x = j->meas + image * j->texels;
     const float *cf[SHRINK_NEIGHBOURS + 1];
     float lo[SHRINK_NEIGHBOURS + 1], hi[SHRINK_NEIGHBOURS + 1], w[SHRINK_NEIGHBOURS + 1];
@@ -689,7 +692,8 @@ static void shrink_image(job *j, size_t image) {
     }
     if (lambda == 0.0)
         atomic_fetch_add(&j->identity, 1);
-    image_errors(j, image);
+    btf__remap_errors(j->recon + image * j->texels, j->meas + image * j->texels, j->texels, coeffs,
+                      j->degree, lo, hi, j->img_err + 2 * image);
 }
 
 /* Worker `index` of a phase: takes the next unit left until none is. */

@@ -468,6 +468,14 @@ btf_result btf_remap_fit(const float *model, size_t model_stride, const float *m
     return BTF_OK;
 }
 
+void btf__remap_errors(const float *model, const float *measured, size_t count, const float *coeffs,
+                       int degree, float lo, float hi, double abs_sq[2]) {
+    double e[4];
+    remap_errors(model, 1, measured, 1, count, coeffs, degree, lo, hi, lo, hi - lo, e);
+    abs_sq[0] = e[0];
+    abs_sq[1] = e[1];
+}
+
 void btf__remap_blend_sums(int n, const float *const *coeffs, const float *lo, const float *hi,
                            const float *weight, int degree, const float *model,
                            const float *measured, size_t count, size_t step, double sums[3]) {

@@ -15,6 +15,11 @@ void btf__remap_fit_ranged(const float *model, const float *measured, size_t cou
                            float *coeffs, float range[2], btf_remap_report *report,
                            double abs_sq[2]);
 
+/* The sums over texels of |X - M(Y)| and (X - M(Y))^2 for the remap
+ * (coeffs, degree, lo, hi), in the order of btf__remap_fit_ranged's. */
+void btf__remap_errors(const float *model, const float *measured, size_t count, const float *coeffs,
+                       int degree, float lo, float hi, double abs_sq[2]);
+
 /* The sums over texels i = 0, step, 2 step, ... of a * a, a * b and b * b,
  * added to sums[0..2], for the blend of n remaps M_k (coeffs[k], degree,
  * lo[k], hi[k]) with weights w_k, as the renderer blends the remaps of the
