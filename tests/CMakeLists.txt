@@ -117,6 +117,9 @@ if(BTF_BUILD_VULKAN)
   target_link_libraries(test_vk_material PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_context)
   target_link_libraries(test_vk_context PRIVATE btf_vk btf_demo_support)
+  # The recorded upload path (the engine submits) and the float16 fallback.
+  btf_add_test(vk_upload)
+  target_link_libraries(test_vk_upload PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_faults)
   target_link_libraries(test_vk_faults PRIVATE btf_vk btf_demo_support)
   btf_add_test(vk_demo)
@@ -168,3 +171,41 @@ set_tests_properties(layering PROPERTIES LABELS layering TIMEOUT 60)
 # The sources follow .clang-format (skipped where clang-format is missing).
 add_test(NAME format COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_format.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(format PROPERTIES LABELS format TIMEOUT 120 SKIP_RETURN_CODE 77)
+
+# ---- meshes from files (issue 16: demo_mesh_import, btf-demo --mesh) ----
+if(BTF_BUILD_VULKAN)
+  # The importer on tests/data/meshes (no GPU).
+  btf_add_test(mesh_import)
+  target_link_libraries(test_mesh_import PRIVATE btf_demo_support)
+  target_compile_definitions(test_mesh_import PRIVATE BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_mesh_import btf-demo)
+endif()
+if(BTF_BUILD_VULKAN)
+  # Goldens on the cushion (glTF with/without tangents, OBJ), the mirrored-UV
+  # twin against the mirror image, btf-demo --mesh; validation layer on.
+  btf_add_test(vk_mesh TIMEOUT 180)
+  target_link_libraries(test_vk_mesh PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_mesh PRIVATE
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden" BTF_DEMO_EXE="$<TARGET_FILE:btf-demo>")
+  add_dependencies(test_vk_mesh btf-demo)
+endif()
+if(BTF_BUILD_VULKAN)
+  # demo/minimal-engine built against an install in a temporary prefix, run
+  # offscreen under the validation layer, its pixels checked.
+  add_test(NAME minimal_engine COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_minimal_engine.sh
+    ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${BTF_TEST_TMP}/minimal_engine
+    ${CMAKE_COMMAND} ${CMAKE_C_COMPILER})
+  set_tests_properties(minimal_engine PROPERTIES LABELS consumer TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()
+# btf-view under Xvfb (started by the test) with the validation layer: a
+# scripted run against tests/golden/view, the close step, SIGINT, no display.
+if(TARGET btf-view)
+  btf_add_test(vk_view TIMEOUT 600)
+  target_link_libraries(test_vk_view PRIVATE btf_vk btf_demo_support)
+  target_compile_definitions(test_vk_view PRIVATE BTF_VIEW_EXE="$<TARGET_FILE:btf-view>"
+    BTF_GOLDEN_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+  # The window manager's close button, sent through Xlib (libx11-dev).
+  find_package(X11 REQUIRED)
+  target_link_libraries(test_vk_view PRIVATE X11::X11)
+  add_dependencies(test_vk_view btf-view btf)
+endif()
