@@ -101,145 +101,175 @@ static float corner_angle(const float a[3], const float b[3], const float c[3]) 
     return acosf(d);
 }
 
-int demo_mesh_generate_tangents(demo_mesh *mesh) {
-    uint32_t nv = mesh->n_vertices, ni = mesh->n_indices;
-    uint32_t nt = ni / 3;
-    /* Two accumulators per vertex: [2k] for w = +1 triangles, [2k+1] for w = -1. */
-    float *acc = calloc((size_t)nv * 2, 3 * sizeof *acc);
-    unsigned char *used = calloc((size_t)nv * 2, 1);
-    signed char *face_sign = malloc(nt ? nt : 1);
-    if (!acc || !used || !face_sign) {
-        free(acc);
-        free(used);
-        free(face_sign);
-        return 1;
+/* demo_mesh_generate_tangents' scratch. Two tangent sums per vertex k:
+ * acc[3 * (2k)] for w = +1 triangles, acc[3 * (2k + 1)] for w = -1, and
+ * used[] flags which of the two any triangle touched. twin[k] is the vertex
+ * that carries k's w = -1 side when k is used by both signs. */
+typedef struct tangent_work {
+    float *acc;
+    unsigned char *used;
+    signed char *face_sign;
+    uint32_t *twin;
+} tangent_work;
+
+static void tangent_work_free(tangent_work *w) {
+    free(w->twin);
+    free(w->acc);
+    free(w->used);
+    free(w->face_sign);
+}
+
+/* The triangle's dP/du in sdir (not normalised) and its sign w, 0 when it has
+ * none (no UV area, a sliver, or vertex normals in its own plane). */
+static signed char face_tangent(const btf_vk_vertex *p0, const btf_vk_vertex *p1,
+                                const btf_vk_vertex *p2, float sdir[3]) {
+    float e1[3], e2[3];
+    for (int i = 0; i < 3; i++) {
+        e1[i] = p1->position[i] - p0->position[i];
+        e2[i] = p2->position[i] - p0->position[i];
     }
+    float du1 = p1->uv[0] - p0->uv[0], dv1 = p1->uv[1] - p0->uv[1];
+    float du2 = p2->uv[0] - p0->uv[0], dv2 = p2->uv[1] - p0->uv[1];
+    float det = du1 * dv2 - du2 * dv1;
+    if (!(fabsf(det) > 1e-20f))
+        return 0; /* no UV area: no direction of +u to contribute */
+    float area[3];
+    cross3(e1, e2, area);
+    float longest = fmaxf(dot3(e1, e1), dot3(e2, e2));
+    if (!(sqrtf(dot3(area, area)) > 1e-5f * longest))
+        return 0; /* a sliver (a pole, a collapsed edge): its +u is rounding noise */
+    /* dP/du and dP/dv of the triangle's affine parameterisation. */
+    float tdir[3];
+    for (int i = 0; i < 3; i++) {
+        sdir[i] = (e1[i] * dv2 - e2[i] * dv1) / det;
+        tdir[i] = (e2[i] * du1 - e1[i] * du2) / det;
+    }
+    /* One sign per triangle, against the mean of its vertex normals:
+     * w * (n x t) must point along -dP/dv (decreasing v), so
+     * w = -sign(n . (dP/du x dP/dv)). A triangle whose vertex normals lie
+     * in its own plane (a fold, a seam seen edge-on) has no sign: it
+     * votes for neither side and splits no vertex; it draws with
+     * whichever frame its vertices get. */
+    float n[3], uvn[3];
+    for (int i = 0; i < 3; i++)
+        n[i] = p0->normal[i] + p1->normal[i] + p2->normal[i];
+    cross3(sdir, tdir, uvn);
+    float along = dot3(n, uvn);
+    float scale = sqrtf(dot3(n, n) * dot3(uvn, uvn));
+    if (!(fabsf(along) > 0.02f * scale))
+        return 0;
+    return along > 0.0f ? -1 : 1;
+}
+
+/* Every triangle's sign into w->face_sign, its +u into its corners' sums of that sign. */
+static void accumulate_tangents(const demo_mesh *mesh, tangent_work *w) {
     const btf_vk_vertex *v = mesh->vertices;
-    for (uint32_t f = 0; f < nt; f++) {
+    for (uint32_t f = 0; f < mesh->n_indices / 3; f++) {
         const uint32_t *tri = mesh->indices + 3 * f;
-        const btf_vk_vertex *p0 = &v[tri[0]], *p1 = &v[tri[1]], *p2 = &v[tri[2]];
-        float e1[3], e2[3];
-        for (int i = 0; i < 3; i++) {
-            e1[i] = p1->position[i] - p0->position[i];
-            e2[i] = p2->position[i] - p0->position[i];
-        }
-        float du1 = p1->uv[0] - p0->uv[0], dv1 = p1->uv[1] - p0->uv[1];
-        float du2 = p2->uv[0] - p0->uv[0], dv2 = p2->uv[1] - p0->uv[1];
-        float det = du1 * dv2 - du2 * dv1;
-        face_sign[f] = 0;
-        if (!(fabsf(det) > 1e-20f))
-            continue; /* no UV area: no direction of +u to contribute */
-        float area[3];
-        cross3(e1, e2, area);
-        float longest = fmaxf(dot3(e1, e1), dot3(e2, e2));
-        if (!(sqrtf(dot3(area, area)) > 1e-5f * longest))
-            continue; /* a sliver (a pole, a collapsed edge): its +u is rounding noise */
-        /* dP/du and dP/dv of the triangle's affine parameterisation. */
-        float sdir[3], tdir[3];
-        for (int i = 0; i < 3; i++) {
-            sdir[i] = (e1[i] * dv2 - e2[i] * dv1) / det;
-            tdir[i] = (e2[i] * du1 - e1[i] * du2) / det;
-        }
-        /* One sign per triangle, against the mean of its vertex normals:
-         * w * (n x t) must point along -dP/dv (decreasing v), so
-         * w = -sign(n . (dP/du x dP/dv)). A triangle whose vertex normals lie
-         * in its own plane (a fold, a seam seen edge-on) has no sign: it
-         * votes for neither side and splits no vertex; it draws with
-         * whichever frame its vertices get. */
-        float n[3], uvn[3];
-        for (int i = 0; i < 3; i++)
-            n[i] = p0->normal[i] + p1->normal[i] + p2->normal[i];
-        cross3(sdir, tdir, uvn);
-        float along = dot3(n, uvn);
-        float scale = sqrtf(dot3(n, n) * dot3(uvn, uvn));
-        face_sign[f] = 0;
-        if (!(fabsf(along) > 0.02f * scale))
+        float sdir[3];
+        signed char sign = face_tangent(&v[tri[0]], &v[tri[1]], &v[tri[2]], sdir);
+        w->face_sign[f] = sign;
+        if (sign == 0 || !normalize3(sdir))
             continue;
-        signed char w = along > 0.0f ? -1 : 1;
-        face_sign[f] = w;
-        if (!normalize3(sdir))
-            continue;
-        const float *corner[3] = {p0->position, p1->position, p2->position};
+        const float *corner[3] = {v[tri[0]].position, v[tri[1]].position, v[tri[2]].position};
         for (int c = 0; c < 3; c++) {
             float angle = corner_angle(corner[c], corner[(c + 1) % 3], corner[(c + 2) % 3]);
-            size_t slot = 2 * (size_t)tri[c] + (w < 0);
+            size_t slot = 2 * (size_t)tri[c] + (sign < 0);
             /* The face's +u in the vertex's tangent plane, weighted by the corner angle. */
             float t[3] = {sdir[0], sdir[1], sdir[2]};
             if (!orthonormalize(v[tri[c]].normal, t))
                 continue;
             for (int i = 0; i < 3; i++)
-                acc[3 * slot + (size_t)i] += angle * t[i];
+                w->acc[3 * slot + (size_t)i] += angle * t[i];
+        }
+    }
+}
+
+/* Flags the sides of each vertex that signed triangles use; returns how many
+ * vertices are used by both signs. */
+static uint64_t mark_used_sides(const demo_mesh *mesh, tangent_work *w) {
+    uint32_t nv = mesh->n_vertices, nt = mesh->n_indices / 3;
+    for (uint32_t f = 0; f < nt; f++)
+        if (w->face_sign[f] != 0)
+            for (int c = 0; c < 3; c++)
+                w->used[2 * (size_t)mesh->indices[3 * f + (uint32_t)c] + (w->face_sign[f] < 0)] = 1;
+    uint64_t both = 0;
+    for (uint32_t k = 0; k < nv; k++)
+        both += w->used[2 * (size_t)k] && w->used[2 * (size_t)k + 1];
+    return both;
+}
+
+/* Vertices used by both signs get a twin (appended after the mesh's nv
+ * vertices) that carries the w = -1 side; w = -1 triangles are re-indexed to
+ * the twins. */
+static int add_twin_vertices(demo_mesh *mesh, uint32_t extra, tangent_work *w) {
+    uint32_t nv = mesh->n_vertices, nt = mesh->n_indices / 3;
+    btf_vk_vertex *grown =
+        realloc(mesh->vertices, ((size_t)nv + (size_t)extra) * sizeof *mesh->vertices);
+    if (grown)
+        mesh->vertices = grown;
+    w->twin = malloc((size_t)nv * sizeof *w->twin);
+    if (!grown || !w->twin)
+        return 1;
+    uint32_t next = nv;
+    for (uint32_t k = 0; k < nv; k++) {
+        w->twin[k] = UINT32_MAX;
+        if (w->used[2 * (size_t)k] && w->used[2 * (size_t)k + 1]) {
+            mesh->vertices[next] = mesh->vertices[k];
+            w->twin[k] = next++;
         }
     }
     for (uint32_t f = 0; f < nt; f++)
-        if (face_sign[f] != 0)
-            for (int c = 0; c < 3; c++)
-                used[2 * (size_t)mesh->indices[3 * f + (uint32_t)c] + (face_sign[f] < 0)] = 1;
-    /* Vertices used by both signs get a twin that carries the w = -1 side. */
-    uint64_t extra = 0;
-    for (uint32_t k = 0; k < nv; k++)
-        extra += used[2 * (size_t)k] && used[2 * (size_t)k + 1];
-    if ((uint64_t)nv + extra > UINT32_MAX) {
-        free(acc);
-        free(used);
-        free(face_sign);
-        return 1;
-    }
-    uint32_t *twin = NULL;
-    if (extra) {
-        btf_vk_vertex *grown =
-            realloc(mesh->vertices, ((size_t)nv + (size_t)extra) * sizeof *mesh->vertices);
-        twin = malloc((size_t)nv * sizeof *twin);
-        if (!grown || !twin) {
-            if (grown)
-                mesh->vertices = grown;
-            free(twin);
-            free(acc);
-            free(used);
-            free(face_sign);
-            return 1;
-        }
-        mesh->vertices = grown;
-        uint32_t next = nv;
-        for (uint32_t k = 0; k < nv; k++) {
-            twin[k] = UINT32_MAX;
-            if (used[2 * (size_t)k] && used[2 * (size_t)k + 1]) {
-                mesh->vertices[next] = mesh->vertices[k];
-                twin[k] = next++;
+        if (w->face_sign[f] < 0)
+            for (int c = 0; c < 3; c++) {
+                uint32_t *idx = &mesh->indices[3 * f + (uint32_t)c];
+                if (w->twin[*idx] != UINT32_MAX)
+                    *idx = w->twin[*idx];
             }
-        }
-        for (uint32_t f = 0; f < nt; f++)
-            if (face_sign[f] < 0)
-                for (int c = 0; c < 3; c++) {
-                    uint32_t *idx = &mesh->indices[3 * f + (uint32_t)c];
-                    if (twin[*idx] != UINT32_MAX)
-                        *idx = twin[*idx];
-                }
-    }
+    return 0;
+}
+
+/* The summed tangents, orthonormalised, into the first nv vertices and their twins. */
+static void store_tangents(demo_mesh *mesh, uint32_t nv, const tangent_work *w) {
     for (uint32_t k = 0; k < nv; k++) {
-        int plus = used[2 * (size_t)k], minus = used[2 * (size_t)k + 1];
+        int plus = w->used[2 * (size_t)k], minus = w->used[2 * (size_t)k + 1];
         for (int s = 0; s < 2; s++) {
             /* A vertex of no signed triangle gets s = 0: any tangent, w = +1. */
             if (s == 0 && !plus && minus)
                 continue; /* the vertex itself carries the w = -1 side below */
             if (s == 1 && !minus)
                 continue;
-            uint32_t dst = (s == 1 && plus) ? twin[k] : k;
+            uint32_t dst = (s == 1 && plus) ? w->twin[k] : k;
             btf_vk_vertex *p = &mesh->vertices[dst];
             float t[3];
-            memcpy(t, acc + 3 * (2 * (size_t)k + (size_t)s), sizeof t);
+            memcpy(t, w->acc + 3 * (2 * (size_t)k + (size_t)s), sizeof t);
             if (!orthonormalize(p->normal, t))
                 any_perpendicular(p->normal, t); /* degenerate UVs: any tangent will do */
             memcpy(p->tangent, t, sizeof t);
             p->tangent[3] = s ? -1.0f : 1.0f;
         }
     }
-    mesh->n_vertices = nv + (uint32_t)extra;
-    free(twin);
-    free(acc);
-    free(used);
-    free(face_sign);
-    return 0;
+}
+
+int demo_mesh_generate_tangents(demo_mesh *mesh) {
+    uint32_t nv = mesh->n_vertices, nt = mesh->n_indices / 3;
+    tangent_work w = {0};
+    w.acc = calloc((size_t)nv * 2, 3 * sizeof *w.acc);
+    w.used = calloc((size_t)nv * 2, 1);
+    w.face_sign = malloc(nt ? nt : 1);
+    int rc = 1;
+    if (w.acc && w.used && w.face_sign) {
+        accumulate_tangents(mesh, &w);
+        uint64_t extra = mark_used_sides(mesh, &w);
+        if ((uint64_t)nv + extra <= UINT32_MAX &&
+            (extra == 0 || add_twin_vertices(mesh, (uint32_t)extra, &w) == 0)) {
+            store_tangents(mesh, nv, &w);
+            mesh->n_vertices = nv + (uint32_t)extra;
+            rc = 0;
+        }
+    }
+    tangent_work_free(&w);
+    return rc;
 }
 
 /* ---- import ---- */
