@@ -168,80 +168,100 @@ static int mesh_buffers(demo_gpu *gpu, const demo_mesh *m, demo_buffer *vb, demo
                               m->n_indices * sizeof *m->indices, ib);
 }
 
-int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
-    memset(app, 0, sizeof *app);
-    app->info = *info;
-    app->out = info->quiet ? NULL : info->log_to_stderr ? stderr : stdout;
-    if (info->mesh) { /* first: a bad file fails before the slow material work */
-        char why[1024];
-        demo_mesh_import_info import_info = {
-            .uv_scale = {info->mesh_uv_scale[0], info->mesh_uv_scale[1]}, .normalise = 1};
-        if (demo_mesh_import(info->mesh, &import_info, &app->mesh, why, sizeof why) != 0) {
-            fprintf(stderr, "btf-demo: --mesh %s\n", why);
-            return 1;
-        }
-        demo_log(app->out, "mesh: %s, %u vertices, %u triangles\n", info->mesh,
-                 app->mesh.n_vertices, app->mesh.n_indices / 3);
+/* First of demo_app_create's steps: a bad file fails before the slow material work. */
+static int app_import_mesh(demo_app *app) {
+    const demo_app_info *info = &app->info;
+    char why[1024];
+    demo_mesh_import_info import_info = {
+        .uv_scale = {info->mesh_uv_scale[0], info->mesh_uv_scale[1]}, .normalise = 1};
+    if (demo_mesh_import(info->mesh, &import_info, &app->mesh, why, sizeof why) != 0) {
+        fprintf(stderr, "btf-demo: --mesh %s\n", why);
+        return 1;
     }
+    demo_log(app->out, "mesh: %s, %u vertices, %u triangles\n", info->mesh, app->mesh.n_vertices,
+             app->mesh.n_indices / 3);
+    return 0;
+}
+
+/* A shard (btf fit --views) holds only some views; the renderer needs them
+ * all, so say so here, naming the file. */
+static int check_all_views(const btf_material *mat, const char *source) {
+    int present = 0, first_absent = -1;
+    for (int v = 0; v < mat->n_views; v++) {
+        if (btf_material_view_loaded(mat, v)) /* compressed or not */
+            present++;
+        else if (first_absent < 0)
+            first_absent = v;
+    }
+    if (present < mat->n_views) {
+        fprintf(stderr,
+                "btf-demo: %s is a shard: it holds %d of the material's %d views (view %d "
+                "is not in it); join the shards first: btf merge SHARD.exr... -o "
+                "MATERIAL.exr\n",
+                source, present, mat->n_views, first_absent);
+        return 1;
+    }
+    return 0;
+}
+
+/* The material file named by --material, or the default one (fitted and cached if need be). */
+static int app_read_material_file(demo_app *app, btf_error *err) {
+    const char *source = app->info.material;
+    if (!source) {
+        if (demo_app_default_material(app->out, app->material_path, sizeof app->material_path,
+                                      app->dataset_path, sizeof app->dataset_path) != 0)
+            return 1;
+        source = app->material_path;
+    } else {
+        snprintf(app->material_path, sizeof app->material_path, "%s", source);
+    }
+    app->source = app->material_path;
+    btf_material_read_info ri = {.path = source};
+    if (btf_material_read(&ri, &app->mat, err) != BTF_OK) {
+        fprintf(stderr, "btf-demo: %s\n", err->message);
+        return 1;
+    }
+    if (check_all_views(&app->mat, source) != 0)
+        return 1;
+    app->have_material_file = 1;
+    return 0;
+}
+
+static int app_load_material(demo_app *app) {
+    const demo_app_info *info = &app->info;
     btf_error err;
     memset(&err, 0, sizeof err);
-    const char *source = info->material;
-    if (source && !strcmp(source, "procedural")) {
+    if (info->material && !strcmp(info->material, "procedural")) {
         if (demo_procedural_material(64, 64, info->lobes ? info->lobes : 2, &app->mat, &err) !=
             BTF_OK) {
             fprintf(stderr, "btf-demo: procedural material: %s\n", err.message);
             return 1;
         }
         app->source = "procedural (demo_procedural_material)";
-    } else {
-        if (!source) {
-            if (demo_app_default_material(app->out, app->material_path, sizeof app->material_path,
-                                          app->dataset_path, sizeof app->dataset_path) != 0)
-                return 1;
-            source = app->material_path;
-        } else {
-            snprintf(app->material_path, sizeof app->material_path, "%s", source);
-        }
-        app->source = app->material_path;
-        btf_material_read_info ri = {.path = source};
-        if (btf_material_read(&ri, &app->mat, &err) != BTF_OK) {
-            fprintf(stderr, "btf-demo: %s\n", err.message);
-            return 1;
-        }
-        /* A shard (btf fit --views) holds only some views; the renderer
-         * needs them all, so say so here, naming the file. */
-        int present = 0, first_absent = -1;
-        for (int v = 0; v < app->mat.n_views; v++) {
-            if (btf_material_view_loaded(&app->mat, v)) /* compressed or not */
-                present++;
-            else if (first_absent < 0)
-                first_absent = v;
-        }
-        if (present < app->mat.n_views) {
-            fprintf(stderr,
-                    "btf-demo: %s is a shard: it holds %d of the material's %d views (view %d "
-                    "is not in it); join the shards first: btf merge SHARD.exr... -o "
-                    "MATERIAL.exr\n",
-                    source, present, app->mat.n_views, first_absent);
-            return 1;
-        }
-        app->have_material_file = 1;
+    } else if (app_read_material_file(app, &err) != 0) {
+        return 1;
     }
     if (info->dataset)
         snprintf(app->dataset_path, sizeof app->dataset_path, "%s", info->dataset);
-    demo_log(app->out,
+    return 0;
+}
+
+static void log_material(FILE *out, const char *source, const btf_material *mat) {
+    demo_log(out,
              "material: %s, %dx%d texels, %d view%s x %d light%s, model %s, %d lobe%s, remap "
              "degree %d\n",
-             app->source, app->mat.width, app->mat.height, app->mat.n_views,
-             app->mat.n_views == 1 ? "" : "s", app->mat.n_lights, app->mat.n_lights == 1 ? "" : "s",
-             btf_model_name(app->mat.model), app->mat.lobes, app->mat.lobes == 1 ? "" : "s",
-             app->mat.poly_degree);
-    if (btf_material_is_compressed(&app->mat))
-        demo_log(app->out, "compressed: %d codebook entries a view, %d index map%s of %d bits\n",
-                 app->mat.codebook_size, btf_material_index_map_count(&app->mat),
-                 btf_material_index_map_count(&app->mat) == 1 ? "" : "s", app->mat.index_bits);
+             source, mat->width, mat->height, mat->n_views, mat->n_views == 1 ? "" : "s",
+             mat->n_lights, mat->n_lights == 1 ? "" : "s", btf_model_name(mat->model), mat->lobes,
+             mat->lobes == 1 ? "" : "s", mat->poly_degree);
+    if (btf_material_is_compressed(mat))
+        demo_log(out, "compressed: %d codebook entries a view, %d index map%s of %d bits\n",
+                 mat->codebook_size, btf_material_index_map_count(mat),
+                 btf_material_index_map_count(mat) == 1 ? "" : "s", mat->index_bits);
+}
 
-    demo_gpu_info gi = {.validation = info->validate, .device_name = info->device};
+/* The Vulkan device, the size x size render target and the btf_vk context on them. */
+static int app_create_gpu(demo_app *app, int size) {
+    demo_gpu_info gi = {.validation = app->info.validate, .device_name = app->info.device};
     int g = demo_gpu_create(&gi, &app->gpu);
     app->gpu_ok = 1;
     if (g != 0) {
@@ -261,13 +281,18 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
         fprintf(stderr, "btf-demo: btf_vk_context_create: %s\n", btf_vk_strerror(r));
         return 1;
     }
+    return 0;
+}
+
+static int app_upload_material(demo_app *app) {
+    const demo_app_info *info = &app->info;
     btf_vk_material_info mi = {.material = &app->mat,
                                .format = info->format,
                                .filter = info->filter,
                                .mip_levels = info->mip_levels};
     struct timespec t1, t2;
     clock_gettime(CLOCK_MONOTONIC, &t1);
-    r = btf_vk_material_create(app->ctx, &mi, &app->gm);
+    btf_vk_result r = btf_vk_material_create(app->ctx, &mi, &app->gm);
     if (r != BTF_VK_SUCCESS) {
         fprintf(stderr, "btf-demo: btf_vk_material_create: %s\n", btf_vk_strerror(r));
         return 1;
@@ -277,18 +302,40 @@ int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
              (double)btf_vk_material_device_bytes(app->gm) / (1024.0 * 1024.0),
              btf_vk_param_format_name(info->format),
              1e3 * (double)(t2.tv_sec - t1.tv_sec) + 1e-6 * (double)(t2.tv_nsec - t1.tv_nsec));
+    return 0;
+}
+
+/* The sphere, the flat patch and the --mesh, on the device. */
+static int app_create_meshes(demo_app *app) {
     if (demo_mesh_sphere(128, 64, &app->sphere) != 0 || demo_mesh_patch(&app->patch) != 0 ||
         mesh_buffers(&app->gpu, &app->sphere, &app->sphere_vb, &app->sphere_ib) != 0 ||
         mesh_buffers(&app->gpu, &app->patch, &app->patch_vb, &app->patch_ib) != 0) {
         fprintf(stderr, "btf-demo: meshes: %s\n", app->gpu.error);
         return 1;
     }
-    if (info->mesh) {
+    if (app->info.mesh) {
         if (mesh_buffers(&app->gpu, &app->mesh, &app->mesh_vb, &app->mesh_ib) != 0) {
-            fprintf(stderr, "btf-demo: --mesh %s: %s\n", info->mesh, app->gpu.error);
+            fprintf(stderr, "btf-demo: --mesh %s: %s\n", app->info.mesh, app->gpu.error);
             return 1;
         }
     }
+    return 0;
+}
+
+int demo_app_create(const demo_app_info *info, int size, demo_app *app) {
+    memset(app, 0, sizeof *app);
+    app->info = *info;
+    app->out = info->quiet ? NULL : info->log_to_stderr ? stderr : stdout;
+    if (info->mesh && app_import_mesh(app) != 0)
+        return 1;
+    if (app_load_material(app) != 0)
+        return 1;
+    log_material(app->out, app->source, &app->mat);
+    int g = app_create_gpu(app, size);
+    if (g != 0)
+        return g;
+    if (app_upload_material(app) != 0 || app_create_meshes(app) != 0)
+        return 1;
     return 0;
 }
 
