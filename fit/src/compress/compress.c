@@ -279,69 +279,109 @@ static int assign_worker(void *ctx, int w, int n) {
     return 0;
 }
 
-/* Clusters map g's texels: out->indices[g] and z->medoid[g], z->map_k[g]. */
-static btf_result cluster_map(cz *z, int g, int K, btf_error *err) {
-    const btf_material *m = z->in;
-    size_t N = z->N;
-    int v0 = g * z->iv, nv = m->n_views - v0 < z->iv ? m->n_views - v0 : z->iv;
+/* The buffers of one map's clustering (K clusters at most, N texels). */
+typedef struct map_work {
+    int g, K, dims;
     btf__cz_features f;
-    btf__cz_features_choose(m, v0, nv, &f);
-    int dims = f.count < BTF__CZ_DIMS ? f.count : BTF__CZ_DIMS;
+    float *zz;           /* N x dims: projected features */
+    int *perm;           /* N: texels, grouped by cluster */
+    int *tmp;            /* N */
+    int *assign;         /* N: cluster of each texel */
+    unsigned char *side; /* N */
+    cluster *cl;         /* K */
+    int *hitem;          /* K + 1 */
+    float *cent;         /* K x dims */
+    double *sums;        /* K x dims */
+    size_t *counts;      /* K */
+    int *remap_id;       /* K */
+    int *medoid;         /* K */
+    double *mbest;       /* K */
+    int *cand;           /* nc x LLOYD_CANDIDATES, made by the first Lloyd pass */
+} map_work;
 
-    btf_result r = BTF_OK;
-    size_t stride = N > PCA_SAMPLES ? N / PCA_SAMPLES : 1;
-    size_t ns = (N + stride - 1) / stride;
-    float *sample = btf__calloc(&z->a, ns * (size_t)f.count, sizeof(float));
-    float *zz = btf__calloc(&z->a, N * (size_t)dims, sizeof(float));
-    int *perm = btf__calloc(&z->a, N, sizeof(int));
-    int *tmp = btf__calloc(&z->a, N, sizeof(int));
-    int *assign = btf__calloc(&z->a, N, sizeof(int));
-    unsigned char *side = btf__calloc(&z->a, N, 1);
-    cluster *cl = btf__calloc(&z->a, (size_t)K, sizeof *cl);
-    int *hitem = btf__calloc(&z->a, (size_t)K + 1, sizeof(int));
-    float *cent = btf__calloc(&z->a, (size_t)K * (size_t)dims, sizeof(float));
-    double *sums = btf__calloc(&z->a, (size_t)K * (size_t)dims, sizeof(double));
-    size_t *counts = btf__calloc(&z->a, (size_t)K, sizeof(size_t));
-    int *remap_id = btf__calloc(&z->a, (size_t)K, sizeof(int));
-    int *medoid = btf__calloc(&z->a, (size_t)K, sizeof(int));
-    double *mbest = btf__calloc(&z->a, (size_t)K, sizeof(double));
-    int *cand = NULL;
+static bool map_work_alloc(cz *z, map_work *w) {
+    size_t N = z->N, K = (size_t)w->K, dims = (size_t)w->dims;
+    w->zz = btf__calloc(&z->a, N * dims, sizeof(float));
+    w->perm = btf__calloc(&z->a, N, sizeof(int));
+    w->tmp = btf__calloc(&z->a, N, sizeof(int));
+    w->assign = btf__calloc(&z->a, N, sizeof(int));
+    w->side = btf__calloc(&z->a, N, 1);
+    w->cl = btf__calloc(&z->a, K, sizeof *w->cl);
+    w->hitem = btf__calloc(&z->a, K + 1, sizeof(int));
+    w->cent = btf__calloc(&z->a, K * dims, sizeof(float));
+    w->sums = btf__calloc(&z->a, K * dims, sizeof(double));
+    w->counts = btf__calloc(&z->a, K, sizeof(size_t));
+    w->remap_id = btf__calloc(&z->a, K, sizeof(int));
+    w->medoid = btf__calloc(&z->a, K, sizeof(int));
+    w->mbest = btf__calloc(&z->a, K, sizeof(double));
+    return w->zz && w->perm && w->tmp && w->assign && w->side && w->cl && w->hitem && w->cent &&
+           w->sums && w->counts && w->remap_id && w->medoid && w->mbest;
+}
+
+static void map_work_free(cz *z, map_work *w) {
+    btf__free(&z->a, w->zz);
+    btf__free(&z->a, w->perm);
+    btf__free(&z->a, w->tmp);
+    btf__free(&z->a, w->assign);
+    btf__free(&z->a, w->side);
+    btf__free(&z->a, w->cl);
+    btf__free(&z->a, w->hitem);
+    btf__free(&z->a, w->cent);
+    btf__free(&z->a, w->sums);
+    btf__free(&z->a, w->counts);
+    btf__free(&z->a, w->remap_id);
+    btf__free(&z->a, w->medoid);
+    btf__free(&z->a, w->mbest);
+    btf__free(&z->a, w->cand);
+}
+
+/* PCA of a sample of the texels' features, then every texel projected into w->zz. */
+static btf_result project_map(cz *z, map_work *w, float *sample, size_t stride, size_t ns, int v0,
+                              int nv, btf_error *err) {
+    const btf_material *m = z->in;
     double mean[BTF__CZ_MAX_FEATURES], basis[BTF__CZ_DIMS * BTF__CZ_MAX_FEATURES];
-    if (!sample || !zz || !perm || !tmp || !assign || !side || !cl || !hitem || !cent || !sums ||
-        !counts || !remap_id || !medoid || !mbest) {
-        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory clustering map %d", g);
-        goto done;
-    }
     for (size_t i = 0; i < ns; i++) {
         texel_ctx tc = {m, i * stride};
-        btf__cz_features_eval(m, &f, texel_params_fn, &tc, sample + i * (size_t)f.count);
+        btf__cz_features_eval(m, &w->f, texel_params_fn, &tc, sample + i * (size_t)w->f.count);
     }
-    btf__cz_pca(sample, NULL, ns, f.count, dims, z->info->seed + (uint64_t)g, mean, basis);
-    project_job pj = {m, &f, mean, basis, dims, N, zz, 0};
-    if (btf__parallel_for(z->threads, project_worker, &pj) != 0) {
-        r = btf__fail(err, BTF_ERROR_BAD_VALUE,
-                      "compress: a parameter of views %d to %d is not finite", v0, v0 + nv - 1);
-        goto done;
-    }
+    btf__cz_pca(sample, NULL, ns, w->f.count, w->dims, z->info->seed + (uint64_t)w->g, mean, basis);
+    project_job pj = {m, &w->f, mean, basis, w->dims, z->N, w->zz, 0};
+    if (btf__parallel_for(z->threads, project_worker, &pj) != 0)
+        return btf__fail(err, BTF_ERROR_BAD_VALUE,
+                         "compress: a parameter of views %d to %d is not finite", v0, v0 + nv - 1);
+    return BTF_OK;
+}
 
-    /* tree-structured splitting */
+/* Marks cluster c unsplittable where it is too small or has no spread, else queues it. */
+static void queue_cluster(heap *h, cluster *cl, int c) {
+    if (cl[c].count < 2 || !(cl[c].sse > 0.0))
+        cl[c].sse = -1.0;
+    else
+        heap_push(h, c);
+}
+
+/* Splits the cluster of largest SSE until K clusters; fills w->assign, returns their count. */
+static int tree_split(cz *z, map_work *w) {
+    size_t N = z->N;
+    int dims = w->dims;
+    cluster *cl = w->cl;
     for (size_t t = 0; t < N; t++)
-        perm[t] = (int)t;
+        w->perm[t] = (int)t;
     double cm[BTF__CZ_DIMS];
     int nc = 1;
     cl[0].start = 0;
     cl[0].count = N;
-    cl[0].sse = range_stats(zz, dims, perm, N, cm);
+    cl[0].sse = range_stats(w->zz, dims, w->perm, N, cm);
     if (!(cl[0].sse > 0.0) || N < 2)
         cl[0].sse = -1.0;
-    heap h = {hitem, 0, cl};
+    heap h = {w->hitem, 0, cl};
     if (cl[0].sse >= 0.0)
         heap_push(&h, 0);
-    while (nc < K && h.n > 0) {
+    while (nc < w->K && h.n > 0) {
         int c = heap_pop(&h);
         size_t na =
-            split_range(zz, dims, perm + cl[c].start, tmp, side, cl[c].count,
-                        z->info->seed * 0x100000001b3ull + (uint64_t)g * 65537u + (uint64_t)c);
+            split_range(w->zz, dims, w->perm + cl[c].start, w->tmp, w->side, cl[c].count,
+                        z->info->seed * 0x100000001b3ull + (uint64_t)w->g * 65537u + (uint64_t)c);
         if (na == 0) {
             cl[c].sse = -1.0;
             continue;
@@ -350,106 +390,123 @@ static btf_result cluster_map(cz *z, int g, int K, btf_error *err) {
         cl[c2].start = cl[c].start + na;
         cl[c2].count = cl[c].count - na;
         cl[c].count = na;
-        cl[c].sse = range_stats(zz, dims, perm + cl[c].start, cl[c].count, cm);
-        cl[c2].sse = range_stats(zz, dims, perm + cl[c2].start, cl[c2].count, cm);
-        if (cl[c].count < 2 || !(cl[c].sse > 0.0))
-            cl[c].sse = -1.0;
-        else
-            heap_push(&h, c);
-        if (cl[c2].count < 2 || !(cl[c2].sse > 0.0))
-            cl[c2].sse = -1.0;
-        else
-            heap_push(&h, c2);
+        cl[c].sse = range_stats(w->zz, dims, w->perm + cl[c].start, cl[c].count, cm);
+        cl[c2].sse = range_stats(w->zz, dims, w->perm + cl[c2].start, cl[c2].count, cm);
+        queue_cluster(&h, cl, c);
+        queue_cluster(&h, cl, c2);
     }
     for (int c = 0; c < nc; c++)
         for (size_t i = 0; i < cl[c].count; i++)
-            assign[perm[cl[c].start + i]] = c;
+            w->assign[w->perm[cl[c].start + i]] = c;
+    return nc;
+}
 
-    /* centroids, then Lloyd passes among each centroid's nearest */
-    for (int pass = 0;; pass++) {
-        memset(sums, 0, (size_t)nc * (size_t)dims * sizeof *sums);
-        memset(counts, 0, (size_t)nc * sizeof *counts);
-        for (size_t t = 0; t < N; t++) {
-            int c = assign[t];
-            counts[c]++;
+/* w->cent and w->counts from w->assign. */
+static void update_centroids(const cz *z, map_work *w, int nc) {
+    int dims = w->dims;
+    memset(w->sums, 0, (size_t)nc * (size_t)dims * sizeof *w->sums);
+    memset(w->counts, 0, (size_t)nc * sizeof *w->counts);
+    for (size_t t = 0; t < z->N; t++) {
+        int c = w->assign[t];
+        w->counts[c]++;
+        for (int k = 0; k < dims; k++)
+            w->sums[(size_t)c * dims + k] += w->zz[t * (size_t)dims + k];
+    }
+    for (int c = 0; c < nc; c++)
+        if (w->counts[c])
             for (int k = 0; k < dims; k++)
-                sums[(size_t)c * dims + k] += zz[t * (size_t)dims + k];
+                w->cent[(size_t)c * dims + k] =
+                    (float)(w->sums[(size_t)c * dims + k] / (double)w->counts[c]);
+}
+
+/* each centroid's ncand nearest (itself first), by insertion */
+static void nearest_centroids(const map_work *w, int nc, int ncand) {
+    int dims = w->dims;
+    for (int c = 0; c < nc; c++) {
+        double bd[LLOYD_CANDIDATES];
+        int bi[LLOYD_CANDIDATES], have = 0;
+        for (int o = 0; o < nc; o++) {
+            double e2 = dist2(w->cent + (size_t)c * dims, w->cent + (size_t)o * dims, dims);
+            if (o == c)
+                e2 = -1.0;
+            if (have == ncand && e2 >= bd[have - 1])
+                continue;
+            int p = have < ncand ? have++ : ncand - 1;
+            while (p > 0 && bd[p - 1] > e2) {
+                bd[p] = bd[p - 1];
+                bi[p] = bi[p - 1];
+                p--;
+            }
+            bd[p] = e2;
+            bi[p] = o;
         }
-        for (int c = 0; c < nc; c++)
-            if (counts[c])
-                for (int k = 0; k < dims; k++)
-                    cent[(size_t)c * dims + k] =
-                        (float)(sums[(size_t)c * dims + k] / (double)counts[c]);
+        memcpy(w->cand + (size_t)c * ncand, bi, (size_t)ncand * sizeof(int));
+    }
+}
+
+/* centroids, then Lloyd passes among each centroid's nearest */
+static btf_result lloyd(cz *z, map_work *w, int nc, btf_error *err) {
+    for (int pass = 0;; pass++) {
+        update_centroids(z, w, nc);
         if (pass == LLOYD_PASSES || nc < 2 || nc > LLOYD_MAX_K)
-            break;
+            return BTF_OK;
         int ncand = nc < LLOYD_CANDIDATES ? nc : LLOYD_CANDIDATES;
-        if (!cand) {
-            cand = btf__calloc(&z->a, (size_t)nc * (size_t)ncand, sizeof(int));
-            if (!cand) {
-                r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
-                goto done;
-            }
+        if (!w->cand) {
+            w->cand = btf__calloc(&z->a, (size_t)nc * (size_t)ncand, sizeof(int));
+            if (!w->cand)
+                return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
         }
-        /* each centroid's ncand nearest (itself first), by insertion */
-        for (int c = 0; c < nc; c++) {
-            double bd[LLOYD_CANDIDATES];
-            int bi[LLOYD_CANDIDATES], have = 0;
-            for (int o = 0; o < nc; o++) {
-                double e2 = dist2(cent + (size_t)c * dims, cent + (size_t)o * dims, dims);
-                if (o == c)
-                    e2 = -1.0;
-                if (have == ncand && e2 >= bd[have - 1])
-                    continue;
-                int p = have < ncand ? have++ : ncand - 1;
-                while (p > 0 && bd[p - 1] > e2) {
-                    bd[p] = bd[p - 1];
-                    bi[p] = bi[p - 1];
-                    p--;
-                }
-                bd[p] = e2;
-                bi[p] = o;
-            }
-            memcpy(cand + (size_t)c * ncand, bi, (size_t)ncand * sizeof(int));
-        }
-        assign_job aj = {zz, dims, N, cent, cand, ncand, assign};
+        nearest_centroids(w, nc, ncand);
+        assign_job aj = {w->zz, w->dims, z->N, w->cent, w->cand, ncand, w->assign};
         btf__parallel_for(z->threads, assign_worker, &aj);
     }
+}
 
-    /* drop empty clusters (numbering kept in order) and find medoids */
-    int kept = 0;
+/* drop empty clusters (numbering kept in order) and find medoids; writes map g's indices */
+static void keep_clusters(cz *z, map_work *w, int nc) {
+    int g = w->g, dims = w->dims, kept = 0;
     for (int c = 0; c < nc; c++)
-        remap_id[c] = counts[c] ? kept++ : -1;
+        w->remap_id[c] = w->counts[c] ? kept++ : -1;
     for (int c = 0; c < kept; c++)
-        mbest[c] = DBL_MAX;
-    for (size_t t = 0; t < N; t++) {
-        int c = assign[t], e = remap_id[c];
-        double e2 = dist2(zz + t * (size_t)dims, cent + (size_t)c * dims, dims);
-        if (e2 < mbest[e]) {
-            mbest[e] = e2;
-            medoid[e] = (int)t;
+        w->mbest[c] = DBL_MAX;
+    for (size_t t = 0; t < z->N; t++) {
+        int c = w->assign[t], e = w->remap_id[c];
+        double e2 = dist2(w->zz + t * (size_t)dims, w->cent + (size_t)c * dims, dims);
+        if (e2 < w->mbest[e]) {
+            w->mbest[e] = e2;
+            w->medoid[e] = (int)t;
         }
         z->out->indices[g][t] = (uint16_t)e;
     }
     z->map_k[g] = kept;
-    z->medoid[g] = medoid;
-    medoid = NULL;
+    z->medoid[g] = w->medoid;
+    w->medoid = NULL;
+}
 
-done:
+/* Clusters map g's texels: out->indices[g] and z->medoid[g], z->map_k[g]. */
+static btf_result cluster_map(cz *z, int g, int K, btf_error *err) {
+    const btf_material *m = z->in;
+    size_t N = z->N;
+    int v0 = g * z->iv, nv = m->n_views - v0 < z->iv ? m->n_views - v0 : z->iv;
+    map_work w = {.g = g, .K = K};
+    btf__cz_features_choose(m, v0, nv, &w.f);
+    w.dims = w.f.count < BTF__CZ_DIMS ? w.f.count : BTF__CZ_DIMS;
+
+    btf_result r = BTF_OK;
+    size_t stride = N > PCA_SAMPLES ? N / PCA_SAMPLES : 1;
+    size_t ns = (N + stride - 1) / stride;
+    float *sample = btf__calloc(&z->a, ns * (size_t)w.f.count, sizeof(float));
+    if (!map_work_alloc(z, &w) || !sample)
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory clustering map %d", g);
+    if (r == BTF_OK)
+        r = project_map(z, &w, sample, stride, ns, v0, nv, err);
+    int nc = r == BTF_OK ? tree_split(z, &w) : 0;
+    if (r == BTF_OK)
+        r = lloyd(z, &w, nc, err);
+    if (r == BTF_OK)
+        keep_clusters(z, &w, nc);
     btf__free(&z->a, sample);
-    btf__free(&z->a, zz);
-    btf__free(&z->a, perm);
-    btf__free(&z->a, tmp);
-    btf__free(&z->a, assign);
-    btf__free(&z->a, side);
-    btf__free(&z->a, cl);
-    btf__free(&z->a, hitem);
-    btf__free(&z->a, cent);
-    btf__free(&z->a, sums);
-    btf__free(&z->a, counts);
-    btf__free(&z->a, remap_id);
-    btf__free(&z->a, medoid);
-    btf__free(&z->a, mbest);
-    btf__free(&z->a, cand);
+    map_work_free(z, &w);
     return r;
 }
 
@@ -937,6 +994,121 @@ static btf_result compress_lossless(const btf_material *in, int iv, const btf_al
     return BTF_OK;
 }
 
+/* K >= N: every texel its own entry; the stats say so. */
+static btf_result compress_once_lossless(const btf_material *in, const btf_compress_info *info,
+                                         int iv, double t0, btf_material *out,
+                                         btf_compress_stats *st, btf_error *err) {
+    btf_result r = compress_lossless(in, iv, info->allocator, out, err);
+    if (r == BTF_OK) {
+        st->codebook_size = out->codebook_size;
+        st->index_bits = out->index_bits;
+        st->index_views = iv;
+        st->seconds_total = now_s() - t0;
+    }
+    return r;
+}
+
+/* Clusters every index map, then sizes the codebooks to the largest map's entry count. */
+static btf_result cluster_maps(cz *z, int K, int *kmax, btf_error *err) {
+    btf_result r;
+    for (int g = 0; g < z->maps; g++) {
+        if ((r = cluster_map(z, g, K, err)) != BTF_OK)
+            return r;
+        z->steps_done++;
+        report(z);
+    }
+    *kmax = 1;
+    for (int g = 0; g < z->maps; g++)
+        *kmax = z->map_k[g] > *kmax ? z->map_k[g] : *kmax;
+    z->out->codebook_size = *kmax;
+    z->out->index_bits = *kmax <= 256 ? 8 : 16;
+    return alloc_codebooks(z->out, err);
+}
+
+/* The per-view buffers of j for kmax entries and L lights. */
+static bool view_job_alloc(view_job *j, btf_allocator *a, int L, size_t N, int kmax, bool dataset) {
+    size_t images = (size_t)L * 3;
+    j->yimg = btf__calloc(a, images * N, sizeof(float));
+    j->ximg = dataset ? btf__calloc(a, images * N, sizeof(float)) : NULL;
+    j->sums = btf__calloc(a, images * (size_t)kmax, sizeof(double));
+    j->table = btf__calloc(a, (size_t)kmax * images, sizeof(float));
+    j->img_abs = btf__calloc(a, (size_t)L * 3, sizeof(double));
+    j->img_before = btf__calloc(a, (size_t)L * 3, sizeof(double));
+    j->img_orig = btf__calloc(a, (size_t)L * 3, sizeof(double));
+    j->img_refit = btf__calloc(a, (size_t)L * 3, sizeof(int));
+    j->img_sq = btf__calloc(a, (size_t)L * 3, sizeof(double));
+    j->img_orig_sq = btf__calloc(a, (size_t)L * 3, sizeof(double));
+    return j->yimg && (!dataset || j->ximg) && j->sums && j->table && j->img_abs && j->img_before &&
+           j->img_orig && j->img_refit && j->img_sq && j->img_orig_sq;
+}
+
+static void view_job_free(view_job *j, btf_allocator *a) {
+    if (!j)
+        return;
+    for (int w = 0; w < BTF__MAX_THREADS; w++)
+        btf_lafortune_fitter_destroy(j->fitters[w]);
+    if (j->linear)
+        btf_linear_fitter_destroy(j->linear);
+    btf__free(a, j->table);
+    btf__free(a, j->yimg);
+    btf__free(a, j->ximg);
+    btf__free(a, j->sums);
+    btf__free(a, j->img_abs);
+    btf__free(a, j->img_before);
+    btf__free(a, j->img_orig);
+    btf__free(a, j->img_refit);
+    btf__free(a, j->img_sq);
+    btf__free(a, j->img_orig_sq);
+    btf__free(a, j);
+}
+
+/* One Lafortune fitter per thread, or the linear model's fitter. */
+static btf_result create_fitters(const btf_material *in, const btf_compress_info *info, int threads,
+                                 view_job *j, btf_error *err) {
+    btf_lm_settings lm = {0};
+    if (in->precision == BTF_PRECISION_HALF)
+        lm.rho_max = 65504.0;
+    if (!is_laf(in))
+        return btf_linear_fitter_create(in->model, in->light_dirs, in->n_lights, info->allocator,
+                                        &j->linear, err);
+    btf_lafortune_fitter_info fi = {.dirs = in->light_dirs,
+                                    .n_dirs = in->n_lights,
+                                    .lobes = in->lobes,
+                                    .settings = &lm,
+                                    .allocator = info->allocator,
+                                    .shape = in->lobe_shape};
+    btf_result r;
+    for (int w = 0; w < threads; w++)
+        if ((r = btf_lafortune_fitter_create(&fi, &j->fitters[w], err)) != BTF_OK)
+            return r;
+    return BTF_OK;
+}
+
+/* The error measures of the result, per value of the material. */
+static void fill_stats(const btf_material *in, const btf_material *out, size_t N, bool dataset,
+                       const totals *tot, btf_compress_stats *st) {
+    double values = (double)N * (double)in->n_views * (double)in->n_lights * 3.0;
+    st->codebook_size = out->codebook_size;
+    st->index_bits = out->index_bits;
+    st->index_views = out->index_views;
+    st->mae = tot->abs / values;
+    st->mae_before_remap = tot->before / values;
+    st->mae_uncompressed = dataset ? tot->orig / values : 0.0;
+    st->mse = tot->sq / values;
+    st->mse_uncompressed = dataset ? tot->orig_sq / values : 0.0;
+    st->colour = tot->colour;
+    st->colour_uncompressed = tot->colour_orig;
+    st->remap_refit = tot->refit;
+}
+
+static void free_medoids(cz *z) {
+    if (z->medoid)
+        for (int g = 0; g < z->maps; g++)
+            btf__free(&z->a, z->medoid[g]);
+    btf__free(&z->a, z->medoid);
+    btf__free(&z->a, z->map_k);
+}
+
 static btf_result compress_once(const btf_material *in, const btf_compress_info *info, int K,
                                 double plo, double pspan, btf_material *out, btf_compress_stats *st,
                                 btf_error *err) {
@@ -945,16 +1117,8 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     size_t N = (size_t)in->width * (size_t)in->height;
     btf_allocator a = btf__allocator_copy(info->allocator);
     memset(st, 0, sizeof *st);
-    if ((size_t)K >= N) {
-        btf_result r = compress_lossless(in, iv, info->allocator, out, err);
-        if (r == BTF_OK) {
-            st->codebook_size = out->codebook_size;
-            st->index_bits = out->index_bits;
-            st->index_views = iv;
-            st->seconds_total = now_s() - t0;
-        }
-        return r;
-    }
+    if ((size_t)K >= N)
+        return compress_once_lossless(in, info, iv, t0, out, st, err);
     cz z = {.in = in, .info = info, .a = a, .K = K, .iv = iv, .N = N};
     z.threads = btf__thread_count(info->threads > 0 ? info->threads : 1, BTF__MAX_THREADS);
     btf_material tmp;
@@ -971,63 +1135,24 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     view_job *j = btf__calloc(&a, 1, sizeof *j);
     size_t *counts = NULL;
     btf_view_data data = {0};
+    int kmax = 1;
     if (!z.map_k || !z.medoid || !j) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
         goto fail;
     }
-    for (int g = 0; g < z.maps; g++) {
-        if ((r = cluster_map(&z, g, K, err)) != BTF_OK)
-            goto fail;
-        z.steps_done++;
-        report(&z);
-    }
-    int kmax = 1;
-    for (int g = 0; g < z.maps; g++)
-        kmax = z.map_k[g] > kmax ? z.map_k[g] : kmax;
-    tmp.codebook_size = kmax;
-    tmp.index_bits = kmax <= 256 ? 8 : 16;
-    if ((r = alloc_codebooks(&tmp, err)) != BTF_OK)
+    if ((r = cluster_maps(&z, K, &kmax, err)) != BTF_OK)
         goto fail;
     double t1 = now_s();
     st->seconds_cluster = t1 - t0;
 
-    int L = in->n_lights;
-    size_t images = (size_t)L * 3;
     counts = btf__calloc(&a, (size_t)kmax, sizeof *counts);
     j->z = &z;
-    j->yimg = btf__calloc(&a, images * N, sizeof(float));
-    j->ximg = info->dataset ? btf__calloc(&a, images * N, sizeof(float)) : NULL;
-    j->sums = btf__calloc(&a, images * (size_t)kmax, sizeof(double));
-    j->table = btf__calloc(&a, (size_t)kmax * images, sizeof(float));
-    j->img_abs = btf__calloc(&a, (size_t)L * 3, sizeof(double));
-    j->img_before = btf__calloc(&a, (size_t)L * 3, sizeof(double));
-    j->img_orig = btf__calloc(&a, (size_t)L * 3, sizeof(double));
-    j->img_refit = btf__calloc(&a, (size_t)L * 3, sizeof(int));
-    j->img_sq = btf__calloc(&a, (size_t)L * 3, sizeof(double));
-    j->img_orig_sq = btf__calloc(&a, (size_t)L * 3, sizeof(double));
-    if (!counts || !j->yimg || (info->dataset && !j->ximg) || !j->sums || !j->table ||
-        !j->img_abs || !j->img_before || !j->img_orig || !j->img_refit || !j->img_sq ||
-        !j->img_orig_sq) {
+    if (!view_job_alloc(j, &a, in->n_lights, N, kmax, info->dataset != NULL) || !counts) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
         goto fail;
     }
-    btf_lm_settings lm = {0};
-    if (in->precision == BTF_PRECISION_HALF)
-        lm.rho_max = 65504.0;
-    if (is_laf(in)) {
-        btf_lafortune_fitter_info fi = {.dirs = in->light_dirs,
-                                        .n_dirs = L,
-                                        .lobes = in->lobes,
-                                        .settings = &lm,
-                                        .allocator = info->allocator,
-                                        .shape = in->lobe_shape};
-        for (int w = 0; w < z.threads; w++)
-            if ((r = btf_lafortune_fitter_create(&fi, &j->fitters[w], err)) != BTF_OK)
-                goto fail;
-    } else if ((r = btf_linear_fitter_create(in->model, in->light_dirs, L, info->allocator,
-                                             &j->linear, err)) != BTF_OK) {
+    if ((r = create_fitters(in, info, z.threads, j, err)) != BTF_OK)
         goto fail;
-    }
     totals tot = {0};
     btf_colour_score_init(&tot.colour, 0, 0, 0);
     btf_colour_score_init(&tot.colour_orig, 0, 0, 0);
@@ -1037,50 +1162,16 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
         z.steps_done++;
         report(&z);
     }
-    double values = (double)N * (double)in->n_views * (double)L * 3.0;
-    st->codebook_size = tmp.codebook_size;
-    st->index_bits = tmp.index_bits;
-    st->index_views = iv;
-    st->mae = tot.abs / values;
-    st->mae_before_remap = tot.before / values;
-    st->mae_uncompressed = info->dataset ? tot.orig / values : 0.0;
-    st->mse = tot.sq / values;
-    st->mse_uncompressed = info->dataset ? tot.orig_sq / values : 0.0;
-    st->colour = tot.colour;
-    st->colour_uncompressed = tot.colour_orig;
-    st->remap_refit = tot.refit;
+    fill_stats(in, &tmp, N, info->dataset != NULL, &tot, st);
     st->seconds_refine = now_s() - t1;
     st->seconds_total = now_s() - t0;
     *out = tmp;
-    tmp.codebook = NULL;
-    tmp.indices = NULL;
     memset(&tmp, 0, sizeof tmp);
-    r = BTF_OK;
 fail:
     if (r != BTF_OK)
         btf_material_free(&tmp);
-    if (j) {
-        for (int w = 0; w < BTF__MAX_THREADS; w++)
-            btf_lafortune_fitter_destroy(j->fitters[w]);
-        if (j->linear)
-            btf_linear_fitter_destroy(j->linear);
-        btf__free(&a, j->table);
-        btf__free(&a, j->yimg);
-        btf__free(&a, j->ximg);
-        btf__free(&a, j->sums);
-        btf__free(&a, j->img_abs);
-        btf__free(&a, j->img_before);
-        btf__free(&a, j->img_orig);
-        btf__free(&a, j->img_refit);
-        btf__free(&a, j->img_sq);
-        btf__free(&a, j->img_orig_sq);
-    }
-    btf__free(&a, j);
-    if (z.medoid)
-        for (int g = 0; g < z.maps; g++)
-            btf__free(&a, z.medoid[g]);
-    btf__free(&a, z.medoid);
-    btf__free(&a, z.map_k);
+    view_job_free(j, &a);
+    free_medoids(&z);
     btf__free(&a, counts);
     btf_view_data_free(&data);
     return r;
