@@ -1712,11 +1712,8 @@ static btf_result check_chunks(material_file *f, btf_error *err) {
     return part_fail(f, bad_part, BTF_ERROR_CHECKSUM, msg, err);
 }
 
-static btf_result open_file(const char *path, const btf_allocator *a, material_file *f,
-                            btf_error *err) {
-    memset(f, 0, sizeof *f);
-    f->path = path;
-    f->allocator = a;
+/* Opens path and starts reading its OpenEXR header; on failure f is closed. */
+static btf_result open_exr(const char *path, material_file *f, btf_error *err) {
     f->io.fd = open(path, O_RDONLY);
     if (f->io.fd < 0) {
         int e = errno;
@@ -1755,132 +1752,149 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
         close_file(f);
         return r;
     }
+    return BTF_OK;
+}
+
+/* The attributes of every part into f->parts. */
+static btf_result read_parts(material_file *f, btf_error *err) {
+    if (exr_get_count(f->ctx, &f->n_parts) != EXR_ERR_SUCCESS || f->n_parts < 1)
+        return btf__fail(err, BTF_ERROR_FORMAT, "%s: no parts", f->path);
+    f->parts = btf__calloc(f->allocator, (size_t)f->n_parts, sizeof *f->parts);
+    if (!f->parts)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
     btf_result r = BTF_OK;
-    if (exr_get_count(f->ctx, &f->n_parts) != EXR_ERR_SUCCESS || f->n_parts < 1) {
-        close_file(f);
-        return btf__fail(err, BTF_ERROR_FORMAT, "%s: no parts", path);
-    }
-    f->parts = btf__calloc(a, (size_t)f->n_parts, sizeof *f->parts);
-    if (!f->parts) {
-        close_file(f);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
-    }
     for (int p = 0; p < f->n_parts && r == BTF_OK; p++)
         r = read_part_attrs(f, p, &f->parts[p], err);
-    if (r != BTF_OK) {
-        close_file(f);
-        return r;
-    }
+    return r;
+}
+
+/* The first part's counts against the parts the file holds; sets f->n_maps. */
+static btf_result check_part_counts(material_file *f, btf_error *err) {
+    const char *path = f->path;
     const part_attrs *p0 = &f->parts[0];
-    if (p0->n_parts != f->n_parts) {
-        r = btf__fail(err, BTF_ERROR_MISMATCH,
-                      "%s: the file has %d parts but its header says %d (a view part is "
-                      "missing or extra)",
-                      path, f->n_parts, (int)p0->n_parts);
-        close_file(f);
-        return r;
-    }
-    if (p0->is_index) {
-        close_file(f);
+    if (p0->n_parts != f->n_parts)
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "%s: the file has %d parts but its header says %d (a view part is "
+                         "missing or extra)",
+                         path, f->n_parts, (int)p0->n_parts);
+    if (p0->is_index)
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: part 0 is an index map, not a view", path);
-    }
     if (p0->codebook_size > 0 &&
-        (p0->codebook_size > 65536 || p0->index_views < 1 || p0->index_views > p0->n_views)) {
-        r = btf__fail(err, BTF_ERROR_FORMAT,
-                      "%s: codebook size %d or index views %d out of range (1 to 65536, 1 to %d)",
-                      path, (int)p0->codebook_size, (int)p0->index_views, (int)p0->n_views);
-        close_file(f);
-        return r;
-    }
+        (p0->codebook_size > 65536 || p0->index_views < 1 || p0->index_views > p0->n_views))
+        return btf__fail(
+            err, BTF_ERROR_FORMAT,
+            "%s: codebook size %d or index views %d out of range (1 to 65536, 1 to %d)", path,
+            (int)p0->codebook_size, (int)p0->index_views, (int)p0->n_views);
     f->n_maps = p0->codebook_size > 0 ? (p0->n_views + p0->index_views - 1) / p0->index_views : 0;
     int n_index_parts = 0;
     for (int p = 0; p < f->n_parts; p++)
         n_index_parts += f->parts[p].is_index;
-    if (f->n_parts - n_index_parts > p0->n_views) {
-        r = btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views", path,
-                      f->n_parts - n_index_parts, (int)p0->n_views);
-        close_file(f);
-        return r;
-    }
-    if (n_index_parts != f->n_maps) {
-        r = btf__fail(err, BTF_ERROR_MISMATCH,
-                      "%s: %d index map parts, the material's %d views at %d a map need %d", path,
-                      n_index_parts, (int)p0->n_views, (int)p0->index_views, f->n_maps);
-        close_file(f);
-        return r;
-    }
+    if (f->n_parts - n_index_parts > p0->n_views)
+        return btf__fail(err, BTF_ERROR_MISMATCH, "%s: %d view parts for a material of %d views",
+                         path, f->n_parts - n_index_parts, (int)p0->n_views);
+    if (n_index_parts != f->n_maps)
+        return btf__fail(err, BTF_ERROR_MISMATCH,
+                         "%s: %d index map parts, the material's %d views at %d a map need %d",
+                         path, n_index_parts, (int)p0->n_views, (int)p0->index_views, f->n_maps);
+    return BTF_OK;
+}
+
+/* f->part_of_map and f->part_of_view, every entry -1. */
+static btf_result alloc_part_tables(material_file *f, btf_error *err) {
+    int n_views = f->parts[0].n_views;
     if (f->n_maps > 0) {
-        f->part_of_map = btf__alloc(a, (size_t)f->n_maps * sizeof(int));
-        if (!f->part_of_map) {
-            close_file(f);
-            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
-        }
+        f->part_of_map = btf__alloc(f->allocator, (size_t)f->n_maps * sizeof(int));
+        if (!f->part_of_map)
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
         for (int g = 0; g < f->n_maps; g++)
             f->part_of_map[g] = -1;
     }
-    f->part_of_view = btf__alloc(a, (size_t)p0->n_views * sizeof(int));
-    if (!f->part_of_view) {
-        close_file(f);
-        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", path);
-    }
-    for (int v = 0; v < p0->n_views; v++)
+    f->part_of_view = btf__alloc(f->allocator, (size_t)n_views * sizeof(int));
+    if (!f->part_of_view)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
+    for (int v = 0; v < n_views; v++)
         f->part_of_view[v] = -1;
-    for (int p = 0; p < f->n_parts && r == BTF_OK; p++) {
-        const part_attrs *q = &f->parts[p];
-        if (q->is_index) {
-            char msg[200], want[32];
-            const char *name = NULL;
-            if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
-                name = NULL;
-            index_part_name(want, sizeof want, q->index_map);
-            if (q->n_parts != p0->n_parts || q->codebook_size != p0->codebook_size ||
-                q->index_bits != p0->index_bits || q->index_views != p0->index_views ||
-                q->width != p0->mat_width || q->height != p0->mat_height) {
-                r = part_fail(f, p, BTF_ERROR_MISMATCH,
-                              "its part count, codebook size, index width, index views or size "
-                              "differ from the first part's",
-                              err);
-            } else if (q->index_map < 0 || q->index_map >= f->n_maps) {
-                snprintf(msg, sizeof msg, "index map %d outside the material's %d maps",
-                         (int)q->index_map, f->n_maps);
-                r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
-            } else if (f->part_of_map[q->index_map] >= 0) {
-                snprintf(msg, sizeof msg, "index map %d also stored in part %d", (int)q->index_map,
-                         f->part_of_map[q->index_map]);
-                r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
-            } else if (!name || strcmp(name, want)) {
-                snprintf(msg, sizeof msg, "a part holding index map %d must be named %s",
-                         (int)q->index_map, want);
-                r = part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
-            } else {
-                f->part_of_map[q->index_map] = p;
-            }
-            continue;
-        }
-        const char *why = p > 0 ? shared_mismatch(q, p0) : NULL;
-        char msg[200], want[32];
-        const char *name = NULL;
-        if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
-            name = NULL;
-        part_name(want, sizeof want, q->view);
-        if (why) {
-            r = part_fail(f, p, BTF_ERROR_MISMATCH, why, err);
-        } else if (q->view < 0 || q->view >= p0->n_views) {
-            snprintf(msg, sizeof msg, "view index %d outside the material's %d views", (int)q->view,
-                     (int)p0->n_views);
-            r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
-        } else if (f->part_of_view[q->view] >= 0) {
-            snprintf(msg, sizeof msg, "view %d also stored in part %d", (int)q->view,
-                     f->part_of_view[q->view]);
-            r = part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
-        } else if (!name || strcmp(name, want)) {
-            snprintf(msg, sizeof msg, "a part holding view %d must be named %s", (int)q->view,
-                     want);
-            r = part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
-        } else {
-            f->part_of_view[q->view] = p;
-        }
+    return BTF_OK;
+}
+
+/* Checks index map part p against part 0 and enters it in f->part_of_map. */
+static btf_result place_index_part(material_file *f, int p, btf_error *err) {
+    const part_attrs *p0 = &f->parts[0], *q = &f->parts[p];
+    char msg[200], want[32];
+    const char *name = NULL;
+    if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
+        name = NULL;
+    index_part_name(want, sizeof want, q->index_map);
+    if (q->n_parts != p0->n_parts || q->codebook_size != p0->codebook_size ||
+        q->index_bits != p0->index_bits || q->index_views != p0->index_views ||
+        q->width != p0->mat_width || q->height != p0->mat_height)
+        return part_fail(f, p, BTF_ERROR_MISMATCH,
+                         "its part count, codebook size, index width, index views or size "
+                         "differ from the first part's",
+                         err);
+    if (q->index_map < 0 || q->index_map >= f->n_maps) {
+        snprintf(msg, sizeof msg, "index map %d outside the material's %d maps", (int)q->index_map,
+                 f->n_maps);
+        return part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
     }
+    if (f->part_of_map[q->index_map] >= 0) {
+        snprintf(msg, sizeof msg, "index map %d also stored in part %d", (int)q->index_map,
+                 f->part_of_map[q->index_map]);
+        return part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+    }
+    if (!name || strcmp(name, want)) {
+        snprintf(msg, sizeof msg, "a part holding index map %d must be named %s", (int)q->index_map,
+                 want);
+        return part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
+    }
+    f->part_of_map[q->index_map] = p;
+    return BTF_OK;
+}
+
+/* Checks view part p against part 0 and enters it in f->part_of_view. */
+static btf_result place_view_part(material_file *f, int p, btf_error *err) {
+    const part_attrs *p0 = &f->parts[0], *q = &f->parts[p];
+    const char *why = p > 0 ? shared_mismatch(q, p0) : NULL;
+    char msg[200], want[32];
+    const char *name = NULL;
+    if (exr_get_name(f->ctx, p, &name) != EXR_ERR_SUCCESS)
+        name = NULL;
+    part_name(want, sizeof want, q->view);
+    if (why)
+        return part_fail(f, p, BTF_ERROR_MISMATCH, why, err);
+    if (q->view < 0 || q->view >= p0->n_views) {
+        snprintf(msg, sizeof msg, "view index %d outside the material's %d views", (int)q->view,
+                 (int)p0->n_views);
+        return part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+    }
+    if (f->part_of_view[q->view] >= 0) {
+        snprintf(msg, sizeof msg, "view %d also stored in part %d", (int)q->view,
+                 f->part_of_view[q->view]);
+        return part_fail(f, p, BTF_ERROR_MISMATCH, msg, err);
+    }
+    if (!name || strcmp(name, want)) {
+        snprintf(msg, sizeof msg, "a part holding view %d must be named %s", (int)q->view, want);
+        return part_fail(f, p, BTF_ERROR_FORMAT, msg, err);
+    }
+    f->part_of_view[q->view] = p;
+    return BTF_OK;
+}
+
+static btf_result open_file(const char *path, const btf_allocator *a, material_file *f,
+                            btf_error *err) {
+    memset(f, 0, sizeof *f);
+    f->path = path;
+    f->allocator = a;
+    btf_result r = open_exr(path, f, err);
+    if (r != BTF_OK)
+        return r;
+    r = read_parts(f, err);
+    if (r == BTF_OK)
+        r = check_part_counts(f, err);
+    if (r == BTF_OK)
+        r = alloc_part_tables(f, err);
+    for (int p = 0; p < f->n_parts && r == BTF_OK; p++)
+        r = f->parts[p].is_index ? place_index_part(f, p, err) : place_view_part(f, p, err);
     if (r != BTF_OK)
         close_file(f);
     return r;
