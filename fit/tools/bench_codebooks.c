@@ -103,6 +103,134 @@ static void print_row(const zrow *r, double raw, double raw_gpu, double base_mae
            r->cpu_s);
 }
 
+/* The inputs and results of one sweep. */
+typedef struct sweep {
+    const btf_bench_codebook_opts *o;
+    btf_material in;
+    btf_dataset *ds;
+    double raw, raw_gpu;
+    char dir[4096];
+    bool own_dir;
+    const char *name;
+    zrow rows[MAX_KS], base;
+    int done;
+    btf_error err;
+} sweep;
+
+/* The uncompressed material (refused if compressed) and the dataset. */
+static int open_inputs(sweep *s) {
+    const char *cmd = "bench";
+    const btf_bench_codebook_opts *o = s->o;
+    btf_material_read_info ri = {.path = o->material};
+    btf_result r = btf_material_read(&ri, &s->in, &s->err);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error(cmd, r, &s->err);
+    if (btf_material_is_compressed(&s->in)) {
+        btf_material_free(&s->in);
+        return btf_cli_usage_error(cmd, "--material %s is compressed already", o->material);
+    }
+    btf_dataset_open_info oi = {.path = o->dataset, .threads = o->threads > 8 ? 8 : o->threads};
+    if ((r = btf_dataset_open(&oi, &s->ds, &s->err)) != BTF_OK) {
+        btf_material_free(&s->in);
+        return btf_cli_runtime_error(cmd, r, &s->err);
+    }
+    return BTF_EXIT_OK;
+}
+
+/* s->dir: --out-dir, or a new temporary folder removed at the end. */
+static bool make_out_dir(sweep *s) {
+    s->own_dir = !s->o->out_dir;
+    if (!s->own_dir) {
+        snprintf(s->dir, sizeof s->dir, "%s", s->o->out_dir);
+        return true;
+    }
+    const char *tmpdir = getenv("TMPDIR");
+    snprintf(s->dir, sizeof s->dir, "%s/btf-zbench-XXXXXX", tmpdir && *tmpdir ? tmpdir : "/tmp");
+    return mkdtemp(s->dir) != NULL;
+}
+
+/* Compresses to codebook size k (the i-th of the sweep), writes it and adds its row. */
+static int measure_codebook(sweep *s, int i, int k) {
+    const char *cmd = "bench";
+    btf_compress_stats st = {0};
+    btf_compress_info info = {.codebook_size = k,
+                              .index_views = s->o->index_views,
+                              .seed = 1,
+                              .threads = s->o->threads,
+                              .dataset = s->ds,
+                              .stats = &st};
+    double w0 = btf_cli_now_s(), c0 = process_cpu_s();
+    btf_material z;
+    btf_result r = btf_material_compress(&s->in, &info, &z, &s->err);
+    double w1 = btf_cli_now_s(), c1 = process_cpu_s();
+    if (r != BTF_OK)
+        return btf_cli_runtime_error(cmd, r, &s->err);
+    char path[4200];
+    snprintf(path, sizeof path, "%s/%s-k%d.exr", s->dir, s->name, k);
+    r = btf_material_write(path, &z, &s->err);
+    zrow *row = &s->rows[s->done];
+    row->k = z.codebook_size;
+    row->bits = z.index_bits;
+    row->iv = z.index_views;
+    row->device = (double)btf_gpu_material_bytes(&z, BTF_GPU_TEXEL_BYTES_FLOAT16, 0, 0);
+    btf_material_free(&z);
+    if (r != BTF_OK)
+        return btf_cli_runtime_error(cmd, r, &s->err);
+    row->disk = file_size(path);
+    if (s->own_dir)
+        unlink(path);
+    bool lossless = st.mae == 0.0 && st.mse == 0.0 && st.colour.samples == 0;
+    zrow *base = &s->base;
+    if (i == 0 || base->mae == 0.0) {
+        base->mae = st.mae_uncompressed;
+        base->psnr = psnr_of(st.mse_uncompressed);
+        base->off_share = btf_colour_score_off_share(&st.colour_uncompressed);
+    }
+    row->mae = lossless ? base->mae : st.mae;
+    row->psnr = lossless ? base->psnr : psnr_of(st.mse);
+    row->off_share = lossless ? base->off_share : btf_colour_score_off_share(&st.colour);
+    row->wall_s = w1 - w0;
+    row->cpu_s = c1 - c0;
+    s->done++;
+    return BTF_EXIT_OK;
+}
+
+static void print_json(const sweep *s) {
+    const btf_bench_codebook_opts *o = s->o;
+    const zrow *rows = s->rows, *base = &s->base;
+    double raw = s->raw, raw_gpu = s->raw_gpu;
+    printf("{\"material\": ");
+    btf_cli_json_string(stdout, o->material);
+    printf(", \"raw_bytes\": %.0f, \"raw_rgba8_mip_bytes\": %.0f, \"index_views\": %d, "
+           "\"uncompressed\": {\"bytes_on_disk\": %.0f, \"device_bytes\": %.0f, \"mae\": %.6g, "
+           "\"psnr\": %.4f, \"off_colour_share\": %.6g}, \"rows\": [",
+           raw, raw_gpu, o->index_views > 0 ? o->index_views : 1, base->disk, base->device,
+           base->mae, base->psnr, base->off_share);
+    for (int i = 0; i < s->done; i++)
+        printf("%s{\"codebook\": %d, \"index_bits\": %d, \"bytes_on_disk\": %.0f, "
+               "\"device_bytes\": %.0f, \"ratio_raw\": %.3f, \"ratio_rgba8_mip\": %.3f, "
+               "\"mae\": %.6g, \"mae_excess\": %.6g, \"psnr\": %.4f, "
+               "\"off_colour_share\": %.6g, \"wall_s\": %.3f, \"cpu_s\": %.3f}",
+               i ? ", " : "", rows[i].k, rows[i].bits, rows[i].disk, rows[i].device,
+               raw / rows[i].disk, raw_gpu / rows[i].device, rows[i].mae, rows[i].mae - base->mae,
+               rows[i].psnr, rows[i].off_share, rows[i].wall_s, rows[i].cpu_s);
+    printf("]}\n");
+}
+
+static void print_table(const sweep *s) {
+    const btf_bench_codebook_opts *o = s->o;
+    printf("%s: raw 8-bit RGB images %.0f bytes, RGBA8 texture array with mips %.0f bytes; "
+           "%d view%s an index map\n\n",
+           o->material, s->raw, s->raw_gpu, o->index_views > 0 ? o->index_views : 1,
+           o->index_views > 1 ? "s" : "");
+    printf("| K | index bits | bytes on disk | bytes on GPU | ratio disk (raw RGB8) | ratio GPU "
+           "(RGBA8 + mips) | MAE | MAE - uncompressed | PSNR dB | off colour | time s wall / "
+           "CPU |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
+    print_row(&s->base, s->raw, s->raw_gpu, s->base.mae);
+    for (int i = 0; i < s->done; i++)
+        print_row(&s->rows[i], s->raw, s->raw_gpu, s->base.mae);
+}
+
 int btf_bench_codebooks(const btf_bench_codebook_opts *o) {
     const char *cmd = "bench";
     int ks[MAX_KS];
@@ -112,134 +240,43 @@ int btf_bench_codebooks(const btf_bench_codebook_opts *o) {
                                    "--codebooks: expected a list of 1 to %d sizes in [1, %d], "
                                    "e.g. 64,256,4096 (got '%s')",
                                    MAX_KS, BTF_COMPRESS_MAX_CODEBOOK, o->list);
-    btf_error err = {0};
+    sweep sw = {.o = o}, *s = &sw;
     if (o->plot && !btf_cli_gnuplot_available()) /* before the sweep, not after it */
-        return btf_cli_runtime_error(cmd, btf_cli_plot_missing(o->plot, &err), &err);
-    btf_material in;
-    btf_material_read_info ri = {.path = o->material};
-    btf_result r = btf_material_read(&ri, &in, &err);
-    if (r != BTF_OK)
-        return btf_cli_runtime_error(cmd, r, &err);
-    if (btf_material_is_compressed(&in)) {
-        btf_material_free(&in);
-        return btf_cli_usage_error(cmd, "--material %s is compressed already", o->material);
+        return btf_cli_runtime_error(cmd, btf_cli_plot_missing(o->plot, &s->err), &s->err);
+    int rc = open_inputs(s);
+    if (rc != BTF_EXIT_OK)
+        return rc;
+    s->raw = btf_material_raw_bytes(&s->in);
+    s->raw_gpu = (double)btf_gpu_raw_rgba8_bytes(&s->in);
+    s->base.disk = file_size(o->material);
+    s->base.device = (double)btf_gpu_material_bytes(&s->in, BTF_GPU_TEXEL_BYTES_FLOAT16, 0, 0);
+    if (!make_out_dir(s)) {
+        btf_dataset_close(s->ds);
+        btf_material_free(&s->in);
+        fprintf(stderr, "btf bench: cannot create a temporary folder: %s\n", strerror(errno));
+        return BTF_EXIT_RUNTIME;
     }
-    btf_dataset *ds = NULL;
-    btf_dataset_open_info oi = {.path = o->dataset, .threads = o->threads > 8 ? 8 : o->threads};
-    if ((r = btf_dataset_open(&oi, &ds, &err)) != BTF_OK) {
-        btf_material_free(&in);
-        return btf_cli_runtime_error(cmd, r, &err);
-    }
-    const double raw = btf_material_raw_bytes(&in);
-    const double raw_gpu = (double)btf_gpu_raw_rgba8_bytes(&in);
-    zrow rows[MAX_KS], base = {0};
-    base.disk = file_size(o->material);
-    base.device = (double)btf_gpu_material_bytes(&in, BTF_GPU_TEXEL_BYTES_FLOAT16, 0, 0);
-    char dir[4096];
-    bool own_dir = !o->out_dir;
-    if (own_dir) {
-        const char *tmpdir = getenv("TMPDIR");
-        snprintf(dir, sizeof dir, "%s/btf-zbench-XXXXXX", tmpdir && *tmpdir ? tmpdir : "/tmp");
-        if (!mkdtemp(dir)) {
-            btf_dataset_close(ds);
-            btf_material_free(&in);
-            fprintf(stderr, "btf bench: cannot create a temporary folder: %s\n", strerror(errno));
-            return BTF_EXIT_RUNTIME;
-        }
-    } else {
-        snprintf(dir, sizeof dir, "%s", o->out_dir);
-    }
-    const char *name = strrchr(o->material, '/') ? strrchr(o->material, '/') + 1 : o->material;
-    int rc = BTF_EXIT_OK, done = 0;
+    s->name = strrchr(o->material, '/') ? strrchr(o->material, '/') + 1 : o->material;
     btf_cli_progress progress;
     btf_cli_progress_begin(&progress, "bench", o->quiet || o->json);
     for (int i = 0; i < nk && rc == BTF_EXIT_OK; i++) {
         btf_cli_progress_note(&progress, "K %d, %d/%d done", ks[i], i, nk);
         btf_cli_progress_update(&progress, (double)i / nk);
-        btf_compress_stats st = {0};
-        btf_compress_info info = {.codebook_size = ks[i],
-                                  .index_views = o->index_views,
-                                  .seed = 1,
-                                  .threads = o->threads,
-                                  .dataset = ds,
-                                  .stats = &st};
-        double w0 = btf_cli_now_s(), c0 = process_cpu_s();
-        btf_material z;
-        r = btf_material_compress(&in, &info, &z, &err);
-        double w1 = btf_cli_now_s(), c1 = process_cpu_s();
-        if (r != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            break;
-        }
-        char path[4200];
-        snprintf(path, sizeof path, "%s/%s-k%d.exr", dir, name, ks[i]);
-        r = btf_material_write(path, &z, &err);
-        zrow *row = &rows[done];
-        row->k = z.codebook_size;
-        row->bits = z.index_bits;
-        row->iv = z.index_views;
-        row->device = (double)btf_gpu_material_bytes(&z, BTF_GPU_TEXEL_BYTES_FLOAT16, 0, 0);
-        btf_material_free(&z);
-        if (r != BTF_OK) {
-            rc = btf_cli_runtime_error(cmd, r, &err);
-            break;
-        }
-        row->disk = file_size(path);
-        if (own_dir)
-            unlink(path);
-        bool lossless = st.mae == 0.0 && st.mse == 0.0 && st.colour.samples == 0;
-        if (i == 0 || base.mae == 0.0) {
-            base.mae = st.mae_uncompressed;
-            base.psnr = psnr_of(st.mse_uncompressed);
-            base.off_share = btf_colour_score_off_share(&st.colour_uncompressed);
-        }
-        row->mae = lossless ? base.mae : st.mae;
-        row->psnr = lossless ? base.psnr : psnr_of(st.mse);
-        row->off_share = lossless ? base.off_share : btf_colour_score_off_share(&st.colour);
-        row->wall_s = w1 - w0;
-        row->cpu_s = c1 - c0;
-        done++;
+        rc = measure_codebook(s, i, ks[i]);
     }
     btf_cli_progress_end(&progress);
-    if (own_dir)
-        rmdir(dir);
+    if (s->own_dir)
+        rmdir(s->dir);
     if (rc == BTF_EXIT_OK && o->plot) {
-        r = write_plot(o->plot, name, raw, rows, done, &base, &err);
+        btf_result r = write_plot(o->plot, s->name, s->raw, s->rows, s->done, &s->base, &s->err);
         if (r != BTF_OK)
-            rc = btf_cli_runtime_error(cmd, r, &err);
+            rc = btf_cli_runtime_error(cmd, r, &s->err);
     }
-    if (o->json) {
-        printf("{\"material\": ");
-        btf_cli_json_string(stdout, o->material);
-        printf(", \"raw_bytes\": %.0f, \"raw_rgba8_mip_bytes\": %.0f, \"index_views\": %d, "
-               "\"uncompressed\": {\"bytes_on_disk\": %.0f, \"device_bytes\": %.0f, \"mae\": %.6g, "
-               "\"psnr\": %.4f, \"off_colour_share\": %.6g}, \"rows\": [",
-               raw, raw_gpu, o->index_views > 0 ? o->index_views : 1, base.disk, base.device,
-               base.mae, base.psnr, base.off_share);
-        for (int i = 0; i < done; i++)
-            printf("%s{\"codebook\": %d, \"index_bits\": %d, \"bytes_on_disk\": %.0f, "
-                   "\"device_bytes\": %.0f, \"ratio_raw\": %.3f, \"ratio_rgba8_mip\": %.3f, "
-                   "\"mae\": %.6g, \"mae_excess\": %.6g, \"psnr\": %.4f, "
-                   "\"off_colour_share\": %.6g, \"wall_s\": %.3f, \"cpu_s\": %.3f}",
-                   i ? ", " : "", rows[i].k, rows[i].bits, rows[i].disk, rows[i].device,
-                   raw / rows[i].disk, raw_gpu / rows[i].device, rows[i].mae,
-                   rows[i].mae - base.mae, rows[i].psnr, rows[i].off_share, rows[i].wall_s,
-                   rows[i].cpu_s);
-        printf("]}\n");
-    } else if (done > 0) {
-        printf("%s: raw 8-bit RGB images %.0f bytes, RGBA8 texture array with mips %.0f bytes; "
-               "%d view%s an index map\n\n",
-               o->material, raw, raw_gpu, o->index_views > 0 ? o->index_views : 1,
-               o->index_views > 1 ? "s" : "");
-        printf(
-            "| K | index bits | bytes on disk | bytes on GPU | ratio disk (raw RGB8) | ratio GPU "
-            "(RGBA8 + mips) | MAE | MAE - uncompressed | PSNR dB | off colour | time s wall / "
-            "CPU |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
-        print_row(&base, raw, raw_gpu, base.mae);
-        for (int i = 0; i < done; i++)
-            print_row(&rows[i], raw, raw_gpu, base.mae);
-    }
-    btf_dataset_close(ds);
-    btf_material_free(&in);
+    if (o->json)
+        print_json(s);
+    else if (s->done > 0)
+        print_table(s);
+    btf_dataset_close(s->ds);
+    btf_material_free(&s->in);
     return rc;
 }
