@@ -127,81 +127,129 @@ static inline vf vexp(vf x0) {
     return vand(x0 >= k_exp_min, r * scale);
 }
 
+/* The lobe of one vector of lanes, from lane h on, as an evaluation pass sees
+ * it: direction, tangent frame and exponent, and where ln c comes from: lcp
+ * (the start's values for both candidate directions, n rows of W lanes each,
+ * pick choosing the second per lane) or, where lcp is NULL, computed. */
+typedef struct {
+    vf dx, dy, dz, e1x, e1y, e1z, e2x, e2y, e2z, ne;
+    vi pick1;
+    const float *lcp, *lcp1;
+    int h;
+} lobe_lanes;
+
+static inline lobe_lanes lobe_load(int n, const btf__lmb_lanes *in, const float *lcp,
+                                   const int *pick, int h) {
+    lobe_lanes L;
+    L.pick1 = (vi){0};
+    if (lcp)
+        memcpy(&L.pick1, pick + h, sizeof L.pick1);
+    L.lcp = lcp;
+    L.lcp1 = lcp ? lcp + (size_t)n * BTF__LMB_W : NULL;
+    L.h = h;
+    L.dx = vload(in->dx + h), L.dy = vload(in->dy + h), L.dz = vload(in->dz + h);
+    L.e1x = vload(in->e1x + h), L.e1y = vload(in->e1y + h), L.e1z = vload(in->e1z + h);
+    L.e2x = vload(in->e2x + h), L.e2y = vload(in->e2y + h), L.e2z = vload(in->e2z + h);
+    L.ne = vexp(vload(in->m + h));
+    return L;
+}
+
+/* The lobe value g at sample i (light direction U, V, Z) and its derivatives
+ * D = (dg/da, dg/db, dg/dln n). */
+typedef struct {
+    vf g, da, db, dm;
+} lobe_sample;
+
+static inline lobe_sample lobe_at(const lobe_lanes *L, int i, vf U, vf V, vf Z) {
+    const size_t row = (size_t)i * BTF__LMB_W + (size_t)L->h;
+    vf c = L->dx * U + L->dy * V + L->dz * Z;
+    vi pos = c > k_zero;
+    /* lcp: BTF__LMB_LC_OFF where c <= 0, where g and dm are 0 either way */
+    vf lc =
+        L->lcp ? vsel(L->pick1, vload(L->lcp1 + row), vload(L->lcp + row)) : vlog(vmax(c, k_tiny));
+    lobe_sample s;
+    s.g = vand(pos, vexp(L->ne * lc));
+    /* c^(n-1) is unbounded at the terminator for n < 1: clamp the base */
+    vf vn = s.g * L->ne / vmax(c, k_base_eps);
+    s.da = vn * (L->e1x * U + L->e1y * V + L->e1z * Z);
+    s.db = vn * (L->e2x * U + L->e2y * V + L->e2z * Z);
+    s.dm = s.g * lc * L->ne;
+    return s;
+}
+
+/* The sums of a pass that depend on the lobe only: G, S (6) and P (3). */
+typedef struct {
+    vf G, S00, S01, S02, S11, S12, S22, P0, P1, P2;
+} lobe_sums;
+
+static inline void lobe_sums_add(lobe_sums *a, const lobe_sample *s) {
+    a->G = a->G + s->g * s->g;
+    a->S00 = a->S00 + s->da * s->da;
+    a->S01 = a->S01 + s->da * s->db;
+    a->S02 = a->S02 + s->da * s->dm;
+    a->S11 = a->S11 + s->db * s->db;
+    a->S12 = a->S12 + s->db * s->dm;
+    a->S22 = a->S22 + s->dm * s->dm;
+    a->P0 = a->P0 + s->g * s->da;
+    a->P1 = a->P1 + s->g * s->db;
+    a->P2 = a->P2 + s->g * s->dm;
+}
+
+/* Into sums[g], sums[s..s+5] and sums[p..p+2], lanes h on. */
+static inline void lobe_sums_store(const lobe_sums *a, float (*sums)[BTF__LMB_W], int g, int s,
+                                   int p, int h) {
+    vstore(sums[g] + h, a->G);
+    vstore(sums[s + 0] + h, a->S00);
+    vstore(sums[s + 1] + h, a->S01);
+    vstore(sums[s + 2] + h, a->S02);
+    vstore(sums[s + 3] + h, a->S11);
+    vstore(sums[s + 4] + h, a->S12);
+    vstore(sums[s + 5] + h, a->S22);
+    vstore(sums[p + 0] + h, a->P0);
+    vstore(sums[p + 1] + h, a->P1);
+    vstore(sums[p + 2] + h, a->P2);
+}
+
+/* The sums of one channel's residual r0 = y - rho0 g: A, B and T (3). */
+typedef struct {
+    vf A, B, T0, T1, T2;
+} resid_sums;
+
+static inline void resid_sums_add(resid_sums *a, vf r0, const lobe_sample *s) {
+    a->A = a->A + r0 * r0;
+    a->B = a->B + r0 * s->g;
+    a->T0 = a->T0 + r0 * s->da;
+    a->T1 = a->T1 + r0 * s->db;
+    a->T2 = a->T2 + r0 * s->dm;
+}
+
+/* Into sums[a], sums[b] and sums[t..t+2], lanes h on. */
+static inline void resid_sums_store(const resid_sums *r, float (*sums)[BTF__LMB_W], int a, int b,
+                                    int t, int h) {
+    vstore(sums[a] + h, r->A);
+    vstore(sums[b] + h, r->B);
+    vstore(sums[t + 0] + h, r->T0);
+    vstore(sums[t + 1] + h, r->T1);
+    vstore(sums[t + 2] + h, r->T2);
+}
+
 /* One vector of lanes, from lane h on, of kernel_eval. */
 static inline void eval_part(int n, const float *ux, const float *uy, const float *uz,
                              const float *y, const btf__lmb_lanes *in, const float *lcp,
-                             const int *pick, float sums[BTF__LMB_NSUMS][BTF__LMB_W], int h) {
-    vi pick1 = {0};
-    if (lcp)
-        memcpy(&pick1, pick + h, sizeof pick1);
-    const float *lcp1 = lcp ? lcp + (size_t)n * BTF__LMB_W : NULL;
-    const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
-    const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
-    const vf e2x = vload(in->e2x + h), e2y = vload(in->e2y + h), e2z = vload(in->e2z + h);
-    const vf ne = vexp(vload(in->m + h)), rho0 = vload(in->rho0 + h);
-    const vf tiny = k_tiny, base_eps = k_base_eps, zero = k_zero;
-    vf A = zero, B = zero, G = zero;
-    vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;
-    vf P0 = zero, P1 = zero, P2 = zero, T0 = zero, T1 = zero, T2 = zero;
+                             const int *pick, float (*sums)[BTF__LMB_W], int h) {
+    const lobe_lanes L = lobe_load(n, in, lcp, pick, h);
+    const vf rho0 = vload(in->rho0 + h);
+    lobe_sums ls = {0};
+    resid_sums rs = {0};
     for (int i = 0; i < n; i++) {
         const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
-        vf c = dx * U + dy * V + dz * Z;
-        vi pos = c > zero;
-        /* lcp: BTF__LMB_LC_OFF where c <= 0, where g and dm are 0 either way */
-        vf lc = lcp ? vsel(pick1, vload(lcp1 + (size_t)i * BTF__LMB_W + h),
-                           vload(lcp + (size_t)i * BTF__LMB_W + h))
-                    : vlog(vmax(c, tiny));
-        vf g = vand(pos, vexp(ne * lc));
+        const lobe_sample s = lobe_at(&L, i, U, V, Z);
         vf yv = vload(y + (size_t)i * BTF__LMB_W + h);
-        vf r0 = yv - rho0 * g;
-        A = A + r0 * r0;
-        B = B + r0 * g;
-        G = G + g * g;
-        /* c^(n-1) is unbounded at the terminator for n < 1: clamp the base */
-        vf vn = g * ne / vmax(c, base_eps);
-        vf da = vn * (e1x * U + e1y * V + e1z * Z);
-        vf db = vn * (e2x * U + e2y * V + e2z * Z);
-        vf dm = g * lc * ne;
-        S00 = S00 + da * da;
-        S01 = S01 + da * db;
-        S02 = S02 + da * dm;
-        S11 = S11 + db * db;
-        S12 = S12 + db * dm;
-        S22 = S22 + dm * dm;
-        P0 = P0 + g * da;
-        P1 = P1 + g * db;
-        P2 = P2 + g * dm;
-        T0 = T0 + r0 * da;
-        T1 = T1 + r0 * db;
-        T2 = T2 + r0 * dm;
+        lobe_sums_add(&ls, &s);
+        resid_sums_add(&rs, yv - rho0 * s.g, &s);
     }
-    vstore(sums[BTF__LMB_A] + h, A);
-    vstore(sums[BTF__LMB_B] + h, B);
-    vstore(sums[BTF__LMB_G] + h, G);
-    vstore(sums[BTF__LMB_S + 0] + h, S00);
-    vstore(sums[BTF__LMB_S + 1] + h, S01);
-    vstore(sums[BTF__LMB_S + 2] + h, S02);
-    vstore(sums[BTF__LMB_S + 3] + h, S11);
-    vstore(sums[BTF__LMB_S + 4] + h, S12);
-    vstore(sums[BTF__LMB_S + 5] + h, S22);
-    vstore(sums[BTF__LMB_P + 0] + h, P0);
-    vstore(sums[BTF__LMB_P + 1] + h, P1);
-    vstore(sums[BTF__LMB_P + 2] + h, P2);
-    vstore(sums[BTF__LMB_T + 0] + h, T0);
-    vstore(sums[BTF__LMB_T + 1] + h, T1);
-    vstore(sums[BTF__LMB_T + 2] + h, T2);
-}
-
-static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
-                        const btf__lmb_lanes *in, const float *lc, const int *pick,
-                        float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
-    /* two copies: the LM's passes compute ln c, the start's first reads it */
-    if (lc)
-        for (int h = 0; h < BTF__LMB_W; h += VW)
-            eval_part(n, ux, uy, uz, y, in, lc, pick, sums, h);
-    else
-        for (int h = 0; h < BTF__LMB_W; h += VW)
-            eval_part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
+    lobe_sums_store(&ls, sums, BTF__LMB_G, BTF__LMB_S, BTF__LMB_P, h);
+    resid_sums_store(&rs, sums, BTF__LMB_A, BTF__LMB_B, BTF__LMB_T, h);
 }
 
 /* One vector of lanes, from lane h on, of kernel_eval3: the shared-shape
@@ -209,103 +257,57 @@ static void kernel_eval(int n, const float *ux, const float *uy, const float *uz
  * sums per channel (y: 3 blocks of n rows of W lanes). */
 static inline void eval3_part(int n, const float *ux, const float *uy, const float *uz,
                               const float *y, const btf__lmb_lanes *in, const float *lcp,
-                              const int *pick, float sums[BTF__LMB3_NSUMS][BTF__LMB_W], int h) {
-    vi pick1 = {0};
-    if (lcp)
-        memcpy(&pick1, pick + h, sizeof pick1);
-    const float *lcp1 = lcp ? lcp + (size_t)n * BTF__LMB_W : NULL;
+                              const int *pick, float (*sums)[BTF__LMB_W], int h) {
+    const lobe_lanes L = lobe_load(n, in, lcp, pick, h);
     const size_t cs = (size_t)n * BTF__LMB_W;
-    const vf dx = vload(in->dx + h), dy = vload(in->dy + h), dz = vload(in->dz + h);
-    const vf e1x = vload(in->e1x + h), e1y = vload(in->e1y + h), e1z = vload(in->e1z + h);
-    const vf e2x = vload(in->e2x + h), e2y = vload(in->e2y + h), e2z = vload(in->e2z + h);
-    const vf ne = vexp(vload(in->m + h));
     const vf rr0 = vload(in->rho0 + h), rr1 = vload(in->rho0x[0] + h),
              rr2 = vload(in->rho0x[1] + h);
-    const vf tiny = k_tiny, base_eps = k_base_eps, zero = k_zero;
-    vf G = zero;
-    vf S00 = zero, S01 = zero, S02 = zero, S11 = zero, S12 = zero, S22 = zero;
-    vf P0 = zero, P1 = zero, P2 = zero;
-    vf A0 = zero, B0 = zero, T00 = zero, T01 = zero, T02 = zero;
-    vf A1 = zero, B1 = zero, T10 = zero, T11 = zero, T12 = zero;
-    vf A2 = zero, B2 = zero, T20 = zero, T21 = zero, T22 = zero;
+    lobe_sums ls = {0};
+    resid_sums r0 = {0}, r1 = {0}, r2 = {0};
     for (int i = 0; i < n; i++) {
         const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]);
-        vf c = dx * U + dy * V + dz * Z;
-        vi pos = c > zero;
-        vf lc = lcp ? vsel(pick1, vload(lcp1 + (size_t)i * BTF__LMB_W + h),
-                           vload(lcp + (size_t)i * BTF__LMB_W + h))
-                    : vlog(vmax(c, tiny));
-        vf g = vand(pos, vexp(ne * lc));
-        G = G + g * g;
-        vf vn = g * ne / vmax(c, base_eps);
-        vf da = vn * (e1x * U + e1y * V + e1z * Z);
-        vf db = vn * (e2x * U + e2y * V + e2z * Z);
-        vf dm = g * lc * ne;
-        S00 = S00 + da * da;
-        S01 = S01 + da * db;
-        S02 = S02 + da * dm;
-        S11 = S11 + db * db;
-        S12 = S12 + db * dm;
-        S22 = S22 + dm * dm;
-        P0 = P0 + g * da;
-        P1 = P1 + g * db;
-        P2 = P2 + g * dm;
+        const lobe_sample s = lobe_at(&L, i, U, V, Z);
+        lobe_sums_add(&ls, &s);
         const float *yi = y + (size_t)i * BTF__LMB_W + h;
-        vf r0 = vload(yi) - rr0 * g;
-        A0 = A0 + r0 * r0;
-        B0 = B0 + r0 * g;
-        T00 = T00 + r0 * da;
-        T01 = T01 + r0 * db;
-        T02 = T02 + r0 * dm;
-        vf r1 = vload(yi + cs) - rr1 * g;
-        A1 = A1 + r1 * r1;
-        B1 = B1 + r1 * g;
-        T10 = T10 + r1 * da;
-        T11 = T11 + r1 * db;
-        T12 = T12 + r1 * dm;
-        vf r2 = vload(yi + 2 * cs) - rr2 * g;
-        A2 = A2 + r2 * r2;
-        B2 = B2 + r2 * g;
-        T20 = T20 + r2 * da;
-        T21 = T21 + r2 * db;
-        T22 = T22 + r2 * dm;
+        resid_sums_add(&r0, vload(yi) - rr0 * s.g, &s);
+        resid_sums_add(&r1, vload(yi + cs) - rr1 * s.g, &s);
+        resid_sums_add(&r2, vload(yi + 2 * cs) - rr2 * s.g, &s);
     }
-    vstore(sums[BTF__LMB3_G] + h, G);
-    vstore(sums[BTF__LMB3_S + 0] + h, S00);
-    vstore(sums[BTF__LMB3_S + 1] + h, S01);
-    vstore(sums[BTF__LMB3_S + 2] + h, S02);
-    vstore(sums[BTF__LMB3_S + 3] + h, S11);
-    vstore(sums[BTF__LMB3_S + 4] + h, S12);
-    vstore(sums[BTF__LMB3_S + 5] + h, S22);
-    vstore(sums[BTF__LMB3_P + 0] + h, P0);
-    vstore(sums[BTF__LMB3_P + 1] + h, P1);
-    vstore(sums[BTF__LMB3_P + 2] + h, P2);
-    vstore(sums[BTF__LMB3_CH(0) + 0] + h, A0);
-    vstore(sums[BTF__LMB3_CH(0) + 1] + h, B0);
-    vstore(sums[BTF__LMB3_CH(0) + 2] + h, T00);
-    vstore(sums[BTF__LMB3_CH(0) + 3] + h, T01);
-    vstore(sums[BTF__LMB3_CH(0) + 4] + h, T02);
-    vstore(sums[BTF__LMB3_CH(1) + 0] + h, A1);
-    vstore(sums[BTF__LMB3_CH(1) + 1] + h, B1);
-    vstore(sums[BTF__LMB3_CH(1) + 2] + h, T10);
-    vstore(sums[BTF__LMB3_CH(1) + 3] + h, T11);
-    vstore(sums[BTF__LMB3_CH(1) + 4] + h, T12);
-    vstore(sums[BTF__LMB3_CH(2) + 0] + h, A2);
-    vstore(sums[BTF__LMB3_CH(2) + 1] + h, B2);
-    vstore(sums[BTF__LMB3_CH(2) + 2] + h, T20);
-    vstore(sums[BTF__LMB3_CH(2) + 3] + h, T21);
-    vstore(sums[BTF__LMB3_CH(2) + 4] + h, T22);
+    lobe_sums_store(&ls, sums, BTF__LMB3_G, BTF__LMB3_S, BTF__LMB3_P, h);
+    resid_sums_store(&r0, sums, BTF__LMB3_CH(0), BTF__LMB3_CH(0) + 1, BTF__LMB3_CH(0) + 2, h);
+    resid_sums_store(&r1, sums, BTF__LMB3_CH(1), BTF__LMB3_CH(1) + 1, BTF__LMB3_CH(1) + 2, h);
+    resid_sums_store(&r2, sums, BTF__LMB3_CH(2), BTF__LMB3_CH(2) + 1, BTF__LMB3_CH(2) + 2, h);
+}
+
+typedef void eval_part_fn(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                          const btf__lmb_lanes *in, const float *lcp, const int *pick,
+                          float (*sums)[BTF__LMB_W], int h);
+
+/* An evaluation pass over all lanes, a vector at a time. Two copies of the
+ * loop: the LM's passes read ln c, the start's first computes it (lc NULL,
+ * a constant the part is compiled for). */
+static inline __attribute__((always_inline)) void
+eval_all(eval_part_fn *part, int n, const float *ux, const float *uy, const float *uz,
+         const float *y, const btf__lmb_lanes *in, const float *lc, const int *pick,
+         float (*sums)[BTF__LMB_W]) {
+    if (lc)
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            part(n, ux, uy, uz, y, in, lc, pick, sums, h);
+    else
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
+}
+
+static void kernel_eval(int n, const float *ux, const float *uy, const float *uz, const float *y,
+                        const btf__lmb_lanes *in, const float *lc, const int *pick,
+                        float sums[BTF__LMB_NSUMS][BTF__LMB_W]) {
+    eval_all(eval_part, n, ux, uy, uz, y, in, lc, pick, sums);
 }
 
 static void kernel_eval3(int n, const float *ux, const float *uy, const float *uz, const float *y,
                          const btf__lmb_lanes *in, const float *lc, const int *pick,
                          float sums[BTF__LMB3_NSUMS][BTF__LMB_W]) {
-    if (lc)
-        for (int h = 0; h < BTF__LMB_W; h += VW)
-            eval3_part(n, ux, uy, uz, y, in, lc, pick, sums, h);
-    else
-        for (int h = 0; h < BTF__LMB_W; h += VW)
-            eval3_part(n, ux, uy, uz, y, in, NULL, NULL, sums, h);
+    eval_all(eval3_part, n, ux, uy, uz, y, in, lc, pick, sums);
 }
 
 static inline void start_part(int n, const float *ux, const float *uy, const float *uz,
