@@ -284,8 +284,7 @@ typedef void eval_part_fn(int n, const float *ux, const float *uy, const float *
                           float (*sums)[BTF__LMB_W], int h);
 
 /* An evaluation pass over all lanes, a vector at a time. Two copies of the
- * loop: the LM's passes read ln c, the start's first computes it (lc NULL,
- * a constant the part is compiled for). */
+ * loop: the LM's passes compute ln c (lc NULL), the start's first reads it. */
 static inline __attribute__((always_inline)) void
 eval_all(eval_part_fn *part, int n, const float *ux, const float *uy, const float *uz,
          const float *y, const btf__lmb_lanes *in, const float *lc, const int *pick,
