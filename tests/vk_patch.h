@@ -1,5 +1,5 @@
 /* The scene of the libbtf_vk tests that draw the flat patch (test_vk_material,
- * test_vk_faults, test_vk_upload): an offscreen target, the patch mesh in
+ * test_vk_faults, test_vk_upload, test_vk_compressed): an offscreen target, the patch mesh in
  * vertex and index buffers, and one directional light's draw of it for
  * demo_target_render. */
 #ifndef BTF_TEST_VK_PATCH_H
@@ -65,13 +65,13 @@ typedef struct vk_patch_fixture {
 } vk_patch_fixture;
 static vk_patch_fixture vk_patch_group;
 
-static int vk_patch_group_setup(void **state) {
+static inline int vk_patch_group_setup(void **state) {
     (void)state;
     const vk_patch_fixture *f = &vk_patch_group;
     return vk_patch_setup(f->gpu, f->width, f->height, f->scene, f->mat, f->small);
 }
 
-static int vk_patch_group_teardown(void **state) {
+static inline int vk_patch_group_teardown(void **state) {
     (void)state;
     const vk_patch_fixture *f = &vk_patch_group;
     if (f->mat)
