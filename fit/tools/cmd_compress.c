@@ -107,6 +107,31 @@ static double file_bytes(const char *path) {
     return stat(path, &st) == 0 ? (double)st.st_size : 0.0;
 }
 
+/* btf_material_compress with the progress line and the stats, then `in`
+ * freed (raw: its raw 8-bit image bytes, btf_material_raw_bytes). */
+static btf_result compress_and_free(btf_material *in, btf_compress_info *info,
+                                    btf_cli_progress *progress, btf_compress_stats *st,
+                                    btf_material *out, double *raw, btf_error *err) {
+    info->progress = on_progress;
+    info->progress_user = progress;
+    info->stats = st;
+    btf_result r = btf_material_compress(in, info, out, err);
+    btf_cli_progress_end(progress);
+    *raw = btf_material_raw_bytes(in);
+    btf_material_free(in);
+    return r;
+}
+
+/* A colour score as a JSON object (btf_reference.h). */
+static void print_colour_json(const char *key, const btf_colour_score *c) {
+    printf(", \"%s\": {\"lit\": %llu, \"off_colour\": %llu, \"off_share\": %.6g,"
+           " \"large_error_share\": %.6g, \"non_finite\": %llu, \"max_modelled\": %.9g,"
+           " \"max_measured\": %.9g}",
+           key, (unsigned long long)c->lit, (unsigned long long)c->off_colour,
+           btf_colour_score_off_share(c), btf_colour_score_large_share(c),
+           (unsigned long long)c->non_finite, c->max_modelled, c->max_measured);
+}
+
 int btf_cli_compress_fitted(const char *cmd, const char *path, const btf_dataset *ds, int codebook,
                             int threads, bool quiet) {
     btf_error err = {0};
@@ -126,19 +151,11 @@ int btf_cli_compress_fitted(const char *cmd, const char *path, const btf_dataset
     btf_cli_progress_begin(&progress, "compress", quiet);
     btf_cli_progress_note(&progress, "K %d, %d views", codebook, in.n_views);
     btf_compress_stats st = {0};
-    btf_compress_info info = {.codebook_size = codebook,
-                              .index_views = 1,
-                              .seed = 1,
-                              .threads = threads,
-                              .progress = on_progress,
-                              .progress_user = &progress,
-                              .dataset = ds,
-                              .stats = &st};
+    btf_compress_info info = {
+        .codebook_size = codebook, .index_views = 1, .seed = 1, .threads = threads, .dataset = ds};
     btf_material out;
-    r = btf_material_compress(&in, &info, &out, &err);
-    btf_cli_progress_end(&progress);
-    double raw = btf_material_raw_bytes(&in);
-    btf_material_free(&in);
+    double raw;
+    r = compress_and_free(&in, &info, &progress, &st, &out, &raw, &err);
     if (r == BTF_OK) {
         r = btf_material_write(path, &out, &err);
         btf_material_free(&out);
@@ -217,15 +234,10 @@ int btf_cmd_compress(int argc, char **argv) {
                               .index_views = o.index_views,
                               .seed = (uint64_t)o.seed,
                               .threads = o.threads,
-                              .progress = on_progress,
-                              .progress_user = &progress,
-                              .dataset = ds,
-                              .stats = &st};
+                              .dataset = ds};
     btf_material out;
-    r = btf_material_compress(&in, &info, &out, &err);
-    btf_cli_progress_end(&progress);
-    double raw = btf_material_raw_bytes(&in), in_bytes = file_bytes(o.material);
-    btf_material_free(&in);
+    double raw, in_bytes = file_bytes(o.material);
+    r = compress_and_free(&in, &info, &progress, &st, &out, &raw, &err);
     if (ds)
         btf_dataset_close(ds);
     if (r != BTF_OK)
@@ -244,11 +256,16 @@ int btf_cmd_compress(int argc, char **argv) {
                " \"bytes_raw\": %.0f, \"ratio_raw\": %.2f, \"mae\": %.6g,"
                " \"mae_uncompressed\": %.6g, \"mae_before_remap\": %.6g, \"remap_refit\": %d,"
                " \"against\": \"%s\", \"seconds_cluster\": %.3f, \"seconds_refine\": %.3f,"
-               " \"seconds_total\": %.3f}\n",
+               " \"seconds_total\": %.3f",
                st.codebook_size, st.index_bits, st.index_views, st.trials, disk, payload, in_bytes,
                raw, disk > 0 ? raw / disk : 0.0, st.mae, st.mae_uncompressed, st.mae_before_remap,
                st.remap_refit, o.dataset ? "dataset" : "material", st.seconds_cluster,
                st.seconds_refine, st.seconds_total);
+        if (o.dataset) {
+            print_colour_json("colour", &st.colour);
+            print_colour_json("colour_uncompressed", &st.colour_uncompressed);
+        }
+        printf("}\n");
         return BTF_EXIT_OK;
     }
     if (!o.quiet) {

@@ -7,8 +7,10 @@
 #include "core/internal.h"
 #include "core/parallel.h"
 #include "fit/remap_internal.h"
+#include "reference/colour_internal.h"
 
 #include <float.h>
+#include <stdatomic.h>
 #include <math.h>
 #include <string.h>
 #include <time.h>
@@ -282,6 +284,7 @@ static int assign_worker(void *ctx, int w, int n) {
 /* The buffers of one map's clustering (K clusters at most, N texels). */
 typedef struct map_work {
     int g, K, dims;
+    int threads; /* of its parallel passes */
     btf__cz_features f;
     float *zz;           /* N x dims: projected features */
     int *perm;           /* N: texels, grouped by cluster */
@@ -346,7 +349,7 @@ static btf_result project_map(cz *z, map_work *w, float *sample, size_t stride, 
     }
     btf__cz_pca(sample, NULL, ns, w->f.count, w->dims, z->info->seed + (uint64_t)w->g, mean, basis);
     project_job pj = {m, &w->f, mean, basis, w->dims, z->N, w->zz, 0};
-    if (btf__parallel_for(z->threads, project_worker, &pj) != 0)
+    if (btf__parallel_for(w->threads, project_worker, &pj) != 0)
         return btf__fail(err, BTF_ERROR_BAD_VALUE,
                          "compress: a parameter of views %d to %d is not finite", v0, v0 + nv - 1);
     return BTF_OK;
@@ -458,7 +461,7 @@ static btf_result lloyd(cz *z, map_work *w, int nc, btf_error *err) {
         }
         nearest_centroids(w, nc, ncand);
         assign_job aj = {w->zz, w->dims, z->N, w->cent, w->cand, ncand, w->assign};
-        btf__parallel_for(z->threads, assign_worker, &aj);
+        btf__parallel_for(w->threads, assign_worker, &aj);
     }
 }
 
@@ -483,12 +486,13 @@ static void keep_clusters(cz *z, map_work *w, int nc) {
     w->medoid = NULL;
 }
 
-/* Clusters map g's texels: out->indices[g] and z->medoid[g], z->map_k[g]. */
-static btf_result cluster_map(cz *z, int g, int K, btf_error *err) {
+/* Clusters map g's texels on `threads` workers: out->indices[g] and
+ * z->medoid[g], z->map_k[g]. */
+static btf_result cluster_map(cz *z, int g, int K, int threads, btf_error *err) {
     const btf_material *m = z->in;
     size_t N = z->N;
     int v0 = g * z->iv, nv = m->n_views - v0 < z->iv ? m->n_views - v0 : z->iv;
-    map_work w = {.g = g, .K = K};
+    map_work w = {.g = g, .K = K, .threads = threads};
     btf__cz_features_choose(m, v0, nv, &w.f);
     w.dims = w.f.count < BTF__CZ_DIMS ? w.f.count : BTF__CZ_DIMS;
 
@@ -522,10 +526,12 @@ typedef struct view_job {
     const size_t *count;          /* K: members of each entry */
     const float *samples;         /* dataset view (texel-major), NULL: the material's own values */
     float *ximg;                  /* images x N: the dataset's samples (NULL without) */
-    float *yimg;                  /* images x N: the uncompressed material's base values */
+    float *yimg;                  /* images x N: the uncompressed material's base values,
+                                     remapped by image_worker */
     double *sums;                 /* K x images: sums of the targets over each entry's members */
     float *codebook;              /* K x 3 x n_params */
     float *table;                 /* images x K: base values of the entries */
+    float *rtable;                /* images x K: ... remapped (image_worker) */
     double *img_abs;              /* per image: sum |X - M(Y)| kept */
     double *img_before;           /* ... with the old remap */
     double *img_orig;             /* ... of the uncompressed material (dataset only) */
@@ -702,14 +708,109 @@ static int table_worker(void *ctx, int w, int n) {
     return 0;
 }
 
+/* out[t] = btf__cz_remap(m, view, l, c, in[t]) for t < n (in == out allowed),
+ * the image's coefficients looked up once. */
+static void remap_values(const btf_material *m, int view, int l, int c, const float *in, float *out,
+                         size_t n) {
+    if (m->model != BTF_MODEL_LAFORTUNE_POLY || m->poly_degree <= 0 || !m->poly || !m->poly_range) {
+        if (in != out)
+            memcpy(out, in, n * sizeof *out);
+        return;
+    }
+    size_t i = btf_material_image_index(m, view, l, c);
+    const float *coeffs = m->poly + i * (size_t)(m->poly_degree + 1);
+    float lo = m->poly_range[2 * i], hi = m->poly_range[2 * i + 1];
+    for (size_t t = 0; t < n; t++)
+        out[t] = btf_remap_eval(coeffs, m->poly_degree, lo, hi, in[t]);
+}
+
+/* Image im's quantised values Y and target X, the uncompressed material's
+ * error against the images (dataset only), and the ranges of Y and X. The
+ * uncompressed values yimg are remapped in place (the colour score reads
+ * them so). */
+static void image_values(view_job *j, size_t im, float *Y, float *X, float range[4]) {
+    const btf_material *m = j->z->in;
+    const size_t N = j->z->N;
+    const float *tab = j->table + im * (size_t)j->K;
+    float *mo = j->yimg + im * N;
+    remap_values(m, j->view, (int)(im / 3), (int)(im % 3), mo, mo, N);
+    const float *xs = j->samples ? j->ximg + im * N : mo;
+    double orig = 0.0, orig_sq = 0.0;
+    float ylo = FLT_MAX, yhi = -FLT_MAX, xlo = FLT_MAX, xhi = -FLT_MAX;
+    for (size_t t = 0; t < N; t++) {
+        float y = tab[j->idx[t]];
+        float x = xs[t];
+        if (j->samples) {
+            double d = (double)x - (double)mo[t];
+            orig += fabs(d);
+            orig_sq += d * d;
+        }
+        Y[t] = y;
+        X[t] = x;
+        ylo = y < ylo ? y : ylo;
+        yhi = y > yhi ? y : yhi;
+        xlo = x < xlo ? x : xlo;
+        xhi = x > xhi ? x : xhi;
+    }
+    j->img_orig[im] = orig;
+    j->img_orig_sq[im] = orig_sq;
+    range[0] = ylo;
+    range[1] = yhi;
+    range[2] = xlo;
+    range[3] = xhi;
+}
+
+/* The error of the old remap (out->poly holds the input's) on image im's
+ * quantised values: the entries' remapped values rtable, looked up. */
+static void image_before(view_job *j, size_t im, const float *X) {
+    const size_t N = j->z->N, K = (size_t)j->K;
+    float *rt = j->rtable + im * K;
+    remap_values(j->z->out, j->view, (int)(im / 3), (int)(im % 3), j->table + im * K, rt, K);
+    double before = 0.0, before_sq = 0.0;
+    for (size_t t = 0; t < N; t++) {
+        double d = (double)X[t] - (double)rt[j->idx[t]];
+        before += fabs(d);
+        before_sq += d * d;
+    }
+    j->img_before[im] = before;
+    j->img_abs[im] = before;
+    j->img_sq[im] = before_sq;
+    j->img_refit[im] = 0;
+}
+
+/* The remap of image im fitted again on (Y, X); kept where it is closer. */
+static void image_refit(view_job *j, size_t im, const float *Y, const float *X,
+                        const float range[4]) {
+    const btf_material *m = j->z->in;
+    btf_material *out = j->z->out;
+    int D = m->poly_degree, l = (int)(im / 3), c = (int)(im % 3);
+    float coeffs[BTF_REMAP_MAX_DEGREE + 1], r[2];
+    btf_remap_report rep;
+    double abs_sq[2];
+    btf__remap_fit_ranged(Y, X, j->z->N, D, m->mapping, range[0], range[1], range[2], range[3],
+                          coeffs, r, &rep, abs_sq);
+    bool finite = isfinite(r[0]) && isfinite(r[1]);
+    for (int k = 0; k <= D; k++)
+        finite = finite && isfinite(coeffs[k]);
+    if (!(finite && abs_sq[0] < j->img_before[im]))
+        return;
+    size_t i = btf_material_image_index(out, j->view, l, c);
+    memcpy(out->poly + i * (size_t)(D + 1), coeffs, (size_t)(D + 1) * sizeof(float));
+    out->poly_range[2 * i] = r[0];
+    out->poly_range[2 * i + 1] = r[1];
+    j->img_abs[im] = abs_sq[0];
+    j->img_sq[im] = abs_sq[1];
+    j->img_refit[im] = 1;
+    const size_t K = (size_t)j->K;
+    remap_values(out, j->view, l, c, j->table + im * K, j->rtable + im * K, K);
+}
+
 /* Per image (l, c): the quantised values Y, the target X, the remap. */
 static int image_worker(void *ctx, int w, int n) {
     view_job *j = ctx;
     cz *z = j->z;
     const btf_material *m = z->in;
-    btf_material *out = z->out;
-    int L = m->n_lights;
-    size_t N = z->N, images = (size_t)L * 3, b, e;
+    size_t N = z->N, images = (size_t)m->n_lights * 3, b, e;
     btf__parallel_range(images, w, n, &b, &e);
     float *Y = btf__calloc(&z->a, N, sizeof(float));
     float *X = btf__calloc(&z->a, N, sizeof(float));
@@ -720,62 +821,13 @@ static int image_worker(void *ctx, int w, int n) {
         return 1;
     }
     bool poly = m->model == BTF_MODEL_LAFORTUNE_POLY && m->poly_degree > 0;
-    int D = m->poly_degree;
     for (size_t im = b; im < e; im++) {
-        int l = (int)(im / 3), c = (int)(im % 3);
-        const float *tab = j->table + im * (size_t)j->K;
-        const float *yo = j->yimg + im * N;
-        double orig = 0.0, orig_sq = 0.0;
-        float ylo = FLT_MAX, yhi = -FLT_MAX, xlo = FLT_MAX, xhi = -FLT_MAX;
-        for (size_t t = 0; t < N; t++) {
-            float y = tab[j->idx[t]];
-            float mo = btf__cz_remap(m, j->view, l, c, yo[t]);
-            float x = mo;
-            if (j->samples) {
-                x = j->ximg[im * N + t];
-                double d = (double)x - (double)mo;
-                orig += fabs(d);
-                orig_sq += d * d;
-            }
-            Y[t] = y;
-            X[t] = x;
-            ylo = y < ylo ? y : ylo;
-            yhi = y > yhi ? y : yhi;
-            xlo = x < xlo ? x : xlo;
-            xhi = x > xhi ? x : xhi;
-        }
-        j->img_orig[im] = orig;
-        j->img_orig_sq[im] = orig_sq;
-        /* the old remap (out->poly holds the input's) on the quantised values */
-        double before = 0.0, before_sq = 0.0;
-        for (size_t t = 0; t < N; t++) {
-            double d = (double)X[t] - (double)btf__cz_remap(out, j->view, l, c, Y[t]);
-            before += fabs(d);
-            before_sq += d * d;
-        }
-        j->img_before[im] = before;
-        j->img_abs[im] = before;
-        j->img_sq[im] = before_sq;
-        j->img_refit[im] = 0;
-        if (!poly || !(isfinite(ylo) && isfinite(yhi) && isfinite(xlo) && isfinite(xhi)))
-            continue;
-        float coeffs[BTF_REMAP_MAX_DEGREE + 1], range[2];
-        btf_remap_report rep;
-        double abs_sq[2];
-        btf__remap_fit_ranged(Y, X, N, D, m->mapping, ylo, yhi, xlo, xhi, coeffs, range, &rep,
-                              abs_sq);
-        bool finite = isfinite(range[0]) && isfinite(range[1]);
-        for (int k = 0; k <= D; k++)
-            finite = finite && isfinite(coeffs[k]);
-        if (finite && abs_sq[0] < before) {
-            size_t i = btf_material_image_index(out, j->view, l, c);
-            memcpy(out->poly + i * (size_t)(D + 1), coeffs, (size_t)(D + 1) * sizeof(float));
-            out->poly_range[2 * i] = range[0];
-            out->poly_range[2 * i + 1] = range[1];
-            j->img_abs[im] = abs_sq[0];
-            j->img_sq[im] = abs_sq[1];
-            j->img_refit[im] = 1;
-        }
+        float range[4];
+        image_values(j, im, Y, X, range);
+        image_before(j, im, X);
+        if (poly && isfinite(range[0]) && isfinite(range[1]) && isfinite(range[2]) &&
+            isfinite(range[3]))
+            image_refit(j, im, Y, X, range);
     }
     btf__free(&z->a, Y);
     btf__free(&z->a, X);
@@ -784,27 +836,28 @@ static int image_worker(void *ctx, int w, int n) {
 
 /* The colour scores of the result and of the uncompressed material against
  * the dataset's images, lights split among the workers (counts and maxima:
- * the merge does not depend on the split). */
+ * the merge does not depend on the split). Both read what image_worker left:
+ * the entries' remapped values (rtable) and the remapped uncompressed values
+ * (yimg). */
 static int colour_worker(void *ctx, int w, int n) {
     view_job *j = ctx;
-    const btf_material *m = j->z->in;
-    const btf_material *out = j->z->out;
-    const size_t N = j->z->N;
+    const size_t N = j->z->N, K = (size_t)j->K;
     size_t b, e;
-    btf__parallel_range((size_t)m->n_lights, w, n, &b, &e);
-    for (size_t l = b; l < e; l++)
+    btf__parallel_range((size_t)j->z->in->n_lights, w, n, &b, &e);
+    btf__colour_cut cut;
+    btf__colour_cut_init(&cut, &j->colour[0][w]);
+    const uint16_t *idx = j->idx;
+    for (size_t l = b; l < e; l++) {
+        const float *x = j->ximg + l * 3 * N, *mo = j->yimg + l * 3 * N;
+        const float *rt = j->rtable + l * 3 * K;
         for (size_t t = 0; t < N; t++) {
-            float meas[3], zq[3], orig[3];
-            for (int c = 0; c < 3; c++) {
-                size_t im = l * 3 + (size_t)c;
-                meas[c] = j->ximg[im * N + t];
-                zq[c] =
-                    btf__cz_remap(out, j->view, (int)l, c, j->table[im * (size_t)j->K + j->idx[t]]);
-                orig[c] = btf__cz_remap(m, j->view, (int)l, c, j->yimg[im * N + t]);
-            }
-            btf_colour_score_add(&j->colour[0][w], meas, zq);
-            btf_colour_score_add(&j->colour[1][w], meas, orig);
+            const float meas[3] = {x[t], x[N + t], x[2 * N + t]};
+            const float zq[3] = {rt[idx[t]], rt[K + idx[t]], rt[2 * K + idx[t]]};
+            const float orig[3] = {mo[t], mo[N + t], mo[2 * N + t]};
+            btf__colour_score_add_cut(&j->colour[0][w], &cut, meas, zq);
+            btf__colour_score_add_cut(&j->colour[1][w], &cut, meas, orig);
         }
+    }
     return 0;
 }
 
@@ -847,16 +900,16 @@ static btf_result check_view_data(const btf_material *m, const btf_view_data *d,
     return BTF_OK;
 }
 
-static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *count, view_job *j,
+/* View v: its entries fitted, its remap refitted, its errors added to tot;
+ * data: its images (NULL without a dataset). */
+static btf_result refine_view(cz *z, int v, const btf_view_data *data, size_t *count, view_job *j,
                               totals *tot, btf_error *err) {
     const btf_material *m = z->in;
     int g = v / z->iv, K = z->out->codebook_size;
     size_t N = z->N;
     btf_result r;
     const float *samples = NULL;
-    if (z->info->dataset) {
-        if ((r = btf_dataset_reload_view(z->info->dataset, v, data, err)) != BTF_OK)
-            return r;
+    if (data) {
         if ((r = check_view_data(m, data, v, err)) != BTF_OK)
             return r;
         samples = data->samples;
@@ -916,6 +969,68 @@ static btf_result refine_view(cz *z, int v, btf_view_data *data, size_t *count, 
         tot->before += j->img_before[im];
         tot->orig += j->img_orig[im];
         tot->refit += j->img_refit[im];
+    }
+    return BTF_OK;
+}
+
+/* View v refined (worker 0) beside the read of view v + 1's images
+ * (worker 1), which the refinement does not touch. */
+typedef struct ahead_job {
+    cz *z;
+    view_job *j;
+    size_t *counts;
+    totals *tot;
+    int v;
+    const btf_view_data *cur; /* view v's images, NULL without a dataset */
+    btf_view_data *next;      /* for view v + 1's */
+    btf_result r[2];
+    btf_error err[2];
+} ahead_job;
+
+static int ahead_worker(void *ctx, int w, int n) {
+    ahead_job *a = ctx;
+    (void)n;
+    if (w == 0)
+        a->r[0] = refine_view(a->z, a->v, a->cur, a->counts, a->j, a->tot, &a->err[0]);
+    else
+        a->r[1] = btf_dataset_reload_view(a->z->info->dataset, a->v + 1, a->next, &a->err[1]);
+    return a->r[w] != BTF_OK;
+}
+
+/* Every view refined in order, the next view's images read while the
+ * current one is refined (with one thread: in turn). bufs: two views'. */
+static btf_result refine_views(cz *z, view_job *j, size_t *counts, totals *tot,
+                               btf_view_data bufs[2], btf_error *err) {
+    const btf_dataset *ds = z->info->dataset;
+    btf_result r;
+    if (ds && (r = btf_dataset_reload_view(ds, 0, &bufs[0], err)) != BTF_OK)
+        return r;
+    for (int v = 0; v < z->in->n_views; v++) {
+        ahead_job a = {.z = z,
+                       .j = j,
+                       .counts = counts,
+                       .tot = tot,
+                       .v = v,
+                       .cur = ds ? &bufs[v & 1] : NULL,
+                       .next = &bufs[(v + 1) & 1],
+                       .r = {BTF_OK, BTF_OK}};
+        bool read = ds && v + 1 < z->in->n_views;
+        if (read && z->threads > 1) {
+            btf__parallel_for(2, ahead_worker, &a);
+        } else {
+            ahead_worker(&a, 0, 1);
+            if (read && a.r[0] == BTF_OK)
+                ahead_worker(&a, 1, 2);
+        }
+        /* the refinement's failure first: it is view v's */
+        for (int k = 0; k < 2; k++)
+            if (a.r[k] != BTF_OK) {
+                if (err)
+                    *err = a.err[k];
+                return a.r[k];
+            }
+        z->steps_done++;
+        report(z);
     }
     return BTF_OK;
 }
@@ -1008,15 +1123,86 @@ static btf_result compress_once_lossless(const btf_material *in, const btf_compr
     return r;
 }
 
+/* The index maps clustered side by side, one a worker at a time, each on one
+ * thread (a map's clustering does not depend on its thread count). */
+typedef struct maps_job {
+    cz *z;
+    int K;
+    atomic_int next, done, failed; /* failed: the lowest map that failed + 1, or 0 */
+    btf_result r[BTF__MAX_THREADS];
+    btf_error errs[BTF__MAX_THREADS];
+    int failed_map[BTF__MAX_THREADS]; /* -1: none */
+} maps_job;
+
+static int maps_worker(void *ctx, int w, int n) {
+    maps_job *mj = ctx;
+    cz *z = mj->z;
+    (void)n;
+    mj->failed_map[w] = -1;
+    /* maps are taken in order and none after a failure: every map below
+     * the first failure is clustered, so which failure is reported does not
+     * depend on the timing */
+    while (!atomic_load(&mj->failed)) {
+        int g = atomic_fetch_add(&mj->next, 1);
+        if (g >= z->maps)
+            break;
+        btf_result r = cluster_map(z, g, mj->K, 1, &mj->errs[w]);
+        if (r != BTF_OK) {
+            mj->r[w] = r;
+            mj->failed_map[w] = g;
+            atomic_store(&mj->failed, 1);
+            break;
+        }
+        atomic_fetch_add(&mj->done, 1);
+        if (w == 0) { /* progress from the calling thread only */
+            z->steps_done = atomic_load(&mj->done);
+            report(z);
+        }
+    }
+    return mj->failed_map[w] >= 0;
+}
+
+static btf_result cluster_all_maps(cz *z, int K, btf_error *err) {
+    btf_result r;
+    if (z->maps < 2 || z->threads < 2) { /* one map: its passes take the threads */
+        for (int g = 0; g < z->maps; g++) {
+            if ((r = cluster_map(z, g, K, z->threads, err)) != BTF_OK)
+                return r;
+            z->steps_done++;
+            report(z);
+        }
+        return BTF_OK;
+    }
+    maps_job *mj = btf__calloc(&z->a, 1, sizeof *mj);
+    if (!mj)
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+    mj->z = z;
+    mj->K = K;
+    atomic_init(&mj->next, 0);
+    atomic_init(&mj->done, 0);
+    atomic_init(&mj->failed, 0);
+    int workers = z->threads < z->maps ? z->threads : z->maps;
+    r = BTF_OK;
+    if (btf__parallel_for(workers, maps_worker, mj) != 0) {
+        int first = -1;
+        for (int w = 0; w < workers; w++)
+            if (mj->failed_map[w] >= 0 && (first < 0 || mj->failed_map[w] < mj->failed_map[first]))
+                first = w;
+        r = mj->r[first];
+        if (err)
+            *err = mj->errs[first];
+    }
+    z->steps_done = z->maps;
+    report(z);
+    btf__free(&z->a, mj);
+    return r;
+}
+
 /* Clusters every index map, then sizes the codebooks to the largest map's entry count. */
 static btf_result cluster_maps(cz *z, int K, int *kmax, btf_error *err) {
-    btf_result r;
-    for (int g = 0; g < z->maps; g++) {
-        if ((r = cluster_map(z, g, K, err)) != BTF_OK)
-            return r;
-        z->steps_done++;
-        report(z);
-    }
+    btf_result r = cluster_all_maps(z, K, err);
+    if (r != BTF_OK)
+        return r;
     *kmax = 1;
     for (int g = 0; g < z->maps; g++)
         *kmax = z->map_k[g] > *kmax ? z->map_k[g] : *kmax;
@@ -1032,14 +1218,15 @@ static bool view_job_alloc(view_job *j, btf_allocator *a, int L, size_t N, int k
     j->ximg = dataset ? btf__calloc(a, images * N, sizeof(float)) : NULL;
     j->sums = btf__calloc(a, images * (size_t)kmax, sizeof(double));
     j->table = btf__calloc(a, (size_t)kmax * images, sizeof(float));
+    j->rtable = btf__calloc(a, (size_t)kmax * images, sizeof(float));
     j->img_abs = btf__calloc(a, (size_t)L * 3, sizeof(double));
     j->img_before = btf__calloc(a, (size_t)L * 3, sizeof(double));
     j->img_orig = btf__calloc(a, (size_t)L * 3, sizeof(double));
     j->img_refit = btf__calloc(a, (size_t)L * 3, sizeof(int));
     j->img_sq = btf__calloc(a, (size_t)L * 3, sizeof(double));
     j->img_orig_sq = btf__calloc(a, (size_t)L * 3, sizeof(double));
-    return j->yimg && (!dataset || j->ximg) && j->sums && j->table && j->img_abs && j->img_before &&
-           j->img_orig && j->img_refit && j->img_sq && j->img_orig_sq;
+    return j->yimg && (!dataset || j->ximg) && j->sums && j->table && j->rtable && j->img_abs &&
+           j->img_before && j->img_orig && j->img_refit && j->img_sq && j->img_orig_sq;
 }
 
 static void view_job_free(view_job *j, btf_allocator *a) {
@@ -1050,6 +1237,7 @@ static void view_job_free(view_job *j, btf_allocator *a) {
     if (j->linear)
         btf_linear_fitter_destroy(j->linear);
     btf__free(a, j->table);
+    btf__free(a, j->rtable);
     btf__free(a, j->yimg);
     btf__free(a, j->ximg);
     btf__free(a, j->sums);
@@ -1134,7 +1322,7 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     z.steps = z.maps + in->n_views;
     view_job *j = btf__calloc(&a, 1, sizeof *j);
     size_t *counts = NULL;
-    btf_view_data data = {0};
+    btf_view_data data[2] = {{0}, {0}};
     int kmax = 1;
     if (!z.map_k || !z.medoid || !j) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
@@ -1156,12 +1344,8 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
     totals tot = {0};
     btf_colour_score_init(&tot.colour, 0, 0, 0);
     btf_colour_score_init(&tot.colour_orig, 0, 0, 0);
-    for (int v = 0; v < in->n_views; v++) {
-        if ((r = refine_view(&z, v, &data, counts, j, &tot, err)) != BTF_OK)
-            goto fail;
-        z.steps_done++;
-        report(&z);
-    }
+    if ((r = refine_views(&z, j, counts, &tot, data, err)) != BTF_OK)
+        goto fail;
     fill_stats(in, &tmp, N, info->dataset != NULL, &tot, st);
     st->seconds_refine = now_s() - t1;
     st->seconds_total = now_s() - t0;
@@ -1173,7 +1357,8 @@ fail:
     view_job_free(j, &a);
     free_medoids(&z);
     btf__free(&a, counts);
-    btf_view_data_free(&data);
+    btf_view_data_free(&data[0]);
+    btf_view_data_free(&data[1]);
     return r;
 }
 
@@ -1225,6 +1410,76 @@ static btf_result check_input(const btf_material *in, const btf_compress_info *i
     return BTF_OK;
 }
 
+/* The search for the smallest K within the error budget (info->max_mae). */
+typedef struct k_search {
+    const btf_material *in;
+    const btf_compress_info *info;
+    int trials;
+    btf_material best;
+    btf_compress_stats best_st;
+} k_search;
+
+/* One trial with k entries; *fits: it meets the budget. The result becomes
+ * the best where it fits or where keep is set, else it is dropped. */
+static btf_result try_k(k_search *s, int k, bool keep, bool *fits, btf_error *err) {
+    btf_material cand;
+    btf_compress_stats cs;
+    double frac = 1.0 - pow(0.5, s->trials);
+    btf_result r = compress_once(s->in, s->info, k, frac, 0.5 * (1.0 - frac), &cand, &cs, err);
+    s->trials++;
+    if (r != BTF_OK)
+        return r;
+    *fits = cs.mae - cs.mae_uncompressed <= s->info->max_mae;
+    if (*fits || keep) {
+        btf_material_free(&s->best);
+        s->best = cand;
+        s->best_st = cs;
+    } else {
+        btf_material_free(&cand);
+    }
+    return BTF_OK;
+}
+
+/* Powers of two up to the first K that meets the budget (or the largest K),
+ * then three steps of bisection. */
+static btf_result search_k(const btf_material *in, const btf_compress_info *info, btf_material *out,
+                           btf_compress_stats *st, btf_error *err) {
+    size_t N = (size_t)in->width * (size_t)in->height;
+    int kmax = N < BTF_COMPRESS_MAX_CODEBOOK ? (int)N : BTF_COMPRESS_MAX_CODEBOOK;
+    int lo = 0, hi = 0;
+    k_search s = {.in = in, .info = info};
+    bool fits = false;
+    btf_result r;
+    for (int k = 8;; k = k * 2 > kmax ? kmax : k * 2) {
+        if ((r = try_k(&s, k, k == kmax, &fits, err)) != BTF_OK)
+            break;
+        if (fits || k == kmax) {
+            hi = k;
+            break;
+        }
+        lo = k;
+    }
+    for (int step = 0; r == BTF_OK && step < 3 && hi - lo > 1; step++) {
+        int k = (int)lround(sqrt((double)lo * (double)hi));
+        if (k <= lo || k >= hi)
+            k = (lo + hi) / 2;
+        if ((r = try_k(&s, k, false, &fits, err)) != BTF_OK)
+            break;
+        if (fits)
+            hi = k;
+        else
+            lo = k;
+    }
+    if (r != BTF_OK) {
+        btf_material_free(&s.best);
+        return r;
+    }
+    *out = s.best;
+    *st = s.best_st;
+    st->trials = s.trials;
+    return BTF_OK;
+}
+
 btf_result btf_material_compress(const btf_material *in, const btf_compress_info *info,
                                  btf_material *out, btf_error *err) {
     if (!out)
@@ -1239,59 +1494,7 @@ btf_result btf_material_compress(const btf_material *in, const btf_compress_info
         r = compress_once(in, info, info->codebook_size, 0.0, 1.0, out, &st, err);
         st.trials = 1;
     } else {
-        /* powers of two up to the first that meets the budget, then bisection */
-        size_t N = (size_t)in->width * (size_t)in->height;
-        int kmax = N < BTF_COMPRESS_MAX_CODEBOOK ? (int)N : BTF_COMPRESS_MAX_CODEBOOK;
-        int lo = 0, hi = 0, trials = 0;
-        btf_material best = {0};
-        btf_compress_stats best_st = {0};
-        for (int k = 8;; k = k * 2 > kmax ? kmax : k * 2) {
-            btf_material cand;
-            btf_compress_stats cs;
-            double frac = 1.0 - pow(0.5, trials);
-            r = compress_once(in, info, k, frac, 0.5 * (1.0 - frac), &cand, &cs, err);
-            trials++;
-            if (r != BTF_OK)
-                break;
-            double excess = cs.mae - cs.mae_uncompressed;
-            if (excess <= info->max_mae || k == kmax) {
-                btf_material_free(&best);
-                best = cand;
-                best_st = cs;
-                hi = k;
-                break;
-            }
-            btf_material_free(&cand);
-            lo = k;
-        }
-        for (int step = 0; r == BTF_OK && step < 3 && hi - lo > 1; step++) {
-            int k = (int)lround(sqrt((double)lo * (double)hi));
-            if (k <= lo || k >= hi)
-                k = (lo + hi) / 2;
-            btf_material cand;
-            btf_compress_stats cs;
-            double frac = 1.0 - pow(0.5, trials);
-            r = compress_once(in, info, k, frac, 0.5 * (1.0 - frac), &cand, &cs, err);
-            trials++;
-            if (r != BTF_OK)
-                break;
-            if (cs.mae - cs.mae_uncompressed <= info->max_mae) {
-                btf_material_free(&best);
-                best = cand;
-                best_st = cs;
-                hi = k;
-            } else {
-                btf_material_free(&cand);
-                lo = k;
-            }
-        }
-        if (r == BTF_OK) {
-            *out = best;
-            st = best_st;
-        } else {
-            btf_material_free(&best);
-        }
-        st.trials = trials;
+        r = search_k(in, info, out, &st, err);
     }
     if (r != BTF_OK) {
         memset(out, 0, sizeof *out);

@@ -1,6 +1,7 @@
 /* Error measures of a model against measured RGB samples beyond MAE and
  * PSNR: the colour score of btf_reference.h (btf_colour_score). */
 #include "btf/btf_reference.h"
+#include "reference/colour_internal.h"
 
 #include <math.h>
 #include <stdbool.h>
@@ -26,7 +27,10 @@ float btf_colour_luminance(const float rgb[3]) {
     return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2];
 }
 
-float btf_colour_angle_deg(const float a[3], const float b[3]) {
+/* The cosine of the angle between a and b, clamped to [-1, 1], into *cs, and
+ * 0; where it is not defined, the angle itself: 180 when a sum is not finite,
+ * 90 when either vector is zero. */
+static inline float colour_cos(const float a[3], const float b[3], double *cs) {
     double aa = 0, bb = 0, ab = 0;
     for (int c = 0; c < 3; c++) {
         aa += (double)a[c] * a[c];
@@ -37,14 +41,25 @@ float btf_colour_angle_deg(const float a[3], const float b[3]) {
         return 180.0f;
     if (!(aa > 0.0) || !(bb > 0.0))
         return 90.0f; /* no colour to compare with: as far as an orthogonal one */
-    double cs = ab / sqrt(aa * bb);
-    cs = cs > 1.0 ? 1.0 : cs < -1.0 ? -1.0 : cs;
+    double v = ab / sqrt(aa * bb);
+    *cs = v > 1.0 ? 1.0 : v < -1.0 ? -1.0 : v;
+    return 0.0f;
+}
+
+static inline float cos_to_deg(double cs) {
     return (float)(acos(cs) * (180.0 / 3.14159265358979323846));
 }
 
-float btf_colour_score_add(btf_colour_score *s, const float measured[3], const float modelled[3]) {
-    if (!s || !measured || !modelled)
-        return -1.0f;
+float btf_colour_angle_deg(const float a[3], const float b[3]) {
+    double cs = 1.0;
+    float special = colour_cos(a, b, &cs);
+    return special > 0.0f ? special : cos_to_deg(cs);
+}
+
+/* Everything btf_colour_score_add counts but the off-colour test; returns
+ * whether the sample is lit (then counted as such). */
+static inline bool add_sample(btf_colour_score *s, const float measured[3],
+                              const float modelled[3]) {
     bool first = s->samples == 0;
     s->samples++;
     bool finite = isfinite(modelled[0]) && isfinite(modelled[1]) && isfinite(modelled[2]);
@@ -62,12 +77,50 @@ float btf_colour_score_add(btf_colour_score *s, const float measured[3], const f
         first = false;
     }
     if (!(btf_colour_luminance(measured) > s->lit_luminance))
-        return -1.0f;
+        return false;
     s->lit++;
+    return true;
+}
+
+float btf_colour_score_add(btf_colour_score *s, const float measured[3], const float modelled[3]) {
+    if (!s || !measured || !modelled)
+        return -1.0f;
+    if (!add_sample(s, measured, modelled))
+        return -1.0f;
     float angle = btf_colour_angle_deg(measured, modelled);
     if (angle > s->angle_deg)
         s->off_colour++;
     return angle;
+}
+
+/* The angle is above angle_deg where the cosine is below cos(angle_deg)
+ * (acos decreases). 1e-6 of cosine is at least 5.7e-5 degrees, far more than
+ * the rounding of the angle to float (at most 7.7e-6 degrees below 180) or
+ * the error of cos and acos, so outside [lo, hi] the cosine decides what the
+ * angle would; inside, the angle is computed as btf_colour_angle_deg does. */
+void btf__colour_cut_init(btf__colour_cut *cut, const btf_colour_score *s) {
+    double c = cos((double)s->angle_deg * (3.14159265358979323846 / 180.0));
+    cut->lo = c - 1e-6;
+    cut->hi = c + 1e-6;
+}
+
+void btf__colour_score_add_cut(btf_colour_score *s, const btf__colour_cut *cut,
+                               const float measured[3], const float modelled[3]) {
+    if (!add_sample(s, measured, modelled))
+        return;
+    double cs = 1.0;
+    float special = colour_cos(measured, modelled, &cs);
+    bool off;
+    if (special > 0.0f)
+        off = special > s->angle_deg;
+    else if (cs < cut->lo)
+        off = true;
+    else if (cs > cut->hi)
+        off = false;
+    else
+        off = cos_to_deg(cs) > s->angle_deg;
+    if (off)
+        s->off_colour++;
 }
 
 void btf_colour_score_merge(btf_colour_score *into, const btf_colour_score *from) {
