@@ -2,9 +2,11 @@
  * materials: a mixture of a few distinct texel kinds, which a codebook of as
  * many entries must reproduce; the same bytes for any thread count; K = 1,
  * K >= texels (lossless), a constant material, shared index maps, the error
- * budget, the refusals, and the mip levels of index maps. */
+ * budget, the refusals, and the mip levels of index maps; the compressor's
+ * fast colour score (btf__colour_score_add_cut) against btf_colour_score_add. */
 #include "btf/btf_compress.h"
 #include "btf/btf_reference.h"
+#include "reference/colour_internal.h"
 #include "test_util.h"
 
 #include <math.h>
@@ -389,12 +391,89 @@ static void test_file_roundtrip(void **state) {
     teardown_fixture(&f);
 }
 
+/* One of the scores' fields differs: name it. */
+static void same_score(const btf_colour_score *a, const btf_colour_score *b) {
+    assert_int_equal(a->samples, b->samples);
+    assert_int_equal(a->lit, b->lit);
+    assert_int_equal(a->off_colour, b->off_colour);
+    assert_int_equal(a->values, b->values);
+    assert_int_equal(a->large_error, b->large_error);
+    assert_int_equal(a->non_finite, b->non_finite);
+    assert_true(a->max_modelled == b->max_modelled);
+    assert_true(a->max_measured == b->max_measured);
+}
+
+/* Samples spread over all angles, many within float rounding of the
+ * threshold, zero and non-finite modelled vectors, unlit ones: the cut gives
+ * the same counts as the angle for several thresholds. */
+static void test_colour_cut_same_score(void **state) {
+    (void)state;
+    const float thresholds[] = {0.0f /* default, 20 */, 1.0f, 20.0f, 45.5f, 90.0f, 179.9f, 180.0f};
+    const float inf = INFINITY;
+    for (size_t k = 0; k < sizeof thresholds / sizeof *thresholds; k++) {
+        btf_colour_score a, b;
+        btf_colour_score_init(&a, 0, thresholds[k], 0);
+        btf_colour_score_init(&b, 0, thresholds[k], 0);
+        btf__colour_cut cut;
+        btf__colour_cut_init(&cut, &b);
+        uint64_t s = 11 + k;
+        uint64_t near = 0;
+        for (int i = 0; i < 200000; i++) {
+            float meas[3], mod[3];
+            for (int c = 0; c < 3; c++)
+                meas[c] = (float)(0.02 + 0.5 * (rng_uniform(&s) + 1.0));
+            double u = rng_uniform(&s);
+            if (i % 4 == 0) {
+                /* the measured vector turned by the threshold angle, give or take
+                 * a few ulps of it, in a random plane */
+                double ang = (double)a.angle_deg * (3.14159265358979323846 / 180.0) *
+                             (1.0 + 1e-7 * (double)(i % 41 - 20));
+                double r[3] = {rng_uniform(&s), rng_uniform(&s), rng_uniform(&s)};
+                double mm = 0, mr = 0;
+                for (int c = 0; c < 3; c++) {
+                    mm += (double)meas[c] * meas[c];
+                    mr += (double)meas[c] * r[c];
+                }
+                double p[3], pp = 0;
+                for (int c = 0; c < 3; c++) {
+                    p[c] = r[c] - mr / mm * meas[c];
+                    pp += p[c] * p[c];
+                }
+                for (int c = 0; c < 3; c++)
+                    mod[c] = (float)(cos(ang) * meas[c] + sin(ang) * sqrt(mm / pp) * p[c]);
+                near++;
+            } else {
+                for (int c = 0; c < 3; c++)
+                    mod[c] = (float)(meas[c] * (1.0 + 4.0 * u * (rng_uniform(&s) - 0.5)));
+            }
+            if (i % 97 == 0)
+                mod[i % 3] = i % 2 ? inf : NAN;
+            if (i % 89 == 0)
+                mod[0] = mod[1] = mod[2] = 0.0f;
+            if (i % 7 == 0)
+                meas[0] = meas[1] = meas[2] = 0.01f; /* unlit */
+            btf_colour_score_add(&a, meas, mod);
+            btf__colour_score_add_cut(&b, &cut, meas, mod);
+        }
+        same_score(&a, &b);
+        /* the test covers both sides of the threshold */
+        assert_true(a.off_colour > 0 || a.angle_deg >= 180.0f);
+        assert_true(a.off_colour < a.lit);
+        assert_true(near > 0);
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_kinds_recovered), cmocka_unit_test(test_threads_same_bytes),
-        cmocka_unit_test(test_k1_and_lossless), cmocka_unit_test(test_constant),
-        cmocka_unit_test(test_budget),          cmocka_unit_test(test_refusals),
-        cmocka_unit_test(test_index_mip),       cmocka_unit_test(test_file_roundtrip),
+        cmocka_unit_test(test_kinds_recovered),
+        cmocka_unit_test(test_threads_same_bytes),
+        cmocka_unit_test(test_k1_and_lossless),
+        cmocka_unit_test(test_constant),
+        cmocka_unit_test(test_budget),
+        cmocka_unit_test(test_refusals),
+        cmocka_unit_test(test_index_mip),
+        cmocka_unit_test(test_file_roundtrip),
+        cmocka_unit_test(test_colour_cut_same_score),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -166,60 +166,68 @@ static double dist2d(const float *a, const double *b, int d) {
     return s;
 }
 
-/* mean and squared error of the members perm[start .. start + count) */
-static double range_stats(const float *z, int d, const int *perm, size_t count, double *mean) {
+/* The members of a cluster: their texels and, in the same order, their
+ * projected features (row i at x + i * d), kept side by side so that the
+ * passes over a cluster read memory in order. */
+typedef struct cluster_rows {
+    int *perm;
+    float *x;
+} cluster_rows;
+
+/* mean and squared error of the count members */
+static double range_stats(const float *x, int d, size_t count, double *mean) {
     for (int k = 0; k < d; k++)
         mean[k] = 0.0;
     for (size_t i = 0; i < count; i++)
         for (int k = 0; k < d; k++)
-            mean[k] += z[(size_t)perm[i] * d + k];
+            mean[k] += x[i * d + k];
     for (int k = 0; k < d; k++)
         mean[k] /= (double)count;
     double sse = 0.0;
     for (size_t i = 0; i < count; i++)
-        sse += dist2d(z + (size_t)perm[i] * d, mean, d);
+        sse += dist2d(x + i * d, mean, d);
     return sse;
 }
 
-/* Splits perm[0 .. count) in place into two non-empty halves by 2-means;
- * returns the size of the first, or 0 when the members cannot be told apart. */
-static size_t split_range(const float *z, int d, int *perm, int *tmp, unsigned char *side,
+/* The member farthest from p (the first of equals; `at` where none is
+ * farther than -1). */
+static size_t farthest(const float *x, int d, size_t count, const float *p, size_t at,
+                       double *best) {
+    *best = -1.0;
+    for (size_t i = 0; i < count; i++) {
+        double e = dist2(x + i * d, p, d);
+        if (e > *best) {
+            *best = e;
+            at = i;
+        }
+    }
+    return at;
+}
+
+/* Splits the count members m in place into two non-empty halves by 2-means
+ * (tmp: room for as many); returns the size of the first, or 0 when the
+ * members cannot be told apart. */
+static size_t split_range(cluster_rows m, cluster_rows tmp, int d, unsigned char *side,
                           size_t count, uint64_t seed) {
+    const float *x = m.x;
     uint64_t s = btf__cz_mix(seed);
     size_t r = (size_t)(s % count);
-    const float *pr = z + (size_t)perm[r] * d;
-    size_t ia = r;
-    double best = -1.0;
-    for (size_t i = 0; i < count; i++) {
-        double e = dist2(z + (size_t)perm[i] * d, pr, d);
-        if (e > best) {
-            best = e;
-            ia = i;
-        }
-    }
-    size_t ib = ia;
-    best = -1.0;
-    const float *pa = z + (size_t)perm[ia] * d;
-    for (size_t i = 0; i < count; i++) {
-        double e = dist2(z + (size_t)perm[i] * d, pa, d);
-        if (e > best) {
-            best = e;
-            ib = i;
-        }
-    }
+    double best;
+    size_t ia = farthest(x, d, count, x + r * d, r, &best);
+    size_t ib = farthest(x, d, count, x + ia * d, ia, &best);
     if (!(best > 0.0))
         return 0;
     double ca[BTF__CZ_DIMS], cb[BTF__CZ_DIMS];
     for (int k = 0; k < d; k++) {
-        ca[k] = z[(size_t)perm[ia] * d + k];
-        cb[k] = z[(size_t)perm[ib] * d + k];
+        ca[k] = x[ia * d + k];
+        cb[k] = x[ib * d + k];
     }
     size_t na = 0;
     for (int it = 0; it < SPLIT_ITERATIONS; it++) {
         double sa[BTF__CZ_DIMS] = {0}, sb[BTF__CZ_DIMS] = {0};
         size_t nna = 0, changed = 0;
         for (size_t i = 0; i < count; i++) {
-            const float *p = z + (size_t)perm[i] * d;
+            const float *p = x + i * d;
             unsigned char to = dist2d(p, ca, d) <= dist2d(p, cb, d) ? 0 : 1;
             if (it == 0 || to != side[i])
                 changed++;
@@ -241,9 +249,13 @@ static size_t split_range(const float *z, int d, int *perm, int *tmp, unsigned c
     }
     /* stable partition by side */
     size_t ja = 0, jb = na;
-    for (size_t i = 0; i < count; i++)
-        tmp[side[i] ? jb++ : ja++] = perm[i];
-    memcpy(perm, tmp, count * sizeof *perm);
+    for (size_t i = 0; i < count; i++) {
+        size_t to = side[i] ? jb++ : ja++;
+        tmp.perm[to] = m.perm[i];
+        memcpy(tmp.x + to * d, x + i * d, (size_t)d * sizeof *x);
+    }
+    memcpy(m.perm, tmp.perm, count * sizeof *m.perm);
+    memcpy(m.x, tmp.x, count * (size_t)d * sizeof *m.x);
     return na;
 }
 
@@ -287,6 +299,7 @@ typedef struct map_work {
     int threads; /* of its parallel passes */
     btf__cz_features f;
     float *zz;           /* N x dims: projected features */
+    float *zp, *ztmp;    /* N x dims: zz in the order of perm, and room for a partition */
     int *perm;           /* N: texels, grouped by cluster */
     int *tmp;            /* N */
     int *assign;         /* N: cluster of each texel */
@@ -305,6 +318,8 @@ typedef struct map_work {
 static bool map_work_alloc(cz *z, map_work *w) {
     size_t N = z->N, K = (size_t)w->K, dims = (size_t)w->dims;
     w->zz = btf__calloc(&z->a, N * dims, sizeof(float));
+    w->zp = btf__calloc(&z->a, N * dims, sizeof(float));
+    w->ztmp = btf__calloc(&z->a, N * dims, sizeof(float));
     w->perm = btf__calloc(&z->a, N, sizeof(int));
     w->tmp = btf__calloc(&z->a, N, sizeof(int));
     w->assign = btf__calloc(&z->a, N, sizeof(int));
@@ -317,12 +332,14 @@ static bool map_work_alloc(cz *z, map_work *w) {
     w->remap_id = btf__calloc(&z->a, K, sizeof(int));
     w->medoid = btf__calloc(&z->a, K, sizeof(int));
     w->mbest = btf__calloc(&z->a, K, sizeof(double));
-    return w->zz && w->perm && w->tmp && w->assign && w->side && w->cl && w->hitem && w->cent &&
-           w->sums && w->counts && w->remap_id && w->medoid && w->mbest;
+    return w->zz && w->zp && w->ztmp && w->perm && w->tmp && w->assign && w->side && w->cl &&
+           w->hitem && w->cent && w->sums && w->counts && w->remap_id && w->medoid && w->mbest;
 }
 
 static void map_work_free(cz *z, map_work *w) {
     btf__free(&z->a, w->zz);
+    btf__free(&z->a, w->zp);
+    btf__free(&z->a, w->ztmp);
     btf__free(&z->a, w->perm);
     btf__free(&z->a, w->tmp);
     btf__free(&z->a, w->assign);
@@ -363,6 +380,11 @@ static void queue_cluster(heap *h, cluster *cl, int c) {
         heap_push(h, c);
 }
 
+/* The members perm[start ..] of cluster c, with their features. */
+static cluster_rows cluster_members(const map_work *w, size_t start) {
+    return (cluster_rows){w->perm + start, w->zp + start * (size_t)w->dims};
+}
+
 /* Splits the cluster of largest SSE until K clusters; fills w->assign, returns their count. */
 static int tree_split(cz *z, map_work *w) {
     size_t N = z->N;
@@ -370,11 +392,13 @@ static int tree_split(cz *z, map_work *w) {
     cluster *cl = w->cl;
     for (size_t t = 0; t < N; t++)
         w->perm[t] = (int)t;
+    memcpy(w->zp, w->zz, N * (size_t)dims * sizeof *w->zp);
+    cluster_rows tmp = {w->tmp, w->ztmp};
     double cm[BTF__CZ_DIMS];
     int nc = 1;
     cl[0].start = 0;
     cl[0].count = N;
-    cl[0].sse = range_stats(w->zz, dims, w->perm, N, cm);
+    cl[0].sse = range_stats(w->zp, dims, N, cm);
     if (!(cl[0].sse > 0.0) || N < 2)
         cl[0].sse = -1.0;
     heap h = {w->hitem, 0, cl};
@@ -383,7 +407,7 @@ static int tree_split(cz *z, map_work *w) {
     while (nc < w->K && h.n > 0) {
         int c = heap_pop(&h);
         size_t na =
-            split_range(w->zz, dims, w->perm + cl[c].start, w->tmp, w->side, cl[c].count,
+            split_range(cluster_members(w, cl[c].start), tmp, dims, w->side, cl[c].count,
                         z->info->seed * 0x100000001b3ull + (uint64_t)w->g * 65537u + (uint64_t)c);
         if (na == 0) {
             cl[c].sse = -1.0;
@@ -393,8 +417,8 @@ static int tree_split(cz *z, map_work *w) {
         cl[c2].start = cl[c].start + na;
         cl[c2].count = cl[c].count - na;
         cl[c].count = na;
-        cl[c].sse = range_stats(w->zz, dims, w->perm + cl[c].start, cl[c].count, cm);
-        cl[c2].sse = range_stats(w->zz, dims, w->perm + cl[c2].start, cl[c2].count, cm);
+        cl[c].sse = range_stats(cluster_members(w, cl[c].start).x, dims, cl[c].count, cm);
+        cl[c2].sse = range_stats(cluster_members(w, cl[c2].start).x, dims, cl[c2].count, cm);
         queue_cluster(&h, cl, c);
         queue_cluster(&h, cl, c2);
     }
