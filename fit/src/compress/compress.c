@@ -868,20 +868,27 @@ static int colour_worker(void *ctx, int w, int n) {
     const size_t N = j->z->N, K = (size_t)j->K;
     size_t b, e;
     btf__parallel_range((size_t)j->z->in->n_lights, w, n, &b, &e);
+    float *zq = btf__calloc(&j->z->a, 3 * N, sizeof(float));
+    if (!zq) {
+        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
+        return 1;
+    }
     btf__colour_cut cut;
     btf__colour_cut_init(&cut, &j->colour[0][w]);
-    const uint16_t *idx = j->idx;
     for (size_t l = b; l < e; l++) {
         const float *x = j->ximg + l * 3 * N, *mo = j->yimg + l * 3 * N;
-        const float *rt = j->rtable + l * 3 * K;
-        for (size_t t = 0; t < N; t++) {
-            const float meas[3] = {x[t], x[N + t], x[2 * N + t]};
-            const float zq[3] = {rt[idx[t]], rt[K + idx[t]], rt[2 * K + idx[t]]};
-            const float orig[3] = {mo[t], mo[N + t], mo[2 * N + t]};
-            btf__colour_score_add_cut(&j->colour[0][w], &cut, meas, zq);
-            btf__colour_score_add_cut(&j->colour[1][w], &cut, meas, orig);
+        for (size_t c = 0; c < 3; c++) {
+            const float *rt = j->rtable + (l * 3 + c) * K;
+            for (size_t t = 0; t < N; t++)
+                zq[c * N + t] = rt[j->idx[t]];
         }
+        const float *const meas[3] = {x, x + N, x + 2 * N};
+        const float *const quant[3] = {zq, zq + N, zq + 2 * N};
+        const float *const orig[3] = {mo, mo + N, mo + 2 * N};
+        btf__colour_score_add_planes(&j->colour[0][w], &cut, meas, quant, N);
+        btf__colour_score_add_planes(&j->colour[1][w], &cut, meas, orig, N);
     }
+    btf__free(&j->z->a, zq);
     return 0;
 }
 
@@ -980,7 +987,10 @@ static btf_result refine_view(cz *z, int v, const btf_view_data *data, size_t *c
             btf_colour_score_init(&j->colour[0][w], 0, 0, 0);
             btf_colour_score_init(&j->colour[1][w], 0, 0, 0);
         }
-        btf__parallel_for(z->threads, colour_worker, j);
+        if (btf__parallel_for(z->threads, colour_worker, j) != 0) {
+            first_error(j, err);
+            return BTF_ERROR_OUT_OF_MEMORY;
+        }
         for (int w = 0; w < z->threads; w++) {
             btf_colour_score_merge(&tot->colour, &j->colour[0][w]);
             btf_colour_score_merge(&tot->colour_orig, &j->colour[1][w]);

@@ -27,10 +27,7 @@ float btf_colour_luminance(const float rgb[3]) {
     return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2];
 }
 
-/* The cosine of the angle between a and b, clamped to [-1, 1], into *cs, and
- * 0; where it is not defined, the angle itself: 180 when a sum is not finite,
- * 90 when either vector is zero. */
-static inline float colour_cos(const float a[3], const float b[3], double *cs) {
+float btf_colour_angle_deg(const float a[3], const float b[3]) {
     double aa = 0, bb = 0, ab = 0;
     for (int c = 0; c < 3; c++) {
         aa += (double)a[c] * a[c];
@@ -41,19 +38,9 @@ static inline float colour_cos(const float a[3], const float b[3], double *cs) {
         return 180.0f;
     if (!(aa > 0.0) || !(bb > 0.0))
         return 90.0f; /* no colour to compare with: as far as an orthogonal one */
-    double v = ab / sqrt(aa * bb);
-    *cs = v > 1.0 ? 1.0 : v < -1.0 ? -1.0 : v;
-    return 0.0f;
-}
-
-static inline float cos_to_deg(double cs) {
+    double cs = ab / sqrt(aa * bb);
+    cs = cs > 1.0 ? 1.0 : cs < -1.0 ? -1.0 : cs;
     return (float)(acos(cs) * (180.0 / 3.14159265358979323846));
-}
-
-float btf_colour_angle_deg(const float a[3], const float b[3]) {
-    double cs = 1.0;
-    float special = colour_cos(a, b, &cs);
-    return special > 0.0f ? special : cos_to_deg(cs);
 }
 
 /* Everything btf_colour_score_add counts but the off-colour test; returns
@@ -97,30 +84,53 @@ float btf_colour_score_add(btf_colour_score *s, const float measured[3], const f
  * (acos decreases). 1e-6 of cosine is at least 5.7e-5 degrees, far more than
  * the rounding of the angle to float (at most 7.7e-6 degrees below 180) or
  * the error of cos and acos, so outside [lo, hi] the cosine decides what the
- * angle would; inside, the angle is computed as btf_colour_angle_deg does. */
+ * angle would; inside, the angle is computed as btf_colour_angle_deg does.
+ * The cosine is compared squared with its sign, c |c| (increasing), as
+ * ab |ab| against lo |lo| aa bb: no square root, no division; the products'
+ * rounding (1e-16 relative) is far inside the band. */
 void btf__colour_cut_init(btf__colour_cut *cut, const btf_colour_score *s) {
     double c = cos((double)s->angle_deg * (3.14159265358979323846 / 180.0));
     cut->lo = c - 1e-6;
     cut->hi = c + 1e-6;
+    cut->lo2 = cut->lo * fabs(cut->lo);
+    cut->hi2 = cut->hi * fabs(cut->hi);
+}
+
+/* Whether a lit sample is off colour, as btf_colour_score_add decides. */
+static inline bool off_colour(const btf_colour_score *s, const btf__colour_cut *cut,
+                              const float a[3], const float b[3]) {
+    double aa = 0, bb = 0, ab = 0;
+    for (int c = 0; c < 3; c++) {
+        aa += (double)a[c] * a[c];
+        bb += (double)b[c] * b[c];
+        ab += (double)a[c] * b[c];
+    }
+    double p = aa * bb, q = ab * fabs(ab);
+    /* zero, huge, tiny or non-finite vectors: the angle itself */
+    if (isfinite(ab) && p > 1e-280 && p < 1e280) {
+        if (q < cut->lo2 * p)
+            return true;
+        if (q > cut->hi2 * p)
+            return false;
+    }
+    return btf_colour_angle_deg(a, b) > s->angle_deg;
 }
 
 void btf__colour_score_add_cut(btf_colour_score *s, const btf__colour_cut *cut,
                                const float measured[3], const float modelled[3]) {
-    if (!add_sample(s, measured, modelled))
-        return;
-    double cs = 1.0;
-    float special = colour_cos(measured, modelled, &cs);
-    bool off;
-    if (special > 0.0f)
-        off = special > s->angle_deg;
-    else if (cs < cut->lo)
-        off = true;
-    else if (cs > cut->hi)
-        off = false;
-    else
-        off = cos_to_deg(cs) > s->angle_deg;
-    if (off)
+    if (add_sample(s, measured, modelled) && off_colour(s, cut, measured, modelled))
         s->off_colour++;
+}
+
+void btf__colour_score_add_planes(btf_colour_score *s, const btf__colour_cut *cut,
+                                  const float *const measured[3], const float *const modelled[3],
+                                  size_t n) {
+    for (size_t t = 0; t < n; t++) {
+        const float m[3] = {measured[0][t], measured[1][t], measured[2][t]};
+        const float y[3] = {modelled[0][t], modelled[1][t], modelled[2][t]};
+        if (add_sample(s, m, y) && off_colour(s, cut, m, y))
+            s->off_colour++;
+    }
 }
 
 void btf_colour_score_merge(btf_colour_score *into, const btf_colour_score *from) {
