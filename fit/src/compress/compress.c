@@ -732,6 +732,27 @@ static int table_worker(void *ctx, int w, int n) {
     return 0;
 }
 
+typedef float cz_v4f __attribute__((vector_size(16)));
+typedef int cz_v4i __attribute__((vector_size(16)));
+
+/* btf_remap_eval on four values: its float operations in its order (the
+ * same bits), SSE2 on x86-64. */
+static inline cz_v4f remap_eval4(const float *coeffs, int degree, float lo, float span, cz_v4f y) {
+    const cz_v4f zero = {0.0f, 0.0f, 0.0f, 0.0f}, one = {1.0f, 1.0f, 1.0f, 1.0f};
+    const cz_v4f vlo = {lo, lo, lo, lo}, vspan = {span, span, span, span};
+    cz_v4f s = (y - vlo) / vspan;
+    s = (cz_v4f)((cz_v4i)s & (s > zero)); /* NaN and s <= 0: 0 */
+    cz_v4i big = s > one;
+    s = (cz_v4f)(((cz_v4i)s & ~big) | ((cz_v4i)one & big));
+    const float top = coeffs[degree];
+    cz_v4f v = {top, top, top, top};
+    for (int j = degree - 1; j >= 0; j--) {
+        const float cj = coeffs[j];
+        v = v * s + (cz_v4f){cj, cj, cj, cj};
+    }
+    return v;
+}
+
 /* out[t] = btf__cz_remap(m, view, l, c, in[t]) for t < n (in == out allowed),
  * the image's coefficients looked up once. */
 static void remap_values(const btf_material *m, int view, int l, int c, const float *in, float *out,
@@ -741,11 +762,19 @@ static void remap_values(const btf_material *m, int view, int l, int c, const fl
             memcpy(out, in, n * sizeof *out);
         return;
     }
-    size_t i = btf_material_image_index(m, view, l, c);
-    const float *coeffs = m->poly + i * (size_t)(m->poly_degree + 1);
+    size_t i = btf_material_image_index(m, view, l, c), t = 0;
+    const int D = m->poly_degree;
+    const float *coeffs = m->poly + i * (size_t)(D + 1);
     float lo = m->poly_range[2 * i], hi = m->poly_range[2 * i + 1];
-    for (size_t t = 0; t < n; t++)
-        out[t] = btf_remap_eval(coeffs, m->poly_degree, lo, hi, in[t]);
+    if (hi > lo)
+        for (; t + 4 <= n; t += 4) {
+            cz_v4f y;
+            memcpy(&y, in + t, sizeof y);
+            y = remap_eval4(coeffs, D, lo, hi - lo, y);
+            memcpy(out + t, &y, sizeof y);
+        }
+    for (; t < n; t++)
+        out[t] = btf_remap_eval(coeffs, D, lo, hi, in[t]);
 }
 
 /* Image im's quantised values Y and target X, the uncompressed material's
