@@ -174,6 +174,34 @@ typedef struct cluster_rows {
     float *x;
 } cluster_rows;
 
+/* dist2d of rows i0, i0 + 1, ... (at most four, below count; row i at
+ * x + i * d) to c, into out; returns how many. Four rows are four
+ * independent sums, each in dist2d's order (the same bits). */
+static size_t dist2d_rows(const float *x, int d, size_t count, size_t i0, const double *c,
+                          double out[4]) {
+    if (count - i0 < 4) {
+        for (size_t i = i0; i < count; i++)
+            out[i - i0] = dist2d(x + i * d, c, d);
+        return count - i0;
+    }
+    const float *x0 = x + i0 * d, *x1 = x0 + d, *x2 = x1 + d, *x3 = x2 + d;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    for (int k = 0; k < d; k++) {
+        double ck = c[k];
+        double e0 = (double)x0[k] - ck, e1 = (double)x1[k] - ck;
+        double e2 = (double)x2[k] - ck, e3 = (double)x3[k] - ck;
+        s0 += e0 * e0;
+        s1 += e1 * e1;
+        s2 += e2 * e2;
+        s3 += e3 * e3;
+    }
+    out[0] = s0;
+    out[1] = s1;
+    out[2] = s2;
+    out[3] = s3;
+    return 4;
+}
+
 /* mean and squared error of the count members */
 static double range_stats(const float *x, int d, size_t count, double *mean) {
     for (int k = 0; k < d; k++)
@@ -183,23 +211,31 @@ static double range_stats(const float *x, int d, size_t count, double *mean) {
             mean[k] += x[i * d + k];
     for (int k = 0; k < d; k++)
         mean[k] /= (double)count;
-    double sse = 0.0;
-    for (size_t i = 0; i < count; i++)
-        sse += dist2d(x + i * d, mean, d);
+    double sse = 0.0, e[4];
+    for (size_t i = 0; i < count;) {
+        size_t nb = dist2d_rows(x, d, count, i, mean, e);
+        for (size_t q = 0; q < nb; q++)
+            sse += e[q];
+        i += nb;
+    }
     return sse;
 }
 
 /* The member farthest from p (the first of equals; `at` where none is
- * farther than -1). */
+ * farther than -1); dist2 is dist2d against p in double. */
 static size_t farthest(const float *x, int d, size_t count, const float *p, size_t at,
                        double *best) {
+    double pd[BTF__CZ_DIMS], e[4];
+    for (int k = 0; k < d; k++)
+        pd[k] = (double)p[k];
     *best = -1.0;
-    for (size_t i = 0; i < count; i++) {
-        double e = dist2(x + i * d, p, d);
-        if (e > *best) {
-            *best = e;
-            at = i;
-        }
+    for (size_t i = 0; i < count;) {
+        size_t nb = dist2d_rows(x, d, count, i, pd, e);
+        for (size_t q = 0; q < nb; q++, i++)
+            if (e[q] > *best) {
+                *best = e[q];
+                at = i;
+            }
     }
     return at;
 }
@@ -226,16 +262,21 @@ static size_t split_range(cluster_rows m, cluster_rows tmp, int d, unsigned char
     for (int it = 0; it < SPLIT_ITERATIONS; it++) {
         double sa[BTF__CZ_DIMS] = {0}, sb[BTF__CZ_DIMS] = {0};
         size_t nna = 0, changed = 0;
-        for (size_t i = 0; i < count; i++) {
-            const float *p = x + i * d;
-            unsigned char to = dist2d(p, ca, d) <= dist2d(p, cb, d) ? 0 : 1;
-            if (it == 0 || to != side[i])
-                changed++;
-            side[i] = to;
-            double *acc = to ? sb : sa;
-            for (int k = 0; k < d; k++)
-                acc[k] += p[k];
-            nna += !to;
+        for (size_t i = 0; i < count;) {
+            double ea[4], eb[4];
+            size_t nb = dist2d_rows(x, d, count, i, ca, ea);
+            dist2d_rows(x, d, count, i, cb, eb);
+            for (size_t q = 0; q < nb; q++, i++) {
+                const float *p = x + i * d;
+                unsigned char to = ea[q] <= eb[q] ? 0 : 1;
+                if (it == 0 || to != side[i])
+                    changed++;
+                side[i] = to;
+                double *acc = to ? sb : sa;
+                for (int k = 0; k < d; k++)
+                    acc[k] += p[k];
+                nna += !to;
+            }
         }
         na = nna;
         if (na == 0 || na == count)
