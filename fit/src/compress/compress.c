@@ -67,7 +67,8 @@ static const float *texel_params_fn(const void *ctx, int view, int channel) {
 typedef struct project_job {
     const btf_material *m;
     const btf__cz_features *f;
-    const double *mean, *basis;
+    const double *mean;
+    const double *basis_t; /* count x dims: the components, transposed */
     int dims;
     size_t N;
     float *z; /* N x dims */
@@ -85,13 +86,15 @@ static int project_worker(void *ctx, int w, int n) {
         for (int k = 0; k < j->f->count; k++)
             if (!isfinite(feat[k]))
                 return 1;
-        for (int d = 0; d < j->dims; d++) {
-            const double *q = j->basis + (size_t)d * j->f->count;
-            double s = 0.0;
-            for (int k = 0; k < j->f->count; k++)
-                s += q[k] * (feat[k] - j->mean[k]);
-            j->z[t * (size_t)j->dims + d] = (float)s;
+        /* the components' sums side by side, each over k in order */
+        double s[BTF__CZ_DIMS] = {0};
+        for (int k = 0; k < j->f->count; k++) {
+            double x = feat[k] - j->mean[k];
+            for (int d = 0; d < j->dims; d++)
+                s[d] += j->basis_t[(size_t)k * BTF__CZ_DIMS + d] * x;
         }
+        for (int d = 0; d < j->dims; d++)
+            j->z[t * (size_t)j->dims + d] = (float)s[d];
     }
     return 0;
 }
@@ -406,7 +409,11 @@ static btf_result project_map(cz *z, map_work *w, float *sample, size_t stride, 
         btf__cz_features_eval(m, &w->f, texel_params_fn, &tc, sample + i * (size_t)w->f.count);
     }
     btf__cz_pca(sample, NULL, ns, w->f.count, w->dims, z->info->seed + (uint64_t)w->g, mean, basis);
-    project_job pj = {m, &w->f, mean, basis, w->dims, z->N, w->zz, 0};
+    double basis_t[BTF__CZ_MAX_FEATURES * BTF__CZ_DIMS];
+    for (int d = 0; d < w->dims; d++)
+        for (int k = 0; k < w->f.count; k++)
+            basis_t[(size_t)k * BTF__CZ_DIMS + d] = basis[(size_t)d * w->f.count + k];
+    project_job pj = {m, &w->f, mean, basis_t, w->dims, z->N, w->zz, 0};
     if (btf__parallel_for(w->threads, project_worker, &pj) != 0)
         return btf__fail(err, BTF_ERROR_BAD_VALUE,
                          "compress: a parameter of views %d to %d is not finite", v0, v0 + nv - 1);
