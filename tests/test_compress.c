@@ -403,13 +403,19 @@ static void same_score(const btf_colour_score *a, const btf_colour_score *b) {
     assert_true(a->max_measured == b->max_measured);
 }
 
+#define SAMPLES 200000
+
 /* Samples spread over all angles, many within float rounding of the
- * threshold, zero and non-finite modelled vectors, unlit ones: the cut gives
- * the same counts as the angle for several thresholds. */
+ * threshold, zero and non-finite modelled vectors, unlit ones: the cut (one
+ * sample at a time and on planes) gives the same counts as the angle for
+ * several thresholds. */
 static void test_colour_cut_same_score(void **state) {
     (void)state;
     const float thresholds[] = {0.0f /* default, 20 */, 1.0f, 20.0f, 45.5f, 90.0f, 179.9f, 180.0f};
     const float inf = INFINITY;
+    float *pm = malloc(3 * SAMPLES * sizeof(float)), *py = malloc(3 * SAMPLES * sizeof(float));
+    assert_non_null(pm);
+    assert_non_null(py);
     for (size_t k = 0; k < sizeof thresholds / sizeof *thresholds; k++) {
         btf_colour_score a, b;
         btf_colour_score_init(&a, 0, thresholds[k], 0);
@@ -418,7 +424,7 @@ static void test_colour_cut_same_score(void **state) {
         btf__colour_cut_init(&cut, &b);
         uint64_t s = 11 + k;
         uint64_t near = 0;
-        for (int i = 0; i < 200000; i++) {
+        for (int i = 0; i < SAMPLES; i++) {
             float meas[3], mod[3];
             for (int c = 0; c < 3; c++)
                 meas[c] = (float)(0.02 + 0.5 * (rng_uniform(&s) + 1.0));
@@ -454,12 +460,59 @@ static void test_colour_cut_same_score(void **state) {
                 meas[0] = meas[1] = meas[2] = 0.01f; /* unlit */
             btf_colour_score_add(&a, meas, mod);
             btf__colour_score_add_cut(&b, &cut, meas, mod);
+            for (int c = 0; c < 3; c++) {
+                pm[c * SAMPLES + i] = meas[c];
+                py[c * SAMPLES + i] = mod[c];
+            }
         }
         same_score(&a, &b);
+        /* the planes, in pieces: the first sample alone, then across chunks */
+        btf_colour_score p;
+        btf_colour_score_init(&p, 0, thresholds[k], 0);
+        const size_t cuts[] = {0, 1, 1500, 77777, SAMPLES};
+        for (int q = 0; q + 1 < 5; q++) {
+            const float *const m3[3] = {pm + cuts[q], pm + SAMPLES + cuts[q],
+                                        pm + 2 * SAMPLES + cuts[q]};
+            const float *const y3[3] = {py + cuts[q], py + SAMPLES + cuts[q],
+                                        py + 2 * SAMPLES + cuts[q]};
+            btf__colour_score_add_planes(&p, &cut, m3, y3, cuts[q + 1] - cuts[q]);
+        }
+        same_score(&a, &p);
         /* the test covers both sides of the threshold */
         assert_true(a.off_colour > 0 || a.angle_deg >= 180.0f);
         assert_true(a.off_colour < a.lit);
         assert_true(near > 0);
+    }
+    free(pm);
+    free(py);
+    /* maxima of zeros of both signs and negative values: the first zero in
+     * order is kept, as a strict > keeps it */
+    for (int sign = 0; sign < 2; sign++) {
+        float zm[3][40], zy[3][40];
+        for (int i = 0; i < 40; i++)
+            for (int c = 0; c < 3; c++) {
+                zm[c][i] = i % 5 == 0 && i > 0 ? (sign ? -0.0f : 0.0f) : -0.5f;
+                zy[c][i] = i == 10 + c ? (sign ? 0.0f : -0.0f)
+                           : i > 20    ? (sign ? -0.0f : 0.0f)
+                           : i == 0    ? -1.0f
+                                       : -(float)i;
+            }
+        btf_colour_score a, p;
+        btf_colour_score_init(&a, 0, 0, 0);
+        btf_colour_score_init(&p, 0, 0, 0);
+        btf__colour_cut cut;
+        btf__colour_cut_init(&cut, &p);
+        for (int i = 0; i < 40; i++) {
+            const float m[3] = {zm[0][i], zm[1][i], zm[2][i]},
+                        y[3] = {zy[0][i], zy[1][i], zy[2][i]};
+            btf_colour_score_add(&a, m, y);
+        }
+        const float *const m3[3] = {zm[0], zm[1], zm[2]}, *const y3[3] = {zy[0], zy[1], zy[2]};
+        btf__colour_score_add_planes(&p, &cut, m3, y3, 40);
+        same_score(&a, &p);
+        assert_true(a.max_modelled == 0.0 && (signbit(a.max_modelled) != 0) == !sign);
+        assert_int_equal(signbit(a.max_modelled) != 0, signbit(p.max_modelled) != 0);
+        assert_int_equal(signbit(a.max_measured) != 0, signbit(p.max_measured) != 0);
     }
 }
 
