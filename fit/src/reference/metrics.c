@@ -97,9 +97,9 @@ void btf__colour_cut_init(btf__colour_cut *cut, const btf_colour_score *s) {
     cut->hi2 = cut->hi * fabs(cut->hi);
 }
 
-/* Whether a lit sample is off colour, as btf_colour_score_add decides. */
-static inline bool off_colour(const btf_colour_score *s, const btf__colour_cut *cut,
-                              const float a[3], const float b[3]) {
+/* The cut's verdict on a sample: 1 off colour, 0 not, -1 open (the angle
+ * decides). */
+static inline int cut_verdict(const btf__colour_cut *cut, const float a[3], const float b[3]) {
     double aa = 0, bb = 0, ab = 0;
     for (int c = 0; c < 3; c++) {
         aa += (double)a[c] * a[c];
@@ -107,14 +107,17 @@ static inline bool off_colour(const btf_colour_score *s, const btf__colour_cut *
         ab += (double)a[c] * b[c];
     }
     double p = aa * bb, q = ab * fabs(ab);
-    /* zero, huge, tiny or non-finite vectors: the angle itself */
-    if (isfinite(ab) && p > 1e-280 && p < 1e280) {
-        if (q < cut->lo2 * p)
-            return true;
-        if (q > cut->hi2 * p)
-            return false;
-    }
-    return btf_colour_angle_deg(a, b) > s->angle_deg;
+    /* zero, huge, tiny or non-finite vectors: open */
+    if (!(isfinite(ab) && p > 1e-280 && p < 1e280))
+        return -1;
+    return q < cut->lo2 * p ? 1 : q > cut->hi2 * p ? 0 : -1;
+}
+
+/* Whether a lit sample is off colour, as btf_colour_score_add decides. */
+static inline bool off_colour(const btf_colour_score *s, const btf__colour_cut *cut,
+                              const float a[3], const float b[3]) {
+    int v = cut_verdict(cut, a, b);
+    return v >= 0 ? v == 1 : btf_colour_angle_deg(a, b) > s->angle_deg;
 }
 
 void btf__colour_score_add_cut(btf_colour_score *s, const btf__colour_cut *cut,
@@ -317,17 +320,7 @@ void btf__colour_score_add_planes(btf_colour_score *s, const btf__colour_cut *cu
             const float y[3] = {modelled[0][i], modelled[1][i], modelled[2][i]};
             if (!(btf_colour_luminance(m) > s->lit_luminance))
                 continue;
-            double aa = 0, bb = 0, ab = 0;
-            for (int c = 0; c < 3; c++) {
-                aa += (double)m[c] * m[c];
-                bb += (double)y[c] * y[c];
-                ab += (double)m[c] * y[c];
-            }
-            double p = aa * bb, q = ab * fabs(ab);
-            bool ok = isfinite(ab) && p > 1e-280 && p < 1e280;
-            if (ok && (q < cut->lo2 * p || q > cut->hi2 * p))
-                continue;
-            if (btf_colour_angle_deg(m, y) > s->angle_deg)
+            if (cut_verdict(cut, m, y) < 0 && btf_colour_angle_deg(m, y) > s->angle_deg)
                 s->off_colour++;
         }
     }
