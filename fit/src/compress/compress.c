@@ -825,6 +825,12 @@ static void remap_values(const btf_material *m, int view, int l, int c, const fl
         out[t] = btf_remap_eval(coeffs, D, lo, hi, in[t]);
 }
 
+/* [lo, hi] widened to v (NaN leaves it as it is) */
+static inline void widen(float *lo, float *hi, float v) {
+    *lo = v < *lo ? v : *lo;
+    *hi = v > *hi ? v : *hi;
+}
+
 /* Image im's quantised values Y and target X, the uncompressed material's
  * error against the images (dataset only), and the ranges of Y and X. The
  * uncompressed values yimg are remapped in place (the colour score reads
@@ -848,10 +854,8 @@ static void image_values(view_job *j, size_t im, float *Y, float *X, float range
         }
         Y[t] = y;
         X[t] = x;
-        ylo = y < ylo ? y : ylo;
-        yhi = y > yhi ? y : yhi;
-        xlo = x < xlo ? x : xlo;
-        xhi = x > xhi ? x : xhi;
+        widen(&ylo, &yhi, y);
+        widen(&xlo, &xhi, x);
     }
     j->img_orig[im] = orig;
     j->img_orig_sq[im] = orig_sq;
