@@ -59,9 +59,16 @@ check $([ $rc -eq 0 ] && [ "$(json 'd["index_bits"]')" = 8 ] && echo 1 || echo 0
 # btf eval scores it, close to the compressor's own measure
 run "$btf" compress "$work/m.exr" -o "$work/z8.exr" --codebook 8 --dataset "$work/stone8" --json
 zmae=$(json 'd["mae"]')
+# the colour scores (issue 13's): the lit samples are the images' own, the off-colour share close
+zlit=$(json 'd["colour"]["lit"]')
+zoff=$(json 'd["colour"]["off_share"]')
+check $(json 'int(d["colour"]["lit"] > 0 and d["colour_uncompressed"]["lit"] == d["colour"]["lit"])') \
+    "btf compress --json colour scores: $(tail -c 400 "$out")"
 run "$btf" eval "$work/z8.exr" "$work/stone8" --json --quiet
 check $([ $rc -eq 0 ] && python3 -c "import json; d = json.load(open('$out')); assert abs(d['mae']['mean'] - $zmae) < 2e-3" &&
     echo 1 || echo 0) "btf eval of the compressed material: exit $rc, MAE vs the compressor's $zmae"
+check $(python3 -c "import json; c = json.load(open('$out'))['colour']; print(int(c['lit_samples'] == $zlit and abs(c['off_colour_share'] - $zoff) < 0.01))") \
+    "btf eval's colour score of the compressed material vs the compressor's (lit $zlit, off $zoff)"
 
 # shared index maps, an error budget
 run "$btf" compress "$work/m.exr" -o "$work/ziv.exr" --codebook 4 --index-views 81 --quiet
