@@ -2,9 +2,11 @@
  * materials: a mixture of a few distinct texel kinds, which a codebook of as
  * many entries must reproduce; the same bytes for any thread count; K = 1,
  * K >= texels (lossless), a constant material, shared index maps, the error
- * budget, the refusals, and the mip levels of index maps. */
+ * budget, the refusals, and the mip levels of index maps; the compressor's
+ * fast colour score (btf__colour_score_add_cut) against btf_colour_score_add. */
 #include "btf/btf_compress.h"
 #include "btf/btf_reference.h"
+#include "reference/colour_internal.h"
 #include "test_util.h"
 
 #include <math.h>
@@ -389,12 +391,142 @@ static void test_file_roundtrip(void **state) {
     teardown_fixture(&f);
 }
 
+/* One of the scores' fields differs: name it. */
+static void same_score(const btf_colour_score *a, const btf_colour_score *b) {
+    assert_int_equal(a->samples, b->samples);
+    assert_int_equal(a->lit, b->lit);
+    assert_int_equal(a->off_colour, b->off_colour);
+    assert_int_equal(a->values, b->values);
+    assert_int_equal(a->large_error, b->large_error);
+    assert_int_equal(a->non_finite, b->non_finite);
+    assert_true(a->max_modelled == b->max_modelled);
+    assert_true(a->max_measured == b->max_measured);
+}
+
+#define SAMPLES 200000
+
+/* Samples spread over all angles, many within float rounding of the
+ * threshold, zero and non-finite modelled vectors, unlit ones: the cut (one
+ * sample at a time and on planes) gives the same counts as the angle for
+ * several thresholds. */
+static void test_colour_cut_same_score(void **state) {
+    (void)state;
+    const float thresholds[] = {0.0f /* default, 20 */, 1.0f, 20.0f, 45.5f, 90.0f, 179.9f, 180.0f};
+    const float inf = INFINITY;
+    float *pm = malloc(3 * SAMPLES * sizeof(float)), *py = malloc(3 * SAMPLES * sizeof(float));
+    assert_non_null(pm);
+    assert_non_null(py);
+    for (size_t k = 0; k < sizeof thresholds / sizeof *thresholds; k++) {
+        btf_colour_score a, b;
+        btf_colour_score_init(&a, 0, thresholds[k], 0);
+        btf_colour_score_init(&b, 0, thresholds[k], 0);
+        btf__colour_cut cut;
+        btf__colour_cut_init(&cut, &b);
+        uint64_t s = 11 + k;
+        uint64_t near = 0;
+        for (int i = 0; i < SAMPLES; i++) {
+            float meas[3], mod[3];
+            for (int c = 0; c < 3; c++)
+                meas[c] = (float)(0.02 + 0.5 * (rng_uniform(&s) + 1.0));
+            double u = rng_uniform(&s);
+            if (i % 4 == 0) {
+                /* the measured vector turned by the threshold angle, give or take
+                 * a few ulps of it, in a random plane */
+                double ang = (double)a.angle_deg * (3.14159265358979323846 / 180.0) *
+                             (1.0 + 1e-7 * (double)(i % 41 - 20));
+                double r[3] = {rng_uniform(&s), rng_uniform(&s), rng_uniform(&s)};
+                double mm = 0, mr = 0;
+                for (int c = 0; c < 3; c++) {
+                    mm += (double)meas[c] * meas[c];
+                    mr += (double)meas[c] * r[c];
+                }
+                double p[3], pp = 0;
+                for (int c = 0; c < 3; c++) {
+                    p[c] = r[c] - mr / mm * meas[c];
+                    pp += p[c] * p[c];
+                }
+                for (int c = 0; c < 3; c++)
+                    mod[c] = (float)(cos(ang) * meas[c] + sin(ang) * sqrt(mm / pp) * p[c]);
+                near++;
+            } else {
+                for (int c = 0; c < 3; c++)
+                    mod[c] = (float)(meas[c] * (1.0 + 4.0 * u * (rng_uniform(&s) - 0.5)));
+            }
+            if (i % 97 == 0)
+                mod[i % 3] = i % 2 ? inf : NAN;
+            if (i % 89 == 0)
+                mod[0] = mod[1] = mod[2] = 0.0f;
+            if (i % 7 == 0)
+                meas[0] = meas[1] = meas[2] = 0.01f; /* unlit */
+            btf_colour_score_add(&a, meas, mod);
+            btf__colour_score_add_cut(&b, &cut, meas, mod);
+            for (int c = 0; c < 3; c++) {
+                pm[c * SAMPLES + i] = meas[c];
+                py[c * SAMPLES + i] = mod[c];
+            }
+        }
+        same_score(&a, &b);
+        /* the planes, in pieces: the first sample alone, then across chunks */
+        btf_colour_score p;
+        btf_colour_score_init(&p, 0, thresholds[k], 0);
+        const size_t cuts[] = {0, 1, 1500, 77777, SAMPLES};
+        for (int q = 0; q + 1 < 5; q++) {
+            const float *const m3[3] = {pm + cuts[q], pm + SAMPLES + cuts[q],
+                                        pm + 2 * SAMPLES + cuts[q]};
+            const float *const y3[3] = {py + cuts[q], py + SAMPLES + cuts[q],
+                                        py + 2 * SAMPLES + cuts[q]};
+            btf__colour_score_add_planes(&p, &cut, m3, y3, cuts[q + 1] - cuts[q]);
+        }
+        same_score(&a, &p);
+        /* the test covers both sides of the threshold */
+        assert_true(a.off_colour > 0 || a.angle_deg >= 180.0f);
+        assert_true(a.off_colour < a.lit);
+        assert_true(near > 0);
+    }
+    free(pm);
+    free(py);
+    /* maxima of zeros of both signs and negative values: the first zero in
+     * order is kept, as a strict > keeps it */
+    for (int sign = 0; sign < 2; sign++) {
+        float zm[3][40], zy[3][40];
+        for (int i = 0; i < 40; i++)
+            for (int c = 0; c < 3; c++) {
+                zm[c][i] = i % 5 == 0 && i > 0 ? (sign ? -0.0f : 0.0f) : -0.5f;
+                zy[c][i] = i == 10 + c ? (sign ? 0.0f : -0.0f)
+                           : i > 20    ? (sign ? -0.0f : 0.0f)
+                           : i == 0    ? -1.0f
+                                       : -(float)i;
+            }
+        btf_colour_score a, p;
+        btf_colour_score_init(&a, 0, 0, 0);
+        btf_colour_score_init(&p, 0, 0, 0);
+        btf__colour_cut cut;
+        btf__colour_cut_init(&cut, &p);
+        for (int i = 0; i < 40; i++) {
+            const float m[3] = {zm[0][i], zm[1][i], zm[2][i]},
+                        y[3] = {zy[0][i], zy[1][i], zy[2][i]};
+            btf_colour_score_add(&a, m, y);
+        }
+        const float *const m3[3] = {zm[0], zm[1], zm[2]}, *const y3[3] = {zy[0], zy[1], zy[2]};
+        btf__colour_score_add_planes(&p, &cut, m3, y3, 40);
+        same_score(&a, &p);
+        assert_true(a.max_modelled == 0.0 && (signbit(a.max_modelled) != 0) == !sign);
+        assert_int_equal(signbit(a.max_modelled) != 0, signbit(p.max_modelled) != 0);
+        assert_int_equal(signbit(a.max_measured) != 0, signbit(p.max_measured) != 0);
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_kinds_recovered), cmocka_unit_test(test_threads_same_bytes),
-        cmocka_unit_test(test_k1_and_lossless), cmocka_unit_test(test_constant),
-        cmocka_unit_test(test_budget),          cmocka_unit_test(test_refusals),
-        cmocka_unit_test(test_index_mip),       cmocka_unit_test(test_file_roundtrip),
+        cmocka_unit_test(test_kinds_recovered),
+        cmocka_unit_test(test_threads_same_bytes),
+        cmocka_unit_test(test_k1_and_lossless),
+        cmocka_unit_test(test_constant),
+        cmocka_unit_test(test_budget),
+        cmocka_unit_test(test_refusals),
+        cmocka_unit_test(test_index_mip),
+        cmocka_unit_test(test_file_roundtrip),
+        cmocka_unit_test(test_colour_cut_same_score),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
