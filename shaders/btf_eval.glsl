@@ -46,6 +46,9 @@ layout(constant_id = BTF_GPU_SPEC_SHARED) const bool BTF_SHARED = false;
 // true: the material's nearest filter (one index, nearest level); false:
 // decode the 2 x 2 texels of the two nearest levels, then blend
 layout(constant_id = BTF_GPU_SPEC_NEAREST) const bool BTF_NEAREST = false;
+// true: float16 codebook words (two halves a word), else float32 (a float a
+// word) or, with BTF_PARAM_CODED, unorm8 (four bytes a word)
+layout(constant_id = BTF_GPU_SPEC_HALF) const bool BTF_HALF = false;
 layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_INDEX_MAPS)
 uniform usampler2DArray btf_index_maps;
 #endif
@@ -62,9 +65,18 @@ const int BTF_GROUPS = BTF_SHARED ? BTF_GPU_GROUPS_SHARED(BTF_LOBES) : BTF_GPU_G
 
 // Layer v of btf_params[g] holds, for view v, the flattened per-texel
 // parameters f = 4g..4g+3 with f = c * BTF_PARAMS + k (material layout), or
-// for the shared shape f = 7 j + q (BTF_GPU_SHARED_PARAMS).
+// for the shared shape f = 7 j + q (BTF_GPU_SHARED_PARAMS). A compressed
+// material's codebooks are words instead (btf_gpu_layout.h): group g in
+// words g * BTF_CB_WORDS.. of an entry, 4 words a texel of btf_codebooks[i].
+#if BTF_COMPRESSED
+layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_PARAMS)
+uniform usampler2DArray btf_codebooks[BTF_GPU_MAX_GROUPS];
+const int BTF_CB_WORDS = BTF_PARAM_CODED ? 1 : (BTF_HALF ? 2 : 4); // a group's words
+const int BTF_CB_IMAGES = (BTF_GROUPS * BTF_CB_WORDS + 3) / 4;
+#else
 layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_PARAMS)
 uniform sampler2DArray btf_params[BTF_GPU_MAX_GROUPS];
+#endif
 // Lookup tables (btf_interp.h): rgb = the 3 corners, sorted by decreasing
 // weight; zero-weight corners (horizon ring, outside the disc) last.
 layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_VIEW_INDEX)
@@ -380,24 +392,38 @@ vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
     // codebook, weighted as the sampler weights texels, so that the blended
     // parameters are what filtering the decoded parameter maps would give.
     // Entry e lies at (e % cw, e / cw), cw a power of two: a mask and a shift.
-    uint cw = uint(textureSize(btf_params[0], 0).x);
+    uint cw = uint(textureSize(btf_codebooks[0], 0).x);
     uint shift = uint(findMSB(cw));
     const int quad = BTF_NEAREST ? 1 : 4;
     vec4 acc[BTF_GPU_MAX_GROUPS];
     for (int g = 0; g < BTF_GROUPS; ++g)
         acc[g] = vec4(0.0);
+    uvec4 cb[BTF_GPU_MAX_GROUPS]; // one entry's words
     int levels = BTF_NEAREST ? 1 : smp.levels; // a constant for the nearest filter
     for (int k = 0; k < levels; ++k) {
         uvec4 e = k == 0 ? smp.e0 : smp.e1;
         vec4 w = k == 0 ? smp.w0 : smp.w1;
         for (int q = 0; q < quad; ++q) {
             ivec3 c = ivec3(int(e[q] & (cw - 1u)), int(e[q] >> shift), int(view));
+#define BTF_CB(I)                                                                       \
+    if (I < BTF_CB_IMAGES)                                                              \
+        cb[I] = texelFetch(btf_codebooks[I], c, 0);
+            BTF_CB(0) BTF_CB(1) BTF_CB(2) BTF_CB(3) BTF_CB(4)
+            BTF_CB(5) BTF_CB(6) BTF_CB(7) BTF_CB(8) BTF_CB(9)
+            BTF_CB(10) BTF_CB(11) BTF_CB(12) BTF_CB(13) BTF_CB(14)
+#undef BTF_CB
+            // Group G's words: cb[G] (float32), cb[G / 2] half G % 2 (float16),
+            // cb[G / 4][G % 4] (unorm8, as the sampler's unorm conversion).
 #define BTF_ACC(G)                                                                      \
     if (G < BTF_GROUPS)                                                                 \
-        acc[G] += w[q] * texelFetch(btf_params[G], c, 0);
-            BTF_ACC(0) BTF_ACC(1) BTF_ACC(2) BTF_ACC(3) BTF_ACC(4)
-            BTF_ACC(5) BTF_ACC(6) BTF_ACC(7) BTF_ACC(8) BTF_ACC(9)
-            BTF_ACC(10) BTF_ACC(11) BTF_ACC(12) BTF_ACC(13) BTF_ACC(14)
+        acc[G] += w[q] *                                                                \
+                  (BTF_PARAM_CODED ? unpackUnorm4x8(cb[G / 4][G % 4])                   \
+                   : BTF_HALF      ? vec4(unpackHalf2x16(cb[G / 2][2 * (G % 2)]),       \
+                                          unpackHalf2x16(cb[G / 2][2 * (G % 2) + 1]))   \
+                                   : uintBitsToFloat(cb[G]));
+        BTF_ACC(0) BTF_ACC(1) BTF_ACC(2) BTF_ACC(3) BTF_ACC(4)
+        BTF_ACC(5) BTF_ACC(6) BTF_ACC(7) BTF_ACC(8) BTF_ACC(9)
+        BTF_ACC(10) BTF_ACC(11) BTF_ACC(12) BTF_ACC(13) BTF_ACC(14)
 #undef BTF_ACC
         }
     }
@@ -465,7 +491,11 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         btf_keep_nearest(lidx, lwt);
 
     // Material-wide values read once, not per corner.
+#if BTF_COMPRESSED
+    uint n_views = uint(textureSize(btf_codebooks[0], 0).z);
+#else
     uint n_views = uint(textureSize(btf_params[0], 0).z);
+#endif
     vec4 scale[BTF_GPU_MAX_GROUPS], offset[BTF_GPU_MAX_GROUPS];
     for (int g = 0; g < BTF_GROUPS; ++g) {
         scale[g] = BTF_PARAM_CODED ? btf_remap.param_scale[g] : vec4(1.0);

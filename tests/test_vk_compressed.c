@@ -171,9 +171,12 @@ static void test_decode_then_blend(void **state) {
     btf_vk_context *ctx = make_context(NULL, NULL, &msgs);
     static float ci[W * H * 4], di[W * H * 4];
     static const btf_vk_filter filters[] = {BTF_VK_FILTER_TRILINEAR, BTF_VK_FILTER_NEAREST};
-    static const btf_vk_param_format formats[] = {BTF_VK_PARAM_FLOAT32, BTF_VK_PARAM_FLOAT16};
+    /* The codebook words of each coding (btf_gpu_layout.h): a float, two
+     * halves, four unorm bytes a word. */
+    static const btf_vk_param_format formats[] = {BTF_VK_PARAM_FLOAT32, BTF_VK_PARAM_FLOAT16,
+                                                  BTF_VK_PARAM_UNORM8};
     for (int f = 0; f < 2; f++) {
-        for (int p = 0; p < 2; p++) {
+        for (int p = 0; p < 3; p++) {
             btf_vk_material_info info = {
                 .material = &cmat, .format = formats[p], .filter = filters[f], .mip_levels = 1};
             btf_vk_material *cm = NULL, *dm = NULL;

@@ -667,7 +667,7 @@ const uint32_t *btf_vk_shader_code(btf_vk_shader shader, size_t *size_bytes) {
 /* The fragment shader's specialisation constants, in BTF_GPU_SPEC_* order. */
 typedef struct spec_constants {
     int32_t lobes, degree;
-    VkBool32 light_interp, view_interp, exact, coded, shared, nearest;
+    VkBool32 light_interp, view_interp, exact, coded, shared, nearest, half;
 } spec_constants;
 
 static const VkSpecializationMapEntry spec_entries[BTF_GPU_SPEC_COUNT] = {
@@ -679,6 +679,7 @@ static const VkSpecializationMapEntry spec_entries[BTF_GPU_SPEC_COUNT] = {
     {BTF_GPU_SPEC_PARAM_CODED, 20, sizeof(VkBool32)},
     {BTF_GPU_SPEC_SHARED, 24, sizeof(VkBool32)},
     {BTF_GPU_SPEC_NEAREST, 28, sizeof(VkBool32)},
+    {BTF_GPU_SPEC_HALF, 32, sizeof(VkBool32)},
 };
 
 static const VkVertexInputBindingDescription vertex_binding = {0, sizeof(btf_vk_vertex),
@@ -766,7 +767,7 @@ static void fixed_state_init(const btf_vk_context *ctx, fixed_state *f) {
 /* What selects a pipeline besides the variant: the material's shape. */
 typedef struct pipeline_shape {
     int lobes, degree;
-    bool coded, shared, compressed, nearest;
+    bool coded, shared, compressed, nearest, half;
 } pipeline_shape;
 
 static btf_vk_result create_pipeline(btf_vk_context *ctx, const pipeline_shape *ps,
@@ -782,6 +783,7 @@ static btf_vk_result create_pipeline(btf_vk_context *ctx, const pipeline_shape *
         coded ? VK_TRUE : VK_FALSE,
         shared ? VK_TRUE : VK_FALSE,
         ps->nearest ? VK_TRUE : VK_FALSE,
+        ps->half ? VK_TRUE : VK_FALSE,
     };
     VkSpecializationInfo spi = {BTF_GPU_SPEC_COUNT, spec_entries, sizeof spec, &spec};
     VkPipelineShaderStageCreateInfo stages[2] = {
@@ -843,9 +845,11 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
      * gets it from the sampler). */
     bool compressed = material->compressed != 0;
     bool nearest = compressed && material->filter == BTF_VK_FILTER_NEAREST;
+    /* ... and how its codebook words are coded (float32 or float16; coded: unorm8). */
+    bool half = compressed && material->format == BTF_VK_PARAM_FLOAT16;
     uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 |
                    (uint32_t)shared << 13 | variant << 16 | (uint32_t)compressed << 24 |
-                   (uint32_t)nearest << 25;
+                   (uint32_t)nearest << 25 | (uint32_t)half << 26;
     for (uint32_t i = 0; i < ctx->pipeline_count; i++) {
         if (ctx->pipelines[i].key == key) {
             *out = ctx->pipelines[i].pipeline;
@@ -864,7 +868,7 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
         ctx->pipeline_capacity = cap;
     }
     VkPipeline p;
-    pipeline_shape ps = {material->lobes, (int)degree, coded, shared, compressed, nearest};
+    pipeline_shape ps = {material->lobes, (int)degree, coded, shared, compressed, nearest, half};
     btf_vk_result r = create_pipeline(ctx, &ps, variant, &p);
     if (r != BTF_VK_SUCCESS)
         return r;

@@ -386,8 +386,8 @@ static const VkFormat table_formats[4] = {
 static btf_vk_result create_resources(btf_vk_context *ctx, const shape *sh, btf_vk_material *m) {
     btf_vk_result r;
     for (int g = 0; g < sh->groups; g++) {
-        r = create_image(ctx, sh->vk_format, sh->width, sh->height, sh->mips, sh->layers,
-                         "vkCreateImage (parameter group)", &m->params[g]);
+        r = create_image(ctx, btf_vk__group_format(sh, g), sh->width, sh->height, sh->mips,
+                         sh->layers, "vkCreateImage (parameter group)", &m->params[g]);
         if (r != BTF_VK_SUCCESS)
             return r;
     }
@@ -527,6 +527,7 @@ static btf_vk_result create_views(btf_vk_context *ctx, const shape *sh, btf_vk_m
     const VkAllocationCallbacks *cb = btf_vk__callbacks(ctx);
     for (int g = 0; g < sh->groups; g++) {
         vi.image = m->params[g];
+        vi.format = btf_vk__group_format(sh, g);
         VkResult vr = ctx->vk.vkCreateImageView(dev, &vi, cb, &m->param_views[g]);
         if (vr != VK_SUCCESS) {
             m->param_views[g] = VK_NULL_HANDLE;
@@ -577,7 +578,7 @@ static void layout_staging(const shape *sh, staging_layout *sl) {
         for (int l = 0; l < sh->mips; l++) {
             sl->param_offset[g][l] = off;
             off += (VkDeviceSize)level_dim(sh->width, l) * (VkDeviceSize)level_dim(sh->height, l) *
-                   (VkDeviceSize)sh->layers * sh->texel_bytes;
+                   (VkDeviceSize)sh->layers * btf_vk__group_texel_bytes(sh, g);
         }
     }
     /* Each copy's bufferOffset must be a multiple of its texel size (up to 16). */
@@ -682,6 +683,21 @@ static void store_texel(const shape *sh, const param_coding *pc, const float *sr
     }
 }
 
+/* Texel t of codebook image `image`: the coded groups it packs (group_bytes
+ * each, consecutive), zero past the entry's groups. */
+static void store_entry(const shape *sh, const param_coding *pc, const float *src, int image,
+                        unsigned char *dst) {
+    VkDeviceSize tb = btf_vk__group_texel_bytes(sh, image);
+    int per = (int)(16 / sh->group_bytes);
+    for (int j = 0; j < (int)(tb / sh->group_bytes); j++) {
+        int g = image * per + j;
+        if (g < sh->entry_groups)
+            store_texel(sh, pc, src, g, dst + (VkDeviceSize)j * sh->group_bytes);
+        else
+            memset(dst + (VkDeviceSize)j * sh->group_bytes, 0, sh->group_bytes);
+    }
+}
+
 /* 2x2 box average of the parameters of one level into the next. */
 static void downsample(const float *src, int sw, int sh_, float *dst, int dw, int dh, int nf) {
     for (int y = 0; y < dh; y++) {
@@ -783,13 +799,16 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
             }
             size_t texels = (size_t)w * (size_t)h;
             for (int g = 0; g < sh->groups; g++) {
+                VkDeviceSize tb = btf_vk__group_texel_bytes(sh, g);
                 unsigned char *dst =
-                    map + sl->param_offset[g][l] + (VkDeviceSize)layer * texels * sh->texel_bytes;
+                    map + sl->param_offset[g][l] + (VkDeviceSize)layer * texels * tb;
                 for (size_t t = 0; t < texels; t++) {
-                    if (t < filled)
-                        store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * sh->texel_bytes);
+                    if (t >= filled)
+                        memset(dst + t * tb, 0, tb);
+                    else if (sh->compressed)
+                        store_entry(sh, pc, level + t * (size_t)nf, g, dst + t * tb);
                     else
-                        memset(dst + t * sh->texel_bytes, 0, sh->texel_bytes);
+                        store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * tb);
                 }
             }
         }
@@ -1155,8 +1174,9 @@ static btf_vk_result write_descriptors(btf_vk_context *ctx, const shape *sh, btf
     for (int g = 0; g < BTF_GPU_MAX_GROUPS; g++) {
         /* Slots past the material's groups are never read (the specialisation
          * compiles them out) but must hold a valid view. */
-        params[g].sampler =
-            m->filter == BTF_VK_FILTER_NEAREST ? ctx->nearest_sampler : ctx->param_sampler;
+        params[g].sampler = m->filter == BTF_VK_FILTER_NEAREST || sh->compressed
+                                ? ctx->nearest_sampler /* codebooks: words, texelFetch */
+                                : ctx->param_sampler;
         params[g].imageView = m->param_views[g < sh->groups ? g : 0];
         params[g].imageLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
     }

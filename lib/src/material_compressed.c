@@ -130,7 +130,20 @@ void btf_vk__compressed_shape(const btf_vk_material_info *info, btf_vk__shape *s
     sh->index_format = m->index_bits == 8 ? VK_FORMAT_R8G8B8A8_UINT : VK_FORMAT_R16G16B16A16_UINT;
     sh->index_bytes = m->index_bits == 8 ? 4 : 8;
     /* The parameter groups become the codebooks: entries row by row in a
-     * near-square image, one level. */
+     * near-square image, one level, each entry's groups packed as they are
+     * coded into 32-bit words, 4 words a texel (btf_gpu_layout.h): one fetch
+     * reads 1 group of float32, 2 of float16 or 4 of unorm8. */
+    sh->entry_groups = sh->groups;
+    sh->group_bytes = sh->texel_bytes;
+    int words = sh->groups * (int)sh->texel_bytes / 4;
+    sh->groups = (words + 3) / 4;
+    sh->vk_format = VK_FORMAT_R32G32B32A32_UINT;
+    sh->texel_bytes = 16;
+    int rest = words % 4;
+    sh->last_format = rest == 1   ? VK_FORMAT_R32_UINT
+                      : rest == 2 ? VK_FORMAT_R32G32_UINT
+                                  : VK_FORMAT_R32G32B32A32_UINT;
+    sh->last_bytes = rest == 1 ? 4 : rest == 2 ? 8 : 16;
     sh->width = btf_gpu_codebook_width(m->codebook_size);
     sh->height = btf_gpu_codebook_height(m->codebook_size);
     sh->mips = 1;

@@ -19,14 +19,31 @@ typedef struct btf_vk__shape {
     VkDeviceSize remap_bytes;
     VkDeviceSize walk_bytes; /* set once the tables exist (set_walk_bytes) */
 
-    /* Compressed materials (btf_gpu_layout.h); 0 otherwise. */
+    /* Compressed materials (btf_gpu_layout.h); 0 otherwise. The codebook
+     * images are words (R32/R32G32/R32G32B32A32_UINT): `groups` above counts
+     * the images, entry_groups the parameter groups an entry packs, each in
+     * group_bytes (the format's RGBA texel: 16, 8 or 4 bytes); all images but
+     * the last are vk_format, the last last_format of last_bytes a texel. */
     int compressed;
     int codebook_size;
+    int entry_groups;
+    VkDeviceSize group_bytes;
+    VkFormat last_format;
+    VkDeviceSize last_bytes;
     int map_width, map_height, map_mips; /* the index maps' image */
     int maps;                            /* its layers: index maps the uploaded views use */
     VkFormat index_format;               /* R8G8B8A8_UINT or R16G16B16A16_UINT */
     VkDeviceSize index_bytes;            /* a texel: 4 or 8 (the 2 x 2 footprint's entries) */
 } btf_vk__shape;
+
+/* Format and texel bytes of parameter-group (or codebook) image g. */
+static inline VkFormat btf_vk__group_format(const btf_vk__shape *sh, int g) {
+    return sh->compressed && g == sh->groups - 1 ? sh->last_format : sh->vk_format;
+}
+
+static inline VkDeviceSize btf_vk__group_texel_bytes(const btf_vk__shape *sh, int g) {
+    return sh->compressed && g == sh->groups - 1 ? sh->last_bytes : sh->texel_bytes;
+}
 
 /* Level m of a dimension d: max(d >> m, 1). */
 static inline int btf_vk__level_dim(int d, int m) {

@@ -47,7 +47,8 @@
 #define BTF_GPU_SPEC_PARAM_CODED  5 /* bool, true: 8-bit maps decoded with scale/offset */
 #define BTF_GPU_SPEC_SHARED       6 /* bool, true: the shared lobe shape's compact groups */
 #define BTF_GPU_SPEC_NEAREST      7 /* bool, compressed module: nearest index, nearest level */
-#define BTF_GPU_SPEC_COUNT        8
+#define BTF_GPU_SPEC_HALF         8 /* bool, compressed module: float16 codebook words */
+#define BTF_GPU_SPEC_COUNT        9
 
 /* ---- limits of a draw and of a material ---- */
 
@@ -117,13 +118,20 @@
  * index maps (btf_material.h, "compressed materials"); lookup tables, the
  * walk and the remap buffer are as above.
  *
- * Codebooks: the parameter group images of binding BTF_GPU_BINDING_PARAMS,
- * packed exactly as the uncompressed parameter maps (the same groups, the
- * same flattened floats f = 4g..4g+3 or the shared shape's 7 j + q, the same
- * formats and, for 8-bit, the remap header's scale and offset per float),
- * one layer per uploaded view, with codebook entry e of that view in place
- * of a texel: at texel (e % cw, e / cw) of an image cw x ceil(K / cw), one
- * mip level, read with texelFetch. cw = btf_gpu_codebook_width(K), the
+ * Codebooks: the images of binding BTF_GPU_BINDING_PARAMS, coded as the
+ * uncompressed parameter maps (the same groups, the same flattened floats
+ * f = 4g..4g+3 or the shared shape's 7 j + q, float32, float16 or unorm8
+ * with, for 8-bit, the remap header's scale and offset per float), but as
+ * 32-bit words: an entry's groups, each as the bytes of one texel of its
+ * format (16, 8 or 4), one after the other in W = groups x bytes / 4 words,
+ * 4 words a texel of image i (words 4i..4i+3) in R32G32B32A32_UINT images,
+ * the last image R32_UINT or R32G32_UINT where 1 or 2 words are left (3: a
+ * zero word pads it). One fetch reads 1 group of float32, 2 of float16
+ * (BTF_GPU_SPEC_HALF) or 4 of unorm8 (BTF_GPU_SPEC_PARAM_CODED): fewer
+ * fetches than a texel a group, the same bytes. One layer per uploaded view,
+ * with codebook entry e of that view in place of a texel: at texel
+ * (e % cw, e / cw) of an image cw x ceil(K / cw), one mip level, read with
+ * texelFetch. cw = btf_gpu_codebook_width(K), the
  * smallest power of two >= sqrt(K): a near-square image (drivers pad thin
  * images: lavapipe rounds heights up to 4 rows), at most 256 x 256 for
  * K = 65536, within the 4096 every device allows as maxImageDimension2D.
@@ -221,15 +229,16 @@ static inline size_t btf_gpu_param_bytes(const btf_material *m, int texel_bytes,
            btf_gpu_chain_texels(m->width, m->height, levels);
 }
 
-/* A compressed material's codebooks (groups x views layers of one level)
- * and index maps (one layer per index map, full chain, 4 entries of 1 or 2
- * bytes a texel). */
+/* A compressed material's codebooks (views layers of one level, an entry's
+ * groups packed into words) and index maps (one layer per index map, full chain, 4 entries of 1 or
+ * 2 bytes a texel). */
 static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_bytes,
                                               int mip_levels) {
     int k = m->codebook_size;
     int levels = btf_gpu_mip_levels(m->width, m->height, mip_levels);
-    size_t codebook = (size_t)btf_gpu_material_groups(m) * (size_t)m->n_views *
-                      (size_t)texel_bytes * (size_t)btf_gpu_codebook_width(k) *
+    size_t words = (size_t)btf_gpu_material_groups(m) * (size_t)texel_bytes / 4;
+    size_t entry = 16 * (words / 4) + (words % 4 == 3 ? 16 : 4 * (words % 4));
+    size_t codebook = (size_t)m->n_views * entry * (size_t)btf_gpu_codebook_width(k) *
                       (size_t)btf_gpu_codebook_height(k);
     size_t maps = (size_t)btf_material_index_map_count(m) * (size_t)(m->index_bits > 8 ? 8 : 4) *
                   btf_gpu_chain_texels(m->width, m->height, levels);
