@@ -201,25 +201,27 @@ void btf_keep_nearest(inout uvec4 idx, inout vec4 wt) {
     wt = vec4(wt.x > 0.0 ? 1.0 : 0.0, 0.0, 0.0, 0.0);
 }
 
-// btf_lafortune_eval (fit/src/lafortune.c). The one addition: the lobe
-// direction is renormalised, because bilinear and mipmap filtering of the
-// stored unit vectors shortens them and (d.l)^n with n ~ 40 would darken
-// every minified lobe; at a texel centre of level 0 it is the identity.
+// One lobe's (d.u)^n where d.u > 0, else 0: btf_lafortune_eval
+// (fit/src/lafortune.c) with one addition, the lobe direction d is
+// renormalised, because bilinear and mipmap filtering of the stored unit
+// vectors shortens them and (d.u)^n with n ~ 40 would darken every minified
+// lobe; at a texel centre of level 0 it is the identity. Dividing the cosine
+// is one division where d / len is three.
+float btf_lobe(vec3 d, float n, vec3 u) {
+    float len = length(d);
+    float c = dot(d, u);
+    if (len > 0.0)
+        c /= len;
+    return c > 0.0 ? pow(c, n) : 0.0;
+}
+
+// The material layout: one channel's lobes at p[base..], rho, direction and
+// exponent each.
 float btf_lafortune(float p[4 * BTF_GPU_MAX_GROUPS], int base, vec3 u) {
     float y = 0.0;
     for (int j = 0; j < BTF_LOBES; ++j) {
         int o = base + BTF_LAFORTUNE_PARAMS * j;
-        float rho = p[o];
-        vec3 d = vec3(p[o + 1], p[o + 2], p[o + 3]);
-        float n = p[o + 4];
-        // Filtering (mipmaps, bilinear) shortens the unit lobe direction;
-        // dividing the cosine is one division where d / len is three.
-        float len = length(d);
-        float c = dot(d, u);
-        if (len > 0.0)
-            c /= len;
-        if (c > 0.0)
-            y += rho * pow(c, n);
+        y += p[o] * btf_lobe(vec3(p[o + 1], p[o + 2], p[o + 3]), p[o + 4], u);
     }
     return y;
 }
@@ -231,15 +233,8 @@ vec3 btf_lafortune_shared(float p[4 * BTF_GPU_MAX_GROUPS], vec3 u) {
     vec3 y = vec3(0.0);
     for (int j = 0; j < BTF_LOBES; ++j) {
         int o = BTF_GPU_SHARED_PARAMS * j;
-        vec3 rho = vec3(p[o], p[o + 1], p[o + 2]);
-        vec3 d = vec3(p[o + 3], p[o + 4], p[o + 5]);
-        float n = p[o + 6];
-        float len = length(d);
-        float c = dot(d, u);
-        if (len > 0.0)
-            c /= len;
-        if (c > 0.0)
-            y += rho * pow(c, n);
+        y += vec3(p[o], p[o + 1], p[o + 2]) *
+             btf_lobe(vec3(p[o + 3], p[o + 4], p[o + 5]), p[o + 6], u);
     }
     return y;
 }
