@@ -325,16 +325,18 @@ void btf_quad(vec2 uv, int l, float wl, int map, out uvec4 e, out vec4 w) {
     // wrong texels where the level changes).
     vec2 s = vec2(max(textureSize(btf_index_maps, 0).xy >> l, ivec2(1)));
     if (BTF_NEAREST) {
-        e = uvec4(texelFetch(btf_index_maps, ivec3(btf_wrap(floor(uv * s), s), map), l).x, 0u,
+        e = uvec4(texelFetch(btf_index_maps, ivec3(btf_wrap(floor(uv * s), s), map), l).r, 0u,
                   0u, 0u);
         w = vec4(1.0, 0.0, 0.0, 0.0);
         return;
     }
-    // Texel lo of the footprint map holds the entries of lo, lo + (1, 0),
-    // lo + (0, 1) and lo + (1, 1), wrapped: one fetch, not four.
     vec2 st = uv * s - 0.5;
     vec2 lo = floor(st), fr = st - lo;
-    e = texelFetch(btf_index_maps, ivec3(btf_wrap(lo, s), map), l);
+    ivec2 a = btf_wrap(lo, s), b = btf_wrap(lo + 1.0, s);
+    e.x = texelFetch(btf_index_maps, ivec3(a.x, a.y, map), l).r;
+    e.y = texelFetch(btf_index_maps, ivec3(b.x, a.y, map), l).r;
+    e.z = texelFetch(btf_index_maps, ivec3(a.x, b.y, map), l).r;
+    e.w = texelFetch(btf_index_maps, ivec3(b.x, b.y, map), l).r;
     w = wl * vec4((1.0 - fr.x) * (1.0 - fr.y), fr.x * (1.0 - fr.y), (1.0 - fr.x) * fr.y,
                   fr.x * fr.y);
 }

@@ -593,7 +593,7 @@ static void layout_staging(const shape *sh, staging_layout *sl) {
         off += (VkDeviceSize)level_dim(sh->map_width, l) *
                (VkDeviceSize)level_dim(sh->map_height, l) * (VkDeviceSize)sh->maps *
                sh->index_bytes;
-        off = (off + 7) / 8 * 8; /* bufferOffset: a multiple of the texel size (4, 8) and of 4 */
+        off = (off + 3) / 4 * 4; /* bufferOffset: a multiple of the texel size and of 4 */
     }
     sl->remap_offset = off;
     off += sh->remap_bytes;
@@ -1323,7 +1323,7 @@ static void report_created(btf_vk_context *ctx, const shape *sh, const btf_vk_ma
     char packed[96] = "";
     if (sh->compressed)
         snprintf(packed, sizeof packed, ", compressed: %d entries, %d index map(s) of %d bits",
-                 sh->codebook_size, sh->maps, (int)(sh->index_bytes / 4 * 8));
+                 sh->codebook_size, sh->maps, (int)sh->index_bytes * 8);
     btf_vk__message(ctx, BTF_VK_SEVERITY_INFO,
                     "material %dx%d, %d views x %d lights, %d lobes, remap degree %d, %s%s: "
                     "%llu device bytes in %u block(s)%s",

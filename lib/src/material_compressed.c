@@ -125,10 +125,8 @@ void btf_vk__compressed_shape(const btf_vk_material_info *info, btf_vk__shape *s
     sh->maps = 0;
     for (int i = 0; i < sh->layers; i++)
         sh->maps += !map_seen_before(info, i);
-    /* Each texel holds the entries of its 2 x 2 bilinear footprint
-     * (btf_gpu_layout.h): one fetch a level instead of four. */
-    sh->index_format = m->index_bits == 8 ? VK_FORMAT_R8G8B8A8_UINT : VK_FORMAT_R16G16B16A16_UINT;
-    sh->index_bytes = m->index_bits == 8 ? 4 : 8;
+    sh->index_format = m->index_bits == 8 ? VK_FORMAT_R8_UINT : VK_FORMAT_R16_UINT;
+    sh->index_bytes = m->index_bits == 8 ? 1 : 2;
     /* The parameter groups become the codebooks: entries row by row in a
      * near-square image, one level, each entry's groups packed as they are
      * coded into 32-bit words, 4 words a texel (btf_gpu_layout.h): one fetch
@@ -149,25 +147,13 @@ void btf_vk__compressed_shape(const btf_vk_material_info *info, btf_vk__shape *s
     sh->mips = 1;
 }
 
-/* One level of an index map as footprint texels: texel (x, y) holds the
- * entries of (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1), wrapped as the
- * REPEAT address mode wraps, in 1 or 2 bytes each (bytes = 4 or 8 a texel). */
-static void put_quads(const uint16_t *src, int w, int h, VkDeviceSize bytes, unsigned char *dst) {
-    for (int y = 0; y < h; y++) {
-        const uint16_t *row = src + (size_t)y * (size_t)w;
-        const uint16_t *next = src + (size_t)((y + 1) % h) * (size_t)w;
-        for (int x = 0; x < w; x++) {
-            int x1 = (x + 1) % w;
-            uint16_t q[4] = {row[x], row[x1], next[x], next[x1]};
-            size_t t = (size_t)y * (size_t)w + (size_t)x;
-            if (bytes == 8) {
-                memcpy(dst + 8 * t, q, sizeof q);
-            } else {
-                for (int c = 0; c < 4; c++)
-                    dst[4 * t + (size_t)c] = (unsigned char)q[c];
-            }
-        }
+static void put_indices(const uint16_t *src, size_t n, VkDeviceSize bytes, unsigned char *dst) {
+    if (bytes == 2) {
+        memcpy(dst, src, n * 2);
+        return;
     }
+    for (size_t t = 0; t < n; t++)
+        dst[t] = (unsigned char)src[t];
 }
 
 btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_material_info *info,
@@ -191,12 +177,12 @@ btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_mat
         int src;
         int layer = btf_vk__compressed_map_layer(info, i, &src);
         for (int l = 0; l < sh->map_mips; l++) {
-            int lw = btf_vk__level_dim(sh->map_width, l), lh = btf_vk__level_dim(sh->map_height, l);
-            size_t n = (size_t)lw * (size_t)lh;
+            size_t n = (size_t)btf_vk__level_dim(sh->map_width, l) *
+                       (size_t)btf_vk__level_dim(sh->map_height, l);
             unsigned char *dst =
                 map + level_offset[l] + (VkDeviceSize)layer * (VkDeviceSize)n * sh->index_bytes;
             if (l == 0) {
-                put_quads(m->indices[src], lw, lh, sh->index_bytes, dst);
+                put_indices(m->indices[src], n, sh->index_bytes, dst);
                 continue;
             }
             btf_error err = {0};
@@ -208,7 +194,7 @@ btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_mat
                                  "index map %d level %d: %s", src, l, err.message);
                 break;
             }
-            put_quads(scratch, lw, lh, sh->index_bytes, dst);
+            put_indices(scratch, n, sh->index_bytes, dst);
         }
     }
     btf_vk__free(ctx, scratch);

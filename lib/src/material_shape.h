@@ -32,8 +32,8 @@ typedef struct btf_vk__shape {
     VkDeviceSize last_bytes;
     int map_width, map_height, map_mips; /* the index maps' image */
     int maps;                            /* its layers: index maps the uploaded views use */
-    VkFormat index_format;               /* R8G8B8A8_UINT or R16G16B16A16_UINT */
-    VkDeviceSize index_bytes;            /* a texel: 4 or 8 (the 2 x 2 footprint's entries) */
+    VkFormat index_format;               /* R8_UINT or R16_UINT */
+    VkDeviceSize index_bytes;            /* 1 or 2 */
 } btf_vk__shape;
 
 /* Format and texel bytes of parameter-group (or codebook) image g. */
@@ -65,8 +65,8 @@ int btf_vk__view_of_layer(const btf_vk_material_info *info, int layer);
  * the material's index map it holds. */
 int btf_vk__compressed_map_layer(const btf_vk_material_info *info, int layer, int *map);
 /* The index maps into the staging buffer: level l of every map layer at
- * level_offset[l], layers consecutive, each texel the entries of its 2 x 2
- * footprint (4 or 8 bytes); levels >= 1 from btf_material_index_mip. */
+ * level_offset[l], layers consecutive, 1 or 2 bytes per texel; levels >= 1
+ * from btf_material_index_mip. */
 btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_material_info *info,
                                            const btf_vk__shape *sh,
                                            const VkDeviceSize level_offset[16], unsigned char *map);

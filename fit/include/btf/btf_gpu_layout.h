@@ -138,11 +138,7 @@
  * The shader reads cw as the image's width (textureSize).
  *
  * Index maps: one 2D array image at BTF_GPU_BINDING_INDEX_MAPS, format
- * R8G8B8A8_UINT (index_bits 8) or R16G16B16A16_UINT (16): texel (x, y) of a
- * level holds the entries of its 2 x 2 bilinear footprint, (x, y), (x + 1, y),
- * (x, y + 1), (x + 1, y + 1) in that order, wrapped at the level's edges as
- * the REPEAT address mode wraps (one fetch instead of four; x 4 the bytes of
- * plain indices, which are its first channel). Width x height with the full mip
+ * R8_UINT (index_bits 8) or R16_UINT (16), width x height with the full mip
  * chain (btf_vk_material_info.mip_levels as for parameter maps), one layer
  * per index map of the material that an uploaded view uses, in the order of
  * the first view layer that uses it (so one map per view makes map = layer).
@@ -230,8 +226,8 @@ static inline size_t btf_gpu_param_bytes(const btf_material *m, int texel_bytes,
 }
 
 /* A compressed material's codebooks (views layers of one level, an entry's
- * groups packed into words) and index maps (one layer per index map, full chain, 4 entries of 1 or
- * 2 bytes a texel). */
+ * groups packed into words) and index maps (one layer per index map, full
+ * chain, 1 or 2 bytes). */
 static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_bytes,
                                               int mip_levels) {
     int k = m->codebook_size;
@@ -240,7 +236,7 @@ static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_b
     size_t entry = 16 * (words / 4) + (words % 4 == 3 ? 16 : 4 * (words % 4));
     size_t codebook = (size_t)m->n_views * entry * (size_t)btf_gpu_codebook_width(k) *
                       (size_t)btf_gpu_codebook_height(k);
-    size_t maps = (size_t)btf_material_index_map_count(m) * (size_t)(m->index_bits > 8 ? 8 : 4) *
+    size_t maps = (size_t)btf_material_index_map_count(m) * (size_t)(m->index_bits > 8 ? 2 : 1) *
                   btf_gpu_chain_texels(m->width, m->height, levels);
     return codebook + maps;
 }
