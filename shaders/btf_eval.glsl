@@ -66,11 +66,12 @@ const int BTF_GROUPS = BTF_SHARED ? BTF_GPU_GROUPS_SHARED(BTF_LOBES) : BTF_GPU_G
 // Layer v of btf_params[g] holds, for view v, the flattened per-texel
 // parameters f = 4g..4g+3 with f = c * BTF_PARAMS + k (material layout), or
 // for the shared shape f = 7 j + q (BTF_GPU_SHARED_PARAMS). A compressed
-// material's codebooks are words instead (btf_gpu_layout.h): group g in
-// words g * BTF_CB_WORDS.. of an entry, 4 words a texel of btf_codebooks[i].
+// material's codebooks are words instead (btf_gpu_layout.h), the same
+// binding and name: group g in words g * BTF_CB_WORDS.. of an entry, 4 words
+// a texel of btf_params[i].
 #if BTF_COMPRESSED
 layout(set = BTF_GPU_SET_MATERIAL, binding = BTF_GPU_BINDING_PARAMS)
-uniform usampler2DArray btf_codebooks[BTF_GPU_MAX_GROUPS];
+uniform usampler2DArray btf_params[BTF_GPU_MAX_GROUPS];
 const int BTF_CB_WORDS = BTF_PARAM_CODED ? 1 : (BTF_HALF ? 2 : 4); // a group's words
 const int BTF_CB_IMAGES = (BTF_GROUPS * BTF_CB_WORDS + 3) / 4;
 #else
@@ -389,7 +390,7 @@ vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
     // codebook, weighted as the sampler weights texels, so that the blended
     // parameters are what filtering the decoded parameter maps would give.
     // Entry e lies at (e % cw, e / cw), cw a power of two: a mask and a shift.
-    uint cw = uint(textureSize(btf_codebooks[0], 0).x);
+    uint cw = uint(textureSize(btf_params[0], 0).x);
     uint shift = uint(findMSB(cw));
     const int quad = BTF_NEAREST ? 1 : 4;
     vec4 acc[BTF_GPU_MAX_GROUPS];
@@ -404,7 +405,7 @@ vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
             ivec3 c = ivec3(int(e[q] & (cw - 1u)), int(e[q] >> shift), int(view));
 #define BTF_CB(I)                                                                       \
     if (I < BTF_CB_IMAGES)                                                              \
-        cb[I] = texelFetch(btf_codebooks[I], c, 0);
+        cb[I] = texelFetch(btf_params[I], c, 0);
             BTF_CB(0) BTF_CB(1) BTF_CB(2) BTF_CB(3) BTF_CB(4)
             BTF_CB(5) BTF_CB(6) BTF_CB(7) BTF_CB(8) BTF_CB(9)
             BTF_CB(10) BTF_CB(11) BTF_CB(12) BTF_CB(13) BTF_CB(14)
@@ -488,11 +489,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         btf_keep_nearest(lidx, lwt);
 
     // Material-wide values read once, not per corner.
-#if BTF_COMPRESSED
-    uint n_views = uint(textureSize(btf_codebooks[0], 0).z);
-#else
     uint n_views = uint(textureSize(btf_params[0], 0).z);
-#endif
     vec4 scale[BTF_GPU_MAX_GROUPS], offset[BTF_GPU_MAX_GROUPS];
     for (int g = 0; g < BTF_GROUPS; ++g) {
         scale[g] = BTF_PARAM_CODED ? btf_remap.param_scale[g] : vec4(1.0);
