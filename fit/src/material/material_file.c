@@ -863,6 +863,33 @@ static exr_result_t write_group(const write_pipe *p, int64_t g, const group_slot
     return rv;
 }
 
+/* After the last group or a failure: workers still waiting for room quit,
+ * a group in progress is finished and dropped; all `started` are joined. */
+static void stop_workers(write_pipe *p, pipe_worker *ws, int started) {
+    pthread_mutex_lock(&p->lock);
+    p->stop = true;
+    pthread_cond_broadcast(&p->room);
+    pthread_mutex_unlock(&p->lock);
+    for (int i = 0; i < started; i++)
+        pthread_join(ws[i].thread, NULL);
+}
+
+/* The workers' encoders and halves, the slots' chunks, and both arrays
+ * (either may be NULL). */
+static void free_pipe(exr_context_t ctx, const btf_allocator *a, pipe_worker *ws, int threads,
+                      group_slot *slots, int n_slots) {
+    for (int i = 0; ws && i < threads; i++) {
+        if (ws[i].enc_part >= 0)
+            exr_encoding_destroy(ctx, &ws[i].enc);
+        btf__free(a, ws[i].halves);
+    }
+    for (int i = 0; slots && i < n_slots; i++)
+        for (int k = 0; k < MAX_GROUP; k++)
+            btf__free(a, slots[i].chunk[k].data);
+    btf__free(a, ws);
+    btf__free(a, slots);
+}
+
 /* Writes the pixel data of every part (views[i] in part i). */
 static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, const int *views,
                                      int n_parts, int bytes, uint16_t type, int max_threads) {
@@ -947,31 +974,14 @@ static exr_result_t write_all_chunks(exr_context_t ctx, const btf_material *m, c
             pthread_mutex_unlock(&p.lock);
         }
     }
-    if (started > 0) {
-        /* After the last group or a failure: workers still waiting for room
-         * quit, a group in progress is finished and dropped. */
-        pthread_mutex_lock(&p.lock);
-        p.stop = true;
-        pthread_cond_broadcast(&p.room);
-        pthread_mutex_unlock(&p.lock);
-        for (int i = 0; i < started; i++)
-            pthread_join(ws[i].thread, NULL);
-    }
+    if (started > 0)
+        stop_workers(&p, ws, started);
     if (sync) {
         pthread_mutex_destroy(&p.lock);
         pthread_cond_destroy(&p.ready);
         pthread_cond_destroy(&p.room);
     }
-    for (int i = 0; ws && i < threads; i++) {
-        if (ws[i].enc_part >= 0)
-            exr_encoding_destroy(ctx, &ws[i].enc);
-        btf__free(a, ws[i].halves);
-    }
-    for (int i = 0; slots && i < n_slots; i++)
-        for (int k = 0; k < MAX_GROUP; k++)
-            btf__free(a, slots[i].chunk[k].data);
-    btf__free(a, ws);
-    btf__free(a, slots);
+    free_pipe(ctx, a, ws, threads, slots, n_slots);
     btf__free(a, ci);
     return rv;
 }
@@ -1444,6 +1454,33 @@ static btf_result get_floats(material_file *f, int part, const char *attr, int32
     return BTF_OK;
 }
 
+/* a->width and a->height from the part's dataWindow, which must start at
+ * (0, 0) and be at most BTF_MAX_SIDE on a side. */
+static btf_result read_data_window(material_file *f, int part, part_attrs *a, btf_error *err) {
+    exr_attr_box2i_t dw;
+    if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
+    if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
+        dw.max.x >= BTF_MAX_SIDE || dw.max.y >= BTF_MAX_SIDE)
+        return part_fail(f, part, BTF_ERROR_FORMAT,
+                         "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
+    a->width = dw.max.x + 1;
+    a->height = dw.max.y + 1;
+    return BTF_OK;
+}
+
+/* The header checksum stored in the part against the one its attributes give. */
+static btf_result check_header_crc(material_file *f, int part, uint32_t stored, uint32_t computed,
+                                   btf_error *err) {
+    if (computed == stored)
+        return BTF_OK;
+    char msg[200];
+    snprintf(msg, sizeof msg,
+             "header checksum mismatch (stored 0x%08x, computed 0x%08x): the file is corrupted",
+             (unsigned)stored, (unsigned)computed);
+    return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
+}
+
 /* The attributes of an index part (version 3); a->version is read. */
 static btf_result read_index_attrs(material_file *f, int part, part_attrs *a, btf_error *err) {
     btf_result r;
@@ -1459,25 +1496,9 @@ static btf_result read_index_attrs(material_file *f, int part, part_attrs *a, bt
         return r;
     a->index_crc = (uint32_t)crc;
     a->header_crc = (uint32_t)hcrc;
-    exr_attr_box2i_t dw;
-    if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
-        return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
-    if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
-        dw.max.x >= BTF_MAX_SIDE || dw.max.y >= BTF_MAX_SIDE)
-        return part_fail(f, part, BTF_ERROR_FORMAT,
-                         "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
-    a->width = dw.max.x + 1;
-    a->height = dw.max.y + 1;
-    uint32_t computed = index_header_crc(a);
-    if (computed != a->header_crc) {
-        char msg[200];
-        snprintf(msg, sizeof msg,
-                 "header checksum mismatch (stored 0x%08x, computed 0x%08x): the file is "
-                 "corrupted",
-                 (unsigned)a->header_crc, (unsigned)computed);
-        return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
-    }
-    return BTF_OK;
+    if ((r = read_data_window(f, part, a, err)))
+        return r;
+    return check_header_crc(f, part, a->header_crc, index_header_crc(a), err);
 }
 
 static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf_error *err) {
@@ -1544,15 +1565,8 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
         return part_fail(f, part, BTF_ERROR_FORMAT, "attribute btfkit.viewDir is missing", err);
     a->view_dir[0] = vd.x;
     a->view_dir[1] = vd.y;
-    exr_attr_box2i_t dw;
-    if (exr_get_data_window(f->ctx, part, &dw) != EXR_ERR_SUCCESS)
-        return part_fail(f, part, BTF_ERROR_FORMAT, "no dataWindow", err);
-    if (dw.min.x != 0 || dw.min.y != 0 || dw.max.x < 0 || dw.max.y < 0 ||
-        dw.max.x >= BTF_MAX_SIDE || dw.max.y >= BTF_MAX_SIDE)
-        return part_fail(f, part, BTF_ERROR_FORMAT,
-                         "dataWindow must start at (0, 0) and be at most 65536 on a side", err);
-    a->width = dw.max.x + 1;
-    a->height = dw.max.y + 1;
+    if ((r = read_data_window(f, part, a, err)))
+        return r;
     /* The counts bound the float vectors; refuse absurd ones before reading those. */
     if (a->n_views < 1 || a->n_views > BTF_MAX_DIRECTIONS || a->n_lights < 1 ||
         a->n_lights > BTF_MAX_DIRECTIONS || a->poly_degree < 0 ||
@@ -1578,16 +1592,7 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
                             &a->n_poly_range, err)))
             return r;
     }
-    uint32_t computed = header_crc(a);
-    if (computed != a->header_crc) {
-        char msg[200];
-        snprintf(msg, sizeof msg,
-                 "header checksum mismatch (stored 0x%08x, computed 0x%08x): the file is "
-                 "corrupted",
-                 (unsigned)a->header_crc, (unsigned)computed);
-        return part_fail(f, part, BTF_ERROR_CHECKSUM, msg, err);
-    }
-    return BTF_OK;
+    return check_header_crc(f, part, a->header_crc, header_crc(a), err);
 }
 
 static bool floats_equal(const float *x, const float *y, int32_t n) {
@@ -1900,11 +1905,11 @@ static btf_result open_file(const char *path, const btf_allocator *a, material_f
     return r;
 }
 
-/* Builds the in-memory material from the first part's tables. */
-static btf_result material_from_file(material_file *f, btf_material *out, btf_error *err) {
+/* The shape of the material the first part's header describes, parsed and
+ * validated (no tables). */
+static btf_result shape_from_header(material_file *f, btf_material *shape, btf_error *err) {
     const part_attrs *p0 = &f->parts[0];
-    btf_material shape = {0};
-    if (!btf_model_parse(p0->model, &shape.model))
+    if (!btf_model_parse(p0->model, &shape->model))
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown model \"%s\"", f->path, p0->model);
     btf_sampling_kind sk;
     if (!strcmp(p0->sampling, "custom"))
@@ -1913,80 +1918,98 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
              strcmp(btf_sampling_kind_name(sk), p0->sampling))
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown sampling \"%s\"", f->path,
                          p0->sampling);
-    if (!btf_mapping_parse(p0->mapping, &shape.mapping))
+    if (!btf_mapping_parse(p0->mapping, &shape->mapping))
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown mapping \"%s\"", f->path, p0->mapping);
-    if (!btf_lobe_shape_parse(p0->lobe_shape, &shape.lobe_shape))
+    if (!btf_lobe_shape_parse(p0->lobe_shape, &shape->lobe_shape))
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown lobe shape \"%s\"", f->path,
                          p0->lobe_shape);
     if (!strcmp(p0->precision, "half"))
-        shape.precision = BTF_PRECISION_HALF;
+        shape->precision = BTF_PRECISION_HALF;
     else if (!strcmp(p0->precision, "float"))
-        shape.precision = BTF_PRECISION_FLOAT;
+        shape->precision = BTF_PRECISION_FLOAT;
     else
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: unknown precision \"%s\"", f->path,
                          p0->precision);
-    if (strlen(p0->settings) >= sizeof shape.settings)
+    if (strlen(p0->settings) >= sizeof shape->settings)
         return btf__fail(err, BTF_ERROR_FORMAT, "%s: fit settings longer than %zu bytes", f->path,
-                         sizeof shape.settings - 1);
-    shape.sampling = sk;
-    shape.lobes = p0->lobes;
-    shape.n_params = p0->n_params;
+                         sizeof shape->settings - 1);
+    shape->sampling = sk;
+    shape->lobes = p0->lobes;
+    shape->n_params = p0->n_params;
     const bool compressed = p0->codebook_size > 0;
-    shape.width = compressed ? p0->mat_width : p0->width;
-    shape.height = compressed ? p0->mat_height : p0->height;
-    shape.codebook_size = p0->codebook_size;
-    shape.index_bits = p0->index_bits;
-    shape.index_views = p0->index_views;
+    shape->width = compressed ? p0->mat_width : p0->width;
+    shape->height = compressed ? p0->mat_height : p0->height;
+    shape->codebook_size = p0->codebook_size;
+    shape->index_bits = p0->index_bits;
+    shape->index_views = p0->index_views;
     if (compressed && (p0->width != p0->codebook_size || p0->height != 1))
         return btf__fail(err, BTF_ERROR_FORMAT,
                          "%s: the codebook parts are %d x %d, a codebook of %d entries is %d x 1",
                          f->path, (int)p0->width, (int)p0->height, (int)p0->codebook_size,
                          (int)p0->codebook_size);
-    shape.n_views = p0->n_views;
-    shape.n_lights = p0->n_lights;
-    shape.poly_degree = p0->poly_degree;
+    shape->n_views = p0->n_views;
+    shape->n_lights = p0->n_lights;
+    shape->poly_degree = p0->poly_degree;
     btf_error shape_err = {0};
-    if (btf_material_validate(&shape, BTF_MATERIAL_SHAPE, f->path, &shape_err) != BTF_OK)
+    if (btf_material_validate(shape, BTF_MATERIAL_SHAPE, f->path, &shape_err) != BTF_OK)
         return btf__fail(err, BTF_ERROR_FORMAT, "%s", shape_err.message);
-    btf_result r;
+    return BTF_OK;
+}
 
+/* `out` created in the shape, with the header's view and light directions. */
+static btf_result create_from_shape(material_file *f, const btf_material *shape, btf_material *out,
+                                    btf_error *err) {
+    const part_attrs *p0 = &f->parts[0];
+    const btf_sampling_kind sk = shape->sampling;
     const btf_allocator *a = f->allocator;
-    btf_direction *vd = btf__calloc(a, (size_t)shape.n_views, sizeof *vd);
-    btf_direction *ld = btf__calloc(a, (size_t)shape.n_lights, sizeof *ld);
+    btf_direction *vd = btf__calloc(a, (size_t)shape->n_views, sizeof *vd);
+    btf_direction *ld = btf__calloc(a, (size_t)shape->n_lights, sizeof *ld);
     if (!vd || !ld) {
         btf__free(a, vd);
         btf__free(a, ld);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
     }
-    for (int i = 0; i < shape.n_views; i++) {
+    for (int i = 0; i < shape->n_views; i++) {
         const float *t = p0->view_dirs + (size_t)i * DIR_FLOATS;
         vd[i] = (btf_direction){t[0], t[1], t[2], t[3], t[4]};
     }
-    for (int i = 0; i < shape.n_lights; i++) {
+    for (int i = 0; i < shape->n_lights; i++) {
         const float *t = p0->light_dirs + (size_t)i * DIR_FLOATS;
         ld[i] = (btf_direction){t[0], t[1], t[2], t[3], t[4]};
     }
-    btf_sampling views = {.kind = sk, .count = shape.n_views, .dirs = vd};
-    btf_sampling lights = {.kind = sk, .count = shape.n_lights, .dirs = ld};
+    btf_sampling views = {.kind = sk, .count = shape->n_views, .dirs = vd};
+    btf_sampling lights = {.kind = sk, .count = shape->n_lights, .dirs = ld};
     btf_material_create_info ci = {
-        .model = shape.model,
-        .lobes = shape.lobes,
-        .width = shape.width,
-        .height = shape.height,
-        .poly_degree = shape.poly_degree,
-        .mapping = shape.mapping,
-        .lobe_shape = shape.lobe_shape,
-        .precision = shape.precision,
+        .model = shape->model,
+        .lobes = shape->lobes,
+        .width = shape->width,
+        .height = shape->height,
+        .poly_degree = shape->poly_degree,
+        .mapping = shape->mapping,
+        .lobe_shape = shape->lobe_shape,
+        .precision = shape->precision,
         .views = &views,
         .lights = &lights,
         .allocator = a,
     };
-    r = btf_material_create(&ci, out, err);
+    btf_result r = btf_material_create(&ci, out, err);
     btf__free(a, vd);
     btf__free(a, ld);
+    return r;
+}
+
+/* Builds the in-memory material from the first part's tables. */
+static btf_result material_from_file(material_file *f, btf_material *out, btf_error *err) {
+    const part_attrs *p0 = &f->parts[0];
+    btf_material shape = {0};
+    btf_result r = shape_from_header(f, &shape, err);
+    if (r == BTF_OK)
+        r = create_from_shape(f, &shape, out, err);
     if (r != BTF_OK)
         return r;
-    out->sampling = sk;
+    const btf_allocator *a = f->allocator;
+    const bool compressed = p0->codebook_size > 0;
+    out->sampling = shape.sampling;
     out->format_version = p0->version;
     if (compressed) {
         out->codebook_size = shape.codebook_size;
@@ -2018,6 +2041,98 @@ static btf_result material_from_file(material_file *f, btf_material *out, btf_er
     return BTF_OK;
 }
 
+/* Aims the decoder's channels at the rows of the chunk from start_y on;
+ * first: the chunk is the part's first. false stops the decoding. */
+typedef bool chunk_aim_fn(void *user, exr_decode_pipeline_t *dec, bool first, int start_y);
+
+/* Decodes rows 0 to height - 1 of `part`, chunk by chunk, where `aim` puts
+ * them. The result of the last libOpenEXR call (EXR_ERR_SUCCESS when `aim`
+ * stopped it). */
+static exr_result_t decode_part(material_file *f, int part, int height, chunk_aim_fn *aim,
+                                void *user) {
+    int32_t lines = 1;
+    exr_result_t rv = exr_get_scanlines_per_chunk(f->ctx, part, &lines);
+    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
+    bool have_dec = false;
+    f->io.message[0] = '\0';
+    for (int y = 0; y < height && rv == EXR_ERR_SUCCESS; y += lines) {
+        exr_chunk_info_t ci;
+        rv = exr_read_scanline_chunk_info(f->ctx, part, y, &ci);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        rv = have_dec ? exr_decoding_update(f->ctx, part, &ci, &dec)
+                      : exr_decoding_initialize(f->ctx, part, &ci, &dec);
+        if (rv != EXR_ERR_SUCCESS)
+            break;
+        const bool first = !have_dec;
+        have_dec = true;
+        if (!aim(user, &dec, first, ci.start_y))
+            break;
+        rv = exr_decoding_choose_default_routines(f->ctx, part, &dec);
+        if (rv == EXR_ERR_SUCCESS)
+            rv = exr_decoding_run(f->ctx, part, &dec);
+    }
+    if (have_dec)
+        exr_decoding_destroy(f->ctx, &dec);
+    return rv;
+}
+
+/* "`what` cannot be decoded": out of memory, or (any other failure) a
+ * corrupted file. */
+static btf_result decode_fail(material_file *f, int part, exr_result_t rv, const char *what,
+                              btf_error *err) {
+    char msg[800];
+    snprintf(msg, sizeof msg, "%s cannot be decoded, the file is corrupted (%s)", what,
+             exr_message(&f->io, rv));
+    return part_fail(f, part,
+                     rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
+                     msg, err);
+}
+
+/* read_view's chunk_aim_fn: the channels into the view's parameters (or
+ * their halves) at base; stops on a channel it does not know. */
+typedef struct view_target {
+    const btf_material *m;
+    int *map;
+    unsigned char *base;
+    int bytes;
+    uint16_t type;
+    bool unknown_channel;
+} view_target;
+
+static bool aim_view_channels(void *user, exr_decode_pipeline_t *dec, bool first, int start_y) {
+    view_target *t = user;
+    const btf_material *m = t->m;
+    if (first) {
+        map_channels(dec->channels, dec->channel_count, m->model, m->lobe_shape, m->n_params,
+                     t->map);
+        for (int i = 0; i < dec->channel_count; i++)
+            t->unknown_channel |= t->map[i] < 0;
+    }
+    if (t->unknown_channel)
+        return false;
+    point_channels(dec->channels, dec->channel_count, t->map, t->base, start_y, m->width,
+                   m->n_params, t->bytes, t->type);
+    return true;
+}
+
+/* read_index_map's chunk_aim_fn: the one channel as uint32 into raw. */
+typedef struct index_target {
+    uint32_t *raw;
+    size_t width;
+} index_target;
+
+static bool aim_index_channel(void *user, exr_decode_pipeline_t *dec, bool first, int start_y) {
+    (void)first;
+    const index_target *t = user;
+    dec->channels[0].user_pixel_stride = 4;
+    dec->channels[0].user_line_stride = (int32_t)(4 * t->width);
+    dec->channels[0].user_bytes_per_element = 4;
+    dec->channels[0].user_data_type = EXR_PIXEL_UINT;
+    dec->channels[0].decode_to_ptr = (uint8_t *)(t->raw + (size_t)start_y * t->width);
+    return true;
+}
+
 static btf_result read_view(material_file *f, btf_material *m, int view, void *scratch, int *map,
                             btf_error *err) {
     int part = f->part_of_view[view];
@@ -2029,48 +2144,16 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     int bytes = half ? 2 : 4;
     uint16_t type = half ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
     unsigned char *base = half ? scratch : (unsigned char *)m->params[view];
-    int32_t lines = 1;
-    exr_result_t rv = exr_get_scanlines_per_chunk(f->ctx, part, &lines);
-    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
-    bool have_dec = false, unknown_channel = false;
-    f->io.message[0] = '\0';
-    for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
-        exr_chunk_info_t ci;
-        rv = exr_read_scanline_chunk_info(f->ctx, part, y, &ci);
-        if (rv != EXR_ERR_SUCCESS)
-            break;
-        rv = have_dec ? exr_decoding_update(f->ctx, part, &ci, &dec)
-                      : exr_decoding_initialize(f->ctx, part, &ci, &dec);
-        if (rv != EXR_ERR_SUCCESS)
-            break;
-        if (!have_dec) {
-            map_channels(dec.channels, dec.channel_count, m->model, m->lobe_shape, m->n_params,
-                         map);
-            for (int i = 0; i < dec.channel_count; i++)
-                unknown_channel |= map[i] < 0;
-        }
-        have_dec = true;
-        if (unknown_channel)
-            break;
-        point_channels(dec.channels, dec.channel_count, map, base, ci.start_y, m->width,
-                       m->n_params, bytes, type);
-        rv = exr_decoding_choose_default_routines(f->ctx, part, &dec);
-        if (rv == EXR_ERR_SUCCESS)
-            rv = exr_decoding_run(f->ctx, part, &dec);
-    }
-    if (have_dec)
-        exr_decoding_destroy(f->ctx, &dec);
-    if (unknown_channel) /* check_channels has vetted the list; this guards the decoder */
+    view_target vt = {.m = m, .map = map, .base = base, .bytes = bytes, .type = type};
+    exr_result_t rv = decode_part(f, part, m->height, aim_view_channels, &vt);
+    if (vt.unknown_channel) /* check_channels has vetted the list; this guards the decoder */
         return part_fail(f, part, BTF_ERROR_FORMAT, "unexpected channel name", err);
     char msg[800];
     if (rv != EXR_ERR_SUCCESS) {
         /* zlib's own Adler-32 usually sees a flipped byte before our CRC does. */
-        snprintf(msg, sizeof msg,
-                 "parameter data of view %d cannot be decoded, the file is corrupted (%s)", view,
-                 exr_message(&f->io, rv));
-        return part_fail(f, part,
-                         rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
-                         msg, err);
+        char what[64];
+        snprintf(what, sizeof what, "parameter data of view %d", view);
+        return decode_fail(f, part, rv, what, err);
     }
     if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
         /* the shared direction and exponent into channels 1 and 2 */
@@ -2140,40 +2223,14 @@ static btf_result read_index_map(material_file *f, btf_material *m, int g, btf_e
         btf__free(a, raw);
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory", f->path);
     }
-    int32_t lines = 1;
-    exr_result_t rv = exr_get_scanlines_per_chunk(f->ctx, part, &lines);
-    exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
-    bool have = false;
-    f->io.message[0] = '\0';
-    for (int y = 0; y < m->height && rv == EXR_ERR_SUCCESS; y += lines) {
-        exr_chunk_info_t ci;
-        rv = exr_read_scanline_chunk_info(f->ctx, part, y, &ci);
-        if (rv != EXR_ERR_SUCCESS)
-            break;
-        rv = have ? exr_decoding_update(f->ctx, part, &ci, &dec)
-                  : exr_decoding_initialize(f->ctx, part, &ci, &dec);
-        if (rv != EXR_ERR_SUCCESS)
-            break;
-        have = true;
-        dec.channels[0].user_pixel_stride = 4;
-        dec.channels[0].user_line_stride = (int32_t)(4 * W);
-        dec.channels[0].user_bytes_per_element = 4;
-        dec.channels[0].user_data_type = EXR_PIXEL_UINT;
-        dec.channels[0].decode_to_ptr = (uint8_t *)(raw + (size_t)ci.start_y * W);
-        rv = exr_decoding_choose_default_routines(f->ctx, part, &dec);
-        if (rv == EXR_ERR_SUCCESS)
-            rv = exr_decoding_run(f->ctx, part, &dec);
-    }
-    if (have)
-        exr_decoding_destroy(f->ctx, &dec);
+    index_target it = {.raw = raw, .width = W};
+    exr_result_t rv = decode_part(f, part, m->height, aim_index_channel, &it);
     char msg[800];
     if (rv != EXR_ERR_SUCCESS) {
         btf__free(a, raw);
-        snprintf(msg, sizeof msg, "index map %d cannot be decoded, the file is corrupted (%s)", g,
-                 exr_message(&f->io, rv));
-        return part_fail(f, part,
-                         rv == EXR_ERR_OUT_OF_MEMORY ? BTF_ERROR_OUT_OF_MEMORY : BTF_ERROR_CHECKSUM,
-                         msg, err);
+        char what[64];
+        snprintf(what, sizeof what, "index map %d", g);
+        return decode_fail(f, part, rv, what, err);
     }
     size_t bad = SIZE_MAX;
     for (size_t t = 0; t < texels; t++) {
