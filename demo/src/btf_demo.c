@@ -243,23 +243,10 @@ static int format_value(const char *v, btf_vk_param_format *out) {
 
 /* --uv-scale U or U,V: finite, non-zero factors. */
 static int uv_scale_value(const char *v, float out[2]) {
-    char *end;
-    errno = 0;
-    double a = strtod(v, &end), b = a;
-    int ok = !errno && end != v;
-    if (ok && *end == ',') {
-        const char *t = end + 1;
-        b = strtod(t, &end);
-        ok = !errno && end != t;
-    }
-    ok = ok && !*end && isfinite(a) && isfinite(b) && a != 0.0 && b != 0.0 && fabs(a) <= 1e6 &&
-         fabs(b) <= 1e6;
-    if (!ok) {
+    if (!demo_parse_uv_scale(v, out)) {
         fprintf(stderr, "btf-demo: --uv-scale %s: expected U or U,V (non-zero factors)\n", v);
         return 2;
     }
-    out[0] = (float)a;
-    out[1] = (float)b;
     return 0;
 }
 
@@ -367,12 +354,6 @@ static int parse_args(int argc, char **argv, options *o) {
     return check_options(o);
 }
 
-static double now_seconds(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static int render_one(demo_app *app, const options *o, double t0) {
     int rc = 1;
     size_t n = (size_t)o->size * (size_t)o->size;
@@ -391,10 +372,10 @@ static int render_one(demo_app *app, const options *o, double t0) {
                       .variant = o->variant};
     if (demo_app_prepare(app, o->mode, o->variant) != 0)
         goto done;
-    double t3 = now_seconds();
+    double t3 = demo_now_seconds();
     if (demo_app_render(app, &shot, rgba) != 0)
         goto done;
-    double t4 = now_seconds();
+    double t4 = demo_now_seconds();
     if (!o->quiet)
         printf("render: %dx%d, mode %s, in %.1f ms (incl. readback)\n", o->size, o->size,
                demo_mode_name(o->mode), 1000.0 * (t4 - t3));
@@ -420,7 +401,7 @@ static int render_one(demo_app *app, const options *o, double t0) {
     if (demo_write_png(o->out, rgb, o->size, o->size) != 0)
         goto done;
     if (!o->quiet)
-        printf("wrote %s (total %.1f s)\n", o->out, now_seconds() - t0);
+        printf("wrote %s (total %.1f s)\n", o->out, demo_now_seconds() - t0);
     rc = 0;
 done:
     free(rgba);
@@ -435,7 +416,7 @@ int main(int argc, char **argv) {
         return 0;
     if (p > 0)
         return p;
-    double t0 = now_seconds();
+    double t0 = demo_now_seconds();
     o.app.log_to_stderr = o.json;
     o.app.quiet = o.quiet;
     if (o.bench || o.figure) {

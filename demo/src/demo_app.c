@@ -65,6 +65,31 @@ int demo_write_png(const char *path, const float *rgb, int w, int h) {
     return rc;
 }
 
+int demo_parse_uv_scale(const char *v, float out[2]) {
+    char *end;
+    errno = 0;
+    double a = strtod(v, &end), b = a;
+    int ok = !errno && end != v;
+    if (ok && *end == ',') {
+        const char *t = end + 1;
+        b = strtod(t, &end);
+        ok = !errno && end != t;
+    }
+    ok = ok && !*end && isfinite(a) && isfinite(b) && a != 0.0 && b != 0.0 && fabs(a) <= 1e6 &&
+         fabs(b) <= 1e6;
+    if (!ok)
+        return 0;
+    out[0] = (float)a;
+    out[1] = (float)b;
+    return 1;
+}
+
+double demo_now_seconds(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 void demo_log(FILE *out, const char *fmt, ...) {
     if (!out)
         return;

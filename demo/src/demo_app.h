@@ -23,6 +23,12 @@ const char *demo_mode_name(demo_mode mode);
 /* Progress output: printf to `out`, or nothing when out is NULL (--quiet). */
 void demo_log(FILE *out, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
+/* --uv-scale U or U,V (btf-demo and btf-view): finite, non-zero factors of
+ * magnitude at most 1e6. 1 with out set, or 0 (out untouched). */
+int demo_parse_uv_scale(const char *v, float out[2]);
+/* CLOCK_MONOTONIC in seconds. */
+double demo_now_seconds(void);
+
 typedef struct demo_app_info {
     const char *material; /* file, "procedural", or NULL: the cached wool */
     const char *dataset;  /* raw mode's images; NULL: the cached wool's when default */

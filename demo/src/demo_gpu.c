@@ -74,7 +74,7 @@ static int has_instance_extension(const char *name) {
 }
 
 /* The validation messenger: warnings and errors, and with --verbose the rest. */
-static VkDebugUtilsMessengerCreateInfoEXT messenger_info(demo_gpu *gpu) {
+VkDebugUtilsMessengerCreateInfoEXT demo_messenger_info(demo_gpu *gpu) {
     VkDebugUtilsMessengerCreateInfoEXT mi = {
         .sType = VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT,
         .messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_VERBOSE_BIT_EXT |
@@ -106,42 +106,56 @@ static int loader_has_13(void) {
 
 /* The instance, with the validation layer and its messenger when asked for. */
 static int create_instance(const demo_gpu_info *info, int want13, demo_gpu *gpu) {
-    const char *layer = "VK_LAYER_KHRONOS_validation";
     VkApplicationInfo app = {
         .sType = VK_STRUCTURE_TYPE_APPLICATION_INFO,
         .pApplicationName = "btfkit",
         .apiVersion = want13 ? VK_API_VERSION_1_3 : VK_API_VERSION_1_2,
     };
-    VkDebugUtilsMessengerCreateInfoEXT mi = messenger_info(gpu);
+    VkDebugUtilsMessengerCreateInfoEXT mi = demo_messenger_info(gpu);
     const char *ext = VK_EXT_DEBUG_UTILS_EXTENSION_NAME;
-    VkInstanceCreateInfo ii = {
-        .sType = VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO,
-        .pNext = info->validation ? &mi : NULL,
-        .pApplicationInfo = &app,
-        .enabledLayerCount = info->validation ? 1u : 0u,
-        .ppEnabledLayerNames = &layer,
-        .enabledExtensionCount = info->validation ? 1u : 0u,
-        .ppEnabledExtensionNames = &ext,
-    };
+    VkInstanceCreateInfo ii =
+        demo_instance_info(info->validation, &mi, &app, &ext, info->validation ? 1u : 0u);
     VkResult vr = vkCreateInstance(&ii, gpu->allocator, &gpu->instance);
     if (vr != VK_SUCCESS) {
         gpu->instance = VK_NULL_HANDLE;
         return fail(gpu, vr == VK_ERROR_INCOMPATIBLE_DRIVER ? DEMO_UNAVAILABLE : 1,
                     "vkCreateInstance failed (%d)", (int)vr);
     }
-    gpu->validation = info->validation;
-    if (info->validation) {
+    return demo_gpu_create_messenger(gpu, info->validation, &mi);
+}
+
+static const char *const validation_layer = "VK_LAYER_KHRONOS_validation";
+
+VkInstanceCreateInfo demo_instance_info(int validation,
+                                        const VkDebugUtilsMessengerCreateInfoEXT *mi,
+                                        const VkApplicationInfo *app, const char *const *extensions,
+                                        uint32_t n_extensions) {
+    VkInstanceCreateInfo ii = {
+        .sType = VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO,
+        .pNext = validation ? mi : NULL,
+        .pApplicationInfo = app,
+        .enabledLayerCount = validation ? 1u : 0u,
+        .ppEnabledLayerNames = &validation_layer,
+        .enabledExtensionCount = n_extensions,
+        .ppEnabledExtensionNames = extensions,
+    };
+    return ii;
+}
+
+int demo_gpu_create_messenger(demo_gpu *gpu, int validation,
+                              const VkDebugUtilsMessengerCreateInfoEXT *mi) {
+    gpu->validation = validation;
+    if (validation) {
         PFN_vkCreateDebugUtilsMessengerEXT create =
             (PFN_vkCreateDebugUtilsMessengerEXT)vkGetInstanceProcAddr(
                 gpu->instance, "vkCreateDebugUtilsMessengerEXT");
-        if (!create || create(gpu->instance, &mi, gpu->allocator, &gpu->messenger) != VK_SUCCESS)
+        if (!create || create(gpu->instance, mi, gpu->allocator, &gpu->messenger) != VK_SUCCESS)
             return fail(gpu, 1, "vkCreateDebugUtilsMessengerEXT failed");
     }
     return 0;
 }
 
-/* The first graphics queue family of dev, or -1. */
-static int graphics_family(VkPhysicalDevice dev) {
+int demo_graphics_family(VkPhysicalDevice dev, VkSurfaceKHR surface) {
     uint32_t nf = 0;
     vkGetPhysicalDeviceQueueFamilyProperties(dev, &nf, NULL);
     VkQueueFamilyProperties fams[16];
@@ -149,8 +163,35 @@ static int graphics_family(VkPhysicalDevice dev) {
         nf = 16;
     vkGetPhysicalDeviceQueueFamilyProperties(dev, &nf, fams);
     for (uint32_t f = 0; f < nf; ++f) {
-        if (fams[f].queueFlags & VK_QUEUE_GRAPHICS_BIT)
+        if (!(fams[f].queueFlags & VK_QUEUE_GRAPHICS_BIT))
+            continue;
+        if (surface == VK_NULL_HANDLE)
             return (int)f;
+        VkBool32 present = VK_FALSE;
+        if (vkGetPhysicalDeviceSurfaceSupportKHR(dev, f, surface, &present) == VK_SUCCESS &&
+            present)
+            return (int)f;
+    }
+    return -1;
+}
+
+int demo_gpu_choose_device(demo_gpu *gpu, const char *device_name, VkSurfaceKHR surface,
+                           const VkPhysicalDevice *devs, uint32_t n) {
+    for (uint32_t i = 0; i < n; ++i) {
+        VkPhysicalDeviceProperties p;
+        vkGetPhysicalDeviceProperties(devs[i], &p);
+        if (p.apiVersion < VK_API_VERSION_1_2)
+            continue;
+        if (device_name && !strstr(p.deviceName, device_name))
+            continue;
+        int f = demo_graphics_family(devs[i], surface);
+        if (f < 0)
+            continue;
+        gpu->physical = devs[i];
+        gpu->family = (uint32_t)f;
+        gpu->props = p;
+        vkGetPhysicalDeviceMemoryProperties(devs[i], &gpu->memory);
+        return 0;
     }
     return -1;
 }
@@ -189,23 +230,8 @@ static int pick_device(const demo_gpu_info *info, demo_gpu *gpu) {
     vr = vkEnumeratePhysicalDevices(gpu->instance, &n, devs);
     if (vr != VK_SUCCESS && vr != VK_INCOMPLETE)
         return fail(gpu, 1, "vkEnumeratePhysicalDevices failed (%d)", (int)vr);
-    for (uint32_t i = 0; i < n && !gpu->physical; ++i) {
-        VkPhysicalDeviceProperties p;
-        vkGetPhysicalDeviceProperties(devs[i], &p);
-        if (p.apiVersion < VK_API_VERSION_1_2)
-            continue;
-        if (info->device_name && !strstr(p.deviceName, info->device_name))
-            continue;
-        int f = graphics_family(devs[i]);
-        if (f >= 0) {
-            gpu->physical = devs[i];
-            gpu->family = (uint32_t)f;
-            gpu->props = p;
-        }
-    }
-    if (!gpu->physical)
+    if (demo_gpu_choose_device(gpu, info->device_name, VK_NULL_HANDLE, devs, n) != 0)
         return no_device(info, gpu, devs, n);
-    vkGetPhysicalDeviceMemoryProperties(gpu->physical, &gpu->memory);
     return 0;
 }
 
@@ -302,7 +328,7 @@ btf_vk_init_info demo_gpu_init_info(const demo_gpu *gpu) {
 
 /* ---- memory ---- */
 
-static int memory_type(const demo_gpu *gpu, uint32_t bits, VkMemoryPropertyFlags flags) {
+int demo_memory_type(const demo_gpu *gpu, uint32_t bits, VkMemoryPropertyFlags flags) {
     for (uint32_t i = 0; i < gpu->memory.memoryTypeCount; ++i) {
         if ((bits & (1u << i)) && (gpu->memory.memoryTypes[i].propertyFlags & flags) == flags)
             return (int)i;
@@ -310,9 +336,106 @@ static int memory_type(const demo_gpu *gpu, uint32_t bits, VkMemoryPropertyFlags
     return -1;
 }
 
+VkShaderModule demo_shader_module(demo_gpu *gpu, const uint32_t *code, size_t bytes) {
+    VkShaderModuleCreateInfo ci = {
+        .sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO,
+        .codeSize = bytes,
+        .pCode = code,
+    };
+    VkShaderModule m = VK_NULL_HANDLE;
+    if (vkCreateShaderModule(gpu->device, &ci, gpu->allocator, &m) != VK_SUCCESS)
+        return VK_NULL_HANDLE;
+    return m;
+}
+
+VkImageViewCreateInfo demo_image_view_info(VkImage image, VkFormat format,
+                                           VkImageAspectFlags aspect) {
+    VkImageViewCreateInfo vi = {
+        .sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
+        .image = image,
+        .viewType = VK_IMAGE_VIEW_TYPE_2D,
+        .format = format,
+        .subresourceRange = {aspect, 0, 1, 0, 1},
+    };
+    return vi;
+}
+
+VkBufferMemoryBarrier demo_host_read_barrier(VkBuffer buffer) {
+    VkBufferMemoryBarrier hb = {
+        .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
+        .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
+        .dstAccessMask = VK_ACCESS_HOST_READ_BIT,
+        .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+        .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+        .buffer = buffer,
+        .size = VK_WHOLE_SIZE,
+    };
+    return hb;
+}
+
+VkGraphicsPipelineCreateInfo demo_pipeline_info(demo_pipeline_state *s,
+                                                const VkPipelineShaderStageCreateInfo stages[2],
+                                                const VkPipelineVertexInputStateCreateInfo *vi,
+                                                VkPipelineLayout layout, VkRenderPass pass,
+                                                uint32_t subpass) {
+    memset(s, 0, sizeof *s);
+    s->ia = (VkPipelineInputAssemblyStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_INPUT_ASSEMBLY_STATE_CREATE_INFO,
+        .topology = VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST,
+    };
+    s->vps = (VkPipelineViewportStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_VIEWPORT_STATE_CREATE_INFO,
+        .viewportCount = 1,
+        .scissorCount = 1,
+    };
+    s->rs = (VkPipelineRasterizationStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_RASTERIZATION_STATE_CREATE_INFO,
+        .polygonMode = VK_POLYGON_MODE_FILL,
+        .cullMode = VK_CULL_MODE_NONE,
+        .frontFace = VK_FRONT_FACE_COUNTER_CLOCKWISE,
+        .lineWidth = 1.0f,
+    };
+    s->ms = (VkPipelineMultisampleStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_MULTISAMPLE_STATE_CREATE_INFO,
+        .rasterizationSamples = VK_SAMPLE_COUNT_1_BIT,
+    };
+    s->cba = (VkPipelineColorBlendAttachmentState){
+        .colorWriteMask = VK_COLOR_COMPONENT_R_BIT | VK_COLOR_COMPONENT_G_BIT |
+                          VK_COLOR_COMPONENT_B_BIT | VK_COLOR_COMPONENT_A_BIT,
+    };
+    s->cb = (VkPipelineColorBlendStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_COLOR_BLEND_STATE_CREATE_INFO,
+        .attachmentCount = 1,
+        .pAttachments = &s->cba,
+    };
+    s->dyn[0] = VK_DYNAMIC_STATE_VIEWPORT;
+    s->dyn[1] = VK_DYNAMIC_STATE_SCISSOR;
+    s->dy = (VkPipelineDynamicStateCreateInfo){
+        .sType = VK_STRUCTURE_TYPE_PIPELINE_DYNAMIC_STATE_CREATE_INFO,
+        .dynamicStateCount = 2,
+        .pDynamicStates = s->dyn,
+    };
+    VkGraphicsPipelineCreateInfo gi = {
+        .sType = VK_STRUCTURE_TYPE_GRAPHICS_PIPELINE_CREATE_INFO,
+        .stageCount = 2,
+        .pStages = stages,
+        .pVertexInputState = vi,
+        .pInputAssemblyState = &s->ia,
+        .pViewportState = &s->vps,
+        .pRasterizationState = &s->rs,
+        .pMultisampleState = &s->ms,
+        .pColorBlendState = &s->cb,
+        .pDynamicState = &s->dy,
+        .layout = layout,
+        .renderPass = pass,
+        .subpass = subpass,
+    };
+    return gi;
+}
+
 static int allocate(demo_gpu *gpu, VkMemoryRequirements req, VkMemoryPropertyFlags flags,
                     VkDeviceMemory *out) {
-    int type = memory_type(gpu, req.memoryTypeBits, flags);
+    int type = demo_memory_type(gpu, req.memoryTypeBits, flags);
     if (type < 0)
         return fail(gpu, 1, "no memory type with flags 0x%x", (unsigned)flags);
     VkMemoryAllocateInfo ai = {
@@ -411,13 +534,7 @@ static int create_attachment(demo_gpu *gpu, int w, int h, VkFormat format, VkIma
     vr = vkBindImageMemory(gpu->device, *image, *memory, 0);
     if (vr != VK_SUCCESS)
         return fail(gpu, 1, "vkBindImageMemory failed (%d)", (int)vr);
-    VkImageViewCreateInfo vi = {
-        .sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
-        .image = *image,
-        .viewType = VK_IMAGE_VIEW_TYPE_2D,
-        .format = format,
-        .subresourceRange = {aspect, 0, 1, 0, 1},
-    };
+    VkImageViewCreateInfo vi = demo_image_view_info(*image, format, aspect);
     vr = vkCreateImageView(gpu->device, &vi, gpu->allocator, view);
     if (vr != VK_SUCCESS) {
         *view = VK_NULL_HANDLE;
@@ -717,15 +834,7 @@ static void record_readback(demo_target *t) {
     };
     vkCmdCopyImageToBuffer(t->cmd, t->color, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
                            t->readback.buffer, 1, &region);
-    VkBufferMemoryBarrier hb = {
-        .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
-        .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
-        .dstAccessMask = VK_ACCESS_HOST_READ_BIT,
-        .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-        .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-        .buffer = t->readback.buffer,
-        .size = VK_WHOLE_SIZE,
-    };
+    VkBufferMemoryBarrier hb = demo_host_read_barrier(t->readback.buffer);
     vkCmdPipelineBarrier(t->cmd, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_HOST_BIT, 0, 0,
                          NULL, 1, &hb, 0, NULL);
 }

@@ -52,6 +52,62 @@ void demo_gpu_destroy(demo_gpu *gpu);
 /* Init info for btf_vk_context_create on this device (render pass left for the caller). */
 btf_vk_init_info demo_gpu_init_info(const demo_gpu *gpu);
 
+/* ---- pieces btf-view's own device (demo/src/view/view_vk.c) shares ---- */
+
+/* The validation messenger of `gpu`: warnings and errors counted in
+ * gpu->messages and printed (gpu->verbose: every message printed). */
+VkDebugUtilsMessengerCreateInfoEXT demo_messenger_info(demo_gpu *gpu);
+/* The instance create info: `app`, the extensions, and with `validation`
+ * the Khronos layer and `mi` (chained, for the instance's own messages). */
+VkInstanceCreateInfo demo_instance_info(int validation,
+                                        const VkDebugUtilsMessengerCreateInfoEXT *mi,
+                                        const VkApplicationInfo *app, const char *const *extensions,
+                                        uint32_t n_extensions);
+/* Sets gpu->validation and, with it, creates the messenger `mi` on
+ * gpu->instance: 0, or 1 with gpu->error. */
+int demo_gpu_create_messenger(demo_gpu *gpu, int validation,
+                              const VkDebugUtilsMessengerCreateInfoEXT *mi);
+/* The first queue family of dev with graphics (and, unless surface is
+ * VK_NULL_HANDLE, that can present to it), or -1. */
+int demo_graphics_family(VkPhysicalDevice dev, VkSurfaceKHR surface);
+/* The first of devs that has Vulkan 1.2, a name containing device_name
+ * (NULL: any) and a family as demo_graphics_family finds: its handle,
+ * family, properties and memory properties into gpu; 0, or -1 when none. */
+int demo_gpu_choose_device(demo_gpu *gpu, const char *device_name, VkSurfaceKHR surface,
+                           const VkPhysicalDevice *devs, uint32_t n);
+/* Index of the first memory type in `bits` with all of `flags`, or -1. */
+int demo_memory_type(const demo_gpu *gpu, uint32_t bits, VkMemoryPropertyFlags flags);
+/* VK_NULL_HANDLE on failure. */
+VkShaderModule demo_shader_module(demo_gpu *gpu, const uint32_t *code, size_t bytes);
+/* A 2D view of one mip level and layer of `image`. */
+VkImageViewCreateInfo demo_image_view_info(VkImage image, VkFormat format,
+                                           VkImageAspectFlags aspect);
+/* Makes the transfer writes into `buffer` visible to the host. */
+VkBufferMemoryBarrier demo_host_read_barrier(VkBuffer buffer);
+
+/* The fixed-function state of the demo's and the viewer's pipelines:
+ * triangle lists, no culling, counter-clockwise front faces, one sample,
+ * one colour attachment written in full, viewport and scissor dynamic. */
+typedef struct demo_pipeline_state {
+    VkPipelineInputAssemblyStateCreateInfo ia;
+    VkPipelineViewportStateCreateInfo vps;
+    VkPipelineRasterizationStateCreateInfo rs;
+    VkPipelineMultisampleStateCreateInfo ms;
+    VkPipelineColorBlendAttachmentState cba;
+    VkPipelineColorBlendStateCreateInfo cb;
+    VkDynamicState dyn[2];
+    VkPipelineDynamicStateCreateInfo dy;
+} demo_pipeline_state;
+
+/* Fills `s` and returns the pipeline create info pointing into it (so `s`
+ * must outlive the vkCreateGraphicsPipelines call): two stages, no depth
+ * state (the caller sets pDepthStencilState where it has one). */
+VkGraphicsPipelineCreateInfo demo_pipeline_info(demo_pipeline_state *s,
+                                                const VkPipelineShaderStageCreateInfo stages[2],
+                                                const VkPipelineVertexInputStateCreateInfo *vi,
+                                                VkPipelineLayout layout, VkRenderPass pass,
+                                                uint32_t subpass);
+
 /* A host-visible buffer holding `data`. */
 typedef struct demo_buffer {
     VkBuffer buffer;

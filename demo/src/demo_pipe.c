@@ -33,26 +33,6 @@ static int fail(demo_gpu *gpu, const char *fmt, ...) {
     return 1;
 }
 
-static int memory_type(const demo_gpu *gpu, uint32_t bits, VkMemoryPropertyFlags flags) {
-    for (uint32_t i = 0; i < gpu->memory.memoryTypeCount; i++) {
-        if ((bits & (1u << i)) && (gpu->memory.memoryTypes[i].propertyFlags & flags) == flags)
-            return (int)i;
-    }
-    return -1;
-}
-
-static VkShaderModule shader(demo_gpu *gpu, const uint32_t *code, size_t bytes) {
-    VkShaderModuleCreateInfo ci = {
-        .sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO,
-        .codeSize = bytes,
-        .pCode = code,
-    };
-    VkShaderModule m = VK_NULL_HANDLE;
-    if (vkCreateShaderModule(gpu->device, &ci, gpu->allocator, &m) != VK_SUCCESS)
-        return VK_NULL_HANDLE;
-    return m;
-}
-
 /* Set layout, pipeline layout, pool and the written set for binding 0
  * (uniforms), 1 (a combined image sampler) and, when `storage`, 2 (a storage
  * buffer). */
@@ -130,8 +110,8 @@ static int create_descriptors(demo_gpu *gpu, int storage, demo_pipe *p) {
 static int create_graphics_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint32_t *frag,
                                     size_t frag_bytes, const VkSpecializationInfo *spec,
                                     demo_pipe *p) {
-    VkShaderModule vs = shader(gpu, demo_plain_vert_spv, sizeof demo_plain_vert_spv);
-    VkShaderModule fs = shader(gpu, frag, frag_bytes);
+    VkShaderModule vs = demo_shader_module(gpu, demo_plain_vert_spv, sizeof demo_plain_vert_spv);
+    VkShaderModule fs = demo_shader_module(gpu, frag, frag_bytes);
     int rc = 0;
     if (!vs || !fs) {
         rc = fail(gpu, "vkCreateShaderModule failed");
@@ -162,63 +142,15 @@ static int create_graphics_pipeline(demo_gpu *gpu, VkRenderPass pass, const uint
         .vertexAttributeDescriptionCount = 4,
         .pVertexAttributeDescriptions = va,
     };
-    VkPipelineInputAssemblyStateCreateInfo ia = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_INPUT_ASSEMBLY_STATE_CREATE_INFO,
-        .topology = VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST,
-    };
-    VkPipelineViewportStateCreateInfo vps = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_VIEWPORT_STATE_CREATE_INFO,
-        .viewportCount = 1,
-        .scissorCount = 1,
-    };
-    VkPipelineRasterizationStateCreateInfo rs = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_RASTERIZATION_STATE_CREATE_INFO,
-        .polygonMode = VK_POLYGON_MODE_FILL,
-        .cullMode = VK_CULL_MODE_NONE,
-        .frontFace = VK_FRONT_FACE_COUNTER_CLOCKWISE,
-        .lineWidth = 1.0f,
-    };
-    VkPipelineMultisampleStateCreateInfo ms = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_MULTISAMPLE_STATE_CREATE_INFO,
-        .rasterizationSamples = VK_SAMPLE_COUNT_1_BIT,
-    };
     VkPipelineDepthStencilStateCreateInfo ds = {
         .sType = VK_STRUCTURE_TYPE_PIPELINE_DEPTH_STENCIL_STATE_CREATE_INFO,
         .depthTestEnable = VK_TRUE,
         .depthWriteEnable = VK_TRUE,
         .depthCompareOp = VK_COMPARE_OP_LESS_OR_EQUAL,
     };
-    VkPipelineColorBlendAttachmentState cba = {
-        .colorWriteMask = VK_COLOR_COMPONENT_R_BIT | VK_COLOR_COMPONENT_G_BIT |
-                          VK_COLOR_COMPONENT_B_BIT | VK_COLOR_COMPONENT_A_BIT,
-    };
-    VkPipelineColorBlendStateCreateInfo cb = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_COLOR_BLEND_STATE_CREATE_INFO,
-        .attachmentCount = 1,
-        .pAttachments = &cba,
-    };
-    VkDynamicState dyn[2] = {VK_DYNAMIC_STATE_VIEWPORT, VK_DYNAMIC_STATE_SCISSOR};
-    VkPipelineDynamicStateCreateInfo dy = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_DYNAMIC_STATE_CREATE_INFO,
-        .dynamicStateCount = 2,
-        .pDynamicStates = dyn,
-    };
-    VkGraphicsPipelineCreateInfo gi = {
-        .sType = VK_STRUCTURE_TYPE_GRAPHICS_PIPELINE_CREATE_INFO,
-        .stageCount = 2,
-        .pStages = st,
-        .pVertexInputState = &vi,
-        .pInputAssemblyState = &ia,
-        .pViewportState = &vps,
-        .pRasterizationState = &rs,
-        .pMultisampleState = &ms,
-        .pDepthStencilState = &ds,
-        .pColorBlendState = &cb,
-        .pDynamicState = &dy,
-        .layout = p->layout,
-        .renderPass = pass,
-        .subpass = 0,
-    };
+    demo_pipeline_state state;
+    VkGraphicsPipelineCreateInfo gi = demo_pipeline_info(&state, st, &vi, p->layout, pass, 0);
+    gi.pDepthStencilState = &ds;
     if (vkCreateGraphicsPipelines(gpu->device, VK_NULL_HANDLE, 1, &gi, gpu->allocator,
                                   &p->pipeline) != VK_SUCCESS) {
         p->pipeline = VK_NULL_HANDLE;
@@ -252,7 +184,7 @@ static int upload_image(demo_gpu *gpu, VkFormat format, int w, int h, int layers
     }
     VkMemoryRequirements req;
     vkGetImageMemoryRequirements(gpu->device, p->image, &req);
-    int type = memory_type(gpu, req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
+    int type = demo_memory_type(gpu, req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
     VkMemoryAllocateInfo ai = {
         .sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO,
         .allocationSize = req.size,

@@ -156,24 +156,6 @@ static int parse_format(const char *v, btf_vk_param_format *out) {
     return 0;
 }
 
-/* U or U,V: finite, non-zero. */
-static int parse_uv_scale(const char *v, float out[2]) {
-    char *end;
-    errno = 0;
-    double a = strtod(v, &end), b = a;
-    int ok = !errno && end != v;
-    if (ok && *end == ',') {
-        const char *t = end + 1;
-        b = strtod(t, &end);
-        ok = !errno && end != t;
-    }
-    ok = ok && !*end && isfinite(a) && isfinite(b) && a != 0.0 && b != 0.0 && fabs(a) <= 1e6 &&
-         fabs(b) <= 1e6;
-    out[0] = (float)a;
-    out[1] = (float)b;
-    return ok;
-}
-
 static int has_png_extension(const char *path) {
     size_t n = strlen(path);
     return n > 4 && (!strcmp(path + n - 4, ".png") || !strcmp(path + n - 4, ".PNG"));
@@ -237,7 +219,7 @@ static int parse_args(int argc, char **argv, options *o) {
         } else if (!strcmp(a, "--mesh")) {
             o->mesh = v;
         } else if (!strcmp(a, "--uv-scale")) {
-            if (!parse_uv_scale(v, o->uv_scale)) {
+            if (!demo_parse_uv_scale(v, o->uv_scale)) {
                 fprintf(stderr, "btf-view: --uv-scale %s: expected U or U,V (non-zero factors)\n",
                         v);
                 return 2;
@@ -906,12 +888,6 @@ static void teardown(viewer *v) {
     btf_material_free(&v->mat);
 }
 
-static double now_seconds(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static int recreate(viewer *v) {
     int w = 0, h = 0;
     glfwGetFramebufferSize(v->win, &w, &h);
@@ -993,7 +969,7 @@ static int draw_frame(viewer *v, const char **shots, int n_shots) {
 static int run(viewer *v, const view_script *script) {
     int frame = 0, next = 0, shown = 0, n_shots = 0;
     const char *shots[8];
-    double last = now_seconds();
+    double last = demo_now_seconds();
     while (!interrupted) {
         glfwPollEvents();
         int window_step = 0;
@@ -1032,7 +1008,7 @@ static int run(viewer *v, const view_script *script) {
         if (r > 0)
             continue; /* recreated: draw this frame again */
         n_shots = 0;
-        double t = now_seconds();
+        double t = demo_now_seconds();
         double ms = 1e3 * (t - last);
         last = t;
         v->s.frame_ms = shown ? 0.9 * v->s.frame_ms + 0.1 * ms : ms;

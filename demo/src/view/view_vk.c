@@ -23,23 +23,6 @@ static int fail(view_vk *vk, const char *fmt, ...) {
     return 1;
 }
 
-static VKAPI_ATTR VkBool32 VKAPI_CALL on_message(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
-                                                 VkDebugUtilsMessageTypeFlagsEXT types,
-                                                 const VkDebugUtilsMessengerCallbackDataEXT *data,
-                                                 void *user) {
-    (void)types;
-    demo_gpu *gpu = user;
-    if (severity & (VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
-                    VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT)) {
-        ++gpu->messages;
-        fprintf(stderr, "validation %s: [%s] %s\n",
-                (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT) ? "error" : "warning",
-                data && data->pMessageIdName ? data->pMessageIdName : "-",
-                data && data->pMessage ? data->pMessage : "(no text)");
-    }
-    return VK_FALSE;
-}
-
 const char *view_present_mode_name(VkPresentModeKHR mode) {
     switch (mode) {
     case VK_PRESENT_MODE_FIFO_KHR:
@@ -67,65 +50,21 @@ static int create_instance(const view_vk_info *info, view_vk *vk) {
         ext[n++] = glfw_ext[i];
     if (info->validation)
         ext[n++] = VK_EXT_DEBUG_UTILS_EXTENSION_NAME;
-    const char *layer = "VK_LAYER_KHRONOS_validation";
-    VkDebugUtilsMessengerCreateInfoEXT mi = {
-        .sType = VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT,
-        .messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
-                           VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT,
-        .messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT |
-                       VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT |
-                       VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT,
-        .pfnUserCallback = on_message,
-        .pUserData = &vk->gpu,
-    };
+    /* warnings and errors (vk->gpu.verbose is 0), counted in vk->gpu.messages */
+    VkDebugUtilsMessengerCreateInfoEXT mi = demo_messenger_info(&vk->gpu);
     VkApplicationInfo app = {
         .sType = VK_STRUCTURE_TYPE_APPLICATION_INFO,
         .pApplicationName = "btf-view",
         .apiVersion = VK_API_VERSION_1_2,
     };
-    VkInstanceCreateInfo ii = {
-        .sType = VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO,
-        .pNext = info->validation ? &mi : NULL,
-        .pApplicationInfo = &app,
-        .enabledLayerCount = info->validation ? 1u : 0u,
-        .ppEnabledLayerNames = &layer,
-        .enabledExtensionCount = n,
-        .ppEnabledExtensionNames = ext,
-    };
+    VkInstanceCreateInfo ii = demo_instance_info(info->validation, &mi, &app, ext, n);
     VkResult vr = vkCreateInstance(&ii, NULL, &vk->gpu.instance);
     if (vr != VK_SUCCESS) {
         vk->gpu.instance = VK_NULL_HANDLE;
         return fail(vk, "vkCreateInstance failed (%d)%s", (int)vr,
                     info->validation ? " (is VK_LAYER_KHRONOS_validation installed?)" : "");
     }
-    vk->gpu.validation = info->validation;
-    if (info->validation) {
-        PFN_vkCreateDebugUtilsMessengerEXT create =
-            (PFN_vkCreateDebugUtilsMessengerEXT)vkGetInstanceProcAddr(
-                vk->gpu.instance, "vkCreateDebugUtilsMessengerEXT");
-        if (!create || create(vk->gpu.instance, &mi, NULL, &vk->gpu.messenger) != VK_SUCCESS)
-            return fail(vk, "vkCreateDebugUtilsMessengerEXT failed");
-    }
-    return 0;
-}
-
-/* A queue family of dev with graphics that can present to the surface, or -1. */
-static int present_family(view_vk *vk, VkPhysicalDevice dev) {
-    uint32_t nf = 0;
-    vkGetPhysicalDeviceQueueFamilyProperties(dev, &nf, NULL);
-    VkQueueFamilyProperties fams[16];
-    if (nf > 16)
-        nf = 16;
-    vkGetPhysicalDeviceQueueFamilyProperties(dev, &nf, fams);
-    for (uint32_t f = 0; f < nf; ++f) {
-        VkBool32 present = VK_FALSE;
-        if (!(fams[f].queueFlags & VK_QUEUE_GRAPHICS_BIT))
-            continue;
-        if (vkGetPhysicalDeviceSurfaceSupportKHR(dev, f, vk->surface, &present) == VK_SUCCESS &&
-            present)
-            return (int)f;
-    }
-    return -1;
+    return demo_gpu_create_messenger(&vk->gpu, info->validation, &mi);
 }
 
 static int pick_device(const view_vk_info *info, view_vk *vk) {
@@ -138,22 +77,8 @@ static int pick_device(const view_vk_info *info, view_vk *vk) {
     VkResult vr = vkEnumeratePhysicalDevices(vk->gpu.instance, &n, devs);
     if (vr != VK_SUCCESS && vr != VK_INCOMPLETE)
         return fail(vk, "vkEnumeratePhysicalDevices failed (%d)", (int)vr);
-    for (uint32_t i = 0; i < n; ++i) {
-        VkPhysicalDeviceProperties p;
-        vkGetPhysicalDeviceProperties(devs[i], &p);
-        if (p.apiVersion < VK_API_VERSION_1_2)
-            continue;
-        if (info->device_name && !strstr(p.deviceName, info->device_name))
-            continue;
-        int f = present_family(vk, devs[i]);
-        if (f < 0)
-            continue;
-        vk->gpu.physical = devs[i];
-        vk->gpu.family = (uint32_t)f;
-        vk->gpu.props = p;
-        vkGetPhysicalDeviceMemoryProperties(devs[i], &vk->gpu.memory);
+    if (demo_gpu_choose_device(&vk->gpu, info->device_name, vk->surface, devs, n) == 0)
         return 0;
-    }
     return fail(vk, "no Vulkan 1.2 device that can present to the window%s%s%s",
                 info->device_name ? " whose name contains '" : "",
                 info->device_name ? info->device_name : "", info->device_name ? "'" : "");
@@ -305,18 +230,6 @@ static int create_render_pass(view_vk *vk) {
     return 0;
 }
 
-static VkShaderModule shader_module(view_vk *vk, const uint32_t *code, size_t bytes) {
-    VkShaderModuleCreateInfo ci = {
-        .sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO,
-        .codeSize = bytes,
-        .pCode = code,
-    };
-    VkShaderModule m = VK_NULL_HANDLE;
-    if (vkCreateShaderModule(vk->gpu.device, &ci, NULL, &m) != VK_SUCCESS)
-        return VK_NULL_HANDLE;
-    return m;
-}
-
 /* The tone map of subpass 1: a full-screen triangle reading the HDR input. */
 static int create_tone_map(view_vk *vk) {
     VkDevice d = vk->gpu.device;
@@ -354,8 +267,10 @@ static int create_tone_map(view_vk *vk) {
     };
     if (vkAllocateDescriptorSets(d, &ai, &vk->tone_set) != VK_SUCCESS)
         return fail(vk, "tone map: vkAllocateDescriptorSets failed");
-    VkShaderModule vs = shader_module(vk, view_tonemap_vert_spv, sizeof view_tonemap_vert_spv);
-    VkShaderModule fs = shader_module(vk, view_tonemap_frag_spv, sizeof view_tonemap_frag_spv);
+    VkShaderModule vs =
+        demo_shader_module(&vk->gpu, view_tonemap_vert_spv, sizeof view_tonemap_vert_spv);
+    VkShaderModule fs =
+        demo_shader_module(&vk->gpu, view_tonemap_frag_spv, sizeof view_tonemap_frag_spv);
     VkPipelineShaderStageCreateInfo st[2] = {
         {VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO, NULL, 0, VK_SHADER_STAGE_VERTEX_BIT,
          vs, "main", NULL},
@@ -364,52 +279,9 @@ static int create_tone_map(view_vk *vk) {
     };
     VkPipelineVertexInputStateCreateInfo vi = {
         .sType = VK_STRUCTURE_TYPE_PIPELINE_VERTEX_INPUT_STATE_CREATE_INFO};
-    VkPipelineInputAssemblyStateCreateInfo ia = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_INPUT_ASSEMBLY_STATE_CREATE_INFO,
-        .topology = VK_PRIMITIVE_TOPOLOGY_TRIANGLE_LIST,
-    };
-    VkPipelineViewportStateCreateInfo vps = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_VIEWPORT_STATE_CREATE_INFO,
-        .viewportCount = 1,
-        .scissorCount = 1,
-    };
-    VkPipelineRasterizationStateCreateInfo rs = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_RASTERIZATION_STATE_CREATE_INFO,
-        .polygonMode = VK_POLYGON_MODE_FILL,
-        .cullMode = VK_CULL_MODE_NONE,
-        .lineWidth = 1.0f,
-    };
-    VkPipelineMultisampleStateCreateInfo ms = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_MULTISAMPLE_STATE_CREATE_INFO,
-        .rasterizationSamples = VK_SAMPLE_COUNT_1_BIT,
-    };
-    VkPipelineColorBlendAttachmentState cba = {.colorWriteMask = 0xf};
-    VkPipelineColorBlendStateCreateInfo cb = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_COLOR_BLEND_STATE_CREATE_INFO,
-        .attachmentCount = 1,
-        .pAttachments = &cba,
-    };
-    VkDynamicState dyn[2] = {VK_DYNAMIC_STATE_VIEWPORT, VK_DYNAMIC_STATE_SCISSOR};
-    VkPipelineDynamicStateCreateInfo dy = {
-        .sType = VK_STRUCTURE_TYPE_PIPELINE_DYNAMIC_STATE_CREATE_INFO,
-        .dynamicStateCount = 2,
-        .pDynamicStates = dyn,
-    };
-    VkGraphicsPipelineCreateInfo gi = {
-        .sType = VK_STRUCTURE_TYPE_GRAPHICS_PIPELINE_CREATE_INFO,
-        .stageCount = 2,
-        .pStages = st,
-        .pVertexInputState = &vi,
-        .pInputAssemblyState = &ia,
-        .pViewportState = &vps,
-        .pRasterizationState = &rs,
-        .pMultisampleState = &ms,
-        .pColorBlendState = &cb,
-        .pDynamicState = &dy,
-        .layout = vk->tone_layout,
-        .renderPass = vk->pass,
-        .subpass = 1,
-    };
+    demo_pipeline_state state;
+    VkGraphicsPipelineCreateInfo gi =
+        demo_pipeline_info(&state, st, &vi, vk->tone_layout, vk->pass, 1);
     VkResult vr =
         vs && fs ? vkCreateGraphicsPipelines(d, VK_NULL_HANDLE, 1, &gi, NULL, &vk->tone_pipeline)
                  : VK_ERROR_INITIALIZATION_FAILED;
@@ -455,13 +327,6 @@ static int create_commands(view_vk *vk) {
     return 0;
 }
 
-static int memory_type(const view_vk *vk, uint32_t bits, VkMemoryPropertyFlags flags) {
-    for (uint32_t i = 0; i < vk->gpu.memory.memoryTypeCount; ++i)
-        if ((bits & (1u << i)) && (vk->gpu.memory.memoryTypes[i].propertyFlags & flags) == flags)
-            return (int)i;
-    return -1;
-}
-
 static int create_attachment(view_vk *vk, VkFormat format, VkImageUsageFlags usage,
                              VkImageAspectFlags aspect, VkImage *image, VkDeviceMemory *memory,
                              VkImageView *view) {
@@ -484,9 +349,9 @@ static int create_attachment(view_vk *vk, VkFormat format, VkImageUsageFlags usa
     }
     VkMemoryRequirements req;
     vkGetImageMemoryRequirements(d, *image, &req);
-    int type = memory_type(vk, req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
+    int type = demo_memory_type(&vk->gpu, req.memoryTypeBits, VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT);
     if (type < 0)
-        type = memory_type(vk, req.memoryTypeBits, 0);
+        type = demo_memory_type(&vk->gpu, req.memoryTypeBits, 0);
     VkMemoryAllocateInfo ai = {
         .sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO,
         .allocationSize = req.size,
@@ -496,13 +361,7 @@ static int create_attachment(view_vk *vk, VkFormat format, VkImageUsageFlags usa
         *memory = VK_NULL_HANDLE;
         return fail(vk, "attachment memory (%llu bytes) failed", (unsigned long long)req.size);
     }
-    VkImageViewCreateInfo vi = {
-        .sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
-        .image = *image,
-        .viewType = VK_IMAGE_VIEW_TYPE_2D,
-        .format = format,
-        .subresourceRange = {aspect, 0, 1, 0, 1},
-    };
+    VkImageViewCreateInfo vi = demo_image_view_info(*image, format, aspect);
     if (vkBindImageMemory(d, *image, *memory, 0) != VK_SUCCESS ||
         vkCreateImageView(d, &vi, NULL, view) != VK_SUCCESS) {
         *view = VK_NULL_HANDLE;
@@ -795,15 +654,7 @@ static void record_copy(view_vk *vk, VkCommandBuffer cmd, VkImage image) {
     b.dstAccessMask = 0;
     b.oldLayout = VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL;
     b.newLayout = VK_IMAGE_LAYOUT_PRESENT_SRC_KHR;
-    VkBufferMemoryBarrier hb = {
-        .sType = VK_STRUCTURE_TYPE_BUFFER_MEMORY_BARRIER,
-        .srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
-        .dstAccessMask = VK_ACCESS_HOST_READ_BIT,
-        .srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-        .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
-        .buffer = vk->readback.buffer,
-        .size = VK_WHOLE_SIZE,
-    };
+    VkBufferMemoryBarrier hb = demo_host_read_barrier(vk->readback.buffer);
     vkCmdPipelineBarrier(cmd, VK_PIPELINE_STAGE_TRANSFER_BIT,
                          VK_PIPELINE_STAGE_BOTTOM_OF_PIPE_BIT | VK_PIPELINE_STAGE_HOST_BIT, 0, 0,
                          NULL, 1, &hb, 1, &b);
