@@ -7,36 +7,12 @@
  * written with valid checksums and read back: a clean write must read back
  * exactly (parameters rounded to half where stored as half), an override
  * must be refused with a message. */
-#include "btf_fuzz.h"
-
-#include "btf/btf_material.h"
-#include "btf/btf_model.h"
-#include "core/internal.h"
-#include "material/material_internal.h"
-
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-typedef struct input {
-    const uint8_t *p;
-    size_t n, pos;
-} input;
-
-static uint8_t next_byte(input *in) {
-    return in->n ? in->p[in->pos++ % in->n] : 0;
-}
+#include "fuzz_material_input.h"
 
 /* The next 4 bytes as a float's bits: NaN, Inf, denormals and huge values
  * all occur, as in a buggy fitter's output. */
 static float next_float(input *in) {
-    uint32_t u = 0;
-    for (int i = 0; i < 4; i++)
-        u = u << 8 | next_byte(in);
-    float f;
-    memcpy(&f, &u, sizeof f);
-    return f;
+    return float_of_bits(next_u32(in));
 }
 
 static void compare(const btf_material *w, const btf_material *r) {
@@ -93,24 +69,11 @@ int btf_fuzz_material_rt(const uint8_t *data, size_t size) {
     int width = 1 + b1 % 4, height = 1 + (b1 >> 2) % 4;
     int n_views = 1 + (b1 >> 4) % 3, n_lights = 1 + (b1 >> 6) % 4;
     unsigned present = b2 & ((1u << n_views) - 1);
-    /* One case in four carries an override the reader must catch. */
-    btf__material_write_override ov = {.version = BTF_MATERIAL_FORMAT_VERSION};
-    switch (b3 % 8) {
-    case 0:
-        ov.version = (int)(b3 >> 3) + BTF_MATERIAL_FORMAT_VERSION;
-        break;
-    case 1:
-        ov.n_parts_delta = b3 & 8 ? 1 : -1;
-        break;
-    case 2:
-        ov.params_crc_xor = 1u << (b3 >> 3);
-        break;
-    default:
-        break;
-    }
-    bool refused_expected = ov.version != BTF_MATERIAL_FORMAT_VERSION || ov.n_parts_delta != 0 ||
-                            ov.params_crc_xor != 0;
-    ov.single_line_zip = (b3 & 0x40) != 0;
+    /* One case in four carries an override the reader must catch (b3 >> 3 == 0
+     * in case 0 writes the current version: no override). */
+    bool refused_expected;
+    btf__material_write_override ov =
+        override_of(b3, BTF_MATERIAL_FORMAT_VERSION, &refused_expected);
 
     btf_direction vd[3], ld[4];
     for (int i = 0; i < n_views; i++)

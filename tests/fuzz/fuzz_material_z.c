@@ -6,37 +6,14 @@
  * one of the writer's test overrides. A write either is refused with a
  * message (a non-finite value, an index beyond the codebook, an index width
  * too narrow for K) or reads back exactly; an override must be refused. */
-#include "btf_fuzz.h"
-
-#include "btf/btf_material.h"
-#include "btf/btf_model.h"
-#include "core/internal.h"
-#include "material/material_internal.h"
-
-#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-typedef struct input {
-    const uint8_t *p;
-    size_t n, pos;
-} input;
-
-static uint8_t next_byte(input *in) {
-    return in->n ? in->p[in->pos++ % in->n] : 0;
-}
+#include "fuzz_material_input.h"
 
 static float next_float(input *in) {
-    uint32_t u = 0;
-    for (int i = 0; i < 4; i++)
-        u = u << 8 | next_byte(in);
-    float f;
-    memcpy(&f, &u, sizeof f);
+    uint32_t u = next_u32(in);
     /* mostly tame values, so that most writes succeed and read back; one in
      * 32 keeps its raw bits (NaN, Inf, beyond half) */
     if ((u >> 27) == 0)
-        return f;
+        return float_of_bits(u);
     return (float)(u % 20000u) * 1e-3f;
 }
 
@@ -102,24 +79,7 @@ static void decode_case(input *in, z_case *c) {
         c->bits = 24 - c->bits; /* 16 for a small K (allowed), 8 for a large one (refused) */
     c->present = (b4 >> 3) & ((1u << c->n_views) - 1);
     c->bad_index = (b4 & 0x80) != 0;
-    btf__material_write_override ov = {.version = BTF_MATERIAL_FORMAT_VERSION};
-    switch (b3 % 8) {
-    case 0:
-        ov.version = (int)(b3 >> 3) + BTF_MATERIAL_FORMAT_VERSION + 1;
-        break;
-    case 1:
-        ov.n_parts_delta = b3 & 8 ? 1 : -1;
-        break;
-    case 2:
-        ov.params_crc_xor = 1u << (b3 >> 3);
-        break;
-    default:
-        break;
-    }
-    c->refused_expected = ov.version != BTF_MATERIAL_FORMAT_VERSION || ov.n_parts_delta != 0 ||
-                          ov.params_crc_xor != 0;
-    ov.single_line_zip = (b3 & 0x40) != 0;
-    c->ov = ov;
+    c->ov = override_of(b3, BTF_MATERIAL_FORMAT_VERSION + 1, &c->refused_expected);
 }
 
 /* The uncompressed material the case describes, no codebook yet. */
