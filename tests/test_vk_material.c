@@ -18,16 +18,7 @@ static btf_material small; /* 8x8, 1 lobe: the allocation-failure runs */
 
 static btf_vk_context *make_context(const VkAllocationCallbacks *cb, VkDeviceSize budget,
                                     vk_test_messages *msgs) {
-    btf_vk_init_info ii = demo_gpu_init_info(&gpu);
-    ii.render_pass = scene.target.pass;
-    ii.allocator = cb;
-    ii.device_memory_budget = budget;
-    ii.message = vk_test_on_message;
-    ii.message_user = msgs;
-    btf_vk_context *ctx = NULL;
-    assert_int_equal(btf_vk_context_create(&ii, &ctx), BTF_VK_SUCCESS);
-    assert_non_null(ctx);
-    return ctx;
+    return vk_patch_context(NULL, cb, budget, msgs);
 }
 
 /* ---- rendering the patch head-on, for the precision comparison ---- */

@@ -81,6 +81,24 @@ static inline int vk_patch_group_teardown(void **state) {
     return vk_patch_destroy_all(f->gpu, f->scene);
 }
 
+/* A context drawing into the group's scene (vk_patch_group) on `base`
+ * (NULL: the device's own init info), on the host allocator `cb`, with a
+ * device memory budget (0: none), reporting into `msgs`. */
+static inline btf_vk_context *vk_patch_context(const btf_vk_init_info *base,
+                                               const VkAllocationCallbacks *cb, VkDeviceSize budget,
+                                               vk_test_messages *msgs) {
+    btf_vk_init_info ii = base ? *base : demo_gpu_init_info(vk_patch_group.gpu);
+    ii.render_pass = vk_patch_group.scene->target.pass;
+    ii.allocator = cb;
+    ii.device_memory_budget = budget;
+    ii.message = vk_test_on_message;
+    ii.message_user = msgs;
+    btf_vk_context *ctx = NULL;
+    assert_int_equal(btf_vk_context_create(&ii, &ctx), BTF_VK_SUCCESS);
+    assert_non_null(ctx);
+    return ctx;
+}
+
 /* One draw of the patch: orthographic over [-1, 1]^2, identity world. */
 typedef struct vk_patch_draw {
     btf_vk_context *ctx;

@@ -69,21 +69,11 @@ static inline void engine_cmd_destroy(engine_cmd *e) {
     vkDestroyCommandPool(e->gpu->device, e->pool, e->gpu->allocator);
 }
 
-/* A context drawing into the scene's render pass on `base` (NULL: the
- * device's own init info), on the host allocator `cb`, reporting into `msgs`. */
+/* vk_patch_context without a budget. */
 static inline btf_vk_context *make_context(const btf_vk_init_info *base,
                                            const VkAllocationCallbacks *cb,
                                            vk_test_messages *msgs) {
-    demo_gpu *gpu = vk_patch_group.gpu;
-    btf_vk_init_info ii = base ? *base : demo_gpu_init_info(gpu);
-    ii.render_pass = vk_patch_group.scene->target.pass;
-    ii.allocator = cb;
-    ii.message = vk_test_on_message;
-    ii.message_user = msgs;
-    btf_vk_context *ctx = NULL;
-    assert_int_equal(btf_vk_context_create(&ii, &ctx), BTF_VK_SUCCESS);
-    assert_non_null(ctx);
-    return ctx;
+    return vk_patch_context(base, cb, 0, msgs);
 }
 
 /* The patch seen obliquely, tiled twice (the mipmaps are used), into rgba
