@@ -613,6 +613,7 @@ typedef struct view_job {
     btf_lafortune_fitter *fitters[BTF__MAX_THREADS];
     btf_linear_fitter *linear;
     btf_error errs[BTF__MAX_THREADS];
+    float *scratch[BTF__MAX_THREADS]; /* each worker's: max(3 N, images x TEXEL_BLOCK) floats */
 } view_job;
 
 static bool is_laf(const btf_material *m) {
@@ -629,11 +630,7 @@ static int images_worker(void *ctx, int w, int n) {
     const size_t N = j->z->N;
     size_t nb = (N + TEXEL_BLOCK - 1) / TEXEL_BLOCK, b, e;
     btf__parallel_range(nb, w, n, &b, &e);
-    float *vals = btf__calloc(&j->z->a, (size_t)I * TEXEL_BLOCK, sizeof(float));
-    if (!vals) {
-        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
-        return 1;
-    }
+    float *vals = j->scratch[w];
     for (size_t blk = b; blk < e; blk++) {
         size_t t0 = blk * TEXEL_BLOCK, t1 = t0 + TEXEL_BLOCK < N ? t0 + TEXEL_BLOCK : N;
         for (size_t t = t0; t < t1; t++)
@@ -653,7 +650,6 @@ static int images_worker(void *ctx, int w, int n) {
                         o[t] = j->samples[(t * 3 + (size_t)c) * (size_t)L + (size_t)l];
                 }
     }
-    btf__free(&j->z->a, vals);
     return 0;
 }
 
@@ -917,14 +913,7 @@ static int image_worker(void *ctx, int w, int n) {
     const btf_material *m = z->in;
     size_t N = z->N, images = (size_t)m->n_lights * 3, b, e;
     btf__parallel_range(images, w, n, &b, &e);
-    float *Y = btf__calloc(&z->a, N, sizeof(float));
-    float *X = btf__calloc(&z->a, N, sizeof(float));
-    if (!Y || !X) {
-        btf__free(&z->a, Y);
-        btf__free(&z->a, X);
-        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
-        return 1;
-    }
+    float *Y = j->scratch[w], *X = Y + N;
     bool poly = m->model == BTF_MODEL_LAFORTUNE_POLY && m->poly_degree > 0;
     for (size_t im = b; im < e; im++) {
         float range[4];
@@ -934,8 +923,6 @@ static int image_worker(void *ctx, int w, int n) {
             isfinite(range[3]))
             image_refit(j, im, Y, X, range);
     }
-    btf__free(&z->a, Y);
-    btf__free(&z->a, X);
     return 0;
 }
 
@@ -949,11 +936,7 @@ static int colour_worker(void *ctx, int w, int n) {
     const size_t N = j->z->N, K = (size_t)j->K;
     size_t b, e;
     btf__parallel_range((size_t)j->z->in->n_lights, w, n, &b, &e);
-    float *zq = btf__calloc(&j->z->a, 3 * N, sizeof(float));
-    if (!zq) {
-        btf__fail(&j->errs[w], BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
-        return 1;
-    }
+    float *zq = j->scratch[w];
     btf__colour_cut cut;
     btf__colour_cut_init(&cut, &j->colour[0][w]);
     for (size_t l = b; l < e; l++) {
@@ -969,7 +952,6 @@ static int colour_worker(void *ctx, int w, int n) {
         btf__colour_score_add_planes(&j->colour[0][w], &cut, meas, quant, N);
         btf__colour_score_add_planes(&j->colour[1][w], &cut, meas, orig, N);
     }
-    btf__free(&j->z->a, zq);
     return 0;
 }
 
@@ -1327,8 +1309,13 @@ static btf_result cluster_maps(cz *z, int K, int *kmax, btf_error *err) {
 }
 
 /* The per-view buffers of j for kmax entries and L lights. */
-static bool view_job_alloc(view_job *j, btf_allocator *a, int L, size_t N, int kmax, bool dataset) {
+static bool view_job_alloc(view_job *j, btf_allocator *a, int L, size_t N, int kmax, bool dataset,
+                           int threads) {
     size_t images = (size_t)L * 3;
+    size_t scratch = 3 * N > images * TEXEL_BLOCK ? 3 * N : images * TEXEL_BLOCK;
+    for (int w = 0; w < threads; w++)
+        if (!(j->scratch[w] = btf__calloc(a, scratch, sizeof(float))))
+            return false;
     j->yimg = btf__calloc(a, images * N, sizeof(float));
     j->ximg = dataset ? btf__calloc(a, images * N, sizeof(float)) : NULL;
     j->sums = btf__calloc(a, images * (size_t)kmax, sizeof(double));
@@ -1351,6 +1338,8 @@ static void view_job_free(view_job *j, btf_allocator *a) {
         btf_lafortune_fitter_destroy(j->fitters[w]);
     if (j->linear)
         btf_linear_fitter_destroy(j->linear);
+    for (int w = 0; w < BTF__MAX_THREADS; w++)
+        btf__free(a, j->scratch[w]);
     btf__free(a, j->table);
     btf__free(a, j->rtable);
     btf__free(a, j->yimg);
@@ -1450,7 +1439,8 @@ static btf_result compress_once(const btf_material *in, const btf_compress_info 
 
     counts = btf__calloc(&a, (size_t)kmax, sizeof *counts);
     j->z = &z;
-    if (!view_job_alloc(j, &a, in->n_lights, N, kmax, info->dataset != NULL) || !counts) {
+    if (!view_job_alloc(j, &a, in->n_lights, N, kmax, info->dataset != NULL, z.threads) ||
+        !counts) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory");
         goto fail;
     }
