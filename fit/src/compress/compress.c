@@ -10,8 +10,8 @@
 #include "reference/colour_internal.h"
 
 #include <float.h>
-#include <stdatomic.h>
 #include <math.h>
+#include <stdatomic.h>
 #include <string.h>
 #include <time.h>
 
