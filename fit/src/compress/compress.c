@@ -357,10 +357,14 @@ typedef struct map_work {
     int *medoid;         /* K */
     double *mbest;       /* K */
     int *cand;           /* nc x LLOYD_CANDIDATES, made by the first Lloyd pass */
+    float *sample;       /* the texels of the PCA x BTF__CZ_MAX_FEATURES */
 } map_work;
 
+/* The buffers of one map's clustering, for any map (dims at most
+ * BTF__CZ_DIMS): a worker keeps them from map to map, cluster_map resets what
+ * a map reads before it writes. */
 static bool map_work_alloc(cz *z, map_work *w) {
-    size_t N = z->N, K = (size_t)w->K, dims = (size_t)w->dims;
+    size_t N = z->N, K = (size_t)w->K, dims = BTF__CZ_DIMS;
     w->zz = btf__calloc(&z->a, N * dims, sizeof(float));
     w->zp = btf__calloc(&z->a, N * dims, sizeof(float));
     w->ztmp = btf__calloc(&z->a, N * dims, sizeof(float));
@@ -374,10 +378,30 @@ static bool map_work_alloc(cz *z, map_work *w) {
     w->sums = btf__calloc(&z->a, K * dims, sizeof(double));
     w->counts = btf__calloc(&z->a, K, sizeof(size_t));
     w->remap_id = btf__calloc(&z->a, K, sizeof(int));
-    w->medoid = btf__calloc(&z->a, K, sizeof(int));
     w->mbest = btf__calloc(&z->a, K, sizeof(double));
+    size_t stride = N > PCA_SAMPLES ? N / PCA_SAMPLES : 1, ns = (N + stride - 1) / stride;
+    w->sample = btf__calloc(&z->a, ns * BTF__CZ_MAX_FEATURES, sizeof(float));
     return w->zz && w->zp && w->ztmp && w->perm && w->tmp && w->assign && w->side && w->cl &&
-           w->hitem && w->cent && w->sums && w->counts && w->remap_id && w->medoid && w->mbest;
+           w->hitem && w->cent && w->sums && w->counts && w->remap_id && w->mbest && w->sample;
+}
+
+/* The small per-entry buffers as a fresh allocation leaves them, a fresh
+ * medoid table (handed to z->medoid by keep_clusters), no candidates; the
+ * per-texel buffers are written before they are read. */
+static bool map_work_reset(cz *z, map_work *w) {
+    size_t K = (size_t)w->K, dims = BTF__CZ_DIMS;
+    memset(w->cl, 0, K * sizeof *w->cl);
+    memset(w->hitem, 0, (K + 1) * sizeof *w->hitem);
+    memset(w->cent, 0, K * dims * sizeof *w->cent);
+    memset(w->sums, 0, K * dims * sizeof *w->sums);
+    memset(w->counts, 0, K * sizeof *w->counts);
+    memset(w->remap_id, 0, K * sizeof *w->remap_id);
+    memset(w->mbest, 0, K * sizeof *w->mbest);
+    btf__free(&z->a, w->cand);
+    w->cand = NULL;
+    btf__free(&z->a, w->medoid);
+    w->medoid = btf__calloc(&z->a, K, sizeof(int));
+    return w->medoid != NULL;
 }
 
 static void map_work_free(cz *z, map_work *w) {
@@ -397,6 +421,7 @@ static void map_work_free(cz *z, map_work *w) {
     btf__free(&z->a, w->medoid);
     btf__free(&z->a, w->mbest);
     btf__free(&z->a, w->cand);
+    btf__free(&z->a, w->sample);
 }
 
 /* PCA of a sample of the texels' features, then every texel projected into w->zz. */
@@ -558,31 +583,26 @@ static void keep_clusters(cz *z, map_work *w, int nc) {
     w->medoid = NULL;
 }
 
-/* Clusters map g's texels on `threads` workers: out->indices[g] and
- * z->medoid[g], z->map_k[g]. */
-static btf_result cluster_map(cz *z, int g, int K, int threads, btf_error *err) {
+/* Clusters map g's texels in w (map_work_alloc's buffers; its K and
+ * thread count set): out->indices[g] and z->medoid[g], z->map_k[g]. */
+static btf_result cluster_map(cz *z, map_work *w, int g, btf_error *err) {
     const btf_material *m = z->in;
     size_t N = z->N;
     int v0 = g * z->iv, nv = m->n_views - v0 < z->iv ? m->n_views - v0 : z->iv;
-    map_work w = {.g = g, .K = K, .threads = threads};
-    btf__cz_features_choose(m, v0, nv, &w.f);
-    w.dims = w.f.count < BTF__CZ_DIMS ? w.f.count : BTF__CZ_DIMS;
-
-    btf_result r = BTF_OK;
+    w->g = g;
+    btf__cz_features_choose(m, v0, nv, &w->f);
+    w->dims = w->f.count < BTF__CZ_DIMS ? w->f.count : BTF__CZ_DIMS;
     size_t stride = N > PCA_SAMPLES ? N / PCA_SAMPLES : 1;
     size_t ns = (N + stride - 1) / stride;
-    float *sample = btf__calloc(&z->a, ns * (size_t)w.f.count, sizeof(float));
-    if (!map_work_alloc(z, &w) || !sample)
-        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory clustering map %d", g);
+    if (!map_work_reset(z, w))
+        return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "compress: out of memory clustering map %d",
+                         g);
+    btf_result r = project_map(z, w, w->sample, stride, ns, v0, nv, err);
+    int nc = r == BTF_OK ? tree_split(z, w) : 0;
     if (r == BTF_OK)
-        r = project_map(z, &w, sample, stride, ns, v0, nv, err);
-    int nc = r == BTF_OK ? tree_split(z, &w) : 0;
+        r = lloyd(z, w, nc, err);
     if (r == BTF_OK)
-        r = lloyd(z, &w, nc, err);
-    if (r == BTF_OK)
-        keep_clusters(z, &w, nc);
-    btf__free(&z->a, sample);
-    map_work_free(z, &w);
+        keep_clusters(z, w, nc);
     return r;
 }
 
@@ -1236,6 +1256,8 @@ static int maps_worker(void *ctx, int w, int n) {
     cz *z = mj->z;
     (void)n;
     mj->failed_map[w] = -1;
+    map_work mw = {.K = mj->K, .threads = 1};
+    bool have = false;
     /* maps are taken in order and none after a failure: every map below
      * the first failure is clustered, so which failure is reported does not
      * depend on the timing */
@@ -1243,7 +1265,12 @@ static int maps_worker(void *ctx, int w, int n) {
         int g = atomic_fetch_add(&mj->next, 1);
         if (g >= z->maps)
             break;
-        btf_result r = cluster_map(z, g, mj->K, 1, &mj->errs[w]);
+        btf_result r = BTF_OK;
+        if (!have && !(have = map_work_alloc(z, &mw)))
+            r = btf__fail(&mj->errs[w], BTF_ERROR_OUT_OF_MEMORY,
+                          "compress: out of memory clustering map %d", g);
+        if (r == BTF_OK)
+            r = cluster_map(z, &mw, g, &mj->errs[w]);
         if (r != BTF_OK) {
             mj->r[w] = r;
             mj->failed_map[w] = g;
@@ -1256,19 +1283,25 @@ static int maps_worker(void *ctx, int w, int n) {
             report(z);
         }
     }
+    map_work_free(z, &mw);
     return mj->failed_map[w] >= 0;
 }
 
 static btf_result cluster_all_maps(cz *z, int K, btf_error *err) {
     btf_result r;
     if (z->maps < 2 || z->threads < 2) { /* one map: its passes take the threads */
-        for (int g = 0; g < z->maps; g++) {
-            if ((r = cluster_map(z, g, K, z->threads, err)) != BTF_OK)
-                return r;
+        map_work w = {.K = K, .threads = z->threads};
+        r = map_work_alloc(z, &w) ? BTF_OK
+                                  : btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
+                                              "compress: out of memory clustering map 0");
+        for (int g = 0; g < z->maps && r == BTF_OK; g++) {
+            if ((r = cluster_map(z, &w, g, err)) != BTF_OK)
+                break;
             z->steps_done++;
             report(z);
         }
-        return BTF_OK;
+        map_work_free(z, &w);
+        return r;
     }
     maps_job *mj = btf__calloc(&z->a, 1, sizeof *mj);
     if (!mj)
