@@ -485,8 +485,12 @@ static void test_colour_cut_same_score(void **state) {
     }
     free(pm);
     free(py);
-    /* maxima of zeros of both signs and negative values: the first zero in
-     * order is kept, as a strict > keeps it */
+}
+
+/* Maxima of zeros of both signs and negative values on planes: the first
+ * zero in order is kept, as a strict > keeps it. */
+static void test_colour_planes_zero_maxima(void **state) {
+    (void)state;
     for (int sign = 0; sign < 2; sign++) {
         float zm[3][40], zy[3][40];
         for (int i = 0; i < 40; i++)
@@ -527,6 +531,7 @@ int main(void) {
         cmocka_unit_test(test_index_mip),
         cmocka_unit_test(test_file_roundtrip),
         cmocka_unit_test(test_colour_cut_same_score),
+        cmocka_unit_test(test_colour_planes_zero_maxima),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
