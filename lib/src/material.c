@@ -771,10 +771,10 @@ static btf_vk_result fill_walk(btf_vk_context *ctx, const btf_vk_material_info *
     return BTF_VK_SUCCESS;
 }
 
-static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_info *info,
-                                  const shape *sh, const staging_layout *sl, const param_coding *pc,
-                                  const btf_interp_tables *tables, unsigned char *map) {
-    const btf_material *m = info->material;
+/* The parameter images (or codebooks), every level of every layer. */
+static btf_vk_result fill_params(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                 const shape *sh, const staging_layout *sl, const param_coding *pc,
+                                 unsigned char *map) {
     int nf = 3 * sh->n_params;
     /* Scratch for levels 1.. of one view: two levels at a time. */
     size_t l1 = (size_t)level_dim(sh->width, 1) * (size_t)level_dim(sh->height, 1) * (size_t)nf;
@@ -815,6 +815,15 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     }
     btf_vk__free(ctx, scratch);
 
+    return BTF_VK_SUCCESS;
+}
+
+/* The view and light interpolation tables; with a view subset, view indices
+ * become layers. */
+static btf_vk_result fill_tables(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                 const shape *sh, const staging_layout *sl,
+                                 const btf_interp_tables *tables, unsigned char *map) {
+    const btf_material *m = info->material;
     size_t entries = (size_t)sh->table_size * (size_t)sh->table_size;
     if (!info->views) {
         memcpy(map + sl->table_offset[0], tables->view.index, entries * 8);
@@ -855,6 +864,13 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     memcpy(map + sl->table_offset[2], tables->light.index, entries * 8);
     memcpy(map + sl->table_offset[3], tables->light.weight, entries * 16);
 
+    return BTF_VK_SUCCESS;
+}
+
+/* The remap buffer: header, parameter coding, one record per light and layer. */
+static void fill_remap(const btf_vk_material_info *info, const shape *sh, const staging_layout *sl,
+                       const param_coding *pc, unsigned char *map) {
+    const btf_material *m = info->material;
     unsigned char *rb = map + sl->remap_offset;
     uint32_t header[BTF_GPU_REMAP_HEADER_UINTS] = {(uint32_t)sh->layers, (uint32_t)sh->n_lights, 0,
                                                    (uint32_t)sh->table_size};
@@ -884,8 +900,19 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     } else {
         memset(data, 0, 4 * sizeof *data);
     }
+}
+
+static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                  const shape *sh, const staging_layout *sl, const param_coding *pc,
+                                  const btf_interp_tables *tables, unsigned char *map) {
+    btf_vk_result r = fill_params(ctx, info, sh, sl, pc, map);
+    if (r == BTF_VK_SUCCESS)
+        r = fill_tables(ctx, info, sh, sl, tables, map);
+    if (r != BTF_VK_SUCCESS)
+        return r;
+    fill_remap(info, sh, sl, pc, map);
     uint32_t *walk = (uint32_t *)(void *)(map + sl->walk_offset);
-    btf_vk_result r = fill_walk(ctx, info, tables, walk);
+    r = fill_walk(ctx, info, tables, walk);
     if (r != BTF_VK_SUCCESS || !sh->compressed)
         return r;
     uint32_t at = BTF_GPU_WALK_HEADER + walk[BTF_GPU_WALK_TOTAL];
