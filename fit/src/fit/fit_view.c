@@ -23,6 +23,7 @@
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 #if defined(__linux__)
@@ -59,6 +60,7 @@ typedef struct job {
     int threads;
     int batch;           /* one lobe: the batched fitter */
     int shared;          /* the shared lobe shape: one joint fit per texel */
+    double diffuse;      /* >= 0: lobe + diffuse term of that exponent (2 lobes); < 0: none */
     unsigned short *its; /* per fit */
     unsigned char *stops;
     double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
@@ -710,6 +712,8 @@ static int work(void *arg, int index, int workers) {
                                                   j->shared ? BTF_LOBE_SHAPE_SHARED
                                                             : BTF_LOBE_SHAPE_PER_CHANNEL,
                                                   BTF__LMB_ISA_AUTO, &j->mat->allocator, &bf, &e);
+        if (r == BTF_OK && j->diffuse >= 0.0)
+            r = btf__lm_batch_set_diffuse(bf, j->diffuse, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
             return 1;
@@ -1035,8 +1039,16 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     j->params = j->mat->params[j->view];
     j->n_chunks = (j->texels + CHUNK_TEXELS - 1) / CHUNK_TEXELS;
     bool ok = take_buffers(j, ws, laf, remap, stats != NULL, &hist);
-    j->batch = laf && j->lobes == 1;
     j->shared = laf && j->mat->lobe_shape == BTF_LOBE_SHAPE_SHARED;
+    j->diffuse = -1.0;
+    {
+        /* PROTOTYPE knob: BTF_DIFFUSE=e fits a 2-lobe shared material as one
+         * lobe + the diffuse term max(u_z, 0)^e */
+        const char *dv = getenv("BTF_DIFFUSE");
+        if (dv && *dv && j->shared && j->lobes == 2)
+            j->diffuse = atof(dv);
+    }
+    j->batch = laf && (j->lobes == 1 || j->diffuse >= 0.0);
     if (!ok) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);

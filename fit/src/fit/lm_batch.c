@@ -39,6 +39,7 @@ typedef struct fit_state {
     /* per channel (one, or three for the shared shape): the albedo, its
      * bound, sum y^2, the chi-square and that of the start */
     double rho[3], rmax[3], yyc[3], chi2c[3], chi2c_start[3];
+    double kd[3]; /* the diffuse albedos (btf__lm_batch_set_diffuse; else 0) */
     double alpha[9], beta[3];
     double lambda, yy, exact, chi2_start;
     double td[3], te1[3], te2[3], tm, t_turn, t_dm; /* the pending trial */
@@ -65,6 +66,11 @@ struct btf_lafortune_batch {
     fit_state *st;           /* BLOCK */
     btf_lafortune_fitter *scalar;
     void *block;
+    /* btf__lm_batch_set_diffuse: the diffuse term's exponent and basis (n_pad
+     * floats, zero past n), sum z^2 */
+    int diffuse;
+    double dexp, zz;
+    float *zb;
 };
 
 const char *btf__lmb_isa_name(btf__lmb_isa isa) {
@@ -200,8 +206,40 @@ void btf__lm_batch_destroy(btf__lm_batch *b) {
         return;
     btf_lafortune_fitter_destroy(b->scalar);
     btf_allocator a = b->allocator; /* outlives b */
+    btf__free(&a, b->zb);
     btf__free(&a, b->block);
     btf__free(&a, b);
+}
+
+btf_result btf__lm_batch_set_diffuse(btf__lm_batch *b, double exponent, btf_error *err) {
+    if (!b)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "batch fitter: NULL argument");
+    if (b->nc != 3)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "batch fitter: the diffuse term needs the shared lobe shape");
+    if (!(exponent >= 0.0) || !(exponent <= 1.0))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "batch fitter: diffuse exponent %g outside [0, 1]", exponent);
+    if (!b->zb) {
+        b->zb = btf__calloc(&b->allocator, (size_t)b->n_pad, sizeof(float));
+        if (!b->zb)
+            return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
+    }
+    b->diffuse = 1;
+    b->dexp = exponent;
+    b->zz = 0.0;
+    for (int i = 0; i < b->n; i++) {
+        /* exactly what btf_lafortune_eval gives the stored second lobe */
+        const float uz = (float)b->duz[i];
+        b->zb[i] = uz > 0.0f ? powf(uz, (float)exponent) : 0.0f;
+        b->zz += (double)b->zb[i] * b->zb[i];
+    }
+    return BTF_OK;
+}
+
+static void put_kd(btf__lmb_lanes *in, int l, const double kd[3]) {
+    for (int c = 0; c < 3; c++)
+        in->kd0[c][l] = (float)kd[c];
 }
 
 static void put_lane(btf__lmb_lanes *in, int l, const double d[3], const double e1[3],
@@ -230,6 +268,7 @@ static void set_lane(btf__lmb_lanes *in, int l, const double d[3], double m, con
 static void clear_lane(btf__lmb_lanes *in, int l) {
     static const double z[3] = {0, 0, 1}, zero[3] = {0, 0, 0};
     set_lane(in, l, z, 0.0, zero);
+    put_kd(in, l, zero);
 }
 
 /* One channel's albedo within [0, rmax] and chi-square from the sums A, B, G
@@ -308,6 +347,142 @@ static double lane_outcome(const btf__lm_batch *b, const float (*sums)[W], int l
                 alpha[k * 3 + q] += v;
                 if (q != k)
                     alpha[q * 3 + k] += v;
+            }
+    }
+    return isfinite(total) ? total : HUGE_VAL;
+}
+
+/* The value of the quadratic chi2(rho, k) of one channel (sums taken against
+ * rho0, k0: r0 = y - rho0 g - k0 z). */
+static double quad2(double A, double B, double C, double G, double H, double Z, double dr,
+                    double dk) {
+    return A - 2.0 * dr * B - 2.0 * dk * C + dr * dr * G + 2.0 * dr * dk * H + dk * dk * Z;
+}
+
+/* One channel's lobe albedo rho in [0, rmax] and diffuse albedo k in
+ * [0, rmax] minimising ||r0 - (rho - rho0) g - (k - k0) z||^2: the box QP
+ * solved exactly as the best of its KKT candidates (the free optimum where
+ * it is inside and the two variables are not collinear, else the minimum on
+ * each of the four edges, the free variable clamped). Returns chi2; *rs and
+ * *ks: 0 at zero, 1 free, 2 at the bound. */
+static double box2_outcome(const double *q, double G, double H, double Z, double rho0, double k0,
+                           double rmax, double yyc, double *rho_out, double *k_out, int *rs,
+                           int *ks) {
+    const double A = q[0], B = q[1], C = q[2];
+    double best = HUGE_VAL, br = 0.0, bk = 0.0;
+    if (!(rmax > 0.0) || !isfinite(A + B + C + G + H)) {
+        *rho_out = *k_out = 0.0;
+        *rs = *ks = 0;
+        return yyc;
+    }
+    const double det = G * Z - H * H;
+    if (G > DBL_MIN && det > 1e-9 * G * Z) {
+        const double dr = (B * Z - C * H) / det, dk = (C * G - B * H) / det;
+        const double r = rho0 + dr, k = k0 + dk;
+        if (r > 0.0 && r < rmax && k > 0.0 && k < rmax) {
+            best = quad2(A, B, C, G, H, Z, dr, dk);
+            br = r;
+            bk = k;
+        }
+    }
+    if (best == HUGE_VAL) {
+        for (int e = 0; e < 4; e++) {
+            double r, k;
+            if (e < 2) { /* rho fixed at 0 or rmax, k free */
+                r = e == 0 ? 0.0 : rmax;
+                k = Z > 0.0 ? k0 + (C - (r - rho0) * H) / Z : 0.0;
+                k = k > 0.0 ? (k < rmax ? k : rmax) : 0.0;
+            } else { /* k fixed at 0 or rmax, rho free */
+                k = e == 2 ? 0.0 : rmax;
+                r = G > DBL_MIN ? rho0 + (B - (k - k0) * H) / G : 0.0;
+                r = r > 0.0 ? (r < rmax ? r : rmax) : 0.0;
+            }
+            if (!isfinite(r) || !isfinite(k))
+                continue;
+            const double v = quad2(A, B, C, G, H, Z, r - rho0, k - k0);
+            if (v < best) {
+                best = v;
+                br = r;
+                bk = k;
+            }
+        }
+    }
+    if (best == HUGE_VAL) {
+        br = bk = 0.0;
+        best = yyc;
+    }
+    if (best < 0.0)
+        best = 0.0;
+    *rho_out = br;
+    *k_out = bk;
+    *rs = br <= 0.0 ? 0 : br >= rmax ? 2 : 1;
+    *ks = bk <= 0.0 ? 0 : bk >= rmax ? 2 : 1;
+    return best;
+}
+
+/* lane_outcome for a batch with the diffuse term: the albedos rho and k per
+ * channel by box2_outcome, the normal matrix of the variable projection with
+ * the free ones of (g, z) projected out: rho^2 (S - [P Q] M [P Q]^T) + M_gg T T^T
+ * with M the inverse Gram matrix of the free columns (z carries no
+ * non-linear parameter, so only g's Golub-Pereyra term appears); beta = rho T. */
+static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W], int l,
+                                   const double *rho0, const double *k0, const double *rmax,
+                                   const double *yyc, double *rho_out, double *k_out, double *chi2c,
+                                   double *alpha, double *beta) {
+    const double G = sums[BTF__LMBD_G][l], H = sums[BTF__LMBD_H][l], Z = b->zz;
+    double P[3], Q[3], S[9];
+    static const int sidx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+    for (int k = 0; k < 3; k++) {
+        P[k] = sums[BTF__LMBD_P + k][l];
+        Q[k] = sums[BTF__LMBD_Q + k][l];
+        for (int q = 0; q < 3; q++)
+            S[k * 3 + q] = sums[BTF__LMBD_S + sidx[k][q]][l];
+    }
+    if (alpha) {
+        memset(alpha, 0, 9 * sizeof(double));
+        memset(beta, 0, 3 * sizeof(double));
+    }
+    double total = 0.0;
+    for (int c = 0; c < 3; c++) {
+        const int o = BTF__LMBD_CH(c);
+        const double q[3] = {sums[o][l], sums[o + 1][l], sums[o + 2][l]};
+        double rho, kd;
+        int rs, ks;
+        double chi2 =
+            box2_outcome(q, G, H, Z, rho0[c], k0[c], rmax[c], yyc[c], &rho, &kd, &rs, &ks);
+        rho_out[c] = rho;
+        k_out[c] = kd;
+        if (chi2c)
+            chi2c[c] = chi2;
+        total += chi2;
+        if (!alpha || rho == 0.0)
+            continue;
+        double T[3];
+        const double dr = rho - rho0[c], dk = kd - k0[c], rr = rho * rho;
+        for (int k = 0; k < 3; k++) {
+            T[k] = sums[o + 3 + k][l] - dr * P[k] - dk * Q[k];
+            beta[k] += rho * T[k];
+        }
+        /* the inverse Gram matrix of the free columns: (g, z), g or z alone */
+        double Mgg = 0.0, Mgz = 0.0, Mzz = 0.0;
+        if (rs == 1 && ks == 1) {
+            const double det = G * Z - H * H;
+            Mgg = Z / det;
+            Mgz = -H / det;
+            Mzz = G / det;
+        } else if (rs == 1) {
+            Mgg = 1.0 / G;
+        } else if (ks == 1 && Z > 0.0) {
+            Mzz = 1.0 / Z;
+        }
+        for (int k = 0; k < 3; k++)
+            for (int qq = k; qq < 3; qq++) {
+                const double proj =
+                    P[k] * Mgg * P[qq] + (P[k] * Q[qq] + Q[k] * P[qq]) * Mgz + Q[k] * Mzz * Q[qq];
+                const double v = rr * (S[k * 3 + qq] - proj) + Mgg * T[k] * T[qq];
+                alpha[k * 3 + qq] += v;
+                if (qq != k)
+                    alpha[qq * 3 + k] += v;
             }
     }
     return isfinite(total) ? total : HUGE_VAL;
@@ -469,9 +644,13 @@ static int step_small(const btf__lm_batch *b, const fit_state *f) {
  * fit goes on, 0 when it stopped. */
 static int judge_trial(const btf__lm_batch *b, fit_state *f, const float (*sums)[W], int l,
                        btf_lm_stop *stop) {
-    double rho[3], chi2c[3], alpha[9], beta[3];
-    double chi2 = lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha, beta);
+    double rho[3], kd[3] = {0, 0, 0}, chi2c[3], alpha[9], beta[3];
+    double chi2 = b->diffuse ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, rho,
+                                                    kd, chi2c, alpha, beta)
+                             : lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha,
+                                            beta);
     if (chi2 < f->chi2) {
+        memcpy(f->kd, kd, sizeof kd);
         double rel = (f->chi2 - chi2) / f->chi2;
         memcpy(f->d, f->td, sizeof f->d);
         memcpy(f->e1, f->te1, sizeof f->e1);
@@ -521,6 +700,14 @@ static void finish(const btf__lm_batch *b, const fit_state *f, btf_lm_stop stop,
         memset(o, 0, sizeof *o);
         o->lobes = 1;
         float *p = o->params;
+        if (b->diffuse) {
+            o->lobes = 2;
+            p[5] = (float)f->kd[c];
+            if (!isfinite(p[5]) || p[5] > FLT_MAX)
+                p[5] = 0.0f;
+            p[8] = 1.0f;
+            p[9] = (float)b->dexp;
+        }
         p[0] = (float)f->rho[c];
         if (any) {
             p[1] = (float)f->d[0];
@@ -554,6 +741,11 @@ static void finish_trivial(const btf__lm_batch *b, size_t index, const double *y
         o->lobes = 1;
         o->params[3] = 1.0f;
         o->params[4] = 1.0f;
+        if (b->diffuse) {
+            o->lobes = 2;
+            o->params[8] = 1.0f;
+            o->params[9] = (float)b->dexp;
+        }
         o->chi2_start = o->chi2_end = yyc[c];
         o->stop = BTF_LM_STOP_TRIVIAL;
     }
@@ -848,20 +1040,27 @@ static inline void first_normal_matrix(btf__lm_batch *b, float *ych, start_group
         for (int c = 0; c < nc; c++)
             f->rho[c] = g->cand_rho[q][c][l];
         set_lane(&in, l, f->d, f->m, f->rho);
+        put_kd(&in, l, f->kd);
     }
-    float sums[BTF__LMB3_NSUMS][W];
+    float sums[BTF__LMBD_NSUMS][W];
     if (nc == 1)
         b->k->eval(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
+    else if (b->diffuse)
+        b->k->eval3d(n, b->ux, b->uy, b->uz, b->zb, ych, &in, b->lc, pick, sums);
     else
         b->k->eval3(n, b->ux, b->uy, b->uz, ych, &in, b->lc, pick, sums);
     for (int l = 0; l < W; l++) {
         if (g->idx[l] < 0)
             continue;
         fit_state *f = &b->st[g->idx[l]];
-        double rho[3];
-        double chi2 = lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
-                                   f->chi2c, f->alpha, f->beta);
+        double rho[3], kd[3] = {0, 0, 0};
+        double chi2 = b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho,
+                                                        f->kd, f->rmax, f->yyc, rho, kd, f->chi2c,
+                                                        f->alpha, f->beta)
+                                 : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax,
+                                                f->yyc, rho, f->chi2c, f->alpha, f->beta);
         memcpy(f->rho, rho, sizeof rho);
+        memcpy(f->kd, kd, sizeof kd);
         f->chi2 = chi2;
         if (!(chi2 < HUGE_VAL)) {
             f->fallback = 1;
@@ -949,6 +1148,15 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
                                                                err);
                         if (r != BTF_OK)
                             return r;
+                        if (b->diffuse)
+                            for (int c = 0; c < 3; c++) {
+                                /* the scalar fit is the lobe alone: no diffuse term */
+                                btf_lafortune_fit *o = &out[3 * f->index + (size_t)c];
+                                o->lobes = 2;
+                                memset(o->params + 5, 0, 5 * sizeof(float));
+                                o->params[8] = 1.0f;
+                                o->params[9] = (float)b->dexp;
+                            }
                         continue;
                     }
                     if (f->chi2 <= f->exact) {
@@ -985,6 +1193,7 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
             if (lane_fit[l] >= 0) {
                 fit_state *f = &b->st[lane_fit[l]];
                 put_lane(&in, l, f->td, f->te1, f->te2, f->tm, f->rho);
+                put_kd(&in, l, f->kd);
                 active++;
             } else if (!idle[l]) {
                 /* once: an idle lane's inputs stay as they are */
@@ -997,9 +1206,11 @@ static btf_result lm_block(btf__lm_batch *b, const float *y, size_t stride, size
         }
         if (!active)
             break;
-        float sums[BTF__LMB3_NSUMS][W];
+        float sums[BTF__LMBD_NSUMS][W];
         if (b->nc == 1)
             b->k->eval(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, NULL, sums);
+        else if (b->diffuse)
+            b->k->eval3d(b->n, b->ux, b->uy, b->uz, b->zb, b->yl, &in, NULL, NULL, sums);
         else
             b->k->eval3(b->n, b->ux, b->uy, b->uz, b->yl, &in, NULL, NULL, sums);
         for (int l = 0; l < W; l++) {
@@ -1037,7 +1248,11 @@ void btf__lm_batch_eval(btf__lm_batch *b, const float *params, size_t param_stri
                         float *out, size_t out_stride) {
     const size_t n = (size_t)b->n;
     for (size_t i = 0; i < count; i++) {
-        b->k->model(b->n_pad, b->ux, b->uy, b->uz, params + i * param_stride, b->scratch);
+        const float *p = params + i * param_stride;
+        b->k->model(b->n_pad, b->ux, b->uy, b->uz, p, b->scratch);
+        if (b->diffuse)
+            for (size_t s = 0; s < n; s++)
+                b->scratch[s] += p[5] * b->zb[s];
         memcpy(out + i * out_stride, b->scratch, sizeof(float) * n);
     }
 }

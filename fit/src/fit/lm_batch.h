@@ -40,6 +40,11 @@ btf_result btf__lm_batch_create_shape(const btf_direction *dirs, int n_dirs,
                                       btf__lmb_isa isa, const btf_allocator *allocator,
                                       btf__lm_batch **out, btf_error *err);
 void btf__lm_batch_destroy(btf__lm_batch *b);
+/* Shared-shape batches: adds the diffuse term k_c max(u_z, 0)^exponent
+ * (exponent 1: Lambertian, 0: constant) to the lobe, k_c solved in the
+ * variable projection with the same bound as rho; the fits are written as
+ * two lobes, the second at direction (0, 0, 1) with that exponent. */
+btf_result btf__lm_batch_set_diffuse(btf__lm_batch *b, double exponent, btf_error *err);
 btf__lmb_isa btf__lm_batch_isa(const btf__lm_batch *b);
 
 /* Per channel: fits count texels, texel i's n_dirs samples at y + i * stride,
@@ -73,6 +78,7 @@ typedef struct btf__lmb_lanes {
     float m[BTF__LMB_W];        /* ln of the exponent: the kernel takes its exp, vectorised */
     float rho0[BTF__LMB_W];     /* albedo the residual is taken against */
     float rho0x[2][BTF__LMB_W]; /* eval3: those of channels 1 and 2 (rho0: channel 0) */
+    float kd0[3][BTF__LMB_W];   /* eval3d: the diffuse albedos the residual is taken against */
 } btf__lmb_lanes;
 
 /* Sums of an evaluation pass, per lane, with r0 = y - rho0 g and
@@ -98,6 +104,21 @@ enum {
     BTF__LMB3_NSUMS = 25
 };
 #define BTF__LMB3_CH(c) (BTF__LMB3_C0 + 5 * (c))
+
+/* Sums of a shared-shape pass with the diffuse term z (eval3d), per lane:
+ * the lobe's G, S, P as above, H = sum g z, Q (3) = sum z D, and per
+ * channel c at BTF__LMBD_CH(c): A, B, C = sum r0 z, T (3) of that channel's
+ * residual r0 = y_c - rho0_c g - kd0_c z. */
+enum {
+    BTF__LMBD_G = 0,
+    BTF__LMBD_S = 1,   /* 6 */
+    BTF__LMBD_P = 7,   /* 3 */
+    BTF__LMBD_H = 10,  /* 1 */
+    BTF__LMBD_Q = 11,  /* 3 */
+    BTF__LMBD_C0 = 14, /* 6 per channel: A, B, C, T0, T1, T2 */
+    BTF__LMBD_NSUMS = 32
+};
+#define BTF__LMBD_CH(c) (BTF__LMBD_C0 + 6 * (c))
 
 /* Sums of the start pass per lane for two candidate directions (6 each):
  * weighted least squares of ln y = ln rho + n ln c with weights y^2. */
@@ -147,6 +168,11 @@ typedef struct btf__lmb_kernels {
     void (*eval3)(int n, const float *ux, const float *uy, const float *uz, const float *y,
                   const btf__lmb_lanes *in, const float *lc, const int *pick,
                   float sums[BTF__LMB3_NSUMS][BTF__LMB_W]);
+    /* the shared-shape pass with the diffuse term: z holds its basis value
+     * at each direction (n floats) */
+    void (*eval3d)(int n, const float *ux, const float *uy, const float *uz, const float *z,
+                   const float *y, const btf__lmb_lanes *in, const float *lc, const int *pick,
+                   float sums[BTF__LMBD_NSUMS][BTF__LMB_W]);
 } btf__lmb_kernels;
 
 extern const btf__lmb_kernels btf__lmb_kernels_generic;

@@ -279,6 +279,57 @@ static inline void eval3_part(int n, const float *ux, const float *uy, const flo
     resid_sums_store(&r2, sums, BTF__LMB3_CH(2), BTF__LMB3_CH(2) + 1, BTF__LMB3_CH(2) + 2, h);
 }
 
+/* One vector of lanes, from lane h on, of kernel_eval3d: eval3_part with the
+ * diffuse term z in every residual and its sums H, Q and C. */
+static inline void eval3d_part(int n, const float *ux, const float *uy, const float *uz,
+                               const float *z, const float *y, const btf__lmb_lanes *in,
+                               const float *lcp, const int *pick, float (*sums)[BTF__LMB_W],
+                               int h) {
+    const lobe_lanes L = lobe_load(n, in, lcp, pick, h);
+    const size_t cs = (size_t)n * BTF__LMB_W;
+    const vf rr0 = vload(in->rho0 + h), rr1 = vload(in->rho0x[0] + h),
+             rr2 = vload(in->rho0x[1] + h);
+    const vf k0 = vload(in->kd0[0] + h), k1 = vload(in->kd0[1] + h), k2 = vload(in->kd0[2] + h);
+    lobe_sums ls = {0};
+    resid_sums r0 = {0}, r1 = {0}, r2 = {0};
+    vf H = k_zero, Q0 = k_zero, Q1 = k_zero, Q2 = k_zero, C0 = k_zero, C1 = k_zero, C2 = k_zero;
+    for (int i = 0; i < n; i++) {
+        const vf U = splat(ux[i]), V = splat(uy[i]), Z = splat(uz[i]), zb = splat(z[i]);
+        const lobe_sample s = lobe_at(&L, i, U, V, Z);
+        lobe_sums_add(&ls, &s);
+        H = H + s.g * zb;
+        Q0 = Q0 + s.da * zb;
+        Q1 = Q1 + s.db * zb;
+        Q2 = Q2 + s.dm * zb;
+        const float *yi = y + (size_t)i * BTF__LMB_W + h;
+        const vf e0 = vload(yi) - rr0 * s.g - k0 * zb;
+        const vf e1 = vload(yi + cs) - rr1 * s.g - k1 * zb;
+        const vf e2 = vload(yi + 2 * cs) - rr2 * s.g - k2 * zb;
+        resid_sums_add(&r0, e0, &s);
+        resid_sums_add(&r1, e1, &s);
+        resid_sums_add(&r2, e2, &s);
+        C0 = C0 + e0 * zb;
+        C1 = C1 + e1 * zb;
+        C2 = C2 + e2 * zb;
+    }
+    lobe_sums_store(&ls, sums, BTF__LMBD_G, BTF__LMBD_S, BTF__LMBD_P, h);
+    vstore(sums[BTF__LMBD_H] + h, H);
+    vstore(sums[BTF__LMBD_Q + 0] + h, Q0);
+    vstore(sums[BTF__LMBD_Q + 1] + h, Q1);
+    vstore(sums[BTF__LMBD_Q + 2] + h, Q2);
+    const resid_sums *rs[3] = {&r0, &r1, &r2};
+    const vf Cs[3] = {C0, C1, C2};
+    for (int c = 0; c < 3; c++) {
+        const int o = BTF__LMBD_CH(c);
+        vstore(sums[o] + h, rs[c]->A);
+        vstore(sums[o + 1] + h, rs[c]->B);
+        vstore(sums[o + 2] + h, Cs[c]);
+        vstore(sums[o + 3] + h, rs[c]->T0);
+        vstore(sums[o + 4] + h, rs[c]->T1);
+        vstore(sums[o + 5] + h, rs[c]->T2);
+    }
+}
+
 typedef void eval_part_fn(int n, const float *ux, const float *uy, const float *uz, const float *y,
                           const btf__lmb_lanes *in, const float *lcp, const int *pick,
                           float (*sums)[BTF__LMB_W], int h);
@@ -307,6 +358,18 @@ static void kernel_eval3(int n, const float *ux, const float *uy, const float *u
                          const btf__lmb_lanes *in, const float *lc, const int *pick,
                          float sums[BTF__LMB3_NSUMS][BTF__LMB_W]) {
     eval_all(eval3_part, n, ux, uy, uz, y, in, lc, pick, sums);
+}
+
+static void kernel_eval3d(int n, const float *ux, const float *uy, const float *uz,
+                          const float *z, const float *y, const btf__lmb_lanes *in,
+                          const float *lc, const int *pick,
+                          float sums[BTF__LMBD_NSUMS][BTF__LMB_W]) {
+    if (lc)
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval3d_part(n, ux, uy, uz, z, y, in, lc, pick, sums, h);
+    else
+        for (int h = 0; h < BTF__LMB_W; h += VW)
+            eval3d_part(n, ux, uy, uz, z, y, in, NULL, NULL, sums, h);
 }
 
 static inline void start_part(int n, const float *ux, const float *uy, const float *uz,
@@ -437,5 +500,5 @@ static void kernel_chi2x2(int n, const float *y, const float *lc, const float ne
         chi2x2_part(n, y, lc, ne, rho0, sums, h);
 }
 
-const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval, kernel_start,  kernel_model,
-                                           kernel_scan, kernel_chi2x2, kernel_eval3};
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval,   kernel_start, kernel_model, kernel_scan,
+                                           kernel_chi2x2, kernel_eval3, kernel_eval3d};
