@@ -169,6 +169,19 @@ typedef struct eval_options {
 
 /* A one-view material of `model` fitted to `data` (its own lights), used for
  * the baselines and for the held-out refit. */
+/* The exponent of the diffuse term a material was fitted with (`btf fit
+ * --diffuse` writes "diffuse=E" into its settings; 0: none): its refits
+ * take the same. */
+static double fitted_diffuse(const btf_material *m) {
+    for (const char *s = strstr(m->settings, "diffuse="); s; s = strstr(s + 1, "diffuse=")) {
+        double e;
+        if ((s == m->settings || s[-1] == ' ') && sscanf(s + 8, "%lf", &e) == 1 && e > 0.0 &&
+            e <= 500.0)
+            return m->lobes == 2 ? e : 0.0;
+    }
+    return 0.0;
+}
+
 static btf_result fit_one_view(const btf_material *like, btf_model_kind model, int lobes,
                                int poly_degree, const btf_view_data *data, int view, int threads,
                                btf_material *out, btf_error *err) {
@@ -195,6 +208,7 @@ static btf_result fit_one_view(const btf_material *like, btf_model_kind model, i
                             .view = view,
                             .model = model,
                             .lobes = lobes,
+                            .diffuse = lobes == 2 ? fitted_diffuse(like) : 0.0,
                             .poly_degree = poly_degree,
                             .mapping = like->mapping,
                             .threads = threads};

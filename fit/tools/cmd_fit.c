@@ -25,6 +25,9 @@ static const char *const usage =
     "  -o, --out FILE         material file to write (written atomically)\n"
     "  --model M              laf | laf-poly (default) | ptm | hsh\n"
     "  --lobes K              Lafortune lobes, 1..4 (default 1)\n"
+    "  --diffuse              one shared lobe plus a diffuse term k max(z, 0)^2 per\n"
+    "                         channel (stored as 2 lobes); shared shape, 1 lobe\n"
+    "  --diffuse-exponent E   the same with the term's exponent E, (0, 500]\n"
     "  --poly-degree D        remap degree, 0..8 (default 4)\n"
     "  --mapping M            mean (default) | histogram\n"
     "  --lobe-shape S         shared (default: one lobe direction and exponent for\n"
@@ -111,6 +114,7 @@ typedef struct fit_options {
     btf_lobe_shape lobe_shape;
     btf_precision precision;
     const char *views;
+    double diffuse; /* the diffuse term's exponent, 0: none */
     bool quiet, json, resume, skip_missing, below_horizon;
 } fit_options;
 
@@ -157,6 +161,9 @@ static int parse_args(int argc, char **argv, fit_options *o) {
             continue; /* --quiet, --json */
         if (!strcmp(a, "--no-resume")) {
             o->resume = false;
+        } else if (!strcmp(a, "--diffuse")) {
+            if (!(o->diffuse > 0.0))
+                o->diffuse = BTF_DIFFUSE_DEFAULT_EXPONENT;
         } else if (!strcmp(a, "--allow-below-horizon")) {
             o->below_horizon = true;
         } else if (!strcmp(a, "--skip-missing-lights")) {
@@ -175,6 +182,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
                    btf_cli_int_option(argc, argv, &i, "--threads", 1, 256, &o->threads, &rc) ||
                    btf_cli_int_option(argc, argv, &i, "--max-iter", 1, 100000, &o->max_iter, &rc) ||
                    btf_cli_double_option(argc, argv, &i, "--ftol", 1e-16, 1.0, &o->ftol, &rc) ||
+                   btf_cli_double_option(argc, argv, &i, "--diffuse-exponent", 1e-6, 500.0,
+                                         &o->diffuse, &rc) ||
                    btf_cli_string_option(argc, argv, &i, "--views", &o->views, &rc) ||
                    btf_cli_int_option(argc, argv, &i, "--codebook", 1, 65536, &o->codebook, &rc)) {
             if (rc != BTF_EXIT_OK)
@@ -189,6 +198,12 @@ static int parse_args(int argc, char **argv, fit_options *o) {
         return btf_cli_usage_error(cmd, "missing DATASET");
     if (!o->out)
         return btf_cli_usage_error(cmd, "missing -o MATERIAL.exr");
+    if (o->diffuse > 0.0 && (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH))
+        return btf_cli_usage_error(cmd, "--diffuse: a Lafortune option (--model laf or laf-poly)");
+    if (o->diffuse > 0.0 && o->lobes != 1)
+        return btf_cli_usage_error(cmd, "--diffuse: goes with one lobe, not --lobes %d", o->lobes);
+    if (o->diffuse > 0.0 && o->lobe_shape != BTF_LOBE_SHAPE_SHARED)
+        return btf_cli_usage_error(cmd, "--diffuse: needs --lobe-shape shared");
     if (o->model != BTF_MODEL_LAFORTUNE_POLY)
         o->poly_degree = 0;
     if (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH)
@@ -483,6 +498,7 @@ static int fit_run(const char *cmd, const fit_options *o) {
                                .n_views = n_views,
                                .model = o->model,
                                .lobes = o->lobes,
+                               .diffuse = o->diffuse,
                                .poly_degree = o->poly_degree,
                                .mapping = o->mapping,
                                .lobe_shape = o->lobe_shape,

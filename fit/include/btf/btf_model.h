@@ -78,6 +78,8 @@ typedef struct btf_lm_settings {
 #define BTF_LM_DEFAULT_N_MIN          0.5
 #define BTF_LM_DEFAULT_N_MAX          500.0
 #define BTF_LM_DEFAULT_RHO_BOUND      2.0
+/* The exponent of `btf fit --diffuse` (btf_fit_view_info.diffuse) */
+#define BTF_DIFFUSE_DEFAULT_EXPONENT 2.0
 
 /* Fills the defaults into the zero members of a copy of `in` (NULL: all defaults). */
 btf_lm_settings btf_lm_settings_resolve(const btf_lm_settings *in);
@@ -259,7 +261,14 @@ typedef struct btf_fit_view_info {
     int view;                  /* index into the material's views */
     btf_model_kind model;      /* must equal material->model */
     int lobes;                 /* Lafortune models: must equal material->lobes (0: material's) */
-    btf_lm_settings lm;        /* zero members: defaults */
+    /* > 0: one lobe plus the diffuse term k_c max(u_z, 0)^diffuse per
+     * channel, fitted jointly by the batched fitter and stored as two lobes,
+     * the second at direction (0, 0, 1) with exponent `diffuse` (at most
+     * 500; `btf fit --diffuse`: BTF_DIFFUSE_DEFAULT_EXPONENT; docs/model.md,
+     * "One lobe and a diffuse term"); needs a Lafortune material of the
+     * shared shape with 2 lobes. 0: none. */
+    double diffuse;
+    btf_lm_settings lm; /* zero members: defaults */
     int poly_degree;           /* LAFORTUNE_POLY: must equal material->poly_degree */
     btf_mapping_kind mapping;  /* LAFORTUNE_POLY: must equal material->mapping */
     int threads;               /* 0 or 1: the calling thread only */

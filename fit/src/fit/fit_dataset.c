@@ -459,6 +459,23 @@ static btf_result check_info(const btf_fit_dataset_info *info, btf_error *err) {
     if (info->threads < 0)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "btf_fit_dataset: threads %d < 0",
                          info->threads);
+    if (!(info->diffuse >= 0.0 && info->diffuse <= 500.0))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "btf_fit_dataset: diffuse exponent %g outside [0, 500] (0: none)",
+                         info->diffuse);
+    if (info->diffuse > 0.0) {
+        if (info->model != BTF_MODEL_LAFORTUNE && info->model != BTF_MODEL_LAFORTUNE_POLY)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "btf_fit_dataset: the diffuse term is a Lafortune option, not %s",
+                             btf_model_name(info->model));
+        if (info->lobes > 1)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "btf_fit_dataset: the diffuse term goes with one lobe, not %d",
+                             info->lobes);
+        if (info->lobe_shape != BTF_LOBE_SHAPE_SHARED)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "btf_fit_dataset: the diffuse term needs the shared lobe shape");
+    }
     return BTF_OK;
 }
 
@@ -470,6 +487,8 @@ static void resolve_model(btf_fit_dataset_info *o) {
         o->lobes = 0;
     else if (o->lobes == 0)
         o->lobes = 1;
+    if (o->diffuse > 0.0)
+        o->lobes = 2; /* the lobe and the diffuse term */
     if (o->threads < 1)
         o->threads = 1;
 }
@@ -510,6 +529,11 @@ static void format_settings(const btf_fit_dataset_info *o, char *buf, size_t cap
              btf_lobe_shape_name(laf ? o->lobe_shape : BTF_LOBE_SHAPE_PER_CHANNEL), lm.rho_bound,
              lm.max_iterations, lm.ftol, lm.xtol,
              o->precision == BTF_PRECISION_HALF ? "half" : "float");
+    /* only when set: the settings of every other fit stay as they were */
+    if (o->diffuse > 0.0) {
+        const size_t len = strlen(buf);
+        snprintf(buf + len, cap - len, " diffuse=%g", o->diffuse);
+    }
 }
 
 /* The material's lights are those of the first selected view; every view
@@ -723,6 +747,7 @@ static btf_result fit_one(fit_run *run, int i, btf_fit_view_stats *st) {
                             .view = v,
                             .model = run->o.model,
                             .lobes = run->o.lobes,
+                            .diffuse = run->o.diffuse,
                             .lm = run->o.lm,
                             .poly_degree = run->o.poly_degree,
                             .mapping = run->o.mapping,

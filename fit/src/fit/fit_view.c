@@ -23,7 +23,6 @@
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 #if defined(__linux__)
@@ -60,7 +59,7 @@ typedef struct job {
     int threads;
     int batch;           /* one lobe: the batched fitter */
     int shared;          /* the shared lobe shape: one joint fit per texel */
-    double diffuse;      /* >= 0: lobe + diffuse term of that exponent (2 lobes); < 0: none */
+    double diffuse;      /* > 0: one lobe + the diffuse term of that exponent (2 lobes) */
     unsigned short *its; /* per fit */
     unsigned char *stops;
     double *err_sums; /* per chunk: |e| and e^2 per channel (6 doubles) */
@@ -712,7 +711,7 @@ static int work(void *arg, int index, int workers) {
                                                   j->shared ? BTF_LOBE_SHAPE_SHARED
                                                             : BTF_LOBE_SHAPE_PER_CHANNEL,
                                                   BTF__LMB_ISA_AUTO, &j->mat->allocator, &bf, &e);
-        if (r == BTF_OK && j->diffuse >= 0.0)
+        if (r == BTF_OK && j->diffuse > 0.0)
             r = btf__lm_batch_set_diffuse(bf, j->diffuse, &e);
         if (r != BTF_OK) {
             record_failure(j, 0, r, &e);
@@ -848,6 +847,17 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
                              info->lobes, m->lobes);
         j->lobes = m->lobes;
         needed = 4 * m->lobes;
+        if (!(info->diffuse >= 0.0 && info->diffuse <= 500.0))
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "fit view %d: diffuse exponent %g outside [0, 500] (0: none)",
+                             info->view, info->diffuse);
+        if (info->diffuse > 0.0 && (m->lobes != 2 || m->lobe_shape != BTF_LOBE_SHAPE_SHARED))
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "fit view %d: the diffuse term needs a material of 2 lobes of the "
+                             "shared shape (it holds %d, %s)",
+                             info->view, m->lobes, btf_lobe_shape_name(m->lobe_shape));
+        if (info->diffuse > 0.0)
+            needed = 5; /* one lobe's 3 + 2 albedos per channel */
         if (m->model == BTF_MODEL_LAFORTUNE_POLY) {
             if (info->poly_degree != m->poly_degree || info->mapping != m->mapping)
                 return btf__fail(err, BTF_ERROR_MISMATCH,
@@ -858,6 +868,10 @@ static btf_result check_info(const btf_fit_view_info *info, job *j, btf_error *e
             j->degree = m->poly_degree;
         }
     } else { /* PTM or HSH: btf_material_validate knows no other model */
+        if (info->diffuse != 0.0)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "fit view %d: the diffuse term is a Lafortune option, not %s",
+                             info->view, btf_model_name(m->model));
         needed = m->model == BTF_MODEL_PTM ? BTF_PTM_COEFFS : BTF_HSH_COEFFS;
     }
     if (d->n_lights < needed)
@@ -1040,15 +1054,8 @@ btf_result btf_fit_view(const btf_fit_view_info *info, btf_fit_view_stats *stats
     j->n_chunks = (j->texels + CHUNK_TEXELS - 1) / CHUNK_TEXELS;
     bool ok = take_buffers(j, ws, laf, remap, stats != NULL, &hist);
     j->shared = laf && j->mat->lobe_shape == BTF_LOBE_SHAPE_SHARED;
-    j->diffuse = -1.0;
-    {
-        /* PROTOTYPE knob: BTF_DIFFUSE=e fits a 2-lobe shared material as one
-         * lobe + the diffuse term max(u_z, 0)^e */
-        const char *dv = getenv("BTF_DIFFUSE");
-        if (dv && *dv && j->shared && j->lobes == 2)
-            j->diffuse = atof(dv);
-    }
-    j->batch = laf && (j->lobes == 1 || j->diffuse >= 0.0);
+    j->diffuse = laf && info->diffuse > 0.0 ? info->diffuse : 0.0;
+    j->batch = laf && (j->lobes == 1 || j->diffuse > 0.0);
     if (!ok) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "fit view %d: out of memory for %zu texels",
                       j->view, j->texels);

@@ -217,9 +217,9 @@ btf_result btf__lm_batch_set_diffuse(btf__lm_batch *b, double exponent, btf_erro
     if (b->nc != 3)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "batch fitter: the diffuse term needs the shared lobe shape");
-    if (!(exponent >= 0.0) || !(exponent <= 1.0))
+    if (!(exponent >= 0.0) || !(exponent <= 500.0))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                         "batch fitter: diffuse exponent %g outside [0, 1]", exponent);
+                         "batch fitter: diffuse exponent %g outside [0, 500]", exponent);
     if (!b->zb) {
         b->zb = btf__calloc(&b->allocator, (size_t)b->n_pad, sizeof(float));
         if (!b->zb)
