@@ -355,12 +355,10 @@ static float *make_rgb_fits(const btf_sampling *s, size_t n, int grazing, double
 /* Every channel of fit o (one lobe) on a dense grid of the upper hemisphere
  * (and at the lobe's own direction, its peak): at most rho_bound times the
  * channel's brightest sample. */
-static void assert_bounded(const btf_lafortune_fit *o, const float *y, int count,
-                           double rho_bound) {
+static void assert_lobe_bounded(const float *p, const float *y, int count, double rho_bound) {
     double ymax = 0.0;
     for (int i = 0; i < count; i++)
         ymax = y[i] > ymax ? y[i] : ymax;
-    const float *p = o->params;
     assert_true(p[3] >= 0.0f);
     double peak = btf_lafortune_eval(p, 1, p[1], p[2], p[3]);
     for (int a = 0; a <= 45; a++)
@@ -375,6 +373,11 @@ static void assert_bounded(const btf_lafortune_fit *o, const float *y, int count
     if (!(peak <= rho_bound * ymax * (1.0 + 1e-6 + 5e-7 * p[4]) + 1e-30))
         fail_msg("peak %g, bound %g x brightest %g; lobe %g (%g %g %g) n %g", peak, rho_bound, ymax,
                  p[0], p[1], p[2], p[3], p[4]);
+}
+
+static void assert_bounded(const btf_lafortune_fit *o, const float *y, int count,
+                           double rho_bound) {
+    assert_lobe_bounded(o->params, y, count, rho_bound);
 }
 
 /* The shared lobe shape: the batched fitter against the scalar one on the
@@ -522,6 +525,342 @@ static void test_hidden_peaks_bounded(void **state) {
     btf_sampling_free(&s);
 }
 
+/* ---- one shared lobe + the diffuse term k_c max(u_z, 0)^E (btf__lm_batch_set_diffuse) ---- */
+
+#define DIFF_E 2.0
+
+/* n texels of y_c = rho_c max(d . u, 0)^n + k_c max(u_z, 0)^E over the
+ * UBO2003 lights, the lobe narrow enough (n 8 to 100) to be told from the
+ * diffuse term; kind 0 both terms, 1 the diffuse term alone, 2 the lobe
+ * alone. The true parameters (2 lobes per channel) into truth. */
+static float *make_diffuse_fits(const btf_sampling *s, size_t n, int kind, uint64_t seed,
+                                float *truth) {
+    const size_t nl = (size_t)s->count;
+    float *y = malloc(n * 3 * nl * sizeof(float));
+    assert_non_null(y);
+    for (size_t t = 0; t < n; t++) {
+        double th = 50.0 * urand(&seed) * PI / 180.0, ph = 2.0 * PI * urand(&seed);
+        double ne = 8.0 + 92.0 * urand(&seed);
+        double d[3] = {sin(th) * cos(ph), sin(th) * sin(ph), cos(th)};
+        for (int c = 0; c < 3; c++) {
+            double rho = kind == 1 ? 0.0 : 0.2 + urand(&seed);
+            double k = kind == 2 ? 0.0 : 0.05 + 0.5 * urand(&seed);
+            float *p = truth + (t * 3 + (size_t)c) * 10;
+            const float pt[10] = {(float)rho, (float)d[0], (float)d[1], (float)d[2], (float)ne,
+                                  (float)k,   0.0f,        0.0f,        1.0f,        (float)DIFF_E};
+            memcpy(p, pt, sizeof pt);
+            for (size_t i = 0; i < nl; i++) {
+                const btf_direction *u = &s->dirs[i];
+                y[(t * 3 + (size_t)c) * nl + i] = btf_lafortune_eval(p, 2, u->x, u->y, u->z);
+            }
+        }
+    }
+    return y;
+}
+
+static btf__lm_batch *diffuse_batch(const btf_sampling *s, btf__lmb_isa isa) {
+    btf__lm_batch *bf = NULL;
+    btf_error err = {0};
+    if (btf__lm_batch_create_shape(s->dirs, s->count, NULL, BTF_LOBE_SHAPE_SHARED, isa, NULL, &bf,
+                                   &err) != BTF_OK)
+        return NULL;
+    assert_int_equal(btf__lm_batch_set_diffuse(bf, DIFF_E, &err), BTF_OK);
+    return bf;
+}
+
+static double chi2_of2(const float *p, const float *y, const btf_sampling *s) {
+    double chi2 = 0.0;
+    for (int i = 0; i < s->count; i++) {
+        const btf_direction *u = &s->dirs[i];
+        double e = (double)btf_lafortune_eval(p, 2, u->x, u->y, u->z) - y[i];
+        chi2 += e * e;
+    }
+    return chi2;
+}
+
+/* The stored layout of a diffuse fit: 2 lobes, the second (k, 0, 0, 1, E),
+ * k in the bound, one shape in all three channels. */
+static void assert_diffuse_layout(const btf_lafortune_fit *o, const float *y, int count) {
+    /* the joint fit lowers the chi-square summed over the channels */
+    assert_true(o[0].chi2_end + o[1].chi2_end + o[2].chi2_end <=
+                (o[0].chi2_start + o[1].chi2_start + o[2].chi2_start) * (1.0 + 1e-6) + 1e-12);
+    for (int c = 0; c < 3; c++) {
+        const float *p = o[c].params;
+        assert_int_equal(o[c].lobes, 2);
+        assert_true(isfinite(p[0]) && p[0] >= 0.0f && isfinite(p[5]) && p[5] >= 0.0f);
+        assert_true(p[6] == 0.0f && p[7] == 0.0f && p[8] == 1.0f && p[9] == (float)DIFF_E);
+        assert_true(p[1] == o[0].params[1] && p[2] == o[0].params[2] && p[3] == o[0].params[3] &&
+                    p[4] == o[0].params[4]);
+        /* both terms within the bound, on the dense grid */
+        assert_lobe_bounded(p, y + (size_t)c * (size_t)count, count, BTF_LM_DEFAULT_RHO_BOUND);
+        assert_lobe_bounded(p + 5, y + (size_t)c * (size_t)count, count, BTF_LM_DEFAULT_RHO_BOUND);
+    }
+}
+
+/* Noise-free lobe + diffuse texels: the fit recovers them (chi-square at the
+ * noise floor of float for nearly all, the diffuse albedos within 2% of the
+ * texel's albedo scale) with the generic kernels and the best ones. */
+static void test_diffuse_recovers(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 600, nl = (size_t)s.count;
+    float *truth = malloc(n * 3 * 10 * sizeof(float));
+    assert_non_null(truth);
+    float *y = make_diffuse_fits(&s, n, 0, 4321, truth);
+    btf_lafortune_fit *o = calloc(3 * n, sizeof *o);
+    assert_non_null(o);
+    const btf__lmb_isa isas[] = {BTF__LMB_ISA_GENERIC, btf__lmb_isa_best()};
+    for (int k = 0; k < 2; k++) {
+        btf__lm_batch *bf = diffuse_batch(&s, isas[k]);
+        assert_non_null(bf);
+        assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, o, NULL), BTF_OK);
+        /* the evaluation adds the diffuse term */
+        float v[3 * 200], packed[30];
+        assert_true(nl <= 200);
+        for (int c = 0; c < 3; c++)
+            memcpy(packed + 10 * c, o[c].params, 10 * sizeof(float));
+        btf__lm_batch_eval(bf, packed, 10, 3, v, nl);
+        for (int c = 0; c < 3; c++)
+            for (size_t i = 0; i < nl; i++) {
+                const btf_direction *u = &s.dirs[i];
+                double ref = btf_lafortune_eval(o[c].params, 2, u->x, u->y, u->z);
+                assert_float_equal(v[(size_t)c * nl + i], ref, 1e-5 * (1.0 + fabs(ref)));
+            }
+        btf__lm_batch_destroy(bf);
+        size_t good = 0;
+        for (size_t t = 0; t < n; t++) {
+            assert_diffuse_layout(&o[3 * t], y + t * 3 * nl, s.count);
+            int ok = 1;
+            for (int c = 0; c < 3; c++) {
+                const float *p = o[3 * t + (size_t)c].params;
+                const float *pt = truth + (t * 3 + (size_t)c) * 10;
+                const float *yc = y + (t * 3 + (size_t)c) * nl;
+                double yy = 0.0;
+                for (size_t i = 0; i < nl; i++)
+                    yy += (double)yc[i] * yc[i];
+                ok &= chi2_of2(p, yc, &s) <= 1e-6 * yy;
+                ok &= fabs(p[5] - pt[5]) <= 0.02 * (pt[0] + pt[5]);
+                ok &= fabs(p[0] - pt[0]) <= 0.02 * (pt[0] + pt[5]);
+            }
+            good += ok;
+        }
+        if (good < n * 97 / 100)
+            fail_msg("%s: %zu of %zu texels recovered", btf__lmb_isa_name(isas[k]), good, n);
+    }
+    free(o);
+    free(y);
+    free(truth);
+    btf_sampling_free(&s);
+}
+
+/* The edges: zero texels (trivial, all albedos 0), constant texels, a diffuse
+ * term alone (recovered with the lobe's albedos at 0 or negligible), a lobe
+ * alone (k at 0 or negligible); every result finite and bounded. */
+static void test_diffuse_edges(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 64, nl = (size_t)s.count;
+    btf_lafortune_fit *o = calloc(3 * n, sizeof *o);
+    float *truth = malloc(n * 3 * 10 * sizeof(float));
+    assert_true(o && truth);
+    btf__lm_batch *bf = diffuse_batch(&s, BTF__LMB_ISA_AUTO);
+    assert_non_null(bf);
+
+    /* zero and constant texels */
+    float *y = calloc(n * 3 * nl, sizeof(float));
+    assert_non_null(y);
+    for (size_t t = n / 2; t < n; t++)
+        for (size_t i = 0; i < 3 * nl; i++)
+            y[t * 3 * nl + i] = 0.25f * (float)(1 + t % 3);
+    assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, o, NULL), BTF_OK);
+    for (size_t t = 0; t < n; t++) {
+        assert_diffuse_layout(&o[3 * t], y + t * 3 * nl, s.count);
+        if (t < n / 2) {
+            for (int c = 0; c < 3; c++) {
+                assert_int_equal(o[3 * t + (size_t)c].stop, BTF_LM_STOP_TRIVIAL);
+                assert_true(o[3 * t + (size_t)c].params[0] == 0.0f &&
+                            o[3 * t + (size_t)c].params[5] == 0.0f);
+            }
+        } else {
+            /* a constant is no lobe + diffuse term (the flattest lobe, n = 0.5,
+             * falls to a third at the lowest lights), but the fit explains
+             * 90% of it */
+            for (int c = 0; c < 3; c++) {
+                const double v = y[t * 3 * nl], e2 = o[3 * t + (size_t)c].chi2_end;
+                assert_true(e2 <= 0.1 * (double)nl * v * v);
+            }
+        }
+    }
+    free(y);
+
+    for (int kind = 1; kind <= 2; kind++) {
+        y = make_diffuse_fits(&s, n, kind, 99 + (uint64_t)kind, truth);
+        assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, o, NULL), BTF_OK);
+        size_t exact = 0;
+        for (size_t t = 0; t < n; t++) {
+            assert_diffuse_layout(&o[3 * t], y + t * 3 * nl, s.count);
+            for (int c = 0; c < 3; c++) {
+                const float *p = o[3 * t + (size_t)c].params;
+                const float *pt = truth + (t * 3 + (size_t)c) * 10;
+                const float *yc = y + (t * 3 + (size_t)c) * nl;
+                double yy = 0.0;
+                for (size_t i = 0; i < nl; i++)
+                    yy += (double)yc[i] * yc[i];
+                const double chi2 = chi2_of2(p, yc, &s);
+                /* narrow lobes seen between the lights converge a few times
+                 * in 64 short of exact (as the lobe alone does) */
+                if (!(chi2 <= 1e-3 * yy))
+                    fail_msg("kind %d texel %zu channel %d: chi2 %g of %g", kind, t, c, chi2, yy);
+                exact += chi2 <= 1e-6 * yy;
+                if (kind == 1) /* the diffuse term alone: k recovered */
+                    assert_float_equal(p[5], pt[5], 0.01 * pt[5]);
+                else /* the lobe alone: no diffuse term to speak of */
+                    assert_true(p[5] <= 0.01 * pt[0]);
+            }
+        }
+        assert_true(exact >= 3 * n * 9 / 10);
+        free(y);
+    }
+    btf__lm_batch_destroy(bf);
+
+    /* the term needs the shared shape and a sane exponent */
+    btf_error err = {0};
+    assert_int_equal(
+        btf__lm_batch_create(s.dirs, s.count, NULL, BTF__LMB_ISA_AUTO, NULL, &bf, &err), BTF_OK);
+    assert_int_equal(btf__lm_batch_set_diffuse(bf, DIFF_E, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "shared"));
+    btf__lm_batch_destroy(bf);
+    bf = diffuse_batch(&s, BTF__LMB_ISA_AUTO);
+    assert_int_equal(btf__lm_batch_set_diffuse(bf, -1.0, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf__lm_batch_set_diffuse(bf, NAN, &err), BTF_ERROR_INVALID_ARGUMENT);
+    btf__lm_batch_destroy(bf);
+    free(truth);
+    free(o);
+    btf_sampling_free(&s);
+}
+
+/* The hidden peaks of test_hidden_peaks_bounded with the diffuse term: the
+ * lobe and the term each stay within rho_bound times the brightest sample on
+ * the dense grid of the hemisphere. */
+static void test_diffuse_bounded(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 200, nl = (size_t)s.count;
+    float *y = malloc(n * 3 * nl * sizeof(float));
+    assert_non_null(y);
+    uint64_t seed = 777;
+    for (size_t t = 0; t < n; t++) {
+        int i = (int)(urand(&seed) * (double)(s.count - 1));
+        const btf_direction *u = &s.dirs[i], *w = &s.dirs[(i + 1) % s.count];
+        double d[3] = {u->x + w->x, u->y + w->y, u->z + w->z - (t % 4 == 0 ? 0.8 : 0.0)};
+        double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        double ne = 200.0 + 300.0 * urand(&seed);
+        for (int c = 0; c < 3; c++)
+            for (int k = 0; k < s.count; k++) {
+                const btf_direction *v = &s.dirs[k];
+                double cs = (d[0] * v->x + d[1] * v->y + d[2] * v->z) / len;
+                double val = cs > 0.0 ? 1e4 * (1 + c) * pow(cs, ne) : 0.0;
+                /* and a faint diffuse floor in half of them */
+                if (t % 2 && v->z > 0.0)
+                    val += 0.1 * v->z * v->z;
+                y[(t * 3 + (size_t)c) * nl + (size_t)k] = (float)(val + 1e-3 * gauss(&seed));
+            }
+    }
+    btf_lafortune_fit *o = calloc(3 * n, sizeof *o);
+    assert_non_null(o);
+    btf__lm_batch *bf = diffuse_batch(&s, BTF__LMB_ISA_AUTO);
+    assert_non_null(bf);
+    assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, o, NULL), BTF_OK);
+    btf__lm_batch_destroy(bf);
+    for (size_t t = 0; t < n; t++)
+        assert_diffuse_layout(&o[3 * t], y + t * 3 * nl, s.count);
+    free(o);
+    free(y);
+    btf_sampling_free(&s);
+}
+
+static void fit_view_material(const btf_sampling *views, int lobes, btf_model_kind model,
+                              btf_material *m) {
+    btf_material_create_info ci = {.model = model,
+                                   .lobes = lobes,
+                                   .width = 16,
+                                   .height = 16,
+                                   .lobe_shape = BTF_LOBE_SHAPE_SHARED,
+                                   .views = views,
+                                   .lights = views};
+    assert_int_equal(btf_material_create(&ci, m, NULL), BTF_OK);
+}
+
+/* btf_fit_view with the diffuse term: a 2-lobe shared material fitted as one
+ * lobe + the term (the second lobe of every texel and channel (k, 0, 0, 1,
+ * E)), no worse than the lobe alone, the same for any thread count; refused
+ * on a material it does not fit. */
+static void test_diffuse_fit_view(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    btf_view_data d;
+    btf_test_lobe_view(&d, &s, 5, 16, 16, 4242, 0);
+    d.view_dir = s.dirs[5];
+    btf_material one, two[2];
+    fit_view_material(&s, 1, BTF_MODEL_LAFORTUNE, &one);
+    btf_fit_view_info fi = {
+        .data = &d, .material = &one, .view = 5, .model = BTF_MODEL_LAFORTUNE, .lobes = 1};
+    btf_fit_view_stats st1, st2[2];
+    btf_error err = {0};
+    assert_int_equal(btf_fit_view(&fi, &st1, &err), BTF_OK);
+    for (int k = 0; k < 2; k++) {
+        fit_view_material(&s, 2, BTF_MODEL_LAFORTUNE, &two[k]);
+        fi.material = &two[k];
+        fi.lobes = 2;
+        fi.diffuse = DIFF_E;
+        fi.threads = 1 + 2 * k;
+        if (btf_fit_view(&fi, &st2[k], &err) != BTF_OK)
+            fail_msg("%s", err.message);
+    }
+    const size_t np = (size_t)16 * 16 * 3 * 10;
+    assert_memory_equal(two[0].params[5], two[1].params[5], np * sizeof(float));
+    for (size_t i = 0; i < np; i += 10) {
+        const float *p = two[0].params[5] + i;
+        assert_true(p[5] >= 0.0f && p[6] == 0.0f && p[7] == 0.0f && p[8] == 1.0f &&
+                    p[9] == (float)DIFF_E);
+    }
+    /* in the least-squares sense the fit minimises (its MAE may be higher:
+     * these texels have a lobe direction per channel) */
+    assert_true(st2[0].rmse <= st1.rmse * 1.001);
+    assert_true(st2[0].fits == st1.fits);
+
+    /* refused: a 1-lobe material, a bad exponent, a linear model */
+    fi.material = &one;
+    fi.lobes = 1;
+    assert_int_equal(btf_fit_view(&fi, NULL, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "diffuse"));
+    fi.material = &two[0];
+    fi.lobes = 2;
+    fi.diffuse = -1.0;
+    assert_int_equal(btf_fit_view(&fi, NULL, &err), BTF_ERROR_INVALID_ARGUMENT);
+    fi.diffuse = 1e9;
+    assert_int_equal(btf_fit_view(&fi, NULL, &err), BTF_ERROR_INVALID_ARGUMENT);
+    btf_material ptm;
+    fit_view_material(&s, 0, BTF_MODEL_PTM, &ptm);
+    fi.material = &ptm;
+    fi.model = BTF_MODEL_PTM;
+    fi.lobes = 0;
+    fi.diffuse = DIFF_E;
+    assert_int_equal(btf_fit_view(&fi, NULL, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "diffuse"));
+    btf_material_free(&ptm);
+    btf_material_free(&one);
+    btf_material_free(&two[0]);
+    btf_material_free(&two[1]);
+    free(d.light_dirs);
+    free(d.samples);
+    btf_sampling_free(&s);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_generic_ordinary),
@@ -533,6 +872,10 @@ int main(void) {
         cmocka_unit_test(test_eval_matches_reference),
         cmocka_unit_test(test_shared_shape),
         cmocka_unit_test(test_hidden_peaks_bounded),
+        cmocka_unit_test(test_diffuse_recovers),
+        cmocka_unit_test(test_diffuse_edges),
+        cmocka_unit_test(test_diffuse_bounded),
+        cmocka_unit_test(test_diffuse_fit_view),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -55,8 +55,8 @@ typedef struct btf_fit_dataset_info {
     const char *output;         /* the material file, written atomically */
     const int *views;           /* n_views indices to fit (a shard); NULL: every view */
     int n_views;
-    btf_model_kind model;      /* BTF_MODEL_LAFORTUNE (0) ... */
-    int lobes;                 /* Lafortune models: 1..BTF_MAX_LOBES (0: 1); else ignored */
+    btf_model_kind model; /* BTF_MODEL_LAFORTUNE (0) ... */
+    int lobes;            /* Lafortune models: 1..BTF_MAX_LOBES (0: 1); else ignored */
     /* > 0: one lobe plus a diffuse term of this exponent per channel
      * (btf_fit_view_info.diffuse), the material stores 2 lobes and
      * "diffuse=E" in its settings; needs a Lafortune model, the shared shape

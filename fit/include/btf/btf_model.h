@@ -268,11 +268,11 @@ typedef struct btf_fit_view_info {
      * "One lobe and a diffuse term"); needs a Lafortune material of the
      * shared shape with 2 lobes. 0: none. */
     double diffuse;
-    btf_lm_settings lm; /* zero members: defaults */
-    int poly_degree;           /* LAFORTUNE_POLY: must equal material->poly_degree */
-    btf_mapping_kind mapping;  /* LAFORTUNE_POLY: must equal material->mapping */
-    int threads;               /* 0 or 1: the calling thread only */
-    btf_progress_fn progress;  /* optional */
+    btf_lm_settings lm;       /* zero members: defaults */
+    int poly_degree;          /* LAFORTUNE_POLY: must equal material->poly_degree */
+    btf_mapping_kind mapping; /* LAFORTUNE_POLY: must equal material->mapping */
+    int threads;              /* 0 or 1: the calling thread only */
+    btf_progress_fn progress; /* optional */
     void *progress_user;
     /* optional; NULL: the buffers are allocated (from the material's
      * allocator) and freed within the call */

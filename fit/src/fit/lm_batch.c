@@ -645,10 +645,10 @@ static int step_small(const btf__lm_batch *b, const fit_state *f) {
 static int judge_trial(const btf__lm_batch *b, fit_state *f, const float (*sums)[W], int l,
                        btf_lm_stop *stop) {
     double rho[3], kd[3] = {0, 0, 0}, chi2c[3], alpha[9], beta[3];
-    double chi2 = b->diffuse ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, rho,
-                                                    kd, chi2c, alpha, beta)
-                             : lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha,
-                                            beta);
+    double chi2 = b->diffuse
+                      ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, rho, kd,
+                                             chi2c, alpha, beta)
+                      : lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha, beta);
     if (chi2 < f->chi2) {
         memcpy(f->kd, kd, sizeof kd);
         double rel = (f->chi2 - chi2) / f->chi2;
@@ -1054,11 +1054,11 @@ static inline void first_normal_matrix(btf__lm_batch *b, float *ych, start_group
             continue;
         fit_state *f = &b->st[g->idx[l]];
         double rho[3], kd[3] = {0, 0, 0};
-        double chi2 = b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho,
-                                                        f->kd, f->rmax, f->yyc, rho, kd, f->chi2c,
-                                                        f->alpha, f->beta)
-                                 : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax,
-                                                f->yyc, rho, f->chi2c, f->alpha, f->beta);
+        double chi2 =
+            b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho, f->kd, f->rmax,
+                                              f->yyc, rho, kd, f->chi2c, f->alpha, f->beta)
+                       : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
+                                      f->chi2c, f->alpha, f->beta);
         memcpy(f->rho, rho, sizeof rho);
         memcpy(f->kd, kd, sizeof kd);
         f->chi2 = chi2;

@@ -360,10 +360,9 @@ static void kernel_eval3(int n, const float *ux, const float *uy, const float *u
     eval_all(eval3_part, n, ux, uy, uz, y, in, lc, pick, sums);
 }
 
-static void kernel_eval3d(int n, const float *ux, const float *uy, const float *uz,
-                          const float *z, const float *y, const btf__lmb_lanes *in,
-                          const float *lc, const int *pick,
-                          float sums[BTF__LMBD_NSUMS][BTF__LMB_W]) {
+static void kernel_eval3d(int n, const float *ux, const float *uy, const float *uz, const float *z,
+                          const float *y, const btf__lmb_lanes *in, const float *lc,
+                          const int *pick, float sums[BTF__LMBD_NSUMS][BTF__LMB_W]) {
     if (lc)
         for (int h = 0; h < BTF__LMB_W; h += VW)
             eval3d_part(n, ux, uy, uz, z, y, in, lc, pick, sums, h);
