@@ -455,6 +455,31 @@ static void test_shared_shape(void **state) {
     }
 }
 
+/* n texels (3 channels) of narrow lobes between two neighbouring lights, or
+ * below the horizon, plus floor * max(u_z, 0)^2 in every other texel. */
+static float *make_hidden_peaks(const btf_sampling *s, size_t n, uint64_t seed, double floor) {
+    const size_t nl = (size_t)s->count;
+    float *y = malloc(n * 3 * nl * sizeof(float));
+    assert_non_null(y);
+    for (size_t t = 0; t < n; t++) {
+        int i = (int)(urand(&seed) * (double)(s->count - 1));
+        const btf_direction *u = &s->dirs[i], *w = &s->dirs[(i + 1) % s->count];
+        double d[3] = {u->x + w->x, u->y + w->y, u->z + w->z - (t % 4 == 0 ? 0.8 : 0.0)};
+        double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        double ne = 200.0 + 300.0 * urand(&seed);
+        for (int c = 0; c < 3; c++)
+            for (int k = 0; k < s->count; k++) {
+                const btf_direction *v = &s->dirs[k];
+                double cs = (d[0] * v->x + d[1] * v->y + d[2] * v->z) / len;
+                double val = cs > 0.0 ? 1e4 * (1 + c) * pow(cs, ne) : 0.0;
+                if (t % 2 && v->z > 0.0)
+                    val += floor * v->z * v->z;
+                y[(t * 3 + (size_t)c) * nl + (size_t)k] = (float)(val + 1e-3 * gauss(&seed));
+            }
+    }
+    return y;
+}
+
 /* Lobes whose peak lies between the lights: narrow lobes pointing half-way
  * between measured directions, seen only on their flanks. Unbounded, the
  * least squares can put any height on the unseen peak; bounded, no fitted
@@ -465,24 +490,7 @@ static void test_hidden_peaks_bounded(void **state) {
     btf_sampling s;
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
     const size_t n = 400, nl = (size_t)s.count;
-    float *y = malloc(n * 3 * nl * sizeof(float));
-    assert_non_null(y);
-    uint64_t seed = 1234;
-    for (size_t t = 0; t < n; t++) {
-        /* between two neighbouring lights, or below the horizon */
-        int i = (int)(urand(&seed) * (double)(s.count - 1));
-        const btf_direction *u = &s.dirs[i], *w = &s.dirs[(i + 1) % s.count];
-        double d[3] = {u->x + w->x, u->y + w->y, u->z + w->z - (t % 4 == 0 ? 0.8 : 0.0)};
-        double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        double ne = 200.0 + 300.0 * urand(&seed);
-        for (int c = 0; c < 3; c++)
-            for (int k = 0; k < s.count; k++) {
-                const btf_direction *v = &s.dirs[k];
-                double cs = (d[0] * v->x + d[1] * v->y + d[2] * v->z) / len;
-                double val = cs > 0.0 ? 1e4 * (1 + c) * pow(cs, ne) : 0.0;
-                y[(t * 3 + (size_t)c) * nl + (size_t)k] = (float)(val + 1e-3 * gauss(&seed));
-            }
-    }
+    float *y = make_hidden_peaks(&s, n, 1234, 0.0);
     btf_lafortune_fit *o = calloc(3 * n, sizeof *o);
     assert_non_null(o);
     for (int shape = 0; shape < 2; shape++) {
@@ -749,26 +757,8 @@ static void test_diffuse_bounded(void **state) {
     btf_sampling s;
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
     const size_t n = 200, nl = (size_t)s.count;
-    float *y = malloc(n * 3 * nl * sizeof(float));
-    assert_non_null(y);
-    uint64_t seed = 777;
-    for (size_t t = 0; t < n; t++) {
-        int i = (int)(urand(&seed) * (double)(s.count - 1));
-        const btf_direction *u = &s.dirs[i], *w = &s.dirs[(i + 1) % s.count];
-        double d[3] = {u->x + w->x, u->y + w->y, u->z + w->z - (t % 4 == 0 ? 0.8 : 0.0)};
-        double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        double ne = 200.0 + 300.0 * urand(&seed);
-        for (int c = 0; c < 3; c++)
-            for (int k = 0; k < s.count; k++) {
-                const btf_direction *v = &s.dirs[k];
-                double cs = (d[0] * v->x + d[1] * v->y + d[2] * v->z) / len;
-                double val = cs > 0.0 ? 1e4 * (1 + c) * pow(cs, ne) : 0.0;
-                /* and a faint diffuse floor in half of them */
-                if (t % 2 && v->z > 0.0)
-                    val += 0.1 * v->z * v->z;
-                y[(t * 3 + (size_t)c) * nl + (size_t)k] = (float)(val + 1e-3 * gauss(&seed));
-            }
-    }
+    /* and a faint diffuse floor in half of them */
+    float *y = make_hidden_peaks(&s, n, 777, 0.1);
     btf_lafortune_fit *o = calloc(3 * n, sizeof *o);
     assert_non_null(o);
     btf__lm_batch *bf = diffuse_batch(&s, BTF__LMB_ISA_AUTO);
