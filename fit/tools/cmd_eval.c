@@ -167,8 +167,6 @@ typedef struct eval_options {
     bool json, quiet, skip_missing, any_dataset;
 } eval_options;
 
-/* A one-view material of `model` fitted to `data` (its own lights), used for
- * the baselines and for the held-out refit. */
 /* The exponent of the diffuse term a material was fitted with (`btf fit
  * --diffuse` writes "diffuse=E" into its settings; 0: none): its refits
  * take the same. */
@@ -182,6 +180,8 @@ static double fitted_diffuse(const btf_material *m) {
     return 0.0;
 }
 
+/* A one-view material of `model` fitted to `data` (its own lights), used for
+ * the baselines and for the held-out refit. */
 static btf_result fit_one_view(const btf_material *like, btf_model_kind model, int lobes,
                                int poly_degree, const btf_view_data *data, int view, int threads,
                                btf_material *out, btf_error *err) {
