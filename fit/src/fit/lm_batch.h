@@ -2,7 +2,8 @@
  * and Levenberg-Marquardt as model/lafortune_fit.c / lafortune_lm.c, run on 8 texels at once
  * across SIMD lanes in float. Every lane computes only from its own texel's
  * samples, so a fit's result does not depend on which lane, batch or thread
- * it ran in. Not installed. */
+ * it ran in. A shared-shape batch can add a diffuse term to the lobe
+ * (btf__lm_batch_set_diffuse). Not installed. */
 #ifndef BTF_LM_BATCH_H
 #define BTF_LM_BATCH_H
 
