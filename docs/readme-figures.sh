@@ -16,8 +16,8 @@
 #   accuracy   README.md's accuracy tables: every model fitted and scored on each RTI
 #              capture found (loewenkopf is in tests/data; six more are read from
 #              ../shared/data/rti when present) and on synthetic wool and stone.
-#              LONG: 10 min with the six shared captures on a quiet machine, 30 min
-#              under a load of 15 (e8a11ac); about 1 min without them.
+#              LONG: 12 min with the six shared captures under a load of 5-7, two
+#              lobes included (6f45c93); about 1 min without them.
 #   bench      docs/images/bench-pareto.png: the full `btf bench` sweep          (~1 min)
 #
 # Numbers go into marked blocks of the docs, <!-- figures:NAME --> ... <!-- /figures:NAME -->,
