@@ -111,6 +111,9 @@ if has_part images; then
         --quiet >/dev/null
     "$btf" eval "$lk-per-channel.exr" "$loewenkopf" \
         --error-map "$images/loewenkopf-errors-per-channel.png" --quiet >/dev/null
+    "$btf" fit "$loewenkopf" -o "$lk-two-lobes.exr" --lobes 2 --no-resume --quiet
+    "$btf" eval "$lk-two-lobes.exr" "$loewenkopf" \
+        --error-map "$images/loewenkopf-errors-two-lobes.png" --quiet >/dev/null
     echo "images: btf-view's screenshot (docs/viewer-screenshot.sh, under xvfb-run)"
     "$root/docs/viewer-screenshot.sh" "$build" >/dev/null
     put_block "$root/README.md" images-stamp <<EOF
