@@ -293,12 +293,29 @@ int btf_index_map(uint view, uint n_views) {
 // to blend (1, or 2 between floor(lambda) and the next), the first one and
 // the second's weight. The nearest filter: the level mipmapMode NEAREST
 // rounds to.
+// base0, base1: the codebook entry that entry 0 of the first and second
+// level is (levels >= 1 have entries of their own after the K base entries,
+// btf_gpu_layout.h).
 struct btf_lod {
     int levels, first;
     float f;
+    uint base0, base1;
 };
 
-btf_lod btf_level_of_detail(vec2 uv_dx, vec2 uv_dy) {
+// The levels' first entries from the level table after the index-map
+// table, in a loop of 0 or 1 trips (see btf_index_map): level 0 alone,
+// where magnified, reads nothing.
+void btf_level_bases(inout btf_lod d, uint n_views) {
+    d.base0 = 0u;
+    d.base1 = 0u;
+    for (int i = 0; i < int(d.first + d.levels > 1); ++i) {
+        uint at = btf_walk.data[BTF_GPU_WALK_MAPS] + n_views;
+        d.base0 = btf_walk.data[at + uint(d.first)];
+        d.base1 = btf_walk.data[at + uint(min(d.first + 1, BTF_GPU_MIP_LEVELS - 1))];
+    }
+}
+
+btf_lod btf_level_of_detail(vec2 uv_dx, vec2 uv_dy, uint n_views) {
     vec2 size = vec2(textureSize(btf_index_maps, 0).xy);
     float top = float(textureQueryLevels(btf_index_maps) - 1);
     vec2 dx = uv_dx * size, dy = uv_dy * size;
@@ -308,17 +325,19 @@ btf_lod btf_level_of_detail(vec2 uv_dx, vec2 uv_dy) {
         d.first = lambda > 0.5 ? int(min(ceil(lambda + 0.5) - 1.0, top)) : 0;
         d.levels = 1;
         d.f = 0.0;
+        btf_level_bases(d, n_views);
         return d;
     }
     lambda = clamp(lambda, 0.0, top); // also where the derivatives are 0 (-inf)
     d.first = int(lambda);
     d.f = lambda - float(d.first);
     d.levels = d.f > 0.0 ? 2 : 1;
+    btf_level_bases(d, n_views);
     return d;
 }
 
-// The texels of level l that a sample at uv reads, as codebook entries of
-// index map `map`, and their weights (times the level's weight wl): the 2 x 2
+// The texels of level l that a sample at uv reads, as entries of the level
+// (relative to its first, btf_lod.base*) of index map `map`, and their weights (times the level's weight wl): the 2 x 2
 // around uv * size - 0.5 (bilinear), or the one under uv (nearest).
 void btf_quad(vec2 uv, int l, float wl, int map, out uvec4 e, out vec4 w) {
     // The level's size from level 0's: a size query at a level that differs
@@ -361,6 +380,7 @@ btf_sample btf_footprint(vec2 uv, btf_lod d, int map) {
         uvec4 e;
         vec4 w;
         btf_quad(uv, d.first + k, k == 0 ? 1.0 - d.f : d.f, map, e, w);
+        e += uvec4(k == 0 ? d.base0 : d.base1); // the level's own entries
         if (k == 0) {
             t.e0 = e;
             t.w0 = w;
@@ -513,7 +533,7 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
 #if BTF_COMPRESSED
     // The level of detail is the views'; the footprint's entries are fetched
     // again only where a corner's view has another index map than the last.
-    btf_lod lod = btf_level_of_detail(uv_dx, uv_dy);
+    btf_lod lod = btf_level_of_detail(uv_dx, uv_dy, n_views);
     if (BTF_VIEW_CORNERS == 1) {
         if (vwt.x > 0.0) {
             btf_sample smp = btf_footprint(uv, lod, btf_index_map(vidx.x, n_views));

@@ -476,7 +476,8 @@ static void test_sphere_variants(void **state) {
 /* ---- a compressed material, magnified and minified ----
  * btf_material_compress's output for the scenes' material (K 64, one index
  * map for all views), uploaded with trilinear filtering and the index maps'
- * full mip chain (btf_material_index_mip): decode then blend when magnified
+ * full mip chain (btf_material_mip_entries: each level's own codebook
+ * entries, clusters of its averaged texels): decode then blend when magnified
  * (12 pixels a texel: bilinear between decoded texels, no blocks of one
  * entry), the clustered mip levels when minified (about 5 texels a pixel:
  * no aliasing of single entries). The CPU reference addresses nearest
@@ -533,7 +534,6 @@ static void test_compressed_filtering(void **state) {
     check_golden(&mag, rgba);
     scene mini = sphere_scene("compressed_minified", 45.0f, 60.0f, BTF_VK_VARIANT_FULL);
     render_with(cgm, &fx.target, &mini, 32.0f, 16.0f, rgba);
-    check_golden(&mini, rgba);
     render_with(dgm, &fx.target, &mini, 32.0f, 16.0f, twin);
     /* What a minified pixel should show: the average of the material's
      * look over its footprint, here the decoded level 0 (which the
@@ -541,7 +541,7 @@ static void test_compressed_filtering(void **state) {
     mi.mip_levels = 1;
     btf_vk_material *lgm = NULL, *c1 = NULL;
     assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &lgm), BTF_VK_SUCCESS);
-    /* The compressed material without mipmaps: what the index mips save. */
+    /* The compressed material without mipmaps: what the mip levels save. */
     static float nomip[SIZE * SIZE * 4];
     mi.material = &cm;
     assert_int_equal(btf_vk_material_create(fx.ctx, &mi, &c1), BTF_VK_SUCCESS);
@@ -575,20 +575,21 @@ static void test_compressed_filtering(void **state) {
     free(super);
     double n = 3.0 * SIZE * SIZE;
     printf("  minified, against the 4x4-supersampled level 0 (mean %.4f): compressed with "
-           "clustered index mips mean %.4f, mean |error| %.4f (without mips %.4f); its decoded "
-           "maps with averaged parameter mips mean %.4f, mean |error| %.4f\n",
+           "mip-level entries mean %.4f, mean |error| %.5f (without mips %.5f); its decoded "
+           "maps with averaged parameter mips mean %.4f, mean |error| %.5f\n",
            sum_truth / n, sum / n, e_c / n, e_nomip / n, sum_twin / n, e_twin / n);
+    check_golden(&mini, rgba);
     assert_true(sum_truth > 0.0);
-    /* Measured (lavapipe): truth 0.1388; index mips 0.1463, error 0.0453;
-     * no mips 0.0428; averaged parameters 0.1371, error 0.0311. The index
-     * mips choose among the K entries the one nearest the average look,
-     * which on this high-contrast 32 x 32 pattern with K = 64 is no closer
-     * per pixel than level 0 (docs/rendering.md). Held here: the brightness
-     * within 8% of the truth, the error within 1.6 x that of averaged
-     * parameters, and within 1.2 x of level 0's. */
-    assert_true(fabs(sum - sum_truth) < 0.08 * sum_truth);
-    assert_true(e_c < 1.6 * e_twin);
-    assert_true(e_c < 1.2 * e_nomip);
+    /* Measured (lavapipe): truth 0.1388; mip-level entries 0.1372, error
+     * 0.0315; no mips 0.0428; averaged parameters 0.1371, error 0.0311 (the
+     * nearest base entry per mip texel, before: 0.1463, error 0.0453). The
+     * mip levels' own entries, clusters of the averaged texels, come within
+     * 1.2% of the averaged parameters' error. Held here: the brightness
+     * within 3% of the truth, the error within 1.1 x that of averaged
+     * parameters and below level 0's. */
+    assert_true(fabs(sum - sum_truth) < 0.03 * sum_truth);
+    assert_true(e_c < 1.1 * e_twin);
+    assert_true(e_c < e_nomip);
     btf_vk_material_destroy(fx.ctx, cgm);
     btf_vk_material_destroy(fx.ctx, dgm);
     btf_material_free(&cm);

@@ -23,12 +23,13 @@ static size_t walk_uints(const btf_interp_walk *w) {
     return (size_t)w->size * (size_t)w->size + (size_t)w->n_triangles * BTF_GPU_WALK_TRI;
 }
 
-/* Compressed materials add the view layer -> index map table after the
- * walks (btf_gpu_layout.h). */
+/* Compressed materials add the view layer -> index map table and the mip
+ * level table after the walks (btf_gpu_layout.h). */
 static void set_walk_bytes(shape *sh, const btf_interp_tables *t) {
     sh->walk_bytes =
         (VkDeviceSize)(BTF_GPU_WALK_HEADER + walk_uints(&t->view_walk) +
-                       walk_uints(&t->light_walk) + (sh->compressed ? (size_t)sh->layers : 0)) *
+                       walk_uints(&t->light_walk) +
+                       (sh->compressed ? (size_t)sh->layers + BTF_GPU_MIP_LEVELS : 0)) *
         4;
 }
 
@@ -774,7 +775,7 @@ static btf_vk_result fill_walk(btf_vk_context *ctx, const btf_vk_material_info *
 /* The parameter images (or codebooks), every level of every layer. */
 static btf_vk_result fill_params(btf_vk_context *ctx, const btf_vk_material_info *info,
                                  const shape *sh, const staging_layout *sl, const param_coding *pc,
-                                 unsigned char *map) {
+                                 const float *mip, unsigned char *map) {
     int nf = 3 * sh->n_params;
     /* Scratch for levels 1.. of one view: two levels at a time. */
     size_t l1 = (size_t)level_dim(sh->width, 1) * (size_t)level_dim(sh->height, 1) * (size_t)nf;
@@ -785,10 +786,14 @@ static btf_vk_result fill_params(btf_vk_context *ctx, const btf_vk_material_info
             return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
                                 "material upload: %zu bytes of mipmap scratch", 2 * l1 * 4);
     }
-    /* A codebook fills its image's rows up to K entries; the rest is 0. */
-    size_t filled = sh->compressed ? (size_t)sh->codebook_size : SIZE_MAX;
+    /* A codebook fills its image's rows with its K entries, then the mip
+     * levels' entries (mip, the layer's at layer * (entries - K)); the rest
+     * of the last row is 0. */
+    size_t filled = sh->compressed ? (size_t)sh->entries : SIZE_MAX;
+    size_t base = sh->compressed ? (size_t)sh->codebook_size : SIZE_MAX;
     for (int layer = 0; layer < sh->layers; layer++) {
         const float *level = layer_source(info, sh, layer);
+        const float *extra = mip ? mip + (size_t)layer * (filled - base) * (size_t)nf : NULL;
         for (int l = 0; l < sh->mips; l++) {
             int w = level_dim(sh->width, l), h = level_dim(sh->height, l);
             if (l > 0) {
@@ -806,7 +811,10 @@ static btf_vk_result fill_params(btf_vk_context *ctx, const btf_vk_material_info
                     if (t >= filled)
                         memset(dst + t * tb, 0, tb);
                     else if (sh->compressed)
-                        store_entry(sh, pc, level + t * (size_t)nf, g, dst + t * tb);
+                        store_entry(sh, pc,
+                                    t < base ? level + t * (size_t)nf
+                                             : extra + (t - base) * (size_t)nf,
+                                    g, dst + t * tb);
                     else
                         store_texel(sh, pc, level + t * (size_t)nf, g, dst + t * tb);
                 }
@@ -905,7 +913,23 @@ static void fill_remap(const btf_vk_material_info *info, const shape *sh, const 
 static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_info *info,
                                   const shape *sh, const staging_layout *sl, const param_coding *pc,
                                   const btf_interp_tables *tables, unsigned char *map) {
-    btf_vk_result r = fill_params(ctx, info, sh, sl, pc, map);
+    /* A compressed material's index maps first: their mip levels make the
+     * entries that follow the K base entries of each codebook. */
+    float *mip = NULL;
+    btf_vk_result r = BTF_VK_SUCCESS;
+    if (sh->compressed && sh->entries > sh->codebook_size) {
+        size_t n = (size_t)sh->layers * (size_t)(sh->entries - sh->codebook_size) * 3 *
+                   (size_t)sh->n_params;
+        mip = btf_vk__calloc(ctx, n, sizeof *mip);
+        if (!mip)
+            return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
+                                "material upload: %zu bytes of mip-level entries", 4 * n);
+    }
+    if (sh->compressed)
+        r = btf_vk__compressed_fill_maps(ctx, info, sh, sl->index_offset, map, mip);
+    if (r == BTF_VK_SUCCESS)
+        r = fill_params(ctx, info, sh, sl, pc, mip, map);
+    btf_vk__free(ctx, mip);
     if (r == BTF_VK_SUCCESS)
         r = fill_tables(ctx, info, sh, sl, tables, map);
     if (r != BTF_VK_SUCCESS)
@@ -918,7 +942,7 @@ static btf_vk_result fill_staging(btf_vk_context *ctx, const btf_vk_material_inf
     uint32_t at = BTF_GPU_WALK_HEADER + walk[BTF_GPU_WALK_TOTAL];
     walk[BTF_GPU_WALK_MAPS] = at;
     btf_vk__compressed_map_table(info, sh, walk + at);
-    return btf_vk__compressed_fill_maps(ctx, info, sh, sl->index_offset, map);
+    return BTF_VK_SUCCESS;
 }
 
 /* ---- the upload ---- */

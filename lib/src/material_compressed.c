@@ -142,8 +142,18 @@ void btf_vk__compressed_shape(const btf_vk_material_info *info, btf_vk__shape *s
                       : rest == 2 ? VK_FORMAT_R32G32_UINT
                                   : VK_FORMAT_R32G32B32A32_UINT;
     sh->last_bytes = rest == 1 ? 4 : rest == 2 ? 8 : 16;
+    /* Each mip level's entries after the K base entries (rows K.. of the
+     * same image, which grows in height). */
+    sh->entries = sh->map_mips > 1 ? btf_gpu_mip_base(m->codebook_size, sh->map_width,
+                                                      sh->map_height, sh->map_mips)
+                                   : m->codebook_size;
+    for (int l = 0; l < BTF_GPU_MIP_LEVELS; l++)
+        sh->mip_base[l] =
+            l < sh->map_mips
+                ? (uint32_t)btf_gpu_mip_base(m->codebook_size, sh->map_width, sh->map_height, l)
+                : 0u;
     sh->width = btf_gpu_codebook_width(m->codebook_size);
-    sh->height = btf_gpu_codebook_height(m->codebook_size);
+    sh->height = (sh->entries + sh->width - 1) / sh->width;
     sh->mips = 1;
 }
 
@@ -156,19 +166,63 @@ static void put_indices(const uint16_t *src, size_t n, VkDeviceSize bytes, unsig
         dst[t] = (unsigned char)src[t];
 }
 
+/* Level l >= 1 of map `src` (map layer `layer`): its indices into the
+ * staging buffer, its entries into mip for every view layer of the map. */
+static btf_vk_result fill_level(btf_vk_context *ctx, const btf_vk_material_info *info,
+                                const btf_vk__shape *sh, int src, int l, uint16_t *indices,
+                                float *params, unsigned char *dst, float *mip) {
+    const btf_material *m = info->material;
+    size_t nf = 3 * (size_t)m->n_params;
+    size_t n =
+        (size_t)btf_vk__level_dim(sh->map_width, l) * (size_t)btf_vk__level_dim(sh->map_height, l);
+    int kl = btf_gpu_mip_entries(m->codebook_size, sh->map_width, sh->map_height, l);
+    btf_mip_entries_info mi = {
+        .map = src, .level = l, .entries = kl, .allocator = &ctx->fit_allocator};
+    btf_error err = {0};
+    btf_result br = btf_material_mip_entries(m, &mi, indices, params, &err);
+    if (br != BTF_OK)
+        return btf_vk__fail(ctx,
+                            br == BTF_ERROR_OUT_OF_MEMORY ? BTF_VK_ERROR_OUT_OF_HOST_MEMORY
+                                                          : BTF_VK_ERROR_INVALID_ARGUMENT,
+                            "index map %d level %d: %s", src, l, err.message);
+    put_indices(indices, n, sh->index_bytes, dst);
+    size_t row = (size_t)(sh->entries - m->codebook_size) * nf;
+    size_t at = (size_t)(sh->mip_base[l] - (uint32_t)m->codebook_size) * nf;
+    for (int i = 0; i < sh->layers; i++) {
+        if (map_of_layer(info, i) != src)
+            continue;
+        int j = btf_vk__view_of_layer(info, i) - src * m->index_views;
+        memcpy(mip + (size_t)i * row + at, params + (size_t)j * (size_t)kl * nf,
+               (size_t)kl * nf * sizeof *mip);
+    }
+    return BTF_VK_SUCCESS;
+}
+
 btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_material_info *info,
                                            const btf_vk__shape *sh,
-                                           const VkDeviceSize level_offset[16],
-                                           unsigned char *map) {
+                                           const VkDeviceSize level_offset[16], unsigned char *map,
+                                           float *mip) {
     const btf_material *m = info->material;
     size_t l1 =
         (size_t)btf_vk__level_dim(sh->map_width, 1) * (size_t)btf_vk__level_dim(sh->map_height, 1);
     uint16_t *scratch = NULL;
+    float *params = NULL;
     if (sh->map_mips > 1) {
+        /* the largest level's entries for every view of a map */
+        int kmax = 1;
+        for (int l = 1; l < sh->map_mips; l++) {
+            int kl = btf_gpu_mip_entries(m->codebook_size, sh->map_width, sh->map_height, l);
+            kmax = kl > kmax ? kl : kmax;
+        }
+        size_t pf = (size_t)m->index_views * (size_t)kmax * 3 * (size_t)m->n_params;
         scratch = btf_vk__calloc(ctx, l1, sizeof *scratch);
-        if (!scratch)
+        params = btf_vk__calloc(ctx, pf, sizeof *params);
+        if (!scratch || !params) {
+            btf_vk__free(ctx, scratch);
+            btf_vk__free(ctx, params);
             return btf_vk__fail(ctx, BTF_VK_ERROR_OUT_OF_HOST_MEMORY,
-                                "material upload: %zu bytes of index mip scratch", 2 * l1);
+                                "material upload: %zu bytes of index mip scratch", 2 * l1 + 4 * pf);
+        }
     }
     btf_vk_result r = BTF_VK_SUCCESS;
     for (int i = 0; i < sh->layers && r == BTF_VK_SUCCESS; i++) {
@@ -176,28 +230,19 @@ btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_mat
             continue;
         int src;
         int layer = btf_vk__compressed_map_layer(info, i, &src);
-        for (int l = 0; l < sh->map_mips; l++) {
+        for (int l = 0; l < sh->map_mips && r == BTF_VK_SUCCESS; l++) {
             size_t n = (size_t)btf_vk__level_dim(sh->map_width, l) *
                        (size_t)btf_vk__level_dim(sh->map_height, l);
             unsigned char *dst =
                 map + level_offset[l] + (VkDeviceSize)layer * (VkDeviceSize)n * sh->index_bytes;
-            if (l == 0) {
+            if (l == 0)
                 put_indices(m->indices[src], n, sh->index_bytes, dst);
-                continue;
-            }
-            btf_error err = {0};
-            btf_result br = btf_material_index_mip(m, src, l, scratch, &err);
-            if (br != BTF_OK) {
-                r = btf_vk__fail(ctx,
-                                 br == BTF_ERROR_OUT_OF_MEMORY ? BTF_VK_ERROR_OUT_OF_HOST_MEMORY
-                                                               : BTF_VK_ERROR_INVALID_ARGUMENT,
-                                 "index map %d level %d: %s", src, l, err.message);
-                break;
-            }
-            put_indices(scratch, n, sh->index_bytes, dst);
+            else
+                r = fill_level(ctx, info, sh, src, l, scratch, params, dst, mip);
         }
     }
     btf_vk__free(ctx, scratch);
+    btf_vk__free(ctx, params);
     return r;
 }
 
@@ -205,4 +250,5 @@ void btf_vk__compressed_map_table(const btf_vk_material_info *info, const btf_vk
                                   uint32_t *out) {
     for (int i = 0; i < sh->layers; i++)
         out[i] = (uint32_t)btf_vk__compressed_map_layer(info, i, NULL);
+    memcpy(out + sh->layers, sh->mip_base, sizeof sh->mip_base);
 }

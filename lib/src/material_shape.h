@@ -34,6 +34,10 @@ typedef struct btf_vk__shape {
     int maps;                            /* its layers: index maps the uploaded views use */
     VkFormat index_format;               /* R8_UINT or R16_UINT */
     VkDeviceSize index_bytes;            /* 1 or 2 */
+    /* Entries of each codebook image: the K base entries, then each mip
+     * level's own (level l >= 1 from entry mip_base[l], mip_base[0] = 0). */
+    int entries;
+    uint32_t mip_base[BTF_GPU_MIP_LEVELS];
 } btf_vk__shape;
 
 /* Format and texel bytes of parameter-group (or codebook) image g. */
@@ -66,11 +70,14 @@ int btf_vk__view_of_layer(const btf_vk_material_info *info, int layer);
 int btf_vk__compressed_map_layer(const btf_vk_material_info *info, int layer, int *map);
 /* The index maps into the staging buffer: level l of every map layer at
  * level_offset[l], layers consecutive, 1 or 2 bytes per texel; levels >= 1
- * from btf_material_index_mip. */
+ * from btf_material_mip_entries, whose entries go to mip (per view layer,
+ * entries - K entries of 3 n_params floats: the codebook rows after K). */
 btf_vk_result btf_vk__compressed_fill_maps(btf_vk_context *ctx, const btf_vk_material_info *info,
                                            const btf_vk__shape *sh,
-                                           const VkDeviceSize level_offset[16], unsigned char *map);
-/* The view layer -> index-map layer table after the walks. */
+                                           const VkDeviceSize level_offset[16], unsigned char *map,
+                                           float *mip);
+/* The view layer -> index-map layer table after the walks, then the
+ * BTF_GPU_MIP_LEVELS level bases. */
 void btf_vk__compressed_map_table(const btf_vk_material_info *info, const btf_vk__shape *sh,
                                   uint32_t *out);
 

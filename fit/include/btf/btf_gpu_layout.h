@@ -154,8 +154,12 @@
  * maps = the walk buffer at uint offset walk.header[BTF_GPU_WALK_MAPS] (one
  * uint per uploaded view layer, after the two walks; written for every
  * compressed material). */
-#define BTF_GPU_MAX_CODEBOOK       65536 /* K of 16-bit indices */
-#define BTF_GPU_MAX_CODEBOOK_WIDTH 256   /* btf_gpu_codebook_width(BTF_GPU_MAX_CODEBOOK) */
+#define BTF_GPU_MAX_CODEBOOK 65536 /* K of 16-bit indices */
+/* The most entries of mip level l >= 1 (btf_gpu_mip_entries): K / 2^(l-1). */
+#define BTF_GPU_MIP_ENTRIES(k, l) ((k) >> ((l)-1) > 0 ? (k) >> ((l)-1) : 1)
+/* The level table (walk buffer, above): one uint per level of the chain. */
+#define BTF_GPU_MIP_LEVELS         16
+#define BTF_GPU_MAX_CODEBOOK_WIDTH 256 /* btf_gpu_codebook_width(BTF_GPU_MAX_CODEBOOK) */
 
 /* Bytes of one RGBA texel of the parameter (or codebook) formats:
  * R32G32B32A32_SFLOAT, R16G16B16A16_SFLOAT, R8G8B8A8_UNORM. */
@@ -212,6 +216,25 @@ static inline int btf_gpu_codebook_height(int k) {
     return (k + w - 1) / w;
 }
 
+/* Entries K_l of mip level l >= 1 of a K-entry material whose index maps are
+ * width x height (the levels' entries follow the K base entries): the
+ * level's texels, at most BTF_GPU_MIP_ENTRIES(K, l). */
+static inline int btf_gpu_mip_entries(int k, int width, int height, int level) {
+    size_t w = (size_t)(width >> level > 0 ? width >> level : 1);
+    size_t h = (size_t)(height >> level > 0 ? height >> level : 1);
+    int cap = BTF_GPU_MIP_ENTRIES(k, level);
+    return w * h < (size_t)cap ? (int)(w * h) : cap;
+}
+
+/* Entry of level 0 .. levels - 1 that level l's entry 0 is (0 for level 0):
+ * what the walk buffer's level table holds. */
+static inline int btf_gpu_mip_base(int k, int width, int height, int level) {
+    int base = level > 0 ? k : 0;
+    for (int l = 1; l < level; l++)
+        base += btf_gpu_mip_entries(k, width, height, l);
+    return base;
+}
+
 /* Parameter groups (RGBA layers per view) of a material. */
 static inline int btf_gpu_material_groups(const btf_material *m) {
     return m->lobe_shape == BTF_LOBE_SHAPE_SHARED ? BTF_GPU_GROUPS_SHARED(m->lobes)
@@ -234,8 +257,9 @@ static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_b
     int levels = btf_gpu_mip_levels(m->width, m->height, mip_levels);
     size_t words = (size_t)btf_gpu_material_groups(m) * (size_t)texel_bytes / 4;
     size_t entry = 16 * (words / 4) + (words % 4 == 3 ? 16 : 4 * (words % 4));
-    size_t codebook = (size_t)m->n_views * entry * (size_t)btf_gpu_codebook_width(k) *
-                      (size_t)btf_gpu_codebook_height(k);
+    int cw = btf_gpu_codebook_width(k);
+    int entries = levels > 1 ? btf_gpu_mip_base(k, m->width, m->height, levels) : k;
+    size_t codebook = (size_t)m->n_views * entry * (size_t)cw * (size_t)((entries + cw - 1) / cw);
     size_t maps = (size_t)btf_material_index_map_count(m) * (size_t)(m->index_bits > 8 ? 2 : 1) *
                   btf_gpu_chain_texels(m->width, m->height, levels);
     return codebook + maps;

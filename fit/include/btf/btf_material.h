@@ -253,6 +253,36 @@ static inline const float *btf_material_texel_params(const btf_material *materia
 btf_result btf_material_index_mip(const btf_material *material, int map, int level, uint16_t *out,
                                   btf_error *err);
 
+/* Mip-level codebook entries of index map `map` of a compressed material
+ * (issue 15): what libbtf_vk uploads as the level's index map and the
+ * entries it indexes, so that a minified compressed material decodes to
+ * what the decoded material's averaged-parameter mipmaps hold. A texel of
+ * level `level` (>= 1, at most the chain's top level: the level's size is
+ * max(width >> level, 1) x max(height >> level, 1)) stands for the 2 x 2 box
+ * chain of the decoded parameters of the texels it covers, per view of the
+ * map (level l = 0.25 (a + b + c + d) of level l - 1's four texels, the
+ * last of an odd size repeated: what libbtf_vk's mipmaps of parameter maps
+ * hold); these averaged texels are clustered in the compressor's appearance
+ * space into `entries` entries (all texels their own entry when entries >=
+ * the level's texels), each entry's parameters per view the mean of its
+ * members'. Deterministic (seeds from map and level), the same for any
+ * thread count. */
+typedef struct btf_mip_entries_info {
+    int map;                        /* index map, 0 .. btf_material_index_map_count - 1 */
+    int level;                      /* mip level, 1 .. the chain's top */
+    int entries;                    /* K_l: entries to make, 1 .. 65536 */
+    int threads;                    /* 0: one per online CPU */
+    const btf_allocator *allocator; /* scratch; NULL: the material's */
+} btf_mip_entries_info;
+
+/* indices: the level's texels (row-major), each an entry 0 .. entries - 1;
+ * params: entries x 3 x n_params floats per view of the map (views v0 ..
+ * v0 + nv - 1, v0 = map * index_views), entry e of the map's j-th view at
+ * params + ((size_t)j * entries + e) * 3 * n_params, laid out as a codebook
+ * entry. Entries beyond the clusters found repeat the first ones. */
+btf_result btf_material_mip_entries(const btf_material *material, const btf_mip_entries_info *info,
+                                    uint16_t *indices, float *params, btf_error *err);
+
 #ifdef __cplusplus
 }
 #endif

@@ -606,6 +606,34 @@ static btf_result cluster_map(cz *z, map_work *w, int g, btf_error *err) {
     return r;
 }
 
+/* btf__cz_cluster (compress_internal.h): the same splitting and Lloyd passes
+ * on points of the caller's, as one map of seed `seed` and index 0. */
+btf_result btf__cz_cluster(const float *x, size_t n, int dims, int k, uint64_t seed, int threads,
+                           const btf_allocator *a, int *assign, int *count, btf_error *err) {
+    btf_compress_info info = {.seed = seed};
+    cz z = {.info = &info, .a = btf__allocator_copy(a), .N = n};
+    map_work w = {.K = k, .threads = threads > 0 ? threads : 1, .dims = dims};
+    btf_result r = BTF_OK;
+    if (!map_work_alloc(&z, &w) || !map_work_reset(&z, &w))
+        r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "clustering %zu points: out of memory", n);
+    int nc = 0;
+    if (r == BTF_OK) {
+        memcpy(w.zz, x, n * (size_t)dims * sizeof *x);
+        nc = tree_split(&z, &w);
+        r = lloyd(&z, &w, nc, err);
+    }
+    if (r == BTF_OK) { /* empty clusters dropped, numbering kept in order */
+        int kept = 0;
+        for (int c = 0; c < nc; c++)
+            w.remap_id[c] = w.counts[c] ? kept++ : -1;
+        for (size_t t = 0; t < n; t++)
+            assign[t] = w.remap_id[w.assign[t]];
+        *count = kept;
+    }
+    map_work_free(&z, &w);
+    return r;
+}
+
 /* ---- per view: fit every entry, refit the remap ----
  * Everything per view is image-major (image i = l * 3 + c, N texels each):
  * the passes over the texels of one image then read memory in order. */

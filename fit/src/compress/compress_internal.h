@@ -51,6 +51,14 @@ void btf__cz_texel_values(const btf_material *m, const float *p, const int *ligh
 void btf__cz_pca(const float *x, const double *w, size_t count, int dim, int dims, uint64_t seed,
                  double *mean, double *basis);
 
+/* Clusters n points (row t at x + t * dims, dims <= BTF__CZ_DIMS) into at
+ * most k clusters as btf_material_compress clusters one index map's texels
+ * (tree-structured 2-means splits of the largest squared error, then Lloyd
+ * passes), from seed: assign[t] the cluster of point t, *count the clusters
+ * (none empty, numbered in order). The same result for any thread count. */
+btf_result btf__cz_cluster(const float *x, size_t n, int dims, int k, uint64_t seed, int threads,
+                           const btf_allocator *a, int *assign, int *count, btf_error *err);
+
 /* splitmix64 */
 static inline uint64_t btf__cz_mix(uint64_t x) {
     x += 0x9e3779b97f4a7c15ull;
