@@ -2,7 +2,8 @@
  * materials: a mixture of a few distinct texel kinds, which a codebook of as
  * many entries must reproduce; the same bytes for any thread count; K = 1,
  * K >= texels (lossless), a constant material, shared index maps, the error
- * budget, the refusals, and the mip levels of index maps; the compressor's
+ * budget, the refusals, the mip levels of index maps and their own entries
+ * (btf_material_mip_entries); the compressor's
  * fast colour score (btf__colour_score_add_cut) against btf_colour_score_add. */
 #include "btf/btf_compress.h"
 #include "btf/btf_reference.h"
@@ -333,6 +334,226 @@ static void test_index_mip(void **state) {
     teardown_fixture(&f);
 }
 
+/* ---- btf_material_mip_entries ---- */
+
+/* Level l of view v's decoded parameters as libbtf_vk's parameter mipmaps
+ * make it (out: level texels x 3 n_params floats): level 0 decoded, then
+ * 0.25 (a + b + c + d) of the level below, an odd size's last row or column
+ * left out, a size of 1 repeated. */
+static float *decoded_level(const btf_material *c, int v, int level) {
+    size_t nf = 3 * (size_t)c->n_params, w = (size_t)c->width, h = (size_t)c->height;
+    float *cur = malloc(w * h * nf * sizeof *cur);
+    assert_non_null(cur);
+    for (size_t t = 0; t < w * h; t++)
+        memcpy(cur + t * nf, btf_material_texel_params(c, v, t, 0), nf * sizeof *cur);
+    for (int l = 1; l <= level; l++) {
+        size_t dw = w / 2 > 0 ? w / 2 : 1, dh = h / 2 > 0 ? h / 2 : 1;
+        float *next = malloc(dw * dh * nf * sizeof *next);
+        assert_non_null(next);
+        for (size_t y = 0; y < dh; y++)
+            for (size_t x = 0; x < dw; x++) {
+                size_t x0 = 2 * x < w ? 2 * x : w - 1, x1 = 2 * x + 1 < w ? 2 * x + 1 : x0;
+                size_t y0 = 2 * y < h ? 2 * y : h - 1, y1 = 2 * y + 1 < h ? 2 * y + 1 : y0;
+                for (size_t f = 0; f < nf; f++)
+                    next[(y * dw + x) * nf + f] =
+                        0.25f * (cur[(y0 * w + x0) * nf + f] + cur[(y0 * w + x1) * nf + f] +
+                                 cur[(y1 * w + x0) * nf + f] + cur[(y1 * w + x1) * nf + f]);
+            }
+        free(cur);
+        cur = next;
+        w = dw;
+        h = dh;
+    }
+    return cur;
+}
+
+typedef struct counting {
+    int calls, live, fail_at; /* fail_at < 0: never */
+} counting;
+
+static void *count_alloc(void *user, size_t size) {
+    counting *c = user;
+    if (c->fail_at >= 0 && c->calls >= c->fail_at)
+        return NULL;
+    c->calls++;
+    c->live++;
+    return malloc(size);
+}
+
+static void count_free(void *user, void *p) {
+    counting *c = user;
+    if (p)
+        c->live--;
+    free(p);
+}
+
+/* Entries of level `level` of map `map` (views 2 map .. 2 map + 1). */
+static void mip_entries(const btf_material *c, int map, int level, int entries, int threads,
+                        uint16_t *idx, float *params) {
+    btf_error err = {0};
+    btf_mip_entries_info mi = {.map = map, .level = level, .entries = entries, .threads = threads};
+    if (btf_material_mip_entries(c, &mi, idx, params, &err) != BTF_OK)
+        fail_msg("mip entries of map %d level %d: %s", map, level, err.message);
+}
+
+static void test_mip_entries(void **state) {
+    (void)state;
+    fixture f = {0};
+    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    btf_material c = compress(&f.m, KINDS, 2, 1, NULL);
+    size_t nf = 3 * (size_t)c.n_params, n1 = (W / 2) * (H / 2);
+    uint16_t idx[(W / 2) * (H / 2)], idx2[(W / 2) * (H / 2)];
+    float *params = calloc(2 * 64 * nf, sizeof(float)), *params2 = calloc(2 * 64 * nf, 4);
+    assert_non_null(params);
+    assert_non_null(params2);
+
+    /* as many entries as texels or more: every texel its own, the exact
+     * mipmap texel (level 2: 4 x 3; 20 entries, the last 8 repeat 0..7) */
+    mip_entries(&c, 1, 2, 20, 1, idx, params);
+    for (int j = 0; j < 2; j++) {
+        float *want = decoded_level(&c, 2 + j, 2);
+        for (size_t t = 0; t < 12; t++) {
+            assert_int_equal(idx[t], t);
+            assert_memory_equal(params + ((size_t)j * 20 + t) * nf, want + t * nf,
+                                nf * sizeof(float));
+        }
+        for (size_t e = 12; e < 20; e++)
+            assert_memory_equal(params + ((size_t)j * 20 + e) * nf, want + (e - 12) * nf,
+                                nf * sizeof(float));
+        /* 16 x 12 in 4 x 3 blocks of 4 x 4: the exact means of the blocks */
+        for (size_t t = 0; t < 12; t++)
+            for (size_t q = 0; q < nf; q++) {
+                double m = 0.0;
+                for (size_t y = 0; y < 4; y++)
+                    for (size_t x = 0; x < 4; x++)
+                        m += btf_material_texel_params(
+                            &c, 2 + j, ((t / 4) * 4 + y) * W + (t % 4) * 4 + x, 0)[q];
+                assert_float_equal(want[t * nf + q], m / 16.0, 1e-6);
+            }
+        free(want);
+    }
+    /* the top level (1 x 1 of 16 x 12: level 4) with one entry: the chain's texel */
+    uint16_t top = 7;
+    mip_entries(&c, 0, 4, 1, 1, &top, params);
+    assert_int_equal(top, 0);
+    float *want = decoded_level(&c, 1, 4);
+    assert_memory_equal(params + nf, want, nf * sizeof(float));
+    free(want);
+
+    /* level 1 (8 x 6): each texel lies inside one kind's 4 x 4 block, so
+     * KINDS clusters reproduce the averaged texels exactly */
+    mip_entries(&c, 2, 1, KINDS, 1, idx, params);
+    for (int j = 0; j < 2; j++) {
+        want = decoded_level(&c, 4 + j, 1);
+        for (size_t t = 0; t < n1; t++) {
+            assert_true(idx[t] < KINDS);
+            assert_memory_equal(params + ((size_t)j * KINDS + idx[t]) * nf, want + t * nf,
+                                nf * sizeof(float));
+        }
+        free(want);
+    }
+    /* fewer entries than looks: each entry the mean of its members', members
+     * grouped by look (the brightest kinds apart from the darkest) */
+    mip_entries(&c, 0, 1, 2, 1, idx, params);
+    want = decoded_level(&c, 0, 1);
+    int used[2] = {0, 0};
+    for (int e = 0; e < 2; e++)
+        for (size_t q = 0; q < nf; q++) {
+            double m = 0.0;
+            int count = 0;
+            for (size_t t = 0; t < n1; t++)
+                if (idx[t] == e) {
+                    m += want[t * nf + q];
+                    count++;
+                }
+            used[e] = count;
+            assert_true(count > 0);
+            assert_float_equal(params[(size_t)e * nf + q], m / count, 1e-6);
+        }
+    assert_int_equal(used[0] + used[1], (int)n1);
+    free(want);
+
+    /* deterministic, and the same for any thread count */
+    mip_entries(&c, 1, 1, 3, 1, idx, params);
+    mip_entries(&c, 1, 1, 3, 1, idx2, params2);
+    assert_memory_equal(idx, idx2, sizeof idx);
+    assert_memory_equal(params, params2, 2 * 3 * nf * sizeof(float));
+    mip_entries(&c, 1, 1, 3, 3, idx2, params2);
+    assert_memory_equal(idx, idx2, sizeof idx);
+    assert_memory_equal(params, params2, 2 * 3 * nf * sizeof(float));
+
+    /* the allocator: every scratch allocation through it, freed; each one
+     * failing in turn is refused without a leak */
+    counting ct = {0, 0, -1};
+    btf_allocator al = {count_alloc, count_free, &ct};
+    btf_error err = {0};
+    btf_mip_entries_info mi = {.map = 1, .level = 1, .entries = 3, .threads = 2, .allocator = &al};
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx2, params2, &err), BTF_OK);
+    assert_true(ct.calls > 0);
+    assert_int_equal(ct.live, 0);
+    assert_memory_equal(idx, idx2, sizeof idx);
+    int total = ct.calls;
+    for (int k = 0; k < total; k++) {
+        ct = (counting){0, 0, k};
+        assert_int_equal(btf_material_mip_entries(&c, &mi, idx2, params2, &err),
+                         BTF_ERROR_OUT_OF_MEMORY);
+        assert_int_equal(ct.live, 0);
+    }
+
+    /* refusals */
+    mi = (btf_mip_entries_info){.map = 0, .level = 1, .entries = 4};
+    assert_int_equal(btf_material_mip_entries(NULL, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf_material_mip_entries(&c, NULL, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf_material_mip_entries(&c, &mi, NULL, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, NULL, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_int_equal(btf_material_mip_entries(&f.m, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "not compressed"));
+    mi.map = 3;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "index map 3"));
+    mi.map = 0;
+    mi.level = 0;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    mi.level = 5; /* beyond the chain of 16 x 12 (levels 1 to 4) */
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "outside the chain"));
+    mi.level = 1;
+    mi.entries = 0;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    mi.entries = 65537;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    mi.entries = 4;
+    float *keep = c.codebook[1];
+    c.codebook[1] = NULL;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "view 1 is not loaded"));
+    c.codebook[1] = keep;
+    uint16_t *keep_idx = c.indices[0];
+    c.indices[0] = NULL;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err),
+                     BTF_ERROR_INVALID_ARGUMENT);
+    assert_non_null(strstr(err.message, "not loaded"));
+    c.indices[0] = keep_idx;
+    keep_idx[5] = (uint16_t)c.codebook_size;
+    assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err), BTF_ERROR_BAD_VALUE);
+    keep_idx[5] = 0;
+    free(params);
+    free(params2);
+    btf_material_free(&c);
+    teardown_fixture(&f);
+}
+
 static void test_file_roundtrip(void **state) {
     (void)state;
     fixture f = {0};
@@ -529,6 +750,7 @@ int main(void) {
         cmocka_unit_test(test_budget),
         cmocka_unit_test(test_refusals),
         cmocka_unit_test(test_index_mip),
+        cmocka_unit_test(test_mip_entries),
         cmocka_unit_test(test_file_roundtrip),
         cmocka_unit_test(test_colour_cut_same_score),
         cmocka_unit_test(test_colour_planes_zero_maxima),

@@ -260,10 +260,10 @@ btf_result btf_material_index_mip(const btf_material *material, int map, int lev
  * level `level` (>= 1, at most the chain's top level: the level's size is
  * max(width >> level, 1) x max(height >> level, 1)) stands for the 2 x 2 box
  * chain of the decoded parameters of the texels it covers, per view of the
- * map (level l = 0.25 (a + b + c + d) of level l - 1's four texels, the
- * last of an odd size repeated: what libbtf_vk's mipmaps of parameter maps
- * hold); these averaged texels are clustered in the compressor's appearance
- * space into `entries` entries (all texels their own entry when entries >=
+ * map (level l = 0.25 (a + b + c + d) of level l - 1's four texels, an odd
+ * size's last row or column left out, a size of 1 repeated: what
+ * libbtf_vk's mipmaps of parameter maps hold); these averaged texels are clustered in the
+ * compressor's appearance space into `entries` entries (all texels their own entry when entries >=
  * the level's texels), each entry's parameters per view the mean of its
  * members'. Deterministic (seeds from map and level), the same for any
  * thread count. */
