@@ -4,6 +4,8 @@
  *   decoded into ordinary parameter maps and filtered by the sampler
  *   (bilinear and nearest), so the compressed module's manual filtering is
  *   the hardware's;
+ * - the mip levels' own codebook entries: within K and the levels' texels,
+ *   the codebook image within 4096 rows for K 65536;
  * - device bytes: btf_vk_material_device_bytes is what
  *   btf_vk_material_query_device_bytes predicts, and btf_gpu_material_bytes
  *   (the formula benches use without a device) plus the walk buffer and
@@ -18,6 +20,10 @@
 
 #define W 64
 #define H 64
+
+static int mip_dim(int d, int l) {
+    return d >> l > 0 ? d >> l : 1;
+}
 
 static demo_gpu gpu;
 static vk_patch scene;      /* target, patch mesh and its buffers */
@@ -134,6 +140,34 @@ static void test_device_bytes(void **state) {
     btf_vk_context_destroy(ctx);
     assert_int_equal(msgs.errors, 0);
     assert_int_equal(gpu.messages, 0);
+}
+
+/* The mip levels' entries (btf_gpu_mip_entries): at most K and the
+ * level's texels, so 8-bit maps hold them; the codebook image's rows for
+ * K 65536 and the largest index maps a device takes stay within the 4096
+ * every device allows. */
+static void test_mip_entry_rows(void **state) {
+    (void)state;
+    static const int ks[] = {1, 7, 64, 256, 1020, 65536};
+    for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++)
+        for (int side = 1; side <= 16384; side *= 2) {
+            int k = ks[i], levels = btf_gpu_mip_levels(side, side / 2 > 0 ? side / 2 : 1, 0);
+            int base = k;
+            for (int l = 1; l < levels; l++) {
+                int kl = btf_gpu_mip_entries(k, side, side / 2 > 0 ? side / 2 : 1, l);
+                size_t texels =
+                    (size_t)mip_dim(side, l) * (size_t)mip_dim(side / 2 > 0 ? side / 2 : 1, l);
+                assert_true(kl >= 1 && kl <= k && (size_t)kl <= texels);
+                assert_int_equal(btf_gpu_mip_base(k, side, side / 2 > 0 ? side / 2 : 1, l), base);
+                base += kl;
+            }
+            int cw = btf_gpu_codebook_width(k);
+            assert_true((base + cw - 1) / cw <= 4096);
+        }
+    int cw = btf_gpu_codebook_width(65536);
+    int rows = (btf_gpu_mip_base(65536, 16384, 16384, 15) + cw - 1) / cw;
+    printf("  K 65536, 16384 x 16384 index maps: codebook image %d x %d\n", cw, rows);
+    assert_true(rows <= 4096);
 }
 
 /* ---- 3. both upload paths; every allocation failing in turn: vk_upload_paths.h ---- */
@@ -253,6 +287,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_decode_then_blend),
         cmocka_unit_test(test_device_bytes),
+        cmocka_unit_test(test_mip_entry_rows),
         cmocka_unit_test(test_recorded_matches_simple),
         cmocka_unit_test(test_simple_path_allocation_failure),
         cmocka_unit_test(test_recorded_path_allocation_failure),

@@ -143,6 +143,9 @@ btf_result btf_material_index_mip(const btf_material *m, int map, int level, uin
  * clustered at every upload. */
 #define MIP_PCA_SAMPLES 1024
 #define MIP_FEATURES    48
+#ifndef MIP_DIMS
+#define MIP_DIMS 8
+#endif
 
 /* The compressor's (view, light) pairs with at most MIP_FEATURES features:
  * its views, the lights spread as it spreads them. */
@@ -212,7 +215,13 @@ typedef struct mip_job {
     int level;
     size_t lw, n; /* the level's width and texels */
     const btf__cz_features *f;
-    float *feat;    /* n x f->count */
+    /* the features: a PCA sample of ns texels (every stride-th), then every
+     * texel projected on the components (bt: count x BTF__CZ_DIMS, mf the
+     * mean) into z (n x dims) */
+    int pass, dims;
+    size_t ns, stride;
+    float *sample, *z;
+    float bt[BTF__CZ_MAX_FEATURES * BTF__CZ_DIMS], mf[BTF__CZ_MAX_FEATURES];
     float *scratch; /* per worker: (n_views + 4 (level + 1)) nf floats */
     size_t scratch_floats;
     /* the per-view pass */
@@ -224,22 +233,42 @@ typedef struct mip_job {
     int bad;
 } mip_job;
 
+/* The features of level texel t into out; false where one is not finite. */
+static bool texel_features(const mip_job *j, size_t t, float *avg, float *stack, float *out) {
+    avg_ctx ac = {j->f, avg, j->s.nf};
+    for (int i = 0; i < j->f->n_views; i++)
+        box_texel(&j->s, j->f->views[i], j->level, t % j->lw, t / j->lw, avg + i * j->s.nf, stack);
+    btf__cz_features_eval(j->s.m, j->f, avg_params, &ac, out);
+    for (int k = 0; k < j->f->count; k++)
+        if (!isfinite(out[k]))
+            return false;
+    return true;
+}
+
+/* PCA sample rows (j->pass 0: texels i * stride into j->sample) or every
+ * texel's projected features (pass 1: into j->z). */
 static int feature_worker(void *ctx, int w, int n) {
     mip_job *j = ctx;
-    size_t b, e;
-    btf__parallel_range(j->n, w, n, &b, &e);
+    size_t b, e, count = (size_t)j->f->count;
+    btf__parallel_range(j->pass == 0 ? j->ns : j->n, w, n, &b, &e);
     float *avg = j->scratch + (size_t)w * j->scratch_floats;
     float *stack = avg + (size_t)j->f->n_views * j->s.nf;
-    avg_ctx ac = {j->f, avg, j->s.nf};
-    for (size_t t = b; t < e; t++) {
-        for (int i = 0; i < j->f->n_views; i++)
-            box_texel(&j->s, j->f->views[i], j->level, t % j->lw, t / j->lw, avg + i * j->s.nf,
-                      stack);
-        float *out = j->feat + t * (size_t)j->f->count;
-        btf__cz_features_eval(j->s.m, j->f, avg_params, &ac, out);
-        for (int k = 0; k < j->f->count; k++)
-            if (!isfinite(out[k]))
+    float feat[BTF__CZ_MAX_FEATURES];
+    for (size_t i = b; i < e; i++) {
+        if (j->pass == 0) {
+            if (!texel_features(j, i * j->stride, avg, stack, j->sample + i * count))
                 return 1;
+            continue;
+        }
+        if (!texel_features(j, i, avg, stack, feat))
+            return 1;
+        float s[BTF__CZ_DIMS] = {0};
+        for (size_t k = 0; k < count; k++) {
+            float xk = feat[k] - j->mf[k];
+            for (int d = 0; d < BTF__CZ_DIMS; d++)
+                s[d] += j->bt[k * BTF__CZ_DIMS + d] * xk;
+        }
+        memcpy(j->z + i * (size_t)j->dims, s, (size_t)j->dims * sizeof *s);
     }
     return 0;
 }
@@ -310,32 +339,22 @@ static btf_result mip_check(const btf_material *m, const btf_mip_entries_info *i
     return BTF_OK;
 }
 
-/* The level's features projected on their principal components (z: n x dims). */
-static void mip_project(const mip_job *j, int dims, uint64_t seed, float *sample, float *z) {
+/* The level's texels in the reduced appearance space (j->z); false where a
+ * feature is not finite. */
+static bool mip_project(mip_job *j, int threads, uint64_t seed) {
     int count = j->f->count;
-    size_t stride = j->n > MIP_PCA_SAMPLES ? j->n / MIP_PCA_SAMPLES : 1;
-    size_t ns = (j->n + stride - 1) / stride;
-    for (size_t i = 0; i < ns; i++)
-        memcpy(sample + i * (size_t)count, j->feat + i * stride * (size_t)count,
-               (size_t)count * sizeof *sample);
+    j->pass = 0;
+    if (btf__parallel_for(threads, feature_worker, j) != 0)
+        return false;
     double mean[BTF__CZ_MAX_FEATURES], basis[BTF__CZ_DIMS * BTF__CZ_MAX_FEATURES];
-    btf__cz_pca(sample, NULL, ns, count, dims, seed, mean, basis);
-    float bt[BTF__CZ_MAX_FEATURES * BTF__CZ_DIMS], mf[BTF__CZ_MAX_FEATURES];
+    btf__cz_pca(j->sample, NULL, j->ns, count, j->dims, seed, mean, basis);
     for (int k = 0; k < count; k++) {
-        mf[k] = (float)mean[k];
+        j->mf[k] = (float)mean[k];
         for (int d = 0; d < BTF__CZ_DIMS; d++)
-            bt[k * BTF__CZ_DIMS + d] = d < dims ? (float)basis[(size_t)d * count + k] : 0.0f;
+            j->bt[k * BTF__CZ_DIMS + d] = d < j->dims ? (float)basis[(size_t)d * count + k] : 0.0f;
     }
-    for (size_t t = 0; t < j->n; t++) {
-        const float *x = j->feat + t * (size_t)count;
-        float s[BTF__CZ_DIMS] = {0};
-        for (int k = 0; k < count; k++) {
-            float xk = x[k] - mf[k];
-            for (int d = 0; d < BTF__CZ_DIMS; d++)
-                s[d] += bt[k * BTF__CZ_DIMS + d] * xk;
-        }
-        memcpy(z + t * (size_t)dims, s, (size_t)dims * sizeof *z);
-    }
+    j->pass = 1;
+    return btf__parallel_for(threads, feature_worker, j) == 0;
 }
 
 btf_result btf_material_mip_entries(const btf_material *m, const btf_mip_entries_info *info,
@@ -360,20 +379,20 @@ btf_result btf_material_mip_entries(const btf_material *m, const btf_mip_entries
     int threads = btf__thread_count(info->threads, BTF__MAX_THREADS);
     bool exact = (size_t)info->entries >= j.n;
     size_t n = j.n, K = (size_t)info->entries, nf = j.s.nf;
-    int dims = f.count < BTF__CZ_DIMS ? f.count : BTF__CZ_DIMS;
+    j.dims = f.count < MIP_DIMS ? f.count : MIP_DIMS;
+    j.stride = n > MIP_PCA_SAMPLES ? n / MIP_PCA_SAMPLES : 1;
+    j.ns = (n + j.stride - 1) / j.stride;
     j.scratch_floats = ((size_t)f.n_views + 4 * ((size_t)level + 1)) * nf;
     int *assign = btf__calloc(&a, n, sizeof *assign);
     j.scratch = btf__calloc(&a, (size_t)threads * j.scratch_floats, sizeof(float));
     j.counts = btf__calloc(&a, K, sizeof *j.counts);
     int workers = threads < j.nv ? threads : j.nv; /* of the per-view pass */
     j.sums = btf__calloc(&a, (size_t)workers * K * nf, sizeof *j.sums);
-    float *z = NULL, *sample = NULL;
     if (!exact) {
-        j.feat = btf__calloc(&a, n * (size_t)f.count, sizeof(float));
-        z = btf__calloc(&a, n * (size_t)dims, sizeof(float));
-        sample = btf__calloc(&a, MIP_PCA_SAMPLES + 1, (size_t)f.count * sizeof(float));
+        j.z = btf__calloc(&a, n * (size_t)j.dims, sizeof(float));
+        j.sample = btf__calloc(&a, j.ns * (size_t)f.count, sizeof(float));
     }
-    if (!assign || !j.scratch || !j.counts || !j.sums || (!exact && (!j.feat || !z || !sample))) {
+    if (!assign || !j.scratch || !j.counts || !j.sums || (!exact && (!j.z || !j.sample))) {
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY,
                       "btf_material_mip_entries: out of memory for level %d of map %d", level, map);
         goto done;
@@ -384,14 +403,13 @@ btf_result btf_material_mip_entries(const btf_material *m, const btf_mip_entries
             assign[t] = (int)t;
         j.nc = (int)n;
     } else {
-        if (btf__parallel_for(threads, feature_worker, &j) != 0) {
+        if (!mip_project(&j, threads, seed)) {
             r = btf__fail(err, BTF_ERROR_BAD_VALUE,
                           "btf_material_mip_entries: a parameter of views %d to %d is not finite",
                           j.v0, j.v0 + j.nv - 1);
             goto done;
         }
-        mip_project(&j, dims, seed, sample, z);
-        r = btf__cz_cluster(z, n, dims, info->entries, seed, threads, &a, assign, &j.nc, err);
+        r = btf__cz_cluster(j.z, n, j.dims, info->entries, seed, threads, &a, assign, &j.nc, err);
         if (r != BTF_OK)
             goto done;
     }
@@ -406,8 +424,7 @@ done:
     btf__free(&a, j.scratch);
     btf__free(&a, j.counts);
     btf__free(&a, j.sums);
-    btf__free(&a, j.feat);
-    btf__free(&a, z);
-    btf__free(&a, sample);
+    btf__free(&a, j.z);
+    btf__free(&a, j.sample);
     return r;
 }
