@@ -580,13 +580,14 @@ static void test_compressed_filtering(void **state) {
            sum_truth / n, sum / n, e_c / n, e_nomip / n, sum_twin / n, e_twin / n);
     check_golden(&mini, rgba);
     assert_true(sum_truth > 0.0);
-    /* Measured (lavapipe): truth 0.1388; mip-level entries 0.1372, error
-     * 0.0315; no mips 0.0428; averaged parameters 0.1371, error 0.0311 (the
+    /* Measured (lavapipe): truth 0.1388; mip-level entries 0.1369, error
+     * 0.0316; no mips 0.0428; averaged parameters 0.1371, error 0.0311 (the
      * nearest base entry per mip texel, before: 0.1463, error 0.0453). The
-     * mip levels' own entries, clusters of the averaged texels, come within
-     * 1.2% of the averaged parameters' error. Held here: the brightness
-     * within 3% of the truth, the error within 1.1 x that of averaged
-     * parameters and below level 0's. */
+     * levels' own entries (K / 4^l of them, clusters of the averaged
+     * texels) come within 1.6% of the averaged parameters' error; K entries
+     * a level gave 0.0315. Held here: the brightness within 3% of the
+     * truth, the error within 1.1 x that of averaged parameters and below
+     * level 0's. */
     assert_true(fabs(sum - sum_truth) < 0.03 * sum_truth);
     assert_true(e_c < 1.1 * e_twin);
     assert_true(e_c < e_nomip);

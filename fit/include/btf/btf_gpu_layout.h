@@ -155,8 +155,10 @@
  * uint per uploaded view layer, after the two walks; written for every
  * compressed material). */
 #define BTF_GPU_MAX_CODEBOOK 65536 /* K of 16-bit indices */
-/* The most entries of mip level l >= 1 (btf_gpu_mip_entries): K / 2^(l-1). */
-#define BTF_GPU_MIP_ENTRIES(k, l) ((k) >> ((l)-1) > 0 ? (k) >> ((l)-1) : 1)
+/* The most entries of mip level l >= 1 (btf_gpu_mip_entries): K / 4^l (at
+ * least 1), the codebook's own mip chain: every level has as many texels per
+ * entry as level 0, and all levels together at most K / 3 entries. */
+#define BTF_GPU_MIP_ENTRIES(k, l) ((k) >> (2 * (l)) > 0 ? (k) >> (2 * (l)) : 1)
 /* The level table (walk buffer, above): one uint per level of the chain. */
 #define BTF_GPU_MIP_LEVELS         16
 #define BTF_GPU_MAX_CODEBOOK_WIDTH 256 /* btf_gpu_codebook_width(BTF_GPU_MAX_CODEBOOK) */
