@@ -130,30 +130,41 @@
  * (BTF_GPU_SPEC_HALF) or 4 of unorm8 (BTF_GPU_SPEC_PARAM_CODED): fewer
  * fetches than a texel a group, the same bytes. One layer per uploaded view,
  * with codebook entry e of that view in place of a texel: at texel
- * (e % cw, e / cw) of an image cw x ceil(K / cw), one mip level, read with
- * texelFetch. cw = btf_gpu_codebook_width(K), the
- * smallest power of two >= sqrt(K): a near-square image (drivers pad thin
- * images: lavapipe rounds heights up to 4 rows), at most 256 x 256 for
- * K = 65536, within the 4096 every device allows as maxImageDimension2D.
- * The shader reads cw as the image's width (textureSize).
+ * (e % cw, e / cw) of an image cw x ceil(E / cw), one mip level, read with
+ * texelFetch. The E entries are the K base entries (0 .. K - 1), then, where
+ * the index maps have a mip chain of L levels, each level l >= 1's own
+ * entries from entry btf_gpu_mip_base(K, width, height, l) = K + K_1 + ...
+ * + K_(l-1), K_l = btf_gpu_mip_entries (min(level texels, K / 4^l), at
+ * least 1): E = btf_gpu_mip_base(K, width, height, L) <= 4K / 3 + L.
+ * cw = btf_gpu_codebook_width(K), the smallest power of two >= sqrt(K):
+ * a near-square image for the base entries (drivers pad thin images:
+ * lavapipe rounds heights up to 4 rows), at most 256 x 342 for K = 65536
+ * and 16384 x 16384 index maps, within the 4096 every device allows as
+ * maxImageDimension2D. The shader reads cw as the image's width
+ * (textureSize).
  *
  * Index maps: one 2D array image at BTF_GPU_BINDING_INDEX_MAPS, format
  * R8_UINT (index_bits 8) or R16_UINT (16), width x height with the full mip
  * chain (btf_vk_material_info.mip_levels as for parameter maps), one layer
  * per index map of the material that an uploaded view uses, in the order of
  * the first view layer that uses it (so one map per view makes map = layer).
- * Level 0 is btf_material.indices[map]; level l >= 1 is
- * btf_material_index_mip(material, map, l): the entries nearest to the
- * average appearance of the texels each covers, never averaged indices.
- * Read with texelFetch (unfiltered): the shader decodes the 2 x 2 texels
- * around the sample point, blends their parameters bilinearly and, between
- * the two nearest levels, linearly (docs/rendering.md).
+ * Level 0 is btf_material.indices[map]; level l >= 1 holds, per texel,
+ * an entry of that level, 0 .. K_l - 1 (relative to its base, so 8-bit maps
+ * hold them), from btf_material_mip_entries(material, {map, l, K_l}), whose
+ * entries (per view of the map) are that view's codebook entries from
+ * btf_gpu_mip_base(l): clusters of the level's averaged decoded
+ * parameters, never averaged indices. Read with texelFetch (unfiltered): the
+ * shader decodes the 2 x 2 texels around the sample point (entry base(l) +
+ * index), blends their parameters bilinearly and, between the two nearest
+ * levels, linearly (docs/rendering.md).
  *
  * The index map of view layer L is layer L where there are as many maps as
  * view layers, layer 0 where there is one, and otherwise layer maps[L], with
  * maps = the walk buffer at uint offset walk.header[BTF_GPU_WALK_MAPS] (one
  * uint per uploaded view layer, after the two walks; written for every
- * compressed material). */
+ * compressed material). After it, BTF_GPU_MIP_LEVELS uints: the level
+ * table, btf_gpu_mip_base(K, width, height, l) for the levels l of the
+ * index maps' chain (0 for level 0), 0 beyond. */
 #define BTF_GPU_MAX_CODEBOOK 65536 /* K of 16-bit indices */
 /* The most entries of mip level l >= 1 (btf_gpu_mip_entries): K / 4^l (at
  * least 1), the codebook's own mip chain: every level has as many texels per
@@ -251,8 +262,8 @@ static inline size_t btf_gpu_param_bytes(const btf_material *m, int texel_bytes,
 }
 
 /* A compressed material's codebooks (views layers of one level, an entry's
- * groups packed into words) and index maps (one layer per index map, full
- * chain, 1 or 2 bytes). */
+ * groups packed into words, the base entries then the mip levels' own) and
+ * index maps (one layer per index map, full chain, 1 or 2 bytes). */
 static inline size_t btf_gpu_compressed_bytes(const btf_material *m, int texel_bytes,
                                               int mip_levels) {
     int k = m->codebook_size;

@@ -249,7 +249,8 @@ static inline const float *btf_material_texel_params(const btf_material *materia
  * to the average appearance of the 2^level x 2^level texels it covers, so that
  * a minified compressed material decodes to what its averaged texels look like
  * (mip levels of indices cannot be averaged). `out` holds the level's texels.
- * Used by libbtf_vk to build the index maps' mip chains. */
+ * libbtf_vk uses btf_material_mip_entries below instead: entries of each
+ * level's own, closer to the averaged texels than any base entry. */
 btf_result btf_material_index_mip(const btf_material *material, int map, int level, uint16_t *out,
                                   btf_error *err);
 

@@ -358,6 +358,7 @@ typedef struct map_work {
     double *mbest;       /* K */
     int *cand;           /* nc x LLOYD_CANDIDATES, made by the first Lloyd pass */
     float *sample;       /* the texels of the PCA x BTF__CZ_MAX_FEATURES */
+    bool no_sample;      /* btf__cz_cluster: no PCA sample */
 } map_work;
 
 /* The buffers of one map's clustering, for any map (dims at most
@@ -380,9 +381,12 @@ static bool map_work_alloc(cz *z, map_work *w) {
     w->remap_id = btf__calloc(&z->a, K, sizeof(int));
     w->mbest = btf__calloc(&z->a, K, sizeof(double));
     size_t stride = N > PCA_SAMPLES ? N / PCA_SAMPLES : 1, ns = (N + stride - 1) / stride;
-    w->sample = btf__calloc(&z->a, ns * BTF__CZ_MAX_FEATURES, sizeof(float));
+    /* the PCA sample: not for btf__cz_cluster, whose points come projected */
+    if (!w->no_sample)
+        w->sample = btf__calloc(&z->a, ns * BTF__CZ_MAX_FEATURES, sizeof(float));
     return w->zz && w->zp && w->ztmp && w->perm && w->tmp && w->assign && w->side && w->cl &&
-           w->hitem && w->cent && w->sums && w->counts && w->remap_id && w->mbest && w->sample;
+           w->hitem && w->cent && w->sums && w->counts && w->remap_id && w->mbest &&
+           (w->sample || w->no_sample);
 }
 
 /* The small per-entry buffers as a fresh allocation leaves them, a fresh
@@ -612,7 +616,7 @@ btf_result btf__cz_cluster(const float *x, size_t n, int dims, int k, uint64_t s
                            const btf_allocator *a, int *assign, int *count, btf_error *err) {
     btf_compress_info info = {.seed = seed};
     cz z = {.info = &info, .a = btf__allocator_copy(a), .N = n};
-    map_work w = {.K = k, .threads = threads > 0 ? threads : 1, .dims = dims};
+    map_work w = {.K = k, .threads = threads > 0 ? threads : 1, .dims = dims, .no_sample = true};
     btf_result r = BTF_OK;
     if (!map_work_alloc(&z, &w) || !map_work_reset(&z, &w))
         r = btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "clustering %zu points: out of memory", n);

@@ -1,4 +1,6 @@
-/* btf_material_index_mip (btf_material.h): a mip level of an index map is
+/* The mip levels of a compressed material's index maps (btf_material.h).
+ *
+ * btf_material_index_mip: a mip level of an index map is
  * the codebook entry nearest, in the compressor's appearance space, to the
  * average appearance of the texels a level texel covers. The appearance of a
  * texel is its entry's, so the average is the count-weighted mean of the
