@@ -223,8 +223,8 @@ PY
 }
 
 # rti_table NAME DATASET HOLDOUT: the default fit (shared lobe shape, mean
-# remap), the paper's reading (per-channel lobes, histogram remap) and the
-# default with two lobes (--lobes 2), each
+# remap), the paper's reading (per-channel lobes, histogram remap), the
+# default with two lobes (--lobes 2) and with a diffuse term (--diffuse), each
 # scored on all lights and on held-out ones; the 1-lobe rows are each
 # material's own lobe without its remap, PTM and HSH the baselines btf eval
 # fits beside the default material. Bytes per texel: the stored parameters at
@@ -236,19 +236,22 @@ rti_table() {
     echo "| model | MAE all lights | PSNR all lights | colour all lights | MAE held out (every ${k}th light) | PSNR held out | colour held out | bytes/texel |"
     echo "|---|---|---|---|---|---|---|---|"
     local variant
-    for variant in shared per-channel two-lobes; do
+    for variant in shared per-channel two-lobes diffuse; do
         local opts=(--lobe-shape shared --mapping mean)
         [ $variant = per-channel ] && opts=(--lobe-shape per-channel --mapping histogram)
         [ $variant = two-lobes ] && opts+=(--lobes 2)
+        [ $variant = diffuse ] && opts+=(--diffuse)
         local out=$work/$name-$variant
         "$btf" fit "$data" -o "$out.exr" "${opts[@]}" --no-resume --quiet >/dev/null
         "$btf" eval "$out.exr" "$data" --json --quiet >"$out.json"
         "$btf" eval "$out.exr" "$data" --json --quiet --holdout "$k" >"$out-ho.json"
     done
     local s=$work/$name-shared p=$work/$name-per-channel t=$work/$name-two-lobes
+    local d=$work/$name-diffuse
     echo "| laf-poly, shared shape (default) | $(score "$s.json" model) | $(score "$s-ho.json" model) | 14 |"
     echo "| laf 1-lobe, shared shape | $(score "$s.json" laf) | $(score "$s-ho.json" laf) | 14 |"
     echo "| laf-poly, shared shape, 2 lobes (\`--lobes 2\`) | $(score "$t.json" model) | $(score "$t-ho.json" model) | 28 |"
+    echo "| laf-poly, shared lobe + diffuse term (\`--diffuse\`) | $(score "$d.json" model) | $(score "$d-ho.json" model) | 28 |"
     echo "| laf-poly, per-channel, histogram | $(score "$p.json" model) | $(score "$p-ho.json" model) | 30 |"
     echo "| laf 1-lobe, per-channel | $(score "$p.json" laf) | $(score "$p-ho.json" laf) | 30 |"
     echo "| ptm | $(score "$s.json" ptm) | $(score "$s-ho.json" ptm) | 36 |"
