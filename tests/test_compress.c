@@ -396,17 +396,34 @@ static void mip_entries(const btf_material *c, int map, int level, int entries, 
         fail_msg("mip entries of map %d level %d: %s", map, level, err.message);
 }
 
-static void test_mip_entries(void **state) {
+/* The per-channel fixture compressed to KINDS entries (3 index maps of 2
+ * views) and two parameter buffers of 2 views x 64 entries. */
+static void mip_setup(fixture *f, btf_material *c, float **params, float **params2) {
+    build(f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
+    *c = compress(&f->m, KINDS, 2, 1, NULL);
+    size_t nf = 3 * (size_t)c->n_params;
+    *params = calloc(2 * 64 * nf, sizeof(float));
+    *params2 = calloc(2 * 64 * nf, sizeof(float));
+    assert_non_null(*params);
+    assert_non_null(*params2);
+}
+
+static void mip_teardown(fixture *f, btf_material *c, float *params, float *params2) {
+    free(params);
+    free(params2);
+    btf_material_free(c);
+    teardown_fixture(f);
+}
+
+/* btf_material_mip_entries: exact mipmap texels, the top level, exact clusters, member means */
+static void test_mip_entries_exact(void **state) {
     (void)state;
     fixture f = {0};
-    build(&f, false, BTF_LOBE_SHAPE_PER_CHANNEL);
-    btf_material c = compress(&f.m, KINDS, 2, 1, NULL);
+    btf_material c;
+    float *params, *params2;
+    mip_setup(&f, &c, &params, &params2);
     size_t nf = 3 * (size_t)c.n_params, n1 = (W / 2) * (H / 2);
-    uint16_t idx[(W / 2) * (H / 2)], idx2[(W / 2) * (H / 2)];
-    float *params = calloc(2 * 64 * nf, sizeof(float)), *params2 = calloc(2 * 64 * nf, 4);
-    assert_non_null(params);
-    assert_non_null(params2);
-
+    uint16_t idx[(W / 2) * (H / 2)];
     /* as many entries as texels or more: every texel its own, the exact
      * mipmap texel (level 2: 4 x 3; 20 entries, the last 8 repeat 0..7) */
     mip_entries(&c, 1, 2, 20, 1, idx, params);
@@ -473,6 +490,18 @@ static void test_mip_entries(void **state) {
     assert_int_equal(used[0] + used[1], (int)n1);
     free(want);
 
+    mip_teardown(&f, &c, params, params2);
+}
+
+/* btf_material_mip_entries: the same for any run and thread count; the allocator */
+static void test_mip_entries_deterministic(void **state) {
+    (void)state;
+    fixture f = {0};
+    btf_material c;
+    float *params, *params2;
+    mip_setup(&f, &c, &params, &params2);
+    size_t nf = 3 * (size_t)c.n_params;
+    uint16_t idx[(W / 2) * (H / 2)], idx2[(W / 2) * (H / 2)];
     /* deterministic, and the same for any thread count */
     mip_entries(&c, 1, 1, 3, 1, idx, params);
     mip_entries(&c, 1, 1, 3, 1, idx2, params2);
@@ -500,8 +529,20 @@ static void test_mip_entries(void **state) {
         assert_int_equal(ct.live, 0);
     }
 
+    mip_teardown(&f, &c, params, params2);
+}
+
+/* btf_material_mip_entries: bad arguments and unloaded parts */
+static void test_mip_entries_refusals(void **state) {
+    (void)state;
+    fixture f = {0};
+    btf_material c;
+    float *params, *params2;
+    mip_setup(&f, &c, &params, &params2);
+    uint16_t idx[(W / 2) * (H / 2)];
     /* refusals */
-    mi = (btf_mip_entries_info){.map = 0, .level = 1, .entries = 4};
+    btf_error err = {0};
+    btf_mip_entries_info mi = {.map = 0, .level = 1, .entries = 4};
     assert_int_equal(btf_material_mip_entries(NULL, &mi, idx, params, &err),
                      BTF_ERROR_INVALID_ARGUMENT);
     assert_int_equal(btf_material_mip_entries(&c, NULL, idx, params, &err),
@@ -548,10 +589,7 @@ static void test_mip_entries(void **state) {
     keep_idx[5] = (uint16_t)c.codebook_size;
     assert_int_equal(btf_material_mip_entries(&c, &mi, idx, params, &err), BTF_ERROR_BAD_VALUE);
     keep_idx[5] = 0;
-    free(params);
-    free(params2);
-    btf_material_free(&c);
-    teardown_fixture(&f);
+    mip_teardown(&f, &c, params, params2);
 }
 
 static void test_file_roundtrip(void **state) {
@@ -750,7 +788,9 @@ int main(void) {
         cmocka_unit_test(test_budget),
         cmocka_unit_test(test_refusals),
         cmocka_unit_test(test_index_mip),
-        cmocka_unit_test(test_mip_entries),
+        cmocka_unit_test(test_mip_entries_exact),
+        cmocka_unit_test(test_mip_entries_deterministic),
+        cmocka_unit_test(test_mip_entries_refusals),
         cmocka_unit_test(test_file_roundtrip),
         cmocka_unit_test(test_colour_cut_same_score),
         cmocka_unit_test(test_colour_planes_zero_maxima),
