@@ -9,6 +9,7 @@
 #include "btf/btf_reference.h"
 #include "reference/colour_internal.h"
 #include "test_util.h"
+#include "test_alloc_count.h"
 
 #include <math.h>
 #include <stdbool.h>
@@ -365,26 +366,6 @@ static float *decoded_level(const btf_material *c, int v, int level) {
         h = dh;
     }
     return cur;
-}
-
-typedef struct counting {
-    int calls, live, fail_at; /* fail_at < 0: never */
-} counting;
-
-static void *count_alloc(void *user, size_t size) {
-    counting *c = user;
-    if (c->fail_at >= 0 && c->calls >= c->fail_at)
-        return NULL;
-    c->calls++;
-    c->live++;
-    return malloc(size);
-}
-
-static void count_free(void *user, void *p) {
-    counting *c = user;
-    if (p)
-        c->live--;
-    free(p);
 }
 
 /* Entries of level `level` of map `map` (views 2 map .. 2 map + 1). */

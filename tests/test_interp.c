@@ -3,6 +3,7 @@
  * horizon fade), and the shader's lookup tables against the exact query. */
 #include "btf/btf_interp.h"
 #include "test_util.h"
+#include "test_alloc_count.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -621,25 +622,6 @@ static void test_walk(void **state) {
         btf_triangulation_free(&t);
         btf_sampling_free(&s);
     }
-}
-
-typedef struct counting {
-    int live, calls, fail_at;
-} counting;
-
-static void *count_alloc(void *user, size_t size) {
-    counting *c = user;
-    if (c->fail_at >= 0 && c->calls >= c->fail_at)
-        return NULL;
-    c->calls++;
-    c->live++;
-    return malloc(size);
-}
-static void count_free(void *user, void *p) {
-    counting *c = user;
-    if (p)
-        c->live--;
-    free(p);
 }
 
 static void test_errors_and_allocator(void **state) {
