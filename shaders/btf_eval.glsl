@@ -42,10 +42,12 @@ layout(constant_id = BTF_GPU_SPEC_SHARED) const bool BTF_SHARED = false;
 #ifndef BTF_COMPRESSED
 #define BTF_COMPRESSED 0
 #endif
-#if BTF_COMPRESSED
-// true: the material's nearest filter (one index, nearest level); false:
-// decode the 2 x 2 texels of the two nearest levels, then blend
+// true: the material's nearest filter: the uncompressed module samples the
+// parameter maps with its (nearest) sampler, the compressed one reads one
+// index of the nearest level; false: the lobes of the 2 x 2 texels of the
+// two nearest levels are evaluated, then their values blended
 layout(constant_id = BTF_GPU_SPEC_NEAREST) const bool BTF_NEAREST = false;
+#if BTF_COMPRESSED
 // true: float16 codebook words (two halves a word), else float32 (a float a
 // word) or, with BTF_PARAM_CODED, unorm8 (four bytes a word)
 layout(constant_id = BTF_GPU_SPEC_HALF) const bool BTF_HALF = false;
@@ -266,13 +268,70 @@ vec3 btf_remap_apply(uint n_views, uint view, uint light, vec3 y) {
     return m;
 }
 
-#if BTF_COMPRESSED
 // Wraps texel coordinates as the parameter sampler's REPEAT does (float
 // floor: GLSL leaves % of negative integers undefined).
 ivec2 btf_wrap(vec2 i, vec2 size) {
     return ivec2(i - size * floor(i / size));
 }
 
+// What the sampler does with the parameter maps, done by hand: the level of
+// detail as Vulkan defines it (lambda = log2 of the larger derivative's
+// length in texels of level 0, `size`, of an image of `mips` levels); the
+// levels to blend (1, or 2 between floor(lambda) and the next), the first
+// one and the second's weight. The nearest filter: the level mipmapMode
+// NEAREST rounds to. The compressed module reads it from the index maps, the
+// uncompressed one (filtered only) from the parameter maps.
+// base0, base1 (compressed): the codebook entry that entry 0 of the first
+// and second level is (levels >= 1 have entries of their own after the K
+// base entries, btf_gpu_layout.h); 0 for the uncompressed module.
+struct btf_lod {
+    int levels, first;
+    float f;
+    uint base0, base1;
+};
+
+btf_lod btf_lod_of(vec2 uv_dx, vec2 uv_dy, vec2 size, int mips) {
+    float top = float(mips - 1);
+    vec2 dx = uv_dx * size, dy = uv_dy * size;
+    float lambda = 0.5 * log2(max(dot(dx, dx), dot(dy, dy)));
+    btf_lod d;
+    d.base0 = 0u;
+    d.base1 = 0u;
+    if (BTF_NEAREST) {
+        d.first = lambda > 0.5 ? int(min(ceil(lambda + 0.5) - 1.0, top)) : 0;
+        d.levels = 1;
+        d.f = 0.0;
+        return d;
+    }
+    lambda = clamp(lambda, 0.0, top); // also where the derivatives are 0 (-inf)
+    d.first = int(lambda);
+    d.f = lambda - float(d.first);
+    d.levels = d.f > 0.0 ? 2 : 1;
+    return d;
+}
+
+// The 2 x 2 texels of level l around uv * size - 0.5 (bilinear), wrapped as
+// REPEAT: corners (a.x, a.y), (b.x, a.y), (a.x, b.y), (b.x, b.y), and their
+// weights times the level's weight wl. size0: level 0's size; the level's
+// size is derived from it, because a size query at a level that differs
+// between lanes reads one lane's level on llvmpipe (seen as a ring of wrong
+// texels where the level changes).
+void btf_bilinear(vec2 uv, int l, float wl, ivec2 size0, out ivec2 a, out ivec2 b, out vec4 w) {
+    vec2 s = vec2(max(size0 >> l, ivec2(1)));
+    vec2 st = uv * s - 0.5;
+    vec2 lo = floor(st), fr = st - lo;
+    a = btf_wrap(lo, s);
+    b = btf_wrap(lo + 1.0, s);
+    w = wl * vec4((1.0 - fr.x) * (1.0 - fr.y), fr.x * (1.0 - fr.y), (1.0 - fr.x) * fr.y,
+                  fr.x * fr.y);
+}
+
+// Corner q of the quad (a, b) of btf_bilinear.
+ivec2 btf_corner(ivec2 a, ivec2 b, int q) {
+    return ivec2((q & 1) != 0 ? b.x : a.x, (q & 2) != 0 ? b.y : a.y);
+}
+
+#if BTF_COMPRESSED
 // The index map of view layer `view`: one map per layer or one for all need
 // no read; otherwise the table after the walks (btf_gpu_layout.h). The read
 // sits in a loop of 0 or 1 trips rather than under an if: drivers that run
@@ -286,21 +345,6 @@ int btf_index_map(uint view, uint n_views) {
         map = int(btf_walk.data[btf_walk.data[BTF_GPU_WALK_MAPS] + view]);
     return map;
 }
-
-// What the uncompressed path's sampler does with the parameter maps, done
-// by hand on the index maps: the level of detail as Vulkan defines it
-// (lambda = log2 of the larger derivative's length in texels); the levels
-// to blend (1, or 2 between floor(lambda) and the next), the first one and
-// the second's weight. The nearest filter: the level mipmapMode NEAREST
-// rounds to.
-// base0, base1: the codebook entry that entry 0 of the first and second
-// level is (levels >= 1 have entries of their own after the K base entries,
-// btf_gpu_layout.h).
-struct btf_lod {
-    int levels, first;
-    float f;
-    uint base0, base1;
-};
 
 // The levels' first entries from the level table after the index-map
 // table, in a loop of 0 or 1 trips (see btf_index_map): level 0 alone,
@@ -316,49 +360,31 @@ void btf_level_bases(inout btf_lod d, uint n_views) {
 }
 
 btf_lod btf_level_of_detail(vec2 uv_dx, vec2 uv_dy, uint n_views) {
-    vec2 size = vec2(textureSize(btf_index_maps, 0).xy);
-    float top = float(textureQueryLevels(btf_index_maps) - 1);
-    vec2 dx = uv_dx * size, dy = uv_dy * size;
-    float lambda = 0.5 * log2(max(dot(dx, dx), dot(dy, dy)));
-    btf_lod d;
-    if (BTF_NEAREST) {
-        d.first = lambda > 0.5 ? int(min(ceil(lambda + 0.5) - 1.0, top)) : 0;
-        d.levels = 1;
-        d.f = 0.0;
-        btf_level_bases(d, n_views);
-        return d;
-    }
-    lambda = clamp(lambda, 0.0, top); // also where the derivatives are 0 (-inf)
-    d.first = int(lambda);
-    d.f = lambda - float(d.first);
-    d.levels = d.f > 0.0 ? 2 : 1;
+    btf_lod d = btf_lod_of(uv_dx, uv_dy, vec2(textureSize(btf_index_maps, 0).xy),
+                           textureQueryLevels(btf_index_maps));
     btf_level_bases(d, n_views);
     return d;
 }
 
 // The texels of level l that a sample at uv reads, as entries of the level
-// (relative to its first, btf_lod.base*) of index map `map`, and their weights (times the level's weight wl): the 2 x 2
-// around uv * size - 0.5 (bilinear), or the one under uv (nearest).
+// (relative to its first, btf_lod.base*) of index map `map`, and their
+// weights (times the level's weight wl): the 2 x 2 of btf_bilinear, or the
+// one under uv (nearest).
 void btf_quad(vec2 uv, int l, float wl, int map, out uvec4 e, out vec4 w) {
-    // The level's size from level 0's: a size query at a level that differs
-    // between lanes reads one lane's level on llvmpipe (seen as a ring of
-    // wrong texels where the level changes).
-    vec2 s = vec2(max(textureSize(btf_index_maps, 0).xy >> l, ivec2(1)));
+    ivec2 size0 = textureSize(btf_index_maps, 0).xy;
     if (BTF_NEAREST) {
+        vec2 s = vec2(max(size0 >> l, ivec2(1))); // see btf_bilinear
         e = uvec4(texelFetch(btf_index_maps, ivec3(btf_wrap(floor(uv * s), s), map), l).r, 0u,
                   0u, 0u);
         w = vec4(1.0, 0.0, 0.0, 0.0);
         return;
     }
-    vec2 st = uv * s - 0.5;
-    vec2 lo = floor(st), fr = st - lo;
-    ivec2 a = btf_wrap(lo, s), b = btf_wrap(lo + 1.0, s);
+    ivec2 a, b;
+    btf_bilinear(uv, l, wl, size0, a, b, w);
     e.x = texelFetch(btf_index_maps, ivec3(a.x, a.y, map), l).r;
     e.y = texelFetch(btf_index_maps, ivec3(b.x, a.y, map), l).r;
     e.z = texelFetch(btf_index_maps, ivec3(a.x, b.y, map), l).r;
     e.w = texelFetch(btf_index_maps, ivec3(b.x, b.y, map), l).r;
-    w = wl * vec4((1.0 - fr.x) * (1.0 - fr.y), fr.x * (1.0 - fr.y), (1.0 - fr.x) * fr.y,
-                  fr.x * fr.y);
 }
 
 // A sample's footprint in one index map: the entries and weights of its
@@ -391,31 +417,93 @@ btf_sample btf_footprint(vec2 uv, btf_lod d, int map) {
     }
     return t;
 }
+#else
+// The filtered variants' footprint in the parameter maps (all views are
+// layers of the same images, so one per fragment): per level its index
+// (first, first + 1), the quad of btf_bilinear and its weights. The level
+// loop has a dynamic trip count (see btf_footprint of the compressed module).
+struct btf_sample {
+    ivec2 a0, b0, a1, b1;
+    vec4 w0, w1;
+    int levels, first;
+};
+
+btf_sample btf_footprint(vec2 uv, vec2 uv_dx, vec2 uv_dy) {
+    ivec2 size0 = textureSize(btf_params[0], 0).xy;
+    btf_lod d = btf_lod_of(uv_dx, uv_dy, vec2(size0), textureQueryLevels(btf_params[0]));
+    btf_sample t;
+    t.levels = d.levels;
+    t.first = d.first;
+    t.a1 = ivec2(0);
+    t.b1 = ivec2(0);
+    t.w1 = vec4(0.0);
+    for (int k = 0; k < d.levels; ++k) {
+        ivec2 a, b;
+        vec4 w;
+        btf_bilinear(uv, d.first + k, k == 0 ? 1.0 - d.f : d.f, size0, a, b, w);
+        if (k == 0) {
+            t.a0 = a;
+            t.b0 = b;
+            t.w0 = w;
+        } else {
+            t.a1 = a;
+            t.b1 = b;
+            t.w1 = w;
+        }
+    }
+    return t;
+}
 #endif
+
+// The lobes of one texel's parameters p (material layout or shared shape)
+// at the light direction, the 3 channels.
+vec3 btf_lobes(float p[4 * BTF_GPU_MAX_GROUPS], vec3 wi) {
+    return BTF_SHARED ? btf_lafortune_shared(p, wi)
+                      : vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
+                             btf_lafortune(p, 2 * BTF_PARAMS, wi));
+}
 
 // One view corner: the lobes of view layer `view` at the exact light
 // direction, then the light corners' remaps blended with their weights.
+// Filtered variants evaluate, then blend: the lobes of each footprint texel
+// (2 x 2, or 2 x 2 x 2 between two levels) are evaluated on that texel's own
+// parameters and their values blended with the bilinear (and level)
+// weights, which is exact bilinear / trilinear filtering of the lobe model's
+// output. Blending the parameters instead gives, between two texels whose
+// lobes differ, a third lobe neither has (docs/rendering.md, "Interpolation
+// choices"). The remap is applied to the blended value.
 #if BTF_COMPRESSED
 #define BTF_VIEW_SAMPLE btf_sample smp
 #else
-#define BTF_VIEW_SAMPLE vec2 uv, vec2 uv_dx, vec2 uv_dy
+#define BTF_VIEW_SAMPLE vec2 uv, vec2 uv_dx, vec2 uv_dy, btf_sample smp
 #endif
 vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
                     int n_light_corners, uint n_views, vec4 scale[BTF_GPU_MAX_GROUPS],
                     vec4 offset[BTF_GPU_MAX_GROUPS]) {
-    float p[4 * BTF_GPU_MAX_GROUPS];
-    float layer = float(view);
+    float p[4 * BTF_GPU_MAX_GROUPS]; // one texel's decoded parameters
+    vec3 y = vec3(0.0);
+    // Constant indices into the sampler array: no dynamic-indexing feature
+    // needed; one macro use per group up to BTF_GPU_MAX_GROUPS.
+#if BTF_GPU_MAX_GROUPS != 15
+#error "btf_view_value reads groups 0..14: one use per group of BTF_GPU_MAX_GROUPS"
+#endif
+#define BTF_GROUPS_DO(M)                                                                \
+    M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7) M(8) M(9) M(10) M(11) M(12) M(13) M(14)
+    // Group G of one texel, t, into p (8-bit maps: decoded first).
+#define BTF_STORE(G)                                                                    \
+    if (BTF_PARAM_CODED)                                                                \
+        t = t * scale[G] + offset[G];                                                   \
+    p[4 * G] = t.x;                                                                     \
+    p[4 * G + 1] = t.y;                                                                 \
+    p[4 * G + 2] = t.z;                                                                 \
+    p[4 * G + 3] = t.w;
 #if BTF_COMPRESSED
-    // Decode then blend: each footprint texel's entry of this view's
-    // codebook, weighted as the sampler weights texels, so that the blended
-    // parameters are what filtering the decoded parameter maps would give.
+    // Each footprint texel's entry of this view's codebook, decoded and
+    // evaluated; the nearest filter has one texel of weight 1.
     // Entry e lies at (e % cw, e / cw), cw a power of two: a mask and a shift.
     uint cw = uint(textureSize(btf_params[0], 0).x);
     uint shift = uint(findMSB(cw));
     const int quad = BTF_NEAREST ? 1 : 4;
-    vec4 acc[BTF_GPU_MAX_GROUPS];
-    for (int g = 0; g < BTF_GROUPS; ++g)
-        acc[g] = vec4(0.0);
     uvec4 cb[BTF_GPU_MAX_GROUPS]; // one entry's words
     int levels = BTF_NEAREST ? 1 : smp.levels; // a constant for the nearest filter
     for (int k = 0; k < levels; ++k) {
@@ -426,52 +514,58 @@ vec3 btf_view_value(BTF_VIEW_SAMPLE, vec3 wi, uint view, uvec4 lidx, vec4 lwt,
 #define BTF_CB(I)                                                                       \
     if (I < BTF_CB_IMAGES)                                                              \
         cb[I] = texelFetch(btf_params[I], c, 0);
-            BTF_CB(0) BTF_CB(1) BTF_CB(2) BTF_CB(3) BTF_CB(4)
-            BTF_CB(5) BTF_CB(6) BTF_CB(7) BTF_CB(8) BTF_CB(9)
-            BTF_CB(10) BTF_CB(11) BTF_CB(12) BTF_CB(13) BTF_CB(14)
+            BTF_GROUPS_DO(BTF_CB)
 #undef BTF_CB
             // Group G's words: cb[G] (float32), cb[G / 2] half G % 2 (float16),
             // cb[G / 4][G % 4] (unorm8, as the sampler's unorm conversion).
-#define BTF_ACC(G)                                                                      \
-    if (G < BTF_GROUPS)                                                                 \
-        acc[G] += w[q] *                                                                \
-                  (BTF_PARAM_CODED ? unpackUnorm4x8(cb[G / 4][G % 4])                   \
-                   : BTF_HALF      ? vec4(unpackHalf2x16(cb[G / 2][2 * (G % 2)]),       \
-                                          unpackHalf2x16(cb[G / 2][2 * (G % 2) + 1]))   \
-                                   : uintBitsToFloat(cb[G]));
-        BTF_ACC(0) BTF_ACC(1) BTF_ACC(2) BTF_ACC(3) BTF_ACC(4)
-        BTF_ACC(5) BTF_ACC(6) BTF_ACC(7) BTF_ACC(8) BTF_ACC(9)
-        BTF_ACC(10) BTF_ACC(11) BTF_ACC(12) BTF_ACC(13) BTF_ACC(14)
-#undef BTF_ACC
+#define BTF_DECODE(G)                                                                   \
+    if (G < BTF_GROUPS) {                                                               \
+        vec4 t = BTF_PARAM_CODED ? unpackUnorm4x8(cb[G / 4][G % 4])                     \
+                 : BTF_HALF      ? vec4(unpackHalf2x16(cb[G / 2][2 * (G % 2)]),         \
+                                        unpackHalf2x16(cb[G / 2][2 * (G % 2) + 1]))     \
+                                 : uintBitsToFloat(cb[G]);                              \
+        BTF_STORE(G)                                                                    \
+    }
+            BTF_GROUPS_DO(BTF_DECODE)
+#undef BTF_DECODE
+            vec3 v = btf_lobes(p, wi);
+            y += BTF_NEAREST ? v : w[q] * v;
         }
     }
-#define BTF_SAMPLE(G) vec4 t = acc[G];
 #else
-#define BTF_SAMPLE(G) vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);
-#endif
-    // Constant indices into the sampler array: no dynamic-indexing feature
-    // needed; one BTF_FETCH per group up to BTF_GPU_MAX_GROUPS.
-#if BTF_GPU_MAX_GROUPS != 15
-#error "btf_view_value fetches groups 0..14: one BTF_FETCH per group of BTF_GPU_MAX_GROUPS"
-#endif
-#define BTF_FETCH(G)                                                                    \
+    if (BTF_NEAREST) {
+        // The material's nearest sampler: one texel of the nearest level.
+        float layer = float(view);
+#define BTF_SAMPLE(G)                                                                   \
     if (G < BTF_GROUPS) {                                                               \
-        BTF_SAMPLE(G)                                                                   \
-        if (BTF_PARAM_CODED)                                                            \
-            t = t * scale[G] + offset[G];                                               \
-        p[4 * G] = t.x;                                                                 \
-        p[4 * G + 1] = t.y;                                                             \
-        p[4 * G + 2] = t.z;                                                             \
-        p[4 * G + 3] = t.w;                                                             \
+        vec4 t = textureGrad(btf_params[G], vec3(uv, layer), uv_dx, uv_dy);             \
+        BTF_STORE(G)                                                                    \
     }
-    BTF_FETCH(0) BTF_FETCH(1) BTF_FETCH(2) BTF_FETCH(3) BTF_FETCH(4)
-    BTF_FETCH(5) BTF_FETCH(6) BTF_FETCH(7) BTF_FETCH(8) BTF_FETCH(9)
-    BTF_FETCH(10) BTF_FETCH(11) BTF_FETCH(12) BTF_FETCH(13) BTF_FETCH(14)
-#undef BTF_FETCH
+        BTF_GROUPS_DO(BTF_SAMPLE)
 #undef BTF_SAMPLE
-    vec3 y = BTF_SHARED ? btf_lafortune_shared(p, wi)
-                        : vec3(btf_lafortune(p, 0, wi), btf_lafortune(p, BTF_PARAMS, wi),
-                               btf_lafortune(p, 2 * BTF_PARAMS, wi));
+        y = btf_lobes(p, wi);
+    } else {
+        // The footprint's texels, read unfiltered at their level.
+        for (int k = 0; k < smp.levels; ++k) {
+            ivec2 a = k == 0 ? smp.a0 : smp.a1, b = k == 0 ? smp.b0 : smp.b1;
+            vec4 w = k == 0 ? smp.w0 : smp.w1;
+            int l = smp.first + k;
+            for (int q = 0; q < 4; ++q) {
+                ivec3 c = ivec3(btf_corner(a, b, q), int(view));
+#define BTF_TEXEL(G)                                                                    \
+    if (G < BTF_GROUPS) {                                                               \
+        vec4 t = texelFetch(btf_params[G], c, l);                                       \
+        BTF_STORE(G)                                                                    \
+    }
+                BTF_GROUPS_DO(BTF_TEXEL)
+#undef BTF_TEXEL
+                y += w[q] * btf_lobes(p, wi);
+            }
+        }
+    }
+#endif
+#undef BTF_STORE
+#undef BTF_GROUPS_DO
     vec3 m = vec3(0.0);
     if (BTF_LIGHT_CORNERS == 1) {
         if (lwt.x > 0.0)
@@ -554,13 +648,18 @@ vec3 btf_eval(vec2 uv, vec2 uv_dx, vec2 uv_dy, vec3 wo, vec3 wi) {
         }
     }
 #else
+    // The filtered variants' footprint, shared by the view corners (the
+    // views are layers of the same parameter maps).
+    btf_sample smp = btf_sample(ivec2(0), ivec2(0), ivec2(0), ivec2(0), vec4(0.0), vec4(0.0), 0, 0);
+    if (!BTF_NEAREST)
+        smp = btf_footprint(uv, uv_dx, uv_dy);
     if (BTF_VIEW_CORNERS == 1) {
         if (vwt.x > 0.0)
-            result = vwt.x * btf_view_value(uv, uv_dx, uv_dy, wi, vidx.x, lidx, lwt, nl, n_views,
-                                            scale, offset);
+            result = vwt.x * btf_view_value(uv, uv_dx, uv_dy, smp, wi, vidx.x, lidx, lwt, nl,
+                                            n_views, scale, offset);
     } else {
         for (int a = 0; a < nv; ++a)
-            result += vwt[a] * btf_view_value(uv, uv_dx, uv_dy, wi, vidx[a], lidx, lwt, nl,
+            result += vwt[a] * btf_view_value(uv, uv_dx, uv_dy, smp, wi, vidx[a], lidx, lwt, nl,
                                               n_views, scale, offset);
     }
 #endif

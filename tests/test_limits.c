@@ -403,11 +403,11 @@ static void check_fragment(const spirv *fs, int compressed) {
         {"BTF_EXACT", BTF_GPU_SPEC_EXACT},
         {"BTF_PARAM_CODED", BTF_GPU_SPEC_PARAM_CODED},
         {"BTF_SHARED", BTF_GPU_SPEC_SHARED},
-        {"BTF_NEAREST", BTF_GPU_SPEC_NEAREST}, /* compressed module only */
-        {"BTF_HALF", BTF_GPU_SPEC_HALF},       /* compressed module only */
+        {"BTF_NEAREST", BTF_GPU_SPEC_NEAREST},
+        {"BTF_HALF", BTF_GPU_SPEC_HALF}, /* compressed module only */
     };
     assert_int_equal(sizeof spec / sizeof spec[0], BTF_GPU_SPEC_COUNT);
-    for (size_t i = 0; i < sizeof spec / sizeof spec[0] - (compressed ? 0 : 2); i++)
+    for (size_t i = 0; i < sizeof spec / sizeof spec[0] - (compressed ? 0 : 1); i++)
         assert_int_equal(decoration(&frag, named(&frag, spec[i].name), DEC_SPEC_ID), spec[i].id);
 
     const struct {

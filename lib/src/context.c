@@ -841,10 +841,11 @@ btf_vk_result btf_vk__pipeline_get(btf_vk_context *ctx, const btf_vk_material *m
     /* Only 8-bit maps carry a scale and offset; float maps skip those reads. */
     bool coded = material->format == BTF_VK_PARAM_UNORM8;
     bool shared = material->shared != 0;
-    /* The compressed module reads the filter itself (the uncompressed one
-     * gets it from the sampler). */
+    /* The filter: both modules evaluate the lobes of the footprint's texels,
+     * then blend (trilinear), or read the nearest texel (nearest: the
+     * uncompressed module through its nearest sampler). */
     bool compressed = material->compressed != 0;
-    bool nearest = compressed && material->filter == BTF_VK_FILTER_NEAREST;
+    bool nearest = material->filter == BTF_VK_FILTER_NEAREST;
     /* ... and how its codebook words are coded (float32 or float16; coded: unorm8). */
     bool half = compressed && material->format == BTF_VK_PARAM_FLOAT16;
     uint32_t key = (uint32_t)material->lobes | degree << 8 | (uint32_t)coded << 12 |
