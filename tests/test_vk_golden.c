@@ -477,7 +477,7 @@ static void test_sphere_variants(void **state) {
  * btf_material_compress's output for the scenes' material (K 64, one index
  * map for all views), uploaded with trilinear filtering and the index maps'
  * full mip chain (btf_material_mip_entries: each level's own codebook
- * entries, clusters of its averaged texels): decode then blend when magnified
+ * entries, clusters of its averaged texels): decode, evaluate, then blend when magnified
  * (12 pixels a texel: bilinear between decoded texels, no blocks of one
  * entry), the clustered mip levels when minified (about 5 texels a pixel:
  * no aliasing of single entries). The CPU reference addresses nearest
@@ -580,15 +580,22 @@ static void test_compressed_filtering(void **state) {
            sum_truth / n, sum / n, e_c / n, e_nomip / n, sum_twin / n, e_twin / n);
     check_golden(&mini, rgba);
     assert_true(sum_truth > 0.0);
-    /* Measured (lavapipe): truth 0.1388; mip-level entries 0.1369, error
-     * 0.0316; no mips 0.0428; averaged parameters 0.1371, error 0.0311 (the
-     * nearest base entry per mip texel, before: 0.1463, error 0.0453). The
-     * levels' own entries (K / 4^l of them, clusters of the averaged
-     * texels) come within 1.6% of the averaged parameters' error; K entries
-     * a level gave 0.0315. Held here: the brightness within 3% of the
-     * truth, the error within 1.1 x that of averaged parameters and below
-     * level 0's. */
-    assert_true(fabs(sum - sum_truth) < 0.03 * sum_truth);
+    /* Measured (lavapipe), the filtered variants evaluating the lobes per
+     * footprint texel, then blending (so the truth is the exact bilinear
+     * filter of the model's output): truth 0.1458; mip-level entries
+     * 0.1363, error 0.0329; no mips 0.0391; averaged parameters 0.1368,
+     * error 0.0327. Blending the parameters instead (before) gave a darker
+     * truth, 0.1388, with mip-level entries 0.1369, error 0.0316, no mips
+     * 0.0428, averaged parameters 0.1371, error 0.0311. A mip texel's lobe
+     * is still the lobe of averaged parameters, which is darker than the
+     * average of its texels' lobes: 6.5% here, what the mip levels cost
+     * (integration.md, Minification). The levels' own entries (K / 4^l of
+     * them, clusters of the averaged texels) come within 1% of the averaged
+     * parameters' error. Held here: the brightness within 8% of the truth
+     * and within 2% of the averaged parameters', the error within 1.1 x
+     * that of averaged parameters and below level 0's. */
+    assert_true(fabs(sum - sum_truth) < 0.08 * sum_truth);
+    assert_true(fabs(sum - sum_twin) < 0.02 * sum_twin);
     assert_true(e_c < 1.1 * e_twin);
     assert_true(e_c < e_nomip);
     btf_vk_material_destroy(fx.ctx, cgm);
