@@ -42,7 +42,7 @@ static double max_abs_diff(const float *a, const float *b) {
     return m;
 }
 
-/* ---- 1. decode then blend = filtering the decoded maps ---- */
+/* ---- 1. decode, evaluate, blend = the decoded maps filtered ---- */
 
 static void test_decode_then_blend(void **state) {
     (void)state;
@@ -66,20 +66,20 @@ static void test_decode_then_blend(void **state) {
             render_patch(ctx, dm, di);
             double mean = 0.0;
             double diff = mean_abs_diff(ci, di, &mean), worst = max_abs_diff(ci, di);
-            printf("  %s, %s: compressed against its decoded maps filtered by the sampler: "
+            printf("  %s, %s: compressed against its decoded maps: "
                    "mean difference %.2e, max %.2e (mean value %.3f)\n",
                    filters[f] == BTF_VK_FILTER_NEAREST ? "nearest" : "bilinear",
                    btf_vk_param_format_name(formats[p]), diff, worst, mean);
             assert_true(mean > 0.02);
-            /* The sampler's bilinear weights are fixed point (8 bits on
-             * lavapipe), the compressed module's float: a small share of the
-             * value. Nearest texels are the same texels. */
-            if (filters[f] == BTF_VK_FILTER_NEAREST) {
-                assert_true(diff < 1e-5 * mean + 1e-7);
-            } else {
-                assert_true(diff < 5e-3 * mean);
-                assert_true(worst < 0.05);
-            }
+            /* Both modules evaluate the lobes of the same footprint texels
+             * with the same float weights, then blend (nearest: the same
+             * texel), so only the decode can differ: measured on lavapipe
+             * 0 for float32 and float16, mean 1.6e-8, max 2.1e-7 for unorm8
+             * (bilinear; nearest 1.2e-8, 1.2e-7). When the sampler blended
+             * the decoded maps' parameters, its 8-bit fixed-point weights
+             * allowed 5e-3 of the value. */
+            assert_true(diff < 1e-5 * mean + 1e-7);
+            assert_true(worst < 1e-5);
             btf_vk_material_destroy(ctx, cm);
             btf_vk_material_destroy(ctx, dm);
         }
