@@ -153,8 +153,10 @@ btf_vk_param_format_name(btf_vk_param_format format); /* "float32", "float16", "
  * (the model is non-linear in n and d): docs/integration.md gives the cost. */
 
 typedef enum btf_vk_filter {
-    BTF_VK_FILTER_TRILINEAR = 0, /* bilinear within a level, linear between mip levels */
-    BTF_VK_FILTER_NEAREST,       /* nearest texel and level: the CPU reference's addressing */
+    /* bilinear within a level, linear between mip levels, of the model's output: the
+     * lobes of each footprint texel are evaluated, then their values blended */
+    BTF_VK_FILTER_TRILINEAR = 0,
+    BTF_VK_FILTER_NEAREST, /* nearest texel and level: the CPU reference's addressing */
 } btf_vk_filter;
 
 typedef struct btf_vk_material_info {
@@ -362,7 +364,7 @@ btf_vk_result btf_vk_cmd_draw(btf_vk_context *ctx, VkCommandBuffer cmd,
 
 typedef enum btf_vk_shader {
     BTF_VK_SHADER_VERTEX = 0,
-    BTF_VK_SHADER_FRAGMENT,
+    BTF_VK_SHADER_FRAGMENT, /* BTF_GPU_SPEC_NEAREST: true for the nearest filter */
     /* Compressed materials (btf_gpu_layout.h): the fragment stage decoding
      * codebooks and index maps, with the index maps at binding
      * BTF_GPU_BINDING_INDEX_MAPS and specialisation constant

@@ -46,7 +46,7 @@
 #define BTF_GPU_SPEC_EXACT        4 /* bool, true: triangle walk, not the table */
 #define BTF_GPU_SPEC_PARAM_CODED  5 /* bool, true: 8-bit maps decoded with scale/offset */
 #define BTF_GPU_SPEC_SHARED       6 /* bool, true: the shared lobe shape's compact groups */
-#define BTF_GPU_SPEC_NEAREST      7 /* bool, compressed module: nearest index, nearest level */
+#define BTF_GPU_SPEC_NEAREST      7 /* bool, true: nearest texel; false: lobes per texel, blended */
 #define BTF_GPU_SPEC_HALF         8 /* bool, compressed module: float16 codebook words */
 #define BTF_GPU_SPEC_COUNT        9
 
