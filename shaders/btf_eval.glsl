@@ -206,10 +206,11 @@ void btf_keep_nearest(inout uvec4 idx, inout vec4 wt) {
 
 // One lobe's (d.u)^n where d.u > 0, else 0: btf_lafortune_eval
 // (fit/src/lafortune.c) with one addition, the lobe direction d is
-// renormalised, because bilinear and mipmap filtering of the stored unit
-// vectors shortens them and (d.u)^n with n ~ 40 would darken every minified
-// lobe; at a texel centre of level 0 it is the identity. Dividing the cosine
-// is one division where d / len is three.
+// renormalised, because the mip levels' averaging of the stored unit
+// vectors shortens them and (d.u)^n with n ~ 40 would darken every
+// minified lobe; at a texel of level 0 it is the identity (the filtered
+// variants blend values, not directions). Dividing the cosine is one
+// division where d / len is three.
 float btf_lobe(vec3 d, float n, vec3 u) {
     float len = length(d);
     float c = dot(d, u);
