@@ -222,13 +222,14 @@ else:
 PY
 }
 
-# rti_table NAME DATASET HOLDOUT: the default fit (shared lobe shape, mean
-# remap), the paper's reading (per-channel lobes, histogram remap), the
-# default with two lobes (--lobes 2) and with a diffuse term (--diffuse), each
-# scored on all lights and on held-out ones; the 1-lobe rows are each
-# material's own lobe without its remap, PTM and HSH the baselines btf eval
-# fits beside the default material. Bytes per texel: the stored parameters at
-# half precision (the remap adds 15 floats per image, shared by all texels).
+# rti_table NAME DATASET HOLDOUT: the default fit (one shared lobe plus the
+# diffuse term, mean remap), the lobe alone (--no-diffuse), the paper's
+# reading (per-channel lobes, histogram remap) and two lobes (--lobes 2),
+# each scored on all lights and on held-out ones; the "laf" rows are each
+# material's own lobes (and term) without its remap, PTM and HSH the
+# baselines btf eval fits beside the default material. Bytes per texel: the
+# stored parameters at half precision (the remap adds 15 floats per image,
+# shared by all texels).
 rti_table() {
     local name=$1 data=$2 k=$3
     echo "**$name** ($("$btf" info "$data" --json | python3 -c 'import json,sys; d=json.load(sys.stdin); print("%dx%d, %d lights" % (d["width"], d["height"], d["lights"]))'))"
@@ -236,26 +237,44 @@ rti_table() {
     echo "| model | MAE all lights | PSNR all lights | colour all lights | MAE held out (every ${k}th light) | PSNR held out | colour held out | bytes/texel |"
     echo "|---|---|---|---|---|---|---|---|"
     local variant
-    for variant in shared per-channel two-lobes diffuse; do
+    for variant in default lobe per-channel two-lobes; do
         local opts=(--lobe-shape shared --mapping mean)
+        [ $variant = lobe ] && opts+=(--no-diffuse)
         [ $variant = per-channel ] && opts=(--lobe-shape per-channel --mapping histogram)
         [ $variant = two-lobes ] && opts+=(--lobes 2)
-        [ $variant = diffuse ] && opts+=(--diffuse)
         local out=$work/$name-$variant
         "$btf" fit "$data" -o "$out.exr" "${opts[@]}" --no-resume --quiet >/dev/null
         "$btf" eval "$out.exr" "$data" --json --quiet >"$out.json"
         "$btf" eval "$out.exr" "$data" --json --quiet --holdout "$k" >"$out-ho.json"
     done
-    local s=$work/$name-shared p=$work/$name-per-channel t=$work/$name-two-lobes
-    local d=$work/$name-diffuse
-    echo "| laf-poly, shared shape (default) | $(score "$s.json" model) | $(score "$s-ho.json" model) | 14 |"
-    echo "| laf 1-lobe, shared shape | $(score "$s.json" laf) | $(score "$s-ho.json" laf) | 14 |"
-    echo "| laf-poly, shared shape, 2 lobes (\`--lobes 2\`) | $(score "$t.json" model) | $(score "$t-ho.json" model) | 28 |"
-    echo "| laf-poly, shared lobe + diffuse term (\`--diffuse\`) | $(score "$d.json" model) | $(score "$d-ho.json" model) | 28 |"
-    echo "| laf-poly, per-channel, histogram | $(score "$p.json" model) | $(score "$p-ho.json" model) | 30 |"
-    echo "| laf 1-lobe, per-channel | $(score "$p.json" laf) | $(score "$p-ho.json" laf) | 30 |"
-    echo "| ptm | $(score "$s.json" ptm) | $(score "$s-ho.json" ptm) | 36 |"
-    echo "| hsh | $(score "$s.json" hsh) | $(score "$s-ho.json" hsh) | 54 |"
+    local d=$work/$name-default l=$work/$name-lobe p=$work/$name-per-channel
+    local t=$work/$name-two-lobes
+    echo "| laf-poly, shared lobe + diffuse term (default) | $(score "$d.json" model) | $(score "$d-ho.json" model) | $(bytes "$d.exr") |"
+    echo "| laf, shared lobe + diffuse term | $(score "$d.json" laf) | $(score "$d-ho.json" laf) | $(bytes "$d.exr") |"
+    echo "| laf-poly, shared lobe alone (\`--no-diffuse\`) | $(score "$l.json" model) | $(score "$l-ho.json" model) | $(bytes "$l.exr") |"
+    echo "| laf 1-lobe, shared shape | $(score "$l.json" laf) | $(score "$l-ho.json" laf) | $(bytes "$l.exr") |"
+    echo "| laf-poly, shared shape, 2 lobes (\`--lobes 2\`) | $(score "$t.json" model) | $(score "$t-ho.json" model) | $(bytes "$t.exr") |"
+    echo "| laf-poly, per-channel, histogram | $(score "$p.json" model) | $(score "$p-ho.json" model) | $(bytes "$p.exr") |"
+    echo "| laf 1-lobe, per-channel | $(score "$p.json" laf) | $(score "$p-ho.json" laf) | $(bytes "$p.exr") |"
+    echo "| ptm | $(score "$d.json" ptm) | $(score "$d-ho.json" ptm) | 36 |"
+    echo "| hsh | $(score "$d.json" hsh) | $(score "$d-ho.json" hsh) | 54 |"
+}
+
+# bytes MATERIAL: stored parameter bytes per texel at half precision, from
+# `btf info` (docs/material-format.md; the remap tables left out, as in the
+# tables' caption): a shared lobe is 7 values, the diffuse term 3 (version
+# 4), a per-channel parameter 3.
+bytes() {
+    "$btf" info "$1" --json | python3 -c '
+import json, re, sys
+d = json.load(sys.stdin)
+if d["lobe_shape"] == "shared":
+    n = 7 * d["lobes"]
+    if re.search(r"(^| )diffuse=", d["settings"]):
+        n = 7 * (d["lobes"] - 1) + 3
+else:
+    n = 3 * d["n_params"]
+print(2 * n)'
 }
 
 synth_row() { # synth_row MATERIAL SIZE

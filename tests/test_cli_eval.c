@@ -17,8 +17,9 @@
 
 static char *root; /* this test's folder */
 static char *capture;
-static char *laf;     /* --model laf --precision float */
-static char *lafpoly; /* the default fit */
+static char *laf;      /* --model laf --precision float (with the default diffuse term) */
+static char *laf_lobe; /* the same with --no-diffuse: the lobe alone */
+static char *lafpoly;  /* the default fit */
 
 static int run(const char *args, const char *out_name) {
     char *out = btf_test_path(root, out_name);
@@ -86,6 +87,11 @@ static int setup(void **state) {
     snprintf(args, sizeof args, "fit '%s' -o '%s' --model laf --precision float --threads 2 -q",
              capture, laf);
     assert_int_equal(run(args, "fit_laf.out"), 0);
+    laf_lobe = btf_test_path(root, "laf_lobe.exr");
+    snprintf(args, sizeof args,
+             "fit '%s' -o '%s' --model laf --no-diffuse --precision float --threads 2 -q", capture,
+             laf_lobe);
+    assert_int_equal(run(args, "fit_laf_lobe.out"), 0);
     snprintf(args, sizeof args, "fit '%s' -o '%s' --threads 2 -q", capture, lafpoly);
     assert_int_equal(run(args, "fit_lafpoly.out"), 0);
     return 0;
@@ -96,6 +102,7 @@ static int teardown(void **state) {
     free(root);
     free(capture);
     free(laf);
+    free(laf_lobe);
     free(lafpoly);
     return 0;
 }
@@ -234,12 +241,15 @@ static void test_perfect_scores_zero(void **state) {
 }
 
 /* --model laf: the model and the one-lobe baseline are the same model and
- * must show one figure, on all lights and held out. */
+ * must show one figure, on all lights and held out; with the default
+ * diffuse term the baseline is the lobe and the term ("laf+diff"). */
 static void test_holdout_one_model_one_figure(void **state) {
     (void)state;
-    for (int holdout = 0; holdout <= 1; holdout++) {
+    for (int run_i = 0; run_i < 4; run_i++) {
+        int holdout = run_i & 1, diffuse = run_i < 2;
+        const char *material = diffuse ? laf : laf_lobe;
         char args[8192];
-        snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2 %s", laf, capture,
+        snprintf(args, sizeof args, "eval '%s' '%s' --json --threads 2 %s", material, capture,
                  holdout ? "--holdout 6" : "");
         assert_int_equal(run(args, "holdout.json"), 0);
         char *j = read_out("holdout.json");
@@ -247,6 +257,11 @@ static void test_holdout_one_model_one_figure(void **state) {
         double model_mae = json_num(j, "mean", &after);
         const char *base = strstr(j, baseline_key);
         assert_non_null(base);
+        /* the baseline says whether it has the term */
+        assert_int_equal(
+            !strncmp(base, "\"baseline\":{\"model\":\"laf\",\"lobes\":1,\"diffuse\":2,",
+                     strlen("\"baseline\":{\"model\":\"laf\",\"lobes\":1,\"diffuse\":2,")),
+            diffuse);
         double base_mae = json_num(base, "mean", NULL);
         assert_true(model_mae > 0.005 && model_mae < 0.05);
         assert_float_equal(model_mae, base_mae, 0);
@@ -255,12 +270,12 @@ static void test_holdout_one_model_one_figure(void **state) {
         assert_float_equal(off_m, off_b, 0);
         free(j);
         /* the text table too */
-        snprintf(args, sizeof args, "eval '%s' '%s' --threads 2 %s", laf, capture,
+        snprintf(args, sizeof args, "eval '%s' '%s' --threads 2 %s", material, capture,
                  holdout ? "--holdout 6" : "");
         assert_int_equal(run(args, "holdout.txt"), 0);
         char *t = read_out("holdout.txt");
         const char *a = strstr(t, "\nlaf        MAE");
-        const char *b = strstr(t, "\nlaf 1-lobe MAE");
+        const char *b = strstr(t, diffuse ? "\nlaf+diff   MAE" : "\nlaf 1-lobe MAE");
         assert_non_null(a);
         assert_non_null(b);
         const char *ea = strchr(a + 1, '\n'), *eb = strchr(b + 1, '\n');
@@ -365,7 +380,7 @@ static void test_plot(void **state) {
     assert_string_equal(e, "");
     free(e);
     char *t = read_out("plot.txt");
-    assert_non_null(strstr(t, "laf 1-lobe"));
+    assert_non_null(strstr(t, "laf+diff")); /* the default material has the diffuse term */
     free(t);
 
     /* a view the material does not have: a usage error naming it */

@@ -35,10 +35,10 @@ static double now_s(void) {
     return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-/* Starts `btf fit DATASET -o out --views VIEWS --threads 1 [extra]` with
- * stdout and stderr in files beside `out`. fsize_limit > 0 caps the size of
- * any file it writes (RLIMIT_FSIZE), which makes writes fail as on a full
- * disk. */
+/* Starts `btf fit DATASET -o out --views VIEWS --threads 1 [extra]` (extra:
+ * arguments separated by spaces) with stdout and stderr in files beside
+ * `out`. fsize_limit > 0 caps the size of any file it writes (RLIMIT_FSIZE),
+ * which makes writes fail as on a full disk. */
 static pid_t start_fit(const char *out, const char *extra, long fsize_limit) {
     char log_out[4200], log_err[4200];
     snprintf(log_out, sizeof log_out, "%s.stdout", out);
@@ -61,8 +61,10 @@ static pid_t start_fit(const char *out, const char *extra, long fsize_limit) {
         const char *argv[16] = {btf_test_cli(), "fit", dataset,     "-o", out,
                                 "--views",      VIEWS, "--threads", "1"};
         int argc = 9;
-        if (extra)
-            argv[argc++] = extra;
+        char words[1024]; /* extra holds arguments separated by spaces */
+        snprintf(words, sizeof words, "%s", extra ? extra : "");
+        for (char *w = strtok(words, " "); w && argc < 15; w = strtok(NULL, " "))
+            argv[argc++] = w;
         argv[argc] = NULL;
         execv(argv[0], (char *const *)argv);
         _exit(127);
@@ -437,6 +439,62 @@ static void test_lobe_shape_option(void **state) {
     free(out);
 }
 
+/* The diffuse term (issue 13) is the default where it applies, one shared
+ * lobe of laf or laf-poly; --no-diffuse leaves the lobe alone; other lobe
+ * counts, per-channel lobes and the linear models go without it unless it
+ * is asked for, and then the command is refused naming the option. */
+static void test_diffuse_option(void **state) {
+    (void)state;
+    btf_material m;
+    btf_material_read_info ri = {.path = ref, .views = (const int[]){0}, .n_views = 0};
+    assert_int_equal(btf_material_read(&ri, &m, NULL), BTF_OK);
+    assert_int_equal(m.lobes, 2); /* the lobe and the term */
+    assert_non_null(strstr(m.settings, " diffuse=2"));
+    btf_material_free(&m);
+    static const struct {
+        const char *args;
+        int lobes;           /* of the material written */
+        const char *diffuse; /* in its settings; NULL: none */
+    } ok[] = {
+        {"--no-diffuse", 1, NULL},
+        {"--lobes 2", 2, NULL},
+        {"--lobe-shape per-channel", 1, NULL},
+        {"--diffuse-exponent 1.5", 2, " diffuse=1.5"},
+        {"--diffuse --model laf", 2, " diffuse=2"},
+    };
+    char *out = btf_test_path(root, "diffuse.exr");
+    for (size_t i = 0; i < sizeof ok / sizeof ok[0]; i++) {
+        assert_int_equal(run_fit(out, ok[i].args, 0), 0);
+        ri.path = out;
+        assert_int_equal(btf_material_read(&ri, &m, NULL), BTF_OK);
+        assert_int_equal(m.lobes, ok[i].lobes);
+        if (ok[i].diffuse)
+            assert_non_null(strstr(m.settings, ok[i].diffuse));
+        else
+            assert_null(strstr(m.settings, "diffuse="));
+        btf_material_free(&m);
+    }
+    static const struct {
+        const char *args, *message;
+    } refused[] = {
+        {"--diffuse --lobes 2", "--diffuse: goes with one lobe, not --lobes 2"},
+        {"--diffuse --lobe-shape per-channel", "--diffuse: needs --lobe-shape shared"},
+        {"--diffuse --model ptm", "--diffuse: a Lafortune option"},
+        {"--no-diffuse --diffuse-exponent 3", "--no-diffuse and --diffuse-exponent contradict"},
+    };
+    char *bad = btf_test_path(root, "bad_diffuse.exr");
+    for (size_t i = 0; i < sizeof refused / sizeof refused[0]; i++) {
+        assert_int_equal(run_fit(bad, refused[i].args, 0), 2);
+        char *err = read_text(bad, "stderr");
+        if (!strstr(err, refused[i].message))
+            fail_msg("btf fit %s: expected '%s' in: %s", refused[i].args, refused[i].message, err);
+        assert_false(exists(bad));
+        free(err);
+    }
+    free(bad);
+    free(out);
+}
+
 static int setup(void **state) {
     (void)state;
     root = btf_test_dir("cli_fit");
@@ -467,6 +525,7 @@ int main(void) {
         cmocka_unit_test(test_disk_full_at_the_end),
         cmocka_unit_test(test_disk_full_at_a_checkpoint),
         cmocka_unit_test(test_lobe_shape_option),
+        cmocka_unit_test(test_diffuse_option),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

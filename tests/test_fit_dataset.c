@@ -64,6 +64,7 @@ static btf_fit_dataset_info cli_info(const char *out, const char *ckdir, int thr
                                   .poly_degree = 4,
                                   .mapping = BTF_MAPPING_MEAN,
                                   .lobe_shape = BTF_LOBE_SHAPE_SHARED,
+                                  .diffuse = BTF_DIFFUSE_DEFAULT_EXPONENT,
                                   .precision = BTF_PRECISION_HALF,
                                   .threads = threads,
                                   .checkpoint_dir = ckdir,
@@ -154,7 +155,8 @@ static void test_same_bytes_as_the_cli(void **state) {
         assert_int_equal(s.fits, (size_t)N_VIEWS * 8 * 8);
         assert_int_equal(s.failed_stage, BTF_FIT_STAGE_NONE);
         assert_true(s.mae > 0.0 && s.rmse >= s.mae);
-        assert_non_null(strstr(s.settings, "model=laf-poly lobes=1 poly_degree=4"));
+        assert_non_null(strstr(s.settings, "model=laf-poly lobes=2 poly_degree=4"));
+        assert_non_null(strstr(s.settings, " diffuse=2"));
         assert_false(exists(ckdir)); /* removed with the material written */
         free(ckdir);
         unlink(api_out);

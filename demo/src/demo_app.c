@@ -148,14 +148,14 @@ static int make_dirs(const char *dir) {
 }
 
 /* The default material: synthetic wool, synthesised and fitted once with the
- * defaults of `btf fit` (shared lobe shape, conditional-mean remap), then read
- * from the cache. Writes the material's and the dataset's paths. The name
- * says the shape, so a cache made before shared lobes were the default is
- * not taken for it. */
+ * defaults of `btf fit` (one shared lobe plus the diffuse term,
+ * conditional-mean remap), then read from the cache. Writes the material's
+ * and the dataset's paths. The name says the model, so a cache made before
+ * the diffuse term was the default is not taken for it. */
 int demo_app_default_material(FILE *out, char *path, size_t cap, char *data, size_t data_cap) {
     char dir[4096];
     find_cache_dir(dir, sizeof dir);
-    if ((size_t)snprintf(path, cap, "%s/wool%d-shared.exr", dir, DEFAULT_MATERIAL_SIZE) >= cap ||
+    if ((size_t)snprintf(path, cap, "%s/wool%d-diffuse.exr", dir, DEFAULT_MATERIAL_SIZE) >= cap ||
         (size_t)snprintf(data, data_cap, "%s/wool%d", dir, DEFAULT_MATERIAL_SIZE) >= data_cap) {
         fprintf(stderr, "btf-demo: cache path %s too long\n", dir);
         return 1;

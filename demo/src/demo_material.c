@@ -193,6 +193,7 @@ btf_result demo_default_material(const char *dataset_dir, const char *material_p
                                .poly_degree = 4,
                                .mapping = BTF_MAPPING_MEAN,
                                .lobe_shape = BTF_LOBE_SHAPE_SHARED,
+                               .diffuse = BTF_DIFFUSE_DEFAULT_EXPONENT,
                                .precision = BTF_PRECISION_HALF,
                                .threads = threads,
                                .checkpoint_dir = ckdir,

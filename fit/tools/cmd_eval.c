@@ -38,7 +38,8 @@ static const char *const usage =
     "                  at the exact light, the remap of the enclosing fitted lights\n"
     "                  blended with weights that sum to 1\n"
     "  --json          one JSON object on stdout (mae, rmse, psnr with r, g, b, mean;\n"
-    "                  colour; baseline (laf 1-lobe) and baselines with the same\n"
+    "                  colour; baseline (laf 1-lobe; a diffuse material's lobe and\n"
+    "                  term, \"diffuse\": E) and baselines with the same\n"
     "                  fields; views)\n"
     "  --csv FILE      per view and channel rows\n"
     "  --images DIR    original | 1-lobe | model strips (PNG) for a few lights of the\n"
@@ -592,11 +593,11 @@ static btf_result linear_baseline(const view_job *j, view_models *vm, int slot, 
 }
 
 /* The baselines, fitted on the same lights; the model itself where it is
- * one (a one-lobe laf or laf-poly material already holds the lobe: it is
- * scored without its remap). */
+ * one (a one-lobe laf or laf-poly material already holds the lobe, a
+ * diffuse one its lobe and term: it is scored without its remap). */
 static btf_result fit_baselines(const view_job *j, view_models *vm, btf_error *err) {
     const btf_material *own = vm->score[SLOT_MODEL];
-    if (own->lobes == 1 &&
+    if ((own->lobes == 1 || fitted_diffuse(j->m) > 0.0) &&
         (own->model == BTF_MODEL_LAFORTUNE_POLY || own->model == BTF_MODEL_LAFORTUNE)) {
         vm->lobe_only = *own;
         vm->lobe_only.model = BTF_MODEL_LAFORTUNE;
@@ -949,8 +950,14 @@ static int write_plot(const eval_report *rp, int view, const double *curve,
     char mat[256], ds[256], model[64];
     plot_name(o->material, mat, sizeof mat);
     plot_name(o->dataset, ds, sizeof ds);
-    snprintf(model, sizeof model, "%s, %d %s", rp->names[SLOT_MODEL], m->lobes,
-             m->lobes == 1 ? "lobe" : "lobes");
+    bool diffuse = fitted_diffuse(m) > 0.0;
+    if (diffuse)
+        snprintf(model, sizeof model, "%s, 1 lobe + diffuse term", rp->names[SLOT_MODEL]);
+    else
+        snprintf(model, sizeof model, "%s, %d %s", rp->names[SLOT_MODEL], m->lobes,
+                 m->lobes == 1 ? "lobe" : "lobes");
+    /* the baseline: the material's own lobe (and term) without its remap */
+    const char *base = diffuse ? "1-lobe+diffuse" : "1-lobe";
     int v0 = rp->vr[0].view, v1 = rp->vr[rp->n_vr - 1].view;
     r = btf_cli_plot_finish(
         &plot, "pngcairo size 1100,900 font ',10'", err,
@@ -960,7 +967,7 @@ static int write_plot(const eval_report *rp, int view, const double *curve,
         "set format y '%%.4g'\n"
         "set xrange [%g:%g]\n"
         "%s"
-        "set title \"Fig. 6: MAE per view and channel, %s (solid) against the one-lobe "
+        "set title \"Fig. 6: MAE per view and channel, %s (solid) against the %s "
         "Lafortune (dashed)\" noenhanced\n"
         "set xlabel 'view'\n"
         "set ylabel 'MAE'\n"
@@ -971,11 +978,11 @@ static int write_plot(const eval_report *rp, int view, const double *curve,
         "     data index 0 using 1:4 with linespoints lw 2 pt 7 ps 0.6 lc rgb '#0055cc' "
         "title 'model B', \\\n"
         "     data index 0 using 1:5 with linespoints lw 1 dt 2 pt 6 ps 0.6 lc rgb '#cc3311' "
-        "title '1-lobe R', \\\n"
+        "title '%s R', \\\n"
         "     data index 0 using 1:6 with linespoints lw 1 dt 2 pt 6 ps 0.6 lc rgb '#009944' "
-        "title '1-lobe G', \\\n"
+        "title '%s G', \\\n"
         "     data index 0 using 1:7 with linespoints lw 1 dt 2 pt 6 ps 0.6 lc rgb '#0055cc' "
-        "title '1-lobe B'\n"
+        "title '%s B'\n"
         "set title \"Fig. 3: reflectance averaged over texels and RGB, view %d (theta %.1f, "
         "phi %.1f)%s\" noenhanced\n"
         "set xrange [%g:%g]\n"
@@ -984,12 +991,13 @@ static int write_plot(const eval_report *rp, int view, const double *curve,
         "set ylabel 'mean value'\n"
         "plot data index 1 using 1:2 with points pt 7 ps 0.7 lc rgb 'black' title 'measured', "
         "\\\n"
-        "     data index 1 using 1:3 with lines lw 2 dt 2 lc rgb '#ee7733' title '1-lobe', \\\n"
+        "     data index 1 using 1:3 with lines lw 2 dt 2 lc rgb '#ee7733' title '%s', \\\n"
         "     data index 1 using 1:4 with lines lw 2 lc rgb '#0077bb' title \"%s\"\n"
         "unset multiplot\n",
         mat, ds, o->holdout ? " (held-out lights)" : "", v0 - 0.5, v1 + 0.5,
-        v1 - v0 < 20 ? "set xtics 1\n" : "", model, view, pv ? pv->theta : 0.0, pv ? pv->phi : 0.0,
-        o->holdout ? ", held-out lights" : "", first_light - 0.5, last_light + 0.5, model);
+        v1 - v0 < 20 ? "set xtics 1\n" : "", model, diffuse ? "one-lobe + diffuse" : "one-lobe",
+        base, base, base, view, pv ? pv->theta : 0.0, pv ? pv->phi : 0.0,
+        o->holdout ? ", held-out lights" : "", first_light - 0.5, last_light + 0.5, base, model);
     if (r != BTF_OK)
         return btf_cli_runtime_error("eval", r, err);
     return BTF_EXIT_OK;
@@ -1006,7 +1014,12 @@ static void print_json(const eval_report *rp) {
     btf_cli_json_string(stdout, o->dataset);
     printf(",\"model\":\"%s\",\"holdout\":%d,", btf_model_name(rp->m->model), o->holdout);
     json_metrics(stdout, &ms[SLOT_MODEL], &colour[SLOT_MODEL]);
-    printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,");
+    /* the diffuse term: a diffuse material's baseline is its own lobe and term */
+    double diffuse = fitted_diffuse(rp->m);
+    char diffuse_json[48] = "";
+    if (diffuse > 0.0)
+        snprintf(diffuse_json, sizeof diffuse_json, "\"diffuse\":%g,", diffuse);
+    printf(",\"baseline\":{\"model\":\"laf\",\"lobes\":1,%s", diffuse_json);
     json_metrics(stdout, &ms[SLOT_LAF], &colour[SLOT_LAF]);
     printf("},\"baselines\":[");
     static const char *const base_json[N_SLOTS] = {"", "{\"model\":\"laf\",\"lobes\":1,",
@@ -1014,7 +1027,7 @@ static void print_json(const eval_report *rp) {
     for (int s = SLOT_LAF; s < N_SLOTS; s++) {
         if (rp->absent[s])
             continue; /* too few lights to fit it */
-        printf("%s%s", s > SLOT_LAF ? "," : "", base_json[s]);
+        printf("%s%s%s", s > SLOT_LAF ? "," : "", base_json[s], s == SLOT_LAF ? diffuse_json : "");
         json_metrics(stdout, &ms[s], &colour[s]);
         putchar('}');
     }
@@ -1226,7 +1239,9 @@ int btf_cmd_eval(int argc, char **argv) {
             acc_merge(&all[s], &vr[i].acc[s]);
         ms[s] = metrics_of(&all[s]);
     }
-    const char *names[N_SLOTS] = {btf_model_name(m.model), "laf 1-lobe", "ptm", "hsh"};
+    const char *names[N_SLOTS] = {btf_model_name(m.model),
+                                  fitted_diffuse(&m) > 0.0 ? "laf+diff" : "laf 1-lobe", "ptm",
+                                  "hsh"};
     eval_report report = {.o = &o,
                           .m = &m,
                           .vr = vr,

@@ -26,8 +26,11 @@ static const char *const usage =
     "  --model M              laf | laf-poly (default) | ptm | hsh\n"
     "  --lobes K              Lafortune lobes, 1..4 (default 1)\n"
     "  --diffuse              one shared lobe plus a diffuse term k max(z, 0)^2 per\n"
-    "                         channel (stored as 2 lobes); shared shape, 1 lobe\n"
-    "  --diffuse-exponent E   the same with the term's exponent E, (0, 500]\n"
+    "                         channel (stored as 2 lobes): the default with one\n"
+    "                         shared lobe of laf or laf-poly\n"
+    "  --diffuse-exponent E   the term's exponent E, (0, 500] (default 2)\n"
+    "  --no-diffuse           the lobe alone (the paper's model; --lobes other than 1,\n"
+    "                         --lobe-shape per-channel, ptm and hsh have no term)\n"
     "  --poly-degree D        remap degree, 0..8 (default 4)\n"
     "  --mapping M            mean (default) | histogram\n"
     "  --lobe-shape S         shared (default: one lobe direction and exponent for\n"
@@ -114,7 +117,8 @@ typedef struct fit_options {
     btf_lobe_shape lobe_shape;
     btf_precision precision;
     const char *views;
-    double diffuse; /* the diffuse term's exponent, 0: none */
+    double diffuse;                 /* the diffuse term's exponent, 0: none */
+    bool diffuse_asked, no_diffuse; /* --diffuse or --diffuse-exponent; --no-diffuse */
     bool quiet, json, resume, skip_missing, below_horizon;
 } fit_options;
 
@@ -140,6 +144,36 @@ static int parse_choices(const char *cmd, const char *model, const char *mapping
     return BTF_EXIT_OK;
 }
 
+/* The diffuse term is the default where it applies (one shared lobe of laf
+ * or laf-poly; issue 13, docs/model.md): asked for explicitly it is refused
+ * where it does not apply, left implicit it is just not used there. */
+static int resolve_diffuse(const char *cmd, fit_options *o) {
+    bool applies = (o->model == BTF_MODEL_LAFORTUNE || o->model == BTF_MODEL_LAFORTUNE_POLY) &&
+                   o->lobes == 1 && o->lobe_shape == BTF_LOBE_SHAPE_SHARED;
+    if (o->no_diffuse) {
+        if (o->diffuse_asked)
+            return btf_cli_usage_error(cmd, "--no-diffuse and --diffuse%s contradict",
+                                       o->diffuse > 0.0 ? "-exponent" : "");
+        o->diffuse = 0.0;
+        return BTF_EXIT_OK;
+    }
+    if (o->diffuse_asked) {
+        if (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH)
+            return btf_cli_usage_error(cmd,
+                                       "--diffuse: a Lafortune option (--model laf or laf-poly)");
+        if (o->lobes != 1)
+            return btf_cli_usage_error(cmd, "--diffuse: goes with one lobe, not --lobes %d",
+                                       o->lobes);
+        if (o->lobe_shape != BTF_LOBE_SHAPE_SHARED)
+            return btf_cli_usage_error(cmd, "--diffuse: needs --lobe-shape shared");
+    }
+    if (applies && !(o->diffuse > 0.0))
+        o->diffuse = BTF_DIFFUSE_DEFAULT_EXPONENT;
+    if (!applies)
+        o->diffuse = 0.0;
+    return BTF_EXIT_OK;
+}
+
 static int parse_args(int argc, char **argv, fit_options *o) {
     *o = (fit_options){.model = BTF_MODEL_LAFORTUNE_POLY,
                        .lobes = 1,
@@ -162,8 +196,9 @@ static int parse_args(int argc, char **argv, fit_options *o) {
         if (!strcmp(a, "--no-resume")) {
             o->resume = false;
         } else if (!strcmp(a, "--diffuse")) {
-            if (!(o->diffuse > 0.0))
-                o->diffuse = BTF_DIFFUSE_DEFAULT_EXPONENT;
+            o->diffuse_asked = true;
+        } else if (!strcmp(a, "--no-diffuse")) {
+            o->no_diffuse = true;
         } else if (!strcmp(a, "--allow-below-horizon")) {
             o->below_horizon = true;
         } else if (!strcmp(a, "--skip-missing-lights")) {
@@ -188,6 +223,8 @@ static int parse_args(int argc, char **argv, fit_options *o) {
                    btf_cli_int_option(argc, argv, &i, "--codebook", 1, 65536, &o->codebook, &rc)) {
             if (rc != BTF_EXIT_OK)
                 return rc;
+            if (!strncmp(a, "--diffuse-exponent", strlen("--diffuse-exponent")))
+                o->diffuse_asked = true;
             if ((rc = parse_choices(cmd, model, mapping, shape, precision, o)) != BTF_EXIT_OK)
                 return rc;
         } else if ((rc = btf_cli_positional(cmd, a, positional, 1)) != BTF_EXIT_OK) {
@@ -198,12 +235,9 @@ static int parse_args(int argc, char **argv, fit_options *o) {
         return btf_cli_usage_error(cmd, "missing DATASET");
     if (!o->out)
         return btf_cli_usage_error(cmd, "missing -o MATERIAL.exr");
-    if (o->diffuse > 0.0 && (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH))
-        return btf_cli_usage_error(cmd, "--diffuse: a Lafortune option (--model laf or laf-poly)");
-    if (o->diffuse > 0.0 && o->lobes != 1)
-        return btf_cli_usage_error(cmd, "--diffuse: goes with one lobe, not --lobes %d", o->lobes);
-    if (o->diffuse > 0.0 && o->lobe_shape != BTF_LOBE_SHAPE_SHARED)
-        return btf_cli_usage_error(cmd, "--diffuse: needs --lobe-shape shared");
+    int rc = resolve_diffuse(cmd, o);
+    if (rc != BTF_EXIT_OK)
+        return rc;
     if (o->model != BTF_MODEL_LAFORTUNE_POLY)
         o->poly_degree = 0;
     if (o->model == BTF_MODEL_PTM || o->model == BTF_MODEL_HSH)

@@ -60,7 +60,9 @@ typedef struct btf_fit_dataset_info {
     /* > 0: one lobe plus a diffuse term of this exponent per channel
      * (btf_fit_view_info.diffuse), the material stores 2 lobes and
      * "diffuse=E" in its settings; needs a Lafortune model, the shared shape
-     * and lobes 0 or 1. 0: none */
+     * and lobes 0 or 1. 0: none. `btf fit`'s default is
+     * BTF_DIFFUSE_DEFAULT_EXPONENT wherever it applies (`--no-diffuse`: 0);
+     * a zeroed info keeps the lobe alone, as before the term existed. */
     double diffuse;
     int poly_degree;           /* LAFORTUNE_POLY: 0..BTF_REMAP_MAX_DEGREE; else ignored */
     btf_mapping_kind mapping;  /* LAFORTUNE_POLY */
