@@ -54,9 +54,24 @@ static const char *const usage =
     "  btf bench wool64 --view 40 --json > bench.json\n";
 
 /* METHOD_SHARED: the batched fitter of the shared lobe shape, one joint fit
- * per texel over its three channels (fits t * 3 + c, c < 3) */
-enum { METHOD_BATCH, METHOD_SCALAR, METHOD_CMINPACK, METHOD_PIPELINE, METHOD_SHARED };
-static const char *const method_names[] = {"batch", "scalar", "cminpack", "fit_view", "shared"};
+ * per texel over its three channels (fits t * 3 + c, c < 3); METHOD_DIFFUSE
+ * the same with the diffuse term of `btf fit --diffuse` (10 parameters a
+ * fit: the lobe and the term as a second lobe) */
+enum {
+    METHOD_BATCH,
+    METHOD_SCALAR,
+    METHOD_CMINPACK,
+    METHOD_PIPELINE,
+    METHOD_SHARED,
+    METHOD_DIFFUSE
+};
+static const char *const method_names[] = {"batch",    "scalar", "cminpack",
+                                           "fit_view", "shared", "diffuse"};
+
+/* Parameters a fit in a row's buffer. */
+static int method_params(int method) {
+    return method == METHOD_DIFFUSE ? 2 * BTF_LAFORTUNE_PARAMS : BTF_LAFORTUNE_PARAMS;
+}
 
 typedef struct bench_case {
     char name[32];
@@ -70,7 +85,8 @@ typedef struct bench_case {
     double *chi2_cm; /* per fit: cminpack's residual at the default settings */
     double cm_fits_per_s, cm_median_rms;
     double def_fits, def_cpu, def_median_ratio, def_worse;
-    double shared_texels_per_s; /* the shared-shape batched fitter, 1 thread */
+    double shared_texels_per_s;  /* the shared-shape batched fitter, 1 thread */
+    double diffuse_texels_per_s; /* the same with the diffuse term (--diffuse) */
 } bench_case;
 
 typedef struct bench_row {
@@ -98,12 +114,20 @@ static double thread_cpu_s(void) {
 /* ---- residuals, evaluated alike for every method: in double from the
  * float parameters as stored ---- */
 
-static double fit_chi2(const float *p, const float *y, const btf_direction *dirs, int n,
+/* One lobe (rho, dx, dy, dz, n) at direction u. */
+static double lobe_value(const float *p, const btf_direction *u) {
+    double c = (double)p[1] * u->x + (double)p[2] * u->y + (double)p[3] * u->z;
+    return c > 0.0 && p[0] != 0.0f ? p[0] * exp(p[4] * log(c)) : 0.0;
+}
+
+/* lobes: 1, or 2 (the diffuse row's lobe and term) */
+static double fit_chi2(const float *p, int lobes, const float *y, const btf_direction *dirs, int n,
                        double *abs_sum) {
     double chi2 = 0.0, ae = 0.0;
     for (int i = 0; i < n; i++) {
-        double c = (double)p[1] * dirs[i].x + (double)p[2] * dirs[i].y + (double)p[3] * dirs[i].z;
-        double m = c > 0.0 && p[0] != 0.0f ? p[0] * exp(p[4] * log(c)) : 0.0;
+        double m = lobe_value(p, &dirs[i]);
+        if (lobes == 2)
+            m += lobe_value(p + BTF_LAFORTUNE_PARAMS, &dirs[i]);
         double r = y[i] - m;
         chi2 += r * r;
         ae += fabs(r);
@@ -176,12 +200,14 @@ static void score_end(score_acc *a, const bench_case *bc, bench_row *row) {
     free(a->rms);
 }
 
-static void score(const bench_case *bc, const float *params, bench_row *row) {
+static void score(const bench_case *bc, const float *params, int ps, bench_row *row) {
     const int n = bc->n_dirs;
     score_acc a;
     score_begin(&a, bc);
     for (size_t f = 0; f < bc->fits; f++)
-        score_add(&a, bc, f, fit_chi2(params + f * 5, bc->y + f * (size_t)n, bc->dirs, n, &a.ae));
+        score_add(&a, bc, f,
+                  fit_chi2(params + f * (size_t)ps, ps / BTF_LAFORTUNE_PARAMS,
+                           bc->y + f * (size_t)n, bc->dirs, n, &a.ae));
     score_end(&a, bc, row);
 }
 
@@ -327,13 +353,15 @@ static void *lm_thread(void *arg) {
             return NULL;
         }
     }
-    if (t->method == METHOD_SHARED) {
+    if (t->method == METHOD_SHARED || t->method == METHOD_DIFFUSE) {
         btf_lafortune_batch *b = NULL;
-        btf_lafortune_batch_info bi = {.dirs = bc->dirs,
-                                       .n_dirs = n,
-                                       .settings = &t->s,
-                                       .isa = t->isa,
-                                       .shape = BTF_LOBE_SHAPE_SHARED};
+        btf_lafortune_batch_info bi = {
+            .dirs = bc->dirs,
+            .n_dirs = n,
+            .settings = &t->s,
+            .isa = t->isa,
+            .shape = BTF_LOBE_SHAPE_SHARED,
+            .diffuse = t->method == METHOD_DIFFUSE ? BTF_DIFFUSE_DEFAULT_EXPONENT : 0.0};
         t->r = btf_lafortune_batch_create(&bi, &b, &t->err);
         if (t->r == BTF_OK) {
             double c0 = thread_cpu_s();
@@ -384,9 +412,11 @@ static void *lm_thread(void *arg) {
         free(w.fjac);
         free(w.wa4);
     }
+    const int ps = method_params(t->method);
     if (fits && t->r == BTF_OK)
         for (size_t i = 0; i < count; i++) {
-            memcpy(t->params + (t->f0 + i) * 5, fits[i].params, 5 * sizeof(float));
+            memcpy(t->params + (t->f0 + i) * (size_t)ps, fits[i].params,
+                   (size_t)ps * sizeof(float));
             t->its[t->f0 + i] = fits[i].iterations;
         }
     free(fits);
@@ -395,14 +425,14 @@ static void *lm_thread(void *arg) {
 
 /* Where thread k of `threads` starts; a shared fit takes whole texels. */
 static size_t split_at(size_t fits, int k, int threads, int method) {
-    if (method != METHOD_SHARED)
+    if (method != METHOD_SHARED && method != METHOD_DIFFUSE)
         return fits * (size_t)k / (size_t)threads;
     return fits / 3 * (size_t)k / (size_t)threads * 3;
 }
 
 static btf_result run_lm(bench_case *bc, int method, btf_lafortune_isa isa,
                          const btf_lm_settings *s, int threads, bench_row *row, btf_error *err) {
-    float *params = malloc(bc->fits * 5 * sizeof(float));
+    float *params = malloc(bc->fits * (size_t)method_params(method) * sizeof(float));
     int *its = calloc(bc->fits, sizeof(int));
     lm_task tasks[2];
     if (!params || !its || threads > 2) {
@@ -448,10 +478,13 @@ static btf_result run_lm(bench_case *bc, int method, btf_lafortune_isa isa,
         memcpy(row->case_name, bc->name, sizeof row->case_name);
         snprintf(row->method, sizeof row->method, "%s", method_names[method]);
         snprintf(row->isa, sizeof row->isa, "%s",
-                 method == METHOD_BATCH || method == METHOD_SHARED ? btf_lafortune_isa_name(isa)
-                                                                   : "scalar");
+                 method == METHOD_BATCH || method == METHOD_SHARED || method == METHOD_DIFFUSE
+                     ? btf_lafortune_isa_name(isa)
+                     : "scalar");
         snprintf(row->precision, sizeof row->precision, "%s",
-                 method == METHOD_BATCH || method == METHOD_SHARED ? "float" : "double");
+                 method == METHOD_BATCH || method == METHOD_SHARED || method == METHOD_DIFFUSE
+                     ? "float"
+                     : "double");
         snprintf(row->mapping, sizeof row->mapping, "-");
         snprintf(row->params, sizeof row->params, "float");
         row->max_iter = rs.max_iterations;
@@ -475,7 +508,7 @@ static btf_result run_lm(bench_case *bc, int method, btf_lafortune_isa isa,
             double *rms = malloc(bc->fits * sizeof(double));
             if (bc->chi2_cm && rms) {
                 for (size_t f = 0; f < bc->fits; f++) {
-                    bc->chi2_cm[f] = fit_chi2(params + f * 5, bc->y + f * (size_t)bc->n_dirs,
+                    bc->chi2_cm[f] = fit_chi2(params + f * 5, 1, bc->y + f * (size_t)bc->n_dirs,
                                               bc->dirs, bc->n_dirs, NULL);
                     rms[f] = sqrt(bc->chi2_cm[f] / bc->n_dirs);
                 }
@@ -484,7 +517,7 @@ static btf_result run_lm(bench_case *bc, int method, btf_lafortune_isa isa,
             }
             free(rms);
         }
-        score(bc, params, row);
+        score(bc, params, method_params(method), row);
     }
     free(params);
     free(its);
@@ -1030,6 +1063,13 @@ static btf_result sweep_case(bench_case *bc, const bench_opts *o, row_list *rows
     if (r != BTF_OK)
         return r;
     bc->shared_texels_per_s = row->fits_per_s_core / 3.0;
+    /* the same with the diffuse term, the fit of `btf fit --diffuse` */
+    if (!(row = row_add(rows)))
+        return btf_cli_fail(err, BTF_ERROR_OUT_OF_MEMORY, "bench: out of memory");
+    r = run_lm_best(bc, METHOD_DIFFUSE, best, &def, 1, reps, row, err);
+    if (r != BTF_OK)
+        return r;
+    bc->diffuse_texels_per_s = row->fits_per_s_core / 3.0;
 
     static const int iters_full[] = {100, 20, 10, 5}, iters_quick[] = {100, 5};
     static const double tols_full[][2] = {{1e-6, 1e-5}, {1e-4, 1e-3}, {1e-2, 1e-1}};
@@ -1196,10 +1236,12 @@ static void print_json(const bench_opts *o, const char *model, const char *flags
                 "\"cminpack_fits_per_s_per_core\":%.1f,\"speedup_vs_cminpack\":%.3f,"
                 "\"median_residual_ratio_vs_cminpack\":%.6f,"
                 "\"worse_than_cminpack_share\":%.6g,\"thread_scaling_2_vs_1\":%.3f,"
-                "\"shared_texels_per_s_per_core\":%.1f}",
+                "\"shared_texels_per_s_per_core\":%.1f,"
+                "\"diffuse_texels_per_s_per_core\":%.1f}",
                 c ? "," : "", bc->name, bc->fits, f, bc->cm_fits_per_s,
                 bc->cm_fits_per_s > 0 ? f / bc->cm_fits_per_s : 0, bc->def_median_ratio,
-                bc->def_worse, scaling[c], finite_or(bc->shared_texels_per_s, 0));
+                bc->def_worse, scaling[c], finite_or(bc->shared_texels_per_s, 0),
+                finite_or(bc->diffuse_texels_per_s, 0));
     }
     fprintf(out, "},\"settings\":[");
     for (int i = 0; i < rows->n; i++) {
@@ -1253,6 +1295,9 @@ static void print_table(const bench_opts *o, const bench_case *cases, int n_case
         printf("  %-8s shared lobe shape %.0f texels/s/core (one joint fit of 3 channels): "
                "%.2fx the per-channel fits/s / 3\n",
                bc->name, bc->shared_texels_per_s, f > 0 ? bc->shared_texels_per_s / (f / 3) : 0);
+        printf("  %-8s lobe + diffuse term %.0f texels/s/core (btf fit --diffuse): "
+               "%.2fx the per-channel fits/s / 3\n",
+               bc->name, bc->diffuse_texels_per_s, f > 0 ? bc->diffuse_texels_per_s / (f / 3) : 0);
     }
     printf("  overall  %.0f fits/s/core, %.1fx cminpack\n", sm->fps, sm->speedup);
     if (o->csv)

@@ -168,6 +168,11 @@ typedef struct btf_lafortune_batch_info {
     const btf_allocator *allocator;
     /* BTF_LOBE_SHAPE_SHARED: one joint fit of a texel's three channels */
     btf_lobe_shape shape;
+    /* > 0 (shared shape only): one lobe plus the diffuse term
+     * k_c max(u_z, 0)^diffuse per channel, the fit of `btf fit --diffuse`
+     * (btf_fit_view_info.diffuse; at most 500): each out[3 * i + c] then has
+     * 2 lobes, the second (k_c, 0, 0, 1, diffuse). 0: the lobe alone. */
+    double diffuse;
 } btf_lafortune_batch_info;
 
 /* Fails with BTF_ERROR_INVALID_ARGUMENT on fewer than 4 directions or a

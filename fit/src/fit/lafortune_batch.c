@@ -2,6 +2,8 @@
  * of lm_batch.h under their public names. */
 #include "fit/lm_batch.h"
 
+#include "core/internal.h"
+
 _Static_assert((int)BTF_LAFORTUNE_ISA_AUTO == (int)BTF__LMB_ISA_AUTO &&
                    (int)BTF_LAFORTUNE_ISA_GENERIC == (int)BTF__LMB_ISA_GENERIC &&
                    (int)BTF_LAFORTUNE_ISA_AVX2 == (int)BTF__LMB_ISA_AVX2 &&
@@ -20,8 +22,23 @@ btf_result btf_lafortune_batch_create(const btf_lafortune_batch_info *info,
                                       btf_lafortune_batch **out, btf_error *err) {
     if (!info)
         return btf__lm_batch_create(NULL, 0, NULL, BTF__LMB_ISA_AUTO, NULL, out, err);
-    return btf__lm_batch_create_shape(info->dirs, info->n_dirs, info->settings, info->shape,
-                                      (btf__lmb_isa)info->isa, info->allocator, out, err);
+    if (!(info->diffuse >= 0.0 && info->diffuse <= 500.0))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "batch fitter: diffuse exponent %g outside [0, 500] (0: none)",
+                         info->diffuse);
+    if (info->diffuse > 0.0 && info->shape != BTF_LOBE_SHAPE_SHARED)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "batch fitter: the diffuse term needs the shared lobe shape");
+    btf_result r = btf__lm_batch_create_shape(info->dirs, info->n_dirs, info->settings, info->shape,
+                                              (btf__lmb_isa)info->isa, info->allocator, out, err);
+    if (r == BTF_OK && info->diffuse > 0.0) {
+        r = btf__lm_batch_set_diffuse(*out, info->diffuse, err);
+        if (r != BTF_OK) {
+            btf__lm_batch_destroy(*out);
+            *out = NULL;
+        }
+    }
+    return r;
 }
 
 void btf_lafortune_batch_destroy(btf_lafortune_batch *batch) {
