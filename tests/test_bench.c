@@ -61,6 +61,12 @@ static void test_bench_json(void **state) {
     assert_true(count_of(settings, "\"case\":\"wool\"") >= 8);
     assert_true(count_of(settings, "\"case\":\"grazing\"") >= 5);
     assert_true(count_of(settings, "\"method\":\"cminpack\"") >= 2);
+    /* the shared lobe shape and the lobe + diffuse term of btf fit --diffuse: a row
+     * per case, and its texels per second in the case's figures */
+    assert_int_equal(count_of(settings, "\"method\":\"shared\""), 2);
+    assert_int_equal(count_of(settings, "\"method\":\"diffuse\""), 2);
+    assert_int_equal(count_of(json, "\"diffuse_texels_per_s_per_core\":"), 2);
+    assert_true(json_number(json, "diffuse_texels_per_s_per_core") > 0.0);
     assert_non_null(strstr(settings, "\"method\":\"fit_view\""));
     assert_non_null(strstr(settings, "\"params\":\"half\""));
     assert_null(strstr(settings, "nan"));

@@ -662,6 +662,63 @@ static void test_diffuse_recovers(void **state) {
     btf_sampling_free(&s);
 }
 
+/* The public face: btf_lafortune_batch_info.diffuse gives the same fits as
+ * btf__lm_batch_set_diffuse, bit for bit; 0 the lobe alone; a per-channel
+ * shape or an exponent outside [0, 500] is refused, naming the term. */
+static void test_diffuse_public_api(void **state) {
+    (void)state;
+    btf_sampling s;
+    assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &s, NULL), BTF_OK);
+    const size_t n = 40, nl = (size_t)s.count;
+    float *truth = malloc(n * 3 * 10 * sizeof(float));
+    assert_non_null(truth);
+    float *y = make_diffuse_fits(&s, n, 0, 777, truth);
+    btf_lafortune_fit *o = calloc(3 * n, sizeof *o), *ref = calloc(3 * n, sizeof *ref);
+    assert_non_null(o);
+    assert_non_null(ref);
+    btf__lm_batch *bf = diffuse_batch(&s, BTF__LMB_ISA_AUTO);
+    assert_non_null(bf);
+    assert_int_equal(btf__lm_batch_fit(bf, y, 3 * nl, n, ref, NULL), BTF_OK);
+    btf__lm_batch_destroy(bf);
+    btf_lafortune_batch_info bi = {
+        .dirs = s.dirs, .n_dirs = s.count, .shape = BTF_LOBE_SHAPE_SHARED, .diffuse = DIFF_E};
+    btf_lafortune_batch *b = NULL;
+    btf_error err = {0};
+    assert_int_equal(btf_lafortune_batch_create(&bi, &b, &err), BTF_OK);
+    assert_int_equal(btf_lafortune_batch_fit(b, y, 3 * nl, n, o, &err), BTF_OK);
+    btf_lafortune_batch_destroy(b);
+    for (size_t t = 0; t < 3 * n; t++) {
+        assert_int_equal(o[t].lobes, 2);
+        assert_memory_equal(o[t].params, ref[t].params, 10 * sizeof(float));
+        assert_int_equal(o[t].iterations, ref[t].iterations);
+    }
+    /* 0: the shared lobe alone */
+    bi.diffuse = 0.0;
+    assert_int_equal(btf_lafortune_batch_create(&bi, &b, &err), BTF_OK);
+    assert_int_equal(btf_lafortune_batch_fit(b, y, 3 * nl, n, o, &err), BTF_OK);
+    btf_lafortune_batch_destroy(b);
+    for (size_t t = 0; t < 3 * n; t++)
+        assert_int_equal(o[t].lobes, 1);
+    const double bad[] = {-1.0, NAN, 501.0};
+    for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+        bi.diffuse = bad[k];
+        b = (btf_lafortune_batch *)&bi; /* must be reset to NULL */
+        assert_int_equal(btf_lafortune_batch_create(&bi, &b, &err), BTF_ERROR_INVALID_ARGUMENT);
+        assert_null(b);
+        assert_non_null(strstr(err.message, "diffuse"));
+    }
+    bi.diffuse = DIFF_E;
+    bi.shape = BTF_LOBE_SHAPE_PER_CHANNEL;
+    assert_int_equal(btf_lafortune_batch_create(&bi, &b, &err), BTF_ERROR_INVALID_ARGUMENT);
+    assert_null(b);
+    assert_non_null(strstr(err.message, "diffuse"));
+    free(ref);
+    free(o);
+    free(y);
+    free(truth);
+    btf_sampling_free(&s);
+}
+
 /* The edges: zero texels (trivial, all albedos 0), constant texels, a diffuse
  * term alone (recovered with the lobe's albedos at 0 or negligible), a lobe
  * alone (k at 0 or negligible); every result finite and bounded. */
@@ -863,6 +920,7 @@ int main(void) {
         cmocka_unit_test(test_shared_shape),
         cmocka_unit_test(test_hidden_peaks_bounded),
         cmocka_unit_test(test_diffuse_recovers),
+        cmocka_unit_test(test_diffuse_public_api),
         cmocka_unit_test(test_diffuse_edges),
         cmocka_unit_test(test_diffuse_bounded),
         cmocka_unit_test(test_diffuse_fit_view),

@@ -22,6 +22,8 @@ btf_result btf_lafortune_batch_create(const btf_lafortune_batch_info *info,
                                       btf_lafortune_batch **out, btf_error *err) {
     if (!info)
         return btf__lm_batch_create(NULL, 0, NULL, BTF__LMB_ISA_AUTO, NULL, out, err);
+    if (out)
+        *out = NULL;
     if (!(info->diffuse >= 0.0 && info->diffuse <= 500.0))
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "batch fitter: diffuse exponent %g outside [0, 500] (0: none)",

@@ -32,6 +32,17 @@
 #define W           BTF__LMB_W
 #define BLOCK       1024 /* fits whose starts are computed before their LMs run */
 #define PRED_LAMBDA 1.0
+/* With the diffuse term (btf__lm_batch_set_diffuse) the LM runs with ftol and
+ * lambda_start this many times the settings'. The term and a broad lobe near
+ * the normal trade off along a flat valley that the LM descends linearly,
+ * not quadratically, so a fit spent its last trials on gains of 1e-5 and
+ * below; and a Gauss-Newton first step drove the term's albedo below 0 (the
+ * box holds it there, the trial is rejected) in 42% of the wool fits.
+ * Measured over one view each (1 thread, btf bench-like loop): trials -25%
+ * on wool 64 x 64, -26% on icon-san-michele, -36% on painted-door, for a
+ * chi-square 0.01-0.12% higher (docs/model.md). */
+#define DIFFUSE_FTOL_SCALE   100.0
+#define DIFFUSE_LAMBDA_SCALE 100.0
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];
@@ -224,6 +235,10 @@ btf_result btf__lm_batch_set_diffuse(btf__lm_batch *b, double exponent, btf_erro
         b->zb = btf__calloc(&b->allocator, (size_t)b->n_pad, sizeof(float));
         if (!b->zb)
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
+    }
+    if (!b->diffuse) {
+        b->s.ftol *= DIFFUSE_FTOL_SCALE;
+        b->s.lambda_start *= DIFFUSE_LAMBDA_SCALE;
     }
     b->diffuse = 1;
     b->dexp = exponent;
