@@ -1011,13 +1011,26 @@ static inline void score_candidates(btf__lm_batch *b, const float *ych, start_gr
             share[c][l] =
                 nc == 1 ? 1.0 : (g->yy[l] > 0.0f ? sqrt((double)g->cyy[c][l] / g->yy[l]) : 0.0);
     memset(g->cand_chi2, 0, sizeof g->cand_chi2);
+    /* the shared shape: the three channels' sums in one pass */
+    float r0f3[3][2][W], csums3[3][2][3][W];
+    if (nc == 3) {
+        for (int c = 0; c < nc; c++)
+            for (int q = 0; q < 2; q++)
+                for (int l = 0; l < W; l++)
+                    r0f3[c][q][l] = (float)(g->rho0[q][l] * share[c][l]);
+        b->k->chi2x2x3(n, ych, b->lc, (const float(*)[W])g->ne, (const float(*)[2][W])r0f3, csums3);
+    }
     for (int c = 0; c < nc; c++) {
-        float r0f[2][W], csums[2][3][W];
-        for (int q = 0; q < 2; q++)
-            for (int l = 0; l < W; l++)
-                r0f[q][l] = (float)(g->rho0[q][l] * share[c][l]);
-        b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])g->ne,
-                     (const float(*)[W])r0f, csums);
+        float r0f_1[2][W], csums_1[2][3][W];
+        float(*r0f)[W] = nc == 3 ? r0f3[c] : r0f_1;
+        float(*csums)[3][W] = nc == 3 ? csums3[c] : csums_1;
+        if (nc == 1) {
+            for (int q = 0; q < 2; q++)
+                for (int l = 0; l < W; l++)
+                    r0f[q][l] = (float)(g->rho0[q][l] * share[c][l]);
+            b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])g->ne,
+                         (const float(*)[W])r0f, csums);
+        }
         for (int l = 0; l < W; l++) {
             if (g->idx[l] < 0)
                 continue;

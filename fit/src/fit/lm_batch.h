@@ -164,6 +164,11 @@ typedef struct btf__lmb_kernels {
      * exponent, rho0) per lane */
     void (*chi2x2)(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
                    const float rho0[2][BTF__LMB_W], float sums[2][3][BTF__LMB_W]);
+    /* chi2x2 of the three channels at once (y: 3 blocks of n rows of W
+     * lanes, rho0 per channel): each candidate's lobe value is computed once
+     * for all three, the sums are those of three chi2x2 calls bit for bit */
+    void (*chi2x2x3)(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
+                     const float rho0[3][2][BTF__LMB_W], float sums[3][2][3][BTF__LMB_W]);
     /* the shared-shape pass: y holds 3 blocks (R, G, B) of n rows of W lanes;
      * lc and pick as for eval */
     void (*eval3)(int n, const float *ux, const float *uy, const float *uz, const float *y,

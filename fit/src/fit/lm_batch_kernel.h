@@ -499,5 +499,47 @@ static void kernel_chi2x2(int n, const float *y, const float *lc, const float ne
         chi2x2_part(n, y, lc, ne, rho0, sums, h);
 }
 
-const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval,   kernel_start, kernel_model, kernel_scan,
-                                           kernel_chi2x2, kernel_eval3, kernel_eval3d};
+/* chi2x2_part for the three channels: the same expressions, the lobe value
+ * of each candidate taken once for all of them. */
+static inline void chi2x2x3_part(int n, const float *y, const float *lc,
+                                 const float ne[2][BTF__LMB_W], const float rho0[3][2][BTF__LMB_W],
+                                 float sums[3][2][3][BTF__LMB_W], int h) {
+    const size_t cs = (size_t)n * BTF__LMB_W;
+    vf nv[2], rv[3][2], A[3][2], B[3][2], G[2];
+    for (int k = 0; k < 2; k++) {
+        nv[k] = vload(ne[k] + h);
+        G[k] = k_zero;
+        for (int c = 0; c < 3; c++) {
+            rv[c][k] = vload(rho0[c][k] + h);
+            A[c][k] = B[c][k] = k_zero;
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        const float *yi = y + (size_t)i * BTF__LMB_W + h;
+        for (int k = 0; k < 2; k++) {
+            vf g = vexp(nv[k] * vload(lc + ((size_t)k * (size_t)n + (size_t)i) * BTF__LMB_W + h));
+            for (int c = 0; c < 3; c++) {
+                vf r0 = vload(yi + (size_t)c * cs) - rv[c][k] * g;
+                A[c][k] = A[c][k] + r0 * r0;
+                B[c][k] = B[c][k] + r0 * g;
+            }
+            G[k] = G[k] + g * g;
+        }
+    }
+    for (int c = 0; c < 3; c++)
+        for (int k = 0; k < 2; k++) {
+            vstore(sums[c][k][0] + h, A[c][k]);
+            vstore(sums[c][k][1] + h, B[c][k]);
+            vstore(sums[c][k][2] + h, G[k]);
+        }
+}
+
+static void kernel_chi2x2x3(int n, const float *y, const float *lc, const float ne[2][BTF__LMB_W],
+                            const float rho0[3][2][BTF__LMB_W], float sums[3][2][3][BTF__LMB_W]) {
+    for (int h = 0; h < BTF__LMB_W; h += VW)
+        chi2x2x3_part(n, y, lc, ne, rho0, sums, h);
+}
+
+const btf__lmb_kernels BTF__LMB_KERNELS = {kernel_eval,  kernel_start,  kernel_model,
+                                           kernel_scan,  kernel_chi2x2, kernel_chi2x2x3,
+                                           kernel_eval3, kernel_eval3d};
