@@ -171,7 +171,9 @@ typedef struct btf_lafortune_batch_info {
     /* > 0 (shared shape only): one lobe plus the diffuse term
      * k_c max(u_z, 0)^diffuse per channel, the fit of `btf fit --diffuse`
      * (btf_fit_view_info.diffuse; at most 500): each out[3 * i + c] then has
-     * 2 lobes, the second (k_c, 0, 0, 1, diffuse). 0: the lobe alone. */
+     * 2 lobes, the second (k_c, 0, 0, 1, diffuse); its LM runs with 100
+     * times the settings' ftol and lambda_start (docs/model.md, "One lobe
+     * and a diffuse term"). 0: the lobe alone. */
     double diffuse;
 } btf_lafortune_batch_info;
 
