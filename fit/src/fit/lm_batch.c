@@ -442,8 +442,8 @@ static double box2_outcome(const double *q, double G, double H, double Z, double
  * non-linear parameter, so only g's Golub-Pereyra term appears); beta = rho T. */
 static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W], int l,
                                    const double *rho0, const double *k0, const double *rmax,
-                                   const double *yyc, double *rho_out, double *k_out, double *chi2c,
-                                   double *alpha, double *beta) {
+                                   const double *yyc, double limit, double *rho_out, double *k_out,
+                                   double *chi2c, double *alpha, double *beta) {
     const double G = sums[BTF__LMBD_G][l], H = sums[BTF__LMBD_H][l], Z = b->zz;
     double P[3], Q[3], S[9];
     static const int sidx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
@@ -458,19 +458,26 @@ static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W
         memset(beta, 0, 3 * sizeof(double));
     }
     double total = 0.0;
+    int rsc[3], ksc[3];
     for (int c = 0; c < 3; c++) {
         const int o = BTF__LMBD_CH(c);
         const double q[3] = {sums[o][l], sums[o + 1][l], sums[o + 2][l]};
-        double rho, kd;
-        int rs, ks;
-        double chi2 =
-            box2_outcome(q, G, H, Z, rho0[c], k0[c], rmax[c], yyc[c], &rho, &kd, &rs, &ks);
-        rho_out[c] = rho;
-        k_out[c] = kd;
+        double chi2 = box2_outcome(q, G, H, Z, rho0[c], k0[c], rmax[c], yyc[c], &rho_out[c],
+                                   &k_out[c], &rsc[c], &ksc[c]);
         if (chi2c)
             chi2c[c] = chi2;
         total += chi2;
-        if (!alpha || rho == 0.0)
+    }
+    total = isfinite(total) ? total : HUGE_VAL;
+    /* the normal matrix only for a pass whose chi2 is below limit: that of a
+     * trial the LM rejects would be dropped */
+    if (!alpha || !(total < limit))
+        return total;
+    for (int c = 0; c < 3; c++) {
+        const int o = BTF__LMBD_CH(c);
+        const double rho = rho_out[c], kd = k_out[c];
+        const int rs = rsc[c], ks = ksc[c];
+        if (rho == 0.0)
             continue;
         double T[3];
         const double dr = rho - rho0[c], dk = kd - k0[c], rr = rho * rho;
@@ -500,7 +507,7 @@ static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W
                     alpha[qq * 3 + k] += v;
             }
     }
-    return isfinite(total) ? total : HUGE_VAL;
+    return total;
 }
 
 /* (alpha + lambda diag(alpha)) delta = beta by a 3x3 LDL^T factorisation, the
@@ -661,8 +668,8 @@ static int judge_trial(const btf__lm_batch *b, fit_state *f, const float (*sums)
                        btf_lm_stop *stop) {
     double rho[3], kd[3] = {0, 0, 0}, chi2c[3], alpha[9], beta[3];
     double chi2 = b->diffuse
-                      ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, rho, kd,
-                                             chi2c, alpha, beta)
+                      ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, f->chi2,
+                                             rho, kd, chi2c, alpha, beta)
                       : lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha, beta);
     if (chi2 < f->chi2) {
         memcpy(f->kd, kd, sizeof kd);
@@ -1082,11 +1089,11 @@ static inline void first_normal_matrix(btf__lm_batch *b, float *ych, start_group
             continue;
         fit_state *f = &b->st[g->idx[l]];
         double rho[3], kd[3] = {0, 0, 0};
-        double chi2 =
-            b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho, f->kd, f->rmax,
-                                              f->yyc, rho, kd, f->chi2c, f->alpha, f->beta)
-                       : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
-                                      f->chi2c, f->alpha, f->beta);
+        double chi2 = b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho,
+                                                        f->kd, f->rmax, f->yyc, HUGE_VAL, rho, kd,
+                                                        f->chi2c, f->alpha, f->beta)
+                                 : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax,
+                                                f->yyc, rho, f->chi2c, f->alpha, f->beta);
         memcpy(f->rho, rho, sizeof rho);
         memcpy(f->kd, kd, sizeof kd);
         f->chi2 = chi2;
