@@ -32,6 +32,17 @@
 #define W           BTF__LMB_W
 #define BLOCK       1024 /* fits whose starts are computed before their LMs run */
 #define PRED_LAMBDA 1.0
+/* With the diffuse term (btf__lm_batch_set_diffuse) the LM runs with ftol and
+ * lambda_start this many times the settings'. The term and a broad lobe near
+ * the normal trade off along a flat valley that the LM descends linearly,
+ * not quadratically, so a fit spent its last trials on gains of 1e-5 and
+ * below; and a Gauss-Newton first step drove the term's albedo below 0 (the
+ * box holds it there, the trial is rejected) in 42% of the wool fits.
+ * Measured over one view each (1 thread, btf bench-like loop): trials -25%
+ * on wool 64 x 64, -26% on icon-san-michele, -36% on painted-door, for a
+ * chi-square 0.01-0.12% higher (docs/model.md). */
+#define DIFFUSE_FTOL_SCALE   100.0
+#define DIFFUSE_LAMBDA_SCALE 100.0
 
 typedef struct fit_state {
     double d[3], e1[3], e2[3];
@@ -224,6 +235,10 @@ btf_result btf__lm_batch_set_diffuse(btf__lm_batch *b, double exponent, btf_erro
         b->zb = btf__calloc(&b->allocator, (size_t)b->n_pad, sizeof(float));
         if (!b->zb)
             return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "batch fitter: out of memory");
+    }
+    if (!b->diffuse) {
+        b->s.ftol *= DIFFUSE_FTOL_SCALE;
+        b->s.lambda_start *= DIFFUSE_LAMBDA_SCALE;
     }
     b->diffuse = 1;
     b->dexp = exponent;
@@ -427,8 +442,8 @@ static double box2_outcome(const double *q, double G, double H, double Z, double
  * non-linear parameter, so only g's Golub-Pereyra term appears); beta = rho T. */
 static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W], int l,
                                    const double *rho0, const double *k0, const double *rmax,
-                                   const double *yyc, double *rho_out, double *k_out, double *chi2c,
-                                   double *alpha, double *beta) {
+                                   const double *yyc, double limit, double *rho_out, double *k_out,
+                                   double *chi2c, double *alpha, double *beta) {
     const double G = sums[BTF__LMBD_G][l], H = sums[BTF__LMBD_H][l], Z = b->zz;
     double P[3], Q[3], S[9];
     static const int sidx[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
@@ -443,19 +458,26 @@ static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W
         memset(beta, 0, 3 * sizeof(double));
     }
     double total = 0.0;
+    int rsc[3], ksc[3];
     for (int c = 0; c < 3; c++) {
         const int o = BTF__LMBD_CH(c);
         const double q[3] = {sums[o][l], sums[o + 1][l], sums[o + 2][l]};
-        double rho, kd;
-        int rs, ks;
-        double chi2 =
-            box2_outcome(q, G, H, Z, rho0[c], k0[c], rmax[c], yyc[c], &rho, &kd, &rs, &ks);
-        rho_out[c] = rho;
-        k_out[c] = kd;
+        double chi2 = box2_outcome(q, G, H, Z, rho0[c], k0[c], rmax[c], yyc[c], &rho_out[c],
+                                   &k_out[c], &rsc[c], &ksc[c]);
         if (chi2c)
             chi2c[c] = chi2;
         total += chi2;
-        if (!alpha || rho == 0.0)
+    }
+    total = isfinite(total) ? total : HUGE_VAL;
+    /* the normal matrix only for a pass whose chi2 is below limit: that of a
+     * trial the LM rejects would be dropped */
+    if (!alpha || !(total < limit))
+        return total;
+    for (int c = 0; c < 3; c++) {
+        const int o = BTF__LMBD_CH(c);
+        const double rho = rho_out[c], kd = k_out[c];
+        const int rs = rsc[c], ks = ksc[c];
+        if (rho == 0.0)
             continue;
         double T[3];
         const double dr = rho - rho0[c], dk = kd - k0[c], rr = rho * rho;
@@ -485,7 +507,7 @@ static double lane_outcome_diffuse(const btf__lm_batch *b, const float (*sums)[W
                     alpha[qq * 3 + k] += v;
             }
     }
-    return isfinite(total) ? total : HUGE_VAL;
+    return total;
 }
 
 /* (alpha + lambda diag(alpha)) delta = beta by a 3x3 LDL^T factorisation, the
@@ -646,8 +668,8 @@ static int judge_trial(const btf__lm_batch *b, fit_state *f, const float (*sums)
                        btf_lm_stop *stop) {
     double rho[3], kd[3] = {0, 0, 0}, chi2c[3], alpha[9], beta[3];
     double chi2 = b->diffuse
-                      ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, rho, kd,
-                                             chi2c, alpha, beta)
+                      ? lane_outcome_diffuse(b, sums, l, f->rho, f->kd, f->rmax, f->yyc, f->chi2,
+                                             rho, kd, chi2c, alpha, beta)
                       : lane_outcome(b, sums, l, f->rho, f->rmax, f->yyc, rho, chi2c, alpha, beta);
     if (chi2 < f->chi2) {
         memcpy(f->kd, kd, sizeof kd);
@@ -996,13 +1018,26 @@ static inline void score_candidates(btf__lm_batch *b, const float *ych, start_gr
             share[c][l] =
                 nc == 1 ? 1.0 : (g->yy[l] > 0.0f ? sqrt((double)g->cyy[c][l] / g->yy[l]) : 0.0);
     memset(g->cand_chi2, 0, sizeof g->cand_chi2);
+    /* the shared shape: the three channels' sums in one pass */
+    float r0f3[3][2][W], csums3[3][2][3][W];
+    if (nc == 3) {
+        for (int c = 0; c < nc; c++)
+            for (int q = 0; q < 2; q++)
+                for (int l = 0; l < W; l++)
+                    r0f3[c][q][l] = (float)(g->rho0[q][l] * share[c][l]);
+        b->k->chi2x2x3(n, ych, b->lc, (const float(*)[W])g->ne, (const float(*)[2][W])r0f3, csums3);
+    }
     for (int c = 0; c < nc; c++) {
-        float r0f[2][W], csums[2][3][W];
-        for (int q = 0; q < 2; q++)
-            for (int l = 0; l < W; l++)
-                r0f[q][l] = (float)(g->rho0[q][l] * share[c][l]);
-        b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])g->ne,
-                     (const float(*)[W])r0f, csums);
+        float r0f_1[2][W], csums_1[2][3][W];
+        float(*r0f)[W] = nc == 3 ? r0f3[c] : r0f_1;
+        float(*csums)[3][W] = nc == 3 ? csums3[c] : csums_1;
+        if (nc == 1) {
+            for (int q = 0; q < 2; q++)
+                for (int l = 0; l < W; l++)
+                    r0f[q][l] = (float)(g->rho0[q][l] * share[c][l]);
+            b->k->chi2x2(n, ych + (size_t)c * cs, b->lc, (const float(*)[W])g->ne,
+                         (const float(*)[W])r0f, csums);
+        }
         for (int l = 0; l < W; l++) {
             if (g->idx[l] < 0)
                 continue;
@@ -1054,11 +1089,11 @@ static inline void first_normal_matrix(btf__lm_batch *b, float *ych, start_group
             continue;
         fit_state *f = &b->st[g->idx[l]];
         double rho[3], kd[3] = {0, 0, 0};
-        double chi2 =
-            b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho, f->kd, f->rmax,
-                                              f->yyc, rho, kd, f->chi2c, f->alpha, f->beta)
-                       : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax, f->yyc, rho,
-                                      f->chi2c, f->alpha, f->beta);
+        double chi2 = b->diffuse ? lane_outcome_diffuse(b, (const float(*)[W])sums, l, f->rho,
+                                                        f->kd, f->rmax, f->yyc, HUGE_VAL, rho, kd,
+                                                        f->chi2c, f->alpha, f->beta)
+                                 : lane_outcome(b, (const float(*)[W])sums, l, f->rho, f->rmax,
+                                                f->yyc, rho, f->chi2c, f->alpha, f->beta);
         memcpy(f->rho, rho, sizeof rho);
         memcpy(f->kd, kd, sizeof kd);
         f->chi2 = chi2;
