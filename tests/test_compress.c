@@ -593,7 +593,7 @@ static void test_file_roundtrip(void **state) {
             btf_material_read_info ri = {.path = path};
             if (btf_material_read(&ri, &r, &err) != BTF_OK)
                 fail_msg("read: %s", err.message);
-            assert_int_equal(r.format_version, BTF_MATERIAL_FORMAT_VERSION);
+            assert_int_equal(r.format_version, BTF_MATERIAL_FORMAT_VERSION_COMPRESSED);
             same_material(&c, &r);
             assert_int_equal(r.index_bits, c.index_bits);
             assert_true(mean_diff(&c, &r) == 0.0);

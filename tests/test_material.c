@@ -681,18 +681,18 @@ static void test_wrong_version(void **state) {
     size_t len = sizeof attr - 1, hits = 0;
     for (size_t i = 0; i + len <= n; i++)
         if (!memcmp(data + i, attr, len)) {
-            data[i + len - 4] = 4;
+            data[i + len - 4] = 5;
             hits++;
         }
     assert_int_equal(hits, (size_t)default_spec.n_views);
     char *bad = btf_test_path(getenv("BTF_TEST_TMP") ? getenv("BTF_TEST_TMP") : "/tmp",
-                              "material_version/v4.exr");
+                              "material_version/v5.exr");
     assert_int_equal(btf_test_write_file(bad, data, n), 0);
     btf_material r;
     btf_error err = {0};
     assert_int_equal(read_views(bad, NULL, 0, &r, &err), BTF_ERROR_VERSION);
-    assert_non_null(strstr(err.message, "version 4"));
-    assert_non_null(strstr(err.message, "versions 1 to 3"));
+    assert_non_null(strstr(err.message, "version 5"));
+    assert_non_null(strstr(err.message, "versions 1 to 4"));
 
     /* a consistent file of another version, as a newer writer would make */
     btf_material m;

@@ -168,9 +168,11 @@ typedef struct eval_options {
 } eval_options;
 
 /* The exponent of the diffuse term a material was fitted with (`btf fit
- * --diffuse` writes "diffuse=E" into its settings; 0: none): its refits
- * take the same. */
+ * --diffuse`: btf_material.diffuse, or in files older than format version 4
+ * "diffuse=E" in its settings; 0: none): its refits take the same. */
 static double fitted_diffuse(const btf_material *m) {
+    if (m->diffuse > 0.0)
+        return m->lobes == 2 ? m->diffuse : 0.0;
     for (const char *s = strstr(m->settings, "diffuse="); s; s = strstr(s + 1, "diffuse=")) {
         double e;
         if ((s == m->settings || s[-1] == ' ') && sscanf(s + 8, "%lf", &e) == 1 && e > 0.0 &&

@@ -64,6 +64,10 @@ static const char *shard_mismatch(const btf_material *a, const btf_material *b, 
         snprintf(buf, cap, "parameter precision");
         return buf;
     }
+    if (a->diffuse != b->diffuse) {
+        snprintf(buf, cap, "diffuse term exponent %g vs %g (0: none)", b->diffuse, a->diffuse);
+        return buf;
+    }
     if (strcmp(a->settings, b->settings) != 0) {
         snprintf(buf, cap, "fit settings '%s' vs '%s'", b->settings, a->settings);
         return buf;

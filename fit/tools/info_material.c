@@ -75,7 +75,8 @@ int btf_info_material(const char *path, bool json) {
         btf_cli_json_string(stdout, path);
         printf(", \"format_version\": %d, \"model\": \"%s\", \"lobes\": %d, \"n_params\": %d",
                m.format_version, btf_model_name(m.model), m.lobes, m.n_params);
-        printf(", \"lobe_shape\": \"%s\"", btf_lobe_shape_name(m.lobe_shape));
+        printf(", \"lobe_shape\": \"%s\", \"diffuse\": %g", btf_lobe_shape_name(m.lobe_shape),
+               m.diffuse);
         printf(", \"sampling\": \"%s\", \"n_views\": %d, \"views_present\": [",
                btf_sampling_kind_name(m.sampling), m.n_views);
         for (int i = 0; i < n_present; i++)
@@ -99,7 +100,11 @@ int btf_info_material(const char *path, bool json) {
         if (m.lobes > 0)
             printf(", %d lobe%s", m.lobes, m.lobes == 1 ? "" : "s");
         printf(", %d parameters per texel and channel", m.n_params);
-        if (m.lobe_shape == BTF_LOBE_SHAPE_SHARED)
+        if (m.lobe_shape == BTF_LOBE_SHAPE_SHARED && m.diffuse > 0.0)
+            printf(" (shared lobe shape, the last lobe the diffuse term max(z, 0)^%g: %d stored "
+                   "per texel)",
+                   m.diffuse, 7 * (m.lobes - 1) + 3);
+        else if (m.lobe_shape == BTF_LOBE_SHAPE_SHARED)
             printf(" (shared lobe shape: %d stored per texel)", 7 * m.lobes);
         printf("\n");
         printf("sampling     %s\n", btf_sampling_kind_name(m.sampling));

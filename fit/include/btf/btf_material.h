@@ -52,11 +52,19 @@ extern "C" {
  * and exponent once per lobe. Version 1 files still read (per-channel).
  * 3: compressed materials (codebook parts and index map parts, see
  * docs/material-format.md). Versions 1 and 2 still read.
- * The writer stamps the oldest version that holds the material: 3 for a
- * compressed one, 2 otherwise, so that builds which read version 2 keep
- * reading uncompressed materials written by this one. */
-#define BTF_MATERIAL_FORMAT_VERSION              3
+ * 4: the diffuse term (btf_material.diffuse, btfkit.diffuse): its lobe is
+ * stored as three albedo channels diffuse.R, .G, .B, its direction (0, 0, 1)
+ * and exponent are not stored per texel. Versions 1 to 3 still read.
+ * The writer stamps the oldest version that holds the material: 4 for a
+ * diffuse one (compressed or not), 3 for another compressed one, 2
+ * otherwise, so that builds which read version 2 keep reading uncompressed
+ * materials written by this one. */
+#define BTF_MATERIAL_FORMAT_VERSION              4
+#define BTF_MATERIAL_FORMAT_VERSION_DIFFUSE      4
+#define BTF_MATERIAL_FORMAT_VERSION_COMPRESSED   3
 #define BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED 2
+/* The largest exponent of a diffuse term (btf_material.diffuse). */
+#define BTF_MATERIAL_DIFFUSE_MAX 500.0
 
 typedef enum btf_model_kind {
     BTF_MODEL_LAFORTUNE = 0,  /* K lobes, no remap */
@@ -103,12 +111,19 @@ typedef struct btf_material {
     int poly_degree;           /* 0 without remap; the remap then is the identity */
     btf_mapping_kind mapping;
     btf_lobe_shape lobe_shape; /* Lafortune models; PER_CHANNEL for PTM and HSH */
-    btf_precision precision;   /* precision of the parameters in the file */
-    float **params;            /* [n_views]: width*height*3*n_params floats, NULL when not loaded
-                                  (always NULL per view when compressed) */
-    float *poly;               /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
-    float *poly_range;         /* n_views*n_lights*3*2, NULL without remap */
-    char settings[512];        /* fit settings as "key=value key=value", stored in the file */
+    /* > 0: the last lobe is the diffuse term k_c max(u_z, 0)^diffuse (`btf fit
+     * --diffuse`): in params it is a lobe like the others, at direction
+     * (0, 0, 1) with exponent n = (float)diffuse in every texel (or codebook
+     * entry) and channel, its rho the albedo k_c; the file stores only the
+     * albedos (format version 4). Lafortune models of the shared shape with
+     * at least 2 lobes; at most BTF_MATERIAL_DIFFUSE_MAX. 0: none. */
+    double diffuse;
+    btf_precision precision; /* precision of the parameters in the file */
+    float **params;          /* [n_views]: width*height*3*n_params floats, NULL when not loaded
+                                (always NULL per view when compressed) */
+    float *poly;             /* n_views*n_lights*3*(poly_degree+1), NULL without remap */
+    float *poly_range;       /* n_views*n_lights*3*2, NULL without remap */
+    char settings[512];      /* fit settings as "key=value key=value", stored in the file */
     /* btf_dataset_identity of what it was fitted from ("" when unknown),
      * stored as the optional btfkit.dataset attribute */
     char dataset[256];
@@ -132,6 +147,7 @@ typedef struct btf_material_create_info {
     int poly_degree;
     btf_mapping_kind mapping;
     btf_lobe_shape lobe_shape;
+    double diffuse; /* btf_material.diffuse; 0: none */
     btf_precision precision;
     const btf_sampling *views;  /* copied */
     const btf_sampling *lights; /* copied */
@@ -145,7 +161,9 @@ typedef enum btf_material_scope {
      * = btf_model_param_count; width and height 1..BTF_MAX_SIDE; views and
      * lights 1..BTF_MAX_DIRECTIONS; a known sampling, mapping and precision;
      * poly_degree 0..BTF_REMAP_MAX_DEGREE, above 0 only for
-     * BTF_MODEL_LAFORTUNE_POLY; a NUL-terminated settings string. */
+     * BTF_MODEL_LAFORTUNE_POLY; diffuse 0, or in (0, BTF_MATERIAL_DIFFUSE_MAX]
+     * for a Lafortune model of the shared shape with at least 2 lobes; a
+     * NUL-terminated settings string. */
     BTF_MATERIAL_SHAPE = 0,
     /* The shape, and the tables of a created material: view_dirs and
      * light_dirs (finite), the params array (views in it may be NULL), poly

@@ -735,6 +735,54 @@ static double entry_sse(const btf_material *m, const float *p, const double *mea
     return s;
 }
 
+/* The entry of a diffuse material (btf_material.diffuse): the medoid's lobe
+ * directions and exponents, the diffuse term's (0, 0, 1, E) among them, kept
+ * exactly, and the albedos of every lobe and channel refitted to the
+ * members' mean (pre-remap values, light l channel c at mean[l * 3 + c]) by
+ * non-negative least squares (coordinate descent on the normal equations,
+ * from the medoid's albedos). */
+static void refit_albedos(const btf_material *m, const float *medp, const double *mean,
+                          float *out) {
+    const int J = m->lobes, L = m->n_lights, P = m->n_params;
+    memcpy(out, medp, 3 * (size_t)P * sizeof(float));
+    double G[BTF_MAX_LOBES][BTF_MAX_LOBES] = {{0}}, b[3][BTF_MAX_LOBES] = {{0}};
+    for (int l = 0; l < L; l++) {
+        const btf_direction *u = &m->light_dirs[l];
+        const float ux = (float)u->x, uy = (float)u->y, uz = (float)u->z;
+        double B[BTF_MAX_LOBES];
+        for (int k = 0; k < J; k++) { /* btf__cz_texel_values' arithmetic */
+            const float *q = medp + BTF_LAFORTUNE_PARAMS * k;
+            const float c = q[1] * ux + q[2] * uy + q[3] * uz;
+            B[k] = c > 0.0f ? (double)powf(c, q[4]) : 0.0;
+        }
+        for (int k = 0; k < J; k++) {
+            for (int i = 0; i < J; i++)
+                G[k][i] += B[k] * B[i];
+            for (int c = 0; c < 3; c++)
+                b[c][k] += B[k] * mean[(size_t)l * 3 + (size_t)c];
+        }
+    }
+    const double rho_max = m->precision == BTF_PRECISION_HALF ? 65504.0 : 3.0e38;
+    for (int c = 0; c < 3; c++) {
+        double rho[BTF_MAX_LOBES];
+        for (int k = 0; k < J; k++)
+            rho[k] = medp[(size_t)c * P + BTF_LAFORTUNE_PARAMS * k];
+        for (int sweep = 0; sweep < 64; sweep++)
+            for (int k = 0; k < J; k++) {
+                if (!(G[k][k] > 0.0))
+                    continue;
+                double r = b[c][k];
+                for (int i = 0; i < J; i++)
+                    if (i != k)
+                        r -= G[k][i] * rho[i];
+                r /= G[k][k];
+                rho[k] = r > 0.0 ? (r < rho_max ? r : rho_max) : 0.0;
+            }
+        for (int k = 0; k < J; k++)
+            out[(size_t)c * P + BTF_LAFORTUNE_PARAMS * k] = (float)rho[k];
+    }
+}
+
 static int entry_worker(void *ctx, int w, int n) {
     view_job *j = ctx;
     const btf_material *m = j->z->in;
@@ -780,20 +828,25 @@ static int entry_worker(void *ctx, int w, int n) {
                 btf_linear_fitter_fit(j->linear, y + (size_t)c * L, out + (size_t)c * P);
             continue;
         }
-        btf_lafortune_fit fit[3];
-        btf_result r = BTF_OK;
-        if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED)
-            r = btf_lafortune_fitter_fit_rgb(j->fitters[w], y, fit, &j->errs[w]);
-        else
-            for (int c = 0; c < 3 && r == BTF_OK; c++)
-                r = btf_lafortune_fitter_fit(j->fitters[w], y + (size_t)c * L, &fit[c],
-                                             &j->errs[w]);
-        if (r != BTF_OK) {
-            rc = 1;
-            break;
+        if (m->diffuse > 0.0) {
+            /* the diffuse term must stay (0, 0, 1, E), which the free fit would move */
+            refit_albedos(m, medp, mean, out);
+        } else {
+            btf_lafortune_fit fit[3];
+            btf_result r = BTF_OK;
+            if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED)
+                r = btf_lafortune_fitter_fit_rgb(j->fitters[w], y, fit, &j->errs[w]);
+            else
+                for (int c = 0; c < 3 && r == BTF_OK; c++)
+                    r = btf_lafortune_fitter_fit(j->fitters[w], y + (size_t)c * L, &fit[c],
+                                                 &j->errs[w]);
+            if (r != BTF_OK) {
+                rc = 1;
+                break;
+            }
+            for (int c = 0; c < 3; c++)
+                memcpy(out + (size_t)c * P, fit[c].params, (size_t)P * sizeof(float));
         }
-        for (int c = 0; c < 3; c++)
-            memcpy(out + (size_t)c * P, fit[c].params, (size_t)P * sizeof(float));
         /* keep the medoid where it is the closer of the two */
         bool finite = true;
         for (int k = 0; k < 3 * P; k++)
@@ -1198,6 +1251,7 @@ static btf_result make_output(const btf_material *in, int K, int iv, const btf_a
         .poly_degree = in->poly_degree,
         .mapping = in->mapping,
         .lobe_shape = in->lobe_shape,
+        .diffuse = in->diffuse,
         .precision = in->precision,
         .views = &views,
         .lights = &lights,
@@ -1686,9 +1740,10 @@ double btf_material_payload_bytes(const btf_material *m) {
     double prec = m->precision == BTF_PRECISION_HALF ? 2.0 : 4.0;
     bool laf = is_laf(m);
     /* stored floats per texel or entry: a shared shape keeps one direction
-     * and exponent per lobe */
-    double per = laf && m->lobe_shape == BTF_LOBE_SHAPE_SHARED ? (double)m->lobes * 7.0
-                                                               : 3.0 * (double)m->n_params;
+     * and exponent per lobe, the diffuse term (version 4) its three albedos */
+    double per = !laf || m->lobe_shape != BTF_LOBE_SHAPE_SHARED ? 3.0 * (double)m->n_params
+                 : m->diffuse > 0.0                             ? (double)(m->lobes - 1) * 7.0 + 3.0
+                                                                : (double)m->lobes * 7.0;
     double texels = (double)m->width * (double)m->height;
     double remap = m->poly_degree > 0 ? (double)m->n_views * (double)m->n_lights * 3.0 *
                                             (double)(m->poly_degree + 3) * 4.0

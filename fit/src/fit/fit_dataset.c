@@ -568,6 +568,7 @@ static btf_result create_material(fit_run *run) {
                                    .poly_degree = run->o.poly_degree,
                                    .mapping = run->o.mapping,
                                    .lobe_shape = run->o.lobe_shape,
+                                   .diffuse = run->o.diffuse,
                                    .precision = run->o.precision,
                                    .views = &views,
                                    .lights = &lights,

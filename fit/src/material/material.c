@@ -146,6 +146,19 @@ btf_result btf_material_validate(const btf_material *m, btf_material_scope scope
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "%s: model %s has no lobes, its lobe shape must be per-channel", what,
                          btf_model_name(m->model));
+    if (m->diffuse != 0.0) {
+        if (!(m->diffuse > 0.0 && m->diffuse <= BTF_MATERIAL_DIFFUSE_MAX))
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: diffuse exponent %g, expected 0 (none) or (0, %g]", what,
+                             m->diffuse, BTF_MATERIAL_DIFFUSE_MAX);
+        if (!laf || m->lobe_shape != BTF_LOBE_SHAPE_SHARED || m->lobes < 2)
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "%s: a diffuse term (exponent %g) needs a Lafortune model of the "
+                             "shared lobe shape with at least 2 lobes (the last is the term), "
+                             "not model %s, %s lobes, %d lobes",
+                             what, m->diffuse, btf_model_name(m->model),
+                             btf_lobe_shape_name(m->lobe_shape), m->lobes);
+    }
     if ((int)m->precision < 0 || m->precision > BTF_PRECISION_HALF)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown precision %d", what,
                          (int)m->precision);
@@ -232,11 +245,20 @@ btf_result btf_material_create(const btf_material_create_info *info, btf_materia
     m.lobe_shape = (info->model == BTF_MODEL_PTM || info->model == BTF_MODEL_HSH)
                        ? BTF_LOBE_SHAPE_PER_CHANNEL
                        : info->lobe_shape;
+    m.diffuse = info->diffuse;
     m.precision = info->precision;
     m.allocator = btf__allocator_copy(info->allocator);
     btf_result r = btf_material_validate(&m, BTF_MATERIAL_SHAPE, "btf_material_create", err);
     if (r != BTF_OK)
         return r;
+    /* the file stores the exponent as a float: the field holds what reads back */
+    if (m.diffuse > 0.0) {
+        m.diffuse = (double)(float)m.diffuse;
+        if (!(m.diffuse > 0.0))
+            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                             "btf_material_create: diffuse exponent %g is below the float range",
+                             info->diffuse);
+    }
     for (int i = 0; i < views->count; i++)
         if (!direction_finite(&views->dirs[i]))
             return btf__fail(err, BTF_ERROR_BAD_VALUE,

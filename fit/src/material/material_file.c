@@ -36,29 +36,38 @@ static const char colour_letters[3] = {'R', 'G', 'B'};
 
 /* ---- names ---------------------------------------------------------------- */
 
+/* The lobe of a material that is its diffuse term (version 4), -1: none. */
+static int diffuse_lobe(const btf_material *m) {
+    return m->diffuse > 0.0 ? m->lobes - 1 : -1;
+}
+
 /* Whether parameter k of colour channel c is a channel of the file: a
  * shared lobe shape stores its direction and exponent once (as channel 0's
- * values, which the other two channels repeat in memory), rho per channel. */
-static bool stored_param(btf_model_kind model, btf_lobe_shape shape, int k, int c) {
+ * values, which the other two channels repeat in memory), rho per channel;
+ * the diffuse term (lobe dl, -1: none) only its rho, the albedo, per channel. */
+static bool stored_param(btf_model_kind model, btf_lobe_shape shape, int dl, int k, int c) {
     if (shape != BTF_LOBE_SHAPE_SHARED ||
         (model != BTF_MODEL_LAFORTUNE && model != BTF_MODEL_LAFORTUNE_POLY))
         return true;
+    if (dl >= 0 && k / 5 == dl)
+        return k % 5 == 0;
     return c == 0 || k % 5 == 0;
 }
 
 /* The file channels of a material of this model and shape. */
-static int stored_channels(btf_model_kind model, btf_lobe_shape shape, int n_params) {
+static int stored_channels(btf_model_kind model, btf_lobe_shape shape, int dl, int n_params) {
     int count = 0;
     for (int c = 0; c < 3; c++)
         for (int k = 0; k < n_params; k++)
-            count += stored_param(model, shape, k, c);
+            count += stored_param(model, shape, dl, k, c);
     return count;
 }
 
 /* The channel name of parameter k of colour channel c; a shared shape's
- * direction and exponent carry no colour letter ("lobe0.dx"). */
-static void channel_name(char *buf, size_t cap, btf_model_kind model, btf_lobe_shape shape, int k,
-                         int c) {
+ * direction and exponent carry no colour letter ("lobe0.dx"), the albedo of
+ * the diffuse term (lobe dl) is "diffuse.R". */
+static void channel_name(char *buf, size_t cap, btf_model_kind model, btf_lobe_shape shape, int dl,
+                         int k, int c) {
     switch (model) {
     case BTF_MODEL_PTM:
         snprintf(buf, cap, "ptm.a%d.%c", k, colour_letters[c]);
@@ -70,7 +79,9 @@ static void channel_name(char *buf, size_t cap, btf_model_kind model, btf_lobe_s
     case BTF_MODEL_LAFORTUNE_POLY:
         break;
     }
-    if (shape == BTF_LOBE_SHAPE_SHARED && k % 5 != 0)
+    if (shape == BTF_LOBE_SHAPE_SHARED && dl >= 0 && k / 5 == dl && k % 5 == 0)
+        snprintf(buf, cap, "diffuse.%c", colour_letters[c]);
+    else if (shape == BTF_LOBE_SHAPE_SHARED && k % 5 != 0)
         snprintf(buf, cap, "lobe%d.%s", k / 5, laf_fields[k % 5]);
     else
         snprintf(buf, cap, "lobe%d.%s.%c", k / 5, laf_fields[k % 5], colour_letters[c]);
@@ -150,6 +161,7 @@ typedef struct part_attrs {
     int32_t poly_degree;
     const char *model, *sampling, *precision, *mapping, *settings;
     const char *lobe_shape; /* version 2 on; "per-channel" for version 1 */
+    float diffuse;          /* btfkit.diffuse (version 4): > 0 where present, else 0 */
     const char *dataset;    /* btfkit.dataset, optional: "" when absent */
     float view_dir[2];
     const float *view_dirs, *light_dirs, *poly, *poly_range;
@@ -186,6 +198,8 @@ static uint32_t header_crc(const part_attrs *a) {
     crc_string(&s, a->mapping);
     if (a->version >= 2)
         crc_string(&s, a->lobe_shape);
+    if (a->diffuse > 0.0f) /* files without it keep their CRC */
+        crc_f32(&s, a->diffuse);
     crc_floats(&s, a->poly, a->n_poly);
     crc_floats(&s, a->poly_range, a->n_poly_range);
     crc_string(&s, a->settings);
@@ -351,7 +365,7 @@ static void describe_value(char *buf, size_t cap, const btf_material *m, size_t 
     int c = (int)((i / (size_t)m->n_params) % 3);
     size_t t = i / ((size_t)m->n_params * 3);
     char name[64];
-    channel_name(name, sizeof name, m->model, BTF_LOBE_SHAPE_PER_CHANNEL, k, c);
+    channel_name(name, sizeof name, m->model, BTF_LOBE_SHAPE_PER_CHANNEL, -1, k, c);
     snprintf(buf, cap, "texel (%zu, %zu), %s", t % (size_t)m->width, t / (size_t)m->width, name);
 }
 
@@ -471,8 +485,44 @@ static void scan_all_views(const btf_material *m, view_scan *scans, int threads)
 /* Everything is checked before the temporary file exists, so that a refused
  * material leaves nothing behind. On success *crcs (n_views entries, from the
  * material's allocator) holds each present view's parameter checksum. */
-static btf_result check_for_write(const char *path, const btf_material *m, int max_threads,
-                                  int *n_present, uint32_t **crcs, btf_error *err) {
+/* The first value of the diffuse term (lobe dl) of a present view that is
+ * not its fixed (0, 0, 1, diffuse): the file does not store them. entries:
+ * m is a compressed material's codebooks (texels are entries). */
+static btf_result check_diffuse_lobe(const char *path, const btf_material *m, bool entries,
+                                     btf_error *err) {
+    const int dl = diffuse_lobe(m);
+    if (dl < 0)
+        return BTF_OK;
+    const size_t np = (size_t)m->n_params, texels = (size_t)m->width * (size_t)m->height;
+    const float want[5] = {0.0f, 0.0f, 0.0f, 1.0f, (float)m->diffuse};
+    for (int v = 0; v < m->n_views; v++) {
+        const float *p = m->params[v];
+        for (size_t t = 0; p && t < texels; t++)
+            for (size_t c = 0; c < 3; c++)
+                for (int f = 1; f < 5; f++) {
+                    const float x = p[(t * 3 + c) * np + (size_t)dl * 5 + (size_t)f];
+                    if (!memcmp(&x, &want[f], sizeof x))
+                        continue;
+                    char where[96];
+                    if (entries)
+                        snprintf(where, sizeof where, "codebook entry %zu", t);
+                    else
+                        snprintf(where, sizeof where, "texel (%zu, %zu)", t % (size_t)m->width,
+                                 t / (size_t)m->width);
+                    return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                                     "%s: view %d, %s, channel %c: lobe%d.%s of the diffuse term "
+                                     "is %.9g, a diffuse material's last lobe is (0, 0, 1, %g) "
+                                     "in every texel and channel",
+                                     path, v, where, colour_letters[c], dl, laf_fields[f],
+                                     (double)x, m->diffuse);
+                }
+    }
+    return BTF_OK;
+}
+
+static btf_result check_for_write(const char *path, const btf_material *m, bool entries,
+                                  int max_threads, int *n_present, uint32_t **crcs,
+                                  btf_error *err) {
     *crcs = NULL;
     btf_result r = btf_material_validate(m, BTF_MATERIAL_TABLES, path, err);
     if (r != BTF_OK)
@@ -507,6 +557,12 @@ static btf_result check_for_write(const char *path, const btf_material *m, int m
                                          "exponent for the three channels",
                                          path, v, where);
                     }
+    }
+    r = check_diffuse_lobe(path, m, entries, err);
+    if (r != BTF_OK) {
+        btf__free(&m->allocator, scans);
+        btf__free(&m->allocator, out);
+        return r;
     }
     scan_all_views(m, scans, present < threads ? present : threads);
 
@@ -606,6 +662,8 @@ static exr_result_t set_part_attrs(exr_context_t ctx, int part, const part_attrs
     SET(exr_attr_set_string(ctx, part, "btfkit.mapping", a->mapping));
     if (a->version >= 2)
         SET(exr_attr_set_string(ctx, part, "btfkit.lobeShape", a->lobe_shape));
+    if (a->diffuse > 0.0f)
+        SET(exr_attr_set_float(ctx, part, "btfkit.diffuse", a->diffuse));
     if (a->poly_degree > 0) {
         SET(exr_attr_set_float_vector(ctx, part, "btfkit.poly", a->n_poly, a->poly));
         SET(exr_attr_set_float_vector(ctx, part, "btfkit.polyRange", a->n_poly_range,
@@ -647,15 +705,15 @@ static void point_channels(exr_coding_channel_info_t *ch, int count, const int *
 /* Fills map[i] from the channel names of a coding pipeline; -1 for an
  * unknown name. */
 static void map_channels(const exr_coding_channel_info_t *ch, int count, btf_model_kind model,
-                         btf_lobe_shape shape, int n_params, int *map) {
+                         btf_lobe_shape shape, int dl, int n_params, int *map) {
     for (int i = 0; i < count; i++) {
         map[i] = -1;
         for (int c = 0; c < 3 && map[i] < 0; c++)
             for (int k = 0; k < n_params; k++) {
                 char name[64];
-                if (!stored_param(model, shape, k, c))
+                if (!stored_param(model, shape, dl, k, c))
                     continue;
-                channel_name(name, sizeof name, model, shape, k, c);
+                channel_name(name, sizeof name, model, shape, dl, k, c);
                 if (ch[i].channel_name && !strcmp(ch[i].channel_name, name)) {
                     map[i] = c * n_params + k;
                     break;
@@ -782,8 +840,8 @@ static exr_result_t encode_chunk(pipe_worker *w, int part, int c, chunk_buf *b) 
         if (rv != EXR_ERR_SUCCESS)
             return rv;
         w->enc_part = part;
-        map_channels(w->enc.channels, w->enc.channel_count, m->model, m->lobe_shape, m->n_params,
-                     w->map);
+        map_channels(w->enc.channels, w->enc.channel_count, m->model, m->lobe_shape,
+                     diffuse_lobe(m), m->n_params, w->map);
     }
     if (rv != EXR_ERR_SUCCESS)
         return rv;
@@ -1034,13 +1092,23 @@ static exr_result_t add_view_part(exr_context_t ctx, const part_writer *w, int v
     for (int c = 0; c < 3 && rv == EXR_ERR_SUCCESS; c++)
         for (int k = 0; k < m->n_params && rv == EXR_ERR_SUCCESS; k++) {
             char ch[64];
-            if (!stored_param(m->model, m->lobe_shape, k, c))
+            if (!stored_param(m->model, m->lobe_shape, diffuse_lobe(m), k, c))
                 continue;
-            channel_name(ch, sizeof ch, m->model, m->lobe_shape, k, c);
+            channel_name(ch, sizeof ch, m->model, m->lobe_shape, diffuse_lobe(m), k, c);
             rv = exr_add_channel(ctx, *part, ch, (exr_pixel_type_t)w->type,
                                  EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
         }
     return rv;
+}
+
+/* The oldest version that holds the material (btf_material.h), or the override's. */
+static int32_t stamped_version(const part_writer *w) {
+    if (w->ov && w->ov->version)
+        return w->ov->version;
+    if (w->m->diffuse > 0.0)
+        return BTF_MATERIAL_FORMAT_VERSION_DIFFUSE;
+    return w->compressed ? BTF_MATERIAL_FORMAT_VERSION_COMPRESSED
+                         : BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED;
 }
 
 static part_attrs view_part_attrs(const part_writer *w, int v) {
@@ -1050,9 +1118,7 @@ static part_attrs view_part_attrs(const part_writer *w, int v) {
     size_t per_view_range = (size_t)m->n_lights * 3 * 2;
     const btf_material *cm = w->compressed;
     part_attrs pa = {
-        .version = ov && ov->version ? ov->version
-                   : cm              ? BTF_MATERIAL_FORMAT_VERSION
-                                     : BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED,
+        .version = stamped_version(w),
         .lobes = m->lobes,
         .n_params = m->n_params,
         .width = m->width,
@@ -1067,6 +1133,7 @@ static part_attrs view_part_attrs(const part_writer *w, int v) {
         .precision = precision_name(m->precision),
         .mapping = btf_mapping_name(m->mapping),
         .lobe_shape = btf_lobe_shape_name(m->lobe_shape),
+        .diffuse = (float)m->diffuse,
         .settings = m->settings,
         .dataset = m->dataset,
         .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},
@@ -1093,7 +1160,7 @@ static part_attrs index_part_attrs(const part_writer *w, int map) {
     const btf_material *cm = w->compressed;
     const btf__material_write_override *ov = w->ov;
     part_attrs pa = {
-        .version = ov && ov->version ? ov->version : BTF_MATERIAL_FORMAT_VERSION,
+        .version = stamped_version(w),
         .n_parts = w->n_parts + (ov ? ov->n_parts_delta : 0),
         .is_index = true,
         .index_map = map,
@@ -1304,7 +1371,8 @@ btf_result btf__material_write_ex(const char *path, const btf_material *m,
         proxy.indices = NULL;
         m = &proxy;
     }
-    btf_result r = check_for_write(path, m, max_threads, &n_parts, &b.crcs, err);
+    btf_result r =
+        check_for_write(path, m, compressed != NULL, max_threads, &n_parts, &b.crcs, err);
     if (r != BTF_OK)
         return r;
     const int n_view_parts = n_parts;
@@ -1501,6 +1569,31 @@ static btf_result read_index_attrs(material_file *f, int part, part_attrs *a, bt
     return check_header_crc(f, part, a->header_crc, index_header_crc(a), err);
 }
 
+/* btfkit.diffuse into a->diffuse (0 when absent): version 4 on, a finite
+ * exponent in (0, BTF_MATERIAL_DIFFUSE_MAX]. */
+static btf_result read_diffuse_attr(material_file *f, int part, part_attrs *a, btf_error *err) {
+    float e = 0.0f;
+    exr_result_t rv = exr_attr_get_float(f->ctx, part, "btfkit.diffuse", &e);
+    if (rv == EXR_ERR_NO_ATTR_BY_NAME)
+        return BTF_OK;
+    char msg[200];
+    if (rv != EXR_ERR_SUCCESS)
+        return part_fail(f, part, BTF_ERROR_FORMAT, "attribute btfkit.diffuse is not a float", err);
+    if (a->version < BTF_MATERIAL_FORMAT_VERSION_DIFFUSE) {
+        snprintf(msg, sizeof msg,
+                 "attribute btfkit.diffuse in a version %d file (the diffuse term is version %d)",
+                 (int)a->version, BTF_MATERIAL_FORMAT_VERSION_DIFFUSE);
+        return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+    }
+    if (!(e > 0.0f && e <= (float)BTF_MATERIAL_DIFFUSE_MAX)) {
+        snprintf(msg, sizeof msg, "btfkit.diffuse is %g, expected an exponent in (0, %g]",
+                 (double)e, BTF_MATERIAL_DIFFUSE_MAX);
+        return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+    }
+    a->diffuse = e;
+    return BTF_OK;
+}
+
 static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf_error *err) {
     btf_result r;
     memset(a, 0, sizeof *a);
@@ -1546,6 +1639,8 @@ static btf_result read_part_attrs(material_file *f, int part, part_attrs *a, btf
     a->params_crc = (uint32_t)crc;
     if (ver < 2)
         a->lobe_shape = "per-channel";
+    if ((r = read_diffuse_attr(f, part, a, err)))
+        return r;
     if ((r = get_int(f, part, "btfkit.headerCrc32", &crc, err)))
         return r;
     a->header_crc = (uint32_t)crc;
@@ -1613,8 +1708,10 @@ static const char *shared_mismatch(const part_attrs *p, const part_attrs *q) {
         return "its sampling differs from the first part's";
     if (strcmp(p->precision, q->precision) || p->poly_degree != q->poly_degree ||
         strcmp(p->mapping, q->mapping) || strcmp(p->settings, q->settings) ||
-        strcmp(p->lobe_shape, q->lobe_shape))
-        return "its precision, polynomial or fit settings differ from the first part's";
+        strcmp(p->lobe_shape, q->lobe_shape) || memcmp(&p->diffuse, &q->diffuse, sizeof p->diffuse))
+        return "its precision, polynomial, lobe shape, diffuse term or fit settings differ from "
+               "the "
+               "first part's";
     if (p->codebook_size != q->codebook_size || p->index_bits != q->index_bits ||
         p->index_views != q->index_views || p->mat_width != q->mat_width ||
         p->mat_height != q->mat_height)
@@ -1633,10 +1730,21 @@ static btf_result check_channels(material_file *f, int part, const btf_material 
     if (exr_get_channels(f->ctx, part, &cl) != EXR_ERR_SUCCESS || !cl)
         return part_fail(f, part, BTF_ERROR_FORMAT, "no channel list", err);
     char msg[200];
-    const int want_channels = stored_channels(m->model, m->lobe_shape, m->n_params);
+    const int dl = diffuse_lobe(m);
+    const int want_channels = stored_channels(m->model, m->lobe_shape, dl, m->n_params);
+    if (dl < 0)
+        for (int i = 0; i < cl->num_channels; i++)
+            if (cl->entries[i].name.str && !strncmp(cl->entries[i].name.str, "diffuse.", 8)) {
+                snprintf(msg, sizeof msg,
+                         "channel %s of a diffuse term, but the part has no btfkit.diffuse "
+                         "attribute (version 4) that gives its exponent",
+                         cl->entries[i].name.str);
+                return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
+            }
     if (cl->num_channels != want_channels) {
-        snprintf(msg, sizeof msg, "%d channels, model %s (%s lobes) needs %d", cl->num_channels,
-                 btf_model_name(m->model), btf_lobe_shape_name(m->lobe_shape), want_channels);
+        snprintf(msg, sizeof msg, "%d channels, model %s (%s lobes%s) needs %d", cl->num_channels,
+                 btf_model_name(m->model), btf_lobe_shape_name(m->lobe_shape),
+                 dl >= 0 ? ", the last the diffuse term" : "", want_channels);
         return part_fail(f, part, BTF_ERROR_FORMAT, msg, err);
     }
     exr_pixel_type_t want = m->precision == BTF_PRECISION_HALF ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
@@ -1644,9 +1752,9 @@ static btf_result check_channels(material_file *f, int part, const btf_material 
     for (int c = 0; c < 3; c++)
         for (int k = 0; k < m->n_params; k++) {
             char name[64];
-            if (!stored_param(m->model, m->lobe_shape, k, c))
+            if (!stored_param(m->model, m->lobe_shape, dl, k, c))
                 continue;
-            channel_name(name, sizeof name, m->model, m->lobe_shape, k, c);
+            channel_name(name, sizeof name, m->model, m->lobe_shape, dl, k, c);
             int found = -1;
             for (int i = 0; i < cl->num_channels; i++)
                 if (cl->entries[i].name.str && !strcmp(cl->entries[i].name.str, name))
@@ -1950,6 +2058,7 @@ static btf_result shape_from_header(material_file *f, btf_material *shape, btf_e
     shape->n_views = p0->n_views;
     shape->n_lights = p0->n_lights;
     shape->poly_degree = p0->poly_degree;
+    shape->diffuse = (double)p0->diffuse;
     btf_error shape_err = {0};
     if (btf_material_validate(shape, BTF_MATERIAL_SHAPE, f->path, &shape_err) != BTF_OK)
         return btf__fail(err, BTF_ERROR_FORMAT, "%s", shape_err.message);
@@ -1987,6 +2096,7 @@ static btf_result create_from_shape(material_file *f, const btf_material *shape,
         .poly_degree = shape->poly_degree,
         .mapping = shape->mapping,
         .lobe_shape = shape->lobe_shape,
+        .diffuse = shape->diffuse,
         .precision = shape->precision,
         .views = &views,
         .lights = &lights,
@@ -2104,8 +2214,8 @@ static bool aim_view_channels(void *user, exr_decode_pipeline_t *dec, bool first
     view_target *t = user;
     const btf_material *m = t->m;
     if (first) {
-        map_channels(dec->channels, dec->channel_count, m->model, m->lobe_shape, m->n_params,
-                     t->map);
+        map_channels(dec->channels, dec->channel_count, m->model, m->lobe_shape, diffuse_lobe(m),
+                     m->n_params, t->map);
         for (int i = 0; i < dec->channel_count; i++)
             t->unknown_channel |= t->map[i] < 0;
     }
@@ -2155,6 +2265,12 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
         snprintf(what, sizeof what, "parameter data of view %d", view);
         return decode_fail(f, part, rv, what, err);
     }
+    const int dl = diffuse_lobe(m);
+    /* the diffuse term's direction (0, 0, 1) and exponent, in the stored precision */
+    float dfix[4] = {0.0f, 0.0f, 1.0f, (float)m->diffuse};
+    uint16_t hfix[4];
+    btf_floats_to_halves(dfix, hfix, 4);
+    const unsigned char *fix = half ? (const unsigned char *)hfix : (const unsigned char *)dfix;
     if (m->lobe_shape == BTF_LOBE_SHAPE_SHARED) {
         /* the shared direction and exponent into channels 1 and 2 */
         const size_t np = (size_t)m->n_params, texels = (size_t)m->width * (size_t)m->height;
@@ -2162,6 +2278,12 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
             for (size_t k = 0; k < np; k++) {
                 if (k % 5 == 0)
                     continue;
+                if (dl >= 0 && k / 5 == (size_t)dl) {
+                    for (size_t c = 0; c < 3; c++)
+                        memcpy(base + ((t * 3 + c) * np + k) * (size_t)bytes,
+                               fix + (k % 5 - 1) * (size_t)bytes, (size_t)bytes);
+                    continue;
+                }
                 const unsigned char *src = base + (t * 3 * np + k) * (size_t)bytes;
                 for (size_t c = 1; c < 3; c++)
                     memcpy(base + ((t * 3 + c) * np + k) * (size_t)bytes, src, (size_t)bytes);
@@ -2184,6 +2306,12 @@ static btf_result read_view(material_file *f, btf_material *m, int view, void *s
     float *p = m->params[view];
     if (half)
         btf_halves_to_floats(scratch, p, n);
+    if (half && dl >= 0) {
+        /* the exponent exactly as btfkit.diffuse holds it, not its half */
+        const size_t np = (size_t)m->n_params, texels = (size_t)m->width * (size_t)m->height;
+        for (size_t i = 0; i < texels * 3; i++)
+            memcpy(p + i * np + (size_t)dl * 5 + 1, dfix, sizeof dfix);
+    }
     for (size_t i = 0; i < n; i++)
         if (!isfinite(p[i])) {
             char where[128];
