@@ -66,6 +66,8 @@ btf_add_test(compress)
 target_sources(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools/info_material.c
   ${PROJECT_SOURCE_DIR}/fit/tools/cli.c)
 target_include_directories(test_material PRIVATE ${PROJECT_SOURCE_DIR}/fit/tools)
+# The diffuse-term tests read the files' channel lists with OpenEXRCore.
+target_link_libraries(test_material PRIVATE OpenEXR::OpenEXRCore)
 
 btf_add_test(synth)
 # One allocator rule: copied at create, used at free.

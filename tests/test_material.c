@@ -1,6 +1,7 @@
 /* The material file: round trips of every model at float and half precision,
  * shards and view subsets, byte-identical output, and the refusals of
  * truncated, corrupted, wrong-version, foreign and inconsistent files. */
+#include "btf/btf_compress.h"
 #include "btf/btf_image.h"
 #include "btf/btf_material.h"
 #include "core/internal.h"
@@ -10,6 +11,7 @@
 #include <dirent.h>
 #include <fcntl.h>
 #include <math.h>
+#include <openexr.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -775,6 +777,295 @@ static void test_lobe_shape_and_version_1(void **state) {
     free(dir);
 }
 
+/* ---- the diffuse term (format version 4) ------------------------------------ */
+
+/* A 2-lobe shared material whose last lobe is the diffuse term (0, 0, 1, e)
+ * (e == 0: written without the field, as builds before version 4 did). */
+static void make_diffuse(btf_precision precision, double e, bool field, btf_material *m) {
+    btf_sampling views, lights;
+    make_samplings(default_spec.n_views, default_spec.n_lights, &views, &lights);
+    btf_material_create_info ci = {
+        .model = BTF_MODEL_LAFORTUNE_POLY,
+        .lobes = 2,
+        .width = default_spec.width,
+        .height = default_spec.height,
+        .poly_degree = default_spec.poly_degree,
+        .mapping = BTF_MAPPING_MEAN,
+        .lobe_shape = BTF_LOBE_SHAPE_SHARED,
+        .diffuse = field ? e : 0.0,
+        .precision = precision,
+        .views = &views,
+        .lights = &lights,
+    };
+    btf_error err = {0};
+    assert_int_equal(btf_material_create(&ci, m, &err), BTF_OK);
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
+    snprintf(m->settings, sizeof m->settings, "model=laf-poly lobes=2 lobe_shape=shared diffuse=%g",
+             e);
+    const size_t np = (size_t)m->n_params, texels = (size_t)m->width * (size_t)m->height;
+    const float fix[4] = {0.0f, 0.0f, 1.0f, (float)e};
+    for (int v = 0; v < m->n_views; v++) {
+        fill_view(m, v, 11);
+        for (size_t t = 0; t < texels; t++)
+            for (size_t c = 0; c < 3; c++) {
+                float *p = m->params[v] + (t * 3 + c) * np;
+                for (size_t k = 1; k < 5; k++)
+                    p[k] = m->params[v][t * 3 * np + k]; /* lobe 0 shared */
+                memcpy(p + 6, fix, sizeof fix);          /* lobe 1: the term */
+            }
+    }
+}
+
+/* The channel names of part `part` of an OpenEXR file, sorted, joined by ' '. */
+static int exr_channels(const char *path, int part, char *names, size_t cap) {
+    exr_context_t ctx = NULL;
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    assert_int_equal(exr_start_read(&ctx, path, &init), EXR_ERR_SUCCESS);
+    const exr_attr_chlist_t *cl = NULL;
+    assert_int_equal(exr_get_channels(ctx, part, &cl), EXR_ERR_SUCCESS);
+    names[0] = '\0';
+    for (int i = 0; i < cl->num_channels; i++)
+        snprintf(names + strlen(names), cap - strlen(names), "%s%s", i ? " " : "",
+                 cl->entries[i].name.str);
+    int n = cl->num_channels;
+    exr_finish(&ctx);
+    return n;
+}
+
+/* In place: every occurrence of `from` in the file becomes `to` (same
+ * length); the count of occurrences. */
+static size_t patch_file(const char *path, const void *from, const void *to, size_t len) {
+    size_t n, hits = 0;
+    unsigned char *data = btf_test_read_file(path, &n);
+    assert_non_null(data);
+    for (size_t i = 0; i + len <= n; i++)
+        if (!memcmp(data + i, from, len)) {
+            memcpy(data + i, to, len);
+            hits++;
+        }
+    assert_int_equal(btf_test_write_file(path, data, n), 0);
+    free(data);
+    return hits;
+}
+
+/* A diffuse material round-trips at float and half with 10 channels a
+ * texel (lobe 0's 7 + diffuse.R/G/B), the exponent in btfkit.diffuse, as
+ * version 4; an exponent half cannot hold reads back exactly. */
+static void test_diffuse_roundtrip(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("material_diffuse");
+    char *path = btf_test_path(dir, "d.exr"), *two = btf_test_path(dir, "two.exr");
+    const double exps[2] = {2.0, 2.3};
+    for (int pi = 0; pi < 2; pi++)
+        for (int ei = 0; ei < 2; ei++) {
+            const btf_precision prec = pi ? BTF_PRECISION_HALF : BTF_PRECISION_FLOAT;
+            btf_material m, r;
+            btf_error err = {0};
+            make_diffuse(prec, exps[ei], true, &m);
+            assert_true(m.diffuse == (double)(float)exps[ei]);
+            assert_int_equal(btf_material_write(path, &m, &err), BTF_OK);
+            assert_int_equal(read_views(path, NULL, 0, &r, &err), BTF_OK);
+            assert_int_equal(r.format_version, BTF_MATERIAL_FORMAT_VERSION_DIFFUSE);
+            assert_true(r.diffuse == m.diffuse);
+            assert_tables_equal(&m, &r);
+            for (int v = 0; v < m.n_views; v++) {
+                if (!pi) {
+                    assert_view_equal(&m, &r, v);
+                    continue;
+                }
+                for (size_t i = 0; i < view_floats(&m); i++) {
+                    const size_t k = i % (size_t)m.n_params;
+                    /* the term's direction and exponent exactly, the rest as half */
+                    const float want = k > 5 ? m.params[v][i]
+                                             : btf_half_to_float(btf_float_to_half(m.params[v][i]));
+                    assert_memory_equal(&r.params[v][i], &want, sizeof want);
+                }
+            }
+            /* written again it is the same file */
+            assert_int_equal(btf_material_write(two, &r, &err), BTF_OK);
+            size_t n1, n2;
+            unsigned char *a = btf_test_read_file(path, &n1), *b = btf_test_read_file(two, &n2);
+            assert_int_equal(n1, n2);
+            assert_memory_equal(a, b, n1);
+            free(a);
+            free(b);
+            btf_material_free(&r);
+            char names[512];
+            assert_int_equal(exr_channels(path, 0, names, sizeof names), 10);
+            assert_string_equal(names, "diffuse.B diffuse.G diffuse.R lobe0.dx lobe0.dy lobe0.dz "
+                                       "lobe0.n lobe0.rho.B lobe0.rho.G lobe0.rho.R");
+            /* payload: 10 values a texel, against 14 for the 2-lobe layout */
+            const double texels = (double)m.width * m.height * m.n_views;
+            const double remap = (double)m.n_views * m.n_lights * 3.0 * (m.poly_degree + 3) * 4.0;
+            const double bytes = pi ? 2.0 : 4.0;
+            assert_true(btf_material_payload_bytes(&m) == texels * 10.0 * bytes + remap);
+            m.diffuse = 0.0;
+            assert_true(btf_material_payload_bytes(&m) == texels * 14.0 * bytes + remap);
+            /* the same parameters as two lobes: 14 channels, version 2, larger */
+            assert_int_equal(btf_material_write(two, &m, &err), BTF_OK);
+            assert_int_equal(exr_channels(two, 0, names, sizeof names), 14);
+            struct stat s1, s2;
+            assert_int_equal(stat(path, &s1), 0);
+            assert_int_equal(stat(two, &s2), 0);
+            assert_true(s1.st_size < s2.st_size);
+            assert_int_equal(read_views(two, NULL, 0, &r, &err), BTF_OK);
+            assert_int_equal(r.format_version, BTF_MATERIAL_FORMAT_VERSION_UNCOMPRESSED);
+            assert_true(r.diffuse == 0.0);
+            btf_material_free(&r);
+            btf_material_free(&m);
+        }
+    free(path);
+    free(two);
+    free(dir);
+}
+
+/* What btf_material_validate and the writer refuse of a diffuse material:
+ * the wrong model or shape, an exponent out of range, a last lobe that is not
+ * the term (named with its view, texel and value; no file left). */
+static void test_diffuse_refusals(void **state) {
+    (void)state;
+    btf_sampling views, lights;
+    make_samplings(2, 4, &views, &lights);
+    btf_material_create_info ci = {.model = BTF_MODEL_LAFORTUNE,
+                                   .lobes = 2,
+                                   .width = 4,
+                                   .height = 3,
+                                   .lobe_shape = BTF_LOBE_SHAPE_SHARED,
+                                   .diffuse = 2.0,
+                                   .views = &views,
+                                   .lights = &lights};
+    btf_material m;
+    btf_error err = {0};
+    assert_int_equal(btf_material_create(&ci, &m, &err), BTF_OK);
+    btf_material_free(&m);
+    const struct {
+        btf_model_kind model;
+        int lobes;
+        btf_lobe_shape shape;
+        double e;
+        const char *msg;
+    } bad[] = {
+        {BTF_MODEL_LAFORTUNE, 1, BTF_LOBE_SHAPE_SHARED, 2.0, "at least 2 lobes"},
+        {BTF_MODEL_LAFORTUNE, 2, BTF_LOBE_SHAPE_PER_CHANNEL, 2.0, "shared lobe shape"},
+        {BTF_MODEL_HSH, 0, BTF_LOBE_SHAPE_PER_CHANNEL, 2.0, "Lafortune"},
+        {BTF_MODEL_LAFORTUNE, 2, BTF_LOBE_SHAPE_SHARED, 500.5, "diffuse exponent 500.5"},
+        {BTF_MODEL_LAFORTUNE, 2, BTF_LOBE_SHAPE_SHARED, -1.0, "diffuse exponent -1"},
+        {BTF_MODEL_LAFORTUNE, 2, BTF_LOBE_SHAPE_SHARED, NAN, "diffuse exponent"},
+        {BTF_MODEL_LAFORTUNE, 2, BTF_LOBE_SHAPE_SHARED, 1e-300, "below the float range"},
+    };
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        ci.model = bad[i].model;
+        ci.lobes = bad[i].lobes;
+        ci.lobe_shape = bad[i].shape;
+        ci.diffuse = bad[i].e;
+        assert_int_equal(btf_material_create(&ci, &m, &err), BTF_ERROR_INVALID_ARGUMENT);
+        if (!strstr(err.message, bad[i].msg))
+            fail_msg("case %zu: %s", i, err.message);
+    }
+    btf_sampling_free(&views);
+    btf_sampling_free(&lights);
+
+    char *dir = btf_test_dir("material_diffuse_bad");
+    char *path = btf_test_path(dir, "d.exr");
+    make_diffuse(BTF_PRECISION_HALF, 2.0, true, &m);
+    const size_t np = (size_t)m.n_params;
+    const size_t t = 1 * (size_t)m.width + 3; /* texel (3, 1) */
+    const int field[4] = {6, 7, 8, 9};
+    const char *names[4] = {"lobe1.dx", "lobe1.dy", "lobe1.dz", "lobe1.n"};
+    for (int f = 0; f < 4; f++)
+        for (size_t c = 0; c < 3; c++) {
+            float *x = &m.params[2][(t * 3 + c) * np + (size_t)field[f]];
+            const float keep = *x;
+            *x = f == 2 ? 0.75f : 0.25f;
+            assert_int_equal(btf_material_write(path, &m, &err), BTF_ERROR_INVALID_ARGUMENT);
+            assert_non_null(strstr(err.message, "view 2, texel (3, 1)"));
+            assert_non_null(strstr(err.message, names[f]));
+            assert_non_null(strstr(err.message, f == 2 ? "0.75" : "0.25"));
+            assert_non_null(strstr(err.message, "(0, 0, 1, 2)"));
+            assert_int_equal(access(path, F_OK), -1); /* nothing written */
+            assert_int_equal(count_entries(dir), 0);
+            *x = keep;
+        }
+    /* -0 is not 0 either: the reader would give +0 back */
+    m.params[0][6] = -0.0f;
+    assert_int_equal(btf_material_write(path, &m, &err), BTF_ERROR_INVALID_ARGUMENT);
+    m.params[0][6] = 0.0f;
+    assert_int_equal(btf_material_write(path, &m, &err), BTF_OK);
+    btf_material_free(&m);
+    free(path);
+    free(dir);
+}
+
+/* The reader refuses a version 4 file whose diffuse attribute and channels
+ * disagree or whose attribute is damaged, and a version 3 file (a 2-lobe
+ * diffuse material of the builds before) still reads as it did. */
+static void test_diffuse_reader(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("material_diffuse_read");
+    char *path = btf_test_path(dir, "d.exr");
+    btf_material m, r;
+    btf_error err = {0};
+    make_diffuse(BTF_PRECISION_HALF, 2.0, true, &m);
+    /* "btfkit.diffuse" float 2.0 (little-endian) */
+    static const char attr2[] = "btfkit.diffuse\0float\0\4\0\0\0\0\0\0\x40";
+    char attr3[sizeof attr2], attrn[sizeof attr2], renamed[sizeof attr2];
+    const size_t len = sizeof attr2 - 1;
+    memcpy(attr3, attr2, sizeof attr2);
+    attr3[len - 2] = 0x40; /* 3.0f = 0x40400000 */
+    memcpy(attrn, attr2, sizeof attr2);
+    attrn[len - 1] = (char)0xc0; /* -2.0f */
+    memcpy(renamed, attr2, sizeof attr2);
+    renamed[13] = 'F'; /* btfkit.diffusF: not the attribute */
+    const struct {
+        const char *to;
+        btf_result r;
+        const char *msg;
+    } cases[] = {
+        {attr3, BTF_ERROR_CHECKSUM, "header checksum mismatch"},
+        {attrn, BTF_ERROR_FORMAT, "btfkit.diffuse is -2"},
+        {renamed, BTF_ERROR_CHECKSUM, "header checksum mismatch"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        assert_int_equal(btf_material_write(path, &m, &err), BTF_OK);
+        assert_int_equal(patch_file(path, attr2, cases[i].to, len), (size_t)m.n_views);
+        assert_int_equal(read_views(path, NULL, 0, &r, &err), cases[i].r);
+        if (!strstr(err.message, cases[i].msg) || !strstr(err.message, path))
+            fail_msg("case %zu: %s", i, err.message);
+        assert_non_null(strstr(err.message, "view000"));
+    }
+    /* the attribute in a file of an older version */
+    btf__material_write_override ov = {.version = 3};
+    assert_int_equal(btf__material_write_ex(path, &m, &ov, &err), BTF_OK);
+    assert_int_equal(read_views(path, NULL, 0, &r, &err), BTF_ERROR_FORMAT);
+    assert_non_null(strstr(err.message, "btfkit.diffuse in a version 3 file"));
+    /* the channels of the term without the attribute that gives its exponent */
+    btf__material_write_override no_attr = {.no_diffuse_attr = true};
+    assert_int_equal(btf__material_write_ex(path, &m, &no_attr, &err), BTF_OK);
+    assert_int_equal(read_views(path, NULL, 0, &r, &err), BTF_ERROR_FORMAT);
+    assert_non_null(strstr(err.message, "of a diffuse term, but the part has no btfkit.diffuse"));
+    btf_material_free(&m);
+
+    /* a version 3 file of the 2-lobe layout, as `btf fit --diffuse` wrote it */
+    make_diffuse(BTF_PRECISION_HALF, 2.0, false, &m);
+    assert_int_equal(btf__material_write_ex(path, &m, &ov, &err), BTF_OK);
+    char names[512];
+    assert_int_equal(exr_channels(path, 0, names, sizeof names), 14);
+    assert_int_equal(read_views(path, NULL, 0, &r, &err), BTF_OK);
+    assert_int_equal(r.format_version, 3);
+    assert_true(r.diffuse == 0.0);
+    assert_int_equal(r.lobes, 2);
+    assert_tables_equal(&m, &r);
+    assert_non_null(strstr(r.settings, "diffuse=2"));
+    for (int v = 0; v < m.n_views; v++)
+        for (size_t i = 0; i < view_floats(&m); i++)
+            assert_true(r.params[v][i] == btf_half_to_float(btf_float_to_half(m.params[v][i])));
+    btf_material_free(&r);
+    btf_material_free(&m);
+    free(path);
+    free(dir);
+}
+
 static void test_view_count_mismatch(void **state) {
     (void)state;
     char *dir = btf_test_dir("material_count");
@@ -990,6 +1281,9 @@ int main(void) {
         cmocka_unit_test(test_params_checksum),
         cmocka_unit_test(test_wrong_version),
         cmocka_unit_test(test_lobe_shape_and_version_1),
+        cmocka_unit_test(test_diffuse_roundtrip),
+        cmocka_unit_test(test_diffuse_refusals),
+        cmocka_unit_test(test_diffuse_reader),
         cmocka_unit_test(test_view_count_mismatch),
         cmocka_unit_test(test_foreign_files),
         cmocka_unit_test(test_unwritable),

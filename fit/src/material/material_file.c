@@ -538,6 +538,13 @@ static btf_result check_for_write(const char *path, const btf_material *m, bool 
         return btf__fail(err, BTF_ERROR_OUT_OF_MEMORY, "%s: out of memory while writing", path);
     }
     const int threads = encode_threads(max_threads);
+    /* the diffuse term's direction and exponent are not stored at all */
+    r = check_diffuse_lobe(path, m, entries, err);
+    if (r != BTF_OK) {
+        btf__free(&m->allocator, scans);
+        btf__free(&m->allocator, out);
+        return r;
+    }
     /* a shared shape stores channel 0's direction and exponent for all three */
     const bool laf = m->model == BTF_MODEL_LAFORTUNE || m->model == BTF_MODEL_LAFORTUNE_POLY;
     for (int v = 0; laf && m->lobe_shape == BTF_LOBE_SHAPE_SHARED && v < m->n_views; v++) {
@@ -557,12 +564,6 @@ static btf_result check_for_write(const char *path, const btf_material *m, bool 
                                          "exponent for the three channels",
                                          path, v, where);
                     }
-    }
-    r = check_diffuse_lobe(path, m, entries, err);
-    if (r != BTF_OK) {
-        btf__free(&m->allocator, scans);
-        btf__free(&m->allocator, out);
-        return r;
     }
     scan_all_views(m, scans, present < threads ? present : threads);
 
@@ -1133,7 +1134,7 @@ static part_attrs view_part_attrs(const part_writer *w, int v) {
         .precision = precision_name(m->precision),
         .mapping = btf_mapping_name(m->mapping),
         .lobe_shape = btf_lobe_shape_name(m->lobe_shape),
-        .diffuse = (float)m->diffuse,
+        .diffuse = ov && ov->no_diffuse_attr ? 0.0f : (float)m->diffuse,
         .settings = m->settings,
         .dataset = m->dataset,
         .view_dir = {m->view_dirs[v].theta_deg, m->view_dirs[v].phi_deg},

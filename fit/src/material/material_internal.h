@@ -25,6 +25,8 @@ typedef struct btf__material_write_override {
                                 on them is wasted; the reader takes either */
     int threads;             /* threads that check and compress (0: one per
                                 online CPU, at most 8): `btf fit --threads` */
+    bool no_diffuse_attr;    /* a diffuse material's channels without its
+                                btfkit.diffuse (left out of the header CRC too) */
 } btf__material_write_override;
 
 btf_result btf__material_write_ex(const char *path, const btf_material *material,
