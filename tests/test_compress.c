@@ -7,6 +7,7 @@
  * fast colour score (btf__colour_score_add_cut) against btf_colour_score_add. */
 #include "btf/btf_compress.h"
 #include "btf/btf_reference.h"
+#include "btf/btf_util.h"
 #include "reference/colour_internal.h"
 #include "test_util.h"
 #include "test_alloc_count.h"
@@ -32,7 +33,10 @@ static int kind_of(size_t t) {
     return ((x / 4) + 2 * (y / 4)) % KINDS;
 }
 
-static void build(fixture *f, bool constant, btf_lobe_shape shape) {
+/* diffuse > 0: 2 lobes of the shared shape, the second the diffuse term
+ * (0, 0, 1, diffuse) with an albedo that varies a little within a kind */
+static void build_ex(fixture *f, bool constant, btf_lobe_shape shape, double diffuse,
+                     btf_precision precision) {
     btf_error err = {0};
     float va[VIEWS * 2];
     for (int v = 0; v < VIEWS; v++) {
@@ -42,11 +46,13 @@ static void build(fixture *f, bool constant, btf_lobe_shape shape) {
     assert_int_equal(btf_sampling_from_angles(va, VIEWS, NULL, &f->views, &err), BTF_OK);
     assert_int_equal(btf_sampling_create(BTF_SAMPLING_UBO2003, NULL, &f->lights, &err), BTF_OK);
     btf_material_create_info info = {.model = BTF_MODEL_LAFORTUNE_POLY,
-                                     .lobes = 1,
+                                     .lobes = diffuse > 0.0 ? 2 : 1,
                                      .width = W,
                                      .height = H,
                                      .poly_degree = 2,
                                      .lobe_shape = shape,
+                                     .diffuse = diffuse,
+                                     .precision = precision,
                                      .views = &f->views,
                                      .lights = &f->lights};
     if (btf_material_create(&info, &f->m, &err) != BTF_OK)
@@ -65,6 +71,13 @@ static void build(fixture *f, bool constant, btf_lobe_shape shape) {
                 p[2] = (float)(dy / len);
                 p[3] = (float)(dz / len);
                 p[4] = (float)(1.0 + 4.0 * k);
+                if (diffuse > 0.0) {
+                    p[5] = (float)(0.1 + 0.05 * k + 0.03 * c + 0.01 * (double)(t % 3));
+                    p[6] = 0.0f;
+                    p[7] = 0.0f;
+                    p[8] = 1.0f;
+                    p[9] = (float)diffuse;
+                }
             }
         }
         for (int l = 0; l < m->n_lights; l++)
@@ -77,6 +90,10 @@ static void build(fixture *f, bool constant, btf_lobe_shape shape) {
                 m->poly[3 * i + 2] = 0.1f;
             }
     }
+}
+
+static void build(fixture *f, bool constant, btf_lobe_shape shape) {
+    build_ex(f, constant, shape, 0.0, BTF_PRECISION_FLOAT);
 }
 
 static void teardown_fixture(fixture *f) {
@@ -632,6 +649,90 @@ static void test_file_roundtrip(void **state) {
 }
 
 /* One of the scores' fields differs: name it. */
+static bool contains(const unsigned char *bytes, size_t n, const char *str) {
+    const size_t len = strlen(str);
+    for (size_t i = 0; i + len <= n; i++)
+        if (!memcmp(bytes + i, str, len))
+            return true;
+    return false;
+}
+
+/* A diffuse material (format version 4) compresses into a diffuse material:
+ * every codebook entry's last lobe stays exactly (0, 0, 1, E) (the entries'
+ * refit moves only the albedos), the file holds 10 channels an entry and
+ * round-trips, and the payload counts 10 values an entry. */
+static void test_diffuse(void **state) {
+    (void)state;
+    char *dir = btf_test_dir("compress_diffuse");
+    char *path = btf_test_path(dir, "z.exr");
+    for (int half = 0; half < 2; half++) {
+        fixture f = {0};
+        build_ex(&f, false, BTF_LOBE_SHAPE_SHARED, 2.0,
+                 half ? BTF_PRECISION_HALF : BTF_PRECISION_FLOAT);
+        double err_k[3];
+        const int ks[3] = {1, 3, KINDS};
+        for (int ki = 0; ki < 3; ki++) {
+            btf_material c = compress(&f.m, ks[ki], 1, 2, NULL);
+            check_sane(&c);
+            assert_true(c.diffuse == 2.0);
+            const size_t P = (size_t)c.n_params;
+            for (int v = 0; v < c.n_views; v++)
+                for (size_t e = 0; e < (size_t)c.codebook_size * 3; e++) {
+                    const float *q = c.codebook[v] + e * P + 5;
+                    assert_true(q[0] >= 0.0f);
+                    assert_true(q[1] == 0.0f && q[2] == 0.0f && q[3] == 1.0f && q[4] == 2.0f);
+                    assert_false(signbit(q[1]) || signbit(q[2]));
+                }
+            err_k[ki] = mean_diff(&f.m, &c);
+            /* the file: version 4, the albedos as diffuse.R/G/B, nothing else of lobe 1 */
+            btf_error err = {0};
+            assert_int_equal(btf_material_write(path, &c, &err), BTF_OK);
+            size_t n;
+            unsigned char *bytes = btf_test_read_file(path, &n);
+            assert_true(contains(bytes, n, "diffuse.G"));
+            assert_false(contains(bytes, n, "lobe1."));
+            free(bytes);
+            btf_material r;
+            btf_material_read_info ri = {.path = path};
+            if (btf_material_read(&ri, &r, &err) != BTF_OK)
+                fail_msg("read: %s", err.message);
+            assert_int_equal(r.format_version, BTF_MATERIAL_FORMAT_VERSION_DIFFUSE);
+            assert_true(r.diffuse == 2.0);
+            if (!half)
+                same_material(&c, &r);
+            for (int g = 0; g < btf_material_index_map_count(&c); g++)
+                assert_memory_equal(c.indices[g], r.indices[g], (size_t)W * H * sizeof(uint16_t));
+            for (int v = 0; v < c.n_views; v++)
+                for (size_t i = 0; i < (size_t)c.codebook_size * 3 * P; i++) {
+                    const float a = c.codebook[v][i], b = r.codebook[v][i];
+                    const float want =
+                        half && i % P < 6 ? btf_half_to_float(btf_float_to_half(a)) : a;
+                    assert_memory_equal(&b, &want, sizeof b);
+                }
+            const double prec = half ? 2.0 : 4.0;
+            const double remap = (double)c.n_views * c.n_lights * 3.0 * (c.poly_degree + 3) * 4.0;
+            assert_true(btf_material_payload_bytes(&c) ==
+                        (double)VIEWS * W * H * 1.0 +
+                            (double)c.n_views * c.codebook_size * 10.0 * prec + remap);
+            btf_material_free(&r);
+            btf_material_free(&c);
+        }
+        /* more entries, less error: the refit albedos follow the texels */
+        assert_true(err_k[2] < err_k[1] && err_k[1] < err_k[0]);
+        assert_true(err_k[2] < 0.02);
+        /* lossless: every texel its own entry, the term as it was */
+        btf_material c = compress(&f.m, W * H, 1, 2, NULL);
+        assert_true(c.diffuse == 2.0);
+        assert_true(mean_diff(&f.m, &c) == 0.0);
+        btf_error err = {0};
+        assert_int_equal(btf_material_write(path, &c, &err), BTF_OK);
+        btf_material_free(&c);
+        teardown_fixture(&f);
+    }
+    free(path);
+    free(dir);
+}
+
 static void same_score(const btf_colour_score *a, const btf_colour_score *b) {
     assert_int_equal(a->samples, b->samples);
     assert_int_equal(a->lit, b->lit);
@@ -773,6 +874,7 @@ int main(void) {
         cmocka_unit_test(test_mip_entries_deterministic),
         cmocka_unit_test(test_mip_entries_refusals),
         cmocka_unit_test(test_file_roundtrip),
+        cmocka_unit_test(test_diffuse),
         cmocka_unit_test(test_colour_cut_same_score),
         cmocka_unit_test(test_colour_planes_zero_maxima),
     };
