@@ -17,10 +17,12 @@ static int fail(const char *what, const btf_error *err) {
     return 1;
 }
 
-/* codebook > 0: written compressed (btf_material_compress, index_views views a map) */
-static int write_material_z(const char *dir, const char *file, btf_model_kind model, int lobes,
-                            int degree, btf_precision precision, int n_views_written, int codebook,
-                            int index_views) {
+/* codebook > 0: written compressed (btf_material_compress, index_views views a map);
+ * diffuse > 0: the shared lobe shape, the last lobe the diffuse term of that
+ * exponent (format version 4) */
+static int write_material_dz(const char *dir, const char *file, btf_model_kind model, int lobes,
+                             int degree, btf_precision precision, int n_views_written, int codebook,
+                             int index_views, double diffuse) {
     btf_direction views[2] = {btf_direction_from_angles(0, 0), btf_direction_from_angles(30, 90)};
     btf_direction lights[4] = {btf_direction_from_angles(0, 0), btf_direction_from_angles(30, 0),
                                btf_direction_from_angles(45, 120),
@@ -32,6 +34,9 @@ static int write_material_z(const char *dir, const char *file, btf_model_kind mo
                                    .width = 2,
                                    .height = 2,
                                    .poly_degree = degree,
+                                   .lobe_shape = diffuse > 0.0 ? BTF_LOBE_SHAPE_SHARED
+                                                               : BTF_LOBE_SHAPE_PER_CHANNEL,
+                                   .diffuse = diffuse,
                                    .precision = precision,
                                    .views = &vs,
                                    .lights = &ls};
@@ -50,6 +55,8 @@ static int write_material_z(const char *dir, const char *file, btf_model_kind mo
             /* A valid lobe: unit direction straight up, positive exponent. */
             if (model == BTF_MODEL_LAFORTUNE || model == BTF_MODEL_LAFORTUNE_POLY)
                 val = k % 5 == 1 || k % 5 == 2 ? 0.0f : k % 5 == 3 ? 1.0f : k % 5 == 4 ? 8.0f : val;
+            if (diffuse > 0.0 && k == 5 * (lobes - 1) + 4)
+                val = (float)diffuse;
             m.params[v][i] = val;
         }
     }
@@ -77,6 +84,13 @@ static int write_material_z(const char *dir, const char *file, btf_model_kind mo
     btf_result r = btf_material_write(path, &m, &err);
     btf_material_free(&m);
     return r == BTF_OK ? 0 : fail(path, &err);
+}
+
+static int write_material_z(const char *dir, const char *file, btf_model_kind model, int lobes,
+                            int degree, btf_precision precision, int n_views_written, int codebook,
+                            int index_views) {
+    return write_material_dz(dir, file, model, lobes, degree, precision, n_views_written, codebook,
+                             index_views, 0.0);
 }
 
 static int write_material(const char *dir, const char *file, btf_model_kind model, int lobes,
@@ -186,6 +200,11 @@ int main(int argc, char **argv) {
                             BTF_PRECISION_HALF, 2, 2, 1);
     bad |= write_material_z(md, "laf-z3-shared-map.exr", BTF_MODEL_LAFORTUNE, 1, 0,
                             BTF_PRECISION_FLOAT, 2, 3, 2);
+    /* format version 4: the diffuse term as three albedo channels */
+    bad |= write_material_dz(md, "laf-poly-diffuse-half.exr", BTF_MODEL_LAFORTUNE_POLY, 2, 2,
+                             BTF_PRECISION_HALF, 2, 0, 0, 2.0);
+    bad |= write_material_dz(md, "laf-diffuse-z2.exr", BTF_MODEL_LAFORTUNE, 2, 0,
+                             BTF_PRECISION_FLOAT, 2, 2, 1, 2.0);
     bad |= write_image(id, "rgb8.png", 4, 3, 3, 8, BTF_COLORSPACE_SRGB);
     bad |= write_image(id, "gray16-linear.png", 3, 2, 1, 16, BTF_COLORSPACE_LINEAR);
     bad |= write_image(id, "rgb16-gamma.png", 2, 2, 3, 16, BTF_COLORSPACE_GAMMA22);

@@ -1482,6 +1482,8 @@ static btf_result create_fitters(const btf_material *in, const btf_compress_info
     if (!is_laf(in))
         return btf_linear_fitter_create(in->model, in->light_dirs, in->n_lights, info->allocator,
                                         &j->linear, err);
+    if (in->diffuse > 0.0) /* its entries refit only their albedos (refit_albedos) */
+        return BTF_OK;
     btf_lafortune_fitter_info fi = {.dirs = in->light_dirs,
                                     .n_dirs = in->n_lights,
                                     .lobes = in->lobes,
