@@ -11,6 +11,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <stdbool.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -437,6 +438,66 @@ static void test_lobe_shape_option(void **state) {
     free(out);
 }
 
+/* The channel names of the first part of an OpenEXR file (its "channels"
+ * attribute, entries of name + 16 bytes up to an empty name), joined by ' ';
+ * the count. */
+static int first_part_channels(const char *path, char *names, size_t cap) {
+    size_t n;
+    unsigned char *d = btf_test_read_file(path, &n);
+    assert_non_null(d);
+    static const char key[] = "channels\0chlist\0";
+    size_t at = SIZE_MAX;
+    for (size_t i = 0; i + sizeof key - 1 <= n && at == SIZE_MAX; i++)
+        if (!memcmp(d + i, key, sizeof key - 1))
+            at = i + sizeof key - 1 + 4; /* past the attribute's size */
+    assert_true(at < n);
+    int count = 0;
+    names[0] = '\0';
+    while (at < n && d[at]) {
+        const char *name = (const char *)d + at;
+        const size_t len = strnlen(name, n - at);
+        assert_true(at + len + 17 <= n);
+        snprintf(names + strlen(names), cap - strlen(names), "%s%s", count ? " " : "", name);
+        at += len + 1 + 16;
+        count++;
+    }
+    free(d);
+    return count;
+}
+
+/* --diffuse writes format version 4: the lobe's 7 values and the term's
+ * three albedos a texel (10 channels, not the 14 of two lobes), the exponent
+ * in the material's diffuse field and in its settings. */
+static void test_diffuse_option(void **state) {
+    (void)state;
+    char *out = btf_test_path(root, "diffuse.exr");
+    assert_int_equal(run_fit(out, "--diffuse", 0), 0);
+    btf_material m;
+    btf_material_read_info ri = {.path = out};
+    assert_int_equal(btf_material_read(&ri, &m, NULL), BTF_OK);
+    assert_int_equal(m.format_version, BTF_MATERIAL_FORMAT_VERSION_DIFFUSE);
+    assert_true(m.diffuse == 2.0);
+    assert_int_equal(m.lobes, 2);
+    assert_int_equal(m.lobe_shape, BTF_LOBE_SHAPE_SHARED);
+    assert_non_null(strstr(m.settings, "diffuse=2"));
+    const size_t np = (size_t)m.n_params, texels = (size_t)m.width * (size_t)m.height;
+    int present = 0;
+    for (int v = 0; v < m.n_views; v++)
+        for (size_t i = 0; m.params[v] && i < texels * 3; i++) {
+            present += i == 0;
+            const float *q = m.params[v] + i * np + 5;
+            assert_true(q[0] >= 0.0f && q[1] == 0.0f && q[2] == 0.0f && q[3] == 1.0f &&
+                        q[4] == 2.0f);
+        }
+    assert_true(present > 0);
+    btf_material_free(&m);
+    char names[512];
+    assert_int_equal(first_part_channels(out, names, sizeof names), 10);
+    assert_string_equal(names, "diffuse.B diffuse.G diffuse.R lobe0.dx lobe0.dy lobe0.dz lobe0.n "
+                               "lobe0.rho.B lobe0.rho.G lobe0.rho.R");
+    free(out);
+}
+
 static int setup(void **state) {
     (void)state;
     root = btf_test_dir("cli_fit");
@@ -467,6 +528,7 @@ int main(void) {
         cmocka_unit_test(test_disk_full_at_the_end),
         cmocka_unit_test(test_disk_full_at_a_checkpoint),
         cmocka_unit_test(test_lobe_shape_option),
+        cmocka_unit_test(test_diffuse_option),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
