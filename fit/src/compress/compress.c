@@ -783,6 +783,50 @@ static void refit_albedos(const btf_material *m, const float *medp, const double
     }
 }
 
+/* The entry of a diffuse material, from its medoid: the albedos refitted
+ * (refit_albedos), then, while that lowers the error, the other lobes fitted
+ * by the thread's Lafortune fitter (of lobes - 1 lobes, NULL with too few
+ * lights) to the members' mean less the diffuse term, and the albedos again.
+ * y, vals: 3 * n_lights floats of scratch. Nonzero on a failed fit. */
+static int refit_diffuse_entry(view_job *j, int w, const float *medp, const double *mean, float *y,
+                               float *vals, float *out) {
+    const btf_material *m = j->z->in;
+    const int L = m->n_lights, P = m->n_params, dl = BTF_LAFORTUNE_PARAMS * (m->lobes - 1);
+    refit_albedos(m, medp, mean, out);
+    if (!j->fitters[w])
+        return 0;
+    float cand[3 * BTF_MAX_LOBES * BTF_LAFORTUNE_PARAMS];
+    double best = entry_sse(m, out, mean, vals);
+    for (int round = 0; round < 2; round++) {
+        for (int l = 0; l < L; l++) {
+            const float uz = (float)m->light_dirs[l].z;
+            const float g = uz > 0.0f ? powf(uz, (float)m->diffuse) : 0.0f;
+            for (int c = 0; c < 3; c++)
+                y[(size_t)c * L + l] =
+                    (float)(mean[(size_t)l * 3 + c] - (double)(out[(size_t)c * P + dl] * g));
+        }
+        btf_lafortune_fit fit[3];
+        if (btf_lafortune_fitter_fit_rgb(j->fitters[w], y, fit, &j->errs[w]) != BTF_OK)
+            return 1;
+        memcpy(cand, out, 3 * (size_t)P * sizeof(float));
+        for (int c = 0; c < 3; c++)
+            memcpy(cand + (size_t)c * P, fit[c].params, (size_t)dl * sizeof(float));
+        bool finite = true;
+        for (int k = 0; k < 3 * P; k++)
+            finite = finite && isfinite(cand[k]);
+        if (!finite)
+            break;
+        float next[3 * BTF_MAX_LOBES * BTF_LAFORTUNE_PARAMS];
+        refit_albedos(m, cand, mean, next);
+        const double e = entry_sse(m, next, mean, vals);
+        if (!(e < best))
+            break;
+        best = e;
+        memcpy(out, next, 3 * (size_t)P * sizeof(float));
+    }
+    return 0;
+}
+
 static int entry_worker(void *ctx, int w, int n) {
     view_job *j = ctx;
     const btf_material *m = j->z->in;
@@ -830,7 +874,10 @@ static int entry_worker(void *ctx, int w, int n) {
         }
         if (m->diffuse > 0.0) {
             /* the diffuse term must stay (0, 0, 1, E), which the free fit would move */
-            refit_albedos(m, medp, mean, out);
+            if (refit_diffuse_entry(j, w, medp, mean, y, vals, out)) {
+                rc = 1;
+                break;
+            }
         } else {
             btf_lafortune_fit fit[3];
             btf_result r = BTF_OK;
@@ -1482,18 +1529,32 @@ static btf_result create_fitters(const btf_material *in, const btf_compress_info
     if (!is_laf(in))
         return btf_linear_fitter_create(in->model, in->light_dirs, in->n_lights, info->allocator,
                                         &j->linear, err);
-    if (in->diffuse > 0.0) /* its entries refit only their albedos (refit_albedos) */
-        return BTF_OK;
+    const bool diffuse = in->diffuse > 0.0;
     btf_lafortune_fitter_info fi = {.dirs = in->light_dirs,
                                     .n_dirs = in->n_lights,
-                                    .lobes = in->lobes,
+                                    /* a diffuse term's entries fit the other lobes */
+                                    .lobes = diffuse ? in->lobes - 1 : in->lobes,
                                     .settings = &lm,
                                     .allocator = info->allocator,
                                     .shape = in->lobe_shape};
     btf_result r;
-    for (int w = 0; w < threads; w++)
-        if ((r = btf_lafortune_fitter_create(&fi, &j->fitters[w], err)) != BTF_OK)
+    for (int w = 0; w < threads; w++) {
+        btf_error e = {0};
+        if ((r = btf_lafortune_fitter_create(&fi, &j->fitters[w], &e)) == BTF_OK)
+            continue;
+        if (!diffuse || r == BTF_ERROR_OUT_OF_MEMORY) {
+            if (err)
+                *err = e;
             return r;
+        }
+        /* too few lights for the other lobes: the entries refit their albedos alone */
+        for (int k = 0; k < w; k++) {
+            btf_lafortune_fitter_destroy(j->fitters[k]);
+            j->fitters[k] = NULL;
+        }
+        j->fitters[w] = NULL;
+        return BTF_OK;
+    }
     return BTF_OK;
 }
 
