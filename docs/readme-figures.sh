@@ -251,7 +251,7 @@ rti_table() {
     echo "| laf-poly, shared shape (default) | $(score "$s.json" model) | $(score "$s-ho.json" model) | 14 |"
     echo "| laf 1-lobe, shared shape | $(score "$s.json" laf) | $(score "$s-ho.json" laf) | 14 |"
     echo "| laf-poly, shared shape, 2 lobes (\`--lobes 2\`) | $(score "$t.json" model) | $(score "$t-ho.json" model) | 28 |"
-    echo "| laf-poly, shared lobe + diffuse term (\`--diffuse\`) | $(score "$d.json" model) | $(score "$d-ho.json" model) | 28 |"
+    echo "| laf-poly, shared lobe + diffuse term (\`--diffuse\`) | $(score "$d.json" model) | $(score "$d-ho.json" model) | 20 |"
     echo "| laf-poly, per-channel, histogram | $(score "$p.json" model) | $(score "$p-ho.json" model) | 30 |"
     echo "| laf 1-lobe, per-channel | $(score "$p.json" laf) | $(score "$p-ho.json" laf) | 30 |"
     echo "| ptm | $(score "$s.json" ptm) | $(score "$s-ho.json" ptm) | 36 |"

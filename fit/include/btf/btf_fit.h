@@ -58,9 +58,10 @@ typedef struct btf_fit_dataset_info {
     btf_model_kind model; /* BTF_MODEL_LAFORTUNE (0) ... */
     int lobes;            /* Lafortune models: 1..BTF_MAX_LOBES (0: 1); else ignored */
     /* > 0: one lobe plus a diffuse term of this exponent per channel
-     * (btf_fit_view_info.diffuse), the material stores 2 lobes and
-     * "diffuse=E" in its settings; needs a Lafortune model, the shared shape
-     * and lobes 0 or 1. 0: none */
+     * (btf_fit_view_info.diffuse), the material has 2 lobes in memory,
+     * btf_material.diffuse = E (the file stores the term's albedos, format
+     * version 4) and "diffuse=E" in its settings; needs a Lafortune model,
+     * the shared shape and lobes 0 or 1. 0: none */
     double diffuse;
     int poly_degree;           /* LAFORTUNE_POLY: 0..BTF_REMAP_MAX_DEGREE; else ignored */
     btf_mapping_kind mapping;  /* LAFORTUNE_POLY */
