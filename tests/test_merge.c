@@ -86,6 +86,16 @@ static void test_merge_float_laf(void **state) {
     check_model(*state, "--model laf --precision float", "2-8", shards);
 }
 
+/* Shards of a diffuse material (format version 4) merge into the single run's bytes. */
+static void test_merge_diffuse(void **state) {
+    static const char *const shards[3] = {"0-3", "4,9", "5-8"};
+    check_model(*state, "--diffuse", "0-9", shards);
+    const fixture *fx = *state;
+    assert_int_equal(btf_test_system("'%s' info '%s/merged.exr' | grep -q 'format version 4'",
+                                     btf_test_cli(), fx->dir),
+                     0);
+}
+
 static void test_merge_refusals(void **state) {
     fixture *fx = *state;
     fit(fx, "a.exr", "--views 0-30,32");
@@ -136,6 +146,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_merge_laf_poly),
         cmocka_unit_test(test_merge_float_laf),
+        cmocka_unit_test(test_merge_diffuse),
         cmocka_unit_test(test_merge_refusals),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
