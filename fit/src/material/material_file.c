@@ -482,9 +482,6 @@ static void scan_all_views(const btf_material *m, view_scan *scans, int threads)
     btf__parallel_for(threads, scan_views, &j);
 }
 
-/* Everything is checked before the temporary file exists, so that a refused
- * material leaves nothing behind. On success *crcs (n_views entries, from the
- * material's allocator) holds each present view's parameter checksum. */
 /* The first value of the diffuse term (lobe dl) of a present view that is
  * not its fixed (0, 0, 1, diffuse): the file does not store them. entries:
  * m is a compressed material's codebooks (texels are entries). */
@@ -520,6 +517,10 @@ static btf_result check_diffuse_lobe(const char *path, const btf_material *m, bo
     return BTF_OK;
 }
 
+/* Everything is checked before the temporary file exists, so that a refused
+ * material leaves nothing behind. On success *crcs (n_views entries, from the
+ * material's allocator) holds each present view's parameter checksum.
+ * entries: m is a compressed material's codebooks. */
 static btf_result check_for_write(const char *path, const btf_material *m, bool entries,
                                   int max_threads, int *n_present, uint32_t **crcs,
                                   btf_error *err) {
@@ -1710,9 +1711,8 @@ static const char *shared_mismatch(const part_attrs *p, const part_attrs *q) {
     if (strcmp(p->precision, q->precision) || p->poly_degree != q->poly_degree ||
         strcmp(p->mapping, q->mapping) || strcmp(p->settings, q->settings) ||
         strcmp(p->lobe_shape, q->lobe_shape) || memcmp(&p->diffuse, &q->diffuse, sizeof p->diffuse))
-        return "its precision, polynomial, lobe shape, diffuse term or fit settings differ from "
-               "the "
-               "first part's";
+        return "its precision, polynomial, lobe shape, diffuse term or fit settings differ "
+               "from the first part's";
     if (p->codebook_size != q->codebook_size || p->index_bits != q->index_bits ||
         p->index_views != q->index_views || p->mat_width != q->mat_width ||
         p->mat_height != q->mat_height)
