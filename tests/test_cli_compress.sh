@@ -51,7 +51,8 @@ check $([ $rc -eq 0 ] && [ ! -s "$out" ] && [ ! -s "$err" ] && cmp -s "$work/z8.
 # btf info shows the codebook
 run "$btf" info "$work/z8.exr"
 check $([ $rc -eq 0 ] && grep -q '^codebook .* entries a view, 8-bit indices, 1 view an index map' "$out" &&
-    grep -q 'format version 3' "$out" && echo 1 || echo 0) "btf info on a compressed material: $(head -c 400 "$out")"
+    grep -q 'format version 4' "$out" && grep -q 'the last lobe the diffuse term' "$out" &&
+    echo 1 || echo 0) "btf info on a compressed material (the default's diffuse term: version 4): $(head -c 400 "$out")"
 run "$btf" info "$work/z8.exr" --json
 check $([ $rc -eq 0 ] && [ "$(json 'd["index_bits"]')" = 8 ] && echo 1 || echo 0) \
     "btf info --json: $(head -c 300 "$out")"
