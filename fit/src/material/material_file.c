@@ -28,8 +28,12 @@
  * write (docs/material-format.md has the figures). */
 #define MATERIAL_COMPRESSION EXR_COMPRESSION_ZIP
 #define MATERIAL_ZIP_LEVEL   4
-#define DIR_FLOATS           5              /* theta, phi, x, y, z per direction */
-#define WRITE_BUFFER         (256u * 1024u) /* bytes gathered a pwrite (see exr_io) */
+/* Index maps are most of a compressed material's bytes and little of its
+ * write time (a few MB of indices, deflated in well under a second at
+ * 256 x 256 x 81 maps), so they take zlib's best. */
+#define INDEX_ZIP_LEVEL 9
+#define DIR_FLOATS      5              /* theta, phi, x, y, z per direction */
+#define WRITE_BUFFER    (256u * 1024u) /* bytes gathered a pwrite (see exr_io) */
 
 static const char *const laf_fields[5] = {"rho", "dx", "dy", "dz", "n"};
 static const char colour_letters[3] = {'R', 'G', 'B'};
@@ -1189,6 +1193,8 @@ static exr_result_t add_index_part(exr_context_t ctx, const part_writer *w, int 
                                                  part_compression(w->ov));
     if (rv == EXR_ERR_SUCCESS)
         rv = exr_add_channel(ctx, part, "index", EXR_PIXEL_UINT, EXR_PERCEPTUALLY_LINEAR, 1, 1);
+    if (rv == EXR_ERR_SUCCESS)
+        rv = exr_set_zip_compression_level(ctx, part, INDEX_ZIP_LEVEL);
     part_attrs a = index_part_attrs(w, map);
 #define SET(call)                                                                                  \
     do {                                                                                           \
