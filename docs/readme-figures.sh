@@ -18,6 +18,7 @@
 #              ../shared/data/rti when present) and on synthetic wool and stone.
 #              LONG: 12 min with the six shared captures under a load of 5-7, two
 #              lobes included (6f45c93); about 1 min without them.
+#   synthetic  only the synthetic wool and stone rows of the accuracy part     (~1 min)
 #   bench      docs/images/bench-pareto.png: the full `btf bench` sweep          (~1 min)
 #
 # Numbers go into marked blocks of the docs, <!-- figures:NAME --> ... <!-- /figures:NAME -->,
@@ -34,8 +35,8 @@ while [ $# -gt 0 ]; do
     case $1 in
     --build) build=$(cd "$2" && pwd); shift 2 ;;
     --work) work=$2; shift 2 ;;
-    images | rendering | accuracy | bench) parts+=("$1"); shift ;;
-    -h | --help) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    images | rendering | accuracy | synthetic | bench) parts+=("$1"); shift ;;
+    -h | --help) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "docs/readme-figures.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -277,19 +278,26 @@ else:
 print(2 * n)'
 }
 
-synth_row() { # synth_row MATERIAL SIZE
+# synth_row MATERIAL SIZE: the default fit's laf-poly against the paper's
+# 1-lobe Lafortune (the lobe of a --no-diffuse fit, without its remap) and
+# against its own lobe and term without the remap.
+synth_row() {
     local mat=$1 size=$2 dir=$work/$1-$2
     [ -f "$dir/btfkit-dataset.txt" ] ||
         "$btf" synth --material "$mat" --size "$size" --out "$dir" --threads 2 --quiet
     "$btf" fit "$dir" -o "$dir.exr" --model laf-poly --no-resume --quiet >/dev/null
     "$btf" eval "$dir.exr" "$dir" --json --quiet >"$dir.json"
-    python3 - "$dir.json" "$mat" "$size" <<'EOF'
+    "$btf" fit "$dir" -o "$dir-lobe.exr" --model laf-poly --no-diffuse --no-resume --quiet >/dev/null
+    "$btf" eval "$dir-lobe.exr" "$dir" --json --quiet >"$dir-lobe.json"
+    python3 - "$dir.json" "$dir-lobe.json" "$mat" "$size" <<'EOF'
 import json, sys
 d = json.load(open(sys.argv[1]))
-m, b = d["mae"], d["baseline"]["mae"]
-print("| %s %sx%s, 81x81 | %.4f / %.4f / %.4f | %.4f / %.4f / %.4f | %.3f / %.3f / %.3f |" % (
-    sys.argv[2], sys.argv[3], sys.argv[3], m["r"], m["g"], m["b"], b["r"], b["g"], b["b"],
-    m["r"] / b["r"], m["g"] / b["g"], m["b"] / b["b"]))
+l = json.load(open(sys.argv[2]))
+m, t, b = d["mae"], d["baseline"]["mae"], l["baseline"]["mae"]
+rgb = lambda x: "%.4f / %.4f / %.4f" % (x["r"], x["g"], x["b"])
+ratio = lambda x, y: "%.3f / %.3f / %.3f" % (x["r"] / y["r"], x["g"] / y["g"], x["b"] / y["b"])
+print("| %s %sx%s, 81x81 | %s | %s | %s | %s | %s |" % (
+    sys.argv[3], sys.argv[4], sys.argv[4], rgb(m), rgb(b), ratio(m, b), rgb(t), ratio(m, t)))
 EOF
 }
 
@@ -308,13 +316,17 @@ if has_part accuracy; then
         fi
         put_block "$root/README.md" "accuracy-$name" <"$work/table-$name.md"
     done
+fi
+if has_part accuracy || has_part synthetic; then
     echo "accuracy: synthetic wool and stone"
     {
-        echo "| dataset | laf-poly | 1-lobe | ratio |"
-        echo "|---|---|---|---|"
+        echo "| dataset | laf-poly (default) | 1-lobe Lafortune | ratio | lobe + diffuse term, no remap | ratio |"
+        echo "|---|---|---|---|---|---|"
         synth_row wool 64
         synth_row stone 64
     } | put_block "$root/README.md" accuracy-synthetic
+fi
+if has_part accuracy; then
     put_block "$root/README.md" accuracy-stamp <<EOF
 $stamp
 EOF
