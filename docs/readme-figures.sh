@@ -86,7 +86,8 @@ wool=$work/wool64
 wool_material() {
     [ -f "$wool/btfkit-dataset.txt" ] ||
         "$btf" synth --material wool --size 64 --out "$wool" --threads 2 --quiet
-    [ -f "$wool.exr" ] || "$btf" fit "$wool" -o "$wool.exr" --threads 2 --no-resume --quiet
+    # refitted every run: a cached material of an older default would be taken for today's
+    "$btf" fit "$wool" -o "$wool.exr" --threads 2 --no-resume --quiet
 }
 loewenkopf=$root/tests/data/rti/loewenkopf
 
@@ -112,6 +113,9 @@ if has_part images; then
         --quiet >/dev/null
     "$btf" eval "$lk-per-channel.exr" "$loewenkopf" \
         --error-map "$images/loewenkopf-errors-per-channel.png" --quiet >/dev/null
+    "$btf" fit "$loewenkopf" -o "$lk-lobe.exr" --no-diffuse --no-resume --quiet
+    "$btf" eval "$lk-lobe.exr" "$loewenkopf" \
+        --error-map "$images/loewenkopf-errors-lobe.png" --quiet >/dev/null
     "$btf" fit "$loewenkopf" -o "$lk-two-lobes.exr" --lobes 2 --no-resume --quiet
     "$btf" eval "$lk-two-lobes.exr" "$loewenkopf" \
         --error-map "$images/loewenkopf-errors-two-lobes.png" --quiet >/dev/null
