@@ -1158,6 +1158,17 @@ static int score_views(eval_run *run) {
     return BTF_EXIT_OK;
 }
 
+/* --holdout K must hold out a light of the material; says so when not. */
+static bool holdout_holds_out(const eval_options *o, const btf_material *m) {
+    if (!o->holdout || o->holdout <= m->n_lights)
+        return true;
+    fprintf(stderr,
+            "btf eval: --holdout %d holds out no light: the material has %d lights (the lights "
+            "held out are %d, %d, ...; use at most --holdout %d)\n",
+            o->holdout, m->n_lights, o->holdout - 1, 2 * o->holdout - 1, m->n_lights);
+    return false;
+}
+
 int btf_cmd_eval(int argc, char **argv) {
     const char *cmd = argv[0];
     eval_options o;
@@ -1200,11 +1211,7 @@ int btf_cmd_eval(int argc, char **argv) {
         goto done;
     if (o.images && !images_dir_ready(o.images))
         goto done;
-    if (o.holdout && o.holdout > m.n_lights) {
-        fprintf(stderr,
-                "btf eval: --holdout %d holds out no light: the material has %d lights (the "
-                "lights held out are %d, %d, ...; use at most --holdout %d)\n",
-                o.holdout, m.n_lights, o.holdout - 1, 2 * o.holdout - 1, m.n_lights);
+    if (!holdout_holds_out(&o, &m)) {
         rc = BTF_EXIT_USAGE;
         goto done;
     }

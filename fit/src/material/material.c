@@ -90,6 +90,27 @@ static bool direction_finite(const btf_direction *d) {
            isfinite(d->z);
 }
 
+/* The diffuse term of btf_material_validate: 0 (none), or an exponent in
+ * (0, BTF_MATERIAL_DIFFUSE_MAX] on a shared-shape Lafortune material whose
+ * last lobe is the term. */
+static btf_result validate_diffuse(const btf_material *m, bool laf, const char *what,
+                                   btf_error *err) {
+    if (m->diffuse == 0.0)
+        return BTF_OK;
+    if (!(m->diffuse > 0.0 && m->diffuse <= BTF_MATERIAL_DIFFUSE_MAX))
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: diffuse exponent %g, expected 0 (none) or (0, %g]", what, m->diffuse,
+                         BTF_MATERIAL_DIFFUSE_MAX);
+    if (!laf || m->lobe_shape != BTF_LOBE_SHAPE_SHARED || m->lobes < 2)
+        return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
+                         "%s: a diffuse term (exponent %g) needs a Lafortune model of the "
+                         "shared lobe shape with at least 2 lobes (the last is the term), "
+                         "not model %s, %s lobes, %d lobes",
+                         what, m->diffuse, btf_model_name(m->model),
+                         btf_lobe_shape_name(m->lobe_shape), m->lobes);
+    return BTF_OK;
+}
+
 btf_result btf_material_validate(const btf_material *m, btf_material_scope scope, const char *what,
                                  btf_error *err) {
     if (!what)
@@ -146,19 +167,9 @@ btf_result btf_material_validate(const btf_material *m, btf_material_scope scope
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
                          "%s: model %s has no lobes, its lobe shape must be per-channel", what,
                          btf_model_name(m->model));
-    if (m->diffuse != 0.0) {
-        if (!(m->diffuse > 0.0 && m->diffuse <= BTF_MATERIAL_DIFFUSE_MAX))
-            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                             "%s: diffuse exponent %g, expected 0 (none) or (0, %g]", what,
-                             m->diffuse, BTF_MATERIAL_DIFFUSE_MAX);
-        if (!laf || m->lobe_shape != BTF_LOBE_SHAPE_SHARED || m->lobes < 2)
-            return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT,
-                             "%s: a diffuse term (exponent %g) needs a Lafortune model of the "
-                             "shared lobe shape with at least 2 lobes (the last is the term), "
-                             "not model %s, %s lobes, %d lobes",
-                             what, m->diffuse, btf_model_name(m->model),
-                             btf_lobe_shape_name(m->lobe_shape), m->lobes);
-    }
+    btf_result r = validate_diffuse(m, laf, what, err);
+    if (r != BTF_OK)
+        return r;
     if ((int)m->precision < 0 || m->precision > BTF_PRECISION_HALF)
         return btf__fail(err, BTF_ERROR_INVALID_ARGUMENT, "%s: unknown precision %d", what,
                          (int)m->precision);
