@@ -78,7 +78,8 @@ typedef struct btf_lm_settings {
 #define BTF_LM_DEFAULT_N_MIN          0.5
 #define BTF_LM_DEFAULT_N_MAX          500.0
 #define BTF_LM_DEFAULT_RHO_BOUND      2.0
-/* The exponent of `btf fit --diffuse` (btf_fit_view_info.diffuse) */
+/* The exponent of the diffuse term of `btf fit` (its default, and --diffuse;
+ * btf_fit_view_info.diffuse) */
 #define BTF_DIFFUSE_DEFAULT_EXPONENT 2.0
 
 /* Fills the defaults into the zero members of a copy of `in` (NULL: all defaults). */
