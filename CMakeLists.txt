@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.22)
-project(btfkit VERSION 0.3.0 LANGUAGES C)
+project(btfkit VERSION 0.4.0 LANGUAGES C)
 
 # The version lives twice, here and in btf_common.h (for code that includes
 # the headers without CMake): refuse to configure when they disagree.

@@ -21,7 +21,7 @@ option(BTF_BUILD_SHARED "Build and install shared libbtf_fit / libbtf_vk besides
 
 set(BTF_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/btfkit)
 # While the major version is 0, a minor release may change the ABI, so the
-# SONAME carries major.minor (libbtf_fit.so.0.3).
+# SONAME carries major.minor (libbtf_fit.so.0.4).
 if(PROJECT_VERSION_MAJOR EQUAL 0)
   set(BTF_SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 else()

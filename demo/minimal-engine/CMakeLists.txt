@@ -5,7 +5,7 @@
 cmake_minimum_required(VERSION 3.16)
 project(minimal_engine LANGUAGES C)
 
-find_package(btfkit 0.3 CONFIG REQUIRED COMPONENTS fit vk)
+find_package(btfkit 0.4 CONFIG REQUIRED COMPONENTS fit vk)
 find_package(Vulkan REQUIRED) # the loader: this program calls Vulkan itself
 
 add_executable(minimal-engine minimal_engine.c)

@@ -3,7 +3,7 @@
 cmake_minimum_required(VERSION 3.16)
 project(btfkit_consumer LANGUAGES C)
 
-find_package(btfkit 0.3 CONFIG REQUIRED COMPONENTS fit vk)
+find_package(btfkit 0.4 CONFIG REQUIRED COMPONENTS fit vk)
 find_package(Vulkan REQUIRED)
 
 # btfkit::vk is the shared library (the default variant).

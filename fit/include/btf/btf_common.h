@@ -15,9 +15,9 @@ extern "C" {
 #endif
 
 #define BTF_VERSION_MAJOR  0
-#define BTF_VERSION_MINOR  3
+#define BTF_VERSION_MINOR  4
 #define BTF_VERSION_PATCH  0
-#define BTF_VERSION_STRING "0.3.0"
+#define BTF_VERSION_STRING "0.4.0"
 
 typedef enum btf_result {
     BTF_OK = 0,
