@@ -268,14 +268,15 @@ rti_table() {
 # bytes MATERIAL: stored parameter bytes per texel at half precision, from
 # `btf info` (docs/material-format.md; the remap tables left out, as in the
 # tables' caption): a shared lobe is 7 values, the diffuse term 3 (version
-# 4), a per-channel parameter 3.
+# 4: info's "diffuse"; a 2-lobe file of before stores it as a lobe), a
+# per-channel parameter 3.
 bytes() {
     "$btf" info "$1" --json | python3 -c '
-import json, re, sys
+import json, sys
 d = json.load(sys.stdin)
 if d["lobe_shape"] == "shared":
     n = 7 * d["lobes"]
-    if re.search(r"(^| )diffuse=", d["settings"]):
+    if d.get("diffuse", 0) > 0:
         n = 7 * (d["lobes"] - 1) + 3
 else:
     n = 3 * d["n_params"]
